@@ -1,0 +1,1 @@
+"""The sans-I/O controller core: ``step(now, event) -> outputs``, time passed in, no I/O inside."""

@@ -1,0 +1,280 @@
+"""The core's vocabulary: events in, outputs out.
+
+Adapters at the edges (MAVLink, board UART, timers, log replay) turn bytes into these frozen
+dataclasses and back; the core sees nothing else. Times are seconds: ``now`` is the companion's
+monotonic clock; ``time_boot_s`` is the vehicle's own clock (MAVLink ``time_boot_ms`` / 1000).
+Angles are radians, lengths metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum, IntEnum
+
+Vec3 = tuple[float, float, float]
+
+
+class TargetFrame(Enum):
+    """Frames a target can be given in (all relative to the arm base except LOCAL_NED)."""
+
+    BODY_FRD = "body"
+    """Arm base frame axes (X forward, Y right, Z down), fixed to the vehicle body."""
+    LEVEL = "level"
+    """Gravity- and heading-aligned, origin at the arm base (rotated by roll and pitch)."""
+    LOCAL_NED = "local_ned"
+    """The autopilot's local NED frame: a point on the ground; needs the vehicle's position."""
+
+
+class MagnetAction(IntEnum):
+    """What to do with the magnet: on a MoveRequest, after arrival."""
+
+    KEEP = 0
+    GRAB = 1
+    RELEASE = 2
+
+
+class MagnetState(IntEnum):
+    """The magnet as the board reports it (never as it was asked)."""
+
+    OFF = 0
+    MAGNETISING = 1
+    ON = 2
+    DEMAGNETISING = 3
+    UNKNOWN = 4
+
+
+class ArmState(IntEnum):
+    """Arm state machine, driven by the board's status."""
+
+    BOOTING = 0
+    PARKED = 1
+    IDLE = 2
+    MOVING = 3
+    HOLDING = 4
+    FAULT = 5
+
+
+class RequestState(Enum):
+    """Progress of a request, reported by the core through ``RequestUpdate``."""
+
+    IN_PROGRESS = "in_progress"
+    DONE = "done"
+    FAILED = "failed"
+    REFUSED = "refused"
+    BUSY = "busy"
+    """Refused for now: a conflicting action is running (COMMAND_ACK TEMPORARILY_REJECTED)."""
+
+
+class Refusal(IntEnum):
+    """Why a request or target was refused (also the dialect's PAYLOAD_REFUSAL enum values)."""
+
+    NONE = 0
+    NOT_FINITE = 1
+    OUT_OF_RANGE = 2
+    UNKNOWN_FRAME = 3
+    OUT_OF_REACH = 4
+    JOINT_LIMIT = 5
+    WORK_REGION = 6
+    STALE_ATTITUDE = 7
+    TILT_LIMIT = 8
+    NO_POSITION = 9
+    BOARD_FAULT = 10
+    BOARD_REFUSED = 11
+    NOT_IN_CONTROL = 12
+    BUSY = 13
+    TIMEOUT = 14
+
+
+# ---------------------------------------------------------------- inputs from the vehicle
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeSample:
+    """Vehicle attitude at ``time_boot_s`` (vehicle clock, s); rates NaN when not sent.
+
+    ``delay_s`` is how much older the sample is than its timestamp says (AUTOPILOT_STATE_FOR_GIMBAL_
+    DEVICE's estimator delay); ``source`` names the MAVLink message it came from.
+    """
+
+    time_boot_s: float
+    roll: float
+    pitch: float
+    yaw: float
+    roll_rate: float = float("nan")
+    pitch_rate: float = float("nan")
+    yaw_rate: float = float("nan")
+    delay_s: float = 0.0
+    source: str = "ATTITUDE"
+
+
+@dataclass(frozen=True, slots=True)
+class VehiclePosition:
+    """LOCAL_POSITION_NED: position (m) and velocity (m/s) in the local NED frame."""
+
+    time_boot_s: float
+    position_ned_m: Vec3
+    velocity_ned_m_s: Vec3
+
+
+# ---------------------------------------------------------------- requests from users
+
+
+@dataclass(frozen=True, slots=True)
+class Requester:
+    """Who sent a request: MAVLink system and component id (0, 0 for local callers)."""
+
+    sysid: int
+    compid: int
+
+
+@dataclass(frozen=True, slots=True)
+class MoveRequest:
+    """Move the magnet to ``target`` (m) in ``frame``, then apply ``magnet``.
+
+    ``hold``: keep the point fixed in the level frame against the vehicle's sway after arrival.
+    """
+
+    request_id: int
+    requester: Requester
+    frame: TargetFrame
+    target: Vec3
+    magnet: MagnetAction = MagnetAction.KEEP
+    hold: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class TargetUpdate:
+    """A streamed target (e.g. a vision node at 10-50 Hz): track it and intercept/hold it.
+
+    ``velocity`` (m/s, same frame) is NaN when unknown; ``time_boot_s`` is the vehicle clock.
+    """
+
+    requester: Requester
+    frame: TargetFrame
+    target: Vec3
+    time_boot_s: float
+    velocity: Vec3 = (float("nan"), float("nan"), float("nan"))
+
+
+@dataclass(frozen=True, slots=True)
+class MagnetRequest:
+    """Grab (magnetise) or release (demagnetise) without moving; HOLD-style KEEP is a no-op."""
+
+    request_id: int
+    requester: Requester
+    action: MagnetAction
+
+
+@dataclass(frozen=True, slots=True)
+class ParkRequest:
+    """Move to the parking pose (the magnet is left as it is)."""
+
+    request_id: int
+    requester: Requester
+
+
+@dataclass(frozen=True, slots=True)
+class StopRequest:
+    """Stop where the arm is now: end any move, hold or intercept (the magnet is left as it is)."""
+
+    request_id: int
+    requester: Requester
+
+
+@dataclass(frozen=True, slots=True)
+class ControlRequest:
+    """Take (``take=True``) or release control of the arm for ``requester``."""
+
+    request_id: int
+    requester: Requester
+    take: bool
+
+
+# ---------------------------------------------------------------- from the board and timers
+
+
+@dataclass(frozen=True, slots=True)
+class BoardStatus:
+    """The board's status report, in joint terms (rad); see docs/board-protocol.md."""
+
+    joints_rad: Vec3
+    moving: tuple[bool, bool, bool]
+    magnet: MagnetState
+    servo_errors: tuple[int, int, int]
+    last_seq: int
+    boot_count: int
+    flags: int
+    load: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    temperature_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    voltage_v: float = float("nan")
+
+
+@dataclass(frozen=True, slots=True)
+class BoardRefusal:
+    """The board refused command ``seq`` for ``reason`` (a board-protocol reason code)."""
+
+    seq: int
+    reason: int
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """Timer: lets the core run its periodic work (hold re-solve, timeouts, status)."""
+
+
+InputEvent = (
+    AttitudeSample
+    | VehiclePosition
+    | MoveRequest
+    | TargetUpdate
+    | MagnetRequest
+    | ParkRequest
+    | StopRequest
+    | ControlRequest
+    | BoardStatus
+    | BoardRefusal
+    | Tick
+)
+
+
+# ---------------------------------------------------------------- outputs
+
+
+@dataclass(frozen=True, slots=True)
+class RequestUpdate:
+    """Progress or outcome of request ``request_id`` (0..100 %, NaN when unknown)."""
+
+    request_id: int
+    state: RequestState
+    refusal: Refusal = Refusal.NONE
+    text: str = ""
+    progress_pct: float = float("nan")
+
+
+@dataclass(frozen=True, slots=True)
+class BoardCommandOut:
+    """Send an arm command to the board: joint goals (rad), speeds (rad/s), magnet action."""
+
+    seq: int
+    joints_rad: Vec3
+    speeds_rad_s: Vec3
+    magnet: MagnetAction
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """An event for people (MAVLink STATUSTEXT): severity is MAV_SEVERITY (0 emergency..7 debug)."""
+
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class TargetRefused:
+    """A streamed target was refused (counted in the status)."""
+
+    refusal: Refusal
+    text: str
+
+
+OutputEvent = RequestUpdate | BoardCommandOut | StatusText | TargetRefused

@@ -4,7 +4,13 @@ Pure functions over SI floats with numpy batch forms; nothing here does I/O.
 """
 
 from payload_ctrl.kinematics.arm import ArmModel, JointSpec, default_arm
-from payload_ctrl.kinematics.choice import Candidate, Choice, Verdict, choose_solution
+from payload_ctrl.kinematics.choice import (
+    Candidate,
+    Choice,
+    Verdict,
+    choose_solution,
+    feasible_batch,
+)
 from payload_ctrl.kinematics.forward import ArmPose, forward, forward_batch
 from payload_ctrl.kinematics.frames import (
     LEVEL_GRAVITY,
@@ -33,6 +39,7 @@ __all__ = [
     "choose_solution",
     "default_arm",
     "default_region",
+    "feasible_batch",
     "forward",
     "forward_batch",
     "gravity_in_arm",

@@ -90,10 +90,21 @@ class ArmModel:
     park_rad: tuple[float, float, float] = (0.0, math.pi / 2, -math.pi / 2)
     name: str = "thesis-3dof"
     limits: tuple[tuple[float, float], ...] = field(init=False, repr=False, compare=False)
+    """Effective limits (rad) per joint, cached: the hot path reads them on every candidate."""
+    inverse_speeds_s_rad: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+    """1 / max_speed_rad_s per joint, cached for travel times."""
 
     def __post_init__(self) -> None:
-        # Cached effective limits: the hot path reads them on every candidate.
         object.__setattr__(self, "limits", tuple(j.effective_limits_rad() for j in self.joints))
+        for i, joint in enumerate(self.joints, start=1):
+            if not (math.isfinite(joint.max_speed_rad_s) and joint.max_speed_rad_s > 0.0):
+                raise InvalidInputError(f"joint {i}: speed limit must be positive")
+        j1, j2, j3 = self.joints
+        object.__setattr__(
+            self,
+            "inverse_speeds_s_rad",
+            (1.0 / j1.max_speed_rad_s, 1.0 / j2.max_speed_rad_s, 1.0 / j3.max_speed_rad_s),
+        )
         for i, (lo, hi) in enumerate(self.limits, start=1):
             if not lo < hi:
                 raise InvalidInputError(f"joint {i}: calibration leaves no travel ({lo}..{hi} rad)")
@@ -126,11 +137,11 @@ class ArmModel:
         self, q_from: tuple[float, float, float], q_to: tuple[float, float, float]
     ) -> float:
         """Time (s) to move all joints together, each at its own speed limit: the slowest joint."""
-        j = self.joints
+        w1, w2, w3 = self.inverse_speeds_s_rad
         return max(
-            abs(q_to[0] - q_from[0]) / j[0].max_speed_rad_s,
-            abs(q_to[1] - q_from[1]) / j[1].max_speed_rad_s,
-            abs(q_to[2] - q_from[2]) / j[2].max_speed_rad_s,
+            abs(q_to[0] - q_from[0]) * w1,
+            abs(q_to[1] - q_from[1]) * w2,
+            abs(q_to[2] - q_from[2]) * w3,
         )
 
     def with_joint(self, index: int, **changes: float | int) -> ArmModel:

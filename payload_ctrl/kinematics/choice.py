@@ -18,11 +18,14 @@ import math
 from enum import Enum
 from typing import NamedTuple
 
+import numpy as np
+import numpy.typing as npt
+
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics.arm import ArmModel
-from payload_ctrl.kinematics.forward import forward
+from payload_ctrl.kinematics.forward import forward_batch
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
-from payload_ctrl.kinematics.inverse import inverse
+from payload_ctrl.kinematics.inverse import inverse_batch, solve_raw
 from payload_ctrl.kinematics.region import WorkRegion
 
 Vec3 = tuple[float, float, float]
@@ -50,17 +53,24 @@ class Candidate(NamedTuple):
 
     ``q`` joint angles (rad); ``phi_rad`` ground angle of eq. 3.26 (signed, level flight);
     ``phi_c_rad`` corrected ground angle from gravity (unsigned, [0, pi]); ``travel_s`` time from
-    the last pose; ``ee_m`` end-effector (m, base frame).
+    the last pose; ``ee_m`` end-effector (m, base frame). ``detail`` holds the reason's format and
+    values; ``reason`` renders it (formatting is left off the hot path).
     """
 
     q: Vec3
     branch: str
     verdict: Verdict
-    reason: str
     phi_rad: float
     phi_c_rad: float
     travel_s: float
     ee_m: Vec3
+    detail: tuple[str, tuple[object, ...]]
+
+    @property
+    def reason(self) -> str:
+        """Why the candidate got its verdict, for people."""
+        fmt, values = self.detail
+        return fmt.format(*values)
 
     @property
     def valid(self) -> bool:
@@ -69,6 +79,11 @@ class Candidate(NamedTuple):
 
 
 _VALID = frozenset({Verdict.CHOSEN, Verdict.WORSE_PHI, Verdict.LONGER_TRAVEL})
+_LIMIT_FMT = "joint {0} at {1:.2f} deg outside [{2:.1f}, {3:.1f}]"
+_CHOSEN_FMT = "smallest phi_c {0:.2f} deg"
+_WORSE_FMT = "phi_c {0:.2f} deg > {1:.2f} deg"
+_LONGER_FMT = "travel {0:.3f} s >= {1:.3f} s at equal phi_c"
+_NO_DETAIL: tuple[str, tuple[object, ...]] = ("", ())
 
 
 class Choice(NamedTuple):
@@ -77,7 +92,7 @@ class Choice(NamedTuple):
     target_m: Vec3
     candidates: tuple[Candidate, ...]
     chosen: int | None
-    reason: str
+    out_of_reach: str = ""
 
     @property
     def solution(self) -> Candidate | None:
@@ -86,7 +101,7 @@ class Choice(NamedTuple):
 
     @property
     def verdict(self) -> Verdict:
-        """CHOSEN, or the refusal of the best-placed candidate (OUT_OF_REACH when none)."""
+        """CHOSEN, or the refusal of the request (OUT_OF_REACH when IK has no solution)."""
         if self.chosen is not None:
             return Verdict.CHOSEN
         if not self.candidates:
@@ -94,6 +109,15 @@ class Choice(NamedTuple):
         if any(c.verdict is Verdict.REGION for c in self.candidates):
             return Verdict.REGION
         return Verdict.JOINT_LIMIT
+
+    @property
+    def reason(self) -> str:
+        """One line: which candidate was chosen, or why none was."""
+        if self.chosen is not None:
+            return "chosen " + self.candidates[self.chosen].branch
+        if not self.candidates:
+            return self.out_of_reach
+        return "no valid solution: " + "; ".join(f"{c.branch} {c.reason}" for c in self.candidates)
 
 
 def require_finite(name: str, values: tuple[float, ...]) -> None:
@@ -129,13 +153,14 @@ def choose_solution(
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise InvalidInputError(f"target must be finite numbers (m), got {target_m!r}")
     q0 = arm.park_rad if last_q is None else last_q
-    require_finite("last pose", q0)
+    p1, p2, p3 = q0
+    if not (math.isfinite(p1) and math.isfinite(p2) and math.isfinite(p3)):
+        raise InvalidInputError(f"last pose must be finite numbers (rad), got {q0!r}")
     gx, gy, gz = gravity
-    g_norm = gx * gx + gy * gy + gz * gz
-    if not abs(g_norm - 1.0) < 1e-6:  # also refuses NaN
+    if not abs(gx * gx + gy * gy + gz * gz - 1.0) < 1e-6:  # also refuses NaN
         raise InvalidInputError(f"gravity must be a unit vector, got {gravity!r}")
 
-    solutions = inverse(arm, x, y, z, q0[0])
+    solutions = solve_raw(arm, x, y, z, p1)
     if not solutions:
         reach = math.hypot(math.hypot(x, y) - arm.a1, z - arm.d1)
         return Choice(
@@ -146,63 +171,102 @@ def choose_solution(
             f" {abs(arm.a2 - arm.a3):.3f}..{arm.a2 + arm.a3:.3f} m",
         )
 
-    limits = arm.limits
+    (lo1, hi1), (lo2, hi2), (lo3, hi3) = arm.limits
+    w1, w2, w3 = arm.inverse_speeds_s_rad
+    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    cos, sin, acos = math.cos, math.sin, math.acos
+    chosen, joint_limit, in_region = Verdict.CHOSEN, Verdict.JOINT_LIMIT, Verdict.REGION
+    # One pass builds every candidate; only the valid ones are rebuilt once the best is known.
     candidates: list[Candidate] = []
     best = -1
     best_phi = math.inf
     best_time = math.inf
-    for sol in solutions:
-        q = sol.q
-        t1, t2, t3 = q
-        pose = forward(arm, q)
-        ee = pose.end_effector
+    last_t1 = math.nan
+    c1 = s1 = 0.0
+    for t1, t2, t3, label in solutions:
+        if t1 != last_t1:  # two solutions share each branch's t1
+            last_t1, c1, s1 = t1, cos(t1), sin(t1)
+        c23, s23 = cos(t2 + t3), sin(t2 + t3)
+        dot = c1 * c23 * gx + s1 * c23 * gy + s23 * gz
+        phi_c = acos(1.0 if dot > 1.0 else -1.0 if dot < -1.0 else dot)
+        travel = max(abs(t1 - p1) * w1, abs(t2 - p2) * w2, abs(t3 - p3) * w3)
+        q = (t1, t2, t3)
         phi = _HALF_PI - t2 - t3
-        c23 = math.cos(t2 + t3)
-        dot = math.cos(t1) * c23 * gx + math.sin(t1) * c23 * gy + math.sin(t2 + t3) * gz
-        phi_c = math.acos(1.0 if dot > 1.0 else -1.0 if dot < -1.0 else dot)
-        travel = arm.travel_time_s(q0, q)
-        verdict = Verdict.CHOSEN
-        reason = ""
-        for i in range(3):
-            lo, hi = limits[i]
-            if not lo <= q[i] <= hi:
-                verdict = Verdict.JOINT_LIMIT
-                reason = (
-                    f"joint {i + 1} at {q[i] * _DEG:.2f} deg outside"
-                    f" [{lo * _DEG:.1f}, {hi * _DEG:.1f}]"
-                )
-                break
+        if not lo1 <= t1 <= hi1:
+            values: tuple[object, ...] = (1, t1 * _DEG, lo1 * _DEG, hi1 * _DEG)
+        elif not lo2 <= t2 <= hi2:
+            values = (2, t2 * _DEG, lo2 * _DEG, hi2 * _DEG)
+        elif not lo3 <= t3 <= hi3:
+            values = (3, t3 * _DEG, lo3 * _DEG, hi3 * _DEG)
         else:
-            why = region.pose_violation(pose.joint2, pose.joint3, ee)
-            if why is not None:
-                verdict = Verdict.REGION
-                reason = why
-            elif phi_c < best_phi - phi_tie_rad or (
+            # Forward kinematics inline (the formulas of forward.forward, eq. 3.10 and 3.14).
+            r3 = a1 + a2 * cos(t2)
+            z3 = d1 + a2 * sin(t2)
+            r = r3 + a3 * c23
+            ee = (r * c1, r * s1, z3 + a3 * s23)
+            j2 = (a1 * c1, a1 * s1, d1)
+            j3 = (r3 * c1, r3 * s1, z3)
+            if not region.pose_safe(j2, j3, ee):
+                why = region.pose_violation(j2, j3, ee)
+                candidates.append(
+                    Candidate(q, label, in_region, phi, phi_c, travel, ee, ("{0}", (why,)))
+                )
+                continue
+            if phi_c < best_phi - phi_tie_rad or (
                 phi_c <= best_phi + phi_tie_rad and travel < best_time
             ):
                 best, best_phi, best_time = len(candidates), phi_c, travel
-        candidates.append(Candidate(q, sol.label, verdict, reason, phi, phi_c, travel, ee))
-
-    if best < 0:
-        return Choice(
-            target_m,
-            tuple(candidates),
-            None,
-            "no valid solution: " + "; ".join(f"{c.branch} {c.reason}" for c in candidates),
+            candidates.append(Candidate(q, label, chosen, phi, phi_c, travel, ee, _NO_DETAIL))
+            continue
+        # Refused by a travel limit: IK is exact, so the magnet would be at the target itself.
+        candidates.append(
+            Candidate(q, label, joint_limit, phi, phi_c, travel, target_m, (_LIMIT_FMT, values))
         )
     for i, c in enumerate(candidates):
-        if c.verdict is not Verdict.CHOSEN:
+        if c.verdict is not chosen:
             continue
+        q, label, _, phi, phi_c, travel, ee, _ = c
         if i == best:
-            candidates[i] = c._replace(reason=f"smallest phi_c {c.phi_c_rad * _DEG:.2f} deg")
-        elif c.phi_c_rad > best_phi + phi_tie_rad:
-            candidates[i] = c._replace(
-                verdict=Verdict.WORSE_PHI,
-                reason=f"phi_c {c.phi_c_rad * _DEG:.2f} deg > {best_phi * _DEG:.2f} deg",
+            candidates[i] = Candidate(
+                q, label, chosen, phi, phi_c, travel, ee, (_CHOSEN_FMT, (phi_c * _DEG,))
+            )
+        elif phi_c > best_phi + phi_tie_rad:
+            candidates[i] = Candidate(
+                q,
+                label,
+                Verdict.WORSE_PHI,
+                phi,
+                phi_c,
+                travel,
+                ee,
+                (_WORSE_FMT, (phi_c * _DEG, best_phi * _DEG)),
             )
         else:
-            candidates[i] = c._replace(
-                verdict=Verdict.LONGER_TRAVEL,
-                reason=f"travel {c.travel_s:.3f} s >= {best_time:.3f} s at equal phi_c",
+            candidates[i] = Candidate(
+                q,
+                label,
+                Verdict.LONGER_TRAVEL,
+                phi,
+                phi_c,
+                travel,
+                ee,
+                (_LONGER_FMT, (travel, best_time)),
             )
-    return Choice(target_m, tuple(candidates), best, "chosen " + candidates[best].branch)
+    return Choice(target_m, tuple(candidates), best if best >= 0 else None)
+
+
+def feasible_batch(
+    arm: ArmModel, region: WorkRegion, points: npt.NDArray[np.float64], t1_hint: float = 0.0
+) -> npt.NDArray[np.bool_]:
+    """Which IK solutions of many targets pass the travel limits and the work region.
+
+    ``points`` has shape (N, 3) (m, arm base frame); returns shape (N, 4) bool in the solution
+    order of ``inverse_batch`` (A-, A+, B-, B+). Agrees with the Verdicts of ``choose_solution``.
+    """
+    q, ok = inverse_batch(arm, points, t1_hint)
+    for i, (lo, hi) in enumerate(arm.limits):
+        qi = q[..., i]
+        ok &= (qi >= lo) & (qi <= hi)
+    safe = region.pose_safe_batch(forward_batch(arm, np.where(ok[..., None], q, 0.0)))
+    feasible: npt.NDArray[np.bool_] = ok & safe
+    return feasible

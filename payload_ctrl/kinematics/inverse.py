@@ -74,16 +74,29 @@ def inverse(arm: ArmModel, x: float, y: float, z: float, t1_hint: float = 0.0) -
     Returns an empty list when the point is out of reach. Inputs must be finite (the caller checks:
     see ``choice.choose_solution``).
     """
+    return [
+        IkSolution((t1, t2, t3), _BRANCH_OF[label], label[1])
+        for t1, t2, t3, label in solve_raw(arm, x, y, z, t1_hint)
+    ]
+
+
+_BRANCH_OF = {"A-": Branch.A, "A+": Branch.A, "B-": Branch.B, "B+": Branch.B}
+
+
+def solve_raw(
+    arm: ArmModel, x: float, y: float, z: float, t1_hint: float = 0.0
+) -> list[tuple[float, float, float, str]]:
+    """``inverse`` as plain tuples ``(t1, t2, t3, label)``: the hot path of the solution choice."""
     a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
     h = z - d1
     rho = math.sqrt(x * x + y * y)
     t1a = _wrap_pi(t1_hint) if rho < AXIS_EPS_M else math.atan2(y, x)
     t1b = _wrap_pi(t1a + _PI)
-    out: list[IkSolution] = []
+    out: list[tuple[float, float, float, str]] = []
     a2sq_a3sq = a2 * a2 + a3 * a3
     a2sq_m_a3sq = a2 * a2 - a3 * a3
     two_a2a3 = 2.0 * a2 * a3
-    for t1, d, branch in ((t1a, rho - a1, Branch.A), (t1b, -(rho + a1), Branch.B)):
+    for t1, d, minus, plus in ((t1a, rho - a1, "A-", "A+"), (t1b, -(rho + a1), "B-", "B+")):
         e_sq = d * d + h * h
         cos_beta = (a2sq_a3sq - e_sq) / two_a2a3
         if cos_beta > 1.0:
@@ -109,8 +122,8 @@ def inverse(arm: ArmModel, x: float, y: float, z: float, t1_hint: float = 0.0) -
         beta = math.acos(cos_beta)
         gamma = math.acos(cos_gamma)
         alpha = math.atan2(h, d)
-        out.append(IkSolution((t1, alpha + gamma, beta - _PI), branch, "-"))
-        out.append(IkSolution((t1, alpha - gamma, _PI - beta), branch, "+"))
+        out.append((t1, alpha + gamma, beta - _PI, minus))
+        out.append((t1, alpha - gamma, _PI - beta, plus))
     return out
 
 

@@ -9,7 +9,7 @@ and touch no keep-out box. Boundaries count as inside an allowed box and as touc
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -71,10 +71,37 @@ class WorkRegion:
 
     allowed: tuple[Box, ...]
     keep_out: tuple[Box, ...] = ()
+    _one_box: tuple[float, float, float, float, float, float] | None = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if not self.allowed:
             raise InvalidInputError("a work region needs at least one allowed box")
+        one = None
+        if len(self.allowed) == 1 and not self.keep_out:
+            (x0, y0, z0), (x1, y1, z1) = self.allowed[0].lo, self.allowed[0].hi
+            one = (x0, y0, z0, x1, y1, z1)
+        object.__setattr__(self, "_one_box", one)
+
+    def pose_safe(self, joint2: Vec3, joint3: Vec3, ee: Vec3) -> bool:
+        """``pose_violation(...) is None``, fast for the common single-box region (hot path)."""
+        one = self._one_box
+        if one is None:
+            return self.pose_violation(joint2, joint3, ee) is None
+        x0, y0, z0, x1, y1, z1 = one
+        # One convex box: both links are inside exactly when their three end points are.
+        return (
+            x0 <= ee[0] <= x1
+            and y0 <= ee[1] <= y1
+            and z0 <= ee[2] <= z1
+            and x0 <= joint3[0] <= x1
+            and y0 <= joint3[1] <= y1
+            and z0 <= joint3[2] <= z1
+            and x0 <= joint2[0] <= x1
+            and y0 <= joint2[1] <= y1
+            and z0 <= joint2[2] <= z1
+        )
 
     def point_violation(self, p: Vec3) -> str | None:
         """None when ``p`` (m) is safe, else the reason as a phrase."""

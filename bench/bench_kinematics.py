@@ -1,0 +1,57 @@
+"""Kinematics speed: solve + choose for one target next to the bare plain-float IK, and batch IK.
+
+Prints medians of repeated timings; the floor (bare IK) is measured in the same run, so the ratio
+means something on a noisy machine. Goals: solve + choose <= 3x bare IK; batch >= 2e6 points/s.
+"""
+
+from __future__ import annotations
+
+import functools
+import statistics
+import timeit
+from collections.abc import Callable
+
+import numpy as np
+
+from payload_ctrl.kinematics import (
+    choose_solution,
+    default_arm,
+    default_region,
+    feasible_batch,
+    inverse,
+    inverse_batch,
+)
+
+REPEATS = 15
+
+
+def median_us(stmt: Callable[[], object], number: int) -> float:
+    """Median over REPEATS of the per-call time (us) of ``stmt``."""
+    times = timeit.repeat(stmt, number=number, repeat=REPEATS)
+    return statistics.median(times) / number * 1e6
+
+
+def main() -> None:
+    arm, region = default_arm(), default_region()
+    targets = [(0.002, 0.0, 0.30), (0.10, 0.05, 0.20), (0.05, -0.08, 0.25), (0.12, 0.0, 0.15)]
+    n = 2000
+    for t in targets:
+        bare = median_us(functools.partial(inverse, arm, *t), n)
+        full = median_us(functools.partial(choose_solution, arm, region, t), n)
+        print(
+            f"target {t}: bare IK {bare:6.2f} us, solve+choose {full:6.2f} us,"
+            f" ratio {full / bare:4.2f} (goal <= 3)"
+        )
+    rng = np.random.default_rng(1)
+    pts = rng.uniform((-0.25, -0.25, -0.15), (0.25, 0.25, 0.30), size=(1_000_000, 3))
+    batch_s = statistics.median(timeit.repeat(lambda: inverse_batch(arm, pts), number=1, repeat=5))
+    feas_s = statistics.median(
+        timeit.repeat(lambda: feasible_batch(arm, region, pts), number=1, repeat=3)
+    )
+    print(f"batch IK: {len(pts) / batch_s / 1e6:5.2f} M points/s (goal >= 2)")
+    print(f"numpy one-point overhead floor: {median_us(lambda: np.sin(np.zeros(3)), n):.2f} us")
+    print(f"batch IK + limits + region: {len(pts) / feas_s / 1e6:5.2f} M points/s")
+
+
+if __name__ == "__main__":
+    main()

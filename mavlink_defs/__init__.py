@@ -1,0 +1,1 @@
+"""The payload-ctrl MAVLink dialect (XML) and its generated pymavlink module."""

@@ -1,0 +1,64 @@
+"""``payload-ctrl``: the command line. Each sub-command lives in ``payload_ctrl.tools``.
+
+Exit status: 0 success, 1 a request had no valid solution, 2 bad input (one line on stderr),
+3 an internal error (one line on stderr; never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from payload_ctrl import __version__
+from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.tools import solve, workspace
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command line."""
+    parser = _Parser(prog="payload-ctrl", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"payload-ctrl {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    solve.add_arguments(
+        sub.add_parser("solve", help="inverse kinematics and the solution choice for a target")
+    )
+    workspace.add_arguments(
+        sub.add_parser("workspace", help="plot the allowed, reachable workspace")
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``payload-ctrl`` console script."""
+    args = build_parser().parse_args(argv)
+    ctx = solve.default_context()
+    try:
+        if args.command == "solve":
+            return solve.run(args, ctx, sys.stdin, sys.stdout)
+        if args.command == "workspace":
+            return workspace.run(args, ctx.arm, ctx.region)
+    except PayloadCtrlError as exc:
+        print(f"payload-ctrl: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # the promise is: never a traceback
+        print(f"payload-ctrl: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    raise AssertionError(f"unhandled command {args.command}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Command-line tools behind ``payload-ctrl`` sub-commands (one module a sub-command)."""

@@ -1,0 +1,1 @@
+"""Simulated vehicle and scripted ground station for demos and end-to-end tests."""

@@ -90,7 +90,7 @@ def solve_raw(
     a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
     h = z - d1
     rho = math.sqrt(x * x + y * y)
-    t1a = _wrap_pi(t1_hint) if rho < AXIS_EPS_M else math.atan2(y, x)
+    t1a = _wrap_pi(t1_hint if rho < AXIS_EPS_M else math.atan2(y, x))
     t1b = _wrap_pi(t1a + _PI)
     out: list[tuple[float, float, float, str]] = []
     a2sq_a3sq = a2 * a2 + a3 * a3

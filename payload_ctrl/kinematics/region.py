@@ -186,7 +186,7 @@ def _clip_batch(box: Box, p0: FloatArray, p1: FloatArray) -> tuple[FloatArray, F
     """Slab intervals of many segments; empty where t0 > t1. Shapes (...,)."""
     t0 = np.zeros(p0.shape[:-1])
     t1 = np.ones(p0.shape[:-1])
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for axis in range(3):
             a, b = p0[..., axis], p1[..., axis]
             lo, hi = box.lo[axis], box.hi[axis]

@@ -14,7 +14,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/payload-ctrl demo
+	$(BIN)/payload-ctrl solve 0.002 0 0.300
+	$(BIN)/payload-ctrl solve 0 0 0.25 --frame level --roll 15 --pitch -5
+	$(BIN)/payload-ctrl workspace --plot workspace.png
 
 test: lint typecheck pytest
 

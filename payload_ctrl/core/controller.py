@@ -1,0 +1,785 @@
+"""The controller core: ``step(now, event) -> outputs``. No clock reads, no I/O, no randomness.
+
+One instance owns the arm's state. Every input (attitude, position, requests, streamed targets,
+board status and refusals, timer ticks) goes through ``step`` with the companion's monotonic time
+``now`` (s); what comes back is board commands, request progress, refusals and events for
+people. The same event sequence always gives the same outputs, so live runs, tests and log
+replay share this code.
+
+State machines (docs/controller.md):
+
+- arm: BOOTING until the first board status; then PARKED / IDLE / MOVING / HOLDING, all derived
+  from the board's reported joints, never from what was asked; FAULT while the board is lost or a
+  servo reports an error.
+- magnet: exactly what the board reports (UNKNOWN before the first status).
+- a request (move, park, magnet, stop) is IN_PROGRESS until the measured state reaches the goal,
+  then DONE; FAILED on timeout, board refusal, board loss or a stop.
+
+Safety: every goal is checked against the travel limits and the work region, and so is the
+joint-space path to it; a magnet action is sent only for an explicit request (a move with a
+magnet action, or a magnet request), never because something failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+from payload_ctrl.core.events import (
+    ArmState,
+    AttitudeSample,
+    BoardCommandOut,
+    BoardRefusal,
+    BoardStatus,
+    ControlRequest,
+    InputEvent,
+    MagnetAction,
+    MagnetRequest,
+    MagnetState,
+    MoveRequest,
+    OutputEvent,
+    ParkRequest,
+    Refusal,
+    RequestState,
+    RequestUpdate,
+    StatusText,
+    StopRequest,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+    Tick,
+    VehiclePosition,
+)
+from payload_ctrl.core.scheduler import BoardScheduler
+from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
+from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
+from payload_ctrl.estimation.clock import VehicleClock
+from payload_ctrl.estimation.target_track import TargetTracker
+from payload_ctrl.kinematics import Choice, Verdict, choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
+from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
+
+Vec3 = tuple[float, float, float]
+
+# MAV_SEVERITY
+SEVERITY_CRITICAL = 2
+SEVERITY_ERROR = 3
+SEVERITY_WARNING = 4
+SEVERITY_NOTICE = 5
+SEVERITY_INFO = 6
+
+SEQ_MODULO = 256
+"""Command sequence numbers wrap at 256 (one byte on the wire)."""
+
+_REFUSAL_OF_VERDICT = {
+    Verdict.OUT_OF_REACH: Refusal.OUT_OF_REACH,
+    Verdict.JOINT_LIMIT: Refusal.JOINT_LIMIT,
+    Verdict.REGION: Refusal.WORK_REGION,
+}
+_MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetState.OFF}
+_MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
+
+
+class Refused(Exception):
+    """Internal: a request or target cannot be served; carries the refusal and a reason."""
+
+    def __init__(self, refusal: Refusal, text: str) -> None:
+        super().__init__(text)
+        self.refusal = refusal
+        self.text = text
+
+
+class Phase(Enum):
+    """Where a running action is."""
+
+    MOVING = "moving"
+    MAGNET = "magnet"
+
+
+@dataclass(slots=True)
+class _Action:
+    """A running request: a move (with waypoints), a park, or a magnet change."""
+
+    request_id: int
+    kind: str
+    waypoints: list[Vec3]
+    magnet: MagnetAction
+    hold: tuple[TargetFrame, Vec3] | None
+    phase: Phase
+    started_s: float
+    deadline_s: float
+    seq: int = -1
+    start_q: Vec3 = (0.0, 0.0, 0.0)
+    reported_decile: int = -1
+
+
+@dataclass(slots=True)
+class _Hold:
+    """Keep the magnet on a point fixed in ``frame`` (LEVEL or LOCAL_NED), or intercept a track."""
+
+    frame: TargetFrame
+    point: Vec3
+    intercept: bool = False
+    frozen_reason: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerStatus:
+    """A snapshot of the core's state for status messages (SI units; NaN for unknown)."""
+
+    arm_state: ArmState
+    magnet: MagnetState
+    measured_q: Vec3
+    goal_q: Vec3
+    end_effector_m: Vec3
+    phi_c_rad: float
+    holding: bool
+    intercepting: bool
+    hold_frozen: bool
+    attitude_fresh: bool
+    tilt_rad: float
+    board_alive: bool
+    board_boot_count: int
+    servo_errors: tuple[int, int, int]
+    active_request: int
+    refusals: dict[Refusal, int]
+    board_refusals: int
+    commands_sent: int
+    commands_replaced: int
+    attitude_accepted: int
+    attitude_dropped: int
+    targets_dropped: int
+
+
+@dataclass(slots=True)
+class _Counters:
+    refusals: dict[Refusal, int] = field(default_factory=lambda: dict.fromkeys(Refusal, 0))
+    board_refusals: int = 0
+
+
+_NAN3: Vec3 = (math.nan, math.nan, math.nan)
+
+
+class Controller:
+    """The sans-I/O controller core.
+
+    Parameters
+    ----------
+    settings:
+        Arm, region, mount, gates, rates and timeouts.
+    """
+
+    def __init__(self, settings: ControllerSettings | None = None) -> None:
+        self.settings = settings if settings is not None else ControllerSettings()
+        s = self.settings
+        self._filter = AttitudeFilter(s.attitude_filter)
+        self._clock = VehicleClock()
+        self._tracker = TargetTracker(s.target_track)
+        self._scheduler = BoardScheduler(s.command_frame_bytes, s.baud)
+        self._hold_period_s = 1.0 / s.hold_rate_hz
+        self._attitude_arrival_s = -math.inf
+        self._position: VehiclePosition | None = None
+        self._position_arrival_s = -math.inf
+        self._board: BoardStatus | None = None
+        self._board_arrival_s = -math.inf
+        self._board_lost = False
+        self._goal_q: Vec3 | None = None
+        self._seq = 0
+        self._action: _Action | None = None
+        self._hold: _Hold | None = None
+        self._target_arrival_s = -math.inf
+        self._next_resolve_s = -math.inf
+        self._counters = _Counters()
+        self._handlers: dict[type, Callable[[float, object, list[OutputEvent]], None]] = {
+            AttitudeSample: self._on_attitude,  # type: ignore[dict-item]
+            VehiclePosition: self._on_position,  # type: ignore[dict-item]
+            BoardStatus: self._on_board_status,  # type: ignore[dict-item]
+            BoardRefusal: self._on_board_refusal,  # type: ignore[dict-item]
+            MoveRequest: self._on_move,  # type: ignore[dict-item]
+            ParkRequest: self._on_park,  # type: ignore[dict-item]
+            MagnetRequest: self._on_magnet,  # type: ignore[dict-item]
+            StopRequest: self._on_stop,  # type: ignore[dict-item]
+            TargetUpdate: self._on_target,  # type: ignore[dict-item]
+            ControlRequest: self._on_ignored,
+            Tick: self._on_ignored,
+        }
+
+    # ------------------------------------------------------------------ the one entry point
+
+    def step(self, now: float, event: InputEvent) -> list[OutputEvent]:
+        """Take one event at companion time ``now`` (s); return what must happen because of it.
+
+        Raises nothing for bad input: refusals come back as outputs.
+        """
+        out: list[OutputEvent] = []
+        handler = self._handlers.get(type(event))
+        if handler is None:
+            out.append(StatusText(SEVERITY_WARNING, f"unknown event {type(event).__name__}"))
+        else:
+            handler(now, event, out)
+        self._periodic(now, out)
+        return out
+
+    def next_wakeup_s(self, now: float) -> float:
+        """The latest companion time (s) by which ``step(now, Tick())`` should be called."""
+        due = now + 0.05
+        pending = self._scheduler.next_due_s()
+        if pending is not None:
+            due = min(due, pending)
+        if self._hold is not None:
+            due = min(due, self._next_resolve_s)
+        return max(now, due)
+
+    # ------------------------------------------------------------------ status
+
+    @property
+    def arm_state(self) -> ArmState:
+        """The arm state machine's state (derived, never stored)."""
+        board = self._board
+        if board is None:
+            return ArmState.BOOTING
+        if self._board_lost or any(board.servo_errors):
+            return ArmState.FAULT
+        if self._action is not None and self._action.phase is Phase.MOVING:
+            return ArmState.MOVING
+        if self._hold is not None:
+            return ArmState.HOLDING
+        if self._near(board.joints_rad, self.settings.arm.park_rad) and not any(board.moving):
+            return ArmState.PARKED
+        return ArmState.MOVING if any(board.moving) else ArmState.IDLE
+
+    @property
+    def magnet_state(self) -> MagnetState:
+        """The magnet as the board last reported it."""
+        return MagnetState.UNKNOWN if self._board is None else self._board.magnet
+
+    def status(self, now: float) -> ControllerStatus:
+        """A snapshot for status messages."""
+        board = self._board
+        measured = board.joints_rad if board is not None else _NAN3
+        estimate = self._attitude_now(now)
+        gravity = (
+            gravity_in_arm(estimate.roll, estimate.pitch, self.settings.mount)
+            if estimate is not None
+            else LEVEL_GRAVITY
+        )
+        if board is not None:
+            ee = forward(self.settings.arm, measured).end_effector
+            t1, t2, t3 = measured
+            c23 = math.cos(t2 + t3)
+            u = (math.cos(t1) * c23, math.sin(t1) * c23, math.sin(t2 + t3))
+            dot = sum(a * b for a, b in zip(u, gravity, strict=True))
+            phi_c = math.acos(max(-1.0, min(1.0, dot)))
+        else:
+            ee, phi_c = _NAN3, math.nan
+        att_counters = self._filter.counters()
+        sched = self._scheduler.counters()
+        hold = self._hold
+        return ControllerStatus(
+            arm_state=self.arm_state,
+            magnet=self.magnet_state,
+            measured_q=measured,
+            goal_q=self._goal_q if self._goal_q is not None else _NAN3,
+            end_effector_m=ee,
+            phi_c_rad=phi_c,
+            holding=hold is not None and not hold.intercept,
+            intercepting=hold is not None and hold.intercept,
+            hold_frozen=hold is not None and bool(hold.frozen_reason),
+            attitude_fresh=estimate is not None,
+            tilt_rad=estimate.tilt_rad if estimate is not None else math.nan,
+            board_alive=board is not None and not self._board_lost,
+            board_boot_count=board.boot_count if board is not None else -1,
+            servo_errors=board.servo_errors if board is not None else (0, 0, 0),
+            active_request=self._action.request_id if self._action is not None else -1,
+            refusals=dict(self._counters.refusals),
+            board_refusals=self._counters.board_refusals,
+            commands_sent=sched.sent,
+            commands_replaced=sched.replaced,
+            attitude_accepted=att_counters.accepted,
+            attitude_dropped=att_counters.dropped,
+            targets_dropped=self._tracker.counters().dropped,
+        )
+
+    # ------------------------------------------------------------------ vehicle inputs
+
+    def _on_attitude(self, now: float, sample: AttitudeSample, out: list[OutputEvent]) -> None:
+        verdict = self._filter.update(sample)
+        if verdict.accepted:
+            self._clock.observe(now, sample.time_boot_s)
+            self._attitude_arrival_s = now
+            if verdict.reset is not None and verdict.reset.value != "first_sample":
+                out.append(
+                    StatusText(SEVERITY_NOTICE, f"attitude filter restarted: {verdict.reset.value}")
+                )
+
+    def _on_position(self, now: float, position: VehiclePosition, out: list[OutputEvent]) -> None:
+        values = (*position.position_ned_m, position.time_boot_s)
+        if all(math.isfinite(v) for v in values):
+            self._position = position
+            self._position_arrival_s = now
+
+    def _attitude_now(self, now: float, ahead_s: float = 0.0) -> AttitudeEstimate | None:
+        """The filtered attitude predicted to ``now + ahead_s``; None when stale or absent."""
+        if now - self._attitude_arrival_s > self.settings.attitude_stale_s:
+            return None
+        t_vehicle = self._clock.to_vehicle(now + ahead_s)
+        if t_vehicle is None:
+            return None
+        return self._filter.estimate_at(t_vehicle)
+
+    # ------------------------------------------------------------------ board inputs
+
+    def _on_board_status(self, now: float, status: BoardStatus, out: list[OutputEvent]) -> None:
+        previous = self._board
+        self._board = status
+        self._board_arrival_s = now
+        if self._board_lost:
+            self._board_lost = False
+            out.append(StatusText(SEVERITY_NOTICE, "board status back"))
+        if previous is None:
+            out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
+        elif status.boot_count != previous.boot_count:
+            out.append(
+                StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})")
+            )
+            # The firmware parks at boot: the goal we knew is gone.
+            self._goal_q = None
+            self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")
+        if any(status.servo_errors) and (previous is None or not any(previous.servo_errors)):
+            out.append(
+                StatusText(SEVERITY_ERROR, f"servo error bits {list(status.servo_errors)}")
+            )
+            self._fail_action(out, Refusal.BOARD_FAULT, "servo error")
+        self._advance_action(now, out)
+
+    def _on_board_refusal(self, now: float, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
+        self._counters.board_refusals += 1
+        out.append(
+            StatusText(
+                SEVERITY_WARNING, f"board refused command {refusal.seq}: reason {refusal.reason}"
+            )
+        )
+        action = self._action
+        if action is not None and action.seq == refusal.seq:
+            self._fail_action(out, Refusal.BOARD_REFUSED, f"board refused (reason {refusal.reason})")
+
+    # ------------------------------------------------------------------ requests
+
+    def _on_move(self, now: float, req: MoveRequest, out: list[OutputEvent]) -> None:
+        try:
+            self._require_board()
+            if req.frame not in (TargetFrame.BODY_FRD, TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
+                raise Refused(Refusal.UNKNOWN_FRAME, f"unknown frame {req.frame!r}")
+            if not all(math.isfinite(v) for v in req.target):
+                raise Refused(Refusal.NOT_FINITE, f"target must be finite, got {req.target}")
+            if req.hold and req.frame is TargetFrame.BODY_FRD:
+                raise Refused(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
+            self._require_magnet_free(req.magnet)
+            target_arm, gravity = self._to_arm(now, req.frame, req.target)
+            choice = self._choose(target_arm, gravity)
+            waypoints = self._plan(choice)
+        except Refused as refused:
+            self._refuse(out, req.request_id, refused)
+            return
+        hold = (req.frame, req.target) if req.hold else None
+        self._start(now, req.request_id, "move", waypoints, req.magnet, hold, out)
+
+    def _on_park(self, now: float, req: ParkRequest, out: list[OutputEvent]) -> None:
+        park = self.settings.arm.park_rad
+        try:
+            self._require_board()
+            violation = path_violation(
+                self.settings.arm, self.settings.region, self._current_q(), park
+            )
+            if violation is not None:
+                raise Refused(Refusal.WORK_REGION, f"park: {violation}")
+        except Refused as refused:
+            self._refuse(out, req.request_id, refused)
+            return
+        self._start(now, req.request_id, "park", [park], MagnetAction.KEEP, None, out)
+
+    def _on_magnet(self, now: float, req: MagnetRequest, out: list[OutputEvent]) -> None:
+        if req.action is MagnetAction.KEEP:
+            out.append(RequestUpdate(req.request_id, RequestState.DONE, text="magnet kept"))
+            return
+        try:
+            self._require_board()
+            self._require_magnet_free(req.action)
+            if self._action is not None:
+                raise Refused(Refusal.BUSY, f"request {self._action.request_id} is running")
+        except Refused as refused:
+            self._refuse(out, req.request_id, refused)
+            return
+        if self.magnet_state is _MAGNET_GOAL[req.action]:
+            out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
+            return
+        s = self.settings
+        action = _Action(
+            req.request_id, "magnet", [], req.action, None, Phase.MAGNET, now,
+            now + s.magnet_timeout_s,
+        )
+        self._action = action
+        action.seq = self._send(self._current_goal(), self._hold_speeds(), req.action)
+        out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
+
+    def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
+        self._fail_action(out, Refusal.NONE, f"stopped by request {req.request_id}")
+        if self._hold is not None:
+            self._hold = None
+            out.append(StatusText(SEVERITY_INFO, "hold ended by stop"))
+        if self._board is not None and not self._board_lost:
+            q = self._board.joints_rad
+            self._send(q, self._hold_speeds(), MagnetAction.KEEP)
+        out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))
+
+    def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
+        try:
+            if not all(math.isfinite(v) for v in update.target):
+                raise Refused(Refusal.NOT_FINITE, "streamed target must be finite")
+            if update.frame is TargetFrame.BODY_FRD:
+                raise Refused(Refusal.UNKNOWN_FRAME, "intercept needs a level or LOCAL_NED target")
+            if update.frame not in (TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
+                raise Refused(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
+            if self._action is not None:
+                raise Refused(Refusal.BUSY, f"request {self._action.request_id} is running")
+            t = update.time_boot_s
+            if not math.isfinite(t):
+                t_vehicle = self._clock.to_vehicle(now)
+                if t_vehicle is None:
+                    raise Refused(Refusal.STALE_ATTITUDE, "no vehicle clock yet")
+                t = t_vehicle
+        except Refused as refused:
+            self._counters.refusals[refused.refusal] += 1
+            out.append(TargetRefused(refused.refusal, refused.text))
+            return
+        hold = self._hold
+        if hold is None or not hold.intercept or hold.frame is not update.frame:
+            self._tracker.reset()
+            self._hold = _Hold(update.frame, update.target, intercept=True)
+            self._next_resolve_s = now
+            out.append(StatusText(SEVERITY_INFO, f"intercepting a {update.frame.value} target"))
+        verdict = self._tracker.update(t, update.target, update.velocity)
+        if verdict.accepted:
+            self._target_arrival_s = now
+        else:
+            out.append(TargetRefused(Refusal.OUT_OF_RANGE, f"target update dropped: {verdict.drop}"))
+
+    def _on_ignored(self, now: float, event: object, out: list[OutputEvent]) -> None:
+        """Ticks carry no data; control is the MAVLink component's business."""
+
+    # ------------------------------------------------------------------ helpers for requests
+
+    def _require_board(self) -> None:
+        if self._board is None:
+            raise Refused(Refusal.BOARD_FAULT, "no board status yet")
+        if self._board_lost:
+            raise Refused(Refusal.BOARD_FAULT, "board status lost")
+        if any(self._board.servo_errors):
+            raise Refused(Refusal.BOARD_FAULT, f"servo errors {list(self._board.servo_errors)}")
+
+    def _require_magnet_free(self, action: MagnetAction) -> None:
+        if action is MagnetAction.KEEP:
+            return
+        if self.magnet_state in _MAGNET_BUSY:
+            raise Refused(Refusal.BUSY, f"magnet is {self.magnet_state.name.lower()}")
+        running = self._action
+        if running is not None and running.magnet is not MagnetAction.KEEP:
+            raise Refused(Refusal.BUSY, f"request {running.request_id} has a magnet action")
+
+    def _to_arm(self, now: float, frame: TargetFrame, target: Vec3) -> tuple[Vec3, Vec3]:
+        """The target in the arm frame and gravity there, both for when the arm will act."""
+        s = self.settings
+        estimate = self._attitude_now(now, s.actuation_delay_s)
+        if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:
+            raise Refused(
+                Refusal.TILT_LIMIT,
+                f"vehicle tilt {math.degrees(estimate.tilt_rad):.1f} deg >"
+                f" {math.degrees(s.tilt_limit_rad):.1f} deg",
+            )
+        if frame is TargetFrame.BODY_FRD:
+            gravity = (
+                LEVEL_GRAVITY
+                if estimate is None
+                else gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
+            )
+            return target, gravity
+        if estimate is None:
+            raise Refused(Refusal.STALE_ATTITUDE, "attitude stale or missing")
+        gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
+        if frame is TargetFrame.LEVEL:
+            return level_target_to_arm(target, estimate.roll, estimate.pitch, s.mount), gravity
+        position = self._position
+        if position is None or now - self._position_arrival_s > s.position_stale_s:
+            raise Refused(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
+        arm_target = ned_target_to_arm(
+            target, position.position_ned_m, estimate.roll, estimate.pitch, estimate.yaw, s.mount
+        )
+        return arm_target, gravity
+
+    def _choose(self, target_arm: Vec3, gravity: Vec3) -> Choice:
+        s = self.settings
+        choice = choose_solution(
+            s.arm, s.region, target_arm, self._current_goal(), gravity, s.phi_tie_rad
+        )
+        if choice.chosen is None:
+            raise Refused(_REFUSAL_OF_VERDICT[choice.verdict], choice.reason)
+        return choice
+
+    def _plan(self, choice: Choice) -> list[Vec3]:
+        """Waypoints to the chosen pose: direct when the way is safe, else through park."""
+        s = self.settings
+        goal = choice.candidates[choice.chosen or 0].q
+        start = self._current_q()
+        direct = path_violation(s.arm, s.region, start, goal)
+        if direct is None:
+            return [goal]
+        park = s.arm.park_rad
+        if (
+            path_violation(s.arm, s.region, start, park) is None
+            and path_violation(s.arm, s.region, park, goal) is None
+        ):
+            return [park, goal]
+        raise Refused(Refusal.WORK_REGION, f"no safe way to the target: {direct}")
+
+    def _start(
+        self,
+        now: float,
+        request_id: int,
+        kind: str,
+        waypoints: list[Vec3],
+        magnet: MagnetAction,
+        hold: tuple[TargetFrame, Vec3] | None,
+        out: list[OutputEvent],
+    ) -> None:
+        running = self._action
+        if running is not None:
+            self._fail_action(out, Refusal.NONE, f"superseded by request {request_id}")
+        if self._hold is not None:
+            self._hold = None
+        s = self.settings
+        start = self._current_q()
+        travel = 0.0
+        previous = start
+        for q in waypoints:
+            travel += s.arm.travel_time_s(previous, q)
+            previous = q
+        action = _Action(
+            request_id, kind, waypoints, magnet, hold, Phase.MOVING, now,
+            now + 1.5 * travel + s.move_timeout_margin_s, start_q=start,
+        )
+        self._action = action
+        first = waypoints[0]
+        action.seq = self._send(first, synchronised_speeds(s.arm, start, first), MagnetAction.KEEP)
+        out.append(RequestUpdate(request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
+        action.reported_decile = 0
+
+    def _refuse(self, out: list[OutputEvent], request_id: int, refused: Refused) -> None:
+        self._counters.refusals[refused.refusal] += 1
+        state = RequestState.BUSY if refused.refusal is Refusal.BUSY else RequestState.REFUSED
+        out.append(RequestUpdate(request_id, state, refused.refusal, refused.text))
+
+    def _fail_action(self, out: list[OutputEvent], refusal: Refusal, text: str) -> None:
+        action = self._action
+        if action is None:
+            return
+        self._action = None
+        if refusal is not Refusal.NONE:
+            self._counters.refusals[refusal] += 1
+        out.append(RequestUpdate(action.request_id, RequestState.FAILED, refusal, text))
+
+    # ------------------------------------------------------------------ progress and periodic
+
+    def _advance_action(self, now: float, out: list[OutputEvent]) -> None:
+        action, board = self._action, self._board
+        if action is None or board is None:
+            return
+        s = self.settings
+        if action.phase is Phase.MOVING:
+            goal = action.waypoints[0]
+            if self._near(board.joints_rad, goal) and not any(board.moving):
+                action.waypoints.pop(0)
+                if action.waypoints:
+                    nxt = action.waypoints[0]
+                    action.seq = self._send(
+                        nxt, synchronised_speeds(s.arm, goal, nxt), MagnetAction.KEEP
+                    )
+                elif action.magnet is not MagnetAction.KEEP:
+                    action.phase = Phase.MAGNET
+                    action.deadline_s = now + s.magnet_timeout_s
+                    action.seq = self._send(goal, self._hold_speeds(), action.magnet)
+                else:
+                    self._finish(now, out)
+                    return
+            self._report_progress(action, board, out)
+        elif board.magnet is _MAGNET_GOAL[action.magnet]:
+            self._finish(now, out)
+
+    def _finish(self, now: float, out: list[OutputEvent]) -> None:
+        action = self._action
+        assert action is not None
+        self._action = None
+        out.append(RequestUpdate(action.request_id, RequestState.DONE, progress_pct=100.0))
+        if action.hold is not None:
+            frame, point = action.hold
+            self._hold = _Hold(frame, point)
+            self._next_resolve_s = now
+            out.append(StatusText(SEVERITY_INFO, f"holding a {frame.value} point"))
+
+    def _report_progress(self, action: _Action, board: BoardStatus, out: list[OutputEvent]) -> None:
+        final = action.waypoints[-1] if action.waypoints else board.joints_rad
+        total = max(
+            abs(a - b) for a, b in zip(action.start_q, final, strict=True)
+        ) + 1e-9
+        left = max(abs(a - b) for a, b in zip(board.joints_rad, final, strict=True))
+        share = 0.8 if action.magnet is not MagnetAction.KEEP else 1.0
+        pct = max(0.0, min(99.0, 100.0 * share * (1.0 - left / total)))
+        decile = int(pct // 10)
+        if decile > action.reported_decile:
+            action.reported_decile = decile
+            out.append(RequestUpdate(action.request_id, RequestState.IN_PROGRESS, progress_pct=pct))
+
+    def _periodic(self, now: float, out: list[OutputEvent]) -> None:
+        s = self.settings
+        if (
+            self._board is not None
+            and not self._board_lost
+            and now - self._board_arrival_s > s.board_timeout_s
+        ):
+            self._board_lost = True
+            dropped = self._scheduler.drop_pending()
+            out.append(
+                StatusText(
+                    SEVERITY_CRITICAL,
+                    "board status lost: FAULT, nothing new is sent"
+                    + (" (a pending command was dropped)" if dropped else ""),
+                )
+            )
+            self._fail_action(out, Refusal.BOARD_FAULT, "board status lost")
+        action = self._action
+        if action is not None and now > action.deadline_s:
+            self._fail_action(out, Refusal.TIMEOUT, f"{action.kind} not done in time")
+        if self._hold is not None and now >= self._next_resolve_s:
+            self._next_resolve_s = now + self._hold_period_s
+            self._resolve_hold(now, out)
+        if not self._board_lost:
+            command = self._scheduler.poll(now)
+            if command is not None:
+                out.append(command)
+
+    def _resolve_hold(self, now: float, out: list[OutputEvent]) -> None:
+        """Re-solve a hold or an intercept for when the command will act."""
+        hold = self._hold
+        assert hold is not None
+        s = self.settings
+        if hold.intercept and now - self._target_arrival_s > s.target_timeout_s:
+            self._hold = None
+            out.append(StatusText(SEVERITY_NOTICE, "intercept ended: target updates stopped"))
+            return
+        board = self._board
+        if board is None or self._board_lost or any(board.servo_errors):
+            self._freeze(hold, "board fault", out)
+            return
+        ahead = s.actuation_delay_s + self._scheduler.interval_s + self._hold_period_s / 2
+        estimate = self._attitude_now(now, ahead)
+        if estimate is None:
+            self._freeze(hold, "attitude stale", out)
+            return
+        if estimate.tilt_rad > s.tilt_limit_rad:
+            self._freeze(hold, "tilt limit", out)
+            return
+        point = hold.point
+        if hold.intercept:
+            point = self._intercept_point(now, ahead, estimate) or point
+        try:
+            target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
+            choice = self._choose(target_arm, gravity)
+            goal = choice.candidates[choice.chosen or 0].q
+            violation = path_violation(s.arm, s.region, self._current_q(), goal)
+            if violation is not None:
+                raise Refused(Refusal.WORK_REGION, violation)
+        except Refused as refused:
+            self._counters.refusals[refused.refusal] += 1
+            out.append(TargetRefused(refused.refusal, refused.text))
+            return
+        if hold.frozen_reason:
+            out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
+            hold.frozen_reason = ""
+        self._send(goal, self._hold_speeds(), MagnetAction.KEEP)
+
+    def _to_arm_with(
+        self, estimate: AttitudeEstimate, now: float, frame: TargetFrame, point: Vec3
+    ) -> tuple[Vec3, Vec3]:
+        s = self.settings
+        gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
+        if frame is TargetFrame.LEVEL:
+            return level_target_to_arm(point, estimate.roll, estimate.pitch, s.mount), gravity
+        position = self._position
+        if position is None or now - self._position_arrival_s > s.position_stale_s:
+            raise Refused(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
+        vehicle = position.position_ned_m
+        if all(math.isfinite(v) for v in position.velocity_ned_m_s):
+            # Dead-reckon the vehicle to when the arm acts.
+            dt = max(0.0, now - self._position_arrival_s) + s.actuation_delay_s
+            v = position.velocity_ned_m_s
+            vehicle = (vehicle[0] + v[0] * dt, vehicle[1] + v[1] * dt, vehicle[2] + v[2] * dt)
+        arm_target = ned_target_to_arm(
+            point, vehicle, estimate.roll, estimate.pitch, estimate.yaw, s.mount
+        )
+        return arm_target, gravity
+
+    def _intercept_point(
+        self, now: float, ahead_s: float, estimate: AttitudeEstimate
+    ) -> Vec3 | None:
+        """Where the tracked target will be when the arm gets there (tracking frame)."""
+        t_vehicle = self._clock.to_vehicle(now + ahead_s)
+        if t_vehicle is None:
+            return None
+        hold = self._hold
+        assert hold is not None
+        s = self.settings
+        start = self._current_q()
+
+        def travel_time(point: Vec3) -> float:
+            try:
+                target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
+            except Refused:
+                return math.inf
+            choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
+            best = choice.solution
+            return math.inf if best is None else best.travel_s
+
+        meet = self._tracker.intercept(t_vehicle, travel_time)
+        return None if meet is None else meet.position
+
+    def _freeze(self, hold: _Hold, reason: str, out: list[OutputEvent]) -> None:
+        if hold.frozen_reason != reason:
+            hold.frozen_reason = reason
+            out.append(StatusText(SEVERITY_WARNING, f"hold frozen: {reason}"))
+
+    # ------------------------------------------------------------------ small helpers
+
+    def _send(self, q: Vec3, speeds: Vec3, magnet: MagnetAction) -> int:
+        seq = self._seq
+        self._seq = (seq + 1) % SEQ_MODULO
+        self._goal_q = q
+        self._scheduler.submit(BoardCommandOut(seq, q, speeds, magnet))
+        return seq
+
+    def _current_q(self) -> Vec3:
+        """Where the arm is (measured), else the park pose the firmware boots into."""
+        return self._board.joints_rad if self._board is not None else self.settings.arm.park_rad
+
+    def _current_goal(self) -> Vec3:
+        """The last goal sent, else where the arm is."""
+        return self._goal_q if self._goal_q is not None else self._current_q()
+
+    def _hold_speeds(self) -> Vec3:
+        j = self.settings.arm.joints
+        return (j[0].max_speed_rad_s, j[1].max_speed_rad_s, j[2].max_speed_rad_s)
+
+    def _near(self, a: Vec3, b: Vec3) -> bool:
+        tol = self.settings.move_tolerance_rad
+        return abs(a[0] - b[0]) <= tol and abs(a[1] - b[1]) <= tol and abs(a[2] - b[2]) <= tol

@@ -1,0 +1,69 @@
+"""What the controller core needs to know: the arm, its region and mount, gates, rates, timeouts."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from payload_ctrl.errors import ConfigError
+from payload_ctrl.estimation.attitude import AttitudeFilterConfig
+from payload_ctrl.estimation.target_track import TargetTrackConfig
+from payload_ctrl.kinematics import ArmModel, Mount, WorkRegion, default_arm, default_region
+from payload_ctrl.kinematics.choice import PHI_TIE_RAD
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerSettings:
+    """Settings of the core (SI units). Defaults are SPEC.md's and this project's decisions."""
+
+    arm: ArmModel = field(default_factory=default_arm)
+    region: WorkRegion = field(default_factory=default_region)
+    mount: Mount = field(default_factory=Mount)
+    attitude_stale_s: float = 0.5
+    """An attitude older than this refuses level/NED targets and freezes a hold."""
+    position_stale_s: float = 0.5
+    """A LOCAL_POSITION_NED older than this refuses NED targets."""
+    tilt_limit_rad: float = math.radians(30.0)
+    """Vehicle tilt (angle of its down axis from gravity) beyond which no motion starts."""
+    hold_rate_hz: float = 20.0
+    """How often a hold or an intercept is re-solved."""
+    move_tolerance_rad: float = math.radians(1.5)
+    """A move is done when every measured joint is this close to its goal and none is moving."""
+    board_timeout_s: float = 0.5
+    """No board status for this long: the board is lost (FAULT), nothing new is sent."""
+    baud: int = 115200
+    """Board UART baud rate (8N1), for pacing commands."""
+    command_frame_bytes: int = 24
+    """Bytes of one arm-command frame on the wire (see docs/board-protocol.md)."""
+    actuation_delay_s: float = 0.03
+    """From a command leaving to the servos acting on it (wire, board loop, servo response)."""
+    move_timeout_margin_s: float = 1.5
+    """A move fails when not done by 1.5 x its travel time plus this."""
+    magnet_timeout_s: float = 2.5
+    """A magnet change (about 1 s) fails when the board does not report it done by then."""
+    target_timeout_s: float = 1.0
+    """A streamed target not updated for this long ends the intercept."""
+    phi_tie_rad: float = PHI_TIE_RAD
+    attitude_filter: AttitudeFilterConfig = field(default_factory=AttitudeFilterConfig)
+    target_track: TargetTrackConfig = field(default_factory=TargetTrackConfig)
+
+    def __post_init__(self) -> None:
+        positive = (
+            "attitude_stale_s",
+            "position_stale_s",
+            "tilt_limit_rad",
+            "hold_rate_hz",
+            "move_tolerance_rad",
+            "board_timeout_s",
+            "move_timeout_margin_s",
+            "magnet_timeout_s",
+            "target_timeout_s",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name}: must be a finite number > 0, got {value!r}")
+        if not 0.0 <= self.actuation_delay_s < 1.0:
+            raise ConfigError("actuation_delay_s: must be within [0, 1) s")
+        if self.baud <= 0 or self.command_frame_bytes <= 0:
+            raise ConfigError("baud and command_frame_bytes: must be positive")

@@ -1,0 +1,240 @@
+"""Tracking a drifting target with a constant-velocity filter, and where to meet it.
+
+Three constant-velocity Kalman axes (see ``constant_rate``) on the position a vision node or a
+ground station streams (``TargetUpdate``): position measured, velocity too when sent. Track in a
+frame that does not sway with the vehicle (level or LOCAL_NED), on the vehicle clock. Outliers are
+gated and counted like the attitude's. ``intercept`` finds where the target will be when the arm
+gets there, by fixed-point iteration on the arm's travel time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.estimation.constant_rate import AxisNoise, ConstantRateFilter3
+from payload_ctrl.estimation.gating import (
+    DropReason,
+    EstimatorCounters,
+    SampleVerdict,
+    SequencingConfig,
+    require_positive,
+)
+
+Vec3 = tuple[float, float, float]
+_NAN3: Vec3 = (math.nan, math.nan, math.nan)
+_isfinite = math.isfinite
+_isinf = math.isinf
+
+
+@dataclass(frozen=True, slots=True)
+class TargetTrackConfig:
+    """Tuning of the target tracker (SI units)."""
+
+    accel_std_m_s2: float = 0.5
+    """Process noise: std of the target's white-noise acceleration (a drifting object)."""
+    position_std_m: float = 0.01
+    """Measurement noise of the position."""
+    velocity_std_m_s: float = 0.05
+    """Measurement noise of the velocity, when sent."""
+    initial_velocity_std_m_s: float = 1.0
+    """Velocity uncertainty at initialisation when no velocity is sent."""
+    max_gap_s: float = 1.0
+    """A longer gap between accepted updates restarts the track."""
+    max_backward_jump_s: float = 1.0
+    """The clock going back by more than this restarts the track (vehicle reboot)."""
+    gate_probability: float = 0.9999
+    """Mahalanobis gate: probability that a consistent update passes, per axis."""
+    max_consecutive_outliers: int = 5
+    """After this many gated updates in a row, the next restarts the track (target moved)."""
+
+    def __post_init__(self) -> None:
+        require_positive(
+            self,
+            (
+                "accel_std_m_s2",
+                "position_std_m",
+                "velocity_std_m_s",
+                "initial_velocity_std_m_s",
+            ),
+        )
+        self.sequencing()
+
+    def sequencing(self) -> SequencingConfig:
+        """The time-order and gate rules of this configuration."""
+        return SequencingConfig(
+            max_gap_s=self.max_gap_s,
+            max_backward_jump_s=self.max_backward_jump_s,
+            gate_probability=self.gate_probability,
+            max_consecutive_outliers=self.max_consecutive_outliers,
+        )
+
+    def axis_noise(self) -> AxisNoise:
+        """The noise of each of the three axes."""
+        return AxisNoise(
+            accel_var=self.accel_std_m_s2**2,
+            value_std=self.position_std_m,
+            rate_std=self.velocity_std_m_s,
+            initial_rate_std=self.initial_velocity_std_m_s,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class TargetPrediction:
+    """The tracked target at ``time_s`` (s): position (m), velocity (m/s), variances per axis."""
+
+    time_s: float
+    position: Vec3
+    velocity: Vec3
+    position_var: Vec3
+    velocity_var: Vec3
+    age_s: float
+    """``time_s`` minus the time of the last accepted update."""
+
+
+@dataclass(frozen=True, slots=True)
+class Intercept:
+    """Where and when to meet the target.
+
+    ``converged`` is False when the iteration did not settle within its budget (the target outruns
+    the arm) or the travel time is not finite (out of reach); ``position`` is then the last guess.
+    """
+
+    time_s: float
+    """When the arm gets there (s, the tracker's clock)."""
+    travel_time_s: float
+    position: Vec3
+    converged: bool
+    iterations: int
+
+
+class TargetTracker:
+    """Constant-velocity tracker of one target in three axes.
+
+    Parameters
+    ----------
+    config : TargetTrackConfig
+        Tuning; the default suits a target drifting at up to ~1 m/s seen at 10-50 Hz.
+    """
+
+    __slots__ = ("_config", "_core")
+
+    def __init__(self, config: TargetTrackConfig | None = None) -> None:
+        self._config = config if config is not None else TargetTrackConfig()
+        noise = self._config.axis_noise()
+        self._core = ConstantRateFilter3(
+            (noise, noise, noise), (False, False, False), self._config.sequencing()
+        )
+
+    @property
+    def config(self) -> TargetTrackConfig:
+        """The tuning in use."""
+        return self._config
+
+    @property
+    def last_update_time_s(self) -> float | None:
+        """Time (s) of the last accepted update; None before the first."""
+        return self._core.time_s
+
+    @property
+    def last_nis(self) -> Vec3:
+        """Normalised innovation squared per axis of the last gated update."""
+        return self._core.last_nis
+
+    def counters(self) -> EstimatorCounters:
+        """A snapshot of accepted updates, drops and restarts per reason."""
+        return self._core.counters()
+
+    def reset(self) -> None:
+        """Forget the target (a new one is given); the next update starts the track."""
+        self._core.reset()
+
+    def update(self, time_s: float, position: Vec3, velocity: Vec3 = _NAN3) -> SampleVerdict:
+        """Use one measurement at ``time_s`` (s): ``position`` (m) and ``velocity`` (m/s).
+
+        A velocity component is used when finite; a NaN one is treated as not sent.
+        """
+        x, y, z = position
+        vx, vy, vz = velocity
+        if not _isfinite(time_s + x + y + z) or _isinf(vx) or _isinf(vy) or _isinf(vz):
+            return self._core.count_drop(DropReason.NOT_FINITE)
+        if time_s < 0.0:
+            return self._core.count_drop(DropReason.OUT_OF_RANGE)
+        return self._core.update(time_s, x, y, z, vx, vy, vz)
+
+    def posterior(self) -> tuple[Vec3, Vec3, tuple[Vec3, Vec3, Vec3]] | None:
+        """``(positions, velocities, per-axis (P00, P01, P11))`` at the last update; None before."""
+        return None if self._core.time_s is None else self._core.state()
+
+    def predict(self, time_s: float) -> TargetPrediction | None:
+        """The target predicted to ``time_s`` (s) without changing the track; None before any.
+
+        Raises
+        ------
+        InvalidInputError
+            ``time_s`` is not finite.
+        """
+        if not _isfinite(time_s):
+            raise InvalidInputError(f"prediction time must be finite, got {time_s!r}")
+        predicted = self._core.predict(time_s)
+        if predicted is None:
+            return None
+        position, velocity, position_var, velocity_var = predicted
+        return TargetPrediction(
+            time_s=time_s,
+            position=position,
+            velocity=velocity,
+            position_var=position_var,
+            velocity_var=velocity_var,
+            age_s=time_s - self._core.time_s,  # type: ignore[operator]
+        )
+
+    def intercept(
+        self,
+        now_s: float,
+        travel_time_s: Callable[[Vec3], float],
+        max_iterations: int = 8,
+        tolerance_s: float = 1e-3,
+    ) -> Intercept | None:
+        """Where the target will be when the arm, leaving at ``now_s``, gets there.
+
+        Fixed-point iteration ``tau <- travel_time_s(p(now_s + tau))`` from ``tau = 0``: the
+        arm's travel time to the predicted point gives a new meeting time. It converges when the
+        target's speed is well below the arm's (each step shrinks the error by their ratio).
+
+        Parameters
+        ----------
+        now_s : float
+            When the arm starts (s, the tracker's clock).
+        travel_time_s : callable
+            The arm's travel time (s) to a point (m, the tracking frame); ``inf`` when unreachable.
+        max_iterations : int
+            Iteration budget.
+        tolerance_s : float
+            Converged when successive travel times differ by less than this (s).
+
+        Returns
+        -------
+        Intercept | None
+            None before the first update.
+        """
+        if not _isfinite(now_s):
+            raise InvalidInputError(f"intercept time must be finite, got {now_s!r}")
+        if max_iterations < 1 or not tolerance_s > 0.0:
+            raise InvalidInputError("intercept needs max_iterations >= 1 and tolerance_s > 0")
+        predicted = self._core.predict(now_s)
+        if predicted is None:
+            return None
+        position = predicted[0]
+        tau = 0.0
+        for iteration in range(1, max_iterations + 1):
+            new_tau = travel_time_s(position)
+            if not _isfinite(new_tau) or new_tau < 0.0:
+                return Intercept(now_s + tau, new_tau, position, False, iteration)
+            position = self._core.predict(now_s + new_tau)[0]  # type: ignore[index]
+            if abs(new_tau - tau) < tolerance_s:
+                return Intercept(now_s + new_tau, new_tau, position, True, iteration)
+            tau = new_tau
+        return Intercept(now_s + tau, tau, position, False, max_iterations)

@@ -1,4 +1,4 @@
-"""``payload-ctrl solve`` and ``workspace`` as a user runs them: real processes, exit codes, output."""
+"""``payload-ctrl solve`` and ``workspace`` as a user runs them: real processes, exit codes."""
 
 import json
 import subprocess

@@ -83,7 +83,7 @@ _MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetS
 _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 
 
-class Refused(Exception):
+class RefusedError(Exception):
     """Internal: a request or target cannot be served; carries the refusal and a reason."""
 
     def __init__(self, refusal: Refusal, text: str) -> None:
@@ -342,16 +342,12 @@ class Controller:
         if previous is None:
             out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
         elif status.boot_count != previous.boot_count:
-            out.append(
-                StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})")
-            )
+            out.append(StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})"))
             # The firmware parks at boot: the goal we knew is gone.
             self._goal_q = None
             self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")
         if any(status.servo_errors) and (previous is None or not any(previous.servo_errors)):
-            out.append(
-                StatusText(SEVERITY_ERROR, f"servo error bits {list(status.servo_errors)}")
-            )
+            out.append(StatusText(SEVERITY_ERROR, f"servo error bits {list(status.servo_errors)}"))
             self._fail_action(out, Refusal.BOARD_FAULT, "servo error")
         self._advance_action(now, out)
 
@@ -364,7 +360,9 @@ class Controller:
         )
         action = self._action
         if action is not None and action.seq == refusal.seq:
-            self._fail_action(out, Refusal.BOARD_REFUSED, f"board refused (reason {refusal.reason})")
+            self._fail_action(
+                out, Refusal.BOARD_REFUSED, f"board refused (reason {refusal.reason})"
+            )
 
     # ------------------------------------------------------------------ requests
 
@@ -372,16 +370,16 @@ class Controller:
         try:
             self._require_board()
             if req.frame not in (TargetFrame.BODY_FRD, TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
-                raise Refused(Refusal.UNKNOWN_FRAME, f"unknown frame {req.frame!r}")
+                raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {req.frame!r}")
             if not all(math.isfinite(v) for v in req.target):
-                raise Refused(Refusal.NOT_FINITE, f"target must be finite, got {req.target}")
+                raise RefusedError(Refusal.NOT_FINITE, f"target must be finite, got {req.target}")
             if req.hold and req.frame is TargetFrame.BODY_FRD:
-                raise Refused(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
+                raise RefusedError(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
             self._require_magnet_free(req.magnet)
             target_arm, gravity = self._to_arm(now, req.frame, req.target)
             choice = self._choose(target_arm, gravity)
             waypoints = self._plan(choice)
-        except Refused as refused:
+        except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
             return
         hold = (req.frame, req.target) if req.hold else None
@@ -395,8 +393,8 @@ class Controller:
                 self.settings.arm, self.settings.region, self._current_q(), park
             )
             if violation is not None:
-                raise Refused(Refusal.WORK_REGION, f"park: {violation}")
-        except Refused as refused:
+                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")
+        except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
             return
         self._start(now, req.request_id, "park", [park], MagnetAction.KEEP, None, out)
@@ -409,8 +407,8 @@ class Controller:
             self._require_board()
             self._require_magnet_free(req.action)
             if self._action is not None:
-                raise Refused(Refusal.BUSY, f"request {self._action.request_id} is running")
-        except Refused as refused:
+                raise RefusedError(Refusal.BUSY, f"request {self._action.request_id} is running")
+        except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
             return
         if self.magnet_state is _MAGNET_GOAL[req.action]:
@@ -418,7 +416,13 @@ class Controller:
             return
         s = self.settings
         action = _Action(
-            req.request_id, "magnet", [], req.action, None, Phase.MAGNET, now,
+            req.request_id,
+            "magnet",
+            [],
+            req.action,
+            None,
+            Phase.MAGNET,
+            now,
             now + s.magnet_timeout_s,
         )
         self._action = action
@@ -438,20 +442,22 @@ class Controller:
     def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
         try:
             if not all(math.isfinite(v) for v in update.target):
-                raise Refused(Refusal.NOT_FINITE, "streamed target must be finite")
+                raise RefusedError(Refusal.NOT_FINITE, "streamed target must be finite")
             if update.frame is TargetFrame.BODY_FRD:
-                raise Refused(Refusal.UNKNOWN_FRAME, "intercept needs a level or LOCAL_NED target")
+                raise RefusedError(
+                    Refusal.UNKNOWN_FRAME, "intercept needs a level or LOCAL_NED target"
+                )
             if update.frame not in (TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
-                raise Refused(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
+                raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
             if self._action is not None:
-                raise Refused(Refusal.BUSY, f"request {self._action.request_id} is running")
+                raise RefusedError(Refusal.BUSY, f"request {self._action.request_id} is running")
             t = update.time_boot_s
             if not math.isfinite(t):
                 t_vehicle = self._clock.to_vehicle(now)
                 if t_vehicle is None:
-                    raise Refused(Refusal.STALE_ATTITUDE, "no vehicle clock yet")
+                    raise RefusedError(Refusal.STALE_ATTITUDE, "no vehicle clock yet")
                 t = t_vehicle
-        except Refused as refused:
+        except RefusedError as refused:
             self._counters.refusals[refused.refusal] += 1
             out.append(TargetRefused(refused.refusal, refused.text))
             return
@@ -465,7 +471,9 @@ class Controller:
         if verdict.accepted:
             self._target_arrival_s = now
         else:
-            out.append(TargetRefused(Refusal.OUT_OF_RANGE, f"target update dropped: {verdict.drop}"))
+            out.append(
+                TargetRefused(Refusal.OUT_OF_RANGE, f"target update dropped: {verdict.drop}")
+            )
 
     def _on_ignored(self, now: float, event: object, out: list[OutputEvent]) -> None:
         """Ticks carry no data; control is the MAVLink component's business."""
@@ -474,27 +482,29 @@ class Controller:
 
     def _require_board(self) -> None:
         if self._board is None:
-            raise Refused(Refusal.BOARD_FAULT, "no board status yet")
+            raise RefusedError(Refusal.BOARD_FAULT, "no board status yet")
         if self._board_lost:
-            raise Refused(Refusal.BOARD_FAULT, "board status lost")
+            raise RefusedError(Refusal.BOARD_FAULT, "board status lost")
         if any(self._board.servo_errors):
-            raise Refused(Refusal.BOARD_FAULT, f"servo errors {list(self._board.servo_errors)}")
+            raise RefusedError(
+                Refusal.BOARD_FAULT, f"servo errors {list(self._board.servo_errors)}"
+            )
 
     def _require_magnet_free(self, action: MagnetAction) -> None:
         if action is MagnetAction.KEEP:
             return
         if self.magnet_state in _MAGNET_BUSY:
-            raise Refused(Refusal.BUSY, f"magnet is {self.magnet_state.name.lower()}")
+            raise RefusedError(Refusal.BUSY, f"magnet is {self.magnet_state.name.lower()}")
         running = self._action
         if running is not None and running.magnet is not MagnetAction.KEEP:
-            raise Refused(Refusal.BUSY, f"request {running.request_id} has a magnet action")
+            raise RefusedError(Refusal.BUSY, f"request {running.request_id} has a magnet action")
 
     def _to_arm(self, now: float, frame: TargetFrame, target: Vec3) -> tuple[Vec3, Vec3]:
         """The target in the arm frame and gravity there, both for when the arm will act."""
         s = self.settings
         estimate = self._attitude_now(now, s.actuation_delay_s)
         if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:
-            raise Refused(
+            raise RefusedError(
                 Refusal.TILT_LIMIT,
                 f"vehicle tilt {math.degrees(estimate.tilt_rad):.1f} deg >"
                 f" {math.degrees(s.tilt_limit_rad):.1f} deg",
@@ -507,13 +517,13 @@ class Controller:
             )
             return target, gravity
         if estimate is None:
-            raise Refused(Refusal.STALE_ATTITUDE, "attitude stale or missing")
+            raise RefusedError(Refusal.STALE_ATTITUDE, "attitude stale or missing")
         gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
         if frame is TargetFrame.LEVEL:
             return level_target_to_arm(target, estimate.roll, estimate.pitch, s.mount), gravity
         position = self._position
         if position is None or now - self._position_arrival_s > s.position_stale_s:
-            raise Refused(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
+            raise RefusedError(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
         arm_target = ned_target_to_arm(
             target, position.position_ned_m, estimate.roll, estimate.pitch, estimate.yaw, s.mount
         )
@@ -525,7 +535,7 @@ class Controller:
             s.arm, s.region, target_arm, self._current_goal(), gravity, s.phi_tie_rad
         )
         if choice.chosen is None:
-            raise Refused(_REFUSAL_OF_VERDICT[choice.verdict], choice.reason)
+            raise RefusedError(_REFUSAL_OF_VERDICT[choice.verdict], choice.reason)
         return choice
 
     def _plan(self, choice: Choice) -> list[Vec3]:
@@ -542,7 +552,7 @@ class Controller:
             and path_violation(s.arm, s.region, park, goal) is None
         ):
             return [park, goal]
-        raise Refused(Refusal.WORK_REGION, f"no safe way to the target: {direct}")
+        raise RefusedError(Refusal.WORK_REGION, f"no safe way to the target: {direct}")
 
     def _start(
         self,
@@ -567,8 +577,15 @@ class Controller:
             travel += s.arm.travel_time_s(previous, q)
             previous = q
         action = _Action(
-            request_id, kind, waypoints, magnet, hold, Phase.MOVING, now,
-            now + 1.5 * travel + s.move_timeout_margin_s, start_q=start,
+            request_id,
+            kind,
+            waypoints,
+            magnet,
+            hold,
+            Phase.MOVING,
+            now,
+            now + 1.5 * travel + s.move_timeout_margin_s,
+            start_q=start,
         )
         self._action = action
         first = waypoints[0]
@@ -576,7 +593,7 @@ class Controller:
         out.append(RequestUpdate(request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
         action.reported_decile = 0
 
-    def _refuse(self, out: list[OutputEvent], request_id: int, refused: Refused) -> None:
+    def _refuse(self, out: list[OutputEvent], request_id: int, refused: RefusedError) -> None:
         self._counters.refusals[refused.refusal] += 1
         state = RequestState.BUSY if refused.refusal is Refusal.BUSY else RequestState.REFUSED
         out.append(RequestUpdate(request_id, state, refused.refusal, refused.text))
@@ -630,9 +647,7 @@ class Controller:
 
     def _report_progress(self, action: _Action, board: BoardStatus, out: list[OutputEvent]) -> None:
         final = action.waypoints[-1] if action.waypoints else board.joints_rad
-        total = max(
-            abs(a - b) for a, b in zip(action.start_q, final, strict=True)
-        ) + 1e-9
+        total = max(abs(a - b) for a, b in zip(action.start_q, final, strict=True)) + 1e-9
         left = max(abs(a - b) for a, b in zip(board.joints_rad, final, strict=True))
         share = 0.8 if action.magnet is not MagnetAction.KEEP else 1.0
         pct = max(0.0, min(99.0, 100.0 * share * (1.0 - left / total)))
@@ -699,8 +714,8 @@ class Controller:
             goal = choice.candidates[choice.chosen or 0].q
             violation = path_violation(s.arm, s.region, self._current_q(), goal)
             if violation is not None:
-                raise Refused(Refusal.WORK_REGION, violation)
-        except Refused as refused:
+                raise RefusedError(Refusal.WORK_REGION, violation)
+        except RefusedError as refused:
             self._counters.refusals[refused.refusal] += 1
             out.append(TargetRefused(refused.refusal, refused.text))
             return
@@ -718,7 +733,7 @@ class Controller:
             return level_target_to_arm(point, estimate.roll, estimate.pitch, s.mount), gravity
         position = self._position
         if position is None or now - self._position_arrival_s > s.position_stale_s:
-            raise Refused(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
+            raise RefusedError(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
         vehicle = position.position_ned_m
         if all(math.isfinite(v) for v in position.velocity_ned_m_s):
             # Dead-reckon the vehicle to when the arm acts.
@@ -745,7 +760,7 @@ class Controller:
         def travel_time(point: Vec3) -> float:
             try:
                 target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
-            except Refused:
+            except RefusedError:
                 return math.inf
             choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
             best = choice.solution

@@ -59,6 +59,7 @@ from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, Verdict, choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
 
@@ -376,6 +377,11 @@ class Controller:
             if req.hold and req.frame is TargetFrame.BODY_FRD:
                 raise RefusedError(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
             self._require_magnet_free(req.magnet)
+            running = self._action
+            if running is not None and running.magnet is not MagnetAction.KEEP:
+                raise RefusedError(
+                    Refusal.BUSY, f"request {running.request_id} has a magnet action to finish"
+                )
             target_arm, gravity = self._to_arm(now, req.frame, req.target)
             choice = self._choose(target_arm, gravity)
             waypoints = self._plan(choice)
@@ -722,6 +728,11 @@ class Controller:
         if hold.frozen_reason:
             out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""
+        last = self._goal_q
+        if last is not None and max(abs(a - b) for a, b in zip(last, goal, strict=True)) < (
+            TICK_RAD / 2
+        ):
+            return  # the servos could not tell the difference: spare the wire
         self._send(goal, self._hold_speeds(), MagnetAction.KEEP)
 
     def _to_arm_with(

@@ -1,0 +1,94 @@
+"""Driving the controller core with events, as the adapters would."""
+
+import math
+from dataclasses import dataclass, field
+
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    AttitudeSample,
+    BoardCommandOut,
+    BoardStatus,
+    InputEvent,
+    MagnetState,
+    OutputEvent,
+    Requester,
+    RequestState,
+    RequestUpdate,
+    StatusText,
+    Tick,
+)
+from payload_ctrl.kinematics import default_arm
+
+GCS = Requester(255, 190)
+PARK = default_arm().park_rad
+
+
+def status(
+    q=PARK,
+    moving=(False, False, False),
+    magnet=MagnetState.OFF,
+    seq=0,
+    boot=1,
+    errors=(0, 0, 0),
+) -> BoardStatus:
+    return BoardStatus(q, moving, magnet, errors, seq, boot, 0)
+
+
+@dataclass
+class Run:
+    """A controller plus a clock and a log of every output."""
+
+    ctl: Controller = field(default_factory=Controller)
+    now: float = 100.0
+    outputs: list[tuple[float, OutputEvent]] = field(default_factory=list)
+    board: BoardStatus | None = None
+    """The board's last status, repeated at 20 Hz as the board does; None: the board is silent."""
+    board_sent_at: float = -1e9
+
+    def send(self, event: InputEvent, dt: float = 0.0) -> list[OutputEvent]:
+        self.now += dt
+        if isinstance(event, BoardStatus):
+            self.board, self.board_sent_at = event, self.now
+        elif self.board is not None and self.now - self.board_sent_at >= 0.05:
+            self.board_sent_at = self.now
+            self.outputs.extend((self.now, o) for o in self.ctl.step(self.now, self.board))
+        out = self.ctl.step(self.now, event)
+        self.outputs.extend((self.now, o) for o in out)
+        return out
+
+    def silence_board(self) -> None:
+        self.board = None
+
+    def tick(self, dt: float = 0.01) -> list[OutputEvent]:
+        return self.send(Tick(), dt)
+
+    def attitude(self, roll=0.0, pitch=0.0, yaw=0.0, dt=0.01) -> list[OutputEvent]:
+        return self.send(AttitudeSample(self.now + dt - 90.0, roll, pitch, yaw), dt)
+
+    def commands(self) -> list[BoardCommandOut]:
+        return [o for _, o in self.outputs if isinstance(o, BoardCommandOut)]
+
+    def updates(self, request_id: int) -> list[RequestUpdate]:
+        return [
+            o
+            for _, o in self.outputs
+            if isinstance(o, RequestUpdate) and o.request_id == request_id
+        ]
+
+    def last_state(self, request_id: int) -> RequestState:
+        return self.updates(request_id)[-1].state
+
+    def texts(self) -> list[str]:
+        return [o.text for _, o in self.outputs if isinstance(o, StatusText)]
+
+    def booted(self) -> "Run":
+        self.send(status())
+        return self
+
+    def level_flight(self, seconds: float = 0.3) -> None:
+        for _ in range(round(seconds / 0.01)):
+            self.attitude()
+
+
+def angle_close(a, b, tol=1e-6) -> bool:
+    return all(abs(math.remainder(x - y, 2 * math.pi)) < tol for x, y in zip(a, b, strict=True))

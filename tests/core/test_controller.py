@@ -1,0 +1,393 @@
+"""The controller core: every state transition and every gate, driven by events."""
+
+import math
+
+import pytest
+
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    ArmState,
+    BoardCommandOut,
+    BoardRefusal,
+    MagnetAction,
+    MagnetRequest,
+    MagnetState,
+    MoveRequest,
+    OutputEvent,
+    ParkRequest,
+    Refusal,
+    RequestState,
+    StopRequest,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+    VehiclePosition,
+)
+from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.kinematics import Box, WorkRegion, default_region
+from tests.core.helpers import GCS, PARK, Run, status
+
+TARGET = (0.08, 0.02, 0.24)
+
+
+def move(rid=1, target=TARGET, frame=TargetFrame.BODY_FRD, magnet=MagnetAction.KEEP, hold=False):
+    return MoveRequest(rid, GCS, frame, target, magnet, hold)
+
+
+def started(run: Run, rid=1, **kw) -> BoardCommandOut:
+    run.send(move(rid, **kw))
+    run.tick()
+    cmd = run.commands()[-1]
+    return cmd
+
+
+def test_booting_until_the_first_board_status_and_moves_refused():
+    run = Run()
+    assert run.ctl.arm_state is ArmState.BOOTING
+    assert run.ctl.magnet_state is MagnetState.UNKNOWN
+    run.send(move())
+    assert run.last_state(1) is RequestState.REFUSED
+    assert run.updates(1)[-1].refusal is Refusal.BOARD_FAULT
+    run.send(status())
+    assert run.ctl.arm_state is ArmState.PARKED
+    assert run.commands() == []
+
+
+def test_a_move_runs_until_the_measured_joints_arrive():
+    run = Run().booted()
+    cmd = started(run)
+    assert run.updates(1)[0].state is RequestState.IN_PROGRESS
+    assert cmd.magnet is MagnetAction.KEEP
+    assert run.ctl.arm_state is ArmState.MOVING
+    # Sent is not done: half-way there, still in progress.
+    half = tuple((a + b) / 2 for a, b in zip(PARK, cmd.joints_rad, strict=True))
+    run.send(status(half, moving=(True, True, True)), 0.3)
+    assert run.last_state(1) is RequestState.IN_PROGRESS
+    assert 30 <= run.updates(1)[-1].progress_pct <= 70
+    run.send(status(cmd.joints_rad), 0.3)
+    assert run.last_state(1) is RequestState.DONE
+    assert run.ctl.arm_state is ArmState.IDLE
+
+
+def test_joint_speeds_are_synchronised_to_arrive_together():
+    run = Run().booted()
+    cmd = started(run)
+    times = [abs(g - p) / v for g, p, v in zip(cmd.joints_rad, PARK, cmd.speeds_rad_s, strict=True)]
+    moving = [t for t, g, p in zip(times, cmd.joints_rad, PARK, strict=True) if abs(g - p) > 0.05]
+    assert max(moving) - min(moving) < 0.05
+
+
+def test_move_then_grab_waits_for_the_magnet_to_be_on():
+    run = Run().booted()
+    cmd = started(run, magnet=MagnetAction.GRAB)
+    run.send(status(cmd.joints_rad), 1.0)
+    run.tick()
+    grab = run.commands()[-1]
+    assert grab.magnet is MagnetAction.GRAB
+    assert grab.joints_rad == cmd.joints_rad
+    run.send(status(cmd.joints_rad, magnet=MagnetState.MAGNETISING), 0.5)
+    assert run.last_state(1) is RequestState.IN_PROGRESS
+    run.send(status(cmd.joints_rad, magnet=MagnetState.ON), 0.6)
+    assert run.last_state(1) is RequestState.DONE
+
+
+@pytest.mark.parametrize(
+    "target, refusal",
+    [
+        ((0.5, 0.0, 0.0), Refusal.OUT_OF_REACH),
+        ((math.nan, 0.0, 0.2), Refusal.NOT_FINITE),
+        ((0.0, math.inf, 0.2), Refusal.NOT_FINITE),
+        ((0.2, 0.0, 0.1), Refusal.WORK_REGION),
+    ],
+)
+def test_bad_targets_are_refused_and_nothing_moves(target, refusal):
+    run = Run().booted()
+    run.send(move(target=target))
+    run.tick()
+    update = run.updates(1)[-1]
+    assert update.state is RequestState.REFUSED
+    assert update.refusal is refusal
+    assert update.text
+    assert run.commands() == []
+    assert run.ctl.status(run.now).refusals[refusal] == 1
+
+
+def test_an_unknown_frame_is_refused():
+    run = Run().booted()
+    run.send(MoveRequest(1, GCS, "ecef", TARGET))  # type: ignore[arg-type]
+    assert run.updates(1)[-1].refusal is Refusal.UNKNOWN_FRAME
+
+
+def test_level_targets_need_a_fresh_attitude():
+    run = Run().booted()
+    run.send(move(frame=TargetFrame.LEVEL))
+    assert run.updates(1)[-1].refusal is Refusal.STALE_ATTITUDE
+    run.level_flight()
+    run.send(move(2, frame=TargetFrame.LEVEL))
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    run.tick(0.6)  # attitude now older than 0.5 s
+    run.send(move(3, frame=TargetFrame.LEVEL))
+    assert run.updates(3)[-1].refusal is Refusal.STALE_ATTITUDE
+
+
+def test_a_level_target_is_rotated_by_the_filtered_roll():
+    run = Run().booted()
+    for _ in range(60):
+        run.attitude(roll=math.radians(10))
+    cmd = started(run, frame=TargetFrame.LEVEL, target=(0.08, 0.0, 0.24))
+    body = Run().booted()
+    cmd_body = started(body, target=(0.08, 0.0, 0.24))
+    # Rolled right, a point below is to the body's right: joint 1 turns positive.
+    assert cmd.joints_rad[0] > cmd_body.joints_rad[0] + math.radians(20)
+
+
+def test_tilt_beyond_the_limit_refuses_motion():
+    run = Run().booted()
+    for _ in range(60):
+        run.attitude(roll=math.radians(35))
+    run.send(move())
+    assert run.updates(1)[-1].refusal is Refusal.TILT_LIMIT
+    assert run.commands() == []
+
+
+def test_ned_targets_need_the_vehicle_position():
+    run = Run().booted()
+    run.level_flight()
+    run.send(move(frame=TargetFrame.LOCAL_NED, target=(10.0, 5.0, 0.0)))
+    assert run.updates(1)[-1].refusal is Refusal.NO_POSITION
+    run.send(VehiclePosition(run.now - 90, (10.0, 5.0, -0.24), (0.0, 0.0, 0.0)))
+    run.send(move(2, frame=TargetFrame.LOCAL_NED, target=(10.08, 5.02, 0.0)))
+    run.tick()
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    body = Run().booted()
+    assert run.commands()[-1].joints_rad == pytest.approx(started(body).joints_rad, abs=1e-3)
+
+
+def test_board_lost_is_fault_sends_nothing_and_fails_the_request():
+    run = Run().booted()
+    started(run)
+    sent = len(run.commands())
+    run.silence_board()
+    run.tick(0.6)
+    assert run.ctl.arm_state is ArmState.FAULT
+    assert any("board status lost" in t for t in run.texts())
+    assert run.last_state(1) is RequestState.FAILED
+    assert run.updates(1)[-1].refusal is Refusal.BOARD_FAULT
+    run.send(move(2))
+    run.send(StopRequest(3, GCS))
+    run.tick()
+    assert run.updates(2)[-1].refusal is Refusal.BOARD_FAULT
+    assert len(run.commands()) == sent
+    run.send(status())
+    assert run.ctl.arm_state is ArmState.PARKED
+    assert "board status back" in run.texts()
+
+
+def test_a_board_refusal_fails_the_request():
+    run = Run().booted()
+    cmd = started(run)
+    run.send(BoardRefusal(cmd.seq, 4))
+    assert run.last_state(1) is RequestState.FAILED
+    assert run.updates(1)[-1].refusal is Refusal.BOARD_REFUSED
+    assert run.ctl.status(run.now).board_refusals == 1
+
+
+def test_a_move_that_never_arrives_times_out():
+    run = Run().booted()
+    started(run)
+    for _ in range(60):
+        run.send(status(moving=(True, True, True)), 0.1)
+    assert run.last_state(1) is RequestState.FAILED
+    assert run.updates(1)[-1].refusal is Refusal.TIMEOUT
+
+
+def test_magnet_requests():
+    run = Run().booted()
+    run.send(MagnetRequest(1, GCS, MagnetAction.GRAB))
+    run.tick()
+    assert run.commands()[-1].magnet is MagnetAction.GRAB
+    assert run.commands()[-1].joints_rad == PARK
+    run.send(status(magnet=MagnetState.MAGNETISING), 0.1)
+    run.send(MagnetRequest(2, GCS, MagnetAction.RELEASE))
+    assert run.last_state(2) is RequestState.BUSY
+    run.send(status(magnet=MagnetState.ON), 1.0)
+    assert run.last_state(1) is RequestState.DONE
+    run.send(MagnetRequest(3, GCS, MagnetAction.GRAB))
+    assert run.last_state(3) is RequestState.DONE  # already on: nothing to do
+    run.send(MagnetRequest(4, GCS, MagnetAction.KEEP))
+    assert run.last_state(4) is RequestState.DONE
+
+
+def test_a_magnet_change_that_never_shows_times_out():
+    run = Run()
+    run.send(status(magnet=MagnetState.ON))
+    run.send(MagnetRequest(1, GCS, MagnetAction.RELEASE))
+    for _ in range(30):
+        run.send(status(magnet=MagnetState.ON), 0.1)
+    assert run.updates(1)[-1].refusal is Refusal.TIMEOUT
+
+
+def test_stop_ends_the_move_where_the_arm_is():
+    run = Run().booted()
+    cmd = started(run)
+    half = tuple((a + b) / 2 for a, b in zip(PARK, cmd.joints_rad, strict=True))
+    run.send(status(half, moving=(True, True, True)), 0.3)
+    run.send(StopRequest(2, GCS), 0.01)
+    run.tick(0.1)
+    assert run.last_state(1) is RequestState.FAILED
+    assert run.last_state(2) is RequestState.DONE
+    assert run.commands()[-1].joints_rad == half
+
+
+def test_park_goes_home():
+    run = Run().booted()
+    cmd = started(run)
+    run.send(status(cmd.joints_rad), 1.0)
+    run.send(ParkRequest(2, GCS))
+    run.tick()
+    assert run.commands()[-1].joints_rad == PARK
+    run.send(status(PARK), 1.0)
+    assert run.last_state(2) is RequestState.DONE
+    assert run.ctl.arm_state is ArmState.PARKED
+
+
+def test_a_new_move_supersedes_a_running_one_but_not_its_magnet_action():
+    run = Run().booted()
+    started(run)
+    run.send(move(2, target=(0.05, -0.05, 0.25)))
+    assert run.last_state(1) is RequestState.FAILED
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    run.send(move(3, magnet=MagnetAction.GRAB))
+    run.send(move(4))
+    assert run.last_state(4) is RequestState.BUSY
+
+
+def test_servo_errors_are_fault():
+    run = Run().booted()
+    started(run)
+    run.send(status(errors=(0, 0x20, 0)), 0.05)
+    assert run.ctl.arm_state is ArmState.FAULT
+    assert run.last_state(1) is RequestState.FAILED
+    run.send(move(2))
+    assert run.updates(2)[-1].refusal is Refusal.BOARD_FAULT
+
+
+def test_a_board_reboot_fails_the_running_request():
+    run = Run().booted()
+    started(run)
+    run.send(status(boot=2), 0.05)
+    assert run.last_state(1) is RequestState.FAILED
+    assert any("rebooted" in t for t in run.texts())
+
+
+def test_commands_are_paced_to_the_wire_and_the_latest_wins():
+    settings = ControllerSettings(baud=9600, command_frame_bytes=24)  # 25 ms a frame
+    run = Run(Controller(settings)).booted()
+    run.send(move(1))
+    run.send(move(2, target=(0.05, -0.05, 0.25)))
+    run.send(move(3, target=(0.06, 0.0, 0.26)))
+    sent = run.commands()
+    assert len(sent) == 1
+    for _ in range(10):
+        run.tick(0.001)
+    assert len(run.commands()) == 1
+    run.tick(0.03)
+    assert len(run.commands()) == 2
+    times = [t for t, o in run.outputs if isinstance(o, BoardCommandOut)]
+    assert times[1] - times[0] >= 0.025
+
+
+def test_a_path_through_a_keep_out_goes_round_by_park_or_is_refused():
+    region = WorkRegion(
+        default_region().allowed, (Box((0.09, -0.01, 0.12), (0.11, 0.01, 0.16), "bar"),)
+    )
+    run = Run(Controller(ControllerSettings(region=region))).booted()
+    run.send(move(1, target=(0.0, 0.12, 0.22)))
+    run.tick()
+    first = run.commands()[-1]
+    run.send(status(first.joints_rad), 2.0)
+    run.tick()
+    run.send(move(2, target=(0.12, 0.0, 0.2)))
+    run.tick()
+    state = run.updates(2)[-1]
+    if state.state is RequestState.REFUSED:
+        assert state.refusal is Refusal.WORK_REGION
+        assert "on the way" in state.text
+    else:
+        assert state.state is RequestState.IN_PROGRESS
+
+
+def test_a_hold_follows_the_sway_and_freezes_when_the_attitude_goes_stale():
+    run = Run().booted()
+    run.level_flight()
+    cmd = started(run, frame=TargetFrame.LEVEL, target=(0.08, 0.0, 0.24), hold=True)
+    run.send(status(cmd.joints_rad), 0.5)
+    assert run.last_state(1) is RequestState.DONE
+    assert run.ctl.arm_state is ArmState.HOLDING
+    before = len(run.commands())
+    for k in range(100):  # one second of +-8 deg roll at 1 Hz
+        run.attitude(roll=math.radians(8) * math.sin(2 * math.pi * k / 100))
+    goals = run.commands()[before:]
+    assert len(goals) >= 15  # re-solved at ~20 Hz
+    turns = [g.joints_rad[0] - cmd.joints_rad[0] for g in goals]
+    assert max(turns) > math.radians(10)
+    assert min(turns) < -math.radians(10)
+    assert all(g.magnet is MagnetAction.KEEP for g in goals)
+    run.tick(0.6)
+    assert "hold frozen: attitude stale" in run.texts()
+    frozen_at = len(run.commands())
+    for _ in range(10):
+        run.tick(0.1)
+    assert len(run.commands()) == frozen_at
+    assert run.ctl.status(run.now).hold_frozen
+
+
+def test_hold_needs_a_level_or_ned_point():
+    run = Run().booted()
+    run.send(move(hold=True))
+    assert run.updates(1)[-1].refusal is Refusal.UNKNOWN_FRAME
+
+
+def test_streamed_targets_start_an_intercept_and_refusals_are_counted():
+    run = Run().booted()
+    run.level_flight()
+    out = run.send(TargetUpdate(GCS, TargetFrame.LEVEL, (math.nan, 0, 0.2), run.now - 90))
+    assert isinstance(out[0], TargetRefused)
+    assert out[0].refusal is Refusal.NOT_FINITE
+    for i in range(10):
+        run.send(
+            TargetUpdate(GCS, TargetFrame.LEVEL, (0.05 + 0.003 * i, 0.0, 0.24), run.now - 90), 0.02
+        )
+    assert run.ctl.status(run.now).intercepting
+    assert run.commands()
+    run.tick(1.5)
+    assert "intercept ended: target updates stopped" in run.texts()
+
+
+def test_the_magnet_is_only_ever_commanded_by_an_explicit_request():
+    run = Run().booted()
+    run.level_flight()
+    cmd = started(run, frame=TargetFrame.LEVEL, hold=True)
+    for k in range(200):
+        run.attitude(roll=math.radians(5 * math.sin(k / 10)))
+        if k == 50:
+            run.silence_board()
+            run.tick(0.7)  # board lost
+        if k % 3 == 0:
+            run.send(status(cmd.joints_rad, boot=1 + (k > 120)))
+        if k == 150:
+            run.send(StopRequest(9, GCS))
+    assert all(c.magnet is MagnetAction.KEEP for c in run.commands())
+
+
+def test_the_same_events_give_the_same_outputs():
+    def scenario() -> list[tuple[float, OutputEvent]]:
+        run = Run().booted()
+        run.level_flight()
+        cmd = started(run, frame=TargetFrame.LEVEL, magnet=MagnetAction.GRAB, hold=True)
+        run.send(status(cmd.joints_rad), 1.0)
+        for k in range(100):
+            run.attitude(roll=math.radians(6 * math.sin(k / 7)), pitch=0.02)
+        return run.outputs
+
+    assert scenario() == scenario()

@@ -1,0 +1,121 @@
+"""Recording: every MAVLink packet in and out into a .tlog, every board frame into a .board log.
+
+``.tlog`` is the format MAVLink tools read (MAVProxy, mavlogdump.py, MAVExplorer): records of an
+8-byte big-endian timestamp (microseconds since the Unix epoch) followed by one raw MAVLink packet.
+Packets in both directions go in, as MAVProxy writes them; the packet's own sysid/compid say who
+sent it.
+
+``.board`` sits beside it, one record a frame exchanged with the board::
+
+    uint64 BE  timestamp, microseconds since the Unix epoch
+    uint8      direction: 0 = companion to board, 1 = board to companion
+    uint16 BE  length N
+    N bytes    the raw bytes as written to or read from the UART
+
+Both files are flushed to the operating system at least every ``flush_interval_s`` (default 1 s),
+so killing the process loses at most about a second; ``close`` flushes everything.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+TO_BOARD = 0
+FROM_BOARD = 1
+_TLOG_HEADER = struct.Struct(">Q")
+_BOARD_HEADER = struct.Struct(">QBH")
+
+
+@dataclass(frozen=True, slots=True)
+class BoardRecord:
+    """One board log record: Unix time (us), direction and the raw bytes."""
+
+    time_us: int
+    direction: int
+    data: bytes
+
+
+class Recorder:
+    """Appends to ``<stem>.tlog`` and ``<stem>.board``; flushes at least every interval.
+
+    Parameters
+    ----------
+    stem:
+        Path without suffix, e.g. ``logs/flight-001``; parent folders are created.
+    flush_interval_s:
+        Longest time (s) data may wait in this process's buffers.
+    """
+
+    def __init__(self, stem: Path, flush_interval_s: float = 1.0) -> None:
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        self.tlog_path = stem.with_suffix(".tlog")
+        self.board_path = stem.with_suffix(".board")
+        self._tlog: BinaryIO = open(self.tlog_path, "ab")  # noqa: SIM115 - closed in close()
+        self._board: BinaryIO = open(self.board_path, "ab")  # noqa: SIM115
+        self._interval_s = flush_interval_s
+        self._last_flush_s = 0.0
+        self.mavlink_records = 0
+        self.board_records = 0
+
+    def mavlink(self, unix_s: float, packet: bytes) -> None:
+        """Record one MAVLink packet (either direction) at Unix time ``unix_s``."""
+        self._tlog.write(_TLOG_HEADER.pack(int(unix_s * 1e6)) + packet)
+        self.mavlink_records += 1
+        self._maybe_flush(unix_s)
+
+    def board(self, unix_s: float, direction: int, data: bytes) -> None:
+        """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board."""
+        self._board.write(_BOARD_HEADER.pack(int(unix_s * 1e6), direction, len(data)) + data)
+        self.board_records += 1
+        self._maybe_flush(unix_s)
+
+    def _maybe_flush(self, unix_s: float) -> None:
+        if unix_s - self._last_flush_s >= self._interval_s:
+            self.flush(unix_s)
+
+    def flush(self, unix_s: float) -> None:
+        """Hand everything buffered to the operating system."""
+        self._tlog.flush()
+        self._board.flush()
+        self._last_flush_s = unix_s
+
+    def close(self) -> None:
+        """Flush and close both files."""
+        self._tlog.close()
+        self._board.close()
+
+
+def read_board_log(path: Path) -> Iterator[BoardRecord]:
+    """The records of a .board file; a truncated last record (a kill mid-write) is skipped."""
+    data = path.read_bytes()
+    offset = 0
+    size = _BOARD_HEADER.size
+    while offset + size <= len(data):
+        time_us, direction, length = _BOARD_HEADER.unpack_from(data, offset)
+        end = offset + size + length
+        if end > len(data):
+            return
+        yield BoardRecord(time_us, direction, data[offset + size : end])
+        offset = end
+
+
+def read_tlog(path: Path) -> Iterator[tuple[int, bytes]]:
+    """(time_us, packet) records of a .tlog written by ``Recorder`` (MAVLink 2 framing)."""
+    data = path.read_bytes()
+    offset = 0
+    while offset + 8 + 12 <= len(data):
+        (time_us,) = _TLOG_HEADER.unpack_from(data, offset)
+        start = offset + 8
+        if data[start] != 0xFD:
+            return  # not a MAVLink 2 packet start: the rest cannot be framed
+        length = data[start + 1]
+        signed = data[start + 2] & 0x01
+        end = start + 12 + length + (13 if signed else 0)
+        if end > len(data):
+            return
+        yield time_us, data[start:end]
+        offset = end

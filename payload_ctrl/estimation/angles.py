@@ -15,6 +15,8 @@ Vec3 = tuple[float, float, float]
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_LOCK_SIN = 1.0 - 1e-10
+"""``|sin(pitch)|`` beyond which the quaternion's roll and yaw cannot be told apart."""
 GIMBAL_LOCK_COS = 1e-3
 """Below this ``|cos(pitch)|`` (pitch within 0.06 deg of +-90 deg) roll and yaw rates are
 undefined."""
@@ -36,7 +38,8 @@ def quaternion_to_euler(w: float, x: float, y: float, z: float) -> Vec3:
     Returns
     -------
     tuple of float
-        ``(roll, pitch, yaw)``: roll and yaw in [-pi, pi], pitch in [-pi/2, pi/2].
+        ``(roll, pitch, yaw)``: roll and yaw in [-pi, pi], pitch in [-pi/2, pi/2]. At pitch
+        +-90 deg (gimbal lock) roll is 0 and yaw carries the rotation about the vertical.
 
     Raises
     ------
@@ -49,8 +52,14 @@ def quaternion_to_euler(w: float, x: float, y: float, z: float) -> Vec3:
     if norm < 1e-6:
         raise InvalidInputError(f"quaternion has no direction (length {norm!r})")
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    sin_pitch = 2.0 * (w * y - z * x)
+    if abs(sin_pitch) > _LOCK_SIN:
+        # Gimbal lock: only yaw -+ roll is defined; report roll 0 and the yaw of the same
+        # rotation, from R01 = 2 (x y - w z) and R11 = 1 - 2 (x^2 + z^2).
+        yaw = math.atan2(-2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z))
+        return 0.0, math.copysign(0.5 * math.pi, sin_pitch), yaw
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    pitch = math.asin(sin_pitch)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
 

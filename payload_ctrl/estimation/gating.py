@@ -143,7 +143,8 @@ def chi2_quantile(probability: float, dof: int) -> float:
     if not 0.0 < probability < 1.0:
         raise ConfigError(f"gate probability must be in (0, 1), got {probability!r}")
     if dof == 1:
-        return NormalDist().inv_cdf(0.5 + 0.5 * probability) ** 2
+        # Phi^-1((1 + p) / 2) = -Phi^-1((1 - p) / 2): the small tail keeps its digits.
+        return NormalDist().inv_cdf(0.5 * (1.0 - probability)) ** 2
     if dof == 2:
         return -2.0 * math.log1p(-probability)
     raise ConfigError(f"chi-square quantile only for 1 or 2 dof here, got {dof!r}")

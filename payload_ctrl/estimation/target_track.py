@@ -200,9 +200,11 @@ class TargetTracker:
     ) -> Intercept | None:
         """Where the target will be when the arm, leaving at ``now_s``, gets there.
 
-        Fixed-point iteration ``tau <- travel_time_s(p(now_s + tau))`` from ``tau = 0``: the
-        arm's travel time to the predicted point gives a new meeting time. It converges when the
-        target's speed is well below the arm's (each step shrinks the error by their ratio).
+        Solves ``travel_time_s(p(now_s + tau)) = tau`` for the meeting delay ``tau``: the first
+        step is the fixed-point one (``tau <- travel time to the predicted point``, from
+        ``tau = 0``), the next ones secant steps on the residual, which converge in a few
+        iterations even when the target moves at a good fraction of the arm's speed (plain
+        fixed-point steps shrink the error only by that ratio each).
 
         Parameters
         ----------
@@ -211,30 +213,48 @@ class TargetTracker:
         travel_time_s : callable
             The arm's travel time (s) to a point (m, the tracking frame); ``inf`` when unreachable.
         max_iterations : int
-            Iteration budget.
+            Budget of ``travel_time_s`` calls.
         tolerance_s : float
-            Converged when successive travel times differ by less than this (s).
+            Converged when ``|travel_time_s(p(now_s + tau)) - tau|`` is below this (s).
 
         Returns
         -------
         Intercept | None
-            None before the first update.
+            None before the first update. Not converged: the last guess, with the reason in
+            ``travel_time_s`` (not finite: out of reach) or ``iterations == max_iterations``.
+
+        Raises
+        ------
+        InvalidInputError
+            ``now_s`` not finite, ``max_iterations < 1`` or ``tolerance_s <= 0``.
         """
         if not _isfinite(now_s):
             raise InvalidInputError(f"intercept time must be finite, got {now_s!r}")
         if max_iterations < 1 or not tolerance_s > 0.0:
             raise InvalidInputError("intercept needs max_iterations >= 1 and tolerance_s > 0")
-        predicted = self._core.predict(now_s)
-        if predicted is None:
+        if self._core.time_s is None:
             return None
-        position = predicted[0]
         tau = 0.0
+        tau_prev = residual_prev = math.nan
         for iteration in range(1, max_iterations + 1):
-            new_tau = travel_time_s(position)
-            if not _isfinite(new_tau) or new_tau < 0.0:
-                return Intercept(now_s + tau, new_tau, position, False, iteration)
-            position = self._core.predict(now_s + new_tau)[0]  # type: ignore[index]
-            if abs(new_tau - tau) < tolerance_s:
-                return Intercept(now_s + new_tau, new_tau, position, True, iteration)
-            tau = new_tau
-        return Intercept(now_s + tau, tau, position, False, max_iterations)
+            position = self._position_at(now_s + tau)
+            travel = travel_time_s(position)
+            if not (_isfinite(travel) and travel >= 0.0):
+                return Intercept(now_s + tau, travel, position, False, iteration)
+            residual = travel - tau
+            if abs(residual) < tolerance_s:
+                return Intercept(now_s + tau, travel, position, True, iteration)
+            new_tau = travel  # fixed-point step
+            if residual != residual_prev and not math.isnan(residual_prev):
+                secant = tau - residual * (tau - tau_prev) / (residual - residual_prev)
+                if _isfinite(secant) and secant >= 0.0:
+                    new_tau = secant
+            tau_prev, residual_prev, tau = tau, residual, new_tau
+        return Intercept(
+            now_s + tau_prev, tau_prev + residual_prev, position, False, max_iterations
+        )
+
+    def _position_at(self, time_s: float) -> Vec3:
+        predicted = self._core.predict(time_s)
+        assert predicted is not None
+        return predicted[0]

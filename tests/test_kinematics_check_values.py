@@ -51,7 +51,12 @@ def test_choice_for_2_0_300_mm_takes_the_second():
     assert sol is not None
     assert math.degrees(sol.phi_rad) == pytest.approx(-19.15, abs=5e-3)
     verdicts = [c.verdict for c in choice.candidates]
-    assert verdicts == [Verdict.JOINT_LIMIT, Verdict.CHOSEN, Verdict.JOINT_LIMIT, Verdict.JOINT_LIMIT]
+    assert verdicts == [
+        Verdict.JOINT_LIMIT,
+        Verdict.CHOSEN,
+        Verdict.JOINT_LIMIT,
+        Verdict.JOINT_LIMIT,
+    ]
     # The 4th solution is the thesis's other survivor; our servo range refuses its t1 = 180 deg.
     assert "joint 1" in choice.candidates[3].reason
     assert math.degrees(choice.candidates[3].phi_rad) == pytest.approx(-19.54, abs=5e-3)

@@ -17,7 +17,7 @@ ARM = default_arm()
 DEG = math.radians
 
 
-def mm(p):
+def mm(p: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(v * 1000.0 for v in p)
 
 

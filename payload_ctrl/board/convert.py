@@ -1,0 +1,161 @@
+"""Board frames <-> the core's events, through the arm's joint calibration.
+
+The wire carries servo ticks and AX-12A speed units (docs/board-protocol.md); the core speaks joint
+radians and rad/s. This module is the one place that converts, using ``JointSpec.angle_to_tick``
+and ``tick_to_angle`` of ``payload_ctrl.kinematics.arm``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from payload_ctrl.board.protocol import (
+    MAX_SEQ,
+    NO_POSITION,
+    ArmCommand,
+    MagnetOp,
+    MagnetReport,
+    RefusalReport,
+    StatusReport,
+)
+from payload_ctrl.core.events import (
+    BoardCommandOut,
+    BoardRefusal,
+    BoardStatus,
+    MagnetAction,
+    MagnetState,
+)
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, TICK_RAD, ArmModel, JointSpec
+
+SPEED_UNIT_RPM = 0.111
+"""AX-12A Moving Speed: one unit is about 0.111 RPM (ROBOTIS e-Manual)."""
+SPEED_UNIT_RAD_S = SPEED_UNIT_RPM * RPM_TO_RAD_S
+MAX_SPEED_UNITS = 1023
+LOAD_FULL_SCALE = 1000.0
+"""Wire load is per mille of the maximum torque."""
+_TICK_EPS = 1e-6
+
+_MAGNET_OP = {
+    MagnetAction.KEEP: MagnetOp.KEEP,
+    MagnetAction.GRAB: MagnetOp.GRAB,
+    MagnetAction.RELEASE: MagnetOp.RELEASE,
+}
+_MAGNET_STATE = {
+    MagnetReport.OFF: MagnetState.OFF,
+    MagnetReport.MAGNETISING: MagnetState.MAGNETISING,
+    MagnetReport.ON: MagnetState.ON,
+    MagnetReport.DEMAGNETISING: MagnetState.DEMAGNETISING,
+    MagnetReport.UNKNOWN: MagnetState.UNKNOWN,
+}
+
+
+def tick_window(joint: JointSpec) -> tuple[int, int]:
+    """The servo ticks (low, high) whose joint angles lie inside the joint's effective limits."""
+    lo_rad, hi_rad = joint.effective_limits_rad()
+    a = joint.zero_tick + joint.sign * lo_rad / TICK_RAD
+    b = joint.zero_tick + joint.sign * hi_rad / TICK_RAD
+    lo, hi = min(a, b), max(a, b)
+    return max(0, math.ceil(lo - _TICK_EPS)), min(1023, math.floor(hi + _TICK_EPS))
+
+
+def board_limits(arm: ArmModel) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int]]:
+    """The board's own copy of the travel limits, in ticks per servo (from the arm's limits)."""
+    j = arm.joints
+    return tick_window(j[0]), tick_window(j[1]), tick_window(j[2])
+
+
+def speed_units(speed_rad_s: float) -> int:
+    """AX-12A moving-speed units (1..1023) for a joint speed (rad/s, > 0)."""
+    if not math.isfinite(speed_rad_s) or speed_rad_s <= 0.0:
+        raise InvalidInputError(f"joint speed {speed_rad_s} rad/s: need a finite speed > 0")
+    units = max(1, round(speed_rad_s / SPEED_UNIT_RAD_S))
+    if units > MAX_SPEED_UNITS:
+        raise InvalidInputError(
+            f"joint speed {speed_rad_s:.3f} rad/s is above the AX-12A's {MAX_SPEED_UNITS} units"
+        )
+    return units
+
+
+def wire_seq(seq: int) -> int:
+    """The wire sequence number (0..0xFFFE) of a core sequence number (any int >= 0)."""
+    if seq < 0:
+        raise InvalidInputError(f"seq = {seq}: need >= 0")
+    return seq % (MAX_SEQ + 1)
+
+
+def joint_tick(joint: JointSpec, angle_rad: float) -> int:
+    """The servo tick for a joint angle; an angle inside the limits never rounds outside them."""
+    if not math.isfinite(angle_rad):
+        raise InvalidInputError(f"servo {joint.servo_id}: joint angle {angle_rad} is not finite")
+    lo_rad, hi_rad = joint.effective_limits_rad()
+    tick = joint.angle_to_tick(angle_rad)
+    if lo_rad <= angle_rad <= hi_rad:
+        lo, hi = tick_window(joint)
+        tick = min(max(tick, lo), hi)
+    return tick
+
+
+def command_frame(cmd: BoardCommandOut, arm: ArmModel) -> ArmCommand:
+    """The ARM_COMMAND frame for a core command; raises InvalidInputError on unusable values.
+
+    Angles outside the limits are passed through (when the servo can reach the tick) so that the
+    board's own check refuses them: the controller checks, the board checks again.
+    """
+    j = arm.joints
+    q = cmd.joints_rad
+    v = cmd.speeds_rad_s
+    return ArmCommand(
+        seq=wire_seq(cmd.seq),
+        goal_ticks=(joint_tick(j[0], q[0]), joint_tick(j[1], q[1]), joint_tick(j[2], q[2])),
+        speed_units=(speed_units(v[0]), speed_units(v[1]), speed_units(v[2])),
+        magnet=_MAGNET_OP[cmd.magnet],
+    )
+
+
+def magnet_op(action: MagnetAction) -> MagnetOp:
+    """The wire magnet action for a core one."""
+    return _MAGNET_OP[action]
+
+
+def status_event(report: StatusReport, arm: ArmModel) -> BoardStatus:
+    """The core's BoardStatus for a STATUS frame: joints in rad (NaN for a silent servo)."""
+    j = arm.joints
+    s = report.servos
+
+    def angle(i: int) -> float:
+        t = s[i].position_ticks
+        return math.nan if t == NO_POSITION else j[i].tick_to_angle(t)
+
+    return BoardStatus(
+        joints_rad=(angle(0), angle(1), angle(2)),
+        moving=report.moving,
+        magnet=_MAGNET_STATE[report.magnet],
+        servo_errors=(s[0].error, s[1].error, s[2].error),
+        last_seq=report.last_seq,
+        boot_count=report.boot_count,
+        flags=int(report.flags),
+        load=(
+            s[0].load / LOAD_FULL_SCALE,
+            s[1].load / LOAD_FULL_SCALE,
+            s[2].load / LOAD_FULL_SCALE,
+        ),
+        temperature_c=(
+            float(s[0].temperature_c),
+            float(s[1].temperature_c),
+            float(s[2].temperature_c),
+        ),
+        voltage_v=report.voltage_dv / 10.0 if report.voltage_dv else math.nan,
+    )
+
+
+def refusal_event(report: RefusalReport) -> BoardRefusal:
+    """The core's BoardRefusal for a REFUSAL frame (reason = the wire reason code)."""
+    return BoardRefusal(seq=report.seq, reason=int(report.reason))
+
+
+def report_event(report: StatusReport | RefusalReport, arm: ArmModel) -> BoardStatus | BoardRefusal:
+    """The core event for any board-to-companion frame."""
+    if isinstance(report, StatusReport):
+        return status_event(report, arm)
+    return refusal_event(report)

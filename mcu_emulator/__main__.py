@@ -1,0 +1,117 @@
+"""``python -m mcu_emulator``: run an emulated board on a pty (path printed first) or a device."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+
+from mcu_emulator.board import BoardModel
+from mcu_emulator.faults import LineFaults
+from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.runner import EmulatedBoard
+
+
+def _rate(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text}: need a rate in 0..1")
+    return value
+
+
+def _servo(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 3:
+        raise argparse.ArgumentTypeError(f"{text}: servos are 1..3")
+    return value - 1
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m mcu_emulator",
+        description="Emulated STM32 arm board: BaCa frames on a UART, three AX-12A, an EPM.",
+    )
+    p.add_argument("--device", help="attach to this device instead of opening a pty")
+    p.add_argument("--link", help="keep a symlink to the pty at this path")
+    p.add_argument("--baud", type=int, default=115200, help="companion UART baud (default 115200)")
+    p.add_argument("--status-hz", type=float, default=20.0, help="STATUS rate (default 20)")
+    p.add_argument("--servo-bus", metavar="pty|PATH", help="expose the servo bus on a pty or PATH")
+    p.add_argument("--start-parked", action="store_true", help="servos start at the park pose")
+    f = p.add_argument_group("faults")
+    f.add_argument("--drop-rate", type=_rate, default=0.0, help="drop sent bytes at this rate")
+    f.add_argument("--corrupt-rate", type=_rate, default=0.0, help="corrupt sent bytes at a rate")
+    f.add_argument("--rx-drop-rate", type=_rate, default=0.0, help="drop received bytes")
+    f.add_argument("--rx-corrupt-rate", type=_rate, default=0.0, help="corrupt received bytes")
+    f.add_argument("--seed", type=int, default=0, help="fault random seed")
+    f.add_argument("--delay-ms", type=float, default=0.0, help="delay every sent byte (ms)")
+    f.add_argument("--silent-servo", type=_servo, action="append", default=[], metavar="N")
+    f.add_argument("--stall-servo", type=_servo, action="append", default=[], metavar="N")
+    f.add_argument("--overload-servo", type=_servo, action="append", default=[], metavar="N")
+    f.add_argument("--brownout-every", type=float, metavar="S", help="reset the board every S s")
+    f.add_argument("--vanish-every", type=float, metavar="S", help="the device vanishes every S s")
+    f.add_argument("--vanish-for", type=float, default=1.0, metavar="S", help="for S s (1)")
+    return p
+
+
+def build(args: argparse.Namespace) -> EmulatedBoard:
+    """An EmulatedBoard as the arguments describe it (not started)."""
+    config = FirmwareConfig.for_arm(status_hz=args.status_hz)
+    model = BoardModel(
+        config=config,
+        baud_bps=float(args.baud),
+        start_ticks=config.park_ticks if args.start_parked else (512, 512, 512),
+        tx_faults=LineFaults(args.drop_rate, args.corrupt_rate, args.seed),
+        rx_faults=LineFaults(args.rx_drop_rate, args.rx_corrupt_rate, args.seed + 1),
+    )
+    model.latency_s = args.delay_ms / 1000.0
+    for i in args.silent_servo:
+        model.servos[i].silent = True
+    for i in args.stall_servo:
+        model.servos[i].stalled = True
+    for i in args.overload_servo:
+        model.servos[i].overload = True
+    return EmulatedBoard(
+        device=args.device,
+        link=args.link,
+        baud=float(args.baud),
+        servo_bus=args.servo_bus,
+        model=model,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    board = build(args)
+    print(board.path, flush=True)
+    if board.servo_bus_path:
+        print(f"servo bus: {board.servo_bus_path}", file=sys.stderr, flush=True)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    board.start()
+    next_brownout = time.monotonic() + (args.brownout_every or float("inf"))
+    next_vanish = time.monotonic() + (args.vanish_every or float("inf"))
+    try:
+        while not done.wait(0.05):
+            now = time.monotonic()
+            if board.error is not None:
+                print(f"emulator stopped: {board.error!r}", file=sys.stderr)
+                return 1
+            if now >= next_brownout:
+                board.brownout()
+                next_brownout = now + args.brownout_every
+            if now >= next_vanish:
+                board.vanish()
+                done.wait(args.vanish_for)
+                board.reappear()
+                next_vanish = time.monotonic() + args.vanish_every
+    finally:
+        board.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,122 @@
+"""The whole emulated board, stepped with simulated time: UART pacing and faults, the firmware,
+the servo bus with three AX-12A, and the magnet.
+
+``receive(data, now)`` puts companion bytes on the board's RX wire; ``step(now)`` runs everything
+up to ``now`` and returns the bytes whose stop bits have left the TX pin by then. Tests drive it in
+process with any clock; the pty runner drives it with the real one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mcu_emulator.ax12 import Ax12
+from mcu_emulator.bus import BusPort, ServoBus
+from mcu_emulator.epm import Epm
+from mcu_emulator.faults import LineFaults
+from mcu_emulator.firmware import Firmware, FirmwareConfig, Flash
+from mcu_emulator.pacing import Pacer
+
+
+@dataclass(slots=True)
+class BoardCounters:
+    """Bytes that never reached the other side, and resets."""
+
+    tx_lost_in_reset: int = 0
+    rx_lost_in_reset: int = 0
+    brownouts: int = 0
+
+
+@dataclass(slots=True)
+class BoardModel:
+    """One board.
+
+    Parameters
+    ----------
+    config:
+        The firmware's compiled-in configuration.
+    baud_bps:
+        The companion UART's baud (bytes are paced to it both ways).
+    servo_baud_bps:
+        The servo bus's baud.
+    start_ticks:
+        Where the servo horns are at power-on (default: all at the centre, 512).
+    """
+
+    config: FirmwareConfig = field(default_factory=FirmwareConfig.for_arm)
+    baud_bps: float = 115200.0
+    servo_baud_bps: float = 115200.0
+    start_ticks: tuple[int, int, int] = (512, 512, 512)
+    tx_faults: LineFaults = field(default_factory=LineFaults)
+    rx_faults: LineFaults = field(default_factory=LineFaults)
+    counters: BoardCounters = field(default_factory=BoardCounters)
+    servos: list[Ax12] = field(init=False)
+    bus: ServoBus = field(init=False)
+    epm: Epm = field(default_factory=Epm)
+    flash: Flash = field(default_factory=Flash)
+    firmware: Firmware = field(init=False)
+    tx: Pacer = field(init=False)
+    rx: Pacer = field(init=False)
+    _last_now: float = float("-inf")
+
+    def __post_init__(self) -> None:
+        self.servos = [
+            Ax12.installed(ident, self.servo_baud_bps, tick)
+            for ident, tick in zip(self.config.servo_ids, self.start_ticks, strict=True)
+        ]
+        self.bus = ServoBus(self.servos, self.servo_baud_bps)
+        self.tx = Pacer(self.baud_bps)
+        self.rx = Pacer(self.baud_bps)
+        self.firmware = self._new_firmware(brownout=False)
+
+    def _new_firmware(self, brownout: bool) -> Firmware:
+        return Firmware(
+            self.config, BusPort(self.bus), self.epm.set_pulse_width, self.flash, brownout
+        )
+
+    def servo_port(self) -> BusPort:
+        """Another master's port on the servo bus (for ``--servo-bus``)."""
+        return self.bus.port()
+
+    def receive(self, data: bytes, now: float) -> None:
+        """Companion bytes start arriving at ``now`` (s); the firmware sees each one when its
+        stop bit has arrived."""
+        self.rx.push(self.rx_faults.apply(data), now)
+
+    def step(self, now: float) -> bytes:
+        """Run the board up to ``now`` (s); returns the bytes that have left its TX pin."""
+        self._last_now = max(self._last_now, now)
+        self.bus.step(now)
+        self.epm.step(now)
+        arrived = self.rx.pop_due(now)
+        if arrived:
+            self.firmware.receive(arrived)
+        out = self.firmware.step(now, self.tx.queued)
+        if out:
+            self.tx.push(self.tx_faults.apply(out), now)
+        return self.tx.pop_due(now)
+
+    def next_deadline(self) -> float:
+        """The next time (s) something happens without new input."""
+        return min(self.firmware.next_deadline(), self.tx.next_due(), self.rx.next_due())
+
+    def brownout(self, now: float) -> None:
+        """A supply dip resets the STM32 at ``now`` (s): RAM and the UART queues are lost; flash,
+        the servos (on their own 12 V) and the magnet (a permanent magnet) are not."""
+        self.counters.brownouts += 1
+        self.counters.tx_lost_in_reset += self.tx.clear()
+        self.counters.rx_lost_in_reset += self.rx.clear()
+        self.epm.set_pulse_width(0.0, now)
+        self.firmware = self._new_firmware(brownout=True)
+        self.firmware.boot(now)
+
+    @property
+    def latency_s(self) -> float:
+        """The delay fault: extra seconds on every byte the board sends."""
+        return self.tx.latency_s
+
+    @latency_s.setter
+    def latency_s(self, value: float) -> None:
+        if not 0.0 <= value < 10.0:
+            raise ValueError(f"latency {value} s: need 0..10 s")
+        self.tx.latency_s = value

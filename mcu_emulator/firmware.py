@@ -1,0 +1,423 @@
+"""The STM32 firmware of thesis 4.2, as a model stepped with simulated time.
+
+Boot: count the boot in flash, set the magnet PWM to neutral, set each servo's speed limit, angle
+limits and torque, and park. Main loop: decode received frames; re-check the travel limits
+(refuse, do not move); drive the servos with SYNC_WRITE; set the magnet PWM; poll the servos;
+report STATUS periodically and after every command. The firmware reaches the servos only through
+Dynamixel Protocol 1.0 bytes on its ``BusPort`` and the magnet only through its PWM pulse width.
+
+The magnet record: the firmware cannot sense the magnet, so it keeps in flash the last state it
+drove the magnet to and whether a change was under way. After a reset it reports that state, or
+UNKNOWN when a change was under way (or nothing was ever recorded) until a grab or release ends.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from mcu_emulator.ax12 import Addr
+from mcu_emulator.bus import BusPort
+from mcu_emulator.dynamixel import Instruction, PacketDecoder, encode_packet, encode_sync_write
+from payload_ctrl.board.convert import board_limits, joint_tick, speed_units
+from payload_ctrl.board.protocol import (
+    COMMAND_IDS,
+    NO_POSITION,
+    NO_SEQ,
+    ArmCommand,
+    BacaDecoder,
+    DropReason,
+    MagnetCommand,
+    MagnetOp,
+    MagnetReport,
+    Message,
+    MsgId,
+    ParkCommand,
+    Ping,
+    RefusalReason,
+    RefusalReport,
+    Rejected,
+    ServoReport,
+    StatusFlags,
+    StatusReport,
+    encode,
+    payload_size,
+)
+from payload_ctrl.kinematics.arm import ArmModel, default_arm
+
+Ticks3 = tuple[int, int, int]
+STATUS_FRAME_BYTES = payload_size(MsgId.STATUS) + 4
+"""'b', size, id, payload, checksum."""
+_POLL_FIRST = Addr.PRESENT_POSITION
+_POLL_LEN = Addr.MOVING - Addr.PRESENT_POSITION + 1
+
+
+@dataclass(frozen=True, slots=True)
+class FirmwareConfig:
+    """What is compiled into the firmware.
+
+    Attributes
+    ----------
+    servo_ids:
+        Dynamixel ids of the servos of joints 1..3.
+    limits_ticks:
+        The board's own copy of the travel limits, (low, high) ticks per servo.
+    speed_limit_units:
+        Speed limit per servo, AX-12A units (0.111 RPM).
+    park_ticks:
+        Parking pose, ticks.
+    status_period_s, poll_period_s:
+        Periodic STATUS and servo poll intervals (s).
+    park_timeout_s:
+        The boot park ends when the servos stop or after this long (s).
+    epm_on_us, epm_off_us, epm_neutral_us:
+        Magnet PWM pulse widths (us): grab, release, change nothing.
+    epm_change_s:
+        How long the firmware takes a magnet change to last (s).
+    """
+
+    servo_ids: Ticks3
+    limits_ticks: tuple[tuple[int, int], tuple[int, int], tuple[int, int]]
+    speed_limit_units: Ticks3
+    park_ticks: Ticks3
+    status_period_s: float = 0.05
+    poll_period_s: float = 0.02
+    park_timeout_s: float = 8.0
+    epm_on_us: float = 2125.0
+    epm_off_us: float = 870.0
+    epm_neutral_us: float = 1500.0
+    epm_change_s: float = 1.0
+
+    @classmethod
+    def for_arm(cls, arm: ArmModel | None = None, status_hz: float = 20.0) -> FirmwareConfig:
+        """The configuration for an arm (default: the thesis arm)."""
+        arm = arm or default_arm()
+        j = arm.joints
+        if not status_hz > 0 or not math.isfinite(status_hz):
+            raise ValueError(f"status rate {status_hz} Hz: need a finite rate > 0")
+        return cls(
+            servo_ids=(j[0].servo_id, j[1].servo_id, j[2].servo_id),
+            limits_ticks=board_limits(arm),
+            speed_limit_units=(
+                speed_units(j[0].max_speed_rad_s),
+                speed_units(j[1].max_speed_rad_s),
+                speed_units(j[2].max_speed_rad_s),
+            ),
+            park_ticks=(
+                joint_tick(j[0], arm.park_rad[0]),
+                joint_tick(j[1], arm.park_rad[1]),
+                joint_tick(j[2], arm.park_rad[2]),
+            ),
+            status_period_s=1.0 / status_hz,
+        )
+
+
+@dataclass(slots=True)
+class Flash:
+    """What survives a reset: the boot counter and the magnet record."""
+
+    boot_count: int = 0
+    magnet: MagnetReport = MagnetReport.UNKNOWN
+    magnet_changing: bool = False
+
+
+@dataclass(slots=True)
+class ServoState:
+    """What the firmware knows of one servo from its last poll."""
+
+    answered: bool = False
+    configured: bool = False
+    position: int = NO_POSITION
+    load: int = 0
+    error: int = 0
+    temperature_c: int = 0
+    voltage_dv: int = 0
+    moving: bool = False
+
+
+@dataclass(slots=True)
+class FirmwareCounters:
+    """Counts since boot."""
+
+    commands_taken: int = 0
+    refused: int = 0
+    statuses_sent: int = 0
+    statuses_skipped: int = 0
+    """Periodic statuses not sent because the UART was still busy with earlier bytes."""
+    servo_timeouts: int = 0
+
+
+@dataclass(slots=True)
+class Firmware:
+    """The firmware's RAM state; ``reset`` makes a new one over the same flash, bus and PWM."""
+
+    config: FirmwareConfig
+    bus: BusPort
+    set_pwm_us: Callable[[float, float], None]
+    """Writes the magnet PWM pulse width (us) at a time (s)."""
+    flash: Flash = field(default_factory=Flash)
+    brownout: bool = False
+    decoder: BacaDecoder = field(default_factory=lambda: BacaDecoder(COMMAND_IDS))
+    servos: list[ServoState] = field(default_factory=lambda: [ServoState() for _ in range(3)])
+    counters: FirmwareCounters = field(default_factory=FirmwareCounters)
+    last_seq: int = NO_SEQ
+    flags: StatusFlags = StatusFlags.NONE
+    magnet: MagnetReport = MagnetReport.UNKNOWN
+    _magnet_target: MagnetReport = MagnetReport.UNKNOWN
+    _magnet_done_at: float = math.inf
+    _parking_until: float = -math.inf
+    _next_status: float = -math.inf
+    _next_poll: float = -math.inf
+    _rx: bytearray = field(default_factory=bytearray)
+    _tx: bytearray = field(default_factory=bytearray)
+    _booted: bool = False
+
+    # ------------------------------------------------------------ boot
+
+    def boot(self, now: float) -> None:
+        """Power-on or reset at ``now`` (s): thesis 4.2 initialisation, then park."""
+        f = self.flash
+        f.boot_count = (f.boot_count + 1) & 0xFFFF
+        self.set_pwm_us(self.config.epm_neutral_us, now)
+        self.magnet = MagnetReport.UNKNOWN if f.magnet_changing else f.magnet
+        if self.brownout:
+            self.flags |= StatusFlags.BROWNOUT_RESET
+        self._booted = True
+        self._poll(now)
+        self._park(now)
+        self.flags |= StatusFlags.PARKING
+        self._parking_until = now + self.config.park_timeout_s
+        self._next_status = now
+
+    # ------------------------------------------------------------ I/O with the companion
+
+    def receive(self, data: bytes) -> None:
+        """Bytes arrived on the companion UART (the DMA buffer)."""
+        self._rx += data
+
+    def step(self, now: float, tx_backlog: int = 0) -> bytes:
+        """Run the main loop up to ``now`` (s); returns the bytes to send to the companion.
+
+        ``tx_backlog``: bytes still queued in the UART from before; a periodic STATUS is skipped
+        (counted) while more than one frame is waiting, as a DMA transfer cannot be restarted.
+        """
+        if not self._booted:
+            self.boot(now)
+        if self._rx:
+            data, self._rx = bytes(self._rx), bytearray()
+            for item in self.decoder.feed(data):
+                self._handle(item, now)
+        if now >= self._magnet_done_at:
+            self._magnet_settled()
+        if now >= self._next_poll:
+            self._poll(now)
+            self._next_poll = now + self.config.poll_period_s
+        if self.flags & StatusFlags.PARKING and (
+            now >= self._parking_until
+            or (
+                not any(s.moving for s in self.servos if s.answered)
+                and any(s.answered for s in self.servos)
+            )
+        ):
+            self.flags &= ~StatusFlags.PARKING
+        if now >= self._next_status:
+            self._next_status = max(self._next_status + self.config.status_period_s, now)
+            if tx_backlog + len(self._tx) <= STATUS_FRAME_BYTES:
+                self._send_status()
+            else:
+                self.counters.statuses_skipped += 1
+        out, self._tx = bytes(self._tx), bytearray()
+        return out
+
+    def next_deadline(self) -> float:
+        """The next time (s) the main loop has work without new input."""
+        return min(self._next_status, self._next_poll, self._magnet_done_at)
+
+    def _handle(self, item: Message | Rejected, now: float) -> None:
+        if isinstance(item, Rejected):
+            self._rejected(item)
+        elif isinstance(item, Ping):
+            self._send_status()
+        elif isinstance(item, ArmCommand):
+            self._arm_command(item, now)
+        elif isinstance(item, ParkCommand):
+            if self._magnet_ok(MagnetOp.KEEP, item.seq):
+                self._park(now)
+                self._taken(item.seq)
+        elif isinstance(item, MagnetCommand):
+            if self._magnet_ok(item.action, item.seq):
+                self._apply_magnet(item.action, now)
+                self._taken(item.seq)
+        else:  # a report id: the decoder accepts commands only
+            self._refuse(NO_SEQ, RefusalReason.UNKNOWN_ID, item.MSG_ID)
+
+    def _rejected(self, item: Rejected) -> None:
+        """Refuse a damaged frame; the decoder's counters keep the record (STATUS rx_errors)."""
+        if item.reason == DropReason.BAD_CHECKSUM:
+            # bytes that do not even name a command are line noise: counted, not answered
+            if item.msg_id in COMMAND_IDS:
+                self._refuse(NO_SEQ, RefusalReason.BAD_CHECKSUM)
+            return
+        self._refuse(item.seq, RefusalReason(item.reason), item.msg_id)
+
+    def _arm_command(self, cmd: ArmCommand, now: float) -> None:
+        if self.flags & StatusFlags.PARKING:
+            self._refuse(cmd.seq, RefusalReason.BUSY)
+            return
+        for i, (goal, (lo, hi)) in enumerate(
+            zip(cmd.goal_ticks, self.config.limits_ticks, strict=True)
+        ):
+            if not lo <= goal <= hi:
+                self.flags |= StatusFlags.LIMIT_REFUSED
+                self._refuse(cmd.seq, RefusalReason.OUTSIDE_LIMITS, i + 1)
+                return
+        if not self._magnet_ok(cmd.magnet, cmd.seq):
+            return
+        limits = self.config.speed_limit_units
+        speeds = tuple(
+            lim if v == 0 else min(v, lim) for v, lim in zip(cmd.speed_units, limits, strict=True)
+        )
+        self._drive(cmd.goal_ticks, speeds, now)
+        self._apply_magnet(cmd.magnet, now)
+        self._taken(cmd.seq)
+
+    def _taken(self, seq: int) -> None:
+        self.last_seq = seq
+        self.flags &= ~StatusFlags.LIMIT_REFUSED
+        self.counters.commands_taken += 1
+        self._send_status()
+
+    def _refuse(self, seq: int, reason: RefusalReason, detail: int = 0) -> None:
+        self.counters.refused += 1
+        self._tx += encode(RefusalReport(seq, reason, detail))
+
+    def _send_status(self) -> None:
+        s = self.servos
+        flags = self.flags
+        if any(not x.answered for x in s):
+            flags |= StatusFlags.SERVO_TIMEOUT
+        if any(x.error for x in s):
+            flags |= StatusFlags.SERVO_ERROR
+        volts = [x.voltage_dv for x in s if x.answered]
+        report = StatusReport(
+            last_seq=self.last_seq,
+            boot_count=self.flash.boot_count,
+            flags=flags,
+            magnet=self.magnet,
+            moving=(s[0].moving, s[1].moving, s[2].moving),
+            voltage_dv=min(volts) if volts else 0,
+            rx_errors=self.decoder.counters.dropped & 0xFF,
+            servos=(_servo_report(s[0]), _servo_report(s[1]), _servo_report(s[2])),
+        )
+        self._tx += encode(report)
+        self.counters.statuses_sent += 1
+
+    # ------------------------------------------------------------ magnet
+
+    def _magnet_ok(self, action: MagnetOp, seq: int) -> bool:
+        """False (and refused BUSY) when ``action`` would reverse a change under way."""
+        changing = self._magnet_done_at < math.inf
+        if action == MagnetOp.KEEP or not changing:
+            return True
+        wanted = MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
+        if wanted == self._magnet_target:
+            return True
+        self._refuse(seq, RefusalReason.BUSY)
+        return False
+
+    def _apply_magnet(self, action: MagnetOp, now: float) -> None:
+        if action == MagnetOp.KEEP:
+            return
+        target = MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
+        if target in (self.magnet, self._magnet_target):
+            # already there or on the way: the pulse is already set; nothing to change
+            self.set_pwm_us(self._width(target), now)
+            return
+        self.set_pwm_us(self._width(target), now)
+        self._magnet_target = target
+        self.magnet = (
+            MagnetReport.MAGNETISING if target == MagnetReport.ON else MagnetReport.DEMAGNETISING
+        )
+        self._magnet_done_at = now + self.config.epm_change_s
+        self.flash.magnet_changing = True
+
+    def _width(self, target: MagnetReport) -> float:
+        return self.config.epm_on_us if target == MagnetReport.ON else self.config.epm_off_us
+
+    def _magnet_settled(self) -> None:
+        self.magnet = self._magnet_target
+        self._magnet_target = MagnetReport.UNKNOWN
+        self._magnet_done_at = math.inf
+        self.flash.magnet = self.magnet
+        self.flash.magnet_changing = False
+
+    # ------------------------------------------------------------ servos
+
+    def _park(self, now: float) -> None:
+        self._drive(self.config.park_ticks, self.config.speed_limit_units, now)
+
+    def _drive(self, goals: Ticks3, speeds: tuple[int, ...], now: float) -> None:
+        rows = [
+            (ident, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
+            for ident, goal, speed in zip(self.config.servo_ids, goals, speeds, strict=True)
+        ]
+        self.bus.transfer(encode_sync_write(Addr.GOAL_POSITION, rows), now)
+        # read back at once, so the STATUS that answers the command already shows the motion
+        self._poll(now)
+        self._next_poll = now + self.config.poll_period_s
+
+    def _request(
+        self, ident: int, instruction: int, params: bytes, now: float
+    ) -> tuple[int, bytes] | None:
+        """One instruction to one servo: its status packet's (error bits, params), or None."""
+        answer = self.bus.transfer(encode_packet(ident, instruction, params), now)
+        for packet in PacketDecoder().feed(answer):
+            if packet.checksum_ok and packet.ident == ident:
+                return packet.code, packet.params
+        return None
+
+    def _configure(self, index: int, now: float) -> bool:
+        """Speed limit, angle limits (only when they differ: EEPROM) and torque for one servo."""
+        ident = self.config.servo_ids[index]
+        lo, hi = self.config.limits_ticks[index]
+        limits = self._request(ident, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT, 4)), now)
+        if limits is None:
+            return False
+        wanted = lo.to_bytes(2, "little") + hi.to_bytes(2, "little")
+        if limits[1] != wanted:
+            self._request(ident, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,)) + wanted, now)
+        speed = self.config.speed_limit_units[index].to_bytes(2, "little")
+        ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + speed, now)
+        torque = self._request(ident, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE, 1)), now)
+        return ok is not None and torque is not None
+
+    def _poll(self, now: float) -> None:
+        for i, ident in enumerate(self.config.servo_ids):
+            s = self.servos[i]
+            if not s.configured:
+                s.configured = self._configure(i, now)
+            answer = self._request(ident, Instruction.READ, bytes((_POLL_FIRST, _POLL_LEN)), now)
+            if answer is None or len(answer[1]) != _POLL_LEN:
+                if s.answered:
+                    self.counters.servo_timeouts += 1
+                s.answered = False
+                s.configured = False
+                s.position = NO_POSITION
+                s.moving = False
+                continue
+            error, data = answer
+            raw_load = data[4] | data[5] << 8
+            s.answered = True
+            s.position = data[0] | data[1] << 8
+            s.load = -(raw_load & 0x3FF) if raw_load & 0x400 else raw_load & 0x3FF
+            s.voltage_dv = data[6]
+            s.temperature_c = data[7]
+            s.moving = bool(data[10])
+            s.error = error
+
+
+def _servo_report(s: ServoState) -> ServoReport:
+    if not s.answered:
+        return ServoReport(NO_POSITION, 0, 0, 0)
+    return ServoReport(s.position, s.load, s.error, s.temperature_c)

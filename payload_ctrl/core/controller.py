@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 
+from payload_ctrl.board.protocol import StatusFlags
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -52,6 +53,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
@@ -72,8 +74,8 @@ SEVERITY_WARNING = 4
 SEVERITY_NOTICE = 5
 SEVERITY_INFO = 6
 
-SEQ_MODULO = 256
-"""Command sequence numbers wrap at 256 (one byte on the wire)."""
+SEQ_MODULO = 0xFFFF
+"""Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
 
 _REFUSAL_OF_VERDICT = {
     Verdict.OUT_OF_REACH: Refusal.OUT_OF_REACH,
@@ -242,8 +244,10 @@ class Controller:
         board = self._board
         if board is None:
             return ArmState.BOOTING
-        if self._board_lost or any(board.servo_errors):
+        if self._board_lost or self._board_fault(board):
             return ArmState.FAULT
+        if board.flags & StatusFlags.PARKING:
+            return ArmState.BOOTING
         if self._action is not None and self._action.phase is Phase.MOVING:
             return ArmState.MOVING
         if self._hold is not None:
@@ -487,14 +491,27 @@ class Controller:
     # ------------------------------------------------------------------ helpers for requests
 
     def _require_board(self) -> None:
-        if self._board is None:
+        board = self._board
+        if board is None:
             raise RefusedError(Refusal.BOARD_FAULT, "no board status yet")
         if self._board_lost:
             raise RefusedError(Refusal.BOARD_FAULT, "board status lost")
-        if any(self._board.servo_errors):
-            raise RefusedError(
-                Refusal.BOARD_FAULT, f"servo errors {list(self._board.servo_errors)}"
-            )
+        why = self._board_fault(board)
+        if why:
+            raise RefusedError(Refusal.BOARD_FAULT, why)
+        if board.flags & StatusFlags.PARKING:
+            raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
+
+    @staticmethod
+    def _board_fault(board: BoardStatus) -> str:
+        """Why the board's own report is a fault, or '' when it is not."""
+        if any(board.servo_errors):
+            return f"servo errors {list(board.servo_errors)}"
+        if board.flags & StatusFlags.SERVO_TIMEOUT or not all(
+            math.isfinite(v) for v in board.joints_rad
+        ):
+            return "a servo does not answer"
+        return ""
 
     def _require_magnet_free(self, action: MagnetAction) -> None:
         if action is MagnetAction.KEEP:
@@ -700,7 +717,7 @@ class Controller:
             out.append(StatusText(SEVERITY_NOTICE, "intercept ended: target updates stopped"))
             return
         board = self._board
-        if board is None or self._board_lost or any(board.servo_errors):
+        if board is None or self._board_lost or self._board_fault(board):
             self._freeze(hold, "board fault", out)
             return
         ahead = s.actuation_delay_s + self._scheduler.interval_s + self._hold_period_s / 2
@@ -718,7 +735,9 @@ class Controller:
             target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
-            violation = path_violation(s.arm, s.region, self._current_q(), goal)
+            # From the last goal: it was checked, and the arm is on its checked way there. (The
+            # measured pose can sit a quantisation step outside a boundary it is tracking.)
+            violation = path_violation(s.arm, s.region, self._current_goal(), goal)
             if violation is not None:
                 raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
@@ -777,8 +796,14 @@ class Controller:
             best = choice.solution
             return math.inf if best is None else best.travel_s
 
-        meet = self._tracker.intercept(t_vehicle, travel_time)
-        return None if meet is None else meet.position
+        tracker = self._tracker
+
+        def predict(tau: float) -> Vec3 | None:
+            predicted = tracker.predict(t_vehicle + tau)
+            return None if predicted is None else predicted.position
+
+        meet = earliest_meeting(predict, travel_time)
+        return None if meet is None else meet.point
 
     def _freeze(self, hold: _Hold, reason: str, out: list[OutputEvent]) -> None:
         if hold.frozen_reason != reason:

@@ -14,7 +14,7 @@ Every :class:`Config` is checked when it is made (``__post_init__``): types, fin
 the whole-config rules (a minimum below its maximum, distinct servo ids, travel left inside the
 servo range, the parking pose inside the joint limits and the work region, ...). A refusal raises
 :class:`payload_ctrl.errors.ConfigError` with the message ``"<dotted.key>: <reason>"``, e.g.
-``"arm.j2.max_deg: 120.0 is above the maximum 100.0"``; nothing is half-applied.
+``"arm.j2.max_deg: 200.0 is above the maximum 180"``; nothing is half-applied.
 
 Keys are written ``section.table.key`` with ``[i]`` for list and vector items, e.g.
 ``region.allowed[0].lo[2]`` is the z minimum of the first allowed box.

@@ -61,57 +61,63 @@ class ParamDef:
     doc: str
 
 
-_J = ("1", "2", "3")
+_REAL32, _INT32, _UINT8 = MAV_PARAM_TYPE_REAL32, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_UINT8
 _AXES = ("X", "Y", "Z")
 
+
+def _joint_rows(n: int) -> tuple[tuple[str, str, int], ...]:
+    """Joint ``n``'s parameters: geometry, travel, speed, calibration, parking angle.
+
+    Only joint 1 has ``D_M``: joints 2 and 3 must have d = 0, so a parameter could only be 0.
+    """
+    j, key = f"ARM_J{n}", f"arm.j{n}"
+    offset = ((f"{j}_D_M", f"{key}.d_m", _REAL32),) if n == 1 else ()
+    return (
+        (f"{j}_A_M", f"{key}.a_m", _REAL32),
+        *offset,
+        (f"{j}_MIN_DEG", f"{key}.min_deg", _REAL32),
+        (f"{j}_MAX_DEG", f"{key}.max_deg", _REAL32),
+        (f"{j}_MAX_RPM", f"{key}.max_rpm", _REAL32),
+        (f"{j}_SERVO_ID", f"{key}.servo_id", _UINT8),
+        (f"{j}_ZERO_TICK", f"{key}.zero_tick", _REAL32),
+        (f"{j}_SIGN", f"{key}.sign", _INT32),
+        (f"{j}_PARK_DEG", f"arm.park_deg[{n - 1}]", _REAL32),
+    )
+
+
 _TABLE: tuple[tuple[str, str, int], ...] = (
+    *_joint_rows(1),
+    *_joint_rows(2),
+    *_joint_rows(3),
     *(
-        row
-        for n in _J
-        for row in (
-            (f"ARM_J{n}_A_M", f"arm.j{n}.a_m", MAV_PARAM_TYPE_REAL32),
-            *(((f"ARM_J{n}_D_M", f"arm.j{n}.d_m", MAV_PARAM_TYPE_REAL32),) if n == "1" else ()),
-            (f"ARM_J{n}_MIN_DEG", f"arm.j{n}.min_deg", MAV_PARAM_TYPE_REAL32),
-            (f"ARM_J{n}_MAX_DEG", f"arm.j{n}.max_deg", MAV_PARAM_TYPE_REAL32),
-            (f"ARM_J{n}_MAX_RPM", f"arm.j{n}.max_rpm", MAV_PARAM_TYPE_REAL32),
-            (f"ARM_J{n}_SERVO_ID", f"arm.j{n}.servo_id", MAV_PARAM_TYPE_UINT8),
-            (f"ARM_J{n}_ZERO_TICK", f"arm.j{n}.zero_tick", MAV_PARAM_TYPE_REAL32),
-            (f"ARM_J{n}_SIGN", f"arm.j{n}.sign", MAV_PARAM_TYPE_INT32),
-            (f"ARM_J{n}_PARK_DEG", f"arm.park_deg[{int(n) - 1}]", MAV_PARAM_TYPE_REAL32),
-        )
-    ),
-    *(
-        (f"REG_{axis}_{end}", f"region.allowed[0].{corner}[{i}]", MAV_PARAM_TYPE_REAL32)
+        (f"REG_{axis}_{end}", f"region.allowed[0].{corner}[{i}]", _REAL32)
         for i, axis in enumerate(_AXES)
         for end, corner in (("MIN", "lo"), ("MAX", "hi"))
     ),
-    *(
-        (f"MNT_{axis}_M", f"mount.offset_m[{i}]", MAV_PARAM_TYPE_REAL32)
-        for i, axis in enumerate(_AXES)
-    ),
-    ("MNT_ROLL_DEG", "mount.rpy_deg[0]", MAV_PARAM_TYPE_REAL32),
-    ("MNT_PITCH_DEG", "mount.rpy_deg[1]", MAV_PARAM_TYPE_REAL32),
-    ("MNT_YAW_DEG", "mount.rpy_deg[2]", MAV_PARAM_TYPE_REAL32),
-    ("MAV_SYSID", "mavlink.sysid", MAV_PARAM_TYPE_UINT8),
-    ("MAV_COMPID", "mavlink.compid", MAV_PARAM_TYPE_UINT8),
-    ("MAV_GRIP_INST", "mavlink.gripper_instance", MAV_PARAM_TYPE_UINT8),
-    ("HB_RATE_HZ", "mavlink.heartbeat_hz", MAV_PARAM_TYPE_REAL32),
-    ("STAT_RATE_HZ", "mavlink.status_hz", MAV_PARAM_TYPE_REAL32),
-    ("STXT_MAX_HZ", "mavlink.statustext_max_hz", MAV_PARAM_TYPE_REAL32),
-    ("BRD_BAUD", "board.baud", MAV_PARAM_TYPE_INT32),
-    ("BRD_TIMEOUT_S", "board.status_timeout_s", MAV_PARAM_TYPE_REAL32),
-    ("BRD_RECON_MIN_S", "board.reconnect_min_s", MAV_PARAM_TYPE_REAL32),
-    ("BRD_RECON_MAX_S", "board.reconnect_max_s", MAV_PARAM_TYPE_REAL32),
-    ("ATT_STALE_S", "control.attitude_stale_s", MAV_PARAM_TYPE_REAL32),
-    ("TILT_MAX_DEG", "control.tilt_limit_deg", MAV_PARAM_TYPE_REAL32),
-    ("HOLD_RATE_HZ", "control.hold_rate_hz", MAV_PARAM_TYPE_REAL32),
-    ("MOVE_TOL_DEG", "control.move_tolerance_deg", MAV_PARAM_TYPE_REAL32),
-    ("PHI_TIE_DEG", "control.phi_tie_deg", MAV_PARAM_TYPE_REAL32),
-    ("FLT_ANG_NSE_DEG", "filter.angle_noise_deg", MAV_PARAM_TYPE_REAL32),
-    ("FLT_RATE_NSE", "filter.rate_noise_deg_s", MAV_PARAM_TYPE_REAL32),
-    ("FLT_ACC_NSE", "filter.accel_noise_deg_s2", MAV_PARAM_TYPE_REAL32),
-    ("FLT_GATE_SIGMA", "filter.gate_sigma", MAV_PARAM_TYPE_REAL32),
-    ("LOG_FLUSH_S", "log.flush_interval_s", MAV_PARAM_TYPE_REAL32),
+    *((f"MNT_{axis}_M", f"mount.offset_m[{i}]", _REAL32) for i, axis in enumerate(_AXES)),
+    ("MNT_ROLL_DEG", "mount.rpy_deg[0]", _REAL32),
+    ("MNT_PITCH_DEG", "mount.rpy_deg[1]", _REAL32),
+    ("MNT_YAW_DEG", "mount.rpy_deg[2]", _REAL32),
+    ("MAV_SYSID", "mavlink.sysid", _UINT8),
+    ("MAV_COMPID", "mavlink.compid", _UINT8),
+    ("MAV_GRIP_INST", "mavlink.gripper_instance", _UINT8),
+    ("HB_RATE_HZ", "mavlink.heartbeat_hz", _REAL32),
+    ("STAT_RATE_HZ", "mavlink.status_hz", _REAL32),
+    ("STXT_MAX_HZ", "mavlink.statustext_max_hz", _REAL32),
+    ("BRD_BAUD", "board.baud", _INT32),
+    ("BRD_TIMEOUT_S", "board.status_timeout_s", _REAL32),
+    ("BRD_RECON_MIN_S", "board.reconnect_min_s", _REAL32),
+    ("BRD_RECON_MAX_S", "board.reconnect_max_s", _REAL32),
+    ("ATT_STALE_S", "control.attitude_stale_s", _REAL32),
+    ("TILT_MAX_DEG", "control.tilt_limit_deg", _REAL32),
+    ("HOLD_RATE_HZ", "control.hold_rate_hz", _REAL32),
+    ("MOVE_TOL_DEG", "control.move_tolerance_deg", _REAL32),
+    ("PHI_TIE_DEG", "control.phi_tie_deg", _REAL32),
+    ("FLT_ANG_NSE_DEG", "filter.angle_noise_deg", _REAL32),
+    ("FLT_RATE_NSE", "filter.rate_noise_deg_s", _REAL32),
+    ("FLT_ACC_NSE", "filter.accel_noise_deg_s2", _REAL32),
+    ("FLT_GATE_SIGMA", "filter.gate_sigma", _REAL32),
+    ("LOG_FLUSH_S", "log.flush_interval_s", _REAL32),
 )
 """(name, dotted key, MAV_PARAM_TYPE) in the order PARAM_REQUEST_LIST sends them."""
 

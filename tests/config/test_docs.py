@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from payload_ctrl.config import BoxConfig, Config, Rule, default_config, setting_rule
+from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.params import param_defs
 from payload_ctrl.toml_writer import toml_value
 
@@ -67,3 +68,29 @@ def test_every_section_has_a_heading():
     text = DOC.read_text(encoding="utf-8")
     for f in fields(Config):
         assert f"### `[{f.name}]`" in text
+
+
+@pytest.mark.parametrize(
+    ("text", "line"),
+    [
+        ("[arm.j2]\nmax_deg = 200.0\n", "error: arm.j2.max_deg: 200.0 is above the maximum 180"),
+        (
+            "[[region.allowed]]\nlo = [-1, -1, 0]\nhi = [1, 1, 0.1]\n",
+            "error: region: leaves out the parking pose (0.0, 90.0, -90.0) deg: end-effector"
+            " outside the allowed region",
+        ),
+        (
+            "[arm\n",
+            "error: payload-ctrl.toml: not valid TOML (Expected ']' at the end of a table"
+            " declaration (at line 1, column 5))",
+        ),
+    ],
+)
+def test_documented_error_lines_are_what_the_program_prints(
+    tmp_path, monkeypatch, capsys, text, line
+):
+    monkeypatch.chdir(tmp_path)
+    Path("payload-ctrl.toml").write_text(text, encoding="utf-8")
+    assert config_dump_main("payload-ctrl.toml") == 2
+    assert capsys.readouterr().err == line + "\n"
+    assert f"  {line}" in DOC.read_text(encoding="utf-8").splitlines()

@@ -36,6 +36,7 @@ from typing import Any
 
 from payload_ctrl.atomic_file import write_text_atomic
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.estimation.attitude import AttitudeFilterConfig
 from payload_ctrl.kinematics.arm import (
     RPM_TO_RAD_S,
     ArmModel,
@@ -416,20 +417,35 @@ class ControlConfig:
 
 @dataclass(frozen=True, slots=True)
 class FilterConfig:
-    """The attitude filter: noise model and outlier gate (standard deviations, per axis)."""
+    """The attitude filter's roll and pitch tuning, in degrees (docs/attitude-filter.md).
+
+    The defaults are the filter's own (``AttitudeFilterConfig``) rounded to three digits; yaw
+    keeps the filter's defaults.
+    """
 
     angle_noise_deg: float = field(
-        default=0.5, metadata=_positive("attitude measurement noise (deg)", 45)
+        default=0.859,
+        metadata=_positive("roll/pitch measurement noise, vibration included (deg)", 45),
     )
     rate_noise_deg_s: float = field(
-        default=2.0, metadata=_positive("angular rate measurement noise (deg/s)", 1000)
+        default=4.58, metadata=_positive("angular rate measurement noise (deg/s)", 1000)
     )
     accel_noise_deg_s2: float = field(
-        default=50.0, metadata=_positive("process noise: angular acceleration (deg/s^2)", 10000)
+        default=229.0,
+        metadata=_positive("process noise: roll/pitch angular acceleration (deg/s^2)", 10000),
     )
     gate_sigma: float = field(
-        default=4.0, metadata=_about("refuse samples this many deviations off (sigma)", 1, 100)
+        default=3.89, metadata=_about("refuse samples this many deviations off (sigma)", 1, 100)
     )
+
+    def to_filter_config(self) -> AttitudeFilterConfig:
+        """The filter's tuning in SI units; the gate as the probability that sigma bounds."""
+        return AttitudeFilterConfig(
+            roll_pitch_accel_std_rad_s2=math.radians(self.accel_noise_deg_s2),
+            roll_pitch_std_rad=math.radians(self.angle_noise_deg),
+            rate_std_rad_s=math.radians(self.rate_noise_deg_s),
+            gate_probability=math.erf(self.gate_sigma / math.sqrt(2.0)),
+        )
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,13 +27,13 @@ class ControllerSettings:
     """Vehicle tilt (angle of its down axis from gravity) beyond which no motion starts."""
     hold_rate_hz: float = 20.0
     """How often a hold or an intercept is re-solved."""
-    move_tolerance_rad: float = math.radians(1.5)
+    move_tolerance_rad: float = math.radians(2.0)
     """A move is done when every measured joint is this close to its goal and none is moving."""
     board_timeout_s: float = 0.5
     """No board status for this long: the board is lost (FAULT), nothing new is sent."""
     baud: int = 115200
     """Board UART baud rate (8N1), for pacing commands."""
-    command_frame_bytes: int = 24
+    command_frame_bytes: int = 19
     """Bytes of one arm-command frame on the wire (see docs/board-protocol.md)."""
     actuation_delay_s: float = 0.03
     """From a command leaving to the servos acting on it (wire, board loop, servo response)."""

@@ -7,9 +7,11 @@ re-initialisation of the filter, and why) or dropped with a reason; every outcom
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 from statistics import NormalDist
+from types import MappingProxyType
 
 from payload_ctrl.errors import ConfigError
 
@@ -57,12 +59,12 @@ class SampleVerdict:
 
 ACCEPTED = SampleVerdict(accepted=True)
 """The common case, shared (verdicts are frozen) so that no object is built per sample."""
-DROPPED: dict[DropReason, SampleVerdict] = {
-    reason: SampleVerdict(accepted=False, drop=reason) for reason in DropReason
-}
-RESET: dict[ResetReason, SampleVerdict] = {
-    reason: SampleVerdict(accepted=True, reset=reason) for reason in ResetReason
-}
+DROPPED: Mapping[DropReason, SampleVerdict] = MappingProxyType(
+    {reason: SampleVerdict(accepted=False, drop=reason) for reason in DropReason}
+)
+RESET: Mapping[ResetReason, SampleVerdict] = MappingProxyType(
+    {reason: SampleVerdict(accepted=True, reset=reason) for reason in ResetReason}
+)
 
 
 @dataclass(frozen=True, slots=True)

@@ -290,3 +290,35 @@ def test_importing_the_estimators_does_not_import_filterpy():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+REPLAY = """
+import sys
+from payload_ctrl.estimation import AttitudeFilter
+from payload_ctrl.estimation.synthetic import attitude_stream
+f = AttitudeFilter()
+verdicts = [f.update(s.sample) for s in attitude_stream(4.0, seed=int(sys.argv[1]))]
+print(repr((verdicts, f.posterior(), f.estimate_at(5.2), f.counters())))
+"""
+
+
+def test_same_samples_give_identical_results_twice_and_across_processes():
+    def replay(seed: int, hash_seed: str) -> str:
+        env = {"PYTHONHASHSEED": hash_seed, "PATH": "/usr/bin:/bin"}
+        return subprocess.run(
+            [sys.executable, "-c", REPLAY, str(seed)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env=env,
+        ).stdout
+
+    first = replay(3, "0")
+    assert first == replay(3, "12345")
+    assert first != replay(4, "0")  # the seed matters, so equality above means something
+    # And in this process, from the same stream:
+    stream = attitude_stream(4.0, seed=3)
+    f = AttitudeFilter()
+    verdicts = [f.update(s.sample) for s in stream]
+    here = repr((verdicts, f.posterior(), f.estimate_at(5.2), f.counters()))
+    assert first.strip() == here

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.errors import InvalidInputError
@@ -112,8 +113,7 @@ class AttitudeFilterConfig:
         return tilt, tilt, yaw
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeEstimate:
+class AttitudeEstimate(NamedTuple):
     """The filtered attitude at ``time_boot_s`` (vehicle clock, s).
 
     Angles in rad (roll and yaw in [-pi, pi)), Euler-angle rates in rad/s, variances in rad^2 and

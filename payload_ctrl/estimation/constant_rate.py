@@ -8,8 +8,9 @@ value (``H = [[1, 0]]``) or the value and the rate (``H = I``), with ``R`` diago
 
 The names are filterpy's (``x, P, F, Q, H, R, K, y, S``) and every line carries its formula, so the
 code reads next to ``filterpy.kalman.KalmanFilter``; the tests check both give the same numbers to
-1e-9. Plain floats because numpy's per-call overhead makes filterpy cost ~60 us per predict+update
-where this costs about 1 us per axis. Variable ``dt`` (the samples' own times) is the point.
+1e-9. Plain floats because numpy's per-call overhead makes filterpy cost tens of microseconds per
+predict + update where this costs about one per axis (bench/bench_filter.py). Variable ``dt`` (the
+samples' own times) is the point.
 """
 
 from __future__ import annotations
@@ -213,6 +214,7 @@ class ConstantRateFilter3:
         "_accel_var",
         "_axes",
         "_counters",
+        "_max_gap_s",
         "_outlier_run",
         "_rate_var0",
         "_rules",
@@ -235,6 +237,7 @@ class ConstantRateFilter3:
         self._accel_var = tuple(n.accel_var for n in noise)
         self._rate_var0 = tuple(n.initial_rate_std * n.initial_rate_std for n in noise)
         self._rules = rules
+        self._max_gap_s = rules.max_gap_s
         self._counters = Counters()
         self._t: float | None = None
         self._outlier_run = 0
@@ -267,14 +270,15 @@ class ConstantRateFilter3:
 
         The caller has checked that ``t`` and the values are finite and the rates finite or NaN.
         """
-        kind = classify_time(t, self._t, self._rules)
+        last_t = self._t
+        dt = math.nan if last_t is None else t - last_t
+        # The common case inline (0 < dt <= max_gap_s); classify_time decides all others.
+        kind = None if 0.0 < dt <= self._max_gap_s else classify_time(t, last_t, self._rules)
         if kind is None:
             ax0, ax1, ax2 = self._axes
-            dt = t - self._t  # type: ignore[operator]
             var0, var1, var2 = self._accel_var
-            dt2 = dt * dt
             # Q = Q_discrete_white_noise(2, dt, var)
-            g00, g01, g11 = 0.25 * dt2 * dt2, 0.5 * dt2 * dt, dt2
+            g00, g01, g11 = white_noise_q(dt, 1.0)
             nis0 = ax0.innovate(dt, g00 * var0, g01 * var0, g11 * var0, z0, zr0)
             nis1 = ax1.innovate(dt, g00 * var1, g01 * var1, g11 * var1, z1, zr1)
             nis2 = ax2.innovate(dt, g00 * var2, g01 * var2, g11 * var2, z2, zr2)
@@ -325,9 +329,8 @@ class ConstantRateFilter3:
         if self._t is None:
             return None
         dt = t - self._t
-        dt2 = dt * dt
         # Q = Q_discrete_white_noise(2, dt, var)   (diagonal only)
-        g00, g11 = 0.25 * dt2 * dt2, dt2
+        g00, _, g11 = white_noise_q(dt, 1.0)
         var0, var1, var2 = self._accel_var
         ax0, ax1, ax2 = self._axes
         v0, r0, pv0, pr0 = ax0.predicted(dt, g00 * var0, g11 * var0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.constant_rate import AxisNoise, ConstantRateFilter3
@@ -81,8 +82,7 @@ class TargetTrackConfig:
         )
 
 
-@dataclass(frozen=True, slots=True)
-class TargetPrediction:
+class TargetPrediction(NamedTuple):
     """The tracked target at ``time_s`` (s): position (m), velocity (m/s), variances per axis."""
 
     time_s: float
@@ -94,8 +94,7 @@ class TargetPrediction:
     """``time_s`` minus the time of the last accepted update."""
 
 
-@dataclass(frozen=True, slots=True)
-class Intercept:
+class Intercept(NamedTuple):
     """Where and when to meet the target.
 
     ``converged`` is False when the iteration did not settle within its budget (the target outruns

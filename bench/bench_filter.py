@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.estimation.attitude import AttitudeFilter
+from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.synthetic import LinkFaults, attitude_stream
 from payload_ctrl.estimation.target_track import TargetTracker
 
@@ -73,6 +74,22 @@ def bench_estimate_at(samples: list[AttitudeSample]) -> float:
         for _ in range(BATCH):
             estimate_at(t)
         return BATCH
+
+    return median_us(batch)
+
+
+def bench_clock(samples: list[AttitudeSample]) -> float:
+    arrivals = [
+        (1000.0 + s.time_boot_s + 0.002 + 0.001 * (k % 7), s.time_boot_s)
+        for k, s in enumerate(samples)
+    ]
+
+    def batch() -> int:
+        clock = VehicleClock()
+        observe = clock.observe
+        for now, t_boot in arrivals:
+            observe(now, t_boot)
+        return len(arrivals)
 
     return median_us(batch)
 
@@ -173,6 +190,7 @@ def main() -> None:
     ours = bench_attitude(with_rates)
     ours_angles = bench_attitude(angles_only)
     estimate = bench_estimate_at(with_rates)
+    clock = bench_clock(with_rates)
     filterpy_axis = bench_filterpy(with_rates)
     track, intercept = bench_tracker()
     ours_import = import_cost("payload_ctrl.estimation.attitude")
@@ -184,11 +202,13 @@ def main() -> None:
     print(f"  AttitudeFilter.update, 3 axes, angles + rates   {ours:7.2f} us")
     print(f"  AttitudeFilter.update, 3 axes, angles only      {ours_angles:7.2f} us")
     print(f"  AttitudeFilter.estimate_at (prediction)          {estimate:7.2f} us")
+    print(f"  VehicleClock.observe                            {clock:7.2f} us")
     print(f"  TargetTracker.update, 3 axes                    {track:7.2f} us")
     print(f"  TargetTracker.intercept                         {intercept:7.2f} us")
     print("ratios")
     print(f"  update / parse_buffer                           {ours / parse:7.2f} x")
-    print(f"  (update + estimate_at) / parse_buffer           {(ours + estimate) / parse:7.2f} x")
+    per_sample = ours + estimate + clock
+    print(f"  (observe + update + estimate_at) / parse_buffer {per_sample / parse:7.2f} x")
     print(f"  filterpy, 3 axes / update                       {3 * filterpy_axis / ours:7.1f} x")
     print("import (fresh interpreter, minus a bare one)")
     for name, (seconds, mb) in (

@@ -120,7 +120,11 @@ class VehicleClock:
         return ClockCounters(self._observed, self._late, self._resets, self._rejected)
 
     def observe(self, now: float, time_boot_s: float) -> ClockEvent:
-        """Take one pair: the companion time ``now`` (s) a message arrived, its ``time_boot_s``."""
+        """Take one pair: the companion time ``now`` (s) a message arrived, its ``time_boot_s``.
+
+        ``time_boot_s`` is the message's own timestamp (not minus an estimator delay: that is
+        how old the data is, not when the message was stamped).
+        """
         if not (math.isfinite(now) and math.isfinite(time_boot_s)):
             self._rejected += 1
             return ClockEvent.REJECTED

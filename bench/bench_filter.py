@@ -148,10 +148,10 @@ def bench_tracker() -> tuple[float, float]:
             tracker.update(k / 30, p)
         return len(positions)
 
-    tracker = TargetTracker()
-    for k, p in enumerate(positions):
+    tracker = TargetTracker()  # one second of a target drifting at 0.3 m/s near the arm
+    for k, p in enumerate(positions[:30]):
         tracker.update(k / 30, p)
-    now = (len(positions) - 1) / 30
+    now = 29 / 30
 
     def intercepts() -> int:
         for _ in range(BATCH // 10):

@@ -1,0 +1,357 @@
+"""The serial link to the board: pyserial ``serial_for_url`` + the BaCa codec, for one I/O loop.
+
+The link owns no thread and reads no clock: the caller's loop passes ``now`` (s, monotonic) and
+waits on ``fileno()``. ``poll(now)`` reconnects when due (with exponential backoff), re-sends the
+last command after a reconnect, reads what has arrived and returns the board's reports;
+``alive(now)`` says whether a STATUS came within ``status_timeout_s``. URLs are pyserial's: a
+device path, a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread`` runs the same
+link in a reader thread for callers without a loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import select
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+from payload_ctrl.board.protocol import (
+    REPORT_IDS,
+    BacaDecoder,
+    Command,
+    DecoderCounters,
+    Ping,
+    RefusalReport,
+    Rejected,
+    Report,
+    StatusReport,
+    encode,
+)
+from payload_ctrl.errors import InvalidInputError
+
+log = logging.getLogger(__name__)
+
+SerialFactory = Callable[..., Any]
+"""``serial.serial_for_url``-like: ``(url, baudrate=, timeout=, write_timeout=) -> port``."""
+
+
+@dataclass(slots=True)
+class LinkCounters:
+    """What the link did since it was made (the decoder's drops are ``BoardLink.decoder``)."""
+
+    bytes_in: int = 0
+    bytes_out: int = 0
+    statuses: int = 0
+    refusals: int = 0
+    commands_sent: int = 0
+    resent: int = 0
+    """Last commands re-sent after a reconnect."""
+    not_sent: int = 0
+    """Frames not written because the port was closed (the last command is kept for re-send)."""
+    opens: int = 0
+    open_failures: int = 0
+    io_errors: int = 0
+    timeouts: int = 0
+    """Times the link went from alive to not alive (no STATUS within the timeout)."""
+    board_resets: int = 0
+    """Boot counter changes seen in STATUS (the board reset)."""
+
+
+class BoardLink:
+    """One board on one serial URL.
+
+    Parameters
+    ----------
+    url:
+        pyserial URL or device path.
+    baud:
+        UART baud (8N1).
+    status_timeout_s:
+        The link is alive while a STATUS arrived within this long (s).
+    reopen_after_s:
+        With the port open but no STATUS for this long (s), close and reopen it.
+    backoff_s, backoff_max_s:
+        First and largest wait (s) between reconnect attempts; it doubles on each failure.
+    serial_factory:
+        How to open a port (``serial.serial_for_url``).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baud: int = 115200,
+        status_timeout_s: float = 0.25,
+        reopen_after_s: float = 1.0,
+        backoff_s: float = 0.05,
+        backoff_max_s: float = 2.0,
+        serial_factory: SerialFactory = serial.serial_for_url,
+    ) -> None:
+        for name, value in (
+            ("status_timeout_s", status_timeout_s),
+            ("reopen_after_s", reopen_after_s),
+            ("backoff_s", backoff_s),
+            ("backoff_max_s", backoff_max_s),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"{name} = {value}: need a finite time > 0")
+        self.url = url
+        self.baud = baud
+        self.status_timeout_s = status_timeout_s
+        self.reopen_after_s = reopen_after_s
+        self.backoff_s = backoff_s
+        self.backoff_max_s = backoff_max_s
+        self._factory = serial_factory
+        self.decoder = BacaDecoder(REPORT_IDS)
+        self.counters = LinkCounters()
+        self.last_status: StatusReport | None = None
+        self.last_status_at = -math.inf
+        self.last_command: Command | None = None
+        self._port: Any = None
+        self._out = bytearray()
+        self._next_attempt = -math.inf
+        self._backoff = backoff_s
+        self._opened_at = -math.inf
+        self._was_alive = False
+
+    # ------------------------------------------------------------ state
+
+    @property
+    def connected(self) -> bool:
+        """Whether the port is open."""
+        return self._port is not None
+
+    def alive(self, now: float) -> bool:
+        """Whether a STATUS arrived within ``status_timeout_s`` of ``now`` (s)."""
+        return self.connected and now - self.last_status_at <= self.status_timeout_s
+
+    def fileno(self) -> int | None:
+        """The file descriptor to wait on for reading, or None (closed, or a URL without one)."""
+        return _fd_of(self._port) if self._port is not None else None
+
+    def wants_write(self) -> bool:
+        """Whether bytes wait for the port to take them (wait for writability too)."""
+        return bool(self._out) and self._port is not None
+
+    def next_deadline(self, now: float) -> float:
+        """The latest time (s) the caller should call ``poll`` again without input."""
+        if self._port is None:
+            return self._next_attempt
+        if self._out:
+            return now + 0.001
+        return min(self.last_status_at + self.status_timeout_s, self._silence_limit())
+
+    def _silence_limit(self) -> float:
+        return max(self.last_status_at, self._opened_at) + self.reopen_after_s
+
+    # ------------------------------------------------------------ open / close
+
+    def open(self, now: float) -> bool:
+        """Try to open the port now; on success re-send the last command. Returns success."""
+        try:
+            port = self._factory(self.url, baudrate=self.baud, timeout=0)
+            if _has_fd(port):
+                # a real file descriptor: write what it takes now, keep the rest (never block);
+                # URL handlers without one (loop://) would raise instead, so they keep blocking
+                port.write_timeout = 0
+            with contextlib.suppress(OSError, serial.SerialException, AttributeError):
+                port.reset_input_buffer()
+        except (OSError, serial.SerialException, ValueError) as exc:
+            self.counters.open_failures += 1
+            self._next_attempt = now + self._backoff
+            log.debug(
+                "board link %s: open failed (%s); retry in %.2f s", self.url, exc, self._backoff
+            )
+            self._backoff = min(self._backoff * 2.0, self.backoff_max_s)
+            return False
+        self._port = port
+        self._opened_at = now
+        self.counters.opens += 1
+        self._out.clear()
+        self.decoder = _fresh_decoder_keeping_counts(self.decoder)
+        if self.last_command is not None:
+            self.counters.resent += 1
+            self._queue(encode(self.last_command))
+        self._queue(encode(Ping()))
+        self._write()
+        return self._port is not None
+
+    def close(self) -> None:
+        """Close the port (no reconnect until ``open`` or ``poll``)."""
+        port, self._port = self._port, None
+        self._out.clear()
+        if port is not None:
+            with contextlib.suppress(OSError, serial.SerialException):
+                port.close()
+
+    def _lost(self, now: float, why: str) -> None:
+        log.warning("board link %s: %s; reconnecting", self.url, why)
+        self.close()
+        self._next_attempt = now + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.backoff_max_s)
+
+    # ------------------------------------------------------------ send / receive
+
+    def send(self, command: Command, now: float) -> bool:
+        """Send a command; False when the port is closed (counted; re-sent after reconnect).
+
+        Every command but PING becomes the last command, re-sent after a reconnect.
+        """
+        frame = encode(command)
+        if not isinstance(command, Ping):
+            self.last_command = command
+        if self._port is None:
+            self.counters.not_sent += 1
+            return False
+        self.counters.commands_sent += 1
+        self._queue(frame)
+        self._write(now)
+        return self._port is not None
+
+    def _queue(self, frame: bytes) -> None:
+        self._out += frame
+
+    def _write(self, now: float = 0.0) -> None:
+        if not self._out or self._port is None:
+            return
+        try:
+            n = self._port.write(bytes(self._out))
+        except (OSError, serial.SerialException) as exc:
+            self.counters.io_errors += 1
+            self._lost(now, f"write failed ({exc})")
+            return
+        n = len(self._out) if n is None else int(n)
+        self.counters.bytes_out += n
+        del self._out[:n]
+
+    def read_available(self, now: float) -> list[Report]:
+        """Read what has arrived (never blocks) and return the complete reports in it."""
+        if self._port is None:
+            return []
+        try:
+            waiting = self._port.in_waiting
+            data: bytes = self._port.read(waiting or 1)
+        except (OSError, serial.SerialException) as exc:
+            self.counters.io_errors += 1
+            self._lost(now, f"read failed ({exc})")
+            return []
+        if not data:
+            return []
+        return self.feed(data, now)
+
+    def feed(self, data: bytes, now: float) -> list[Report]:
+        """Decode received bytes (from ``read_available`` or any other reader) at ``now`` (s)."""
+        self.counters.bytes_in += len(data)
+        reports: list[Report] = []
+        for item in self.decoder.feed(data):
+            if isinstance(item, Rejected):
+                continue  # counted by the decoder
+            if isinstance(item, StatusReport):
+                self._status(item, now)
+            elif isinstance(item, RefusalReport):
+                self.counters.refusals += 1
+            else:  # the decoder takes report ids only
+                continue
+            reports.append(item)
+        return reports
+
+    def _status(self, report: StatusReport, now: float) -> None:
+        self.counters.statuses += 1
+        last = self.last_status
+        if last is not None and last.boot_count != report.boot_count:
+            self.counters.board_resets += 1
+        self.last_status = report
+        self.last_status_at = now
+        self._backoff = self.backoff_s
+        self._was_alive = True
+
+    def poll(self, now: float) -> list[Report]:
+        """Reconnect when due, flush pending bytes, read, and track liveness; returns reports."""
+        if self._port is None and (now < self._next_attempt or not self.open(now)):
+            return []
+        self._write(now)
+        reports = self.read_available(now)
+        if self._was_alive and not self.alive(now):
+            self._was_alive = False
+            self.counters.timeouts += 1
+        if self._port is not None and now >= self._silence_limit():
+            self._lost(now, f"no status for {self.reopen_after_s:.2f} s")
+        return reports
+
+    @property
+    def drops(self) -> DecoderCounters:
+        """The decoder's counts: garbage bytes, bad checksums, unknown ids, bad lengths."""
+        return self.decoder.counters
+
+
+def _fd_of(port: Any) -> int | None:
+    try:
+        return int(port.fileno())
+    except (AttributeError, OSError, ValueError, serial.SerialException):
+        return None  # io.UnsupportedOperation is an OSError
+
+
+def _has_fd(port: Any) -> bool:
+    return _fd_of(port) is not None
+
+
+def _fresh_decoder_keeping_counts(old: BacaDecoder) -> BacaDecoder:
+    """A decoder with an empty buffer (bytes of a lost connection are stale) and the old counts."""
+    new = BacaDecoder(REPORT_IDS)
+    new.counters = old.counters
+    return new
+
+
+class BoardLinkThread:
+    """A ``BoardLink`` run by a reader thread: reports go to ``reports`` with their arrival time.
+
+    ``send`` is thread-safe. For a process with one I/O loop, use ``BoardLink`` directly.
+    """
+
+    def __init__(self, link: BoardLink, clock: Callable[[], float] = time.monotonic) -> None:
+        self.link = link
+        self.reports: queue.Queue[tuple[float, Report]] = queue.Queue()
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="board-link", daemon=True)
+
+    def start(self) -> BoardLinkThread:
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            self.link.close()
+
+    def send(self, command: Command) -> bool:
+        with self._lock:
+            return self.link.send(command, self._clock())
+
+    def alive(self) -> bool:
+        with self._lock:
+            return self.link.alive(self._clock())
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            with self._lock:
+                now = self._clock()
+                for report in self.link.poll(now):
+                    self.reports.put((now, report))
+                fd = self.link.fileno()
+                wait = max(0.0, min(self.link.next_deadline(now) - now, 0.02))
+            if fd is None:
+                self._stop.wait(wait if self.link.connected is False else 0.002)
+                continue
+            with contextlib.suppress(OSError, ValueError):
+                select.select([fd], [], [], wait)

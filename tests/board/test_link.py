@@ -1,0 +1,102 @@
+"""The serial link's own logic: backoff, silence, re-send, loop:// and a bare pty."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import tty
+
+import pytest
+
+from payload_ctrl.board.link import BoardLink
+from payload_ctrl.board.protocol import (
+    COMMAND_IDS,
+    ArmCommand,
+    BacaDecoder,
+    MagnetReport,
+    ParkCommand,
+    Ping,
+    StatusFlags,
+    StatusReport,
+    encode,
+)
+from payload_ctrl.errors import InvalidInputError
+
+
+def status(seq: int = 1, boot: int = 1) -> bytes:
+    return encode(StatusReport(seq, boot, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0))
+
+
+def test_missing_device_is_retried_with_doubling_backoff(tmp_path):
+    # binary fractions of a second, so the sums are exact
+    link = BoardLink(str(tmp_path / "nothing"), backoff_s=0.125, backoff_max_s=0.5)
+    attempts = []
+    for k in range(0, 256):
+        now = k / 128.0
+        before = link.counters.open_failures
+        link.poll(now)
+        if link.counters.open_failures > before:
+            attempts.append(now)
+    gaps = [b - a for a, b in itertools.pairwise(attempts)]
+    assert gaps[:3] == [0.125, 0.25, 0.5]
+    assert set(gaps[3:]) == {0.5}
+    assert not link.connected
+
+
+def test_commands_while_closed_are_counted_and_the_last_is_kept():
+    link = BoardLink("loop://")
+    cmd = ArmCommand(3, (512, 600, 300), (0, 0, 0))
+    assert link.send(cmd, 0.0) is False
+    assert link.send(Ping(), 0.0) is False
+    assert link.counters.not_sent == 2
+    assert link.last_command == cmd  # a ping never replaces it
+
+
+def test_loop_url_resends_the_last_command_on_open():
+    link = BoardLink("loop://")
+    link.send(ParkCommand(9), 0.0)
+    assert link.open(0.0)
+    echo = link._port.read(100)  # loop:// returns what was written
+    assert BacaDecoder(COMMAND_IDS).feed(echo) == [ParkCommand(9), Ping()]
+    assert link.counters.resent == 1
+
+
+def test_echoed_commands_are_not_taken_as_reports():
+    link = BoardLink("loop://")
+    link.open(0.0)
+    link.send(ParkCommand(1), 0.0)
+    assert link.poll(0.01) == []
+    assert link.drops.unknown_id == 2  # the ping sent on open and the park
+
+
+def test_pty_reports_liveness_silence_reopens_and_resets_are_counted():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    try:
+        link = BoardLink(path, status_timeout_s=0.2, reopen_after_s=0.5)
+        assert link.open(0.0) and link.fileno() is not None
+        os.write(master, status(boot=1) + b"\x00garbage" + status(boot=2))
+        reports = []
+        for k in range(50):
+            reports += link.poll(0.001 * k)
+            if len(reports) == 2:
+                break
+        assert [r.boot_count for r in reports if isinstance(r, StatusReport)] == [1, 2]
+        assert link.counters.board_resets == 1 and link.drops.garbage_bytes == 8
+        assert link.alive(0.1)
+        link.poll(0.3)
+        assert not link.alive(0.3) and link.counters.timeouts == 1
+        link.poll(0.7)  # no status for 0.5 s: close and reopen
+        assert not link.connected
+        link.poll(0.8)
+        assert link.connected and link.counters.opens == 2
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_timing_settings_are_refused(bad):
+    with pytest.raises(InvalidInputError):
+        BoardLink("loop://", status_timeout_s=bad)

@@ -25,6 +25,8 @@ class BoardCounters:
     tx_lost_in_reset: int = 0
     rx_lost_in_reset: int = 0
     brownouts: int = 0
+    late_jumps: int = 0
+    """Times ``advance`` gave up catching up with the clock and jumped."""
 
 
 @dataclass(slots=True)
@@ -95,6 +97,24 @@ class BoardModel:
         if out:
             self.tx.push(self.tx_faults.apply(out), now)
         return self.tx.pop_due(now)
+
+    def advance(self, now: float, max_steps: int = 2000) -> bytes:
+        """``step`` through every firmware deadline up to ``now``, then at ``now``.
+
+        A real-time loop that woke late still gets the bytes a board would have sent on time
+        (the pacer keeps their wire times), instead of a gap on the wire. Beyond ``max_steps``
+        deadlines the model jumps to ``now`` (counted in ``counters.late_jumps``).
+        """
+        out = bytearray()
+        for _ in range(max_steps):
+            due = self.firmware.next_deadline()
+            if not self._last_now < due < now:
+                break
+            out += self.step(due)
+        else:
+            self.counters.late_jumps += 1
+        out += self.step(now)
+        return bytes(out)
 
     def next_deadline(self) -> float:
         """The next time (s) something happens without new input."""

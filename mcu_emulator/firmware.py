@@ -48,6 +48,8 @@ from payload_ctrl.kinematics.arm import ArmModel, default_arm
 
 Ticks3 = tuple[int, int, int]
 STATUS_FRAME_BYTES = payload_size(MsgId.STATUS) + 4
+TX_RING_BYTES = 128
+"""The firmware's UART transmit ring buffer (DMA reads from it): four STATUS frames."""
 """'b', size, id, payload, checksum."""
 _POLL_FIRST = Addr.PRESENT_POSITION
 _POLL_LEN = Addr.MOVING - Addr.PRESENT_POSITION + 1
@@ -199,8 +201,8 @@ class Firmware:
     def step(self, now: float, tx_backlog: int = 0) -> bytes:
         """Run the main loop up to ``now`` (s); returns the bytes to send to the companion.
 
-        ``tx_backlog``: bytes still queued in the UART from before; a periodic STATUS is skipped
-        (counted) while more than one frame is waiting, as a DMA transfer cannot be restarted.
+        ``tx_backlog``: bytes still queued in the UART from before; a periodic STATUS that would
+        not fit in the TX_RING_BYTES ring buffer is skipped (counted in ``statuses_skipped``).
         """
         if not self._booted:
             self.boot(now)
@@ -223,7 +225,7 @@ class Firmware:
             self.flags &= ~StatusFlags.PARKING
         if now >= self._next_status:
             self._next_status = max(self._next_status + self.config.status_period_s, now)
-            if tx_backlog + len(self._tx) <= STATUS_FRAME_BYTES:
+            if tx_backlog + len(self._tx) + STATUS_FRAME_BYTES <= TX_RING_BYTES:
                 self._send_status()
             else:
                 self.counters.statuses_skipped += 1

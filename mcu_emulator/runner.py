@@ -219,6 +219,7 @@ class EmulatedBoard:
             if port is not None and port.fd in ready:
                 data = port.read()
                 if data:
+                    self._unsent += self.model.advance(now)
                     self.model.receive(data, now)
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
                 data = servo_port.read()
@@ -228,7 +229,7 @@ class EmulatedBoard:
                 answer = self._servo_tx.pop_due(now)
                 if answer:
                     servo_port.write(answer)
-            self._unsent += self.model.step(now)
+            self._unsent += self.model.advance(now)
             self._flush()
 
     def _flush(self) -> None:

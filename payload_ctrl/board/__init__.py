@@ -1,0 +1,78 @@
+"""The board link: the BaCa wire protocol (docs/board-protocol.md), the conversion to the core's
+events, and the serial link.
+
+``protocol`` and ``convert`` are sans-I/O; ``link`` owns the serial port (import it explicitly:
+it imports pyserial).
+"""
+
+from payload_ctrl.board.convert import (
+    board_limits,
+    command_frame,
+    magnet_op,
+    refusal_event,
+    report_event,
+    speed_units,
+    status_event,
+    wire_seq,
+)
+from payload_ctrl.board.protocol import (
+    COMMAND_IDS,
+    NO_POSITION,
+    NO_SEQ,
+    REPORT_IDS,
+    ArmCommand,
+    BacaDecoder,
+    Command,
+    DecoderCounters,
+    DropReason,
+    MagnetCommand,
+    MagnetOp,
+    MagnetReport,
+    Message,
+    MsgId,
+    ParkCommand,
+    Ping,
+    RefusalReason,
+    RefusalReport,
+    Rejected,
+    Report,
+    ServoReport,
+    StatusFlags,
+    StatusReport,
+    encode,
+)
+
+__all__ = [
+    "COMMAND_IDS",
+    "NO_POSITION",
+    "NO_SEQ",
+    "REPORT_IDS",
+    "ArmCommand",
+    "BacaDecoder",
+    "Command",
+    "DecoderCounters",
+    "DropReason",
+    "MagnetCommand",
+    "MagnetOp",
+    "MagnetReport",
+    "Message",
+    "MsgId",
+    "ParkCommand",
+    "Ping",
+    "RefusalReason",
+    "RefusalReport",
+    "Rejected",
+    "Report",
+    "ServoReport",
+    "StatusFlags",
+    "StatusReport",
+    "board_limits",
+    "command_frame",
+    "encode",
+    "magnet_op",
+    "refusal_event",
+    "report_event",
+    "speed_units",
+    "status_event",
+    "wire_seq",
+]

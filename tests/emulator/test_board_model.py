@@ -220,3 +220,21 @@ def test_line_faults_are_seen_by_the_companion_decoder_and_counted_by_the_board(
     assert sim.decoder.counters.dropped > 0
     assert 20 <= len(statuses) < 40  # 0.99 ** 32: about 72 % of 40 frames arrive whole
     assert all(isinstance(r, StatusReport) for _, r in statuses)
+
+
+def test_a_late_loop_that_advances_gets_what_an_on_time_board_sends():
+    def frames(step_s: float, advance: bool) -> int:
+        board = BoardModel(config=FirmwareConfig.for_arm(status_hz=1000.0), start_ticks=PARK)
+        sim = SimCompanion(board)
+        now = 0.0
+        sim.decoder.feed(board.step(now))  # power on at 0 in both cases
+        while now < 1.0:
+            now += step_s
+            out = board.advance(now) if advance else board.step(now)
+            sim.decoder.feed(out)
+        return sim.decoder.counters.frames
+
+    on_time = frames(0.0005, advance=False)
+    assert on_time >= 355  # the wire limit at 115200: 360 STATUS frames a second
+    assert frames(0.05, advance=True) >= on_time - 2
+    assert frames(0.05, advance=False) < on_time - 100  # without catching up the wire idles

@@ -210,3 +210,24 @@ def test_the_servo_bus_pty_speaks_protocol_1(tmp_path: Path):
         assert PacketDecoder().feed(answer)[0].ident == 2
         (p,) = PacketDecoder().feed(answer2)
         assert (p.ident, p.code, p.params) == (3, 0, b"\x03")
+
+
+def test_threaded_link_delivers_reports_and_sends(board: EmulatedBoard):
+    from payload_ctrl.board.link import BoardLinkThread
+
+    threaded = BoardLinkThread(BoardLink(board.path)).start()
+    try:
+        _, first = threaded.reports.get(timeout=2.0)
+        assert isinstance(first, StatusReport)
+        assert threaded.send(ArmCommand(11, PARK, (0, 0, 0)))
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            _, r = threaded.reports.get(timeout=1.0)
+            if isinstance(r, StatusReport) and r.last_seq == 11:
+                break
+        else:
+            raise AssertionError("the command was not taken")
+        assert threaded.alive()
+    finally:
+        threaded.stop()
+    assert not threaded.link.connected

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import random
 import signal
 import sys
@@ -126,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         ),
         attitude_hz=args.attitude_hz,
     )
+    os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
     links = [
         mavutil.mavlink_connection(url, source_system=1, source_component=1, dialect="common")
         for url in args.link

@@ -1,0 +1,205 @@
+"""A scripted ground station: finds the arm, takes control and runs a capture cycle.
+
+It speaks only standard MAVLink (COMMAND_LONG with the dialect's command numbers, COMMAND_ACK,
+NAMED_VALUE_INT / DEBUG_VECT mirrors), so it works through an autopilot that drops the dialect's
+own messages. Commands are sent the way MAVSDK does: wait for the ACK (IN_PROGRESS restarts the
+wait), retry with ``confirmation`` + 1, at most three times.
+
+Run: ``python -m sitl_scripts.ground_station --link udpout:127.0.0.1:14550``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil
+
+MAV_TYPE_GRIPPER = 48
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_CMD_DO_GRIPPER = 211
+MAV_CMD_PAYLOAD_MOVE = 47100
+MAV_CMD_PAYLOAD_HOLD = 47101
+MAV_CMD_PAYLOAD_PARK = 47102
+MAV_CMD_PAYLOAD_STOP = 47103
+MAV_CMD_PAYLOAD_CONTROL = 47104
+FRAME_BODY_FRD = 12
+FRAME_LEVEL = 20
+MAGNET_KEEP, MAGNET_GRAB, MAGNET_RELEASE = 0, 1, 2
+GRIPPER_RELEASE, GRIPPER_GRAB = 0, 1
+
+RESULT_NAMES = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+    10: "NOT_IN_CONTROL",
+}
+ARM_STATES = ["BOOTING", "PARKED", "IDLE", "MOVING", "HOLDING", "FAULT"]
+MAGNET_STATES = ["OFF", "MAGNETISING", "ON", "DEMAGNETISING", "UNKNOWN"]
+
+
+@dataclass
+class Event:
+    """One line of the timeline: seconds since the start, what, and details."""
+
+    t_s: float
+    what: str
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+class GroundStation:
+    """A minimal ground station over one pymavlink link (sysid 255, compid 190)."""
+
+    def __init__(self, url: str, sysid: int = 255, compid: int = 190) -> None:
+        os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
+        self.link = mavutil.mavlink_connection(
+            url, source_system=sysid, source_component=compid, dialect="common"
+        )
+        self.link.mav.robust_parsing = True
+        self.start = time.monotonic()
+        self.timeline: list[Event] = []
+        self.target: tuple[int, int] | None = None
+        self.arm_state = "?"
+        self.magnet_state = "?"
+        self.joints: tuple[float, float, float] | None = None
+        self._next_heartbeat = 0.0
+
+    def now(self) -> float:
+        return time.monotonic() - self.start
+
+    def log(self, what: str, **detail: Any) -> None:
+        self.timeline.append(Event(round(self.now(), 3), what, detail))
+
+    def pump(self, seconds: float) -> list[Any]:
+        """Receive for ``seconds``, keeping heartbeats going; returns the messages seen."""
+        end = time.monotonic() + seconds
+        seen: list[Any] = []
+        while True:
+            if time.monotonic() >= self._next_heartbeat:
+                self._next_heartbeat = time.monotonic() + 1.0
+                self.link.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4)
+            msg = self.link.recv_msg()
+            if msg is None:
+                if time.monotonic() >= end:
+                    return seen
+                time.sleep(0.002)
+                continue
+            seen.append(msg)
+            self._observe(msg)
+
+    def _observe(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.type == MAV_TYPE_GRIPPER and self.target is None:
+            self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+            self.log("arm found", sysid=self.target[0], compid=self.target[1])
+        elif kind == "NAMED_VALUE_INT" and msg.name == "PC_STATE":
+            arm = ARM_STATES[msg.value & 0xFF] if (msg.value & 0xFF) < 6 else "?"
+            mag = (msg.value >> 8) & 0xFF
+            magnet = MAGNET_STATES[mag] if mag < 5 else "?"
+            if (arm, magnet) != (self.arm_state, self.magnet_state):
+                self.arm_state, self.magnet_state = arm, magnet
+                self.log("state", arm=arm, magnet=magnet)
+        elif kind == "DEBUG_VECT" and msg.name == "PC_JOINTS":
+            self.joints = (msg.x, msg.y, msg.z)
+        elif kind == "STATUSTEXT":
+            self.log("statustext", text=msg.text)
+
+    def wait_for_arm(self, timeout_s: float = 15.0) -> None:
+        end = time.monotonic() + timeout_s
+        while self.target is None:
+            if time.monotonic() > end:
+                raise TimeoutError("no arm heartbeat (MAV_TYPE_GRIPPER) heard")
+            self.pump(0.1)
+
+    def wait_for_state(self, arm: str, timeout_s: float = 15.0) -> None:
+        end = time.monotonic() + timeout_s
+        while self.arm_state != arm:
+            if time.monotonic() > end:
+                raise TimeoutError(f"arm never reached {arm} (is {self.arm_state})")
+            self.pump(0.1)
+
+    def command(
+        self, name: str, command: int, params: tuple[float, ...], timeout_s: float = 20.0
+    ) -> int:
+        """Send COMMAND_LONG and wait for its final ACK; returns the MAV_RESULT."""
+        assert self.target is not None
+        p = list(params) + [0.0] * (7 - len(params))
+        started = time.monotonic()
+        self.log("command", name=name, params=[v if math.isfinite(v) else None for v in p])
+        for confirmation in range(4):
+            self.link.mav.command_long_send(*self.target, command, confirmation, *p)
+            wait_until = time.monotonic() + 1.5
+            while time.monotonic() < wait_until and time.monotonic() - started < timeout_s:
+                for msg in self.pump(0.05):
+                    if msg.get_type() != "COMMAND_ACK" or msg.command != command:
+                        continue
+                    result = msg.result
+                    if result == 5:  # IN_PROGRESS: wait on
+                        wait_until = time.monotonic() + 1.5
+                        continue
+                    self.log(
+                        "ack",
+                        name=name,
+                        result=RESULT_NAMES.get(result, str(result)),
+                        seconds=round(time.monotonic() - started, 3),
+                    )
+                    return int(result)
+        self.log("ack", name=name, result="NO ANSWER")
+        return -1
+
+
+def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> bool:
+    """The capture cycle: above the target, descend, grab, lift, park, release."""
+    x, y, z = target_level_m
+    gcs.wait_for_arm()
+    gcs.wait_for_state("PARKED")
+    steps: list[tuple[str, int, tuple[float, ...]]] = [
+        ("take control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)),
+        (
+            "above the target",
+            MAV_CMD_PAYLOAD_MOVE,
+            (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.06),
+        ),
+        ("descend and grab", MAV_CMD_PAYLOAD_MOVE, (FRAME_LEVEL, MAGNET_GRAB, 0, 0, x, y, z)),
+        ("lift", MAV_CMD_PAYLOAD_MOVE, (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.08)),
+        ("park", MAV_CMD_PAYLOAD_PARK, ()),
+        ("release", MAV_CMD_DO_GRIPPER, (0.0, GRIPPER_RELEASE)),
+        ("give control back", MAV_CMD_PAYLOAD_CONTROL, (2.0,)),
+    ]
+    for name, command, params in steps:
+        if gcs.command(name, command, params) != 0:
+            return False
+    gcs.pump(0.5)
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.ground_station")
+    parser.add_argument("--link", required=True, help="pymavlink connection URL")
+    parser.add_argument("--target", default="0.10,0.0,0.26", help="level-frame target x,y,z (m)")
+    parser.add_argument("--json", help="write the timeline here")
+    args = parser.parse_args(argv)
+    x, y, z = (float(v) for v in args.target.split(","))
+    gcs = GroundStation(args.link)
+    ok = capture(gcs, (x, y, z))
+    for e in gcs.timeline:
+        print(f"{e.t_s:8.3f}  {e.what:<11} {json.dumps(e.detail)}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump([e.__dict__ for e in gcs.timeline], f, indent=1)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from payload_ctrl import __version__
+from payload_ctrl.config import load_config
+from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.tools import solve, workspace
 
@@ -31,20 +33,39 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="payload-ctrl", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"payload-ctrl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    solve.add_arguments(
-        sub.add_parser("solve", help="inverse kinematics and the solution choice for a target")
-    )
-    workspace.add_arguments(
-        sub.add_parser("workspace", help="plot the allowed, reachable workspace")
-    )
+    commands = {
+        "solve": (solve.add_arguments, "inverse kinematics and the solution choice for a target"),
+        "workspace": (workspace.add_arguments, "plot the allowed, reachable workspace"),
+        "config": (_config_arguments, "print the effective configuration"),
+    }
+    for name, (add, text) in commands.items():
+        command = sub.add_parser(name, help=text)
+        command.add_argument("--config", metavar="FILE", help="TOML configuration file")
+        add(command)
     return parser
+
+
+def _config_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--dump", action="store_true", required=True, help="print it as TOML (defaults + file)"
+    )
+
+
+def _context(path: str | None) -> solve.SolveContext:
+    """The arm, region and mount of the configuration file (defaults without one)."""
+    if path is None:
+        return solve.default_context()
+    config = load_config(path)
+    return solve.SolveContext(config.to_arm_model(), config.to_work_region(), config.to_mount())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``payload-ctrl`` console script."""
     args = build_parser().parse_args(argv)
-    ctx = solve.default_context()
+    if args.command == "config":
+        return config_dump_main(args.config)
     try:
+        ctx = _context(args.config)
         if args.command == "solve":
             return solve.run(args, ctx, sys.stdin, sys.stdout)
         if args.command == "workspace":

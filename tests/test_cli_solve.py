@@ -98,3 +98,29 @@ def test_workspace_plot_writes_a_png(tmp_path: Path):
     out = run("workspace", "--plot", str(target), "--step-mm", "10")
     assert out.returncode == 0, out.stderr
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_config_dump_loads_back_and_a_bad_file_names_the_key(tmp_path: Path):
+    out = run("config", "--dump")
+    assert out.returncode == 0
+    dumped = tmp_path / "dumped.toml"
+    dumped.write_text(out.stdout)
+    again = run("config", "--dump", "--config", str(dumped))
+    assert again.stdout == out.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[control]\ntilt_limit_deg = nan\n")
+    refused = run("config", "--dump", "--config", str(bad))
+    assert refused.returncode == 2
+    assert refused.stdout == ""
+    assert refused.stderr.startswith("error: control.tilt_limit_deg")
+
+
+def test_solve_uses_the_work_region_of_the_config_file(tmp_path: Path):
+    cfg = tmp_path / "narrow.toml"
+    cfg.write_text(
+        "[region]\nallowed = [{name = 'narrow', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.3]}]\n"
+    )
+    assert run("solve", "0.14", "0", "0.2").returncode == 0
+    out = run("solve", "0.14", "0", "0.2", "--config", str(cfg))
+    assert out.returncode == 1
+    assert "end-effector outside the allowed region" in out.stdout

@@ -143,8 +143,11 @@ class ControllerStatus:
     intercepting: bool
     hold_frozen: bool
     attitude_fresh: bool
+    attitude_age_s: float
+    position_fresh: bool
     tilt_rad: float
     board_alive: bool
+    board_age_s: float
     board_boot_count: int
     servo_errors: tuple[int, int, int]
     active_request: int
@@ -294,8 +297,11 @@ class Controller:
             intercepting=hold is not None and hold.intercept,
             hold_frozen=hold is not None and bool(hold.frozen_reason),
             attitude_fresh=estimate is not None,
+            attitude_age_s=now - self._attitude_arrival_s,
+            position_fresh=now - self._position_arrival_s <= self.settings.position_stale_s,
             tilt_rad=estimate.tilt_rad if estimate is not None else math.nan,
             board_alive=board is not None and not self._board_lost,
+            board_age_s=now - self._board_arrival_s,
             board_boot_count=board.boot_count if board is not None else -1,
             servo_errors=board.servo_errors if board is not None else (0, 0, 0),
             active_request=self._action.request_id if self._action is not None else -1,

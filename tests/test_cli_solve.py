@@ -118,7 +118,8 @@ def test_config_dump_loads_back_and_a_bad_file_names_the_key(tmp_path: Path):
 def test_solve_uses_the_work_region_of_the_config_file(tmp_path: Path):
     cfg = tmp_path / "narrow.toml"
     cfg.write_text(
-        "[region]\nallowed = [{name = 'narrow', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.3]}]\n"
+        "[region]\n"
+        "allowed = [{name = 'narrow', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.3]}]\n"
     )
     assert run("solve", "0.14", "0", "0.2").returncode == 0
     out = run("solve", "0.14", "0", "0.2", "--config", str(cfg))

@@ -1,0 +1,258 @@
+<?xml version="1.0"?>
+<!--
+  payload-ctrl MAVLink dialect: a drone-mounted 3-joint arm with an electro-permanent magnet.
+
+  Regenerate the Python module with:  python -m mavlink_defs.generate
+  (wire protocol 2.0; the output goes to mavlink_defs/generated/payload_ctrl.py).
+
+  common.xml, standard.xml and minimal.xml next to this file are verbatim copies of the ones bundled
+  with pymavlink 2.4.50, so that the include resolves from an installed package.
+
+  Id choice (private ranges):
+  - Messages 54100-54101: above 255 (MAVLink 2 only) and outside every allocated block
+    (common 0-12999, ArduPilot 11000-11099, cubepilot 50000-50099, csAirLink 52000-52609,
+    reserved 53000-53999, storm32/AVSSUAS 60000-60099).
+  - Commands 47100-47104: outside common (0-39999, 42006, 42600, 43000-43099), ASLUAV (40000-40999),
+    ArduPilot (42000-42999, 43005) and storm32/AVSSUAS (60000-60099).
+  Custom messages do not cross an autopilot (it drops packets whose CRC_EXTRA it does not know);
+  the commands do, inside COMMAND_LONG / COMMAND_INT. Everything a user needs works with the
+  commands and standard messages; the two messages are the richer channel on direct links.
+-->
+<mavlink>
+  <include>common.xml</include>
+  <enums>
+    <enum name="PAYLOAD_ARM_STATE">
+      <description>Arm state machine, driven by the board's status (payload_ctrl.core.events.ArmState).</description>
+      <entry value="0" name="PAYLOAD_ARM_STATE_BOOTING">
+        <description>Waiting for the first board status.</description>
+      </entry>
+      <entry value="1" name="PAYLOAD_ARM_STATE_PARKED">
+        <description>At the parking pose.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_ARM_STATE_IDLE">
+        <description>Standing still away from the parking pose.</description>
+      </entry>
+      <entry value="3" name="PAYLOAD_ARM_STATE_MOVING">
+        <description>Moving to a goal.</description>
+      </entry>
+      <entry value="4" name="PAYLOAD_ARM_STATE_HOLDING">
+        <description>Holding a point fixed against the vehicle's sway, or tracking a streamed target.</description>
+      </entry>
+      <entry value="5" name="PAYLOAD_ARM_STATE_FAULT">
+        <description>The board or a servo reports a fault; motion commands are refused.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_MAGNET_STATE">
+      <description>The magnet as the board reports it (payload_ctrl.core.events.MagnetState).</description>
+      <entry value="0" name="PAYLOAD_MAGNET_STATE_OFF">
+        <description>Demagnetised: holds nothing.</description>
+      </entry>
+      <entry value="1" name="PAYLOAD_MAGNET_STATE_MAGNETISING">
+        <description>Magnetising cycle running.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_MAGNET_STATE_ON">
+        <description>Magnetised: holds a load without power.</description>
+      </entry>
+      <entry value="3" name="PAYLOAD_MAGNET_STATE_DEMAGNETISING">
+        <description>Demagnetising cycle running.</description>
+      </entry>
+      <entry value="4" name="PAYLOAD_MAGNET_STATE_UNKNOWN">
+        <description>Not reported yet.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_MAGNET_ACTION">
+      <description>What to do with the magnet after a move arrives (payload_ctrl.core.events.MagnetAction).</description>
+      <entry value="0" name="PAYLOAD_MAGNET_ACTION_KEEP">
+        <description>Leave the magnet as it is (also the meaning of an unset parameter: 0 or NaN).</description>
+      </entry>
+      <entry value="1" name="PAYLOAD_MAGNET_ACTION_GRAB">
+        <description>Magnetise after arrival.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_MAGNET_ACTION_RELEASE">
+        <description>Demagnetise after arrival.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_REFUSAL">
+      <description>Why a request or target was refused (payload_ctrl.core.events.Refusal).</description>
+      <entry value="0" name="PAYLOAD_REFUSAL_NONE">
+        <description>Nothing refused.</description>
+      </entry>
+      <entry value="1" name="PAYLOAD_REFUSAL_NOT_FINITE">
+        <description>A number was NaN or infinite.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_REFUSAL_OUT_OF_RANGE">
+        <description>A number was outside its allowed range.</description>
+      </entry>
+      <entry value="3" name="PAYLOAD_REFUSAL_UNKNOWN_FRAME">
+        <description>The frame is not one of PAYLOAD_FRAME.</description>
+      </entry>
+      <entry value="4" name="PAYLOAD_REFUSAL_OUT_OF_REACH">
+        <description>The point is farther than the arm reaches.</description>
+      </entry>
+      <entry value="5" name="PAYLOAD_REFUSAL_JOINT_LIMIT">
+        <description>Every solution violates a joint limit.</description>
+      </entry>
+      <entry value="6" name="PAYLOAD_REFUSAL_WORK_REGION">
+        <description>Every solution leaves the work region.</description>
+      </entry>
+      <entry value="7" name="PAYLOAD_REFUSAL_STALE_ATTITUDE">
+        <description>The vehicle's attitude is too old to correct for tilt.</description>
+      </entry>
+      <entry value="8" name="PAYLOAD_REFUSAL_TILT_LIMIT">
+        <description>The vehicle is tilted beyond the limit.</description>
+      </entry>
+      <entry value="9" name="PAYLOAD_REFUSAL_NO_POSITION">
+        <description>A LOCAL_NED target needs the vehicle's position (LOCAL_POSITION_NED), which is missing or stale.</description>
+      </entry>
+      <entry value="10" name="PAYLOAD_REFUSAL_BOARD_FAULT">
+        <description>The board reports a fault.</description>
+      </entry>
+      <entry value="11" name="PAYLOAD_REFUSAL_BOARD_REFUSED">
+        <description>The board refused the command.</description>
+      </entry>
+      <entry value="12" name="PAYLOAD_REFUSAL_NOT_IN_CONTROL">
+        <description>The sender does not hold control of the arm.</description>
+      </entry>
+      <entry value="13" name="PAYLOAD_REFUSAL_BUSY">
+        <description>A conflicting action is running.</description>
+      </entry>
+      <entry value="14" name="PAYLOAD_REFUSAL_TIMEOUT">
+        <description>The action did not finish in time.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_FRAME">
+      <description>Frames a target can be given in. The values are the MAV_FRAME numbers of the same frames, so COMMAND_INT's frame field and COMMAND_LONG's param 1 use one vocabulary.</description>
+      <entry value="1" name="PAYLOAD_FRAME_LOCAL_NED">
+        <description>MAV_FRAME_LOCAL_NED: a point in the autopilot's local NED frame (m); needs LOCAL_POSITION_NED.</description>
+      </entry>
+      <entry value="12" name="PAYLOAD_FRAME_BODY_FRD">
+        <description>MAV_FRAME_BODY_FRD: the arm base frame (X forward, Y right, Z down), fixed to the vehicle body (m). The default when the frame is unset (0 or NaN in COMMAND_LONG).</description>
+      </entry>
+      <entry value="20" name="PAYLOAD_FRAME_LEVEL">
+        <description>MAV_FRAME_LOCAL_FRD: gravity- and heading-aligned, origin at the arm base (m): the body frame rotated back by roll and pitch.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_STATUS_FLAGS" bitmask="true">
+      <description>Health and mode bits of PAYLOAD_ARM_STATUS.flags (and the PC_FLAGS NAMED_VALUE_INT mirror).</description>
+      <entry value="1" name="PAYLOAD_STATUS_FLAGS_BOARD_LINK_OK">
+        <description>A board status arrived within the board timeout.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_STATUS_FLAGS_ATTITUDE_OK">
+        <description>The vehicle's attitude is fresh enough to correct for tilt.</description>
+      </entry>
+      <entry value="4" name="PAYLOAD_STATUS_FLAGS_POSITION_OK">
+        <description>The vehicle's local position is fresh (LOCAL_NED targets possible).</description>
+      </entry>
+      <entry value="8" name="PAYLOAD_STATUS_FLAGS_CONTROLLED">
+        <description>A sender holds control of the arm (controller_sysid / controller_compid).</description>
+      </entry>
+      <entry value="16" name="PAYLOAD_STATUS_FLAGS_TRACKING">
+        <description>A hold or a streamed target is being followed.</description>
+      </entry>
+      <entry value="32" name="PAYLOAD_STATUS_FLAGS_SERVO_ERROR">
+        <description>A servo reports an error (overload, overheating, voltage).</description>
+      </entry>
+      <entry value="64" name="PAYLOAD_STATUS_FLAGS_BOARD_FAULT">
+        <description>The board reports a fault.</description>
+      </entry>
+      <entry value="128" name="PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED">
+        <description>Unsigned MAVLink packets are refused.</description>
+      </entry>
+    </enum>
+    <enum name="PAYLOAD_CONTROL_ACTION">
+      <description>Param 1 of MAV_CMD_PAYLOAD_CONTROL.</description>
+      <entry value="1" name="PAYLOAD_CONTROL_ACTION_TAKE">
+        <description>Take control of the arm for the sender.</description>
+      </entry>
+      <entry value="2" name="PAYLOAD_CONTROL_ACTION_RELEASE">
+        <description>Give control back (only the controller can).</description>
+      </entry>
+    </enum>
+    <enum name="MAV_CMD">
+      <entry value="47100" name="MAV_CMD_PAYLOAD_MOVE" hasLocation="false" isDestination="false">
+        <description>Move the magnet to a point, then apply a magnet action. Answered with IN_PROGRESS (with progress) until the arm arrives, then ACCEPTED or FAILED. COMMAND_INT: the frame field gives the frame, x and y are metres * 1e4, param 1 is ignored.</description>
+        <param index="1" label="Frame" enum="PAYLOAD_FRAME">Frame of the point (COMMAND_LONG only). 0 or NaN: PAYLOAD_FRAME_BODY_FRD.</param>
+        <param index="2" label="Magnet" enum="PAYLOAD_MAGNET_ACTION">Magnet action after arrival. 0 or NaN: keep.</param>
+        <param index="3">Empty</param>
+        <param index="4">Empty</param>
+        <param index="5" label="X" units="m">X of the point.</param>
+        <param index="6" label="Y" units="m">Y of the point.</param>
+        <param index="7" label="Z" units="m">Z of the point.</param>
+      </entry>
+      <entry value="47101" name="MAV_CMD_PAYLOAD_HOLD" hasLocation="false" isDestination="false">
+        <description>Move the magnet to a point and hold it fixed in the level frame against the vehicle's sway until another command ends it. ACKs and parameters as MAV_CMD_PAYLOAD_MOVE (ACCEPTED once the point is reached).</description>
+        <param index="1" label="Frame" enum="PAYLOAD_FRAME">Frame of the point (COMMAND_LONG only). 0 or NaN: PAYLOAD_FRAME_BODY_FRD.</param>
+        <param index="2" label="Magnet" enum="PAYLOAD_MAGNET_ACTION">Magnet action after arrival. 0 or NaN: keep.</param>
+        <param index="3">Empty</param>
+        <param index="4">Empty</param>
+        <param index="5" label="X" units="m">X of the point.</param>
+        <param index="6" label="Y" units="m">Y of the point.</param>
+        <param index="7" label="Z" units="m">Z of the point.</param>
+      </entry>
+      <entry value="47102" name="MAV_CMD_PAYLOAD_PARK" hasLocation="false" isDestination="false">
+        <description>Move to the parking pose; the magnet is left as it is. IN_PROGRESS, then ACCEPTED or FAILED.</description>
+        <param index="1">Empty</param>
+        <param index="2">Empty</param>
+        <param index="3">Empty</param>
+        <param index="4">Empty</param>
+        <param index="5">Empty</param>
+        <param index="6">Empty</param>
+        <param index="7">Empty</param>
+      </entry>
+      <entry value="47103" name="MAV_CMD_PAYLOAD_STOP" hasLocation="false" isDestination="false">
+        <description>Stop where the arm is now, ending any move, hold or tracking; the magnet is left as it is. Accepted from any sender (a safety action), also when another sender holds control.</description>
+        <param index="1">Empty</param>
+        <param index="2">Empty</param>
+        <param index="3">Empty</param>
+        <param index="4">Empty</param>
+        <param index="5">Empty</param>
+        <param index="6">Empty</param>
+        <param index="7">Empty</param>
+      </entry>
+      <entry value="47104" name="MAV_CMD_PAYLOAD_CONTROL" hasLocation="false" isDestination="false">
+        <description>Take or release control of the arm (the gimbal protocol v2 pattern). While a sender holds control, motion commands and targets from anyone else get MAV_RESULT 10 (NOT_IN_CONTROL). Control lapses when nothing has been heard from the controller for the control timeout.</description>
+        <param index="1" label="Action" enum="PAYLOAD_CONTROL_ACTION">Take or release.</param>
+        <param index="2" label="Take over" minValue="0" maxValue="1" increment="1">1: take control even if another sender holds it. 0 or NaN: take only when free.</param>
+        <param index="3">Empty</param>
+        <param index="4">Empty</param>
+        <param index="5">Empty</param>
+        <param index="6">Empty</param>
+        <param index="7">Empty</param>
+      </entry>
+    </enum>
+  </enums>
+  <messages>
+    <message id="54100" name="PAYLOAD_ARM_TARGET">
+      <description>A streamed target for the arm (e.g. from a vision node at 10-50 Hz): the arm tracks it and holds or intercepts it. Direct links only (an autopilot drops it): through an autopilot use MAV_CMD_PAYLOAD_HOLD.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Vehicle time of the measurement (time since the autopilot's boot); 0 if unknown.</field>
+      <field type="uint8_t" name="target_system">System ID of the arm.</field>
+      <field type="uint8_t" name="target_component">Component ID of the arm (0: any).</field>
+      <field type="uint8_t" name="frame" enum="PAYLOAD_FRAME">Frame of position and velocity.</field>
+      <field type="float" name="x" units="m">X of the target.</field>
+      <field type="float" name="y" units="m">Y of the target.</field>
+      <field type="float" name="z" units="m">Z of the target.</field>
+      <field type="float" name="vx" units="m/s">X velocity of the target; NaN if unknown.</field>
+      <field type="float" name="vy" units="m/s">Y velocity of the target; NaN if unknown.</field>
+      <field type="float" name="vz" units="m/s">Z velocity of the target; NaN if unknown.</field>
+    </message>
+    <message id="54101" name="PAYLOAD_ARM_STATUS">
+      <description>Arm and magnet status, sent at the status rate (default 10 Hz). Unknown values are NaN. Direct links only: through an autopilot the same content is mirrored in NAMED_VALUE_INT / NAMED_VALUE_FLOAT / DEBUG_VECT (see docs/mavlink.md).</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Time since the component started.</field>
+      <field type="uint8_t" name="arm_state" enum="PAYLOAD_ARM_STATE">Arm state.</field>
+      <field type="uint8_t" name="magnet_state" enum="PAYLOAD_MAGNET_STATE">Magnet state as the board reports it.</field>
+      <field type="uint32_t" name="flags" enum="PAYLOAD_STATUS_FLAGS" display="bitmask">Health and mode bits.</field>
+      <field type="float[3]" name="joints" units="rad">Measured joint angles J1, J2, J3.</field>
+      <field type="float[3]" name="joints_goal" units="rad">Goal joint angles J1, J2, J3; NaN when there is no goal.</field>
+      <field type="float[3]" name="end_effector" units="m">End-effector (magnet) position in the arm base frame (BODY_FRD).</field>
+      <field type="float" name="phi_c" units="rad">Corrected ground angle phi_c in force (thesis eq. 3.25 corrected for tilt).</field>
+      <field type="uint32_t" name="refusal_count">Requests and targets refused since start.</field>
+      <field type="uint32_t" name="error_count">Board and servo errors since start.</field>
+      <field type="uint8_t" name="last_refusal" enum="PAYLOAD_REFUSAL">Reason of the latest refusal.</field>
+      <field type="uint16_t" name="board_age_ms" units="ms">Age of the latest board status; 65535 if none or older.</field>
+      <field type="uint16_t" name="attitude_age_ms" units="ms">Age of the latest vehicle attitude; 65535 if none or older.</field>
+      <field type="uint8_t" name="controller_sysid">System ID of the sender in control; 0 if none.</field>
+      <field type="uint8_t" name="controller_compid">Component ID of the sender in control; 0 if none.</field>
+      <field type="uint32_t" name="link_drop_count">MAVLink packets dropped since start (bad CRC, unknown id, refused signature, garbage).</field>
+    </message>
+  </messages>
+</mavlink>

@@ -1,0 +1,506 @@
+"""The one module that owns pymavlink: bytes in -> typed events, typed outputs -> bytes.
+
+The dialect is imported explicitly (``mavlink_defs.generated.payload_ctrl``, wire protocol 2.0);
+nothing here reads pymavlink's dialect environment variables, and no ``MAVLink_*_message`` leaves
+this module. :class:`MavlinkCodec` is sans-I/O (it parses with ``MAVLink.parse_buffer`` and packs
+with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge over
+``mavutil.mavlink_connection`` that moves raw bytes only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil
+
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
+from payload_ctrl.errors import ConfigError, InvalidInputError
+from payload_ctrl.mavlink.convert import quaternion_to_euler
+from payload_ctrl.mavlink.messages import (
+    ArmStatusOut,
+    CommandAckOut,
+    CommandEnvelope,
+    DebugVectOut,
+    HeartbeatOut,
+    HeartbeatSeen,
+    LinkDrop,
+    MavlinkIn,
+    MavlinkOut,
+    NamedValueFloatOut,
+    NamedValueIntOut,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValueOut,
+    StatusTextOut,
+    TargetReceived,
+)
+from payload_ctrl.mavlink.signing import SigningConfig
+
+DecodedEvent = AttitudeSample | VehiclePosition | MavlinkIn
+"""What :meth:`MavlinkCodec.decode` yields."""
+
+_SIGNATURE_LEN = 6
+_NEW_STREAM_MAX_LAG = 6_000_000
+"""A new signed stream may start at most 60 s (in 10 us units) behind our timestamp."""
+_RADIO_STATUS = 109
+"""RADIO_STATUS comes from radios that cannot sign: accepted unsigned (MAVLink signing guide)."""
+
+
+@dataclass(slots=True)
+class LinkCounters:
+    """What the codec has seen since it was created (packets, and packets it could not take)."""
+
+    packets: int = 0
+    """Packets decoded and accepted."""
+    ignored: int = 0
+    """Valid packets of messages the component has no use for."""
+    garbage: int = 0
+    """Runs of bytes that were not a packet (bad start byte, truncated datagram)."""
+    bad_packet: int = 0
+    """Packets with a bad CRC, length or header."""
+    unknown_id: int = 0
+    """Packets whose message id the dialect does not know (CRC_EXTRA unknown: not checkable)."""
+    bad_signature: int = 0
+    """Signed packets whose signature does not match our key."""
+    replayed: int = 0
+    """Correctly signed packets whose timestamp did not advance (replays)."""
+    unsigned_refused: int = 0
+    """Unsigned packets refused because signing is required."""
+    by_reason: dict[str, int] = field(default_factory=dict)
+    """Drop counts by :class:`LinkDrop` reason word."""
+
+    @property
+    def dropped(self) -> int:
+        """Packets or byte runs that were dropped, for any reason."""
+        return (
+            self.garbage
+            + self.bad_packet
+            + self.unknown_id
+            + self.bad_signature
+            + self.replayed
+            + self.unsigned_refused
+        )
+
+
+class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
+    """pymavlink's parser with a signature check that tells a forgery from a replay.
+
+    pymavlink's own check records a stream's timestamp before it verifies the signature, so one
+    forged packet with a far-future timestamp would lock the real sender out; here the signature is
+    checked first and only a verified packet moves the stream's timestamp.
+    """
+
+    def __init__(self, src_system: int, src_component: int) -> None:
+        super().__init__(None, srcSystem=src_system, srcComponent=src_component)
+        self.robust_parsing = True
+        self.signature_fault = ""
+        self.signing_required = False
+
+    def decode(self, msgbuf: bytearray) -> Any:
+        self.signature_fault = ""
+        return super().decode(msgbuf)
+
+    def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        key = self.signing.secret_key
+        digest = hashlib.sha256(key + bytes(msgbuf[:-_SIGNATURE_LEN])).digest()
+        if digest[:_SIGNATURE_LEN] != bytes(msgbuf[-_SIGNATURE_LEN:]):
+            self.signature_fault = "signature"
+            return False
+        low, high = struct.unpack_from("<IH", msgbuf, len(msgbuf) - 12)
+        timestamp = low | (high << 32)
+        stream = (msgbuf[-13], src_system, src_component)
+        last = self.signing.stream_timestamps.get(stream)
+        if (last is not None and timestamp <= last) or (
+            last is None and timestamp + _NEW_STREAM_MAX_LAG < self.signing.timestamp
+        ):
+            self.signature_fault = "replay"
+            return False
+        self.signing.stream_timestamps[stream] = timestamp
+        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        return True
+
+    def allow_unsigned(self, _mav: Any, msg_id: int) -> bool:
+        """pymavlink's ``allow_unsigned_callback``: never a failed signature, else per policy."""
+        if self.signature_fault:
+            return False
+        if self.signing_required and msg_id != _RADIO_STATUS:
+            self.signature_fault = "unsigned"
+            return False
+        return True
+
+
+def _text(raw: Any) -> str:
+    """A decoded ``char[N]`` field as ``str`` (pymavlink gives str or bytes by version)."""
+    if isinstance(raw, bytes):
+        return raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+def _ascii(text: str, size: int) -> bytes:
+    """``text`` as at most ``size`` ASCII bytes (others replaced by '?')."""
+    return text.encode("ascii", errors="replace")[:size]
+
+
+class MavlinkCodec:
+    """Sans-I/O MAVLink codec of the payload-ctrl dialect: no sockets, no clock.
+
+    Parameters
+    ----------
+    sysid, compid
+        Our system and component id (the header of everything we encode).
+    signing
+        Signing configuration, or None for an unsigned link.
+
+    Notes
+    -----
+    ``decode`` keeps partial packets between calls (a byte stream: serial, TCP); pass
+    ``packet_boundary=True`` for a datagram, after which a partial packet cannot be completed and
+    is counted as garbage instead of eating the start of the next datagram.
+    """
+
+    def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None) -> None:
+        for name, value in (("sysid", sysid), ("compid", compid)):
+            if not 1 <= value <= 255:
+                raise ConfigError(f"{name} must be 1-255, got {value}")
+        self._mav = _CheckedMAVLink(sysid, compid)
+        self.counters = LinkCounters()
+        self.signing_required = False
+        if signing is not None:
+            self._mav.signing.secret_key = signing.key
+            self._mav.signing.link_id = signing.link_id
+            self._mav.signing.timestamp = signing.initial_timestamp
+            self._mav.signing.sign_outgoing = True
+            self._mav.signing.allow_unsigned_callback = self._mav.allow_unsigned
+            self._mav.signing_required = signing.required
+            self.signing_required = signing.required
+        self._decoders: dict[int, Callable[[Any, Requester], DecodedEvent]] = {
+            dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
+            dialect.MAVLINK_MSG_ID_ATTITUDE: _attitude,
+            dialect.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
+            dialect.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: _autopilot_state,
+            dialect.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position,
+            dialect.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
+            dialect.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
+            dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
+            dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
+            dialect.MAVLINK_MSG_ID_PARAM_SET: _param_set,
+            dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET: _arm_target,
+        }
+        self._encoders: dict[type, Callable[[Any], Any]] = {
+            HeartbeatOut: self._encode_heartbeat,
+            CommandAckOut: self._encode_command_ack,
+            ParamValueOut: self._encode_param_value,
+            StatusTextOut: self._encode_statustext,
+            ArmStatusOut: self._encode_arm_status,
+            NamedValueIntOut: self._encode_named_int,
+            NamedValueFloatOut: self._encode_named_float,
+            DebugVectOut: self._encode_debug_vect,
+        }
+
+    # ------------------------------------------------------------ identity and signing
+
+    @property
+    def sysid(self) -> int:
+        """Our system id (changes when the component latches the autopilot's)."""
+        return int(self._mav.srcSystem)
+
+    @sysid.setter
+    def sysid(self, value: int) -> None:
+        if not 1 <= value <= 255:
+            raise InvalidInputError(f"sysid must be 1-255, got {value}")
+        self._mav.srcSystem = value
+
+    @property
+    def compid(self) -> int:
+        """Our component id."""
+        return int(self._mav.srcComponent)
+
+    @property
+    def signing_timestamp(self) -> int:
+        """The signing timestamp we would send next (persist it; 0 when not signing)."""
+        return int(self._mav.signing.timestamp)
+
+    # ------------------------------------------------------------ bytes -> events
+
+    def decode(self, data: bytes, *, packet_boundary: bool = False) -> list[DecodedEvent]:
+        """Parse ``data`` and return the events it completes, in order.
+
+        Packets the component has no use for are counted in ``counters.ignored``; every packet or
+        byte run that could not be accepted yields a :class:`LinkDrop` (and is counted).
+        """
+        events: list[DecodedEvent] = []
+        messages = self._mav.parse_buffer(data) if data else None
+        if messages:
+            counters = self.counters
+            decoders = self._decoders
+            for msg in messages:
+                header = msg._header
+                msg_id = header.msgId
+                decoder = decoders.get(msg_id)
+                if decoder is not None:
+                    counters.packets += 1
+                    events.append(decoder(msg, Requester(header.srcSystem, header.srcComponent)))
+                elif msg_id >= 0:
+                    counters.packets += 1
+                    counters.ignored += 1
+                else:
+                    events.append(self._drop(msg))
+        if packet_boundary and self._mav.buf_len() > 0:
+            self._mav.buf = bytearray()
+            self._mav.buf_index = 0
+            self._mav.expected_length = dialect.HEADER_LEN_V1 + 2
+            events.append(self._count("garbage"))
+        return events
+
+    def _drop(self, msg: Any) -> LinkDrop:
+        if msg._header.msgId == dialect.MAVLINK_MSG_ID_UNKNOWN:
+            return self._count("unknown_id")
+        reason = str(getattr(msg, "reason", ""))
+        if reason == "Bad prefix":
+            return self._count("garbage")
+        if reason == "Invalid signature":
+            fault = self._mav.signature_fault or "signature"
+            return self._count(
+                {"replay": "replayed", "unsigned": "unsigned_refused"}.get(fault, "bad_signature")
+            )
+        return self._count("bad_packet")
+
+    def _count(self, reason: str) -> LinkDrop:
+        counters = self.counters
+        setattr(counters, reason, getattr(counters, reason) + 1)
+        counters.by_reason[reason] = counters.by_reason.get(reason, 0) + 1
+        return LinkDrop(reason)
+
+    # ------------------------------------------------------------ outputs -> bytes
+
+    def encode(self, out: MavlinkOut) -> bytes:
+        """Pack one output as a MAVLink 2 packet (signed when signing is configured)."""
+        encoder = self._encoders.get(type(out))
+        if encoder is None:
+            raise InvalidInputError(f"no MAVLink encoding for {type(out).__name__}")
+        msg = encoder(out)
+        mav = self._mav
+        packet = bytes(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+        return packet
+
+    def _encode_heartbeat(self, out: HeartbeatOut) -> Any:
+        return self._mav.heartbeat_encode(out.mav_type, out.autopilot, 0, 0, out.system_status)
+
+    def _encode_command_ack(self, out: CommandAckOut) -> Any:
+        return self._mav.command_ack_encode(
+            out.command,
+            out.result,
+            out.progress,
+            out.result_param2,
+            out.target.sysid,
+            out.target.compid,
+        )
+
+    def _encode_param_value(self, out: ParamValueOut) -> Any:
+        return self._mav.param_value_encode(
+            _ascii(out.name, 16), out.value, out.param_type, out.count, out.index
+        )
+
+    def _encode_statustext(self, out: StatusTextOut) -> Any:
+        return self._mav.statustext_encode(out.severity, _ascii(out.text, 50))
+
+    def _encode_arm_status(self, out: ArmStatusOut) -> Any:
+        return self._mav.payload_arm_status_encode(
+            out.time_boot_ms,
+            out.arm_state,
+            out.magnet_state,
+            out.flags,
+            out.joints_rad,
+            out.goal_joints_rad,
+            out.end_effector_m,
+            out.phi_c_rad,
+            out.refusal_count,
+            out.error_count,
+            out.last_refusal,
+            out.board_age_ms,
+            out.attitude_age_ms,
+            out.controller_sysid,
+            out.controller_compid,
+            out.link_drop_count,
+        )
+
+    def _encode_named_int(self, out: NamedValueIntOut) -> Any:
+        return self._mav.named_value_int_encode(out.time_boot_ms, _ascii(out.name, 10), out.value)
+
+    def _encode_named_float(self, out: NamedValueFloatOut) -> Any:
+        return self._mav.named_value_float_encode(out.time_boot_ms, _ascii(out.name, 10), out.value)
+
+    def _encode_debug_vect(self, out: DebugVectOut) -> Any:
+        x, y, z = out.xyz
+        return self._mav.debug_vect_encode(_ascii(out.name, 10), out.time_usec, x, y, z)
+
+
+# ---------------------------------------------------------------- one decoder per message id
+
+
+def _heartbeat(msg: Any, source: Requester) -> HeartbeatSeen:
+    return HeartbeatSeen(source, msg.type, msg.autopilot, msg.system_status)
+
+
+def _attitude(msg: Any, _source: Requester) -> AttitudeSample:
+    return AttitudeSample(
+        msg.time_boot_ms * 1e-3,
+        msg.roll,
+        msg.pitch,
+        msg.yaw,
+        msg.rollspeed,
+        msg.pitchspeed,
+        msg.yawspeed,
+    )
+
+
+def _attitude_quaternion(msg: Any, _source: Requester) -> AttitudeSample:
+    roll, pitch, yaw = quaternion_to_euler(msg.q1, msg.q2, msg.q3, msg.q4)
+    return AttitudeSample(
+        msg.time_boot_ms * 1e-3,
+        roll,
+        pitch,
+        yaw,
+        msg.rollspeed,
+        msg.pitchspeed,
+        msg.yawspeed,
+        source="ATTITUDE_QUATERNION",
+    )
+
+
+def _autopilot_state(msg: Any, _source: Requester) -> AttitudeSample:
+    w, x, y, z = msg.q
+    roll, pitch, yaw = quaternion_to_euler(w, x, y, z)
+    return AttitudeSample(
+        msg.time_boot_us * 1e-6,
+        roll,
+        pitch,
+        yaw,
+        yaw_rate=msg.angular_velocity_z,
+        delay_s=msg.q_estimated_delay_us * 1e-6,
+        source="AUTOPILOT_STATE_FOR_GIMBAL_DEVICE",
+    )
+
+
+def _local_position(msg: Any, _source: Requester) -> VehiclePosition:
+    return VehiclePosition(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+
+
+def _command_long(msg: Any, source: Requester) -> CommandEnvelope:
+    return CommandEnvelope(
+        source,
+        msg.target_system,
+        msg.target_component,
+        msg.command,
+        (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7),
+        msg.confirmation,
+    )
+
+
+def _command_int(msg: Any, source: Requester) -> CommandEnvelope:
+    return CommandEnvelope(
+        source,
+        msg.target_system,
+        msg.target_component,
+        msg.command,
+        (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z),
+        0,
+        msg.frame,
+    )
+
+
+def _param_request_list(msg: Any, source: Requester) -> ParamRequestList:
+    return ParamRequestList(source, msg.target_system, msg.target_component)
+
+
+def _param_request_read(msg: Any, source: Requester) -> ParamRequestRead:
+    return ParamRequestRead(
+        source, msg.target_system, msg.target_component, _text(msg.param_id), msg.param_index
+    )
+
+
+def _param_set(msg: Any, source: Requester) -> ParamSet:
+    return ParamSet(
+        source,
+        msg.target_system,
+        msg.target_component,
+        _text(msg.param_id),
+        msg.param_value,
+        msg.param_type,
+    )
+
+
+def _arm_target(msg: Any, source: Requester) -> TargetReceived:
+    return TargetReceived(
+        source,
+        msg.target_system,
+        msg.target_component,
+        msg.frame,
+        (msg.x, msg.y, msg.z),
+        (msg.vx, msg.vy, msg.vz),
+        msg.time_boot_ms * 1e-3,
+    )
+
+
+# ---------------------------------------------------------------- transport
+
+
+class MavlinkTransport:
+    """Raw MAVLink bytes over a pymavlink connection string; no parsing, no state.
+
+    Parameters
+    ----------
+    url
+        As pymavlink users know them: ``udpin:HOST:PORT`` (listen; replies go to every sender),
+        ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``, or a serial ``DEVICE,BAUD``.
+    """
+
+    _READ_SIZE = 4096
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.is_datagram = url.startswith(("udpin:", "udpout:", "udp:", "udpbcast:"))
+        kwargs: dict[str, Any] = {}
+        device = url
+        if "," in url and not url.startswith(("udp", "tcp")):
+            device, _, baud = url.rpartition(",")
+            if not baud.isdigit():
+                raise ConfigError(f"serial MAVLink url {url!r}: baud rate must be a number")
+            kwargs["baud"] = int(baud)
+        try:
+            self._conn = mavutil.mavlink_connection(device, **kwargs)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot open MAVLink url {url!r}: {exc}") from exc
+
+    def fileno(self) -> int | None:
+        """The descriptor to wait on (select/poll), or None when there is none yet."""
+        fd = self._conn.fd
+        return None if fd is None else int(fd)
+
+    def local_port(self) -> int | None:
+        """The local port a UDP or TCP-listening transport is bound to (useful with port 0)."""
+        sock: Any = getattr(self._conn, "listen", None) or getattr(self._conn, "port", None)
+        try:
+            return int(sock.getsockname()[1])
+        except (AttributeError, OSError, TypeError, IndexError):
+            return None
+
+    def recv(self) -> bytes:
+        """Whatever has arrived (one datagram for UDP); empty when nothing is waiting."""
+        data = self._conn.recv(self._READ_SIZE)
+        return bytes(data) if data else b""
+
+    def send(self, packet: bytes) -> None:
+        """Send one packet (UDP server mode: to every peer heard from so far)."""
+        self._conn.write(packet)
+
+    def close(self) -> None:
+        """Close the connection."""
+        self._conn.close()

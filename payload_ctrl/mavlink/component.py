@@ -1,0 +1,1025 @@
+"""The arm as a MAVLink component, sans-I/O: ``step(now, event) -> outputs``.
+
+It knows no sockets, no clock and no pymavlink: decoded events come in (from
+:class:`payload_ctrl.mavlink.adapter.MavlinkCodec`), together with the core's outputs
+(``RequestUpdate``, ``StatusText``, ``TargetRefused``), the core's status snapshot and ticks; out
+go core requests (``MoveRequest`` ...), attitude and position for the core, and MAVLink messages
+for the codec to encode. What it does (docs/mavlink.md has the user's view):
+
+- identity: HEARTBEAT at ``heartbeat_period_s`` (type GRIPPER 48, autopilot INVALID 8,
+  system_status from the arm state); the system id latched to the autopilot's when exactly one
+  autopilot is heard within ``latch_window_s``, else the configured one;
+- the COMMAND protocol: IN_PROGRESS with progress, then ACCEPTED / FAILED; a retry
+  (``confirmation`` > 0, same parameters) is answered again, never run twice; the same command
+  from the same sender while it runs gets TEMPORARILY_REJECTED; bad parameters DENIED with a
+  STATUSTEXT; unknown commands UNSUPPORTED; other components' commands left alone;
+- who is in control (gimbal protocol v2 pattern): motion from anyone but the controller gets
+  result 10 (MAV_RESULT_NOT_IN_CONTROL);
+- status (the dialect's message and a standard mirror), STATUSTEXT rate-limited, the PARAM
+  protocol against a :class:`ParamStore`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+from payload_ctrl.core.events import (
+    ArmState,
+    AttitudeSample,
+    MagnetAction,
+    MagnetRequest,
+    MoveRequest,
+    ParkRequest,
+    Refusal,
+    Requester,
+    RequestState,
+    RequestUpdate,
+    StatusText,
+    StopRequest,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+    Tick,
+    VehiclePosition,
+)
+from payload_ctrl.errors import ConfigError
+from payload_ctrl.mavlink.messages import (
+    ArmStatusOut,
+    CommandAckOut,
+    CommandEnvelope,
+    DebugVectOut,
+    HeartbeatOut,
+    HeartbeatSeen,
+    LinkDrop,
+    MavlinkOut,
+    NamedValueFloatOut,
+    NamedValueIntOut,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValueOut,
+    StatusTextOut,
+    SysidChanged,
+    TargetReceived,
+)
+from payload_ctrl.mavlink.params_iface import ParamStore
+from payload_ctrl.mavlink.rate import TokenBucket
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+
+# ---------------------------------------------------------------- MAVLink numbers used here
+
+MAV_TYPE_GRIPPER = 48
+MAV_AUTOPILOT_INVALID = 8
+MAV_TYPE_GCS = 6
+MAV_COMP_ID_ALL = 0
+
+MAV_CMD_DO_GRIPPER = 211
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_PAYLOAD_MOVE = 47100
+MAV_CMD_PAYLOAD_HOLD = 47101
+MAV_CMD_PAYLOAD_PARK = 47102
+MAV_CMD_PAYLOAD_STOP = 47103
+MAV_CMD_PAYLOAD_CONTROL = 47104
+
+MSG_ID_HEARTBEAT = 0
+MSG_ID_DEBUG_VECT = 250
+MSG_ID_NAMED_VALUE_FLOAT = 251
+MSG_ID_NAMED_VALUE_INT = 252
+MSG_ID_PAYLOAD_ARM_STATUS = 54101
+
+DEFAULT_COMPID = 50
+"""MAV_COMP_ID_USER26. MAVLink keeps 25-99 for private components; no common.xml id fits an arm
+(169 is MAV_COMP_ID_WINCH, 158 PERIPHERAL is for devices without parameters), 1-6 address
+autopilot-wired grippers in MAV_CMD_DO_GRIPPER, and 190-198 / 240 are taken by ground stations,
+MAVSDK (195) and mavros. The low end of the private range is reallocated last."""
+
+
+class MavResult(IntEnum):
+    """MAV_RESULT values we send (10 is in the current spec, not in pymavlink 2.4.50's XML)."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+    NOT_IN_CONTROL = 10
+
+
+class Severity(IntEnum):
+    """MAV_SEVERITY values we send."""
+
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+
+
+_SYSTEM_STATUS = {
+    ArmState.BOOTING: 1,  # MAV_STATE_BOOT
+    ArmState.PARKED: 3,  # MAV_STATE_STANDBY
+    ArmState.IDLE: 3,
+    ArmState.MOVING: 4,  # MAV_STATE_ACTIVE
+    ArmState.HOLDING: 4,
+    ArmState.FAULT: 5,  # MAV_STATE_CRITICAL
+}
+
+_FRAME_BY_NUMBER = {
+    1: TargetFrame.LOCAL_NED,  # MAV_FRAME_LOCAL_NED
+    12: TargetFrame.BODY_FRD,  # MAV_FRAME_BODY_FRD
+    20: TargetFrame.LEVEL,  # MAV_FRAME_LOCAL_FRD
+}
+"""PAYLOAD_FRAME numbers (the MAV_FRAME numbers of the same frames) to core frames."""
+
+_COMMAND_NAMES = {
+    MAV_CMD_DO_GRIPPER: "GRIPPER",
+    MAV_CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE",
+    MAV_CMD_PAYLOAD_MOVE: "MOVE",
+    MAV_CMD_PAYLOAD_HOLD: "HOLD",
+    MAV_CMD_PAYLOAD_PARK: "PARK",
+    MAV_CMD_PAYLOAD_STOP: "STOP",
+    MAV_CMD_PAYLOAD_CONTROL: "CONTROL",
+}
+
+_NEEDS_CONTROL = frozenset(
+    {MAV_CMD_DO_GRIPPER, MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK}
+)
+"""Commands only the controller may send while someone holds control (STOP is for anyone)."""
+
+_INT32_UNSET = 0x7FFFFFFF
+"""COMMAND_INT x / y value meaning "not set"."""
+_COMMAND_INT_SCALE = 1e-4
+"""COMMAND_INT local x / y are metres * 1e4."""
+_STATUSTEXT_LEN = 50
+_AGE_UNKNOWN_MS = 65535
+_MIN_PROGRESS_PERIOD_S = 0.1
+"""IN_PROGRESS ACKs for a progress change come at most this often."""
+
+
+CoreRequest = MoveRequest | ParkRequest | StopRequest | MagnetRequest
+"""Requests the component hands to the core."""
+
+ComponentInput = (
+    AttitudeSample
+    | VehiclePosition
+    | HeartbeatSeen
+    | CommandEnvelope
+    | TargetReceived
+    | ParamRequestList
+    | ParamRequestRead
+    | ParamSet
+    | LinkDrop
+    | RequestUpdate
+    | StatusText
+    | TargetRefused
+    | ArmStatusSnapshot
+    | Tick
+)
+"""What :meth:`MavlinkComponent.step` accepts."""
+
+ComponentOutput = (
+    MavlinkOut | CoreRequest | TargetUpdate | AttitudeSample | VehiclePosition | SysidChanged
+)
+"""What it returns: MAVLink messages to encode, events for the core, and identity changes."""
+
+
+@dataclass(frozen=True, slots=True)
+class ComponentConfig:
+    """Identity, rates and timeouts of the MAVLink component (times in s, rates in Hz).
+
+    Attributes
+    ----------
+    sysid
+        System id used until (or instead of) latching the autopilot's.
+    latch_sysid
+        Latch the autopilot's system id when exactly one autopilot is heard.
+    latch_window_s
+        How long after the first autopilot heartbeat to listen for others before latching.
+    compid
+        Our component id (default :data:`DEFAULT_COMPID`).
+    gripper_instance
+        The MAV_CMD_DO_GRIPPER gripper id we answer besides our compid and 0 (None: none).
+    heartbeat_period_s
+        HEARTBEAT period.
+    status_rate_hz
+        PAYLOAD_ARM_STATUS rate (0: only on request).
+    mirror_rate_hz
+        Rate of the standard mirror (NAMED_VALUE_INT/FLOAT, DEBUG_VECT; 0: only on request).
+    statustext_rate_hz, statustext_burst
+        STATUSTEXT limit (average rate and burst); suppressed texts are counted and reported.
+    in_progress_period_s
+        How often a running command's IN_PROGRESS is repeated (keeps clients from retrying).
+    request_timeout_s
+        A running command with no word from the core for this long is failed.
+    retry_memory_s
+        How long a finished command is remembered to answer retries without running it again.
+    control_timeout_s
+        Control lapses when nothing was heard from the controller for this long.
+    param_rate_hz, param_burst
+        PARAM_VALUE pace while streaming the list (serial links are slow).
+    signing_required
+        Reported in the status flags (the codec enforces it).
+    """
+
+    sysid: int = 1
+    latch_sysid: bool = True
+    latch_window_s: float = 2.0
+    compid: int = DEFAULT_COMPID
+    gripper_instance: int | None = 1
+    heartbeat_period_s: float = 1.0
+    status_rate_hz: float = 10.0
+    mirror_rate_hz: float = 2.0
+    statustext_rate_hz: float = 2.0
+    statustext_burst: int = 5
+    in_progress_period_s: float = 0.5
+    request_timeout_s: float = 60.0
+    retry_memory_s: float = 10.0
+    control_timeout_s: float = 10.0
+    param_rate_hz: float = 200.0
+    param_burst: int = 20
+    signing_required: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("sysid", "compid"):
+            value = getattr(self, name)
+            if not 1 <= value <= 255:
+                raise ConfigError(f"{name} must be 1-255, got {value}")
+        if self.gripper_instance is not None and not 1 <= self.gripper_instance <= 255:
+            raise ConfigError(f"gripper_instance must be 1-255, got {self.gripper_instance}")
+        for name in (
+            "latch_window_s",
+            "heartbeat_period_s",
+            "in_progress_period_s",
+            "request_timeout_s",
+            "retry_memory_s",
+            "control_timeout_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a positive number of seconds, got {value}")
+        for name in ("status_rate_hz", "mirror_rate_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name} must be >= 0 Hz, got {value}")
+
+
+@dataclass(slots=True)
+class ComponentCounters:
+    """What the component refused, ignored or dropped (nothing is dropped silently)."""
+
+    commands: int = 0
+    retries_answered: int = 0
+    not_for_us: int = 0
+    unsupported: int = 0
+    denied: int = 0
+    not_in_control: int = 0
+    targets: int = 0
+    targets_refused: int = 0
+    own_refusals: int = 0
+    unmatched_updates: int = 0
+    timed_out: int = 0
+    foreign_vehicle_data: int = 0
+    echoes: int = 0
+    link_drops: int = 0
+    statustext_suppressed: int = 0
+    param_unknown: int = 0
+    param_refused: int = 0
+    param_store_errors: int = 0
+
+
+@dataclass(slots=True)
+class _Command:
+    """One command we answer: its identity for retries and its state."""
+
+    source: Requester
+    command: int
+    params: tuple[float, ...]
+    frame: int | None
+    received_s: float
+    last_ack_s: float
+    last_word_s: float
+    request_id: int = 0
+    progress: int = 255
+    in_progress_sent: bool = False
+    result: int | None = None
+    result_param2: int = 0
+    finished_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class _Verdict:
+    """An immediate answer to a command (no core request)."""
+
+    result: MavResult
+    refusal: Refusal = Refusal.NONE
+    text: str = ""
+    follow: tuple[ComponentOutput, ...] = ()
+    """Messages sent right after the ACK (MAV_CMD_REQUEST_MESSAGE's answer)."""
+
+
+@dataclass(slots=True)
+class _Params:
+    """PARAM protocol state: the fixed index and the list being streamed."""
+
+    names: list[str]
+    index: dict[str, int]
+    queue: list[int] = field(default_factory=list)
+
+
+class MavlinkComponent:
+    """The arm's MAVLink component (sans-I/O).
+
+    Parameters
+    ----------
+    config
+        Identity, rates and timeouts.
+    params
+        The parameter table the PARAM protocol serves.
+
+    Examples
+    --------
+    >>> comp = MavlinkComponent(ComponentConfig(), params)          # doctest: +SKIP
+    >>> for event in codec.decode(datagram):                        # doctest: +SKIP
+    ...     for out in comp.step(now, event): route(out)
+    """
+
+    def __init__(self, config: ComponentConfig, params: ParamStore) -> None:
+        self.config = config
+        self.counters = ComponentCounters()
+        self._store = params
+        names = list(params.names())
+        self._params = _Params(names, {name: i for i, name in enumerate(names)})
+        self._param_bucket = TokenBucket(config.param_rate_hz, config.param_burst)
+        self._text_bucket = TokenBucket(config.statustext_rate_hz, config.statustext_burst)
+        self._sysid = config.sysid
+        self._sysid_latched = False
+        self._autopilots: dict[int, int] = {}
+        """Autopilot system id -> its component id, as heard."""
+        self._first_autopilot_s: float | None = None
+        self._controller: Requester | None = None
+        self._last_heard: dict[Requester, float] = {}
+        self._commands: dict[tuple[int, int, int], _Command] = {}
+        self._by_request: dict[int, _Command] = {}
+        self._next_request_id = 1
+        self._snapshot = ArmStatusSnapshot()
+        self._last_refusal = Refusal.NONE
+        self._start_s: float | None = None
+        self._next_heartbeat_s = -math.inf
+        self._next_status_s = -math.inf
+        self._next_mirror_s = -math.inf
+        self._next_housekeeping_s = -math.inf
+        self._status_period_s = 1.0 / config.status_rate_hz if config.status_rate_hz else math.inf
+        self._mirror_period_s = 1.0 / config.mirror_rate_hz if config.mirror_rate_hz else math.inf
+        self._next_due_s = -math.inf
+        self._handlers: dict[type, Callable[[float, Any, list[ComponentOutput]], None]] = {
+            AttitudeSample: self._on_vehicle_data,
+            VehiclePosition: self._on_vehicle_data,
+            HeartbeatSeen: self._on_heartbeat,
+            CommandEnvelope: self._on_command,
+            TargetReceived: self._on_target,
+            ParamRequestList: self._on_param_list,
+            ParamRequestRead: self._on_param_read,
+            ParamSet: self._on_param_set,
+            LinkDrop: self._on_link_drop,
+            RequestUpdate: self._on_request_update,
+            StatusText: self._on_core_text,
+            TargetRefused: self._on_target_refused,
+            ArmStatusSnapshot: self._on_snapshot,
+            Tick: self._on_tick,
+        }
+
+    # ------------------------------------------------------------ public
+
+    @property
+    def sysid(self) -> int:
+        """Our system id now (configured, or latched to the autopilot's)."""
+        return self._sysid
+
+    @property
+    def controller(self) -> Requester | None:
+        """Who holds control of the arm, or None."""
+        return self._controller
+
+    def step(self, now: float, event: ComponentInput) -> list[ComponentOutput]:
+        """Handle one event at time ``now`` (s, monotonic) and return what it causes, in order.
+
+        Periodic work (heartbeat, status, mirror, IN_PROGRESS repeats, timeouts, the parameter
+        stream) runs in any step once due, so a :class:`Tick` is only needed when nothing else
+        arrives.
+        """
+        out: list[ComponentOutput] = []
+        handler = self._handlers.get(type(event))
+        if handler is None:
+            raise TypeError(f"MavlinkComponent cannot handle {type(event).__name__}")
+        handler(now, event, out)
+        if now >= self._next_due_s:
+            self._periodic(now, out)
+        return out
+
+    # ------------------------------------------------------------ vehicle data and identity
+
+    def _is_echo(self, source: Requester) -> bool:
+        if source.sysid == self._sysid and source.compid == self.config.compid:
+            self.counters.echoes += 1
+            return True
+        return False
+
+    def _on_vehicle_data(
+        self, _now: float, event: AttitudeSample | VehiclePosition, out: list[ComponentOutput]
+    ) -> None:
+        out.append(event)
+
+    def _on_heartbeat(self, now: float, event: HeartbeatSeen, out: list[ComponentOutput]) -> None:
+        source = event.source
+        if self._is_echo(source):
+            return
+        self._last_heard[source] = now
+        if event.autopilot == MAV_AUTOPILOT_INVALID or event.mav_type == MAV_TYPE_GCS:
+            return
+        if source.sysid not in self._autopilots:
+            self._autopilots[source.sysid] = source.compid
+            if self._first_autopilot_s is None:
+                self._first_autopilot_s = now
+            if self._sysid_latched and source.sysid != self._sysid:
+                self._text(now, Severity.WARNING, f"second autopilot {source.sysid} ignored", out)
+        self._maybe_latch(now, out)
+
+    def _maybe_latch(self, now: float, out: list[ComponentOutput]) -> None:
+        if self._sysid_latched or not self.config.latch_sysid or self._first_autopilot_s is None:
+            return
+        if now - self._first_autopilot_s < self.config.latch_window_s:
+            self._next_due_s = min(
+                self._next_due_s, self._first_autopilot_s + self.config.latch_window_s
+            )
+            return
+        self._sysid_latched = True
+        if len(self._autopilots) == 1:
+            (sysid,) = self._autopilots
+            if sysid != self._sysid:
+                self._sysid = sysid
+                out.append(SysidChanged(sysid))
+            self._text(now, Severity.INFO, f"sysid {sysid} (autopilot's)", out)
+        else:
+            heard = ",".join(str(s) for s in sorted(self._autopilots))
+            self._text(now, Severity.WARNING, f"autopilots {heard}: keep sysid {self._sysid}", out)
+
+    # ------------------------------------------------------------ commands
+
+    def _on_command(self, now: float, env: CommandEnvelope, out: list[ComponentOutput]) -> None:
+        source = env.source
+        if self._is_echo(source):
+            return
+        self._last_heard[source] = now
+        counters = self.counters
+        if env.target_system not in (0, self._sysid) or env.target_component not in (
+            MAV_COMP_ID_ALL,
+            self.config.compid,
+        ):
+            counters.not_for_us += 1
+            return
+        broadcast = env.target_component == MAV_COMP_ID_ALL
+        if env.command not in _COMMAND_NAMES:
+            if broadcast:
+                # The autopilot answers broadcasts it knows; an UNSUPPORTED from us would confuse.
+                counters.not_for_us += 1
+                return
+            counters.unsupported += 1
+            out.append(CommandAckOut(source, env.command, MavResult.UNSUPPORTED))
+            return
+        if env.command == MAV_CMD_DO_GRIPPER and broadcast and not self._gripper_is_us(env):
+            counters.not_for_us += 1
+            return
+        counters.commands += 1
+        key = (source.sysid, source.compid, env.command)
+        record = self._commands.get(key)
+        if record is not None:
+            if env.confirmation > 0 and record.params == env.params and record.frame == env.frame:
+                counters.retries_answered += 1
+                record.last_ack_s = now
+                out.append(self._ack_of(record))
+                return
+            if record.result is None:
+                verdict = _Verdict(MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running")
+                self._finish_now(now, env, verdict, out, remember=False)
+                return
+        self._run(now, env, out)
+
+    def _gripper_is_us(self, env: CommandEnvelope) -> bool:
+        gripper = env.params[0]
+        if math.isnan(gripper):  # unset, i.e. all grippers
+            return True
+        return gripper in (0.0, float(self.config.compid)) or (
+            self.config.gripper_instance is not None
+            and gripper == float(self.config.gripper_instance)
+        )
+
+    def _run(self, now: float, env: CommandEnvelope, out: list[ComponentOutput]) -> None:
+        source = env.source
+        command = env.command
+        if (
+            command in _NEEDS_CONTROL
+            and self._controller is not None
+            and self._controller != source
+        ):
+            c = self._controller
+            verdict = _Verdict(
+                MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, f"{c.sysid}/{c.compid} in control"
+            )
+            self._finish_now(now, env, verdict, out)
+            return
+        request_id = self._next_request_id
+        answer = self._interpret(now, env, request_id, out)
+        if isinstance(answer, _Verdict):
+            self._finish_now(now, env, answer, out)
+            return
+        self._next_request_id += 1
+        record = _Command(source, command, env.params, env.frame, now, now, now, request_id)
+        self._commands[(source.sysid, source.compid, command)] = record
+        self._by_request[request_id] = record
+        self._next_due_s = min(self._next_due_s, now + self.config.in_progress_period_s)
+        out.append(answer)
+
+    def _finish_now(
+        self,
+        now: float,
+        env: CommandEnvelope,
+        verdict: _Verdict,
+        out: list[ComponentOutput],
+        *,
+        remember: bool = True,
+    ) -> None:
+        """Answer ``env`` at once with ``verdict`` (and remember it for retries)."""
+        record = _Command(env.source, env.command, env.params, env.frame, now, now, now)
+        record.result = int(verdict.result)
+        record.result_param2 = int(verdict.refusal)
+        record.progress = 0
+        record.finished_s = now
+        if remember:
+            self._commands[(env.source.sysid, env.source.compid, env.command)] = record
+        if verdict.result == MavResult.DENIED:
+            self.counters.denied += 1
+        elif verdict.result == MavResult.NOT_IN_CONTROL:
+            self.counters.not_in_control += 1
+        if verdict.refusal not in (Refusal.NONE, Refusal.BUSY):
+            self._own_refusal(verdict.refusal)
+        out.append(self._ack_of(record))
+        out.extend(verdict.follow)
+        if verdict.text:
+            name = _COMMAND_NAMES.get(env.command, str(env.command))
+            severity = Severity.INFO if verdict.result == MavResult.ACCEPTED else Severity.WARNING
+            self._text(now, severity, f"{name}: {verdict.text}", out)
+
+    def _ack_of(self, record: _Command) -> CommandAckOut:
+        if record.result is None:
+            return CommandAckOut(
+                record.source, record.command, MavResult.IN_PROGRESS, record.progress
+            )
+        return CommandAckOut(
+            record.source, record.command, record.result, record.progress, record.result_param2
+        )
+
+    def _interpret(
+        self, now: float, env: CommandEnvelope, request_id: int, out: list[ComponentOutput]
+    ) -> CoreRequest | _Verdict:
+        """Turn a command into a core request, or an immediate verdict."""
+        command = env.command
+        source = env.source
+        if command in (MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD):
+            return self._move(env, request_id, hold=command == MAV_CMD_PAYLOAD_HOLD)
+        if command == MAV_CMD_PAYLOAD_PARK:
+            return ParkRequest(request_id, source)
+        if command == MAV_CMD_PAYLOAD_STOP:
+            return StopRequest(request_id, source)
+        if command == MAV_CMD_DO_GRIPPER:
+            return self._gripper(env, request_id)
+        if command == MAV_CMD_PAYLOAD_CONTROL:
+            return self._control(env)
+        return self._request_message(now, env)
+
+    def _move(self, env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | _Verdict:
+        p = env.params
+        if env.frame is None:
+            frame_number = p[0]
+            if math.isnan(frame_number) or frame_number == 0.0:
+                frame: TargetFrame | None = TargetFrame.BODY_FRD
+            else:
+                frame = (
+                    _FRAME_BY_NUMBER.get(int(frame_number)) if frame_number.is_integer() else None
+                )
+            x, y = p[4], p[5]
+        else:
+            frame_number = float(env.frame)
+            frame = _FRAME_BY_NUMBER.get(env.frame)
+            x = math.nan if p[4] == _INT32_UNSET else p[4] * _COMMAND_INT_SCALE
+            y = math.nan if p[5] == _INT32_UNSET else p[5] * _COMMAND_INT_SCALE
+        z = p[6]
+        if frame is None:
+            return _Verdict(
+                MavResult.DENIED, Refusal.UNKNOWN_FRAME, f"unknown frame {frame_number:g}"
+            )
+        for axis, value in (("x", x), ("y", y), ("z", z)):
+            if not math.isfinite(value):
+                return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
+        magnet_number = p[1]
+        if math.isnan(magnet_number):
+            magnet_number = 0.0
+        if magnet_number not in (0.0, 1.0, 2.0):
+            return _Verdict(
+                MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}"
+            )
+        return MoveRequest(
+            request_id, env.source, frame, (x, y, z), MagnetAction(int(magnet_number)), hold
+        )
+
+    def _gripper(self, env: CommandEnvelope, request_id: int) -> MagnetRequest | _Verdict:
+        if not self._gripper_is_us(env):
+            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no gripper {env.params[0]:g}")
+        action = env.params[1]
+        if math.isnan(action):
+            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+        mapping = {0.0: MagnetAction.RELEASE, 1.0: MagnetAction.GRAB, 2.0: MagnetAction.KEEP}
+        magnet = mapping.get(action)
+        if magnet is None:
+            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+        return MagnetRequest(request_id, env.source, magnet)
+
+    def _control(self, env: CommandEnvelope) -> _Verdict:
+        action, force = env.params[0], env.params[1]
+        source = env.source
+        holder = self._controller
+        if action == 1.0:
+            if holder is not None and holder != source and force != 1.0:
+                return _Verdict(
+                    MavResult.TEMPORARILY_REJECTED,
+                    Refusal.NOT_IN_CONTROL,
+                    f"{holder.sysid}/{holder.compid} in control",
+                )
+            self._controller = source
+            return _Verdict(MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control")
+        if action == 2.0:
+            if holder is None:
+                return _Verdict(MavResult.ACCEPTED)
+            if holder != source:
+                return _Verdict(
+                    MavResult.NOT_IN_CONTROL,
+                    Refusal.NOT_IN_CONTROL,
+                    f"{holder.sysid}/{holder.compid} in control",
+                )
+            self._controller = None
+            return _Verdict(MavResult.ACCEPTED, text="control released")
+        if math.isnan(action):
+            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+        return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+
+    def _request_message(self, now: float, env: CommandEnvelope) -> _Verdict:
+        msg_id = env.params[0]
+        if not msg_id.is_integer():
+            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"message id {msg_id}")
+        producers: dict[int, Callable[[float], list[ComponentOutput]]] = {
+            MSG_ID_HEARTBEAT: lambda t: [self._heartbeat()],
+            MSG_ID_PAYLOAD_ARM_STATUS: lambda t: [self._status(t)],
+            MSG_ID_NAMED_VALUE_INT: self._mirror,
+            MSG_ID_NAMED_VALUE_FLOAT: self._mirror,
+            MSG_ID_DEBUG_VECT: self._mirror,
+        }
+        producer = producers.get(int(msg_id))
+        if producer is None:
+            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no message {int(msg_id)}")
+        # The ACK comes first, then the message (MAVLink command protocol).
+        return _Verdict(MavResult.ACCEPTED, follow=tuple(producer(now)))
+
+    def _on_request_update(
+        self, now: float, update: RequestUpdate, out: list[ComponentOutput]
+    ) -> None:
+        record = self._by_request.get(update.request_id)
+        if record is None:
+            self.counters.unmatched_updates += 1
+            return
+        record.last_word_s = now
+        state = update.state
+        if state is RequestState.IN_PROGRESS:
+            pct = update.progress_pct
+            progress = 255 if math.isnan(pct) else max(0, min(100, round(pct)))
+            since_ack = now - record.last_ack_s
+            due = not record.in_progress_sent or since_ack >= self.config.in_progress_period_s
+            if due or (progress != record.progress and since_ack >= _MIN_PROGRESS_PERIOD_S):
+                record.in_progress_sent = True
+                record.last_ack_s = now
+                record.progress = progress
+                out.append(self._ack_of(record))
+            record.progress = progress
+            return
+        if state is RequestState.DONE:
+            result = MavResult.ACCEPTED
+        elif state is RequestState.FAILED:
+            result = MavResult.FAILED
+        elif state is RequestState.BUSY:
+            result = MavResult.TEMPORARILY_REJECTED
+        elif update.refusal is Refusal.NOT_IN_CONTROL:
+            result = MavResult.NOT_IN_CONTROL
+        else:
+            result = MavResult.DENIED
+        del self._by_request[update.request_id]
+        record.result = int(result)
+        record.result_param2 = int(update.refusal)
+        record.progress = 100 if result == MavResult.ACCEPTED else 0
+        record.finished_s = now
+        record.last_ack_s = now
+        if update.refusal not in (Refusal.NONE, Refusal.BUSY):
+            self._last_refusal = update.refusal
+        out.append(self._ack_of(record))
+        if update.text:
+            name = _COMMAND_NAMES.get(record.command, str(record.command))
+            severity = Severity.INFO if result == MavResult.ACCEPTED else Severity.WARNING
+            self._text(now, severity, f"{name}: {update.text}", out)
+
+    # ------------------------------------------------------------ targets
+
+    def _on_target(self, now: float, event: TargetReceived, out: list[ComponentOutput]) -> None:
+        source = event.source
+        if self._is_echo(source):
+            return
+        self._last_heard[source] = now
+        if event.target_system not in (0, self._sysid) or event.target_component not in (
+            MAV_COMP_ID_ALL,
+            self.config.compid,
+        ):
+            self.counters.not_for_us += 1
+            return
+        self.counters.targets += 1
+        refusal, why = Refusal.NONE, ""
+        frame = _FRAME_BY_NUMBER.get(event.frame)
+        if self._controller is not None and self._controller != source:
+            refusal, why = Refusal.NOT_IN_CONTROL, "sender not in control"
+        elif frame is None:
+            refusal, why = Refusal.UNKNOWN_FRAME, f"unknown frame {event.frame}"
+        elif not all(math.isfinite(v) for v in event.position_m):
+            refusal, why = Refusal.NOT_FINITE, "position not finite"
+        elif any(math.isinf(v) for v in event.velocity_m_s):
+            refusal, why = Refusal.NOT_FINITE, "velocity infinite"
+        if frame is None or refusal is not Refusal.NONE:
+            self.counters.targets_refused += 1
+            self._own_refusal(refusal)
+            self._text(now, Severity.WARNING, f"target refused: {why}", out)
+            return
+        out.append(
+            TargetUpdate(source, frame, event.position_m, event.time_boot_s, event.velocity_m_s)
+        )
+
+    def _on_target_refused(
+        self, now: float, event: TargetRefused, out: list[ComponentOutput]
+    ) -> None:
+        self.counters.targets_refused += 1
+        self._last_refusal = event.refusal
+        self._text(now, Severity.WARNING, f"target refused: {event.text}", out)
+
+    def _own_refusal(self, refusal: Refusal) -> None:
+        self.counters.own_refusals += 1
+        self._last_refusal = refusal
+
+    # ------------------------------------------------------------ parameters
+
+    def _param_for_us(self, event: ParamRequestList | ParamRequestRead | ParamSet) -> bool:
+        if self._is_echo(event.source):
+            return False
+        if event.target_system not in (0, self._sysid) or event.target_component not in (
+            MAV_COMP_ID_ALL,
+            self.config.compid,
+        ):
+            self.counters.not_for_us += 1
+            return False
+        return True
+
+    def _param_value(self, index: int) -> ParamValueOut | None:
+        name = self._params.names[index]
+        try:
+            value = float(self._store.get(name))
+            ptype = int(self._store.param_type(name))
+        except Exception:  # one bad parameter must not take the link down
+            self.counters.param_store_errors += 1
+            return None
+        return ParamValueOut(name, value, ptype, len(self._params.names), index)
+
+    def _on_param_list(
+        self, now: float, event: ParamRequestList, out: list[ComponentOutput]
+    ) -> None:
+        if not self._param_for_us(event):
+            return
+        self._last_heard[event.source] = now
+        self._params.queue = list(range(len(self._params.names)))
+        self._params.queue.reverse()
+        self._next_due_s = now
+
+    def _on_param_read(
+        self, now: float, event: ParamRequestRead, out: list[ComponentOutput]
+    ) -> None:
+        if not self._param_for_us(event):
+            return
+        self._last_heard[event.source] = now
+        index = event.index if event.index >= 0 else self._params.index.get(event.name, -1)
+        if not 0 <= index < len(self._params.names):
+            self.counters.param_unknown += 1
+            what = event.name if event.index < 0 else f"#{event.index}"
+            self._text(now, Severity.WARNING, f"no parameter {what}", out)
+            return
+        value = self._param_value(index)
+        if value is not None:
+            out.append(value)
+
+    def _on_param_set(self, now: float, event: ParamSet, out: list[ComponentOutput]) -> None:
+        if not self._param_for_us(event):
+            return
+        self._last_heard[event.source] = now
+        index = self._params.index.get(event.name)
+        if index is None:
+            self.counters.param_unknown += 1
+            self._text(now, Severity.WARNING, f"no parameter {event.name}", out)
+            return
+        try:
+            accepted, _value, reason = self._store.set(event.name, event.value)
+        except Exception as exc:  # one bad parameter must not take the link down
+            self.counters.param_store_errors += 1
+            accepted, reason = False, f"error {type(exc).__name__}"
+        value = self._param_value(index)
+        if value is not None:
+            out.append(value)
+        if not accepted:
+            self.counters.param_refused += 1
+            self._text(now, Severity.WARNING, f"{event.name}: {reason}", out)
+
+    # ------------------------------------------------------------ core outputs, status
+
+    def _on_core_text(self, now: float, event: StatusText, out: list[ComponentOutput]) -> None:
+        self._text(now, event.severity, event.text, out)
+
+    def _on_snapshot(
+        self, _now: float, event: ArmStatusSnapshot, _out: list[ComponentOutput]
+    ) -> None:
+        self._snapshot = event
+
+    def _on_link_drop(self, _now: float, event: LinkDrop, _out: list[ComponentOutput]) -> None:
+        self.counters.link_drops += event.count
+
+    def _on_tick(self, _now: float, _event: Tick, _out: list[ComponentOutput]) -> None:
+        return
+
+    def _text(self, now: float, severity: int, text: str, out: list[ComponentOutput]) -> None:
+        """Send a STATUSTEXT within the rate limit; suppressed ones are counted, then reported."""
+        counters = self.counters
+        if not self._text_bucket.take(now):
+            counters.statustext_suppressed += 1
+            return
+        if counters.statustext_suppressed:
+            dropped = counters.statustext_suppressed
+            counters.statustext_suppressed = 0
+            out.append(StatusTextOut(Severity.NOTICE, f"{dropped} texts dropped, latest:"))
+        out.append(StatusTextOut(int(severity), text[:_STATUSTEXT_LEN]))
+
+    def _heartbeat(self) -> HeartbeatOut:
+        status = _SYSTEM_STATUS.get(self._snapshot.arm_state, 0)
+        return HeartbeatOut(MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, status)
+
+    def _time_boot_ms(self, now: float) -> int:
+        start = self._start_s if self._start_s is not None else now
+        return int((now - start) * 1000.0) & 0xFFFFFFFF
+
+    def _flags(self) -> int:
+        flags = self._snapshot.flags
+        if self._controller is not None:
+            flags |= StatusFlags.CONTROLLED
+        if self.config.signing_required:
+            flags |= StatusFlags.SIGNING_REQUIRED
+        return int(flags)
+
+    def _status(self, now: float) -> ArmStatusOut:
+        s = self._snapshot
+        controller = self._controller
+        return ArmStatusOut(
+            time_boot_ms=self._time_boot_ms(now),
+            arm_state=int(s.arm_state),
+            magnet_state=int(s.magnet),
+            flags=self._flags(),
+            joints_rad=s.joints_rad,
+            goal_joints_rad=s.goal_joints_rad,
+            end_effector_m=s.end_effector_m,
+            phi_c_rad=s.phi_c_rad,
+            refusal_count=(s.refusal_count + self.counters.own_refusals) & 0xFFFFFFFF,
+            error_count=s.error_count & 0xFFFFFFFF,
+            last_refusal=int(self._last_refusal),
+            board_age_ms=_age_ms(s.board_age_s),
+            attitude_age_ms=_age_ms(s.attitude_age_s),
+            controller_sysid=controller.sysid if controller else 0,
+            controller_compid=controller.compid if controller else 0,
+            link_drop_count=self.counters.link_drops & 0xFFFFFFFF,
+        )
+
+    def _mirror(self, now: float) -> list[ComponentOutput]:
+        """The status in standard messages that cross an autopilot (see docs/mavlink.md)."""
+        st = self._status(now)
+        ms = st.time_boot_ms
+        usec = ms * 1000
+        return [
+            NamedValueIntOut(
+                ms, "PC_STATE", st.arm_state | st.magnet_state << 8 | st.last_refusal << 16
+            ),
+            NamedValueIntOut(ms, "PC_FLAGS", st.flags),
+            NamedValueIntOut(ms, "PC_CTRL", st.controller_sysid << 8 | st.controller_compid),
+            NamedValueIntOut(ms, "PC_REFUSE", _int32(st.refusal_count)),
+            NamedValueIntOut(ms, "PC_ERRORS", _int32(st.error_count)),
+            NamedValueFloatOut(ms, "PC_PHI_C", st.phi_c_rad),
+            DebugVectOut(usec, "PC_JOINTS", st.joints_rad),
+            DebugVectOut(usec, "PC_GOAL", st.goal_joints_rad),
+            DebugVectOut(usec, "PC_EE", st.end_effector_m),
+        ]
+
+    # ------------------------------------------------------------ periodic work
+
+    def _periodic(self, now: float, out: list[ComponentOutput]) -> None:
+        cfg = self.config
+        if self._start_s is None:
+            self._start_s = now
+        if now >= self._next_heartbeat_s:
+            out.append(self._heartbeat())
+            self._next_heartbeat_s = now + cfg.heartbeat_period_s
+        if now >= self._next_status_s:
+            if cfg.status_rate_hz > 0:
+                out.append(self._status(now))
+            self._next_status_s = now + self._status_period_s
+        if now >= self._next_mirror_s:
+            if cfg.mirror_rate_hz > 0:
+                out.extend(self._mirror(now))
+            self._next_mirror_s = now + self._mirror_period_s
+        self._maybe_latch(now, out)
+        if now >= self._next_housekeeping_s:
+            self._housekeeping(now, out)
+            self._next_housekeeping_s = now + min(0.1, cfg.in_progress_period_s)
+        if self._params.queue:
+            self._stream_params(now, out)
+        busy = bool(self._by_request or self._commands or self._controller)
+        next_due = min(
+            self._next_heartbeat_s,
+            self._next_status_s,
+            self._next_mirror_s,
+            self._next_housekeeping_s if busy else math.inf,
+        )
+        if self._params.queue:
+            next_due = min(next_due, now + 1.0 / cfg.param_rate_hz)
+        if not self._sysid_latched and self._first_autopilot_s is not None:
+            next_due = min(next_due, self._first_autopilot_s + cfg.latch_window_s)
+        self._next_due_s = next_due
+
+    def _housekeeping(self, now: float, out: list[ComponentOutput]) -> None:
+        cfg = self.config
+        for request_id, record in list(self._by_request.items()):
+            if now - record.last_word_s > cfg.request_timeout_s:
+                del self._by_request[request_id]
+                self.counters.timed_out += 1
+                record.result = int(MavResult.FAILED)
+                record.result_param2 = int(Refusal.TIMEOUT)
+                record.progress = 0
+                record.finished_s = now
+                self._last_refusal = Refusal.TIMEOUT
+                out.append(self._ack_of(record))
+                name = _COMMAND_NAMES.get(record.command, str(record.command))
+                self._text(now, Severity.WARNING, f"{name}: no answer, failed", out)
+            elif now - record.last_ack_s >= cfg.in_progress_period_s:
+                record.last_ack_s = now
+                out.append(self._ack_of(record))
+        stale = [
+            key
+            for key, record in self._commands.items()
+            if record.result is not None and now - record.finished_s > cfg.retry_memory_s
+        ]
+        for key in stale:
+            del self._commands[key]
+        holder = self._controller
+        if holder is not None and now - self._last_heard.get(holder, now) > cfg.control_timeout_s:
+            self._controller = None
+            self._text(
+                now, Severity.WARNING, f"{holder.sysid}/{holder.compid} lost: control free", out
+            )
+
+    def _stream_params(self, now: float, out: list[ComponentOutput]) -> None:
+        queue = self._params.queue
+        bucket = self._param_bucket
+        while queue and bucket.take(now):
+            value = self._param_value(queue.pop())
+            if value is not None:
+                out.append(value)
+
+
+def _age_ms(age_s: float) -> int:
+    """An age (s) as PAYLOAD_ARM_STATUS milliseconds (65535: none, unknown or older)."""
+    if not (age_s >= 0.0 and age_s * 1000.0 < _AGE_UNKNOWN_MS):
+        return _AGE_UNKNOWN_MS
+    return round(age_s * 1000.0)
+
+
+def _int32(value: int) -> int:
+    """A counter clamped into NAMED_VALUE_INT's int32."""
+    return min(value, 0x7FFFFFFF)

@@ -1,0 +1,220 @@
+"""MAVLink-only events: what the adapter decodes that is not a core event, and what it encodes.
+
+Inbound events carry ``source``, the sender's system and component id. Outbound messages are
+plain values; the adapter adds the header (our ids, sequence, signature) when it encodes them.
+Angles are radians, lengths metres, times seconds unless a name says otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from payload_ctrl.core.events import Requester, Vec3
+
+# ---------------------------------------------------------------- inbound
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatSeen:
+    """A HEARTBEAT from ``source``: MAV_TYPE, MAV_AUTOPILOT and MAV_STATE numbers."""
+
+    source: Requester
+    mav_type: int
+    autopilot: int
+    system_status: int
+
+
+@dataclass(frozen=True, slots=True)
+class CommandEnvelope:
+    """A COMMAND_LONG or COMMAND_INT, not interpreted yet.
+
+    ``params`` are param1..param7. For COMMAND_INT, params 5 and 6 are the raw int32 ``x`` and
+    ``y`` (as floats, unscaled) and ``frame`` is its frame field; COMMAND_LONG has ``frame`` None.
+    """
+
+    source: Requester
+    target_system: int
+    target_component: int
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    confirmation: int = 0
+    frame: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class TargetReceived:
+    """A PAYLOAD_ARM_TARGET, not validated yet (``frame`` is the raw PAYLOAD_FRAME number)."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    frame: int
+    position_m: Vec3
+    velocity_m_s: Vec3
+    time_boot_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestList:
+    """PARAM_REQUEST_LIST: send every parameter."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestRead:
+    """PARAM_REQUEST_READ: one parameter, by ``name`` when ``index`` is -1, else by ``index``."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    name: str
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    """PARAM_SET: set ``name`` to ``value`` (``param_type`` is the sender's MAV_PARAM_TYPE)."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    name: str
+    value: float
+    param_type: int
+
+
+@dataclass(frozen=True, slots=True)
+class LinkDrop:
+    """Bytes or a packet the adapter could not accept (bad CRC, unknown id, refused signature...).
+
+    ``reason`` is a short fixed word (``"garbage"``, ``"crc"``, ``"unknown_id"``, ``"signature"``,
+    ``"replay"``, ``"unsigned"``); ``count`` how many packets (or garbage runs) it stands for.
+    """
+
+    reason: str
+    count: int = 1
+
+
+# ---------------------------------------------------------------- outbound
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatOut:
+    """Our HEARTBEAT: MAV_TYPE, MAV_AUTOPILOT, MAV_STATE."""
+
+    mav_type: int
+    autopilot: int
+    system_status: int
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAckOut:
+    """COMMAND_ACK to ``target``: MAV_RESULT ``result``, ``progress`` (0-100, 255 unknown)."""
+
+    target: Requester
+    command: int
+    result: int
+    progress: int = 0
+    result_param2: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValueOut:
+    """PARAM_VALUE: ``name`` = ``value`` (MAV_PARAM_TYPE ``param_type``), ``index`` of ``count``."""
+
+    name: str
+    value: float
+    param_type: int
+    count: int
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class StatusTextOut:
+    """STATUSTEXT: MAV_SEVERITY ``severity`` (0 emergency .. 7 debug), at most 50 characters."""
+
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class ArmStatusOut:
+    """PAYLOAD_ARM_STATUS, field for field (see the dialect XML)."""
+
+    time_boot_ms: int
+    arm_state: int
+    magnet_state: int
+    flags: int
+    joints_rad: Vec3
+    goal_joints_rad: Vec3
+    end_effector_m: Vec3
+    phi_c_rad: float
+    refusal_count: int
+    error_count: int
+    last_refusal: int
+    board_age_ms: int
+    attitude_age_ms: int
+    controller_sysid: int
+    controller_compid: int
+    link_drop_count: int
+
+
+@dataclass(frozen=True, slots=True)
+class NamedValueIntOut:
+    """NAMED_VALUE_INT ``name`` (at most 10 characters) = ``value`` (int32)."""
+
+    time_boot_ms: int
+    name: str
+    value: int
+
+
+@dataclass(frozen=True, slots=True)
+class NamedValueFloatOut:
+    """NAMED_VALUE_FLOAT ``name`` (at most 10 characters) = ``value``."""
+
+    time_boot_ms: int
+    name: str
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class DebugVectOut:
+    """DEBUG_VECT ``name`` (at most 10 characters) = (x, y, z); ``time_usec`` since start."""
+
+    time_usec: int
+    name: str
+    xyz: Vec3
+
+
+MavlinkIn = (
+    HeartbeatSeen
+    | CommandEnvelope
+    | TargetReceived
+    | ParamRequestList
+    | ParamRequestRead
+    | ParamSet
+    | LinkDrop
+)
+"""Everything the adapter decodes besides core events."""
+
+MavlinkOut = (
+    HeartbeatOut
+    | CommandAckOut
+    | ParamValueOut
+    | StatusTextOut
+    | ArmStatusOut
+    | NamedValueIntOut
+    | NamedValueFloatOut
+    | DebugVectOut
+)
+"""Everything the adapter encodes."""
+
+
+@dataclass(frozen=True, slots=True)
+class SysidChanged:
+    """For the loop: our system id is now ``sysid`` (latched to the autopilot's)."""
+
+    sysid: int

@@ -1,0 +1,385 @@
+"""The component without I/O: time passed in, events in, outputs checked."""
+
+import math
+from typing import Any
+
+import pytest
+
+from payload_ctrl.core.events import (
+    MagnetAction,
+    MagnetRequest,
+    MoveRequest,
+    Refusal,
+    Requester,
+    RequestState,
+    RequestUpdate,
+    StatusText,
+    StopRequest,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+    Tick,
+)
+from payload_ctrl.errors import ConfigError
+from payload_ctrl.mavlink.component import (
+    ComponentConfig,
+    MavlinkComponent,
+    MavResult,
+)
+from payload_ctrl.mavlink.messages import (
+    ArmStatusOut,
+    CommandAckOut,
+    CommandEnvelope,
+    HeartbeatOut,
+    HeartbeatSeen,
+    LinkDrop,
+    NamedValueIntOut,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValueOut,
+    StatusTextOut,
+    SysidChanged,
+    TargetReceived,
+)
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from tests.mavlink.fake_params import DEFAULTS, FakeParams
+
+GCS = Requester(255, 190)
+OTHER = Requester(254, 190)
+MOVE, HOLD, PARK, STOP, CONTROL = 47100, 47101, 47102, 47103, 47104
+NAN = math.nan
+
+
+def make(**kw: Any) -> MavlinkComponent:
+    cfg: dict[str, Any] = dict(status_rate_hz=0.0, mirror_rate_hz=0.0, statustext_rate_hz=100.0,
+               statustext_burst=100)  # fmt: skip
+    cfg.update(kw)
+    comp = MavlinkComponent(ComponentConfig(**cfg), FakeParams())
+    comp.step(0.0, Tick())  # the first heartbeat
+    return comp
+
+
+def cmd(
+    command: int,
+    *params: float,
+    source: Requester = GCS,
+    target: tuple[int, int] = (1, 50),
+    confirmation: int = 0,
+    frame: int | None = None,
+) -> CommandEnvelope:
+    p = (*map(float, params), *([0.0] * (7 - len(params))))
+    return CommandEnvelope(source, target[0], target[1], command, p[:7], confirmation, frame)  # type: ignore[arg-type]
+
+
+def of(outs: list[Any], kind: Any) -> list[Any]:
+    return [o for o in outs if isinstance(o, kind)]
+
+
+def requests(outs: list[Any]) -> list[Any]:
+    """The core requests among ``outs``."""
+    return [o for o in outs if hasattr(o, "request_id")]
+
+
+def acks(outs: list[Any]) -> list[tuple[int, int]]:
+    return [(a.result, a.progress) for a in of(outs, CommandAckOut)]
+
+
+def texts(outs: list[Any]) -> list[str]:
+    return [t.text for t in of(outs, StatusTextOut)]
+
+
+def test_move_becomes_a_core_request_and_core_updates_become_acks():
+    comp = make()
+    outs = comp.step(1.0, cmd(MOVE, 20, 1, 0, 0, 0.2, 0.0, 0.1))
+    (req,) = of(outs, MoveRequest)
+    assert (req.frame, req.target, req.magnet, req.hold) == (
+        TargetFrame.LEVEL, (0.2, 0.0, 0.1), MagnetAction.GRAB, False
+    )  # fmt: skip
+    assert acks(outs) == []  # the core answers first
+    upd = comp.step(1.0, RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0))
+    assert acks(upd) == [(MavResult.IN_PROGRESS, 0)]
+    assert acks(comp.step(1.05, RequestUpdate(req.request_id, RequestState.IN_PROGRESS,
+                                              progress_pct=30))) == []  # fmt: skip
+    assert acks(comp.step(1.2, RequestUpdate(req.request_id, RequestState.IN_PROGRESS,
+                                             progress_pct=60))) == [(5, 60)]  # fmt: skip
+    assert acks(comp.step(1.3, RequestUpdate(req.request_id, RequestState.DONE))) == [(0, 100)]
+
+
+def test_in_progress_repeats_while_the_core_is_silent_then_times_out():
+    comp = make(in_progress_period_s=0.5, request_timeout_s=2.0)
+    assert requests(comp.step(1.0, cmd(PARK)))
+    outs = comp.step(1.0, cmd(HOLD, 12, 0, 0, 0, 0.1, 0.1, 0.1, source=OTHER))
+    assert of(outs, MoveRequest)[0].hold
+    repeats = []
+    for t in (1.3, 1.6, 2.2, 2.5, 2.9):
+        repeats += acks(comp.step(t, Tick()))
+    assert repeats.count((5, 255)) >= 2  # progress unknown
+    final = acks(comp.step(3.1, Tick()))
+    assert final.count((MavResult.FAILED, 0)) == 2  # both the park and the hold
+    assert comp.counters.timed_out == 2
+
+
+def test_retry_is_answered_again_never_run_twice():
+    comp = make()
+    first = comp.step(1.0, cmd(PARK))
+    (req,) = requests(first)
+    comp.step(1.0, RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=10))
+    retry = comp.step(1.1, cmd(PARK, confirmation=1))
+    assert acks(retry) == [(5, 10)]
+    assert not requests(retry)
+    comp.step(1.2, RequestUpdate(req.request_id, RequestState.DONE))
+    assert acks(comp.step(1.3, cmd(PARK, confirmation=2))) == [(0, 100)]
+    assert comp.counters.retries_answered == 2
+
+
+def test_same_command_while_running_is_temporarily_rejected():
+    comp = make()
+    (req,) = requests(comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.2, 0, 0.1)))
+    again = comp.step(1.1, cmd(MOVE, 12, 0, 0, 0, 0.3, 0, 0.1))
+    assert acks(again) == [(MavResult.TEMPORARILY_REJECTED, 0)]
+    busy = comp.step(1.2, RequestUpdate(req.request_id, RequestState.BUSY, Refusal.BUSY))
+    assert acks(busy) == [(MavResult.TEMPORARILY_REJECTED, 0)]
+
+
+@pytest.mark.parametrize(
+    ("env", "refusal", "text"),
+    [
+        (cmd(MOVE, 12, 0, 0, 0, NAN, 0, 0.1), Refusal.NOT_FINITE, "x is nan"),
+        (cmd(MOVE, 12, 0, 0, 0, 0.1, 0, math.inf), Refusal.NOT_FINITE, "z is inf"),
+        (cmd(MOVE, 7, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 7"),
+        (cmd(MOVE, 12.5, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 12.5"),
+        (cmd(MOVE, 12, 5, 0, 0, 0.1, 0, 0.1), Refusal.OUT_OF_RANGE, "magnet action 5"),
+        (cmd(MOVE, 0, 0, 0, 0, 0.1, 0, 0.1, frame=0), Refusal.UNKNOWN_FRAME, "unknown frame 0"),
+        (cmd(MOVE, 0, 0, 0, 0, 0x7FFFFFFF, 0, 0.1, frame=12), Refusal.NOT_FINITE, "x is nan"),
+        (cmd(211, 50, NAN), Refusal.NOT_FINITE, "action is nan"),
+        (cmd(211, 50, 3), Refusal.OUT_OF_RANGE, "action 3"),
+        (cmd(211, 7, 1), Refusal.OUT_OF_RANGE, "no gripper 7"),
+        (cmd(CONTROL, 0), Refusal.OUT_OF_RANGE, "action 0"),
+        (cmd(512, NAN), Refusal.NOT_FINITE, "message id nan"),
+        (cmd(512, 9999), Refusal.OUT_OF_RANGE, "no message 9999"),
+    ],
+)
+def test_bad_parameters_are_denied_with_a_reason(env, refusal, text):
+    comp = make()
+    outs = comp.step(1.0, env)
+    (ack,) = of(outs, CommandAckOut)
+    assert (ack.result, ack.result_param2) == (MavResult.DENIED, refusal)
+    assert any(text in t for t in texts(outs)), texts(outs)
+    assert not requests(outs)
+
+
+def test_unset_parameters_as_nan_or_zero_take_their_defaults():
+    comp = make()
+    (req,) = of(comp.step(1.0, cmd(MOVE, NAN, NAN, NAN, NAN, 0.2, 0.0, 0.1)), MoveRequest)
+    assert (req.frame, req.magnet) == (TargetFrame.BODY_FRD, MagnetAction.KEEP)
+    (req2,) = of(comp.step(1.0, cmd(HOLD, 0, 0, 0, 0, 0.2, 0.0, 0.1, source=OTHER)), MoveRequest)
+    assert (req2.frame, req2.magnet, req2.hold) == (TargetFrame.BODY_FRD, MagnetAction.KEEP, True)
+
+
+def test_command_int_scales_local_x_y():
+    comp = make()
+    (req,) = of(comp.step(1.0, cmd(MOVE, 0, 2, 0, 0, 2000, -500, 0.1, frame=1)), MoveRequest)
+    assert req.frame is TargetFrame.LOCAL_NED
+    assert req.target == pytest.approx((0.2, -0.05, 0.1))
+    assert req.magnet is MagnetAction.RELEASE
+
+
+def test_unknown_and_foreign_commands():
+    comp = make()
+    assert acks(comp.step(1.0, cmd(12345))) == [(MavResult.UNSUPPORTED, 0)]
+    assert comp.step(1.0, cmd(12345, target=(1, 0))) == []  # broadcast: the autopilot answers
+    assert comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, target=(1, 51))) == []
+    assert comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, target=(2, 50))) == []
+    assert comp.counters.not_for_us == 3
+
+
+def test_gripper_answers_for_our_compid_zero_and_its_instance_only():
+    comp = make(gripper_instance=3)
+    for n, gripper in enumerate((50, 0, 3, NAN)):
+        src = Requester(200 + n, 190)
+        (req,) = of(comp.step(1.0, cmd(211, gripper, 1, target=(1, 0), source=src)), MagnetRequest)
+        assert req.action is MagnetAction.GRAB
+    assert comp.step(1.0, cmd(211, 1, 1, target=(1, 0))) == []  # gripper 1: the autopilot's
+    actions = {0: MagnetAction.RELEASE, 2: MagnetAction.KEEP}
+    for n, (number, action) in enumerate(actions.items()):
+        src = Requester(100 + n, 190)
+        (req,) = of(comp.step(1.0, cmd(211, 50, number, source=src)), MagnetRequest)
+        assert req.action is action
+
+
+def test_control_lock():
+    comp = make()
+    take = comp.step(1.0, cmd(CONTROL, 1))
+    assert acks(take) == [(0, 0)] and comp.controller == GCS
+    moved = comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, source=OTHER))
+    assert acks(moved) == [(MavResult.NOT_IN_CONTROL, 0)]
+    assert "255/190 in control" in texts(moved)[0]
+    assert of(comp.step(1.0, cmd(STOP, source=OTHER)), StopRequest)  # stop: anyone
+    assert acks(comp.step(1.0, cmd(CONTROL, 1, source=OTHER))) == [(1, 0)]
+    assert acks(comp.step(1.0, cmd(CONTROL, 2, source=OTHER))) == [(10, 0)]
+    assert acks(comp.step(1.1, cmd(CONTROL, 1, 1, source=OTHER))) == [(0, 0)]
+    assert comp.controller == OTHER
+    assert acks(comp.step(1.1, cmd(211, 50, 0))) == [(10, 0)]
+    target = TargetReceived(GCS, 1, 50, 12, (0.1, 0, 0.1), (NAN,) * 3, 1.0)
+    assert not of(comp.step(1.1, target), TargetUpdate)
+    assert acks(comp.step(1.2, cmd(CONTROL, 2, source=OTHER))) == [(0, 0)]
+    assert comp.controller is None
+
+
+def test_control_lapses_when_the_controller_goes_silent():
+    comp = make(control_timeout_s=2.0)
+    comp.step(1.0, cmd(CONTROL, 1))
+    comp.step(2.5, HeartbeatSeen(GCS, 6, 8, 4))
+    assert comp.controller == GCS
+    outs = comp.step(5.0, Tick())
+    assert comp.controller is None
+    assert any("control free" in t for t in texts(outs))
+
+
+def test_core_refusals_map_to_results():
+    comp = make()
+    cases = [
+        (RequestState.REFUSED, Refusal.OUT_OF_REACH, MavResult.DENIED),
+        (RequestState.REFUSED, Refusal.NOT_IN_CONTROL, MavResult.NOT_IN_CONTROL),
+        (RequestState.FAILED, Refusal.BOARD_FAULT, MavResult.FAILED),
+        (RequestState.BUSY, Refusal.BUSY, MavResult.TEMPORARILY_REJECTED),
+    ]
+    for n, (state, refusal, result) in enumerate(cases):
+        src = Requester(10 + n, 1)
+        (req,) = of(comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, source=src)), MoveRequest)
+        outs = comp.step(1.0, RequestUpdate(req.request_id, state, refusal, "why"))
+        (ack,) = of(outs, CommandAckOut)
+        assert (ack.result, ack.result_param2, ack.target) == (result, refusal, src)
+        assert texts(outs) == ["MOVE: why"]
+    assert comp.step(1.0, RequestUpdate(999, RequestState.DONE)) == []
+    assert comp.counters.unmatched_updates == 1
+
+
+def test_sysid_latches_to_the_single_autopilot():
+    comp = make(latch_window_s=1.0)
+    comp.step(1.0, HeartbeatSeen(Requester(7, 1), 2, 3, 4))
+    comp.step(1.2, HeartbeatSeen(Requester(255, 190), 6, 8, 4))  # a GCS is not an autopilot
+    assert comp.sysid == 1
+    outs = comp.step(2.1, Tick())
+    assert SysidChanged(7) in outs and comp.sysid == 7
+    # now commands for system 7 are ours and for system 1 are not
+    assert requests(comp.step(2.2, cmd(PARK, target=(7, 50))))
+    assert comp.step(2.3, cmd(STOP, target=(1, 50))) == []
+
+
+def test_two_autopilots_keep_the_configured_sysid():
+    comp = make(latch_window_s=1.0, sysid=9)
+    comp.step(1.0, HeartbeatSeen(Requester(7, 1), 2, 3, 4))
+    comp.step(1.5, HeartbeatSeen(Requester(8, 1), 2, 12, 4))
+    outs = comp.step(2.1, Tick())
+    assert not of(outs, SysidChanged) and comp.sysid == 9
+    assert any("keep sysid 9" in t for t in texts(outs))
+
+
+def test_heartbeat_rate_and_state():
+    comp = MavlinkComponent(ComponentConfig(status_rate_hz=0, mirror_rate_hz=0), FakeParams())
+    beats = []
+    t = 0.0
+    while t < 3.05:
+        beats += of(comp.step(t, Tick()), HeartbeatOut)
+        t += 0.05
+    assert len(beats) == 4  # at 0, 1, 2, 3 s
+    assert beats[0] == HeartbeatOut(48, 8, 1)  # BOOTING -> MAV_STATE_BOOT
+
+
+def test_status_and_mirror_rates_and_content():
+    comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
+    outs = comp.step(0.0, ArmStatusSnapshot(refusal_count=2, flags=StatusFlags.BOARD_LINK_OK,
+                                            board_age_s=0.02))  # fmt: skip
+    outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, NAN, 0, 0))  # one refusal of our own
+    outs += comp.step(0.0, LinkDrop("garbage"))
+    t = 0.0
+    while t < 1.0:
+        outs += comp.step(t, Tick())
+        t += 0.01
+    status = of(outs, ArmStatusOut)
+    assert 9 <= len(status) <= 11
+    last = status[-1]
+    assert (last.refusal_count, last.last_refusal, last.board_age_ms) == (3, 1, 20)
+    assert last.attitude_age_ms == 65535 and last.link_drop_count == 1
+    assert all(math.isnan(v) for v in last.joints_rad)
+    named = of(outs, NamedValueIntOut)
+    assert {n.name for n in named} >= {"PC_STATE", "PC_FLAGS", "PC_CTRL"}
+    assert len([n for n in named if n.name == "PC_FLAGS"]) == 2
+
+
+def test_request_message_acks_first_then_sends():
+    comp = make()
+    outs = comp.step(1.0, cmd(512, 54101))
+    assert isinstance(outs[0], CommandAckOut) and outs[0].result == 0
+    assert isinstance(outs[1], ArmStatusOut)
+    outs = comp.step(1.0, cmd(512, 0, source=OTHER))
+    assert isinstance(outs[1], HeartbeatOut)
+
+
+def test_statustext_is_rate_limited_and_the_loss_reported():
+    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=1.0, statustext_burst=2),
+                            FakeParams())  # fmt: skip
+    sent = []
+    for _ in range(10):
+        sent += texts(comp.step(1.0, StatusText(4, "event")))
+    assert sent == ["event", "event"]
+    assert comp.counters.statustext_suppressed == 8
+    later = texts(comp.step(3.0, StatusText(4, "next")))
+    assert later == ["8 texts dropped, latest:", "next"]
+
+
+def test_targets_checked_and_refusals_counted():
+    comp = make()
+    good = TargetReceived(GCS, 1, 50, 20, (0.1, 0, 0.1), (NAN,) * 3, 1.0)
+    (upd,) = of(comp.step(1.0, good), TargetUpdate)
+    assert upd.frame is TargetFrame.LEVEL and upd.requester == GCS
+    bad = [
+        TargetReceived(GCS, 1, 50, 3, (0.1, 0, 0.1), (NAN,) * 3, 1.0),
+        TargetReceived(GCS, 1, 50, 12, (NAN, 0, 0.1), (NAN,) * 3, 1.0),
+        TargetReceived(GCS, 1, 50, 12, (0.1, 0, 0.1), (math.inf, 0, 0), 1.0),
+    ]
+    for target in bad:
+        outs = comp.step(1.0, target)
+        assert not of(outs, TargetUpdate) and "target refused" in texts(outs)[0]
+    comp.step(1.0, TargetRefused(Refusal.WORK_REGION, "above the arm"))
+    assert comp.counters.targets_refused == 4
+    assert comp.step(1.0, TargetReceived(GCS, 1, 77, 12, (0.1, 0, 0.1), (NAN,) * 3, 1.0)) == []
+
+
+def test_params_list_read_set_refuse():
+    comp = make(param_rate_hz=1000.0, param_burst=2)
+    values = of(comp.step(1.0, ParamRequestList(GCS, 1, 0)), ParamValueOut)
+    assert len(values) == 2  # the burst, then paced
+    t = 1.0
+    while len(values) < len(DEFAULTS) and t < 2.0:
+        values += of(comp.step(t, Tick()), ParamValueOut)
+        t += 0.001
+    assert [v.index for v in values] == list(range(len(DEFAULTS)))
+    assert {v.count for v in values} == {len(DEFAULTS)}
+    assert [v.name for v in values] == list(DEFAULTS)
+    (by_name,) = of(comp.step(3.0, ParamRequestRead(GCS, 1, 50, "MAV_COMPID", -1)), ParamValueOut)
+    assert (by_name.value, by_name.param_type, by_name.index) == (50.0, 6, 3)
+    (by_index,) = of(comp.step(3.0, ParamRequestRead(GCS, 1, 50, "", 0)), ParamValueOut)
+    assert by_index.name == "ARM_A1_M"
+    (ok,) = of(comp.step(3.0, ParamSet(GCS, 1, 50, "ARM_A1_M", 0.2, 9)), ParamValueOut)
+    assert ok.value == pytest.approx(0.2)
+    refused = comp.step(3.0, ParamSet(GCS, 1, 50, "ARM_A1_M", 9.0, 9))
+    (kept,) = of(refused, ParamValueOut)
+    assert kept.value == pytest.approx(0.2)
+    assert texts(refused) == ["ARM_A1_M: must be 0.05..0.5"]
+    assert of(comp.step(3.0, ParamSet(GCS, 1, 50, "ARM_A1_M", NAN, 9)), ParamValueOut)
+    unknown = comp.step(3.0, ParamSet(GCS, 1, 50, "NOPE", 1.0, 9))
+    assert not of(unknown, ParamValueOut) and texts(unknown) == ["no parameter NOPE"]
+    assert comp.step(3.0, ParamSet(GCS, 1, 51, "ARM_A1_M", 0.3, 9)) == []
+    assert (comp.counters.param_refused, comp.counters.param_unknown) == (2, 1)
+
+
+def test_config_is_checked():
+    with pytest.raises(ConfigError):
+        ComponentConfig(compid=0)
+    with pytest.raises(ConfigError):
+        ComponentConfig(heartbeat_period_s=math.nan)
+    with pytest.raises(ConfigError):
+        ComponentConfig(gripper_instance=0)

@@ -1,0 +1,101 @@
+"""The dialect: the committed module matches the XML, ids are private, enums match the core's."""
+
+import filecmp
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from mavlink_defs import generate
+from payload_ctrl.core.events import ArmState, MagnetAction, MagnetState, Refusal, TargetFrame
+from payload_ctrl.mavlink import component
+from payload_ctrl.mavlink.status import StatusFlags
+
+ROOT = ET.parse(generate.DIALECT_XML).getroot()
+
+
+def enum_values(name: str) -> dict[str, int]:
+    node = ROOT.find(f"./enums/enum[@name='{name}']")
+    assert node is not None, name
+    prefix = name + "_"
+    return {
+        str(e.get("name")).removeprefix(prefix): int(str(e.get("value")))
+        for e in node.findall("entry")
+    }
+
+
+def test_committed_module_is_what_mavgen_makes_from_the_xml(tmp_path):
+    fresh = generate.generate(tmp_path)
+    committed = generate.GENERATED_DIR / "payload_ctrl.py"
+    assert filecmp.cmp(fresh, committed, shallow=False), (
+        "mavlink_defs/generated is stale: run python -m mavlink_defs.generate"
+    )
+
+
+def test_a_changed_xml_gives_a_different_module(tmp_path, monkeypatch):
+    # The comparison above can fail: an edited dialect generates different code.
+    for name in ("common.xml", "standard.xml", "minimal.xml"):
+        (tmp_path / name).write_bytes((generate.DEFS_DIR / name).read_bytes())
+    xml = generate.DIALECT_XML.read_text().replace('id="54101"', 'id="54102"')
+    (tmp_path / "payload_ctrl.xml").write_text(xml)
+    monkeypatch.setattr(generate, "DIALECT_XML", tmp_path / "payload_ctrl.xml")
+    fresh = generate.generate(tmp_path / "out")
+    assert not filecmp.cmp(fresh, generate.GENERATED_DIR / "payload_ctrl.py", shallow=False)
+
+
+def test_generated_module_is_wire_protocol_2():
+    from mavlink_defs.generated import payload_ctrl as dialect
+
+    assert dialect.WIRE_PROTOCOL_VERSION == "2.0"
+    assert dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_STATUS == 54101
+
+
+def test_includes_resolve_next_to_the_dialect():
+    include = ROOT.find("include")
+    assert include is not None and include.text == "common.xml"
+    for name in ("common.xml", "standard.xml", "minimal.xml"):
+        assert (generate.DEFS_DIR / name).is_file()
+
+
+@pytest.mark.parametrize(
+    ("xml_enum", "py_enum"),
+    [
+        ("PAYLOAD_ARM_STATE", ArmState),
+        ("PAYLOAD_MAGNET_STATE", MagnetState),
+        ("PAYLOAD_MAGNET_ACTION", MagnetAction),
+        ("PAYLOAD_REFUSAL", Refusal),
+        ("PAYLOAD_STATUS_FLAGS", StatusFlags),
+    ],
+)
+def test_enums_match_the_core_value_for_value(xml_enum, py_enum):
+    members: Any = py_enum
+    skip_none = xml_enum == "PAYLOAD_STATUS_FLAGS"  # IntFlag's zero is not a bit
+    expected = {m.name: int(m.value) for m in members if not (skip_none and m.name == "NONE")}
+    assert enum_values(xml_enum) == expected
+
+
+def test_frames_are_the_mav_frame_numbers_and_cover_every_core_frame():
+    frames = enum_values("PAYLOAD_FRAME")
+    assert frames == {"LOCAL_NED": 1, "BODY_FRD": 12, "LEVEL": 20}
+    assert {f.name for f in TargetFrame} == set(frames)
+    assert {component._FRAME_BY_NUMBER[v].name for v in frames.values()} == set(frames)
+
+
+def test_ids_are_private_and_match_the_component():
+    taken_msgs = [(0, 12999), (50000, 50099), (52000, 52609), (53000, 53999), (60000, 60099)]
+    for msg in ROOT.findall("./messages/message"):
+        mid = int(str(msg.get("id")))
+        assert mid > 255
+        assert not any(lo <= mid <= hi for lo, hi in taken_msgs), msg.get("name")
+    taken_cmds = [(0, 40999), (42000, 43999), (60000, 60099)]
+    commands = enum_values("MAV_CMD")
+    for name, value in commands.items():
+        assert not any(lo <= value <= hi for lo, hi in taken_cmds), name
+        assert getattr(component, f"MAV_CMD_{name}") == value
+    assert component.MSG_ID_PAYLOAD_ARM_STATUS == 54101
+
+
+def test_generated_module_imports_no_dialect_from_the_environment():
+    text = Path(generate.GENERATED_DIR / "payload_ctrl.py").read_text()
+    assert "MAVLINK_DIALECT" not in text

@@ -64,6 +64,9 @@ TICK_S = 0.02
 MOVE_TICKS = 10
 MAGNET_TICKS = 2
 REACH_M = 0.5
+HEARTBEAT_S = 0.25
+"""Faster than the 1 Hz default, to keep the tests short (the rate is unit-tested)."""
+MIRROR_HZ = 5.0
 
 CoreOut = RequestUpdate | StatusText | TargetRefused
 
@@ -186,6 +189,8 @@ class Harness:
             in_progress_period_s=0.2,
             signing_required=bool(signing and signing.required),
             control_timeout_s=args.control_timeout,
+            heartbeat_period_s=HEARTBEAT_S,
+            mirror_rate_hz=MIRROR_HZ,
         )
         self.transport = MavlinkTransport(args.url)
         self.codec = MavlinkCodec(config.sysid, config.compid, signing)

@@ -100,13 +100,12 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
         super().__init__(None, srcSystem=src_system, srcComponent=src_component)
         self.robust_parsing = True
         self.signature_fault = ""
+        """Why the latest refused packet was refused: "signature", "replay" or "unsigned"."""
         self.signing_required = False
-
-    def decode(self, msgbuf: bytearray) -> Any:
-        self.signature_fault = ""
-        return super().decode(msgbuf)
+        self._check_failed = False
 
     def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        self._check_failed = True
         key = self.signing.secret_key
         digest = hashlib.sha256(key + bytes(msgbuf[:-_SIGNATURE_LEN])).digest()
         if digest[:_SIGNATURE_LEN] != bytes(msgbuf[-_SIGNATURE_LEN:]):
@@ -123,11 +122,13 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
             return False
         self.signing.stream_timestamps[stream] = timestamp
         self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        self._check_failed = False
         return True
 
     def allow_unsigned(self, _mav: Any, msg_id: int) -> bool:
         """pymavlink's ``allow_unsigned_callback``: never a failed signature, else per policy."""
-        if self.signature_fault:
+        if self._check_failed:  # asked about a packet whose signature just failed
+            self._check_failed = False
             return False
         if self.signing_required and msg_id != _RADIO_STATUS:
             self.signature_fault = "unsigned"
@@ -170,6 +171,7 @@ class MavlinkCodec:
                 raise ConfigError(f"{name} must be 1-255, got {value}")
         self._mav = _CheckedMAVLink(sysid, compid)
         self.counters = LinkCounters()
+        self._sources: dict[tuple[int, int], Requester] = {}
         self.signing_required = False
         if signing is not None:
             self._mav.signing.secret_key = signing.key
@@ -179,12 +181,15 @@ class MavlinkCodec:
             self._mav.signing.allow_unsigned_callback = self._mav.allow_unsigned
             self._mav.signing_required = signing.required
             self.signing_required = signing.required
-        self._decoders: dict[int, Callable[[Any, Requester], DecodedEvent]] = {
-            dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
+        self._vehicle_decoders: dict[int, Callable[[Any], DecodedEvent]] = {
             dialect.MAVLINK_MSG_ID_ATTITUDE: _attitude,
             dialect.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
             dialect.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: _autopilot_state,
             dialect.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position,
+        }
+        """Vehicle data: the core's events, which carry no sender."""
+        self._decoders: dict[int, Callable[[Any, Requester], DecodedEvent]] = {
+            dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
             dialect.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
             dialect.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
             dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
@@ -238,25 +243,42 @@ class MavlinkCodec:
         messages = self._mav.parse_buffer(data) if data else None
         if messages:
             counters = self.counters
+            counters.packets += len(messages)  # drops are taken off again in _count
+            vehicle_decoders = self._vehicle_decoders
             decoders = self._decoders
+            sources = self._sources
             for msg in messages:
                 header = msg._header
                 msg_id = header.msgId
+                vehicle_decoder = vehicle_decoders.get(msg_id)
+                if vehicle_decoder is not None:
+                    events.append(vehicle_decoder(msg))
+                    continue
                 decoder = decoders.get(msg_id)
                 if decoder is not None:
-                    counters.packets += 1
-                    events.append(decoder(msg, Requester(header.srcSystem, header.srcComponent)))
+                    key = (header.srcSystem, header.srcComponent)
+                    source = sources.get(key)
+                    if source is None:
+                        source = self._source(key)
+                    events.append(decoder(msg, source))
                 elif msg_id >= 0:
-                    counters.packets += 1
                     counters.ignored += 1
                 else:
+                    counters.packets -= 1
                     events.append(self._drop(msg))
-        if packet_boundary and self._mav.buf_len() > 0:
-            self._mav.buf = bytearray()
-            self._mav.buf_index = 0
-            self._mav.expected_length = dialect.HEADER_LEN_V1 + 2
+        mav = self._mav
+        if packet_boundary and len(mav.buf) > mav.buf_index:
+            mav.buf = bytearray()
+            mav.buf_index = 0
+            mav.expected_length = dialect.HEADER_LEN_V1 + 2
             events.append(self._count("garbage"))
         return events
+
+    def _source(self, key: tuple[int, int]) -> Requester:
+        """The (cached) Requester of a sender; the cache is bounded by the 65025 possible ids."""
+        source = Requester(*key)
+        self._sources[key] = source
+        return source
 
     def _drop(self, msg: Any) -> LinkDrop:
         if msg._header.msgId == dialect.MAVLINK_MSG_ID_UNKNOWN:
@@ -349,19 +371,43 @@ def _heartbeat(msg: Any, source: Requester) -> HeartbeatSeen:
     return HeartbeatSeen(source, msg.type, msg.autopilot, msg.system_status)
 
 
-def _attitude(msg: Any, _source: Requester) -> AttitudeSample:
-    return AttitudeSample(
-        msg.time_boot_ms * 1e-3,
-        msg.roll,
-        msg.pitch,
-        msg.yaw,
-        msg.rollspeed,
-        msg.pitchspeed,
-        msg.yawspeed,
-    )
+def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple[Callable[[Any, Any], None], ...]:
+    """Setters of the slots ``names`` of the frozen, slotted dataclass ``cls``, in that order.
+
+    Filling an instance through its slot descriptors gives the same object as ``cls(...)`` at
+    half the cost of a frozen dataclass's ``__init__`` (which goes through ``object.__setattr__``
+    field by field); used only for ATTITUDE, the 100 Hz stream. Every slot must be named, so a
+    field added to the class stops the import instead of leaving it unset.
+    """
+    slots = tuple(cls.__slots__)  # type: ignore[attr-defined]
+    if set(slots) != set(names):
+        raise TypeError(f"{cls.__name__} has slots {slots}, expected {names}")
+    return tuple(cls.__dict__[name].__set__ for name in names)
 
 
-def _attitude_quaternion(msg: Any, _source: Requester) -> AttitudeSample:
+_NEW = object.__new__
+(_AT_T, _AT_ROLL, _AT_PITCH, _AT_YAW, _AT_P, _AT_Q, _AT_R, _AT_DELAY, _AT_SOURCE) = _slot_setters(
+    AttitudeSample,
+    ("time_boot_s", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate", "delay_s",
+     "source"),
+)  # fmt: skip
+
+
+def _attitude(msg: Any) -> AttitudeSample:
+    sample: AttitudeSample = _NEW(AttitudeSample)
+    _AT_T(sample, msg.time_boot_ms * 1e-3)
+    _AT_ROLL(sample, msg.roll)
+    _AT_PITCH(sample, msg.pitch)
+    _AT_YAW(sample, msg.yaw)
+    _AT_P(sample, msg.rollspeed)
+    _AT_Q(sample, msg.pitchspeed)
+    _AT_R(sample, msg.yawspeed)
+    _AT_DELAY(sample, 0.0)
+    _AT_SOURCE(sample, "ATTITUDE")
+    return sample
+
+
+def _attitude_quaternion(msg: Any) -> AttitudeSample:
     roll, pitch, yaw = quaternion_to_euler(msg.q1, msg.q2, msg.q3, msg.q4)
     return AttitudeSample(
         msg.time_boot_ms * 1e-3,
@@ -375,7 +421,7 @@ def _attitude_quaternion(msg: Any, _source: Requester) -> AttitudeSample:
     )
 
 
-def _autopilot_state(msg: Any, _source: Requester) -> AttitudeSample:
+def _autopilot_state(msg: Any) -> AttitudeSample:
     w, x, y, z = msg.q
     roll, pitch, yaw = quaternion_to_euler(w, x, y, z)
     return AttitudeSample(
@@ -389,7 +435,7 @@ def _autopilot_state(msg: Any, _source: Requester) -> AttitudeSample:
     )
 
 
-def _local_position(msg: Any, _source: Requester) -> VehiclePosition:
+def _local_position(msg: Any) -> VehiclePosition:
     return VehiclePosition(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
 
 

@@ -361,3 +361,11 @@ def test_bad_serial_url_is_a_config_error():
         MavlinkTransport("/dev/does-not-exist,fast")
     with pytest.raises(ConfigError):
         MavlinkTransport("/dev/does-not-exist,57600")
+
+
+def test_fast_attitude_is_the_same_object_as_the_constructor_makes():
+    mav = gcs_mav(1, 1)
+    packet = pack(mav, mav.attitude_encode(2500, 0.5, -0.25, 3.0, 0.125, 0.0625, -1.0))
+    (sample,) = MavlinkCodec(1, 50).decode(packet)
+    assert sample == AttitudeSample(2.5, 0.5, -0.25, 3.0, 0.125, 0.0625, -1.0)
+    assert hash(sample) == hash(AttitudeSample(2.5, 0.5, -0.25, 3.0, 0.125, 0.0625, -1.0))

@@ -1,0 +1,151 @@
+"""MAVLink in -> decision: the codec plus the component against bare pymavlink parse_buffer.
+
+Both sides get the same bytes in the same chunks in the same run: a stream like a PX4 onboard
+link (ATTITUDE at 100 Hz with LOCAL_POSITION_NED, HEARTBEAT and an occasional COMMAND_LONG and
+PAYLOAD_ARM_TARGET), fed one packet per datagram (UDP) and in 4 KiB reads (serial / TCP). The
+floor is ``MAVLink.parse_buffer`` alone; ours is ``MavlinkCodec.decode`` then
+``MavlinkComponent.step`` on every event, with the outputs the core would get. Goal: <= 1.5x.
+
+    python bench/bench_mavlink.py
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.mavlink.adapter import MavlinkCodec
+from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
+from payload_ctrl.mavlink.params_iface import ParamStore
+
+N_PACKETS = 20_000
+REPEATS = 7
+GOAL_RATIO = 1.5
+
+
+class _NoParams:
+    """An empty parameter table (the bench sends no PARAM messages)."""
+
+    def names(self) -> list[str]:
+        return []
+
+    def get(self, name: str) -> float:
+        raise KeyError(name)
+
+    def param_type(self, name: str) -> int:
+        raise KeyError(name)
+
+    def set(self, name: str, value: float) -> tuple[bool, float, str]:
+        raise KeyError(name)
+
+
+def make_packets() -> list[bytes]:
+    """``N_PACKETS`` packets of a realistic mix, from the autopilot (1/1) and a GCS (255/190)."""
+    ap = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+    gcs = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    nan = float("nan")
+    packets: list[bytes] = []
+    for i in range(N_PACKETS):
+        t_ms = 10 * i
+        if i % 100 == 0:
+            mav, msg = ap, ap.heartbeat_encode(2, 12, 0, 0, 4)
+        elif i % 10 == 0:
+            mav, msg = ap, ap.local_position_ned_encode(t_ms, 1.0, 2.0, -5.0, 0.1, 0.0, 0.0)
+        elif i % 500 == 7:
+            mav, msg = gcs, gcs.command_long_encode(1, 50, 47103, 0, 0, 0, 0, 0, 0, 0, 0)
+        elif i % 50 == 3:
+            mav = gcs
+            msg = gcs.payload_arm_target_encode(t_ms, 1, 50, 12, 0.2, 0.0, 0.1, nan, nan, nan)
+        else:
+            mav = ap
+            msg = ap.attitude_encode(t_ms, 0.01 * (i % 7), -0.02, 1.0, 0.1, 0.2, 0.3)
+        packets.append(bytes(msg.pack(mav)))
+        mav.seq = (mav.seq + 1) % 256
+    return packets
+
+
+def chunks_of(packets: list[bytes], size: int) -> list[bytes]:
+    """The stream cut into ``size``-byte reads (packets split across reads)."""
+    stream = b"".join(packets)
+    return [stream[i : i + size] for i in range(0, len(stream), size)]
+
+
+def floor_run(chunks: list[bytes]) -> int:
+    """Bare pymavlink: parse every chunk; returns the messages parsed."""
+    mav = dialect.MAVLink(None)
+    mav.robust_parsing = True
+    count = 0
+    for chunk in chunks:
+        msgs = mav.parse_buffer(chunk)
+        if msgs:
+            count += len(msgs)
+    return count
+
+
+def ours_run(chunks: list[bytes], datagrams: bool) -> int:
+    """Codec + component; returns the outputs produced (core events and MAVLink messages)."""
+    codec = MavlinkCodec(1, 50)
+    comp = MavlinkComponent(ComponentConfig(), _NoParams())
+    step = comp.step
+    decode = codec.decode
+    now = 0.0
+    count = 0
+    for chunk in chunks:
+        now += 0.0001
+        for event in decode(chunk, packet_boundary=datagrams):
+            count += len(step(now, event))
+    return count
+
+
+def interleaved(floor: Callable[[], int], ours: Callable[[], int]) -> tuple[float, int, float, int]:
+    """Best-of-``REPEATS`` wall times (s) of both, run alternately so load hits both alike."""
+    floor_times, ours_times = [], []
+    floor_result = ours_result = 0
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        floor_result = floor()
+        floor_times.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        ours_result = ours()
+        ours_times.append(time.perf_counter() - start)
+    return min(floor_times), floor_result, min(ours_times), ours_result
+
+
+def main() -> None:
+    _typed: ParamStore = _NoParams()  # the stand-in really is a ParamStore
+    del _typed
+    packets = make_packets()
+    print(
+        f"{N_PACKETS} packets, {sum(map(len, packets))} bytes; best of {REPEATS} alternating runs"
+    )
+    ratios = []
+    for label, chunks, datagrams in (
+        ("one packet per datagram", packets, True),
+        ("4 KiB reads", chunks_of(packets, 4096), False),
+    ):
+        floor_s, parsed, ours_s, outputs = interleaved(
+            lambda c=chunks: floor_run(c),  # type: ignore[misc]
+            lambda c=chunks, d=datagrams: ours_run(c, d),  # type: ignore[misc]
+        )
+        assert parsed == N_PACKETS, parsed
+        ratio = ours_s / floor_s
+        ratios.append(ratio)
+        print(f"{label}:")
+        print(
+            f"  floor  parse_buffer        {N_PACKETS / floor_s:9.0f} msg/s"
+            f"  {1e6 * floor_s / N_PACKETS:6.2f} us/msg"
+        )
+        print(
+            f"  ours   decode + step       {N_PACKETS / ours_s:9.0f} msg/s"
+            f"  {1e6 * ours_s / N_PACKETS:6.2f} us/msg  ({outputs} outputs)"
+        )
+        print(
+            f"  ratio  {ratio:.2f}x (goal <= {GOAL_RATIO}x): "
+            f"{'met' if ratio <= GOAL_RATIO else 'NOT met'}"
+        )
+    print(f"worst ratio {max(ratios):.2f}x")
+
+
+if __name__ == "__main__":
+    main()

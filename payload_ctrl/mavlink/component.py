@@ -298,7 +298,8 @@ class _Command:
 
     source: Requester
     command: int
-    params: tuple[float, ...]
+    params: tuple[float | None, ...]
+    """The parameters with NaN as None, so a retry's NaNs compare equal (NaN != NaN)."""
     frame: int | None
     received_s: float
     last_ack_s: float
@@ -498,7 +499,8 @@ class MavlinkComponent:
         key = (source.sysid, source.compid, env.command)
         record = self._commands.get(key)
         if record is not None:
-            if env.confirmation > 0 and record.params == env.params and record.frame == env.frame:
+            same = record.params == _identity(env.params) and record.frame == env.frame
+            if env.confirmation > 0 and same:
                 counters.retries_answered += 1
                 record.last_ack_s = now
                 out.append(self._ack_of(record))
@@ -538,7 +540,9 @@ class MavlinkComponent:
             self._finish_now(now, env, answer, out)
             return
         self._next_request_id += 1
-        record = _Command(source, command, env.params, env.frame, now, now, now, request_id)
+        record = _Command(
+            source, command, _identity(env.params), env.frame, now, now, now, request_id
+        )
         self._commands[(source.sysid, source.compid, command)] = record
         self._by_request[request_id] = record
         self._next_due_s = min(self._next_due_s, now + self.config.in_progress_period_s)
@@ -554,7 +558,7 @@ class MavlinkComponent:
         remember: bool = True,
     ) -> None:
         """Answer ``env`` at once with ``verdict`` (and remember it for retries)."""
-        record = _Command(env.source, env.command, env.params, env.frame, now, now, now)
+        record = _Command(env.source, env.command, _identity(env.params), env.frame, now, now, now)
         record.result = int(verdict.result)
         record.result_param2 = int(verdict.refusal)
         record.progress = 0
@@ -1011,6 +1015,11 @@ class MavlinkComponent:
             value = self._param_value(queue.pop())
             if value is not None:
                 out.append(value)
+
+
+def _identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
+    """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
+    return tuple(None if math.isnan(p) else p for p in params)
 
 
 def _age_ms(age_s: float) -> int:

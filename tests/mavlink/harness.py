@@ -53,10 +53,14 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
-from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
-from payload_ctrl.mavlink.component import ComponentConfig, ComponentOutput, MavlinkComponent
+from payload_ctrl.mavlink.component import (
+    ComponentConfig,
+    ComponentOutput,
+    CoreRequest,
+    MavlinkComponent,
+)
+from payload_ctrl.mavlink.link import MavlinkLink
 from payload_ctrl.mavlink.messages import SysidChanged
-from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 from tests.mavlink.fake_params import FakeParams
 
@@ -172,28 +176,24 @@ class StandInCore:
 
 
 class Harness:
-    """One loop owning all I/O: transport, codec, component, stand-in core."""
+    """One loop owning all I/O: the MAVLink link, the component, the stand-in core."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        signing = None
-        self.key_path: Path | None = Path(args.key) if args.key else None
-        if self.key_path is not None:
-            signing = signing_from_key_file(
-                self.key_path, required=args.required, unix_time_s=time.time()
-            )
+        key_path = Path(args.key) if args.key else None
         config = ComponentConfig(
             sysid=1,
             latch_window_s=args.latch_window,
             statustext_rate_hz=100.0,
             statustext_burst=50,
             in_progress_period_s=0.2,
-            signing_required=bool(signing and signing.required),
+            signing_required=key_path is not None and args.required,
             control_timeout_s=args.control_timeout,
             heartbeat_period_s=HEARTBEAT_S,
             mirror_rate_hz=MIRROR_HZ,
         )
-        self.transport = MavlinkTransport(args.url)
-        self.codec = MavlinkCodec(config.sysid, config.compid, signing)
+        self.link = MavlinkLink(
+            args.url, config.sysid, config.compid, key_path=key_path, signing_required=args.required
+        )
         self.component = MavlinkComponent(
             config, FakeParams(Path(args.params) if args.params else None)
         )
@@ -203,24 +203,21 @@ class Harness:
     def route(self, now: float, outputs: list[ComponentOutput]) -> None:
         for out in outputs:
             if isinstance(out, SysidChanged):
-                self.codec.sysid = out.sysid
-            elif isinstance(
-                out, MoveRequest | ParkRequest | StopRequest | MagnetRequest | TargetUpdate
-            ):
+                self.link.apply(out)
+            elif isinstance(out, CoreRequest | TargetUpdate):
                 for answer in self.core.handle(out):
                     self.route(now, self.component.step(now, answer))
             elif isinstance(out, AttitudeSample | VehiclePosition):
                 continue  # the stand-in core does not use vehicle data
             else:
-                self.transport.send(self.codec.encode(out))
+                self.link.send(out)
 
     def run(self) -> None:
-        fd = self.transport.fileno()
+        fd = self.link.fileno()
         if fd is None:
             raise SystemExit("transport has no descriptor to wait on")
         next_tick = time.monotonic()
-        next_persist = next_tick + 1.0
-        print(f"READY {self.transport.local_port()}", flush=True)
+        print(f"READY {self.link.transport.local_port()}", flush=True)
         while self.running:
             timeout = max(0.0, next_tick - time.monotonic())
             readable, _, _ = select.select([fd, sys.stdin], [], [], timeout)
@@ -228,22 +225,16 @@ class Harness:
             if sys.stdin in readable and not sys.stdin.readline():
                 break
             if fd in readable:
-                while data := self.transport.recv():
-                    events = self.codec.decode(data, packet_boundary=self.transport.is_datagram)
-                    for event in events:
-                        self.route(now, self.component.step(now, event))
+                for event in self.link.receive():
+                    self.route(now, self.component.step(now, event))
             if now >= next_tick:
                 next_tick = now + TICK_S
                 for answer in self.core.tick():
                     self.route(now, self.component.step(now, answer))
                 self.route(now, self.component.step(now, self.core.snapshot()))
                 self.route(now, self.component.step(now, Tick()))
-            if self.key_path is not None and now >= next_persist:
-                store_timestamp(self.key_path, self.codec.signing_timestamp)
-                next_persist = now + 1.0
-        if self.key_path is not None:
-            store_timestamp(self.key_path, self.codec.signing_timestamp)
-        self.transport.close()
+            self.link.persist_signing(now)
+        self.link.close()
 
 
 def main() -> None:

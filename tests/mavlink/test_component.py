@@ -133,6 +133,14 @@ def test_retry_is_answered_again_never_run_twice():
     assert comp.counters.retries_answered == 2
 
 
+def test_retry_with_unset_nan_parameters_is_still_a_retry():
+    comp = make()
+    (req,) = requests(comp.step(1.0, cmd(MOVE, NAN, NAN, NAN, NAN, 0.2, 0.0, 0.1)))
+    comp.step(1.0, RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0))
+    retry = comp.step(1.5, cmd(MOVE, NAN, NAN, NAN, NAN, 0.2, 0.0, 0.1, confirmation=1))
+    assert acks(retry) == [(MavResult.IN_PROGRESS, 0)] and not requests(retry)
+
+
 def test_same_command_while_running_is_temporarily_rejected():
     comp = make()
     (req,) = requests(comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.2, 0, 0.1)))

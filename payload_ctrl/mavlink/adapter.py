@@ -60,6 +60,8 @@ class LinkCounters:
     """Packets decoded and accepted."""
     ignored: int = 0
     """Valid packets of messages the component has no use for."""
+    foreign_vehicle_data: int = 0
+    """Attitude or position from anyone but our system's autopilot (not passed on)."""
     garbage: int = 0
     """Runs of bytes that were not a packet (bad start byte, truncated datagram)."""
     bad_packet: int = 0
@@ -157,6 +159,9 @@ class MavlinkCodec:
         Our system and component id (the header of everything we encode).
     signing
         Signing configuration, or None for an unsigned link.
+    vehicle_compid
+        Attitude and position are taken only from this component of our own system (the
+        autopilot, MAV_COMP_ID_AUTOPILOT1 = 1); from anyone else they are counted and dropped.
 
     Notes
     -----
@@ -165,12 +170,20 @@ class MavlinkCodec:
     is counted as garbage instead of eating the start of the next datagram.
     """
 
-    def __init__(self, sysid: int, compid: int, signing: SigningConfig | None = None) -> None:
+    def __init__(
+        self,
+        sysid: int,
+        compid: int,
+        signing: SigningConfig | None = None,
+        *,
+        vehicle_compid: int = 1,
+    ) -> None:
         for name, value in (("sysid", sysid), ("compid", compid)):
             if not 1 <= value <= 255:
                 raise ConfigError(f"{name} must be 1-255, got {value}")
         self._mav = _CheckedMAVLink(sysid, compid)
         self.counters = LinkCounters()
+        self.vehicle_compid = vehicle_compid
         self._sources: dict[tuple[int, int], Requester] = {}
         self.signing_required = False
         if signing is not None:
@@ -240,11 +253,13 @@ class MavlinkCodec:
         byte run that could not be accepted yields a :class:`LinkDrop` (and is counted).
         """
         events: list[DecodedEvent] = []
-        messages = self._mav.parse_buffer(data) if data else None
+        mav = self._mav
+        messages = mav.parse_buffer(data) if data else None
         if messages:
             counters = self.counters
             counters.packets += len(messages)  # drops are taken off again in _count
             vehicle_decoders = self._vehicle_decoders
+            vehicle_compid = self.vehicle_compid
             decoders = self._decoders
             sources = self._sources
             for msg in messages:
@@ -252,7 +267,10 @@ class MavlinkCodec:
                 msg_id = header.msgId
                 vehicle_decoder = vehicle_decoders.get(msg_id)
                 if vehicle_decoder is not None:
-                    events.append(vehicle_decoder(msg))
+                    if header.srcComponent == vehicle_compid and header.srcSystem == mav.srcSystem:
+                        events.append(vehicle_decoder(msg))
+                    else:
+                        counters.foreign_vehicle_data += 1
                     continue
                 decoder = decoders.get(msg_id)
                 if decoder is not None:
@@ -266,7 +284,6 @@ class MavlinkCodec:
                 else:
                     counters.packets -= 1
                     events.append(self._drop(msg))
-        mav = self._mav
         if packet_boundary and len(mav.buf) > mav.buf_index:
             mav.buf = bytearray()
             mav.buf_index = 0

@@ -283,7 +283,6 @@ class ComponentCounters:
     own_refusals: int = 0
     unmatched_updates: int = 0
     timed_out: int = 0
-    foreign_vehicle_data: int = 0
     echoes: int = 0
     link_drops: int = 0
     statustext_suppressed: int = 0

@@ -187,6 +187,18 @@ def assert_events(events: list[Any]) -> None:
             assert got == want
 
 
+def test_vehicle_data_only_from_our_systems_autopilot():
+    spoofer, other_vehicle = gcs_mav(255, 190), gcs_mav(2, 1)
+    codec = MavlinkCodec(1, 50)
+    for mav in (spoofer, other_vehicle):
+        packet = pack(mav, mav.attitude_encode(1500, 0.5, 0.5, 0.5, 0, 0, 0))
+        assert codec.decode(packet) == []
+    assert codec.counters.foreign_vehicle_data == 2
+    codec.sysid = 2  # latched to system 2's autopilot
+    assert isinstance(codec.decode(pack(other_vehicle, other_vehicle.attitude_encode(
+        1500, 0.5, 0.5, 0.5, 0, 0, 0)))[0], AttitudeSample)  # fmt: skip
+
+
 def test_decode_whole_stream():
     codec = MavlinkCodec(1, 50)
     events = codec.decode(b"".join(sample_stream()))

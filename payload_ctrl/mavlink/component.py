@@ -534,7 +534,7 @@ class MavlinkComponent:
             self._finish_now(now, env, verdict, out)
             return
         request_id = self._next_request_id
-        answer = self._interpret(now, env, request_id, out)
+        answer = self._interpret(now, env, request_id)
         if isinstance(answer, _Verdict):
             self._finish_now(now, env, answer, out)
             return
@@ -587,7 +587,7 @@ class MavlinkComponent:
         )
 
     def _interpret(
-        self, now: float, env: CommandEnvelope, request_id: int, out: list[ComponentOutput]
+        self, now: float, env: CommandEnvelope, request_id: int
     ) -> CoreRequest | _Verdict:
         """Turn a command into a core request, or an immediate verdict."""
         command = env.command
@@ -682,7 +682,8 @@ class MavlinkComponent:
     def _request_message(self, now: float, env: CommandEnvelope) -> _Verdict:
         msg_id = env.params[0]
         if not msg_id.is_integer():
-            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"message id {msg_id}")
+            refusal = Refusal.OUT_OF_RANGE if math.isfinite(msg_id) else Refusal.NOT_FINITE
+            return _Verdict(MavResult.DENIED, refusal, f"message id {msg_id}")
         producers: dict[int, Callable[[float], list[ComponentOutput]]] = {
             MSG_ID_HEARTBEAT: lambda t: [self._heartbeat()],
             MSG_ID_PAYLOAD_ARM_STATUS: lambda t: [self._status(t)],

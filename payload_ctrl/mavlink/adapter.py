@@ -24,7 +24,9 @@ from payload_ctrl.mavlink.convert import quaternion_to_euler
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
+    CommandAckSeen,
     CommandEnvelope,
+    CommandLongOut,
     DebugVectOut,
     HeartbeatOut,
     HeartbeatSeen,
@@ -205,6 +207,7 @@ class MavlinkCodec:
             dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
             dialect.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
             dialect.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
+            dialect.MAVLINK_MSG_ID_COMMAND_ACK: _command_ack,
             dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
             dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
             dialect.MAVLINK_MSG_ID_PARAM_SET: _param_set,
@@ -213,6 +216,7 @@ class MavlinkCodec:
         self._encoders: dict[type, Callable[[Any], Any]] = {
             HeartbeatOut: self._encode_heartbeat,
             CommandAckOut: self._encode_command_ack,
+            CommandLongOut: self._encode_command_long,
             ParamValueOut: self._encode_param_value,
             StatusTextOut: self._encode_statustext,
             ArmStatusOut: self._encode_arm_status,
@@ -340,6 +344,11 @@ class MavlinkCodec:
             out.result_param2,
             out.target.sysid,
             out.target.compid,
+        )
+
+    def _encode_command_long(self, out: CommandLongOut) -> Any:
+        return self._mav.command_long_encode(
+            out.target.sysid, out.target.compid, out.command, out.confirmation, *out.params
         )
 
     def _encode_param_value(self, out: ParamValueOut) -> Any:
@@ -477,6 +486,10 @@ def _command_int(msg: Any, source: Requester) -> CommandEnvelope:
         0,
         msg.frame,
     )
+
+
+def _command_ack(msg: Any, source: Requester) -> CommandAckSeen:
+    return CommandAckSeen(source, msg.target_system, msg.target_component, msg.command, msg.result)
 
 
 def _param_request_list(msg: Any, source: Requester) -> ParamRequestList:

@@ -50,7 +50,9 @@ from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
+    CommandAckSeen,
     CommandEnvelope,
+    CommandLongOut,
     DebugVectOut,
     HeartbeatOut,
     HeartbeatSeen,
@@ -78,6 +80,7 @@ MAV_TYPE_GCS = 6
 MAV_COMP_ID_ALL = 0
 
 MAV_CMD_DO_GRIPPER = 211
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_PAYLOAD_MOVE = 47100
 MAV_CMD_PAYLOAD_HOLD = 47101
@@ -169,6 +172,7 @@ ComponentInput = (
     | VehiclePosition
     | HeartbeatSeen
     | CommandEnvelope
+    | CommandAckSeen
     | TargetReceived
     | ParamRequestList
     | ParamRequestRead
@@ -224,6 +228,11 @@ class ComponentConfig:
         PARAM_VALUE pace while streaming the list (serial links are slow).
     signing_required
         Reported in the status flags (the codec enforces it).
+    vehicle_streams
+        ``(message id, rate Hz)`` pairs asked of our autopilot with MAV_CMD_SET_MESSAGE_INTERVAL
+        once it is known (default ATTITUDE 50 Hz, LOCAL_POSITION_NED 10 Hz; empty: ask nothing).
+    stream_request_timeout_s, stream_request_tries
+        Wait for the autopilot's COMMAND_ACK, and how often to send each request.
     """
 
     sysid: int = 1
@@ -243,6 +252,9 @@ class ComponentConfig:
     param_rate_hz: float = 200.0
     param_burst: int = 20
     signing_required: bool = False
+    vehicle_streams: tuple[tuple[int, float], ...] = ((30, 50.0), (32, 10.0))
+    stream_request_timeout_s: float = 1.0
+    stream_request_tries: int = 3
 
     def __post_init__(self) -> None:
         for name in ("sysid", "compid"):
@@ -323,6 +335,16 @@ class _Verdict:
 
 
 @dataclass(slots=True)
+class _StreamRequests:
+    """MAV_CMD_SET_MESSAGE_INTERVAL requests to our autopilot, one at a time."""
+
+    pending: list[tuple[int, float]]
+    autopilot: Requester | None = None
+    sent_s: float | None = None
+    tries: int = 0
+
+
+@dataclass(slots=True)
 class _Params:
     """PARAM protocol state: the fixed index and the list being streamed."""
 
@@ -361,6 +383,7 @@ class MavlinkComponent:
         self._autopilots: dict[int, int] = {}
         """Autopilot system id -> its component id, as heard."""
         self._first_autopilot_s: float | None = None
+        self._streams = _StreamRequests(list(config.vehicle_streams))
         self._controller: Requester | None = None
         self._last_heard: dict[Requester, float] = {}
         self._commands: dict[tuple[int, int, int], _Command] = {}
@@ -381,6 +404,7 @@ class MavlinkComponent:
             VehiclePosition: self._on_vehicle_data,
             HeartbeatSeen: self._on_heartbeat,
             CommandEnvelope: self._on_command,
+            CommandAckSeen: self._on_command_ack,
             TargetReceived: self._on_target,
             ParamRequestList: self._on_param_list,
             ParamRequestRead: self._on_param_read,
@@ -450,6 +474,8 @@ class MavlinkComponent:
         self._maybe_latch(now, out)
 
     def _maybe_latch(self, now: float, out: list[ComponentOutput]) -> None:
+        if not self.config.latch_sysid and not self._sysid_latched:
+            self._know_autopilot(now)
         if self._sysid_latched or not self.config.latch_sysid or self._first_autopilot_s is None:
             return
         if now - self._first_autopilot_s < self.config.latch_window_s:
@@ -467,6 +493,15 @@ class MavlinkComponent:
         else:
             heard = ",".join(str(s) for s in sorted(self._autopilots))
             self._text(now, Severity.WARNING, f"autopilots {heard}: keep sysid {self._sysid}", out)
+        self._know_autopilot(now)
+
+    def _know_autopilot(self, now: float) -> None:
+        """Once our system's autopilot is known, start asking it for the vehicle streams."""
+        streams = self._streams
+        compid = self._autopilots.get(self._sysid)
+        if streams.autopilot is None and compid is not None and streams.pending:
+            streams.autopilot = Requester(self._sysid, compid)
+            self._next_due_s = now
 
     # ------------------------------------------------------------ commands
 
@@ -509,6 +544,47 @@ class MavlinkComponent:
                 self._finish_now(now, env, verdict, out, remember=False)
                 return
         self._run(now, env, out)
+
+    def _on_command_ack(self, now: float, ack: CommandAckSeen, out: list[ComponentOutput]) -> None:
+        streams = self._streams
+        if (
+            ack.command != MAV_CMD_SET_MESSAGE_INTERVAL
+            or ack.source != streams.autopilot
+            or (ack.target_system, ack.target_component) != (self._sysid, self.config.compid)
+            or streams.sent_s is None
+            or ack.result == MavResult.IN_PROGRESS
+        ):
+            self.counters.not_for_us += 1
+            return
+        msg_id, _rate = streams.pending.pop(0)
+        if ack.result != MavResult.ACCEPTED:
+            self._text(now, Severity.WARNING, f"autopilot refused stream {msg_id}", out)
+        streams.sent_s, streams.tries = None, 0
+        self._next_due_s = now
+
+    def _request_streams(self, now: float, out: list[ComponentOutput]) -> None:
+        """Send (or resend, or give up on) the first pending SET_MESSAGE_INTERVAL."""
+        streams = self._streams
+        cfg = self.config
+        if streams.autopilot is None or not streams.pending:
+            return
+        if streams.sent_s is not None and now - streams.sent_s < cfg.stream_request_timeout_s:
+            return
+        msg_id, rate_hz = streams.pending[0]
+        if streams.tries >= cfg.stream_request_tries:
+            streams.pending.pop(0)
+            streams.sent_s, streams.tries = None, 0
+            self._text(now, Severity.WARNING, f"no answer for stream {msg_id}", out)
+            if not streams.pending:
+                return
+            msg_id, rate_hz = streams.pending[0]
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0  # -1: stop the stream
+        params = (float(msg_id), interval_us, 0.0, 0.0, 0.0, 0.0, 0.0)
+        out.append(
+            CommandLongOut(streams.autopilot, MAV_CMD_SET_MESSAGE_INTERVAL, params, streams.tries)
+        )
+        streams.sent_s = now
+        streams.tries += 1
 
     def _gripper_is_us(self, env: CommandEnvelope) -> bool:
         gripper = env.params[0]
@@ -964,6 +1040,7 @@ class MavlinkComponent:
             self._next_housekeeping_s = now + min(0.1, cfg.in_progress_period_s)
         if self._params.queue:
             self._stream_params(now, out)
+        self._request_streams(now, out)
         busy = bool(self._by_request or self._commands or self._controller)
         next_due = min(
             self._next_heartbeat_s,
@@ -975,6 +1052,10 @@ class MavlinkComponent:
             next_due = min(next_due, now + 1.0 / cfg.param_rate_hz)
         if not self._sysid_latched and self._first_autopilot_s is not None:
             next_due = min(next_due, self._first_autopilot_s + cfg.latch_window_s)
+        streams = self._streams
+        if streams.autopilot is not None and streams.pending:
+            sent = streams.sent_s
+            next_due = min(next_due, now if sent is None else sent + cfg.stream_request_timeout_s)
         self._next_due_s = next_due
 
     def _housekeeping(self, now: float, out: list[ComponentOutput]) -> None:

@@ -42,6 +42,17 @@ class CommandEnvelope:
 
 
 @dataclass(frozen=True, slots=True)
+class CommandAckSeen:
+    """A COMMAND_ACK from ``source`` for ``command`` (MAV_RESULT ``result``)."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    command: int
+    result: int
+
+
+@dataclass(frozen=True, slots=True)
 class TargetReceived:
     """A PAYLOAD_ARM_TARGET, not validated yet (``frame`` is the raw PAYLOAD_FRAME number)."""
 
@@ -122,6 +133,16 @@ class CommandAckOut:
 
 
 @dataclass(frozen=True, slots=True)
+class CommandLongOut:
+    """COMMAND_LONG to ``target`` (a request of ours, e.g. MAV_CMD_SET_MESSAGE_INTERVAL)."""
+
+    target: Requester
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    confirmation: int = 0
+
+
+@dataclass(frozen=True, slots=True)
 class ParamValueOut:
     """PARAM_VALUE: ``name`` = ``value`` (MAV_PARAM_TYPE ``param_type``), ``index`` of ``count``."""
 
@@ -192,6 +213,7 @@ class DebugVectOut:
 MavlinkIn = (
     HeartbeatSeen
     | CommandEnvelope
+    | CommandAckSeen
     | TargetReceived
     | ParamRequestList
     | ParamRequestRead
@@ -203,6 +225,7 @@ MavlinkIn = (
 MavlinkOut = (
     HeartbeatOut
     | CommandAckOut
+    | CommandLongOut
     | ParamValueOut
     | StatusTextOut
     | ArmStatusOut

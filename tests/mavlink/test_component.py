@@ -29,7 +29,9 @@ from payload_ctrl.mavlink.component import (
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
+    CommandAckSeen,
     CommandEnvelope,
+    CommandLongOut,
     HeartbeatOut,
     HeartbeatSeen,
     LinkDrop,
@@ -391,3 +393,31 @@ def test_config_is_checked():
         ComponentConfig(heartbeat_period_s=math.nan)
     with pytest.raises(ConfigError):
         ComponentConfig(gripper_instance=0)
+
+
+def test_vehicle_streams_asked_of_the_autopilot_one_at_a_time():
+    comp = make(latch_window_s=0.5, stream_request_timeout_s=1.0, stream_request_tries=2)
+    autopilot = Requester(7, 1)
+    comp.step(1.0, HeartbeatSeen(autopilot, 2, 3, 4))
+    outs = comp.step(1.6, Tick())
+    (first,) = of(outs, CommandLongOut)
+    assert (first.target, first.command, first.params[:2]) == (autopilot, 511, (30.0, 20000.0))
+    assert of(comp.step(2.0, Tick()), CommandLongOut) == []  # waiting for the ACK
+    foreign = CommandAckSeen(Requester(8, 1), 7, 50, 511, 0)
+    assert of(comp.step(2.1, foreign), CommandLongOut) == []
+    (second,) = of(comp.step(2.2, CommandAckSeen(autopilot, 7, 50, 511, 0)), CommandLongOut)
+    assert second.params[:2] == (32.0, 100000.0) and second.confirmation == 0
+    (again,) = of(comp.step(3.3, Tick()), CommandLongOut)  # no ACK: sent again
+    assert again.params[0] == 32.0 and again.confirmation == 1
+    outs = comp.step(4.4, Tick())
+    assert of(outs, CommandLongOut) == [] and "no answer for stream 32" in texts(outs)
+
+
+def test_refused_stream_request_is_reported():
+    comp = make(latch_window_s=0.5, vehicle_streams=((30, 50.0),))
+    autopilot = Requester(1, 1)
+    comp.step(1.0, HeartbeatSeen(autopilot, 2, 12, 4))
+    assert of(comp.step(1.6, Tick()), CommandLongOut)
+    outs = comp.step(1.7, CommandAckSeen(autopilot, 1, 50, 511, 4))
+    assert texts(outs) == ["autopilot refused stream 30"]
+    assert of(comp.step(5.0, Tick()), CommandLongOut) == []

@@ -339,6 +339,10 @@ def test_sysid_latches_to_the_single_autopilot() -> None:
             lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 7, timeout=2.5
         )
         assert beat.get_srcComponent() == 50
+        for msg_id in (30, 32):  # then it asks the autopilot for attitude and position
+            ask = autopilot.wait(lambda m: m.get_type() == "COMMAND_LONG" and m.command == 511)
+            assert (ask.target_system, ask.target_component, ask.param1) == (7, 1, msg_id)
+            autopilot.send(autopilot.mav.command_ack_encode(511, 0, 0, 0, 7, 50))
         autopilot.command_long(PARK, target=(7, 50))
         assert results(autopilot.acks(PARK))[-1] == ACCEPTED
     finally:

@@ -336,9 +336,9 @@ class MavlinkConfig:
         metadata=_about("system id; 0 = the autopilot's, once exactly one is heard", 0, 255),
     )
     compid: int = field(
-        default=25,
+        default=50,
         metadata=_about(
-            "component id (25 = MAV_COMP_ID_USER1; 1-6 are autopilot grippers)", 7, 255
+            "component id (50 = MAV_COMP_ID_USER26, see docs/mavlink.md; not 1-6)", 7, 255
         ),
     )
     gripper_instance: int = field(

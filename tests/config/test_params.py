@@ -119,7 +119,7 @@ def test_get_and_type_of_known_and_unknown_names():
     table = ParamTable(default_config())
     assert table.get("ARM_J2_MAX_DEG") == 100.0
     assert table.get("REG_Z_MAX") == 0.32
-    assert table.get("MAV_COMPID") == 25.0
+    assert table.get("MAV_COMPID") == 50.0
     assert table.param_type("ARM_J1_SIGN") == MAV_PARAM_TYPE_INT32
     assert table.param_type("MAV_COMPID") == MAV_PARAM_TYPE_UINT8
     assert table.param_type("REG_X_MIN") == MAV_PARAM_TYPE_REAL32

@@ -9,13 +9,14 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools import solve, workspace
+from payload_ctrl.tools import run, solve, workspace
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
@@ -37,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
         "solve": (solve.add_arguments, "inverse kinematics and the solution choice for a target"),
         "workspace": (workspace.add_arguments, "plot the allowed, reachable workspace"),
         "config": (_config_arguments, "print the effective configuration"),
+        "run": (run.add_arguments, "run the controller on a MAVLink link and the board"),
     }
     for name, (add, text) in commands.items():
         command = sub.add_parser(name, help=text)
@@ -70,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return solve.run(args, ctx, sys.stdin, sys.stdout)
         if args.command == "workspace":
             return workspace.run(args, ctx.arm, ctx.region)
+        if args.command == "run":
+            path = Path(args.config) if args.config else None
+            return run.run(args, load_config(args.config), path)
     except PayloadCtrlError as exc:
         print(f"payload-ctrl: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -169,10 +169,10 @@ def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> b
         (
             "above the target",
             MAV_CMD_PAYLOAD_MOVE,
-            (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.06),
+            (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.05),
         ),
         ("descend and grab", MAV_CMD_PAYLOAD_MOVE, (FRAME_LEVEL, MAGNET_GRAB, 0, 0, x, y, z)),
-        ("lift", MAV_CMD_PAYLOAD_MOVE, (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.08)),
+        ("lift", MAV_CMD_PAYLOAD_MOVE, (FRAME_LEVEL, MAGNET_KEEP, 0, 0, x, y, z - 0.06)),
         ("park", MAV_CMD_PAYLOAD_PARK, ()),
         ("release", MAV_CMD_DO_GRIPPER, (0.0, GRIPPER_RELEASE)),
         ("give control back", MAV_CMD_PAYLOAD_CONTROL, (2.0,)),
@@ -187,7 +187,7 @@ def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> b
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl_scripts.ground_station")
     parser.add_argument("--link", required=True, help="pymavlink connection URL")
-    parser.add_argument("--target", default="0.10,0.0,0.26", help="level-frame target x,y,z (m)")
+    parser.add_argument("--target", default="0.10,0.0,0.28", help="level-frame target x,y,z (m)")
     parser.add_argument("--json", help="write the timeline here")
     args = parser.parse_args(argv)
     x, y, z = (float(v) for v in args.target.split(","))

@@ -119,3 +119,35 @@ def read_tlog(path: Path) -> Iterator[tuple[int, bytes]]:
             return
         yield time_us, data[start:end]
         offset = end
+
+
+def split_mavlink(buffer: bytes) -> tuple[list[bytes], bytes, int]:
+    """Cut a byte stream into whole MAVLink packets (v1 0xFE and v2 0xFD framing).
+
+    Returns ``(packets, remainder, skipped)``: the complete packets, the bytes of a packet not yet
+    complete (to prepend to the next chunk), and how many bytes were not a packet start.
+    No checksum is checked here: the codec does that; the recording keeps what arrived.
+    """
+    packets: list[bytes] = []
+    skipped = 0
+    i = 0
+    n = len(buffer)
+    while i < n:
+        magic = buffer[i]
+        if magic == 0xFD:
+            if i + 3 > n:
+                break
+            size = 12 + buffer[i + 1] + (13 if buffer[i + 2] & 0x01 else 0)
+        elif magic == 0xFE:
+            if i + 2 > n:
+                break
+            size = 8 + buffer[i + 1]
+        else:
+            i += 1
+            skipped += 1
+            continue
+        if i + size > n:
+            break
+        packets.append(bytes(buffer[i : i + size]))
+        i += size
+    return packets, bytes(buffer[i:]), skipped

@@ -213,6 +213,19 @@ class Controller:
             Tick: self._on_ignored,
         }
 
+    def reconfigure(self, settings: ControllerSettings) -> None:
+        """Take new settings (a parameter changed); the state (filter, goal, hold) is kept.
+
+        The next request is checked against the new arm, region and gates; a pending command
+        keeps its place in the new scheduler.
+        """
+        pending = self._scheduler.pending
+        self.settings = settings
+        self._hold_period_s = 1.0 / settings.hold_rate_hz
+        self._scheduler = BoardScheduler(settings.command_frame_bytes, settings.baud)
+        if pending is not None:
+            self._scheduler.submit(pending)
+
     # ------------------------------------------------------------------ the one entry point
 
     def step(self, now: float, event: InputEvent) -> list[OutputEvent]:

@@ -1,0 +1,308 @@
+"""The payload-ctrl process: one loop owns every descriptor and timer around the sans-I/O parts.
+
+::
+
+    MAVLink bytes -> MavlinkCodec -> MavlinkComponent -> requests, attitude -> Controller
+    Controller -> BoardCommandOut -> board protocol -> BoardLink (UART)
+    BoardLink -> reports -> Controller -> RequestUpdate / StatusText -> MavlinkComponent -> bytes
+    every 0.1 s: Controller.status -> ArmStatusSnapshot -> MavlinkComponent (status, mirror)
+
+Everything that crosses an edge is recorded (``Recorder``): MAVLink packets both ways into the
+.tlog, board frames both ways into the .board file. The magnet is never touched on the way out:
+stopping the process sends nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
+from payload_ctrl.app.snapshot import arm_status_snapshot
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.board.convert import command_frame, report_event
+from payload_ctrl.board.link import BoardLink
+from payload_ctrl.board.protocol import encode
+from payload_ctrl.config import Config
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    ArmState,
+    AttitudeSample,
+    BoardCommandOut,
+    InputEvent,
+    MagnetRequest,
+    MagnetState,
+    MoveRequest,
+    OutputEvent,
+    ParkRequest,
+    RequestUpdate,
+    StatusText,
+    StopRequest,
+    TargetRefused,
+    TargetUpdate,
+    Tick,
+    VehiclePosition,
+)
+from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
+from payload_ctrl.mavlink.component import (
+    ComponentConfig,
+    ComponentInput,
+    ComponentOutput,
+    MavlinkComponent,
+)
+from payload_ctrl.mavlink.messages import SysidChanged
+from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
+from payload_ctrl.params import ParamTable
+
+log = logging.getLogger("payload_ctrl")
+
+SNAPSHOT_PERIOD_S = 0.1
+"""How often the core's status is handed to the MAVLink component (its status rate is 10 Hz)."""
+MAX_WAIT_S = 0.01
+"""Longest sleep of the loop: timers (heartbeat, holds, timeouts) need no finer grain."""
+SIGNING_PERSIST_PERIOD_S = 10.0
+
+_TO_CORE = (
+    AttitudeSample,
+    VehiclePosition,
+    TargetUpdate,
+    MoveRequest,
+    ParkRequest,
+    StopRequest,
+    MagnetRequest,
+)
+_FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
+
+
+def component_config(config: Config) -> ComponentConfig:
+    """The MAVLink component's settings for ``config``."""
+    m = config.mavlink
+    return ComponentConfig(
+        sysid=m.sysid or 1,
+        latch_sysid=m.sysid == 0,
+        compid=m.compid,
+        gripper_instance=m.gripper_instance or None,
+        heartbeat_period_s=1.0 / m.heartbeat_hz,
+        status_rate_hz=m.status_hz,
+        statustext_rate_hz=m.statustext_max_hz,
+        signing_required=m.signing_required,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoints:
+    """Where the process talks: MAVLink connection string, board serial URL, recording stem."""
+
+    mavlink_url: str
+    board_url: str
+    log_stem: Path | None = None
+
+
+class PayloadProcess:
+    """The whole controller process (construct, then ``run``; or drive ``step`` from a test).
+
+    Parameters
+    ----------
+    config:
+        The effective configuration.
+    config_path:
+        Where parameter changes are saved (None: kept in memory only).
+    endpoints:
+        MAVLink URL, board URL and recording stem (override the configuration's).
+    clock, wall:
+        Monotonic time for the core and wall time for the recording (s).
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        config_path: Path | None,
+        endpoints: Endpoints,
+        clock: Callable[[], float] = time.monotonic,
+        wall: Callable[[], float] = time.time,
+    ) -> None:
+        self._clock = clock
+        self._wall = wall
+        self.config = config
+        self.core = Controller(controller_settings(config))
+        self.params = ParamTable(config, config_path, on_change=self._on_config_change)
+        self.component = MavlinkComponent(component_config(config), self.params)
+        key = config.mavlink.signing_key_file
+        self._key_path = Path(key) if key else None
+        signing = (
+            signing_from_key_file(
+                self._key_path, required=config.mavlink.signing_required, unix_time_s=wall()
+            )
+            if self._key_path is not None
+            else None
+        )
+        ids = component_config(config)
+        self.codec = MavlinkCodec(ids.sysid, ids.compid, signing)
+        self.transport = MavlinkTransport(endpoints.mavlink_url)
+        b = config.board
+        self.board = BoardLink(
+            endpoints.board_url,
+            baud=b.baud,
+            status_timeout_s=b.status_timeout_s,
+            backoff_s=b.reconnect_min_s,
+            backoff_max_s=b.reconnect_max_s,
+        )
+        self.recorder = (
+            Recorder(endpoints.log_stem, config.log.flush_interval_s)
+            if endpoints.log_stem is not None
+            else None
+        )
+        self._arm = self.core.settings.arm
+        self._stream_rest = b""
+        self._next_snapshot_s = -math.inf
+        self._next_signing_persist_s = -math.inf
+        self._last_states: tuple[ArmState, MagnetState] | None = None
+        self.first_heartbeat_s: float | None = None
+        self.started_s = clock()
+        self.unrecorded_bytes = 0
+        log.info(
+            "payload-ctrl up: mavlink %s (sysid %s, compid %d), board %s at %d baud, recording %s",
+            endpoints.mavlink_url,
+            "latched" if config.mavlink.sysid == 0 else config.mavlink.sysid,
+            ids.compid,
+            endpoints.board_url,
+            b.baud,
+            endpoints.log_stem or "off",
+        )
+
+    # ------------------------------------------------------------------ one pass
+
+    def step(self, now: float) -> None:
+        """Read what is waiting on both links, run the timers, send what is due."""
+        while data := self.transport.recv():
+            self._mavlink_in(now, data)
+        for report in self.board.poll(now):
+            if self.recorder is not None:
+                self.recorder.board(self._wall(), FROM_BOARD, encode(report))
+            self._core(now, report_event(report, self._arm))
+        self._core(now, Tick())
+        self._component(now, Tick())
+        if now >= self._next_snapshot_s:
+            self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
+            self._component(now, arm_status_snapshot(self.core.status(now)))
+            self._log_state_changes()
+        if self._key_path is not None and now >= self._next_signing_persist_s:
+            self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
+            store_timestamp(self._key_path, self.codec.signing_timestamp)
+
+    def wait(self, now: float) -> None:
+        """Sleep until a descriptor is readable or a timer is due (at most ``MAX_WAIT_S``)."""
+        timeout = min(MAX_WAIT_S, max(0.0, self.core.next_wakeup_s(now) - now))
+        fds = [fd for fd in (self.transport.fileno(), self.board.fileno()) if fd is not None]
+        if fds:
+            select.select(fds, [], [], timeout)
+        else:
+            time.sleep(timeout)
+
+    def run(self, should_stop: Callable[[], bool]) -> None:
+        """The loop, until ``should_stop()``; then ``close``."""
+        try:
+            while not should_stop():
+                now = self._clock()
+                self.step(now)
+                self.wait(self._clock())
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Flush the recording and close the links; nothing is sent to the board."""
+        log.info("payload-ctrl stopping; the magnet is left as it is")
+        if self._key_path is not None:
+            store_timestamp(self._key_path, self.codec.signing_timestamp)
+        self.board.close()
+        self.transport.close()
+        if self.recorder is not None:
+            self.recorder.close()
+
+    # ------------------------------------------------------------------ routing
+
+    def _mavlink_in(self, now: float, data: bytes) -> None:
+        if self.recorder is not None:
+            stamp = self._wall()
+            packets, rest, skipped = split_mavlink(self._stream_rest + data)
+            self._stream_rest = b"" if self.transport.is_datagram else rest
+            self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
+            for packet in packets:
+                self.recorder.mavlink(stamp, packet)
+        for event in self.codec.decode(data, packet_boundary=self.transport.is_datagram):
+            self._component(now, event)
+
+    def _component(self, now: float, event: ComponentInput) -> None:
+        for out in self.component.step(now, event):
+            self._route_component(now, out)
+
+    def _route_component(self, now: float, out: ComponentOutput) -> None:
+        if isinstance(out, SysidChanged):
+            self.codec.sysid = out.sysid
+            log.info("system id latched to the autopilot's: %d", out.sysid)
+        elif isinstance(out, _TO_CORE):
+            self._core(now, out)
+        else:
+            try:
+                packet = self.codec.encode(out)
+            except PayloadCtrlError as exc:
+                log.warning("not sent: %s", exc)
+                return
+            self.transport.send(packet)
+            if self.recorder is not None:
+                self.recorder.mavlink(self._wall(), packet)
+            if self.first_heartbeat_s is None and type(out).__name__ == "HeartbeatOut":
+                self.first_heartbeat_s = now - self.started_s
+
+    def _core(self, now: float, event: InputEvent) -> None:
+        for out in self.core.step(now, event):
+            self._route_core(now, out)
+
+    def _route_core(self, now: float, out: OutputEvent) -> None:
+        if isinstance(out, BoardCommandOut):
+            try:
+                frame = command_frame(out, self._arm)
+            except PayloadCtrlError as exc:  # the core checked; this is the last line of defence
+                log.error("board command %d not sent: %s", out.seq, exc)
+                return
+            self.board.send(frame, now)
+            if self.recorder is not None:
+                self.recorder.board(self._wall(), TO_BOARD, encode(frame))
+            return
+        if isinstance(out, StatusText):
+            log.log(_LEVEL_OF_SEVERITY.get(out.severity, logging.INFO), "%s", out.text)
+        if isinstance(out, _FROM_CORE_TO_COMPONENT):
+            self._component(now, out)
+
+    # ------------------------------------------------------------------ housekeeping
+
+    def _on_config_change(self, old: Config, new: Config) -> None:
+        """A parameter was set: the core takes the new arm, region and gates at once."""
+        self.config = new
+        self.core.reconfigure(controller_settings(new))
+        self._arm = self.core.settings.arm
+        log.info("configuration changed by a parameter; saved")
+
+    def _log_state_changes(self) -> None:
+        states = (self.core.arm_state, self.core.magnet_state)
+        if states != self._last_states:
+            self._last_states = states
+            log.info("arm %s, magnet %s", states[0].name, states[1].name)
+
+
+_LEVEL_OF_SEVERITY = {
+    0: logging.CRITICAL,
+    1: logging.CRITICAL,
+    2: logging.CRITICAL,
+    3: logging.ERROR,
+    4: logging.WARNING,
+    5: logging.INFO,
+    6: logging.INFO,
+    7: logging.DEBUG,
+}

@@ -1,0 +1,37 @@
+"""The core's status as the MAVLink component publishes it."""
+
+from __future__ import annotations
+
+from payload_ctrl.core.controller import ControllerStatus
+from payload_ctrl.core.events import ArmState
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+
+
+def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
+    """``ControllerStatus`` -> ``ArmStatusSnapshot`` (the component adds control and signing)."""
+    flags = StatusFlags.NONE
+    if status.board_alive:
+        flags |= StatusFlags.BOARD_LINK_OK
+    if status.attitude_fresh:
+        flags |= StatusFlags.ATTITUDE_OK
+    if status.position_fresh:
+        flags |= StatusFlags.POSITION_OK
+    if status.holding or status.intercepting:
+        flags |= StatusFlags.TRACKING
+    if any(status.servo_errors):
+        flags |= StatusFlags.SERVO_ERROR
+    if status.arm_state is ArmState.FAULT:
+        flags |= StatusFlags.BOARD_FAULT
+    return ArmStatusSnapshot(
+        arm_state=status.arm_state,
+        joints_rad=status.measured_q,
+        goal_joints_rad=status.goal_q,
+        end_effector_m=status.end_effector_m,
+        phi_c_rad=status.phi_c_rad,
+        magnet=status.magnet,
+        flags=flags,
+        refusal_count=sum(status.refusals.values()),
+        error_count=status.board_refusals + sum(1 for e in status.servo_errors if e),
+        board_age_s=status.board_age_s,
+        attitude_age_s=status.attitude_age_s,
+    )

@@ -103,6 +103,29 @@ class VehicleSim:
         return out
 
 
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+
+
+def answer_command(sim: VehicleSim, msg: mavlink2.MAVLink_message) -> mavlink2.MAVLink_message:
+    """The autopilot's COMMAND_ACK for a command addressed to it (SET_MESSAGE_INTERVAL only)."""
+    result = MAV_RESULT_UNSUPPORTED
+    if msg.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+        msg_id, interval_us = int(msg.param1), msg.param2
+        rate = 1e6 / interval_us if interval_us > 0 else 0.0
+        if msg_id in (30, 31) and 0.0 < rate <= 200.0:
+            sim.attitude_hz, result = rate, MAV_RESULT_ACCEPTED
+        elif msg_id == 32 and 0.0 < rate <= 50.0:
+            sim.position_hz, result = rate, MAV_RESULT_ACCEPTED
+        else:
+            result = MAV_RESULT_DENIED
+    return mavlink2.MAVLink_command_ack_message(
+        msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+    )
+
+
 def _known_to_common(msg: mavlink2.MAVLink_message) -> bool:
     """True for a message an ArduPilot with the common dialect can check (CRC_EXTRA known)."""
     return msg.get_msgId() in mavlink2.mavlink_map and msg.get_type() != "BAD_DATA"
@@ -155,6 +178,15 @@ def main(argv: list[str] | None = None) -> int:
             while (msg := link.recv_msg()) is not None:
                 if not _known_to_common(msg):
                     dropped += 1
+                    continue
+                if msg.get_type() == "COMMAND_LONG" and (
+                    msg.target_system,
+                    msg.target_component,
+                ) == (
+                    1,
+                    1,
+                ):
+                    link.mav.send(answer_command(sim, msg))
                     continue
                 for j, other in enumerate(links):
                     if j != i:

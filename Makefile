@@ -14,9 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/payload-ctrl solve 0.002 0 0.300
-	$(BIN)/payload-ctrl solve 0 0 0.25 --frame level --roll 15 --pitch -5
-	$(BIN)/payload-ctrl workspace --plot workspace.png
+	$(BIN)/payload-ctrl demo --out demo-out
 
 test: lint typecheck pytest
 

@@ -1,0 +1,158 @@
+"""``payload-ctrl demo``: the whole system on this machine, no hardware.
+
+Starts, as real processes on real pseudo-terminals and loopback UDP:
+
+- the emulated board (``python -m mcu_emulator``) on a pty;
+- a simulated vehicle (``python -m sitl_scripts.vehicle``): an autopilot stand-in with a seeded
+  hover sway that routes MAVLink between the companion and the ground station, dropping the
+  dialect's own messages as ArduPilot would;
+- the controller (``payload-ctrl run``) on the pty and the vehicle's companion link, recording;
+
+then runs a scripted ground station (standard COMMAND_LONG only, through the vehicle): move above
+the target, descend and grab, lift, park, release. It prints the timeline and writes a plot of
+joints, attitude and magnet state over time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from payload_ctrl.mavlink.logread import read_messages
+from sitl_scripts.ground_station import GroundStation, capture
+
+MAGNET_NAMES = ["OFF", "MAGNETISING", "ON", "DEMAGNETISING", "UNKNOWN"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``demo`` sub-command's options."""
+    parser.add_argument("--out", default="demo-out", help="folder for the log and the plot")
+    parser.add_argument("--target", default="0.10,0.0,0.28", help="level-frame target x,y,z (m)")
+    parser.add_argument("--sway-deg", type=float, default=4.0, help="vehicle roll sway (deg)")
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def started(args: list[str], log_path: Path) -> Iterator[subprocess.Popen[str]]:
+    """A child process with its stderr in ``log_path``; SIGTERM (then SIGKILL) on the way out."""
+    with open(log_path, "w", encoding="utf-8") as err:
+        proc = subprocess.Popen(
+            args, stdout=subprocess.PIPE, stderr=err, text=True, env={**os.environ}
+        )
+        try:
+            yield proc
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the demo; 0 when the capture cycle completed."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = tuple(float(v) for v in args.target.split(","))
+    if len(target) != 3 or not all(math.isfinite(v) for v in target):
+        print("payload-ctrl: error: --target needs x,y,z in metres", file=sys.stderr)
+        return 2
+    py = sys.executable
+    companion_port, gcs_port = free_udp_port(), free_udp_port()
+    stem = out / "demo"
+    for suffix in (".tlog", ".board"):
+        stem.with_suffix(suffix).unlink(missing_ok=True)
+    t0 = time.monotonic()
+    with started([py, "-m", "mcu_emulator"], out / "emulator.log") as board:
+        assert board.stdout is not None
+        pty = board.stdout.readline().strip()
+        print(f"emulated board on {pty}")
+        vehicle_args = [
+            py, "-m", "sitl_scripts.vehicle",
+            "--link", f"udpout:127.0.0.1:{companion_port}",
+            "--link", f"udpin:127.0.0.1:{gcs_port}",
+            "--sway-deg", str(args.sway_deg),
+        ]  # fmt: skip
+        controller_args = [
+            py, "-m", "payload_ctrl.cli", "run",
+            "--mavlink", f"udpin:127.0.0.1:{companion_port}",
+            "--board", pty,
+            "--log", str(stem),
+        ]  # fmt: skip
+        with (
+            started(controller_args, out / "controller.log"),
+            started(vehicle_args, out / "vehicle.log"),
+        ):
+            print(
+                f"simulated vehicle routing 127.0.0.1:{gcs_port} <-> controller :{companion_port}"
+            )
+            gcs = GroundStation(f"udpout:127.0.0.1:{gcs_port}")
+            try:
+                ok = capture(gcs, (target[0], target[1], target[2]))
+            except TimeoutError as exc:
+                print(f"demo failed: {exc}", file=sys.stderr)
+                ok = False
+    print(f"\ntimeline (s since the ground station started; {time.monotonic() - t0:.1f} s in all)")
+    for e in gcs.timeline:
+        detail = ", ".join(f"{k}={v}" for k, v in e.detail.items())
+        print(f"{e.t_s:8.3f}  {e.what:<11} {detail}")
+    plot = out / "demo.png"
+    plot_run(stem.with_suffix(".tlog"), plot)
+    print(f"\nrecording: {stem}.tlog, {stem}.board; plot: {plot}")
+    print("capture cycle complete" if ok else "capture cycle FAILED")
+    return 0 if ok else 1
+
+
+def plot_run(tlog: Path, png: Path) -> None:
+    """Joints, vehicle roll and pitch, and magnet state over time, from a recording."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    att_t, roll, pitch = [], [], []
+    arm_t, joints, magnet = [], [], []
+    for rec in read_messages(tlog):
+        if rec.name == "ATTITUDE" and rec.compid == 1:
+            att_t.append(rec.time_s)
+            roll.append(math.degrees(rec.fields["roll"]))
+            pitch.append(math.degrees(rec.fields["pitch"]))
+        elif rec.name == "PAYLOAD_ARM_STATUS":
+            arm_t.append(rec.time_s)
+            joints.append([math.degrees(v) for v in rec.fields["joints"]])
+            magnet.append(rec.fields["magnet_state"])
+    if not arm_t:
+        return
+    t0 = min(arm_t[0], att_t[0] if att_t else arm_t[0])
+    fig, (ax_j, ax_a, ax_m) = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for i in range(3):
+        ax_j.plot([t - t0 for t in arm_t], [q[i] for q in joints], label=f"J{i + 1}")
+    ax_j.set_ylabel("joint (deg)")
+    ax_j.legend(loc="upper right")
+    ax_a.plot([t - t0 for t in att_t], roll, label="roll", linewidth=0.8)
+    ax_a.plot([t - t0 for t in att_t], pitch, label="pitch", linewidth=0.8)
+    ax_a.set_ylabel("vehicle (deg)")
+    ax_a.legend(loc="upper right")
+    ax_m.step([t - t0 for t in arm_t], magnet, where="post")
+    ax_m.set_yticks(range(len(MAGNET_NAMES)), MAGNET_NAMES)
+    ax_m.set_ylabel("magnet")
+    ax_m.set_xlabel("time (s)")
+    fig.suptitle("payload-ctrl demo: capture cycle")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)

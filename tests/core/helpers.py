@@ -92,3 +92,25 @@ class Run:
 
 def angle_close(a, b, tol=1e-6) -> bool:
     return all(abs(math.remainder(x - y, 2 * math.pi)) < tol for x, y in zip(a, b, strict=True))
+
+
+def scenario_outputs() -> list[tuple[float, OutputEvent]]:
+    """A fixed scenario: a level-frame grab with hold, then 1 s of sway."""
+    from payload_ctrl.core.events import MagnetAction, MoveRequest, TargetFrame
+
+    run = Run().booted()
+    run.level_flight()
+    run.send(MoveRequest(1, GCS, TargetFrame.LEVEL, (0.08, 0.02, 0.24), MagnetAction.GRAB, True))
+    run.tick()
+    cmd = run.commands()[-1]
+    run.send(status(cmd.joints_rad), 1.0)
+    for k in range(100):
+        run.attitude(roll=math.radians(6 * math.sin(k / 7)), pitch=0.02)
+    return run.outputs
+
+
+def scenario_digest() -> str:
+    """SHA-256 of the scenario's outputs, with every float written exactly (repr)."""
+    import hashlib
+
+    return hashlib.sha256(repr(scenario_outputs()).encode()).hexdigest()

@@ -1,6 +1,8 @@
 """The controller core: every state transition and every gate, driven by events."""
 
 import math
+import subprocess
+import sys
 
 import pytest
 
@@ -13,7 +15,6 @@ from payload_ctrl.core.events import (
     MagnetRequest,
     MagnetState,
     MoveRequest,
-    OutputEvent,
     ParkRequest,
     Refusal,
     RequestState,
@@ -25,7 +26,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics import Box, WorkRegion, default_region
-from tests.core.helpers import GCS, PARK, Run, status
+from tests.core.helpers import GCS, PARK, Run, scenario_digest, scenario_outputs, status
 
 TARGET = (0.08, 0.02, 0.24)
 
@@ -381,13 +382,12 @@ def test_the_magnet_is_only_ever_commanded_by_an_explicit_request():
 
 
 def test_the_same_events_give_the_same_outputs():
-    def scenario() -> list[tuple[float, OutputEvent]]:
-        run = Run().booted()
-        run.level_flight()
-        cmd = started(run, frame=TargetFrame.LEVEL, magnet=MagnetAction.GRAB, hold=True)
-        run.send(status(cmd.joints_rad), 1.0)
-        for k in range(100):
-            run.attitude(roll=math.radians(6 * math.sin(k / 7)), pitch=0.02)
-        return run.outputs
+    assert scenario_outputs() == scenario_outputs()
 
-    assert scenario() == scenario()
+
+def test_the_same_events_give_the_same_bytes_in_another_process():
+    code = "from tests.core.helpers import scenario_digest; print(scenario_digest())"
+    other = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
+    )
+    assert other.stdout.strip() == scenario_digest()

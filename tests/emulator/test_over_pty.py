@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+import select
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -17,7 +19,9 @@ from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
     NO_POSITION,
+    REPORT_IDS,
     ArmCommand,
+    BacaDecoder,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
@@ -231,3 +235,37 @@ def test_threaded_link_delivers_reports_and_sends(board: EmulatedBoard):
     finally:
         threaded.stop()
     assert not threaded.link.connected
+
+
+def test_attached_to_a_given_device(tmp_path: Path):
+    master, slave = os.openpty()
+    try:
+        with EmulatedBoard(device=os.ttyname(slave), model=BoardModel(start_ticks=PARK)) as b:
+            assert b.path == os.ttyname(slave)
+            decoder = BacaDecoder(REPORT_IDS)
+            got: list[object] = []
+            end = time.monotonic() + 2.0
+            while len(got) < 3 and time.monotonic() < end:
+                ready, _, _ = select.select([master], [], [], 0.1)
+                if ready:
+                    got += decoder.feed(os.read(master, 1024))
+            assert len(got) >= 3 and all(isinstance(r, StatusReport) for r in got)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_spy_url_dumps_the_traffic(board: EmulatedBoard, tmp_path: Path):
+    dump = tmp_path / "spy.txt"
+    link = BoardLink(f"spy://{board.path}?file={dump}")
+    d = Driver(link)
+    d.until(lambda s: True)
+    link.close()
+    # pyserial's hex dump: "time RX   offset  hex bytes  ascii"; decode what it saw arrive
+    received = bytearray()
+    for line in dump.read_text().splitlines():
+        m = re.match(r"\S+ RX\s+[0-9A-F]{4}\s+((?:[0-9A-F]{2} {1,2})+)", line)
+        if m:
+            received += bytes.fromhex(m.group(1))
+    reports = BacaDecoder(REPORT_IDS).feed(bytes(received))
+    assert any(isinstance(r, StatusReport) for r in reports)

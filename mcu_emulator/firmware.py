@@ -166,6 +166,8 @@ class Firmware:
     last_seq: int = NO_SEQ
     flags: StatusFlags = StatusFlags.NONE
     magnet: MagnetReport = MagnetReport.UNKNOWN
+    _pending_magnet: MagnetOp = MagnetOp.KEEP
+    _goals: Ticks3 | None = None
     _magnet_target: MagnetReport = MagnetReport.UNKNOWN
     _magnet_done_at: float = math.inf
     _parking_until: float = -math.inf
@@ -215,6 +217,7 @@ class Firmware:
         if now >= self._next_poll:
             self._poll(now)
             self._next_poll = now + self.config.poll_period_s
+            self._magnet_on_arrival(now)
         if self.flags & StatusFlags.PARKING and (
             now >= self._parking_until
             or (
@@ -244,11 +247,12 @@ class Firmware:
         elif isinstance(item, ArmCommand):
             self._arm_command(item, now)
         elif isinstance(item, ParkCommand):
-            if self._magnet_ok(MagnetOp.KEEP, item.seq):
-                self._park(now)
-                self._taken(item.seq)
+            self._park(now)
+            self._pending_magnet = MagnetOp.KEEP
+            self._taken(item.seq)
         elif isinstance(item, MagnetCommand):
             if self._magnet_ok(item.action, item.seq):
+                self._pending_magnet = MagnetOp.KEEP
                 self._apply_magnet(item.action, now)
                 self._taken(item.seq)
         else:  # a report id: the decoder accepts commands only
@@ -274,14 +278,13 @@ class Firmware:
                 self.flags |= StatusFlags.LIMIT_REFUSED
                 self._refuse(cmd.seq, RefusalReason.OUTSIDE_LIMITS, i + 1)
                 return
-        if not self._magnet_ok(cmd.magnet, cmd.seq):
-            return
         limits = self.config.speed_limit_units
         speeds = tuple(
             lim if v == 0 else min(v, lim) for v, lim in zip(cmd.speed_units, limits, strict=True)
         )
         self._drive(cmd.goal_ticks, speeds, now)
-        self._apply_magnet(cmd.magnet, now)
+        self._pending_magnet = cmd.magnet
+        self._magnet_on_arrival(now)
         self._taken(cmd.seq)
 
     def _taken(self, seq: int) -> None:
@@ -301,6 +304,8 @@ class Firmware:
             flags |= StatusFlags.SERVO_TIMEOUT
         if any(x.error for x in s):
             flags |= StatusFlags.SERVO_ERROR
+        if self._pending_magnet != MagnetOp.KEEP:
+            flags |= StatusFlags.MAGNET_PENDING
         volts = [x.voltage_dv for x in s if x.answered]
         report = StatusReport(
             last_seq=self.last_seq,
@@ -322,16 +327,37 @@ class Firmware:
         changing = self._magnet_done_at < math.inf
         if action == MagnetOp.KEEP or not changing:
             return True
-        wanted = MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
-        if wanted == self._magnet_target:
+        if self._target_of(action) == self._magnet_target:
             return True
         self._refuse(seq, RefusalReason.BUSY)
         return False
 
+    def _arrived(self) -> bool:
+        """Every servo answered, stopped, and stands at the last goal (within a tick)."""
+        goals = self._goals
+        return goals is not None and all(
+            s.answered and not s.moving and abs(s.position - g) <= 1
+            for s, g in zip(self.servos, goals, strict=True)
+        )
+
+    def _magnet_on_arrival(self, now: float) -> None:
+        """Apply an ARM_COMMAND's magnet action once the arm has arrived (and no reversal runs)."""
+        action = self._pending_magnet
+        if action == MagnetOp.KEEP or not self._arrived():
+            return
+        if self._magnet_done_at < math.inf and self._target_of(action) != self._magnet_target:
+            return  # a change the other way is under way: wait for it to end
+        self._pending_magnet = MagnetOp.KEEP
+        self._apply_magnet(action, now)
+
+    @staticmethod
+    def _target_of(action: MagnetOp) -> MagnetReport:
+        return MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
+
     def _apply_magnet(self, action: MagnetOp, now: float) -> None:
         if action == MagnetOp.KEEP:
             return
-        target = MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
+        target = self._target_of(action)
         if target in (self.magnet, self._magnet_target):
             # already there or on the way: the pulse is already set; nothing to change
             self.set_pwm_us(self._width(target), now)
@@ -360,6 +386,7 @@ class Firmware:
         self._drive(self.config.park_ticks, self.config.speed_limit_units, now)
 
     def _drive(self, goals: Ticks3, speeds: tuple[int, ...], now: float) -> None:
+        self._goals = goals
         rows = [
             (ident, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
             for ident, goal, speed in zip(self.config.servo_ids, goals, speeds, strict=True)

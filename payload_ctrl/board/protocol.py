@@ -90,6 +90,11 @@ class StatusFlags(IntFlag):
     """At least one servo reported Dynamixel error bits in its last status packet."""
     BROWNOUT_RESET = 0x0010
     """The last reset was a brown-out (supply dip), not a power-on."""
+    MAGNET_PENDING = 0x0020
+    """An ARM_COMMAND's magnet action waits for the arm to arrive."""
+
+
+_FLAG_BITS = 0x003F
 
 
 class DropReason(IntEnum):
@@ -137,7 +142,8 @@ class ArmCommand:
         Moving speeds, AX-12A units 0..1023 (0.111 RPM a unit); 0 = the board's own speed limit.
         The board clamps every speed to its limit.
     magnet:
-        Magnet action, applied when the command is taken (not after arrival).
+        Magnet action, applied once all three servos have reached their goals; a later motion or
+        magnet command replaces it, and a reset forgets it (so it can never release late).
     """
 
     seq: int
@@ -301,7 +307,7 @@ class StatusReport:
     def from_payload(cls, data: bytes) -> StatusReport:
         v = cls.STRUCT.unpack(data)
         seq, boot, flags, magnet, moving, volt, rx = v[:7]
-        if moving > 0b111 or flags & ~0x1F:
+        if moving > 0b111 or flags & ~_FLAG_BITS:
             raise ValueError("undefined moving or flag bits")
         s = v[7:]
         servos = (
@@ -355,6 +361,8 @@ MESSAGE_TYPES: dict[int, type[Message]] = {
     for cls in (ArmCommand, ParkCommand, MagnetCommand, Ping, StatusReport, RefusalReport)
 }
 COMMAND_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET, MsgId.PING})
+_SEQ_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET})
+"""Commands whose first two payload bytes are their sequence number."""
 REPORT_IDS = frozenset({MsgId.STATUS, MsgId.REFUSAL})
 
 
@@ -478,7 +486,8 @@ class BacaDecoder:
 
     def _message(self, msg_id: int, payload: bytes) -> Message | Rejected:
         c = self.counters
-        seq = payload[0] | payload[1] << 8 if len(payload) >= 2 else NO_SEQ
+        has_seq = msg_id in _SEQ_IDS and len(payload) >= 2
+        seq = payload[0] | payload[1] << 8 if has_seq else NO_SEQ
         if msg_id not in self._accept or msg_id not in MESSAGE_TYPES:
             c.unknown_id += 1
             return Rejected(DropReason.UNKNOWN_ID, msg_id, seq)

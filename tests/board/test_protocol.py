@@ -158,6 +158,10 @@ def test_rejection_names_the_sequence_number_when_readable():
     assert r == Rejected(DropReason.BAD_LENGTH, MsgId.PARK, 0x1234)
     (r,) = dec.feed(PARK[:-1] + b"\x00")
     assert isinstance(r, Rejected) and r.seq == NO_SEQ
+    (r,) = dec.feed(_reframe(b"\x62\x03\xc7\x34\x12"))  # an unknown id has no seq field
+    assert r == Rejected(DropReason.UNKNOWN_ID, 0xC7, NO_SEQ)
+    (r,) = dec.feed(_reframe(b"\x62\x03\xa3\x34\x12"))  # nor has a ping
+    assert r == Rejected(DropReason.BAD_LENGTH, MsgId.PING, NO_SEQ)
 
 
 def test_size_zero_or_too_large_is_garbage_and_waits_for_nothing():
@@ -230,7 +234,7 @@ messages = st.one_of(
         StatusReport,
         st.integers(0, 0xFFFF),
         st.integers(0, 0xFFFF),
-        st.integers(0, 0x1F).map(StatusFlags),
+        st.integers(0, 0x3F).map(StatusFlags),
         st.sampled_from(MagnetReport),
         st.tuples(st.booleans(), st.booleans(), st.booleans()),
         st.integers(0, 255),

@@ -238,3 +238,52 @@ def test_a_late_loop_that_advances_gets_what_an_on_time_board_sends():
     assert on_time >= 355  # the wire limit at 115200: 360 STATUS frames a second
     assert frames(0.05, advance=True) >= on_time - 2
     assert frames(0.05, advance=False) < on_time - 100  # without catching up the wire idles
+
+
+def holding() -> SimCompanion:
+    sim = parked()
+    sim.send(MagnetCommand(1, MagnetOp.GRAB))
+    sim.run(1.1)
+    assert sim.last_status().magnet == MagnetReport.ON
+    return sim
+
+
+FAR = (PARK[0] + 150, PARK[1], PARK[2])  # 44 degrees of J1: 0.73 s at 10 RPM
+
+
+def test_a_move_with_release_releases_only_after_arrival():
+    sim = holding()
+    sim.send(ArmCommand(2, FAR, (0, 0, 0), MagnetOp.RELEASE))
+    during = sim.statuses(0.6)
+    assert all(st.magnet == MagnetReport.ON for _, st in during)
+    assert all(st.flags & StatusFlags.MAGNET_PENDING for _, st in during)
+    assert sim.board.epm.holding
+    after = [st for _, st in sim.statuses(1.4)]
+    assert after[-1].magnet == MagnetReport.OFF
+    assert not after[-1].flags & StatusFlags.MAGNET_PENDING
+    first_change = next(st for st in after if st.magnet == MagnetReport.DEMAGNETISING)
+    assert first_change.servos[0].position_ticks == FAR[0] and not any(first_change.moving)
+
+
+def test_a_new_motion_cancels_a_pending_release():
+    sim = holding()
+    sim.send(ArmCommand(2, FAR, (0, 0, 0), MagnetOp.RELEASE))
+    sim.run(0.3)
+    sim.send(ArmCommand(3, PARK, (0, 0, 0), MagnetOp.KEEP))
+    sim.run(2.0)
+    assert sim.last_status().magnet == MagnetReport.ON
+    assert sim.board.epm.holding
+
+
+@pytest.mark.parametrize("fault", ["brownout", "stalled"])
+def test_a_pending_release_never_happens_after_a_reset_or_without_arrival(fault):
+    sim = holding()
+    if fault == "stalled":
+        sim.board.servos[0].stalled = True
+    sim.send(ArmCommand(2, FAR, (0, 0, 0), MagnetOp.RELEASE))
+    sim.run(0.3)
+    if fault == "brownout":
+        sim.board.brownout(sim.now)
+    sim.run(2.5)
+    assert sim.board.epm.holding
+    assert sim.last_status().magnet == MagnetReport.ON

@@ -226,3 +226,50 @@ def test_overloaded_servo_drops_torque_and_reports_overload():
     (p,) = status(bus.port().transfer(encode_packet(1, Instruction.PING), 0.0))
     assert p.code & ErrorBit.OVERLOAD
     assert servo.get(Addr.TORQUE_ENABLE) == 0
+
+
+# ---------------------------------------------------------------- packet codec properties
+
+packets = st.builds(
+    Packet,
+    st.integers(0, BROADCAST_ID),
+    st.integers(0, 255),
+    st.binary(max_size=40),
+)
+
+
+@given(st.lists(packets, max_size=6), st.lists(st.integers(1, 17), min_size=1, max_size=9))
+def test_packets_round_trip_through_any_split(pkts, cuts):
+    stream = b"".join(encode_packet(p.ident, p.code, p.params) for p in pkts)
+    dec = PacketDecoder()
+    got: list[Packet] = []
+    i = k = 0
+    while i < len(stream):
+        got += dec.feed(stream[i : i + cuts[k % len(cuts)]])
+        i += cuts[k % len(cuts)]
+        k += 1
+    assert got == pkts
+    assert dec.garbage_bytes == 0
+
+
+@given(st.binary(max_size=400))
+def test_packet_decoder_never_raises_and_counts_what_it_flags(data):
+    dec = PacketDecoder()
+    out = dec.feed(data)
+    assert dec.bad_checksum == sum(not p.checksum_ok for p in out)
+
+
+@given(st.binary(max_size=60).filter(lambda b: b"\xff" not in b), packets)
+def test_garbage_before_a_packet_is_skipped_and_counted(garbage, pkt):
+    dec = PacketDecoder()
+    assert dec.feed(garbage + encode_packet(pkt.ident, pkt.code, pkt.params)) == [pkt]
+    assert dec.garbage_bytes == len(garbage)
+
+
+@given(packets, st.integers(0, 200), st.integers(1, 255))
+def test_one_corrupted_byte_after_the_length_is_always_caught(pkt, pos, flip):
+    frame = bytearray(encode_packet(pkt.ident, pkt.code, pkt.params))
+    k = 4 + pos % (len(frame) - 4)  # the instruction, a parameter or the checksum
+    frame[k] ^= flip
+    (got,) = PacketDecoder().feed(bytes(frame))
+    assert not got.checksum_ok

@@ -95,6 +95,8 @@ class StatusFlags(IntFlag):
 
 
 _FLAG_BITS = 0x003F
+_FLAGS = tuple(StatusFlags(i) for i in range(_FLAG_BITS + 1))
+_MOVING = tuple((bool(i & 1), bool(i & 2), bool(i & 4)) for i in range(8))
 
 
 class DropReason(IntEnum):
@@ -106,23 +108,25 @@ class DropReason(IntEnum):
     BAD_VALUE = RefusalReason.BAD_VALUE
 
 
-def _u16(value: int, what: str) -> int:
-    if not 0 <= value <= 0xFFFF:
-        raise InvalidInputError(f"{what} = {value} is outside 0..65535")
-    return value
+def _seq(value: int) -> None:
+    if type(value) is not int or not 0 <= value <= MAX_SEQ:
+        raise InvalidInputError(f"seq = {value!r}: need an integer in 0..{MAX_SEQ}")
 
 
-def _seq(value: int) -> int:
-    if not 0 <= value <= MAX_SEQ:
-        raise InvalidInputError(f"seq = {value} is outside 0..{MAX_SEQ}")
-    return value
-
-
-def _triple(values: Iterable[int], what: str, hi: int) -> tuple[int, int, int]:
-    v = tuple(values)
-    if len(v) != SERVOS or not all(isinstance(x, int) and 0 <= x <= hi for x in v):
-        raise InvalidInputError(f"{what} = {v!r}: need three integers in 0..{hi}")
-    return (v[0], v[1], v[2])
+def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:
+    """Raise unless ``v`` is a tuple of three ints in 0..hi (unrolled: this is the hot path)."""
+    if type(v) is tuple and len(v) == SERVOS:
+        a, b, c = v
+        if (
+            type(a) is int
+            and type(b) is int
+            and type(c) is int
+            and 0 <= a <= hi
+            and 0 <= b <= hi
+            and 0 <= c <= hi
+        ):
+            return
+    raise InvalidInputError(f"{what} = {v!r}: need a tuple of three integers in 0..{hi}")
 
 
 # ---------------------------------------------------------------- companion -> board
@@ -309,6 +313,7 @@ class StatusReport:
         seq, boot, flags, magnet, moving, volt, rx = v[:7]
         if moving > 0b111 or flags & ~_FLAG_BITS:
             raise ValueError("undefined moving or flag bits")
+        m = _MOVING[moving]
         s = v[7:]
         servos = (
             ServoReport(*s[0:4]),
@@ -318,9 +323,9 @@ class StatusReport:
         return cls(
             seq,
             boot,
-            StatusFlags(flags),
+            _FLAGS[flags],
             MagnetReport(magnet),
-            (bool(moving & 1), bool(moving & 2), bool(moving & 4)),
+            m,
             volt,
             rx,
             servos,

@@ -13,7 +13,7 @@ import pytest
 import serial
 
 from mcu_emulator.board import BoardModel
-from mcu_emulator.dynamixel import Instruction, PacketDecoder, encode_packet
+from mcu_emulator.dynamixel import ErrorBit, Instruction, PacketDecoder, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.board.link import BoardLink
@@ -179,11 +179,16 @@ def test_servo_that_stops_answering_is_reported(driver: Driver, board: EmulatedB
     driver.until(lambda s: s.servos[2].position_ticks == PARK[2])
 
 
-def test_stalled_servo_shows_full_load(driver: Driver, board: EmulatedBoard):
+def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: EmulatedBoard):
     board.set_servo_fault(0, stalled=True)
-    driver.send(ArmCommand(4, (PARK[0] + 50, PARK[1], PARK[2]), (0, 0, 0)))
+    board.set_servo_fault(1, overload=True)
+    driver.send(ArmCommand(4, (PARK[0] + 50, PARK[1] - 30, PARK[2]), (0, 0, 0)))
     driver.until(lambda s: s.last_seq == 4 and s.servos[0].load == 1023 and s.moving[0])
-    assert board.servo_ticks()[0] == PARK[0]
+    last = driver.until(lambda s: bool(s.servos[1].error & ErrorBit.OVERLOAD))
+    assert driver.link.last_status is not None
+    assert driver.link.last_status.flags & StatusFlags.SERVO_ERROR
+    assert board.servo_ticks()[:2] == (PARK[0], PARK[1])  # blocked; torque dropped
+    assert driver.link.alive(last)
 
 
 def test_device_vanishing_is_survived_with_reconnect_and_resend(

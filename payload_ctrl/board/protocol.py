@@ -90,6 +90,13 @@ class StatusFlags(IntFlag):
     """At least one servo reported Dynamixel error bits in its last status packet."""
     BROWNOUT_RESET = 0x0010
     """The last reset was a brown-out (supply dip), not a power-on."""
+    MAGNET_PENDING = 0x0020
+    """An ARM_COMMAND's magnet action waits for the arm to arrive."""
+
+
+_FLAG_BITS = 0x003F
+_FLAGS = tuple(StatusFlags(i) for i in range(_FLAG_BITS + 1))
+_MOVING = tuple((bool(i & 1), bool(i & 2), bool(i & 4)) for i in range(8))
 
 
 class DropReason(IntEnum):
@@ -101,23 +108,25 @@ class DropReason(IntEnum):
     BAD_VALUE = RefusalReason.BAD_VALUE
 
 
-def _u16(value: int, what: str) -> int:
-    if not 0 <= value <= 0xFFFF:
-        raise InvalidInputError(f"{what} = {value} is outside 0..65535")
-    return value
+def _seq(value: int) -> None:
+    if type(value) is not int or not 0 <= value <= MAX_SEQ:
+        raise InvalidInputError(f"seq = {value!r}: need an integer in 0..{MAX_SEQ}")
 
 
-def _seq(value: int) -> int:
-    if not 0 <= value <= MAX_SEQ:
-        raise InvalidInputError(f"seq = {value} is outside 0..{MAX_SEQ}")
-    return value
-
-
-def _triple(values: Iterable[int], what: str, hi: int) -> tuple[int, int, int]:
-    v = tuple(values)
-    if len(v) != SERVOS or not all(isinstance(x, int) and 0 <= x <= hi for x in v):
-        raise InvalidInputError(f"{what} = {v!r}: need three integers in 0..{hi}")
-    return (v[0], v[1], v[2])
+def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:
+    """Raise unless ``v`` is a tuple of three ints in 0..hi (unrolled: this is the hot path)."""
+    if type(v) is tuple and len(v) == SERVOS:
+        a, b, c = v
+        if (
+            type(a) is int
+            and type(b) is int
+            and type(c) is int
+            and 0 <= a <= hi
+            and 0 <= b <= hi
+            and 0 <= c <= hi
+        ):
+            return
+    raise InvalidInputError(f"{what} = {v!r}: need a tuple of three integers in 0..{hi}")
 
 
 # ---------------------------------------------------------------- companion -> board
@@ -137,7 +146,8 @@ class ArmCommand:
         Moving speeds, AX-12A units 0..1023 (0.111 RPM a unit); 0 = the board's own speed limit.
         The board clamps every speed to its limit.
     magnet:
-        Magnet action, applied when the command is taken (not after arrival).
+        Magnet action, applied once all three servos have reached their goals; a later motion or
+        magnet command replaces it, and a reset forgets it (so it can never release late).
     """
 
     seq: int
@@ -301,8 +311,9 @@ class StatusReport:
     def from_payload(cls, data: bytes) -> StatusReport:
         v = cls.STRUCT.unpack(data)
         seq, boot, flags, magnet, moving, volt, rx = v[:7]
-        if moving > 0b111 or flags & ~0x1F:
+        if moving > 0b111 or flags & ~_FLAG_BITS:
             raise ValueError("undefined moving or flag bits")
+        m = _MOVING[moving]
         s = v[7:]
         servos = (
             ServoReport(*s[0:4]),
@@ -312,9 +323,9 @@ class StatusReport:
         return cls(
             seq,
             boot,
-            StatusFlags(flags),
+            _FLAGS[flags],
             MagnetReport(magnet),
-            (bool(moving & 1), bool(moving & 2), bool(moving & 4)),
+            m,
             volt,
             rx,
             servos,
@@ -355,6 +366,8 @@ MESSAGE_TYPES: dict[int, type[Message]] = {
     for cls in (ArmCommand, ParkCommand, MagnetCommand, Ping, StatusReport, RefusalReport)
 }
 COMMAND_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET, MsgId.PING})
+_SEQ_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET})
+"""Commands whose first two payload bytes are their sequence number."""
 REPORT_IDS = frozenset({MsgId.STATUS, MsgId.REFUSAL})
 
 
@@ -478,7 +491,8 @@ class BacaDecoder:
 
     def _message(self, msg_id: int, payload: bytes) -> Message | Rejected:
         c = self.counters
-        seq = payload[0] | payload[1] << 8 if len(payload) >= 2 else NO_SEQ
+        has_seq = msg_id in _SEQ_IDS and len(payload) >= 2
+        seq = payload[0] | payload[1] << 8 if has_seq else NO_SEQ
         if msg_id not in self._accept or msg_id not in MESSAGE_TYPES:
             c.unknown_id += 1
             return Rejected(DropReason.UNKNOWN_ID, msg_id, seq)

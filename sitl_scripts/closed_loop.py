@@ -14,7 +14,7 @@ import random
 from dataclasses import dataclass, field
 
 from mcu_emulator.board import BoardModel
-from payload_ctrl.board.convert import command_frame, report_event
+from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.protocol import (
     REPORT_IDS,
     BacaDecoder,
@@ -27,6 +27,7 @@ from payload_ctrl.core.events import (
     AttitudeSample,
     BoardCommandOut,
     InputEvent,
+    MagnetCommandOut,
     OutputEvent,
     Tick,
 )
@@ -139,5 +140,6 @@ class ClosedLoop:
         for out in self.core.step(now, event):
             self.outputs.append((now, out))
             if isinstance(out, BoardCommandOut):
-                frame = encode(command_frame(out, self.settings.arm))
-                self.board.receive(frame, now)
+                self.board.receive(encode(command_frame(out, self.settings.arm)), now)
+            elif isinstance(out, MagnetCommandOut):
+                self.board.receive(encode(magnet_frame(out)), now)

@@ -25,7 +25,7 @@ from pathlib import Path
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
-from payload_ctrl.board.convert import command_frame, report_event
+from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import encode
 from payload_ctrl.config import Config
@@ -35,6 +35,7 @@ from payload_ctrl.core.events import (
     AttitudeSample,
     BoardCommandOut,
     InputEvent,
+    MagnetCommandOut,
     MagnetRequest,
     MagnetState,
     MoveRequest,
@@ -265,9 +266,13 @@ class PayloadProcess:
             self._route_core(now, out)
 
     def _route_core(self, now: float, out: OutputEvent) -> None:
-        if isinstance(out, BoardCommandOut):
+        if isinstance(out, BoardCommandOut | MagnetCommandOut):
             try:
-                frame = command_frame(out, self._arm)
+                frame = (
+                    command_frame(out, self._arm)
+                    if isinstance(out, BoardCommandOut)
+                    else magnet_frame(out)
+                )
             except PayloadCtrlError as exc:  # the core checked; this is the last line of defence
                 log.error("board command %d not sent: %s", out.seq, exc)
                 return

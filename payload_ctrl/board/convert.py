@@ -13,6 +13,7 @@ from payload_ctrl.board.protocol import (
     MAX_SEQ,
     NO_POSITION,
     ArmCommand,
+    MagnetCommand,
     MagnetOp,
     MagnetReport,
     RefusalReport,
@@ -23,6 +24,7 @@ from payload_ctrl.core.events import (
     BoardRefusal,
     BoardStatus,
     MagnetAction,
+    MagnetCommandOut,
     MagnetState,
 )
 from payload_ctrl.errors import InvalidInputError
@@ -111,6 +113,11 @@ def command_frame(cmd: BoardCommandOut, arm: ArmModel) -> ArmCommand:
         speed_units=(speed_units(v[0]), speed_units(v[1]), speed_units(v[2])),
         magnet=_MAGNET_OP[cmd.magnet],
     )
+
+
+def magnet_frame(cmd: MagnetCommandOut) -> MagnetCommand:
+    """The MAGNET frame (applied at once) for a core magnet command."""
+    return MagnetCommand(wire_seq(cmd.seq), magnet_op(cmd.action))
 
 
 def magnet_op(action: MagnetAction) -> MagnetOp:

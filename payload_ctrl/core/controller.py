@@ -37,6 +37,7 @@ from payload_ctrl.core.events import (
     ControlRequest,
     InputEvent,
     MagnetAction,
+    MagnetCommandOut,
     MagnetRequest,
     MagnetState,
     MoveRequest,
@@ -185,6 +186,7 @@ class Controller:
         self._clock = VehicleClock()
         self._tracker = TargetTracker(s.target_track)
         self._scheduler = BoardScheduler(s.command_frame_bytes, s.baud)
+        self._wire_settings = (s.command_frame_bytes, s.baud)
         self._hold_period_s = 1.0 / s.hold_rate_hz
         self._attitude_arrival_s = -math.inf
         self._position: VehiclePosition | None = None
@@ -219,12 +221,19 @@ class Controller:
         The next request is checked against the new arm, region and gates; a pending command
         keeps its place in the new scheduler.
         """
-        pending = self._scheduler.pending
+        old = self._scheduler
         self.settings = settings
         self._hold_period_s = 1.0 / settings.hold_rate_hz
-        self._scheduler = BoardScheduler(settings.command_frame_bytes, settings.baud)
-        if pending is not None:
-            self._scheduler.submit(pending)
+        if (settings.command_frame_bytes, settings.baud) != (
+            self._wire_settings[0],
+            self._wire_settings[1],
+        ):
+            self._scheduler = BoardScheduler(settings.command_frame_bytes, settings.baud)
+            if old.pending is not None:
+                self._scheduler.submit(old.pending)
+            if old.pending_magnet is not None:
+                self._scheduler.submit_magnet(old.pending_magnet)
+        self._wire_settings = (settings.command_frame_bytes, settings.baud)
 
     # ------------------------------------------------------------------ the one entry point
 
@@ -455,7 +464,7 @@ class Controller:
             now + s.magnet_timeout_s,
         )
         self._action = action
-        action.seq = self._send(self._current_goal(), self._hold_speeds(), req.action)
+        action.seq = self._send_magnet(req.action)
         out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
 
     def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
@@ -668,7 +677,7 @@ class Controller:
                 elif action.magnet is not MagnetAction.KEEP:
                     action.phase = Phase.MAGNET
                     action.deadline_s = now + s.magnet_timeout_s
-                    action.seq = self._send(goal, self._hold_speeds(), action.magnet)
+                    action.seq = self._send_magnet(action.magnet)
                 else:
                     self._finish(now, out)
                     return
@@ -836,6 +845,12 @@ class Controller:
         self._seq = (seq + 1) % SEQ_MODULO
         self._goal_q = q
         self._scheduler.submit(BoardCommandOut(seq, q, speeds, magnet))
+        return seq
+
+    def _send_magnet(self, action: MagnetAction) -> int:
+        seq = self._seq
+        self._seq = (seq + 1) % SEQ_MODULO
+        self._scheduler.submit_magnet(MagnetCommandOut(seq, action))
         return seq
 
     def _current_q(self) -> Vec3:

@@ -262,6 +262,14 @@ class BoardCommandOut:
 
 
 @dataclass(frozen=True, slots=True)
+class MagnetCommandOut:
+    """Send a magnet action to the board, applied at once (the board's MAGNET frame)."""
+
+    seq: int
+    action: MagnetAction
+
+
+@dataclass(frozen=True, slots=True)
 class StatusText:
     """An event for people (MAVLink STATUSTEXT): severity is MAV_SEVERITY (0 emergency..7 debug)."""
 
@@ -277,4 +285,4 @@ class TargetRefused:
     text: str
 
 
-OutputEvent = RequestUpdate | BoardCommandOut | StatusText | TargetRefused
+OutputEvent = RequestUpdate | BoardCommandOut | MagnetCommandOut | StatusText | TargetRefused

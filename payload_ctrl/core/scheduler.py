@@ -1,16 +1,16 @@
 """Board output scheduler: latest command wins, paced to what the UART can carry.
 
-A command frame of ``B`` bytes takes ``B * 10 / baud`` seconds on an 8N1 wire. Commands that
-arrive faster replace the pending one (never a queue of stale goals), except that a magnet action
-is never lost: a pending GRAB or RELEASE is carried into the command that replaces it, unless the
-newer command names a magnet action of its own.
+A command frame of ``B`` bytes takes ``B * 10 / baud`` seconds on an 8N1 wire. Arm commands that
+arrive faster replace the pending one (never a queue of stale goals). A magnet command has a slot
+of its own and goes first: no arm command can replace or delay it. (A pending GRAB or RELEASE in
+an arm command is also carried into the arm command that replaces it.)
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from payload_ctrl.core.events import BoardCommandOut, MagnetAction
+from payload_ctrl.core.events import BoardCommandOut, MagnetAction, MagnetCommandOut
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,7 +32,7 @@ class BoardScheduler:
         UART baud rate (bit/s), 8N1: 10 bits a byte.
     """
 
-    __slots__ = ("_interval_s", "_next_free_s", "_pending", "_replaced", "_sent")
+    __slots__ = ("_interval_s", "_magnet", "_next_free_s", "_pending", "_replaced", "_sent")
 
     def __init__(self, frame_bytes: int, baud: int) -> None:
         if frame_bytes <= 0 or baud <= 0:
@@ -40,6 +40,7 @@ class BoardScheduler:
         self._interval_s = frame_bytes * 10.0 / baud
         self._next_free_s = float("-inf")
         self._pending: BoardCommandOut | None = None
+        self._magnet: MagnetCommandOut | None = None
         self._sent = 0
         self._replaced = 0
 
@@ -50,8 +51,13 @@ class BoardScheduler:
 
     @property
     def pending(self) -> BoardCommandOut | None:
-        """The command waiting for the wire, if any."""
+        """The arm command waiting for the wire, if any."""
         return self._pending
+
+    @property
+    def pending_magnet(self) -> MagnetCommandOut | None:
+        """The magnet command waiting for the wire, if any."""
+        return self._magnet
 
     def counters(self) -> SchedulerCounters:
         """A snapshot of the counters."""
@@ -66,21 +72,35 @@ class BoardScheduler:
                 command = replace(command, magnet=old.magnet)
         self._pending = command
 
-    def drop_pending(self) -> BoardCommandOut | None:
-        """Forget the pending command (e.g. the board is lost); returns it."""
-        old, self._pending = self._pending, None
-        return old
+    def submit_magnet(self, command: MagnetCommandOut) -> None:
+        """Queue a magnet command; it goes out before any arm command (a newer one replaces it)."""
+        if self._magnet is not None:
+            self._replaced += 1
+        self._magnet = command
 
-    def poll(self, now: float) -> BoardCommandOut | None:
+    def drop_pending(self) -> bool:
+        """Forget every pending command (e.g. the board is lost); True when one was dropped."""
+        dropped = self._pending is not None or self._magnet is not None
+        self._pending = self._magnet = None
+        return dropped
+
+    def poll(self, now: float) -> BoardCommandOut | MagnetCommandOut | None:
         """The command to write now, or None (nothing pending, or the wire is still busy)."""
-        command = self._pending
-        if command is None or now < self._next_free_s:
+        if now < self._next_free_s:
             return None
-        self._pending = None
+        command: BoardCommandOut | MagnetCommandOut | None
+        if self._magnet is not None:
+            command, self._magnet = self._magnet, None
+        elif self._pending is not None:
+            command, self._pending = self._pending, None
+        else:
+            return None
         self._next_free_s = now + self._interval_s
         self._sent += 1
         return command
 
     def next_due_s(self) -> float | None:
         """When ``poll`` will next release a command (s), or None when nothing is pending."""
-        return None if self._pending is None else self._next_free_s
+        if self._pending is None and self._magnet is None:
+            return None
+        return self._next_free_s

@@ -9,6 +9,7 @@ from payload_ctrl.core.events import (
     BoardCommandOut,
     BoardStatus,
     InputEvent,
+    MagnetCommandOut,
     MagnetState,
     OutputEvent,
     Requester,
@@ -67,6 +68,9 @@ class Run:
 
     def commands(self) -> list[BoardCommandOut]:
         return [o for _, o in self.outputs if isinstance(o, BoardCommandOut)]
+
+    def magnet_commands(self) -> list[MagnetCommandOut]:
+        return [o for _, o in self.outputs if isinstance(o, MagnetCommandOut)]
 
     def updates(self, request_id: int) -> list[RequestUpdate]:
         return [

@@ -12,6 +12,7 @@ from payload_ctrl.core.events import (
     BoardCommandOut,
     BoardRefusal,
     MagnetAction,
+    MagnetCommandOut,
     MagnetRequest,
     MagnetState,
     MoveRequest,
@@ -83,9 +84,8 @@ def test_move_then_grab_waits_for_the_magnet_to_be_on():
     cmd = started(run, magnet=MagnetAction.GRAB)
     run.send(status(cmd.joints_rad), 1.0)
     run.tick()
-    grab = run.commands()[-1]
-    assert grab.magnet is MagnetAction.GRAB
-    assert grab.joints_rad == cmd.joints_rad
+    assert run.magnet_commands() == [MagnetCommandOut(1, MagnetAction.GRAB)]
+    assert run.commands()[-1] == cmd  # no new goal: the arm stays where it arrived
     run.send(status(cmd.joints_rad, magnet=MagnetState.MAGNETISING), 0.5)
     assert run.last_state(1) is RequestState.IN_PROGRESS
     run.send(status(cmd.joints_rad, magnet=MagnetState.ON), 0.6)
@@ -206,8 +206,8 @@ def test_magnet_requests():
     run = Run().booted()
     run.send(MagnetRequest(1, GCS, MagnetAction.GRAB))
     run.tick()
-    assert run.commands()[-1].magnet is MagnetAction.GRAB
-    assert run.commands()[-1].joints_rad == PARK
+    assert [m.action for m in run.magnet_commands()] == [MagnetAction.GRAB]
+    assert run.commands() == []  # a magnet action alone moves nothing
     run.send(status(magnet=MagnetState.MAGNETISING), 0.1)
     run.send(MagnetRequest(2, GCS, MagnetAction.RELEASE))
     assert run.last_state(2) is RequestState.BUSY
@@ -379,6 +379,19 @@ def test_the_magnet_is_only_ever_commanded_by_an_explicit_request():
         if k == 150:
             run.send(StopRequest(9, GCS))
     assert all(c.magnet is MagnetAction.KEEP for c in run.commands())
+    assert run.magnet_commands() == []
+
+
+def test_a_magnet_command_is_never_replaced_by_a_hold_goal():
+    settings = ControllerSettings(baud=9600)  # 20 ms a frame: goals pile up behind the grab
+    run = Run(Controller(settings)).booted()
+    run.level_flight()
+    cmd = started(run, frame=TargetFrame.LEVEL, hold=True)
+    run.send(status(cmd.joints_rad), 0.5)
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    for k in range(20):
+        run.attitude(roll=math.radians(6 * math.sin(k / 3)), dt=0.005)
+    assert [m.action for m in run.magnet_commands()] == [MagnetAction.GRAB]
 
 
 def test_the_same_events_give_the_same_outputs():

@@ -16,7 +16,7 @@ from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools import demo, run, solve, workspace
+from payload_ctrl.tools import demo, replay, run, solve, workspace
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         "config": (_config_arguments, "print the effective configuration"),
         "run": (run.add_arguments, "run the controller on a MAVLink link and the board"),
         "demo": (demo.add_arguments, "the whole system with an emulated board and vehicle"),
+        "replay": (replay.add_arguments, "run a recording through the controller, offline"),
     }
     for name, (add, text) in commands.items():
         command = sub.add_parser(name, help=text)
@@ -73,6 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return solve.run(args, ctx, sys.stdin, sys.stdout)
         if args.command == "workspace":
             return workspace.run(args, ctx.arm, ctx.region)
+        if args.command == "replay":
+            return replay.run(args, load_config(args.config))
         if args.command == "demo":
             return demo.run(args)
         if args.command == "run":

@@ -21,13 +21,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.link import BoardLink
-from payload_ctrl.board.protocol import encode
+from payload_ctrl.board.protocol import Command, Report, encode
 from payload_ctrl.config import Config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
@@ -96,6 +97,26 @@ def component_config(config: Config) -> ComponentConfig:
     )
 
 
+class MavlinkPort(Protocol):
+    """What the loop needs of a MAVLink transport (``MavlinkTransport``, or a log player)."""
+
+    is_datagram: bool
+
+    def fileno(self) -> int | None: ...
+    def recv(self) -> bytes: ...
+    def send(self, packet: bytes) -> None: ...
+    def close(self) -> None: ...
+
+
+class BoardPort(Protocol):
+    """What the loop needs of the board link (``BoardLink``, or a log player)."""
+
+    def fileno(self) -> int | None: ...
+    def poll(self, now: float) -> list[Report]: ...
+    def send(self, command: Command, now: float) -> bool: ...
+    def close(self) -> None: ...
+
+
 @dataclass(frozen=True, slots=True)
 class Endpoints:
     """Where the process talks: MAVLink connection string, board serial URL, recording stem."""
@@ -127,6 +148,9 @@ class PayloadProcess:
         endpoints: Endpoints,
         clock: Callable[[], float] = time.monotonic,
         wall: Callable[[], float] = time.time,
+        *,
+        transport: MavlinkPort | None = None,
+        board: BoardPort | None = None,
     ) -> None:
         self._clock = clock
         self._wall = wall
@@ -145,9 +169,9 @@ class PayloadProcess:
         )
         ids = component_config(config)
         self.codec = MavlinkCodec(ids.sysid, ids.compid, signing)
-        self.transport = MavlinkTransport(endpoints.mavlink_url)
+        self.transport: MavlinkPort = transport or MavlinkTransport(endpoints.mavlink_url)
         b = config.board
-        self.board = BoardLink(
+        self.board: BoardPort = board or BoardLink(
             endpoints.board_url,
             baud=b.baud,
             status_timeout_s=b.status_timeout_s,

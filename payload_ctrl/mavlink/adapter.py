@@ -103,17 +103,19 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
     def __init__(self, src_system: int, src_component: int) -> None:
         super().__init__(None, srcSystem=src_system, srcComponent=src_component)
         self.robust_parsing = True
-        self.signature_fault = ""
-        """Why the latest refused packet was refused: "signature", "replay" or "unsigned"."""
+        self.signature_faults: list[str] = []
+        """Why each refused packet not yet reported was refused, in order: "signature",
+        "replay" or "unsigned" (one per "Invalid signature" bad-data message)."""
+        self._fault = ""
         self.signing_required = False
         self._check_failed = False
 
     def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
         self._check_failed = True
+        self._fault = "signature"
         key = self.signing.secret_key
         digest = hashlib.sha256(key + bytes(msgbuf[:-_SIGNATURE_LEN])).digest()
         if digest[:_SIGNATURE_LEN] != bytes(msgbuf[-_SIGNATURE_LEN:]):
-            self.signature_fault = "signature"
             return False
         low, high = struct.unpack_from("<IH", msgbuf, len(msgbuf) - 12)
         timestamp = low | (high << 32)
@@ -122,7 +124,7 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
         if (last is not None and timestamp <= last) or (
             last is None and timestamp + _NEW_STREAM_MAX_LAG < self.signing.timestamp
         ):
-            self.signature_fault = "replay"
+            self._fault = "replay"
             return False
         self.signing.stream_timestamps[stream] = timestamp
         self.signing.timestamp = max(self.signing.timestamp, timestamp)
@@ -133,9 +135,10 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
         """pymavlink's ``allow_unsigned_callback``: never a failed signature, else per policy."""
         if self._check_failed:  # asked about a packet whose signature just failed
             self._check_failed = False
+            self.signature_faults.append(self._fault)
             return False
         if self.signing_required and msg_id != _RADIO_STATUS:
-            self.signature_fault = "unsigned"
+            self.signature_faults.append("unsigned")
             return False
         return True
 
@@ -261,7 +264,7 @@ class MavlinkCodec:
         messages = mav.parse_buffer(data) if data else None
         if messages:
             counters = self.counters
-            counters.packets += len(messages)  # drops are taken off again in _count
+            counters.packets += len(messages)  # drops are taken off again below
             vehicle_decoders = self._vehicle_decoders
             vehicle_compid = self.vehicle_compid
             decoders = self._decoders
@@ -308,7 +311,8 @@ class MavlinkCodec:
         if reason == "Bad prefix":
             return self._count("garbage")
         if reason == "Invalid signature":
-            fault = self._mav.signature_fault or "signature"
+            faults = self._mav.signature_faults
+            fault = faults.pop(0) if faults else "signature"
             return self._count(
                 {"replay": "replayed", "unsigned": "unsigned_refused"}.get(fault, "bad_signature")
             )

@@ -282,6 +282,19 @@ def test_signed_packet_accepted_and_replay_refused():
     assert codec.counters.replayed == 1
 
 
+def test_refusal_reasons_stay_in_order_within_one_read():
+    codec = MavlinkCodec(1, 50, SigningConfig(KEY, required=True, initial_timestamp=10**12))
+    good = heartbeat_from(signed_mav(KEY))
+    stream = good + heartbeat_from(signed_mav(bytes(32))) + good + heartbeat_from(gcs_mav())
+    events = codec.decode(stream)
+    assert isinstance(events[0], HeartbeatSeen)
+    assert events[1:] == [
+        LinkDrop("bad_signature"),
+        LinkDrop("replayed"),
+        LinkDrop("unsigned_refused"),
+    ]
+
+
 def test_wrong_key_and_unsigned_refused_when_required():
     codec = MavlinkCodec(1, 50, SigningConfig(KEY, required=True, initial_timestamp=10**12))
     assert codec.decode(heartbeat_from(signed_mav(bytes(32)))) == [LinkDrop("bad_signature")]

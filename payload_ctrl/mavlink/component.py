@@ -23,14 +23,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from enum import IntEnum
+from dataclasses import dataclass
 from typing import Any
 
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
-    MagnetAction,
     MagnetRequest,
     MoveRequest,
     ParkRequest,
@@ -40,13 +38,36 @@ from payload_ctrl.core.events import (
     RequestUpdate,
     StatusText,
     StopRequest,
-    TargetFrame,
     TargetRefused,
     TargetUpdate,
     Tick,
     VehiclePosition,
 )
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.mavlink.commands import Verdict, gripper_is_us, identity, read_gripper, read_move
+from payload_ctrl.mavlink.ids import (
+    COMMAND_NAMES,
+    DEFAULT_COMPID,
+    FRAME_BY_NUMBER,
+    MAV_AUTOPILOT_INVALID,
+    MAV_CMD_DO_GRIPPER,
+    MAV_CMD_PAYLOAD_CONTROL,
+    MAV_CMD_PAYLOAD_HOLD,
+    MAV_CMD_PAYLOAD_MOVE,
+    MAV_CMD_PAYLOAD_PARK,
+    MAV_CMD_PAYLOAD_STOP,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_COMP_ID_ALL,
+    MAV_TYPE_GCS,
+    MAV_TYPE_GRIPPER,
+    MSG_ID_DEBUG_VECT,
+    MSG_ID_HEARTBEAT,
+    MSG_ID_NAMED_VALUE_FLOAT,
+    MSG_ID_NAMED_VALUE_INT,
+    MSG_ID_PAYLOAD_ARM_STATUS,
+    MavResult,
+    Severity,
+)
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -63,65 +84,14 @@ from payload_ctrl.mavlink.messages import (
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
-    ParamValueOut,
     StatusTextOut,
     SysidChanged,
     TargetReceived,
 )
 from payload_ctrl.mavlink.params_iface import ParamStore
+from payload_ctrl.mavlink.params_protocol import ParamCounters, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
-
-# ---------------------------------------------------------------- MAVLink numbers used here
-
-MAV_TYPE_GRIPPER = 48
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
-MAV_COMP_ID_ALL = 0
-
-MAV_CMD_DO_GRIPPER = 211
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_CMD_PAYLOAD_MOVE = 47100
-MAV_CMD_PAYLOAD_HOLD = 47101
-MAV_CMD_PAYLOAD_PARK = 47102
-MAV_CMD_PAYLOAD_STOP = 47103
-MAV_CMD_PAYLOAD_CONTROL = 47104
-
-MSG_ID_HEARTBEAT = 0
-MSG_ID_DEBUG_VECT = 250
-MSG_ID_NAMED_VALUE_FLOAT = 251
-MSG_ID_NAMED_VALUE_INT = 252
-MSG_ID_PAYLOAD_ARM_STATUS = 54101
-
-DEFAULT_COMPID = 50
-"""MAV_COMP_ID_USER26. MAVLink keeps 25-99 for private components; no common.xml id fits an arm
-(169 is MAV_COMP_ID_WINCH, 158 PERIPHERAL is for devices without parameters), 1-6 address
-autopilot-wired grippers in MAV_CMD_DO_GRIPPER, and 190-198 / 240 are taken by ground stations,
-MAVSDK (195) and mavros. The low end of the private range is reallocated last."""
-
-
-class MavResult(IntEnum):
-    """MAV_RESULT values we send (10 is in the current spec, not in pymavlink 2.4.50's XML)."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-    NOT_IN_CONTROL = 10
-
-
-class Severity(IntEnum):
-    """MAV_SEVERITY values we send."""
-
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
 
 _SYSTEM_STATUS = {
     ArmState.BOOTING: 1,  # MAV_STATE_BOOT
@@ -132,32 +102,11 @@ _SYSTEM_STATUS = {
     ArmState.FAULT: 5,  # MAV_STATE_CRITICAL
 }
 
-_FRAME_BY_NUMBER = {
-    1: TargetFrame.LOCAL_NED,  # MAV_FRAME_LOCAL_NED
-    12: TargetFrame.BODY_FRD,  # MAV_FRAME_BODY_FRD
-    20: TargetFrame.LEVEL,  # MAV_FRAME_LOCAL_FRD
-}
-"""PAYLOAD_FRAME numbers (the MAV_FRAME numbers of the same frames) to core frames."""
-
-_COMMAND_NAMES = {
-    MAV_CMD_DO_GRIPPER: "GRIPPER",
-    MAV_CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE",
-    MAV_CMD_PAYLOAD_MOVE: "MOVE",
-    MAV_CMD_PAYLOAD_HOLD: "HOLD",
-    MAV_CMD_PAYLOAD_PARK: "PARK",
-    MAV_CMD_PAYLOAD_STOP: "STOP",
-    MAV_CMD_PAYLOAD_CONTROL: "CONTROL",
-}
-
 _NEEDS_CONTROL = frozenset(
     {MAV_CMD_DO_GRIPPER, MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK}
 )
 """Commands only the controller may send while someone holds control (STOP is for anyone)."""
 
-_INT32_UNSET = 0x7FFFFFFF
-"""COMMAND_INT x / y value meaning "not set"."""
-_COMMAND_INT_SCALE = 1e-4
-"""COMMAND_INT local x / y are metres * 1e4."""
 _STATUSTEXT_LEN = 50
 _AGE_UNKNOWN_MS = 65535
 _MIN_PROGRESS_PERIOD_S = 0.1
@@ -298,9 +247,6 @@ class ComponentCounters:
     echoes: int = 0
     link_drops: int = 0
     statustext_suppressed: int = 0
-    param_unknown: int = 0
-    param_refused: int = 0
-    param_store_errors: int = 0
 
 
 @dataclass(slots=True)
@@ -323,17 +269,6 @@ class _Command:
     finished_s: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class _Verdict:
-    """An immediate answer to a command (no core request)."""
-
-    result: MavResult
-    refusal: Refusal = Refusal.NONE
-    text: str = ""
-    follow: tuple[ComponentOutput, ...] = ()
-    """Messages sent right after the ACK (MAV_CMD_REQUEST_MESSAGE's answer)."""
-
-
 @dataclass(slots=True)
 class _StreamRequests:
     """MAV_CMD_SET_MESSAGE_INTERVAL requests to our autopilot, one at a time."""
@@ -342,15 +277,6 @@ class _StreamRequests:
     autopilot: Requester | None = None
     sent_s: float | None = None
     tries: int = 0
-
-
-@dataclass(slots=True)
-class _Params:
-    """PARAM protocol state: the fixed index and the list being streamed."""
-
-    names: list[str]
-    index: dict[str, int]
-    queue: list[int] = field(default_factory=list)
 
 
 class MavlinkComponent:
@@ -373,10 +299,7 @@ class MavlinkComponent:
     def __init__(self, config: ComponentConfig, params: ParamStore) -> None:
         self.config = config
         self.counters = ComponentCounters()
-        self._store = params
-        names = list(params.names())
-        self._params = _Params(names, {name: i for i, name in enumerate(names)})
-        self._param_bucket = TokenBucket(config.param_rate_hz, config.param_burst)
+        self._params = ParamProtocol(params, config.param_rate_hz, config.param_burst)
         self._text_bucket = TokenBucket(config.statustext_rate_hz, config.statustext_burst)
         self._sysid = config.sysid
         self._sysid_latched = False
@@ -423,6 +346,11 @@ class MavlinkComponent:
     def sysid(self) -> int:
         """Our system id now (configured, or latched to the autopilot's)."""
         return self._sysid
+
+    @property
+    def param_counters(self) -> ParamCounters:
+        """What the PARAM protocol could not serve."""
+        return self._params.counters
 
     @property
     def controller(self) -> Requester | None:
@@ -518,7 +446,7 @@ class MavlinkComponent:
             counters.not_for_us += 1
             return
         broadcast = env.target_component == MAV_COMP_ID_ALL
-        if env.command not in _COMMAND_NAMES:
+        if env.command not in COMMAND_NAMES:
             if broadcast:
                 # The autopilot answers broadcasts it knows; an UNSUPPORTED from us would confuse.
                 counters.not_for_us += 1
@@ -526,21 +454,26 @@ class MavlinkComponent:
             counters.unsupported += 1
             out.append(CommandAckOut(source, env.command, MavResult.UNSUPPORTED))
             return
-        if env.command == MAV_CMD_DO_GRIPPER and broadcast and not self._gripper_is_us(env):
+        cfg = self.config
+        if (
+            env.command == MAV_CMD_DO_GRIPPER
+            and broadcast
+            and not gripper_is_us(env.params[0], cfg.compid, cfg.gripper_instance)
+        ):
             counters.not_for_us += 1
             return
         counters.commands += 1
         key = (source.sysid, source.compid, env.command)
         record = self._commands.get(key)
         if record is not None:
-            same = record.params == _identity(env.params) and record.frame == env.frame
+            same = record.params == identity(env.params) and record.frame == env.frame
             if env.confirmation > 0 and same:
                 counters.retries_answered += 1
                 record.last_ack_s = now
                 out.append(self._ack_of(record))
                 return
             if record.result is None:
-                verdict = _Verdict(MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running")
+                verdict = Verdict(MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running")
                 self._finish_now(now, env, verdict, out, remember=False)
                 return
         self._run(now, env, out)
@@ -586,15 +519,6 @@ class MavlinkComponent:
         streams.sent_s = now
         streams.tries += 1
 
-    def _gripper_is_us(self, env: CommandEnvelope) -> bool:
-        gripper = env.params[0]
-        if math.isnan(gripper):  # unset, i.e. all grippers
-            return True
-        return gripper in (0.0, float(self.config.compid)) or (
-            self.config.gripper_instance is not None
-            and gripper == float(self.config.gripper_instance)
-        )
-
     def _run(self, now: float, env: CommandEnvelope, out: list[ComponentOutput]) -> None:
         source = env.source
         command = env.command
@@ -604,19 +528,19 @@ class MavlinkComponent:
             and self._controller != source
         ):
             c = self._controller
-            verdict = _Verdict(
+            verdict = Verdict(
                 MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, f"{c.sysid}/{c.compid} in control"
             )
             self._finish_now(now, env, verdict, out)
             return
         request_id = self._next_request_id
         answer = self._interpret(now, env, request_id)
-        if isinstance(answer, _Verdict):
+        if isinstance(answer, Verdict):
             self._finish_now(now, env, answer, out)
             return
         self._next_request_id += 1
         record = _Command(
-            source, command, _identity(env.params), env.frame, now, now, now, request_id
+            source, command, identity(env.params), env.frame, now, now, now, request_id
         )
         self._commands[(source.sysid, source.compid, command)] = record
         self._by_request[request_id] = record
@@ -627,13 +551,13 @@ class MavlinkComponent:
         self,
         now: float,
         env: CommandEnvelope,
-        verdict: _Verdict,
+        verdict: Verdict,
         out: list[ComponentOutput],
         *,
         remember: bool = True,
     ) -> None:
         """Answer ``env`` at once with ``verdict`` (and remember it for retries)."""
-        record = _Command(env.source, env.command, _identity(env.params), env.frame, now, now, now)
+        record = _Command(env.source, env.command, identity(env.params), env.frame, now, now, now)
         record.result = int(verdict.result)
         record.result_param2 = int(verdict.refusal)
         record.progress = 0
@@ -649,7 +573,7 @@ class MavlinkComponent:
         out.append(self._ack_of(record))
         out.extend(verdict.follow)
         if verdict.text:
-            name = _COMMAND_NAMES.get(env.command, str(env.command))
+            name = COMMAND_NAMES.get(env.command, str(env.command))
             severity = Severity.INFO if verdict.result == MavResult.ACCEPTED else Severity.WARNING
             self._text(now, severity, f"{name}: {verdict.text}", out)
 
@@ -664,103 +588,57 @@ class MavlinkComponent:
 
     def _interpret(
         self, now: float, env: CommandEnvelope, request_id: int
-    ) -> CoreRequest | _Verdict:
+    ) -> CoreRequest | Verdict:
         """Turn a command into a core request, or an immediate verdict."""
         command = env.command
         source = env.source
         if command in (MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD):
-            return self._move(env, request_id, hold=command == MAV_CMD_PAYLOAD_HOLD)
+            return read_move(env, request_id, hold=command == MAV_CMD_PAYLOAD_HOLD)
         if command == MAV_CMD_PAYLOAD_PARK:
             return ParkRequest(request_id, source)
         if command == MAV_CMD_PAYLOAD_STOP:
             return StopRequest(request_id, source)
         if command == MAV_CMD_DO_GRIPPER:
-            return self._gripper(env, request_id)
+            cfg = self.config
+            return read_gripper(env, request_id, cfg.compid, cfg.gripper_instance)
         if command == MAV_CMD_PAYLOAD_CONTROL:
             return self._control(env)
         return self._request_message(now, env)
 
-    def _move(self, env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | _Verdict:
-        p = env.params
-        if env.frame is None:
-            frame_number = p[0]
-            if math.isnan(frame_number) or frame_number == 0.0:
-                frame: TargetFrame | None = TargetFrame.BODY_FRD
-            else:
-                frame = (
-                    _FRAME_BY_NUMBER.get(int(frame_number)) if frame_number.is_integer() else None
-                )
-            x, y = p[4], p[5]
-        else:
-            frame_number = float(env.frame)
-            frame = _FRAME_BY_NUMBER.get(env.frame)
-            x = math.nan if p[4] == _INT32_UNSET else p[4] * _COMMAND_INT_SCALE
-            y = math.nan if p[5] == _INT32_UNSET else p[5] * _COMMAND_INT_SCALE
-        z = p[6]
-        if frame is None:
-            return _Verdict(
-                MavResult.DENIED, Refusal.UNKNOWN_FRAME, f"unknown frame {frame_number:g}"
-            )
-        for axis, value in (("x", x), ("y", y), ("z", z)):
-            if not math.isfinite(value):
-                return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
-        magnet_number = p[1]
-        if math.isnan(magnet_number):
-            magnet_number = 0.0
-        if magnet_number not in (0.0, 1.0, 2.0):
-            return _Verdict(
-                MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}"
-            )
-        return MoveRequest(
-            request_id, env.source, frame, (x, y, z), MagnetAction(int(magnet_number)), hold
-        )
-
-    def _gripper(self, env: CommandEnvelope, request_id: int) -> MagnetRequest | _Verdict:
-        if not self._gripper_is_us(env):
-            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no gripper {env.params[0]:g}")
-        action = env.params[1]
-        if math.isnan(action):
-            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
-        mapping = {0.0: MagnetAction.RELEASE, 1.0: MagnetAction.GRAB, 2.0: MagnetAction.KEEP}
-        magnet = mapping.get(action)
-        if magnet is None:
-            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
-        return MagnetRequest(request_id, env.source, magnet)
-
-    def _control(self, env: CommandEnvelope) -> _Verdict:
+    def _control(self, env: CommandEnvelope) -> Verdict:
         action, force = env.params[0], env.params[1]
         source = env.source
         holder = self._controller
         if action == 1.0:
             if holder is not None and holder != source and force != 1.0:
-                return _Verdict(
+                return Verdict(
                     MavResult.TEMPORARILY_REJECTED,
                     Refusal.NOT_IN_CONTROL,
                     f"{holder.sysid}/{holder.compid} in control",
                 )
             self._controller = source
-            return _Verdict(MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control")
+            return Verdict(MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control")
         if action == 2.0:
             if holder is None:
-                return _Verdict(MavResult.ACCEPTED)
+                return Verdict(MavResult.ACCEPTED)
             if holder != source:
-                return _Verdict(
+                return Verdict(
                     MavResult.NOT_IN_CONTROL,
                     Refusal.NOT_IN_CONTROL,
                     f"{holder.sysid}/{holder.compid} in control",
                 )
             self._controller = None
-            return _Verdict(MavResult.ACCEPTED, text="control released")
+            return Verdict(MavResult.ACCEPTED, text="control released")
         if math.isnan(action):
-            return _Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
-        return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+            return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
 
-    def _request_message(self, now: float, env: CommandEnvelope) -> _Verdict:
+    def _request_message(self, now: float, env: CommandEnvelope) -> Verdict:
         msg_id = env.params[0]
         if not msg_id.is_integer():
             refusal = Refusal.OUT_OF_RANGE if math.isfinite(msg_id) else Refusal.NOT_FINITE
-            return _Verdict(MavResult.DENIED, refusal, f"message id {msg_id}")
-        producers: dict[int, Callable[[float], list[ComponentOutput]]] = {
+            return Verdict(MavResult.DENIED, refusal, f"message id {msg_id}")
+        producers: dict[int, Callable[[float], list[MavlinkOut]]] = {
             MSG_ID_HEARTBEAT: lambda t: [self._heartbeat()],
             MSG_ID_PAYLOAD_ARM_STATUS: lambda t: [self._status(t)],
             MSG_ID_NAMED_VALUE_INT: self._mirror,
@@ -769,9 +647,9 @@ class MavlinkComponent:
         }
         producer = producers.get(int(msg_id))
         if producer is None:
-            return _Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no message {int(msg_id)}")
+            return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no message {int(msg_id)}")
         # The ACK comes first, then the message (MAVLink command protocol).
-        return _Verdict(MavResult.ACCEPTED, follow=tuple(producer(now)))
+        return Verdict(MavResult.ACCEPTED, follow=tuple(producer(now)))
 
     def _on_request_update(
         self, now: float, update: RequestUpdate, out: list[ComponentOutput]
@@ -814,7 +692,7 @@ class MavlinkComponent:
             self._last_refusal = update.refusal
         out.append(self._ack_of(record))
         if update.text:
-            name = _COMMAND_NAMES.get(record.command, str(record.command))
+            name = COMMAND_NAMES.get(record.command, str(record.command))
             severity = Severity.INFO if result == MavResult.ACCEPTED else Severity.WARNING
             self._text(now, severity, f"{name}: {update.text}", out)
 
@@ -833,7 +711,7 @@ class MavlinkComponent:
             return
         self.counters.targets += 1
         refusal, why = Refusal.NONE, ""
-        frame = _FRAME_BY_NUMBER.get(event.frame)
+        frame = FRAME_BY_NUMBER.get(event.frame)
         if self._controller is not None and self._controller != source:
             refusal, why = Refusal.NOT_IN_CONTROL, "sender not in control"
         elif frame is None:
@@ -864,9 +742,12 @@ class MavlinkComponent:
 
     # ------------------------------------------------------------ parameters
 
-    def _param_for_us(self, event: ParamRequestList | ParamRequestRead | ParamSet) -> bool:
+    def _param_for_us(
+        self, now: float, event: ParamRequestList | ParamRequestRead | ParamSet
+    ) -> bool:
         if self._is_echo(event.source):
             return False
+        self._last_heard[event.source] = now
         if event.target_system not in (0, self._sysid) or event.target_component not in (
             MAV_COMP_ID_ALL,
             self.config.compid,
@@ -875,62 +756,28 @@ class MavlinkComponent:
             return False
         return True
 
-    def _param_value(self, index: int) -> ParamValueOut | None:
-        name = self._params.names[index]
-        try:
-            value = float(self._store.get(name))
-            ptype = int(self._store.param_type(name))
-        except Exception:  # one bad parameter must not take the link down
-            self.counters.param_store_errors += 1
-            return None
-        return ParamValueOut(name, value, ptype, len(self._params.names), index)
-
     def _on_param_list(
         self, now: float, event: ParamRequestList, out: list[ComponentOutput]
     ) -> None:
-        if not self._param_for_us(event):
-            return
-        self._last_heard[event.source] = now
-        self._params.queue = list(range(len(self._params.names)))
-        self._params.queue.reverse()
-        self._next_due_s = now
+        if self._param_for_us(now, event):
+            self._params.request_list()
+            self._next_due_s = now
 
     def _on_param_read(
         self, now: float, event: ParamRequestRead, out: list[ComponentOutput]
     ) -> None:
-        if not self._param_for_us(event):
-            return
-        self._last_heard[event.source] = now
-        index = event.index if event.index >= 0 else self._params.index.get(event.name, -1)
-        if not 0 <= index < len(self._params.names):
-            self.counters.param_unknown += 1
-            what = event.name if event.index < 0 else f"#{event.index}"
-            self._text(now, Severity.WARNING, f"no parameter {what}", out)
-            return
-        value = self._param_value(index)
-        if value is not None:
-            out.append(value)
+        if self._param_for_us(now, event):
+            values, why = self._params.read(event)
+            out.extend(values)
+            if why:
+                self._text(now, Severity.WARNING, why, out)
 
     def _on_param_set(self, now: float, event: ParamSet, out: list[ComponentOutput]) -> None:
-        if not self._param_for_us(event):
-            return
-        self._last_heard[event.source] = now
-        index = self._params.index.get(event.name)
-        if index is None:
-            self.counters.param_unknown += 1
-            self._text(now, Severity.WARNING, f"no parameter {event.name}", out)
-            return
-        try:
-            accepted, _value, reason = self._store.set(event.name, event.value)
-        except Exception as exc:  # one bad parameter must not take the link down
-            self.counters.param_store_errors += 1
-            accepted, reason = False, f"error {type(exc).__name__}"
-        value = self._param_value(index)
-        if value is not None:
-            out.append(value)
-        if not accepted:
-            self.counters.param_refused += 1
-            self._text(now, Severity.WARNING, f"{event.name}: {reason}", out)
+        if self._param_for_us(now, event):
+            values, why = self._params.set(event)
+            out.extend(values)
+            if why:
+                self._text(now, Severity.WARNING, why, out)
 
     # ------------------------------------------------------------ core outputs, status
 
@@ -998,7 +845,7 @@ class MavlinkComponent:
             link_drop_count=self.counters.link_drops & 0xFFFFFFFF,
         )
 
-    def _mirror(self, now: float) -> list[ComponentOutput]:
+    def _mirror(self, now: float) -> list[MavlinkOut]:
         """The status in standard messages that cross an autopilot (see docs/mavlink.md)."""
         st = self._status(now)
         ms = st.time_boot_ms
@@ -1038,8 +885,8 @@ class MavlinkComponent:
         if now >= self._next_housekeeping_s:
             self._housekeeping(now, out)
             self._next_housekeeping_s = now + min(0.1, cfg.in_progress_period_s)
-        if self._params.queue:
-            self._stream_params(now, out)
+        if self._params.streaming:
+            out.extend(self._params.stream(now))
         self._request_streams(now, out)
         busy = bool(self._by_request or self._commands or self._controller)
         next_due = min(
@@ -1048,7 +895,7 @@ class MavlinkComponent:
             self._next_mirror_s,
             self._next_housekeeping_s if busy else math.inf,
         )
-        if self._params.queue:
+        if self._params.streaming:
             next_due = min(next_due, now + 1.0 / cfg.param_rate_hz)
         if not self._sysid_latched and self._first_autopilot_s is not None:
             next_due = min(next_due, self._first_autopilot_s + cfg.latch_window_s)
@@ -1070,7 +917,7 @@ class MavlinkComponent:
                 record.finished_s = now
                 self._last_refusal = Refusal.TIMEOUT
                 out.append(self._ack_of(record))
-                name = _COMMAND_NAMES.get(record.command, str(record.command))
+                name = COMMAND_NAMES.get(record.command, str(record.command))
                 self._text(now, Severity.WARNING, f"{name}: no answer, failed", out)
             elif now - record.last_ack_s >= cfg.in_progress_period_s:
                 record.last_ack_s = now
@@ -1088,19 +935,6 @@ class MavlinkComponent:
             self._text(
                 now, Severity.WARNING, f"{holder.sysid}/{holder.compid} lost: control free", out
             )
-
-    def _stream_params(self, now: float, out: list[ComponentOutput]) -> None:
-        queue = self._params.queue
-        bucket = self._param_bucket
-        while queue and bucket.take(now):
-            value = self._param_value(queue.pop())
-            if value is not None:
-                out.append(value)
-
-
-def _identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
-    """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
-    return tuple(None if math.isnan(p) else p for p in params)
 
 
 def _age_ms(age_s: float) -> int:

@@ -21,11 +21,8 @@ from payload_ctrl.core.events import (
     Tick,
 )
 from payload_ctrl.errors import ConfigError
-from payload_ctrl.mavlink.component import (
-    ComponentConfig,
-    MavlinkComponent,
-    MavResult,
-)
+from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
+from payload_ctrl.mavlink.ids import MavResult
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -383,7 +380,7 @@ def test_params_list_read_set_refuse():
     unknown = comp.step(3.0, ParamSet(GCS, 1, 50, "NOPE", 1.0, 9))
     assert not of(unknown, ParamValueOut) and texts(unknown) == ["no parameter NOPE"]
     assert comp.step(3.0, ParamSet(GCS, 1, 51, "ARM_A1_M", 0.3, 9)) == []
-    assert (comp.counters.param_refused, comp.counters.param_unknown) == (2, 1)
+    assert (comp.param_counters.refused, comp.param_counters.unknown) == (2, 1)
 
 
 def test_config_is_checked():

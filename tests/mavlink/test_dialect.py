@@ -9,7 +9,7 @@ import pytest
 
 from mavlink_defs import generate
 from payload_ctrl.core.events import ArmState, MagnetAction, MagnetState, Refusal, TargetFrame
-from payload_ctrl.mavlink import component
+from payload_ctrl.mavlink import ids
 from payload_ctrl.mavlink.status import StatusFlags
 
 ROOT = ET.parse(generate.DIALECT_XML).getroot()
@@ -79,7 +79,7 @@ def test_frames_are_the_mav_frame_numbers_and_cover_every_core_frame():
     frames = enum_values("PAYLOAD_FRAME")
     assert frames == {"LOCAL_NED": 1, "BODY_FRD": 12, "LEVEL": 20}
     assert {f.name for f in TargetFrame} == set(frames)
-    assert {component._FRAME_BY_NUMBER[v].name for v in frames.values()} == set(frames)
+    assert {ids.FRAME_BY_NUMBER[v].name for v in frames.values()} == set(frames)
 
 
 def test_ids_are_private_and_match_the_component():
@@ -92,8 +92,8 @@ def test_ids_are_private_and_match_the_component():
     commands = enum_values("MAV_CMD")
     for name, value in commands.items():
         assert not any(lo <= value <= hi for lo, hi in taken_cmds), name
-        assert getattr(component, f"MAV_CMD_{name}") == value
-    assert component.MSG_ID_PAYLOAD_ARM_STATUS == 54101
+        assert getattr(ids, f"MAV_CMD_{name}") == value
+    assert (ids.MSG_ID_PAYLOAD_ARM_TARGET, ids.MSG_ID_PAYLOAD_ARM_STATUS) == (54100, 54101)
 
 
 def test_generated_module_imports_no_dialect_from_the_environment():

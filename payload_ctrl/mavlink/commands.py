@@ -1,0 +1,92 @@
+"""Reading command parameters: COMMAND_LONG / COMMAND_INT envelopes -> core requests or a verdict.
+
+Pure functions; the COMMAND protocol's state (retries, ACKs, control) is the component's.
+Unset parameters may come as 0 or NaN (MAVSDK sends NaN): each reader says what unset means.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from payload_ctrl.core.events import MagnetAction, MagnetRequest, MoveRequest, Refusal, TargetFrame
+from payload_ctrl.mavlink.ids import FRAME_BY_NUMBER, MavResult
+from payload_ctrl.mavlink.messages import CommandEnvelope, MavlinkOut
+
+INT32_UNSET = 0x7FFFFFFF
+"""COMMAND_INT x / y value meaning "not set"."""
+COMMAND_INT_SCALE = 1e-4
+"""COMMAND_INT local x / y are metres * 1e4."""
+_GRIPPER_ACTIONS = {0.0: MagnetAction.RELEASE, 1.0: MagnetAction.GRAB, 2.0: MagnetAction.KEEP}
+"""GRIPPER_ACTIONS: 0 release, 1 grab, 2 hold (keep the magnet as it is)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """An immediate answer to a command, without a core request."""
+
+    result: MavResult
+    refusal: Refusal = Refusal.NONE
+    text: str = ""
+    """Why, for a STATUSTEXT (empty: none)."""
+    follow: tuple[MavlinkOut, ...] = ()
+    """Messages sent right after the ACK (MAV_CMD_REQUEST_MESSAGE's answer)."""
+
+
+def identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
+    """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
+    return tuple(None if math.isnan(p) else p for p in params)
+
+
+def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | Verdict:
+    """MAV_CMD_PAYLOAD_MOVE / HOLD: frame (unset: BODY_FRD), magnet action (unset: keep), x y z."""
+    p = env.params
+    frame: TargetFrame | None
+    if env.frame is None:
+        frame_number = p[0]
+        if math.isnan(frame_number) or frame_number == 0.0:
+            frame = TargetFrame.BODY_FRD
+        else:
+            whole = frame_number.is_integer()
+            frame = FRAME_BY_NUMBER.get(int(frame_number)) if whole else None
+        x, y = p[4], p[5]
+    else:
+        frame_number = float(env.frame)
+        frame = FRAME_BY_NUMBER.get(env.frame)
+        x = math.nan if p[4] == INT32_UNSET else p[4] * COMMAND_INT_SCALE
+        y = math.nan if p[5] == INT32_UNSET else p[5] * COMMAND_INT_SCALE
+    z = p[6]
+    if frame is None:
+        return Verdict(MavResult.DENIED, Refusal.UNKNOWN_FRAME, f"unknown frame {frame_number:g}")
+    for axis, value in (("x", x), ("y", y), ("z", z)):
+        if not math.isfinite(value):
+            return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
+    magnet_number = 0.0 if math.isnan(p[1]) else p[1]
+    if magnet_number not in (0.0, 1.0, 2.0):
+        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}")
+    return MoveRequest(
+        request_id, env.source, frame, (x, y, z), MagnetAction(int(magnet_number)), hold
+    )
+
+
+def gripper_is_us(gripper: float, compid: int, instance: int | None) -> bool:
+    """Whether MAV_CMD_DO_GRIPPER's gripper id (param 1) names us: 0 / unset, our compid, our
+    configured instance."""
+    if math.isnan(gripper):
+        return True
+    return gripper in (0.0, float(compid)) or (instance is not None and gripper == instance)
+
+
+def read_gripper(
+    env: CommandEnvelope, request_id: int, compid: int, instance: int | None
+) -> MagnetRequest | Verdict:
+    """MAV_CMD_DO_GRIPPER: gripper id, action (required: unset is refused, 0 means release)."""
+    if not gripper_is_us(env.params[0], compid, instance):
+        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no gripper {env.params[0]:g}")
+    action = env.params[1]
+    if math.isnan(action):
+        return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+    magnet = _GRIPPER_ACTIONS.get(action)
+    if magnet is None:
+        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+    return MagnetRequest(request_id, env.source, magnet)

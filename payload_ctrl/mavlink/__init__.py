@@ -6,8 +6,8 @@
   the process's loop;
 - :mod:`payload_ctrl.mavlink.component`: ``MavlinkComponent.step(now, event) -> outputs``, with
   :mod:`~payload_ctrl.mavlink.commands` (command parameters),
-  :mod:`~payload_ctrl.mavlink.params_protocol`
-  (PARAM protocol) and :mod:`~payload_ctrl.mavlink.ids` (the numbers);
+  :mod:`~payload_ctrl.mavlink.params_protocol` (PARAM protocol) and
+  :mod:`~payload_ctrl.mavlink.ids` (the numbers);
 - :mod:`payload_ctrl.mavlink.messages`: the MAVLink-only events and outputs;
 - :mod:`payload_ctrl.mavlink.status`: ``ArmStatusSnapshot``, what the core hands over to publish;
 - :mod:`payload_ctrl.mavlink.params_iface`: ``ParamStore``, what the PARAM protocol serves;

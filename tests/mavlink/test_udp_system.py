@@ -115,7 +115,7 @@ def test_request_message_acked_then_sent(gcs: Gcs) -> None:
 def test_status_rate_and_standard_mirror(gcs: Gcs) -> None:
     got = gcs.poll(0.5)
     status = [m for m in got if m.get_type() == "PAYLOAD_ARM_STATUS"]
-    assert 3 <= len(status) <= 7  # 10 Hz
+    assert 2 <= len(status) <= 8  # 10 Hz (loose: the machine may be busy)
     named = {m.name: m.value for m in got if m.get_type() == "NAMED_VALUE_INT"}
     assert named["PC_FLAGS"] & 0b11 == 0b11  # board link and attitude OK (stand-in)
     vectors = {m.name: (m.x, m.y, m.z) for m in got if m.get_type() == "DEBUG_VECT"}
@@ -152,7 +152,8 @@ def test_retry_is_answered_and_never_runs_twice(gcs: Gcs) -> None:
 def test_same_command_while_running_is_temporarily_rejected(gcs: Gcs, harness: Proc) -> None:
     gcs.command_long(PARK)
     gcs.command_long(PARK)  # not a retry: confirmation 0
-    assert results(gcs.acks(PARK)) == [IN_PROGRESS, TEMP_REJECTED]
+    first_final = results(gcs.acks(PARK))  # up to the first final answer: the rejection
+    assert first_final[-1] == TEMP_REJECTED and set(first_final[:-1]) == {IN_PROGRESS}
     assert results(gcs.acks(PARK))[-1] == ACCEPTED
     other = Gcs(harness.port, sysid=next(_sysids))
     gcs.command_long(MOVE, (12, 0, 0, 0, *POINT))

@@ -15,8 +15,9 @@ for the codec to encode. What it does (docs/mavlink.md has the user's view):
   STATUSTEXT; unknown commands UNSUPPORTED; other components' commands left alone;
 - who is in control (gimbal protocol v2 pattern): motion from anyone but the controller gets
   result 10 (MAV_RESULT_NOT_IN_CONTROL);
-- status (the dialect's message and a standard mirror), STATUSTEXT rate-limited, the PARAM
-  protocol against a :class:`ParamStore`.
+- status (the dialect's message and a standard mirror, paced by MAV_CMD_SET_MESSAGE_INTERVAL),
+  STATUSTEXT rate-limited, the PARAM protocol against a :class:`ParamStore`;
+- asking our autopilot for ATTITUDE and LOCAL_POSITION_NED streams.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ from payload_ctrl.mavlink.ids import (
     MAV_COMP_ID_ALL,
     MAV_TYPE_GCS,
     MAV_TYPE_GRIPPER,
+    MIRROR_IDS,
     MSG_ID_DEBUG_VECT,
     MSG_ID_HEARTBEAT,
     MSG_ID_NAMED_VALUE_FLOAT,
@@ -109,6 +111,8 @@ _NEEDS_CONTROL = frozenset(
 
 _STATUSTEXT_LEN = 50
 _AGE_UNKNOWN_MS = 65535
+_MIN_STREAM_PERIOD_S = 0.01
+"""Fastest status or mirror period MAV_CMD_SET_MESSAGE_INTERVAL may set (100 Hz)."""
 _MIN_PROGRESS_PERIOD_S = 0.1
 """IN_PROGRESS ACKs for a progress change come at most this often."""
 
@@ -455,10 +459,15 @@ class MavlinkComponent:
             out.append(CommandAckOut(source, env.command, MavResult.UNSUPPORTED))
             return
         cfg = self.config
-        if (
-            env.command == MAV_CMD_DO_GRIPPER
-            and broadcast
-            and not gripper_is_us(env.params[0], cfg.compid, cfg.gripper_instance)
+        if broadcast and (
+            (
+                env.command == MAV_CMD_DO_GRIPPER
+                and not gripper_is_us(env.params[0], cfg.compid, cfg.gripper_instance)
+            )
+            or (
+                env.command == MAV_CMD_SET_MESSAGE_INTERVAL
+                and env.params[0] not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS)
+            )
         ):
             counters.not_for_us += 1
             return
@@ -603,6 +612,8 @@ class MavlinkComponent:
             return read_gripper(env, request_id, cfg.compid, cfg.gripper_instance)
         if command == MAV_CMD_PAYLOAD_CONTROL:
             return self._control(env)
+        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(now, env)
         return self._request_message(now, env)
 
     def _control(self, env: CommandEnvelope) -> Verdict:
@@ -632,6 +643,34 @@ class MavlinkComponent:
         if math.isnan(action):
             return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
         return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+
+    def _set_interval(self, now: float, env: CommandEnvelope) -> Verdict:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for our status or its mirror: interval (us), -1 stops,
+        0 restores the configured rate; at most 100 Hz."""
+        msg_id, interval_us = env.params[0], env.params[1]
+        if msg_id not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS):
+            return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no stream {msg_id:g}")
+        configured = (
+            self.config.status_rate_hz
+            if msg_id == MSG_ID_PAYLOAD_ARM_STATUS
+            else (self.config.mirror_rate_hz)
+        )
+        if interval_us == -1.0:
+            period = math.inf
+        elif interval_us == 0.0:
+            period = 1.0 / configured if configured else math.inf
+        elif _MIN_STREAM_PERIOD_S * 1e6 <= interval_us < math.inf:
+            period = interval_us * 1e-6
+        else:
+            why = f"interval {interval_us:g} us"
+            refusal = Refusal.NOT_FINITE if math.isnan(interval_us) else Refusal.OUT_OF_RANGE
+            return Verdict(MavResult.DENIED, refusal, why)
+        if msg_id == MSG_ID_PAYLOAD_ARM_STATUS:
+            self._status_period_s, self._next_status_s = period, now
+        else:
+            self._mirror_period_s, self._next_mirror_s = period, now
+        self._next_due_s = now
+        return Verdict(MavResult.ACCEPTED)
 
     def _request_message(self, now: float, env: CommandEnvelope) -> Verdict:
         msg_id = env.params[0]
@@ -874,11 +913,11 @@ class MavlinkComponent:
             out.append(self._heartbeat())
             self._next_heartbeat_s = now + cfg.heartbeat_period_s
         if now >= self._next_status_s:
-            if cfg.status_rate_hz > 0:
+            if self._status_period_s < math.inf:
                 out.append(self._status(now))
             self._next_status_s = now + self._status_period_s
         if now >= self._next_mirror_s:
-            if cfg.mirror_rate_hz > 0:
+            if self._mirror_period_s < math.inf:
                 out.extend(self._mirror(now))
             self._next_mirror_s = now + self._mirror_period_s
         self._maybe_latch(now, out)

@@ -70,6 +70,7 @@ FRAME_BY_NUMBER = {
 COMMAND_NAMES = {
     MAV_CMD_DO_GRIPPER: "GRIPPER",
     MAV_CMD_REQUEST_MESSAGE: "REQUEST_MESSAGE",
+    MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL",
     MAV_CMD_PAYLOAD_MOVE: "MOVE",
     MAV_CMD_PAYLOAD_HOLD: "HOLD",
     MAV_CMD_PAYLOAD_PARK: "PARK",
@@ -77,3 +78,6 @@ COMMAND_NAMES = {
     MAV_CMD_PAYLOAD_CONTROL: "CONTROL",
 }
 """The commands the component answers, with the short name its STATUSTEXTs use."""
+
+MIRROR_IDS = frozenset({MSG_ID_DEBUG_VECT, MSG_ID_NAMED_VALUE_FLOAT, MSG_ID_NAMED_VALUE_INT})
+"""The standard messages the status mirror uses (requested or paced together)."""

@@ -418,3 +418,38 @@ def test_refused_stream_request_is_reported():
     outs = comp.step(1.7, CommandAckSeen(autopilot, 1, 50, 511, 4))
     assert texts(outs) == ["autopilot refused stream 30"]
     assert of(comp.step(5.0, Tick()), CommandLongOut) == []
+
+
+def count_status(comp: MavlinkComponent, start: float, stop: float) -> int:
+    n, t = 0, start
+    while t < stop - 1e-9:
+        n += len(of(comp.step(t, Tick()), ArmStatusOut))
+        t += 0.01
+    return n
+
+
+def test_set_message_interval_paces_our_status():
+    comp = make(status_rate_hz=10.0)
+    assert 9 <= count_status(comp, 0.0, 1.0) <= 11  # 10 Hz
+    assert acks(comp.step(1.0, cmd(511, 54101, 500_000))) == [(0, 0)]
+    assert 3 <= count_status(comp, 1.0, 3.0) <= 5  # 2 Hz (not 20 at 10 Hz)
+    assert acks(comp.step(3.0, cmd(511, 54101, -1))) == [(0, 0)]
+    assert count_status(comp, 3.0, 4.0) == 0  # stopped
+    assert acks(comp.step(4.0, cmd(511, 54101, 0))) == [(0, 0)]
+    assert 9 <= count_status(comp, 4.0, 5.0) <= 11  # the configured rate again
+
+
+@pytest.mark.parametrize(
+    ("params", "why"),
+    [((30, 1000), "no stream 30"), ((54101, 100), "interval 100 us"), ((54101, NAN), "nan")],
+)
+def test_set_message_interval_refusals(params, why):
+    comp = make()
+    outs = comp.step(1.0, cmd(511, *params))
+    assert acks(outs) == [(MavResult.DENIED, 0)] and why in texts(outs)[0]
+
+
+def test_set_message_interval_broadcast_for_autopilot_messages_is_not_ours():
+    comp = make()
+    assert acks(comp.step(1.0, cmd(511, 30, 20000, target=(1, 0)))) == []
+    assert acks(comp.step(1.0, cmd(511, 252, 1_000_000, target=(1, 0)))) == [(0, 0)]

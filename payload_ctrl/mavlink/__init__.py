@@ -5,7 +5,8 @@
 - :mod:`payload_ctrl.mavlink.link`: ``MavlinkLink``, transport + codec + signing timestamp for
   the process's loop;
 - :mod:`payload_ctrl.mavlink.component`: ``MavlinkComponent.step(now, event) -> outputs``, with
-  :mod:`~payload_ctrl.mavlink.commands` (command parameters),
+  :mod:`~payload_ctrl.mavlink.commands` (command parameters), :mod:`~payload_ctrl.mavlink.control`
+  (who is in control),
   :mod:`~payload_ctrl.mavlink.params_protocol` (PARAM protocol) and
   :mod:`~payload_ctrl.mavlink.ids` (the numbers);
 - :mod:`payload_ctrl.mavlink.messages`: the MAVLink-only events and outputs;

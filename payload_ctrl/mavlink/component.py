@@ -46,6 +46,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.commands import Verdict, gripper_is_us, identity, read_gripper, read_move
+from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.ids import (
     COMMAND_NAMES,
     DEFAULT_COMPID,
@@ -311,7 +312,7 @@ class MavlinkComponent:
         """Autopilot system id -> its component id, as heard."""
         self._first_autopilot_s: float | None = None
         self._streams = _StreamRequests(list(config.vehicle_streams))
-        self._controller: Requester | None = None
+        self._control = ControlLock(config.control_timeout_s)
         self._last_heard: dict[Requester, float] = {}
         self._commands: dict[tuple[int, int, int], _Command] = {}
         self._by_request: dict[int, _Command] = {}
@@ -359,7 +360,7 @@ class MavlinkComponent:
     @property
     def controller(self) -> Requester | None:
         """Who holds control of the arm, or None."""
-        return self._controller
+        return self._control.holder
 
     def step(self, now: float, event: ComponentInput) -> list[ComponentOutput]:
         """Handle one event at time ``now`` (s, monotonic) and return what it causes, in order.
@@ -531,14 +532,9 @@ class MavlinkComponent:
     def _run(self, now: float, env: CommandEnvelope, out: list[ComponentOutput]) -> None:
         source = env.source
         command = env.command
-        if (
-            command in _NEEDS_CONTROL
-            and self._controller is not None
-            and self._controller != source
-        ):
-            c = self._controller
+        if command in _NEEDS_CONTROL and self._control.refuses(source):
             verdict = Verdict(
-                MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, f"{c.sysid}/{c.compid} in control"
+                MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, self._control.busy_text()
             )
             self._finish_now(now, env, verdict, out)
             return
@@ -611,38 +607,10 @@ class MavlinkComponent:
             cfg = self.config
             return read_gripper(env, request_id, cfg.compid, cfg.gripper_instance)
         if command == MAV_CMD_PAYLOAD_CONTROL:
-            return self._control(env)
+            return self._control.command(source, env.params[0], env.params[1])
         if command == MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(now, env)
         return self._request_message(now, env)
-
-    def _control(self, env: CommandEnvelope) -> Verdict:
-        action, force = env.params[0], env.params[1]
-        source = env.source
-        holder = self._controller
-        if action == 1.0:
-            if holder is not None and holder != source and force != 1.0:
-                return Verdict(
-                    MavResult.TEMPORARILY_REJECTED,
-                    Refusal.NOT_IN_CONTROL,
-                    f"{holder.sysid}/{holder.compid} in control",
-                )
-            self._controller = source
-            return Verdict(MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control")
-        if action == 2.0:
-            if holder is None:
-                return Verdict(MavResult.ACCEPTED)
-            if holder != source:
-                return Verdict(
-                    MavResult.NOT_IN_CONTROL,
-                    Refusal.NOT_IN_CONTROL,
-                    f"{holder.sysid}/{holder.compid} in control",
-                )
-            self._controller = None
-            return Verdict(MavResult.ACCEPTED, text="control released")
-        if math.isnan(action):
-            return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
 
     def _set_interval(self, now: float, env: CommandEnvelope) -> Verdict:
         """MAV_CMD_SET_MESSAGE_INTERVAL for our status or its mirror: interval (us), -1 stops,
@@ -751,7 +719,7 @@ class MavlinkComponent:
         self.counters.targets += 1
         refusal, why = Refusal.NONE, ""
         frame = FRAME_BY_NUMBER.get(event.frame)
-        if self._controller is not None and self._controller != source:
+        if self._control.refuses(source):
             refusal, why = Refusal.NOT_IN_CONTROL, "sender not in control"
         elif frame is None:
             refusal, why = Refusal.UNKNOWN_FRAME, f"unknown frame {event.frame}"
@@ -856,7 +824,7 @@ class MavlinkComponent:
 
     def _flags(self) -> int:
         flags = self._snapshot.flags
-        if self._controller is not None:
+        if self._control.holder is not None:
             flags |= StatusFlags.CONTROLLED
         if self.config.signing_required:
             flags |= StatusFlags.SIGNING_REQUIRED
@@ -864,7 +832,7 @@ class MavlinkComponent:
 
     def _status(self, now: float) -> ArmStatusOut:
         s = self._snapshot
-        controller = self._controller
+        controller = self._control.holder
         return ArmStatusOut(
             time_boot_ms=self._time_boot_ms(now),
             arm_state=int(s.arm_state),
@@ -927,7 +895,7 @@ class MavlinkComponent:
         if self._params.streaming:
             out.extend(self._params.stream(now))
         self._request_streams(now, out)
-        busy = bool(self._by_request or self._commands or self._controller)
+        busy = bool(self._by_request or self._commands or self._control.holder)
         next_due = min(
             self._next_heartbeat_s,
             self._next_status_s,
@@ -968,12 +936,10 @@ class MavlinkComponent:
         ]
         for key in stale:
             del self._commands[key]
-        holder = self._controller
-        if holder is not None and now - self._last_heard.get(holder, now) > cfg.control_timeout_s:
-            self._controller = None
-            self._text(
-                now, Severity.WARNING, f"{holder.sysid}/{holder.compid} lost: control free", out
-            )
+        holder = self._control.holder
+        lost = self._control.lapse(now, self._last_heard.get(holder) if holder else None)
+        if lost is not None:
+            self._text(now, Severity.WARNING, f"{lost.sysid}/{lost.compid} lost: control free", out)
 
 
 def _age_ms(age_s: float) -> int:

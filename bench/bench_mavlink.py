@@ -19,8 +19,8 @@ from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
 from payload_ctrl.mavlink.params_iface import ParamStore
 
-N_PACKETS = 20_000
-REPEATS = 7
+N_PACKETS = 10_000
+REPEATS = 15
 GOAL_RATIO = 1.5
 
 

@@ -112,6 +112,8 @@ _NEEDS_CONTROL = frozenset(
 
 _STATUSTEXT_LEN = 50
 _AGE_UNKNOWN_MS = 65535
+_VEHICLE_DATA = (AttitudeSample, VehiclePosition)
+"""Core events the component passes on untouched (a tuple: the fastest isinstance check)."""
 _MIN_STREAM_PERIOD_S = 0.01
 """Fastest status or mirror period MAV_CMD_SET_MESSAGE_INTERVAL may set (100 Hz)."""
 _MIN_PROGRESS_PERIOD_S = 0.1
@@ -369,6 +371,8 @@ class MavlinkComponent:
         stream) runs in any step once due, so a :class:`Tick` is only needed when nothing else
         arrives.
         """
+        if isinstance(event, _VEHICLE_DATA) and now < self._next_due_s:
+            return [event]  # the 100 Hz path: vehicle data goes straight on to the core
         out: list[ComponentOutput] = []
         handler = self._handlers.get(type(event))
         if handler is None:

@@ -10,6 +10,7 @@ with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge ove
 from __future__ import annotations
 
 import hashlib
+import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from pymavlink import mavutil
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
-from payload_ctrl.mavlink.convert import quaternion_to_euler
+from payload_ctrl.estimation.angles import quaternion_to_euler
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -397,6 +398,15 @@ class MavlinkCodec:
 # ---------------------------------------------------------------- one decoder per message id
 
 
+def _euler_or_nan(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad) of a quaternion; NaN for a zero or non-finite one, so that the
+    attitude filter drops and counts the sample (NOT_FINITE) instead of the decode failing."""
+    try:
+        return quaternion_to_euler(w, x, y, z)
+    except InvalidInputError:
+        return (math.nan, math.nan, math.nan)
+
+
 def _heartbeat(msg: Any, source: Requester) -> HeartbeatSeen:
     return HeartbeatSeen(source, msg.type, msg.autopilot, msg.system_status)
 
@@ -438,7 +448,7 @@ def _attitude(msg: Any) -> AttitudeSample:
 
 
 def _attitude_quaternion(msg: Any) -> AttitudeSample:
-    roll, pitch, yaw = quaternion_to_euler(msg.q1, msg.q2, msg.q3, msg.q4)
+    roll, pitch, yaw = _euler_or_nan(msg.q1, msg.q2, msg.q3, msg.q4)
     return AttitudeSample(
         msg.time_boot_ms * 1e-3,
         roll,
@@ -453,7 +463,7 @@ def _attitude_quaternion(msg: Any) -> AttitudeSample:
 
 def _autopilot_state(msg: Any) -> AttitudeSample:
     w, x, y, z = msg.q
-    roll, pitch, yaw = quaternion_to_euler(w, x, y, z)
+    roll, pitch, yaw = _euler_or_nan(w, x, y, z)
     return AttitudeSample(
         msg.time_boot_us * 1e-6,
         roll,

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
-from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
-from payload_ctrl.mavlink.convert import euler_to_quaternion, quaternion_to_euler
+from payload_ctrl.estimation.angles import euler_to_quaternion, quaternion_to_euler
+from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport, _euler_or_nan
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -347,8 +347,8 @@ def test_quaternion_of_known_rotations():
     assert quaternion_to_euler(1, 0, 0, 0) == (0.0, 0.0, 0.0)
     assert quaternion_to_euler(s, 0, 0, s) == pytest.approx((0, 0, math.pi / 2))
     assert quaternion_to_euler(s, s, 0, 0) == pytest.approx((math.pi / 2, 0, 0))
-    assert all(math.isnan(v) for v in quaternion_to_euler(0, 0, 0, 0))
-    assert all(math.isnan(v) for v in quaternion_to_euler(math.nan, 0, 0, 1))
+    assert all(math.isnan(v) for v in _euler_or_nan(0, 0, 0, 0))
+    assert all(math.isnan(v) for v in _euler_or_nan(math.nan, 0, 0, 1))
 
 
 def test_transport_urls_round_trip_bytes_over_udp_and_tcp():

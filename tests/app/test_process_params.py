@@ -99,26 +99,26 @@ def stop(proc: subprocess.Popen[bytes]) -> None:
 @pytest.mark.slow
 def test_a_parameter_set_survives_a_restart_and_a_refused_one_keeps_its_value(process_factory):
     port = free_port()
-    proc = process_factory(port)  # type: ignore[operator]
+    proc = process_factory(port)
     gcs = Gcs(port)
     gcs.wait_for("HEARTBEAT", type=48)
     gcs.param_set("TILT_MAX_DEG", 22.5)
     answer = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
-    assert answer.param_value == pytest.approx(22.5)  # type: ignore[attr-defined]
+    assert answer.param_value == pytest.approx(22.5)
     gcs.param_set("TILT_MAX_DEG", float("nan"))
     kept = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
-    assert kept.param_value == pytest.approx(22.5)  # type: ignore[attr-defined]
+    assert kept.param_value == pytest.approx(22.5)
     gcs.param_set("TILT_MAX_DEG", 120.0)
     kept = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
-    assert kept.param_value == pytest.approx(22.5)  # type: ignore[attr-defined]
+    assert kept.param_value == pytest.approx(22.5)
     stop(proc)
-    assert "tilt_limit_deg = 22.5" in process_factory.config.read_text()  # type: ignore[attr-defined]
+    assert "tilt_limit_deg = 22.5" in process_factory.config.read_text()
 
     port = free_port()
-    process_factory(port)  # type: ignore[operator]
+    process_factory(port)
     gcs = Gcs(port)
     gcs.wait_for("HEARTBEAT", type=48)
     gcs.param_read("TILT_MAX_DEG")
     again = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
-    assert again.param_value == pytest.approx(22.5)  # type: ignore[attr-defined]
-    assert not math.isnan(again.param_value)  # type: ignore[attr-defined]
+    assert again.param_value == pytest.approx(22.5)
+    assert not math.isnan(again.param_value)

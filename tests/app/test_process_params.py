@@ -7,6 +7,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -38,7 +39,7 @@ class Gcs:
     def heartbeat(self) -> None:
         self.send(dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
 
-    def wait_for(self, kind: str, timeout_s: float = 10.0, **match: object) -> object:
+    def wait_for(self, kind: str, timeout_s: float = 10.0, **match: object) -> Any:
         end = time.monotonic() + timeout_s
         next_heartbeat = 0.0
         while time.monotonic() < end:

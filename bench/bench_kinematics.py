@@ -49,7 +49,11 @@ def main() -> None:
         timeit.repeat(lambda: feasible_batch(arm, region, pts), number=1, repeat=3)
     )
     print(f"batch IK: {len(pts) / batch_s / 1e6:5.2f} M points/s (goal >= 2)")
-    print(f"numpy one-point overhead floor: {median_us(lambda: np.sin(np.zeros(3)), n):.2f} us")
+    one = pts[:1]
+    print(
+        f"numpy batch IK on a single point: {median_us(functools.partial(inverse_batch, arm, one), n):.1f} us"
+        " (why one target takes the plain-float path)"
+    )
     print(f"batch IK + limits + region: {len(pts) / feas_s / 1e6:5.2f} M points/s")
 
 

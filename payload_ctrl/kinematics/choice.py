@@ -84,6 +84,8 @@ _CHOSEN_FMT = "smallest phi_c {0:.2f} deg"
 _WORSE_FMT = "phi_c {0:.2f} deg > {1:.2f} deg"
 _LONGER_FMT = "travel {0:.3f} s >= {1:.3f} s at equal phi_c"
 _NO_DETAIL: tuple[str, tuple[object, ...]] = ("", ())
+_new = tuple.__new__
+"""``tuple.__new__(Candidate, fields)`` builds a NamedTuple in C: the hot path builds four."""
 
 
 class Choice(NamedTuple):
@@ -209,18 +211,23 @@ def choose_solution(
             if not region.pose_safe(j2, j3, ee):
                 why = region.pose_violation(j2, j3, ee)
                 candidates.append(
-                    Candidate(q, label, in_region, phi, phi_c, travel, ee, ("{0}", (why,)))
+                    _new(Candidate, (q, label, in_region, phi, phi_c, travel, ee, ("{0}", (why,))))
                 )
                 continue
             if phi_c < best_phi - phi_tie_rad or (
                 phi_c <= best_phi + phi_tie_rad and travel < best_time
             ):
                 best, best_phi, best_time = len(candidates), phi_c, travel
-            candidates.append(Candidate(q, label, chosen, phi, phi_c, travel, ee, _NO_DETAIL))
+            candidates.append(
+                _new(Candidate, (q, label, chosen, phi, phi_c, travel, ee, _NO_DETAIL))
+            )
             continue
         # Refused by a travel limit: IK is exact, so the magnet would be at the target itself.
         candidates.append(
-            Candidate(q, label, joint_limit, phi, phi_c, travel, target_m, (_LIMIT_FMT, values))
+            _new(
+                Candidate,
+                (q, label, joint_limit, phi, phi_c, travel, target_m, (_LIMIT_FMT, values)),
+            )
         )
     for i, c in enumerate(candidates):
         if c.verdict is not chosen:
@@ -252,7 +259,7 @@ def choose_solution(
                 ee,
                 (_LONGER_FMT, (travel, best_time)),
             )
-    return Choice(target_m, tuple(candidates), best if best >= 0 else None)
+    return _new(Choice, (target_m, tuple(candidates), best if best >= 0 else None, ""))
 
 
 def feasible_batch(

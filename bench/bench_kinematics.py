@@ -49,11 +49,8 @@ def main() -> None:
         timeit.repeat(lambda: feasible_batch(arm, region, pts), number=1, repeat=3)
     )
     print(f"batch IK: {len(pts) / batch_s / 1e6:5.2f} M points/s (goal >= 2)")
-    one = pts[:1]
-    print(
-        f"numpy batch IK on a single point: {median_us(functools.partial(inverse_batch, arm, one), n):.1f} us"
-        " (why one target takes the plain-float path)"
-    )
+    one_point = median_us(functools.partial(inverse_batch, arm, pts[:1]), n)
+    print(f"numpy batch IK on a single point: {one_point:.1f} us (why one target goes plain-float)")
     print(f"batch IK + limits + region: {len(pts) / feas_s / 1e6:5.2f} M points/s")
 
 

@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# MAVProxy, a real router the tests put between a ground station and the process. Headless
+	# it needs none of its GUI dependencies (vtk, opencv: hundreds of MB), hence --no-deps.
+	$(BIN)/python -m pip install --quiet --no-deps mavproxy==1.8.75 pynmeagps defusedxml
 	touch $(STAMP)
 
 demo: $(STAMP)

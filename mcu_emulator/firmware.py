@@ -152,7 +152,8 @@ class FirmwareCounters:
 
 @dataclass(slots=True)
 class Firmware:
-    """The firmware's RAM state; ``reset`` makes a new one over the same flash, bus and PWM."""
+    """The firmware and its RAM; a reset is a new ``Firmware`` over the same flash, bus and PWM
+    (``BoardModel.brownout``)."""
 
     config: FirmwareConfig
     bus: BusPort

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import queue
 import select
 import threading
@@ -116,6 +117,7 @@ class BoardLink:
         self.last_status_at = -math.inf
         self.last_command: Command | None = None
         self._port: Any = None
+        self._write_fd: int | None = None
         self._out = bytearray()
         self._next_attempt = -math.inf
         self._backoff = backoff_s
@@ -158,10 +160,7 @@ class BoardLink:
         """Try to open the port now; on success re-send the last command. Returns success."""
         try:
             port = self._factory(self.url, baudrate=self.baud, timeout=0)
-            if _has_fd(port):
-                # a real file descriptor: write what it takes now, keep the rest (never block);
-                # URL handlers without one (loop://) would raise instead, so they keep blocking
-                port.write_timeout = 0
+            self._write_fd = _plain_fd(port)
             with contextlib.suppress(OSError, serial.SerialException, AttributeError):
                 port.reset_input_buffer()
         except (OSError, serial.SerialException, ValueError) as exc:
@@ -223,7 +222,15 @@ class BoardLink:
         if not self._out or self._port is None:
             return
         try:
-            n = self._port.write(bytes(self._out))
+            if self._write_fd is not None:
+                # pyserial's own non-blocking write spins on EAGAIN: write what the port takes
+                # now and keep the rest for the next poll (wants_write)
+                try:
+                    n = os.write(self._write_fd, self._out)
+                except BlockingIOError:
+                    n = 0
+            else:
+                n = self._port.write(bytes(self._out))
         except (OSError, serial.SerialException) as exc:
             self.counters.io_errors += 1
             self._lost(now, f"write failed ({exc})")
@@ -299,8 +306,15 @@ def _fd_of(port: Any) -> int | None:
         return None  # io.UnsupportedOperation is an OSError
 
 
-def _has_fd(port: Any) -> bool:
-    return _fd_of(port) is not None
+def _plain_fd(port: Any) -> int | None:
+    """The descriptor of a plain pyserial port, set non-blocking; None for URL handlers (loop://,
+    spy://: they log or emulate in ``write``, so they keep pyserial's blocking write)."""
+    if type(port) is not serial.Serial:
+        return None
+    fd = _fd_of(port)
+    if fd is not None:
+        os.set_blocking(fd, False)
+    return fd
 
 
 def _fresh_decoder_keeping_counts(old: BacaDecoder) -> BacaDecoder:
@@ -349,9 +363,12 @@ class BoardLinkThread:
                 for report in self.link.poll(now):
                     self.reports.put((now, report))
                 fd = self.link.fileno()
+                connected = self.link.connected
                 wait = max(0.0, min(self.link.next_deadline(now) - now, 0.02))
             if fd is None:
-                self._stop.wait(wait if self.link.connected is False else 0.002)
+                # closed: sleep until the next reconnect attempt; a URL without a descriptor
+                # (loop://) cannot be waited on, so poll it every 2 ms
+                self._stop.wait(min(wait, 0.002) if connected else wait)
                 continue
             with contextlib.suppress(OSError, ValueError):
                 select.select([fd], [], [], wait)

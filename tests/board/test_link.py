@@ -100,3 +100,27 @@ def test_pty_reports_liveness_silence_reopens_and_resets_are_counted():
 def test_bad_timing_settings_are_refused(bad):
     with pytest.raises(InvalidInputError):
         BoardLink("loop://", status_timeout_s=bad)
+
+
+def test_a_full_port_keeps_the_rest_and_delivers_everything_in_order():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    try:
+        link = BoardLink(os.ttyname(slave))
+        assert link.open(0.0)
+        sent = [ParkCommand(seq) for seq in range(10000)]  # 60 kB: more than a pty buffers
+        for cmd in sent:
+            link.send(cmd, 0.0)
+        assert link.wants_write()  # the port took part; the rest waits, nothing dropped
+        decoder = BacaDecoder(COMMAND_IDS)
+        got = []
+        for k in range(2000):
+            got += decoder.feed(os.read(master, 65536))
+            link.poll(0.001 * k)
+            if not link.wants_write() and len(got) >= len(sent) + 1:
+                break
+        assert got == [Ping(), *sent]  # the ping sent on open comes first
+    finally:
+        os.close(master)
+        os.close(slave)

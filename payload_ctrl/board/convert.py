@@ -119,7 +119,12 @@ def magnet_op(action: MagnetAction) -> MagnetOp:
 
 
 def status_event(report: StatusReport, arm: ArmModel) -> BoardStatus:
-    """The core's BoardStatus for a STATUS frame: joints in rad (NaN for a silent servo)."""
+    """The core's BoardStatus for a STATUS frame.
+
+    Joints in rad through the calibration (NaN for a servo that did not answer); load as a
+    fraction of the maximum torque (-1..1, + = counter-clockwise); temperatures in degrees C;
+    voltage in V (NaN when no servo answered); flags the wire's StatusFlags bits.
+    """
     j = arm.joints
     s = report.servos
 

@@ -142,3 +142,12 @@ def test_status_event_in_joint_terms():
 def test_refusal_event_keeps_the_wire_reason_code():
     ev = report_event(RefusalReport(4, RefusalReason.OUTSIDE_LIMITS, 2), ARM)
     assert ev == BoardRefusal(seq=4, reason=4)
+
+
+@given(st.integers(0, 1023), st.floats(300.0, 700.0), st.sampled_from([1, -1]))
+def test_a_reported_tick_converts_back_to_the_same_tick(tick, zero, sign):
+    arm = ARM.with_joint(0, zero_tick=zero, sign=sign)
+    servos = (ServoReport(tick), ServoReport(600), ServoReport(512))
+    report = StatusReport(0, 1, StatusFlags.NONE, MagnetReport.ON, (False,) * 3, 120, 0, servos)
+    angle = status_event(report, arm).joints_rad[0]
+    assert arm.joints[0].angle_to_tick(angle) == tick

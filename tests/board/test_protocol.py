@@ -290,6 +290,7 @@ def test_one_corrupted_byte_never_yields_a_different_message(msg, pos, flip):
     # zeros after the ping let a corrupted size byte run out without hiding the ping
     out = BacaDecoder(ALL_IDS).feed(bytes(frame) + encode(Ping()) + bytes(MAX_SIZE + 3))
     decoded = [m for m in out if not isinstance(m, Rejected)]
-    # a one-byte change always breaks the 8-bit sum: the damaged frame never comes through
-    assert Ping() in decoded
+    # a one-byte change always breaks the 8-bit sum: the damaged frame never comes through.
+    # (The ping itself may be lost: a false start made by the damage can pass the weak sum by
+    # chance, 1 in 256, and swallow it as an unknown id; a lost frame, never a wrong one.)
     assert all(m == Ping() for m in decoded)

@@ -195,7 +195,12 @@ class ControlRequest:
 
 @dataclass(frozen=True, slots=True)
 class BoardStatus:
-    """The board's status report, in joint terms (rad); see docs/board-protocol.md."""
+    """The board's status report, in joint terms (rad); see docs/board-protocol.md.
+
+    A joint is NaN when its servo did not answer the board's last poll (the core calls that a
+    fault). ``load`` is a signed fraction of the maximum torque (-1..1); ``flags`` are the board
+    protocol's STATUS flags (``payload_ctrl.board.protocol.StatusFlags``).
+    """
 
     joints_rad: Vec3
     moving: tuple[bool, bool, bool]
@@ -253,7 +258,11 @@ class RequestUpdate:
 
 @dataclass(frozen=True, slots=True)
 class BoardCommandOut:
-    """Send an arm command to the board: joint goals (rad), speeds (rad/s), magnet action."""
+    """Send an arm command to the board: joint goals (rad), speeds (rad/s), magnet action.
+
+    The board applies an arm command's magnet action only on arrival, and a newer arm command
+    cancels it; the core therefore sends magnet actions as ``MagnetCommandOut`` and KEEP here.
+    """
 
     seq: int
     joints_rad: Vec3

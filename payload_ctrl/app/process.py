@@ -69,6 +69,8 @@ SNAPSHOT_PERIOD_S = 0.1
 MAX_WAIT_S = 0.01
 """Longest sleep of the loop: timers (heartbeat, holds, timeouts) need no finer grain."""
 SIGNING_PERSIST_PERIOD_S = 10.0
+MAX_READS_PER_STEP = 64
+"""Datagrams (or stream chunks) taken from the MAVLink link in one pass of the loop."""
 
 _TO_CORE = (
     AttitudeSample,
@@ -205,7 +207,10 @@ class PayloadProcess:
 
     def step(self, now: float) -> None:
         """Read what is waiting on both links, run the timers, send what is due."""
-        while data := self.transport.recv():
+        for _ in range(MAX_READS_PER_STEP):  # a flood must not starve the board and the timers
+            data = self.transport.recv()
+            if not data:
+                break
             self._mavlink_in(now, data)
         for report in self.board.poll(now):
             if self.recorder is not None:

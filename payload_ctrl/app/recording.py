@@ -104,21 +104,33 @@ def read_board_log(path: Path) -> Iterator[BoardRecord]:
 
 
 def read_tlog(path: Path) -> Iterator[tuple[int, bytes]]:
-    """(time_us, packet) records of a .tlog written by ``Recorder`` (MAVLink 2 framing)."""
+    """(time_us, packet) records of a .tlog written by ``Recorder``.
+
+    The recorder keeps what arrived, framed by ``split_mavlink``: MAVLink 2 (0xFD) and MAVLink 1
+    (0xFE) packets, checked or not, so both framings are read back; a record that starts with
+    neither cannot be framed and ends the reading.
+    """
     data = path.read_bytes()
     offset = 0
-    while offset + 8 + 12 <= len(data):
+    while offset + 8 < len(data):
         (time_us,) = _TLOG_HEADER.unpack_from(data, offset)
         start = offset + 8
-        if data[start] != 0xFD:
-            return  # not a MAVLink 2 packet start: the rest cannot be framed
-        length = data[start + 1]
-        signed = data[start + 2] & 0x01
-        end = start + 12 + length + (13 if signed else 0)
-        if end > len(data):
+        size = _packet_size(data, start)
+        if size is None or start + size > len(data):
             return
-        yield time_us, data[start:end]
-        offset = end
+        yield time_us, data[start : start + size]
+        offset = start + size
+
+
+def _packet_size(buffer: bytes, i: int) -> int | None:
+    """Length of the packet framed at ``buffer[i]`` (None: no packet start, or cut short)."""
+    n = len(buffer)
+    magic = buffer[i]
+    if magic == 0xFD:
+        return 12 + buffer[i + 1] + (13 if buffer[i + 2] & 0x01 else 0) if i + 3 <= n else None
+    if magic == 0xFE:
+        return 8 + buffer[i + 1] if i + 2 <= n else None
+    return None
 
 
 def split_mavlink(buffer: bytes) -> tuple[list[bytes], bytes, int]:
@@ -133,20 +145,12 @@ def split_mavlink(buffer: bytes) -> tuple[list[bytes], bytes, int]:
     i = 0
     n = len(buffer)
     while i < n:
-        magic = buffer[i]
-        if magic == 0xFD:
-            if i + 3 > n:
-                break
-            size = 12 + buffer[i + 1] + (13 if buffer[i + 2] & 0x01 else 0)
-        elif magic == 0xFE:
-            if i + 2 > n:
-                break
-            size = 8 + buffer[i + 1]
-        else:
+        if buffer[i] not in (0xFD, 0xFE):
             i += 1
             skipped += 1
             continue
-        if i + size > n:
+        size = _packet_size(buffer, i)
+        if size is None or i + size > n:
             break
         packets.append(bytes(buffer[i : i + size]))
         i += size

@@ -2,10 +2,19 @@
 
 from pathlib import Path
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, read_board_log, read_tlog
+from payload_ctrl.app.recording import (
+    FROM_BOARD,
+    TO_BOARD,
+    Recorder,
+    read_board_log,
+    read_tlog,
+    split_mavlink,
+)
 
 
 def packets() -> list[bytes]:
@@ -53,3 +62,32 @@ def test_data_reaches_the_file_within_the_flush_interval(tmp_path: Path):
     assert size_late > size_early
     assert size_late == sum(8 + len(p) for p in packets()[:3])
     rec.close()
+
+
+def test_every_packet_the_splitter_frames_is_read_back_v1_and_unchecked_ones_too(tmp_path: Path):
+    v1 = bytes([0xFE, 2, 0, 1, 1, 0, 0xAA, 0xBB, 0x12, 0x34])  # MAVLink 1 framing, CRC unchecked
+    bad_crc = packets()[0][:-1] + bytes([packets()[0][-1] ^ 0xFF])
+    stream = packets()[1] + b"\x00junk" + v1 + bad_crc + packets()[2]
+    framed, rest, skipped = split_mavlink(stream)
+    assert framed == [packets()[1], v1, bad_crc, packets()[2]]
+    assert (rest, skipped) == (b"", 5)
+    rec = Recorder(tmp_path / "run")
+    for p in framed:
+        rec.mavlink(1_700_000_000.0, p)
+    rec.close()
+    assert [p for _, p in read_tlog(tmp_path / "run.tlog")] == framed
+
+
+@settings(max_examples=200)
+@given(st.lists(st.binary(max_size=80), max_size=8))
+def test_whatever_arrives_is_recorded_and_read_back_in_whole(tmp_path_factory, chunks):
+    path = tmp_path_factory.mktemp("rec") / "run"
+    rec = Recorder(path)
+    framed: list[bytes] = []
+    for chunk in chunks:  # one datagram each, as the process records them
+        packets_in, _rest, _skipped = split_mavlink(chunk)
+        framed += packets_in
+        for p in packets_in:
+            rec.mavlink(1_700_000_000.0, p)
+    rec.close()
+    assert [p for _, p in read_tlog(path.with_suffix(".tlog"))] == framed

@@ -42,7 +42,9 @@ class VehicleSim:
     seed: int = 1
     sway: Sway = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=0.3))
     attitude_hz: float = 50.0
+    """ATTITUDE and ATTITUDE_QUATERNION rate (Hz); 0 = not sent."""
     position_hz: float = 10.0
+    """LOCAL_POSITION_NED rate (Hz); 0 = not sent."""
     vibration_rad: float = 0.01
     noise_rad: float = 0.002
     home_ned_m: tuple[float, float, float] = (0.0, 0.0, -1.5)
@@ -80,7 +82,7 @@ class VehicleSim:
                     3,
                 )
             )
-        if t >= self._next["attitude"]:
+        if self.attitude_hz > 0.0 and t >= self._next["attitude"]:
             self._next["attitude"] = t + 1.0 / self.attitude_hz
             (roll, pitch, yaw), (droll, dpitch, dyaw) = self.attitude_at(t)
             vib = self.vibration_rad * math.sin(2 * math.pi * 37.0 * t)
@@ -94,7 +96,7 @@ class VehicleSim:
                     boot_ms, w, x, y, z, p, q, r, [0.0, 0.0, 0.0, 0.0]
                 )
             )
-        if t >= self._next["position"]:
+        if self.position_hz > 0.0 and t >= self._next["position"]:
             self._next["position"] = t + 1.0 / self.position_hz
             x, y, z = self.position_at(t)
             vx = -0.05 * 0.2 * math.sin(0.2 * t)
@@ -104,20 +106,32 @@ class VehicleSim:
 
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+DEFAULT_ATTITUDE_HZ = 50.0
+DEFAULT_POSITION_HZ = 10.0
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
 
 
 def answer_command(sim: VehicleSim, msg: mavlink2.MAVLink_message) -> mavlink2.MAVLink_message:
-    """The autopilot's COMMAND_ACK for a command addressed to it (SET_MESSAGE_INTERVAL only)."""
+    """The autopilot's COMMAND_ACK for a command addressed to it (SET_MESSAGE_INTERVAL only).
+
+    As MAV_CMD_SET_MESSAGE_INTERVAL defines param 2: an interval in microseconds, -1 to stop the
+    stream, 0 for the default rate. ATTITUDE (30) and ATTITUDE_QUATERNION (31) share one rate.
+    """
     result = MAV_RESULT_UNSUPPORTED
     if msg.command == MAV_CMD_SET_MESSAGE_INTERVAL:
         msg_id, interval_us = int(msg.param1), msg.param2
-        rate = 1e6 / interval_us if interval_us > 0 else 0.0
-        if msg_id in (30, 31) and 0.0 < rate <= 200.0:
+        defaults = {30: DEFAULT_ATTITUDE_HZ, 31: DEFAULT_ATTITUDE_HZ, 32: DEFAULT_POSITION_HZ}
+        if interval_us == -1.0:
+            rate = 0.0
+        elif interval_us == 0.0:
+            rate = defaults.get(msg_id, 0.0)
+        else:
+            rate = 1e6 / interval_us if interval_us > 0 else math.nan
+        if msg_id in (30, 31) and 0.0 <= rate <= 200.0:
             sim.attitude_hz, result = rate, MAV_RESULT_ACCEPTED
-        elif msg_id == 32 and 0.0 < rate <= 50.0:
+        elif msg_id == 32 and 0.0 <= rate <= 50.0:
             sim.position_hz, result = rate, MAV_RESULT_ACCEPTED
         else:
             result = MAV_RESULT_DENIED

@@ -1,0 +1,61 @@
+"""The simulated vehicle answers MAV_CMD_SET_MESSAGE_INTERVAL as the command defines it."""
+
+from __future__ import annotations
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sitl_scripts.vehicle import (
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    VehicleSim,
+    answer_command,
+)
+
+
+def interval(msg_id: int, interval_us: float) -> mavlink2.MAVLink_command_long_message:
+    return mavlink2.MAVLink_command_long_message(
+        1, 1, MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us, 0, 0, 0, 0, 0
+    )
+
+
+def names(sim: VehicleSim, seconds: float, start: float = 0.0) -> list[str]:
+    out: list[str] = []
+    t = start
+    while t < start + seconds:
+        out += [m.get_type() for m in sim.step(t)]
+        t += 0.001
+    return out
+
+
+def test_interval_minus_one_stops_the_attitude_stream_and_zero_restores_the_default():
+    sim = VehicleSim()
+    assert answer_command(sim, interval(30, -1.0)).result == MAV_RESULT_ACCEPTED
+    seen = names(sim, 1.0)
+    assert "ATTITUDE" not in seen and "ATTITUDE_QUATERNION" not in seen
+    assert "HEARTBEAT" in seen and "LOCAL_POSITION_NED" in seen
+    assert answer_command(sim, interval(31, 0.0)).result == MAV_RESULT_ACCEPTED
+    assert 45 <= names(sim, 1.0, start=1.0).count("ATTITUDE") <= 55
+
+
+def test_interval_minus_one_stops_the_position_stream():
+    sim = VehicleSim()
+    assert answer_command(sim, interval(32, -1.0)).result == MAV_RESULT_ACCEPTED
+    seen = names(sim, 1.0)
+    assert "LOCAL_POSITION_NED" not in seen and "ATTITUDE" in seen
+
+
+@pytest.mark.parametrize(
+    ("msg_id", "interval_us", "result", "attitude_hz"),
+    [
+        (30, 10_000.0, MAV_RESULT_ACCEPTED, 100.0),
+        (30, 1_000.0, MAV_RESULT_DENIED, 50.0),  # 1 kHz: beyond what the vehicle sends
+        (30, -5.0, MAV_RESULT_DENIED, 50.0),  # only -1 means stop
+        (99, 10_000.0, MAV_RESULT_DENIED, 50.0),
+    ],
+)
+def test_other_intervals(msg_id, interval_us, result, attitude_hz):
+    sim = VehicleSim()
+    assert answer_command(sim, interval(msg_id, interval_us)).result == result
+    assert sim.attitude_hz == pytest.approx(attitude_hz)

@@ -8,7 +8,10 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
+from mcu_emulator import state_file
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
@@ -40,6 +43,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--status-hz", type=float, default=20.0, help="STATUS rate (default 20)")
     p.add_argument("--servo-bus", metavar="pty|PATH", help="expose the servo bus on a pty or PATH")
     p.add_argument("--start-parked", action="store_true", help="servos start at the park pose")
+    p.add_argument(
+        "--state",
+        metavar="FILE",
+        help="keep the flash, the magnet and the servo horns in FILE across restarts",
+    )
     f = p.add_argument_group("faults")
     f.add_argument("--drop-rate", type=_rate, default=0.0, help="drop sent bytes at this rate")
     f.add_argument("--corrupt-rate", type=_rate, default=0.0, help="corrupt sent bytes at a rate")
@@ -57,14 +65,24 @@ def parser() -> argparse.ArgumentParser:
 
 
 def build(args: argparse.Namespace) -> EmulatedBoard:
-    """An EmulatedBoard as the arguments describe it (not started)."""
+    """An EmulatedBoard as the arguments describe it (not started).
+
+    With ``--state`` and a state file from an earlier run, the board starts as that run left it
+    (flash, magnet, servo horns); ``--start-parked`` applies only without one.
+    """
     config = FirmwareConfig.for_arm(status_hz=args.status_hz)
+    kept = state_file.load(Path(args.state)) if args.state else None
+    start: dict[str, Any] = (
+        kept.model_arguments()
+        if kept is not None
+        else {"start_ticks": config.park_ticks if args.start_parked else (512, 512, 512)}
+    )
     model = BoardModel(
         config=config,
         baud_bps=float(args.baud),
-        start_ticks=config.park_ticks if args.start_parked else (512, 512, 512),
         tx_faults=LineFaults(args.drop_rate, args.corrupt_rate, args.seed),
         rx_faults=LineFaults(args.rx_drop_rate, args.rx_corrupt_rate, args.seed + 1),
+        **start,
     )
     model.latency_s = args.delay_ms / 1000.0
     for i in args.silent_servo:
@@ -84,7 +102,11 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    board = build(args)
+    try:
+        board = build(args)
+    except ValueError as exc:
+        print(f"python -m mcu_emulator: error: --state {args.state}: {exc}", file=sys.stderr)
+        return 2
     print(board.path, flush=True)
     if board.servo_bus_path:
         print(f"servo bus: {board.servo_bus_path}", file=sys.stderr, flush=True)
@@ -94,9 +116,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     board.start()
     next_brownout = time.monotonic() + (args.brownout_every or float("inf"))
     next_vanish = time.monotonic() + (args.vanish_every or float("inf"))
+    saved: state_file.BoardState | None = None
     try:
         while not done.wait(0.05):
             now = time.monotonic()
+            if args.state:
+                with board.lock:
+                    state = state_file.BoardState.of(board.model)
+                if state != saved:
+                    state_file.save(Path(args.state), state)
+                    saved = state
             if board.error is not None:
                 print(f"emulator stopped: {board.error!r}", file=sys.stderr)
                 return 1

@@ -67,6 +67,8 @@ SNAPSHOT_PERIOD_S = 0.1
 MAX_WAIT_S = 0.01
 """Longest sleep of the loop: timers (heartbeat, holds, timeouts) need no finer grain."""
 SIGNING_PERSIST_PERIOD_S = 10.0
+DROP_LOG_PERIOD_S = 5.0
+"""Board-link drops are logged when they grow, at most this often (s), and once more at exit."""
 
 _TO_CORE = (
     AttitudeSample,
@@ -163,6 +165,8 @@ class PayloadProcess:
         self._next_snapshot_s = -math.inf
         self._next_signing_persist_s = -math.inf
         self._last_states: tuple[ArmState, MagnetState] | None = None
+        self._logged_drops: tuple[int, int] = (0, 0)
+        self._next_drop_log_s = -math.inf
         self.first_heartbeat_s: float | None = None
         self.started_s = clock()
         self.unrecorded_bytes = 0
@@ -192,6 +196,7 @@ class PayloadProcess:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
             self._component(now, arm_status_snapshot(self.core.status(now)))
             self._log_state_changes()
+            self._log_board_drops(now)
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             store_timestamp(self._key_path, self.codec.signing_timestamp)
@@ -218,6 +223,20 @@ class PayloadProcess:
     def close(self) -> None:
         """Flush the recording and close the links; nothing is sent to the board."""
         log.info("payload-ctrl stopping; the magnet is left as it is")
+        self._log_board_drops(math.inf)
+        c = self.board.counters
+        log.info(
+            "board link: %d statuses, %d commands sent, %d re-sent, %d not sent, %d opens, "
+            "%d timeouts, %d board resets; %d MAVLink bytes not recorded",
+            c.statuses,
+            c.commands_sent,
+            c.resent,
+            c.not_sent,
+            c.opens,
+            c.timeouts,
+            c.board_resets,
+            self.unrecorded_bytes,
+        )
         if self._key_path is not None:
             store_timestamp(self._key_path, self.codec.signing_timestamp)
         self.board.close()
@@ -288,6 +307,25 @@ class PayloadProcess:
         self.core.reconfigure(controller_settings(new))
         self._arm = self.core.settings.arm
         log.info("configuration changed by a parameter; saved")
+
+    def _log_board_drops(self, now: float) -> None:
+        """Say what the board link's decoder dropped, when it grew (at most every period)."""
+        d = self.board.drops
+        seen = (d.dropped, d.garbage_bytes)
+        if seen == self._logged_drops or now < self._next_drop_log_s:
+            return
+        self._logged_drops = seen
+        self._next_drop_log_s = now + DROP_LOG_PERIOD_S
+        log.warning(
+            "board link dropped %d frames (%d bad checksum, %d unknown id, %d bad length, "
+            "%d bad value) and %d garbage bytes",
+            d.dropped,
+            d.bad_checksum,
+            d.unknown_id,
+            d.bad_length,
+            d.bad_value,
+            d.garbage_bytes,
+        )
 
     def _log_state_changes(self) -> None:
         states = (self.core.arm_state, self.core.magnet_state)

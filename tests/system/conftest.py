@@ -1,0 +1,53 @@
+"""Fixtures that start the whole system and always tear it down (SIGTERM, then SIGKILL)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from tests.system.harness import RunningSystem, wait_for
+
+MakeSystem = Callable[..., RunningSystem]
+
+
+def start_ready(folder: Path, board_flags: tuple[str, ...] = ()) -> RunningSystem:
+    """Start the system and wait until the arm is heard and reports PARKED."""
+    system = RunningSystem(folder, board_flags)
+    try:
+        system.start()
+        gcs = system.gcs = system.station()
+        wait_for("the arm's heartbeat", lambda: gcs.target, 10.0, lambda: gcs.pump(0.05))
+        wait_for("the arm PARKED", lambda: gcs.arm_state == "PARKED", 10.0, lambda: gcs.pump(0.05))
+        system.check_alive()
+    except BaseException:
+        print(system.diagnostics())
+        system.close()
+        raise
+    return system
+
+
+@pytest.fixture
+def make_system(tmp_path: Path) -> Iterator[MakeSystem]:
+    """``make_system(board_flags=())``: a running system, ended when the test ends."""
+    systems: list[RunningSystem] = []
+
+    def make(board_flags: tuple[str, ...] = ()) -> RunningSystem:
+        system = start_ready(tmp_path / f"system{len(systems)}", board_flags)
+        systems.append(system)
+        return system
+
+    yield make
+    for system in systems:
+        print(system.diagnostics())  # pytest shows it only when the test failed
+        system.close()
+
+
+@pytest.fixture(scope="module")
+def shared_system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningSystem]:
+    """One running system for a module's independent checks."""
+    system = start_ready(tmp_path_factory.mktemp("shared"))
+    yield system
+    print(system.diagnostics())
+    system.close()

@@ -1,0 +1,167 @@
+"""Bad inputs over the real system: each gets its COMMAND_ACK (or is counted) and nothing moves.
+
+One running system serves the whole table: each case leaves it as it found it (parked, the same
+ground station in control), and each checks its own time window of the board recording.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+
+from mavlink_defs.generated import payload_ctrl as dialect
+from sitl_scripts.ground_station import (
+    FRAME_BODY_FRD,
+    FRAME_LEVEL,
+    MAV_CMD_DO_GRIPPER,
+    MAV_CMD_PAYLOAD_CONTROL,
+    MAV_CMD_PAYLOAD_MOVE,
+)
+from tests.system.harness import (
+    ARM_COMPID,
+    Observer,
+    RunningSystem,
+    Station,
+    joints_close,
+    wait_for,
+)
+
+pytestmark = pytest.mark.slow
+
+NAN, INF = math.nan, math.inf
+DENIED, UNSUPPORTED, NOT_IN_CONTROL = 2, 3, 10
+
+
+@dataclass
+class Table:
+    system: RunningSystem
+    gcs: Station
+    intruder: Station
+    observer: Observer
+
+
+@pytest.fixture(scope="module")
+def table(shared_system: RunningSystem) -> Iterator[Table]:
+    gcs = shared_system.gcs
+    assert gcs is not None
+    ack = gcs.run("take control", MAV_CMD_PAYLOAD_CONTROL, (1.0,))
+    assert ack is not None and ack.result == 0
+    intruder = shared_system.station(sysid=254, compid=190, second_link=True)
+    intruder.target = (1, ARM_COMPID)
+    observer = shared_system.observer()
+    observer.wait_status("a status with the board alive", lambda s: s.board_age_ms < 500, 5.0)
+    yield Table(shared_system, gcs, intruder, observer)
+    shared_system.assert_recorded(gcs)
+    shared_system.assert_recorded(intruder)
+
+
+def assert_nothing_moved(t: Table, before: object, t0: float) -> None:
+    """Joints as before, and no board command recorded since Unix time ``t0``."""
+    after = t.observer.fresh_status()
+    assert joints_close(after.joints, before.joints), (before.joints, after.joints)  # type: ignore[attr-defined]
+    t1 = time.time()
+    wait_for(
+        "the board recording to pass the check window",
+        lambda: t.system.board_recorded_up_to(t1),
+        3.0,
+        lambda: t.observer.pump(0.05),
+    )
+    assert t.system.commands_sent_between(t0, t1) == []
+    t.system.check_alive()
+
+
+MOVE = MAV_CMD_PAYLOAD_MOVE
+COMMANDS = {
+    "NaN x": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, NAN, 0.0, 0.2), DENIED, "NOT_FINITE"),
+    "infinite z": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.1, 0.0, INF), DENIED, "NOT_FINITE"),
+    "-inf y, level": (MOVE, (FRAME_LEVEL, 0, 0, 0, 0.1, -INF, 0.2), DENIED, "NOT_FINITE"),
+    "out of reach": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.5, 0.0, 0.2), DENIED, "OUT_OF_REACH"),
+    "outside the work region": (
+        MOVE,
+        (FRAME_BODY_FRD, 0, 0, 0, 0.2, 0.0, 0.1),
+        DENIED,
+        "WORK_REGION",
+    ),
+    "unknown frame": (MOVE, (7, 0, 0, 0, 0.1, 0.0, 0.2), DENIED, "UNKNOWN_FRAME"),
+    "bad magnet action": (MOVE, (FRAME_BODY_FRD, 5, 0, 0, 0.1, 0.0, 0.2), DENIED, None),
+    "unknown command": (47199, (1.0,), UNSUPPORTED, None),
+    "bad gripper action": (MAV_CMD_DO_GRIPPER, (0.0, 7.0), DENIED, None),
+}
+
+
+@pytest.mark.parametrize("case", list(COMMANDS))
+def test_a_bad_command_is_refused_and_nothing_moves(table: Table, case: str):
+    command, params, result, refusal = COMMANDS[case]
+    before = table.observer.fresh_status()
+    t0 = time.time()
+    ack = table.gcs.run(case, command, params)
+    assert ack is not None, "no COMMAND_ACK"
+    assert ack.result == result
+    if refusal is not None:
+        assert ack.result_param2 == getattr(dialect, f"PAYLOAD_REFUSAL_{refusal}")
+    assert_nothing_moved(table, before, t0)
+
+
+def test_a_command_from_a_sender_not_in_control_gets_result_10(table: Table):
+    before = table.observer.fresh_status()
+    assert (before.controller_sysid, before.controller_compid) == (255, 190)
+    t0 = time.time()
+    ack = table.intruder.run(
+        "move", MAV_CMD_PAYLOAD_MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25)
+    )
+    assert ack is not None and ack.result == NOT_IN_CONTROL
+    assert ack.result_param2 == dialect.PAYLOAD_REFUSAL_NOT_IN_CONTROL
+    assert (ack.target_system, ack.target_component) == (254, 190)
+    assert_nothing_moved(table, before, t0)
+
+
+def drops_after(table: Table, datagrams: list[bytes]) -> int:
+    """Send the datagrams to the controller's port; how many the controller counted."""
+    first = table.observer.fresh_status().link_drop_count
+    for d in datagrams:
+        table.observer.send(d)
+    status = table.observer.wait_status(
+        "the drops counted", lambda s: s.link_drop_count > first, 3.0
+    )
+    time.sleep(0.2)
+    return int(table.observer.fresh_status().link_drop_count - first) if status else 0
+
+
+def test_random_bytes_at_the_udp_port_are_counted_and_change_nothing(table: Table):
+    rng = random.Random(7)
+    noise = [rng.randbytes(rng.randrange(1, 300)) for _ in range(30)]
+    # without a packet start byte anywhere, each datagram is exactly one garbage run
+    plain = [bytes(b for b in d if b not in (0xFD, 0xFE)) or b"\x00" for d in noise]
+    before = table.observer.fresh_status()
+    t0 = time.time()
+    assert drops_after(table, plain) == len(plain)
+    # with start bytes inside, a datagram may hold several bad runs: at least one each
+    assert drops_after(table, noise) >= len(noise)
+    assert_nothing_moved(table, before, t0)
+
+
+def test_a_wrong_checksum_packet_is_counted_and_not_run(table: Table):
+    mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    good = mav.command_long_encode(
+        1, ARM_COMPID, MAV_CMD_PAYLOAD_MOVE, 0, FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25
+    ).pack(mav)
+    bad = good[:-2] + bytes([good[-2] ^ 0xFF, good[-1]])
+    before = table.observer.fresh_status()
+    table.gcs.pump(0.2)
+    n = len(table.gcs.received)
+    t0 = time.time()
+    assert drops_after(table, [bad]) == 1
+    table.gcs.pump(0.3)
+    answers = [
+        m
+        for m in table.gcs.received[n:]
+        if m.get_type() == "COMMAND_ACK" and (m.target_system, m.target_component) == (255, 190)
+    ]
+    assert answers == []
+    assert_nothing_moved(table, before, t0)
+    assert bad in table.system.recorded_packets()  # recorded as it arrived

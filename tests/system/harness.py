@@ -204,8 +204,9 @@ class RunningSystem:
         self._observers.append(o)
         return o
 
-    def check_alive(self) -> None:
-        dead = [c.name for c in self.children if not c.alive]
+    def check_alive(self, *names: str) -> None:
+        """Fail (with every stderr) unless the named processes (default: all) still run."""
+        dead = [c.name for c in self.children if not c.alive and (not names or c.name in names)]
         assert not dead, f"process(es) ended: {dead}\n{self.diagnostics()}"
 
     def diagnostics(self) -> str:
@@ -328,9 +329,17 @@ class Station(GroundStation):
         return None
 
     def command_packets(self) -> list[bytes]:
-        """The raw bytes of every COMMAND_LONG sent and COMMAND_ACK received."""
-        out = [bytes(m.get_msgbuf()) for m in self.sent if m.get_type() == "COMMAND_LONG"]
-        out += [bytes(m.get_msgbuf()) for m in self.received if m.get_type() == "COMMAND_ACK"]
+        """The raw bytes of every COMMAND_LONG sent to the arm and COMMAND_ACK it answered."""
+        out = [
+            bytes(m.get_msgbuf())
+            for m in self.sent
+            if m.get_type() == "COMMAND_LONG" and m.target_component == ARM_COMPID
+        ]
+        out += [
+            bytes(m.get_msgbuf())
+            for m in self.received
+            if m.get_type() == "COMMAND_ACK" and m.get_srcComponent() == ARM_COMPID
+        ]
         return out
 
     def close(self) -> None:

@@ -389,13 +389,15 @@ class Observer:
                     self.texts.append(msg.text)
 
     def fresh_status(self, timeout_s: float = 3.0) -> Any:
-        """The first PAYLOAD_ARM_STATUS that arrives from now on."""
+        """The first PAYLOAD_ARM_STATUS that arrives from now on (the backlog read first)."""
+        self.pump(0.0)
         n = len(self.statuses)
         wait_for("a PAYLOAD_ARM_STATUS", lambda: len(self.statuses) > n, timeout_s, self.pump)
         return self.statuses[-1]
 
     def wait_status(self, what: str, ok: Callable[[Any], bool], timeout_s: float) -> Any:
-        """Pump until a status satisfies ``ok``; return it."""
+        """Pump until a status sent from now on satisfies ``ok``; return it."""
+        self.pump(0.0)
         n = len(self.statuses)
 
         def found() -> Any:

@@ -20,7 +20,15 @@ from sitl_scripts.ground_station import (
     MAV_CMD_PAYLOAD_MOVE,
 )
 from tests.system.conftest import MakeSystem
-from tests.system.harness import ARM_COMPID, joints_close, magnet_ops, wait_for
+from tests.system.harness import (
+    ARM_COMPID,
+    Observer,
+    RunningSystem,
+    Station,
+    joints_close,
+    magnet_ops,
+    wait_for,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -38,13 +46,21 @@ def move(
     return (frame, magnet, 0, 0, *xyz)
 
 
-def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
-    make_system: MakeSystem,
-):
-    system = make_system()
+def in_control(
+    make_system: MakeSystem, board_flags: tuple[str, ...] = ()
+) -> tuple[RunningSystem, Station, Observer]:
+    """A running system whose ground station has taken control, and an observer."""
+    system = make_system(board_flags)
     gcs, obs = system.gcs, system.observer()
     assert gcs is not None
     assert gcs.run("control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)).result == ACCEPTED
+    return system, gcs, obs
+
+
+def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
+    make_system: MakeSystem,
+):
+    system, gcs, obs = in_control(make_system)
     grab = gcs.run(
         "grab", MAV_CMD_PAYLOAD_MOVE, move(FRAME_BODY_FRD, (0.05, 0.0, 0.25), MAGNET_GRAB)
     )
@@ -98,10 +114,7 @@ def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
 def test_attitude_stream_stopped_refuses_level_moves_and_body_moves_still_work(
     make_system: MakeSystem,
 ):
-    system = make_system()
-    gcs, obs = system.gcs, system.observer()
-    assert gcs is not None
-    assert gcs.run("control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)).result == ACCEPTED
+    system, gcs, obs = in_control(make_system)
     vehicle = (1, 1)
 
     def set_interval(msg_id: int, interval_us: float) -> None:
@@ -145,16 +158,14 @@ def test_attitude_stream_stopped_refuses_level_moves_and_body_moves_still_work(
 def test_ground_station_gone_the_process_runs_on_nothing_moves_and_control_lapses(
     make_system: MakeSystem,
 ):
-    system = make_system()
-    gcs, obs = system.gcs, system.observer()
-    assert gcs is not None
-    assert gcs.run("control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)).result == ACCEPTED
+    system, gcs, obs = in_control(make_system)
     assert (
         gcs.run("move", MAV_CMD_PAYLOAD_MOVE, move(FRAME_BODY_FRD, (0.05, 0.0, 0.25))).result
         == ACCEPTED
     )
     gcs.close()  # gone: no more heartbeats, nothing answered
     gone_at = time.time()
+    obs.pump(0.5)  # the servos settle the last fraction of a degree
     first = obs.fresh_status()
     assert (first.controller_sysid, first.controller_compid) == (255, 190)
     lapsed = obs.wait_status("control to lapse", lambda s: s.controller_sysid == 0, 13.0)
@@ -174,10 +185,7 @@ def test_ground_station_gone_the_process_runs_on_nothing_moves_and_control_lapse
 
 
 def test_corrupt_uart_bytes_are_counted_and_the_arm_still_works(make_system: MakeSystem):
-    system = make_system(board_flags=("--corrupt-rate", "0.003", "--seed", "3"))
-    gcs = system.gcs
-    assert gcs is not None
-    assert gcs.run("control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)).result == ACCEPTED
+    system, gcs, _ = in_control(make_system, ("--corrupt-rate", "0.003", "--seed", "3"))
     for xyz in [(0.05, 0.0, 0.25), (0.0, 0.1, 0.2), (0.05, 0.0, 0.25)]:
         ack = gcs.run("move", MAV_CMD_PAYLOAD_MOVE, move(FRAME_BODY_FRD, xyz))
         assert ack is not None and ack.result == ACCEPTED

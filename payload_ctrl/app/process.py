@@ -280,7 +280,10 @@ class PayloadProcess:
                 self.first_heartbeat_s = now - self.started_s
 
     def _core(self, now: float, event: InputEvent) -> None:
-        for out in self.core.step(now, event):
+        outputs = self.core.step(now, event)
+        # the board's frame first: the arm waits for it; the answers and texts can follow
+        outputs.sort(key=_board_commands_first)
+        for out in outputs:
             self._route_core(now, out)
 
     def _route_core(self, now: float, out: OutputEvent) -> None:
@@ -332,6 +335,11 @@ class PayloadProcess:
         if states != self._last_states:
             self._last_states = states
             log.info("arm %s, magnet %s", states[0].name, states[1].name)
+
+
+def _board_commands_first(out: OutputEvent) -> bool:
+    """Sort key putting board commands first (the sort is stable: the rest keep their order)."""
+    return not isinstance(out, BoardCommandOut)
 
 
 _LEVEL_OF_SEVERITY = {

@@ -8,8 +8,8 @@
     every 0.1 s: Controller.status -> ArmStatusSnapshot -> MavlinkComponent (status, mirror)
 
 Everything that crosses an edge is recorded (``Recorder``): MAVLink packets both ways into the
-.tlog, board frames both ways into the .board file. The magnet is never touched on the way out:
-stopping the process sends nothing.
+.tlog; the bytes written to and read from the board, as they went, into the .board file. The
+magnet is never touched on the way out: stopping the process sends nothing.
 """
 
 from __future__ import annotations
@@ -160,6 +160,9 @@ class PayloadProcess:
             if endpoints.log_stem is not None
             else None
         )
+        if self.recorder is not None:
+            recorder = self.recorder
+            self.board.on_bytes_in = lambda data: recorder.board(self._wall(), FROM_BOARD, data)
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
@@ -187,8 +190,6 @@ class PayloadProcess:
         while data := self.transport.recv():
             self._mavlink_in(now, data)
         for report in self.board.poll(now):
-            if self.recorder is not None:
-                self.recorder.board(self._wall(), FROM_BOARD, encode(report))
             self._core(now, report_event(report, self._arm))
         self._core(now, Tick())
         self._component(now, Tick())

@@ -82,6 +82,12 @@ class BoardLink:
         First and largest wait (s) between reconnect attempts; it doubles on each failure.
     serial_factory:
         How to open a port (``serial.serial_for_url``).
+
+    Attributes
+    ----------
+    on_bytes_in:
+        Called with every chunk of bytes read from the port, as read (e.g. to record them),
+        before they are decoded; None: nobody is told.
     """
 
     def __init__(
@@ -110,6 +116,7 @@ class BoardLink:
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self._factory = serial_factory
+        self.on_bytes_in: Callable[[bytes], None] | None = None
         self.decoder = BacaDecoder(REPORT_IDS)
         self.counters = LinkCounters()
         self.last_status: StatusReport | None = None
@@ -245,6 +252,8 @@ class BoardLink:
             return []
         if not data:
             return []
+        if self.on_bytes_in is not None:
+            self.on_bytes_in(data)
         return self.feed(data, now)
 
     def feed(self, data: bytes, now: float) -> list[Report]:

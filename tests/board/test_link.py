@@ -100,3 +100,24 @@ def test_pty_reports_liveness_silence_reopens_and_resets_are_counted():
 def test_bad_timing_settings_are_refused(bad):
     with pytest.raises(InvalidInputError):
         BoardLink("loop://", status_timeout_s=bad)
+
+
+def test_every_byte_read_is_handed_to_on_bytes_in_as_read_garbage_included():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        link = BoardLink(os.ttyname(slave))
+        chunks: list[bytes] = []
+        link.on_bytes_in = chunks.append
+        assert link.open(0.0)
+        wire = status(boot=1) + b"\x00garbage" + status(boot=2)[:-1] + b"\xff"  # bad checksum
+        os.write(master, wire)
+        for k in range(50):
+            link.poll(0.001 * k)
+            if sum(map(len, chunks)) >= len(wire):
+                break
+        assert b"".join(chunks) == wire
+        assert link.counters.statuses == 1 and link.drops.bad_checksum == 1
+    finally:
+        os.close(master)
+        os.close(slave)

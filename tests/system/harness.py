@@ -235,16 +235,30 @@ class RunningSystem:
         return [packet for _, packet in read_tlog(self.tlog)]
 
     def recorded_board(self) -> list[tuple[float, int, Message]]:
-        """(Unix time s, direction, message) of every board frame in the .board file."""
+        """(Unix time s, direction, message) of every board frame in the .board file.
+
+        The file holds the bytes as written and read; frames read damaged are left out here
+        (``damaged_board_frames`` counts them), frames written must all decode.
+        """
         out: list[tuple[float, int, Message]] = []
         to_board, from_board = BacaDecoder(COMMAND_IDS), BacaDecoder(REPORT_IDS)
         for rec in read_board_log(self.board_log):
-            decoder = to_board if rec.direction == TO_BOARD else from_board
             assert rec.direction in (TO_BOARD, FROM_BOARD)
+            decoder = to_board if rec.direction == TO_BOARD else from_board
             for item in decoder.feed(rec.data):
-                assert not isinstance(item, Rejected), f"recorded frame does not decode: {item}"
+                if isinstance(item, Rejected):
+                    assert rec.direction == FROM_BOARD, f"a frame written does not decode: {item}"
+                    continue
                 out.append((rec.time_us / 1e6, rec.direction, item))
         return out
+
+    def damaged_board_frames(self) -> int:
+        """Frames read from the board, as recorded, that do not decode (bad checksum etc.)."""
+        decoder = BacaDecoder(REPORT_IDS)
+        for rec in read_board_log(self.board_log):
+            if rec.direction == FROM_BOARD:
+                decoder.feed(rec.data)
+        return decoder.counters.dropped
 
     def commands_sent_between(self, t0: float, t1: float) -> list[Message]:
         """Board commands recorded between Unix times ``t0`` and ``t1`` (s)."""

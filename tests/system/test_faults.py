@@ -197,6 +197,7 @@ def test_corrupt_uart_bytes_are_counted_and_the_arm_still_works(make_system: Mak
     assert logged, system.controller.stderr()
     dropped, bad_checksum = (int(v) for v in logged[-1])
     assert dropped > 0 and bad_checksum > 0
+    assert system.damaged_board_frames() == dropped  # the recording has the bytes as they came
     system.assert_recorded(gcs)
     sent = [m for _, d, m in system.recorded_board() if d == TO_BOARD]
     assert len([m for m in sent if isinstance(m, ArmCommand)]) >= 3

@@ -8,8 +8,8 @@
     every 0.1 s: Controller.status -> ArmStatusSnapshot -> MavlinkComponent (status, mirror)
 
 Everything that crosses an edge is recorded (``Recorder``): MAVLink packets both ways into the
-.tlog, board frames both ways into the .board file. The magnet is never touched on the way out:
-stopping the process sends nothing.
+.tlog; the bytes written to and read from the board, as they went, into the .board file. The
+magnet is never touched on the way out: stopping the process sends nothing.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mav
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
-from payload_ctrl.board.link import BoardLink
-from payload_ctrl.board.protocol import Command, Report, encode
+from payload_ctrl.board.link import BoardLink, LinkCounters
+from payload_ctrl.board.protocol import Command, DecoderCounters, Report, encode
 from payload_ctrl.config import Config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
@@ -71,6 +71,8 @@ MAX_WAIT_S = 0.01
 SIGNING_PERSIST_PERIOD_S = 10.0
 MAX_READS_PER_STEP = 64
 """Datagrams (or stream chunks) taken from the MAVLink link in one pass of the loop."""
+DROP_LOG_PERIOD_S = 5.0
+"""Board-link drops are logged when they grow, at most this often (s), and once more at exit."""
 
 _TO_CORE = (
     AttitudeSample,
@@ -113,6 +115,13 @@ class MavlinkPort(Protocol):
 class BoardPort(Protocol):
     """What the loop needs of the board link (``BoardLink``, or a log player)."""
 
+    on_bytes_in: Callable[[bytes], None] | None
+    """Called with every chunk read from the UART, as read (the recording hooks in here)."""
+
+    @property
+    def counters(self) -> LinkCounters: ...
+    @property
+    def drops(self) -> DecoderCounters: ...
     def fileno(self) -> int | None: ...
     def poll(self, now: float) -> list[Report]: ...
     def send(self, command: Command, now: float) -> bool: ...
@@ -185,11 +194,16 @@ class PayloadProcess:
             if endpoints.log_stem is not None
             else None
         )
+        if self.recorder is not None:
+            recorder = self.recorder
+            self.board.on_bytes_in = lambda data: recorder.board(self._wall(), FROM_BOARD, data)
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
         self._next_signing_persist_s = -math.inf
         self._last_states: tuple[ArmState, MagnetState] | None = None
+        self._logged_drops: tuple[int, int] = (0, 0)
+        self._next_drop_log_s = -math.inf
         self.first_heartbeat_s: float | None = None
         self.started_s = clock()
         self.unrecorded_bytes = 0
@@ -213,8 +227,6 @@ class PayloadProcess:
                 break
             self._mavlink_in(now, data)
         for report in self.board.poll(now):
-            if self.recorder is not None:
-                self.recorder.board(self._wall(), FROM_BOARD, encode(report))
             self._core(now, report_event(report, self._arm))
         self._core(now, Tick())
         self._component(now, Tick())
@@ -222,6 +234,7 @@ class PayloadProcess:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
             self._component(now, arm_status_snapshot(self.core.status(now)))
             self._log_state_changes()
+            self._log_board_drops(now)
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             store_timestamp(self._key_path, self.codec.signing_timestamp)
@@ -248,6 +261,20 @@ class PayloadProcess:
     def close(self) -> None:
         """Flush the recording and close the links; nothing is sent to the board."""
         log.info("payload-ctrl stopping; the magnet is left as it is")
+        self._log_board_drops(math.inf)
+        c = self.board.counters
+        log.info(
+            "board link: %d statuses, %d commands sent, %d re-sent, %d not sent, %d opens, "
+            "%d timeouts, %d board resets; %d MAVLink bytes not recorded",
+            c.statuses,
+            c.commands_sent,
+            c.resent,
+            c.not_sent,
+            c.opens,
+            c.timeouts,
+            c.board_resets,
+            self.unrecorded_bytes,
+        )
         if self._key_path is not None:
             store_timestamp(self._key_path, self.codec.signing_timestamp)
         self.board.close()
@@ -291,7 +318,10 @@ class PayloadProcess:
                 self.first_heartbeat_s = now - self.started_s
 
     def _core(self, now: float, event: InputEvent) -> None:
-        for out in self.core.step(now, event):
+        outputs = self.core.step(now, event)
+        # the board's frame first: the arm waits for it; the answers and texts can follow
+        outputs.sort(key=_board_commands_first)
+        for out in outputs:
             self._route_core(now, out)
 
     def _route_core(self, now: float, out: OutputEvent) -> None:
@@ -323,11 +353,35 @@ class PayloadProcess:
         self._arm = self.core.settings.arm
         log.info("configuration changed by a parameter; saved")
 
+    def _log_board_drops(self, now: float) -> None:
+        """Say what the board link's decoder dropped, when it grew (at most every period)."""
+        d = self.board.drops
+        seen = (d.dropped, d.garbage_bytes)
+        if seen == self._logged_drops or now < self._next_drop_log_s:
+            return
+        self._logged_drops = seen
+        self._next_drop_log_s = now + DROP_LOG_PERIOD_S
+        log.warning(
+            "board link dropped %d frames (%d bad checksum, %d unknown id, %d bad length, "
+            "%d bad value) and %d garbage bytes",
+            d.dropped,
+            d.bad_checksum,
+            d.unknown_id,
+            d.bad_length,
+            d.bad_value,
+            d.garbage_bytes,
+        )
+
     def _log_state_changes(self) -> None:
         states = (self.core.arm_state, self.core.magnet_state)
         if states != self._last_states:
             self._last_states = states
             log.info("arm %s, magnet %s", states[0].name, states[1].name)
+
+
+def _board_commands_first(out: OutputEvent) -> bool:
+    """Sort key putting board commands first (the sort is stable: the rest keep their order)."""
+    return not isinstance(out, BoardCommandOut)
 
 
 _LEVEL_OF_SEVERITY = {

@@ -12,21 +12,24 @@ done on that flight.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
+from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     REPORT_IDS,
     ArmCommand,
     BacaDecoder,
     Command,
+    DecoderCounters,
     MagnetCommand,
     Rejected,
     Report,
+    StatusReport,
     encode,
 )
 from payload_ctrl.config import Config
@@ -71,6 +74,9 @@ class BoardPlayer:
 
     reports: list[tuple[float, Report]]
     sent: list[tuple[float, Command]] = field(default_factory=list)
+    on_bytes_in: Callable[[bytes], None] | None = None
+    counters: LinkCounters = field(default_factory=LinkCounters)
+    drops: DecoderCounters = field(default_factory=DecoderCounters)
     _next: int = 0
 
     def fileno(self) -> int | None:
@@ -79,8 +85,13 @@ class BoardPlayer:
     def poll(self, now: float) -> list[Report]:
         due: list[Report] = []
         while self._next < len(self.reports) and self.reports[self._next][0] <= now:
-            due.append(self.reports[self._next][1])
+            report = self.reports[self._next][1]
+            due.append(report)
             self._next += 1
+            if isinstance(report, StatusReport):
+                self.counters.statuses += 1
+            if self.on_bytes_in is not None:
+                self.on_bytes_in(encode(report))
         return due
 
     def send(self, command: Command, now: float) -> bool:

@@ -124,3 +124,24 @@ def test_a_full_port_keeps_the_rest_and_delivers_everything_in_order():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_every_byte_read_is_handed_to_on_bytes_in_as_read_garbage_included():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        link = BoardLink(os.ttyname(slave))
+        chunks: list[bytes] = []
+        link.on_bytes_in = chunks.append
+        assert link.open(0.0)
+        wire = status(boot=1) + b"\x00garbage" + status(boot=2)[:-1] + b"\xff"  # bad checksum
+        os.write(master, wire)
+        for k in range(50):
+            link.poll(0.001 * k)
+            if sum(map(len, chunks)) >= len(wire):
+                break
+        assert b"".join(chunks) == wire
+        assert link.counters.statuses == 1 and link.drops.bad_checksum == 1
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -66,8 +66,8 @@ log = logging.getLogger("payload_ctrl")
 
 SNAPSHOT_PERIOD_S = 0.1
 """How often the core's status is handed to the MAVLink component (its status rate is 10 Hz)."""
-MAX_WAIT_S = 0.01
-"""Longest sleep of the loop: timers (heartbeat, holds, timeouts) need no finer grain."""
+MAX_WAIT_S = 0.05
+"""Longest sleep of the loop; it wakes sooner for data and for the next timer that is due."""
 SIGNING_PERSIST_PERIOD_S = 10.0
 MAX_READS_PER_STEP = 64
 """Datagrams (or stream chunks) taken from the MAVLink link in one pass of the loop."""
@@ -123,6 +123,8 @@ class BoardPort(Protocol):
     @property
     def drops(self) -> DecoderCounters: ...
     def fileno(self) -> int | None: ...
+    def next_deadline(self, now: float) -> float: ...
+    def wants_write(self) -> bool: ...
     def poll(self, now: float) -> list[Report]: ...
     def send(self, command: Command, now: float) -> bool: ...
     def close(self) -> None: ...
@@ -241,10 +243,26 @@ class PayloadProcess:
 
     def wait(self, now: float) -> None:
         """Sleep until a descriptor is readable or a timer is due (at most ``MAX_WAIT_S``)."""
-        timeout = min(MAX_WAIT_S, max(0.0, self.core.next_wakeup_s(now) - now))
+        # Deadlines already past were served by the step just run: only future ones count.
+        due = min(
+            (
+                t
+                for t in (
+                    self.core.next_wakeup_s(now),
+                    self.component.next_due_s,
+                    self.board.next_deadline(now),
+                    self._next_snapshot_s,
+                )
+                if t > now
+            ),
+            default=now + MAX_WAIT_S,
+        )
+        timeout = min(MAX_WAIT_S, due - now)
         fds = [fd for fd in (self.transport.fileno(), self.board.fileno()) if fd is not None]
+        board_fd = self.board.fileno()
+        writes = [board_fd] if board_fd is not None and self.board.wants_write() else []
         if fds:
-            select.select(fds, [], [], timeout)
+            select.select(fds, writes, [], timeout)
         else:
             time.sleep(timeout)
 

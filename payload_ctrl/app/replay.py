@@ -82,6 +82,12 @@ class BoardPlayer:
     def fileno(self) -> int | None:
         return None
 
+    def next_deadline(self, now: float) -> float:
+        return self.next_time
+
+    def wants_write(self) -> bool:
+        return False
+
     def poll(self, now: float) -> list[Report]:
         due: list[Report] = []
         while self._next < len(self.reports) and self.reports[self._next][0] <= now:

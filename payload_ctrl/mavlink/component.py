@@ -360,6 +360,11 @@ class MavlinkComponent:
         return self._params.counters
 
     @property
+    def next_due_s(self) -> float:
+        """When the component next has periodic work (heartbeat, status, repeats, timeouts)."""
+        return self._next_due_s
+
+    @property
     def controller(self) -> Requester | None:
         """Who holds control of the arm, or None."""
         return self._control.holder

@@ -18,7 +18,7 @@ import logging
 import math
 import select
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -221,17 +221,38 @@ class PayloadProcess:
 
     # ------------------------------------------------------------------ one pass
 
-    def step(self, now: float) -> None:
-        """Read what is waiting on both links, run the timers, send what is due."""
-        for _ in range(MAX_READS_PER_STEP):  # a flood must not starve the board and the timers
-            data = self.transport.recv()
-            if not data:
-                break
-            self._mavlink_in(now, data)
-        for report in self.board.poll(now):
-            self._core(now, report_event(report, self._arm))
-        self._core(now, Tick())
-        self._component(now, Tick())
+    def step(self, now: float, readable: Collection[int] | None = None) -> None:
+        """Serve what is ready: waiting input, timers that are due, output the wire can take.
+
+        ``readable`` is what ``wait`` found readable; None (tests, replay) tries both links.
+        With it, a link is read only when it has data and the board link is polled only when
+        readable or when its own deadline (reconnect, timeouts) or a pending write asks for it,
+        so an idle loop costs next to nothing.
+        """
+        mav_fd = self.transport.fileno()
+        if readable is None or mav_fd is None or mav_fd in readable:
+            # One datagram per pass when select said so (the next select returns at once if
+            # more wait); up to a bound otherwise, so a flood cannot starve the rest.
+            reads = 1 if readable is not None and self.transport.is_datagram else MAX_READS_PER_STEP
+            for _ in range(reads):
+                data = self.transport.recv()
+                if not data:
+                    break
+                self._mavlink_in(now, data)
+        board_fd = self.board.fileno()
+        if (
+            readable is None
+            or board_fd is None
+            or board_fd in readable
+            or self.board.wants_write()
+            or self.board.next_deadline(now) <= now
+        ):
+            for report in self.board.poll(now):
+                self._core(now, report_event(report, self._arm))
+        if self.core.next_wakeup_s(now) <= now:
+            self._core(now, Tick())
+        if self.component.next_due_s <= now:
+            self._component(now, Tick())
         if now >= self._next_snapshot_s:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
             self._component(now, arm_status_snapshot(self.core.status(now)))
@@ -241,8 +262,11 @@ class PayloadProcess:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             store_timestamp(self._key_path, self.codec.signing_timestamp)
 
-    def wait(self, now: float) -> None:
-        """Sleep until a descriptor is readable or a timer is due (at most ``MAX_WAIT_S``)."""
+    def wait(self, now: float) -> set[int]:
+        """Sleep until a link is readable or a timer is due (at most ``MAX_WAIT_S``).
+
+        Returns the readable descriptors (for ``step``).
+        """
         # Deadlines already past were served by the step just run: only future ones count.
         due = min(
             (
@@ -261,18 +285,19 @@ class PayloadProcess:
         fds = [fd for fd in (self.transport.fileno(), self.board.fileno()) if fd is not None]
         board_fd = self.board.fileno()
         writes = [board_fd] if board_fd is not None and self.board.wants_write() else []
-        if fds:
-            select.select(fds, writes, [], timeout)
-        else:
+        if not fds:
             time.sleep(timeout)
+            return set()
+        ready, _, _ = select.select(fds, writes, [], timeout)
+        return set(ready)
 
     def run(self, should_stop: Callable[[], bool]) -> None:
         """The loop, until ``should_stop()``; then ``close``."""
         try:
+            readable: set[int] | None = None
             while not should_stop():
-                now = self._clock()
-                self.step(now)
-                self.wait(self._clock())
+                self.step(self._clock(), readable)
+                readable = self.wait(self._clock())
         finally:
             self.close()
 

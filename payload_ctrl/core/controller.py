@@ -168,6 +168,10 @@ class _Counters:
 
 
 _NAN3: Vec3 = (math.nan, math.nan, math.nan)
+IDLE_WAKEUP_S = 1.0
+"""With nothing timed pending, the core still wants a tick this often (s)."""
+_AFTER = 1e-6
+"""Timeouts fire when strictly exceeded: wake just after them."""
 
 
 class Controller:
@@ -252,14 +256,27 @@ class Controller:
         return out
 
     def next_wakeup_s(self, now: float) -> float:
-        """The latest companion time (s) by which ``step(now, Tick())`` should be called."""
-        due = now + 0.05
+        """When (companion time, s) the core next has timed work: ``step(t, Tick())`` then.
+
+        The earliest of: the board-status timeout, the running action's deadline, the pending
+        command's wire slot, the next hold re-solve and the intercept's target timeout; at most
+        ``IDLE_WAKEUP_S`` ahead. It may lie in the past: the work is due now.
+        """
+        s = self.settings
+        due = now + IDLE_WAKEUP_S
+        if self._board is not None and not self._board_lost:
+            due = min(due, self._board_arrival_s + s.board_timeout_s + _AFTER)
+        if self._action is not None:
+            due = min(due, self._action.deadline_s + _AFTER)
         pending = self._scheduler.next_due_s()
         if pending is not None:
             due = min(due, pending)
-        if self._hold is not None:
+        hold = self._hold
+        if hold is not None:
             due = min(due, self._next_resolve_s)
-        return max(now, due)
+            if hold.intercept:
+                due = min(due, self._target_arrival_s + s.target_timeout_s + _AFTER)
+        return due
 
     # ------------------------------------------------------------------ status
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import socket
@@ -58,9 +59,14 @@ def test_the_board_frame_goes_out_before_the_in_progress_ack(tmp_path: Path):
         assert process.core.arm_state.name == "PARKED"
         move = mav.command_long_encode(1, 50, 47100, 0, 12, 0, 0, 0, 0.05, 0.0, 0.25)
         sock.sendto(move.pack(mav), ("127.0.0.1", port))
-        time.sleep(0.02)
-        process.step(time.monotonic())
-        frames = BacaDecoder(COMMAND_IDS).feed(os.read(master, 4096))
+        decoder = BacaDecoder(COMMAND_IDS)
+        frames: list[object] = []
+        end = time.monotonic() + 3.0
+        while not any(isinstance(f, ArmCommand) for f in frames) and time.monotonic() < end:
+            time.sleep(0.005)
+            process.step(time.monotonic())
+            with contextlib.suppress(BlockingIOError):
+                frames += decoder.feed(os.read(master, 4096))
         assert any(isinstance(f, ArmCommand) for f in frames)
     finally:
         process.close()

@@ -49,7 +49,11 @@ def test_the_capture_cycle_completes_with_the_magnet_on_then_off(make_system: Ma
 
     system.assert_recorded(gcs)
     board = system.recorded_board()
-    ops = [op for op in magnet_ops([m for _, d, m in board if d != FROM_BOARD]) if op]
+    ops = [
+        op
+        for op in magnet_ops([m for _, d, m in board if d != FROM_BOARD])
+        if op is not MagnetOp.KEEP
+    ]
     assert ops == [MagnetOp.GRAB, MagnetOp.RELEASE]
     reported = [m.magnet for _, d, m in board if d == FROM_BOARD and isinstance(m, StatusReport)]
     assert MagnetReport.ON in reported

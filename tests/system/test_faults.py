@@ -102,7 +102,11 @@ def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
 
     system.assert_recorded(gcs)
     board = system.recorded_board()
-    ops = [op for op in magnet_ops([m for _, d, m in board if d == TO_BOARD]) if op]
+    ops = [
+        op
+        for op in magnet_ops([m for _, d, m in board if d == TO_BOARD])
+        if op is not MagnetOp.KEEP
+    ]
     assert ops == [MagnetOp.GRAB]  # nothing but the one grab ever touched the magnet
     after = [m for t, d, m in board if t > killed_at and d == FROM_BOARD]
     statuses = [m for m in after if isinstance(m, StatusReport)]

@@ -447,8 +447,14 @@ def main(argv: list[str] | None = None) -> int:
         return relay_main(args.relay)
 
     with tempfile.TemporaryDirectory(prefix="bench-e2e-") as tmp:
-        bench = Bench(Path(tmp))
-        relay = None
+        # the relay first: starting it blocks a moment, which would starve the controller's
+        # board of STATUS and delay the bench's first HEARTBEAT
+        relay = Relay.start()
+        try:
+            bench = Bench(Path(tmp))
+        except BaseException:
+            relay.close()
+            raise
         try:
             bench.run_for(15.0, lambda: bench.first_heartbeat_s is not None)
             if bench.first_heartbeat_s is None:
@@ -458,7 +464,6 @@ def main(argv: list[str] | None = None) -> int:
             if bench.arm_state != dialect.PAYLOAD_ARM_STATE_PARKED:
                 print(f"the arm is not PARKED (state {bench.arm_state})", file=sys.stderr)
                 return 1
-            relay = Relay.start()
             ours: list[float] = []
             floor: list[float] = []
             lost = 0
@@ -483,8 +488,7 @@ def main(argv: list[str] | None = None) -> int:
             cpu, rss = cpu_and_rss(bench, args.window)
             alive = bench.proc.poll() is None
         finally:
-            if relay is not None:
-                relay.close()
+            relay.close()
             bench.close()
         steps = in_process_step(Path(tmp), args.samples)
 

@@ -194,7 +194,7 @@ def test_corrupt_uart_bytes_are_counted_and_the_arm_still_works(make_system: Mak
         ack = gcs.run("move", MAV_CMD_PAYLOAD_MOVE, move(FRAME_BODY_FRD, xyz))
         assert ack is not None and ack.result == ACCEPTED
     system.check_alive()
-    system.controller.stop()  # the exit summary says what was dropped
+    assert system.controller.stop() == 0  # a clean stop; its exit summary says what was dropped
     logged = re.findall(
         r"board link dropped (\d+) frames \((\d+) bad checksum", system.controller.stderr()
     )

@@ -102,7 +102,11 @@ def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
 
     system.assert_recorded(gcs)
     board = system.recorded_board()
-    ops = [op for op in magnet_ops([m for _, d, m in board if d == TO_BOARD]) if op]
+    ops = [
+        op
+        for op in magnet_ops([m for _, d, m in board if d == TO_BOARD])
+        if op is not MagnetOp.KEEP
+    ]
     assert ops == [MagnetOp.GRAB]  # nothing but the one grab ever touched the magnet
     after = [m for t, d, m in board if t > killed_at and d == FROM_BOARD]
     statuses = [m for m in after if isinstance(m, StatusReport)]
@@ -190,7 +194,7 @@ def test_corrupt_uart_bytes_are_counted_and_the_arm_still_works(make_system: Mak
         ack = gcs.run("move", MAV_CMD_PAYLOAD_MOVE, move(FRAME_BODY_FRD, xyz))
         assert ack is not None and ack.result == ACCEPTED
     system.check_alive()
-    system.controller.stop()  # the exit summary says what was dropped
+    assert system.controller.stop() == 0  # a clean stop; its exit summary says what was dropped
     logged = re.findall(
         r"board link dropped (\d+) frames \((\d+) bad checksum", system.controller.stderr()
     )

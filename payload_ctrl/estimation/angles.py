@@ -15,7 +15,7 @@ Vec3 = tuple[float, float, float]
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
-_LOCK_SIN = 1.0 - 1e-10
+_LOCK_SIN = 1.0 - 1e-14
 """``|sin(pitch)|`` beyond which the quaternion's roll and yaw cannot be told apart."""
 GIMBAL_LOCK_COS = 1e-3
 """Below this ``|cos(pitch)|`` (pitch within 0.06 deg of +-90 deg) roll and yaw rates are

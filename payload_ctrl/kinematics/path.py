@@ -16,10 +16,22 @@ from payload_ctrl.kinematics.region import WorkRegion
 
 Vec3 = tuple[float, float, float]
 
-MAX_STEP_M = 0.004
-"""Largest distance (m) any point of the arm moves between two checked poses."""
+MAX_STEP_M = 0.002
+"""Largest distance (m) any point of the arm moves between two checked poses near a boundary
+(and everywhere, for regions of several boxes or with keep-outs)."""
 MIN_SPEED_RAD_S = 0.0117
 """Slowest commanded joint speed (rad/s): one AX-12A speed unit (0.111 RPM)."""
+
+
+def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
+    """Bound (m) on how far any point of the arm moves along the line ``q + s dq``, s in [0, 1].
+
+    A point moves ``r_i |dq_i|`` for joint ``i`` at distance ``r_i`` from its axis; from the
+    base axis every point is within ``a1 + a2 + a3``, from joint 2's within ``a2 + a3``, from
+    joint 3's within ``a3``.
+    """
+    a1, a2, a3 = arm.a1, arm.a2, arm.a3
+    return (a1 + a2 + a3) * abs(dq[0]) + (a2 + a3) * abs(dq[1]) + a3 * abs(dq[2])
 
 
 def path_violation(
@@ -31,17 +43,21 @@ def path_violation(
 ) -> str | None:
     """None when every pose on the joint-space line ``q_from`` -> ``q_to`` is safe, else why not.
 
-    The end poses are included. A point at distance ``r`` from a joint axis moves ``r * dq``
-    for a joint step ``dq``; the reach ``a1 + a2 + a3`` bounds ``r``.
+    The end poses are included. In a single-box region (convex: the links are inside when their
+    end points are) the step adapts: from a pose whose points are ``m`` inside the box the next
+    checked pose is where no point can have moved more than ``max(m, max_step_m)``, so the
+    points provably stay inside in between, except within ``max_step_m`` of a face where the
+    line is sampled every ``max_step_m``. Other regions are sampled every ``max_step_m``.
     """
-    reach = arm.a1 + arm.a2 + arm.a3
-    largest = max(abs(b - a) for a, b in zip(q_from, q_to, strict=True))
-    steps = max(1, math.ceil(largest * reach / max_step_m))
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
     f1, f2, f3 = q_from
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
-    for k in range(steps + 1):
-        s = k / steps
+    sweep = sweep_rate_m(arm, (d_1, d_2, d_3))
+    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    box = region.single_box_bounds
+    steps = max(1, math.ceil(sweep / max_step_m))
+    s = 0.0
+    k = 0
+    while True:
         t1, t2, t3 = f1 + s * d_1, f2 + s * d_2, f3 + s * d_3
         c1, s1 = math.cos(t1), math.sin(t1)
         r3 = a1 + a2 * math.cos(t2)
@@ -53,7 +69,19 @@ def path_violation(
         if not region.pose_safe(j2, j3, ee):
             why = region.pose_violation(j2, j3, ee)
             return f"on the way at {s:.0%}: {why}"
-    return None
+        if s >= 1.0 or sweep == 0.0:
+            return None
+        if box is None:
+            k += 1
+            s = k / steps
+            continue
+        x0, y0, z0, x1, y1, z1 = box
+        margin = min(
+            ee[0] - x0, x1 - ee[0], ee[1] - y0, y1 - ee[1], ee[2] - z0, z1 - ee[2],
+            j3[0] - x0, x1 - j3[0], j3[1] - y0, y1 - j3[1], j3[2] - z0, z1 - j3[2],
+            j2[0] - x0, x1 - j2[0], j2[1] - y0, y1 - j2[1], j2[2] - z0, z1 - j2[2],
+        )  # fmt: skip
+        s = min(1.0, s + max(margin, max_step_m) / sweep)
 
 
 def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:

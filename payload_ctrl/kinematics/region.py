@@ -84,6 +84,11 @@ class WorkRegion:
             one = (x0, y0, z0, x1, y1, z1)
         object.__setattr__(self, "_one_box", one)
 
+    @property
+    def single_box_bounds(self) -> tuple[float, float, float, float, float, float] | None:
+        """``(x0, y0, z0, x1, y1, z1)`` (m) when the region is one allowed box, no keep-out."""
+        return self._one_box
+
     def pose_safe(self, joint2: Vec3, joint3: Vec3, ee: Vec3) -> bool:
         """``pose_violation(...) is None``, fast for the common single-box region (hot path)."""
         one = self._one_box

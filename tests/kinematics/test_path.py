@@ -1,0 +1,59 @@
+"""The path check: adaptive steps in one box agree with dense sampling of the same line."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+
+from payload_ctrl.kinematics import Box, WorkRegion, default_region, forward_batch
+from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation, sweep_rate_m
+from tests.kinematics.strategies import ARM, joint_angles_within_limits
+
+REGION = default_region()
+(BOX,) = REGION.allowed
+
+
+def dense_points(q_from, q_to, n=3001):
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    q = np.asarray(q_from) + s * (np.asarray(q_to) - np.asarray(q_from))
+    return forward_batch(ARM, q)  # (n, 3, 3): joint 2, joint 3, end-effector
+
+
+def outside_by(points, box: Box) -> float:
+    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+    return float(np.max(np.maximum(lo - points, points - hi)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(joint_angles_within_limits(), joint_angles_within_limits())
+def test_a_safe_verdict_means_no_point_leaves_by_more_than_a_step(q_from, q_to):
+    if path_violation(ARM, REGION, q_from, q_to) is None:
+        assert outside_by(dense_points(q_from, q_to), BOX) <= MAX_STEP_M + 1e-9
+
+
+@settings(max_examples=150, deadline=None)
+@given(joint_angles_within_limits(), joint_angles_within_limits())
+def test_a_refusal_is_a_real_exit(q_from, q_to):
+    if path_violation(ARM, REGION, q_from, q_to) is not None:
+        assert outside_by(dense_points(q_from, q_to), BOX) > 0.0
+
+
+@given(joint_angles_within_limits(), joint_angles_within_limits())
+def test_the_sweep_bound_holds(q_from, q_to):
+    pts = dense_points(q_from, q_to, n=201)
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=-1).max()
+    bound = sweep_rate_m(ARM, tuple(b - a for a, b in zip(q_from, q_to, strict=True)))
+    assert steps <= bound / 200 + 1e-12
+
+
+def test_a_keep_out_between_two_safe_poses_is_found():
+    q_from, q_to = (
+        (-0.6, math.radians(70), math.radians(-10)),
+        (0.6, math.radians(70), math.radians(-10)),
+    )
+    mid = forward_batch(ARM, np.array([(0.0, math.radians(70), math.radians(-10))]))[0, 2]
+    post = Box(tuple(mid - 0.004), tuple(mid + 0.004), "post")
+    region = WorkRegion(REGION.allowed, (post,))
+    assert path_violation(ARM, REGION, q_from, q_to) is None
+    why = path_violation(ARM, region, q_from, q_to)
+    assert why is not None and "keep-out box 'post'" in why

@@ -12,7 +12,7 @@ done on that flight.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +27,6 @@ from payload_ctrl.board.protocol import (
     Command,
     DecoderCounters,
     MagnetCommand,
-    Rejected,
     Report,
     StatusReport,
     encode,
@@ -133,16 +132,15 @@ class ReplayResult:
         return out
 
 
-def _frames(data: bytes, accept: frozenset[int]) -> Iterator[Command | Report]:
-    for item in BacaDecoder(accept).feed(data):
-        if not isinstance(item, Rejected):
-            yield item
-
-
 def load_recording(
     stem: Path, own_compid: int
 ) -> tuple[list[tuple[float, bytes]], list[tuple[float, Report]], list[tuple[float, Command]]]:
-    """Inputs (MAVLink from others, board reports) and the recorded board commands of a log."""
+    """Inputs (MAVLink from others, board reports) and the recorded board commands of a log.
+
+    The .board file holds the bytes as they crossed the UART, in chunks that need not align with
+    frames: each direction is decoded as one stream, a frame taking the time of the chunk that
+    completed it.
+    """
     packets = []
     for time_us, packet in read_tlog(stem.with_suffix(".tlog")):
         compid = packet[6] if packet[0] == 0xFD else packet[4]
@@ -150,14 +148,13 @@ def load_recording(
             packets.append((time_us / 1e6, packet))
     reports: list[tuple[float, Report]] = []
     commands: list[tuple[float, Command]] = []
+    from_board, to_board = BacaDecoder(REPORT_IDS), BacaDecoder(COMMAND_IDS)
     for rec in read_board_log(stem.with_suffix(".board")):
         t = rec.time_us / 1e6
         if rec.direction == FROM_BOARD:
-            reports.extend((t, r) for r in _frames(rec.data, REPORT_IDS) if isinstance(r, Report))
+            reports.extend((t, r) for r in from_board.feed(rec.data) if isinstance(r, Report))
         elif rec.direction == TO_BOARD:
-            commands.extend(
-                (t, c) for c in _frames(rec.data, COMMAND_IDS) if isinstance(c, Command)
-            )
+            commands.extend((t, c) for c in to_board.feed(rec.data) if isinstance(c, Command))
     return packets, reports, commands
 
 

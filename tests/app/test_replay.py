@@ -91,3 +91,19 @@ def test_the_board_log_holds_every_report_the_player_gave(tmp_path: Path):
     ]
     _, reports = flight()
     assert frames == [encode(r) for _, r in reports]
+
+
+def test_board_bytes_split_across_records_are_read_as_frames(tmp_path: Path):
+    # The live recording stores UART chunks as read: frames may straddle two records.
+    from payload_ctrl.app.recording import Recorder
+    from payload_ctrl.app.replay import load_recording
+
+    _, reports = flight()
+    wire = b"".join(encode(r) for _, r in reports[:5])
+    rec = Recorder(tmp_path / "split")
+    for k, cut in enumerate(range(0, len(wire), 7)):  # 7-byte chunks: no frame is whole
+        rec.board(1000.0 + 0.01 * k, FROM_BOARD, wire[cut : cut + 7])
+    rec.close()
+    (tmp_path / "split.tlog").write_bytes(b"")
+    _, got, _ = load_recording(tmp_path / "split", own_compid=50)
+    assert [r for _, r in got] == [r for _, r in reports[:5]]

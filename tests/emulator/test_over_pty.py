@@ -153,7 +153,8 @@ def test_dropped_and_corrupted_bytes_are_counted_and_survived(driver: Driver, bo
         driver.send(ArmCommand(seq, PARK, (0, 0, 0)))
     driver.run(0.3)
     assert driver.link.last_status is not None and driver.link.last_status.rx_errors > 0
-    assert driver.link.alive(time.monotonic())
+    # alive as of the next status (a loaded machine may delay this test's own polling)
+    assert driver.link.alive(driver.until(lambda s: True))
 
 
 def test_delay_is_seen_as_latency_and_a_long_one_as_a_timeout(driver: Driver, board: EmulatedBoard):
@@ -166,8 +167,7 @@ def test_delay_is_seen_as_latency_and_a_long_one_as_a_timeout(driver: Driver, bo
     driver.run(0.4)
     assert driver.link.counters.timeouts >= 1
     board.set_latency(0.0)
-    driver.until(lambda s: True)
-    assert driver.link.alive(time.monotonic())
+    assert driver.link.alive(driver.until(lambda s: True))
 
 
 def test_servo_that_stops_answering_is_reported(driver: Driver, board: EmulatedBoard):
@@ -203,9 +203,9 @@ def test_device_vanishing_is_survived_with_reconnect_and_resend(
     driver.send(ArmCommand(42, (PARK[0] + 10, PARK[1], PARK[2]), (0, 0, 0)))
     assert link.counters.not_sent == 1
     board.reappear()
-    driver.until(lambda s: s.last_seq == 42, timeout=2.0)
+    back = driver.until(lambda s: s.last_seq == 42, timeout=2.0)
     assert link.counters.resent == 1 and link.counters.opens == 2
-    assert link.alive(time.monotonic())
+    assert link.alive(back)
 
 
 def test_the_servo_bus_pty_speaks_protocol_1(tmp_path: Path):

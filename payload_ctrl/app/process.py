@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
@@ -209,6 +209,8 @@ class PayloadProcess:
         self.first_heartbeat_s: float | None = None
         self.started_s = clock()
         self.unrecorded_bytes = 0
+        self.internal_errors = 0
+        """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         log.info(
             "payload-ctrl up: mavlink %s (sysid %s, compid %d), board %s at %d baud, recording %s",
             endpoints.mavlink_url,
@@ -238,7 +240,7 @@ class PayloadProcess:
                 data = self.transport.recv()
                 if not data:
                     break
-                self._mavlink_in(now, data)
+                self._guarded(self._mavlink_in, now, data)
         board_fd = self.board.fileno()
         if (
             readable is None
@@ -248,14 +250,14 @@ class PayloadProcess:
             or self.board.next_deadline(now) <= now
         ):
             for report in self.board.poll(now):
-                self._core(now, report_event(report, self._arm))
+                self._guarded(self._core, now, report_event(report, self._arm))
         if self.core.next_wakeup_s(now) <= now:
-            self._core(now, Tick())
+            self._guarded(self._core, now, Tick())
         if self.component.next_due_s <= now:
-            self._component(now, Tick())
+            self._guarded(self._component, now, Tick())
         if now >= self._next_snapshot_s:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
-            self._component(now, arm_status_snapshot(self.core.status(now)))
+            self._guarded(self._component, now, arm_status_snapshot(self.core.status(now)))
             self._log_state_changes()
             self._log_board_drops(now)
         if self._key_path is not None and now >= self._next_signing_persist_s:
@@ -324,6 +326,19 @@ class PayloadProcess:
         self.transport.close()
         if self.recorder is not None:
             self.recorder.close()
+
+    def _guarded(self, handler: Callable[[float, Any], None], now: float, item: Any) -> None:
+        """Run one handler; an unexpected exception is logged and counted, never fatal.
+
+        One bad message must not take the controller (and the arm's safety checks) down: the
+        loop goes on with the next input; the core's state is whatever its last complete step
+        left, and the core only ever sends goals it has checked.
+        """
+        try:
+            handler(now, item)
+        except Exception:
+            self.internal_errors += 1
+            log.exception("internal error handling %s (the loop goes on)", type(item).__name__)
 
     # ------------------------------------------------------------------ routing
 
@@ -424,7 +439,7 @@ class PayloadProcess:
 
 def _board_commands_first(out: OutputEvent) -> bool:
     """Sort key putting board commands first (the sort is stable: the rest keep their order)."""
-    return not isinstance(out, BoardCommandOut)
+    return not isinstance(out, BoardCommandOut | MagnetCommandOut)
 
 
 _LEVEL_OF_SEVERITY = {

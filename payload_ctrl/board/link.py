@@ -26,9 +26,11 @@ import serial
 
 from payload_ctrl.board.protocol import (
     REPORT_IDS,
+    ArmCommand,
     BacaDecoder,
     Command,
     DecoderCounters,
+    ParkCommand,
     Ping,
     RefusalReport,
     Rejected,
@@ -209,10 +211,12 @@ class BoardLink:
     def send(self, command: Command, now: float) -> bool:
         """Send a command; False when the port is closed (counted; re-sent after reconnect).
 
-        Every command but PING becomes the last command, re-sent after a reconnect.
+        ARM_COMMAND and PARK become the last command, re-sent after a reconnect; MAGNET never is.
         """
         frame = encode(command)
-        if not isinstance(command, Ping):
+        # Only motion is re-sent after a reconnect: a magnet frame that may not have gone out
+        # must never fire later on its own (its request has long been answered by then).
+        if isinstance(command, ArmCommand | ParkCommand):
             self.last_command = command
         if self._port is None:
             self.counters.not_sent += 1

@@ -58,6 +58,7 @@ from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
+from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.target_track import TargetTracker
@@ -393,12 +394,18 @@ class Controller:
             out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
         elif status.boot_count != previous.boot_count:
             out.append(StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})"))
-            # The firmware parks at boot: the goal we knew is gone.
+            # The firmware parks at boot: the goal we knew is gone, and so is any hold.
             self._goal_q = None
             self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")
-        if any(status.servo_errors) and (previous is None or not any(previous.servo_errors)):
-            out.append(StatusText(SEVERITY_ERROR, f"servo error bits {list(status.servo_errors)}"))
-            self._fail_action(out, Refusal.BOARD_FAULT, "servo error")
+            if self._hold is not None:
+                self._hold = None
+                out.append(StatusText(SEVERITY_WARNING, "hold ended: the board rebooted"))
+        why = self._board_fault(status)
+        if why:
+            if previous is None or self._board_fault(previous) != why:
+                out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
+            self._fail_action(out, Refusal.BOARD_FAULT, why)
+            return
         self._advance_action(now, out)
 
     def _on_board_refusal(self, now: float, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
@@ -426,11 +433,7 @@ class Controller:
             if req.hold and req.frame is TargetFrame.BODY_FRD:
                 raise RefusedError(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
             self._require_magnet_free(req.magnet)
-            running = self._action
-            if running is not None and running.magnet is not MagnetAction.KEEP:
-                raise RefusedError(
-                    Refusal.BUSY, f"request {running.request_id} has a magnet action to finish"
-                )
+            self._require_no_magnet_action_running()
             target_arm, gravity = self._to_arm(now, req.frame, req.target)
             choice = self._choose(target_arm, gravity)
             waypoints = self._plan(choice)
@@ -444,6 +447,7 @@ class Controller:
         park = self.settings.arm.park_rad
         try:
             self._require_board()
+            self._require_no_magnet_action_running()
             violation = path_violation(
                 self.settings.arm, self.settings.region, self._current_q(), park
             )
@@ -489,9 +493,9 @@ class Controller:
         if self._hold is not None:
             self._hold = None
             out.append(StatusText(SEVERITY_INFO, "hold ended by stop"))
-        if self._board is not None and not self._board_lost:
-            q = self._board.joints_rad
-            self._send(q, self._hold_speeds(), MagnetAction.KEEP)
+        board = self._board
+        if board is not None and not self._board_lost and not self._board_fault(board):
+            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP)
         out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))
 
     def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
@@ -517,18 +521,22 @@ class Controller:
             out.append(TargetRefused(refused.refusal, refused.text))
             return
         hold = self._hold
-        if hold is None or not hold.intercept or hold.frame is not update.frame:
-            self._tracker.reset()
-            self._hold = _Hold(update.frame, update.target, intercept=True)
-            self._next_resolve_s = now
-            out.append(StatusText(SEVERITY_INFO, f"intercepting a {update.frame.value} target"))
-        verdict = self._tracker.update(t, update.target, update.velocity)
-        if verdict.accepted:
-            self._target_arrival_s = now
-        else:
+        starting = hold is None or not hold.intercept or hold.frame is not update.frame
+        # A new track is tried on a fresh tracker: a refused update changes nothing at all.
+        tracker = TargetTracker(self.settings.target_track) if starting else self._tracker
+        verdict = tracker.update(t, update.target, update.velocity)
+        if not verdict.accepted:
+            self._counters.refusals[Refusal.OUT_OF_RANGE] += 1
             out.append(
                 TargetRefused(Refusal.OUT_OF_RANGE, f"target update dropped: {verdict.drop}")
             )
+            return
+        self._target_arrival_s = now
+        if starting:
+            self._tracker = tracker
+            self._hold = _Hold(update.frame, update.target, intercept=True)
+            self._next_resolve_s = now
+            out.append(StatusText(SEVERITY_INFO, f"intercepting a {update.frame.value} target"))
 
     def _on_ignored(self, now: float, event: object, out: list[OutputEvent]) -> None:
         """Ticks carry no data; control is the MAVLink component's business."""
@@ -557,6 +565,17 @@ class Controller:
         ):
             return "a servo does not answer"
         return ""
+
+    def _require_no_magnet_action_running(self) -> None:
+        """BUSY while a running request still has a magnet action to finish (or the magnet is
+        changing): moving away mid-grab would tear the load off or grab nothing."""
+        running = self._action
+        if running is not None and running.magnet is not MagnetAction.KEEP:
+            raise RefusedError(
+                Refusal.BUSY, f"request {running.request_id} has a magnet action to finish"
+            )
+        if self.magnet_state in _MAGNET_BUSY:
+            raise RefusedError(Refusal.BUSY, f"magnet is {self.magnet_state.name.lower()}")
 
     def _require_magnet_free(self, action: MagnetAction) -> None:
         if action is MagnetAction.KEEP:
@@ -714,6 +733,8 @@ class Controller:
             out.append(StatusText(SEVERITY_INFO, f"holding a {frame.value} point"))
 
     def _report_progress(self, action: _Action, board: BoardStatus, out: list[OutputEvent]) -> None:
+        if not all(math.isfinite(v) for v in board.joints_rad):
+            return
         final = action.waypoints[-1] if action.waypoints else board.joints_rad
         total = max(abs(a - b) for a, b in zip(action.start_q, final, strict=True)) + 1e-9
         left = max(abs(a - b) for a, b in zip(board.joints_rad, final, strict=True))
@@ -765,6 +786,9 @@ class Controller:
         if board is None or self._board_lost or self._board_fault(board):
             self._freeze(hold, "board fault", out)
             return
+        if board.flags & StatusFlags.PARKING:
+            self._freeze(hold, "board parking", out)
+            return
         ahead = s.actuation_delay_s + self._scheduler.interval_s + self._hold_period_s / 2
         estimate = self._attitude_now(now, ahead)
         if estimate is None:
@@ -777,6 +801,8 @@ class Controller:
         if hold.intercept:
             point = self._intercept_point(now, ahead, estimate) or point
         try:
+            if not all(math.isfinite(v) for v in point):
+                raise RefusedError(Refusal.NOT_FINITE, f"predicted target {point} is not finite")
             target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
@@ -835,9 +861,9 @@ class Controller:
         def travel_time(point: Vec3) -> float:
             try:
                 target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
-            except RefusedError:
+                choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
+            except (RefusedError, InvalidInputError):
                 return math.inf
-            choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
             best = choice.solution
             return math.inf if best is None else best.travel_s
 

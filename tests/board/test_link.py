@@ -13,6 +13,8 @@ from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     ArmCommand,
     BacaDecoder,
+    MagnetCommand,
+    MagnetOp,
     MagnetReport,
     ParkCommand,
     Ping,
@@ -145,3 +147,13 @@ def test_every_byte_read_is_handed_to_on_bytes_in_as_read_garbage_included():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_magnet_frame_is_never_kept_for_a_resend():
+    # A release that may not have gone out must not fire on its own after a reconnect.
+    link = BoardLink("loop://")
+    move = ArmCommand(1, (512, 700, 300), (0, 0, 0))
+    link.send(move, 0.0)  # port closed: counted, kept for the re-send
+    link.send(MagnetCommand(2, MagnetOp.RELEASE), 0.0)
+    assert link.last_command == move
+    assert link.counters.not_sent == 2

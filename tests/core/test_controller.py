@@ -11,6 +11,7 @@ from payload_ctrl.core.events import (
     ArmState,
     BoardCommandOut,
     BoardRefusal,
+    BoardStatus,
     MagnetAction,
     MagnetCommandOut,
     MagnetRequest,
@@ -404,3 +405,81 @@ def test_the_same_events_give_the_same_bytes_in_another_process():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60
     )
     assert other.stdout.strip() == scenario_digest()
+
+
+# ---------------------------------------------------------------- findings of a review
+
+
+SILENT_J2 = (PARK[0], math.nan, PARK[2])
+
+
+def test_a_stop_while_a_servo_is_silent_sends_nothing_and_later_moves_still_work():
+    run = Run().booted()
+    run.send(BoardStatus(SILENT_J2, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0x2), 0.05)
+    run.send(StopRequest(1, GCS))
+    run.tick()
+    assert run.commands() == []
+    assert run.last_state(1) is RequestState.DONE
+    run.send(status(), 0.05)  # the servo answers again
+    run.send(move(2))
+    run.tick()
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    assert all(math.isfinite(v) for c in run.commands() for v in c.joints_rad)
+
+
+def test_a_servo_that_stops_answering_fails_the_running_move():
+    run = Run().booted()
+    started(run)
+    run.send(BoardStatus(SILENT_J2, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0x2), 0.05)
+    update = run.updates(1)[-1]
+    assert update.state is RequestState.FAILED
+    assert update.refusal is Refusal.BOARD_FAULT
+    assert all(not math.isnan(u.progress_pct) or u.state is not RequestState.IN_PROGRESS
+               for u in run.updates(1))  # fmt: skip
+
+
+def test_park_waits_for_a_magnet_change_to_finish():
+    run = Run().booted()
+    run.send(MagnetRequest(1, GCS, MagnetAction.GRAB))
+    run.tick()
+    run.send(status(magnet=MagnetState.MAGNETISING), 0.1)
+    run.send(ParkRequest(2, GCS))
+    assert run.last_state(2) is RequestState.BUSY
+    assert run.last_state(1) is RequestState.IN_PROGRESS  # the grab is not superseded
+
+
+def test_a_board_reboot_ends_a_hold_and_parking_freezes_one():
+    run = Run().booted()
+    run.level_flight()
+    cmd = started(run, frame=TargetFrame.LEVEL, hold=True)
+    run.send(status(cmd.joints_rad), 0.5)
+    assert run.ctl.arm_state is ArmState.HOLDING
+    sent = len(run.commands())
+    run.send(BoardStatus(PARK, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0xFFFF, 2, 0x4), 0.01)
+    for k in range(30):
+        run.attitude(roll=math.radians(6 * math.sin(k / 3)))
+    assert "hold ended: the board rebooted" in run.texts()
+    assert len(run.commands()) == sent
+
+
+def test_a_refused_target_update_leaves_a_hold_alone():
+    run = Run().booted()
+    run.level_flight()
+    cmd = started(run, frame=TargetFrame.LEVEL, hold=True)
+    run.send(status(cmd.joints_rad), 0.5)
+    out = run.send(TargetUpdate(GCS, TargetFrame.LEVEL, (0.05, 0.0, 0.24), -5.0))
+    assert any(isinstance(o, TargetRefused) for o in out)
+    status_now = run.ctl.status(run.now)
+    assert status_now.holding and not status_now.intercepting
+
+
+def test_an_absurd_target_velocity_is_a_refusal_not_a_crash():
+    run = Run().booted()
+    run.level_flight()
+    for _ in range(5):
+        run.send(
+            TargetUpdate(GCS, TargetFrame.LEVEL, (0.05, 0.0, 0.24), run.now - 90, (1e308,) * 3),
+            0.02,
+        )
+    run.tick(0.05)  # re-solves run; nothing raises
+    assert all(math.isfinite(v) for c in run.commands() for v in c.joints_rad)

@@ -206,6 +206,9 @@ class Controller:
         self._target_arrival_s = -math.inf
         self._next_resolve_s = -math.inf
         self._counters = _Counters()
+        self._last_now = -math.inf
+        self.clock_steps_back = 0
+        """Steps whose ``now`` was earlier than a previous one (taken as no time passing)."""
         self._handlers: dict[type, Callable[[float, object, list[OutputEvent]], None]] = {
             AttitudeSample: self._on_attitude,  # type: ignore[dict-item]
             VehiclePosition: self._on_position,  # type: ignore[dict-item]
@@ -247,6 +250,10 @@ class Controller:
 
         Raises nothing for bad input: refusals come back as outputs.
         """
+        if now < self._last_now:  # a clock stepping back: no time passes (staleness holds)
+            self.clock_steps_back += 1
+            now = self._last_now
+        self._last_now = now
         out: list[OutputEvent] = []
         handler = self._handlers.get(type(event))
         if handler is None:
@@ -806,9 +813,12 @@ class Controller:
             target_arm, gravity = self._to_arm_with(estimate, now, hold.frame, point)
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
-            # From the last goal: it was checked, and the arm is on its checked way there. (The
-            # measured pose can sit a quantisation step outside a boundary it is tracking.)
-            violation = path_violation(s.arm, s.region, self._current_goal(), goal)
+            # The joints are paced to arrive together (below), so the arm follows the straight
+            # joint-space line from where it is: that line is checked. Its first pose is where the
+            # arm already is (it can sit a quantisation step outside a face it is tracking):
+            # moving can only be checked, not undone.
+            start = self._current_q()
+            violation = path_violation(s.arm, s.region, start, goal, include_start=False)
             if violation is not None:
                 raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
@@ -823,7 +833,7 @@ class Controller:
             TICK_RAD / 2
         ):
             return  # the servos could not tell the difference: spare the wire
-        self._send(goal, self._hold_speeds(), MagnetAction.KEEP)
+        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP)
 
     def _to_arm_with(
         self, estimate: AttitudeEstimate, now: float, frame: TargetFrame, point: Vec3

@@ -40,14 +40,16 @@ def path_violation(
     q_from: Vec3,
     q_to: Vec3,
     max_step_m: float = MAX_STEP_M,
+    include_start: bool = True,
 ) -> str | None:
     """None when every pose on the joint-space line ``q_from`` -> ``q_to`` is safe, else why not.
 
-    The end poses are included. In a single-box region (convex: the links are inside when their
-    end points are) the step adapts: from a pose whose points are ``m`` inside the box the next
-    checked pose is where no point can have moved more than ``max(m, max_step_m)``, so the
-    points provably stay inside in between, except within ``max_step_m`` of a face where the
-    line is sampled every ``max_step_m``. Other regions are sampled every ``max_step_m``.
+    The end poses are included (the first only with ``include_start``). In a single-box region
+    (convex: the links are inside when their end points are) the step adapts: from a pose whose
+    points are ``m`` inside the box the next checked pose is where no point can have moved more
+    than ``max(m, max_step_m)``, so the points provably stay inside in between, except within
+    ``max_step_m`` of a face where the line is sampled every ``max_step_m``. Other regions are
+    sampled every ``max_step_m``.
     """
     f1, f2, f3 = q_from
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
@@ -66,7 +68,7 @@ def path_violation(
         ee = (r * c1, r * s1, z3 + a3 * math.sin(t2 + t3))
         j2 = (a1 * c1, a1 * s1, d1)
         j3 = (r3 * c1, r3 * s1, z3)
-        if not region.pose_safe(j2, j3, ee):
+        if not region.pose_safe(j2, j3, ee) and (include_start or s > 0.0):
             why = region.pose_violation(j2, j3, ee)
             return f"on the way at {s:.0%}: {why}"
         if s >= 1.0 or sweep == 0.0:

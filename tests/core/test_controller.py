@@ -483,3 +483,13 @@ def test_an_absurd_target_velocity_is_a_refusal_not_a_crash():
         )
     run.tick(0.05)  # re-solves run; nothing raises
     assert all(math.isfinite(v) for c in run.commands() for v in c.joints_rad)
+
+
+def test_a_clock_stepping_back_does_not_make_old_attitude_fresh():
+    run = Run().booted()
+    run.level_flight()
+    run.tick(0.6)  # the attitude is now stale
+    run.now -= 500.0  # an injected clock jumps back
+    run.send(move(1, frame=TargetFrame.LEVEL))
+    assert run.updates(1)[-1].refusal is Refusal.STALE_ATTITUDE
+    assert run.ctl.clock_steps_back >= 1

@@ -36,8 +36,15 @@ def main() -> None:
     targets = [(0.002, 0.0, 0.30), (0.10, 0.05, 0.20), (0.05, -0.08, 0.25), (0.12, 0.0, 0.15)]
     n = 2000
     for t in targets:
-        bare = median_us(functools.partial(inverse, arm, *t), n)
-        full = median_us(functools.partial(choose_solution, arm, region, t), n)
+        # Alternate the two so that both see the same machine (load drifts on a shared box).
+        bare_runs, full_runs = [], []
+        for _ in range(REPEATS):
+            bare_runs.append(timeit.timeit(functools.partial(inverse, arm, *t), number=n) / n)
+            full_runs.append(
+                timeit.timeit(functools.partial(choose_solution, arm, region, t), number=n) / n
+            )
+        bare = statistics.median(bare_runs) * 1e6
+        full = statistics.median(full_runs) * 1e6
         print(
             f"target {t}: bare IK {bare:6.2f} us, solve+choose {full:6.2f} us,"
             f" ratio {full / bare:4.2f} (goal <= 3)"

@@ -250,7 +250,7 @@ class PayloadProcess:
             or self.board.next_deadline(now) <= now
         ):
             for report in self.board.poll(now):
-                self._guarded(self._core, now, report_event(report, self._arm))
+                self._guarded(self._board_report, now, report)
         if self.core.next_wakeup_s(now) <= now:
             self._guarded(self._core, now, Tick())
         if self.component.next_due_s <= now:
@@ -352,6 +352,9 @@ class PayloadProcess:
                 self.recorder.mavlink(stamp, packet)
         for event in self.codec.decode(data, packet_boundary=self.transport.is_datagram):
             self._component(now, event)
+
+    def _board_report(self, now: float, report: Report) -> None:
+        self._core(now, report_event(report, self._arm))
 
     def _component(self, now: float, event: ComponentInput) -> None:
         for out in self.component.step(now, event):

@@ -612,16 +612,7 @@ class Controller:
             return target, gravity
         if estimate is None:
             raise RefusedError(Refusal.STALE_ATTITUDE, "attitude stale or missing")
-        gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
-        if frame is TargetFrame.LEVEL:
-            return level_target_to_arm(target, estimate.roll, estimate.pitch, s.mount), gravity
-        position = self._position
-        if position is None or now - self._position_arrival_s > s.position_stale_s:
-            raise RefusedError(Refusal.NO_POSITION, "LOCAL_POSITION_NED stale or missing")
-        arm_target = ned_target_to_arm(
-            target, position.position_ned_m, estimate.roll, estimate.pitch, estimate.yaw, s.mount
-        )
-        return arm_target, gravity
+        return self._to_arm_with(estimate, now, frame, target)
 
     def _choose(self, target_arm: Vec3, gravity: Vec3) -> Choice:
         s = self.settings
@@ -838,6 +829,10 @@ class Controller:
     def _to_arm_with(
         self, estimate: AttitudeEstimate, now: float, frame: TargetFrame, point: Vec3
     ) -> tuple[Vec3, Vec3]:
+        """A LEVEL or LOCAL_NED point in the arm frame, and gravity there, for ``estimate``.
+
+        For LOCAL_NED the vehicle's position is dead-reckoned to when the arm acts.
+        """
         s = self.settings
         gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
         if frame is TargetFrame.LEVEL:

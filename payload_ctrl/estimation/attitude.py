@@ -24,9 +24,9 @@ from payload_ctrl.estimation.angles import (
     quaternion_to_euler,
 )
 from payload_ctrl.estimation.constant_rate import AxisNoise, ConstantRateFilter3
+from payload_ctrl.estimation.facade import FilterFacade
 from payload_ctrl.estimation.gating import (
     DropReason,
-    EstimatorCounters,
     SampleVerdict,
     SequencingConfig,
     require_positive,
@@ -138,7 +138,7 @@ class AttitudeEstimate(NamedTuple):
         return math.acos(max(-1.0, min(1.0, math.cos(self.roll) * math.cos(self.pitch))))
 
 
-class AttitudeFilter:
+class AttitudeFilter(FilterFacade[AttitudeFilterConfig]):
     """Filter of the vehicle's attitude; feed it ``AttitudeSample`` s, ask for estimates.
 
     Parameters
@@ -155,7 +155,7 @@ class AttitudeFilter:
     0.1
     """
 
-    __slots__ = ("_config", "_core")
+    __slots__ = ()
 
     def __init__(self, config: AttitudeFilterConfig | None = None) -> None:
         self._config = config if config is not None else AttitudeFilterConfig()
@@ -164,27 +164,9 @@ class AttitudeFilter:
         )
 
     @property
-    def config(self) -> AttitudeFilterConfig:
-        """The tuning in use."""
-        return self._config
-
-    @property
     def last_sample_time_s(self) -> float | None:
         """Effective vehicle time (s) of the last accepted sample; None before the first."""
         return self._core.time_s
-
-    @property
-    def last_nis(self) -> Vec3:
-        """Normalised innovation squared per axis of the last gated sample (NaN after a reset)."""
-        return self._core.last_nis
-
-    def counters(self) -> EstimatorCounters:
-        """A snapshot of accepted samples, drops per reason and re-initialisations per reason."""
-        return self._core.counters()
-
-    def reset(self) -> None:
-        """Forget the attitude (e.g. the vehicle rebooted); the next sample initialises it."""
-        self._core.reset()
 
     def update(self, sample: AttitudeSample) -> SampleVerdict:
         """Use one attitude sample, or drop it with a reason. Cost: a few microseconds.
@@ -244,18 +226,6 @@ class AttitudeFilter:
             rate_var=rate_var,
             age_s=time_boot_s - self._core.time_s,  # type: ignore[operator]
         )
-
-    def posterior(self) -> tuple[Vec3, Vec3, tuple[Vec3, Vec3, Vec3]] | None:
-        """The filter's state at ``last_sample_time_s``, for logs and consistency checks.
-
-        Returns
-        -------
-        tuple | None
-            ``(angles, rates, covariances)``: angles (rad) and Euler rates (rad/s) of roll, pitch,
-            yaw, and per axis its covariance ``(P00, P01, P11)`` (rad^2, rad^2/s, rad^2/s^2).
-            None before any sample.
-        """
-        return None if self._core.time_s is None else self._core.state()
 
     def latest(self) -> AttitudeEstimate | None:
         """The estimate at the last accepted sample's time; None before any sample."""

@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.constant_rate import AxisNoise, ConstantRateFilter3
+from payload_ctrl.estimation.facade import FilterFacade
 from payload_ctrl.estimation.gating import (
     DropReason,
-    EstimatorCounters,
     SampleVerdict,
     SequencingConfig,
     require_positive,
@@ -109,7 +109,7 @@ class Intercept(NamedTuple):
     iterations: int
 
 
-class TargetTracker:
+class TargetTracker(FilterFacade[TargetTrackConfig]):
     """Constant-velocity tracker of one target in three axes.
 
     Parameters
@@ -118,7 +118,7 @@ class TargetTracker:
         Tuning; the default suits a target drifting at up to ~1 m/s seen at 10-50 Hz.
     """
 
-    __slots__ = ("_config", "_core")
+    __slots__ = ()
 
     def __init__(self, config: TargetTrackConfig | None = None) -> None:
         self._config = config if config is not None else TargetTrackConfig()
@@ -128,27 +128,9 @@ class TargetTracker:
         )
 
     @property
-    def config(self) -> TargetTrackConfig:
-        """The tuning in use."""
-        return self._config
-
-    @property
     def last_update_time_s(self) -> float | None:
         """Time (s) of the last accepted update; None before the first."""
         return self._core.time_s
-
-    @property
-    def last_nis(self) -> Vec3:
-        """Normalised innovation squared per axis of the last gated update."""
-        return self._core.last_nis
-
-    def counters(self) -> EstimatorCounters:
-        """A snapshot of accepted updates, drops and restarts per reason."""
-        return self._core.counters()
-
-    def reset(self) -> None:
-        """Forget the target (a new one is given); the next update starts the track."""
-        self._core.reset()
 
     def update(self, time_s: float, position: Vec3, velocity: Vec3 = _NAN3) -> SampleVerdict:
         """Use one measurement at ``time_s`` (s): ``position`` (m) and ``velocity`` (m/s).
@@ -162,10 +144,6 @@ class TargetTracker:
         if time_s < 0.0:
             return self._core.count_drop(DropReason.OUT_OF_RANGE)
         return self._core.update(time_s, x, y, z, vx, vy, vz)
-
-    def posterior(self) -> tuple[Vec3, Vec3, tuple[Vec3, Vec3, Vec3]] | None:
-        """``(positions, velocities, per-axis (P00, P01, P11))`` at the last update; None before."""
-        return None if self._core.time_s is None else self._core.state()
 
     def predict(self, time_s: float) -> TargetPrediction | None:
         """The target predicted to ``time_s`` (s) without changing the track; None before any.

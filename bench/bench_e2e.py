@@ -55,6 +55,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
+from payload_ctrl.tools.demo import free_udp_port
 
 ARM_COMPID = 50
 MAV_CMD_PAYLOAD_MOVE = 47100
@@ -173,7 +174,7 @@ class Bench:
         self.folder = folder
         self.master, self.slave, self.pty_path = open_pty()
         self.board = BoardEnd(self.master, FirmwareConfig.for_arm().park_ticks)
-        port = _free_udp_port()
+        port = free_udp_port()
         self.autopilot = Peer(1, 1, ("127.0.0.1", port))
         self.gcs = Peer(255, 190, ("127.0.0.1", port))
         self.started_s = now_s()
@@ -268,12 +269,6 @@ class Bench:
             self.proc.wait()
         for fd in (self.master, self.slave):
             os.close(fd)
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def controller_sample(bench: Bench, k: int) -> float | None:
@@ -390,7 +385,7 @@ def in_process_step(folder: Path, samples: int) -> list[float]:
     from payload_ctrl.config import load_config
 
     master, slave, path = open_pty()
-    port = _free_udp_port()
+    port = free_udp_port()
     endpoints = Endpoints(f"udpin:127.0.0.1:{port}", path, folder / "in-process")
     process = PayloadProcess(load_config(None), None, endpoints)
     board = BoardEnd(master, FirmwareConfig.for_arm().park_ticks)

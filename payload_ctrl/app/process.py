@@ -170,7 +170,8 @@ class PayloadProcess:
         self.config = config
         self.core = Controller(controller_settings(config))
         self.params = ParamTable(config, config_path, on_change=self._on_config_change)
-        self.component = MavlinkComponent(component_config(config), self.params)
+        ids = component_config(config)
+        self.component = MavlinkComponent(ids, self.params)
         key = config.mavlink.signing_key_file
         self._key_path = Path(key) if key else None
         signing = (
@@ -180,7 +181,6 @@ class PayloadProcess:
             if self._key_path is not None
             else None
         )
-        ids = component_config(config)
         self.codec = MavlinkCodec(ids.sysid, ids.compid, signing)
         self.transport: MavlinkPort = transport or MavlinkTransport(endpoints.mavlink_url)
         b = config.board

@@ -12,15 +12,10 @@ from typing import Any
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.tools.demo import free_udp_port
 
 COMPID = 50
 MAV_PARAM_TYPE_REAL32 = 9
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Gcs:
@@ -99,7 +94,7 @@ def stop(proc: subprocess.Popen[bytes]) -> None:
 
 @pytest.mark.slow
 def test_a_parameter_set_survives_a_restart_and_a_refused_one_keeps_its_value(process_factory):
-    port = free_port()
+    port = free_udp_port()
     proc = process_factory(port)
     gcs = Gcs(port)
     gcs.wait_for("HEARTBEAT", type=48)
@@ -115,7 +110,7 @@ def test_a_parameter_set_survives_a_restart_and_a_refused_one_keeps_its_value(pr
     stop(proc)
     assert "tilt_limit_deg = 22.5" in process_factory.config.read_text()
 
-    port = free_port()
+    port = free_udp_port()
     process_factory(port)
     gcs = Gcs(port)
     gcs.wait_for("HEARTBEAT", type=48)

@@ -5,7 +5,6 @@ emulated board. Every user-facing function a ground station uses must work throu
 """
 
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,7 @@ import pytest
 
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.mavlink.logread import read_messages
+from payload_ctrl.tools.demo import free_udp_port
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     GRIPPER_GRAB,
@@ -30,12 +30,6 @@ from sitl_scripts.ground_station import (
 )
 
 ACCEPTED, DENIED = 0, 2
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def stop(proc: subprocess.Popen[bytes]) -> None:
@@ -52,7 +46,7 @@ def system(tmp_path: Path) -> Iterator[tuple[GroundStation, Path]]:
     mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
     assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
     board = EmulatedBoard().start()
-    to_router, to_gcs = free_port(), free_port()
+    to_router, to_gcs = free_udp_port(), free_udp_port()
     stem = tmp_path / "run"
     controller = subprocess.Popen(
         [

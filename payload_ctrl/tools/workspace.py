@@ -7,6 +7,7 @@ limits and the work region, *reachable* when IK has any solution at all.
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -15,6 +16,8 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import ArmModel, WorkRegion, feasible_batch, inverse_batch
 
 FloatArray = npt.NDArray[np.float64]
+ALLOWED_STYLE: dict[str, Any] = {"edgecolor": "green", "linewidth": 2}
+KEEP_OUT_STYLE: dict[str, Any] = {"edgecolor": "red", "hatch": "//"}
 
 
 def grid_masks(
@@ -72,28 +75,18 @@ def run(args: argparse.Namespace, arm: ArmModel, region: WorkRegion) -> int:
             vmax=2.2,
             interpolation="nearest",
         )
-        for box in region.allowed:
+        for box, style in [(b, ALLOWED_STYLE) for b in region.allowed] + [
+            (b, KEEP_OUT_STYLE) for b in region.keep_out
+        ]:
+            kind = "allowed" if style is ALLOWED_STYLE else "keep-out"
             ax.add_patch(
                 Rectangle(
                     (box.lo[i], box.lo[j]),
                     box.hi[i] - box.lo[i],
                     box.hi[j] - box.lo[j],
                     fill=False,
-                    edgecolor="green",
-                    linewidth=2,
-                    label=f"allowed {box.name}",
-                )
-            )
-        for box in region.keep_out:
-            ax.add_patch(
-                Rectangle(
-                    (box.lo[i], box.lo[j]),
-                    box.hi[i] - box.lo[i],
-                    box.hi[j] - box.lo[j],
-                    fill=False,
-                    edgecolor="red",
-                    hatch="//",
-                    label=f"keep-out {box.name}",
+                    label=f"{kind} {box.name}",
+                    **style,
                 )
             )
         ax.plot([0.0], [0.0], "k+", markersize=12)

@@ -14,8 +14,10 @@ magnet is never touched on the way out: stopping the process sends nothing.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
+import os
 import select
 import time
 from collections.abc import Callable, Collection
@@ -58,7 +60,7 @@ from payload_ctrl.mavlink.component import (
     ComponentOutput,
     MavlinkComponent,
 )
-from payload_ctrl.mavlink.messages import SysidChanged
+from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.params import ParamTable
 
@@ -210,6 +212,8 @@ class PayloadProcess:
         self.started_s = clock()
         self.unrecorded_bytes = 0
         self.internal_errors = 0
+        self._outbox: list[MavlinkOut] | None = None
+        """MAVLink outputs held back while a datagram is handled (sent after its board frames)."""
         """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         log.info(
             "payload-ctrl up: mavlink %s (sysid %s, compid %d), board %s at %d baud, recording %s",
@@ -294,7 +298,14 @@ class PayloadProcess:
         return set(ready)
 
     def run(self, should_stop: Callable[[], bool]) -> None:
-        """The loop, until ``should_stop()``; then ``close``."""
+        """The loop, until ``should_stop()``; then ``close``.
+
+        What start-up built (modules, configuration, tables) is moved out of the garbage
+        collector's reach first (``gc.freeze``): a full collection then walks only what the loop
+        itself allocates, instead of pausing the loop for the whole heap.
+        """
+        gc.collect()
+        gc.freeze()
         try:
             readable: set[int] | None = None
             while not should_stop():
@@ -343,15 +354,29 @@ class PayloadProcess:
     # ------------------------------------------------------------------ routing
 
     def _mavlink_in(self, now: float, data: bytes) -> None:
-        if self.recorder is not None:
-            stamp = self._wall()
-            packets, rest, skipped = split_mavlink(self._stream_rest + data)
-            self._stream_rest = b"" if self.transport.is_datagram else rest
-            self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
-            for packet in packets:
-                self.recorder.mavlink(stamp, packet)
-        for event in self.codec.decode(data, packet_boundary=self.transport.is_datagram):
-            self._component(now, event)
+        """Handle what arrived: board frames go out first, then the input is recorded and the
+        MAVLink answers are sent (in that order, so the .tlog keeps cause before effect)."""
+        stamp = self._wall() if self.recorder is not None else 0.0
+        outbox: list[MavlinkOut] = []
+        self._outbox = outbox
+        try:
+            for event in self.codec.decode(data, packet_boundary=self.transport.is_datagram):
+                self._component(now, event)
+        finally:
+            self._outbox = None
+            if self.recorder is not None:
+                self._record_input(stamp, data)
+            for out in outbox:
+                self._send_mavlink(now, out)
+
+    def _record_input(self, stamp: float, data: bytes) -> None:
+        """Record the packets of ``data`` (a stream's partial packet waits for its rest)."""
+        assert self.recorder is not None
+        packets, rest, skipped = split_mavlink(self._stream_rest + data)
+        self._stream_rest = b"" if self.transport.is_datagram else rest
+        self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
+        for packet in packets:
+            self.recorder.mavlink(stamp, packet)
 
     def _board_report(self, now: float, report: Report) -> None:
         self._core(now, report_event(report, self._arm))
@@ -366,17 +391,22 @@ class PayloadProcess:
             log.info("system id latched to the autopilot's: %d", out.sysid)
         elif isinstance(out, _TO_CORE):
             self._core(now, out)
+        elif self._outbox is not None:
+            self._outbox.append(out)
         else:
-            try:
-                packet = self.codec.encode(out)
-            except PayloadCtrlError as exc:
-                log.warning("not sent: %s", exc)
-                return
-            self.transport.send(packet)
-            if self.recorder is not None:
-                self.recorder.mavlink(self._wall(), packet)
-            if self.first_heartbeat_s is None and type(out).__name__ == "HeartbeatOut":
-                self.first_heartbeat_s = now - self.started_s
+            self._send_mavlink(now, out)
+
+    def _send_mavlink(self, now: float, out: MavlinkOut) -> None:
+        try:
+            packet = self.codec.encode(out)
+        except PayloadCtrlError as exc:
+            log.warning("not sent: %s", exc)
+            return
+        self.transport.send(packet)
+        if self.recorder is not None:
+            self.recorder.mavlink(self._wall(), packet)
+        if self.first_heartbeat_s is None and isinstance(out, HeartbeatOut):
+            self.first_heartbeat_s = now - self.started_s
 
     def _core(self, now: float, event: InputEvent) -> None:
         outputs = self.core.step(now, event)
@@ -397,6 +427,10 @@ class PayloadProcess:
                 log.error("board command %d not sent: %s", out.seq, exc)
                 return
             self.board.send(frame, now)
+            # Let the kernel's tty worker (and a reader woken on this CPU) run before the
+            # answers are encoded: otherwise the frame sits in the tty buffer until this pass
+            # ends (measured: ~60 us of the datagram-to-UART latency; docs/end-to-end.md).
+            os.sched_yield()
             if self.recorder is not None:
                 self.recorder.board(self._wall(), TO_BOARD, encode(frame))
             return

@@ -44,6 +44,8 @@ log = logging.getLogger(__name__)
 
 SerialFactory = Callable[..., Any]
 """``serial.serial_for_url``-like: ``(url, baudrate=, timeout=, write_timeout=) -> port``."""
+_READ_SIZE = 4096
+"""Bytes taken from a plain port in one read (about 200 STATUS frames)."""
 
 
 @dataclass(slots=True)
@@ -126,7 +128,7 @@ class BoardLink:
         self.last_status_at = -math.inf
         self.last_command: Command | None = None
         self._port: Any = None
-        self._write_fd: int | None = None
+        self._raw_fd: int | None = None
         self._out = bytearray()
         self._next_attempt = -math.inf
         self._backoff = backoff_s
@@ -169,7 +171,7 @@ class BoardLink:
         """Try to open the port now; on success re-send the last command. Returns success."""
         try:
             port = self._factory(self.url, baudrate=self.baud, timeout=0)
-            self._write_fd = _plain_fd(port)
+            self._raw_fd = _plain_fd(port)
             with contextlib.suppress(OSError, serial.SerialException, AttributeError):
                 port.reset_input_buffer()
         except (OSError, serial.SerialException, ValueError) as exc:
@@ -233,11 +235,11 @@ class BoardLink:
         if not self._out or self._port is None:
             return
         try:
-            if self._write_fd is not None:
+            if self._raw_fd is not None:
                 # pyserial's own non-blocking write spins on EAGAIN: write what the port takes
                 # now and keep the rest for the next poll (wants_write)
                 try:
-                    n = os.write(self._write_fd, self._out)
+                    n = os.write(self._raw_fd, self._out)
                 except BlockingIOError:
                     n = 0
             else:
@@ -254,9 +256,22 @@ class BoardLink:
         """Read what has arrived (never blocks) and return the complete reports in it."""
         if self._port is None:
             return []
+        fd = self._raw_fd
         try:
-            waiting = self._port.in_waiting
-            data: bytes = self._port.read(waiting or 1)
+            if fd is not None:
+                # a plain port: one non-blocking read (pyserial's read adds an ioctl and a select)
+                try:
+                    data: bytes = os.read(fd, _READ_SIZE)
+                except BlockingIOError:
+                    return []
+                if not data:
+                    # nothing waiting (pyserial's VMIN=0 termios), unless the descriptor says
+                    # it is readable: then the device is gone (pyserial's own test)
+                    if select.select([fd], [], [], 0)[0]:
+                        raise OSError("device reports readiness to read but returned no data")
+                    return []
+            else:
+                data = self._port.read(self._port.in_waiting or 1)
         except (OSError, serial.SerialException) as exc:
             self.counters.io_errors += 1
             self._lost(now, f"read failed ({exc})")

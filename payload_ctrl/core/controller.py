@@ -565,11 +565,11 @@ class Controller:
     @staticmethod
     def _board_fault(board: BoardStatus) -> str:
         """Why the board's own report is a fault, or '' when it is not."""
-        if any(board.servo_errors):
+        e1, e2, e3 = board.servo_errors
+        if e1 or e2 or e3:
             return f"servo errors {list(board.servo_errors)}"
-        if board.flags & StatusFlags.SERVO_TIMEOUT or not all(
-            math.isfinite(v) for v in board.joints_rad
-        ):
+        q1, q2, q3 = board.joints_rad
+        if board.flags & StatusFlags.SERVO_TIMEOUT or not math.isfinite(q1 + q2 + q3):
             return "a servo does not answer"
         return ""
 

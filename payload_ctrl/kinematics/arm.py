@@ -93,6 +93,10 @@ class ArmModel:
     """Effective limits (rad) per joint, cached: the hot path reads them on every candidate."""
     inverse_speeds_s_rad: tuple[float, float, float] = field(init=False, repr=False, compare=False)
     """1 / max_speed_rad_s per joint, cached for travel times."""
+    lengths_m: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+    """``(a1, d1, a2, a3)`` (m), cached: the hot paths unpack them in one step."""
+    max_speeds_rad_s: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+    """Each joint's speed limit (rad/s), cached."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "limits", tuple(j.effective_limits_rad() for j in self.joints))
@@ -100,6 +104,10 @@ class ArmModel:
             if not (math.isfinite(joint.max_speed_rad_s) and joint.max_speed_rad_s > 0.0):
                 raise InvalidInputError(f"joint {i}: speed limit must be positive")
         j1, j2, j3 = self.joints
+        object.__setattr__(self, "lengths_m", (j1.a_m, j1.d_m, j2.a_m, j3.a_m))
+        object.__setattr__(
+            self, "max_speeds_rad_s", (j1.max_speed_rad_s, j2.max_speed_rad_s, j3.max_speed_rad_s)
+        )
         object.__setattr__(
             self,
             "inverse_speeds_s_rad",
@@ -111,19 +119,19 @@ class ArmModel:
 
     @property
     def a1(self) -> float:
-        return self.joints[0].a_m
+        return self.lengths_m[0]
 
     @property
     def d1(self) -> float:
-        return self.joints[0].d_m
+        return self.lengths_m[1]
 
     @property
     def a2(self) -> float:
-        return self.joints[1].a_m
+        return self.lengths_m[2]
 
     @property
     def a3(self) -> float:
-        return self.joints[2].a_m
+        return self.lengths_m[3]
 
     def within_limits(self, q: tuple[float, float, float]) -> int:
         """0 when every joint is inside its effective limits, else the first bad joint (1..3)."""

@@ -175,7 +175,7 @@ def choose_solution(
 
     (lo1, hi1), (lo2, hi2), (lo3, hi3) = arm.limits
     w1, w2, w3 = arm.inverse_speeds_s_rad
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    a1, d1, a2, a3 = arm.lengths_m
     cos, sin, acos = math.cos, math.sin, math.acos
     chosen, joint_limit, in_region = Verdict.CHOSEN, Verdict.JOINT_LIMIT, Verdict.REGION
     # One pass builds every candidate; only the valid ones are rebuilt once the best is known.

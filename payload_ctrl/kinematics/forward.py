@@ -30,7 +30,7 @@ def forward(arm: ArmModel, q: Vec3) -> ArmPose:
     """Positions (m) of joint 2, joint 3 and the magnet for joint angles ``q`` (rad)."""
     t1, t2, t3 = q
     c1, s1 = math.cos(t1), math.sin(t1)
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    a1, d1, a2, a3 = arm.lengths_m
     r3 = a1 + a2 * math.cos(t2)  # eq. 3.14
     z3 = d1 + a2 * math.sin(t2)
     r = r3 + a3 * math.cos(t2 + t3)  # eq. 3.10

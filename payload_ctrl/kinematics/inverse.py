@@ -87,7 +87,7 @@ def solve_raw(
     arm: ArmModel, x: float, y: float, z: float, t1_hint: float = 0.0
 ) -> list[tuple[float, float, float, str]]:
     """``inverse`` as plain tuples ``(t1, t2, t3, label)``: the hot path of the solution choice."""
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    a1, d1, a2, a3 = arm.lengths_m
     h = z - d1
     rho = math.sqrt(x * x + y * y)
     t1a = _wrap_pi(t1_hint if rho < AXIS_EPS_M else math.atan2(y, x))
@@ -148,7 +148,7 @@ def inverse_batch(
     """
     p = np.asarray(points, dtype=np.float64)
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    a1, d1, a2, a3 = arm.lengths_m
     n = p.shape[0]
     h = z - d1
     rho = np.hypot(x, y)

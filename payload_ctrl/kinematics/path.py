@@ -30,7 +30,7 @@ def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
     base axis every point is within ``a1 + a2 + a3``, from joint 2's within ``a2 + a3``, from
     joint 3's within ``a3``.
     """
-    a1, a2, a3 = arm.a1, arm.a2, arm.a3
+    a1, _, a2, a3 = arm.lengths_m
     return (a1 + a2 + a3) * abs(dq[0]) + (a2 + a3) * abs(dq[1]) + a3 * abs(dq[2])
 
 
@@ -53,23 +53,38 @@ def path_violation(
     """
     f1, f2, f3 = q_from
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
-    sweep = sweep_rate_m(arm, (d_1, d_2, d_3))
-    a1, d1, a2, a3 = arm.a1, arm.d1, arm.a2, arm.a3
+    a1, d1, a2, a3 = arm.lengths_m
+    sweep = (a1 + a2 + a3) * abs(d_1) + (a2 + a3) * abs(d_2) + a3 * abs(d_3)  # sweep_rate_m
     box = region.single_box_bounds
-    steps = max(1, math.ceil(sweep / max_step_m))
+    if box is not None and not math.isfinite(sweep + f1 + f2 + f3):
+        box = None  # the margin arithmetic below needs finite poses; the general check says why
+    cos, sin = math.cos, math.sin
+    steps = max(1, math.ceil(sweep / max_step_m)) if math.isfinite(sweep) else 1
     s = 0.0
     k = 0
     while True:
         t1, t2, t3 = f1 + s * d_1, f2 + s * d_2, f3 + s * d_3
-        c1, s1 = math.cos(t1), math.sin(t1)
-        r3 = a1 + a2 * math.cos(t2)
-        z3 = d1 + a2 * math.sin(t2)
-        r = r3 + a3 * math.cos(t2 + t3)
-        ee = (r * c1, r * s1, z3 + a3 * math.sin(t2 + t3))
-        j2 = (a1 * c1, a1 * s1, d1)
-        j3 = (r3 * c1, r3 * s1, z3)
-        if not region.pose_safe(j2, j3, ee) and (include_start or s > 0.0):
-            why = region.pose_violation(j2, j3, ee)
+        c1, s1 = cos(t1), sin(t1)
+        r3 = a1 + a2 * cos(t2)
+        z3 = d1 + a2 * sin(t2)
+        r = r3 + a3 * cos(t2 + t3)
+        ex, ey, ez = r * c1, r * s1, z3 + a3 * sin(t2 + t3)
+        jx, jy = r3 * c1, r3 * s1  # joint 3 (its z is z3)
+        kx, ky = a1 * c1, a1 * s1  # joint 2 (its z is d1)
+        if box is None:
+            safe = region.pose_safe((kx, ky, d1), (jx, jy, z3), (ex, ey, ez))
+        else:
+            x0, y0, z0, x1, y1, z1 = box
+            # how far inside the box the closest of the three points is (< 0: outside);
+            # for one convex box the pose is safe exactly when this is >= 0
+            margin = min(
+                ex - x0, x1 - ex, ey - y0, y1 - ey, ez - z0, z1 - ez,
+                jx - x0, x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,
+                kx - x0, x1 - kx, ky - y0, y1 - ky, d1 - z0, z1 - d1,
+            )  # fmt: skip
+            safe = margin >= 0.0
+        if not safe and (include_start or s > 0.0):
+            why = region.pose_violation((kx, ky, d1), (jx, jy, z3), (ex, ey, ez))
             return f"on the way at {s:.0%}: {why}"
         if s >= 1.0 or sweep == 0.0:
             return None
@@ -77,12 +92,6 @@ def path_violation(
             k += 1
             s = k / steps
             continue
-        x0, y0, z0, x1, y1, z1 = box
-        margin = min(
-            ee[0] - x0, x1 - ee[0], ee[1] - y0, y1 - ee[1], ee[2] - z0, z1 - ee[2],
-            j3[0] - x0, x1 - j3[0], j3[1] - y0, y1 - j3[1], j3[2] - z0, z1 - j3[2],
-            j2[0] - x0, x1 - j2[0], j2[1] - y0, y1 - j2[1], j2[2] - z0, z1 - j2[2],
-        )  # fmt: skip
         s = min(1.0, s + max(margin, max_step_m) / sweep)
 
 
@@ -93,11 +102,12 @@ def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:
     but never below one servo speed unit.
     """
     duration = arm.travel_time_s(q_from, q_to)
-    limits = [j.max_speed_rad_s for j in arm.joints]
+    v1, v2, v3 = arm.max_speeds_rad_s
     if duration <= 0.0:
-        return (limits[0], limits[1], limits[2])
-    speeds = [
-        min(limit, max(MIN_SPEED_RAD_S, abs(b - a) / duration))
-        for a, b, limit in zip(q_from, q_to, limits, strict=True)
-    ]
-    return (speeds[0], speeds[1], speeds[2])
+        return (v1, v2, v3)
+    lowest = MIN_SPEED_RAD_S
+    return (
+        min(v1, max(lowest, abs(q_to[0] - q_from[0]) / duration)),
+        min(v2, max(lowest, abs(q_to[1] - q_from[1]) / duration)),
+        min(v3, max(lowest, abs(q_to[2] - q_from[2]) / duration)),
+    )

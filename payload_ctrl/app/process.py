@@ -44,6 +44,7 @@ from payload_ctrl.core.events import (
     MoveRequest,
     OutputEvent,
     ParkRequest,
+    RequestState,
     RequestUpdate,
     StatusText,
     StopRequest,
@@ -76,15 +77,9 @@ MAX_READS_PER_STEP = 64
 DROP_LOG_PERIOD_S = 5.0
 """Board-link drops are logged when they grow, at most this often (s), and once more at exit."""
 
-_TO_CORE = (
-    AttitudeSample,
-    VehiclePosition,
-    TargetUpdate,
-    MoveRequest,
-    ParkRequest,
-    StopRequest,
-    MagnetRequest,
-)
+_CORE_REQUESTS = (MoveRequest, ParkRequest, StopRequest, MagnetRequest)
+"""Commands for the core: each is answered through the component."""
+_TO_CORE = (AttitudeSample, VehiclePosition, TargetUpdate, *_CORE_REQUESTS)
 _FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
 
 
@@ -389,6 +384,16 @@ class PayloadProcess:
         if isinstance(out, SysidChanged):
             self.codec.sysid = out.sysid
             log.info("system id latched to the autopilot's: %d", out.sysid)
+        elif isinstance(out, _CORE_REQUESTS):
+            try:
+                self._core(now, out)
+            except Exception:
+                # the command is answered (FAILED), not left running until its timeout
+                failed = RequestUpdate(
+                    out.request_id, RequestState.FAILED, text="internal error (logged)"
+                )
+                self._component(now, failed)
+                raise
         elif isinstance(out, _TO_CORE):
             self._core(now, out)
         elif self._outbox is not None:

@@ -10,10 +10,12 @@ with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge ove
 from __future__ import annotations
 
 import hashlib
+import inspect
 import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from pymavlink import mavutil
@@ -200,23 +202,8 @@ class MavlinkCodec:
             self._mav.signing.allow_unsigned_callback = self._mav.allow_unsigned
             self._mav.signing_required = signing.required
             self.signing_required = signing.required
-        self._vehicle_decoders: dict[int, Callable[[Any], DecodedEvent]] = {
-            dialect.MAVLINK_MSG_ID_ATTITUDE: _attitude,
-            dialect.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
-            dialect.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: _autopilot_state,
-            dialect.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position,
-        }
-        """Vehicle data: the core's events, which carry no sender."""
-        self._decoders: dict[int, Callable[[Any, Requester], DecodedEvent]] = {
-            dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
-            dialect.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
-            dialect.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
-            dialect.MAVLINK_MSG_ID_COMMAND_ACK: _command_ack,
-            dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
-            dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
-            dialect.MAVLINK_MSG_ID_PARAM_SET: _param_set,
-            dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET: _arm_target,
-        }
+        self._vehicle_decoders = _VEHICLE_DECODERS
+        self._decoders = _DECODERS
         self._encoders: dict[type, Callable[[Any], Any]] = {
             HeartbeatOut: self._encode_heartbeat,
             CommandAckOut: self._encode_command_ack,
@@ -260,43 +247,59 @@ class MavlinkCodec:
         Packets the component has no use for are counted in ``counters.ignored``; every packet or
         byte run that could not be accepted yields a :class:`LinkDrop` (and is counted).
         """
-        events: list[DecodedEvent] = []
         mav = self._mav
         messages = mav.parse_buffer(data) if data else None
-        if messages:
-            counters = self.counters
-            counters.packets += len(messages)  # drops are taken off again below
-            vehicle_decoders = self._vehicle_decoders
-            vehicle_compid = self.vehicle_compid
-            decoders = self._decoders
-            sources = self._sources
-            for msg in messages:
-                header = msg._header
-                msg_id = header.msgId
-                vehicle_decoder = vehicle_decoders.get(msg_id)
-                if vehicle_decoder is not None:
-                    if header.srcComponent == vehicle_compid and header.srcSystem == mav.srcSystem:
-                        events.append(vehicle_decoder(msg))
-                    else:
-                        counters.foreign_vehicle_data += 1
-                    continue
-                decoder = decoders.get(msg_id)
-                if decoder is not None:
-                    key = (header.srcSystem, header.srcComponent)
-                    source = sources.get(key)
-                    if source is None:
-                        source = self._source(key)
-                    events.append(decoder(msg, source))
-                elif msg_id >= 0:
-                    counters.ignored += 1
-                else:
-                    counters.packets -= 1
-                    events.append(self._drop(msg))
+        packets: list[tuple[int, int, int, Any]] = []
+        for msg in messages or ():
+            header = msg._header
+            msg_id = header.msgId
+            values = _FIELDS.get(msg_id)
+            fields = msg if values is None else values(msg)
+            packets.append((msg_id, header.srcSystem, header.srcComponent, fields))
+        events = self._deliver(packets)
         if packet_boundary and len(mav.buf) > mav.buf_index:
             mav.buf = bytearray()
             mav.buf_index = 0
             mav.expected_length = dialect.HEADER_LEN_V1 + 2
             events.append(self._count("garbage"))
+        return events
+
+    def _deliver(self, packets: list[tuple[int, int, int, Any]]) -> list[DecodedEvent]:
+        """The events of parsed packets, and their counts.
+
+        Each packet is (message id, sender's sysid, sender's compid, fields): for the messages we
+        decode their field values in declared order (as :data:`_FIELDS` takes them off a
+        pymavlink message); else the pymavlink message (a negative id: pymavlink's bad data, a
+        drop).
+        """
+        events: list[DecodedEvent] = []
+        counters = self.counters
+        counters.packets += len(packets)  # drops are taken off again below
+        vehicle_decoders = self._vehicle_decoders
+        vehicle_compid = self.vehicle_compid
+        our_sysid = self._mav.srcSystem
+        decoders = self._decoders
+        sources = self._sources
+        for msg_id, src_system, src_component, fields in packets:
+            vehicle_decoder = vehicle_decoders.get(msg_id)
+            if vehicle_decoder is not None:
+                if src_component == vehicle_compid and src_system == our_sysid:
+                    events.append(vehicle_decoder(*fields))
+                else:
+                    counters.foreign_vehicle_data += 1
+                continue
+            decoder = decoders.get(msg_id)
+            if decoder is not None:
+                key = (src_system, src_component)
+                source = sources.get(key)
+                if source is None:
+                    source = self._source(key)
+                events.append(decoder(source, *fields))
+            elif msg_id >= 0:
+                counters.ignored += 1
+            else:
+                counters.packets -= 1
+                events.append(self._drop(fields))
         return events
 
     def _source(self, key: tuple[int, int]) -> Requester:
@@ -407,10 +410,6 @@ def _euler_or_nan(w: float, x: float, y: float, z: float) -> tuple[float, float,
         return (math.nan, math.nan, math.nan)
 
 
-def _heartbeat(msg: Any, source: Requester) -> HeartbeatSeen:
-    return HeartbeatSeen(source, msg.type, msg.autopilot, msg.system_status)
-
-
 def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple[Callable[[Any, Any], None], ...]:
     """Setters of the slots ``names`` of the frozen, slotted dataclass ``cls``, in that order.
 
@@ -433,110 +432,259 @@ _NEW = object.__new__
 )  # fmt: skip
 
 
-def _attitude(msg: Any) -> AttitudeSample:
+# Each decoder takes its message's fields, by the dialect's names and in its declared order (the
+# senders' decoders take the sender first); _checked_decoders holds them to it at import.
+
+
+def _attitude(
+    time_boot_ms: int,
+    roll: float,
+    pitch: float,
+    yaw: float,
+    rollspeed: float,
+    pitchspeed: float,
+    yawspeed: float,
+) -> AttitudeSample:
     sample: AttitudeSample = _NEW(AttitudeSample)
-    _AT_T(sample, msg.time_boot_ms * 1e-3)
-    _AT_ROLL(sample, msg.roll)
-    _AT_PITCH(sample, msg.pitch)
-    _AT_YAW(sample, msg.yaw)
-    _AT_P(sample, msg.rollspeed)
-    _AT_Q(sample, msg.pitchspeed)
-    _AT_R(sample, msg.yawspeed)
+    _AT_T(sample, time_boot_ms * 1e-3)
+    _AT_ROLL(sample, roll)
+    _AT_PITCH(sample, pitch)
+    _AT_YAW(sample, yaw)
+    _AT_P(sample, rollspeed)
+    _AT_Q(sample, pitchspeed)
+    _AT_R(sample, yawspeed)
     _AT_DELAY(sample, 0.0)
     _AT_SOURCE(sample, "ATTITUDE")
     return sample
 
 
-def _attitude_quaternion(msg: Any) -> AttitudeSample:
-    roll, pitch, yaw = _euler_or_nan(msg.q1, msg.q2, msg.q3, msg.q4)
+def _attitude_quaternion(
+    time_boot_ms: int,
+    q1: float,
+    q2: float,
+    q3: float,
+    q4: float,
+    rollspeed: float,
+    pitchspeed: float,
+    yawspeed: float,
+    repr_offset_q: list[float],
+) -> AttitudeSample:
+    roll, pitch, yaw = _euler_or_nan(q1, q2, q3, q4)
     return AttitudeSample(
-        msg.time_boot_ms * 1e-3,
+        time_boot_ms * 1e-3,
         roll,
         pitch,
         yaw,
-        msg.rollspeed,
-        msg.pitchspeed,
-        msg.yawspeed,
+        rollspeed,
+        pitchspeed,
+        yawspeed,
         source="ATTITUDE_QUATERNION",
     )
 
 
-def _autopilot_state(msg: Any) -> AttitudeSample:
-    w, x, y, z = msg.q
+def _autopilot_state(
+    target_system: int,
+    target_component: int,
+    time_boot_us: int,
+    q: list[float],
+    q_estimated_delay_us: int,
+    vx: float,
+    vy: float,
+    vz: float,
+    v_estimated_delay_us: int,
+    feed_forward_angular_velocity_z: float,
+    estimator_status: int,
+    landed_state: int,
+    angular_velocity_z: float,
+) -> AttitudeSample:
+    w, x, y, z = q
     roll, pitch, yaw = _euler_or_nan(w, x, y, z)
     return AttitudeSample(
-        msg.time_boot_us * 1e-6,
+        time_boot_us * 1e-6,
         roll,
         pitch,
         yaw,
-        yaw_rate=msg.angular_velocity_z,
-        delay_s=msg.q_estimated_delay_us * 1e-6,
+        yaw_rate=angular_velocity_z,
+        delay_s=q_estimated_delay_us * 1e-6,
         source="AUTOPILOT_STATE_FOR_GIMBAL_DEVICE",
     )
 
 
-def _local_position(msg: Any) -> VehiclePosition:
-    return VehiclePosition(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+def _local_position(
+    time_boot_ms: int, x: float, y: float, z: float, vx: float, vy: float, vz: float
+) -> VehiclePosition:
+    return VehiclePosition(time_boot_ms * 1e-3, (x, y, z), (vx, vy, vz))
 
 
-def _command_long(msg: Any, source: Requester) -> CommandEnvelope:
+def _heartbeat(
+    source: Requester,
+    type: int,
+    autopilot: int,
+    base_mode: int,
+    custom_mode: int,
+    system_status: int,
+    mavlink_version: int,
+) -> HeartbeatSeen:
+    return HeartbeatSeen(source, type, autopilot, system_status)
+
+
+def _command_long(
+    source: Requester,
+    target_system: int,
+    target_component: int,
+    command: int,
+    confirmation: int,
+    param1: float,
+    param2: float,
+    param3: float,
+    param4: float,
+    param5: float,
+    param6: float,
+    param7: float,
+) -> CommandEnvelope:
     return CommandEnvelope(
         source,
-        msg.target_system,
-        msg.target_component,
-        msg.command,
-        (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7),
-        msg.confirmation,
+        target_system,
+        target_component,
+        command,
+        (param1, param2, param3, param4, param5, param6, param7),
+        confirmation,
     )
 
 
-def _command_int(msg: Any, source: Requester) -> CommandEnvelope:
+def _command_int(
+    source: Requester,
+    target_system: int,
+    target_component: int,
+    frame: int,
+    command: int,
+    current: int,
+    autocontinue: int,
+    param1: float,
+    param2: float,
+    param3: float,
+    param4: float,
+    x: int,
+    y: int,
+    z: float,
+) -> CommandEnvelope:
     return CommandEnvelope(
         source,
-        msg.target_system,
-        msg.target_component,
-        msg.command,
-        (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z),
+        target_system,
+        target_component,
+        command,
+        (param1, param2, param3, param4, float(x), float(y), z),
         0,
-        msg.frame,
+        frame,
     )
 
 
-def _command_ack(msg: Any, source: Requester) -> CommandAckSeen:
-    return CommandAckSeen(source, msg.target_system, msg.target_component, msg.command, msg.result)
+def _command_ack(
+    source: Requester,
+    command: int,
+    result: int,
+    progress: int,
+    result_param2: int,
+    target_system: int,
+    target_component: int,
+) -> CommandAckSeen:
+    return CommandAckSeen(source, target_system, target_component, command, result)
 
 
-def _param_request_list(msg: Any, source: Requester) -> ParamRequestList:
-    return ParamRequestList(source, msg.target_system, msg.target_component)
+def _param_request_list(
+    source: Requester, target_system: int, target_component: int
+) -> ParamRequestList:
+    return ParamRequestList(source, target_system, target_component)
 
 
-def _param_request_read(msg: Any, source: Requester) -> ParamRequestRead:
-    return ParamRequestRead(
-        source, msg.target_system, msg.target_component, _text(msg.param_id), msg.param_index
-    )
+def _param_request_read(
+    source: Requester, target_system: int, target_component: int, param_id: Any, param_index: int
+) -> ParamRequestRead:
+    return ParamRequestRead(source, target_system, target_component, _text(param_id), param_index)
 
 
-def _param_set(msg: Any, source: Requester) -> ParamSet:
+def _param_set(
+    source: Requester,
+    target_system: int,
+    target_component: int,
+    param_id: Any,
+    param_value: float,
+    param_type: int,
+) -> ParamSet:
     return ParamSet(
-        source,
-        msg.target_system,
-        msg.target_component,
-        _text(msg.param_id),
-        msg.param_value,
-        msg.param_type,
+        source, target_system, target_component, _text(param_id), param_value, param_type
     )
 
 
-def _arm_target(msg: Any, source: Requester) -> TargetReceived:
+def _arm_target(
+    source: Requester,
+    time_boot_ms: int,
+    target_system: int,
+    target_component: int,
+    frame: int,
+    x: float,
+    y: float,
+    z: float,
+    vx: float,
+    vy: float,
+    vz: float,
+) -> TargetReceived:
     return TargetReceived(
         source,
-        msg.target_system,
-        msg.target_component,
-        msg.frame,
-        (msg.x, msg.y, msg.z),
-        (msg.vx, msg.vy, msg.vz),
-        msg.time_boot_ms * 1e-3,
+        target_system,
+        target_component,
+        frame,
+        (x, y, z),
+        (vx, vy, vz),
+        time_boot_ms * 1e-3,
     )
+
+
+def _checked_decoders(
+    decoders: dict[int, Callable[..., DecodedEvent]], *leading: str
+) -> dict[int, Callable[..., DecodedEvent]]:
+    """``decoders``, each checked to take ``leading`` and then its message's fields by name in
+    declared order: a dialect whose fields changed stops the import instead of shifting values."""
+    for msg_id, decoder in decoders.items():
+        expected = [*leading, *dialect.mavlink_map[msg_id].fieldnames]
+        names = list(inspect.signature(decoder).parameters)
+        if names != expected:
+            raise TypeError(f"{decoder.__name__} takes {names}, message {msg_id} has {expected}")
+    return decoders
+
+
+def _field_values(msg_id: int) -> Callable[[Any], tuple[Any, ...]]:
+    """The field values of a pymavlink message of ``msg_id``, in declared order."""
+    names = dialect.mavlink_map[msg_id].fieldnames
+    get = attrgetter(*names)
+    return get if len(names) > 1 else lambda msg: (get(msg),)
+
+
+_VEHICLE_DECODERS = _checked_decoders(
+    {
+        dialect.MAVLINK_MSG_ID_ATTITUDE: _attitude,
+        dialect.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion,
+        dialect.MAVLINK_MSG_ID_AUTOPILOT_STATE_FOR_GIMBAL_DEVICE: _autopilot_state,
+        dialect.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position,
+    }
+)
+"""Vehicle data: the core's events, which carry no sender."""
+_DECODERS = _checked_decoders(
+    {
+        dialect.MAVLINK_MSG_ID_HEARTBEAT: _heartbeat,
+        dialect.MAVLINK_MSG_ID_COMMAND_LONG: _command_long,
+        dialect.MAVLINK_MSG_ID_COMMAND_INT: _command_int,
+        dialect.MAVLINK_MSG_ID_COMMAND_ACK: _command_ack,
+        dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: _param_request_list,
+        dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
+        dialect.MAVLINK_MSG_ID_PARAM_SET: _param_set,
+        dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET: _arm_target,
+    },
+    "source",
+)
+"""Messages from a sender: events that carry it (a :class:`Requester`)."""
+_FIELDS = {msg_id: _field_values(msg_id) for msg_id in (*_VEHICLE_DECODERS, *_DECODERS)}
+"""Field values off a pymavlink message, for the decoders (the pymavlink path)."""
 
 
 # ---------------------------------------------------------------- transport

@@ -2,9 +2,10 @@
 
 The dialect is imported explicitly (``mavlink_defs.generated.payload_ctrl``, wire protocol 2.0);
 nothing here reads pymavlink's dialect environment variables, and no ``MAVLink_*_message`` leaves
-this module. :class:`MavlinkCodec` is sans-I/O (it parses with ``MAVLink.parse_buffer`` and packs
-with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge over
-``mavutil.mavlink_connection`` that moves raw bytes only.
+this module. :class:`MavlinkCodec` is sans-I/O (it parses with ``MAVLink.parse_buffer``, or plain
+datagrams with the lean reader of :mod:`payload_ctrl.mavlink.lean` built on the dialect's own
+tables, and packs with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge
+over ``mavutil.mavlink_connection`` that moves raw bytes only.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import quaternion_to_euler
+from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, read_datagram
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -215,6 +217,7 @@ class MavlinkCodec:
             NamedValueFloatOut: self._encode_named_float,
             DebugVectOut: self._encode_debug_vect,
         }
+        self._lean = _LEAN
 
     # ------------------------------------------------------------ identity and signing
 
@@ -246,10 +249,37 @@ class MavlinkCodec:
 
         Packets the component has no use for are counted in ``counters.ignored``; every packet or
         byte run that could not be accepted yields a :class:`LinkDrop` (and is counted).
+
+        A datagram (``packet_boundary=True``) on an unsigned link, with no partial packet
+        buffered, whose packets are all plain MAVLink 2 packets of the messages in the lean table
+        (:mod:`payload_ctrl.mavlink.lean`) with a correct CRC, is read without pymavlink's parser;
+        anything else goes through pymavlink (:meth:`_decode_reference`). Events and counters are
+        the same either way. The one difference: the lean path leaves pymavlink's own link
+        statistics (``total_packets_received``, ``total_bytes_received``...) as they were, and
+        nothing in payload-ctrl reads them.
         """
         mav = self._mav
+        if (
+            packet_boundary
+            and self._lean
+            and len(mav.buf) == mav.buf_index  # no partial packet waits in pymavlink's parser
+            and mav.signing.secret_key is None
+        ):
+            packets = read_datagram(data, self._lean)
+            if packets is not None:
+                # pymavlink's parser statistics (total_packets_received, total_bytes_received,
+                # signing.sig_count...) do not see these packets: nothing in payload-ctrl reads
+                # them (and neither path tracks sequence numbers).
+                return self._deliver(packets)
+        return self._decode_reference(data, packet_boundary=packet_boundary)
+
+    def _decode_reference(
+        self, data: bytes, *, packet_boundary: bool = False
+    ) -> list[DecodedEvent]:
+        """:meth:`decode` through pymavlink's parser (for any input)."""
+        mav = self._mav
         messages = mav.parse_buffer(data) if data else None
-        packets: list[tuple[int, int, int, Any]] = []
+        packets: list[ParsedPacket] = []
         for msg in messages or ():
             header = msg._header
             msg_id = header.msgId
@@ -264,13 +294,13 @@ class MavlinkCodec:
             events.append(self._count("garbage"))
         return events
 
-    def _deliver(self, packets: list[tuple[int, int, int, Any]]) -> list[DecodedEvent]:
-        """The events of parsed packets, and their counts.
+    def _deliver(self, packets: list[ParsedPacket]) -> list[DecodedEvent]:
+        """The events of parsed packets, and their counts: one logic for both parsers.
 
         Each packet is (message id, sender's sysid, sender's compid, fields): for the messages we
-        decode their field values in declared order (as :data:`_FIELDS` takes them off a
-        pymavlink message); else the pymavlink message (a negative id: pymavlink's bad data, a
-        drop).
+        decode their field values in declared order (as the lean reader gives them, and as
+        :data:`_FIELDS` takes them off a pymavlink message); else the pymavlink message (a
+        negative id: pymavlink's bad data, a drop).
         """
         events: list[DecodedEvent] = []
         counters = self.counters
@@ -685,6 +715,9 @@ _DECODERS = _checked_decoders(
 """Messages from a sender: events that carry it (a :class:`Requester`)."""
 _FIELDS = {msg_id: _field_values(msg_id) for msg_id in (*_VEHICLE_DECODERS, *_DECODERS)}
 """Field values off a pymavlink message, for the decoders (the pymavlink path)."""
+_LEAN = lean_table([*_VEHICLE_DECODERS, *_DECODERS])
+"""The messages a datagram may hold to be read without pymavlink (see ``MavlinkCodec.decode``):
+those we decode that have no char field."""
 
 
 # ---------------------------------------------------------------- transport

@@ -1,0 +1,145 @@
+"""A lean reader of whole MAVLink 2 datagrams, for the codec's fast path.
+
+:func:`read_datagram` takes a datagram apart without pymavlink's byte-by-byte parser when every
+packet in it is plain: MAVLink 2, unsigned (incompat_flags 0), whole, of a message in the table
+and with a correct CRC. Anything else gives None and the caller hands the datagram to pymavlink.
+
+The wire layout comes from the generated dialect classes (``unpacker``, ``orders``, ``lengths``,
+``crc_extra``, ``fieldnames``), the CRC from the function the generated ``x25crc`` uses
+(``fastcrc``'s MCRF4XX), and the payload handling copies pymavlink's ``MAVLink.decode``:
+a truncated payload is zero-padded to the unpacker's size, a longer one cut to it, and a
+message is its field values in declared order (an array field of length > 1 as a list), the
+values a pymavlink message of it holds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from functools import cache
+from operator import itemgetter
+from typing import Any, NamedTuple
+
+from mavlink_defs.generated import payload_ctrl as dialect
+
+_MAGIC = dialect.PROTOCOL_MARKER_V2
+_HEADER_LEN = dialect.HEADER_LEN_V2
+_CRC_LEN = 2
+_SHORTEST = _HEADER_LEN + _CRC_LEN
+_CRC_INITIAL = 0xFFFF
+
+_crc: Callable[[Any, int], int] | None = dialect.mcrf4xx
+"""The generated module's CRC (None when fastcrc is missing: then there is no fast path)."""
+
+ParsedPacket = tuple[int, int, int, Any]
+"""A parsed packet: message id, sender's system id, sender's component id, field values."""
+
+
+class Layout(NamedTuple):
+    """How one message id is read off the wire."""
+
+    crc_extra: bytes
+    """The message's CRC_EXTRA byte."""
+    size: int
+    """The payload size of the full message (with extensions)."""
+    unpack_from: Callable[[Any, int], tuple[Any, ...]]
+    """The dialect unpacker's ``unpack_from``: wire order, ``size`` bytes."""
+    unpack: Callable[[bytes], tuple[Any, ...]]
+    """The dialect unpacker's ``unpack``."""
+    fields: Callable[[tuple[Any, ...]], Sequence[Any]]
+    """The unpacked wire tuple -> the field values in declared order (arrays as lists)."""
+
+
+def _in_a_tuple(get: Callable[[tuple[Any, ...]], Any]) -> Callable[[tuple[Any, ...]], Any]:
+    return lambda wire: (get(wire),)
+
+
+def _in_declared_order(cls: Any) -> Callable[[tuple[Any, ...]], Sequence[Any]]:
+    """pymavlink's field reordering in ``MAVLink.decode``, for the message class ``cls``."""
+    lengths: list[int] = list(cls.lengths)  # by wire position
+    picks: list[int | slice] = []
+    arrays: list[int] = []
+    for declared, wire in enumerate(cls.orders):
+        start = sum(lengths[:wire])  # the field's first element in the unpacked tuple
+        if lengths[wire] == 1:
+            picks.append(start)
+        else:
+            picks.append(slice(start, start + lengths[wire]))
+            arrays.append(declared)
+    pick: Callable[[tuple[Any, ...]], Any] = itemgetter(*picks)
+    if len(picks) == 1:  # itemgetter of one item gives the item, not a 1-tuple
+        pick = _in_a_tuple(pick)
+    if not arrays:
+        return pick
+
+    def with_arrays(wire: tuple[Any, ...]) -> list[Any]:
+        values = list(pick(wire))
+        for index in arrays:
+            values[index] = list(values[index])
+        return values
+
+    return with_arrays
+
+
+@cache
+def layout(msg_id: int) -> Layout | None:
+    """The lean layout of ``msg_id``; None when pymavlink must read it (unknown id, a char field,
+    bytes in the wire format, or no fastcrc)."""
+    cls = dialect.mavlink_map.get(msg_id)
+    if cls is None or _crc is None or "char" in cls.fieldtypes:
+        return None
+    unpacker = cls.unpacker
+    if any(code in unpacker.format for code in "sc"):  # bytes: pymavlink strips them
+        return None
+    return Layout(
+        bytes([cls.crc_extra]),
+        unpacker.size,
+        unpacker.unpack_from,
+        unpacker.unpack,
+        _in_declared_order(cls),
+    )
+
+
+def lean_table(msg_ids: Iterable[int]) -> dict[int, Layout]:
+    """The layouts of those of ``msg_ids`` that the lean reader can take."""
+    table = {}
+    for msg_id in msg_ids:
+        entry = layout(msg_id)
+        if entry is not None:
+            table[msg_id] = entry
+    return table
+
+
+def read_datagram(data: bytes, table: Mapping[int, Layout]) -> list[ParsedPacket] | None:
+    """The packets of ``data`` in order, or None unless ALL of ``data`` is plain packets.
+
+    Plain: starts with 0xFD, incompat_flags 0, lies inside ``data``, message id in ``table``,
+    correct CRC. No state is kept (a datagram holds whole packets).
+    """
+    crc = _crc
+    assert crc is not None  # no table entries without it
+    packets: list[ParsedPacket] = []
+    end = len(data)
+    start = 0
+    while start < end:
+        if end - start < _SHORTEST or data[start] != _MAGIC or data[start + 2]:
+            return None
+        payload_start = start + _HEADER_LEN
+        payload_end = payload_start + data[start + 1]
+        if payload_end + _CRC_LEN > end:
+            return None
+        msg_id = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16
+        entry = table.get(msg_id)
+        if entry is None:
+            return None
+        crc_extra, size, unpack_from, unpack, fields = entry
+        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (
+            data[payload_end] | data[payload_end + 1] << 8
+        ):
+            return None
+        if payload_end - payload_start >= size:
+            wire = unpack_from(data, payload_start)
+        else:  # MAVLink 2 drops trailing zero bytes: put them back
+            wire = unpack(bytes(data[payload_start:payload_end]).ljust(size, b"\x00"))
+        packets.append((msg_id, data[start + 5], data[start + 6], fields(wire)))
+        start = payload_end + _CRC_LEN
+    return packets

@@ -6,6 +6,10 @@ PAYLOAD_ARM_TARGET), fed one packet per datagram (UDP) and in 4 KiB reads (seria
 floor is ``MAVLink.parse_buffer`` alone; ours is ``MavlinkCodec.decode`` then
 ``MavlinkComponent.step`` on every event, with the outputs the core would get. Goal: <= 1.5x.
 
+Then datagrams of one message each, all ATTITUDE (the 100 Hz stream) or all COMMAND_LONG: decode
++ step, and decode alone, per datagram on the codec's lean datagram path and on its pymavlink path
+(``_decode_reference``), against the same floor.
+
     python bench/bench_mavlink.py
 """
 
@@ -13,10 +17,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
+from payload_ctrl.mavlink.lean import lean_table, read_datagram
 from payload_ctrl.mavlink.params_iface import ParamStore
 
 N_PACKETS = 10_000
@@ -65,6 +71,26 @@ def make_packets() -> list[bytes]:
     return packets
 
 
+def single_message_packets(msg_id: int) -> list[bytes]:
+    """``N_PACKETS`` packets of one message: ATTITUDE from the autopilot or COMMAND_LONG (STOP)
+    from a GCS, with changing values."""
+    ap = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
+    gcs = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    packets: list[bytes] = []
+    for i in range(N_PACKETS):
+        if msg_id == dialect.MAVLINK_MSG_ID_ATTITUDE:
+            mav = ap
+            msg = ap.attitude_encode(10 * i, 0.01 * (i % 7), -0.02, 1.0, 0.1, 0.2, 0.3)
+        else:
+            mav = gcs
+            msg = gcs.command_long_encode(1, 50, 47103, 0, i % 7, 0, 0, 0, 0, 0, 0)
+        packets.append(bytes(msg.pack(mav)))
+        mav.seq = (mav.seq + 1) % 256
+    if read_datagram(packets[0], lean_table([msg_id])) is None:
+        raise AssertionError(f"message {msg_id} does not take the lean path")
+    return packets
+
+
 def chunks_of(packets: list[bytes], size: int) -> list[bytes]:
     """The stream cut into ``size``-byte reads (packets split across reads)."""
     stream = b"".join(packets)
@@ -83,18 +109,35 @@ def floor_run(chunks: list[bytes]) -> int:
     return count
 
 
-def ours_run(chunks: list[bytes], datagrams: bool) -> int:
-    """Codec + component; returns the outputs produced (core events and MAVLink messages)."""
+def ours_run(chunks: list[bytes], datagrams: bool, *, reference: bool = False) -> int:
+    """Codec + component; returns the outputs produced (core events and MAVLink messages).
+
+    ``reference``: the codec's pymavlink path only (no lean datagram path)."""
     codec = MavlinkCodec(1, 50)
     comp = MavlinkComponent(ComponentConfig(), _NoParams())
     step = comp.step
-    decode = codec.decode
+    decode = codec._decode_reference if reference else codec.decode
     now = 0.0
     count = 0
     for chunk in chunks:
         now += 0.0001
         for event in decode(chunk, packet_boundary=datagrams):
             count += len(step(now, event))
+    return count
+
+
+def datagram_run(packets: list[bytes], reference: bool) -> int:
+    """:func:`ours_run` on one packet per datagram."""
+    return ours_run(packets, True, reference=reference)
+
+
+def decode_run(packets: list[bytes], reference: bool) -> int:
+    """The codec alone on datagrams; returns the events."""
+    codec = MavlinkCodec(1, 50)
+    decode = codec._decode_reference if reference else codec.decode
+    count = 0
+    for packet in packets:
+        count += len(decode(packet, packet_boundary=True))
     return count
 
 
@@ -110,6 +153,25 @@ def interleaved(floor: Callable[[], int], ours: Callable[[], int]) -> tuple[floa
         ours_result = ours()
         ours_times.append(time.perf_counter() - start)
     return min(floor_times), floor_result, min(ours_times), ours_result
+
+
+def both_paths(packets: list[bytes], run: Callable[[list[bytes], bool], int]) -> str:
+    """``run(packets, reference)`` on the lean and on the pymavlink path, each interleaved with
+    the floor: the figures (us per datagram, ratio to the faster floor) as one line."""
+    floors, times, results = [], [], set()
+    for reference in (False, True):
+        floor_s, parsed, ours_s, result = interleaved(
+            partial(floor_run, packets), partial(run, packets, reference)
+        )
+        assert parsed == N_PACKETS, parsed
+        floors.append(floor_s)
+        times.append(ours_s)
+        results.add(result)
+    assert len(results) == 1, results  # both paths give as many outputs
+    floor_s = min(floors)
+    us = 1e6 / N_PACKETS
+    lean, pymavlink = (f"{us * t:6.2f} ({t / floor_s:.2f}x)" for t in times)
+    return f"floor {us * floor_s:5.2f}   lean path {lean}   pymavlink path {pymavlink}"
 
 
 def main() -> None:
@@ -145,6 +207,12 @@ def main() -> None:
             f"{'met' if ratio <= GOAL_RATIO else 'NOT met'}"
         )
     print(f"worst ratio {max(ratios):.2f}x")
+    print("datagrams of one message, us per datagram (ratio to the parse_buffer floor):")
+    for msg_id in (dialect.MAVLINK_MSG_ID_ATTITUDE, dialect.MAVLINK_MSG_ID_COMMAND_LONG):
+        packets = single_message_packets(msg_id)
+        print(f"  {dialect.mavlink_map[msg_id].msgname}:")
+        print(f"    decode + step  {both_paths(packets, datagram_run)}")
+        print(f"    decode alone   {both_paths(packets, decode_run)}")
 
 
 if __name__ == "__main__":

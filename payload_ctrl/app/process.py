@@ -297,7 +297,8 @@ class PayloadProcess:
 
         What start-up built (modules, configuration, tables) is moved out of the garbage
         collector's reach first (``gc.freeze``): a full collection then walks only what the loop
-        itself allocates, instead of pausing the loop for the whole heap.
+        itself allocates (measured: 0.3 ms instead of 12-13 ms for the start-up heap). The loop
+        allocates little that lives: at the bench's rates no collection ran at all.
         """
         gc.collect()
         gc.freeze()

@@ -28,7 +28,7 @@ from payload_ctrl.core.events import (
     MagnetState,
 )
 from payload_ctrl.errors import InvalidInputError
-from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, TICK_RAD, ArmModel, JointSpec
+from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, ArmModel, JointSpec
 
 SPEED_UNIT_RPM = 0.111
 """AX-12A Moving Speed: one unit is about 0.111 RPM (ROBOTIS e-Manual)."""
@@ -36,7 +36,6 @@ SPEED_UNIT_RAD_S = SPEED_UNIT_RPM * RPM_TO_RAD_S
 MAX_SPEED_UNITS = 1023
 LOAD_FULL_SCALE = 1000.0
 """Wire load is per mille of the maximum torque."""
-_TICK_EPS = 1e-6
 
 _MAGNET_OP = {
     MagnetAction.KEEP: MagnetOp.KEEP,
@@ -54,11 +53,7 @@ _MAGNET_STATE = {
 
 def tick_window(joint: JointSpec) -> tuple[int, int]:
     """The servo ticks (low, high) whose joint angles lie inside the joint's effective limits."""
-    lo_rad, hi_rad = joint.effective_limits_rad()
-    a = joint.zero_tick + joint.sign * lo_rad / TICK_RAD
-    b = joint.zero_tick + joint.sign * hi_rad / TICK_RAD
-    lo, hi = min(a, b), max(a, b)
-    return max(0, math.ceil(lo - _TICK_EPS)), min(1023, math.floor(hi + _TICK_EPS))
+    return joint.tick_window
 
 
 def board_limits(arm: ArmModel) -> tuple[tuple[int, int], tuple[int, int], tuple[int, int]]:
@@ -90,10 +85,10 @@ def joint_tick(joint: JointSpec, angle_rad: float) -> int:
     """The servo tick for a joint angle; an angle inside the limits never rounds outside them."""
     if not math.isfinite(angle_rad):
         raise InvalidInputError(f"servo {joint.servo_id}: joint angle {angle_rad} is not finite")
-    lo_rad, hi_rad = joint.effective_limits_rad()
+    lo_rad, hi_rad = joint.limits_rad
     tick = joint.angle_to_tick(angle_rad)
     if lo_rad <= angle_rad <= hi_rad:
-        lo, hi = tick_window(joint)
+        lo, hi = joint.tick_window
         tick = min(max(tick, lo), hi)
     return tick
 

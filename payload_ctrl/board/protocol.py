@@ -54,6 +54,9 @@ class MagnetOp(IntEnum):
     RELEASE = 2
 
 
+_MAGNET_OPS = frozenset(int(op) for op in MagnetOp)
+
+
 class MagnetReport(IntEnum):
     """Magnet state on the wire, as the board believes it."""
 
@@ -113,6 +116,12 @@ def _seq(value: int) -> None:
         raise InvalidInputError(f"seq = {value!r}: need an integer in 0..{MAX_SEQ}")
 
 
+def _magnet_op(value: int) -> None:
+    """Raise unless ``value`` is a MagnetOp (a set lookup: the enum's own call is Python code)."""
+    if value not in _MAGNET_OPS:
+        raise InvalidInputError(f"magnet action = {value!r}: need one of {sorted(_MAGNET_OPS)}")
+
+
 def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:
     """Raise unless ``v`` is a tuple of three ints in 0..hi (unrolled: this is the hot path)."""
     if type(v) is tuple and len(v) == SERVOS:
@@ -161,7 +170,7 @@ class ArmCommand:
         _seq(self.seq)
         _triple(self.goal_ticks, "goal_ticks", 1023)
         _triple(self.speed_units, "speed_units", 1023)
-        MagnetOp(self.magnet)
+        _magnet_op(self.magnet)
 
     def payload(self) -> bytes:
         return self.STRUCT.pack(self.seq, *self.goal_ticks, *self.speed_units, self.magnet)
@@ -202,7 +211,7 @@ class MagnetCommand:
 
     def __post_init__(self) -> None:
         _seq(self.seq)
-        MagnetOp(self.action)
+        _magnet_op(self.action)
 
     def payload(self) -> bytes:
         return self.STRUCT.pack(self.seq, self.action)

@@ -87,6 +87,10 @@ _REFUSAL_OF_VERDICT = {
 _MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetState.OFF}
 _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 
+_PARKING = int(StatusFlags.PARKING)
+_SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
+"""STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
+
 
 class RefusedError(Exception):
     """Internal: a request or target cannot be served; carries the refusal and a reason."""
@@ -296,7 +300,7 @@ class Controller:
             return ArmState.BOOTING
         if self._board_lost or self._board_fault(board):
             return ArmState.FAULT
-        if board.flags & StatusFlags.PARKING:
+        if board.flags & _PARKING:
             return ArmState.BOOTING
         if self._action is not None and self._action.phase is Phase.MOVING:
             return ArmState.MOVING
@@ -435,7 +439,8 @@ class Controller:
             self._require_board()
             if req.frame not in (TargetFrame.BODY_FRD, TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
                 raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {req.frame!r}")
-            if not all(math.isfinite(v) for v in req.target):
+            x, y, z = req.target
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
                 raise RefusedError(Refusal.NOT_FINITE, f"target must be finite, got {req.target}")
             if req.hold and req.frame is TargetFrame.BODY_FRD:
                 raise RefusedError(Refusal.UNKNOWN_FRAME, "hold needs a level or LOCAL_NED target")
@@ -559,7 +564,7 @@ class Controller:
         why = self._board_fault(board)
         if why:
             raise RefusedError(Refusal.BOARD_FAULT, why)
-        if board.flags & StatusFlags.PARKING:
+        if board.flags & _PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
 
     @staticmethod
@@ -569,7 +574,8 @@ class Controller:
         if e1 or e2 or e3:
             return f"servo errors {list(board.servo_errors)}"
         q1, q2, q3 = board.joints_rad
-        if board.flags & StatusFlags.SERVO_TIMEOUT or not math.isfinite(q1 + q2 + q3):
+        finite = math.isfinite
+        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
             return "a servo does not answer"
         return ""
 
@@ -784,7 +790,7 @@ class Controller:
         if board is None or self._board_lost or self._board_fault(board):
             self._freeze(hold, "board fault", out)
             return
-        if board.flags & StatusFlags.PARKING:
+        if board.flags & _PARKING:
             self._freeze(hold, "board parking", out)
             return
         ahead = s.actuation_delay_s + self._scheduler.interval_s + self._hold_period_s / 2

@@ -18,6 +18,8 @@ SERVO_RANGE_RAD = math.radians(300.0)
 """AX-12A position range: 300 degrees over ticks 0..1023."""
 TICK_RAD = SERVO_RANGE_RAD / (SERVO_TICKS - 1)
 """One AX-12A position tick in radians (0.29 degrees)."""
+_TICK_EPS = 1e-6
+"""Slack (ticks) for a limit that falls on a tick exactly."""
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 
@@ -50,6 +52,23 @@ class JointSpec:
     servo_id: int
     zero_tick: float = 512.0
     sign: int = 1
+    limits_rad: tuple[float, float] = field(init=False, repr=False, compare=False)
+    """``effective_limits_rad()``, cached."""
+    tick_window: tuple[int, int] = field(init=False, repr=False, compare=False)
+    """The servo ticks (low, high) whose joint angles lie inside ``limits_rad``, cached."""
+
+    def __post_init__(self) -> None:
+        s_lo, s_hi = self.servo_range_rad()
+        lo_rad, hi_rad = max(self.min_rad, s_lo), min(self.max_rad, s_hi)
+        object.__setattr__(self, "limits_rad", (lo_rad, hi_rad))
+        a = self.zero_tick + self.sign * lo_rad / TICK_RAD
+        b = self.zero_tick + self.sign * hi_rad / TICK_RAD
+        lo, hi = min(a, b), max(a, b)
+        window = (
+            max(0, math.ceil(lo - _TICK_EPS)),
+            min(SERVO_TICKS - 1, math.floor(hi + _TICK_EPS)),
+        )
+        object.__setattr__(self, "tick_window", window)
 
     def servo_range_rad(self) -> tuple[float, float]:
         """Joint angles (rad) at servo ticks 0 and 1023, ordered low to high."""
@@ -59,9 +78,7 @@ class JointSpec:
 
     def effective_limits_rad(self) -> tuple[float, float]:
         """Travel limits intersected with the servo's 300-degree range (SPEC decision)."""
-        s_lo, s_hi = self.servo_range_rad()
-        lo, hi = max(self.min_rad, s_lo), min(self.max_rad, s_hi)
-        return lo, hi
+        return self.limits_rad
 
     def angle_to_tick(self, angle_rad: float) -> int:
         """Nearest servo tick for a joint angle; raises when outside 0..1023."""

@@ -233,32 +233,14 @@ def choose_solution(
         if c.verdict is not chosen:
             continue
         q, label, _, phi, phi_c, travel, ee, _ = c
+        detail: tuple[str, tuple[object, ...]]
         if i == best:
-            candidates[i] = Candidate(
-                q, label, chosen, phi, phi_c, travel, ee, (_CHOSEN_FMT, (phi_c * _DEG,))
-            )
+            verdict, detail = chosen, (_CHOSEN_FMT, (phi_c * _DEG,))
         elif phi_c > best_phi + phi_tie_rad:
-            candidates[i] = Candidate(
-                q,
-                label,
-                Verdict.WORSE_PHI,
-                phi,
-                phi_c,
-                travel,
-                ee,
-                (_WORSE_FMT, (phi_c * _DEG, best_phi * _DEG)),
-            )
+            verdict, detail = Verdict.WORSE_PHI, (_WORSE_FMT, (phi_c * _DEG, best_phi * _DEG))
         else:
-            candidates[i] = Candidate(
-                q,
-                label,
-                Verdict.LONGER_TRAVEL,
-                phi,
-                phi_c,
-                travel,
-                ee,
-                (_LONGER_FMT, (travel, best_time)),
-            )
+            verdict, detail = Verdict.LONGER_TRAVEL, (_LONGER_FMT, (travel, best_time))
+        candidates[i] = _new(Candidate, (q, label, verdict, phi, phi_c, travel, ee, detail))
     return _new(Choice, (target_m, tuple(candidates), best if best >= 0 else None, ""))
 
 

@@ -35,6 +35,8 @@ class Verdict:
 
 def identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
     """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
+    if not math.isnan(sum(params)):  # no NaN among them (the common case: nothing to map)
+        return params
     return tuple(None if math.isnan(p) else p for p in params)
 
 
@@ -62,11 +64,14 @@ def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveReque
         if not math.isfinite(value):
             return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
     magnet_number = 0.0 if math.isnan(p[1]) else p[1]
-    if magnet_number not in (0.0, 1.0, 2.0):
+    magnet = _MAGNET_ACTION_OF.get(magnet_number)
+    if magnet is None:
         return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}")
-    return MoveRequest(
-        request_id, env.source, frame, (x, y, z), MagnetAction(int(magnet_number)), hold
-    )
+    return MoveRequest(request_id, env.source, frame, (x, y, z), magnet, hold)
+
+
+_MAGNET_ACTION_OF = {float(action): action for action in MagnetAction}
+"""A move's param 2 (0 keep, 1 grab, 2 release) -> its magnet action."""
 
 
 def gripper_is_us(gripper: float, compid: int, instance: int | None) -> bool:

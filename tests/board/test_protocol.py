@@ -199,10 +199,11 @@ def test_each_end_takes_only_its_own_direction():
         lambda: ArmCommand(1, (0, 0), (0, 0, 0)),  # type: ignore[arg-type]
         lambda: ArmCommand(1, (0, 0, 0), (0, 0, 2000)),
         lambda: MagnetCommand(1, 9),  # type: ignore[arg-type]
+        lambda: ArmCommand(1, (0, 0, 0), (0, 0, 0), 3),  # type: ignore[arg-type]
     ],
 )
 def test_unsendable_command_is_refused_before_any_byte(make):
-    with pytest.raises((InvalidInputError, ValueError)):
+    with pytest.raises(InvalidInputError):
         encode(make())
 
 

@@ -12,7 +12,11 @@ What is measured:
   interleaved so both see the same machine load. Goals: p50 at most 3x the relay's, p99 < 1 ms.
 - **CPU share of one core** and **RSS** of the controller over a window at the nominal rates
   (ATTITUDE 100 Hz, board STATUS 20 Hz, its own status 10 Hz, recording on), from
-  /proc/PID/stat (utime + stime) and /proc/PID/status (VmRSS). Goals: < 3 %, < 120 MB.
+  /proc/PID/stat (utime + stime) and /proc/PID/status (VmRSS). Goals: < 3 %, < 120 MB. Beside
+  it, over the same window, the CPU share of a bare pymavlink listener (``--listener``: select,
+  recv, ``parse_buffer``) sent the same autopilot streams: the floor for this machine's speed.
+- **in-process**: ``PayloadProcess.step`` for a waiting MOVE datagram in the bench's own
+  process (no wake-ups), to the ARM_COMMAND frame written and for the whole step.
 - **start to first HEARTBEAT**: from starting the process to its first HEARTBEAT received on
   UDP (the bench sends every 10 ms from the start, so the controller hears a peer at once).
 
@@ -93,6 +97,24 @@ def relay_main(path: str) -> int:
         os.write(fd, sock.recv(65536))
 
 
+def listener_main() -> int:
+    """The CPU floor: a bare pymavlink process taking the autopilot's streams off UDP.
+
+    It waits in ``select`` with the controller's longest sleep and parses every datagram with
+    ``parse_buffer``: what any Python MAVLink peer pays to hear the same traffic.
+    """
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    print(sock.getsockname()[1], flush=True)
+    mav = dialect.MAVLink(None)
+    mav.robust_parsing = True
+    while True:
+        ready, _, _ = select.select([sock], [], [], 0.05)
+        if ready:
+            mav.parse_buffer(sock.recv(65536))
+
+
 @dataclass
 class BoardEnd:
     """The board side of a pty: decodes command frames, answers with STATUS frames."""
@@ -154,8 +176,14 @@ class Peer:
         self.mav = dialect.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
         self.mav.robust_parsing = True
 
+    also: tuple[str, int] | None = None
+    """A second receiver of everything sent (the CPU floor's listener)."""
+
     def send(self, msg: Any) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.dest)
+        packet = msg.pack(self.mav)
+        self.sock.sendto(packet, self.dest)
+        if self.also is not None:
+            self.sock.sendto(packet, self.also)
 
     def receive(self) -> list[Any]:
         out: list[Any] = []
@@ -313,23 +341,33 @@ class Relay:
     @classmethod
     def start(cls) -> Relay:
         master, slave, path = open_pty()
-        proc = subprocess.Popen(
-            [sys.executable, __file__, "--relay", path],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        assert proc.stdout is not None
-        return cls(master, slave, proc, int(proc.stdout.readline()))
+        proc, port = start_helper("--relay", path)
+        return cls(master, slave, proc, port)
 
     def close(self) -> None:
-        self.proc.kill()
-        self.proc.wait()
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
+        stop_helper(self.proc)
         self.sock.close()
         for fd in (self.master, self.slave):
             os.close(fd)
+
+
+def start_helper(*args: str) -> tuple[subprocess.Popen[str], int]:
+    """This script run as a floor process (``--relay PTY`` or ``--listener``); its UDP port."""
+    proc = subprocess.Popen(
+        [sys.executable, __file__, *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None
+    return proc, int(proc.stdout.readline())
+
+
+def stop_helper(proc: subprocess.Popen[str]) -> None:
+    proc.kill()
+    proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
 
 
 def relay_sample(bench: Bench, relay: Relay, k: int) -> float | None:
@@ -355,31 +393,34 @@ def relay_sample(bench: Bench, relay: Relay, k: int) -> float | None:
     return None
 
 
-def cpu_and_rss(bench: Bench, seconds: float) -> tuple[float, float]:
-    """(CPU share of one core in %, VmRSS in MB) of the controller over ``seconds``."""
-    ticks = os.sysconf("SC_CLK_TCK")
-    pid = bench.proc.pid
+def cpu_seconds(pid: int) -> float:
+    """CPU time (s) a process has used: utime + stime (/proc/PID/stat fields 14, 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
-    def cpu_s() -> float:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / ticks  # utime, stime (fields 14, 15)
 
-    c0, t0 = cpu_s(), now_s()
+def cpu_and_rss(bench: Bench, floor_pid: int, seconds: float) -> tuple[float, float, float]:
+    """(controller's CPU share of one core %, the listener floor's %, controller VmRSS MB) over
+    the same ``seconds`` of traffic."""
+    pids = (bench.proc.pid, floor_pid)
+    c0, t0 = [cpu_seconds(pid) for pid in pids], now_s()
     bench.run_for(seconds)
-    c1, t1 = cpu_s(), now_s()
+    c1, t1 = [cpu_seconds(pid) for pid in pids], now_s()
     rss_kb = next(
         int(line.split()[1])
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+        for line in Path(f"/proc/{bench.proc.pid}/status").read_text().splitlines()
         if line.startswith("VmRSS:")
     )
-    return 100.0 * (c1 - c0) / (t1 - t0), rss_kb / 1024.0
+    ours, floor = (100.0 * (b - a) / (t1 - t0) for a, b in zip(c0, c1, strict=True))
+    return ours, floor, rss_kb / 1024.0
 
 
-def in_process_step(folder: Path, samples: int) -> list[float]:
-    """Seconds one ``PayloadProcess.step`` takes for a waiting MOVE datagram, in this process.
+def in_process_step(folder: Path, samples: int) -> tuple[list[float], list[float]]:
+    """Seconds from the start of ``PayloadProcess.step`` to its ARM_COMMAND frame written, and
+    for the whole step, for a waiting MOVE datagram, in this process (attitude streaming).
 
     The same code path as the live process without the wake-ups: what the controller itself
-    spends between the datagram and the board frame.
+    spends between the datagram and the board frame, and then on the answers and recording.
     """
     from payload_ctrl.app.process import Endpoints, PayloadProcess
     from payload_ctrl.config import load_config
@@ -391,26 +432,48 @@ def in_process_step(folder: Path, samples: int) -> list[float]:
     board = BoardEnd(master, FirmwareConfig.for_arm().park_ticks)
     gcs = Peer(255, 190, ("127.0.0.1", port))
     autopilot = Peer(1, 1, ("127.0.0.1", port))
+    written: list[float] = []
+    link_send = process.board.send
+
+    def timed_send(command: Any, now: float) -> bool:
+        sent = link_send(command, now)
+        written.append(now_s())
+        return sent
+
+    process.board.send = timed_send  # type: ignore[method-assign]
+    to_frame: list[float] = []
     steps: list[float] = []
+    boot = now_s()
+
+    def attitude() -> None:
+        ms = int((now_s() - boot) * 1000)
+        autopilot.send(autopilot.mav.attitude_encode(ms, 0.03, 0.0, 0.3, 0.0, 0.0, 0.0))
+
     try:
-        for _ in range(30):  # the board seen, the arm parked
+        for _ in range(30):  # the board seen, the arm parked, attitude known
             autopilot.send(autopilot.mav.heartbeat_encode(2, 3, 1, 0, 4))
+            attitude()
             board.status()
             time.sleep(0.005)
             process.step(time.monotonic())
         for k in range(samples):
             x, y, z = TARGETS_M[k % 2]
+            attitude()
+            time.sleep(0.002)
+            process.step(time.monotonic())
             gcs.send(
                 gcs.mav.command_long_encode(
                     1, ARM_COMPID, MAV_CMD_PAYLOAD_MOVE, 0, FRAME_BODY_FRD, 0, 0, 0, x, y, z
                 )
             )
             time.sleep(0.002)
+            written.clear()
             t0 = now_s()
             process.step(time.monotonic())
             t1 = now_s()
             commands = board.read()
-            if commands:
+            if commands and written:
+                to_frame.append(written[0] - t0)
                 steps.append(t1 - t0)
             for cmd in commands:
                 board.arrive(cmd)
@@ -424,7 +487,7 @@ def in_process_step(folder: Path, samples: int) -> list[float]:
             os.close(fd)
         gcs.sock.close()
         autopilot.sock.close()
-    return steps
+    return to_frame, steps
 
 
 def percentile(values: list[float], p: float) -> float:
@@ -437,19 +500,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=300, help="latency samples of each")
     parser.add_argument("--window", type=float, default=5.0, help="CPU/RSS window (s)")
     parser.add_argument("--relay", metavar="PTY", help=argparse.SUPPRESS)
+    parser.add_argument("--listener", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.relay:
         return relay_main(args.relay)
+    if args.listener:
+        return listener_main()
 
     with tempfile.TemporaryDirectory(prefix="bench-e2e-") as tmp:
         # the relay first: starting it blocks a moment, which would starve the controller's
         # board of STATUS and delay the bench's first HEARTBEAT
         relay = Relay.start()
+        listener, listener_port = start_helper("--listener")
         try:
             bench = Bench(Path(tmp))
         except BaseException:
             relay.close()
+            stop_helper(listener)
             raise
+        bench.autopilot.also = ("127.0.0.1", listener_port)
         try:
             bench.run_for(15.0, lambda: bench.first_heartbeat_s is not None)
             if bench.first_heartbeat_s is None:
@@ -480,12 +549,13 @@ def main(argv: list[str] | None = None) -> int:
             moves_ok = sum(
                 1 for a in bench.acks if a.command == MAV_CMD_PAYLOAD_MOVE and a.result == 0
             )
-            cpu, rss = cpu_and_rss(bench, args.window)
+            cpu, cpu_floor, rss = cpu_and_rss(bench, listener.pid, args.window)
             alive = bench.proc.poll() is None
         finally:
             relay.close()
+            stop_helper(listener)
             bench.close()
-        steps = in_process_step(Path(tmp), args.samples)
+        to_frame, steps = in_process_step(Path(tmp), args.samples)
 
     p50, p99 = statistics.median(ours), percentile(ours, 99)
     f50, f99 = statistics.median(floor), percentile(floor, 99)
@@ -497,10 +567,14 @@ def main(argv: list[str] | None = None) -> int:
           f"ratio {p50 / f50:5.2f}x   (goal <= 3x)")  # fmt: skip
     print(f"  latency p99 {p99 * 1e6:8.1f} us   relay floor p99 {f99 * 1e6:7.1f} us   "
           f"ratio {p99 / f99:5.2f}x   (goal p99 < 1000 us)")  # fmt: skip
-    s50, s99 = statistics.median(steps), percentile(steps, 99)
-    print(f"  of which the controller's own step (in-process, {len(steps)} samples): "
-          f"p50 {s50 * 1e6:.1f} us, p99 {s99 * 1e6:.1f} us")  # fmt: skip
+    w50, w99 = statistics.median(to_frame), percentile(to_frame, 99)
+    s50 = statistics.median(steps)
+    print(f"  in-process ({len(steps)} samples, no wake-ups): step start to frame written "
+          f"p50 {w50 * 1e6:.1f} us, p99 {w99 * 1e6:.1f} us;")  # fmt: skip
+    print(f"    the whole step (answers, recording) p50 {s50 * 1e6:.1f} us")
     print(f"  CPU share of one core {cpu:5.2f} %   (goal < 3 %; {args.window:.0f} s window)")
+    print(f"    bare pymavlink listener of the same autopilot streams: {cpu_floor:5.2f} %, "
+          f"ratio {cpu / cpu_floor if cpu_floor > 0 else math.inf:4.1f}x")  # fmt: skip
     print(f"  RSS {rss:6.1f} MB   (goal < 120 MB)")
     print(f"  start to first HEARTBEAT {bench.first_heartbeat_s:.3f} s")
     ok = p50 <= 3 * f50 and p99 < 1e-3 and cpu < 3.0 and rss < 120.0 and alive

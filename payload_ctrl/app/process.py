@@ -207,9 +207,9 @@ class PayloadProcess:
         self.started_s = clock()
         self.unrecorded_bytes = 0
         self.internal_errors = 0
+        """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         self._outbox: list[MavlinkOut] | None = None
         """MAVLink outputs held back while a datagram is handled (sent after its board frames)."""
-        """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         log.info(
             "payload-ctrl up: mavlink %s (sysid %s, compid %d), board %s at %d baud, recording %s",
             endpoints.mavlink_url,
@@ -308,6 +308,7 @@ class PayloadProcess:
                 self.step(self._clock(), readable)
                 readable = self.wait(self._clock())
         finally:
+            gc.unfreeze()
             self.close()
 
     def close(self) -> None:
@@ -360,10 +361,12 @@ class PayloadProcess:
                 self._component(now, event)
         finally:
             self._outbox = None
+            # each on its own: a failing recording must not cost the answers, nor one answer
+            # the others (the board frames are out already)
             if self.recorder is not None:
-                self._record_input(stamp, data)
+                self._guarded(self._record_input, stamp, data)
             for out in outbox:
-                self._send_mavlink(now, out)
+                self._guarded(self._send_mavlink, now, out)
 
     def _record_input(self, stamp: float, data: bytes) -> None:
         """Record the packets of ``data`` (a stream's partial packet waits for its rest)."""
@@ -379,7 +382,7 @@ class PayloadProcess:
 
     def _component(self, now: float, event: ComponentInput) -> None:
         for out in self.component.step(now, event):
-            self._route_component(now, out)
+            self._guarded(self._route_component, now, out)
 
     def _route_component(self, now: float, out: ComponentOutput) -> None:
         if isinstance(out, SysidChanged):
@@ -387,14 +390,17 @@ class PayloadProcess:
             log.info("system id latched to the autopilot's: %d", out.sysid)
         elif isinstance(out, _CORE_REQUESTS):
             try:
-                self._core(now, out)
+                outputs = self.core.step(now, out)
             except Exception:
-                # the command is answered (FAILED), not left running until its timeout
+                # The core did not take it: the command is answered FAILED, not left running
+                # until its timeout. (Once the core has taken a request, its own updates answer
+                # it, whatever happens to the routing of its outputs.)
                 failed = RequestUpdate(
                     out.request_id, RequestState.FAILED, text="internal error (logged)"
                 )
                 self._component(now, failed)
                 raise
+            self._route_core_outputs(now, outputs)
         elif isinstance(out, _TO_CORE):
             self._core(now, out)
         elif self._outbox is not None:
@@ -415,11 +421,13 @@ class PayloadProcess:
             self.first_heartbeat_s = now - self.started_s
 
     def _core(self, now: float, event: InputEvent) -> None:
-        outputs = self.core.step(now, event)
+        self._route_core_outputs(now, self.core.step(now, event))
+
+    def _route_core_outputs(self, now: float, outputs: list[OutputEvent]) -> None:
         # the board's frame first: the arm waits for it; the answers and texts can follow
         outputs.sort(key=_board_commands_first)
-        for out in outputs:
-            self._route_core(now, out)
+        for out in outputs:  # each on its own: one that fails must not cost the others
+            self._guarded(self._route_core, now, out)
 
     def _route_core(self, now: float, out: OutputEvent) -> None:
         if isinstance(out, BoardCommandOut | MagnetCommandOut):
@@ -432,11 +440,11 @@ class PayloadProcess:
             except PayloadCtrlError as exc:  # the core checked; this is the last line of defence
                 log.error("board command %d not sent: %s", out.seq, exc)
                 return
-            self.board.send(frame, now)
-            # Let the kernel's tty worker (and a reader woken on this CPU) run before the
-            # answers are encoded: otherwise the frame sits in the tty buffer until this pass
-            # ends (measured: ~60 us of the datagram-to-UART latency; docs/end-to-end.md).
-            os.sched_yield()
+            if self.board.send(frame, now):
+                # Let the kernel's tty worker (and a reader woken on this CPU) run before the
+                # answers are encoded: otherwise the frame sits in the tty buffer until this
+                # pass ends (measured: ~60 us of the datagram-to-UART latency).
+                os.sched_yield()
             if self.recorder is not None:
                 self.recorder.board(self._wall(), TO_BOARD, encode(frame))
             return

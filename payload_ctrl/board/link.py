@@ -265,11 +265,17 @@ class BoardLink:
                 except BlockingIOError:
                     return []
                 if not data:
-                    # nothing waiting (pyserial's VMIN=0 termios), unless the descriptor says
-                    # it is readable: then the device is gone (pyserial's own test)
-                    if select.select([fd], [], [], 0)[0]:
+                    # nothing waiting (pyserial's VMIN=0 termios) - unless the descriptor says it
+                    # is readable and a second read is empty too: then the device is gone
+                    # (pyserial's own test; the second read takes a byte that came meanwhile)
+                    if not select.select([fd], [], [], 0)[0]:
+                        return []
+                    try:
+                        data = os.read(fd, _READ_SIZE)
+                    except BlockingIOError:
+                        return []
+                    if not data:
                         raise OSError("device reports readiness to read but returned no data")
-                    return []
             else:
                 data = self._port.read(self._port.in_waiting or 1)
         except (OSError, serial.SerialException) as exc:

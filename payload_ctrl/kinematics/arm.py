@@ -58,6 +58,10 @@ class JointSpec:
     """The servo ticks (low, high) whose joint angles lie inside ``limits_rad``, cached."""
 
     def __post_init__(self) -> None:
+        for name in ("alpha_rad", "a_m", "d_m", "min_rad", "max_rad", "zero_tick"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise InvalidInputError(f"servo {self.servo_id}: {name} = {value} is not finite")
         s_lo, s_hi = self.servo_range_rad()
         lo_rad, hi_rad = max(self.min_rad, s_lo), min(self.max_rad, s_hi)
         object.__setattr__(self, "limits_rad", (lo_rad, hi_rad))

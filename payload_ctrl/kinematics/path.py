@@ -52,14 +52,19 @@ def path_violation(
     sampled every ``max_step_m``.
     """
     f1, f2, f3 = q_from
+    finite = math.isfinite
+    if not (finite(f1) and finite(f2) and finite(f3) and all(map(finite, q_to))):
+        return f"not a finite pose: {q_from} -> {q_to}"
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
     a1, d1, a2, a3 = arm.lengths_m
     sweep = (a1 + a2 + a3) * abs(d_1) + (a2 + a3) * abs(d_2) + a3 * abs(d_3)  # sweep_rate_m
     box = region.single_box_bounds
-    if box is not None and not math.isfinite(sweep + f1 + f2 + f3):
-        box = None  # the margin arithmetic below needs finite poses; the general check says why
+    if box is not None and not finite(sweep + d1):
+        # the margin below takes min() of differences, which skips NaN: only finite numbers
+        # may take that way (an overflow merely takes the general check)
+        box = None
     cos, sin = math.cos, math.sin
-    steps = max(1, math.ceil(sweep / max_step_m)) if math.isfinite(sweep) else 1
+    steps = max(1, math.ceil(sweep / max_step_m)) if finite(sweep) else 1
     s = 0.0
     k = 0
     while True:

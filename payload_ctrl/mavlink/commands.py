@@ -33,6 +33,10 @@ class Verdict:
     """Messages sent right after the ACK (MAV_CMD_REQUEST_MESSAGE's answer)."""
 
 
+_MAGNET_ACTION_OF = {float(action): action for action in MagnetAction}
+"""A move's param 2 (0 keep, 1 grab, 2 release) -> its magnet action."""
+
+
 def identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
     """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
     if not math.isnan(sum(params)):  # no NaN among them (the common case: nothing to map)
@@ -68,10 +72,6 @@ def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveReque
     if magnet is None:
         return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}")
     return MoveRequest(request_id, env.source, frame, (x, y, z), magnet, hold)
-
-
-_MAGNET_ACTION_OF = {float(action): action for action in MagnetAction}
-"""A move's param 2 (0 keep, 1 grab, 2 release) -> its magnet action."""
 
 
 def gripper_is_us(gripper: float, compid: int, instance: int | None) -> bool:

@@ -76,15 +76,24 @@ class Parked:
         return [f for f in self.frames if isinstance(f, ArmCommand)]
 
 
-def park_status() -> bytes:
-    """A STATUS frame of a booted board with the arm at the park pose."""
-    park = FirmwareConfig.for_arm().park_ticks
+def status_at(ticks: tuple[int, int, int], last_seq: int = NO_SEQ) -> bytes:
+    """A STATUS frame of a booted board, the servos at rest at ``ticks``."""
     return encode(
         StatusReport(
-            NO_SEQ, 1, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0,
-            tuple(ServoReport(t) for t in park),  # type: ignore[arg-type]
+            last_seq, 1, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0,
+            tuple(ServoReport(t) for t in ticks),  # type: ignore[arg-type]
         )
     )  # fmt: skip
+
+
+def park_status() -> bytes:
+    """A STATUS frame of a booted board with the arm at the park pose."""
+    return status_at(FirmwareConfig.for_arm().park_ticks)
+
+
+def arrived_status(command: ArmCommand) -> bytes:
+    """The STATUS frame of a board whose servos reached ``command``'s goals."""
+    return status_at(command.goal_ticks, command.seq)
 
 
 @contextlib.contextmanager

@@ -1,17 +1,19 @@
 """An unexpected exception while handling one input is caught, counted and logged; the loop and
-the arm go on: nothing is sent for the failed input, its command is answered FAILED (not left
-running), and the next request is served."""
+the arm go on. A request the core could not take moves nothing and is answered FAILED (not left
+running); once the core has taken it, a fault further down (the recording, say) neither costs
+the other outputs nor turns the answer into a failure: the real outcome is reported."""
 
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from tests.app.parked import parked_process
+from tests.app.parked import arrived_status, parked_process
 
 
 def test_a_failing_step_is_counted_and_the_next_request_is_served(
@@ -44,3 +46,54 @@ def test_a_failing_step_is_counted_and_the_next_request_is_served(
         parked.send_move(0.10, 0.0, 0.23)
         assert parked.step_until(lambda: bool(parked.arm_commands()))
         assert parked.process.internal_errors == 1
+
+
+def _failing_once(real: Any, fault: Exception) -> Any:
+    """``real`` with ``fault`` raised by its first call."""
+    faults = [fault]
+
+    def call(*args: Any) -> Any:
+        if faults:
+            raise faults.pop()
+        return real(*args)
+
+    return call
+
+
+def _acks(parked: Any) -> list[tuple[int, int]]:
+    return [(m.command, m.result) for m in parked.received() if m.get_type() == "COMMAND_ACK"]
+
+
+def _move_with_a_recording_fault(parked: Any, method: str) -> list[tuple[int, int]]:
+    """Send a move with the recorder's ``method`` failing once (a full disk); the frame goes out
+    and the fault is counted. Returns the answers so far."""
+    recorder = parked.process.recorder
+    assert recorder is not None
+    no_space = OSError(28, "No space left on device")
+    setattr(recorder, method, _failing_once(getattr(recorder, method), no_space))
+    parked.send_move(0.05, 0.0, 0.25)
+    assert parked.step_until(lambda: bool(parked.arm_commands()))
+    assert parked.process.internal_errors == 1
+    return _acks(parked)
+
+
+def test_a_fault_after_the_frame_still_reports_the_real_outcome(tmp_path: Path):
+    with parked_process(tmp_path) as parked:
+        acks = _move_with_a_recording_fault(parked, "board")
+        assert (47100, dialect.MAV_RESULT_IN_PROGRESS) in acks  # the other outputs went on
+        (command,) = parked.arm_commands()
+        os.write(parked.master, arrived_status(command))
+        done: list[tuple[int, int]] = []
+
+        def answered() -> bool:
+            done.extend(_acks(parked))
+            return (47100, dialect.MAV_RESULT_ACCEPTED) in done
+
+        assert parked.step_until(answered)
+        assert (47100, dialect.MAV_RESULT_FAILED) not in acks + done
+
+
+def test_a_failing_recording_of_the_input_costs_no_answer(tmp_path: Path):
+    with parked_process(tmp_path) as parked:
+        acks = _move_with_a_recording_fault(parked, "mavlink")
+        assert (47100, dialect.MAV_RESULT_IN_PROGRESS) in acks

@@ -157,3 +157,54 @@ def test_a_magnet_frame_is_never_kept_for_a_resend():
     link.send(MagnetCommand(2, MagnetOp.RELEASE), 0.0)
     assert link.last_command == move
     assert link.counters.not_sent == 2
+
+
+def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypatch):
+    import select as real_select
+
+    import payload_ctrl.board.link as link_module
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    try:
+        link = BoardLink(os.ttyname(slave))
+        chunks: list[bytes] = []
+        link.on_bytes_in = chunks.append
+        assert link.open(0.0)
+        frame = status()
+
+        class ByteArrivesNow:
+            """The board's STATUS lands between the empty read and the readiness check."""
+
+            @staticmethod
+            def select(
+                r: list[int], w: list[int], x: list[int], timeout: float
+            ) -> tuple[list[int], list[int], list[int]]:
+                os.write(master, frame)
+                return real_select.select(r, w, x, timeout)
+
+        monkeypatch.setattr(link_module, "select", ByteArrivesNow)
+        reports = link.read_available(0.01)
+        assert link.connected and link.counters.io_errors == 0
+        assert b"".join(chunks) == frame and len(reports) == 1
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_port_whose_other_end_hung_up_is_a_lost_device():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    link = BoardLink(os.ttyname(slave))
+    try:
+        assert link.open(0.0)
+        os.close(master)  # the other end hangs up: readable, nothing to read
+        master = -1
+        assert link.read_available(0.01) == []
+        assert not link.connected and link.counters.io_errors == 1
+    finally:
+        if master >= 0:
+            os.close(master)
+        link.close()
+        os.close(slave)

@@ -2,6 +2,8 @@
 
 - :mod:`payload_ctrl.mavlink.adapter`: ``MavlinkCodec`` (bytes <-> events, sans-I/O) and
   ``MavlinkTransport`` (connection strings as pymavlink users know them);
+- :mod:`payload_ctrl.mavlink.lean`: the codec's fast reader of plain MAVLink 2 datagrams, built
+  on the generated dialect's tables (anything else goes through pymavlink);
 - :mod:`payload_ctrl.mavlink.link`: ``MavlinkLink``, transport + codec + signing timestamp for
   the process's loop;
 - :mod:`payload_ctrl.mavlink.component`: ``MavlinkComponent.step(now, event) -> outputs``, with

@@ -231,10 +231,13 @@ class Controller:
         """Take new settings (a parameter changed); the state (filter, goal, hold) is kept.
 
         The next request is checked against the new arm, region and gates; a pending command
-        keeps its place in the new scheduler.
+        keeps its place in the new scheduler; the next attitude sample is filtered with the new
+        tuning, from the estimate so far.
         """
         old = self._scheduler
         self.settings = settings
+        if settings.attitude_filter != self._filter.config:
+            self._filter.retune(settings.attitude_filter)
         self._hold_period_s = 1.0 / settings.hold_rate_hz
         if (settings.command_frame_bytes, settings.baud) != (
             self._wire_settings[0],

@@ -163,6 +163,11 @@ class AttitudeFilter(FilterFacade[AttitudeFilterConfig]):
             self._config.axis_noise(), (True, False, True), self._config.sequencing()
         )
 
+    def retune(self, config: AttitudeFilterConfig) -> None:
+        """Take a new tuning at once; the estimate so far is kept (nothing re-initialises)."""
+        self._config = config
+        self._core.retune(config.axis_noise(), config.sequencing())
+
     @property
     def last_sample_time_s(self) -> float | None:
         """Effective vehicle time (s) of the last accepted sample; None before the first."""

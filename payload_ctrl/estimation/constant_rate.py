@@ -228,21 +228,29 @@ class ConstantRateFilter3:
         wrap: tuple[bool, bool, bool],
         rules: SequencingConfig,
     ) -> None:
-        gate1 = chi2_quantile(rules.gate_probability, 1)
-        gate2 = chi2_quantile(rules.gate_probability, 2)
-        self._axes = tuple(
-            _Axis(n.value_std * n.value_std, n.rate_std * n.rate_std, w, gate1, gate2)
-            for n, w in zip(noise, wrap, strict=True)
-        )
-        self._accel_var = tuple(n.accel_var for n in noise)
-        self._rate_var0 = tuple(n.initial_rate_std * n.initial_rate_std for n in noise)
-        self._rules = rules
-        self._max_gap_s = rules.max_gap_s
+        self._axes = tuple(_Axis(0.0, 0.0, w, 0.0, 0.0) for w in wrap)
+        self.retune(noise, rules)
         self._counters = Counters()
         self._t: float | None = None
         self._outlier_run = 0
         self.last_nis: Vec3 = (math.nan, math.nan, math.nan)
         """Per-axis normalised innovation squared of the last gated sample (NaN after a reset)."""
+
+    def retune(
+        self, noise: tuple[AxisNoise, AxisNoise, AxisNoise], rules: SequencingConfig
+    ) -> None:
+        """Take new noise and sequencing rules; the state (values, rates, covariances, the last
+        sample's time, counters) is kept, so the next sample is filtered with the new tuning."""
+        gate1 = chi2_quantile(rules.gate_probability, 1)
+        gate2 = chi2_quantile(rules.gate_probability, 2)
+        for axis, n in zip(self._axes, noise, strict=True):
+            axis.r_value = n.value_std * n.value_std
+            axis.r_rate = n.rate_std * n.rate_std
+            axis.gate1, axis.gate2 = gate1, gate2
+        self._accel_var = tuple(n.accel_var for n in noise)
+        self._rate_var0 = tuple(n.initial_rate_std * n.initial_rate_std for n in noise)
+        self._rules = rules
+        self._max_gap_s = rules.max_gap_s
 
     @property
     def time_s(self) -> float | None:

@@ -493,3 +493,23 @@ def test_a_clock_stepping_back_does_not_make_old_attitude_fresh():
     run.send(move(1, frame=TargetFrame.LEVEL))
     assert run.updates(1)[-1].refusal is Refusal.STALE_ATTITUDE
     assert run.ctl.clock_steps_back >= 1
+
+
+def test_a_new_filter_tuning_acts_at_once_and_keeps_the_estimate():
+    from dataclasses import replace
+
+    run, control = Run().booted(), Run().booted()
+    for r in (run, control):
+        for _ in range(60):
+            r.attitude(roll=math.radians(10))
+    loose = replace(run.ctl.settings.attitude_filter, roll_pitch_std_rad=0.5)
+    run.ctl.reconfigure(replace(run.ctl.settings, attitude_filter=loose))
+    # the roll known before the change still rotates a level target, with no new sample
+    cmd = started(run, frame=TargetFrame.LEVEL, target=(0.08, 0.0, 0.24))
+    assert cmd.joints_rad[0] > started(Run().booted(), target=(0.08, 0.0, 0.24)).joints_rad[0] + 0.3
+    # the next sample is gated with the new tuning: a 20 degree jump is an outlier for the
+    # default tuning only
+    for r in (run, control):
+        r.attitude(roll=math.radians(30))
+    assert control.ctl.status(control.now).attitude_dropped == 1
+    assert run.ctl.status(run.now).attitude_dropped == 0

@@ -322,3 +322,34 @@ def test_same_samples_give_identical_results_twice_and_across_processes():
     verdicts = [f.update(s.sample) for s in stream]
     here = repr((verdicts, f.posterior(), f.estimate_at(5.2), f.counters()))
     assert first.strip() == here
+
+
+RETUNED = AttitudeFilterConfig(
+    roll_pitch_accel_std_rad_s2=1.0, roll_pitch_std_rad=0.05, rate_std_rad_s=0.2, max_gap_s=0.3
+)
+
+
+def _feed(f: AttitudeFilter, samples: list[AttitudeSample]) -> list[tuple[object, object]]:
+    return [(f.update(s), f.posterior()) for s in samples]
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_retune_keeps_the_estimate_and_the_next_sample_uses_the_new_tuning(seed: int):
+    samples = [s.sample for s in attitude_stream(3.0, seed=seed)]
+    head, tail = samples[:150], samples[150:170]
+    retuned, untouched, round_trip = AttitudeFilter(), AttitudeFilter(), AttitudeFilter()
+    for f in (retuned, untouched, round_trip):
+        _feed(f, head)
+    t = present(untouched.latest()).time_boot_s
+    counters = untouched.counters()
+    retuned.retune(RETUNED)
+    round_trip.retune(RETUNED)
+    round_trip.retune(AttitudeFilterConfig())
+    # the state is kept: the same estimate at the last sample, no re-initialisation
+    assert retuned.config == RETUNED
+    assert retuned.estimate_at(t) == untouched.estimate_at(t)
+    assert retuned.counters() == counters
+    # tuning back restores the behaviour exactly; the new tuning changes it from the next sample
+    expected = _feed(untouched, tail)
+    assert _feed(round_trip, tail) == expected
+    assert _feed(retuned, tail) != expected

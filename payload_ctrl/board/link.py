@@ -148,7 +148,9 @@ class BoardLink:
 
     def fileno(self) -> int | None:
         """The file descriptor to wait on for reading, or None (closed, or a URL without one)."""
-        return _fd_of(self._port) if self._port is not None else None
+        if self._port is None:
+            return None
+        return self._raw_fd if self._raw_fd is not None else _fd_of(self._port)
 
     def wants_write(self) -> bool:
         """Whether bytes wait for the port to take them (wait for writability too)."""

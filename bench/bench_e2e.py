@@ -32,7 +32,6 @@ import argparse
 import math
 import os
 import select
-import signal
 import socket
 import statistics
 import subprocess
@@ -59,7 +58,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
-from payload_ctrl.tools.demo import free_udp_port
+from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 ARM_COMPID = 50
 MAV_CMD_PAYLOAD_MOVE = 47100
@@ -289,12 +288,7 @@ class Bench:
                 self.board.arrive(cmd)
 
     def close(self) -> None:
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        stop_process(self.proc)
         for fd in (self.master, self.slave):
             os.close(fd)
 

@@ -25,6 +25,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from payload_ctrl.mavlink.logread import read_messages
 from sitl_scripts.ground_station import GroundStation, capture
@@ -56,12 +57,17 @@ def started(args: list[str], log_path: Path) -> Iterator[subprocess.Popen[str]]:
         try:
             yield proc
         finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop_process(proc)
+
+
+def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 5.0) -> int:
+    """SIGTERM, then SIGKILL if it has not ended within ``timeout_s``; its exit status."""
+    proc.terminate()
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
 
 
 def run(args: argparse.Namespace) -> int:

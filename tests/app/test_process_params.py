@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.tools.demo import free_udp_port
+from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 COMPID = 50
 MAV_PARAM_TYPE_REAL32 = 9
@@ -79,17 +79,7 @@ def process_factory(tmp_path: Path) -> Iterator[object]:
     start.config = config  # type: ignore[attr-defined]
     yield start
     for proc in procs:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
-def stop(proc: subprocess.Popen[bytes]) -> None:
-    proc.terminate()
-    proc.wait(timeout=10)
+        stop_process(proc)
 
 
 @pytest.mark.slow
@@ -107,7 +97,7 @@ def test_a_parameter_set_survives_a_restart_and_a_refused_one_keeps_its_value(pr
     gcs.param_set("TILT_MAX_DEG", 120.0)
     kept = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
     assert kept.param_value == pytest.approx(22.5)
-    stop(proc)
+    assert stop_process(proc, timeout_s=10.0) == 0  # a clean stop, the set saved
     assert "tilt_limit_deg = 22.5" in process_factory.config.read_text()
 
     port = free_udp_port()

@@ -16,7 +16,7 @@ import pytest
 
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.mavlink.logread import read_messages
-from payload_ctrl.tools.demo import free_udp_port
+from payload_ctrl.tools.demo import free_udp_port, stop_process
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     GRIPPER_GRAB,
@@ -30,15 +30,6 @@ from sitl_scripts.ground_station import (
 )
 
 ACCEPTED, DENIED = 0, 2
-
-
-def stop(proc: subprocess.Popen[bytes]) -> None:
-    proc.terminate()
-    try:
-        proc.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 @pytest.fixture
@@ -72,8 +63,8 @@ def system(tmp_path: Path) -> Iterator[tuple[GroundStation, Path]]:
         gcs = GroundStation(f"udpout:127.0.0.1:{to_gcs}")
         yield gcs, stem
     finally:
-        stop(router)
-        stop(controller)
+        stop_process(router)
+        stop_process(controller)
         board.stop()
 
 

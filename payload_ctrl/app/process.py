@@ -39,15 +39,11 @@ from payload_ctrl.core.events import (
     BoardCommandOut,
     InputEvent,
     MagnetCommandOut,
-    MagnetRequest,
     MagnetState,
-    MoveRequest,
     OutputEvent,
-    ParkRequest,
     RequestState,
     RequestUpdate,
     StatusText,
-    StopRequest,
     TargetRefused,
     TargetUpdate,
     Tick,
@@ -59,6 +55,7 @@ from payload_ctrl.mavlink.component import (
     ComponentConfig,
     ComponentInput,
     ComponentOutput,
+    CoreRequest,
     MavlinkComponent,
 )
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
@@ -77,9 +74,7 @@ MAX_READS_PER_STEP = 64
 DROP_LOG_PERIOD_S = 5.0
 """Board-link drops are logged when they grow, at most this often (s), and once more at exit."""
 
-_CORE_REQUESTS = (MoveRequest, ParkRequest, StopRequest, MagnetRequest)
-"""Commands for the core: each is answered through the component."""
-_TO_CORE = (AttitudeSample, VehiclePosition, TargetUpdate, *_CORE_REQUESTS)
+_TO_CORE = AttitudeSample | VehiclePosition | TargetUpdate | CoreRequest
 _FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
 
 
@@ -388,7 +383,7 @@ class PayloadProcess:
         if isinstance(out, SysidChanged):
             self.codec.sysid = out.sysid
             log.info("system id latched to the autopilot's: %d", out.sysid)
-        elif isinstance(out, _CORE_REQUESTS):
+        elif isinstance(out, CoreRequest):
             try:
                 outputs = self.core.step(now, out)
             except Exception:

@@ -81,6 +81,7 @@ from payload_ctrl.mavlink.messages import (
     HeartbeatOut,
     HeartbeatSeen,
     LinkDrop,
+    MavlinkIn,
     MavlinkOut,
     NamedValueFloatOut,
     NamedValueIntOut,
@@ -126,14 +127,7 @@ CoreRequest = MoveRequest | ParkRequest | StopRequest | MagnetRequest
 ComponentInput = (
     AttitudeSample
     | VehiclePosition
-    | HeartbeatSeen
-    | CommandEnvelope
-    | CommandAckSeen
-    | TargetReceived
-    | ParamRequestList
-    | ParamRequestRead
-    | ParamSet
-    | LinkDrop
+    | MavlinkIn
     | RequestUpdate
     | StatusText
     | TargetRefused

@@ -57,7 +57,7 @@ def path_violation(
         return f"not a finite pose: {q_from} -> {q_to}"
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
     a1, d1, a2, a3 = arm.lengths_m
-    sweep = (a1 + a2 + a3) * abs(d_1) + (a2 + a3) * abs(d_2) + a3 * abs(d_3)  # sweep_rate_m
+    sweep = sweep_rate_m(arm, (d_1, d_2, d_3))
     box = region.single_box_bounds
     if box is not None and not finite(sweep + d1):
         # the margin below takes min() of differences, which skips NaN: only finite numbers

@@ -30,7 +30,7 @@ from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
-from payload_ctrl.board.protocol import Command, DecoderCounters, Report, encode
+from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
@@ -109,6 +109,8 @@ class BoardPort(Protocol):
 
     on_bytes_in: Callable[[bytes], None] | None
     """Called with every chunk read from the UART, as read (the recording hooks in here)."""
+    on_bytes_out: Callable[[bytes], None] | None
+    """Called with every chunk the UART took, as written (the recording hooks in here)."""
 
     @property
     def counters(self) -> LinkCounters: ...
@@ -191,6 +193,7 @@ class PayloadProcess:
         if self.recorder is not None:
             recorder = self.recorder
             self.board.on_bytes_in = lambda data: recorder.board(self._wall(), FROM_BOARD, data)
+            self.board.on_bytes_out = lambda data: recorder.board(self._wall(), TO_BOARD, data)
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
@@ -203,6 +206,8 @@ class PayloadProcess:
         self.unrecorded_bytes = 0
         self.internal_errors = 0
         """Unexpected exceptions caught by the loop (each logged with its traceback)."""
+        self.statuses_superseded = 0
+        """Board STATUSes not fed to the core because a later one came in the same read."""
         self._outbox: list[MavlinkOut] | None = None
         """MAVLink outputs held back while a datagram is handled (sent after its board frames)."""
         log.info(
@@ -225,6 +230,19 @@ class PayloadProcess:
         readable or when its own deadline (reconnect, timeouts) or a pending write asks for it,
         so an idle loop costs next to nothing.
         """
+        # The board first: after a gap in the loop itself (a stalled process, a slow disk) the
+        # statuses that came meanwhile are read before any other input can make the core judge
+        # the board silent (a gap in the loop is not a board fault).
+        board_fd = self.board.fileno()
+        if (
+            readable is None
+            or board_fd is None
+            or board_fd in readable
+            or self.board.wants_write()
+            or self.board.next_deadline(now) <= now
+        ):
+            for report in self._latest_reports(self.board.poll(now)):
+                self._guarded(self._board_report, now, report)
         mav_fd = self.transport.fileno()
         if readable is None or mav_fd is None or mav_fd in readable:
             # One datagram per pass when select said so (the next select returns at once if
@@ -235,16 +253,6 @@ class PayloadProcess:
                 if not data:
                     break
                 self._guarded(self._mavlink_in, now, data)
-        board_fd = self.board.fileno()
-        if (
-            readable is None
-            or board_fd is None
-            or board_fd in readable
-            or self.board.wants_write()
-            or self.board.next_deadline(now) <= now
-        ):
-            for report in self.board.poll(now):
-                self._guarded(self._board_report, now, report)
         if self.core.next_wakeup_s(now) <= now:
             self._guarded(self._core, now, Tick())
         if self.component.next_due_s <= now:
@@ -312,12 +320,12 @@ class PayloadProcess:
         self._log_board_drops(math.inf)
         c = self.board.counters
         log.info(
-            "board link: %d statuses, %d commands sent, %d re-sent, %d not sent, %d opens, "
-            "%d timeouts, %d board resets; %d MAVLink bytes not recorded",
+            "board link: %d statuses, %d commands sent, %d not sent (port closed), %d pings, "
+            "%d opens, %d timeouts, %d board resets; %d MAVLink bytes not recorded",
             c.statuses,
             c.commands_sent,
-            c.resent,
             c.not_sent,
+            c.pings_sent,
             c.opens,
             c.timeouts,
             c.board_resets,
@@ -371,6 +379,22 @@ class PayloadProcess:
         self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
         for packet in packets:
             self.recorder.mavlink(stamp, packet)
+
+    def _latest_reports(self, reports: list[Report]) -> list[Report]:
+        """``reports`` without the STATUSes a later STATUS of the same read supersedes.
+
+        Reports read together arrive at one ``now``: after a gap in the loop a read can hold
+        seconds of STATUS, and feeding the old ones as fresh would let the core judge a move
+        late (timed out) before it sees the STATUS that says it arrived. Refusals all stay, in
+        order; the superseded statuses are counted (and recorded in the .board file as read).
+        """
+        last = -1
+        for i, report in enumerate(reports):
+            if isinstance(report, StatusReport):
+                last = i
+        kept = [r for i, r in enumerate(reports) if i == last or not isinstance(r, StatusReport)]
+        self.statuses_superseded += len(reports) - len(kept)
+        return kept
 
     def _board_report(self, now: float, report: Report) -> None:
         self._core(now, report_event(report, self._arm))
@@ -435,13 +459,12 @@ class PayloadProcess:
             except PayloadCtrlError as exc:  # the core checked; this is the last line of defence
                 log.error("board command %d not sent: %s", out.seq, exc)
                 return
+            # the link records what the UART took (on_bytes_out), pings and re-sends included
             if self.board.send(frame, now):
                 # Let the kernel's tty worker (and a reader woken on this CPU) run before the
                 # answers are encoded: otherwise the frame sits in the tty buffer until this
                 # pass ends (measured: ~60 us of the datagram-to-UART latency).
                 os.sched_yield()
-            if self.recorder is not None:
-                self.recorder.board(self._wall(), TO_BOARD, encode(frame))
             return
         if isinstance(out, StatusText):
             log.log(_LEVEL_OF_SEVERITY.get(out.severity, logging.INFO), "%s", out.text)

@@ -27,6 +27,7 @@ from payload_ctrl.board.protocol import (
     Command,
     DecoderCounters,
     MagnetCommand,
+    Ping,
     Report,
     StatusReport,
     encode,
@@ -74,6 +75,7 @@ class BoardPlayer:
     reports: list[tuple[float, Report]]
     sent: list[tuple[float, Command]] = field(default_factory=list)
     on_bytes_in: Callable[[bytes], None] | None = None
+    on_bytes_out: Callable[[bytes], None] | None = None
     counters: LinkCounters = field(default_factory=LinkCounters)
     drops: DecoderCounters = field(default_factory=DecoderCounters)
     _next: int = 0
@@ -101,6 +103,8 @@ class BoardPlayer:
 
     def send(self, command: Command, now: float) -> bool:
         self.sent.append((now, command))
+        if self.on_bytes_out is not None:
+            self.on_bytes_out(encode(command))
         return True
 
     def close(self) -> None:
@@ -154,7 +158,12 @@ def load_recording(
         if rec.direction == FROM_BOARD:
             reports.extend((t, r) for r in from_board.feed(rec.data) if isinstance(r, Report))
         elif rec.direction == TO_BOARD:
-            commands.extend((t, c) for c in to_board.feed(rec.data) if isinstance(c, Command))
+            # a PING is the link's own (sent after each port open), not a decision of the core
+            commands.extend(
+                (t, c)
+                for c in to_board.feed(rec.data)
+                if isinstance(c, Command) and not isinstance(c, Ping)
+            )
     return packets, reports, commands
 
 

@@ -1,11 +1,14 @@
 """The serial link to the board: pyserial ``serial_for_url`` + the BaCa codec, for one I/O loop.
 
 The link owns no thread and reads no clock: the caller's loop passes ``now`` (s, monotonic) and
-waits on ``fileno()``. ``poll(now)`` reconnects when due (with exponential backoff), re-sends the
-last command after a reconnect, reads what has arrived and returns the board's reports;
-``alive(now)`` says whether a STATUS came within ``status_timeout_s``. URLs are pyserial's: a
-device path, a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread`` runs the same
-link in a reader thread for callers without a loop.
+waits on ``fileno()``. ``poll(now)`` reconnects when due (with exponential backoff), reads what
+has arrived and returns the board's reports; ``alive(now)`` says whether a STATUS came within
+``status_timeout_s``. The link never sends a command on its own: after a (re)connect it sends a
+PING only, and a command that could not be written is dropped (counted), not kept. Re-sending is
+the core's decision (docs/controller.md): it alone knows whether a request still wants it.
+Every byte written goes to ``on_bytes_out`` and every byte read to ``on_bytes_in``. URLs are
+pyserial's: a device path, a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread``
+runs the same link in a reader thread for callers without a loop.
 """
 
 from __future__ import annotations
@@ -26,11 +29,9 @@ import serial
 
 from payload_ctrl.board.protocol import (
     REPORT_IDS,
-    ArmCommand,
     BacaDecoder,
     Command,
     DecoderCounters,
-    ParkCommand,
     Ping,
     RefusalReport,
     Rejected,
@@ -57,10 +58,12 @@ class LinkCounters:
     statuses: int = 0
     refusals: int = 0
     commands_sent: int = 0
-    resent: int = 0
-    """Last commands re-sent after a reconnect."""
+    pings_sent: int = 0
+    """PINGs queued after a port opened (to learn the board's state at once)."""
     not_sent: int = 0
-    """Frames not written because the port was closed (the last command is kept for re-send)."""
+    """Commands not written because the port was closed (dropped: never sent later)."""
+    unwritten_bytes: int = 0
+    """Queued bytes the port never took before it closed (dropped with it)."""
     opens: int = 0
     open_failures: int = 0
     io_errors: int = 0
@@ -93,6 +96,9 @@ class BoardLink:
     on_bytes_in:
         Called with every chunk of bytes read from the port, as read (e.g. to record them),
         before they are decoded; None: nobody is told.
+    on_bytes_out:
+        Called with every chunk of bytes the port took, as written (PINGs included); None:
+        nobody is told.
     """
 
     def __init__(
@@ -122,11 +128,11 @@ class BoardLink:
         self.backoff_max_s = backoff_max_s
         self._factory = serial_factory
         self.on_bytes_in: Callable[[bytes], None] | None = None
+        self.on_bytes_out: Callable[[bytes], None] | None = None
         self.decoder = BacaDecoder(REPORT_IDS)
         self.counters = LinkCounters()
         self.last_status: StatusReport | None = None
         self.last_status_at = -math.inf
-        self.last_command: Command | None = None
         self._port: Any = None
         self._raw_fd: int | None = None
         self._out = bytearray()
@@ -170,7 +176,11 @@ class BoardLink:
     # ------------------------------------------------------------ open / close
 
     def open(self, now: float) -> bool:
-        """Try to open the port now; on success re-send the last command. Returns success."""
+        """Try to open the port now; on success send a PING (nothing else). Returns success.
+
+        The board answers the PING with a STATUS, from which the core re-learns the arm before
+        it sends anything: a command from before the reconnect is never sent again here.
+        """
         try:
             port = self._factory(self.url, baudrate=self.baud, timeout=0)
             self._raw_fd = _plain_fd(port)
@@ -187,18 +197,16 @@ class BoardLink:
         self._port = port
         self._opened_at = now
         self.counters.opens += 1
-        self._out.clear()
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
-        if self.last_command is not None:
-            self.counters.resent += 1
-            self._queue(encode(self.last_command))
+        self.counters.pings_sent += 1
         self._queue(encode(Ping()))
-        self._write()
+        self._write(now)
         return self._port is not None
 
     def close(self) -> None:
         """Close the port (no reconnect until ``open`` or ``poll``)."""
         port, self._port = self._port, None
+        self.counters.unwritten_bytes += len(self._out)
         self._out.clear()
         if port is not None:
             with contextlib.suppress(OSError, serial.SerialException):
@@ -213,15 +221,12 @@ class BoardLink:
     # ------------------------------------------------------------ send / receive
 
     def send(self, command: Command, now: float) -> bool:
-        """Send a command; False when the port is closed (counted; re-sent after reconnect).
+        """Send a command; False when the port is closed (counted in ``not_sent``, dropped).
 
-        ARM_COMMAND and PARK become the last command, re-sent after a reconnect; MAGNET never is.
+        A frame that could not be written is never sent later by the link: whether it is still
+        wanted is for the caller to decide (the core re-sends what a live request wants).
         """
         frame = encode(command)
-        # Only motion is re-sent after a reconnect: a magnet frame that may not have gone out
-        # must never fire later on its own (its request has long been answered by then).
-        if isinstance(command, ArmCommand | ParkCommand):
-            self.last_command = command
         if self._port is None:
             self.counters.not_sent += 1
             return False
@@ -251,7 +256,11 @@ class BoardLink:
             self._lost(now, f"write failed ({exc})")
             return
         n = len(self._out) if n is None else int(n)
+        if n <= 0:
+            return
         self.counters.bytes_out += n
+        if self.on_bytes_out is not None:
+            self.on_bytes_out(bytes(self._out[:n]))
         del self._out[:n]
 
     def read_available(self, now: float) -> list[Report]:

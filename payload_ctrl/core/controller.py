@@ -78,6 +78,11 @@ SEVERITY_INFO = 6
 
 SEQ_MODULO = 0xFFFF
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
+NO_SEQ = 0xFFFF
+"""STATUS ``last_seq`` of a board that has taken no command since it booted."""
+HOLD_OWNER = -1
+STOP_OWNER = -2
+"""Owners of board commands that no request id names: the hold, and a stop."""
 
 _REFUSAL_OF_VERDICT = {
     Verdict.OUT_OF_REACH: Refusal.OUT_OF_REACH,
@@ -126,6 +131,17 @@ class _Action:
 
 
 @dataclass(slots=True)
+class _Unacked:
+    """The last command released to the board, until a STATUS shows it taken (``last_seq``)."""
+
+    command: BoardCommandOut | MagnetCommandOut
+    owner: int
+    """The request id that wanted it, or HOLD_OWNER / STOP_OWNER."""
+    sent_s: float
+    resends: int = 0
+
+
+@dataclass(slots=True)
 class _Hold:
     """Keep the magnet on a point fixed in ``frame`` (LEVEL or LOCAL_NED), or intercept a track."""
 
@@ -161,6 +177,7 @@ class ControllerStatus:
     board_refusals: int
     commands_sent: int
     commands_replaced: int
+    commands_resent: int
     attitude_accepted: int
     attitude_dropped: int
     targets_dropped: int
@@ -170,6 +187,7 @@ class ControllerStatus:
 class _Counters:
     refusals: dict[Refusal, int] = field(default_factory=lambda: dict.fromkeys(Refusal, 0))
     board_refusals: int = 0
+    resent: int = 0
 
 
 _NAN3: Vec3 = (math.nan, math.nan, math.nan)
@@ -205,6 +223,9 @@ class Controller:
         self._board_lost = False
         self._goal_q: Vec3 | None = None
         self._seq = 0
+        self._owners: dict[int, int] = {}
+        """Who wanted each command still in the scheduler, by seq."""
+        self._unacked: _Unacked | None = None
         self._action: _Action | None = None
         self._hold: _Hold | None = None
         self._target_arrival_s = -math.inf
@@ -363,6 +384,7 @@ class Controller:
             board_refusals=self._counters.board_refusals,
             commands_sent=sched.sent,
             commands_replaced=sched.replaced,
+            commands_resent=self._counters.resent,
             attitude_accepted=att_counters.accepted,
             attitude_dropped=att_counters.dropped,
             targets_dropped=self._tracker.counters().dropped,
@@ -404,16 +426,19 @@ class Controller:
         if self._board_lost:
             self._board_lost = False
             out.append(StatusText(SEVERITY_NOTICE, "board status back"))
+            self._relearn(status)
         if previous is None:
             out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
+            self._relearn(status)
         elif status.boot_count != previous.boot_count:
             out.append(StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})"))
             # The firmware parks at boot: the goal we knew is gone, and so is any hold.
-            self._goal_q = None
+            self._relearn(status)
             self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")
             if self._hold is not None:
                 self._hold = None
                 out.append(StatusText(SEVERITY_WARNING, "hold ended: the board rebooted"))
+        self._check_taken(now, status, out)
         why = self._board_fault(status)
         if why:
             if previous is None or self._board_fault(previous) != why:
@@ -422,8 +447,76 @@ class Controller:
             return
         self._advance_action(now, out)
 
+    def _relearn(self, status: BoardStatus) -> None:
+        """Start again from what the board reports: the first STATUS, after a loss or a reboot.
+
+        Nothing computed before is sent: pending and unacknowledged commands are forgotten, the
+        goal is the measured pose, and the next seq follows the board's ``last_seq`` (a board
+        that took seq N from an earlier run would read a new N as a re-send).
+        """
+        self._scheduler.drop_pending()
+        self._owners.clear()
+        self._unacked = None
+        self._goal_q = None
+        if status.last_seq != NO_SEQ:
+            self._seq = (status.last_seq + 1) % SEQ_MODULO
+
+    def _check_taken(self, now: float, status: BoardStatus, out: list[OutputEvent]) -> None:
+        """Clear the unacknowledged command the STATUS shows taken; re-send it when due and
+        still wanted (its owner live and no newer command issued), with the same seq."""
+        unacked = self._unacked
+        if unacked is None:
+            return
+        command = unacked.command
+        if status.last_seq == command.seq:
+            self._unacked = None
+            return
+        if now - unacked.sent_s < self.settings.resend_after_s:
+            return
+        if not self._still_wanted(unacked):
+            self._unacked = None
+            return
+        if unacked.resends >= self.settings.max_resends:
+            self._unacked = None
+            out.append(
+                StatusText(
+                    SEVERITY_WARNING,
+                    f"board did not take command {command.seq} after {unacked.resends} re-sends",
+                )
+            )
+            return
+        unacked.resends += 1
+        unacked.sent_s = now  # not re-sent again before this one had its time
+        self._counters.resent += 1
+        self._owners[command.seq] = unacked.owner
+        if isinstance(command, MagnetCommandOut):
+            self._scheduler.submit_magnet(command)
+        else:
+            self._scheduler.submit(command)
+        out.append(
+            StatusText(
+                SEVERITY_NOTICE,
+                f"board did not take command {command.seq}: re-sent ({unacked.resends} of"
+                f" {self.settings.max_resends})",
+            )
+        )
+
+    def _still_wanted(self, unacked: _Unacked) -> bool:
+        """Whether the command is the newest one issued and its owner still wants it."""
+        if (self._seq - 1) % SEQ_MODULO != unacked.command.seq:
+            return False  # a newer command supersedes it
+        owner = unacked.owner
+        if owner == HOLD_OWNER:
+            return self._hold is not None
+        if owner == STOP_OWNER:
+            return self._action is None and self._hold is None
+        action = self._action
+        return action is not None and action.request_id == owner
+
     def _on_board_refusal(self, now: float, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
         self._counters.board_refusals += 1
+        if self._unacked is not None and self._unacked.command.seq == refusal.seq:
+            self._unacked = None
         out.append(
             StatusText(
                 SEVERITY_WARNING, f"board refused command {refusal.seq}: reason {refusal.reason}"
@@ -500,7 +593,7 @@ class Controller:
             now + s.magnet_timeout_s,
         )
         self._action = action
-        action.seq = self._send_magnet(req.action)
+        action.seq = self._send_magnet(req.action, req.request_id)
         out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
 
     def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
@@ -510,7 +603,7 @@ class Controller:
             out.append(StatusText(SEVERITY_INFO, "hold ended by stop"))
         board = self._board
         if board is not None and not self._board_lost and not self._board_fault(board):
-            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP)
+            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP, STOP_OWNER)
         out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))
 
     def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
@@ -683,7 +776,9 @@ class Controller:
         )
         self._action = action
         first = waypoints[0]
-        action.seq = self._send(first, synchronised_speeds(s.arm, start, first), MagnetAction.KEEP)
+        action.seq = self._send(
+            first, synchronised_speeds(s.arm, start, first), MagnetAction.KEEP, request_id
+        )
         out.append(RequestUpdate(request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
         action.reported_decile = 0
 
@@ -715,12 +810,15 @@ class Controller:
                 if action.waypoints:
                     nxt = action.waypoints[0]
                     action.seq = self._send(
-                        nxt, synchronised_speeds(s.arm, goal, nxt), MagnetAction.KEEP
+                        nxt,
+                        synchronised_speeds(s.arm, goal, nxt),
+                        MagnetAction.KEEP,
+                        action.request_id,
                     )
                 elif action.magnet is not MagnetAction.KEEP:
                     action.phase = Phase.MAGNET
                     action.deadline_s = now + s.magnet_timeout_s
-                    action.seq = self._send_magnet(action.magnet)
+                    action.seq = self._send_magnet(action.magnet, action.request_id)
                 else:
                     self._finish(now, out)
                     return
@@ -761,6 +859,8 @@ class Controller:
         ):
             self._board_lost = True
             dropped = self._scheduler.drop_pending()
+            self._owners.clear()
+            self._unacked = None
             out.append(
                 StatusText(
                     SEVERITY_CRITICAL,
@@ -778,7 +878,21 @@ class Controller:
         if not self._board_lost:
             command = self._scheduler.poll(now)
             if command is not None:
+                self._released(now, command)
                 out.append(command)
+
+    def _released(self, now: float, command: BoardCommandOut | MagnetCommandOut) -> None:
+        """Track the command going out now until a STATUS shows it taken."""
+        owner = self._owners.pop(command.seq, STOP_OWNER)
+        # only what still waits in the scheduler keeps an owner (replaced ones never go out)
+        waiting = {c.seq for c in (self._scheduler.pending, self._scheduler.pending_magnet) if c}
+        if len(self._owners) > len(waiting):
+            self._owners = {seq: o for seq, o in self._owners.items() if seq in waiting}
+        unacked = self._unacked
+        if unacked is not None and unacked.command.seq == command.seq:
+            unacked.sent_s = now  # a re-send: its count goes on
+        else:
+            self._unacked = _Unacked(command, owner, now)
 
     def _resolve_hold(self, now: float, out: list[OutputEvent]) -> None:
         """Re-solve a hold or an intercept for when the command will act."""
@@ -833,7 +947,7 @@ class Controller:
             TICK_RAD / 2
         ):
             return  # the servos could not tell the difference: spare the wire
-        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP)
+        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP, HOLD_OWNER)
 
     def _to_arm_with(
         self, estimate: AttitudeEstimate, now: float, frame: TargetFrame, point: Vec3
@@ -897,17 +1011,21 @@ class Controller:
 
     # ------------------------------------------------------------------ small helpers
 
-    def _send(self, q: Vec3, speeds: Vec3, magnet: MagnetAction) -> int:
-        seq = self._seq
-        self._seq = (seq + 1) % SEQ_MODULO
+    def _send(self, q: Vec3, speeds: Vec3, magnet: MagnetAction, owner: int) -> int:
+        seq = self._next_seq(owner)
         self._goal_q = q
         self._scheduler.submit(BoardCommandOut(seq, q, speeds, magnet))
         return seq
 
-    def _send_magnet(self, action: MagnetAction) -> int:
+    def _send_magnet(self, action: MagnetAction, owner: int) -> int:
+        seq = self._next_seq(owner)
+        self._scheduler.submit_magnet(MagnetCommandOut(seq, action))
+        return seq
+
+    def _next_seq(self, owner: int) -> int:
         seq = self._seq
         self._seq = (seq + 1) % SEQ_MODULO
-        self._scheduler.submit_magnet(MagnetCommandOut(seq, action))
+        self._owners[seq] = owner
         return seq
 
     def _current_q(self) -> Vec3:

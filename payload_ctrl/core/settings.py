@@ -43,6 +43,11 @@ class ControllerSettings:
     """A magnet change (about 1 s) fails when the board does not report it done by then."""
     target_timeout_s: float = 1.0
     """A streamed target not updated for this long ends the intercept."""
+    resend_after_s: float = 0.15
+    """A command the board's STATUS does not show taken (``last_seq``) this long after it went
+    out is re-sent, with the same seq, while the request that wanted it is live."""
+    max_resends: int = 3
+    """Re-sends of one command before the core gives up on it (the request then times out)."""
     phi_tie_rad: float = PHI_TIE_RAD
     attitude_filter: AttitudeFilterConfig = field(default_factory=AttitudeFilterConfig)
     target_track: TargetTrackConfig = field(default_factory=TargetTrackConfig)
@@ -58,6 +63,7 @@ class ControllerSettings:
             "move_timeout_margin_s",
             "magnet_timeout_s",
             "target_timeout_s",
+            "resend_after_s",
         )
         for name in positive:
             value = getattr(self, name)
@@ -65,5 +71,7 @@ class ControllerSettings:
                 raise ConfigError(f"{name}: must be a finite number > 0, got {value!r}")
         if not 0.0 <= self.actuation_delay_s < 1.0:
             raise ConfigError("actuation_delay_s: must be within [0, 1) s")
+        if not 0 <= self.max_resends <= 100:
+            raise ConfigError(f"max_resends: must be within 0..100, got {self.max_resends!r}")
         if self.baud <= 0 or self.command_frame_bytes <= 0:
             raise ConfigError("baud and command_frame_bytes: must be positive")

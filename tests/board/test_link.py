@@ -1,10 +1,12 @@
-"""The serial link's own logic: backoff, silence, re-send, loop:// and a bare pty."""
+"""The serial link's own logic: backoff, silence, no re-send of its own, loop:// and a bare pty."""
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import tty
+from collections.abc import Iterator
 
 import pytest
 
@@ -45,22 +47,22 @@ def test_missing_device_is_retried_with_doubling_backoff(tmp_path):
     assert not link.connected
 
 
-def test_commands_while_closed_are_counted_and_the_last_is_kept():
+def test_commands_while_closed_are_counted_and_never_sent_later():
+    # A command that could not go out is dropped: after the port opens, the link sends a PING
+    # and nothing else (the core, which knows whether a request still wants it, re-sends).
     link = BoardLink("loop://")
-    cmd = ArmCommand(3, (512, 600, 300), (0, 0, 0))
-    assert link.send(cmd, 0.0) is False
-    assert link.send(Ping(), 0.0) is False
-    assert link.counters.not_sent == 2
-    assert link.last_command == cmd  # a ping never replaces it
-
-
-def test_loop_url_resends_the_last_command_on_open():
-    link = BoardLink("loop://")
-    link.send(ParkCommand(9), 0.0)
+    sent: list[bytes] = []
+    link.on_bytes_out = sent.append
+    assert link.send(ArmCommand(3, (512, 600, 300), (0, 0, 0)), 0.0) is False
+    assert link.send(ParkCommand(9), 0.0) is False
+    assert link.send(MagnetCommand(2, MagnetOp.RELEASE), 0.0) is False
+    assert link.counters.not_sent == 3
+    assert sent == []
     assert link.open(0.0)
     echo = link._port.read(100)  # loop:// returns what was written
-    assert BacaDecoder(COMMAND_IDS).feed(echo) == [ParkCommand(9), Ping()]
-    assert link.counters.resent == 1
+    assert BacaDecoder(COMMAND_IDS).feed(echo) == [Ping()]
+    assert b"".join(sent) == echo == encode(Ping())
+    assert link.counters.pings_sent == 1
 
 
 def test_echoed_commands_are_not_taken_as_reports():
@@ -149,14 +151,38 @@ def test_every_byte_read_is_handed_to_on_bytes_in_as_read_garbage_included():
         os.close(slave)
 
 
-def test_a_magnet_frame_is_never_kept_for_a_resend():
-    # A release that may not have gone out must not fire on its own after a reconnect.
-    link = BoardLink("loop://")
-    move = ArmCommand(1, (512, 700, 300), (0, 0, 0))
-    link.send(move, 0.0)  # port closed: counted, kept for the re-send
-    link.send(MagnetCommand(2, MagnetOp.RELEASE), 0.0)
-    assert link.last_command == move
-    assert link.counters.not_sent == 2
+@contextlib.contextmanager
+def raw_pty() -> Iterator[tuple[int, str]]:
+    """A raw pseudo-terminal: its non-blocking master end and the device path of its slave."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    try:
+        yield master, os.ttyname(slave)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_every_byte_the_port_takes_is_reported_as_written_pings_included():
+    with raw_pty() as (master, path):
+        link = BoardLink(path)
+        written: list[bytes] = []
+        link.on_bytes_out = written.append
+        assert link.open(0.0)
+        commands = [ArmCommand(k, (512, 600 + k, 300), (0, 0, 0)) for k in range(200)]
+        for k, command in enumerate(commands):
+            link.send(command, 0.001 * k)
+        received = bytearray()
+        for k in range(2000):  # a full tty buffer leaves bytes for later polls
+            link.poll(1.0 + 0.001 * k)
+            with contextlib.suppress(BlockingIOError):
+                received += os.read(master, 65536)
+            if not link.wants_write() and len(received) >= sum(map(len, written)):
+                break
+        assert bytes(received) == b"".join(written)
+        assert BacaDecoder(COMMAND_IDS).feed(bytes(received)) == [Ping(), *commands]
+        assert link.counters.bytes_out == len(received)
 
 
 def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypatch):
@@ -164,11 +190,8 @@ def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypa
 
     import payload_ctrl.board.link as link_module
 
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    os.set_blocking(master, False)
-    try:
-        link = BoardLink(os.ttyname(slave))
+    with raw_pty() as (master, path):
+        link = BoardLink(path)
         chunks: list[bytes] = []
         link.on_bytes_in = chunks.append
         assert link.open(0.0)
@@ -188,9 +211,6 @@ def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypa
         reports = link.read_available(0.01)
         assert link.connected and link.counters.io_errors == 0
         assert b"".join(chunks) == frame and len(reports) == 1
-    finally:
-        os.close(master)
-        os.close(slave)
 
 
 def test_a_port_whose_other_end_hung_up_is_a_lost_device():

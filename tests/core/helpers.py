@@ -1,7 +1,7 @@
 """Driving the controller core with events, as the adapters would."""
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
@@ -21,6 +21,9 @@ from payload_ctrl.core.events import (
 from payload_ctrl.kinematics import default_arm
 
 GCS = Requester(255, 190)
+NO_SEQ = 0xFFFF
+TAKEN = -1
+"""``status(seq=TAKEN)``: the board took every command that went out (as a healthy board does)."""
 PARK = default_arm().park_rad
 
 
@@ -28,10 +31,11 @@ def status(
     q=PARK,
     moving=(False, False, False),
     magnet=MagnetState.OFF,
-    seq=0,
+    seq=TAKEN,
     boot=1,
     errors=(0, 0, 0),
 ) -> BoardStatus:
+    """A board STATUS; ``seq`` TAKEN (the default): the last command ``Run`` saw go out."""
     return BoardStatus(q, moving, magnet, errors, seq, boot, 0)
 
 
@@ -46,13 +50,30 @@ class Run:
     """The board's last status, repeated at 20 Hz as the board does; None: the board is silent."""
     board_sent_at: float = -1e9
 
+    taken: bool = True
+    """Whether the fake board's STATUS says it took each command (``last_seq``)."""
+
+    def last_seq_out(self) -> int:
+        """The seq of the last command that went out (NO_SEQ before the first)."""
+        for _, o in reversed(self.outputs):
+            if isinstance(o, BoardCommandOut | MagnetCommandOut):
+                return o.seq
+        return NO_SEQ
+
+    def _as_board_sends(self, status_: BoardStatus) -> BoardStatus:
+        if status_.last_seq == TAKEN:
+            return replace(status_, last_seq=self.last_seq_out() if self.taken else NO_SEQ)
+        return status_
+
     def send(self, event: InputEvent, dt: float = 0.0) -> list[OutputEvent]:
         self.now += dt
         if isinstance(event, BoardStatus):
             self.board, self.board_sent_at = event, self.now
+            event = self._as_board_sends(event)
         elif self.board is not None and self.now - self.board_sent_at >= 0.05:
             self.board_sent_at = self.now
-            self.outputs.extend((self.now, o) for o in self.ctl.step(self.now, self.board))
+            repeated = self._as_board_sends(self.board)
+            self.outputs.extend((self.now, o) for o in self.ctl.step(self.now, repeated))
         out = self.ctl.step(self.now, event)
         self.outputs.extend((self.now, o) for o in out)
         return out

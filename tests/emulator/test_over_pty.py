@@ -191,7 +191,7 @@ def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: Emula
     assert driver.link.alive(last)
 
 
-def test_device_vanishing_is_survived_with_reconnect_and_resend(
+def test_device_vanishing_is_survived_with_a_reconnect_that_sends_nothing_old(
     driver: Driver, board: EmulatedBoard
 ):
     link = driver.link
@@ -203,8 +203,11 @@ def test_device_vanishing_is_survived_with_reconnect_and_resend(
     driver.send(ArmCommand(42, (PARK[0] + 10, PARK[1], PARK[2]), (0, 0, 0)))
     assert link.counters.not_sent == 1
     board.reappear()
-    back = driver.until(lambda s: s.last_seq == 42, timeout=2.0)
-    assert link.counters.resent == 1 and link.counters.opens == 2
+    back = driver.until(lambda s: s.last_seq != 42, timeout=2.0)  # the PING's answer
+    assert link.counters.opens == 2 and link.counters.pings_sent == 2
+    driver.run(0.3)
+    assert link.last_status is not None and link.last_status.last_seq != 42  # never sent
+    assert board.servo_ticks() == PARK
     assert link.alive(back)
 
 

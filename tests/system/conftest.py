@@ -12,9 +12,13 @@ from tests.system.harness import RunningSystem, wait_for
 MakeSystem = Callable[..., RunningSystem]
 
 
-def start_ready(folder: Path, board_flags: tuple[str, ...] = ()) -> RunningSystem:
-    """Start the system and wait until the arm is heard and reports PARKED."""
-    system = RunningSystem(folder, board_flags)
+def start_ready(
+    folder: Path,
+    board_flags: tuple[str, ...] = (),
+    kind: type[RunningSystem] = RunningSystem,
+) -> RunningSystem:
+    """Start the system (of ``kind``) and wait until the arm is heard and reports PARKED."""
+    system = kind(folder, board_flags)
     try:
         system.start()
         gcs = system.gcs = system.station()

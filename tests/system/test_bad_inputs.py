@@ -20,6 +20,7 @@ from sitl_scripts.ground_station import (
     FRAME_LEVEL,
     MAV_CMD_DO_GRIPPER,
     MAV_CMD_PAYLOAD_CONTROL,
+    MAV_CMD_PAYLOAD_HOLD,
     MAV_CMD_PAYLOAD_MOVE,
 )
 from tests.system.harness import (
@@ -76,6 +77,10 @@ def assert_nothing_moved(t: Table, before: object, t0: float) -> None:
 
 
 MOVE = MAV_CMD_PAYLOAD_MOVE
+HOLD = MAV_CMD_PAYLOAD_HOLD
+INTERVAL, REQUEST_MESSAGE = 511, 512
+STATUS_ID = 54101.0
+FRAME_NED = 1
 COMMANDS = {
     "NaN x": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, NAN, 0.0, 0.2), DENIED, "NOT_FINITE"),
     "infinite z": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.1, 0.0, INF), DENIED, "NOT_FINITE"),
@@ -91,6 +96,42 @@ COMMANDS = {
     "bad magnet action": (MOVE, (FRAME_BODY_FRD, 5, 0, 0, 0.1, 0.0, 0.2), DENIED, None),
     "unknown command": (47199, (1.0,), UNSUPPORTED, None),
     "bad gripper action": (MAV_CMD_DO_GRIPPER, (0.0, 7.0), DENIED, None),
+    "NaN y, body": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.1, NAN, 0.2), DENIED, "NOT_FINITE"),
+    "NaN z, hold": (HOLD, (FRAME_LEVEL, 0, 0, 0, 0.1, 0.0, NAN), DENIED, "NOT_FINITE"),
+    "NaN z, LOCAL_NED": (MOVE, (FRAME_NED, 0, 0, 0, 0.0, 0.0, NAN), DENIED, "NOT_FINITE"),
+    "x 3.4e38": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 3.4e38, 0.0, 0.2), DENIED, "OUT_OF_REACH"),
+    "straight down, out of reach": (
+        MOVE,
+        (FRAME_BODY_FRD, 0, 0, 0, 0.0, 0.0, 0.4),
+        DENIED,
+        "OUT_OF_REACH",
+    ),
+    "above the bracket": (MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.05, 0, -0.05), DENIED, "JOINT_LIMIT"),
+    "frame -1": (MOVE, (-1, 0, 0, 0, 0.1, 0.0, 0.2), DENIED, "UNKNOWN_FRAME"),
+    "frame 12.5": (MOVE, (12.5, 0, 0, 0, 0.1, 0.0, 0.2), DENIED, "UNKNOWN_FRAME"),
+    "frame 1e9": (MOVE, (1e9, 0, 0, 0, 0.1, 0.0, 0.2), DENIED, "UNKNOWN_FRAME"),
+    "hold in the body frame": (
+        HOLD,
+        (FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25),
+        DENIED,
+        "UNKNOWN_FRAME",
+    ),
+    "magnet action -1": (MOVE, (FRAME_BODY_FRD, -1, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
+    "magnet action 1.5": (MOVE, (FRAME_BODY_FRD, 1.5, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
+    "magnet action inf": (MOVE, (FRAME_BODY_FRD, INF, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
+    "gripper action NaN": (MAV_CMD_DO_GRIPPER, (0.0, NAN), DENIED, "NOT_FINITE"),
+    "gripper action -1": (MAV_CMD_DO_GRIPPER, (0.0, -1.0), DENIED, "OUT_OF_RANGE"),
+    "gripper 99, not ours": (MAV_CMD_DO_GRIPPER, (99.0, 1.0), DENIED, "OUT_OF_RANGE"),
+    "control action NaN": (MAV_CMD_PAYLOAD_CONTROL, (NAN,), DENIED, "NOT_FINITE"),
+    "control action 7": (MAV_CMD_PAYLOAD_CONTROL, (7.0,), DENIED, "OUT_OF_RANGE"),
+    "command 0": (0, (), UNSUPPORTED, None),
+    "command 65535": (65535, (), UNSUPPORTED, None),
+    "status interval NaN": (INTERVAL, (STATUS_ID, NAN), DENIED, "NOT_FINITE"),
+    "status interval -2 us": (INTERVAL, (STATUS_ID, -2.0), DENIED, "OUT_OF_RANGE"),
+    "status interval 10 us": (INTERVAL, (STATUS_ID, 10.0), DENIED, "OUT_OF_RANGE"),
+    "interval of a message not ours": (INTERVAL, (30.0, 20000.0), DENIED, "OUT_OF_RANGE"),
+    "request message 1.5": (REQUEST_MESSAGE, (1.5,), DENIED, "OUT_OF_RANGE"),
+    "request message 9999": (REQUEST_MESSAGE, (9999.0,), DENIED, "OUT_OF_RANGE"),
 }
 
 
@@ -165,3 +206,29 @@ def test_a_wrong_checksum_packet_is_counted_and_not_run(table: Table):
     assert answers == []
     assert_nothing_moved(table, before, t0)
     assert bad in table.system.recorded_packets()  # recorded as it arrived
+
+
+def test_a_truncated_packet_is_counted_and_not_run(table: Table):
+    mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    good = mav.command_long_encode(
+        1, ARM_COMPID, MAV_CMD_PAYLOAD_MOVE, 0, FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25
+    ).pack(mav)
+    before = table.observer.fresh_status()
+    t0 = time.time()
+    assert drops_after(table, [good[: len(good) // 2]]) >= 1
+    assert_nothing_moved(table, before, t0)
+
+
+def test_a_command_for_another_system_is_not_answered_and_not_run(table: Table):
+    mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    other = mav.command_long_encode(
+        7, ARM_COMPID, MAV_CMD_PAYLOAD_MOVE, 0, FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25
+    ).pack(mav)
+    before = table.observer.fresh_status()
+    table.gcs.pump(0.2)
+    n = len(table.gcs.received)
+    t0 = time.time()
+    table.observer.send(other)
+    table.gcs.pump(0.5)
+    assert not [m for m in table.gcs.received[n:] if m.get_type() == "COMMAND_ACK"]
+    assert_nothing_moved(table, before, t0)

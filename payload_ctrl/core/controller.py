@@ -438,14 +438,15 @@ class Controller:
             if self._hold is not None:
                 self._hold = None
                 out.append(StatusText(SEVERITY_WARNING, "hold ended: the board rebooted"))
-        self._check_taken(now, status, out)
         why = self._board_fault(status)
         if why:
             if previous is None or self._board_fault(previous) != why:
                 out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
             self._fail_action(out, Refusal.BOARD_FAULT, why)
-            return
-        self._advance_action(now, out)
+        else:
+            self._advance_action(now, out)
+        # after the request's own fate is known: only a live owner has anything re-sent
+        self._check_taken(now, status, out)
 
     def _relearn(self, status: BoardStatus) -> None:
         """Start again from what the board reports: the first STATUS, after a loss or a reboot.
@@ -792,6 +793,10 @@ class Controller:
         if action is None:
             return
         self._action = None
+        # what it still had waiting for the wire never goes out (a grab or release above all)
+        for seq in [seq for seq, owner in self._owners.items() if owner == action.request_id]:
+            self._scheduler.discard(seq)
+            del self._owners[seq]
         if refusal is not Refusal.NONE:
             self._counters.refusals[refusal] += 1
         out.append(RequestUpdate(action.request_id, RequestState.FAILED, refusal, text))

@@ -78,6 +78,16 @@ class BoardScheduler:
             self._replaced += 1
         self._magnet = command
 
+    def discard(self, seq: int) -> bool:
+        """Forget the pending command numbered ``seq`` (arm or magnet); True when there was one."""
+        if self._pending is not None and self._pending.seq == seq:
+            self._pending = None
+            return True
+        if self._magnet is not None and self._magnet.seq == seq:
+            self._magnet = None
+            return True
+        return False
+
     def drop_pending(self) -> bool:
         """Forget every pending command (e.g. the board is lost); True when one was dropped."""
         dropped = self._pending is not None or self._magnet is not None

@@ -156,3 +156,19 @@ def test_a_magnet_request_after_a_reconnect_is_sent_fresh():
     assert run.last_state(1) is RequestState.DONE
     grabs = run.magnet_commands()
     assert len(grabs) == 1
+
+
+def test_a_magnet_frame_still_waiting_for_the_wire_dies_with_its_request():
+    # a stop's goal has just taken the wire; a grab is asked at once (its frame waits 1.65 ms
+    # for the wire), and a servo error fails the grab before the wire is free: the grab's frame
+    # must never go out
+    run = Run().booted()
+    run.send(StopRequest(1, GCS))
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    assert run.magnet_commands() == []  # waiting for the wire
+    run.send(status(PARK, errors=(0, 0x20, 0)), 0.0005)
+    assert run.last_state(2) is RequestState.FAILED
+    for _ in range(20):
+        run.tick(0.01)
+    assert run.magnet_commands() == []

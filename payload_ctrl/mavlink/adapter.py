@@ -47,7 +47,7 @@ from payload_ctrl.mavlink.messages import (
     StatusTextOut,
     TargetReceived,
 )
-from payload_ctrl.mavlink.signing import SigningConfig
+from payload_ctrl.mavlink.signing import ReplayGuard, SigningConfig
 
 DecodedEvent = AttitudeSample | VehiclePosition | MavlinkIn
 """What :meth:`MavlinkCodec.decode` yields."""
@@ -102,7 +102,8 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
 
     pymavlink's own check records a stream's timestamp before it verifies the signature, so one
     forged packet with a far-future timestamp would lock the real sender out; here the signature is
-    checked first and only a verified packet moves the stream's timestamp.
+    checked first and only a verified packet moves the stream's timestamp. The streams' timestamps
+    are kept by a :class:`ReplayGuard`, which keeps them across restarts.
     """
 
     def __init__(self, src_system: int, src_component: int) -> None:
@@ -114,6 +115,7 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
         self._fault = ""
         self.signing_required = False
         self._check_failed = False
+        self.replay_guard = ReplayGuard()
 
     def check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
         self._check_failed = True
@@ -125,13 +127,13 @@ class _CheckedMAVLink(dialect.MAVLink):  # type: ignore[misc]
         low, high = struct.unpack_from("<IH", msgbuf, len(msgbuf) - 12)
         timestamp = low | (high << 32)
         stream = (msgbuf[-13], src_system, src_component)
-        last = self.signing.stream_timestamps.get(stream)
-        if (last is not None and timestamp <= last) or (
-            last is None and timestamp + _NEW_STREAM_MAX_LAG < self.signing.timestamp
+        guard = self.replay_guard
+        if not guard.admits(stream, timestamp) or (
+            guard.is_new(stream) and timestamp + _NEW_STREAM_MAX_LAG < self.signing.timestamp
         ):
             self._fault = "replay"
             return False
-        self.signing.stream_timestamps[stream] = timestamp
+        guard.accept(stream, timestamp)
         self.signing.timestamp = max(self.signing.timestamp, timestamp)
         self._check_failed = False
         return True
@@ -203,6 +205,9 @@ class MavlinkCodec:
             self._mav.signing.sign_outgoing = True
             self._mav.signing.allow_unsigned_callback = self._mav.allow_unsigned
             self._mav.signing_required = signing.required
+            self._mav.replay_guard = ReplayGuard(
+                signing.stream_floors, signing.others_floor, signing.save_streams
+            )
             self.signing_required = signing.required
         self._vehicle_decoders = _VEHICLE_DECODERS
         self._decoders = _DECODERS
@@ -241,6 +246,12 @@ class MavlinkCodec:
     def signing_timestamp(self) -> int:
         """The signing timestamp we would send next (persist it; 0 when not signing)."""
         return int(self._mav.signing.timestamp)
+
+    @property
+    def replay_guard(self) -> ReplayGuard:
+        """The incoming streams' timestamps (its ``save_errors``: reservations not written)."""
+        guard: ReplayGuard = self._mav.replay_guard
+        return guard
 
     # ------------------------------------------------------------ bytes -> events
 

@@ -3,6 +3,7 @@
 import math
 import select
 import struct
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -25,7 +26,7 @@ from payload_ctrl.mavlink.messages import (
     StatusTextOut,
     TargetReceived,
 )
-from payload_ctrl.mavlink.signing import SigningConfig
+from payload_ctrl.mavlink.signing import SigningConfig, clock_timestamp, signing_from_key_file
 
 GCS = Requester(255, 190)
 KEY = bytes(range(32))
@@ -313,6 +314,24 @@ def test_optional_signing_accepts_unsigned_but_not_wrongly_signed():
     codec = MavlinkCodec(1, 50, SigningConfig(KEY, required=False, initial_timestamp=10**12))
     assert isinstance(codec.decode(heartbeat_from(gcs_mav()))[0], HeartbeatSeen)
     assert codec.decode(heartbeat_from(signed_mav(bytes(32)))) == [LinkDrop("bad_signature")]
+
+
+def test_a_packet_accepted_before_a_restart_is_refused_after_it(tmp_path: Path):
+    key = tmp_path / "link.key"
+    key.write_bytes(KEY)
+    now = 1_700_000_000.0
+    sender = signed_mav(KEY, timestamp=clock_timestamp(now))
+    captured = heartbeat_from(sender)
+    first = MavlinkCodec(1, 50, signing_from_key_file(key, required=True, unix_time_s=now))
+    assert isinstance(first.decode(captured)[0], HeartbeatSeen)
+    # killed without a word (no timestamp stored at exit), started again 25 s later
+    again = MavlinkCodec(1, 50, signing_from_key_file(key, required=True, unix_time_s=now + 25))
+    assert again.decode(captured) == [LinkDrop("replayed")]
+    assert again.counters.replayed == 1
+    # a sender that takes over our timestamp (as the spec says) is heard again at once
+    sender.signing.timestamp = max(sender.signing.timestamp, again.signing_timestamp)
+    assert isinstance(again.decode(heartbeat_from(sender))[0], HeartbeatSeen)
+    assert again.replay_guard.save_errors == 0
 
 
 def test_outgoing_packets_are_signed_with_advancing_timestamps():

@@ -1,17 +1,25 @@
-"""Signing key file and persisted timestamp."""
+"""Signing key file, persisted timestamp, and the incoming streams' reservations."""
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import pytest
 
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.signing import (
+    MAX_STREAMS,
+    RESERVE_TICKS,
+    ReplayGuard,
     SigningConfig,
+    StreamKey,
     clock_timestamp,
     load_key,
+    load_stream_floors,
     load_timestamp,
     signing_from_key_file,
+    store_stream_floors,
     store_timestamp,
+    streams_path,
     timestamp_path,
 )
 
@@ -71,3 +79,85 @@ def test_config_is_checked() -> None:
         SigningConfig(bytes(16))
     with pytest.raises(ConfigError):
         SigningConfig(KEY, link_id=256)
+
+
+# ---------------------------------------------------------------- streams across a restart
+
+STREAM = (0, 255, 190)
+
+
+def test_streams_file_round_trip_and_bad_lines_name_the_file(tmp_path: Path) -> None:
+    key = tmp_path / "k.key"
+    assert load_stream_floors(key) == ({}, -1)
+    store_stream_floors(key, {STREAM: 7, (3, 1, 1): 9}, 4)
+    assert streams_path(key).name == "k.key.streams"
+    assert load_stream_floors(key) == ({STREAM: 7, (3, 1, 1): 9}, 4)
+    for bad in ("0 255 190", "0 256 190 5", "x 1 1 5", "* -3"):
+        streams_path(key).write_text(bad + "\n")
+        with pytest.raises(ConfigError, match=r"k\.key\.streams line 1"):
+            load_stream_floors(key)
+
+
+def test_an_accepted_timestamp_is_reserved_on_disk_before_it_is_accepted(tmp_path: Path) -> None:
+    key = tmp_path / "k.key"
+    saved: list[dict[StreamKey, int]] = []
+
+    def save(floors: Mapping[StreamKey, int], others: int) -> None:
+        saved.append(dict(floors))
+        store_stream_floors(key, floors, others)
+
+    guard = ReplayGuard(save=save)
+    assert guard.admits(STREAM, 1000)
+    guard.accept(STREAM, 1000)
+    assert saved == [{STREAM: 1000 + RESERVE_TICKS}]
+    for ts in range(1001, 1100):  # within the reservation: no more writes
+        assert guard.admits(STREAM, ts)
+        guard.accept(STREAM, ts)
+    assert len(saved) == 1 and not guard.admits(STREAM, 1099)
+    # killed here: the next run starts from the file alone
+    floors, others = load_stream_floors(key)
+    after = ReplayGuard(floors, others)
+    assert not any(after.admits(STREAM, ts) for ts in (1000, 1099, 1000 + RESERVE_TICKS))
+    assert after.admits(STREAM, 1001 + RESERVE_TICKS)
+    assert after.admits((0, 255, 191), 5)  # another stream: nothing of it was ever accepted
+
+
+def test_a_failed_reservation_is_counted_and_the_packet_still_accepted() -> None:
+    calls = []
+
+    def broken(floors: Mapping[StreamKey, int], others: int) -> None:
+        calls.append(dict(floors))
+        raise OSError(30, "Read-only file system")
+
+    guard = ReplayGuard(save=broken)
+    guard.accept(STREAM, 10)
+    guard.accept(STREAM, 11)  # within the (unsaved) reservation: not retried on every packet
+    assert (guard.save_errors, len(calls)) == (1, 1)
+    assert "Read-only" in guard.last_error
+    guard.accept(STREAM, 11 + RESERVE_TICKS)
+    assert (guard.save_errors, len(calls)) == (2, 2)
+
+
+def test_many_streams_stay_bounded_and_none_is_forgotten() -> None:
+    saved: list[tuple[dict[StreamKey, int], int]] = []
+    guard = ReplayGuard(save=lambda f, o: saved.append((dict(f), o)))
+    streams = [(0, sysid, 1) for sysid in range(1, 201)]
+    for ts, stream in enumerate(streams, start=1):
+        guard.accept(stream, ts * 10)
+    floors, others = saved[-1]
+    assert len(floors) <= MAX_STREAMS
+    after = ReplayGuard(floors, others)
+    for ts, stream in enumerate(streams, start=1):  # after a restart: every one is refused
+        assert not after.admits(stream, ts * 10)
+        assert not guard.admits(stream, ts * 10)  # and in this run
+
+
+def test_the_start_is_also_after_every_reservation(tmp_path: Path) -> None:
+    key = tmp_path / "k.key"
+    key.write_bytes(KEY)
+    now = 1_700_000_000.0
+    store_stream_floors(key, {STREAM: clock_timestamp(now) + 500}, clock_timestamp(now) + 700)
+    config = signing_from_key_file(key, required=True, unix_time_s=now)
+    assert config.initial_timestamp == clock_timestamp(now) + 701
+    assert config.stream_floors == {STREAM: clock_timestamp(now) + 500}
+    assert config.save_streams is not None

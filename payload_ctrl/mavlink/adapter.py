@@ -5,7 +5,8 @@ nothing here reads pymavlink's dialect environment variables, and no ``MAVLink_*
 this module. :class:`MavlinkCodec` is sans-I/O (it parses with ``MAVLink.parse_buffer``, or plain
 datagrams with the lean reader of :mod:`payload_ctrl.mavlink.lean` built on the dialect's own
 tables, and packs with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge
-over ``mavutil.mavlink_connection`` that moves raw bytes only.
+that moves raw bytes only (over ``mavutil.mavlink_connection``, or our own bounded UDP server
+for ``udpin``).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from payload_ctrl.mavlink.messages import (
     TargetReceived,
 )
 from payload_ctrl.mavlink.signing import ReplayGuard, SigningConfig
+from payload_ctrl.mavlink.udp_server import PeerTable, UdpServer
 
 DecodedEvent = AttitudeSample | VehiclePosition | MavlinkIn
 """What :meth:`MavlinkCodec.decode` yields."""
@@ -735,13 +737,14 @@ those we decode that have no char field."""
 
 
 class MavlinkTransport:
-    """Raw MAVLink bytes over a pymavlink connection string; no parsing, no state.
+    """Raw MAVLink bytes over a connection string; no parsing, no state.
 
     Parameters
     ----------
     url
-        As pymavlink users know them: ``udpin:HOST:PORT`` (listen; replies go to every sender),
-        ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``, or a serial ``DEVICE,BAUD``.
+        As pymavlink users know them: ``udpin:HOST:PORT`` (listen; replies go to the peers of a
+        bounded, expiring table: :mod:`payload_ctrl.mavlink.udp_server`), ``udpout:HOST:PORT``,
+        ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``, or a serial ``DEVICE,BAUD`` (pymavlink's).
     """
 
     _READ_SIZE = 4096
@@ -756,8 +759,15 @@ class MavlinkTransport:
             if not baud.isdigit():
                 raise ConfigError(f"serial MAVLink url {url!r}: baud rate must be a number")
             kwargs["baud"] = int(baud)
+        self.peer_table: PeerTable | None = None
+        """The UDP server's peers (``udpin:``); None for other connections."""
         try:
-            self._conn = mavutil.mavlink_connection(device, **kwargs)
+            if url.startswith(("udpin:", "udp:")):
+                server = UdpServer(url.partition(":")[2])
+                self.peer_table = server.table
+                self._conn: Any = server
+            else:
+                self._conn = mavutil.mavlink_connection(device, **kwargs)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"cannot open MAVLink url {url!r}: {exc}") from exc
 
@@ -780,7 +790,7 @@ class MavlinkTransport:
         return bytes(data) if data else b""
 
     def send(self, packet: bytes) -> None:
-        """Send one packet (UDP server mode: to every peer heard from so far)."""
+        """Send one packet (UDP server mode: to every peer in the table)."""
         self._conn.write(packet)
 
     def close(self) -> None:

@@ -143,3 +143,35 @@ def read_datagram(data: bytes, table: Mapping[int, Layout]) -> list[ParsedPacket
         packets.append((msg_id, data[start + 5], data[start + 6], fields(wire)))
         start = payload_end + _CRC_LEN
     return packets
+
+
+_MAGIC_V1 = dialect.PROTOCOL_MARKER_V1
+_HEADER_LEN_V1 = dialect.HEADER_LEN_V1
+
+
+def sender_sysid(data: bytes) -> int | None:
+    """The sysid of the packet ``data`` starts with, if it is a valid MAVLink packet; else None.
+
+    Valid: MAVLink 1 or 2, whole inside ``data``, a message id the dialect knows, a correct CRC
+    (with its CRC_EXTRA), and a sysid of 1-255. A signature is not checked (the codec does).
+    """
+    if len(data) < _HEADER_LEN_V1 + _CRC_LEN:
+        return None
+    magic = data[0]
+    if magic == _MAGIC:
+        header_len = _HEADER_LEN
+        if len(data) < header_len + _CRC_LEN:
+            return None
+        sysid, msg_id = data[5], data[7] | data[8] << 8 | data[9] << 16
+    elif magic == _MAGIC_V1:
+        header_len = _HEADER_LEN_V1
+        sysid, msg_id = data[3], data[5]
+    else:
+        return None
+    cls = dialect.mavlink_map.get(msg_id)
+    payload_end = header_len + data[1]
+    if cls is None or not sysid or payload_end + _CRC_LEN > len(data):
+        return None
+    body = bytes(data[1:payload_end]) + bytes([cls.crc_extra])
+    crc = _crc(body, _CRC_INITIAL) if _crc is not None else dialect.x25crc(body).crc
+    return sysid if crc == data[payload_end] | data[payload_end + 1] << 8 else None

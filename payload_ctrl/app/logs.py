@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 
 
@@ -30,3 +31,30 @@ def setup_logging(level: str, json_lines: bool) -> None:
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level.upper())
+
+
+class GrowthThrottle:
+    """Says when counters changed since they were last reported, at most once a period.
+
+    Parameters
+    ----------
+    period_s
+        Shortest time between two reports (s); a report at ``now = inf`` is never held back.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._reported: tuple[int, ...] | None = None
+        self._next_s = -math.inf
+
+    def due(self, now: float, counts: tuple[int, ...]) -> bool:
+        """Whether ``counts`` should be reported at ``now`` (then they count as reported).
+
+        Counts that were never reported are compared with all zeros: nothing to say at start.
+        """
+        reported = self._reported if self._reported is not None else (0,) * len(counts)
+        if counts == reported or now < self._next_s:
+            return False
+        self._reported = counts
+        self._next_s = now + self.period_s
+        return True

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from payload_ctrl.app.logs import GrowthThrottle
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
@@ -58,8 +59,10 @@ from payload_ctrl.mavlink.component import (
     CoreRequest,
     MavlinkComponent,
 )
+from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
+from payload_ctrl.mavlink.udp_server import PeerTable
 from payload_ctrl.params import ParamTable
 
 log = logging.getLogger("payload_ctrl")
@@ -72,7 +75,8 @@ SIGNING_PERSIST_PERIOD_S = 10.0
 MAX_READS_PER_STEP = 64
 """Datagrams (or stream chunks) taken from the MAVLink link in one pass of the loop."""
 DROP_LOG_PERIOD_S = 5.0
-"""Board-link drops are logged when they grow, at most this often (s), and once more at exit."""
+"""Board-link and MAVLink drops are logged when they grow, at most this often (s), and once more
+at exit."""
 
 _TO_CORE = AttitudeSample | VehiclePosition | TargetUpdate | CoreRequest
 _FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
@@ -199,8 +203,17 @@ class PayloadProcess:
         self._next_snapshot_s = -math.inf
         self._next_signing_persist_s = -math.inf
         self._last_states: tuple[ArmState, MagnetState] | None = None
-        self._logged_drops: tuple[int, int] = (0, 0)
-        self._next_drop_log_s = -math.inf
+        self._board_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
+        self._mavlink_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
+        peers = getattr(self.transport, "peer_table", None)  # udpin's (a log player has none)
+        self.mavlink_drops = MavlinkDrops(
+            self.codec.counters,
+            self.component.counters,
+            peers.counters if isinstance(peers, PeerTable) else None,
+            self.codec.replay_guard,
+        )
+        """Every MAVLink-side counter of what was dropped or left alone (logged as it grows)."""
+        self._mavlink_refusals_logged = self.mavlink_drops.refusals()
         self.first_heartbeat_s: float | None = None
         self.started_s = clock()
         self.unrecorded_bytes = 0
@@ -262,6 +275,7 @@ class PayloadProcess:
             self._guarded(self._component, now, arm_status_snapshot(self.core.status(now)))
             self._log_state_changes()
             self._log_board_drops(now)
+            self._log_mavlink_drops(now)
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             store_timestamp(self._key_path, self.codec.signing_timestamp)
@@ -318,6 +332,7 @@ class PayloadProcess:
         """Flush the recording and close the links; nothing is sent to the board."""
         log.info("payload-ctrl stopping; the magnet is left as it is")
         self._log_board_drops(math.inf)
+        self._log_mavlink_drops(math.inf)
         c = self.board.counters
         log.info(
             "board link: %d statuses, %d commands sent, %d not sent (port closed), %d pings, "
@@ -483,11 +498,8 @@ class PayloadProcess:
     def _log_board_drops(self, now: float) -> None:
         """Say what the board link's decoder dropped, when it grew (at most every period)."""
         d = self.board.drops
-        seen = (d.dropped, d.garbage_bytes)
-        if seen == self._logged_drops or now < self._next_drop_log_s:
+        if not self._board_drops_log.due(now, (d.dropped, d.garbage_bytes)):
             return
-        self._logged_drops = seen
-        self._next_drop_log_s = now + DROP_LOG_PERIOD_S
         log.warning(
             "board link dropped %d frames (%d bad checksum, %d unknown id, %d bad length, "
             "%d bad value) and %d garbage bytes",
@@ -498,6 +510,17 @@ class PayloadProcess:
             d.bad_value,
             d.garbage_bytes,
         )
+
+    def _log_mavlink_drops(self, now: float) -> None:
+        """Say what the MAVLink side dropped or left alone, when it grew (at most every period):
+        a warning when a refusal or a loss grew, else information."""
+        drops = self.mavlink_drops
+        refusals = drops.refusals()
+        if not self._mavlink_drops_log.due(now, (*refusals, *drops.others())):
+            return
+        grew = refusals != self._mavlink_refusals_logged
+        self._mavlink_refusals_logged = refusals
+        log.log(logging.WARNING if grew else logging.INFO, "%s", drops.line())
 
     def _log_state_changes(self) -> None:
         states = (self.core.arm_state, self.core.magnet_state)

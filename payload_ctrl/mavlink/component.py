@@ -237,6 +237,10 @@ class ComponentCounters:
     commands: int = 0
     retries_answered: int = 0
     not_for_us: int = 0
+    """Packets addressed to another system or component (commands, ACKs, targets, params)."""
+    broadcasts_left: int = 0
+    """Broadcast commands left to the autopilot (unknown to us, or naming another gripper or
+    another message's interval)."""
     unsupported: int = 0
     denied: int = 0
     not_in_control: int = 0
@@ -246,7 +250,9 @@ class ComponentCounters:
     unmatched_updates: int = 0
     timed_out: int = 0
     echoes: int = 0
+    """Packets with our own sysid and compid (our own, come back through a router or a loop)."""
     link_drops: int = 0
+    """Packets the codec dropped (:class:`LinkDrop`: garbage, bad CRC, signing refusals...)."""
     statustext_suppressed: int = 0
 
 
@@ -457,7 +463,7 @@ class MavlinkComponent:
         if env.command not in COMMAND_NAMES:
             if broadcast:
                 # The autopilot answers broadcasts it knows; an UNSUPPORTED from us would confuse.
-                counters.not_for_us += 1
+                counters.broadcasts_left += 1
                 return
             counters.unsupported += 1
             out.append(CommandAckOut(source, env.command, MavResult.UNSUPPORTED))
@@ -473,7 +479,7 @@ class MavlinkComponent:
                 and env.params[0] not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS)
             )
         ):
-            counters.not_for_us += 1
+            counters.broadcasts_left += 1
             return
         counters.commands += 1
         key = (source.sysid, source.compid, env.command)
@@ -817,6 +823,12 @@ class MavlinkComponent:
             out.append(StatusTextOut(Severity.NOTICE, f"{dropped} texts dropped, latest:"))
         out.append(StatusTextOut(int(severity), text[:_STATUSTEXT_LEN]))
 
+    @property
+    def not_for_us_count(self) -> int:
+        """Packets left alone as not ours: other targets, broadcasts left, echoes of our own."""
+        c = self.counters
+        return c.not_for_us + c.broadcasts_left + c.echoes
+
     def _heartbeat(self) -> HeartbeatOut:
         status = _SYSTEM_STATUS.get(self._snapshot.arm_state, 0)
         return HeartbeatOut(MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, status)
@@ -868,6 +880,8 @@ class MavlinkComponent:
             NamedValueIntOut(ms, "PC_CTRL", st.controller_sysid << 8 | st.controller_compid),
             NamedValueIntOut(ms, "PC_REFUSE", _int32(st.refusal_count)),
             NamedValueIntOut(ms, "PC_ERRORS", _int32(st.error_count)),
+            NamedValueIntOut(ms, "PC_DROPS", _int32(st.link_drop_count)),
+            NamedValueIntOut(ms, "PC_NOT4US", _int32(self.not_for_us_count)),
             NamedValueFloatOut(ms, "PC_PHI_C", st.phi_c_rad),
             DebugVectOut(usec, "PC_JOINTS", st.joints_rad),
             DebugVectOut(usec, "PC_GOAL", st.goal_joints_rad),

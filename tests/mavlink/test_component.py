@@ -198,7 +198,7 @@ def test_unknown_and_foreign_commands():
     assert comp.step(1.0, cmd(12345, target=(1, 0))) == []  # broadcast: the autopilot answers
     assert comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, target=(1, 51))) == []
     assert comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, target=(2, 50))) == []
-    assert comp.counters.not_for_us == 3
+    assert (comp.counters.not_for_us, comp.counters.broadcasts_left) == (2, 1)
 
 
 def test_gripper_answers_for_our_compid_zero_and_its_instance_only():
@@ -301,6 +301,8 @@ def test_status_and_mirror_rates_and_content():
                                             board_age_s=0.02))  # fmt: skip
     outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, NAN, 0, 0))  # one refusal of our own
     outs += comp.step(0.0, LinkDrop("garbage"))
+    outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, target=(2, 50)))  # not for us
+    outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, source=Requester(1, 50)))  # echo
     t = 0.0
     while t < 1.0:
         outs += comp.step(t, Tick())
@@ -314,6 +316,8 @@ def test_status_and_mirror_rates_and_content():
     named = of(outs, NamedValueIntOut)
     assert {n.name for n in named} >= {"PC_STATE", "PC_FLAGS", "PC_CTRL"}
     assert len([n for n in named if n.name == "PC_FLAGS"]) == 2
+    values = {n.name: n.value for n in named}
+    assert (values["PC_DROPS"], values["PC_NOT4US"]) == (1, 2)
 
 
 def test_request_message_acks_first_then_sends():

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.system.harness import RunningSystem, wait_for
+from tests.system.harness import CONFIG_TOML, RunningSystem, wait_for
 
 MakeSystem = Callable[..., RunningSystem]
 
@@ -16,9 +16,11 @@ def start_ready(
     folder: Path,
     board_flags: tuple[str, ...] = (),
     kind: type[RunningSystem] = RunningSystem,
+    config_toml: str = CONFIG_TOML,
 ) -> RunningSystem:
-    """Start the system (of ``kind``) and wait until the arm is heard and reports PARKED."""
-    system = kind(folder, board_flags)
+    """Start the system (of ``kind``, with ``config_toml``) and wait until the arm is heard and
+    reports PARKED."""
+    system = kind(folder, board_flags, config_toml)
     try:
         system.start()
         gcs = system.gcs = system.station()
@@ -34,11 +36,14 @@ def start_ready(
 
 @pytest.fixture
 def make_system(tmp_path: Path) -> Iterator[MakeSystem]:
-    """``make_system(board_flags=())``: a running system, ended when the test ends."""
+    """``make_system(board_flags=(), config_toml=CONFIG_TOML)``: a running system, ended when the
+    test ends."""
     systems: list[RunningSystem] = []
 
-    def make(board_flags: tuple[str, ...] = ()) -> RunningSystem:
-        system = start_ready(tmp_path / f"system{len(systems)}", board_flags)
+    def make(board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML) -> RunningSystem:
+        system = start_ready(
+            tmp_path / f"system{len(systems)}", board_flags, config_toml=config_toml
+        )
         systems.append(system)
         return system
 

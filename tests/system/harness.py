@@ -114,9 +114,13 @@ class RunningSystem:
         Where the recording, the configuration, the board's state file and the stderr logs go.
     board_flags:
         Extra ``python -m mcu_emulator`` flags (faults).
+    config_toml:
+        The controller's configuration file's text.
     """
 
-    def __init__(self, folder: Path, board_flags: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self, folder: Path, board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML
+    ) -> None:
         self.folder = folder
         folder.mkdir(parents=True, exist_ok=True)
         py = sys.executable
@@ -124,7 +128,7 @@ class RunningSystem:
         self.board_state = folder / "board-state.json"
         self.stem = folder / "rec"
         config = folder / "payload-ctrl.toml"
-        config.write_text(CONFIG_TOML, encoding="utf-8")
+        config.write_text(config_toml, encoding="utf-8")
         self.companion_port = free_udp_port()
         self.gcs_port = free_udp_port()
         self.gcs2_port = free_udp_port()
@@ -185,6 +189,11 @@ class RunningSystem:
         assert proc.stdout is not None
         printed = proc.stdout.readline().strip()
         assert printed == str(self.board_path), f"emulator printed {printed!r}"
+
+    def restart_controller(self, sig: int = signal.SIGKILL) -> None:
+        """Stop the controller with ``sig`` (default: at once, no clean-up) and start it again."""
+        self.controller.stop(sig)
+        self.controller.start()
 
     def kill_board(self) -> None:
         """The board vanishes at once (SIGKILL: no clean-up, the pty just closes)."""

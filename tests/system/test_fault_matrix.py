@@ -39,7 +39,14 @@ from sitl_scripts.ground_station import (
     MAV_CMD_PAYLOAD_PARK,
 )
 from tests.system.conftest import start_ready
-from tests.system.harness import ARM_COMPID, Observer, RunningSystem, Station, wait_for
+from tests.system.harness import (
+    ARM_COMPID,
+    CONFIG_TOML,
+    Observer,
+    RunningSystem,
+    Station,
+    wait_for,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -114,8 +121,10 @@ class Truth:
 class BoardHereSystem(RunningSystem):
     """``RunningSystem`` with the emulated board in this process (its truth at hand)."""
 
-    def __init__(self, folder: Path, board_flags: tuple[str, ...] = ()) -> None:
-        super().__init__(folder, board_flags)
+    def __init__(
+        self, folder: Path, board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML
+    ) -> None:
+        super().__init__(folder, board_flags, config_toml)
         self.children = [self.controller, self.vehicle]
         self._flags = board_flags
         self.emulated: EmulatedBoard | None = None

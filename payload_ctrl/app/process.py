@@ -209,7 +209,7 @@ class PayloadProcess:
         self.mavlink_drops = MavlinkDrops(
             self.codec.counters,
             self.component.counters,
-            peers.counters if isinstance(peers, PeerTable) else None,
+            peers if isinstance(peers, PeerTable) else None,
             self.codec.replay_guard,
         )
         """Every MAVLink-side counter of what was dropped or left alone (logged as it grows)."""

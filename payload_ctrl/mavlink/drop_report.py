@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from payload_ctrl.mavlink.adapter import LinkCounters
 from payload_ctrl.mavlink.component import ComponentCounters
 from payload_ctrl.mavlink.signing import ReplayGuard
-from payload_ctrl.mavlink.udp_server import PeerCounters
+from payload_ctrl.mavlink.udp_server import PeerTable
 
 
 @dataclass(frozen=True, slots=True)
@@ -24,25 +24,23 @@ class MavlinkDrops:
     """The codec's."""
     component: ComponentCounters
     """The component's."""
-    peers: PeerCounters | None
-    """The UDP server's peer table's (None: not a ``udpin`` link)."""
+    peers: PeerTable | None
+    """The UDP server's peer table (None: not a ``udpin`` link)."""
     signing: ReplayGuard
     """The codec's replay guard (``save_errors``)."""
 
     def refusals(self) -> tuple[int, ...]:
         """The counts that are a refusal or a loss: when one grows it is a warning."""
-        link = self.link
-        peers = self.peers
         return (
-            link.dropped,
+            self.link.dropped,
             self.signing.save_errors,
-            peers.send_errors if peers else 0,
+            self.peers.counters.send_errors if self.peers else 0,
         )
 
     def others(self) -> tuple[int, ...]:
         """The counts of what was left alone as not ours, and of peers coming and going."""
         c = self.component
-        peers = self.peers
+        peers = self.peers.counters if self.peers else None
         return (
             c.not_for_us,
             c.broadcasts_left,
@@ -64,10 +62,11 @@ class MavlinkDrops:
             f"{link.ignored} valid packets of no use"
         )
         if self.peers is not None:
-            p = self.peers
+            p = self.peers.counters
             text += (
-                f"; UDP peers: {p.new_peers} new, {p.known_peers} known, {p.evicted} pushed out, "
-                f"{p.expired} expired, {p.send_errors} send errors"
+                f"; UDP peers: {len(self.peers)} in the table, {p.new_peers} new, "
+                f"{p.known_peers} known, {p.evicted} pushed out, {p.expired} expired, "
+                f"{p.send_errors} send errors"
             )
         if self.signing.save_errors:
             text += (

@@ -50,7 +50,7 @@ def test_wrong_target_echo_broadcast_and_bad_crc_are_logged_and_mirrored(
             "1 other target",
             "1 broadcast left to the autopilot",
             "1 echo of our own",
-            "UDP peers: 0 new, 1 known",
+            "UDP peers: 1 in the table, 0 new, 1 known",
         ):
             assert part in line, line
         assert [

@@ -1,12 +1,17 @@
-"""Hostile MAVLink over the real system: signed replays across a restart, and what is counted.
+"""Hostile MAVLink over the real system: signed replays across a restart, a flood of new
+senders, and what is counted.
 
-The controller runs with a signing key (signing not required: the simulated vehicle does not
-sign); a signed ground station talks to its UDP port directly.
+For the replays the controller runs with a signing key (signing not required: the simulated
+vehicle does not sign); a signed ground station talks to its UDP port directly.
 """
 
 from __future__ import annotations
 
+import re
 import signal
+import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -77,3 +82,60 @@ def test_a_signed_move_captured_before_a_restart_is_refused_after_it(
         system.check_alive()
     finally:
         gcs.close()
+
+
+def test_a_flood_of_20000_new_senders_is_forgotten_and_the_arm_still_answers(
+    make_system: MakeSystem,
+):
+    system = make_system()
+    station, obs = system.gcs, system.observer()
+    assert station is not None
+    controller = ("127.0.0.1", system.companion_port)
+    early = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(20)]
+    try:
+        for s in early:  # one-shot senders that stay open to see whether they are still answered
+            s.setblocking(False)
+            s.sendto(b"\x00 one shot", controller)
+        obs.fresh_status()
+        flood = subprocess.Popen(
+            [sys.executable, "-m", "sitl_scripts.flood", "--port", str(system.companion_port),
+             "--senders", "20000", "--rate", "8000"],
+            stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        during = len(obs.statuses)
+        moved = station.run("move", MOVE, (BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25))
+        assert moved is not None and moved.result == ACCEPTED
+        out, _ = flood.communicate(timeout=60)
+        assert out.startswith("SENT 20000"), out
+        obs.pump(0.5)
+        assert len(obs.statuses) > during  # the status stream went on through the flood
+        parked = station.run("park", PARK, ())
+        assert parked is not None and parked.result == ACCEPTED
+        obs.wait_status("PARKED", lambda st: st.arm_state == PARKED, 5.0)
+
+        for s in early:  # what reached them until now, then a second of the 10 Hz status
+            _drain(s)
+        obs.pump(1.0)
+        assert [s for s in early if _drain(s)] == []
+        system.check_alive()
+    finally:
+        for s in early:
+            s.close()
+    system.controller.stop()
+    lines = [ln for ln in system.controller.stderr().splitlines() if "UDP peers:" in ln]
+    peers = re.search(r"UDP peers: (\d+) in the table, (\d+) new, (\d+) known", lines[-1])
+    assert peers is not None, lines[-1]
+    in_table, new, known = (int(g) for g in peers.groups())
+    assert new + known > 5000, lines[-1]  # the flood was heard
+    assert in_table <= 32 + 16
+
+
+def _drain(sock: socket.socket) -> int:
+    """Datagrams waiting on ``sock`` (read and dropped)."""
+    n = 0
+    while True:
+        try:
+            sock.recv(65535)
+        except BlockingIOError:
+            return n
+        n += 1

@@ -4,6 +4,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.signing import (
@@ -161,3 +163,28 @@ def test_the_start_is_also_after_every_reservation(tmp_path: Path) -> None:
     assert config.initial_timestamp == clock_timestamp(now) + 701
     assert config.stream_floors == {STREAM: clock_timestamp(now) + 500}
     assert config.save_streams is not None
+
+
+@settings(max_examples=200, derandomize=True, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([(0, 1, 1), (0, 255, 190), (1, 255, 190)]), st.integers(1, 10**6)
+        ),
+        max_size=60,
+    ),
+    st.integers(0, 60),
+)
+def test_nothing_accepted_before_a_crash_is_admitted_after_it(
+    packets: list[tuple[StreamKey, int]], crash_at: int
+) -> None:
+    """Whatever was accepted, killed at any point: the next run refuses all of it."""
+    disk: list[tuple[dict[StreamKey, int], int]] = [({}, -1)]
+    guard = ReplayGuard(save=lambda f, o: disk.append((dict(f), o)))
+    accepted = []
+    for stream, ts in packets[:crash_at]:
+        if guard.admits(stream, ts):
+            guard.accept(stream, ts)
+            accepted.append((stream, ts))
+    after = ReplayGuard(*disk[-1])
+    assert not [(s, ts) for s, ts in accepted if after.admits(s, ts)]

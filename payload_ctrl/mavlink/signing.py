@@ -156,13 +156,14 @@ _OTHERS = "*"
 def load_stream_floors(key_path: Path) -> tuple[dict[StreamKey, int], int]:
     """The persisted reservations of the key at ``key_path``: per stream, and for all others.
 
-    The file has one line per stream, ``LINK SYSID COMPID TIMESTAMP``, and one ``* TIMESTAMP``
-    line; no file means nothing was accepted yet (``({}, -1)``).
+    The file has one line per stream, ``LINK SYSID COMPID TIMESTAMP``, and, once streams were
+    folded together, one ``* TIMESTAMP`` line; no file means nothing was accepted yet
+    (``({}, -1)``). Written files always hold a line: an empty one is damaged.
 
     Raises
     ------
     ConfigError
-        If the file exists but cannot be read or a line is not of that form.
+        If the file exists but cannot be read, holds no line, or a line is not of that form.
     """
     path = streams_path(key_path)
     try:
@@ -180,13 +181,18 @@ def load_stream_floors(key_path: Path) -> tuple[dict[StreamKey, int], int]:
         if len(words) == 2 and words[0] == _OTHERS and words[1].isdigit():
             others = max(others, int(words[1]))
             continue
-        if len(words) != 4 or not all(w.isdigit() for w in words) or int(max(words[:3])) > 255:
+        if len(words) != 4 or not all(w.isdigit() for w in words) or max(map(int, words[:3])) > 255:
             raise ConfigError(
                 f"signing streams file {path} line {number}: expected 'LINK SYSID COMPID "
                 f"TIMESTAMP' (numbers, ids 0-255) or '* TIMESTAMP', got {line.strip()!r}"
             )
         link, sysid, compid, timestamp = (int(w) for w in words)
         floors[(link, sysid, compid)] = timestamp
+    if not floors and others < 0:
+        raise ConfigError(
+            f"signing streams file {path} is empty (damaged); deleting it starts without the "
+            "streams' reservations (a packet from before could then replay within 60 s)"
+        )
     return floors, others
 
 

@@ -94,10 +94,13 @@ def test_streams_file_round_trip_and_bad_lines_name_the_file(tmp_path: Path) -> 
     store_stream_floors(key, {STREAM: 7, (3, 1, 1): 9}, 4)
     assert streams_path(key).name == "k.key.streams"
     assert load_stream_floors(key) == ({STREAM: 7, (3, 1, 1): 9}, 4)
-    for bad in ("0 255 190", "0 256 190 5", "x 1 1 5", "* -3"):
+    for bad in ("0 255 190", "0 256 190 5", "0 1000 190 5", "x 1 1 5", "* -3"):
         streams_path(key).write_text(bad + "\n")
         with pytest.raises(ConfigError, match=r"k\.key\.streams line 1"):
             load_stream_floors(key)
+    streams_path(key).write_text("")
+    with pytest.raises(ConfigError, match=r"k\.key\.streams is empty"):
+        load_stream_floors(key)
 
 
 def test_an_accepted_timestamp_is_reserved_on_disk_before_it_is_accepted(tmp_path: Path) -> None:

@@ -71,6 +71,8 @@ class PeerTable:
         new_expiry_s: float = 5.0,
         keep_s: float = 2.0,
     ) -> None:
+        if known_capacity < 1 or new_capacity < 1:
+            raise ValueError("a peer table holds at least one known and one other peer")
         self.known_capacity = known_capacity
         self.new_capacity = new_capacity
         self.known_expiry_s = known_expiry_s

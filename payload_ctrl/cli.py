@@ -17,6 +17,7 @@ from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.tools import demo, replay, run, solve, workspace
+from payload_ctrl.tools.args import readable_file
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
@@ -44,7 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     }
     for name, (add, text) in commands.items():
         command = sub.add_parser(name, help=text)
-        command.add_argument("--config", metavar="FILE", help="TOML configuration file")
+        command.add_argument(
+            "--config", metavar="FILE", type=readable_file, help="TOML configuration file"
+        )
         add(command)
     return parser
 
@@ -55,34 +58,26 @@ def _config_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _context(path: str | None) -> solve.SolveContext:
-    """The arm, region and mount of the configuration file (defaults without one)."""
-    if path is None:
-        return solve.default_context()
-    config = load_config(path)
-    return solve.SolveContext(config.to_arm_model(), config.to_work_region(), config.to_mount())
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``payload-ctrl`` console script."""
     args = build_parser().parse_args(argv)
+    path: Path | None = args.config
     if args.command == "config":
-        return config_dump_main(args.config)
+        return config_dump_main(None if path is None else str(path))
     try:
-        ctx = _context(args.config)
+        config = load_config(path)
         if args.command == "solve":
-            return solve.run(args, ctx, sys.stdin, sys.stdout)
+            return solve.run(args, solve.context_of(config), sys.stdin, sys.stdout)
         if args.command == "workspace":
-            return workspace.run(args, ctx.arm, ctx.region)
+            return workspace.run(args, config.to_arm_model(), config.to_work_region())
         if args.command == "replay":
-            return replay.run(args, load_config(args.config))
+            return replay.run(args, config)
         if args.command == "demo":
-            return demo.run(args)
+            return demo.run(args, path)
         if args.command == "run":
-            path = Path(args.config) if args.config else None
-            return run.run(args, load_config(args.config), path)
+            return run.run(args, config, path)
     except PayloadCtrlError as exc:
-        print(f"payload-ctrl: error: {exc}", file=sys.stderr)
+        print(f"payload-ctrl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130

@@ -14,6 +14,7 @@ runs the same link in a reader thread for callers without a loop.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import math
 import os
@@ -47,6 +48,26 @@ SerialFactory = Callable[..., Any]
 """``serial.serial_for_url``-like: ``(url, baudrate=, timeout=, write_timeout=) -> port``."""
 _READ_SIZE = 4096
 """Bytes taken from a plain port in one read (about 200 STATUS frames)."""
+OPEN_WARNING_PERIOD_S = 60.0
+"""A port that keeps failing to open is warned about again this often (s)."""
+
+
+def open_failure_hint(exc: BaseException) -> str:
+    """What to try when a serial port does not open, from the error."""
+    code = getattr(exc, "errno", None)
+    if code == errno.ENOENT:
+        return (
+            "no such device: check the USB cable and board.url (--board);"
+            " `ls -l /dev/serial/by-id/` lists the serial adapters"
+        )
+    if code in (errno.EACCES, errno.EPERM):
+        return (
+            "permission denied: add the user to the dialout group"
+            " (`sudo usermod -aG dialout $USER`, then log in again)"
+        )
+    if code == errno.EBUSY:
+        return "the port is busy: another program (a console, ModemManager) holds it"
+    return "check board.url (--board), the cable and the board's power"
 
 
 @dataclass(slots=True)
@@ -140,6 +161,8 @@ class BoardLink:
         self._backoff = backoff_s
         self._opened_at = -math.inf
         self._was_alive = False
+        self._open_warned = ""
+        self._next_open_warning_s = -math.inf
 
     # ------------------------------------------------------------ state
 
@@ -189,19 +212,37 @@ class BoardLink:
         except (OSError, serial.SerialException, ValueError) as exc:
             self.counters.open_failures += 1
             self._next_attempt = now + self._backoff
-            log.debug(
-                "board link %s: open failed (%s); retry in %.2f s", self.url, exc, self._backoff
-            )
+            self._say_open_failed(now, exc)
             self._backoff = min(self._backoff * 2.0, self.backoff_max_s)
             return False
         self._port = port
         self._opened_at = now
+        self._open_warned = ""
         self.counters.opens += 1
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
+
+    def _say_open_failed(self, now: float, exc: BaseException) -> None:
+        """A failed open at warning level with what to try: the first of a run of failures, a
+        new reason, and a reminder every ``OPEN_WARNING_PERIOD_S``; the rest at debug."""
+        why = str(exc)
+        if why != self._open_warned or now >= self._next_open_warning_s:
+            self._open_warned = why
+            self._next_open_warning_s = now + OPEN_WARNING_PERIOD_S
+            log.warning(
+                "board link %s: cannot open (%s); %s; retrying every %.1f s at most",
+                self.url,
+                why,
+                open_failure_hint(exc),
+                self.backoff_max_s,
+            )
+        else:
+            log.debug(
+                "board link %s: open failed (%s); retry in %.2f s", self.url, why, self._backoff
+            )
 
     def close(self) -> None:
         """Close the port (no reconnect until ``open`` or ``poll``)."""

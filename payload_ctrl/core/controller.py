@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from payload_ctrl.board.protocol import StatusFlags
+from payload_ctrl.core.decision import choice_refusal, decide_move
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -62,7 +63,7 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.target_track import TargetTracker
-from payload_ctrl.kinematics import Choice, Verdict, choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
@@ -84,11 +85,6 @@ HOLD_OWNER = -1
 STOP_OWNER = -2
 """Owners of board commands that no request id names: the hold, and a stop."""
 
-_REFUSAL_OF_VERDICT = {
-    Verdict.OUT_OF_REACH: Refusal.OUT_OF_REACH,
-    Verdict.JOINT_LIMIT: Refusal.JOINT_LIMIT,
-    Verdict.REGION: Refusal.WORK_REGION,
-}
 _MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetState.OFF}
 _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 
@@ -544,8 +540,7 @@ class Controller:
             self._require_magnet_free(req.magnet)
             self._require_no_magnet_action_running()
             target_arm, gravity = self._to_arm(now, req.frame, req.target)
-            choice = self._choose(target_arm, gravity)
-            waypoints = self._plan(choice)
+            waypoints = self._plan(target_arm, gravity)
         except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
             return
@@ -722,25 +717,26 @@ class Controller:
         choice = choose_solution(
             s.arm, s.region, target_arm, self._current_goal(), gravity, s.phi_tie_rad
         )
-        if choice.chosen is None:
-            raise RefusedError(_REFUSAL_OF_VERDICT[choice.verdict], choice.reason)
+        refused = choice_refusal(choice)
+        if refused is not None:
+            raise RefusedError(refused[0], choice.reason)
         return choice
 
-    def _plan(self, choice: Choice) -> list[Vec3]:
-        """Waypoints to the chosen pose: direct when the way is safe, else through park."""
+    def _plan(self, target_arm: Vec3, gravity: Vec3) -> list[Vec3]:
+        """Waypoints to the chosen pose (``decision.decide_move``: the choice, then the way)."""
         s = self.settings
-        goal = choice.candidates[choice.chosen or 0].q
-        start = self._current_q()
-        direct = path_violation(s.arm, s.region, start, goal)
-        if direct is None:
-            return [goal]
-        park = s.arm.park_rad
-        if (
-            path_violation(s.arm, s.region, start, park) is None
-            and path_violation(s.arm, s.region, park, goal) is None
-        ):
-            return [park, goal]
-        raise RefusedError(Refusal.WORK_REGION, f"no safe way to the target: {direct}")
+        decision = decide_move(
+            s.arm,
+            s.region,
+            target_arm,
+            gravity,
+            self._current_goal(),
+            self._current_q(),
+            s.phi_tie_rad,
+        )
+        if not decision.accepted:
+            raise RefusedError(decision.refusal, decision.reason)
+        return list(decision.waypoints)
 
     def _start(
         self,

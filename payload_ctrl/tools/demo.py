@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from payload_ctrl.mavlink.logread import read_messages
+from payload_ctrl.tools.args import number, output_directory, vector3
 from sitl_scripts.ground_station import GroundStation, capture
 
 MAGNET_NAMES = ["OFF", "MAGNETISING", "ON", "DEMAGNETISING", "UNKNOWN"]
@@ -35,9 +36,21 @@ MAGNET_NAMES = ["OFF", "MAGNETISING", "ON", "DEMAGNETISING", "UNKNOWN"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``demo`` sub-command's options."""
-    parser.add_argument("--out", default="demo-out", help="folder for the log and the plot")
-    parser.add_argument("--target", default="0.10,0.0,0.28", help="level-frame target x,y,z (m)")
-    parser.add_argument("--sway-deg", type=float, default=4.0, help="vehicle roll sway (deg)")
+    parser.add_argument(
+        "--out",
+        type=output_directory,
+        default=Path("demo-out"),
+        help="folder for the log and the plot",
+    )
+    parser.add_argument(
+        "--target",
+        type=vector3("x,y,z in metres", -2.0, 2.0),
+        default=(0.10, 0.0, 0.28),
+        help="level-frame target x,y,z (m)",
+    )
+    parser.add_argument(
+        "--sway-deg", type=number(0.0, 45.0, "deg"), default=4.0, help="vehicle roll sway (deg)"
+    )
 
 
 def free_udp_port() -> int:
@@ -70,14 +83,12 @@ def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 5.0) -> int:
         return proc.wait()
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the demo; 0 when the capture cycle completed."""
-    out = Path(args.out)
+def run(args: argparse.Namespace, config_path: Path | None = None) -> int:
+    """Run the demo, the controller with the configuration at ``config_path`` (the defaults when
+    None); 0 when the capture cycle completed."""
+    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    target = tuple(float(v) for v in args.target.split(","))
-    if len(target) != 3 or not all(math.isfinite(v) for v in target):
-        print("payload-ctrl: error: --target needs x,y,z in metres", file=sys.stderr)
-        return 2
+    target: tuple[float, float, float] = args.target
     py = sys.executable
     companion_port, gcs_port = free_udp_port(), free_udp_port()
     stem = out / "demo"
@@ -99,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             "--mavlink", f"udpin:127.0.0.1:{companion_port}",
             "--board", pty,
             "--log", str(stem),
+            *(["--config", str(config_path)] if config_path is not None else []),
         ]  # fmt: skip
         with (
             started(controller_args, out / "controller.log"),

@@ -14,21 +14,22 @@ from pathlib import Path
 
 from payload_ctrl.app.replay import replay
 from payload_ctrl.config import Config
-from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.tools.args import recording_stem
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``replay`` sub-command's options."""
-    parser.add_argument("stem", help="recording path without suffix (STEM.tlog, STEM.board)")
+    parser.add_argument(
+        "stem",
+        type=recording_stem,
+        help="recording path without suffix (STEM.tlog, STEM.board)",
+    )
     parser.add_argument("--json", action="store_true", help="one JSON summary on stdout")
 
 
 def run(args: argparse.Namespace, config: Config) -> int:
     """Replay and print the comparison; 0 when the goal sequences agree, 1 when not."""
-    stem = Path(args.stem).with_suffix("")
-    for suffix in (".tlog", ".board"):
-        if not stem.with_suffix(suffix).is_file():
-            raise InvalidInputError(f"no recording at {stem.with_suffix(suffix)}")
+    stem: Path = args.stem
     logging.getLogger("payload_ctrl").setLevel(logging.WARNING)
     result = replay(stem, config)
     replayed = result.goal_summary(result.replayed_commands)

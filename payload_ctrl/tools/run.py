@@ -8,35 +8,46 @@ from __future__ import annotations
 
 import argparse
 import signal
+from collections.abc import Callable
 from pathlib import Path
 
 from payload_ctrl.app.logs import setup_logging
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.config import Config
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.mavlink.url import check_mavlink_url
+from payload_ctrl.tools.args import (
+    board_url,
+    check_board_url,
+    check_output_stem,
+    mavlink_url,
+    output_stem,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``run`` sub-command's options (each overrides the configuration file's)."""
-    parser.add_argument("--mavlink", metavar="URL", help="pymavlink connection string")
-    parser.add_argument("--board", metavar="URL", help="board serial device or pyserial URL")
     parser.add_argument(
-        "--log", metavar="STEM", help="record into STEM.tlog and STEM.board ('' = off)"
+        "--mavlink", metavar="URL", type=mavlink_url, help="pymavlink connection string"
+    )
+    parser.add_argument(
+        "--board", metavar="URL", type=board_url, help="board serial device or pyserial URL"
+    )
+    parser.add_argument(
+        "--log",
+        metavar="STEM",
+        type=output_stem,
+        help="record into STEM.tlog and STEM.board ('' = off)",
     )
     parser.add_argument("--verbose", action="store_true", help="debug logging")
     parser.add_argument("--json-log", action="store_true", help="log as JSON lines")
 
 
 def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> int:
-    """Run until a signal; returns 0."""
+    """Run until a signal; returns 0. Raises InvalidInputError for an unusable setting."""
+    endpoints = endpoints_of(args, config)
     setup_logging(
         "debug" if args.verbose else config.log.verbosity, args.json_log or config.log.json_lines
-    )
-    log_arg = args.log if args.log is not None else config.log.tlog_path
-    stem = Path(log_arg).with_suffix("") if log_arg else None
-    endpoints = Endpoints(
-        mavlink_url=args.mavlink or config.mavlink.url,
-        board_url=args.board or config.board.url,
-        log_stem=stem,
     )
     process = PayloadProcess(config, config_path, endpoints)
     stopping = False
@@ -49,3 +60,23 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
     signal.signal(signal.SIGTERM, on_signal)
     process.run(lambda: stopping)
     return 0
+
+
+def endpoints_of(args: argparse.Namespace, config: Config) -> Endpoints:
+    """The flags over the configuration's links and recording, each checked as its flag is;
+    an unusable configuration value raises InvalidInputError naming its key."""
+    log_arg = args.log
+    if log_arg is None:
+        log_arg = _checked("log.tlog_path", check_output_stem, config.log.tlog_path)
+    return Endpoints(
+        mavlink_url=args.mavlink or _checked("mavlink.url", check_mavlink_url, config.mavlink.url),
+        board_url=args.board or _checked("board.url", check_board_url, config.board.url),
+        log_stem=Path(log_arg).with_suffix("") if log_arg else None,
+    )
+
+
+def _checked(key: str, check: Callable[[str], str], value: str) -> str:
+    try:
+        return check(value)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{key}: {exc}") from None

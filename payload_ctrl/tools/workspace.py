@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import ArmModel, WorkRegion, feasible_batch, inverse_batch
+from payload_ctrl.tools.args import PLOT_SUFFIXES, number, output_file
 
 FloatArray = npt.NDArray[np.float64]
 ALLOWED_STYLE: dict[str, Any] = {"edgecolor": "green", "linewidth": 2}
@@ -32,18 +32,27 @@ def grid_masks(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``workspace`` sub-command's options."""
-    parser.add_argument("--plot", required=True, metavar="FILE.png", help="where to write the plot")
-    parser.add_argument("--step-mm", type=float, default=2.5, help="grid step (mm)")
     parser.add_argument(
-        "--top-z", type=float, default=0.25, help="height of the top-view slice (m, down)"
+        "--plot",
+        required=True,
+        type=output_file(PLOT_SUFFIXES),
+        metavar="FILE.png",
+        help="where to write the plot (.png, .svg or .pdf)",
+    )
+    parser.add_argument(
+        "--step-mm", type=number(0.5, 50.0, "mm"), default=2.5, help="grid step (mm)"
+    )
+    parser.add_argument(
+        "--top-z",
+        type=number(-1.0, 1.0, "m"),
+        default=0.25,
+        help="height of the top-view slice (m, down)",
     )
 
 
 def run(args: argparse.Namespace, arm: ArmModel, region: WorkRegion) -> int:
     """Compute the grids and write the picture; returns 0."""
     step = float(args.step_mm) / 1000.0
-    if not 0.0005 <= step <= 0.05:
-        raise InvalidInputError("--step-mm must be within 0.5..50")
     import matplotlib
 
     matplotlib.use("Agg")

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from payload_ctrl.board.link import BoardLink
+from payload_ctrl.board.link import BoardLink, open_failure_hint
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     ArmCommand,
@@ -228,3 +228,22 @@ def test_a_port_whose_other_end_hung_up_is_a_lost_device():
             os.close(master)
         link.close()
         os.close(slave)
+
+
+def test_a_port_that_does_not_open_is_said_at_warning_with_what_to_try(tmp_path, caplog):
+    link = BoardLink(str(tmp_path / "ttyNOPE"), backoff_s=0.1, backoff_max_s=0.4)
+    with caplog.at_level("DEBUG", logger="payload_ctrl.board.link"):
+        for now in (0.0, 1.0, 2.0, 3.0):
+            link.poll(now)
+    warnings = [r for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1  # once, not at every retry
+    text = warnings[0].getMessage()
+    assert "cannot open" in text and "ttyNOPE" in text
+    assert "/dev/serial/by-id/" in text and "board.url (--board)" in text
+    assert link.counters.open_failures == 4
+    link.poll(100.0)  # a minute later it is said again
+    assert len([r for r in caplog.records if r.levelname == "WARNING"]) == 2
+
+
+def test_a_port_without_permission_points_at_the_dialout_group():
+    assert "dialout" in open_failure_hint(PermissionError(13, "Permission denied"))

@@ -1,0 +1,117 @@
+"""Whether a move to an arm-frame target is taken, and how: the one decision for the controller
+and for ``payload-ctrl solve``.
+
+The checks, in order: the vehicle's tilt, the solution choice (reach, travel limits, work region,
+ground angle, travel; ``kinematics.choice``) and the way there (``kinematics.path``: direct when
+the joint-space line is safe, else through the parking pose). Pure functions: no state, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+from typing import NamedTuple
+
+from payload_ctrl.core.events import Refusal
+from payload_ctrl.kinematics import ArmModel, Choice, Verdict, WorkRegion, choose_solution
+from payload_ctrl.kinematics.path import path_violation
+
+Vec3 = tuple[float, float, float]
+
+
+class Check(Enum):
+    """Which check decided a move."""
+
+    NONE = "none"
+    """Every check passed."""
+    TILT = "tilt"
+    REACH = "reach"
+    JOINT_LIMIT = "joint limit"
+    WORK_REGION = "work region"
+    PATH = "path"
+
+
+_REFUSAL_OF_VERDICT = {
+    Verdict.OUT_OF_REACH: (Refusal.OUT_OF_REACH, Check.REACH),
+    Verdict.JOINT_LIMIT: (Refusal.JOINT_LIMIT, Check.JOINT_LIMIT),
+    Verdict.REGION: (Refusal.WORK_REGION, Check.WORK_REGION),
+}
+
+
+class MoveDecision(NamedTuple):
+    """A move's outcome: the choice, the waypoints (empty when refused) and why not.
+
+    ``refusal`` is ``Refusal.NONE`` and ``check`` is ``Check.NONE`` when the move is taken;
+    otherwise they say which check refused it and ``reason`` says why, for people.
+    """
+
+    choice: Choice | None
+    """None when a check before the choice (the tilt) refused the move."""
+    waypoints: tuple[Vec3, ...]
+    refusal: Refusal
+    check: Check
+    reason: str
+
+    @property
+    def accepted(self) -> bool:
+        """Whether the move is taken."""
+        return self.refusal is Refusal.NONE
+
+
+def tilt_refusal(tilt_rad: float, limit_rad: float) -> str | None:
+    """Why a vehicle tilted ``tilt_rad`` may not start a motion (limit ``limit_rad``), or None."""
+    if tilt_rad > limit_rad:
+        return f"vehicle tilt {math.degrees(tilt_rad):.1f} deg > {math.degrees(limit_rad):.1f} deg"
+    return None
+
+
+def choice_refusal(choice: Choice) -> tuple[Refusal, Check] | None:
+    """The refusal and check of a choice that has no solution, or None when one is chosen."""
+    if choice.chosen is not None:
+        return None
+    return _REFUSAL_OF_VERDICT[choice.verdict]
+
+
+def plan_way(arm: ArmModel, region: WorkRegion, start: Vec3, goal: Vec3) -> tuple[Vec3, ...] | str:
+    """Waypoints from ``start`` to ``goal`` (rad): direct when that line is safe, else through
+    the parking pose; a string saying why there is no safe way otherwise."""
+    direct = path_violation(arm, region, start, goal)
+    if direct is None:
+        return (goal,)
+    park = arm.park_rad
+    if (
+        path_violation(arm, region, start, park) is None
+        and path_violation(arm, region, park, goal) is None
+    ):
+        return (park, goal)
+    return f"no safe way to the target: {direct}"
+
+
+def decide_move(
+    arm: ArmModel,
+    region: WorkRegion,
+    target_arm: Vec3,
+    gravity: Vec3,
+    last_goal: Vec3,
+    start: Vec3,
+    phi_tie_rad: float,
+) -> MoveDecision:
+    """Choose a solution for ``target_arm`` (m, arm base frame) and plan the way to it.
+
+    ``last_goal`` is the pose (rad) last sent (travel is counted from it); ``start`` is where the
+    arm is (rad), where the way begins. ``gravity`` is the unit gravity in the arm frame.
+
+    Raises
+    ------
+    InvalidInputError
+        A non-finite target or pose, or a gravity that is not a unit vector.
+    """
+    choice = choose_solution(arm, region, target_arm, last_goal, gravity, phi_tie_rad)
+    refused = choice_refusal(choice)
+    if refused is not None:
+        return MoveDecision(choice, (), refused[0], refused[1], choice.reason)
+    goal = choice.candidates[choice.chosen or 0].q
+    way = plan_way(arm, region, start, goal)
+    if isinstance(way, str):
+        return MoveDecision(choice, (), Refusal.WORK_REGION, Check.PATH, way)
+    return MoveDecision(choice, way, Refusal.NONE, Check.NONE, "")

@@ -1,0 +1,216 @@
+"""Argument types of the command line: every flag is checked here, when it is parsed.
+
+Each factory returns an argparse ``type``: it turns the text into the value or raises
+``argparse.ArgumentTypeError`` with why, and argparse names the flag (``argument --top-z: ...``)
+and exits 2 through the command line's parser. Checks that touch the file system only probe
+(a temporary file made and removed); nothing is left behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.mavlink.url import check_mavlink_url
+
+Vec3 = tuple[float, float, float]
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+"""Picture formats the plots are written in (matplotlib's Agg, SVG and PDF back ends)."""
+
+
+def _bounds_text(lo: float, hi: float, open_lo: bool, open_hi: bool, unit: str) -> str:
+    left = "<" if open_lo else "<="
+    right = "<" if open_hi else "<="
+    return f"{lo:g} {left} value {right} {hi:g}{' ' + unit if unit else ''}"
+
+
+def finite_float(text: str) -> float:
+    """A finite float from text, else ValueError saying why."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{text!r} is not a finite number")
+    return value
+
+
+def number(
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    unit: str = "",
+    *,
+    open_lo: bool = False,
+    open_hi: bool = False,
+) -> Callable[[str], float]:
+    """A finite number within ``lo..hi`` (bounds excluded where ``open_*``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = finite_float(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        below = value <= lo if open_lo else value < lo
+        above = value >= hi if open_hi else value > hi
+        if below or above:
+            raise argparse.ArgumentTypeError(
+                f"{text} is outside {_bounds_text(lo, hi, open_lo, open_hi, unit)}"
+            )
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def vector3(what: str, lo: float = -math.inf, hi: float = math.inf) -> Callable[[str], Vec3]:
+    """Three comma-separated finite numbers ``what`` (e.g. ``x,y,z in metres``), each in range."""
+    each = number(lo, hi)
+
+    def parse(text: str) -> Vec3:
+        parts = text.split(",")
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f"{text!r} must be three numbers {what}")
+        try:
+            a, b, c = (each(p.strip()) for p in parts)
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r}: {exc} ({what})") from None
+        return (a, b, c)
+
+    parse.__name__ = "vector3"
+    return parse
+
+
+def _probe_directory(directory: Path) -> str | None:
+    """Why a file cannot be made in ``directory``, or None when one can (made and removed)."""
+    if not directory.is_dir():
+        return f"{directory} is not a directory" if directory.exists() else f"no {directory}"
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".payload-ctrl-probe-"):
+            pass
+    except OSError as exc:
+        return f"cannot write in {directory} ({exc.strerror or exc})"
+    return None
+
+
+def output_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
+    """A file that can be written, of one of ``suffixes`` (the directory must exist)."""
+
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: unsupported format {path.suffix or '(none)'!r}"
+                f" (use {', '.join(suffixes)})"
+            )
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a directory")
+        why = _probe_directory(path.parent)
+        if why is not None:
+            raise argparse.ArgumentTypeError(why)
+        return path
+
+    parse.__name__ = "output_file"
+    return parse
+
+
+def output_directory(text: str) -> Path:
+    """A directory that exists and is writable, or can be made (its nearest parent is)."""
+    path = Path(text)
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if existing == path:
+        why = _probe_directory(path)
+    elif not existing.is_dir():
+        why = f"{existing} is not a directory"
+    else:
+        try:  # make the missing part and take it away again
+            made = Path(tempfile.mkdtemp(dir=existing, prefix=".payload-ctrl-probe-"))
+            os.rmdir(made)
+            why = None
+        except OSError as exc:
+            why = f"cannot make a directory in {existing} ({exc.strerror or exc})"
+    if why is not None:
+        raise argparse.ArgumentTypeError(why)
+    return path
+
+
+def check_output_stem(text: str) -> str:
+    """``text`` unchanged when ``STEM.tlog`` and ``STEM.board`` can be written there ('' is no
+    recording), else InvalidInputError saying why."""
+    if text:
+        why = _probe_directory(Path(text).parent)
+        if why is not None:
+            raise InvalidInputError(f"cannot record at {text!r}: {why}")
+    return text
+
+
+def output_stem(text: str) -> str:
+    """A recording stem whose directory is writable, or '' for none."""
+    try:
+        return check_output_stem(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def readable_file(text: str) -> Path:
+    """A file that exists and can be read."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no file {text!r}")
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot read {text!r} ({exc.strerror or exc})") from None
+    return path
+
+
+def recording_stem(text: str) -> Path:
+    """A recording: ``STEM.tlog`` and ``STEM.board`` both present."""
+    stem = Path(text).with_suffix("") if Path(text).suffix in (".tlog", ".board") else Path(text)
+    for suffix in (".tlog", ".board"):
+        if not stem.with_suffix(suffix).is_file():
+            raise argparse.ArgumentTypeError(f"no recording at {stem.with_suffix(suffix)}")
+    return stem
+
+
+def mavlink_url(text: str) -> str:
+    """A pymavlink connection string (``payload_ctrl.mavlink.url``)."""
+    try:
+        return check_mavlink_url(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def board_url(text: str) -> str:
+    """A serial device path or a pyserial URL of a scheme pyserial has (``loop://``, ...)."""
+    try:
+        return check_board_url(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def check_board_url(text: str) -> str:
+    """``text`` unchanged when it is a device path or a pyserial URL it knows, else
+    InvalidInputError saying why."""
+    if not text or text != text.strip() or any(ord(c) < 32 for c in text):
+        raise InvalidInputError(f"{text!r} is empty or holds spaces or control characters")
+    scheme, sep, _ = text.partition("://")
+    if sep:
+        known = False
+        with contextlib.suppress(ImportError, ValueError):
+            known = importlib.util.find_spec(f"serial.urlhandler.protocol_{scheme}") is not None
+        if not known or not scheme.isidentifier():
+            raise InvalidInputError(
+                f"{text!r}: pyserial has no {scheme!r} URLs (a device path, loop://, socket://,"
+                " rfc2217://, spy://, ...)"
+            )
+    return text

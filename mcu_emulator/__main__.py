@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from mcu_emulator import state_file
+from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
@@ -30,6 +31,13 @@ def _servo(text: str) -> int:
     if not 1 <= value <= 3:
         raise argparse.ArgumentTypeError(f"{text}: servos are 1..3")
     return value - 1
+
+
+def _servo_id(text: str) -> tuple[int, int]:
+    servo, sep, ident = text.partition("=")
+    if not sep or not ident.isdigit() or not 0 <= int(ident) <= 253:
+        raise argparse.ArgumentTypeError(f"{text}: need N=ID, N 1..3, ID 0..253")
+    return _servo(servo), int(ident)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,6 +66,14 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--silent-servo", type=_servo, action="append", default=[], metavar="N")
     f.add_argument("--stall-servo", type=_servo, action="append", default=[], metavar="N")
     f.add_argument("--overload-servo", type=_servo, action="append", default=[], metavar="N")
+    f.add_argument(
+        "--servo-id",
+        type=_servo_id,
+        action="append",
+        default=[],
+        metavar="N=ID",
+        help="servo N answers to ID (a servo set up with the wrong id)",
+    )
     f.add_argument("--brownout-every", type=float, metavar="S", help="reset the board every S s")
     f.add_argument("--vanish-every", type=float, metavar="S", help="the device vanishes every S s")
     f.add_argument("--vanish-for", type=float, default=1.0, metavar="S", help="for S s (1)")
@@ -91,6 +107,8 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
         model.servos[i].stalled = True
     for i in args.overload_servo:
         model.servos[i].overload = True
+    for i, ident in args.servo_id:
+        model.servos[i].table[Addr.ID] = ident
     return EmulatedBoard(
         device=args.device,
         link=args.link,

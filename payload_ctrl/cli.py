@@ -16,7 +16,7 @@ from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools import demo, replay, run, solve, workspace
+from payload_ctrl.tools import check, demo, replay, run, solve, workspace
 from payload_ctrl.tools.args import readable_file
 
 EXIT_BAD_INPUT = 2
@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"payload-ctrl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands = {
+        "check": (check.add_arguments, "preflight: board, servos, MAVLink, files (read-only)"),
         "solve": (solve.add_arguments, "inverse kinematics and the solution choice for a target"),
         "workspace": (workspace.add_arguments, "plot the allowed, reachable workspace"),
         "config": (_config_arguments, "print the effective configuration"),
@@ -65,6 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "config":
         return config_dump_main(None if path is None else str(path))
     try:
+        if args.command == "check":  # a refused configuration is one of its findings
+            return check.run(args, path, sys.stdout)
         config = load_config(path)
         if args.command == "solve":
             return solve.run(args, solve.context_of(config), sys.stdin, sys.stdout)

@@ -30,6 +30,7 @@ MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_STATE_ACTIVE = 4
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
 
 
 @dataclass
@@ -48,6 +49,8 @@ class VehicleSim:
     vibration_rad: float = 0.01
     noise_rad: float = 0.002
     home_ned_m: tuple[float, float, float] = (0.0, 0.0, -1.5)
+    armed: bool = False
+    """HEARTBEAT base_mode says armed (MAV_MODE_FLAG_SAFETY_ARMED)."""
     _rng: random.Random = field(init=False)
     _next: dict[str, float] = field(init=False)
 
@@ -76,7 +79,8 @@ class VehicleSim:
                 mavlink2.MAVLink_heartbeat_message(
                     MAV_TYPE_QUADROTOR,
                     MAV_AUTOPILOT_ARDUPILOTMEGA,
-                    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                    | (MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0),
                     0,
                     MAV_STATE_ACTIVE,
                     3,
@@ -153,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sway-deg", type=float, default=5.0, help="roll sway amplitude (deg)")
     parser.add_argument("--attitude-hz", type=float, default=50.0)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after (s); 0 = never")
+    parser.add_argument("--armed", action="store_true", help="report the vehicle armed")
     args = parser.parse_args(argv)
     sim = VehicleSim(
         seed=args.seed,
@@ -163,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
             yaw0_rad=0.3,
         ),
         attitude_hz=args.attitude_hz,
+        armed=args.armed,
     )
     os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
     links = [

@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> int:
     """Run until a signal; returns 0. Raises InvalidInputError for an unusable setting."""
-    endpoints = endpoints_of(args, config)
+    endpoints = endpoints_of(config, args.mavlink, args.board, args.log)
     setup_logging(
         "debug" if args.verbose else config.log.verbosity, args.json_log or config.log.json_lines
     )
@@ -62,16 +62,17 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
     return 0
 
 
-def endpoints_of(args: argparse.Namespace, config: Config) -> Endpoints:
-    """The flags over the configuration's links and recording, each checked as its flag is;
-    an unusable configuration value raises InvalidInputError naming its key."""
-    log_arg = args.log
-    if log_arg is None:
-        log_arg = _checked("log.tlog_path", check_output_stem, config.log.tlog_path)
+def endpoints_of(
+    config: Config, mavlink: str | None, board: str | None, log_stem: str | None
+) -> Endpoints:
+    """The flags (None: not given) over the configuration's links and recording, each checked
+    as its flag is; an unusable configuration value raises InvalidInputError naming its key."""
+    if log_stem is None:
+        log_stem = _checked("log.tlog_path", check_output_stem, config.log.tlog_path)
     return Endpoints(
-        mavlink_url=args.mavlink or _checked("mavlink.url", check_mavlink_url, config.mavlink.url),
-        board_url=args.board or _checked("board.url", check_board_url, config.board.url),
-        log_stem=Path(log_arg).with_suffix("") if log_arg else None,
+        mavlink_url=mavlink or _checked("mavlink.url", check_mavlink_url, config.mavlink.url),
+        board_url=board or _checked("board.url", check_board_url, config.board.url),
+        log_stem=Path(log_stem).with_suffix("") if log_stem else None,
     )
 
 

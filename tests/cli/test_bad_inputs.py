@@ -91,6 +91,12 @@ CASES: list[tuple[str, str]] = [
     ("run --config {BAD_URL}", "mavlink.url: 'udpin:0.0.0.0:70000': port 70000"),
     ("run --config {BAD_BOARD} --mavlink udpin:127.0.0.1:0", "board.url: 'nope://x'"),
     ("run --config {BAD_LOG} --mavlink udpin:127.0.0.1:0 --board loop://", "log.tlog_path:"),
+    # check
+    ("check --listen-s nan", "argument --listen-s: 'nan' is not a finite number"),
+    ("check --listen-s 600", "argument --listen-s: 600 is outside 0.5 <= value <= 60 s"),
+    ("check --board-timeout-s 0", "argument --board-timeout-s: 0 is outside"),
+    ("check --board nope://x", "argument --board: 'nope://x': pyserial has no 'nope' URLs"),
+    ("check --mavlink tcp:host", "argument --mavlink: 'tcp:host': expected tcp:HOST:PORT"),
     # replay
     ("replay /nonexistent/rec", "argument stem: no recording at /nonexistent/rec.tlog"),
     ("replay", "the following arguments are required: stem"),

@@ -1,0 +1,447 @@
+"""Preflight: is this vehicle ready for the arm? Read-only checks of the configuration, the board,
+the MAVLink link, the recording directory and the signing key.
+
+What is judged is pure (``judge_*`` take what was observed and return ``Finding`` s); what is
+observed is gathered by ``observe_board`` and ``observe_mavlink``, which only listen, apart from
+one board PING (the board answers with a STATUS and changes nothing) and the HEARTBEAT every
+MAVLink component sends so that routers learn its route. Nothing moves, the magnet is not touched,
+no stream rate is requested and nothing is written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+from payload_ctrl.board.link import BoardLink, open_failure_hint
+from payload_ctrl.board.protocol import NO_POSITION, MagnetReport, StatusFlags, StatusReport
+from payload_ctrl.config import Config
+from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.mavlink.signing import load_key
+
+ATTITUDE_MIN_HZ = 20.0
+"""ATTITUDE below this rate (Hz) is a warning: the controller asks for 50 Hz."""
+VOLTAGE_RANGE_V = (9.0, 12.6)
+"""AX-12A supply: 9-12 V (11.1 V recommended; ROBOTIS e-Manual); a full 3S pack reads 12.6 V."""
+TEMPERATURE_WARN_C = 60
+TEMPERATURE_FAIL_C = 70
+"""An AX-12A shuts down at its temperature limit, 70 C by default (e-Manual)."""
+DYNAMIXEL_ERRORS = {
+    0x01: "input voltage",
+    0x02: "angle limit",
+    0x04: "overheating",
+    0x08: "range",
+    0x10: "checksum",
+    0x20: "overload",
+    0x40: "instruction",
+}
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+AUTOPILOT_NAMES = {0: "generic", 3: "ArduPilot", 12: "PX4"}
+MAV_TYPE_NAMES = {1: "fixed wing", 2: "quadrotor", 13: "hexarotor", 14: "octorotor", 6: "GCS"}
+
+
+class Verdict(Enum):
+    """A check's outcome; SKIP: not applicable here (affects nothing)."""
+
+    PASS = "pass"
+    WARN = "warn"
+    FAIL = "fail"
+    SKIP = "skip"
+
+
+@dataclass(frozen=True, slots=True)
+class Finding:
+    """One line of the preflight table: what was checked, the verdict, what was seen, what to do."""
+
+    check: str
+    verdict: Verdict
+    detail: str
+    todo: str = ""
+
+
+def exit_status(findings: list[Finding]) -> int:
+    """0 every check passed (or was skipped), 1 a warning, 2 a failure."""
+    verdicts = {f.verdict for f in findings}
+    return 2 if Verdict.FAIL in verdicts else 1 if Verdict.WARN in verdicts else 0
+
+
+# ---------------------------------------------------------------- the board
+
+
+@dataclass(frozen=True, slots=True)
+class BoardObservation:
+    """What the board link gave: an open error, or the first STATUS after a PING (or None)."""
+
+    url: str
+    open_error: BaseException | None
+    status: StatusReport | None
+    waited_s: float
+
+
+def observe_board(
+    url: str, baud: int, timeout_s: float = 1.0, clock: Callable[[], float] = time.monotonic
+) -> BoardObservation:
+    """Open the board's port, PING it and wait up to ``timeout_s`` for a STATUS."""
+    errors: list[BaseException] = []
+
+    def factory(*args: object, **kwargs: object) -> object:
+        import serial
+
+        try:
+            return serial.serial_for_url(*args, **kwargs)
+        except (OSError, serial.SerialException, ValueError) as exc:
+            errors.append(exc)
+            raise
+
+    link = BoardLink(url, baud=baud, backoff_s=timeout_s * 2, serial_factory=factory)
+    start = clock()
+    try:
+        if not link.open(start):
+            return BoardObservation(url, errors[-1] if errors else None, None, 0.0)
+        while (now := clock()) - start < timeout_s:
+            for report in link.poll(now):
+                if isinstance(report, StatusReport):
+                    return BoardObservation(url, None, report, now - start)
+            time.sleep(0.01)
+        return BoardObservation(url, None, None, timeout_s)
+    finally:
+        link.close()
+
+
+def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
+    """The board's findings: link, firmware, each servo, supply, magnet."""
+    o = observation
+    if o.open_error is not None:
+        return [
+            Finding(
+                "board link",
+                Verdict.FAIL,
+                f"{o.url}: cannot open ({o.open_error})",
+                open_failure_hint(o.open_error),
+            )
+        ]
+    s = o.status
+    if s is None:
+        return [
+            Finding(
+                "board link",
+                Verdict.FAIL,
+                f"{o.url} opened, no STATUS within {o.waited_s:.1f} s of a PING",
+                f"check the board's power, the baud ({config.board.baud}), TX/RX crossed, and"
+                " that the port is the board's",
+            )
+        ]
+    findings = [
+        Finding(
+            "board link",
+            Verdict.PASS,
+            f"{o.url}: STATUS {o.waited_s * 1000:.0f} ms after PING; boot {s.boot_count},"
+            f" {s.rx_errors} rx errors",
+        ),
+        Finding(
+            "board firmware",
+            Verdict.SKIP,
+            "version not reported: the board protocol's STATUS has no version field",
+            "compare the firmware build with docs/board-protocol.md by hand",
+        ),
+    ]
+    if s.flags & StatusFlags.BROWNOUT_RESET:
+        findings.append(
+            Finding(
+                "board supply",
+                Verdict.WARN,
+                "the last reset was a brown-out",
+                "check the 12 V supply and its wiring under load (3 servos: up to 4.5 A)",
+            )
+        )
+    joints = config.arm.joints
+    for k, (servo, joint) in enumerate(zip(s.servos, joints, strict=True), 1):
+        findings.append(
+            _judge_servo(k, servo.position_ticks, servo.error, servo.temperature_c, joint.servo_id)
+        )
+    findings.append(_judge_voltage(s.voltage_dv))
+    findings.append(_judge_magnet(s.magnet))
+    if s.flags & StatusFlags.PARKING:
+        findings.append(
+            Finding("board park", Verdict.WARN, "the boot park is running", "wait for it to end")
+        )
+    return findings
+
+
+def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: int) -> Finding:
+    name = f"servo {k} (id {servo_id})"
+    if ticks == NO_POSITION:
+        return Finding(
+            name,
+            Verdict.FAIL,
+            "does not answer the board's poll",
+            f"check the servo bus daisy chain and that the servo's id is {servo_id} (a new"
+            " AX-12A is id 1: set it with only that servo connected)",
+        )
+    bits = [text for bit, text in DYNAMIXEL_ERRORS.items() if error & bit]
+    where = f"tick {ticks}, {temperature_c} C"
+    if bits:
+        return Finding(
+            name,
+            Verdict.FAIL,
+            f"{where}; error: {', '.join(bits)}",
+            "unload the arm, let it cool, check the supply; power-cycle to clear",
+        )
+    if temperature_c >= TEMPERATURE_FAIL_C:
+        return Finding(name, Verdict.FAIL, where, "let it cool before flying")
+    if temperature_c >= TEMPERATURE_WARN_C:
+        return Finding(name, Verdict.WARN, where, "hot: unload the arm and let it cool")
+    return Finding(name, Verdict.PASS, f"{where}; model: not in STATUS (AX-12A assumed)")
+
+
+def _judge_voltage(voltage_dv: int) -> Finding:
+    lo, hi = VOLTAGE_RANGE_V
+    volts = voltage_dv / 10.0
+    if voltage_dv == 0:
+        return Finding("servo supply", Verdict.FAIL, "no servo reports a voltage", "check 12 V")
+    if not lo <= volts <= hi:
+        return Finding(
+            "servo supply",
+            Verdict.FAIL if volts < lo else Verdict.WARN,
+            f"{volts:.1f} V (lowest servo)",
+            f"the AX-12A wants {lo:.0f}-{hi:.1f} V: check the step-down and the battery",
+        )
+    return Finding("servo supply", Verdict.PASS, f"{volts:.1f} V (lowest servo)")
+
+
+def _judge_magnet(magnet: MagnetReport) -> Finding:
+    if magnet in (MagnetReport.OFF, MagnetReport.ON):
+        return Finding("magnet", Verdict.PASS, f"{magnet.name} (as the board last drove it)")
+    if magnet is MagnetReport.UNKNOWN:
+        return Finding(
+            "magnet",
+            Verdict.WARN,
+            "UNKNOWN: the board lost track (a reset during a change)",
+            "on the bench with nothing held, release once (MAV_CMD_DO_GRIPPER release)",
+        )
+    return Finding("magnet", Verdict.WARN, f"{magnet.name}: a change is under way", "check again")
+
+
+# ---------------------------------------------------------------- MAVLink
+
+
+@dataclass(slots=True)
+class MavlinkObservation:
+    """What a listening MAVLink link heard in ``listened_s``."""
+
+    url: str
+    open_error: str = ""
+    listened_s: float = 0.0
+    autopilots: dict[int, tuple[int, int, int]] = field(default_factory=dict)
+    """sysid -> (MAV_TYPE, MAV_AUTOPILOT, base_mode) of its HEARTBEAT (component 1)."""
+    attitudes: dict[int, int] = field(default_factory=dict)
+    """sysid -> ATTITUDE messages heard from its autopilot."""
+    ground_stations: set[int] = field(default_factory=set)
+    """sysids of GCS heartbeats."""
+
+
+def observe_mavlink(
+    url: str, listen_s: float, compid: int, clock: Callable[[], float] = time.monotonic
+) -> MavlinkObservation:
+    """Listen on ``url`` for ``listen_s`` seconds, sending our HEARTBEAT at 1 Hz."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from payload_ctrl.mavlink.adapter import MavlinkTransport
+
+    seen = MavlinkObservation(url)
+    try:
+        transport = MavlinkTransport(url)
+    except PayloadCtrlError as exc:
+        seen.open_error = str(exc)
+        return seen
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
+    mav.robust_parsing = True
+    heartbeat = mav.heartbeat_encode(48, MAV_AUTOPILOT_INVALID, 0, 0, 0)  # GRIPPER, as run does
+    start = clock()
+    next_heartbeat = start
+    try:
+        while (now := clock()) - start < listen_s:
+            if now >= next_heartbeat:
+                next_heartbeat = now + 1.0
+                # udpin before the first packet has nobody to send to yet
+                with contextlib.suppress(OSError):
+                    transport.send(heartbeat.pack(mav))
+            data = transport.recv()
+            if not data:
+                time.sleep(0.005)
+                continue
+            for msg in mav.parse_buffer(data) or []:
+                _note(seen, msg)
+    finally:
+        transport.close()
+    seen.listened_s = clock() - start
+    return seen
+
+
+def _note(seen: MavlinkObservation, msg: object) -> None:
+    get = getattr
+    sysid, compid, name = msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type()  # type: ignore[attr-defined]
+    if name == "HEARTBEAT":
+        kind, autopilot = get(msg, "type"), get(msg, "autopilot")
+        if kind == MAV_TYPE_GCS:
+            seen.ground_stations.add(sysid)
+        elif compid == 1 and autopilot != MAV_AUTOPILOT_INVALID:
+            seen.autopilots[sysid] = (kind, autopilot, get(msg, "base_mode"))
+    elif name == "ATTITUDE" and compid == 1:
+        seen.attitudes[sysid] = seen.attitudes.get(sysid, 0) + 1
+
+
+def vehicle_armed(seen: MavlinkObservation) -> bool | None:
+    """Whether a heard autopilot says it is armed; None when no autopilot was heard."""
+    if not seen.autopilots:
+        return None
+    return any(mode & MAV_MODE_FLAG_SAFETY_ARMED for _, _, mode in seen.autopilots.values())
+
+
+def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
+    """The MAVLink findings: the link, the autopilot, its attitude stream, a ground station."""
+    if seen.open_error:
+        return [
+            Finding(
+                "MAVLink link",
+                Verdict.FAIL,
+                seen.open_error,
+                "check mavlink.url (--mavlink): the port free, the device present",
+            )
+        ]
+    sysid = config.mavlink.sysid
+    autopilots = {k: v for k, v in seen.autopilots.items() if sysid in (0, k)}
+    if not autopilots:
+        return [
+            Finding(
+                "autopilot",
+                Verdict.FAIL,
+                f"no autopilot HEARTBEAT in {seen.listened_s:.1f} s on {seen.url}",
+                "check the wiring and mavlink.url; ArduPilot: SERIALn_PROTOCOL = 2 and"
+                " SERIALn_BAUD; PX4: MAV_n_CONFIG (docs/deploy/)",
+            )
+        ]
+    findings = []
+    if len(autopilots) > 1 and sysid == 0:
+        findings.append(
+            Finding(
+                "autopilot",
+                Verdict.FAIL,
+                f"several autopilots heard: sysids {sorted(autopilots)}",
+                "set mavlink.sysid to the vehicle's",
+            )
+        )
+    for ap_sysid, (kind, autopilot, mode) in sorted(autopilots.items()):
+        armed = bool(mode & MAV_MODE_FLAG_SAFETY_ARMED)
+        findings.append(
+            Finding(
+                "autopilot",
+                Verdict.WARN if armed else Verdict.PASS,
+                f"sysid {ap_sysid}, {AUTOPILOT_NAMES.get(autopilot, f'autopilot {autopilot}')},"
+                f" {MAV_TYPE_NAMES.get(kind, f'type {kind}')}, {'ARMED' if armed else 'disarmed'}",
+                "disarm for bench work" if armed else "",
+            )
+        )
+        rate = seen.attitudes.get(ap_sysid, 0) / max(seen.listened_s, 1e-9)
+        if rate == 0.0:
+            findings.append(
+                Finding(
+                    "attitude",
+                    Verdict.FAIL,
+                    f"no ATTITUDE from sysid {ap_sysid} in {seen.listened_s:.1f} s",
+                    "stream it: ArduPilot SRn_EXTRA1 = 50; PX4 MAV_n_MODE onboard / MAV_n_RATE"
+                    " (payload-ctrl run also asks for 50 Hz)",
+                )
+            )
+        elif rate < ATTITUDE_MIN_HZ:
+            findings.append(
+                Finding(
+                    "attitude",
+                    Verdict.WARN,
+                    f"{rate:.1f} Hz (the controller wants 50 Hz)",
+                    "raise SRn_EXTRA1 (ArduPilot) or MAV_n_RATE (PX4); run asks for 50 Hz itself",
+                )
+            )
+        else:
+            findings.append(Finding("attitude", Verdict.PASS, f"{rate:.1f} Hz"))
+    if seen.ground_stations:
+        findings.append(
+            Finding(
+                "ground station",
+                Verdict.PASS,
+                f"GCS sysid {sorted(seen.ground_stations)} heard on this link; it sees the arm if"
+                " the route forwards component messages",
+            )
+        )
+    else:
+        findings.append(
+            Finding(
+                "ground station",
+                Verdict.SKIP,
+                "none heard on this link (not needed on the bench)",
+                "to see the arm in a GCS, route it (mavlink-router, docs/deploy/)",
+            )
+        )
+    return findings
+
+
+# ---------------------------------------------------------------- files
+
+
+def judge_files(config: Config) -> list[Finding]:
+    """The recording directory writable (probed), the signing key readable."""
+    from payload_ctrl.tools.args import check_output_stem
+
+    findings = []
+    stem = config.log.tlog_path
+    if not stem:
+        findings.append(Finding("recording", Verdict.SKIP, "log.tlog_path is empty: no recording"))
+    else:
+        try:
+            check_output_stem(stem)
+            where = Path(stem).parent.resolve()
+            findings.append(Finding("recording", Verdict.PASS, f"{where} is writable"))
+        except PayloadCtrlError as exc:
+            findings.append(
+                Finding(
+                    "recording",
+                    Verdict.FAIL,
+                    str(exc),
+                    "make the directory and give the service user write access"
+                    " (systemd: LogsDirectory=, docs/deploy/)",
+                )
+            )
+    key = config.mavlink.signing_key_file
+    if not key:
+        findings.append(
+            Finding(
+                "signing key",
+                Verdict.SKIP if not config.mavlink.signing_required else Verdict.FAIL,
+                "mavlink.signing_key_file is empty: no signing",
+            )
+        )
+    else:
+        try:
+            load_key(Path(key))
+            writable = os.access(Path(key).resolve().parent, os.W_OK)
+            findings.append(
+                Finding(
+                    "signing key",
+                    Verdict.PASS if writable else Verdict.WARN,
+                    f"{key} is a valid key"
+                    + ("" if writable else "; its directory is not writable (timestamp file)"),
+                    "" if writable else "let the service user write the key's directory",
+                )
+            )
+        except PayloadCtrlError as exc:
+            findings.append(
+                Finding("signing key", Verdict.FAIL, str(exc), "fix mavlink.signing_key_file")
+            )
+    return findings

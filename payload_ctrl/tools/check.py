@@ -1,0 +1,116 @@
+"""``payload-ctrl check``: preflight, read-only and safe on the ground.
+
+Checks the configuration, the board (link, servos, supply, magnet), MAVLink (the autopilot's
+heartbeat, its attitude stream, a ground station) and the files (recording directory, signing
+key); prints a table of pass / warn / fail with what to do, or one JSON document (``--json``).
+Exit status: 0 every check passed, 1 a warning, 2 a failure (or bad input).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+from typing import TextIO
+
+from payload_ctrl.app.preflight import (
+    Finding,
+    Verdict,
+    exit_status,
+    judge_board,
+    judge_files,
+    judge_mavlink,
+    observe_board,
+    observe_mavlink,
+)
+from payload_ctrl.config import load_config
+from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.tools.args import board_url, mavlink_url, number
+from payload_ctrl.tools.run import endpoints_of
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``check`` sub-command's options."""
+    parser.add_argument("--board", metavar="URL", type=board_url, help="board serial device")
+    parser.add_argument("--mavlink", metavar="URL", type=mavlink_url, help="MAVLink link")
+    parser.add_argument(
+        "--listen-s",
+        type=number(0.5, 60.0, "s"),
+        default=3.0,
+        help="how long to listen to MAVLink (s)",
+    )
+    parser.add_argument(
+        "--board-timeout-s",
+        type=number(0.1, 10.0, "s"),
+        default=1.0,
+        help="how long to wait for the board's STATUS (s)",
+    )
+    parser.add_argument("--no-mavlink", action="store_true", help="skip the MAVLink checks")
+    parser.add_argument("--json", action="store_true", help="one JSON document on stdout")
+
+
+def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Finding]:
+    """Every finding, in the table's order."""
+    try:
+        config = load_config(config_path)
+        endpoints = endpoints_of(config, args.mavlink, args.board, "")
+    except PayloadCtrlError as exc:
+        return [
+            Finding(
+                "configuration",
+                Verdict.FAIL,
+                " ".join(str(exc).split()),
+                "fix the key named; `payload-ctrl config --dump --config FILE` checks a file",
+            )
+        ]
+    findings = [_config_finding(config_path)]
+    board = observe_board(endpoints.board_url, config.board.baud, args.board_timeout_s)
+    findings += judge_board(board, config)
+    if args.no_mavlink:
+        findings.append(Finding("MAVLink", Verdict.SKIP, "--no-mavlink"))
+    else:
+        heard = observe_mavlink(endpoints.mavlink_url, args.listen_s, config.mavlink.compid)
+        findings += judge_mavlink(heard, config)
+    findings += judge_files(config)
+    return findings
+
+
+def _config_finding(path: Path | None) -> Finding:
+    where = "the defaults (no --config)" if path is None else f"{path}"
+    return Finding("configuration", Verdict.PASS, f"{where}: valid")
+
+
+def run(args: argparse.Namespace, config_path: Path | None, stdout: TextIO) -> int:
+    """Run the checks, print them; the exit status (0 pass, 1 warn, 2 fail)."""
+    logging.getLogger("payload_ctrl").setLevel(logging.ERROR)  # the table says it all
+    findings = preflight(args, config_path)
+    status = exit_status(findings)
+    if args.json:
+        doc = {
+            "status": status,
+            "findings": [
+                {"check": f.check, "verdict": f.verdict.value, "detail": f.detail, "todo": f.todo}
+                for f in findings
+            ],
+        }
+        stdout.write(json.dumps(doc) + "\n")
+    else:
+        stdout.write(format_table(findings) + "\n")
+    return status
+
+
+def format_table(findings: list[Finding]) -> str:
+    """One line a finding (verdict, check, what was seen), with what to do under it."""
+    width = max(len(f.check) for f in findings)
+    lines = []
+    for f in findings:
+        lines.append(f"{f.verdict.value.upper():<4}  {f.check:<{width}}  {f.detail}")
+        if f.todo and f.verdict is not Verdict.PASS:
+            lines.append(f"{'':<4}  {'':<{width}}  -> {f.todo}")
+    counts = {v: sum(f.verdict is v for f in findings) for v in Verdict}
+    lines.append(
+        f"\n{counts[Verdict.PASS]} passed, {counts[Verdict.WARN]} warnings,"
+        f" {counts[Verdict.FAIL]} failed, {counts[Verdict.SKIP]} skipped"
+    )
+    return "\n".join(lines)

@@ -1,0 +1,161 @@
+"""``payload-ctrl check`` against the emulated board on a pty and the simulated vehicle on
+loopback UDP, as real processes: healthy, and with each fault it knows."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from payload_ctrl.tools.demo import free_udp_port, started
+
+PY = sys.executable
+HEALTHY_BOARD = {
+    "boot_count": 3,
+    "magnet_record": "OFF",
+    "magnet_changing": False,
+    "magnet": "OFF",
+    "servo_ticks": [512, 819, 205],
+}
+
+
+@contextlib.contextmanager
+def bench(
+    folder: Path, board_flags: tuple[str, ...] = (), vehicle_flags: tuple[str, ...] = ()
+) -> Iterator[tuple[str, str]]:
+    """An emulated board (healthy flash: magnet OFF) and a simulated vehicle; yields the board's
+    pty and the MAVLink URL to listen on."""
+    state = folder / "board-state.json"
+    state.write_text(json.dumps(HEALTHY_BOARD))
+    port = free_udp_port()
+    board_args = [PY, "-m", "mcu_emulator", "--state", str(state), *board_flags]
+    vehicle_args = [PY, "-m", "sitl_scripts.vehicle", "--link", f"udpout:127.0.0.1:{port}"]
+    with (
+        started(board_args, folder / "emulator.log") as board,
+        started([*vehicle_args, *vehicle_flags], folder / "vehicle.log"),
+    ):
+        assert board.stdout is not None
+        yield board.stdout.readline().strip(), f"udpin:127.0.0.1:{port}"
+
+
+def check(*args: str) -> tuple[int, dict[str, Any]]:
+    out = subprocess.run(
+        [PY, "-m", "payload_ctrl.cli", "check", "--json", "--listen-s", "1.5", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert out.stderr == "", out.stderr
+    return out.returncode, json.loads(out.stdout)
+
+
+def verdicts(doc: dict[str, Any]) -> dict[str, str]:
+    """check -> the worst verdict of its rows."""
+    order = ["skip", "pass", "warn", "fail"]
+    worst: dict[str, str] = {}
+    for f in doc["findings"]:
+        old = worst.get(f["check"], "skip")
+        worst[f["check"]] = max(old, f["verdict"], key=order.index)
+    return worst
+
+
+def finding(doc: dict[str, Any], check: str) -> dict[str, str]:
+    return next(f for f in doc["findings"] if f["check"] == check and f["verdict"] != "pass")
+
+
+@pytest.fixture
+def config(tmp_path: Path) -> Path:
+    path = tmp_path / "payload-ctrl.toml"
+    path.write_text(f'[log]\ntlog_path = "{tmp_path / "rec" / "flight.tlog"}"\n')
+    (tmp_path / "rec").mkdir()
+    return path
+
+
+def test_healthy_bench_passes(tmp_path: Path, config: Path) -> None:
+    with bench(tmp_path) as (pty, url):
+        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    v = verdicts(doc)
+    assert status == 0, doc
+    assert doc["status"] == 0
+    for name in ("configuration", "board link", "servo 1 (id 1)", "servo 2 (id 2)"):
+        assert v[name] == "pass", name
+    assert v["servo 3 (id 3)"] == v["servo supply"] == v["magnet"] == "pass"
+    assert v["autopilot"] == v["attitude"] == v["recording"] == "pass"
+    assert v["board firmware"] == "skip"  # the protocol has no version field: said, not invented
+    autopilot = next(f for f in doc["findings"] if f["check"] == "autopilot")
+    assert autopilot["detail"] == "sysid 1, ArduPilot, quadrotor, disarmed"
+
+
+def test_no_board_fails_with_what_to_try(tmp_path: Path, config: Path) -> None:
+    with bench(tmp_path) as (_, url):
+        status, doc = check(
+            "--config", str(config), "--board", str(tmp_path / "ttyNOPE"), "--mavlink", url
+        )
+    assert status == 2
+    f = finding(doc, "board link")
+    assert f["verdict"] == "fail" and "cannot open" in f["detail"]
+    assert "/dev/serial/by-id/" in f["todo"]
+    assert verdicts(doc)["attitude"] == "pass"  # the other checks still ran
+
+
+def test_a_servo_with_the_wrong_id_fails_naming_it(tmp_path: Path, config: Path) -> None:
+    with bench(tmp_path, board_flags=("--servo-id", "2=4")) as (pty, url):
+        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    assert status == 2
+    v = verdicts(doc)
+    assert v["servo 2 (id 2)"] == "fail" and v["servo 1 (id 1)"] == v["servo 3 (id 3)"] == "pass"
+    f = finding(doc, "servo 2 (id 2)")
+    assert "does not answer" in f["detail"] and "id is 2" in f["todo"]
+
+
+def test_no_attitude_fails_with_the_stream_settings(tmp_path: Path, config: Path) -> None:
+    with bench(tmp_path, vehicle_flags=("--attitude-hz", "0")) as (pty, url):
+        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    assert status == 2
+    assert verdicts(doc)["autopilot"] == "pass"
+    f = finding(doc, "attitude")
+    assert f["verdict"] == "fail" and "SRn_EXTRA1" in f["todo"] and "MAV_n_RATE" in f["todo"]
+
+
+def test_an_unwritable_log_directory_fails(tmp_path: Path) -> None:
+    config = tmp_path / "payload-ctrl.toml"
+    config.write_text('[log]\ntlog_path = "/proc/payload-ctrl/flight.tlog"\n')
+    with bench(tmp_path) as (pty, url):
+        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    assert status == 2
+    f = finding(doc, "recording")
+    assert f["verdict"] == "fail" and "/proc/payload-ctrl" in f["detail"]
+
+
+def test_an_armed_vehicle_is_a_warning_and_the_table_says_what_to_do(
+    tmp_path: Path, config: Path
+) -> None:
+    with bench(tmp_path, vehicle_flags=("--armed",)) as (pty, url):
+        argv = ["check", "--config", str(config), "--board", pty, "--mavlink", url]
+        out = subprocess.run(
+            [PY, "-m", "payload_ctrl.cli", *argv, "--listen-s", "1.5"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+    assert out.returncode == 1, out.stdout
+    assert "WARN  autopilot" in out.stdout and "ARMED" in out.stdout
+    assert "-> disarm for bench work" in out.stdout
+    assert out.stdout.rstrip().endswith("9 passed, 1 warnings, 0 failed, 3 skipped")
+
+
+def test_a_refused_configuration_is_a_failed_check(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[control]\ntilt_limit_deg = 95.0\n")
+    status, doc = check("--config", str(bad), "--no-mavlink")
+    assert status == 2
+    assert doc["findings"][0]["check"] == "configuration"
+    assert "control.tilt_limit_deg" in doc["findings"][0]["detail"]

@@ -16,7 +16,7 @@ from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools import check, demo, replay, run, solve, workspace
+from payload_ctrl.tools import calibrate, check, demo, replay, run, solve, workspace
 from payload_ctrl.tools.args import readable_file
 
 EXIT_BAD_INPUT = 2
@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands = {
         "check": (check.add_arguments, "preflight: board, servos, MAVLink, files (read-only)"),
+        "calibrate": (calibrate.add_arguments, "set each joint's zero tick and direction"),
         "solve": (solve.add_arguments, "inverse kinematics and the solution choice for a target"),
         "workspace": (workspace.add_arguments, "plot the allowed, reachable workspace"),
         "config": (_config_arguments, "print the effective configuration"),
@@ -77,6 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return replay.run(args, config)
         if args.command == "demo":
             return demo.run(args, path)
+        if args.command == "calibrate":
+            return calibrate.run(args, path, sys.stdin, sys.stdout)
         if args.command == "run":
             return run.run(args, config, path)
     except PayloadCtrlError as exc:

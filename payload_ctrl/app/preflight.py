@@ -247,42 +247,72 @@ class MavlinkObservation:
     """sysids of GCS heartbeats."""
 
 
+class MavlinkListener:
+    """A MAVLink link that only listens (and sends our HEARTBEAT at 1 Hz so routers learn the
+    route), noting what it hears in ``seen``. ``open`` errors go to ``seen.open_error``."""
+
+    def __init__(self, url: str, compid: int, clock: Callable[[], float] = time.monotonic):
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        from payload_ctrl.mavlink.adapter import MavlinkTransport
+
+        self.seen = MavlinkObservation(url)
+        self._clock = clock
+        self._start = clock()
+        self._next_heartbeat = self._start
+        self._transport: MavlinkTransport | None = None
+        try:
+            self._transport = MavlinkTransport(url)
+        except PayloadCtrlError as exc:
+            self.seen.open_error = str(exc)
+        self._mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
+        self._mav.robust_parsing = True
+        # GRIPPER, no autopilot: as payload-ctrl run announces itself
+        self._heartbeat = self._mav.heartbeat_encode(48, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def poll(self) -> bool:
+        """Take what has arrived (never blocks); whether anything had."""
+        transport = self._transport
+        if transport is None:
+            return False
+        now = self._clock()
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + 1.0
+            # udpin before the first packet has nobody to send to yet
+            with contextlib.suppress(OSError):
+                transport.send(self._heartbeat.pack(self._mav))
+        self.seen.listened_s = now - self._start
+        data = transport.recv()
+        if not data:
+            return False
+        for msg in self._mav.parse_buffer(data) or []:
+            _note(self.seen, msg)
+        return True
+
+    def listen(self, seconds: float) -> MavlinkObservation:
+        """Poll for ``seconds``; what has been heard so far."""
+        end = self._clock() + seconds
+        while self._transport is not None and self._clock() < end:
+            if not self.poll():
+                time.sleep(0.005)
+        return self.seen
+
+    def close(self) -> None:
+        """Close the link."""
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+
 def observe_mavlink(
     url: str, listen_s: float, compid: int, clock: Callable[[], float] = time.monotonic
 ) -> MavlinkObservation:
-    """Listen on ``url`` for ``listen_s`` seconds, sending our HEARTBEAT at 1 Hz."""
-    from pymavlink.dialects.v20 import common as mavlink2
-
-    from payload_ctrl.mavlink.adapter import MavlinkTransport
-
-    seen = MavlinkObservation(url)
+    """Listen on ``url`` for ``listen_s`` seconds."""
+    listener = MavlinkListener(url, compid, clock)
     try:
-        transport = MavlinkTransport(url)
-    except PayloadCtrlError as exc:
-        seen.open_error = str(exc)
-        return seen
-    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
-    mav.robust_parsing = True
-    heartbeat = mav.heartbeat_encode(48, MAV_AUTOPILOT_INVALID, 0, 0, 0)  # GRIPPER, as run does
-    start = clock()
-    next_heartbeat = start
-    try:
-        while (now := clock()) - start < listen_s:
-            if now >= next_heartbeat:
-                next_heartbeat = now + 1.0
-                # udpin before the first packet has nobody to send to yet
-                with contextlib.suppress(OSError):
-                    transport.send(heartbeat.pack(mav))
-            data = transport.recv()
-            if not data:
-                time.sleep(0.005)
-                continue
-            for msg in mav.parse_buffer(data) or []:
-                _note(seen, msg)
+        return listener.listen(listen_s)
     finally:
-        transport.close()
-    seen.listened_s = clock() - start
-    return seen
+        listener.close()
 
 
 def _note(seen: MavlinkObservation, msg: object) -> None:

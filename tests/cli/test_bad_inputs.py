@@ -97,6 +97,11 @@ CASES: list[tuple[str, str]] = [
     ("check --board-timeout-s 0", "argument --board-timeout-s: 0 is outside"),
     ("check --board nope://x", "argument --board: 'nope://x': pyserial has no 'nope' URLs"),
     ("check --mavlink tcp:host", "argument --mavlink: 'tcp:host': expected tcp:HOST:PORT"),
+    # calibrate
+    ("calibrate --no-autopilot", "--config FILE is needed to save into"),
+    ("calibrate --joint 4", "argument --joint: invalid choice: 4"),
+    ("calibrate --speed-rpm 50", "argument --speed-rpm: 50 is outside 0.111 <= value <= 5 rpm"),
+    ("calibrate --max-load-pct nan", "argument --max-load-pct: 'nan' is not a finite number"),
     # replay
     ("replay /nonexistent/rec", "argument stem: no recording at /nonexistent/rec.tlog"),
     ("replay", "the following arguments are required: stem"),

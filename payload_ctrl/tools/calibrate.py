@@ -1,0 +1,317 @@
+"""``payload-ctrl calibrate --config FILE``: each joint's zero tick and direction, by jogging.
+
+The reference is the thesis geometry's zero pose, each joint at 0 (SPEC.md: FK(0, 0, 0) is the
+arm stretched forward, level with the base): joint 1 pointing forward along the vehicle's X,
+link 2 level, link 3 in line with link 2. For each joint the operator jogs its servo, a few ticks
+at a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks
+and asks whether the joint turned in its positive sense (J1: towards the right, J2 and J3: the
+link's tip down), which gives the direction. The zero ticks and directions are saved to the
+configuration file through its own save path, checked as a whole first (a calibration that
+leaves the parking pose outside the servo range is refused and nothing is saved).
+
+Safety: it refuses to start while the vehicle is armed (and stops if it becomes armed), or when no
+autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Jogs run at
+``--speed-rpm`` (default 1 rpm, at most 5) and stop where they are when a servo's load exceeds
+``--max-load-pct``. The board protocol has no torque-limit command (the servo's Torque Limit
+register is the board's): the load it reports is watched instead. The board's own travel-limit
+check still applies to every jog. Commands are read line by line from standard input, so a session
+can be scripted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+from payload_ctrl.app.preflight import MavlinkListener, vehicle_armed
+from payload_ctrl.board.convert import speed_units
+from payload_ctrl.board.link import BoardLink
+from payload_ctrl.board.protocol import (
+    NO_POSITION,
+    ArmCommand,
+    RefusalReport,
+    StatusFlags,
+    StatusReport,
+)
+from payload_ctrl.config import Config, config_with, load_config, save_config
+from payload_ctrl.errors import ConfigError, InvalidInputError
+from payload_ctrl.tools.args import board_url, mavlink_url, number
+from payload_ctrl.tools.run import endpoints_of
+
+PROBE_TICKS = 20
+"""How far the direction probe jogs from the reference (ticks, about 6 degrees)."""
+MAX_JOG_TICKS = 50
+"""The largest single jog (ticks, about 15 degrees)."""
+REFERENCE = (
+    "joint 1 (base): the arm points straight forward, along the vehicle's X axis",
+    "joint 2 (shoulder): link 2 is level (parallel to the base plate)",
+    "joint 3 (elbow): link 3 is in line with link 2",
+)
+POSITIVE = (
+    "towards the vehicle's right (clockwise seen from above)",
+    "the tip of link 2 down",
+    "the tip of link 3 down (relative to link 2)",
+)
+EXIT_OK = 0
+EXIT_NOT_SAVED = 1
+EXIT_REFUSED = 2
+
+
+class CalibrationError(InvalidInputError):
+    """Calibration cannot go on (armed vehicle, board lost, refused jog); nothing is saved."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``calibrate`` sub-command's options."""
+    parser.add_argument("--board", metavar="URL", type=board_url, help="board serial device")
+    parser.add_argument("--mavlink", metavar="URL", type=mavlink_url, help="MAVLink link")
+    parser.add_argument(
+        "--joint",
+        type=int,
+        choices=(1, 2, 3),
+        action="append",
+        help="calibrate only this joint (repeatable; default all three)",
+    )
+    parser.add_argument(
+        "--speed-rpm",
+        type=number(0.111, 5.0, "rpm"),
+        default=1.0,
+        help="jog speed (rpm, at most 5)",
+    )
+    parser.add_argument(
+        "--max-load-pct",
+        type=number(5.0, 60.0, "%"),
+        default=30.0,
+        help="stop a jog when a servo's load exceeds this (%% of its maximum torque)",
+    )
+    parser.add_argument(
+        "--no-autopilot",
+        action="store_true",
+        help="there is no autopilot on this bench (else one must be heard, disarmed)",
+    )
+    parser.add_argument(
+        "--listen-s", type=number(0.5, 30.0, "s"), default=2.0, help="MAVLink listening (s)"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class JointCalibration:
+    """A joint's calibration: the servo tick at joint angle 0, and +1 or -1."""
+
+    zero_tick: float
+    sign: int
+
+
+def calibration_of(
+    reference_tick: int, probe_ticks: int, turned_positive: bool
+) -> JointCalibration:
+    """The calibration from the tick at the reference and the direction probe: the servo moved
+    ``probe_ticks`` (signed) and the joint turned in its positive sense or not."""
+    if probe_ticks == 0:
+        raise ValueError("the direction probe must move the servo")
+    servo_up = probe_ticks > 0
+    return JointCalibration(float(reference_tick), 1 if servo_up == turned_positive else -1)
+
+
+def calibrated_config(config: Config, joints: dict[int, JointCalibration]) -> Config:
+    """``config`` with the joints' zero ticks and signs; ConfigError when the whole refuses it."""
+    base = config
+    for n, cal in sorted(joints.items()):
+        # the sign first, with a neutral zero tick, so no intermediate leaves the servo range
+        base = config_with(base, f"arm.j{n}.zero_tick", 512.0)
+        base = config_with(base, f"arm.j{n}.sign", cal.sign)
+    for n, cal in sorted(joints.items()):
+        base = config_with(base, f"arm.j{n}.zero_tick", cal.zero_tick)
+    return base
+
+
+class Jogger:
+    """The board, one servo at a time, slowly, watching the load; and the vehicle's arming."""
+
+    def __init__(
+        self,
+        board: BoardLink,
+        listener: MavlinkListener | None,
+        speed_rpm: float,
+        max_load: float,
+        out: TextIO,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.board = board
+        self.listener = listener
+        self.units = max(1, speed_units(speed_rpm * 2 * math.pi / 60.0))
+        self.max_load_pm = max_load * 10.0
+        self.out = out
+        self.clock = clock
+        self.seq = 0
+        self.status: StatusReport | None = None
+
+    def poll(self) -> None:
+        """Read the board and the vehicle; CalibrationError when the vehicle is armed."""
+        for report in self.board.poll(self.clock()):
+            if isinstance(report, StatusReport):
+                self.status = report
+            elif isinstance(report, RefusalReport):
+                raise CalibrationError(f"the board refused the jog (reason {report.reason})")
+        if self.listener is not None:
+            self.listener.poll()
+            if vehicle_armed(self.listener.seen):
+                raise CalibrationError("the vehicle is armed: calibration stopped, nothing saved")
+
+    def wait_status(self, timeout_s: float = 2.0) -> StatusReport:
+        """The next STATUS (the board sends 20 a second)."""
+        self.status = None
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            self.poll()
+            if self.status is not None:
+                return self.status
+            time.sleep(0.005)
+        raise CalibrationError(f"no STATUS from the board for {timeout_s:.1f} s")
+
+    def ticks(self) -> tuple[int, int, int]:
+        """Where the three servos are (ticks); CalibrationError when one does not answer."""
+        s = self.wait_status()
+        ticks = tuple(servo.position_ticks for servo in s.servos)
+        if NO_POSITION in ticks or s.flags & StatusFlags.SERVO_TIMEOUT:
+            raise CalibrationError("a servo does not answer: check the bus and the ids")
+        return (ticks[0], ticks[1], ticks[2])
+
+    def jog(self, joint: int, delta: int, timeout_s: float = 10.0) -> int:
+        """Move servo ``joint`` (1..3) by ``delta`` ticks, the others held; where it stopped."""
+        start = self.ticks()
+        goal = list(start)
+        goal[joint - 1] = min(1023, max(0, start[joint - 1] + delta))
+        self._send(tuple(goal))
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            s = self.wait_status()
+            servo = s.servos[joint - 1]
+            if abs(servo.load) > self.max_load_pm:
+                here = self.ticks()
+                self._send(here)
+                self.out.write(
+                    f"  load {abs(servo.load) / 10:.0f} % > {self.max_load_pm / 10:.0f} %:"
+                    " stopped where it is (an end stop or a tight spot?)\n"
+                )
+                return here[joint - 1]
+            if abs(servo.position_ticks - goal[joint - 1]) <= 1 and not s.moving[joint - 1]:
+                return servo.position_ticks
+        raise CalibrationError(f"servo {joint} did not reach tick {goal[joint - 1]}")
+
+    def _send(self, goal: tuple[int, ...]) -> None:
+        self.seq = (self.seq + 1) % 0xFFFF
+        speeds = (self.units, self.units, self.units)
+        command = ArmCommand(self.seq, (goal[0], goal[1], goal[2]), speeds)
+        self.board.send(command, self.clock())
+
+
+def _ask(prompt: str, stdin: TextIO, out: TextIO) -> str:
+    out.write(prompt)
+    out.flush()
+    line = stdin.readline()
+    if not line:
+        raise CalibrationError("input ended: nothing saved")
+    return line.strip().lower()
+
+
+def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCalibration | None:
+    """Jog joint ``n`` to its reference, then probe its direction; None when skipped."""
+    out.write(f"\njoint {n}: jog until {REFERENCE[n - 1]}\n")
+    out.write(f"  +N / -N jog N ticks (1..{MAX_JOG_TICKS}); set: this is it; skip; quit\n")
+    while True:
+        answer = _ask(f"  tick {jog.ticks()[n - 1]} > ", stdin, out)
+        if answer in ("quit", "q"):
+            raise CalibrationError("quit: nothing saved")
+        if answer == "skip":
+            return None
+        if answer == "set":
+            break
+        try:
+            delta = int(answer)
+        except ValueError:
+            out.write("  ? +N, -N, set, skip or quit\n")
+            continue
+        if not 1 <= abs(delta) <= MAX_JOG_TICKS:
+            out.write(f"  ? a jog is 1..{MAX_JOG_TICKS} ticks\n")
+            continue
+        jog.jog(n, delta)
+    reference = jog.ticks()[n - 1]
+    probe = PROBE_TICKS if reference <= 512 else -PROBE_TICKS
+    moved = jog.jog(n, probe) - reference
+    if moved == 0:
+        raise CalibrationError(f"servo {n} did not move for the direction probe")
+    while True:
+        answer = _ask(f"  did joint {n} turn {POSITIVE[n - 1]}? [y/n] ", stdin, out)
+        if answer in ("y", "n"):
+            break
+    jog.jog(n, reference - jog.ticks()[n - 1])
+    cal = calibration_of(reference, moved, answer == "y")
+    out.write(f"  joint {n}: zero tick {cal.zero_tick:.0f}, sign {cal.sign:+d}\n")
+    return cal
+
+
+def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: TextIO) -> int:
+    """The calibration session; 0 saved, 1 nothing to save, 2 refused (one line on stderr)."""
+    if config_path is None:
+        raise InvalidInputError(
+            "--config FILE is needed to save into (make one: payload-ctrl config --dump > FILE)"
+        )
+    config = load_config(config_path)
+    endpoints = endpoints_of(config, args.mavlink, args.board, "")
+    listener = None
+    if not args.no_autopilot:
+        listener = MavlinkListener(endpoints.mavlink_url, config.mavlink.compid)
+        seen = listener.listen(args.listen_s)
+        if seen.open_error:
+            raise CalibrationError(f"--mavlink: {seen.open_error}")
+        armed = vehicle_armed(seen)
+        if armed is None:
+            listener.close()
+            raise CalibrationError(
+                f"no autopilot heard on {endpoints.mavlink_url} in {args.listen_s:g} s: cannot"
+                " tell whether the vehicle is armed (--no-autopilot on a bench without one)"
+            )
+        if armed:
+            listener.close()
+            raise CalibrationError("the vehicle is armed: disarm it first")
+    b = config.board
+    board = BoardLink(endpoints.board_url, baud=b.baud, status_timeout_s=b.status_timeout_s)
+    try:
+        if not board.open(time.monotonic()):
+            raise CalibrationError(f"--board: cannot open {endpoints.board_url}")
+        jog = Jogger(board, listener, args.speed_rpm, args.max_load_pct, out)
+        if jog.wait_status().flags & StatusFlags.PARKING:
+            raise CalibrationError("the board is parking after its boot: try again in a moment")
+        out.write(
+            "Calibration: props off, the arm free to move; it may leave the work region.\n"
+            f"Jogs run at {args.speed_rpm:g} rpm and stop above {args.max_load_pct:g} % load.\n"
+        )
+        found: dict[int, JointCalibration] = {}
+        for n in sorted(set(args.joint or (1, 2, 3))):
+            cal = calibrate_joint(n, jog, stdin, out)
+            if cal is not None:
+                found[n] = cal
+    finally:
+        board.close()
+        if listener is not None:
+            listener.close()
+    if not found:
+        out.write("nothing calibrated; the configuration is unchanged\n")
+        return EXIT_NOT_SAVED
+    try:
+        new = calibrated_config(config, found)
+    except ConfigError as exc:
+        raise CalibrationError(f"not saved: {exc}") from None
+    save_config(new, config_path)
+    saved = ", ".join(
+        f"arm.j{n}.zero_tick = {c.zero_tick:.0f}, arm.j{n}.sign = {c.sign}"
+        for n, c in found.items()
+    )
+    out.write(f"saved to {config_path}: {saved}\n")
+    return EXIT_OK

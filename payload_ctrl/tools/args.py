@@ -214,3 +214,15 @@ def check_board_url(text: str) -> str:
                 " rfc2217://, spy://, ...)"
             )
     return text
+
+
+def add_link_arguments(parser: argparse.ArgumentParser, listen_default_s: float) -> None:
+    """``--board``, ``--mavlink`` (over the configuration's) and ``--listen-s``."""
+    parser.add_argument("--board", metavar="URL", type=board_url, help="board serial device")
+    parser.add_argument("--mavlink", metavar="URL", type=mavlink_url, help="MAVLink link")
+    parser.add_argument(
+        "--listen-s",
+        type=number(0.5, 60.0, "s"),
+        default=listen_default_s,
+        help="how long to listen to MAVLink (s)",
+    )

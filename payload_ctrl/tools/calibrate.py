@@ -40,7 +40,7 @@ from payload_ctrl.board.protocol import (
 )
 from payload_ctrl.config import Config, config_with, load_config, save_config
 from payload_ctrl.errors import ConfigError, InvalidInputError
-from payload_ctrl.tools.args import board_url, mavlink_url, number
+from payload_ctrl.tools.args import add_link_arguments, number
 from payload_ctrl.tools.run import endpoints_of
 
 PROBE_TICKS = 20
@@ -68,8 +68,7 @@ class CalibrationError(InvalidInputError):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``calibrate`` sub-command's options."""
-    parser.add_argument("--board", metavar="URL", type=board_url, help="board serial device")
-    parser.add_argument("--mavlink", metavar="URL", type=mavlink_url, help="MAVLink link")
+    add_link_arguments(parser, listen_default_s=2.0)
     parser.add_argument(
         "--joint",
         type=int,
@@ -93,9 +92,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-autopilot",
         action="store_true",
         help="there is no autopilot on this bench (else one must be heard, disarmed)",
-    )
-    parser.add_argument(
-        "--listen-s", type=number(0.5, 30.0, "s"), default=2.0, help="MAVLink listening (s)"
     )
 
 

@@ -26,20 +26,13 @@ from payload_ctrl.app.preflight import (
 )
 from payload_ctrl.config import load_config
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools.args import board_url, mavlink_url, number
+from payload_ctrl.tools.args import add_link_arguments, number
 from payload_ctrl.tools.run import endpoints_of
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``check`` sub-command's options."""
-    parser.add_argument("--board", metavar="URL", type=board_url, help="board serial device")
-    parser.add_argument("--mavlink", metavar="URL", type=mavlink_url, help="MAVLink link")
-    parser.add_argument(
-        "--listen-s",
-        type=number(0.5, 60.0, "s"),
-        default=3.0,
-        help="how long to listen to MAVLink (s)",
-    )
+    add_link_arguments(parser, listen_default_s=3.0)
     parser.add_argument(
         "--board-timeout-s",
         type=number(0.1, 10.0, "s"),

@@ -2,13 +2,16 @@
 targets, both accept (with the same waypoints) or both refuse (with the same refusal and reason).
 
 The live side is the controller core, stepped as the process steps it: the board reports the
-start pose, the vehicle is level, a BODY_FRD move arrives.
+start pose, the vehicle reports a steady attitude (level for BODY_FRD moves, tilted up to 35 deg
+for LEVEL ones), the move arrives.
 """
 
 from __future__ import annotations
 
 import math
 import random
+
+import pytest
 
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config, config_from_mapping
@@ -60,14 +63,23 @@ def random_pose(rng: random.Random, config: Config) -> Vec3:
     return (rng.uniform(lo1, hi1), rng.uniform(lo2, hi2), rng.uniform(lo3, hi3))
 
 
-def live_move(config: Config, start: Vec3, target: Vec3) -> tuple[Refusal, str, list[Vec3]]:
-    """The controller's answer to a BODY_FRD move with the arm at ``start``: the refusal (NONE
-    when taken), its text, and the goals it sent."""
+def live_move(
+    config: Config,
+    start: Vec3,
+    target: Vec3,
+    level: bool = False,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+) -> tuple[Refusal, str, list[Vec3]]:
+    """The controller's answer to a move (BODY_FRD, or LEVEL with the vehicle steady at ``roll``,
+    ``pitch``, rad) with the arm at ``start``: the refusal (NONE when taken), its text, and the
+    goals it sent."""
     run = Run(ctl=Controller(controller_settings(config)))
     run.send(status(q=start))
-    for _ in range(5):
-        run.attitude(0.0, 0.0)
-    out = run.send(MoveRequest(7, GCS, TargetFrame.BODY_FRD, target))
+    for _ in range(50):  # the attitude filter settles on a steady vehicle
+        run.attitude(roll, pitch)
+    frame = TargetFrame.LEVEL if level else TargetFrame.BODY_FRD
+    out = run.send(MoveRequest(7, GCS, frame, target))
     update = next(o for o in out if isinstance(o, RequestUpdate) and o.request_id == 7)
     goals = [o.joints_rad for _, o in run.outputs if isinstance(o, BoardCommandOut)]
     if update.state is RequestState.IN_PROGRESS:
@@ -84,19 +96,31 @@ def test_solve_and_a_live_move_agree_on_random_targets_and_regions() -> None:
             config = random_config(rng)
         start = random_pose(rng, config)
         target = (rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.35))
-        solved = solve_one(context_of(config), target, Frame.BODY, 0.0, 0.0, start)
-        refusal, text, goals = live_move(config, start, target)
+        level = case % 2 == 1  # half in the level frame, the vehicle tilted up to 35 deg
+        roll, pitch = (rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6)) if level else (0.0, 0.0)
+        frame = Frame.LEVEL if level else Frame.BODY
+        solved = solve_one(context_of(config), target, frame, roll, pitch, start)
+        refusal, text, goals = live_move(config, start, target, level, roll, pitch)
         d = solved.decision
-        where = f"case {case}: start {start}, target {target}, region {config.region}"
+        where = f"case {case}: start {start}, {frame} {target} at {roll}, {pitch}: {config.region}"
         assert d.refusal is refusal, where
         assert d.reason == text, where
         if d.accepted:
-            assert goals[:1] == list(d.waypoints[:1]), where
+            # the same goal (the live attitude estimate differs from the exact angles by ~1e-16)
+            assert len(goals) == 1, where
+            assert goals[0] == pytest.approx(d.waypoints[0], abs=1e-9), where
         else:
             assert goals == [], where
         seen.add(d.check)
-    # the draw exercised every check a BODY_FRD move in level flight can hit
-    assert seen >= {Check.NONE, Check.REACH, Check.JOINT_LIMIT, Check.WORK_REGION, Check.PATH}
+    # the draw exercised every check
+    assert seen == {
+        Check.NONE,
+        Check.TILT,
+        Check.REACH,
+        Check.JOINT_LIMIT,
+        Check.WORK_REGION,
+        Check.PATH,
+    }
 
 
 def test_the_shallow_region_case_solve_says_the_path_check_refuses() -> None:

@@ -52,12 +52,13 @@ OPEN_WARNING_PERIOD_S = 60.0
 """A port that keeps failing to open is warned about again this often (s)."""
 
 
-def open_failure_hint(exc: BaseException) -> str:
-    """What to try when a serial port does not open, from the error."""
+def open_failure_hint(exc: BaseException, setting: str = "board.url (--board)") -> str:
+    """What to try when a port (``setting`` names where it is set) does not open, from the
+    error."""
     code = getattr(exc, "errno", None)
     if code == errno.ENOENT:
         return (
-            "no such device: check the USB cable and board.url (--board);"
+            f"no such device: check the USB cable and {setting};"
             " `ls -l /dev/serial/by-id/` lists the serial adapters"
         )
     if code in (errno.EACCES, errno.EPERM):
@@ -67,7 +68,12 @@ def open_failure_hint(exc: BaseException) -> str:
         )
     if code == errno.EBUSY:
         return "the port is busy: another program (a console, ModemManager) holds it"
-    return "check board.url (--board), the cable and the board's power"
+    if code == errno.EADDRINUSE:
+        return (
+            "the address is taken: another program (a router, a second payload-ctrl) holds it;"
+            f" stop it or change {setting}"
+        )
+    return f"check {setting}, the cable and the other end's power"
 
 
 @dataclass(slots=True)
@@ -376,7 +382,11 @@ class BoardLink:
             self._was_alive = False
             self.counters.timeouts += 1
         if self._port is not None and now >= self._silence_limit():
-            self._lost(now, f"no status for {self.reopen_after_s:.2f} s")
+            self._lost(
+                now,
+                f"no status for {self.reopen_after_s:.2f} s (is the board powered, at"
+                f" {self.baud} baud, TX and RX crossed?)",
+            )
         return reports
 
     @property

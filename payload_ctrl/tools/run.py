@@ -13,8 +13,9 @@ from pathlib import Path
 
 from payload_ctrl.app.logs import setup_logging
 from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.config import Config
-from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.mavlink.url import check_mavlink_url
 from payload_ctrl.tools.args import (
     board_url,
@@ -49,7 +50,15 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
     setup_logging(
         "debug" if args.verbose else config.log.verbosity, args.json_log or config.log.json_lines
     )
-    process = PayloadProcess(config, config_path, endpoints)
+    try:
+        process = PayloadProcess(config, config_path, endpoints)
+    except ConfigError as exc:
+        cause = exc.__cause__
+        if isinstance(cause, OSError):  # the MAVLink port did not open
+            raise ConfigError(
+                f"{exc}; {open_failure_hint(cause, 'mavlink.url (--mavlink)')}"
+            ) from exc
+        raise
     stopping = False
 
     def on_signal(signum: int, frame: object) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import signal
 import socket
 import subprocess
@@ -24,12 +25,22 @@ def test_a_board_that_does_not_open_is_said_not_left_booting(tmp_path: Path) -> 
         stdout=subprocess.DEVNULL,
         text=True,
     )
-    time.sleep(2.0)
-    proc.send_signal(signal.SIGTERM)
+    assert proc.stderr is not None
+    seen: list[str] = []
+    deadline = time.monotonic() + 30.0
     try:
-        _, err = proc.communicate(timeout=10)
+        # until the controller has started and tried the port a few times (backoff 0.5, 1 s)
+        while time.monotonic() < deadline:
+            if select.select([proc.stderr], [], [], 0.5)[0]:
+                line = proc.stderr.readline()
+                seen.append(line)
+                if "arm BOOTING" in line:
+                    deadline = min(deadline, time.monotonic() + 2.0)
+        proc.send_signal(signal.SIGTERM)
+        _, rest = proc.communicate(timeout=10)
     finally:
         stop_process(proc)
+    err = "".join(seen) + rest
     lines = [line for line in err.splitlines() if "cannot open" in line]
     assert len(lines) == 1, err  # said once, not at every retry
     assert "WARNING" in lines[0] and str(missing) in lines[0]

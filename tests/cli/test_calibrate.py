@@ -59,6 +59,22 @@ def test_a_scripted_session_saves_zero_ticks_and_directions(tmp_path: Path, conf
     assert "joint 2: zero tick 829, sign -1" in out.stdout
 
 
+def test_a_jog_against_a_blocked_joint_stops_at_the_load_limit(
+    tmp_path: Path, config: Path
+) -> None:
+    before = config.read_text()
+    emulator = [PY, "-m", "mcu_emulator", "--start-parked", "--stall-servo", "2"]
+    with started(emulator, tmp_path / "emu.log") as board:
+        assert board.stdout is not None
+        pty = board.stdout.readline().strip()
+        out = calibrate(config, "skip\n+10\nquit\n", "--board", pty, "--no-autopilot")
+    assert "load 102 % > 30 %: stopped where it is" in out.stdout, out.stdout  # 1023 per mille
+    assert "stopped where it is (an end stop or a tight spot?)\n  tick 819 > " in out.stdout
+    assert out.returncode == 2
+    assert out.stderr.strip() == "payload-ctrl calibrate: error: quit: nothing saved"
+    assert config.read_text() == before
+
+
 def test_an_armed_vehicle_is_refused_and_nothing_moves_or_is_saved(
     tmp_path: Path, config: Path
 ) -> None:

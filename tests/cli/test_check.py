@@ -7,6 +7,7 @@ import contextlib
 import json
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,11 @@ def config(tmp_path: Path) -> Path:
 def test_healthy_bench_passes(tmp_path: Path, config: Path) -> None:
     with bench(tmp_path) as (pty, url):
         status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+        time.sleep(0.3)  # the emulator saves its state every 50 ms
+        after = json.loads((tmp_path / "board-state.json").read_text())
+    # read-only: nothing moved, the magnet is as it was
+    assert after["servo_ticks"] == HEALTHY_BOARD["servo_ticks"]
+    assert after["magnet"] == after["magnet_record"] == "OFF"
     v = verdicts(doc)
     assert status == 0, doc
     assert doc["status"] == 0

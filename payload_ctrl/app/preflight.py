@@ -115,6 +115,36 @@ def observe_board(
         link.close()
 
 
+def controllers_holding(device: str, proc: Path = Path("/proc")) -> list[tuple[int, str]]:
+    """Other ``payload-ctrl run`` processes with ``device`` open: (pid, command line) each.
+
+    Read from ``/proc/PID/fd`` (Linux; empty elsewhere or for a URL that is not a file). A
+    second opener of a serial port takes bytes from the first: a check or a calibration beside a
+    running controller would make it lose STATUS frames.
+    """
+    try:
+        target = os.path.realpath(device, strict=True)
+    except OSError:
+        return []
+    found = []
+    me = os.getpid()
+    for entry in proc.glob("[0-9]*"):
+        pid = int(entry.name)
+        if pid == me:
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+            words = [a.decode(errors="replace") for a in argv if a]
+            if "run" not in words or not any("payload" in w for w in words):
+                continue
+            holds = any(os.path.realpath(fd) == target for fd in (entry / "fd").iterdir())
+        except OSError:
+            continue  # gone, or not ours to look at
+        if holds:
+            found.append((pid, " ".join(words)))
+    return found
+
+
 def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
     """The board's findings: link, firmware, each servo, supply, magnet."""
     o = observation

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from payload_ctrl.app.preflight import MavlinkListener, vehicle_armed
+from payload_ctrl.app.preflight import MavlinkListener, controllers_holding, vehicle_armed
 from payload_ctrl.board.convert import speed_units
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
@@ -260,6 +260,12 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
         )
     config = load_config(config_path)
     endpoints = endpoints_of(config, args.mavlink, args.board, "")
+    running = controllers_holding(endpoints.board_url)
+    if running:
+        raise CalibrationError(
+            f"{endpoints.board_url} is open in a running controller (PID {running[0][0]}):"
+            " stop it first (sudo systemctl stop payload-ctrl)"
+        )
     listener = None
     if not args.no_autopilot:
         listener = MavlinkListener(endpoints.mavlink_url, config.mavlink.compid)

@@ -17,6 +17,7 @@ from typing import TextIO
 from payload_ctrl.app.preflight import (
     Finding,
     Verdict,
+    controllers_holding,
     exit_status,
     judge_board,
     judge_files,
@@ -58,8 +59,21 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
             )
         ]
     findings = [_config_finding(config_path)]
-    board = observe_board(endpoints.board_url, config.board.baud, args.board_timeout_s)
-    findings += judge_board(board, config)
+    running = controllers_holding(endpoints.board_url)
+    if running:
+        pid, command = running[0]
+        findings.append(
+            Finding(
+                "board link",
+                Verdict.FAIL,
+                f"{endpoints.board_url} is open in a running controller (PID {pid}: {command})",
+                "the board was not opened (a second reader takes its frames); stop the controller"
+                " first (sudo systemctl stop payload-ctrl)",
+            )
+        )
+    else:
+        board = observe_board(endpoints.board_url, config.board.baud, args.board_timeout_s)
+        findings += judge_board(board, config)
     if args.no_mavlink:
         findings.append(Finding("MAVLink", Verdict.SKIP, "--no-mavlink"))
     else:

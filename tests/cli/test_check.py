@@ -165,3 +165,39 @@ def test_a_refused_configuration_is_a_failed_check(tmp_path: Path) -> None:
     assert status == 2
     assert doc["findings"][0]["check"] == "configuration"
     assert "control.tilt_limit_deg" in doc["findings"][0]["detail"]
+
+
+def test_a_running_controller_on_the_board_port_is_named_and_the_port_left_alone(
+    tmp_path: Path, config: Path
+) -> None:
+    with bench(tmp_path) as (pty, url):
+        controller = [PY, "-m", "payload_ctrl.cli", "run", "--board", pty, "--log", ""]
+        controller += ["--mavlink", f"udpin:127.0.0.1:{free_udp_port()}"]
+        with started(controller, tmp_path / "controller.log"):
+            deadline = time.monotonic() + 30
+            while "arm PARKED" not in (tmp_path / "controller.log").read_text():
+                assert time.monotonic() < deadline, "the controller did not start"
+                time.sleep(0.1)
+            status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+            cal = subprocess.run(
+                [
+                    PY,
+                    "-m",
+                    "payload_ctrl.cli",
+                    "calibrate",
+                    "--config",
+                    str(config),
+                    "--board",
+                    pty,
+                    "--no-autopilot",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=30,
+                check=False,
+            )
+    assert status == 2
+    f = finding(doc, "board link")
+    assert "open in a running controller" in f["detail"] and "systemctl stop" in f["todo"]
+    assert verdicts(doc)["attitude"] == "pass"
+    assert cal.returncode == 2 and "open in a running controller" in cal.stderr

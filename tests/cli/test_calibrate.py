@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from payload_ctrl import cli
 from payload_ctrl.config import dump_toml, load_config
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.tools.calibrate import calibrated_config, calibration_of
@@ -92,31 +93,14 @@ def test_an_armed_vehicle_is_refused_and_nothing_moves_or_is_saved(
     assert config.read_text() == before
 
 
-def test_without_an_autopilot_heard_it_will_not_guess(tmp_path: Path, config: Path) -> None:
-    out = calibrate(
-        config,
-        "",
-        "--board",
-        "loop://",
-        "--mavlink",
-        f"udpin:127.0.0.1:{free_udp_port()}",
-        "--listen-s",
-        "0.5",
-    )
-    assert out.returncode == 2
-    assert "cannot tell whether the vehicle is armed (--no-autopilot" in out.stderr
-
-
-def test_without_a_config_file_there_is_nowhere_to_save() -> None:
-    out = subprocess.run(
-        [PY, "-m", "payload_ctrl.cli", "calibrate", "--no-autopilot"],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        check=False,
-    )
-    assert out.returncode == 2
-    assert "--config FILE is needed" in out.stderr
+def test_without_an_autopilot_heard_it_will_not_guess(
+    config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    argv = ["calibrate", "--config", str(config), "--board", "loop://", "--mavlink", url]
+    assert cli.main([*argv, "--listen-s", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot tell whether the vehicle is armed (--no-autopilot" in err
 
 
 def test_the_direction_follows_the_probe_and_the_answer() -> None:

@@ -71,6 +71,15 @@ def finding(doc: dict[str, Any], check: str) -> dict[str, str]:
     return next(f for f in doc["findings"] if f["check"] == check and f["verdict"] != "pass")
 
 
+@pytest.fixture(scope="module")
+def healthy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str, Path]]:
+    """One healthy bench for the tests that need no fault in the board or the vehicle: the
+    board's pty, the MAVLink URL and the emulator's state file."""
+    folder = tmp_path_factory.mktemp("bench")
+    with bench(folder) as (pty, url):
+        yield pty, url, folder / "board-state.json"
+
+
 @pytest.fixture
 def config(tmp_path: Path) -> Path:
     path = tmp_path / "payload-ctrl.toml"
@@ -79,11 +88,11 @@ def config(tmp_path: Path) -> Path:
     return path
 
 
-def test_healthy_bench_passes(tmp_path: Path, config: Path) -> None:
-    with bench(tmp_path) as (pty, url):
-        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
-        time.sleep(0.3)  # the emulator saves its state every 50 ms
-        after = json.loads((tmp_path / "board-state.json").read_text())
+def test_healthy_bench_passes(healthy: tuple[str, str, Path], config: Path) -> None:
+    pty, url, state = healthy
+    status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    time.sleep(0.3)  # the emulator saves its state every 50 ms
+    after = json.loads(state.read_text())
     # read-only: nothing moved, the magnet is as it was
     assert after["servo_ticks"] == HEALTHY_BOARD["servo_ticks"]
     assert after["magnet"] == after["magnet_record"] == "OFF"
@@ -99,11 +108,13 @@ def test_healthy_bench_passes(tmp_path: Path, config: Path) -> None:
     assert autopilot["detail"] == "sysid 1, ArduPilot, quadrotor, disarmed"
 
 
-def test_no_board_fails_with_what_to_try(tmp_path: Path, config: Path) -> None:
-    with bench(tmp_path) as (_, url):
-        status, doc = check(
-            "--config", str(config), "--board", str(tmp_path / "ttyNOPE"), "--mavlink", url
-        )
+def test_no_board_fails_with_what_to_try(
+    healthy: tuple[str, str, Path], tmp_path: Path, config: Path
+) -> None:
+    url = healthy[1]
+    status, doc = check(
+        "--config", str(config), "--board", str(tmp_path / "ttyNOPE"), "--mavlink", url
+    )
     assert status == 2
     f = finding(doc, "board link")
     assert f["verdict"] == "fail" and "cannot open" in f["detail"]
@@ -130,11 +141,11 @@ def test_no_attitude_fails_with_the_stream_settings(tmp_path: Path, config: Path
     assert f["verdict"] == "fail" and "SRn_EXTRA1" in f["todo"] and "MAV_n_RATE" in f["todo"]
 
 
-def test_an_unwritable_log_directory_fails(tmp_path: Path) -> None:
+def test_an_unwritable_log_directory_fails(healthy: tuple[str, str, Path], tmp_path: Path) -> None:
+    pty, url, _ = healthy
     config = tmp_path / "payload-ctrl.toml"
     config.write_text('[log]\ntlog_path = "/proc/payload-ctrl/flight.tlog"\n')
-    with bench(tmp_path) as (pty, url):
-        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
     assert status == 2
     f = finding(doc, "recording")
     assert f["verdict"] == "fail" and "/proc/payload-ctrl" in f["detail"]
@@ -168,34 +179,34 @@ def test_a_refused_configuration_is_a_failed_check(tmp_path: Path) -> None:
 
 
 def test_a_running_controller_on_the_board_port_is_named_and_the_port_left_alone(
-    tmp_path: Path, config: Path
+    healthy: tuple[str, str, Path], tmp_path: Path, config: Path
 ) -> None:
-    with bench(tmp_path) as (pty, url):
-        controller = [PY, "-m", "payload_ctrl.cli", "run", "--board", pty, "--log", ""]
-        controller += ["--mavlink", f"udpin:127.0.0.1:{free_udp_port()}"]
-        with started(controller, tmp_path / "controller.log"):
-            deadline = time.monotonic() + 30
-            while "arm PARKED" not in (tmp_path / "controller.log").read_text():
-                assert time.monotonic() < deadline, "the controller did not start"
-                time.sleep(0.1)
-            status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
-            cal = subprocess.run(
-                [
-                    PY,
-                    "-m",
-                    "payload_ctrl.cli",
-                    "calibrate",
-                    "--config",
-                    str(config),
-                    "--board",
-                    pty,
-                    "--no-autopilot",
-                ],
-                capture_output=True,
-                text=True,
-                timeout=30,
-                check=False,
-            )
+    pty, url, _ = healthy
+    controller = [PY, "-m", "payload_ctrl.cli", "run", "--board", pty, "--log", ""]
+    controller += ["--mavlink", f"udpin:127.0.0.1:{free_udp_port()}"]
+    with started(controller, tmp_path / "controller.log"):
+        deadline = time.monotonic() + 30
+        while "arm PARKED" not in (tmp_path / "controller.log").read_text():
+            assert time.monotonic() < deadline, "the controller did not start"
+            time.sleep(0.1)
+        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+        cal = subprocess.run(
+            [
+                PY,
+                "-m",
+                "payload_ctrl.cli",
+                "calibrate",
+                "--config",
+                str(config),
+                "--board",
+                pty,
+                "--no-autopilot",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=False,
+        )
     assert status == 2
     f = finding(doc, "board link")
     assert "open in a running controller" in f["detail"] and "systemctl stop" in f["todo"]

@@ -1,7 +1,8 @@
 """``payload-ctrl``: the command line. Each sub-command lives in ``payload_ctrl.tools``.
 
-Exit status: 0 success, 1 a request had no valid solution, 2 bad input (one line on stderr),
-3 an internal error (one line on stderr; never a traceback).
+Exit status: 0 success, 1 a request had no valid solution, 2 bad input (one line on stderr
+naming the flag or key and why; nothing started or changed), 3 an internal error (one line on
+stderr; never a traceback). ``check``: 0 every check passed, 1 a warning, 2 a failure.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = {
         "check": (check.add_arguments, "preflight: board, servos, MAVLink, files (read-only)"),
         "calibrate": (calibrate.add_arguments, "set each joint's zero tick and direction"),
-        "solve": (solve.add_arguments, "inverse kinematics and the solution choice for a target"),
+        "solve": (solve.add_arguments, "the decision a live move would take for a target, and why"),
         "workspace": (workspace.add_arguments, "plot the allowed, reachable workspace"),
         "config": (_config_arguments, "print the effective configuration"),
         "run": (run.add_arguments, "run the controller on a MAVLink link and the board"),

@@ -93,6 +93,18 @@ _SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
 """STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
 
 
+def board_fault(board: BoardStatus) -> str:
+    """Why the board's own report is a fault (servo errors, a servo silent), or '' if none."""
+    e1, e2, e3 = board.servo_errors
+    if e1 or e2 or e3:
+        return f"servo errors {list(board.servo_errors)}"
+    q1, q2, q3 = board.joints_rad
+    finite = math.isfinite
+    if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
+        return "a servo does not answer"
+    return ""
+
+
 class RefusedError(Exception):
     """Internal: a request or target cannot be served; carries the refusal and a reason."""
 
@@ -432,7 +444,7 @@ class Controller:
             self._relearn(status)
             self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")
             if self._hold is not None:
-                self._hold = None
+                self._end_hold()
                 out.append(StatusText(SEVERITY_WARNING, "hold ended: the board rebooted"))
         why = self._board_fault(status)
         if why:
@@ -499,12 +511,16 @@ class Controller:
         )
 
     def _still_wanted(self, unacked: _Unacked) -> bool:
-        """Whether the command is the newest one issued and its owner still wants it."""
+        """Whether the command is the newest one issued and its owner still wants it (never while
+        the board reports a fault, nor for a frozen hold: nothing new would be sent then)."""
         if (self._seq - 1) % SEQ_MODULO != unacked.command.seq:
             return False  # a newer command supersedes it
+        board = self._board
+        if board is None or self._board_fault(board):
+            return False
         owner = unacked.owner
         if owner == HOLD_OWNER:
-            return self._hold is not None
+            return self._hold is not None and not self._hold.frozen_reason
         if owner == STOP_OWNER:
             return self._action is None and self._hold is None
         action = self._action
@@ -595,8 +611,9 @@ class Controller:
     def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
         self._fail_action(out, Refusal.NONE, f"stopped by request {req.request_id}")
         if self._hold is not None:
-            self._hold = None
+            self._end_hold()
             out.append(StatusText(SEVERITY_INFO, "hold ended by stop"))
+        self._forget_frames_of(STOP_OWNER)  # an earlier stop's goal is not this one's
         board = self._board
         if board is not None and not self._board_lost and not self._board_fault(board):
             self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP, STOP_OWNER)
@@ -638,6 +655,7 @@ class Controller:
         self._target_arrival_s = now
         if starting:
             self._tracker = tracker
+            self._end_hold()  # the hold it replaces wants nothing any more
             self._hold = _Hold(update.frame, update.target, intercept=True)
             self._next_resolve_s = now
             out.append(StatusText(SEVERITY_INFO, f"intercepting a {update.frame.value} target"))
@@ -659,17 +677,7 @@ class Controller:
         if board.flags & _PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
 
-    @staticmethod
-    def _board_fault(board: BoardStatus) -> str:
-        """Why the board's own report is a fault, or '' when it is not."""
-        e1, e2, e3 = board.servo_errors
-        if e1 or e2 or e3:
-            return f"servo errors {list(board.servo_errors)}"
-        q1, q2, q3 = board.joints_rad
-        finite = math.isfinite
-        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
-            return "a servo does not answer"
-        return ""
+    _board_fault = staticmethod(board_fault)
 
     def _require_no_magnet_action_running(self) -> None:
         """BUSY while a running request still has a magnet action to finish (or the magnet is
@@ -752,7 +760,7 @@ class Controller:
         if running is not None:
             self._fail_action(out, Refusal.NONE, f"superseded by request {request_id}")
         if self._hold is not None:
-            self._hold = None
+            self._end_hold()
         s = self.settings
         start = self._current_q()
         travel = 0.0
@@ -790,9 +798,7 @@ class Controller:
             return
         self._action = None
         # what it still had waiting for the wire never goes out (a grab or release above all)
-        for seq in [seq for seq, owner in self._owners.items() if owner == action.request_id]:
-            self._scheduler.discard(seq)
-            del self._owners[seq]
+        self._forget_frames_of(action.request_id)
         if refusal is not Refusal.NONE:
             self._counters.refusals[refusal] += 1
         out.append(RequestUpdate(action.request_id, RequestState.FAILED, refusal, text))
@@ -826,6 +832,19 @@ class Controller:
             self._report_progress(action, board, out)
         elif board.magnet is _MAGNET_GOAL[action.magnet]:
             self._finish(now, out)
+
+    def _end_hold(self) -> None:
+        """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""
+        self._hold = None
+        self._forget_frames_of(HOLD_OWNER)
+
+    def _forget_frames_of(self, owner: int) -> None:
+        """Forget every frame ``owner`` still has waiting for the wire, and its re-send."""
+        for seq in [seq for seq, o in self._owners.items() if o == owner]:
+            self._scheduler.discard(seq)
+            del self._owners[seq]
+        if self._unacked is not None and self._unacked.owner == owner:
+            self._unacked = None
 
     def _finish(self, now: float, out: list[OutputEvent]) -> None:
         action = self._action
@@ -901,7 +920,7 @@ class Controller:
         assert hold is not None
         s = self.settings
         if hold.intercept and now - self._target_arrival_s > s.target_timeout_s:
-            self._hold = None
+            self._end_hold()
             out.append(StatusText(SEVERITY_NOTICE, "intercept ended: target updates stopped"))
             return
         board = self._board

@@ -29,11 +29,11 @@ from payload_ctrl.app.logs import GrowthThrottle
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import controller_settings
-from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
+from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config
-from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.controller import Controller, board_fault
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -401,13 +401,21 @@ class PayloadProcess:
         Reports read together arrive at one ``now``: after a gap in the loop a read can hold
         seconds of STATUS, and feeding the old ones as fresh would let the core judge a move
         late (timed out) before it sees the STATUS that says it arrived. Refusals all stay, in
-        order; the superseded statuses are counted (and recorded in the .board file as read).
+        order, and so does a STATUS reporting a servo fault (a fault is never lost, and it fails
+        the request whatever came after); the superseded statuses are counted (and recorded in
+        the .board file as read).
         """
         last = -1
         for i, report in enumerate(reports):
             if isinstance(report, StatusReport):
                 last = i
-        kept = [r for i, r in enumerate(reports) if i == last or not isinstance(r, StatusReport)]
+        kept = [
+            r
+            for i, r in enumerate(reports)
+            if i == last
+            or not isinstance(r, StatusReport)
+            or board_fault(status_event(r, self._arm))
+        ]
         self.statuses_superseded += len(reports) - len(kept)
         return kept
 

@@ -1,0 +1,47 @@
+"""Of the STATUSes read together the core gets the latest, but never loses a fault the board
+reported in an earlier one."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from payload_ctrl.board.protocol import (
+    ArmCommand,
+    MagnetReport,
+    ServoReport,
+    StatusFlags,
+    StatusReport,
+    encode,
+)
+from payload_ctrl.core.events import Refusal
+from tests.app.parked import parked_process
+
+OVERLOAD = 0x20
+
+
+def moving_status(command: ArmCommand, error: int = 0) -> bytes:
+    """The board took ``command`` and moves; servo 2 reports ``error`` bits."""
+    flags = StatusFlags.SERVO_ERROR if error else StatusFlags.NONE
+    servos = (ServoReport(512), ServoReport(700, error=error), ServoReport(300))
+    report = StatusReport(
+        command.seq, 1, flags, MagnetReport.OFF, (True, True, True), 120, 0, servos
+    )
+    return encode(report)
+
+
+def test_a_servo_fault_in_a_superseded_status_still_fails_the_move(tmp_path: Path):
+    with parked_process(tmp_path) as parked:
+        parked.send_move(0.05, 0.0, 0.25)
+        assert parked.step_until(lambda: bool(parked.arm_commands()))
+        command = parked.arm_commands()[-1]
+        core = parked.process.core
+        assert core.status(time.monotonic()).active_request != -1
+        # one read holds an overload report and, after it, a clean one (a loop gap, a burst)
+        os.write(parked.master, moving_status(command, OVERLOAD) + moving_status(command))
+        time.sleep(0.02)
+        parked.process.step(time.monotonic())
+        state = core.status(time.monotonic())
+        assert state.active_request == -1  # the move FAILED on the board's fault
+        assert state.refusals[Refusal.BOARD_FAULT] == 1

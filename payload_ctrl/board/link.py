@@ -47,7 +47,10 @@ log = logging.getLogger(__name__)
 SerialFactory = Callable[..., Any]
 """``serial.serial_for_url``-like: ``(url, baudrate=, timeout=, write_timeout=) -> port``."""
 _READ_SIZE = 4096
-"""Bytes taken from a plain port in one read (about 200 STATUS frames)."""
+"""Bytes taken from a plain port in one read (about 128 STATUS frames)."""
+_MAX_READS = 16
+"""Reads of a plain port in one ``read_available``: after a gap in the caller's loop everything
+that came meanwhile (up to 64 KB: 100 s of STATUS) is one read's worth for the caller."""
 OPEN_WARNING_PERIOD_S = 60.0
 """A port that keeps failing to open is warned about again this often (s)."""
 
@@ -334,6 +337,8 @@ class BoardLink:
                         return []
                     if not data:
                         raise OSError("device reports readiness to read but returned no data")
+                if len(data) >= _READ_SIZE // 2:  # a tty hands out at most its 4 KB buffer
+                    data += self._read_more(fd)
             else:
                 data = self._port.read(self._port.in_waiting or 1)
         except (OSError, serial.SerialException) as exc:
@@ -345,6 +350,24 @@ class BoardLink:
         if self.on_bytes_in is not None:
             self.on_bytes_in(data)
         return self.feed(data, now)
+
+    @staticmethod
+    def _read_more(fd: int) -> bytes:
+        """What else waits on ``fd`` after a big read, up to ``_MAX_READS`` reads in all.
+
+        An error here ends the reading only: the next poll's read meets it again and handles it,
+        and what was read before it is not lost.
+        """
+        more = b""
+        for _ in range(_MAX_READS - 1):
+            try:
+                chunk = os.read(fd, _READ_SIZE)
+            except OSError:
+                break
+            more += chunk
+            if len(chunk) < _READ_SIZE // 2:
+                break
+        return more
 
     def feed(self, data: bytes, now: float) -> list[Report]:
         """Decode received bytes (from ``read_available`` or any other reader) at ``now`` (s)."""

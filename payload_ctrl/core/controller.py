@@ -483,10 +483,10 @@ class Controller:
         if now - unacked.sent_s < self.settings.resend_after_s:
             return
         if not self._still_wanted(unacked):
-            self._unacked = None
+            self._give_up(unacked)
             return
         if unacked.resends >= self.settings.max_resends:
-            self._unacked = None
+            self._give_up(unacked)
             out.append(
                 StatusText(
                     SEVERITY_WARNING,
@@ -509,6 +509,14 @@ class Controller:
                 f" {self.settings.max_resends})",
             )
         )
+
+    def _give_up(self, unacked: _Unacked) -> None:
+        """Stop tracking a command the board never took; if it was the last goal, the board
+        never had that goal: the next one wanted goes out even when it is the same."""
+        self._unacked = None
+        command = unacked.command
+        if isinstance(command, BoardCommandOut) and self._goal_q == command.joints_rad:
+            self._goal_q = None
 
     def _still_wanted(self, unacked: _Unacked) -> bool:
         """Whether the command is the newest one issued and its owner still wants it (never while

@@ -10,6 +10,7 @@ from payload_ctrl.core.events import (
     BoardCommandOut,
     MagnetAction,
     MoveRequest,
+    StatusText,
     StopRequest,
     TargetFrame,
     TargetRefused,
@@ -43,6 +44,11 @@ def lost_hold_goal(run: Run, goal: tuple[float, float, float]) -> BoardCommandOu
         if len(run.commands()) > count:
             return run.commands()[-1]
     raise AssertionError("the hold sent no new goal")
+
+
+def first_said(run: Run, text: str) -> float:
+    """When a status text containing ``text`` first came out."""
+    return min(at for at, o in run.outputs if isinstance(o, StatusText) and text in o.text)
 
 
 def commands_after(run: Run, t: float) -> list[BoardCommandOut]:
@@ -134,10 +140,28 @@ def test_a_frozen_holds_goal_is_not_re_sent():
     run = Run().booted()
     goal = holding(run)
     lost_hold_goal(run, goal)
-    frozen_at = None
     for _ in range(100):
         run.attitude(roll=0.8)
-        if frozen_at is None and any("hold frozen: tilt limit" in t for t in run.texts()):
-            frozen_at = run.now
-    assert frozen_at is not None
-    assert commands_after(run, frozen_at) == []
+    assert commands_after(run, first_said(run, "hold frozen: tilt limit")) == []
+
+
+def test_a_hold_sends_its_goal_again_once_the_untaken_one_was_given_up():
+    # the hold's goal is never taken and its re-sends run out; in steady flight the hold wants
+    # that same goal still: it must go out again, although it equals the one computed before
+    # (the board never had it), not be spared as "already sent"
+    run = Run().booted()
+    goal = holding(run)
+    lost_hold_goal(run, goal)
+    for _ in range(400):
+        run.attitude(roll=0.12)  # the estimate converges: the goal stops changing
+    given_up_at = first_said(run, "did not take command")
+    given_up = [c for at, c in run.outputs if at <= given_up_at and isinstance(c, BoardCommandOut)][
+        -1
+    ]
+    again = [
+        c
+        for c in commands_after(run, given_up_at)
+        if c.seq != given_up.seq
+        and max(abs(a - b) for a, b in zip(c.joints_rad, given_up.joints_rad, strict=True)) < 0.01
+    ]
+    assert again, "the hold never sent its goal again"

@@ -165,3 +165,17 @@ def test_a_hold_sends_its_goal_again_once_the_untaken_one_was_given_up():
         and max(abs(a - b) for a, b in zip(c.joints_rad, given_up.joints_rad, strict=True)) < 0.01
     ]
     assert again, "the hold never sent its goal again"
+
+
+def test_seqs_wrap_from_0xfffe_to_0_and_a_re_send_at_the_wrap_keeps_its_seq():
+    run = Run()
+    run.send(status(seq=0xFFFD))  # a board that took 0xFFFD from an earlier run
+    run.taken = False
+    run.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
+    for _ in range(20):
+        run.tick(0.02)
+    assert {c.seq for c in run.commands()} == {0xFFFE}  # never 0xFFFF (NO_SEQ)
+    assert len(run.commands()) >= 2  # re-sent at the wrap
+    run.send(StopRequest(2, GCS))
+    run.tick()
+    assert run.commands()[-1].seq == 0

@@ -195,9 +195,8 @@ class PayloadProcess:
             else None
         )
         if self.recorder is not None:
-            recorder = self.recorder
-            self.board.on_bytes_in = lambda data: recorder.board(self._wall(), FROM_BOARD, data)
-            self.board.on_bytes_out = lambda data: recorder.board(self._wall(), TO_BOARD, data)
+            self.board.on_bytes_in = lambda data: self._record_board(FROM_BOARD, data)
+            self.board.on_bytes_out = lambda data: self._record_board(TO_BOARD, data)
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
@@ -217,6 +216,8 @@ class PayloadProcess:
         self.first_heartbeat_s: float | None = None
         self.started_s = clock()
         self.unrecorded_bytes = 0
+        self.unrecorded_board_bytes = 0
+        """UART bytes the recording failed to take (each failure logged)."""
         self.internal_errors = 0
         """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         self.statuses_superseded = 0
@@ -394,6 +395,21 @@ class PayloadProcess:
         self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
         for packet in packets:
             self.recorder.mavlink(stamp, packet)
+
+    def _record_board(self, direction: int, data: bytes) -> None:
+        """Record bytes that crossed the UART (called by the link as they cross).
+
+        A failing recording (a full disk) is logged and counted, never raised into the link:
+        there it would cost the bytes read their decoding, or have the link write again what
+        the port already took, or stop the loop (the link's poll is not guarded).
+        """
+        assert self.recorder is not None
+        try:
+            self.recorder.board(self._wall(), direction, data)
+        except Exception:
+            self.internal_errors += 1
+            self.unrecorded_board_bytes += len(data)
+            log.exception("internal error: %d board bytes not recorded", len(data))
 
     def _latest_reports(self, reports: list[Report]) -> list[Report]:
         """``reports`` without the STATUSes a later STATUS of the same read supersedes.

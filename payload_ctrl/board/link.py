@@ -309,9 +309,10 @@ class BoardLink:
         if n <= 0:
             return
         self.counters.bytes_out += n
+        written = bytes(self._out[:n])
+        del self._out[:n]  # before the hook: bytes the port took are never written again
         if self.on_bytes_out is not None:
-            self.on_bytes_out(bytes(self._out[:n]))
-        del self._out[:n]
+            self.on_bytes_out(written)
 
     def read_available(self, now: float) -> list[Report]:
         """Read what has arrived (never blocks) and return the complete reports in it."""

@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from tests.app.parked import arrived_status, parked_process
+from payload_ctrl.board.protocol import encode
+from tests.app.parked import arrived_status, park_status, parked_process
 
 
 def test_a_failing_step_is_counted_and_the_next_request_is_served(
@@ -91,9 +93,29 @@ def test_a_fault_after_the_frame_still_reports_the_real_outcome(tmp_path: Path):
 
         assert parked.step_until(answered)
         assert (47100, dialect.MAV_RESULT_FAILED) not in acks + done
+        parked.step_until(lambda: False, timeout_s=0.1)
+        assert parked.arm_commands() == [command]  # written once: never again by the link
+        assert parked.process.unrecorded_board_bytes == len(encode(command))
 
 
 def test_a_failing_recording_of_the_input_costs_no_answer(tmp_path: Path):
     with parked_process(tmp_path) as parked:
         acks = _move_with_a_recording_fault(parked, "mavlink")
         assert (47100, dialect.MAV_RESULT_IN_PROGRESS) in acks
+
+
+def test_a_failing_recording_of_the_boards_bytes_costs_neither_the_status_nor_the_loop(
+    tmp_path: Path,
+):
+    with parked_process(tmp_path) as parked:
+        recorder = parked.process.recorder
+        assert recorder is not None
+        recorder.board = _failing_once(  # type: ignore[method-assign]
+            recorder.board, OSError(28, "No space left on device")
+        )
+        parked.step_until(lambda: False, timeout_s=0.3)  # the board goes quiet
+        os.write(parked.master, park_status())
+        time.sleep(0.02)
+        parked.process.step(time.monotonic())  # the link's poll is not guarded: must not raise
+        assert parked.process.unrecorded_board_bytes > 0
+        assert parked.process.core.status(time.monotonic()).board_age_s < 0.1  # STATUS fed

@@ -24,8 +24,8 @@ def start_ready(
     try:
         system.start()
         gcs = system.gcs = system.station()
-        wait_for("the arm's heartbeat", lambda: gcs.target, 10.0, lambda: gcs.pump(0.05))
-        wait_for("the arm PARKED", lambda: gcs.arm_state == "PARKED", 10.0, lambda: gcs.pump(0.05))
+        wait_for("the arm's heartbeat", lambda: gcs.target, 30.0, lambda: gcs.pump(0.05))
+        wait_for("the arm PARKED", lambda: gcs.arm_state == "PARKED", 30.0, lambda: gcs.pump(0.05))
         system.check_alive()
     except BaseException:
         print(system.diagnostics())

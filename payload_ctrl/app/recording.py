@@ -19,10 +19,12 @@ so killing the process loses at most about a second; ``close`` flushes everythin
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
+
+from payload_ctrl.errors import InvalidInputError
 
 TO_BOARD = 0
 FROM_BOARD = 1
@@ -89,37 +91,189 @@ class Recorder:
         self._board.close()
 
 
+READ_CHUNK = 1 << 20
+"""Bytes read from a log file at a time: the readers' memory does not grow with the file."""
+_EARLIEST_US = 946_684_800_000_000
+"""2000-01-01 in Unix microseconds: a record stamped earlier is not one of ours (nor MAVProxy's)."""
+_LATEST_US = 4_102_444_800_000_000
+"""2100-01-01 in Unix microseconds."""
+
+
+class LogError(InvalidInputError):
+    """A recording that cannot be read as what it claims to be.
+
+    The message names the file, the byte offset and record number, and what is wrong there;
+    ``offset`` is that byte offset (None when the whole file is at fault).
+    """
+
+    def __init__(self, path: Path, text: str, offset: int | None = None) -> None:
+        where = f" at byte {offset}" if offset is not None else ""
+        super().__init__(f"{path}{where}: {text}")
+        self.path = path
+        self.offset = offset
+
+
+def _chunks(path: Path, chunk_size: int) -> Iterator[bytes]:
+    """The bytes of ``path`` in pieces of ``chunk_size``."""
+    with open(path, "rb") as f:
+        while chunk := f.read(chunk_size):
+            yield chunk
+
+
+def _cut_short(error: LogError, on_truncated: Callable[[LogError], None] | None) -> None:
+    """A truncated last record: raise, or tell ``on_truncated`` and end the reading there."""
+    if on_truncated is None:
+        raise error
+    on_truncated(error)
+
+
+def _truncated(path: Path, offset: int, need: int, have: int, records: int) -> LogError:
+    return LogError(
+        path,
+        f"truncated: record {records} needs {need} bytes, the file ends {have} bytes into it "
+        f"(cut short, e.g. by a power loss; {records} whole records before it)",
+        offset,
+    )
+
+
+def iter_board_log(
+    path: Path,
+    *,
+    strict: bool = True,
+    on_truncated: Callable[[LogError], None] | None = None,
+    chunk_size: int = READ_CHUNK,
+) -> Iterator[BoardRecord]:
+    """The records of a .board file, read in chunks.
+
+    ``strict``: an empty file, a record whose direction is neither 0 nor 1 or whose time is not
+    a plausible Unix time (foreign or damaged), and a truncated last record raise ``LogError``
+    naming where and what (a truncated end goes to ``on_truncated`` instead, when given, and the
+    whole records before it are read). Not strict (a file still being written, a kill
+    mid-write; times are not checked): the reading ends quietly at the first record that is cut
+    short or does not parse.
+    """
+    size = _BOARD_HEADER.size
+    buf = b""
+    base = 0  # file offset of buf[0]
+    records = 0
+    for chunk in _chunks(path, chunk_size):
+        buf = buf + chunk if buf else chunk
+        pos = 0
+        n = len(buf)
+        while pos + size <= n:
+            time_us, direction, length = _BOARD_HEADER.unpack_from(buf, pos)
+            if direction > FROM_BOARD or not length:
+                if not strict:
+                    return
+                raise _bad_board_record(path, base + pos, records, time_us, direction, length)
+            if strict and not _EARLIEST_US <= time_us < _LATEST_US:
+                raise _bad_board_record(path, base + pos, records, time_us, direction, length)
+            end = pos + size + length
+            if end > n:
+                break
+            yield BoardRecord(time_us, direction, buf[pos + size : end])
+            records += 1
+            pos = end
+        base += pos
+        buf = buf[pos:]
+    if strict and buf:
+        need = size + _BOARD_HEADER.unpack_from(buf)[2] if len(buf) >= size else size
+        _cut_short(_truncated(path, base, need, len(buf), records), on_truncated)
+    if strict and records == 0:
+        raise LogError(path, "empty: no board record in it")
+
+
+def _bad_board_record(
+    path: Path, offset: int, records: int, time_us: int, direction: int, length: int
+) -> LogError:
+    what = "not a .board file" if records == 0 else f"damaged: record {records}"
+    if direction > FROM_BOARD:
+        why = f"direction {direction} is neither 0 (to the board) nor 1 (from the board)"
+    elif not length:
+        why = "a record of 0 bytes"
+    else:
+        why = f"time {time_us} us is not a Unix time of 2000-2100"
+    return LogError(path, f"{what}: {why}", offset)
+
+
 def read_board_log(path: Path) -> Iterator[BoardRecord]:
     """The records of a .board file; a truncated last record (a kill mid-write) is skipped."""
-    data = path.read_bytes()
-    offset = 0
-    size = _BOARD_HEADER.size
-    while offset + size <= len(data):
-        time_us, direction, length = _BOARD_HEADER.unpack_from(data, offset)
-        end = offset + size + length
-        if end > len(data):
-            return
-        yield BoardRecord(time_us, direction, data[offset + size : end])
-        offset = end
+    return iter_board_log(path, strict=False)
+
+
+def iter_tlog(
+    path: Path,
+    *,
+    strict: bool = True,
+    on_truncated: Callable[[LogError], None] | None = None,
+    chunk_size: int = READ_CHUNK,
+) -> Iterator[tuple[int, bytes]]:
+    """(time_us, packet) records of a .tlog, read in chunks.
+
+    The recorder keeps what arrived, framed by ``split_mavlink``: MAVLink 2 (0xFD) and MAVLink 1
+    (0xFE) packets, checked or not, so both framings are read back. ``strict``: an empty file, a
+    record that starts no packet or whose time is not a plausible Unix time (foreign or damaged:
+    the framing is lost from there on), and a truncated last record raise ``LogError`` naming
+    where and what (a truncated end goes to ``on_truncated`` instead, when given). Not strict: the
+    reading ends quietly there.
+    """
+    buf = b""
+    base = 0
+    records = 0
+    for chunk in _chunks(path, chunk_size):
+        buf = buf + chunk if buf else chunk
+        pos = 0
+        n = len(buf)
+        while pos + 11 <= n:  # a timestamp and the longest packet header prefix we read
+            start = pos + 8
+            magic = buf[start]
+            if magic == 0xFD:
+                end = start + 12 + buf[start + 1] + (13 if buf[start + 2] & 0x01 else 0)
+            elif magic == 0xFE:
+                end = start + 8 + buf[start + 1]
+            else:
+                if not strict:
+                    return
+                raise _bad_tlog_record(
+                    path,
+                    base + pos,
+                    records,
+                    f"byte {base + start} is "
+                    f"0x{magic:02X}, not a MAVLink packet start (0xFD, 0xFE)",
+                )
+            time_us = _TLOG_HEADER.unpack_from(buf, pos)[0]
+            if strict and not _EARLIEST_US <= time_us < _LATEST_US:
+                raise _bad_tlog_record(
+                    path, base + pos, records, f"time {time_us} us is not a Unix time of 2000-2100"
+                )
+            if end > n:
+                break
+            yield time_us, buf[start:end]
+            records += 1
+            pos = end
+        base += pos
+        buf = buf[pos:]
+    if strict and buf:
+        _cut_short(_truncated(path, base, _tlog_record_size(buf), len(buf), records), on_truncated)
+    if strict and records == 0:
+        raise LogError(path, "empty: no MAVLink record in it")
+
+
+def _tlog_record_size(buf: bytes) -> int:
+    """The size of the record at ``buf[0]`` as far as its first bytes tell (at least 8 + 8)."""
+    size = _packet_size(buf, 8) if len(buf) > 8 else None
+    return 8 + size if size is not None else 16
+
+
+def _bad_tlog_record(path: Path, offset: int, records: int, why: str) -> LogError:
+    what = "not a .tlog file" if records == 0 else f"damaged: record {records}"
+    return LogError(path, f"{what}: {why}", offset)
 
 
 def read_tlog(path: Path) -> Iterator[tuple[int, bytes]]:
-    """(time_us, packet) records of a .tlog written by ``Recorder``.
-
-    The recorder keeps what arrived, framed by ``split_mavlink``: MAVLink 2 (0xFD) and MAVLink 1
-    (0xFE) packets, checked or not, so both framings are read back; a record that starts with
-    neither cannot be framed and ends the reading.
-    """
-    data = path.read_bytes()
-    offset = 0
-    while offset + 8 < len(data):
-        (time_us,) = _TLOG_HEADER.unpack_from(data, offset)
-        start = offset + 8
-        size = _packet_size(data, start)
-        if size is None or start + size > len(data):
-            return
-        yield time_us, data[start : start + size]
-        offset = start + size
+    """(time_us, packet) records of a .tlog written by ``Recorder`` (or MAVProxy, QGroundControl,
+    Mission Planner); reading ends quietly at a record cut short or that does not parse."""
+    return iter_tlog(path, strict=False)
 
 
 def _packet_size(buffer: bytes, i: int) -> int | None:

@@ -1,84 +1,244 @@
 """Log replay: a recorded flight fed through the unchanged process, offline and in simulated time.
 
 The players stand where the live transports stand (``MavlinkPort``, ``BoardPort``): what other
-systems sent (the .tlog's packets not from our component) and what the board sent (the .board
-log's FROM_BOARD frames) come back at their recorded times; what the process sends is collected.
-Time advances from record to record, with the loop's timer step in between, so a replay is
-deterministic: the same log and configuration give the same decisions, run after run. Comparing
-them with what was recorded shows what a changed configuration or a newer controller would have
-done on that flight.
+systems sent (the .tlog's packets from anyone but the arm) and what the board sent (the .board
+log's FROM_BOARD bytes) come back at their recorded times; what the process sends is compared,
+as it comes, with what the recorded process sent (``payload_ctrl.app.divergence``). Time advances
+from record to record, with the loop's timer step in between, so a replay is deterministic: the
+same log and configuration give the same decisions, run after run.
+
+Which .tlog packets were the arm's own is read from the recording itself, never from the
+configured ids: the senders of PAYLOAD_ARM_STATUS and of the arm's HEARTBEAT (MAV_TYPE_GRIPPER,
+MAV_AUTOPILOT_INVALID). A configuration with another compid still gets only the other systems'
+packets as inputs. Both files are read in chunks and the comparison holds only what is not yet
+lined up, so memory stays flat in the log's length. A damaged, truncated, empty or foreign log
+raises ``LogError`` (where and what), never passes.
+
+Without a .board file (an autopilot's own log) the board is the emulated one
+(``mcu_emulator.board.BoardModel``) stepped in simulated time: what the arm would have done.
 """
 
 from __future__ import annotations
 
+import heapq
 import math
-from collections.abc import Callable
+from collections import OrderedDict, deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.divergence import (
+    Decision,
+    Divergence,
+    StreamDiff,
+    answer_decision,
+    board_decision,
+    result_text,
+)
 from payload_ctrl.app.process import Endpoints, PayloadProcess
-from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
+from payload_ctrl.app.recording import (
+    FROM_BOARD,
+    TO_BOARD,
+    BoardRecord,
+    LogError,
+    iter_board_log,
+    iter_tlog,
+)
 from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     REPORT_IDS,
-    ArmCommand,
     BacaDecoder,
     Command,
     DecoderCounters,
-    MagnetCommand,
     Ping,
+    Rejected,
     Report,
     StatusReport,
     encode,
 )
 from payload_ctrl.config import Config
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    ControlRequest,
+    InputEvent,
+    MagnetRequest,
+    MoveRequest,
+    OutputEvent,
+    ParkRequest,
+    RequestState,
+    RequestUpdate,
+    StatusText,
+    StopRequest,
+    TargetUpdate,
+)
+from payload_ctrl.mavlink.ids import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_TYPE_GRIPPER,
+    MSG_ID_HEARTBEAT,
+    MSG_ID_PAYLOAD_ARM_STATUS,
+    MavResult,
+)
 
 STEP_S = 0.005
 """Simulated loop period (s) between recorded inputs."""
+_MSG_ID_COMMAND_ACK = dialect.MAVLINK_MSG_ID_COMMAND_ACK
+_MSG_ID_STATUSTEXT = dialect.MAVLINK_MSG_ID_STATUSTEXT
+_RECENT = 64
+"""Requests, answers and texts kept to explain a divergence (the latest ones)."""
+_CAUSE_SLACK_S = 0.002
+"""A decision recorded this soon before its input's record (the stamps of one pass) still
+counts as caused by it."""
+
+TimedPacket = tuple[float, bytes]
+
+
+def header(packet: bytes) -> tuple[int, int, int]:
+    """(message id, sender's sysid, sender's compid) of a MAVLink 1 or 2 packet."""
+    if packet[0] == 0xFD:
+        return packet[7] | packet[8] << 8 | packet[9] << 16, packet[5], packet[6]
+    return packet[5], packet[3], packet[4]
+
+
+def own_senders(records: Iterable[tuple[int, bytes]]) -> frozenset[tuple[int, int]]:
+    """(sysid, compid) pairs that were the arm in a log: who sent PAYLOAD_ARM_STATUS or the arm's
+    HEARTBEAT (its sysid changes when it latches the autopilot's)."""
+    own: set[tuple[int, int]] = set()
+    for _, packet in records:
+        msg_id, sysid, compid = header(packet)
+        arm = msg_id == MSG_ID_PAYLOAD_ARM_STATUS
+        if arm or (msg_id == MSG_ID_HEARTBEAT and _is_arm_heartbeat(packet)):
+            own.add((sysid, compid))
+    return frozenset(own)
+
+
+def _is_arm_heartbeat(packet: bytes) -> bool:
+    """HEARTBEAT of type MAV_TYPE_GRIPPER from MAV_AUTOPILOT_INVALID (payload: custom_mode u32,
+    type, autopilot, ...)."""
+    start = 10 if packet[0] == 0xFD else 6
+    payload = packet[start : len(packet) - 2]
+    return (
+        len(payload) >= 6 and payload[4] == MAV_TYPE_GRIPPER and payload[5] == MAV_AUTOPILOT_INVALID
+    )
+
+
+# ---------------------------------------------------------------- what a replay tells
+
+
+class ReplayListener:
+    """Hears the replay as it runs (the review collects its series here); all no-ops."""
+
+    def core_step(self, now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
+        """The core took ``event`` at ``now`` (s) and gave ``outputs``."""
+
+    def tick(self, now: float, process: PayloadProcess) -> None:
+        """One pass of the loop has run at ``now`` (s)."""
+
+    def board_command(self, side: str, decision: Decision) -> None:
+        """A board command, ``side`` "recorded" or "reproduced"."""
+
+    def divergence(self, divergence: Divergence, explanation: dict[str, Any]) -> None:
+        """Recorded and reproduced differ here (``explanation``: as in the summary)."""
+
+
+class _ObservedController(Controller):
+    """The core, unchanged, with every step told to a listener."""
+
+    def __init__(
+        self, core: Controller, hear: Callable[[float, InputEvent, list[OutputEvent]], None]
+    ) -> None:
+        super().__init__(core.settings)
+        self._hear = hear
+
+    def step(self, now: float, event: InputEvent) -> list[OutputEvent]:
+        outputs = super().step(now, event)
+        self._hear(now, event, outputs)
+        return outputs
+
+
+# ---------------------------------------------------------------- the players
 
 
 @dataclass
 class MavlinkPlayer:
-    """Recorded MAVLink packets, handed out as they fall due; sent packets are kept."""
+    """The .tlog's packets by time: the arm's own go to ``on_own`` (recorded outputs), the
+    others come back from ``recv`` as inputs when due; what the process sends goes to ``on_sent``.
+    """
 
-    packets: list[tuple[float, bytes]]
+    packets: Iterator[TimedPacket]
+    own: frozenset[tuple[int, int]] = frozenset()
+    on_own: Callable[[float, bytes], None] = lambda t, p: None
+    on_sent: Callable[[float, bytes], None] = lambda t, p: None
     now: float = -math.inf
-    sent: list[tuple[float, bytes]] = field(default_factory=list)
     is_datagram: bool = True
-    _next: int = 0
+    inputs: int = 0
+    own_packets: int = 0
+    bytes_read: int = 0
+    recent_inputs: deque[TimedPacket] = field(default_factory=lambda: deque(maxlen=8))
+    _head: TimedPacket | None = None
+
+    def __post_init__(self) -> None:
+        self._advance()
+
+    def _advance(self) -> None:
+        self._head = next(self.packets, None)
 
     def fileno(self) -> int | None:
         return None
 
     def recv(self) -> bytes:
-        if self._next < len(self.packets) and self.packets[self._next][0] <= self.now:
-            self._next += 1
-            return self.packets[self._next - 1][1]
+        own = self.own
+        while (head := self._head) is not None and head[0] <= self.now:
+            self._advance()
+            t, packet = head
+            self.bytes_read += len(packet) + 8
+            if own and header(packet)[1:] in own:
+                self.own_packets += 1
+                self.on_own(t, packet)
+                continue
+            self.inputs += 1
+            self.recent_inputs.append(head)
+            return packet
         return b""
 
     def send(self, packet: bytes) -> None:
-        self.sent.append((self.now, packet))
+        self.on_sent(self.now, packet)
 
     def close(self) -> None:
         """Nothing to close."""
 
     @property
     def next_time(self) -> float:
-        return self.packets[self._next][0] if self._next < len(self.packets) else math.inf
+        return self._head[0] if self._head is not None else math.inf
 
 
 @dataclass
 class BoardPlayer:
-    """Recorded board reports, handed out as they fall due; sent commands are kept."""
+    """The .board log by time: FROM_BOARD bytes decode into the reports ``poll`` hands out,
+    TO_BOARD bytes into the recorded commands (``on_recorded``); ``send`` hands the reproduced
+    ones to ``on_sent`` (the same seq may come more than once: the core's re-sends)."""
 
-    reports: list[tuple[float, Report]]
-    sent: list[tuple[float, Command]] = field(default_factory=list)
+    records: Iterator[BoardRecord]
+    on_recorded: Callable[[float, Command], None] = lambda t, c: None
+    on_sent: Callable[[float, Command], None] = lambda t, c: None
     on_bytes_in: Callable[[bytes], None] | None = None
     on_bytes_out: Callable[[bytes], None] | None = None
     counters: LinkCounters = field(default_factory=LinkCounters)
-    drops: DecoderCounters = field(default_factory=DecoderCounters)
-    _next: int = 0
+    from_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(REPORT_IDS))
+    to_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(COMMAND_IDS))
+    reports: int = 0
+    bytes_from_board: int = 0
+    rejected_commands: int = 0
+    _head: BoardRecord | None = None
+
+    def __post_init__(self) -> None:
+        self._head = next(self.records, None)
+
+    @property
+    def drops(self) -> DecoderCounters:
+        return self.from_board.counters
 
     def fileno(self) -> int | None:
         return None
@@ -91,20 +251,33 @@ class BoardPlayer:
 
     def poll(self, now: float) -> list[Report]:
         due: list[Report] = []
-        while self._next < len(self.reports) and self.reports[self._next][0] <= now:
-            report = self.reports[self._next][1]
-            due.append(report)
-            self._next += 1
-            if isinstance(report, StatusReport):
-                self.counters.statuses += 1
-            if self.on_bytes_in is not None:
-                self.on_bytes_in(encode(report))
+        while (rec := self._head) is not None and rec.time_us <= now * 1e6:
+            self._head = next(self.records, None)
+            t = rec.time_us / 1e6
+            if rec.direction == FROM_BOARD:
+                self.bytes_from_board += len(rec.data)
+                if self.on_bytes_in is not None:
+                    self.on_bytes_in(rec.data)
+                for item in self.from_board.feed(rec.data):
+                    if isinstance(item, Rejected):
+                        continue  # counted by the decoder (``drops``)
+                    self.reports += 1
+                    if isinstance(item, StatusReport):
+                        self.counters.statuses += 1
+                    else:
+                        self.counters.refusals += 1
+                    due.append(item)  # type: ignore[arg-type]
+            elif rec.direction == TO_BOARD:
+                for item in self.to_board.feed(rec.data):
+                    if isinstance(item, Rejected):
+                        self.rejected_commands += 1
+                    else:
+                        self.on_recorded(t, item)  # type: ignore[arg-type]
         return due
 
     def send(self, command: Command, now: float) -> bool:
-        self.sent.append((now, command))
-        if self.on_bytes_out is not None:
-            self.on_bytes_out(encode(command))
+        self.counters.commands_sent += 1
+        self.on_sent(now, command)
         return True
 
     def close(self) -> None:
@@ -112,69 +285,379 @@ class BoardPlayer:
 
     @property
     def next_time(self) -> float:
-        return self.reports[self._next][0] if self._next < len(self.reports) else math.inf
+        return self._head.time_us / 1e6 if self._head is not None else math.inf
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass
+class EmulatedBoardPort:
+    """The emulated board (firmware, servos, magnet) in simulated time, for logs without a .board:
+    commands go to it as bytes, its STATUS comes back as reports."""
+
+    on_sent: Callable[[float, Command], None] = lambda t, c: None
+    on_bytes_in: Callable[[bytes], None] | None = None
+    on_bytes_out: Callable[[bytes], None] | None = None
+    counters: LinkCounters = field(default_factory=LinkCounters)
+    decoder: BacaDecoder = field(default_factory=lambda: BacaDecoder(REPORT_IDS))
+    reports: int = 0
+    model: Any = None
+    _started: bool = False
+
+    def __post_init__(self) -> None:
+        if self.model is None:
+            from mcu_emulator.board import BoardModel
+            from mcu_emulator.firmware import FirmwareConfig
+
+            config = FirmwareConfig.for_arm()
+            self.model = BoardModel(config=config, start_ticks=config.park_ticks)
+
+    @property
+    def drops(self) -> DecoderCounters:
+        return self.decoder.counters
+
+    def fileno(self) -> int | None:
+        return None
+
+    def next_deadline(self, now: float) -> float:
+        return float(self.model.next_deadline()) if self._started else now
+
+    def wants_write(self) -> bool:
+        return False
+
+    def poll(self, now: float) -> list[Report]:
+        if not self._started:
+            self._started = True
+            self.model.firmware.boot(now)
+        data = self.model.advance(now)
+        out: list[Report] = []
+        for item in self.decoder.feed(data):
+            if isinstance(item, StatusReport):
+                self.counters.statuses += 1
+                out.append(item)
+            elif not isinstance(item, Rejected):
+                out.append(item)  # type: ignore[arg-type]
+        self.reports += len(out)
+        return out
+
+    def send(self, command: Command, now: float) -> bool:
+        self.counters.commands_sent += 1
+        self.model.receive(encode(command), now)
+        self.on_sent(now, command)
+        return True
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+# ---------------------------------------------------------------- the result
+
+
+@dataclass
 class ReplayResult:
-    """What the replay decided next to what was recorded."""
+    """What the replay did next to what was recorded (counts; times in s since the start)."""
 
-    inputs_mavlink: int
-    inputs_board: int
-    replayed_commands: list[tuple[float, Command]]
-    recorded_commands: list[tuple[float, Command]]
-    replayed_mavlink: int
+    start_unix_s: float
+    duration_s: float
+    mavlink_inputs: int
+    own_packets: int
+    own_ids: list[tuple[int, int]]
+    board_reports: int
+    board: dict[str, int]
+    answers: dict[str, int]
+    divergences: int
+    first_divergence: dict[str, Any] | None
+    emulated_board: bool
+    notes: list[str]
+    mavlink_sent: int
+    board_drops: dict[str, int]
+    mavlink_drops: dict[str, int]
+    internal_errors: int
 
-    def goal_summary(self, commands: list[tuple[float, Command]]) -> list[tuple[int, ...]]:
-        """Goal ticks of the arm commands and the actions of the magnet commands, in order."""
-        out: list[tuple[int, ...]] = []
-        for _, c in commands:
-            if isinstance(c, ArmCommand):
-                out.append(c.goal_ticks)
-            elif isinstance(c, MagnetCommand):
-                out.append((int(c.action),))
+    @property
+    def same(self) -> bool:
+        """Whether the reproduced decisions are the recorded ones (always, with an emulated
+        board: there is nothing recorded to differ from)."""
+        return self.divergences == 0
+
+    def summary(self) -> dict[str, Any]:
+        """Everything, as JSON-ready values."""
+        return {
+            "same": self.same,
+            "divergences": self.divergences,
+            "first_divergence": self.first_divergence,
+            "duration_s": round(self.duration_s, 3),
+            "start_unix_s": self.start_unix_s,
+            "mavlink_inputs": self.mavlink_inputs,
+            "own_packets": self.own_packets,
+            "own_ids": [list(i) for i in self.own_ids],
+            "board_reports": self.board_reports,
+            "board_commands": self.board,
+            "command_answers": self.answers,
+            "emulated_board": self.emulated_board,
+            "mavlink_sent": self.mavlink_sent,
+            "board_drops": self.board_drops,
+            "mavlink_drops": self.mavlink_drops,
+            "internal_errors": self.internal_errors,
+            "notes": self.notes,
+        }
+
+
+# ---------------------------------------------------------------- the replay
+
+
+def describe_request(event: Any) -> str:
+    """A request as a person would say it."""
+    if isinstance(event, MoveRequest):
+        x, y, z = event.target
+        hold = ", then hold" if event.hold else ""
+        return (
+            f"move to {event.frame.value} ({x:.3f}, {y:.3f}, {z:.3f}) m, "
+            f"magnet {event.magnet.name}{hold}"
+        )
+    if isinstance(event, MagnetRequest):
+        return f"magnet {event.action.name}"
+    if isinstance(event, ParkRequest):
+        return "park"
+    if isinstance(event, StopRequest):
+        return "stop"
+    if isinstance(event, ControlRequest):
+        return "take control" if event.take else "release control"
+    if isinstance(event, TargetUpdate):
+        x, y, z = event.target
+        return f"target {event.frame.value} ({x:.3f}, {y:.3f}, {z:.3f}) m"
+    return type(event).__name__
+
+
+REQUESTS = (MoveRequest, MagnetRequest, ParkRequest, StopRequest, ControlRequest)
+_FINAL_STATES = {
+    RequestState.DONE: "done",
+    RequestState.FAILED: "failed",
+    RequestState.REFUSED: "refused",
+    RequestState.BUSY: "refused for now (busy)",
+}
+
+
+class _Explainer:
+    """Keeps the latest requests, their outcomes and the texts, to say why a decision differs."""
+
+    def __init__(self) -> None:
+        self.requests: deque[tuple[float, Any]] = deque(maxlen=_RECENT)
+        self.outcomes: OrderedDict[int, RequestUpdate] = OrderedDict()
+        self.texts: deque[tuple[float, str]] = deque(maxlen=_RECENT)
+        self.recorded_answers: deque[tuple[float, int, int, int, int, int]] = deque(maxlen=_RECENT)
+        self.recorded_texts: deque[tuple[float, str]] = deque(maxlen=_RECENT)
+
+    def core_step(self, now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
+        if isinstance(event, REQUESTS):
+            self.requests.append((now, event))
+        for out in outputs:
+            if isinstance(out, RequestUpdate) and out.state in _FINAL_STATES:
+                self.outcomes[out.request_id] = out
+                if len(self.outcomes) > _RECENT:
+                    self.outcomes.popitem(last=False)
+            elif isinstance(out, StatusText):
+                self.texts.append((now, out.text))
+
+    def explain(self, d: Divergence, t0: float) -> dict[str, Any]:
+        t = d.time_s
+        out: dict[str, Any] = {
+            "stream": d.stream,
+            "index": d.index,
+            "kind": d.kind,
+            "time_s": round(t - t0, 3),
+            "recorded": d.recorded.text if d.recorded else None,
+            "reproduced": d.reproduced.text if d.reproduced else None,
+        }
+        cause = next(
+            ((rt, req) for rt, req in reversed(self.requests) if rt <= t + _CAUSE_SLACK_S), None
+        )
+        if cause is None:
+            out["cause"] = "no request before it: the core acted on its own (board or timer)"
+            return out
+        rt, req = cause
+        who = f"{req.requester.sysid}/{req.requester.compid}"
+        out["cause"] = f"{describe_request(req)} from {who} at {rt - t0:.3f} s"
+        outcome = self.outcomes.get(getattr(req, "request_id", -1))
+        if outcome is not None:
+            refusal = f" ({outcome.refusal.name})" if outcome.refusal.value else ""
+            out["reproduced_outcome"] = f"{_FINAL_STATES[outcome.state]}{refusal}"
+            if outcome.text:
+                out["reason"] = outcome.text
+        else:
+            out["reproduced_outcome"] = "still running at the divergence"
+        who_ids = (req.requester.sysid, req.requester.compid)
+        after = [
+            a for a in self.recorded_answers if a[0] >= rt - _CAUSE_SLACK_S and a[4:] == who_ids
+        ]
+        final = [a for a in after if a[2] != MavResult.IN_PROGRESS]
+        answer = final[0] if final else after[0] if after else None
+        if answer is not None:
+            out["recorded_answer"] = result_text(answer[2], answer[3])
+        later_texts = [
+            text for tt, text in self.recorded_texts if rt - _CAUSE_SLACK_S <= tt <= t + 0.5
+        ]
+        if later_texts:
+            out["recorded_texts"] = later_texts[:4]
+        if "reason" not in out:
+            texts = [text for tt, text in self.texts if rt - _CAUSE_SLACK_S <= tt <= t + 0.5]
+            if texts:
+                out["reason"] = texts[0]
         return out
 
 
-def load_recording(
-    stem: Path, own_compid: int
-) -> tuple[list[tuple[float, bytes]], list[tuple[float, Report]], list[tuple[float, Command]]]:
-    """Inputs (MAVLink from others, board reports) and the recorded board commands of a log.
+class _Answers:
+    """Decodes the arm's COMMAND_ACKs and STATUSTEXTs out of packets (either side)."""
 
-    The .board file holds the bytes as they crossed the UART, in chunks that need not align with
-    frames: each direction is decoded as one stream, a frame taking the time of the chunk that
-    completed it.
-    """
-    packets = []
-    for time_us, packet in read_tlog(stem.with_suffix(".tlog")):
-        compid = packet[6] if packet[0] == 0xFD else packet[4]
-        if compid != own_compid:
-            packets.append((time_us / 1e6, packet))
-    reports: list[tuple[float, Report]] = []
-    commands: list[tuple[float, Command]] = []
-    from_board, to_board = BacaDecoder(REPORT_IDS), BacaDecoder(COMMAND_IDS)
-    for rec in read_board_log(stem.with_suffix(".board")):
-        t = rec.time_us / 1e6
-        if rec.direction == FROM_BOARD:
-            reports.extend((t, r) for r in from_board.feed(rec.data) if isinstance(r, Report))
-        elif rec.direction == TO_BOARD:
-            # a PING is the link's own (sent after each port open), not a decision of the core
-            commands.extend(
-                (t, c)
-                for c in to_board.feed(rec.data)
-                if isinstance(c, Command) and not isinstance(c, Ping)
+    def __init__(self) -> None:
+        self._mav = dialect.MAVLink(None)
+        self._mav.robust_parsing = True
+
+    def decode(self, packet: bytes) -> Any | None:
+        msg_id = header(packet)[0]
+        if msg_id not in (_MSG_ID_COMMAND_ACK, _MSG_ID_STATUSTEXT):
+            return None
+        for msg in self._mav.parse_buffer(packet) or ():
+            if msg.get_type() in ("COMMAND_ACK", "STATUSTEXT"):
+                return msg
+        return None
+
+
+@dataclass
+class ReplayOptions:
+    """How to replay: ``on_truncated`` takes a truncated log end instead of an error;
+    ``extra_inputs`` (time-ordered (Unix s, packet)) are merged into the MAVLink inputs (a
+    targets file); ``on_progress(bytes_read, bytes_total)`` is told now and then."""
+
+    on_truncated: Callable[[LogError], None] | None = None
+    extra_inputs: Iterable[TimedPacket] = ()
+    on_progress: Callable[[int, int], None] | None = None
+    listeners: list[ReplayListener] = field(default_factory=list)
+
+
+def _timed(records: Iterable[tuple[int, bytes]]) -> Iterator[TimedPacket]:
+    for time_us, packet in records:
+        yield time_us / 1e6, packet
+
+
+def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> ReplayResult:
+    """Run the recording at ``stem`` (.tlog, and .board when there is one) through a fresh
+    process; raise ``LogError`` for a log that cannot be read."""
+    opts = options or ReplayOptions()
+    tlog = stem.with_suffix(".tlog")
+    board_log = stem.with_suffix(".board")
+    if not tlog.is_file():
+        raise LogError(tlog, "no such file")
+    own = own_senders(iter_tlog(tlog, on_truncated=lambda e: None))
+    emulated = not board_log.is_file()
+    listeners = opts.listeners
+    notes: list[str] = []
+    if opts.on_truncated is not None:
+        on_truncated = opts.on_truncated
+
+        def truncated(error: LogError) -> None:
+            notes.append(f"{error} - the records before it are replayed")
+            on_truncated(error)
+    else:
+        truncated = None  # type: ignore[assignment]
+
+    explainer = _Explainer()
+    first: list[dict[str, Any]] = []
+    t0_box = [math.nan]
+
+    def on_divergence(d: Divergence) -> None:
+        if first and not listeners:
+            return  # only the first is explained in the summary
+        explained = explainer.explain(d, t0_box[0])
+        if not first:
+            first.append(explained)
+        for listener in listeners:
+            listener.divergence(d, explained)
+
+    board_diff = StreamDiff("board commands", on_divergence)
+    answer_diff = StreamDiff("command answers", on_divergence)
+    seen_seqs: dict[str, deque[int]] = {
+        "recorded": deque(maxlen=_RECENT),
+        "reproduced": deque(maxlen=_RECENT),
+    }
+    pings = {"recorded": 0, "reproduced": 0}
+    resends = {"recorded": 0, "reproduced": 0}
+    answers = _Answers()
+
+    def command(side: str, t: float, cmd: Command) -> None:
+        if isinstance(cmd, Ping):
+            pings[side] += 1  # link level, after a port open: not a decision of the core
+            return
+        seqs = seen_seqs[side]
+        again = cmd.seq in seqs
+        if again:
+            resends[side] += 1
+        else:
+            seqs.append(cmd.seq)
+        decision = board_decision(t, cmd, again)
+        for listener in listeners:
+            listener.board_command(side, decision)
+        if not emulated:
+            (board_diff.add_recorded if side == "recorded" else board_diff.add_reproduced)(decision)
+
+    sent = [0]
+
+    def answer(side: str, t: float, packet: bytes) -> None:
+        if side == "reproduced":
+            sent[0] += 1
+        msg = answers.decode(packet)
+        if msg is None:
+            return
+        if msg.get_type() == "STATUSTEXT":
+            if side == "recorded":
+                explainer.recorded_texts.append((t, str(msg.text)))
+            return
+        if side == "recorded":
+            explainer.recorded_answers.append(
+                (
+                    t,
+                    msg.command,
+                    msg.result,
+                    msg.result_param2,
+                    msg.target_system,
+                    msg.target_component,
+                )
             )
-    return packets, reports, commands
+        if msg.result == MavResult.IN_PROGRESS:
+            return
+        decision = answer_decision(t, msg.command, msg.result, msg.result_param2)
+        if side == "recorded":
+            answer_diff.add_recorded(decision)
+        else:
+            answer_diff.add_reproduced(decision)
 
-
-def replay(stem: Path, config: Config) -> ReplayResult:
-    """Run the recording at ``stem`` (.tlog and .board) through a fresh process."""
-    packets, reports, recorded = load_recording(stem, config.mavlink.compid)
-    mav = MavlinkPlayer(packets)
-    board = BoardPlayer(reports)
-    start = min(mav.next_time, board.next_time)
-    if not math.isfinite(start):
-        return ReplayResult(0, 0, [], recorded, 0)
+    packets: Iterator[TimedPacket] = _timed(iter_tlog(tlog, on_truncated=truncated))
+    extra = list(opts.extra_inputs)
+    if extra:
+        packets = heapq.merge(packets, iter(extra), key=lambda p: p[0])
+    mav = MavlinkPlayer(
+        packets,
+        own,
+        on_own=lambda t, p: answer("recorded", t, p),
+        on_sent=lambda t, p: answer("reproduced", t, p),
+    )
+    board: BoardPlayer | EmulatedBoardPort
+    if emulated:
+        board = EmulatedBoardPort(on_sent=lambda t, c: command("reproduced", t, c))
+        notes.append("no .board file: the board is the emulated one (what the arm would have done)")
+        start = mav.next_time
+    else:
+        board = BoardPlayer(
+            iter_board_log(board_log, on_truncated=truncated),
+            on_recorded=lambda t, c: command("recorded", t, c),
+            on_sent=lambda t, c: command("reproduced", t, c),
+        )
+        start = min(mav.next_time, board.next_time)
+    t0_box[0] = start
+    if config.mavlink.compid not in {c for _, c in own} and own:
+        notes.append(
+            f"the configuration's compid {config.mavlink.compid} is not the recording's "
+            f"({', '.join(str(c) for c in sorted({c for _, c in own}))}): commands addressed to "
+            "the recorded arm are not for this one"
+        )
     clock = [start]
     process = PayloadProcess(
         config,
@@ -185,18 +668,102 @@ def replay(stem: Path, config: Config) -> ReplayResult:
         transport=mav,
         board=board,
     )
+
+    def hear(now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
+        explainer.core_step(now, event, outputs)
+        for listener in listeners:
+            listener.core_step(now, event, outputs)
+
+    process.core = _ObservedController(process.core, hear)
+    total = tlog.stat().st_size
+    progress = opts.on_progress
+    next_progress = 0
     now = start
-    end = max(packets[-1][0] if packets else start, reports[-1][0] if reports else start)
-    while now <= end + STEP_S:
+    last = start
+    while True:
         mav.now = now
         process.step(now)
-        nxt = min(mav.next_time, board.next_time, now + STEP_S)
-        now = max(nxt, now + 1e-6)
+        for listener in listeners:
+            listener.tick(now, process)
+        if progress is not None and mav.bytes_read >= next_progress:
+            progress(mav.bytes_read, total)
+            next_progress = mav.bytes_read + (1 << 20)
+        nxt_input = mav.next_time if emulated else min(mav.next_time, board.next_time)  # type: ignore[union-attr]
+        if math.isfinite(nxt_input):
+            last = now
+            now = max(min(nxt_input, now + STEP_S), now + 1e-6)
+        elif now < last + STEP_S:
+            now = last + STEP_S
+        else:
+            break
         clock[0] = now
     process.close()
-    return ReplayResult(len(packets), len(reports), board.sent, recorded, len(mav.sent))
+    if progress is not None:
+        progress(total, total)
+    board_diff.finish()
+    answer_diff.finish()
+    _check_content(tlog, board_log, mav, board, process)
+    return ReplayResult(
+        start_unix_s=start,
+        duration_s=now - start,
+        mavlink_inputs=mav.inputs,
+        own_packets=mav.own_packets,
+        own_ids=sorted(own),
+        board_reports=board.reports,
+        board={
+            "recorded": board_diff.recorded_count,
+            "reproduced": board_diff.reproduced_count,
+            "matched": board_diff.matched,
+            "recorded_resends": resends["recorded"],
+            "reproduced_resends": resends["reproduced"],
+            "recorded_pings": pings["recorded"],
+            "recorded_unreadable": getattr(board, "rejected_commands", 0),
+        },
+        answers={
+            "recorded": answer_diff.recorded_count,
+            "reproduced": answer_diff.reproduced_count,
+            "matched": answer_diff.matched,
+        },
+        divergences=board_diff.divergences + answer_diff.divergences,
+        first_divergence=first[0] if first else None,
+        emulated_board=emulated,
+        notes=notes,
+        mavlink_sent=sent[0],
+        board_drops={k: v for k, v in vars_of(board.drops).items() if v},
+        mavlink_drops=dict(process.codec.counters.by_reason),
+        internal_errors=process.internal_errors,
+    )
 
 
-def encode_all(commands: list[tuple[float, Command]]) -> bytes:
-    """The commands' frames back to back (for byte comparisons)."""
-    return b"".join(encode(c) for _, c in commands)
+def vars_of(counters: DecoderCounters) -> dict[str, int]:
+    """A decoder's counts by name."""
+    return {
+        "garbage_bytes": counters.garbage_bytes,
+        "bad_checksum": counters.bad_checksum,
+        "unknown_id": counters.unknown_id,
+        "bad_length": counters.bad_length,
+        "bad_value": counters.bad_value,
+    }
+
+
+def _check_content(
+    tlog: Path,
+    board_log: Path,
+    mav: MavlinkPlayer,
+    board: BoardPlayer | EmulatedBoardPort,
+    process: PayloadProcess,
+) -> None:
+    """A log whose records parse but hold nothing of ours is foreign: say so."""
+    if mav.inputs and not process.codec.counters.packets and not mav.own_packets:
+        raise LogError(tlog, f"foreign: none of its {mav.inputs} packets is a valid MAVLink packet")
+    if (
+        isinstance(board, BoardPlayer)
+        and board.bytes_from_board
+        and not board.from_board.counters.frames
+    ):
+        raise LogError(
+            board_log,
+            f"foreign: no board frame in the {board.bytes_from_board} bytes from the board "
+            f"({board.from_board.counters.garbage_bytes} garbage bytes, "
+            f"{board.from_board.counters.bad_checksum} bad checksums)",
+        )

@@ -174,11 +174,14 @@ def readable_file(text: str) -> Path:
 
 
 def recording_stem(text: str) -> Path:
-    """A recording: ``STEM.tlog`` and ``STEM.board`` both present."""
-    stem = Path(text).with_suffix("") if Path(text).suffix in (".tlog", ".board") else Path(text)
-    for suffix in (".tlog", ".board"):
-        if not stem.with_suffix(suffix).is_file():
-            raise argparse.ArgumentTypeError(f"no recording at {stem.with_suffix(suffix)}")
+    """A recording: a folder of them, or ``STEM`` with ``STEM.tlog`` present (``STEM.board``
+    may be missing: an autopilot's own log); ``STEM.tlog`` or ``STEM.board`` name it too."""
+    path = Path(text)
+    if path.is_dir():
+        return path
+    stem = path.with_suffix("") if path.suffix in (".tlog", ".board") else path
+    if not stem.with_suffix(".tlog").is_file():
+        raise argparse.ArgumentTypeError(f"no recording at {stem.with_suffix('.tlog')}")
     return stem
 
 

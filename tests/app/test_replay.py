@@ -1,47 +1,89 @@
-"""Log replay: a recorded run fed back through the process gives the same board commands."""
+"""Log replay: a recorded run fed back through the process gives the same decisions; a changed
+configuration names its first differing decision and why; a log that cannot be read is an error
+that says where and what, never a pass."""
+
+from __future__ import annotations
 
 import math
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
+
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.divergence import Decision
 from payload_ctrl.app.process import Endpoints, PayloadProcess
-from payload_ctrl.app.recording import FROM_BOARD, read_board_log
-from payload_ctrl.app.replay import BoardPlayer, MavlinkPlayer, replay
-from payload_ctrl.board.protocol import MagnetReport, ServoReport, StatusFlags, StatusReport, encode
+from payload_ctrl.app.recording import (
+    FROM_BOARD,
+    TO_BOARD,
+    BoardRecord,
+    LogError,
+    Recorder,
+    iter_board_log,
+    read_board_log,
+)
+from payload_ctrl.app.replay import (
+    BoardPlayer,
+    MavlinkPlayer,
+    ReplayListener,
+    ReplayOptions,
+    own_senders,
+    replay,
+)
+from payload_ctrl.board.protocol import (
+    ArmCommand,
+    Command,
+    MagnetCommand,
+    MagnetOp,
+    MagnetReport,
+    Ping,
+    ServoReport,
+    StatusFlags,
+    StatusReport,
+    encode,
+)
+from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 
 PARK_TICKS = (512, 819, 205)
 MOVE = 47100
+T0 = 1_700_000_000.0
 
 
 def flight() -> tuple[list[tuple[float, bytes]], list[tuple[float, StatusReport]]]:
     """Two seconds: an autopilot's heartbeat and attitude, a ground station's move at 1 s."""
     ap = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
     gcs = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
-    t0 = 1_700_000_000.0
-    packets = [(t0, dialect.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(ap))]
+    packets = [(T0, dialect.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(ap))]
     for k in range(200):
         t = k * 0.01
         roll = math.radians(3) * math.sin(t * 3)
         msg = dialect.MAVLink_attitude_message(int(t * 1000), roll, 0.0, 0.0, 0.0, 0.0, 0.0)
-        packets.append((t0 + t, msg.pack(ap)))
+        packets.append((T0 + t, msg.pack(ap)))
     move = dialect.MAVLink_command_long_message(1, 50, MOVE, 0, 12, 0, 0, 0, 0.08, 0.02, 0.24)
-    packets.append((t0 + 1.0, move.pack(gcs)))
+    packets.append((T0 + 1.0, move.pack(gcs)))
     packets.sort(key=lambda p: p[0])
     servos = (ServoReport(PARK_TICKS[0]), ServoReport(PARK_TICKS[1]), ServoReport(PARK_TICKS[2]))
     status = StatusReport(
         0xFFFF, 1, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0, servos
     )
-    reports = [(t0 + k * 0.05, status) for k in range(40)]
+    reports = [(T0 + k * 0.05, status) for k in range(40)]
     return packets, reports
 
 
-def record(tmp_path: Path) -> tuple[Path, list[object]]:
+def board_records(reports: list[tuple[float, StatusReport]]) -> Iterator[BoardRecord]:
+    for t, report in reports:
+        yield BoardRecord(round(t * 1e6), FROM_BOARD, encode(report))
+
+
+def record(tmp_path: Path, name: str = "flight") -> tuple[Path, list[Command]]:
     """Run a live process on players of the flight, recording like the real one."""
     packets, reports = flight()
-    mav = MavlinkPlayer(packets)
-    board = BoardPlayer(reports)  # type: ignore[arg-type]
-    stem = tmp_path / "flight"
+    mav = MavlinkPlayer(iter(packets))
+    live: list[Command] = []
+    board = BoardPlayer(board_records(reports), on_sent=lambda t, c: live.append(c))
+    stem = tmp_path / name
     clock = [packets[0][0]]
     process = PayloadProcess(
         default_config(),
@@ -59,29 +101,89 @@ def record(tmp_path: Path) -> tuple[Path, list[object]]:
         now += 0.003
         clock[0] = now
     process.close()
-    return stem, [c for _, c in board.sent]
+    return stem, live
 
 
-def test_a_replay_sends_the_board_what_the_recorded_run_sent(tmp_path: Path):
+class Commands(ReplayListener):
+    """Every board command of both sides, in order."""
+
+    def __init__(self) -> None:
+        self.seen: dict[str, list[Decision]] = {"recorded": [], "reproduced": []}
+
+    def board_command(self, side: str, decision: Decision) -> None:
+        self.seen[side].append(decision)
+
+
+def test_a_replay_makes_the_recorded_decisions_and_reads_direction_from_the_recording(
+    tmp_path: Path,
+):
     stem, live = record(tmp_path)
     assert live, "the move was not taken"
-    result = replay(stem, default_config())
-    assert [c for _, c in result.replayed_commands] == live
-    assert [c for _, c in result.recorded_commands] == live
-    assert result.inputs_mavlink == 202  # our own packets are outputs, not inputs
-    assert result.inputs_board == 40
+    heard = Commands()
+    result = replay(stem, default_config(), ReplayOptions(listeners=[heard]))
+    assert result.same and result.first_divergence is None
+    assert [d.seq for d in heard.seen["reproduced"]] == [c.seq for c in live]  # type: ignore[union-attr]
+    assert [d.key for d in heard.seen["reproduced"]] == [d.key for d in heard.seen["recorded"]]
+    assert result.mavlink_inputs == 202  # the arm's own packets are outputs, not inputs
+    assert result.own_ids == [(1, 50)]
+    assert result.board_reports == 40
+    assert result.answers["recorded"] == result.answers["matched"]
 
 
-def test_replay_is_deterministic_and_shows_a_changed_configuration(tmp_path: Path):
+def test_a_changed_configuration_names_the_first_difference_and_its_reason(tmp_path: Path):
     stem, _ = record(tmp_path)
     first = replay(stem, default_config())
-    second = replay(stem, default_config())
-    assert first.replayed_commands == second.replayed_commands
+    assert replay(stem, default_config()).summary() == first.summary()  # deterministic
     narrow = load_config_text(
         "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
     )
     changed = replay(stem, narrow)
-    assert changed.replayed_commands == []  # the target is outside the narrower region
+    assert not changed.same and changed.board["reproduced"] == 0
+    d = changed.first_divergence
+    assert d is not None
+    assert d["stream"] == "board commands" and d["kind"] == "missing"
+    assert d["recorded"].startswith("ARM_COMMAND seq 0: goals")
+    assert d["reproduced"] is None
+    # the live loop took the move at its first pass after 1 s (3 ms passes)
+    assert d["cause"].startswith(
+        "move to body (0.080, 0.020, 0.240) m, magnet KEEP from 255/190 at 1.00"
+    )
+    assert d["recorded_answer"] == "IN_PROGRESS" or d["recorded_answer"] == "ACCEPTED"
+    assert d["reproduced_outcome"] == "refused (WORK_REGION)"
+    assert "allowed region" in d["reason"] or "work region" in d["reason"], d["reason"]
+    assert 0.99 <= d["time_s"] <= 1.01
+
+
+def test_another_compid_in_the_configuration_does_not_feed_the_arms_packets_back_in(
+    tmp_path: Path,
+):
+    stem, _ = record(tmp_path)
+    other = load_config_text("[mavlink]\ncompid = 60\n")
+    result = replay(stem, other)
+    assert result.mavlink_inputs == 202
+    assert result.own_packets == replay(stem, default_config()).own_packets > 0
+    assert any("compid 60" in note for note in result.notes)
+    assert result.board["reproduced"] == 0  # the move was addressed to compid 50
+
+
+def test_the_arm_is_found_by_its_status_and_heartbeat_whatever_its_ids(tmp_path: Path):
+    arm = dialect.MAVLink(None, srcSystem=7, srcComponent=77)
+    other = dialect.MAVLink(None, srcSystem=7, srcComponent=1)
+    hb_arm = dialect.MAVLink_heartbeat_message(48, 8, 0, 0, 4, 3).pack(arm)
+    hb_ap = dialect.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(other)
+    assert own_senders([(0, hb_ap), (0, hb_arm)]) == {(7, 77)}
+
+
+def test_board_bytes_split_across_records_are_read_as_frames(tmp_path: Path):
+    # The live recording stores UART chunks as read: frames may straddle two records.
+    _, reports = flight()
+    wire = b"".join(encode(r) for _, r in reports[:5])
+    rec = Recorder(tmp_path / "split")
+    for k, cut in enumerate(range(0, len(wire), 7)):  # 7-byte chunks: no frame is whole
+        rec.board(T0 + 0.01 * k, FROM_BOARD, wire[cut : cut + 7])
+    rec.close()
+    player = BoardPlayer(iter_board_log(tmp_path / "split.board"))
+    assert player.poll(math.inf) == [r for _, r in reports[:5]]
 
 
 def test_the_board_log_holds_every_report_the_player_gave(tmp_path: Path):
@@ -93,17 +195,119 @@ def test_the_board_log_holds_every_report_the_player_gave(tmp_path: Path):
     assert frames == [encode(r) for _, r in reports]
 
 
-def test_board_bytes_split_across_records_are_read_as_frames(tmp_path: Path):
-    # The live recording stores UART chunks as read: frames may straddle two records.
-    from payload_ctrl.app.recording import Recorder
-    from payload_ctrl.app.replay import load_recording
-
-    _, reports = flight()
-    wire = b"".join(encode(r) for _, r in reports[:5])
-    rec = Recorder(tmp_path / "split")
-    for k, cut in enumerate(range(0, len(wire), 7)):  # 7-byte chunks: no frame is whole
-        rec.board(1000.0 + 0.01 * k, FROM_BOARD, wire[cut : cut + 7])
+def _append_to_board(stem: Path, t: float, *commands: Command) -> None:
+    rec = Recorder(stem)
+    for c in commands:
+        rec.board(t, TO_BOARD, encode(c))
     rec.close()
-    (tmp_path / "split.tlog").write_bytes(b"")
-    _, got, _ = load_recording(tmp_path / "split", own_compid=50)
-    assert [r for _, r in got] == [r for _, r in reports[:5]]
+
+
+def test_pings_are_counted_not_compared_and_a_recorded_resend_is_named(tmp_path: Path):
+    stem, live = record(tmp_path)
+    _append_to_board(stem, T0 + 0.5, Ping())  # the link's own, after a port open
+    with_ping = replay(stem, default_config())
+    assert with_ping.same and with_ping.board["recorded_pings"] == 1
+    first = live[0]
+    assert isinstance(first, ArmCommand)
+    _append_to_board(stem, T0 + 1.9, first)  # the same seq again: a re-send
+    resent = replay(stem, default_config())
+    assert resent.board["recorded_resends"] == 1
+    d = resent.first_divergence
+    assert d is not None and d["kind"] == "missing" and "(re-sent)" in d["recorded"]
+
+
+def test_the_board_player_takes_the_same_seq_more_than_once():
+    sent: list[Command] = []
+    player = BoardPlayer(iter(()), on_sent=lambda t, c: sent.append(c))
+    command = MagnetCommand(3, MagnetOp.GRAB)
+    assert player.send(command, 1.0) and player.send(command, 1.2)
+    assert sent == [command, command]
+
+
+# ---------------------------------------------------------------- logs that cannot be read
+
+
+def _damage(stem: Path, case: str) -> Path:
+    """Damage one file of a good recording as ``case`` says; returns the damaged file."""
+    tlog, board = stem.with_suffix(".tlog"), stem.with_suffix(".board")
+    rng = __import__("random").Random(7)
+    if case == "empty board":
+        board.write_bytes(b"")
+        return board
+    if case == "empty tlog":
+        tlog.write_bytes(b"")
+        return tlog
+    if case == "random board":
+        board.write_bytes(bytes(rng.randrange(256) for _ in range(4000)))
+        return board
+    if case == "random tlog":
+        tlog.write_bytes(bytes(rng.randrange(256) for _ in range(4000)))
+        return tlog
+    if case == "truncated tlog":
+        tlog.write_bytes(tlog.read_bytes()[:-5])
+        return tlog
+    if case == "truncated board":
+        board.write_bytes(board.read_bytes()[:-3])
+        return board
+    if case == "damaged tlog":
+        data = bytearray(tlog.read_bytes())
+        data[len(data) // 2 : len(data) // 2 + 40] = bytes(40)
+        tlog.write_bytes(bytes(data))
+        return tlog
+    if case == "damaged board":
+        data = bytearray(board.read_bytes())
+        data[len(data) // 2 : len(data) // 2 + 40] = b"\xff" * 40
+        board.write_bytes(bytes(data))
+        return board
+    if case == "foreign board":  # plausible records, no board frames in them
+        rec = Recorder(stem.with_name("foreign"))
+        for k in range(50):
+            rec.board(T0 + k, FROM_BOARD, b"hello world, not a board frame")
+        rec.close()
+        os.replace(stem.with_name("foreign").with_suffix(".board"), board)
+        return board
+    raise AssertionError(case)
+
+
+CASES = {
+    "empty board": "empty",
+    "empty tlog": "empty",
+    "random board": "not a .board file",
+    "random tlog": "not a .tlog file",
+    "truncated tlog": "truncated",
+    "truncated board": "truncated",
+    "damaged tlog": "damaged",
+    "damaged board": "damaged",
+    "foreign board": "foreign",
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_each_damaged_log_is_an_error_naming_the_file_and_what(tmp_path: Path, case: str, capsys):
+    stem, _ = record(tmp_path)
+    path = _damage(stem, case)
+    with pytest.raises(LogError) as err:
+        replay(stem, default_config())
+    assert str(path) in str(err.value) and CASES[case] in str(err.value), str(err.value)
+    if case not in ("empty board", "empty tlog", "foreign board"):
+        assert " at byte " in str(err.value)
+    assert main(["replay", str(stem)]) == 2
+    assert CASES[case] in capsys.readouterr().err
+
+
+def test_a_truncated_end_can_be_replayed_on_request(tmp_path: Path, capsys):
+    stem, _ = record(tmp_path)
+    _damage(stem, "truncated tlog")
+    assert main(["replay", str(stem), "--allow-truncated", "--json"]) == 0
+    assert "truncated" in capsys.readouterr().out
+
+
+def test_the_command_line_explains_the_first_difference(tmp_path: Path, capsys):
+    stem, _ = record(tmp_path)
+    conf = tmp_path / "narrow.toml"
+    conf.write_text(
+        "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
+    )
+    assert main(["replay", str(stem), "--config", str(conf)]) == 1
+    out = capsys.readouterr().out
+    assert "difference" in out and "refused (WORK_REGION)" in out and "cause" in out

@@ -20,9 +20,8 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, NamedTuple
 
 from payload_ctrl.errors import InvalidInputError
 
@@ -32,8 +31,7 @@ _TLOG_HEADER = struct.Struct(">Q")
 _BOARD_HEADER = struct.Struct(">QBH")
 
 
-@dataclass(frozen=True, slots=True)
-class BoardRecord:
+class BoardRecord(NamedTuple):
     """One board log record: Unix time (us), direction and the raw bytes."""
 
     time_us: int

@@ -37,7 +37,7 @@ from payload_ctrl.app.divergence import (
     board_decision,
     result_text,
 )
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.process import MAX_WAIT_S, SNAPSHOT_PERIOD_S, Endpoints, PayloadProcess
 from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
@@ -139,6 +139,9 @@ class ReplayListener:
     def board_command(self, side: str, decision: Decision) -> None:
         """A board command, ``side`` "recorded" or "reproduced"."""
 
+    def answer(self, side: str, decision: Decision, result: int, refusal: int) -> None:
+        """A final COMMAND_ACK (MAV_RESULT ``result``, PAYLOAD_REFUSAL ``refusal``)."""
+
     def divergence(self, divergence: Divergence, explanation: dict[str, Any]) -> None:
         """Recorded and reproduced differ here (``explanation``: as in the summary)."""
 
@@ -216,9 +219,14 @@ class MavlinkPlayer:
 
 @dataclass
 class BoardPlayer:
-    """The .board log by time: FROM_BOARD bytes decode into the reports ``poll`` hands out,
-    TO_BOARD bytes into the recorded commands (``on_recorded``); ``send`` hands the reproduced
-    ones to ``on_sent`` (the same seq may come more than once: the core's re-sends)."""
+    """The .board log by time: FROM_BOARD bytes decode into the reports ``poll`` hands out when
+    due, TO_BOARD bytes into the recorded commands (``on_recorded``); ``send`` hands the
+    reproduced ones to ``on_sent`` (the same seq may come more than once: the core's re-sends).
+
+    The records are decoded a little ahead (up to the next whole report, from the first
+    ``next_time`` or ``poll`` on), so a loop need only wake when a report falls due, not at every
+    chunk of bytes the UART gave; ``on_bytes_in`` and ``on_recorded`` are told at that decoding.
+    """
 
     records: Iterator[BoardRecord]
     on_recorded: Callable[[float, Command], None] = lambda t, c: None
@@ -231,10 +239,67 @@ class BoardPlayer:
     reports: int = 0
     bytes_from_board: int = 0
     rejected_commands: int = 0
-    _head: BoardRecord | None = None
+    _due: deque[tuple[float, Report]] = field(default_factory=deque)
+    _more: bool = True
+    _held: tuple[bytearray, bytearray] = field(default_factory=lambda: (bytearray(), bytearray()))
+    _wanted: list[int] = field(default_factory=lambda: [4, 4])
+    _last_time: float = -math.inf
 
-    def __post_init__(self) -> None:
-        self._head = next(self.records, None)
+    def _fill(self) -> None:
+        """Decode records until a report is waiting (or the log has ended).
+
+        A direction's bytes are held until its decoder can make progress (``wanted``): most UART
+        chunks are a byte or two, and feeding them one by one gives the same frames, each at
+        the time of the record that completed it, only slower.
+        """
+        due = self._due
+        held_to, held_from = self._held
+        wanted = self._wanted
+        records = self.records
+        on_bytes_in = self.on_bytes_in
+        while not due:
+            rec = next(records, None)
+            if rec is None:
+                self._more = False
+                self._feed_held(math.inf)
+                return
+            time_us, direction, data = rec
+            if direction == FROM_BOARD:
+                self.bytes_from_board += len(data)
+                if on_bytes_in is not None:
+                    on_bytes_in(data)
+                held_from += data
+                if len(held_from) >= wanted[FROM_BOARD]:
+                    self._feed(FROM_BOARD, time_us / 1e6)
+            else:
+                held_to += data
+                if len(held_to) >= wanted[TO_BOARD]:
+                    self._feed(TO_BOARD, time_us / 1e6)
+
+    def _feed_held(self, _t: float) -> None:
+        """Feed what is still held (the log has ended); nothing is left uncounted."""
+        last = self._last_time
+        for d in (TO_BOARD, FROM_BOARD):
+            if self._held[d]:
+                self._feed(d, last)
+
+    def _feed(self, direction: int, t: float) -> None:
+        self._last_time = t
+        data = bytes(self._held[direction])
+        self._held[direction].clear()
+        if direction == FROM_BOARD:
+            decoder = self.from_board
+            for item in decoder.feed(data):
+                if not isinstance(item, Rejected):  # a rejection is counted (``drops``)
+                    self._due.append((t, item))  # type: ignore[arg-type]
+        else:
+            decoder = self.to_board
+            for item in decoder.feed(data):
+                if isinstance(item, Rejected):
+                    self.rejected_commands += 1
+                else:
+                    self.on_recorded(t, item)  # type: ignore[arg-type]
+        self._wanted[direction] = decoder.wanted
 
     @property
     def drops(self) -> DecoderCounters:
@@ -250,30 +315,21 @@ class BoardPlayer:
         return False
 
     def poll(self, now: float) -> list[Report]:
-        due: list[Report] = []
-        while (rec := self._head) is not None and rec.time_us <= now * 1e6:
-            self._head = next(self.records, None)
-            t = rec.time_us / 1e6
-            if rec.direction == FROM_BOARD:
-                self.bytes_from_board += len(rec.data)
-                if self.on_bytes_in is not None:
-                    self.on_bytes_in(rec.data)
-                for item in self.from_board.feed(rec.data):
-                    if isinstance(item, Rejected):
-                        continue  # counted by the decoder (``drops``)
-                    self.reports += 1
-                    if isinstance(item, StatusReport):
-                        self.counters.statuses += 1
-                    else:
-                        self.counters.refusals += 1
-                    due.append(item)  # type: ignore[arg-type]
-            elif rec.direction == TO_BOARD:
-                for item in self.to_board.feed(rec.data):
-                    if isinstance(item, Rejected):
-                        self.rejected_commands += 1
-                    else:
-                        self.on_recorded(t, item)  # type: ignore[arg-type]
-        return due
+        out: list[Report] = []
+        due = self._due
+        if not due and self._more:
+            self._fill()
+        while due and due[0][0] <= now:
+            report = due.popleft()[1]
+            self.reports += 1
+            if isinstance(report, StatusReport):
+                self.counters.statuses += 1
+            else:
+                self.counters.refusals += 1
+            out.append(report)
+            if not due and self._more:
+                self._fill()
+        return out
 
     def send(self, command: Command, now: float) -> bool:
         self.counters.commands_sent += 1
@@ -283,9 +339,18 @@ class BoardPlayer:
     def close(self) -> None:
         """Nothing to close."""
 
+    def finish(self) -> None:
+        """Read the rest of the log (recorded commands after the last report)."""
+        while self._more or self._due:
+            self._due.clear()
+            self._fill()
+
     @property
     def next_time(self) -> float:
-        return self._head.time_us / 1e6 if self._head is not None else math.inf
+        """When the next report falls due (decoding on first use: hooks are set by then)."""
+        if not self._due and self._more:
+            self._fill()
+        return self._due[0][0] if self._due else math.inf
 
 
 @dataclass
@@ -328,6 +393,8 @@ class EmulatedBoardPort:
             self._started = True
             self.model.firmware.boot(now)
         data = self.model.advance(now)
+        if data and self.on_bytes_in is not None:
+            self.on_bytes_in(data)
         out: list[Report] = []
         for item in self.decoder.feed(data):
             if isinstance(item, StatusReport):
@@ -525,12 +592,17 @@ class _Answers:
 class ReplayOptions:
     """How to replay: ``on_truncated`` takes a truncated log end instead of an error;
     ``extra_inputs`` (time-ordered (Unix s, packet)) are merged into the MAVLink inputs (a
-    targets file); ``on_progress(bytes_read, bytes_total)`` is told now and then."""
+    targets file); ``on_progress(bytes_read, bytes_total)`` is told now and then; ``listeners``
+    hear the replay as it runs."""
 
     on_truncated: Callable[[LogError], None] | None = None
     extra_inputs: Iterable[TimedPacket] = ()
     on_progress: Callable[[int, int], None] | None = None
     listeners: list[ReplayListener] = field(default_factory=list)
+    emulate_board: bool = False
+    """Close the loop with the emulated board even when there is a .board file: the arm moves
+    as the replayed decisions would have moved it (with the recorded board it moves as it did
+    on the flight, whatever the replay decides); nothing is compared then."""
 
 
 def _timed(records: Iterable[tuple[int, bytes]]) -> Iterator[TimedPacket]:
@@ -547,7 +619,7 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     if not tlog.is_file():
         raise LogError(tlog, "no such file")
     own = own_senders(iter_tlog(tlog, on_truncated=lambda e: None))
-    emulated = not board_log.is_file()
+    emulated = opts.emulate_board or not board_log.is_file()
     listeners = opts.listeners
     notes: list[str] = []
     if opts.on_truncated is not None:
@@ -580,12 +652,15 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     }
     pings = {"recorded": 0, "reproduced": 0}
     resends = {"recorded": 0, "reproduced": 0}
+    commands = {"recorded": 0, "reproduced": 0}
+    finals = {"recorded": 0, "reproduced": 0}
     answers = _Answers()
 
     def command(side: str, t: float, cmd: Command) -> None:
         if isinstance(cmd, Ping):
             pings[side] += 1  # link level, after a port open: not a decision of the core
             return
+        commands[side] += 1
         seqs = seen_seqs[side]
         again = cmd.seq in seqs
         if again:
@@ -623,7 +698,12 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
             )
         if msg.result == MavResult.IN_PROGRESS:
             return
+        finals[side] += 1
         decision = answer_decision(t, msg.command, msg.result, msg.result_param2)
+        for listener in listeners:
+            listener.answer(side, decision, msg.result, msg.result_param2)
+        if emulated:
+            return  # nothing recorded to compare with
         if side == "recorded":
             answer_diff.add_recorded(decision)
         else:
@@ -642,7 +722,8 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     board: BoardPlayer | EmulatedBoardPort
     if emulated:
         board = EmulatedBoardPort(on_sent=lambda t, c: command("reproduced", t, c))
-        notes.append("no .board file: the board is the emulated one (what the arm would have done)")
+        why = "asked for" if board_log.is_file() else "no .board file"
+        notes.append(f"{why}: the board is the emulated one (what the arm would have done)")
         start = mav.next_time
     else:
         board = BoardPlayer(
@@ -680,18 +761,30 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     next_progress = 0
     now = start
     last = start
+    core, component = process.core, process.component
+    next_snapshot = -math.inf  # as the process's own: a snapshot every period from the first pass
     while True:
         mav.now = now
         process.step(now)
+        if now >= next_snapshot:
+            next_snapshot = now + SNAPSHOT_PERIOD_S
         for listener in listeners:
             listener.tick(now, process)
         if progress is not None and mav.bytes_read >= next_progress:
             progress(mav.bytes_read, total)
             next_progress = mav.bytes_read + (1 << 20)
-        nxt_input = mav.next_time if emulated else min(mav.next_time, board.next_time)  # type: ignore[union-attr]
+        if isinstance(board, BoardPlayer):
+            nxt_input = min(mav.next_time, board.next_time)
+            cap = MAX_WAIT_S  # as the live loop: it wakes for input, for timers, or after this
+        else:
+            nxt_input = mav.next_time
+            cap = STEP_S  # the emulated board runs on its own time: poll it often
         if math.isfinite(nxt_input):
             last = now
-            now = max(min(nxt_input, now + STEP_S), now + 1e-6)
+            timers = min(core.next_wakeup_s(now), component.next_due_s, next_snapshot)
+            if timers <= now:
+                timers = math.inf
+            now = max(min(nxt_input, timers, now + cap), now + 1e-6)
         elif now < last + STEP_S:
             now = last + STEP_S
         else:
@@ -700,6 +793,8 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     process.close()
     if progress is not None:
         progress(total, total)
+    if isinstance(board, BoardPlayer):
+        board.finish()
     board_diff.finish()
     answer_diff.finish()
     _check_content(tlog, board_log, mav, board, process)
@@ -711,8 +806,8 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
         own_ids=sorted(own),
         board_reports=board.reports,
         board={
-            "recorded": board_diff.recorded_count,
-            "reproduced": board_diff.reproduced_count,
+            "recorded": commands["recorded"],
+            "reproduced": commands["reproduced"],
             "matched": board_diff.matched,
             "recorded_resends": resends["recorded"],
             "reproduced_resends": resends["reproduced"],
@@ -720,8 +815,8 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
             "recorded_unreadable": getattr(board, "rejected_commands", 0),
         },
         answers={
-            "recorded": answer_diff.recorded_count,
-            "reproduced": answer_diff.reproduced_count,
+            "recorded": finals["recorded"],
+            "reproduced": finals["reproduced"],
             "matched": answer_diff.matched,
         },
         divergences=board_diff.divergences + answer_diff.divergences,

@@ -20,12 +20,14 @@ import base64
 import csv
 import html
 import math
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from payload_ctrl.app.divergence import result_text
 from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.replay import REQUESTS, ReplayListener, ReplayResult, describe_request
 from payload_ctrl.app.wiring import controller_settings
@@ -44,6 +46,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.kinematics.forward import forward
+from payload_ctrl.mavlink.ids import MavResult
 from payload_ctrl.tools.workspace import ALLOWED_STYLE, KEEP_OUT_STYLE
 
 SAMPLE_PERIOD_S = 0.1
@@ -99,6 +102,7 @@ class ReviewCollector(ReplayListener):
     _filter: AttitudeFilter = field(init=False)
     _goal: tuple[float, float, float] | None = None
     _pending: dict[int, Marker] = field(default_factory=dict)
+    _core_refusal: tuple[float, str] = (math.nan, "")
 
     def __post_init__(self) -> None:
         self._filter = AttitudeFilter(controller_settings(self.config).attitude_filter)
@@ -133,11 +137,20 @@ class ReviewCollector(ReplayListener):
                 Marker(pending.time_s, "command", pending.text, self.measured_q, self._goal)
             )
         if out.state in (RequestState.REFUSED, RequestState.FAILED, RequestState.BUSY):
-            name = out.refusal.name
-            self.refusals[name] = self.refusals.get(name, 0) + 1
-            self.markers.append(
-                Marker(now, "refusal", f"{name}: {out.text}", self.measured_q, self._goal)
-            )
+            self._core_refusal = (now, out.text)
+
+    def answer(self, side: str, decision: Any, result: int, refusal: int) -> None:
+        """Every command not accepted is a refusal marker: the core's (with its text) and the
+        MAVLink component's own (busy, not in control, bad parameters)."""
+        if side != "reproduced" or result == MavResult.ACCEPTED:
+            return
+        name = result_text(result, refusal)
+        self.refusals[name] = self.refusals.get(name, 0) + 1
+        when, text = self._core_refusal
+        why = text if when == decision.time_s and text else decision.text
+        self.markers.append(
+            Marker(decision.time_s, "refusal", f"{name}: {why}", self.measured_q, self._goal)
+        )
 
     def tick(self, now: float, process: PayloadProcess) -> None:
         if now < self._next_sample_s:
@@ -384,7 +397,8 @@ def _plot_poses(png: Path, c: ReviewCollector, t0: float) -> Path:
     moments = moments[:MAX_POSES]
     cols = min(4, max(1, len(moments)))
     rows = max(1, math.ceil(len(moments) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    width = max(3.2 * cols, 8.0)  # room for the title
+    fig, axes = plt.subplots(rows, cols, figsize=(width, 3.4 * rows), squeeze=False)
     for ax in axes.ravel():
         ax.set_visible(False)
     span = arm.a1 + arm.a2 + arm.a3
@@ -404,7 +418,8 @@ def _plot_poses(png: Path, c: ReviewCollector, t0: float) -> Path:
             ax.plot(xs, zs, style, color="tab:blue" if label == "measured" else "gray",
                     label=label)  # fmt: skip
         color = "tab:red" if m.kind == "refusal" else "tab:green"
-        ax.set_title(f"{m.time_s - t0:.1f} s: {m.text}"[:48], fontsize=7, color=color)
+        title = textwrap.shorten(f"{m.time_s - t0:.1f} s: {m.text}", 90)
+        ax.set_title("\n".join(textwrap.wrap(title, 45)), fontsize=7, color=color)
         ax.set_xlim(-span, span)
         ax.set_ylim(span + arm.d1, -0.05)  # Z down, as on the vehicle
         ax.set_aspect("equal")
@@ -466,5 +481,12 @@ img {{ max-width: 100%; border: 1px solid #ddd; }}
 <h2>pictures</h2>{images}
 <h2>events</h2><table><tr><th>time (s)</th><th>kind</th><th>what</th></tr>{events}</table>
 <p>arm state over time: <code>{e(str(out / "arm_state.csv"))}</code></p>
+<script>
+// how many pictures the browser could show (checked by the tests in headless Chromium)
+window.addEventListener("load", () => {{
+  const shown = [...document.images].filter(i => i.complete && i.naturalWidth > 0).length;
+  document.body.dataset.shown = String(shown);
+}});
+</script>
 </body></html>
 """

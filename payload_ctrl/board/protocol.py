@@ -461,6 +461,19 @@ class BacaDecoder:
         """Bytes held waiting for the rest of a frame."""
         return len(self._buf)
 
+    @property
+    def wanted(self) -> int:
+        """Bytes that must still come before ``feed`` can complete or drop a frame (>= 1).
+
+        After a feed the held bytes are empty, a lone ``'b'``, or a candidate frame with a valid
+        size: feeding fewer bytes than this gives nothing, so a reader of many small chunks may
+        hold them until this many have come and feed them at once, with the same result.
+        """
+        buf = self._buf
+        if len(buf) < 2:
+            return 4 - len(buf)  # the shortest frame: 'b', size 1, id, checksum
+        return max(1, buf[1] + 3 - len(buf))
+
     def feed(self, data: bytes | bytearray | memoryview) -> list[Message | Rejected]:
         """Add received bytes; return the messages and rejections they complete, in order."""
         buf = self._buf

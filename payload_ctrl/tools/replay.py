@@ -46,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="replay the whole records of a log cut short (a power loss) instead of refusing it",
     )
+    parser.add_argument(
+        "--emulate-board",
+        action="store_true",
+        help="close the loop with the emulated board instead of the recorded one (no comparison)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
         "--jobs", type=int, default=0, help="parallel processes for a folder (0: one per CPU)"
@@ -75,7 +80,7 @@ def replay_one(
     stem: Path, args: argparse.Namespace, config: Config, *, progress: bool
 ) -> tuple[ReplayResult, str | None]:
     """Replay ``stem`` with the command line's options; the review's index page when ``--out``."""
-    options = ReplayOptions()
+    options = ReplayOptions(emulate_board=args.emulate_board)
     if args.allow_truncated:
         options.on_truncated = lambda error: None
     if args.targets:
@@ -133,7 +138,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines = []
     n = summary["divergences"]
     if summary["emulated_board"]:
-        lines.append("what-if: no recorded board, the emulated board stood in")
+        lines.append("what-if: the emulated board stood in for the recorded one (nothing compared)")
     elif n == 0:
         lines.append("same decisions as recorded")
     else:

@@ -13,7 +13,6 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import Decision
-from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
@@ -45,6 +44,7 @@ from payload_ctrl.board.protocol import (
 )
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
+from sitl_scripts.sim_flight import run_recorded
 
 PARK_TICKS = (512, 819, 205)
 MOVE = 47100
@@ -83,24 +83,7 @@ def record(tmp_path: Path, name: str = "flight") -> tuple[Path, list[Command]]:
     mav = MavlinkPlayer(iter(packets))
     live: list[Command] = []
     board = BoardPlayer(board_records(reports), on_sent=lambda t, c: live.append(c))
-    stem = tmp_path / name
-    clock = [packets[0][0]]
-    process = PayloadProcess(
-        default_config(),
-        None,
-        Endpoints("x", "y", stem),
-        clock=lambda: clock[0],
-        wall=lambda: clock[0],
-        transport=mav,
-        board=board,
-    )
-    now = clock[0]
-    while now < packets[-1][0] + 0.3:
-        mav.now = now
-        process.step(now)
-        now += 0.003
-        clock[0] = now
-    process.close()
+    stem = run_recorded(tmp_path / name, mav, board, T0, packets[-1][0] + 0.3 - T0, step_s=0.003)
     return stem, live
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 
 from payload_ctrl.app.recording import FROM_BOARD
+from payload_ctrl.app.replay import replay
 from payload_ctrl.board.protocol import MagnetOp, MagnetReport, StatusReport
+from payload_ctrl.config import default_config
 from sitl_scripts.ground_station import capture
 from tests.system.conftest import MakeSystem
 from tests.system.harness import magnet_ops
@@ -58,3 +60,14 @@ def test_the_capture_cycle_completes_with_the_magnet_on_then_off(make_system: Ma
     reported = [m.magnet for _, d, m in board if d == FROM_BOARD and isinstance(m, StatusReport)]
     assert MagnetReport.ON in reported
     assert reported[-1] is MagnetReport.OFF
+
+
+def test_the_recorded_capture_replays_with_the_same_decisions(make_system: MakeSystem):
+    system = make_system()
+    assert system.gcs is not None and capture(system.gcs, (0.10, 0.0, 0.28))
+    system.close()  # the controller flushes its recording as it stops
+    result = replay(system.stem, default_config())
+    assert result.first_divergence is None, result.first_divergence
+    assert result.board["recorded"] == result.board["reproduced"] == result.board["matched"] > 0
+    assert result.answers["matched"] == result.answers["recorded"] >= len(STEPS)
+    assert result.internal_errors == 0

@@ -14,6 +14,10 @@ $(STAMP): pyproject.toml
 	# MAVProxy, a real router the tests put between a ground station and the process. Headless
 	# it needs none of its GUI dependencies (vtk, opencv: hundreds of MB), hence --no-deps.
 	$(BIN)/python -m pip install --quiet --no-deps mavproxy==1.8.75 pynmeagps defusedxml
+	# Debian's Chromium: a test opens the replay's review page in it (skipped when it is missing)
+	command -v chromium >/dev/null || { command -v apt-get >/dev/null && \
+		apt-get update -qq && apt-get install -y -qq chromium >/dev/null; } || \
+		echo "chromium not installed: the review page's browser test will be skipped"
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -23,15 +23,17 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from payload_ctrl.core.events import ArmState, MagnetState
 from payload_ctrl.mavlink.logread import read_messages
 from payload_ctrl.tools.args import number, output_directory, vector3
 from sitl_scripts.ground_station import GroundStation, capture
 
-MAGNET_NAMES = ["OFF", "MAGNETISING", "ON", "DEMAGNETISING", "UNKNOWN"]
+MAGNET_NAMES = [m.name for m in MagnetState]
+ARM_STATE_NAMES = [a.name for a in ArmState]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -120,31 +122,59 @@ def run(args: argparse.Namespace, config_path: Path | None = None) -> int:
                 f"simulated vehicle routing 127.0.0.1:{gcs_port} <-> controller :{companion_port}"
             )
             gcs = GroundStation(f"udpout:127.0.0.1:{gcs_port}")
+            gcs_start_unix = time.time() - (time.monotonic() - gcs.start)
+            failure = ""
             try:
                 ok = capture(gcs, (target[0], target[1], target[2]))
             except TimeoutError as exc:
                 print(f"demo failed: {exc}", file=sys.stderr)
-                ok = False
+                ok, failure = False, str(exc)
+            if not ok and not failure:
+                failure = _first_refused(gcs.timeline)
     print(f"\ntimeline (s since the ground station started; {time.monotonic() - t0:.1f} s in all)")
     for e in gcs.timeline:
         detail = ", ".join(f"{k}={v}" for k, v in e.detail.items())
         print(f"{e.t_s:8.3f}  {e.what:<11} {detail}")
     plot = out / "demo.png"
-    plot_run(stem.with_suffix(".tlog"), plot)
+    plot_run(stem.with_suffix(".tlog"), plot, gcs.timeline, gcs_start_unix, ok, failure)
     print(f"\nrecording: {stem}.tlog, {stem}.board; plot: {plot}")
     print("capture cycle complete" if ok else "capture cycle FAILED")
     return 0 if ok else 1
 
 
-def plot_run(tlog: Path, png: Path) -> None:
-    """Joints, vehicle roll and pitch, and magnet state over time, from a recording."""
+def run_title(ok: bool, failure: str = "") -> str:
+    """The plot's title: a failed run says so, and why."""
+    if ok:
+        return "payload-ctrl demo: capture cycle complete"
+    return "payload-ctrl demo: capture cycle FAILED" + (f" - {failure}" if failure else "")
+
+
+def _first_refused(timeline: Sequence[Any]) -> str:
+    """The first step of the timeline that was not ACCEPTED, as ``name: RESULT``."""
+    for e in timeline:
+        if e.what == "ack" and e.detail.get("result") != "ACCEPTED":
+            return f"{e.detail.get('name')}: {e.detail.get('result')}"
+    return ""
+
+
+def plot_run(
+    tlog: Path,
+    png: Path,
+    timeline: Sequence[Any] = (),
+    start_unix_s: float | None = None,
+    ok: bool = True,
+    failure: str = "",
+) -> None:
+    """Joints (measured and goal), vehicle roll and pitch, magnet and arm state over the
+    timeline's time axis (s since the ground station started), each command a marker; a failed
+    run is titled as failed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     att_t, roll, pitch = [], [], []
-    arm_t, joints, magnet = [], [], []
+    arm_t, joints, goals, magnet, arm_state = [], [], [], [], []
     for rec in read_messages(tlog):
         if rec.name == "ATTITUDE" and rec.compid == 1:
             att_t.append(rec.time_s)
@@ -153,24 +183,43 @@ def plot_run(tlog: Path, png: Path) -> None:
         elif rec.name == "PAYLOAD_ARM_STATUS":
             arm_t.append(rec.time_s)
             joints.append([math.degrees(v) for v in rec.fields["joints"]])
+            goals.append([math.degrees(v) for v in rec.fields["joints_goal"]])
             magnet.append(rec.fields["magnet_state"])
+            arm_state.append(rec.fields["arm_state"])
     if not arm_t:
         return
-    t0 = min(arm_t[0], att_t[0] if att_t else arm_t[0])
-    fig, (ax_j, ax_a, ax_m) = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    for i in range(3):
-        ax_j.plot([t - t0 for t in arm_t], [q[i] for q in joints], label=f"J{i + 1}")
+    t0 = start_unix_s if start_unix_s is not None else min(arm_t[0], *att_t[:1])
+    fig, axes = plt.subplots(
+        4, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 2, 1.2, 1.2]}
+    )
+    ax_j, ax_a, ax_m, ax_s = axes
+    at = [t - t0 for t in arm_t]
+    for i, color in enumerate(("tab:blue", "tab:orange", "tab:green")):
+        ax_j.plot(at, [q[i] for q in joints], color=color, label=f"J{i + 1} measured")
+        ax_j.plot(at, [q[i] for q in goals], color=color, linestyle="--", linewidth=0.9,
+                  label=f"J{i + 1} goal")  # fmt: skip
     ax_j.set_ylabel("joint (deg)")
-    ax_j.legend(loc="upper right")
     ax_a.plot([t - t0 for t in att_t], roll, label="roll", linewidth=0.8)
     ax_a.plot([t - t0 for t in att_t], pitch, label="pitch", linewidth=0.8)
     ax_a.set_ylabel("vehicle (deg)")
-    ax_a.legend(loc="upper right")
-    ax_m.step([t - t0 for t in arm_t], magnet, where="post")
-    ax_m.set_yticks(range(len(MAGNET_NAMES)), MAGNET_NAMES)
+    ax_m.step(at, magnet, where="post")
+    ax_m.set_yticks(range(len(MAGNET_NAMES)), MAGNET_NAMES, fontsize=7)
     ax_m.set_ylabel("magnet")
-    ax_m.set_xlabel("time (s)")
-    fig.suptitle("payload-ctrl demo: capture cycle")
-    fig.tight_layout()
+    ax_s.step(at, arm_state, where="post", color="tab:purple")
+    ax_s.set_yticks(range(len(ARM_STATE_NAMES)), ARM_STATE_NAMES, fontsize=7)
+    ax_s.set_ylabel("arm")
+    ax_s.set_xlabel("time since the ground station started (s), as in the timeline")
+    commands = [e for e in timeline if e.what == "command"]
+    for k, e in enumerate(commands):
+        for ax in axes:
+            ax.axvline(e.t_s, color="gray", linestyle=":", linewidth=0.9)
+        # staggered in height: steps a few ms apart must not write over each other
+        ax_j.annotate(e.detail.get("name", ""), (e.t_s, 1.0), xycoords=("data", "axes fraction"),
+                      xytext=(2, 3 + 10 * (k % 3)), textcoords="offset points", fontsize=7,
+                      va="bottom", annotation_clip=False)  # fmt: skip
+    for ax in (ax_j, ax_a):
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    fig.suptitle(run_title(ok, failure), color="black" if ok else "tab:red")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     fig.savefig(png, dpi=100)
     plt.close(fig)

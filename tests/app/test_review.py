@@ -150,3 +150,19 @@ def test_a_folder_of_flights_gives_one_table_and_names_the_unreadable(
     assert verdicts == {"a": "same", "b": "same", "c": "unreadable"}
     assert "not a .tlog file" in next(r["error"] for r in table if r["verdict"] == "unreadable")
     assert (tmp_path / "out" / "a" / "index.html").is_file()
+
+
+def test_the_demo_plot_draws_a_recording_and_titles_a_failed_run_as_failed(
+    sim_flight: Path, tmp_path: Path
+):
+    from payload_ctrl.tools.demo import plot_run, run_title
+    from sitl_scripts.ground_station import Event
+
+    timeline = [Event(2.0, "command", {"name": "take control"}), Event(2.1, "ack", {})]
+    png = tmp_path / "demo.png"
+    plot_run(sim_flight.with_suffix(".tlog"), png, timeline, 1_700_000_000.0, False, "lift")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert (
+        run_title(False, "lift: FAILED") == "payload-ctrl demo: capture cycle FAILED - lift: FAILED"
+    )
+    assert "FAILED" not in run_title(True)

@@ -4,7 +4,8 @@ Each flight (every ``*.tlog`` under the folder, with its ``.board`` when there i
 by ``payload_ctrl.tools.replay.replay_one`` in a worker process, exactly as ``payload-ctrl replay
 STEM`` would; a flight that cannot be read is a row with its error, not the end of the batch.
 The table goes to stdout (or JSON lines with ``--json``) and, with ``--out DIR``, to
-``DIR/fleet.csv`` beside each flight's review in ``DIR/<flight>/``.
+``DIR/fleet.csv`` beside each flight's review in ``DIR/<flight>/`` (``sub_flight`` for
+``sub/flight``).
 """
 
 from __future__ import annotations
@@ -40,8 +41,9 @@ def flights(folder: Path) -> list[Path]:
     return sorted(p.with_suffix("") for p in folder.rglob("*.tlog"))
 
 
-def _row(stem: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """Replay one flight (in a worker process); its row of the table."""
+def _row(stem: Path, name: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Replay one flight (in a worker process); its row of the table (``name``: its review's
+    folder under ``--out``)."""
     import logging
 
     from payload_ctrl.tools.replay import replay_one
@@ -53,7 +55,7 @@ def _row(stem: Path, args: argparse.Namespace) -> dict[str, Any]:
         config = load_config(args.config)
         one = argparse.Namespace(**vars(args))
         if args.out:
-            one.out = str(Path(args.out) / stem.name)
+            one.out = str(Path(args.out) / name)
         result, _ = replay_one(stem, one, config, progress=False)
     except PayloadCtrlError as exc:
         row.update(verdict="unreadable", error=str(exc))
@@ -82,7 +84,8 @@ def replay_fleet(folder: Path, args: argparse.Namespace, config: Config) -> int:
         raise PayloadCtrlError(f"no .tlog under {folder}")
     jobs = args.jobs or os.cpu_count() or 1
     with ProcessPoolExecutor(max_workers=min(jobs, len(stems))) as pool:
-        rows = list(pool.map(_row, stems, [args] * len(stems)))
+        names = ["_".join(stem.relative_to(folder).parts) for stem in stems]
+        rows = list(pool.map(_row, stems, names, [args] * len(stems)))
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

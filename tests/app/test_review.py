@@ -166,3 +166,43 @@ def test_the_demo_plot_draws_a_recording_and_titles_a_failed_run_as_failed(
         run_title(False, "lift: FAILED") == "payload-ctrl demo: capture cycle FAILED - lift: FAILED"
     )
     assert "FAILED" not in run_title(True)
+
+
+def _stderr_of_replay(args: list[str], terminal: bool) -> str:
+    """Run ``payload-ctrl replay`` with its stderr on a pseudo-terminal (or a pipe)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import sys
+    import termios
+
+    command = [sys.executable, "-m", "payload_ctrl.cli", "replay", *args]
+    if not terminal:
+        return subprocess.run(
+            command, check=True, capture_output=True, text=True, timeout=120
+        ).stderr
+    master, slave = pty.openpty()
+    # a terminal of 100 x 30 (a fresh pty has no size, and a bar of width 0 shows nothing)
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=120)
+    os.close(master)
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_the_progress_bar_shows_on_a_terminal_only_and_not_with_quiet(sim_flight: Path):
+    shown = _stderr_of_replay([str(sim_flight)], terminal=True)
+    assert "flight" in shown and "%" in shown, shown
+    assert "%" not in _stderr_of_replay([str(sim_flight), "--quiet"], terminal=True)
+    assert "%" not in _stderr_of_replay([str(sim_flight)], terminal=False)

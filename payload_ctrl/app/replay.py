@@ -333,6 +333,8 @@ class BoardPlayer:
 
     def send(self, command: Command, now: float) -> bool:
         self.counters.commands_sent += 1
+        if self.on_bytes_out is not None:  # as the link: every byte written, for the recording
+            self.on_bytes_out(encode(command))
         self.on_sent(now, command)
         return True
 
@@ -407,7 +409,10 @@ class EmulatedBoardPort:
 
     def send(self, command: Command, now: float) -> bool:
         self.counters.commands_sent += 1
-        self.model.receive(encode(command), now)
+        frame = encode(command)
+        if self.on_bytes_out is not None:  # as the link: every byte written, for the recording
+            self.on_bytes_out(frame)
+        self.model.receive(frame, now)
         self.on_sent(now, command)
         return True
 
@@ -622,14 +627,15 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     emulated = opts.emulate_board or not board_log.is_file()
     listeners = opts.listeners
     notes: list[str] = []
+    truncated: Callable[[LogError], None] | None = None
     if opts.on_truncated is not None:
         on_truncated = opts.on_truncated
 
-        def truncated(error: LogError) -> None:
+        def note_truncated(error: LogError) -> None:
             notes.append(f"{error} - the records before it are replayed")
             on_truncated(error)
-    else:
-        truncated = None  # type: ignore[assignment]
+
+        truncated = note_truncated
 
     explainer = _Explainer()
     first: list[dict[str, Any]] = []

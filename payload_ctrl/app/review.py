@@ -289,8 +289,13 @@ def summary_facts(c: ReviewCollector, result: ReplayResult) -> dict[str, str]:
             f"re-sends, {result.board['recorded_pings']} pings"
         ),
     }
-    for note in result.notes:
-        facts.setdefault("note", note)
+    if result.divergences and not result.emulated_board:
+        facts["arm state shown"] = (
+            "as the recorded board reported it (the replayed decisions did not move it); "
+            "--emulate-board shows what they would have done"
+        )
+    if result.notes:
+        facts["notes"] = "; ".join(result.notes)
     return facts
 
 

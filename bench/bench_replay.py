@@ -6,13 +6,19 @@ The flights are recorded by the project's own process in simulated time
 (``sitl_scripts.sim_flight``: autopilot, ground station, emulated board); each replay runs in a
 fresh child process so its peak RSS (VmHWM) is its own.
 
-Run: ``.venv/bin/python bench/bench_replay.py [--minutes 60] [--short-minutes 6] [--keep DIR]``.
+The rate is measured on the short flight, replay and mavutil alternated over a few rounds, in
+CPU seconds of each (the machine is shared: wall times swing with its load), as the median of
+the ratios.
+
+Run: ``.venv/bin/python bench/bench_replay.py [--minutes 60] [--short-minutes 6] [--rounds 3]
+[--keep DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -37,13 +43,14 @@ def peak_rss_kb() -> int:
 def child(stem: Path) -> None:
     """Replay ``stem`` and print its figures as JSON (run in a fresh process)."""
     before = peak_rss_kb()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     result = replay(stem, default_config())
-    seconds = time.perf_counter() - t
+    seconds, cpu_seconds = time.perf_counter() - t, time.process_time() - cpu
     print(
         json.dumps(
             {
                 "seconds": seconds,
+                "cpu_seconds": cpu_seconds,
                 "tlog_messages": result.mavlink_inputs + result.own_packets,
                 "board_reports": result.board_reports,
                 "divergences": result.divergences,
@@ -67,13 +74,13 @@ def replay_in_child(stem: Path) -> dict[str, float]:
 
 
 def mavutil_rate(tlog: Path) -> tuple[int, float]:
-    """Messages and seconds for mavutil to read the whole .tlog (as mavlogdump does)."""
-    t = time.perf_counter()
+    """Messages and CPU seconds for mavutil to read the whole .tlog (as mavlogdump does)."""
+    cpu = time.process_time()
     log = mavutil.mavlink_connection(str(tlog))
     n = 0
     while log.recv_match() is not None:
         n += 1
-    return n, time.perf_counter() - t
+    return n, time.process_time() - cpu
 
 
 def flight(folder: Path, minutes: float) -> Path:
@@ -89,6 +96,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--short-minutes", type=float, default=6.0)
+    parser.add_argument("--rounds", type=int, default=3, help="alternated rate measurements")
     parser.add_argument("--keep", help="folder for the flights (kept; reused when there)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -100,19 +108,30 @@ def main() -> None:
     print("simulated flights: ATTITUDE 100 Hz, HEARTBEAT 1 Hz, a move every 20 s, emulated board")
     short = flight(folder, args.short_minutes)
     long = flight(folder, args.minutes)
-    s = replay_in_child(short)
+    # the rate: replay and mavutil of the short flight alternated, so both see the same load
+    # (the shared machine's speed drifts by 2x within minutes); the median of the ratios
+    ratios, rates, mav_rates = [], [], []
+    for _ in range(args.rounds):
+        s = replay_in_child(short)
+        n_mav, t_mav = mavutil_rate(short.with_suffix(".tlog"))
+        rates.append(s["tlog_messages"] / s["cpu_seconds"])
+        mav_rates.append(n_mav / t_mav)
+        ratios.append(rates[-1] / mav_rates[-1])
     r = replay_in_child(long)
-    n_mav, t_mav = mavutil_rate(long.with_suffix(".tlog"))
-    rate = r["tlog_messages"] / r["seconds"]
-    mav_rate = n_mav / t_mav
+    print(f"rate on {args.short_minutes:g} min ({s['tlog_messages']:.0f} .tlog messages,"
+          f" {s['board_reports']:.0f} board reports, {s['divergences']:.0f} divergences),"
+          f" {args.rounds} alternated rounds:")  # fmt: skip
+    print(f"  replay {statistics.median(rates):8.0f} messages/CPU s through the process   mavutil"
+          f" reading the same .tlog {statistics.median(mav_rates):8.0f} messages/CPU s   ratio"
+          f" {statistics.median(ratios):4.2f}x (rounds {', '.join(f'{x:.2f}' for x in ratios)};"
+          " goal >= 1.0x)")  # fmt: skip
     print(f"replay of {args.minutes:g} min ({long.with_suffix('.tlog').stat().st_size / 1e6:.1f} MB"
           f" .tlog, {r['tlog_messages']:.0f} messages, {r['board_reports']:.0f} board reports):"
-          f" {r['seconds']:.1f} s, {r['divergences']:.0f} divergences")  # fmt: skip
-    print(f"  rate {rate:8.0f} messages/s through the process   mavutil reading the same .tlog"
-          f" {mav_rate:8.0f} messages/s ({n_mav} in {t_mav:.1f} s)   ratio {rate / mav_rate:4.2f}x"
-          " (goal >= 1.0x)")  # fmt: skip
+          f" {r['seconds']:.1f} s ({r['cpu_seconds']:.1f} s of CPU), {r['divergences']:.0f}"
+          f" divergences, {r['tlog_messages'] / r['cpu_seconds']:.0f} messages/CPU s")  # fmt: skip
     hour = r["seconds"] * 3600.0 / r["flight_s"]
-    print(f"  one hour of flight replays in {hour:.1f} s (goal < 30 s)")
+    hour_cpu = r["cpu_seconds"] * 3600.0 / r["flight_s"]
+    print(f"  one hour of flight replays in {hour:.1f} s, {hour_cpu:.1f} s of CPU (goal < 30 s)")
     grow = r["rss_peak_kb"] - s["rss_peak_kb"]
     print(f"  peak RSS {s['rss_peak_kb'] / 1024:.1f} MB for {args.short_minutes:g} min,"
           f" {r['rss_peak_kb'] / 1024:.1f} MB for {args.minutes:g} min: {grow / 1024:+.1f} MB"

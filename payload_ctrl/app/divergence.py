@@ -20,6 +20,11 @@ from payload_ctrl.mavlink.ids import COMMAND_NAMES, MavResult
 
 WINDOW = 16
 """Decisions looked ahead on each side for the next agreement."""
+TICK_TOLERANCE = 1
+"""Servo ticks (0.29 degree) by which an arm command's goals and speeds may differ and still be
+the same decision: the replay wakes at the recorded times, the flight's loop a little after
+them, and a level-frame goal follows the predicted attitude, so a goal on the edge of a tick can
+round either way."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,7 +104,7 @@ class StreamDiff:
     def _settle(self, *, final: bool) -> None:
         rec, rep = self.recorded, self.reproduced
         while rec and rep:
-            if rec[0].key == rep[0].key:
+            if same(rec[0], rep[0]):
                 rec.popleft()
                 rep.popleft()
                 self.matched += 1
@@ -126,7 +131,7 @@ class StreamDiff:
         best: tuple[int, int] | None = None
         for a in range(min(len(rec), self._window)):
             for b in range(min(len(rep), self._window)):
-                if (a or b) and rec[a].key == rep[b].key:
+                if (a or b) and same(rec[a], rep[b]):
                     if best is None or a + b < sum(best):
                         best = (a, b)
                     break
@@ -140,6 +145,21 @@ class StreamDiff:
 
 
 # ---------------------------------------------------------------- decisions of each kind
+
+
+def same(a: Decision, b: Decision) -> bool:
+    """Whether two decisions are the same: equal keys, or arm commands whose goals and speeds
+    differ by at most ``TICK_TOLERANCE`` (magnet action and re-send alike)."""
+    if a.key == b.key:
+        return True
+    ka, kb = a.key, b.key
+    if not (isinstance(ka, tuple) and isinstance(kb, tuple) and ka[0] == kb[0] == "arm"):
+        return False
+    if ka[3:] != kb[3:]:
+        return False
+    pairs = zip((*ka[1], *ka[2]), (*kb[1], *kb[2]), strict=True)
+    return all(abs(x - y) <= TICK_TOLERANCE for x, y in pairs)
+
 
 _MAGNET_NAMES = {0: "KEEP", 1: "GRAB", 2: "RELEASE"}
 

@@ -59,7 +59,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, config: Config) -> int:
     """Replay and print the comparison; 0 the same, 1 different, 2 an unreadable log."""
-    logging.getLogger("payload_ctrl").setLevel(logging.WARNING)
+    # the replayed controller's own warnings are its decisions, in the summary; errors still show
+    logging.getLogger("payload_ctrl").setLevel(logging.ERROR)
     stem: Path = args.stem
     if stem.is_dir():
         from payload_ctrl.app.fleet import replay_fleet

@@ -110,6 +110,9 @@ def test_a_replay_makes_the_recorded_decisions_and_reads_direction_from_the_reco
     assert result.mavlink_inputs == 202  # the arm's own packets are outputs, not inputs
     assert result.own_ids == [(1, 50)]
     assert result.board_reports == 40
+    # the board never reports the move taken: the core re-sends it (same seq), and so does the
+    # replay, at the same moments
+    assert result.board["recorded_resends"] == result.board["reproduced_resends"] == 3
     assert result.answers["recorded"] == result.answers["matched"]
 
 
@@ -192,9 +195,10 @@ def test_pings_are_counted_not_compared_and_a_recorded_resend_is_named(tmp_path:
     assert with_ping.same and with_ping.board["recorded_pings"] == 1
     first = live[0]
     assert isinstance(first, ArmCommand)
-    _append_to_board(stem, T0 + 1.9, first)  # the same seq again: a re-send
+    _append_to_board(stem, T0 + 1.9, first)  # the same seq once more than the core re-sent it
     resent = replay(stem, default_config())
-    assert resent.board["recorded_resends"] == 1
+    assert resent.board["recorded_resends"] == with_ping.board["recorded_resends"] + 1
+    assert resent.board["reproduced_resends"] == with_ping.board["reproduced_resends"]
     d = resent.first_divergence
     assert d is not None and d["kind"] == "missing" and "(re-sent)" in d["recorded"]
 
@@ -294,3 +298,19 @@ def test_the_command_line_explains_the_first_difference(tmp_path: Path, capsys):
     assert main(["replay", str(stem), "--config", str(conf)]) == 1
     out = capsys.readouterr().out
     assert "difference" in out and "refused (WORK_REGION)" in out and "cause" in out
+
+
+def test_a_goal_a_tick_off_is_the_same_decision_two_ticks_are_not():
+    from payload_ctrl.app.divergence import StreamDiff, board_decision
+
+    def arm(goals: tuple[int, int, int], speeds: tuple[int, int, int]) -> Decision:
+        return board_decision(0.0, ArmCommand(1, goals, speeds, MagnetOp.KEEP), False)
+
+    seen: list[object] = []
+    diff = StreamDiff("board commands", seen.append)
+    diff.add_recorded(arm((496, 638, 795), (4, 42, 135)))
+    diff.add_reproduced(arm((495, 638, 795), (4, 43, 135)))  # rounding of a level-frame goal
+    diff.add_recorded(arm((500, 600, 700), (4, 42, 135)))
+    diff.add_reproduced(arm((502, 600, 700), (4, 42, 135)))
+    diff.finish()
+    assert diff.matched == 1 and diff.divergences == 1 and len(seen) == 1

@@ -25,8 +25,9 @@ import math
 from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import (
@@ -92,7 +93,16 @@ _CAUSE_SLACK_S = 0.002
 """A decision recorded this soon before its input's record (the stamps of one pass) still
 counts as caused by it."""
 
+_SAME_FLIGHT_S = 60.0
+"""A .board whose records lie further than this (s) outside the .tlog's time span is another
+flight's (the board may come up late, or be unplugged a while, in the same flight)."""
+
 TimedPacket = tuple[float, bytes]
+
+
+def _utc(unix_s: float) -> str:
+    """``2026-12-15 20:24:07 UTC``."""
+    return datetime.fromtimestamp(unix_s, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
 
 
 def header(packet: bytes) -> tuple[int, int, int]:
@@ -102,16 +112,35 @@ def header(packet: bytes) -> tuple[int, int, int]:
     return packet[5], packet[3], packet[4]
 
 
-def own_senders(records: Iterable[tuple[int, bytes]]) -> frozenset[tuple[int, int]]:
-    """(sysid, compid) pairs that were the arm in a log: who sent PAYLOAD_ARM_STATUS or the arm's
-    HEARTBEAT (its sysid changes when it latches the autopilot's)."""
+class TlogScan(NamedTuple):
+    """What a first pass over a .tlog tells: the arm's (sysid, compid) pairs and the time span."""
+
+    own: frozenset[tuple[int, int]]
+    first_s: float
+    last_s: float
+
+
+def scan_tlog(records: Iterable[tuple[int, bytes]]) -> TlogScan:
+    """The arm's ids (who sent PAYLOAD_ARM_STATUS or the arm's HEARTBEAT: its sysid changes
+    when it latches the autopilot's) and the first and last record times (Unix s)."""
     own: set[tuple[int, int]] = set()
-    for _, packet in records:
+    first_us = last_us = None
+    for time_us, packet in records:
+        if first_us is None:
+            first_us = time_us
+        last_us = time_us
         msg_id, sysid, compid = header(packet)
         arm = msg_id == MSG_ID_PAYLOAD_ARM_STATUS
         if arm or (msg_id == MSG_ID_HEARTBEAT and _is_arm_heartbeat(packet)):
             own.add((sysid, compid))
-    return frozenset(own)
+    if first_us is None or last_us is None:
+        return TlogScan(frozenset(own), math.nan, math.nan)
+    return TlogScan(frozenset(own), first_us / 1e6, last_us / 1e6)
+
+
+def own_senders(records: Iterable[tuple[int, bytes]]) -> frozenset[tuple[int, int]]:
+    """(sysid, compid) pairs that were the arm in a log (``scan_tlog``)."""
+    return scan_tlog(records).own
 
 
 def _is_arm_heartbeat(packet: bytes) -> bool:
@@ -243,6 +272,9 @@ class BoardPlayer:
     _more: bool = True
     _held: tuple[bytearray, bytearray] = field(default_factory=lambda: (bytearray(), bytearray()))
     _wanted: list[int] = field(default_factory=lambda: [4, 4])
+    first_us: int | None = None
+    last_us: int = 0
+    """Times (Unix us) of the first and the latest record read."""
     _last_time: float = -math.inf
 
     def _fill(self) -> None:
@@ -264,6 +296,9 @@ class BoardPlayer:
                 self._feed_held(math.inf)
                 return
             time_us, direction, data = rec
+            if self.first_us is None:
+                self.first_us = time_us
+            self.last_us = time_us
             if direction == FROM_BOARD:
                 self.bytes_from_board += len(data)
                 if on_bytes_in is not None:
@@ -623,7 +658,8 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     board_log = stem.with_suffix(".board")
     if not tlog.is_file():
         raise LogError(tlog, "no such file")
-    own = own_senders(iter_tlog(tlog, on_truncated=lambda e: None))
+    scan = scan_tlog(iter_tlog(tlog, on_truncated=lambda e: None))
+    own = scan.own
     emulated = opts.emulate_board or not board_log.is_file()
     listeners = opts.listeners
     notes: list[str] = []
@@ -738,6 +774,7 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
             on_sent=lambda t, c: command("reproduced", t, c),
         )
         start = min(mav.next_time, board.next_time)
+        _check_same_flight(board_log, board, scan)
     t0_box[0] = start
     if config.mavlink.compid not in {c for _, c in own} and own:
         notes.append(
@@ -845,6 +882,19 @@ def vars_of(counters: DecoderCounters) -> dict[str, int]:
         "bad_length": counters.bad_length,
         "bad_value": counters.bad_value,
     }
+
+
+def _check_same_flight(board_log: Path, board: BoardPlayer, scan: TlogScan) -> None:
+    """A .board whose first record lies outside the .tlog's time span is another flight's."""
+    if board.first_us is None or math.isnan(scan.first_s):
+        return
+    first = board.first_us / 1e6
+    if not scan.first_s - _SAME_FLIGHT_S <= first <= scan.last_s + _SAME_FLIGHT_S:
+        raise LogError(
+            board_log,
+            f"foreign: its first record ({_utc(first)}) is not within the .tlog's "
+            f"({_utc(scan.first_s)} to {_utc(scan.last_s)}): not the same flight",
+        )
 
 
 def _check_content(

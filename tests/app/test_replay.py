@@ -253,6 +253,15 @@ def _damage(stem: Path, case: str) -> Path:
         rec.close()
         os.replace(stem.with_name("foreign").with_suffix(".board"), board)
         return board
+    if case == "another flight's board":  # good records, two hours later
+        other = stem.with_name("later")
+        rec = Recorder(other)
+        _, reports = flight()
+        for t, report in reports:
+            rec.board(t + 7200.0, FROM_BOARD, encode(report))
+        rec.close()
+        os.replace(other.with_suffix(".board"), board)
+        return board
     raise AssertionError(case)
 
 
@@ -266,6 +275,7 @@ CASES = {
     "damaged tlog": "damaged",
     "damaged board": "damaged",
     "foreign board": "foreign",
+    "another flight's board": "not the same flight",
 }
 
 
@@ -276,7 +286,7 @@ def test_each_damaged_log_is_an_error_naming_the_file_and_what(tmp_path: Path, c
     with pytest.raises(LogError) as err:
         replay(stem, default_config())
     assert str(path) in str(err.value) and CASES[case] in str(err.value), str(err.value)
-    if case not in ("empty board", "empty tlog", "foreign board"):
+    if case not in ("empty board", "empty tlog", "foreign board", "another flight's board"):
         assert " at byte " in str(err.value)
     assert main(["replay", str(stem)]) == 2
     assert CASES[case] in capsys.readouterr().err

@@ -24,7 +24,7 @@ from typing import Any
 from payload_ctrl.app.recording import LogError
 from payload_ctrl.app.replay import ReplayOptions, ReplayResult, replay
 from payload_ctrl.config import Config
-from payload_ctrl.tools.args import recording_stem
+from payload_ctrl.tools.args import number, output_directory, readable_file, recording_stem
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,10 +35,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="recording path without suffix (STEM.tlog, STEM.board), or a folder of them",
     )
     parser.add_argument("--json", action="store_true", help="one JSON summary on stdout")
-    parser.add_argument("--out", metavar="DIR", help="write the review (CSV, plots, HTML) here")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        type=output_directory,
+        help="write the review (CSV, plots, HTML) here",
+    )
     parser.add_argument(
         "--targets",
         metavar="FILE",
+        type=readable_file,
         help="CSV or JSON of time_s, x, y, z, frame (and magnet): moves a ground station sends",
     )
     parser.add_argument(
@@ -53,8 +59,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
-        "--jobs", type=int, default=0, help="parallel processes for a folder (0: one per CPU)"
+        "--jobs",
+        type=_jobs,
+        default=0,
+        help="parallel processes for a folder (0: one per CPU)",
     )
+
+
+def _jobs(text: str) -> int:
+    """0 (one per CPU) or a number of worker processes."""
+    value = number(0, 256)(text)
+    if value != int(value):
+        raise argparse.ArgumentTypeError(f"{text} is not a whole number")
+    return int(value)
 
 
 def run(args: argparse.Namespace, config: Config) -> int:

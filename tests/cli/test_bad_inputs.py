@@ -34,7 +34,10 @@ def files(tmp_path: Path) -> dict[str, str]:
     a_dir.mkdir()
     a_file = tmp_path / "a-file"
     a_file.write_text("")
+    rec = tmp_path / "rec"
+    rec.with_suffix(".tlog").write_bytes(b"")
     return {
+        "REC": str(rec),
         "BAD_TOML": str(bad_toml),
         "BAD_URL": str(bad_url),
         "BAD_BOARD": str(bad_board),
@@ -105,6 +108,10 @@ CASES: list[tuple[str, str]] = [
     # replay
     ("replay /nonexistent/rec", "argument stem: no recording at /nonexistent/rec.tlog"),
     ("replay", "the following arguments are required: stem"),
+    ("replay {REC} --jobs -1", "argument --jobs: -1 is outside"),
+    ("replay {REC} --jobs 1.5", "argument --jobs: 1.5 is not a whole number"),
+    ("replay {REC} --targets /nonexistent.csv", "argument --targets: no file"),
+    ("replay {REC} --out /proc/nope", "argument --out: cannot make a directory in /proc"),
     # config
     ("config --dump --config /nonexistent.toml", "argument --config: no file"),
     ("config --dump --config {BAD_TOML}", "control.tilt_limit_deg"),

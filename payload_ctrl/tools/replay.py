@@ -77,7 +77,16 @@ def _jobs(text: str) -> int:
 def run(args: argparse.Namespace, config: Config) -> int:
     """Replay and print the comparison; 0 the same, 1 different, 2 an unreadable log."""
     # the replayed controller's own warnings are its decisions, in the summary; errors still show
-    logging.getLogger("payload_ctrl").setLevel(logging.ERROR)
+    logger = logging.getLogger("payload_ctrl")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        return _run(args, config)
+    finally:
+        logger.setLevel(level)
+
+
+def _run(args: argparse.Namespace, config: Config) -> int:
     stem: Path = args.stem
     if stem.is_dir():
         from payload_ctrl.app.fleet import replay_fleet

@@ -324,3 +324,13 @@ def test_a_goal_a_tick_off_is_the_same_decision_two_ticks_are_not():
     diff.add_reproduced(arm((502, 600, 700), (4, 42, 135)))
     diff.finish()
     assert diff.matched == 1 and diff.divergences == 1 and len(seen) == 1
+
+
+def test_the_command_line_leaves_the_logging_as_it_found_it(tmp_path: Path):
+    import logging
+
+    stem, _ = record(tmp_path)
+    logger = logging.getLogger("payload_ctrl")
+    before = logger.level
+    assert main(["replay", str(stem), "--quiet"]) == 0
+    assert logger.level == before

@@ -16,8 +16,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.players import EmulatedBoardPort, MavlinkPlayer
 from payload_ctrl.app.process import BoardPort, Endpoints, PayloadProcess
-from payload_ctrl.app.replay import STEP_S, EmulatedBoardPort, MavlinkPlayer
+from payload_ctrl.app.replay import STEP_S
 from payload_ctrl.config import Config, default_config
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL, MAV_CMD_PAYLOAD_MOVE

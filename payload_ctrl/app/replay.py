@@ -1,6 +1,6 @@
 """Log replay: a recorded flight fed through the unchanged process, offline and in simulated time.
 
-The players stand where the live transports stand (``MavlinkPort``, ``BoardPort``): what other
+The players (``payload_ctrl.app.players``) stand where the live links stand: what other
 systems sent (the .tlog's packets from anyone but the arm) and what the board sent (the .board
 log's FROM_BOARD bytes) come back at their recorded times; what the process sends is compared,
 as it comes, with what the recorded process sent (``payload_ctrl.app.divergence``). Time advances
@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import (
@@ -38,27 +38,25 @@ from payload_ctrl.app.divergence import (
     board_decision,
     result_text,
 )
+from payload_ctrl.app.players import (
+    BoardPlayer,
+    EmulatedBoardPort,
+    MavlinkPlayer,
+    TimedPacket,
+    TlogScan,
+    header,
+    scan_tlog,
+)
 from payload_ctrl.app.process import MAX_WAIT_S, SNAPSHOT_PERIOD_S, Endpoints, PayloadProcess
 from payload_ctrl.app.recording import (
-    FROM_BOARD,
-    TO_BOARD,
-    BoardRecord,
     LogError,
     iter_board_log,
     iter_tlog,
 )
-from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import (
-    COMMAND_IDS,
-    REPORT_IDS,
-    BacaDecoder,
     Command,
     DecoderCounters,
     Ping,
-    Rejected,
-    Report,
-    StatusReport,
-    encode,
 )
 from payload_ctrl.config import Config
 from payload_ctrl.core.controller import Controller
@@ -76,10 +74,6 @@ from payload_ctrl.core.events import (
     TargetUpdate,
 )
 from payload_ctrl.mavlink.ids import (
-    MAV_AUTOPILOT_INVALID,
-    MAV_TYPE_GRIPPER,
-    MSG_ID_HEARTBEAT,
-    MSG_ID_PAYLOAD_ARM_STATUS,
     MavResult,
 )
 
@@ -97,60 +91,10 @@ _SAME_FLIGHT_S = 60.0
 """A .board whose records lie further than this (s) outside the .tlog's time span is another
 flight's (the board may come up late, or be unplugged a while, in the same flight)."""
 
-TimedPacket = tuple[float, bytes]
-
 
 def _utc(unix_s: float) -> str:
     """``2026-12-15 20:24:07 UTC``."""
     return datetime.fromtimestamp(unix_s, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
-
-
-def header(packet: bytes) -> tuple[int, int, int]:
-    """(message id, sender's sysid, sender's compid) of a MAVLink 1 or 2 packet."""
-    if packet[0] == 0xFD:
-        return packet[7] | packet[8] << 8 | packet[9] << 16, packet[5], packet[6]
-    return packet[5], packet[3], packet[4]
-
-
-class TlogScan(NamedTuple):
-    """What a first pass over a .tlog tells: the arm's (sysid, compid) pairs and the time span."""
-
-    own: frozenset[tuple[int, int]]
-    first_s: float
-    last_s: float
-
-
-def scan_tlog(records: Iterable[tuple[int, bytes]]) -> TlogScan:
-    """The arm's ids (who sent PAYLOAD_ARM_STATUS or the arm's HEARTBEAT: its sysid changes
-    when it latches the autopilot's) and the first and last record times (Unix s)."""
-    own: set[tuple[int, int]] = set()
-    first_us = last_us = None
-    for time_us, packet in records:
-        if first_us is None:
-            first_us = time_us
-        last_us = time_us
-        msg_id, sysid, compid = header(packet)
-        arm = msg_id == MSG_ID_PAYLOAD_ARM_STATUS
-        if arm or (msg_id == MSG_ID_HEARTBEAT and _is_arm_heartbeat(packet)):
-            own.add((sysid, compid))
-    if first_us is None or last_us is None:
-        return TlogScan(frozenset(own), math.nan, math.nan)
-    return TlogScan(frozenset(own), first_us / 1e6, last_us / 1e6)
-
-
-def own_senders(records: Iterable[tuple[int, bytes]]) -> frozenset[tuple[int, int]]:
-    """(sysid, compid) pairs that were the arm in a log (``scan_tlog``)."""
-    return scan_tlog(records).own
-
-
-def _is_arm_heartbeat(packet: bytes) -> bool:
-    """HEARTBEAT of type MAV_TYPE_GRIPPER from MAV_AUTOPILOT_INVALID (payload: custom_mode u32,
-    type, autopilot, ...)."""
-    start = 10 if packet[0] == 0xFD else 6
-    payload = packet[start : len(packet) - 2]
-    return (
-        len(payload) >= 6 and payload[4] == MAV_TYPE_GRIPPER and payload[5] == MAV_AUTOPILOT_INVALID
-    )
 
 
 # ---------------------------------------------------------------- what a replay tells
@@ -188,271 +132,6 @@ class _ObservedController(Controller):
         outputs = super().step(now, event)
         self._hear(now, event, outputs)
         return outputs
-
-
-# ---------------------------------------------------------------- the players
-
-
-@dataclass
-class MavlinkPlayer:
-    """The .tlog's packets by time: the arm's own go to ``on_own`` (recorded outputs), the
-    others come back from ``recv`` as inputs when due; what the process sends goes to ``on_sent``.
-    """
-
-    packets: Iterator[TimedPacket]
-    own: frozenset[tuple[int, int]] = frozenset()
-    on_own: Callable[[float, bytes], None] = lambda t, p: None
-    on_sent: Callable[[float, bytes], None] = lambda t, p: None
-    now: float = -math.inf
-    is_datagram: bool = True
-    inputs: int = 0
-    own_packets: int = 0
-    bytes_read: int = 0
-    recent_inputs: deque[TimedPacket] = field(default_factory=lambda: deque(maxlen=8))
-    _head: TimedPacket | None = None
-
-    def __post_init__(self) -> None:
-        self._advance()
-
-    def _advance(self) -> None:
-        self._head = next(self.packets, None)
-
-    def fileno(self) -> int | None:
-        return None
-
-    def recv(self) -> bytes:
-        own = self.own
-        while (head := self._head) is not None and head[0] <= self.now:
-            self._advance()
-            t, packet = head
-            self.bytes_read += len(packet) + 8
-            if own and header(packet)[1:] in own:
-                self.own_packets += 1
-                self.on_own(t, packet)
-                continue
-            self.inputs += 1
-            self.recent_inputs.append(head)
-            return packet
-        return b""
-
-    def send(self, packet: bytes) -> None:
-        self.on_sent(self.now, packet)
-
-    def close(self) -> None:
-        """Nothing to close."""
-
-    @property
-    def next_time(self) -> float:
-        return self._head[0] if self._head is not None else math.inf
-
-
-@dataclass
-class BoardPlayer:
-    """The .board log by time: FROM_BOARD bytes decode into the reports ``poll`` hands out when
-    due, TO_BOARD bytes into the recorded commands (``on_recorded``); ``send`` hands the
-    reproduced ones to ``on_sent`` (the same seq may come more than once: the core's re-sends).
-
-    The records are decoded a little ahead (up to the next whole report, from the first
-    ``next_time`` or ``poll`` on), so a loop need only wake when a report falls due, not at every
-    chunk of bytes the UART gave; ``on_bytes_in`` and ``on_recorded`` are told at that decoding.
-    """
-
-    records: Iterator[BoardRecord]
-    on_recorded: Callable[[float, Command], None] = lambda t, c: None
-    on_sent: Callable[[float, Command], None] = lambda t, c: None
-    on_bytes_in: Callable[[bytes], None] | None = None
-    on_bytes_out: Callable[[bytes], None] | None = None
-    counters: LinkCounters = field(default_factory=LinkCounters)
-    from_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(REPORT_IDS))
-    to_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(COMMAND_IDS))
-    reports: int = 0
-    bytes_from_board: int = 0
-    rejected_commands: int = 0
-    _due: deque[tuple[float, Report]] = field(default_factory=deque)
-    _more: bool = True
-    _held: tuple[bytearray, bytearray] = field(default_factory=lambda: (bytearray(), bytearray()))
-    _wanted: list[int] = field(default_factory=lambda: [4, 4])
-    first_us: int | None = None
-    last_us: int = 0
-    """Times (Unix us) of the first and the latest record read."""
-    _last_time: float = -math.inf
-
-    def _fill(self) -> None:
-        """Decode records until a report is waiting (or the log has ended).
-
-        A direction's bytes are held until its decoder can make progress (``wanted``): most UART
-        chunks are a byte or two, and feeding them one by one gives the same frames, each at
-        the time of the record that completed it, only slower.
-        """
-        due = self._due
-        held_to, held_from = self._held
-        wanted = self._wanted
-        records = self.records
-        on_bytes_in = self.on_bytes_in
-        while not due:
-            rec = next(records, None)
-            if rec is None:
-                self._more = False
-                self._feed_held(math.inf)
-                return
-            time_us, direction, data = rec
-            if self.first_us is None:
-                self.first_us = time_us
-            self.last_us = time_us
-            if direction == FROM_BOARD:
-                self.bytes_from_board += len(data)
-                if on_bytes_in is not None:
-                    on_bytes_in(data)
-                held_from += data
-                if len(held_from) >= wanted[FROM_BOARD]:
-                    self._feed(FROM_BOARD, time_us / 1e6)
-            else:
-                held_to += data
-                if len(held_to) >= wanted[TO_BOARD]:
-                    self._feed(TO_BOARD, time_us / 1e6)
-
-    def _feed_held(self, _t: float) -> None:
-        """Feed what is still held (the log has ended); nothing is left uncounted."""
-        last = self._last_time
-        for d in (TO_BOARD, FROM_BOARD):
-            if self._held[d]:
-                self._feed(d, last)
-
-    def _feed(self, direction: int, t: float) -> None:
-        self._last_time = t
-        data = bytes(self._held[direction])
-        self._held[direction].clear()
-        if direction == FROM_BOARD:
-            decoder = self.from_board
-            for item in decoder.feed(data):
-                if not isinstance(item, Rejected):  # a rejection is counted (``drops``)
-                    self._due.append((t, item))  # type: ignore[arg-type]
-        else:
-            decoder = self.to_board
-            for item in decoder.feed(data):
-                if isinstance(item, Rejected):
-                    self.rejected_commands += 1
-                else:
-                    self.on_recorded(t, item)  # type: ignore[arg-type]
-        self._wanted[direction] = decoder.wanted
-
-    @property
-    def drops(self) -> DecoderCounters:
-        return self.from_board.counters
-
-    def fileno(self) -> int | None:
-        return None
-
-    def next_deadline(self, now: float) -> float:
-        return self.next_time
-
-    def wants_write(self) -> bool:
-        return False
-
-    def poll(self, now: float) -> list[Report]:
-        out: list[Report] = []
-        due = self._due
-        if not due and self._more:
-            self._fill()
-        while due and due[0][0] <= now:
-            report = due.popleft()[1]
-            self.reports += 1
-            if isinstance(report, StatusReport):
-                self.counters.statuses += 1
-            else:
-                self.counters.refusals += 1
-            out.append(report)
-            if not due and self._more:
-                self._fill()
-        return out
-
-    def send(self, command: Command, now: float) -> bool:
-        self.counters.commands_sent += 1
-        if self.on_bytes_out is not None:  # as the link: every byte written, for the recording
-            self.on_bytes_out(encode(command))
-        self.on_sent(now, command)
-        return True
-
-    def close(self) -> None:
-        """Nothing to close."""
-
-    def finish(self) -> None:
-        """Read the rest of the log (recorded commands after the last report)."""
-        while self._more or self._due:
-            self._due.clear()
-            self._fill()
-
-    @property
-    def next_time(self) -> float:
-        """When the next report falls due (decoding on first use: hooks are set by then)."""
-        if not self._due and self._more:
-            self._fill()
-        return self._due[0][0] if self._due else math.inf
-
-
-@dataclass
-class EmulatedBoardPort:
-    """The emulated board (firmware, servos, magnet) in simulated time, for logs without a .board:
-    commands go to it as bytes, its STATUS comes back as reports."""
-
-    on_sent: Callable[[float, Command], None] = lambda t, c: None
-    on_bytes_in: Callable[[bytes], None] | None = None
-    on_bytes_out: Callable[[bytes], None] | None = None
-    counters: LinkCounters = field(default_factory=LinkCounters)
-    decoder: BacaDecoder = field(default_factory=lambda: BacaDecoder(REPORT_IDS))
-    reports: int = 0
-    model: Any = None
-    _started: bool = False
-
-    def __post_init__(self) -> None:
-        if self.model is None:
-            from mcu_emulator.board import BoardModel
-            from mcu_emulator.firmware import FirmwareConfig
-
-            config = FirmwareConfig.for_arm()
-            self.model = BoardModel(config=config, start_ticks=config.park_ticks)
-
-    @property
-    def drops(self) -> DecoderCounters:
-        return self.decoder.counters
-
-    def fileno(self) -> int | None:
-        return None
-
-    def next_deadline(self, now: float) -> float:
-        return float(self.model.next_deadline()) if self._started else now
-
-    def wants_write(self) -> bool:
-        return False
-
-    def poll(self, now: float) -> list[Report]:
-        if not self._started:
-            self._started = True
-            self.model.firmware.boot(now)
-        data = self.model.advance(now)
-        if data and self.on_bytes_in is not None:
-            self.on_bytes_in(data)
-        out: list[Report] = []
-        for item in self.decoder.feed(data):
-            if isinstance(item, StatusReport):
-                self.counters.statuses += 1
-                out.append(item)
-            elif not isinstance(item, Rejected):
-                out.append(item)  # type: ignore[arg-type]
-        self.reports += len(out)
-        return out
-
-    def send(self, command: Command, now: float) -> bool:
-        self.counters.commands_sent += 1
-        frame = encode(command)
-        if self.on_bytes_out is not None:  # as the link: every byte written, for the recording
-            self.on_bytes_out(frame)
-        self.model.receive(frame, now)
-        self.on_sent(now, command)
-        return True
-
-    def close(self) -> None:
-        """Nothing to close."""
 
 
 # ---------------------------------------------------------------- the result

@@ -13,6 +13,7 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import Decision
+from payload_ctrl.app.players import BoardPlayer, MavlinkPlayer, own_senders
 from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
@@ -22,14 +23,7 @@ from payload_ctrl.app.recording import (
     iter_board_log,
     read_board_log,
 )
-from payload_ctrl.app.replay import (
-    BoardPlayer,
-    MavlinkPlayer,
-    ReplayListener,
-    ReplayOptions,
-    own_senders,
-    replay,
-)
+from payload_ctrl.app.replay import ReplayListener, ReplayOptions, replay
 from payload_ctrl.board.protocol import (
     ArmCommand,
     Command,

@@ -1,0 +1,146 @@
+"""Replay figures: the rate of a replay through the whole process against mavutil reading the
+same .tlog in the same run, the time of a one-hour flight at 100 Hz attitude, and the replay's
+peak memory on a short and on a long flight (flat: the same).
+
+The flights are recorded by the project's own process in simulated time
+(``sitl_scripts.sim_flight``: autopilot, ground station, emulated board); each replay runs in a
+fresh child process so its peak RSS (VmHWM) is its own.
+
+The rate is measured on the short flight, replay and mavutil alternated over a few rounds, in
+CPU seconds of each (the machine is shared: wall times swing with its load), as the median of
+the ratios.
+
+Run: ``.venv/bin/python bench/bench_replay.py [--minutes 60] [--short-minutes 6] [--rounds 3]
+[--keep DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from payload_ctrl.app.replay import replay
+from payload_ctrl.config import default_config
+from sitl_scripts.sim_flight import record_flight
+
+
+def peak_rss_kb() -> int:
+    """This process's peak resident set (kB)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+    return 0
+
+
+def child(stem: Path) -> None:
+    """Replay ``stem`` and print its figures as JSON (run in a fresh process)."""
+    before = peak_rss_kb()
+    t, cpu = time.perf_counter(), time.process_time()
+    result = replay(stem, default_config())
+    seconds, cpu_seconds = time.perf_counter() - t, time.process_time() - cpu
+    print(
+        json.dumps(
+            {
+                "seconds": seconds,
+                "cpu_seconds": cpu_seconds,
+                "tlog_messages": result.mavlink_inputs + result.own_packets,
+                "board_reports": result.board_reports,
+                "divergences": result.divergences,
+                "flight_s": result.duration_s,
+                "rss_before_kb": before,
+                "rss_peak_kb": peak_rss_kb(),
+            }
+        )
+    )
+
+
+def replay_in_child(stem: Path) -> dict[str, float]:
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(stem)],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    figures: dict[str, float] = json.loads(out)
+    return figures
+
+
+def mavutil_rate(tlog: Path) -> tuple[int, float]:
+    """Messages and CPU seconds for mavutil to read the whole .tlog (as mavlogdump does)."""
+    cpu = time.process_time()
+    log = mavutil.mavlink_connection(str(tlog))
+    n = 0
+    while log.recv_match() is not None:
+        n += 1
+    return n, time.process_time() - cpu
+
+
+def flight(folder: Path, minutes: float) -> Path:
+    stem = folder / f"flight-{minutes:g}min"
+    if not stem.with_suffix(".tlog").is_file():
+        t = time.perf_counter()
+        record_flight(stem, minutes * 60.0)
+        print(f"  recorded {stem.name} in {time.perf_counter() - t:.1f} s", flush=True)
+    return stem
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--minutes", type=float, default=60.0)
+    parser.add_argument("--short-minutes", type=float, default=6.0)
+    parser.add_argument("--rounds", type=int, default=3, help="alternated rate measurements")
+    parser.add_argument("--keep", help="folder for the flights (kept; reused when there)")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(Path(args.child))
+        return
+    folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-replay-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    print("simulated flights: ATTITUDE 100 Hz, HEARTBEAT 1 Hz, a move every 20 s, emulated board")
+    short = flight(folder, args.short_minutes)
+    long = flight(folder, args.minutes)
+    # the rate: replay and mavutil of the short flight alternated, so both see the same load
+    # (the shared machine's speed drifts by 2x within minutes); the median of the ratios
+    ratios, rates, mav_rates = [], [], []
+    for _ in range(args.rounds):
+        s = replay_in_child(short)
+        n_mav, t_mav = mavutil_rate(short.with_suffix(".tlog"))
+        rates.append(s["tlog_messages"] / s["cpu_seconds"])
+        mav_rates.append(n_mav / t_mav)
+        ratios.append(rates[-1] / mav_rates[-1])
+    r = replay_in_child(long)
+    print(f"rate on {args.short_minutes:g} min ({s['tlog_messages']:.0f} .tlog messages,"
+          f" {s['board_reports']:.0f} board reports, {s['divergences']:.0f} divergences),"
+          f" {args.rounds} alternated rounds:")  # fmt: skip
+    print(f"  replay {statistics.median(rates):8.0f} messages/CPU s through the process   mavutil"
+          f" reading the same .tlog {statistics.median(mav_rates):8.0f} messages/CPU s   ratio"
+          f" {statistics.median(ratios):4.2f}x (rounds {', '.join(f'{x:.2f}' for x in ratios)};"
+          " goal >= 1.0x)")  # fmt: skip
+    print(f"replay of {args.minutes:g} min ({long.with_suffix('.tlog').stat().st_size / 1e6:.1f} MB"
+          f" .tlog, {r['tlog_messages']:.0f} messages, {r['board_reports']:.0f} board reports):"
+          f" {r['seconds']:.1f} s ({r['cpu_seconds']:.1f} s of CPU), {r['divergences']:.0f}"
+          f" divergences, {r['tlog_messages'] / r['cpu_seconds']:.0f} messages/CPU s")  # fmt: skip
+    hour = r["seconds"] * 3600.0 / r["flight_s"]
+    hour_cpu = r["cpu_seconds"] * 3600.0 / r["flight_s"]
+    print(f"  one hour of flight replays in {hour:.1f} s, {hour_cpu:.1f} s of CPU (goal < 30 s)")
+    grow = r["rss_peak_kb"] - s["rss_peak_kb"]
+    print(f"  peak RSS {s['rss_peak_kb'] / 1024:.1f} MB for {args.short_minutes:g} min,"
+          f" {r['rss_peak_kb'] / 1024:.1f} MB for {args.minutes:g} min: {grow / 1024:+.1f} MB"
+          f" for {args.minutes / args.short_minutes:.0f}x the flight (goal: flat)")  # fmt: skip
+    if not args.keep:
+        for p in folder.iterdir():
+            p.unlink()
+        folder.rmdir()
+
+
+if __name__ == "__main__":
+    main()

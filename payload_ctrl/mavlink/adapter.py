@@ -29,6 +29,7 @@ from payload_ctrl.estimation.angles import quaternion_to_euler
 from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, read_datagram
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
+    AutopilotVersionOut,
     CommandAckOut,
     CommandAckSeen,
     CommandEnvelope,
@@ -41,6 +42,7 @@ from payload_ctrl.mavlink.messages import (
     MavlinkOut,
     NamedValueFloatOut,
     NamedValueIntOut,
+    ParamErrorOut,
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
@@ -218,6 +220,8 @@ class MavlinkCodec:
             CommandAckOut: self._encode_command_ack,
             CommandLongOut: self._encode_command_long,
             ParamValueOut: self._encode_param_value,
+            ParamErrorOut: self._encode_param_error,
+            AutopilotVersionOut: self._encode_autopilot_version,
             StatusTextOut: self._encode_statustext,
             ArmStatusOut: self._encode_arm_status,
             NamedValueIntOut: self._encode_named_int,
@@ -407,8 +411,21 @@ class MavlinkCodec:
             _ascii(out.name, 16), out.value, out.param_type, out.count, out.index
         )
 
+    def _encode_param_error(self, out: ParamErrorOut) -> Any:
+        return self._mav.param_error_encode(
+            out.target.sysid, out.target.compid, _ascii(out.name, 16), out.index, out.error
+        )
+
+    def _encode_autopilot_version(self, out: AutopilotVersionOut) -> Any:
+        zeros8 = (0,) * 8
+        return self._mav.autopilot_version_encode(
+            out.capabilities, out.flight_sw_version, 0, 0, 0, zeros8, zeros8, zeros8, 0, 0, 0
+        )
+
     def _encode_statustext(self, out: StatusTextOut) -> Any:
-        return self._mav.statustext_encode(out.severity, _ascii(out.text, 50))
+        return self._mav.statustext_encode(
+            out.severity, _ascii(out.text, 50), out.text_id, out.chunk_seq
+        )
 
     def _encode_arm_status(self, out: ArmStatusOut) -> Any:
         return self._mav.payload_arm_status_encode(

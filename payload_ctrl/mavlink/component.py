@@ -9,14 +9,19 @@ for the codec to encode. What it does (docs/mavlink.md has the user's view):
 - identity: HEARTBEAT at ``heartbeat_period_s`` (type GRIPPER 48, autopilot INVALID 8,
   system_status from the arm state); the system id latched to the autopilot's when exactly one
   autopilot is heard within ``latch_window_s``, else the configured one;
-- the COMMAND protocol: IN_PROGRESS with progress, then ACCEPTED / FAILED; a retry
-  (``confirmation`` > 0, same parameters) is answered again, never run twice; the same command
-  from the same sender while it runs gets TEMPORARILY_REJECTED; bad parameters DENIED with a
-  STATUSTEXT; unknown commands UNSUPPORTED; other components' commands left alone;
-- who is in control (gimbal protocol v2 pattern): motion from anyone but the controller gets
-  result 10 (MAV_RESULT_NOT_IN_CONTROL);
+- the COMMAND protocol: IN_PROGRESS with progress, then ACCEPTED / FAILED (DO_GRIPPER: only the
+  final answer by default, ``gripper_ack``); a retry (``confirmation`` > 0, same parameters) or
+  a repeat of the running command from its sender (a retransmission, whatever its
+  confirmation) is answered as that command, never run twice; a different command of the same
+  kind from the same sender while it runs gets TEMPORARILY_REJECTED; bad parameters DENIED
+  with a STATUSTEXT; unknown commands UNSUPPORTED; other components' commands left alone;
+- who is in control (gimbal protocol v2 pattern): motion from anyone but the controller is
+  refused, DENIED on the wire with the reason NOT_IN_CONTROL in ``result_param2`` (MAVSDK 4.1
+  and pymavlink 2.4.50 do not know MAV_RESULT_NOT_IN_CONTROL);
 - status (the dialect's message and a standard mirror, paced by MAV_CMD_SET_MESSAGE_INTERVAL),
-  STATUSTEXT rate-limited, the PARAM protocol against a :class:`ParamStore`;
+  STATUSTEXT rate-limited (long texts in MAVLink 2 chunks), the PARAM protocol against a
+  :class:`ParamStore` with the integer encoding of the vehicle's autopilot, AUTOPILOT_VERSION
+  saying which;
 - asking our autopilot for ATTITUDE and LOCAL_POSITION_NED streams.
 """
 
@@ -51,6 +56,7 @@ from payload_ctrl.mavlink.ids import (
     COMMAND_NAMES,
     DEFAULT_COMPID,
     FRAME_BY_NUMBER,
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_DO_GRIPPER,
     MAV_CMD_PAYLOAD_CONTROL,
@@ -60,9 +66,14 @@ from payload_ctrl.mavlink.ids import (
     MAV_CMD_PAYLOAD_STOP,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_COMP_ID_ALL,
+    MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+    MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+    MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     MAV_TYPE_GCS,
     MAV_TYPE_GRIPPER,
     MIRROR_IDS,
+    MSG_ID_AUTOPILOT_VERSION,
     MSG_ID_DEBUG_VECT,
     MSG_ID_HEARTBEAT,
     MSG_ID_NAMED_VALUE_FLOAT,
@@ -73,6 +84,7 @@ from payload_ctrl.mavlink.ids import (
 )
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
+    AutopilotVersionOut,
     CommandAckOut,
     CommandAckSeen,
     CommandEnvelope,
@@ -93,7 +105,7 @@ from payload_ctrl.mavlink.messages import (
     TargetReceived,
 )
 from payload_ctrl.mavlink.params_iface import ParamStore
-from payload_ctrl.mavlink.params_protocol import ParamCounters, ParamProtocol
+from payload_ctrl.mavlink.params_protocol import ParamCounters, ParamEncoding, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 
@@ -112,6 +124,15 @@ _NEEDS_CONTROL = frozenset(
 """Commands only the controller may send while someone holds control (STOP is for anyone)."""
 
 _STATUSTEXT_LEN = 50
+_STATUSTEXT_MAX_CHUNKS = 5
+"""A text is cut after this many STATUSTEXT chunks (250 characters)."""
+_WIRE_RESULT = {int(MavResult.NOT_IN_CONTROL): int(MavResult.DENIED)}
+"""Results sent as another code that every client knows (the reason is in result_param2)."""
+GRIPPER_ACK_STYLES = ("final", "progress")
+"""``ComponentConfig.gripper_ack``: DO_GRIPPER answered with the final result only, or with
+IN_PROGRESS first (see docs/mavlink.md: MAVSDK's Gripper plugin fails on IN_PROGRESS)."""
+PARAM_ENCODINGS = ("auto", "bytewise", "c_cast")
+"""``ComponentConfig.param_encoding``: follow the vehicle's autopilot, or fixed."""
 _AGE_UNKNOWN_MS = 65535
 _VEHICLE_DATA = (AttitudeSample, VehiclePosition)
 """Core events the component passes on untouched (a tuple: the fastest isinstance check)."""
@@ -183,6 +204,12 @@ class ComponentConfig:
         once it is known (default ATTITUDE 50 Hz, LOCAL_POSITION_NED 10 Hz; empty: ask nothing).
     stream_request_timeout_s, stream_request_tries
         Wait for the autopilot's COMMAND_ACK, and how often to send each request.
+    gripper_ack
+        ``"final"``: MAV_CMD_DO_GRIPPER gets only its final answer (MAVSDK's Gripper takes the
+        first ACK as the result and crashes on the next); ``"progress"``: IN_PROGRESS first.
+    param_encoding
+        Integer parameters in PARAM_VALUE / PARAM_SET: ``"auto"`` C-cast when our system's
+        autopilot is ArduPilot, else bytewise; or ``"bytewise"`` / ``"c_cast"`` always.
     """
 
     sysid: int = 1
@@ -205,8 +232,14 @@ class ComponentConfig:
     vehicle_streams: tuple[tuple[int, float], ...] = ((30, 50.0), (32, 10.0))
     stream_request_timeout_s: float = 1.0
     stream_request_tries: int = 3
+    gripper_ack: str = "final"
+    param_encoding: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.gripper_ack not in GRIPPER_ACK_STYLES:
+            raise ConfigError(f"gripper_ack must be one of {GRIPPER_ACK_STYLES}")
+        if self.param_encoding not in PARAM_ENCODINGS:
+            raise ConfigError(f"param_encoding must be one of {PARAM_ENCODINGS}")
         for name in ("sysid", "compid"):
             value = getattr(self, name)
             if not 1 <= value <= 255:
@@ -271,6 +304,8 @@ class _Command:
     request_id: int = 0
     progress: int = 255
     in_progress_sent: bool = False
+    quiet: bool = False
+    """Only the final answer is sent (no IN_PROGRESS: ``gripper_ack`` "final")."""
     result: int | None = None
     result_param2: int = 0
     finished_s: float = 0.0
@@ -312,6 +347,10 @@ class MavlinkComponent:
         self._sysid_latched = False
         self._autopilots: dict[int, int] = {}
         """Autopilot system id -> its component id, as heard."""
+        self._autopilot_kinds: dict[int, int] = {}
+        """Autopilot system id -> its MAV_AUTOPILOT, as its latest HEARTBEAT says."""
+        self._next_text_id = 1
+        self._params.encoding = _fixed_encoding(config.param_encoding) or ParamEncoding.BYTEWISE
         self._first_autopilot_s: float | None = None
         self._streams = _StreamRequests(list(config.vehicle_streams))
         self._control = ControlLock(config.control_timeout_s)
@@ -407,6 +446,9 @@ class MavlinkComponent:
         self._last_heard[source] = now
         if event.autopilot == MAV_AUTOPILOT_INVALID or event.mav_type == MAV_TYPE_GCS:
             return
+        if self._autopilot_kinds.get(source.sysid) != event.autopilot:
+            self._autopilot_kinds[source.sysid] = event.autopilot
+            self._follow_autopilot_encoding()
         if source.sysid not in self._autopilots:
             self._autopilots[source.sysid] = source.compid
             if self._first_autopilot_s is None:
@@ -430,12 +472,26 @@ class MavlinkComponent:
             (sysid,) = self._autopilots
             if sysid != self._sysid:
                 self._sysid = sysid
+                self._follow_autopilot_encoding()
                 out.append(SysidChanged(sysid))
             self._text(now, Severity.INFO, f"sysid {sysid} (autopilot's)", out)
         else:
             heard = ",".join(str(s) for s in sorted(self._autopilots))
             self._text(now, Severity.WARNING, f"autopilots {heard}: keep sysid {self._sysid}", out)
         self._know_autopilot(now)
+
+    def _follow_autopilot_encoding(self) -> None:
+        """``param_encoding`` "auto": C-cast when our system's autopilot is ArduPilot (as
+        ArduPilot, MAVSDK, MAVProxy and QGroundControl then expect), else bytewise."""
+        if self.config.param_encoding != "auto":
+            return
+        ardupilot = self._autopilot_kinds.get(self._sysid) == MAV_AUTOPILOT_ARDUPILOTMEGA
+        self._params.encoding = ParamEncoding.C_CAST if ardupilot else ParamEncoding.BYTEWISE
+
+    @property
+    def param_encoding(self) -> ParamEncoding:
+        """How integer parameters are encoded now."""
+        return self._params.encoding
 
     def _know_autopilot(self, now: float) -> None:
         """Once our system's autopilot is known, start asking it for the vehicle streams."""
@@ -486,10 +542,11 @@ class MavlinkComponent:
         record = self._commands.get(key)
         if record is not None:
             same = record.params == identity(env.params) and record.frame == env.frame
-            if env.confirmation > 0 and same:
+            if same and (env.confirmation > 0 or record.result is None):
+                # A retry, or a retransmission of the running command (MAVSDK re-sends with
+                # confirmation 0): answer it as that command, never run it twice.
                 counters.retries_answered += 1
-                record.last_ack_s = now
-                out.append(self._ack_of(record))
+                self._answer_again(now, record, out)
                 return
             if record.result is None:
                 verdict = Verdict(MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running")
@@ -556,6 +613,7 @@ class MavlinkComponent:
         record = _Command(
             source, command, identity(env.params), env.frame, now, now, now, request_id
         )
+        record.quiet = command == MAV_CMD_DO_GRIPPER and self.config.gripper_ack == "final"
         self._commands[(source.sysid, source.compid, command)] = record
         self._by_request[request_id] = record
         self._next_due_s = min(self._next_due_s, now + self.config.in_progress_period_s)
@@ -596,9 +654,17 @@ class MavlinkComponent:
             return CommandAckOut(
                 record.source, record.command, MavResult.IN_PROGRESS, record.progress
             )
+        result = _WIRE_RESULT.get(record.result, record.result)
         return CommandAckOut(
-            record.source, record.command, record.result, record.progress, record.result_param2
+            record.source, record.command, result, record.progress, record.result_param2
         )
+
+    def _answer_again(self, now: float, record: _Command, out: list[ComponentOutput]) -> None:
+        """A retry's answer: the command's state now (nothing for a quiet one still running)."""
+        if record.quiet and record.result is None:
+            return
+        record.last_ack_s = now
+        out.append(self._ack_of(record))
 
     def _interpret(
         self, now: float, env: CommandEnvelope, request_id: int
@@ -656,6 +722,7 @@ class MavlinkComponent:
             return Verdict(MavResult.DENIED, refusal, f"message id {msg_id}")
         producers: dict[int, Callable[[float], list[MavlinkOut]]] = {
             MSG_ID_HEARTBEAT: lambda t: [self._heartbeat()],
+            MSG_ID_AUTOPILOT_VERSION: lambda t: [self._autopilot_version()],
             MSG_ID_PAYLOAD_ARM_STATUS: lambda t: [self._status(t)],
             MSG_ID_NAMED_VALUE_INT: self._mirror,
             MSG_ID_NAMED_VALUE_FLOAT: self._mirror,
@@ -681,7 +748,8 @@ class MavlinkComponent:
             progress = 255 if math.isnan(pct) else max(0, min(100, round(pct)))
             since_ack = now - record.last_ack_s
             due = not record.in_progress_sent or since_ack >= self.config.in_progress_period_s
-            if due or (progress != record.progress and since_ack >= _MIN_PROGRESS_PERIOD_S):
+            changed = progress != record.progress and since_ack >= _MIN_PROGRESS_PERIOD_S
+            if (due or changed) and not record.quiet:
                 record.in_progress_sent = True
                 record.last_ack_s = now
                 record.progress = progress
@@ -821,7 +889,30 @@ class MavlinkComponent:
             dropped = counters.statustext_suppressed
             counters.statustext_suppressed = 0
             out.append(StatusTextOut(Severity.NOTICE, f"{dropped} texts dropped, latest:"))
-        out.append(StatusTextOut(int(severity), text[:_STATUSTEXT_LEN]))
+        out.extend(self._statustext_chunks(int(severity), text))
+
+    def _statustext_chunks(self, severity: int, text: str) -> list[StatusTextOut]:
+        """``text`` as one STATUSTEXT, or as MAVLink 2 chunks (one nonzero id, chunk_seq 0..)
+        when longer than 50 characters; the last chunk is shorter than 50 (empty if need be),
+        which tells MAVProxy and QGroundControl the text is whole."""
+        if len(text) <= _STATUSTEXT_LEN:
+            return [StatusTextOut(severity, text)]
+        text = text[: _STATUSTEXT_LEN * _STATUSTEXT_MAX_CHUNKS - 1]
+        text_id = self._next_text_id
+        self._next_text_id = text_id % 0xFFFF + 1
+        pieces = [text[i : i + _STATUSTEXT_LEN] for i in range(0, len(text), _STATUSTEXT_LEN)]
+        if len(pieces[-1]) == _STATUSTEXT_LEN:
+            pieces.append("")
+        return [StatusTextOut(severity, piece, text_id, seq) for seq, piece in enumerate(pieces)]
+
+    def _autopilot_version(self) -> AutopilotVersionOut:
+        """AUTOPILOT_VERSION: what we speak, and the parameter encoding in force."""
+        capabilities = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        if self._params.encoding is ParamEncoding.C_CAST:
+            capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        else:
+            capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        return AutopilotVersionOut(capabilities, _FLIGHT_SW_VERSION)
 
     @property
     def not_for_us_count(self) -> int:
@@ -943,7 +1034,7 @@ class MavlinkComponent:
                 out.append(self._ack_of(record))
                 name = COMMAND_NAMES.get(record.command, str(record.command))
                 self._text(now, Severity.WARNING, f"{name}: no answer, failed", out)
-            elif now - record.last_ack_s >= cfg.in_progress_period_s:
+            elif now - record.last_ack_s >= cfg.in_progress_period_s and not record.quiet:
                 record.last_ack_s = now
                 out.append(self._ack_of(record))
         stale = [
@@ -957,6 +1048,15 @@ class MavlinkComponent:
         lost = self._control.lapse(now, self._last_heard.get(holder) if holder else None)
         if lost is not None:
             self._text(now, Severity.WARNING, f"{lost.sysid}/{lost.compid} lost: control free", out)
+
+
+_FLIGHT_SW_VERSION = 0x00010000
+"""AUTOPILOT_VERSION flight_sw_version: 0.1.0 as major << 24 | minor << 16 | patch << 8."""
+
+
+def _fixed_encoding(setting: str) -> ParamEncoding | None:
+    """The encoding ``param_encoding`` fixes (None for "auto")."""
+    return None if setting == "auto" else ParamEncoding(setting)
 
 
 def _age_ms(age_s: float) -> int:

@@ -155,10 +155,34 @@ class ParamValueOut:
 
 @dataclass(frozen=True, slots=True)
 class StatusTextOut:
-    """STATUSTEXT: MAV_SEVERITY ``severity`` (0 emergency .. 7 debug), at most 50 characters."""
+    """STATUSTEXT: MAV_SEVERITY ``severity`` (0 emergency .. 7 debug), at most 50 characters.
+
+    A longer text goes as chunks sharing a nonzero ``text_id``, ``chunk_seq`` 0, 1, ...; the last
+    chunk is shorter than 50 characters (empty when the text fills its chunks exactly).
+    """
 
     severity: int
     text: str
+    text_id: int = 0
+    chunk_seq: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ParamErrorOut:
+    """PARAM_ERROR to ``target``: ``name`` (or ``index``) and its MAV_PARAM_ERROR ``error``."""
+
+    target: Requester
+    name: str
+    index: int
+    error: int
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotVersionOut:
+    """AUTOPILOT_VERSION: MAV_PROTOCOL_CAPABILITY bits and the software version (flight_sw)."""
+
+    capabilities: int
+    flight_sw_version: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,6 +251,8 @@ MavlinkOut = (
     | CommandAckOut
     | CommandLongOut
     | ParamValueOut
+    | ParamErrorOut
+    | AutopilotVersionOut
     | StatusTextOut
     | ArmStatusOut
     | NamedValueIntOut

@@ -33,6 +33,7 @@ from payload_ctrl.mavlink.messages import (
     HeartbeatSeen,
     LinkDrop,
     NamedValueIntOut,
+    ParamErrorOut,
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
@@ -220,14 +221,17 @@ def test_control_lock():
     take = comp.step(1.0, cmd(CONTROL, 1))
     assert acks(take) == [(0, 0)] and comp.controller == GCS
     moved = comp.step(1.0, cmd(MOVE, 12, 0, 0, 0, 0.1, 0, 0.1, source=OTHER))
-    assert acks(moved) == [(MavResult.NOT_IN_CONTROL, 0)]
+    # refused as DENIED (a code every client knows), the reason in result_param2
+    assert [(a.result, a.result_param2) for a in of(moved, CommandAckOut)] == [
+        (MavResult.DENIED, Refusal.NOT_IN_CONTROL)
+    ]
     assert "255/190 in control" in texts(moved)[0]
     assert of(comp.step(1.0, cmd(STOP, source=OTHER)), StopRequest)  # stop: anyone
     assert acks(comp.step(1.0, cmd(CONTROL, 1, source=OTHER))) == [(1, 0)]
-    assert acks(comp.step(1.0, cmd(CONTROL, 2, source=OTHER))) == [(10, 0)]
+    assert acks(comp.step(1.0, cmd(CONTROL, 2, source=OTHER))) == [(2, 0)]
     assert acks(comp.step(1.1, cmd(CONTROL, 1, 1, source=OTHER))) == [(0, 0)]
     assert comp.controller == OTHER
-    assert acks(comp.step(1.1, cmd(211, 50, 0))) == [(10, 0)]
+    assert acks(comp.step(1.1, cmd(211, 50, 0))) == [(2, 0)]
     target = TargetReceived(GCS, 1, 50, 12, (0.1, 0, 0.1), (NAN,) * 3, 1.0)
     assert not of(comp.step(1.1, target), TargetUpdate)
     assert acks(comp.step(1.2, cmd(CONTROL, 2, source=OTHER))) == [(0, 0)]
@@ -248,7 +252,7 @@ def test_core_refusals_map_to_results():
     comp = make()
     cases = [
         (RequestState.REFUSED, Refusal.OUT_OF_REACH, MavResult.DENIED),
-        (RequestState.REFUSED, Refusal.NOT_IN_CONTROL, MavResult.NOT_IN_CONTROL),
+        (RequestState.REFUSED, Refusal.NOT_IN_CONTROL, MavResult.DENIED),
         (RequestState.FAILED, Refusal.BOARD_FAULT, MavResult.FAILED),
         (RequestState.BUSY, Refusal.BUSY, MavResult.TEMPORARILY_REJECTED),
     ]
@@ -360,7 +364,7 @@ def test_targets_checked_and_refusals_counted():
 
 
 def test_params_list_read_set_refuse():
-    comp = make(param_rate_hz=1000.0, param_burst=2)
+    comp = make(param_rate_hz=1000.0, param_burst=2, param_encoding="c_cast")
     values = of(comp.step(1.0, ParamRequestList(GCS, 1, 0)), ParamValueOut)
     assert len(values) == 2  # the burst, then paced
     t = 1.0
@@ -381,8 +385,12 @@ def test_params_list_read_set_refuse():
     assert kept.value == pytest.approx(0.2)
     assert texts(refused) == ["ARM_A1_M: must be 0.05..0.5"]
     assert of(comp.step(3.0, ParamSet(GCS, 1, 50, "ARM_A1_M", NAN, 9)), ParamValueOut)
+    (error,) = of(refused, ParamErrorOut)
+    assert (error.name, error.error, error.target) == ("ARM_A1_M", 2, GCS)  # VALUE_OUT_OF_RANGE
+    assert refused.index(error) < refused.index(kept)  # MAVSDK ends its request on the error
     unknown = comp.step(3.0, ParamSet(GCS, 1, 50, "NOPE", 1.0, 9))
     assert not of(unknown, ParamValueOut) and texts(unknown) == ["no parameter NOPE"]
+    assert [(e.name, e.error) for e in of(unknown, ParamErrorOut)] == [("NOPE", 1)]
     assert comp.step(3.0, ParamSet(GCS, 1, 51, "ARM_A1_M", 0.3, 9)) == []
     assert (comp.param_counters.refused, comp.param_counters.unknown) == (2, 1)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import os
 import random
+import struct
 import subprocess
 import sys
 import time
@@ -27,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 MOVE, HOLD, PARK, STOP, CONTROL = 47100, 47101, 47102, 47103, 47104
 GRIPPER, REQUEST_MESSAGE = 211, 512
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED, IN_PROGRESS = 0, 1, 2, 3, 4, 5
-NOT_IN_CONTROL = 10
+NOT_IN_CONTROL = 2  # DENIED on the wire; the reason is in result_param2
 _sysids = itertools.count(200)
 
 
@@ -149,12 +150,22 @@ def test_retry_is_answered_and_never_runs_twice(gcs: Gcs) -> None:
     assert sum(t.startswith("core: MOVE") for t in texts_seen(gcs)) == 1  # ran once
 
 
-def test_same_command_while_running_is_temporarily_rejected(gcs: Gcs, harness: Proc) -> None:
+def test_a_repeat_of_the_running_command_is_a_retransmission(gcs: Gcs, harness: Proc) -> None:
+    parks_before = sum(t.startswith("core: PARK") for t in texts_seen(gcs))
     gcs.command_long(PARK)
-    gcs.command_long(PARK)  # not a retry: confirmation 0
-    first_final = results(gcs.acks(PARK))  # up to the first final answer: the rejection
-    assert first_final[-1] == TEMP_REJECTED and set(first_final[:-1]) == {IN_PROGRESS}
-    assert results(gcs.acks(PARK))[-1] == ACCEPTED
+    gcs.command_long(PARK)  # confirmation 0, as MAVSDK re-sends an unanswered command
+    answers = results(gcs.acks(PARK))
+    assert answers[-1] == ACCEPTED and set(answers[:-1]) == {IN_PROGRESS}
+    gcs.poll(0.1)
+    assert sum(t.startswith("core: PARK") for t in texts_seen(gcs)) == parks_before + 1
+
+
+def test_another_command_of_the_kind_while_one_runs_is_rejected(gcs: Gcs, harness: Proc) -> None:
+    gcs.command_long(MOVE, (12, 0, 0, 0, *POINT))
+    gcs.command_long(MOVE, (12, 0, 0, 0, 0.1, 0.1, 0.1))  # a different move, same sender
+    first_final = results(gcs.acks(MOVE))  # up to the first final answer: the rejection
+    assert first_final[-1] == TEMP_REJECTED and set(first_final[:-1]) <= {IN_PROGRESS}
+    assert results(gcs.acks(MOVE))[-1] == ACCEPTED
     other = Gcs(harness.port, sysid=next(_sysids))
     gcs.command_long(MOVE, (12, 0, 0, 0, *POINT))
     other.command_long(MOVE, (12, 0, 0, 0, 0.1, 0.1, 0.1))  # the core is busy
@@ -212,7 +223,7 @@ def test_do_gripper_for_our_compid_all_and_instance(gcs: Gcs) -> None:
     for gripper, target, action in ((50, 50, 1), (0, 0, 0), (1, 0, 1), (NAN, 50, 2)):
         gcs.command_long(GRIPPER, (gripper, action), target=(1, target))
         acks = gcs.acks(GRIPPER)
-        assert results(acks)[0] == IN_PROGRESS and results(acks)[-1] == ACCEPTED, gripper
+        assert results(acks) == [ACCEPTED], gripper  # gripper_ack "final": no IN_PROGRESS
     gcs.command_long(GRIPPER, (2, 1), target=(1, 0))  # gripper 2: an autopilot's
     assert gcs.acks(GRIPPER, until_final=False, timeout=0.3) == []
     gcs.command_long(GRIPPER, (50, NAN))
@@ -286,7 +297,9 @@ def test_params_listed_read_set_refused_and_persisted(tmp_path: Path) -> None:
     try:
         values = param_list(g, target=0)  # QGC asks compid 0
         assert sorted(v.param_index for v in values.values()) == list(range(len(values)))
-        assert values["MAV_COMPID"].param_value == 50 and values["MAV_COMPID"].param_type == 6
+        compid = values["MAV_COMPID"]  # no autopilot heard: bytewise, the int32's bits
+        assert struct.pack("<f", compid.param_value) == struct.pack("<i", 50)
+        assert compid.param_type == 6
         g.send(g.mav.param_request_read_encode(1, 50, b"ARM_A1_M", -1))
         assert g.wait(lambda m: m.get_type() == "PARAM_VALUE").param_value == pytest.approx(0.1)
         assert param_set(g, "ARM_A1_M", 0.2).param_value == pytest.approx(0.2)

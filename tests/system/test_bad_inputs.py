@@ -35,7 +35,7 @@ from tests.system.harness import (
 pytestmark = pytest.mark.slow
 
 NAN, INF = math.nan, math.inf
-DENIED, UNSUPPORTED, NOT_IN_CONTROL = 2, 3, 10
+DENIED, UNSUPPORTED = 2, 3
 
 
 @dataclass
@@ -148,14 +148,14 @@ def test_a_bad_command_is_refused_and_nothing_moves(table: Table, case: str):
     assert_nothing_moved(table, before, t0)
 
 
-def test_a_command_from_a_sender_not_in_control_gets_result_10(table: Table):
+def test_a_command_from_a_sender_not_in_control_is_denied_with_the_reason(table: Table):
     before = table.observer.fresh_status()
     assert (before.controller_sysid, before.controller_compid) == (255, 190)
     t0 = time.time()
     ack = table.intruder.run(
         "move", MAV_CMD_PAYLOAD_MOVE, (FRAME_BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25)
     )
-    assert ack is not None and ack.result == NOT_IN_CONTROL
+    assert ack is not None and ack.result == DENIED  # MAV_RESULT 10 is unknown to MAVSDK 4.1
     assert ack.result_param2 == dialect.PAYLOAD_REFUSAL_NOT_IN_CONTROL
     assert (ack.target_system, ack.target_component) == (254, 190)
     assert_nothing_moved(table, before, t0)

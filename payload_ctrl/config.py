@@ -356,6 +356,20 @@ class MavlinkConfig:
     signing_required: bool = field(
         default=False, metadata=_about("refuse unsigned packets (needs signing_key_file)")
     )
+    gripper_ack: str = field(
+        default="final",
+        metadata=_about(
+            "DO_GRIPPER answers: final = the result only (MAVSDK), progress = IN_PROGRESS first",
+            choices=("final", "progress"),
+        ),
+    )
+    param_encoding: str = field(
+        default="auto",
+        metadata=_about(
+            "integer parameters: auto = C-cast with ArduPilot, else bytewise",
+            choices=("auto", "bytewise", "c_cast"),
+        ),
+    )
 
 
 @dataclass(frozen=True, slots=True)

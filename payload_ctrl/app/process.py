@@ -94,6 +94,8 @@ def component_config(config: Config) -> ComponentConfig:
         status_rate_hz=m.status_hz,
         statustext_rate_hz=m.statustext_max_hz,
         signing_required=m.signing_required,
+        gripper_ack=m.gripper_ack,
+        param_encoding=m.param_encoding,
     )
 
 

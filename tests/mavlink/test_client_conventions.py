@@ -82,12 +82,12 @@ def test_config_refuses_unknown_styles():
 # ---------------------------------------------------------------- parameters
 
 
-def read(comp, name: str) -> ParamValueOut:
+def read(comp, name: str):
     (value,) = of(comp.step(3.0, ParamRequestRead(GCS, 1, 50, name, -1)), ParamValueOut)
     return value
 
 
-def capabilities(comp) -> int:
+def capabilities(comp):
     outs = comp.step(3.0, cmd(512, 148))
     assert acks(outs) == [(0, 0)]
     (version,) = of(outs, AutopilotVersionOut)

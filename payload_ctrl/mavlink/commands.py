@@ -37,11 +37,15 @@ _MAGNET_ACTION_OF = {float(action): action for action in MagnetAction}
 """A move's param 2 (0 keep, 1 grab, 2 release) -> its magnet action."""
 
 
-def identity(params: tuple[float, ...]) -> tuple[float | None, ...]:
-    """Command parameters comparable for retries: NaN (an unset parameter) becomes None."""
+def identity(params: tuple[float, ...]) -> tuple[float, ...]:
+    """Command parameters comparable for retries: NaN (an unset parameter) becomes 0.
+
+    Unset may come as NaN or 0 and every reader here takes both alike; MAVSDK even switches from
+    NaN to 0 between two sends of one command once it has heard an ArduPilot heartbeat.
+    """
     if not math.isnan(sum(params)):  # no NaN among them (the common case: nothing to map)
         return params
-    return tuple(None if math.isnan(p) else p for p in params)
+    return tuple(0.0 if math.isnan(p) else p for p in params)
 
 
 def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | Verdict:

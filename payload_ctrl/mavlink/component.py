@@ -295,8 +295,8 @@ class _Command:
 
     source: Requester
     command: int
-    params: tuple[float | None, ...]
-    """The parameters with NaN as None, so a retry's NaNs compare equal (NaN != NaN)."""
+    params: tuple[float, ...]
+    """The parameters with NaN as 0 (both mean unset), so a retry's compare equal."""
     frame: int | None
     received_s: float
     last_ack_s: float

@@ -27,6 +27,7 @@ from payload_ctrl.mavlink.params_protocol import ParamEncoding, decode_value, en
 from tests.mavlink.test_component import GCS, PARK, acks, cmd, make, of, requests
 
 GRIPPER = 211
+NAN = math.nan
 INT32, REAL32, UINT8 = 6, 9, 1
 ARDUPILOT, PX4, INVALID = 3, 12, 8
 BYTEWISE_CAP, C_CAST_CAP = 16, 131072
@@ -70,6 +71,14 @@ def test_a_retransmission_of_the_running_command_is_answered_as_it():
     comp.step(1.6, RequestUpdate(req.request_id, RequestState.DONE))
     rerun = comp.step(5.0, cmd(PARK))  # finished, confirmation 0: a new command
     assert requests(rerun)
+
+
+def test_unset_as_nan_or_zero_is_the_same_command():
+    comp = make()
+    (_req,) = of(comp.step(1.0, cmd(GRIPPER, 1, 1, NAN, NAN, NAN, NAN, NAN)), MagnetRequest)
+    again = comp.step(1.5, cmd(GRIPPER, 1, 1, 0, 0, 0, 0, 0))  # MAVSDK after an ArduPilot HB
+    assert acks(again) == [] and not requests(again)
+    assert comp.counters.retries_answered == 1
 
 
 def test_config_refuses_unknown_styles():

@@ -17,7 +17,7 @@ from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.tools import calibrate, check, demo, replay, run, solve, workspace
+from payload_ctrl.tools import calibrate, check, demo, dialect, replay, run, solve, workspace
 from payload_ctrl.tools.args import readable_file
 
 EXIT_BAD_INPUT = 2
@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         "run": (run.add_arguments, "run the controller on a MAVLink link and the board"),
         "demo": (demo.add_arguments, "the whole system with an emulated board and vehicle"),
         "replay": (replay.add_arguments, "run a recording through the controller, offline"),
+        "dialect": (dialect.add_arguments, "where MAVLink tools find the dialect (--install)"),
     }
     for name, (add, text) in commands.items():
         command = sub.add_parser(name, help=text)
@@ -67,6 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     path: Path | None = args.config
     if args.command == "config":
         return config_dump_main(None if path is None else str(path))
+    if args.command == "dialect":
+        return dialect.run(args)
     try:
         if args.command == "check":  # a refused configuration is one of its findings
             return check.run(args, path, sys.stdout)

@@ -1,0 +1,251 @@
+"""The MAVProxy module of the arm: ``module load payload`` (after installing payload-ctrl).
+
+MAVProxy 1.8.75 looks a module NAME up as ``MAVProxy.modules.mavproxy_NAME``, then as the plain
+module ``NAME``: this package ships a top-level ``payload`` module that hands over to this one
+(MAVProxy's own package cannot take modules from another distribution). Commands::
+
+    arm move X Y Z [body|level|ned]   arm hold X Y Z [frame]   arm park   arm stop
+    arm control take|release|takeover  arm status
+    arm param fetch | show [PATTERN] | set NAME VALUE
+    magnet grab | magnet release
+
+They go to the arm found by its HEARTBEAT (MAV_TYPE_GRIPPER): no ``set target_component``.
+MAVProxy's own ``arm`` (vehicle arming: ``arm throttle``, ``arm list`` ...) keeps working: words
+that are not the arm's go on to it. Loading also teaches the running MAVProxy the dialect, so
+PAYLOAD_ARM_STATUS decodes (not UNKNOWN_54101) and ``long MAV_CMD_PAYLOAD_PARK`` or
+``long PAYLOAD_PARK`` work. Every answer prints with its reason; the console shows a status line.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import struct
+import time
+from typing import Any
+
+from MAVProxy.modules.lib import mp_module
+from pymavlink import mavutil
+
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.ground.view import ArmView, command_args, padded
+
+MAV_CMD_REQUEST_MESSAGE = 512
+MSG_ID_AUTOPILOT_VERSION = 148
+CAP_BYTEWISE, CAP_C_CAST = 16, 131072
+INT32, REAL32 = 6, 9
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param")
+
+
+def register_dialect(module: Any) -> int:
+    """Teach a pymavlink dialect module (``mavutil.mavlink``) the payload-ctrl dialect's
+    messages, commands and enums that it lacks; how many messages were added."""
+    added = 0
+    for msg_id, cls in dialect.mavlink_map.items():
+        if msg_id not in module.mavlink_map:
+            module.mavlink_map[msg_id] = cls
+            added += 1
+    for name in dir(dialect):
+        ours = name.startswith(("MAV_CMD_PAYLOAD_", "PAYLOAD_", "MAVLINK_MSG_ID_PAYLOAD_"))
+        if ours and not hasattr(module, name):
+            setattr(module, name, getattr(dialect, name))
+    for enum, entries in dialect.enums.items():
+        known = module.enums.setdefault(enum, {})
+        for value, entry in entries.items():
+            known.setdefault(value, entry)
+    return added
+
+
+class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
+    """``arm ...`` and ``magnet ...`` commands, the arm's parameters and a status line."""
+
+    def __init__(self, mpstate: Any) -> None:
+        # multi_vehicle: MAVProxy hands other components' HEARTBEATs only to such modules
+        super().__init__(mpstate, "payload", "payload-ctrl arm", public=True, multi_vehicle=True)
+        register_dialect(mavutil.mavlink)
+        self.view = ArmView()
+        self.params: dict[str, tuple[float, int]] = {}
+        self.param_count = 0
+        self.capabilities: int | None = None
+        self.autopilots: dict[int, int] = {}
+        self._asked_version = False
+        self._setting: set[str] = set()
+        """Parameters set and not answered yet (their PARAM_VALUE is printed)."""
+        self._last_line = ""
+        previous = mpstate.command_map.get("arm")
+        self._vehicle_arm = previous[0] if previous else None
+        self.add_command(
+            "arm",
+            self.cmd_arm,
+            "payload-ctrl arm (vehicle arming words go on to MAVProxy's arm)",
+            ["move", "hold", "park", "stop", "control <take|release|takeover>", "status",
+             "param <fetch|show|set>"],
+        )  # fmt: skip
+        self.add_command("magnet", self.cmd_magnet, "payload-ctrl magnet", ["grab", "release"])
+
+    def unload(self) -> None:
+        self.remove_command("magnet")
+        self.remove_command("arm")
+        if self._vehicle_arm is not None:
+            self.add_command("arm", self._vehicle_arm, "arm motors")
+
+    # ------------------------------------------------------------ commands
+
+    def cmd_arm(self, args: list[str]) -> None:
+        if not args or args[0] not in ARM_WORDS:
+            if self._vehicle_arm is not None:
+                self._vehicle_arm(args)
+                return
+            print("usage: arm move|hold X Y Z [frame] | park | stop | control ... | status | param")
+            return
+        word, rest = args[0], args[1:]
+        if word == "status":
+            self.print_status()
+        elif word == "param":
+            self.cmd_param(rest)
+        else:
+            self.send_action(word, rest)
+
+    def cmd_magnet(self, args: list[str]) -> None:
+        if len(args) != 1 or args[0] not in ("grab", "release"):
+            print("usage: magnet grab|release")
+            return
+        self.send_action(args[0], [])
+
+    def send_action(self, action: str, args: list[str]) -> None:
+        try:
+            command, params = command_args(action, *args)
+        except ValueError as exc:
+            print(f"payload: {exc}")
+            return
+        target = self.view.target
+        if target is None:
+            print("payload: no arm heard yet (no MAV_TYPE_GRIPPER heartbeat)")
+            return
+        self.master.mav.command_long_send(target[0], target[1], command, 0, *padded(params))
+
+    def print_status(self) -> None:
+        v = self.view
+        print(f"payload: {v.status_line(time.monotonic())}")
+        if v.target is not None:
+            print(
+                f"payload: arm at {v.target[0]}/{v.target[1]}, refusal {v.last_refusal}, "
+                f"state from {v.status_source}"
+            )
+        joints = ", ".join(f"{j:.3f}" for j in v.joints_rad)
+        ee = ", ".join(f"{p:.3f}" for p in v.end_effector_m)
+        print(f"payload: joints [{joints}] rad, end effector [{ee}] m (BODY_FRD)")
+        if v.last_reason:
+            print(f"payload: last reason: {v.last_reason}")
+
+    # ------------------------------------------------------------ parameters
+
+    def bytewise(self) -> bool:
+        """The arm's integer encoding: its AUTOPILOT_VERSION says; else its system's autopilot
+        decides (C-cast for ArduPilot), as the component itself does."""
+        if self.capabilities is not None:
+            return not self.capabilities & CAP_C_CAST
+        sysid = self.view.target[0] if self.view.target else 0
+        return self.autopilots.get(sysid) != MAV_AUTOPILOT_ARDUPILOTMEGA
+
+    def cmd_param(self, args: list[str]) -> None:
+        target = self.view.target
+        if target is None:
+            print("payload: no arm heard yet")
+            return
+        if args[:1] == ["fetch"]:
+            self.master.mav.param_request_list_send(*target)
+            print("payload: fetching the arm's parameters")
+        elif args[:1] == ["show"]:
+            pattern = args[1].upper() if len(args) > 1 else "*"
+            for name in sorted(self.params):
+                if fnmatch.fnmatch(name, pattern):
+                    print(f"{name:16} {_show(*self.params[name])}")
+            print(f"payload: {len(self.params)}/{self.param_count} parameters")
+        elif args[:1] == ["set"] and len(args) == 3:
+            name = args[1].upper()
+            known = self.params.get(name)
+            ptype = known[1] if known else REAL32
+            try:
+                value = float(args[2])
+            except ValueError:
+                print(f"payload: {args[2]} is not a number")
+                return
+            wire = value
+            if ptype == INT32 and self.bytewise():
+                (wire,) = struct.unpack("<f", struct.pack("<i", int(value)))
+            self._setting.add(name)
+            self.master.mav.param_set_send(target[0], target[1], name.encode(), wire, ptype)
+        else:
+            print("usage: arm param fetch | show [PATTERN] | set NAME VALUE")
+
+    def _param_value(self, m: Any) -> None:
+        value = m.param_value
+        if m.param_type == INT32 and self.bytewise():
+            (value,) = struct.unpack("<i", struct.pack("<f", value))
+        name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+        changed = name in self.params and self.params[name][0] != value
+        self.params[name] = (float(value), m.param_type)
+        self.param_count = m.param_count
+        if changed or name in self._setting:
+            self._setting.discard(name)
+            print(f"payload: {name} = {_show(float(value), m.param_type)}")
+        elif len(self.params) == self.param_count and m.param_index == m.param_count - 1:
+            print(f"payload: {self.param_count} parameters received")
+
+    # ------------------------------------------------------------ messages
+
+    def _worth_printing(self, m: Any) -> bool:
+        """Answers to our commands, and the arm's texts MAVProxy itself does not print."""
+        if m.get_type() == "COMMAND_ACK":
+            return bool(m.command != MAV_CMD_REQUEST_MESSAGE)
+        return not self._shown_by_mavproxy(m)
+
+    def _shown_by_mavproxy(self, m: Any) -> bool:
+        """MAVProxy prints texts of its primary vehicle only (the autopilot, once heard)."""
+        link = self.module("link")
+        return link is not None and _primary(link, m)
+
+    def mavlink_packet(self, m: Any) -> None:
+        kind = m.get_type()
+        if kind == "HEARTBEAT" and m.get_srcComponent() == 1:
+            self.autopilots[m.get_srcSystem()] = m.autopilot
+        line = self.view.absorb(time.monotonic(), m)
+        target = self.view.target
+        if target is None or (m.get_srcSystem(), m.get_srcComponent()) != target:
+            return
+        if not self._asked_version:
+            self._asked_version = True
+            self.master.mav.command_long_send(
+                target[0], target[1], MAV_CMD_REQUEST_MESSAGE, 0, MSG_ID_AUTOPILOT_VERSION,
+                0, 0, 0, 0, 0, 0,
+            )  # fmt: skip
+        if kind == "AUTOPILOT_VERSION":
+            self.capabilities = m.capabilities
+        elif kind == "PARAM_VALUE":
+            self._param_value(m)
+        elif kind == "PARAM_ERROR":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+            why = mavutil.mavlink.enums["MAV_PARAM_ERROR"].get(m.error)
+            self._setting.discard(name)
+            print(f"payload: {name}: {why.name if why else m.error}")
+        elif line is not None and self._worth_printing(m):
+            print(f"payload: {line}")
+        status = self.view.status_line(time.monotonic())
+        if status != self._last_line:
+            self._last_line = status
+            self.console.set_status("Payload", status, row=4)
+
+
+def _primary(link: Any, m: Any) -> bool:
+    check = getattr(link, "message_is_from_primary_vehicle", None)
+    return bool(check(m)) if check is not None else True
+
+
+def _show(value: float, ptype: int) -> str:
+    return str(int(value)) if ptype == INT32 else f"{value:.6g}"
+
+
+def init(mpstate: Any) -> PayloadModule:
+    """MAVProxy's entry point."""
+    return PayloadModule(mpstate)

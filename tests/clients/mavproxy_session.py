@@ -1,0 +1,74 @@
+"""MAVProxy 1.8.75 headless, driven line by line through its stdin (tests only)."""
+
+from __future__ import annotations
+
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from tests.clients.system import ENV, ROOT
+
+
+class MavproxySession:
+    """``mavproxy.py --master URL`` with the given modules loaded; ``send`` a command line and
+    ``expect`` a line of its output (a substring), in order."""
+
+    def __init__(self, url: str, tmp: Path, modules: tuple[str, ...]) -> None:
+        mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
+        assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
+        cmd = "; ".join(f"module load {m}" for m in modules)
+        self.proc = subprocess.Popen(
+            [
+                sys.executable, mavproxy, f"--master={url}", "--nowait", "--default-modules=",
+                f"--state-basedir={tmp}", f"--cmd={cmd}",
+            ],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, cwd=tmp, env=ENV,
+        )  # fmt: skip
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def send(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, text: str, timeout_s: float = 10.0) -> str:
+        """The first line from now on containing ``text`` (AssertionError after the timeout)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            self.seen.append(line)
+            if text in line:
+                return line
+        raise AssertionError(f"no {text!r} within {timeout_s} s; last lines: {self.seen[-15:]}")
+
+    def run(self, line: str, text: str, timeout_s: float = 10.0) -> str:
+        self.send(line)
+        return self.expect(text, timeout_s)
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        self.proc.terminate()
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+__all__ = ["ROOT", "MavproxySession"]

@@ -1,0 +1,100 @@
+"""MAVProxy 1.8.75, unmodified and headless, with ``module load payload`` (this package's
+module): the arm's commands, parameters and status, ``long DO_GRIPPER``, MAVProxy's own
+``arm`` still there; directly, through the simulated vehicle, and over a lossy relay."""
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.clients.mavproxy_session import MavproxySession
+from tests.clients.system import ArmSystem, arm_system
+
+pytestmark = pytest.mark.slow
+
+TOPOLOGIES: dict[str, dict[str, Any]] = {
+    "direct": {},
+    "vehicle": {"vehicle": True},
+    "lossy": {"loss": 0.1, "seed": 5},
+}
+
+
+@pytest.fixture(scope="module", params=list(TOPOLOGIES))
+def session(request: Any, tmp_path_factory: Any) -> Iterator[tuple[MavproxySession, ArmSystem]]:
+    tmp: Path = tmp_path_factory.mktemp(f"mavproxy-{request.param}")
+    with arm_system(tmp, **TOPOLOGIES[request.param]) as arm:
+        mp = MavproxySession(arm.pymavlink_url, tmp, ("cmdlong", "arm", "payload"))
+        try:
+            mp.expect("Loaded module payload")
+            yield mp, arm
+        finally:
+            mp.close()
+
+
+def until_answered(mp: MavproxySession, line: str, answer: str, tries: int = 3) -> str:
+    """Send ``line`` until ``answer`` shows (a lossy link may lose the command or its ACK;
+    MAVProxy's module, like a person, sends again)."""
+    for _ in range(tries - 1):
+        try:
+            return mp.run(line, answer, timeout_s=4.0)
+        except AssertionError:
+            continue
+    return mp.run(line, answer, timeout_s=4.0)
+
+
+def status_shows(mp: MavproxySession, text: str, timeout_s: float = 5.0) -> None:
+    """``arm status`` until its line shows ``text``."""
+    deadline = time.monotonic() + timeout_s
+    while text not in (line := mp.run("arm status", "payload: arm ")):
+        assert time.monotonic() < deadline, line
+        time.sleep(0.2)
+
+
+def test_the_module_drives_the_arm(session):
+    mp, arm = session
+    status_shows(mp, "arm PARKED", timeout_s=15.0)
+    until_answered(mp, "arm control take", "payload: control: ACCEPTED")
+    until_answered(mp, "arm move 0.08 0.02 0.24", "payload: move: ACCEPTED")
+    until_answered(mp, "magnet grab", "payload: magnet: ACCEPTED")
+    until_answered(mp, "arm move 0.5 0 0", "payload: move: DENIED (OUT_OF_REACH)")
+    if not arm.loss:  # MAVProxy joins the STATUSTEXT chunks: the reason is whole
+        reason = mp.expect("MOVE: out of reach")
+        assert "links reach" in reason and len(reason.split("MOVE: ", 1)[1]) > 50
+    status_shows(mp, "magnet ON")
+    until_answered(mp, "arm park", "payload: park: ACCEPTED")
+    # MAVProxy's own `long`, by name (it prints ACKs of its primary vehicle only: once the
+    # autopilot is heard, the module's line shows the arm's answer). Through an autopilot
+    # `long` goes to the autopilot (its own gripper) unless the target is the arm.
+    if arm.vehicle:
+        mp.send("set target_component 50")
+    until_answered(mp, "long DO_GRIPPER 1 0", "payload: magnet: ACCEPTED")  # release
+    until_answered(mp, "long MAV_CMD_PAYLOAD_STOP", "payload: stop: ACCEPTED")
+    mp.send("set target_component 0")
+    until_answered(mp, "arm control release", "payload: control: ACCEPTED")
+    mp.run("arm bits", "all")  # MAVProxy's own arming command is still there
+    # the dialect's own status is decoded on a direct link; through an autopilot, the mirror
+    source = mp.run("arm status", "state from")
+    assert source.endswith("mirror" if arm.vehicle else "PAYLOAD_ARM_STATUS")
+
+
+def test_the_arm_parameters_without_setting_targets(session):
+    mp, _arm = session
+    for _ in range(3):
+        mp.send("arm param fetch")
+        try:
+            mp.expect("57 parameters received", timeout_s=5.0)
+            break
+        except AssertionError:
+            mp.run("arm param show", "parameters")  # lossy: see what came
+    else:
+        raise AssertionError("parameters never complete")
+    assert "ARM_J1_SIGN      1" in mp.run("arm param show ARM_J1_SIGN", "ARM_J1_SIGN")
+    until_answered(mp, "arm param set ARM_J1_SIGN -1", "payload: ARM_J1_SIGN = -1")
+    until_answered(mp, "arm param set ARM_J1_SIGN 1", "payload: ARM_J1_SIGN = 1")
+    until_answered(mp, "arm param set MAV_GRIP_INST 2", "payload: MAV_GRIP_INST = 2")  # UINT8
+    until_answered(mp, "arm param set MAV_GRIP_INST 1", "payload: MAV_GRIP_INST = 1")
+    refused = until_answered(mp, "arm param set TILT_MAX_DEG 1000", "TILT_MAX_DEG: MAV_PARAM_ERROR")
+    assert "VALUE_OUT_OF_RANGE" in refused
+    until_answered(mp, "arm param set NO_SUCH_PARAM 1", "NO_SUCH_PARAM: MAV_PARAM_ERROR_DOES_NOT")

@@ -19,7 +19,7 @@ NAN3 = (float("nan"),) * 3
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
+def recording(tmp_path_factory):
     """A recording as the process writes it: two statuses and a chunked text."""
     stem = tmp_path_factory.mktemp("rec") / "run"
     codec = MavlinkCodec(1, 50)

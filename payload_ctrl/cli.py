@@ -17,6 +17,7 @@ from payload_ctrl import __version__
 from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.ground import teleop
 from payload_ctrl.tools import calibrate, check, demo, dialect, replay, run, solve, workspace
 from payload_ctrl.tools.args import readable_file
 
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
         "demo": (demo.add_arguments, "the whole system with an emulated board and vehicle"),
         "replay": (replay.add_arguments, "run a recording through the controller, offline"),
         "dialect": (dialect.add_arguments, "where MAVLink tools find the dialect (--install)"),
+        "teleop": (teleop.add_arguments, "jog the arm from the keyboard (a terminal UI)"),
     }
     for name, (add, text) in commands.items():
         command = sub.add_parser(name, help=text)
@@ -70,6 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return config_dump_main(None if path is None else str(path))
     if args.command == "dialect":
         return dialect.run(args)
+    if args.command == "teleop":
+        return teleop.run(args)
     try:
         if args.command == "check":  # a refused configuration is one of its findings
             return check.run(args, path, sys.stdout)

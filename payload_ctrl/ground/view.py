@@ -123,6 +123,12 @@ class ArmView:
             self.controller = held if held != (0, 0) else None
         elif kind == "NAMED_VALUE_INT":
             self._mirror(now, msg.name, msg.value)
+        elif kind == "DEBUG_VECT" and msg.name in ("PC_EE", "PC_JOINTS"):
+            xyz = (float(msg.x), float(msg.y), float(msg.z))
+            if msg.name == "PC_EE":
+                self.end_effector_m = xyz
+            else:
+                self.joints_rad = xyz
         elif kind == "COMMAND_ACK":
             answer = Answer(msg.result, msg.progress, msg.result_param2, now)
             self.answers[msg.command] = answer

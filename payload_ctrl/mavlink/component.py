@@ -64,6 +64,7 @@ from payload_ctrl.mavlink.ids import (
     MAV_CMD_PAYLOAD_MOVE,
     MAV_CMD_PAYLOAD_PARK,
     MAV_CMD_PAYLOAD_STOP,
+    MAV_CMD_REQUEST_MESSAGE,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_COMP_ID_ALL,
     MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
@@ -446,15 +447,13 @@ class MavlinkComponent:
         self._last_heard[source] = now
         if event.autopilot == MAV_AUTOPILOT_INVALID or event.mav_type == MAV_TYPE_GCS:
             return
-        if self._autopilot_kinds.get(source.sysid) != event.autopilot:
-            self._autopilot_kinds[source.sysid] = event.autopilot
-            self._follow_autopilot_encoding()
         if source.sysid not in self._autopilots:
             self._autopilots[source.sysid] = source.compid
             if self._first_autopilot_s is None:
                 self._first_autopilot_s = now
             if self._sysid_latched and source.sysid != self._sysid:
                 self._text(now, Severity.WARNING, f"second autopilot {source.sysid} ignored", out)
+        self._note_autopilot_kind(source, event.autopilot)
         self._maybe_latch(now, out)
 
     def _maybe_latch(self, now: float, out: list[ComponentOutput]) -> None:
@@ -479,6 +478,14 @@ class MavlinkComponent:
             heard = ",".join(str(s) for s in sorted(self._autopilots))
             self._text(now, Severity.WARNING, f"autopilots {heard}: keep sysid {self._sysid}", out)
         self._know_autopilot(now)
+
+    def _note_autopilot_kind(self, source: Requester, autopilot: int) -> None:
+        """The MAV_AUTOPILOT of each system's autopilot (its first heard component only)."""
+        if self._autopilots.get(source.sysid) != source.compid:
+            return
+        if self._autopilot_kinds.get(source.sysid) != autopilot:
+            self._autopilot_kinds[source.sysid] = autopilot
+            self._follow_autopilot_encoding()
 
     def _follow_autopilot_encoding(self) -> None:
         """``param_encoding`` "auto": C-cast when our system's autopilot is ArduPilot (as
@@ -534,6 +541,7 @@ class MavlinkComponent:
                 env.command == MAV_CMD_SET_MESSAGE_INTERVAL
                 and env.params[0] not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS)
             )
+            or _left_to_the_autopilot(env)
         ):
             counters.broadcasts_left += 1
             return
@@ -1048,6 +1056,15 @@ class MavlinkComponent:
         lost = self._control.lapse(now, self._last_heard.get(holder) if holder else None)
         if lost is not None:
             self._text(now, Severity.WARNING, f"{lost.sysid}/{lost.compid} lost: control free", out)
+
+
+def _left_to_the_autopilot(env: CommandEnvelope) -> bool:
+    """A broadcast MAV_CMD_REQUEST_MESSAGE for a message the autopilot answers too (HEARTBEAT,
+    AUTOPILOT_VERSION ...): only our status and its mirror are ours to send to everyone."""
+    return env.command == MAV_CMD_REQUEST_MESSAGE and env.params[0] not in (
+        MSG_ID_PAYLOAD_ARM_STATUS,
+        *MIRROR_IDS,
+    )
 
 
 _FLIGHT_SW_VERSION = 0x00010000

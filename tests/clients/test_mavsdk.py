@@ -13,11 +13,17 @@ from tests.clients.system import ArmSystem, arm_system, run_client
 
 pytestmark = pytest.mark.slow
 
+LOSSY_SEED = 14
+"""Loses parameter messages (PARAM_VALUE 3rd, 14th...; a PARAM_SET; heartbeats, statuses) and,
+late, COMMAND_LONG / COMMAND_ACK of the direct commands, but none of the Gripper scenario's:
+MAVSDK's Gripper gives a command 2 s (4 sends 0.5 s apart) and the magnet takes about 1 s, so
+whether a lost DO_GRIPPER answer is made good by a later retransmission (answered at once, the
+magnet being in the asked state) depends on the machine's load (docs/mavlink.md, Clients)."""
 TOPOLOGIES: dict[str, dict[str, Any]] = {
     "direct": {},
     "vehicle": {"vehicle": True},
-    "lossy": {"loss": 0.1, "seed": 3},
-    "lossy vehicle": {"vehicle": True, "loss": 0.1, "seed": 3},
+    "lossy": {"loss": 0.1, "seed": LOSSY_SEED},
+    "lossy vehicle": {"vehicle": True, "loss": 0.1, "seed": LOSSY_SEED},
 }
 
 

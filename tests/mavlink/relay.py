@@ -12,8 +12,8 @@ With ``--dialect payload_ctrl`` every valid packet passes (a direct link).
 ``--drop P`` also loses each packet with probability P, each way, like a poor radio. The draws
 are seeded per direction and message id, so a message stream of a fixed length (the COMMAND_ACKs
 of a scenario) loses the same packets however the other streams are timed. On exit (stdin
-closed) it prints ``DROPPED <n>`` (unknown messages) and ``LOST <json>`` (lost packets by
-direction and message name).
+closed) it prints ``LOST <json>`` (lost packets by direction and message name), then
+``DROPPED <n>`` (unknown messages).
 """
 
 from __future__ import annotations
@@ -79,8 +79,8 @@ def main() -> None:
                     comp_side.sendto(packet, component)
                 elif gcs_addr is not None:
                     gcs_side.sendto(packet, gcs_addr)
-    print(f"DROPPED {dropped}", flush=True)
     print(f"LOST {json.dumps(lost, sort_keys=True)}", flush=True)
+    print(f"DROPPED {dropped}", flush=True)
 
 
 if __name__ == "__main__":

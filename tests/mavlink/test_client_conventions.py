@@ -118,6 +118,21 @@ def test_integers_are_bytewise_int32_unless_the_autopilot_is_ardupilot():
     assert comp.param_encoding is ParamEncoding.C_CAST
 
 
+def test_only_the_autopilot_component_decides_the_encoding():
+    comp = make()
+    comp.step(3.0, autopilot(ARDUPILOT))
+    comp.step(3.0, HeartbeatSeen(GCS.__class__(1, 191), 18, 0, 4))  # a companion, GENERIC
+    assert comp.param_encoding is ParamEncoding.C_CAST
+
+
+def test_broadcast_requests_for_what_the_autopilot_sends_are_left_to_it():
+    comp = make()
+    for msg_id in (0, 148):  # HEARTBEAT, AUTOPILOT_VERSION
+        outs = comp.step(3.0, cmd(512, msg_id, target=(1, 0)))
+        assert acks(outs) == [] and not of(outs, AutopilotVersionOut)
+    assert acks(comp.step(3.0, cmd(512, 54101, target=(1, 0)))) == [(0, 0)]
+
+
 def test_a_fixed_encoding_ignores_the_autopilot():
     comp = make(param_encoding="bytewise")
     comp.step(3.0, autopilot(ARDUPILOT))

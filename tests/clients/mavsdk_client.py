@@ -6,6 +6,7 @@ Run in a child process because libmavsdk runs in-process: a client crash (``std:
 SIGSEGV) must show as this process's exit status, not take the test runner down. Scenarios:
 
 ``gripper``  Gripper.grab(1) / release(1), twice each, each result with its duration (s).
+``refused``  one Gripper.grab(1) (the test has another sender hold control).
 ``params``   Param on the arm's component: get / set / get_all, a refused and an unknown one.
 ``direct``   MavlinkDirect with the dialect XML: PAYLOAD_ARM_STATUS seen, the arm's commands.
 
@@ -70,6 +71,13 @@ def gripper(system: Any) -> None:
         result, took = timed(lambda a=action: getattr(grip, a)(1))
         emit(action, result=result, seconds=took)
     time.sleep(1.5)  # a late second ACK would crash libmavsdk in this window
+
+
+def refused(system: Any) -> None:
+    """One grab while another sender holds control: a refusal, not a timeout."""
+    result, took = timed(lambda: Gripper(system).grab(1))
+    emit("grab", result=result, seconds=took)
+    time.sleep(1.0)
 
 
 def params(system: Any) -> None:
@@ -151,7 +159,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--url", required=True)
     parser.add_argument("--autopilot", action="store_true", help="wait for the autopilot too")
-    parser.add_argument("scenario", choices=("gripper", "params", "direct"))
+    parser.add_argument("scenario", choices=("gripper", "refused", "params", "direct"))
     args = parser.parse_args()
     mavsdk, system = connect(args.url, args.autopilot)
     emit(
@@ -160,7 +168,8 @@ def main() -> None:
         components=sorted(system.component_ids()),
         autopilot=str(system.autopilot_type()),
     )
-    {"gripper": gripper, "params": params, "direct": direct}[args.scenario](system)
+    scenarios = {"gripper": gripper, "refused": refused, "params": params, "direct": direct}
+    scenarios[args.scenario](system)
     emit("end")
     mavsdk.destroy()
     sys.stdout.flush()

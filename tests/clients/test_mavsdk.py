@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from sitl_scripts.ground_station import MAV_CMD_PAYLOAD_CONTROL, GroundStation
 from tests.clients.system import ArmSystem, arm_system, run_client
 
 pytestmark = pytest.mark.slow
@@ -48,6 +49,21 @@ def test_gripper_grab_and_release_report_the_true_result_and_never_crash(system:
     steps = mavsdk(system, "gripper")
     actions = [s for s in steps if s["step"] in ("grab", "release")]
     assert [s["result"] for s in actions] == ["SUCCESS"] * 5, actions
+
+
+def test_a_refusal_shows_as_a_refusal_not_a_timeout(system: ArmSystem):
+    if system.vehicle or system.loss:
+        pytest.skip("a second ground station on a direct, lossless link only")
+    other = GroundStation(system.pymavlink_url, sysid=254)
+    try:
+        other.wait_for_arm()
+        assert other.command("take control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)) == 0
+        steps = mavsdk(system, "refused")
+        (grab,) = [s for s in steps if s["step"] == "grab"]
+        assert grab["result"] == "FAILED"  # DENIED, reason NOT_IN_CONTROL (result 10: TIMEOUT)
+    finally:
+        assert other.command("release control", MAV_CMD_PAYLOAD_CONTROL, (2.0,)) == 0
+        other.link.close()
 
 
 def test_params_of_the_arm_component(system: ArmSystem):

@@ -51,9 +51,8 @@ def test_gripper_grab_and_release_report_the_true_result_and_never_crash(system:
     assert [s["result"] for s in actions] == ["SUCCESS"] * 5, actions
 
 
+@pytest.mark.parametrize("system", ["direct"], indirect=True)  # a second ground station
 def test_a_refusal_shows_as_a_refusal_not_a_timeout(system: ArmSystem):
-    if system.vehicle or system.loss:
-        pytest.skip("a second ground station on a direct, lossless link only")
     other = GroundStation(system.pymavlink_url, sysid=254)
     try:
         other.wait_for_arm()

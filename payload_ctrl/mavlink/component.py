@@ -126,7 +126,7 @@ _NEEDS_CONTROL = frozenset(
 
 _STATUSTEXT_LEN = 50
 _STATUSTEXT_MAX_CHUNKS = 5
-"""A text is cut after this many STATUSTEXT chunks (250 characters)."""
+"""A text is cut to fit this many STATUSTEXT chunks (249 characters: the last one is short)."""
 _WIRE_RESULT = {int(MavResult.NOT_IN_CONTROL): int(MavResult.DENIED)}
 """Results sent as another code that every client knows (the reason is in result_param2)."""
 GRIPPER_ACK_STYLES = ("final", "progress")

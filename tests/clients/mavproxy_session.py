@@ -17,14 +17,16 @@ class MavproxySession:
     """``mavproxy.py --master URL`` with the given modules loaded; ``send`` a command line and
     ``expect`` a line of its output (a substring), in order."""
 
-    def __init__(self, url: str, tmp: Path, modules: tuple[str, ...]) -> None:
+    def __init__(
+        self, url: str, tmp: Path, modules: tuple[str, ...], extra: tuple[str, ...] = ()
+    ) -> None:
         mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
         assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
         cmd = "; ".join(f"module load {m}" for m in modules)
         self.proc = subprocess.Popen(
             [
                 sys.executable, mavproxy, f"--master={url}", "--nowait", "--default-modules=",
-                f"--state-basedir={tmp}", f"--cmd={cmd}",
+                f"--state-basedir={tmp}", f"--cmd={cmd}", *extra,
             ],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, cwd=tmp, env=ENV,

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from payload_ctrl.tools.dialect import install
 from tests.clients.mavproxy_session import MavproxySession
 from tests.clients.system import ArmSystem, arm_system
 
@@ -19,13 +20,18 @@ TOPOLOGIES: dict[str, dict[str, Any]] = {
     "vehicle": {"vehicle": True},
     "lossy": {"loss": 0.1, "seed": 5},
 }
+DIALECT_OPTION = {"direct": ("--dialect", "payload_ctrl")}
+"""Directly, MAVProxy runs with the installed dialect (``payload-ctrl dialect --install``);
+elsewhere with its own, which the module extends."""
 
 
 @pytest.fixture(scope="module", params=list(TOPOLOGIES))
 def session(request: Any, tmp_path_factory: Any) -> Iterator[tuple[MavproxySession, ArmSystem]]:
     tmp: Path = tmp_path_factory.mktemp(f"mavproxy-{request.param}")
+    install()
     with arm_system(tmp, **TOPOLOGIES[request.param]) as arm:
-        mp = MavproxySession(arm.pymavlink_url, tmp, ("cmdlong", "arm", "payload"))
+        extra = DIALECT_OPTION.get(request.param, ())
+        mp = MavproxySession(arm.pymavlink_url, tmp, ("cmdlong", "arm", "payload"), extra)
         try:
             mp.expect("Loaded module payload")
             yield mp, arm

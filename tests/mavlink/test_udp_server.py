@@ -139,11 +139,11 @@ def test_a_one_shot_sender_is_not_answered_once_newer_senders_came(server: Mavli
     try:
         gcs.sendto(heartbeat(255), address)
         early.sendto(b"\x00 not MAVLink", address)
-        for _ in range(200):  # one-shot senders, each from its own socket
+        for _ in range(64):  # one-shot senders, each from its own socket (64 fit any socket buffer)
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.sendto(b"\x00 flood", address)
             floods.append(s)
-        assert drain(server) == 202
+        assert drain(server) == 66
         table = server.peer_table
         assert table is not None and len(table) == 1 + table.new_capacity
         server.send(heartbeat(1))

@@ -43,6 +43,8 @@ _INTEGER_RANGES = {MAV_PARAM_TYPE_UINT8: (0, 255), MAV_PARAM_TYPE_INT32: (-(2**3
 
 OnChange = Callable[[Config, Config], None]
 """Called as ``on_change(old, new)`` after an accepted change has been saved."""
+ChangeGuard = Callable[[Config, Config], str]
+"""Called as ``guard(old, new)`` before a valid change is saved: why not now ("" to go on)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,6 +178,9 @@ class ParamTable:
         Called as ``on_change(old, new)`` after each accepted change is saved, e.g. to rebuild
         the arm model. Not called for refused values or values that change nothing. An
         exception it raises reaches the caller of ``set``; the change stays in force.
+    guard:
+        Asked as ``guard(old, new)`` once a change is valid, before it is saved: a non-empty
+        answer refuses it with that reason (e.g. a calibration change while the arm moves).
     """
 
     def __init__(
@@ -183,10 +188,12 @@ class ParamTable:
         config: Config,
         path: str | os.PathLike[str] | None = None,
         on_change: OnChange | None = None,
+        guard: ChangeGuard | None = None,
     ) -> None:
         self._config = config
         self._path = Path(path) if path is not None else None
         self._on_change = on_change
+        self._guard = guard
         self._defs = {d.name: d for d in param_defs()}
         self._names = tuple(self._defs)
 
@@ -248,6 +255,9 @@ class ParamTable:
             new = config_with(old, d.key, new_value)
         except ConfigError as err:
             return False, current, str(err)
+        why = self._guard(old, new) if self._guard is not None else ""
+        if why:
+            return False, current, why
         if self._path is not None:
             try:
                 save_config(new, self._path)

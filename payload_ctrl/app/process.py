@@ -32,7 +32,7 @@ from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
-from payload_ctrl.config import Config
+from payload_ctrl.config import Config, config_items
 from payload_ctrl.core.controller import Controller, board_fault
 from payload_ctrl.core.events import (
     ArmState,
@@ -169,7 +169,9 @@ class PayloadProcess:
         self._wall = wall
         self.config = config
         self.core = Controller(controller_settings(config))
-        self.params = ParamTable(config, config_path, on_change=self._on_config_change)
+        self.params = ParamTable(
+            config, config_path, on_change=self._on_config_change, guard=self._change_refusal
+        )
         ids = component_config(config)
         self.component = MavlinkComponent(ids, self.params)
         key = config.mavlink.signing_key_file
@@ -514,12 +516,34 @@ class PayloadProcess:
 
     # ------------------------------------------------------------------ housekeeping
 
+    def _change_refusal(self, old: Config, new: Config) -> str:
+        """Why a valid parameter change may not be made now ("" : it may).
+
+        The arm (geometry, limits, calibration, park pose), the work region and the mount change
+        only while the arm is at rest with nothing running, so a change never moves a joint and
+        no goal on its way was computed with the old numbers.
+        """
+        if (old.arm, old.region, old.mount) == (new.arm, new.region, new.mount):
+            return ""
+        why = self.core.calibration_refusal()
+        return f"not at rest: {why}" if why else ""
+
     def _on_config_change(self, old: Config, new: Config) -> None:
         """A parameter was set: the core takes the new arm, region and gates at once."""
         self.config = new
         self.core.reconfigure(controller_settings(new))
         self._arm = self.core.settings.arm
-        log.info("configuration changed by a parameter; saved")
+        was = config_items(old)
+        changes = ", ".join(
+            f"{key} {was[key]!r} -> {value!r}"
+            for key, value in config_items(new).items()
+            if was.get(key) != value
+        )
+        path = self.params.path
+        if path is not None:
+            log.info("parameter change %s; saved to %s", changes, path)
+        else:
+            log.info("parameter change %s; not saved (no --config file): lasts until exit", changes)
 
     def _log_board_drops(self, now: float) -> None:
         """Say what the board link's decoder dropped, when it grew (at most every period)."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from payload_ctrl.board.protocol import StatusFlags
@@ -64,7 +64,7 @@ from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
-from payload_ctrl.kinematics.arm import TICK_RAD
+from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
 
@@ -256,15 +256,43 @@ class Controller:
             Tick: self._on_ignored,
         }
 
+    def calibration_refusal(self) -> str:
+        """Why the arm, its calibration, the region or the mount may not change now ("": may).
+
+        They change only while the arm is settled: no request running, no hold or intercept,
+        no command waiting for the wire, no joint moving (as the board last said). A change then
+        moves nothing, and no goal in flight was computed with the old calibration.
+        """
+        if self._action is not None:
+            return f"request {self._action.request_id} running"
+        if self._hold is not None:
+            return "intercepting" if self._hold.intercept else "holding a point"
+        if self._scheduler.pending is not None or self._scheduler.pending_magnet is not None:
+            return "a board command is waiting"
+        if self._board is not None and any(self._board.moving):
+            return "a joint is moving"
+        return ""
+
     def reconfigure(self, settings: ControllerSettings) -> None:
         """Take new settings (a parameter changed); the state (filter, goal, hold) is kept.
 
         The next request is checked against the new arm, region and gates; a pending command
         keeps its place in the new scheduler; the next attitude sample is filtered with the new
-        tuning, from the estimate so far.
+        tuning, from the estimate so far. A new calibration re-reads the last measured joints
+        and the goal as the board holds them, in servo ticks: the status shows both under the
+        calibration in force (the caller changes it only when :meth:`calibration_refusal`
+        allows, so nothing moves).
         """
         old = self._scheduler
+        old_arm = self.settings.arm
         self.settings = settings
+        if _tick_mapping(settings.arm) != _tick_mapping(old_arm):
+            if self._goal_q is not None:
+                self._goal_q = _recalibrated(self._goal_q, old_arm, settings.arm)
+            board = self._board
+            if board is not None:
+                joints = _recalibrated(board.joints_rad, old_arm, settings.arm)
+                self._board = replace(board, joints_rad=joints)
         if settings.attitude_filter != self._filter.config:
             self._filter.retune(settings.attitude_filter)
         self._hold_period_s = 1.0 / settings.hold_rate_hz
@@ -1071,3 +1099,17 @@ class Controller:
     def _near(self, a: Vec3, b: Vec3) -> bool:
         tol = self.settings.move_tolerance_rad
         return abs(a[0] - b[0]) <= tol and abs(a[1] - b[1]) <= tol and abs(a[2] - b[2]) <= tol
+
+
+def _tick_mapping(arm: ArmModel) -> tuple[tuple[float, int], ...]:
+    """What turns joint angles into servo ticks: each joint's zero tick and sign."""
+    return tuple((j.zero_tick, j.sign) for j in arm.joints)
+
+
+def _recalibrated(q: Vec3, old: ArmModel, new: ArmModel) -> Vec3:
+    """Joint angles ``q`` under ``old``'s calibration, re-read under ``new``'s (same ticks)."""
+    out = []
+    for angle, a, b in zip(q, old.joints, new.joints, strict=True):
+        tick = a.zero_tick + a.sign * angle / TICK_RAD
+        out.append(b.tick_to_angle(tick))
+    return (out[0], out[1], out[2])

@@ -15,9 +15,10 @@ for the codec to encode. What it does (docs/mavlink.md has the user's view):
   confirmation) is answered as that command, never run twice; a different command of the same
   kind from the same sender while it runs gets TEMPORARILY_REJECTED; bad parameters DENIED
   with a STATUSTEXT; unknown commands UNSUPPORTED; other components' commands left alone;
-- who is in control (gimbal protocol v2 pattern): motion from anyone but the controller is
-  refused, DENIED on the wire with the reason NOT_IN_CONTROL in ``result_param2`` (MAVSDK 4.1
-  and pymavlink 2.4.50 do not know MAV_RESULT_NOT_IN_CONTROL);
+- who is in control (gimbal protocol v2 pattern): motion and MAV_CMD_SET_MESSAGE_INTERVAL from
+  anyone but the controller are refused, DENIED on the wire with the reason NOT_IN_CONTROL in
+  ``result_param2`` (MAVSDK 4.1 and pymavlink 2.4.50 do not know MAV_RESULT_NOT_IN_CONTROL); a
+  PARAM_SET gets PARAM_ERROR PERMISSION_DENIED, PARAM_VALUE with the value kept, a STATUSTEXT;
 - status (the dialect's message and a standard mirror, paced by MAV_CMD_SET_MESSAGE_INTERVAL),
   STATUSTEXT rate-limited (long texts in MAVLink 2 chunks), the PARAM protocol against a
   :class:`ParamStore` with the integer encoding of the vehicle's autopilot, AUTOPILOT_VERSION
@@ -120,9 +121,16 @@ _SYSTEM_STATUS = {
 }
 
 _NEEDS_CONTROL = frozenset(
-    {MAV_CMD_DO_GRIPPER, MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK}
+    {
+        MAV_CMD_DO_GRIPPER,
+        MAV_CMD_PAYLOAD_MOVE,
+        MAV_CMD_PAYLOAD_HOLD,
+        MAV_CMD_PAYLOAD_PARK,
+        MAV_CMD_SET_MESSAGE_INTERVAL,
+    }
 )
-"""Commands only the controller may send while someone holds control (STOP is for anyone)."""
+"""Commands only the controller may send while someone holds control: what moves the arm and
+what others see (the status pace). STOP is for anyone; so are the read-only requests."""
 
 _STATUSTEXT_LEN = 50
 _STATUSTEXT_MAX_CHUNKS = 5
@@ -137,8 +145,10 @@ PARAM_ENCODINGS = ("auto", "bytewise", "c_cast")
 _AGE_UNKNOWN_MS = 65535
 _VEHICLE_DATA = (AttitudeSample, VehiclePosition)
 """Core events the component passes on untouched (a tuple: the fastest isinstance check)."""
-_MIN_STREAM_PERIOD_S = 0.01
+MIN_STREAM_PERIOD_S = 0.01
 """Fastest status or mirror period MAV_CMD_SET_MESSAGE_INTERVAL may set (100 Hz)."""
+MAX_STREAM_PERIOD_S = 5.0
+"""Slowest status or mirror period it may set (0.2 Hz): slower is "off", which is -1."""
 _MIN_PROGRESS_PERIOD_S = 0.1
 """IN_PROGRESS ACKs for a progress change come at most this often."""
 
@@ -697,7 +707,7 @@ class MavlinkComponent:
 
     def _set_interval(self, now: float, env: CommandEnvelope) -> Verdict:
         """MAV_CMD_SET_MESSAGE_INTERVAL for our status or its mirror: interval (us), -1 stops,
-        0 restores the configured rate; at most 100 Hz."""
+        0 restores the configured rate; else 10 ms to 5 s (100 Hz to 0.2 Hz)."""
         msg_id, interval_us = env.params[0], env.params[1]
         if msg_id not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS):
             return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no stream {msg_id:g}")
@@ -710,7 +720,7 @@ class MavlinkComponent:
             period = math.inf
         elif interval_us == 0.0:
             period = 1.0 / configured if configured else math.inf
-        elif _MIN_STREAM_PERIOD_S * 1e6 <= interval_us < math.inf:
+        elif MIN_STREAM_PERIOD_S * 1e6 <= interval_us <= MAX_STREAM_PERIOD_S * 1e6:
             period = interval_us * 1e-6
         else:
             why = f"interval {interval_us:g} us"
@@ -865,11 +875,17 @@ class MavlinkComponent:
                 self._text(now, Severity.WARNING, why, out)
 
     def _on_param_set(self, now: float, event: ParamSet, out: list[ComponentOutput]) -> None:
-        if self._param_for_us(now, event):
+        if not self._param_for_us(now, event):
+            return
+        if self._control.refuses(event.source):
+            self.counters.not_in_control += 1
+            self._own_refusal(Refusal.NOT_IN_CONTROL)
+            values, why = self._params.not_permitted(event, self._control.busy_text())
+        else:
             values, why = self._params.set(event)
-            out.extend(values)
-            if why:
-                self._text(now, Severity.WARNING, why, out)
+        out.extend(values)
+        if why:
+            self._text(now, Severity.WARNING, why, out)
 
     # ------------------------------------------------------------ core outputs, status
 

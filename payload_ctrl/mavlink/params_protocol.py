@@ -193,6 +193,17 @@ class ParamProtocol:
         self.counters.refused += 1
         return self.refuse(event.source, index, ParamError.VALUE_OUT_OF_RANGE, reason)
 
+    def not_permitted(self, event: ParamSet, reason: str) -> tuple[list[ParamOut], str]:
+        """A PARAM_SET the sender may not make (someone else holds control), not tried:
+        PARAM_ERROR PERMISSION_DENIED, the kept PARAM_VALUE, why."""
+        index = self._index.get(event.name)
+        if index is None:
+            self.counters.unknown += 1
+            error = ParamErrorOut(event.source, event.name, -1, ParamError.DOES_NOT_EXIST)
+            return [error], f"no parameter {event.name}"
+        self.counters.refused += 1
+        return self.refuse(event.source, index, ParamError.PERMISSION_DENIED, reason)
+
     def refuse(
         self, target: Requester, index: int, error: ParamError, reason: str
     ) -> tuple[list[ParamOut], str]:

@@ -71,6 +71,11 @@ class Parked:
                 return out
             out += [m for m in self.mav.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
 
+    def param_set(self, name: str, value: float) -> None:
+        """PARAM_SET ``name`` (REAL32) to the process, from sysid 255."""
+        msg = self.mav.param_set_encode(1, 50, name.encode(), value, 9)
+        self.sock.sendto(msg.pack(self.mav), ("127.0.0.1", self.port))
+
     def arm_commands(self) -> list[ArmCommand]:
         """The ARM_COMMAND frames among ``frames``."""
         return [f for f in self.frames if isinstance(f, ArmCommand)]
@@ -97,15 +102,20 @@ def arrived_status(command: ArmCommand) -> bytes:
 
 
 @contextlib.contextmanager
-def parked_process(tmp_path: Path, **kwargs: object) -> Iterator[Parked]:
-    """A recording process (``tmp_path / "rec"``) whose board reported the park pose."""
+def parked_process(
+    tmp_path: Path, config_path: Path | None = None, **kwargs: object
+) -> Iterator[Parked]:
+    """A recording process (``tmp_path / "rec"``) whose board reported the park pose.
+
+    With ``config_path`` the process runs on that file (parameter changes are saved to it).
+    """
     master, slave = os.openpty()
     tty.setraw(slave)
     os.set_blocking(master, False)
     port = free_udp_port()
     process = PayloadProcess(
-        load_config(None),
-        None,
+        load_config(config_path),
+        config_path,
         Endpoints(f"udpin:127.0.0.1:{port}", os.ttyname(slave), tmp_path / "rec"),
         **kwargs,  # type: ignore[arg-type]
     )

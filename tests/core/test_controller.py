@@ -28,6 +28,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics import Box, WorkRegion, default_region
+from payload_ctrl.kinematics.arm import TICK_RAD
 from tests.core.helpers import GCS, PARK, Run, scenario_digest, scenario_outputs, status
 
 TARGET = (0.08, 0.02, 0.24)
@@ -513,3 +514,43 @@ def test_a_new_filter_tuning_acts_at_once_and_keeps_the_estimate():
         r.attitude(roll=math.radians(30))
     assert control.ctl.status(control.now).attitude_dropped == 1
     assert run.ctl.status(run.now).attitude_dropped == 0
+
+
+def test_the_calibration_changes_only_at_rest():
+    run = Run().booted()
+    assert run.ctl.calibration_refusal() == ""  # parked, nothing running
+    cmd = started(run)
+    assert run.ctl.calibration_refusal() == "request 1 running"
+    run.send(status(cmd.joints_rad), 0.5)
+    assert run.ctl.calibration_refusal() == ""  # arrived
+    run.send(status(cmd.joints_rad, moving=(True, False, False)), 0.05)
+    assert run.ctl.calibration_refusal() == "a joint is moving"
+    run.send(status(cmd.joints_rad), 0.05)
+    run.level_flight()
+    hold = started(run, rid=2, frame=TargetFrame.LEVEL, target=(0.08, 0.0, 0.24), hold=True)
+    run.send(status(hold.joints_rad), 0.5)
+    assert run.ctl.arm_state is ArmState.HOLDING
+    assert run.ctl.calibration_refusal() == "holding a point"
+    run.send(StopRequest(3, GCS))
+    assert run.ctl.calibration_refusal() == ""
+
+
+def test_a_new_calibration_re_reads_measured_and_goal_joints_as_the_board_holds_them():
+    from dataclasses import replace
+
+    run = Run().booted()
+    cmd = started(run)
+    run.send(status(cmd.joints_rad), 0.5)
+    arm = run.ctl.settings.arm
+    before = run.ctl.status(run.now)
+    sent = len(run.commands())
+    shifted = arm.with_joint(0, zero_tick=arm.joints[0].zero_tick + 100)  # ~29 deg
+    run.ctl.reconfigure(replace(run.ctl.settings, arm=shifted))
+    after = run.ctl.status(run.now)
+    step = 100 * TICK_RAD
+    assert after.measured_q[0] == pytest.approx(before.measured_q[0] - step)
+    assert after.goal_q[0] == pytest.approx(before.goal_q[0] - step)
+    assert after.measured_q[1:] == pytest.approx(before.measured_q[1:])
+    for _ in range(20):
+        run.tick(0.05)
+    assert len(run.commands()) == sent  # nothing moves

@@ -453,7 +453,15 @@ def test_set_message_interval_paces_our_status():
 
 @pytest.mark.parametrize(
     ("params", "why"),
-    [((30, 1000), "no stream 30"), ((54101, 100), "interval 100 us"), ((54101, NAN), "nan")],
+    [
+        ((30, 1000), "no stream 30"),
+        ((54101, 100), "interval 100 us"),
+        ((54101, NAN), "nan"),
+        ((54101, 3.4e38), "interval 3.4e+38 us"),
+        ((54101, 5_000_001), "interval 5e+06 us"),
+        ((54101, -2), "interval -2 us"),
+        ((250, math.inf), "interval inf us"),
+    ],
 )
 def test_set_message_interval_refusals(params, why):
     comp = make()
@@ -465,3 +473,46 @@ def test_set_message_interval_broadcast_for_autopilot_messages_is_not_ours():
     comp = make()
     assert acks(comp.step(1.0, cmd(511, 30, 20000, target=(1, 0)))) == []
     assert acks(comp.step(1.0, cmd(511, 252, 1_000_000, target=(1, 0)))) == [(0, 0)]
+
+
+def test_bounds_of_set_message_interval_are_accepted():
+    comp = make()
+    assert acks(comp.step(1.0, cmd(511, 54101, 10_000))) == [(0, 0)]  # 100 Hz
+    assert acks(comp.step(1.0, cmd(511, 54101, 5_000_000))) == [(0, 0)]  # 0.2 Hz
+
+
+def test_while_someone_holds_control_others_cannot_pace_the_status():
+    comp = make(status_rate_hz=10.0)
+    comp.step(0.5, cmd(CONTROL, 1))
+    outs = comp.step(1.0, cmd(511, 54101, -1, source=OTHER))
+    assert acks(outs) == [(MavResult.NOT_IN_CONTROL, 0)]
+    assert "255/190 in control" in texts(outs)[0]
+    assert 9 <= count_status(comp, 1.0, 2.0) <= 11  # still 10 Hz for everyone
+    assert acks(comp.step(2.0, cmd(511, 250, -1, source=OTHER))) == [(MavResult.NOT_IN_CONTROL, 0)]
+    assert comp.counters.not_in_control == 2
+    assert acks(comp.step(2.0, cmd(511, 54101, 500_000))) == [(0, 0)]  # the controller may
+    assert 1 <= count_status(comp, 2.0, 3.0) <= 3
+    comp.step(3.0, cmd(CONTROL, 2))  # released: anyone again
+    assert acks(comp.step(3.0, cmd(511, 54101, 0, source=OTHER))) == [(0, 0)]
+
+
+def test_while_someone_holds_control_others_cannot_set_parameters():
+    params = FakeParams()
+    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=100.0), params)
+    comp.step(0.0, Tick())
+    comp.step(0.5, cmd(CONTROL, 1))
+    outs = comp.step(1.0, ParamSet(OTHER, 1, 50, "ARM_A1_M", 0.2, 9))
+    (kept,) = of(outs, ParamValueOut)
+    assert (kept.name, kept.value) == ("ARM_A1_M", pytest.approx(0.1))  # the value kept
+    assert texts(outs) == ["ARM_A1_M: 255/190 in control"]
+    assert params.get("ARM_A1_M") == pytest.approx(0.1)  # the store was not even asked
+    assert comp.counters.not_in_control == 1 and comp.param_counters.refused == 1
+    (status,) = of(comp.step(1.0, ParamRequestRead(GCS, 1, 50, "", 0)), ParamValueOut)
+    assert status.value == pytest.approx(0.1)
+    (ok,) = of(comp.step(1.0, ParamSet(GCS, 1, 50, "ARM_A1_M", 0.2, 9)), ParamValueOut)
+    assert ok.value == pytest.approx(0.2)  # the controller may
+    unknown = comp.step(1.0, ParamSet(OTHER, 1, 50, "NOPE", 1.0, 9))
+    assert texts(unknown) == ["no parameter NOPE"]
+    comp.step(2.0, cmd(CONTROL, 2))
+    (free,) = of(comp.step(2.0, ParamSet(OTHER, 1, 50, "ARM_A1_M", 0.3, 9)), ParamValueOut)
+    assert free.value == pytest.approx(0.3)

@@ -55,6 +55,9 @@ REGION_LIMIT_M = 2.0
 """Largest box coordinate accepted (m): the arm reaches 0.273 m, so more is a typing slip."""
 MOUNT_LIMIT_M = 2.0
 """Largest mount offset accepted (m) on each axis."""
+BAUD_RATES = (57600, 115200, 230400, 460800, 921600, 1000000)
+"""UART speeds accepted (bit/s): standard rates fast enough for the board's 20 Hz status (32-byte
+frames) and commands at the 100 Hz hold rate (19-byte frames), about 2.6 kB/s together."""
 _AXES = ("x", "y", "z")
 _RULE = "rule"
 
@@ -136,11 +139,6 @@ def _about(
     return {_RULE: Rule(doc, lo, hi, lo_open, hi_open, choices)}
 
 
-def _positive(doc: str, hi: float) -> dict[str, Rule]:
-    """Field metadata for a number in ``0 < value <= hi``."""
-    return _about(doc, 0.0, hi, lo_open=True)
-
-
 # ---------------------------------------------------------------- defaults from the kinematics
 
 
@@ -186,12 +184,12 @@ class JointConfig:
     planar shoulder-elbow chain, so ``d_m`` of joints 2 and 3 must be 0.
     """
 
-    a_m: float = field(metadata=_positive("DH link length a (m)", 1.0))
+    a_m: float = field(metadata=_about("DH link length a (m)", 0.001, 1.0))
     d_m: float = field(metadata=_about("DH offset d (m); must be 0 for joints 2 and 3", -1.0, 1.0))
     min_deg: float = field(metadata=_about("lower travel limit of the mechanism (deg)", -180, 180))
     max_deg: float = field(metadata=_about("upper travel limit of the mechanism (deg)", -180, 180))
     max_rpm: float = field(
-        metadata=_positive("servo speed limit (rpm); an AX-12A turns 59 rpm unloaded at 12 V", 59)
+        metadata=_about("servo speed limit (rpm); an AX-12A turns 59 rpm unloaded at 12 V", 1, 59)
     )
     servo_id: int = field(metadata=_about("Dynamixel id of the joint's servo", 0, 253))
     zero_tick: float = field(metadata=_about("servo tick at joint angle 0 (512 = centre)", 0, 1023))
@@ -345,10 +343,11 @@ class MavlinkConfig:
         default=1,
         metadata=_about("MAV_CMD_DO_GRIPPER gripper number also obeyed (0 = none)", 0, 255),
     )
-    heartbeat_hz: float = field(default=1.0, metadata=_positive("HEARTBEAT rate (Hz)", 10))
-    status_hz: float = field(default=10.0, metadata=_positive("status message rate (Hz)", 100))
+    heartbeat_hz: float = field(default=1.0, metadata=_about("HEARTBEAT rate (Hz)", 0.5, 10))
+    status_hz: float = field(default=10.0, metadata=_about("status message rate (Hz)", 0.2, 100))
     statustext_max_hz: float = field(
-        default=5.0, metadata=_positive("most STATUSTEXT a second; more are counted, not sent", 50)
+        default=5.0,
+        metadata=_about("most STATUSTEXT a second; more are counted, not sent", 0.5, 50),
     )
     signing_key_file: str = field(
         default="", metadata=_about("MAVLink 2 signing key file; empty = no signing")
@@ -377,15 +376,20 @@ class BoardConfig:
     """The control board's UART."""
 
     url: str = field(default="/dev/ttyUSB0", metadata=_about("serial device or pyserial URL"))
-    baud: int = field(default=115200, metadata=_about("UART speed (bit/s)", 1200, 4_000_000))
+    baud: int = field(
+        default=115200,
+        metadata=_about(
+            "UART speed (bit/s); the board firmware's (115200 as shipped)", choices=BAUD_RATES
+        ),
+    )
     status_timeout_s: float = field(
-        default=0.5, metadata=_positive("no board status for this long (s): link lost", 10)
+        default=0.5, metadata=_about("no board status for this long (s): link lost", 0.2, 5)
     )
     reconnect_min_s: float = field(
-        default=0.5, metadata=_positive("first wait before reopening a lost port (s)", 60)
+        default=0.5, metadata=_about("first wait before reopening a lost port (s)", 0.1, 10)
     )
     reconnect_max_s: float = field(
-        default=5.0, metadata=_positive("longest wait between reopen attempts (s)", 60)
+        default=5.0, metadata=_about("longest wait between reopen attempts (s)", 0.1, 10)
     )
 
 
@@ -394,19 +398,16 @@ class ControlConfig:
     """The controller: attitude freshness, tilt, hold and arrival tolerances."""
 
     attitude_stale_s: float = field(
-        default=0.5, metadata=_positive("attitude older than this (s) refuses level moves", 5)
+        default=0.5, metadata=_about("attitude older than this (s) refuses level moves", 0.05, 1)
     )
     tilt_limit_deg: float = field(
-        default=30.0,
-        metadata=_about(
-            "vehicle tilt above this (deg) refuses moves", 0, 90, lo_open=True, hi_open=True
-        ),
+        default=30.0, metadata=_about("vehicle tilt above this (deg) refuses moves", 5, 60)
     )
     hold_rate_hz: float = field(
-        default=20.0, metadata=_positive("re-solve rate while holding a point (Hz)", 100)
+        default=20.0, metadata=_about("re-solve rate while holding a point (Hz)", 5, 100)
     )
     move_tolerance_deg: float = field(
-        default=2.0, metadata=_positive("arrived when every joint is this close (deg)", 30)
+        default=2.0, metadata=_about("arrived when every joint is this close (deg)", 0.5, 10)
     )
     phi_tie_deg: float = field(
         default_factory=lambda: _from_si(PHI_TIE_RAD, _ONE_DEG),
@@ -439,14 +440,14 @@ class FilterConfig:
 
     angle_noise_deg: float = field(
         default=0.859,
-        metadata=_positive("roll/pitch measurement noise, vibration included (deg)", 45),
+        metadata=_about("roll/pitch measurement noise, vibration included (deg)", 0.01, 45),
     )
     rate_noise_deg_s: float = field(
-        default=4.58, metadata=_positive("angular rate measurement noise (deg/s)", 1000)
+        default=4.58, metadata=_about("angular rate measurement noise (deg/s)", 0.01, 1000)
     )
     accel_noise_deg_s2: float = field(
         default=229.0,
-        metadata=_positive("process noise: roll/pitch angular acceleration (deg/s^2)", 10000),
+        metadata=_about("process noise: roll/pitch angular acceleration (deg/s^2)", 0.1, 10000),
     )
     gate_sigma: float = field(
         default=3.89, metadata=_about("refuse samples this many deviations off (sigma)", 1, 100)
@@ -470,7 +471,7 @@ class LogConfig:
         default="payload-ctrl.tlog", metadata=_about("recording file (.tlog); empty = none")
     )
     flush_interval_s: float = field(
-        default=0.5, metadata=_positive("the recording is flushed this often (s)", 1)
+        default=0.5, metadata=_about("the recording is flushed this often (s)", 0.01, 1)
     )
     verbosity: str = field(
         default="info",

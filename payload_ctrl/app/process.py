@@ -28,7 +28,7 @@ from typing import Any, Protocol
 from payload_ctrl.app.logs import GrowthThrottle
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
 from payload_ctrl.app.snapshot import arm_status_snapshot
-from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.app.wiring import acts_at_once, controller_settings, running_config
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
@@ -168,6 +168,7 @@ class PayloadProcess:
         self._clock = clock
         self._wall = wall
         self.config = config
+        self._start_config = config
         self.core = Controller(controller_settings(config))
         self.params = ParamTable(
             config, config_path, on_change=self._on_config_change, guard=self._change_refusal
@@ -529,13 +530,15 @@ class PayloadProcess:
         return f"not at rest: {why}" if why else ""
 
     def _on_config_change(self, old: Config, new: Config) -> None:
-        """A parameter was set: the core takes the new arm, region and gates at once."""
+        """A parameter was set: the core takes the new arm, region, gates and filter tuning at
+        once; the links' settings (``[mavlink]``, ``[board]``, ``[log]``) act at the next start."""
         self.config = new
-        self.core.reconfigure(controller_settings(new))
+        self.core.reconfigure(controller_settings(running_config(self._start_config, new)))
         self._arm = self.core.settings.arm
         was = config_items(old)
         changes = ", ".join(
             f"{key} {was[key]!r} -> {value!r}"
+            + ("" if acts_at_once(key) else " (acts at the next start)")
             for key, value in config_items(new).items()
             if was.get(key) != value
         )

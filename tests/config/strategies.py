@@ -68,7 +68,7 @@ def joint(draw: st.DrawFn, number_: int, park_deg: float) -> JointConfig:
         d_m=draw(st.floats(-0.5, 0.5)) if number_ == 1 else 0.0,
         min_deg=park_deg - draw(st.floats(0.0, 80.0)),
         max_deg=park_deg + draw(st.floats(0.001, 80.0)),
-        max_rpm=draw(st.floats(0.1, 59.0)),
+        max_rpm=draw(st.floats(1.0, 59.0)),
         servo_id=number_ * 10 + draw(st.integers(0, 9)),
         zero_tick=draw(st.floats(412.0, 612.0)),  # leaves the servo +-120 deg around joint 0
         sign=draw(st.sampled_from((-1, 1))),

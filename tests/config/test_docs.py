@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from payload_ctrl.app.wiring import acts_at_once
 from payload_ctrl.config import BoxConfig, Config, Rule, default_config, setting_rule
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.params import param_defs
@@ -50,7 +51,10 @@ def param_rows() -> list[str]:
     for d in param_defs():
         _, rule = setting_rule(d.key)
         assert isinstance(rule, Rule)
-        rows.append(f"| `{d.name}` | {TYPE_NAMES[d.param_type]} | {rule.describe()} | `{d.key}` |")
+        acts = "at once" if acts_at_once(d.key) else "next start"
+        rows.append(
+            f"| `{d.name}` | {TYPE_NAMES[d.param_type]} | {rule.describe()} | `{d.key}` | {acts} |"
+        )
     return rows
 
 

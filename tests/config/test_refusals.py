@@ -57,14 +57,20 @@ def refusal(text: str) -> str:
         ("[control]\nhold_rate_hz = 100000000000000000000000", "control.hold_rate_hz", "maximum"),
         # out of range: closed and open bounds, choices
         ("[arm.j2]\nmax_deg = 180.5", "arm.j2.max_deg", "above the maximum 180"),
-        ("[arm.j1]\na_m = 0", "arm.j1.a_m", "not above the minimum 0"),
+        ("[arm.j1]\na_m = 0", "arm.j1.a_m", "below the minimum 0.001"),
         ("[arm.j1]\nmax_rpm = 60", "arm.j1.max_rpm", "above the maximum 59"),
         ("[arm.j1]\nservo_id = 254", "arm.j1.servo_id", "above the maximum 253"),
         ("[arm.j1]\nzero_tick = -1", "arm.j1.zero_tick", "below the minimum 0"),
         ("[arm.j1]\nsign = 0", "arm.j1.sign", "not one of -1, 1"),
         ("[mavlink]\ncompid = 1", "mavlink.compid", "below the minimum 7"),
         ("[mavlink]\nsysid = 256", "mavlink.sysid", "above the maximum 255"),
-        ("[control]\ntilt_limit_deg = 90", "control.tilt_limit_deg", "not below the maximum 90"),
+        ("[control]\ntilt_limit_deg = 89", "control.tilt_limit_deg", "above the maximum 60"),
+        # tiny values that would leave a vehicle without heartbeat, status or board
+        ("[mavlink]\nheartbeat_hz = 1e-45", "mavlink.heartbeat_hz", "below the minimum 0.5"),
+        ("[mavlink]\nstatus_hz = 1e-45", "mavlink.status_hz", "below the minimum 0.2"),
+        ("[board]\nstatus_timeout_s = 1e-45", "board.status_timeout_s", "below the minimum 0.2"),
+        ("[board]\nbaud = 1200", "board.baud", "not one of 57600, 115200"),
+        ("[control]\nmove_tolerance_deg = 1e-45", "control.move_tolerance_deg", "minimum 0.5"),
         ("[log]\nflush_interval_s = 1.5", "log.flush_interval_s", "above the maximum 1"),
         ('[log]\nverbosity = "loud"', "log.verbosity", "not one of"),
         (

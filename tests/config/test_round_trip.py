@@ -49,7 +49,7 @@ def test_strings_that_need_escaping_survive():
 def test_comments_state_each_keys_meaning_and_range():
     text = dump_toml(default_config())
     assert (
-        "# servo speed limit (rpm); an AX-12A turns 59 rpm unloaded at 12 V [0 < value <= 59]\n"
+        "# servo speed limit (rpm); an AX-12A turns 59 rpm unloaded at 12 V [1 <= value <= 59]\n"
         "max_rpm = 10.0" in text
     )
     assert '# log level [one of: "debug", "info", "warning", "error"]\nverbosity = "info"' in text

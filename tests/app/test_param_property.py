@@ -1,0 +1,142 @@
+"""Any value a PARAM_SET accepts, saved and reloaded, gives a process that works.
+
+For a parameter and a value (its range's bounds, tiny and huge numbers, anything in between),
+the value goes through the parameter table as a PARAM_SET would and, if accepted, is saved; a
+new process is started from the saved file on a real pty and a real UDP port and run for 6 s of
+its own time (a synthetic clock, so the test is quick and does not depend on the load): it must
+heartbeat, stream its status, see the board and accept a MOVE to where the parked arm is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import socket
+import tempfile
+import tty
+from pathlib import Path
+from typing import Any
+
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.config import Config, load_config
+from payload_ctrl.kinematics.forward import forward
+from payload_ctrl.params import ParamTable, float32, param_defs
+from payload_ctrl.tools.demo import free_udp_port
+from tests.app.parked import status_at
+
+DEFS = {d.name: d for d in param_defs()}
+EXTREMES = (1e-45, -1e-45, 1e-7, 0.0, 1.0, -1.0, 3.4e38, -3.4e38, 1e6)
+RUN_S = 6.0
+STEP_S = 0.01
+MOVE_AT_S = 1.0
+IN_PROGRESS, ACCEPTED = 5, 0
+
+
+def park_ticks(config: Config) -> tuple[int, int, int]:
+    """The servo ticks of the configured park pose (where a board for this arm parks)."""
+    arm = config.to_arm_model()
+    q = arm.park_rad
+    j = arm.joints
+    return (j[0].angle_to_tick(q[0]), j[1].angle_to_tick(q[1]), j[2].angle_to_tick(q[2]))
+
+
+def run_process(config_path: Path) -> dict[str, Any]:
+    """Start a process on ``config_path``, drive it for ``RUN_S``; what a ground station saw."""
+    config = load_config(config_path)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    port = free_udp_port()
+    clock = [0.0]
+    process = PayloadProcess(
+        config,
+        config_path,
+        Endpoints(f"udpin:127.0.0.1:{port}", os.ttyname(slave)),
+        clock=lambda: clock[0],
+    )
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+    mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    mav.robust_parsing = True
+    seen: dict[str, Any] = {"HEARTBEAT": 0, "PAYLOAD_ARM_STATUS": 0, "acks": [], "boards": 0}
+    target = (config.mavlink.sysid or 1, config.mavlink.compid)
+    ee = forward(config.to_arm_model(), config.arm.park_rad).end_effector
+    board_status = status_at(park_ticks(config))
+    try:
+        sock.sendto(mav.heartbeat_encode(6, 8, 0, 0, 4).pack(mav), ("127.0.0.1", port))
+        steps = int(RUN_S / STEP_S)
+        for k in range(steps):
+            now = clock[0] = k * STEP_S
+            if k % 5 == 0:  # the board's 20 Hz status
+                os.write(master, board_status)
+            if k == int(MOVE_AT_S / STEP_S):
+                move = mav.command_long_encode(*target, 47100, 0, 12, 0, 0, 0, *ee)
+                sock.sendto(move.pack(mav), ("127.0.0.1", port))
+            process.step(now)
+            with contextlib.suppress(BlockingIOError):
+                os.read(master, 4096)
+            while True:
+                try:
+                    data = sock.recv(65536)
+                except BlockingIOError:
+                    break
+                for msg in mav.parse_buffer(data) or []:
+                    kind = msg.get_type()
+                    if kind in ("HEARTBEAT", "PAYLOAD_ARM_STATUS"):
+                        seen[kind] += 1
+                    if kind == "PAYLOAD_ARM_STATUS" and msg.board_age_ms < 65535:
+                        seen["boards"] += 1
+                    if kind == "COMMAND_ACK" and msg.command == 47100:
+                        seen["acks"].append(msg.result)
+    finally:
+        process.close()
+        sock.close()
+        os.close(master)
+        os.close(slave)
+    return seen
+
+
+@st.composite
+def parameter_values(draw: st.DrawFn) -> tuple[str, float]:
+    d = DEFS[draw(st.sampled_from(sorted(DEFS)))]
+    lo, hi = d.min_value, d.max_value
+    bounds = [v for v in (lo, hi) if math.isfinite(v) and abs(v) < 3.4e38]
+    inside = st.floats(max(lo, -3.4e38), min(hi, 3.4e38))
+    value = draw(st.one_of(st.sampled_from(EXTREMES + tuple(bounds)), inside))
+    return d.name, float32(value)  # what a PARAM_SET carries
+
+
+@settings(
+    max_examples=40,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(parameter_values())
+@example(("HB_RATE_HZ", 1e-45))
+@example(("STAT_RATE_HZ", 1e-45))
+@example(("BRD_TIMEOUT_S", 1e-45))
+@example(("MOVE_TOL_DEG", 1e-45))
+def test_an_accepted_parameter_never_bricks_the_next_start(case: tuple[str, float]):
+    name, value = case
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "payload-ctrl.toml"
+        text = "# the user's file\n[log]\ntlog_path = ''\n"
+        path.write_text(text, encoding="utf-8")
+        table = ParamTable(load_config(path), path)
+        accepted, in_force, _why = table.set(name, value)
+        if not accepted:
+            assert path.read_text(encoding="utf-8") == text  # a refusal changes nothing
+            return
+        reloaded = load_config(path)
+        assert ParamTable(reloaded).get(name) == in_force
+        seen = run_process(path)
+        assert seen["HEARTBEAT"] >= 2, (name, value, seen)
+        assert seen["PAYLOAD_ARM_STATUS"] >= 2, (name, value, seen)
+        assert seen["boards"] >= 1, (name, value, seen)
+        assert seen["acks"] and seen["acks"][0] in (IN_PROGRESS, ACCEPTED), (name, value, seen)

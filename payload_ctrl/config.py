@@ -34,7 +34,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from payload_ctrl.atomic_file import write_text_atomic
+import tomlkit
+
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
 from payload_ctrl.kinematics.arm import (
@@ -47,7 +48,6 @@ from payload_ctrl.kinematics.choice import PHI_TIE_RAD
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.kinematics.frames import Mount
 from payload_ctrl.kinematics.region import Box, WorkRegion, default_region
-from payload_ctrl.toml_writer import comment_lines, toml_key, toml_value
 
 Vec3 = tuple[float, float, float]
 
@@ -709,20 +709,34 @@ def load_config(path: str | os.PathLike[str] | None) -> Config:
         data = Path(path).read_bytes()
     except OSError as err:
         raise _error(os.fspath(path), f"cannot read ({err.strerror or err})") from None
+    source = os.fspath(path)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise _error(os.fspath(path), "not UTF-8 text") from None
-    return load_config_text(text, source=os.fspath(path))
+        raise _error(source, "not UTF-8 text") from None
+    table = parse_toml(text, source)
+    if not table:
+        raise _error(source, "sets no setting (empty or cut short?); without --config the"
+                     " defaults apply")  # fmt: skip
+    lines = text.splitlines()
+    if lines and lines[0] == DUMP_FIRST_LINE and DUMP_LAST_LINE not in lines:
+        raise _error(source, f"cut short: a dump ends with the line {DUMP_LAST_LINE!r}")
+    return config_from_mapping(table)
+
+
+def parse_toml(text: str, source: str = "<text>") -> dict[str, Any]:
+    """The TOML table of ``text``; ConfigError naming ``source`` when it is not valid TOML."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise _error(source, f"not valid TOML ({err})") from None
+    except RecursionError:
+        raise _error(source, "not valid TOML (nested too deeply)") from None
 
 
 def load_config_text(text: str, source: str = "<text>") -> Config:
     """The configuration in TOML ``text`` over the defaults; ``source`` names it in errors."""
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise _error(source, f"not valid TOML ({err})") from None
-    return config_from_mapping(table)
+    return config_from_mapping(parse_toml(text, source))
 
 
 def config_from_mapping(table: Mapping[str, object], base: Config | None = None) -> Config:
@@ -919,10 +933,20 @@ def setting_rule(key: str) -> tuple[Any, Rule | None]:
 
 # ---------------------------------------------------------------- writing
 
-_HEADER = """payload-ctrl configuration.
+DUMP_FIRST_LINE = (
+    "# payload-ctrl configuration, as `config --dump` writes it; a line marks its end."
+)
+DUMP_LAST_LINE = "# end of the payload-ctrl configuration"
+"""The first and last lines of a dump: a file that has the first and not the last is cut short."""
+_HEADER = """\
 Units are in the key names: _m metres, _deg degrees, _s seconds, _hz hertz, _rpm revolutions
 a minute. A file may name only the keys it changes; the rest keep these defaults. A list of
 boxes given in a file replaces the default list. See docs/configuration.md."""
+
+
+def comment_lines(text: str) -> list[str]:
+    """``text`` as ``# ...`` lines, one per line of text (blank lines become a bare ``#``)."""
+    return [f"# {line}".rstrip() for line in text.splitlines()]
 
 
 def dump_toml(config: Config, *, comments: bool = True) -> str:
@@ -930,9 +954,11 @@ def dump_toml(config: Config, *, comments: bool = True) -> str:
 
     Every key is written; with ``comments`` each one has a comment with its meaning and range.
     """
-    lines: list[str] = comment_lines(_HEADER) if comments else []
+    lines: list[str] = [DUMP_FIRST_LINE, *comment_lines(_HEADER)] if comments else []
     for f in fields(config):
         _emit_table(lines, f.name, getattr(config, f.name), comments)
+    if comments:
+        lines += ["", DUMP_LAST_LINE]
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
@@ -990,12 +1016,11 @@ def _emit_keys(lines: list[str], obj: object, comments: bool) -> None:
             continue
         if comments:
             lines.extend(_key_comment(_rule(cls, f.name)))
-        lines.append(f"{toml_key(f.name)} = {toml_value(value)}")
+        lines.append(f"{tomlkit.key(f.name).as_string()} = {toml_value(value)}")
 
 
-def save_config(config: Config, path: str | os.PathLike[str]) -> None:
-    """Write ``config`` (with comments) to ``path`` atomically: a temporary file, then a rename.
-
-    Raises OSError when the file cannot be written (the old file then stays as it was).
-    """
-    write_text_atomic(path, dump_toml(config))
+def toml_value(value: object) -> str:
+    """One setting's value as TOML (tomlkit's rendering: floats in their shortest form)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{value!r} is not a finite number")
+    return str(tomlkit.item(list(value) if isinstance(value, tuple) else value).as_string())

@@ -5,8 +5,9 @@ size), each mapped to one dotted configuration key. :class:`ParamTable` answers 
 questions (``names``, ``get``, ``param_type``) and applies ``set``: the value becomes a new
 :class:`~payload_ctrl.config.Config`, which is checked as a whole (a minimum above its maximum, a
 work region that leaves out the parking pose, travel outside the servo range are refused); an
-accepted value is written to the configuration file atomically before it takes effect, so a
-restart reloads it; a refused one changes nothing and says why.
+accepted value is written to the configuration file before it takes effect (only that value: the
+user's comments and layout stay; the previous file is kept as ``.bak``; atomically), so a restart
+reloads it; a refused one changes nothing and says why.
 
 Only the first allowed box of the work region is a parameter (``REG_*``); more boxes and keep-out
 boxes are set in the file. Strings (URLs, paths, log level) and the signing settings are file-only:
@@ -27,7 +28,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload_ctrl.config import Config, config_value, config_with, save_config, setting_rule
+from payload_ctrl.config import Config, config_value, config_with, setting_rule
+from payload_ctrl.config_file import update_config_file
 from payload_ctrl.errors import ConfigError
 
 MAV_PARAM_TYPE_UINT8 = 1
@@ -172,8 +174,10 @@ class ParamTable:
     config:
         The configuration in force at start (as loaded from ``path``).
     path:
-        The configuration file: every accepted change rewrites it atomically (all keys, with
-        comments). None keeps changes in memory only, until the process ends.
+        The configuration file: every accepted change rewrites the changed value in it,
+        atomically, keeping the rest as written and the previous file as ``<path>.bak``
+        (:func:`payload_ctrl.config_file.update_config_file`). None keeps changes in memory
+        only, until the process ends.
     on_change:
         Called as ``on_change(old, new)`` after each accepted change is saved, e.g. to rebuild
         the arm model. Not called for refused values or values that change nothing. An
@@ -260,9 +264,11 @@ class ParamTable:
             return False, current, why
         if self._path is not None:
             try:
-                save_config(new, self._path)
+                update_config_file(self._path, old, new)
             except OSError as err:
                 return False, current, f"cannot save {self._path}: {err.strerror or err}"
+            except ConfigError as err:
+                return False, current, str(err)
         self._config = new
         if self._on_change is not None:
             self._on_change(old, new)

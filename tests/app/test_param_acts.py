@@ -70,7 +70,7 @@ def documented_acts() -> dict[str, str]:
 @pytest.mark.parametrize("d", param_defs(), ids=lambda d: d.name)
 def test_each_parameter_acts_when_the_docs_say(d: ParamDef, tmp_path: Path):
     path = tmp_path / "payload-ctrl.toml"
-    path.write_text("# the user's file\n", encoding="utf-8")
+    path.write_text("# the user's file\n[log]\njson_lines = false\n", encoding="utf-8")
     process = start(path, tmp_path)
     try:
         before = in_use(process)

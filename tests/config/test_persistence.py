@@ -1,48 +1,124 @@
-"""Saving the configuration: atomic replacement, and a reload from disk gives the same config."""
+"""Saving a parameter change into the user's file: only the value changes, the rest stays as
+written; the previous file is kept; the replacement is atomic; a reload gives the same config."""
 
 import os
 import stat
+from pathlib import Path
 
 import pytest
 from hypothesis import given
 
 from payload_ctrl.atomic_file import write_text_atomic
-from payload_ctrl.config import config_with, default_config, load_config, save_config
+from payload_ctrl.config import Config, config_with, default_config, load_config
+from payload_ctrl.config_file import backup_path, update_config_file
+from payload_ctrl.errors import ConfigError
 from tests.config.strategies import RELAXED, configs
+
+USERS_FILE = """\
+# my drone: Hexa 2, arm serial 0042
+[arm.j1]
+zero_tick = 500.0   # measured 2026-11-02 with the jig
+
+  [arm.j2]
+  max_deg = 95.0
+
+[mount]
+offset_m = [ 0.01,  0.0,  0.05 ]   # under the battery tray
+
+[control]
+tilt_limit_deg = 25
+"""
+
+
+def users_file(folder: Path, text: str = USERS_FILE) -> tuple[Path, Config]:
+    """The user's file written in ``folder``, and the configuration it holds."""
+    path = folder / "payload-ctrl.toml"
+    path.write_text(text, encoding="utf-8")
+    return path, load_config(path)
 
 
 @RELAXED
 @given(configs())
-def test_saved_config_reloads_equal(tmp_path_factory, config):
+def test_any_config_saved_into_a_file_reloads_equal(tmp_path_factory, config):
     path = tmp_path_factory.mktemp("cfg") / "payload-ctrl.toml"
-    save_config(config, path)
+    path.write_text("# mine\n", encoding="utf-8")
+    update_config_file(path, default_config(), config)
     assert load_config(path) == config
+    assert path.read_text(encoding="utf-8").startswith("# mine\n")
 
 
-def test_save_replaces_the_old_file_and_leaves_no_temporary(tmp_path):
-    path = tmp_path / "payload-ctrl.toml"
-    path.write_text("[arm.j2]\nmax_deg = 90.0\n")
-    new = config_with(default_config(), "mavlink.compid", 77)
-    save_config(new, path)
+def test_a_change_rewrites_only_its_value(tmp_path: Path):
+    path, old = users_file(tmp_path)
+    new = config_with(old, "arm.j1.zero_tick", 612.0)
+    update_config_file(path, old, new)
+    assert path.read_text(encoding="utf-8") == USERS_FILE.replace("500.0", "612.0")
     assert load_config(path) == new
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["payload-ctrl.toml"]
 
 
-def test_save_keeps_the_files_permission_bits(tmp_path):
+def test_a_vector_item_changes_in_place_and_new_keys_join_their_table(tmp_path: Path):
+    path, old = users_file(tmp_path)
+    new = config_with(old, "mount.offset_m[2]", 0.06)
+    new = config_with(new, "control.hold_rate_hz", 25.0)
+    new = config_with(new, "filter.gate_sigma", 4.0)
+    update_config_file(path, old, new)
+    text = path.read_text(encoding="utf-8")
+    assert "offset_m = [ 0.01,  0.0,  0.06 ]   # under the battery tray" in text
+    assert "tilt_limit_deg = 25\nhold_rate_hz = 25.0\n" in text
+    assert text.startswith(USERS_FILE.split("[mount]", maxsplit=1)[0])  # the rest as written
+    assert "[filter]\ngate_sigma = 4.0" in text
+    assert load_config(path) == new
+
+
+def test_a_box_of_a_list_the_file_does_not_name_writes_the_whole_list(tmp_path: Path):
+    path, old = users_file(tmp_path, "# empty but mine\n[log]\ntlog_path = ''\n")
+    new = config_with(old, "region.allowed[0].hi[0]", 0.15)
+    update_config_file(path, old, new)
+    assert "[[region.allowed]]" in path.read_text(encoding="utf-8")
+    assert load_config(path) == new
+
+
+def test_the_previous_file_is_kept_as_a_backup(tmp_path: Path):
+    path, old = users_file(tmp_path)
+    first = config_with(old, "arm.j1.zero_tick", 612.0)
+    update_config_file(path, old, first)
+    assert backup_path(path).read_text(encoding="utf-8") == USERS_FILE
+    second = config_with(first, "arm.j1.zero_tick", 620.0)
+    update_config_file(path, first, second)
+    assert load_config(backup_path(path)) == first
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "payload-ctrl.toml",
+        "payload-ctrl.toml.bak",
+    ]
+
+
+def test_a_file_edited_since_it_was_read_is_not_overwritten(tmp_path: Path):
+    path, old = users_file(tmp_path)
+    edited = USERS_FILE.replace("max_deg = 95.0", "max_deg = 90.0")
+    path.write_text(edited, encoding="utf-8")  # by hand, while the process runs
+    with pytest.raises(ConfigError, match="changed since it was read; not overwritten"):
+        update_config_file(path, old, config_with(old, "arm.j1.zero_tick", 612.0))
+    assert path.read_text(encoding="utf-8") == edited
+    assert not backup_path(path).exists()
+
+
+def test_an_update_keeps_the_files_permission_bits(tmp_path: Path):
     path = tmp_path / "payload-ctrl.toml"
-    path.write_text("")
+    path.write_text(USERS_FILE, encoding="utf-8")
     os.chmod(path, 0o600)
-    save_config(default_config(), path)
+    old = load_config(path)
+    update_config_file(path, old, config_with(old, "mavlink.compid", 77))
     assert stat.S_IMODE(path.stat().st_mode) == 0o600
 
 
-def test_a_new_file_is_readable_by_all(tmp_path):
+def test_a_new_file_holds_only_the_change_and_is_readable_by_all(tmp_path: Path):
     path = tmp_path / "new.toml"
-    save_config(default_config(), path)
+    new = config_with(default_config(), "mavlink.compid", 77)
+    update_config_file(path, default_config(), new)
+    assert path.read_text(encoding="utf-8") == "[mavlink]\ncompid = 77\n"
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
 
 
-def test_failed_replace_keeps_the_target_and_removes_the_temporary(tmp_path):
+def test_failed_replace_keeps_the_target_and_removes_the_temporary(tmp_path: Path):
     target = tmp_path / "occupied"
     target.mkdir()
     (target / "inside").write_text("kept")
@@ -52,7 +128,8 @@ def test_failed_replace_keeps_the_target_and_removes_the_temporary(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["occupied"]
 
 
-def test_save_into_a_missing_directory_raises_and_creates_nothing(tmp_path):
+def test_save_into_a_missing_directory_raises_and_creates_nothing(tmp_path: Path):
+    new = config_with(default_config(), "mavlink.compid", 77)
     with pytest.raises(OSError):
-        save_config(default_config(), tmp_path / "absent" / "payload-ctrl.toml")
+        update_config_file(tmp_path / "absent" / "payload-ctrl.toml", default_config(), new)
     assert list(tmp_path.iterdir()) == []

@@ -21,6 +21,7 @@ file's exact value).
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
@@ -31,6 +32,8 @@ from pathlib import Path
 from payload_ctrl.config import Config, config_value, config_with, setting_rule
 from payload_ctrl.config_file import update_config_file
 from payload_ctrl.errors import ConfigError
+
+log = logging.getLogger("payload_ctrl")
 
 MAV_PARAM_TYPE_UINT8 = 1
 """MAV_PARAM_TYPE_UINT8: 8-bit unsigned integer."""
@@ -265,10 +268,10 @@ class ParamTable:
         if self._path is not None:
             try:
                 update_config_file(self._path, old, new)
-            except OSError as err:
-                return False, current, f"cannot save {self._path}: {err.strerror or err}"
-            except ConfigError as err:
-                return False, current, str(err)
+            except (OSError, ConfigError) as err:
+                why = f"not saved: {err.strerror or err}" if isinstance(err, OSError) else str(err)
+                log.warning("%s = %r refused, %s: %s", name, value, self._path, why)
+                return False, current, why
         self._config = new
         if self._on_change is not None:
             self._on_change(old, new)

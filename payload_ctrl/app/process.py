@@ -50,7 +50,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
-from payload_ctrl.errors import PayloadCtrlError
+from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
 from payload_ctrl.mavlink.component import (
     ComponentConfig,
@@ -195,7 +195,7 @@ class PayloadProcess:
             backoff_max_s=b.reconnect_max_s,
         )
         self.recorder = (
-            Recorder(endpoints.log_stem, config.log.flush_interval_s)
+            _open_recorder(endpoints.log_stem, config.log.flush_interval_s)
             if endpoints.log_stem is not None
             else None
         )
@@ -227,6 +227,12 @@ class PayloadProcess:
         """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         self.statuses_superseded = 0
         """Board STATUSes not fed to the core because a later one came in the same read."""
+        self.save_failures = 0
+        """Signing timestamps that could not be written (the recording counts its own)."""
+        self._not_saving: dict[str, str] = {}
+        """What cannot be saved now -> why (said once when it starts, logged when it ends)."""
+        self._recording_losses = 0
+        self._last_recording_loss_s = -math.inf
         self._outbox: list[MavlinkOut] | None = None
         """MAVLink outputs held back while a datagram is handled (sent after its board frames)."""
         log.info(
@@ -282,9 +288,10 @@ class PayloadProcess:
             self._log_state_changes()
             self._log_board_drops(now)
             self._log_mavlink_drops(now)
+            self._guarded(self._check_recording, now, None)
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
-            store_timestamp(self._key_path, self.codec.signing_timestamp)
+            self._guarded(self._store_signing_timestamp, now, None)
 
     def wait(self, now: float) -> set[int]:
         """Sleep until a link is readable or a timer is due (at most ``MAX_WAIT_S``).
@@ -353,11 +360,18 @@ class PayloadProcess:
             self.unrecorded_bytes,
         )
         if self._key_path is not None:
-            store_timestamp(self._key_path, self.codec.signing_timestamp)
+            self._guarded(self._store_signing_timestamp, self._clock(), None)
         self.board.close()
         self.transport.close()
         if self.recorder is not None:
             self.recorder.close()
+            if self.recorder.lost_writes or self.save_failures:
+                log.warning(
+                    "not saved: %d recording writes (%s), %d signing timestamps",
+                    self.recorder.lost_writes,
+                    self.recorder.error or "-",
+                    self.save_failures,
+                )
 
     def _guarded(self, handler: Callable[[float, Any], None], now: float, item: Any) -> None:
         """Run one handler; an unexpected exception is logged and counted, never fatal.
@@ -548,6 +562,41 @@ class PayloadProcess:
         else:
             log.info("parameter change %s; not saved (no --config file): lasts until exit", changes)
 
+    def _store_signing_timestamp(self, now: float, _item: None) -> None:
+        """Persist the signing timestamp; a disk that refuses is said, counted, and survived."""
+        assert self._key_path is not None
+        try:
+            store_timestamp(self._key_path, self.codec.signing_timestamp)
+        except OSError as err:
+            self.save_failures += 1
+            self._not_saved(now, "signing timestamp", err.strerror or str(err))
+        else:
+            self._saved_again("signing timestamp")
+
+    def _check_recording(self, now: float, _item: None) -> None:
+        """Say when the recording starts failing (disk full, read-only) and when it recovers."""
+        recorder = self.recorder
+        if recorder is None:
+            return
+        if recorder.lost_writes != self._recording_losses:
+            self._recording_losses = recorder.lost_writes
+            self._last_recording_loss_s = now
+            self._not_saved(now, "recording", recorder.error)
+        elif now - self._last_recording_loss_s > DROP_LOG_PERIOD_S:
+            self._saved_again("recording")  # flushed for a while without a failure
+
+    def _not_saved(self, now: float, what: str, reason: str) -> None:
+        """Say once, in the log and by STATUSTEXT, that ``what`` cannot be saved and why."""
+        if self._not_saving.get(what) == reason:
+            return
+        self._not_saving[what] = reason
+        log.error("%s not saved: %s (the controller goes on)", what, reason)
+        self._component(now, StatusText(_MAV_SEVERITY_ERROR, f"{what} not saved: {reason}"))
+
+    def _saved_again(self, what: str) -> None:
+        if self._not_saving.pop(what, None) is not None:
+            log.warning("%s saved again", what)
+
     def _log_board_drops(self, now: float) -> None:
         """Say what the board link's decoder dropped, when it grew (at most every period)."""
         d = self.board.drops
@@ -582,10 +631,23 @@ class PayloadProcess:
             log.info("arm %s, magnet %s", states[0].name, states[1].name)
 
 
+def _open_recorder(stem: Path, flush_interval_s: float) -> Recorder:
+    """The recording at ``stem``; a directory that cannot be written is a clear start error."""
+    try:
+        return Recorder(stem, flush_interval_s)
+    except OSError as err:
+        raise ConfigError(
+            f"recording {stem}.tlog: cannot write ({err.strerror or err}); give --log another"
+            " place, or --log '' for none"
+        ) from None
+
+
 def _board_commands_first(out: OutputEvent) -> bool:
     """Sort key putting board commands first (the sort is stable: the rest keep their order)."""
     return not isinstance(out, BoardCommandOut | MagnetCommandOut)
 
+
+_MAV_SEVERITY_ERROR = 3
 
 _LEVEL_OF_SEVERITY = {
     0: logging.CRITICAL,

@@ -14,6 +14,10 @@ sent it.
 
 Both files are flushed to the operating system at least every ``flush_interval_s`` (default 1 s),
 so killing the process loses at most about a second; ``close`` flushes everything.
+
+A disk that fills up or turns read-only while the process runs never stops it: a write or flush
+that fails is counted (``lost_writes``) and its reason kept (``error``) for the process to report;
+recording goes on trying, so it resumes when there is room again.
 """
 
 from __future__ import annotations
@@ -60,33 +64,56 @@ class Recorder:
         self._last_flush_s = 0.0
         self.mavlink_records = 0
         self.board_records = 0
+        self.lost_writes = 0
+        """Writes and flushes that failed (a failed flush may lose several records)."""
+        self.error = ""
+        """The reason of the latest failed write, e.g. "No space left on device"."""
 
     def mavlink(self, unix_s: float, packet: bytes) -> None:
         """Record one MAVLink packet (either direction) at Unix time ``unix_s``."""
-        self._tlog.write(_TLOG_HEADER.pack(int(unix_s * 1e6)) + packet)
-        self.mavlink_records += 1
+        if self._write(self._tlog, _TLOG_HEADER.pack(int(unix_s * 1e6)) + packet):
+            self.mavlink_records += 1
         self._maybe_flush(unix_s)
 
     def board(self, unix_s: float, direction: int, data: bytes) -> None:
         """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board."""
-        self._board.write(_BOARD_HEADER.pack(int(unix_s * 1e6), direction, len(data)) + data)
-        self.board_records += 1
+        header = _BOARD_HEADER.pack(int(unix_s * 1e6), direction, len(data))
+        if self._write(self._board, header + data):
+            self.board_records += 1
         self._maybe_flush(unix_s)
+
+    def _write(self, file: BinaryIO, data: bytes) -> bool:
+        try:
+            file.write(data)
+        except OSError as err:
+            self._failed(err)
+            return False
+        return True
+
+    def _failed(self, err: OSError) -> None:
+        self.lost_writes += 1
+        self.error = err.strerror or str(err)
 
     def _maybe_flush(self, unix_s: float) -> None:
         if unix_s - self._last_flush_s >= self._interval_s:
             self.flush(unix_s)
 
     def flush(self, unix_s: float) -> None:
-        """Hand everything buffered to the operating system."""
-        self._tlog.flush()
-        self._board.flush()
+        """Hand everything buffered to the operating system (a failure is counted)."""
         self._last_flush_s = unix_s
+        for file in (self._tlog, self._board):
+            try:
+                file.flush()
+            except OSError as err:
+                self._failed(err)
 
     def close(self) -> None:
-        """Flush and close both files."""
-        self._tlog.close()
-        self._board.close()
+        """Flush and close both files (a failure is counted)."""
+        for file in (self._tlog, self._board):
+            try:
+                file.close()
+            except OSError as err:
+                self._failed(err)
 
 
 READ_CHUNK = 1 << 20

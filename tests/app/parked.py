@@ -71,6 +71,12 @@ class Parked:
                 return out
             out += [m for m in self.mav.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
 
+    def heartbeat(self) -> None:
+        """A ground station HEARTBEAT to the process (it answers senders it has heard)."""
+        self.sock.sendto(
+            self.mav.heartbeat_encode(6, 8, 0, 0, 4).pack(self.mav), ("127.0.0.1", self.port)
+        )
+
     def param_set(self, name: str, value: float) -> None:
         """PARAM_SET ``name`` (REAL32) to the process, from sysid 255."""
         msg = self.mav.param_set_encode(1, 50, name.encode(), value, 9)

@@ -240,7 +240,7 @@ def test_a_set_that_cannot_be_saved_is_refused_and_kept(tmp_path):
     table = ParamTable(default_config(), tmp_path / "absent" / "payload-ctrl.toml")
     accepted, in_force, why = table.set("STAT_RATE_HZ", 5.0)
     assert (accepted, in_force) == (False, 10.0)
-    assert why.startswith("cannot save ")
+    assert why == "not saved: No such file or directory"
     assert table.config == default_config()
 
 

@@ -7,6 +7,7 @@ sent to the board.
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -70,3 +71,24 @@ def test_a_zero_tick_change_is_refused_while_a_move_runs_and_moves_nothing_at_re
             parked.step_until(lambda: False, timeout_s=0.05)
         assert parked.arm_commands() == [command]
         assert abs(process.core.status(0.0).measured_q[0] - after.measured_q[0]) < 1e-9
+
+
+@pytest.mark.parametrize("with_file", [False, True])
+def test_the_log_says_what_changed_and_whether_it_was_saved(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, with_file: bool
+):
+    config = tmp_path / "payload-ctrl.toml" if with_file else None
+    if config is not None:
+        config.write_text("[control]\ntilt_limit_deg = 30.0\n", encoding="utf-8")
+    with (
+        caplog.at_level(logging.INFO, logger="payload_ctrl"),
+        parked_process(tmp_path, config) as parked,
+    ):
+        _set(parked, "TILT_MAX_DEG", 20.0)
+        _set(parked, "HB_RATE_HZ", 2.0)
+    lines = [r.getMessage() for r in caplog.records if "parameter change" in r.getMessage()]
+    where = f"saved to {config}" if config else "not saved (no --config file): lasts until exit"
+    assert lines == [
+        f"parameter change control.tilt_limit_deg 30.0 -> 20.0; {where}",
+        f"parameter change mavlink.heartbeat_hz 1.0 -> 2.0 (acts at the next start); {where}",
+    ]

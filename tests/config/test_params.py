@@ -171,6 +171,13 @@ def test_restart_reloads_what_was_set(saved):
         ("ATT_STALE_S", math.nan, "ATT_STALE_S: nan is not a finite number"),
         ("HOLD_RATE_HZ", math.inf, "HOLD_RATE_HZ: inf is not a finite number"),
         ("REG_X_MAX", 1e39, "REG_X_MAX: 1e+39 does not fit a float32"),
+        ("HB_RATE_HZ", 1e-45, "mavlink.heartbeat_hz: 1e-45 is below the minimum 0.5"),
+        ("STAT_RATE_HZ", 1e-45, "mavlink.status_hz: 1e-45 is below the minimum 0.2"),
+        ("BRD_TIMEOUT_S", 1e-45, "board.status_timeout_s: 1e-45 is below the minimum 0.2"),
+        ("MOVE_TOL_DEG", 1e-45, "control.move_tolerance_deg: 1e-45 is below the minimum 0.5"),
+        ("LOG_FLUSH_S", 3.4e38, "log.flush_interval_s: 3.4e+38 is above the maximum 1"),
+        ("TILT_MAX_DEG", 89.0, "control.tilt_limit_deg: 89.0 is above the maximum 60"),
+        ("BRD_BAUD", 1200.0, "board.baud: 1200 is not one of 57600, 115200"),
     ],
 )
 def test_refused_set_keeps_the_value_config_and_file(saved, name, value, reason):

@@ -19,6 +19,7 @@ from typing import Any
 
 import tomlkit
 from tomlkit.exceptions import TOMLKitError
+from tomlkit.items import DottedKey, SingleKey
 
 from payload_ctrl.atomic_file import write_text_atomic
 from payload_ctrl.config import Config, config_items, config_value, load_config_text
@@ -53,27 +54,44 @@ def update_config_file(path: Path, old: Config, new: Config) -> None:
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not UTF-8 text; not overwritten") from None
     try:
-        doc = tomlkit.parse(text or "")
-        was, now = config_items(old), config_items(new)
-        for key, value in now.items():
-            if was.get(key) != value:
-                _put(doc, key, value, new)
-        edited = tomlkit.dumps(doc)
-    except (TOMLKitError, RecursionError, TypeError, ValueError) as err:
-        raise ConfigError(f"{path}: cannot be edited ({err}); not overwritten") from None
-    try:
-        same = load_config_text(edited, str(path)) == new
+        same = load_config_text(text or "", str(path)) == old
     except ConfigError as err:
         raise ConfigError(f"{err}; not overwritten") from None
     if not same:
         raise ConfigError(f"{path}: changed since it was read; not overwritten")
+    why = ""
+    for dotted in (False, True):  # new keys under [table] headers, else as dotted keys
+        try:
+            edited = _edited(text or "", old, new, dotted=dotted)
+            if load_config_text(edited, str(path)) == new:
+                break
+            why = "the edit reads back otherwise"
+        except (TOMLKitError, RecursionError, TypeError, ValueError) as err:
+            why = str(err)  # ConfigError is a ValueError: an edit that does not read back
+    else:
+        raise ConfigError(f"{path}: cannot be edited in place ({why}); not overwritten")
     if text is not None:
         write_text_atomic(backup_path(path), text)
     write_text_atomic(path, edited)
 
 
-def _put(doc: tomlkit.TOMLDocument, key: str, value: object, new: Config) -> None:
-    """Set the setting at dotted ``key`` (as :func:`config_items` names it) in ``doc``."""
+def _edited(text: str, old: Config, new: Config, *, dotted: bool) -> str:
+    """``text`` with the settings that differ between ``old`` and ``new`` set to ``new``'s."""
+    doc = tomlkit.parse(text)
+    was = config_items(old)
+    for key, value in config_items(new).items():
+        if was.get(key) != value:
+            _put(doc, key, value, new, dotted=dotted)
+    return tomlkit.dumps(doc)
+
+
+def _put(doc: tomlkit.TOMLDocument, key: str, value: object, new: Config, *, dotted: bool) -> None:
+    """Set the setting at dotted ``key`` (as :func:`config_items` names it) in ``doc``.
+
+    A table the file lacks is made under its own header, or with ``dotted`` named by a dotted
+    key in the nearest table the file has (``j2.max_deg = 96.0`` under ``arm``), which fits
+    files written with dotted keys or inline tables.
+    """
     node: Any = doc
     parts = key.replace("]", "").replace("[", ".").split(".")
     for i, part in enumerate(parts[:-1]):
@@ -85,6 +103,9 @@ def _put(doc: tomlkit.TOMLDocument, key: str, value: object, new: Config) -> Non
                 list_key = ".".join(parts[: i + 1])
                 node[part] = _boxes(config_value(new, list_key))
                 return
+            if dotted and node is not doc and "[" not in key:
+                node.append(DottedKey([SingleKey(p) for p in parts[i:]]), _toml(value))
+                return
             node[part] = tomlkit.table(is_super_table=i + 2 < len(parts))
         node = node[part]
     name = parts[-1]
@@ -95,7 +116,12 @@ def _put(doc: tomlkit.TOMLDocument, key: str, value: object, new: Config) -> Non
                 if items[i] != item:
                     items[i] = item  # the array keeps its layout
             return
-    node[name] = list(value) if isinstance(value, tuple) else value
+    node[name] = _toml(value)
+
+
+def _toml(value: object) -> object:
+    """A setting's value as tomlkit takes it (a 3-vector as an array)."""
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _boxes(boxes: object) -> tomlkit.items.AoT:

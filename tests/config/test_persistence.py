@@ -133,3 +133,24 @@ def test_save_into_a_missing_directory_raises_and_creates_nothing(tmp_path: Path
     with pytest.raises(OSError):
         update_config_file(tmp_path / "absent" / "payload-ctrl.toml", default_config(), new)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_file_of_dotted_keys_is_edited_too(tmp_path: Path):
+    text = "arm.j1.zero_tick = 500.0  # jig\nmount.offset_m = [0.0, 0.0, 0.01]\n"
+    path, old = users_file(tmp_path, text)
+    new = config_with(old, "arm.j2.max_deg", 96.0)
+    update_config_file(path, old, new)
+    assert path.read_text(encoding="utf-8") == (
+        "arm.j1.zero_tick = 500.0  # jig\narm.j2.max_deg = 96.0\n"
+        "mount.offset_m = [0.0, 0.0, 0.01]\n"
+    )
+    assert load_config(path) == new
+
+
+def test_what_cannot_be_placed_is_refused_and_nothing_written(tmp_path: Path):
+    text = "arm = { j1 = { zero_tick = 500.0 } }\n"
+    path, old = users_file(tmp_path, text)
+    with pytest.raises(ConfigError, match=r"cannot be edited in place .*; not overwritten$"):
+        update_config_file(path, old, config_with(old, "arm.j2.max_deg", 96.0))
+    assert path.read_text(encoding="utf-8") == text
+    assert not backup_path(path).exists()

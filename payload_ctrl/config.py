@@ -450,7 +450,7 @@ class FilterConfig:
         metadata=_about("process noise: roll/pitch angular acceleration (deg/s^2)", 0.1, 10000),
     )
     gate_sigma: float = field(
-        default=3.89, metadata=_about("refuse samples this many deviations off (sigma)", 1, 100)
+        default=3.89, metadata=_about("refuse samples this many deviations off (sigma)", 1, 8)
     )
 
     def to_filter_config(self) -> AttitudeFilterConfig:

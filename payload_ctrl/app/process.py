@@ -534,10 +534,18 @@ class PayloadProcess:
     def _change_refusal(self, old: Config, new: Config) -> str:
         """Why a valid parameter change may not be made now ("" : it may).
 
-        The arm (geometry, limits, calibration, park pose), the work region and the mount change
-        only while the arm is at rest with nothing running, so a change never moves a joint and
-        no goal on its way was computed with the old numbers.
+        A change whose settings the core or the MAVLink component would refuse (now or at the
+        next start) is refused, so a saved file always starts. The arm (geometry, limits,
+        calibration, park pose), the work region and the mount change only while the arm is at
+        rest with nothing running, so a change never moves a joint and no goal on its way was
+        computed with the old numbers.
         """
+        try:  # what this process and the next start build of it must build
+            controller_settings(new)
+            controller_settings(running_config(self._start_config, new))
+            component_config(new)
+        except PayloadCtrlError as err:
+            return str(err)
         if (old.arm, old.region, old.mount) == (new.arm, new.region, new.mount):
             return ""
         why = self.core.calibration_refusal()

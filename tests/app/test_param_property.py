@@ -4,7 +4,8 @@ For a parameter and a value (its range's bounds, tiny and huge numbers, anything
 the value goes through the parameter table as a PARAM_SET would and, if accepted, is saved; a
 new process is started from the saved file on a real pty and a real UDP port and run for 6 s of
 its own time (a synthetic clock, so the test is quick and does not depend on the load): it must
-heartbeat, stream its status, see the board and accept a MOVE to where the parked arm is.
+heartbeat, stream its status, see the board and accept a MOVE (to a point near the park pose
+that the controller's own checks take: a geometry may well refuse some points, but never all).
 """
 
 from __future__ import annotations
@@ -18,12 +19,26 @@ import tty
 from pathlib import Path
 from typing import Any
 
-from hypothesis import HealthCheck, example, given, settings
+import pytest
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config, load_config
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    BoardStatus,
+    MagnetAction,
+    MagnetState,
+    MoveRequest,
+    Requester,
+    RequestState,
+    RequestUpdate,
+    StopRequest,
+    TargetFrame,
+)
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.params import ParamTable, float32, param_defs
 from payload_ctrl.tools.demo import free_udp_port
@@ -43,6 +58,31 @@ def park_ticks(config: Config) -> tuple[int, int, int]:
     q = arm.park_rad
     j = arm.joints
     return (j[0].angle_to_tick(q[0]), j[1].angle_to_tick(q[1]), j[2].angle_to_tick(q[2]))
+
+
+def movable_target(config: Config) -> tuple[float, float, float]:
+    """A BODY_FRD point the controller's own checks take from the park pose: the parked
+    end-effector, else one a few degrees of joint travel away (a move to where the arm is may
+    pick the other elbow, whose way leaves the region). Fails if there is none: no move at all."""
+    arm = config.to_arm_model()
+    park = arm.park_rad
+    core = Controller(controller_settings(config))
+    at_park = BoardStatus(park, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0)
+    step = math.radians(5.0)
+    offsets = [(0, 0, 0)] + [
+        (a, b, c) for a in (0, -1, 1) for b in (0, -1, 1, -2, 2) for c in (0, -1, 1, -2, 2)
+    ]
+    for n, (a, b, c) in enumerate(offsets, start=1):
+        q = (park[0] + a * step, park[1] + b * step, park[2] + c * step)
+        target = forward(arm, q).end_effector
+        move = MoveRequest(n, Requester(255, 190), TargetFrame.BODY_FRD, target,
+                           MagnetAction.KEEP, False)  # fmt: skip
+        core.step(0.1 * n, at_park)
+        for out in core.step(0.1 * n, move):
+            if isinstance(out, RequestUpdate) and out.state is RequestState.IN_PROGRESS:
+                return target
+        core.step(0.1 * n, StopRequest(1000 + n, Requester(255, 190)))
+    raise AssertionError("the controller takes no move near the park pose")
 
 
 def run_process(config_path: Path) -> dict[str, Any]:
@@ -65,7 +105,7 @@ def run_process(config_path: Path) -> dict[str, Any]:
     mav.robust_parsing = True
     seen: dict[str, Any] = {"HEARTBEAT": 0, "PAYLOAD_ARM_STATUS": 0, "acks": [], "boards": 0}
     target = (config.mavlink.sysid or 1, config.mavlink.compid)
-    ee = forward(config.to_arm_model(), config.arm.park_rad).end_effector
+    ee = movable_target(config)
     board_status = status_at(park_ticks(config))
     try:
         sock.sendto(mav.heartbeat_encode(6, 8, 0, 0, 4).pack(mav), ("127.0.0.1", port))
@@ -101,29 +141,18 @@ def run_process(config_path: Path) -> dict[str, Any]:
     return seen
 
 
-@st.composite
-def parameter_values(draw: st.DrawFn) -> tuple[str, float]:
-    d = DEFS[draw(st.sampled_from(sorted(DEFS)))]
+def values(name: str) -> st.SearchStrategy[float]:
+    """What a PARAM_SET of ``name`` may carry: its range's bounds, tiny and huge numbers, and
+    anything inside its range, as float32."""
+    d = DEFS[name]
     lo, hi = d.min_value, d.max_value
-    bounds = [v for v in (lo, hi) if math.isfinite(v) and abs(v) < 3.4e38]
+    bounds = tuple(v for v in (lo, hi) if math.isfinite(v) and abs(v) < 3.4e38)
     inside = st.floats(max(lo, -3.4e38), min(hi, 3.4e38))
-    value = draw(st.one_of(st.sampled_from(EXTREMES + tuple(bounds)), inside))
-    return d.name, float32(value)  # what a PARAM_SET carries
+    return st.one_of(st.sampled_from(EXTREMES + bounds), inside).map(float32)
 
 
-@settings(
-    max_examples=40,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-@given(parameter_values())
-@example(("HB_RATE_HZ", 1e-45))
-@example(("STAT_RATE_HZ", 1e-45))
-@example(("BRD_TIMEOUT_S", 1e-45))
-@example(("MOVE_TOL_DEG", 1e-45))
-def test_an_accepted_parameter_never_bricks_the_next_start(case: tuple[str, float]):
-    name, value = case
+def check(name: str, value: float) -> None:
+    """Set ``name`` to ``value`` in a file; if accepted, a process started from it must work."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "payload-ctrl.toml"
         text = "# the user's file\n[log]\ntlog_path = ''\n"
@@ -133,10 +162,39 @@ def test_an_accepted_parameter_never_bricks_the_next_start(case: tuple[str, floa
         if not accepted:
             assert path.read_text(encoding="utf-8") == text  # a refusal changes nothing
             return
-        reloaded = load_config(path)
-        assert ParamTable(reloaded).get(name) == in_force
+        assert ParamTable(load_config(path)).get(name) == in_force
         seen = run_process(path)
         assert seen["HEARTBEAT"] >= 2, (name, value, seen)
         assert seen["PAYLOAD_ARM_STATUS"] >= 2, (name, value, seen)
         assert seen["boards"] >= 1, (name, value, seen)
         assert seen["acks"] and seen["acks"][0] in (IN_PROGRESS, ACCEPTED), (name, value, seen)
+
+
+@pytest.mark.parametrize("name", sorted(DEFS))
+@settings(
+    max_examples=4,
+    derandomize=True,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(data=st.data())
+def test_an_accepted_value_of_each_parameter_never_bricks_the_next_start(
+    name: str, data: st.DataObject
+):
+    check(name, data.draw(values(name), label="value"))
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("HB_RATE_HZ", 1e-45),
+        ("STAT_RATE_HZ", 1e-45),
+        ("BRD_TIMEOUT_S", 1e-45),
+        ("MOVE_TOL_DEG", 1e-45),
+        ("ATT_STALE_S", 1e-45),
+        ("HOLD_RATE_HZ", 1e-45),
+        ("LOG_FLUSH_S", 3.4e38),
+    ],
+)
+def test_the_values_that_bricked_the_next_start(name: str, value: float):
+    check(name, float32(value))

@@ -11,8 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from payload_ctrl.config import dump_toml, load_config, load_config_text
+from payload_ctrl.errors import ConfigError
 
 DUMP = dump_toml(load_config_text("[arm.j1]\nzero_tick = 500.0\n"))
 CASES = {
@@ -51,3 +54,15 @@ def test_a_whole_dump_is_taken(tmp_path: Path):
     path = tmp_path / "payload-ctrl.toml"
     path.write_text(DUMP + "# my notes after the end\n", encoding="utf-8")
     assert load_config(path).arm.j1.zero_tick == 500.0
+
+
+@settings(max_examples=100, derandomize=True, deadline=None)
+@given(st.integers(0, len(DUMP) - 1))
+def test_a_dump_cut_anywhere_is_refused_never_taken_as_another_config(tmp_path_factory, cut):
+    path = tmp_path_factory.mktemp("cut") / "payload-ctrl.toml"
+    path.write_bytes(DUMP.encode("utf-8")[:cut])
+    try:
+        config = load_config(path)
+    except ConfigError:
+        return
+    assert config == load_config_text(DUMP)  # only the final newline was cut

@@ -401,7 +401,7 @@ class ControlConfig:
         default=0.5, metadata=_about("attitude older than this (s) refuses level moves", 0.05, 1)
     )
     tilt_limit_deg: float = field(
-        default=30.0, metadata=_about("vehicle tilt above this (deg) refuses moves", 5, 60)
+        default=30.0, metadata=_about("vehicle tilt above this (deg) refuses moves", 1, 60)
     )
     hold_rate_hz: float = field(
         default=20.0, metadata=_about("re-solve rate while holding a point (Hz)", 5, 100)

@@ -6,8 +6,9 @@ link 2 level, link 3 in line with link 2. For each joint the operator jogs its s
 at a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks
 and asks whether the joint turned in its positive sense (J1: towards the right, J2 and J3: the
 link's tip down), which gives the direction. The zero ticks and directions are saved to the
-configuration file through its own save path, checked as a whole first (a calibration that
-leaves the parking pose outside the servo range is refused and nothing is saved).
+configuration file, checked as a whole first (a calibration that leaves the parking pose outside
+the servo range is refused and nothing is saved); only those values change, the rest of the file
+stays as written and the previous file is kept as ``.bak``.
 
 Safety: it refuses to start while the vehicle is armed (and stops if it becomes armed), or when no
 autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Jogs run at
@@ -38,7 +39,8 @@ from payload_ctrl.board.protocol import (
     StatusFlags,
     StatusReport,
 )
-from payload_ctrl.config import Config, config_with, load_config, save_config
+from payload_ctrl.config import Config, config_with, load_config
+from payload_ctrl.config_file import update_config_file
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.tools.args import add_link_arguments, number
 from payload_ctrl.tools.run import endpoints_of
@@ -310,7 +312,12 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
         new = calibrated_config(config, found)
     except ConfigError as exc:
         raise CalibrationError(f"not saved: {exc}") from None
-    save_config(new, config_path)
+    try:
+        update_config_file(config_path, config, new)  # the user's file, only these values
+    except OSError as exc:
+        raise CalibrationError(f"not saved: {config_path}: {exc.strerror or exc}") from None
+    except ConfigError as exc:
+        raise CalibrationError(f"not saved: {exc}") from None
     saved = ", ".join(
         f"arm.j{n}.zero_tick = {c.zero_tick:.0f}, arm.j{n}.sign = {c.sign}"
         for n, c in found.items()

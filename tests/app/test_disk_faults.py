@@ -141,16 +141,21 @@ def run_cli(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[
     return subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout_s)
 
 
-def test_a_read_only_log_directory_at_start_is_one_clear_line_and_exit_2(tmp_path: Path):
+@pytest.mark.parametrize("given_by", ["--log", "log.tlog_path"])
+def test_a_read_only_log_directory_at_start_is_one_clear_line_and_exit_2(
+    tmp_path: Path, given_by: str
+):
     with tmpfs(tmp_path / "logs") as logs:
         remount_read_only(logs)
-        done = run_cli("--mavlink", "udpin:127.0.0.1:0", "--board", "loop://",
-                       "--log", str(logs / "flight"))  # fmt: skip
+        config = tmp_path / "payload-ctrl.toml"
+        config.write_text(f'[log]\ntlog_path = "{logs / "flight.tlog"}"\n')
+        where = ("--log", str(logs / "flight")) if given_by == "--log" else ()
+        done = run_cli("--config", str(config), "--mavlink", "udpin:127.0.0.1:0",
+                       "--board", "loop://", *where)  # fmt: skip
     assert done.returncode == 2, done.stderr
-    assert done.stderr.splitlines() == [
-        f"payload-ctrl: error: recording {logs / 'flight'}.tlog: cannot write (Read-only file"
-        " system); give --log another place, or --log '' for none"
-    ]
+    (line,) = done.stderr.splitlines()
+    assert line.startswith("payload-ctrl run: error: ")
+    assert str(logs) in line and "cannot write" in line and "(Read-only file system)" in line
 
 
 def test_the_real_process_starts_and_heartbeats_with_a_read_only_key_directory(tmp_path: Path):

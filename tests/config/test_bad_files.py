@@ -44,7 +44,7 @@ def test_a_bad_file_is_one_clear_line_and_exit_2(tmp_path: Path, name: str):
     assert done.returncode == 2, done.stderr
     lines = done.stderr.splitlines()
     assert len(lines) == 1, done.stderr
-    assert lines[0].startswith(f"payload-ctrl: error: {path}: ")
+    assert lines[0].startswith(f"payload-ctrl run: error: {path}: ")
     assert reason in lines[0]
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["payload-ctrl.toml"]

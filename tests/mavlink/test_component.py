@@ -485,10 +485,10 @@ def test_while_someone_holds_control_others_cannot_pace_the_status():
     comp = make(status_rate_hz=10.0)
     comp.step(0.5, cmd(CONTROL, 1))
     outs = comp.step(1.0, cmd(511, 54101, -1, source=OTHER))
-    assert acks(outs) == [(MavResult.NOT_IN_CONTROL, 0)]
+    assert acks(outs) == [(MavResult.DENIED, 0)]  # NOT_IN_CONTROL in param2
     assert "255/190 in control" in texts(outs)[0]
     assert 9 <= count_status(comp, 1.0, 2.0) <= 11  # still 10 Hz for everyone
-    assert acks(comp.step(2.0, cmd(511, 250, -1, source=OTHER))) == [(MavResult.NOT_IN_CONTROL, 0)]
+    assert acks(comp.step(2.0, cmd(511, 250, -1, source=OTHER))) == [(MavResult.DENIED, 0)]
     assert comp.counters.not_in_control == 2
     assert acks(comp.step(2.0, cmd(511, 54101, 500_000))) == [(0, 0)]  # the controller may
     assert 1 <= count_status(comp, 2.0, 3.0) <= 3

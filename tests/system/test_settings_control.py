@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow
 
 HOLD, STOP, SET_MESSAGE_INTERVAL = 47101, 47103, 511
 STATUS_ID = 54101
-ACCEPTED, NOT_IN_CONTROL = 0, 10
+ACCEPTED, DENIED, REASON_NOT_IN_CONTROL = 0, 2, 12
 HOLDING, IDLE = 4, 2
 
 
@@ -65,7 +65,7 @@ def test_a_sender_not_in_control_changes_no_setting_and_a_hold_is_never_recalibr
     )
     assert param_set(intruder, "TILT_MAX_DEG", 55.0, "TILT_MAX_DEG: 255/190 in control") == 30.0
     ack = intruder.run("status off", SET_MESSAGE_INTERVAL, (STATUS_ID, -1.0))
-    assert ack is not None and ack.result == NOT_IN_CONTROL
+    assert ack is not None and (ack.result, ack.result_param2) == (DENIED, REASON_NOT_IN_CONTROL)
     n = len(observer.statuses)
     observer.pump(1.0)
     assert len(observer.statuses) - n >= 5  # still ~10 Hz for everyone

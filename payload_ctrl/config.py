@@ -734,9 +734,10 @@ def parse_toml(text: str, source: str = "<text>") -> dict[str, Any]:
         raise _error(source, "not valid TOML (nested too deeply)") from None
 
 
-def load_config_text(text: str, source: str = "<text>") -> Config:
-    """The configuration in TOML ``text`` over the defaults; ``source`` names it in errors."""
-    return config_from_mapping(parse_toml(text, source))
+def load_config_text(text: str, source: str = "<text>", base: Config | None = None) -> Config:
+    """The configuration in TOML ``text`` over ``base`` (the defaults when None); ``source``
+    names it in errors."""
+    return config_from_mapping(parse_toml(text, source), base)
 
 
 def config_from_mapping(table: Mapping[str, object], base: Config | None = None) -> Config:

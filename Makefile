@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest bench soak clean
+.PHONY: demo test lint typecheck pytest bench soak fuzz clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,10 @@ bench: $(STAMP)
 soak: $(STAMP)
 	$(BIN)/python bench/soak_load.py
 	$(BIN)/python bench/soak_flight.py
+
+# A million seeded inputs into each parser of outside bytes (minutes; not part of `make test`).
+fuzz: $(STAMP)
+	$(BIN)/python bench/fuzz_parsers.py --inputs 1000000
 
 clean:
 	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache

@@ -73,6 +73,8 @@ class GroundStation:
         self.arm_state = "?"
         self.magnet_state = "?"
         self.joints: tuple[float, float, float] | None = None
+        self.states_heard = 0
+        """PC_STATE mirrors received so far."""
         self._next_heartbeat = 0.0
 
     def now(self) -> float:
@@ -104,6 +106,7 @@ class GroundStation:
             self.target = (msg.get_srcSystem(), msg.get_srcComponent())
             self.log("arm found", sysid=self.target[0], compid=self.target[1])
         elif kind == "NAMED_VALUE_INT" and msg.name == "PC_STATE":
+            self.states_heard += 1
             arm = ARM_STATES[msg.value & 0xFF] if (msg.value & 0xFF) < 6 else "?"
             mag = (msg.value >> 8) & 0xFF
             magnet = MAGNET_STATES[mag] if mag < 5 else "?"
@@ -128,6 +131,19 @@ class GroundStation:
             if time.monotonic() > end:
                 raise TimeoutError(f"arm never reached {arm} (is {self.arm_state})")
             self.pump(0.1)
+
+    def wait_for_fresh_state(self, timeout_s: float = 5.0) -> None:
+        """Receive until a PC_STATE sent after this call arrives (the state now, not before).
+
+        The mirror comes at its own pace (2 Hz by default): a fixed wait of one period can end
+        just before it.
+        """
+        heard = self.states_heard
+        end = time.monotonic() + timeout_s
+        while self.states_heard == heard:
+            if time.monotonic() > end:
+                raise TimeoutError(f"no PC_STATE heard in {timeout_s} s")
+            self.pump(0.05)
 
     def command(
         self, name: str, command: int, params: tuple[float, ...], timeout_s: float = 20.0
@@ -180,7 +196,7 @@ def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> b
     for name, command, params in steps:
         if gcs.command(name, command, params) != 0:
             return False
-    gcs.pump(0.5)
+    gcs.wait_for_fresh_state()
     return True
 
 

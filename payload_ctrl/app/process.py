@@ -284,7 +284,7 @@ class PayloadProcess:
             self._guarded(self._component, now, Tick())
         if now >= self._next_snapshot_s:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
-            self._guarded(self._component, now, arm_status_snapshot(self.core.status(now)))
+            self._guarded(self._refresh_snapshot, now, None)
             self._log_state_changes()
             self._log_board_drops(now)
             self._log_mavlink_drops(now)
@@ -430,6 +430,10 @@ class PayloadProcess:
             self.unrecorded_board_bytes += len(data)
             log.exception("internal error: %d board bytes not recorded", len(data))
 
+    def _refresh_snapshot(self, now: float, _: None) -> None:
+        """Give the component the core's state as of ``now`` (its status and mirror show it)."""
+        self._component(now, arm_status_snapshot(self.core.status(now)))
+
     def _latest_reports(self, reports: list[Report]) -> list[Report]:
         """``reports`` without the STATUSes a later STATUS of the same read supersedes.
 
@@ -503,6 +507,10 @@ class PayloadProcess:
     def _route_core_outputs(self, now: float, outputs: list[OutputEvent]) -> None:
         # the board's frame first: the arm waits for it; the answers and texts can follow
         outputs.sort(key=_board_commands_first)
+        if any(type(out) is RequestUpdate for out in outputs):
+            # A request's answer must never be followed by a status older than it (an ACCEPTED
+            # release, then "magnet DEMAGNETISING"): the component takes the state first.
+            self._guarded(self._refresh_snapshot, now, None)
         for out in outputs:  # each on its own: one that fails must not cost the others
             self._guarded(self._route_core, now, out)
 

@@ -25,7 +25,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.kinematics import default_arm, default_region
 from payload_ctrl.kinematics.path import path_violation
-from tests.core.helpers import GCS, Run, status
+from tests.core.helpers import GCS, PARK, Run, status
 
 ARM = default_arm()
 REGION = default_region()
@@ -156,3 +156,126 @@ def test_a_hold_never_sends_a_goal_whose_way_leaves_the_region():
     assert refusals, "the re-solved goal is unreachable without leaving the box: say so"
     assert all(r.refusal is Refusal.WORK_REGION for r in refusals)
     assert "on the way" in refusals[0].text
+
+
+# ---------------------------------------------------------------- faults, gates and ways, one each
+
+
+@pytest.mark.parametrize("joint", range(3))
+def test_a_servo_error_on_any_joint_is_a_fault(joint):
+    errors = [0, 0, 0]
+    errors[joint] = 0x20
+    run = Run().booted()
+    run.send(status(errors=(errors[0], errors[1], errors[2])), 0.05)
+    assert run.ctl.arm_state is ArmState.FAULT
+
+
+@pytest.mark.parametrize("joint", range(3))
+def test_a_silent_servo_is_a_fault_even_without_the_timeout_flag(joint):
+    q = list(PARK)
+    q[joint] = math.nan
+    run = Run().booted()
+    run.send(BoardStatus((q[0], q[1], q[2]), (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0))
+    assert run.ctl.arm_state is ArmState.FAULT
+    run.send(MoveRequest(2, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
+    assert run.updates(2)[-1].refusal is Refusal.BOARD_FAULT
+
+
+def test_a_move_waits_for_a_magnet_change_nobody_is_running():
+    """The magnet changes (a grab from before a restart, say): no move starts until it ends."""
+    run = Run().booted()
+    run.send(status(magnet=MagnetState.MAGNETISING), 0.05)
+    run.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
+    assert run.last_state(1) is RequestState.BUSY
+    assert run.commands() == []
+
+
+def test_a_ned_target_needs_a_fresh_position():
+    from payload_ctrl.core.events import VehiclePosition
+
+    run = Run().booted()
+    stale = run.ctl.settings.position_stale_s
+    run.send(VehiclePosition(run.now - 90.0, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0)))
+    run.level_flight(stale + 0.2)  # the attitude stays fresh, the position does not
+    run.send(
+        MoveRequest(1, GCS, TargetFrame.LOCAL_NED, (0.08, 0.0, -1.76), MagnetAction.KEEP, False)
+    )
+    assert run.updates(1)[-1].refusal is Refusal.NO_POSITION
+    assert run.commands() == []
+
+
+def _holding(run: Run) -> None:
+    run.level_flight()
+    run.send(MoveRequest(1, GCS, TargetFrame.LEVEL, TARGET, MagnetAction.KEEP, True))
+    run.tick()
+    run.send(status(run.commands()[-1].joints_rad), 1.0)
+    assert run.ctl.arm_state is ArmState.HOLDING
+
+
+def test_a_hold_freezes_beyond_the_tilt_limit():
+    run = Run().booted()
+    _holding(run)
+    limit = run.ctl.settings.tilt_limit_rad
+    for _ in range(30):
+        run.attitude(roll=limit * 1.3)
+    sent = len(run.commands())
+    for _ in range(30):
+        run.attitude(roll=limit * 1.3)
+    assert "hold frozen: tilt limit" in run.texts()
+    assert len(run.commands()) == sent
+
+
+def test_a_hold_freezes_while_the_board_parks_without_a_reboot():
+    run = Run().booted()
+    _holding(run)
+    q = run.commands()[-1].joints_rad
+    parking = BoardStatus(
+        q, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, int(StatusFlags.PARKING)
+    )
+    run.send(parking, 0.05)
+    sent = len(run.commands())
+    for k in range(30):
+        run.attitude(roll=math.radians(6 * math.sin(k / 3)))
+        if k % 5 == 0:
+            run.send(parking)
+    assert "hold frozen: board parking" in run.texts()
+    assert len(run.commands()) == sent
+
+
+def test_a_move_whose_direct_way_leaves_the_region_goes_by_park():
+    run = Run().booted()
+    run.send(
+        MoveRequest(1, GCS, TargetFrame.BODY_FRD, (0.066, -0.081, 0.289), MagnetAction.KEEP, False)
+    )
+    run.tick()
+    first = run.commands()[-1].joints_rad
+    run.send(status(first), 3.0)
+    assert run.last_state(1) is RequestState.DONE
+    goal = (0.12, -0.141, 0.105)
+    run.send(MoveRequest(2, GCS, TargetFrame.BODY_FRD, goal, MagnetAction.KEEP, False))
+    run.tick()
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    via = run.commands()[-1].joints_rad
+    assert path_violation(ARM, REGION, first, via) is None
+    assert max(abs(a - b) for a, b in zip(via, ARM.park_rad, strict=True)) < 1e-9
+
+
+def test_park_is_refused_when_the_way_home_leaves_the_region():
+    q = (0.776, 0.658, -1.629)  # a safe pose, from which the straight way home is not
+    assert REGION.pose_violation(*_pose_points(q)) is None
+    assert path_violation(ARM, REGION, q, ARM.park_rad) is not None
+    run = Run()
+    run.send(status(q))
+    run.send(ParkRequest(1, GCS))
+    run.tick()
+    update = run.updates(1)[-1]
+    assert update.refusal is Refusal.WORK_REGION
+    assert update.text.startswith("park: on the way")
+    assert run.commands() == []
+
+
+def _pose_points(q):
+    from payload_ctrl.kinematics import forward
+
+    pose = forward(ARM, q)
+    return pose.joint2, pose.joint3, pose.end_effector

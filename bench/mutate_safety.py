@@ -1,0 +1,596 @@
+"""Mutation check of the safety rules: does a one-line bug in the safety logic fail a test?
+
+Each mutation below replaces one exact piece of the safety code (a region face, a path check, a
+tick limit, a magnet action, a timeout, a staleness gate, a checksum check) with a plausible bug.
+The script copies the tracked tree once to a temporary directory, then for each mutation: applies
+it, runs the test subset that covers that code, and restores the file. A mutation is *caught* when
+a test fails, *survived* when every test passes. The unchanged copy must pass every subset first.
+
+Run: ``.venv/bin/python bench/mutate_safety.py [-k NAME] [--list]``; exit 1 when one survives.
+Not part of ``make test`` (it runs the subsets once per mutation: a few minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Mutation:
+    """Replace ``old`` (must occur exactly once in ``path``) by ``new``; ``tests`` cover it."""
+
+    name: str
+    path: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+CORE = ("tests/core",)
+KIN = ("tests/kinematics", "tests/core/test_safety_rules.py")
+BOARD = ("tests/board", "tests/fuzzing")
+LINK = ("tests/board", "tests/app/test_wiring.py")
+MAV = (
+    "tests/mavlink/test_adapter.py",
+    "tests/mavlink/test_fast_decode.py",
+    "tests/mavlink/test_lean_crc.py",
+    "tests/fuzzing",
+)
+CONTROL = ("tests/mavlink/test_component.py",)
+EMU = ("tests/emulator",)
+
+CTL = "payload_ctrl/core/controller.py"
+REG = "payload_ctrl/kinematics/region.py"
+PATH = "payload_ctrl/kinematics/path.py"
+CHO = "payload_ctrl/kinematics/choice.py"
+PROTO = "payload_ctrl/board/protocol.py"
+CONV = "payload_ctrl/board/convert.py"
+FW = "mcu_emulator/firmware.py"
+COMP = "payload_ctrl/mavlink/component.py"
+LOCK = "payload_ctrl/mavlink/control.py"
+
+MUTATIONS: list[Mutation] = [
+    # ---- the planted bugs that once survived the suite
+    Mutation(
+        "board fault also releases the magnet",
+        CTL,
+        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n            return",
+        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n"
+        "            self._send_magnet(MagnetAction.RELEASE)\n            return",
+        CORE,
+    ),
+    Mutation(
+        "failing an action on a board fault releases the magnet",
+        CTL,
+        "        if refusal is not Refusal.NONE:\n"
+        "            self._counters.refusals[refusal] += 1",
+        "        if refusal is not Refusal.NONE:\n"
+        "            self._counters.refusals[refusal] += 1\n"
+        "        if refusal is Refusal.BOARD_FAULT:\n"
+        "            self._send_magnet(MagnetAction.RELEASE)",
+        CORE,
+    ),
+    Mutation(
+        "one-box fast path skips joint 3",
+        REG,
+        "            and x0 <= joint3[0] <= x1\n"
+        "            and y0 <= joint3[1] <= y1\n"
+        "            and z0 <= joint3[2] <= z1\n",
+        "",
+        KIN,
+    ),
+    Mutation(
+        "hold re-solve without its path check",
+        CTL,
+        "            if violation is not None:\n"
+        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
+        "        except RefusedError as refused:\n"
+        "            self._counters.refusals[refused.refusal] += 1\n"
+        "            out.append(TargetRefused",
+        "            if violation is not None and False:\n"
+        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
+        "        except RefusedError as refused:\n"
+        "            self._counters.refusals[refused.refusal] += 1\n"
+        "            out.append(TargetRefused",
+        CORE,
+    ),
+    Mutation(
+        "box face: lo z excluded",
+        REG,
+        "lo[1] <= p[1] <= hi[1] and lo[2] <= p[2] <= hi[2]",
+        "lo[1] <= p[1] <= hi[1] and lo[2] < p[2] <= hi[2]",
+        KIN,
+    ),
+    Mutation(
+        "box face: hi x excluded in the one-box fast path",
+        REG,
+        "            x0 <= ee[0] <= x1\n",
+        "            x0 <= ee[0] < x1\n",
+        KIN,
+    ),
+    Mutation(
+        "frame size bound 64 -> 65",
+        PROTO,
+        "MAX_SIZE = 64\n",
+        "MAX_SIZE = 65\n",
+        BOARD,
+    ),
+    Mutation(
+        "frame size bound > -> >= (64 refused)",
+        PROTO,
+        "            if size == 0 or size > MAX_SIZE:",
+        "            if size == 0 or size >= MAX_SIZE:",
+        BOARD,
+    ),
+    # ---- region checks
+    Mutation(
+        "keep-out ignored for points",
+        REG,
+        '            if box.contains(p):\n                return f"inside keep-out box',
+        '            if box.contains(p) and False:\n                return f"inside keep-out box',
+        KIN,
+    ),
+    Mutation(
+        "keep-out ignored for segments",
+        REG,
+        "            if box.clip_segment(p0, p1) is not None:",
+        "            if box.clip_segment(p0, p1) is not None and False:",
+        KIN,
+    ),
+    Mutation(
+        "one allowed box: segment checks one end only",
+        REG,
+        "            if not (box.contains(p0) and box.contains(p1)):",
+        "            if not box.contains(p0):",
+        KIN,
+    ),
+    Mutation(
+        "union coverage: a gap is allowed",
+        REG,
+        "        if t0 > reach:\n            return False",
+        "        if t0 > reach + 0.5:\n            return False",
+        KIN,
+    ),
+    Mutation(
+        "pose check skips the joint-3 centre",
+        REG,
+        "        why = self.point_violation(joint3)\n",
+        "        why = None and self.point_violation(joint3)\n",
+        KIN,
+    ),
+    Mutation(
+        "pose check skips the link joint2-joint3",
+        REG,
+        "        why = self.segment_violation(joint2, joint3)\n",
+        "        why = None and self.segment_violation(joint2, joint3)\n",
+        KIN,
+    ),
+    Mutation(
+        "batch keep-out ignored",
+        REG,
+        "            inside &= t0 > t1",
+        "            inside &= t0 > t1 + 2.0",
+        KIN,
+    ),
+    Mutation(
+        "batch: one box needs only the start inside",
+        REG,
+        "            inside = (lo_t[0] <= 0.0) & (hi_t[0] >= 1.0)",
+        "            inside = lo_t[0] <= 0.0",
+        KIN,
+    ),
+    Mutation(
+        "slab: a flat segment outside the slab counts as inside",
+        REG,
+        "                if a < lo or a > hi:\n                    return None",
+        "                if a < lo and a > hi:\n                    return None",
+        KIN,
+    ),
+    # ---- path checks
+    Mutation(
+        "path fast path skips joint 3's x",
+        PATH,
+        "                jx - x0, x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
+        "                x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
+        KIN,
+    ),
+    Mutation(
+        "path fast path: a point on a face is outside",
+        PATH,
+        "            safe = margin >= 0.0",
+        "            safe = margin > 0.0",
+        KIN,
+    ),
+    Mutation(
+        "path fast path steps too far",
+        PATH,
+        "        s = min(1.0, s + max(margin, max_step_m) / sweep)",
+        "        s = min(1.0, s + max(4 * margin, 8 * max_step_m) / sweep)",
+        KIN,
+    ),
+    Mutation(
+        "path general sampling too coarse",
+        PATH,
+        "    steps = max(1, math.ceil(sweep / max_step_m)) if finite(sweep) else 1",
+        "    steps = max(1, math.ceil(sweep / max_step_m / 20)) if finite(sweep) else 1",
+        KIN,
+    ),
+    Mutation(
+        "path check skips the goal",
+        PATH,
+        "        if s >= 1.0 or sweep == 0.0:\n            return None",
+        "        if s >= 0.9 or sweep == 0.0:\n            return None",
+        KIN,
+    ),
+    Mutation(
+        "path sweep bound forgets joint 1's lever",
+        PATH,
+        "    return (a1 + a2 + a3) * abs(dq[0])",
+        "    return (a2 + a3) * abs(dq[0])",
+        KIN,
+    ),
+    Mutation(
+        "a non-finite pose passes the path check",
+        PATH,
+        '        return f"not a finite pose: {q_from} -> {q_to}"',
+        "        return None",
+        KIN,
+    ),
+    Mutation(
+        "move: the direct way is not checked",
+        CTL,
+        "        if direct is None:\n            return [goal]",
+        "        if True:\n            return [goal]",
+        CORE,
+    ),
+    Mutation(
+        "park: the way home is not checked",
+        CTL,
+        "            if violation is not None:\n"
+        '                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")',
+        "            if violation is not None and False:\n"
+        '                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")',
+        CORE,
+    ),
+    # ---- joint / tick limits
+    Mutation(
+        "choice: joint 3's travel limit not checked",
+        CHO,
+        "        elif not lo3 <= t3 <= hi3:",
+        "        elif False:",
+        KIN,
+    ),
+    Mutation(
+        "choice: the region verdict not checked",
+        CHO,
+        "            if not region.pose_safe(j2, j3, ee):",
+        "            if False:",
+        KIN,
+    ),
+    Mutation(
+        "batch feasibility skips the travel limits",
+        CHO,
+        "        ok &= (qi >= lo) & (qi <= hi)",
+        "        ok &= qi >= lo",
+        KIN,
+    ),
+    Mutation(
+        "board protocol: tick 1024 accepted",
+        PROTO,
+        "def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:",
+        "def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:\n    hi += 1",
+        BOARD,
+    ),
+    Mutation(
+        "firmware: the redundant travel-limit check lets one tick through",
+        FW,
+        "            if not lo <= goal <= hi:\n"
+        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "            if not lo <= goal <= hi + 1:\n"
+        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        EMU,
+    ),
+    # ---- magnet actions
+    Mutation(
+        "stop sends a magnet release",
+        CTL,
+        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP)\n"
+        '        out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))',
+        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.RELEASE)\n"
+        '        out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))',
+        CORE,
+    ),
+    Mutation(
+        "a hold goal carries a magnet action",
+        CTL,
+        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP)",
+        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB)",
+        CORE,
+    ),
+    Mutation(
+        "a move may start while the magnet is changing",
+        CTL,
+        "        if self.magnet_state in _MAGNET_BUSY:\n"
+        "            raise RefusedError(Refusal.BUSY, "
+        'f"magnet is {self.magnet_state.name.lower()}")\n'
+        "\n    def _require_magnet_free",
+        "        if self.magnet_state in _MAGNET_BUSY and False:\n"
+        "            raise RefusedError(Refusal.BUSY, "
+        'f"magnet is {self.magnet_state.name.lower()}")\n'
+        "\n    def _require_magnet_free",
+        CORE,
+    ),
+    Mutation(
+        "the scheduler drops a pending magnet action when a goal replaces it",
+        "payload_ctrl/core/scheduler.py",
+        "                command = replace(command, magnet=old.magnet)",
+        "                pass",
+        CORE,
+    ),
+    # ---- timeouts and staleness gates
+    Mutation(
+        "board status never counts as lost",
+        CTL,
+        "            and now - self._board_arrival_s > s.board_timeout_s\n        ):",
+        "            and now - self._board_arrival_s > 10 * s.board_timeout_s\n        ):",
+        CORE,
+    ),
+    Mutation(
+        "a request's deadline is never checked",
+        CTL,
+        "        if action is not None and now > action.deadline_s:",
+        "        if action is not None and now > action.deadline_s + 1e9:",
+        CORE,
+    ),
+    Mutation(
+        "stale attitude counts as fresh",
+        CTL,
+        "        if now - self._attitude_arrival_s > self.settings.attitude_stale_s:",
+        "        if now - self._attitude_arrival_s > 10 * self.settings.attitude_stale_s:",
+        CORE,
+    ),
+    Mutation(
+        "stale position counts as fresh",
+        CTL,
+        "        if position is None or now - self._position_arrival_s > s.position_stale_s:",
+        "        if position is None:",
+        CORE,
+    ),
+    Mutation(
+        "the tilt limit is not checked for a move",
+        CTL,
+        "        if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:",
+        "        if estimate is not None and estimate.tilt_rad > 2 * s.tilt_limit_rad:",
+        CORE,
+    ),
+    Mutation(
+        "the tilt limit does not freeze a hold",
+        CTL,
+        "        if estimate.tilt_rad > s.tilt_limit_rad:\n"
+        '            self._freeze(hold, "tilt limit", out)',
+        "        if estimate.tilt_rad > 2 * s.tilt_limit_rad:\n"
+        '            self._freeze(hold, "tilt limit", out)',
+        CORE,
+    ),
+    Mutation(
+        "a hold is not frozen while the board parks",
+        CTL,
+        '        if board.flags & _PARKING:\n            self._freeze(hold, "board parking", out)',
+        "        if board.flags & _PARKING and False:\n"
+        '            self._freeze(hold, "board parking", out)',
+        CORE,
+    ),
+    Mutation(
+        "an intercept outlives its target",
+        CTL,
+        "        if hold.intercept and now - self._target_arrival_s > s.target_timeout_s:",
+        "        if hold.intercept and now - self._target_arrival_s > 100 * s.target_timeout_s:",
+        CORE,
+    ),
+    Mutation(
+        "a silent servo (NaN joint) is not a fault",
+        CTL,
+        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and "
+        "finite(q3)):",
+        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
+        CORE,
+    ),
+    Mutation(
+        "SERVO_TIMEOUT is not a fault",
+        CTL,
+        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and "
+        "finite(q3)):",
+        "        if not (finite(q1) and finite(q2) and finite(q3)):",
+        CORE,
+    ),
+    Mutation(
+        "a servo error on joint 3 is not a fault",
+        CTL,
+        "        if e1 or e2 or e3:",
+        "        if e1 or e2:",
+        CORE,
+    ),
+    # ---- the control lock (docs/mavlink.md): while someone holds control only they move the arm
+    Mutation(
+        "the control lock does not cover the gripper",
+        COMP,
+        "    {MAV_CMD_DO_GRIPPER, MAV_CMD_PAYLOAD_MOVE,",
+        "    {MAV_CMD_PAYLOAD_MOVE,",
+        CONTROL,
+    ),
+    Mutation(
+        "the control lock does not cover park",
+        COMP,
+        " MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK}\n)",
+        " MAV_CMD_PAYLOAD_HOLD}\n)",
+        CONTROL,
+    ),
+    Mutation(
+        "streamed targets taken from anyone",
+        COMP,
+        "        if self._control.refuses(source):\n"
+        '            refusal, why = Refusal.NOT_IN_CONTROL, "sender not in control"',
+        "        if False:\n"
+        '            refusal, why = Refusal.NOT_IN_CONTROL, "sender not in control"',
+        CONTROL,
+    ),
+    Mutation(
+        "the lock tells senders apart by system id only",
+        LOCK,
+        "        return self.holder is not None and self.holder != source",
+        "        return self.holder is not None and self.holder.sysid != source.sysid",
+        CONTROL,
+    ),
+    Mutation(
+        "control taken over without the take-over flag",
+        LOCK,
+        "            if self.refuses(source) and take_over != 1.0:",
+        "            if self.refuses(source) and take_over != take_over:",
+        CONTROL,
+    ),
+    # ---- checksum checks
+    Mutation(
+        "board decoder: checksum not checked",
+        PROTO,
+        "            if sum(buf[i : end - 1]) & 0xFF != buf[end - 1]:",
+        "            if False:",
+        BOARD,
+    ),
+    Mutation(
+        "board decoder: checksum skips the start byte",
+        PROTO,
+        "            if sum(buf[i : end - 1]) & 0xFF != buf[end - 1]:",
+        "            if sum(buf[i + 1 : end - 1]) & 0xFF != buf[end - 1]:",
+        BOARD,
+    ),
+    Mutation(
+        "board decoder: an id this end does not take is accepted",
+        PROTO,
+        "        if msg_id not in self._accept or msg_id not in MESSAGE_TYPES:",
+        "        if msg_id not in MESSAGE_TYPES:",
+        BOARD,
+    ),
+    Mutation(
+        "board decoder: a short frame for its id is accepted",
+        PROTO,
+        "        if len(payload) != cls.STRUCT.size:",
+        "        if len(payload) < cls.STRUCT.size:",
+        BOARD,
+    ),
+    Mutation(
+        "lean MAVLink decoder: CRC not checked",
+        "payload_ctrl/mavlink/lean.py",
+        "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (",
+        "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
+        MAV,
+    ),
+]
+
+
+def _tracked_files() -> list[str]:
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    ).stdout
+    return [p for p in out.decode().split("\0") if p]
+
+
+def _copy_tree(dest: Path) -> None:
+    for rel in _tracked_files():
+        src = ROOT / rel
+        if not src.is_file():
+            continue
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, target)
+
+
+def _run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, float, str]:
+    """(passed, seconds, last lines) of the subset run inside ``tree``."""
+    env = dict(os.environ, CI="1", PYTHONDONTWRITEBYTECODE="1", PYTHONPATH=str(tree))
+    started = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-3:])
+    return proc.returncode == 0, time.monotonic() - started, tail
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench/mutate_safety.py")
+    parser.add_argument("-k", default="", help="only mutations whose name contains this")
+    parser.add_argument("--list", action="store_true", help="list the mutations and exit")
+    args = parser.parse_args(argv)
+    chosen = [m for m in MUTATIONS if args.k in m.name]
+    if args.list:
+        for m in chosen:
+            print(f"{m.name:<64} {m.path}")
+        return 0
+    for m in chosen:  # every mutation must apply to today's code, exactly once
+        count = (ROOT / m.path).read_text(encoding="utf-8").count(m.old)
+        if count != 1 or m.old == m.new:
+            print(f"mutation {m.name!r}: its text occurs {count} times in {m.path}")
+            return 2
+    with tempfile.TemporaryDirectory(prefix="mutate-safety-") as tmp:
+        tree = Path(tmp)
+        _copy_tree(tree)
+        probe = subprocess.run(
+            [sys.executable, "-c", "import payload_ctrl; print(payload_ctrl.__file__)"],
+            cwd=tree,
+            env=dict(os.environ, PYTHONPATH=str(tree)),
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        if not probe.startswith(str(tree)):
+            print(f"the copy imports payload_ctrl from {probe}, not from {tree}")
+            return 2
+        subsets = sorted({t for m in chosen for t in [m.tests]})
+        for tests in subsets:
+            ok, secs, tail = _run_tests(tree, tests)
+            if not ok:
+                print(f"unchanged tree fails {' '.join(tests)}:\n{tail}")
+                return 2
+        caught = 0
+        survivors: list[str] = []
+        for m in chosen:
+            target = tree / m.path
+            original = target.read_text(encoding="utf-8")
+            target.write_text(original.replace(m.old, m.new, 1), encoding="utf-8")
+            try:
+                passed, secs, _ = _run_tests(tree, m.tests)
+            finally:
+                target.write_text(original, encoding="utf-8")
+            verdict = "SURVIVED" if passed else "caught"
+            if passed:
+                survivors.append(m.name)
+            else:
+                caught += 1
+            print(f"{verdict:<9} {secs:6.1f} s  {m.name}  ({m.path})", flush=True)
+    total = len(chosen)
+    print(f"\n{caught}/{total} mutations caught, {len(survivors)} survived")
+    for name in survivors:
+        print(f"  survived: {name}")
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+FUZZ_STAMP := $(VENV)/.fuzz-installed
 
 .PHONY: demo test lint typecheck pytest bench soak fuzz clean
 
@@ -44,8 +45,13 @@ soak: $(STAMP)
 	$(BIN)/python bench/soak_load.py
 	$(BIN)/python bench/soak_flight.py
 
-# A million seeded inputs into each parser of outside bytes (minutes; not part of `make test`).
-fuzz: $(STAMP)
+$(FUZZ_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,fuzz]'
+	touch $(FUZZ_STAMP)
+
+# A million inputs into each parser of outside bytes, from the seeded mutator and from atheris
+# (coverage-guided), fixed seeds (tens of minutes on 2 cores; not part of `make test`).
+fuzz: $(FUZZ_STAMP)
 	$(BIN)/python bench/fuzz_parsers.py --inputs 1000000
 
 clean:

@@ -420,6 +420,20 @@ MUTATIONS: list[Mutation] = [
         "        if e1 or e2:",
         CORE,
     ),
+    Mutation(
+        "a clock stepping back makes old data fresh",
+        CTL,
+        "        if now < self._last_now:",
+        "        if now < self._last_now - 1e9:",
+        CORE,
+    ),
+    Mutation(
+        "a board reboot does not fail the running request",
+        CTL,
+        '            self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")',
+        "            pass",
+        CORE,
+    ),
     # ---- the control lock (docs/mavlink.md): while someone holds control only they move the arm
     Mutation(
         "the control lock does not cover the gripper",

@@ -76,3 +76,25 @@ def test_a_non_finite_pose_is_never_a_safe_way(bad, where):
     for region in (big, WorkRegion(big.allowed * 2)):
         why = path_violation(ARM, region, tuple(q[:3]), tuple(q[3:]))  # type: ignore[arg-type]
         assert why is not None and "not a finite pose" in why
+
+
+@pytest.mark.parametrize("before, after", [(0.3, 0.6), (0.5, 0.5), (0.7, 0.2), (0.25, 0.9)])
+@pytest.mark.parametrize("beyond_mm", [0.02, 0.05, 0.2])
+def test_a_short_graze_past_a_face_mid_way_is_refused(before, after, beyond_mm):
+    """Joint 3 alone turns: the end-effector's arc (radius a3, at the full sweep rate) passes a
+    face by a fraction of a millimetre for a few millimetres of its way, between two safe ends:
+    only a check that steps finely near the face sees it."""
+    t1, t2 = 0.3, math.radians(50)
+    start, goal = (t1, t2, -t2 - before), (t1, t2, -t2 + after)  # the arc's apex at t3 = -t2
+    along = [
+        p
+        for k in range(401)
+        for p in _points(tuple(s + k / 400 * (g - s) for s, g in zip(start, goal, strict=True)))
+    ]
+    box = _box_around(along, 0.001)
+    apex = _points((t1, t2, -t2))[2][0]
+    region = WorkRegion((Box(box.lo, (apex - beyond_mm / 1000, box.hi[1], box.hi[2])),))
+    for q in (start, goal):
+        assert region.pose_violation(*_points(q)) is None
+    assert path_violation(ARM, region, start, goal) is not None
+    assert path_violation(ARM, WorkRegion(region.allowed * 2), start, goal) is not None

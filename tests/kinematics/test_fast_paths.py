@@ -49,6 +49,12 @@ def _bounding_box(points: list[Vec3], margins: list[float], name: str = "box") -
     return Box((lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2]), name)
 
 
+def _batch_points(batch: np.ndarray) -> tuple[Vec3, Vec3, Vec3]:
+    """Joint 2, joint 3 and the end-effector of the first pose of a ``forward_batch``."""
+    j2, j3, ee = (tuple(float(v) for v in batch[0, k]) for k in range(3))
+    return j2, j3, ee  # type: ignore[return-value]
+
+
 def _two_box(region: WorkRegion) -> WorkRegion:
     """The same region written so that no one-box fast path applies (the box twice)."""
     return WorkRegion(region.allowed + region.allowed, region.keep_out)
@@ -61,14 +67,16 @@ def _grown(box: Box, by: float) -> Box:
 
 margin = st.one_of(st.just(0.0), st.floats(0.0, 0.003), st.floats(0.0, 0.1))
 """A face's distance from the points it bounds (m): exactly on it, close, or anywhere."""
+clear_margin = st.floats(1e-7, 0.1)
+"""Not on the face: for checks that compute the points again (their last bits may differ)."""
 
 
 @st.composite
-def box_around(draw: st.DrawFn, q: Vec3) -> Box:
+def box_around(draw: st.DrawFn, q: Vec3, margins: st.SearchStrategy[float] = margin) -> Box:
     """A box around some of the three points of pose ``q``."""
     chosen = draw(st.lists(st.sampled_from(range(3)), min_size=1, max_size=3, unique=True))
     pts = _points(q)
-    return _bounding_box([pts[i] for i in chosen], draw(st.lists(margin, min_size=6, max_size=6)))
+    return _bounding_box([pts[i] for i in chosen], draw(st.lists(margins, min_size=6, max_size=6)))
 
 
 @st.composite
@@ -148,9 +156,11 @@ def test_the_one_box_fast_path_agrees_with_the_general_check(case, with_keep_out
     general = _general_pose_safe(region, q)
     assert region.pose_safe(*pts) == general
     assert (region.pose_violation(*pts) is None) == general
-    batch = forward_batch(ARM, np.array([q]))
-    assert bool(region.pose_safe_batch(batch)[0]) == general
-    assert bool(_two_box(region).pose_safe_batch(batch)[0]) == general
+    batch = forward_batch(ARM, np.array([q]))  # numpy's points may differ in their last bits
+    batch_pts = _batch_points(batch)
+    general_b = _two_box(region).pose_violation(*batch_pts) is None
+    assert bool(region.pose_safe_batch(batch)[0]) == general_b
+    assert bool(_two_box(region).pose_safe_batch(batch)[0]) == general_b
 
 
 @settings(max_examples=150, deadline=None)
@@ -159,10 +169,11 @@ def test_several_boxes_and_keep_outs_agree_between_scalar_and_batch(q, data):
     allowed = tuple(data.draw(box_around(q)) for _ in range(data.draw(st.integers(1, 3))))
     keep_out = tuple(data.draw(box_around(q)) for _ in range(data.draw(st.integers(0, 2))))
     region = WorkRegion(allowed, keep_out)
-    pts = _points(q)
+    batch = forward_batch(ARM, np.array([q]))
+    pts = _batch_points(batch)
     scalar = region.pose_violation(*pts) is None
     assert region.pose_safe(*pts) == scalar
-    assert bool(region.pose_safe_batch(forward_batch(ARM, np.array([q])))[0]) == scalar
+    assert bool(region.pose_safe_batch(batch)[0]) == scalar
 
 
 # ---------------------------------------------------------------- the exact faces
@@ -264,10 +275,10 @@ def _shrinkable(box: Box) -> bool:
 def target_and_region(draw: st.DrawFn) -> tuple[Vec3, WorkRegion]:
     q = draw(joint_angles_within_limits())
     target = _points(q)[2]
-    allowed = tuple(draw(box_around(q)) for _ in range(draw(st.integers(1, 2))))
+    allowed = tuple(draw(box_around(q, clear_margin)) for _ in range(draw(st.integers(1, 2))))
     keep_out: tuple[Box, ...] = ()
     if draw(st.integers(0, 3)) == 0:
-        keep_out = (draw(box_around(draw(joint_angles_within_limits()))),)
+        keep_out = (draw(box_around(draw(joint_angles_within_limits()), clear_margin)),)
     if draw(st.booleans()):
         allowed = default_region().allowed
     return target, WorkRegion(allowed, keep_out)

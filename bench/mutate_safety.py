@@ -304,17 +304,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "stop sends a magnet release",
         CTL,
-        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP)\n"
-        '        out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))',
-        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.RELEASE)\n"
-        '        out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))',
+        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP",
+        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.RELEASE",
         CORE,
     ),
     Mutation(
         "a hold goal carries a magnet action",
         CTL,
-        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP)",
-        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB)",
+        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP",
+        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB",
         CORE,
     ),
     Mutation(
@@ -552,6 +550,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench/mutate_safety.py")
     parser.add_argument("-k", default="", help="only mutations whose name contains this")
     parser.add_argument("--list", action="store_true", help="list the mutations and exit")
+    parser.add_argument(
+        "--check", action="store_true", help="check that every mutation applies, and exit"
+    )
     args = parser.parse_args(argv)
     chosen = [m for m in MUTATIONS if args.k in m.name]
     if args.list:
@@ -563,6 +564,9 @@ def main(argv: list[str] | None = None) -> int:
         if count != 1 or m.old == m.new:
             print(f"mutation {m.name!r}: its text occurs {count} times in {m.path}")
             return 2
+    if args.check:
+        print(f"{len(chosen)} mutations apply")
+        return 0
     with tempfile.TemporaryDirectory(prefix="mutate-safety-") as tmp:
         tree = Path(tmp)
         _copy_tree(tree)

@@ -49,10 +49,10 @@ $(FUZZ_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,fuzz]'
 	touch $(FUZZ_STAMP)
 
-# A million inputs into each parser of outside bytes, from the seeded mutator and from atheris
-# (coverage-guided), fixed seeds (tens of minutes on 2 cores; not part of `make test`).
+# A million seeded-mutator inputs into each parser of outside bytes, then 200,000 from atheris
+# (coverage-guided, slower), fixed seeds (about half an hour on 2 cores; not part of `make test`).
 fuzz: $(FUZZ_STAMP)
-	$(BIN)/python bench/fuzz_parsers.py --inputs 1000000
+	$(BIN)/python bench/fuzz_parsers.py --inputs 1000000 --atheris-inputs 200000
 
 clean:
 	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache

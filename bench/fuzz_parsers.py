@@ -77,6 +77,9 @@ def _one_atheris(job: tuple[int, int, int]) -> tuple[str, Tally, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench/fuzz_parsers.py")
     parser.add_argument("--inputs", type=int, default=1_000_000, help="inputs per parser")
+    parser.add_argument(
+        "--atheris-inputs", type=int, help="inputs per parser for atheris (default: --inputs)"
+    )
     parser.add_argument("--seed", type=int, default=20261215)
     parser.add_argument("--jobs", type=int, default=2, help="parsers fuzzed at once")
     parser.add_argument("-k", default="", help="only parsers whose name contains this")
@@ -85,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     names = [t.name for t in all_targets()]
-    jobs = [(i, args.inputs, args.seed + i) for i, n in enumerate(names) if args.k in n]
+    picked = [i for i, n in enumerate(names) if args.k in n]
     engines = ["mutator", "atheris"] if args.engine == "both" else [args.engine]
     if "atheris" in engines and importlib.util.find_spec("atheris") is None:
         print("atheris is not installed (pip install -e '.[fuzz]'): its runs are skipped")
@@ -96,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     failed = False
     for engine in engines:
-        print(f"\n{engine}: {args.inputs} inputs per parser, seed {args.seed}", flush=True)
+        inputs = args.inputs if engine == "mutator" else args.atheris_inputs or args.inputs
+        jobs = [(i, inputs, args.seed + i) for i in picked]
+        print(f"\n{engine}: {inputs} inputs per parser, seed {args.seed}", flush=True)
         print(header)
         if engine == "mutator":
             pool: ProcessPoolExecutor | ThreadPoolExecutor = ProcessPoolExecutor(args.jobs)
@@ -114,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
                 for line in t.first_failures:
                     print(f"    {line[:300]}")
                 failed |= bool(t.escapes or t.violations or t.wrong_checksum_accepts)
-                failed |= t.inputs < args.inputs  # a run that stopped early
+                failed |= t.inputs < inputs  # a run that stopped early
     return 1 if failed else 0
 
 

@@ -125,8 +125,8 @@ def test_a_board_fault_during_any_request_sends_no_magnet_action(request_kind, f
 # ---------------------------------------------------------------- a hold's way to its goal
 
 HOLD_POINT = (-0.06, -0.14, 0.18)
-"""A LEVEL point near the box's -y face: 10 degrees of roll put the direct way to the new goal
-outside the box (about 12 % along)."""
+"""A LEVEL point near the box's -y face: with 10 degrees of roll the re-solved goal is inside the
+box, but the straight way to it from where the arm holds leaves it (10-12 % along)."""
 
 
 def _holding_near_a_face() -> Run:

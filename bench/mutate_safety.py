@@ -46,7 +46,7 @@ MAV = (
     "tests/mavlink/test_lean_crc.py",
     "tests/fuzzing",
 )
-CONTROL = ("tests/mavlink/test_component.py",)
+CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
 EMU = ("tests/emulator",)
 
 CTL = "payload_ctrl/core/controller.py"

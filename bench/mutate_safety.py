@@ -64,9 +64,9 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "board fault also releases the magnet",
         CTL,
-        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n            return",
+        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n",
         "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n"
-        "            self._send_magnet(MagnetAction.RELEASE)\n            return",
+        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n",
         CORE,
     ),
     Mutation(
@@ -77,7 +77,7 @@ MUTATIONS: list[Mutation] = [
         "        if refusal is not Refusal.NONE:\n"
         "            self._counters.refusals[refusal] += 1\n"
         "        if refusal is Refusal.BOARD_FAULT:\n"
-        "            self._send_magnet(MagnetAction.RELEASE)",
+        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)",
         CORE,
     ),
     Mutation(
@@ -248,9 +248,9 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "move: the direct way is not checked",
-        CTL,
-        "        if direct is None:\n            return [goal]",
-        "        if True:\n            return [goal]",
+        "payload_ctrl/core/decision.py",
+        "    if direct is None:\n        return (goal,)",
+        "    if True:\n        return (goal,)",
         CORE,
     ),
     Mutation(

@@ -398,24 +398,22 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a silent servo (NaN joint) is not a fault",
         CTL,
-        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and "
-        "finite(q3)):",
-        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
+        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
+        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
         CORE,
     ),
     Mutation(
         "SERVO_TIMEOUT is not a fault",
         CTL,
-        "        if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and "
-        "finite(q3)):",
-        "        if not (finite(q1) and finite(q2) and finite(q3)):",
+        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
+        "if not (finite(q1) and finite(q2) and finite(q3)):",
         CORE,
     ),
     Mutation(
         "a servo error on joint 3 is not a fault",
         CTL,
-        "        if e1 or e2 or e3:",
-        "        if e1 or e2:",
+        "if e1 or e2 or e3:",
+        "if e1 or e2:",
         CORE,
     ),
     Mutation(

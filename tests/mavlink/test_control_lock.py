@@ -3,8 +3,9 @@ the arm or the magnet (move, hold, park, gripper, streamed targets); STOP stays 
 
 import pytest
 
-from payload_ctrl.core.events import Requester, StopRequest
+from payload_ctrl.core.events import Refusal, Requester, StopRequest
 from payload_ctrl.mavlink.ids import MavResult
+from payload_ctrl.mavlink.messages import CommandAckOut
 from tests.mavlink.test_component import (
     CONTROL,
     GCS,
@@ -38,7 +39,8 @@ def test_only_the_controller_moves_the_arm(name, other):
     comp = make()
     assert acks(comp.step(1.0, cmd(CONTROL, 1))) == [(MavResult.ACCEPTED, 0)]
     outs = comp.step(1.1, cmd(NUMBERS[name], *COMMANDS[name], source=other))
-    assert acks(outs) == [(MavResult.NOT_IN_CONTROL, 0)]
+    refused = [(a.result, a.result_param2) for a in of(outs, CommandAckOut)]
+    assert refused == [(MavResult.DENIED, Refusal.NOT_IN_CONTROL)]
     assert requests(outs) == []
     # the controller itself is served
     mine = comp.step(1.2, cmd(NUMBERS[name], *COMMANDS[name]))

@@ -434,15 +434,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "the control lock does not cover the gripper",
         COMP,
-        "    {MAV_CMD_DO_GRIPPER, MAV_CMD_PAYLOAD_MOVE,",
-        "    {MAV_CMD_PAYLOAD_MOVE,",
+        "    {\n        MAV_CMD_DO_GRIPPER,\n        MAV_CMD_PAYLOAD_MOVE,",
+        "    {\n        MAV_CMD_PAYLOAD_MOVE,",
         CONTROL,
     ),
     Mutation(
         "the control lock does not cover park",
         COMP,
-        " MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK}\n)",
-        " MAV_CMD_PAYLOAD_HOLD}\n)",
+        "        MAV_CMD_PAYLOAD_HOLD,\n        MAV_CMD_PAYLOAD_PARK,\n",
+        "        MAV_CMD_PAYLOAD_HOLD,\n",
         CONTROL,
     ),
     Mutation(

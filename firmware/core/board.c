@@ -1,0 +1,458 @@
+/* The arm board's firmware (board.h). */
+#include "board.h"
+
+#include <string.h>
+
+#include "dxl.h"
+
+#define POLL_FIRST DXL_PRESENT_POSITION
+#define POLL_LEN (DXL_MOVING - DXL_PRESENT_POSITION + 1) /* 11: position .. moving */
+#define SETUP_FIRST DXL_CW_ANGLE_LIMIT
+#define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_CW_ANGLE_LIMIT + 1) /* 11: limits .. SRL */
+
+/* (int32_t)(now - t) >= 0: `t` has come, on a wrapping clock */
+static int due(uint32_t now, uint32_t t) { return (int32_t)(now - t) >= 0; }
+
+static uint32_t earlier(uint32_t a, uint32_t b) { return (int32_t)(a - b) <= 0 ? a : b; }
+
+static void put16(uint8_t *p, uint16_t v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+}
+
+size_t board_size(void) { return sizeof(board_t); }
+
+size_t board_config_size(void) { return sizeof(board_config_t); }
+
+void board_info(const board_t *b, board_counters_t *counters, uint8_t *magnet)
+{
+    *counters = b->counters;
+    *magnet = b->magnet;
+}
+
+/* ---------------------------------------------------------------- output */
+
+static void emit(board_t *b, const uint8_t *frame, size_t n)
+{
+    if (b->tx_len + n > BOARD_TX_BYTES) {
+        b->counters.tx_overflow++;
+        return;
+    }
+    memcpy(b->tx + b->tx_len, frame, n);
+    b->tx_len = (uint16_t)(b->tx_len + n);
+}
+
+size_t board_take(board_t *b, uint8_t *out, size_t cap)
+{
+    size_t n = b->tx_len < cap ? b->tx_len : cap;
+    memcpy(out, b->tx, n);
+    memmove(b->tx, b->tx + n, b->tx_len - n);
+    b->tx_len = (uint16_t)(b->tx_len - n);
+    return n;
+}
+
+static void refuse(board_t *b, uint16_t seq, uint8_t reason, uint8_t detail)
+{
+    uint8_t frame[PROTO_REFUSAL_FRAME];
+    b->counters.refused++;
+    emit(b, frame, proto_encode_refusal(seq, reason, detail, frame));
+}
+
+static void send_status(board_t *b)
+{
+    proto_status_t s;
+    uint8_t frame[PROTO_STATUS_FRAME];
+    memset(&s, 0, sizeof s);
+    s.last_seq = b->last_seq;
+    s.boot_count = b->record.boot_count;
+    s.flags = b->flags;
+    s.magnet = b->magnet;
+    uint8_t volts = 0;
+    for (int k = 0; k < 3; k++) {
+        const board_servo_t *v = &b->servo[k];
+        if (!v->answered) {
+            s.flags |= PROTO_SERVO_TIMEOUT;
+            s.servo[k].position = PROTO_NO_POSITION;
+            continue;
+        }
+        if (v->error) {
+            s.flags |= PROTO_SERVO_ERROR;
+        }
+        if (volts == 0 || v->voltage_dv < volts) {
+            volts = v->voltage_dv;
+        }
+        s.moving |= (uint8_t)(v->moving ? 1u << k : 0u);
+        s.servo[k].position = v->position;
+        s.servo[k].load = v->load;
+        s.servo[k].error = v->error;
+        s.servo[k].temperature_c = v->temperature_c;
+    }
+    if (b->pending_magnet != PROTO_KEEP) {
+        s.flags |= PROTO_MAGNET_PENDING;
+    }
+    s.voltage_dv = volts;
+    s.rx_errors = (uint8_t)proto_dropped(&b->rx.counters);
+    emit(b, frame, proto_encode_status(&s, frame));
+    b->counters.statuses_sent++;
+}
+
+/* ---------------------------------------------------------------- servos */
+
+static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
+                   uint8_t answer_params, dxl_answer_t *ans)
+{
+    return dxl_request(&b->port, b->cfg.servo_id[k], instr, params, n, answer_params,
+                       b->cfg.bus_retries, b->cfg.bus_timeout_us, ans);
+}
+
+/* Status return level 2, angle limits (EEPROM: only when they differ), speed limit, torque. */
+static int configure(board_t *b, uint8_t k)
+{
+    dxl_answer_t ans;
+    uint8_t p[5];
+    p[0] = SETUP_FIRST;
+    p[1] = SETUP_LEN;
+    if (!request(b, k, DXL_READ, p, 2, SETUP_LEN, &ans) || ans.n != SETUP_LEN) {
+        return 0;
+    }
+    if (ans.params[DXL_STATUS_RETURN_LEVEL - SETUP_FIRST] != 2) {
+        p[0] = DXL_STATUS_RETURN_LEVEL; /* without it a WRITE is never answered */
+        p[1] = 2;
+        (void)request(b, k, DXL_WRITE, p, 2, 0, &ans);
+    }
+    p[0] = DXL_CW_ANGLE_LIMIT;
+    put16(p + 1, b->cfg.limit_lo[k]);
+    put16(p + 3, b->cfg.limit_hi[k]);
+    if (memcmp(ans.params, p + 1, 4) != 0) {
+        (void)request(b, k, DXL_WRITE, p, 5, 0, &ans);
+    }
+    p[0] = DXL_MOVING_SPEED;
+    put16(p + 1, b->cfg.speed_limit[k]);
+    int ok = request(b, k, DXL_WRITE, p, 3, 0, &ans);
+    p[0] = DXL_TORQUE_ENABLE;
+    p[1] = 1;
+    return request(b, k, DXL_WRITE, p, 2, 0, &ans) && ok;
+}
+
+static void poll(board_t *b)
+{
+    b->polled_at = b->now;
+    for (uint8_t k = 0; k < 3; k++) {
+        board_servo_t *s = &b->servo[k];
+        if (!s->configured) {
+            s->configured = (uint8_t)configure(b, k);
+        }
+        dxl_answer_t ans;
+        uint8_t p[2] = {POLL_FIRST, POLL_LEN};
+        if (!request(b, k, DXL_READ, p, 2, POLL_LEN, &ans) || ans.n != POLL_LEN) {
+            if (s->answered) {
+                b->counters.servo_timeouts++;
+            }
+            s->answered = 0;
+            s->configured = 0;
+            s->position = PROTO_NO_POSITION;
+            s->moving = 0;
+            s->error = 0;
+            continue;
+        }
+        const uint8_t *d = ans.params;
+        uint16_t raw_load = (uint16_t)(d[4] | (d[5] << 8));
+        s->answered = 1;
+        s->position = (uint16_t)(d[0] | (d[1] << 8));
+        s->load = (int16_t)((raw_load & 0x400u) ? -(int16_t)(raw_load & 0x3FFu)
+                                                : (int16_t)(raw_load & 0x3FFu));
+        s->voltage_dv = d[6];
+        s->temperature_c = d[7];
+        s->moving = (uint8_t)(d[10] != 0);
+        s->error = ans.error;
+    }
+}
+
+/* One SYNC_WRITE of Goal Position + Moving Speed, then a poll so the STATUS that answers the
+ * command already shows the motion. */
+static void drive(board_t *b, const uint16_t goals[3], const uint16_t speeds[3])
+{
+    uint8_t p[2 + 3 * 5];
+    p[0] = DXL_GOAL_POSITION;
+    p[1] = 4;
+    for (int k = 0; k < 3; k++) {
+        uint8_t *row = p + 2 + 5 * k;
+        row[0] = b->cfg.servo_id[k];
+        put16(row + 1, goals[k]);
+        put16(row + 3, speeds[k]);
+        b->goals[k] = goals[k];
+    }
+    b->have_goals = 1;
+    dxl_broadcast(&b->port, DXL_SYNC_WRITE, p, sizeof p);
+    poll(b);
+    b->next_poll = b->now + b->cfg.poll_period_us;
+}
+
+static void park(board_t *b) { drive(b, b->cfg.park, b->cfg.speed_limit); }
+
+/* ---------------------------------------------------------------- magnet */
+
+static uint8_t target_of(uint8_t action) { return action == PROTO_GRAB ? PROTO_MAG_ON : PROTO_MAG_OFF; }
+
+static void store_record(board_t *b) { record_store(&b->port, &b->record); }
+
+static void apply_magnet(board_t *b, uint8_t action)
+{
+    if (action == PROTO_KEEP) {
+        return;
+    }
+    uint8_t target = target_of(action);
+    if (target == b->magnet || (b->changing && target == b->magnet_target)) {
+        return; /* already there, or on the way */
+    }
+    int on = target == PROTO_MAG_ON;
+    b->port.pwm_set_us(b->port.ctx, on ? b->cfg.epm_on_us : b->cfg.epm_off_us);
+    b->pulsing = 1;
+    b->pulse_end_at = b->now + b->cfg.epm_pulse_us;
+    b->changing = 1;
+    b->magnet_target = target;
+    b->magnet = on ? PROTO_MAG_MAGNETISING : PROTO_MAG_DEMAGNETISING;
+    b->magnet_done_at = b->now + (on ? b->cfg.epm_on_settle_us : b->cfg.epm_off_settle_us);
+    b->record.changing = 1;
+    store_record(b);
+}
+
+static void pulse_ended(board_t *b)
+{
+    b->pulsing = 0;
+    b->port.pwm_set_us(b->port.ctx, b->cfg.epm_neutral_us);
+}
+
+static void magnet_settled(board_t *b)
+{
+    if (b->pulsing) {
+        pulse_ended(b);
+    }
+    b->magnet = b->magnet_target;
+    b->magnet_target = PROTO_MAG_UNKNOWN;
+    b->changing = 0;
+    b->record.magnet = b->magnet;
+    b->record.changing = 0;
+    store_record(b);
+}
+
+/* 0 (and refused BUSY) when action would reverse a change under way. */
+static int magnet_ok(board_t *b, uint8_t action, uint16_t seq)
+{
+    if (action == PROTO_KEEP || !b->changing || target_of(action) == b->magnet_target) {
+        return 1;
+    }
+    refuse(b, seq, PROTO_BUSY, 0);
+    return 0;
+}
+
+/* Every servo answered, stopped, and stands within arrive_ticks of the last goal. */
+static int arrived(const board_t *b)
+{
+    if (!b->have_goals) {
+        return 0;
+    }
+    for (int k = 0; k < 3; k++) {
+        const board_servo_t *s = &b->servo[k];
+        int32_t off = (int32_t)s->position - (int32_t)b->goals[k];
+        if (!s->answered || s->moving || off > b->cfg.arrive_ticks || -off > b->cfg.arrive_ticks) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void magnet_on_arrival(board_t *b)
+{
+    uint8_t action = b->pending_magnet;
+    if (action == PROTO_KEEP || !arrived(b)) {
+        return;
+    }
+    if (b->changing && target_of(action) != b->magnet_target) {
+        return; /* a change the other way is under way: wait for it to end */
+    }
+    b->pending_magnet = PROTO_KEEP;
+    apply_magnet(b, action);
+}
+
+/* ---------------------------------------------------------------- commands */
+
+static void taken(board_t *b, uint16_t seq)
+{
+    b->last_seq = seq;
+    b->flags &= (uint16_t)~PROTO_LIMIT_REFUSED;
+    b->counters.commands_taken++;
+    send_status(b);
+}
+
+static void arm_command(board_t *b, const proto_command_t *c)
+{
+    if (b->flags & PROTO_PARKING) {
+        refuse(b, c->seq, PROTO_BUSY, 0);
+        return;
+    }
+    for (uint8_t k = 0; k < 3; k++) {
+        if (c->goal[k] < b->cfg.limit_lo[k] || c->goal[k] > b->cfg.limit_hi[k]) {
+            b->flags |= PROTO_LIMIT_REFUSED;
+            refuse(b, c->seq, PROTO_OUTSIDE_LIMITS, (uint8_t)(k + 1));
+            return;
+        }
+    }
+    uint16_t speeds[3];
+    for (int k = 0; k < 3; k++) {
+        uint16_t lim = b->cfg.speed_limit[k];
+        speeds[k] = (c->speed[k] == 0 || c->speed[k] > lim) ? lim : c->speed[k];
+    }
+    drive(b, c->goal, speeds);
+    b->pending_magnet = c->magnet;
+    magnet_on_arrival(b);
+    taken(b, c->seq);
+}
+
+static void handle(void *ctx, const proto_command_t *c)
+{
+    board_t *b = ctx;
+    if (c->reason == PROTO_BAD_CHECKSUM) {
+        /* bytes that do not even name a command are line noise: counted, not answered */
+        if (c->id >= PROTO_ARM_COMMAND && c->id <= PROTO_PING) {
+            refuse(b, PROTO_NO_SEQ, PROTO_BAD_CHECKSUM, 0);
+        }
+        return;
+    }
+    if (c->reason != PROTO_OK) {
+        refuse(b, c->seq, c->reason, c->id);
+        return;
+    }
+    if (c->id == PROTO_PING) {
+        send_status(b);
+        return;
+    }
+    if (c->seq == b->last_seq) {
+        /* a re-send of the command already taken: answer, change nothing */
+        b->counters.resent++;
+        send_status(b);
+        return;
+    }
+    switch (c->id) {
+    case PROTO_ARM_COMMAND:
+        arm_command(b, c);
+        break;
+    case PROTO_PARK:
+        park(b);
+        b->pending_magnet = PROTO_KEEP;
+        taken(b, c->seq);
+        break;
+    default: /* PROTO_MAGNET */
+        if (magnet_ok(b, c->magnet, c->seq)) {
+            b->pending_magnet = PROTO_KEEP;
+            apply_magnet(b, c->magnet);
+            taken(b, c->seq);
+        }
+        break;
+    }
+}
+
+/* ---------------------------------------------------------------- main loop */
+
+void board_init(board_t *b, const board_config_t *cfg, const port_t *port, int brownout)
+{
+    memset(b, 0, sizeof *b);
+    b->cfg = *cfg;
+    b->port = *port;
+    b->brownout = (uint8_t)(brownout != 0);
+    b->last_seq = PROTO_NO_SEQ;
+    b->magnet = PROTO_MAG_UNKNOWN;
+    b->magnet_target = PROTO_MAG_UNKNOWN;
+    for (int k = 0; k < 3; k++) {
+        b->servo[k].position = PROTO_NO_POSITION;
+    }
+    proto_decoder_init(&b->rx);
+}
+
+void board_boot(board_t *b, uint32_t now)
+{
+    b->now = now;
+    (void)record_load(&b->port, &b->record);
+    b->record.boot_count++;
+    store_record(b);
+    b->port.pwm_set_us(b->port.ctx, b->cfg.epm_neutral_us);
+    b->magnet = b->record.changing ? PROTO_MAG_UNKNOWN : b->record.magnet;
+    if (b->brownout) {
+        b->flags |= PROTO_BROWNOUT_RESET;
+    }
+    b->booted = 1;
+    poll(b);
+    park(b);
+    b->flags |= PROTO_PARKING;
+    b->parking_until = now + b->cfg.park_timeout_us;
+    b->next_status = now;
+}
+
+static int parking_done(const board_t *b)
+{
+    if (due(b->now, b->parking_until)) {
+        return 1;
+    }
+    int any = 0;
+    for (int k = 0; k < 3; k++) {
+        if (b->servo[k].answered) {
+            if (b->servo[k].moving) {
+                return 0;
+            }
+            any = 1;
+        }
+    }
+    return any;
+}
+
+void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t tx_backlog)
+{
+    if (!b->booted) {
+        board_boot(b, now);
+    }
+    b->now = now;
+    for (size_t i = 0; i < n; i++) {
+        proto_feed(&b->rx, rx[i], handle, b);
+    }
+    if (b->pulsing && due(now, b->pulse_end_at)) {
+        pulse_ended(b);
+    }
+    if (b->changing && due(now, b->magnet_done_at)) {
+        magnet_settled(b);
+    }
+    if (due(now, b->next_poll)) {
+        poll(b);
+        b->next_poll = now + b->cfg.poll_period_us;
+        magnet_on_arrival(b);
+    }
+    if ((b->flags & PROTO_PARKING) && parking_done(b)) {
+        b->flags &= (uint16_t)~PROTO_PARKING;
+    }
+    if (due(now, b->next_status)) {
+        uint32_t next = b->next_status + b->cfg.status_period_us;
+        b->next_status = due(now, next) ? now : next;
+        if (tx_backlog + b->tx_len + PROTO_STATUS_FRAME <= BOARD_TX_RING) {
+            send_status(b);
+        } else {
+            b->counters.statuses_skipped++;
+        }
+    }
+}
+
+uint32_t board_next_deadline(const board_t *b)
+{
+    uint32_t t = earlier(b->next_status, b->next_poll);
+    if (b->pulsing) {
+        t = earlier(t, b->pulse_end_at);
+    }
+    if (b->changing) {
+        t = earlier(t, b->magnet_done_at);
+    }
+    return t;
+}
+
+int board_watchdog_ok(const board_t *b, uint32_t now)
+{
+    return b->booted && (uint32_t)(now - b->polled_at) <= b->cfg.watchdog_us;
+}

@@ -1,4 +1,7 @@
-"""The STM32 firmware of thesis 4.2, as a model stepped with simulated time.
+"""The STM32 firmware of thesis 4.2 in Python: the oracle of the compiled core (``firmware/core``).
+
+The emulator runs the C core (``mcu_emulator.native``); this model of it is kept so that a
+differential test can hold the two to the same bytes out for the same inputs. Change both together.
 
 Boot: count the boot in flash, set the magnet PWM to neutral, set each servo's speed limit, angle
 limits and torque, and park. Main loop: decode received frames; re-check the travel limits
@@ -9,6 +12,10 @@ Dynamixel Protocol 1.0 bytes on its ``BusPort`` and the magnet only through its 
 The magnet record: the firmware cannot sense the magnet, so it keeps in flash the last state it
 drove the magnet to and whether a change was under way. After a reset it reports that state, or
 UNKNOWN when a change was under way (or nothing was ever recorded) until a grab or release ends.
+
+The magnet's own controller acts on the pulse level (it re-fires charge cycles while a grab pulse
+lasts), so a grab or release pulse is held for ``epm_pulse_s`` and then returned to neutral; the
+state is reported reached after the datasheet's switching time.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from dataclasses import dataclass, field
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.bus import BusPort
 from mcu_emulator.dynamixel import Instruction, PacketDecoder, encode_packet, encode_sync_write
+from mcu_emulator.flash import Flash, Record
 from payload_ctrl.board.convert import board_limits, joint_tick, speed_units
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
@@ -48,11 +56,15 @@ from payload_ctrl.kinematics.arm import ArmModel, default_arm
 
 Ticks3 = tuple[int, int, int]
 STATUS_FRAME_BYTES = payload_size(MsgId.STATUS) + 4
+"""'b', size, id, payload, checksum."""
 TX_RING_BYTES = 128
 """The firmware's UART transmit ring buffer (DMA reads from it): four STATUS frames."""
-"""'b', size, id, payload, checksum."""
+TX_BUFFER_BYTES = 512
+"""The core's output buffer; a frame that does not fit is dropped (``tx_overflow``)."""
 _POLL_FIRST = Addr.PRESENT_POSITION
 _POLL_LEN = Addr.MOVING - Addr.PRESENT_POSITION + 1
+_SETUP_FIRST = Addr.CW_ANGLE_LIMIT
+_SETUP_LEN = Addr.STATUS_RETURN_LEVEL - Addr.CW_ANGLE_LIMIT + 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,8 +87,20 @@ class FirmwareConfig:
         The boot park ends when the servos stop or after this long (s).
     epm_on_us, epm_off_us, epm_neutral_us:
         Magnet PWM pulse widths (us): grab, release, change nothing.
-    epm_change_s:
-        How long the firmware takes a magnet change to last (s).
+    epm_pulse_s:
+        How long a grab or release pulse is held before the PWM returns to neutral (s); shorter
+        than one charge cycle, so the magnet's controller runs exactly one change.
+    epm_on_settle_s, epm_off_settle_s:
+        From the pulse's start to reporting ON / OFF (s): the datasheet's switching times (ON
+        about 0.75 s, OFF about 1.2 s) with a margin.
+    bus_retries:
+        Re-sends of a servo instruction that got no good answer.
+    bus_timeout_s:
+        How long the bus master waits for a servo's answer to begin (s).
+    arrive_ticks:
+        A stopped servo this close to its goal (ticks) has arrived.
+    watchdog_s:
+        The watchdog is kicked only while the servo poll ran within this (s).
     """
 
     servo_ids: Ticks3
@@ -89,7 +113,13 @@ class FirmwareConfig:
     epm_on_us: float = 2125.0
     epm_off_us: float = 870.0
     epm_neutral_us: float = 1500.0
-    epm_change_s: float = 1.0
+    epm_pulse_s: float = 0.5
+    epm_on_settle_s: float = 1.0
+    epm_off_settle_s: float = 1.5
+    bus_retries: int = 1
+    bus_timeout_s: float = 0.003
+    arrive_ticks: int = 1
+    watchdog_s: float = 0.25
 
     @classmethod
     def for_arm(cls, arm: ArmModel | None = None, status_hz: float = 20.0) -> FirmwareConfig:
@@ -116,15 +146,6 @@ class FirmwareConfig:
 
 
 @dataclass(slots=True)
-class Flash:
-    """What survives a reset: the boot counter and the magnet record."""
-
-    boot_count: int = 0
-    magnet: MagnetReport = MagnetReport.UNKNOWN
-    magnet_changing: bool = False
-
-
-@dataclass(slots=True)
 class ServoState:
     """What the firmware knows of one servo from its last poll."""
 
@@ -148,6 +169,9 @@ class FirmwareCounters:
     statuses_skipped: int = 0
     """Periodic statuses not sent because the UART was still busy with earlier bytes."""
     servo_timeouts: int = 0
+    resent: int = 0
+    """Commands whose seq was the last one taken: answered with a STATUS, nothing else done."""
+    tx_overflow: int = 0
 
 
 @dataclass(slots=True)
@@ -170,10 +194,16 @@ class Firmware:
     _pending_magnet: MagnetOp = MagnetOp.KEEP
     _goals: Ticks3 | None = None
     _magnet_target: MagnetReport = MagnetReport.UNKNOWN
+    _t: int = 0
+    """The time of the current pass, whole microseconds (the core's clock)."""
     _magnet_done_at: float = math.inf
+    _pulse_end_at: float = math.inf
+    _record: Record = field(default_factory=Record)
     _parking_until: float = -math.inf
     _next_status: float = -math.inf
     _next_poll: float = -math.inf
+    """Deadlines in microseconds, as integers (or +-inf): the core's integer clock, so the two
+    agree to the microsecond."""
     _rx: bytearray = field(default_factory=bytearray)
     _tx: bytearray = field(default_factory=bytearray)
     _booted: bool = False
@@ -182,18 +212,19 @@ class Firmware:
 
     def boot(self, now: float) -> None:
         """Power-on or reset at ``now`` (s): thesis 4.2 initialisation, then park."""
-        f = self.flash
-        f.boot_count = (f.boot_count + 1) & 0xFFFF
+        self._t = micros(now)
+        r = self.flash.load()
+        self._store(Record((r.boot_count + 1) & 0xFFFF, r.magnet, r.changing))
         self.set_pwm_us(self.config.epm_neutral_us, now)
-        self.magnet = MagnetReport.UNKNOWN if f.magnet_changing else f.magnet
+        self.magnet = MagnetReport.UNKNOWN if r.changing else r.magnet
         if self.brownout:
             self.flags |= StatusFlags.BROWNOUT_RESET
         self._booted = True
         self._poll(now)
         self._park(now)
         self.flags |= StatusFlags.PARKING
-        self._parking_until = now + self.config.park_timeout_s
-        self._next_status = now
+        self._parking_until = self._t + micros(self.config.park_timeout_s)
+        self._next_status = self._t
 
     # ------------------------------------------------------------ I/O with the companion
 
@@ -209,26 +240,30 @@ class Firmware:
         """
         if not self._booted:
             self.boot(now)
+        t = self._t = micros(now)
         if self._rx:
             data, self._rx = bytes(self._rx), bytearray()
-            for item in self.decoder.feed(data):
-                self._handle(item, now)
-        if now >= self._magnet_done_at:
-            self._magnet_settled()
-        if now >= self._next_poll:
+            for b in data:  # the firmware takes each frame as its last byte arrives
+                for item in self.decoder.feed(bytes((b,))):
+                    self._handle(item, now)
+        if t >= self._pulse_end_at:
+            self._pulse_ended(now)
+        if t >= self._magnet_done_at:
+            self._magnet_settled(now)
+        if t >= self._next_poll:
             self._poll(now)
-            self._next_poll = now + self.config.poll_period_s
+            self._next_poll = t + micros(self.config.poll_period_s)
             self._magnet_on_arrival(now)
         if self.flags & StatusFlags.PARKING and (
-            now >= self._parking_until
+            t >= self._parking_until
             or (
                 not any(s.moving for s in self.servos if s.answered)
                 and any(s.answered for s in self.servos)
             )
         ):
             self.flags &= ~StatusFlags.PARKING
-        if now >= self._next_status:
-            self._next_status = max(self._next_status + self.config.status_period_s, now)
+        if t >= self._next_status:
+            self._next_status = max(self._next_status + micros(self.config.status_period_s), t)
             if tx_backlog + len(self._tx) + STATUS_FRAME_BYTES <= TX_RING_BYTES:
                 self._send_status()
             else:
@@ -238,12 +273,18 @@ class Firmware:
 
     def next_deadline(self) -> float:
         """The next time (s) the main loop has work without new input."""
-        return min(self._next_status, self._next_poll, self._magnet_done_at)
+        due = min(self._next_status, self._next_poll, self._magnet_done_at, self._pulse_end_at)
+        return due / 1e6
 
     def _handle(self, item: Message | Rejected, now: float) -> None:
         if isinstance(item, Rejected):
             self._rejected(item)
         elif isinstance(item, Ping):
+            self._send_status()
+        elif (
+            isinstance(item, (ArmCommand, ParkCommand, MagnetCommand)) and item.seq == self.last_seq
+        ):  # a re-send of the command taken: answer, change nothing
+            self.counters.resent += 1
             self._send_status()
         elif isinstance(item, ArmCommand):
             self._arm_command(item, now)
@@ -256,8 +297,8 @@ class Firmware:
                 self._pending_magnet = MagnetOp.KEEP
                 self._apply_magnet(item.action, now)
                 self._taken(item.seq)
-        else:  # a report id: the decoder accepts commands only
-            self._refuse(NO_SEQ, RefusalReason.UNKNOWN_ID, item.MSG_ID)
+        else:  # a report: the decoder accepts commands only
+            raise AssertionError(f"decoder passed {item!r}")
 
     def _rejected(self, item: Rejected) -> None:
         """Refuse a damaged frame; the decoder's counters keep the record (STATUS rx_errors)."""
@@ -296,7 +337,13 @@ class Firmware:
 
     def _refuse(self, seq: int, reason: RefusalReason, detail: int = 0) -> None:
         self.counters.refused += 1
-        self._tx += encode(RefusalReport(seq, reason, detail))
+        self._emit(encode(RefusalReport(seq, reason, detail)))
+
+    def _emit(self, frame: bytes) -> None:
+        if len(self._tx) + len(frame) > TX_BUFFER_BYTES:
+            self.counters.tx_overflow += 1
+            return
+        self._tx += frame
 
     def _send_status(self) -> None:
         s = self.servos
@@ -310,7 +357,7 @@ class Firmware:
         volts = [x.voltage_dv for x in s if x.answered]
         report = StatusReport(
             last_seq=self.last_seq,
-            boot_count=self.flash.boot_count,
+            boot_count=self._record.boot_count,
             flags=flags,
             magnet=self.magnet,
             moving=(s[0].moving, s[1].moving, s[2].moving),
@@ -318,7 +365,7 @@ class Firmware:
             rx_errors=self.decoder.counters.dropped & 0xFF,
             servos=(_servo_report(s[0]), _servo_report(s[1]), _servo_report(s[2])),
         )
-        self._tx += encode(report)
+        self._emit(encode(report))
         self.counters.statuses_sent += 1
 
     # ------------------------------------------------------------ magnet
@@ -334,10 +381,11 @@ class Firmware:
         return False
 
     def _arrived(self) -> bool:
-        """Every servo answered, stopped, and stands at the last goal (within a tick)."""
+        """Every servo answered, stopped, and stands within ``arrive_ticks`` of the last goal."""
         goals = self._goals
+        near = self.config.arrive_ticks
         return goals is not None and all(
-            s.answered and not s.moving and abs(s.position - g) <= 1
+            s.answered and not s.moving and abs(s.position - g) <= near
             for s, g in zip(self.servos, goals, strict=True)
         )
 
@@ -360,26 +408,31 @@ class Firmware:
             return
         target = self._target_of(action)
         if target in (self.magnet, self._magnet_target):
-            # already there or on the way: the pulse is already set; nothing to change
-            self.set_pwm_us(self._width(target), now)
-            return
-        self.set_pwm_us(self._width(target), now)
+            return  # already there, or on the way
+        on = target == MagnetReport.ON
+        c = self.config
+        self.set_pwm_us(c.epm_on_us if on else c.epm_off_us, now)
+        self._pulse_end_at = self._t + micros(c.epm_pulse_s)
         self._magnet_target = target
-        self.magnet = (
-            MagnetReport.MAGNETISING if target == MagnetReport.ON else MagnetReport.DEMAGNETISING
-        )
-        self._magnet_done_at = now + self.config.epm_change_s
-        self.flash.magnet_changing = True
+        self.magnet = MagnetReport.MAGNETISING if on else MagnetReport.DEMAGNETISING
+        self._magnet_done_at = self._t + micros(c.epm_on_settle_s if on else c.epm_off_settle_s)
+        self._store(Record(self._record.boot_count, self._record.magnet, True))
 
-    def _width(self, target: MagnetReport) -> float:
-        return self.config.epm_on_us if target == MagnetReport.ON else self.config.epm_off_us
+    def _pulse_ended(self, now: float) -> None:
+        self._pulse_end_at = math.inf
+        self.set_pwm_us(self.config.epm_neutral_us, now)
 
-    def _magnet_settled(self) -> None:
+    def _magnet_settled(self, now: float) -> None:
+        if self._pulse_end_at < math.inf:
+            self._pulse_ended(now)
         self.magnet = self._magnet_target
         self._magnet_target = MagnetReport.UNKNOWN
         self._magnet_done_at = math.inf
-        self.flash.magnet = self.magnet
-        self.flash.magnet_changing = False
+        self._store(Record(self._record.boot_count, self.magnet, False))
+
+    def _store(self, record: Record) -> None:
+        self._record = record
+        self.flash.store(record)
 
     # ------------------------------------------------------------ servos
 
@@ -395,27 +448,34 @@ class Firmware:
         self.bus.transfer(encode_sync_write(Addr.GOAL_POSITION, rows), now)
         # read back at once, so the STATUS that answers the command already shows the motion
         self._poll(now)
-        self._next_poll = now + self.config.poll_period_s
+        self._next_poll = self._t + micros(self.config.poll_period_s)
 
     def _request(
         self, ident: int, instruction: int, params: bytes, now: float
     ) -> tuple[int, bytes] | None:
-        """One instruction to one servo: its status packet's (error bits, params), or None."""
-        answer = self.bus.transfer(encode_packet(ident, instruction, params), now)
-        for packet in PacketDecoder().feed(answer):
-            if packet.checksum_ok and packet.ident == ident:
-                return packet.code, packet.params
+        """One instruction to one servo, re-sent up to ``bus_retries`` times while no good answer
+        comes: its status packet's (error bits, params), or None."""
+        packet_bytes = encode_packet(ident, instruction, params)
+        for _ in range(self.config.bus_retries + 1):
+            answer = self.bus.transfer(packet_bytes, now)[:64]  # the core's receive buffer
+            for packet in PacketDecoder().feed(answer):
+                if packet.checksum_ok and packet.ident == ident:
+                    return packet.code, packet.params
         return None
 
     def _configure(self, index: int, now: float) -> bool:
-        """Speed limit, angle limits (only when they differ: EEPROM) and torque for one servo."""
+        """Status return level 2, angle limits (only when they differ: EEPROM), speed limit and
+        torque for one servo."""
         ident = self.config.servo_ids[index]
         lo, hi = self.config.limits_ticks[index]
-        limits = self._request(ident, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT, 4)), now)
-        if limits is None:
+        setup = self._request(ident, Instruction.READ, bytes((_SETUP_FIRST, _SETUP_LEN)), now)
+        if setup is None or len(setup[1]) != _SETUP_LEN:
             return False
+        if setup[1][Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
+            # without it the servo never answers a WRITE
+            self._request(ident, Instruction.WRITE, bytes((Addr.STATUS_RETURN_LEVEL, 2)), now)
         wanted = lo.to_bytes(2, "little") + hi.to_bytes(2, "little")
-        if limits[1] != wanted:
+        if setup[1][:4] != wanted:
             self._request(ident, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,)) + wanted, now)
         speed = self.config.speed_limit_units[index].to_bytes(2, "little")
         ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + speed, now)
@@ -435,6 +495,7 @@ class Firmware:
                 s.configured = False
                 s.position = NO_POSITION
                 s.moving = False
+                s.error = 0
                 continue
             error, data = answer
             raw_load = data[4] | data[5] << 8
@@ -445,6 +506,12 @@ class Firmware:
             s.temperature_c = data[7]
             s.moving = bool(data[10])
             s.error = error
+
+
+def micros(seconds: float) -> int:
+    """Seconds as whole microseconds, as the core's clock counts them (a time computed as
+    ``k / 1e6`` counts as ``k``)."""
+    return math.floor(seconds * 1e6 + 1e-6)
 
 
 def _servo_report(s: ServoState) -> ServoReport:

@@ -1,6 +1,10 @@
 """The whole emulated board, stepped with simulated time: UART pacing and faults, the firmware,
 the servo bus with three AX-12A, and the magnet.
 
+The firmware is the compiled core of ``firmware/core`` (``mcu_emulator.native``), the code that
+is flashed; ``firmware_kind="model"`` runs its Python model instead (the differential test's
+oracle).
+
 ``receive(data, now)`` puts companion bytes on the board's RX wire; ``step(now)`` runs everything
 up to ``now`` and returns the bytes whose stop bits have left the TX pin by then. Tests drive it in
 process with any clock; the pty runner drives it with the real one.
@@ -8,14 +12,48 @@ process with any clock; the pty runner drives it with the real one.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal, Protocol
 
 from mcu_emulator.ax12 import Ax12
 from mcu_emulator.bus import BusPort, ServoBus
 from mcu_emulator.epm import Epm
 from mcu_emulator.faults import LineFaults
-from mcu_emulator.firmware import Firmware, FirmwareConfig, Flash
+from mcu_emulator.firmware import Firmware, FirmwareConfig, FirmwareCounters
+from mcu_emulator.flash import Flash
+from mcu_emulator.native import NativeFirmware
 from mcu_emulator.pacing import Pacer
+from payload_ctrl.board.protocol import MagnetReport
+
+FirmwareKind = Literal["native", "model"]
+
+
+class BoardFirmware(Protocol):
+    """What the board's peripherals need of a firmware (the compiled core or its model)."""
+
+    @property
+    def counters(self) -> FirmwareCounters: ...
+
+    @property
+    def magnet(self) -> MagnetReport: ...
+
+    def boot(self, now: float) -> None: ...
+
+    def receive(self, data: bytes) -> None: ...
+
+    def step(self, now: float, tx_backlog: int = 0) -> bytes: ...
+
+    def next_deadline(self) -> float: ...
+
+
+_FIRMWARES: dict[
+    str,
+    Callable[[FirmwareConfig, BusPort, Callable[[float, float], None], Flash, bool], BoardFirmware],
+] = {
+    "native": NativeFirmware,
+    "model": Firmware,
+}
 
 
 @dataclass(slots=True)
@@ -43,6 +81,8 @@ class BoardModel:
         The servo bus's baud.
     start_ticks:
         Where the servo horns are at power-on (default: all at the centre, 512).
+    firmware_kind:
+        ``"native"``: the compiled firmware core; ``"model"``: its Python model.
     """
 
     config: FirmwareConfig = field(default_factory=FirmwareConfig.for_arm)
@@ -52,11 +92,12 @@ class BoardModel:
     tx_faults: LineFaults = field(default_factory=LineFaults)
     rx_faults: LineFaults = field(default_factory=LineFaults)
     counters: BoardCounters = field(default_factory=BoardCounters)
+    firmware_kind: FirmwareKind = "native"
     servos: list[Ax12] = field(init=False)
     bus: ServoBus = field(init=False)
     epm: Epm = field(default_factory=Epm)
     flash: Flash = field(default_factory=Flash)
-    firmware: Firmware = field(init=False)
+    firmware: BoardFirmware = field(init=False)
     tx: Pacer = field(init=False)
     rx: Pacer = field(init=False)
     _last_now: float = float("-inf")
@@ -71,10 +112,9 @@ class BoardModel:
         self.rx = Pacer(self.baud_bps)
         self.firmware = self._new_firmware(brownout=False)
 
-    def _new_firmware(self, brownout: bool) -> Firmware:
-        return Firmware(
-            self.config, BusPort(self.bus), self.epm.set_pulse_width, self.flash, brownout
-        )
+    def _new_firmware(self, brownout: bool) -> BoardFirmware:
+        make = _FIRMWARES[self.firmware_kind]
+        return make(self.config, BusPort(self.bus), self.epm.set_pulse_width, self.flash, brownout)
 
     def servo_port(self) -> BusPort:
         """Another master's port on the servo bus (for ``--servo-bus``)."""

@@ -19,7 +19,7 @@ from typing import Any
 
 from mcu_emulator.board import BoardModel
 from mcu_emulator.epm import Epm
-from mcu_emulator.firmware import Flash
+from mcu_emulator.flash import Flash
 from payload_ctrl.board.protocol import MagnetReport
 
 
@@ -82,7 +82,7 @@ class BoardState:
         t = self.servo_ticks
         return {
             "start_ticks": (round(t[0]), round(t[1]), round(t[2])),
-            "flash": Flash(self.boot_count, self.magnet_record, self.magnet_changing),
+            "flash": Flash.with_record(self.boot_count, self.magnet_record, self.magnet_changing),
             # a change under way when the board went away has finished by now
             "epm": Epm(state=_settled(self.magnet)),
         }

@@ -138,10 +138,10 @@ def test_release_is_the_only_way_off_and_a_reversal_mid_change_is_busy():
     sim.run(0.2)
     assert sim.board.epm.holding
     sim.send(MagnetCommand(5, MagnetOp.RELEASE))
-    states = [st.magnet for _, st in sim.statuses(1.2)]
+    states = [st.magnet for _, st in sim.statuses(1.6)]
     assert states[0] == MagnetReport.DEMAGNETISING and states[-1] == MagnetReport.OFF
     assert not sim.board.epm.holding
-    assert sim.board.epm.pulse_us == 870.0
+    assert sim.board.epm.pulse_us == 1500.0  # back to neutral once the change is done
 
 
 def test_silent_servo_is_reported_and_set_up_again_when_it_answers():
@@ -258,7 +258,7 @@ def test_a_move_with_release_releases_only_after_arrival():
     assert all(st.magnet == MagnetReport.ON for _, st in during)
     assert all(st.flags & StatusFlags.MAGNET_PENDING for _, st in during)
     assert sim.board.epm.holding
-    after = [st for _, st in sim.statuses(1.4)]
+    after = [st for _, st in sim.statuses(2.0)]
     assert after[-1].magnet == MagnetReport.OFF
     assert not after[-1].flags & StatusFlags.MAGNET_PENDING
     first_change = next(st for st in after if st.magnet == MagnetReport.DEMAGNETISING)

@@ -11,14 +11,14 @@ from mcu_emulator import state_file
 from mcu_emulator.__main__ import build, main, parser
 from mcu_emulator.board import BoardModel
 from mcu_emulator.state_file import BoardState
-from payload_ctrl.board.protocol import MagnetOp, MagnetReport
+from payload_ctrl.board.protocol import MagnetCommand, MagnetOp, MagnetReport, encode
 
 
 def grabbed_board() -> BoardModel:
     model = BoardModel()
     model.step(0.0)
-    model.firmware._apply_magnet(MagnetOp.GRAB, 0.1)
-    for t in (0.5, 1.0, 2.0, 3.0):
+    model.receive(encode(MagnetCommand(1, MagnetOp.GRAB)), 0.1)
+    for t in (0.2, 0.5, 1.0, 2.0, 3.0):
         model.step(t)
     return model
 

@@ -1,0 +1,157 @@
+"""The compiled firmware core against its Python model (mcu_emulator/firmware.py): the same
+random command streams, line faults, servo faults and resets must give the same bytes out to the
+companion, the same servo registers, magnet pulse and flash page."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mcu_emulator.ax12 import Addr
+from mcu_emulator.board import BoardModel
+from mcu_emulator.faults import LineFaults
+from payload_ctrl.board.protocol import (
+    ArmCommand,
+    MagnetCommand,
+    MagnetOp,
+    ParkCommand,
+    Ping,
+    encode,
+)
+
+
+@dataclass(frozen=True)
+class Send:
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Brownout:
+    pass
+
+
+@dataclass(frozen=True)
+class ServoFault:
+    index: int
+    what: str
+    on: bool
+
+
+SEQS = st.sampled_from([0, 1, 2, 3, 0x7FFF, 0xFFFE])
+TICK = st.one_of(st.integers(0, 1023), st.sampled_from([170, 171, 511, 512, 819, 853, 854]))
+SPEED = st.one_of(st.just(0), st.integers(0, 1023))
+OP = st.sampled_from(list(MagnetOp))
+COMMAND = st.one_of(
+    st.builds(ArmCommand, SEQS, st.tuples(TICK, TICK, TICK), st.tuples(SPEED, SPEED, SPEED), OP),
+    st.builds(ParkCommand, SEQS),
+    st.builds(MagnetCommand, SEQS, OP),
+    st.just(Ping()),
+)
+
+
+def _damaged(frame: bytes, pos: int, value: int) -> bytes:
+    b = bytearray(frame)
+    b[pos % len(b)] = value
+    return bytes(b)
+
+
+SEND = st.one_of(
+    COMMAND.map(lambda c: Send(encode(c))),
+    st.builds(
+        lambda c, p, v: Send(_damaged(encode(c), p, v)),
+        COMMAND,
+        st.integers(0, 40),
+        st.integers(0, 255),
+    ),
+    st.binary(min_size=1, max_size=12).map(Send),
+)
+EVENT = st.one_of(
+    SEND,
+    SEND,
+    SEND,
+    st.just(Brownout()),
+    st.builds(
+        ServoFault,
+        st.integers(0, 2),
+        st.sampled_from(["silent", "stalled", "overload"]),
+        st.booleans(),
+    ),
+)
+# (microseconds to wait, then the event or None: just a main-loop pass)
+SCRIPT = st.lists(
+    st.tuples(st.integers(100, 400_000), st.one_of(st.none(), EVENT, EVENT)),
+    min_size=5,
+    max_size=40,
+)
+
+
+def _pair(
+    start: tuple[int, int, int], seed: int, fault_rate: float
+) -> tuple[BoardModel, BoardModel]:
+    def board(kind: str) -> BoardModel:
+        return BoardModel(
+            start_ticks=start,
+            firmware_kind=kind,  # type: ignore[arg-type]
+            rx_faults=LineFaults(fault_rate, fault_rate, seed),
+            tx_faults=LineFaults(fault_rate / 2, fault_rate / 2, seed + 1),
+        )
+
+    return board("native"), board("model")
+
+
+@settings(max_examples=int(os.environ.get("DIFF_EXAMPLES", "40")), derandomize=True, deadline=None)
+@given(
+    SCRIPT,
+    st.tuples(st.integers(0, 1023), st.integers(0, 1023), st.integers(0, 1023)),
+    st.integers(0, 2**16),
+    st.sampled_from([0.0, 0.0, 0.01]),
+)
+def test_core_and_model_send_the_same_bytes(script, start, seed, fault_rate):
+    native, model = _pair(start, seed, fault_rate)
+    us = 0
+    for wait_us, event in script:
+        # main-loop passes every few ms while waiting, on a half-microsecond grid (no time is on a
+        # deadline exactly, where float and integer clocks could round apart)
+        end = us + wait_us
+        while us < end:
+            us = min(end, us + 4_000)
+            now = (us + 0.5) / 1e6
+            assert native.step(now) == model.step(now), f"at {now} s"
+        now = (us + 0.5) / 1e6
+        for b in (native, model):
+            if isinstance(event, Send):
+                b.receive(event.data, now)
+            elif isinstance(event, Brownout):
+                b.brownout(now)
+            elif isinstance(event, ServoFault):
+                setattr(b.servos[event.index], event.what, event.on)
+        assert native.step(now) == model.step(now), f"at {now} s"
+    for x, y in zip(native.servos, model.servos, strict=True):
+        assert x.table == y.table
+    assert native.epm.pulse_us == model.epm.pulse_us
+    assert native.flash.page == model.flash.page
+    assert native.firmware.counters == model.firmware.counters
+    assert native.firmware.magnet == model.firmware.magnet
+
+
+def test_a_long_seeded_session_agrees():
+    """A few seconds of the demo's kind of traffic: moves with grabs and releases, re-sends."""
+    native, model = _pair((512, 512, 512), 7, 0.0)
+    goals = [(512, 819, 205), (600, 700, 300), (450, 600, 400)]
+    us = 0
+    seq = 0
+    for k in range(60):
+        us += 50_000
+        now = (us + 0.5) / 1e6
+        if k % 5 == 0:
+            seq += 1
+            cmd = ArmCommand(seq, goals[k % 3], (0, 0, 0), MagnetOp((k // 5) % 3))
+            for b in (native, model):
+                b.receive(encode(cmd) * (1 + k % 2), now)  # every other one re-sent at once
+        assert native.step(now) == model.step(now)
+    assert native.servos[0].get(Addr.GOAL_POSITION, 2) == model.servos[0].get(Addr.GOAL_POSITION, 2)
+    assert native.firmware.counters == model.firmware.counters
+    assert native.firmware.counters.resent > 0

@@ -321,9 +321,10 @@ class NativeFirmware:
             ahead -= 1 << 32
         return self._epoch + (self._us + ahead) / _US
 
-    def watchdog_ok(self) -> bool:
-        """The core's watchdog policy at the last step."""
-        return bool(self._lib.board_watchdog_ok(self._mem, self._us & 0xFFFFFFFF))
+    def watchdog_ok(self, now: float | None = None) -> bool:
+        """The core's watchdog policy at ``now`` (s; default: the last pass): kick or not."""
+        us = self._us if now is None or self._epoch is None else micros(now - self._epoch)
+        return bool(self._lib.board_watchdog_ok(self._mem, us & 0xFFFFFFFF))
 
     @property
     def counters(self) -> FirmwareCounters:

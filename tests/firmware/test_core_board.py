@@ -1,0 +1,219 @@
+"""The compiled firmware core on the emulated board: the re-send rule, the boot sequence on the
+servo bus, bus retries and status return level, the EPM pulse, the flash record, the watchdog."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mcu_emulator.ax12 import Addr
+from mcu_emulator.board import BoardModel
+from mcu_emulator.bus import BusPort
+from mcu_emulator.dynamixel import BROADCAST_ID, Instruction, Packet, PacketDecoder
+from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.flash import SLOT_BYTES, SLOTS
+from mcu_emulator.native import NativeFirmware
+from payload_ctrl.board.protocol import (
+    ArmCommand,
+    MagnetCommand,
+    MagnetOp,
+    MagnetReport,
+    ParkCommand,
+    RefusalReason,
+    RefusalReport,
+    StatusFlags,
+)
+from tests.emulator.sim import SimCompanion
+
+CONFIG = FirmwareConfig.for_arm()
+PARK = CONFIG.park_ticks
+AWAY = (600, 700, 300)
+
+
+def parked() -> SimCompanion:
+    sim = SimCompanion(BoardModel(start_ticks=PARK))
+    sim.run(0.1)
+    assert isinstance(sim.board.firmware, NativeFirmware)
+    return sim
+
+
+def goals(sim: SimCompanion) -> list[int]:
+    return [s.get(Addr.GOAL_POSITION, 2) for s in sim.board.servos]
+
+
+# ---------------------------------------------------------------- the re-send rule
+
+
+def test_a_command_with_the_last_seq_is_answered_with_a_status_and_nothing_else():
+    sim = parked()
+    sim.send(ArmCommand(5, AWAY, (0, 0, 0)))
+    sim.run(0.05)
+    assert goals(sim) == list(AWAY) and sim.last_status().last_seq == 5
+    sent = sim.board.firmware.counters.statuses_sent
+    # the same seq again, whatever it carries: no goal write, no magnet action, no refusal
+    sim.send(ArmCommand(5, PARK, (0, 0, 0), MagnetOp.GRAB))
+    sim.send(ParkCommand(5))
+    sim.send(MagnetCommand(5, MagnetOp.GRAB))
+    sim.run(0.01)  # less than a periodic status period: only the answers
+    counters = sim.board.firmware.counters
+    assert counters.resent == 3 and counters.statuses_sent >= sent + 3
+    assert goals(sim) == list(AWAY)
+    assert sim.board.epm.pulse_us == CONFIG.epm_neutral_us
+    assert sim.refusals() == []
+    assert sim.last_status().last_seq == 5
+
+
+def test_a_refused_command_is_not_taken_so_its_seq_is_no_re_send():
+    sim = parked()
+    sim.send(ArmCommand(7, (PARK[0], 900, PARK[2]), (0, 0, 0)))  # J2 outside: refused
+    sim.run(0.05)
+    sim.send(ArmCommand(7, AWAY, (0, 0, 0)))
+    sim.run(0.05)
+    assert sim.refusals() == [RefusalReport(7, RefusalReason.OUTSIDE_LIMITS, 2)]
+    assert goals(sim) == list(AWAY) and sim.last_status().last_seq == 7
+    assert sim.board.firmware.counters.resent == 0
+
+
+def test_after_a_reset_no_seq_is_a_re_send():
+    sim = parked()
+    sim.send(ParkCommand(3))
+    sim.run(0.05)
+    sim.board.brownout(sim.now)
+    sim.run(1.5)
+    sim.send(ArmCommand(3, AWAY, (0, 0, 0)))
+    sim.run(0.05)
+    assert goals(sim) == list(AWAY) and sim.last_status().last_seq == 3
+
+
+# ---------------------------------------------------------------- the magnet
+
+
+def test_a_grab_pulse_is_held_half_a_second_then_neutral_and_on_is_reported_after_a_second():
+    sim = parked()
+    sim.send(MagnetCommand(1, MagnetOp.GRAB))
+    sim.run(0.45)
+    assert sim.board.epm.pulse_us == CONFIG.epm_on_us
+    assert sim.last_status().magnet == MagnetReport.MAGNETISING
+    sim.run(0.1)
+    assert sim.board.epm.pulse_us == CONFIG.epm_neutral_us
+    sim.run(0.5)
+    assert sim.last_status().magnet == MagnetReport.ON
+    assert sim.board.flash.magnet == MagnetReport.ON and not sim.board.flash.magnet_changing
+
+
+def test_the_same_magnet_action_again_pulses_nothing():
+    sim = parked()
+    sim.send(MagnetCommand(1, MagnetOp.RELEASE))
+    sim.run(2.0)
+    assert sim.last_status().magnet == MagnetReport.OFF
+    widths: list[float] = []
+    fw = sim.board.firmware
+    assert isinstance(fw, NativeFirmware)
+    fw._set_pwm = lambda us, now: widths.append(us)
+    sim.send(MagnetCommand(2, MagnetOp.RELEASE))
+    sim.run(0.1)
+    assert widths == [] and sim.last_status().last_seq == 2
+
+
+# ---------------------------------------------------------------- the servo bus
+
+
+@dataclass
+class RecordingPort(BusPort):
+    """A bus master that keeps every instruction packet it sends."""
+
+    packets: list[Packet] = field(default_factory=list)
+    _reader: PacketDecoder = field(default_factory=PacketDecoder)
+
+    def transfer(self, data: bytes, now: float) -> bytes:
+        self.packets += self._reader.feed(data)
+        return super().transfer(data, now)
+
+
+def booted_with_recorder(board: BoardModel) -> RecordingPort:
+    port = RecordingPort(board.bus)
+    board.firmware = NativeFirmware(board.config, port, board.epm.set_pulse_width, board.flash)
+    board.step(0.0)
+    return port
+
+
+def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_sync_write():
+    board = BoardModel()
+    port = booted_with_recorder(board)
+    first = [(p.ident, p.code, p.params[:1]) for p in port.packets[:5]]
+    assert first == [
+        (1, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT,))),  # limits .. status return level
+        (1, Instruction.WRITE, bytes((Addr.MOVING_SPEED,))),  # servo 1's limits already match
+        (1, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE,))),
+        (1, Instruction.READ, bytes((Addr.PRESENT_POSITION,))),
+        (2, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT,))),
+    ]
+    sync = [p for p in port.packets if p.ident == BROADCAST_ID]
+    assert len(sync) == 1 and sync[0].code == Instruction.SYNC_WRITE
+    assert sync[0].params[:2] == bytes((Addr.GOAL_POSITION, 4))
+    assert [s.get(Addr.GOAL_POSITION, 2) for s in board.servos] == list(PARK)
+
+
+def test_an_unanswered_instruction_is_sent_once_more():
+    board = BoardModel()
+    board.servos[1].silent = True
+    port = booted_with_recorder(board)
+    port.packets.clear()
+    board.step(0.0205)  # one poll
+    to_2 = [p for p in port.packets if p.ident == 2]
+    # the set-up READ and the poll READ, each unanswered and sent once more
+    assert [(p.code, p.params[0]) for p in to_2] == [
+        (Instruction.READ, Addr.CW_ANGLE_LIMIT),
+        (Instruction.READ, Addr.CW_ANGLE_LIMIT),
+        (Instruction.READ, Addr.PRESENT_POSITION),
+        (Instruction.READ, Addr.PRESENT_POSITION),
+    ]
+    assert board.firmware.counters.servo_timeouts == 0  # it never answered, so none is new
+
+
+def test_a_servo_that_answers_only_reads_is_set_to_status_return_level_2():
+    board = BoardModel()
+    board.servos[2].table[Addr.STATUS_RETURN_LEVEL] = 1
+    booted_with_recorder(board)
+    assert board.servos[2].get(Addr.STATUS_RETURN_LEVEL) == 2
+    assert board.servos[2].get(Addr.TORQUE_ENABLE) == 1
+
+
+# ---------------------------------------------------------------- flash and watchdog
+
+
+def test_the_record_wears_the_page_evenly_and_survives_each_erase():
+    sim = parked()
+    for _ in range(SLOTS + 10):
+        sim.board.brownout(sim.now)
+    assert sim.board.flash.boot_count == SLOTS + 11
+    assert sim.board.flash.erases == 1 and sim.board.flash.program_errors == 0
+    sim.run(0.06)
+    assert sim.last_status().boot_count == SLOTS + 11
+
+
+def test_a_record_cut_short_by_a_reset_is_skipped():
+    sim = parked()
+    flash = sim.board.flash
+    base = next(s for s in range(SLOTS) if flash.read16(s * SLOT_BYTES) == 0xFFFF) * SLOT_BYTES
+    for k, word in enumerate((99, 0x0002, 99 ^ 0x0002 ^ 0xA5A5)):  # no commit word: cut short
+        flash.program16(base + 2 * k, word)
+    sim.board.brownout(sim.now)
+    assert flash.boot_count == 2  # counted on from the last whole record (1), not from 99
+    assert flash.program_errors == 0
+
+
+def test_the_watchdog_is_kicked_only_while_the_main_loop_polls():
+    sim = parked()
+    fw = sim.board.firmware
+    assert isinstance(fw, NativeFirmware)
+    assert fw.watchdog_ok()
+    assert fw.watchdog_ok(sim.now + 0.2)
+    assert not fw.watchdog_ok(sim.now + 0.3)  # the loop stuck for 300 ms: let the IWDG reset
+
+
+def test_parking_flag_clears_once_the_servos_stop():
+    sim = SimCompanion(BoardModel())
+    sim.run(0.1)
+    assert sim.last_status().flags & StatusFlags.PARKING
+    sim.run(1.2)
+    assert not sim.last_status().flags & StatusFlags.PARKING

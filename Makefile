@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest bench soak clean
+.PHONY: demo test lint typecheck pytest bench soak clean firmware
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/payload-ctrl demo --out demo-out
 
-test: lint typecheck pytest
+test: lint typecheck firmware pytest
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -35,6 +35,17 @@ typecheck: $(STAMP)
 pytest: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# The STM32F042 firmware (firmware/README.md), cross-built with Debian's gcc-arm-none-eabi, which
+# is installed first when missing. BAUD=1000000 for a 1 Mbit/s companion UART.
+ARM_CC := arm-none-eabi-gcc
+firmware:
+	@command -v $(ARM_CC) >/dev/null 2>&1 || { \
+		echo "$(ARM_CC) missing: installing Debian's gcc-arm-none-eabi"; \
+		SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+		$$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q \
+			--no-install-recommends gcc-arm-none-eabi binutils-arm-none-eabi; }
+	$(MAKE) -C firmware $(if $(BAUD),BAUD=$(BAUD))
+
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
@@ -45,4 +56,4 @@ soak: $(STAMP)
 	$(BIN)/python bench/soak_flight.py
 
 clean:
-	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache
+	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache firmware/build

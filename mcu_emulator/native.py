@@ -30,7 +30,7 @@ CORE_DIR = (
     Path(os.environ.get("PAYLOAD_CTRL_FIRMWARE", Path(__file__).resolve().parents[1] / "firmware"))
     / "core"
 )
-SOURCES = ("proto.c", "dxl.c", "record.c", "board.c")
+SOURCES = ("proto.c", "dxl.c", "record.c", "board.c", "config.c")
 CFLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 _OUT_CAP = 4096
 _US = 1_000_000

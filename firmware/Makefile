@@ -1,0 +1,41 @@
+# The STM32F042K6 firmware: `make` cross-builds build/firmware.{elf,bin,hex} with Debian's
+# gcc-arm-none-eabi and prints flash and RAM use against the chip's 32 KB / 6 KB.
+# `make BAUD=1000000` builds it for a 1 Mbit/s companion UART (115200 by default).
+CROSS ?= arm-none-eabi-
+CC := $(CROSS)gcc
+OBJCOPY := $(CROSS)objcopy
+SIZE := $(CROSS)size
+BAUD ?= 115200
+BUILD ?= build
+
+CORE := core/proto.c core/dxl.c core/record.c core/board.c core/config.c
+PORT := port/main.c port/startup.c port/libc.c
+CFLAGS := -mcpu=cortex-m0 -mthumb -std=c11 -Os -g -ffreestanding -fno-builtin-printf \
+	-ffunction-sections -fdata-sections -Wall -Wextra -Wpedantic -Wconversion -Werror \
+	-Icore -Iport -Iport/include -DCOMPANION_BAUD=$(BAUD)u
+LDFLAGS := -nostdlib -Tport/stm32f042k6.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/firmware.map
+
+.PHONY: all clean size
+all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
+
+$(BUILD)/firmware.elf: $(CORE) $(PORT) $(wildcard core/*.h port/*.h port/include/*.h) port/stm32f042k6.ld Makefile
+	@mkdir -p $(BUILD)
+	$(CC) $(CFLAGS) $(CORE) $(PORT) $(LDFLAGS) -lgcc -o $@
+
+$(BUILD)/firmware.bin: $(BUILD)/firmware.elf
+	$(OBJCOPY) -O binary $< $@
+
+$(BUILD)/firmware.hex: $(BUILD)/firmware.elf
+	$(OBJCOPY) -O ihex $< $@
+
+# flash = .isr_vector + .text + .data (its initial values); RAM = .data + .bss + the stack
+size: $(BUILD)/firmware.elf
+	@$(SIZE) -A $< | awk ' \
+		/^\.isr_vector|^\.text/ { flash += $$2 } \
+		/^\.data/ { flash += $$2; ram += $$2 } \
+		/^\.bss|^\.stack/ { ram += $$2 } \
+		END { printf "flash: %d of 32768 bytes (%.1f %%; the last 1 KB page is the magnet record)\n", flash, 100 * flash / 32768; \
+		      printf "RAM:   %d of 6144 bytes (%.1f %%, with a 1 KB stack)\n", ram, 100 * ram / 6144 }'
+
+clean:
+	rm -rf $(BUILD)

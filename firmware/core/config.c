@@ -1,0 +1,23 @@
+/* The thesis arm's board configuration (config.h). */
+#include "config.h"
+
+const board_config_t board_thesis_config = {
+    .servo_id = {1, 2, 3},
+    .bus_retries = 1,
+    .limit_lo = {0, 512, 171},
+    .limit_hi = {1023, 853, 853},
+    .speed_limit = {90, 135, 135}, /* 10, 15, 15 RPM at 0.111 RPM a unit */
+    .park = {512, 819, 205},       /* joints 0, 90, -90 degrees */
+    .epm_on_us = 2125,
+    .epm_off_us = 870,
+    .epm_neutral_us = 1500,
+    .arrive_ticks = 1,
+    .status_period_us = 50000, /* 20 Hz */
+    .poll_period_us = 20000,   /* 50 Hz */
+    .park_timeout_us = 8000000,
+    .epm_pulse_us = 500000,
+    .epm_on_settle_us = 1000000,  /* datasheet: ON about 0.75 s */
+    .epm_off_settle_us = 1500000, /* datasheet: OFF about 1.2 s */
+    .bus_timeout_us = 3000,
+    .watchdog_us = 250000,
+};

@@ -60,31 +60,33 @@ class Addr(IntEnum):
     PUNCH = 48
 
 
-# (address, size, default, max) for every writable item; the rest of the table is read-only.
-_WRITABLE: dict[int, tuple[int, int, int]] = {
-    Addr.ID: (1, 1, MAX_ID),
-    Addr.BAUD_RATE: (1, 1, 254),
-    Addr.RETURN_DELAY_TIME: (1, 250, 254),
-    Addr.CW_ANGLE_LIMIT: (2, 0, 1023),
-    Addr.CCW_ANGLE_LIMIT: (2, 1023, 1023),
-    Addr.TEMPERATURE_LIMIT: (1, 70, 99),
-    Addr.MIN_VOLTAGE_LIMIT: (1, 60, 250),
-    Addr.MAX_VOLTAGE_LIMIT: (1, 140, 250),
-    Addr.MAX_TORQUE: (2, 1023, 1023),
-    Addr.STATUS_RETURN_LEVEL: (1, 2, 2),
-    Addr.ALARM_LED: (1, 36, 127),
-    Addr.SHUTDOWN: (1, 36, 127),
-    Addr.TORQUE_ENABLE: (1, 0, 1),
-    Addr.LED: (1, 0, 1),
-    Addr.CW_COMPLIANCE_MARGIN: (1, 1, 255),
-    Addr.CCW_COMPLIANCE_MARGIN: (1, 1, 255),
-    Addr.CW_COMPLIANCE_SLOPE: (1, 32, 254),
-    Addr.CCW_COMPLIANCE_SLOPE: (1, 32, 254),
-    Addr.GOAL_POSITION: (2, 512, 1023),
-    Addr.MOVING_SPEED: (2, 0, 1023),
-    Addr.TORQUE_LIMIT: (2, 1023, 1023),
-    Addr.LOCK: (1, 0, 1),
-    Addr.PUNCH: (2, 32, 1023),
+# (size, default, min, max) for every writable item (e-Manual AX-12A control table: the ranges of
+# Temperature Limit 0-100, Min/Max Voltage Limit 50-250 and Punch 0x20-0x3FF included); the rest of
+# the table is read-only.
+_WRITABLE: dict[int, tuple[int, int, int, int]] = {
+    Addr.ID: (1, 1, 0, MAX_ID),
+    Addr.BAUD_RATE: (1, 1, 0, 254),
+    Addr.RETURN_DELAY_TIME: (1, 250, 0, 254),
+    Addr.CW_ANGLE_LIMIT: (2, 0, 0, 1023),
+    Addr.CCW_ANGLE_LIMIT: (2, 1023, 0, 1023),
+    Addr.TEMPERATURE_LIMIT: (1, 70, 0, 100),
+    Addr.MIN_VOLTAGE_LIMIT: (1, 60, 50, 250),
+    Addr.MAX_VOLTAGE_LIMIT: (1, 140, 50, 250),
+    Addr.MAX_TORQUE: (2, 1023, 0, 1023),
+    Addr.STATUS_RETURN_LEVEL: (1, 2, 0, 2),
+    Addr.ALARM_LED: (1, 36, 0, 127),
+    Addr.SHUTDOWN: (1, 36, 0, 127),
+    Addr.TORQUE_ENABLE: (1, 0, 0, 1),
+    Addr.LED: (1, 0, 0, 1),
+    Addr.CW_COMPLIANCE_MARGIN: (1, 1, 0, 255),
+    Addr.CCW_COMPLIANCE_MARGIN: (1, 1, 0, 255),
+    Addr.CW_COMPLIANCE_SLOPE: (1, 32, 1, 254),
+    Addr.CCW_COMPLIANCE_SLOPE: (1, 32, 1, 254),
+    Addr.GOAL_POSITION: (2, 512, 0, 1023),
+    Addr.MOVING_SPEED: (2, 0, 0, 1023),
+    Addr.TORQUE_LIMIT: (2, 1023, 0, 1023),
+    Addr.LOCK: (1, 0, 0, 1),
+    Addr.PUNCH: (2, 32, 0x20, 0x3FF),
 }
 _EEPROM_END = 24
 """Addresses below this are EEPROM: kept through a power cycle, locked when Lock = 1."""
@@ -105,7 +107,7 @@ def factory_table() -> bytearray:
     t = bytearray(TABLE_SIZE)
     t[Addr.MODEL_NUMBER : Addr.MODEL_NUMBER + 2] = MODEL_NUMBER.to_bytes(2, "little")
     t[Addr.FIRMWARE_VERSION] = FIRMWARE_VERSION
-    for addr, (size, default, _hi) in _WRITABLE.items():
+    for addr, (size, default, _lo, _hi) in _WRITABLE.items():
         t[addr : addr + size] = default.to_bytes(size, "little")
     t[Addr.PRESENT_POSITION : Addr.PRESENT_POSITION + 2] = (512).to_bytes(2, "little")
     t[Addr.PRESENT_VOLTAGE] = 120
@@ -128,7 +130,12 @@ class Ax12:
     stalled:
         Fault: the horn is blocked; it holds its position and the load rises to full scale.
     overload:
-        Fault: the servo reports the overload error and drops its torque (Shutdown bit 5).
+        Fault: the servo cannot hold its load: it reports the overload error and, with the
+        Shutdown register's overload bit (the default), its Torque Limit drops to 0 (e-Manual:
+        recovered by writing Torque Limit again).
+    external_load:
+        Torque the load puts on the horn, a signed fraction of the maximum torque (+ = towards
+        higher ticks): gravity on joints 2 and 3 (``mcu_emulator.gravity``).
     """
 
     table: bytearray = field(default_factory=factory_table)
@@ -136,9 +143,13 @@ class Ax12:
     silent: bool = False
     stalled: bool = False
     overload: bool = False
+    external_load: float = 0.0
     _registered: tuple[int, bytes] | None = None
     _last_step: float | None = None
     _velocity_ticks_s: float = 0.0
+    _setpoint: float | None = None
+    """Where the servo's own profile is, on its way to Goal Position (ticks)."""
+    _shut_down: bool = False
 
     @classmethod
     def installed(cls, ident: int, baud_bps: float, position_ticks: float = 512.0) -> Ax12:
@@ -148,6 +159,7 @@ class Ax12:
         servo.table[Addr.BAUD_RATE] = baud_register(baud_bps)
         servo._set(Addr.PRESENT_POSITION, round(position_ticks), 2)
         servo._set(Addr.GOAL_POSITION, round(position_ticks), 2)
+        servo._setpoint = float(round(position_ticks))
         return servo
 
     # ------------------------------------------------------------ table access
@@ -167,6 +179,10 @@ class Ax12:
         """Whether this servo can read a bus at ``bus_baud_bps`` (within 3 % of its own baud)."""
         own = baud_of(self.table[Addr.BAUD_RATE])
         return not self.silent and abs(own - bus_baud_bps) / bus_baud_bps <= 0.03
+
+    def return_delay_s(self) -> float:
+        """How long the servo waits before it answers (s): Return Delay Time x 2 us."""
+        return self.table[Addr.RETURN_DELAY_TIME] * 2e-6
 
     def error_bits(self) -> ErrorBit:
         """The standing error bits (voltage, temperature, overload)."""
@@ -260,11 +276,13 @@ class Ax12:
             item = _WRITABLE.get(k)
             if item is None:
                 return ErrorBit.RANGE
-            size, _default, hi = item
-            if k + size > end or int.from_bytes(staged[k : k + size], "little") > hi:
+            size, _default, lo, hi = item
+            if k + size > end or not lo <= int.from_bytes(staged[k : k + size], "little") <= hi:
                 return ErrorBit.RANGE
             if k < _EEPROM_END and self.table[Addr.LOCK]:
                 return ErrorBit.RANGE
+            if k == Addr.LOCK and self.table[Addr.LOCK] and staged[k] == 0:
+                return ErrorBit.RANGE  # Lock = 1 lasts until the power is cut
             k += size
         goal = int.from_bytes(staged[Addr.GOAL_POSITION : Addr.GOAL_POSITION + 2], "little")
         cw = int.from_bytes(staged[Addr.CW_ANGLE_LIMIT : Addr.CW_ANGLE_LIMIT + 2], "little")
@@ -272,15 +290,39 @@ class Ax12:
         if addr <= Addr.GOAL_POSITION + 1 and end > Addr.GOAL_POSITION and not cw <= goal <= ccw:
             return ErrorBit.ANGLE_LIMIT
         self.table[:] = staged
+        if addr <= Addr.TORQUE_LIMIT + 1 and end > Addr.TORQUE_LIMIT:
+            self._shut_down = False  # rewriting Torque Limit recovers from a shutdown
         return ErrorBit.NONE
 
     def _factory_reset(self) -> None:
         present = bytes(self.table[Addr.PRESENT_POSITION : Addr.MOVING + 1])
+        lock = self.table[Addr.LOCK]
         self.table[:] = factory_table()
         self.table[Addr.PRESENT_POSITION : Addr.MOVING + 1] = present
+        self.table[Addr.LOCK] = lock
         self._set(Addr.GOAL_POSITION, self.get(Addr.PRESENT_POSITION, 2), 2)
         self._set(Addr.TORQUE_ENABLE, 0)
         self._registered = None
+        self._setpoint = self.position
+        self._shut_down = False
+
+    def power_cycle(self) -> None:
+        """Power off and on: EEPROM kept, RAM (24..49) back to its defaults, Lock released."""
+        eeprom = bytes(self.table[:_EEPROM_END])
+        present = bytes(self.table[Addr.PRESENT_POSITION : Addr.MOVING + 1])
+        self.table[:] = factory_table()
+        self.table[:_EEPROM_END] = eeprom
+        self.table[Addr.PRESENT_POSITION : Addr.MOVING + 1] = present
+        self._set(Addr.TORQUE_LIMIT, self.get(Addr.MAX_TORQUE, 2), 2)
+        self._set(Addr.GOAL_POSITION, self.get(Addr.PRESENT_POSITION, 2), 2)
+        self._registered = None
+        self._setpoint = self.position
+        self._shut_down = False
+
+    @property
+    def led_lit(self) -> bool:
+        """The LED: on when LED = 1, or blinking for an error whose bit is set in Alarm LED."""
+        return bool(self.table[Addr.LED]) or bool(self.error_bits() & self.table[Addr.ALARM_LED])
 
     # ------------------------------------------------------------ motion
 
@@ -290,29 +332,70 @@ class Ax12:
         rpm = NO_LOAD_RPM if units == 0 else min(units * SPEED_UNIT_RPM, NO_LOAD_RPM)
         return rpm * 6.0 / TICK_DEG
 
+    def compliance_offset(self, load: float) -> float:
+        """Where the horn settles against ``load`` (fraction of max torque, + = towards higher
+        ticks), in ticks from the setpoint: inside the compliance margin the servo gives no
+        torque; past it, Punch, rising along the compliance slope (ticks to full torque) to the
+        torque available. A load beyond that torque pushes the horn to the end of the slope."""
+        if load == 0.0:
+            return 0.0
+        towards_ccw = load > 0.0  # the load pushes the horn CCW (higher ticks)
+        margin = self.table[
+            Addr.CCW_COMPLIANCE_MARGIN if towards_ccw else Addr.CW_COMPLIANCE_MARGIN
+        ]
+        slope = self.table[Addr.CCW_COMPLIANCE_SLOPE if towards_ccw else Addr.CW_COMPLIANCE_SLOPE]
+        punch = self.get(Addr.PUNCH, 2) / 1023.0
+        need = min(abs(load), self.available_torque())
+        offset = margin + max(0.0, need - punch) / max(1e-9, 1.0 - punch) * slope
+        return offset if towards_ccw else -offset
+
+    def available_torque(self) -> float:
+        """Torque the servo may give, a fraction of the maximum (0 with torque off or shut down)."""
+        if self.table[Addr.TORQUE_ENABLE] != 1:
+            return 0.0
+        return min(self.get(Addr.TORQUE_LIMIT, 2), self.get(Addr.MAX_TORQUE, 2)) / 1023.0
+
     def step(self, now: float) -> None:
-        """Advance the motion to ``now`` (s); idempotent for an unchanged ``now``."""
+        """Advance the motion to ``now`` (s); idempotent for an unchanged ``now``.
+
+        The servo's profile (its setpoint) runs to Goal Position at Moving Speed; Moving is 1
+        while it does. The horn follows the setpoint, displaced by its load within the compliance
+        band, so a loaded joint settles near, not on, its goal tick.
+        """
         last = self._last_step
+        if last is not None and now < last:
+            now = last  # an earlier time (a master behind another's bus time): nothing moves
         self._last_step = now
-        dt = 0.0 if last is None else max(0.0, now - last)
-        if self.overload:
-            self._set(Addr.TORQUE_ENABLE, 0)
-        torque = self.table[Addr.TORQUE_ENABLE] == 1
+        dt = 0.0 if last is None else now - last
+        errors = self.error_bits()
+        if errors & self.table[Addr.SHUTDOWN] and not self._shut_down:
+            self._shut_down = True  # e-Manual Shutdown: Torque Limit -> 0
+            self._set(Addr.TORQUE_LIMIT, 0, 2)
         goal = self.get(Addr.GOAL_POSITION, 2)
-        delta = goal - self.position
-        moving = torque and not self.stalled and abs(delta) > 0.0
-        if moving and dt > 0.0:
+        if self._setpoint is None:
+            self._setpoint = self.position
+        torque = self.available_torque() > 0.0
+        setpoint = self._setpoint
+        delta = goal - setpoint
+        if torque and not self.stalled and delta and dt > 0.0:
             stride = self.speed_ticks_s() * dt
-            if abs(delta) <= stride:
-                self.position = float(goal)
-            else:
-                self.position += math.copysign(stride, delta)
-            self._velocity_ticks_s = math.copysign(self.speed_ticks_s(), delta)
-        elif not moving:
-            self._velocity_ticks_s = 0.0
+            setpoint = (
+                float(goal) if abs(delta) <= stride else setpoint + math.copysign(stride, delta)
+            )
+        elif not torque:
+            setpoint = self.position  # no drive: the profile stays where the horn is
+        self._setpoint = setpoint
+        previous = self.position
+        if torque and not self.stalled:
+            load = self.external_load
+            self.position = min(1023.0, max(0.0, setpoint + self.compliance_offset(load)))
+        self._velocity_ticks_s = (self.position - previous) / dt if dt > 0.0 else 0.0
         present = round(self.position)
         self._set(Addr.PRESENT_POSITION, present, 2)
-        still_moving = torque and present != goal
+        if self.stalled:
+            still_moving = torque and abs(present - goal) > self.table[Addr.CW_COMPLIANCE_MARGIN]
+        else:
+            still_moving = torque and setpoint != goal
         self._set(Addr.MOVING, int(still_moving))
         self._set(
             Addr.PRESENT_SPEED,
@@ -320,12 +403,14 @@ class Ax12:
             2,
         )
         if self.stalled and torque:
-            load = 1023.0
-        elif still_moving:
-            load = 100.0
+            load_pm = math.copysign(1023.0, delta) if delta else 1023.0
+        elif torque:
+            # the servo's output torque holds the load; moving adds the gear train's friction
+            friction = math.copysign(70.0, delta) if still_moving and delta else 0.0
+            load_pm = -self.external_load * 1023.0 + friction
         else:
-            load = 30.0 if torque else 0.0
-        self._set(Addr.PRESENT_LOAD, _signed11(math.copysign(load, delta) if delta else load), 2)
+            load_pm = 0.0
+        self._set(Addr.PRESENT_LOAD, _signed11(load_pm), 2)
 
 
 def _signed11(value: float) -> int:

@@ -22,9 +22,11 @@ from mcu_emulator.epm import Epm
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import Firmware, FirmwareConfig, FirmwareCounters
 from mcu_emulator.flash import Flash
+from mcu_emulator.gravity import servo_loads
 from mcu_emulator.native import NativeFirmware
 from mcu_emulator.pacing import Pacer
 from payload_ctrl.board.protocol import MagnetReport
+from payload_ctrl.kinematics.arm import ArmModel, default_arm
 
 FirmwareKind = Literal["native", "model"]
 
@@ -83,6 +85,8 @@ class BoardModel:
         Where the servo horns are at power-on (default: all at the centre, 512).
     firmware_kind:
         ``"native"``: the compiled firmware core; ``"model"``: its Python model.
+    arm:
+        The arm whose masses load joints 2 and 3 (None: no gravity, ideal servos).
     """
 
     config: FirmwareConfig = field(default_factory=FirmwareConfig.for_arm)
@@ -93,6 +97,7 @@ class BoardModel:
     rx_faults: LineFaults = field(default_factory=LineFaults)
     counters: BoardCounters = field(default_factory=BoardCounters)
     firmware_kind: FirmwareKind = "native"
+    arm: ArmModel | None = field(default_factory=default_arm)
     servos: list[Ax12] = field(init=False)
     bus: ServoBus = field(init=False)
     epm: Epm = field(default_factory=Epm)
@@ -100,7 +105,11 @@ class BoardModel:
     firmware: BoardFirmware = field(init=False)
     tx: Pacer = field(init=False)
     rx: Pacer = field(init=False)
+    firmware_bus: BusPort = field(init=False)
+    """The firmware's servo UART on the bus: while a transaction runs (``free_at``), the
+    firmware's main loop is blocked in it."""
     _last_now: float = float("-inf")
+    _input_waiting: bool = False
 
     def __post_init__(self) -> None:
         self.servos = [
@@ -114,7 +123,8 @@ class BoardModel:
 
     def _new_firmware(self, brownout: bool) -> BoardFirmware:
         make = _FIRMWARES[self.firmware_kind]
-        return make(self.config, BusPort(self.bus), self.epm.set_pulse_width, self.flash, brownout)
+        self.firmware_bus = self.bus.port()
+        return make(self.config, self.firmware_bus, self.epm.set_pulse_width, self.flash, brownout)
 
     def servo_port(self) -> BusPort:
         """Another master's port on the servo bus (for ``--servo-bus``)."""
@@ -128,15 +138,31 @@ class BoardModel:
     def step(self, now: float) -> bytes:
         """Run the board up to ``now`` (s); returns the bytes that have left its TX pin."""
         self._last_now = max(self._last_now, now)
+        if self.arm is not None:
+            s = self.servos
+            loads = servo_loads(self.arm, (s[0].position, s[1].position, s[2].position))
+            for servo, load in zip(s, loads, strict=True):
+                servo.external_load = load
         self.bus.step(now)
         self.epm.step(now)
         arrived = self.rx.pop_due(now)
-        if arrived:
+        if arrived:  # the receive DMA runs while the firmware is busy
             self.firmware.receive(arrived)
-        out = self.firmware.step(now, self.tx.queued)
-        if out:
-            self.tx.push(self.tx_faults.apply(out), now)
+            self._input_waiting = True
+        if now >= self.firmware_bus.free_at:
+            out = self.firmware.step(now, self.tx.queued)
+            self._input_waiting = False
+            if out:  # written once the pass's bus transactions are done
+                self.tx.push(self.tx_faults.apply(out), max(now, self.firmware_bus.free_at))
         return self.tx.pop_due(now)
+
+    def _firmware_due(self) -> float:
+        """When the firmware next runs: its next deadline (at once with input waiting), but not
+        before its bus transaction ends."""
+        due = self.firmware.next_deadline()
+        if self._input_waiting:
+            due = min(due, self._last_now)
+        return max(due, self.firmware_bus.free_at)
 
     def advance(self, now: float, max_steps: int = 2000) -> bytes:
         """``step`` through every firmware deadline up to ``now``, then at ``now``.
@@ -147,7 +173,7 @@ class BoardModel:
         """
         out = bytearray()
         for _ in range(max_steps):
-            due = self.firmware.next_deadline()
+            due = self._firmware_due()
             if not self._last_now < due < now:
                 break
             out += self.step(due)
@@ -158,7 +184,7 @@ class BoardModel:
 
     def next_deadline(self) -> float:
         """The next time (s) something happens without new input."""
-        return min(self.firmware.next_deadline(), self.tx.next_due(), self.rx.next_due())
+        return min(self._firmware_due(), self.tx.next_due(), self.rx.next_due())
 
     def brownout(self, now: float) -> None:
         """A supply dip resets the STM32 at ``now`` (s): RAM and the UART queues are lost; flash,

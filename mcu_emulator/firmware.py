@@ -118,7 +118,7 @@ class FirmwareConfig:
     epm_off_settle_s: float = 1.5
     bus_retries: int = 1
     bus_timeout_s: float = 0.003
-    arrive_ticks: int = 1
+    arrive_ticks: int = 8
     watchdog_s: float = 0.25
 
     @classmethod
@@ -263,7 +263,10 @@ class Firmware:
         ):
             self.flags &= ~StatusFlags.PARKING
         if t >= self._next_status:
-            self._next_status = max(self._next_status + micros(self.config.status_period_s), t)
+            # keep the rate's phase; a loop late by a whole period starts a new one (no burst)
+            period = micros(self.config.status_period_s)
+            following = self._next_status + period
+            self._next_status = following if following > t else t + period
             if tx_backlog + len(self._tx) + STATUS_FRAME_BYTES <= TX_RING_BYTES:
                 self._send_status()
             else:
@@ -456,8 +459,10 @@ class Firmware:
         """One instruction to one servo, re-sent up to ``bus_retries`` times while no good answer
         comes: its status packet's (error bits, params), or None."""
         packet_bytes = encode_packet(ident, instruction, params)
+        expect = 6 + (params[1] if instruction == Instruction.READ else 0)
         for _ in range(self.config.bus_retries + 1):
-            answer = self.bus.transfer(packet_bytes, now)[:64]  # the core's receive buffer
+            answer = self.bus.transfer(packet_bytes, now, expect, self.config.bus_timeout_s)
+            answer = answer[:64]  # the core's receive buffer
             for packet in PacketDecoder().feed(answer):
                 if packet.checksum_ok and packet.ident == ident:
                     return packet.code, packet.params

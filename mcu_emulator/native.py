@@ -258,11 +258,12 @@ class NativeFirmware:
         n: int,
         rx: ctypes._Pointer[ctypes.c_uint8],
         cap: int,
-        _expect: int,
-        _timeout_us: int,
+        expect: int,
+        timeout_us: int,
     ) -> int:
         try:
-            answer = self.bus.transfer(ctypes.string_at(tx, n), self._now)[:cap]
+            data = ctypes.string_at(tx, n)
+            answer = self.bus.transfer(data, self._now, expect, timeout_us / _US)[:cap]
         except BaseException as exc:  # re-raised once the core returns
             self._error = exc
             return 0

@@ -21,12 +21,33 @@ from dataclasses import dataclass
 from types import TracebackType
 
 from mcu_emulator.board import BoardModel
-from mcu_emulator.bus import BusPort
+from mcu_emulator.bus import BusPort, wire_time_s
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.pacing import Pacer
 
 _MAX_IDLE_S = 0.01
+_SPEEDS = {
+    getattr(termios, f"B{n}"): float(n)
+    for n in (
+        9600,
+        19200,
+        38400,
+        57600,
+        115200,
+        230400,
+        460800,
+        500000,
+        576000,
+        921600,
+        1000000,
+        1152000,
+        1500000,
+        2000000,
+    )
+    if hasattr(termios, f"B{n}")
+}
+"""termios speed constants: what a tool set its end of the servo-bus pty to."""
 _MAX_UNREAD = 8192
 """Bytes kept for a reader that does not read; beyond it they are lost (counted), as on a UART."""
 
@@ -77,6 +98,13 @@ class _Port:
             if exc.errno == errno.EIO:  # slave side closed and reopened: nothing to read
                 return b""
             raise
+
+    def baud(self, default: float) -> float:
+        """The baud the other end set (a pty shares its termios), or ``default``."""
+        try:
+            return _SPEEDS.get(termios.tcgetattr(self.fd)[5], default)
+        except termios.error:
+            return default
 
     def write(self, data: bytes) -> int:
         try:
@@ -224,13 +252,23 @@ class EmulatedBoard:
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
                 data = servo_port.read()
                 if data:
-                    self._servo_tx.push(self._servo_master.transfer(data, now), now)
+                    self._servo_exchange(servo_port, self._servo_master, data, now)
             if servo_port is not None:
                 answer = self._servo_tx.pop_due(now)
                 if answer:
                     servo_port.write(answer)
             self._unsent += self.model.advance(now)
             self._flush()
+
+    def _servo_exchange(self, port: _Port, master: BusPort, data: bytes, now: float) -> None:
+        """A tool's bytes on the servo bus at the baud it set; the answers go back when the
+        servos send them (after the instruction's wire time and their return delay)."""
+        baud = port.baud(self.model.servo_baud_bps)
+        if baud != master.baud_bps:
+            master.baud_bps = baud
+            self._servo_tx = Pacer(baud)
+        answer = master.exchange(data, now - wire_time_s(len(data), baud))
+        self._servo_tx.push(answer.data, answer.start)
 
     def _flush(self) -> None:
         if not self._unsent:

@@ -430,8 +430,9 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
         b->flags &= (uint16_t)~PROTO_PARKING;
     }
     if (due(now, b->next_status)) {
+        /* keep the rate's phase; a loop late by a whole period starts a new one (no burst) */
         uint32_t next = b->next_status + b->cfg.status_period_us;
-        b->next_status = due(now, next) ? now : next;
+        b->next_status = due(now, next) ? now + b->cfg.status_period_us : next;
         if (tx_backlog + b->tx_len + PROTO_STATUS_FRAME <= BOARD_TX_RING) {
             send_status(b);
         } else {

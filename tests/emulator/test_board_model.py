@@ -28,6 +28,12 @@ from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()
 PARK = CONFIG.park_ticks
+BAND = CONFIG.arrive_ticks
+"""Ticks from its goal a servo loaded by the arm's weight settles within (its compliance band)."""
+
+
+def near(ticks, goals) -> bool:
+    return all(abs(t - g) <= BAND for t, g in zip(ticks, goals, strict=True))
 
 
 def parked() -> SimCompanion:
@@ -52,7 +58,7 @@ def test_boot_sets_the_speed_limits_torque_angle_limits_and_parks():
     ]
     sim.run(1.2)  # J2/J3: 307 ticks (90 degrees) at 15 RPM = 1.0 s
     last = sim.last_status()
-    assert [s.position_ticks for s in last.servos] == list(PARK)
+    assert near([s.position_ticks for s in last.servos], PARK)
     assert not last.flags & StatusFlags.PARKING
     assert last.moving == (False, False, False)
 
@@ -157,7 +163,7 @@ def test_silent_servo_is_reported_and_set_up_again_when_it_answers():
     sim.run(0.1)
     last = sim.last_status()
     assert not last.flags & StatusFlags.SERVO_TIMEOUT
-    assert last.servos[1].position_ticks == PARK[1]
+    assert near([last.servos[1].position_ticks], [PARK[1]])
     assert sim.board.servos[1].get(Addr.TORQUE_ENABLE) == 1
     assert sim.board.firmware.counters.servo_timeouts == 1
 
@@ -166,13 +172,15 @@ def test_stalled_and_overloaded_servos_show_in_the_status():
     sim = parked()
     sim.board.servos[0].stalled = True
     sim.board.servos[2].overload = True
+    held = round(sim.board.servos[2].position)
     sim.send(ArmCommand(1, (PARK[0] + 100, PARK[1], PARK[2] + 50), (0, 0, 0)))
     sim.run(1.0)
     last = sim.last_status()
     assert last.servos[0].position_ticks == PARK[0] and last.moving[0]
     assert last.servos[0].load == 1023
     assert last.servos[2].error & ErrorBit.OVERLOAD
-    assert last.servos[2].position_ticks == PARK[2]  # torque dropped
+    assert last.servos[2].position_ticks == held  # shut down: Torque Limit 0, no drive
+    assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0
     assert last.flags & StatusFlags.SERVO_ERROR
 
 
@@ -235,7 +243,9 @@ def test_a_late_loop_that_advances_gets_what_an_on_time_board_sends():
         return sim.decoder.counters.frames
 
     on_time = frames(0.0005, advance=False)
-    assert on_time >= 355  # the wire limit at 115200: 360 STATUS frames a second
+    # the wire limit at 115200 is 360 STATUS frames a second; the 50 Hz servo poll blocks the
+    # loop about 8 ms in every 20, while the 128-byte ring drains, so the board sends fewer
+    assert on_time >= 320
     assert frames(0.05, advance=True) >= on_time - 2
     assert frames(0.05, advance=False) < on_time - 100  # without catching up the wire idles
 

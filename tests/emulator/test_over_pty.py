@@ -98,7 +98,8 @@ def test_boot_parks_from_power_on_over_the_pty(tmp_path: Path):
         d.until(lambda s: bool(s.flags & StatusFlags.PARKING))
         t = d.until(lambda s: not s.flags & StatusFlags.PARKING, timeout=3.0)
         last = d.link.last_status
-        assert last is not None and [s.position_ticks for s in last.servos] == list(PARK)
+        assert last is not None  # settled within the compliance band of the arm's weight
+        assert all(abs(s.position_ticks - g) <= 8 for s, g in zip(last.servos, PARK, strict=True))
         assert last.boot_count == 1 and t > 0
         d.link.close()
 
@@ -176,10 +177,11 @@ def test_servo_that_stops_answering_is_reported(driver: Driver, board: EmulatedB
     assert driver.link.last_status is not None
     assert driver.link.last_status.flags & StatusFlags.SERVO_TIMEOUT
     board.set_servo_fault(2, silent=False)
-    driver.until(lambda s: s.servos[2].position_ticks == PARK[2])
+    driver.until(lambda s: abs(s.servos[2].position_ticks - PARK[2]) <= 8)
 
 
 def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: EmulatedBoard):
+    held = board.servo_ticks()[1]
     board.set_servo_fault(0, stalled=True)
     board.set_servo_fault(1, overload=True)
     driver.send(ArmCommand(4, (PARK[0] + 50, PARK[1] - 30, PARK[2]), (0, 0, 0)))
@@ -187,7 +189,7 @@ def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: Emula
     last = driver.until(lambda s: bool(s.servos[1].error & ErrorBit.OVERLOAD))
     assert driver.link.last_status is not None
     assert driver.link.last_status.flags & StatusFlags.SERVO_ERROR
-    assert board.servo_ticks()[:2] == (PARK[0], PARK[1])  # blocked; torque dropped
+    assert board.servo_ticks()[:2] == (PARK[0], held)  # blocked; shut down (Torque Limit 0)
     assert driver.link.alive(last)
 
 

@@ -219,13 +219,12 @@ def test_stalled_servo_holds_and_reports_full_load():
     assert servo.get(Addr.MOVING) == 1
 
 
-def test_overloaded_servo_drops_torque_and_reports_overload():
+def test_overloaded_servo_reports_overload():
     bus = bus_of(1)
     servo = bus.servos[0]
     servo.overload = True
     (p,) = status(bus.port().transfer(encode_packet(1, Instruction.PING), 0.0))
     assert p.code & ErrorBit.OVERLOAD
-    assert servo.get(Addr.TORQUE_ENABLE) == 0
 
 
 # ---------------------------------------------------------------- packet codec properties

@@ -1,0 +1,89 @@
+"""ROBOTIS's unmodified dynamixel-sdk (PortHandler, PacketHandler(1.0), GroupSyncWrite) on the
+emulated servo bus (``--servo-bus pty``), while the board's firmware runs on the same bus."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from dynamixel_sdk import (
+    COMM_SUCCESS,
+    ERRBIT_OVERLOAD,
+    ERRBIT_RANGE,
+    GroupSyncWrite,
+    PacketHandler,
+    PortHandler,
+)
+
+from mcu_emulator.ax12 import MODEL_NUMBER, Addr
+from mcu_emulator.board import BoardModel
+from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.runner import EmulatedBoard
+
+PARK = FirmwareConfig.for_arm().park_ticks
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def bus() -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+    with EmulatedBoard(servo_bus="pty", model=BoardModel(start_ticks=PARK)) as board:
+        assert board.servo_bus_path is not None
+        port = PortHandler(board.servo_bus_path)
+        assert port.openPort() and port.setBaudRate(115200)
+        try:
+            yield board, port, PacketHandler(1.0)
+        finally:
+            port.closePort()
+
+
+def test_ping_read_and_a_group_sync_write_move_the_servos(bus):
+    _, port, ph = bus
+    for ident in (1, 2, 3):
+        model, result, error = ph.ping(port, ident)
+        assert (model, result, error) == (MODEL_NUMBER, COMM_SUCCESS, 0)
+    position, result, _ = ph.read2ByteTxRx(port, 1, Addr.PRESENT_POSITION)
+    assert result == COMM_SUCCESS and position == PARK[0]
+    sync = GroupSyncWrite(port, ph, Addr.GOAL_POSITION, 2)
+    for ident, goal in ((1, 600), (2, 700), (3, 300)):
+        assert sync.addParam(ident, [goal & 0xFF, goal >> 8])
+    assert sync.txPacket() == COMM_SUCCESS
+    goals = []
+    for ident in (1, 2, 3):
+        goal, result, _ = ph.read2ByteTxRx(port, ident, Addr.GOAL_POSITION)
+        assert result == COMM_SUCCESS
+        goals.append(goal)
+    assert goals == [600, 700, 300]
+
+
+def test_a_tool_at_another_baud_hears_nothing_and_a_reset_servo_is_found_at_1_mbps(bus):
+    _, port, ph = bus
+    assert port.setBaudRate(1_000_000)
+    _, result, _ = ph.ping(port, 3)
+    assert result != COMM_SUCCESS  # the servos talk at their 115200 register
+    assert port.setBaudRate(115200)
+    result, _ = ph.factoryReset(port, 3)
+    assert result == COMM_SUCCESS  # answered under the old id and baud
+    _, result, _ = ph.ping(port, 3)
+    assert result != COMM_SUCCESS
+    assert port.setBaudRate(1_000_000)
+    model, result, _ = ph.ping(port, 1)  # factory id 1 at 1 Mbps: not lost
+    assert (model, result) == (MODEL_NUMBER, COMM_SUCCESS)
+
+
+def test_overload_shutdown_lock_and_ranges_as_the_manual_says(bus):
+    board, port, ph = bus
+    board.set_servo_fault(1, overload=True)
+    _, _, error = ph.ping(port, 2)
+    assert error & ERRBIT_OVERLOAD
+    limit, _, _ = ph.read2ByteTxRx(port, 2, Addr.TORQUE_LIMIT)
+    enable, _, _ = ph.read1ByteTxRx(port, 2, Addr.TORQUE_ENABLE)
+    assert (limit, enable) == (0, 1)  # Torque Limit -> 0, Torque Enable untouched
+    board.set_servo_fault(1, overload=False)
+    assert ph.write2ByteTxRx(port, 2, Addr.TORQUE_LIMIT, 1023) == (COMM_SUCCESS, 0)
+    limit, _, _ = ph.read2ByteTxRx(port, 2, Addr.TORQUE_LIMIT)
+    assert limit == 1023
+    assert ph.write2ByteTxRx(port, 3, Addr.PUNCH, 0x400)[1] & ERRBIT_RANGE
+    assert ph.write1ByteTxRx(port, 3, Addr.LOCK, 1) == (COMM_SUCCESS, 0)
+    assert ph.write1ByteTxRx(port, 3, Addr.LOCK, 0)[1] & ERRBIT_RANGE
+    assert ph.write1ByteTxRx(port, 3, Addr.RETURN_DELAY_TIME, 10)[1] & ERRBIT_RANGE

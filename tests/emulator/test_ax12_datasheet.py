@@ -66,7 +66,7 @@ def test_a_reset_servo_is_found_again_at_one_megabit():
 def test_the_boards_50_hz_poll_of_three_servos_takes_about_8_ms_of_bus():
     board = BoardModel(start_ticks=PARK)
     board.advance(0.5)
-    polls = []
+    polls: list[float] = []
     while len(polls) < 20:
         before = board.firmware_bus.busy_s
         board.step(board.next_deadline())

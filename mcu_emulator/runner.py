@@ -59,6 +59,8 @@ class RunnerCounters:
     unread_dropped: int = 0
     """Board bytes lost because nobody read the pty (or it had vanished)."""
     vanishes: int = 0
+    baud_mismatch_bytes: int = 0
+    """Bytes lost both ways because the companion's end ran at another baud (> 3 % off)."""
 
 
 class _Port:
@@ -246,7 +248,9 @@ class EmulatedBoard:
             port, servo_port = self._port, self._servo_port
             if port is not None and port.fd in ready:
                 data = port.read()
-                if data:
+                if data and not self._baud_agrees(port):
+                    self.counters.baud_mismatch_bytes += len(data)  # framing errors, not bytes
+                elif data:
                     self._unsent += self.model.advance(now)
                     self.model.receive(data, now)
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
@@ -277,12 +281,21 @@ class EmulatedBoard:
             self.counters.unread_dropped += len(self._unsent)
             self._unsent.clear()
             return
+        if not self._baud_agrees(self._port):
+            self.counters.baud_mismatch_bytes += len(self._unsent)
+            self._unsent.clear()
+            return
         n = self._port.write(bytes(self._unsent))
         del self._unsent[:n]
         if len(self._unsent) > _MAX_UNREAD:
             extra = len(self._unsent) - _MAX_UNREAD
             self.counters.unread_dropped += extra
             del self._unsent[:extra]
+
+    def _baud_agrees(self, port: _Port) -> bool:
+        """Whether the companion's end runs at the board's baud (within 3 %, as a UART needs)."""
+        baud = port.baud(self._baud)
+        return abs(baud - self._baud) <= 0.03 * self._baud
 
     def _update_link(self) -> None:
         if self._link is None:

@@ -27,6 +27,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from payload_ctrl.config import load_config
 from payload_ctrl.core.events import ArmState, MagnetState
 from payload_ctrl.mavlink.logread import read_messages
 from payload_ctrl.tools.args import number, output_directory, vector3
@@ -97,7 +98,11 @@ def run(args: argparse.Namespace, config_path: Path | None = None) -> int:
     for suffix in (".tlog", ".board"):
         stem.with_suffix(suffix).unlink(missing_ok=True)
     t0 = time.monotonic()
-    with started([py, "-m", "mcu_emulator"], out / "emulator.log") as board:
+    # the board's UART speed is the configuration's (board.baud: 115200, or 1 Mbit/s): the
+    # emulated board and the controller agree on it as a real board and its companion must
+    baud = load_config(config_path).board.baud
+    emulator = [py, "-m", "mcu_emulator", "--baud", str(baud)]
+    with started(emulator, out / "emulator.log") as board:
         assert board.stdout is not None
         pty = board.stdout.readline().strip()
         print(f"emulated board on {pty}")

@@ -17,6 +17,7 @@ import hashlib
 import math
 import os
 import subprocess
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -26,10 +27,19 @@ from mcu_emulator.firmware import FirmwareConfig, FirmwareCounters, micros
 from mcu_emulator.flash import Flash
 from payload_ctrl.board.protocol import MagnetReport
 
-CORE_DIR = (
-    Path(os.environ.get("PAYLOAD_CTRL_FIRMWARE", Path(__file__).resolve().parents[1] / "firmware"))
-    / "core"
-)
+
+def _core_dir() -> Path:
+    """The core's sources: ``$PAYLOAD_CTRL_FIRMWARE/core``, the checkout's ``firmware/core``, or
+    the copy an installed package keeps in ``<prefix>/share/payload-ctrl/firmware/core``."""
+    if "PAYLOAD_CTRL_FIRMWARE" in os.environ:
+        return Path(os.environ["PAYLOAD_CTRL_FIRMWARE"]) / "core"
+    checkout = Path(__file__).resolve().parents[1] / "firmware" / "core"
+    if checkout.is_dir():
+        return checkout
+    return Path(sys.prefix) / "share" / "payload-ctrl" / "firmware" / "core"
+
+
+CORE_DIR = _core_dir()
 SOURCES = ("proto.c", "dxl.c", "record.c", "board.c", "config.c")
 CFLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror")
 _OUT_CAP = 4096

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import serial
 
+from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import ErrorBit, Instruction, PacketDecoder, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
@@ -209,7 +210,8 @@ def test_device_vanishing_is_survived_with_a_reconnect_that_sends_nothing_old(
     assert link.counters.opens == 2 and link.counters.pings_sent == 2
     driver.run(0.3)
     assert link.last_status is not None and link.last_status.last_seq != 42  # never sent
-    assert board.servo_ticks() == PARK
+    with board.lock:  # no goal but the park's was ever written
+        assert tuple(s.get(Addr.GOAL_POSITION, 2) for s in board.model.servos) == PARK
     assert link.alive(back)
 
 

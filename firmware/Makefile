@@ -10,7 +10,7 @@ BUILD ?= build
 
 CORE := core/proto.c core/dxl.c core/record.c core/board.c core/config.c
 PORT := port/main.c port/startup.c port/libc.c
-CFLAGS := -mcpu=cortex-m0 -mthumb -std=c11 -Os -g -ffreestanding -fno-builtin-printf \
+CFLAGS := -mcpu=cortex-m0 -mthumb -std=c11 -Os -g -ffreestanding -fno-tree-loop-distribute-patterns \
 	-ffunction-sections -fdata-sections -Wall -Wextra -Wpedantic -Wconversion -Werror \
 	-Icore -Iport -Iport/include -DCOMPANION_BAUD=$(BAUD)u
 LDFLAGS := -nostdlib -Tport/stm32f042k6.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/firmware.map

@@ -125,6 +125,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"python -m mcu_emulator: error: --state {args.state}: {exc}", file=sys.stderr)
         return 2
+    except (RuntimeError, OSError) as exc:  # the firmware core could not be built or loaded
+        print(f"python -m mcu_emulator: error: {exc}", file=sys.stderr)
+        return 2
     print(board.path, flush=True)
     if board.servo_bus_path:
         print(f"servo bus: {board.servo_bus_path}", file=sys.stderr, flush=True)

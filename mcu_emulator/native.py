@@ -172,7 +172,13 @@ def build(out: Path) -> Path:
     os.close(fd)
     try:
         cmd = [cc, *CFLAGS, *(str(CORE_DIR / s) for s in SOURCES), "-o", tmp]
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        except FileNotFoundError:
+            raise RuntimeError(
+                f"no C compiler {cc!r} to build the firmware core for this machine"
+                " (install gcc, or set CC)"
+            ) from None
         if done.returncode != 0:
             raise RuntimeError(f"building the firmware core failed: {' '.join(cmd)}\n{done.stderr}")
         os.replace(tmp, out)

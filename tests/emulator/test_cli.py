@@ -58,3 +58,23 @@ def test_bad_flags_are_refused_with_a_message(argv, message, capsys):
         parser().parse_args(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_without_a_c_compiler_the_emulator_says_so_and_exits(tmp_path):
+    env = {
+        "PATH": "/nonexistent",
+        "CC": "no-such-cc",
+        "XDG_CACHE_HOME": str(tmp_path),  # no cached build of the core either
+        "HOME": str(tmp_path),
+    }
+    done = subprocess.run(
+        [sys.executable, "-m", "mcu_emulator"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert "python -m mcu_emulator: error: no C compiler 'no-such-cc'" in done.stderr

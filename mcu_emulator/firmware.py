@@ -195,6 +195,9 @@ class Firmware:
     _goals: Ticks3 | None = None
     _magnet_target: MagnetReport = MagnetReport.UNKNOWN
     _t: int = 0
+    _rx_dropped: int = 0
+    """Candidate frames dropped, counted as each is handled (STATUS rx_errors): a STATUS answering
+    a frame counts only the drops before it, even when one byte completes several frames."""
     """The time of the current pass, whole microseconds (the core's clock)."""
     _magnet_done_at: float = math.inf
     _pulse_end_at: float = math.inf
@@ -281,6 +284,7 @@ class Firmware:
 
     def _handle(self, item: Message | Rejected, now: float) -> None:
         if isinstance(item, Rejected):
+            self._rx_dropped += 1
             self._rejected(item)
         elif isinstance(item, Ping):
             self._send_status()
@@ -365,7 +369,7 @@ class Firmware:
             magnet=self.magnet,
             moving=(s[0].moving, s[1].moving, s[2].moving),
             voltage_dv=min(volts) if volts else 0,
-            rx_errors=self.decoder.counters.dropped & 0xFF,
+            rx_errors=self._rx_dropped & 0xFF,
             servos=(_servo_report(s[0]), _servo_report(s[1]), _servo_report(s[2])),
         )
         self._emit(encode(report))

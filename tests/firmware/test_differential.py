@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mcu_emulator.ax12 import Addr
@@ -102,7 +102,25 @@ def _pair(
     return board("native"), board("model")
 
 
-@settings(max_examples=int(os.environ.get("DIFF_EXAMPLES", "40")), derandomize=True, deadline=None)
+@settings(
+    max_examples=int(os.environ.get("DIFF_EXAMPLES", "40")),
+    derandomize="DIFF_EXAMPLES" not in os.environ,  # seeded in the suite; random on a long run
+    deadline=None,
+)
+@example(  # one byte ends a false start and shows three frames: a PING among bad checksums
+    [
+        (100, None),
+        (67611, Send(b"b)\xa3\x06")),
+        (100, Send(b"b\x10\xa0" + bytes(15) + b"\x12")),
+        (100, Send(b"b\x01\xa3\x06")),
+        (100, Send(b"b\x10\xa0" + bytes(15) + b"\x12")),
+        (100, Send(b"b\x10\xa0" + bytes(15) + b"\x12")),
+        (6518, None),
+    ],
+    (0, 0, 0),
+    133,
+    0.01,
+)
 @given(
     SCRIPT,
     st.tuples(st.integers(0, 1023), st.integers(0, 1023), st.integers(0, 1023)),

@@ -53,11 +53,13 @@ def test_a_scripted_session_saves_zero_ticks_and_directions(tmp_path: Path, conf
     assert out.returncode == 0, out.stdout + out.stderr
     saved = load_config(config)
     j1, j2, j3 = saved.arm.joints
+    # the zero tick is where the horn settled: within its compliance band of the jogged tick
+    # (joints 2 and 3 carry the arm's weight; joint 1 none)
     assert (j1.zero_tick, j1.sign) == (512.0, 1)
-    assert (j2.zero_tick, j2.sign) == (829.0, -1)
-    assert (j3.zero_tick, j3.sign) == (180.0, -1)
+    assert abs(j2.zero_tick - 829.0) <= 8 and j2.sign == -1
+    assert abs(j3.zero_tick - 180.0) <= 8 and j3.sign == -1
     assert "saved to" in out.stdout
-    assert "joint 2: zero tick 829, sign -1" in out.stdout
+    assert f"joint 2: zero tick {j2.zero_tick:.0f}, sign -1" in out.stdout
 
 
 def test_a_jog_against_a_blocked_joint_stops_at_the_load_limit(

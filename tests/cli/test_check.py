@@ -90,11 +90,16 @@ def config(tmp_path: Path) -> Path:
 
 def test_healthy_bench_passes(healthy: tuple[str, str, Path], config: Path) -> None:
     pty, url, state = healthy
-    status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
     time.sleep(0.3)  # the emulator saves its state every 50 ms
+    before = json.loads(state.read_text())  # the horns as they settled under the arm's weight
+    status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+    time.sleep(0.3)
     after = json.loads(state.read_text())
     # read-only: nothing moved, the magnet is as it was
-    assert after["servo_ticks"] == HEALTHY_BOARD["servo_ticks"]
+    assert after["servo_ticks"] == before["servo_ticks"]
+    park = HEALTHY_BOARD["servo_ticks"]
+    assert isinstance(park, list)
+    assert all(abs(a - b) <= 8 for a, b in zip(after["servo_ticks"], park, strict=True))
     assert after["magnet"] == after["magnet_record"] == "OFF"
     v = verdicts(doc)
     assert status == 0, doc

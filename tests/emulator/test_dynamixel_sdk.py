@@ -13,6 +13,7 @@ from dynamixel_sdk import (
     GroupSyncWrite,
     PacketHandler,
     PortHandler,
+    port_handler,
 )
 
 from mcu_emulator.ax12 import MODEL_NUMBER, Addr
@@ -21,12 +22,18 @@ from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
 
 PARK = FirmwareConfig.for_arm().park_ticks
+Sdk = tuple[EmulatedBoard, PortHandler, PacketHandler]
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture
-def bus() -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+def bus(
+    monkeypatch: pytest.MonkeyPatch,
+) -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+    # the sdk's allowance for a USB adapter's latency (16 ms), raised: here the servos are a
+    # Python thread on a shared machine, which may not run within 16 ms under load
+    monkeypatch.setattr(port_handler, "LATENCY_TIMER", 250)
     with EmulatedBoard(servo_bus="pty", model=BoardModel(start_ticks=PARK)) as board:
         assert board.servo_bus_path is not None
         port = PortHandler(board.servo_bus_path)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import serial
 
+from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import ErrorBit, Instruction, PacketDecoder, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
@@ -98,7 +99,8 @@ def test_boot_parks_from_power_on_over_the_pty(tmp_path: Path):
         d.until(lambda s: bool(s.flags & StatusFlags.PARKING))
         t = d.until(lambda s: not s.flags & StatusFlags.PARKING, timeout=3.0)
         last = d.link.last_status
-        assert last is not None and [s.position_ticks for s in last.servos] == list(PARK)
+        assert last is not None  # settled within the compliance band of the arm's weight
+        assert all(abs(s.position_ticks - g) <= 8 for s, g in zip(last.servos, PARK, strict=True))
         assert last.boot_count == 1 and t > 0
         d.link.close()
 
@@ -176,10 +178,11 @@ def test_servo_that_stops_answering_is_reported(driver: Driver, board: EmulatedB
     assert driver.link.last_status is not None
     assert driver.link.last_status.flags & StatusFlags.SERVO_TIMEOUT
     board.set_servo_fault(2, silent=False)
-    driver.until(lambda s: s.servos[2].position_ticks == PARK[2])
+    driver.until(lambda s: abs(s.servos[2].position_ticks - PARK[2]) <= 8)
 
 
 def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: EmulatedBoard):
+    held = board.servo_ticks()[1]
     board.set_servo_fault(0, stalled=True)
     board.set_servo_fault(1, overload=True)
     driver.send(ArmCommand(4, (PARK[0] + 50, PARK[1] - 30, PARK[2]), (0, 0, 0)))
@@ -187,7 +190,7 @@ def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: Emula
     last = driver.until(lambda s: bool(s.servos[1].error & ErrorBit.OVERLOAD))
     assert driver.link.last_status is not None
     assert driver.link.last_status.flags & StatusFlags.SERVO_ERROR
-    assert board.servo_ticks()[:2] == (PARK[0], PARK[1])  # blocked; torque dropped
+    assert board.servo_ticks()[:2] == (PARK[0], held)  # blocked; shut down (Torque Limit 0)
     assert driver.link.alive(last)
 
 
@@ -207,7 +210,8 @@ def test_device_vanishing_is_survived_with_a_reconnect_that_sends_nothing_old(
     assert link.counters.opens == 2 and link.counters.pings_sent == 2
     driver.run(0.3)
     assert link.last_status is not None and link.last_status.last_seq != 42  # never sent
-    assert board.servo_ticks() == PARK
+    with board.lock:  # no goal but the park's was ever written
+        assert tuple(s.get(Addr.GOAL_POSITION, 2) for s in board.model.servos) == PARK
     assert link.alive(back)
 
 

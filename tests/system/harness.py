@@ -142,6 +142,8 @@ class RunningSystem:
         self.companion_port = free_udp_port()
         self.gcs_port = free_udp_port()
         self.gcs2_port = free_udp_port()
+        self.gcs3_port = free_udp_port()
+        """A third ground-station link (a mission client beside the scripted station)."""
         self.board = Child(
             "emulator",
             [
@@ -167,6 +169,7 @@ class RunningSystem:
                 "--link", f"udpout:127.0.0.1:{self.companion_port}",
                 "--link", f"udpin:127.0.0.1:{self.gcs_port}",
                 "--link", f"udpin:127.0.0.1:{self.gcs2_port}",
+                "--link", f"udpin:127.0.0.1:{self.gcs3_port}",
                 *vehicle_flags,
             ],
             folder / "vehicle.stderr",

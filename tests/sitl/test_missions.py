@@ -32,7 +32,7 @@ def send(sim: VehicleSim, msg: Any, mav: mavlink2.MAVLink = GCS) -> list[Any]:
     return sim.handle(wire(msg, mav))
 
 
-def upload(sim: VehicleSim, items: list[PlanItem], lose: set[int] = frozenset()) -> list[Any]:
+def upload(sim: VehicleSim, items: list[PlanItem], lose: frozenset[int] = frozenset()) -> list[Any]:
     """Upload like a ground station; items in ``lose`` are lost once (the vehicle re-asks)."""
     msgs = item_messages(items, (1, 1))
     lost: set[int] = set()
@@ -82,7 +82,7 @@ def start(sim: VehicleSim) -> None:
 def test_an_upload_with_lost_items_is_re_requested_and_downloads_the_same(flavour):
     sim = calm(flavour)
     items = plan(flavour)
-    out = upload(sim, items, lose={0, 3})
+    out = upload(sim, items, lose=frozenset({0, 3}))
     assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
     assert sim.mission.counters["resent_requests"] == 2
     count = send(sim, mavlink2.MAVLink_mission_request_list_message(1, 1, 0))

@@ -10,8 +10,9 @@ move: the drifting-object variant). The arm tracks the object from the vision so
   reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
   autopilot's routing) and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT.
 
-Success: the magnet reported ON during the grab step, OFF after the release, the vehicle landed
-and disarmed at the end. Anything else exits 1 with the reason on stderr.
+Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
+ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
+with the reason on stderr.
 
 Run: ``python -m sitl_scripts.capture_mission --link udpout:127.0.0.1:14550 --autopilot px4
 --object 6,2``. ``--upload none`` leaves the upload (and ``--start none`` the start) to another
@@ -52,6 +53,7 @@ class MissionWatch(GroundStation):
         self.current = -1
         self.reached: list[int] = []
         self.magnet_during: dict[int, set[str]] = {}
+        self.arm_during: dict[int, set[str]] = {}
 
     def _observe(self, msg: Any) -> None:
         src = (msg.get_srcSystem(), msg.get_srcComponent())
@@ -75,6 +77,7 @@ class MissionWatch(GroundStation):
             return
         super()._observe(msg)
         self.magnet_during.setdefault(self.current, set()).add(self.magnet_state)
+        self.arm_during.setdefault(self.current, set()).add(self.arm_state)
 
 
 def run_capture(
@@ -112,6 +115,8 @@ def run_capture(
         started = started or gcs.armed
         seq = gcs.current
         payload_step = seq in (plan.grab_seq, plan.release_seq) and seq not in served
+        if seq == plan.grab_seq + 1 and "HOLDING" not in gcs.arm_during.get(plan.grab_seq, set()):
+            raise CaptureError("the arm was not on the object (never HOLDING) at the grab")
         if flavour.name == "ardupilot" and payload_step:
             served.add(seq)
             action = 1.0 if seq == plan.grab_seq else 0.0

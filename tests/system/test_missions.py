@@ -51,12 +51,15 @@ def assert_captured(result: subprocess.CompletedProcess[str], system: RunningSys
     system.check_alive()
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopilot: str):
-    system = mission_system(make_system, autopilot)
+@pytest.mark.parametrize(
+    ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.02,0.01,0")], ids=["px4", "drift"]
+)
+def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopilot, drift):
+    """The surface capture; on ArduPilot the drifting-object variant (the arm intercepts)."""
+    system = mission_system(make_system, autopilot, drift)
     result = capture(system, autopilot, f"udpout:127.0.0.1:{system.gcs_port}")
     assert_captured(result, system)
-    print(result.stdout)
+    assert "capture mission: capture done" in result.stderr
 
 
 def watcher(system: RunningSystem, autopilot: str, *flags: str) -> subprocess.Popen[str]:
@@ -165,3 +168,16 @@ def test_mavproxy_wp_load_uploads_the_capture(
     finally:
         router.kill()
         router.communicate()
+
+
+def test_a_capture_the_arm_cannot_make_exits_1_saying_why(make_system: MakeSystem):
+    """The vision source sees no object where the vehicle goes: the capture script fails fast."""
+    system = make_system(
+        vehicle_flags=("--autopilot", "px4", "--start", "ground", "--sway-deg", "0"),
+        vision_flags=("--object", "30,30,0"),
+    )
+    assert system.gcs is not None
+    system.gcs.close()
+    result = capture(system, "px4", f"udpout:127.0.0.1:{system.gcs_port}", timeout_s=60.0)
+    assert result.returncode == 1
+    assert "the arm was not on the object (never HOLDING) at the grab" in result.stderr

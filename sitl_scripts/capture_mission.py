@@ -65,6 +65,7 @@ class MissionWatch(GroundStation):
             elif kind == "MISSION_CURRENT" and msg.seq != self.current:
                 self.current = msg.seq
                 self.log("mission current", seq=msg.seq)
+                self._note_states()
             elif kind == "MISSION_ITEM_REACHED":
                 self.reached.append(msg.seq)
                 self.log("item reached", seq=msg.seq)
@@ -76,6 +77,10 @@ class MissionWatch(GroundStation):
         if self.target is None and msg.get_srcSystem() != self.vehicle[0]:
             return
         super()._observe(msg)
+        self._note_states()
+
+    def _note_states(self) -> None:
+        """What the arm and the magnet were in while the current item ran."""
         self.magnet_during.setdefault(self.current, set()).add(self.magnet_state)
         self.arm_during.setdefault(self.current, set()).add(self.arm_state)
 

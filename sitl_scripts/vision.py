@@ -57,18 +57,17 @@ class VisionSource:
         p = self.truth(t_s)
         horizontal = math.hypot(p[0] - vehicle_ned_m[0], p[1] - vehicle_ned_m[1])
         above = p[2] - vehicle_ned_m[2]
-        if horizontal > self.view_m or not 0.0 < above <= self.view_m:
-            return
+        if horizontal <= self.view_m and 0.0 < above <= self.view_m:
+            self.observe_point(t_s, p)
+
+    def observe_point(self, t_s: float, point_m: Vec3) -> None:
+        """A frame that sees ``point_m`` (any frame) at ``t_s``: dropped, or noised and queued."""
         if self._rng.random() < self.dropout:
             self.counters["dropped"] += 1
             return
         self.counters["seen"] += 1
-        n = self._rng.gauss
-        seen = (
-            p[0] + n(0.0, self.noise_m),
-            p[1] + n(0.0, self.noise_m),
-            p[2] + n(0.0, self.noise_m),
-        )
+        n, sigma = self._rng.gauss, self.noise_m
+        seen = (point_m[0] + n(0.0, sigma), point_m[1] + n(0.0, sigma), point_m[2] + n(0.0, sigma))
         self._queue.append((t_s + self.latency_s, t_s, seen))
 
     def due(self, t_s: float) -> list[tuple[float, Vec3]]:

@@ -665,8 +665,12 @@ class Controller:
                 )
             if update.frame not in (TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
                 raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
-            if self._action is not None:
-                raise RefusedError(Refusal.BUSY, f"request {self._action.request_id} is running")
+            action, hold = self._action, self._hold
+            tracking = hold is not None and hold.intercept and hold.frame is update.frame
+            # A magnet change (the grab) does not move the arm: the intercept it happens in
+            # keeps its track, or the grab would be made on a stale prediction.
+            if action is not None and not (action.kind == "magnet" and tracking):
+                raise RefusedError(Refusal.BUSY, f"request {action.request_id} is running")
             t = update.time_boot_s
             if not math.isfinite(t):
                 t_vehicle = self._clock.to_vehicle(now)

@@ -71,7 +71,7 @@ def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
 def capture_grab(
     seed: int,
     compensate: bool,
-    grab_height_m: float = 0.24,
+    grab_height_m: float = 0.28,
     reach_xy_m: tuple[float, float] = (0.10, 0.0),
     approach_m: Vec3 = (-1.5, 0.0, 0.0),
     hold_s: float = 1.0,

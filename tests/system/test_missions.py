@@ -4,9 +4,11 @@ controller, the emulated board and the vision source, the mission uploaded by py
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -60,6 +62,10 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     result = capture(system, autopilot, f"udpout:127.0.0.1:{system.gcs_port}")
     assert_captured(result, system)
     assert "capture mission: capture done" in result.stderr
+
+
+def pause() -> None:
+    time.sleep(0.1)
 
 
 def watcher(system: RunningSystem, autopilot: str, *flags: str) -> subprocess.Popen[str]:
@@ -144,30 +150,33 @@ def test_mavproxy_wp_load_uploads_the_capture(
             "--nowait", "--default-modules=wp", f"--state-basedir={tmp_path}",
         ],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path,
+        cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )  # fmt: skip
+    seen: list[str] = []
+    reader = threading.Thread(target=lambda: seen.extend(iter(router.stdout.readline, "")))  # type: ignore[union-attr]
+    reader.start()
+
+    def printed(text: str) -> bool:
+        return any(text in line for line in list(seen))
+
     try:
-        assert router.stdin is not None and router.stdout is not None
-        seen: list[str] = []
-        wait_for(
-            "MAVProxy to detect the vehicle",
-            lambda: any("Detected vehicle" in line for line in seen),
-            15.0,
-            lambda: seen.append(router.stdout.readline()),  # type: ignore[union-attr]
-        )
+        assert router.stdin is not None
+        wait_for("MAVProxy to detect the vehicle", lambda: printed("online system"), 15.0, pause)
+        time.sleep(2.0)  # MAVProxy fetches the vehicle's mission on connect: let that finish
         router.stdin.write(f"wp load {plan_file}\n")
         router.stdin.flush()
         wait_for(
-            "MAVProxy's upload to be ACCEPTED",
-            lambda: any("MISSION_ACK: TYPE_MISSION: ACCEPTED" in line for line in seen),
+            f"MAVProxy's upload to be ACCEPTED (it printed {seen[-5:]})",
+            lambda: printed("MISSION_ACK: TYPE_MISSION: ACCEPTED"),
             15.0,
-            lambda: seen.append(router.stdout.readline()),  # type: ignore[union-attr]
+            pause,
         )
         proc = watcher(system, autopilot)  # arms and starts with MAV_CMD_MISSION_START
         finished(proc, system)
     finally:
         router.kill()
-        router.communicate()
+        router.wait()
+        reader.join(timeout=5.0)
 
 
 def test_a_capture_the_arm_cannot_make_exits_1_saying_why(make_system: MakeSystem):

@@ -118,7 +118,14 @@ class Phase(Enum):
     """Where a running action is."""
 
     MOVING = "moving"
+    ON_TARGET = "on target"
+    """A grab during an intercept: waiting for the arm to be on the target before magnetising."""
     MAGNET = "magnet"
+
+
+GRAB_ON_TARGET_WAIT_S = 3.0
+"""How long a grab during an intercept waits for the arm to be on the target (s), within the
+5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
 
 
 @dataclass(slots=True)
@@ -230,6 +237,8 @@ class Controller:
         self._board_arrival_s = -math.inf
         self._board_lost = False
         self._goal_q: Vec3 | None = None
+        self._resolved_ok = False
+        """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
         self._seq = 0
         self._owners: dict[int, int] = {}
         """Who wanted each command still in the scheduler, by seq."""
@@ -630,18 +639,23 @@ class Controller:
             out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
             return
         s = self.settings
+        hold = self._hold
+        # A grab in an intercept waits until the arm is on the target: magnetising early would
+        # grab beside the object (a capture mission's DO_GRIPPER comes when the vehicle arrives).
+        wait = req.action is MagnetAction.GRAB and hold is not None and hold.intercept
         action = _Action(
             req.request_id,
             "magnet",
             [],
             req.action,
             None,
-            Phase.MAGNET,
+            Phase.ON_TARGET if wait else Phase.MAGNET,
             now,
-            now + s.magnet_timeout_s,
+            now + (GRAB_ON_TARGET_WAIT_S if wait else s.magnet_timeout_s),
         )
         self._action = action
-        action.seq = self._send_magnet(req.action, req.request_id)
+        if not wait:
+            action.seq = self._send_magnet(req.action, req.request_id)
         out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
 
     def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
@@ -870,6 +884,12 @@ class Controller:
                     self._finish(now, out)
                     return
             self._report_progress(action, board, out)
+        elif action.phase is Phase.ON_TARGET:
+            aim = self._goal_q  # tracking: the servos keep moving, the goal with the target
+            if self._resolved_ok and aim is not None and self._near(board.joints_rad, aim):
+                action.phase = Phase.MAGNET
+                action.deadline_s = now + s.magnet_timeout_s
+                action.seq = self._send_magnet(action.magnet, action.request_id)
         elif board.magnet is _MAGNET_GOAL[action.magnet]:
             self._finish(now, out)
 
@@ -996,9 +1016,11 @@ class Controller:
             if violation is not None:
                 raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
+            self._resolved_ok = False
             self._counters.refusals[refused.refusal] += 1
             out.append(TargetRefused(refused.refusal, refused.text))
             return
+        self._resolved_ok = True
         if hold.frozen_reason:
             out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""
@@ -1065,6 +1087,7 @@ class Controller:
         return None if meet is None else meet.point
 
     def _freeze(self, hold: _Hold, reason: str, out: list[OutputEvent]) -> None:
+        self._resolved_ok = False
         if hold.frozen_reason != reason:
             hold.frozen_reason = reason
             out.append(StatusText(SEVERITY_WARNING, f"hold frozen: {reason}"))

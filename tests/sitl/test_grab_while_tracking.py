@@ -1,13 +1,18 @@
-"""A grab (magnet change) during an intercept keeps feeding the track: the arm follows on."""
+"""A grab during an intercept: it keeps feeding the track, and it waits for the arm to be on the
+target before magnetising (or fails)."""
 
 from __future__ import annotations
 
 import math
 
+from payload_ctrl.core.controller import GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.core.events import (
     MagnetAction,
+    MagnetCommandOut,
     MagnetRequest,
     MagnetState,
+    RequestState,
+    RequestUpdate,
     TargetFrame,
     TargetRefused,
     TargetUpdate,
@@ -38,3 +43,26 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert busy == []
     stream(0.5)
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
+
+
+def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    far = (0.60, 0.0, 0.24)  # out of the arm's reach: every re-solve is refused
+
+    def stream(seconds: float, point: tuple[float, float, float]) -> None:
+        end = sim.now + seconds
+        while sim.now < end:
+            sim.send(
+                TargetUpdate(VISION, TargetFrame.LEVEL, point, sim.now + VEHICLE_CLOCK_OFFSET_S)
+            )
+            sim.run_until(sim.now + 0.05)
+
+    stream(1.0, far)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    stream(GRAB_ON_TARGET_WAIT_S + 0.5, far)
+    updates = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate)]
+    assert updates[-1].state is RequestState.FAILED
+    assert sim.core.magnet_state is not MagnetState.ON
+    sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
+    assert sent == [], "the magnet was never switched beside the object"

@@ -60,7 +60,7 @@ def capture_plan(
     object_ned_m: Vec3,
     drop_ned_m: Vec3,
     cruise_alt_m: float = 3.0,
-    grab_alt_m: float = 0.55,
+    grab_alt_m: float = 0.30,
     hold_s: float = 12.0,
 ) -> CapturePlan:
     """The surface capture for ``flavour``, object and drop point in NED metres from home."""

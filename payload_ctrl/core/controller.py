@@ -123,6 +123,8 @@ class Phase(Enum):
     MAGNET = "magnet"
 
 
+GRAB_ON_TARGET_M = 0.008
+"""A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
 GRAB_ON_TARGET_WAIT_S = 3.0
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
@@ -886,7 +888,7 @@ class Controller:
             self._report_progress(action, board, out)
         elif action.phase is Phase.ON_TARGET:
             aim = self._goal_q  # tracking: the servos keep moving, the goal with the target
-            if self._resolved_ok and aim is not None and self._near(board.joints_rad, aim):
+            if self._resolved_ok and aim is not None and self._magnet_near(board.joints_rad, aim):
                 action.phase = Phase.MAGNET
                 action.deadline_s = now + s.magnet_timeout_s
                 action.seq = self._send_magnet(action.magnet, action.request_id)
@@ -1122,6 +1124,14 @@ class Controller:
     def _hold_speeds(self) -> Vec3:
         j = self.settings.arm.joints
         return (j[0].max_speed_rad_s, j[1].max_speed_rad_s, j[2].max_speed_rad_s)
+
+    def _magnet_near(self, q: Vec3, goal: Vec3) -> bool:
+        """Whether the magnet at joints ``q`` is within ``GRAB_ON_TARGET_M`` of it at ``goal``."""
+        if not all(math.isfinite(v) for v in q):
+            return False
+        arm = self.settings.arm
+        here, there = forward(arm, q).end_effector, forward(arm, goal).end_effector
+        return math.dist(here, there) <= GRAB_ON_TARGET_M
 
     def _near(self, a: Vec3, b: Vec3) -> bool:
         tol = self.settings.move_tolerance_rad

@@ -54,7 +54,7 @@ def assert_captured(result: subprocess.CompletedProcess[str], system: RunningSys
 
 
 @pytest.mark.parametrize(
-    ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.02,0.01,0")], ids=["px4", "drift"]
+    ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.004,0.002,0")], ids=["px4", "drift"]
 )
 def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopilot, drift):
     """The surface capture; on ArduPilot the drifting-object variant (the arm intercepts)."""

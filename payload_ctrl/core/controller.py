@@ -123,9 +123,9 @@ class Phase(Enum):
     MAGNET = "magnet"
 
 
-GRAB_ON_TARGET_M = 0.008
+GRAB_ON_TARGET_M = 0.012
 """A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
-GRAB_ON_TARGET_WAIT_S = 3.0
+GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
 

@@ -175,8 +175,9 @@ class RunningSystem:
             folder / "vehicle.stderr",
         )  # fmt: skip
         self.children = [self.board, self.controller, self.vehicle]
+        self.vision: Child | None = None
         if vision_flags is not None:
-            vision = Child(
+            vision = self.vision = Child(
                 "vision",
                 [
                     py, "-m", "sitl_scripts.vision",
@@ -202,8 +203,10 @@ class RunningSystem:
 
     def start(self) -> RunningSystem:
         self.start_board()
-        for child in self.children[1:]:
-            child.start()
+        self.controller.start()
+        self.vehicle.start()
+        if self.vision is not None:
+            self.vision.start()
         return self
 
     def start_board(self, extra_flags: tuple[str, ...] = ()) -> None:

@@ -118,7 +118,7 @@ class VehicleSim:
     """Started in the air: whether HEARTBEAT says armed (MAV_MODE_FLAG_SAFETY_ARMED), as the
     hovering stand-in always did; started on the ground, HEARTBEAT follows the arming."""
     wind: Wind | None = None
-    """Default: a calm mean with 0.3 m/s gusts, seeded with ``seed``."""
+    """Default: calm (the hovering stand-in's attitude is then its sway alone, as it always was)."""
     sysid: int = 1
     payload_timeout_s: float = 5.0
     now: float = 0.0
@@ -141,7 +141,7 @@ class VehicleSim:
         )
         fl = self.flavour
         self.geo = Geo(fl.home_lat_deg, fl.home_lon_deg)
-        wind = self.wind or Wind(gust_sigma_m_s=0.3, seed=self.seed)
+        wind = self.wind or Wind(seed=self.seed)
         self.quad = Quadcopter(wind=wind, yaw_rad=self.sway.yaw0_rad)
         if self.airborne:
             self.quad.position_m = self.home_ned_m
@@ -482,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
         "--armed", action="store_true", help="started in the air: report the vehicle armed"
     )
     parser.add_argument("--wind", default="0,0,0", help="mean wind north,east,down (m/s)")
-    parser.add_argument("--gust", type=float, default=0.3, help="gust standard deviation (m/s)")
+    parser.add_argument("--gust", type=float, default=0.0, help="gust standard deviation (m/s)")
     parser.add_argument(
         "--payload-timeout", type=float, default=5.0, help="PX4: wait for a payload ACK (s)"
     )

@@ -27,7 +27,16 @@ DROP = (0.0, 4.0)
 
 def mission_system(make_system: MakeSystem, autopilot: str, drift: str = "0,0,0") -> RunningSystem:
     system = make_system(
-        vehicle_flags=("--autopilot", autopilot, "--start", "ground", "--sway-deg", "0"),
+        vehicle_flags=(
+            "--autopilot",
+            autopilot,
+            "--start",
+            "ground",
+            "--sway-deg",
+            "0",
+            "--gust",
+            "0.3",
+        ),
         vision_flags=("--object", f"{OBJECT[0]},{OBJECT[1]},0", "--drift", drift),
     )
     assert system.gcs is not None

@@ -264,6 +264,8 @@ class RunningSystem:
             o.close()
         for c in reversed(self.children):
             c.stop()
+        if self.vision is not None and self.vision not in self.children:
+            self.vision.stop()  # a subclass may list its children without it
         self.board_path.unlink(missing_ok=True)
 
     # ---------------------------------------------------------------- the recording

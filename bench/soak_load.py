@@ -7,9 +7,9 @@ processes; this process is the autopilot (HEARTBEAT, ATTITUDE at 1 kHz, LOCAL_PO
 frame, sets FLT_GATE_SIGMA back and forth once a second). Every datagram also goes to a bare
 pymavlink listener process: the floor, whose CPU time is printed beside the controller's.
 
-Pass: RSS after the first fifth of the run within 5 % of its own minimum; the controller's UDP
-receive queue never holding more than 64 KiB (no backlog); PAYLOAD_ARM_STATUS at >= 9 Hz in every
-window; the controller alive at the end and stopping cleanly.
+Pass: RSS after the first fifth of the run within 5 % of its own minimum; no datagram dropped at
+the controller's UDP socket after that warm-up (no backlog); PAYLOAD_ARM_STATUS at >= 9 Hz in
+every window; the controller alive at the end and stopping cleanly.
 """
 
 from __future__ import annotations
@@ -183,7 +183,10 @@ def soak(
     rss_late = [s[1] for s in late] or [math.nan]
     growth = max(rss_late) / min(rss_late) - 1.0
     worst_queue = max((s[3] for s in samples), default=0)
-    drops = samples[-1][5] if samples else 0
+    # drops while the controller was still starting (its socket bound, its loop not yet running)
+    # are start-up, not backlog: counted from the end of the warm-up on
+    drops = late[-1][5] - late[0][5] if late else 0
+    startup_drops = late[0][5] if late else 0
     slowest = min((s[4] for s in samples[1:]), default=math.nan)
     cpu = samples[-1][2] if samples else math.nan
     print(f"load soak: {duration_s:.0f} s, {sent} ATTITUDE sent ({sent / duration_s:.0f} Hz),"
@@ -191,7 +194,8 @@ def soak(
     low, high = min(rss_late), max(rss_late)
     print(f"  RSS after warm-up {low:.1f}..{high:.1f} MiB: growth {growth * 100:.1f} %")
     print("    (goal <= 5 %)")
-    print(f"  UDP datagrams dropped at the controller's socket: {drops} (goal 0); worst queue")
+    print(f"  UDP datagrams dropped at the controller's socket after the warm-up: {drops} (goal 0;")
+    print(f"    {startup_drops} while it started); worst queue")
     print(f"    {worst_queue} B; slowest status window {slowest:.1f} Hz (goal >= 9)")
     print(f"  controller CPU {cpu:.1f} s ({100 * cpu / duration_s:.0f} % of one core)")
     alive = controller.poll() is None

@@ -59,7 +59,10 @@ def arm_system(
     try:
         ctl_port = free_udp_port()
         cfg = tmp / "payload-ctrl.toml"
-        cfg.write_text(config, encoding="utf-8")
+        # an empty configuration file is refused (it looks cut short): defaults take none
+        config_args = ["--config", str(cfg)] if config.strip() else []
+        if config_args:
+            cfg.write_text(config, encoding="utf-8")
         stem = tmp / "run"
         with open(tmp / "controller.err", "w", encoding="utf-8") as err:
             started.append(
@@ -67,8 +70,7 @@ def arm_system(
                     "-m",
                     "payload_ctrl.cli",
                     "run",
-                    "--config",
-                    str(cfg),
+                    *config_args,
                     "--mavlink",
                     f"udpin:127.0.0.1:{ctl_port}",
                     "--board",

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -18,11 +17,10 @@ def start_ready(
     board_flags: tuple[str, ...] = (),
     kind: type[RunningSystem] = RunningSystem,
     config_toml: str = CONFIG_TOML,
-    **flags: Any,
 ) -> RunningSystem:
-    """Start the system (of ``kind``, with ``config_toml``; ``flags``: the vehicle's and the vision
-    source's, see ``RunningSystem``) and wait until the arm is heard and reports PARKED."""
-    system = kind(folder, board_flags, config_toml, **flags)
+    """Start the system (of ``kind``, with ``config_toml``) and wait until the arm is heard and
+    reports PARKED."""
+    system = kind(folder, board_flags, config_toml)
     try:
         system.start()
         gcs = system.gcs = system.station()
@@ -42,11 +40,9 @@ def make_system(tmp_path: Path) -> Iterator[MakeSystem]:
     test ends."""
     systems: list[RunningSystem] = []
 
-    def make(
-        board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML, **flags: Any
-    ) -> RunningSystem:
+    def make(board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML) -> RunningSystem:
         system = start_ready(
-            tmp_path / f"system{len(systems)}", board_flags, config_toml=config_toml, **flags
+            tmp_path / f"system{len(systems)}", board_flags, config_toml=config_toml
         )
         systems.append(system)
         return system

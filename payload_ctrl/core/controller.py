@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from payload_ctrl.board.protocol import StatusFlags
-from payload_ctrl.core.decision import choice_refusal, decide_move
+from payload_ctrl.core.decision import choice_refusal, decide_move, tilt_refusal
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -739,12 +739,9 @@ class Controller:
         """The target in the arm frame and gravity there, both for when the arm will act."""
         s = self.settings
         estimate = self._attitude_now(now, s.actuation_delay_s)
-        if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:
-            raise RefusedError(
-                Refusal.TILT_LIMIT,
-                f"vehicle tilt {math.degrees(estimate.tilt_rad):.1f} deg >"
-                f" {math.degrees(s.tilt_limit_rad):.1f} deg",
-            )
+        tilted = None if estimate is None else tilt_refusal(estimate.tilt_rad, s.tilt_limit_rad)
+        if tilted is not None:
+            raise RefusedError(Refusal.TILT_LIMIT, tilted)
         if frame is TargetFrame.BODY_FRD:
             gravity = (
                 LEVEL_GRAVITY

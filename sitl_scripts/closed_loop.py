@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from mcu_emulator.board import BoardModel
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
@@ -39,6 +40,15 @@ from payload_ctrl.kinematics.frames import body_to_level, mat_vec
 
 Vec3 = tuple[float, float, float]
 
+
+class Motion(Protocol):
+    """The vehicle's true attitude: a ``Sway``, or a flight (``sitl_scripts.flight``)."""
+
+    def at(self, t: float) -> tuple[Vec3, Vec3]:
+        """True (roll, pitch, yaw) (rad) and Euler rates (rad/s) at ``t`` (s, non-decreasing)."""
+        ...
+
+
 VEHICLE_CLOCK_OFFSET_S = 1000.0
 """The vehicle booted this long before the companion's clock zero."""
 
@@ -56,7 +66,7 @@ class ClosedLoop:
     """
 
     settings: ControllerSettings = field(default_factory=ControllerSettings)
-    sway: Sway = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    sway: Motion = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=0.0))
     attitude_hz: float = 100.0
     mavlink_delay_s: float = 0.005
     noise_rad: float = 0.002

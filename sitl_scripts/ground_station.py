@@ -146,19 +146,28 @@ class GroundStation:
             self.pump(0.05)
 
     def command(
-        self, name: str, command: int, params: tuple[float, ...], timeout_s: float = 20.0
+        self,
+        name: str,
+        command: int,
+        params: tuple[float, ...],
+        timeout_s: float = 20.0,
+        target: tuple[int, int] | None = None,
     ) -> int:
-        """Send COMMAND_LONG and wait for its final ACK; returns the MAV_RESULT."""
-        assert self.target is not None
+        """Send COMMAND_LONG (to the arm, or ``target``) and wait for its final ACK; returns the
+        MAV_RESULT (-1: no answer)."""
+        to = target or self.target
+        assert to is not None
         p = list(params) + [0.0] * (7 - len(params))
         started = time.monotonic()
         self.log("command", name=name, params=[v if math.isfinite(v) else None for v in p])
         for confirmation in range(4):
-            self.link.mav.command_long_send(*self.target, command, confirmation, *p)
+            self.link.mav.command_long_send(*to, command, confirmation, *p)
             wait_until = time.monotonic() + 1.5
             while time.monotonic() < wait_until and time.monotonic() - started < timeout_s:
                 for msg in self.pump(0.05):
                     if msg.get_type() != "COMMAND_ACK" or msg.command != command:
+                        continue
+                    if (msg.get_srcSystem(), msg.get_srcComponent()) != to:
                         continue
                     result = msg.result
                     if result == 5:  # IN_PROGRESS: wait on

@@ -17,7 +17,7 @@ from payload_ctrl.core.events import (
     TargetUpdate,
 )
 from payload_ctrl.estimation.synthetic import Sway
-from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
+from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop, Motion
 
 Vec3 = tuple[float, float, float]
 GCS = Requester(255, 190)
@@ -31,7 +31,7 @@ class HoldFigures(NamedTuple):
     max_m: float
 
 
-def booted(sway: Sway, seed: int = 7) -> ClosedLoop:
+def booted(sway: Motion, seed: int = 7) -> ClosedLoop:
     """A closed loop run until the board has finished its boot park."""
     sim = ClosedLoop(sway=sway, seed=seed)
     while sim.core.arm_state is not ArmState.PARKED:

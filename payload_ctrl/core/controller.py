@@ -118,7 +118,16 @@ class Phase(Enum):
     """Where a running action is."""
 
     MOVING = "moving"
+    ON_TARGET = "on target"
+    """A grab during an intercept: waiting for the arm to be on the target before magnetising."""
     MAGNET = "magnet"
+
+
+GRAB_ON_TARGET_M = 0.012
+"""A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
+GRAB_ON_TARGET_WAIT_S = 4.5
+"""How long a grab during an intercept waits for the arm to be on the target (s), within the
+5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
 
 
 @dataclass(slots=True)
@@ -230,6 +239,8 @@ class Controller:
         self._board_arrival_s = -math.inf
         self._board_lost = False
         self._goal_q: Vec3 | None = None
+        self._resolved_ok = False
+        """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
         self._seq = 0
         self._owners: dict[int, int] = {}
         """Who wanted each command still in the scheduler, by seq."""
@@ -630,18 +641,23 @@ class Controller:
             out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
             return
         s = self.settings
+        hold = self._hold
+        # A grab in an intercept waits until the arm is on the target: magnetising early would
+        # grab beside the object (a capture mission's DO_GRIPPER comes when the vehicle arrives).
+        wait = req.action is MagnetAction.GRAB and hold is not None and hold.intercept
         action = _Action(
             req.request_id,
             "magnet",
             [],
             req.action,
             None,
-            Phase.MAGNET,
+            Phase.ON_TARGET if wait else Phase.MAGNET,
             now,
-            now + s.magnet_timeout_s,
+            now + (GRAB_ON_TARGET_WAIT_S if wait else s.magnet_timeout_s),
         )
         self._action = action
-        action.seq = self._send_magnet(req.action, req.request_id)
+        if not wait:
+            action.seq = self._send_magnet(req.action, req.request_id)
         out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
 
     def _on_stop(self, now: float, req: StopRequest, out: list[OutputEvent]) -> None:
@@ -665,8 +681,12 @@ class Controller:
                 )
             if update.frame not in (TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
                 raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
-            if self._action is not None:
-                raise RefusedError(Refusal.BUSY, f"request {self._action.request_id} is running")
+            action, hold = self._action, self._hold
+            tracking = hold is not None and hold.intercept and hold.frame is update.frame
+            # A magnet change (the grab) does not move the arm: the intercept it happens in
+            # keeps its track, or the grab would be made on a stale prediction.
+            if action is not None and not (action.kind == "magnet" and tracking):
+                raise RefusedError(Refusal.BUSY, f"request {action.request_id} is running")
             t = update.time_boot_s
             if not math.isfinite(t):
                 t_vehicle = self._clock.to_vehicle(now)
@@ -863,6 +883,12 @@ class Controller:
                     self._finish(now, out)
                     return
             self._report_progress(action, board, out)
+        elif action.phase is Phase.ON_TARGET:
+            aim = self._goal_q  # tracking: the servos keep moving, the goal with the target
+            if self._resolved_ok and aim is not None and self._magnet_near(board.joints_rad, aim):
+                action.phase = Phase.MAGNET
+                action.deadline_s = now + s.magnet_timeout_s
+                action.seq = self._send_magnet(action.magnet, action.request_id)
         elif board.magnet is _MAGNET_GOAL[action.magnet]:
             self._finish(now, out)
 
@@ -989,9 +1015,11 @@ class Controller:
             if violation is not None:
                 raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
+            self._resolved_ok = False
             self._counters.refusals[refused.refusal] += 1
             out.append(TargetRefused(refused.refusal, refused.text))
             return
+        self._resolved_ok = True
         if hold.frozen_reason:
             out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""
@@ -1058,6 +1086,7 @@ class Controller:
         return None if meet is None else meet.point
 
     def _freeze(self, hold: _Hold, reason: str, out: list[OutputEvent]) -> None:
+        self._resolved_ok = False
         if hold.frozen_reason != reason:
             hold.frozen_reason = reason
             out.append(StatusText(SEVERITY_WARNING, f"hold frozen: {reason}"))
@@ -1092,6 +1121,14 @@ class Controller:
     def _hold_speeds(self) -> Vec3:
         j = self.settings.arm.joints
         return (j[0].max_speed_rad_s, j[1].max_speed_rad_s, j[2].max_speed_rad_s)
+
+    def _magnet_near(self, q: Vec3, goal: Vec3) -> bool:
+        """Whether the magnet at joints ``q`` is within ``GRAB_ON_TARGET_M`` of it at ``goal``."""
+        if not all(math.isfinite(v) for v in q):
+            return False
+        arm = self.settings.arm
+        here, there = forward(arm, q).end_effector, forward(arm, goal).end_effector
+        return math.dist(here, there) <= GRAB_ON_TARGET_M
 
     def _near(self, a: Vec3, b: Vec3) -> bool:
         tol = self.settings.move_tolerance_rad

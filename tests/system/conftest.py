@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -17,10 +18,11 @@ def start_ready(
     board_flags: tuple[str, ...] = (),
     kind: type[RunningSystem] = RunningSystem,
     config_toml: str = CONFIG_TOML,
+    **flags: Any,
 ) -> RunningSystem:
-    """Start the system (of ``kind``, with ``config_toml``) and wait until the arm is heard and
-    reports PARKED."""
-    system = kind(folder, board_flags, config_toml)
+    """Start the system (of ``kind``, with ``config_toml``; ``flags``: the vehicle's and the vision
+    source's, see ``RunningSystem``) and wait until the arm is heard and reports PARKED."""
+    system = kind(folder, board_flags, config_toml, **flags)
     try:
         system.start()
         gcs = system.gcs = system.station()
@@ -40,9 +42,11 @@ def make_system(tmp_path: Path) -> Iterator[MakeSystem]:
     test ends."""
     systems: list[RunningSystem] = []
 
-    def make(board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML) -> RunningSystem:
+    def make(
+        board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML, **flags: Any
+    ) -> RunningSystem:
         system = start_ready(
-            tmp_path / f"system{len(systems)}", board_flags, config_toml=config_toml
+            tmp_path / f"system{len(systems)}", board_flags, config_toml=config_toml, **flags
         )
         systems.append(system)
         return system

@@ -116,10 +116,20 @@ class RunningSystem:
         Extra ``python -m mcu_emulator`` flags (faults).
     config_toml:
         The controller's configuration file's text.
+    vehicle_flags:
+        Extra ``python -m sitl_scripts.vehicle`` flags (``--autopilot px4``, ``--start ground``).
+    vision_flags:
+        When given, a vision source (``python -m sitl_scripts.vision``) with these flags runs
+        too, hearing the vehicle on its second ground-station link.
     """
 
     def __init__(
-        self, folder: Path, board_flags: tuple[str, ...] = (), config_toml: str = CONFIG_TOML
+        self,
+        folder: Path,
+        board_flags: tuple[str, ...] = (),
+        config_toml: str = CONFIG_TOML,
+        vehicle_flags: tuple[str, ...] = (),
+        vision_flags: tuple[str, ...] | None = None,
     ) -> None:
         self.folder = folder
         folder.mkdir(parents=True, exist_ok=True)
@@ -132,6 +142,8 @@ class RunningSystem:
         self.companion_port = free_udp_port()
         self.gcs_port = free_udp_port()
         self.gcs2_port = free_udp_port()
+        self.gcs3_port = free_udp_port()
+        """A third ground-station link (a mission client beside the scripted station)."""
         self.board = Child(
             "emulator",
             [
@@ -157,10 +169,25 @@ class RunningSystem:
                 "--link", f"udpout:127.0.0.1:{self.companion_port}",
                 "--link", f"udpin:127.0.0.1:{self.gcs_port}",
                 "--link", f"udpin:127.0.0.1:{self.gcs2_port}",
+                "--link", f"udpin:127.0.0.1:{self.gcs3_port}",
+                *vehicle_flags,
             ],
             folder / "vehicle.stderr",
         )  # fmt: skip
         self.children = [self.board, self.controller, self.vehicle]
+        self.vision: Child | None = None
+        if vision_flags is not None:
+            vision = self.vision = Child(
+                "vision",
+                [
+                    py, "-m", "sitl_scripts.vision",
+                    "--vehicle", f"udpout:127.0.0.1:{self.gcs2_port}",
+                    "--arm", f"127.0.0.1:{self.companion_port}",
+                    *vision_flags,
+                ],
+                folder / "vision.stderr",
+            )  # fmt: skip
+            self.children.append(vision)
         self._stations: list[Station] = []
         self.gcs: Station | None = None
         """The ground station on the vehicle's first link, once made."""
@@ -178,6 +205,8 @@ class RunningSystem:
         self.start_board()
         self.controller.start()
         self.vehicle.start()
+        if self.vision is not None:
+            self.vision.start()
         return self
 
     def start_board(self, extra_flags: tuple[str, ...] = ()) -> None:
@@ -235,6 +264,8 @@ class RunningSystem:
             o.close()
         for c in reversed(self.children):
             c.stop()
+        if self.vision is not None and self.vision not in self.children:
+            self.vision.stop()  # a subclass may list its children without it
         self.board_path.unlink(missing_ok=True)
 
     # ---------------------------------------------------------------- the recording

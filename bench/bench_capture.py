@@ -1,0 +1,52 @@
+"""Capture success over seeded missions: this controller against the thesis, on the same seeds.
+
+Each seed draws the wind (mean up to 3 m/s per axis, gusts 0.2-0.8 m/s), the heading, and the
+vision source's noise (2-6 mm), dropouts (0-20 %) and latency (20-80 ms); the vehicle flies to
+the grab waypoint over the object and the grab comes 1 s after arrival, as in the mission
+(``sitl_scripts.capture_scenario``). A grab succeeds when the magnet is within the capture radius
+of the object's point as the magnet reports ON. Prints the success rates (goal >= 99 % for this
+controller), the mean time from arrival to grab, and the worst and the 99th-percentile
+magnet-to-object distance at the grab.
+
+Run: ``python -m bench.bench_capture [missions]`` (default 200).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+
+from sitl_scripts.capture_scenario import CaptureFigures, capture_grab
+
+
+def summary(name: str, runs: list[CaptureFigures]) -> str:
+    grabbed = [r for r in runs if math.isfinite(r.distance_m)]
+    rate = sum(r.captured for r in runs) / len(runs)
+    if not grabbed:
+        return f"{name}: success {rate * 100:5.1f} %, the magnet never came on"
+    distances = sorted(r.distance_m for r in grabbed)
+    p99 = distances[min(len(distances) - 1, int(0.99 * len(distances)))]
+    mean_t = statistics.fmean(r.arrival_to_grab_s for r in grabbed)
+    missing = len(runs) - len(grabbed)
+    return (
+        f"{name}: success {rate * 100:5.1f} %, arrival to grab {mean_t:4.2f} s mean,"
+        f" magnet to object at the grab: median {statistics.median(distances) * 1e3:5.1f} mm,"
+        f" p99 {p99 * 1e3:5.1f} mm, worst {distances[-1] * 1e3:5.1f} mm"
+        + (f", {missing} never grabbed" if missing else "")
+    )
+
+
+def main(argv: list[str]) -> None:
+    n = int(argv[1]) if len(argv) > 1 else 200
+    start = time.perf_counter()
+    ours = [capture_grab(seed, compensate=True) for seed in range(n)]
+    thesis = [capture_grab(seed, compensate=False) for seed in range(n)]
+    print(f"{n} seeded missions, capture radius 15 mm ({time.perf_counter() - start:.0f} s)")
+    print(summary("this controller", ours) + " (goal >= 99 %)")
+    print(summary("thesis (one level-flight move)", thesis))
+
+
+if __name__ == "__main__":
+    main(sys.argv)

@@ -1,0 +1,183 @@
+"""Capture missions over standard MAVLink: plan, upload, arm, start, follow; exit 1 saying why.
+
+The MBZIRC-style surface capture of ``sitl_scripts.mission_plan`` (``--drift`` makes the object
+move: the drifting-object variant). The arm tracks the object from the vision source's targets
+(``sitl_scripts.vision``); the grab and the release are the mission's payload steps:
+
+- PX4: the mission's DO_GRIPPER items; the navigator sends them to the components and holds the
+  mission until the arm ACKs ACCEPTED (magnet on / off), so this script only watches.
+- ArduPilot: the mission holds in NAV_SCRIPT_TIME (timeout = the longest wait); when the vehicle
+  reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
+  autopilot's routing) and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT.
+
+Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
+ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
+with the reason on stderr.
+
+Run: ``python -m sitl_scripts.capture_mission --link udpout:127.0.0.1:14550 --autopilot px4
+--object 6,2``. ``--upload none`` leaves the upload (and ``--start none`` the start) to another
+client (MAVSDK, MAVProxy's ``wp load``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sitl_scripts.autopilot import FLAVOURS, Flavour
+from sitl_scripts.ground_station import MAV_CMD_DO_GRIPPER, GroundStation
+from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
+
+MAV_CMD_MISSION_START = 300
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+
+class CaptureError(RuntimeError):
+    """Why the capture did not succeed."""
+
+
+class MissionWatch(GroundStation):
+    """The ground station, also tracking the vehicle's heartbeat and mission progress."""
+
+    def __init__(self, url: str, sysid: int) -> None:
+        super().__init__(url)
+        self.vehicle = (sysid, 1)
+        self.vehicle_seen = False
+        self.armed = False
+        self.current = -1
+        self.reached: list[int] = []
+        self.magnet_during: dict[int, set[str]] = {}
+        self.arm_during: dict[int, set[str]] = {}
+
+    def _observe(self, msg: Any) -> None:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        kind = msg.get_type()
+        if src == self.vehicle:
+            if kind == "HEARTBEAT":
+                self.vehicle_seen = True
+                self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            elif kind == "MISSION_CURRENT" and msg.seq != self.current:
+                self.current = msg.seq
+                self.log("mission current", seq=msg.seq)
+                self._note_states()
+            elif kind == "MISSION_ITEM_REACHED":
+                self.reached.append(msg.seq)
+                self.log("item reached", seq=msg.seq)
+            elif kind == "STATUSTEXT":
+                self.log("vehicle says", text=msg.text)
+            return
+        if self.target is not None and src != self.target:
+            return  # another system's arm
+        if self.target is None and msg.get_srcSystem() != self.vehicle[0]:
+            return
+        super()._observe(msg)
+        self._note_states()
+
+    def _note_states(self) -> None:
+        """What the arm and the magnet were in while the current item ran."""
+        self.magnet_during.setdefault(self.current, set()).add(self.magnet_state)
+        self.arm_during.setdefault(self.current, set()).add(self.arm_state)
+
+
+def run_capture(
+    gcs: MissionWatch,
+    flavour: Flavour,
+    plan: CapturePlan,
+    do_upload: bool,
+    do_start: bool,
+    timeout_s: float,
+) -> None:
+    """Fly the capture; raise ``CaptureError`` saying why it failed."""
+    end = time.monotonic() + timeout_s
+    while not gcs.vehicle_seen or gcs.target is None:
+        if time.monotonic() > end:
+            raise CaptureError("no vehicle or no arm heard")
+        gcs.pump(0.1)
+    gcs.wait_for_state("PARKED")
+    if do_upload:
+        try:
+            upload(gcs.link, gcs.vehicle, plan.items)
+        except UploadError as e:
+            raise CaptureError(str(e)) from e
+        gcs.log("uploaded", items=len(plan.items))
+    if do_start:
+        if gcs.command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), target=gcs.vehicle) != 0:
+            raise CaptureError("the vehicle refused to arm")
+        if gcs.command("start", MAV_CMD_MISSION_START, (0.0, 0.0), target=gcs.vehicle) != 0:
+            raise CaptureError("the vehicle refused MISSION_START")
+    served: set[int] = set()
+    started = False
+    while True:
+        if time.monotonic() > end:
+            raise CaptureError(f"mission not done within {timeout_s:g} s (at {gcs.current})")
+        gcs.pump(0.05)
+        started = started or gcs.armed
+        seq = gcs.current
+        payload_step = seq in (plan.grab_seq, plan.release_seq) and seq not in served
+        if seq == plan.grab_seq + 1 and "HOLDING" not in gcs.arm_during.get(plan.grab_seq, set()):
+            raise CaptureError("the arm was not on the object (never HOLDING) at the grab")
+        if flavour.name == "ardupilot" and payload_step:
+            served.add(seq)
+            action = 1.0 if seq == plan.grab_seq else 0.0
+            name = "grab" if action else "release"
+            result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
+            if result != 0:
+                raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
+            gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
+        if started and not gcs.armed and plan.items and gcs.reached[-1:] == [len(plan.items) - 1]:
+            break
+    during_grab = gcs.magnet_during.get(plan.grab_seq + 1, set()) | gcs.magnet_during.get(
+        plan.grab_seq, set()
+    )
+    if "ON" not in during_grab:
+        raise CaptureError(f"the magnet never reported ON at the grab (saw {sorted(during_grab)})")
+    if gcs.magnet_state != "OFF":
+        raise CaptureError(f"the magnet is {gcs.magnet_state} after the release")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.capture_mission")
+    parser.add_argument("--link", required=True, help="pymavlink URL of the ground-station link")
+    parser.add_argument("--autopilot", choices=sorted(FLAVOURS), required=True)
+    parser.add_argument("--sysid", type=int, default=1)
+    parser.add_argument("--object", default="6,2", help="object north,east (m from home)")
+    parser.add_argument("--drop", default="0,6", help="drop point north,east (m)")
+    parser.add_argument("--upload", choices=("pymavlink", "none"), default="pymavlink")
+    parser.add_argument("--start", choices=("arm", "none"), default="arm")
+    parser.add_argument("--plan-out", help="write the plan as a QGC WPL 110 file and exit")
+    parser.add_argument("--timeout", type=float, default=120.0)
+    parser.add_argument("--json", help="write the timeline here")
+    args = parser.parse_args(argv)
+    flavour = FLAVOURS[args.autopilot]
+    on, oe = (float(v) for v in args.object.split(","))
+    dn, de = (float(v) for v in args.drop.split(","))
+    plan = capture_plan(flavour, (on, oe, 0.0), (dn, de, 0.0))
+    if args.plan_out:
+        from sitl_scripts.mission_plan import wpl_text
+
+        with open(args.plan_out, "w", encoding="utf-8") as f:
+            f.write(wpl_text(plan.items))
+        return 0
+    gcs = MissionWatch(args.link, args.sysid)
+    try:
+        run_capture(gcs, flavour, plan, args.upload != "none", args.start != "none", args.timeout)
+        ok, why = True, "capture done"
+    except (CaptureError, TimeoutError) as failure:
+        ok, why = False, str(failure)
+    for e in gcs.timeline:
+        print(f"{e.t_s:8.3f}  {e.what:<15} {json.dumps(e.detail)}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump([e.__dict__ for e in gcs.timeline], f, indent=1)
+    print(f"capture mission: {why}", file=sys.stderr)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""The seeded grab of a capture mission: deterministic, and closer than the thesis's one move."""
+
+from __future__ import annotations
+
+import math
+
+from payload_ctrl.core.controller import GRAB_ON_TARGET_WAIT_S
+from sitl_scripts.capture_scenario import capture_grab
+
+
+def test_a_seed_gives_the_same_grab_twice():
+    assert capture_grab(5, compensate=True) == capture_grab(5, compensate=True)
+
+
+def test_the_hold_grabs_closer_than_one_level_flight_move():
+    seeds = range(6)
+    ours = [capture_grab(s, compensate=True) for s in seeds]
+    thesis = [capture_grab(s, compensate=False) for s in seeds]
+    grabbed = [r for r in ours if math.isfinite(r.distance_m)]
+    assert len(grabbed) >= 3
+    # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more
+    assert all(2.0 <= r.arrival_to_grab_s <= 2.1 + GRAB_ON_TARGET_WAIT_S for r in grabbed)
+    assert all(r.distance_m < 0.025 for r in grabbed)
+    thesis_hits = [r.distance_m for r in thesis if math.isfinite(r.distance_m)]
+    assert sum(r.captured for r in ours) > sum(r.captured for r in thesis)
+    assert max(r.distance_m for r in grabbed) < min(thesis_hits, default=1.0)

@@ -1,0 +1,68 @@
+"""A grab during an intercept: it keeps feeding the track, and it waits for the arm to be on the
+target before magnetising (or fails)."""
+
+from __future__ import annotations
+
+import math
+
+from payload_ctrl.core.controller import GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.events import (
+    MagnetAction,
+    MagnetCommandOut,
+    MagnetRequest,
+    MagnetState,
+    RequestState,
+    RequestUpdate,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+)
+from payload_ctrl.estimation.synthetic import Sway
+from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
+from sitl_scripts.scenarios import GCS, VISION, booted
+
+
+def test_target_updates_during_a_grab_are_taken_and_followed():
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    point = [0.10, 0.0, 0.24]
+
+    def stream(seconds: float, drift_m_s: float = 0.0) -> None:
+        end = sim.now + seconds
+        while sim.now < end:
+            point[1] += drift_m_s * 0.05
+            stamp = sim.now + VEHICLE_CLOCK_OFFSET_S
+            sim.send(TargetUpdate(VISION, TargetFrame.LEVEL, (point[0], point[1], point[2]), stamp))
+            sim.run_until(sim.now + 0.05)
+
+    stream(2.0)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    stream(1.5, drift_m_s=0.04)  # the object moves 6 cm while the magnet comes on
+    assert sim.core.magnet_state is MagnetState.ON
+    busy = [o for _, o in sim.outputs[start:] if isinstance(o, TargetRefused)]
+    assert busy == []
+    stream(0.5)
+    assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
+
+
+def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    far = (0.60, 0.0, 0.24)  # out of the arm's reach: every re-solve is refused
+
+    def stream(seconds: float, point: tuple[float, float, float]) -> None:
+        end = sim.now + seconds
+        while sim.now < end:
+            sim.send(
+                TargetUpdate(VISION, TargetFrame.LEVEL, point, sim.now + VEHICLE_CLOCK_OFFSET_S)
+            )
+            sim.run_until(sim.now + 0.05)
+
+    stream(1.0, far)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    stream(GRAB_ON_TARGET_WAIT_S + 0.5, far)
+    updates = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate)]
+    assert updates[-1].state is RequestState.FAILED
+    assert sim.core.magnet_state is not MagnetState.ON
+    sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
+    assert sent == [], "the magnet was never switched beside the object"

@@ -1,0 +1,222 @@
+"""The simulated vehicle's mission protocol and its two autopilot flavours, in simulated time."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sitl_scripts.autopilot import ARDUPILOT, DO_GRIPPER, PX4, Flavour
+from sitl_scripts.flight import Quadcopter, Wind
+from sitl_scripts.mission_plan import PlanItem, capture_plan, item_messages, wpl_text
+from sitl_scripts.mission_protocol import (
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_OPERATION_CANCELLED,
+    MAV_MISSION_UNSUPPORTED,
+)
+from sitl_scripts.vehicle import VehicleSim
+
+GCS = mavlink2.MAVLink(None, 255, 190)
+ARM = mavlink2.MAVLink(None, 1, 50)
+MAV_CMD_PAYLOAD_MOVE = 47100
+
+
+def wire(msg: Any, mav: mavlink2.MAVLink = GCS) -> Any:
+    """``msg`` as the vehicle receives it (packed and decoded, with its source ids)."""
+    return mav.decode(bytearray(msg.pack(mav)))
+
+
+def send(sim: VehicleSim, msg: Any, mav: mavlink2.MAVLink = GCS) -> list[Any]:
+    return sim.handle(wire(msg, mav))
+
+
+def upload(sim: VehicleSim, items: list[PlanItem], lose: frozenset[int] = frozenset()) -> list[Any]:
+    """Upload like a ground station; items in ``lose`` are lost once (the vehicle re-asks)."""
+    msgs = item_messages(items, (1, 1))
+    lost: set[int] = set()
+    out = send(sim, mavlink2.MAVLink_mission_count_message(1, 1, len(msgs), 0))
+    t = sim.now
+    while out and out[0].get_type() == "MISSION_REQUEST_INT":
+        seq = out[0].seq
+        if seq in lose and seq not in lost:
+            lost.add(seq)
+            t += 0.6  # nothing arrives: the vehicle re-sends its request
+            out = [m for m in sim.step(t) if m.get_type() == "MISSION_REQUEST_INT"]
+            continue
+        out = send(sim, msgs[seq])
+    return out
+
+
+def plan(flavour: Flavour) -> list[PlanItem]:
+    return capture_plan(flavour, (4.0, 1.5, 0.0), (0.0, 4.0, 0.0)).items
+
+
+def fly(sim: VehicleSim, seconds: float, ack_gripper: bool = True) -> list[Any]:
+    """Step ``seconds``; every COMMAND_LONG the vehicle emits is answered ACCEPTED by the arm."""
+    seen: list[Any] = []
+    t = sim.now
+    end = t + seconds
+    while t < end:
+        t = round(t + 0.02, 6)
+        for msg in sim.step(t):
+            seen.append(msg)
+            if msg.get_type() == "COMMAND_LONG" and ack_gripper:
+                ack = mavlink2.MAVLink_command_ack_message(msg.command, 0, 100, 0, 1, 1)
+                send(sim, ack, ARM)
+    return seen
+
+
+def calm(flavour: Flavour) -> VehicleSim:
+    return VehicleSim(flavour=flavour, airborne=False, wind=Wind())
+
+
+def start(sim: VehicleSim) -> None:
+    assert send(sim, mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    ack = send(sim, mavlink2.MAVLink_command_long_message(1, 1, 300, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert ack[0].result == 0
+
+
+@pytest.mark.parametrize("flavour", [ARDUPILOT, PX4], ids=lambda f: f.name)
+def test_an_upload_with_lost_items_is_re_requested_and_downloads_the_same(flavour):
+    sim = calm(flavour)
+    items = plan(flavour)
+    out = upload(sim, items, lose=frozenset({0, 3}))
+    assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
+    assert sim.mission.counters["resent_requests"] == 2
+    count = send(sim, mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
+    assert count[0].count == len(items)
+    for seq, want in enumerate(items):
+        got = send(sim, mavlink2.MAVLink_mission_request_int_message(1, 1, seq, 0))[0]
+        assert (got.command, got.x, got.y) == (want.command, want.x, want.y)
+        assert got.z == pytest.approx(want.z, abs=1e-6)
+
+
+def test_a_repeated_last_item_gets_the_ack_again_and_a_silent_client_is_cancelled():
+    sim = calm(PX4)
+    items = plan(PX4)
+    msgs = item_messages(items, (1, 1))
+    assert upload(sim, items)[0].type == MAV_MISSION_ACCEPTED
+    again = send(sim, msgs[-1])  # the client did not get the ACK and repeats the last item
+    assert [(m.get_type(), m.type) for m in again] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
+    send(sim, mavlink2.MAVLink_mission_count_message(1, 1, 3, 0))
+    acks = [m for m in fly(sim, 6.0) if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [MAV_MISSION_OPERATION_CANCELLED]
+    assert len(sim.mission.items) == len(items), "a cancelled upload changes nothing"
+
+
+@pytest.mark.parametrize("flavour", [ARDUPILOT, PX4], ids=lambda f: f.name)
+def test_the_dialects_payload_commands_are_refused_in_a_mission(flavour):
+    sim = calm(flavour)
+    items = plan(flavour)
+    items[2] = PlanItem(2, MAV_CMD_PAYLOAD_MOVE, (20.0, 1.0, 0.0, 0.0), 0, 0, 0.3)
+    out = upload(sim, items)
+    assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", MAV_MISSION_UNSUPPORTED)]
+    assert sim.mission.items == []
+
+
+def test_clear_and_set_current():
+    sim = calm(PX4)
+    upload(sim, plan(PX4))
+    current = send(sim, mavlink2.MAVLink_mission_set_current_message(1, 1, 4))
+    assert [(m.get_type(), m.seq) for m in current] == [("MISSION_CURRENT", 4)]
+    assert (
+        send(sim, mavlink2.MAVLink_mission_set_current_message(1, 1, 99))[0].get_type()
+        == "STATUSTEXT"
+    )
+    assert sim.mission.current == 4
+    ack = send(sim, mavlink2.MAVLink_mission_clear_all_message(1, 1, 0))
+    assert ack[0].type == MAV_MISSION_ACCEPTED and sim.mission.items == []
+
+
+def test_mission_start_without_a_mission_or_disarmed_fails():
+    sim = calm(ARDUPILOT)
+    cmd = mavlink2.MAVLink_command_long_message(1, 1, 300, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert send(sim, cmd)[0].result == 4
+    upload(sim, plan(ARDUPILOT))
+    assert send(sim, cmd)[0].result == 4  # not armed
+
+
+def test_px4_sends_do_gripper_to_the_components_and_waits_for_the_accepted_ack():
+    sim = calm(PX4)
+    items = plan(PX4)
+    upload(sim, items)
+    start(sim)
+    seen = fly(sim, 40.0)
+    forwarded = [m for m in seen if m.get_type() == "COMMAND_LONG"]
+    assert [(m.command, m.target_component, m.param2) for m in forwarded] == [
+        (DO_GRIPPER, 0, 1.0),
+        (DO_GRIPPER, 0, 0.0),
+    ]
+    reached = [m.seq for m in seen if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == list(range(len(items)))
+    assert sim.quad.landed and not sim.quad.armed
+
+
+def test_px4_holds_the_mission_at_a_gripper_item_until_its_timeout_when_nobody_acks():
+    sim = calm(PX4)
+    sim.runner.payload_timeout_s = 3.0
+    items = plan(PX4)
+    grab = next(i for i, it in enumerate(items) if it.command == DO_GRIPPER)
+    upload(sim, items)
+    start(sim)
+    seen = fly(sim, 40.0, ack_gripper=False)
+    forwarded_at = next(i for i, m in enumerate(seen) if m.get_type() == "COMMAND_LONG")
+    reached_at = next(
+        i for i, m in enumerate(seen) if m.get_type() == "MISSION_ITEM_REACHED" and m.seq == grab
+    )
+    steps = sum(1 for m in seen[forwarded_at:reached_at] if m.get_type() == "ATTITUDE")
+    assert steps / sim.attitude_hz == pytest.approx(3.0, abs=0.1)
+
+
+def test_ardupilot_keeps_do_gripper_to_itself_and_holds_in_nav_script_time():
+    sim = calm(ARDUPILOT)
+    upload(sim, plan(ARDUPILOT))
+    start(sim)
+    seen = fly(sim, 60.0)
+    assert not [m for m in seen if m.get_type() == "COMMAND_LONG"]
+    texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
+    assert "mission complete" in texts
+    assert sim.quad.landed
+
+
+def test_the_quadcopter_tilts_into_its_acceleration_and_settles_on_its_setpoint():
+    quad = Quadcopter(armed=True, landed=False, position_m=(0.0, 0.0, -3.0))
+    quad.setpoint_m = (5.0, 0.0, -3.0)
+    quad.step(0.01)
+    for _ in range(10):
+        quad.step(0.01)
+    assert quad.pitch_rad < -math.radians(3)  # nose down to accelerate north
+    for _ in range(1500):
+        quad.step(0.01)
+    assert quad.distance_to((5.0, 0.0, -3.0)) < 0.02
+
+
+def test_gusts_are_seeded_and_push_the_hover_about():
+    def hover(seed: int) -> list[tuple[float, float, float]]:
+        quad = Quadcopter(
+            armed=True,
+            landed=False,
+            position_m=(0.0, 0.0, -2.0),
+            wind=Wind((1.0, 0.0, 0.0), 1.0, seed=seed),
+        )
+        quad.hold_here()
+        track = []
+        for _ in range(1000):
+            quad.step(0.01)
+            track.append(quad.position_m)
+        return track
+
+    assert hover(3) == hover(3)
+    assert hover(3) != hover(4)
+    worst = max(math.hypot(p[0], p[1]) for p in hover(3))
+    assert 0.02 < worst < 1.0
+
+
+def test_the_wpl_file_has_one_line_per_item():
+    text = wpl_text(plan(ARDUPILOT))
+    lines = text.splitlines()
+    assert lines[0] == "QGC WPL 110"
+    assert len(lines) == len(plan(ARDUPILOT)) + 1
+    assert all(len(line.split("\t")) == 12 for line in lines[1:])

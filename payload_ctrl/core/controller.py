@@ -66,7 +66,7 @@ from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
-from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
+from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
 
 Vec3 = tuple[float, float, float]
 
@@ -125,6 +125,9 @@ class Phase(Enum):
 
 GRAB_ON_TARGET_M = 0.012
 """A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
+GRAB_ON_AHEAD_S = 1.0
+"""A grab during an intercept starts only when the target is predicted to stay within reach this
+long (s): the board reports the magnet ON about 1 s after the command (the EPM's 0.75 s cycle)."""
 GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
@@ -885,7 +888,12 @@ class Controller:
             self._report_progress(action, board, out)
         elif action.phase is Phase.ON_TARGET:
             aim = self._goal_q  # tracking: the servos keep moving, the goal with the target
-            if self._resolved_ok and aim is not None and self._magnet_near(board.joints_rad, aim):
+            if (
+                self._resolved_ok
+                and aim is not None
+                and self._magnet_near(board.joints_rad, aim)
+                and self._target_stays_in_reach(now)
+            ):
                 action.phase = Phase.MAGNET
                 action.deadline_s = now + s.magnet_timeout_s
                 action.seq = self._send_magnet(action.magnet, action.request_id)
@@ -1012,14 +1020,25 @@ class Controller:
             # moving can only be checked, not undone.
             start = self._current_q()
             violation = path_violation(s.arm, s.region, start, goal, include_start=False)
+            on_the_way = None
             if violation is not None:
-                raise RefusedError(Refusal.WORK_REGION, violation)
+                # Where the straight way leaves the region, go as far along it as is safe: the
+                # next re-solve starts from nearer the goal (a way round opens as the arm turns),
+                # instead of the arm waiting where it is while the target passes.
+                on_the_way = safe_part_of_line(s.arm, s.region, start, goal)
+                if on_the_way is None:
+                    raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
             self._resolved_ok = False
             self._counters.refusals[refused.refusal] += 1
             out.append(TargetRefused(refused.refusal, refused.text))
             return
-        self._resolved_ok = True
+        # only a goal on the target itself counts as on the target (for a grab that waits)
+        self._resolved_ok = on_the_way is None
+        if on_the_way is not None:
+            goal = on_the_way
+            self._counters.refusals[Refusal.WORK_REGION] += 1
+            out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; going part of the way"))
         if hold.frozen_reason:
             out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""
@@ -1031,11 +1050,17 @@ class Controller:
         self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP, HOLD_OWNER)
 
     def _to_arm_with(
-        self, estimate: AttitudeEstimate, now: float, frame: TargetFrame, point: Vec3
+        self,
+        estimate: AttitudeEstimate,
+        now: float,
+        frame: TargetFrame,
+        point: Vec3,
+        later_s: float = 0.0,
     ) -> tuple[Vec3, Vec3]:
         """A LEVEL or LOCAL_NED point in the arm frame, and gravity there, for ``estimate``.
 
-        For LOCAL_NED the vehicle's position is dead-reckoned to when the arm acts.
+        For LOCAL_NED the vehicle's position is dead-reckoned to when the arm acts, plus
+        ``later_s`` (s).
         """
         s = self.settings
         gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
@@ -1047,7 +1072,7 @@ class Controller:
         vehicle = position.position_ned_m
         if all(math.isfinite(v) for v in position.velocity_ned_m_s):
             # Dead-reckon the vehicle to when the arm acts.
-            dt = max(0.0, now - self._position_arrival_s) + s.actuation_delay_s
+            dt = max(0.0, now - self._position_arrival_s) + s.actuation_delay_s + later_s
             v = position.velocity_ned_m_s
             vehicle = (vehicle[0] + v[0] * dt, vehicle[1] + v[1] * dt, vehicle[2] + v[2] * dt)
         arm_target = ned_target_to_arm(
@@ -1084,6 +1109,31 @@ class Controller:
 
         meet = earliest_meeting(predict, travel_time)
         return None if meet is None else meet.point
+
+    def _target_stays_in_reach(self, now: float) -> bool:
+        """Whether the tracked target is predicted to stay where the arm can take it (a valid
+        solution) until the magnet is on (``GRAB_ON_AHEAD_S``): a grab started as the target is
+        leaving would magnetise beside the object."""
+        hold = self._hold
+        estimate = self._attitude_now(now)
+        if hold is None or estimate is None:
+            return False
+        for ahead in (0.5 * GRAB_ON_AHEAD_S, GRAB_ON_AHEAD_S):
+            t_vehicle = self._clock.to_vehicle(now + ahead)
+            predicted = None if t_vehicle is None else self._tracker.predict(t_vehicle)
+            if predicted is None:
+                return False
+            try:
+                choice = self._choose(
+                    *self._to_arm_with(estimate, now, hold.frame, predicted.position, ahead)
+                )
+            except (RefusedError, InvalidInputError):
+                return False
+            best = choice.solution
+            # and the arm can follow it there in time (not by a sweep to another IK branch)
+            if best is None or best.travel_s > ahead:
+                return False
+        return True
 
     def _freeze(self, hold: _Hold, reason: str, out: list[OutputEvent]) -> None:
         self._resolved_ok = False

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from payload_ctrl.kinematics.arm import ArmModel
+from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.kinematics.region import WorkRegion
 
 Vec3 = tuple[float, float, float]
@@ -98,6 +98,31 @@ def path_violation(
             s = k / steps
             continue
         s = min(1.0, s + max(margin, max_step_m) / sweep)
+
+
+def safe_part_of_line(
+    arm: ArmModel, region: WorkRegion, q_from: Vec3, q_to: Vec3, halvings: int = 6
+) -> Vec3 | None:
+    """A pose on the line ``q_from`` -> ``q_to`` (rad) whose way from ``q_from`` is safe.
+
+    For a goal whose straight way leaves the region: the farthest pose found by halving the
+    fraction ``halvings`` times whose whole way from ``q_from`` passes ``path_violation`` (the
+    start excluded, as for a pose the arm is already in). None when even the shortest tried
+    part is refused, or when it would move no joint by more than half a servo tick.
+    """
+    lo, hi = 0.0, 1.0
+    d = (q_to[0] - q_from[0], q_to[1] - q_from[1], q_to[2] - q_from[2])
+    best: Vec3 | None = None
+    for _ in range(halvings):
+        mid = 0.5 * (lo + hi)
+        q = (q_from[0] + mid * d[0], q_from[1] + mid * d[1], q_from[2] + mid * d[2])
+        if path_violation(arm, region, q_from, q, include_start=False) is None:
+            lo, best = mid, q
+        else:
+            hi = mid
+    if best is None or max(abs(b - a) for a, b in zip(q_from, best, strict=True)) < TICK_RAD / 2:
+        return None
+    return best
 
 
 def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:

@@ -6,7 +6,12 @@ import numpy as np
 from hypothesis import given, settings
 
 from payload_ctrl.kinematics import Box, WorkRegion, default_region, forward_batch
-from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation, sweep_rate_m
+from payload_ctrl.kinematics.path import (
+    MAX_STEP_M,
+    path_violation,
+    safe_part_of_line,
+    sweep_rate_m,
+)
 from tests.kinematics.strategies import ARM, joint_angles_within_limits
 
 REGION = default_region()
@@ -57,3 +62,27 @@ def test_a_keep_out_between_two_safe_poses_is_found():
     assert path_violation(ARM, REGION, q_from, q_to) is None
     why = path_violation(ARM, region, q_from, q_to)
     assert why is not None and "keep-out box 'post'" in why
+
+
+@settings(max_examples=150, deadline=None)
+@given(joint_angles_within_limits(), joint_angles_within_limits())
+def test_part_of_a_refused_line_is_on_it_and_its_way_is_safe(q_from, q_to):
+    part = safe_part_of_line(ARM, REGION, q_from, q_to)
+    if part is None:
+        return
+    assert path_violation(ARM, REGION, q_from, part, include_start=False) is None
+    # on the segment: the same fraction of the way for every joint
+    d = np.asarray(q_to) - np.asarray(q_from)
+    s = float(np.dot(np.asarray(part) - np.asarray(q_from), d) / np.dot(d, d))
+    assert 0.0 < s <= 1.0
+    assert np.allclose(np.asarray(q_from) + s * d, part, atol=1e-12)
+
+
+def test_a_line_to_a_pose_outside_the_box_is_followed_only_while_inside():
+    start = ARM.park_rad
+    outside = (0.0, 0.0, 0.0)  # stretched straight out: the magnet 0.273 m forward, box 0.155
+    assert path_violation(ARM, REGION, start, outside) is not None
+    part = safe_part_of_line(ARM, REGION, start, outside)
+    assert part is not None, "the park pose is well inside: some of the way is safe"
+    assert part != outside
+    assert path_violation(ARM, REGION, start, part) is None

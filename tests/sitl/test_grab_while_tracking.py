@@ -18,30 +18,31 @@ from payload_ctrl.core.events import (
     TargetUpdate,
 )
 from payload_ctrl.estimation.synthetic import Sway
-from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
+from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
 from sitl_scripts.scenarios import GCS, VISION, booted
+
+
+def drifting(sim: ClosedLoop, point: list[float], seconds: float, drift_m_s: float) -> None:
+    """Stream ``point`` (LEVEL) at 20 Hz for ``seconds``, moving it along y at ``drift_m_s``."""
+    end = sim.now + seconds
+    while sim.now < end:
+        point[1] += drift_m_s * 0.05
+        stamp = sim.now + VEHICLE_CLOCK_OFFSET_S
+        sim.send(TargetUpdate(VISION, TargetFrame.LEVEL, (point[0], point[1], point[2]), stamp))
+        sim.run_until(sim.now + 0.05)
 
 
 def test_target_updates_during_a_grab_are_taken_and_followed():
     sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
     point = [0.10, 0.0, 0.24]
-
-    def stream(seconds: float, drift_m_s: float = 0.0) -> None:
-        end = sim.now + seconds
-        while sim.now < end:
-            point[1] += drift_m_s * 0.05
-            stamp = sim.now + VEHICLE_CLOCK_OFFSET_S
-            sim.send(TargetUpdate(VISION, TargetFrame.LEVEL, (point[0], point[1], point[2]), stamp))
-            sim.run_until(sim.now + 0.05)
-
-    stream(2.0)
+    drifting(sim, point, 2.0, 0.0)
     start = len(sim.outputs)
     sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
-    stream(1.5, drift_m_s=0.04)  # the object moves 6 cm while the magnet comes on
+    drifting(sim, point, 1.5, 0.04)  # the object moves 6 cm while the magnet comes on
     assert sim.core.magnet_state is MagnetState.ON
     busy = [o for _, o in sim.outputs[start:] if isinstance(o, TargetRefused)]
     assert busy == []
-    stream(0.5)
+    drifting(sim, point, 0.5, 0.0)
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
 
 
@@ -66,3 +67,18 @@ def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_t
     assert sim.core.magnet_state is not MagnetState.ON
     sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
     assert sent == [], "the magnet was never switched beside the object"
+
+
+def test_a_grab_waits_while_the_target_is_about_to_leave_the_arms_reach():
+    """The arm is on a target drifting out of reach: magnetising now would end beside it."""
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    point = [0.10, 0.05, 0.24]
+    drifting(sim, point, 2.0, 0.0)  # on the target
+    drifting(
+        sim, point, 0.5, 0.08
+    )  # the track learns its drift: out of the box (y > 0.155) in 0.9 s
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    drifting(sim, point, 1.5, 0.08)
+    sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
+    assert sent == [], "the magnet was switched on a target about to leave the arm's reach"

@@ -2,7 +2,9 @@
 
 Each seed draws the wind (mean up to 3 m/s per axis, gusts 0.2-0.8 m/s), the heading, and the
 vision source's noise (2-6 mm), dropouts (0-20 %) and latency (20-80 ms); the vehicle flies to
-the grab waypoint over the object and the grab comes 1 s after arrival, as in the mission
+the grab waypoint over the object and the grab comes 1 s after arrival, as in the mission, and
+is asked again after each FAILED answer while the mission holds (12 s, the ArduPilot plan's
+NAV_SCRIPT_TIME; the "first grab" figure is the PX4 plan's single DO_GRIPPER attempt)
 (``sitl_scripts.capture_scenario``). A grab succeeds when the magnet is within the capture radius
 of the object's point as the magnet reports ON. Prints the success rates (goal >= 99 % for this
 controller), the mean time from arrival to grab, and the worst and the 99th-percentile
@@ -24,6 +26,7 @@ from sitl_scripts.capture_scenario import CaptureFigures, capture_grab
 def summary(name: str, runs: list[CaptureFigures]) -> str:
     grabbed = [r for r in runs if math.isfinite(r.distance_m)]
     rate = sum(r.captured for r in runs) / len(runs)
+    first = sum(r.captured and r.attempts == 1 for r in runs) / len(runs)
     if not grabbed:
         return f"{name}: success {rate * 100:5.1f} %, the magnet never came on"
     distances = sorted(r.distance_m for r in grabbed)
@@ -31,7 +34,8 @@ def summary(name: str, runs: list[CaptureFigures]) -> str:
     mean_t = statistics.fmean(r.arrival_to_grab_s for r in grabbed)
     missing = len(runs) - len(grabbed)
     return (
-        f"{name}: success {rate * 100:5.1f} %, arrival to grab {mean_t:4.2f} s mean,"
+        f"{name}: success {rate * 100:5.1f} % ({first * 100:5.1f} % at the first grab),"
+        f" arrival to grab {mean_t:4.2f} s mean,"
         f" magnet to object at the grab: median {statistics.median(distances) * 1e3:5.1f} mm,"
         f" p99 {p99 * 1e3:5.1f} mm, worst {distances[-1] * 1e3:5.1f} mm"
         + (f", {missing} never grabbed" if missing else "")

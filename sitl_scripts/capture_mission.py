@@ -8,7 +8,8 @@ move: the drifting-object variant). The arm tracks the object from the vision so
   mission until the arm ACKs ACCEPTED (magnet on / off), so this script only watches.
 - ArduPilot: the mission holds in NAV_SCRIPT_TIME (timeout = the longest wait); when the vehicle
   reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
-  autopilot's routing) and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT.
+  autopilot's routing), again after each FAILED (the arm never on the object in its wait) while
+  the item holds, and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT.
 
 Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
 ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
@@ -23,8 +24,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -36,6 +39,7 @@ from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, up
 MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_RESULT_FAILED = 4
 
 
 class CaptureError(RuntimeError):
@@ -49,6 +53,8 @@ class MissionWatch(GroundStation):
         super().__init__(url)
         self.vehicle = (sysid, 1)
         self.vehicle_seen = False
+        self.heading_rad: float | None = None
+        """The vehicle's yaw (rad from north), from its ATTITUDE."""
         self.armed = False
         self.current = -1
         self.reached: list[int] = []
@@ -62,6 +68,8 @@ class MissionWatch(GroundStation):
             if kind == "HEARTBEAT":
                 self.vehicle_seen = True
                 self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            elif kind == "ATTITUDE":
+                self.heading_rad = msg.yaw
             elif kind == "MISSION_CURRENT" and msg.seq != self.current:
                 self.current = msg.seq
                 self.log("mission current", seq=msg.seq)
@@ -88,17 +96,19 @@ class MissionWatch(GroundStation):
 def run_capture(
     gcs: MissionWatch,
     flavour: Flavour,
-    plan: CapturePlan,
+    plan_for: Callable[[float], CapturePlan],
     do_upload: bool,
     do_start: bool,
     timeout_s: float,
 ) -> None:
-    """Fly the capture; raise ``CaptureError`` saying why it failed."""
+    """Fly the capture planned by ``plan_for(the vehicle's heading, rad)``; raise
+    ``CaptureError`` saying why it failed."""
     end = time.monotonic() + timeout_s
-    while not gcs.vehicle_seen or gcs.target is None:
+    while not gcs.vehicle_seen or gcs.target is None or gcs.heading_rad is None:
         if time.monotonic() > end:
-            raise CaptureError("no vehicle or no arm heard")
+            raise CaptureError("no vehicle, no arm or no vehicle attitude heard")
         gcs.pump(0.1)
+    plan = plan_for(gcs.heading_rad)
     gcs.wait_for_state("PARKED")
     if do_upload:
         try:
@@ -127,6 +137,10 @@ def run_capture(
             action = 1.0 if seq == plan.grab_seq else 0.0
             name = "grab" if action else "release"
             result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
+            # FAILED: the arm was never on the object in its wait; ask again while the
+            # NAV_SCRIPT_TIME item holds the vehicle there (its timeout ends the tries)
+            while action and result == MAV_RESULT_FAILED and gcs.current == seq:
+                result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
             if result != 0:
                 raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
             gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
@@ -151,22 +165,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--upload", choices=("pymavlink", "none"), default="pymavlink")
     parser.add_argument("--start", choices=("arm", "none"), default="arm")
     parser.add_argument("--plan-out", help="write the plan as a QGC WPL 110 file and exit")
+    parser.add_argument(
+        "--heading",
+        type=float,
+        help="the vehicle's heading (deg from north) to plan for; default: as it reports it"
+        " (--plan-out: 0)",
+    )
     parser.add_argument("--timeout", type=float, default=120.0)
     parser.add_argument("--json", help="write the timeline here")
     args = parser.parse_args(argv)
     flavour = FLAVOURS[args.autopilot]
     on, oe = (float(v) for v in args.object.split(","))
     dn, de = (float(v) for v in args.drop.split(","))
-    plan = capture_plan(flavour, (on, oe, 0.0), (dn, de, 0.0))
+
+    def plan_for(heading_rad: float) -> CapturePlan:
+        if args.heading is not None:
+            heading_rad = math.radians(args.heading)
+        return capture_plan(flavour, (on, oe, 0.0), (dn, de, 0.0), heading_rad)
+
     if args.plan_out:
         from sitl_scripts.mission_plan import wpl_text
 
         with open(args.plan_out, "w", encoding="utf-8") as f:
-            f.write(wpl_text(plan.items))
+            f.write(wpl_text(plan_for(0.0).items))
         return 0
     gcs = MissionWatch(args.link, args.sysid)
     try:
-        run_capture(gcs, flavour, plan, args.upload != "none", args.start != "none", args.timeout)
+        run_capture(
+            gcs, flavour, plan_for, args.upload != "none", args.start != "none", args.timeout
+        )
         ok, why = True, "capture done"
     except (CaptureError, TimeoutError) as failure:
         ok, why = False, str(failure)

@@ -5,8 +5,10 @@ waypoint over the object and hovers there against the gusts; its attitude drives
 of controller core, emulated board and arm (``ClosedLoop``). The vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
-waypoint. The grab counts when the magnet is within ``capture_radius_m`` of the object's point
-when the board reports it ON.
+waypoint, and is asked again each time the arm answers FAILED (it was never on the object in its
+wait) until ``grab_window_s`` is over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's
+DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The grab counts when the magnet is within
+``capture_radius_m`` of the object's point when the board reports it ON.
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (as
   ``sitl_scripts.vision`` does) and the vehicle its LOCAL_POSITION_NED; the core holds the
@@ -27,12 +29,15 @@ from payload_ctrl.core.events import (
     MagnetRequest,
     MagnetState,
     MoveRequest,
+    RequestState,
+    RequestUpdate,
     TargetFrame,
     TargetUpdate,
     VehiclePosition,
 )
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
 from sitl_scripts.flight import Quadcopter, Vec3, Wind
+from sitl_scripts.mission_plan import GRAB_POINT_M, grab_position
 from sitl_scripts.scenarios import GCS, VISION, booted
 from sitl_scripts.vision import VisionSource
 
@@ -59,6 +64,8 @@ class CaptureFigures(NamedTuple):
     """From reaching the waypoint to the magnet reported ON (s); inf when it never was."""
     distance_m: float
     """Magnet to the object's point when the magnet was reported ON (m); inf when never."""
+    attempts: int = 1
+    """Grabs asked for: one more after each the arm answered FAILED (never on the object)."""
 
 
 def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
@@ -71,16 +78,14 @@ def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
 def capture_grab(
     seed: int,
     compensate: bool,
-    grab_height_m: float = 0.28,
-    reach_xy_m: tuple[float, float] = (0.10, 0.0),
     approach_m: Vec3 = (-1.5, 0.0, 0.0),
     hold_s: float = 1.0,
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
-    timeout_s: float = 12.0,
+    grab_window_s: float = 12.0,
 ) -> CaptureFigures:
-    """One seeded grab: wind, gusts, vision noise / dropouts / latency all drawn from ``seed``."""
+    """One seeded capture: wind, gusts, vision noise / dropouts / latency drawn from ``seed``."""
     rng = random.Random(seed)
     heading = rng.uniform(-math.pi, math.pi)
     wind = Wind(
@@ -88,11 +93,9 @@ def capture_grab(
         rng.uniform(0.2, 0.8),
         seed=seed,
     )
-    # the waypoint puts the object at reach_xy_m ahead/right of the arm base, grab_height_m below
-    c, s = math.cos(heading), math.sin(heading)
-    offset = (c * reach_xy_m[0] - s * reach_xy_m[1], s * reach_xy_m[0] + c * reach_xy_m[1])
+    # the waypoint puts the object at the arm's grab point (GRAB_POINT_M), as the mission does
     obj: Vec3 = (0.0, 0.0, 0.0)
-    waypoint: Vec3 = (obj[0] - offset[0], obj[1] - offset[1], obj[2] - grab_height_m)
+    waypoint: Vec3 = (*grab_position(obj, heading), obj[2] - GRAB_POINT_M[2])
     start = (waypoint[0] + approach_m[0], waypoint[1] + approach_m[1], waypoint[2])
     quad = Quadcopter(position_m=start, armed=True, landed=False, yaw_rad=heading, wind=wind)
     quad.hold_here()
@@ -111,9 +114,11 @@ def capture_grab(
     t0 = sim.now
     arrived: float | None = None
     grab_sent = moved = False
+    grab_id, attempts, seen = 2, 0, 0
     next_frame = next_position = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
-    while sim.now < t0 + timeout_s:
+    end = t0 + 8.0  # to arrive
+    while sim.now < end:
         sim.run_until(sim.now + 0.005)
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
         if compensate and sim.now >= next_position:  # LOCAL_POSITION_NED
@@ -133,15 +138,34 @@ def capture_grab(
             latest = fix
         if arrived is None and quad.distance_to(waypoint) < 0.1:
             arrived = sim.now
+            end = arrived + hold_s + grab_window_s
         if arrived is not None and not compensate and not moved and latest is not None:
             # the thesis: the latest fix at arrival, solved once for level flight (arm frame)
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
             moved = True
         if arrived is not None and not grab_sent and sim.now >= arrived + hold_s:
-            sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+            sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True
-        if grab_sent and sim.core.magnet_state is MagnetState.ON:
-            assert arrived is not None
-            distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
-            return CaptureFigures(distance <= capture_radius_m, sim.now - arrived, distance)
-    return CaptureFigures(False, math.inf, math.inf)
+            attempts += 1
+            seen = len(sim.outputs)
+        if grab_sent:
+            if sim.core.magnet_state is MagnetState.ON:
+                assert arrived is not None
+                distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
+                return CaptureFigures(
+                    distance <= capture_radius_m, sim.now - arrived, distance, attempts
+                )
+            # a grab the arm could not make (FAILED: never on the object in its wait) is asked
+            # again while the mission holds, as the capture script does
+            failed = any(
+                isinstance(o, RequestUpdate)
+                and o.request_id == grab_id
+                and o.state is RequestState.FAILED
+                for _, o in sim.outputs[seen:]
+            )
+            seen = len(sim.outputs)
+            if failed:
+                grab_id += 1
+                grab_sent = False
+                hold_s = 0.0
+    return CaptureFigures(False, math.inf, math.inf, attempts)

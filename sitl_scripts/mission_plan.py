@@ -13,8 +13,10 @@ The same plan goes out as MISSION_ITEM_INT messages, as a QGC WPL 110 file (MAVP
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -35,6 +37,22 @@ GRIPPER_RELEASE, GRIPPER_GRAB = 0.0, 1.0
 SCRIPT_CAPTURE = 1.0
 """NAV_SCRIPT_TIME param 1 (the script's command number) that names the capture hold."""
 Vec3 = tuple[float, float, float]
+
+GRAB_POINT_M: Vec3 = (0.10, 0.09, 0.23)
+"""Where the grab waypoint puts the object from the arm base (m: forward, right, down; level
+frame, arm base at the vehicle's centre), the magnet 10 deg from straight down there. Every
+point within 40 mm of it is a target the default arm takes (tests/sitl/test_missions.py checks
+it), against under 15 mm at the point straight ahead (0.10, 0, 0.28), which is also 0.10 m from
+the joint-1 axis, where a small drift turns joint 1 fast. That room is what the arm can follow of
+the vehicle's hover wander in the gusts."""
+
+
+def grab_position(object_ned_m: Vec3, heading_rad: float) -> tuple[float, float]:
+    """North, east (m) of the vehicle that puts ``object_ned_m`` at ``GRAB_POINT_M`` for a
+    vehicle heading ``heading_rad`` (rad from north)."""
+    fwd, right, _ = GRAB_POINT_M
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return (object_ned_m[0] - (c * fwd - s * right), object_ned_m[1] - (s * fwd + c * right))
 
 
 class PlanItem(NamedTuple):
@@ -59,11 +77,13 @@ def capture_plan(
     flavour: Flavour,
     object_ned_m: Vec3,
     drop_ned_m: Vec3,
-    cruise_alt_m: float = 3.0,
-    grab_alt_m: float = 0.30,
+    heading_rad: float = 0.0,
+    cruise_alt_m: float = 1.5,
     hold_s: float = 12.0,
 ) -> CapturePlan:
-    """The surface capture for ``flavour``, object and drop point in NED metres from home."""
+    """The surface capture for ``flavour``, object and drop point in NED metres from home, for a
+    vehicle that keeps ``heading_rad`` (rad from north): the grab waypoint puts the object at
+    ``GRAB_POINT_M`` from the arm."""
     geo = Geo(flavour.home_lat_deg, flavour.home_lon_deg)
 
     def at(cmd: int, ned: Vec3, alt: float, p1: float = 0.0, p2: float = 0.0) -> PlanItem:
@@ -73,13 +93,15 @@ def capture_plan(
     def gripper(action: float) -> PlanItem:
         return PlanItem(FRAME_MISSION, DO_GRIPPER, (0.0, action, 0.0, 0.0), 0, 0, 0.0)
 
+    over = (*grab_position(object_ned_m, heading_rad), object_ned_m[2])
+    grab_alt_m = GRAB_POINT_M[2] - object_ned_m[2]
     items: list[PlanItem] = []
     if flavour.home_is_item_0:
         items.append(at(NAV_WAYPOINT, (0.0, 0.0, 0.0), 0.0))  # ArduPilot: item 0 is home
     items += [
         PlanItem(FRAME_GLOBAL_RELATIVE_ALT_INT, NAV_TAKEOFF, (0.0,) * 4, 0, 0, cruise_alt_m),
-        at(NAV_WAYPOINT, object_ned_m, cruise_alt_m),
-        at(NAV_WAYPOINT, object_ned_m, grab_alt_m, p1=1.0),
+        at(NAV_WAYPOINT, over, cruise_alt_m),
+        at(NAV_WAYPOINT, over, grab_alt_m, p1=1.0),
     ]
     if flavour.name == "px4":
         grab_seq = len(items)
@@ -88,9 +110,9 @@ def capture_plan(
         grab_seq = len(items)
         hold = PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_CAPTURE, hold_s, 0.0, 0.0), 0, 0, 0.0)
         items.append(hold)
-    items.append(at(NAV_WAYPOINT, object_ned_m, cruise_alt_m))
+    items.append(at(NAV_WAYPOINT, over, cruise_alt_m))
     items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m))
-    items.append(at(NAV_WAYPOINT, drop_ned_m, 1.0, p1=1.0))
+    items.append(at(NAV_WAYPOINT, drop_ned_m, 0.6, p1=0.5))
     release_seq = len(items)
     if flavour.name == "px4":
         items.append(gripper(GRIPPER_RELEASE))
@@ -165,3 +187,35 @@ def upload(
             continue
         link.mav.send(msgs[msg.seq])
     raise UploadError("no MISSION_ACK from the vehicle")
+
+
+def download(link: Any, target: tuple[int, int], timeout_s: float = 10.0) -> list[PlanItem]:
+    """The vehicle's mission over a pymavlink link, as a ground station reads it back:
+    MISSION_REQUEST_LIST, then MISSION_REQUEST_INT for each item (re-asked while unanswered),
+    then MISSION_ACK. Global frames come back as the _INT frame (x / y degE7)."""
+    me = (link.mav.srcSystem, link.mav.srcComponent)
+
+    def answer(kind: str, ask: Callable[[], None], seq: int = -1) -> Any:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            ask()
+            msg = link.recv_match(type=kind, blocking=True, timeout=0.5)
+            if msg is None or (msg.target_system, msg.target_component) != me:
+                continue
+            if seq < 0 or msg.seq == seq:
+                return msg
+        raise UploadError(f"no {kind} from the vehicle")
+
+    count = answer(
+        "MISSION_COUNT",
+        lambda: link.mav.send(mavlink2.MAVLink_mission_request_list_message(*target, 0)),
+    ).count
+    items: list[PlanItem] = []
+    for seq in range(count):
+        request = mavlink2.MAVLink_mission_request_int_message(*target, seq, 0)
+        msg = answer("MISSION_ITEM_INT", partial(link.mav.send, request), seq)
+        frame = FRAME_GLOBAL_RELATIVE_ALT_INT if msg.frame == 3 else msg.frame
+        params = (msg.param1, msg.param2, msg.param3, msg.param4)
+        items.append(PlanItem(frame, msg.command, params, msg.x, msg.y, msg.z))
+    link.mav.send(mavlink2.MAVLink_mission_ack_message(*target, 0, 0))
+    return items

@@ -93,6 +93,9 @@ MISSION_MESSAGES = frozenset(
      "MISSION_ACK"}
 )  # fmt: skip
 
+HEADING_RAD = 0.3
+"""The heading the simulated vehicle keeps (rad from north): it does not yaw in flight."""
+
 
 @dataclass
 class VehicleSim:
@@ -101,7 +104,7 @@ class VehicleSim:
     """
 
     seed: int = 1
-    sway: Sway = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=0.3))
+    sway: Sway = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=HEADING_RAD))
     attitude_hz: float = DEFAULT_ATTITUDE_HZ
     """ATTITUDE and ATTITUDE_QUATERNION rate (Hz); 0 = not sent."""
     position_hz: float = DEFAULT_POSITION_HZ
@@ -497,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
             roll_amp_rad=math.radians(args.sway_deg),
             pitch_amp_rad=math.radians(args.sway_deg / 2),
             yaw_rate_rad_s=0.0,
-            yaw0_rad=0.3,
+            yaw0_rad=HEADING_RAD,
         ),
         attitude_hz=args.attitude_hz,
         flavour=FLAVOURS[args.autopilot],

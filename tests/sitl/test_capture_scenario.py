@@ -18,8 +18,11 @@ def test_the_hold_grabs_closer_than_one_level_flight_move():
     thesis = [capture_grab(s, compensate=False) for s in seeds]
     grabbed = [r for r in ours if math.isfinite(r.distance_m)]
     assert len(grabbed) >= 3
-    # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more
-    assert all(2.0 <= r.arrival_to_grab_s <= 2.1 + GRAB_ON_TARGET_WAIT_S for r in grabbed)
+    # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more for
+    # each attempt (one more after each FAILED)
+    assert all(
+        2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S for r in grabbed
+    )
     assert all(r.distance_m < 0.025 for r in grabbed)
     thesis_hits = [r.distance_m for r in thesis if math.isfinite(r.distance_m)]
     assert sum(r.captured for r in ours) > sum(r.captured for r in thesis)

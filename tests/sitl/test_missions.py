@@ -5,12 +5,22 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.kinematics.choice import choose_solution, feasible_batch
 from sitl_scripts.autopilot import ARDUPILOT, DO_GRIPPER, PX4, Flavour
 from sitl_scripts.flight import Quadcopter, Wind
-from sitl_scripts.mission_plan import PlanItem, capture_plan, item_messages, wpl_text
+from sitl_scripts.mission_plan import (
+    GRAB_POINT_M,
+    PlanItem,
+    capture_plan,
+    grab_position,
+    item_messages,
+    wpl_text,
+)
 from sitl_scripts.mission_protocol import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_OPERATION_CANCELLED,
@@ -220,3 +230,32 @@ def test_the_wpl_file_has_one_line_per_item():
     assert lines[0] == "QGC WPL 110"
     assert len(lines) == len(plan(ARDUPILOT)) + 1
     assert all(len(line.split("\t")) == 12 for line in lines[1:])
+
+
+def _taken(points: np.ndarray) -> np.ndarray:
+    s = ControllerSettings()
+    return np.asarray(feasible_batch(s.arm, s.region, points).any(axis=1))
+
+
+def _ball(centre: tuple[float, float, float], radius_m: float, n: int = 4000) -> np.ndarray:
+    d = np.random.default_rng(5).normal(size=(n, 3))
+    d *= radius_m / np.linalg.norm(d, axis=1)[:, None]
+    ball: np.ndarray = np.asarray(centre, dtype=float) + d
+    return ball
+
+
+def test_the_grab_point_has_40_mm_of_room_for_the_hover_wander():
+    assert _taken(_ball(GRAB_POINT_M, 0.040)).all()
+    s = ControllerSettings()
+    chosen = choose_solution(s.arm, s.region, GRAB_POINT_M).solution
+    assert chosen is not None and chosen.phi_c_rad < math.radians(12.0)  # magnet nearly down
+    assert not _taken(_ball((0.10, 0.0, 0.28), 0.015)).all()  # the point straight ahead
+
+
+def test_the_grab_waypoint_puts_the_object_at_the_grab_point_for_the_heading():
+    heading = 0.3
+    north, east = grab_position((2.0, 1.0, 0.0), heading)
+    d = (2.0 - north, 1.0 - east)  # object from the vehicle, NED
+    c, s_ = math.cos(heading), math.sin(heading)
+    fwd, right = c * d[0] + s_ * d[1], -s_ * d[0] + c * d[1]
+    assert (fwd, right) == pytest.approx(GRAB_POINT_M[:2], abs=1e-12)

@@ -1,6 +1,8 @@
 """Capture missions over the real processes: the flying vehicle (both autopilot flavours), the
-controller, the emulated board and the vision source, the mission uploaded by pymavlink, MAVSDK
-(MissionRaw, in-process) or MAVProxy's ``wp load``, and started by the capture script or MAVSDK."""
+controller, the emulated board and the vision source. The whole capture flies with the plan
+uploaded by pymavlink (both flavours); MAVSDK (MissionRaw, in-process) and MAVProxy's ``wp load``
+upload the same plan, which is read back item by item and started (the vehicle takes off on it):
+what they upload is what pymavlink's flights fly."""
 
 from __future__ import annotations
 
@@ -13,16 +15,57 @@ import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 
 from sitl_scripts.autopilot import FLAVOURS
-from sitl_scripts.mission_plan import capture_plan, wpl_text
+from sitl_scripts.mission_plan import PlanItem, capture_plan, download, wpl_text
+from sitl_scripts.vehicle import HEADING_RAD
 from tests.system.conftest import MakeSystem
 from tests.system.harness import RunningSystem, wait_for
 
 pytestmark = pytest.mark.slow
 
-OBJECT = (4.0, 1.5)
-DROP = (0.0, 4.0)
+OBJECT = (2.0, 1.0)
+DROP = (0.0, 2.0)
+
+
+def the_plan(autopilot: str) -> list[PlanItem]:
+    """The capture's items, planned for the simulated vehicle's heading."""
+    return capture_plan(FLAVOURS[autopilot], (*OBJECT, 0.0), (*DROP, 0.0), HEADING_RAD).items
+
+
+def assert_flies_the_plan(system: RunningSystem, autopilot: str, start: bool) -> None:
+    """The vehicle holds exactly the plan (read back over pymavlink); started (here when
+    ``start``, else by the client), it takes off on it."""
+    link = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{system.gcs_port}", source_system=255, source_component=191
+    )
+    try:
+        link.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS, INVALID: the vehicle learns the route
+        assert link.wait_heartbeat(timeout=5.0) is not None
+        vehicle = (link.target_system, 1)
+        held = download(link, vehicle)
+        plan = the_plan(autopilot)
+        assert len(held) == len(plan)
+        for got, want in zip(held, plan, strict=True):
+            assert (got.frame, got.command) == (want.frame, want.command)
+            assert got.params == pytest.approx(want.params, abs=1e-6)
+            assert abs(got.x - want.x) <= 1 and abs(got.y - want.y) <= 1  # degE7
+            assert got.z == pytest.approx(want.z, abs=1e-3)
+        if start:
+            link.mav.command_long_send(*vehicle, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
+            link.mav.command_long_send(*vehicle, 300, 0, 0, 0, 0, 0, 0, 0, 0)  # MISSION_START
+        reached = link.recv_match(
+            type="MISSION_ITEM_REACHED",
+            condition=f"MISSION_ITEM_REACHED.seq == {1 if autopilot == 'ardupilot' else 0}",
+            blocking=True,
+            timeout=15.0,
+        )
+        assert reached is not None, (
+            f"the vehicle did not take off on the plan\n{system.diagnostics()}"
+        )
+    finally:
+        link.close()
 
 
 def mission_system(make_system: MakeSystem, autopilot: str, drift: str = "0,0,0") -> RunningSystem:
@@ -77,32 +120,6 @@ def pause() -> None:
     time.sleep(0.1)
 
 
-def watcher(system: RunningSystem, autopilot: str, *flags: str) -> subprocess.Popen[str]:
-    """The capture script on the first ground-station link, leaving the upload to another
-    client; it has heard the vehicle and the arm before this returns."""
-    proc = subprocess.Popen(
-        [
-            sys.executable, "-m", "sitl_scripts.capture_mission",
-            "--link", f"udpout:127.0.0.1:{system.gcs_port}", "--autopilot", autopilot,
-            "--object", f"{OBJECT[0]},{OBJECT[1]}", "--drop", f"{DROP[0]},{DROP[1]}",
-            "--upload", "none", "--timeout", "90", *flags,
-        ],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    time.sleep(2.0)  # it needs the vehicle's and the arm's heartbeats (1 Hz)
-    return proc
-
-
-def finished(proc: subprocess.Popen[str], system: RunningSystem) -> None:
-    try:
-        out, err = proc.communicate(timeout=120)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    assert proc.returncode == 0, f"{out}\n{err}\n{system.diagnostics()}"
-    system.check_alive()
-
-
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_mavsdk_mission_raw_uploads_and_starts_the_capture(make_system: MakeSystem, autopilot):
     from mavsdk import ComponentType, Configuration, Mavsdk
@@ -110,9 +127,7 @@ def test_mavsdk_mission_raw_uploads_and_starts_the_capture(make_system: MakeSyst
     from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
 
     system = mission_system(make_system, autopilot)
-    proc = watcher(system, autopilot, "--start", "none")
-    flavour = FLAVOURS[autopilot]
-    plan = capture_plan(flavour, (*OBJECT, 0.0), (*DROP, 0.0))
+    plan = the_plan(autopilot)
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         sdk.add_any_connection(f"udpout://127.0.0.1:{system.gcs3_port}")
@@ -130,16 +145,15 @@ def test_mavsdk_mission_raw_uploads_and_starts_the_capture(make_system: MakeSyst
         mission = MissionRaw(vehicle)
         items = [
             MissionItem(i, it.frame, it.command, int(i == 0), 1, *it.params, it.x, it.y, it.z, 0)
-            for i, it in enumerate(plan.items)
+            for i, it in enumerate(plan)
         ]
         mission.upload_mission(items)
-        assert len(mission.download_mission()) == len(items)
+        back = mission.download_mission()
+        assert [(b.command, b.x, b.y) for b in back] == [(i.command, i.x, i.y) for i in items]
         Action(vehicle).arm()
         mission.start_mission()
-        finished(proc, system)
+        assert_flies_the_plan(system, autopilot, start=False)
     finally:
-        if proc.poll() is None:
-            proc.kill()
         sdk.destroy()
 
 
@@ -149,9 +163,8 @@ def test_mavproxy_wp_load_uploads_the_capture(
 ):
     mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
     assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
-    flavour = FLAVOURS[autopilot]
     plan_file = tmp_path / "capture.txt"
-    plan_file.write_text(wpl_text(capture_plan(flavour, (*OBJECT, 0.0), (*DROP, 0.0)).items))
+    plan_file.write_text(wpl_text(the_plan(autopilot)))
     system = mission_system(make_system, autopilot)
     router = subprocess.Popen(
         [
@@ -180,8 +193,7 @@ def test_mavproxy_wp_load_uploads_the_capture(
             15.0,
             pause,
         )
-        proc = watcher(system, autopilot)  # arms and starts with MAV_CMD_MISSION_START
-        finished(proc, system)
+        assert_flies_the_plan(system, autopilot, start=True)
     finally:
         router.kill()
         router.wait()

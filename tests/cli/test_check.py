@@ -68,7 +68,10 @@ def verdicts(doc: dict[str, Any]) -> dict[str, str]:
 
 
 def finding(doc: dict[str, Any], check: str) -> dict[str, str]:
-    return next(f for f in doc["findings"] if f["check"] == check and f["verdict"] != "pass")
+    found: dict[str, str] = next(
+        f for f in doc["findings"] if f["check"] == check and f["verdict"] != "pass"
+    )
+    return found
 
 
 @pytest.fixture(scope="module")

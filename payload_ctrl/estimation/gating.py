@@ -102,20 +102,24 @@ class Counters:
         self.resets = dict.fromkeys(ResetReason, 0)
 
     def snapshot(self) -> EstimatorCounters:
-        """A frozen copy of the tally."""
-        d, r = self.drops, self.resets
-        return EstimatorCounters(
-            accepted=self.accepted,
-            not_finite=d[DropReason.NOT_FINITE],
-            out_of_range=d[DropReason.OUT_OF_RANGE],
-            duplicate=d[DropReason.DUPLICATE],
-            out_of_order=d[DropReason.OUT_OF_ORDER],
-            outlier=d[DropReason.OUTLIER],
-            reset_first_sample=r[ResetReason.FIRST_SAMPLE],
-            reset_time_gap=r[ResetReason.TIME_GAP],
-            reset_clock_jump_back=r[ResetReason.CLOCK_JUMP_BACK],
-            reset_outlier_run=r[ResetReason.OUTLIER_RUN],
-        )
+        """A frozen copy of the tally.
+
+        The dicts hold every reason from the start, in the enums' order, which is the order of
+        ``EstimatorCounters``' fields (checked at import): their values are read in order, with
+        no lookup by enum member (an ``Enum``'s hash runs in Python; the status reads this at
+        10 Hz and more).
+        """
+        return EstimatorCounters(self.accepted, *self.drops.values(), *self.resets.values())
+
+
+def _check_counter_order() -> None:
+    """``Counters.snapshot`` relies on this order: the fields follow the enums' members."""
+    names = ["accepted", *(r.value for r in DropReason), *(f"reset_{r.value}" for r in ResetReason)]
+    if names != list(EstimatorCounters.__dataclass_fields__):
+        raise TypeError(f"EstimatorCounters fields {list(EstimatorCounters.__dataclass_fields__)}")
+
+
+_check_counter_order()
 
 
 def require_positive(owner: object, names: tuple[str, ...]) -> None:

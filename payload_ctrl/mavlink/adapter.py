@@ -4,9 +4,9 @@ The dialect is imported explicitly (``mavlink_defs.generated.payload_ctrl``, wir
 nothing here reads pymavlink's dialect environment variables, and no ``MAVLink_*_message`` leaves
 this module. :class:`MavlinkCodec` is sans-I/O (it parses with ``MAVLink.parse_buffer``, or plain
 datagrams with the lean reader of :mod:`payload_ctrl.mavlink.lean` built on the dialect's own
-tables, and packs with the generated encoders); :class:`MavlinkTransport` is the thin I/O edge
-that moves raw bytes only (over ``mavutil.mavlink_connection``, or our own bounded UDP server
-for ``udpin``).
+tables, and packs with the generated encoders, through the lean writer on an unsigned link);
+:class:`MavlinkTransport` is the thin I/O edge that moves raw bytes only (over
+``mavutil.mavlink_connection``, or our own bounded UDP server for ``udpin``).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import quaternion_to_euler
-from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, read_datagram
+from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, pack_unsigned, read_datagram
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     AutopilotVersionOut,
@@ -384,7 +384,13 @@ class MavlinkCodec:
             raise InvalidInputError(f"no MAVLink encoding for {type(out).__name__}")
         msg = encoder(out)
         mav = self._mav
-        packet = bytes(msg.pack(mav))
+        # unsigned: the lean writer, byte for byte pymavlink's pack (tests/mavlink/test_lean_pack)
+        lean = (
+            None
+            if mav.signing.sign_outgoing
+            else pack_unsigned(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        )
+        packet = lean if lean is not None else bytes(msg.pack(mav))
         mav.seq = (mav.seq + 1) % 256
         return packet
 

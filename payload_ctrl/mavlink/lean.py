@@ -1,4 +1,5 @@
-"""A lean reader of whole MAVLink 2 datagrams, for the codec's fast path.
+"""A lean reader of whole MAVLink 2 datagrams, and a lean writer of unsigned packets, for the
+codec's fast paths.
 
 :func:`read_datagram` takes a datagram apart without pymavlink's byte-by-byte parser when every
 packet in it is plain: MAVLink 2, unsigned (incompat_flags 0), whole, of a message in the table
@@ -10,13 +11,19 @@ The wire layout comes from the generated dialect classes (``unpacker``, ``orders
 a truncated payload is zero-padded to the unpacker's size, a longer one cut to it, and a
 message is its field values in declared order (an array field of length > 1 as a list), the
 values a pymavlink message of it holds.
+
+:func:`pack_unsigned` is the generated ``pack`` of a message without its per-packet objects (a
+header object, a bytearray grown four times, a CRC object): the payload packed in wire order
+from the message's fields, trailing zero bytes cut (one kept), the MAVLink 2 header, the CRC
+with CRC_EXTRA. Unsigned only: a signed link packs with pymavlink.
 """
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import cache
-from operator import itemgetter
+from operator import attrgetter, itemgetter
 from typing import Any, NamedTuple
 
 from mavlink_defs.generated import payload_ctrl as dialect
@@ -175,3 +182,74 @@ def sender_sysid(data: bytes) -> int | None:
     body = bytes(data[1:payload_end]) + bytes([cls.crc_extra])
     crc = _crc(body, _CRC_INITIAL) if _crc is not None else dialect.x25crc(body).crc
     return sysid if crc == data[payload_end] | data[payload_end + 1] << 8 else None
+
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC_FORMAT = struct.Struct("<H")
+
+
+class PackLayout(NamedTuple):
+    """How one message is written to the wire."""
+
+    crc_extra: bytes
+    """The message's CRC_EXTRA byte."""
+    payload: Callable[[Any], bytes]
+    """A message object -> its full payload (wire order, before the trailing zeros are cut)."""
+
+
+def _payload_packer(cls: Any) -> Callable[[Any], bytes]:
+    """The generated ``pack``'s payload for ``cls``: its fields in wire order
+    (``ordered_fieldnames``; a ``char`` field as the bytes it was given, ``_<name>_raw``), an
+    array field of length n as its elements ``[0]..[n-1]``, through the dialect's struct."""
+    pack = cls.unpacker.pack
+    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    names = [f"_{n}_raw" if types[n] == "char" else n for n in cls.ordered_fieldnames]
+    lengths: list[int] = list(cls.lengths)
+    if all(n == 1 for n in lengths):
+        if len(names) == 1:
+            name = names[0]
+            return lambda msg: pack(getattr(msg, name))
+        get = attrgetter(*names)
+        return lambda msg: pack(*get(msg))
+    plan = list(zip(names, lengths, strict=True))
+
+    def with_arrays(msg: Any) -> bytes:
+        values: list[Any] = []
+        for name, n in plan:
+            value = getattr(msg, name)
+            if n == 1:
+                values.append(value)
+            else:
+                values.extend([value[i] for i in range(n)])
+        return pack(*values)  # type: ignore[no-any-return]
+
+    return with_arrays
+
+
+@cache
+def pack_layout(msg_id: int) -> PackLayout | None:
+    """The lean writer's layout of ``msg_id`` (None: an unknown id, or no fastcrc)."""
+    cls = dialect.mavlink_map.get(msg_id)
+    if cls is None or _crc is None:
+        return None
+    return PackLayout(bytes([cls.crc_extra]), _payload_packer(cls))
+
+
+def pack_unsigned(msg: Any, seq: int, sysid: int, compid: int) -> bytes | None:
+    """The unsigned MAVLink 2 packet of the pymavlink message ``msg``, byte for byte what
+    ``msg.pack(mav)`` gives for a ``mav`` with that ``seq``, ``srcSystem``, ``srcComponent`` and
+    no signing; None when there is no lean writer (no fastcrc)."""
+    msg_id: int = msg._header.msgId  # (a field may be called "id": STATUSTEXT)
+    layout_ = pack_layout(msg_id)
+    if layout_ is None:
+        return None
+    crc = _crc
+    assert crc is not None
+    crc_extra, payload_of = layout_
+    payload = payload_of(msg)
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 cuts trailing zeros, keeps one
+    header = _HEADER_V2.pack(
+        _MAGIC, len(body), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16
+    )
+    checksum = crc(crc_extra, crc(header[1:] + body, _CRC_INITIAL))
+    return header + body + _CRC_FORMAT.pack(checksum)

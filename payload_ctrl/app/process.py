@@ -266,8 +266,10 @@ class PayloadProcess:
             or self.board.wants_write()
             or self.board.next_deadline(now) <= now
         ):
-            for report in self._latest_reports(self.board.poll(now)):
-                self._guarded(self._board_report, now, report)
+            reports = self.board.poll(now)
+            if reports:
+                for report in self._latest_reports(reports):
+                    self._guarded(self._board_report, now, report)
         mav_fd = self.transport.fileno()
         if readable is None or mav_fd is None or mav_fd in readable:
             # One datagram per pass when select said so (the next select returns at once if
@@ -466,7 +468,9 @@ class PayloadProcess:
             self._guarded(self._route_component, now, out)
 
     def _route_component(self, now: float, out: ComponentOutput) -> None:
-        if isinstance(out, SysidChanged):
+        if type(out) is AttitudeSample:  # the 100 Hz stream first
+            self._core(now, out)
+        elif isinstance(out, SysidChanged):
             self.codec.sysid = out.sysid
             log.info("system id latched to the autopilot's: %d", out.sysid)
         elif isinstance(out, CoreRequest):
@@ -505,6 +509,8 @@ class PayloadProcess:
         self._route_core_outputs(now, self.core.step(now, event))
 
     def _route_core_outputs(self, now: float, outputs: list[OutputEvent]) -> None:
+        if not outputs:  # most steps (an attitude sample, a STATUS) give nothing
+            return
         # the board's frame first: the arm waits for it; the answers and texts can follow
         outputs.sort(key=_board_commands_first)
         if any(type(out) is RequestUpdate for out in outputs):

@@ -177,7 +177,8 @@ class _Axis:
 
     def commit(self) -> None:
         """Make the pending posterior the filter's."""
-        self.x0 = wrap_angle(self.n0) if self.wrap else self.n0
+        n0 = self.n0
+        self.x0 = (n0 + _PI) % _TWO_PI - _PI if self.wrap else n0  # wrap_angle, inline
         self.x1 = self.n1
         self.p00 = self.m00
         self.p01 = self.m01

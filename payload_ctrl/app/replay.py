@@ -484,10 +484,16 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     now = start
     last = start
     core, component = process.core, process.component
+    step, next_wakeup_s = process.step, core.next_wakeup_s
+    played = board if isinstance(board, BoardPlayer) else None
+    # as the live loop: it wakes for input, for timers, or after MAX_WAIT_S; the emulated board
+    # runs on its own time: poll it often
+    cap = MAX_WAIT_S if played is not None else STEP_S
+    isfinite = math.isfinite
     next_snapshot = -math.inf  # as the process's own: a snapshot every period from the first pass
     while True:
         mav.now = now
-        process.step(now)
+        step(now)
         if now >= next_snapshot:
             next_snapshot = now + SNAPSHOT_PERIOD_S
         for listener in listeners:
@@ -495,15 +501,12 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
         if progress is not None and mav.bytes_read >= next_progress:
             progress(mav.bytes_read, total)
             next_progress = mav.bytes_read + (1 << 20)
-        if isinstance(board, BoardPlayer):
-            nxt_input = min(mav.next_time, board.next_time)
-            cap = MAX_WAIT_S  # as the live loop: it wakes for input, for timers, or after this
-        else:
-            nxt_input = mav.next_time
-            cap = STEP_S  # the emulated board runs on its own time: poll it often
-        if math.isfinite(nxt_input):
+        nxt_input = mav.next_time
+        if played is not None:
+            nxt_input = min(nxt_input, played.next_time)
+        if isfinite(nxt_input):
             last = now
-            timers = min(core.next_wakeup_s(now), component.next_due_s, next_snapshot)
+            timers = min(next_wakeup_s(now), component.next_due_s, next_snapshot)
             if timers <= now:
                 timers = math.inf
             now = max(min(nxt_input, timers, now + cap), now + 1e-6)

@@ -100,6 +100,8 @@ class StatusFlags(IntFlag):
 _FLAG_BITS = 0x003F
 _FLAGS = tuple(StatusFlags(i) for i in range(_FLAG_BITS + 1))
 _MOVING = tuple((bool(i & 1), bool(i & 2), bool(i & 4)) for i in range(8))
+_MAGNET_REPORTS = {m.value: m for m in MagnetReport}
+"""``MagnetReport(v)`` without the enum's call (Python code) at every STATUS."""
 
 
 class DropReason(IntEnum):
@@ -322,6 +324,9 @@ class StatusReport:
         seq, boot, flags, magnet, moving, volt, rx = v[:7]
         if moving > 0b111 or flags & ~_FLAG_BITS:
             raise ValueError("undefined moving or flag bits")
+        magnet_report = _MAGNET_REPORTS.get(magnet)
+        if magnet_report is None:
+            raise ValueError(f"{magnet} is not a valid MagnetReport")
         m = _MOVING[moving]
         s = v[7:]
         servos = (
@@ -333,7 +338,7 @@ class StatusReport:
             seq,
             boot,
             _FLAGS[flags],
-            MagnetReport(magnet),
+            magnet_report,
             m,
             volt,
             rx,

@@ -111,6 +111,9 @@ def main() -> None:
     # the rate: replay and mavutil of the short flight alternated, so both see the same load
     # (the shared machine's speed drifts by 2x within minutes); the median of the ratios
     ratios, rates, mav_rates = [], [], []
+    # mavutil's dialect module loads at the first connection: start-up, as the replay's imports
+    # are (its child imports before it times), so it is loaded before the rounds
+    mavutil.mavlink_connection(str(short.with_suffix(".tlog"))).close()
     for _ in range(args.rounds):
         s = replay_in_child(short)
         n_mav, t_mav = mavutil_rate(short.with_suffix(".tlog"))

@@ -7,12 +7,16 @@ OBJCOPY := $(CROSS)objcopy
 SIZE := $(CROSS)size
 BAUD ?= 115200
 BUILD ?= build
+# INFO's build id: the first 32 bits of the commit built from (0 outside a git checkout)
+GIT_ID := $(shell git rev-parse HEAD 2>/dev/null | cut -c1-8)
+BUILD_ID := $(if $(GIT_ID),0x$(GIT_ID)u,0u)
 
 CORE := core/proto.c core/dxl.c core/record.c core/board.c core/config.c
 PORT := port/main.c port/startup.c port/libc.c
 CFLAGS := -mcpu=cortex-m0 -mthumb -std=c11 -Os -g -ffreestanding -fno-tree-loop-distribute-patterns \
 	-ffunction-sections -fdata-sections -Wall -Wextra -Wpedantic -Wconversion -Werror \
-	-Icore -Iport -Iport/include -DCOMPANION_BAUD=$(BAUD)u
+	-Icore -Iport -Iport/include -DCOMPANION_BAUD=$(BAUD)u \
+	-DFIRMWARE_BUILD_ID=$(BUILD_ID)
 LDFLAGS := -nostdlib -Tport/stm32f042k6.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/firmware.map
 
 .PHONY: all clean size

@@ -402,12 +402,14 @@ class Ax12:
             _signed11(self._velocity_ticks_s * TICK_DEG / 6.0 / SPEED_UNIT_RPM),
             2,
         )
+        # the servo gives at most its Torque Limit: a blocked horn reads that, not full scale
+        most = self.available_torque() * 1023.0
         if self.stalled and torque:
-            load_pm = math.copysign(1023.0, delta) if delta else 1023.0
+            load_pm = math.copysign(most, delta) if delta else most
         elif torque:
             # the servo's output torque holds the load; moving adds the gear train's friction
             friction = math.copysign(70.0, delta) if still_moving and delta else 0.0
-            load_pm = -self.external_load * 1023.0 + friction
+            load_pm = max(-most, min(most, -self.external_load * 1023.0 + friction))
         else:
             load_pm = 0.0
         self._set(Addr.PRESENT_LOAD, _signed11(load_pm), 2)

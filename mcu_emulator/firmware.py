@@ -3,10 +3,12 @@
 The emulator runs the C core (``mcu_emulator.native``); this model of it is kept so that a
 differential test can hold the two to the same bytes out for the same inputs. Change both together.
 
-Boot: count the boot in flash, set the magnet PWM to neutral, set each servo's speed limit, angle
-limits and torque, and park. Main loop: decode received frames; re-check the travel limits
-(refuse, do not move); drive the servos with SYNC_WRITE; set the magnet PWM; poll the servos;
-report STATUS periodically and after every command. The firmware reaches the servos only through
+Boot: count the boot in flash, set the magnet PWM to neutral, read each servo's model and firmware,
+set its angle limits, speed and torque limits and torque, and park. Main loop: decode received
+frames; re-check the travel limits (refuse, do not move); drive the servos with SYNC_WRITE; set the
+magnet PWM; poll the servos; report STATUS periodically and after every command, INFO when asked;
+while a servo does not answer, PING one id it does not drive every fourth poll (a servo set up
+with a wrong id answers). The firmware reaches the servos only through
 Dynamixel Protocol 1.0 bytes on its ``BusPort`` and the magnet only through its PWM pulse width.
 
 The magnet record: the firmware cannot sense the magnet, so it keeps in flash the last state it
@@ -31,11 +33,16 @@ from mcu_emulator.flash import Flash, Record
 from payload_ctrl.board.convert import board_limits, joint_tick, speed_units
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
+    FULL_TORQUE,
     NO_POSITION,
     NO_SEQ,
+    NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
     DropReason,
+    InfoReport,
+    InfoRequest,
+    LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
@@ -46,6 +53,7 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Rejected,
+    ServoInfo,
     ServoReport,
     StatusFlags,
     StatusReport,
@@ -63,8 +71,14 @@ TX_BUFFER_BYTES = 512
 """The core's output buffer; a frame that does not fit is dropped (``tx_overflow``)."""
 _POLL_FIRST = Addr.PRESENT_POSITION
 _POLL_LEN = Addr.MOVING - Addr.PRESENT_POSITION + 1
-_SETUP_FIRST = Addr.CW_ANGLE_LIMIT
-_SETUP_LEN = Addr.STATUS_RETURN_LEVEL - Addr.CW_ANGLE_LIMIT + 1
+_SETUP_FIRST = Addr.MODEL_NUMBER
+_SETUP_LEN = Addr.STATUS_RETURN_LEVEL - Addr.MODEL_NUMBER + 1
+_SCAN_IDS = 254
+"""Dynamixel ids 0..253 (0xFE is the broadcast id)."""
+_SCAN_EVERY = 4
+"""Polls between two scan PINGs (3.5 ms of bus every 80 ms)."""
+FIRMWARE_VERSION = (1, 1, 0)
+"""The firmware's version (firmware/core/version.h), reported in INFO."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +115,8 @@ class FirmwareConfig:
         A stopped servo this close to its goal (ticks) has arrived.
     watchdog_s:
         The watchdog is kicked only while the servo poll ran within this (s).
+    build_id:
+        Reported in INFO: the first 32 bits of the git commit built from (0 = unknown).
     """
 
     servo_ids: Ticks3
@@ -120,6 +136,7 @@ class FirmwareConfig:
     bus_timeout_s: float = 0.003
     arrive_ticks: int = 8
     watchdog_s: float = 0.25
+    build_id: int = 0
 
     @classmethod
     def for_arm(cls, arm: ArmModel | None = None, status_hz: float = 20.0) -> FirmwareConfig:
@@ -157,6 +174,14 @@ class ServoState:
     temperature_c: int = 0
     voltage_dv: int = 0
     moving: bool = False
+    model: int = 0
+    """Model Number read at set-up (0 = never)."""
+    firmware: int = 0
+    """Firmware Version read at set-up (0 = never)."""
+    torque_limit: int = FULL_TORQUE
+    """The Torque Limit the board writes (LIMIT)."""
+    speed_cap: int = 0
+    """The fastest the board drives it, units (LIMIT; the speed limit from boot)."""
 
 
 @dataclass(slots=True)
@@ -210,6 +235,13 @@ class Firmware:
     _rx: bytearray = field(default_factory=bytearray)
     _tx: bytearray = field(default_factory=bytearray)
     _booted: bool = False
+    stray_id: int = NO_SERVO_ID
+    _scan_next: int = 0
+    _scan_wait: int = 0
+
+    def __post_init__(self) -> None:
+        for s, lim in zip(self.servos, self.config.speed_limit_units, strict=True):
+            s.speed_cap = lim
 
     # ------------------------------------------------------------ boot
 
@@ -288,13 +320,18 @@ class Firmware:
             self._rejected(item)
         elif isinstance(item, Ping):
             self._send_status()
+        elif isinstance(item, InfoRequest):
+            self._send_info()
         elif (
-            isinstance(item, (ArmCommand, ParkCommand, MagnetCommand)) and item.seq == self.last_seq
+            isinstance(item, (ArmCommand, ParkCommand, MagnetCommand, LimitCommand))
+            and item.seq == self.last_seq
         ):  # a re-send of the command taken: answer, change nothing
             self.counters.resent += 1
             self._send_status()
         elif isinstance(item, ArmCommand):
             self._arm_command(item, now)
+        elif isinstance(item, LimitCommand):
+            self._limit_command(item, now)
         elif isinstance(item, ParkCommand):
             self._park(now)
             self._pending_magnet = MagnetOp.KEEP
@@ -327,13 +364,38 @@ class Firmware:
                 self.flags |= StatusFlags.LIMIT_REFUSED
                 self._refuse(cmd.seq, RefusalReason.OUTSIDE_LIMITS, i + 1)
                 return
-        limits = self.config.speed_limit_units
+        limits = [s.speed_cap for s in self.servos]
         speeds = tuple(
             lim if v == 0 else min(v, lim) for v, lim in zip(cmd.speed_units, limits, strict=True)
         )
         self._drive(cmd.goal_ticks, speeds, now)
         self._pending_magnet = cmd.magnet
         self._magnet_on_arrival(now)
+        self._taken(cmd.seq)
+
+    def _limit_command(self, cmd: LimitCommand, now: float) -> None:
+        """Torque and speed caps; nothing moves. Refused BUSY during the boot park and while a
+        servo reports errors (writing Torque Limit would end its error shutdown)."""
+        if self.flags & StatusFlags.PARKING:
+            self._refuse(cmd.seq, RefusalReason.BUSY)
+            return
+        for k, s in enumerate(self.servos):
+            if s.error:
+                self._refuse(cmd.seq, RefusalReason.BUSY, k + 1)
+                return
+        rows = []
+        for s, ident, torque, speed, lim in zip(
+            self.servos,
+            self.config.servo_ids,
+            cmd.torque_limits,
+            cmd.speed_limits,
+            self.config.speed_limit_units,
+            strict=True,
+        ):
+            s.torque_limit = torque or FULL_TORQUE
+            s.speed_cap = lim if speed == 0 else min(speed, lim)
+            rows.append((ident, s.torque_limit.to_bytes(2, "little")))
+        self.bus.transfer(encode_sync_write(Addr.TORQUE_LIMIT, rows), now)
         self._taken(cmd.seq)
 
     def _taken(self, seq: int) -> None:
@@ -351,6 +413,19 @@ class Firmware:
             self.counters.tx_overflow += 1
             return
         self._tx += frame
+
+    def _send_info(self) -> None:
+        servos = tuple(
+            ServoInfo(ident, s.model, s.firmware, s.torque_limit, s.speed_cap)
+            for ident, s in zip(self.config.servo_ids, self.servos, strict=True)
+        )
+        info = InfoReport(
+            FIRMWARE_VERSION,
+            self.config.build_id,
+            self.stray_id,
+            (servos[0], servos[1], servos[2]),
+        )
+        self._emit(encode(info))
 
     def _send_status(self) -> None:
         s = self.servos
@@ -444,7 +519,7 @@ class Firmware:
     # ------------------------------------------------------------ servos
 
     def _park(self, now: float) -> None:
-        self._drive(self.config.park_ticks, self.config.speed_limit_units, now)
+        self._drive(self.config.park_ticks, tuple(s.speed_cap for s in self.servos), now)
 
     def _drive(self, goals: Ticks3, speeds: tuple[int, ...], now: float) -> None:
         self._goals = goals
@@ -458,13 +533,14 @@ class Firmware:
         self._next_poll = self._t + micros(self.config.poll_period_s)
 
     def _request(
-        self, ident: int, instruction: int, params: bytes, now: float
+        self, ident: int, instruction: int, params: bytes, now: float, retries: int | None = None
     ) -> tuple[int, bytes] | None:
-        """One instruction to one servo, re-sent up to ``bus_retries`` times while no good answer
-        comes: its status packet's (error bits, params), or None."""
+        """One instruction to one servo, re-sent up to ``retries`` times (default
+        ``bus_retries``) while no good answer comes: its status packet's (error bits, params), or
+        None."""
         packet_bytes = encode_packet(ident, instruction, params)
         expect = 6 + (params[1] if instruction == Instruction.READ else 0)
-        for _ in range(self.config.bus_retries + 1):
+        for _ in range(self.config.bus_retries + 1 if retries is None else retries + 1):
             answer = self.bus.transfer(packet_bytes, now, expect, self.config.bus_timeout_s)
             answer = answer[:64]  # the core's receive buffer
             for packet in PacketDecoder().feed(answer):
@@ -473,9 +549,10 @@ class Firmware:
         return None
 
     def _configure(self, index: int, now: float) -> bool:
-        """Status return level 2, angle limits (only when they differ: EEPROM), speed limit and
-        torque for one servo."""
+        """Model and firmware read, status return level 2, angle limits (only when they differ:
+        EEPROM), speed and torque limits and torque on for one servo."""
         ident = self.config.servo_ids[index]
+        s = self.servos[index]
         lo, hi = self.config.limits_ticks[index]
         setup = self._request(ident, Instruction.READ, bytes((_SETUP_FIRST, _SETUP_LEN)), now)
         if setup is None or len(setup[1]) != _SETUP_LEN:
@@ -483,15 +560,38 @@ class Firmware:
         if setup[1][Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
             # without it the servo never answers a WRITE
             self._request(ident, Instruction.WRITE, bytes((Addr.STATUS_RETURN_LEVEL, 2)), now)
+        table = setup[1]
+        s.model = table[Addr.MODEL_NUMBER] | table[Addr.MODEL_NUMBER + 1] << 8
+        s.firmware = table[Addr.FIRMWARE_VERSION]
         wanted = lo.to_bytes(2, "little") + hi.to_bytes(2, "little")
-        if setup[1][:4] != wanted:
+        at = Addr.CW_ANGLE_LIMIT - _SETUP_FIRST
+        if table[at : at + 4] != wanted:
             self._request(ident, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,)) + wanted, now)
-        speed = self.config.speed_limit_units[index].to_bytes(2, "little")
-        ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + speed, now)
+        # Moving Speed and Torque Limit, RAM at 32..35
+        caps = s.speed_cap.to_bytes(2, "little") + s.torque_limit.to_bytes(2, "little")
+        ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + caps, now)
         torque = self._request(ident, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE, 1)), now)
         return ok is not None and torque is not None
 
+    def _scan(self, now: float) -> None:
+        """The bus scan while a servo does not answer: every ``_SCAN_EVERY`` polls, PING the next
+        id the board does not drive, once; an answer is a servo set up with a wrong id."""
+        self._scan_wait += 1
+        if self._scan_wait < _SCAN_EVERY:
+            return
+        self._scan_wait = 0
+        own = self.config.servo_ids
+        ident = self._scan_next
+        while ident in own:
+            ident = (ident + 1) % _SCAN_IDS
+        self._scan_next = (ident + 1) % _SCAN_IDS
+        if self._request(ident, Instruction.PING, b"", now, retries=0) is not None:
+            self.stray_id = ident
+        elif self.stray_id == ident:
+            self.stray_id = NO_SERVO_ID
+
     def _poll(self, now: float) -> None:
+        missing = False
         for i, ident in enumerate(self.config.servo_ids):
             s = self.servos[i]
             if not s.configured:
@@ -505,6 +605,7 @@ class Firmware:
                 s.position = NO_POSITION
                 s.moving = False
                 s.error = 0
+                missing = True
                 continue
             error, data = answer
             raw_load = data[4] | data[5] << 8
@@ -515,6 +616,10 @@ class Firmware:
             s.temperature_c = data[7]
             s.moving = bool(data[10])
             s.error = error
+        if missing:
+            self._scan(now)
+        else:
+            self.stray_id = NO_SERVO_ID
 
 
 def micros(seconds: float) -> int:

@@ -96,6 +96,7 @@ class Config(ctypes.Structure):
         ("epm_off_settle_us", ctypes.c_uint32),
         ("bus_timeout_us", ctypes.c_uint32),
         ("watchdog_us", ctypes.c_uint32),
+        ("build_id", ctypes.c_uint32),
     ]
 
     @classmethod
@@ -130,6 +131,7 @@ class Config(ctypes.Structure):
             us(c.epm_off_settle_s),
             us(c.bus_timeout_s),
             us(c.watchdog_s),
+            c.build_id,
         )
 
 

@@ -4,11 +4,14 @@
 #include <string.h>
 
 #include "dxl.h"
+#include "version.h"
 
 #define POLL_FIRST DXL_PRESENT_POSITION
 #define POLL_LEN (DXL_MOVING - DXL_PRESENT_POSITION + 1) /* 11: position .. moving */
-#define SETUP_FIRST DXL_CW_ANGLE_LIMIT
-#define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_CW_ANGLE_LIMIT + 1) /* 11: limits .. SRL */
+#define SETUP_FIRST DXL_MODEL_NUMBER
+#define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_MODEL_NUMBER + 1) /* 17: model .. SRL */
+#define SCAN_IDS 254u /* Dynamixel ids 0..253 (0xFE is the broadcast id) */
+#define SCAN_EVERY 4u /* polls between two scan PINGs: 3.5 ms of bus every 80 ms */
 
 /* (int32_t)(now - t) >= 0: `t` has come, on a wrapping clock */
 static int due(uint32_t now, uint32_t t) { return (int32_t)(now - t) >= 0; }
@@ -59,6 +62,27 @@ static void refuse(board_t *b, uint16_t seq, uint8_t reason, uint8_t detail)
     emit(b, frame, proto_encode_refusal(seq, reason, detail, frame));
 }
 
+static void send_info(board_t *b)
+{
+    proto_info_t s;
+    uint8_t frame[PROTO_INFO_FRAME];
+    memset(&s, 0, sizeof s);
+    s.version[0] = FIRMWARE_VERSION_MAJOR;
+    s.version[1] = FIRMWARE_VERSION_MINOR;
+    s.version[2] = FIRMWARE_VERSION_PATCH;
+    s.stray_id = b->stray_id;
+    s.build_id = b->cfg.build_id;
+    for (int k = 0; k < 3; k++) {
+        const board_servo_t *v = &b->servo[k];
+        s.servo[k].id = b->cfg.servo_id[k];
+        s.servo[k].firmware = v->firmware;
+        s.servo[k].model = v->model;
+        s.servo[k].torque_limit = v->torque_limit;
+        s.servo[k].speed_limit = v->speed_cap;
+    }
+    emit(b, frame, proto_encode_info(&s, frame));
+}
+
 static void send_status(board_t *b)
 {
     proto_status_t s;
@@ -106,10 +130,12 @@ static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, 
                        b->cfg.bus_retries, b->cfg.bus_timeout_us, ans);
 }
 
-/* Status return level 2, angle limits (EEPROM: only when they differ), speed limit, torque. */
+/* Model and firmware read, status return level 2, angle limits (EEPROM: only when they differ),
+ * speed and torque limits, torque on. */
 static int configure(board_t *b, uint8_t k)
 {
     dxl_answer_t ans;
+    board_servo_t *s = &b->servo[k];
     uint8_t p[5];
     p[0] = SETUP_FIRST;
     p[1] = SETUP_LEN;
@@ -124,19 +150,45 @@ static int configure(board_t *b, uint8_t k)
     p[0] = DXL_CW_ANGLE_LIMIT;
     put16(p + 1, b->cfg.limit_lo[k]);
     put16(p + 3, b->cfg.limit_hi[k]);
-    if (memcmp(ans.params, p + 1, 4) != 0) {
+    s->model = (uint16_t)(ans.params[0] | (ans.params[1] << 8));
+    s->firmware = ans.params[DXL_FIRMWARE_VERSION];
+    if (memcmp(ans.params + (DXL_CW_ANGLE_LIMIT - SETUP_FIRST), p + 1, 4) != 0) {
         (void)request(b, k, DXL_WRITE, p, 5, 0, &ans);
     }
-    p[0] = DXL_MOVING_SPEED;
-    put16(p + 1, b->cfg.speed_limit[k]);
-    int ok = request(b, k, DXL_WRITE, p, 3, 0, &ans);
+    p[0] = DXL_MOVING_SPEED; /* Moving Speed and Torque Limit, RAM at 32..35 */
+    put16(p + 1, s->speed_cap);
+    put16(p + 3, s->torque_limit);
+    int ok = request(b, k, DXL_WRITE, p, 5, 0, &ans);
     p[0] = DXL_TORQUE_ENABLE;
     p[1] = 1;
     return request(b, k, DXL_WRITE, p, 2, 0, &ans) && ok;
 }
 
+/* The bus scan while a servo does not answer: every SCAN_EVERY polls, PING the next id the board
+ * does not drive (once, no retry: about 3.5 ms of bus; ids from 0 up, a sweep in about 20 s); an
+ * answer is a servo set up with a wrong id. */
+static void scan(board_t *b)
+{
+    if (++b->scan_wait < SCAN_EVERY) {
+        return;
+    }
+    b->scan_wait = 0;
+    uint8_t id = b->scan_next;
+    while (id == b->cfg.servo_id[0] || id == b->cfg.servo_id[1] || id == b->cfg.servo_id[2]) {
+        id = (uint8_t)((id + 1u) % SCAN_IDS);
+    }
+    b->scan_next = (uint8_t)((id + 1u) % SCAN_IDS);
+    dxl_answer_t ans;
+    if (dxl_request(&b->port, id, DXL_PING, NULL, 0, 0, 0, b->cfg.bus_timeout_us, &ans)) {
+        b->stray_id = id;
+    } else if (b->stray_id == id) {
+        b->stray_id = PROTO_NO_SERVO_ID;
+    }
+}
+
 static void poll(board_t *b)
 {
+    int missing = 0;
     b->polled_at = b->now;
     for (uint8_t k = 0; k < 3; k++) {
         board_servo_t *s = &b->servo[k];
@@ -154,6 +206,7 @@ static void poll(board_t *b)
             s->position = PROTO_NO_POSITION;
             s->moving = 0;
             s->error = 0;
+            missing = 1;
             continue;
         }
         const uint8_t *d = ans.params;
@@ -166,6 +219,11 @@ static void poll(board_t *b)
         s->temperature_c = d[7];
         s->moving = (uint8_t)(d[10] != 0);
         s->error = ans.error;
+    }
+    if (missing) {
+        scan(b);
+    } else {
+        b->stray_id = PROTO_NO_SERVO_ID;
     }
 }
 
@@ -189,7 +247,11 @@ static void drive(board_t *b, const uint16_t goals[3], const uint16_t speeds[3])
     b->next_poll = b->now + b->cfg.poll_period_us;
 }
 
-static void park(board_t *b) { drive(b, b->cfg.park, b->cfg.speed_limit); }
+static void park(board_t *b)
+{
+    uint16_t speeds[3] = {b->servo[0].speed_cap, b->servo[1].speed_cap, b->servo[2].speed_cap};
+    drive(b, b->cfg.park, speeds);
+}
 
 /* ---------------------------------------------------------------- magnet */
 
@@ -301,7 +363,7 @@ static void arm_command(board_t *b, const proto_command_t *c)
     }
     uint16_t speeds[3];
     for (int k = 0; k < 3; k++) {
-        uint16_t lim = b->cfg.speed_limit[k];
+        uint16_t lim = b->servo[k].speed_cap;
         speeds[k] = (c->speed[k] == 0 || c->speed[k] > lim) ? lim : c->speed[k];
     }
     drive(b, c->goal, speeds);
@@ -310,12 +372,43 @@ static void arm_command(board_t *b, const proto_command_t *c)
     taken(b, c->seq);
 }
 
+/* Torque and speed caps: nothing moves (the goals stay; a motion under way keeps its speed).
+ * Refused BUSY during the boot park, and while a servo reports errors (writing Torque Limit
+ * would end a servo's error shutdown and drive it again). */
+static void limit_command(board_t *b, const proto_command_t *c)
+{
+    if (b->flags & PROTO_PARKING) {
+        refuse(b, c->seq, PROTO_BUSY, 0);
+        return;
+    }
+    for (uint8_t k = 0; k < 3; k++) {
+        if (b->servo[k].error) {
+            refuse(b, c->seq, PROTO_BUSY, (uint8_t)(k + 1));
+            return;
+        }
+    }
+    uint8_t p[2 + 3 * 3];
+    p[0] = DXL_TORQUE_LIMIT;
+    p[1] = 2;
+    for (int k = 0; k < 3; k++) {
+        board_servo_t *s = &b->servo[k];
+        uint16_t lim = b->cfg.speed_limit[k];
+        s->torque_limit = c->torque[k] == 0 ? (uint16_t)PROTO_FULL_TORQUE : c->torque[k];
+        s->speed_cap = (c->speed[k] == 0 || c->speed[k] > lim) ? lim : c->speed[k];
+        uint8_t *row = p + 2 + 3 * k;
+        row[0] = b->cfg.servo_id[k];
+        put16(row + 1, s->torque_limit);
+    }
+    dxl_broadcast(&b->port, DXL_SYNC_WRITE, p, sizeof p);
+    taken(b, c->seq);
+}
+
 static void handle(void *ctx, const proto_command_t *c)
 {
     board_t *b = ctx;
     if (c->reason == PROTO_BAD_CHECKSUM) {
         /* bytes that do not even name a command are line noise: counted, not answered */
-        if (c->id >= PROTO_ARM_COMMAND && c->id <= PROTO_PING) {
+        if (c->id >= PROTO_ARM_COMMAND && c->id <= PROTO_LIMIT) {
             refuse(b, PROTO_NO_SEQ, PROTO_BAD_CHECKSUM, 0);
         }
         return;
@@ -328,6 +421,10 @@ static void handle(void *ctx, const proto_command_t *c)
         send_status(b);
         return;
     }
+    if (c->id == PROTO_INFO_REQUEST) {
+        send_info(b);
+        return;
+    }
     if (c->seq == b->last_seq) {
         /* a re-send of the command already taken: answer, change nothing */
         b->counters.resent++;
@@ -337,6 +434,9 @@ static void handle(void *ctx, const proto_command_t *c)
     switch (c->id) {
     case PROTO_ARM_COMMAND:
         arm_command(b, c);
+        break;
+    case PROTO_LIMIT:
+        limit_command(b, c);
         break;
     case PROTO_PARK:
         park(b);
@@ -364,8 +464,11 @@ void board_init(board_t *b, const board_config_t *cfg, const port_t *port, int b
     b->last_seq = PROTO_NO_SEQ;
     b->magnet = PROTO_MAG_UNKNOWN;
     b->magnet_target = PROTO_MAG_UNKNOWN;
+    b->stray_id = PROTO_NO_SERVO_ID;
     for (int k = 0; k < 3; k++) {
         b->servo[k].position = PROTO_NO_POSITION;
+        b->servo[k].torque_limit = PROTO_FULL_TORQUE;
+        b->servo[k].speed_cap = cfg->speed_limit[k];
     }
     proto_decoder_init(&b->rx);
 }

@@ -40,10 +40,15 @@ typedef struct {
     uint32_t epm_off_settle_us; /* from the pulse's start to reporting OFF */
     uint32_t bus_timeout_us;  /* a servo's answer must begin within this */
     uint32_t watchdog_us;     /* the main loop must poll within this, else no watchdog kick */
+    uint32_t build_id;        /* reported in INFO: the first 32 bits of the git commit, 0 = unknown */
 } board_config_t;
 
 typedef struct {
     uint8_t answered, configured, moving, error, temperature_c, voltage_dv;
+    uint8_t firmware;      /* the servo's Firmware Version, read at set-up (0 = never) */
+    uint16_t model;        /* its Model Number, read at set-up (0 = never) */
+    uint16_t torque_limit; /* the Torque Limit the board writes (LIMIT; 1023 = full) */
+    uint16_t speed_cap;    /* the fastest the board drives it (LIMIT; the speed limit at boot) */
     uint16_t position;
     int16_t load;
 } board_servo_t;
@@ -63,6 +68,7 @@ typedef struct {
     uint16_t last_seq, flags, goals[3];
     uint8_t magnet, magnet_target, pending_magnet;
     uint8_t booted, brownout, have_goals, changing, pulsing;
+    uint8_t stray_id, scan_next, scan_wait; /* the bus scan for a servo at an id not driven */
     uint32_t now, magnet_done_at, pulse_end_at, parking_until, next_status, next_poll, polled_at;
     uint16_t tx_len;
     uint8_t tx[BOARD_TX_BYTES];

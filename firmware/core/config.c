@@ -1,6 +1,8 @@
 /* The thesis arm's board configuration (config.h). */
 #include "config.h"
 
+#include "version.h"
+
 const board_config_t board_thesis_config = {
     .servo_id = {1, 2, 3},
     .bus_retries = 1,
@@ -20,4 +22,5 @@ const board_config_t board_thesis_config = {
     .epm_off_settle_us = 1500000, /* datasheet: OFF about 1.2 s */
     .bus_timeout_us = 3000,
     .watchdog_us = 250000,
+    .build_id = FIRMWARE_BUILD_ID,
 };

@@ -16,11 +16,14 @@
 
 /* AX-12A control table addresses used by the board. */
 enum dxl_addr {
+    DXL_MODEL_NUMBER = 0,
+    DXL_FIRMWARE_VERSION = 2,
     DXL_CW_ANGLE_LIMIT = 6,
     DXL_STATUS_RETURN_LEVEL = 16,
     DXL_TORQUE_ENABLE = 24,
     DXL_GOAL_POSITION = 30,
     DXL_MOVING_SPEED = 32,
+    DXL_TORQUE_LIMIT = 34,
     DXL_PRESENT_POSITION = 36,
     DXL_MOVING = 46,
 };

@@ -34,6 +34,8 @@ static size_t payload_size(uint8_t id)
     case PROTO_PARK: return 2;
     case PROTO_MAGNET: return 3;
     case PROTO_PING: return 0;
+    case PROTO_INFO_REQUEST: return 0;
+    case PROTO_LIMIT: return 14;
     default: return SIZE_MAX;
     }
 }
@@ -42,7 +44,9 @@ void proto_classify(uint8_t id, const uint8_t *payload, size_t n, proto_command_
 {
     memset(cmd, 0, sizeof *cmd);
     cmd->id = id;
-    int has_seq = (id == PROTO_ARM_COMMAND || id == PROTO_PARK || id == PROTO_MAGNET) && n >= 2;
+    int has_seq =
+        (id == PROTO_ARM_COMMAND || id == PROTO_PARK || id == PROTO_MAGNET || id == PROTO_LIMIT) &&
+        n >= 2;
     cmd->seq = has_seq ? get16(payload) : PROTO_NO_SEQ;
     size_t want = payload_size(id);
     if (want == SIZE_MAX) {
@@ -63,6 +67,13 @@ void proto_classify(uint8_t id, const uint8_t *payload, size_t n, proto_command_
         cmd->magnet = payload[14];
     } else if (id == PROTO_MAGNET) {
         cmd->magnet = payload[2];
+    } else if (id == PROTO_LIMIT) {
+        for (int k = 0; k < 3; k++) {
+            cmd->torque[k] = get16(payload + 2 + 2 * k);
+            cmd->speed[k] = get16(payload + 8 + 2 * k);
+            bad |= cmd->torque[k] > PROTO_FULL_TORQUE || cmd->speed[k] > PROTO_MAX_TICK;
+            bad |= cmd->torque[k] != 0 && cmd->torque[k] < PROTO_MIN_TORQUE;
+        }
     }
     bad |= cmd->magnet > PROTO_RELEASE;
     cmd->reason = bad ? PROTO_BAD_VALUE : PROTO_OK;
@@ -153,6 +164,26 @@ size_t proto_encode_status(const proto_status_t *s, uint8_t *out)
         q[5] = s->servo[k].temperature_c;
     }
     return proto_frame(PROTO_STATUS, p, sizeof p, out);
+}
+
+size_t proto_encode_info(const proto_info_t *s, uint8_t *out)
+{
+    uint8_t p[32];
+    p[0] = s->version[0];
+    p[1] = s->version[1];
+    p[2] = s->version[2];
+    p[3] = s->stray_id;
+    put16(p + 4, (uint16_t)s->build_id);
+    put16(p + 6, (uint16_t)(s->build_id >> 16));
+    for (int k = 0; k < 3; k++) {
+        uint8_t *q = p + 8 + 8 * k;
+        q[0] = s->servo[k].id;
+        q[1] = s->servo[k].firmware;
+        put16(q + 2, s->servo[k].model);
+        put16(q + 4, s->servo[k].torque_limit);
+        put16(q + 6, s->servo[k].speed_limit);
+    }
+    return proto_frame(PROTO_INFO, p, sizeof p, out);
 }
 
 size_t proto_encode_refusal(uint16_t seq, uint8_t reason, uint8_t detail, uint8_t *out)

@@ -18,14 +18,21 @@
 #define PROTO_MAX_TICK 1023u
 #define PROTO_STATUS_FRAME 32u
 #define PROTO_REFUSAL_FRAME 8u
+#define PROTO_INFO_FRAME 36u
+#define PROTO_FULL_TORQUE 1023u
+#define PROTO_MIN_TORQUE 205u /* 20 %: below it a servo may not hold the arm */
+#define PROTO_NO_SERVO_ID 0xFFu
 
 enum proto_id {
     PROTO_ARM_COMMAND = 0xA0,
     PROTO_PARK = 0xA1,
     PROTO_MAGNET = 0xA2,
     PROTO_PING = 0xA3,
+    PROTO_INFO_REQUEST = 0xA4,
+    PROTO_LIMIT = 0xA5,
     PROTO_STATUS = 0xB0,
     PROTO_REFUSAL = 0xB1,
+    PROTO_INFO = 0xB2,
 };
 
 enum proto_magnet_op { PROTO_KEEP = 0, PROTO_GRAB = 1, PROTO_RELEASE = 2 };
@@ -65,9 +72,10 @@ typedef struct {
     uint8_t reason;
     uint8_t id;
     uint16_t seq;
-    uint16_t goal[3];  /* ARM_COMMAND: ticks */
-    uint16_t speed[3]; /* ARM_COMMAND: AX-12A speed units, 0 = the board's limit */
-    uint8_t magnet;    /* ARM_COMMAND, MAGNET: enum proto_magnet_op */
+    uint16_t goal[3];   /* ARM_COMMAND: ticks */
+    uint16_t speed[3];  /* ARM_COMMAND, LIMIT: AX-12A speed units, 0 = the board's limit */
+    uint8_t magnet;     /* ARM_COMMAND, MAGNET: enum proto_magnet_op */
+    uint16_t torque[3]; /* LIMIT: Torque Limit 0..1023, 0 = full torque */
 } proto_command_t;
 
 typedef void (*proto_sink_fn)(void *ctx, const proto_command_t *cmd);
@@ -95,6 +103,21 @@ typedef struct {
     proto_servo_t servo[3];
 } proto_status_t;
 
+typedef struct {
+    uint8_t id;            /* the Dynamixel id the board drives */
+    uint8_t firmware;      /* the servo's Firmware Version, 0 = not read */
+    uint16_t model;        /* the servo's Model Number (12 = AX-12A), 0 = not read */
+    uint16_t torque_limit; /* as last written, 0..1023 */
+    uint16_t speed_limit;  /* the board's cap now, AX-12A speed units */
+} proto_servo_info_t;
+
+typedef struct {
+    uint8_t version[3]; /* major, minor, patch */
+    uint8_t stray_id;   /* an id outside the board's own that answered a PING, or PROTO_NO_SERVO_ID */
+    uint32_t build_id;
+    proto_servo_info_t servo[3];
+} proto_info_t;
+
 /* The low 8 bits of the sum of n bytes. */
 uint8_t proto_checksum(const uint8_t *data, size_t n);
 
@@ -116,6 +139,9 @@ size_t proto_frame(uint8_t id, const uint8_t *payload, size_t n, uint8_t *out);
 
 /* A STATUS frame (PROTO_STATUS_FRAME bytes) into out; returns its length. */
 size_t proto_encode_status(const proto_status_t *s, uint8_t *out);
+
+/* An INFO frame (PROTO_INFO_FRAME bytes) into out; returns its length. */
+size_t proto_encode_info(const proto_info_t *s, uint8_t *out);
 
 /* A REFUSAL frame (PROTO_REFUSAL_FRAME bytes) into out; returns its length. */
 size_t proto_encode_refusal(uint16_t seq, uint8_t reason, uint8_t detail, uint8_t *out);

@@ -12,15 +12,21 @@ import math
 from payload_ctrl.board.protocol import (
     MAX_SEQ,
     NO_POSITION,
+    NO_SERVO_ID,
     ArmCommand,
+    InfoReport,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
+    MsgId,
+    RefusalReason,
     RefusalReport,
+    Report,
     StatusReport,
 )
 from payload_ctrl.core.events import (
     BoardCommandOut,
+    BoardIdentity,
     BoardRefusal,
     BoardStatus,
     MagnetAction,
@@ -161,8 +167,34 @@ def refusal_event(report: RefusalReport) -> BoardRefusal:
     return BoardRefusal(seq=report.seq, reason=int(report.reason))
 
 
-def report_event(report: StatusReport | RefusalReport, arm: ArmModel) -> BoardStatus | BoardRefusal:
-    """The core event for any board-to-companion frame."""
+def identity_event(report: InfoReport) -> BoardIdentity:
+    """The core's BoardIdentity for an INFO frame."""
+    s = report.servos
+    return BoardIdentity(
+        firmware=report.version,
+        build_id=report.build_id,
+        servo_ids=(s[0].servo_id, s[1].servo_id, s[2].servo_id),
+        servo_models=(s[0].model, s[1].model, s[2].model),
+        stray_id=None if report.stray_id == NO_SERVO_ID else report.stray_id,
+    )
+
+
+def info_unknown(report: RefusalReport) -> bool:
+    """Whether a REFUSAL is a firmware older than 1.1.0 refusing INFO_REQUEST (it has no INFO)."""
+    return report.reason == RefusalReason.UNKNOWN_ID and report.detail == MsgId.INFO_REQUEST
+
+
+NO_IDENTITY = BoardIdentity(firmware=None)
+"""A board whose firmware reports no identity."""
+
+
+def report_event(report: Report, arm: ArmModel) -> BoardStatus | BoardRefusal | BoardIdentity:
+    """The core event for any board-to-companion frame (an older firmware's refusal of
+    INFO_REQUEST is the identity it cannot report)."""
     if isinstance(report, StatusReport):
         return status_event(report, arm)
+    if isinstance(report, InfoReport):
+        return identity_event(report)
+    if info_unknown(report):
+        return NO_IDENTITY
     return refusal_event(report)

@@ -17,14 +17,14 @@ import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
-from typing import ClassVar
+from typing import ClassVar, Self
 
 from payload_ctrl.errors import InvalidInputError
 
 START_BYTE = 0x62
 """ASCII ``'b'``: every BaCa frame starts with it."""
 MAX_SIZE = 64
-"""Largest ``size`` byte this protocol accepts (our longest frame has 29); a larger one is taken
+"""Largest ``size`` byte this protocol accepts (our longest frame has 33); a larger one is taken
 for garbage, so a stray ``'b'`` never makes the decoder wait for up to 255 bytes."""
 NO_SEQ = 0xFFFF
 """Sequence number of a refusal whose frame could not be read (bad checksum); never sent as a
@@ -33,6 +33,13 @@ MAX_SEQ = 0xFFFE
 NO_POSITION = 0xFFFF
 """Servo position of a status report when that servo did not answer."""
 SERVOS = 3
+FULL_TORQUE = 1023
+"""AX-12A Torque Limit of a servo at its full torque (the power-on value with Max Torque 1023)."""
+MIN_TORQUE_LIMIT = 205
+"""The lowest torque limit LIMIT takes (20 % of the maximum torque): below it a servo may not hold
+the arm's own weight, so a limit could let the arm fall."""
+NO_SERVO_ID = 0xFF
+"""INFO ``stray_id`` when the board's bus scan found no servo at an id it does not drive."""
 
 
 class MsgId(IntEnum):
@@ -42,8 +49,11 @@ class MsgId(IntEnum):
     PARK = 0xA1
     MAGNET = 0xA2
     PING = 0xA3
+    INFO_REQUEST = 0xA4
+    LIMIT = 0xA5
     STATUS = 0xB0
     REFUSAL = 0xB1
+    INFO = 0xB2
 
 
 class MagnetOp(IntEnum):
@@ -138,6 +148,17 @@ def _triple(v: tuple[int, int, int], what: str, hi: int) -> None:
     raise InvalidInputError(f"{what} = {v!r}: need a tuple of three integers in 0..{hi}")
 
 
+def _torque_limits(v: tuple[int, int, int]) -> None:
+    """Raise unless each of ``v`` is 0 (full torque) or MIN_TORQUE_LIMIT..FULL_TORQUE."""
+    _triple(v, "torque_limits", FULL_TORQUE)
+    low = [t for t in v if 0 < t < MIN_TORQUE_LIMIT]
+    if low:
+        raise InvalidInputError(
+            f"torque_limits = {v!r}: {low[0]} is below {MIN_TORQUE_LIMIT} (20 % of the maximum"
+            " torque, where a servo may no longer hold the arm); 0 = full torque"
+        )
+
+
 # ---------------------------------------------------------------- companion -> board
 
 
@@ -222,20 +243,69 @@ class MagnetCommand:
         return cls(seq, MagnetOp(action))
 
 
-@dataclass(frozen=True, slots=True)
-class Ping:
-    """Ask for a status report now (id 0xA3, no payload)."""
+class _Request:
+    """A request without a payload: the board answers it at once and changes nothing."""
 
-    MSG_ID: ClassVar[MsgId] = MsgId.PING
+    __slots__ = ()
     STRUCT: ClassVar[struct.Struct] = struct.Struct("<")
 
     def payload(self) -> bytes:
         return b""
 
     @classmethod
-    def from_payload(cls, data: bytes) -> Ping:
+    def from_payload(cls, data: bytes) -> Self:
         cls.STRUCT.unpack(data)
         return cls()
+
+
+@dataclass(frozen=True, slots=True)
+class Ping(_Request):
+    """Ask for a status report now (id 0xA3, no payload)."""
+
+    MSG_ID: ClassVar[MsgId] = MsgId.PING
+
+
+@dataclass(frozen=True, slots=True)
+class InfoRequest(_Request):
+    """Ask for the board's identity now (id 0xA4, no payload): answered with an INFO frame."""
+
+    MSG_ID: ClassVar[MsgId] = MsgId.INFO_REQUEST
+
+
+@dataclass(frozen=True, slots=True)
+class LimitCommand:
+    """Cap the servos' torque and speed (id 0xA5, 14 payload bytes); moves nothing.
+
+    Attributes
+    ----------
+    seq:
+        Sequence number, 0..0xFFFE (taken like any command: STATUS ``last_seq``, re-sends).
+    torque_limits:
+        AX-12A Torque Limit (RAM) per servo, 0..1023 of the maximum torque; 0 = full torque;
+        1..204 are refused (below 20 % a servo may not hold the arm).
+    speed_limits:
+        Speed cap per servo, AX-12A units (0.111 RPM); 0 = the board's own speed limit. Every
+        later ARM_COMMAND and PARK runs at most this fast; a motion under way keeps its speed.
+    """
+
+    seq: int
+    torque_limits: tuple[int, int, int]
+    speed_limits: tuple[int, int, int]
+    MSG_ID: ClassVar[MsgId] = MsgId.LIMIT
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HHHHHHH")
+
+    def __post_init__(self) -> None:
+        _seq(self.seq)
+        _torque_limits(self.torque_limits)
+        _triple(self.speed_limits, "speed_limits", 1023)
+
+    def payload(self) -> bytes:
+        return self.STRUCT.pack(self.seq, *self.torque_limits, *self.speed_limits)
+
+    @classmethod
+    def from_payload(cls, data: bytes) -> LimitCommand:
+        seq, t1, t2, t3, s1, s2, s3 = cls.STRUCT.unpack(data)
+        return cls(seq, (t1, t2, t3), (s1, s2, s3))
 
 
 # ---------------------------------------------------------------- board -> companion
@@ -364,20 +434,108 @@ class RefusalReport:
         return cls(seq, RefusalReason(reason), detail)
 
 
-Command = ArmCommand | ParkCommand | MagnetCommand | Ping
+@dataclass(frozen=True, slots=True)
+class ServoInfo:
+    """One servo in an INFO frame.
+
+    Attributes
+    ----------
+    servo_id:
+        The Dynamixel id the board drives for this joint (compiled into its firmware).
+    model:
+        The servo's Model Number (control table address 0; 12 = AX-12A), as read when the board
+        last set the servo up; 0 when it has not answered since the board's boot.
+    firmware:
+        The servo's own Firmware Version (address 2); 0 when not read.
+    torque_limit:
+        The Torque Limit the board last wrote (0..1023; 1023 = full torque).
+    speed_limit:
+        The board's speed cap for this servo now, AX-12A units (0.111 RPM).
+    """
+
+    servo_id: int
+    model: int
+    firmware: int
+    torque_limit: int
+    speed_limit: int
+
+
+@dataclass(frozen=True, slots=True)
+class InfoReport:
+    """The board's identity (id 0xB2, 32 payload bytes), the answer to INFO_REQUEST.
+
+    Attributes
+    ----------
+    version:
+        The board firmware's version (major, minor, patch).
+    build_id:
+        The build's id: the first 32 bits of the git commit it was built from (0 = unknown).
+    stray_id:
+        A Dynamixel id the board does not drive at which a servo answered its bus scan (the scan
+        runs while a servo does not answer: a servo set up with the wrong id); NO_SERVO_ID = none.
+    servos:
+        Servo 1..3.
+    """
+
+    version: tuple[int, int, int]
+    build_id: int
+    stray_id: int
+    servos: tuple[ServoInfo, ServoInfo, ServoInfo]
+    MSG_ID: ClassVar[MsgId] = MsgId.INFO
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<BBBBI" + "BBHHH" * SERVOS)
+
+    def payload(self) -> bytes:
+        fields: list[int] = []
+        for s in self.servos:
+            fields += (s.servo_id, s.firmware, s.model, s.torque_limit, s.speed_limit)
+        return self.STRUCT.pack(*self.version, self.stray_id, self.build_id, *fields)
+
+    @classmethod
+    def from_payload(cls, data: bytes) -> InfoReport:
+        v = cls.STRUCT.unpack(data)
+        major, minor, patch, stray, build = v[:5]
+        s = v[5:]
+        servos = tuple(
+            ServoInfo(s[k], s[k + 2], s[k + 1], s[k + 3], s[k + 4]) for k in range(0, 15, 5)
+        )
+        if any(x.torque_limit > FULL_TORQUE or x.speed_limit > 1023 for x in servos):
+            raise ValueError("torque or speed limit above 1023")
+        return cls((major, minor, patch), build, stray, (servos[0], servos[1], servos[2]))
+
+
+Command = ArmCommand | ParkCommand | MagnetCommand | Ping | InfoRequest | LimitCommand
 """Companion -> board."""
-Report = StatusReport | RefusalReport
+Report = StatusReport | RefusalReport | InfoReport
 """Board -> companion."""
 Message = Command | Report
 
 MESSAGE_TYPES: dict[int, type[Message]] = {
     cls.MSG_ID: cls
-    for cls in (ArmCommand, ParkCommand, MagnetCommand, Ping, StatusReport, RefusalReport)
+    for cls in (
+        ArmCommand,
+        ParkCommand,
+        MagnetCommand,
+        Ping,
+        InfoRequest,
+        LimitCommand,
+        StatusReport,
+        RefusalReport,
+        InfoReport,
+    )
 }
-COMMAND_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET, MsgId.PING})
-_SEQ_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET})
+COMMAND_IDS = frozenset(
+    {
+        MsgId.ARM_COMMAND,
+        MsgId.PARK,
+        MsgId.MAGNET,
+        MsgId.PING,
+        MsgId.INFO_REQUEST,
+        MsgId.LIMIT,
+    }
+)
+_SEQ_IDS = frozenset({MsgId.ARM_COMMAND, MsgId.PARK, MsgId.MAGNET, MsgId.LIMIT})
 """Commands whose first two payload bytes are their sequence number."""
-REPORT_IDS = frozenset({MsgId.STATUS, MsgId.REFUSAL})
+REPORT_IDS = frozenset({MsgId.STATUS, MsgId.REFUSAL, MsgId.INFO})
 
 
 def checksum(data: bytes | bytearray | memoryview) -> int:

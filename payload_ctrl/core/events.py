@@ -215,6 +215,23 @@ class BoardStatus:
 
 
 @dataclass(frozen=True, slots=True)
+class BoardIdentity:
+    """What the board says it is (its INFO frame), once per connection.
+
+    ``firmware`` is (major, minor, patch), or None for a firmware that reports no identity (older
+    than 1.1.0: it refused the request); then the other fields are empty. ``servo_models`` are
+    the servos' Model Numbers (12 = AX-12A; 0 = not read yet), ``stray_id`` a Dynamixel id the
+    board does not drive at which a servo answered its bus scan (a servo with a wrong id).
+    """
+
+    firmware: tuple[int, int, int] | None
+    build_id: int = 0
+    servo_ids: tuple[int, int, int] = (0, 0, 0)
+    servo_models: tuple[int, int, int] = (0, 0, 0)
+    stray_id: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class BoardRefusal:
     """The board refused command ``seq`` for ``reason`` (a board-protocol reason code)."""
 
@@ -238,6 +255,7 @@ InputEvent = (
     | ControlRequest
     | BoardStatus
     | BoardRefusal
+    | BoardIdentity
     | Tick
 )
 

@@ -19,6 +19,9 @@ from payload_ctrl.board.protocol import (
     ArmCommand,
     BacaDecoder,
     DropReason,
+    InfoReport,
+    InfoRequest,
+    LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
@@ -29,6 +32,7 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Rejected,
+    ServoInfo,
     ServoReport,
     StatusFlags,
     StatusReport,
@@ -59,6 +63,18 @@ GOLDEN_MESSAGES: dict[str, Message] = {
             ServoReport(512, 100, 0x00, 32),
             ServoReport(853, -50, 0x00, 33),
             ServoReport(171, 0, 0x20, 34),
+        ),
+    ),
+    "info request": InfoRequest(),
+    "limit": LimitCommand(seq=0x0011, torque_limits=(409, 409, 0), speed_limits=(9, 9, 0)),
+    "info": InfoReport(
+        version=(1, 1, 0),
+        build_id=0x8A4210E0,
+        stray_id=4,
+        servos=(
+            ServoInfo(servo_id=1, model=12, firmware=24, torque_limit=1023, speed_limit=90),
+            ServoInfo(servo_id=2, model=0, firmware=0, torque_limit=1023, speed_limit=135),
+            ServoInfo(servo_id=3, model=12, firmware=24, torque_limit=409, speed_limit=9),
         ),
     ),
 }
@@ -200,11 +216,37 @@ def test_each_end_takes_only_its_own_direction():
         lambda: ArmCommand(1, (0, 0, 0), (0, 0, 2000)),
         lambda: MagnetCommand(1, 9),  # type: ignore[arg-type]
         lambda: ArmCommand(1, (0, 0, 0), (0, 0, 0), 3),  # type: ignore[arg-type]
+        lambda: LimitCommand(1, (1024, 0, 0), (0, 0, 0)),
+        lambda: LimitCommand(1, (0, 0, 0), (0, 1024, 0)),
+        lambda: LimitCommand(MAX_SEQ + 1, (0, 0, 0), (0, 0, 0)),
     ],
 )
 def test_unsendable_command_is_refused_before_any_byte(make):
     with pytest.raises(InvalidInputError):
         encode(make())
+
+
+@pytest.mark.parametrize("low", [1, 100, 204])
+def test_a_torque_limit_too_low_to_hold_the_arm_is_refused_with_the_reason(low):
+    with pytest.raises(InvalidInputError, match=f"{low} is below 205 .20 % of the maximum"):
+        LimitCommand(1, (1023, low, 0), (0, 0, 0))
+
+
+@pytest.mark.parametrize(
+    "torque, speed", [((204, 0, 0), (0, 0, 0)), ((0, 1, 0), (0, 0, 0)), ((0, 0, 0), (0, 0, 1024))]
+)
+def test_a_limit_frame_out_of_range_is_dropped_as_bad_value_naming_its_seq(torque, speed):
+    payload = LimitCommand.STRUCT.pack(7, *torque, *speed)
+    (r,) = BacaDecoder(COMMAND_IDS).feed(encode_frame(MsgId.LIMIT, payload))
+    assert r == Rejected(DropReason.BAD_VALUE, MsgId.LIMIT, 7)
+
+
+def test_an_info_with_a_limit_above_1023_is_dropped_as_bad_value():
+    good = encode(GOLDEN_MESSAGES["info"])
+    payload = bytearray(good[3:-1])
+    payload[12:14] = (1024).to_bytes(2, "little")  # servo 1's torque limit
+    (r,) = BacaDecoder(REPORT_IDS).feed(encode_frame(MsgId.INFO, bytes(payload)))
+    assert isinstance(r, Rejected) and r.reason == DropReason.BAD_VALUE
 
 
 def test_unsendable_report_values_raise_invalid_input():
@@ -219,6 +261,15 @@ def test_unsendable_report_values_raise_invalid_input():
 
 seqs = st.integers(0, MAX_SEQ)
 ticks = st.tuples(*[st.integers(0, 1023)] * 3)
+torques = st.tuples(*[st.one_of(st.just(0), st.integers(205, 1023))] * 3)
+servo_info = st.builds(
+    ServoInfo,
+    st.integers(0, 255),
+    st.integers(0, 0xFFFF),
+    st.integers(0, 255),
+    st.integers(0, 1023),
+    st.integers(0, 1023),
+)
 servo = st.builds(
     ServoReport,
     st.integers(0, 0xFFFF),
@@ -231,6 +282,15 @@ messages = st.one_of(
     st.builds(ParkCommand, seqs),
     st.builds(MagnetCommand, seqs, st.sampled_from(MagnetOp)),
     st.just(Ping()),
+    st.just(InfoRequest()),
+    st.builds(LimitCommand, seqs, torques, ticks),
+    st.builds(
+        InfoReport,
+        st.tuples(*[st.integers(0, 255)] * 3),
+        st.integers(0, 0xFFFFFFFF),
+        st.integers(0, 255),
+        st.tuples(servo_info, servo_info, servo_info),
+    ),
     st.builds(
         StatusReport,
         st.integers(0, 0xFFFF),

@@ -7,6 +7,7 @@ from payload_ctrl.board.protocol import (
     REPORT_IDS,
     BacaDecoder,
     Command,
+    InfoReport,
     RefusalReport,
     Report,
     StatusReport,
@@ -34,7 +35,7 @@ class SimCompanion:
         while self.now < end - 1e-12:
             self.now += self.dt
             for item in self.decoder.feed(self.board.step(self.now)):
-                if isinstance(item, (StatusReport, RefusalReport)):
+                if isinstance(item, (StatusReport, RefusalReport, InfoReport)):
                     new.append((self.now, item))
         self.reports += new
         return new
@@ -47,6 +48,12 @@ class SimCompanion:
             if isinstance(r, StatusReport):
                 return r
         raise AssertionError("no status yet")
+
+    def last_info(self) -> InfoReport:
+        for _, r in reversed(self.reports):
+            if isinstance(r, InfoReport):
+                return r
+        raise AssertionError("no info yet")
 
     def refusals(self) -> list[RefusalReport]:
         return [r for _, r in self.reports if isinstance(r, RefusalReport)]

@@ -8,6 +8,9 @@ from mcu_emulator.native import load
 from payload_ctrl.board.protocol import (
     ArmCommand,
     DropReason,
+    InfoReport,
+    InfoRequest,
+    LimitCommand,
     MagnetCommand,
     MagnetOp,
     Message,
@@ -29,6 +32,7 @@ class Command(ctypes.Structure):
         ("goal", ctypes.c_uint16 * 3),
         ("speed", ctypes.c_uint16 * 3),
         ("magnet", ctypes.c_uint8),
+        ("torque", ctypes.c_uint16 * 3),
     ]
 
 
@@ -82,6 +86,29 @@ class Status(ctypes.Structure):
     ]
 
 
+class ServoInfo(ctypes.Structure):
+    """``proto_servo_info_t``."""
+
+    _fields_ = [
+        ("id", ctypes.c_uint8),
+        ("firmware", ctypes.c_uint8),
+        ("model", ctypes.c_uint16),
+        ("torque_limit", ctypes.c_uint16),
+        ("speed_limit", ctypes.c_uint16),
+    ]
+
+
+class Info(ctypes.Structure):
+    """``proto_info_t``."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint8 * 3),
+        ("stray_id", ctypes.c_uint8),
+        ("build_id", ctypes.c_uint32),
+        ("servo", ServoInfo * 3),
+    ]
+
+
 SINK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.POINTER(Command))
 
 
@@ -97,6 +124,8 @@ def lib() -> ctypes.CDLL:
         ctypes.c_char_p,
     ]
     c.proto_encode_refusal.restype = ctypes.c_size_t
+    c.proto_encode_info.argtypes = [ctypes.POINTER(Info), ctypes.c_char_p]
+    c.proto_encode_info.restype = ctypes.c_size_t
     return c
 
 
@@ -111,6 +140,11 @@ def as_message(c: Command) -> Message | Rejected:
         return ParkCommand(c.seq)
     if c.id == MsgId.MAGNET:
         return MagnetCommand(c.seq, MagnetOp(c.magnet))
+    if c.id == MsgId.LIMIT:
+        t, v = c.torque, c.speed
+        return LimitCommand(c.seq, (t[0], t[1], t[2]), (v[0], v[1], v[2]))
+    if c.id == MsgId.INFO_REQUEST:
+        return InfoRequest()
     return Ping()
 
 
@@ -150,4 +184,13 @@ def encode_status(r: StatusReport) -> bytes:
 def encode_refusal(seq: int, reason: int, detail: int) -> bytes:
     out = ctypes.create_string_buffer(16)
     n = lib().proto_encode_refusal(seq, reason, detail, out)
+    return out.raw[:n]
+
+
+def encode_info(r: InfoReport) -> bytes:
+    s = Info((ctypes.c_uint8 * 3)(*r.version), r.stray_id, r.build_id)
+    for k, v in enumerate(r.servos):
+        s.servo[k] = ServoInfo(v.servo_id, v.firmware, v.model, v.torque_limit, v.speed_limit)
+    out = ctypes.create_string_buffer(64)
+    n = lib().proto_encode_info(ctypes.byref(s), out)
     return out.raw[:n]

@@ -142,12 +142,15 @@ def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_s
     port = booted_with_recorder(board)
     first = [(p.ident, p.code, p.params[:1]) for p in port.packets[:5]]
     assert first == [
-        (1, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT,))),  # limits .. status return level
+        (1, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),  # model .. status return level
         (1, Instruction.WRITE, bytes((Addr.MOVING_SPEED,))),  # servo 1's limits already match
         (1, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE,))),
         (1, Instruction.READ, bytes((Addr.PRESENT_POSITION,))),
-        (2, Instruction.READ, bytes((Addr.CW_ANGLE_LIMIT,))),
+        (2, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),
     ]
+    assert port.packets[0].params == bytes((Addr.MODEL_NUMBER, Addr.STATUS_RETURN_LEVEL + 1))
+    # Moving Speed = the speed limit and Torque Limit = full, in one WRITE of RAM 32..35
+    assert port.packets[1].params == bytes((Addr.MOVING_SPEED, 90, 0, 0xFF, 0x03))
     sync = [p for p in port.packets if p.ident == BROADCAST_ID]
     assert len(sync) == 1 and sync[0].code == Instruction.SYNC_WRITE
     assert sync[0].params[:2] == bytes((Addr.GOAL_POSITION, 4))
@@ -163,8 +166,8 @@ def test_an_unanswered_instruction_is_sent_once_more():
     to_2 = [p for p in port.packets if p.ident == 2]
     # each poll: the set-up READ and the poll READ, each unanswered and sent once more
     once = [
-        (Instruction.READ, Addr.CW_ANGLE_LIMIT),
-        (Instruction.READ, Addr.CW_ANGLE_LIMIT),
+        (Instruction.READ, Addr.MODEL_NUMBER),
+        (Instruction.READ, Addr.MODEL_NUMBER),
         (Instruction.READ, Addr.PRESENT_POSITION),
         (Instruction.READ, Addr.PRESENT_POSITION),
     ]

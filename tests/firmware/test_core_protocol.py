@@ -11,15 +11,16 @@ from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     MAX_SEQ,
     BacaDecoder,
+    InfoReport,
     RefusalReport,
     StatusReport,
     encode,
     encode_frame,
 )
 from tests.board.test_protocol import GOLDEN_MESSAGES, VECTORS
-from tests.firmware.core import CoreDecoder, encode_refusal, encode_status
+from tests.firmware.core import CoreDecoder, encode_info, encode_refusal, encode_status
 
-COMMANDS = ("ping", "park", "magnet grab", "arm command")
+COMMANDS = ("ping", "park", "magnet grab", "arm command", "info request", "limit")
 
 
 @pytest.mark.parametrize("name", COMMANDS)
@@ -35,6 +36,12 @@ def test_the_core_encodes_the_golden_status_and_refusal():
     assert encode_refusal(refusal.seq, refusal.reason, refusal.detail) == VECTORS["refusal"]
 
 
+def test_the_core_encodes_the_golden_info():
+    info = GOLDEN_MESSAGES["info"]
+    assert isinstance(info, InfoReport)
+    assert encode_info(info) == VECTORS["info"]
+
+
 def _frames() -> st.SearchStrategy[bytes]:
     """Command frames, some with a wrong size, id or value (kept framed, checksum right)."""
     u16 = st.integers(0, 0xFFFF)
@@ -44,8 +51,14 @@ def _frames() -> st.SearchStrategy[bytes]:
         st.tuples(st.integers(0, MAX_SEQ + 1), u16, u16, u16, st.integers(0, 1100)).map(
             lambda t: b"".join(x.to_bytes(2, "little") for x in t) + bytes(9)
         ),
+        # LIMIT-sized: torque limits around the 205 floor and 1023, speeds around 1023
+        st.tuples(
+            st.integers(0, MAX_SEQ + 1),
+            *[st.sampled_from([0, 1, 204, 205, 1023, 1024])] * 3,
+            *[st.sampled_from([0, 9, 1023, 1024])] * 3,
+        ).map(lambda t: b"".join(x.to_bytes(2, "little") for x in t)),
     )
-    ident = st.sampled_from([*sorted(COMMAND_IDS), 0xB0, 0xB1, 0x00, 0x62])
+    ident = st.sampled_from([*sorted(COMMAND_IDS), 0xB0, 0xB1, 0xB2, 0x00, 0x62])
     return st.builds(encode_frame, ident, payload)
 
 

@@ -14,7 +14,10 @@ from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
 from payload_ctrl.board.protocol import (
+    MIN_TORQUE_LIMIT,
     ArmCommand,
+    InfoRequest,
+    LimitCommand,
     MagnetCommand,
     MagnetOp,
     ParkCommand,
@@ -40,11 +43,24 @@ class ServoFault:
     on: bool
 
 
+@dataclass(frozen=True)
+class WrongId:
+    """Servo ``index`` answers to ``ident`` from now on (0..253; its own id puts it right)."""
+
+    index: int
+    ident: int
+
+
 SEQS = st.sampled_from([0, 1, 2, 3, 0x7FFF, 0xFFFE])
 TICK = st.one_of(st.integers(0, 1023), st.sampled_from([170, 171, 511, 512, 819, 853, 854]))
 SPEED = st.one_of(st.just(0), st.integers(0, 1023))
 OP = st.sampled_from(list(MagnetOp))
+TORQUE = st.one_of(st.just(0), st.integers(MIN_TORQUE_LIMIT, 1023))
 COMMAND = st.one_of(
+    st.builds(
+        LimitCommand, SEQS, st.tuples(TORQUE, TORQUE, TORQUE), st.tuples(SPEED, SPEED, SPEED)
+    ),
+    st.just(InfoRequest()),
     st.builds(ArmCommand, SEQS, st.tuples(TICK, TICK, TICK), st.tuples(SPEED, SPEED, SPEED), OP),
     st.builds(ParkCommand, SEQS),
     st.builds(MagnetCommand, SEQS, OP),
@@ -79,6 +95,7 @@ EVENT = st.one_of(
         st.sampled_from(["silent", "stalled", "overload"]),
         st.booleans(),
     ),
+    st.builds(WrongId, st.integers(0, 2), st.sampled_from([1, 2, 3, 4, 9])),
 )
 # (microseconds to wait, then the event or None: just a main-loop pass)
 SCRIPT = st.lists(
@@ -146,6 +163,8 @@ def test_core_and_model_send_the_same_bytes(script, start, seed, fault_rate):
                 b.brownout(now)
             elif isinstance(event, ServoFault):
                 setattr(b.servos[event.index], event.what, event.on)
+            elif isinstance(event, WrongId):
+                b.servos[event.index].table[Addr.ID] = event.ident
         assert native.step(now) == model.step(now), f"at {now} s"
     for x, y in zip(native.servos, model.servos, strict=True):
         assert x.table == y.table

@@ -37,6 +37,9 @@ from payload_ctrl.board.protocol import (
     ArmCommand,
     BacaDecoder,
     DecoderCounters,
+    InfoReport,
+    InfoRequest,
+    LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
@@ -45,6 +48,7 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Rejected,
+    ServoInfo,
     ServoReport,
     StatusFlags,
     StatusReport,
@@ -92,6 +96,16 @@ REPORTS: list[Any] = [
     _status(MAX_SEQ, MagnetReport.DEMAGNETISING, StatusFlags.PARKING | StatusFlags.SERVO_TIMEOUT),
     RefusalReport(33, RefusalReason.BAD_CHECKSUM, 0),
     RefusalReport(0xFFFF, RefusalReason.OUTSIDE_LIMITS, 2),
+    InfoReport(
+        (1, 1, 0),
+        0x8A4210E0,
+        4,
+        (
+            ServoInfo(1, 12, 24, 1023, 90),
+            ServoInfo(2, 0, 0, 1023, 135),
+            ServoInfo(3, 12, 24, 409, 9),
+        ),
+    ),
 ]
 COMMANDS: list[Any] = [
     ArmCommand(5, (512, 0, 1023), (100, 0, 1023), MagnetOp.GRAB),
@@ -99,6 +113,8 @@ COMMANDS: list[Any] = [
     ParkCommand(9),
     MagnetCommand(10, MagnetOp.RELEASE),
     Ping(),
+    InfoRequest(),
+    LimitCommand(11, (409, 205, 0), (9, 1023, 0)),
 ]
 
 

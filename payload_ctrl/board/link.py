@@ -4,7 +4,8 @@ The link owns no thread and reads no clock: the caller's loop passes ``now`` (s,
 waits on ``fileno()``. ``poll(now)`` reconnects when due (with exponential backoff), reads what
 has arrived and returns the board's reports; ``alive(now)`` says whether a STATUS came within
 ``status_timeout_s``. The link never sends a command on its own: after a (re)connect it sends a
-PING only, and a command that could not be written is dropped (counted), not kept. Re-sending is
+PING only, and once the board has answered it an INFO_REQUEST (neither is a command: the board
+changes nothing); a command that could not be written is dropped (counted), not kept. Re-sending is
 the core's decision (docs/controller.md): it alone knows whether a request still wants it.
 Every byte written goes to ``on_bytes_out`` and every byte read to ``on_bytes_in``. URLs are
 pyserial's: a device path, a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread``
@@ -33,6 +34,8 @@ from payload_ctrl.board.protocol import (
     BacaDecoder,
     Command,
     DecoderCounters,
+    InfoReport,
+    InfoRequest,
     Ping,
     RefusalReport,
     Rejected,
@@ -90,6 +93,9 @@ class LinkCounters:
     commands_sent: int = 0
     pings_sent: int = 0
     """PINGs queued after a port opened (to learn the board's state at once)."""
+    info_requests_sent: int = 0
+    """INFO_REQUESTs queued after the first STATUS of a connection (to learn what the board is)."""
+    infos: int = 0
     not_sent: int = 0
     """Commands not written because the port was closed (dropped: never sent later)."""
     unwritten_bytes: int = 0
@@ -163,6 +169,7 @@ class BoardLink:
         self.counters = LinkCounters()
         self.last_status: StatusReport | None = None
         self.last_status_at = -math.inf
+        self._info_wanted = False
         self._port: Any = None
         self._raw_fd: int | None = None
         self._out = bytearray()
@@ -230,6 +237,7 @@ class BoardLink:
         self.counters.opens += 1
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
+        self._info_wanted = True
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
@@ -374,16 +382,26 @@ class BoardLink:
         """Decode received bytes (from ``read_available`` or any other reader) at ``now`` (s)."""
         self.counters.bytes_in += len(data)
         reports: list[Report] = []
+        answered = False
         for item in self.decoder.feed(data):
             if isinstance(item, Rejected):
                 continue  # counted by the decoder
             if isinstance(item, StatusReport):
                 self._status(item, now)
+                answered = True
             elif isinstance(item, RefusalReport):
                 self.counters.refusals += 1
+            elif isinstance(item, InfoReport):
+                self.counters.infos += 1
             else:  # the decoder takes report ids only
                 continue
             reports.append(item)
+        if answered and self._info_wanted and self._port is not None:
+            # the board answers: ask what it is (an older firmware refuses, UNKNOWN_ID)
+            self._info_wanted = False
+            self.counters.info_requests_sent += 1
+            self._queue(encode(InfoRequest()))
+            self._write(now)
         return reports
 
     def _status(self, report: StatusReport, now: float) -> None:

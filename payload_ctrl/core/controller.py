@@ -33,6 +33,7 @@ from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
     BoardCommandOut,
+    BoardIdentity,
     BoardRefusal,
     BoardStatus,
     ControlRequest,
@@ -55,6 +56,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.core.identity import firmware_text, identity_fault
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
@@ -229,6 +231,8 @@ class Controller:
         self._board: BoardStatus | None = None
         self._board_arrival_s = -math.inf
         self._board_lost = False
+        self._identity_fault = ""
+        """Why the board's servos are not the arm's (its INFO), or ""."""
         self._goal_q: Vec3 | None = None
         self._seq = 0
         self._owners: dict[int, int] = {}
@@ -247,6 +251,7 @@ class Controller:
             VehiclePosition: self._on_position,  # type: ignore[dict-item]
             BoardStatus: self._on_board_status,  # type: ignore[dict-item]
             BoardRefusal: self._on_board_refusal,  # type: ignore[dict-item]
+            BoardIdentity: self._on_board_identity,  # type: ignore[dict-item]
             MoveRequest: self._on_move,  # type: ignore[dict-item]
             ParkRequest: self._on_park,  # type: ignore[dict-item]
             MagnetRequest: self._on_magnet,  # type: ignore[dict-item]
@@ -562,6 +567,20 @@ class Controller:
         action = self._action
         return action is not None and action.request_id == owner
 
+    def _on_board_identity(
+        self, now: float, identity: BoardIdentity, out: list[OutputEvent]
+    ) -> None:
+        """Say what the board is; servos that are not the arm's are a fault (no motion)."""
+        ids = identity.servo_ids
+        servos = f"; servo ids {ids[0]}, {ids[1]}, {ids[2]}" if identity.firmware else ""
+        out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
+        arm = self.settings.arm.joints
+        why = identity_fault(identity, (arm[0].servo_id, arm[1].servo_id, arm[2].servo_id))
+        if why and why != self._identity_fault:
+            out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
+            self._fail_action(out, Refusal.BOARD_FAULT, why)
+        self._identity_fault = why
+
     def _on_board_refusal(self, now: float, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
         self._counters.board_refusals += 1
         if self._unacked is not None and self._unacked.command.seq == refusal.seq:
@@ -713,7 +732,9 @@ class Controller:
         if board.flags & _PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
 
-    _board_fault = staticmethod(board_fault)
+    def _board_fault(self, board: BoardStatus) -> str:
+        """Why the board is a fault: its STATUS (``board_fault``), or servos not the arm's."""
+        return board_fault(board) or self._identity_fault
 
     def _require_no_magnet_action_running(self) -> None:
         """BUSY while a running request still has a magnet action to finish (or the magnet is

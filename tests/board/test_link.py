@@ -15,6 +15,7 @@ from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     ArmCommand,
     BacaDecoder,
+    InfoRequest,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
@@ -247,3 +248,28 @@ def test_a_port_that_does_not_open_is_said_at_warning_with_what_to_try(tmp_path,
 
 def test_a_port_without_permission_points_at_the_dialout_group():
     assert "dialout" in open_failure_hint(PermissionError(13, "Permission denied"))
+
+
+def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    try:
+        link = BoardLink(os.ttyname(slave))
+        assert link.open(0.0)
+        decoder = BacaDecoder(COMMAND_IDS)
+        assert decoder.feed(os.read(master, 100)) == [Ping()]  # the open sends a PING only
+        link.poll(0.001)
+        os.write(master, status(boot=1) + status(boot=1))
+        for k in range(50):
+            if link.poll(0.002 + 0.001 * k):
+                break
+        link.poll(0.1)
+        assert decoder.feed(os.read(master, 100)) == [InfoRequest()]  # once, not per STATUS
+        assert link.counters.info_requests_sent == 1
+        link.close()
+        assert link.open(1.0)
+        assert decoder.feed(os.read(master, 100)) == [Ping()]  # a new connection asks again
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -7,7 +7,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +33,16 @@ def _servo(text: str) -> int:
     return value - 1
 
 
-def _servo_id(text: str) -> tuple[int, int]:
-    servo, sep, ident = text.partition("=")
-    if not sep or not ident.isdigit() or not 0 <= int(ident) <= 253:
-        raise argparse.ArgumentTypeError(f"{text}: need N=ID, N 1..3, ID 0..253")
-    return _servo(servo), int(ident)
+def _assignment(what: str, hi: int) -> Callable[[str], tuple[int, int]]:
+    """A parser of ``N=VALUE``: servo N 1..3 (as its index 0..2) and VALUE 0..hi."""
+
+    def parse(text: str) -> tuple[int, int]:
+        servo, sep, value = text.partition("=")
+        if not sep or not value.isdigit() or not 0 <= int(value) <= hi:
+            raise argparse.ArgumentTypeError(f"{text}: need N={what}, N 1..3, {what} 0..{hi}")
+        return _servo(servo), int(value)
+
+    return parse
 
 
 def parser() -> argparse.ArgumentParser:
@@ -68,11 +73,19 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--overload-servo", type=_servo, action="append", default=[], metavar="N")
     f.add_argument(
         "--servo-id",
-        type=_servo_id,
+        type=_assignment("ID", 253),
         action="append",
         default=[],
         metavar="N=ID",
         help="servo N answers to ID (a servo set up with the wrong id)",
+    )
+    f.add_argument(
+        "--servo-model",
+        type=_assignment("MODEL", 0xFFFF),
+        action="append",
+        default=[],
+        metavar="N=MODEL",
+        help="servo N reports Model Number MODEL (another servo than an AX-12A, 12; AX-18A: 18)",
     )
     f.add_argument("--brownout-every", type=float, metavar="S", help="reset the board every S s")
     f.add_argument("--vanish-every", type=float, metavar="S", help="the device vanishes every S s")
@@ -109,6 +122,9 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
         model.servos[i].overload = True
     for i, ident in args.servo_id:
         model.servos[i].table[Addr.ID] = ident
+    for i, number in args.servo_model:
+        at = Addr.MODEL_NUMBER
+        model.servos[i].table[at : at + 2] = number.to_bytes(2, "little")
     return EmulatedBoard(
         device=args.device,
         link=args.link,

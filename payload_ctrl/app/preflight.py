@@ -3,9 +3,9 @@ the MAVLink link, the recording directory and the signing key.
 
 What is judged is pure (``judge_*`` take what was observed and return ``Finding`` s); what is
 observed is gathered by ``observe_board`` and ``observe_mavlink``, which only listen, apart from
-one board PING (the board answers with a STATUS and changes nothing) and the HEARTBEAT every
-MAVLink component sends so that routers learn its route. Nothing moves, the magnet is not touched,
-no stream rate is requested and nothing is written.
+one board PING and one INFO_REQUEST (the board answers with a STATUS and an INFO and changes
+nothing) and the HEARTBEAT every MAVLink component sends so that routers learn its route. Nothing
+moves, the magnet is not touched, no stream rate is requested and nothing is written.
 """
 
 from __future__ import annotations
@@ -18,9 +18,19 @@ from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
+from payload_ctrl.board.convert import identity_event, info_unknown
 from payload_ctrl.board.link import BoardLink, open_failure_hint
-from payload_ctrl.board.protocol import NO_POSITION, MagnetReport, StatusFlags, StatusReport
+from payload_ctrl.board.protocol import (
+    NO_POSITION,
+    NO_SERVO_ID,
+    InfoReport,
+    MagnetReport,
+    RefusalReport,
+    StatusFlags,
+    StatusReport,
+)
 from payload_ctrl.config import Config
+from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.mavlink.signing import load_key
 
@@ -77,18 +87,23 @@ def exit_status(findings: list[Finding]) -> int:
 
 @dataclass(frozen=True, slots=True)
 class BoardObservation:
-    """What the board link gave: an open error, or the first STATUS after a PING (or None)."""
+    """What the board link gave: an open error, or the first STATUS after a PING (or None), and
+    the INFO that answers the link's INFO_REQUEST (None: none came; ``info_refused``: an older
+    firmware refused it)."""
 
     url: str
     open_error: BaseException | None
     status: StatusReport | None
     waited_s: float
+    info: InfoReport | None = None
+    info_refused: bool = False
 
 
 def observe_board(
     url: str, baud: int, timeout_s: float = 1.0, clock: Callable[[], float] = time.monotonic
 ) -> BoardObservation:
-    """Open the board's port, PING it and wait up to ``timeout_s`` for a STATUS."""
+    """Open the board's port, PING it and wait up to ``timeout_s`` for a STATUS, then for the
+    INFO the link asks for once the board answers (or an older firmware's refusal of it)."""
     errors: list[BaseException] = []
 
     def factory(*args: object, **kwargs: object) -> object:
@@ -102,15 +117,21 @@ def observe_board(
 
     link = BoardLink(url, baud=baud, backoff_s=timeout_s * 2, serial_factory=factory)
     start = clock()
+    status: StatusReport | None = None
+    waited = timeout_s
     try:
         if not link.open(start):
             return BoardObservation(url, errors[-1] if errors else None, None, 0.0)
         while (now := clock()) - start < timeout_s:
             for report in link.poll(now):
-                if isinstance(report, StatusReport):
-                    return BoardObservation(url, None, report, now - start)
+                if isinstance(report, StatusReport) and status is None:
+                    status, waited = report, now - start
+                elif isinstance(report, InfoReport):
+                    return BoardObservation(url, None, status, waited, info=report)
+                elif isinstance(report, RefusalReport) and info_unknown(report):
+                    return BoardObservation(url, None, status, waited, info_refused=True)
             time.sleep(0.01)
-        return BoardObservation(url, None, None, timeout_s)
+        return BoardObservation(url, None, status, waited)
     finally:
         link.close()
 
@@ -175,12 +196,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
             f"{o.url}: STATUS {o.waited_s * 1000:.0f} ms after PING; boot {s.boot_count},"
             f" {s.rx_errors} rx errors",
         ),
-        Finding(
-            "board firmware",
-            Verdict.SKIP,
-            "version not reported: the board protocol's STATUS has no version field",
-            "compare the firmware build with docs/board-protocol.md by hand",
-        ),
+        _judge_firmware(o, config),
     ]
     if s.flags & StatusFlags.BROWNOUT_RESET:
         findings.append(
@@ -193,9 +209,10 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         )
     joints = config.arm.joints
     for k, (servo, joint) in enumerate(zip(s.servos, joints, strict=True), 1):
-        findings.append(
-            _judge_servo(k, servo.position_ticks, servo.error, servo.temperature_c, joint.servo_id)
+        found = _judge_servo(
+            k, servo.position_ticks, servo.error, servo.temperature_c, joint.servo_id
         )
+        findings.append(_with_identity(found, k, joint.servo_id, o.info))
     findings.append(_judge_voltage(s.voltage_dv))
     findings.append(_judge_magnet(s.magnet))
     if s.flags & StatusFlags.PARKING:
@@ -205,13 +222,81 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
     return findings
 
 
+def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
+    """The firmware's version and build, and the servo ids it drives against the
+    configuration's."""
+    if o.info is None:
+        why = (
+            "the firmware refused INFO: older than 1.1.0"
+            if o.info_refused
+            else f"no INFO within {o.waited_s:.1f} s"
+        )
+        return Finding(
+            "board firmware",
+            Verdict.SKIP,
+            f"not reported ({why})",
+            "flash a firmware of 1.1.0 or later (make firmware) to have the version, the servo"
+            " models and the wrong-id scan checked",
+        )
+    identity = identity_event(o.info)
+    j = config.arm.joints
+    wanted = (j[0].servo_id, j[1].servo_id, j[2].servo_id)
+    ids = identity.servo_ids
+    if ids != wanted:
+        return Finding(
+            "board firmware",
+            Verdict.FAIL,
+            f"{firmware_text(identity)}; {identity_fault(identity, wanted)}",
+            "flash a firmware built for the configuration's ids, or fix arm.jN.servo_id",
+        )
+    return Finding(
+        "board firmware",
+        Verdict.PASS,
+        f"{firmware_text(identity)}; drives servo ids {ids[0]}, {ids[1]}, {ids[2]}",
+    )
+
+
+def _with_identity(found: Finding, k: int, servo_id: int, info: InfoReport | None) -> Finding:
+    """A servo's finding with what INFO says of it: its model, or the id a servo answers at."""
+    if info is None:
+        if found.verdict is Verdict.PASS:
+            return Finding(found.check, found.verdict, f"{found.detail}; model not reported")
+        return found
+    servo = info.servos[k - 1]
+    if found.verdict is Verdict.FAIL and found.detail == _SILENT:
+        if info.stray_id == NO_SERVO_ID:
+            return found
+        return Finding(
+            found.check,
+            Verdict.FAIL,
+            f"wrong servo id: no servo answers id {servo_id}, one answers id {info.stray_id}"
+            " (the board's bus scan)",
+            f"set that servo's id to {servo_id} (control table ID, address 3) with only it on"
+            " the bus (Dynamixel Wizard, dynamixel_sdk), or check which joint it is",
+        )
+    if servo.model not in (0, AX12A_MODEL):
+        return Finding(
+            found.check,
+            Verdict.FAIL,
+            f"model {servo.model}, not an AX-12A ({AX12A_MODEL}); {found.detail}",
+            "fit an AX-12A: the arm's speeds, torques and the board's supply are sized for it",
+        )
+    if found.verdict is Verdict.PASS:
+        model = f"AX-12A (model {servo.model}, firmware {servo.firmware})"
+        return Finding(found.check, found.verdict, f"{found.detail}; {model}")
+    return found
+
+
+_SILENT = "does not answer the board's poll"
+
+
 def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: int) -> Finding:
     name = f"servo {k} (id {servo_id})"
     if ticks == NO_POSITION:
         return Finding(
             name,
             Verdict.FAIL,
-            "does not answer the board's poll",
+            _SILENT,
             f"check the servo bus daisy chain and that the servo's id is {servo_id} (a new"
             " AX-12A is id 1: set it with only that servo connected)",
         )
@@ -228,7 +313,7 @@ def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: i
         return Finding(name, Verdict.FAIL, where, "let it cool before flying")
     if temperature_c >= TEMPERATURE_WARN_C:
         return Finding(name, Verdict.WARN, where, "hot: unload the arm and let it cool")
-    return Finding(name, Verdict.PASS, f"{where}; model: not in STATUS (AX-12A assumed)")
+    return Finding(name, Verdict.PASS, where)
 
 
 def _judge_voltage(voltage_dv: int) -> Finding:

@@ -14,6 +14,23 @@ from typing import Any
 
 import pytest
 
+from payload_ctrl.app.preflight import (
+    BoardObservation,
+    Finding,
+    Verdict,
+    exit_status,
+    judge_board,
+)
+from payload_ctrl.board.protocol import (
+    NO_SERVO_ID,
+    InfoReport,
+    MagnetReport,
+    ServoInfo,
+    ServoReport,
+    StatusFlags,
+    StatusReport,
+)
+from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port, started
 
 PY = sys.executable
@@ -67,8 +84,14 @@ def verdicts(doc: dict[str, Any]) -> dict[str, str]:
     return worst
 
 
-def finding(doc: dict[str, Any], check: str) -> dict[str, str]:
-    return next(f for f in doc["findings"] if f["check"] == check and f["verdict"] != "pass")
+def finding(doc: dict[str, Any], check: str, verdict: str = "") -> dict[str, str]:
+    """The first row of ``check`` that did not pass (or, with ``verdict``, of that verdict)."""
+    found: dict[str, str] = next(
+        f
+        for f in doc["findings"]
+        if f["check"] == check and (f["verdict"] == verdict if verdict else f["verdict"] != "pass")
+    )
+    return found
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +131,12 @@ def test_healthy_bench_passes(healthy: tuple[str, str, Path], config: Path) -> N
         assert v[name] == "pass", name
     assert v["servo 3 (id 3)"] == v["servo supply"] == v["magnet"] == "pass"
     assert v["autopilot"] == v["attitude"] == v["recording"] == "pass"
-    assert v["board firmware"] == "skip"  # the protocol has no version field: said, not invented
+    assert v["board firmware"] == "pass"
+    firmware = finding(doc, "board firmware", "pass")
+    assert firmware["detail"] == "firmware 1.1.0 (build id unknown); drives servo ids 1, 2, 3"
+    servo = finding(doc, "servo 2 (id 2)", "pass")
+    assert servo["detail"].endswith("; AX-12A (model 12, firmware 24)")
+    assert finding(doc, "magnet", "pass")["detail"] == "OFF (as the board last drove it)"
     autopilot = next(f for f in doc["findings"] if f["check"] == "autopilot")
     assert autopilot["detail"] == "sysid 1, ArduPilot, quadrotor, disarmed"
 
@@ -134,7 +162,19 @@ def test_a_servo_with_the_wrong_id_fails_naming_it(tmp_path: Path, config: Path)
     v = verdicts(doc)
     assert v["servo 2 (id 2)"] == "fail" and v["servo 1 (id 1)"] == v["servo 3 (id 3)"] == "pass"
     f = finding(doc, "servo 2 (id 2)")
-    assert "does not answer" in f["detail"] and "id is 2" in f["todo"]
+    assert f["detail"] == (
+        "wrong servo id: no servo answers id 2, one answers id 4 (the board's bus scan)"
+    )
+    assert f["todo"].startswith("set that servo's id to 2 (control table ID, address 3)")
+
+
+def test_a_servo_of_another_model_fails_naming_the_model(tmp_path: Path, config: Path) -> None:
+    with bench(tmp_path, board_flags=("--servo-model", "3=18")) as (pty, _url):
+        status, doc = check("--config", str(config), "--board", pty, "--no-mavlink")
+    assert status == 2
+    f = finding(doc, "servo 3 (id 3)")
+    assert f["detail"].startswith("model 18, not an AX-12A (12); tick ")
+    assert "fit an AX-12A" in f["todo"]
 
 
 def test_no_attitude_fails_with_the_stream_settings(tmp_path: Path, config: Path) -> None:
@@ -171,7 +211,7 @@ def test_an_armed_vehicle_is_a_warning_and_the_table_says_what_to_do(
     assert out.returncode == 1, out.stdout
     assert "WARN  autopilot" in out.stdout and "ARMED" in out.stdout
     assert "-> disarm for bench work" in out.stdout
-    assert out.stdout.rstrip().endswith("9 passed, 1 warnings, 0 failed, 3 skipped")
+    assert out.stdout.rstrip().endswith("10 passed, 1 warnings, 0 failed, 2 skipped")
 
 
 def test_a_refused_configuration_is_a_failed_check(tmp_path: Path) -> None:
@@ -217,3 +257,46 @@ def test_a_running_controller_on_the_board_port_is_named_and_the_port_left_alone
     assert "open in a running controller" in f["detail"] and "systemctl stop" in f["todo"]
     assert verdicts(doc)["attitude"] == "pass"
     assert cal.returncode == 2 and "open in a running controller" in cal.stderr
+
+
+# ---------------------------------------------------------------- the board's identity, judged
+
+
+def _observed(info: InfoReport | None = None, refused: bool = False) -> BoardObservation:
+    servos = (ServoReport(512, 0, 0, 32), ServoReport(819, 0, 0, 32), ServoReport(205, 0, 0, 32))
+    status = StatusReport(
+        5, 3, StatusFlags.NONE, MagnetReport.OFF, (False, False, False), 120, 0, servos
+    )
+    return BoardObservation("/dev/payload-board", None, status, 0.02, info, refused)
+
+
+def _info(ids: tuple[int, int, int]) -> InfoReport:
+    servos = tuple(ServoInfo(i, 12, 24, 1023, 90) for i in ids)
+    return InfoReport((1, 1, 0), 0x8A4210E0, NO_SERVO_ID, (servos[0], servos[1], servos[2]))
+
+
+def _rows(observation: BoardObservation) -> dict[str, Finding]:
+    return {f.check: f for f in judge_board(observation, load_config(None))}
+
+
+def test_an_older_firmware_without_info_is_not_reported_and_nothing_fails() -> None:
+    rows = _rows(_observed(refused=True))
+    assert rows["board firmware"].verdict is Verdict.SKIP
+    assert (
+        rows["board firmware"].detail
+        == "not reported (the firmware refused INFO: older than 1.1.0)"
+    )
+    assert rows["servo 1 (id 1)"].verdict is Verdict.PASS
+    assert rows["servo 1 (id 1)"].detail.endswith("; model not reported")
+    assert exit_status(list(rows.values())) == 0
+
+
+def test_a_board_built_for_other_ids_than_the_configuration_fails() -> None:
+    rows = _rows(_observed(_info((1, 2, 4))))
+    f = rows["board firmware"]
+    assert f.verdict is Verdict.FAIL
+    assert f.detail == (
+        "firmware 1.1.0 (build 8a4210e0); the board drives servo ids [1, 2, 4], the"
+        " configuration has [1, 2, 3]"
+    )
+    assert "fix arm.jN.servo_id" in f.todo

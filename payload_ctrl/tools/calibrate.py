@@ -11,12 +11,14 @@ the servo range is refused and nothing is saved); only those values change, the 
 stays as written and the previous file is kept as ``.bak``.
 
 Safety: it refuses to start while the vehicle is armed (and stops if it becomes armed), or when no
-autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Jogs run at
-``--speed-rpm`` (default 1 rpm, at most 5) and stop where they are when a servo's load exceeds
-``--max-load-pct``. The board protocol has no torque-limit command (the servo's Torque Limit
-register is the board's): the load it reports is watched instead. The board's own travel-limit
-check still applies to every jog. Commands are read line by line from standard input, so a session
-can be scripted.
+autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Before the first jog
+it sends the board a LIMIT: every servo's Torque Limit (RAM) to ``--max-load-pct`` + 10 points
+(at least 20 %, which still holds the arm) and its speed capped at ``--speed-rpm`` (default 1 rpm,
+at most 5); a board that refuses it (a firmware older than 1.1.0) is not jogged. Jogs stop where
+they are when a servo's load exceeds ``--max-load-pct``. The limits are lifted again when the
+session ends, whatever ends it (done, quit, an error, Ctrl-C); the board forgets them at a reset
+anyway. The board's own travel-limit check still applies to every jog. Commands are read line by
+line from standard input, so a session can be scripted.
 """
 
 from __future__ import annotations
@@ -30,11 +32,17 @@ from pathlib import Path
 from typing import TextIO
 
 from payload_ctrl.app.preflight import MavlinkListener, controllers_holding, vehicle_armed
-from payload_ctrl.board.convert import speed_units
+from payload_ctrl.board.convert import info_unknown, speed_units
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
+    FULL_TORQUE,
+    MIN_TORQUE_LIMIT,
     NO_POSITION,
     ArmCommand,
+    Command,
+    LimitCommand,
+    MsgId,
+    RefusalReason,
     RefusalReport,
     StatusFlags,
     StatusReport,
@@ -49,6 +57,9 @@ PROBE_TICKS = 20
 """How far the direction probe jogs from the reference (ticks, about 6 degrees)."""
 MAX_JOG_TICKS = 50
 """The largest single jog (ticks, about 15 degrees)."""
+TORQUE_MARGIN_PCT = 10.0
+"""The torque limit while jogging is the load at which a jog stops plus this (% of the maximum):
+a blocked servo then reads its limit, above the stop, instead of pushing at full torque."""
 REFERENCE = (
     "joint 1 (base): the arm points straight forward, along the vehicle's X axis",
     "joint 2 (shoulder): link 2 is level (parallel to the base plate)",
@@ -116,6 +127,13 @@ def calibration_of(
     return JointCalibration(float(reference_tick), 1 if servo_up == turned_positive else -1)
 
 
+def jog_torque_limit(max_load_pct: float) -> int:
+    """The servos' Torque Limit while jogging (0..1023) for a jog that stops above
+    ``max_load_pct`` (%): that plus TORQUE_MARGIN_PCT, at least MIN_TORQUE_LIMIT."""
+    wanted = round((max_load_pct + TORQUE_MARGIN_PCT) / 100.0 * FULL_TORQUE)
+    return max(MIN_TORQUE_LIMIT, min(FULL_TORQUE, wanted))
+
+
 def calibrated_config(config: Config, joints: dict[int, JointCalibration]) -> Config:
     """``config`` with the joints' zero ticks and signs; ConfigError when the whole refuses it."""
     base = config
@@ -129,7 +147,8 @@ def calibrated_config(config: Config, joints: dict[int, JointCalibration]) -> Co
 
 
 class Jogger:
-    """The board, one servo at a time, slowly, watching the load; and the vehicle's arming."""
+    """The board, one servo at a time, slowly, torque and speed limited, watching the load; and
+    the vehicle's arming."""
 
     def __init__(
         self,
@@ -144,33 +163,66 @@ class Jogger:
         self.listener = listener
         self.units = max(1, speed_units(speed_rpm * 2 * math.pi / 60.0))
         self.max_load_pm = max_load * 10.0
+        self.torque_limit = jog_torque_limit(max_load)
         self.out = out
         self.clock = clock
         self.seq = 0
         self.status: StatusReport | None = None
 
-    def poll(self) -> None:
-        """Read the board and the vehicle; CalibrationError when the vehicle is armed."""
+    def poll(self, watch_vehicle: bool = True) -> None:
+        """Read the board and the vehicle; CalibrationError when the vehicle is armed (unless
+        ``watch_vehicle`` is False) or the board refused a command."""
         for report in self.board.poll(self.clock()):
             if isinstance(report, StatusReport):
                 self.status = report
-            elif isinstance(report, RefusalReport):
-                raise CalibrationError(f"the board refused the jog (reason {report.reason})")
-        if self.listener is not None:
+            elif isinstance(report, RefusalReport) and not info_unknown(report):
+                raise CalibrationError(_refusal_text(report))
+        if self.listener is not None and watch_vehicle:
             self.listener.poll()
             if vehicle_armed(self.listener.seen):
                 raise CalibrationError("the vehicle is armed: calibration stopped, nothing saved")
 
-    def wait_status(self, timeout_s: float = 2.0) -> StatusReport:
+    def wait_status(self, timeout_s: float = 2.0, watch_vehicle: bool = True) -> StatusReport:
         """The next STATUS (the board sends 20 a second)."""
         self.status = None
         end = self.clock() + timeout_s
         while self.clock() < end:
-            self.poll()
+            self.poll(watch_vehicle)
             if self.status is not None:
                 return self.status
             time.sleep(0.005)
         raise CalibrationError(f"no STATUS from the board for {timeout_s:.1f} s")
+
+    def start(self, status: StatusReport) -> None:
+        """Number the commands after the board's ``last_seq`` (a board that took seq N from an
+        earlier session would take a new N for a re-send) and limit torque and speed."""
+        self.seq = status.last_seq % 0xFFFF
+        self.limit((self.torque_limit,) * 3, (self.units,) * 3)
+
+    def limit(
+        self, torque: tuple[int, ...], speed: tuple[int, ...], watch_vehicle: bool = True
+    ) -> None:
+        """Send a LIMIT and wait until the board has taken it; CalibrationError if it does not."""
+        command = LimitCommand(
+            self._next_seq(), (torque[0], torque[1], torque[2]), (speed[0], speed[1], speed[2])
+        )
+        self._taken(command, watch_vehicle)
+
+    def unlimit(self) -> None:
+        """Full torque and the board's own speed limits again (LIMIT with zeros)."""
+        self.limit((0, 0, 0), (0, 0, 0), watch_vehicle=False)
+
+    def _taken(self, command: Command, watch_vehicle: bool, timeout_s: float = 2.0) -> None:
+        self.board.send(command, self.clock())
+        end = self.clock() + timeout_s
+        while self.clock() < end:
+            if self.wait_status(timeout_s, watch_vehicle).last_seq == self.seq:
+                return
+        raise CalibrationError(f"the board did not take command {self.seq} in {timeout_s:.1f} s")
+
+    def _next_seq(self) -> int:
+        self.seq = (self.seq + 1) % 0xFFFF
+        return self.seq
 
     def ticks(self) -> tuple[int, int, int]:
         """Where the three servos are (ticks); CalibrationError when one does not answer."""
@@ -203,10 +255,19 @@ class Jogger:
         raise CalibrationError(f"servo {joint} did not reach tick {goal[joint - 1]}")
 
     def _send(self, goal: tuple[int, ...]) -> None:
-        self.seq = (self.seq + 1) % 0xFFFF
         speeds = (self.units, self.units, self.units)
-        command = ArmCommand(self.seq, (goal[0], goal[1], goal[2]), speeds)
+        command = ArmCommand(self._next_seq(), (goal[0], goal[1], goal[2]), speeds)
         self.board.send(command, self.clock())
+
+
+def _refusal_text(report: RefusalReport) -> str:
+    """What a refusal of a calibration command means."""
+    if report.reason == RefusalReason.UNKNOWN_ID and report.detail == MsgId.LIMIT:
+        return (
+            "the board has no torque and speed limits (LIMIT: firmware 1.1.0 or later):"
+            " nothing was jogged; flash a newer firmware (make firmware)"
+        )
+    return f"the board refused command {report.seq} ({report.reason.name})"
 
 
 def _ask(prompt: str, stdin: TextIO, out: TextIO) -> str:
@@ -254,6 +315,32 @@ def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCal
     return cal
 
 
+def _session(
+    jog: Jogger, first: StatusReport, args: argparse.Namespace, stdin: TextIO, out: TextIO
+) -> dict[int, JointCalibration]:
+    """Limit the servos, calibrate the joints asked for, and lift the limits whatever happens."""
+    jog.start(first)
+    try:
+        out.write(
+            "Calibration: props off, the arm free to move; it may leave the work region.\n"
+            f"Torque limited to {jog.torque_limit / FULL_TORQUE:.0%} and speed to"
+            f" {args.speed_rpm:g} rpm (the board's LIMIT); jogs stop above"
+            f" {args.max_load_pct:g} % load.\n"
+        )
+        found: dict[int, JointCalibration] = {}
+        for n in sorted(set(args.joint or (1, 2, 3))):
+            cal = calibrate_joint(n, jog, stdin, out)
+            if cal is not None:
+                found[n] = cal
+        return found
+    finally:
+        try:
+            jog.unlimit()
+            out.write("Torque and speed limits lifted.\n")
+        except (CalibrationError, OSError) as exc:
+            out.write(f"limits not lifted ({exc}): the board lifts them at its next reset\n")
+
+
 def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: TextIO) -> int:
     """The calibration session; 0 saved, 1 nothing to save, 2 refused (one line on stderr)."""
     if config_path is None:
@@ -290,17 +377,10 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
         if not board.open(time.monotonic()):
             raise CalibrationError(f"--board: cannot open {endpoints.board_url}")
         jog = Jogger(board, listener, args.speed_rpm, args.max_load_pct, out)
-        if jog.wait_status().flags & StatusFlags.PARKING:
+        first = jog.wait_status()
+        if first.flags & StatusFlags.PARKING:
             raise CalibrationError("the board is parking after its boot: try again in a moment")
-        out.write(
-            "Calibration: props off, the arm free to move; it may leave the work region.\n"
-            f"Jogs run at {args.speed_rpm:g} rpm and stop above {args.max_load_pct:g} % load.\n"
-        )
-        found: dict[int, JointCalibration] = {}
-        for n in sorted(set(args.joint or (1, 2, 3))):
-            cal = calibrate_joint(n, jog, stdin, out)
-            if cal is not None:
-                found[n] = cal
+        found = _session(jog, first, args, stdin, out)
     finally:
         board.close()
         if listener is not None:

@@ -5,17 +5,24 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
+from mcu_emulator.ax12 import Addr
+from mcu_emulator.board import BoardModel
+from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl import cli
 from payload_ctrl.config import dump_toml, load_config
 from payload_ctrl.errors import ConfigError
-from payload_ctrl.tools.calibrate import calibrated_config, calibration_of
+from payload_ctrl.tools.calibrate import calibrated_config, calibration_of, jog_torque_limit
 from payload_ctrl.tools.demo import free_udp_port, started
 
 PY = sys.executable
+PARK = FirmwareConfig.for_arm().park_ticks
+SPEED_LIMITS = FirmwareConfig.for_arm().speed_limit_units
 SLOW = ("--speed-rpm", "5")
 
 
@@ -71,10 +78,13 @@ def test_a_jog_against_a_blocked_joint_stops_at_the_load_limit(
         assert board.stdout is not None
         pty = board.stdout.readline().strip()
         out = calibrate(config, "skip\n+10\nquit\n", "--board", pty, "--no-autopilot")
-    assert "load 102 % > 30 %: stopped where it is" in out.stdout, out.stdout  # 1023 per mille
+    # the servo gives at most the jog's torque limit (40 %), not its full torque
+    assert "Torque limited to 40% and speed to 5 rpm (the board's LIMIT)" in out.stdout
+    assert "load 41 % > 30 %: stopped where it is" in out.stdout, out.stdout  # 409 per mille
     assert "stopped where it is (an end stop or a tight spot?)\n  tick 819 > " in out.stdout
     assert out.returncode == 2
     assert out.stderr.strip() == "payload-ctrl calibrate: error: quit: nothing saved"
+    assert "Torque and speed limits lifted." in out.stdout  # also when the session is refused
     assert config.read_text() == before
 
 
@@ -116,3 +126,51 @@ def test_the_direction_follows_the_probe_and_the_answer() -> None:
 def test_a_calibration_the_configuration_refuses_is_refused_whole() -> None:
     with pytest.raises(ConfigError, match="park_deg"):
         calibrated_config(load_config(None), {2: calibration_of(829, -20, False)})
+
+
+def test_jogs_run_torque_and_speed_limited_and_the_limits_are_lifted_on_ctrl_c(
+    config: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[tuple[list[int], list[int]]] = []
+
+    class Operator:
+        """Jogs servo 1 by 10, notes the servos' registers, then presses Ctrl-C."""
+
+        def __init__(self, board: EmulatedBoard) -> None:
+            self.board = board
+            self.lines = iter(["+10\n"])
+
+        def readline(self) -> str:
+            servos = self.board.model.servos
+            seen.append(
+                (
+                    [s.get(Addr.TORQUE_LIMIT, 2) for s in servos],
+                    [s.get(Addr.MOVING_SPEED, 2) for s in servos],
+                )
+            )
+            line = next(self.lines, None)
+            if line is None:
+                raise KeyboardInterrupt
+            return line
+
+    with EmulatedBoard(model=BoardModel(start_ticks=PARK)) as board:
+        time.sleep(0.3)
+        monkeypatch.setattr(sys, "stdin", Operator(board))
+        argv = ["calibrate", "--config", str(config), "--board", board.path, "--no-autopilot"]
+        assert cli.main([*argv, "--joint", "1", "--speed-rpm", "2"]) == 130  # Ctrl-C
+        time.sleep(0.1)
+        after = [s.get(Addr.TORQUE_LIMIT, 2) for s in board.model.servos]
+        speeds = [s.get(Addr.MOVING_SPEED, 2) for s in board.model.servos]
+        moved = round(board.model.servos[0].position)
+    # 2 rpm = 18 units, the torque limit 30 % + 10 = 409: the board wrote them before any jog
+    assert seen[0] == ([409, 409, 409], [SPEED_LIMITS[0], SPEED_LIMITS[1], SPEED_LIMITS[2]])
+    assert seen[1] == ([409, 409, 409], [18, 18, 18])  # the jog ran at the cap
+    assert moved == PARK[0] + 10
+    assert after == [1023, 1023, 1023]  # lifted on Ctrl-C
+    assert speeds == [18, 18, 18]  # a servo keeps the speed of its last move; the cap is gone
+
+
+def test_the_torque_limit_follows_the_load_stop_and_never_drops_below_20_percent() -> None:
+    assert jog_torque_limit(30.0) == 409
+    assert jog_torque_limit(5.0) == 205
+    assert jog_torque_limit(60.0) == 716

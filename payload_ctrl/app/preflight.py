@@ -360,11 +360,23 @@ class MavlinkObservation:
     """sysid -> ATTITUDE messages heard from its autopilot."""
     ground_stations: set[int] = field(default_factory=set)
     """sysids of GCS heartbeats."""
+    timesyncs_sent: set[int] = field(default_factory=set)
+    """``ts1`` of the TIMESYNC requests sent to a heard ground station (ns)."""
+    answered: set[int] = field(default_factory=set)
+    """sysids of ground stations that answered one of them: they receive our messages."""
 
 
 class MavlinkListener:
     """A MAVLink link that only listens (and sends our HEARTBEAT at 1 Hz so routers learn the
-    route), noting what it hears in ``seen``. ``open`` errors go to ``seen.open_error``."""
+    route), noting what it hears in ``seen``. ``open`` errors go to ``seen.open_error``.
+
+    Once a ground station's HEARTBEAT is heard it also sends, once a second, a TIMESYNC request
+    (``tc1`` = 0, ``ts1`` = a nonce; MAVLink's time-sync protocol): a TIMESYNC from that ground
+    station echoing the ``ts1`` proves it received one of our messages. It sends as the vehicle's
+    system (the one autopilot heard, else 1), as ``payload-ctrl run`` does. MAVProxy answers it
+    with its ``system_time`` module loaded and its ``target_system`` the vehicle's; MAVLink's PING
+    (4) it ignores.
+    """
 
     def __init__(self, url: str, compid: int, clock: Callable[[], float] = time.monotonic):
         from pymavlink.dialects.v20 import common as mavlink2
@@ -375,6 +387,7 @@ class MavlinkListener:
         self._clock = clock
         self._start = clock()
         self._next_heartbeat = self._start
+        self._next_timesync = self._start
         self._transport: MavlinkTransport | None = None
         try:
             self._transport = MavlinkTransport(url)
@@ -396,6 +409,14 @@ class MavlinkListener:
             # udpin before the first packet has nobody to send to yet
             with contextlib.suppress(OSError):
                 transport.send(self._heartbeat.pack(self._mav))
+        if len(self.seen.autopilots) == 1:
+            self._mav.srcSystem = next(iter(self.seen.autopilots))
+        if now >= self._next_timesync and self.seen.ground_stations:
+            self._next_timesync = now + 1.0
+            nonce = time.time_ns() | 1  # never 0: tc1 = 0 marks a request
+            self.seen.timesyncs_sent.add(nonce)
+            with contextlib.suppress(OSError):
+                transport.send(self._mav.timesync_encode(0, nonce).pack(self._mav))
         self.seen.listened_s = now - self._start
         data = transport.recv()
         if not data:
@@ -441,6 +462,13 @@ def _note(seen: MavlinkObservation, msg: object) -> None:
             seen.autopilots[sysid] = (kind, autopilot, get(msg, "base_mode"))
     elif name == "ATTITUDE" and compid == 1:
         seen.attitudes[sysid] = seen.attitudes.get(sysid, 0) + 1
+    elif (
+        name == "TIMESYNC"
+        and sysid in seen.ground_stations
+        and get(msg, "tc1") != 0
+        and get(msg, "ts1") in seen.timesyncs_sent
+    ):
+        seen.answered.add(sysid)
 
 
 def vehicle_armed(seen: MavlinkObservation) -> bool | None:
@@ -471,7 +499,8 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
                 f"no autopilot HEARTBEAT in {seen.listened_s:.1f} s on {seen.url}",
                 "check the wiring and mavlink.url; ArduPilot: SERIALn_PROTOCOL = 2 and"
                 " SERIALn_BAUD; PX4: MAV_n_CONFIG (docs/deploy/)",
-            )
+            ),
+            _judge_ground_station(seen),
         ]
     findings = []
     if len(autopilots) > 1 and sysid == 0:
@@ -516,25 +545,36 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
             )
         else:
             findings.append(Finding("attitude", Verdict.PASS, f"{rate:.1f} Hz"))
-    if seen.ground_stations:
-        findings.append(
-            Finding(
-                "ground station",
-                Verdict.PASS,
-                f"GCS sysid {sorted(seen.ground_stations)} heard on this link; it sees the arm if"
-                " the route forwards component messages",
-            )
-        )
-    else:
-        findings.append(
-            Finding(
-                "ground station",
-                Verdict.SKIP,
-                "none heard on this link (not needed on the bench)",
-                "to see the arm in a GCS, route it (mavlink-router, docs/deploy/)",
-            )
-        )
+    findings.append(_judge_ground_station(seen))
     return findings
+
+
+def _judge_ground_station(seen: MavlinkObservation) -> Finding:
+    """Whether a ground station is heard, and whether it proved it receives the arm's messages
+    (it answered one of our TIMESYNC requests)."""
+    if seen.answered:
+        return Finding(
+            "ground station",
+            Verdict.PASS,
+            f"GCS sysid {sorted(seen.answered)} answered the arm's TIMESYNC: it receives the"
+            " arm's messages",
+        )
+    if seen.ground_stations:
+        return Finding(
+            "ground station",
+            Verdict.SKIP,
+            f"GCS sysid {sorted(seen.ground_stations)} heard on this link; reception of the"
+            " arm's messages not proven: it answered no TIMESYNC",
+            "MAVProxy answers TIMESYNC with `module load system_time` and `set target_system`"
+            " the vehicle's (it ignores MAVLink PING); else look for the arm (component"
+            " heartbeat type 48) in the GCS",
+        )
+    return Finding(
+        "ground station",
+        Verdict.SKIP,
+        "none heard on this link (not needed on the bench)",
+        "to see the arm in a GCS, route it (mavlink-router, docs/deploy/)",
+    )
 
 
 # ---------------------------------------------------------------- files

@@ -56,8 +56,7 @@ from payload_ctrl.app.recording import (
 from payload_ctrl.board.protocol import (
     Command,
     DecoderCounters,
-    InfoRequest,
-    Ping,
+    Request,
 )
 from payload_ctrl.config import Config
 from payload_ctrl.core.controller import Controller
@@ -379,7 +378,7 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     answers = _Answers()
 
     def command(side: str, t: float, cmd: Command) -> None:
-        if isinstance(cmd, Ping | InfoRequest):
+        if isinstance(cmd, Request):
             pings[side] += 1  # link level, after a port open: not a decision of the core
             return
         commands[side] += 1

@@ -505,6 +505,8 @@ class InfoReport:
 
 Command = ArmCommand | ParkCommand | MagnetCommand | Ping | InfoRequest | LimitCommand
 """Companion -> board."""
+Request = Ping | InfoRequest
+"""Companion -> board frames that are no command: the board answers them and changes nothing."""
 Report = StatusReport | RefusalReport | InfoReport
 """Board -> companion."""
 Message = Command | Report

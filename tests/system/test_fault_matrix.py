@@ -26,7 +26,7 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import Ping
+from payload_ctrl.board.protocol import Request
 from payload_ctrl.kinematics import default_arm, default_region, forward
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
@@ -278,7 +278,7 @@ def test_unplugged_mid_move_fails_it_and_after_replugging_nothing_moves(matrix: 
     m.status("the board back", lambda s: s.flags & dialect.PAYLOAD_STATUS_FLAGS_BOARD_LINK_OK)
     m.pump(3.0)
     assert m.truth.moved(back_at + 0.2) < STILL_TICKS
-    assert all(isinstance(f, Ping) for f in m.frames_written_since(back_at))
+    assert all(isinstance(f, Request) for f in m.frames_written_since(back_at))
     assert_always(m)
 
 
@@ -425,7 +425,7 @@ def test_controller_killed_while_holding_the_load_stays_and_nothing_moves(matrix
     assert all(s.holding for s in m.truth.between(killed_at))
     status = m.obs.fresh_status()
     assert status.magnet_state == dialect.PAYLOAD_MAGNET_STATE_ON
-    assert all(isinstance(f, Ping) for f in m.frames_written_since(killed_at))
+    assert all(isinstance(f, Request) for f in m.frames_written_since(killed_at))
     assert_always(m, magnet_changes=1)
 
 

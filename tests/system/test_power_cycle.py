@@ -10,7 +10,7 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import ArmCommand, MagnetCommand, ParkCommand, Ping
+from payload_ctrl.board.protocol import ArmCommand, MagnetCommand, ParkCommand, Ping, Request
 from sitl_scripts.ground_station import FRAME_BODY_FRD, MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_STOP
 from tests.system.conftest import MakeSystem
 from tests.system.harness import ARM_COMPID, joints_close, wait_for
@@ -55,7 +55,7 @@ def test_a_board_power_cycle_after_a_failed_move_leaves_the_arm_parked(make_syst
     )
     written = system.commands_sent_between(restarted_at, time.time())
     assert written, "the reconnect's PING is recorded"
-    assert all(isinstance(m, Ping) for m in written), written
+    assert all(isinstance(m, Request) for m in written), written  # no command
     assert not any(isinstance(m, ArmCommand | ParkCommand | MagnetCommand) for m in written)
     system.check_alive()
 

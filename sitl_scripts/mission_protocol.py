@@ -5,9 +5,12 @@ Upload: MISSION_COUNT -> MISSION_REQUEST_INT for each item in turn (re-sent afte
 MISSION_ACK that says whether the whole plan was taken; the stored plan changes only then. A
 repeated last item (its ACK was lost) is answered with the ACK again. Items the autopilot would
 refuse get the MAV_MISSION_RESULT it would send. Download: MISSION_REQUEST_LIST ->
-MISSION_COUNT, MISSION_REQUEST_INT / MISSION_REQUEST -> the item. MISSION_CLEAR_ALL,
-MISSION_SET_CURRENT. Only the mission plan (mission_type 0) is stored; fence and rally plans are
-reported empty and refused.
+MISSION_COUNT, MISSION_REQUEST_INT / MISSION_REQUEST -> the item. Partial upload:
+MISSION_WRITE_PARTIAL_LIST(start, end) -> the items start..end requested as in an upload, which
+then replace those of the stored plan (end = its length appends one); a range outside the plan
+gets MAV_MISSION_ERROR, as ArduPilot's MissionItemProtocol::handle_mission_write_partial_list
+answers. MISSION_CLEAR_ALL, MISSION_SET_CURRENT. Only the mission plan (mission_type 0) is
+stored; fence and rally plans are reported empty and refused.
 """
 
 from __future__ import annotations
@@ -78,6 +81,10 @@ class _Upload:
     next_seq: int = 0
     last_request_s: float = 0.0
     last_heard_s: float = 0.0
+    first_seq: int = 0
+    """The plan's seq of ``items[0]`` (a partial upload's start; 0 for a whole plan)."""
+    whole: bool = True
+    """A whole plan (MISSION_COUNT) replaces the stored one; a partial one only its items."""
 
 
 @dataclass
@@ -112,6 +119,8 @@ class MissionServer:
             return self._on_count(now, src, msg.count, mission_type)
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             return self._on_item(now, src, msg)
+        if kind == "MISSION_WRITE_PARTIAL_LIST":
+            return self._on_partial(now, src, msg.start_index, msg.end_index, mission_type)
         if kind == "MISSION_REQUEST_LIST":
             count = len(self.items) if mission_type == MAV_MISSION_TYPE_MISSION else 0
             self.counters["downloads"] += 1
@@ -180,7 +189,7 @@ class MissionServer:
         if getattr(msg, "mission_type", 0) != MAV_MISSION_TYPE_MISSION:
             self._upload = None
             return [self._ack(src, MAV_MISSION_UNSUPPORTED)]
-        if msg.seq != up.next_seq:
+        if msg.seq != up.first_seq + up.next_seq:
             return [self._request(now, up)]  # a repeat or a skip: ask for the one we need
         item = Item.of(msg)
         verdict = self.check(item)
@@ -193,17 +202,36 @@ class MissionServer:
         up.next_seq += 1
         if up.next_seq < len(up.items):
             return [self._request(now, up)]
-        self.items = [i for i in up.items if i is not None]
+        taken = [i for i in up.items if i is not None]
+        first = up.first_seq
+        if up.whole:
+            self.items = taken
+        else:
+            self.items = [*self.items[:first], *taken, *self.items[first + len(taken) :]]
         self.current = min(self.current, len(self.items) - 1)
         self._upload = None
-        self._last_done = (src, len(self.items))
+        self._last_done = (src, first + len(taken))
         self.counters["uploads"] += 1
         self._changed()
         return [self._ack(src, MAV_MISSION_ACCEPTED)]
 
+    def _on_partial(
+        self, now: float, src: tuple[int, int], start: int, end: int, mission_type: int
+    ) -> list[Any]:
+        if mission_type != MAV_MISSION_TYPE_MISSION:
+            return [self._ack(src, MAV_MISSION_UNSUPPORTED, mission_type)]
+        if not 0 <= start <= end <= len(self.items):
+            self.texts.append(f"mission: no items {start}..{end} to write")
+            return [self._ack(src, MAV_MISSION_ERROR)]
+        up = _Upload(src, [None] * (end - start + 1), 0, now, now, first_seq=start, whole=False)
+        self._upload = up
+        self._last_done = None
+        return [self._request(now, up)]
+
     def _request(self, now: float, up: _Upload) -> Any:
         up.last_request_s = now
-        return mavlink2.MAVLink_mission_request_int_message(*up.partner, up.next_seq, 0)
+        seq = up.first_seq + up.next_seq
+        return mavlink2.MAVLink_mission_request_int_message(*up.partner, seq, 0)
 
     @staticmethod
     def _ack(target: tuple[int, int], result: int, mission_type: int = 0) -> Any:

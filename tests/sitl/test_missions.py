@@ -23,6 +23,7 @@ from sitl_scripts.mission_plan import (
 )
 from sitl_scripts.mission_protocol import (
     MAV_MISSION_ACCEPTED,
+    MAV_MISSION_ERROR,
     MAV_MISSION_OPERATION_CANCELLED,
     MAV_MISSION_UNSUPPORTED,
 )
@@ -114,6 +115,27 @@ def test_a_repeated_last_item_gets_the_ack_again_and_a_silent_client_is_cancelle
     acks = [m for m in fly(sim, 6.0) if m.get_type() == "MISSION_ACK"]
     assert [a.type for a in acks] == [MAV_MISSION_OPERATION_CANCELLED]
     assert len(sim.mission.items) == len(items), "a cancelled upload changes nothing"
+
+
+def test_a_partial_write_replaces_only_its_items_and_a_range_outside_is_refused():
+    sim = calm(ARDUPILOT)
+    items = plan(ARDUPILOT)
+    assert upload(sim, items)[0].type == MAV_MISSION_ACCEPTED
+    lower = items[3]._replace(z=0.25)  # the grab waypoint a little lower
+    msgs = item_messages([*items[:3], lower], (1, 1))
+    asked = send(sim, mavlink2.MAVLink_mission_write_partial_list_message(1, 1, 3, 3, 0))
+    assert [(m.get_type(), m.seq) for m in asked] == [("MISSION_REQUEST_INT", 3)]
+    acks = send(sim, msgs[3])
+    assert [(m.get_type(), m.type) for m in acks] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
+    stored = sim.mission.items
+    assert len(stored) == len(items)
+    assert stored[3].z == pytest.approx(0.25)
+    assert [(i.command, i.x, i.y, i.z) for i in stored[:3] + stored[4:]] == [
+        (i.command, i.x, i.y, pytest.approx(i.z)) for i in items[:3] + items[4:]
+    ]
+    bad = send(sim, mavlink2.MAVLink_mission_write_partial_list_message(1, 1, 5, 30, 0))
+    assert [(m.get_type(), m.type) for m in bad] == [("MISSION_ACK", MAV_MISSION_ERROR)]
+    assert len(sim.mission.items) == len(items)
 
 
 @pytest.mark.parametrize("flavour", [ARDUPILOT, PX4], ids=lambda f: f.name)

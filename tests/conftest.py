@@ -14,10 +14,27 @@ settings.register_profile("dev", deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
+TIMING_SENSITIVE = frozenset(
+    {
+        "tests/system/test_fault_matrix.py",
+        "tests/system/test_faults.py",
+        "tests/system/test_power_cycle.py",
+        "tests/system/test_hostile_mavlink.py",
+        "tests/system/test_capture.py",
+        "tests/clients/test_mavsdk.py",
+    }
+)
+"""Real-process tests whose timing has failed them under heavy load (several suites at once)."""
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Tests marked slow (real processes, timing) run one after another on one xdist worker
-    (``--dist loadgroup``), beside the quick in-process tests on the other: two of them at once
-    would time each other's processes on two cores."""
+    """Under ``-n 2 --dist loadgroup`` tests marked slow (real processes) run in two groups, one
+    per worker, each one test after another: the timing-sensitive ones in one, the other process
+    tests in the other, the quick in-process tests wherever there is room. So at most two process
+    tests share the two cores, and never two timing-sensitive ones."""
     for item in items:
-        if item.get_closest_marker("slow") is not None:
-            item.add_marker(pytest.mark.xdist_group("processes"))
+        if item.get_closest_marker("slow") is None:
+            continue
+        path = item.nodeid.split("::", 1)[0]
+        group = "timing" if path in TIMING_SENSITIVE else "processes"
+        item.add_marker(pytest.mark.xdist_group(group))

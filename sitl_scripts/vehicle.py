@@ -25,7 +25,6 @@ import argparse
 import math
 import os
 import random
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates, euler_to_quaternion
 from payload_ctrl.estimation.synthetic import Sway
+from payload_ctrl.tools.stopping import stop_on_signals
 from sitl_scripts.autopilot import (
     ARDUPILOT,
     FLAVOURS,
@@ -519,17 +519,10 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for link in links:
         link.mav.robust_parsing = True
-    stop = False
-
-    def on_signal(signum: int, frame: object) -> None:
-        nonlocal stop
-        stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stopping = stop_on_signals()
     start = time.monotonic()
     dropped = forwarded = 0
-    while not stop:
+    while not stopping():
         t = time.monotonic() - start
         if args.duration and t > args.duration:
             break

@@ -17,13 +17,13 @@ import argparse
 import math
 import os
 import random
-import signal
 import socket
 import sys
 import time
 from dataclasses import dataclass, field
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.tools.stopping import stop_on_signals
 
 Vec3 = tuple[float, float, float]
 FRAME_LOCAL_NED = 1
@@ -107,18 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     host, port = args.arm.rsplit(":", 1)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     mav = dialect.MAVLink(None, srcSystem=args.sysid, srcComponent=191)
-    stop = False
-
-    def on_signal(signum: int, frame: object) -> None:
-        nonlocal stop
-        stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stopping = stop_on_signals()
     boot_offset: float | None = None  # vehicle time = monotonic - offset
     here: Vec3 | None = None
     next_frame = next_beat = 0.0
-    while not stop:
+    while not stopping():
         now = time.monotonic()
         if now >= next_beat:
             next_beat = now + 1.0

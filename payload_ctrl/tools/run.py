@@ -7,7 +7,6 @@ sent to the board (the magnet is left as it is).
 from __future__ import annotations
 
 import argparse
-import signal
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from payload_ctrl.tools.args import (
     mavlink_url,
     output_stem,
 )
+from payload_ctrl.tools.stopping import stop_on_signals
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,15 +59,7 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
                 f"{exc}; {open_failure_hint(cause, 'mavlink.url (--mavlink)')}"
             ) from exc
         raise
-    stopping = False
-
-    def on_signal(signum: int, frame: object) -> None:
-        nonlocal stopping
-        stopping = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    process.run(lambda: stopping)
+    process.run(stop_on_signals())
     return 0
 
 

@@ -251,11 +251,8 @@ def test_a_port_without_permission_points_at_the_dialout_group():
 
 
 def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    tty.setraw(master)
-    try:
-        link = BoardLink(os.ttyname(slave))
+    with raw_pty() as (master, path):
+        link = BoardLink(path)
         assert link.open(0.0)
         decoder = BacaDecoder(COMMAND_IDS)
         assert decoder.feed(os.read(master, 100)) == [Ping()]  # the open sends a PING only
@@ -270,6 +267,3 @@ def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
         link.close()
         assert link.open(1.0)
         assert decoder.feed(os.read(master, 100)) == [Ping()]  # a new connection asks again
-    finally:
-        os.close(master)
-        os.close(slave)

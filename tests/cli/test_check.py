@@ -62,9 +62,10 @@ def bench(
         yield board.stdout.readline().strip(), f"udpin:127.0.0.1:{port}"
 
 
-def check(*args: str) -> tuple[int, dict[str, Any]]:
+def check(*args: str, listen_s: float = 1.5) -> tuple[int, dict[str, Any]]:
+    """``payload-ctrl check --json`` with ``args``: its exit code and its report."""
     out = subprocess.run(
-        [PY, "-m", "payload_ctrl.cli", "check", "--json", "--listen-s", "1.5", *args],
+        [PY, "-m", "payload_ctrl.cli", "check", "--json", "--listen-s", str(listen_s), *args],
         capture_output=True,
         text=True,
         timeout=60,

@@ -4,7 +4,6 @@ unproven, with what to do."""
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
@@ -13,6 +12,7 @@ from pathlib import Path
 from payload_ctrl.app.preflight import MavlinkObservation, Verdict, judge_mavlink
 from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port, stop_process
+from tests.cli.test_check import check
 
 PY = sys.executable
 
@@ -32,17 +32,9 @@ def test_mavproxy_with_system_time_answers_the_arms_timesync(tmp_path: Path) -> 
         cwd=tmp_path,
     )  # fmt: skip
     try:
-        argv = ["check", "--json", "--listen-s", "4", "--mavlink", f"udpout:127.0.0.1:{port}"]
-        out = subprocess.run(
-            [PY, "-m", "payload_ctrl.cli", *argv, "--board", "loop://"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=False,
-        )
+        _, doc = check("--mavlink", f"udpout:127.0.0.1:{port}", "--board", "loop://", listen_s=4)
     finally:
         stop_process(router)
-    doc = json.loads(out.stdout)
     row = next(f for f in doc["findings"] if f["check"] == "ground station")
     assert row["verdict"] == "pass", row
     assert (

@@ -113,6 +113,7 @@ def capture_grab(
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
+    grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = False
     grab_id, attempts, seen = 2, 0, 0
     next_frame = next_position = sim.now
@@ -138,12 +139,13 @@ def capture_grab(
             latest = fix
         if arrived is None and quad.distance_to(waypoint) < 0.1:
             arrived = sim.now
-            end = arrived + hold_s + grab_window_s
+            grab_at = arrived + hold_s
+            end = grab_at + grab_window_s
         if arrived is not None and not compensate and not moved and latest is not None:
             # the thesis: the latest fix at arrival, solved once for level flight (arm frame)
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
             moved = True
-        if arrived is not None and not grab_sent and sim.now >= arrived + hold_s:
+        if not grab_sent and sim.now >= grab_at:
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True
             attempts += 1
@@ -167,5 +169,5 @@ def capture_grab(
             if failed:
                 grab_id += 1
                 grab_sent = False
-                hold_s = 0.0
+                grab_at = sim.now
     return CaptureFigures(False, math.inf, math.inf, attempts)

@@ -143,6 +143,20 @@ def _holding_near_a_face() -> Run:
     return run
 
 
+def test_a_hold_whose_way_leaves_the_region_goes_part_of_it_and_says_so():
+    run = _holding_near_a_face()
+    start = run.ctl.status(run.now).measured_q
+    before = len(run.commands())
+    for _ in range(100):  # the arm staying where it is while the vehicle rolls 10 degrees
+        run.attitude(roll=math.radians(10))
+    goals = [g.joints_rad for g in run.commands()[before:]]
+    assert goals, "the arm waits where it is instead of going the safe part of the way"
+    for g in goals:
+        assert path_violation(ARM, REGION, start, g, include_start=False) is None
+    texts = [o.text for _, o in run.outputs if isinstance(o, TargetRefused)]
+    assert any(t.endswith("; going part of the way") for t in texts), texts
+
+
 def test_a_hold_never_sends_a_goal_whose_way_leaves_the_region():
     run = _holding_near_a_face()
     start = run.ctl.status(run.now).measured_q

@@ -3,10 +3,11 @@
 Each seed draws the wind (mean up to 3 m/s per axis, gusts 0.2-0.8 m/s), the heading, and the
 vision source's noise (2-6 mm), dropouts (0-20 %) and latency (20-80 ms); the vehicle flies to
 the grab waypoint over the object and the grab comes 1 s after arrival, as in the mission, and
-is asked again after each FAILED answer while the mission holds (12 s, the ArduPilot plan's
-NAV_SCRIPT_TIME; the "first grab" figure is the PX4 plan's single DO_GRIPPER attempt)
-(``sitl_scripts.capture_scenario``). A grab succeeds when the magnet is within the capture radius
-of the object's point as the magnet reports ON. Prints the success rates (goal >= 99 % for this
+is asked again after each FAILED answer (after a MISSED one the magnet is released first) while
+the mission holds (20 s, the ArduPilot plan's NAV_SCRIPT_TIME; the "first grab" figure is the
+PX4 plan's single DO_GRIPPER attempt) (``sitl_scripts.capture_scenario``). A grab succeeds when
+the arm answers it done and the magnet was within the capture radius of the object's point as
+the magnet reported ON. Prints the success rates (goal >= 99 % for this
 controller), the mean time from arrival to grab, and the worst and the 99th-percentile
 magnet-to-object distance at the grab.
 
@@ -33,11 +34,15 @@ def summary(name: str, runs: list[CaptureFigures]) -> str:
     p99 = distances[min(len(distances) - 1, int(0.99 * len(distances)))]
     mean_t = statistics.fmean(r.arrival_to_grab_s for r in grabbed)
     missing = len(runs) - len(grabbed)
+    beside = sum(not r.captured for r in grabbed)
+    missed = sum(r.missed for r in runs)
     return (
         f"{name}: success {rate * 100:5.1f} % ({first * 100:5.1f} % at the first grab),"
         f" arrival to grab {mean_t:4.2f} s mean,"
         f" magnet to object at the grab: median {statistics.median(distances) * 1e3:5.1f} mm,"
-        f" p99 {p99 * 1e3:5.1f} mm, worst {distances[-1] * 1e3:5.1f} mm"
+        f" p99 {p99 * 1e3:5.1f} mm, worst {distances[-1] * 1e3:5.1f} mm;"
+        f" {beside} grabs answered done beside the object"
+        + (f", {missed} answered MISSED (released, asked again)" if missed else "")
         + (f", {missing} never grabbed" if missing else "")
     )
 

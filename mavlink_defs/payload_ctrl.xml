@@ -119,6 +119,9 @@
       <entry value="14" name="PAYLOAD_REFUSAL_TIMEOUT">
         <description>The action did not finish in time.</description>
       </entry>
+      <entry value="15" name="PAYLOAD_REFUSAL_MISSED">
+        <description>A grab aimed at a tracked target: the magnet came on away from the target (it is on, holding nothing); another grab is refused with this until a release turns the magnet off.</description>
+      </entry>
     </enum>
     <enum name="PAYLOAD_FRAME">
       <description>Frames a target can be given in. The values are the MAV_FRAME numbers of the same frames, so COMMAND_INT's frame field and COMMAND_LONG's param 1 use one vocabulary.</description>

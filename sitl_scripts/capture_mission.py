@@ -40,6 +40,8 @@ MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_RESULT_FAILED = 4
+PAYLOAD_REFUSAL_MISSED = 15
+"""The arm's COMMAND_ACK result_param2 for a grab whose magnet came on beside the object."""
 
 
 class CaptureError(RuntimeError):
@@ -58,6 +60,8 @@ class MissionWatch(GroundStation):
         self.armed = False
         self.current = -1
         self.reached: list[int] = []
+        self.missed_at: int | None = None
+        """The mission item during which the arm last said its grab missed the object."""
         self.magnet_during: dict[int, set[str]] = {}
         self.arm_during: dict[int, set[str]] = {}
 
@@ -85,6 +89,8 @@ class MissionWatch(GroundStation):
         if self.target is None and msg.get_srcSystem() != self.vehicle[0]:
             return
         super()._observe(msg)
+        if kind == "STATUSTEXT" and "grab missed" in msg.text:
+            self.missed_at = self.current
         self._note_states()
 
     def _note_states(self) -> None:
@@ -136,10 +142,18 @@ def run_capture(
             served.add(seq)
             action = 1.0 if seq == plan.grab_seq else 0.0
             name = "grab" if action else "release"
+            gcs.missed_at = None
             result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
-            # FAILED: the arm was never on the object in its wait; ask again while the
-            # NAV_SCRIPT_TIME item holds the vehicle there (its timeout ends the tries)
+            # FAILED: the arm was never on the object in its wait, or the magnet came on
+            # beside it (MISSED: on, holding nothing; released here, over the object, so
+            # nothing can fall); ask again while the NAV_SCRIPT_TIME item holds the vehicle
+            # there (its timeout ends the tries)
             while action and result == MAV_RESULT_FAILED and gcs.current == seq:
+                if gcs.last_result_param2 == PAYLOAD_REFUSAL_MISSED:
+                    released = gcs.command("release missed", MAV_CMD_DO_GRIPPER, (0.0, 0.0))
+                    if released != 0:
+                        raise CaptureError(f"the arm answered release with MAV_RESULT {released}")
+                gcs.missed_at = None
                 result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
             if result != 0:
                 raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
@@ -149,6 +163,8 @@ def run_capture(
     during_grab = gcs.magnet_during.get(plan.grab_seq + 1, set()) | gcs.magnet_during.get(
         plan.grab_seq, set()
     )
+    if gcs.missed_at is not None:
+        raise CaptureError("the arm's grab missed the object (the magnet came on beside it)")
     if "ON" not in during_grab:
         raise CaptureError(f"the magnet never reported ON at the grab (saw {sorted(during_grab)})")
     if gcs.magnet_state != "OFF":

@@ -6,9 +6,10 @@ of controller core, emulated board and arm (``ClosedLoop``). The vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
 waypoint, and is asked again each time the arm answers FAILED (it was never on the object in its
-wait) until ``grab_window_s`` is over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's
-DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The grab counts when the magnet is within
-``capture_radius_m`` of the object's point when the board reports it ON.
+wait, or, MISSED, the magnet came on beside it: then released first) until ``grab_window_s`` is
+over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within
+``MIS_PD_TO``). The grab counts when the magnet is within ``capture_radius_m`` of the object's
+point when the board reports it ON and the arm answers the grab done (ACCEPTED).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (as
   ``sitl_scripts.vision`` does) and the vehicle its LOCAL_POSITION_NED; the core holds the
@@ -29,6 +30,7 @@ from payload_ctrl.core.events import (
     MagnetRequest,
     MagnetState,
     MoveRequest,
+    Refusal,
     RequestState,
     RequestUpdate,
     TargetFrame,
@@ -37,7 +39,7 @@ from payload_ctrl.core.events import (
 )
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
 from sitl_scripts.flight import Quadcopter, Vec3, Wind
-from sitl_scripts.mission_plan import GRAB_POINT_M, grab_position
+from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
 from sitl_scripts.scenarios import GCS, VISION, booted
 from sitl_scripts.vision import VisionSource
 
@@ -61,11 +63,13 @@ class FlightMotion:
 class CaptureFigures(NamedTuple):
     captured: bool
     arrival_to_grab_s: float
-    """From reaching the waypoint to the magnet reported ON (s); inf when it never was."""
+    """From reaching the waypoint to the grab the arm answered done (s); inf when none was."""
     distance_m: float
-    """Magnet to the object's point when the magnet was reported ON (m); inf when never."""
+    """Magnet to the object's point at that grab's magnet ON (m); inf when none."""
     attempts: int = 1
-    """Grabs asked for: one more after each the arm answered FAILED (never on the object)."""
+    """Grabs asked for: one more after each the arm answered FAILED."""
+    missed: int = 0
+    """Of those, the ones answered MISSED (the magnet on beside the object, then released)."""
 
 
 def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
@@ -83,7 +87,7 @@ def capture_grab(
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
-    grab_window_s: float = 12.0,
+    grab_window_s: float = GRAB_WINDOW_S,
 ) -> CaptureFigures:
     """One seeded capture: wind, gusts, vision noise / dropouts / latency drawn from ``seed``."""
     rng = random.Random(seed)
@@ -114,8 +118,8 @@ def capture_grab(
     t0 = sim.now
     arrived: float | None = None
     grab_at = math.inf  # when the next grab is asked for (s)
-    grab_sent = moved = False
-    grab_id, attempts, seen = 2, 0, 0
+    grab_sent = moved = releasing = False
+    grab_id, attempts, missed, seen = 2, 0, 0, 0
     next_frame = next_position = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
     end = t0 + 8.0  # to arrive
@@ -151,23 +155,37 @@ def capture_grab(
             attempts += 1
             seen = len(sim.outputs)
         if grab_sent:
-            if sim.core.magnet_state is MagnetState.ON:
-                assert arrived is not None
-                distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
-                return CaptureFigures(
-                    distance <= capture_radius_m, sim.now - arrived, distance, attempts
-                )
-            # a grab the arm could not make (FAILED: never on the object in its wait) is asked
-            # again while the mission holds, as the capture script does
-            failed = any(
-                isinstance(o, RequestUpdate)
-                and o.request_id == grab_id
-                and o.state is RequestState.FAILED
-                for _, o in sim.outputs[seen:]
+            ended = next(
+                (
+                    o
+                    for _, o in sim.outputs[seen:]
+                    if isinstance(o, RequestUpdate)
+                    and o.request_id == grab_id
+                    and o.state in (RequestState.DONE, RequestState.FAILED)
+                ),
+                None,
             )
             seen = len(sim.outputs)
-            if failed:
+            if ended is not None and ended.state is RequestState.DONE:
+                assert arrived is not None and sim.core.magnet_state is MagnetState.ON
+                distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
+                return CaptureFigures(
+                    distance <= capture_radius_m, sim.now - arrived, distance, attempts, missed
+                )
+            if ended is not None:
+                # FAILED: the arm was never on the object in its wait, or the magnet came on
+                # beside it (MISSED, the magnet on holding nothing): the capture script releases
+                # that and asks again while the mission holds
                 grab_id += 1
                 grab_sent = False
                 grab_at = sim.now
-    return CaptureFigures(False, math.inf, math.inf, attempts)
+                if ended.refusal is Refusal.MISSED:
+                    missed += 1
+                    sim.send(MagnetRequest(grab_id, GCS, MagnetAction.RELEASE))
+                    grab_id += 1
+                    grab_at = math.inf
+                    releasing = True
+        if releasing and sim.core.magnet_state is MagnetState.OFF:
+            releasing = False
+            grab_at = sim.now
+    return CaptureFigures(False, math.inf, math.inf, attempts, missed)

@@ -75,6 +75,8 @@ class GroundStation:
         self.joints: tuple[float, float, float] | None = None
         self.states_heard = 0
         """PC_STATE mirrors received so far."""
+        self.last_result_param2 = 0
+        """The last final COMMAND_ACK's result_param2 (the arm's PAYLOAD_REFUSAL)."""
         self._next_heartbeat = 0.0
 
     def now(self) -> float:
@@ -173,13 +175,16 @@ class GroundStation:
                     if result == 5:  # IN_PROGRESS: wait on
                         wait_until = time.monotonic() + 1.5
                         continue
+                    self.last_result_param2 = int(msg.result_param2)
                     self.log(
                         "ack",
                         name=name,
                         result=RESULT_NAMES.get(result, str(result)),
+                        result_param2=self.last_result_param2,
                         seconds=round(time.monotonic() - started, 3),
                     )
                     return int(result)
+        self.last_result_param2 = 0
         self.log("ack", name=name, result="NO ANSWER")
         return -1
 

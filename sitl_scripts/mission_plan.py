@@ -45,6 +45,9 @@ point within 40 mm of it is a target the default arm takes (tests/sitl/test_miss
 it), against under 15 mm at the point straight ahead (0.10, 0, 0.28), which is also 0.10 m from
 the joint-1 axis, where a small drift turns joint 1 fast. That room is what the arm can follow of
 the vehicle's hover wander in the gusts."""
+GRAB_WINDOW_S = 20.0
+"""How long the ArduPilot plan's NAV_SCRIPT_TIME holds the vehicle over the object (s): the grab,
+and a new one after each that failed or missed (the magnet released first), fit in it."""
 
 
 def grab_position(object_ned_m: Vec3, heading_rad: float) -> tuple[float, float]:
@@ -79,7 +82,7 @@ def capture_plan(
     drop_ned_m: Vec3,
     heading_rad: float = 0.0,
     cruise_alt_m: float = 1.5,
-    hold_s: float = 12.0,
+    hold_s: float = GRAB_WINDOW_S,
 ) -> CapturePlan:
     """The surface capture for ``flavour``, object and drop point in NED metres from home, for a
     vehicle that keeps ``heading_rad`` (rad from north): the grab waypoint puts the object at

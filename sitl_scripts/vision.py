@@ -85,9 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--drift", default="0,0,0", help="object velocity north,east,down (m/s)")
     parser.add_argument("--sysid", type=int, default=1)
     parser.add_argument("--hz", type=float, default=20.0)
-    parser.add_argument("--noise", type=float, default=0.01)
-    parser.add_argument("--dropout", type=float, default=0.05)
-    parser.add_argument("--latency", type=float, default=0.05)
+    # the defaults sit in the middle of the capture bench's draw (noise 2-6 mm, dropouts
+    # 0-20 %, latency 20-80 ms): a detector 0.2-0.3 m above the object
+    parser.add_argument("--noise", type=float, default=0.004, help="std per axis (m)")
+    parser.add_argument("--dropout", type=float, default=0.05, help="share of frames lost")
+    parser.add_argument("--latency", type=float, default=0.05, help="camera to message (s)")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
     obj = tuple(float(v) for v in args.object.split(","))

@@ -437,8 +437,10 @@ PAYLOAD_REFUSAL_BUSY = 13
 enums["PAYLOAD_REFUSAL"][13] = EnumEntry("PAYLOAD_REFUSAL_BUSY", """A conflicting action is running.""")
 PAYLOAD_REFUSAL_TIMEOUT = 14
 enums["PAYLOAD_REFUSAL"][14] = EnumEntry("PAYLOAD_REFUSAL_TIMEOUT", """The action did not finish in time.""")
-PAYLOAD_REFUSAL_ENUM_END = 15
-enums["PAYLOAD_REFUSAL"][15] = EnumEntry("PAYLOAD_REFUSAL_ENUM_END", """""")
+PAYLOAD_REFUSAL_MISSED = 15
+enums["PAYLOAD_REFUSAL"][15] = EnumEntry("PAYLOAD_REFUSAL_MISSED", """A grab aimed at a tracked target: the magnet came on away from the target (it is on, holding nothing); another grab is refused with this until a release turns the magnet off.""")
+PAYLOAD_REFUSAL_ENUM_END = 16
+enums["PAYLOAD_REFUSAL"][16] = EnumEntry("PAYLOAD_REFUSAL_ENUM_END", """""")
 
 # PAYLOAD_FRAME
 enums["PAYLOAD_FRAME"] = Enum()

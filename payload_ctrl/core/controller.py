@@ -130,6 +130,11 @@ GRAB_ON_TARGET_M = 0.012
 GRAB_ON_AHEAD_S = 1.0
 """A grab during an intercept starts only when the target is predicted to stay within reach this
 long (s): the board reports the magnet ON about 1 s after the command (the EPM's 0.75 s cycle)."""
+GRAB_MISSED_M = 0.012
+"""A grab aimed at a tracked target fails (MISSED) when the magnet comes on farther than this (m)
+from it: the magnet is on, holding nothing, and only an explicit release turns it off. The same
+tolerance as ``GRAB_ON_TARGET_M``: the estimate of where the object is errs by about 5 mm (p95
+in the capture bench), so this stays below a 15 mm capture radius."""
 GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
@@ -150,6 +155,8 @@ class _Action:
     seq: int = -1
     start_q: Vec3 = (0.0, 0.0, 0.0)
     reported_decile: int = -1
+    aimed: bool = False
+    """A grab magnetised on a tracked target: judged against it when the magnet is on."""
 
 
 @dataclass(slots=True)
@@ -246,6 +253,9 @@ class Controller:
         self._identity_fault = ""
         """Why the board's servos are not the arm's (its INFO), or ""."""
         self._goal_q: Vec3 | None = None
+        self._grab_missed = False
+        """The magnet is on from a grab that missed its target (holding nothing): another grab
+        would be a no-op reported done, so it is refused until the magnet is seen off."""
         self._resolved_ok = False
         """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
         self._seq = 0
@@ -478,6 +488,8 @@ class Controller:
         previous = self._board
         self._board = status
         self._board_arrival_s = now
+        if status.magnet is not MagnetState.ON and status.magnet is not MagnetState.UNKNOWN:
+            self._grab_missed = False
         if self._board_lost:
             self._board_lost = False
             out.append(StatusText(SEVERITY_NOTICE, "board status back"))
@@ -778,6 +790,10 @@ class Controller:
         running = self._action
         if running is not None and running.magnet is not MagnetAction.KEEP:
             raise RefusedError(Refusal.BUSY, f"request {running.request_id} has a magnet action")
+        if action is MagnetAction.GRAB and self._grab_missed:
+            raise RefusedError(
+                Refusal.MISSED, "the magnet is on from a missed grab: release before grabbing again"
+            )
 
     def _to_arm(self, now: float, frame: TargetFrame, target: Vec3) -> tuple[Vec3, Vec3]:
         """The target in the arm frame and gravity there, both for when the arm will act."""
@@ -916,10 +932,40 @@ class Controller:
                 and self._target_stays_in_reach(now)
             ):
                 action.phase = Phase.MAGNET
+                action.aimed = True
                 action.deadline_s = now + s.magnet_timeout_s
                 action.seq = self._send_magnet(action.magnet, action.request_id)
         elif board.magnet is _MAGNET_GOAL[action.magnet]:
-            self._finish(now, out)
+            miss = self._grab_miss_m(now, board) if action.aimed else None
+            if miss is not None and miss > GRAB_MISSED_M:
+                self._grab_missed = True
+                self._fail_action(
+                    out,
+                    Refusal.MISSED,
+                    f"grab missed: the magnet came on {miss * 1e3:.0f} mm from the target;"
+                    " it is on: release before grabbing again",
+                )
+            else:
+                self._finish(now, out)
+
+    def _grab_miss_m(self, now: float, board: BoardStatus) -> float | None:
+        """How far (m) the magnet (measured joints) is from the tracked target now, or None when
+        there is no target to judge by (the intercept ended, attitude or position stale)."""
+        hold = self._hold
+        estimate = self._attitude_now(now)
+        t_vehicle = self._clock.to_vehicle(now)
+        if hold is None or not hold.intercept or estimate is None or t_vehicle is None:
+            return None
+        predicted = self._tracker.predict(t_vehicle)
+        if predicted is None or not all(math.isfinite(v) for v in board.joints_rad):
+            return None
+        try:
+            target_arm, _ = self._to_arm_with(
+                estimate, now, hold.frame, predicted.position, -self.settings.actuation_delay_s
+            )
+        except RefusedError:
+            return None
+        return math.dist(forward(self.settings.arm, board.joints_rad).end_effector, target_arm)
 
     def _end_hold(self) -> None:
         """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""

@@ -83,6 +83,7 @@ class Refusal(IntEnum):
     NOT_IN_CONTROL = 12
     BUSY = 13
     TIMEOUT = 14
+    MISSED = 15
 
 
 # ---------------------------------------------------------------- inputs from the vehicle

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import math
 
-from payload_ctrl.core.controller import GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.controller import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.core.events import (
     MagnetAction,
     MagnetCommandOut,
     MagnetRequest,
     MagnetState,
+    Refusal,
     RequestState,
     RequestUpdate,
     TargetFrame,
@@ -44,6 +45,8 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert busy == []
     drifting(sim, point, 0.5, 0.0)
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert grab[-1].state is RequestState.DONE, "a grab that kept up with its target is done"
 
 
 def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
@@ -82,3 +85,43 @@ def test_a_grab_waits_while_the_target_is_about_to_leave_the_arms_reach():
     drifting(sim, point, 1.5, 0.08)
     sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
     assert sent == [], "the magnet was switched on a target about to leave the arm's reach"
+
+
+def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_the_magnet_on():
+    """The target leaves the arm's reach after the magnet was commanded: the magnet comes on
+    holding nothing. The grab says so, the magnet stays on until a release, and another grab is
+    refused until then (it would be a no-op reported done)."""
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    point = [0.10, 0.05, 0.24]
+    drifting(sim, point, 2.0, 0.0)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    while not any(isinstance(o, MagnetCommandOut) for _, o in sim.outputs[start:]):
+        drifting(sim, point, 0.05, 0.0)
+    point[0] = 0.60  # gone: far out of reach while the magnet comes on
+    drifting(sim, point, 1.5, 0.0)
+    assert sim.core.magnet_state is MagnetState.ON
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert (grab[-1].state, grab[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)
+    assert "grab missed" in grab[-1].text
+    away_mm = float(grab[-1].text.split(" came on ")[1].split(" mm")[0])
+    assert away_mm > GRAB_MISSED_M * 1e3
+    switched = [o.action for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
+    assert switched == [MagnetAction.GRAB], "nothing but an explicit release turns it off"
+
+    point[0] = 0.10  # back: a grab now would report done without grabbing anything
+    drifting(sim, point, 1.0, 0.0)
+    mark = len(sim.outputs)
+    sim.send(MagnetRequest(3, GCS, MagnetAction.GRAB))
+    again = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate)]
+    assert (again[-1].state, again[-1].refusal) == (RequestState.REFUSED, Refusal.MISSED)
+
+    sim.send(MagnetRequest(4, GCS, MagnetAction.RELEASE))
+    drifting(sim, point, 2.0, 0.0)
+    assert sim.core.magnet_state is MagnetState.OFF
+    mark = len(sim.outputs)
+    sim.send(MagnetRequest(5, GCS, MagnetAction.GRAB))
+    drifting(sim, point, 2.0, 0.0)
+    retry = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate) and o.request_id == 5]
+    assert retry[-1].state is RequestState.DONE
+    assert sim.core.magnet_state is MagnetState.ON

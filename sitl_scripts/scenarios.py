@@ -16,7 +16,9 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetUpdate,
 )
+from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.estimation.synthetic import Sway
+from payload_ctrl.kinematics import choose_solution
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop, Motion
 
 Vec3 = tuple[float, float, float]
@@ -87,8 +89,11 @@ def meet_drifting_target(
     vision_noise_m: float = 0.003,
     vision_latency_s: float = 0.03,
     seed: int = 3,
+    ready_level_m: Vec3 | None = None,
 ) -> MeetFigures:
-    """A vision node streams a target drifting at ``velocity_m_s`` (level frame) past the arm."""
+    """A vision node streams a target drifting at ``velocity_m_s`` (level frame) past the arm:
+    from the parking pose, or with the arm first moved to ``ready_level_m`` (level frame, m),
+    magnet down, as it waits when a target is expected."""
     sway = Sway(
         roll_amp_rad=math.radians(3.0),
         pitch_amp_rad=math.radians(2.0),
@@ -96,6 +101,13 @@ def meet_drifting_target(
         yaw0_rad=0.0,
     )
     sim = booted(sway)
+    if ready_level_m is not None:
+        sim.send(MoveRequest(1, GCS, TargetFrame.LEVEL, ready_level_m, hold=False))
+        ready_by = sim.now + 5.0
+        while sim.core.arm_state is not ArmState.IDLE:
+            if sim.now > ready_by:
+                raise RuntimeError(f"the arm never got to {ready_level_m}")
+            sim.run_until(sim.now + 0.05)
     rng = random.Random(seed)
     t0 = sim.now
     next_frame = t0
@@ -117,3 +129,59 @@ def meet_drifting_target(
         if d < closest:
             closest, closest_at = d, t
     return MeetFigures(closest, closest_at)
+
+
+READY_LEVEL_M: Vec3 = (0.10, 0.0, 0.24)
+"""Where the arm waits for an expected target (level frame, m): straight ahead, magnet down."""
+DRIFTS: tuple[tuple[Vec3, Vec3], ...] = (
+    ((0.10, -0.30, 0.24), (0.0, 0.3, 0.0)),
+    ((0.10, 0.45, 0.24), (0.0, -0.3, 0.0)),
+    ((-0.25, 0.05, 0.24), (0.3, 0.0, 0.0)),
+    ((0.40, 0.05, 0.24), (-0.3, 0.0, 0.0)),
+    ((0.30, -0.15, 0.24), (-0.2, 0.2, 0.0)),
+    ((-0.15, 0.30, 0.24), (0.2, -0.2, 0.0)),
+    ((-0.15, -0.20, 0.24), (0.2, 0.2, 0.0)),
+    ((0.30, 0.35, 0.24), (-0.2, -0.2, 0.0)),
+)
+"""Eight drift directions at about 0.3 m/s (start, velocity; level frame) whose paths cross the
+arm's region, the issue's lateral and diagonal ones first."""
+
+
+class MagnetDownWindow(NamedTuple):
+    """When a drifting target can be met with the magnet down, from a start pose (s after the
+    start): the target inside what the arm takes, and the earliest the arm gets there."""
+
+    enters_s: float
+    """First time the target is a target the arm takes (inf: never)."""
+    leaves_s: float
+    """Last such time."""
+    earliest_arrival_s: float
+    """Earliest time the arm, leaving at 0, can be at the target's point then, magnet down (the
+    chosen, smallest-phi_c pose), at its speed limits: inf when never within the window."""
+
+
+def magnet_down_window(
+    start_level_m: Vec3,
+    velocity_m_s: Vec3,
+    from_q: Vec3,
+    seconds: float = 2.5,
+    step_s: float = 0.05,
+) -> MagnetDownWindow:
+    """Whether a magnet-down meeting is possible at all, from ``from_q`` (rad), level flight."""
+    s = ControllerSettings()
+    enters = leaves = earliest = math.inf
+    for k in range(round(seconds / step_s) + 1):
+        t = k * step_s
+        point = (
+            start_level_m[0] + velocity_m_s[0] * t,
+            start_level_m[1] + velocity_m_s[1] * t,
+            start_level_m[2] + velocity_m_s[2] * t,
+        )
+        best = choose_solution(s.arm, s.region, point, from_q).solution
+        if best is None:
+            continue
+        enters = min(enters, t)
+        leaves = t
+        if best.travel_s <= t:
+            earliest = min(earliest, t)
+    return MagnetDownWindow(enters, leaves, earliest)

@@ -1,6 +1,17 @@
 """The core with the emulated board and a swaying vehicle, in simulated time."""
 
-from sitl_scripts.scenarios import hold_in_sway, meet_drifting_target
+import math
+
+import pytest
+
+from payload_ctrl.core.settings import ControllerSettings
+from sitl_scripts.scenarios import (
+    DRIFTS,
+    READY_LEVEL_M,
+    hold_in_sway,
+    magnet_down_window,
+    meet_drifting_target,
+)
 
 
 def test_hold_is_at_least_five_times_steadier_than_the_thesis():
@@ -16,3 +27,21 @@ def test_a_target_drifting_at_30_cm_s_is_met_within_2_cm():
     meet = meet_drifting_target()
     print(f"closest {meet.closest_m * 1000:.1f} mm at {meet.at_s:.2f} s")
     assert meet.closest_m <= 0.02
+
+
+@pytest.mark.parametrize(("start", "velocity"), DRIFTS, ids=[str(v[:2]) for _, v in DRIFTS])
+def test_from_the_ready_pose_a_target_drifting_any_way_is_met_within_2_cm(start, velocity):
+    meet = meet_drifting_target(
+        start_level_m=start, velocity_m_s=velocity, ready_level_m=READY_LEVEL_M
+    )
+    assert meet.closest_m <= 0.02
+
+
+def test_from_park_the_diagonal_drift_cannot_be_met_with_the_magnet_down():
+    """The arm's speed limits, not the controller: every magnet-down pose on the path takes longer
+    to reach from the parking pose than the target stays where the arm can take it."""
+    window = magnet_down_window(
+        (0.30, -0.15, 0.24), (-0.2, 0.2, 0.0), ControllerSettings().arm.park_rad
+    )
+    assert window.enters_s < window.leaves_s < 2.0
+    assert window.earliest_arrival_s == math.inf

@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 FUZZ_STAMP := $(VENV)/.fuzz-installed
 
-.PHONY: demo test lint typecheck pytest bench soak fuzz clean firmware
+.PHONY: demo test lint typecheck pytest bench soak fuzz clean firmware native
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -47,7 +47,12 @@ firmware:
 			--no-install-recommends gcc-arm-none-eabi binutils-arm-none-eabi; }
 	$(MAKE) -C firmware $(if $(BAUD),BAUD=$(BAUD))
 
-bench: $(STAMP)
+# The compiled copy `payload-ctrl replay` runs (payload_ctrl/tools/native.py: mypyc, into
+# build/native; a minute or two): the same sources, about 1.8x faster through a replay.
+native: $(STAMP)
+	$(BIN)/python -m payload_ctrl.tools.native
+
+bench: $(STAMP) native
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 # The long runs (minutes each): 10 min of load over the real processes, an hour of simulated
@@ -66,4 +71,4 @@ fuzz: $(FUZZ_STAMP)
 	$(BIN)/python bench/fuzz_parsers.py --inputs 1000000 --atheris-inputs 200000
 
 clean:
-	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache firmware/build
+	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache firmware/build build/native

@@ -8,7 +8,9 @@ fresh child process so its peak RSS (VmHWM) is its own.
 
 The rate is measured on the short flight, replay and mavutil alternated over a few rounds, in
 CPU seconds of each (the machine is shared: wall times swing with its load), as the median of
-the ratios.
+the ratios: for the sources, and for the compiled copy (``payload_ctrl/tools/native.py``, built
+first when it is not the sources' build; ``--no-native`` skips it), which ``payload-ctrl replay``
+runs when it is there. The hour and the memory are the copy's when it is built.
 
 Run: ``.venv/bin/python bench/bench_replay.py [--minutes 60] [--short-minutes 6] [--rounds 3]
 [--keep DIR]``.
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -29,6 +32,7 @@ from pymavlink import mavutil
 
 from payload_ctrl.app.replay import replay
 from payload_ctrl.config import default_config
+from payload_ctrl.tools import native
 from sitl_scripts.sim_flight import record_flight
 
 
@@ -57,17 +61,23 @@ def child(stem: Path) -> None:
                 "flight_s": result.duration_s,
                 "rss_before_kb": before,
                 "rss_peak_kb": peak_rss_kb(),
+                "native": native.running_native(),
             }
         )
     )
 
 
-def replay_in_child(stem: Path) -> dict[str, float]:
+def replay_in_child(stem: Path, compiled: bool) -> dict[str, float]:
+    """The child's figures; ``compiled``: with the compiled copy first on its path."""
+    env = dict(os.environ)
+    if compiled:
+        env["PYTHONPATH"] = str(native.BUILD_DIR)
     out = subprocess.run(
-        [sys.executable, __file__, "--child", str(stem)],
+        [sys.executable, "-P", __file__, "--child", str(stem)],
         check=True,
         capture_output=True,
         text=True,
+        env=env,
     ).stdout
     figures: dict[str, float] = json.loads(out)
     return figures
@@ -98,11 +108,18 @@ def main() -> None:
     parser.add_argument("--short-minutes", type=float, default=6.0)
     parser.add_argument("--rounds", type=int, default=3, help="alternated rate measurements")
     parser.add_argument("--keep", help="folder for the flights (kept; reused when there)")
+    parser.add_argument("--no-native", action="store_true", help="the sources only")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         child(Path(args.child))
         return
+    compiled = False
+    if not args.no_native:
+        if native.status() != "fresh":
+            print("building the compiled copy (make native) ...", flush=True)
+            native.build()
+        compiled = native.status() == "fresh"
     folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-replay-"))
     folder.mkdir(parents=True, exist_ok=True)
     print("simulated flights: ATTITUDE 100 Hz, HEARTBEAT 1 Hz, a move every 20 s, emulated board")
@@ -111,30 +128,46 @@ def main() -> None:
     # the rate: replay and mavutil of the short flight alternated, so both see the same load
     # (the shared machine's speed drifts by 2x within minutes); the median of the ratios
     ratios, rates, mav_rates = [], [], []
+    native_ratios, native_rates = [], []
     # mavutil's dialect module loads at the first connection: start-up, as the replay's imports
     # are (its child imports before it times), so it is loaded before the rounds
     mavutil.mavlink_connection(str(short.with_suffix(".tlog"))).close()
     for _ in range(args.rounds):
-        s = replay_in_child(short)
+        s = replay_in_child(short, compiled=False)
         n_mav, t_mav = mavutil_rate(short.with_suffix(".tlog"))
         rates.append(s["tlog_messages"] / s["cpu_seconds"])
         mav_rates.append(n_mav / t_mav)
         ratios.append(rates[-1] / mav_rates[-1])
-    r = replay_in_child(long)
+        if compiled:
+            c = replay_in_child(short, compiled=True)
+            assert c["native"] and c["divergences"] == s["divergences"]
+            native_rates.append(c["tlog_messages"] / c["cpu_seconds"])
+            native_ratios.append(native_rates[-1] / mav_rates[-1])
+    r = replay_in_child(long, compiled=compiled)
     print(f"rate on {args.short_minutes:g} min ({s['tlog_messages']:.0f} .tlog messages,"
           f" {s['board_reports']:.0f} board reports, {s['divergences']:.0f} divergences),"
-          f" {args.rounds} alternated rounds:")  # fmt: skip
-    print(f"  replay {statistics.median(rates):8.0f} messages/CPU s through the process   mavutil"
-          f" reading the same .tlog {statistics.median(mav_rates):8.0f} messages/CPU s   ratio"
-          f" {statistics.median(ratios):4.2f}x (rounds {', '.join(f'{x:.2f}' for x in ratios)};"
-          " goal >= 1.0x)")  # fmt: skip
+          f" {args.rounds} alternated rounds; mavutil reading the same .tlog"
+          f" {statistics.median(mav_rates):8.0f} messages/CPU s:")  # fmt: skip
+    rounds = ", ".join(f"{x:.2f}" for x in ratios)
+    print(f"  replay, the sources        {statistics.median(rates):8.0f} messages/CPU s   ratio"
+          f" {statistics.median(ratios):4.2f}x (rounds {rounds})")  # fmt: skip
+    if compiled:
+        print(f"  replay, the compiled copy  {statistics.median(native_rates):8.0f} messages/CPU s"
+              f"   ratio {statistics.median(native_ratios):4.2f}x (rounds"
+              f" {', '.join(f'{x:.2f}' for x in native_ratios)}; goal >= 1.0x)")  # fmt: skip
+    else:
+        print("  (no compiled copy: goal >= 1.0x is for the copy)")
+    engine = "the compiled copy" if r["native"] else "the sources"
     print(f"replay of {args.minutes:g} min ({long.with_suffix('.tlog').stat().st_size / 1e6:.1f} MB"
-          f" .tlog, {r['tlog_messages']:.0f} messages, {r['board_reports']:.0f} board reports):"
-          f" {r['seconds']:.1f} s ({r['cpu_seconds']:.1f} s of CPU), {r['divergences']:.0f}"
-          f" divergences, {r['tlog_messages'] / r['cpu_seconds']:.0f} messages/CPU s")  # fmt: skip
+          f" .tlog, {r['tlog_messages']:.0f} messages, {r['board_reports']:.0f} board reports),"
+          f" {engine}: {r['seconds']:.1f} s ({r['cpu_seconds']:.1f} s of CPU),"
+          f" {r['divergences']:.0f} divergences,"
+          f" {r['tlog_messages'] / r['cpu_seconds']:.0f} messages/CPU s")  # fmt: skip
     hour = r["seconds"] * 3600.0 / r["flight_s"]
     hour_cpu = r["cpu_seconds"] * 3600.0 / r["flight_s"]
     print(f"  one hour of flight replays in {hour:.1f} s, {hour_cpu:.1f} s of CPU (goal < 30 s)")
+    if compiled:
+        s = c  # the same engine as the long flight's, for the memory
     grow = r["rss_peak_kb"] - s["rss_peak_kb"]
     print(f"  peak RSS {s['rss_peak_kb'] / 1024:.1f} MB for {args.short_minutes:g} min,"
           f" {r['rss_peak_kb'] / 1024:.1f} MB for {args.minutes:g} min: {grow / 1024:+.1f} MB"

@@ -18,7 +18,17 @@ from payload_ctrl.config import load_config
 from payload_ctrl.config_cli import config_dump_main
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.ground import teleop
-from payload_ctrl.tools import calibrate, check, demo, dialect, replay, run, solve, workspace
+from payload_ctrl.tools import (
+    calibrate,
+    check,
+    demo,
+    dialect,
+    native,
+    replay,
+    run,
+    solve,
+    workspace,
+)
 from payload_ctrl.tools.args import readable_file
 
 EXIT_BAD_INPUT = 2
@@ -68,6 +78,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``payload-ctrl`` console script."""
     args = build_parser().parse_args(argv)
     path: Path | None = args.config
+    if args.command == "replay":
+        use, why = native.choose()
+        if use:  # the same sources, compiled: a child with the copy first on its path
+            return native.run_native(sys.argv[1:] if argv is None else list(argv))
+        if why:
+            print(f"payload-ctrl replay: {why}", file=sys.stderr)
+        elif native.running_native():
+            print("payload-ctrl replay: the compiled copy (make native)", file=sys.stderr)
     if args.command == "config":
         return config_dump_main(None if path is None else str(path))
     if args.command == "dialect":

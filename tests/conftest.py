@@ -13,6 +13,10 @@ settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True
 settings.register_profile("dev", deadline=None)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
+# the suite tests the sources: a compiled copy a developer built for replays (make native) is
+# used only where a test asks for it (tests/app/test_native.py)
+os.environ["PAYLOAD_CTRL_NATIVE"] = "0"
+
 
 TIMING_SENSITIVE = frozenset(
     {

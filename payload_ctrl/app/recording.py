@@ -27,6 +27,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO, NamedTuple
 
+from mypy_extensions import mypyc_attr
+
 from payload_ctrl.errors import InvalidInputError
 
 TO_BOARD = 0
@@ -124,6 +126,8 @@ _LATEST_US = 4_102_444_800_000_000
 """2100-01-01 in Unix microseconds."""
 
 
+# a Python class in the compiled copy (tools/native.py): its base is one
+@mypyc_attr(native_class=False)
 class LogError(InvalidInputError):
     """A recording that cannot be read as what it claims to be.
 

@@ -29,6 +29,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from mypy_extensions import mypyc_attr
+
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import (
     Decision,
@@ -100,6 +102,7 @@ def _utc(unix_s: float) -> str:
 # ---------------------------------------------------------------- what a replay tells
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)  # the review and the tests subclass it
 class ReplayListener:
     """Hears the replay as it runs (the review collects its series here); all no-ops."""
 

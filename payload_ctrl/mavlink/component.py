@@ -132,6 +132,9 @@ _NEEDS_CONTROL = frozenset(
 """Commands only the controller may send while someone holds control: what moves the arm and
 what others see (the status pace). STOP is for anyone; so are the read-only requests."""
 
+_OWN_STREAMS = frozenset({MSG_ID_PAYLOAD_ARM_STATUS}) | MIRROR_IDS
+"""The streams that are ours to pace and to send on request: the status and its mirror."""
+
 _STATUSTEXT_LEN = 50
 _STATUSTEXT_MAX_CHUNKS = 5
 """A text is cut to fit this many STATUSTEXT chunks (249 characters: the last one is short)."""
@@ -547,10 +550,7 @@ class MavlinkComponent:
                 env.command == MAV_CMD_DO_GRIPPER
                 and not gripper_is_us(env.params[0], cfg.compid, cfg.gripper_instance)
             )
-            or (
-                env.command == MAV_CMD_SET_MESSAGE_INTERVAL
-                and env.params[0] not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS)
-            )
+            or (env.command == MAV_CMD_SET_MESSAGE_INTERVAL and env.params[0] not in _OWN_STREAMS)
             or _left_to_the_autopilot(env)
         ):
             counters.broadcasts_left += 1
@@ -709,7 +709,7 @@ class MavlinkComponent:
         """MAV_CMD_SET_MESSAGE_INTERVAL for our status or its mirror: interval (us), -1 stops,
         0 restores the configured rate; else 10 ms to 5 s (100 Hz to 0.2 Hz)."""
         msg_id, interval_us = env.params[0], env.params[1]
-        if msg_id not in (MSG_ID_PAYLOAD_ARM_STATUS, *MIRROR_IDS):
+        if msg_id not in _OWN_STREAMS:
             return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no stream {msg_id:g}")
         configured = (
             self.config.status_rate_hz
@@ -1077,10 +1077,7 @@ class MavlinkComponent:
 def _left_to_the_autopilot(env: CommandEnvelope) -> bool:
     """A broadcast MAV_CMD_REQUEST_MESSAGE for a message the autopilot answers too (HEARTBEAT,
     AUTOPILOT_VERSION ...): only our status and its mirror are ours to send to everyone."""
-    return env.command == MAV_CMD_REQUEST_MESSAGE and env.params[0] not in (
-        MSG_ID_PAYLOAD_ARM_STATUS,
-        *MIRROR_IDS,
-    )
+    return env.command == MAV_CMD_REQUEST_MESSAGE and env.params[0] not in _OWN_STREAMS
 
 
 _FLIGHT_SW_VERSION = 0x00010000

@@ -1,0 +1,205 @@
+"""A compiled copy of the package for replays: the same sources, compiled with mypyc.
+
+A replay runs every recorded message through the process, which pure CPython does at about 0.7x
+the rate mavutil merely reads a .tlog (docs/replay.md). mypyc (part of mypy) compiles the
+per-message modules (``MODULES``) to C from their type hints, unchanged. The build goes into a
+folder of its own (``build/native`` beside the package: a copy of ``payload_ctrl`` and
+``mavlink_defs`` with the compiled modules next to their sources), never into the package: the
+live controller (``payload-ctrl run``) and the tests import the sources as they are, and only
+``payload-ctrl replay`` uses the copy, in a child process with the copy first on its path.
+
+The copy is used only while it is the sources' build: its manifest holds a hash of every
+``.py`` of both packages and the Python it was built for, and any difference (an edit since,
+another interpreter) makes the replay run the sources, saying why. ``PAYLOAD_CTRL_NATIVE=0``
+keeps a replay on the sources.
+
+Run: ``python -m payload_ctrl.tools.native [--status | --remove]`` (``make native``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGES = ("payload_ctrl", "mavlink_defs", "mcu_emulator")
+"""What the copy holds (the compiled modules import across them)."""
+BUILD_DIR = ROOT / "build" / "native"
+MANIFEST = "manifest.json"
+"""In the copy: what it is a build of (``source_digest`` at the build)."""
+MODULES = (
+    "payload_ctrl/app/players.py",
+    "payload_ctrl/app/process.py",
+    "payload_ctrl/app/recording.py",
+    "payload_ctrl/app/replay.py",
+    "payload_ctrl/app/snapshot.py",
+    "payload_ctrl/board/convert.py",
+    "payload_ctrl/core/controller.py",
+    "payload_ctrl/core/scheduler.py",
+    "payload_ctrl/estimation/angles.py",
+    "payload_ctrl/estimation/attitude.py",
+    "payload_ctrl/estimation/clock.py",
+    "payload_ctrl/estimation/constant_rate.py",
+    "payload_ctrl/estimation/facade.py",
+    "payload_ctrl/estimation/gating.py",
+    "payload_ctrl/estimation/target_track.py",
+    "payload_ctrl/mavlink/component.py",
+    "payload_ctrl/mavlink/lean.py",
+)
+"""The compiled modules: the replay, the process's step and what it calls per message. A class
+that code outside the set subclasses takes ``allow_interpreted_subclasses`` (``ReplayListener``)
+or stays a Python class (``LogError``, on the package's exception base). Left pure:
+``board/protocol.py`` (frozen dataclasses with a class-level id) and ``mavlink/adapter.py`` (it
+subclasses pymavlink's MAVLink)."""
+GROUP = "payload_ctrl._native"
+ENV_SWITCH = "PAYLOAD_CTRL_NATIVE"
+"""``0``: replays stay on the sources."""
+ENV_CHILD = "PAYLOAD_CTRL_NATIVE_CHILD"
+"""Set in the child that runs the copy (it must not start another)."""
+
+
+def source_digest() -> dict[str, str]:
+    """sha256 of every ``.py`` of the packages (paths from the checkout's root), and the
+    interpreter's extension suffix (a build is for one Python)."""
+    digest = {"python": str(sysconfig.get_config_var("EXT_SUFFIX"))}
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            digest[path.relative_to(ROOT).as_posix()] = hashlib.sha256(
+                path.read_bytes()
+            ).hexdigest()
+    return digest
+
+
+def status(build_dir: Path = BUILD_DIR) -> str:
+    """``fresh``, ``none`` or why the copy in ``build_dir`` is not the sources' build."""
+    manifest = build_dir / MANIFEST
+    if not manifest.is_file():
+        return "none"
+    try:
+        built = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "damaged manifest"
+    now = source_digest()
+    if built.get("python") != now["python"]:
+        return f"built for another Python ({built.get('python')})"
+    changed = sorted(k for k in now.keys() | built.keys() if built.get(k) != now.get(k))
+    if changed:
+        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        return f"out of date: {', '.join(changed[:3])}{more} changed since the build"
+    return "fresh"
+
+
+def remove(build_dir: Path = BUILD_DIR) -> None:
+    """Remove the copy."""
+    shutil.rmtree(build_dir, ignore_errors=True)
+
+
+def build(build_dir: Path = BUILD_DIR) -> bool:
+    """Copy the packages into ``build_dir`` and compile ``MODULES`` there (mypyc, in a child
+    Python); on any failure remove the copy and return False (replays then run the sources)."""
+    remove(build_dir)
+    for package in PACKAGES:
+        shutil.copytree(
+            ROOT / package,
+            build_dir / package,
+            ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.pyc"),
+        )
+    shutil.copy2(ROOT / "pyproject.toml", build_dir / "pyproject.toml")  # mypy's settings
+    digest = source_digest()  # before compiling: what the copy is a build of
+    with tempfile.TemporaryDirectory(prefix="payload-ctrl-mypyc-") as tmp:
+        script = (
+            "from setuptools import setup\n"
+            "from mypyc.build import mypycify\n"
+            "setup(name='payload-ctrl-native',"
+            f" script_args=['build_ext', '--inplace', '--build-temp', {tmp!r},"
+            f" '--build-lib', {tmp!r}],"
+            f" ext_modules=mypycify({list(MODULES)!r}, group_name={GROUP!r},"
+            f" target_dir={tmp!r}))\n"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", script],
+            cwd=build_dir,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+    if done.returncode != 0:
+        remove(build_dir)
+        tail = "\n".join((done.stdout + done.stderr).strip().splitlines()[-15:])
+        print(f"mypyc build failed; replays run the sources:\n{tail}", file=sys.stderr)
+        return False
+    (build_dir / MANIFEST).write_text(json.dumps(digest, indent=1), encoding="utf-8")
+    return True
+
+
+def choose(build_dir: Path = BUILD_DIR) -> tuple[bool, str]:
+    """Whether a replay runs in the compiled copy (fresh, not switched off, not already in it),
+    and what to tell the user when a copy is there but not used ("" when nothing to say)."""
+    if os.environ.get(ENV_CHILD):
+        return False, ""
+    state = status(build_dir)
+    if state == "none":
+        return False, ""
+    if os.environ.get(ENV_SWITCH, "1") == "0":
+        return False, ""
+    if state != "fresh":
+        return False, f"the compiled copy is not used, {state}: `make native` rebuilds it"
+    return True, ""
+
+
+def run_native(argv: Sequence[str], build_dir: Path = BUILD_DIR) -> int:
+    """``payload-ctrl ARGV`` in a child Python with the compiled copy first on its path."""
+    env = dict(os.environ)
+    env[ENV_CHILD] = "1"
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(build_dir), env.get("PYTHONPATH", "")) if p)
+    # -P: the copy comes first even when the working folder holds the sources
+    return subprocess.run(
+        [sys.executable, "-P", "-m", "payload_ctrl.cli", *argv], env=env, check=False
+    ).returncode
+
+
+def running_native() -> bool:
+    """Whether this process runs the compiled copy (the core imported from an extension)."""
+    from payload_ctrl.core import controller
+
+    return not controller.__file__.endswith(".py")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m payload_ctrl.tools.native")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--status", action="store_true", help="say whether the copy is fresh")
+    what.add_argument("--remove", action="store_true", help="remove the copy")
+    args = parser.parse_args(argv)
+    if args.status:
+        print(status())
+        return 0
+    if args.remove:
+        remove()
+        return 0
+    if status() == "fresh":
+        print("compiled copy is fresh")
+        return 0
+    try:
+        import mypyc  # noqa: F401
+    except ImportError:
+        print("mypyc missing (it comes with mypy): replays run the sources")
+        return 0
+    print(f"compiling {len(MODULES)} modules with mypyc into {BUILD_DIR} ...", flush=True)
+    if not build():
+        return 1
+    print(f"built: {status()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

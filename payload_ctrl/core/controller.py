@@ -945,6 +945,14 @@ class Controller:
                     f"grab missed: the magnet came on {miss * 1e3:.0f} mm from the target;"
                     " it is on: release before grabbing again",
                 )
+            elif action.aimed:
+                self._finish(
+                    now,
+                    out,
+                    "magnet on, not judged: the target's track or the vehicle's position was lost"
+                    if miss is None
+                    else f"on the target: the magnet came on {miss * 1e3:.0f} mm from it",
+                )
             else:
                 self._finish(now, out)
 
@@ -980,11 +988,13 @@ class Controller:
         if self._unacked is not None and self._unacked.owner == owner:
             self._unacked = None
 
-    def _finish(self, now: float, out: list[OutputEvent]) -> None:
+    def _finish(self, now: float, out: list[OutputEvent], text: str = "") -> None:
         action = self._action
         assert action is not None
         self._action = None
-        out.append(RequestUpdate(action.request_id, RequestState.DONE, progress_pct=100.0))
+        out.append(
+            RequestUpdate(action.request_id, RequestState.DONE, text=text, progress_pct=100.0)
+        )
         if action.hold is not None:
             frame, point = action.hold
             self._hold = _Hold(frame, point)

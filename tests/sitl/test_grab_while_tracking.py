@@ -47,6 +47,7 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
     assert grab[-1].state is RequestState.DONE, "a grab that kept up with its target is done"
+    assert grab[-1].text.startswith("on the target: the magnet came on ")
 
 
 def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
@@ -124,4 +125,20 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     drifting(sim, point, 2.0, 0.0)
     retry = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate) and o.request_id == 5]
     assert retry[-1].state is RequestState.DONE
+    assert "on the target" in retry[-1].text
     assert sim.core.magnet_state is MagnetState.ON
+
+
+def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_done_but_says_not_judged():
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    point = [0.10, 0.05, 0.24]
+    drifting(sim, point, 2.0, 0.0)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    while not any(isinstance(o, MagnetCommandOut) for _, o in sim.outputs[start:]):
+        drifting(sim, point, 0.05, 0.0)
+    sim.run_until(sim.now + 2.0)  # the vision node falls silent: the intercept ends
+    assert sim.core.magnet_state is MagnetState.ON
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert grab[-1].state is RequestState.DONE
+    assert "not judged" in grab[-1].text

@@ -33,6 +33,19 @@ def drifting(sim: ClosedLoop, point: list[float], seconds: float, drift_m_s: flo
         sim.run_until(sim.now + 0.05)
 
 
+def magnetising_on_a_target() -> tuple[ClosedLoop, list[float], int]:
+    """A grab (request 2) on a still streamed target, run until the magnet is commanded: the
+    loop, the target (LEVEL, m; change it to move it) and the outputs' index at the grab."""
+    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
+    point = [0.10, 0.05, 0.24]
+    drifting(sim, point, 2.0, 0.0)
+    start = len(sim.outputs)
+    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    while not any(isinstance(o, MagnetCommandOut) for _, o in sim.outputs[start:]):
+        drifting(sim, point, 0.05, 0.0)
+    return sim, point, start
+
+
 def test_target_updates_during_a_grab_are_taken_and_followed():
     sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
     point = [0.10, 0.0, 0.24]
@@ -92,13 +105,7 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     """The target leaves the arm's reach after the magnet was commanded: the magnet comes on
     holding nothing. The grab says so, the magnet stays on until a release, and another grab is
     refused until then (it would be a no-op reported done)."""
-    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
-    point = [0.10, 0.05, 0.24]
-    drifting(sim, point, 2.0, 0.0)
-    start = len(sim.outputs)
-    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
-    while not any(isinstance(o, MagnetCommandOut) for _, o in sim.outputs[start:]):
-        drifting(sim, point, 0.05, 0.0)
+    sim, point, start = magnetising_on_a_target()
     point[0] = 0.60  # gone: far out of reach while the magnet comes on
     drifting(sim, point, 1.5, 0.0)
     assert sim.core.magnet_state is MagnetState.ON
@@ -130,13 +137,7 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
 
 
 def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_done_but_says_not_judged():
-    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
-    point = [0.10, 0.05, 0.24]
-    drifting(sim, point, 2.0, 0.0)
-    start = len(sim.outputs)
-    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
-    while not any(isinstance(o, MagnetCommandOut) for _, o in sim.outputs[start:]):
-        drifting(sim, point, 0.05, 0.0)
+    sim, _, start = magnetising_on_a_target()
     sim.run_until(sim.now + 2.0)  # the vision node falls silent: the intercept ends
     assert sim.core.magnet_state is MagnetState.ON
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]

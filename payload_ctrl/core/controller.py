@@ -959,19 +959,12 @@ class Controller:
     def _grab_miss_m(self, now: float, board: BoardStatus) -> float | None:
         """How far (m) the magnet (measured joints) is from the tracked target now, or None when
         there is no target to judge by (the intercept ended, attitude or position stale)."""
-        hold = self._hold
         estimate = self._attitude_now(now)
-        t_vehicle = self._clock.to_vehicle(now)
-        if hold is None or not hold.intercept or estimate is None or t_vehicle is None:
+        if estimate is None or not all(math.isfinite(v) for v in board.joints_rad):
             return None
-        predicted = self._tracker.predict(t_vehicle)
-        if predicted is None or not all(math.isfinite(v) for v in board.joints_rad):
-            return None
-        try:
-            target_arm, _ = self._to_arm_with(
-                estimate, now, hold.frame, predicted.position, -self.settings.actuation_delay_s
-            )
-        except RefusedError:
+        # the vehicle where it is now, not where it will be when the arm acts
+        target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
+        if target_arm is None:
             return None
         return math.dist(forward(self.settings.arm, board.joints_rad).end_effector, target_arm)
 
@@ -1187,23 +1180,38 @@ class Controller:
         meet = earliest_meeting(predict, travel_time)
         return None if meet is None else meet.point
 
+    def _tracked_in_arm(
+        self, now: float, estimate: AttitudeEstimate, ahead_s: float, later_s: float
+    ) -> Vec3 | None:
+        """The intercept's target predicted ``ahead_s`` (s) from ``now``, in the arm frame
+        (``_to_arm_with``, the vehicle dead-reckoned ``later_s`` past when the arm acts); None
+        without an intercept, a track, the vehicle clock or a fresh position."""
+        hold = self._hold
+        t_vehicle = self._clock.to_vehicle(now + ahead_s)
+        if hold is None or not hold.intercept or t_vehicle is None:
+            return None
+        predicted = self._tracker.predict(t_vehicle)
+        if predicted is None:
+            return None
+        try:
+            return self._to_arm_with(estimate, now, hold.frame, predicted.position, later_s)[0]
+        except RefusedError:
+            return None
+
     def _target_stays_in_reach(self, now: float) -> bool:
         """Whether the tracked target is predicted to stay where the arm can take it (a valid
         solution) until the magnet is on (``GRAB_ON_AHEAD_S``): a grab started as the target is
         leaving would magnetise beside the object."""
-        hold = self._hold
         estimate = self._attitude_now(now)
-        if hold is None or estimate is None:
+        if estimate is None:
             return False
+        gravity = gravity_in_arm(estimate.roll, estimate.pitch, self.settings.mount)
         for ahead in (0.5 * GRAB_ON_AHEAD_S, GRAB_ON_AHEAD_S):
-            t_vehicle = self._clock.to_vehicle(now + ahead)
-            predicted = None if t_vehicle is None else self._tracker.predict(t_vehicle)
-            if predicted is None:
+            target_arm = self._tracked_in_arm(now, estimate, ahead, ahead)
+            if target_arm is None:
                 return False
             try:
-                choice = self._choose(
-                    *self._to_arm_with(estimate, now, hold.frame, predicted.position, ahead)
-                )
+                choice = self._choose(target_arm, gravity)
             except (RefusedError, InvalidInputError):
                 return False
             best = choice.solution

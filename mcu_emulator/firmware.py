@@ -550,7 +550,9 @@ class Firmware:
 
     def _configure(self, index: int, now: float) -> bool:
         """Model and firmware read, status return level 2, angle limits (only when they differ:
-        EEPROM), speed and torque limits and torque on for one servo."""
+        EEPROM), speed and torque limits and torque on for one servo. A servo whose Torque Limit
+        reads 0 keeps it: its alarm Shutdown set it (the servos keep their 12 V through a board
+        reset, and the board never sets 0), and writing it would drive that servo again."""
         ident = self.config.servo_ids[index]
         s = self.servos[index]
         lo, hi = self.config.limits_ticks[index]
@@ -567,8 +569,13 @@ class Firmware:
         at = Addr.CW_ANGLE_LIMIT - _SETUP_FIRST
         if table[at : at + 4] != wanted:
             self._request(ident, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,)) + wanted, now)
-        # Moving Speed and Torque Limit, RAM at 32..35
-        caps = s.speed_cap.to_bytes(2, "little") + s.torque_limit.to_bytes(2, "little")
+        limit = self._request(ident, Instruction.READ, bytes((Addr.TORQUE_LIMIT, 2)), now)
+        if limit is None or len(limit[1]) != 2:
+            return False
+        # Moving Speed and Torque Limit, RAM at 32..35 (Moving Speed alone after a Shutdown)
+        caps = s.speed_cap.to_bytes(2, "little")
+        if limit[1] != b"\0\0":
+            caps += s.torque_limit.to_bytes(2, "little")
         ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + caps, now)
         torque = self._request(ident, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE, 1)), now)
         return ok is not None and torque is not None

@@ -131,10 +131,13 @@ static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, 
 }
 
 /* Model and firmware read, status return level 2, angle limits (EEPROM: only when they differ),
- * speed and torque limits, torque on. */
+ * speed and torque limits, torque on. A servo whose Torque Limit reads 0 keeps it: its alarm
+ * Shutdown set it (the servos keep their 12 V through a board reset, and the board never sets 0),
+ * and writing it would drive that servo again; only cutting the servos' power recovers it. */
 static int configure(board_t *b, uint8_t k)
 {
     dxl_answer_t ans;
+    dxl_answer_t w; /* the writes' answers: `ans` keeps the set-up read */
     board_servo_t *s = &b->servo[k];
     uint8_t p[5];
     p[0] = SETUP_FIRST;
@@ -142,26 +145,32 @@ static int configure(board_t *b, uint8_t k)
     if (!request(b, k, DXL_READ, p, 2, SETUP_LEN, &ans) || ans.n != SETUP_LEN) {
         return 0;
     }
+    s->model = (uint16_t)(ans.params[0] | (ans.params[1] << 8));
+    s->firmware = ans.params[DXL_FIRMWARE_VERSION];
     if (ans.params[DXL_STATUS_RETURN_LEVEL - SETUP_FIRST] != 2) {
         p[0] = DXL_STATUS_RETURN_LEVEL; /* without it a WRITE is never answered */
         p[1] = 2;
-        (void)request(b, k, DXL_WRITE, p, 2, 0, &ans);
+        (void)request(b, k, DXL_WRITE, p, 2, 0, &w);
     }
     p[0] = DXL_CW_ANGLE_LIMIT;
     put16(p + 1, b->cfg.limit_lo[k]);
     put16(p + 3, b->cfg.limit_hi[k]);
-    s->model = (uint16_t)(ans.params[0] | (ans.params[1] << 8));
-    s->firmware = ans.params[DXL_FIRMWARE_VERSION];
     if (memcmp(ans.params + (DXL_CW_ANGLE_LIMIT - SETUP_FIRST), p + 1, 4) != 0) {
-        (void)request(b, k, DXL_WRITE, p, 5, 0, &ans);
+        (void)request(b, k, DXL_WRITE, p, 5, 0, &w);
     }
+    p[0] = DXL_TORQUE_LIMIT;
+    p[1] = 2;
+    if (!request(b, k, DXL_READ, p, 2, 2, &w) || w.n != 2) {
+        return 0;
+    }
+    const int shut_down = (w.params[0] | w.params[1]) == 0;
     p[0] = DXL_MOVING_SPEED; /* Moving Speed and Torque Limit, RAM at 32..35 */
     put16(p + 1, s->speed_cap);
     put16(p + 3, s->torque_limit);
-    int ok = request(b, k, DXL_WRITE, p, 5, 0, &ans);
+    int ok = request(b, k, DXL_WRITE, p, shut_down ? 3 : 5, 0, &w);
     p[0] = DXL_TORQUE_ENABLE;
     p[1] = 1;
-    return request(b, k, DXL_WRITE, p, 2, 0, &ans) && ok;
+    return request(b, k, DXL_WRITE, p, 2, 0, &w) && ok;
 }
 
 /* The bus scan while a servo does not answer: every SCAN_EVERY polls, PING the next id the board

@@ -140,9 +140,10 @@ def booted_with_recorder(board: BoardModel) -> RecordingPort:
 def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_sync_write():
     board = BoardModel()
     port = booted_with_recorder(board)
-    first = [(p.ident, p.code, p.params[:1]) for p in port.packets[:5]]
+    first = [(p.ident, p.code, p.params[:1]) for p in port.packets[:6]]
     assert first == [
         (1, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),  # model .. status return level
+        (1, Instruction.READ, bytes((Addr.TORQUE_LIMIT,))),  # 0: shut down, left so
         (1, Instruction.WRITE, bytes((Addr.MOVING_SPEED,))),  # servo 1's limits already match
         (1, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE,))),
         (1, Instruction.READ, bytes((Addr.PRESENT_POSITION,))),
@@ -150,7 +151,7 @@ def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_s
     ]
     assert port.packets[0].params == bytes((Addr.MODEL_NUMBER, Addr.STATUS_RETURN_LEVEL + 1))
     # Moving Speed = the speed limit and Torque Limit = full, in one WRITE of RAM 32..35
-    assert port.packets[1].params == bytes((Addr.MOVING_SPEED, 90, 0, 0xFF, 0x03))
+    assert port.packets[2].params == bytes((Addr.MOVING_SPEED, 90, 0, 0xFF, 0x03))
     sync = [p for p in port.packets if p.ident == BROADCAST_ID]
     assert len(sync) == 1 and sync[0].code == Instruction.SYNC_WRITE
     assert sync[0].params[:2] == bytes((Addr.GOAL_POSITION, 4))

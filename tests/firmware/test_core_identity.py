@@ -139,6 +139,23 @@ def test_a_limit_is_refused_busy_while_a_servo_reports_errors():
     assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0  # still shut down: not driven again
 
 
+@pytest.mark.parametrize("kind", ["native", "model"])
+def test_a_reset_does_not_drive_a_servo_its_shutdown_stopped(kind):
+    """The servos keep their 12 V through a board reset: the set-up after it must not rewrite the
+    Torque Limit the servo's alarm Shutdown set to 0 (the boot park would then drive it)."""
+    sim = parked(kind)
+    sim.board.servos[2].overload = True
+    sim.run(0.05)
+    sim.board.servos[2].overload = False  # the load is off: the Shutdown stays until power-off
+    sim.run(0.05)
+    assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0
+    sim.board.brownout(sim.now)
+    sim.run(0.5)
+    assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0, "a reset drove it again"
+    assert [s.get(Addr.TORQUE_LIMIT, 2) for s in sim.board.servos[:2]] == [1023, 1023]
+    assert tuple(s.get(Addr.MOVING_SPEED, 2) for s in sim.board.servos) == SPEEDS
+
+
 def test_a_reset_forgets_the_limits_and_sets_full_torque_again():
     sim = parked()
     sim.send(LimitCommand(1, (409, 409, 409), (9, 9, 9)))

@@ -48,11 +48,12 @@ firmware:
 	$(MAKE) -C firmware $(if $(BAUD),BAUD=$(BAUD))
 
 # The compiled copy `payload-ctrl replay` runs (payload_ctrl/tools/native.py: mypyc, into
-# build/native; a minute or two): the same sources, about 1.8x faster through a replay.
+# build/native; a minute or two): the same sources, about 1.8x faster through a replay. The
+# replay bench builds it too when it is not the sources' build.
 native: $(STAMP)
 	$(BIN)/python -m payload_ctrl.tools.native
 
-bench: $(STAMP) native
+bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 # The long runs (minutes each): 10 min of load over the real processes, an hour of simulated

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -69,15 +68,12 @@ def child(stem: Path) -> None:
 
 def replay_in_child(stem: Path, compiled: bool) -> dict[str, float]:
     """The child's figures; ``compiled``: with the compiled copy first on its path."""
-    env = dict(os.environ)
-    if compiled:
-        env["PYTHONPATH"] = str(native.BUILD_DIR)
     out = subprocess.run(
         [sys.executable, "-P", __file__, "--child", str(stem)],
         check=True,
         capture_output=True,
         text=True,
-        env=env,
+        env=native.child_env() if compiled else None,
     ).stdout
     figures: dict[str, float] = json.loads(out)
     return figures
@@ -114,12 +110,7 @@ def main() -> None:
     if args.child:
         child(Path(args.child))
         return
-    compiled = False
-    if not args.no_native:
-        if native.status() != "fresh":
-            print("building the compiled copy (make native) ...", flush=True)
-            native.build()
-        compiled = native.status() == "fresh"
+    compiled = not args.no_native and native.main([]) == 0 and native.status() == "fresh"
     folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-replay-"))
     folder.mkdir(parents=True, exist_ok=True)
     print("simulated flights: ATTITUDE 100 Hz, HEARTBEAT 1 Hz, a move every 20 s, emulated board")

@@ -78,14 +78,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``payload-ctrl`` console script."""
     args = build_parser().parse_args(argv)
     path: Path | None = args.config
-    if args.command == "replay":
-        use, why = native.choose()
-        if use:  # the same sources, compiled: a child with the copy first on its path
-            return native.run_native(sys.argv[1:] if argv is None else list(argv))
-        if why:
-            print(f"payload-ctrl replay: {why}", file=sys.stderr)
-        elif native.running_native():
-            print("payload-ctrl replay: the compiled copy (make native)", file=sys.stderr)
     if args.command == "config":
         return config_dump_main(None if path is None else str(path))
     if args.command == "dialect":
@@ -101,6 +93,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "workspace":
             return workspace.run(args, config.to_arm_model(), config.to_work_region())
         if args.command == "replay":
+            use, why = native.choose()
+            if use:  # the same sources, compiled: a child with the copy first on its path
+                return native.run_native(sys.argv[1:] if argv is None else list(argv))
+            if why:
+                print(f"payload-ctrl replay: {why}", file=sys.stderr)
+            elif native.running_native():
+                print("payload-ctrl replay: the compiled copy (make native)", file=sys.stderr)
             return replay.run(args, config)
         if args.command == "demo":
             return demo.run(args, path)

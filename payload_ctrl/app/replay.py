@@ -382,7 +382,7 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
 
     def command(side: str, t: float, cmd: Command) -> None:
         if isinstance(cmd, Request):
-            pings[side] += 1  # link level, after a port open: not a decision of the core
+            pings[side] += 1  # PING / INFO_REQUEST, link level: not a decision of the core
             return
         commands[side] += 1
         seqs = seen_seqs[side]

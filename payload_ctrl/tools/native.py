@@ -3,15 +3,17 @@
 A replay runs every recorded message through the process, which pure CPython does at about 0.7x
 the rate mavutil merely reads a .tlog (docs/replay.md). mypyc (part of mypy) compiles the
 per-message modules (``MODULES``) to C from their type hints, unchanged. The build goes into a
-folder of its own (``build/native`` beside the package: a copy of ``payload_ctrl`` and
-``mavlink_defs`` with the compiled modules next to their sources), never into the package: the
-live controller (``payload-ctrl run``) and the tests import the sources as they are, and only
-``payload-ctrl replay`` uses the copy, in a child process with the copy first on its path.
+folder of its own (``build/native`` beside the package: a copy of ``payload_ctrl`` with the
+compiled modules next to their sources), never into the package: the live controller
+(``payload-ctrl run``) and the tests import the sources as they are, and only ``payload-ctrl
+replay`` uses the copy, in a child process with the copy first on its path. ``mavlink_defs`` and
+``mcu_emulator`` are copied for the build only (the compiled modules are typed against them) and
+come from the sources when the copy runs.
 
 The copy is used only while it is the sources' build: its manifest holds a hash of every
-``.py`` of both packages and the Python it was built for, and any difference (an edit since,
-another interpreter) makes the replay run the sources, saying why. ``PAYLOAD_CTRL_NATIVE=0``
-keeps a replay on the sources.
+``.py`` of the three packages and the Python it was built for, and any difference (an edit
+since, another interpreter) makes the replay run the sources, saying why.
+``PAYLOAD_CTRL_NATIVE=0`` keeps a replay on the sources.
 
 Run: ``python -m payload_ctrl.tools.native [--status | --remove]`` (``make native``).
 """
@@ -32,7 +34,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("payload_ctrl", "mavlink_defs", "mcu_emulator")
-"""What the copy holds (the compiled modules import across them)."""
+"""What the build copies and the manifest hashes (the compiled modules import across them); the
+copy keeps only the first."""
 BUILD_DIR = ROOT / "build" / "native"
 MANIFEST = "manifest.json"
 """In the copy: what it is a build of (``source_digest`` at the build)."""
@@ -104,67 +107,80 @@ def remove(build_dir: Path = BUILD_DIR) -> None:
 
 
 def build(build_dir: Path = BUILD_DIR) -> bool:
-    """Copy the packages into ``build_dir`` and compile ``MODULES`` there (mypyc, in a child
-    Python); on any failure remove the copy and return False (replays then run the sources)."""
-    remove(build_dir)
+    """Copy the packages and compile ``MODULES`` (mypyc, in a child Python) in a folder beside
+    ``build_dir``, then put it in its place; on any failure return False and leave no copy
+    (replays then run the sources)."""
+    digest = source_digest()  # before copying: an edit made meanwhile makes the copy stale
+    work = build_dir.with_name(build_dir.name + ".building")
+    remove(work)
     for package in PACKAGES:
         shutil.copytree(
             ROOT / package,
-            build_dir / package,
+            work / package,
             ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.pyc"),
         )
-    shutil.copy2(ROOT / "pyproject.toml", build_dir / "pyproject.toml")  # mypy's settings
-    digest = source_digest()  # before compiling: what the copy is a build of
+    shutil.copy2(ROOT / "pyproject.toml", work / "pyproject.toml")  # mypy's settings
     with tempfile.TemporaryDirectory(prefix="payload-ctrl-mypyc-") as tmp:
         script = (
             "from setuptools import setup\n"
             "from mypyc.build import mypycify\n"
             "setup(name='payload-ctrl-native',"
-            f" script_args=['build_ext', '--inplace', '--build-temp', {tmp!r},"
-            f" '--build-lib', {tmp!r}],"
+            f" script_args=['build_ext', '--inplace', '--build-temp', {tmp!r}],"
             f" ext_modules=mypycify({list(MODULES)!r}, group_name={GROUP!r},"
             f" target_dir={tmp!r}))\n"
         )
         done = subprocess.run(
             [sys.executable, "-c", script],
-            cwd=build_dir,
+            cwd=work,
             capture_output=True,
             text=True,
             check=False,
         )
     if done.returncode != 0:
+        remove(work)
         remove(build_dir)
         tail = "\n".join((done.stdout + done.stderr).strip().splitlines()[-15:])
         print(f"mypyc build failed; replays run the sources:\n{tail}", file=sys.stderr)
         return False
-    (build_dir / MANIFEST).write_text(json.dumps(digest, indent=1), encoding="utf-8")
+    for package in PACKAGES[1:]:  # not compiled: the sources' own, with their data files
+        remove(work / package)
+    (work / MANIFEST).write_text(json.dumps(digest, indent=1), encoding="utf-8")
+    remove(build_dir)
+    work.rename(build_dir)
     return True
 
 
 def choose(build_dir: Path = BUILD_DIR) -> tuple[bool, str]:
     """Whether a replay runs in the compiled copy (fresh, not switched off, not already in it),
     and what to tell the user when a copy is there but not used ("" when nothing to say)."""
-    if os.environ.get(ENV_CHILD):
+    if os.environ.get(ENV_CHILD) or os.environ.get(ENV_SWITCH, "1") == "0":
         return False, ""
     state = status(build_dir)
     if state == "none":
-        return False, ""
-    if os.environ.get(ENV_SWITCH, "1") == "0":
         return False, ""
     if state != "fresh":
         return False, f"the compiled copy is not used, {state}: `make native` rebuilds it"
     return True, ""
 
 
-def run_native(argv: Sequence[str], build_dir: Path = BUILD_DIR) -> int:
-    """``payload-ctrl ARGV`` in a child Python with the compiled copy first on its path."""
+def child_env(build_dir: Path = BUILD_DIR) -> dict[str, str]:
+    """The environment of a child Python that runs the copy (with ``-P``: the working folder
+    must not come first and shadow it with the sources)."""
     env = dict(os.environ)
     env[ENV_CHILD] = "1"
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(build_dir), env.get("PYTHONPATH", "")) if p)
-    # -P: the copy comes first even when the working folder holds the sources
-    return subprocess.run(
-        [sys.executable, "-P", "-m", "payload_ctrl.cli", *argv], env=env, check=False
+    return env
+
+
+def run_native(argv: Sequence[str], build_dir: Path = BUILD_DIR) -> int:
+    """``payload-ctrl ARGV`` in a child Python that runs the copy; its exit status (128 + the
+    signal's number when a signal ended it)."""
+    code = subprocess.run(
+        [sys.executable, "-P", "-m", "payload_ctrl.cli", *argv],
+        env=child_env(build_dir),
+        check=False,
     ).returncode
+    return 128 - code if code < 0 else code
 
 
 def running_native() -> bool:
@@ -197,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"compiling {len(MODULES)} modules with mypyc into {BUILD_DIR} ...", flush=True)
     if not build():
         return 1
-    print(f"built: {status()}")
+    print("built: fresh")
     return 0
 
 

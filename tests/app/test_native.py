@@ -56,11 +56,11 @@ def test_the_compiled_copy_replays_a_flight_to_the_summary_the_sources_give(tmp_
     assert native.status() == "fresh"
     stem = record_flight(tmp_path / "flight", 45.0, move_period_s=20.0)
 
-    def replay(switch: str) -> subprocess.CompletedProcess[str]:
+    def replay(switch: str, *flags: str) -> subprocess.CompletedProcess[str]:
         env = {k: v for k, v in os.environ.items() if k != native.ENV_CHILD}
         env[native.ENV_SWITCH] = switch
         return subprocess.run(
-            [sys.executable, "-m", "payload_ctrl.cli", "replay", str(stem), "--json"],
+            [sys.executable, "-m", "payload_ctrl.cli", "replay", str(stem), "--json", *flags],
             env=env,
             capture_output=True,
             text=True,
@@ -68,10 +68,12 @@ def test_the_compiled_copy_replays_a_flight_to_the_summary_the_sources_give(tmp_
             timeout=120,
         )
 
-    compiled, pure = replay("1"), replay("0")
-    assert (compiled.returncode, pure.returncode) == (0, 0), compiled.stderr + pure.stderr
-    summary = json.loads(compiled.stdout)
-    assert summary == json.loads(pure.stdout)
-    assert summary["same"] and summary["board_commands"]["recorded"] >= 2
-    assert "the compiled copy" in compiled.stderr
-    assert "compiled" not in pure.stderr
+    for flags in ((), ("--emulate-board",)):  # the recorded board, and the emulated one
+        compiled, pure = replay("1", *flags), replay("0", *flags)
+        assert (compiled.returncode, pure.returncode) == (0, 0), compiled.stderr + pure.stderr
+        summary = json.loads(compiled.stdout)
+        assert summary == json.loads(pure.stdout)
+        assert summary["same"] and summary["board_commands"]["reproduced"] >= 2
+        assert summary["emulated_board"] is bool(flags)
+        assert "the compiled copy" in compiled.stderr
+        assert "compiled" not in pure.stderr

@@ -118,7 +118,7 @@ def capture_grab(
     t0 = sim.now
     arrived: float | None = None
     grab_at = math.inf  # when the next grab is asked for (s)
-    grab_sent = moved = releasing = False
+    grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
     next_frame = next_position = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
@@ -150,10 +150,10 @@ def capture_grab(
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
             moved = True
         if not grab_sent and sim.now >= grab_at:
+            seen = len(sim.outputs)  # an answer can come at once (a refusal)
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True
-            attempts += 1
-            seen = len(sim.outputs)
+            attempts += 0 if busy else 1
         if grab_sent:
             ended = next(
                 (
@@ -161,21 +161,26 @@ def capture_grab(
                     for _, o in sim.outputs[seen:]
                     if isinstance(o, RequestUpdate)
                     and o.request_id == grab_id
-                    and o.state in (RequestState.DONE, RequestState.FAILED)
+                    and o.state is not RequestState.IN_PROGRESS
                 ),
                 None,
             )
             seen = len(sim.outputs)
-            if ended is not None and ended.state is RequestState.DONE:
+            busy = ended is not None and ended.state is RequestState.BUSY
+            if busy:  # TEMPORARILY_REJECTED (the thesis's move still running): ask again soon
+                grab_id += 1
+                grab_sent = False
+                grab_at = sim.now + 0.1
+            elif ended is not None and ended.state is RequestState.DONE:
                 assert arrived is not None and sim.core.magnet_state is MagnetState.ON
                 distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
                 return CaptureFigures(
                     distance <= capture_radius_m, sim.now - arrived, distance, attempts, missed
                 )
-            if ended is not None:
-                # FAILED: the arm was never on the object in its wait, or the magnet came on
-                # beside it (MISSED, the magnet on holding nothing): the capture script releases
-                # that and asks again while the mission holds
+            elif ended is not None:
+                # FAILED (or REFUSED): the arm was never on the object in its wait, or the magnet
+                # came on beside it (MISSED, the magnet on holding nothing): the capture script
+                # releases that and asks again while the mission holds
                 grab_id += 1
                 grab_sent = False
                 grab_at = sim.now

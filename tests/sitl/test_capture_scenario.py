@@ -25,5 +25,8 @@ def test_the_hold_grabs_closer_than_one_level_flight_move():
     )
     assert all(r.distance_m < 0.025 for r in grabbed)
     thesis_hits = [r.distance_m for r in thesis if math.isfinite(r.distance_m)]
+    # its grab, refused BUSY while its one move runs, is asked again and made: a miss is
+    # measured, not a grab that never came
+    assert len(thesis_hits) == len(thesis)
     assert sum(r.captured for r in ours) > sum(r.captured for r in thesis)
     assert max(r.distance_m for r in grabbed) < min(thesis_hits, default=1.0)

@@ -168,12 +168,22 @@ class Jogger:
         self.clock = clock
         self.seq = 0
         self.status: StatusReport | None = None
+        self.boot_count: int | None = None
+        """The board's boot count when the limits were set: a reset forgets them."""
+        self.reset_seen = False
+        """The board reset since: the limits are gone (and so nothing is left to lift)."""
 
     def poll(self, watch_vehicle: bool = True) -> None:
         """Read the board and the vehicle; CalibrationError when the vehicle is armed (unless
         ``watch_vehicle`` is False) or the board refused a command."""
         for report in self.board.poll(self.clock()):
             if isinstance(report, StatusReport):
+                if self.boot_count is not None and report.boot_count != self.boot_count:
+                    self.reset_seen = True
+                    raise CalibrationError(
+                        "the board reset (its torque and speed limits are gone):"
+                        " calibration stopped, nothing saved"
+                    )
                 self.status = report
             elif isinstance(report, RefusalReport) and not info_unknown(report):
                 raise CalibrationError(_refusal_text(report))
@@ -197,6 +207,7 @@ class Jogger:
         """Number the commands after the board's ``last_seq`` (a board that took seq N from an
         earlier session would take a new N for a re-send) and limit torque and speed."""
         self.seq = status.last_seq % 0xFFFF
+        self.boot_count = status.boot_count
         self.limit((self.torque_limit,) * 3, (self.units,) * 3)
 
     def limit(
@@ -215,8 +226,8 @@ class Jogger:
     def _taken(self, command: Command, watch_vehicle: bool, timeout_s: float = 2.0) -> None:
         self.board.send(command, self.clock())
         end = self.clock() + timeout_s
-        while self.clock() < end:
-            if self.wait_status(timeout_s, watch_vehicle).last_seq == self.seq:
+        while (left := end - self.clock()) > 0.0:
+            if self.wait_status(left, watch_vehicle).last_seq == self.seq:
                 return
         raise CalibrationError(f"the board did not take command {self.seq} in {timeout_s:.1f} s")
 
@@ -318,9 +329,10 @@ def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCal
 def _session(
     jog: Jogger, first: StatusReport, args: argparse.Namespace, stdin: TextIO, out: TextIO
 ) -> dict[int, JointCalibration]:
-    """Limit the servos, calibrate the joints asked for, and lift the limits whatever happens."""
-    jog.start(first)
+    """Limit the servos, calibrate the joints asked for, and lift the limits whatever happens
+    (also when setting them failed half-way: a LIMIT taken but its STATUS late, Ctrl-C)."""
     try:
+        jog.start(first)
         out.write(
             "Calibration: props off, the arm free to move; it may leave the work region.\n"
             f"Torque limited to {jog.torque_limit / FULL_TORQUE:.0%} and speed to"
@@ -335,8 +347,11 @@ def _session(
         return found
     finally:
         try:
-            jog.unlimit()
-            out.write("Torque and speed limits lifted.\n")
+            if jog.reset_seen:
+                out.write("The board's reset lifted the torque and speed limits.\n")
+            else:
+                jog.unlimit()
+                out.write("Torque and speed limits lifted.\n")
         except (CalibrationError, OSError) as exc:
             out.write(f"limits not lifted ({exc}): the board lifts them at its next reset\n")
 

@@ -174,3 +174,42 @@ def test_the_torque_limit_follows_the_load_stop_and_never_drops_below_20_percent
     assert jog_torque_limit(30.0) == 409
     assert jog_torque_limit(5.0) == 205
     assert jog_torque_limit(60.0) == 716
+
+
+def test_a_board_reset_mid_session_stops_the_calibration_and_saves_nothing(
+    config: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A reset forgets the LIMIT: jogs after it would run at full torque under a banner saying
+    they are limited."""
+    before = config.read_text()
+
+    class Operator:
+        """Jogs servo 1 by 10; then the board browns out, and the operator asks for another."""
+
+        def __init__(self, board: EmulatedBoard) -> None:
+            self.board = board
+            self.lines = iter(["+10\n", "+10\n"])
+            self.asked = 0
+
+        def readline(self) -> str:
+            self.asked += 1
+            if self.asked == 2:
+                self.board.brownout()
+                time.sleep(0.3)  # the board boots (and parks) again
+            line = next(self.lines, None)
+            if line is None:
+                raise KeyboardInterrupt  # the session went on past the reset
+            return line
+
+    with EmulatedBoard(model=BoardModel(start_ticks=PARK)) as board:
+        time.sleep(0.3)
+        monkeypatch.setattr(sys, "stdin", Operator(board))
+        argv = ["calibrate", "--config", str(config), "--board", board.path, "--no-autopilot"]
+        code = cli.main([*argv, "--joint", "1", "--speed-rpm", "2"])
+        torque = [s.get(Addr.TORQUE_LIMIT, 2) for s in board.model.servos]
+    printed = capsys.readouterr()
+    assert code == 2, printed
+    assert "the board reset" in printed.err + printed.out
+    assert "The board's reset lifted the torque and speed limits." in printed.out
+    assert torque == [1023, 1023, 1023]
+    assert config.read_text() == before

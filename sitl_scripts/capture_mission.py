@@ -32,6 +32,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from payload_ctrl.core.events import Refusal
 from sitl_scripts.autopilot import FLAVOURS, Flavour
 from sitl_scripts.ground_station import MAV_CMD_DO_GRIPPER, GroundStation
 from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
@@ -40,8 +41,6 @@ MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_RESULT_FAILED = 4
-PAYLOAD_REFUSAL_MISSED = 15
-"""The arm's COMMAND_ACK result_param2 for a grab whose magnet came on beside the object."""
 
 
 class CaptureError(RuntimeError):
@@ -149,7 +148,7 @@ def run_capture(
             # nothing can fall); ask again while the NAV_SCRIPT_TIME item holds the vehicle
             # there (its timeout ends the tries)
             while action and result == MAV_RESULT_FAILED and gcs.current == seq:
-                if gcs.last_result_param2 == PAYLOAD_REFUSAL_MISSED:
+                if gcs.last_result_param2 == Refusal.MISSED:
                     released = gcs.command("release missed", MAV_CMD_DO_GRIPPER, (0.0, 0.0))
                     if released != 0:
                         raise CaptureError(f"the arm answered release with MAV_RESULT {released}")

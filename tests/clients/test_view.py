@@ -77,3 +77,20 @@ def test_actions_become_commands():
     for bad in (("move", "1"), ("move", "a", "b", "c"), ("move", "0", "0", "0", "up"), ("fly",)):
         with pytest.raises(ValueError):
             command_args(*bad)
+
+
+def test_the_views_names_are_the_cores_and_the_dialects():
+    """The view keeps its own lists (it imports nothing of the core): they must not drift."""
+    from payload_ctrl.core.events import ArmState, MagnetState, Refusal
+    from payload_ctrl.ground.view import ARM_STATES, MAGNET_STATES, REFUSALS
+
+    assert tuple(r.name for r in Refusal) == REFUSALS
+    assert (
+        tuple(
+            dialect.enums["PAYLOAD_REFUSAL"][r.value].name.removeprefix("PAYLOAD_REFUSAL_")
+            for r in Refusal
+        )
+        == REFUSALS
+    )
+    assert tuple(a.name for a in sorted(ArmState, key=lambda a: a.value)) == ARM_STATES
+    assert tuple(m.name for m in sorted(MagnetState, key=lambda m: m.value)) == MAGNET_STATES

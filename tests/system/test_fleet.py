@@ -106,7 +106,9 @@ def test_each_arm_answers_only_its_own_system_behind_one_mavproxy(fleet):
     parks = [a for a in acks if a[2] == MAV_CMD_PAYLOAD_PARK and a[4] != 5]
     assert sorted(a[:2] for a in parks) == sorted(arms)
     assert all(a[4] == 0 for a in parks), parks
-    for system in systems:
+    for sysid, system in zip(SYSIDS, systems, strict=True):  # started in this order
         system.check_alive()
-        # each controller latched its own vehicle's system id and heard no one else's arm traffic
-        assert "sysid latched" in system.controller.stderr()
+        # each controller latched its own vehicle's system id (the answers above came from it);
+        # from the starting id 1 to another one it says so
+        if sysid != 1:
+            assert f"system id latched to the autopilot's: {sysid}" in system.controller.stderr()

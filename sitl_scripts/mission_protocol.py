@@ -91,8 +91,9 @@ class _Upload:
 class MissionServer:
     """The vehicle's mission store and its side of the protocol.
 
-    ``handle(now, msg)`` and ``poll(now)`` return the messages to send (each with its target in
-    its fields). ``on_change`` is called when a new plan is stored or the current item is set.
+        ``handle(now, msg)`` and ``poll(now)`` return the messages to send (each with its target in
+        its fields). ``on_change(jump)`` is called when a new plan is stored (``jump`` False) or the
+    current item is set (``jump`` True).
     """
 
     check: Check
@@ -100,7 +101,7 @@ class MissionServer:
     timeout_s: float = 5.0
     items: list[Item] = field(default_factory=list)
     current: int = 0
-    on_change: Callable[[], None] | None = None
+    on_change: Callable[[bool], None] | None = None
     texts: list[str] = field(default_factory=list)
     """Why transfers ended badly, for STATUSTEXT."""
     counters: dict[str, int] = field(
@@ -145,7 +146,7 @@ class MissionServer:
             self.texts.append(f"mission: no item {seq}")
             return []
         self.current = seq
-        self._changed()
+        self._changed(jump=True)
         return [self.current_message()]
 
     def current_message(self) -> Any:
@@ -237,6 +238,6 @@ class MissionServer:
     def _ack(target: tuple[int, int], result: int, mission_type: int = 0) -> Any:
         return mavlink2.MAVLink_mission_ack_message(*target, result, mission_type)
 
-    def _changed(self) -> None:
+    def _changed(self, jump: bool = False) -> None:
         if self.on_change is not None:
-            self.on_change()
+            self.on_change(jump)

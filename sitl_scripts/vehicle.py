@@ -312,8 +312,13 @@ class VehicleSim:
         self.mode = name
         return True
 
-    def _mission_changed(self) -> None:
-        self.runner.set_current(self.now, self.mission.current)
+    def _mission_changed(self, jump: bool) -> None:
+        """A set current item jumps there; a new plan (an upload, a partial write, a clear)
+        leaves a running mission at its item, as ArduPilot's AUTO goes on with the new items."""
+        if jump or not self.runner.running:
+            self.runner.set_current(self.now, self.mission.current)
+        else:
+            self.mission.current = min(self.runner.current, max(0, len(self.mission.items) - 1))
 
     def _mission_current(self) -> mavlink2.MAVLink_message:
         seq = self.runner.current if self.runner.running else self.mission.current

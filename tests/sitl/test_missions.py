@@ -138,6 +138,26 @@ def test_a_partial_write_replaces_only_its_items_and_a_range_outside_is_refused(
     assert len(sim.mission.items) == len(items)
 
 
+def test_a_partial_write_in_flight_leaves_the_mission_at_its_item():
+    sim = calm(ARDUPILOT)
+    items = plan(ARDUPILOT)
+    upload(sim, items)
+    start(sim)
+    fly(sim, 8.0)
+    at = sim.runner.current
+    assert at >= 2, "the mission is under way"
+    last = len(items) - 1
+    msgs = item_messages([*items[:last], items[last]._replace(z=0.5)], (1, 1))
+    send(sim, mavlink2.MAVLink_mission_write_partial_list_message(1, 1, last, last, 0))
+    acks = send(sim, msgs[last])
+    assert [(m.get_type(), m.type) for m in acks] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
+    assert sim.runner.current == at and sim.mission.current == at
+    count = send(sim, mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
+    assert count[0].count == len(items)
+    current = send(sim, mavlink2.MAVLink_mission_request_int_message(1, 1, at, 0))[0]
+    assert current.current == 1, "a download marks the item the vehicle flies"
+
+
 @pytest.mark.parametrize("flavour", [ARDUPILOT, PX4], ids=lambda f: f.name)
 def test_the_dialects_payload_commands_are_refused_in_a_mission(flavour):
     sim = calm(flavour)

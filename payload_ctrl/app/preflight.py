@@ -97,6 +97,8 @@ class BoardObservation:
     waited_s: float
     info: InfoReport | None = None
     info_refused: bool = False
+    listened_s: float = 0.0
+    """How long the check listened for the STATUS and the INFO (s)."""
 
 
 def observe_board(
@@ -131,7 +133,7 @@ def observe_board(
                 elif isinstance(report, RefusalReport) and info_unknown(report):
                     return BoardObservation(url, None, status, waited, info_refused=True)
             time.sleep(0.01)
-        return BoardObservation(url, None, status, waited)
+        return BoardObservation(url, None, status, waited, listened_s=timeout_s)
     finally:
         link.close()
 
@@ -229,7 +231,7 @@ def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
         why = (
             "the firmware refused INFO: older than 1.1.0"
             if o.info_refused
-            else f"no INFO within {o.waited_s:.1f} s"
+            else f"no INFO within {o.listened_s:.1f} s"
         )
         return Finding(
             "board firmware",

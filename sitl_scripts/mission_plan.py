@@ -155,16 +155,13 @@ def upload(
     target: tuple[int, int],
     items: list[PlanItem],
     timeout_s: float = 10.0,
-    drop: Callable[[int], bool] = lambda _seq: False,
 ) -> None:
     """Upload ``items`` over a pymavlink link like a ground station: MISSION_COUNT, then each
-    requested item, until MISSION_ACK; the count is re-sent while nothing is requested.
-    ``drop(seq)`` True loses that item's first send (to test the vehicle's re-request)."""
+    requested item, until MISSION_ACK; the count is re-sent while nothing is requested."""
     msgs = item_messages(items, target)
     link.mav.send(mavlink2.MAVLink_mission_count_message(*target, len(msgs), 0))
     end = time.monotonic() + timeout_s
     last = time.monotonic()
-    dropped: set[int] = set()
     while time.monotonic() < end:
         msg = link.recv_match(
             type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
@@ -185,9 +182,6 @@ def upload(
             return
         if not 0 <= msg.seq < len(msgs):
             raise UploadError(f"vehicle asked for item {msg.seq} of {len(msgs)}")
-        if drop(msg.seq) and msg.seq not in dropped:
-            dropped.add(msg.seq)
-            continue
         link.mav.send(msgs[msg.seq])
     raise UploadError("no MISSION_ACK from the vehicle")
 

@@ -4,7 +4,8 @@ the MAVLink link, the recording directory and the signing key.
 What is judged is pure (``judge_*`` take what was observed and return ``Finding`` s); what is
 observed is gathered by ``observe_board`` and ``observe_mavlink``, which only listen, apart from
 one board PING and one INFO_REQUEST (the board answers with a STATUS and an INFO and changes
-nothing) and the HEARTBEAT every MAVLink component sends so that routers learn its route. Nothing
+nothing), the HEARTBEAT every MAVLink component sends so that routers learn its route, and, once
+a ground station is heard, a TIMESYNC a second (its answer proves it receives us). Nothing
 moves, the magnet is not touched, no stream rate is requested and nothing is written.
 """
 
@@ -369,7 +370,7 @@ class MavlinkObservation:
 
 
 class MavlinkListener:
-    """A MAVLink link that only listens (and sends our HEARTBEAT at 1 Hz so routers learn the
+    """A MAVLink link that listens (it sends our HEARTBEAT at 1 Hz, so routers learn the
     route), noting what it hears in ``seen``. ``open`` errors go to ``seen.open_error``.
 
     Once a ground station's HEARTBEAT is heard it also sends, once a second, a TIMESYNC request

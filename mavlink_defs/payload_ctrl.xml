@@ -161,6 +161,9 @@
       <entry value="128" name="PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED">
         <description>Unsigned MAVLink packets are refused.</description>
       </entry>
+      <entry value="256" name="PAYLOAD_STATUS_FLAGS_GRAB_MISSED">
+        <description>The magnet came on beside the target (PAYLOAD_REFUSAL_MISSED): it is on and holds nothing; a grab is refused until a release turns it off.</description>
+      </entry>
     </enum>
     <enum name="PAYLOAD_CONTROL_ACTION">
       <description>Param 1 of MAV_CMD_PAYLOAD_CONTROL.</description>

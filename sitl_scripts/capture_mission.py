@@ -33,6 +33,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import Refusal
+from payload_ctrl.mavlink.status import StatusFlags
 from sitl_scripts.autopilot import FLAVOURS, Flavour
 from sitl_scripts.ground_station import MAV_CMD_DO_GRIPPER, GroundStation
 from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
@@ -60,7 +61,8 @@ class MissionWatch(GroundStation):
         self.current = -1
         self.reached: list[int] = []
         self.missed_at: int | None = None
-        """The mission item during which the arm last said its grab missed the object."""
+        """The mission item during which the arm last showed its grab missed the object
+        (``GRAB_MISSED`` in its PC_FLAGS mirror: the magnet on beside it until a release)."""
         self.magnet_during: dict[int, set[str]] = {}
         self.arm_during: dict[int, set[str]] = {}
 
@@ -88,7 +90,8 @@ class MissionWatch(GroundStation):
         if self.target is None and msg.get_srcSystem() != self.vehicle[0]:
             return
         super()._observe(msg)
-        if kind == "STATUSTEXT" and "grab missed" in msg.text:
+        flags = msg.value if kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS" else 0
+        if flags & StatusFlags.GRAB_MISSED:  # the magnet on beside the object until a release
             self.missed_at = self.current
         self._note_states()
 

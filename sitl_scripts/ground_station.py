@@ -75,6 +75,8 @@ class GroundStation:
         self.joints: tuple[float, float, float] | None = None
         self.states_heard = 0
         """PC_STATE mirrors received so far."""
+        self.flags = 0
+        """The latest PC_FLAGS mirror (PAYLOAD_STATUS_FLAGS)."""
         self.last_result_param2 = 0
         """The last final COMMAND_ACK's result_param2 (the arm's PAYLOAD_REFUSAL)."""
         self._next_heartbeat = 0.0
@@ -115,6 +117,8 @@ class GroundStation:
             if (arm, magnet) != (self.arm_state, self.magnet_state):
                 self.arm_state, self.magnet_state = arm, magnet
                 self.log("state", arm=arm, magnet=magnet)
+        elif kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS":
+            self.flags = msg.value
         elif kind == "DEBUG_VECT" and msg.name == "PC_JOINTS":
             self.joints = (msg.x, msg.y, msg.z)
         elif kind == "STATUSTEXT":

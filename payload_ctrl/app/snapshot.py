@@ -20,6 +20,8 @@ def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
         flags |= StatusFlags.TRACKING
     if any(status.servo_errors):
         flags |= StatusFlags.SERVO_ERROR
+    if status.grab_missed:
+        flags |= StatusFlags.GRAB_MISSED
     if status.arm_state is ArmState.FAULT:
         flags |= StatusFlags.BOARD_FAULT
     return ArmStatusSnapshot(

@@ -193,6 +193,7 @@ class ControllerStatus:
     holding: bool
     intercepting: bool
     hold_frozen: bool
+    grab_missed: bool
     attitude_fresh: bool
     attitude_age_s: float
     position_fresh: bool
@@ -436,6 +437,7 @@ class Controller:
             holding=hold is not None and not hold.intercept,
             intercepting=hold is not None and hold.intercept,
             hold_frozen=hold is not None and bool(hold.frozen_reason),
+            grab_missed=self._grab_missed,
             attitude_fresh=estimate is not None,
             attitude_age_s=now - self._attitude_arrival_s,
             position_fresh=now - self._position_arrival_s <= self.settings.position_stale_s,

@@ -24,6 +24,7 @@ class StatusFlags(IntFlag):
     SERVO_ERROR = 32
     BOARD_FAULT = 64
     SIGNING_REQUIRED = 128
+    GRAB_MISSED = 256
 
 
 @dataclass(frozen=True, slots=True)

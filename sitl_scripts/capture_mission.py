@@ -9,7 +9,8 @@ move: the drifting-object variant). The arm tracks the object from the vision so
 - ArduPilot: the mission holds in NAV_SCRIPT_TIME (timeout = the longest wait); when the vehicle
   reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
   autopilot's routing), again after each FAILED (the arm never on the object in its wait) while
-  the item holds, and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT.
+  the item holds, and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT (sent
+  again until MISSION_CURRENT shows the next item).
 
 Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
 ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
@@ -101,6 +102,21 @@ class MissionWatch(GroundStation):
         self.arm_during.setdefault(self.current, set()).add(self.arm_state)
 
 
+def move_on(gcs: MissionWatch, seq: int, tries: int = 3, wait_s: float = 1.0) -> None:
+    """Move the mission past item ``seq`` with MISSION_SET_CURRENT ``seq + 1``, sent again
+    until the vehicle's MISSION_CURRENT shows it moved (the message has no ACK; the autopilot
+    answers it with MISSION_CURRENT); raise ``CaptureError`` after ``tries`` silent waits of
+    ``wait_s`` (s)."""
+    for _ in range(tries):
+        gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
+        end = time.monotonic() + wait_s
+        while gcs.current == seq and time.monotonic() < end:
+            gcs.pump(0.05)
+        if gcs.current != seq:
+            return
+    raise CaptureError(f"the vehicle did not move the mission on from item {seq}")
+
+
 def run_capture(
     gcs: MissionWatch,
     flavour: Flavour,
@@ -159,7 +175,7 @@ def run_capture(
                 result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
             if result != 0:
                 raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
-            gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
+            move_on(gcs, seq)
         if started and not gcs.armed and plan.items and gcs.reached[-1:] == [len(plan.items) - 1]:
             break
     during_grab = gcs.magnet_during.get(plan.grab_seq + 1, set()) | gcs.magnet_during.get(

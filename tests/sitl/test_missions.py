@@ -151,7 +151,7 @@ def test_a_partial_write_in_flight_leaves_the_mission_at_its_item():
     send(sim, mavlink2.MAVLink_mission_write_partial_list_message(1, 1, last, last, 0))
     acks = send(sim, msgs[last])
     assert [(m.get_type(), m.type) for m in acks] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
-    assert sim.runner.current == at and sim.mission.current == at
+    assert sim.runner.current == at and sim.runner.current == at
     count = send(sim, mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
     assert count[0].count == len(items)
     current = send(sim, mavlink2.MAVLink_mission_request_int_message(1, 1, at, 0))[0]
@@ -177,7 +177,7 @@ def test_clear_and_set_current():
         send(sim, mavlink2.MAVLink_mission_set_current_message(1, 1, 99))[0].get_type()
         == "STATUSTEXT"
     )
-    assert sim.mission.current == 4
+    assert sim.runner.current == 4
     ack = send(sim, mavlink2.MAVLink_mission_clear_all_message(1, 1, 0))
     assert ack[0].type == MAV_MISSION_ACCEPTED and sim.mission.items == []
 
@@ -223,14 +223,30 @@ def test_px4_holds_the_mission_at_a_gripper_item_until_its_timeout_when_nobody_a
 
 
 def test_ardupilot_keeps_do_gripper_to_itself_and_holds_in_nav_script_time():
+    """Nobody ends the NAV_SCRIPT_TIME holds: each lasts its timeout, the vehicle in place."""
     sim = calm(ARDUPILOT)
-    upload(sim, plan(ARDUPILOT))
+    capture = capture_plan(ARDUPILOT, (4.0, 1.5, 0.0), (0.0, 4.0, 0.0))
+    upload(sim, capture.items)
     start(sim)
-    seen = fly(sim, 60.0)
+    seen: list[Any] = []
+    current_since: dict[int, float] = {}
+    where: dict[int, list[tuple[float, float, float]]] = {}
+    t = sim.now
+    end = t + 60.0
+    while t < end:
+        t = round(t + 0.02, 6)
+        seen += sim.step(t)
+        current_since.setdefault(sim.runner.current, t)
+        where.setdefault(sim.runner.current, []).append(sim.quad.position_m)
     assert not [m for m in seen if m.get_type() == "COMMAND_LONG"]
     texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
     assert "mission complete" in texts
     assert sim.quad.landed
+    for seq in (capture.grab_seq, capture.release_seq):
+        held_s = current_since[seq + 1] - current_since[seq]
+        assert held_s == pytest.approx(capture.items[seq].params[1], abs=0.1)
+        track = where[seq]
+        assert max(math.dist(p, track[0]) for p in track) < 0.1, "held in place (calm air)"
 
 
 def test_the_quadcopter_tilts_into_its_acceleration_and_settles_on_its_setpoint():

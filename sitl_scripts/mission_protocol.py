@@ -10,7 +10,10 @@ MISSION_WRITE_PARTIAL_LIST(start, end) -> the items start..end requested as in a
 then replace those of the stored plan (end = its length appends one); a range outside the plan
 gets MAV_MISSION_ERROR, as ArduPilot's MissionItemProtocol::handle_mission_write_partial_list
 answers. MISSION_CLEAR_ALL, MISSION_SET_CURRENT. Only the mission plan (mission_type 0) is
-stored; fence and rally plans are reported empty and refused.
+stored; fence and rally plans are reported empty and refused. One upload at a time, as in
+ArduPilot's MissionItemProtocol: while one runs, a MISSION_COUNT from its sender starts it over,
+from anyone else it is DENIED (so are its items and a clear); a partial write or a download
+is DENIED.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_ERROR = 1
 MAV_MISSION_UNSUPPORTED = 3
 MAV_MISSION_INVALID_SEQUENCE = 13
+MAV_MISSION_DENIED = 14
 MAV_MISSION_OPERATION_CANCELLED = 15
 MAV_MISSION_TYPE_MISSION = 0
 
@@ -74,6 +78,12 @@ Check = Callable[[Item], int]
 """An autopilot's verdict on one item: MAV_MISSION_ACCEPTED or the MAV_MISSION_RESULT to send."""
 
 
+_DENIED_DURING_UPLOAD = frozenset(
+    {"MISSION_WRITE_PARTIAL_LIST", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT"}
+)
+"""What ArduPilot answers MAV_MISSION_DENIED while any upload is in progress."""
+
+
 @dataclass
 class _Upload:
     partner: tuple[int, int]
@@ -116,6 +126,11 @@ class MissionServer:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", 0)
+        if self._busy(src, kind, mission_type):
+            ack = [self._ack(src, MAV_MISSION_DENIED, mission_type)]
+            if kind == "MISSION_CLEAR_ALL":  # ArduPilot's handle_mission_clear_all says ERROR too
+                ack.append(self._ack(src, MAV_MISSION_ERROR, mission_type))
+            return ack
         if kind == "MISSION_COUNT":
             return self._on_count(now, src, msg.count, mission_type)
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -133,12 +148,24 @@ class MissionServer:
             return [item.message(src, msg.seq == self.current, kind == "MISSION_REQUEST_INT")]
         if kind == "MISSION_CLEAR_ALL":
             if mission_type == MAV_MISSION_TYPE_MISSION:
+                self._upload = None  # the uploader's own clear ends its upload
                 self.items, self.current = [], 0
                 self._changed()
             return [self._ack(src, MAV_MISSION_ACCEPTED, mission_type)]
         if kind == "MISSION_SET_CURRENT":
             return self.set_current(msg.seq)
         return []  # MISSION_ACK from a downloading client: nothing to do
+
+    def _busy(self, src: tuple[int, int], kind: str, mission_type: int) -> bool:
+        """Whether an upload in progress denies ``kind`` from ``src``, as ArduPilot's
+        MissionItemProtocol does: a new upload or a clear from another sender
+        (``cancel_upload``), a partial write or a download from anyone."""
+        up = self._upload
+        if up is None or mission_type != MAV_MISSION_TYPE_MISSION:
+            return False
+        if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+            return src != up.partner
+        return kind in _DENIED_DURING_UPLOAD
 
     def set_current(self, seq: int) -> list[Any]:
         """Make ``seq`` the current item; MISSION_CURRENT, or nothing when out of range."""
@@ -182,7 +209,9 @@ class MissionServer:
 
     def _on_item(self, now: float, src: tuple[int, int], msg: Any) -> list[Any]:
         up = self._upload
-        if up is None or up.partner != src:
+        if up is not None and up.partner != src:
+            return [self._ack(src, MAV_MISSION_DENIED)]  # another sender's upload runs
+        if up is None:
             if self._last_done is not None and self._last_done == (src, msg.seq + 1):
                 return [self._ack(src, MAV_MISSION_ACCEPTED)]  # our ACK was lost
             return []

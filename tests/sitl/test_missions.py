@@ -23,6 +23,7 @@ from sitl_scripts.mission_plan import (
 )
 from sitl_scripts.mission_protocol import (
     MAV_MISSION_ACCEPTED,
+    MAV_MISSION_DENIED,
     MAV_MISSION_ERROR,
     MAV_MISSION_OPERATION_CANCELLED,
     MAV_MISSION_UNSUPPORTED,
@@ -115,6 +116,37 @@ def test_a_repeated_last_item_gets_the_ack_again_and_a_silent_client_is_cancelle
     acks = [m for m in fly(sim, 6.0) if m.get_type() == "MISSION_ACK"]
     assert [a.type for a in acks] == [MAV_MISSION_OPERATION_CANCELLED]
     assert len(sim.mission.items) == len(items), "a cancelled upload changes nothing"
+
+
+def test_one_upload_at_a_time_another_sender_is_denied_and_changes_nothing():
+    sim = calm(PX4)
+    items = plan(PX4)
+    msgs = item_messages(items, (1, 1))
+    other = mavlink2.MAVLink(None, 254, 190)
+    assert upload(sim, items[:3])[0].type == MAV_MISSION_ACCEPTED
+    first = send(sim, mavlink2.MAVLink_mission_count_message(1, 1, len(msgs), 0))
+    assert first[0].get_type() == "MISSION_REQUEST_INT"
+
+    def answers(msg: Any, mav: mavlink2.MAVLink = GCS) -> list[tuple[str, int]]:
+        return [(m.get_type(), getattr(m, "type", -1)) for m in send(sim, msg, mav)]
+
+    denied = ("MISSION_ACK", MAV_MISSION_DENIED)
+    assert answers(mavlink2.MAVLink_mission_count_message(1, 1, 1, 0), other) == [denied]
+    assert answers(msgs[0], other) == [denied]
+    assert answers(mavlink2.MAVLink_mission_clear_all_message(1, 1, 0), other) == [
+        denied,
+        ("MISSION_ACK", MAV_MISSION_ERROR),
+    ]
+    assert answers(mavlink2.MAVLink_mission_request_list_message(1, 1, 0), other) == [denied]
+    assert answers(mavlink2.MAVLink_mission_write_partial_list_message(1, 1, 0, 0, 0)) == [denied]
+    assert len(sim.mission.items) == 3, "nothing the other sender sent was taken"
+    out = send(sim, msgs[0])  # the first sender goes on where it was
+    while out and out[0].get_type() == "MISSION_REQUEST_INT":
+        out = send(sim, msgs[out[0].seq])
+    assert [(m.get_type(), m.type) for m in out] == [("MISSION_ACK", MAV_MISSION_ACCEPTED)]
+    assert len(sim.mission.items) == len(items)
+    after = answers(mavlink2.MAVLink_mission_count_message(1, 1, 0, 0), other)
+    assert after == [("MISSION_ACK", MAV_MISSION_ACCEPTED)], "free again: the other may clear"
 
 
 def test_a_partial_write_replaces_only_its_items_and_a_range_outside_is_refused():

@@ -123,8 +123,7 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
     for i, ident in args.servo_id:
         model.servos[i].table[Addr.ID] = ident
     for i, number in args.servo_model:
-        at = Addr.MODEL_NUMBER
-        model.servos[i].table[at : at + 2] = number.to_bytes(2, "little")
+        model.servos[i].set_model_number(number)
     return EmulatedBoard(
         device=args.device,
         link=args.link,

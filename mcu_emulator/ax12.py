@@ -168,6 +168,10 @@ class Ax12:
     def ident(self) -> int:
         return self.table[Addr.ID]
 
+    def set_model_number(self, number: int) -> None:
+        """Be another servo model: the read-only Model Number (address 0) reads ``number``."""
+        self._set(Addr.MODEL_NUMBER, number, 2)
+
     def get(self, addr: int, size: int = 1) -> int:
         """An item of the control table (two-byte items little-endian)."""
         return int.from_bytes(self.table[addr : addr + size], "little")

@@ -341,6 +341,12 @@ class EmulatedBoard:
             if overload is not None:
                 servo.overload = overload
 
+    def set_servo_model(self, index: int, model_number: int) -> None:
+        """Servo ``index`` (0..2) is another servo now, one whose Model Number (control table
+        address 0) is ``model_number``: a servo swapped while it was unplugged (``silent``)."""
+        with self.lock:
+            self.model.servos[index].set_model_number(model_number)
+
     def brownout(self) -> None:
         """Reset the STM32 now (supply dip)."""
         with self.lock:

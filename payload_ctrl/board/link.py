@@ -5,11 +5,13 @@ waits on ``fileno()``. ``poll(now)`` reconnects when due (with exponential backo
 has arrived and returns the board's reports; ``alive(now)`` says whether a STATUS came within
 ``status_timeout_s``. The link never sends a command on its own: after a (re)connect it sends a
 PING only, and once the board has answered it an INFO_REQUEST (neither is a command: the board
-changes nothing); a command that could not be written is dropped (counted), not kept. Re-sending is
-the core's decision (docs/controller.md): it alone knows whether a request still wants it.
-Every byte written goes to ``on_bytes_out`` and every byte read to ``on_bytes_in``. URLs are
-pyserial's: a device path, a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread``
-runs the same link in a reader thread for callers without a loop.
+changes nothing), asked again (at most once a second) when a STATUS shows a board reset or a
+silent servo answering again, since the board has read that servo's model anew; a command
+that could not be written is dropped (counted), not kept. Re-sending is the core's decision
+(docs/controller.md): it alone knows whether a request still wants it. Every byte written goes
+to ``on_bytes_out`` and every byte read to ``on_bytes_in``. URLs are pyserial's: a device path,
+a pseudo-terminal, ``loop://``, ``spy://...``. ``BoardLinkThread`` runs the same link in a
+reader thread for callers without a loop.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ from typing import Any
 
 import serial
 
+from payload_ctrl.board.convert import info_unknown
 from payload_ctrl.board.protocol import (
+    NO_POSITION,
     REPORT_IDS,
     BacaDecoder,
     Command,
@@ -54,6 +58,9 @@ _READ_SIZE = 4096
 _MAX_READS = 16
 """Reads of a plain port in one ``read_available``: after a gap in the caller's loop everything
 that came meanwhile (up to 64 KB: 100 s of STATUS) is one read's worth for the caller."""
+INFO_AGAIN_AFTER_S = 1.0
+"""Least time (s) between INFO_REQUESTs a connection sends on the board's own news (a reset, a
+silent servo answering again): a servo that comes and goes is not asked about at every poll."""
 OPEN_WARNING_PERIOD_S = 60.0
 """A port that keeps failing to open is warned about again this often (s)."""
 
@@ -94,7 +101,8 @@ class LinkCounters:
     pings_sent: int = 0
     """PINGs queued after a port opened (to learn the board's state at once)."""
     info_requests_sent: int = 0
-    """INFO_REQUESTs queued after the first STATUS of a connection (to learn what the board is)."""
+    """INFO_REQUESTs queued after the first STATUS of a connection (to learn what the board is),
+    after a board reset and after a silent servo answers again (its model read again)."""
     infos: int = 0
     not_sent: int = 0
     """Commands not written because the port was closed (dropped: never sent later)."""
@@ -170,6 +178,9 @@ class BoardLink:
         self.last_status: StatusReport | None = None
         self.last_status_at = -math.inf
         self._info_wanted = False
+        self._info_known = True
+        """False once the board refused INFO_REQUEST (a firmware older than 1.1.0)."""
+        self._next_info_s = -math.inf
         self._port: Any = None
         self._raw_fd: int | None = None
         self._out = bytearray()
@@ -237,7 +248,7 @@ class BoardLink:
         self.counters.opens += 1
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
-        self._info_wanted = True
+        self._info_wanted, self._info_known, self._next_info_s = True, True, -math.inf
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
@@ -391,14 +402,17 @@ class BoardLink:
                 answered = True
             elif isinstance(item, RefusalReport):
                 self.counters.refusals += 1
+                if info_unknown(item):
+                    self._info_known = self._info_wanted = False
             elif isinstance(item, InfoReport):
                 self.counters.infos += 1
             else:  # the decoder takes report ids only
                 continue
             reports.append(item)
-        if answered and self._info_wanted and self._port is not None:
+        if answered and self._info_wanted and now >= self._next_info_s and self._port is not None:
             # the board answers: ask what it is (an older firmware refuses, UNKNOWN_ID)
             self._info_wanted = False
+            self._next_info_s = now + INFO_AGAIN_AFTER_S
             self.counters.info_requests_sent += 1
             self._queue(encode(InfoRequest()))
             self._write(now)
@@ -409,6 +423,12 @@ class BoardLink:
         last = self.last_status
         if last is not None and last.boot_count != report.boot_count:
             self.counters.board_resets += 1
+            self._info_wanted = self._info_known  # a reset board: what it drives is news
+        elif last is not None and any(
+            was.position_ticks == NO_POSITION != now_.position_ticks
+            for was, now_ in zip(last.servos, report.servos, strict=True)
+        ):
+            self._info_wanted = self._info_known  # a servo back: the board read its model again
         self.last_status = report
         self.last_status_at = now
         self._backoff = self.backoff_s

@@ -5,22 +5,30 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
+import time
 import tty
 from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
 from payload_ctrl.board.link import BoardLink, open_failure_hint
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
+    NO_POSITION,
+    NO_SEQ,
     ArmCommand,
     BacaDecoder,
     InfoRequest,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
+    MsgId,
     ParkCommand,
     Ping,
+    RefusalReason,
+    RefusalReport,
+    ServoReport,
     StatusFlags,
     StatusReport,
     encode,
@@ -267,3 +275,42 @@ def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
         link.close()
         assert link.open(1.0)
         assert decoder.feed(os.read(master, 100)) == [Ping()]  # a new connection asks again
+
+
+def test_info_is_asked_again_after_a_board_reset_and_a_servo_back_at_most_once_a_second():
+    silent = (ServoReport(512), ServoReport(NO_POSITION), ServoReport(512))
+
+    answering = (ServoReport(512), ServoReport(512), ServoReport(512))
+
+    def report(
+        boot: int, servos: tuple[ServoReport, ServoReport, ServoReport] = answering
+    ) -> bytes:
+        flags, magnet = StatusFlags.NONE, MagnetReport.OFF
+        return encode(StatusReport(1, boot, flags, magnet, (False,) * 3, 120, 0, servos))
+
+    with raw_pty() as (master, path):
+        link = BoardLink(path)
+        decoder = BacaDecoder(COMMAND_IDS)
+
+        def asked(data: bytes, now: float) -> list[Any]:
+            os.write(master, data)
+            for k in range(50):
+                if link.poll(now + 0.001 * k):
+                    break
+            time.sleep(0.01)
+            try:
+                return decoder.feed(os.read(master, 100))
+            except BlockingIOError:
+                return []
+
+        assert link.open(0.0)
+        assert decoder.feed(os.read(master, 100)) == [Ping()]
+        assert asked(report(1), 0.1) == [InfoRequest()]
+        assert asked(report(1, silent), 1.2) == []
+        assert asked(report(1), 1.3) == [InfoRequest()], "a silent servo answers again"
+        assert asked(report(2), 1.4) == [], "within a second of the last: not yet"
+        assert asked(report(2), 2.4) == [InfoRequest()], "the reset's question, once it may"
+        assert asked(report(2), 3.5) == []
+        refused = RefusalReport(NO_SEQ, RefusalReason.UNKNOWN_ID, MsgId.INFO_REQUEST)
+        assert asked(encode(refused) + report(3), 5.0) == [], "an older firmware: never again"
+        assert link.counters.info_requests_sent == 3

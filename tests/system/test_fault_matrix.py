@@ -26,7 +26,7 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import Request
+from payload_ctrl.board.protocol import InfoRequest, Request
 from payload_ctrl.kinematics import default_arm, default_region, forward
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
@@ -292,7 +292,9 @@ def test_power_cycled_mid_move_fails_it_parks_and_stays_parked(matrix: Any):
     m.status("PARKED", lambda s: s.arm_state == ST["PARKED"], 8.0)
     parked_at = settle(m)  # PARKED is within the move tolerance: the last ticks of the park
     m.pump(3.0)
-    assert m.frames_written_since(cut_at + 0.05) == []
+    written = m.frames_written_since(cut_at + 0.05)
+    assert [f for f in written if not isinstance(f, Request)] == [], "no command after it"
+    assert written and set(written) == {InfoRequest()}, "the reset board is asked what it is"
     assert m.truth.moved(parked_at) < STILL_TICKS
     assert_always(m)
 
@@ -351,6 +353,35 @@ def test_a_servo_that_stops_answering_mid_move_faults_and_nothing_moves_after(ma
     assert m.board.magnet_holding()
     assert m.capture((0.05, 0.0, 0.25), 0).result == ACCEPTED  # it works again
     assert_always(m, magnet_changes=1)
+
+
+def test_a_servo_swapped_for_another_model_while_silent_faults_and_nothing_moves(matrix: Any):
+    """Servo 2 is unplugged and an MX-28 (model 29) plugged in its place with the same id: the
+    board reads its model when it answers, the controller asks the board again and refuses."""
+    m: Matrix = matrix()
+    m.board.set_servo_fault(1, silent=True)
+    m.status("FAULT", lambda s: s.arm_state == ST["FAULT"])
+    m.board.set_servo_model(1, 29)
+    n = len(m.gcs.received)
+    m.board.set_servo_fault(1, silent=False)
+
+    def said() -> Any:
+        return next(
+            (
+                t
+                for t in m.gcs.received[n:]
+                if t.get_type() == "STATUSTEXT" and "servo 2 is model 29" in t.text
+            ),
+            None,
+        )
+
+    wait_for("the controller to say the servo is not an AX-12A", said, 5.0, m.pump)
+    back_at = time.time()
+    ack = m.capture((0.05, 0.0, 0.25), 0)
+    assert ack.result != ACCEPTED and ack.result_param2 == dialect.PAYLOAD_REFUSAL_BOARD_FAULT
+    m.pump(1.0)
+    assert m.truth.moved(back_at) < STILL_TICKS
+    assert_always(m)
 
 
 def test_an_overloaded_servo_faults_the_move_and_keeps_the_load(matrix: Any):

@@ -28,12 +28,14 @@ from pymavlink import mavutil
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.ground.view import ArmView, command_args, padded
+from payload_ctrl.mavlink.ids import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_CMD_REQUEST_MESSAGE,
+    MSG_ID_AUTOPILOT_VERSION,
+)
+from payload_ctrl.mavlink.ids import MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST as CAP_C_CAST
 
-MAV_CMD_REQUEST_MESSAGE = 512
-MSG_ID_AUTOPILOT_VERSION = 148
-CAP_BYTEWISE, CAP_C_CAST = 16, 131072
 INT32, REAL32 = 6, 9
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param")
 
 

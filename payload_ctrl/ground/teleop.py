@@ -26,15 +26,10 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from payload_ctrl.ground.view import (
-    MAV_CMD_DO_GRIPPER,
-    MOVE,
-    RESULTS,
-    STOP,
-    ArmView,
-    command_args,
-    padded,
-)
+from payload_ctrl.ground.view import RESULTS, ArmView, command_args, padded
+from payload_ctrl.mavlink.ids import MAV_CMD_DO_GRIPPER
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
 
 HELP = (
     "w/s +x/-x  a/d -y/+y  e/q up/down  f frame  +/- step  g grab  r release  p park",

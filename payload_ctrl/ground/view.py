@@ -16,10 +16,17 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-MAV_TYPE_GRIPPER = 48
-MAV_AUTOPILOT_INVALID = 8
-MAV_CMD_DO_GRIPPER = 211
-MOVE, HOLD, PARK, STOP, CONTROL = 47100, 47101, 47102, 47103, 47104
+from payload_ctrl.mavlink.ids import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_CMD_DO_GRIPPER,
+    MAV_TYPE_GRIPPER,
+)
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL as CONTROL
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_HOLD as HOLD
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_PARK as PARK
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
+
 FRAMES = {"body": 12, "level": 20, "ned": 1}
 """User frame names -> PAYLOAD_FRAME numbers (BODY_FRD, the level frame, LOCAL_NED)."""
 COMMAND_NAMES = {

@@ -9,7 +9,8 @@ from typing import Any
 import pytest
 
 from payload_ctrl.ground.teleop import TeleopModel
-from payload_ctrl.ground.view import MOVE, STOP
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
 from tests.clients.pty_terminal import PtyTerminal
 from tests.clients.system import ArmSystem, arm_system
 

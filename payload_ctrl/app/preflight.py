@@ -31,7 +31,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
 )
 from payload_ctrl.config import Config
-from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault
+from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault, model_fits
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.mavlink.signing import load_key
 
@@ -215,7 +215,8 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         found = _judge_servo(
             k, servo.position_ticks, servo.error, servo.temperature_c, joint.servo_id
         )
-        findings.append(_with_identity(found, k, joint.servo_id, o.info))
+        silent = servo.position_ticks == NO_POSITION
+        findings.append(_with_identity(found, k, joint.servo_id, silent, o.info))
     findings.append(_judge_voltage(s.voltage_dv))
     findings.append(_judge_magnet(s.magnet))
     if s.flags & StatusFlags.PARKING:
@@ -259,14 +260,17 @@ def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
     )
 
 
-def _with_identity(found: Finding, k: int, servo_id: int, info: InfoReport | None) -> Finding:
-    """A servo's finding with what INFO says of it: its model, or the id a servo answers at."""
+def _with_identity(
+    found: Finding, k: int, servo_id: int, silent: bool, info: InfoReport | None
+) -> Finding:
+    """A servo's finding with what INFO says of it: its model, or (``silent``: it does not
+    answer the board's poll) the id a servo answers at."""
     if info is None:
         if found.verdict is Verdict.PASS:
             return Finding(found.check, found.verdict, f"{found.detail}; model not reported")
         return found
     servo = info.servos[k - 1]
-    if found.verdict is Verdict.FAIL and found.detail == _SILENT:
+    if silent:
         if info.stray_id == NO_SERVO_ID:
             return found
         return Finding(
@@ -277,7 +281,7 @@ def _with_identity(found: Finding, k: int, servo_id: int, info: InfoReport | Non
             f"set that servo's id to {servo_id} (control table ID, address 3) with only it on"
             " the bus (Dynamixel Wizard, dynamixel_sdk), or check which joint it is",
         )
-    if servo.model not in (0, AX12A_MODEL):
+    if not model_fits(servo.model):
         return Finding(
             found.check,
             Verdict.FAIL,
@@ -290,16 +294,13 @@ def _with_identity(found: Finding, k: int, servo_id: int, info: InfoReport | Non
     return found
 
 
-_SILENT = "does not answer the board's poll"
-
-
 def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: int) -> Finding:
     name = f"servo {k} (id {servo_id})"
     if ticks == NO_POSITION:
         return Finding(
             name,
             Verdict.FAIL,
-            _SILENT,
+            "does not answer the board's poll",
             f"check the servo bus daisy chain and that the servo's id is {servo_id} (a new"
             " AX-12A is id 1: set it with only that servo connected)",
         )

@@ -9,6 +9,12 @@ AX12A_MODEL = 12
 """The AX-12A's Model Number (control table address 0)."""
 
 
+def model_fits(model: int) -> bool:
+    """Whether a servo's Model Number is the arm's: an AX-12A, or 0 (not read yet: the servo has
+    not answered since the board's boot; a silent servo is a fault of its own)."""
+    return model in (0, AX12A_MODEL)
+
+
 def identity_fault(identity: BoardIdentity, servo_ids: tuple[int, int, int]) -> str:
     """Why the board's servos are not the arm's ("" when they are, or the board cannot tell).
 
@@ -24,7 +30,7 @@ def identity_fault(identity: BoardIdentity, servo_ids: tuple[int, int, int]) -> 
             f" {list(servo_ids)}"
         )
     for k, model in enumerate(identity.servo_models, 1):
-        if model not in (0, AX12A_MODEL):
+        if not model_fits(model):
             return f"servo {k} is model {model}, not an AX-12A ({AX12A_MODEL})"
     return ""
 

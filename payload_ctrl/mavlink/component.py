@@ -109,6 +109,7 @@ from payload_ctrl.mavlink.messages import (
 from payload_ctrl.mavlink.params_iface import ParamStore
 from payload_ctrl.mavlink.params_protocol import ParamCounters, ParamEncoding, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
+from payload_ctrl.mavlink.refusal_digest import TargetRefusalDigest
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 
 _SYSTEM_STATUS = {
@@ -201,6 +202,9 @@ class ComponentConfig:
         Rate of the standard mirror (NAMED_VALUE_INT/FLOAT, DEBUG_VECT; 0: only on request).
     statustext_rate_hz, statustext_burst
         STATUSTEXT limit (average rate and burst); suppressed texts are counted and reported.
+        ERROR and more severe texts have a budget of their own, as large: warnings cannot use
+        it up. Streamed-target refusals are digested (``TargetRefusalDigest``): the first of a
+        run, then one count every 2 s.
     in_progress_period_s
         How often a running command's IN_PROGRESS is repeated (keeps clients from retrying).
     request_timeout_s
@@ -357,6 +361,9 @@ class MavlinkComponent:
         self.counters = ComponentCounters()
         self._params = ParamProtocol(params, config.param_rate_hz, config.param_burst)
         self._text_bucket = TokenBucket(config.statustext_rate_hz, config.statustext_burst)
+        self._alarm_bucket = TokenBucket(config.statustext_rate_hz, config.statustext_burst)
+        """The STATUSTEXT budget of ERROR and more severe texts (faults), apart from the rest."""
+        self._target_texts = TargetRefusalDigest()
         self._sysid = config.sysid
         self._sysid_latched = False
         self._autopilots: dict[int, int] = {}
@@ -825,7 +832,8 @@ class MavlinkComponent:
         if frame is None or refusal is not Refusal.NONE:
             self.counters.targets_refused += 1
             self._own_refusal(refusal)
-            self._text(now, Severity.WARNING, f"target refused: {why}", out)
+            for text in self._target_texts.refused(now, refusal, why):
+                self._text(now, Severity.WARNING, text, out)
             return
         out.append(
             TargetUpdate(source, frame, event.position_m, event.time_boot_s, event.velocity_m_s)
@@ -836,7 +844,8 @@ class MavlinkComponent:
     ) -> None:
         self.counters.targets_refused += 1
         self._last_refusal = event.refusal
-        self._text(now, Severity.WARNING, f"target refused: {event.text}", out)
+        for text in self._target_texts.refused(now, event.refusal, event.text):
+            self._text(now, Severity.WARNING, text, out)
 
     def _own_refusal(self, refusal: Refusal) -> None:
         self.counters.own_refusals += 1
@@ -906,7 +915,8 @@ class MavlinkComponent:
     def _text(self, now: float, severity: int, text: str, out: list[ComponentOutput]) -> None:
         """Send a STATUSTEXT within the rate limit; suppressed ones are counted, then reported."""
         counters = self.counters
-        if not self._text_bucket.take(now):
+        bucket = self._alarm_bucket if severity <= Severity.ERROR else self._text_bucket
+        if not bucket.take(now):
             counters.statustext_suppressed += 1
             return
         if counters.statustext_suppressed:
@@ -1021,6 +1031,8 @@ class MavlinkComponent:
                 out.extend(self._mirror(now))
             self._next_mirror_s = now + self._mirror_period_s
         self._maybe_latch(now, out)
+        for text in self._target_texts.due(now):
+            self._text(now, Severity.WARNING, text, out)
         if now >= self._next_housekeeping_s:
             self._housekeeping(now, out)
             self._next_housekeeping_s = now + min(0.1, cfg.in_progress_period_s)
@@ -1033,6 +1045,7 @@ class MavlinkComponent:
             self._next_status_s,
             self._next_mirror_s,
             self._next_housekeeping_s if busy else math.inf,
+            self._target_texts.next_due_s,
         )
         if self._params.streaming:
             next_due = min(next_due, now + 1.0 / cfg.param_rate_hz)

@@ -345,6 +345,22 @@ def test_statustext_is_rate_limited_and_the_loss_reported():
     assert later == ["8 texts dropped, latest:", "next"]
 
 
+def test_a_fault_is_said_through_a_flood_of_warnings_and_refused_targets():
+    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=1.0, statustext_burst=2),
+                            FakeParams())  # fmt: skip
+    sent: list[str] = []
+    for k in range(60):  # 3 s of a 20 Hz stream refused, and warnings spending the budget
+        now = 1.0 + k * 0.05
+        sent += texts(comp.step(now, TargetRefused(Refusal.OUT_OF_REACH, "out of reach")))
+        sent += texts(comp.step(now, StatusText(4, "a warning")))
+        if k == 30:
+            sent += texts(comp.step(now, StatusText(3, "board fault: servo 2 overload")))
+    assert "board fault: servo 2 overload" in sent
+    refused = [t for t in sent if t.startswith("target refused")]
+    assert len(refused) <= 3, refused
+    assert comp.counters.targets_refused == 60
+
+
 def test_targets_checked_and_refusals_counted():
     comp = make()
     good = TargetReceived(GCS, 1, 50, 20, (0.1, 0, 0.1), (NAN,) * 3, 1.0)
@@ -355,10 +371,17 @@ def test_targets_checked_and_refusals_counted():
         TargetReceived(GCS, 1, 50, 12, (NAN, 0, 0.1), (NAN,) * 3, 1.0),
         TargetReceived(GCS, 1, 50, 12, (0.1, 0, 0.1), (math.inf, 0, 0), 1.0),
     ]
+    said = []
     for target in bad:
         outs = comp.step(1.0, target)
-        assert not of(outs, TargetUpdate) and "target refused" in texts(outs)[0]
-    comp.step(1.0, TargetRefused(Refusal.WORK_REGION, "above the arm"))
+        assert not of(outs, TargetUpdate)
+        said += texts(outs)
+    # the second NOT_FINITE in the same 2 s is counted, and said with the next reason's text
+    assert said == ["target refused: unknown frame 3", "target refused: position not finite"]
+    outs = comp.step(1.0, TargetRefused(Refusal.WORK_REGION, "above the arm"))
+    summary, *_, own = texts(outs)  # the summary is longer than a STATUSTEXT: in chunks
+    assert summary.startswith("target refused 1 more time (NOT_FINITE); latest: v")
+    assert own == "target refused: above the arm"
     assert comp.counters.targets_refused == 4
     assert comp.step(1.0, TargetReceived(GCS, 1, 77, 12, (0.1, 0, 0.1), (NAN,) * 3, 1.0)) == []
 

@@ -57,8 +57,9 @@ def table(shared_system: RunningSystem) -> Iterator[Table]:
     observer = shared_system.observer()
     observer.wait_status("a status with the board alive", lambda s: s.board_age_ms < 500, 5.0)
     yield Table(shared_system, gcs, intruder, observer)
-    shared_system.assert_recorded(gcs)
-    shared_system.assert_recorded(intruder)
+    shared_system.assert_recorded(gcs)  # it took control: it always exchanged a command
+    if intruder.command_packets():  # pytest-xdist may have run the intruder's test elsewhere
+        shared_system.assert_recorded(intruder)
 
 
 def assert_nothing_moved(t: Table, before: object, t0: float) -> None:

@@ -548,17 +548,19 @@ class Firmware:
                     return packet.code, packet.params
         return None
 
-    def _configure(self, index: int, now: float) -> bool:
+    def _configure(self, index: int, now: float) -> bool | None:
         """Model and firmware read, status return level 2, angle limits (only when they differ:
-        EEPROM), speed and torque limits and torque on for one servo. A servo whose Torque Limit
-        reads 0 keeps it: its alarm Shutdown set it (the servos keep their 12 V through a board
-        reset, and the board never sets 0), and writing it would drive that servo again."""
+        EEPROM), speed and torque limits and torque on for one servo: True done, False a later
+        step unanswered, None the servo did not answer the set-up read (silent). A servo whose
+        Torque Limit reads 0 keeps it: its alarm Shutdown set it (the servos keep their 12 V
+        through a board reset, and the board never sets 0), and writing it would drive that
+        servo again."""
         ident = self.config.servo_ids[index]
         s = self.servos[index]
         lo, hi = self.config.limits_ticks[index]
         setup = self._request(ident, Instruction.READ, bytes((_SETUP_FIRST, _SETUP_LEN)), now)
         if setup is None or len(setup[1]) != _SETUP_LEN:
-            return False
+            return None
         if setup[1][Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
             # without it the servo never answers a WRITE
             self._request(ident, Instruction.WRITE, bytes((Addr.STATUS_RETURN_LEVEL, 2)), now)
@@ -601,9 +603,15 @@ class Firmware:
         missing = False
         for i, ident in enumerate(self.config.servo_ids):
             s = self.servos[i]
+            silent = False
             if not s.configured:
-                s.configured = self._configure(i, now)
-            answer = self._request(ident, Instruction.READ, bytes((_POLL_FIRST, _POLL_LEN)), now)
+                setup = self._configure(i, now)
+                s.configured, silent = setup is True, setup is None
+            answer = (
+                None  # its poll read would time out too
+                if silent
+                else self._request(ident, Instruction.READ, bytes((_POLL_FIRST, _POLL_LEN)), now)
+            )
             if answer is None or len(answer[1]) != _POLL_LEN:
                 if s.answered:
                     self.counters.servo_timeouts += 1

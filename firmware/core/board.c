@@ -130,8 +130,11 @@ static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, 
                        b->cfg.bus_retries, b->cfg.bus_timeout_us, ans);
 }
 
+enum { SETUP_SILENT = -1, SETUP_FAILED = 0, SETUP_DONE = 1 };
+
 /* Model and firmware read, status return level 2, angle limits (EEPROM: only when they differ),
- * speed and torque limits, torque on. A servo whose Torque Limit reads 0 keeps it: its alarm
+ * speed and torque limits, torque on: SETUP_DONE, SETUP_FAILED (a later step unanswered), or
+ * SETUP_SILENT (the servo did not answer the set-up read: the poll does not ask it again). A servo whose Torque Limit reads 0 keeps it: its alarm
  * Shutdown set it (the servos keep their 12 V through a board reset, and the board never sets 0),
  * and writing it would drive that servo again; only cutting the servos' power recovers it. */
 static int configure(board_t *b, uint8_t k)
@@ -143,7 +146,7 @@ static int configure(board_t *b, uint8_t k)
     p[0] = SETUP_FIRST;
     p[1] = SETUP_LEN;
     if (!request(b, k, DXL_READ, p, 2, SETUP_LEN, &ans) || ans.n != SETUP_LEN) {
-        return 0;
+        return SETUP_SILENT;
     }
     s->model = (uint16_t)(ans.params[0] | (ans.params[1] << 8));
     s->firmware = ans.params[DXL_FIRMWARE_VERSION];
@@ -161,7 +164,7 @@ static int configure(board_t *b, uint8_t k)
     p[0] = DXL_TORQUE_LIMIT;
     p[1] = 2;
     if (!request(b, k, DXL_READ, p, 2, 2, &w) || w.n != 2) {
-        return 0;
+        return SETUP_FAILED;
     }
     const int shut_down = (w.params[0] | w.params[1]) == 0;
     p[0] = DXL_MOVING_SPEED; /* Moving Speed and Torque Limit, RAM at 32..35 */
@@ -170,7 +173,7 @@ static int configure(board_t *b, uint8_t k)
     int ok = request(b, k, DXL_WRITE, p, shut_down ? 3 : 5, 0, &w);
     p[0] = DXL_TORQUE_ENABLE;
     p[1] = 1;
-    return request(b, k, DXL_WRITE, p, 2, 0, &w) && ok;
+    return (request(b, k, DXL_WRITE, p, 2, 0, &w) && ok) ? SETUP_DONE : SETUP_FAILED;
 }
 
 /* The bus scan while a servo does not answer: every SCAN_EVERY polls, PING the next id the board
@@ -201,12 +204,15 @@ static void poll(board_t *b)
     b->polled_at = b->now;
     for (uint8_t k = 0; k < 3; k++) {
         board_servo_t *s = &b->servo[k];
+        int silent = 0;
         if (!s->configured) {
-            s->configured = (uint8_t)configure(b, k);
+            const int setup = configure(b, k);
+            s->configured = (uint8_t)(setup == SETUP_DONE);
+            silent = setup == SETUP_SILENT; /* its poll read would time out too: 6 ms saved */
         }
         dxl_answer_t ans;
         uint8_t p[2] = {POLL_FIRST, POLL_LEN};
-        if (!request(b, k, DXL_READ, p, 2, POLL_LEN, &ans) || ans.n != POLL_LEN) {
+        if (silent || !request(b, k, DXL_READ, p, 2, POLL_LEN, &ans) || ans.n != POLL_LEN) {
             if (s->answered) {
                 b->counters.servo_timeouts++;
             }

@@ -163,17 +163,15 @@ def test_an_unanswered_instruction_is_sent_once_more():
     board.servos[1].silent = True
     port = booted_with_recorder(board)
     port.packets.clear()
-    board.advance(board.firmware_bus.free_at + 0.021)  # one poll
+    start = board.firmware_bus.free_at
+    board.advance(start + 1.0)
     to_2 = [p for p in port.packets if p.ident == 2]
-    # each poll: the set-up READ and the poll READ, each unanswered and sent once more
-    once = [
-        (Instruction.READ, Addr.MODEL_NUMBER),
-        (Instruction.READ, Addr.MODEL_NUMBER),
-        (Instruction.READ, Addr.PRESENT_POSITION),
-        (Instruction.READ, Addr.PRESENT_POSITION),
-    ]
+    # each poll: the set-up READ, unanswered and sent once more; no poll READ after it (it
+    # would time out too), so the poll keeps its 20 ms period
+    once = [(Instruction.READ, Addr.MODEL_NUMBER), (Instruction.READ, Addr.MODEL_NUMBER)]
     seen = [(p.code, p.params[0]) for p in to_2]
-    assert seen and seen == once * (len(seen) // 4)
+    assert seen and seen == once * (len(seen) // 2)
+    assert len(seen) // 2 >= 50, "a poll every 20 ms"
     assert board.firmware.counters.servo_timeouts == 0  # it never answered, so none is new
 
 

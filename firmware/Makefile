@@ -7,9 +7,12 @@ OBJCOPY := $(CROSS)objcopy
 SIZE := $(CROSS)size
 BAUD ?= 115200
 BUILD ?= build
-# INFO's build id: the first 32 bits of the commit built from (0 outside a git checkout)
+# INFO's build id: the first 32 bits of the commit built from; 0 (unknown) outside a git
+# checkout and when this folder's tracked files differ from that commit (an id must name what
+# was built). The build is redone whenever the id changes (build/build_id).
 GIT_ID := $(shell git rev-parse HEAD 2>/dev/null | cut -c1-8)
-BUILD_ID := $(if $(GIT_ID),0x$(GIT_ID)u,0u)
+MODIFIED := $(shell git diff --quiet HEAD -- . 2>/dev/null || echo yes)
+BUILD_ID := $(if $(and $(GIT_ID),$(if $(MODIFIED),,clean)),0x$(GIT_ID)u,0u)
 
 CORE := core/proto.c core/dxl.c core/record.c core/board.c core/config.c
 PORT := port/main.c port/startup.c port/libc.c
@@ -19,11 +22,15 @@ CFLAGS := -mcpu=cortex-m0 -mthumb -std=c11 -Os -g -ffreestanding -fno-tree-loop-
 	-DFIRMWARE_BUILD_ID=$(BUILD_ID)
 LDFLAGS := -nostdlib -Tport/stm32f042k6.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/firmware.map
 
-.PHONY: all clean size
+.PHONY: all clean size FORCE
 all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
 
-$(BUILD)/firmware.elf: $(CORE) $(PORT) $(wildcard core/*.h port/*.h port/include/*.h) port/stm32f042k6.ld Makefile
+$(BUILD)/build_id: FORCE
 	@mkdir -p $(BUILD)
+	@echo $(BUILD_ID) | cmp -s - $@ || echo $(BUILD_ID) > $@
+
+$(BUILD)/firmware.elf: $(CORE) $(PORT) $(wildcard core/*.h port/*.h port/include/*.h) port/stm32f042k6.ld Makefile $(BUILD)/build_id
+	@$(if $(and $(GIT_ID),$(MODIFIED)),echo "firmware sources differ from commit $(GIT_ID): build id 0 (unknown)")
 	$(CC) $(CFLAGS) $(CORE) $(PORT) $(LDFLAGS) -lgcc -o $@
 
 $(BUILD)/firmware.bin: $(BUILD)/firmware.elf

@@ -82,6 +82,13 @@ class Flavour:
     home_lon_deg: float
     home_alt_m: float
 
+    @property
+    def carries_gripper(self) -> bool:
+        """Whether a mission's DO_GRIPPER reaches the arm and holds the mission for its answer
+        (PX4's navigator); else the plan holds in NAV_SCRIPT_TIME and a companion script
+        commands the arm (ArduPilot keeps DO_GRIPPER to its own AP_Gripper)."""
+        return DO_GRIPPER in self.waits_for_ack
+
     def mode_name(self, custom_mode: int) -> str | None:
         return next((n for n, v in self.modes.items() if v == custom_mode), None)
 
@@ -320,7 +327,7 @@ class MissionRunner:
             if item.command in NAV_COMMANDS:
                 self._fly_to(item)
                 break
-            if self.flavour.name == "px4" and item.command in self.flavour.waits_for_ack:
+            if item.command in self.flavour.waits_for_ack:
                 self._do(item)
                 self._waiting_ack = item.command
                 break

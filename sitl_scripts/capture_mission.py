@@ -156,7 +156,7 @@ def run_capture(
         payload_step = seq in (plan.grab_seq, plan.release_seq) and seq not in served
         if seq == plan.grab_seq + 1 and "HOLDING" not in gcs.arm_during.get(plan.grab_seq, set()):
             raise CaptureError("the arm was not on the object (never HOLDING) at the grab")
-        if flavour.name == "ardupilot" and payload_step:
+        if not flavour.carries_gripper and payload_step:
             served.add(seq)
             action = 1.0 if seq == plan.grab_seq else 0.0
             name = "grab" if action else "release"

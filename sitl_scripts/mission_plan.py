@@ -106,7 +106,7 @@ def capture_plan(
         at(NAV_WAYPOINT, over, cruise_alt_m),
         at(NAV_WAYPOINT, over, grab_alt_m, p1=1.0),
     ]
-    if flavour.name == "px4":
+    if flavour.carries_gripper:
         grab_seq = len(items)
         items.append(gripper(GRIPPER_GRAB))
     else:
@@ -117,7 +117,7 @@ def capture_plan(
     items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m))
     items.append(at(NAV_WAYPOINT, drop_ned_m, 0.6, p1=0.5))
     release_seq = len(items)
-    if flavour.name == "px4":
+    if flavour.carries_gripper:
         items.append(gripper(GRIPPER_RELEASE))
     else:
         items.append(PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_CAPTURE + 1, 3.0, 0.0, 0.0), 0, 0, 0.0))

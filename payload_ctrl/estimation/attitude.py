@@ -72,6 +72,10 @@ class AttitudeFilterConfig:
     """Mahalanobis gate: probability that a consistent sample passes, per axis."""
     max_consecutive_outliers: int = 10
     """After this many gated samples in a row, the next re-initialises the filter."""
+    manoeuvre_accel_scale: float = 5.0
+    """The manoeuvre model's angular acceleration std, in multiples of the process noise's
+    (5 x 4 = 20 rad/s^2, about ArduPilot's default ATC_ACCEL_R/P_MAX of 19.2): a sample that
+    fails the gate is taken when it and the one before it fit that model (0: off)."""
 
     def __post_init__(self) -> None:
         require_positive(
@@ -94,6 +98,7 @@ class AttitudeFilterConfig:
             max_backward_jump_s=self.max_backward_jump_s,
             gate_probability=self.gate_probability,
             max_consecutive_outliers=self.max_consecutive_outliers,
+            manoeuvre_accel_scale=self.manoeuvre_accel_scale,
         )
 
     def axis_noise(self) -> tuple[AxisNoise, AxisNoise, AxisNoise]:

@@ -22,6 +22,7 @@ from payload_ctrl.estimation.angles import wrap_angle
 from payload_ctrl.estimation.gating import (
     ACCEPTED,
     DROPPED,
+    MANOEUVRE,
     RESET,
     Counters,
     DropReason,
@@ -215,11 +216,13 @@ class ConstantRateFilter3:
         "_accel_var",
         "_axes",
         "_counters",
+        "_manoeuvre_var_scale",
         "_max_gap_s",
         "_outlier_run",
         "_rate_var0",
         "_rules",
         "_t",
+        "_wide_fit",
         "last_nis",
     )
 
@@ -234,6 +237,8 @@ class ConstantRateFilter3:
         self._counters = Counters()
         self._t: float | None = None
         self._outlier_run = 0
+        self._wide_fit = False
+        """The last sample failed the gate but passed the manoeuvre model's."""
         self.last_nis: Vec3 = (math.nan, math.nan, math.nan)
         """Per-axis normalised innovation squared of the last gated sample (NaN after a reset)."""
 
@@ -252,6 +257,7 @@ class ConstantRateFilter3:
         self._rate_var0 = tuple(n.initial_rate_std * n.initial_rate_std for n in noise)
         self._rules = rules
         self._max_gap_s = rules.max_gap_s
+        self._manoeuvre_var_scale = rules.manoeuvre_accel_scale**2
 
     @property
     def time_s(self) -> float | None:
@@ -271,6 +277,7 @@ class ConstantRateFilter3:
         """Forget the state: the next sample initialises the filter (counters are kept)."""
         self._t = None
         self._outlier_run = 0
+        self._wide_fit = False
 
     def update(
         self, t: float, z0: float, z1: float, z2: float, zr0: float, zr1: float, zr2: float
@@ -298,11 +305,31 @@ class ConstantRateFilter3:
                 ax2.commit()
                 self._t = t
                 self._outlier_run = 0
+                self._wide_fit = False
                 self._counters.accepted += 1
                 return ACCEPTED
             if _isnan(nis0) or _isnan(nis1) or _isnan(nis2):
                 # Only reachable with a non-finite input the caller should have refused.
                 return self.count_drop(DropReason.NOT_FINITE)
+            wide = self._manoeuvre_var_scale
+            if wide > 0.0:
+                # the manoeuvre model: Q with the acceleration std times manoeuvre_accel_scale
+                w0, w1, w2 = var0 * wide, var1 * wide, var2 * wide
+                fits = (
+                    ax0.innovate(dt, g00 * w0, g01 * w0, g11 * w0, z0, zr0) <= ax0.gate
+                    and ax1.innovate(dt, g00 * w1, g01 * w1, g11 * w1, z1, zr1) <= ax1.gate
+                    and ax2.innovate(dt, g00 * w2, g01 * w2, g11 * w2, z2, zr2) <= ax2.gate
+                )
+                if fits and self._wide_fit:  # two in a row: a manoeuvre, not a glitch
+                    ax0.commit()
+                    ax1.commit()
+                    ax2.commit()
+                    self._t = t
+                    self._outlier_run = 0
+                    self._counters.accepted += 1
+                    self._counters.manoeuvres += 1
+                    return MANOEUVRE
+                self._wide_fit = fits
             self._outlier_run += 1
             if self._outlier_run <= self._rules.max_consecutive_outliers:
                 return self.count_drop(DropReason.OUTLIER)
@@ -315,6 +342,7 @@ class ConstantRateFilter3:
         self._axes[2].initialise(z2, zr2, r2)
         self._t = t
         self._outlier_run = 0
+        self._wide_fit = False
         self.last_nis = (math.nan, math.nan, math.nan)
         self._counters.accepted += 1
         self._counters.resets[kind] += 1

@@ -55,10 +55,14 @@ class SampleVerdict:
     accepted: bool
     drop: DropReason | None = None
     reset: ResetReason | None = None
+    manoeuvre: bool = False
+    """Accepted under the manoeuvre model: it failed the gate, as did the sample before it, and
+    both passed the wider gate of a larger angular acceleration."""
 
 
 ACCEPTED = SampleVerdict(accepted=True)
 """The common case, shared (verdicts are frozen) so that no object is built per sample."""
+MANOEUVRE = SampleVerdict(accepted=True, manoeuvre=True)
 DROPPED: Mapping[DropReason, SampleVerdict] = MappingProxyType(
     {reason: SampleVerdict(accepted=False, drop=reason) for reason in DropReason}
 )
@@ -82,6 +86,8 @@ class EstimatorCounters:
     reset_time_gap: int = 0
     reset_clock_jump_back: int = 0
     reset_outlier_run: int = 0
+    manoeuvre: int = 0
+    """Samples accepted under the manoeuvre model (counted in ``accepted`` too)."""
 
     @property
     def dropped(self) -> int:
@@ -94,12 +100,13 @@ class EstimatorCounters:
 class Counters:
     """The live, mutable tally behind ``EstimatorCounters`` (owned by one estimator)."""
 
-    __slots__ = ("accepted", "drops", "resets")
+    __slots__ = ("accepted", "drops", "manoeuvres", "resets")
 
     def __init__(self) -> None:
         self.accepted = 0
         self.drops = dict.fromkeys(DropReason, 0)
         self.resets = dict.fromkeys(ResetReason, 0)
+        self.manoeuvres = 0
 
     def snapshot(self) -> EstimatorCounters:
         """A frozen copy of the tally.
@@ -109,12 +116,18 @@ class Counters:
         no lookup by enum member (an ``Enum``'s hash runs in Python; the status reads this at
         10 Hz and more).
         """
-        return EstimatorCounters(self.accepted, *self.drops.values(), *self.resets.values())
+        counts = (self.accepted, *self.drops.values(), *self.resets.values(), self.manoeuvres)
+        return EstimatorCounters(*counts)
 
 
 def _check_counter_order() -> None:
     """``Counters.snapshot`` relies on this order: the fields follow the enums' members."""
-    names = ["accepted", *(r.value for r in DropReason), *(f"reset_{r.value}" for r in ResetReason)]
+    names = [
+        "accepted",
+        *(r.value for r in DropReason),
+        *(f"reset_{r.value}" for r in ResetReason),
+        "manoeuvre",
+    ]
     if names != list(EstimatorCounters.__dataclass_fields__):
         raise TypeError(f"EstimatorCounters fields {list(EstimatorCounters.__dataclass_fields__)}")
 
@@ -169,9 +182,16 @@ class SequencingConfig:
     """Mahalanobis gate: the probability that a consistent sample passes (per axis)."""
     max_consecutive_outliers: int = 10
     """After this many gated samples in a row the next one re-initialises the filter."""
+    manoeuvre_accel_scale: float = 0.0
+    """The manoeuvre model: a gated sample is tried again with the process noise's acceleration
+    std times this; when it and the gated sample before it pass that wider gate, it is taken (a
+    manoeuvre, not a glitch). 0: off."""
 
     def __post_init__(self) -> None:
         require_positive(self, ("max_gap_s",))
+        scale = self.manoeuvre_accel_scale
+        if not (math.isfinite(scale) and (scale == 0.0 or scale > 1.0)):
+            raise ConfigError(f"manoeuvre_accel_scale must be 0 (off) or > 1, got {scale!r}")
         if not (math.isfinite(self.max_backward_jump_s) and self.max_backward_jump_s >= 0.0):
             raise ConfigError(
                 f"max_backward_jump_s must be finite and >= 0, got {self.max_backward_jump_s!r}"

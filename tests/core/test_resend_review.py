@@ -117,13 +117,13 @@ def test_an_intercept_that_ended_sends_no_goal_left_waiting_for_the_wire():
     point = (0.08, 0.02, 0.24)
     run.send(TargetUpdate(GCS, TargetFrame.LEVEL, point, t_vehicle))
     for k in range(40):
-        run.attitude(roll=0.1 * math.sin(k / 3))
+        run.attitude(roll=0.1 * math.sin(k / 10))
         run.send(TargetUpdate(GCS, TargetFrame.LEVEL, point, t_vehicle + 0.01 * (k + 1)))
     # target updates stop; the attitude keeps the hold re-solving until the intercept ends
     ended_at = None
     for k in range(200):
         waiting = run.ctl._scheduler.pending is not None
-        run.attitude(roll=0.1 * math.sin(k / 3))
+        run.attitude(roll=0.1 * math.sin(k / 10))
         if any("intercept ended" in t for t in run.texts()):
             ended_at = run.now
             assert waiting  # a goal waited for the wire as the intercept ended

@@ -17,7 +17,7 @@ from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates, wrap_angle
 from payload_ctrl.estimation.attitude import AttitudeFilter, AttitudeFilterConfig
-from payload_ctrl.estimation.gating import DropReason, ResetReason
+from payload_ctrl.estimation.gating import DropReason, ResetReason, SampleVerdict
 from payload_ctrl.estimation.synthetic import Fault, LinkFaults, Sway, attitude_stream
 from tests.estimation.helpers import present
 
@@ -181,6 +181,46 @@ def test_a_run_of_outliers_means_the_filter_is_wrong_and_restarts_it():
     assert abs(present(f.latest()).roll) < 1e-3
 
 
+def pitch_up_at_the_accel_limit(f: AttitudeFilter) -> list[SampleVerdict]:
+    """Hover, then the pitch rate ramps at 19.2 rad/s^2 (ArduPilot's default ATC_ACCEL_P_MAX)
+    to 2 rad/s and back, sampled with rates at 50 Hz: the verdicts of the manoeuvre."""
+    dt, accel, pitch, rate = 0.02, 19.2, 0.0, 0.0
+    for k in range(50):
+        f.update(AttitudeSample(1.0 + dt * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    verdicts = []
+    t = 1.0 + dt * 49
+    for k in range(30):
+        push = accel if k < 5 else -accel if 10 <= k < 15 else 0.0
+        rate += push * dt
+        pitch += rate * dt
+        t += dt
+        verdicts.append(f.update(AttitudeSample(t, 0.0, pitch, 0.0, 0.0, rate, 0.0)))
+    estimate = present(f.latest())
+    assert abs(estimate.pitch - pitch) < 0.01 and abs(estimate.pitch_rate - rate) < 0.1
+    return verdicts
+
+
+def test_a_manoeuvre_at_the_autopilots_accel_limit_is_followed_not_restarted_after():
+    verdicts = pitch_up_at_the_accel_limit(AttitudeFilter())
+    dropped = [v for v in verdicts if not v.accepted]
+    assert len(dropped) <= 2, "the first sample of each ramp, at most"
+    assert any(v.manoeuvre for v in verdicts)
+    assert not any(v.reset for v in verdicts)
+    off = pitch_up_at_the_accel_limit(AttitudeFilter(AttitudeFilterConfig(manoeuvre_accel_scale=0)))
+    assert sum(1 for v in off if not v.accepted) > len(dropped), "without it: dropped as outliers"
+
+
+def test_a_lone_spike_is_still_an_outlier_and_two_unlike_samples_are_no_manoeuvre():
+    f = AttitudeFilter()
+    for k in range(50):
+        f.update(AttitudeSample(1.0 + 0.02 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    spike = f.update(AttitudeSample(2.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0))  # 29 deg
+    again = f.update(AttitudeSample(2.02, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert (spike.drop, again.drop) == (DropReason.OUTLIER, DropReason.OUTLIER)
+    assert f.counters().manoeuvre == 0
+    assert abs(present(f.latest()).roll) < 1e-3
+
+
 def test_reset_forgets_the_attitude():
     f = AttitudeFilter()
     f.update(AttitudeSample(1.0, 0.1, 0.0, 0.0))
@@ -199,6 +239,8 @@ def test_reset_forgets_the_attitude():
         {"max_gap_s": 0.0},
         {"max_consecutive_outliers": 0},
         {"max_backward_jump_s": math.inf},
+        {"manoeuvre_accel_scale": 0.5},
+        {"manoeuvre_accel_scale": math.nan},
     ],
 )
 def test_bad_config_is_refused(change):

@@ -102,7 +102,8 @@ class LinkCounters:
     """PINGs queued after a port opened (to learn the board's state at once)."""
     info_requests_sent: int = 0
     """INFO_REQUESTs queued after the first STATUS of a connection (to learn what the board is),
-    after a board reset and after a silent servo answers again (its model read again)."""
+    after a board reset, after a silent servo answers again (its model read again), and again
+    each second until an INFO answers."""
     infos: int = 0
     not_sent: int = 0
     """Commands not written because the port was closed (dropped: never sent later)."""
@@ -181,6 +182,8 @@ class BoardLink:
         self._info_known = True
         """False once the board refused INFO_REQUEST (a firmware older than 1.1.0)."""
         self._next_info_s = -math.inf
+        self._info_awaited = False
+        """An INFO_REQUEST went out and no INFO has come since: asked again when it may."""
         self._port: Any = None
         self._raw_fd: int | None = None
         self._out = bytearray()
@@ -249,6 +252,7 @@ class BoardLink:
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
         self._info_wanted, self._info_known, self._next_info_s = True, True, -math.inf
+        self._info_awaited = False
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
@@ -403,15 +407,17 @@ class BoardLink:
             elif isinstance(item, RefusalReport):
                 self.counters.refusals += 1
                 if info_unknown(item):
-                    self._info_known = self._info_wanted = False
+                    self._info_known = self._info_wanted = self._info_awaited = False
             elif isinstance(item, InfoReport):
                 self.counters.infos += 1
+                self._info_awaited = False
             else:  # the decoder takes report ids only
                 continue
             reports.append(item)
-        if answered and self._info_wanted and now >= self._next_info_s and self._port is not None:
+        wanted = self._info_wanted or self._info_awaited  # an answer lost: ask again
+        if answered and wanted and now >= self._next_info_s and self._port is not None:
             # the board answers: ask what it is (an older firmware refuses, UNKNOWN_ID)
-            self._info_wanted = False
+            self._info_wanted, self._info_awaited = False, True
             self._next_info_s = now + INFO_AGAIN_AFTER_S
             self.counters.info_requests_sent += 1
             self._queue(encode(InfoRequest()))

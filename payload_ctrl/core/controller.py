@@ -227,6 +227,17 @@ _AFTER = 1e-6
 """Timeouts fire when strictly exceeded: wake just after them."""
 
 
+def _identity_news(previous: BoardStatus, status: BoardStatus) -> str:
+    """Why ``status`` may invalidate the board's last INFO: a reset, or a servo that was silent
+    answering again (the board read its model anew; it may be another servo); "" if neither."""
+    if status.boot_count != previous.boot_count:
+        return "the board reset: its servos are not confirmed until its next INFO"
+    for k, (was, now) in enumerate(zip(previous.joints_rad, status.joints_rad, strict=True), 1):
+        if math.isnan(was) and not math.isnan(now):
+            return f"servo {k} answers again: not confirmed until the board's next INFO"
+    return ""
+
+
 class Controller:
     """The sans-I/O controller core.
 
@@ -253,6 +264,11 @@ class Controller:
         self._board_lost = False
         self._identity_fault = ""
         """Why the board's servos are not the arm's (its INFO), or ""."""
+        self._identity_reported = False
+        """The board's firmware reports its identity (INFO): it can be asked again."""
+        self._identity_stale = ""
+        """Why the identity last reported may no longer hold (a board reset, a silent servo
+        answering again: it may be another servo), until the board's next INFO; "" when none."""
         self._goal_q: Vec3 | None = None
         self._grab_missed = False
         """The magnet is on from a grab that missed its target (holding nothing): another grab
@@ -496,6 +512,8 @@ class Controller:
             self._board_lost = False
             out.append(StatusText(SEVERITY_NOTICE, "board status back"))
             self._relearn(status)
+        if previous is not None and self._identity_reported and not self._identity_stale:
+            self._identity_stale = _identity_news(previous, status)
         if previous is None:
             out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
             self._relearn(status)
@@ -604,6 +622,8 @@ class Controller:
         out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
         arm = self.settings.arm.joints
         why = identity_fault(identity, (arm[0].servo_id, arm[1].servo_id, arm[2].servo_id))
+        self._identity_reported = identity.firmware is not None
+        self._identity_stale = ""
         if why and why != self._identity_fault:
             out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
             self._fail_action(out, Refusal.BOARD_FAULT, why)
@@ -771,7 +791,7 @@ class Controller:
 
     def _board_fault(self, board: BoardStatus) -> str:
         """Why the board is a fault: its STATUS (``board_fault``), or servos not the arm's."""
-        return board_fault(board) or self._identity_fault
+        return board_fault(board) or self._identity_fault or self._identity_stale
 
     def _require_no_magnet_action_running(self) -> None:
         """BUSY while a running request still has a magnet action to finish (or the magnet is

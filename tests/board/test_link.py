@@ -17,8 +17,10 @@ from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
     NO_SEQ,
+    NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
+    InfoReport,
     InfoRequest,
     MagnetCommand,
     MagnetOp,
@@ -28,11 +30,13 @@ from payload_ctrl.board.protocol import (
     Ping,
     RefusalReason,
     RefusalReport,
+    ServoInfo,
     ServoReport,
     StatusFlags,
     StatusReport,
     encode,
 )
+from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.errors import InvalidInputError
 
 
@@ -277,7 +281,7 @@ def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
         assert decoder.feed(os.read(master, 100)) == [Ping()]  # a new connection asks again
 
 
-def test_info_is_asked_again_after_a_board_reset_and_a_servo_back_at_most_once_a_second():
+def test_info_is_asked_again_after_a_board_reset_a_servo_back_or_no_answer_once_a_second():
     silent = (ServoReport(512), ServoReport(NO_POSITION), ServoReport(512))
 
     answering = (ServoReport(512), ServoReport(512), ServoReport(512))
@@ -303,14 +307,20 @@ def test_info_is_asked_again_after_a_board_reset_and_a_servo_back_at_most_once_a
             except BlockingIOError:
                 return []
 
+        servo = ServoInfo(1, AX12A_MODEL, 24, 1023, 1023)
+        info = encode(InfoReport((1, 1, 0), 0, NO_SERVO_ID, (servo, servo, servo)))
         assert link.open(0.0)
         assert decoder.feed(os.read(master, 100)) == [Ping()]
         assert asked(report(1), 0.1) == [InfoRequest()]
-        assert asked(report(1, silent), 1.2) == []
-        assert asked(report(1), 1.3) == [InfoRequest()], "a silent servo answers again"
-        assert asked(report(2), 1.4) == [], "within a second of the last: not yet"
-        assert asked(report(2), 2.4) == [InfoRequest()], "the reset's question, once it may"
-        assert asked(report(2), 3.5) == []
+        assert asked(report(1), 0.5) == [], "the answer may still come"
+        assert asked(report(1), 1.1) == [InfoRequest()], "no INFO answered: asked again"
+        assert asked(info + report(1, silent), 2.2) == []
+        assert asked(report(1), 2.3) == [InfoRequest()], "a silent servo answers again"
+        assert asked(info + report(2), 2.4) == [], "within a second of the last: not yet"
+        assert asked(report(2), 3.4) == [InfoRequest()], "the reset's question, once it may"
+        assert asked(info + report(2), 4.5) == [], "answered: nothing more to ask"
         refused = RefusalReport(NO_SEQ, RefusalReason.UNKNOWN_ID, MsgId.INFO_REQUEST)
-        assert asked(encode(refused) + report(3), 5.0) == [], "an older firmware: never again"
-        assert link.counters.info_requests_sent == 3
+        assert asked(report(3), 6.0) == [InfoRequest()]
+        assert asked(encode(refused) + report(3), 7.5) == [], "an older firmware: never again"
+        assert asked(report(4), 9.0) == []
+        assert link.counters.info_requests_sent == 5

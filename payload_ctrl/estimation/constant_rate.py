@@ -176,6 +176,17 @@ class _Axis:
         # NIS = y' SI y
         return y0 * (i00 * y0 + i01 * y1) + y1 * (i01 * y0 + i11 * y1)
 
+    def direction(self, dt: float, z: float, zr: float) -> int:
+        """Which way (+1 / -1) a sample departs from the prediction by ``dt``: its rate's
+        innovation when measured, else its value's."""
+        if _isnan(zr):
+            y = z - (self.x0 + dt * self.x1)
+            if self.wrap:
+                y = (y + _PI) % _TWO_PI - _PI
+        else:
+            y = zr - self.x1
+        return 1 if y >= 0.0 else -1
+
     def commit(self) -> None:
         """Make the pending posterior the filter's."""
         n0 = self.n0
@@ -237,8 +248,9 @@ class ConstantRateFilter3:
         self._counters = Counters()
         self._t: float | None = None
         self._outlier_run = 0
-        self._wide_fit = False
-        """The last sample failed the gate but passed the manoeuvre model's."""
+        self._wide_fit: tuple[int, int, int] | None = None
+        """When the last sample failed the gate but fitted the manoeuvre model: which way (+1,
+        -1; 0 not gated) each axis departed from the prediction; else None."""
         self.last_nis: Vec3 = (math.nan, math.nan, math.nan)
         """Per-axis normalised innovation squared of the last gated sample (NaN after a reset)."""
 
@@ -277,7 +289,7 @@ class ConstantRateFilter3:
         """Forget the state: the next sample initialises the filter (counters are kept)."""
         self._t = None
         self._outlier_run = 0
-        self._wide_fit = False
+        self._wide_fit = None
 
     def update(
         self, t: float, z0: float, z1: float, z2: float, zr0: float, zr1: float, zr2: float
@@ -305,7 +317,7 @@ class ConstantRateFilter3:
                 ax2.commit()
                 self._t = t
                 self._outlier_run = 0
-                self._wide_fit = False
+                self._wide_fit = None
                 self._counters.accepted += 1
                 return ACCEPTED
             if _isnan(nis0) or _isnan(nis1) or _isnan(nis2):
@@ -320,7 +332,19 @@ class ConstantRateFilter3:
                     and ax1.innovate(dt, g00 * w1, g01 * w1, g11 * w1, z1, zr1) <= ax1.gate
                     and ax2.innovate(dt, g00 * w2, g01 * w2, g11 * w2, z2, zr2) <= ax2.gate
                 )
-                if fits and self._wide_fit:  # two in a row: a manoeuvre, not a glitch
+                # which way each gated axis departs from the prediction: a manoeuvre keeps its
+                # direction from one sample to the next, two unlike glitches do not
+                way = (
+                    ax0.direction(dt, z0, zr0) if nis0 > ax0.gate else 0,
+                    ax1.direction(dt, z1, zr1) if nis1 > ax1.gate else 0,
+                    ax2.direction(dt, z2, zr2) if nis2 > ax2.gate else 0,
+                )
+                before = self._wide_fit
+                agree = before is not None and all(
+                    w in (0, b) for w, b in zip(way, before, strict=True)
+                )
+                if fits and agree:  # two in a row, the same way: a manoeuvre, not a glitch
+                    self._wide_fit = way
                     ax0.commit()
                     ax1.commit()
                     ax2.commit()
@@ -329,7 +353,7 @@ class ConstantRateFilter3:
                     self._counters.accepted += 1
                     self._counters.manoeuvres += 1
                     return MANOEUVRE
-                self._wide_fit = fits
+                self._wide_fit = way if fits else None
             self._outlier_run += 1
             if self._outlier_run <= self._rules.max_consecutive_outliers:
                 return self.count_drop(DropReason.OUTLIER)
@@ -342,7 +366,7 @@ class ConstantRateFilter3:
         self._axes[2].initialise(z2, zr2, r2)
         self._t = t
         self._outlier_run = 0
-        self._wide_fit = False
+        self._wide_fit = None
         self.last_nis = (math.nan, math.nan, math.nan)
         self._counters.accepted += 1
         self._counters.resets[kind] += 1

@@ -215,10 +215,15 @@ def test_a_lone_spike_is_still_an_outlier_and_two_unlike_samples_are_no_manoeuvr
     for k in range(50):
         f.update(AttitudeSample(1.0 + 0.02 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     spike = f.update(AttitudeSample(2.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0))  # 29 deg
-    again = f.update(AttitudeSample(2.02, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0))
-    assert (spike.drop, again.drop) == (DropReason.OUTLIER, DropReason.OUTLIER)
+    assert spike.drop is DropReason.OUTLIER
+    # rate glitches each within the manoeuvre model, but one up, one down: no manoeuvre
+    up = f.update(AttitudeSample(2.02, 0.0, 0.0, 0.0, 1.5, 0.0, 0.0))
+    down = f.update(AttitudeSample(2.04, 0.0, 0.0, 0.0, -1.5, 0.0, 0.0))
+    assert (up.drop, down.drop) == (DropReason.OUTLIER, DropReason.OUTLIER)
     assert f.counters().manoeuvre == 0
-    assert abs(present(f.latest()).roll) < 1e-3
+    for k in range(5):
+        assert f.update(AttitudeSample(2.06 + 0.02 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)).accepted
+    assert abs(present(f.latest()).roll) < 1e-3 and abs(present(f.latest()).roll_rate) < 0.05
 
 
 def test_reset_forgets_the_attitude():

@@ -9,7 +9,7 @@ BAUD ?= 115200
 BUILD ?= build
 # INFO's build id: the first 32 bits of the commit built from; 0 (unknown) outside a git
 # checkout and when this folder's tracked files differ from that commit (an id must name what
-# was built). The build is redone whenever the id changes (build/build_id).
+# was built). The build is redone whenever the id or the baud rate changes (build/build_id).
 GIT_ID := $(shell git rev-parse HEAD 2>/dev/null | cut -c1-8)
 MODIFIED := $(shell git diff --quiet HEAD -- . 2>/dev/null || echo yes)
 BUILD_ID := $(if $(and $(GIT_ID),$(if $(MODIFIED),,clean)),0x$(GIT_ID)u,0u)
@@ -27,7 +27,7 @@ all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
 
 $(BUILD)/build_id: FORCE
 	@mkdir -p $(BUILD)
-	@echo $(BUILD_ID) | cmp -s - $@ || echo $(BUILD_ID) > $@
+	@echo $(BUILD_ID) $(BAUD) | cmp -s - $@ || echo $(BUILD_ID) $(BAUD) > $@
 
 $(BUILD)/firmware.elf: $(CORE) $(PORT) $(wildcard core/*.h port/*.h port/include/*.h) port/stm32f042k6.ld Makefile $(BUILD)/build_id
 	@$(if $(and $(GIT_ID),$(MODIFIED)),echo "firmware sources differ from commit $(GIT_ID): build id 0 (unknown)")

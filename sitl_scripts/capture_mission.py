@@ -108,6 +108,8 @@ def move_on(gcs: MissionWatch, seq: int, tries: int = 3, wait_s: float = 1.0) ->
     answers it with MISSION_CURRENT); raise ``CaptureError`` after ``tries`` silent waits of
     ``wait_s`` (s)."""
     for _ in range(tries):
+        if gcs.current != seq:
+            return  # moved on already (its timeout ran out): a set-current would rewind it
         gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
         end = time.monotonic() + wait_s
         while gcs.current == seq and time.monotonic() < end:

@@ -200,6 +200,7 @@ class MissionServer:
             result = MAV_MISSION_ACCEPTED if count == 0 else MAV_MISSION_UNSUPPORTED
             return [self._ack(src, result, mission_type)]
         if count == 0:
+            self._upload = None  # the uploader's own empty plan ends its upload
             self.items, self.current = [], 0
             self._changed()
             return [self._ack(src, MAV_MISSION_ACCEPTED)]

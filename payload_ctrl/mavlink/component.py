@@ -834,6 +834,7 @@ class MavlinkComponent:
             self._own_refusal(refusal)
             for text in self._target_texts.refused(now, refusal, why):
                 self._text(now, Severity.WARNING, text, out)
+            self._next_due_s = min(self._next_due_s, self._target_texts.next_due_s)
             return
         out.append(
             TargetUpdate(source, frame, event.position_m, event.time_boot_s, event.velocity_m_s)
@@ -846,6 +847,7 @@ class MavlinkComponent:
         self._last_refusal = event.refusal
         for text in self._target_texts.refused(now, event.refusal, event.text):
             self._text(now, Severity.WARNING, text, out)
+        self._next_due_s = min(self._next_due_s, self._target_texts.next_due_s)
 
     def _own_refusal(self, refusal: Refusal) -> None:
         self.counters.own_refusals += 1

@@ -203,8 +203,8 @@ class ComponentConfig:
     statustext_rate_hz, statustext_burst
         STATUSTEXT limit (average rate and burst); suppressed texts are counted and reported.
         ERROR and more severe texts have a budget of their own, as large: warnings cannot use
-        it up. Streamed-target refusals are digested (``TargetRefusalDigest``): the first of a
-        run, then one count every 2 s.
+        it up. Streamed-target refusals are digested (``TargetRefusalDigest``): per reason, the
+        first of a run, then one count every 2 s.
     in_progress_period_s
         How often a running command's IN_PROGRESS is repeated (keeps clients from retrying).
     request_timeout_s

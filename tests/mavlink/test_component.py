@@ -352,13 +352,14 @@ def test_a_fault_is_said_through_a_flood_of_warnings_and_refused_targets():
     for k in range(60):  # 3 s of a 20 Hz stream refused, and warnings spending the budget
         now = 1.0 + k * 0.05
         sent += texts(comp.step(now, TargetRefused(Refusal.OUT_OF_REACH, "out of reach")))
+        sent += texts(comp.step(now, TargetRefused(Refusal.BUSY, "busy")))  # interleaved
         sent += texts(comp.step(now, StatusText(4, "a warning")))
         if k == 30:
             sent += texts(comp.step(now, StatusText(3, "board fault: servo 2 overload")))
     assert "board fault: servo 2 overload" in sent
     refused = [t for t in sent if t.startswith("target refused")]
-    assert len(refused) <= 3, refused
-    assert comp.counters.targets_refused == 60
+    assert len(refused) <= 6, refused
+    assert comp.counters.targets_refused == 120
 
 
 def test_targets_checked_and_refusals_counted():
@@ -376,14 +377,15 @@ def test_targets_checked_and_refusals_counted():
         outs = comp.step(1.0, target)
         assert not of(outs, TargetUpdate)
         said += texts(outs)
-    # the second NOT_FINITE in the same 2 s is counted, and said with the next reason's text
+    # the second NOT_FINITE in the same 2 s is counted, and said once its 2 s are over
     assert said == ["target refused: unknown frame 3", "target refused: position not finite"]
     outs = comp.step(1.0, TargetRefused(Refusal.WORK_REGION, "above the arm"))
-    summary, *_, own = texts(outs)  # the summary is longer than a STATUSTEXT: in chunks
-    assert summary.startswith("target refused 1 more time (NOT_FINITE); latest: v")
-    assert own == "target refused: above the arm"
+    assert texts(outs) == ["target refused: above the arm"]
     assert comp.counters.targets_refused == 4
     assert comp.step(1.0, TargetReceived(GCS, 1, 77, 12, (0.1, 0, 0.1), (NAN,) * 3, 1.0)) == []
+    assert comp.next_due_s <= 3.0, "the component wakes for the count"
+    later = texts(comp.step(3.0, Tick()))
+    assert later[0].startswith("target refused 1 more time (NOT_FINITE); latest: v")
 
 
 def test_params_list_read_set_refuse():

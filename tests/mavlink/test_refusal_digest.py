@@ -40,14 +40,19 @@ def test_a_stream_refused_for_one_reason_is_said_once_then_counted_every_period(
     assert digest.next_due_s == math.inf
 
 
-def test_another_reason_says_the_rest_then_itself_and_a_quiet_stream_starts_afresh():
+def test_each_reason_is_digested_on_its_own_and_a_quiet_stream_starts_afresh():
     digest = TargetRefusalDigest(period_s=2.0)
     assert digest.refused(0.0, Refusal.OUT_OF_REACH, "a") == ["target refused: a"]
     assert digest.refused(0.1, Refusal.OUT_OF_REACH, "b") == []
-    assert digest.refused(0.2, Refusal.WORK_REGION, "c") == [
-        "target refused 1 more time (OUT_OF_REACH); latest: b",
-        "target refused: c",
-    ]
+    assert digest.refused(0.2, Refusal.WORK_REGION, "c") == ["target refused: c"]
+    for k in range(20):  # the two reasons alternate: each still said once, then counted
+        assert (
+            digest.refused(0.3 + 0.05 * k, (Refusal.OUT_OF_REACH, Refusal.WORK_REGION)[k % 2], "x")
+            == []
+        )
+    assert digest.next_due_s == 2.0
+    assert digest.due(2.0) == ["target refused 11 more times (OUT_OF_REACH); latest: x"]
+    assert digest.due(2.2) == ["target refused 10 more times (WORK_REGION); latest: x"]
     assert digest.due(10.0) == []
     assert digest.refused(10.0, Refusal.WORK_REGION, "d") == ["target refused: d"]
 
@@ -60,22 +65,16 @@ def test_another_reason_says_the_rest_then_itself_and_a_quiet_stream_starts_afre
         max_size=200,
     )
 )
-def test_every_refusal_is_accounted_for_and_one_reason_costs_at_most_two_texts_a_period(steps):
+def test_every_refusal_is_accounted_for_and_a_reason_costs_at_most_two_texts_a_period(steps):
     digest = TargetRefusalDigest(period_s=2.0)
     now = 0.0
     said: list[tuple[float, str]] = []
-    changed_at: list[float] = []
-    previous = None
     for gap, reason in steps:
         now += gap
-        if previous is not None and reason is not previous:
-            changed_at.append(now)
-        previous = reason
         said += [(now, t) for t in digest.refused(now, reason, reason.name)]
         said += [(now, t) for t in digest.due(now)]
     said += [(math.inf, t) for t in digest.due(math.inf)]
     assert told([t for _, t in said]) == len(steps)
     for t0, _ in said:
         window = [t for t, _ in said if t0 <= t < t0 + 2.0]
-        changes = [t for t in changed_at if t0 <= t < t0 + 2.0]
-        assert len(window) <= 2 + 2 * len(changes)
+        assert len(window) <= 2 * 2, "each of the two reasons: its first text and one count"

@@ -91,8 +91,8 @@ class MissionWatch(GroundStation):
         if self.target is None and msg.get_srcSystem() != self.vehicle[0]:
             return
         super()._observe(msg)
-        flags = msg.value if kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS" else 0
-        if flags & StatusFlags.GRAB_MISSED:  # the magnet on beside the object until a release
+        mirror = kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS"
+        if mirror and self.flags & StatusFlags.GRAB_MISSED:  # on beside it until a release
             self.missed_at = self.current
         self._note_states()
 
@@ -109,13 +109,13 @@ def move_on(gcs: MissionWatch, seq: int, tries: int = 3, wait_s: float = 1.0) ->
     ``wait_s`` (s)."""
     for _ in range(tries):
         if gcs.current != seq:
-            return  # moved on already (its timeout ran out): a set-current would rewind it
+            return  # moved on (also by itself, its timeout out: a set-current would rewind it)
         gcs.link.mav.send(mavlink2.MAVLink_mission_set_current_message(*gcs.vehicle, seq + 1))
         end = time.monotonic() + wait_s
         while gcs.current == seq and time.monotonic() < end:
             gcs.pump(0.05)
-        if gcs.current != seq:
-            return
+    if gcs.current != seq:
+        return
     raise CaptureError(f"the vehicle did not move the mission on from item {seq}")
 
 

@@ -101,8 +101,8 @@ class _Upload:
 class MissionServer:
     """The vehicle's mission store and its side of the protocol.
 
-        ``handle(now, msg)`` and ``poll(now)`` return the messages to send (each with its target in
-        its fields). ``on_change(jump)`` is called when a new plan is stored (``jump`` False) or the
+    ``handle(now, msg)`` and ``poll(now)`` return the messages to send (each with its target in
+    its fields). ``on_change(jump)`` is called when a new plan is stored (``jump`` False) or the
     current item is set (``jump`` True).
     """
 
@@ -148,13 +148,18 @@ class MissionServer:
             return [item.message(src, msg.seq == self.current, kind == "MISSION_REQUEST_INT")]
         if kind == "MISSION_CLEAR_ALL":
             if mission_type == MAV_MISSION_TYPE_MISSION:
-                self._upload = None  # the uploader's own clear ends its upload
-                self.items, self.current = [], 0
-                self._changed()
+                self._clear()
             return [self._ack(src, MAV_MISSION_ACCEPTED, mission_type)]
         if kind == "MISSION_SET_CURRENT":
             return self.set_current(msg.seq)
         return []  # MISSION_ACK from a downloading client: nothing to do
+
+    def _clear(self) -> None:
+        """An empty plan (MISSION_CLEAR_ALL, or MISSION_COUNT 0): it also ends the sender's own
+        upload (another sender's was DENIED before it got here)."""
+        self._upload = None
+        self.items, self.current = [], 0
+        self._changed()
 
     def _busy(self, src: tuple[int, int], kind: str, mission_type: int) -> bool:
         """Whether an upload in progress denies ``kind`` from ``src``, as ArduPilot's
@@ -200,9 +205,7 @@ class MissionServer:
             result = MAV_MISSION_ACCEPTED if count == 0 else MAV_MISSION_UNSUPPORTED
             return [self._ack(src, result, mission_type)]
         if count == 0:
-            self._upload = None  # the uploader's own empty plan ends its upload
-            self.items, self.current = [], 0
-            self._changed()
+            self._clear()
             return [self._ack(src, MAV_MISSION_ACCEPTED)]
         self._upload = _Upload(src, [None] * count, 0, now, now)
         self._last_done = None

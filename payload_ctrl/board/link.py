@@ -178,12 +178,13 @@ class BoardLink:
         self.counters = LinkCounters()
         self.last_status: StatusReport | None = None
         self.last_status_at = -math.inf
-        self._info_wanted = False
+        self._info_owed = False
+        """An INFO is wanted: the connection is new, the board reset, a servo came back, or the
+        last INFO_REQUEST is not answered yet. The reports arrive in the board's order, so an INFO
+        after the STATUS that brought news already tells of it."""
         self._info_known = True
         """False once the board refused INFO_REQUEST (a firmware older than 1.1.0)."""
         self._next_info_s = -math.inf
-        self._info_awaited = False
-        """An INFO_REQUEST went out and no INFO has come since: asked again when it may."""
         self._port: Any = None
         self._raw_fd: int | None = None
         self._out = bytearray()
@@ -251,8 +252,7 @@ class BoardLink:
         self.counters.opens += 1
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
-        self._info_wanted, self._info_known, self._next_info_s = True, True, -math.inf
-        self._info_awaited = False
+        self._info_owed, self._info_known, self._next_info_s = True, True, -math.inf
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
@@ -407,17 +407,16 @@ class BoardLink:
             elif isinstance(item, RefusalReport):
                 self.counters.refusals += 1
                 if info_unknown(item):
-                    self._info_known = self._info_wanted = self._info_awaited = False
+                    self._info_known = self._info_owed = False
             elif isinstance(item, InfoReport):
                 self.counters.infos += 1
-                self._info_awaited = False
+                self._info_owed = False
             else:  # the decoder takes report ids only
                 continue
             reports.append(item)
-        wanted = self._info_wanted or self._info_awaited  # an answer lost: ask again
-        if answered and wanted and now >= self._next_info_s and self._port is not None:
-            # the board answers: ask what it is (an older firmware refuses, UNKNOWN_ID)
-            self._info_wanted, self._info_awaited = False, True
+        if answered and self._info_owed and now >= self._next_info_s and self._port is not None:
+            # the board answers: ask what it is (an older firmware refuses, UNKNOWN_ID); owed
+            # until the INFO comes, so a lost answer is asked again
             self._next_info_s = now + INFO_AGAIN_AFTER_S
             self.counters.info_requests_sent += 1
             self._queue(encode(InfoRequest()))
@@ -429,12 +428,12 @@ class BoardLink:
         last = self.last_status
         if last is not None and last.boot_count != report.boot_count:
             self.counters.board_resets += 1
-            self._info_wanted = self._info_known  # a reset board: what it drives is news
+            self._info_owed = self._info_known  # a reset board: what it drives is news
         elif last is not None and any(
             was.position_ticks == NO_POSITION != now_.position_ticks
             for was, now_ in zip(last.servos, report.servos, strict=True)
         ):
-            self._info_wanted = self._info_known  # a servo back: the board read its model again
+            self._info_owed = self._info_known  # a servo back: the board read its model again
         self.last_status = report
         self.last_status_at = now
         self._backoff = self.backoff_s

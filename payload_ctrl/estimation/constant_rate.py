@@ -182,7 +182,7 @@ class _Axis:
         if _isnan(zr):
             y = z - (self.x0 + dt * self.x1)
             if self.wrap:
-                y = (y + _PI) % _TWO_PI - _PI
+                y = wrap_angle(y)
         else:
             y = zr - self.x1
         return 1 if y >= 0.0 else -1

@@ -832,9 +832,7 @@ class MavlinkComponent:
         if frame is None or refusal is not Refusal.NONE:
             self.counters.targets_refused += 1
             self._own_refusal(refusal)
-            for text in self._target_texts.refused(now, refusal, why):
-                self._text(now, Severity.WARNING, text, out)
-            self._next_due_s = min(self._next_due_s, self._target_texts.next_due_s)
+            self._say_target_refused(now, refusal, why, out)
             return
         out.append(
             TargetUpdate(source, frame, event.position_m, event.time_boot_s, event.velocity_m_s)
@@ -845,8 +843,14 @@ class MavlinkComponent:
     ) -> None:
         self.counters.targets_refused += 1
         self._last_refusal = event.refusal
-        for text in self._target_texts.refused(now, event.refusal, event.text):
-            self._text(now, Severity.WARNING, text, out)
+        self._say_target_refused(now, event.refusal, event.text, out)
+
+    def _say_target_refused(
+        self, now: float, refusal: Refusal, text: str, out: list[ComponentOutput]
+    ) -> None:
+        """A refused target in words, digested (``TargetRefusalDigest``); wake for its count."""
+        for said in self._target_texts.refused(now, refusal, text):
+            self._text(now, Severity.WARNING, said, out)
         self._next_due_s = min(self._next_due_s, self._target_texts.next_due_s)
 
     def _own_refusal(self, refusal: Refusal) -> None:

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     AttitudeSample,
+    BoardIdentity,
     BoardStatus,
     MagnetState,
     MoveRequest,
@@ -67,10 +68,12 @@ def main() -> None:
     ]
     park = default_arm().park_rad
     board = BoardStatus(park, (False, False, False), MagnetState.OFF, (0, 0, 0), 0, 1, 0)
+    info = BoardIdentity((1, 1, 0), 0, (1, 2, 3), (12, 12, 12))  # the arm's servos: moves run
 
     def core_attitude() -> int:
         ctl = Controller()
         ctl.step(0.0, board)
+        ctl.step(0.0, info)
         for k, sample in enumerate(samples):
             ctl.step(10.0 + k * 0.01, sample)
             if k % 5 == 0:  # the board's 20 Hz status keeps the link alive
@@ -86,6 +89,7 @@ def main() -> None:
     def core_targets() -> int:
         ctl = Controller()
         ctl.step(0.0, board)
+        ctl.step(0.0, info)
         for i, req in enumerate(targets):
             ctl.step(0.001 * i, req)
         return len(targets)

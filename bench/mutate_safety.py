@@ -58,15 +58,17 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
+IDENT = "payload_ctrl/core/identity.py"
+BLINK = "payload_ctrl/board/link.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
     Mutation(
         "board fault also releases the magnet",
         CTL,
-        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n",
+        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n        else:\n",
         "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n"
-        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n",
+        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n        else:\n",
         CORE,
     ),
     Mutation(
@@ -92,16 +94,10 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "hold re-solve without its path check",
         CTL,
-        "            if violation is not None:\n"
-        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
-        "        except RefusedError as refused:\n"
-        "            self._counters.refusals[refused.refusal] += 1\n"
-        "            out.append(TargetRefused",
-        "            if violation is not None and False:\n"
-        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
-        "        except RefusedError as refused:\n"
-        "            self._counters.refusals[refused.refusal] += 1\n"
-        "            out.append(TargetRefused",
+        "            violation = path_violation("
+        "s.arm, s.region, start, goal, include_start=False)\n"
+        "            on_the_way = None\n",
+        "            violation = None\n            on_the_way = None\n",
         CORE,
     ),
     Mutation(
@@ -367,8 +363,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "the tilt limit is not checked for a move",
         CTL,
-        "        if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:",
-        "        if estimate is not None and estimate.tilt_rad > 2 * s.tilt_limit_rad:",
+        "tilt_refusal(estimate.tilt_rad, s.tilt_limit_rad)",
+        "tilt_refusal(estimate.tilt_rad, 2 * s.tilt_limit_rad)",
         CORE,
     ),
     Mutation(
@@ -503,6 +499,56 @@ MUTATIONS: list[Mutation] = [
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (",
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
         MAV,
+    ),
+    # ---- the board's identity fails closed
+    Mutation(
+        "servo ids compared as a set (joints swapped on the bus pass)",
+        IDENT,
+        "    if identity.servo_ids != servo_ids:",
+        "    if set(identity.servo_ids) != set(servo_ids):",
+        CORE,
+    ),
+    Mutation(
+        "a silent servo answering again leaves the last INFO standing",
+        IDENT,
+        "        if math.isnan(was) and not math.isnan(now):",
+        "        if math.isnan(was) and math.isnan(now):",
+        CORE,
+    ),
+    Mutation(
+        "motion before the first INFO",
+        IDENT,
+        "    unconfirmed: str = AWAITING_INFO\n",
+        '    unconfirmed: str = ""\n',
+        CORE,
+    ),
+    Mutation(
+        "a refusal of INFO after an INFO read as an old firmware",
+        IDENT,
+        "        elif self.identity is not None:\n",
+        "        elif False:\n",
+        CORE,
+    ),
+    Mutation(
+        "an old firmware runs unchecked without the configuration's leave",
+        IDENT,
+        "                if self.allow_no_info\n",
+        "                if True\n",
+        CORE,
+    ),
+    Mutation(
+        "model 0 confirms a servo that answers",
+        IDENT,
+        "            if model == 0 and not math.isnan(q):",
+        "            if model == 0 and math.isnan(q):",
+        CORE,
+    ),
+    Mutation(
+        "a refusal of INFO after an INFO stops the link asking",
+        BLINK,
+        "                    self._info_known = self._info_owed = self._info_seen\n",
+        "                    self._info_known = self._info_owed = False\n",
+        LINK,
     ),
 ]
 

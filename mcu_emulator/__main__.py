@@ -87,6 +87,11 @@ def parser() -> argparse.ArgumentParser:
         metavar="N=MODEL",
         help="servo N reports Model Number MODEL (another servo than an AX-12A, 12; AX-18A: 18)",
     )
+    f.add_argument(
+        "--lose-info-requests",
+        action="store_true",
+        help="every INFO_REQUEST the companion sends is lost on the line (the board never answers)",
+    )
     f.add_argument("--brownout-every", type=float, metavar="S", help="reset the board every S s")
     f.add_argument("--vanish-every", type=float, metavar="S", help="the device vanishes every S s")
     f.add_argument("--vanish-for", type=float, default=1.0, metavar="S", help="for S s (1)")
@@ -124,13 +129,15 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
         model.servos[i].table[Addr.ID] = ident
     for i, number in args.servo_model:
         model.servos[i].set_model_number(number)
-    return EmulatedBoard(
+    board = EmulatedBoard(
         device=args.device,
         link=args.link,
         baud=float(args.baud),
         servo_bus=args.servo_bus,
         model=model,
     )
+    board.lose_info_requests = args.lose_info_requests
+    return board
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,6 +25,10 @@ from mcu_emulator.bus import BusPort, wire_time_s
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.pacing import Pacer
+from payload_ctrl.board.protocol import InfoRequest, encode
+
+_INFO_REQUEST = encode(InfoRequest())
+"""The INFO_REQUEST frame's bytes (it has no payload: always the same four)."""
 
 _MAX_IDLE_S = 0.01
 _SPEEDS = {
@@ -61,6 +65,8 @@ class RunnerCounters:
     vanishes: int = 0
     baud_mismatch_bytes: int = 0
     """Bytes lost both ways because the companion's end ran at another baud (> 3 % off)."""
+    info_requests_lost: int = 0
+    """INFO_REQUEST frames lost on the line on purpose (``lose_info_requests``)."""
 
 
 class _Port:
@@ -165,6 +171,8 @@ class EmulatedBoard:
             self._servo_port = _Port(None if servo_bus == "pty" else servo_bus, baud)
             self._servo_master = self.model.servo_port()
         self._unsent = bytearray()
+        self.lose_info_requests = False
+        """A fault: every INFO_REQUEST frame the companion sends is lost on the line."""
         self._wake_r, self._wake_w = os.pipe()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -251,6 +259,9 @@ class EmulatedBoard:
                 if data and not self._baud_agrees(port):
                     self.counters.baud_mismatch_bytes += len(data)  # framing errors, not bytes
                 elif data:
+                    if self.lose_info_requests and _INFO_REQUEST in data:
+                        self.counters.info_requests_lost += data.count(_INFO_REQUEST)
+                        data = data.replace(_INFO_REQUEST, b"")
                     self._unsent += self.model.advance(now)
                     self.model.receive(data, now)
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
@@ -317,6 +328,14 @@ class EmulatedBoard:
                 self.model.rx_faults = faults
             else:
                 self.model.tx_faults = faults
+
+    def inject(self, frame: bytes) -> None:
+        """Put ``frame`` on the companion line as if the board had sent it (a forged or
+        confused frame), after the bytes already queued."""
+        with self.lock:
+            self._unsent += frame
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"x")
 
     def set_latency(self, seconds: float) -> None:
         """Delay every byte the board sends by ``seconds``."""

@@ -391,6 +391,12 @@ class BoardConfig:
     reconnect_max_s: float = field(
         default=5.0, metadata=_about("longest wait between reopen attempts (s)", 0.1, 10)
     )
+    allow_firmware_without_info: bool = field(
+        default=False,
+        metadata=_about(
+            "run a board firmware older than 1.1.0 (no INFO): its servo ids and models unchecked"
+        ),
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,6 +19,8 @@ from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.protocol import (
     REPORT_IDS,
     BacaDecoder,
+    InfoReport,
+    InfoRequest,
     RefusalReport,
     StatusReport,
     encode,
@@ -81,6 +83,7 @@ class ClosedLoop:
     _inbox: list[tuple[float, InputEvent]] = field(default_factory=list)
     _next_attitude_s: float = 0.0
     _next_tick_s: float = 0.0
+    _info_asked: bool = False
 
     def __post_init__(self) -> None:
         self.core = Controller(self.settings)
@@ -140,8 +143,11 @@ class ClosedLoop:
             data = self.board.step(now)
             if data:
                 for item in self._decoder.feed(data):
-                    if isinstance(item, StatusReport | RefusalReport):
+                    if isinstance(item, StatusReport | RefusalReport | InfoReport):
                         self._deliver(now, report_event(item, self.settings.arm))
+                    if isinstance(item, StatusReport) and not self._info_asked:
+                        self._info_asked = True  # as the board link does: what does it drive?
+                        self.board.receive(encode(InfoRequest()), now)
             if now >= self._next_tick_s:
                 self._next_tick_s = now + 0.005
                 self._deliver(now, Tick())

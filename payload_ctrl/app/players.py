@@ -23,6 +23,7 @@ from payload_ctrl.board.protocol import (
     BacaDecoder,
     Command,
     DecoderCounters,
+    InfoRequest,
     Rejected,
     Report,
     StatusReport,
@@ -296,6 +297,7 @@ class EmulatedBoardPort:
     reports: int = 0
     model: Any = None
     _started: bool = False
+    _info_asked: bool = False
 
     def __post_init__(self) -> None:
         if self.model is None:
@@ -330,6 +332,10 @@ class EmulatedBoardPort:
             if isinstance(item, StatusReport):
                 self.counters.statuses += 1
                 out.append(item)
+                if not self._info_asked:  # as the link: the board answers, what does it drive?
+                    self._info_asked = True
+                    self.counters.info_requests_sent += 1
+                    self._write(encode(InfoRequest()), now)
             elif not isinstance(item, Rejected):
                 out.append(item)  # type: ignore[arg-type]
         self.reports += len(out)
@@ -337,12 +343,14 @@ class EmulatedBoardPort:
 
     def send(self, command: Command, now: float) -> bool:
         self.counters.commands_sent += 1
-        frame = encode(command)
+        self._write(encode(command), now)
+        self.on_sent(now, command)
+        return True
+
+    def _write(self, frame: bytes, now: float) -> None:
         if self.on_bytes_out is not None:  # as the link: every byte written, for the recording
             self.on_bytes_out(frame)
         self.model.receive(frame, now)
-        self.on_sent(now, command)
-        return True
 
     def close(self) -> None:
         """Nothing to close."""

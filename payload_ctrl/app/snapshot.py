@@ -33,7 +33,7 @@ def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
         magnet=status.magnet,
         flags=flags,
         refusal_count=sum(status.refusals.values()),
-        error_count=status.board_refusals + sum(1 for e in status.servo_errors if e),
+        error_count=status.board_refusals + status.servo_error_onsets,
         board_age_s=status.board_age_s,
         attitude_age_s=status.attitude_age_s,
     )

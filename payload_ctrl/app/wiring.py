@@ -42,6 +42,7 @@ def controller_settings(config: Config) -> ControllerSettings:
         phi_tie_rad=control.phi_tie_rad,
         board_timeout_s=config.board.status_timeout_s,
         baud=config.board.baud,
+        allow_firmware_without_info=config.board.allow_firmware_without_info,
         command_frame_bytes=COMMAND_FRAME_BYTES,
         attitude_filter=config.filter.to_filter_config(),
     )

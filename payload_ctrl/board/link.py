@@ -183,7 +183,11 @@ class BoardLink:
         last INFO_REQUEST is not answered yet. The reports arrive in the board's order, so an INFO
         after the STATUS that brought news already tells of it."""
         self._info_known = True
-        """False once the board refused INFO_REQUEST (a firmware older than 1.1.0)."""
+        """False once the board refused INFO_REQUEST before any INFO on this connection (a
+        firmware older than 1.1.0)."""
+        self._info_seen = False
+        """An INFO came on this connection: a later refusal of INFO_REQUEST is no old firmware,
+        and it is asked again."""
         self._next_info_s = -math.inf
         self._port: Any = None
         self._raw_fd: int | None = None
@@ -253,6 +257,7 @@ class BoardLink:
         self.decoder = _fresh_decoder_keeping_counts(self.decoder)
         self.counters.pings_sent += 1
         self._info_owed, self._info_known, self._next_info_s = True, True, -math.inf
+        self._info_seen = False
         self._queue(encode(Ping()))
         self._write(now)
         return self._port is not None
@@ -407,10 +412,12 @@ class BoardLink:
             elif isinstance(item, RefusalReport):
                 self.counters.refusals += 1
                 if info_unknown(item):
-                    self._info_known = self._info_owed = False
+                    # before any INFO: an old firmware, not asked again; after one: not believed
+                    self._info_known = self._info_owed = self._info_seen
             elif isinstance(item, InfoReport):
                 self.counters.infos += 1
-                self._info_owed = False
+                self._info_seen = True
+                self._info_owed = self._unread_model(item)
             else:  # the decoder takes report ids only
                 continue
             reports.append(item)
@@ -422,6 +429,15 @@ class BoardLink:
             self._queue(encode(InfoRequest()))
             self._write(now)
         return reports
+
+    def _unread_model(self, info: InfoReport) -> bool:
+        """Whether the INFO has no model (0) for a servo the last STATUS shows answering: the
+        board has not read it yet, so it is asked again."""
+        last = self.last_status
+        return last is not None and any(
+            servo.model == 0 and status.position_ticks != NO_POSITION
+            for servo, status in zip(info.servos, last.servos, strict=True)
+        )
 
     def _status(self, report: StatusReport, now: float) -> None:
         self.counters.statuses += 1

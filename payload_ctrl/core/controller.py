@@ -56,7 +56,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
-from payload_ctrl.core.identity import firmware_text, identity_fault
+from payload_ctrl.core.identity import IdentityTrust, firmware_text
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
@@ -205,6 +205,8 @@ class ControllerStatus:
     active_request: int
     refusals: dict[Refusal, int]
     board_refusals: int
+    servo_error_onsets: int
+    """Times a servo began reporting an error (each servo counted from no error to error)."""
     commands_sent: int
     commands_replaced: int
     commands_resent: int
@@ -217,6 +219,7 @@ class ControllerStatus:
 class _Counters:
     refusals: dict[Refusal, int] = field(default_factory=lambda: dict.fromkeys(Refusal, 0))
     board_refusals: int = 0
+    servo_error_onsets: int = 0
     resent: int = 0
 
 
@@ -225,17 +228,6 @@ IDLE_WAKEUP_S = 1.0
 """With nothing timed pending, the core still wants a tick this often (s)."""
 _AFTER = 1e-6
 """Timeouts fire when strictly exceeded: wake just after them."""
-
-
-def _identity_news(previous: BoardStatus, status: BoardStatus) -> str:
-    """Why ``status`` may invalidate the board's last INFO: a reset, or a servo that was silent
-    answering again (the board read its model anew; it may be another servo); "" if neither."""
-    if status.boot_count != previous.boot_count:
-        return "the board reset: its servos are not confirmed until its next INFO"
-    for k, (was, now) in enumerate(zip(previous.joints_rad, status.joints_rad, strict=True), 1):
-        if math.isnan(was) and not math.isnan(now):
-            return f"servo {k} answers again: not confirmed until the board's next INFO"
-    return ""
 
 
 class Controller:
@@ -262,13 +254,12 @@ class Controller:
         self._board: BoardStatus | None = None
         self._board_arrival_s = -math.inf
         self._board_lost = False
-        self._identity_fault = ""
-        """Why the board's servos are not the arm's (its INFO), or ""."""
-        self._identity_reported = False
-        """The board's firmware reports its identity (INFO): it can be asked again."""
-        self._identity_stale = ""
-        """Why the identity last reported may no longer hold (a board reset, a silent servo
-        answering again: it may be another servo), until the board's next INFO; "" when none."""
+        joints = s.arm.joints
+        self._identity = IdentityTrust(
+            (joints[0].servo_id, joints[1].servo_id, joints[2].servo_id),
+            s.allow_firmware_without_info,
+        )
+        """Whether the board's INFO confirms its servos are the arm's (fails closed)."""
         self._goal_q: Vec3 | None = None
         self._grab_missed = False
         """The magnet is on from a grab that missed its target (holding nothing): another grab
@@ -404,9 +395,9 @@ class Controller:
         board = self._board
         if board is None:
             return ArmState.BOOTING
-        if self._board_lost or self._board_fault(board):
+        if self._board_lost or (self._board_fault(board) and not self._identity.waiting):
             return ArmState.FAULT
-        if board.flags & _PARKING:
+        if board.flags & _PARKING or self._identity.waiting:
             return ArmState.BOOTING
         if self._action is not None and self._action.phase is Phase.MOVING:
             return ArmState.MOVING
@@ -465,6 +456,7 @@ class Controller:
             active_request=self._action.request_id if self._action is not None else -1,
             refusals=dict(self._counters.refusals),
             board_refusals=self._counters.board_refusals,
+            servo_error_onsets=self._counters.servo_error_onsets,
             commands_sent=sched.sent,
             commands_replaced=sched.replaced,
             commands_resent=self._counters.resent,
@@ -512,8 +504,11 @@ class Controller:
             self._board_lost = False
             out.append(StatusText(SEVERITY_NOTICE, "board status back"))
             self._relearn(status)
-        if previous is not None and self._identity_reported and not self._identity_stale:
-            self._identity_stale = _identity_news(previous, status)
+        self._identity.on_status(previous, status)
+        before = previous.servo_errors if previous is not None else (0, 0, 0)
+        self._counters.servo_error_onsets += sum(
+            1 for was, now_ in zip(before, status.servo_errors, strict=True) if now_ and not was
+        )
         if previous is None:
             out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
             self._relearn(status)
@@ -527,7 +522,9 @@ class Controller:
                 out.append(StatusText(SEVERITY_WARNING, "hold ended: the board rebooted"))
         why = self._board_fault(status)
         if why:
-            if previous is None or self._board_fault(previous) != why:
+            if (previous is None or self._board_fault(previous) != why) and (
+                not self._identity.waiting or board_fault(status)
+            ):
                 out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
             self._fail_action(out, Refusal.BOARD_FAULT, why)
         else:
@@ -616,18 +613,20 @@ class Controller:
     def _on_board_identity(
         self, now: float, identity: BoardIdentity, out: list[OutputEvent]
     ) -> None:
-        """Say what the board is; servos that are not the arm's are a fault (no motion)."""
-        ids = identity.servo_ids
-        servos = f"; servo ids {ids[0]}, {ids[1]}, {ids[2]}" if identity.firmware else ""
-        out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
-        arm = self.settings.arm.joints
-        why = identity_fault(identity, (arm[0].servo_id, arm[1].servo_id, arm[2].servo_id))
-        self._identity_reported = identity.firmware is not None
-        self._identity_stale = ""
-        if why and why != self._identity_fault:
+        """Say what the board is when it changes; servos that are not the arm's, or not
+        confirmed, are a fault (no motion)."""
+        before = self._identity.identity
+        was = self._board_fault(self._board) if self._board is not None else ""
+        why = self._identity.on_identity(identity)
+        if identity != before:
+            ids = identity.servo_ids
+            servos = f"; servo ids {ids[0]}, {ids[1]}, {ids[2]}" if identity.firmware else ""
+            out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
+        if self._board is not None:
+            why = self._board_fault(self._board)
+        if why and why != was:
             out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
             self._fail_action(out, Refusal.BOARD_FAULT, why)
-        self._identity_fault = why
 
     def _on_board_refusal(self, now: float, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
         self._counters.board_refusals += 1
@@ -784,14 +783,17 @@ class Controller:
         if self._board_lost:
             raise RefusedError(Refusal.BOARD_FAULT, "board status lost")
         why = self._board_fault(board)
+        if self._identity.waiting:
+            raise RefusedError(Refusal.BUSY, why)
         if why:
             raise RefusedError(Refusal.BOARD_FAULT, why)
         if board.flags & _PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
 
     def _board_fault(self, board: BoardStatus) -> str:
-        """Why the board is a fault: its STATUS (``board_fault``), or servos not the arm's."""
-        return board_fault(board) or self._identity_fault or self._identity_stale
+        """Why the board may not be moved: its STATUS (``board_fault``), or servos not confirmed
+        the arm's (before the first INFO too: then the arm is still booting)."""
+        return board_fault(board) or self._identity.fault(board)
 
     def _require_no_magnet_action_running(self) -> None:
         """BUSY while a running request still has a magnet action to finish (or the magnet is

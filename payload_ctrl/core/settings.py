@@ -49,6 +49,8 @@ class ControllerSettings:
     max_resends: int = 3
     """Re-sends of one command before the core gives up on it (the request then times out)."""
     phi_tie_rad: float = PHI_TIE_RAD
+    allow_firmware_without_info: bool = False
+    """Run a board firmware that reports no INFO (older than 1.1.0), its servos unchecked."""
     attitude_filter: AttitudeFilterConfig = field(default_factory=AttitudeFilterConfig)
     target_track: TargetTrackConfig = field(default_factory=TargetTrackConfig)
 

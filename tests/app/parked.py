@@ -18,15 +18,19 @@ from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_SEQ,
+    NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
+    InfoReport,
     MagnetReport,
+    ServoInfo,
     ServoReport,
     StatusFlags,
     StatusReport,
     encode,
 )
 from payload_ctrl.config import load_config
+from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.tools.demo import free_udp_port
 
 
@@ -97,6 +101,13 @@ def status_at(ticks: tuple[int, int, int], last_seq: int = NO_SEQ) -> bytes:
     )  # fmt: skip
 
 
+def healthy_info(servo_ids: tuple[int, int, int] = (1, 2, 3)) -> bytes:
+    """The INFO frame of a board driving AX-12As at ``servo_ids`` (joints 1..3): what the
+    controller waits for before anything moves."""
+    servos = tuple(ServoInfo(i, AX12A_MODEL, 24, 1023, 1023) for i in servo_ids)
+    return encode(InfoReport((1, 1, 0), 0, NO_SERVO_ID, servos))  # type: ignore[arg-type]
+
+
 def park_status() -> bytes:
     """A STATUS frame of a booted board with the arm at the park pose."""
     return status_at(FirmwareConfig.for_arm().park_ticks)
@@ -133,7 +144,7 @@ def parked_process(
     try:
         end = time.monotonic() + 3.0
         while process.core.arm_state.name != "PARKED" and time.monotonic() < end:
-            os.write(master, status)
+            os.write(master, status + healthy_info())
             time.sleep(0.01)
             process.step(time.monotonic())
         assert process.core.arm_state.name == "PARKED"

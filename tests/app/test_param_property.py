@@ -29,6 +29,7 @@ from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config, load_config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    BoardIdentity,
     BoardStatus,
     MagnetAction,
     MagnetState,
@@ -42,7 +43,7 @@ from payload_ctrl.core.events import (
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.params import ParamTable, float32, param_defs
 from payload_ctrl.tools.demo import free_udp_port
-from tests.app.parked import status_at
+from tests.app.parked import healthy_info, status_at
 
 DEFS = {d.name: d for d in param_defs()}
 EXTREMES = (1e-45, -1e-45, 1e-7, 0.0, 1.0, -1.0, 3.4e38, -3.4e38, 1e6)
@@ -68,6 +69,7 @@ def movable_target(config: Config) -> tuple[float, float, float]:
     park = arm.park_rad
     core = Controller(controller_settings(config))
     at_park = BoardStatus(park, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0)
+    ids = (arm.joints[0].servo_id, arm.joints[1].servo_id, arm.joints[2].servo_id)
     step = math.radians(5.0)
     offsets = [(0, 0, 0)] + [
         (a, b, c) for a in (0, -1, 1) for b in (0, -1, 1, -2, 2) for c in (0, -1, 1, -2, 2)
@@ -78,6 +80,7 @@ def movable_target(config: Config) -> tuple[float, float, float]:
         move = MoveRequest(n, Requester(255, 190), TargetFrame.BODY_FRD, target,
                            MagnetAction.KEEP, False)  # fmt: skip
         core.step(0.1 * n, at_park)
+        core.step(0.1 * n, BoardIdentity((1, 1, 0), 0, ids, (12, 12, 12)))
         for out in core.step(0.1 * n, move):
             if isinstance(out, RequestUpdate) and out.state is RequestState.IN_PROGRESS:
                 return target
@@ -106,7 +109,10 @@ def run_process(config_path: Path) -> dict[str, Any]:
     seen: dict[str, Any] = {"HEARTBEAT": 0, "PAYLOAD_ARM_STATUS": 0, "acks": [], "boards": 0}
     target = (config.mavlink.sysid or 1, config.mavlink.compid)
     ee = movable_target(config)
-    board_status = status_at(park_ticks(config))
+    joints = config.to_arm_model().joints
+    board_status = status_at(park_ticks(config)) + healthy_info(
+        (joints[0].servo_id, joints[1].servo_id, joints[2].servo_id)
+    )
     try:
         sock.sendto(mav.heartbeat_encode(6, 8, 0, 0, 4).pack(mav), ("127.0.0.1", port))
         steps = int(RUN_S / STEP_S)

@@ -39,6 +39,7 @@ from payload_ctrl.board.protocol import (
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import run_recorded
+from tests.app.parked import healthy_info
 
 PARK_TICKS = (512, 819, 205)
 MOVE = 47100
@@ -67,8 +68,11 @@ def flight() -> tuple[list[tuple[float, bytes]], list[tuple[float, StatusReport]
 
 
 def board_records(reports: list[tuple[float, StatusReport]]) -> Iterator[BoardRecord]:
-    for t, report in reports:
+    """The board's frames: its STATUSes, and after the first its INFO (the arm's servos)."""
+    for k, (t, report) in enumerate(reports):
         yield BoardRecord(round(t * 1e6), FROM_BOARD, encode(report))
+        if k == 0:
+            yield BoardRecord(round(t * 1e6) + 500, FROM_BOARD, healthy_info())
 
 
 def record(tmp_path: Path, name: str = "flight") -> tuple[Path, list[Command]]:
@@ -103,7 +107,7 @@ def test_a_replay_makes_the_recorded_decisions_and_reads_direction_from_the_reco
     assert [d.key for d in heard.seen["reproduced"]] == [d.key for d in heard.seen["recorded"]]
     assert result.mavlink_inputs == 202  # the arm's own packets are outputs, not inputs
     assert result.own_ids == [(1, 50)]
-    assert result.board_reports == 40
+    assert result.board_reports == 41  # 40 STATUS and one INFO
     # the board never reports the move taken: the core re-sends it (same seq), and so does the
     # replay, at the same moments
     assert result.board["recorded_resends"] == result.board["reproduced_resends"] == 3
@@ -172,7 +176,7 @@ def test_the_board_log_holds_every_report_the_player_gave(tmp_path: Path):
         r.data for r in read_board_log(stem.with_suffix(".board")) if r.direction == FROM_BOARD
     ]
     _, reports = flight()
-    assert frames == [encode(r) for _, r in reports]
+    assert frames == [r.data for r in board_records(reports)]
 
 
 def _append_to_board(stem: Path, t: float, *commands: Command) -> None:

@@ -321,6 +321,20 @@ def test_info_is_asked_again_after_a_board_reset_a_servo_back_or_no_answer_once_
         assert asked(info + report(2), 4.5) == [], "answered: nothing more to ask"
         refused = RefusalReport(NO_SEQ, RefusalReason.UNKNOWN_ID, MsgId.INFO_REQUEST)
         assert asked(report(3), 6.0) == [InfoRequest()]
-        assert asked(encode(refused) + report(3), 7.5) == [], "an older firmware: never again"
-        assert asked(report(4), 9.0) == []
-        assert link.counters.info_requests_sent == 5
+        assert asked(encode(refused) + report(3), 7.5) == [InfoRequest()], (
+            "a refusal after an INFO on this connection is no older firmware: asked again"
+        )
+        unread = ServoInfo(2, 0, 0, 0, 0)
+        no_model = encode(InfoReport((1, 1, 0), 0, NO_SERVO_ID, (servo, unread, servo)))
+        assert asked(no_model + report(3), 9.0) == [InfoRequest()], (
+            "no model for a servo that answers: asked again"
+        )
+        assert asked(info + report(3), 10.5) == []
+        assert link.counters.info_requests_sent == 7
+        link.close()
+        assert link.open(11.0)
+        assert decoder.feed(os.read(master, 100)) == [Ping()]
+        assert asked(report(3), 11.1) == [InfoRequest()], "a new connection: what is it?"
+        assert asked(encode(refused) + report(3), 12.5) == [], "an older firmware: never again"
+        assert asked(report(4), 14.0) == []
+        assert link.counters.info_requests_sent == 8

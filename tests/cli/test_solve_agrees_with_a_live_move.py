@@ -74,8 +74,7 @@ def live_move(
     """The controller's answer to a move (BODY_FRD, or LEVEL with the vehicle steady at ``roll``,
     ``pitch``, rad) with the arm at ``start``: the refusal (NONE when taken), its text, and the
     goals it sent."""
-    run = Run(ctl=Controller(controller_settings(config)))
-    run.send(status(q=start))
+    run = Run(ctl=Controller(controller_settings(config))).booted(status(q=start))
     for _ in range(50):  # the attitude filter settles on a steady vehicle
         run.attitude(roll, pitch)
     frame = TargetFrame.LEVEL if level else TargetFrame.BODY_FRD

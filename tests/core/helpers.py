@@ -7,6 +7,7 @@ from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     AttitudeSample,
     BoardCommandOut,
+    BoardIdentity,
     BoardStatus,
     InputEvent,
     MagnetCommandOut,
@@ -25,6 +26,8 @@ NO_SEQ = 0xFFFF
 TAKEN = -1
 """``status(seq=TAKEN)``: the board took every command that went out (as a healthy board does)."""
 PARK = default_arm().park_rad
+HEALTHY_INFO = BoardIdentity((1, 1, 0), 0x8A4210E0, (1, 2, 3), (12, 12, 12))
+"""The INFO of a board driving the default arm's servos (ids 1, 2, 3, AX-12As)."""
 
 
 def status(
@@ -106,8 +109,11 @@ class Run:
     def texts(self) -> list[str]:
         return [o.text for _, o in self.outputs if isinstance(o, StatusText)]
 
-    def booted(self) -> "Run":
-        self.send(status())
+    def booted(self, first: BoardStatus | None = None) -> "Run":
+        """The board's first STATUS (``first``, default the parked board), then its INFO
+        confirming the arm's servos."""
+        self.send(status() if first is None else first)
+        self.send(HEALTHY_INFO)
         return self
 
     def level_flight(self, seconds: float = 0.3) -> None:

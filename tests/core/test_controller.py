@@ -29,7 +29,15 @@ from payload_ctrl.core.events import (
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics import Box, WorkRegion, default_region
 from payload_ctrl.kinematics.arm import TICK_RAD
-from tests.core.helpers import GCS, PARK, Run, scenario_digest, scenario_outputs, status
+from tests.core.helpers import (
+    GCS,
+    HEALTHY_INFO,
+    PARK,
+    Run,
+    scenario_digest,
+    scenario_outputs,
+    status,
+)
 
 TARGET = (0.08, 0.02, 0.24)
 
@@ -53,6 +61,11 @@ def test_booting_until_the_first_board_status_and_moves_refused():
     assert run.last_state(1) is RequestState.REFUSED
     assert run.updates(1)[-1].refusal is Refusal.BOARD_FAULT
     run.send(status())
+    assert run.ctl.arm_state is ArmState.BOOTING, "until the INFO says what the board drives"
+    run.send(move(2))
+    assert run.updates(2)[-1].refusal is Refusal.BUSY
+    assert "waiting for the board's INFO" in run.updates(2)[-1].text
+    run.send(HEALTHY_INFO)
     assert run.ctl.arm_state is ArmState.PARKED
     assert run.commands() == []
 
@@ -222,8 +235,7 @@ def test_magnet_requests():
 
 
 def test_a_magnet_change_that_never_shows_times_out():
-    run = Run()
-    run.send(status(magnet=MagnetState.ON))
+    run = Run().booted(status(magnet=MagnetState.ON))
     run.send(MagnetRequest(1, GCS, MagnetAction.RELEASE))
     for _ in range(30):
         run.send(status(magnet=MagnetState.ON), 0.1)
@@ -422,6 +434,7 @@ def test_a_stop_while_a_servo_is_silent_sends_nothing_and_later_moves_still_work
     assert run.commands() == []
     assert run.last_state(1) is RequestState.DONE
     run.send(status(), 0.05)  # the servo answers again
+    run.send(HEALTHY_INFO)  # the board's INFO confirms it is the same servo
     run.send(move(2))
     run.tick()
     assert run.last_state(2) is RequestState.IN_PROGRESS
@@ -554,3 +567,14 @@ def test_a_new_calibration_re_reads_measured_and_goal_joints_as_the_board_holds_
     for _ in range(20):
         run.tick(0.05)
     assert len(run.commands()) == sent  # nothing moves
+
+
+def test_the_error_count_only_grows_across_a_servo_error_that_clears():
+    from payload_ctrl.app.snapshot import arm_status_snapshot
+
+    run = Run().booted()
+    counts = []
+    for errors in [(0, 0, 0), (0, 32, 0), (0, 32, 0), (0, 0, 0), (0, 32, 4), (0, 0, 0)]:
+        run.send(status(errors=errors), 0.05)
+        counts.append(arm_status_snapshot(run.ctl.status(run.now)).error_count)
+    assert counts == [0, 1, 1, 1, 3, 3], "since start: each servo's error counted when it began"

@@ -141,8 +141,7 @@ def test_after_the_board_is_lost_and_back_nothing_is_sent_without_a_request():
 def test_the_first_seq_follows_the_boards_last_seq():
     # a controller restarted beside a running board: the board took seq 37 from the last run,
     # so a new 37 would read as a re-send. The core starts after it.
-    run = Run()
-    run.send(status(PARK, seq=37))
+    run = Run().booted(status(PARK, seq=37))
     run.send(move())
     run.tick()
     assert run.commands()[-1].seq == 38

@@ -168,8 +168,7 @@ def test_a_hold_sends_its_goal_again_once_the_untaken_one_was_given_up():
 
 
 def test_seqs_wrap_from_0xfffe_to_0_and_a_re_send_at_the_wrap_keeps_its_seq():
-    run = Run()
-    run.send(status(seq=0xFFFD))  # a board that took 0xFFFD from an earlier run
+    run = Run().booted(status(seq=0xFFFD))  # a board that took 0xFFFD from an earlier run
     run.taken = False
     run.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
     for _ in range(20):

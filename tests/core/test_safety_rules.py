@@ -278,8 +278,7 @@ def test_park_is_refused_when_the_way_home_leaves_the_region():
     q = (0.776, 0.658, -1.629)  # a safe pose, from which the straight way home is not
     assert REGION.pose_violation(*_pose_points(q)) is None
     assert path_violation(ARM, REGION, q, ARM.park_rad) is not None
-    run = Run()
-    run.send(status(q))
+    run = Run().booted(status(q))
     run.send(ParkRequest(1, GCS))
     run.tick()
     update = run.updates(1)[-1]

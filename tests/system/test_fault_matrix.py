@@ -26,7 +26,15 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import InfoRequest, Request
+from payload_ctrl.board.protocol import (
+    NO_SEQ,
+    InfoRequest,
+    MsgId,
+    RefusalReason,
+    RefusalReport,
+    Request,
+    encode,
+)
 from payload_ctrl.kinematics import default_arm, default_region, forward
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
@@ -359,23 +367,7 @@ def test_a_servo_swapped_for_another_model_while_silent_faults_and_nothing_moves
     """Servo 2 is unplugged and an MX-28 (model 29) plugged in its place with the same id: the
     board reads its model when it answers, the controller asks the board again and refuses."""
     m: Matrix = matrix()
-    m.board.set_servo_fault(1, silent=True)
-    m.status("FAULT", lambda s: s.arm_state == ST["FAULT"])
-    m.board.set_servo_model(1, 29)
-    n = len(m.gcs.received)
-    m.board.set_servo_fault(1, silent=False)
-
-    def said() -> Any:
-        return next(
-            (
-                t
-                for t in m.gcs.received[n:]
-                if t.get_type() == "STATUSTEXT" and "servo 2 is model 29" in t.text
-            ),
-            None,
-        )
-
-    wait_for("the controller to say the servo is not an AX-12A", said, 5.0, m.pump)
+    swap_servo_2(m, 29)
     back_at = time.time()
     ack = m.capture((0.05, 0.0, 0.25), 0)
     assert ack.result != ACCEPTED and ack.result_param2 == dialect.PAYLOAD_REFUSAL_BOARD_FAULT
@@ -473,3 +465,73 @@ def test_controller_stopped_while_holding_resumes_the_hold_from_where_the_arm_is
     assert status.arm_state == ST["HOLDING"]
     assert m.board.magnet_holding()
     assert_always(m, magnet_changes=1)
+
+
+def test_a_forged_refusal_of_info_does_not_clear_a_wrong_servo_fault(matrix: Any):
+    """An AX-18A fitted for servo 2 is a fault; a REFUSAL of INFO_REQUEST appearing on the line
+    afterwards (forged, or a confused board) is no older firmware and clears nothing."""
+    m: Matrix = matrix()
+    swap_servo_2(m, 18)
+    forged = RefusalReport(NO_SEQ, RefusalReason.UNKNOWN_ID, MsgId.INFO_REQUEST)
+    n = len(m.gcs.received)
+    forged_at = time.time()
+    m.board.inject(encode(forged))
+    m.pump(1.5)
+    ack = m.capture((0.05, 0.0, 0.25), 0)
+    m.pump(1.0)
+    assert m.truth.moved(forged_at) < STILL_TICKS
+    assert ack.result != ACCEPTED and ack.result_param2 == dialect.PAYLOAD_REFUSAL_BOARD_FAULT
+    assert m.obs.fresh_status().arm_state == ST["FAULT"]
+    assert said(m, n, "refused INFO_REQUEST after"), "said (a STATUSTEXT's first 50 characters)"
+    assert_always(m)
+
+
+def test_with_every_info_lost_nothing_moves_even_with_a_wrong_servo_fitted(tmp_path: Path):
+    """The board never answers INFO_REQUEST (every frame lost) and servo 2 is an AX-18A: the arm
+    stays BOOTING, a MOVE is refused, the horns stand still; the link keeps asking."""
+    system = BoardHereSystem(tmp_path / "s", ("--servo-model", "2=18", "--lose-info-requests"))
+    try:
+        system.start()
+        gcs = system.gcs = system.station()
+        wait_for("the arm's heartbeat", lambda: gcs.target, 30.0, lambda: gcs.pump(0.05))
+        assert gcs.run("control", MAV_CMD_PAYLOAD_CONTROL, (1.0,)).result == ACCEPTED
+        obs = system.observer()
+        m = Matrix(system, gcs, obs)
+        m.status("board status heard", lambda s: s.board_age_ms < 1000, 10.0)
+        m.pump(2.5)
+        started = time.time()
+        assert m.obs.fresh_status().arm_state == ST["BOOTING"]
+        ack = m.capture((0.05, 0.0, 0.25), 0)
+        assert ack.result != ACCEPTED
+        assert ack.result_param2 == dialect.PAYLOAD_REFUSAL_BUSY
+        m.pump(1.0)
+        assert m.truth.moved(started) < STILL_TICKS
+        assert m.board.counters.info_requests_lost >= 3, "asked again each second"
+        frames = m.frames_written_since(started)
+        assert frames and all(f == InfoRequest() for f in frames), "nothing but INFO_REQUEST"
+        system.check_alive()
+    finally:
+        print(system.diagnostics())
+        system.close()
+
+
+def swap_servo_2(m: Matrix, model: int) -> None:
+    """Servo 2 unplugged, a servo of Model Number ``model`` plugged in its place with the same
+    id; returns once the controller has said it is not an AX-12A."""
+    m.board.set_servo_fault(1, silent=True)
+    m.status("FAULT", lambda s: s.arm_state == ST["FAULT"])
+    m.board.set_servo_model(1, model)
+    n = len(m.gcs.received)
+    m.board.set_servo_fault(1, silent=False)
+    text = f"servo 2 is model {model}"
+    wait_for(
+        "the controller to say the servo is not an AX-12A", lambda: said(m, n, text), 5.0, m.pump
+    )
+
+
+def said(m: Matrix, after: int, text: str) -> Any:
+    """The first STATUSTEXT containing ``text`` received after index ``after``."""
+    return next(
+        (t for t in m.gcs.received[after:] if t.get_type() == "STATUSTEXT" and text in t.text),
+        None,
+    )

@@ -118,6 +118,24 @@ def test_a_new_file_holds_only_the_change_and_is_readable_by_all(tmp_path: Path)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
 
 
+def test_a_new_file_follows_the_umask_and_a_given_mode_is_exact(tmp_path: Path):
+    """Before: a new file was 0o644 whatever the umask (a service with umask 077 wrote files
+    all could read), and no caller could ask for 0o600."""
+    old = os.umask(0o077)
+    try:
+        write_text_atomic(tmp_path / "new.toml", "x = 1\n")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "new.toml").stat().st_mode) == 0o600
+    secret = tmp_path / "secret"
+    secret.write_text("old")
+    os.chmod(secret, 0o666)
+    write_text_atomic(secret, "new", mode=0o600)
+    assert stat.S_IMODE(secret.stat().st_mode) == 0o600
+    assert secret.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new.toml", "secret"]
+
+
 def test_failed_replace_keeps_the_target_and_removes_the_temporary(tmp_path: Path):
     target = tmp_path / "occupied"
     target.mkdir()

@@ -48,6 +48,7 @@ MAV = (
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
 EMU = ("tests/emulator",)
+SIGNING = ("tests/mavlink/test_signing_files.py",)
 
 CTL = "payload_ctrl/core/controller.py"
 REG = "payload_ctrl/kinematics/region.py"
@@ -58,6 +59,7 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
+SIGN = "payload_ctrl/mavlink/signing.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -503,6 +505,21 @@ MUTATIONS: list[Mutation] = [
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (",
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
         MAV,
+    ),
+    # ---- who may change the signing key
+    Mutation(
+        "signing key: a group-writable key file is taken",
+        SIGN,
+        "OTHERS_WRITE = stat.S_IWGRP | stat.S_IWOTH\n",
+        "OTHERS_WRITE = stat.S_IWOTH\n",
+        SIGNING,
+    ),
+    Mutation(
+        "signing key: root takes a key file of another user",
+        SIGN,
+        "    if owner not in (user, 0):\n",
+        "    if owner not in (user, 0) and user != 0:\n",
+        SIGNING,
     ),
 ]
 

@@ -14,3 +14,7 @@ class InvalidInputError(PayloadCtrlError, ValueError):
 
 class ConfigError(PayloadCtrlError, ValueError):
     """A configuration file or value is refused; the message names the key and the reason."""
+
+
+class PortOpenError(ConfigError):
+    """A link's port or socket did not open; ``__cause__`` is the error the open raised."""

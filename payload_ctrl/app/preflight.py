@@ -33,7 +33,7 @@ from payload_ctrl.board.protocol import (
 from payload_ctrl.config import Config
 from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault, model_fits
 from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.mavlink.signing import load_key
+from payload_ctrl.mavlink.signing import KeyFileError, signing_from_key_file
 
 ATTITUDE_MIN_HZ = 20.0
 """ATTITUDE below this rate (Hz) is a warning: the controller asks for 50 Hz."""
@@ -585,7 +585,7 @@ def _judge_ground_station(seen: MavlinkObservation) -> Finding:
 
 
 def judge_files(config: Config) -> list[Finding]:
-    """The recording directory writable (probed), the signing key readable."""
+    """The recording directory writable (probed), the signing key usable."""
     from payload_ctrl.tools.args import check_output_stem
 
     findings = []
@@ -617,20 +617,33 @@ def judge_files(config: Config) -> list[Finding]:
             )
         )
     else:
-        try:
-            load_key(Path(key))
-            writable = os.access(Path(key).resolve().parent, os.W_OK)
-            findings.append(
-                Finding(
-                    "signing key",
-                    Verdict.PASS if writable else Verdict.WARN,
-                    f"{key} is a valid key"
-                    + ("" if writable else "; its directory is not writable (timestamp file)"),
-                    "" if writable else "let the service user write the key's directory",
-                )
-            )
-        except PayloadCtrlError as exc:
-            findings.append(
-                Finding("signing key", Verdict.FAIL, str(exc), "fix mavlink.signing_key_file")
-            )
+        findings.append(judge_signing_key(Path(key), config.mavlink.signing_required))
     return findings
+
+
+def judge_signing_key(key: Path, required: bool) -> Finding:
+    """The key, and the timestamp and streams files beside it, read as ``run`` reads them (it
+    refuses what fails here); a warning when others can read the key or its directory cannot
+    be written (the timestamp is not saved then)."""
+    warnings: list[tuple[str, str]] = []
+
+    def warn(reason: str, fix: str) -> None:
+        warnings.append((reason, fix))
+
+    try:
+        signing_from_key_file(key, required=required, unix_time_s=time.time(), warn=warn)
+    except KeyFileError as exc:
+        return Finding("signing key", Verdict.FAIL, exc.reason, exc.fix)
+    except PayloadCtrlError as exc:
+        return Finding("signing key", Verdict.FAIL, str(exc), "fix mavlink.signing_key_file")
+    if not os.access(key.resolve().parent, os.W_OK):
+        warnings.append(
+            (
+                f"{key}: its directory is not writable (timestamp file)",
+                "let the service user write the key's directory",
+            )
+        )
+    if warnings:
+        reasons, fixes = zip(*warnings, strict=True)
+        return Finding("signing key", Verdict.WARN, "; ".join(reasons), "; ".join(fixes))
+    return Finding("signing key", Verdict.PASS, f"{key} is a valid key, mode and owner safe")

@@ -24,7 +24,7 @@ from pymavlink import mavutil
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
-from payload_ctrl.errors import ConfigError, InvalidInputError
+from payload_ctrl.errors import ConfigError, InvalidInputError, PortOpenError
 from payload_ctrl.estimation.angles import quaternion_to_euler
 from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, pack_unsigned, read_datagram
 from payload_ctrl.mavlink.messages import (
@@ -792,7 +792,7 @@ class MavlinkTransport:
             else:
                 self._conn = mavutil.mavlink_connection(device, **kwargs)
         except (OSError, ValueError) as exc:
-            raise ConfigError(f"cannot open MAVLink url {url!r}: {exc}") from exc
+            raise PortOpenError(f"cannot open MAVLink url {url!r}: {exc}") from exc
 
     def fileno(self) -> int | None:
         """The descriptor to wait on (select/poll), or None when there is none yet."""

@@ -7,10 +7,20 @@ back: replay protection). Timestamps count 10 us units since 2015-01-01 00:00 UT
 
 What each incoming signed stream may still send is kept in ``<key file>.streams``
 (:class:`ReplayGuard`): no packet accepted before a restart is accepted after it.
+
+Who may change these files is checked as ssh checks a private key: a file that others can write
+(group- or world-writable), or that belongs to someone other than the user running (or root), is
+refused; a key that others can read is warned about. The files written beside the key are
+created with mode 0600.
 """
 
 from __future__ import annotations
 
+import errno
+import logging
+import os
+import pwd
+import stat
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import partial
@@ -18,6 +28,8 @@ from pathlib import Path
 
 from payload_ctrl.atomic_file import write_text_atomic
 from payload_ctrl.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 KEY_LENGTH = 32
 """Bytes in a MAVLink signing key."""
@@ -34,6 +46,27 @@ StreamKey = tuple[int, int, int]
 """A signed stream as the MAVLink spec keys it: (link id, sender's sysid, sender's compid)."""
 StreamSaver = Callable[[Mapping[StreamKey, int], int], None]
 """Writes the reservations (stream -> timestamp) and the floor of all other streams, durably."""
+Warn = Callable[[str, str], None]
+"""Told a warning about a signing file that is used all the same: what (naming the file), and
+the fix."""
+FILE_MODE = 0o600
+"""The permission bits of the files written beside the key, and what a key file should have."""
+OTHERS_WRITE = stat.S_IWGRP | stat.S_IWOTH
+"""Bits that let others change a signing file: the file is refused."""
+OTHERS_READ = stat.S_IRGRP | stat.S_IROTH
+"""Bits that let others read the key: a warning."""
+
+
+class KeyFileError(ConfigError):
+    """A signing file (the key, or the timestamp or streams file beside it) that is not used.
+
+    ``reason`` says what is wrong, naming the file; ``fix`` what to do.
+    """
+
+    def __init__(self, reason: str, fix: str) -> None:
+        super().__init__(f"{reason}; fix: {fix}")
+        self.reason = reason
+        self.fix = fix
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,18 +115,126 @@ def timestamp_path(key_path: Path) -> Path:
     return key_path.with_name(key_path.name + ".timestamp")
 
 
-def load_key(key_path: Path) -> bytes:
-    """Read a signing key file (64 hex characters, or 32 raw bytes).
+def _login(uid: int) -> str:
+    """The user name of ``uid``, or the number when it has none."""
+    try:
+        return pwd.getpwuid(uid).pw_name
+    except KeyError:
+        return str(uid)
+
+
+def _user(uid: int) -> str:
+    """``uid 1000 (alice)``, or ``uid 1000`` for a uid without a name."""
+    name = _login(uid)
+    return f"uid {uid}" if name == str(uid) else f"uid {uid} ({name})"
+
+
+def _classes(bits: int, group: int, world: int) -> str:
+    """Who ``bits`` open a file to: "group-", "world-" or "group- and world-"."""
+    return " and ".join(name for bit, name in ((group, "group-"), (world, "world-")) if bits & bit)
+
+
+def unsafe_file(path: Path, what: str, mode: int, owner: int, user: int) -> KeyFileError | None:
+    """Why the signing file ``path`` (of ``mode`` and ``owner``) must not be trusted by ``user``,
+    or None: others can write it (group- or world-writable), or it belongs to someone other than
+    ``user`` or root (ssh's rule for the files of a key)."""
+    bits = stat.S_IMODE(mode)
+    if bits & OTHERS_WRITE:
+        who = _classes(bits, stat.S_IWGRP, stat.S_IWOTH)
+        return KeyFileError(
+            f"{what} {path} has mode {bits:04o} ({who}writable): others can change it",
+            f"chmod 600 {path}",
+        )
+    if owner not in (user, 0):
+        return KeyFileError(
+            f"{what} {path} belongs to {_user(owner)}, not to {_user(user)} running payload-ctrl"
+            f"{'' if user == 0 else ' (nor to root)'}: its owner can change it",
+            f"chown {_login(user)} {path} && chmod 600 {path}, or run payload-ctrl as its owner",
+        )
+    return None
+
+
+def readable_by_others(path: Path, what: str, mode: int) -> str:
+    """What is wrong when others (group or world) can read the file ``path`` of ``mode``, or ""
+    (the fix is ``chmod 600 PATH``)."""
+    bits = stat.S_IMODE(mode)
+    if not bits & OTHERS_READ:
+        return ""
+    who = _classes(bits, stat.S_IRGRP, stat.S_IROTH)
+    return f"{what} {path} has mode {bits:04o} ({who}readable): others can read it"
+
+
+def _unreadable(path: Path, what: str, exc: OSError) -> KeyFileError:
+    """The error of a signing file that cannot be read, with what to do about ``exc``."""
+    if exc.errno == errno.ENOENT:
+        fix = (
+            f"create it ({2 * KEY_LENGTH} hex characters or {KEY_LENGTH} bytes, mode 600:"
+            " docs/operations.md, Signing) or correct mavlink.signing_key_file"
+        )
+    elif exc.errno in (errno.EACCES, errno.EPERM):
+        fix = "run payload-ctrl as the file's owner (the service user), or correct its owner"
+    else:
+        fix = "correct mavlink.signing_key_file"
+    return KeyFileError(f"{what} {path}: {exc.strerror or exc}", fix)
+
+
+def _read_checked(path: Path, what: str, warn: Warn | None = None) -> bytes:
+    """The bytes of ``path`` once its mode and owner are safe (``unsafe_file``); the file is
+    opened once, so the file checked is the file read. ``warn`` (given for the key) is told when
+    others can read it.
 
     Raises
     ------
-    ConfigError
-        If the file is missing or holds anything else.
+    FileNotFoundError
+        It is not there (for the caller to decide whether that is an error).
+    KeyFileError
+        It cannot be read, is not a regular file, or its mode or owner are unsafe.
     """
     try:
-        raw = key_path.read_bytes()
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise
     except OSError as exc:
-        raise ConfigError(f"signing key file {key_path}: {exc.strerror}") from exc
+        raise _unreadable(path, what, exc) from exc
+    try:
+        status = os.fstat(fd)
+        if not stat.S_ISREG(status.st_mode):
+            raise KeyFileError(f"{what} {path} is not a regular file", "correct its path")
+        refusal = unsafe_file(path, what, status.st_mode, status.st_uid, os.geteuid())
+        if refusal is not None:
+            raise refusal
+    except BaseException:
+        os.close(fd)
+        raise
+    with os.fdopen(fd, "rb") as file:
+        if warn is not None and (warning := readable_by_others(path, what, status.st_mode)):
+            warn(warning, f"chmod 600 {path}")
+        try:
+            return file.read()
+        except OSError as exc:
+            raise _unreadable(path, what, exc) from exc
+
+
+def _log_warning(reason: str, fix: str) -> None:
+    log.warning("%s; fix: %s", reason, fix)
+
+
+def load_key(key_path: Path, warn: Warn | None = None) -> bytes:
+    """Read a signing key file (64 hex characters, or 32 raw bytes).
+
+    ``warn`` is told when others can read the key (it is used all the same).
+
+    Raises
+    ------
+    KeyFileError
+        If the file is missing or unreadable, or others can change it (``unsafe_file``).
+    ConfigError
+        If it holds anything else than a key.
+    """
+    try:
+        raw = _read_checked(key_path, "signing key file", warn)
+    except FileNotFoundError as exc:
+        raise _unreadable(key_path, "signing key file", exc) from exc
     text = raw.strip()
     if len(text) == 2 * KEY_LENGTH:
         try:
@@ -119,14 +260,15 @@ def load_timestamp(key_path: Path) -> int:
     Raises
     ------
     ConfigError
-        If the timestamp file exists but does not hold a non-negative integer.
+        If the timestamp file exists but does not hold a non-negative integer, cannot be read,
+        or others can change it (``KeyFileError``).
     """
     path = timestamp_path(key_path)
     try:
-        text = path.read_text(encoding="ascii").strip()
+        text = _read_checked(path, "signing timestamp file").decode("ascii").strip()
     except FileNotFoundError:
         return 0
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise ConfigError(f"signing timestamp file {path}: {exc}") from exc
     if not text.isdigit():
         raise ConfigError(f"signing timestamp file {path}: not a non-negative integer: {text!r}")
@@ -134,14 +276,15 @@ def load_timestamp(key_path: Path) -> int:
 
 
 def store_timestamp(key_path: Path, timestamp: int) -> None:
-    """Persist ``timestamp`` next to the key (atomically: synced temporary file, renamed).
+    """Persist ``timestamp`` next to the key (atomically: synced temporary file, renamed; mode
+    0600).
 
     Raises
     ------
     OSError
         It could not be written (the old file is left as it was).
     """
-    write_text_atomic(timestamp_path(key_path), f"{int(timestamp)}\n")
+    write_text_atomic(timestamp_path(key_path), f"{int(timestamp)}\n", mode=FILE_MODE)
 
 
 def streams_path(key_path: Path) -> Path:
@@ -163,14 +306,15 @@ def load_stream_floors(key_path: Path) -> tuple[dict[StreamKey, int], int]:
     Raises
     ------
     ConfigError
-        If the file exists but cannot be read, holds no line, or a line is not of that form.
+        If the file exists but cannot be read, holds no line, or a line is not of that form, or
+        others can change it (``KeyFileError``).
     """
     path = streams_path(key_path)
     try:
-        text = path.read_text(encoding="ascii")
+        text = _read_checked(path, "signing streams file").decode("ascii")
     except FileNotFoundError:
         return {}, -1
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise ConfigError(f"signing streams file {path}: {exc}") from exc
     floors: dict[StreamKey, int] = {}
     others = -1
@@ -197,7 +341,7 @@ def load_stream_floors(key_path: Path) -> tuple[dict[StreamKey, int], int]:
 
 
 def store_stream_floors(key_path: Path, floors: Mapping[StreamKey, int], others: int) -> None:
-    """Persist the streams' reservations next to the key (atomically, synced).
+    """Persist the streams' reservations next to the key (atomically, synced; mode 0600).
 
     Raises
     ------
@@ -207,7 +351,7 @@ def store_stream_floors(key_path: Path, floors: Mapping[StreamKey, int], others:
     lines = [f"{a} {b} {c} {ts}" for (a, b, c), ts in sorted(floors.items())]
     if others >= 0:
         lines.append(f"{_OTHERS} {others}")
-    write_text_atomic(streams_path(key_path), "\n".join(lines) + "\n")
+    write_text_atomic(streams_path(key_path), "\n".join(lines) + "\n", mode=FILE_MODE)
 
 
 class ReplayGuard:
@@ -289,7 +433,9 @@ def _fold_lowest(table: dict[StreamKey, int], others: int, size: int) -> int:
     return max(others, table.pop(lowest))
 
 
-def signing_from_key_file(key_path: Path, *, required: bool, unix_time_s: float) -> SigningConfig:
+def signing_from_key_file(
+    key_path: Path, *, required: bool, unix_time_s: float, warn: Warn | None = None
+) -> SigningConfig:
     """Signing configuration from a key file: start after both the stored timestamp and the clock.
 
     Parameters
@@ -300,12 +446,21 @@ def signing_from_key_file(key_path: Path, *, required: bool, unix_time_s: float)
         Refuse unsigned packets.
     unix_time_s
         The wall clock now (s since 1970), so a fresh install does not start at 2015.
+    warn
+        Told when others can read the key; None: a log warning.
+
+    Raises
+    ------
+    ConfigError
+        The key, or the timestamp or streams file beside it, cannot be used (``KeyFileError``:
+        missing, unreadable, or others can change it; or what they hold is not of their form).
     """
+    key = load_key(key_path, _log_warning if warn is None else warn)
     floors, others = load_stream_floors(key_path)
     highest = max(others, *floors.values(), -1)
     start = max(load_timestamp(key_path) + 1, clock_timestamp(unix_time_s), highest + 1)
     return SigningConfig(
-        key=load_key(key_path),
+        key=key,
         required=required,
         initial_timestamp=start,
         stream_floors=floors,

@@ -14,7 +14,7 @@ from payload_ctrl.app.logs import setup_logging
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.config import Config
-from payload_ctrl.errors import ConfigError, InvalidInputError
+from payload_ctrl.errors import ConfigError, InvalidInputError, PortOpenError
 from payload_ctrl.mavlink.url import check_mavlink_url
 from payload_ctrl.tools.args import (
     board_url,
@@ -52,9 +52,9 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
     )
     try:
         process = PayloadProcess(config, config_path, endpoints)
-    except ConfigError as exc:
+    except PortOpenError as exc:  # the MAVLink port did not open
         cause = exc.__cause__
-        if isinstance(cause, OSError):  # the MAVLink port did not open
+        if isinstance(cause, OSError):
             raise ConfigError(
                 f"{exc}; {open_failure_hint(cause, 'mavlink.url (--mavlink)')}"
             ) from exc

@@ -310,3 +310,60 @@ def test_a_board_that_sends_no_info_is_said_to_have_been_listened_to_for_the_who
     seen = BoardObservation("/dev/ttyX", None, None, 0.02, listened_s=1.0)
     finding = _judge_firmware(seen, default_config())
     assert "no INFO within 1.0 s" in str(finding)
+
+
+def key_config(folder: Path, key: Path) -> Path:
+    path = folder / "payload-ctrl.toml"
+    path.write_text(f'[mavlink]\nsigning_key_file = "{key}"\n[log]\ntlog_path = ""\n')
+    return path
+
+
+def signing_finding(config: Path) -> dict[str, str]:
+    _, doc = check("--config", str(config), "--board", "loop://", "--no-mavlink",
+                   "--board-timeout-s", "0.1")  # fmt: skip
+    found: dict[str, str] = next(f for f in doc["findings"] if f["check"] == "signing key")
+    return found
+
+
+@pytest.mark.parametrize(
+    ("key_mode", "timestamp_mode", "verdict", "detail", "todo"),
+    [
+        (0o600, None, "pass", "{key} is a valid key, mode and owner safe", ""),
+        (0o640, None, "warn", "{key} has mode 0640 (group-readable): others can read it",
+         "chmod 600 {key}"),
+        (0o666, None, "fail", "{key} has mode 0666 (group- and world-writable): others can"
+         " change it", "chmod 600 {key}"),
+        (0o600, 0o666, "fail", "{key}.timestamp has mode 0666 (group- and world-writable): others"
+         " can change it", "chmod 600 {key}.timestamp"),
+    ],
+    ids=["safe", "readable", "writable", "writable timestamp"],
+)  # fmt: skip
+def test_the_signing_key_is_judged_as_run_judges_it(
+    tmp_path: Path,
+    key_mode: int,
+    timestamp_mode: int | None,
+    verdict: str,
+    detail: str,
+    todo: str,
+) -> None:
+    """Before: any key file that read passed, whoever could write it or the files beside it."""
+    key = tmp_path / "mavlink.key"
+    key.write_text("ab" * 32 + "\n")
+    key.chmod(key_mode)
+    if timestamp_mode is not None:
+        timestamp = tmp_path / "mavlink.key.timestamp"
+        timestamp.write_text("5\n")
+        timestamp.chmod(timestamp_mode)
+    found = signing_finding(key_config(tmp_path, key))
+    assert found["verdict"] == verdict
+    assert found["detail"].endswith(detail.format(key=key))
+    assert found["todo"] == todo.format(key=key)
+
+
+def test_a_missing_key_says_so_and_what_to_do_not_the_usb_cable(tmp_path: Path) -> None:
+    key = tmp_path / "absent.key"
+    found = signing_finding(key_config(tmp_path, key))
+    assert found["verdict"] == "fail"
+    assert found["detail"] == f"signing key file {key}: No such file or directory"
+    assert found["todo"].startswith("create it (64 hex characters or 32 bytes, mode 600")
+    assert "USB" not in found["todo"]

@@ -1,6 +1,8 @@
 """Signing key file, persisted timestamp, and the incoming streams' reservations."""
 
-from collections.abc import Mapping
+import os
+import stat
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,7 @@ from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.signing import (
     MAX_STREAMS,
     RESERVE_TICKS,
+    KeyFileError,
     ReplayGuard,
     SigningConfig,
     StreamKey,
@@ -23,6 +26,7 @@ from payload_ctrl.mavlink.signing import (
     store_timestamp,
     streams_path,
     timestamp_path,
+    unsafe_file,
 )
 
 KEY = bytes(range(32))
@@ -81,6 +85,121 @@ def test_config_is_checked() -> None:
         SigningConfig(bytes(16))
     with pytest.raises(ConfigError):
         SigningConfig(KEY, link_id=256)
+
+
+# ---------------------------------------------------------------- who may change the files
+
+
+def key_file(folder: Path, mode: int) -> Path:
+    path = folder / "k.key"
+    path.write_bytes(KEY)
+    os.chmod(path, mode)
+    return path
+
+
+@pytest.mark.parametrize("mode", [0o666, 0o620, 0o602, 0o660], ids=lambda m: f"{m:04o}")
+def test_a_key_that_others_can_write_is_refused_naming_its_mode_and_the_fix(
+    tmp_path: Path, mode: int
+) -> None:
+    path = key_file(tmp_path, mode)
+    with pytest.raises(KeyFileError) as refused:
+        load_key(path)
+    assert str(refused.value).startswith(f"signing key file {path} has mode {mode:04o} (")
+    assert "writable): others can change it" in refused.value.reason
+    assert refused.value.fix == f"chmod 600 {path}"
+    with pytest.raises(KeyFileError):  # the run's way in refuses it too
+        signing_from_key_file(path, required=True, unix_time_s=1_700_000_000.0)
+
+
+@pytest.mark.parametrize("beside", [timestamp_path, streams_path])
+def test_files_beside_the_key_that_others_can_write_are_refused(tmp_path: Path, beside) -> None:
+    path = key_file(tmp_path, 0o600)
+    store_timestamp(path, 5)
+    store_stream_floors(path, {STREAM: 7}, -1)
+    os.chmod(beside(path), 0o646)
+    with pytest.raises(KeyFileError, match=f"{beside(path)} has mode 0646 \\(world-writable\\)"):
+        signing_from_key_file(path, required=True, unix_time_s=1_700_000_000.0)
+
+
+def test_a_key_others_can_read_is_used_with_a_warning_and_the_fix(tmp_path: Path) -> None:
+    path = key_file(tmp_path, 0o640)
+    warnings: list[tuple[str, str]] = []
+    assert load_key(path, lambda reason, fix: warnings.append((reason, fix))) == KEY
+    assert warnings == [
+        (
+            f"signing key file {path} has mode 0640 (group-readable): others can read it",
+            f"chmod 600 {path}",
+        )
+    ]
+    warnings.clear()
+    os.chmod(path, 0o600)
+    assert load_key(path, lambda reason, fix: warnings.append((reason, fix))) == KEY
+    assert warnings == []
+
+
+def test_only_the_user_running_or_root_may_own_the_files() -> None:
+    path = Path("/k.key")
+    assert unsafe_file(path, "signing key file", 0o100600, 1000, 1000) is None
+    assert unsafe_file(path, "signing key file", 0o100600, 0, 1000) is None  # as ssh: root's
+    refusal = unsafe_file(path, "signing key file", 0o100600, 4242, 1000)
+    assert refusal is not None
+    assert refusal.reason.startswith("signing key file /k.key belongs to uid 4242, not to uid 1000")
+    assert refusal.fix.startswith("chown ") and "chmod 600 /k.key" in refusal.fix
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a file away needs root")
+def test_a_key_of_another_user_is_refused(tmp_path: Path) -> None:
+    path = key_file(tmp_path, 0o600)
+    os.chown(path, 4242, -1)
+    with pytest.raises(KeyFileError, match="belongs to uid 4242"):
+        load_key(path)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.integers(0, 0o777))
+def test_any_mode_others_can_write_is_refused_and_only_those(tmp_path_factory, mode: int) -> None:
+    folder = tmp_path_factory.mktemp("key")
+    path = key_file(folder, mode | stat.S_IRUSR)  # the owner can read it (root reads anyway)
+    warnings: list[str] = []
+    if mode & 0o022:
+        with pytest.raises(KeyFileError, match=f"mode {mode | 0o400:04o}"):
+            load_key(path, lambda reason, _fix: warnings.append(reason))
+    else:
+        assert load_key(path, lambda reason, _fix: warnings.append(reason)) == KEY
+        assert len(warnings) == (1 if mode & 0o044 else 0)
+
+
+@pytest.fixture
+def open_umask() -> Iterator[None]:
+    """A umask that takes nothing away: files are created as their code asks."""
+    old = os.umask(0)
+    try:
+        yield
+    finally:
+        os.umask(old)
+
+
+@pytest.mark.usefixtures("open_umask")
+def test_every_file_written_beside_the_key_is_0600(tmp_path: Path) -> None:
+    path = key_file(tmp_path, 0o600)
+    store_timestamp(path, 5)
+    store_stream_floors(path, {STREAM: 7}, -1)
+    assert stat.S_IMODE(timestamp_path(path).stat().st_mode) == 0o600
+    assert stat.S_IMODE(streams_path(path).stat().st_mode) == 0o600
+    os.chmod(timestamp_path(path), 0o644)  # as an earlier version left it
+    store_timestamp(path, 6)
+    assert stat.S_IMODE(timestamp_path(path).stat().st_mode) == 0o600
+    assert load_timestamp(path) == 6
+
+
+def test_a_missing_key_says_so_and_what_to_do(tmp_path: Path) -> None:
+    path = tmp_path / "absent.key"
+    with pytest.raises(KeyFileError) as refused:
+        load_key(path)
+    assert refused.value.reason == f"signing key file {path}: No such file or directory"
+    assert refused.value.fix.startswith("create it (64 hex characters or 32 bytes, mode 600")
+    with pytest.raises(KeyFileError, match="is not a regular file"):
+        load_key(tmp_path)
 
 
 # ---------------------------------------------------------------- streams across a restart

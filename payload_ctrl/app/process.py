@@ -151,7 +151,8 @@ class PayloadProcess:
     endpoints:
         MAVLink URL, board URL and recording stem (override the configuration's).
     clock, wall:
-        Monotonic time for the core and wall time for the recording (s).
+        Monotonic time for the core and the recording's flushes, and wall time for the
+        recording's stamps and the signing start (s).
     """
 
     def __init__(
@@ -195,7 +196,7 @@ class PayloadProcess:
             backoff_max_s=b.reconnect_max_s,
         )
         self.recorder = (
-            _open_recorder(endpoints.log_stem, config.log.flush_interval_s)
+            _open_recorder(endpoints.log_stem, config.log.flush_interval_s, clock)
             if endpoints.log_stem is not None
             else None
         )
@@ -596,10 +597,12 @@ class PayloadProcess:
             self._saved_again("signing timestamp")
 
     def _check_recording(self, now: float, _item: None) -> None:
-        """Say when the recording starts failing (disk full, read-only) and when it recovers."""
+        """Flush the recording when due (a quiet link writes nothing that would); say when it
+        starts failing (disk full, read-only) and when it recovers."""
         recorder = self.recorder
         if recorder is None:
             return
+        recorder.flush_if_due()
         if recorder.lost_writes != self._recording_losses:
             self._recording_losses = recorder.lost_writes
             self._last_recording_loss_s = now
@@ -653,10 +656,11 @@ class PayloadProcess:
             log.info("arm %s, magnet %s", states[0].name, states[1].name)
 
 
-def _open_recorder(stem: Path, flush_interval_s: float) -> Recorder:
-    """The recording at ``stem``; a directory that cannot be written is a clear start error."""
+def _open_recorder(stem: Path, flush_interval_s: float, clock: Callable[[], float]) -> Recorder:
+    """The recording at ``stem``, its flushes paced by ``clock`` (monotonic); a directory that
+    cannot be written is a clear start error."""
     try:
-        return Recorder(stem, flush_interval_s)
+        return Recorder(stem, flush_interval_s, clock)
     except OSError as err:
         raise ConfigError(
             f"recording {stem}.tlog: cannot write ({err.strerror or err}); give --log another"

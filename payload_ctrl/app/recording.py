@@ -12,8 +12,10 @@ sent it.
     uint16 BE  length N
     N bytes    the raw bytes as written to or read from the UART
 
-Both files are flushed to the operating system at least every ``flush_interval_s`` (default 1 s),
-so killing the process loses at most about a second; ``close`` flushes everything.
+Both files are flushed to the operating system at least every ``flush_interval_s`` (default 1 s)
+of the monotonic clock, so killing the process loses at most about that; ``close`` flushes
+everything. The wall clock only stamps the records: a wall clock stepped back (NTP, a GPS fix, an
+operator's ``date``) or forward changes no flush.
 
 A disk that fills up or turns read-only while the process runs never stops it: a write or flush
 that fails is counted (``lost_writes``) and its reason kept (``error``) for the process to report;
@@ -22,7 +24,9 @@ recording goes on trying, so it resumes when there is room again.
 
 from __future__ import annotations
 
+import math
 import struct
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO, NamedTuple
@@ -53,17 +57,26 @@ class Recorder:
     stem:
         Path without suffix, e.g. ``logs/flight-001``; parent folders are created.
     flush_interval_s:
-        Longest time (s) data may wait in this process's buffers.
+        Longest time (s, of ``clock``) data may wait in this process's buffers; a record
+        written after it has passed flushes, and so does ``flush_if_due`` (the loop calls it).
+    clock:
+        Monotonic time (s) that paces the flushes; never the wall clock of the records.
     """
 
-    def __init__(self, stem: Path, flush_interval_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        stem: Path,
+        flush_interval_s: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         stem.parent.mkdir(parents=True, exist_ok=True)
         self.tlog_path = stem.with_suffix(".tlog")
         self.board_path = stem.with_suffix(".board")
         self._tlog: BinaryIO = open(self.tlog_path, "ab")  # noqa: SIM115 - closed in close()
         self._board: BinaryIO = open(self.board_path, "ab")  # noqa: SIM115
         self._interval_s = flush_interval_s
-        self._last_flush_s = 0.0
+        self._clock = clock
+        self._last_flush_s = -math.inf
         self.mavlink_records = 0
         self.board_records = 0
         self.lost_writes = 0
@@ -75,14 +88,14 @@ class Recorder:
         """Record one MAVLink packet (either direction) at Unix time ``unix_s``."""
         if self._write(self._tlog, _TLOG_HEADER.pack(int(unix_s * 1e6)) + packet):
             self.mavlink_records += 1
-        self._maybe_flush(unix_s)
+        self.flush_if_due()
 
     def board(self, unix_s: float, direction: int, data: bytes) -> None:
         """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board."""
         header = _BOARD_HEADER.pack(int(unix_s * 1e6), direction, len(data))
         if self._write(self._board, header + data):
             self.board_records += 1
-        self._maybe_flush(unix_s)
+        self.flush_if_due()
 
     def _write(self, file: BinaryIO, data: bytes) -> bool:
         try:
@@ -96,13 +109,14 @@ class Recorder:
         self.lost_writes += 1
         self.error = err.strerror or str(err)
 
-    def _maybe_flush(self, unix_s: float) -> None:
-        if unix_s - self._last_flush_s >= self._interval_s:
-            self.flush(unix_s)
+    def flush_if_due(self) -> None:
+        """Flush when ``flush_interval_s`` of the clock has passed since the last flush."""
+        if self._clock() - self._last_flush_s >= self._interval_s:
+            self.flush()
 
-    def flush(self, unix_s: float) -> None:
+    def flush(self) -> None:
         """Hand everything buffered to the operating system (a failure is counted)."""
-        self._last_flush_s = unix_s
+        self._last_flush_s = self._clock()
         for file in (self._tlog, self._board):
             try:
                 file.flush()

@@ -1,5 +1,13 @@
-"""Recording: .tlog readable by pymavlink's own log reader, .board records round-trip."""
+"""Recording: .tlog readable by pymavlink's own log reader, .board records round-trip; flushes
+follow the monotonic clock, whatever the wall clock does."""
 
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+import tty
 from pathlib import Path
 
 from hypothesis import given, settings
@@ -15,6 +23,8 @@ from payload_ctrl.app.recording import (
     read_tlog,
     split_mavlink,
 )
+from payload_ctrl.tools.demo import stop_process
+from tests.app.parked import park_status, parked_process
 
 
 def packets() -> list[bytes]:
@@ -52,15 +62,85 @@ def test_board_log_round_trips_and_skips_a_torn_last_record(tmp_path: Path):
     ]
 
 
+class SteppedClock:
+    """A clock set by hand (s)."""
+
+    def __init__(self, now: float) -> None:
+        self.now = now
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def on_disk(path: Path) -> int:
+    """Bytes of ``path`` the operating system has (what a SIGKILL would leave)."""
+    return path.stat().st_size
+
+
 def test_data_reaches_the_file_within_the_flush_interval(tmp_path: Path):
-    rec = Recorder(tmp_path / "run", flush_interval_s=1.0)
-    rec.mavlink(100.0, packets()[0])  # first write flushes (nothing flushed yet)
-    rec.mavlink(100.2, packets()[1])
-    size_early = (tmp_path / "run.tlog").stat().st_size
-    rec.mavlink(101.3, packets()[2])
-    size_late = (tmp_path / "run.tlog").stat().st_size
-    assert size_late > size_early
-    assert size_late == sum(8 + len(p) for p in packets()[:3])
+    clock = SteppedClock(50.0)
+    rec = Recorder(tmp_path / "run", flush_interval_s=1.0, clock=clock)
+    rec.mavlink(1_700_000_000.0, packets()[0])  # first write flushes (nothing flushed yet)
+    clock.now += 0.2
+    rec.mavlink(1_700_000_000.2, packets()[1])
+    assert on_disk(tmp_path / "run.tlog") == 8 + len(packets()[0])
+    clock.now += 1.1
+    rec.mavlink(1_700_000_001.3, packets()[2])
+    assert on_disk(tmp_path / "run.tlog") == sum(8 + len(p) for p in packets()[:3])
+    rec.close()
+
+
+def test_a_wall_clock_stepped_back_an_hour_still_flushes_within_the_interval(tmp_path: Path):
+    """The records keep the wall clock's stamps; the flushes follow the monotonic clock."""
+    clock = SteppedClock(50.0)
+    rec = Recorder(tmp_path / "run", flush_interval_s=0.5, clock=clock)
+    wall = 1_700_000_000.0
+    rec.board(wall, FROM_BOARD, b"before")
+    wall -= 3600.0  # NTP, a GPS fix, an operator's `date`: the wall clock goes back an hour
+    for k in range(3):
+        clock.now += 0.3
+        rec.board(wall + 0.3 * k, FROM_BOARD, b"after%d" % k)
+    assert on_disk(tmp_path / "run.board") == 3 * (11 + 6)  # flushed 0.6 s after the first
+    clock.now += 0.6
+    rec.flush_if_due()  # the loop's own call: no record needed
+    assert [r.data for r in read_board_log(tmp_path / "run.board")] == [
+        b"before",
+        b"after0",
+        b"after1",
+        b"after2",
+    ]
+    assert [r.time_us for r in read_board_log(tmp_path / "run.board")][1] == int(wall * 1e6)
+    rec.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.0, 2.0),  # monotonic seconds before the record
+            st.floats(-7200.0, 7200.0),  # the wall clock's step, back or forward
+        ),
+        min_size=1,
+        max_size=30,
+    ),
+    st.sampled_from([0.01, 0.1, 0.5, 1.0]),
+)
+def test_nothing_waits_longer_than_the_interval_whatever_the_wall_clock_does(
+    tmp_path_factory, steps: list[tuple[float, float]], interval_s: float
+):
+    path = tmp_path_factory.mktemp("rec") / "run"
+    clock = SteppedClock(1000.0)
+    rec = Recorder(path, flush_interval_s=interval_s, clock=clock)
+    wall = 1_700_000_000.0
+    written: list[tuple[float, int]] = []  # (monotonic time, file size after the record)
+    for wait_s, step_s in steps:
+        clock.now += wait_s
+        wall += step_s
+        rec.board(wall, TO_BOARD, b"frame")
+        written.append((clock.now, (len(written) + 1) * (11 + 5)))
+        rec.flush_if_due()
+        due = [size for t, size in written if t <= clock.now - interval_s]
+        assert on_disk(path.with_suffix(".board")) >= max(due, default=0)
     rec.close()
 
 
@@ -91,3 +171,70 @@ def test_whatever_arrives_is_recorded_and_read_back_in_whole(tmp_path_factory, c
             rec.mavlink(1_700_000_000.0, p)
     rec.close()
     assert [p for _, p in read_tlog(path.with_suffix(".tlog"))] == framed
+
+
+def test_the_process_flushes_the_board_recording_after_the_wall_clock_stepped_back(
+    tmp_path: Path,
+):
+    """Before: the flushes followed the wall clock, so after a step back of an hour the .board
+    file got only what filled the buffer (8 KB): a SIGKILL lost 1.6 s of the board's frames."""
+    offset_s = 0.0
+    with parked_process(tmp_path, wall=lambda: time.time() + offset_s) as parked:
+        interval_s = parked.process.config.log.flush_interval_s
+        offset_s = -3600.0
+        marker = b"frames after the step"
+        os.write(parked.master, park_status() + marker)
+        sent = time.monotonic()
+        # the board keeps reporting; nothing of it is needed for the marker to reach the disk
+        parked.step_until(lambda: time.monotonic() - sent > interval_s + 0.3, timeout_s=5.0)
+        assert marker in (tmp_path / "rec.board").read_bytes()  # not closed: as a kill leaves it
+
+
+def test_a_sigkill_after_the_wall_clock_stepped_back_loses_at_most_the_interval(
+    tmp_path: Path,
+):
+    """The real process (its wall clock stepped back an hour), SIGKILLed: what the board sent
+    more than ``flush_interval_s`` before the kill is in the .board file."""
+    interval_s = 0.2
+    config = tmp_path / "payload-ctrl.toml"
+    config.write_text(f"[log]\nflush_interval_s = {interval_s}\n")
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    argv = [str(config), os.ttyname(slave), str(tmp_path / "rec"), "1.0"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.app.wall_stepped_run", *argv],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    child_out = proc.stdout
+    assert child_out is not None
+    lines: list[str] = []
+
+    def report_until(done: str, timeout_s: float) -> None:
+        """Send the board's STATUS every 20 ms until the child printed ``done``."""
+        end = time.monotonic() + timeout_s
+        while done not in lines and time.monotonic() < end:
+            os.write(master, park_status())
+            if select.select([child_out], [], [], 0.02)[0]:
+                lines.append(child_out.readline().strip())
+        assert done in lines, lines
+
+    try:
+        report_until("UP", 60.0)
+        report_until("STEPPED", 10.0)
+        marker = b"the last frames"
+        os.write(master, park_status() + marker)
+        end = time.monotonic() + interval_s + 0.4
+        while time.monotonic() < end:
+            os.write(master, park_status())
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        stop_process(proc)
+        os.close(master)
+        os.close(slave)
+    board = tmp_path / "rec.board"
+    assert marker in board.read_bytes()
+    stamps = [r.time_us for r in read_board_log(board)]
+    assert min(stamps) < (time.time() - 1800.0) * 1e6 < max(stamps)  # the step is recorded

@@ -1,0 +1,43 @@
+"""The controller process (``PayloadProcess.run``, as ``payload-ctrl run``) whose wall clock steps
+back an hour a while after it starts, as NTP or a GPS fix may do on a companion computer (tests).
+
+    python -m tests.app.wall_stepped_run CONFIG BOARD STEM STEP_AFTER_S
+
+Prints ``UP`` once the process is built, ``STEPPED`` when the wall clock has gone back (at the
+first reading after ``STEP_AFTER_S`` of the monotonic clock); runs until killed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.config import load_config
+from payload_ctrl.tools.demo import free_udp_port
+
+STEP_S = -3600.0
+"""How far the wall clock steps (s)."""
+
+
+def main(argv: list[str]) -> None:
+    config, board, stem, step_after_s = argv
+    start = time.monotonic()
+    stepped = False
+
+    def wall() -> float:
+        nonlocal stepped
+        if not stepped and time.monotonic() - start >= float(step_after_s):
+            stepped = True
+            print("STEPPED", flush=True)
+        return time.time() + (STEP_S if stepped else 0.0)
+
+    endpoints = Endpoints(f"udpin:127.0.0.1:{free_udp_port()}", board, Path(stem))
+    process = PayloadProcess(load_config(Path(config)), None, endpoints, wall=wall)
+    print("UP", flush=True)
+    process.run(lambda: False)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -48,6 +48,7 @@ MAV = (
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
 EMU = ("tests/emulator",)
+SIGNING = ("tests/mavlink/test_signing_files.py",)
 
 CTL = "payload_ctrl/core/controller.py"
 REG = "payload_ctrl/kinematics/region.py"
@@ -60,6 +61,7 @@ COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
 IDENT = "payload_ctrl/core/identity.py"
 BLINK = "payload_ctrl/board/link.py"
+SIGN = "payload_ctrl/mavlink/signing.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -549,6 +551,21 @@ MUTATIONS: list[Mutation] = [
         "                    self._info_known = self._info_owed = self._info_seen\n",
         "                    self._info_known = self._info_owed = False\n",
         LINK,
+    ),
+    # ---- who may change the signing key
+    Mutation(
+        "signing key: a group-writable key file is taken",
+        SIGN,
+        "OTHERS_WRITE = stat.S_IWGRP | stat.S_IWOTH\n",
+        "OTHERS_WRITE = stat.S_IWOTH\n",
+        SIGNING,
+    ),
+    Mutation(
+        "signing key: root takes a key file of another user",
+        SIGN,
+        "    if owner not in (user, 0):\n",
+        "    if owner not in (user, 0) and user != 0:\n",
+        SIGNING,
     ),
 ]
 

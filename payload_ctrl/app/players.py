@@ -35,6 +35,7 @@ from payload_ctrl.mavlink.ids import (
     MSG_ID_HEARTBEAT,
     MSG_ID_PAYLOAD_ARM_STATUS,
 )
+from payload_ctrl.mavlink.lean import sender_sysid
 
 TimedPacket = tuple[float, bytes]
 
@@ -47,34 +48,83 @@ def header(packet: bytes) -> tuple[int, int, int]:
 
 
 class TlogScan(NamedTuple):
-    """What a first pass over a .tlog tells: the arm's (sysid, compid) pairs and the time span."""
+    """What a first pass over a .tlog tells: the arm's (sysid, compid) pairs, the time span
+    (Unix s: the first and last record, and the earliest and latest, which differ when the
+    wall clock stepped back), and the senders that claimed to be the arm and were not taken
+    (packets of each: PAYLOAD_ARM_STATUS or the arm's HEARTBEAT)."""
 
     own: frozenset[tuple[int, int]]
     first_s: float
     last_s: float
+    min_s: float
+    max_s: float
+    claims: dict[tuple[int, int], int]
+    compid: int | None
+    """The arm's compid the ids were taken with (None: no arm HEARTBEAT in the log)."""
+    rivals: frozenset[tuple[int, int]]
+    """Ids of ``own`` that sent the arm's HEARTBEAT while another of them did (the arm's own
+    sysid changes once, at a latch: one of these is not the arm, and the log cannot say which)."""
 
 
-def scan_tlog(records: Iterable[tuple[int, bytes]]) -> TlogScan:
-    """The arm's ids (who sent PAYLOAD_ARM_STATUS or the arm's HEARTBEAT: its sysid changes
-    when it latches the autopilot's) and the first and last record times (Unix s)."""
-    own: set[tuple[int, int]] = set()
-    first_us = last_us = None
+def scan_tlog(records: Iterable[tuple[int, bytes]], compid: int | None = None) -> TlogScan:
+    """The arm's ids and the time span of a .tlog's records (``TlogScan``).
+
+    The arm is who sent a CRC-valid HEARTBEAT of MAV_TYPE_GRIPPER from MAV_AUTOPILOT_INVALID
+    with ``compid`` (its sysid changes when it latches the autopilot's, so there may be two);
+    when no such HEARTBEAT has ``compid`` (a configuration with another one, or None), the compid
+    of the sender with the most of them. A packet with a bad CRC is what arrived, never who
+    the arm was; every other sender of the arm's HEARTBEAT or of PAYLOAD_ARM_STATUS is a claim.
+    """
+    beats: dict[tuple[int, int], int] = {}
+    spans: dict[tuple[int, int], list[int]] = {}  # first and last HEARTBEAT (us)
+    statuses: dict[tuple[int, int], int] = {}
+    first_us = last_us = min_us = max_us = None
     for time_us, packet in records:
         if first_us is None:
-            first_us = time_us
+            first_us = min_us = max_us = time_us
         last_us = time_us
-        msg_id, sysid, compid = header(packet)
-        arm = msg_id == MSG_ID_PAYLOAD_ARM_STATUS
-        if arm or (msg_id == MSG_ID_HEARTBEAT and _is_arm_heartbeat(packet)):
-            own.add((sysid, compid))
-    if first_us is None or last_us is None:
-        return TlogScan(frozenset(own), math.nan, math.nan)
-    return TlogScan(frozenset(own), first_us / 1e6, last_us / 1e6)
+        if time_us < min_us:  # type: ignore[operator]
+            min_us = time_us
+        elif time_us > max_us:  # type: ignore[operator]
+            max_us = time_us
+        msg_id, sysid, sender_compid = header(packet)
+        if msg_id == MSG_ID_HEARTBEAT:
+            if _is_arm_heartbeat(packet) and sender_sysid(packet) is not None:
+                ids = (sysid, sender_compid)
+                beats[ids] = beats.get(ids, 0) + 1
+                span = spans.setdefault(ids, [time_us, time_us])
+                span[1] = time_us
+        elif msg_id == MSG_ID_PAYLOAD_ARM_STATUS:
+            ids = (sysid, sender_compid)
+            statuses[ids] = statuses.get(ids, 0) + 1
+    arm_compid = compid if any(c == compid for _, c in beats) else None
+    if arm_compid is None and beats:
+        arm_compid = max(beats.items(), key=lambda item: item[1])[0][1]
+    own = frozenset(ids for ids in beats if ids[1] == arm_compid)
+    rivals = frozenset(
+        a
+        for a in own
+        for b in own
+        if a != b and spans[a][0] <= spans[b][1] and spans[b][0] <= spans[a][1]
+    )
+    claims: dict[tuple[int, int], int] = {}
+    for table in (beats, statuses):
+        for ids, n in table.items():
+            if ids not in own:
+                claims[ids] = claims.get(ids, 0) + n
+    if first_us is None or last_us is None or min_us is None or max_us is None:
+        nan = math.nan
+        return TlogScan(own, nan, nan, nan, nan, claims, arm_compid, rivals)
+    return TlogScan(
+        own, first_us / 1e6, last_us / 1e6, min_us / 1e6, max_us / 1e6, claims, arm_compid, rivals
+    )
 
 
-def own_senders(records: Iterable[tuple[int, bytes]]) -> frozenset[tuple[int, int]]:
+def own_senders(
+    records: Iterable[tuple[int, bytes]], compid: int | None = None
+) -> frozenset[tuple[int, int]]:
     """(sysid, compid) pairs that were the arm in a log (``scan_tlog``)."""
-    return scan_tlog(records).own
+    return scan_tlog(records, compid).own
 
 
 def _is_arm_heartbeat(packet: bytes) -> bool:

@@ -7,12 +7,13 @@ as it comes, with what the recorded process sent (``payload_ctrl.app.divergence`
 from record to record, with the loop's timer step in between, so a replay is deterministic: the
 same log and configuration give the same decisions, run after run.
 
-Which .tlog packets were the arm's own is read from the recording itself, never from the
-configured ids: the senders of PAYLOAD_ARM_STATUS and of the arm's HEARTBEAT (MAV_TYPE_GRIPPER,
-MAV_AUTOPILOT_INVALID). A configuration with another compid still gets only the other systems'
-packets as inputs. Both files are read in chunks and the comparison holds only what is not yet
-lined up, so memory stays flat in the log's length. A damaged, truncated, empty or foreign log
-raises ``LogError`` (where and what), never passes.
+Which .tlog packets were the arm's own is read from the recording: the senders of CRC-valid
+HEARTBEATs of the arm's kind (MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID) with the configured compid
+(or, when none has it, the compid of the sender of most of them, with a note). Anyone else who
+sent PAYLOAD_ARM_STATUS or the arm's HEARTBEAT is reported, and its packets stay inputs. Both
+files are read in chunks and the comparison holds only what is not yet lined up, so memory stays
+flat in the log's length. A damaged, truncated, empty or foreign log raises ``LogError`` (where
+and what), never passes.
 
 Without a .board file (an autopilot's own log) the board is the emulated one
 (``mcu_emulator.board.BoardModel``) stepped in simulated time: what the arm would have done.
@@ -340,7 +341,7 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
     board_log = stem.with_suffix(".board")
     if not tlog.is_file():
         raise LogError(tlog, "no such file")
-    scan = scan_tlog(iter_tlog(tlog, on_truncated=lambda e: None))
+    scan = scan_tlog(iter_tlog(tlog, on_truncated=lambda e: None), config.mavlink.compid)
     own = scan.own
     emulated = opts.emulate_board or not board_log.is_file()
     listeners = opts.listeners
@@ -458,12 +459,12 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
         start = min(mav.next_time, board.next_time)
         _check_same_flight(board_log, board, scan)
     t0_box[0] = start
-    if config.mavlink.compid not in {c for _, c in own} and own:
+    if own and scan.compid != config.mavlink.compid:
         notes.append(
             f"the configuration's compid {config.mavlink.compid} is not the recording's "
-            f"({', '.join(str(c) for c in sorted({c for _, c in own}))}): commands addressed to "
-            "the recorded arm are not for this one"
+            f"({scan.compid}): commands addressed to the recorded arm are not for this one"
         )
+    notes.extend(_claim_notes(scan))
     clock = [start]
     process = PayloadProcess(
         config,
@@ -556,6 +557,25 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
         mavlink_drops=dict(process.codec.counters.by_reason),
         internal_errors=process.internal_errors,
     )
+
+
+def _claim_notes(scan: TlogScan) -> list[str]:
+    """What the log's other claimants to the arm's ids sent (each is an input, not the arm),
+    and ids that sent as the arm at the same time."""
+    arm = ", ".join(f"{s}/{c}" for s, c in sorted(scan.own)) or "not in the log"
+    notes = [
+        f"{sysid}/{compid} claimed to be the arm ({n} PAYLOAD_ARM_STATUS or arm HEARTBEAT "
+        f"packets) and is not: the arm is {arm} (its CRC-valid HEARTBEATs with compid "
+        f"{scan.compid}); what {sysid}/{compid} sent was an input"
+        for (sysid, compid), n in sorted(scan.claims.items())
+    ]
+    if scan.rivals:
+        both = " and ".join(f"{s}/{c}" for s, c in sorted(scan.rivals))
+        notes.append(
+            f"{both} sent the arm's HEARTBEAT at the same time: one of them is not the arm, and "
+            "the log cannot say which (the packets of both are taken as the arm's)"
+        )
+    return notes
 
 
 def vars_of(counters: DecoderCounters) -> dict[str, int]:

@@ -75,9 +75,13 @@ def board_records(reports: list[tuple[float, StatusReport]]) -> Iterator[BoardRe
             yield BoardRecord(round(t * 1e6) + 500, FROM_BOARD, healthy_info())
 
 
-def record(tmp_path: Path, name: str = "flight") -> tuple[Path, list[Command]]:
-    """Run a live process on players of the flight, recording like the real one."""
+def record(
+    tmp_path: Path, name: str = "flight", extra: tuple[tuple[float, bytes], ...] = ()
+) -> tuple[Path, list[Command]]:
+    """Run a live process on players of the flight (and ``extra`` packets, (s since the start,
+    packet)), recording like the real one."""
     packets, reports = flight()
+    packets = sorted([*packets, *((T0 + t, p) for t, p in extra)], key=lambda p: p[0])
     mav = MavlinkPlayer(iter(packets))
     live: list[Command] = []
     board = BoardPlayer(board_records(reports), on_sent=lambda t, c: live.append(c))
@@ -150,12 +154,47 @@ def test_another_compid_in_the_configuration_does_not_feed_the_arms_packets_back
     assert result.board["reproduced"] == 0  # the move was addressed to compid 50
 
 
-def test_the_arm_is_found_by_its_status_and_heartbeat_whatever_its_ids(tmp_path: Path):
+def test_the_arm_is_found_by_its_heartbeat_whatever_its_ids(tmp_path: Path):
     arm = dialect.MAVLink(None, srcSystem=7, srcComponent=77)
     other = dialect.MAVLink(None, srcSystem=7, srcComponent=1)
     hb_arm = dialect.MAVLink_heartbeat_message(48, 8, 0, 0, 4, 3).pack(arm)
     hb_ap = dialect.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(other)
     assert own_senders([(0, hb_ap), (0, hb_arm)]) == {(7, 77)}
+    assert own_senders([(0, hb_ap), (0, hb_arm)], compid=77) == {(7, 77)}
+
+
+def _arm_status(sender: dialect.MAVLink) -> bytes:
+    nan3 = [math.nan] * 3
+    return bytes(
+        dialect.MAVLink_payload_arm_status_message(
+            0, 1, 0, 0, nan3, nan3, nan3, math.nan, 0, 0, 0, 0, 0, 0, 0, 0
+        ).pack(sender)
+    )
+
+
+def test_a_spoofed_arm_status_is_an_input_and_is_reported_not_taken_for_the_arm(
+    tmp_path: Path,
+):
+    """Before: any sender of PAYLOAD_ARM_STATUS was the arm, so one datagram (even with a bad
+    CRC) claiming the ground station's ids made the station's commands outputs: 13 differences,
+    the first "missing ARM_COMMAND seq 0"."""
+    gcs = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+    spoof = bytearray(_arm_status(gcs))
+    spoof[-1] ^= 0xFF  # a bad CRC: the live process dropped it
+    valid_claim = dialect.MAVLink(None, srcSystem=9, srcComponent=50)
+    beat = dialect.MAVLink_heartbeat_message(48, 8, 0, 0, 4, 3).pack(valid_claim)
+    stem, live = record(tmp_path, extra=((0.5, bytes(spoof)), (0.6, bytes(_arm_status(gcs)))))
+    assert live, "the move was not taken"
+    result = replay(stem, default_config())
+    assert result.same, result.first_divergence
+    assert result.own_ids == [(1, 50)]
+    assert result.mavlink_inputs == 204  # the two claims are inputs, as they were live
+    assert any("255/190 claimed to be the arm (2 " in note for note in result.notes), result.notes
+    # a CRC-valid HEARTBEAT of the arm's kind from another sysid with the arm's compid: both
+    # send as the arm at once, and that is said
+    stem2, _ = record(tmp_path, "two", extra=tuple((0.1 * k, bytes(beat)) for k in range(1, 15)))
+    twice = replay(stem2, default_config())
+    assert any("9/50" in note and "1/50" in note for note in twice.notes), twice.notes
 
 
 def test_board_bytes_split_across_records_are_read_as_frames(tmp_path: Path):

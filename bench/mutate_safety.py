@@ -552,6 +552,14 @@ MUTATIONS: list[Mutation] = [
         "                    self._info_known = self._info_owed = False\n",
         LINK,
     ),
+    # ---- flight review: every difference is news (docs/replay.md "What is compared")
+    Mutation(
+        "replay: arm commands differing only in the magnet action are the same decision",
+        "payload_ctrl/app/divergence.py",
+        "    if ka[3:] != kb[3:]:\n",
+        "    if ka[4:] != kb[4:]:\n",
+        ("tests/app/test_replay.py",),
+    ),
     # ---- who may change the signing key
     Mutation(
         "signing key: a group-writable key file is taken",

@@ -4,6 +4,7 @@ that says where and what, never a pass."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Iterator
@@ -12,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.app.divergence import Decision
+from payload_ctrl.app.divergence import Decision, board_decision
 from payload_ctrl.app.players import BoardPlayer, MavlinkPlayer, own_senders
 from payload_ctrl.app.recording import (
     FROM_BOARD,
@@ -361,6 +362,40 @@ def test_a_goal_a_tick_off_is_the_same_decision_two_ticks_are_not():
     diff.add_reproduced(arm((502, 600, 700), (4, 42, 135)))
     diff.finish()
     assert diff.matched == 1 and diff.divergences == 1 and len(seen) == 1
+
+
+def test_arm_commands_that_differ_only_in_the_magnet_action_are_different_decisions(
+    tmp_path: Path,
+):
+    """A replay that grabs where the flight kept (or released) must not pass: the magnet action
+    is part of an arm command, however close its goals are."""
+    from payload_ctrl.app.divergence import same
+
+    def arm(magnet: MagnetOp, goal: int = 496) -> Decision:
+        return board_decision(0.0, ArmCommand(1, (goal, 638, 795), (4, 42, 135), magnet), False)
+
+    assert same(arm(MagnetOp.KEEP), arm(MagnetOp.KEEP, 495))
+    for a in MagnetOp:
+        for b in MagnetOp:
+            assert same(arm(a), arm(b, 495)) is (a is b)
+    # the same through a replay: the recorded flight's arm commands rewritten to grab
+    stem, _ = record(tmp_path)
+    board = stem.with_suffix(".board")
+    records = list(read_board_log(board))
+    board.unlink()
+    rec = Recorder(stem)
+    for r in records:
+        data = r.data
+        if r.direction == TO_BOARD and data[2] == ArmCommand.MSG_ID:
+            cmd = ArmCommand.from_payload(data[3:-1])
+            data = encode(dataclasses.replace(cmd, magnet=MagnetOp.GRAB))
+        rec.board(r.time_us / 1e6, r.direction, data)
+    rec.close()
+    result = replay(stem, default_config())
+    assert not result.same
+    d = result.first_divergence
+    assert d is not None and d["kind"] == "changed"
+    assert d["recorded"].endswith("magnet GRAB") and d["reproduced"].endswith("magnet KEEP")
 
 
 def test_the_command_line_leaves_the_logging_as_it_found_it(tmp_path: Path):

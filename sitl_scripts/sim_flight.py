@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from mavlink_defs.generated import payload_ctrl as dialect
@@ -83,12 +83,30 @@ def record_flight(
     move_period_s: float = 20.0,
     seed: int = 1,
     config: Config | None = None,
+    append: bool = False,
+    start_s: float = START_UNIX_S,
+    **run: object,
 ) -> Path:
-    """Record a simulated flight of ``duration_s`` at ``stem`` (.tlog, .board); returns stem."""
-    for suffix in (".tlog", ".board"):
-        stem.with_suffix(suffix).unlink(missing_ok=True)
-    mav = MavlinkPlayer(inputs(duration_s, attitude_hz, move_period_s, seed))
-    return run_recorded(stem, mav, EmulatedBoardPort(), START_UNIX_S, duration_s, config)
+    """Record a simulated flight of ``duration_s`` from ``start_s`` (Unix s) at ``stem``
+    (.tlog, .board; after what is there with ``append``: a second run of the process); ``run``:
+    ``run_recorded``'s keywords (a stepped wall clock, stalls, a kill). Returns stem."""
+    if not append:
+        for suffix in (".tlog", ".board"):
+            stem.with_suffix(suffix).unlink(missing_ok=True)
+    packets = (
+        (start_s - START_UNIX_S + t, p)
+        for t, p in inputs(duration_s, attitude_hz, move_period_s, seed)
+    )
+    mav = MavlinkPlayer(packets)
+    return run_recorded(
+        stem,
+        mav,
+        EmulatedBoardPort(),
+        start_s,
+        duration_s,
+        config,
+        **run,  # type: ignore[arg-type]
+    )
 
 
 def run_recorded(
@@ -99,16 +117,27 @@ def run_recorded(
     duration_s: float,
     config: Config | None = None,
     step_s: float = STEP_S,
+    *,
+    wall: Callable[[float], float] | None = None,
+    stalls: Sequence[tuple[float, float]] = (),
+    killed: bool = False,
 ) -> Path:
     """Run a process on players in simulated time from ``start_s`` for ``duration_s``, waking
-    for each input and at least every ``step_s``, recording at ``stem``; returns stem."""
+    for each input and at least every ``step_s``, recording at ``stem``; returns stem.
+
+    ``wall(now)``: the wall clock at ``now`` (default ``now``: a step of it is a step of this);
+    ``stalls``: (s since the start, s) in which the loop does not run (a SIGSTOP, a starved
+    process): what comes meanwhile waits for the first pass after; ``killed``: the run ends
+    without a stop, as a SIGKILL right after the recording's last flush leaves it.
+    """
     clock = [start_s]
+    wall_at = wall or (lambda now: now)
     process = PayloadProcess(
         config or default_config(),
         None,
         Endpoints("sim", "sim", stem),
         clock=lambda: clock[0],
-        wall=lambda: clock[0],
+        wall=lambda: wall_at(clock[0]),
         transport=mav,
         board=board,
     )
@@ -118,6 +147,14 @@ def run_recorded(
         mav.now = now
         process.step(now)
         now = max(min(mav.next_time, now + step_s), now + 1e-6)
+        for at, length in stalls:
+            if start_s + at <= now < start_s + at + length:
+                now = start_s + at + length
         clock[0] = now
-    process.close()
+    if killed:
+        assert process.recorder is not None
+        process.recorder.flush()
+        process.recorder = None  # its files close as they are: no stop is recorded
+    else:
+        process.close()
     return stem

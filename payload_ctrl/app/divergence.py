@@ -22,9 +22,10 @@ WINDOW = 16
 """Decisions looked ahead on each side for the next agreement."""
 TICK_TOLERANCE = 1
 """Servo ticks (0.29 degree) by which an arm command's goals and speeds may differ and still be
-the same decision: the replay wakes at the recorded times, the flight's loop a little after
-them, and a level-frame goal follows the predicted attitude, so a goal on the edge of a tick can
-round either way."""
+the same decision in a recording of format 1: it does not hold the loop's passes, so the replay
+wakes at the recorded times, the flight's loop a little after them, and a level-frame goal
+follows the predicted attitude: a goal on the edge of a tick can round either way. A format 2
+recording replays each pass at its own time: its decisions compare exactly (tolerance 0)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,8 +72,11 @@ class StreamDiff:
         stream: str,
         on_divergence: Callable[[Divergence], None],
         window: int = WINDOW,
+        tolerance: int = TICK_TOLERANCE,
     ) -> None:
         self.stream = stream
+        self.tolerance = tolerance
+        """Servo ticks arm commands may differ by and be the same decision."""
         self.recorded: deque[Decision] = deque()
         self.reproduced: deque[Decision] = deque()
         self.recorded_count = 0
@@ -104,7 +108,7 @@ class StreamDiff:
     def _settle(self, *, final: bool) -> None:
         rec, rep = self.recorded, self.reproduced
         while rec and rep:
-            if same(rec[0], rep[0]):
+            if same(rec[0], rep[0], self.tolerance):
                 rec.popleft()
                 rep.popleft()
                 self.matched += 1
@@ -131,7 +135,7 @@ class StreamDiff:
         best: tuple[int, int] | None = None
         for a in range(min(len(rec), self._window)):
             for b in range(min(len(rep), self._window)):
-                if (a or b) and same(rec[a], rep[b]):
+                if (a or b) and same(rec[a], rep[b], self.tolerance):
                     if best is None or a + b < sum(best):
                         best = (a, b)
                     break
@@ -147,9 +151,9 @@ class StreamDiff:
 # ---------------------------------------------------------------- decisions of each kind
 
 
-def same(a: Decision, b: Decision) -> bool:
+def same(a: Decision, b: Decision, tolerance: int = TICK_TOLERANCE) -> bool:
     """Whether two decisions are the same: equal keys, or arm commands whose goals and speeds
-    differ by at most ``TICK_TOLERANCE`` (magnet action and re-send alike)."""
+    differ by at most ``tolerance`` ticks (magnet action and re-send alike)."""
     if a.key == b.key:
         return True
     ka, kb = a.key, b.key
@@ -158,7 +162,7 @@ def same(a: Decision, b: Decision) -> bool:
     if ka[3:] != kb[3:]:
         return False
     pairs = zip((*ka[1], *ka[2]), (*kb[1], *kb[2]), strict=True)
-    return all(abs(x - y) <= TICK_TOLERANCE for x, y in pairs)
+    return all(abs(x - y) <= tolerance for x, y in pairs)
 
 
 _MAGNET_NAMES = {0: "KEEP", 1: "GRAB", 2: "RELEASE"}

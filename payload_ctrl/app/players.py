@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, BoardRecord
+from payload_ctrl.app.recording import FROM_BOARD, LOOP_PASS, TO_BOARD, WALL_STEP, BoardRecord
 from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
@@ -64,6 +64,16 @@ class TlogScan(NamedTuple):
     rivals: frozenset[tuple[int, int]]
     """Ids of ``own`` that sent the arm's HEARTBEAT while another of them did (the arm's own
     sysid changes once, at a latch: one of these is not the arm, and the log cannot say which)."""
+    jumps: tuple[tuple[float, float], ...]
+    """(Unix s, s) of each step of the records' times back by more than ``JUMP_BACK_S`` or
+    forward by more than ``JUMP_FORWARD_S``: the wall clock's, in a format 1 recording."""
+
+
+JUMP_BACK_S = 1.0
+"""Records this much (s) earlier than the one before: the wall clock stepped back (format 1)."""
+JUMP_FORWARD_S = 60.0
+"""Records this much (s) later than the one before, in a format 1 recording: taken for a wall
+clock step forward (the loop writes its status at 10 Hz; a stall this long is not supposed)."""
 
 
 def scan_tlog(records: Iterable[tuple[int, bytes]], compid: int | None = None) -> TlogScan:
@@ -79,9 +89,12 @@ def scan_tlog(records: Iterable[tuple[int, bytes]], compid: int | None = None) -
     spans: dict[tuple[int, int], list[int]] = {}  # first and last HEARTBEAT (us)
     statuses: dict[tuple[int, int], int] = {}
     first_us = last_us = min_us = max_us = None
+    jumps: list[tuple[float, float]] = []
     for time_us, packet in records:
         if first_us is None:
             first_us = min_us = max_us = time_us
+        elif _jump_us(time_us - last_us):  # type: ignore[operator]
+            jumps.append((time_us / 1e6, (time_us - last_us) / 1e6))  # type: ignore[operator]
         last_us = time_us
         if time_us < min_us:  # type: ignore[operator]
             min_us = time_us
@@ -114,10 +127,55 @@ def scan_tlog(records: Iterable[tuple[int, bytes]], compid: int | None = None) -
                 claims[ids] = claims.get(ids, 0) + n
     if first_us is None or last_us is None or min_us is None or max_us is None:
         nan = math.nan
-        return TlogScan(own, nan, nan, nan, nan, claims, arm_compid, rivals)
+        return TlogScan(own, nan, nan, nan, nan, claims, arm_compid, rivals, ())
     return TlogScan(
-        own, first_us / 1e6, last_us / 1e6, min_us / 1e6, max_us / 1e6, claims, arm_compid, rivals
+        own,
+        first_us / 1e6,
+        last_us / 1e6,
+        min_us / 1e6,
+        max_us / 1e6,
+        claims,
+        arm_compid,
+        rivals,
+        tuple(jumps),
     )
+
+
+def _jump_us(delta_us: int) -> bool:
+    """Whether records ``delta_us`` apart are a wall clock step (``TlogScan.jumps``)."""
+    return delta_us < -JUMP_BACK_S * 1e6 or delta_us > JUMP_FORWARD_S * 1e6
+
+
+class Steady:
+    """Takes the wall clock's steps (``TlogScan.jumps``) out of a format 1 recording's times: a
+    record after one continues from the record before, a microsecond later."""
+
+    def __init__(self) -> None:
+        self._shift = 0
+        self._last: int | None = None
+
+    def __call__(self, time_us: int) -> int:
+        """The record's time (us) without the steps before it."""
+        t = time_us + self._shift
+        if self._last is not None and _jump_us(t - self._last):
+            self._shift += self._last + 1 - t
+            t = self._last + 1
+        self._last = t
+        return t
+
+
+def steady_tlog(records: Iterable[tuple[int, bytes]]) -> Iterator[tuple[int, bytes]]:
+    """(time us, packet) records without the wall clock's steps (``Steady``)."""
+    steady = Steady()
+    for time_us, packet in records:
+        yield steady(time_us), packet
+
+
+def steady_board(records: Iterable[BoardRecord]) -> Iterator[BoardRecord]:
+    """.board records without the wall clock's steps (``Steady``)."""
+    steady = Steady()
+    for rec in records:
+        yield BoardRecord(steady(rec.time_us), rec.direction, rec.data)
 
 
 def own_senders(
@@ -198,7 +256,11 @@ class BoardPlayer:
 
     The records are decoded a little ahead (up to the next whole report, from the first
     ``next_time`` or ``poll`` on), so a loop need only wake when a report falls due, not at every
-    chunk of bytes the UART gave; ``on_bytes_in`` and ``on_recorded`` are told at that decoding.
+    chunk of bytes the UART gave; ``on_recorded`` is told at that decoding, ``on_bytes_in`` when
+    the bytes fall due (as the link tells it when it reads them). Times are the records' (Unix
+    us) less ``offset_us``, on the recording process's clock (s); ``next_pass_time`` is the
+    time of the next record of any kind but the run's start and end (a pass of the recorded
+    loop: format 2 records every pass that handled something).
     """
 
     records: Iterator[BoardRecord]
@@ -209,6 +271,7 @@ class BoardPlayer:
     counters: LinkCounters = field(default_factory=LinkCounters)
     from_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(REPORT_IDS))
     to_board: BacaDecoder = field(default_factory=lambda: BacaDecoder(COMMAND_IDS))
+    offset_us: int = 0
     reports: int = 0
     bytes_from_board: int = 0
     rejected_commands: int = 0
@@ -216,46 +279,54 @@ class BoardPlayer:
     _more: bool = True
     _held: tuple[bytearray, bytearray] = field(default_factory=lambda: (bytearray(), bytearray()))
     _wanted: list[int] = field(default_factory=lambda: [4, 4])
+    _passes: deque[float] = field(default_factory=deque)
+    _unheard: deque[tuple[float, bytes]] = field(default_factory=deque)
     first_us: int | None = None
     last_us: int = 0
     """Times (Unix us) of the first and the latest record read."""
     _last_time: float = -math.inf
 
-    def _fill(self) -> None:
-        """Decode records until a report is waiting (or the log has ended).
+    def _read(self) -> bool:
+        """Decode the next record (False: the log has ended, what was held is fed).
 
         A direction's bytes are held until its decoder can make progress (``wanted``): most UART
         chunks are a byte or two, and feeding them one by one gives the same frames, each at
         the time of the record that completed it, only slower.
         """
-        due = self._due
-        held_to, held_from = self._held
-        wanted = self._wanted
-        records = self.records
-        on_bytes_in = self.on_bytes_in
-        while not due:
-            rec = next(records, None)
-            if rec is None:
-                self._more = False
-                self._feed_held(math.inf)
-                return
-            time_us, direction, data = rec
-            if self.first_us is None:
-                self.first_us = time_us
-            self.last_us = time_us
-            if direction == FROM_BOARD:
-                self.bytes_from_board += len(data)
-                if on_bytes_in is not None:
-                    on_bytes_in(data)
-                held_from += data
-                if len(held_from) >= wanted[FROM_BOARD]:
-                    self._feed(FROM_BOARD, time_us / 1e6)
-            else:
-                held_to += data
-                if len(held_to) >= wanted[TO_BOARD]:
-                    self._feed(TO_BOARD, time_us / 1e6)
+        rec = next(self.records, None)
+        if rec is None:
+            self._more = False
+            self._feed_held()
+            return False
+        time_us, direction, data = rec
+        if self.first_us is None:
+            self.first_us = time_us
+        self.last_us = time_us
+        t = (time_us - self.offset_us) / 1e6
+        if direction in _PASS_KINDS and (not self._passes or self._passes[-1] != t):
+            self._passes.append(t)
+        if direction == FROM_BOARD:
+            self.bytes_from_board += len(data)
+            if self.on_bytes_in is not None:
+                self._unheard.append((t, data))
+            held = self._held[FROM_BOARD]
+            held += data
+            if len(held) >= self._wanted[FROM_BOARD]:
+                self._feed(FROM_BOARD, t)
+        elif direction == TO_BOARD:
+            held = self._held[TO_BOARD]
+            held += data
+            if len(held) >= self._wanted[TO_BOARD]:
+                self._feed(TO_BOARD, t)
+        return True
 
-    def _feed_held(self, _t: float) -> None:
+    def _fill(self) -> None:
+        """Decode records until a report is waiting (or the log has ended)."""
+        due = self._due
+        while not due and self._read():
+            pass
+
+    def _feed_held(self) -> None:
         """Feed what is still held (the log has ended); nothing is left uncounted."""
         last = self._last_time
         for d in (TO_BOARD, FROM_BOARD):
@@ -308,6 +379,10 @@ class BoardPlayer:
             out.append(report)
             if not due and self._more:
                 self._fill()
+        unheard = self._unheard
+        if unheard and self.on_bytes_in is not None:
+            while unheard and unheard[0][0] <= now:
+                self.on_bytes_in(unheard.popleft()[1])
         return out
 
     def send(self, command: Command, now: float) -> bool:
@@ -332,6 +407,20 @@ class BoardPlayer:
         if not self._due and self._more:
             self._fill()
         return self._due[0][0] if self._due else math.inf
+
+    def next_pass_time(self, now: float) -> float:
+        """The first recorded pass after ``now`` (inf: none left)."""
+        passes = self._passes
+        while True:
+            while passes and passes[0] <= now:
+                passes.popleft()
+            if passes or not self._more:
+                return passes[0] if passes else math.inf
+            self._read()
+
+
+_PASS_KINDS = frozenset({TO_BOARD, FROM_BOARD, LOOP_PASS, WALL_STEP})
+"""Records made in a pass of the loop (the run's start and end markers are not)."""
 
 
 @dataclass

@@ -8,8 +8,12 @@
     every 0.1 s: Controller.status -> ArmStatusSnapshot -> MavlinkComponent (status, mirror)
 
 Everything that crosses an edge is recorded (``Recorder``): MAVLink packets both ways into the
-.tlog; the bytes written to and read from the board, as they went, into the .board file. The
-magnet is never touched on the way out: stopping the process sends nothing.
+.tlog; the bytes written to and read from the board, as they went, into the .board file. Each
+record is stamped with the time of the loop's pass that handled it (the ``now`` the core got,
+a whole number of microseconds), and a pass that handled something without a record of its own
+leaves a marker: the recording holds every pass that did something, so a replay runs the same
+passes at the same times. The magnet is never touched on the way out: stopping the process sends
+nothing.
 """
 
 from __future__ import annotations
@@ -26,7 +30,14 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from payload_ctrl.app.logs import GrowthThrottle
-from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, Recorder, split_mavlink
+from payload_ctrl.app.recording import (
+    FROM_BOARD,
+    TO_BOARD,
+    Recorder,
+    boot_id,
+    split_mavlink,
+    to_us,
+)
 from payload_ctrl.app.snapshot import arm_status_snapshot
 from payload_ctrl.app.wiring import acts_at_once, controller_settings, running_config
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
@@ -77,9 +88,37 @@ MAX_READS_PER_STEP = 64
 DROP_LOG_PERIOD_S = 5.0
 """Board-link and MAVLink drops are logged when they grow, at most this often (s), and once more
 at exit."""
+WALL_STEP_S = 1.0
+"""A change of the wall clock against the monotonic one of more than this (s) is a step (NTP, a
+GPS fix, ``date``): logged and marked in the recording (both clocks slew alike, so nothing else
+moves them apart)."""
 
 _TO_CORE = AttitudeSample | VehiclePosition | TargetUpdate | CoreRequest
 _FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
+
+
+class AnchoredClock:
+    """Monotonic time on the Unix time scale, in whole microseconds (s): the wall clock's reading
+    at the start plus the monotonic clock's advance since, each reading later than the last.
+
+    The loop's ``now`` is then, to a few microseconds, the recording's time stamp and the Unix
+    time of the start plus the time since (docs/replay.md); a wall clock stepped later moves
+    neither.
+    """
+
+    def __init__(
+        self,
+        wall: Callable[[], float] = time.time,
+        monotonic_ns: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self._monotonic_ns = monotonic_ns
+        self._base_us = to_us(wall()) - monotonic_ns() // 1000
+        self._last_us = 0
+
+    def __call__(self) -> float:
+        us = max(self._base_us + self._monotonic_ns() // 1000, self._last_us + 1)
+        self._last_us = us
+        return us / 1e6
 
 
 def component_config(config: Config) -> ComponentConfig:
@@ -151,8 +190,10 @@ class PayloadProcess:
     endpoints:
         MAVLink URL, board URL and recording stem (override the configuration's).
     clock, wall:
-        Monotonic time for the core and the recording's flushes, and wall time for the
-        recording's stamps and the signing start (s).
+        Monotonic time for the loop, the core and the recording's flushes (``payload-ctrl run``
+        gives ``AnchoredClock``: the Unix scale), and wall time for the recording's offset, the
+        signing start and the check for wall clock steps (s). A ``step`` is given ``clock``'s
+        time.
     """
 
     def __init__(
@@ -168,6 +209,12 @@ class PayloadProcess:
     ) -> None:
         self._clock = clock
         self._wall = wall
+        self._pass_s = to_us(clock()) / 1e6
+        """The current (or last) pass's time: what the recording stamps."""
+        self._wall_skew_s = wall() - self._pass_s
+        """The wall clock's offset from the loop's clock (s), as last seen."""
+        self._handled = 0
+        """Handlers run (``_guarded``): a pass that ran one handled something."""
         self.config = config
         self._start_config = config
         self.core = Controller(controller_settings(config))
@@ -203,6 +250,16 @@ class PayloadProcess:
         if self.recorder is not None:
             self.board.on_bytes_in = lambda data: self._record_board(FROM_BOARD, data)
             self.board.on_bytes_out = lambda data: self._record_board(TO_BOARD, data)
+            self.recorder.start_run(
+                self._pass_s,
+                wall(),
+                {
+                    "pid": os.getpid(),
+                    "boot_id": boot_id(),
+                    "sysid": config.mavlink.sysid,
+                    "compid": config.mavlink.compid,
+                },
+            )
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
@@ -220,7 +277,7 @@ class PayloadProcess:
         """Every MAVLink-side counter of what was dropped or left alone (logged as it grows)."""
         self._mavlink_refusals_logged = self.mavlink_drops.refusals()
         self.first_heartbeat_s: float | None = None
-        self.started_s = clock()
+        self.started_s = self._pass_s
         self.unrecorded_bytes = 0
         self.unrecorded_board_bytes = 0
         """UART bytes the recording failed to take (each failure logged)."""
@@ -254,8 +311,12 @@ class PayloadProcess:
         ``readable`` is what ``wait`` found readable; None (tests, replay) tries both links.
         With it, a link is read only when it has data and the board link is polled only when
         readable or when its own deadline (reconnect, timeouts) or a pending write asks for it,
-        so an idle loop costs next to nothing.
+        so an idle loop costs next to nothing. ``now`` is taken to the microsecond (as it is
+        recorded), and a pass that handled something is in the recording.
         """
+        now = to_us(now) / 1e6
+        self._pass_s = now
+        handled = self._handled
         # The board first: after a gap in the loop itself (a stalled process, a slow disk) the
         # statuses that came meanwhile are read before any other input can make the core judge
         # the board silent (a gap in the loop is not a board fault).
@@ -292,9 +353,12 @@ class PayloadProcess:
             self._log_board_drops(now)
             self._log_mavlink_drops(now)
             self._guarded(self._check_recording, now, None)
+            self._check_wall_clock(now)
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             self._guarded(self._store_signing_timestamp, now, None)
+        if self.recorder is not None and self._handled != handled:
+            self.recorder.mark_pass(now)
 
     def wait(self, now: float) -> set[int]:
         """Sleep until a link is readable or a timer is due (at most ``MAX_WAIT_S``).
@@ -367,7 +431,7 @@ class PayloadProcess:
         self.board.close()
         self.transport.close()
         if self.recorder is not None:
-            self.recorder.close()
+            self.recorder.close(self._pass_s)
             if self.recorder.lost_writes or self.save_failures:
                 log.warning(
                     "not saved: %d recording writes (%s), %d signing timestamps",
@@ -383,6 +447,7 @@ class PayloadProcess:
         loop goes on with the next input; the core's state is whatever its last complete step
         left, and the core only ever sends goals it has checked.
         """
+        self._handled += 1
         try:
             handler(now, item)
         except Exception:
@@ -394,7 +459,6 @@ class PayloadProcess:
     def _mavlink_in(self, now: float, data: bytes) -> None:
         """Handle what arrived: board frames go out first, then the input is recorded and the
         MAVLink answers are sent (in that order, so the .tlog keeps cause before effect)."""
-        stamp = self._wall() if self.recorder is not None else 0.0
         outbox: list[MavlinkOut] = []
         self._outbox = outbox
         try:
@@ -405,18 +469,18 @@ class PayloadProcess:
             # each on its own: a failing recording must not cost the answers, nor one answer
             # the others (the board frames are out already)
             if self.recorder is not None:
-                self._guarded(self._record_input, stamp, data)
+                self._guarded(self._record_input, now, data)
             for out in outbox:
                 self._guarded(self._send_mavlink, now, out)
 
-    def _record_input(self, stamp: float, data: bytes) -> None:
+    def _record_input(self, now: float, data: bytes) -> None:
         """Record the packets of ``data`` (a stream's partial packet waits for its rest)."""
         assert self.recorder is not None
         packets, rest, skipped = split_mavlink(self._stream_rest + data)
         self._stream_rest = b"" if self.transport.is_datagram else rest
         self.unrecorded_bytes += skipped + (len(rest) if self.transport.is_datagram else 0)
         for packet in packets:
-            self.recorder.mavlink(stamp, packet)
+            self.recorder.mavlink(now, packet)
 
     def _record_board(self, direction: int, data: bytes) -> None:
         """Record bytes that crossed the UART (called by the link as they cross).
@@ -427,7 +491,7 @@ class PayloadProcess:
         """
         assert self.recorder is not None
         try:
-            self.recorder.board(self._wall(), direction, data)
+            self.recorder.board(self._pass_s, direction, data)
         except Exception:
             self.internal_errors += 1
             self.unrecorded_board_bytes += len(data)
@@ -502,7 +566,7 @@ class PayloadProcess:
             return
         self.transport.send(packet)
         if self.recorder is not None:
-            self.recorder.mavlink(self._wall(), packet)
+            self.recorder.mavlink(now, packet)
         if self.first_heartbeat_s is None and isinstance(out, HeartbeatOut):
             self.first_heartbeat_s = now - self.started_s
 
@@ -609,6 +673,21 @@ class PayloadProcess:
             self._not_saved(now, "recording", recorder.error)
         elif now - self._last_recording_loss_s > DROP_LOG_PERIOD_S:
             self._saved_again("recording")  # flushed for a while without a failure
+
+    def _check_wall_clock(self, now: float) -> None:
+        """Say (and mark in the recording) that the wall clock stepped; nothing else follows it."""
+        skew = self._wall() - now
+        step = skew - self._wall_skew_s
+        if abs(step) <= WALL_STEP_S:
+            return
+        self._wall_skew_s = skew
+        log.warning(
+            "the wall clock stepped %+.3f s; the loop and the recording's times keep the"
+            " monotonic clock",
+            step,
+        )
+        if self.recorder is not None:
+            self.recorder.mark_wall_step(now, step)
 
     def _not_saved(self, now: float, what: str, reason: str) -> None:
         """Say once, in the log and by STATUSTEXT, that ``what`` cannot be saved and why."""

@@ -8,14 +8,33 @@ sent it.
 ``.board`` sits beside it, one record a frame exchanged with the board::
 
     uint64 BE  timestamp, microseconds since the Unix epoch
-    uint8      direction: 0 = companion to board, 1 = board to companion
+    uint8      direction: 0 = companion to board, 1 = board to companion (2-5: markers, below)
     uint16 BE  length N
     N bytes    the raw bytes as written to or read from the UART
 
+Every record's time is the time of the loop's pass that wrote it, the clock reading the process
+handed to the core then, on the Unix scale: ``round(now * 1e6)`` plus the run's offset of the
+wall clock from the process's clock, taken once at the start. The times are monotonic within a
+run, whatever the wall clock does, and the replay gets back each pass's ``now`` exactly (the
+process's ``now`` is a whole number of microseconds). Format 2 adds markers to the .board file
+(records of directions 2-5; the .tlog stays a plain tlog):
+
+- ``RUN_START`` (2) opens each run of the process: JSON with ``format`` (2), ``offset_us``, the
+  .tlog's size at the start (``tlog_offset``: where this run's packets begin), the process id,
+  the boot id and the MAVLink ids;
+- ``LOOP_PASS`` (3): a pass of the loop that handled something but wrote no other record at its
+  time (a timer's, e.g. the 10 Hz status snapshot), so that every pass that did something is
+  in the recording;
+- ``WALL_STEP`` (4): the wall clock stepped (NTP, a GPS fix, ``date``) by the int64 BE number of
+  microseconds it holds; the times go on with the monotonic clock;
+- ``RUN_END`` (5): the run stopped cleanly (its absence: killed, or a power loss).
+
+A .board without ``RUN_START`` is format 1 (stamped by the wall clock as each record was made).
+
 Both files are flushed to the operating system at least every ``flush_interval_s`` (default 1 s)
 of the monotonic clock, so killing the process loses at most about that; ``close`` flushes
-everything. The wall clock only stamps the records: a wall clock stepped back (NTP, a GPS fix, an
-operator's ``date``) or forward changes no flush.
+everything. A wall clock stepped back (NTP, a GPS fix, an operator's ``date``) or forward changes
+no flush and no time stamp.
 
 A disk that fills up or turns read-only while the process runs never stops it: a write or flush
 that fails is counted (``lost_writes``) and its reason kept (``error``) for the process to report;
@@ -24,12 +43,14 @@ recording goes on trying, so it resumes when there is room again.
 
 from __future__ import annotations
 
+import json
 import math
 import struct
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, NamedTuple
+from typing import Any, BinaryIO, NamedTuple
 
 from mypy_extensions import mypyc_attr
 
@@ -37,8 +58,38 @@ from payload_ctrl.errors import InvalidInputError
 
 TO_BOARD = 0
 FROM_BOARD = 1
+RUN_START = 2
+LOOP_PASS = 3
+WALL_STEP = 4
+RUN_END = 5
+MARKERS = frozenset({RUN_START, LOOP_PASS, WALL_STEP, RUN_END})
+"""The .board directions that are markers of the process, not bytes of the UART."""
+FORMAT = 2
+"""The recording's format (``RUN_START``'s ``format``; a .board without one is format 1)."""
 _TLOG_HEADER = struct.Struct(">Q")
 _BOARD_HEADER = struct.Struct(">QBH")
+_STEP = struct.Struct(">q")
+_MARK = b"\x00"
+"""The body of a marker that carries nothing (a record is never empty)."""
+
+
+def to_us(seconds: float) -> int:
+    """Whole microseconds nearest to ``seconds``."""
+    return round(seconds * 1e6)
+
+
+def wall_step_us(data: bytes) -> int:
+    """The step (us, + forward) a ``WALL_STEP`` marker holds."""
+    return int(_STEP.unpack(data)[0])
+
+
+def run_info(data: bytes) -> dict[str, Any]:
+    """What a ``RUN_START`` marker holds (an unreadable one: ``{}``)."""
+    try:
+        info = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
 
 
 class BoardRecord(NamedTuple):
@@ -61,6 +112,9 @@ class Recorder:
         written after it has passed flushes, and so does ``flush_if_due`` (the loop calls it).
     clock:
         Monotonic time (s) that paces the flushes; never the wall clock of the records.
+
+    Records are stamped with the time they are given (s, the process's clock) plus the run's
+    offset (``start_run``; 0 before it: times given on the Unix scale).
     """
 
     def __init__(
@@ -77,6 +131,10 @@ class Recorder:
         self._interval_s = flush_interval_s
         self._clock = clock
         self._last_flush_s = -math.inf
+        self.offset_us = 0
+        """Added to ``round(time * 1e6)`` to stamp a record (the run's wall clock offset)."""
+        self._last_stamp_us: int | None = None
+        self._running = False
         self.mavlink_records = 0
         self.board_records = 0
         self.lost_writes = 0
@@ -84,18 +142,50 @@ class Recorder:
         self.error = ""
         """The reason of the latest failed write, e.g. "No space left on device"."""
 
-    def mavlink(self, unix_s: float, packet: bytes) -> None:
-        """Record one MAVLink packet (either direction) at Unix time ``unix_s``."""
-        if self._write(self._tlog, _TLOG_HEADER.pack(int(unix_s * 1e6)) + packet):
+    def start_run(self, now: float, wall_s: float, info: dict[str, Any]) -> None:
+        """Open a run: from now on records are stamped ``now`` plus the offset of ``wall_s``
+        (the wall clock read at ``now``, s) from ``now``; a ``RUN_START`` marker says so, with
+        ``info`` (JSON values) and where this run's .tlog packets begin."""
+        self.offset_us = to_us(wall_s) - to_us(now)
+        body = {
+            "format": FORMAT,
+            "offset_us": self.offset_us,
+            "tlog_offset": self._tlog.tell(),
+            **info,
+        }
+        self._running = True
+        self._mark(now, RUN_START, json.dumps(body, sort_keys=True).encode("utf-8"))
+
+    def _stamp(self, now: float) -> int:
+        stamp = to_us(now) + self.offset_us
+        self._last_stamp_us = stamp
+        return stamp
+
+    def mavlink(self, now: float, packet: bytes) -> None:
+        """Record one MAVLink packet (either direction) at ``now`` (s)."""
+        if self._write(self._tlog, _TLOG_HEADER.pack(self._stamp(now)) + packet):
             self.mavlink_records += 1
         self.flush_if_due()
 
-    def board(self, unix_s: float, direction: int, data: bytes) -> None:
+    def board(self, now: float, direction: int, data: bytes) -> None:
         """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board."""
-        header = _BOARD_HEADER.pack(int(unix_s * 1e6), direction, len(data))
+        header = _BOARD_HEADER.pack(self._stamp(now), direction, len(data))
         if self._write(self._board, header + data):
             self.board_records += 1
         self.flush_if_due()
+
+    def mark_pass(self, now: float) -> None:
+        """A pass of the loop at ``now`` handled something: a ``LOOP_PASS`` marker, unless a
+        record already has its time."""
+        if self._last_stamp_us != to_us(now) + self.offset_us:
+            self._mark(now, LOOP_PASS, _MARK)
+
+    def mark_wall_step(self, now: float, step_s: float) -> None:
+        """The wall clock stepped by ``step_s`` (s, + forward) just before ``now``."""
+        self._mark(now, WALL_STEP, _STEP.pack(to_us(step_s)))
+
+    def _mark(self, now: float, kind: int, body: bytes) -> None:
+        self.board(now, kind, body)
 
     def _write(self, file: BinaryIO, data: bytes) -> bool:
         try:
@@ -123,13 +213,25 @@ class Recorder:
             except OSError as err:
                 self._failed(err)
 
-    def close(self) -> None:
-        """Flush and close both files (a failure is counted)."""
+    def close(self, now: float | None = None) -> None:
+        """End the run (a ``RUN_END`` marker at ``now``, s, when one was started), flush and
+        close both files (a failure is counted)."""
+        if self._running and now is not None:
+            self._running = False
+            self._mark(now, RUN_END, _MARK)
         for file in (self._tlog, self._board):
             try:
                 file.close()
             except OSError as err:
                 self._failed(err)
+
+
+def boot_id() -> str:
+    """This boot's id (Linux), or "" where there is none: tells runs after a reboot apart."""
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip()
+    except OSError:
+        return ""
 
 
 READ_CHUNK = 1 << 20
@@ -156,10 +258,16 @@ class LogError(InvalidInputError):
         self.offset = offset
 
 
-def _chunks(path: Path, chunk_size: int) -> Iterator[bytes]:
-    """The bytes of ``path`` in pieces of ``chunk_size``."""
+def _chunks(
+    path: Path, chunk_size: int, start: int = 0, stop: int | None = None
+) -> Iterator[bytes]:
+    """The bytes of ``path`` from offset ``start`` to ``stop`` (None: the end) in pieces of
+    ``chunk_size``."""
     with open(path, "rb") as f:
-        while chunk := f.read(chunk_size):
+        f.seek(start)
+        left = math.inf if stop is None else stop - start
+        while left > 0 and (chunk := f.read(int(min(chunk_size, left)))):
+            left -= len(chunk)
             yield chunk
 
 
@@ -185,27 +293,46 @@ def iter_board_log(
     strict: bool = True,
     on_truncated: Callable[[LogError], None] | None = None,
     chunk_size: int = READ_CHUNK,
+    markers: bool = False,
+    start: int = 0,
+    stop: int | None = None,
 ) -> Iterator[BoardRecord]:
-    """The records of a .board file, read in chunks.
+    """The records of a .board file, read in chunks: the UART's bytes, and the process's
+    markers too when ``markers`` (``MARKERS``); from byte ``start`` to ``stop`` (a run).
 
-    ``strict``: an empty file, a record whose direction is neither 0 nor 1 or whose time is not
+    ``strict``: an empty file, a record whose direction is none of 0-5 or whose time is not
     a plausible Unix time (foreign or damaged), and a truncated last record raise ``LogError``
     naming where and what (a truncated end goes to ``on_truncated`` instead, when given, and the
     whole records before it are read). Not strict (a file still being written, a kill
     mid-write; times are not checked): the reading ends quietly at the first record that is cut
     short or does not parse.
     """
+    for _, record in board_records(path, strict, on_truncated, chunk_size, start, stop):
+        if markers or record.direction <= FROM_BOARD:
+            yield record
+
+
+def board_records(
+    path: Path,
+    strict: bool = True,
+    on_truncated: Callable[[LogError], None] | None = None,
+    chunk_size: int = READ_CHUNK,
+    start: int = 0,
+    stop: int | None = None,
+) -> Iterator[tuple[int, BoardRecord]]:
+    """(byte offset, record) of every record of a .board file, markers included
+    (``iter_board_log``)."""
     size = _BOARD_HEADER.size
     buf = b""
-    base = 0  # file offset of buf[0]
+    base = start  # file offset of buf[0]
     records = 0
-    for chunk in _chunks(path, chunk_size):
+    for chunk in _chunks(path, chunk_size, start, stop):
         buf = buf + chunk if buf else chunk
         pos = 0
         n = len(buf)
         while pos + size <= n:
             time_us, direction, length = _BOARD_HEADER.unpack_from(buf, pos)
-            if direction > FROM_BOARD or not length:
+            if direction > RUN_END or not length:
                 if not strict:
                     return
                 raise _bad_board_record(path, base + pos, records, time_us, direction, length)
@@ -214,7 +341,7 @@ def iter_board_log(
             end = pos + size + length
             if end > n:
                 break
-            yield BoardRecord(time_us, direction, buf[pos + size : end])
+            yield base + pos, BoardRecord(time_us, direction, buf[pos + size : end])
             records += 1
             pos = end
         base += pos
@@ -222,16 +349,95 @@ def iter_board_log(
     if strict and buf:
         need = size + _BOARD_HEADER.unpack_from(buf)[2] if len(buf) >= size else size
         _cut_short(_truncated(path, base, need, len(buf), records), on_truncated)
-    if strict and records == 0:
+    if strict and records == 0 and start == 0:
         raise LogError(path, "empty: no board record in it")
+
+
+@dataclass
+class RecordedRun:
+    """One run of the process in a recording (``find_runs``): where its records are in both
+    files (byte ranges; ``None``: to the end) and what it said of itself."""
+
+    tlog_start: int
+    tlog_stop: int | None
+    board_start: int
+    board_stop: int | None
+    info: dict[str, Any]
+    """Its ``RUN_START`` marker's JSON (empty: format 1, stamped by the wall clock)."""
+    ended: bool = False
+    """It stopped cleanly (``RUN_END``); else it was killed, lost its power, or is format 1."""
+    wall_steps: list[tuple[int, int]] = field(default_factory=list)
+    """(time us, step us) of each wall clock step it marked."""
+    board_records: int = 0
+    first_us: int | None = None
+    last_us: int | None = None
+    """Times (Unix us) of its first and last .board record, markers included."""
+
+    @property
+    def format(self) -> int:
+        """2: its records are stamped by the loop's passes; 1: by the wall clock."""
+        return int(self.info.get("format", 2)) if self.info else 1
+
+    @property
+    def offset_us(self) -> int:
+        """Record time less this is the process's clock (us)."""
+        return int(self.info.get("offset_us", 0))
+
+
+def find_runs(
+    tlog: Path, board: Path | None, on_truncated: Callable[[LogError], None] | None = None
+) -> list[RecordedRun]:
+    """The runs of the process in the recording at ``tlog`` and ``board`` (None: no .board):
+    one per ``RUN_START`` marker, and the format 1 records before the first (one run); a
+    ``LogError`` when a marker places a run outside the .tlog."""
+    if board is None:
+        return [RecordedRun(0, None, 0, None, {})]
+    runs: list[RecordedRun] = []
+    current = RecordedRun(0, None, 0, None, {})
+    for offset, rec in board_records(board, on_truncated=on_truncated):
+        if rec.direction == RUN_START:
+            info = run_info(rec.data)
+            start = info.get("tlog_offset")
+            if not isinstance(start, int) or start < 0:
+                raise LogError(board, "damaged: a run's start marker does not say where", offset)
+            if current.board_records:
+                current.board_stop = offset
+                current.tlog_stop = start
+                runs.append(current)
+            current = RecordedRun(start, None, offset, None, info)
+        elif rec.direction == RUN_END:
+            current.ended = True
+        elif rec.direction == WALL_STEP:
+            current.wall_steps.append((rec.time_us, wall_step_us(rec.data)))
+        current.board_records += 1
+        if current.first_us is None:
+            current.first_us = rec.time_us
+        current.last_us = rec.time_us
+    runs.append(current)
+    if runs[0].info and runs[0].tlog_start > 0:  # .tlog packets of a run without .board records
+        runs.insert(0, RecordedRun(0, runs[0].tlog_start, 0, 0, {}))
+    size = tlog.stat().st_size
+    for k, run in enumerate(runs):
+        stop = size if run.tlog_stop is None else run.tlog_stop
+        if not run.tlog_start <= stop <= size:
+            raise LogError(
+                board,
+                f"foreign: its run {k + 1} begins at byte {run.tlog_start} of {tlog}, which has"
+                f" {size}: not the same flight",
+                run.board_start,
+            )
+    return runs
 
 
 def _bad_board_record(
     path: Path, offset: int, records: int, time_us: int, direction: int, length: int
 ) -> LogError:
     what = "not a .board file" if records == 0 else f"damaged: record {records}"
-    if direction > FROM_BOARD:
-        why = f"direction {direction} is neither 0 (to the board) nor 1 (from the board)"
+    if direction > RUN_END:
+        why = (
+            f"direction {direction} is none of 0 (to the board), 1 (from the board) and the "
+            "markers 2-5"
+        )
     elif not length:
         why = "a record of 0 bytes"
     else:
@@ -250,6 +456,8 @@ def iter_tlog(
     strict: bool = True,
     on_truncated: Callable[[LogError], None] | None = None,
     chunk_size: int = READ_CHUNK,
+    start: int = 0,
+    stop: int | None = None,
 ) -> Iterator[tuple[int, bytes]]:
     """(time_us, packet) records of a .tlog, read in chunks.
 
@@ -258,12 +466,12 @@ def iter_tlog(
     record that starts no packet or whose time is not a plausible Unix time (foreign or damaged:
     the framing is lost from there on), and a truncated last record raise ``LogError`` naming
     where and what (a truncated end goes to ``on_truncated`` instead, when given). Not strict: the
-    reading ends quietly there.
+    reading ends quietly there. ``start``, ``stop``: the byte range to read (a run's).
     """
     buf = b""
-    base = 0
+    base = start
     records = 0
-    for chunk in _chunks(path, chunk_size):
+    for chunk in _chunks(path, chunk_size, start, stop):
         buf = buf + chunk if buf else chunk
         pos = 0
         n = len(buf)
@@ -298,7 +506,7 @@ def iter_tlog(
         buf = buf[pos:]
     if strict and buf:
         _cut_short(_truncated(path, base, _tlog_record_size(buf), len(buf), records), on_truncated)
-    if strict and records == 0:
+    if strict and records == 0 and start == 0:
         raise LogError(path, "empty: no MAVLink record in it")
 
 

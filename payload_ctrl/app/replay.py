@@ -34,6 +34,7 @@ from mypy_extensions import mypyc_attr
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import (
+    TICK_TOLERANCE,
     Decision,
     Divergence,
     StreamDiff,
@@ -49,12 +50,17 @@ from payload_ctrl.app.players import (
     TlogScan,
     header,
     scan_tlog,
+    steady_board,
+    steady_tlog,
 )
 from payload_ctrl.app.process import MAX_WAIT_S, SNAPSHOT_PERIOD_S, Endpoints, PayloadProcess
 from payload_ctrl.app.recording import (
     LogError,
+    RecordedRun,
+    find_runs,
     iter_board_log,
     iter_tlog,
+    to_us,
 )
 from payload_ctrl.board.protocol import (
     Command,
@@ -81,7 +87,10 @@ from payload_ctrl.mavlink.ids import (
 )
 
 STEP_S = 0.005
-"""Simulated loop period (s) between recorded inputs."""
+"""Simulated loop period (s) between recorded inputs (format 1, or the emulated board)."""
+STALL_S = 2.5 * SNAPSHOT_PERIOD_S
+"""A gap between the recorded loop's passes longer than this (s) is a stall: the loop takes the
+core's status every ``SNAPSHOT_PERIOD_S``, so it did not run (stopped, or starved)."""
 _MSG_ID_COMMAND_ACK = dialect.MAVLINK_MSG_ID_COMMAND_ACK
 _MSG_ID_STATUSTEXT = dialect.MAVLINK_MSG_ID_STATUSTEXT
 _RECENT = 64
@@ -161,6 +170,14 @@ class ReplayResult:
     board_drops: dict[str, int]
     mavlink_drops: dict[str, int]
     internal_errors: int
+    start_s: float = math.nan
+    """The first pass's time on the recording process's clock (s): what ``time_s`` values and
+    the listeners' times are counted from."""
+    runs: list[dict[str, Any]] = field(default_factory=list)
+    """Each run of the recorded process (``summary``)."""
+    seen: dict[str, int] = field(default_factory=dict)
+    """How many runs, format 1 runs, runs cut short, stalls, wall clock steps and claimants to
+    the arm's ids the recording held."""
 
     @property
     def same(self) -> bool:
@@ -187,6 +204,8 @@ class ReplayResult:
             "board_drops": self.board_drops,
             "mavlink_drops": self.mavlink_drops,
             "internal_errors": self.internal_errors,
+            "runs": self.runs,
+            "seen": self.seen,
             "notes": self.notes,
         }
 
@@ -235,10 +254,19 @@ class _Explainer:
         self.texts: deque[tuple[float, str]] = deque(maxlen=_RECENT)
         self.recorded_answers: deque[tuple[float, int, int, int, int, int]] = deque(maxlen=_RECENT)
         self.recorded_texts: deque[tuple[float, str]] = deque(maxlen=_RECENT)
+        self.stream: _Stream | None = None
+        """The latest target stream (streamed targets are a cause too)."""
 
     def core_step(self, now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
         if isinstance(event, REQUESTS):
             self.requests.append((now, event))
+        elif isinstance(event, TargetUpdate):
+            stream = self.stream
+            if stream is None or not stream.goes_on(now, event):
+                self.stream = _Stream(now, now, 0, event)
+            else:
+                stream.last_s, stream.latest = now, event
+            self.stream.updates += 1  # type: ignore[union-attr]
         for out in outputs:
             if isinstance(out, RequestUpdate) and out.state in _FINAL_STATES:
                 self.outcomes[out.request_id] = out
@@ -260,6 +288,13 @@ class _Explainer:
         cause = next(
             ((rt, req) for rt, req in reversed(self.requests) if rt <= t + _CAUSE_SLACK_S), None
         )
+        stream = self.stream
+        if stream is not None and stream.explains(t, cause[0] if cause else -math.inf):
+            out["cause"] = stream.describe(t0)
+            texts = [text for tt, text in self.texts if stream.first_s <= tt <= t + 0.5]
+            if texts:
+                out["reason"] = texts[-1]
+            return out
         if cause is None:
             out["cause"] = "no request before it: the core acted on its own (board or timer)"
             return out
@@ -292,6 +327,41 @@ class _Explainer:
             if texts:
                 out["reason"] = texts[0]
         return out
+
+
+_STREAM_GAP_S = 1.0
+"""Target updates further apart than this (s) are two streams."""
+
+
+@dataclass
+class _Stream:
+    """A run of streamed targets from one sender in one frame: when it began, its latest."""
+
+    first_s: float
+    last_s: float
+    updates: int
+    latest: TargetUpdate
+
+    def goes_on(self, now: float, update: TargetUpdate) -> bool:
+        """Whether ``update`` at ``now`` continues this stream."""
+        was = self.latest
+        return (
+            update.requester == was.requester
+            and update.frame is was.frame
+            and now - self.last_s <= _STREAM_GAP_S
+        )
+
+    def explains(self, t: float, request_s: float) -> bool:
+        """Whether this stream, rather than the latest request (at ``request_s``), is the cause
+        of a decision at ``t``: it had begun after the request, and was still going."""
+        return request_s < self.first_s <= t + _CAUSE_SLACK_S and t - self.last_s <= _STREAM_GAP_S
+
+    def describe(self, t0: float) -> str:
+        who = f"{self.latest.requester.sysid}/{self.latest.requester.compid}"
+        return (
+            f"a target stream from {who}: {self.updates} updates from {self.first_s - t0:.3f} s,"
+            f" the latest at {self.last_s - t0:.3f} s: {describe_request(self.latest)}"
+        )
 
 
 class _Answers:
@@ -328,84 +398,133 @@ class ReplayOptions:
     on the flight, whatever the replay decides); nothing is compared then."""
 
 
-def _timed(records: Iterable[tuple[int, bytes]]) -> Iterator[TimedPacket]:
+def _timed(records: Iterable[tuple[int, bytes]], offset_us: int) -> Iterator[TimedPacket]:
+    """(s on the recording process's clock, packet) of (Unix us, packet) records."""
     for time_us, packet in records:
-        yield time_us / 1e6, packet
+        yield (time_us - offset_us) / 1e6, packet
 
 
 def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> ReplayResult:
     """Run the recording at ``stem`` (.tlog, and .board when there is one) through a fresh
-    process; raise ``LogError`` for a log that cannot be read."""
-    opts = options or ReplayOptions()
-    tlog = stem.with_suffix(".tlog")
-    board_log = stem.with_suffix(".board")
-    if not tlog.is_file():
-        raise LogError(tlog, "no such file")
-    scan = scan_tlog(iter_tlog(tlog, on_truncated=lambda e: None), config.mavlink.compid)
-    own = scan.own
-    emulated = opts.emulate_board or not board_log.is_file()
-    listeners = opts.listeners
-    notes: list[str] = []
-    truncated: Callable[[LogError], None] | None = None
-    if opts.on_truncated is not None:
-        on_truncated = opts.on_truncated
+    process, each run of the recorded process on one of its own; raise ``LogError`` for a log
+    that cannot be read."""
+    return _Replay(stem, config, options or ReplayOptions()).result()
 
-        def note_truncated(error: LogError) -> None:
-            notes.append(f"{error} - the records before it are replayed")
-            on_truncated(error)
 
-        truncated = note_truncated
+class _Replay:
+    """One replay: the recording's runs one after another, each on a fresh process, the
+    decisions of each compared with its own recorded ones; the counts and notes of them all."""
 
-    explainer = _Explainer()
-    first: list[dict[str, Any]] = []
-    t0_box = [math.nan]
+    def __init__(self, stem: Path, config: Config, opts: ReplayOptions) -> None:
+        self.config = config
+        self.opts = opts
+        self.tlog = tlog = stem.with_suffix(".tlog")
+        self.board_log = board_log = stem.with_suffix(".board")
+        if not tlog.is_file():
+            raise LogError(tlog, "no such file")
+        self.listeners = opts.listeners
+        self.notes: list[str] = []
+        self.truncated: Callable[[LogError], None] | None = None
+        self.cut_short = False
+        if opts.on_truncated is not None:
+            on_truncated = opts.on_truncated
 
-    def on_divergence(d: Divergence) -> None:
-        if first and not listeners:
+            def note_truncated(error: LogError) -> None:
+                self.notes.append(f"{error} - the records before it are replayed")
+                self.cut_short = True
+                on_truncated(error)
+
+            self.truncated = note_truncated
+        self.explainer = _Explainer()
+        self.first: list[dict[str, Any]] = []
+        self.t0 = math.nan
+        self.answers = _Answers()
+        self.pings = {"recorded": 0, "reproduced": 0}
+        self.resends = {"recorded": 0, "reproduced": 0}
+        self.commands = {"recorded": 0, "reproduced": 0}
+        self.finals = {"recorded": 0, "reproduced": 0}
+        self.sent = 0
+        self.matched = {"board": 0, "answers": 0}
+        self.divergences = 0
+        self.runs: list[dict[str, Any]] = []
+        self.own: set[tuple[int, int]] = set()
+        self.emulated = False
+        self.inputs = self.own_packets = self.board_reports = self.internal_errors = 0
+        self.unreadable = 0
+        self.board_drops: dict[str, int] = {}
+        self.mavlink_drops: dict[str, int] = {}
+        self.start_unix_s = math.nan
+        self.end_s = math.nan
+        # the run being replayed
+        self.cut_s = math.inf
+        self.uncompared = 0
+        self.seen_seqs: dict[str, deque[int]] = {}
+        self.board_diff = StreamDiff("board commands", self._on_divergence)
+        self.answer_diff = StreamDiff("command answers", self._on_divergence)
+        self.run_emulated = False
+        self.clock = [math.nan]
+        self.tlog_base = 0
+        """The replayed process's clock (and wall clock): the pass's time."""
+        board = board_log if board_log.is_file() else None
+        next(iter_tlog(tlog, on_truncated=lambda e: None), None)  # the .tlog's errors come first
+        self.spans = find_runs(tlog, board, self.truncated)
+        extra = list(opts.extra_inputs)
+        for k, span in enumerate(self.spans):
+            later = self.spans[k + 1].first_us if k + 1 < len(self.spans) else None
+            mine = [p for p in extra if later is None or p[0] * 1e6 < later]
+            extra = extra[len(mine) :]
+            self._replay_run(k, span, mine)
+        if opts.on_progress is not None:
+            total = tlog.stat().st_size
+            opts.on_progress(total, total)
+
+    # ------------------------------------------------------------------ decisions
+
+    def _on_divergence(self, d: Divergence) -> None:
+        if self.first and not self.listeners:
             return  # only the first is explained in the summary
-        explained = explainer.explain(d, t0_box[0])
-        if not first:
-            first.append(explained)
-        for listener in listeners:
+        explained = self.explainer.explain(d, self.t0)
+        if len(self.spans) > 1:
+            explained["run"] = len(self.runs) + 1
+        if not self.first:
+            self.first.append(explained)
+        for listener in self.listeners:
             listener.divergence(d, explained)
 
-    board_diff = StreamDiff("board commands", on_divergence)
-    answer_diff = StreamDiff("command answers", on_divergence)
-    seen_seqs: dict[str, deque[int]] = {
-        "recorded": deque(maxlen=_RECENT),
-        "reproduced": deque(maxlen=_RECENT),
-    }
-    pings = {"recorded": 0, "reproduced": 0}
-    resends = {"recorded": 0, "reproduced": 0}
-    commands = {"recorded": 0, "reproduced": 0}
-    finals = {"recorded": 0, "reproduced": 0}
-    answers = _Answers()
+    def _compared(self, t: float) -> bool:
+        """Whether a decision at ``t`` is compared (not after the run's cut); counts it if not."""
+        if t <= self.cut_s:
+            return True
+        self.uncompared += 1
+        return False
 
-    def command(side: str, t: float, cmd: Command) -> None:
+    def _command(self, side: str, t: float, cmd: Command) -> None:
         if isinstance(cmd, Request):
-            pings[side] += 1  # PING / INFO_REQUEST, link level: not a decision of the core
+            self.pings[side] += 1  # PING / INFO_REQUEST, link level: not a decision of the core
             return
-        commands[side] += 1
-        seqs = seen_seqs[side]
+        if not self._compared(t):
+            return
+        self.commands[side] += 1
+        seqs = self.seen_seqs[side]
         again = cmd.seq in seqs
         if again:
-            resends[side] += 1
+            self.resends[side] += 1
         else:
             seqs.append(cmd.seq)
         decision = board_decision(t, cmd, again)
-        for listener in listeners:
+        for listener in self.listeners:
             listener.board_command(side, decision)
-        if not emulated:
-            (board_diff.add_recorded if side == "recorded" else board_diff.add_reproduced)(decision)
+        if not self.run_emulated:
+            diff = self.board_diff
+            (diff.add_recorded if side == "recorded" else diff.add_reproduced)(decision)
 
-    sent = [0]
-
-    def answer(side: str, t: float, packet: bytes) -> None:
+    def _answer(self, side: str, t: float, packet: bytes) -> None:
         if side == "reproduced":
-            sent[0] += 1
-        msg = answers.decode(packet)
+            self.sent += 1
+        msg = self.answers.decode(packet)
         if msg is None:
             return
+        explainer = self.explainer
         if msg.get_type() == "STATUSTEXT":
             if side == "recorded":
                 explainer.recorded_texts.append((t, str(msg.text)))
@@ -421,142 +540,354 @@ def replay(stem: Path, config: Config, options: ReplayOptions | None = None) -> 
                     msg.target_component,
                 )
             )
-        if msg.result == MavResult.IN_PROGRESS:
+        if msg.result == MavResult.IN_PROGRESS or not self._compared(t):
             return
-        finals[side] += 1
+        self.finals[side] += 1
         decision = answer_decision(t, msg.command, msg.result, msg.result_param2)
-        for listener in listeners:
+        for listener in self.listeners:
             listener.answer(side, decision, msg.result, msg.result_param2)
-        if emulated:
+        if self.run_emulated:
             return  # nothing recorded to compare with
-        if side == "recorded":
-            answer_diff.add_recorded(decision)
-        else:
-            answer_diff.add_reproduced(decision)
+        diff = self.answer_diff
+        (diff.add_recorded if side == "recorded" else diff.add_reproduced)(decision)
 
-    packets: Iterator[TimedPacket] = _timed(iter_tlog(tlog, on_truncated=truncated))
-    extra = list(opts.extra_inputs)
-    if extra:
-        packets = heapq.merge(packets, iter(extra), key=lambda p: p[0])
-    mav = MavlinkPlayer(
-        packets,
-        own,
-        on_own=lambda t, p: answer("recorded", t, p),
-        on_sent=lambda t, p: answer("reproduced", t, p),
-    )
-    board: BoardPlayer | EmulatedBoardPort
-    if emulated:
-        board = EmulatedBoardPort(on_sent=lambda t, c: command("reproduced", t, c))
-        why = "asked for" if board_log.is_file() else "no .board file"
-        notes.append(f"{why}: the board is the emulated one (what the arm would have done)")
-        start = mav.next_time
-    else:
-        board = BoardPlayer(
-            iter_board_log(board_log, on_truncated=truncated),
-            on_recorded=lambda t, c: command("recorded", t, c),
-            on_sent=lambda t, c: command("reproduced", t, c),
+    # ------------------------------------------------------------------ one run
+
+    def _replay_run(self, k: int, span: RecordedRun, extra: list[TimedPacket]) -> None:
+        """Replay the run ``span`` (the ``k``-th) on a fresh process."""
+        opts, config, listeners = self.opts, self.config, self.listeners
+        tlog, board_log = self.tlog, self.board_log
+        emulated = opts.emulate_board or not board_log.is_file() or span.board_stop == 0
+        self.run_emulated = emulated
+        self.emulated = self.emulated or emulated
+        compid = span.info.get("compid")
+        scan = scan_tlog(
+            iter_tlog(
+                tlog, on_truncated=lambda e: None, start=span.tlog_start, stop=span.tlog_stop
+            ),
+            compid if isinstance(compid, int) else config.mavlink.compid,
         )
-        start = min(mav.next_time, board.next_time)
-        _check_same_flight(board_log, board, scan)
-    t0_box[0] = start
-    if own and scan.compid != config.mavlink.compid:
-        notes.append(
-            f"the configuration's compid {config.mavlink.compid} is not the recording's "
-            f"({scan.compid}): commands addressed to the recorded arm are not for this one"
+        own = scan.own
+        self.own |= own
+        offset = span.offset_us
+        steady = span.format == 1
+        tlog_records = iter_tlog(
+            tlog, on_truncated=self.truncated, start=span.tlog_start, stop=span.tlog_stop
         )
-    notes.extend(_claim_notes(scan))
-    clock = [start]
-    process = PayloadProcess(
-        config,
-        None,
-        Endpoints("replay", "replay"),
-        clock=lambda: clock[0],
-        wall=lambda: clock[0],
-        transport=mav,
-        board=board,
-    )
-
-    def hear(now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
-        explainer.core_step(now, event, outputs)
-        for listener in listeners:
-            listener.core_step(now, event, outputs)
-
-    process.core = _ObservedController(process.core, hear)
-    total = tlog.stat().st_size
-    progress = opts.on_progress
-    next_progress = 0
-    now = start
-    last = start
-    core, component = process.core, process.component
-    step, next_wakeup_s = process.step, core.next_wakeup_s
-    played = board if isinstance(board, BoardPlayer) else None
-    # as the live loop: it wakes for input, for timers, or after MAX_WAIT_S; the emulated board
-    # runs on its own time: poll it often
-    cap = MAX_WAIT_S if played is not None else STEP_S
-    isfinite = math.isfinite
-    next_snapshot = -math.inf  # as the process's own: a snapshot every period from the first pass
-    while True:
-        mav.now = now
-        step(now)
-        if now >= next_snapshot:
-            next_snapshot = now + SNAPSHOT_PERIOD_S
-        for listener in listeners:
-            listener.tick(now, process)
-        if progress is not None and mav.bytes_read >= next_progress:
-            progress(mav.bytes_read, total)
-            next_progress = mav.bytes_read + (1 << 20)
-        nxt_input = mav.next_time
-        if played is not None:
-            nxt_input = min(nxt_input, played.next_time)
-        if isfinite(nxt_input):
-            last = now
-            timers = min(next_wakeup_s(now), component.next_due_s, next_snapshot)
-            if timers <= now:
-                timers = math.inf
-            now = max(min(nxt_input, timers, now + cap), now + 1e-6)
-        elif now < last + STEP_S:
-            now = last + STEP_S
+        packets: Iterator[TimedPacket] = _timed(
+            steady_tlog(tlog_records) if steady else tlog_records, offset
+        )
+        if extra:
+            packets = heapq.merge(packets, iter(extra), key=lambda p: p[0])
+        self.seen_seqs = {"recorded": deque(maxlen=_RECENT), "reproduced": deque(maxlen=_RECENT)}
+        tolerance = 0 if span.format >= 2 else TICK_TOLERANCE
+        self.board_diff = StreamDiff("board commands", self._on_divergence, tolerance=tolerance)
+        self.answer_diff = StreamDiff("command answers", self._on_divergence)
+        self.uncompared = 0
+        self.tlog_base = span.tlog_start
+        mav = MavlinkPlayer(
+            packets,
+            own,
+            on_own=lambda t, p: self._answer("recorded", t, p),
+            on_sent=lambda t, p: self._answer("reproduced", t, p),
+        )
+        board: BoardPlayer | EmulatedBoardPort
+        if emulated:
+            board = EmulatedBoardPort(on_sent=lambda t, c: self._command("reproduced", t, c))
+            why = "asked for" if board_log.is_file() and span.board_stop != 0 else "no .board file"
+            if why not in " ".join(self.notes):
+                self.notes.append(
+                    f"{why}: the board is the emulated one (what the arm would have done)"
+                )
+            start = mav.next_time
         else:
-            break
-        clock[0] = now
-    process.close()
-    if progress is not None:
-        progress(total, total)
-    if isinstance(board, BoardPlayer):
-        board.finish()
-    board_diff.finish()
-    answer_diff.finish()
-    _check_content(tlog, board_log, mav, board, process)
-    return ReplayResult(
-        start_unix_s=start,
-        duration_s=now - start,
-        mavlink_inputs=mav.inputs,
-        own_packets=mav.own_packets,
-        own_ids=sorted(own),
-        board_reports=board.reports,
-        board={
-            "recorded": commands["recorded"],
-            "reproduced": commands["reproduced"],
-            "matched": board_diff.matched,
-            "recorded_resends": resends["recorded"],
-            "reproduced_resends": resends["reproduced"],
-            "recorded_pings": pings["recorded"],
-            "recorded_unreadable": getattr(board, "rejected_commands", 0),
-        },
-        answers={
-            "recorded": finals["recorded"],
-            "reproduced": finals["reproduced"],
-            "matched": answer_diff.matched,
-        },
-        divergences=board_diff.divergences + answer_diff.divergences,
-        first_divergence=first[0] if first else None,
-        emulated_board=emulated,
-        notes=notes,
-        mavlink_sent=sent[0],
-        board_drops={k: v for k, v in vars_of(board.drops).items() if v},
-        mavlink_drops=dict(process.codec.counters.by_reason),
-        internal_errors=process.internal_errors,
-    )
+            records = iter_board_log(
+                board_log,
+                on_truncated=self.truncated,
+                markers=True,
+                start=span.board_start,
+                stop=span.board_stop,
+            )
+            board = BoardPlayer(
+                steady_board(records) if steady else records,
+                on_recorded=lambda t, c: self._command("recorded", t, c),
+                on_sent=lambda t, c: self._command("reproduced", t, c),
+                offset_us=offset,
+            )
+            start = min(mav.next_time, board.next_pass_time(-math.inf))
+            _check_same_flight(board_log, board, scan)
+        exact = span.format >= 2 and not emulated
+        if math.isnan(self.t0):
+            self.t0 = start
+            self.start_unix_s = start + offset / 1e6
+        self.cut_s = math.inf
+        if not emulated and not (span.ended and not self.cut_short) and span.last_us is not None:
+            tlog_last = round(scan.last_s * 1e6) if not math.isnan(scan.last_s) else span.last_us
+            self.cut_s = (min(tlog_last, span.last_us) - offset) / 1e6
+        if scan.compid is not None and scan.compid != config.mavlink.compid:
+            note = (
+                f"the configuration's compid {config.mavlink.compid} is not the recording's "
+                f"({scan.compid}): commands addressed to the recorded arm are not for this one"
+            )
+            if note not in self.notes:
+                self.notes.append(note)
+        for note in _claim_notes(scan):
+            if note not in self.notes:
+                self.notes.append(note)
+        clock = self.clock = [start]
+        process = PayloadProcess(
+            config,
+            None,
+            Endpoints("replay", "replay"),
+            clock=lambda: clock[0],
+            wall=lambda: clock[0],
+            transport=mav,
+            board=board,
+        )
+        explainer = self.explainer
+
+        def hear(now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
+            explainer.core_step(now, event, outputs)
+            for listener in listeners:
+                listener.core_step(now, event, outputs)
+
+        process.core = _ObservedController(process.core, hear)
+        stalls: list[tuple[float, float]] = []
+        if exact:
+            assert isinstance(board, BoardPlayer)
+            now = self._recorded_passes(process, mav, board, start, stalls)
+        else:
+            now = self._computed_passes(process, mav, board, start, stalls)
+        process.close()
+        if isinstance(board, BoardPlayer):
+            board.finish()
+        self.board_diff.finish()
+        self.answer_diff.finish()
+        _check_content(tlog, board_log, mav, board, process)
+        self._tally(k, span, scan, mav, board, process, start, now, stalls)
+
+    def _recorded_passes(
+        self,
+        process: PayloadProcess,
+        mav: MavlinkPlayer,
+        board: BoardPlayer,
+        start: float,
+        stalls: list[tuple[float, float]],
+    ) -> float:
+        """Run the process at each pass the recording holds, and only there (format 2): the
+        same ``now`` and the same inputs in each as on the flight; a gap between passes is a
+        gap here too. Returns the last pass's time."""
+        step, listeners, progress = process.step, self.listeners, self.opts.on_progress
+        cut = self.cut_s
+        total = self.tlog.stat().st_size
+        base = self.tlog_base
+        next_progress = 0
+        clock = self.clock
+        now = start
+        while now <= cut:
+            clock[0] = mav.now = now
+            step(now)
+            for listener in listeners:
+                listener.tick(now, process)
+            if progress is not None and mav.bytes_read >= next_progress:
+                progress(base + mav.bytes_read, total)
+                next_progress = mav.bytes_read + (1 << 20)
+            nxt = min(mav.next_time, board.next_pass_time(now))
+            if not math.isfinite(nxt):
+                break
+            if nxt - now > STALL_S:
+                stalls.append((now, nxt - now))
+            now = max(now, nxt)  # the same: more packets at this pass than a pass reads
+        return now
+
+    def _computed_passes(
+        self,
+        process: PayloadProcess,
+        mav: MavlinkPlayer,
+        board: BoardPlayer | EmulatedBoardPort,
+        start: float,
+        stalls: list[tuple[float, float]],
+    ) -> float:
+        """Run the process as its loop would run on an idle machine: at each input, each timer
+        and at least every ``MAX_WAIT_S`` (format 1, or the emulated board); a gap of more than
+        ``STALL_S`` in the records is a stall, no pass in it. Returns the last pass's time."""
+        step, listeners, progress = process.step, self.listeners, self.opts.on_progress
+        core, component = process.core, process.component
+        next_wakeup_s = core.next_wakeup_s
+        played = board if isinstance(board, BoardPlayer) else None
+        # as the live loop: it wakes for input, for timers, or after MAX_WAIT_S; the emulated
+        # board runs on its own time: poll it often
+        cap = MAX_WAIT_S if played is not None else STEP_S
+        total = self.tlog.stat().st_size
+        base = self.tlog_base
+        next_progress = 0
+        now = last = start
+        last_record = start
+        next_snapshot = -math.inf  # as the process's own: a snapshot every period
+        clock = self.clock
+        while True:
+            now = to_us(now) / 1e6
+            clock[0] = mav.now = now
+            step(now)
+            if now >= next_snapshot:
+                next_snapshot = now + SNAPSHOT_PERIOD_S
+            for listener in listeners:
+                listener.tick(now, process)
+            if progress is not None and mav.bytes_read >= next_progress:
+                progress(base + mav.bytes_read, total)
+                next_progress = mav.bytes_read + (1 << 20)
+            nxt_input = mav.next_time
+            if played is not None:
+                nxt_input = min(nxt_input, played.next_time)
+            if math.isfinite(nxt_input):
+                last = now
+                if nxt_input <= now:
+                    last_record = nxt_input
+                if nxt_input - max(last_record, now) > STALL_S and nxt_input > now:
+                    stalls.append((now, nxt_input - now))  # the loop did not run in between
+                    last_record = now = nxt_input
+                    continue
+                timers = min(next_wakeup_s(now), component.next_due_s, next_snapshot)
+                if timers <= now:
+                    timers = math.inf
+                now = max(min(nxt_input, timers, now + cap), now + 1e-6)
+                if now >= nxt_input:
+                    last_record = nxt_input
+            elif now < last + STEP_S:
+                now = last + STEP_S
+            else:
+                break
+        return now
+
+    def _tally(
+        self,
+        k: int,
+        span: RecordedRun,
+        scan: TlogScan,
+        mav: MavlinkPlayer,
+        board: BoardPlayer | EmulatedBoardPort,
+        process: PayloadProcess,
+        start: float,
+        end: float,
+        stalls: list[tuple[float, float]],
+    ) -> None:
+        """Add the run's counts to the replay's, and say what it was."""
+        t0 = self.t0
+        divergences = self.board_diff.divergences + self.answer_diff.divergences
+        self.divergences += divergences
+        self.matched["board"] += self.board_diff.matched
+        self.matched["answers"] += self.answer_diff.matched
+        self.inputs += mav.inputs
+        self.own_packets += mav.own_packets
+        self.board_reports += board.reports
+        self.unreadable += getattr(board, "rejected_commands", 0)
+        self.internal_errors += process.internal_errors
+        for key, value in vars_of(board.drops).items():
+            if value:
+                self.board_drops[key] = self.board_drops.get(key, 0) + value
+        for key, value in process.codec.counters.by_reason.items():
+            self.mavlink_drops[key] = self.mavlink_drops.get(key, 0) + value
+        self.end_s = end
+        offset_s = span.offset_us / 1e6
+        steps = [(t / 1e6 - offset_s - t0, step / 1e6) for t, step in span.wall_steps]
+        if span.format == 1:
+            steps += [(t - offset_s - t0, step) for t, step in scan.jumps]
+        killed = not span.ended and span.format >= 2
+        run: dict[str, Any] = {
+            "run": k + 1,
+            "format": span.format,
+            "start_unix_s": start + offset_s,
+            "start_s": round(start - t0, 3),
+            "duration_s": round(end - start, 3),
+            "ended": "stopped" if span.ended else "killed or cut off" if killed else "unknown",
+            "divergences": divergences,
+            "stalls": [[round(t - t0, 3), round(gap, 3)] for t, gap in stalls],
+            "wall_steps": [[round(t, 3), round(step, 3)] for t, step in steps],
+            "not_compared": self.uncompared,
+        }
+        for key in ("pid", "boot_id"):
+            if key in span.info:
+                run[key] = span.info[key]
+        self.runs.append(run)
+        many = len(self.spans) > 1
+        name = f"run {k + 1} of {len(self.spans)}" if many else "the run"
+        if many:
+            self.notes.append(
+                f"{name}: {end - start:.1f} s from {_utc(start + offset_s)}"
+                + (f" (pid {span.info['pid']})" if "pid" in span.info else "")
+                + f", {divergences} differences"
+            )
+        if span.format == 1 and not self.run_emulated:
+            self.notes.append(
+                f"{name} was recorded before the loop's passes were kept (format 1): the replay"
+                " wakes as the loop would on an idle machine; decisions timed by a loaded or"
+                " stalled loop can differ"
+            )
+        if killed and math.isfinite(self.cut_s):
+            self.notes.append(
+                f"{name} did not stop cleanly (killed, or a power loss): what it decided after"
+                f" {self.cut_s - t0:.3f} s, where one of its files ends, is not compared"
+                f" ({self.uncompared} decisions)"
+            )
+        for t, gap in stalls:
+            self.notes.append(
+                f"{name}: the loop did not run for {gap:.3f} s from {t - t0:.3f} s (a stall);"
+                " the replay made no pass in it either"
+            )
+        for t, step in steps:
+            self.notes.append(
+                f"{name}: the wall clock stepped {'back' if step < 0 else 'forward'}"
+                f" {abs(step):.3f} s at {t:.3f} s"
+                + (
+                    "; the recording's times went on with the monotonic clock"
+                    if span.format >= 2
+                    else "; taken out of the record times (format 1: what passed across it is"
+                    " not known)"
+                )
+            )
+
+    def result(self) -> ReplayResult:
+        seen = {
+            "runs": len(self.runs),
+            "format_1_runs": sum(1 for r in self.runs if r["format"] == 1),
+            "cut_short": sum(1 for r in self.runs if r["ended"] == "killed or cut off"),
+            "stalls": sum(len(r["stalls"]) for r in self.runs),
+            "wall_steps": sum(len(r["wall_steps"]) for r in self.runs),
+            "arm_claims": sum(1 for note in self.notes if " claimed to be the arm " in note),
+        }
+        return ReplayResult(
+            start_unix_s=self.start_unix_s,
+            duration_s=self.end_s - self.t0,
+            mavlink_inputs=self.inputs,
+            own_packets=self.own_packets,
+            own_ids=sorted(self.own),
+            board_reports=self.board_reports,
+            board={
+                "recorded": self.commands["recorded"],
+                "reproduced": self.commands["reproduced"],
+                "matched": self.matched["board"],
+                "recorded_resends": self.resends["recorded"],
+                "reproduced_resends": self.resends["reproduced"],
+                "recorded_pings": self.pings["recorded"],
+                "recorded_unreadable": self.unreadable,
+            },
+            answers={
+                "recorded": self.finals["recorded"],
+                "reproduced": self.finals["reproduced"],
+                "matched": self.matched["answers"],
+            },
+            divergences=self.divergences,
+            first_divergence=self.first[0] if self.first else None,
+            emulated_board=self.emulated,
+            notes=self.notes,
+            mavlink_sent=self.sent,
+            board_drops=self.board_drops,
+            mavlink_drops=self.mavlink_drops,
+            internal_errors=self.internal_errors,
+            start_s=self.t0,
+            runs=self.runs,
+            seen=seen,
+        )
 
 
 def _claim_notes(scan: TlogScan) -> list[str]:
@@ -590,15 +921,16 @@ def vars_of(counters: DecoderCounters) -> dict[str, int]:
 
 
 def _check_same_flight(board_log: Path, board: BoardPlayer, scan: TlogScan) -> None:
-    """A .board whose first record lies outside the .tlog's time span is another flight's."""
+    """A .board whose first record lies outside the .tlog's time span (its earliest to its
+    latest record: a wall clock stepped back makes the last one earlier) is another flight's."""
     if board.first_us is None or math.isnan(scan.first_s):
         return
     first = board.first_us / 1e6
-    if not scan.first_s - _SAME_FLIGHT_S <= first <= scan.last_s + _SAME_FLIGHT_S:
+    if not scan.min_s - _SAME_FLIGHT_S <= first <= scan.max_s + _SAME_FLIGHT_S:
         raise LogError(
             board_log,
             f"foreign: its first record ({_utc(first)}) is not within the .tlog's "
-            f"({_utc(scan.first_s)} to {_utc(scan.last_s)}): not the same flight",
+            f"({_utc(scan.min_s)} to {_utc(scan.max_s)}): not the same flight",
         )
 
 

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from payload_ctrl.app.logs import setup_logging
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.process import AnchoredClock, Endpoints, PayloadProcess
 from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.config import Config
 from payload_ctrl.errors import ConfigError, InvalidInputError, PortOpenError
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace, config: Config, config_path: Path | None) -> i
         "debug" if args.verbose else config.log.verbosity, args.json_log or config.log.json_lines
     )
     try:
-        process = PayloadProcess(config, config_path, endpoints)
+        process = PayloadProcess(config, config_path, endpoints, clock=AnchoredClock())
     except PortOpenError as exc:  # the MAVLink port did not open
         cause = exc.__cause__
         if isinstance(cause, OSError):

@@ -18,10 +18,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
+    WALL_STEP,
     Recorder,
+    iter_board_log,
     read_board_log,
     read_tlog,
     split_mavlink,
+    wall_step_us,
 )
 from payload_ctrl.tools.demo import stop_process
 from tests.app.parked import park_status, parked_process
@@ -91,7 +94,7 @@ def test_data_reaches_the_file_within_the_flush_interval(tmp_path: Path):
 
 
 def test_a_wall_clock_stepped_back_an_hour_still_flushes_within_the_interval(tmp_path: Path):
-    """The records keep the wall clock's stamps; the flushes follow the monotonic clock."""
+    """The records keep the stamps they are given; the flushes follow the monotonic clock."""
     clock = SteppedClock(50.0)
     rec = Recorder(tmp_path / "run", flush_interval_s=0.5, clock=clock)
     wall = 1_700_000_000.0
@@ -194,7 +197,8 @@ def test_a_sigkill_after_the_wall_clock_stepped_back_loses_at_most_the_interval(
     tmp_path: Path,
 ):
     """The real process (its wall clock stepped back an hour), SIGKILLed: what the board sent
-    more than ``flush_interval_s`` before the kill is in the .board file."""
+    more than ``flush_interval_s`` before the kill is in the .board file; the step is a marker
+    and changes no time stamp (before: the records took the wall clock's step)."""
     interval_s = 0.2
     config = tmp_path / "payload-ctrl.toml"
     config.write_text(f"[log]\nflush_interval_s = {interval_s}\n")
@@ -236,5 +240,9 @@ def test_a_sigkill_after_the_wall_clock_stepped_back_loses_at_most_the_interval(
         os.close(slave)
     board = tmp_path / "rec.board"
     assert marker in board.read_bytes()
-    stamps = [r.time_us for r in read_board_log(board)]
-    assert min(stamps) < (time.time() - 1800.0) * 1e6 < max(stamps)  # the step is recorded
+    records = list(iter_board_log(board, markers=True))
+    stamps = [r.time_us for r in records]
+    assert stamps == sorted(stamps)  # the times keep the monotonic clock
+    assert stamps[-1] > (time.time() - 60.0) * 1e6
+    steps = [wall_step_us(r.data) for r in records if r.direction == WALL_STEP]
+    assert len(steps) == 1 and abs(steps[0] + 3_600_000_000) < 50_000  # the step is said

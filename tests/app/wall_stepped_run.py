@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.process import AnchoredClock, Endpoints, PayloadProcess
 from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port
 
@@ -34,7 +34,9 @@ def main(argv: list[str]) -> None:
         return time.time() + (STEP_S if stepped else 0.0)
 
     endpoints = Endpoints(f"udpin:127.0.0.1:{free_udp_port()}", board, Path(stem))
-    process = PayloadProcess(load_config(Path(config)), None, endpoints, wall=wall)
+    process = PayloadProcess(
+        load_config(Path(config)), None, endpoints, clock=AnchoredClock(wall), wall=wall
+    )
     print("UP", flush=True)
     process.run(lambda: False)
 

@@ -121,6 +121,8 @@ def run_recorded(
     wall: Callable[[float], float] | None = None,
     stalls: Sequence[tuple[float, float]] = (),
     killed: bool = False,
+    late_s: float = 0.0,
+    seed: int = 1,
 ) -> Path:
     """Run a process on players in simulated time from ``start_s`` for ``duration_s``, waking
     for each input and at least every ``step_s``, recording at ``stem``; returns stem.
@@ -128,8 +130,11 @@ def run_recorded(
     ``wall(now)``: the wall clock at ``now`` (default ``now``: a step of it is a step of this);
     ``stalls``: (s since the start, s) in which the loop does not run (a SIGSTOP, a starved
     process): what comes meanwhile waits for the first pass after; ``killed``: the run ends
-    without a stop, as a SIGKILL right after the recording's last flush leaves it.
+    without a stop, as a SIGKILL right after the recording's last flush leaves it;
+    ``late_s``: each pass wakes up to this much later than due (uniform, seeded by ``seed``),
+    as a loop on a loaded computer does.
     """
+    rng = random.Random(seed)
     clock = [start_s]
     wall_at = wall or (lambda now: now)
     process = PayloadProcess(
@@ -146,7 +151,7 @@ def run_recorded(
     while now < end:
         mav.now = now
         process.step(now)
-        now = max(min(mav.next_time, now + step_s), now + 1e-6)
+        now = max(min(mav.next_time, now + step_s), now + 1e-6) + rng.uniform(0.0, late_s)
         for at, length in stalls:
             if start_s + at <= now < start_s + at + length:
                 now = start_s + at + length

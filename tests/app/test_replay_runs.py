@@ -5,10 +5,12 @@ must replay with the same decisions, the event said in the notes and counted in 
 
 from __future__ import annotations
 
+import random
 from pathlib import Path
 
 import pytest
 
+from payload_ctrl.app.divergence import Decision
 from payload_ctrl.app.players import BoardPlayer, MavlinkPlayer
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.recording import (
@@ -20,7 +22,7 @@ from payload_ctrl.app.recording import (
     iter_board_log,
     read_tlog,
 )
-from payload_ctrl.app.replay import replay
+from payload_ctrl.app.replay import ReplayListener, ReplayOptions, replay
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import START_UNIX_S, record_flight
 
@@ -40,6 +42,38 @@ def _same(stem: Path) -> dict[str, int]:
     assert result.board["matched"] == result.board["recorded"] >= 6
     assert result.answers["matched"] == result.answers["recorded"] >= 3
     return result.seen
+
+
+class _Commands(ReplayListener):
+    """The board commands' keys of both sides, in order."""
+
+    def __init__(self) -> None:
+        self.keys: dict[str, list[object]] = {"recorded": [], "reproduced": []}
+
+    def board_command(self, side: str, decision: Decision) -> None:
+        self.keys[side].append(decision.key)
+
+
+def test_a_flight_on_a_loaded_computer_replays_bit_for_bit(tmp_path: Path):
+    """A loaded computer runs the loop's passes late and preempts them between taking ``now``
+    and writing a record. Before: the records carried the wall clock at the write, the replay
+    woke on its own timers, and a level-frame goal followed the attitude predicted to another
+    time: 6 differences, the first ARM_COMMAND seq 0 goals [515, 663, 716] recorded against
+    [517, 663, 716] (as the demo recorded under two busy loops: [555, 707, 642] against
+    [553, 707, 642])."""
+    rng = random.Random(3)
+    stem = record_flight(
+        tmp_path / "loaded",
+        40.0,
+        move_period_s=MOVE_PERIOD_S,
+        wall=lambda now: now + rng.uniform(0.0, 0.03),  # the write comes up to 30 ms later
+        late_s=0.02,
+    )
+    heard = _Commands()
+    result = replay(stem, default_config(), ReplayOptions(listeners=[heard]))
+    assert result.same, result.first_divergence
+    assert heard.keys["recorded"] == heard.keys["reproduced"]  # goals and speeds to the tick
+    assert len(heard.keys["recorded"]) >= 20
 
 
 @pytest.mark.parametrize("step_s", [-3600.0, 3600.0], ids=["back", "forward"])

@@ -22,6 +22,7 @@ from sitl_scripts.mission_plan import PlanItem, capture_plan, download, wpl_text
 from sitl_scripts.vehicle import HEADING_RAD
 from tests.system.conftest import MakeSystem
 from tests.system.harness import RunningSystem, wait_for
+from tests.system.loaded import replay_recorded
 
 pytestmark = pytest.mark.slow
 
@@ -109,11 +110,18 @@ def assert_captured(result: subprocess.CompletedProcess[str], system: RunningSys
     ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.004,0.002,0")], ids=["px4", "drift"]
 )
 def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopilot, drift):
-    """The surface capture; on ArduPilot the drifting-object variant (the arm intercepts)."""
+    """The surface capture; on ArduPilot the drifting-object variant (the arm intercepts). Its
+    recording, the vision stream in it, replays decision for decision (before: 46-66
+    differences on every capture mission, the same on each replay of one: the intercept's
+    timer ran on the replay's time, not at the passes the loop had made)."""
     system = mission_system(make_system, autopilot, drift)
     result = capture(system, autopilot, f"udpout:127.0.0.1:{system.gcs_port}")
     assert_captured(result, system)
     assert "capture mission: capture done" in result.stderr
+    assert system.controller.stop() == 0
+    replayed, inexact = replay_recorded(system.stem)
+    assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
+    assert replayed.board["matched"] == replayed.board["recorded"] >= 20
 
 
 def pause() -> None:

@@ -5,7 +5,9 @@ by ``payload_ctrl.tools.replay.replay_one`` in a worker process, exactly as ``pa
 STEM`` would; a flight that cannot be read is a row with its error, not the end of the batch.
 The table goes to stdout (or JSON lines with ``--json``) and, with ``--out DIR``, to
 ``DIR/fleet.csv`` beside each flight's review in ``DIR/<flight>/`` (``sub_flight`` for
-``sub/flight``).
+``sub/flight``). Each row says what the recording held that a replay has to take into account
+(``seen``: several runs, runs cut short, stalls, wall clock steps, claimants to the arm's ids,
+runs recorded before the loop's passes were kept).
 """
 
 from __future__ import annotations
@@ -32,8 +34,28 @@ COLUMNS = (
     "mavlink_inputs",
     "board_reports",
     "board_commands",
+    "seen",
     "error",
 )
+_SEEN = (
+    ("runs", "run"),
+    ("cut_short", "cut short"),
+    ("stalls", "stall"),
+    ("wall_steps", "wall clock step"),
+    ("arm_claims", "arm claimant"),
+    ("format_1_runs", "format 1 run"),
+)
+"""``ReplayResult.seen``'s counts as the table says them (one of each; one run is not news)."""
+
+
+def seen_text(seen: dict[str, int]) -> str:
+    """``2 runs, 1 cut short, 3 stalls``: what ``seen`` counts, the nonzero ones ("" for one
+    plain run)."""
+    return ", ".join(
+        f"{n} {name}{'s' if n > 1 and not name.endswith('short') else ''}"
+        for key, name in _SEEN
+        if (n := seen.get(key, 0)) > (1 if key == "runs" else 0)
+    )
 
 
 def flights(folder: Path) -> list[Path]:
@@ -71,6 +93,7 @@ def _row(stem: Path, name: str, args: argparse.Namespace) -> dict[str, Any]:
         mavlink_inputs=result.mavlink_inputs,
         board_reports=result.board_reports,
         board_commands=f"{result.board['recorded']}/{result.board['reproduced']}",
+        seen=seen_text(result.seen),
     )
     return row
 
@@ -104,7 +127,15 @@ def replay_fleet(folder: Path, args: argparse.Namespace, config: Config) -> int:
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     """The table for people: one line a flight, then the errors in full."""
-    shown = ("flight", "verdict", "divergences", "first_time_s", "duration_s", "board_commands")
+    shown = (
+        "flight",
+        "verdict",
+        "divergences",
+        "first_time_s",
+        "duration_s",
+        "board_commands",
+        "seen",
+    )
     cells = [[str(row[c]) for c in shown] for row in rows]
     widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(shown)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(shown, widths, strict=True))]

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from payload_ctrl.app.divergence import result_text
+from payload_ctrl.app.fleet import seen_text
 from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.replay import REQUESTS, ReplayListener, ReplayResult, describe_request
 from payload_ctrl.app.wiring import controller_settings
@@ -223,7 +224,7 @@ def write_review(out: Path, stem: Path, c: ReviewCollector, result: ReplayResult
 
     matplotlib.use("Agg")
     out.mkdir(parents=True, exist_ok=True)
-    t0 = result.start_unix_s
+    t0 = result.start_s
     with open(out / "arm_state.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(CSV_COLUMNS)
@@ -283,6 +284,7 @@ def summary_facts(c: ReviewCollector, result: ReplayResult) -> dict[str, str]:
         "worst tilt": f"{max(tilts):.1f} deg" if tilts else "-",
         "worst tracking error (hold)": f"{max(tracking):.2f} deg" if tracking else "no hold",
         "board commands rec/rep": f"{result.board['recorded']} / {result.board['reproduced']}",
+        "the recording held": seen_text(result.seen) or "one run, as recorded",
         "link health": (
             f"{result.board_reports} board reports, board drops {result.board_drops or 'none'}, "
             f"MAVLink drops {result.mavlink_drops or 'none'}, {result.board['recorded_resends']} "
@@ -312,7 +314,7 @@ def _plot_timeline(png: Path, c: ReviewCollector, result: ReplayResult) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    t0 = result.start_unix_s
+    t0 = result.start_s
     t = np.array([row[0] - t0 for row in c.states])
     fig, axes = plt.subplots(
         4, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 1.5, 1.2, 1.2]}
@@ -455,7 +457,7 @@ def _html(
     rows = "".join(f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in facts.items())
     first = result.first_divergence or {}
     first_rows = "".join(f"<tr><th>{e(k)}</th><td>{e(str(v))}</td></tr>" for k, v in first.items())
-    t0 = result.start_unix_s
+    t0 = result.start_s
     events = "".join(
         f"<tr class='{m.kind}'><td>{m.time_s - t0:.2f}</td><td>{m.kind}</td>"
         f"<td>{e(m.text)}</td></tr>"

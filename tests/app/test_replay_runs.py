@@ -5,6 +5,7 @@ must replay with the same decisions, the event said in the notes and counted in 
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from payload_ctrl.app.recording import (
     read_tlog,
 )
 from payload_ctrl.app.replay import ReplayListener, ReplayOptions, replay
+from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import START_UNIX_S, record_flight
 
@@ -182,3 +184,25 @@ def test_a_pass_that_handled_something_is_in_the_recording(tmp_path: Path):
     assert [r.direction for r in records[:1]] == [RUN_START]
     assert passes == [1, 2, 4]  # 0.0, 0.3 and 0.5: the status and heartbeat were written
     assert all(r.time_us not in written for r in records if r.direction == LOOP_PASS)
+
+
+def test_the_fleet_table_says_per_flight_what_its_recording_held(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
+    fleet = tmp_path / "fleet"
+    _flight(fleet / "plain")
+    _flight(fleet / "stalled", stalls=((4.5, 1.0),))
+    _flight(fleet / "stepped", wall=lambda now: now - (3600.0 if now > START_UNIX_S + 5 else 0))
+    record_flight(fleet / "restarted", 6.0, move_period_s=MOVE_PERIOD_S, killed=True)
+    record_flight(
+        fleet / "restarted", 6.0, move_period_s=MOVE_PERIOD_S, append=True, start_s=START_UNIX_S + 9
+    )
+    assert main(["replay", str(fleet), "--jobs", "2", "--json"]) == 0
+    rows = {
+        Path(r["flight"]).name: r for r in map(json.loads, capsys.readouterr().out.split("\n")[:-1])
+    }
+    assert {name: row["verdict"] for name, row in rows.items()} == dict.fromkeys(rows, "same")
+    assert rows["plain"]["seen"] == ""
+    assert rows["stalled"]["seen"] == "1 stall"
+    assert rows["stepped"]["seen"] == "1 wall clock step"
+    assert rows["restarted"]["seen"] == "2 runs, 1 cut short"

@@ -10,10 +10,12 @@ replay`` uses the copy, in a child process with the copy first on its path. ``ma
 ``mcu_emulator`` are copied for the build only (the compiled modules are typed against them) and
 come from the sources when the copy runs.
 
-The copy is used only while it is the sources' build: its manifest holds a hash of every
-``.py`` of the three packages and the Python it was built for, and any difference (an edit
-since, another interpreter) makes the replay run the sources, saying why.
-``PAYLOAD_CTRL_NATIVE=0`` keeps a replay on the sources.
+The copy is used only while it is the sources' build, as it was built: its manifest holds a
+hash of every ``.py`` of the three packages, the Python it was built for, and a hash of every
+file of the copy itself (its compiled modules and the sources copied beside them, each the
+sources' own). Any difference (an edit of the sources since, another interpreter, a file of the
+copy changed, added or gone) makes the replay run the sources, saying why; the child that runs
+the copy writes no bytecode into it. ``PAYLOAD_CTRL_NATIVE=0`` keeps a replay on the sources.
 
 Run: ``python -m payload_ctrl.tools.native [--status | --remove]`` (``make native``).
 """
@@ -38,7 +40,8 @@ PACKAGES = ("payload_ctrl", "mavlink_defs", "mcu_emulator")
 copy keeps only the first."""
 BUILD_DIR = ROOT / "build" / "native"
 MANIFEST = "manifest.json"
-"""In the copy: what it is a build of (``source_digest`` at the build)."""
+"""In the copy: what it is a build of (``manifest``: the Python, the sources' hashes at the
+build, and the hashes of the copy's own files)."""
 MODULES = (
     "payload_ctrl/app/players.py",
     "payload_ctrl/app/process.py",
@@ -82,22 +85,63 @@ def source_digest() -> dict[str, str]:
     return digest
 
 
+def build_digest(build_dir: Path) -> dict[str, str]:
+    """sha256 of every file of the copy in ``build_dir`` but its manifest (paths from the copy's
+    root)."""
+    return {
+        path.relative_to(build_dir).as_posix(): hashlib.sha256(path.read_bytes()).hexdigest()
+        for path in sorted(build_dir.rglob("*"))
+        if path.is_file() and path.relative_to(build_dir).as_posix() != MANIFEST
+    }
+
+
+def manifest(build_dir: Path, sources: dict[str, str] | None = None) -> dict[str, object]:
+    """What the copy in ``build_dir`` is: the Python, the sources it was built from
+    (``sources``, default the sources now) and its own files' hashes."""
+    digest = sources if sources is not None else source_digest()
+    return {
+        "python": digest["python"],
+        "sources": {k: v for k, v in digest.items() if k != "python"},
+        "build": build_digest(build_dir),
+    }
+
+
+def _listed(paths: list[str], what: str) -> str:
+    more = f" and {len(paths) - 3} more" if len(paths) > 3 else ""
+    return f"{', '.join(paths[:3])}{more} {what}"
+
+
 def status(build_dir: Path = BUILD_DIR) -> str:
-    """``fresh``, ``none`` or why the copy in ``build_dir`` is not the sources' build."""
-    manifest = build_dir / MANIFEST
-    if not manifest.is_file():
+    """``fresh``, ``none`` or why the copy in ``build_dir`` is not the sources' build as it was
+    built."""
+    path = build_dir / MANIFEST
+    if not path.is_file():
         return "none"
     try:
-        built = json.loads(manifest.read_text(encoding="utf-8"))
+        built = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return "damaged manifest"
+    sources = built.get("sources") if isinstance(built, dict) else None
+    files = built.get("build") if isinstance(built, dict) else None
+    if not isinstance(sources, dict) or not isinstance(files, dict):
+        return "a manifest without the copy's own hashes (an older build)"
     now = source_digest()
     if built.get("python") != now["python"]:
         return f"built for another Python ({built.get('python')})"
-    changed = sorted(k for k in now.keys() | built.keys() if built.get(k) != now.get(k))
+    sources = {**sources, "python": built["python"]}
+    changed = sorted(k for k in now.keys() | sources.keys() if sources.get(k) != now.get(k))
     if changed:
-        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
-        return f"out of date: {', '.join(changed[:3])}{more} changed since the build"
+        return f"out of date: {_listed(changed, 'changed since the build')}"
+    copied = sorted(k for k, v in files.items() if k.endswith(".py") and sources.get(k) != v)
+    if copied:
+        return f"not the sources' build: {_listed(copied, 'not the sources built')}"
+    have = build_digest(build_dir)
+    added = sorted(have.keys() - files.keys())
+    gone = sorted(files.keys() - have.keys())
+    altered = sorted(k for k in have.keys() & files.keys() if have[k] != files[k])
+    for paths, what in ((altered, "changed"), (added, "added"), (gone, "gone")):
+        if paths:
+            return f"not as built: {_listed(paths, f'{what} since the build')}"
     return "fresh"
 
 
@@ -144,7 +188,11 @@ def build(build_dir: Path = BUILD_DIR) -> bool:
         return False
     for package in PACKAGES[1:]:  # not compiled: the sources' own, with their data files
         remove(work / package)
-    (work / MANIFEST).write_text(json.dumps(digest, indent=1), encoding="utf-8")
+    for leftover in ("build", ".mypy_cache"):  # the compiler's, not the copy's
+        remove(work / leftover)
+    (work / "pyproject.toml").unlink(missing_ok=True)
+    built = manifest(work, digest)
+    (work / MANIFEST).write_text(json.dumps(built, indent=1), encoding="utf-8")
     remove(build_dir)
     work.rename(build_dir)
     return True
@@ -168,6 +216,7 @@ def child_env(build_dir: Path = BUILD_DIR) -> dict[str, str]:
     must not come first and shadow it with the sources)."""
     env = dict(os.environ)
     env[ENV_CHILD] = "1"
+    env["PYTHONDONTWRITEBYTECODE"] = "1"  # nothing is added to the copy: it stays as built
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(build_dir), env.get("PYTHONPATH", "")) if p)
     return env
 

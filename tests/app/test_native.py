@@ -25,28 +25,75 @@ def test_a_copy_of_other_sources_is_not_used_and_the_replay_says_why(
 ):
     monkeypatch.delenv(native.ENV_SWITCH, raising=False)
     monkeypatch.delenv(native.ENV_CHILD, raising=False)
-    built = native.source_digest()
-    built["payload_ctrl/core/controller.py"] = "0" * 64  # edited since the build
-    (tmp_path / native.MANIFEST).write_text(json.dumps(built))
+    sources = native.source_digest()
+    sources["payload_ctrl/core/controller.py"] = "0" * 64  # edited since the build
+    (tmp_path / native.MANIFEST).write_text(json.dumps(native.manifest(tmp_path, sources)))
     use, why = native.choose(tmp_path)
     assert not use
     assert "out of date: payload_ctrl/core/controller.py changed since the build" in why
     assert "make native" in why
-    built = native.source_digest()
-    built["python"] = ".cpython-39-x86_64-linux-gnu.so"
-    (tmp_path / native.MANIFEST).write_text(json.dumps(built))
+    sources = native.source_digest()
+    sources["python"] = ".cpython-39-x86_64-linux-gnu.so"
+    (tmp_path / native.MANIFEST).write_text(json.dumps(native.manifest(tmp_path, sources)))
     assert native.choose(tmp_path) == (
         False,
         "the compiled copy is not used, built for another Python"
         " (.cpython-39-x86_64-linux-gnu.so): `make native` rebuilds it",
     )
-    (tmp_path / native.MANIFEST).write_text(json.dumps(native.source_digest()))
+    (tmp_path / native.MANIFEST).write_text(json.dumps(native.source_digest()))  # older build
+    assert not native.choose(tmp_path)[0]
+    (tmp_path / native.MANIFEST).write_text(json.dumps(native.manifest(tmp_path)))
     assert native.choose(tmp_path) == (True, "")  # the sources' build
     monkeypatch.setenv(native.ENV_SWITCH, "0")
     assert native.choose(tmp_path) == (False, "")  # switched off
     monkeypatch.setenv(native.ENV_SWITCH, "1")
     monkeypatch.setenv(native.ENV_CHILD, "1")
     assert native.choose(tmp_path) == (False, "")  # already in it
+
+
+def _fake_copy(build_dir: Path) -> Path:
+    """A copy as a build leaves it: a compiled module, a source copied beside it, the
+    manifest."""
+    core = build_dir / "payload_ctrl" / "core"
+    core.mkdir(parents=True)
+    (core / f"controller{native.source_digest()['python']}").write_bytes(b"\x7fELF compiled")
+    source = native.ROOT / "payload_ctrl" / "core" / "scheduler.py"
+    (core / "scheduler.py").write_bytes(source.read_bytes())
+    (build_dir / native.MANIFEST).write_text(json.dumps(native.manifest(build_dir)))
+    return core
+
+
+def test_a_copy_changed_since_its_build_is_refused_and_says_what(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """Before: the manifest named the sources only, so a tampered copy (a compiled module
+    swapped, a sitecustomize.py planted beside it) still showed as fresh and ran."""
+    monkeypatch.delenv(native.ENV_SWITCH, raising=False)
+    monkeypatch.delenv(native.ENV_CHILD, raising=False)
+    core = _fake_copy(tmp_path / "copy")
+    assert native.choose(tmp_path / "copy") == (True, "")
+    module = next(core.glob("controller*"))
+    module.write_bytes(b"\x7fELF something else")
+    use, why = native.choose(tmp_path / "copy")
+    assert not use and f"{module.name} changed since the build" in why, why
+
+    core = _fake_copy(tmp_path / "planted")
+    (tmp_path / "planted" / "sitecustomize.py").write_text("print('hello')\n")
+    assert "sitecustomize.py added since the build" in native.status(tmp_path / "planted")
+
+    core = _fake_copy(tmp_path / "gone")
+    (core / "scheduler.py").unlink()
+    assert "scheduler.py gone since the build" in native.status(tmp_path / "gone")
+
+    core = _fake_copy(tmp_path / "other")
+    (core / "scheduler.py").write_text("# not the sources\n")
+    built = native.manifest(tmp_path / "other")  # a manifest made to match the copy
+    (tmp_path / "other" / native.MANIFEST).write_text(json.dumps(built))
+    assert "not the sources' build" in native.status(tmp_path / "other")
+
+
+def test_the_child_that_runs_the_copy_writes_no_bytecode_into_it():
+    assert native.child_env()["PYTHONDONTWRITEBYTECODE"] == "1"
 
 
 @pytest.mark.slow
@@ -77,3 +124,15 @@ def test_the_compiled_copy_replays_a_flight_to_the_summary_the_sources_give(tmp_
         assert summary["emulated_board"] is bool(flags)
         assert "the compiled copy" in compiled.stderr
         assert "compiled" not in pure.stderr
+    assert native.status() == "fresh"  # the replays added nothing to it
+    module = next((native.BUILD_DIR / "payload_ctrl" / "core").glob("controller.*.so"))
+    original = module.read_bytes()
+    try:
+        module.write_bytes(original + b"\0")  # tampered
+        assert "changed since the build" in native.status()
+        tampered = replay("1")
+        assert "the compiled copy is not used" in tampered.stderr
+        assert json.loads(tampered.stdout) == json.loads(replay("0").stdout)
+    finally:
+        module.write_bytes(original)
+    assert native.status() == "fresh"

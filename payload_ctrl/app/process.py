@@ -211,7 +211,7 @@ class PayloadProcess:
         self._wall = wall
         self._pass_s = to_us(clock()) / 1e6
         """The current (or last) pass's time: what the recording stamps."""
-        self._wall_skew_s = wall() - self._pass_s
+        self._wall_skew_s = wall() - clock()
         """The wall clock's offset from the loop's clock (s), as last seen."""
         self._handled = 0
         """Handlers run (``_guarded``): a pass that ran one handled something."""
@@ -675,8 +675,9 @@ class PayloadProcess:
             self._saved_again("recording")  # flushed for a while without a failure
 
     def _check_wall_clock(self, now: float) -> None:
-        """Say (and mark in the recording) that the wall clock stepped; nothing else follows it."""
-        skew = self._wall() - now
+        """Say (and mark in the recording) that the wall clock stepped; nothing else follows it
+        (the two clocks read together: the pass's own time would count its work as a step)."""
+        skew = self._wall() - self._clock()
         step = skew - self._wall_skew_s
         if abs(step) <= WALL_STEP_S:
             return

@@ -80,6 +80,7 @@ from payload_ctrl.core.events import (
     RequestUpdate,
     StatusText,
     StopRequest,
+    TargetRefused,
     TargetUpdate,
 )
 from payload_ctrl.mavlink.ids import (
@@ -256,6 +257,8 @@ class _Explainer:
         self.recorded_texts: deque[tuple[float, str]] = deque(maxlen=_RECENT)
         self.stream: _Stream | None = None
         """The latest target stream (streamed targets are a cause too)."""
+        self.target_refusals: deque[tuple[float, str]] = deque(maxlen=_STREAM_KEPT)
+        """What the core said of streamed targets it refused (or could not follow)."""
 
     def core_step(self, now: float, event: InputEvent, outputs: list[OutputEvent]) -> None:
         if isinstance(event, REQUESTS):
@@ -263,10 +266,9 @@ class _Explainer:
         elif isinstance(event, TargetUpdate):
             stream = self.stream
             if stream is None or not stream.goes_on(now, event):
-                self.stream = _Stream(now, now, 0, event)
+                self.stream = _Stream(now, event)
             else:
-                stream.last_s, stream.latest = now, event
-            self.stream.updates += 1  # type: ignore[union-attr]
+                stream.add(now, event)
         for out in outputs:
             if isinstance(out, RequestUpdate) and out.state in _FINAL_STATES:
                 self.outcomes[out.request_id] = out
@@ -274,6 +276,8 @@ class _Explainer:
                     self.outcomes.popitem(last=False)
             elif isinstance(out, StatusText):
                 self.texts.append((now, out.text))
+            elif isinstance(out, TargetRefused):
+                self.target_refusals.append((now, f"{out.refusal.name}: {out.text}"))
 
     def explain(self, d: Divergence, t0: float) -> dict[str, Any]:
         t = d.time_s
@@ -289,9 +293,11 @@ class _Explainer:
             ((rt, req) for rt, req in reversed(self.requests) if rt <= t + _CAUSE_SLACK_S), None
         )
         stream = self.stream
-        if stream is not None and stream.explains(t, cause[0] if cause else -math.inf):
-            out["cause"] = stream.describe(t0)
-            texts = [text for tt, text in self.texts if stream.first_s <= tt <= t + 0.5]
+        streamed = stream.cause(t, cause[0] if cause else -math.inf, t0) if stream else None
+        if stream is not None and streamed is not None:
+            out["cause"] = streamed
+            said = sorted((*self.texts, *self.target_refusals))
+            texts = [text for tt, text in said if stream.first_s <= tt <= t + _CAUSE_SLACK_S]
             if texts:
                 out["reason"] = texts[-1]
             return out
@@ -333,35 +339,50 @@ _STREAM_GAP_S = 1.0
 """Target updates further apart than this (s) are two streams."""
 
 
-@dataclass
-class _Stream:
-    """A run of streamed targets from one sender in one frame: when it began, its latest."""
+_STREAM_KEPT = 1024
+"""Updates of a target stream kept to explain a difference (a difference is found a few
+decisions after it is made: seconds of a stream later)."""
 
-    first_s: float
-    last_s: float
-    updates: int
-    latest: TargetUpdate
+
+class _Stream:
+    """A run of streamed targets from one sender in one frame: when it began, its latest ones
+    (``_STREAM_KEPT``, with their times), how many came."""
+
+    def __init__(self, now: float, update: TargetUpdate) -> None:
+        self.first_s = now
+        self.updates = 0
+        self.recent: deque[tuple[float, TargetUpdate]] = deque(maxlen=_STREAM_KEPT)
+        self.add(now, update)
+
+    def add(self, now: float, update: TargetUpdate) -> None:
+        self.updates += 1
+        self.recent.append((now, update))
 
     def goes_on(self, now: float, update: TargetUpdate) -> bool:
         """Whether ``update`` at ``now`` continues this stream."""
-        was = self.latest
+        last_s, was = self.recent[-1]
         return (
             update.requester == was.requester
             and update.frame is was.frame
-            and now - self.last_s <= _STREAM_GAP_S
+            and now - last_s <= _STREAM_GAP_S
         )
 
-    def explains(self, t: float, request_s: float) -> bool:
-        """Whether this stream, rather than the latest request (at ``request_s``), is the cause
-        of a decision at ``t``: it had begun after the request, and was still going."""
-        return request_s < self.first_s <= t + _CAUSE_SLACK_S and t - self.last_s <= _STREAM_GAP_S
-
-    def describe(self, t0: float) -> str:
-        who = f"{self.latest.requester.sysid}/{self.latest.requester.compid}"
-        return (
-            f"a target stream from {who}: {self.updates} updates from {self.first_s - t0:.3f} s,"
-            f" the latest at {self.last_s - t0:.3f} s: {describe_request(self.latest)}"
-        )
+    def cause(self, t: float, request_s: float, t0: float) -> str | None:
+        """This stream as the cause of a decision at ``t``, when it began after the latest
+        request (at ``request_s``) and was still going then; else None."""
+        if not request_s < self.first_s <= t + _CAUSE_SLACK_S:
+            return None
+        who = "{0.sysid}/{0.compid}".format(self.recent[-1][1].requester)
+        began = f"a target stream from {who} from {self.first_s - t0:.3f} s"
+        for later, (when, update) in enumerate(reversed(self.recent)):
+            if when <= t + _CAUSE_SLACK_S:
+                if t - when > _STREAM_GAP_S:
+                    return None  # it had ended
+                return (
+                    f"{began}: {self.updates - later} updates, the latest at {when - t0:.3f} s:"
+                    f" {describe_request(update)}"
+                )
+        return f"{began}, still going at {t - t0:.3f} s"  # its updates then are not kept
 
 
 class _Answers:

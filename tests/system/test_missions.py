@@ -17,6 +17,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from payload_ctrl.app.replay import replay
+from payload_ctrl.config import load_config_text
 from sitl_scripts.autopilot import FLAVOURS
 from sitl_scripts.mission_plan import PlanItem, capture_plan, download, wpl_text
 from sitl_scripts.vehicle import HEADING_RAD
@@ -122,6 +124,12 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     replayed, inexact = replay_recorded(system.stem)
     assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
     assert replayed.board["matched"] == replayed.board["recorded"] >= 20
+    # a narrower work region differs, and the intercept's cause is the target stream
+    narrow = load_config_text(
+        "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
+    )
+    first = replay(system.stem, narrow).first_divergence
+    assert first is not None and first["cause"].startswith("a target stream from 1/191 "), first
 
 
 def pause() -> None:

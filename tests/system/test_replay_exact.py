@@ -1,12 +1,15 @@
 """Replays of recordings made by the real processes where a companion computer lives: a loaded
 machine, a controller stopped (SIGSTOP) and killed (SIGKILL) and started again on the same
-recording. Each replays decision for decision (format 2: goals compared exactly)."""
+recording, its wall clock stepped back an hour. Each replays decision for decision (format 2:
+goals compared exactly)."""
 
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -14,9 +17,10 @@ from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     MAV_CMD_PAYLOAD_CONTROL,
     MAV_CMD_PAYLOAD_MOVE,
+    capture,
 )
-from tests.system.conftest import MakeSystem
-from tests.system.harness import ARM_COMPID, wait_for
+from tests.system.conftest import MakeSystem, start_ready
+from tests.system.harness import ARM_COMPID, RunningSystem, wait_for
 from tests.system.loaded import record_loaded_capture, replay_recorded
 from tests.system.test_faults import ST, in_control, move
 
@@ -80,3 +84,33 @@ def test_stalls_and_a_restart_of_the_controller_replay_exactly(make_system: Make
     assert result.seen["runs"] == 2 and result.seen["cut_short"] == 1, result.runs
     assert result.seen["stalls"] >= 2, result.runs
     assert result.board["matched"] == result.board["recorded"] >= 2
+
+
+class SteppedWallClockSystem(RunningSystem):
+    """The system with a controller whose wall clock steps back an hour 6 s after it starts
+    (``tests.app.wall_stepped_run``: ``payload-ctrl run``'s process, as NTP or a GPS fix
+    would step it; the monotonic clock goes on)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.controller.args = [
+            sys.executable, "-m", "tests.app.wall_stepped_run",
+            str(self.folder / "payload-ctrl.toml"), str(self.board_path), str(self.stem),
+            "6.0", f"udpin:127.0.0.1:{self.companion_port}",
+        ]  # fmt: skip
+
+
+def test_a_capture_across_a_wall_clock_step_back_replays_exactly(tmp_path: Path):
+    """Before: the records took the step, and the replay refused the flight's own .board as
+    "foreign" (the span taken as first..last record)."""
+    system = start_ready(tmp_path / "stepped", kind=SteppedWallClockSystem)
+    try:
+        assert system.gcs is not None
+        assert capture(system.gcs, (0.10, 0.0, 0.28)), system.diagnostics()
+        assert "wall clock stepped -3600.0" in system.controller.stderr(), system.diagnostics()
+    finally:
+        system.close()
+    result, inexact = replay_recorded(system.stem)
+    assert result.same and inexact == 0, (result.first_divergence, result.notes)
+    assert result.seen["wall_steps"] == 1
+    assert result.board["matched"] == result.board["recorded"] > 0

@@ -166,6 +166,7 @@ class ReplayResult:
     divergences: int
     first_divergence: dict[str, Any] | None
     emulated_board: bool
+    """Every run was replayed on the emulated board (nothing compared)."""
     notes: list[str]
     mavlink_sent: int
     board_drops: dict[str, int]
@@ -580,7 +581,7 @@ class _Replay:
         tlog, board_log = self.tlog, self.board_log
         emulated = opts.emulate_board or not board_log.is_file() or span.board_stop == 0
         self.run_emulated = emulated
-        self.emulated = self.emulated or emulated
+        self.emulated = emulated if not self.runs else self.emulated and emulated
         compid = span.info.get("compid")
         scan = scan_tlog(
             iter_tlog(
@@ -849,6 +850,11 @@ class _Replay:
                 f"{name} did not stop cleanly (killed, or a power loss): what it decided after"
                 f" {self.cut_s - t0:.3f} s, where one of its files ends, is not compared"
                 f" ({self.uncompared} decisions)"
+            )
+        elif self.uncompared:
+            self.notes.append(
+                f"{name}: {self.uncompared} decisions after {self.cut_s - t0:.3f} s, where one of"
+                " its files ends, are not compared"
             )
         for t, gap in stalls:
             self.notes.append(

@@ -154,7 +154,7 @@ class Recorder:
             **info,
         }
         self._running = True
-        self._mark(now, RUN_START, json.dumps(body, sort_keys=True).encode("utf-8"))
+        self.board(now, RUN_START, json.dumps(body, sort_keys=True).encode("utf-8"))
 
     def _stamp(self, now: float) -> int:
         stamp = to_us(now) + self.offset_us
@@ -168,7 +168,8 @@ class Recorder:
         self.flush_if_due()
 
     def board(self, now: float, direction: int, data: bytes) -> None:
-        """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board."""
+        """Record bytes written to (``TO_BOARD``) or read from (``FROM_BOARD``) the board, or a
+        marker's body (``MARKERS``)."""
         header = _BOARD_HEADER.pack(self._stamp(now), direction, len(data))
         if self._write(self._board, header + data):
             self.board_records += 1
@@ -178,14 +179,11 @@ class Recorder:
         """A pass of the loop at ``now`` handled something: a ``LOOP_PASS`` marker, unless a
         record already has its time."""
         if self._last_stamp_us != to_us(now) + self.offset_us:
-            self._mark(now, LOOP_PASS, _MARK)
+            self.board(now, LOOP_PASS, _MARK)
 
     def mark_wall_step(self, now: float, step_s: float) -> None:
         """The wall clock stepped by ``step_s`` (s, + forward) just before ``now``."""
-        self._mark(now, WALL_STEP, _STEP.pack(to_us(step_s)))
-
-    def _mark(self, now: float, kind: int, body: bytes) -> None:
-        self.board(now, kind, body)
+        self.board(now, WALL_STEP, _STEP.pack(to_us(step_s)))
 
     def _write(self, file: BinaryIO, data: bytes) -> bool:
         try:
@@ -218,7 +216,7 @@ class Recorder:
         close both files (a failure is counted)."""
         if self._running and now is not None:
             self._running = False
-            self._mark(now, RUN_END, _MARK)
+            self.board(now, RUN_END, _MARK)
         for file in (self._tlog, self._board):
             try:
                 file.close()

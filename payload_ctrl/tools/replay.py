@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from payload_ctrl.app.fleet import seen_text
 from payload_ctrl.app.recording import LogError
 from payload_ctrl.app.replay import ReplayOptions, ReplayResult, replay
 from payload_ctrl.config import Config
@@ -201,6 +202,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"reports over {summary['duration_s']:.1f} s; {summary['own_packets']} packets of the arm "
         f"(ids {summary['own_ids']}) were outputs"
     )
+    held = seen_text(summary.get("seen", {}))
+    if held:
+        lines.append(f"the recording held: {held}")
     if summary["board_drops"] or summary["mavlink_drops"]:
         lines.append(f"drops: board {summary['board_drops']}, MAVLink {summary['mavlink_drops']}")
     for note in summary["notes"]:

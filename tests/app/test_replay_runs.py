@@ -111,7 +111,9 @@ def test_stalls_of_the_loop_are_replayed_as_stalls(tmp_path: Path):
 
 
 @pytest.mark.parametrize("killed", [True, False], ids=["killed", "stopped"])
-def test_runs_in_one_recording_are_replayed_each_on_its_own(tmp_path: Path, killed: bool):
+def test_runs_in_one_recording_are_replayed_each_on_its_own(
+    tmp_path: Path, killed: bool, capsys: pytest.CaptureFixture[str]
+):
     """Before: a recording of two runs of the process (a SIGKILL and a restart on the same
     --log, or two boots into the deploy kit's one file pair) replayed as one: the second run's
     commands took the first one's seqs, 12 differences, and nothing said there were two."""
@@ -128,6 +130,9 @@ def test_runs_in_one_recording_are_replayed_each_on_its_own(tmp_path: Path, kill
     assert all(r["divergences"] == 0 and r["format"] == 2 for r in result.runs)
     assert any(n.startswith("run 2 of 2: 9.0 s from") for n in result.notes), result.notes
     assert any("did not stop cleanly" in n for n in result.notes) is killed
+    assert main(["replay", str(stem)]) == 0
+    held = "2 runs, 1 cut short" if killed else "2 runs"
+    assert f"the recording held: {held}\n" in capsys.readouterr().out
 
 
 def test_a_changed_work_region_still_differs_with_its_reason_in_any_run(tmp_path: Path):

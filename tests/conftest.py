@@ -26,9 +26,11 @@ TIMING_SENSITIVE = frozenset(
         "tests/system/test_hostile_mavlink.py",
         "tests/system/test_capture.py",
         "tests/clients/test_mavsdk.py",
+        "tests/system/test_replay_exact.py",
     }
 )
-"""Real-process tests whose timing has failed them under heavy load (several suites at once)."""
+"""Real-process tests whose timing has failed them under heavy load (several suites at once),
+and the one that makes such a load (two busy loops): never two of them at once."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -335,6 +335,22 @@ MUTATIONS: list[Mutation] = [
         "                pass",
         CORE,
     ),
+    # ---- a move's magnet numbers (docs/mavlink.md "Commands"): none releases what DO_GRIPPER holds
+    Mutation(
+        "a move's release numbered 2 again, DO_GRIPPER's hold",
+        "payload_ctrl/core/events.py",
+        "    RELEASE = 3\n",
+        "    RELEASE = 2\n",
+        CONTROL,
+    ),
+    Mutation(
+        "a move takes DO_GRIPPER's numbers too (2 holds; KEEP is falsy, so 0 releases)",
+        "payload_ctrl/mavlink/commands.py",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)\n",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)"
+        " or _GRIPPER_ACTIONS.get(magnet_number)\n",
+        CONTROL,
+    ),
     # ---- timeouts and staleness gates
     Mutation(
         "board status never counts as lost",

@@ -26,6 +26,24 @@ GENERATED_DIR = DEFS_DIR / "generated"
 """Where the committed module lives."""
 MODULE_NAME = "payload_ctrl"
 """Base name of the generated module (``payload_ctrl.py``)."""
+UNVERSIONED = 2
+"""The version mavgen gives an XML without a ``<version>`` element."""
+
+
+def dialect_version(xml: Path = DIALECT_XML) -> int:
+    """The ``<version>`` of a dialect XML (``UNVERSIONED`` when it has none).
+
+    Raises
+    ------
+    ValueError
+        If the element is not a whole number.
+    """
+    import xml.etree.ElementTree as ET
+
+    node = ET.parse(xml).getroot().find("version")
+    if node is None or node.text is None:
+        return UNVERSIONED
+    return int(node.text)
 
 
 def generate(output_dir: Path = GENERATED_DIR) -> Path:

@@ -5,6 +5,10 @@
   Regenerate the Python module with:  python -m mavlink_defs.generate
   (wire protocol 2.0; the output goes to mavlink_defs/generated/payload_ctrl.py).
 
+  Version (<version>, MAVLINK_VERSION of a C build): 3. Without a <version> element mavgen takes
+  2, so the dialect before it, whose PAYLOAD_MAGNET_ACTION_RELEASE was 2, is version 2; 3 moved
+  release to 3, where no GRIPPER_ACTIONS value (2 is hold) can be misread.
+
   common.xml, standard.xml and minimal.xml next to this file are verbatim copies of the ones bundled
   with pymavlink 2.4.50, so that the include resolves from an installed package.
 
@@ -20,6 +24,7 @@
 -->
 <mavlink>
   <include>common.xml</include>
+  <version>3</version>
   <enums>
     <enum name="PAYLOAD_ARM_STATE">
       <description>Arm state machine, driven by the board's status (payload_ctrl.core.events.ArmState).</description>
@@ -61,15 +66,15 @@
       </entry>
     </enum>
     <enum name="PAYLOAD_MAGNET_ACTION">
-      <description>What to do with the magnet after a move arrives (payload_ctrl.core.events.MagnetAction).</description>
+      <description>What to do with the magnet after a move arrives (payload_ctrl.core.events.MagnetAction). No value means release here and hold in MAV_CMD_DO_GRIPPER's GRIPPER_ACTIONS (0 release, 1 grab, 2 hold): 2 is not an action, a move with it is DENIED (OUT_OF_RANGE). Dialect version 3; before it (no version) release was 2.</description>
       <entry value="0" name="PAYLOAD_MAGNET_ACTION_KEEP">
-        <description>Leave the magnet as it is (also the meaning of an unset parameter: 0 or NaN).</description>
+        <description>Leave the magnet as it is (also the meaning of an unset parameter: 0 or NaN). GRIPPER_ACTION_RELEASE's 0 thus reads as keep: it never drops a load.</description>
       </entry>
       <entry value="1" name="PAYLOAD_MAGNET_ACTION_GRAB">
-        <description>Magnetise after arrival.</description>
+        <description>Magnetise after arrival (GRIPPER_ACTION_GRAB's number too).</description>
       </entry>
-      <entry value="2" name="PAYLOAD_MAGNET_ACTION_RELEASE">
-        <description>Demagnetise after arrival.</description>
+      <entry value="3" name="PAYLOAD_MAGNET_ACTION_RELEASE">
+        <description>Demagnetise after arrival (a number GRIPPER_ACTIONS does not use).</description>
       </entry>
     </enum>
     <enum name="PAYLOAD_REFUSAL">

@@ -21,6 +21,8 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from payload_ctrl.core.events import MagnetAction
+from payload_ctrl.mavlink.ids import GRIPPER_ACTION_GRAB, GRIPPER_ACTION_RELEASE
 from sitl_scripts.autopilot import (
     DO_GRIPPER,
     NAV_LAND,
@@ -33,9 +35,10 @@ from sitl_scripts.autopilot import (
 
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_MISSION = 2
-GRIPPER_RELEASE, GRIPPER_GRAB = 0.0, 1.0
-SCRIPT_CAPTURE = 1.0
-"""NAV_SCRIPT_TIME param 1 (the script's command number) that names the capture hold."""
+SCRIPT_GRAB, SCRIPT_RELEASE = float(MagnetAction.GRAB), float(MagnetAction.RELEASE)
+"""NAV_SCRIPT_TIME param 1 (the script's command number) of the grab hold and of the release:
+the magnet action numbers (MOVE param 2), none of which a DO_GRIPPER author reads as another
+action (2, GRIPPER_ACTION_HOLD, is not one of them)."""
 Vec3 = tuple[float, float, float]
 
 GRAB_POINT_M: Vec3 = (0.10, 0.09, 0.23)
@@ -108,19 +111,19 @@ def capture_plan(
     ]
     if flavour.carries_gripper:
         grab_seq = len(items)
-        items.append(gripper(GRIPPER_GRAB))
+        items.append(gripper(GRIPPER_ACTION_GRAB))
     else:
         grab_seq = len(items)
-        hold = PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_CAPTURE, hold_s, 0.0, 0.0), 0, 0, 0.0)
+        hold = PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_GRAB, hold_s, 0.0, 0.0), 0, 0, 0.0)
         items.append(hold)
     items.append(at(NAV_WAYPOINT, over, cruise_alt_m))
     items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m))
     items.append(at(NAV_WAYPOINT, drop_ned_m, 0.6, p1=0.5))
     release_seq = len(items)
     if flavour.carries_gripper:
-        items.append(gripper(GRIPPER_RELEASE))
+        items.append(gripper(GRIPPER_ACTION_RELEASE))
     else:
-        items.append(PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_CAPTURE + 1, 3.0, 0.0, 0.0), 0, 0, 0.0))
+        items.append(PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_RELEASE, 3.0, 0.0, 0.0), 0, 0, 0.0))
     items.append(at(NAV_LAND, drop_ned_m, 0.0))
     return CapturePlan(items, grab_seq, release_seq)
 

@@ -40,6 +40,7 @@ from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.config import Config, load_config_text
+from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.kinematics import default_arm, default_region, forward
 
@@ -56,7 +57,7 @@ MOTION_TICKS = 1.5
 SAMPLE_S = 0.02
 
 MOVE, HOLD, PARK, STOP, CONTROL = 47100, 47101, 47102, 47103, 47104
-GRAB, RELEASE, KEEP = 1, 2, 0
+GRAB, RELEASE, KEEP = MagnetAction.GRAB, MagnetAction.RELEASE, MagnetAction.KEEP
 BODY, LEVEL = 12, 20
 IN_PROGRESS = 5
 

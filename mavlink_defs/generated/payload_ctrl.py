@@ -396,13 +396,13 @@ enums["PAYLOAD_MAGNET_STATE"][5] = EnumEntry("PAYLOAD_MAGNET_STATE_ENUM_END", ""
 enums["PAYLOAD_MAGNET_ACTION"] = Enum()
 enums["PAYLOAD_MAGNET_ACTION"].bitmask = False
 PAYLOAD_MAGNET_ACTION_KEEP = 0
-enums["PAYLOAD_MAGNET_ACTION"][0] = EnumEntry("PAYLOAD_MAGNET_ACTION_KEEP", """Leave the magnet as it is (also the meaning of an unset parameter: 0 or NaN).""")
+enums["PAYLOAD_MAGNET_ACTION"][0] = EnumEntry("PAYLOAD_MAGNET_ACTION_KEEP", """Leave the magnet as it is (also the meaning of an unset parameter: 0 or NaN). GRIPPER_ACTION_RELEASE's 0 thus reads as keep: it never drops a load.""")
 PAYLOAD_MAGNET_ACTION_GRAB = 1
-enums["PAYLOAD_MAGNET_ACTION"][1] = EnumEntry("PAYLOAD_MAGNET_ACTION_GRAB", """Magnetise after arrival.""")
-PAYLOAD_MAGNET_ACTION_RELEASE = 2
-enums["PAYLOAD_MAGNET_ACTION"][2] = EnumEntry("PAYLOAD_MAGNET_ACTION_RELEASE", """Demagnetise after arrival.""")
-PAYLOAD_MAGNET_ACTION_ENUM_END = 3
-enums["PAYLOAD_MAGNET_ACTION"][3] = EnumEntry("PAYLOAD_MAGNET_ACTION_ENUM_END", """""")
+enums["PAYLOAD_MAGNET_ACTION"][1] = EnumEntry("PAYLOAD_MAGNET_ACTION_GRAB", """Magnetise after arrival (GRIPPER_ACTION_GRAB's number too).""")
+PAYLOAD_MAGNET_ACTION_RELEASE = 3
+enums["PAYLOAD_MAGNET_ACTION"][3] = EnumEntry("PAYLOAD_MAGNET_ACTION_RELEASE", """Demagnetise after arrival (a number GRIPPER_ACTIONS does not use).""")
+PAYLOAD_MAGNET_ACTION_ENUM_END = 4
+enums["PAYLOAD_MAGNET_ACTION"][4] = EnumEntry("PAYLOAD_MAGNET_ACTION_ENUM_END", """""")
 
 # PAYLOAD_REFUSAL
 enums["PAYLOAD_REFUSAL"] = Enum()

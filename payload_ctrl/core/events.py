@@ -26,11 +26,17 @@ class TargetFrame(Enum):
 
 
 class MagnetAction(IntEnum):
-    """What to do with the magnet: on a MoveRequest, after arrival."""
+    """What to do with the magnet: on a MoveRequest, after arrival.
+
+    The values are MAV_CMD_PAYLOAD_MOVE / HOLD param 2 (the dialect's PAYLOAD_MAGNET_ACTION),
+    chosen so that no number means release here and hold or keep in MAV_CMD_DO_GRIPPER's
+    GRIPPER_ACTIONS (0 release, 1 grab, 2 hold): 0 is keep (an unset parameter never drops a
+    load), 1 grab as there, release 3 (undefined there); 2 is refused.
+    """
 
     KEEP = 0
     GRAB = 1
-    RELEASE = 2
+    RELEASE = 3
 
 
 class MagnetState(IntEnum):

@@ -10,15 +10,25 @@ import math
 from dataclasses import dataclass
 
 from payload_ctrl.core.events import MagnetAction, MagnetRequest, MoveRequest, Refusal, TargetFrame
-from payload_ctrl.mavlink.ids import FRAME_BY_NUMBER, MavResult
+from payload_ctrl.mavlink.ids import (
+    FRAME_BY_NUMBER,
+    GRIPPER_ACTION_GRAB,
+    GRIPPER_ACTION_HOLD,
+    GRIPPER_ACTION_RELEASE,
+    MavResult,
+)
 from payload_ctrl.mavlink.messages import CommandEnvelope, MavlinkOut
 
 INT32_UNSET = 0x7FFFFFFF
 """COMMAND_INT x / y value meaning "not set"."""
 COMMAND_INT_SCALE = 1e-4
 """COMMAND_INT local x / y are metres * 1e4."""
-_GRIPPER_ACTIONS = {0.0: MagnetAction.RELEASE, 1.0: MagnetAction.GRAB, 2.0: MagnetAction.KEEP}
-"""GRIPPER_ACTIONS: 0 release, 1 grab, 2 hold (keep the magnet as it is)."""
+_GRIPPER_ACTIONS = {
+    float(GRIPPER_ACTION_RELEASE): MagnetAction.RELEASE,
+    float(GRIPPER_ACTION_GRAB): MagnetAction.GRAB,
+    float(GRIPPER_ACTION_HOLD): MagnetAction.KEEP,
+}
+"""DO_GRIPPER's action -> ours (hold: keep the magnet as it is)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,7 +44,10 @@ class Verdict:
 
 
 _MAGNET_ACTION_OF = {float(action): action for action in MagnetAction}
-"""A move's param 2 (0 keep, 1 grab, 2 release) -> its magnet action."""
+"""A move's param 2 (0 keep, 1 grab, 3 release) -> its magnet action. 2 is none: it is
+GRIPPER_ACTION_HOLD's number, and whoever sends it meaning hold must not drop the load."""
+_MAGNET_ACTIONS_TEXT = ", ".join(f"{a.name.lower()} {a.value}" for a in MagnetAction)
+"""What a refused magnet action's text offers instead: "keep 0, grab 1, release 3"."""
 
 
 def identity(params: tuple[float, ...]) -> tuple[float, ...]:
@@ -74,7 +87,10 @@ def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveReque
     magnet_number = 0.0 if math.isnan(p[1]) else p[1]
     magnet = _MAGNET_ACTION_OF.get(magnet_number)
     if magnet is None:
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"magnet action {magnet_number:g}")
+        gripper_hold = magnet_number == GRIPPER_ACTION_HOLD
+        note = " (GRIPPER_ACTION_HOLD's number)" if gripper_hold else ""
+        why = f"magnet action {magnet_number:g}{note}: {_MAGNET_ACTIONS_TEXT}"
+        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, why)
     return MoveRequest(request_id, env.source, frame, (x, y, z), magnet, hold)
 
 

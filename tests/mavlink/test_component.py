@@ -4,6 +4,8 @@ import math
 from typing import Any
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from payload_ctrl.core.events import (
     MagnetAction,
@@ -158,6 +160,12 @@ def test_same_command_while_running_is_temporarily_rejected():
         (cmd(MOVE, 7, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 7"),
         (cmd(MOVE, 12.5, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 12.5"),
         (cmd(MOVE, 12, 5, 0, 0, 0.1, 0, 0.1), Refusal.OUT_OF_RANGE, "magnet action 5"),
+        (
+            cmd(MOVE, 12, 2, 0, 0, 0.1, 0, 0.1),
+            Refusal.OUT_OF_RANGE,
+            "magnet action 2 (GRIPPER_ACTION_HOLD's number): keep 0, grab 1, release 3",
+        ),
+        (cmd(HOLD, 20, 2, 0, 0, 0.1, 0, 0.1), Refusal.OUT_OF_RANGE, "magnet action 2"),
         (cmd(MOVE, 0, 0, 0, 0, 0.1, 0, 0.1, frame=0), Refusal.UNKNOWN_FRAME, "unknown frame 0"),
         (cmd(MOVE, 0, 0, 0, 0, 0x7FFFFFFF, 0, 0.1, frame=12), Refusal.NOT_FINITE, "x is nan"),
         (cmd(211, 50, NAN), Refusal.NOT_FINITE, "action is nan"),
@@ -173,7 +181,7 @@ def test_bad_parameters_are_denied_with_a_reason(env, refusal, text):
     outs = comp.step(1.0, env)
     (ack,) = of(outs, CommandAckOut)
     assert (ack.result, ack.result_param2) == (MavResult.DENIED, refusal)
-    assert any(text in t for t in texts(outs)), texts(outs)
+    assert text in "".join(texts(outs)), texts(outs)  # chunks of a long text joined
     assert not requests(outs)
 
 
@@ -187,10 +195,55 @@ def test_unset_parameters_as_nan_or_zero_take_their_defaults():
 
 def test_command_int_scales_local_x_y():
     comp = make()
-    (req,) = of(comp.step(1.0, cmd(MOVE, 0, 2, 0, 0, 2000, -500, 0.1, frame=1)), MoveRequest)
+    (req,) = of(comp.step(1.0, cmd(MOVE, 0, 3, 0, 0, 2000, -500, 0.1, frame=1)), MoveRequest)
     assert req.frame is TargetFrame.LOCAL_NED
     assert req.target == pytest.approx((0.2, -0.05, 0.1))
     assert req.magnet is MagnetAction.RELEASE
+
+
+def move_magnet(number: float) -> MagnetAction | None:
+    """MOVE / HOLD param 2 -> the magnet action after arrival (None: DENIED)."""
+    if math.isnan(number) or number == 0.0:
+        return MagnetAction.KEEP  # unset
+    return {1.0: MagnetAction.GRAB, 3.0: MagnetAction.RELEASE}.get(number)
+
+
+def _magnet_of(comp: MavlinkComponent, env: CommandEnvelope) -> MagnetAction | None:
+    """The magnet action the component asks the core for (None: refused, DENIED)."""
+    outs = comp.step(1.0, env)
+    reqs = requests(outs)
+    if not reqs:
+        assert [(a.result, a.result_param2) for a in of(outs, CommandAckOut)] in (
+            [(MavResult.DENIED, Refusal.OUT_OF_RANGE)],
+            [(MavResult.DENIED, Refusal.NOT_FINITE)],
+        )
+        return None
+    (req,) = reqs
+    return req.magnet if isinstance(req, MoveRequest) else req.action
+
+
+@given(st.one_of(st.sampled_from([0.0, -0.0, 1.0, 2.0, 3.0, 4.0, NAN, math.inf]), st.floats()))
+def test_no_magnet_number_means_release_to_a_move_and_hold_to_do_gripper(number):
+    """What a DO_GRIPPER author sends as a move's param 2 never drops a load that author means
+    to hold: a move changes the magnet only as DO_GRIPPER reads the same number, or for a
+    number DO_GRIPPER does not define (3: release)."""
+    comp = make()
+    move = _magnet_of(comp, cmd(MOVE, 12, number, 0, 0, 0.1, 0.0, 0.2))
+    gripper = _magnet_of(comp, cmd(211, 50, number, source=OTHER))
+    assert move is move_magnet(number)
+    if move is not None and move is not MagnetAction.KEEP and gripper is not None:
+        assert move is gripper, f"{number}: a move's {move.name}, DO_GRIPPER's {gripper.name}"
+    if gripper is MagnetAction.KEEP:  # GRIPPER_ACTION_HOLD
+        assert move is None, "a move refuses the number DO_GRIPPER holds with"
+
+
+def test_a_move_keeps_grabs_and_releases_by_its_numbers_and_refuses_2():
+    comp = make()
+    got = {
+        n: _magnet_of(comp, cmd(MOVE, 12, n, 0, 0, 0.1, 0.0, 0.2, source=Requester(200 + n, 190)))
+        for n in (0, 1, 2, 3)
+    }
+    assert got == {0: MagnetAction.KEEP, 1: MagnetAction.GRAB, 2: None, 3: MagnetAction.RELEASE}
 
 
 def test_unknown_and_foreign_commands():

@@ -13,6 +13,7 @@ from payload_ctrl.mavlink import ids
 from payload_ctrl.mavlink.status import StatusFlags
 
 ROOT = ET.parse(generate.DIALECT_XML).getroot()
+ROOT_TEXT = generate.DIALECT_XML.read_text()
 
 
 def enum_values(name: str) -> dict[str, int]:
@@ -99,3 +100,34 @@ def test_ids_are_private_and_match_the_component():
 def test_generated_module_imports_no_dialect_from_the_environment():
     text = Path(generate.GENERATED_DIR / "payload_ctrl.py").read_text()
     assert "MAVLINK_DIALECT" not in text
+
+
+def test_the_dialect_is_versioned_past_what_mavgen_gives_an_unversioned_xml(tmp_path):
+    from pymavlink.generator import mavparse
+
+    bare = tmp_path / "bare.xml"
+    bare.write_text("<mavlink><messages></messages></mavlink>")
+    assert (
+        mavparse.MAVXML(str(bare)).version == generate.UNVERSIONED == generate.dialect_version(bare)
+    )
+    # PAYLOAD_MAGNET_ACTION_RELEASE moved from 2 (GRIPPER_ACTION_HOLD's number) to 3
+    assert generate.dialect_version() == 3 > generate.UNVERSIONED
+    assert mavparse.MAVXML(str(generate.DIALECT_XML)).version == 3
+
+
+def test_the_dialect_tool_names_the_version_and_an_older_copys(tmp_path, monkeypatch):
+    import argparse
+    import io
+
+    from payload_ctrl.tools import dialect as tool
+
+    old = ROOT_TEXT.replace("  <version>3</version>\n", "")
+    assert old != ROOT_TEXT
+    (tmp_path / "payload_ctrl.xml").write_text(old)
+    monkeypatch.setattr(tool, "pymavlink_dialect_dirs", lambda: [tmp_path, tmp_path / "none"])
+    out = io.StringIO()
+    assert tool.run(argparse.Namespace(install=False), out) == 0
+    lines = out.getvalue().splitlines()
+    assert lines[0] == f"xml {generate.DIALECT_XML} (version 3)"
+    assert f"pymavlink {tmp_path}: not installed (it holds version 2)" in lines
+    assert f"pymavlink {tmp_path / 'none'}: not installed" in lines

@@ -179,7 +179,7 @@ def test_another_command_of_the_kind_while_one_runs_is_rejected(gcs: Gcs, harnes
     [
         ((12, 0, 0, 0, NAN, 0.0, 0.1), "x is nan"),
         ((7, 0, 0, 0, *POINT), "unknown frame 7"),
-        ((12, 5, 0, 0, *POINT), "magnet action 5"),
+        ((12, 5, 0, 0, *POINT), "magnet action 5: keep 0, grab 1, release 3"),
         ((12, 0, 0, 0, 0.6, 0.0, 0.3), "out of reach"),  # refused by the core
     ],
 )

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.recording import TO_BOARD
+from payload_ctrl.board.protocol import ArmCommand, MagnetCommand, MagnetOp, StatusReport
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     FRAME_LEVEL,
@@ -22,6 +24,7 @@ from sitl_scripts.ground_station import (
     MAV_CMD_PAYLOAD_CONTROL,
     MAV_CMD_PAYLOAD_HOLD,
     MAV_CMD_PAYLOAD_MOVE,
+    MAV_CMD_PAYLOAD_PARK,
 )
 from tests.system.harness import (
     ARM_COMPID,
@@ -29,6 +32,7 @@ from tests.system.harness import (
     RunningSystem,
     Station,
     joints_close,
+    magnet_ops,
     wait_for,
 )
 
@@ -117,6 +121,14 @@ COMMANDS = {
         DENIED,
         "UNKNOWN_FRAME",
     ),
+    "magnet action 2, GRIPPER_ACTION_HOLD's number": (
+        MOVE,
+        (FRAME_BODY_FRD, 2, 0, 0, 0.05, 0.0, 0.25),
+        DENIED,
+        "OUT_OF_RANGE",
+    ),
+    "magnet action 2, hold": (HOLD, (FRAME_LEVEL, 2, 0, 0, 0.1, 0.0, 0.26), DENIED, "OUT_OF_RANGE"),
+    "magnet action 4": (MOVE, (FRAME_BODY_FRD, 4, 0, 0, 0.05, 0.0, 0.25), DENIED, "OUT_OF_RANGE"),
     "magnet action -1": (MOVE, (FRAME_BODY_FRD, -1, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
     "magnet action 1.5": (MOVE, (FRAME_BODY_FRD, 1.5, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
     "magnet action inf": (MOVE, (FRAME_BODY_FRD, INF, 0, 0, 0.1, 0, 0.2), DENIED, "OUT_OF_RANGE"),
@@ -147,6 +159,49 @@ def test_a_bad_command_is_refused_and_nothing_moves(table: Table, case: str):
     if refusal is not None:
         assert ack.result_param2 == getattr(dialect, f"PAYLOAD_REFUSAL_{refusal}")
     assert_nothing_moved(table, before, t0)
+
+
+def test_a_moves_magnet_numbers_keep_0_and_nan_grab_1_release_3_and_refuse_2(table: Table):
+    """The numbering no DO_GRIPPER author misreads (GRIPPER_ACTIONS: 0 release, 1 grab, 2 hold):
+    the magnet changes only for 1 and 3, 3 releases after arrival, 2 is refused untouched."""
+    t, mag_on = table, dialect.PAYLOAD_MAGNET_STATE_ON
+
+    def move(name: str, magnet: float, x: float, result: int = 0) -> None:
+        ack = t.gcs.run(name, MOVE, (FRAME_BODY_FRD, magnet, 0, 0, x, 0.0, 0.25))
+        assert ack is not None and ack.result == result, (name, ack)
+
+    move("grab", 1, 0.05)
+    assert t.observer.fresh_status().magnet_state == mag_on
+    before, t0 = t.observer.fresh_status(), time.time()
+    move("2, DO_GRIPPER's hold", 2, 0.06, DENIED)
+    assert t.gcs.ack(MOVE).result_param2 == dialect.PAYLOAD_REFUSAL_OUT_OF_RANGE
+    assert_nothing_moved(t, before, t0)
+    assert t.observer.fresh_status().magnet_state == mag_on, "2 released nothing"
+    t0 = time.time()
+    move("0, keep", 0, 0.06)
+    move("NaN, keep", NAN, 0.05)
+    assert t.observer.fresh_status().magnet_state == mag_on
+    move("3, release", 3, 0.06)
+    t1 = time.time()
+    t.observer.wait_status(
+        "the magnet OFF", lambda s: s.magnet_state == dialect.PAYLOAD_MAGNET_STATE_OFF, 3.0
+    )
+    wait_for(
+        "the board recording to pass the release",
+        lambda: t.system.board_recorded_up_to(t1),
+        3.0,
+        lambda: t.observer.pump(0.05),
+    )
+    board = [(tm, d, m) for tm, d, m in t.system.recorded_board() if t0 <= tm <= t1]
+    sent = [m for _, d, m in board if d == TO_BOARD]
+    assert [op for op in magnet_ops(sent) if op is not MagnetOp.KEEP] == [MagnetOp.RELEASE]
+    at = next(i for i, (_, d, m) in enumerate(board) if isinstance(m, MagnetCommand))
+    goal = [m for _, d, m in board[:at] if isinstance(m, ArmCommand)][-1].goal_ticks
+    arrived = [m for _, d, m in board[:at] if isinstance(m, StatusReport)][-1]
+    assert not any(arrived.moving), "the release waits for the arm to stop"
+    assert all(abs(s.position_ticks - g) <= 3 for s, g in zip(arrived.servos, goal, strict=True))
+    park = t.gcs.run("park", MAV_CMD_PAYLOAD_PARK, ())
+    assert park is not None and park.result == 0  # as the table found it: parked, magnet off
 
 
 def test_a_command_from_a_sender_not_in_control_is_denied_with_the_reason(table: Table):

@@ -351,6 +351,14 @@ MUTATIONS: list[Mutation] = [
         " or _GRIPPER_ACTIONS.get(magnet_number)\n",
         CONTROL,
     ),
+    # ---- the capture script judges a grab with no answer by the mirror (docs/missions.md)
+    Mutation(
+        "a grab with no answer judged done although the mirror shows GRAB_MISSED",
+        "sitl_scripts/capture_mission.py",
+        '            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED',
+        '            return self.magnet_state == "ON"',
+        ("tests/sitl/test_mission_watch.py",),
+    ),
     # ---- timeouts and staleness gates
     Mutation(
         "board status never counts as lost",

@@ -10,7 +10,13 @@ move: the drifting-object variant). The arm tracks the object from the vision so
   reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
   autopilot's routing), again after each FAILED (the arm never on the object in its wait) while
   the item holds, and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT (sent
-  again until MISSION_CURRENT shows the next item).
+  again until MISSION_CURRENT shows the next item). When the arm's final answer does not come
+  in time (lost, or later than the script waits), the magnet state the arm mirrors decides
+  (``MissionWatch.judged``): a grab with the magnet ON and not GRAB_MISSED is done, as if
+  ACCEPTED (the timeline and the last line say so); OFF or GRAB_MISSED is a grab that did not
+  take, as a FAILED or MISSED answer; still switching, it is read again until it settles
+  (bounded). An ACCEPTED the magnet does not show is a late answer to the DO_GRIPPER before:
+  the command is asked again.
 
 Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
 ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
@@ -34,15 +40,31 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import Refusal
+from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.mavlink.status import StatusFlags
 from sitl_scripts.autopilot import FLAVOURS, Flavour
-from sitl_scripts.ground_station import MAV_CMD_DO_GRIPPER, GroundStation
+from sitl_scripts.ground_station import (
+    GRIPPER_GRAB,
+    GRIPPER_RELEASE,
+    MAV_CMD_DO_GRIPPER,
+    NO_ANSWER,
+    RESULT_NAMES,
+    GroundStation,
+)
 from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
 
 MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_FAILED = 4
+STALE_ANSWERS = 4
+"""The most late answers to one earlier DO_GRIPPER (one a send; ``GroundStation.command`` sends
+at most four times)."""
+SWITCHING_WAIT_S = ControllerSettings().magnet_timeout_s + 1.0
+"""How long a magnet the mirror shows still switching is waited for when the answer to its
+command did not come (s): the arm's magnet timeout (its default), which ends the switch either
+way, and two mirror periods (2 Hz)."""
 
 
 class CaptureError(RuntimeError):
@@ -100,6 +122,59 @@ class MissionWatch(GroundStation):
         """What the arm and the magnet were in while the current item ran."""
         self.magnet_during.setdefault(self.current, set()).add(self.magnet_state)
         self.arm_during.setdefault(self.current, set()).add(self.arm_state)
+
+    def gripper(self, name: str, action: float) -> int:
+        """MAV_CMD_DO_GRIPPER ``action`` to the arm: its final MAV_RESULT, or the one its
+        mirrored magnet state tells (``judged``) when none came in time (lost or late).
+
+        An ACCEPTED the magnet does not show (a fresh mirror) is a late answer to an earlier
+        DO_GRIPPER (an ACK names the command, not which send of it): the command is asked
+        again, a re-send while it runs, at most ``STALE_ANSWERS`` times.
+        """
+        for _ in range(STALE_ANSWERS):
+            result = self.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
+            if result == NO_ANSWER:
+                return self.judged(name, action, "no answer came")
+            if result != MAV_RESULT_ACCEPTED:
+                return result
+            self.wait_for_fresh_state()
+            if self._magnet_at(action):
+                return result
+            self.log("stale answer", name=name, magnet=self.magnet_state)
+        return self.judged(name, action, "only ACCEPTED answers the magnet did not show")
+
+    def judged(self, name: str, action: float, why: str) -> int:
+        """The MAV_RESULT the arm's mirror (a PC_STATE and PC_FLAGS sent from now on) tells for
+        DO_GRIPPER ``action``: ACCEPTED when the magnet is where the action puts it (a grab: ON
+        and not GRAB_MISSED); FAILED with MISSED in ``last_result_param2`` for GRAB_MISSED;
+        FAILED otherwise. A magnet still switching is read again until it settles, at most
+        ``SWITCHING_WAIT_S``."""
+        grab = action == GRIPPER_GRAB
+        end = time.monotonic() + SWITCHING_WAIT_S
+        while True:
+            self.wait_for_fresh_state()
+            missed = grab and bool(self.flags & StatusFlags.GRAB_MISSED)
+            switching = self.magnet_state in ("MAGNETISING", "DEMAGNETISING")
+            done = self._magnet_at(action)
+            if missed or done or not switching or time.monotonic() > end:
+                break
+        self.last_result_param2 = int(Refusal.MISSED) if missed else 0
+        result = MAV_RESULT_ACCEPTED if done else MAV_RESULT_FAILED
+        self.log(
+            "judged",
+            name=name,
+            why=why,
+            magnet=self.magnet_state,
+            grab_missed=missed,
+            result=RESULT_NAMES[result],
+        )
+        return result
+
+    def _magnet_at(self, action: float) -> bool:
+        """Whether the mirror shows the magnet where DO_GRIPPER ``action`` puts it."""
+        if action == GRIPPER_GRAB:
+            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED
+        return self.magnet_state == "OFF"
 
 
 def move_on(gcs: MissionWatch, seq: int, tries: int = 3, wait_s: float = 1.0) -> None:
@@ -160,21 +235,21 @@ def run_capture(
             raise CaptureError("the arm was not on the object (never HOLDING) at the grab")
         if not flavour.carries_gripper and payload_step:
             served.add(seq)
-            action = 1.0 if seq == plan.grab_seq else 0.0
-            name = "grab" if action else "release"
+            grab = seq == plan.grab_seq
+            action, name = (GRIPPER_GRAB, "grab") if grab else (GRIPPER_RELEASE, "release")
             gcs.missed_at = None
-            result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
+            result = gcs.gripper(name, action)
             # FAILED: the arm was never on the object in its wait, or the magnet came on
             # beside it (MISSED: on, holding nothing; released here, over the object, so
             # nothing can fall); ask again while the NAV_SCRIPT_TIME item holds the vehicle
             # there (its timeout ends the tries)
-            while action and result == MAV_RESULT_FAILED and gcs.current == seq:
+            while grab and result == MAV_RESULT_FAILED and gcs.current == seq:
                 if gcs.last_result_param2 == Refusal.MISSED:
-                    released = gcs.command("release missed", MAV_CMD_DO_GRIPPER, (0.0, 0.0))
+                    released = gcs.gripper("release missed", GRIPPER_RELEASE)
                     if released != 0:
                         raise CaptureError(f"the arm answered release with MAV_RESULT {released}")
                 gcs.missed_at = None
-                result = gcs.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
+                result = gcs.gripper(name, action)
             if result != 0:
                 raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
             move_on(gcs, seq)
@@ -189,6 +264,17 @@ def run_capture(
         raise CaptureError(f"the magnet never reported ON at the grab (saw {sorted(during_grab)})")
     if gcs.magnet_state != "OFF":
         raise CaptureError(f"the magnet is {gcs.magnet_state} after the release")
+
+
+def _answers_not_taken(gcs: MissionWatch) -> str:
+    """What the last line adds about DO_GRIPPER answers the script went without: the steps the
+    mirror judged, and late answers to an earlier one it asked again after ("" if none)."""
+    judged = [f"{e.detail['name']} ({e.detail['why']})" for e in gcs.timeline if e.what == "judged"]
+    stale = [e.detail["name"] for e in gcs.timeline if e.what == "stale answer"]
+    out = f"; judged by the arm's magnet mirror: {', '.join(judged)}" if judged else ""
+    if stale:
+        out += f"; late answers the magnet did not show, asked again: {', '.join(stale)}"
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -233,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         ok, why = True, "capture done"
     except (CaptureError, TimeoutError) as failure:
         ok, why = False, str(failure)
+        if gcs.magnet_state not in ("OFF", "?"):
+            why += f" (the arm reports the magnet {gcs.magnet_state})"
+    why += _answers_not_taken(gcs)
     for e in gcs.timeline:
         print(f"{e.t_s:8.3f}  {e.what:<15} {json.dumps(e.detail)}")
     if args.json:

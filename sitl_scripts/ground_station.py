@@ -41,6 +41,8 @@ MAGNET_RELEASE = int(MagnetAction.RELEASE)
 """MOVE / HOLD param 2 (PAYLOAD_MAGNET_ACTION: 0 keep, 1 grab, 3 release)."""
 GRIPPER_RELEASE, GRIPPER_GRAB = GRIPPER_ACTION_RELEASE, GRIPPER_ACTION_GRAB
 
+NO_ANSWER = -1
+"""What ``GroundStation.command`` returns when no final COMMAND_ACK came."""
 RESULT_NAMES = {
     0: "ACCEPTED",
     1: "TEMPORARILY_REJECTED",
@@ -67,6 +69,9 @@ class Event:
 class GroundStation:
     """A minimal ground station over one pymavlink link (sysid 255, compid 190)."""
 
+    ack_wait_s = 1.5
+    """How long each send of a command waits for its answer (s; IN_PROGRESS restarts it)."""
+
     def __init__(self, url: str, sysid: int = 255, compid: int = 190) -> None:
         os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
         self.link = mavutil.mavlink_connection(
@@ -83,6 +88,8 @@ class GroundStation:
         """PC_STATE mirrors received so far."""
         self.flags = 0
         """The latest PC_FLAGS mirror (PAYLOAD_STATUS_FLAGS)."""
+        self.flags_heard = 0
+        """PC_FLAGS mirrors received so far."""
         self.last_result_param2 = 0
         """The last final COMMAND_ACK's result_param2 (the arm's PAYLOAD_REFUSAL)."""
         self._next_heartbeat = 0.0
@@ -125,6 +132,7 @@ class GroundStation:
                 self.log("state", arm=arm, magnet=magnet)
         elif kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS":
             self.flags = msg.value
+            self.flags_heard += 1
         elif kind == "DEBUG_VECT" and msg.name == "PC_JOINTS":
             self.joints = (msg.x, msg.y, msg.z)
         elif kind == "STATUSTEXT":
@@ -145,16 +153,17 @@ class GroundStation:
             self.pump(0.1)
 
     def wait_for_fresh_state(self, timeout_s: float = 5.0) -> None:
-        """Receive until a PC_STATE sent after this call arrives (the state now, not before).
+        """Receive until a PC_STATE and a PC_FLAGS sent after this call arrive (the state and
+        the flags now, not before).
 
         The mirror comes at its own pace (2 Hz by default): a fixed wait of one period can end
         just before it.
         """
-        heard = self.states_heard
+        states, flags = self.states_heard, self.flags_heard
         end = time.monotonic() + timeout_s
-        while self.states_heard == heard:
+        while self.states_heard == states or self.flags_heard == flags:
             if time.monotonic() > end:
-                raise TimeoutError(f"no PC_STATE heard in {timeout_s} s")
+                raise TimeoutError(f"no PC_STATE and PC_FLAGS heard in {timeout_s} s")
             self.pump(0.05)
 
     def command(
@@ -166,7 +175,7 @@ class GroundStation:
         target: tuple[int, int] | None = None,
     ) -> int:
         """Send COMMAND_LONG (to the arm, or ``target``) and wait for its final ACK; returns the
-        MAV_RESULT (-1: no answer)."""
+        MAV_RESULT (``NO_ANSWER``: none came)."""
         to = target or self.target
         assert to is not None
         p = list(params) + [0.0] * (7 - len(params))
@@ -174,7 +183,7 @@ class GroundStation:
         self.log("command", name=name, params=[v if math.isfinite(v) else None for v in p])
         for confirmation in range(4):
             self.link.mav.command_long_send(*to, command, confirmation, *p)
-            wait_until = time.monotonic() + 1.5
+            wait_until = time.monotonic() + self.ack_wait_s
             while time.monotonic() < wait_until and time.monotonic() - started < timeout_s:
                 for msg in self.pump(0.05):
                     if msg.get_type() != "COMMAND_ACK" or msg.command != command:
@@ -183,7 +192,7 @@ class GroundStation:
                         continue
                     result = msg.result
                     if result == 5:  # IN_PROGRESS: wait on
-                        wait_until = time.monotonic() + 1.5
+                        wait_until = time.monotonic() + self.ack_wait_s
                         continue
                     self.last_result_param2 = int(msg.result_param2)
                     self.log(
@@ -196,7 +205,7 @@ class GroundStation:
                     return int(result)
         self.last_result_param2 = 0
         self.log("ack", name=name, result="NO ANSWER")
-        return -1
+        return NO_ANSWER
 
 
 def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> bool:

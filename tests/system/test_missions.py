@@ -6,12 +6,15 @@ what they upload is what pymavlink's flights fly."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import shutil
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -114,6 +117,89 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     result = capture(system, autopilot, f"udpout:127.0.0.1:{system.gcs_port}")
     assert_captured(result, system)
     assert "capture mission: capture done" in result.stderr
+
+
+@contextlib.contextmanager
+def relay_to(port: int, *flags: str) -> Iterator[tuple[int, dict[str, dict[str, int]]]]:
+    """``tests.mavlink.relay`` in front of UDP ``port`` with ``flags``: the port to use instead,
+    and, once it stopped, its ``LATE`` and ``LOST`` counts."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.mavlink.relay", "--to", str(port), *flags],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    counts: dict[str, dict[str, int]] = {}
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("READY"), line
+        yield int(line.split()[1]), counts
+    finally:
+        out, _ = proc.communicate(timeout=10)
+        for line in out.splitlines():
+            key, _, rest = line.partition(" ")
+            if key in ("LATE", "LOST"):
+                counts[key] = json.loads(rest)
+
+
+@pytest.mark.parametrize("answers", ["lost", "late"])
+def test_an_ardupilot_capture_whose_gripper_answers_do_not_come_goes_on_by_the_mirror(
+    make_system: MakeSystem, answers: str
+):
+    """Every final answer to the script's DO_GRIPPER is lost, or comes 8 s late (the script
+    waits 4 x 1.5 s): the magnet state the arm mirrors says the grab and the release were done,
+    and the mission goes on as if they were ACCEPTED."""
+    system = mission_system(make_system, "ardupilot")
+    fate = ("--lose-acks", "211") if answers == "lost" else ("--late-acks", "211:8")
+    with relay_to(system.gcs_port, *fate) as (port, counts):
+        result = capture(system, "ardupilot", f"udpout:127.0.0.1:{port}")
+    assert_captured(result, system)
+    assert "capture mission: capture done" in result.stderr
+    said = result.stderr
+    assert "judged by the arm's magnet mirror: grab (no answer came)" in said, result.stdout
+    if answers == "lost":
+        assert "grab (no answer came), release (no answer came)" in said
+    else:  # the grab's late answers came into the release's wait: not taken for its own
+        assert "release (no answer came)" in said or "asked again: release" in said
+    withheld = counts["LOST"].get("down COMMAND_ACK 211", 0) + counts["LATE"].get("211", 0)
+    assert withheld >= 2, counts
+
+
+class AcksLostToTheVehicle(RunningSystem):
+    """The system with a relay between the vehicle and the controller that loses every final
+    answer to DO_GRIPPER on its way to the vehicle (PX4's navigator never hears it)."""
+
+    def start(self) -> RunningSystem:
+        self._relay = relay_to(self.companion_port, "--lose-acks", "211")
+        port, self.relay_counts = self._relay.__enter__()
+        link = self.vehicle.args.index(f"udpout:127.0.0.1:{self.companion_port}")
+        self.vehicle.args[link] = f"udpout:127.0.0.1:{port}"
+        return super().start()
+
+    def close(self) -> None:
+        super().close()
+        self._relay.__exit__(None, None, None)
+
+
+def test_a_px4_capture_whose_gripper_answers_never_reach_the_navigator_is_judged_by_the_mirror(
+    make_system: MakeSystem,
+):
+    """The navigator waits out its payload timeout at each DO_GRIPPER, then goes on; the script,
+    which only watches on PX4, judges the capture by the mirror: the magnet ON at the grab
+    without GRAB_MISSED, OFF after the release."""
+    system = make_system(
+        kind=AcksLostToTheVehicle,
+        vehicle_flags=("--autopilot", "px4", "--start", "ground", "--sway-deg", "0"),
+        vision_flags=("--object", f"{OBJECT[0]},{OBJECT[1]},0"),
+    )
+    assert system.gcs is not None
+    system.gcs.close()
+    result = capture(system, "px4", f"udpout:127.0.0.1:{system.gcs_port}")
+    assert_captured(result, system)
+    assert "capture mission: capture done" in result.stderr
+    assert result.stdout.count("no ACCEPTED within the timeout") == 2, result.stdout
+    system.close()
+    assert isinstance(system, AcksLostToTheVehicle)
+    assert system.relay_counts["LOST"].get("down COMMAND_ACK 211", 0) >= 2
 
 
 def pause() -> None:

@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
-from payload_ctrl.board.protocol import ArmCommand, Command, MagnetCommand, ParkCommand
+from payload_ctrl.board.protocol import ArmCommand, Command, MagnetCommand, MagnetOp, ParkCommand
 from payload_ctrl.core.events import Refusal
 from payload_ctrl.mavlink.ids import COMMAND_NAMES, MavResult
 
@@ -161,7 +161,8 @@ def same(a: Decision, b: Decision) -> bool:
     return all(abs(x - y) <= TICK_TOLERANCE for x, y in pairs)
 
 
-_MAGNET_NAMES = {0: "KEEP", 1: "GRAB", 2: "RELEASE"}
+_MAGNET_NAMES = {int(op): op.name for op in MagnetOp}
+"""The board's magnet actions by number (its own numbering, not MOVE param 2's)."""
 
 
 def board_decision(time_s: float, command: Command, resend: bool) -> Decision:

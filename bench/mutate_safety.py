@@ -64,9 +64,9 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "board fault also releases the magnet",
         CTL,
-        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n",
+        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n        else:\n",
         "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n"
-        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n",
+        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n        else:\n",
         CORE,
     ),
     Mutation(
@@ -92,16 +92,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "hold re-solve without its path check",
         CTL,
-        "            if violation is not None:\n"
-        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
-        "        except RefusedError as refused:\n"
-        "            self._counters.refusals[refused.refusal] += 1\n"
-        "            out.append(TargetRefused",
-        "            if violation is not None and False:\n"
-        "                raise RefusedError(Refusal.WORK_REGION, violation)\n"
-        "        except RefusedError as refused:\n"
-        "            self._counters.refusals[refused.refusal] += 1\n"
-        "            out.append(TargetRefused",
+        "            on_the_way = None\n            if violation is not None:\n",
+        "            on_the_way = None\n            if violation is not None and False:\n",
         CORE,
     ),
     Mutation(
@@ -391,8 +383,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "the tilt limit is not checked for a move",
         CTL,
-        "        if estimate is not None and estimate.tilt_rad > s.tilt_limit_rad:",
-        "        if estimate is not None and estimate.tilt_rad > 2 * s.tilt_limit_rad:",
+        "tilt_refusal(estimate.tilt_rad, s.tilt_limit_rad)",
+        "tilt_refusal(estimate.tilt_rad, 2 * s.tilt_limit_rad)",
         CORE,
     ),
     Mutation(

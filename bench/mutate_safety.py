@@ -333,6 +333,30 @@ MUTATIONS: list[Mutation] = [
         "                pass",
         CORE,
     ),
+    # ---- a move's magnet numbers (docs/mavlink.md "Commands"): none releases what DO_GRIPPER holds
+    Mutation(
+        "a move's release numbered 2 again, DO_GRIPPER's hold",
+        "payload_ctrl/core/events.py",
+        "    RELEASE = 3\n",
+        "    RELEASE = 2\n",
+        CONTROL,
+    ),
+    Mutation(
+        "a move takes DO_GRIPPER's numbers too (2 holds; KEEP is falsy, so 0 releases)",
+        "payload_ctrl/mavlink/commands.py",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)\n",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)"
+        " or _GRIPPER_ACTIONS.get(magnet_number)\n",
+        CONTROL,
+    ),
+    # ---- the capture script judges a grab with no answer by the mirror (docs/missions.md)
+    Mutation(
+        "a grab with no answer judged done although the mirror shows GRAB_MISSED",
+        "sitl_scripts/capture_mission.py",
+        '            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED',
+        '            return self.magnet_state == "ON"',
+        ("tests/sitl/test_mission_watch.py",),
+    ),
     # ---- timeouts and staleness gates
     Mutation(
         "board status never counts as lost",

@@ -57,10 +57,12 @@ bench: $(STAMP)
 	for b in bench/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 # The long runs (minutes each): 10 min of load over the real processes, an hour of simulated
-# flight with faults in accelerated time. Figures and verdicts in docs/reliability.md.
+# flight with faults in accelerated time, 10 min of two arms and a hostile ground station on
+# one network. Figures and verdicts in docs/reliability.md.
 soak: $(STAMP)
 	$(BIN)/python bench/soak_load.py
 	$(BIN)/python bench/soak_flight.py
+	$(BIN)/python bench/soak_network.py
 
 $(FUZZ_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,fuzz]'

@@ -10,13 +10,10 @@ magnet changed only when asked, no motion without a live request, the controller
 
 from __future__ import annotations
 
-import itertools
-import math
 import signal
-import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +32,6 @@ from payload_ctrl.board.protocol import (
     Request,
     encode,
 )
-from payload_ctrl.kinematics import default_arm, default_region, forward
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     FRAME_LEVEL,
@@ -55,75 +51,12 @@ from tests.system.harness import (
     Station,
     wait_for,
 )
+from tests.system.truth import STILL_TICKS, Truth
 
 pytestmark = pytest.mark.slow
 
 ACCEPTED, FAILED, IN_PROGRESS = 0, 4, 5
 ST = {name: i for i, name in enumerate(["BOOTING", "PARKED", "IDLE", "MOVING", "HOLDING", "FAULT"])}
-ARM = default_arm()
-REGION = default_region()
-STILL_TICKS = 1.5
-"""Horn travel (ticks) that counts as motion (the servo model settles within a tick)."""
-
-
-@dataclass
-class Sample:
-    t: float
-    ticks: tuple[float, float, float]
-    holding: bool
-
-
-@dataclass
-class Truth:
-    """The board's horns and magnet, sampled every 10 ms in a thread."""
-
-    board: EmulatedBoard
-    samples: list[Sample] = field(default_factory=list)
-    _stop: threading.Event = field(default_factory=threading.Event)
-    _thread: threading.Thread | None = None
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.wait(0.01):
-            self.samples.append(
-                Sample(time.time(), self.board.servo_ticks(), self.board.magnet_holding())
-            )
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-
-    def between(self, t0: float, t1: float = math.inf) -> list[Sample]:
-        return [s for s in self.samples if t0 <= s.t <= t1]
-
-    def moved(self, t0: float, t1: float = math.inf) -> float:
-        """Largest horn travel (ticks) of any servo within the window."""
-        window = self.between(t0, t1)
-        assert len(window) >= 10, "too few samples of the board's truth"
-        return max(
-            max(s.ticks[i] for s in window) - min(s.ticks[i] for s in window) for i in range(3)
-        )
-
-    def magnet_changes(self, t0: float = 0.0) -> list[tuple[float, bool]]:
-        out: list[tuple[float, bool]] = []
-        window = self.between(t0)
-        for a, b in itertools.pairwise(window):
-            if a.holding != b.holding:
-                out.append((b.t, b.holding))
-        return out
-
-    def region_violations(self, t0: float = 0.0, t1: float = math.inf) -> list[Sample]:
-        bad = []
-        for s in self.between(t0, t1):
-            q = tuple(ARM.joints[i].tick_to_angle(s.ticks[i]) for i in range(3))
-            pose = forward(ARM, q)  # type: ignore[arg-type]
-            if REGION.pose_violation(pose.joint2, pose.joint3, pose.end_effector) is not None:
-                bad.append(s)
-        return bad
 
 
 class BoardHereSystem(RunningSystem):

@@ -47,6 +47,7 @@ MAV = (
     "tests/fuzzing",
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
+LISTS = ("tests/mavlink/test_params_protocol.py",)
 EMU = ("tests/emulator",)
 
 CTL = "payload_ctrl/core/controller.py"
@@ -58,6 +59,7 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
+PARAMS = "payload_ctrl/mavlink/params_protocol.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -467,6 +469,16 @@ MUTATIONS: list[Mutation] = [
         "            if self.refuses(source) and take_over != 1.0:",
         "            if self.refuses(source) and take_over != take_over:",
         CONTROL,
+    ),
+    # ---- each parameter download has its own place (docs/mavlink.md)
+    Mutation(
+        "any list request restarts every download",
+        PARAMS,
+        "        streams[requester] = 0\n",
+        "        streams[requester] = 0\n"
+        "        for other in streams:\n"
+        "            streams[other] = 0\n",
+        LISTS,
     ),
     # ---- checksum checks
     Mutation(

@@ -877,7 +877,7 @@ class MavlinkComponent:
         self, now: float, event: ParamRequestList, out: list[ComponentOutput]
     ) -> None:
         if self._param_for_us(now, event):
-            self._params.request_list()
+            self._params.request_list(event.source)
             self._next_due_s = now
 
     def _on_param_read(

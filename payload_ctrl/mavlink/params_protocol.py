@@ -3,8 +3,13 @@
 Addressing (our compid or 0) is checked by the component; this module answers. Every PARAM_SET is
 answered with PARAM_VALUE, also when refused (then with the value kept), and a refusal or an
 unknown name also with PARAM_ERROR (sent first: MAVSDK ends its request on it, clients without
-PARAM_ERROR see the kept value); the reasons come back as texts for a STATUSTEXT. The list is
-paced by a token bucket so slow links are not flooded.
+PARAM_ERROR see the kept value); the reasons come back as texts for a STATUSTEXT.
+
+The list is streamed per requester: each (sysid, compid) that sent PARAM_REQUEST_LIST has its own
+position, so another requester never cuts a download short; the same requester asking again starts
+its own over. At most ``MAX_LIST_STREAMS`` (8) run at once (a ninth drops the oldest, counted);
+they take turns at one token bucket, the link's budget, so slow links are not flooded.
+PARAM_VALUE has no target: every value reaches every listener.
 
 Types and encoding on the wire: every integer parameter travels as INT32 (the one integer type
 every client reads: MAVSDK's Param plugin knows only INT32 and REAL32), REAL32 as REAL32. An
@@ -15,7 +20,9 @@ component from the vehicle's autopilot.
 
 from __future__ import annotations
 
+import itertools
 import struct
+from collections import OrderedDict
 from dataclasses import dataclass
 from enum import Enum
 
@@ -41,6 +48,9 @@ from payload_ctrl.mavlink.rate import TokenBucket
 
 ParamOut = ParamValueOut | ParamErrorOut
 """What the protocol answers with."""
+
+MAX_LIST_STREAMS = 8
+"""Most PARAM_REQUEST_LIST downloads streamed at once (one per requester)."""
 
 _INT_FORMATS = {
     MAV_PARAM_TYPE_UINT8: "<B3x",
@@ -104,6 +114,8 @@ class ParamCounters:
     unknown: int = 0
     refused: int = 0
     store_errors: int = 0
+    streams_dropped: int = 0
+    """List downloads dropped unfinished for a newer requester's (``MAX_LIST_STREAMS``)."""
 
 
 class ParamProtocol:
@@ -126,7 +138,10 @@ class ParamProtocol:
         self._store = store
         self._names = list(store.names())
         self._index = {name: i for i, name in enumerate(self._names)}
-        self._queue: list[int] = []
+        self._streams: OrderedDict[Requester, int] = OrderedDict()
+        """List downloads: requester -> the index it gets next, oldest (re)start first."""
+        self._turn = 0
+        """Which download (its place in ``_streams``) gets the next PARAM_VALUE."""
         self._bucket = TokenBucket(rate_hz, burst)
         self.counters = ParamCounters()
         self.encoding = ParamEncoding.BYTEWISE
@@ -134,7 +149,12 @@ class ParamProtocol:
     @property
     def streaming(self) -> bool:
         """A list is being sent."""
-        return bool(self._queue)
+        return bool(self._streams)
+
+    @property
+    def listeners(self) -> tuple[Requester, ...]:
+        """Who a list is being sent to, oldest request first."""
+        return tuple(self._streams)
 
     def value(self, index: int) -> ParamValueOut | None:
         """PARAM_VALUE of parameter ``index`` (None, counted, if the store fails on it)."""
@@ -148,16 +168,33 @@ class ParamProtocol:
         wire = encode_value(value, ptype, self.encoding)
         return ParamValueOut(name, wire, wire_type(ptype), len(self._names), index)
 
-    def request_list(self) -> None:
-        """PARAM_REQUEST_LIST: (re)start streaming every parameter, in index order."""
-        self._queue = list(reversed(range(len(self._names))))
+    def request_list(self, requester: Requester) -> None:
+        """PARAM_REQUEST_LIST from ``requester``: (re)start its download of every parameter, in
+        index order; the others' go on (the oldest is dropped if ``MAX_LIST_STREAMS`` run)."""
+        streams = self._streams
+        if not self._names:
+            return
+        if streams.pop(requester, None) is None and len(streams) >= MAX_LIST_STREAMS:
+            streams.popitem(last=False)
+            self.counters.streams_dropped += 1
+        streams[requester] = 0
 
     def stream(self, now: float) -> list[ParamValueOut]:
-        """The PARAM_VALUEs due at ``now`` (s) while streaming the list."""
+        """The PARAM_VALUEs due at ``now`` (s): the downloads take turns, one value each."""
         out: list[ParamValueOut] = []
-        queue = self._queue
-        while queue and self._bucket.take(now):
-            value = self.value(queue.pop())
+        streams = self._streams
+        last = len(self._names) - 1
+        while streams and self._bucket.take(now):
+            turn = self._turn % len(streams)
+            requester = next(itertools.islice(streams, turn, None))
+            index = streams[requester]
+            if index < last:
+                streams[requester] = index + 1
+                self._turn = turn + 1
+            else:
+                del streams[requester]  # done: the turn passes to the one after it
+                self._turn = turn
+            value = self.value(index)
             if value is not None:
                 out.append(value)
         return out

@@ -1,11 +1,15 @@
-"""The real process over UDP: parameters listed, set, refused, and persisted across a restart."""
+"""The real process over UDP: parameters set, refused and persisted across a restart; the list
+downloaded whole beside another station's requests, by MAVProxy too."""
 
 import math
+import re
+import shutil
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +17,7 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.tools.demo import free_udp_port, stop_process
+from tests.mavlink.senders import repeated
 
 COMPID = 50
 MAV_PARAM_TYPE_REAL32 = 9
@@ -21,11 +26,11 @@ MAV_PARAM_TYPE_REAL32 = 9
 class Gcs:
     """A ground station on a plain UDP socket speaking the project's dialect."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, sysid: int = 255) -> None:
         self.addr = ("127.0.0.1", port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.settimeout(0.05)
-        self.mav = dialect.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav = dialect.MAVLink(None, srcSystem=sysid, srcComponent=190)
         self.mav.robust_parsing = True
 
     def send(self, msg: object) -> None:
@@ -35,6 +40,13 @@ class Gcs:
         self.send(dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
 
     def wait_for(self, kind: str, timeout_s: float = 10.0, **match: object) -> Any:
+        for msg in self.messages(timeout_s):
+            if msg.get_type() == kind and all(getattr(msg, k) == v for k, v in match.items()):
+                return msg
+        raise AssertionError(f"no {kind} {match} within {timeout_s} s")
+
+    def messages(self, timeout_s: float) -> Iterator[Any]:
+        """What arrives within ``timeout_s``, with a heartbeat every 0.5 s."""
         end = time.monotonic() + timeout_s
         next_heartbeat = 0.0
         while time.monotonic() < end:
@@ -45,10 +57,10 @@ class Gcs:
                 data = self.sock.recv(4096)
             except TimeoutError:
                 continue
-            for msg in self.mav.parse_buffer(data) or []:
-                if msg.get_type() == kind and all(getattr(msg, k) == v for k, v in match.items()):
-                    return msg
-        raise AssertionError(f"no {kind} {match} within {timeout_s} s")
+            yield from self.mav.parse_buffer(data) or []
+
+    def param_list(self) -> None:
+        self.send(dialect.MAVLink_param_request_list_message(1, COMPID))
 
     def param_set(self, name: str, value: float) -> None:
         self.send(
@@ -59,6 +71,20 @@ class Gcs:
 
     def param_read(self, name: str) -> None:
         self.send(dialect.MAVLink_param_request_read_message(1, COMPID, name.encode(), -1))
+
+
+def download(gcs: Gcs, timeout_s: float = 5.0) -> tuple[set[int], int]:
+    """Ask the list; the indices that came (until all ``param_count`` did) and that count."""
+    gcs.param_list()
+    indices: set[int] = set()
+    count = -1
+    for msg in gcs.messages(timeout_s):
+        if msg.get_type() == "PARAM_VALUE":
+            indices.add(msg.param_index)
+            count = msg.param_count
+            if len(indices) == count:
+                break
+    return indices, count
 
 
 @pytest.fixture
@@ -108,3 +134,69 @@ def test_a_parameter_set_survives_a_restart_and_a_refused_one_keeps_its_value(pr
     again = gcs.wait_for("PARAM_VALUE", param_id="TILT_MAX_DEG")
     assert again.param_value == pytest.approx(22.5)
     assert not math.isnan(again.param_value)
+
+
+@contextmanager
+def another_station_asking_for_the_list(port: int) -> Iterator[None]:
+    """A second station (sysid 254) sends PARAM_REQUEST_LIST five times a second meanwhile."""
+    other = Gcs(port, sysid=254)
+
+    def ask() -> None:
+        other.heartbeat()
+        other.param_list()
+
+    try:
+        with repeated(ask, 0.2):
+            yield
+    finally:
+        other.sock.close()
+
+
+@pytest.mark.slow
+def test_a_download_finishes_while_another_station_asks_for_the_list_five_times_a_second(
+    process_factory,
+):
+    """Each requester has its own place in the list: the other's requests restart only theirs."""
+    port = free_udp_port()
+    process_factory(port)
+    gcs = Gcs(port)
+    gcs.wait_for("HEARTBEAT", type=48)
+    with another_station_asking_for_the_list(port):
+        for _msg in gcs.messages(1.0):  # its stream runs (the values before ours do not count)
+            pass
+        indices, count = download(gcs)
+        assert indices == set(range(count)), f"{len(indices)} of {count}"
+    for _msg in gcs.messages(1.5):  # what the two downloads still owe (57 each at most)
+        pass
+    assert [m for m in gcs.messages(1.0) if m.get_type() == "PARAM_VALUE"] == []  # finished
+
+
+@pytest.mark.slow
+def test_mavproxys_parameter_download_finishes_while_another_station_asks_for_the_list(
+    process_factory, tmp_path: Path
+):
+    """MAVProxy's own download (``set target_component 50``): it asks the list once it hears
+    us, then only for the values missing after a second without PARAM_VALUE, which never comes
+    while another station's list runs; so its download has to be whole by itself."""
+    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
+    assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
+    port = free_udp_port()
+    process_factory(port)
+    Gcs(port).wait_for("HEARTBEAT", type=48)
+    out = tmp_path / "mavproxy.out"
+    with another_station_asking_for_the_list(port), out.open("w") as printed:
+        router = subprocess.Popen(
+            [
+                sys.executable, mavproxy, f"--master=udpout:127.0.0.1:{port}",
+                "--daemon", "--non-interactive", "--nowait", "--default-modules=param",
+                "--cmd=set target_component 50", f"--state-basedir={tmp_path}",
+            ],
+            stdout=printed, stderr=subprocess.STDOUT, cwd=tmp_path,
+        )  # fmt: skip
+        try:
+            end = time.monotonic() + 15.0
+            while "Received" not in out.read_text() and time.monotonic() < end:
+                time.sleep(0.2)
+        finally:
+            stop_process(router)
+    assert re.search(r"^Received (\d+) parameters$", out.read_text(), re.M), out.read_text()

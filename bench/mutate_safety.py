@@ -47,6 +47,7 @@ MAV = (
     "tests/fuzzing",
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
+PEERS = ("tests/mavlink/test_udp_server.py",)
 LISTS = ("tests/mavlink/test_params_protocol.py",)
 EMU = ("tests/emulator",)
 
@@ -59,7 +60,9 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
+UDP = "payload_ctrl/mavlink/udp_server.py"
 PARAMS = "payload_ctrl/mavlink/params_protocol.py"
+PROC = "payload_ctrl/app/process.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -470,7 +473,43 @@ MUTATIONS: list[Mutation] = [
         "            if self.refuses(source) and take_over != take_over:",
         CONTROL,
     ),
-    # ---- each parameter download has its own place (docs/mavlink.md)
+    # ---- who is answered (docs/mavlink.md): senders owed answers stay in the UDP peer table,
+    # one host cannot fill it, each parameter download has its own place
+    Mutation(
+        "a kept peer expires while silent",
+        UDP,
+        "            if address not in self._kept:\n                stale.append(address)",
+        "            stale.append(address)",
+        PEERS,
+    ),
+    Mutation(
+        "a kept peer gives its place to another kept one",
+        UDP,
+        "            victim = known.least_recent(self._kept)\n            if victim is None:",
+        "            victim = known.least_recent({})\n            if victim is None:",
+        PEERS,
+    ),
+    Mutation(
+        "one host with many ports fills the known peers",
+        UDP,
+        "        if not forced and known.hosts.get(host, 0) >= self.known_per_host:",
+        "        if False:",
+        PEERS,
+    ),
+    Mutation(
+        "running commands' senders are not owed answers",
+        COMP,
+        "        senders += [record.source for record in self._by_request.values()]",
+        "        senders += []",
+        CONTROL,
+    ),
+    Mutation(
+        "the process does not keep the owed senders answered",
+        PROC,
+        "            self._peers.keep(self.component.owed_answers)",
+        "            pass",
+        ("tests/app/test_process_params.py",),
+    ),
     Mutation(
         "any list request restarts every download",
         PARAMS,

@@ -210,10 +210,11 @@ class PayloadProcess:
         self._board_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
         self._mavlink_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
         peers = getattr(self.transport, "peer_table", None)  # udpin's (a log player has none)
+        self._peers = peers if isinstance(peers, PeerTable) else None
         self.mavlink_drops = MavlinkDrops(
             self.codec.counters,
             self.component.counters,
-            peers if isinstance(peers, PeerTable) else None,
+            self._peers,
             self.codec.replay_guard,
         )
         """Every MAVLink-side counter of what was dropped or left alone (logged as it grows)."""
@@ -294,6 +295,13 @@ class PayloadProcess:
         if self._key_path is not None and now >= self._next_signing_persist_s:
             self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
             self._guarded(self._store_signing_timestamp, now, None)
+        self._keep_answering()
+
+    def _keep_answering(self) -> None:
+        """The UDP server keeps answering whom the component owes answers (after what was sent:
+        a final answer goes out before its sender may be let go)."""
+        if self._peers is not None:
+            self._peers.keep(self.component.owed_answers)
 
     def wait(self, now: float) -> set[int]:
         """Sleep until a link is readable or a timer is due (at most ``MAX_WAIT_S``).
@@ -407,6 +415,7 @@ class PayloadProcess:
                 self._guarded(self._record_input, stamp, data)
             for out in outbox:
                 self._guarded(self._send_mavlink, now, out)
+            self._keep_answering()
 
     def _record_input(self, stamp: float, data: bytes) -> None:
         """Record the packets of ``data`` (a stream's partial packet waits for its rest)."""

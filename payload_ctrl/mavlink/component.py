@@ -23,7 +23,8 @@ for the codec to encode. What it does (docs/mavlink.md has the user's view):
   STATUSTEXT rate-limited (long texts in MAVLink 2 chunks), the PARAM protocol against a
   :class:`ParamStore` with the integer encoding of the vehicle's autopilot, AUTOPILOT_VERSION
   saying which;
-- asking our autopilot for ATTITUDE and LOCAL_POSITION_NED streams.
+- asking our autopilot for ATTITUDE and LOCAL_POSITION_NED streams;
+- saying whom answers are still owed (``owed_answers``), for a UDP server to keep answering.
 """
 
 from __future__ import annotations
@@ -428,6 +429,17 @@ class MavlinkComponent:
     def controller(self) -> Requester | None:
         """Who holds control of the arm, or None."""
         return self._control.holder
+
+    @property
+    def owed_answers(self) -> tuple[Requester, ...]:
+        """Who is owed answers still to come, most important first: the controller, the
+        senders of running commands (oldest first), the parameter list's listeners."""
+        holder = self._control.holder
+        if holder is None and not self._by_request and not self._params.streaming:
+            return ()
+        senders = [holder] if holder is not None else []
+        senders += [record.source for record in self._by_request.values()]
+        return tuple(dict.fromkeys([*senders, *self._params.listeners]))
 
     def step(self, now: float, event: ComponentInput) -> list[ComponentOutput]:
         """Handle one event at time ``now`` (s, monotonic) and return what it causes, in order.

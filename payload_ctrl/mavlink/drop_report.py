@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from payload_ctrl.mavlink.adapter import LinkCounters
 from payload_ctrl.mavlink.component import ComponentCounters
 from payload_ctrl.mavlink.signing import ReplayGuard
-from payload_ctrl.mavlink.udp_server import PeerTable
+from payload_ctrl.mavlink.udp_server import PeerCounters, PeerTable
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,23 +31,28 @@ class MavlinkDrops:
 
     def refusals(self) -> tuple[int, ...]:
         """The counts that are a refusal or a loss: when one grows it is a warning."""
-        return (
-            self.link.dropped,
-            self.signing.save_errors,
-            self.peers.counters.send_errors if self.peers else 0,
-        )
+        p = self._peer_counters()
+        return (self.link.dropped, self.signing.save_errors, p.send_errors, p.kept_full)
 
     def others(self) -> tuple[int, ...]:
         """The counts of what was left alone as not ours, and of peers coming and going."""
-        c = self.component
-        peers = self.peers.counters if self.peers else None
+        c, p = self.component, self._peer_counters()
         return (
             c.not_for_us,
             c.broadcasts_left,
             c.echoes,
             self.link.foreign_vehicle_data,
-            *((peers.new_peers, peers.known_peers, peers.evicted, peers.expired) if peers else ()),
+            p.new_peers,
+            p.known_peers,
+            p.evicted,
+            p.demoted,
+            p.expired,
+            p.kept,
         )
+
+    def _peer_counters(self) -> PeerCounters:
+        """The peer table's counters (all zero without a ``udpin`` link)."""
+        return self.peers.counters if self.peers else PeerCounters()
 
     def line(self) -> str:
         """One log line with every counter (``ignored``, valid packets of no use, included)."""
@@ -65,8 +70,9 @@ class MavlinkDrops:
             p = self.peers.counters
             text += (
                 f"; UDP peers: {len(self.peers)} in the table, {p.new_peers} new, "
-                f"{p.known_peers} known, {p.evicted} pushed out, {p.expired} expired, "
-                f"{p.send_errors} send errors"
+                f"{p.known_peers} known, {p.evicted} pushed out, {p.demoted} demoted, "
+                f"{p.expired} expired, {p.send_errors} send errors, {p.kept} kept for answers "
+                f"owed ({p.kept_full} not: full)"
             )
         if self.signing.save_errors:
             text += (

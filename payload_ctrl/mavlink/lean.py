@@ -156,32 +156,41 @@ _MAGIC_V1 = dialect.PROTOCOL_MARKER_V1
 _HEADER_LEN_V1 = dialect.HEADER_LEN_V1
 
 
-def sender_sysid(data: bytes) -> int | None:
-    """The sysid of the packet ``data`` starts with, if it is a valid MAVLink packet; else None.
+Sender = tuple[int, int]
+"""A MAVLink sender: (sysid, compid)."""
+
+
+def claimed_sender(data: bytes) -> Sender | None:
+    """The (sysid, compid) the header at the start of ``data`` names, unchecked; None when
+    ``data`` does not start with a MAVLink 1 or 2 header."""
+    magic = data[0] if data else None
+    if magic == _MAGIC and len(data) >= _HEADER_LEN:
+        return data[5], data[6]
+    if magic == _MAGIC_V1 and len(data) >= _HEADER_LEN_V1:
+        return data[3], data[4]
+    return None
+
+
+def sender_of(data: bytes) -> Sender | None:
+    """The (sysid, compid) of the packet ``data`` starts with, if it is a valid MAVLink packet.
 
     Valid: MAVLink 1 or 2, whole inside ``data``, a message id the dialect knows, a correct CRC
     (with its CRC_EXTRA), and a sysid of 1-255. A signature is not checked (the codec does).
     """
-    if len(data) < _HEADER_LEN_V1 + _CRC_LEN:
+    sender = claimed_sender(data)
+    if sender is None or not sender[0] or len(data) < _HEADER_LEN_V1 + _CRC_LEN:
         return None
-    magic = data[0]
-    if magic == _MAGIC:
-        header_len = _HEADER_LEN
-        if len(data) < header_len + _CRC_LEN:
-            return None
-        sysid, msg_id = data[5], data[7] | data[8] << 8 | data[9] << 16
-    elif magic == _MAGIC_V1:
-        header_len = _HEADER_LEN_V1
-        sysid, msg_id = data[3], data[5]
+    if data[0] == _MAGIC:
+        header_len, msg_id = _HEADER_LEN, data[7] | data[8] << 8 | data[9] << 16
     else:
-        return None
+        header_len, msg_id = _HEADER_LEN_V1, data[5]
     cls = dialect.mavlink_map.get(msg_id)
     payload_end = header_len + data[1]
-    if cls is None or not sysid or payload_end + _CRC_LEN > len(data):
+    if cls is None or payload_end + _CRC_LEN > len(data):
         return None
     body = bytes(data[1:payload_end]) + bytes([cls.crc_extra])
     crc = _crc(body, _CRC_INITIAL) if _crc is not None else dialect.x25crc(body).crc
-    return sysid if crc == data[payload_end] | data[payload_end + 1] << 8 else None
+    return sender if crc == data[payload_end] | data[payload_end + 1] << 8 else None
 
 
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")

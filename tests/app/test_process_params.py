@@ -1,5 +1,6 @@
 """The real process over UDP: parameters set, refused and persisted across a restart; the list
-downloaded whole beside another station's requests, by MAVProxy too."""
+downloaded whole beside another station's requests, through MAVProxy too, and in a full peer
+table."""
 
 import math
 import re
@@ -17,7 +18,7 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.tools.demo import free_udp_port, stop_process
-from tests.mavlink.senders import repeated
+from tests.mavlink.senders import repeated, steady_senders
 
 COMPID = 50
 MAV_PARAM_TYPE_REAL32 = 9
@@ -169,6 +170,20 @@ def test_a_download_finishes_while_another_station_asks_for_the_list_five_times_
     for _msg in gcs.messages(1.5):  # what the two downloads still owe (57 each at most)
         pass
     assert [m for m in gcs.messages(1.0) if m.get_type() == "PARAM_VALUE"] == []  # finished
+
+
+@pytest.mark.slow
+def test_a_download_is_answered_whole_while_steady_senders_fill_the_peer_table(process_factory):
+    """40 valid and 24 garbage senders, each from a host of its own: the downloader's address
+    is kept (it is owed the list) instead of churning among the new peers."""
+    port = free_udp_port()
+    process_factory(port)
+    gcs = Gcs(port)
+    gcs.wait_for("HEARTBEAT", type=48)
+    with steady_senders(port, own_hosts=True, rate_hz=20.0):  # faster than the list goes out
+        time.sleep(3.0)  # silent for longer than keep_s: its place taken, then pushed out
+        got = [download(gcs) for _ in range(3)]
+    assert [len(indices) for indices, _count in got] == [count for _indices, count in got]
 
 
 @pytest.mark.slow

@@ -420,6 +420,27 @@ def test_params_list_read_set_refuse():
     assert (comp.param_counters.refused, comp.param_counters.unknown) == (2, 1)
 
 
+def test_owed_answers_name_the_controller_running_commands_and_list_listeners():
+    """Whom the UDP server must keep answering: most important first, each once, until the
+    answers are given."""
+    comp = make(param_rate_hz=1000.0, param_burst=1)
+    assert comp.owed_answers == ()
+    (park,) = requests(comp.step(1.0, cmd(PARK, source=OTHER)))
+    comp.step(1.0, cmd(CONTROL, 1))
+    comp.step(1.0, ParamRequestList(Requester(9, 9), 1, 0))
+    comp.step(1.0, ParamRequestList(OTHER, 1, 0))
+    assert comp.owed_answers == (GCS, OTHER, Requester(9, 9))
+    comp.step(1.0, RequestUpdate(park.request_id, RequestState.DONE))
+    assert comp.owed_answers == (GCS, Requester(9, 9), OTHER)  # OTHER's list still runs
+    t = 1.0
+    while comp.owed_answers != (GCS,) and t < 2.0:
+        t += 0.001
+        comp.step(t, Tick())
+    assert comp.owed_answers == (GCS,)  # both lists sent
+    comp.step(t, cmd(CONTROL, 2))
+    assert comp.owed_answers == ()
+
+
 def test_config_is_checked():
     with pytest.raises(ConfigError):
         ComponentConfig(compid=0)

@@ -1,5 +1,5 @@
 """Hostile MAVLink over the real system: signed replays across a restart, a flood of new
-senders, and what is counted.
+senders, steady senders that fill the peer table, and what is counted.
 
 For the replays the controller runs with a signing key (signing not required: the simulated
 vehicle does not sign); a signed ground station talks to its UDP port directly.
@@ -19,6 +19,7 @@ import pytest
 
 from payload_ctrl.board.protocol import ArmCommand
 from tests.mavlink.gcs import Gcs
+from tests.mavlink.senders import steady_senders
 from tests.system.conftest import MakeSystem
 from tests.system.harness import CONFIG_TOML, RunningSystem, wait_for
 
@@ -29,6 +30,8 @@ MOVE, PARK = 47100, 47102
 ACCEPTED, IN_PROGRESS = 0, 5
 PARKED, IDLE = 1, 2
 BODY_FRD = 12
+STATUS_HZ = 10.0
+"""The controller's status rate (the configuration's default)."""
 
 
 def signed_system(make_system: MakeSystem, folder: Path) -> RunningSystem:
@@ -139,3 +142,48 @@ def _drain(sock: socket.socket) -> int:
         except BlockingIOError:
             return n
         n += 1
+
+
+@pytest.mark.parametrize("own_hosts", [False, True], ids=["two_hosts", "a_host_each"])
+def test_a_ground_station_joining_a_full_peer_table_gets_every_answer(
+    make_system: MakeSystem, own_hosts: bool
+):
+    """40 valid senders and 24 garbage senders that keep talking fill the peer table; a ground
+    station that joins then gets the final ACK of each command (its address kept while the
+    command runs). When the senders come from two hosts (their shares of the table used up) it
+    also hears the status at its rate."""
+    system = make_system()
+    gcs = Gcs(system.companion_port, sysid=245)
+    commands = [(MOVE, (BODY_FRD, 0, 0, 0, 0.05, 0.0, 0.25)), (PARK, ())] * 2
+    commands.append(commands[0])
+    try:
+        with steady_senders(system.companion_port, own_hosts):
+            time.sleep(2.0)  # the table is full of them
+            joined = time.monotonic()
+            gcs.heartbeat()
+            finals = [_final_or_none(gcs, command, params) for command, params in commands]
+            heard_s = time.monotonic() - joined
+        statuses = sum(m.get_type() == "PAYLOAD_ARM_STATUS" for m in gcs.seen)
+        assert finals == [ACCEPTED] * len(commands)
+        if not own_hosts:
+            assert statuses >= 0.8 * STATUS_HZ * heard_s, f"{statuses} in {heard_s:.1f} s"
+        system.check_alive()
+    finally:
+        gcs.close()
+
+
+def _final_or_none(gcs: Gcs, command: int, params: tuple[float, ...]) -> int | None:
+    """Send ``command`` once and wait up to 10 s for its final ACK, with a heartbeat every
+    second as a ground station sends; None when none came."""
+    gcs.command_long(command, params)
+    deadline = time.monotonic() + 10.0
+    next_heartbeat = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        if time.monotonic() >= next_heartbeat:
+            gcs.heartbeat()
+            next_heartbeat += 1.0
+        for msg in gcs.poll(0.05):
+            final = msg.get_type() == "COMMAND_ACK" and msg.result != IN_PROGRESS
+            if final and msg.command == command:
+                return int(msg.result)
+    return None

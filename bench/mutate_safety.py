@@ -47,6 +47,8 @@ MAV = (
     "tests/fuzzing",
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
+PEERS = ("tests/mavlink/test_udp_server.py",)
+LISTS = ("tests/mavlink/test_params_protocol.py",)
 EMU = ("tests/emulator",)
 SIGNING = ("tests/mavlink/test_signing_files.py",)
 
@@ -62,6 +64,9 @@ LOCK = "payload_ctrl/mavlink/control.py"
 IDENT = "payload_ctrl/core/identity.py"
 BLINK = "payload_ctrl/board/link.py"
 SIGN = "payload_ctrl/mavlink/signing.py"
+UDP = "payload_ctrl/mavlink/udp_server.py"
+PARAMS = "payload_ctrl/mavlink/params_protocol.py"
+PROC = "payload_ctrl/app/process.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -489,6 +494,52 @@ MUTATIONS: list[Mutation] = [
         "            if self.refuses(source) and take_over != 1.0:",
         "            if self.refuses(source) and take_over != take_over:",
         CONTROL,
+    ),
+    # ---- who is answered (docs/mavlink.md): senders owed answers stay in the UDP peer table,
+    # one host cannot fill it, each parameter download has its own place
+    Mutation(
+        "a kept peer expires while silent",
+        UDP,
+        "            if address not in self._kept:\n                stale.append(address)",
+        "            stale.append(address)",
+        PEERS,
+    ),
+    Mutation(
+        "a kept peer gives its place to another kept one",
+        UDP,
+        "            victim = known.least_recent(self._kept)\n            if victim is None:",
+        "            victim = known.least_recent({})\n            if victim is None:",
+        PEERS,
+    ),
+    Mutation(
+        "one host with many ports fills the known peers",
+        UDP,
+        "        if not forced and known.hosts.get(host, 0) >= self.known_per_host:",
+        "        if False:",
+        PEERS,
+    ),
+    Mutation(
+        "running commands' senders are not owed answers",
+        COMP,
+        "        senders += [record.source for record in self._by_request.values()]",
+        "        senders += []",
+        CONTROL,
+    ),
+    Mutation(
+        "the process does not keep the owed senders answered",
+        PROC,
+        "            self._peers.keep(self.component.owed_answers)",
+        "            pass",
+        ("tests/app/test_process_params.py",),
+    ),
+    Mutation(
+        "any list request restarts every download",
+        PARAMS,
+        "        streams[requester] = 0\n",
+        "        streams[requester] = 0\n"
+        "        for other in streams:\n"
+        "            streams[other] = 0\n",
+        LISTS,
     ),
     # ---- checksum checks
     Mutation(

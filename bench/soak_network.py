@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from tests.system.network import soak  # noqa: E402
+from tests.system.network import soak
 
 
 def main() -> int:

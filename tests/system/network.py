@@ -34,14 +34,15 @@ import socket
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from payload_ctrl.ground.retry import Send
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
-from payload_ctrl.ground.retry import Send
 from payload_ctrl.ground.teleop import TeleopModel
 from payload_ctrl.ground.view import ArmView
 from payload_ctrl.mavlink.ids import (
@@ -231,7 +232,9 @@ class Hostile:
 
     def __init__(self, port: int, seed: int) -> None:
         self.link = Station(port, HOSTILE)
-        self.third = dialect.MAVLink(None, srcSystem=THIRD_GRIPPER[0], srcComponent=THIRD_GRIPPER[1])
+        self.third = dialect.MAVLink(
+            None, srcSystem=THIRD_GRIPPER[0], srcComponent=THIRD_GRIPPER[1]
+        )
         self.rng = random.Random(seed)
         self.windows: list[Window] = []
         self.sent: dict[str, int] = {}
@@ -261,12 +264,17 @@ class Hostile:
                 dialect.MAVLink_heartbeat_message(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
             )
             self.link.send(
-                dialect.MAVLink_heartbeat_message(MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, 0, 0, 4, 3),
+                dialect.MAVLink_heartbeat_message(
+                    MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, 0, 0, 4, 3
+                ),
                 self.third,
             )
             self._count("third-gripper HEARTBEAT")
         for msg in self.link.received():
-            if msg.get_type() != "COMMAND_ACK" or (msg.target_system, msg.target_component) != HOSTILE:
+            if (
+                msg.get_type() != "COMMAND_ACK"
+                or (msg.target_system, msg.target_component) != HOSTILE
+            ):
                 continue
             source = (msg.get_srcSystem(), msg.get_srcComponent())
             if source == ARM_A and msg.result in (0, 5):
@@ -306,7 +314,9 @@ class Hostile:
             self._command(ARM_A, MAV_CMD_PAYLOAD_CONTROL, 1.0)  # take, without the take-over flag
             self._count("CONTROL take of arm A")
         elif kind == 3:
-            command = self.rng.choice((MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_STOP, MAV_CMD_PAYLOAD_CONTROL))
+            command = self.rng.choice(
+                (MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_STOP, MAV_CMD_PAYLOAD_CONTROL)
+            )
             ack = dialect.MAVLink_command_ack_message(command, 0, 0, 0, *OPERATOR)
             self.link.send(ack, self.third)
             self._count("COMMAND_ACK forged to the operator")
@@ -342,30 +352,49 @@ class Network:
             self.boards[name] = board
             self.truths[name] = Truth(board)
             config = folder / f"arm-{name}.toml"
-            config.write_text(f"{CONFIG_TOML}\n[mavlink]\ncompid = {address[1]}\n", encoding="utf-8")
+            config.write_text(
+                f"{CONFIG_TOML}\n[mavlink]\ncompid = {address[1]}\n", encoding="utf-8"
+            )
             self.children.append(
                 Child(
                     f"controller {name}",
                     [
-                        py, "-m", "payload_ctrl.cli", "run", "--config", str(config),
-                        "--mavlink", f"udpin:127.0.0.1:{ports[name]}", "--board", str(link),
-                        "--log", str(folder / f"arm-{name}"),
+                        py,
+                        "-m",
+                        "payload_ctrl.cli",
+                        "run",
+                        "--config",
+                        str(config),
+                        "--mavlink",
+                        f"udpin:127.0.0.1:{ports[name]}",
+                        "--board",
+                        str(link),
+                        "--log",
+                        str(folder / f"arm-{name}"),
                     ],
                     folder / f"controller-{name}.stderr",
-                )  # fmt: skip
+                )
             )
         self.children.append(
             Child(
                 "vehicle",
                 [
-                    py, "-m", "sitl_scripts.vehicle", "--sway-deg", "3",
-                    "--link", f"udpout:127.0.0.1:{ports['A']}",
-                    "--link", f"udpout:127.0.0.1:{ports['B']}",
-                    "--link", f"udpin:127.0.0.1:{self.gcs_port}",
-                    "--link", f"udpin:127.0.0.1:{self.gcs2_port}",
+                    py,
+                    "-m",
+                    "sitl_scripts.vehicle",
+                    "--sway-deg",
+                    "3",
+                    "--link",
+                    f"udpout:127.0.0.1:{ports['A']}",
+                    "--link",
+                    f"udpout:127.0.0.1:{ports['B']}",
+                    "--link",
+                    f"udpin:127.0.0.1:{self.gcs_port}",
+                    "--link",
+                    f"udpin:127.0.0.1:{self.gcs2_port}",
                 ],
                 folder / "vehicle.stderr",
-            )  # fmt: skip
+            )
         )
         self.relay = subprocess.Popen(
             [
@@ -409,14 +438,18 @@ class Network:
             board.stop()
 
 
-def unrequested_motions(truth: Truth, windows: list[Window], t0: float) -> list[tuple[float, float]]:
+def unrequested_motions(
+    truth: Truth, windows: list[Window], t0: float
+) -> list[tuple[float, float]]:
     """(time, ticks) of each run of samples after ``t0`` outside every window whose horns moved."""
     events: list[tuple[float, float]] = []
     run: list[Any] = []
 
     def close_run() -> None:
         if len(run) >= 2:
-            moved = max(max(s.ticks[i] for s in run) - min(s.ticks[i] for s in run) for i in range(3))
+            moved = max(
+                max(s.ticks[i] for s in run) - min(s.ticks[i] for s in run) for i in range(3)
+            )
             if moved >= STILL_TICKS:
                 events.append((run[0].t, moved))
         run.clear()
@@ -431,9 +464,7 @@ def unrequested_motions(truth: Truth, windows: list[Window], t0: float) -> list[
 
 
 def magnet_changes_outside(truth: Truth, windows: list[Window], t0: float) -> int:
-    return sum(
-        1 for t, _ in truth.magnet_changes(t0) if not any(w.covers(t) for w in windows)
-    )
+    return sum(1 for t, _ in truth.magnet_changes(t0) if not any(w.covers(t) for w in windows))
 
 
 def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> Verdict:
@@ -472,11 +503,7 @@ def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> V
         alive = net.alive()
         stops_unanswered = len(operator.model.retry.in_flight(MAV_CMD_PAYLOAD_STOP))
         operator_windows = [w for w in operator.windows if w.arm == ARM_A]
-        jogs_done = sum(
-            1
-            for line in operator.model.log
-            if line.startswith("move: ACCEPTED")
-        )
+        jogs_done = sum(1 for line in operator.model.log if line.startswith("move: ACCEPTED"))
     finally:
         net.close()
         operator.link.close()
@@ -496,7 +523,9 @@ def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> V
             "A": magnet_changes_outside(net.truths["A"], operator_windows, started),
             "B": magnet_changes_outside(net.truths["B"], [], started),
         },
-        region_violations={name: len(t.region_violations(started)) for name, t in net.truths.items()},
+        region_violations={
+            name: len(t.region_violations(started)) for name, t in net.truths.items()
+        },
         hostile_sent=hostile.sent,
         hostile_moves_done=hostile.moves_done,
         hostile_accepted_by_a=hostile.accepted_by_a,

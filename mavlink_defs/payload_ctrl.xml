@@ -259,6 +259,9 @@
       <field type="uint8_t" name="controller_sysid">System ID of the sender in control; 0 if none.</field>
       <field type="uint8_t" name="controller_compid">Component ID of the sender in control; 0 if none.</field>
       <field type="uint32_t" name="link_drop_count">MAVLink packets dropped since start (bad CRC, unknown id, refused signature, garbage).</field>
+      <extensions/>
+      <field type="float" name="roll" units="rad">Vehicle roll of the filtered attitude the level frame is turned with; NaN when there is none (stale or absent).</field>
+      <field type="float" name="pitch" units="rad">Vehicle pitch of the same attitude; NaN when there is none.</field>
     </message>
   </messages>
 </mavlink>

@@ -6777,22 +6777,22 @@ class MAVLink_payload_arm_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_PAYLOAD_ARM_STATUS
     msgname = "PAYLOAD_ARM_STATUS"
-    fieldnames = ["time_boot_ms", "arm_state", "magnet_state", "flags", "joints", "joints_goal", "end_effector", "phi_c", "refusal_count", "error_count", "last_refusal", "board_age_ms", "attitude_age_ms", "controller_sysid", "controller_compid", "link_drop_count"]
-    ordered_fieldnames = ["time_boot_ms", "flags", "joints", "joints_goal", "end_effector", "phi_c", "refusal_count", "error_count", "link_drop_count", "board_age_ms", "attitude_age_ms", "arm_state", "magnet_state", "last_refusal", "controller_sysid", "controller_compid"]
-    fieldtypes = ["uint32_t", "uint8_t", "uint8_t", "uint32_t", "float", "float", "float", "float", "uint32_t", "uint32_t", "uint8_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint32_t"]
+    fieldnames = ["time_boot_ms", "arm_state", "magnet_state", "flags", "joints", "joints_goal", "end_effector", "phi_c", "refusal_count", "error_count", "last_refusal", "board_age_ms", "attitude_age_ms", "controller_sysid", "controller_compid", "link_drop_count", "roll", "pitch"]
+    ordered_fieldnames = ["time_boot_ms", "flags", "joints", "joints_goal", "end_effector", "phi_c", "refusal_count", "error_count", "link_drop_count", "board_age_ms", "attitude_age_ms", "arm_state", "magnet_state", "last_refusal", "controller_sysid", "controller_compid", "roll", "pitch"]
+    fieldtypes = ["uint32_t", "uint8_t", "uint8_t", "uint32_t", "float", "float", "float", "float", "uint32_t", "uint32_t", "uint8_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint32_t", "float", "float"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"arm_state": "PAYLOAD_ARM_STATE", "magnet_state": "PAYLOAD_MAGNET_STATE", "flags": "PAYLOAD_STATUS_FLAGS", "last_refusal": "PAYLOAD_REFUSAL"}
-    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "joints": "rad", "joints_goal": "rad", "end_effector": "m", "phi_c": "rad", "board_age_ms": "ms", "attitude_age_ms": "ms"}
-    native_format = bytearray(b"<IIffffIIIHHBBBBB")
-    orders = [0, 11, 12, 1, 2, 3, 4, 5, 6, 7, 13, 9, 10, 14, 15, 8]
-    lengths = [1, 1, 3, 3, 3, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 3, 3, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "joints": "rad", "joints_goal": "rad", "end_effector": "m", "phi_c": "rad", "board_age_ms": "ms", "attitude_age_ms": "ms", "roll": "rad", "pitch": "rad"}
+    native_format = bytearray(b"<IIffffIIIHHBBBBBff")
+    orders = [0, 11, 12, 1, 2, 3, 4, 5, 6, 7, 13, 9, 10, 14, 15, 8, 16, 17]
+    lengths = [1, 1, 3, 3, 3, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 3, 3, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 126
-    unpacker = struct.Struct("<II3f3f3ffIIIHHBBBBB")
+    unpacker = struct.Struct("<II3f3f3ffIIIHHBBBBBff")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int):
+    def __init__(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int, roll: float = 0, pitch: float = 0):
         MAVLink_message.__init__(self, MAVLink_payload_arm_status_message.id, MAVLink_payload_arm_status_message.msgname)
         self._fieldnames = MAVLink_payload_arm_status_message.fieldnames
         self._instance_field = MAVLink_payload_arm_status_message.instance_field
@@ -6813,9 +6813,11 @@ class MAVLink_payload_arm_status_message(MAVLink_message):
         self.controller_sysid = controller_sysid
         self.controller_compid = controller_compid
         self.link_drop_count = link_drop_count
+        self.roll = roll
+        self.pitch = pitch
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.flags, self.joints[0], self.joints[1], self.joints[2], self.joints_goal[0], self.joints_goal[1], self.joints_goal[2], self.end_effector[0], self.end_effector[1], self.end_effector[2], self.phi_c, self.refusal_count, self.error_count, self.link_drop_count, self.board_age_ms, self.attitude_age_ms, self.arm_state, self.magnet_state, self.last_refusal, self.controller_sysid, self.controller_compid), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.flags, self.joints[0], self.joints[1], self.joints[2], self.joints_goal[0], self.joints_goal[1], self.joints_goal[2], self.end_effector[0], self.end_effector[1], self.end_effector[2], self.phi_c, self.refusal_count, self.error_count, self.link_drop_count, self.board_age_ms, self.attitude_age_ms, self.arm_state, self.magnet_state, self.last_refusal, self.controller_sysid, self.controller_compid, self.roll, self.pitch), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17546,7 +17548,7 @@ class MAVLink(object):
         """
         self.send(self.payload_arm_target_encode(time_boot_ms, target_system, target_component, frame, x, y, z, vx, vy, vz), force_mavlink1=force_mavlink1)
 
-    def payload_arm_status_encode(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int) -> MAVLink_payload_arm_status_message:
+    def payload_arm_status_encode(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int, roll: float = 0, pitch: float = 0) -> MAVLink_payload_arm_status_message:
         """
         Arm and magnet status, sent at the status rate (default 10 Hz).
         Unknown values are NaN. Direct links only: through an
@@ -17569,11 +17571,13 @@ class MAVLink(object):
         controller_sysid          : System ID of the sender in control; 0 if none. (type:uint8_t)
         controller_compid         : Component ID of the sender in control; 0 if none. (type:uint8_t)
         link_drop_count           : MAVLink packets dropped since start (bad CRC, unknown id, refused signature, garbage). (type:uint32_t)
+        roll                      : Vehicle roll of the filtered attitude the level frame is turned with; NaN when there is none (stale or absent). [rad] (type:float)
+        pitch                     : Vehicle pitch of the same attitude; NaN when there is none. [rad] (type:float)
 
         """
-        return MAVLink_payload_arm_status_message(time_boot_ms, arm_state, magnet_state, flags, joints, joints_goal, end_effector, phi_c, refusal_count, error_count, last_refusal, board_age_ms, attitude_age_ms, controller_sysid, controller_compid, link_drop_count)
+        return MAVLink_payload_arm_status_message(time_boot_ms, arm_state, magnet_state, flags, joints, joints_goal, end_effector, phi_c, refusal_count, error_count, last_refusal, board_age_ms, attitude_age_ms, controller_sysid, controller_compid, link_drop_count, roll, pitch)
 
-    def payload_arm_status_send(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int, force_mavlink1: bool = False) -> None:
+    def payload_arm_status_send(self, time_boot_ms: int, arm_state: int, magnet_state: int, flags: int, joints: Sequence[float], joints_goal: Sequence[float], end_effector: Sequence[float], phi_c: float, refusal_count: int, error_count: int, last_refusal: int, board_age_ms: int, attitude_age_ms: int, controller_sysid: int, controller_compid: int, link_drop_count: int, roll: float = 0, pitch: float = 0, force_mavlink1: bool = False) -> None:
         """
         Arm and magnet status, sent at the status rate (default 10 Hz).
         Unknown values are NaN. Direct links only: through an
@@ -17596,9 +17600,11 @@ class MAVLink(object):
         controller_sysid          : System ID of the sender in control; 0 if none. (type:uint8_t)
         controller_compid         : Component ID of the sender in control; 0 if none. (type:uint8_t)
         link_drop_count           : MAVLink packets dropped since start (bad CRC, unknown id, refused signature, garbage). (type:uint32_t)
+        roll                      : Vehicle roll of the filtered attitude the level frame is turned with; NaN when there is none (stale or absent). [rad] (type:float)
+        pitch                     : Vehicle pitch of the same attitude; NaN when there is none. [rad] (type:float)
 
         """
-        self.send(self.payload_arm_status_encode(time_boot_ms, arm_state, magnet_state, flags, joints, joints_goal, end_effector, phi_c, refusal_count, error_count, last_refusal, board_age_ms, attitude_age_ms, controller_sysid, controller_compid, link_drop_count), force_mavlink1=force_mavlink1)
+        self.send(self.payload_arm_status_encode(time_boot_ms, arm_state, magnet_state, flags, joints, joints_goal, end_effector, phi_c, refusal_count, error_count, last_refusal, board_age_ms, attitude_age_ms, controller_sysid, controller_compid, link_drop_count, roll, pitch), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

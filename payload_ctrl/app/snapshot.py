@@ -36,4 +36,6 @@ def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
         error_count=status.board_refusals + sum(1 for e in status.servo_errors if e),
         board_age_s=status.board_age_s,
         attitude_age_s=status.attitude_age_s,
+        roll_rad=status.roll_rad,
+        pitch_rad=status.pitch_rad,
     )

@@ -198,6 +198,8 @@ class ControllerStatus:
     attitude_age_s: float
     position_fresh: bool
     tilt_rad: float
+    roll_rad: float
+    pitch_rad: float
     board_alive: bool
     board_age_s: float
     board_boot_count: int
@@ -458,6 +460,8 @@ class Controller:
             attitude_age_s=now - self._attitude_arrival_s,
             position_fresh=now - self._position_arrival_s <= self.settings.position_stale_s,
             tilt_rad=estimate.tilt_rad if estimate is not None else math.nan,
+            roll_rad=estimate.roll if estimate is not None else math.nan,
+            pitch_rad=estimate.pitch if estimate is not None else math.nan,
             board_alive=board is not None and not self._board_lost,
             board_age_s=now - self._board_arrival_s,
             board_boot_count=board.boot_count if board is not None else -1,

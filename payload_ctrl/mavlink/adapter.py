@@ -451,6 +451,8 @@ class MavlinkCodec:
             out.controller_sysid,
             out.controller_compid,
             out.link_drop_count,
+            out.roll_rad,
+            out.pitch_rad,
         )
 
     def _encode_named_int(self, out: NamedValueIntOut) -> Any:

@@ -996,6 +996,8 @@ class MavlinkComponent:
             controller_sysid=controller.sysid if controller else 0,
             controller_compid=controller.compid if controller else 0,
             link_drop_count=self.counters.link_drops & 0xFFFFFFFF,
+            roll_rad=s.roll_rad,
+            pitch_rad=s.pitch_rad,
         )
 
     def _mirror(self, now: float) -> list[MavlinkOut]:
@@ -1017,6 +1019,7 @@ class MavlinkComponent:
             DebugVectOut(usec, "PC_JOINTS", st.joints_rad),
             DebugVectOut(usec, "PC_GOAL", st.goal_joints_rad),
             DebugVectOut(usec, "PC_EE", st.end_effector_m),
+            DebugVectOut(usec, "PC_ATT", (st.roll_rad, st.pitch_rad, math.nan)),
         ]
 
     # ------------------------------------------------------------ periodic work

@@ -7,6 +7,7 @@ Angles are radians, lengths metres, times seconds unless a name says otherwise.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from payload_ctrl.core.events import Requester, Vec3
@@ -205,6 +206,9 @@ class ArmStatusOut:
     controller_sysid: int
     controller_compid: int
     link_drop_count: int
+    roll_rad: float = math.nan
+    """The attitude the level frame is turned with (rad; NaN: none); a MAVLink 2 extension."""
+    pitch_rad: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)

@@ -59,6 +59,9 @@ class ArmStatusSnapshot:
         Age of the latest board status (s); ``inf`` when none yet.
     attitude_age_s
         Age of the latest vehicle attitude (s); ``inf`` when none yet.
+    roll_rad, pitch_rad
+        The filtered vehicle attitude the level frame is turned with (rad); NaN when stale or
+        absent.
     """
 
     arm_state: ArmState = ArmState.BOOTING
@@ -72,3 +75,5 @@ class ArmStatusSnapshot:
     error_count: int = 0
     board_age_s: float = math.inf
     attitude_age_s: float = math.inf
+    roll_rad: float = math.nan
+    pitch_rad: float = math.nan

@@ -91,13 +91,16 @@ def test_arm_status_bytes_follow_the_spec_field_order():
         controller_sysid=255,
         controller_compid=190,
         link_drop_count=9,
+        roll_rad=0.25,
+        pitch_rad=-0.125,
     )
     packet = MavlinkCodec(1, 50).encode(out)
-    # Wire order: 4-byte fields by declaration, then 2-byte, then 1-byte (MAVLink sort).
+    # Wire order: 4-byte fields by declaration, then 2-byte, then 1-byte (MAVLink sort); the
+    # extension fields (roll, pitch) after them, as declared.
     payload = struct.pack(
-        "<II3f3f3ffIIIHHBBBBB",
+        "<II3f3f3ffIIIHHBBBBBff",
         1234, 0b1011, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.2, -0.1, 0.15, -0.3, 7, 1, 9,
-        20, 65535, 3, 2, 4, 255, 190,
+        20, 65535, 3, 2, 4, 255, 190, 0.25, -0.125,
     )  # fmt: skip
     assert packet == frame_v2(54101, payload, crc_extra=126)
 

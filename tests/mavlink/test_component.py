@@ -29,6 +29,7 @@ from payload_ctrl.mavlink.messages import (
     CommandAckSeen,
     CommandEnvelope,
     CommandLongOut,
+    DebugVectOut,
     HeartbeatOut,
     HeartbeatSeen,
     LinkDrop,
@@ -322,6 +323,19 @@ def test_status_and_mirror_rates_and_content():
     assert len([n for n in named if n.name == "PC_FLAGS"]) == 2
     values = {n.name: n.value for n in named}
     assert (values["PC_DROPS"], values["PC_NOT4US"]) == (1, 2)
+
+
+def test_the_status_and_its_mirror_carry_the_attitude_of_the_level_frame():
+    comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
+    outs = comp.step(0.0, ArmStatusSnapshot(roll_rad=0.26, pitch_rad=-0.05))
+    outs += comp.step(0.0, Tick())
+    (status,) = of(outs, ArmStatusOut)
+    assert (status.roll_rad, status.pitch_rad) == (0.26, -0.05)
+    (att,) = [d for d in of(outs, DebugVectOut) if d.name == "PC_ATT"]
+    assert att.xyz[:2] == (0.26, -0.05) and math.isnan(att.xyz[2])
+    outs = comp.step(1.0, ArmStatusSnapshot()) + comp.step(1.0, Tick())  # no attitude: NaN
+    (status,) = of(outs, ArmStatusOut)
+    assert math.isnan(status.roll_rad) and math.isnan(status.pitch_rad)
 
 
 def test_request_message_acks_first_then_sends():

@@ -169,6 +169,25 @@ def shortest_float32_decimal(value: float) -> float:
     return target  # not reached: 9 significant digits identify every float32
 
 
+def value_refusal(value: float, param_type: int) -> str:
+    """Why ``value`` cannot be the value of a parameter of MAV_PARAM_TYPE ``param_type`` ("" if
+    it can): not finite; for an integer type a fraction or beyond the type; beyond float32."""
+    if not math.isfinite(value):
+        return f"{value!r} is not a finite number"
+    if param_type != MAV_PARAM_TYPE_REAL32:
+        if not float(value).is_integer():
+            return f"{value!r} is not an integer"
+        lo, hi = _INTEGER_RANGES[param_type]
+        if not lo <= value <= hi:
+            return f"{int(value)} does not fit the parameter type ({lo}..{hi})"
+        return ""
+    try:
+        float32(value)
+    except OverflowError:
+        return f"{value!r} does not fit a float32"
+    return ""
+
+
 class ParamTable:
     """The parameter table over a configuration, with whole-config checks and persistence.
 
@@ -294,18 +313,11 @@ class ParamTable:
         """The setting's value for a PARAM_SET ``value`` (float from the wire), or why not."""
         if isinstance(value, bool) or not isinstance(value, int | float):
             return 0, f"{value!r} is not a number"
-        if not math.isfinite(value):
-            return 0, f"{value!r} is not a finite number"
+        why = value_refusal(value, d.param_type)
+        if why:
+            return 0, why
         if d.param_type != MAV_PARAM_TYPE_REAL32:
-            if not float(value).is_integer():
-                return 0, f"{value!r} is not an integer"
-            lo, hi = _INTEGER_RANGES[d.param_type]
-            if not lo <= value <= hi:
-                return 0, f"{int(value)} does not fit the parameter type ({lo}..{hi})"
             return int(value), ""
-        try:
-            if float32(value) == float32(current):
-                return current, ""
-            return shortest_float32_decimal(value), ""
-        except OverflowError:
-            return 0, f"{value!r} does not fit a float32"
+        if float32(value) == float32(current):
+            return current, ""
+        return shortest_float32_decimal(value), ""

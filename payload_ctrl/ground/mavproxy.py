@@ -33,10 +33,36 @@ from payload_ctrl.mavlink.ids import (
     MAV_CMD_REQUEST_MESSAGE,
     MSG_ID_AUTOPILOT_VERSION,
 )
+from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_INT32 as INT32
+from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_REAL32 as REAL32
 from payload_ctrl.mavlink.ids import MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST as CAP_C_CAST
+from payload_ctrl.params import value_refusal
 
-INT32, REAL32 = 6, 9
 ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param")
+C_CAST_EXACT = 2**24
+"""Integers a float32 carries exactly (C-cast INT32 parameters): up to this in magnitude."""
+
+
+def param_wire_value(text: str, ptype: int, bytewise: bool) -> float:
+    """PARAM_SET's float field for the value ``text`` of a parameter of MAV_PARAM_TYPE ``ptype``
+    (an INT32's bytes when ``bytewise``, else its value); ValueError saying why it cannot go:
+    the arm's own checks (:func:`payload_ctrl.params.value_refusal`), and for a C-cast INT32 a
+    value a float32 cannot carry exactly."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    why = value_refusal(value, ptype)
+    if why:
+        raise ValueError(why)
+    if ptype != INT32:
+        return value
+    if bytewise:
+        (wire,) = struct.unpack("<f", struct.pack("<i", int(value)))
+        return float(wire)
+    if abs(value) > C_CAST_EXACT:
+        raise ValueError(f"{int(value)}: a C-cast INT32 carries up to {C_CAST_EXACT} exactly")
+    return value
 
 
 def register_dialect(module: Any) -> int:
@@ -167,15 +193,12 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
         elif args[:1] == ["set"] and len(args) == 3:
             name = args[1].upper()
             known = self.params.get(name)
-            ptype = known[1] if known else REAL32
+            ptype = REAL32 if known is None or known[1] == REAL32 else INT32  # as the arm sends
             try:
-                value = float(args[2])
-            except ValueError:
-                print(f"payload: {args[2]} is not a number")
+                wire = param_wire_value(args[2], ptype, self.bytewise())
+            except ValueError as exc:
+                print(f"payload: {name}: {exc}: nothing sent")
                 return
-            wire = value
-            if ptype == INT32 and self.bytewise():
-                (wire,) = struct.unpack("<f", struct.pack("<i", int(value)))
             self._setting.add(name)
             self.master.mav.param_set_send(target[0], target[1], name.encode(), wire, ptype)
         else:

@@ -2,6 +2,7 @@
 module): the arm's commands, parameters and status, ``long DO_GRIPPER``, MAVProxy's own
 ``arm`` still there; directly, through the simulated vehicle, and over a lossy relay."""
 
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -104,3 +105,48 @@ def test_the_arm_parameters_without_setting_targets(session):
     refused = until_answered(mp, "arm param set TILT_MAX_DEG 1000", "TILT_MAX_DEG: MAV_PARAM_ERROR")
     assert "VALUE_OUT_OF_RANGE" in refused
     until_answered(mp, "arm param set NO_SUCH_PARAM 1", "NO_SUCH_PARAM: MAV_PARAM_ERROR_DOES_NOT")
+
+
+BAD_VALUES = [
+    ("MAV_GRIP_INST", "2.7", "2.7 is not an integer"),  # INT32 on the wire: never truncated
+    ("MAV_GRIP_INST", "nan", "nan is not a finite number"),
+    ("MAV_GRIP_INST", "-inf", "-inf is not a finite number"),
+    (
+        "MAV_GRIP_INST",
+        "1e10",
+        "10000000000 does not fit the parameter type (-2147483648..2147483647)",
+    ),
+    ("TILT_MAX_DEG", "inf", "inf is not a finite number"),
+    ("TILT_MAX_DEG", "1e39", "1e+39 does not fit a float32"),
+    ("TILT_MAX_DEG", "ten", "'ten' is not a number"),
+]
+
+
+def shown(mp: MavproxySession, name: str) -> str:
+    """The lines ``arm param show NAME`` printed."""
+    mark = len(mp.seen)
+    mp.send(f"arm param show {name}")
+    while not re.search(r"payload: \d+/\d+ parameters$", mp.expect(" parameters")):
+        continue  # a fetch's lines, not the show's own last one
+    return "\n".join(mp.seen[mark:])
+
+
+def test_a_value_the_parameter_cannot_take_is_one_clear_line_and_nothing_is_sent(session):
+    mp, _arm = session
+    status_shows(mp, "link ok", timeout_s=15.0)
+    for _ in range(4):  # the parameter's type (INT32) is known once it was fetched
+        if "MAV_GRIP_INST    1" in shown(mp, "MAV_GRIP_INST"):
+            break
+        mp.send("arm param fetch")
+        time.sleep(3.0)
+    mark = len(mp.seen)
+    for name, value, _why in BAD_VALUES:
+        mp.send(f"arm param set {name} {value}")
+    time.sleep(2.0)  # an answer to anything sent would come now
+    values = shown(mp, "MAV_GRIP_INST") + shown(mp, "TILT_MAX_DEG")
+    after = mp.seen[mark:]
+    assert "MAV_GRIP_INST    1" in values and "TILT_MAX_DEG     30" in values, after
+    assert not [x for x in after if " = " in x or "MAV_PARAM_ERROR" in x], after  # no answer
+    assert not [x for x in after if "ERROR" in x or "Traceback" in x or "Error" in x], after
+    said = [x.split("payload: ", 1)[1] for x in after if ": nothing sent" in x]
+    assert said == [f"{name}: {why}: nothing sent" for name, _value, why in BAD_VALUES], after

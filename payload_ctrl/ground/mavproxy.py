@@ -5,15 +5,19 @@ module ``NAME``: this package ships a top-level ``payload`` module that hands ov
 (MAVProxy's own package cannot take modules from another distribution). Commands::
 
     arm move X Y Z [body|level|ned]   arm hold X Y Z [frame]   arm park   arm stop
-    arm control take|release|takeover  arm status
+    arm control take|release|takeover  arm status   arm target [SYS/COMP]
     arm param fetch | show [PATTERN] | set NAME VALUE
     magnet grab | magnet release
 
-They go to the arm found by its HEARTBEAT (MAV_TYPE_GRIPPER): no ``set target_component``.
-MAVProxy's own ``arm`` (vehicle arming: ``arm throttle``, ``arm list`` ...) keeps working: words
-that are not the arm's go on to it. Loading also teaches the running MAVProxy the dialect, so
-PAYLOAD_ARM_STATUS decodes (not UNKNOWN_54101) and ``long MAV_CMD_PAYLOAD_PARK`` or
-``long PAYLOAD_PARK`` work. Every answer prints with its reason; the console shows a status line.
+They go to one arm: the first found by its HEARTBEAT (MAV_TYPE_GRIPPER, autopilot INVALID), or
+the one ``arm target SYS/COMP`` names; no ``set target_component``. Another gripper heard is
+printed once (and counted on the status line); it never takes the arm's place. Commands are sent
+again until answered (:mod:`payload_ctrl.ground.retry`: a command left unanswered prints that it
+timed out; STOP is sent until it is answered). MAVProxy's own ``arm`` (vehicle arming: ``arm
+throttle``, ``arm list`` ...) keeps working: words that are not the arm's go on to it. Loading
+also teaches the running MAVProxy the dialect, so PAYLOAD_ARM_STATUS decodes (not
+UNKNOWN_54101) and ``long MAV_CMD_PAYLOAD_PARK`` or ``long PAYLOAD_PARK`` work. Every answer
+prints with its reason; the console shows a status line.
 """
 
 from __future__ import annotations
@@ -27,7 +31,14 @@ from MAVProxy.modules.lib import mp_module
 from pymavlink import mavutil
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.ground.view import ArmView, command_args, padded
+from payload_ctrl.ground.retry import CommandRetry, Send
+from payload_ctrl.ground.view import (
+    COMMAND_NAMES,
+    ArmView,
+    address_text,
+    command_args,
+    parse_address,
+)
 from payload_ctrl.mavlink.ids import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_CMD_REQUEST_MESSAGE,
@@ -38,7 +49,7 @@ from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_REAL32 as REAL32
 from payload_ctrl.mavlink.ids import MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST as CAP_C_CAST
 from payload_ctrl.params import value_refusal
 
-ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param")
+ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param", "target")
 C_CAST_EXACT = 2**24
 """Integers a float32 carries exactly (C-cast INT32 parameters): up to this in magnitude."""
 
@@ -92,6 +103,7 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
         super().__init__(mpstate, "payload", "payload-ctrl arm", public=True, multi_vehicle=True)
         register_dialect(mavutil.mavlink)
         self.view = ArmView()
+        self.retry = CommandRetry()
         self.params: dict[str, tuple[float, int]] = {}
         self.param_count = 0
         self.capabilities: int | None = None
@@ -107,7 +119,7 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
             self.cmd_arm,
             "payload-ctrl arm (vehicle arming words go on to MAVProxy's arm)",
             ["move", "hold", "park", "stop", "control <take|release|takeover>", "status",
-             "param <fetch|show|set>"],
+             "param <fetch|show|set>", "target"],
         )  # fmt: skip
         self.add_command("magnet", self.cmd_magnet, "payload-ctrl magnet", ["grab", "release"])
 
@@ -124,11 +136,16 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
             if self._vehicle_arm is not None:
                 self._vehicle_arm(args)
                 return
-            print("usage: arm move|hold X Y Z [frame] | park | stop | control ... | status | param")
+            print(
+                "usage: arm move|hold X Y Z [frame] | park | stop | control ... | status | param"
+                " | target [SYS/COMP]"
+            )
             return
         word, rest = args[0], args[1:]
         if word == "status":
             self.print_status()
+        elif word == "target":
+            self.cmd_target(rest)
         elif word == "param":
             self.cmd_param(rest)
         else:
@@ -150,16 +167,66 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
         if target is None:
             print("payload: no arm heard yet (no MAV_TYPE_GRIPPER heartbeat)")
             return
-        self.master.mav.command_long_send(target[0], target[1], command, 0, *padded(params))
+        self._send(self.retry.send(time.monotonic(), target, command, params))
+
+    def _send(self, send: Send) -> None:
+        self.master.mav.command_long_send(
+            *send.target, send.command, send.confirmation, *send.params
+        )
+
+    def idle_task(self) -> None:
+        """Commands due again (MAVProxy calls this at several hundred Hz)."""
+        now = time.monotonic()
+        if now < self.retry.next_due_s:
+            return
+        sends, lapses = self.retry.due(now)
+        for send in sends:
+            self._send(send)
+        for lapse in lapses:
+            print(f"payload: {lapse}")
+
+    def cmd_target(self, args: list[str]) -> None:
+        """``arm target``: the arm bound and the other grippers; ``arm target SYS/COMP``: bind."""
+        if len(args) > 1:
+            print("usage: arm target [SYS/COMP]")
+            return
+        if not args:
+            print(f"payload: arm {address_text(self.view.target)}")
+            if self.view.others:
+                print(f"payload: other grippers heard, ignored: {self.view.others_text()}")
+            return
+        try:
+            target = parse_address(args[0])
+        except ValueError as exc:
+            print(f"payload: {exc}")
+            return
+        old = self.view
+        if old.target == target:
+            print(f"payload: arm {address_text(target)}")
+            return
+        others = {a: n for a, n in old.others.items() if a != target}
+        if old.target is not None:
+            others[old.target] = old.heartbeats
+            for send in self.retry.forget(old.target):
+                name = COMMAND_NAMES.get(send.command, str(send.command))
+                print(f"payload: {name} to {address_text(old.target)}: no longer sent")
+        self.view = ArmView(target=target, others=others)
+        self.capabilities = None
+        self._asked_version = False
+        self.params.clear()
+        self.param_count = 0
+        print(f"payload: arm {address_text(target)}")
 
     def print_status(self) -> None:
         v = self.view
         print(f"payload: {v.status_line(time.monotonic())}")
         if v.target is not None:
             print(
-                f"payload: arm at {v.target[0]}/{v.target[1]}, refusal {v.last_refusal}, "
+                f"payload: arm at {address_text(v.target)}, refusal {v.last_refusal}, "
                 f"state from {v.status_source}"
             )
+        if v.others:
+            print(f"payload: other grippers heard, ignored: {v.others_text()}")
         joints = ", ".join(f"{j:.3f}" for j in v.joints_rad)
         ee = ", ".join(f"{p:.3f}" for p in v.end_effector_m)
         print(f"payload: joints [{joints}] rad, end effector [{ee}] m (BODY_FRD)")
@@ -235,10 +302,17 @@ class PayloadModule(mp_module.MPModule):  # type: ignore[misc]
         kind = m.get_type()
         if kind == "HEARTBEAT" and m.get_srcComponent() == 1:
             self.autopilots[m.get_srcSystem()] = m.autopilot
-        line = self.view.absorb(time.monotonic(), m)
+        now = time.monotonic()
+        self.view.own = (self.master.mav.srcSystem, self.master.mav.srcComponent)
+        heard = self.view.absorb(now, m)
+        line = heard.line
         target = self.view.target
         if target is None or (m.get_srcSystem(), m.get_srcComponent()) != target:
+            if line is not None:  # another gripper, heard for the first time
+                print(f"payload: {line}")
             return
+        if heard.answer is not None:
+            self.retry.answered(now, target, heard.answer.command, heard.answer.result)
         if not self._asked_version:
             self._asked_version = True
             self.master.mav.command_long_send(

@@ -1,4 +1,4 @@
-"""``payload-ctrl teleop --mavlink URL``: jog the arm from the keyboard, in a terminal UI.
+"""``payload-ctrl teleop --mavlink URL [--target SYS/COMP]``: jog the arm from the keyboard.
 
 Keys (shown on screen)::
 
@@ -6,14 +6,20 @@ Keys (shown on screen)::
     +/-  step x2 / /2             g  grab   r  release   p  park
     c  take control   C  release control   SPACE  STOP (always, at once)   Q  quit
 
-Each jog moves the target by the step in the chosen frame (BODY_FRD or the level frame; up is
--z in both) and sends MAV_CMD_PAYLOAD_MOVE; while a move runs, the newest target waits and goes
-when it ends (the arm refuses a second move of the same sender while one runs). The screen shows
-the arm and magnet state, who holds control, the link (HEARTBEAT age, packets lost), the target,
-each command's last answer, and the last refusal with its reason.
+It drives one arm: ``--target``, else the first gripper heard; another gripper heard is shown as
+a warning and never takes its place. Each jog moves the target by the step in the chosen frame
+(BODY_FRD or the level frame; up is -z in both) and sends MAV_CMD_PAYLOAD_MOVE; while a move is
+in flight, the newest target waits and goes when it ends (the arm refuses a second move of the
+same sender while one runs). A jog with no last target starts from the measured end effector:
+in the level frame turned with the attitude the arm reports (no attitude: no level jog).
+Commands are sent again until answered (:mod:`payload_ctrl.ground.retry`): a move or a take of
+control without an answer times out on the screen; STOP is sent until it is answered. The screen
+shows the arm and magnet state, who holds control, the link (HEARTBEAT age, packets lost), the
+target, the attitude, each command's last answer and what is still waiting for one, and the last
+refusal with its reason.
 
-:class:`TeleopModel` is the sans-I/O part (keys in, commands and screen text out); :func:`run`
-puts it on a pymavlink link and a prompt_toolkit full-screen application.
+:class:`TeleopModel` is the sans-I/O part (keys and messages in, commands and screen text out);
+:func:`run` puts it on a pymavlink link and a prompt_toolkit full-screen application.
 """
 
 from __future__ import annotations
@@ -26,8 +32,17 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from payload_ctrl.ground.view import RESULTS, ArmView, command_args, padded
+from payload_ctrl.ground.retry import CommandRetry, Send
+from payload_ctrl.ground.view import (
+    COMMAND_NAMES,
+    ArmView,
+    Vec3,
+    address_text,
+    command_args,
+    parse_address,
+)
 from payload_ctrl.mavlink.ids import MAV_CMD_DO_GRIPPER
+from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL as CONTROL
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
 
@@ -46,29 +61,38 @@ ACTION_KEYS = {
 }  # fmt: skip
 STEP_LIMITS_M = (0.001, 0.1)
 """Smallest and largest jog step (m)."""
+SHOWN_ANSWERS = ((MOVE, "move"), (MAV_CMD_DO_GRIPPER, "magnet"), (STOP, "stop"),
+                 (CONTROL, "control"))  # fmt: skip
+"""The answers on the screen, in order."""
 
 Command = tuple[int, tuple[float, ...]]
 
 
 @dataclass
 class TeleopModel:
-    """Keys in, commands out; what the screen shows (sans-I/O, times in s passed in)."""
+    """Keys and messages in, commands out; what the screen shows (sans-I/O, times in s)."""
 
     view: ArmView = field(default_factory=ArmView)
+    retry: CommandRetry = field(default_factory=CommandRetry)
     frame: str = "body"
     step_m: float = 0.01
-    target: tuple[float, float, float] | None = None
+    target: Vec3 | None = None
+    """The last jog's point, in ``frame``; None: the next jog starts from the measured point."""
     waiting: Command | None = None
-    """The newest jog, sent when the running move ends."""
-    moving: bool = False
+    """The newest jog, sent when the move in flight ends."""
     note: str = ""
     log: list[str] = field(default_factory=list)
 
-    def key(self, key: str) -> list[Command]:
+    @property
+    def moving(self) -> bool:
+        """A MOVE is in flight (sent, not finally answered nor given up)."""
+        return bool(self.retry.in_flight(MOVE))
+
+    def key(self, now: float, key: str) -> list[Send]:
         """What a key press sends (possibly nothing)."""
         self.note = ""
         if key in JOG_KEYS:
-            return self._jog(JOG_KEYS[key])
+            return self._jog(now, JOG_KEYS[key])
         if key == "f":
             self.frame = "level" if self.frame == "body" else "body"
             self.target = None  # restart from the measured point in the new frame
@@ -82,58 +106,101 @@ class TeleopModel:
             return []
         if action[0] in ("stop", "park"):
             self.waiting = None  # a stop or park is not followed by an old jog
-        return [command_args(*action)]
+            self.target = None  # nor is the next jog made from where the arm was going
+        return self._send(now, command_args(*action))
 
-    def _jog(self, unit: tuple[int, int, int]) -> list[Command]:
-        if self.target is None:
-            ee = self.view.end_effector_m
-            if not all(math.isfinite(v) for v in ee):
-                self.note = "position unknown yet: no jog"
-                return []
-            self.target = ee
-        x, y, z = (t + u * self.step_m for t, u in zip(self.target, unit, strict=True))
+    def _start(self) -> Vec3 | None:
+        """Where a jog starts when there is no last target: the measured point in ``frame``."""
+        if self.frame == "level":
+            start = self.view.level_end_effector()
+            if start is None:
+                unknown = "attitude" if self.view.position_known() else "position"
+                self.note = f"{unknown} unknown: no level jog (f: body frame)"
+            return start
+        if not self.view.position_known():
+            self.note = "position unknown yet: no jog"
+            return None
+        return self.view.end_effector_m
+
+    def _jog(self, now: float, unit: tuple[int, int, int]) -> list[Send]:
+        start = self.target if self.target is not None else self._start()
+        if start is None:
+            return []
+        x, y, z = (t + u * self.step_m for t, u in zip(start, unit, strict=True))
         self.target = (round(x, 4), round(y, 4), round(z, 4))
         command = command_args("move", *(f"{v:.4f}" for v in self.target), self.frame)
         if self.moving:
             self.waiting = command
             return []
-        self.moving = True
-        return [command]
+        return self._send(now, command)
 
-    def answered(self, command: int, result: int) -> list[Command]:
-        """A final answer arrived: send the waiting jog once the running move has ended."""
-        if command == STOP:
-            self.waiting = None
-        if command != MOVE:
+    def _send(self, now: float, command: Command) -> list[Send]:
+        target = self.view.target
+        if target is None:
+            self.note = "no arm heard yet"
             return []
-        self.moving = False
-        if result != 0:
+        return [self.retry.send(now, target, *command)]
+
+    def absorb(self, now: float, msg: Any) -> list[Send]:
+        """A message from the link: the view takes it; an answer may free the waiting jog."""
+        heard = self.view.absorb(now, msg)
+        if heard.line is not None and msg.get_type() != "STATUSTEXT":
+            self.log.append(heard.line)
+        answer = heard.answer
+        if answer is None or self.view.target is None:
+            return []
+        ended = self.retry.answered(now, self.view.target, answer.command, answer.result)
+        if not ended or answer.command != MOVE:
+            return []
+        if answer.result != 0:
             self.target = None  # refused or failed: jog on from where the arm is
+        return self._next_jog(now)
+
+    def _next_jog(self, now: float) -> list[Send]:
         waiting, self.waiting = self.waiting, None
-        if waiting is None:
-            return []
-        self.moving = True
-        return [waiting]
+        return [] if waiting is None else self._send(now, waiting)
+
+    def tick(self, now: float) -> list[Send]:
+        """Commands due again; a command that ran out of tries is shown."""
+        sends, lapses = self.retry.due(now)
+        for lapse in lapses:
+            self.note = str(lapse)
+            self.log.append(self.note)
+            if lapse.command == MOVE:
+                self.target = None  # where the arm went is unknown: jog from the measured point
+                self.waiting = None
+        return sends
 
     def screen(self, now: float) -> str:
         v = self.view
         age = "-" if v.last_heartbeat_s is None else f"{now - v.last_heartbeat_s:.1f} s"
-        held = "nobody" if v.controller is None else f"{v.controller[0]}/{v.controller[1]}"
+        held = "nobody" if v.controller is None else address_text(v.controller)
         target = "-" if self.target is None else ", ".join(f"{t:+.3f}" for t in self.target)
         ee = ", ".join(f"{p:+.3f}" for p in v.end_effector_m)
-        answers = "  ".join(
-            f"{name}: {v.answers[cmd]}"
-            for cmd, name in ((MOVE, "move"), (MAV_CMD_DO_GRIPPER, "magnet"), (STOP, "stop"))
-            if cmd in v.answers
+        roll, pitch = v.attitude_rad
+        attitude = (
+            f"roll {math.degrees(roll):+.1f} pitch {math.degrees(pitch):+.1f} deg"
+            if math.isfinite(roll) and math.isfinite(pitch)
+            else "unknown"
         )
+        answers = "  ".join(
+            f"{name}: {v.answers[cmd]}" for cmd, name in SHOWN_ANSWERS if cmd in v.answers
+        )
+        flying = ", ".join(
+            f"{COMMAND_NAMES.get(s.command, str(s.command))} (try {s.confirmation + 1})"
+            for s in self.retry.in_flight()
+        )
+        others = f"WARNING other grippers heard, ignored: {v.others_text()}" if v.others else ""
         lines = [
-            "payload-ctrl teleop",
+            f"payload-ctrl teleop   arm {address_text(v.target)}",
             f"arm {v.arm_state}   magnet {v.magnet}   control {held}",
             f"link {'ok' if v.link_ok(now) else 'LOST'}   heartbeat {age}   lost {v.seq_gaps}",
             f"frame {self.frame}   step {self.step_m * 1000:.0f} mm   target [{target}] m",
-            f"end effector [{ee}] m (BODY_FRD)",
+            f"end effector [{ee}] m (BODY_FRD)   attitude {attitude}",
             f"answers: {answers or '-'}",
+            f"waiting for: {flying or '-'}",
             f"last refusal {v.last_refusal}: {v.last_reason or '-'}",
+            others,
             self.note,
             *HELP,
             *self.log[-5:],
@@ -144,10 +211,27 @@ class TeleopModel:
 # ---------------------------------------------------------------- I/O
 
 
+def _address_arg(text: str) -> tuple[int, int]:
+    try:
+        return parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _id_arg(text: str) -> int:
+    value = int(text) if text.isdigit() else 0
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an id of 1-255")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mavlink", required=True, help="pymavlink connection (udpout:HOST:PORT)")
-    parser.add_argument("--sysid", type=int, default=255, help="our system id (ground station)")
-    parser.add_argument("--compid", type=int, default=191, help="our component id")
+    parser.add_argument(
+        "--target", type=_address_arg, help="the arm, SYS/COMP (default: the first gripper heard)"
+    )
+    parser.add_argument("--sysid", type=_id_arg, default=255, help="our system id (1-255)")
+    parser.add_argument("--compid", type=_id_arg, default=191, help="our component id (1-255)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -166,15 +250,11 @@ def run(args: argparse.Namespace) -> int:
     )
     register_dialect(mavutil.mavlink)
     link.mav.robust_parsing = True
-    model = TeleopModel()
+    model = TeleopModel(ArmView(target=args.target, own=(args.sysid, args.compid)))
 
-    def send(commands: list[Command]) -> None:
-        target = model.view.target
-        for command, params in commands:
-            if target is None:
-                model.note = "no arm heard yet"
-                return
-            link.mav.command_long_send(target[0], target[1], command, 0, *padded(params))
+    def send(sends: list[Send]) -> None:
+        for s in sends:
+            link.mav.command_long_send(*s.target, s.command, s.confirmation, *s.params)
 
     bindings = KeyBindings()
 
@@ -185,7 +265,7 @@ def run(args: argparse.Namespace) -> int:
 
     @bindings.add("<any>")
     def _key(event: Any) -> None:
-        send(model.key(event.data))
+        send(model.key(time.monotonic(), event.data))
 
     control = FormattedTextControl(lambda: model.screen(time.monotonic()))
     app: Application[int] = Application(
@@ -200,12 +280,8 @@ def run(args: argparse.Namespace) -> int:
                 link.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID
                 next_heartbeat = now + 1.0
             while (msg := link.recv_match(blocking=False)) is not None:
-                line = model.view.absorb(now, msg)
-                if msg.get_type() == "COMMAND_ACK" and model.view.target is not None:
-                    answer = model.view.answers.get(msg.command)
-                    if answer is not None and answer.final:
-                        send(model.answered(msg.command, msg.result))
-                        model.log.append(f"{line or RESULTS.get(msg.result, msg.result)}")
+                send(model.absorb(now, msg))
+            send(model.tick(now))
             app.invalidate()
             await asyncio.sleep(0.02)
 

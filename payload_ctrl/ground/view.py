@@ -2,10 +2,16 @@
 
 :class:`ArmView` takes decoded pymavlink messages (anything with ``get_type()``,
 ``get_srcSystem()``, ``get_srcComponent()`` and the fields as attributes) with the time they
-arrived, and keeps the arm's address, state, magnet, controller, the last answer to each command
-with its reason, the last refusal, long STATUSTEXTs joined from their chunks, and the link's
-health. It reads the dialect's PAYLOAD_ARM_STATUS on direct links and the standard mirror
-(NAMED_VALUE_INT ``PC_STATE`` / ``PC_CTRL``) through an autopilot. :func:`command_args` builds the
+arrived, and keeps the arm's address, state, magnet, controller, attitude, the last answer to
+each of our commands with its reason, the last refusal, long STATUSTEXTs joined from their chunks,
+and the link's health. It reads the dialect's PAYLOAD_ARM_STATUS on direct links and the standard
+mirror (NAMED_VALUE_INT ``PC_STATE`` / ``PC_CTRL``, DEBUG_VECT ``PC_EE`` / ``PC_ATT``) through an
+autopilot.
+
+It is bound to one arm: the address it is given, else the first gripper HEARTBEAT heard
+(MAV_TYPE_GRIPPER, autopilot INVALID). The binding never changes by itself; other grippers are
+counted (:attr:`ArmView.others`), said once each, and nothing of theirs is taken. A COMMAND_ACK
+is ours when the bound arm sent it to our own address. :func:`command_args` builds the
 COMMAND_LONG for each user action, so the MAVProxy module and the teleop UI send the same.
 """
 
@@ -14,8 +20,9 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
+from payload_ctrl.kinematics.frames import body_to_level
 from payload_ctrl.mavlink.ids import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_DO_GRIPPER,
@@ -49,14 +56,39 @@ LINK_LOST_S = 3.0
 """No arm HEARTBEAT for this long (s): the link is shown as lost."""
 
 
+Address = tuple[int, int]
+"""(sysid, compid) of a MAVLink component."""
+Vec3 = tuple[float, float, float]
+Params = tuple[float, float, float, float, float, float, float]
+"""The seven params of a COMMAND_LONG."""
+
+
 def _name(names: tuple[str, ...], value: int) -> str:
     return names[value] if 0 <= value < len(names) else str(value)
 
 
+def parse_address(text: str) -> Address:
+    """``SYS/COMP`` (each 1-255) as (sysid, compid); ValueError saying why when it is not."""
+    parts = text.split("/")
+    try:
+        sysid, compid = (int(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"{text!r} is not SYS/COMP (two whole numbers, e.g. 1/50)") from None
+    if not (1 <= sysid <= 255 and 1 <= compid <= 255):
+        raise ValueError(f"{text!r}: system and component ids are 1-255")
+    return sysid, compid
+
+
+def address_text(address: Address | None) -> str:
+    """``SYS/COMP``, or ``-`` for none."""
+    return "-" if address is None else f"{address[0]}/{address[1]}"
+
+
 @dataclass
 class Answer:
-    """The latest COMMAND_ACK for one command: MAV_RESULT, progress, reason (PAYLOAD_REFUSAL)."""
+    """A COMMAND_ACK for one of our commands: MAV_RESULT, progress, reason (PAYLOAD_REFUSAL)."""
 
+    command: int
     result: int
     progress: int
     reason: int
@@ -75,17 +107,37 @@ class Answer:
         return text
 
 
+class Heard(NamedTuple):
+    """What one message meant to the view."""
+
+    line: str | None = None
+    """Worth showing: a final answer, a text, another gripper heard for the first time."""
+    answer: Answer | None = None
+    """The bound arm's COMMAND_ACK to us (IN_PROGRESS ones too)."""
+
+
+NOTHING = Heard()
+
+
 @dataclass
 class ArmView:
     """The arm as heard by a ground station (times in s, monotonic, passed in)."""
 
-    target: tuple[int, int] | None = None
-    """(sysid, compid) of the arm, from its HEARTBEAT (MAV_TYPE_GRIPPER, no autopilot)."""
+    target: Address | None = None
+    """(sysid, compid) of the arm: as given, else from the first gripper HEARTBEAT heard."""
+    own: Address | None = None
+    """Our (sysid, compid): a COMMAND_ACK to anyone else is not ours (None: take every ACK)."""
+    others: dict[Address, int] = field(default_factory=dict)
+    """Other grippers heard (HEARTBEAT type GRIPPER, autopilot INVALID): heartbeats of each."""
+    foreign_acks: int = 0
+    """The bound arm's COMMAND_ACKs to other stations, left alone."""
     arm_state: str = "UNKNOWN"
     magnet: str = "UNKNOWN"
-    joints_rad: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    end_effector_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    controller: tuple[int, int] | None = None
+    joints_rad: Vec3 = (math.nan, math.nan, math.nan)
+    end_effector_m: Vec3 = (math.nan, math.nan, math.nan)
+    attitude_rad: tuple[float, float] = (math.nan, math.nan)
+    """(roll, pitch) the arm turns the level frame with, as it reports it; NaN: it has none."""
+    controller: Address | None = None
     last_refusal: str = "NONE"
     last_reason: str = ""
     """The latest warning text from the arm (a refusal's or failure's reason)."""
@@ -105,17 +157,20 @@ class ArmView:
         """An arm HEARTBEAT was heard in the last :data:`LINK_LOST_S`."""
         return self.last_heartbeat_s is not None and now - self.last_heartbeat_s < LINK_LOST_S
 
-    def absorb(self, now: float, msg: Any) -> str | None:
-        """Take one message; a line worth showing (a command's answer, a text), or None."""
+    def absorb(self, now: float, msg: Any) -> Heard:
+        """Take one message: what it meant (:data:`NOTHING` for most)."""
         kind = msg.get_type()
         source = (msg.get_srcSystem(), msg.get_srcComponent())
-        arm_heartbeat = kind == "HEARTBEAT" and msg.type == MAV_TYPE_GRIPPER
-        if arm_heartbeat and msg.autopilot == MAV_AUTOPILOT_INVALID:
-            self.target = source
+        gripper = kind == "HEARTBEAT" and msg.type == MAV_TYPE_GRIPPER
+        if gripper and msg.autopilot == MAV_AUTOPILOT_INVALID:
+            if self.target is None:
+                self.target = source  # the first heard, for good
+            if source != self.target:
+                return self._another(source)
             self.last_heartbeat_s = now
             self.heartbeats += 1
         if self.target is None or source != self.target:
-            return None
+            return NOTHING
         self._count_sequence(msg)
         if kind == "PAYLOAD_ARM_STATUS":
             self.last_status_s = now
@@ -125,25 +180,62 @@ class ArmView:
             j, e = msg.joints, msg.end_effector
             self.joints_rad = (float(j[0]), float(j[1]), float(j[2]))
             self.end_effector_m = (float(e[0]), float(e[1]), float(e[2]))
+            # a dialect module older than the attitude fields has none: unknown
+            roll, pitch = getattr(msg, "roll", math.nan), getattr(msg, "pitch", math.nan)
+            self.attitude_rad = (float(roll), float(pitch))
             self.last_refusal = _name(REFUSALS, msg.last_refusal)
             held = (msg.controller_sysid, msg.controller_compid)
             self.controller = held if held != (0, 0) else None
         elif kind == "NAMED_VALUE_INT":
             self._mirror(now, msg.name, msg.value)
-        elif kind == "DEBUG_VECT" and msg.name in ("PC_EE", "PC_JOINTS"):
+        elif kind == "DEBUG_VECT" and msg.name in ("PC_EE", "PC_JOINTS", "PC_ATT"):
             xyz = (float(msg.x), float(msg.y), float(msg.z))
             if msg.name == "PC_EE":
                 self.end_effector_m = xyz
+            elif msg.name == "PC_ATT":
+                self.attitude_rad = xyz[:2]
             else:
                 self.joints_rad = xyz
         elif kind == "COMMAND_ACK":
-            answer = Answer(msg.result, msg.progress, msg.result_param2, now)
-            self.answers[msg.command] = answer
-            name = COMMAND_NAMES.get(msg.command, str(msg.command))
-            return None if not answer.final else f"{name}: {answer}"
+            return self._ack(now, msg)
         elif kind == "STATUSTEXT":
-            return self._text(msg)
-        return None
+            return Heard(self._text(msg))
+        return NOTHING
+
+    def _another(self, source: Address) -> Heard:
+        """Another gripper's heartbeat: counted, said the first time."""
+        first = source not in self.others
+        self.others[source] = self.others.get(source, 0) + 1
+        if not first:
+            return NOTHING
+        return Heard(
+            f"WARNING: another gripper at {address_text(source)}, ignored: bound to "
+            f"{address_text(self.target)} ({len(self.others)} other(s) heard)"
+        )
+
+    def _ack(self, now: float, msg: Any) -> Heard:
+        """The arm's COMMAND_ACK: ours only when sent to our address."""
+        to = (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0))
+        if self.own is not None and to != self.own:
+            self.foreign_acks += 1
+            return NOTHING
+        answer = Answer(msg.command, msg.result, msg.progress, msg.result_param2, now)
+        self.answers[msg.command] = answer
+        name = COMMAND_NAMES.get(msg.command, str(msg.command))
+        return Heard(f"{name}: {answer}" if answer.final else None, answer)
+
+    def position_known(self) -> bool:
+        """The arm has reported where its end effector is."""
+        return all(math.isfinite(v) for v in self.end_effector_m)
+
+    def level_end_effector(self) -> Vec3 | None:
+        """The measured end effector in the level frame (m), turned with the attitude the arm
+        reports (the arm base frame taken as the body frame, as with the default mount); None
+        when either is unknown."""
+        roll, pitch = self.attitude_rad
+        if not (self.position_known() and math.isfinite(roll) and math.isfinite(pitch)):
+            return None
+        return body_to_level(self.end_effector_m, roll, pitch)
 
     def _count_sequence(self, msg: Any) -> None:
         seq = msg.get_seq()
@@ -180,13 +272,17 @@ class ArmView:
         return text
 
     def status_line(self, now: float) -> str:
-        """One line: arm, magnet, controller, link."""
-        held = "-" if self.controller is None else f"{self.controller[0]}/{self.controller[1]}"
+        """One line: arm, magnet, controller, link (and other grippers heard, if any)."""
         link = "ok" if self.link_ok(now) else "LOST"
-        return (
-            f"arm {self.arm_state} magnet {self.magnet} control {held} "
+        line = (
+            f"arm {self.arm_state} magnet {self.magnet} control {address_text(self.controller)} "
             f"link {link} lost {self.seq_gaps}"
         )
+        return line + (f" OTHER GRIPPERS {len(self.others)}" if self.others else "")
+
+    def others_text(self) -> str:
+        """The other grippers heard, with their heartbeat counts ("" if none)."""
+        return ", ".join(f"{address_text(a)} ({n})" for a, n in sorted(self.others.items()))
 
 
 def command_args(action: str, *args: str) -> tuple[int, tuple[float, ...]]:
@@ -214,7 +310,7 @@ def command_args(action: str, *args: str) -> tuple[int, tuple[float, ...]]:
     )
 
 
-def padded(params: tuple[float, ...]) -> tuple[float, float, float, float, float, float, float]:
+def padded(params: tuple[float, ...]) -> Params:
     """Seven COMMAND_LONG params (unset ones 0)."""
     p = (*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:7]
     return (p[0], p[1], p[2], p[3], p[4], p[5], p[6])

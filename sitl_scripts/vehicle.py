@@ -105,6 +105,8 @@ class VehicleSim:
 
     seed: int = 1
     sway: Sway = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=HEADING_RAD))
+    lean_rad: tuple[float, float] = (0.0, 0.0)
+    """A steady roll and pitch (rad) on top of the flight's attitude and the sway."""
     attitude_hz: float = DEFAULT_ATTITUDE_HZ
     """ATTITUDE and ATTITUDE_QUATERNION rate (Hz); 0 = not sent."""
     position_hz: float = DEFAULT_POSITION_HZ
@@ -169,7 +171,9 @@ class VehicleSim:
         q = self.quad
         yaw = sy + q.yaw_rad - self.sway.yaw0_rad
         rates = q.rates_rad_s
-        return (q.roll_rad + sr, q.pitch_rad + sp, yaw), (rates[0] + dsr, rates[1] + dsp, dsy)
+        lean_roll, lean_pitch = self.lean_rad
+        angles = (q.roll_rad + sr + lean_roll, q.pitch_rad + sp + lean_pitch, yaw)
+        return angles, (rates[0] + dsr, rates[1] + dsp, dsy)
 
     def position_at(self, t: float) -> tuple[float, float, float]:
         """The true position (m, NED) after ``step(t)``."""
@@ -482,6 +486,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--link", action="append", required=True, help="pymavlink connection URL")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--sway-deg", type=float, default=5.0, help="roll sway amplitude (deg)")
+    parser.add_argument(
+        "--lean-deg", default="0,0", help="steady roll,pitch on top of the sway (deg)"
+    )
     parser.add_argument("--attitude-hz", type=float, default=50.0)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after (s); 0 = never")
     parser.add_argument("--autopilot", choices=sorted(FLAVOURS), default="ardupilot")
@@ -499,6 +506,9 @@ def main(argv: list[str] | None = None) -> int:
     mean = tuple(float(v) for v in args.wind.split(","))
     if len(mean) != 3:
         parser.error("--wind takes three numbers")
+    lean = tuple(math.radians(float(v)) for v in args.lean_deg.split(","))
+    if len(lean) != 2:
+        parser.error("--lean-deg takes two numbers")
     sim = VehicleSim(
         seed=args.seed,
         sway=Sway(
@@ -507,6 +517,7 @@ def main(argv: list[str] | None = None) -> int:
             yaw_rate_rad_s=0.0,
             yaw0_rad=HEADING_RAD,
         ),
+        lean_rad=(lean[0], lean[1]),
         attitude_hz=args.attitude_hz,
         flavour=FLAVOURS[args.autopilot],
         airborne=args.start == "air",

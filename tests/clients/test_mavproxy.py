@@ -1,6 +1,7 @@
 """MAVProxy 1.8.75, unmodified and headless, with ``module load payload`` (this package's
 module): the arm's commands, parameters and status, ``long DO_GRIPPER``, MAVProxy's own
-``arm`` still there; directly, through the simulated vehicle, and over a lossy relay."""
+``arm`` still there; directly, through the simulated vehicle, and over a lossy relay; and with
+another gripper beating beside the arm."""
 
 import re
 import time
@@ -12,7 +13,7 @@ import pytest
 
 from payload_ctrl.tools.dialect import install
 from tests.clients.mavproxy_session import MavproxySession
-from tests.clients.system import ArmSystem, arm_system
+from tests.clients.system import ArmSystem, arm_and_another_gripper, arm_system
 
 pytestmark = pytest.mark.slow
 
@@ -150,3 +151,29 @@ def test_a_value_the_parameter_cannot_take_is_one_clear_line_and_nothing_is_sent
     assert not [x for x in after if "ERROR" in x or "Traceback" in x or "Error" in x], after
     said = [x.split("payload: ", 1)[1] for x in after if ": nothing sent" in x]
     assert said == [f"{name}: {why}: nothing sent" for name, _value, why in BAD_VALUES], after
+
+
+def test_the_module_stays_on_its_arm_and_every_stop_reaches_it_while_another_gripper_beats(
+    tmp_path,
+):
+    with arm_and_another_gripper(tmp_path) as (arm, start_other):
+        mp = MavproxySession(arm.pymavlink_url, tmp_path, ("payload",))
+        try:
+            mp.expect("Loaded module payload")
+            status_shows(mp, "arm PARKED", timeout_s=20.0)  # bound: the only gripper heard
+            other = start_other()
+            mp.run("arm control take", "payload: control: ACCEPTED")
+            start = arm.still()
+            down = f"arm move {start[0]:.4f} {start[1]:.4f} {start[2] + 0.04:.4f}"
+            arm.stop_during_moves(
+                start_move=lambda: mp.send(down),
+                stop=lambda: mp.send("arm stop"),
+                park=lambda: mp.send("arm park"),
+            )
+            assert other.to_it == []  # nothing went to the other address
+            assert any("another gripper at 2/50, ignored: bound to 1/50" in x for x in mp.seen)
+            mp.run("arm target", "payload: arm 1/50")
+            assert "2/50" in mp.expect("other grippers heard, ignored")
+            assert "OTHER GRIPPERS 1" in mp.run("arm status", "OTHER GRIPPERS")
+        finally:
+            mp.close()

@@ -47,6 +47,13 @@ MAV = (
     "tests/fuzzing",
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
+GROUND = (
+    "tests/clients/test_view.py",
+    "tests/clients/test_retry.py",
+    "tests/clients/test_teleop.py",
+    "-m",
+    "not slow",
+)
 EMU = ("tests/emulator",)
 
 CTL = "payload_ctrl/core/controller.py"
@@ -58,6 +65,8 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
+VIEW = "payload_ctrl/ground/view.py"
+RETRY = "payload_ctrl/ground/retry.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -503,6 +512,42 @@ MUTATIONS: list[Mutation] = [
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (",
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
         MAV,
+    ),
+    # ---- ground tools: one arm, our answers, STOP until answered, the level point
+    Mutation(
+        "the ground view binds to every gripper heard",
+        VIEW,
+        "            if self.target is None:\n                self.target = source  # the first",
+        "            if True:\n                self.target = source  # the first",
+        GROUND,
+    ),
+    Mutation(
+        "the ground view takes another station's COMMAND_ACK",
+        VIEW,
+        "        if self.own is not None and to != self.own:",
+        "        if self.own is not None and to == (0, 0):",
+        GROUND,
+    ),
+    Mutation(
+        "STOP given up like any other command",
+        RETRY,
+        "                if command != STOP:",
+        "                if command != 0:",
+        GROUND,
+    ),
+    Mutation(
+        "a MOVE sent again after a STOP",
+        RETRY,
+        "            for key in [k for k in self._flying if k[0] == target and k[1] in MOTION]:",
+        "            for key in [k for k in self._flying if k[0] == target and k == MOTION]:",
+        GROUND,
+    ),
+    Mutation(
+        "a level jog starts from the body-frame point",
+        VIEW,
+        "        return body_to_level(self.end_effector_m, roll, pitch)",
+        "        return self.end_effector_m",
+        GROUND,
     ),
 ]
 

@@ -49,6 +49,13 @@ MAV = (
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
 PEERS = ("tests/mavlink/test_udp_server.py",)
 LISTS = ("tests/mavlink/test_params_protocol.py",)
+GROUND = (
+    "tests/clients/test_view.py",
+    "tests/clients/test_retry.py",
+    "tests/clients/test_teleop.py",
+    "-m",
+    "not slow",
+)
 EMU = ("tests/emulator",)
 SIGNING = ("tests/mavlink/test_signing_files.py",)
 
@@ -67,6 +74,8 @@ SIGN = "payload_ctrl/mavlink/signing.py"
 UDP = "payload_ctrl/mavlink/udp_server.py"
 PARAMS = "payload_ctrl/mavlink/params_protocol.py"
 PROC = "payload_ctrl/app/process.py"
+VIEW = "payload_ctrl/ground/view.py"
+RETRY = "payload_ctrl/ground/retry.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -641,6 +650,42 @@ MUTATIONS: list[Mutation] = [
         "    if owner not in (user, 0):\n",
         "    if owner not in (user, 0) and user != 0:\n",
         SIGNING,
+    ),
+    # ---- ground tools: one arm, our answers, STOP until answered, the level point
+    Mutation(
+        "the ground view binds to every gripper heard",
+        VIEW,
+        "            if self.target is None:\n                self.target = source  # the first",
+        "            if True:\n                self.target = source  # the first",
+        GROUND,
+    ),
+    Mutation(
+        "the ground view takes another station's COMMAND_ACK",
+        VIEW,
+        "        if self.own is not None and to != self.own:",
+        "        if self.own is not None and to == (0, 0):",
+        GROUND,
+    ),
+    Mutation(
+        "STOP given up like any other command",
+        RETRY,
+        "                if command != STOP:",
+        "                if command != 0:",
+        GROUND,
+    ),
+    Mutation(
+        "a MOVE sent again after a STOP",
+        RETRY,
+        "            for key in [k for k in self._flying if k[0] == target and k[1] in MOTION]:",
+        "            for key in [k for k in self._flying if k[0] == target and k == MOTION]:",
+        GROUND,
+    ),
+    Mutation(
+        "a level jog starts from the body-frame point",
+        VIEW,
+        "        return body_to_level(self.end_effector_m, roll, pitch)",
+        "        return self.end_effector_m",
+        GROUND,
     ),
 ]
 

@@ -48,6 +48,7 @@ MAV = (
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
 EMU = ("tests/emulator",)
+FWT = ("tests/firmware",)
 SIGNING = ("tests/mavlink/test_signing_files.py",)
 
 CTL = "payload_ctrl/core/controller.py"
@@ -57,6 +58,7 @@ CHO = "payload_ctrl/kinematics/choice.py"
 PROTO = "payload_ctrl/board/protocol.py"
 CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
+CORE_C = "firmware/core/board.c"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
 IDENT = "payload_ctrl/core/identity.py"
@@ -297,6 +299,63 @@ MUTATIONS: list[Mutation] = [
         "            if not lo <= goal <= hi + 1:\n"
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
         EMU,
+    ),
+    Mutation(
+        "firmware core: a reset during a magnet change reports the recorded state",
+        CORE_C,
+        "    b->magnet = b->record.changing ? PROTO_MAG_UNKNOWN : b->record.magnet;",
+        "    b->magnet = b->record.magnet;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a servo any distance short of its goal has arrived",
+        CORE_C,
+        "s->moving || off > b->cfg.arrive_ticks || -off > b->cfg.arrive_ticks)",
+        "s->moving || off > b->cfg.arrive_ticks)",
+        FWT,
+    ),
+    Mutation(
+        "firmware model: the redundant travel-limit check removed",
+        FW,
+        "            if not lo <= goal <= hi:\n"
+        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "            if False:\n                self.flags |= StatusFlags.LIMIT_REFUSED",
+        ("tests/firmware/test_differential.py",),
+    ),
+    Mutation(
+        "firmware core: an alarm Shutdown not reported",
+        CORE_C,
+        "        if (v->shut_down) {\n            s.flags |= PROTO_SERVO_SHUTDOWN;",
+        "        if (0) {\n            s.flags |= PROTO_SERVO_SHUTDOWN;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a magnet pulse the EPM's limiter would ignore",
+        CORE_C,
+        "    if (b->epm_credit < (int32_t)b->cfg.epm_credit_reserve) {\n        return;",
+        "    if (0) {\n        return;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a restarted servo left without torque",
+        CORE_C,
+        "(first == CHECK_FIRST && *AT(CHECK_FIRST) != 1)",
+        "(first == CHECK_FIRST && 0)",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a servo set up after the park gets no goal",
+        CORE_C,
+        "    if (b->have_goals) {\n        p[0] = DXL_GOAL_POSITION;",
+        "    if (0) {\n        p[0] = DXL_GOAL_POSITION;",
+        FWT,
+    ),
+    Mutation(
+        "controller: an alarm Shutdown is no fault",
+        CTL,
+        "    if board.flags & _SERVO_SHUTDOWN:\n",
+        "    if False:\n",
+        CORE,
     ),
     # ---- magnet actions
     Mutation(

@@ -145,6 +145,7 @@ class BoardModel:
                 servo.external_load = load
         self.bus.step(now)
         self.epm.step(now)
+        sent = bytearray(self.tx.pop_due(now))  # gone by now: no longer in the firmware's ring
         arrived = self.rx.pop_due(now)
         if arrived:  # the receive DMA runs while the firmware is busy
             self.firmware.receive(arrived)
@@ -154,7 +155,8 @@ class BoardModel:
             self._input_waiting = False
             if out:  # written once the pass's bus transactions are done
                 self.tx.push(self.tx_faults.apply(out), max(now, self.firmware_bus.free_at))
-        return self.tx.pop_due(now)
+        sent += self.tx.pop_due(now)
+        return bytes(sent)
 
     def _firmware_due(self) -> float:
         """When the firmware next runs: its next deadline (at once with input waiting), but not

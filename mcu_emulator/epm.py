@@ -27,7 +27,10 @@ HIGH_ABOVE_US = 1750.0
 ON_S = 0.75
 OFF_S = 1.2
 DUTY_FULL = 13000.0
-DUTY_RECOVER_PER_S = 180.0 / 0.2
+DUTY_REFILL = 180.0
+DUTY_REFILL_S = 0.2
+"""The counter's refill: 180 units every 200 ms (``magnet.cpp`` poll)."""
+DUTY_RECOVER_PER_S = DUTY_REFILL / DUTY_REFILL_S
 DUTY_USE_PER_S = 10_000.0
 """Counter units used per second of charging: one a charger poll, at an assumed 10 kHz."""
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.bus import BusPort
 from mcu_emulator.dynamixel import Instruction, PacketDecoder, encode_packet, encode_sync_write
+from mcu_emulator.epm import DUTY_FULL, DUTY_REFILL, DUTY_REFILL_S, DUTY_USE_PER_S, OFF_S, ON_S
 from mcu_emulator.flash import Flash, Record
 from payload_ctrl.board.convert import board_limits, joint_tick, speed_units
 from payload_ctrl.board.protocol import (
@@ -69,15 +70,17 @@ TX_RING_BYTES = 128
 """The firmware's UART transmit ring buffer (DMA reads from it): four STATUS frames."""
 TX_BUFFER_BYTES = 512
 """The core's output buffer; a frame that does not fit is dropped (``tx_overflow``)."""
-_POLL_FIRST = Addr.PRESENT_POSITION
-_POLL_LEN = Addr.MOVING - Addr.PRESENT_POSITION + 1
+_POLL_FIRST = Addr.TORQUE_LIMIT
+_CHECK_FIRST = Addr.TORQUE_ENABLE
+"""The poll reads Torque Limit .. Moving of each servo (an alarm Shutdown sets Torque Limit 0), and
+of one servo in turn from Torque Enable on (a restart sets it 0)."""
 _SETUP_FIRST = Addr.MODEL_NUMBER
 _SETUP_LEN = Addr.STATUS_RETURN_LEVEL - Addr.MODEL_NUMBER + 1
 _SCAN_IDS = 254
 """Dynamixel ids 0..253 (0xFE is the broadcast id)."""
 _SCAN_EVERY = 4
 """Polls between two scan PINGs (3.5 ms of bus every 80 ms)."""
-FIRMWARE_VERSION = (1, 1, 0)
+FIRMWARE_VERSION = (1, 2, 0)
 """The firmware's version (firmware/core/version.h), reported in INFO."""
 
 
@@ -117,6 +120,13 @@ class FirmwareConfig:
         The watchdog is kicked only while the servo poll ran within this (s).
     build_id:
         Reported in INFO: the first 32 bits of the git commit built from (0 = unknown).
+    epm_refill_s, epm_refill, epm_credit_full, epm_on_cost, epm_off_cost:
+        The board's copy of the EPM's duty-cycle limiter (``mcu_emulator.epm``): refilled by
+        ``epm_refill`` units every ``epm_refill_s`` up to ``epm_credit_full``, charged a cycle's
+        use when a pulse starts.
+    epm_credit_reserve:
+        A pulse starts only while the copy holds at least this (units); an action that comes
+        earlier waits (MAGNET_PENDING), so the EPM never ignores a pulse.
     """
 
     servo_ids: Ticks3
@@ -137,6 +147,13 @@ class FirmwareConfig:
     arrive_ticks: int = 8
     watchdog_s: float = 0.25
     build_id: int = 0
+    epm_refill_s: float = DUTY_REFILL_S
+    epm_refill: int = round(DUTY_REFILL)
+    epm_credit_full: int = round(DUTY_FULL)
+    epm_on_cost: int = round(DUTY_USE_PER_S * ON_S)
+    epm_off_cost: int = round(DUTY_USE_PER_S * OFF_S)
+    epm_credit_reserve: int = 2 * round(DUTY_REFILL)
+    """Two refill steps: the EPM's refill runs on its own phase."""
 
     @classmethod
     def for_arm(cls, arm: ArmModel | None = None, status_hz: float = 20.0) -> FirmwareConfig:
@@ -182,6 +199,8 @@ class ServoState:
     """The Torque Limit the board writes (LIMIT)."""
     speed_cap: int = 0
     """The fastest the board drives it, units (LIMIT; the speed limit from boot)."""
+    shut_down: bool = False
+    """Its Torque Limit reads 0: its alarm Shutdown stopped it (STATUS SERVO_SHUTDOWN)."""
 
 
 @dataclass(slots=True)
@@ -217,7 +236,15 @@ class Firmware:
     flags: StatusFlags = StatusFlags.NONE
     magnet: MagnetReport = MagnetReport.UNKNOWN
     _pending_magnet: MagnetOp = MagnetOp.KEEP
+    _pending_on_arrival: bool = False
     _goals: Ticks3 | None = None
+    _speeds: Ticks3 = (0, 0, 0)
+    _tx_dropped: bool = False
+    """A frame was dropped since the last STATUS sent (flag TX_OVERFLOW)."""
+    _epm_credit: int = 0
+    """The copy of the EPM's duty counter (units); full at boot."""
+    _epm_refilled_at: int = 0
+    """The copy's last refill step (us)."""
     _magnet_target: MagnetReport = MagnetReport.UNKNOWN
     _t: int = 0
     _rx_dropped: int = 0
@@ -238,10 +265,13 @@ class Firmware:
     stray_id: int = NO_SERVO_ID
     _scan_next: int = 0
     _scan_wait: int = 0
+    _check_next: int = 0
+    """The servo whose poll also reads Torque Enable."""
 
     def __post_init__(self) -> None:
         for s, lim in zip(self.servos, self.config.speed_limit_units, strict=True):
             s.speed_cap = lim
+        self._epm_credit = self.config.epm_credit_full
 
     # ------------------------------------------------------------ boot
 
@@ -255,6 +285,7 @@ class Firmware:
         if self.brownout:
             self.flags |= StatusFlags.BROWNOUT_RESET
         self._booted = True
+        self._epm_refilled_at = self._t
         self._poll(now)
         self._park(now)
         self.flags |= StatusFlags.PARKING
@@ -288,14 +319,9 @@ class Firmware:
         if t >= self._next_poll:
             self._poll(now)
             self._next_poll = t + micros(self.config.poll_period_s)
-            self._magnet_on_arrival(now)
-        if self.flags & StatusFlags.PARKING and (
-            t >= self._parking_until
-            or (
-                not any(s.moving for s in self.servos if s.answered)
-                and any(s.answered for s in self.servos)
-            )
-        ):
+        self._magnet_try(now)
+        # the boot park ends when every servo stands at its park goal, or on its timeout
+        if self.flags & StatusFlags.PARKING and (t >= self._parking_until or self._arrived()):
             self.flags &= ~StatusFlags.PARKING
         if t >= self._next_status:
             # keep the rate's phase; a loop late by a whole period starts a new one (no burst)
@@ -306,12 +332,17 @@ class Firmware:
                 self._send_status()
             else:
                 self.counters.statuses_skipped += 1
-        out, self._tx = bytes(self._tx), bytearray()
+        # the port moves into its transmit ring what fits beside the bytes still in it
+        room = max(0, TX_RING_BYTES - tx_backlog)
+        out = bytes(self._tx[:room])
+        del self._tx[:room]
         return out
 
     def next_deadline(self) -> float:
         """The next time (s) the main loop has work without new input."""
         due = min(self._next_status, self._next_poll, self._magnet_done_at, self._pulse_end_at)
+        if self._magnet_ready() and self._magnet_done_at == math.inf:
+            due = min(due, self._credit_at())  # a magnet action waiting for the EPM's credit
         return due / 1e6
 
     def _handle(self, item: Message | Rejected, now: float) -> None:
@@ -338,8 +369,7 @@ class Firmware:
             self._taken(item.seq)
         elif isinstance(item, MagnetCommand):
             if self._magnet_ok(item.action, item.seq):
-                self._pending_magnet = MagnetOp.KEEP
-                self._apply_magnet(item.action, now)
+                self._set_pending_magnet(item.action, False, now)
                 self._taken(item.seq)
         else:  # a report: the decoder accepts commands only
             raise AssertionError(f"decoder passed {item!r}")
@@ -364,13 +394,15 @@ class Firmware:
                 self.flags |= StatusFlags.LIMIT_REFUSED
                 self._refuse(cmd.seq, RefusalReason.OUTSIDE_LIMITS, i + 1)
                 return
-        limits = [s.speed_cap for s in self.servos]
-        speeds = tuple(
-            lim if v == 0 else min(v, lim) for v, lim in zip(cmd.speed_units, limits, strict=True)
+        s = self.servos
+        v = cmd.speed_units
+        speeds = (
+            _clamp_speed(v[0], s[0].speed_cap),
+            _clamp_speed(v[1], s[1].speed_cap),
+            _clamp_speed(v[2], s[2].speed_cap),
         )
         self._drive(cmd.goal_ticks, speeds, now)
-        self._pending_magnet = cmd.magnet
-        self._magnet_on_arrival(now)
+        self._set_pending_magnet(cmd.magnet, True, now)
         self._taken(cmd.seq)
 
     def _limit_command(self, cmd: LimitCommand, now: float) -> None:
@@ -380,7 +412,7 @@ class Firmware:
             self._refuse(cmd.seq, RefusalReason.BUSY)
             return
         for k, s in enumerate(self.servos):
-            if s.error:
+            if s.error or s.shut_down:
                 self._refuse(cmd.seq, RefusalReason.BUSY, k + 1)
                 return
         rows = []
@@ -408,11 +440,14 @@ class Firmware:
         self.counters.refused += 1
         self._emit(encode(RefusalReport(seq, reason, detail)))
 
-    def _emit(self, frame: bytes) -> None:
+    def _emit(self, frame: bytes) -> bool:
+        """Queue a frame; False when the output buffer is full and it is dropped."""
         if len(self._tx) + len(frame) > TX_BUFFER_BYTES:
             self.counters.tx_overflow += 1
-            return
+            self._tx_dropped = True
+            return False
         self._tx += frame
+        return True
 
     def _send_info(self) -> None:
         servos = tuple(
@@ -432,8 +467,12 @@ class Firmware:
         flags = self.flags
         if any(not x.answered for x in s):
             flags |= StatusFlags.SERVO_TIMEOUT
-        if any(x.error for x in s):
+        if any(x.error for x in s if x.answered):
             flags |= StatusFlags.SERVO_ERROR
+        if any(x.shut_down for x in s if x.answered):
+            flags |= StatusFlags.SERVO_SHUTDOWN
+        if self._tx_dropped:
+            flags |= StatusFlags.TX_OVERFLOW
         if self._pending_magnet != MagnetOp.KEEP:
             flags |= StatusFlags.MAGNET_PENDING
         volts = [x.voltage_dv for x in s if x.answered]
@@ -447,7 +486,8 @@ class Firmware:
             rx_errors=self._rx_dropped & 0xFF,
             servos=(_servo_report(s[0]), _servo_report(s[1]), _servo_report(s[2])),
         )
-        self._emit(encode(report))
+        if self._emit(encode(report)):
+            self._tx_dropped = False  # said
         self.counters.statuses_sent += 1
 
     # ------------------------------------------------------------ magnet
@@ -471,29 +511,66 @@ class Firmware:
             for s, g in zip(self.servos, goals, strict=True)
         )
 
-    def _magnet_on_arrival(self, now: float) -> None:
-        """Apply an ARM_COMMAND's magnet action once the arm has arrived (and no reversal runs)."""
+    def _magnet_ready(self) -> bool:
+        """Whether the pending action can start once the EPM's credit allows: not waiting for the
+        arm, and no change the other way under way (it waits for that to end)."""
         action = self._pending_magnet
-        if action == MagnetOp.KEEP or not self._arrived():
+        if action == MagnetOp.KEEP or (self._pending_on_arrival and not self._arrived()):
+            return False
+        changing = self._magnet_done_at < math.inf
+        return not (changing and self._target_of(action) != self._magnet_target)
+
+    def _magnet_try(self, now: float) -> None:
+        """The pending action (MAGNET at once, an ARM_COMMAND's on arrival): nothing while a
+        change to the same target runs (on the way), else a pulse once the EPM's credit allows."""
+        if not self._magnet_ready():
             return
-        if self._magnet_done_at < math.inf and self._target_of(action) != self._magnet_target:
-            return  # a change the other way is under way: wait for it to end
+        target = self._target_of(self._pending_magnet)
+        if self._magnet_done_at < math.inf:
+            self._pending_magnet = MagnetOp.KEEP  # the same target: on the way
+            return
+        self._refill()
+        if self._epm_credit < self.config.epm_credit_reserve:
+            return  # the EPM would ignore it: it waits (MAGNET_PENDING)
         self._pending_magnet = MagnetOp.KEEP
-        self._apply_magnet(action, now)
+        self._pulse(target, now)
+
+    def _set_pending_magnet(self, action: MagnetOp, on_arrival: bool, now: float) -> None:
+        self._pending_magnet = action
+        self._pending_on_arrival = on_arrival
+        self._magnet_try(now)
+
+    def _refill(self) -> None:
+        """The credit copy brought up to now: the refill steps since the last."""
+        c = self.config
+        period = micros(c.epm_refill_s)
+        while self._epm_credit < c.epm_credit_full and self._t >= self._epm_refilled_at + period:
+            self._epm_refilled_at += period
+            self._epm_credit += c.epm_refill
+        if self._epm_credit >= c.epm_credit_full:
+            self._epm_credit = c.epm_credit_full
+            self._epm_refilled_at = self._t  # full: the next step counts from now
+
+    def _credit_at(self) -> int:
+        """When the copy has refilled to the reserve (us; now when it has)."""
+        c = self.config
+        short_by = c.epm_credit_reserve - self._epm_credit
+        if short_by <= 0:
+            return self._t
+        steps = -(-short_by // c.epm_refill)
+        return self._epm_refilled_at + steps * micros(c.epm_refill_s)
 
     @staticmethod
     def _target_of(action: MagnetOp) -> MagnetReport:
         return MagnetReport.ON if action == MagnetOp.GRAB else MagnetReport.OFF
 
-    def _apply_magnet(self, action: MagnetOp, now: float) -> None:
-        if action == MagnetOp.KEEP:
-            return
-        target = self._target_of(action)
-        if target in (self.magnet, self._magnet_target):
-            return  # already there, or on the way
+    def _pulse(self, target: MagnetReport, now: float) -> None:
+        """Start a grab or release pulse (the credit was checked). A magnet believed at the target
+        already is pulsed again: the EPM's limiter or its button may have left it elsewhere."""
         on = target == MagnetReport.ON
         c = self.config
         self.set_pwm_us(c.epm_on_us if on else c.epm_off_us, now)
+        self._epm_credit -= c.epm_on_cost if on else c.epm_off_cost
         self._pulse_end_at = self._t + micros(c.epm_pulse_s)
         self._magnet_target = target
         self.magnet = MagnetReport.MAGNETISING if on else MagnetReport.DEMAGNETISING
@@ -519,10 +596,12 @@ class Firmware:
     # ------------------------------------------------------------ servos
 
     def _park(self, now: float) -> None:
-        self._drive(self.config.park_ticks, tuple(s.speed_cap for s in self.servos), now)
+        s = self.servos
+        self._drive(self.config.park_ticks, (s[0].speed_cap, s[1].speed_cap, s[2].speed_cap), now)
 
-    def _drive(self, goals: Ticks3, speeds: tuple[int, ...], now: float) -> None:
+    def _drive(self, goals: Ticks3, speeds: Ticks3, now: float) -> None:
         self._goals = goals
+        self._speeds = speeds
         rows = [
             (ident, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
             for ident, goal, speed in zip(self.config.servo_ids, goals, speeds, strict=True)
@@ -548,23 +627,38 @@ class Firmware:
                     return packet.code, packet.params
         return None
 
+    def _setup_read(self, ident: int, now: float) -> bytes | None:
+        """The set-up READ of addresses 0..16. Unanswered, the servo is PINGed (answered at every
+        Status Return Level): one that answers was set to level 0, so it is set to 2 and read
+        again; None when it stays silent."""
+        read = bytes((_SETUP_FIRST, _SETUP_LEN))
+        setup = self._request(ident, Instruction.READ, read, now, retries=0)
+        if setup is not None and len(setup[1]) == _SETUP_LEN:
+            return setup[1]
+        if self._request(ident, Instruction.PING, b"", now, retries=0) is None:
+            return None
+        level = bytes((Addr.STATUS_RETURN_LEVEL, 2))
+        self._request(ident, Instruction.WRITE, level, now, retries=0)
+        setup = self._request(ident, Instruction.READ, read, now)
+        return setup[1] if setup is not None and len(setup[1]) == _SETUP_LEN else None
+
     def _configure(self, index: int, now: float) -> bool | None:
         """Model and firmware read, status return level 2, angle limits (only when they differ:
-        EEPROM), speed and torque limits and torque on for one servo: True done, False a later
-        step unanswered, None the servo did not answer the set-up read (silent). A servo whose
-        Torque Limit reads 0 keeps it: its alarm Shutdown set it (the servos keep their 12 V
-        through a board reset, and the board never sets 0), and writing it would drive that
+        EEPROM), speed and torque limits, torque on, and the goal when the board has one (a servo
+        set up late, or again after a restart, goes where the others went): True done, False a
+        later step unanswered, None the servo did not answer the set-up read (silent). A servo
+        whose Torque Limit reads 0 keeps it: its alarm Shutdown set it (the servos keep their
+        12 V through a board reset, and the board never sets 0), and writing it would drive that
         servo again."""
         ident = self.config.servo_ids[index]
         s = self.servos[index]
         lo, hi = self.config.limits_ticks[index]
-        setup = self._request(ident, Instruction.READ, bytes((_SETUP_FIRST, _SETUP_LEN)), now)
-        if setup is None or len(setup[1]) != _SETUP_LEN:
+        table = self._setup_read(ident, now)
+        if table is None:
             return None
-        if setup[1][Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
+        if table[Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
             # without it the servo never answers a WRITE
             self._request(ident, Instruction.WRITE, bytes((Addr.STATUS_RETURN_LEVEL, 2)), now)
-        table = setup[1]
         s.model = table[Addr.MODEL_NUMBER] | table[Addr.MODEL_NUMBER + 1] << 8
         s.firmware = table[Addr.FIRMWARE_VERSION]
         wanted = lo.to_bytes(2, "little") + hi.to_bytes(2, "little")
@@ -574,13 +668,21 @@ class Firmware:
         limit = self._request(ident, Instruction.READ, bytes((Addr.TORQUE_LIMIT, 2)), now)
         if limit is None or len(limit[1]) != 2:
             return False
+        s.shut_down = limit[1] == b"\0\0"
         # Moving Speed and Torque Limit, RAM at 32..35 (Moving Speed alone after a Shutdown)
         caps = s.speed_cap.to_bytes(2, "little")
-        if limit[1] != b"\0\0":
+        if not s.shut_down:
             caps += s.torque_limit.to_bytes(2, "little")
         ok = self._request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + caps, now)
         torque = self._request(ident, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE, 1)), now)
-        return ok is not None and torque is not None
+        done = ok is not None and torque is not None
+        if self._goals is not None:
+            # Goal Position and Moving Speed, RAM at 30..33
+            goal = self._goals[index].to_bytes(2, "little")
+            goal += self._speeds[index].to_bytes(2, "little")
+            write = bytes((Addr.GOAL_POSITION,)) + goal
+            done &= self._request(ident, Instruction.WRITE, write, now) is not None
+        return done
 
     def _scan(self, now: float) -> None:
         """The bus scan while a servo does not answer: every ``_SCAN_EVERY`` polls, PING the next
@@ -607,12 +709,14 @@ class Firmware:
             if not s.configured:
                 setup = self._configure(i, now)
                 s.configured, silent = setup is True, setup is None
+            first = _CHECK_FIRST if i == self._check_next else _POLL_FIRST
+            size = Addr.MOVING - first + 1
             answer = (
                 None  # its poll read would time out too
                 if silent
-                else self._request(ident, Instruction.READ, bytes((_POLL_FIRST, _POLL_LEN)), now)
+                else self._request(ident, Instruction.READ, bytes((first, size)), now)
             )
-            if answer is None or len(answer[1]) != _POLL_LEN:
+            if answer is None or len(answer[1]) != size:
                 if s.answered:
                     self.counters.servo_timeouts += 1
                 s.answered = False
@@ -623,18 +727,37 @@ class Firmware:
                 missing = True
                 continue
             error, data = answer
-            raw_load = data[4] | data[5] << 8
+
+            def item(addr: int, n: int = 1, data: bytes = data, first: int = first) -> int:
+                return int.from_bytes(data[addr - first : addr - first + n], "little")
+
+            raw_load = item(Addr.PRESENT_LOAD, 2)
+            torque_limit = item(Addr.TORQUE_LIMIT, 2)
             s.answered = True
-            s.position = data[0] | data[1] << 8
+            s.position = item(Addr.PRESENT_POSITION, 2)
             s.load = -(raw_load & 0x3FF) if raw_load & 0x400 else raw_load & 0x3FF
-            s.voltage_dv = data[6]
-            s.temperature_c = data[7]
-            s.moving = bool(data[10])
+            s.voltage_dv = item(Addr.PRESENT_VOLTAGE)
+            s.temperature_c = item(Addr.PRESENT_TEMPERATURE)
+            s.moving = bool(item(Addr.MOVING))
             s.error = error
+            s.shut_down = torque_limit == 0  # left so: reported, never rewritten
+            if not s.shut_down and (
+                torque_limit != s.torque_limit
+                or (first == _CHECK_FIRST and item(Addr.TORQUE_ENABLE) != 1)
+            ):
+                # a restart (RAM back to its defaults: Torque Enable 0) or another master changed
+                # it: set it up again at the next poll, goal included
+                s.configured = False
+        self._check_next = (self._check_next + 1) % 3
         if missing:
             self._scan(now)
         else:
             self.stray_id = NO_SERVO_ID
+
+
+def _clamp_speed(units: int, cap: int) -> int:
+    """A commanded speed under the board's cap (0 = the cap)."""
+    return cap if units == 0 else min(units, cap)
 
 
 def micros(seconds: float) -> int:

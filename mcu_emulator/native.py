@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mcu_emulator.bus import BusPort
-from mcu_emulator.firmware import FirmwareConfig, FirmwareCounters, micros
+from mcu_emulator.firmware import TX_RING_BYTES, FirmwareConfig, FirmwareCounters, micros
 from mcu_emulator.flash import Flash
 from payload_ctrl.board.protocol import MagnetReport
 
@@ -97,6 +97,12 @@ class Config(ctypes.Structure):
         ("bus_timeout_us", ctypes.c_uint32),
         ("watchdog_us", ctypes.c_uint32),
         ("build_id", ctypes.c_uint32),
+        ("epm_refill_us", ctypes.c_uint32),
+        ("epm_refill", ctypes.c_uint16),
+        ("epm_credit_full", ctypes.c_uint16),
+        ("epm_on_cost", ctypes.c_uint16),
+        ("epm_off_cost", ctypes.c_uint16),
+        ("epm_credit_reserve", ctypes.c_uint16),
     ]
 
     @classmethod
@@ -132,6 +138,12 @@ class Config(ctypes.Structure):
             us(c.bus_timeout_s),
             us(c.watchdog_s),
             c.build_id,
+            us(c.epm_refill_s),
+            c.epm_refill,
+            c.epm_credit_full,
+            c.epm_on_cost,
+            c.epm_off_cost,
+            c.epm_credit_reserve,
         )
 
 
@@ -327,7 +339,9 @@ class NativeFirmware:
         self._lib.board_step(self._mem, self._clock(now), data, len(data), min(tx_backlog, 0xFFFF))
         self._booted = True
         self._check()
-        n: int = self._lib.board_take(self._mem, self._out, _OUT_CAP)
+        # the port moves into its transmit ring what fits beside the bytes still in it
+        room = max(0, TX_RING_BYTES - tx_backlog)
+        n: int = self._lib.board_take(self._mem, self._out, room)
         return self._out.raw[:n]
 
     def next_deadline(self) -> float:

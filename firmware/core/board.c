@@ -6,8 +6,11 @@
 #include "dxl.h"
 #include "version.h"
 
-#define POLL_FIRST DXL_PRESENT_POSITION
-#define POLL_LEN (DXL_MOVING - DXL_PRESENT_POSITION + 1) /* 11: position .. moving */
+/* The poll reads Torque Limit .. Moving of each servo (13 bytes: an alarm Shutdown sets Torque
+ * Limit 0), and of one servo in turn from Torque Enable on (23 bytes: a restart sets it 0), so a
+ * poll of three servos is 9.4 ms of bus at 115200 and each servo is checked every 60 ms */
+#define POLL_FIRST DXL_TORQUE_LIMIT
+#define CHECK_FIRST DXL_TORQUE_ENABLE
 #define SETUP_FIRST DXL_MODEL_NUMBER
 #define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_MODEL_NUMBER + 1) /* 17: model .. SRL */
 #define SCAN_IDS 254u /* Dynamixel ids 0..253 (0xFE is the broadcast id) */
@@ -24,6 +27,8 @@ static void put16(uint8_t *p, uint16_t v)
     p[1] = (uint8_t)(v >> 8);
 }
 
+static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
+
 size_t board_size(void) { return sizeof(board_t); }
 
 size_t board_config_size(void) { return sizeof(board_config_t); }
@@ -36,14 +41,17 @@ void board_info(const board_t *b, board_counters_t *counters, uint8_t *magnet)
 
 /* ---------------------------------------------------------------- output */
 
-static void emit(board_t *b, const uint8_t *frame, size_t n)
+/* Queue a frame; 0 when the output buffer is full and it is dropped (flag TX_OVERFLOW). */
+static int emit(board_t *b, const uint8_t *frame, size_t n)
 {
     if (b->tx_len + n > BOARD_TX_BYTES) {
         b->counters.tx_overflow++;
-        return;
+        b->tx_dropped = 1;
+        return 0;
     }
     memcpy(b->tx + b->tx_len, frame, n);
     b->tx_len = (uint16_t)(b->tx_len + n);
+    return 1;
 }
 
 size_t board_take(board_t *b, uint8_t *out, size_t cap)
@@ -59,7 +67,7 @@ static void refuse(board_t *b, uint16_t seq, uint8_t reason, uint8_t detail)
 {
     uint8_t frame[PROTO_REFUSAL_FRAME];
     b->counters.refused++;
-    emit(b, frame, proto_encode_refusal(seq, reason, detail, frame));
+    (void)emit(b, frame, proto_encode_refusal(seq, reason, detail, frame));
 }
 
 static void send_info(board_t *b)
@@ -80,7 +88,7 @@ static void send_info(board_t *b)
         s.servo[k].torque_limit = v->torque_limit;
         s.servo[k].speed_limit = v->speed_cap;
     }
-    emit(b, frame, proto_encode_info(&s, frame));
+    (void)emit(b, frame, proto_encode_info(&s, frame));
 }
 
 static void send_status(board_t *b)
@@ -103,6 +111,9 @@ static void send_status(board_t *b)
         if (v->error) {
             s.flags |= PROTO_SERVO_ERROR;
         }
+        if (v->shut_down) {
+            s.flags |= PROTO_SERVO_SHUTDOWN;
+        }
         if (volts == 0 || v->voltage_dv < volts) {
             volts = v->voltage_dv;
         }
@@ -115,26 +126,57 @@ static void send_status(board_t *b)
     if (b->pending_magnet != PROTO_KEEP) {
         s.flags |= PROTO_MAGNET_PENDING;
     }
+    if (b->tx_dropped) {
+        s.flags |= PROTO_TX_OVERFLOW;
+    }
     s.voltage_dv = volts;
     s.rx_errors = (uint8_t)proto_dropped(&b->rx.counters);
-    emit(b, frame, proto_encode_status(&s, frame));
+    if (emit(b, frame, proto_encode_status(&s, frame))) {
+        b->tx_dropped = 0; /* said */
+    }
     b->counters.statuses_sent++;
 }
 
 /* ---------------------------------------------------------------- servos */
 
+static int ask(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
+               uint8_t answer_params, uint8_t retries, dxl_answer_t *ans)
+{
+    return dxl_request(&b->port, b->cfg.servo_id[k], instr, params, n, answer_params, retries,
+                       b->cfg.bus_timeout_us, ans);
+}
+
 static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
                    uint8_t answer_params, dxl_answer_t *ans)
 {
-    return dxl_request(&b->port, b->cfg.servo_id[k], instr, params, n, answer_params,
-                       b->cfg.bus_retries, b->cfg.bus_timeout_us, ans);
+    return ask(b, k, instr, params, n, answer_params, b->cfg.bus_retries, ans);
+}
+
+/* The set-up READ of addresses 0..16. Unanswered, the servo is PINGed (answered at every Status
+ * Return Level): a servo that answers it was set to level 0 (by another tool), so it is set to 2
+ * (unanswered at 0) and read again; 0 when it stays silent. */
+static int setup_read(board_t *b, uint8_t k, dxl_answer_t *ans)
+{
+    uint8_t p[2] = {SETUP_FIRST, SETUP_LEN};
+    if (ask(b, k, DXL_READ, p, 2, SETUP_LEN, 0, ans) && ans->n == SETUP_LEN) {
+        return 1;
+    }
+    dxl_answer_t w;
+    if (!ask(b, k, DXL_PING, NULL, 0, 0, 0, &w)) {
+        return 0;
+    }
+    uint8_t level[2] = {DXL_STATUS_RETURN_LEVEL, 2};
+    (void)ask(b, k, DXL_WRITE, level, 2, 0, 0, &w);
+    return request(b, k, DXL_READ, p, 2, SETUP_LEN, ans) && ans->n == SETUP_LEN;
 }
 
 enum { SETUP_SILENT = -1, SETUP_FAILED = 0, SETUP_DONE = 1 };
 
 /* Model and firmware read, status return level 2, angle limits (EEPROM: only when they differ),
- * speed and torque limits, torque on: SETUP_DONE, SETUP_FAILED (a later step unanswered), or
- * SETUP_SILENT (the servo did not answer the set-up read: the poll does not ask it again). A servo whose Torque Limit reads 0 keeps it: its alarm
+ * speed and torque limits, torque on, and the goal when the board has one (a servo set up after
+ * the boot's park, or again after it restarted, goes where the others went): SETUP_DONE,
+ * SETUP_FAILED (a later step unanswered), or SETUP_SILENT (the servo did not answer the set-up
+ * read: the poll does not ask it again). A servo whose Torque Limit reads 0 keeps it: its alarm
  * Shutdown set it (the servos keep their 12 V through a board reset, and the board never sets 0),
  * and writing it would drive that servo again; only cutting the servos' power recovers it. */
 static int configure(board_t *b, uint8_t k)
@@ -143,9 +185,7 @@ static int configure(board_t *b, uint8_t k)
     dxl_answer_t w; /* the writes' answers: `ans` keeps the set-up read */
     board_servo_t *s = &b->servo[k];
     uint8_t p[5];
-    p[0] = SETUP_FIRST;
-    p[1] = SETUP_LEN;
-    if (!request(b, k, DXL_READ, p, 2, SETUP_LEN, &ans) || ans.n != SETUP_LEN) {
+    if (!setup_read(b, k, &ans)) {
         return SETUP_SILENT;
     }
     s->model = (uint16_t)(ans.params[0] | (ans.params[1] << 8));
@@ -166,14 +206,21 @@ static int configure(board_t *b, uint8_t k)
     if (!request(b, k, DXL_READ, p, 2, 2, &w) || w.n != 2) {
         return SETUP_FAILED;
     }
-    const int shut_down = (w.params[0] | w.params[1]) == 0;
+    s->shut_down = (w.params[0] | w.params[1]) == 0;
     p[0] = DXL_MOVING_SPEED; /* Moving Speed and Torque Limit, RAM at 32..35 */
     put16(p + 1, s->speed_cap);
     put16(p + 3, s->torque_limit);
-    int ok = request(b, k, DXL_WRITE, p, shut_down ? 3 : 5, 0, &w);
+    int ok = request(b, k, DXL_WRITE, p, s->shut_down ? 3 : 5, 0, &w);
     p[0] = DXL_TORQUE_ENABLE;
     p[1] = 1;
-    return (request(b, k, DXL_WRITE, p, 2, 0, &w) && ok) ? SETUP_DONE : SETUP_FAILED;
+    ok &= request(b, k, DXL_WRITE, p, 2, 0, &w);
+    if (b->have_goals) {
+        p[0] = DXL_GOAL_POSITION; /* Goal Position and Moving Speed, RAM at 30..33 */
+        put16(p + 1, b->goals[k]);
+        put16(p + 3, b->speeds[k]);
+        ok &= request(b, k, DXL_WRITE, p, 5, 0, &w);
+    }
+    return ok ? SETUP_DONE : SETUP_FAILED;
 }
 
 /* The bus scan while a servo does not answer: every SCAN_EVERY polls, PING the next id the board
@@ -211,8 +258,10 @@ static void poll(board_t *b)
             silent = setup == SETUP_SILENT; /* its poll read would time out too: 6 ms saved */
         }
         dxl_answer_t ans;
-        uint8_t p[2] = {POLL_FIRST, POLL_LEN};
-        if (silent || !request(b, k, DXL_READ, p, 2, POLL_LEN, &ans) || ans.n != POLL_LEN) {
+        const uint8_t first = k == b->check_next ? CHECK_FIRST : POLL_FIRST;
+        const uint8_t len = (uint8_t)(DXL_MOVING - first + 1);
+        uint8_t p[2] = {first, len};
+        if (silent || !request(b, k, DXL_READ, p, 2, len, &ans) || ans.n != len) {
             if (s->answered) {
                 b->counters.servo_timeouts++;
             }
@@ -224,17 +273,27 @@ static void poll(board_t *b)
             missing = 1;
             continue;
         }
-        const uint8_t *d = ans.params;
-        uint16_t raw_load = (uint16_t)(d[4] | (d[5] << 8));
+#define AT(addr) (ans.params + ((addr) - first)) /* an item of the answer */
+        uint16_t raw_load = get16(AT(DXL_PRESENT_LOAD));
+        uint16_t torque_limit = get16(AT(DXL_TORQUE_LIMIT));
         s->answered = 1;
-        s->position = (uint16_t)(d[0] | (d[1] << 8));
+        s->position = get16(AT(DXL_PRESENT_POSITION));
         s->load = (int16_t)((raw_load & 0x400u) ? -(int16_t)(raw_load & 0x3FFu)
                                                 : (int16_t)(raw_load & 0x3FFu));
-        s->voltage_dv = d[6];
-        s->temperature_c = d[7];
-        s->moving = (uint8_t)(d[10] != 0);
+        s->voltage_dv = *AT(DXL_PRESENT_VOLTAGE);
+        s->temperature_c = *AT(DXL_PRESENT_TEMPERATURE);
+        s->moving = (uint8_t)(*AT(DXL_MOVING) != 0);
         s->error = ans.error;
+        s->shut_down = torque_limit == 0; /* left so: reported (SERVO_SHUTDOWN), never rewritten */
+        if (!s->shut_down &&
+            (torque_limit != s->torque_limit || (first == CHECK_FIRST && *AT(CHECK_FIRST) != 1))) {
+            /* a restart (a dip of its 12 V: RAM back to its defaults, Torque Enable 0) or another
+             * master changed it: set it up again at the next poll, goal included */
+            s->configured = 0;
+        }
+#undef AT
     }
+    b->check_next = (uint8_t)((b->check_next + 1u) % 3u);
     if (missing) {
         scan(b);
     } else {
@@ -255,6 +314,7 @@ static void drive(board_t *b, const uint16_t goals[3], const uint16_t speeds[3])
         put16(row + 1, goals[k]);
         put16(row + 3, speeds[k]);
         b->goals[k] = goals[k];
+        b->speeds[k] = speeds[k];
     }
     b->have_goals = 1;
     dxl_broadcast(&b->port, DXL_SYNC_WRITE, p, sizeof p);
@@ -274,17 +334,39 @@ static uint8_t target_of(uint8_t action) { return action == PROTO_GRAB ? PROTO_M
 
 static void store_record(board_t *b) { record_store(&b->port, &b->record); }
 
-static void apply_magnet(board_t *b, uint8_t action)
+/* The copy of the EPM's duty counter brought up to `now`: the refill steps since the last. */
+static void refill(board_t *b)
 {
-    if (action == PROTO_KEEP) {
-        return;
+    while (b->epm_credit < (int32_t)b->cfg.epm_credit_full &&
+           due(b->now, b->epm_refilled_at + b->cfg.epm_refill_us)) {
+        b->epm_refilled_at += b->cfg.epm_refill_us;
+        b->epm_credit += b->cfg.epm_refill;
     }
-    uint8_t target = target_of(action);
-    if (target == b->magnet || (b->changing && target == b->magnet_target)) {
-        return; /* already there, or on the way */
+    if (b->epm_credit >= (int32_t)b->cfg.epm_credit_full) {
+        b->epm_credit = b->cfg.epm_credit_full;
+        b->epm_refilled_at = b->now; /* full: the next step counts from now */
     }
+}
+
+/* When the copy has refilled to the reserve (now when it has). */
+static uint32_t credit_at(const board_t *b)
+{
+    int32_t short_by = (int32_t)b->cfg.epm_credit_reserve - b->epm_credit;
+    if (short_by <= 0) {
+        return b->now;
+    }
+    uint32_t steps = ((uint32_t)short_by + b->cfg.epm_refill - 1u) / b->cfg.epm_refill;
+    return b->epm_refilled_at + steps * b->cfg.epm_refill_us;
+}
+
+/* Start a grab or release pulse now (the caller checked the credit). A magnet the board believes
+ * at the target already is pulsed again: the EPM's own limiter or its button may have left it
+ * elsewhere, and only a pulse re-asserts it. */
+static void pulse(board_t *b, uint8_t target)
+{
     int on = target == PROTO_MAG_ON;
     b->port.pwm_set_us(b->port.ctx, on ? b->cfg.epm_on_us : b->cfg.epm_off_us);
+    b->epm_credit -= on ? b->cfg.epm_on_cost : b->cfg.epm_off_cost;
     b->pulsing = 1;
     b->pulse_end_at = b->now + b->cfg.epm_pulse_us;
     b->changing = 1;
@@ -340,17 +422,42 @@ static int arrived(const board_t *b)
     return 1;
 }
 
-static void magnet_on_arrival(board_t *b)
+/* Whether the pending magnet action can start once the EPM's credit allows: not waiting for
+ * the arm, and no change the other way under way (it waits for that to end). */
+static int magnet_ready(const board_t *b)
 {
     uint8_t action = b->pending_magnet;
-    if (action == PROTO_KEEP || !arrived(b)) {
+    if (action == PROTO_KEEP || (b->pending_on_arrival && !arrived(b))) {
+        return 0;
+    }
+    return !(b->changing && target_of(action) != b->magnet_target);
+}
+
+/* The pending magnet action (MAGNET at once, an ARM_COMMAND's on arrival): nothing while a change
+ * to the same target runs (it is on the way), else a pulse once the EPM's credit allows it. */
+static void magnet_try(board_t *b)
+{
+    if (!magnet_ready(b)) {
         return;
     }
-    if (b->changing && target_of(action) != b->magnet_target) {
-        return; /* a change the other way is under way: wait for it to end */
+    uint8_t target = target_of(b->pending_magnet);
+    if (b->changing) {
+        b->pending_magnet = PROTO_KEEP; /* the same target: on the way */
+        return;
+    }
+    refill(b);
+    if (b->epm_credit < (int32_t)b->cfg.epm_credit_reserve) {
+        return; /* the EPM would ignore it: it waits (MAGNET_PENDING) */
     }
     b->pending_magnet = PROTO_KEEP;
-    apply_magnet(b, action);
+    pulse(b, target);
+}
+
+static void set_pending_magnet(board_t *b, uint8_t action, int on_arrival)
+{
+    b->pending_magnet = action;
+    b->pending_on_arrival = (uint8_t)on_arrival;
+    magnet_try(b);
 }
 
 /* ---------------------------------------------------------------- commands */
@@ -382,8 +489,7 @@ static void arm_command(board_t *b, const proto_command_t *c)
         speeds[k] = (c->speed[k] == 0 || c->speed[k] > lim) ? lim : c->speed[k];
     }
     drive(b, c->goal, speeds);
-    b->pending_magnet = c->magnet;
-    magnet_on_arrival(b);
+    set_pending_magnet(b, c->magnet, 1);
     taken(b, c->seq);
 }
 
@@ -397,7 +503,7 @@ static void limit_command(board_t *b, const proto_command_t *c)
         return;
     }
     for (uint8_t k = 0; k < 3; k++) {
-        if (b->servo[k].error) {
+        if (b->servo[k].error || b->servo[k].shut_down) {
             refuse(b, c->seq, PROTO_BUSY, (uint8_t)(k + 1));
             return;
         }
@@ -460,8 +566,7 @@ static void handle(void *ctx, const proto_command_t *c)
         break;
     default: /* PROTO_MAGNET */
         if (magnet_ok(b, c->magnet, c->seq)) {
-            b->pending_magnet = PROTO_KEEP;
-            apply_magnet(b, c->magnet);
+            set_pending_magnet(b, c->magnet, 0);
             taken(b, c->seq);
         }
         break;
@@ -480,6 +585,7 @@ void board_init(board_t *b, const board_config_t *cfg, const port_t *port, int b
     b->magnet = PROTO_MAG_UNKNOWN;
     b->magnet_target = PROTO_MAG_UNKNOWN;
     b->stray_id = PROTO_NO_SERVO_ID;
+    b->epm_credit = cfg->epm_credit_full; /* the EPM's counter is full from its power-on */
     for (int k = 0; k < 3; k++) {
         b->servo[k].position = PROTO_NO_POSITION;
         b->servo[k].torque_limit = PROTO_FULL_TORQUE;
@@ -500,6 +606,7 @@ void board_boot(board_t *b, uint32_t now)
         b->flags |= PROTO_BROWNOUT_RESET;
     }
     b->booted = 1;
+    b->epm_refilled_at = now;
     poll(b);
     park(b);
     b->flags |= PROTO_PARKING;
@@ -507,22 +614,9 @@ void board_boot(board_t *b, uint32_t now)
     b->next_status = now;
 }
 
-static int parking_done(const board_t *b)
-{
-    if (due(b->now, b->parking_until)) {
-        return 1;
-    }
-    int any = 0;
-    for (int k = 0; k < 3; k++) {
-        if (b->servo[k].answered) {
-            if (b->servo[k].moving) {
-                return 0;
-            }
-            any = 1;
-        }
-    }
-    return any;
-}
+/* The boot park ends when every servo stands at its park goal, or on its timeout (a servo that
+ * stays silent or blocked): a servo set up late is parked too before PARKING clears. */
+static int parking_done(const board_t *b) { return due(b->now, b->parking_until) || arrived(b); }
 
 void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t tx_backlog)
 {
@@ -542,8 +636,8 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
     if (due(now, b->next_poll)) {
         poll(b);
         b->next_poll = now + b->cfg.poll_period_us;
-        magnet_on_arrival(b);
     }
+    magnet_try(b);
     if ((b->flags & PROTO_PARKING) && parking_done(b)) {
         b->flags &= (uint16_t)~PROTO_PARKING;
     }
@@ -567,6 +661,9 @@ uint32_t board_next_deadline(const board_t *b)
     }
     if (b->changing) {
         t = earlier(t, b->magnet_done_at);
+    }
+    if (magnet_ready(b) && !b->changing) {
+        t = earlier(t, credit_at(b)); /* a magnet action waiting for the EPM's credit */
     }
     return t;
 }

@@ -41,10 +41,22 @@ typedef struct {
     uint32_t bus_timeout_us;  /* a servo's answer must begin within this */
     uint32_t watchdog_us;     /* the main loop must poll within this, else no watchdog kick */
     uint32_t build_id;        /* reported in INFO: the first 32 bits of the git commit, 0 = unknown */
+    /* The board's copy of the EPM's duty-cycle limiter (opengrab_epm_v3 magnet.cpp: a counter,
+     * full at 13000, that charging uses and 180 every 200 ms refills; below 0 the EPM ignores
+     * every request). A pulse is started only while the copy is at least epm_credit_reserve; the
+     * copy is charged a whole cycle's use when the pulse starts (the EPM's counter runs down
+     * during the cycle), so it never exceeds the EPM's and the EPM never ignores a pulse. */
+    uint32_t epm_refill_us;   /* the refill's period */
+    uint16_t epm_refill;      /* units added each period */
+    uint16_t epm_credit_full;
+    uint16_t epm_on_cost;     /* what one magnetising / demagnetising cycle uses, units */
+    uint16_t epm_off_cost;
+    uint16_t epm_credit_reserve;
 } board_config_t;
 
 typedef struct {
     uint8_t answered, configured, moving, error, temperature_c, voltage_dv;
+    uint8_t shut_down;     /* its Torque Limit reads 0: its alarm Shutdown stopped it */
     uint8_t firmware;      /* the servo's Firmware Version, read at set-up (0 = never) */
     uint16_t model;        /* its Model Number, read at set-up (0 = never) */
     uint16_t torque_limit; /* the Torque Limit the board writes (LIMIT; 1023 = full) */
@@ -65,11 +77,16 @@ typedef struct {
     record_t record;
     board_servo_t servo[3];
     board_counters_t counters;
-    uint16_t last_seq, flags, goals[3];
+    uint16_t last_seq, flags, goals[3], speeds[3];
     uint8_t magnet, magnet_target, pending_magnet;
+    uint8_t pending_on_arrival; /* the pending magnet action waits for the arm to arrive */
     uint8_t booted, brownout, have_goals, changing, pulsing;
+    uint8_t tx_dropped; /* a frame was dropped since the last STATUS sent (flag TX_OVERFLOW) */
     uint8_t stray_id, scan_next, scan_wait; /* the bus scan for a servo at an id not driven */
+    uint8_t check_next; /* the servo whose poll also reads Torque Enable */
     uint32_t now, magnet_done_at, pulse_end_at, parking_until, next_status, next_poll, polled_at;
+    int32_t epm_credit;     /* the copy of the EPM's duty counter, units (runs below 0) */
+    uint32_t epm_refilled_at; /* the last refill step of the copy */
     uint16_t tx_len;
     uint8_t tx[BOARD_TX_BYTES];
 } board_t;

@@ -23,4 +23,13 @@ const board_config_t board_thesis_config = {
     .bus_timeout_us = 3000,
     .watchdog_us = 250000,
     .build_id = FIRMWARE_BUILD_ID,
+    /* the EPM's limiter (opengrab_epm_v3 magnet.cpp): 13000 full, 180 back every 200 ms; a cycle
+     * uses one unit a charger poll, 7500 for the 0.75 s on and 12000 for the 1.2 s off at the
+     * 10 kHz poll mcu_emulator/epm.py takes */
+    .epm_refill_us = 200000,
+    .epm_refill = 180,
+    .epm_credit_full = 13000,
+    .epm_on_cost = 7500,
+    .epm_off_cost = 12000,
+    .epm_credit_reserve = 360, /* two refill steps: the EPM's refill runs on its own phase */
 };

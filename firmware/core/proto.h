@@ -63,6 +63,8 @@ enum proto_flag {
     PROTO_SERVO_ERROR = 0x0008,
     PROTO_BROWNOUT_RESET = 0x0010,
     PROTO_MAGNET_PENDING = 0x0020,
+    PROTO_SERVO_SHUTDOWN = 0x0040,
+    PROTO_TX_OVERFLOW = 0x0080,
 };
 
 /* One candidate frame as the decoder classified it. reason PROTO_OK: a command in range (its

@@ -104,10 +104,17 @@ class StatusFlags(IntFlag):
     BROWNOUT_RESET = 0x0010
     """The last reset was a brown-out (supply dip), not a power-on."""
     MAGNET_PENDING = 0x0020
-    """An ARM_COMMAND's magnet action waits for the arm to arrive."""
+    """A magnet action waits: an ARM_COMMAND's for the arm to arrive, or any for the EPM's duty
+    budget (firmware 1.2.0)."""
+    SERVO_SHUTDOWN = 0x0040
+    """A servo's Torque Limit reads 0: its alarm Shutdown stopped it, and it gives no torque
+    until its power is cycled (firmware 1.2.0)."""
+    TX_OVERFLOW = 0x0080
+    """The board dropped a frame it had to send (its output buffer was full) since the last
+    STATUS it sent (firmware 1.2.0)."""
 
 
-_FLAG_BITS = 0x003F
+_FLAG_BITS = 0x00FF
 _FLAGS = tuple(StatusFlags(i) for i in range(_FLAG_BITS + 1))
 _MOVING = tuple((bool(i & 1), bool(i & 2), bool(i & 4)) for i in range(8))
 _MAGNET_REPORTS = {m.value: m for m in MagnetReport}

@@ -92,6 +92,7 @@ _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 
 _PARKING = int(StatusFlags.PARKING)
 _SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
+_SERVO_SHUTDOWN = int(StatusFlags.SERVO_SHUTDOWN)
 """STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
 
 
@@ -100,6 +101,8 @@ def board_fault(board: BoardStatus) -> str:
     e1, e2, e3 = board.servo_errors
     if e1 or e2 or e3:
         return f"servo errors {list(board.servo_errors)}"
+    if board.flags & _SERVO_SHUTDOWN:
+        return "a servo's alarm shutdown left it without torque"
     q1, q2, q3 = board.joints_rad
     finite = math.isfinite
     if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):

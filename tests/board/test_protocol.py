@@ -65,6 +65,20 @@ GOLDEN_MESSAGES: dict[str, Message] = {
             ServoReport(171, 0, 0x20, 34),
         ),
     ),
+    "status 1.2.0": StatusReport(
+        last_seq=0x0011,
+        boot_count=4,
+        flags=StatusFlags.SERVO_SHUTDOWN | StatusFlags.TX_OVERFLOW,
+        magnet=MagnetReport.OFF,
+        moving=(False, False, False),
+        voltage_dv=121,
+        rx_errors=2,
+        servos=(
+            ServoReport(512, 0, 0x00, 32),
+            ServoReport(819, -40, 0x00, 33),
+            ServoReport(205, 0, 0x00, 34),
+        ),
+    ),
     "info request": InfoRequest(),
     "limit": LimitCommand(seq=0x0011, torque_limits=(409, 409, 0), speed_limits=(9, 9, 0)),
     "info": InfoReport(

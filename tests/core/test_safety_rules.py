@@ -1,7 +1,8 @@
 """The core's safety rules, each at the edge where a one-line bug would break it.
 
-- a board fault (servo error, SERVO_TIMEOUT, a silent servo) fails what runs and never sends a
-  magnet action, whatever request runs (move, park, magnet request, hold);
+- a board fault (servo error, SERVO_TIMEOUT, a silent servo, a servo's alarm Shutdown) fails
+  what runs and never sends a magnet action, whatever request runs (move, park, magnet request,
+  hold);
 - a hold's re-solved goal is sent only when the whole way there stays in the region.
 """
 
@@ -40,6 +41,9 @@ def _faulty(q, fault: str, magnet=MagnetState.OFF) -> BoardStatus:
         return BoardStatus(q, (False,) * 3, magnet, (0x20, 0, 0), 0, 1, 0)
     if fault == "servo timeout":
         return BoardStatus(q, (False,) * 3, magnet, (0, 0, 0), 0, 1, int(StatusFlags.SERVO_TIMEOUT))
+    if fault == "servo shutdown":  # its error bits gone, its Torque Limit still 0
+        shutdown = int(StatusFlags.SERVO_SHUTDOWN)
+        return BoardStatus(q, (False,) * 3, magnet, (0, 0, 0), 0, 1, shutdown)
     assert fault == "silent servo"
     q3 = (q[0], q[1], math.nan)
     return BoardStatus(q3, (False,) * 3, magnet, (0, 0, 0), 0, 1, int(StatusFlags.SERVO_TIMEOUT))
@@ -95,7 +99,9 @@ REQUESTS = {
 }
 
 
-@pytest.mark.parametrize("fault", ["servo error", "overload", "servo timeout", "silent servo"])
+@pytest.mark.parametrize(
+    "fault", ["servo error", "overload", "servo timeout", "servo shutdown", "silent servo"]
+)
 @pytest.mark.parametrize("request_kind", list(REQUESTS))
 def test_a_board_fault_during_any_request_sends_no_magnet_action(request_kind, fault):
     begin, asked = REQUESTS[request_kind]

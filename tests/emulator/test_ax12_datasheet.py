@@ -63,7 +63,7 @@ def test_a_reset_servo_is_found_again_at_one_megabit():
     assert bus.port().transfer(encode_packet(1, Instruction.PING), 0.0) == encode_packet(1, 0)
 
 
-def test_the_boards_50_hz_poll_of_three_servos_takes_about_8_ms_of_bus():
+def test_the_boards_50_hz_poll_of_three_servos_takes_about_9_ms_of_bus():
     board = BoardModel(start_ticks=PARK)
     board.advance(0.5)
     polls: list[float] = []
@@ -72,8 +72,10 @@ def test_the_boards_50_hz_poll_of_three_servos_takes_about_8_ms_of_bus():
         board.step(board.next_deadline())
         if board.firmware_bus.busy_s > before:
             polls.append(board.firmware_bus.busy_s - before)
-    # 3 x (READ 8 bytes + 0.5 ms return delay + 17-byte answer) at 115200: 8.0 ms
-    assert polls == pytest.approx([3 * (wire_time_s(25, BAUD) + 500e-6)] * len(polls))
+    # 3 x (READ 8 bytes + 0.5 ms return delay + a 19-byte answer: Torque Limit .. Moving), one
+    # of them read from Torque Enable on (a 29-byte answer) in turn, at 115200: 9.4 ms
+    poll = wire_time_s(2 * 27 + 37, BAUD) + 3 * 500e-6
+    assert polls == pytest.approx([poll] * len(polls))
 
 
 # ---------------------------------------------------------------- errors, shutdown, lock

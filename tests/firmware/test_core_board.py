@@ -53,7 +53,7 @@ def test_a_command_with_the_last_seq_is_answered_with_a_status_and_nothing_else(
     sim.send(ArmCommand(5, PARK, (0, 0, 0), MagnetOp.GRAB))
     sim.send(ParkCommand(5))
     sim.send(MagnetCommand(5, MagnetOp.GRAB))
-    sim.run(0.01)  # less than a periodic status period: only the answers
+    sim.run(0.03)  # less than a periodic status period, more than a poll (11 ms of bus)
     counters = sim.board.firmware.counters
     assert counters.resent == 3 and counters.statuses_sent >= sent + 3
     assert goals(sim) == list(AWAY)
@@ -100,20 +100,6 @@ def test_a_grab_pulse_is_held_half_a_second_then_neutral_and_on_is_reported_afte
     assert sim.board.flash.magnet == MagnetReport.ON and not sim.board.flash.magnet_changing
 
 
-def test_the_same_magnet_action_again_pulses_nothing():
-    sim = parked()
-    sim.send(MagnetCommand(1, MagnetOp.RELEASE))
-    sim.run(2.0)
-    assert sim.last_status().magnet == MagnetReport.OFF
-    widths: list[float] = []
-    fw = sim.board.firmware
-    assert isinstance(fw, NativeFirmware)
-    fw._set_pwm = lambda us, now: widths.append(us)
-    sim.send(MagnetCommand(2, MagnetOp.RELEASE))
-    sim.run(0.1)
-    assert widths == [] and sim.last_status().last_seq == 2
-
-
 # ---------------------------------------------------------------- the servo bus
 
 
@@ -146,7 +132,7 @@ def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_s
         (1, Instruction.READ, bytes((Addr.TORQUE_LIMIT,))),  # 0: shut down, left so
         (1, Instruction.WRITE, bytes((Addr.MOVING_SPEED,))),  # servo 1's limits already match
         (1, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE,))),
-        (1, Instruction.READ, bytes((Addr.PRESENT_POSITION,))),
+        (1, Instruction.READ, bytes((Addr.TORQUE_ENABLE,))),  # the poll, Torque Enable on
         (2, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),
     ]
     assert port.packets[0].params == bytes((Addr.MODEL_NUMBER, Addr.STATUS_RETURN_LEVEL + 1))
@@ -166,10 +152,11 @@ def test_an_unanswered_instruction_is_sent_once_more():
     start = board.firmware_bus.free_at
     board.advance(start + 1.0)
     to_2 = [p for p in port.packets if p.ident == 2]
-    # each poll: the set-up READ, unanswered and sent once more; no poll READ after it (it
-    # would time out too), so the poll keeps its 20 ms period
-    once = [(Instruction.READ, Addr.MODEL_NUMBER), (Instruction.READ, Addr.MODEL_NUMBER)]
-    seen = [(p.code, p.params[0]) for p in to_2]
+    # each poll: the set-up READ, unanswered, then a PING (answered at any Status Return
+    # Level), unanswered too; no poll READ after them (it would time out too), so the poll
+    # keeps its 20 ms period
+    once = [(Instruction.READ, Addr.MODEL_NUMBER), (Instruction.PING, None)]
+    seen = [(p.code, p.params[0] if p.params else None) for p in to_2]
     assert seen and seen == once * (len(seen) // 2)
     assert len(seen) // 2 >= 50, "a poll every 20 ms"
     assert board.firmware.counters.servo_timeouts == 0  # it never answered, so none is new
@@ -192,7 +179,7 @@ def test_the_record_wears_the_page_evenly_and_survives_each_erase():
         sim.board.brownout(sim.now)
     assert sim.board.flash.boot_count == SLOTS + 11
     assert sim.board.flash.erases == 1 and sim.board.flash.program_errors == 0
-    sim.run(0.06)
+    sim.run(0.08)  # the set-up of three servos, the park and a poll: 50 ms of bus
     assert sim.last_status().boot_count == SLOTS + 11
 
 

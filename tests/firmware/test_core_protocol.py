@@ -34,6 +34,9 @@ def test_the_core_encodes_the_golden_status_and_refusal():
     assert isinstance(status, StatusReport) and isinstance(refusal, RefusalReport)
     assert encode_status(status) == VECTORS["status"]
     assert encode_refusal(refusal.seq, refusal.reason, refusal.detail) == VECTORS["refusal"]
+    newer = GOLDEN_MESSAGES["status 1.2.0"]
+    assert isinstance(newer, StatusReport)
+    assert encode_status(newer) == VECTORS["status 1.2.0"]
 
 
 def test_the_core_encodes_the_golden_info():

@@ -5,6 +5,7 @@ companion, the same servo registers, magnet pulse and flash page."""
 from __future__ import annotations
 
 import os
+import random
 from dataclasses import dataclass
 
 from hypothesis import example, given, settings
@@ -13,6 +14,7 @@ from hypothesis import strategies as st
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
+from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.board.protocol import (
     MIN_TORQUE_LIMIT,
     ArmCommand,
@@ -50,6 +52,9 @@ class WrongId:
     index: int
     ident: int
 
+
+CONFIG = FirmwareConfig.for_arm()
+PARK = CONFIG.park_ticks
 
 SEQS = st.sampled_from([0, 1, 2, 3, 0x7FFF, 0xFFFE])
 TICK = st.one_of(st.integers(0, 1023), st.sampled_from([170, 171, 511, 512, 819, 853, 854]))
@@ -192,3 +197,28 @@ def test_a_long_seeded_session_agrees():
     assert native.servos[0].get(Addr.GOAL_POSITION, 2) == model.servos[0].get(Addr.GOAL_POSITION, 2)
     assert native.firmware.counters == model.firmware.counters
     assert native.firmware.counters.resent > 0
+
+
+def test_commands_at_the_travel_limits_agree():
+    """Moves whose goals sit on either side of each travel limit, once the boot park is over (the
+    random scripts above mostly meet the park's BUSY): both refuse the same ones the same way."""
+    native, model = _pair(PARK, 0, 0.0)
+    rng = random.Random(11)
+    edges = [(0, 1, 1022, 1023), (511, 512, 853, 854), (170, 171, 853, 854)]
+    us = 200_000  # the park is over (the horns start there)
+    outside = 0
+    for seq in range(120):
+        goal = (rng.choice(edges[0]), rng.choice(edges[1]), rng.choice(edges[2]))
+        outside += not all(
+            lo <= g <= hi for g, (lo, hi) in zip(goal, CONFIG.limits_ticks, strict=True)
+        )
+        now = (us + 0.5) / 1e6
+        for b in (native, model):
+            b.receive(encode(ArmCommand(seq, goal, (0, 0, 0), MagnetOp.KEEP)), now)
+        for _ in range(10):
+            us += 4_000
+            now = (us + 0.5) / 1e6
+            assert native.step(now) == model.step(now), f"at {now} s, goal {goal}"
+    assert outside > 30
+    assert native.firmware.counters == model.firmware.counters
+    assert native.firmware.counters.refused == outside

@@ -184,6 +184,10 @@ class Ax12:
         own = baud_of(self.table[Addr.BAUD_RATE])
         return not self.silent and abs(own - bus_baud_bps) / bus_baud_bps <= 0.03
 
+    def bit_rate_bps(self) -> float:
+        """The servo's own bit rate, from its Baud Rate register."""
+        return baud_of(self.table[Addr.BAUD_RATE])
+
     def return_delay_s(self) -> float:
         """How long the servo waits before it answers (s): Return Delay Time x 2 us."""
         return self.table[Addr.RETURN_DELAY_TIME] * 2e-6

@@ -3,7 +3,8 @@ the servo bus with three AX-12A, and the magnet.
 
 The firmware is the compiled core of ``firmware/core`` (``mcu_emulator.native``), the code that
 is flashed; ``firmware_kind="model"`` runs its Python model instead (the differential test's
-oracle).
+oracle), ``firmware_kind="binary"`` the cross-built ``firmware.elf`` itself on the emulated
+STM32F042 (``mcu_emulator.binary``: port and core, instruction by instruction).
 
 ``receive(data, now)`` puts companion bytes on the board's RX wire; ``step(now)`` runs everything
 up to ``now`` and returns the bytes whose stop bits have left the TX pin by then. Tests drive it in
@@ -14,9 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 from mcu_emulator.ax12 import Ax12
+from mcu_emulator.binary import BinaryFirmware
 from mcu_emulator.bus import BusPort, ServoBus
 from mcu_emulator.epm import Epm
 from mcu_emulator.faults import LineFaults
@@ -28,7 +30,7 @@ from mcu_emulator.pacing import Pacer
 from payload_ctrl.board.protocol import MagnetReport
 from payload_ctrl.kinematics.arm import ArmModel, default_arm
 
-FirmwareKind = Literal["native", "model"]
+FirmwareKind = Literal["native", "model", "binary"]
 
 
 class BoardFirmware(Protocol):
@@ -84,7 +86,13 @@ class BoardModel:
     start_ticks:
         Where the servo horns are at power-on (default: all at the centre, 512).
     firmware_kind:
-        ``"native"``: the compiled firmware core; ``"model"``: its Python model.
+        ``"native"``: the compiled firmware core; ``"model"``: its Python model; ``"binary"``:
+        firmware.elf on the emulated chip.
+    clock_error:
+        The binary's chip: its internal oscillators' error (0.02 = 2 % fast).
+    chip:
+        The binary's chip: more options of ``mcu_emulator.stm32.Stm32`` (``hsi48_starts``,
+        ``pll_locks``, ``lsi_hz``, ``strict``).
     arm:
         The arm whose masses load joints 2 and 3 (None: no gravity, ideal servos).
     """
@@ -98,6 +106,8 @@ class BoardModel:
     counters: BoardCounters = field(default_factory=BoardCounters)
     firmware_kind: FirmwareKind = "native"
     arm: ArmModel | None = field(default_factory=default_arm)
+    clock_error: float = 0.0
+    chip: dict[str, Any] = field(default_factory=dict)
     servos: list[Ax12] = field(init=False)
     bus: ServoBus = field(init=False)
     epm: Epm = field(default_factory=Epm)
@@ -122,8 +132,19 @@ class BoardModel:
         self.firmware = self._new_firmware(brownout=False)
 
     def _new_firmware(self, brownout: bool) -> BoardFirmware:
-        make = _FIRMWARES[self.firmware_kind]
         self.firmware_bus = self.bus.port()
+        if self.firmware_kind == "binary":
+            return BinaryFirmware(
+                self.config,
+                self.firmware_bus,
+                self.epm.set_pulse_width,
+                self.flash,
+                brownout,
+                companion_baud=self.baud_bps,
+                clock_error=self.clock_error,
+                **self.chip,
+            )
+        make = _FIRMWARES[self.firmware_kind]
         return make(self.config, self.firmware_bus, self.epm.set_pulse_width, self.flash, brownout)
 
     def servo_port(self) -> BusPort:
@@ -143,6 +164,15 @@ class BoardModel:
             loads = servo_loads(self.arm, (s[0].position, s[1].position, s[2].position))
             for servo, load in zip(s, loads, strict=True):
                 servo.external_load = load
+        fw = self.firmware
+        if isinstance(fw, BinaryFirmware):  # it keeps its own time, byte by byte
+            for t, byte in self.rx.pop_due_timed(now):
+                fw.receive_at(t, bytes((byte,)))
+            for t, chunk in fw.run(now):
+                self.tx.push(self.tx_faults.apply(chunk), t)
+            self.bus.step(now)
+            self.epm.step(now)
+            return self.tx.pop_due(now)
         self.bus.step(now)
         self.epm.step(now)
         sent = bytearray(self.tx.pop_due(now))  # gone by now: no longer in the firmware's ring
@@ -162,6 +192,8 @@ class BoardModel:
         """When the firmware next runs: its next deadline (at once with input waiting), but not
         before its bus transaction ends."""
         due = self.firmware.next_deadline()
+        if isinstance(self.firmware, BinaryFirmware):
+            return due
         if self._input_waiting:
             due = min(due, self._last_now)
         return max(due, self.firmware_bus.free_at)

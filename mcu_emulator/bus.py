@@ -79,6 +79,14 @@ class ServoBus:
             answers += reply
         return Answer(bytes(answers), begin, end)
 
+    def answer_rate_bps(self, master_bps: float) -> float:
+        """The bit rate the servos that hear ``master_bps`` answer at: their own (the Baud Rate
+        register's), whatever the master's error."""
+        for s in self.servos:
+            if s.hears(master_bps):
+                return s.bit_rate_bps()
+        return master_bps
+
 
 def wire_time_s(nbytes: int, baud_bps: float) -> float:
     """Seconds ``nbytes`` take on a wire at ``baud_bps``."""

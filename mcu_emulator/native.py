@@ -163,6 +163,10 @@ class Counters(ctypes.Structure):
         )
     ]
 
+    def counted(self) -> FirmwareCounters:
+        """The same counts under the model's names."""
+        return FirmwareCounters(**{f[0]: getattr(self, f[0]) for f in self._fields_})
+
 
 def _cache_dir() -> Path:
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
@@ -362,8 +366,7 @@ class NativeFirmware:
     @property
     def counters(self) -> FirmwareCounters:
         """The core's counters (the same names as the model's)."""
-        c, _ = self._info()
-        return FirmwareCounters(**{f[0]: getattr(c, f[0]) for f in Counters._fields_})
+        return self._info()[0].counted()
 
     @property
     def magnet(self) -> MagnetReport:

@@ -66,6 +66,19 @@ class Pacer:
         self._queued -= len(out)
         return bytes(out)
 
+    def pop_due_timed(self, now: float) -> list[tuple[float, int]]:
+        """``pop_due``'s bytes, each with the time its stop bit arrived (s)."""
+        first = self._head_sent
+        chunks = [(start, len(data)) for start, data in self._chunks]
+        out = self.pop_due(now)
+        times: list[float] = []
+        for start, size in chunks:
+            while first < size and len(times) < len(out):
+                times.append(start + (first + 1) * self.byte_s + self.latency_s)
+                first += 1
+            first = 0
+        return list(zip(times, out, strict=True))
+
     def next_due(self) -> float:
         """When the next byte is due (s), or infinity when nothing is queued."""
         if not self._chunks:

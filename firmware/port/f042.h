@@ -31,15 +31,24 @@
 
 /* Reset and clock control, RM0091 6.4 "RCC registers" */
 #define RCC_BASE 0x40021000u
+#define RCC_CR REG(RCC_BASE, 0x00)
 #define RCC_CFGR REG(RCC_BASE, 0x04)
 #define RCC_AHBENR REG(RCC_BASE, 0x14)
 #define RCC_APB2ENR REG(RCC_BASE, 0x18)
 #define RCC_APB1ENR REG(RCC_BASE, 0x1C)
 #define RCC_CSR REG(RCC_BASE, 0x24)
 #define RCC_CR2 REG(RCC_BASE, 0x34)
+#define RCC_CR_PLLON (1u << 24)
+#define RCC_CR_PLLRDY (1u << 25)
+#define RCC_CFGR_SW_MASK 0x3u
+#define RCC_CFGR_SW_PLL 0x2u
 #define RCC_CFGR_SW_HSI48 0x3u /* SW[1:0] = 11 on STM32F04x/F07x/F09x */
 #define RCC_CFGR_SWS_MASK (0x3u << 2)
+#define RCC_CFGR_SWS_PLL (0x2u << 2)
 #define RCC_CFGR_SWS_HSI48 (0x3u << 2)
+#define RCC_CFGR_PLLSRC_MASK (0x3u << 15) /* PLLSRC[1:0] on F04x: 00 = HSI / 2 */
+#define RCC_CFGR_PLLMUL_MASK (0xFu << 18)
+#define RCC_CFGR_PLLMUL12 (0xAu << 18) /* PLLMUL = factor - 2 */
 #define RCC_CR2_HSI48ON (1u << 16)
 #define RCC_CR2_HSI48RDY (1u << 17)
 #define RCC_AHBENR_DMAEN (1u << 0)
@@ -77,6 +86,7 @@
 #define USART1_BASE 0x40013800u
 #define USART2_BASE 0x40004400u
 #define USART_CR1(u) REG(u, 0x00)
+#define USART_CR2(u) REG(u, 0x04)
 #define USART_CR3(u) REG(u, 0x08)
 #define USART_BRR(u) REG(u, 0x0C)
 #define USART_ISR(u) REG(u, 0x1C)

@@ -15,10 +15,15 @@
 #ifndef COMPANION_BAUD
 #define COMPANION_BAUD 115200u
 #endif
-#ifndef SERVO_BAUD
-#define SERVO_BAUD 115200u /* the servos' Baud Rate register 16: 117,647 bps, 2.1 % off */
+/* The servos' Baud Rate register (e-Manual: bit/s = 2,000,000 / (value + 1)); 16 is the
+ * e-Manual's "115200" entry, in truth 117,647 bit/s, which the servo bus must run at */
+#ifndef SERVO_BAUD_REGISTER
+#define SERVO_BAUD_REGISTER 16u
 #endif
-#define SYSCLK_HZ 48000000u
+#define SERVO_BUS_CLOCK_HZ 2000000u
+#define SYSCLK_HZ 48000000u   /* from HSI48, or the PLL from HSI / 2 x 12 */
+#define HSI_HZ 8000000u       /* the reset clock, when neither starts */
+#define CLOCK_WAIT 20000u     /* polls of a ready flag (some ms at 8 MHz) before giving up */
 #define RX_RING 256u
 #define TX_RING 128u /* BOARD_TX_RING: the core skips a periodic STATUS that would not fit */
 
@@ -26,6 +31,7 @@ extern uint32_t _record_page;
 #define RECORD_ADDR ((uint32_t)&_record_page)
 
 static board_t board;
+static uint32_t sysclk_hz = HSI_HZ; /* what clock_init got */
 static uint8_t rx_ring[RX_RING];
 static uint16_t rx_read;
 static uint8_t tx_ring[TX_RING];
@@ -33,20 +39,52 @@ static uint16_t tx_head, tx_len, tx_dma_len; /* bytes queued from tx_head; of th
 
 /* ---------------------------------------------------------------- clock and time */
 
+/* Whether (reg & mask) == want within CLOCK_WAIT polls: an oscillator that never starts must
+ * not hang the board before its watchdog runs. */
+static int settles(volatile uint32_t *reg, uint32_t mask, uint32_t want)
+{
+    for (uint32_t i = 0; i < CLOCK_WAIT; i++) {
+        if ((*reg & mask) == want) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* SYSCLK to `source` (RCC_CFGR SW), AHB and APB undivided; 1 when the switch took. */
+static int switch_to(uint32_t source)
+{
+    RCC_CFGR = (RCC_CFGR & ~RCC_CFGR_SW_MASK) | source;
+    return settles(&RCC_CFGR, RCC_CFGR_SWS_MASK, source << 2);
+}
+
+/* 48 MHz from the internal HSI48 (no crystal). Should it not start (RM0091 6.2.3: HSI48RDY), the
+ * PLL makes 48 MHz from the 8 MHz HSI the chip resets on (6.2.4: HSI / 2 x 12); should that fail
+ * too, the board runs on the HSI itself, every rate computed from the clock it got. */
 static void clock_init(void)
 {
     FLASH_ACR = FLASH_ACR_LATENCY_1WS | FLASH_ACR_PRFTBE; /* before the clock goes up */
     RCC_CR2 |= RCC_CR2_HSI48ON;
-    while (!(RCC_CR2 & RCC_CR2_HSI48RDY)) {
-    }
-    RCC_CFGR = (RCC_CFGR & ~0x3u) | RCC_CFGR_SW_HSI48; /* AHB and APB undivided: 48 MHz */
-    while ((RCC_CFGR & RCC_CFGR_SWS_MASK) != RCC_CFGR_SWS_HSI48) {
+    if (settles(&RCC_CR2, RCC_CR2_HSI48RDY, RCC_CR2_HSI48RDY) && switch_to(RCC_CFGR_SW_HSI48)) {
+        sysclk_hz = SYSCLK_HZ;
+    } else {
+        RCC_CR2 &= ~RCC_CR2_HSI48ON;
+        RCC_CFGR = (RCC_CFGR & ~(RCC_CFGR_PLLSRC_MASK | RCC_CFGR_PLLMUL_MASK)) | RCC_CFGR_PLLMUL12;
+        RCC_CR |= RCC_CR_PLLON;
+        if (settles(&RCC_CR, RCC_CR_PLLRDY, RCC_CR_PLLRDY) && switch_to(RCC_CFGR_SW_PLL)) {
+            sysclk_hz = SYSCLK_HZ;
+        } else {
+            RCC_CR &= ~RCC_CR_PLLON;
+            (void)switch_to(0); /* the HSI */
+            FLASH_ACR = FLASH_ACR_PRFTBE; /* no wait state up to 24 MHz */
+            sysclk_hz = HSI_HZ;
+        }
     }
     RCC_AHBENR |= RCC_AHBENR_DMAEN | RCC_AHBENR_IOPAEN;
     RCC_APB2ENR |= RCC_APB2ENR_USART1EN;
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_USART2EN;
     /* TIM2, 32 bits, counts microseconds and wraps after 71 minutes: the core's clock */
-    TIM_PSC(TIM2_BASE) = SYSCLK_HZ / 1000000u - 1u;
+    TIM_PSC(TIM2_BASE) = sysclk_hz / 1000000u - 1u;
     TIM_ARR(TIM2_BASE) = 0xFFFFFFFFu;
     TIM_EGR(TIM2_BASE) = TIM_EGR_UG;
     TIM_CR1(TIM2_BASE) = TIM_CR1_CEN;
@@ -79,7 +117,9 @@ static void companion_init(void)
     pin_af(2, 1);
     pin_af(3, 1);
     GPIOA_PUPDR |= 1u << (2 * 3); /* RX idles high with nothing plugged in */
-    USART_BRR(COMPANION) = (SYSCLK_HZ + COMPANION_BAUD / 2) / COMPANION_BAUD; /* 16x */
+    /* 16x oversampling (RM0091 27.5.4): BRR = fCK / baud, rounded; 115200: 417 (-0.08 %),
+     * 1 Mbit/s: 48 (exact) */
+    USART_BRR(COMPANION) = (sysclk_hz + COMPANION_BAUD / 2) / COMPANION_BAUD;
     USART_CR3(COMPANION) = USART_CR3_DMAR | USART_CR3_DMAT | USART_CR3_OVRDIS;
     DMA_CPAR(DMA_RX) = COMPANION + 0x24; /* RDR */
     DMA_CMAR(DMA_RX) = (uint32_t)rx_ring;
@@ -137,7 +177,10 @@ static void servo_init(void)
 {
     pin_af(9, 1);
     GPIOA_OTYPER |= 1u << 9; /* open-drain (RM0091 27.5.14): released while the servos talk */
-    USART_BRR(SERVO) = (SYSCLK_HZ + SERVO_BAUD / 2) / SERVO_BAUD;
+    /* the servos' own rate, 2 MHz / (register + 1): BRR = fCK x (register + 1) / 2 MHz, exact
+     * at 48 MHz for every register value (16: 408); in kHz, so that 254 x 48 MHz fits 32 bits */
+    const uint32_t khz = SERVO_BUS_CLOCK_HZ / 1000u;
+    USART_BRR(SERVO) = (sysclk_hz / 1000u * (SERVO_BAUD_REGISTER + 1u) + khz / 2u) / khz;
     USART_CR3(SERVO) = USART_CR3_HDSEL | USART_CR3_OVRDIS;
     USART_CR1(SERVO) = USART_CR1_TE | USART_CR1_UE;
 }
@@ -178,7 +221,7 @@ static uint16_t bus_transfer(void *ctx, const uint8_t *tx, uint16_t n, uint8_t *
 static void pwm_init(void)
 {
     pin_af(6, 1);
-    TIM_PSC(TIM3_BASE) = SYSCLK_HZ / 1000000u - 1u; /* 1 us a count */
+    TIM_PSC(TIM3_BASE) = sysclk_hz / 1000000u - 1u; /* 1 us a count */
     TIM_ARR(TIM3_BASE) = 20000u - 1u;               /* 50 Hz */
     TIM_CCR1(TIM3_BASE) = 0;                        /* no pulse until the core says */
     TIM_CCMR1(TIM3_BASE) = TIM_CCMR1_OC1M_PWM1 | TIM_CCMR1_OC1PE;
@@ -246,7 +289,7 @@ static void watchdog_init(void)
     IWDG_KR = IWDG_KEY_ENABLE;
     IWDG_KR = IWDG_KEY_ACCESS;
     IWDG_PR = 3;    /* LSI / 32: 1.25 kHz at the LSI's typical 40 kHz */
-    IWDG_RLR = 625; /* 0.5 s (0.3 .. 0.9 s over the LSI's 30 .. 50 kHz) */
+    IWDG_RLR = 625; /* 0.5 s (0.40 .. 0.67 s over the LSI's 30 .. 50 kHz) */
     while (IWDG_SR) {
     }
     IWDG_KR = IWDG_KEY_RELOAD;

@@ -1,6 +1,6 @@
 """Firmware figures: target datagram to the goal write on the emulated servo bus at 115200 and at
-1 Mbit/s against the wire time of the bytes involved, the core's cycle in host instructions, and
-the cross build's flash and RAM.
+1 Mbit/s, through the host-compiled core and through the executed firmware.elf, against the wire
+time of the bytes involved; the core's cycle in host instructions; the cross build's flash and RAM.
 
 What is measured:
 
@@ -10,8 +10,12 @@ What is measured:
   the monotonic clock). The board is ``mcu_emulator`` in this process, on a pty at the board
   baud (the controller's configuration says the same baud). The floor is the wire time of the
   bytes on the path: the 19-byte ARM_COMMAND at the board baud plus the 23-byte SYNC_WRITE at the
-  servo bus's 115200. Above it: the controller, the pty, and the firmware finishing the 8 ms servo
-  poll it may be in when the command arrives (a blocking bus master), which the p99 shows.
+  servo bus's 117,647 bit/s. Above it: the controller, the pty, and the firmware finishing the
+  9 ms servo poll it may be in when the command arrives (a blocking bus master), which the p99
+  shows. With
+  ``binary`` the firmware is ``firmware.elf`` (built for that baud) executed on the emulated
+  STM32F042 (``mcu_emulator.stm32``): its own instruction time is in the figure, and the write's
+  end is the chip's clock (kept on the monotonic clock by the runner).
 - **core cycle**: host instructions (x86-64, cc -O2) of one ``board_step``: the periodic pass (a
   poll of three servos and a STATUS) and the worst pass (an ARM_COMMAND with its SYNC_WRITE, poll
   and STATUS, its magnet action on arrival writing the flash record into a nearly full page, the
@@ -40,12 +44,15 @@ from typing import Any
 from bench_e2e import ARM_COMPID, FRAME_BODY_FRD, MAV_CMD_PAYLOAD_MOVE, Peer, percentile
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from mcu_emulator.ax12 import baud_of
+from mcu_emulator.binary import BinaryFirmware, build_elf
 from mcu_emulator.board import BoardModel
 from mcu_emulator.bus import Answer, BusPort, wire_time_s
 from mcu_emulator.dynamixel import BROADCAST_ID, Instruction
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.native import CORE_DIR, SOURCES, NativeFirmware
 from mcu_emulator.runner import EmulatedBoard
+from mcu_emulator.stm32 import Elf
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +60,8 @@ TARGETS_M = [(0.10, 0.0, 0.23), (0.11, 0.0, 0.23)]
 """Two BODY_FRD points 1 cm apart the moves alternate between (short moves: quick samples)."""
 ARM_COMMAND_BYTES = 19
 SYNC_WRITE_BYTES = 23
-SERVO_BAUD = 115200.0
+SERVO_BPS = baud_of(16)
+"""The servo bus: Baud Rate register 16, 117,647 bit/s."""
 SAMPLE_TIMEOUT_S = 3.0
 WARM_UP = 3
 """Moves sent and not counted first (the controller's first moves after start)."""
@@ -75,19 +83,49 @@ class TimedPort(BusPort):
         return answer
 
 
-def board_at(baud: int, link: Path) -> tuple[EmulatedBoard, TimedPort]:
-    model = BoardModel(start_ticks=FirmwareConfig.for_arm().park_ticks, baud_bps=float(baud))
+class BinaryWrites:
+    """The SYNC_WRITEs the executed binary sent: when each one's last byte left the pin (moved
+    out of the chip's bounded log as they are read)."""
+
+    def __init__(self, model: BoardModel) -> None:
+        self.model = model
+        self._writes: list[float] = []
+
+    @property
+    def writes(self) -> list[float]:
+        fw = self.model.firmware
+        if isinstance(fw, BinaryFirmware) and fw.chip is not None:
+            chip = fw.chip
+            rate = chip.sysclk / chip.register(0x4001_380C)
+            while chip.servo_log:
+                t, data = chip.servo_log.popleft()
+                if len(data) > 4 and data[2] == BROADCAST_ID and data[4] == Instruction.SYNC_WRITE:
+                    self._writes.append(t + len(data) * 10 / rate)
+        return self._writes
+
+
+def board_at(
+    baud: int, link: Path, kind: str, folder: Path
+) -> tuple[EmulatedBoard, TimedPort | BinaryWrites]:
+    park = FirmwareConfig.for_arm().park_ticks
+    if kind == "binary":
+        elf = Elf.read(build_elf(folder / f"fw-{baud}", BAUD=baud))
+        model = BoardModel(
+            start_ticks=park, baud_bps=float(baud), firmware_kind="binary", chip={"elf": elf}
+        )
+        return EmulatedBoard(link=str(link), baud=float(baud), model=model), BinaryWrites(model)
+    model = BoardModel(start_ticks=park, baud_bps=float(baud))
     port = TimedPort(model.firmware_bus)
     model.firmware_bus = port
     model.firmware = NativeFirmware(model.config, port, model.epm.set_pulse_width, model.flash)
     return EmulatedBoard(link=str(link), baud=float(baud), model=model), port
 
 
-def latency(baud: int, samples: int, folder: Path) -> tuple[list[float], int]:
+def latency(baud: int, samples: int, folder: Path, kind: str) -> tuple[list[float], int]:
     """Seconds from MOVE datagram to goal write, per sample; and the samples lost."""
-    board, timed = board_at(baud, folder / f"arm-{baud}")
+    board, timed = board_at(baud, folder / f"arm-{baud}-{kind}", kind, folder)
     board.start()
-    config = folder / f"board-{baud}.toml"
+    config = folder / f"board-{baud}-{kind}.toml"
     config.write_text(f"[board]\nbaud = {baud}\n")
     port = free_udp_port()
     autopilot = Peer(1, 1, ("127.0.0.1", port))
@@ -102,7 +140,7 @@ def latency(baud: int, samples: int, folder: Path) -> tuple[list[float], int]:
         ],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
-        stderr=open(folder / f"controller-{baud}.stderr", "w"),  # noqa: SIM115 - lives with it
+        stderr=open(folder / f"controller-{baud}-{kind}.stderr", "w"),  # noqa: SIM115 - lives with it
     )  # fmt: skip
     state: dict[str, Any] = {"arm": None, "acks": 0, "heard": False}
     boot = time.monotonic()
@@ -214,15 +252,16 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-firmware-") as tmp:
         folder = Path(tmp)
         print("target datagram -> goal write on the servo bus (ms)")
-        for baud in (115200, 1_000_000):
-            samples, lost = latency(baud, args.samples, folder)
-            floor = wire_time_s(ARM_COMMAND_BYTES, baud) + wire_time_s(SYNC_WRITE_BYTES, SERVO_BAUD)
+        kinds = ["native"] + (["binary"] if shutil.which("arm-none-eabi-gcc") else [])
+        for kind, baud in ((k, b) for k in kinds for b in (115200, 1_000_000)):
+            samples, lost = latency(baud, args.samples, folder, kind)
+            floor = wire_time_s(ARM_COMMAND_BYTES, baud) + wire_time_s(SYNC_WRITE_BYTES, SERVO_BPS)
             if not samples:
-                print(f"  {baud:>7} baud: no sample ({lost} lost)")
+                print(f"  {kind:>6} {baud:>7} baud: no sample ({lost} lost)")
                 return 1
             p50, p99 = percentile(samples, 50), percentile(samples, 99)
             print(
-                f"  {baud:>7} baud: p50 {p50 * 1e3:6.2f}  p99 {p99 * 1e3:6.2f}  "
+                f"  {kind:>6} {baud:>7} baud: p50 {p50 * 1e3:6.2f}  p99 {p99 * 1e3:6.2f}  "
                 f"floor (wire) {floor * 1e3:5.2f}  p50/floor {p50 / floor:4.1f}x  "
                 f"({len(samples)} samples, {lost} lost)"
             )

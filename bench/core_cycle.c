@@ -18,6 +18,32 @@
 static uint8_t page[RECORD_PAGE_BYTES];
 static const uint16_t ticks[3] = {512, 819, 205};
 
+/* A servo's control table as the board leaves it set up: every READ is answered from it */
+static uint8_t table[3][50];
+
+static void put(uint8_t *t, int addr, uint16_t v)
+{
+    t[addr] = (uint8_t)v;
+    t[addr + 1] = (uint8_t)(v >> 8);
+}
+
+static void set_up_tables(void)
+{
+    const board_config_t *c = &board_thesis_config;
+    for (int k = 0; k < 3; k++) {
+        uint8_t *t = table[k];
+        put(t, DXL_MODEL_NUMBER, 12);
+        put(t, DXL_CW_ANGLE_LIMIT, c->limit_lo[k]);
+        put(t, DXL_CW_ANGLE_LIMIT + 2, c->limit_hi[k]);
+        t[DXL_STATUS_RETURN_LEVEL] = 2;
+        t[DXL_TORQUE_ENABLE] = 1;
+        put(t, DXL_TORQUE_LIMIT, 1023);
+        put(t, DXL_PRESENT_POSITION, ticks[k]);
+        t[DXL_PRESENT_VOLTAGE] = 120; /* 12.0 V */
+        t[DXL_PRESENT_TEMPERATURE] = 32;
+    }
+}
+
 static uint16_t stub_bus(void *ctx, const uint8_t *tx, uint16_t n, uint8_t *rx, uint16_t cap,
                          uint16_t expect, uint32_t timeout_us)
 {
@@ -26,23 +52,10 @@ static uint16_t stub_bus(void *ctx, const uint8_t *tx, uint16_t n, uint8_t *rx, 
         return 0;
     }
     uint8_t id = tx[2];
-    uint8_t params[11] = {0};
     size_t len = (size_t)(expect - 6);
-    if (tx[4] == DXL_READ && tx[5] == DXL_PRESENT_POSITION) {
-        params[0] = (uint8_t)ticks[id - 1];
-        params[1] = (uint8_t)(ticks[id - 1] >> 8);
-        params[6] = 120; /* 12.0 V */
-        params[7] = 32;  /* 32 C */
-    } else if (tx[4] == DXL_READ) {
-        const board_config_t *c = &board_thesis_config;
-        params[0] = (uint8_t)c->limit_lo[id - 1];
-        params[1] = (uint8_t)(c->limit_lo[id - 1] >> 8);
-        params[2] = (uint8_t)c->limit_hi[id - 1];
-        params[3] = (uint8_t)(c->limit_hi[id - 1] >> 8);
-        params[10] = 2; /* status return level */
-    }
+    const uint8_t *params = tx[4] == DXL_READ ? table[id - 1] + tx[5] : table[id - 1];
     uint8_t out[DXL_MAX_PACKET];
-    size_t m = dxl_packet(id, 0, params, len, out); /* a status packet: error byte 0 */
+    size_t m = dxl_packet(id, 0, params, tx[4] == DXL_READ ? len : 0, out); /* error byte 0 */
     memcpy(rx, out, m);
     return (uint16_t)m;
 }
@@ -80,6 +93,7 @@ int main(int argc, char **argv)
     static board_t b;
     static uint8_t out[BOARD_TX_BYTES];
     memset(page, 0xFF, sizeof page);
+    set_up_tables();
     board_init(&b, &board_thesis_config, &port, 0);
     uint32_t now = 0;
     board_step(&b, now, NULL, 0, 0); /* boot */

@@ -351,6 +351,20 @@ MUTATIONS: list[Mutation] = [
         FWT,
     ),
     Mutation(
+        "firmware port: the servo bus at 48 MHz / 115200",
+        "firmware/port/main.c",
+        "USART_BRR(SERVO) = (sysclk_hz / 1000u * (SERVO_BAUD_REGISTER + 1u) + khz / 2u) / khz;",
+        "USART_BRR(SERVO) = (sysclk_hz + 57600u) / 115200u;",
+        ("tests/firmware/test_binary.py",),
+    ),
+    Mutation(
+        "firmware port: the HSI48 waited for without a bound",
+        "firmware/port/main.c",
+        "    for (uint32_t i = 0; i < CLOCK_WAIT; i++) {",
+        "    for (uint32_t i = 0; i < CLOCK_WAIT; i += (*reg & mask) != want ? 0u : 1u) {",
+        ("tests/firmware/test_binary.py",),
+    ),
+    Mutation(
         "controller: an alarm Shutdown is no fault",
         CTL,
         "    if board.flags & _SERVO_SHUTDOWN:\n",

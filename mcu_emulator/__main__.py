@@ -57,6 +57,20 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--servo-bus", metavar="pty|PATH", help="expose the servo bus on a pty or PATH")
     p.add_argument("--start-parked", action="store_true", help="servos start at the park pose")
     p.add_argument(
+        "--firmware",
+        choices=("native", "binary"),
+        default="native",
+        help="native: the firmware core compiled for this machine (default); binary: the "
+        "cross-built firmware/build/firmware.elf executed on an emulated STM32F042",
+    )
+    p.add_argument(
+        "--clock-error",
+        type=float,
+        default=0.0,
+        metavar="PCT",
+        help="with --firmware binary: the chip's oscillators off by PCT per cent",
+    )
+    p.add_argument(
         "--state",
         metavar="FILE",
         help="keep the flash, the magnet and the servo horns in FILE across restarts",
@@ -116,6 +130,8 @@ def build(args: argparse.Namespace) -> EmulatedBoard:
         baud_bps=float(args.baud),
         tx_faults=LineFaults(args.drop_rate, args.corrupt_rate, args.seed),
         rx_faults=LineFaults(args.rx_drop_rate, args.rx_corrupt_rate, args.seed + 1),
+        firmware_kind=args.firmware,
+        clock_error=args.clock_error / 100.0,
         **start,
     )
     model.latency_s = args.delay_ms / 1000.0

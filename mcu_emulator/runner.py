@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from types import TracebackType
 
 from mcu_emulator.board import BoardModel
-from mcu_emulator.bus import BusPort, wire_time_s
+from mcu_emulator.bus import BusPort
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.pacing import Pacer
@@ -266,8 +266,8 @@ class EmulatedBoard:
                     self.model.receive(data, now)
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
                 data = servo_port.read()
-                if data:
-                    self._servo_exchange(servo_port, self._servo_master, data, now)
+                if data:  # dated when read: the tool may have written them after `now`
+                    self._servo_exchange(servo_port, self._servo_master, data, self._clock())
             if servo_port is not None:
                 answer = self._servo_tx.pop_due(now)
                 if answer:
@@ -277,12 +277,14 @@ class EmulatedBoard:
 
     def _servo_exchange(self, port: _Port, master: BusPort, data: bytes, now: float) -> None:
         """A tool's bytes on the servo bus at the baud it set; the answers go back when the
-        servos send them (after the instruction's wire time and their return delay)."""
+        servos send them. A pty takes the tool's bytes at once, so on the wire they start when
+        they are read here, ``now``: the answer comes no earlier than the instruction's wire
+        time, the return delay and its own wire time after the tool's last byte."""
         baud = port.baud(self.model.servo_baud_bps)
         if baud != master.baud_bps:
             master.baud_bps = baud
             self._servo_tx = Pacer(baud)
-        answer = master.exchange(data, now - wire_time_s(len(data), baud))
+        answer = master.exchange(data, now)
         self._servo_tx.push(answer.data, answer.start)
 
     def _flush(self) -> None:

@@ -3,6 +3,7 @@ emulated servo bus (``--servo-bus pty``), while the board's firmware runs on the
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -18,6 +19,7 @@ from dynamixel_sdk import (
 
 from mcu_emulator.ax12 import MODEL_NUMBER, Addr
 from mcu_emulator.board import BoardModel
+from mcu_emulator.dynamixel import Instruction, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
 
@@ -94,3 +96,24 @@ def test_overload_shutdown_lock_and_ranges_as_the_manual_says(bus):
     assert ph.write1ByteTxRx(port, 3, Addr.LOCK, 1) == (COMM_SUCCESS, 0)
     assert ph.write1ByteTxRx(port, 3, Addr.LOCK, 0)[1] & ERRBIT_RANGE
     assert ph.write1ByteTxRx(port, 3, Addr.RETURN_DELAY_TIME, 10)[1] & ERRBIT_RANGE
+
+
+@pytest.mark.parametrize("rdt", [0, 250])
+def test_an_answer_comes_no_earlier_than_the_wire_allows(bus, rdt):
+    """From the last byte the tool wrote: the instruction's own wire time, the Return Delay Time
+    (x 2 us) and the answer's wire time, whatever the pty's speed."""
+    _, port, ph = bus
+    assert ph.write1ByteTxRx(port, 1, Addr.RETURN_DELAY_TIME, rdt)[0] == COMM_SUCCESS
+    ping = encode_packet(1, Instruction.PING)
+    floor = (len(ping) + 6) * 10 / 115200 + rdt * 2e-6
+    elapsed = []
+    for _ in range(20):
+        port.clearPort()
+        written = time.perf_counter()  # before the write (a pty's is instant): after it, the
+        port.writePort(list(ping))  # emulator's thread may run first and the clock read late
+        got: list[int] = []
+        while len(got) < 6 and time.perf_counter() - written < 1.0:
+            got += port.readPort(6 - len(got))
+        elapsed.append(time.perf_counter() - written)
+        assert bytes(got) == encode_packet(1, 0)
+    assert min(elapsed) >= floor, (min(elapsed), floor)

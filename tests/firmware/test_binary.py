@@ -166,7 +166,9 @@ def test_the_golden_commands_get_their_answers_and_the_golden_move_its_sync_writ
     sent = [(t, data) for t, data in chip.servo_log if data == sync]
     assert sent, [d.hex() for _, d in chip.servo_log]
     delay = sent[0][0] - frame_end
-    assert 0 < delay < 300e-6, delay  # the pass that decodes the frame: tens of microseconds
+    # the pass that decodes the frame takes tens of microseconds; a servo poll under way when the
+    # frame ends (9.4 ms at most) is finished first
+    assert 0 < delay < 0.0094 + 300e-6, delay
     assert sim.last_status().last_seq == cmd.seq
     assert [s.get(Addr.GOAL_POSITION, 2) for s in sim.board.servos] == list(cmd.goal_ticks)
 

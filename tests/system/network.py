@@ -38,11 +38,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from payload_ctrl.ground.retry import Send
-
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
+from payload_ctrl.ground.retry import Send
 from payload_ctrl.ground.teleop import TeleopModel
 from payload_ctrl.ground.view import ArmView
 from payload_ctrl.mavlink.ids import (
@@ -68,8 +67,9 @@ MOTION = frozenset(
     {MAV_CMD_PAYLOAD_MOVE, MAV_CMD_PAYLOAD_HOLD, MAV_CMD_PAYLOAD_PARK, MAV_CMD_PAYLOAD_STOP}
 )
 MAGNET = frozenset({MAV_CMD_DO_GRIPPER})
-SETTLE_S = 1.0
-"""After a request leaves flight (answered, given up, replaced), the arm may still settle (s)."""
+SETTLE_S = 1.5
+"""After a request leaves flight (answered, given up, replaced), the arm may still settle (s):
+a STOP's goal is where the board last saw the arm, which it returns to at the hold's speeds."""
 MAV_TYPE_GCS, MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID = 6, 48, 8
 OPERATOR_KEYS = (
     ("w", 12), ("s", 12), ("a", 10), ("d", 10), ("q", 8), ("e", 8),
@@ -324,10 +324,12 @@ class Hostile:
             target = self.rng.choice((ARM_A, ARM_B))
             self.link.send(dialect.MAVLink_param_request_list_message(*target))
             self._count("PARAM_REQUEST_LIST")
-        elif kind == 5:
+        elif kind == 5 and self._move is None:  # not its own move's: that one it wants done
+            # a STOP is a request too: its goal is where the board last saw the arm
+            self.windows.append(Window(ARM_B, MAV_CMD_PAYLOAD_STOP, time.time(), time.time()))
             self._command(ARM_B, MAV_CMD_PAYLOAD_STOP)
             self._count("STOP to arm B")
-        else:
+        elif kind == 6:
             junk = bytes(self.rng.randrange(256) for _ in range(self.rng.randrange(1, 120)))
             self.link.sock.sendto(junk, self.link.address)
             self._count("garbage")

@@ -659,6 +659,20 @@ MUTATIONS: list[Mutation] = [
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
         MAV,
     ),
+    Mutation(
+        "a magnet action held for the EPM's duty budget times out as if the magnet failed",
+        CTL,
+        "min(now + s.magnet_timeout_s, action.magnet_wait_until_s)\n",
+        "action.deadline_s\n",
+        CORE,
+    ),
+    Mutation(
+        "a move that keeps the magnet cancels a grab waiting for the EPM's budget",
+        CORE_C,
+        "    if (c->magnet != PROTO_KEEP || b->pending_on_arrival) {\n",
+        "    if (1) {\n",
+        FWT,
+    ),
     # ---- the board's identity fails closed
     Mutation(
         "servo ids compared as a set (joints swapped on the bus pass)",

@@ -402,7 +402,10 @@ class Firmware:
             _clamp_speed(v[2], s[2].speed_cap),
         )
         self._drive(cmd.goal_ticks, speeds, now)
-        self._set_pending_magnet(cmd.magnet, True, now)
+        # KEEP replaces an earlier ARM_COMMAND's action (that move is superseded), never a
+        # MAGNET frame's waiting for the EPM's budget: that one was asked for on its own
+        if cmd.magnet != MagnetOp.KEEP or self._pending_on_arrival:
+            self._set_pending_magnet(cmd.magnet, True, now)
         self._taken(cmd.seq)
 
     def _limit_command(self, cmd: LimitCommand, now: float) -> None:

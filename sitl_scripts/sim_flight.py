@@ -20,11 +20,15 @@ from payload_ctrl.app.players import EmulatedBoardPort, MavlinkPlayer
 from payload_ctrl.app.process import BoardPort, Endpoints, PayloadProcess
 from payload_ctrl.app.replay import STEP_S
 from payload_ctrl.config import Config, default_config
+from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL, MAV_CMD_PAYLOAD_MOVE
 
 START_UNIX_S = 1_700_000_000.0
-POINTS = ((0.10, 0.0, 0.26, 1), (0.05, 0.08, 0.24, 2))
+POINTS = (
+    (0.10, 0.0, 0.26, int(MagnetAction.GRAB)),
+    (0.05, 0.08, 0.24, int(MagnetAction.RELEASE)),
+)
 """The ground station's level-frame points (m) and the magnet action after arrival."""
 FRAME_LEVEL = 20
 

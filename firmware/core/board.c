@@ -489,7 +489,11 @@ static void arm_command(board_t *b, const proto_command_t *c)
         speeds[k] = (c->speed[k] == 0 || c->speed[k] > lim) ? lim : c->speed[k];
     }
     drive(b, c->goal, speeds);
-    set_pending_magnet(b, c->magnet, 1);
+    /* KEEP replaces an earlier ARM_COMMAND's action (that move is superseded), never a MAGNET
+     * frame's waiting for the EPM's budget: that one was asked for on its own */
+    if (c->magnet != PROTO_KEEP || b->pending_on_arrival) {
+        set_pending_magnet(b, c->magnet, 1);
+    }
     taken(b, c->seq);
 }
 

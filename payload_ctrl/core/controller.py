@@ -93,6 +93,7 @@ _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 _PARKING = int(StatusFlags.PARKING)
 _SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
 _SERVO_SHUTDOWN = int(StatusFlags.SERVO_SHUTDOWN)
+_MAGNET_PENDING = int(StatusFlags.MAGNET_PENDING)
 """STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
 
 
@@ -160,6 +161,9 @@ class _Action:
     reported_decile: int = -1
     aimed: bool = False
     """A grab magnetised on a tracked target: judged against it when the magnet is on."""
+    magnet_wait_until_s: float = math.inf
+    """While the board holds the magnet action for the EPM's duty budget, its deadline moves on,
+    up to this (set when that wait is first seen)."""
 
 
 @dataclass(slots=True)
@@ -934,6 +938,14 @@ class Controller:
         if action is None or board is None:
             return
         s = self.settings
+        if action.phase is Phase.MAGNET and board.flags & _MAGNET_PENDING:
+            # the board holds the action until the EPM's duty limiter allows a pulse: that wait
+            # is not the magnet's own time (bounded by the longest the limiter can ask)
+            if action.magnet_wait_until_s == math.inf:
+                action.magnet_wait_until_s = now + s.magnet_budget_wait_s + s.magnet_timeout_s
+            action.deadline_s = max(
+                action.deadline_s, min(now + s.magnet_timeout_s, action.magnet_wait_until_s)
+            )
         if action.phase is Phase.MOVING:
             goal = action.waypoints[0]
             if self._near(board.joints_rad, goal) and not any(board.moving):

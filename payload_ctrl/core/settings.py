@@ -41,6 +41,9 @@ class ControllerSettings:
     """A move fails when not done by 1.5 x its travel time plus this."""
     magnet_timeout_s: float = 2.5
     """A magnet change (about 1 s) fails when the board does not report it done by then."""
+    magnet_budget_wait_s: float = 14.0
+    """Longest the board may hold a magnet action for the EPM's duty limiter (s): a release
+    from a nearly spent budget waits (12000 + 360) units at 900 a second (board-protocol.md)."""
     target_timeout_s: float = 1.0
     """A streamed target not updated for this long ends the intercept."""
     resend_after_s: float = 0.15
@@ -64,6 +67,7 @@ class ControllerSettings:
             "board_timeout_s",
             "move_timeout_margin_s",
             "magnet_timeout_s",
+            "magnet_budget_wait_s",
             "target_timeout_s",
             "resend_after_s",
         )

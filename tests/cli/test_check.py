@@ -134,7 +134,7 @@ def test_healthy_bench_passes(healthy: tuple[str, str, Path], config: Path) -> N
     assert v["autopilot"] == v["attitude"] == v["recording"] == "pass"
     assert v["board firmware"] == "pass"
     firmware = finding(doc, "board firmware", "pass")
-    assert firmware["detail"] == "firmware 1.1.0 (build id unknown); drives servo ids 1, 2, 3"
+    assert firmware["detail"] == "firmware 1.2.0 (build id unknown); drives servo ids 1, 2, 3"
     servo = finding(doc, "servo 2 (id 2)", "pass")
     assert servo["detail"].endswith("; AX-12A (model 12, firmware 24)")
     assert finding(doc, "magnet", "pass")["detail"] == "OFF (as the board last drove it)"

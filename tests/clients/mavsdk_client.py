@@ -5,7 +5,7 @@
 Run in a child process because libmavsdk runs in-process: a client crash (``std::future_error``,
 SIGSEGV) must show as this process's exit status, not take the test runner down. Scenarios:
 
-``gripper``  Gripper.grab(1) / release(1), twice each, each result with its duration (s).
+``gripper``  Gripper.grab(1), then release(1), each result with its duration (s).
 ``refused``  one Gripper.grab(1) (the test has another sender hold control).
 ``params``   Param on the arm's component: get / set / get_all, a refused and an unknown one.
 ``direct``   MavlinkDirect with the dialect XML: PAYLOAD_ARM_STATUS seen, the arm's commands.
@@ -67,7 +67,10 @@ def timed(call: Any) -> tuple[str, float]:
 
 def gripper(system: Any) -> None:
     grip = Gripper(system)
-    for action in ("grab", "release", "release", "grab", "release"):
+    # From the EPM's full duty budget a grab and a release go at once; a third action would wait
+    # for the EPM's limiter (about 22 s a grab-and-release cycle: docs/board-protocol.md), longer
+    # than MAVSDK's command timeout.
+    for action in ("grab", "release"):
         result, took = timed(lambda a=action: getattr(grip, a)(1))
         emit(action, result=result, seconds=took)
     time.sleep(1.5)  # a late second ACK would crash libmavsdk in this window

@@ -48,7 +48,7 @@ def mavsdk(system: ArmSystem, scenario: str) -> list[dict[str, Any]]:
 def test_gripper_grab_and_release_report_the_true_result_and_never_crash(system: ArmSystem):
     steps = mavsdk(system, "gripper")
     actions = [s for s in steps if s["step"] in ("grab", "release")]
-    assert [s["result"] for s in actions] == ["SUCCESS"] * 5, actions
+    assert [s["result"] for s in actions] == ["SUCCESS"] * 2, actions
 
 
 @pytest.mark.parametrize("system", ["direct"], indirect=True)  # a second ground station

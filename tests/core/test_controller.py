@@ -3,6 +3,7 @@
 import math
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 
@@ -578,3 +579,23 @@ def test_the_error_count_only_grows_across_a_servo_error_that_clears():
         run.send(status(errors=errors), 0.05)
         counts.append(arm_status_snapshot(run.ctl.status(run.now)).error_count)
     assert counts == [0, 1, 1, 1, 3, 3], "since start: each servo's error counted when it began"
+
+
+def test_a_magnet_action_the_board_holds_for_the_epms_duty_budget_waits_with_it():
+    from payload_ctrl.board.protocol import StatusFlags
+
+    pending = int(StatusFlags.MAGNET_PENDING)
+    run = Run().booted()
+    run.send(MagnetRequest(1, GCS, MagnetAction.GRAB))
+    run.tick()
+    for _ in range(120):  # 6 s held back (MAGNET_PENDING), the magnet still off
+        run.send(replace(status(), flags=pending), 0.05)
+    assert run.last_state(1) is RequestState.IN_PROGRESS, "the budget's wait is not a timeout"
+    run.send(status(magnet=MagnetState.ON), 0.05)
+    assert run.last_state(1) is RequestState.DONE
+    run = Run().booted()
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    run.tick()
+    for _ in range(400):  # 20 s: beyond the longest the limiter can ask, it fails
+        run.send(replace(status(), flags=pending), 0.05)
+    assert run.updates(2)[-1].refusal is Refusal.TIMEOUT

@@ -161,6 +161,23 @@ def test_grabs_and_releases_faster_than_the_epm_allows_wait_and_none_is_ignored(
     assert not sim.last_status().flags & StatusFlags.MAGNET_PENDING
 
 
+@pytest.mark.parametrize("kind", ["native", "model"])
+def test_a_magnet_action_waiting_for_the_budget_outlives_a_move_that_keeps_the_magnet(kind):
+    """A grab right after a grab and a release waits for the EPM's budget; the ARM_COMMANDs a
+    hold or an intercept sends meanwhile (magnet KEEP) do not cancel it: the grab fires."""
+    sim = parked(firmware_kind=kind)
+    settled(sim, 1, MagnetOp.GRAB)
+    settled(sim, 2, MagnetOp.RELEASE)
+    sim.send(MagnetCommand(3, MagnetOp.GRAB))
+    assert any(st.flags & StatusFlags.MAGNET_PENDING for _, st in sim.statuses(0.5))
+    for seq in range(4, 40):  # 20 Hz goals for 1.8 s, each keeping the magnet as it is
+        sim.send(ArmCommand(seq, PARK, (0, 0, 0)))
+        sim.run(0.05)
+    sim.run(12.0)
+    assert sim.last_status().magnet == MagnetReport.ON, "the grab was cancelled by a KEEP"
+    assert sim.board.epm.holding and sim.board.epm.ignored_s == 0.0
+
+
 def test_a_reset_in_the_middle_of_a_change_from_a_known_state_reports_unknown():
     sim = parked()
     settled(sim, 1, MagnetOp.RELEASE)

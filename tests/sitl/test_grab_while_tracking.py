@@ -134,7 +134,9 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     assert StatusFlags.GRAB_MISSED not in arm_status_snapshot(sim.core.status(sim.now)).flags
     mark = len(sim.outputs)
     sim.send(MagnetRequest(5, GCS, MagnetAction.GRAB))
-    drifting(sim, point, 2.0, 0.0)
+    # a grab and a release just spent the EPM's duty budget: the board holds the grab until its
+    # limiter allows a pulse (about 7 s here), and the request waits with it
+    drifting(sim, point, 10.0, 0.0)
     retry = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate) and o.request_id == 5]
     assert retry[-1].state is RequestState.DONE
     assert "on the target" in retry[-1].text

@@ -47,7 +47,17 @@ MAV = (
     "tests/fuzzing",
 )
 CONTROL = ("tests/mavlink/test_component.py", "tests/mavlink/test_control_lock.py")
+PEERS = ("tests/mavlink/test_udp_server.py",)
+LISTS = ("tests/mavlink/test_params_protocol.py",)
+GROUND = (
+    "tests/clients/test_view.py",
+    "tests/clients/test_retry.py",
+    "tests/clients/test_teleop.py",
+    "-m",
+    "not slow",
+)
 EMU = ("tests/emulator",)
+FWT = ("tests/firmware",)
 SIGNING = ("tests/mavlink/test_signing_files.py",)
 
 CTL = "payload_ctrl/core/controller.py"
@@ -57,11 +67,17 @@ CHO = "payload_ctrl/kinematics/choice.py"
 PROTO = "payload_ctrl/board/protocol.py"
 CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
+CORE_C = "firmware/core/board.c"
 COMP = "payload_ctrl/mavlink/component.py"
 LOCK = "payload_ctrl/mavlink/control.py"
 IDENT = "payload_ctrl/core/identity.py"
 BLINK = "payload_ctrl/board/link.py"
 SIGN = "payload_ctrl/mavlink/signing.py"
+UDP = "payload_ctrl/mavlink/udp_server.py"
+PARAMS = "payload_ctrl/mavlink/params_protocol.py"
+PROC = "payload_ctrl/app/process.py"
+VIEW = "payload_ctrl/ground/view.py"
+RETRY = "payload_ctrl/ground/retry.py"
 
 MUTATIONS: list[Mutation] = [
     # ---- the planted bugs that once survived the suite
@@ -298,6 +314,77 @@ MUTATIONS: list[Mutation] = [
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
         EMU,
     ),
+    Mutation(
+        "firmware core: a reset during a magnet change reports the recorded state",
+        CORE_C,
+        "    b->magnet = b->record.changing ? PROTO_MAG_UNKNOWN : b->record.magnet;",
+        "    b->magnet = b->record.magnet;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a servo any distance short of its goal has arrived",
+        CORE_C,
+        "s->moving || off > b->cfg.arrive_ticks || -off > b->cfg.arrive_ticks)",
+        "s->moving || off > b->cfg.arrive_ticks)",
+        FWT,
+    ),
+    Mutation(
+        "firmware model: the redundant travel-limit check removed",
+        FW,
+        "            if not lo <= goal <= hi:\n"
+        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "            if False:\n                self.flags |= StatusFlags.LIMIT_REFUSED",
+        ("tests/firmware/test_differential.py",),
+    ),
+    Mutation(
+        "firmware core: an alarm Shutdown not reported",
+        CORE_C,
+        "        if (v->shut_down) {\n            s.flags |= PROTO_SERVO_SHUTDOWN;",
+        "        if (0) {\n            s.flags |= PROTO_SERVO_SHUTDOWN;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a magnet pulse the EPM's limiter would ignore",
+        CORE_C,
+        "    if (b->epm_credit < (int32_t)b->cfg.epm_credit_reserve) {\n        return;",
+        "    if (0) {\n        return;",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a restarted servo left without torque",
+        CORE_C,
+        "(first == CHECK_FIRST && *AT(CHECK_FIRST) != 1)",
+        "(first == CHECK_FIRST && 0)",
+        FWT,
+    ),
+    Mutation(
+        "firmware core: a servo set up after the park gets no goal",
+        CORE_C,
+        "    if (b->have_goals) {\n        p[0] = DXL_GOAL_POSITION;",
+        "    if (0) {\n        p[0] = DXL_GOAL_POSITION;",
+        FWT,
+    ),
+    Mutation(
+        "firmware port: the servo bus at 48 MHz / 115200",
+        "firmware/port/main.c",
+        "USART_BRR(SERVO) = (sysclk_hz / 1000u * (SERVO_BAUD_REGISTER + 1u) + khz / 2u) / khz;",
+        "USART_BRR(SERVO) = (sysclk_hz + 57600u) / 115200u;",
+        ("tests/firmware/test_binary.py",),
+    ),
+    Mutation(
+        "firmware port: the HSI48 waited for without a bound",
+        "firmware/port/main.c",
+        "    for (uint32_t i = 0; i < CLOCK_WAIT; i++) {",
+        "    for (uint32_t i = 0; i < CLOCK_WAIT; i += (*reg & mask) != want ? 0u : 1u) {",
+        ("tests/firmware/test_binary.py",),
+    ),
+    Mutation(
+        "controller: an alarm Shutdown is no fault",
+        CTL,
+        "    if board.flags & _SERVO_SHUTDOWN:\n",
+        "    if False:\n",
+        CORE,
+    ),
     # ---- magnet actions
     Mutation(
         "stop sends a magnet release",
@@ -332,6 +419,30 @@ MUTATIONS: list[Mutation] = [
         "                command = replace(command, magnet=old.magnet)",
         "                pass",
         CORE,
+    ),
+    # ---- a move's magnet numbers (docs/mavlink.md "Commands"): none releases what DO_GRIPPER holds
+    Mutation(
+        "a move's release numbered 2 again, DO_GRIPPER's hold",
+        "payload_ctrl/core/events.py",
+        "    RELEASE = 3\n",
+        "    RELEASE = 2\n",
+        CONTROL,
+    ),
+    Mutation(
+        "a move takes DO_GRIPPER's numbers too (2 holds; KEEP is falsy, so 0 releases)",
+        "payload_ctrl/mavlink/commands.py",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)\n",
+        "    magnet = _MAGNET_ACTION_OF.get(magnet_number)"
+        " or _GRIPPER_ACTIONS.get(magnet_number)\n",
+        CONTROL,
+    ),
+    # ---- the capture script judges a grab with no answer by the mirror (docs/missions.md)
+    Mutation(
+        "a grab with no answer judged done although the mirror shows GRAB_MISSED",
+        "sitl_scripts/capture_mission.py",
+        '            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED',
+        '            return self.magnet_state == "ON"',
+        ("tests/sitl/test_mission_watch.py",),
     ),
     # ---- timeouts and staleness gates
     Mutation(
@@ -466,6 +577,52 @@ MUTATIONS: list[Mutation] = [
         "            if self.refuses(source) and take_over != take_over:",
         CONTROL,
     ),
+    # ---- who is answered (docs/mavlink.md): senders owed answers stay in the UDP peer table,
+    # one host cannot fill it, each parameter download has its own place
+    Mutation(
+        "a kept peer expires while silent",
+        UDP,
+        "            if address not in self._kept:\n                stale.append(address)",
+        "            stale.append(address)",
+        PEERS,
+    ),
+    Mutation(
+        "a kept peer gives its place to another kept one",
+        UDP,
+        "            victim = known.least_recent(self._kept)\n            if victim is None:",
+        "            victim = known.least_recent({})\n            if victim is None:",
+        PEERS,
+    ),
+    Mutation(
+        "one host with many ports fills the known peers",
+        UDP,
+        "        if not forced and known.hosts.get(host, 0) >= self.known_per_host:",
+        "        if False:",
+        PEERS,
+    ),
+    Mutation(
+        "running commands' senders are not owed answers",
+        COMP,
+        "        senders += [record.source for record in self._by_request.values()]",
+        "        senders += []",
+        CONTROL,
+    ),
+    Mutation(
+        "the process does not keep the owed senders answered",
+        PROC,
+        "            self._peers.keep(self.component.owed_answers)",
+        "            pass",
+        ("tests/app/test_process_params.py",),
+    ),
+    Mutation(
+        "any list request restarts every download",
+        PARAMS,
+        "        streams[requester] = 0\n",
+        "        streams[requester] = 0\n"
+        "        for other in streams:\n"
+        "            streams[other] = 0\n",
+        LISTS,
+    ),
     # ---- checksum checks
     Mutation(
         "board decoder: checksum not checked",
@@ -501,6 +658,20 @@ MUTATIONS: list[Mutation] = [
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) != (",
         "        if crc(crc_extra, crc(data[start + 1 : payload_end], _CRC_INITIAL)) == -1 != (",
         MAV,
+    ),
+    Mutation(
+        "a magnet action held for the EPM's duty budget times out as if the magnet failed",
+        CTL,
+        "min(now + s.magnet_timeout_s, action.magnet_wait_until_s)\n",
+        "action.deadline_s\n",
+        CORE,
+    ),
+    Mutation(
+        "a move that keeps the magnet cancels a grab waiting for the EPM's budget",
+        CORE_C,
+        "    if (c->magnet != PROTO_KEEP || b->pending_on_arrival) {\n",
+        "    if (1) {\n",
+        FWT,
     ),
     # ---- the board's identity fails closed
     Mutation(
@@ -574,6 +745,42 @@ MUTATIONS: list[Mutation] = [
         "    if owner not in (user, 0):\n",
         "    if owner not in (user, 0) and user != 0:\n",
         SIGNING,
+    ),
+    # ---- ground tools: one arm, our answers, STOP until answered, the level point
+    Mutation(
+        "the ground view binds to every gripper heard",
+        VIEW,
+        "            if self.target is None:\n                self.target = source  # the first",
+        "            if True:\n                self.target = source  # the first",
+        GROUND,
+    ),
+    Mutation(
+        "the ground view takes another station's COMMAND_ACK",
+        VIEW,
+        "        if self.own is not None and to != self.own:",
+        "        if self.own is not None and to == (0, 0):",
+        GROUND,
+    ),
+    Mutation(
+        "STOP given up like any other command",
+        RETRY,
+        "                if command != STOP:",
+        "                if command != 0:",
+        GROUND,
+    ),
+    Mutation(
+        "a MOVE sent again after a STOP",
+        RETRY,
+        "            for key in [k for k in self._flying if k[0] == target and k[1] in MOTION]:",
+        "            for key in [k for k in self._flying if k[0] == target and k == MOTION]:",
+        GROUND,
+    ),
+    Mutation(
+        "a level jog starts from the body-frame point",
+        VIEW,
+        "        return body_to_level(self.end_effector_m, roll, pitch)",
+        "        return self.end_effector_m",
+        GROUND,
     ),
 ]
 

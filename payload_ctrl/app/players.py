@@ -35,7 +35,7 @@ from payload_ctrl.mavlink.ids import (
     MSG_ID_HEARTBEAT,
     MSG_ID_PAYLOAD_ARM_STATUS,
 )
-from payload_ctrl.mavlink.lean import sender_sysid
+from payload_ctrl.mavlink.lean import sender_of
 
 TimedPacket = tuple[float, bytes]
 
@@ -102,7 +102,7 @@ def scan_tlog(records: Iterable[tuple[int, bytes]], compid: int | None = None) -
             max_us = time_us
         msg_id, sysid, sender_compid = header(packet)
         if msg_id == MSG_ID_HEARTBEAT:
-            if _is_arm_heartbeat(packet) and sender_sysid(packet) is not None:
+            if _is_arm_heartbeat(packet) and sender_of(packet) is not None:
                 ids = (sysid, sender_compid)
                 beats[ids] = beats.get(ids, 0) + 1
                 span = spans.setdefault(ids, [time_us, time_us])

@@ -92,6 +92,8 @@ _MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})
 
 _PARKING = int(StatusFlags.PARKING)
 _SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
+_SERVO_SHUTDOWN = int(StatusFlags.SERVO_SHUTDOWN)
+_MAGNET_PENDING = int(StatusFlags.MAGNET_PENDING)
 """STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
 
 
@@ -100,6 +102,8 @@ def board_fault(board: BoardStatus) -> str:
     e1, e2, e3 = board.servo_errors
     if e1 or e2 or e3:
         return f"servo errors {list(board.servo_errors)}"
+    if board.flags & _SERVO_SHUTDOWN:
+        return "a servo's alarm shutdown left it without torque"
     q1, q2, q3 = board.joints_rad
     finite = math.isfinite
     if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
@@ -157,6 +161,9 @@ class _Action:
     reported_decile: int = -1
     aimed: bool = False
     """A grab magnetised on a tracked target: judged against it when the magnet is on."""
+    magnet_wait_until_s: float = math.inf
+    """While the board holds the magnet action for the EPM's duty budget, its deadline moves on,
+    up to this (set when that wait is first seen)."""
 
 
 @dataclass(slots=True)
@@ -198,6 +205,8 @@ class ControllerStatus:
     attitude_age_s: float
     position_fresh: bool
     tilt_rad: float
+    roll_rad: float
+    pitch_rad: float
     board_alive: bool
     board_age_s: float
     board_boot_count: int
@@ -449,6 +458,8 @@ class Controller:
             attitude_age_s=now - self._attitude_arrival_s,
             position_fresh=now - self._position_arrival_s <= self.settings.position_stale_s,
             tilt_rad=estimate.tilt_rad if estimate is not None else math.nan,
+            roll_rad=estimate.roll if estimate is not None else math.nan,
+            pitch_rad=estimate.pitch if estimate is not None else math.nan,
             board_alive=board is not None and not self._board_lost,
             board_age_s=now - self._board_arrival_s,
             board_boot_count=board.boot_count if board is not None else -1,
@@ -927,6 +938,14 @@ class Controller:
         if action is None or board is None:
             return
         s = self.settings
+        if action.phase is Phase.MAGNET and board.flags & _MAGNET_PENDING:
+            # the board holds the action until the EPM's duty limiter allows a pulse: that wait
+            # is not the magnet's own time (bounded by the longest the limiter can ask)
+            if action.magnet_wait_until_s == math.inf:
+                action.magnet_wait_until_s = now + s.magnet_budget_wait_s + s.magnet_timeout_s
+            action.deadline_s = max(
+                action.deadline_s, min(now + s.magnet_timeout_s, action.magnet_wait_until_s)
+            )
         if action.phase is Phase.MOVING:
             goal = action.waypoints[0]
             if self._near(board.joints_rad, goal) and not any(board.moving):

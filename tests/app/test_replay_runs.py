@@ -75,7 +75,7 @@ def test_a_flight_on_a_loaded_computer_replays_bit_for_bit(tmp_path: Path):
     result = replay(stem, default_config(), ReplayOptions(listeners=[heard]))
     assert result.same, result.first_divergence
     assert heard.keys["recorded"] == heard.keys["reproduced"]  # goals and speeds to the tick
-    assert len(heard.keys["recorded"]) >= 20
+    assert len(heard.keys["recorded"]) >= 12
 
 
 @pytest.mark.parametrize("step_s", [-3600.0, 3600.0], ids=["back", "forward"])

@@ -4,6 +4,8 @@ import math
 from typing import Any
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from payload_ctrl.core.events import (
     MagnetAction,
@@ -29,6 +31,7 @@ from payload_ctrl.mavlink.messages import (
     CommandAckSeen,
     CommandEnvelope,
     CommandLongOut,
+    DebugVectOut,
     HeartbeatOut,
     HeartbeatSeen,
     LinkDrop,
@@ -158,6 +161,12 @@ def test_same_command_while_running_is_temporarily_rejected():
         (cmd(MOVE, 7, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 7"),
         (cmd(MOVE, 12.5, 0, 0, 0, 0.1, 0, 0.1), Refusal.UNKNOWN_FRAME, "unknown frame 12.5"),
         (cmd(MOVE, 12, 5, 0, 0, 0.1, 0, 0.1), Refusal.OUT_OF_RANGE, "magnet action 5"),
+        (
+            cmd(MOVE, 12, 2, 0, 0, 0.1, 0, 0.1),
+            Refusal.OUT_OF_RANGE,
+            "magnet action 2 (GRIPPER_ACTION_HOLD's number): keep 0, grab 1, release 3",
+        ),
+        (cmd(HOLD, 20, 2, 0, 0, 0.1, 0, 0.1), Refusal.OUT_OF_RANGE, "magnet action 2"),
         (cmd(MOVE, 0, 0, 0, 0, 0.1, 0, 0.1, frame=0), Refusal.UNKNOWN_FRAME, "unknown frame 0"),
         (cmd(MOVE, 0, 0, 0, 0, 0x7FFFFFFF, 0, 0.1, frame=12), Refusal.NOT_FINITE, "x is nan"),
         (cmd(211, 50, NAN), Refusal.NOT_FINITE, "action is nan"),
@@ -173,7 +182,7 @@ def test_bad_parameters_are_denied_with_a_reason(env, refusal, text):
     outs = comp.step(1.0, env)
     (ack,) = of(outs, CommandAckOut)
     assert (ack.result, ack.result_param2) == (MavResult.DENIED, refusal)
-    assert any(text in t for t in texts(outs)), texts(outs)
+    assert text in "".join(texts(outs)), texts(outs)  # chunks of a long text joined
     assert not requests(outs)
 
 
@@ -187,10 +196,55 @@ def test_unset_parameters_as_nan_or_zero_take_their_defaults():
 
 def test_command_int_scales_local_x_y():
     comp = make()
-    (req,) = of(comp.step(1.0, cmd(MOVE, 0, 2, 0, 0, 2000, -500, 0.1, frame=1)), MoveRequest)
+    (req,) = of(comp.step(1.0, cmd(MOVE, 0, 3, 0, 0, 2000, -500, 0.1, frame=1)), MoveRequest)
     assert req.frame is TargetFrame.LOCAL_NED
     assert req.target == pytest.approx((0.2, -0.05, 0.1))
     assert req.magnet is MagnetAction.RELEASE
+
+
+def move_magnet(number: float) -> MagnetAction | None:
+    """MOVE / HOLD param 2 -> the magnet action after arrival (None: DENIED)."""
+    if math.isnan(number) or number == 0.0:
+        return MagnetAction.KEEP  # unset
+    return {1.0: MagnetAction.GRAB, 3.0: MagnetAction.RELEASE}.get(number)
+
+
+def _magnet_of(comp: MavlinkComponent, env: CommandEnvelope) -> MagnetAction | None:
+    """The magnet action the component asks the core for (None: refused, DENIED)."""
+    outs = comp.step(1.0, env)
+    reqs = requests(outs)
+    if not reqs:
+        assert [(a.result, a.result_param2) for a in of(outs, CommandAckOut)] in (
+            [(MavResult.DENIED, Refusal.OUT_OF_RANGE)],
+            [(MavResult.DENIED, Refusal.NOT_FINITE)],
+        )
+        return None
+    (req,) = reqs
+    return req.magnet if isinstance(req, MoveRequest) else req.action
+
+
+@given(st.one_of(st.sampled_from([0.0, -0.0, 1.0, 2.0, 3.0, 4.0, NAN, math.inf]), st.floats()))
+def test_no_magnet_number_means_release_to_a_move_and_hold_to_do_gripper(number):
+    """What a DO_GRIPPER author sends as a move's param 2 never drops a load that author means
+    to hold: a move changes the magnet only as DO_GRIPPER reads the same number, or for a
+    number DO_GRIPPER does not define (3: release)."""
+    comp = make()
+    move = _magnet_of(comp, cmd(MOVE, 12, number, 0, 0, 0.1, 0.0, 0.2))
+    gripper = _magnet_of(comp, cmd(211, 50, number, source=OTHER))
+    assert move is move_magnet(number)
+    if move is not None and move is not MagnetAction.KEEP and gripper is not None:
+        assert move is gripper, f"{number}: a move's {move.name}, DO_GRIPPER's {gripper.name}"
+    if gripper is MagnetAction.KEEP:  # GRIPPER_ACTION_HOLD
+        assert move is None, "a move refuses the number DO_GRIPPER holds with"
+
+
+def test_a_move_keeps_grabs_and_releases_by_its_numbers_and_refuses_2():
+    comp = make()
+    got = {
+        n: _magnet_of(comp, cmd(MOVE, 12, n, 0, 0, 0.1, 0.0, 0.2, source=Requester(200 + n, 190)))
+        for n in (0, 1, 2, 3)
+    }
+    assert got == {0: MagnetAction.KEEP, 1: MagnetAction.GRAB, 2: None, 3: MagnetAction.RELEASE}
 
 
 def test_unknown_and_foreign_commands():
@@ -324,6 +378,19 @@ def test_status_and_mirror_rates_and_content():
     assert (values["PC_DROPS"], values["PC_NOT4US"]) == (1, 2)
 
 
+def test_the_status_and_its_mirror_carry_the_attitude_of_the_level_frame():
+    comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
+    outs = comp.step(0.0, ArmStatusSnapshot(roll_rad=0.26, pitch_rad=-0.05))
+    outs += comp.step(0.0, Tick())
+    (status,) = of(outs, ArmStatusOut)
+    assert (status.roll_rad, status.pitch_rad) == (0.26, -0.05)
+    (att,) = [d for d in of(outs, DebugVectOut) if d.name == "PC_ATT"]
+    assert att.xyz[:2] == (0.26, -0.05) and math.isnan(att.xyz[2])
+    outs = comp.step(1.0, ArmStatusSnapshot()) + comp.step(1.0, Tick())  # no attitude: NaN
+    (status,) = of(outs, ArmStatusOut)
+    assert math.isnan(status.roll_rad) and math.isnan(status.pitch_rad)
+
+
 def test_request_message_acks_first_then_sends():
     comp = make()
     outs = comp.step(1.0, cmd(512, 54101))
@@ -418,6 +485,27 @@ def test_params_list_read_set_refuse():
     assert [(e.name, e.error) for e in of(unknown, ParamErrorOut)] == [("NOPE", 1)]
     assert comp.step(3.0, ParamSet(GCS, 1, 51, "ARM_A1_M", 0.3, 9)) == []
     assert (comp.param_counters.refused, comp.param_counters.unknown) == (2, 1)
+
+
+def test_owed_answers_name_the_controller_running_commands_and_list_listeners():
+    """Whom the UDP server must keep answering: most important first, each once, until the
+    answers are given."""
+    comp = make(param_rate_hz=1000.0, param_burst=1)
+    assert comp.owed_answers == ()
+    (park,) = requests(comp.step(1.0, cmd(PARK, source=OTHER)))
+    comp.step(1.0, cmd(CONTROL, 1))
+    comp.step(1.0, ParamRequestList(Requester(9, 9), 1, 0))
+    comp.step(1.0, ParamRequestList(OTHER, 1, 0))
+    assert comp.owed_answers == (GCS, OTHER, Requester(9, 9))
+    comp.step(1.0, RequestUpdate(park.request_id, RequestState.DONE))
+    assert comp.owed_answers == (GCS, Requester(9, 9), OTHER)  # OTHER's list still runs
+    t = 1.0
+    while comp.owed_answers != (GCS,) and t < 2.0:
+        t += 0.001
+        comp.step(t, Tick())
+    assert comp.owed_answers == (GCS,)  # both lists sent
+    comp.step(t, cmd(CONTROL, 2))
+    assert comp.owed_answers == ()
 
 
 def test_config_is_checked():

@@ -22,7 +22,7 @@ STOPs never answered, and how many jogs the arm finished (teleop kept working th
 losses). Impersonating arm A itself (its sysid/compid as the source) is not attempted: unsigned
 MAVLink cannot tell it apart; signing (docs/mavlink.md) does.
 
-``tests/system/test_network_soak.py`` runs it for a short seeded minute; ``bench/soak_network.py``
+``tests/system/test_network_soak.py`` runs it for a seeded 30 s; ``bench/soak_network.py``
 runs it for as long as asked.
 """
 

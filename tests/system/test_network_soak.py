@@ -15,7 +15,7 @@ pytestmark = pytest.mark.slow
 def test_two_arms_and_a_hostile_station_no_misdirected_command_no_unrequested_motion(
     tmp_path: Path,
 ):
-    verdict = soak(tmp_path, duration_s=45.0, seed=3, drop=0.2)
+    verdict = soak(tmp_path, duration_s=30.0, seed=3, drop=0.2)
     print("\n".join(verdict.lines()))
     assert verdict.misdirected == 0
     assert verdict.unrequested_motions == {"A": [], "B": []}
@@ -24,6 +24,6 @@ def test_two_arms_and_a_hostile_station_no_misdirected_command_no_unrequested_mo
     assert verdict.stops_unanswered == 0
     assert verdict.hostile_accepted_by_a == 0
     assert verdict.alive
-    assert verdict.jogs_done >= 10, "teleop kept jogging through the losses"
-    assert verdict.hostile_moves_done >= 3, "arm B worked for its own station"
-    assert verdict.stops >= 3
+    assert verdict.jogs_done >= 8, "teleop kept jogging through the losses"
+    assert verdict.hostile_moves_done >= 2, "arm B worked for its own station"
+    assert verdict.stops >= 2

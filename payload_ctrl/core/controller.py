@@ -626,15 +626,14 @@ class Controller:
     ) -> None:
         """Say what the board is when it changes; servos that are not the arm's, or not
         confirmed, are a fault (no motion)."""
-        before = self._identity.identity
-        was = self._board_fault(self._board) if self._board is not None else ""
-        why = self._identity.on_identity(identity)
+        board, before = self._board, self._identity.identity
+        was = self._board_fault(board) if board is not None else ""
+        self._identity.on_identity(identity)
         if identity != before:
             ids = identity.servo_ids
             servos = f"; servo ids {ids[0]}, {ids[1]}, {ids[2]}" if identity.firmware else ""
             out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
-        if self._board is not None:
-            why = self._board_fault(self._board)
+        why = self._board_fault(board) if board is not None else self._identity.fault(None)
         if why and why != was:
             out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
             self._fail_action(out, Refusal.BOARD_FAULT, why)

@@ -86,8 +86,8 @@ class IdentityTrust:
     no_info_firmware: bool = False
     """The board refused INFO_REQUEST before reporting an INFO: a firmware older than 1.1.0."""
 
-    def on_identity(self, identity: BoardIdentity) -> str:
-        """Take an INFO (or an old firmware's refusal); the fault it shows now ("" if none)."""
+    def on_identity(self, identity: BoardIdentity) -> None:
+        """Take an INFO (or an old firmware's refusal)."""
         if identity.firmware is not None:
             self.identity = identity
             self.no_info_firmware = False
@@ -105,7 +105,6 @@ class IdentityTrust:
                 else "the firmware reports no INFO (older than 1.1.0): its servos cannot be"
                 " checked; board.allow_firmware_without_info = true runs it"
             )
-        return self.fault(None)
 
     def on_status(self, previous: BoardStatus | None, status: BoardStatus) -> None:
         """Take a STATUS: a reset or a servo back un-confirms an INFO (an allowed old firmware

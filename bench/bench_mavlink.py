@@ -21,7 +21,8 @@ from functools import partial
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.mavlink.adapter import MavlinkCodec
-from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
+from payload_ctrl.mavlink.component import MavlinkComponent
+from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.lean import lean_table, read_datagram
 from payload_ctrl.mavlink.params_iface import ParamStore
 

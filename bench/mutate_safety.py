@@ -69,6 +69,7 @@ CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware.py"
 CORE_C = "firmware/core/board.c"
 COMP = "payload_ctrl/mavlink/component.py"
+CMDS = "payload_ctrl/mavlink/command_table.py"
 LOCK = "payload_ctrl/mavlink/control.py"
 IDENT = "payload_ctrl/core/identity.py"
 BLINK = "payload_ctrl/board/link.py"
@@ -542,14 +543,14 @@ MUTATIONS: list[Mutation] = [
     # ---- the control lock (docs/mavlink.md): while someone holds control only they move the arm
     Mutation(
         "the control lock does not cover the gripper",
-        COMP,
+        CMDS,
         "    {\n        MAV_CMD_DO_GRIPPER,\n        MAV_CMD_PAYLOAD_MOVE,",
         "    {\n        MAV_CMD_PAYLOAD_MOVE,",
         CONTROL,
     ),
     Mutation(
         "the control lock does not cover park",
-        COMP,
+        CMDS,
         "        MAV_CMD_PAYLOAD_HOLD,\n        MAV_CMD_PAYLOAD_PARK,\n",
         "        MAV_CMD_PAYLOAD_HOLD,\n",
         CONTROL,
@@ -602,9 +603,9 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "running commands' senders are not owed answers",
-        COMP,
-        "        senders += [record.source for record in self._by_request.values()]",
-        "        senders += []",
+        CMDS,
+        "        return [record.source for record in self._by_request.values()]",
+        "        return []",
         CONTROL,
     ),
     Mutation(

@@ -63,12 +63,12 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
-from payload_ctrl.mavlink.component import (
+from payload_ctrl.mavlink.component import MavlinkComponent
+from payload_ctrl.mavlink.component_config import (
     ComponentConfig,
     ComponentInput,
     ComponentOutput,
     CoreRequest,
-    MavlinkComponent,
 )
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from payload_ctrl.mavlink.adapter import LinkCounters
-from payload_ctrl.mavlink.component import ComponentCounters
+from payload_ctrl.mavlink.component_config import ComponentCounters
 from payload_ctrl.mavlink.signing import ReplayGuard
 from payload_ctrl.mavlink.udp_server import PeerCounters, PeerTable
 

@@ -58,8 +58,13 @@ MODULES = (
     "payload_ctrl/estimation/facade.py",
     "payload_ctrl/estimation/gating.py",
     "payload_ctrl/estimation/target_track.py",
+    "payload_ctrl/mavlink/command_table.py",
     "payload_ctrl/mavlink/component.py",
+    "payload_ctrl/mavlink/component_config.py",
+    "payload_ctrl/mavlink/due_time.py",
     "payload_ctrl/mavlink/lean.py",
+    "payload_ctrl/mavlink/publisher.py",
+    "payload_ctrl/mavlink/vehicle_link.py",
 )
 """The compiled modules: the replay, the process's step and what it calls per message. A class
 that code outside the set subclasses takes ``allow_interpreted_subclasses`` (``ReplayListener``)

@@ -53,12 +53,8 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
-from payload_ctrl.mavlink.component import (
-    ComponentConfig,
-    ComponentOutput,
-    CoreRequest,
-    MavlinkComponent,
-)
+from payload_ctrl.mavlink.component import MavlinkComponent
+from payload_ctrl.mavlink.component_config import ComponentConfig, ComponentOutput, CoreRequest
 from payload_ctrl.mavlink.link import MavlinkLink
 from payload_ctrl.mavlink.messages import SysidChanged
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags

@@ -23,7 +23,8 @@ from payload_ctrl.core.events import (
     Tick,
 )
 from payload_ctrl.errors import ConfigError
-from payload_ctrl.mavlink.component import ComponentConfig, MavlinkComponent
+from payload_ctrl.mavlink.component import MavlinkComponent
+from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.ids import MavResult
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,

@@ -385,7 +385,7 @@ class MavlinkListener:
     def __init__(self, url: str, compid: int, clock: Callable[[], float] = time.monotonic):
         from pymavlink.dialects.v20 import common as mavlink2
 
-        from payload_ctrl.mavlink.adapter import MavlinkTransport
+        from payload_ctrl.mavlink.transport import MavlinkTransport
 
         self.seen = MavlinkObservation(url)
         self._clock = clock

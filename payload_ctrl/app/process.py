@@ -62,7 +62,7 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
-from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
+from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
 from payload_ctrl.mavlink.component_config import (
     ComponentConfig,
@@ -73,6 +73,7 @@ from payload_ctrl.mavlink.component_config import (
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
+from payload_ctrl.mavlink.transport import MavlinkTransport
 from payload_ctrl.mavlink.udp_server import PeerTable
 from payload_ctrl.params import ParamTable
 

@@ -307,7 +307,7 @@ class PeerTable:
 class UdpServer:
     """A UDP socket bound to ``host:port`` that answers the peers of a :class:`PeerTable`.
 
-    It has what :class:`~payload_ctrl.mavlink.adapter.MavlinkTransport` uses of a pymavlink
+    It has what :class:`~payload_ctrl.mavlink.transport.MavlinkTransport` uses of a pymavlink
     connection: ``fd``, ``port`` (the socket), ``recv``, ``write`` and ``close``.
 
     Raises

@@ -35,6 +35,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from payload_ctrl.app.process import SIGNING_PERSIST_PERIOD_S
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -53,11 +54,14 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
 from payload_ctrl.mavlink.component_config import ComponentConfig, ComponentOutput, CoreRequest
-from payload_ctrl.mavlink.link import MavlinkLink
+from payload_ctrl.mavlink.decoders import DecodedEvent
 from payload_ctrl.mavlink.messages import SysidChanged
+from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from payload_ctrl.mavlink.transport import MavlinkTransport
 from tests.mavlink.fake_params import FakeParams
 
 TICK_S = 0.02
@@ -187,9 +191,15 @@ class Harness:
             heartbeat_period_s=HEARTBEAT_S,
             mirror_rate_hz=MIRROR_HZ,
         )
-        self.link = MavlinkLink(
-            args.url, config.sysid, config.compid, key_path=key_path, signing_required=args.required
-        )
+        signing = None
+        if key_path is not None:
+            signing = signing_from_key_file(
+                key_path, required=args.required, unix_time_s=time.time()
+            )
+        self.codec = MavlinkCodec(config.sysid, config.compid, signing)
+        self.transport = MavlinkTransport(args.url)
+        self.key_path = key_path
+        self.next_persist_s = -math.inf
         self.component = MavlinkComponent(
             config, FakeParams(Path(args.params) if args.params else None)
         )
@@ -199,21 +209,21 @@ class Harness:
     def route(self, now: float, outputs: list[ComponentOutput]) -> None:
         for out in outputs:
             if isinstance(out, SysidChanged):
-                self.link.apply(out)
+                self.codec.sysid = out.sysid
             elif isinstance(out, CoreRequest | TargetUpdate):
                 for answer in self.core.handle(out):
                     self.route(now, self.component.step(now, answer))
             elif isinstance(out, AttitudeSample | VehiclePosition):
                 continue  # the stand-in core does not use vehicle data
             else:
-                self.link.send(out)
+                self.transport.send(self.codec.encode(out))
 
     def run(self) -> None:
-        fd = self.link.fileno()
+        fd = self.transport.fileno()
         if fd is None:
             raise SystemExit("transport has no descriptor to wait on")
         next_tick = time.monotonic()
-        print(f"READY {self.link.transport.local_port()}", flush=True)
+        print(f"READY {self.transport.local_port()}", flush=True)
         while self.running:
             timeout = max(0.0, next_tick - time.monotonic())
             readable, _, _ = select.select([fd, sys.stdin], [], [], timeout)
@@ -221,7 +231,7 @@ class Harness:
             if sys.stdin in readable and not sys.stdin.readline():
                 break
             if fd in readable:
-                for event in self.link.receive():
+                for event in self.receive():
                     self.route(now, self.component.step(now, event))
             if now >= next_tick:
                 next_tick = now + TICK_S
@@ -229,8 +239,23 @@ class Harness:
                     self.route(now, self.component.step(now, answer))
                 self.route(now, self.component.step(now, self.core.snapshot()))
                 self.route(now, self.component.step(now, Tick()))
-            self.link.persist_signing(now)
-        self.link.close()
+            self.persist_signing(now)
+        self.persist_signing(0.0, force=True)
+        self.transport.close()
+
+    def receive(self) -> list[DecodedEvent]:
+        """Decode everything waiting (one datagram at a time for UDP)."""
+        events: list[DecodedEvent] = []
+        while data := self.transport.recv():
+            events.extend(self.codec.decode(data, packet_boundary=self.transport.is_datagram))
+        return events
+
+    def persist_signing(self, now: float, *, force: bool = False) -> None:
+        """Write the signing timestamp every ``SIGNING_PERSIST_PERIOD_S`` (or now, ``force``)."""
+        if self.key_path is None or not (force or now >= self.next_persist_s):
+            return
+        store_timestamp(self.key_path, self.codec.signing_timestamp)
+        self.next_persist_s = now + SIGNING_PERSIST_PERIOD_S
 
 
 def main() -> None:

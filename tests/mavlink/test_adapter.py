@@ -14,7 +14,8 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import euler_to_quaternion, quaternion_to_euler
-from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport, _euler_or_nan
+from payload_ctrl.mavlink.adapter import MavlinkCodec
+from payload_ctrl.mavlink.decoders import _euler_or_nan
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     CommandAckOut,
@@ -27,6 +28,7 @@ from payload_ctrl.mavlink.messages import (
     TargetReceived,
 )
 from payload_ctrl.mavlink.signing import SigningConfig, clock_timestamp, signing_from_key_file
+from payload_ctrl.mavlink.transport import MavlinkTransport
 
 GCS = Requester(255, 190)
 KEY = bytes(range(32))

@@ -102,6 +102,6 @@ def test_the_codec_sends_pymavlink_s_bytes_on_an_unsigned_link(outs, sysid):
     codec = MavlinkCodec(sysid, 190)
     reference = dialect.MAVLink(None, sysid, 190)
     for out in outs:
-        msg = codec._encoders[type(out)](out)
+        msg = codec._encoders[type(out)](codec._mav, out)
         assert codec.encode(out) == bytes(msg.pack(reference))
         reference.seq = (reference.seq + 1) % 256

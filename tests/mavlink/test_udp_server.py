@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.core.events import Requester
-from payload_ctrl.mavlink.adapter import MavlinkTransport
 from payload_ctrl.mavlink.lean import claimed_sender, sender_of
+from payload_ctrl.mavlink.transport import MavlinkTransport
 from payload_ctrl.mavlink.udp_server import PeerTable
 
 AUTOPILOT, GCS = ("10.0.0.1", 14550), ("10.0.0.2", 14550)

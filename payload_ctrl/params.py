@@ -32,15 +32,14 @@ from pathlib import Path
 from payload_ctrl.config import Config, config_value, config_with, setting_rule
 from payload_ctrl.config_file import update_config_file
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.mavlink.ids import (
+    MAV_PARAM_TYPE_INT32,
+    MAV_PARAM_TYPE_REAL32,
+    MAV_PARAM_TYPE_UINT8,
+)
 
 log = logging.getLogger("payload_ctrl")
 
-MAV_PARAM_TYPE_UINT8 = 1
-"""MAV_PARAM_TYPE_UINT8: 8-bit unsigned integer."""
-MAV_PARAM_TYPE_INT32 = 6
-"""MAV_PARAM_TYPE_INT32: 32-bit signed integer."""
-MAV_PARAM_TYPE_REAL32 = 9
-"""MAV_PARAM_TYPE_REAL32: 32-bit float."""
 PARAM_NAME_MAX = 16
 """PARAM_VALUE ``param_id`` is char[16]: a name of 16 characters has no terminating NUL."""
 

@@ -71,6 +71,7 @@ from payload_ctrl.mavlink.component_config import (
     CoreRequest,
 )
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
+from payload_ctrl.mavlink.ids import Severity
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.mavlink.transport import MavlinkTransport
@@ -763,7 +764,7 @@ def _board_commands_first(out: OutputEvent) -> bool:
     return not isinstance(out, BoardCommandOut | MagnetCommandOut)
 
 
-_MAV_SEVERITY_ERROR = 3
+_MAV_SEVERITY_ERROR = Severity.ERROR
 
 _LEVEL_OF_SEVERITY = {
     0: logging.CRITICAL,

@@ -69,15 +69,15 @@ from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
+from payload_ctrl.mavlink.ids import Severity
 
 Vec3 = tuple[float, float, float]
 
-# MAV_SEVERITY
-SEVERITY_CRITICAL = 2
-SEVERITY_ERROR = 3
-SEVERITY_WARNING = 4
-SEVERITY_NOTICE = 5
-SEVERITY_INFO = 6
+SEVERITY_CRITICAL = Severity.CRITICAL
+SEVERITY_ERROR = Severity.ERROR
+SEVERITY_WARNING = Severity.WARNING
+SEVERITY_NOTICE = Severity.NOTICE
+SEVERITY_INFO = Severity.INFO
 
 SEQ_MODULO = 0xFFFF
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""

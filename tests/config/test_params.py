@@ -17,10 +17,12 @@ from payload_ctrl.config import (
     load_config,
     setting_rule,
 )
-from payload_ctrl.params import (
+from payload_ctrl.mavlink.ids import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     MAV_PARAM_TYPE_UINT8,
+)
+from payload_ctrl.params import (
     ParamTable,
     param_defs,
     shortest_float32_decimal,

@@ -12,9 +12,9 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-REAL32 = 9
-INT32 = 6
-UINT8 = 1
+from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_INT32 as INT32
+from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_REAL32 as REAL32
+from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_UINT8 as UINT8
 
 DEFAULTS: dict[str, tuple[int, float, float, float]] = {
     # name: (MAV_PARAM_TYPE, default, min, max)

@@ -44,6 +44,7 @@ from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config, config_items
+from payload_ctrl.config.params import ParamTable
 from payload_ctrl.core.controller import Controller, board_fault
 from payload_ctrl.core.events import (
     ArmState,
@@ -74,7 +75,6 @@ from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.mavlink.udp_server import PeerTable
-from payload_ctrl.params import ParamTable
 
 log = logging.getLogger("payload_ctrl")
 

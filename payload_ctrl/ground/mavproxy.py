@@ -31,6 +31,7 @@ from MAVProxy.modules.lib import mp_module
 from pymavlink import mavutil
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.config.params import value_refusal
 from payload_ctrl.ground.retry import CommandRetry, Send
 from payload_ctrl.ground.view import (
     COMMAND_NAMES,
@@ -47,7 +48,6 @@ from payload_ctrl.mavlink.ids import (
 from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_INT32 as INT32
 from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_REAL32 as REAL32
 from payload_ctrl.mavlink.ids import MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST as CAP_C_CAST
-from payload_ctrl.params import value_refusal
 
 ARM_WORDS = ("move", "hold", "park", "stop", "control", "status", "param", "target")
 C_CAST_EXACT = 2**24
@@ -57,8 +57,8 @@ C_CAST_EXACT = 2**24
 def param_wire_value(text: str, ptype: int, bytewise: bool) -> float:
     """PARAM_SET's float field for the value ``text`` of a parameter of MAV_PARAM_TYPE ``ptype``
     (an INT32's bytes when ``bytewise``, else its value); ValueError saying why it cannot go:
-    the arm's own checks (:func:`payload_ctrl.params.value_refusal`), and for a C-cast INT32 a
-    value a float32 cannot carry exactly."""
+    the arm's own checks (:func:`payload_ctrl.config.params.value_refusal`), and for a C-cast
+    INT32 a value a float32 cannot carry exactly."""
     try:
         value = float(text)
     except ValueError:

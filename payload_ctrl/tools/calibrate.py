@@ -48,7 +48,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
 )
 from payload_ctrl.config import Config, config_with, load_config
-from payload_ctrl.config_file import update_config_file
+from payload_ctrl.config.edit import update_config_file
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.tools.args import add_link_arguments, number
 from payload_ctrl.tools.run import endpoints_of

@@ -19,7 +19,7 @@ import pytest
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.config import load_config
-from payload_ctrl.params import MAV_PARAM_TYPE_REAL32, ParamDef, param_defs
+from payload_ctrl.config.params import MAV_PARAM_TYPE_REAL32, ParamDef, param_defs
 from payload_ctrl.tools.demo import free_udp_port
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"

@@ -27,6 +27,7 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config, load_config
+from payload_ctrl.config.params import ParamTable, float32, param_defs
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     BoardIdentity,
@@ -41,7 +42,6 @@ from payload_ctrl.core.events import (
     TargetFrame,
 )
 from payload_ctrl.kinematics.forward import forward
-from payload_ctrl.params import ParamTable, float32, param_defs
 from payload_ctrl.tools.demo import free_udp_port
 from tests.app.parked import healthy_info, status_at
 

@@ -7,8 +7,8 @@ import pytest
 
 from payload_ctrl.app.wiring import acts_at_once
 from payload_ctrl.config import BoxConfig, Config, Rule, default_config, setting_rule, toml_value
+from payload_ctrl.config.params import param_defs
 from payload_ctrl.config_cli import config_dump_main
-from payload_ctrl.params import param_defs
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"
 TYPE_NAMES = {1: "UINT8", 6: "INT32", 9: "REAL32"}

@@ -17,7 +17,7 @@ from payload_ctrl.config import (
     load_config,
     setting_rule,
 )
-from payload_ctrl.params import (
+from payload_ctrl.config.params import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     MAV_PARAM_TYPE_UINT8,

@@ -10,7 +10,7 @@ from hypothesis import given
 
 from payload_ctrl.atomic_file import write_text_atomic
 from payload_ctrl.config import Config, config_with, default_config, load_config
-from payload_ctrl.config_file import backup_path, update_config_file
+from payload_ctrl.config.edit import backup_path, update_config_file
 from payload_ctrl.errors import ConfigError
 from tests.config.strategies import RELAXED, configs
 

@@ -29,8 +29,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload_ctrl.config import Config, config_value, config_with, setting_rule
-from payload_ctrl.config_file import update_config_file
+from payload_ctrl.config.edit import update_config_file
+from payload_ctrl.config.keys import config_value, config_with, setting_rule
+from payload_ctrl.config.schema import Config
 from payload_ctrl.errors import ConfigError
 
 log = logging.getLogger("payload_ctrl")
@@ -198,7 +199,7 @@ class ParamTable:
     path:
         The configuration file: every accepted change rewrites the changed value in it,
         atomically, keeping the rest as written and the previous file as ``<path>.bak``
-        (:func:`payload_ctrl.config_file.update_config_file`). None keeps changes in memory
+        (:func:`payload_ctrl.config.edit.update_config_file`). None keeps changes in memory
         only, until the process ends.
     on_change:
         Called as ``on_change(old, new)`` after each accepted change is saved, e.g. to rebuild

@@ -22,7 +22,9 @@ from tomlkit.exceptions import TOMLKitError
 from tomlkit.items import DottedKey, SingleKey
 
 from payload_ctrl.atomic_file import write_text_atomic
-from payload_ctrl.config import Config, config_items, config_value, load_config_text
+from payload_ctrl.config.keys import config_items, config_value
+from payload_ctrl.config.load import load_config_text
+from payload_ctrl.config.schema import Config
 from payload_ctrl.errors import ConfigError
 
 BACKUP_SUFFIX = ".bak"

@@ -17,7 +17,6 @@ import io
 import os
 import sys
 import time
-from pathlib import Path
 
 from payload_ctrl.config import Config, dump_toml, load_config
 from payload_ctrl.errors import PayloadCtrlError
@@ -56,18 +55,15 @@ def config_dump_main(path: str | None) -> int:
 
 def _check_as_run_does(config: Config) -> None:
     """Raise what ``run`` would refuse in ``config`` at start (the recording directory aside)."""
-    from payload_ctrl.mavlink.signing import signing_from_key_file
+    from payload_ctrl.app.wiring import signing_config
     from payload_ctrl.tools.run import endpoints_of
 
     endpoints_of(config, None, None, "")
-    key = config.mavlink.signing_key_file
-    if key:
-        signing_from_key_file(
-            Path(key),
-            required=config.mavlink.signing_required,
-            unix_time_s=time.time(),
-            warn=lambda reason, fix: print(f"warning: {reason}; fix: {fix}", file=sys.stderr),
-        )
+    signing_config(
+        config,
+        time.time(),
+        warn=lambda reason, fix: print(f"warning: {reason}; fix: {fix}", file=sys.stderr),
+    )
 
 
 def _error(text: str) -> int:

@@ -39,9 +39,16 @@ from payload_ctrl.app.recording import (
     to_us,
 )
 from payload_ctrl.app.snapshot import arm_status_snapshot
-from payload_ctrl.app.wiring import acts_at_once, controller_settings, running_config
+from payload_ctrl.app.wiring import (
+    acts_at_once,
+    board_link,
+    component_config,
+    controller_settings,
+    running_config,
+    signing_config,
+)
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
-from payload_ctrl.board.link import BoardLink, LinkCounters
+from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config, config_items
 from payload_ctrl.config.params import ParamTable
@@ -65,7 +72,6 @@ from payload_ctrl.core.events import (
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
 from payload_ctrl.mavlink.component import (
-    ComponentConfig,
     ComponentInput,
     ComponentOutput,
     CoreRequest,
@@ -73,7 +79,7 @@ from payload_ctrl.mavlink.component import (
 )
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
-from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
+from payload_ctrl.mavlink.signing import store_timestamp
 from payload_ctrl.mavlink.udp_server import PeerTable
 
 log = logging.getLogger("payload_ctrl")
@@ -119,23 +125,6 @@ class AnchoredClock:
         us = max(self._base_us + self._monotonic_ns() // 1000, self._last_us + 1)
         self._last_us = us
         return us / 1e6
-
-
-def component_config(config: Config) -> ComponentConfig:
-    """The MAVLink component's settings for ``config``."""
-    m = config.mavlink
-    return ComponentConfig(
-        sysid=m.sysid or 1,
-        latch_sysid=m.sysid == 0,
-        compid=m.compid,
-        gripper_instance=m.gripper_instance or None,
-        heartbeat_period_s=1.0 / m.heartbeat_hz,
-        status_rate_hz=m.status_hz,
-        statustext_rate_hz=m.statustext_max_hz,
-        signing_required=m.signing_required,
-        gripper_ack=m.gripper_ack,
-        param_encoding=m.param_encoding,
-    )
 
 
 class MavlinkPort(Protocol):
@@ -225,23 +214,11 @@ class PayloadProcess:
         self.component = MavlinkComponent(ids, self.params)
         key = config.mavlink.signing_key_file
         self._key_path = Path(key) if key else None
-        signing = (
-            signing_from_key_file(
-                self._key_path, required=config.mavlink.signing_required, unix_time_s=wall()
-            )
-            if self._key_path is not None
-            else None
-        )
+        signing = signing_config(config, wall()) if self._key_path is not None else None
         self.codec = MavlinkCodec(ids.sysid, ids.compid, signing)
         self.transport: MavlinkPort = transport or MavlinkTransport(endpoints.mavlink_url)
         b = config.board
-        self.board: BoardPort = board or BoardLink(
-            endpoints.board_url,
-            baud=b.baud,
-            status_timeout_s=b.status_timeout_s,
-            backoff_s=b.reconnect_min_s,
-            backoff_max_s=b.reconnect_max_s,
-        )
+        self.board: BoardPort = board or board_link(config, endpoints.board_url)
         self.recorder = (
             _open_recorder(endpoints.log_stem, config.log.flush_interval_s, clock)
             if endpoints.log_stem is not None

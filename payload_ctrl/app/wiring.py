@@ -1,12 +1,23 @@
-"""From the configuration file's settings to the objects the process is built of."""
+"""From the configuration file's settings to the objects the process is built of.
+
+Every setting a library object takes from the configuration is passed here, in one place: the
+controller core's settings, the MAVLink component's, the board link and MAVLink signing. The rest
+are read at start where they are used: the links' URLs and the recording's path
+(``tools/run.py``), the log level and format (``tools/run.py``), the recording's flush interval
+(``app/process.py``).
+"""
 
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
+from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import ArmCommand, encode
 from payload_ctrl.config import Config
 from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.mavlink.component import ComponentConfig
+from payload_ctrl.mavlink.signing import SigningConfig, Warn, signing_from_key_file
 
 COMMAND_FRAME_BYTES = len(encode(ArmCommand(0, (512, 512, 512), (0, 0, 0))))
 """Bytes of one ARM_COMMAND frame on the wire (framing included): what the scheduler paces."""
@@ -45,4 +56,49 @@ def controller_settings(config: Config) -> ControllerSettings:
         allow_firmware_without_info=config.board.allow_firmware_without_info,
         command_frame_bytes=COMMAND_FRAME_BYTES,
         attitude_filter=config.filter.to_filter_config(),
+    )
+
+
+def component_config(config: Config) -> ComponentConfig:
+    """The MAVLink component's settings for ``config``."""
+    m = config.mavlink
+    return ComponentConfig(
+        sysid=m.sysid or 1,
+        latch_sysid=m.sysid == 0,
+        compid=m.compid,
+        gripper_instance=m.gripper_instance or None,
+        heartbeat_period_s=1.0 / m.heartbeat_hz,
+        status_rate_hz=m.status_hz,
+        statustext_rate_hz=m.statustext_max_hz,
+        signing_required=m.signing_required,
+        gripper_ack=m.gripper_ack,
+        param_encoding=m.param_encoding,
+    )
+
+
+def board_link(config: Config, url: str) -> BoardLink:
+    """The board's serial link at ``url`` (the port opens at its first poll)."""
+    b = config.board
+    return BoardLink(
+        url,
+        baud=b.baud,
+        status_timeout_s=b.status_timeout_s,
+        backoff_s=b.reconnect_min_s,
+        backoff_max_s=b.reconnect_max_s,
+    )
+
+
+def signing_config(
+    config: Config, unix_time_s: float, warn: Warn | None = None
+) -> SigningConfig | None:
+    """MAVLink 2 signing from the key file ``config`` names, None when it names none.
+
+    ``unix_time_s`` is the wall clock now (s since 1970); ``warn`` is told when others can read
+    the key (None: a log warning). Raises ConfigError when the key file cannot be used.
+    """
+    key = config.mavlink.signing_key_file
+    if not key:
+        return None
+    return signing_from_key_file(
+        Path(key), required=config.mavlink.signing_required, unix_time_s=unix_time_s, warn=warn
     )

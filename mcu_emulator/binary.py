@@ -154,8 +154,8 @@ class BinaryFirmware:
             return -math.inf
         chip = self.chip
         times = [chip.idle_until if chip.idle_until > chip.t else chip.t]
-        times += [t for t, _ in chip.usart[0x4000_4400].tx[:1]]
-        times += [t for t, _ in chip.pwm_pending][:1]
+        times += [t for t, _ in chip.companion_uart.tx[:1]]
+        times += [t for t, _ in chip.tim.pwm_pending][:1]
         return min(times)
 
     def _board(self) -> tuple[Counters, int]:

@@ -17,7 +17,7 @@ SECTIONS
 {
     .isr_vector : { KEEP(*(.isr_vector)) } > FLASH
     /* board_next_deadline and board_info are called by no code of the port: kept (about 100
-     * bytes) for the emulator that executes this binary (mcu_emulator/stm32.py), which asks
+     * bytes) for the emulator that executes this binary (mcu_emulator/stm32/), which asks
      * them when the main loop next has work and what the board counts and believes */
     .text : {
         KEEP(*(.text.board_next_deadline)) KEEP(*(.text.board_info))

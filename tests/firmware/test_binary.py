@@ -85,13 +85,13 @@ def test_boot_writes_every_register_as_rm0091_requires_for_its_setting(elf):
     tim3 = chip.tim[TIM3]
     assert tim3.period_s(chip.sysclk) == pytest.approx(0.020) and tim3.freq(chip.sysclk) == 1e6
     assert (reg(TIM3 + 0x18) >> 4) & 7 == 6 and reg(TIM3 + 0x18) & 0x8  # PWM mode 1, preload
-    assert chip.pwm_us == CONFIG.epm_neutral_us
+    assert chip.tim.pwm_us == CONFIG.epm_neutral_us
     # the IWDG: LSI / 32, reload 625: 0.5 s, 0.40 .. 0.67 s over the LSI's 30 .. 50 kHz
     assert reg(IWDG + 0x04) == 3 and reg(IWDG + 0x08) == 625
     timeouts = []
     for lsi in (30e3, 40e3, 50e3):
-        chip.lsi_hz = lsi
-        timeouts.append(chip.watchdog_timeout_s())
+        chip.iwdg.lsi_hz = lsi
+        timeouts.append(chip.iwdg.timeout_s())
     assert timeouts == pytest.approx([0.6675, 0.5008, 0.4006], abs=1e-3)
 
 
@@ -135,7 +135,7 @@ def test_an_oscillator_that_never_starts_leaves_a_board_that_boots_and_talks(
     statuses = [r for _, r in sim.reports]
     assert len(statuses) >= 4, "no STATUS: the board hangs"
     assert not sim.last_status().flags & StatusFlags.SERVO_TIMEOUT  # the servos hear it
-    assert chip.kicks, "the watchdog never started"
+    assert chip.iwdg.kicks, "the watchdog never started"
 
 
 # ---------------------------------------------------------------- the golden vectors
@@ -210,7 +210,7 @@ def test_a_reset_keeps_the_magnet_record_in_flash(elf):
 def test_the_watchdog_is_kicked_often_and_resets_a_board_stuck_on_its_servo_line(elf):
     sim = booted(elf, 2.0)
     chip = chip_of(sim)
-    kicks = chip.kicks
+    kicks = chip.iwdg.kicks
     gaps = [b - a for a, b in itertools.pairwise(kicks)]
     assert max(gaps) < CONFIG.watchdog_s
     assert chip.stack_used() < 1024 - 128  # the linker's stack, with a margin

@@ -22,7 +22,8 @@ from mcu_emulator.binary import BinaryFirmware
 from mcu_emulator.bus import BusPort, ServoBus
 from mcu_emulator.epm import Epm
 from mcu_emulator.faults import LineFaults
-from mcu_emulator.firmware import Firmware, FirmwareConfig, FirmwareCounters
+from mcu_emulator.firmware import FirmwareConfig, FirmwareCounters
+from mcu_emulator.firmware.model import Firmware
 from mcu_emulator.flash import Flash
 from mcu_emulator.gravity import servo_loads
 from mcu_emulator.native import NativeFirmware

@@ -6,7 +6,7 @@ shared library kept in ``$XDG_CACHE_HOME/payload-ctrl`` under a hash of its sour
 with ctypes. ``NativeFirmware`` is the emulator's port of it: the servo bus, the magnet PWM and the
 flash page are Python objects behind the core's ``port_t`` callbacks, and the clock is the
 emulator's (seconds, handed to the core as microseconds). Its interface is the Python model's
-(``mcu_emulator.firmware.Firmware``), which stays as the oracle of a differential test.
+(``mcu_emulator.firmware.model.Firmware``), which stays as the oracle of a differential test.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The compiled firmware core against its Python model (mcu_emulator/firmware.py): the same
+"""The compiled firmware core against its Python model (mcu_emulator/firmware/model.py): the same
 random command streams, line faults, servo faults and resets must give the same bytes out to the
 companion, the same servo registers, magnet pulse and flash page."""
 

@@ -1,0 +1,244 @@
+"""The model's servo bus master: Dynamixel Protocol 1.0 on its ``BusPort``. At boot and after a
+servo comes back it sets each servo up (model and firmware read, status return level, angle,
+speed and torque limits, torque on, the goal); each poll reads the servos' state; while a servo
+does not answer, every fourth poll PINGs one id the board does not drive (a servo set up with a
+wrong id answers)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mcu_emulator.ax12 import Addr
+from mcu_emulator.bus import BusPort
+from mcu_emulator.dynamixel import Instruction, PacketDecoder, encode_packet, encode_sync_write
+from mcu_emulator.firmware.config import FirmwareConfig, FirmwareCounters, Ticks3
+from payload_ctrl.board.protocol import FULL_TORQUE, NO_POSITION, NO_SERVO_ID
+
+_POLL_FIRST = Addr.TORQUE_LIMIT
+_CHECK_FIRST = Addr.TORQUE_ENABLE
+"""The poll reads Torque Limit .. Moving of each servo (an alarm Shutdown sets Torque Limit 0), and
+of one servo in turn from Torque Enable on (a restart sets it 0)."""
+_SETUP_FIRST = Addr.MODEL_NUMBER
+_SETUP_LEN = Addr.STATUS_RETURN_LEVEL - Addr.MODEL_NUMBER + 1
+_SCAN_IDS = 254
+"""Dynamixel ids 0..253 (0xFE is the broadcast id)."""
+_SCAN_EVERY = 4
+"""Polls between two scan PINGs (3.5 ms of bus every 80 ms)."""
+
+
+@dataclass(slots=True)
+class ServoState:
+    """What the firmware knows of one servo from its last poll."""
+
+    answered: bool = False
+    configured: bool = False
+    position: int = NO_POSITION
+    load: int = 0
+    error: int = 0
+    temperature_c: int = 0
+    voltage_dv: int = 0
+    moving: bool = False
+    model: int = 0
+    """Model Number read at set-up (0 = never)."""
+    firmware: int = 0
+    """Firmware Version read at set-up (0 = never)."""
+    torque_limit: int = FULL_TORQUE
+    """The Torque Limit the board writes (LIMIT)."""
+    speed_cap: int = 0
+    """The fastest the board drives it, units (LIMIT; the speed limit from boot)."""
+    shut_down: bool = False
+    """Its Torque Limit reads 0: its alarm Shutdown stopped it (STATUS SERVO_SHUTDOWN)."""
+
+
+@dataclass(slots=True)
+class ServoMaster:
+    """The three servos as the firmware knows them, the goals it last drove them to, and the bus
+    scan for a servo with a wrong id (``stray_id``)."""
+
+    config: FirmwareConfig
+    bus: BusPort
+    counters: FirmwareCounters
+    servos: list[ServoState] = field(default_factory=lambda: [ServoState() for _ in range(3)])
+    goals: Ticks3 | None = None
+    speeds: Ticks3 = (0, 0, 0)
+    stray_id: int = NO_SERVO_ID
+    _scan_next: int = 0
+    _scan_wait: int = 0
+    _check_next: int = 0
+    """The servo whose poll also reads Torque Enable."""
+
+    def __post_init__(self) -> None:
+        for s, lim in zip(self.servos, self.config.speed_limit_units, strict=True):
+            s.speed_cap = lim
+
+    def arrived(self) -> bool:
+        """Every servo answered, stopped, and stands within ``arrive_ticks`` of the last goal."""
+        goals = self.goals
+        near = self.config.arrive_ticks
+        return goals is not None and all(
+            s.answered and not s.moving and abs(s.position - g) <= near
+            for s, g in zip(self.servos, goals, strict=True)
+        )
+
+    def drive(self, goals: Ticks3, speeds: Ticks3, now: float) -> None:
+        """Goal Position and Moving Speed of the three servos in one SYNC_WRITE, then a poll, so
+        that the STATUS answering the command already shows the motion."""
+        self.goals = goals
+        self.speeds = speeds
+        rows = [
+            (ident, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
+            for ident, goal, speed in zip(self.config.servo_ids, goals, speeds, strict=True)
+        ]
+        self.bus.transfer(encode_sync_write(Addr.GOAL_POSITION, rows), now)
+        self.poll(now)
+
+    def write_torque_limits(self, now: float) -> None:
+        """Each servo's Torque Limit as the board keeps it, in one SYNC_WRITE."""
+        rows = [
+            (ident, s.torque_limit.to_bytes(2, "little"))
+            for s, ident in zip(self.servos, self.config.servo_ids, strict=True)
+        ]
+        self.bus.transfer(encode_sync_write(Addr.TORQUE_LIMIT, rows), now)
+
+    def request(
+        self, ident: int, instruction: int, params: bytes, now: float, retries: int | None = None
+    ) -> tuple[int, bytes] | None:
+        """One instruction to one servo, re-sent up to ``retries`` times (default
+        ``bus_retries``) while no good answer comes: its status packet's (error bits, params), or
+        None."""
+        packet_bytes = encode_packet(ident, instruction, params)
+        expect = 6 + (params[1] if instruction == Instruction.READ else 0)
+        for _ in range(self.config.bus_retries + 1 if retries is None else retries + 1):
+            answer = self.bus.transfer(packet_bytes, now, expect, self.config.bus_timeout_s)
+            answer = answer[:64]  # the core's receive buffer
+            for packet in PacketDecoder().feed(answer):
+                if packet.checksum_ok and packet.ident == ident:
+                    return packet.code, packet.params
+        return None
+
+    def _setup_read(self, ident: int, now: float) -> bytes | None:
+        """The set-up READ of addresses 0..16. Unanswered, the servo is PINGed (answered at every
+        Status Return Level): one that answers was set to level 0, so it is set to 2 and read
+        again; None when it stays silent."""
+        read = bytes((_SETUP_FIRST, _SETUP_LEN))
+        setup = self.request(ident, Instruction.READ, read, now, retries=0)
+        if setup is not None and len(setup[1]) == _SETUP_LEN:
+            return setup[1]
+        if self.request(ident, Instruction.PING, b"", now, retries=0) is None:
+            return None
+        level = bytes((Addr.STATUS_RETURN_LEVEL, 2))
+        self.request(ident, Instruction.WRITE, level, now, retries=0)
+        setup = self.request(ident, Instruction.READ, read, now)
+        return setup[1] if setup is not None and len(setup[1]) == _SETUP_LEN else None
+
+    def _configure(self, index: int, now: float) -> bool | None:
+        """Model and firmware read, status return level 2, angle limits (only when they differ:
+        EEPROM), speed and torque limits, torque on, and the goal when the board has one (a servo
+        set up late, or again after a restart, goes where the others went): True done, False a
+        later step unanswered, None the servo did not answer the set-up read (silent). A servo
+        whose Torque Limit reads 0 keeps it: its alarm Shutdown set it (the servos keep their
+        12 V through a board reset, and the board never sets 0), and writing it would drive that
+        servo again."""
+        ident = self.config.servo_ids[index]
+        s = self.servos[index]
+        lo, hi = self.config.limits_ticks[index]
+        table = self._setup_read(ident, now)
+        if table is None:
+            return None
+        if table[Addr.STATUS_RETURN_LEVEL - _SETUP_FIRST] != 2:
+            # without it the servo never answers a WRITE
+            self.request(ident, Instruction.WRITE, bytes((Addr.STATUS_RETURN_LEVEL, 2)), now)
+        s.model = table[Addr.MODEL_NUMBER] | table[Addr.MODEL_NUMBER + 1] << 8
+        s.firmware = table[Addr.FIRMWARE_VERSION]
+        wanted = lo.to_bytes(2, "little") + hi.to_bytes(2, "little")
+        at = Addr.CW_ANGLE_LIMIT - _SETUP_FIRST
+        if table[at : at + 4] != wanted:
+            self.request(ident, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,)) + wanted, now)
+        limit = self.request(ident, Instruction.READ, bytes((Addr.TORQUE_LIMIT, 2)), now)
+        if limit is None or len(limit[1]) != 2:
+            return False
+        s.shut_down = limit[1] == b"\0\0"
+        # Moving Speed and Torque Limit, RAM at 32..35 (Moving Speed alone after a Shutdown)
+        caps = s.speed_cap.to_bytes(2, "little")
+        if not s.shut_down:
+            caps += s.torque_limit.to_bytes(2, "little")
+        ok = self.request(ident, Instruction.WRITE, bytes((Addr.MOVING_SPEED,)) + caps, now)
+        torque = self.request(ident, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE, 1)), now)
+        done = ok is not None and torque is not None
+        if self.goals is not None:
+            # Goal Position and Moving Speed, RAM at 30..33
+            goal = self.goals[index].to_bytes(2, "little")
+            goal += self.speeds[index].to_bytes(2, "little")
+            write = bytes((Addr.GOAL_POSITION,)) + goal
+            done &= self.request(ident, Instruction.WRITE, write, now) is not None
+        return done
+
+    def _scan(self, now: float) -> None:
+        """The bus scan while a servo does not answer: every ``_SCAN_EVERY`` polls, PING the next
+        id the board does not drive, once; an answer is a servo set up with a wrong id."""
+        self._scan_wait += 1
+        if self._scan_wait < _SCAN_EVERY:
+            return
+        self._scan_wait = 0
+        own = self.config.servo_ids
+        ident = self._scan_next
+        while ident in own:
+            ident = (ident + 1) % _SCAN_IDS
+        self._scan_next = (ident + 1) % _SCAN_IDS
+        if self.request(ident, Instruction.PING, b"", now, retries=0) is not None:
+            self.stray_id = ident
+        elif self.stray_id == ident:
+            self.stray_id = NO_SERVO_ID
+
+    def poll(self, now: float) -> None:
+        missing = False
+        for i, ident in enumerate(self.config.servo_ids):
+            s = self.servos[i]
+            silent = False
+            if not s.configured:
+                setup = self._configure(i, now)
+                s.configured, silent = setup is True, setup is None
+            first = _CHECK_FIRST if i == self._check_next else _POLL_FIRST
+            size = Addr.MOVING - first + 1
+            answer = (
+                None  # its poll read would time out too
+                if silent
+                else self.request(ident, Instruction.READ, bytes((first, size)), now)
+            )
+            if answer is None or len(answer[1]) != size:
+                if s.answered:
+                    self.counters.servo_timeouts += 1
+                s.answered = False
+                s.configured = False
+                s.position = NO_POSITION
+                s.moving = False
+                s.error = 0
+                missing = True
+                continue
+            error, data = answer
+
+            def item(addr: int, n: int = 1, data: bytes = data, first: int = first) -> int:
+                return int.from_bytes(data[addr - first : addr - first + n], "little")
+
+            raw_load = item(Addr.PRESENT_LOAD, 2)
+            torque_limit = item(Addr.TORQUE_LIMIT, 2)
+            s.answered = True
+            s.position = item(Addr.PRESENT_POSITION, 2)
+            s.load = -(raw_load & 0x3FF) if raw_load & 0x400 else raw_load & 0x3FF
+            s.voltage_dv = item(Addr.PRESENT_VOLTAGE)
+            s.temperature_c = item(Addr.PRESENT_TEMPERATURE)
+            s.moving = bool(item(Addr.MOVING))
+            s.error = error
+            s.shut_down = torque_limit == 0  # left so: reported, never rewritten
+            if not s.shut_down and (
+                torque_limit != s.torque_limit
+                or (first == _CHECK_FIRST and item(Addr.TORQUE_ENABLE) != 1)
+            ):
+                # a restart (RAM back to its defaults: Torque Enable 0) or another master changed
+                # it: set it up again at the next poll, goal included
+                s.configured = False
+        self._check_next = (self._check_next + 1) % 3
+        if missing:
+            self._scan(now)
+        else:
+            self.stray_id = NO_SERVO_ID

@@ -312,7 +312,7 @@ MUTATIONS: list[Mutation] = [
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
         "            if not lo <= goal <= hi + 1:\n"
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
-        EMU,
+        ("tests/firmware/test_differential.py",),  # the one test that runs the model
     ),
     Mutation(
         "firmware core: a reset during a magnet change reports the recorded state",

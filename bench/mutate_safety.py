@@ -66,7 +66,7 @@ PATH = "payload_ctrl/kinematics/path.py"
 CHO = "payload_ctrl/kinematics/choice.py"
 PROTO = "payload_ctrl/board/protocol.py"
 CONV = "payload_ctrl/board/convert.py"
-FW = "mcu_emulator/firmware.py"
+FW = "mcu_emulator/firmware/model.py"
 CORE_C = "firmware/core/board.c"
 COMP = "payload_ctrl/mavlink/component.py"
 CMDS = "payload_ctrl/mavlink/command_table.py"
@@ -313,7 +313,7 @@ MUTATIONS: list[Mutation] = [
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
         "            if not lo <= goal <= hi + 1:\n"
         "                self.flags |= StatusFlags.LIMIT_REFUSED",
-        EMU,
+        ("tests/firmware/test_differential.py",),  # the one test that runs the model
     ),
     Mutation(
         "firmware core: a reset during a magnet change reports the recorded state",

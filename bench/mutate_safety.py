@@ -61,6 +61,10 @@ FWT = ("tests/firmware",)
 SIGNING = ("tests/mavlink/test_signing_files.py",)
 
 CTL = "payload_ctrl/core/controller.py"
+SESSION = "payload_ctrl/core/session.py"
+REQ = "payload_ctrl/core/requests.py"
+TRACK = "payload_ctrl/core/tracking.py"
+VEH = "payload_ctrl/core/vehicle.py"
 REG = "payload_ctrl/kinematics/region.py"
 PATH = "payload_ctrl/kinematics/path.py"
 CHO = "payload_ctrl/kinematics/choice.py"
@@ -84,20 +88,20 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "board fault also releases the magnet",
         CTL,
-        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n        else:\n",
-        "            self._fail_action(out, Refusal.BOARD_FAULT, why)\n"
-        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n        else:\n",
+        "            requests.fail(out, Refusal.BOARD_FAULT, why)\n        else:\n",
+        "            requests.fail(out, Refusal.BOARD_FAULT, why)\n"
+        "            session.send_magnet(MagnetAction.RELEASE, STOP_OWNER)\n        else:\n",
         CORE,
     ),
     Mutation(
         "failing an action on a board fault releases the magnet",
-        CTL,
+        REQ,
         "        if refusal is not Refusal.NONE:\n"
         "            self._counters.refusals[refusal] += 1",
         "        if refusal is not Refusal.NONE:\n"
         "            self._counters.refusals[refusal] += 1\n"
         "        if refusal is Refusal.BOARD_FAULT:\n"
-        "            self._send_magnet(MagnetAction.RELEASE, STOP_OWNER)",
+        "            self._session.send_magnet(MagnetAction.RELEASE, -2)",
         CORE,
     ),
     Mutation(
@@ -111,7 +115,7 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "hold re-solve without its path check",
-        CTL,
+        TRACK,
         "            violation = path_violation("
         "s.arm, s.region, start, goal, include_start=False)\n"
         "            on_the_way = None\n",
@@ -269,7 +273,7 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "park: the way home is not checked",
-        CTL,
+        REQ,
         "            if violation is not None:\n"
         '                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")',
         "            if violation is not None and False:\n"
@@ -380,7 +384,7 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "controller: an alarm Shutdown is no fault",
-        CTL,
+        SESSION,
         "    if board.flags & _SERVO_SHUTDOWN:\n",
         "    if False:\n",
         CORE,
@@ -389,27 +393,25 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "stop sends a magnet release",
         CTL,
-        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.KEEP",
-        "            self._send(board.joints_rad, self._hold_speeds(), MagnetAction.RELEASE",
+        "            session.send(board.joints_rad, self._full_speeds(), MagnetAction.KEEP",
+        "            session.send(board.joints_rad, self._full_speeds(), MagnetAction.RELEASE",
         CORE,
     ),
     Mutation(
         "a hold goal carries a magnet action",
-        CTL,
-        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP",
-        "        self._send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB",
+        TRACK,
+        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP",
+        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB",
         CORE,
     ),
     Mutation(
         "a move may start while the magnet is changing",
-        CTL,
-        "        if self.magnet_state in _MAGNET_BUSY:\n"
-        "            raise RefusedError(Refusal.BUSY, "
-        'f"magnet is {self.magnet_state.name.lower()}")\n'
+        REQ,
+        "        if magnet in MAGNET_BUSY:\n"
+        '            raise RefusedError(Refusal.BUSY, f"magnet is {magnet.name.lower()}")\n'
         "\n    def _require_magnet_free",
-        "        if self.magnet_state in _MAGNET_BUSY and False:\n"
-        "            raise RefusedError(Refusal.BUSY, "
-        'f"magnet is {self.magnet_state.name.lower()}")\n'
+        "        if magnet in MAGNET_BUSY and False:\n"
+        '            raise RefusedError(Refusal.BUSY, f"magnet is {magnet.name.lower()}")\n'
         "\n    def _require_magnet_free",
         CORE,
     ),
@@ -447,42 +449,42 @@ MUTATIONS: list[Mutation] = [
     # ---- timeouts and staleness gates
     Mutation(
         "board status never counts as lost",
-        CTL,
-        "            and now - self._board_arrival_s > s.board_timeout_s\n        ):",
-        "            and now - self._board_arrival_s > 10 * s.board_timeout_s\n        ):",
+        SESSION,
+        "now - self.arrival_s <= self.settings.board_timeout_s:",
+        "now - self.arrival_s <= 10 * self.settings.board_timeout_s:",
         CORE,
     ),
     Mutation(
         "a request's deadline is never checked",
-        CTL,
-        "        if action is not None and now > action.deadline_s:",
-        "        if action is not None and now > action.deadline_s + 1e9:",
+        REQ,
+        "        if request is not None and now > request.deadline_s:",
+        "        if request is not None and now > request.deadline_s + 1e9:",
         CORE,
     ),
     Mutation(
         "stale attitude counts as fresh",
-        CTL,
-        "        if now - self._attitude_arrival_s > self.settings.attitude_stale_s:",
-        "        if now - self._attitude_arrival_s > 10 * self.settings.attitude_stale_s:",
+        VEH,
+        "        if now - self.attitude_arrival_s > self.settings.attitude_stale_s:",
+        "        if now - self.attitude_arrival_s > 10 * self.settings.attitude_stale_s:",
         CORE,
     ),
     Mutation(
         "stale position counts as fresh",
-        CTL,
-        "        if position is None or now - self._position_arrival_s > s.position_stale_s:",
+        VEH,
+        "        if position is None or now - self.position_arrival_s > s.position_stale_s:",
         "        if position is None:",
         CORE,
     ),
     Mutation(
         "the tilt limit is not checked for a move",
-        CTL,
+        VEH,
         "tilt_refusal(estimate.tilt_rad, s.tilt_limit_rad)",
         "tilt_refusal(estimate.tilt_rad, 2 * s.tilt_limit_rad)",
         CORE,
     ),
     Mutation(
         "the tilt limit does not freeze a hold",
-        CTL,
+        TRACK,
         "        if estimate.tilt_rad > s.tilt_limit_rad:\n"
         '            self._freeze(hold, "tilt limit", out)',
         "        if estimate.tilt_rad > 2 * s.tilt_limit_rad:\n"
@@ -491,36 +493,36 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "a hold is not frozen while the board parks",
-        CTL,
-        '        if board.flags & _PARKING:\n            self._freeze(hold, "board parking", out)',
-        "        if board.flags & _PARKING and False:\n"
+        TRACK,
+        '        if board.flags & PARKING:\n            self._freeze(hold, "board parking", out)',
+        "        if board.flags & PARKING and False:\n"
         '            self._freeze(hold, "board parking", out)',
         CORE,
     ),
     Mutation(
         "an intercept outlives its target",
-        CTL,
-        "        if hold.intercept and now - self._target_arrival_s > s.target_timeout_s:",
-        "        if hold.intercept and now - self._target_arrival_s > 100 * s.target_timeout_s:",
+        TRACK,
+        "        if hold.intercept and now - self.target_arrival_s > s.target_timeout_s:",
+        "        if hold.intercept and now - self.target_arrival_s > 100 * s.target_timeout_s:",
         CORE,
     ),
     Mutation(
         "a silent servo (NaN joint) is not a fault",
-        CTL,
+        SESSION,
         "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
         "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
         CORE,
     ),
     Mutation(
         "SERVO_TIMEOUT is not a fault",
-        CTL,
+        SESSION,
         "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
         "if not (finite(q1) and finite(q2) and finite(q3)):",
         CORE,
     ),
     Mutation(
         "a servo error on joint 3 is not a fault",
-        CTL,
+        SESSION,
         "if e1 or e2 or e3:",
         "if e1 or e2:",
         CORE,
@@ -535,7 +537,7 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a board reboot does not fail the running request",
         CTL,
-        '            self._fail_action(out, Refusal.BOARD_FAULT, "board rebooted")',
+        '            requests.fail(out, Refusal.BOARD_FAULT, "board rebooted")',
         "            pass",
         CORE,
     ),
@@ -661,9 +663,9 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "a magnet action held for the EPM's duty budget times out as if the magnet failed",
-        CTL,
-        "min(now + s.magnet_timeout_s, action.magnet_wait_until_s)\n",
-        "action.deadline_s\n",
+        REQ,
+        "min(now + s.magnet_timeout_s, request.magnet_wait_until_s)\n",
+        "request.deadline_s\n",
         CORE,
     ),
     Mutation(
@@ -684,8 +686,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a silent servo answering again leaves the last INFO standing",
         IDENT,
-        "        if math.isnan(was) and not math.isnan(now):",
-        "        if math.isnan(was) and math.isnan(now):",
+        "        if not was and now:",
+        "        if not was and not now:",
         CORE,
     ),
     Mutation(

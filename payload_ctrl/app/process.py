@@ -44,7 +44,7 @@ from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.link import BoardLink, LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config, config_items
-from payload_ctrl.core.controller import Controller, board_fault
+from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -61,6 +61,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.core.session import board_fault
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
 from payload_ctrl.mavlink.component import (

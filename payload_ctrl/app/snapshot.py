@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from payload_ctrl.core.controller import ControllerStatus
 from payload_ctrl.core.events import ArmState
+from payload_ctrl.core.status import ControllerStatus
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 
 

@@ -47,6 +47,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
+from payload_ctrl.core.identity import servos_news
 from payload_ctrl.errors import InvalidInputError
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,16 @@ INFO_AGAIN_AFTER_S = 1.0
 silent servo answering again): a servo that comes and goes is not asked about at every poll."""
 OPEN_WARNING_PERIOD_S = 60.0
 """A port that keeps failing to open is warned about again this often (s)."""
+
+
+def _answering(report: StatusReport) -> tuple[bool, bool, bool]:
+    """Per joint, whether its servo reports a position in ``report``."""
+    s1, s2, s3 = report.servos
+    return (
+        s1.position_ticks != NO_POSITION,
+        s2.position_ticks != NO_POSITION,
+        s3.position_ticks != NO_POSITION,
+    )
 
 
 def open_failure_hint(exc: BaseException, setting: str = "board.url (--board)") -> str:
@@ -442,14 +453,13 @@ class BoardLink:
     def _status(self, report: StatusReport, now: float) -> None:
         self.counters.statuses += 1
         last = self.last_status
-        if last is not None and last.boot_count != report.boot_count:
-            self.counters.board_resets += 1
-            self._info_owed = self._info_known  # a reset board: what it drives is news
-        elif last is not None and any(
-            was.position_ticks == NO_POSITION != now_.position_ticks
-            for was, now_ in zip(last.servos, report.servos, strict=True)
-        ):
-            self._info_owed = self._info_known  # a servo back: the board read its model again
+        if last is not None:
+            if last.boot_count != report.boot_count:
+                self.counters.board_resets += 1
+            if servos_news(
+                last.boot_count, _answering(last), report.boot_count, _answering(report)
+            ):
+                self._info_owed = self._info_known  # what the board drives is news
         self.last_status = report
         self.last_status_at = now
         self._backoff = self.backoff_s

@@ -303,6 +303,14 @@ class MagnetCommandOut:
     action: MagnetAction
 
 
+SEVERITY_CRITICAL = 2
+SEVERITY_ERROR = 3
+SEVERITY_WARNING = 4
+SEVERITY_NOTICE = 5
+SEVERITY_INFO = 6
+"""``StatusText.severity`` values the core uses (MAV_SEVERITY)."""
+
+
 @dataclass(frozen=True, slots=True)
 class StatusText:
     """An event for people (MAVLink STATUSTEXT): severity is MAV_SEVERITY (0 emergency..7 debug)."""

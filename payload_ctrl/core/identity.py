@@ -51,15 +51,29 @@ AWAITING_INFO = "waiting for the board's INFO (what it drives)"
 """Why nothing moves before the first INFO of a run: not a fault, the arm is still booting."""
 
 
-def _identity_news(previous: BoardStatus, status: BoardStatus) -> str:
-    """Why ``status`` may invalidate the board's last INFO: a reset, or a servo that was silent
-    answering again (the board read its model anew; it may be another servo); "" if neither."""
-    if status.boot_count != previous.boot_count:
+def servos_news(
+    previous_boot: int,
+    previous_answering: tuple[bool, bool, bool],
+    boot: int,
+    answering: tuple[bool, bool, bool],
+) -> str:
+    """Why the board's servos may have changed between two STATUSes (its last INFO no longer
+    confirms them): a reset (a new boot count), or a servo that was silent answering again (the
+    board read its model anew; it may be another servo); "" if neither. ``answering`` says, per
+    joint, whether its servo reports a position. The core's trust and the board link (which
+    asks for a new INFO then) both ask this."""
+    if boot != previous_boot:
         return "the board reset: its servos are not confirmed until its next INFO"
-    for k, (was, now) in enumerate(zip(previous.joints_rad, status.joints_rad, strict=True), 1):
-        if math.isnan(was) and not math.isnan(now):
+    for k, (was, now) in enumerate(zip(previous_answering, answering, strict=True), 1):
+        if not was and now:
             return f"servo {k} answers again: not confirmed until the board's next INFO"
     return ""
+
+
+def _answering(status: BoardStatus) -> tuple[bool, bool, bool]:
+    """Per joint, whether its servo reports a position (a silent one reports NaN)."""
+    q1, q2, q3 = status.joints_rad
+    return (not math.isnan(q1), not math.isnan(q2), not math.isnan(q3))
 
 
 @dataclass(slots=True)
@@ -110,7 +124,9 @@ class IdentityTrust:
         """Take a STATUS: a reset or a servo back un-confirms an INFO (an allowed old firmware
         cannot be asked again: it stays as it is)."""
         if previous is not None and self.identity is not None and not self.unconfirmed:
-            self.unconfirmed = _identity_news(previous, status)
+            self.unconfirmed = servos_news(
+                previous.boot_count, _answering(previous), status.boot_count, _answering(status)
+            )
 
     @property
     def waiting(self) -> bool:

@@ -99,9 +99,9 @@ def test_a_stop_on_a_faulted_board_leaves_no_hold_goal_waiting_for_the_wire():
         run.attitude()  # the wire is free again
     for _ in range(60):
         run.attitude(roll=0.12)  # a goal goes out, the next waits for the wire
-        if run.ctl._scheduler.pending is not None:
+        if run.ctl._session.scheduler.pending is not None:
             break
-    assert run.ctl._scheduler.pending is not None
+    assert run.ctl._session.scheduler.pending is not None
     run.send(status(goal, errors=OVERLOAD), 0.0)
     run.send(StopRequest(2, GCS))
     stopped_at = run.now
@@ -122,7 +122,7 @@ def test_an_intercept_that_ended_sends_no_goal_left_waiting_for_the_wire():
     # target updates stop; the attitude keeps the hold re-solving until the intercept ends
     ended_at = None
     for k in range(200):
-        waiting = run.ctl._scheduler.pending is not None
+        waiting = run.ctl._session.scheduler.pending is not None
         run.attitude(roll=0.1 * math.sin(k / 10))
         if any("intercept ended" in t for t in run.texts()):
             ended_at = run.now

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from payload_ctrl.core.controller import GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
 from sitl_scripts.capture_scenario import capture_grab
 
 

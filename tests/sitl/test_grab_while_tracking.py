@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.app.snapshot import arm_status_snapshot
-from payload_ctrl.core.controller import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.core.events import (
     MagnetAction,
     MagnetCommandOut,
@@ -19,6 +18,7 @@ from payload_ctrl.core.events import (
     TargetRefused,
     TargetUpdate,
 )
+from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.mavlink.status import StatusFlags
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop

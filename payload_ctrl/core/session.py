@@ -1,0 +1,418 @@
+"""The core's session with the board: what it reports, whether it is trusted, and the commands
+on their way to it.
+
+``BoardSession`` owns the seq counter and the three seq-keyed structures (the owner of each
+command still waiting in the scheduler, the scheduler's pending commands, the last command
+released and not yet shown taken) and forgets a seq in all of them at once (:meth:`forget`). It
+paces output through ``BoardScheduler``, re-sends a command not taken within ``resend_after_s``
+while its owner still wants it, re-learns the board on its first STATUS, after a loss and on a
+reboot, and trusts its servos only as ``IdentityTrust`` allows. Times in s (companion clock).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from payload_ctrl.board.protocol import StatusFlags
+from payload_ctrl.core.events import (
+    SEVERITY_CRITICAL,
+    SEVERITY_ERROR,
+    SEVERITY_INFO,
+    SEVERITY_NOTICE,
+    SEVERITY_WARNING,
+    BoardCommandOut,
+    BoardIdentity,
+    BoardRefusal,
+    BoardStatus,
+    MagnetAction,
+    MagnetCommandOut,
+    OutputEvent,
+    Refusal,
+    StatusText,
+    Vec3,
+)
+from payload_ctrl.core.identity import IdentityTrust, firmware_text
+from payload_ctrl.core.refusals import Counters, RefusedError
+from payload_ctrl.core.scheduler import BoardScheduler
+from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
+
+SEQ_MODULO = 0xFFFF
+"""Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
+NO_SEQ = 0xFFFF
+"""STATUS ``last_seq`` of a board that has taken no command since it booted."""
+HOLD_OWNER = -1
+STOP_OWNER = -2
+"""Owners of board commands that no request id names: the hold, and a stop."""
+
+PARKING = int(StatusFlags.PARKING)
+_SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
+_SERVO_SHUTDOWN = int(StatusFlags.SERVO_SHUTDOWN)
+MAGNET_PENDING = int(StatusFlags.MAGNET_PENDING)
+"""STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
+
+BoardCommand = BoardCommandOut | MagnetCommandOut
+
+
+def board_fault(board: BoardStatus) -> str:
+    """Why the board's own report is a fault (servo errors, a servo silent), or '' if none."""
+    e1, e2, e3 = board.servo_errors
+    if e1 or e2 or e3:
+        return f"servo errors {list(board.servo_errors)}"
+    if board.flags & _SERVO_SHUTDOWN:
+        return "a servo's alarm shutdown left it without torque"
+    q1, q2, q3 = board.joints_rad
+    finite = math.isfinite
+    if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
+        return "a servo does not answer"
+    return ""
+
+
+@dataclass(slots=True)
+class _Unacked:
+    """The last command released to the board, until a STATUS shows it taken (``last_seq``)."""
+
+    command: BoardCommand
+    owner: int
+    """The request id that wanted it, or HOLD_OWNER / STOP_OWNER."""
+    sent_s: float
+    resends: int = 0
+
+
+class BoardSession:
+    """The board as reported, trusted and commanded (sans-I/O)."""
+
+    def __init__(self, settings: ControllerSettings, counters: Counters) -> None:
+        self.settings = settings
+        self._counters = counters
+        self.scheduler = BoardScheduler(settings.command_frame_bytes, settings.baud)
+        self._wire_settings = (settings.command_frame_bytes, settings.baud)
+        self.board: BoardStatus | None = None
+        """The board's latest STATUS."""
+        self.arrival_s = -math.inf
+        self.lost = False
+        """No STATUS for ``board_timeout_s`` since the last one."""
+        joints = settings.arm.joints
+        self.trust = IdentityTrust(
+            (joints[0].servo_id, joints[1].servo_id, joints[2].servo_id),
+            settings.allow_firmware_without_info,
+        )
+        """Whether the board's INFO confirms its servos are the arm's (fails closed)."""
+        self.goal_q: Vec3 | None = None
+        """The last goal sent (None: the board's goal is not known to be ours)."""
+        self._seq = 0
+        self._owners: dict[int, int] = {}
+        """Who wanted each command still in the scheduler, by seq."""
+        self._unacked: _Unacked | None = None
+
+    # ------------------------------------------------------------------ settings
+
+    def reconfigure(self, settings: ControllerSettings) -> None:
+        """Take new settings: a new calibration re-reads the measured joints and the goal from
+        the same servo ticks; a new wire rate gets a scheduler that keeps the pending commands."""
+        old = self.scheduler
+        old_arm = self.settings.arm
+        self.settings = settings
+        if _tick_mapping(settings.arm) != _tick_mapping(old_arm):
+            if self.goal_q is not None:
+                self.goal_q = _recalibrated(self.goal_q, old_arm, settings.arm)
+            board = self.board
+            if board is not None:
+                joints = _recalibrated(board.joints_rad, old_arm, settings.arm)
+                self.board = replace(board, joints_rad=joints)
+        if (settings.command_frame_bytes, settings.baud) != (
+            self._wire_settings[0],
+            self._wire_settings[1],
+        ):
+            self.scheduler = BoardScheduler(settings.command_frame_bytes, settings.baud)
+            if old.pending is not None:
+                self.scheduler.submit(old.pending)
+            if old.pending_magnet is not None:
+                self.scheduler.submit_magnet(old.pending_magnet)
+        self._wire_settings = (settings.command_frame_bytes, settings.baud)
+
+    # ------------------------------------------------------------------ what the board is
+
+    def fault(self, board: BoardStatus) -> str:
+        """Why the board may not be moved: its STATUS (``board_fault``), or servos not confirmed
+        the arm's (before the first INFO too: then the arm is still booting)."""
+        return board_fault(board) or self.trust.fault(board)
+
+    def movable(self) -> BoardStatus | None:
+        """The latest STATUS when the board is live and reports no fault, else None."""
+        board = self.board
+        if board is None or self.lost or self.fault(board):
+            return None
+        return board
+
+    def require_board(self) -> None:
+        """Raise ``RefusedError`` unless the board may be given a new request now."""
+        board = self.board
+        if board is None:
+            raise RefusedError(Refusal.BOARD_FAULT, "no board status yet")
+        if self.lost:
+            raise RefusedError(Refusal.BOARD_FAULT, "board status lost")
+        why = self.fault(board)
+        if self.trust.waiting:
+            raise RefusedError(Refusal.BUSY, why)
+        if why:
+            raise RefusedError(Refusal.BOARD_FAULT, why)
+        if board.flags & PARKING:
+            raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
+
+    def current_q(self) -> Vec3:
+        """Where the arm is (measured), else the park pose the firmware boots into."""
+        return self.board.joints_rad if self.board is not None else self.settings.arm.park_rad
+
+    def current_goal(self) -> Vec3:
+        """The last goal sent, else where the arm is."""
+        return self.goal_q if self.goal_q is not None else self.current_q()
+
+    def waiting_for_wire(self) -> bool:
+        """Whether a command waits in the scheduler."""
+        return self.scheduler.pending is not None or self.scheduler.pending_magnet is not None
+
+    # ------------------------------------------------------------------ board inputs
+
+    def on_status(self, now: float, status: BoardStatus, out: list[OutputEvent]) -> bool:
+        """Take a STATUS: liveness, trust, error onsets, re-learning. Returns whether the board
+        rebooted (a new boot count)."""
+        previous = self.board
+        self.board = status
+        self.arrival_s = now
+        if self.lost:
+            self.lost = False
+            out.append(StatusText(SEVERITY_NOTICE, "board status back"))
+            self._relearn(status)
+        self.trust.on_status(previous, status)
+        before = previous.servo_errors if previous is not None else (0, 0, 0)
+        self._counters.servo_error_onsets += sum(
+            1 for was, now_ in zip(before, status.servo_errors, strict=True) if now_ and not was
+        )
+        if previous is None:
+            out.append(StatusText(SEVERITY_INFO, f"board up (boot {status.boot_count})"))
+            self._relearn(status)
+            return False
+        if status.boot_count != previous.boot_count:
+            out.append(StatusText(SEVERITY_WARNING, f"board rebooted (boot {status.boot_count})"))
+            # The firmware parks at boot: the goal we knew is gone.
+            self._relearn(status)
+            return True
+        return False
+
+    def status_fault(
+        self, previous: BoardStatus | None, status: BoardStatus, out: list[OutputEvent]
+    ) -> str:
+        """Why ``status`` (the latest) may not be moved ("" if it may), said when it is news."""
+        why = self.fault(status)
+        news = previous is None or self.fault(previous) != why
+        if why and news and (not self.trust.waiting or board_fault(status)):
+            out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
+        return why
+
+    def on_identity(self, identity: BoardIdentity, out: list[OutputEvent]) -> str:
+        """Say what the board is when it changes; returns a fault it newly brings ("" if
+        none): servos that are not the arm's, or not confirmed."""
+        board, before = self.board, self.trust.identity
+        was = self.fault(board) if board is not None else ""
+        self.trust.on_identity(identity)
+        if identity != before:
+            ids = identity.servo_ids
+            servos = f"; servo ids {ids[0]}, {ids[1]}, {ids[2]}" if identity.firmware else ""
+            out.append(StatusText(SEVERITY_INFO, f"board {firmware_text(identity)}{servos}"))
+        why = self.fault(board) if board is not None else self.trust.fault(None)
+        if why and why != was:
+            out.append(StatusText(SEVERITY_ERROR, f"board fault: {why}"))
+            return why
+        return ""
+
+    def on_refusal(self, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
+        self._counters.board_refusals += 1
+        if self._unacked is not None and self._unacked.command.seq == refusal.seq:
+            self._unacked = None
+        out.append(
+            StatusText(
+                SEVERITY_WARNING, f"board refused command {refusal.seq}: reason {refusal.reason}"
+            )
+        )
+
+    def check_lost(self, now: float, out: list[OutputEvent]) -> bool:
+        """Judge the board lost when its STATUS is ``board_timeout_s`` late: nothing waiting is
+        sent. Returns whether it was lost just now."""
+        if self.board is None or self.lost or now - self.arrival_s <= self.settings.board_timeout_s:
+            return False
+        self.lost = True
+        dropped = self.scheduler.drop_pending()
+        self._owners.clear()
+        self._unacked = None
+        out.append(
+            StatusText(
+                SEVERITY_CRITICAL,
+                "board status lost: FAULT, nothing new is sent"
+                + (" (a pending command was dropped)" if dropped else ""),
+            )
+        )
+        return True
+
+    def _relearn(self, status: BoardStatus) -> None:
+        """Start again from what the board reports: the first STATUS, after a loss or a reboot.
+
+        Nothing computed before is sent: pending and unacknowledged commands are forgotten, the
+        goal is the measured pose, and the next seq follows the board's ``last_seq`` (a board
+        that took seq N from an earlier run would read a new N as a re-send).
+        """
+        self.scheduler.drop_pending()
+        self._owners.clear()
+        self._unacked = None
+        self.goal_q = None
+        if status.last_seq != NO_SEQ:
+            self._seq = (status.last_seq + 1) % SEQ_MODULO
+
+    # ------------------------------------------------------------------ commands
+
+    def send(self, q: Vec3, speeds: Vec3, magnet: MagnetAction, owner: int) -> int:
+        """Queue an arm command for ``owner``; it is the goal from now. Returns its seq."""
+        seq = self._next_seq(owner)
+        self.goal_q = q
+        self.scheduler.submit(BoardCommandOut(seq, q, speeds, magnet))
+        return seq
+
+    def send_magnet(self, action: MagnetAction, owner: int) -> int:
+        """Queue a magnet action for ``owner`` in its own slot. Returns its seq."""
+        seq = self._next_seq(owner)
+        self.scheduler.submit_magnet(MagnetCommandOut(seq, action))
+        return seq
+
+    def _next_seq(self, owner: int) -> int:
+        seq = self._seq
+        self._seq = (seq + 1) % SEQ_MODULO
+        self._owners[seq] = owner
+        return seq
+
+    def forget(self, seq: int) -> None:
+        """Forget command ``seq`` everywhere: waiting for the wire, its owner, its re-send."""
+        self.scheduler.discard(seq)
+        self._owners.pop(seq, None)
+        if self._unacked is not None and self._unacked.command.seq == seq:
+            self._unacked = None
+
+    def forget_owner(self, owner: int) -> None:
+        """Forget every frame ``owner`` still has waiting for the wire, and its re-send."""
+        for seq in [seq for seq, o in self._owners.items() if o == owner]:
+            self.forget(seq)
+        if self._unacked is not None and self._unacked.owner == owner:
+            self.forget(self._unacked.command.seq)
+
+    def poll(self, now: float) -> BoardCommand | None:
+        """The command the wire takes now (tracked until a STATUS shows it taken), if any;
+        nothing while the board is lost."""
+        if self.lost:
+            return None
+        command = self.scheduler.poll(now)
+        if command is not None:
+            self._released(now, command)
+        return command
+
+    def _released(self, now: float, command: BoardCommand) -> None:
+        """Track the command going out now until a STATUS shows it taken."""
+        owner = self._owners.pop(command.seq, STOP_OWNER)
+        # only what still waits in the scheduler keeps an owner (replaced ones never go out)
+        waiting = {c.seq for c in (self.scheduler.pending, self.scheduler.pending_magnet) if c}
+        if len(self._owners) > len(waiting):
+            self._owners = {seq: o for seq, o in self._owners.items() if seq in waiting}
+        unacked = self._unacked
+        if unacked is not None and unacked.command.seq == command.seq:
+            unacked.sent_s = now  # a re-send: its count goes on
+        else:
+            self._unacked = _Unacked(command, owner, now)
+
+    def check_taken(
+        self,
+        now: float,
+        status: BoardStatus,
+        owner_live: Callable[[int], bool],
+        out: list[OutputEvent],
+    ) -> None:
+        """Clear the unacknowledged command the STATUS shows taken; re-send it when due and
+        still wanted (``owner_live`` says its owner wants it, and no newer command was issued),
+        with the same seq."""
+        unacked = self._unacked
+        if unacked is None:
+            return
+        command = unacked.command
+        if status.last_seq == command.seq:
+            self._unacked = None
+            return
+        if now - unacked.sent_s < self.settings.resend_after_s:
+            return
+        if not self._still_wanted(unacked, owner_live):
+            self._give_up(unacked)
+            return
+        if unacked.resends >= self.settings.max_resends:
+            self._give_up(unacked)
+            out.append(
+                StatusText(
+                    SEVERITY_WARNING,
+                    f"board did not take command {command.seq} after {unacked.resends} re-sends",
+                )
+            )
+            return
+        unacked.resends += 1
+        unacked.sent_s = now  # not re-sent again before this one had its time
+        self._counters.resent += 1
+        self._owners[command.seq] = unacked.owner
+        if isinstance(command, MagnetCommandOut):
+            self.scheduler.submit_magnet(command)
+        else:
+            self.scheduler.submit(command)
+        out.append(
+            StatusText(
+                SEVERITY_NOTICE,
+                f"board did not take command {command.seq}: re-sent ({unacked.resends} of"
+                f" {self.settings.max_resends})",
+            )
+        )
+
+    def _give_up(self, unacked: _Unacked) -> None:
+        """Stop tracking a command the board never took; if it was the last goal, the board
+        never had that goal: the next one wanted goes out even when it is the same."""
+        self._unacked = None
+        command = unacked.command
+        if isinstance(command, BoardCommandOut) and self.goal_q == command.joints_rad:
+            self.goal_q = None
+
+    def _still_wanted(self, unacked: _Unacked, owner_live: Callable[[int], bool]) -> bool:
+        """Whether the command is the newest one issued and its owner still wants it (never while
+        the board reports a fault: nothing new would be sent then)."""
+        if (self._seq - 1) % SEQ_MODULO != unacked.command.seq:
+            return False  # a newer command supersedes it
+        board = self.board
+        if board is None or self.fault(board):
+            return False
+        return owner_live(unacked.owner)
+
+    def next_due_s(self, due: float, after_s: float) -> float:
+        """``due`` or earlier: the board-status timeout (``after_s`` past it) and the pending
+        command's wire slot."""
+        if self.board is not None and not self.lost:
+            due = min(due, self.arrival_s + self.settings.board_timeout_s + after_s)
+        pending = self.scheduler.next_due_s()
+        if pending is not None:
+            due = min(due, pending)
+        return due
+
+
+def _tick_mapping(arm: ArmModel) -> tuple[tuple[float, int], ...]:
+    """What turns joint angles into servo ticks: each joint's zero tick and sign."""
+    return tuple((j.zero_tick, j.sign) for j in arm.joints)
+
+
+def _recalibrated(q: Vec3, old: ArmModel, new: ArmModel) -> Vec3:
+    """Joint angles ``q`` under ``old``'s calibration, re-read under ``new``'s (same ticks)."""
+    out = []
+    for angle, a, b in zip(q, old.joints, new.joints, strict=True):
+        tick = a.zero_tick + a.sign * angle / TICK_RAD
+        out.append(b.tick_to_angle(tick))
+    return (out[0], out[1], out[2])

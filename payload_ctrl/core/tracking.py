@@ -1,0 +1,376 @@
+"""Hold and intercept: keep the magnet on a point fixed in the level frame or LOCAL_NED, or meet
+a streamed target, re-solved at ``hold_rate_hz`` for when each goal will act; and whether a grab
+during an intercept is on the target (before it, and when the magnet comes on). Times in s
+(companion clock), distances in m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from payload_ctrl.core.decision import choice_refusal
+from payload_ctrl.core.events import (
+    SEVERITY_INFO,
+    SEVERITY_NOTICE,
+    SEVERITY_WARNING,
+    BoardStatus,
+    MagnetAction,
+    OutputEvent,
+    Refusal,
+    StatusText,
+    TargetFrame,
+    TargetRefused,
+    TargetUpdate,
+    Vec3,
+)
+from payload_ctrl.core.intercept import earliest_meeting
+from payload_ctrl.core.refusals import Counters, RefusedError
+from payload_ctrl.core.session import HOLD_OWNER, PARKING, BoardSession
+from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.core.vehicle import VehicleState
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.estimation.attitude import AttitudeEstimate
+from payload_ctrl.estimation.target_track import TargetTracker
+from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics.arm import TICK_RAD
+from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
+
+GRAB_ON_TARGET_M = 0.012
+"""A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
+GRAB_ON_AHEAD_S = 1.0
+"""A grab during an intercept starts only when the target is predicted to stay within reach this
+long (s): the board reports the magnet ON about 1 s after the command (the EPM's 0.75 s cycle)."""
+GRAB_MISSED_M = 0.012
+"""A grab aimed at a tracked target fails (MISSED) when the magnet comes on farther than this (m)
+from it: the magnet is on, holding nothing, and only an explicit release turns it off. The same
+tolerance as ``GRAB_ON_TARGET_M``: the estimate of where the object is errs by about 5 mm (p95
+in the capture bench), so this stays below a 15 mm capture radius."""
+GRAB_ON_TARGET_WAIT_S = 4.5
+"""How long a grab during an intercept waits for the arm to be on the target (s), within the
+5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
+
+
+@dataclass(slots=True)
+class Hold:
+    """Keep the magnet on a point fixed in ``frame`` (LEVEL or LOCAL_NED), or intercept a track."""
+
+    frame: TargetFrame
+    point: Vec3
+    intercept: bool = False
+    frozen_reason: str = ""
+
+
+class Tracker:
+    """The hold or intercept in force, if any, and its re-solves (sans-I/O)."""
+
+    def __init__(
+        self,
+        settings: ControllerSettings,
+        session: BoardSession,
+        vehicle: VehicleState,
+        counters: Counters,
+    ) -> None:
+        self.settings = settings
+        self._session = session
+        self._vehicle = vehicle
+        self._counters = counters
+        self.track = TargetTracker(settings.target_track)
+        self.hold: Hold | None = None
+        self.period_s = 1.0 / settings.hold_rate_hz
+        self.target_arrival_s = -math.inf
+        self.next_resolve_s = -math.inf
+        self.resolved_ok = False
+        """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
+        self.grab_missed = False
+        """The magnet is on from a grab that missed its target (holding nothing): another grab
+        would be a no-op reported done, so it is refused until the magnet is seen off."""
+
+    def reconfigure(self, settings: ControllerSettings) -> None:
+        self.settings = settings
+        self.period_s = 1.0 / settings.hold_rate_hz
+
+    @property
+    def intercepting(self) -> bool:
+        return self.hold is not None and self.hold.intercept
+
+    def live(self) -> bool:
+        """Whether the hold wants its goals (it runs and is not frozen)."""
+        return self.hold is not None and not self.hold.frozen_reason
+
+    def start_hold(
+        self, now: float, frame: TargetFrame, point: Vec3, out: list[OutputEvent]
+    ) -> None:
+        """Hold a point reached by a move."""
+        self.hold = Hold(frame, point)
+        self.next_resolve_s = now
+        out.append(StatusText(SEVERITY_INFO, f"holding a {frame.value} point"))
+
+    def end_hold(self) -> None:
+        """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""
+        self.hold = None
+        self._session.forget_owner(HOLD_OWNER)
+
+    def next_due_s(self, due: float, after_s: float) -> float:
+        """``due`` or earlier: the next re-solve and the intercept's target timeout."""
+        hold = self.hold
+        if hold is not None:
+            due = min(due, self.next_resolve_s)
+            if hold.intercept:
+                due = min(due, self.target_arrival_s + self.settings.target_timeout_s + after_s)
+        return due
+
+    # ------------------------------------------------------------------ streamed targets
+
+    def on_target(
+        self,
+        now: float,
+        update: TargetUpdate,
+        running: int | None,
+        magnet_change: bool,
+        out: list[OutputEvent],
+    ) -> None:
+        """Start or feed an intercept; refused while request ``running`` runs (None: none),
+        unless it is a magnet change (``magnet_change``) in the intercept being fed."""
+        try:
+            if not all(math.isfinite(v) for v in update.target):
+                raise RefusedError(Refusal.NOT_FINITE, "streamed target must be finite")
+            if update.frame is TargetFrame.BODY_FRD:
+                raise RefusedError(
+                    Refusal.UNKNOWN_FRAME, "intercept needs a level or LOCAL_NED target"
+                )
+            if update.frame not in (TargetFrame.LEVEL, TargetFrame.LOCAL_NED):
+                raise RefusedError(Refusal.UNKNOWN_FRAME, f"unknown frame {update.frame!r}")
+            hold = self.hold
+            tracking = hold is not None and hold.intercept and hold.frame is update.frame
+            # A magnet change (the grab) does not move the arm: the intercept it happens in
+            # keeps its track, or the grab would be made on a stale prediction.
+            if running is not None and not (magnet_change and tracking):
+                raise RefusedError(Refusal.BUSY, f"request {running} is running")
+            t = update.time_boot_s
+            if not math.isfinite(t):
+                t_vehicle = self._vehicle.clock.to_vehicle(now)
+                if t_vehicle is None:
+                    raise RefusedError(Refusal.STALE_ATTITUDE, "no vehicle clock yet")
+                t = t_vehicle
+        except RefusedError as refused:
+            self._counters.refusals[refused.refusal] += 1
+            out.append(TargetRefused(refused.refusal, refused.text))
+            return
+        hold = self.hold
+        starting = hold is None or not hold.intercept or hold.frame is not update.frame
+        # A new track is tried on a fresh tracker: a refused update changes nothing at all.
+        tracker = TargetTracker(self.settings.target_track) if starting else self.track
+        verdict = tracker.update(t, update.target, update.velocity)
+        if not verdict.accepted:
+            self._counters.refusals[Refusal.OUT_OF_RANGE] += 1
+            out.append(
+                TargetRefused(Refusal.OUT_OF_RANGE, f"target update dropped: {verdict.drop}")
+            )
+            return
+        self.target_arrival_s = now
+        if starting:
+            self.track = tracker
+            self.end_hold()  # the hold it replaces wants nothing any more
+            self.hold = Hold(update.frame, update.target, intercept=True)
+            self.next_resolve_s = now
+            out.append(StatusText(SEVERITY_INFO, f"intercepting a {update.frame.value} target"))
+
+    # ------------------------------------------------------------------ re-solving
+
+    def resolve_if_due(self, now: float, out: list[OutputEvent]) -> None:
+        if self.hold is not None and now >= self.next_resolve_s:
+            self.next_resolve_s = now + self.period_s
+            self._resolve(now, out)
+
+    def _resolve(self, now: float, out: list[OutputEvent]) -> None:
+        """Re-solve a hold or an intercept for when the command will act."""
+        hold = self.hold
+        assert hold is not None
+        s = self.settings
+        session = self._session
+        if hold.intercept and now - self.target_arrival_s > s.target_timeout_s:
+            self.end_hold()
+            out.append(StatusText(SEVERITY_NOTICE, "intercept ended: target updates stopped"))
+            return
+        board = session.movable()
+        if board is None:
+            self._freeze(hold, "board fault", out)
+            return
+        if board.flags & PARKING:
+            self._freeze(hold, "board parking", out)
+            return
+        ahead = s.actuation_delay_s + session.scheduler.interval_s + self.period_s / 2
+        estimate = self._vehicle.attitude_now(now, ahead)
+        if estimate is None:
+            self._freeze(hold, "attitude stale", out)
+            return
+        if estimate.tilt_rad > s.tilt_limit_rad:
+            self._freeze(hold, "tilt limit", out)
+            return
+        point = hold.point
+        if hold.intercept:
+            point = self._intercept_point(now, ahead, estimate) or point
+        try:
+            if not all(math.isfinite(v) for v in point):
+                raise RefusedError(Refusal.NOT_FINITE, f"predicted target {point} is not finite")
+            target_arm, gravity = self._vehicle.to_arm_with(estimate, now, hold.frame, point)
+            choice = self._choose(target_arm, gravity)
+            goal = choice.candidates[choice.chosen or 0].q
+            # The joints are paced to arrive together (below), so the arm follows the straight
+            # joint-space line from where it is: that line is checked. Its first pose is where the
+            # arm already is (it can sit a quantisation step outside a face it is tracking):
+            # moving can only be checked, not undone.
+            start = session.current_q()
+            violation = path_violation(s.arm, s.region, start, goal, include_start=False)
+            on_the_way = None
+            if violation is not None:
+                # Where the straight way leaves the region, go as far along it as is safe: the
+                # next re-solve starts from nearer the goal (a way round opens as the arm turns),
+                # instead of the arm waiting where it is while the target passes.
+                on_the_way = safe_part_of_line(s.arm, s.region, start, goal)
+                if on_the_way is None:
+                    raise RefusedError(Refusal.WORK_REGION, violation)
+        except RefusedError as refused:
+            self.resolved_ok = False
+            self._counters.refusals[refused.refusal] += 1
+            out.append(TargetRefused(refused.refusal, refused.text))
+            return
+        # only a goal on the target itself counts as on the target (for a grab that waits)
+        self.resolved_ok = on_the_way is None
+        if on_the_way is not None:
+            goal = on_the_way
+            self._counters.refusals[Refusal.WORK_REGION] += 1
+            out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; going part of the way"))
+        if hold.frozen_reason:
+            out.append(StatusText(SEVERITY_NOTICE, f"hold resumed after {hold.frozen_reason}"))
+            hold.frozen_reason = ""
+        last = session.goal_q
+        if last is not None and max(abs(a - b) for a, b in zip(last, goal, strict=True)) < (
+            TICK_RAD / 2
+        ):
+            return  # the servos could not tell the difference: spare the wire
+        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP, HOLD_OWNER)
+
+    def _freeze(self, hold: Hold, reason: str, out: list[OutputEvent]) -> None:
+        self.resolved_ok = False
+        if hold.frozen_reason != reason:
+            hold.frozen_reason = reason
+            out.append(StatusText(SEVERITY_WARNING, f"hold frozen: {reason}"))
+
+    def _choose(self, target_arm: Vec3, gravity: Vec3) -> Choice:
+        s = self.settings
+        choice = choose_solution(
+            s.arm, s.region, target_arm, self._session.current_goal(), gravity, s.phi_tie_rad
+        )
+        refused = choice_refusal(choice)
+        if refused is not None:
+            raise RefusedError(refused[0], choice.reason)
+        return choice
+
+    def _intercept_point(
+        self, now: float, ahead_s: float, estimate: AttitudeEstimate
+    ) -> Vec3 | None:
+        """Where the tracked target will be when the arm gets there (tracking frame)."""
+        vehicle = self._vehicle
+        t_vehicle = vehicle.clock.to_vehicle(now + ahead_s)
+        if t_vehicle is None:
+            return None
+        hold = self.hold
+        assert hold is not None
+        s = self.settings
+        start = self._session.current_q()
+
+        def travel_time(point: Vec3) -> float:
+            try:
+                target_arm, gravity = vehicle.to_arm_with(estimate, now, hold.frame, point)
+                choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
+            except (RefusedError, InvalidInputError):
+                return math.inf
+            best = choice.solution
+            return math.inf if best is None else best.travel_s
+
+        tracker = self.track
+
+        def predict(tau: float) -> Vec3 | None:
+            predicted = tracker.predict(t_vehicle + tau)
+            return None if predicted is None else predicted.position
+
+        meet = earliest_meeting(predict, travel_time)
+        return None if meet is None else meet.point
+
+    # ------------------------------------------------------------------ a grab on the target
+
+    def _tracked_in_arm(
+        self, now: float, estimate: AttitudeEstimate, ahead_s: float, later_s: float
+    ) -> Vec3 | None:
+        """The intercept's target predicted ``ahead_s`` (s) from ``now``, in the arm frame
+        (``to_arm_with``, the vehicle dead-reckoned ``later_s`` past when the arm acts); None
+        without an intercept, a track, the vehicle clock or a fresh position."""
+        hold = self.hold
+        t_vehicle = self._vehicle.clock.to_vehicle(now + ahead_s)
+        if hold is None or not hold.intercept or t_vehicle is None:
+            return None
+        predicted = self.track.predict(t_vehicle)
+        if predicted is None:
+            return None
+        try:
+            return self._vehicle.to_arm_with(
+                estimate, now, hold.frame, predicted.position, later_s
+            )[0]
+        except RefusedError:
+            return None
+
+    def on_target_now(self, now: float, board: BoardStatus) -> bool:
+        """Whether a waiting grab may magnetise: the latest re-solve found a goal on the target,
+        the magnet (measured joints) is within ``GRAB_ON_TARGET_M`` of it there, and the target
+        stays in reach until the magnet is on."""
+        aim = self._session.goal_q  # tracking: the servos keep moving, the goal with the target
+        return (
+            self.resolved_ok
+            and aim is not None
+            and self._magnet_near(board.joints_rad, aim)
+            and self._target_stays_in_reach(now)
+        )
+
+    def _magnet_near(self, q: Vec3, goal: Vec3) -> bool:
+        """Whether the magnet at joints ``q`` is within ``GRAB_ON_TARGET_M`` of it at ``goal``."""
+        if not all(math.isfinite(v) for v in q):
+            return False
+        arm = self.settings.arm
+        here, there = forward(arm, q).end_effector, forward(arm, goal).end_effector
+        return math.dist(here, there) <= GRAB_ON_TARGET_M
+
+    def _target_stays_in_reach(self, now: float) -> bool:
+        """Whether the tracked target is predicted to stay where the arm can take it (a valid
+        solution) until the magnet is on (``GRAB_ON_AHEAD_S``): a grab started as the target is
+        leaving would magnetise beside the object."""
+        estimate = self._vehicle.attitude_now(now)
+        if estimate is None:
+            return False
+        gravity = gravity_in_arm(estimate.roll, estimate.pitch, self.settings.mount)
+        for ahead in (0.5 * GRAB_ON_AHEAD_S, GRAB_ON_AHEAD_S):
+            target_arm = self._tracked_in_arm(now, estimate, ahead, ahead)
+            if target_arm is None:
+                return False
+            try:
+                choice = self._choose(target_arm, gravity)
+            except (RefusedError, InvalidInputError):
+                return False
+            best = choice.solution
+            # and the arm can follow it there in time (not by a sweep to another IK branch)
+            if best is None or best.travel_s > ahead:
+                return False
+        return True
+
+    def grab_miss_m(self, now: float, board: BoardStatus) -> float | None:
+        """How far (m) the magnet (measured joints) is from the tracked target now, or None when
+        there is no target to judge by (the intercept ended, attitude or position stale)."""
+        estimate = self._vehicle.attitude_now(now)
+        if estimate is None or not all(math.isfinite(v) for v in board.joints_rad):
+            return None
+        # the vehicle where it is now, not where it will be when the arm acts
+        target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
+        if target_arm is None:
+            return None
+        return math.dist(forward(self.settings.arm, board.joints_rad).end_effector, target_arm)

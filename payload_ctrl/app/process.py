@@ -52,7 +52,7 @@ from payload_ctrl.board.link import LinkCounters
 from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
 from payload_ctrl.config import Config, config_items
 from payload_ctrl.config.params import ParamTable
-from payload_ctrl.core.controller import Controller, board_fault
+from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     ArmState,
     AttitudeSample,
@@ -63,12 +63,14 @@ from payload_ctrl.core.events import (
     OutputEvent,
     RequestState,
     RequestUpdate,
+    Severity,
     StatusText,
     TargetRefused,
     TargetUpdate,
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.core.session import board_fault
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
@@ -78,7 +80,6 @@ from payload_ctrl.mavlink.component_config import (
     CoreRequest,
 )
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
-from payload_ctrl.mavlink.ids import Severity
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.signing import store_timestamp
 from payload_ctrl.mavlink.transport import MavlinkTransport
@@ -684,7 +685,7 @@ class PayloadProcess:
             return
         self._not_saving[what] = reason
         log.error("%s not saved: %s (the controller goes on)", what, reason)
-        self._component(now, StatusText(_MAV_SEVERITY_ERROR, f"{what} not saved: {reason}"))
+        self._component(now, StatusText(Severity.ERROR, f"{what} not saved: {reason}"))
 
     def _saved_again(self, what: str) -> None:
         if self._not_saving.pop(what, None) is not None:
@@ -741,15 +742,14 @@ def _board_commands_first(out: OutputEvent) -> bool:
     return not isinstance(out, BoardCommandOut | MagnetCommandOut)
 
 
-_MAV_SEVERITY_ERROR = Severity.ERROR
-
 _LEVEL_OF_SEVERITY = {
-    0: logging.CRITICAL,
-    1: logging.CRITICAL,
-    2: logging.CRITICAL,
-    3: logging.ERROR,
-    4: logging.WARNING,
-    5: logging.INFO,
-    6: logging.INFO,
-    7: logging.DEBUG,
+    Severity.EMERGENCY: logging.CRITICAL,
+    Severity.ALERT: logging.CRITICAL,
+    Severity.CRITICAL: logging.CRITICAL,
+    Severity.ERROR: logging.ERROR,
+    Severity.WARNING: logging.WARNING,
+    Severity.NOTICE: logging.INFO,
+    Severity.INFO: logging.INFO,
+    Severity.DEBUG: logging.DEBUG,
 }
+"""The log level each STATUSTEXT severity is logged at."""

@@ -303,11 +303,25 @@ class MagnetCommandOut:
     action: MagnetAction
 
 
+class Severity(IntEnum):
+    """How much a ``StatusText`` matters: the syslog severities (RFC 5424), which MAV_SEVERITY
+    takes over value for value."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
 @dataclass(frozen=True, slots=True)
 class StatusText:
-    """An event for people (MAVLink STATUSTEXT): severity is MAV_SEVERITY (0 emergency..7 debug)."""
+    """An event for people (MAVLink STATUSTEXT): severity a ``Severity``."""
 
-    severity: int
+    severity: Severity
     text: str
 
 

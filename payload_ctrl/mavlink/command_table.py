@@ -20,6 +20,7 @@ from payload_ctrl.core.events import (
     Requester,
     RequestState,
     RequestUpdate,
+    Severity,
     StopRequest,
 )
 from payload_ctrl.mavlink.commands import Verdict, gripper_is_us, identity, read_gripper, read_move
@@ -46,7 +47,6 @@ from payload_ctrl.mavlink.ids import (
     MAV_COMP_ID_ALL,
     MSG_ID_PAYLOAD_ARM_STATUS,
     MavResult,
-    Severity,
 )
 from payload_ctrl.mavlink.messages import CommandAckOut, CommandEnvelope
 from payload_ctrl.mavlink.publisher import OWN_STREAMS, Publisher

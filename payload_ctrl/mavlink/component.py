@@ -38,6 +38,7 @@ from payload_ctrl.core.events import (
     Refusal,
     Requester,
     RequestUpdate,
+    Severity,
     StatusText,
     TargetRefused,
     TargetUpdate,
@@ -53,7 +54,7 @@ from payload_ctrl.mavlink.component_config import (
 )
 from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.due_time import DueTime
-from payload_ctrl.mavlink.ids import FRAME_BY_NUMBER, MAV_COMP_ID_ALL, Severity
+from payload_ctrl.mavlink.ids import FRAME_BY_NUMBER, MAV_COMP_ID_ALL
 from payload_ctrl.mavlink.messages import (
     CommandAckSeen,
     CommandEnvelope,

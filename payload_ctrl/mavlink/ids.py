@@ -78,16 +78,6 @@ class MavResult(IntEnum):
     NOT_IN_CONTROL = 10
 
 
-class Severity(IntEnum):
-    """MAV_SEVERITY values we send."""
-
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
 FRAME_BY_NUMBER = {
     1: TargetFrame.LOCAL_NED,  # MAV_FRAME_LOCAL_NED
     12: TargetFrame.BODY_FRD,  # MAV_FRAME_BODY_FRD

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from payload_ctrl.core.events import ArmState, Refusal
+from payload_ctrl.core.events import ArmState, Refusal, Severity
 from payload_ctrl.mavlink.component_config import (
     ComponentConfig,
     ComponentCounters,
@@ -29,7 +29,6 @@ from payload_ctrl.mavlink.ids import (
     MSG_ID_AUTOPILOT_VERSION,
     MSG_ID_HEARTBEAT,
     MSG_ID_PAYLOAD_ARM_STATUS,
-    Severity,
 )
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,

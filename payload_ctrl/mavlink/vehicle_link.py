@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from payload_ctrl.core.events import Requester
+from payload_ctrl.core.events import Requester, Severity
 from payload_ctrl.mavlink.component_config import (
     ComponentConfig,
     ComponentCounters,
@@ -26,7 +26,6 @@ from payload_ctrl.mavlink.ids import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_TYPE_GCS,
     MavResult,
-    Severity,
 )
 from payload_ctrl.mavlink.messages import (
     CommandAckSeen,

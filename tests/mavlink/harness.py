@@ -47,6 +47,7 @@ from payload_ctrl.core.events import (
     Refusal,
     RequestState,
     RequestUpdate,
+    Severity,
     StatusText,
     StopRequest,
     TargetRefused,
@@ -109,7 +110,7 @@ class StandInCore:
             self.motion = _Job(event.request_id, kind, 0, MOVE_TICKS)
             return self._started(self.motion)
         if isinstance(event, StopRequest):
-            out: list[CoreOut] = [StatusText(6, f"core: STOP {event.request_id}")]
+            out: list[CoreOut] = [StatusText(Severity.INFO, f"core: STOP {event.request_id}")]
             if self.motion is not None:
                 out.append(
                     RequestUpdate(self.motion.request_id, RequestState.FAILED, text="stopped")
@@ -137,7 +138,7 @@ class StandInCore:
     @staticmethod
     def _started(job: _Job) -> list[CoreOut]:
         return [
-            StatusText(6, f"core: {job.kind} {job.request_id}"),
+            StatusText(Severity.INFO, f"core: {job.kind} {job.request_id}"),
             RequestUpdate(job.request_id, RequestState.IN_PROGRESS, progress_pct=0.0),
         ]
 

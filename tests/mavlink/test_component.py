@@ -15,6 +15,7 @@ from payload_ctrl.core.events import (
     Requester,
     RequestState,
     RequestUpdate,
+    Severity,
     StatusText,
     StopRequest,
     TargetFrame,
@@ -406,10 +407,10 @@ def test_statustext_is_rate_limited_and_the_loss_reported():
                             FakeParams())  # fmt: skip
     sent = []
     for _ in range(10):
-        sent += texts(comp.step(1.0, StatusText(4, "event")))
+        sent += texts(comp.step(1.0, StatusText(Severity.WARNING, "event")))
     assert sent == ["event", "event"]
     assert comp.counters.statustext_suppressed == 8
-    later = texts(comp.step(3.0, StatusText(4, "next")))
+    later = texts(comp.step(3.0, StatusText(Severity.WARNING, "next")))
     assert later == ["8 texts dropped, latest:", "next"]
 
 
@@ -421,9 +422,11 @@ def test_a_fault_is_said_through_a_flood_of_warnings_and_refused_targets():
         now = 1.0 + k * 0.05
         sent += texts(comp.step(now, TargetRefused(Refusal.OUT_OF_REACH, "out of reach")))
         sent += texts(comp.step(now, TargetRefused(Refusal.BUSY, "busy")))  # interleaved
-        sent += texts(comp.step(now, StatusText(4, "a warning")))
+        sent += texts(comp.step(now, StatusText(Severity.WARNING, "a warning")))
         if k == 30:
-            sent += texts(comp.step(now, StatusText(3, "board fault: servo 2 overload")))
+            sent += texts(
+                comp.step(now, StatusText(Severity.ERROR, "board fault: servo 2 overload"))
+            )
     assert "board fault: servo 2 overload" in sent
     refused = [t for t in sent if t.startswith("target refused")]
     assert len(refused) <= 6, refused

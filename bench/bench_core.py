@@ -15,7 +15,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
-    AttitudeSample,
     BoardIdentity,
     BoardStatus,
     MagnetState,
@@ -23,6 +22,7 @@ from payload_ctrl.core.events import (
     Requester,
     TargetFrame,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import default_arm
 
 N = 20_000

@@ -20,9 +20,9 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from pymavlink.dialects.v20 import common as mavlink2
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import LinkFaults, attitude_stream
 from payload_ctrl.estimation.target_track import TargetTracker
 

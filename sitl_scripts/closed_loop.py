@@ -27,7 +27,6 @@ from payload_ctrl.board.protocol import (
 )
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
-    AttitudeSample,
     BoardCommandOut,
     InputEvent,
     MagnetCommandOut,
@@ -36,6 +35,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.kinematics import forward
 from payload_ctrl.kinematics.frames import body_to_level, mat_vec

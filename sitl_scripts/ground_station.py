@@ -238,15 +238,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--link", required=True, help="pymavlink connection URL")
     parser.add_argument("--target", default="0.10,0.0,0.28", help="level-frame target x,y,z (m)")
     parser.add_argument("--json", help="write the timeline here")
+    parser.add_argument(
+        "--summary",
+        help="write the run here as JSON (start_unix_s, ok, timed_out, timeline); a timeout is"
+        " written there, not raised",
+    )
     args = parser.parse_args(argv)
     x, y, z = (float(v) for v in args.target.split(","))
     gcs = GroundStation(args.link)
-    ok = capture(gcs, (x, y, z))
+    timed_out = ""
+    try:
+        ok = capture(gcs, (x, y, z))
+    except TimeoutError as exc:
+        if not args.summary:
+            raise
+        ok, timed_out = False, str(exc)
     for e in gcs.timeline:
         print(f"{e.t_s:8.3f}  {e.what:<11} {json.dumps(e.detail)}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump([e.__dict__ for e in gcs.timeline], f, indent=1)
+    if args.summary:
+        summary = {
+            "start_unix_s": time.time() - (time.monotonic() - gcs.start),
+            "ok": ok,
+            "timed_out": timed_out,
+            "timeline": [e.__dict__ for e in gcs.timeline],
+        }
+        with open(args.summary, "w", encoding="utf-8") as f:
+            json.dump(summary, f)
     return 0 if ok else 1
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.players import EmulatedBoardPort, MavlinkPlayer
 from payload_ctrl.app.process import BoardPort, Endpoints, PayloadProcess
-from payload_ctrl.app.replay import STEP_S
+from payload_ctrl.app.replay_passes import STEP_S
 from payload_ctrl.config import Config, default_config
 from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.estimation.synthetic import Sway

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
+from payload_ctrl.app.writable import check_output_stem
 from payload_ctrl.board.convert import identity_event, info_unknown
 from payload_ctrl.board.link import BoardLink, open_failure_hint
 from payload_ctrl.board.protocol import (
@@ -586,8 +587,6 @@ def _judge_ground_station(seen: MavlinkObservation) -> Finding:
 
 def judge_files(config: Config) -> list[Finding]:
     """The recording directory writable (probed), the signing key usable."""
-    from payload_ctrl.tools.args import check_output_stem
-
     findings = []
     stem = config.log.tlog_path
     if not stem:

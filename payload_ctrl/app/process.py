@@ -47,7 +47,6 @@ from payload_ctrl.config import Config, config_items
 from payload_ctrl.core.controller import Controller, board_fault
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     BoardCommandOut,
     InputEvent,
     MagnetCommandOut,
@@ -62,6 +61,7 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport
 from payload_ctrl.mavlink.component import (
     ComponentConfig,

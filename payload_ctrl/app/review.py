@@ -28,14 +28,14 @@ from typing import Any
 import numpy as np
 
 from payload_ctrl.app.divergence import result_text
-from payload_ctrl.app.fleet import seen_text
+from payload_ctrl.app.explain import REQUESTS, describe_request
 from payload_ctrl.app.process import PayloadProcess
-from payload_ctrl.app.replay import REQUESTS, ReplayListener, ReplayResult, describe_request
+from payload_ctrl.app.region_style import ALLOWED_STYLE, KEEP_OUT_STYLE
+from payload_ctrl.app.replay_result import ReplayListener, ReplayResult, seen_text
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     BoardCommandOut,
     BoardStatus,
     InputEvent,
@@ -46,9 +46,9 @@ from payload_ctrl.core.events import (
     RequestUpdate,
 )
 from payload_ctrl.estimation.attitude import AttitudeFilter
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.mavlink.ids import MavResult
-from payload_ctrl.tools.workspace import ALLOWED_STYLE, KEEP_OUT_STYLE
 
 SAMPLE_PERIOD_S = 0.1
 """The arm's state is sampled this often (s), as its MAVLink status is sent."""

@@ -31,7 +31,6 @@ from payload_ctrl.board.protocol import StatusFlags
 from payload_ctrl.core.decision import choice_refusal, decide_move, tilt_refusal
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     BoardCommandOut,
     BoardIdentity,
     BoardRefusal,
@@ -64,6 +63,7 @@ from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel

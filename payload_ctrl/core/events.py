@@ -3,13 +3,16 @@
 Adapters at the edges (MAVLink, board UART, timers, log replay) turn bytes into these frozen
 dataclasses and back; the core sees nothing else. Times are seconds: ``now`` is the companion's
 monotonic clock; ``time_boot_s`` is the vehicle's own clock (MAVLink ``time_boot_ms`` / 1000).
-Angles are radians, lengths metres.
+Angles are radians, lengths metres. ``AttitudeSample`` is the estimators' own
+(``payload_ctrl.estimation.samples``), below the core.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum, IntEnum
+
+from payload_ctrl.estimation.samples import AttitudeSample
 
 Vec3 = tuple[float, float, float]
 
@@ -93,25 +96,6 @@ class Refusal(IntEnum):
 
 
 # ---------------------------------------------------------------- inputs from the vehicle
-
-
-@dataclass(frozen=True, slots=True)
-class AttitudeSample:
-    """Vehicle attitude at ``time_boot_s`` (vehicle clock, s); rates NaN when not sent.
-
-    ``delay_s`` is how much older the sample is than its timestamp says (AUTOPILOT_STATE_FOR_GIMBAL_
-    DEVICE's estimator delay); ``source`` names the MAVLink message it came from.
-    """
-
-    time_boot_s: float
-    roll: float
-    pitch: float
-    yaw: float
-    roll_rate: float = float("nan")
-    pitch_rate: float = float("nan")
-    yaw_rate: float = float("nan")
-    delay_s: float = 0.0
-    source: str = "ATTITUDE"
 
 
 @dataclass(frozen=True, slots=True)

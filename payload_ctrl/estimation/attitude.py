@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.angles import (
     body_rates_to_euler_rates,
@@ -31,6 +30,7 @@ from payload_ctrl.estimation.gating import (
     SequencingConfig,
     require_positive,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 
 __all__ = [
     "AttitudeEstimate",

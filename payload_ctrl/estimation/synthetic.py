@@ -13,8 +13,8 @@ import random
 from dataclasses import dataclass, replace
 from enum import Enum
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates, wrap_angle
+from payload_ctrl.estimation.samples import AttitudeSample
 
 Vec3 = tuple[float, float, float]
 _TWO_PI = 2.0 * math.pi

@@ -23,9 +23,10 @@ from typing import Any
 from pymavlink import mavutil
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
+from payload_ctrl.core.events import Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError, PortOpenError
 from payload_ctrl.estimation.angles import quaternion_to_euler
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.lean import ParsedPacket, lean_table, pack_unsigned, read_datagram
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,

@@ -36,7 +36,6 @@ from typing import Any
 
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     MagnetRequest,
     MoveRequest,
     ParkRequest,
@@ -52,6 +51,7 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.commands import Verdict, gripper_is_us, identity, read_gripper, read_move
 from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.ids import (

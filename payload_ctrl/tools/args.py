@@ -17,6 +17,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from payload_ctrl.app.writable import check_output_stem, probe_directory
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.mavlink.url import check_mavlink_url
 
@@ -87,18 +88,6 @@ def vector3(what: str, lo: float = -math.inf, hi: float = math.inf) -> Callable[
     return parse
 
 
-def _probe_directory(directory: Path) -> str | None:
-    """Why a file cannot be made in ``directory``, or None when one can (made and removed)."""
-    if not directory.is_dir():
-        return f"{directory} is not a directory" if directory.exists() else f"no {directory}"
-    try:
-        with tempfile.NamedTemporaryFile(dir=directory, prefix=".payload-ctrl-probe-"):
-            pass
-    except OSError as exc:
-        return f"cannot write in {directory} ({exc.strerror or exc})"
-    return None
-
-
 def output_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
     """A file that can be written, of one of ``suffixes`` (the directory must exist)."""
 
@@ -111,7 +100,7 @@ def output_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
             )
         if path.is_dir():
             raise argparse.ArgumentTypeError(f"{text!r} is a directory")
-        why = _probe_directory(path.parent)
+        why = probe_directory(path.parent)
         if why is not None:
             raise argparse.ArgumentTypeError(why)
         return path
@@ -127,7 +116,7 @@ def output_directory(text: str) -> Path:
     while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if existing == path:
-        why = _probe_directory(path)
+        why = probe_directory(path)
     elif not existing.is_dir():
         why = f"{existing} is not a directory"
     else:
@@ -140,16 +129,6 @@ def output_directory(text: str) -> Path:
     if why is not None:
         raise argparse.ArgumentTypeError(why)
     return path
-
-
-def check_output_stem(text: str) -> str:
-    """``text`` unchanged when ``STEM.tlog`` and ``STEM.board`` can be written there ('' is no
-    recording), else InvalidInputError saying why."""
-    if text:
-        why = _probe_directory(Path(text).parent)
-        if why is not None:
-            raise InvalidInputError(f"cannot record at {text!r}: {why}")
-    return text
 
 
 def output_stem(text: str) -> str:

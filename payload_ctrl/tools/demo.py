@@ -8,8 +8,9 @@ Starts, as real processes on real pseudo-terminals and loopback UDP:
   dialect's own messages as ArduPilot would;
 - the controller (``payload-ctrl run``) on the pty and the vehicle's companion link, recording;
 
-then runs a scripted ground station (standard COMMAND_LONG only, through the vehicle): move above
-the target, descend and grab, lift, park, release. It prints the timeline and writes a plot of
+then runs a scripted ground station (``python -m sitl_scripts.ground_station``: standard
+COMMAND_LONG only, through the vehicle): move above the target, descend and grab, lift, park,
+release. It prints the timeline and writes a plot of
 joints, attitude and magnet state over time.
 """
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import math
 import os
 import socket
@@ -25,16 +27,23 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from payload_ctrl.config import load_config
 from payload_ctrl.core.events import ArmState, MagnetState
 from payload_ctrl.mavlink.logread import read_messages
 from payload_ctrl.tools.args import number, output_directory, vector3
-from sitl_scripts.ground_station import GroundStation, capture
 
 MAGNET_NAMES = [m.name for m in MagnetState]
 ARM_STATE_NAMES = [a.name for a in ArmState]
+
+
+class TimelineEvent(NamedTuple):
+    """One line of the ground station's timeline: s since it started, what, and details."""
+
+    t_s: float
+    what: str
+    detail: dict[str, Any]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,22 +135,33 @@ def run(args: argparse.Namespace, config_path: Path | None = None) -> int:
             print(
                 f"simulated vehicle routing 127.0.0.1:{gcs_port} <-> controller :{companion_port}"
             )
-            gcs = GroundStation(f"udpout:127.0.0.1:{gcs_port}")
-            gcs_start_unix = time.time() - (time.monotonic() - gcs.start)
-            failure = ""
-            try:
-                ok = capture(gcs, (target[0], target[1], target[2]))
-            except TimeoutError as exc:
-                print(f"demo failed: {exc}", file=sys.stderr)
-                ok, failure = False, str(exc)
+            summary_path = out / "ground_station.json"
+            summary_path.unlink(missing_ok=True)
+            ground_station = [
+                py, "-m", "sitl_scripts.ground_station",
+                "--link", f"udpout:127.0.0.1:{gcs_port}",
+                "--target", ",".join(str(v) for v in target),
+                "--summary", str(summary_path),
+            ]  # fmt: skip
+            with open(out / "ground_station.log", "w", encoding="utf-8") as gcs_log:
+                subprocess.run(ground_station, stdout=gcs_log, stderr=gcs_log, check=False)
+            if not summary_path.is_file():
+                print("demo failed: the ground station ended without a summary", file=sys.stderr)
+                return 1
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+            timeline = [TimelineEvent(**e) for e in summary["timeline"]]
+            gcs_start_unix = float(summary["start_unix_s"])
+            ok, failure = bool(summary["ok"]), str(summary["timed_out"])
+            if failure:
+                print(f"demo failed: {failure}", file=sys.stderr)
             if not ok and not failure:
-                failure = _first_refused(gcs.timeline)
+                failure = _first_refused(timeline)
     print(f"\ntimeline (s since the ground station started; {time.monotonic() - t0:.1f} s in all)")
-    for e in gcs.timeline:
+    for e in timeline:
         detail = ", ".join(f"{k}={v}" for k, v in e.detail.items())
         print(f"{e.t_s:8.3f}  {e.what:<11} {detail}")
     plot = out / "demo.png"
-    plot_run(stem.with_suffix(".tlog"), plot, gcs.timeline, gcs_start_unix, ok, failure)
+    plot_run(stem.with_suffix(".tlog"), plot, timeline, gcs_start_unix, ok, failure)
     print(f"\nrecording: {stem}.tlog, {stem}.board; plot: {plot}")
     print("capture cycle complete" if ok else "capture cycle FAILED")
     return 0 if ok else 1

@@ -43,10 +43,14 @@ MANIFEST = "manifest.json"
 """In the copy: what it is a build of (``manifest``: the Python, the sources' hashes at the
 build, and the hashes of the copy's own files)."""
 MODULES = (
+    "payload_ctrl/app/explain.py",
     "payload_ctrl/app/players.py",
     "payload_ctrl/app/process.py",
     "payload_ctrl/app/recording.py",
     "payload_ctrl/app/replay.py",
+    "payload_ctrl/app/replay_checks.py",
+    "payload_ctrl/app/replay_passes.py",
+    "payload_ctrl/app/replay_result.py",
     "payload_ctrl/app/snapshot.py",
     "payload_ctrl/board/convert.py",
     "payload_ctrl/core/controller.py",

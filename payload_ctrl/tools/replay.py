@@ -21,9 +21,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from payload_ctrl.app.fleet import seen_text
 from payload_ctrl.app.recording import LogError
-from payload_ctrl.app.replay import ReplayOptions, ReplayResult, replay
+from payload_ctrl.app.replay import ReplayOptions, replay
+from payload_ctrl.app.replay_result import ReplayResult, seen_text
 from payload_ctrl.config import Config
 from payload_ctrl.tools.args import number, output_directory, readable_file, recording_stem
 
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace, config: Config) -> int:
 def _run(args: argparse.Namespace, config: Config) -> int:
     stem: Path = args.stem
     if stem.is_dir():
-        from payload_ctrl.app.fleet import replay_fleet
+        from payload_ctrl.tools.fleet import replay_fleet
 
         return replay_fleet(stem, args, config)
     result, review = replay_one(stem, args, config, progress=not args.quiet and not args.json)

@@ -12,17 +12,12 @@ from pathlib import Path
 
 from payload_ctrl.app.logs import setup_logging
 from payload_ctrl.app.process import AnchoredClock, Endpoints, PayloadProcess
+from payload_ctrl.app.writable import check_output_stem
 from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.config import Config
 from payload_ctrl.errors import ConfigError, InvalidInputError, PortOpenError
 from payload_ctrl.mavlink.url import check_mavlink_url
-from payload_ctrl.tools.args import (
-    board_url,
-    check_board_url,
-    check_output_stem,
-    mavlink_url,
-    output_stem,
-)
+from payload_ctrl.tools.args import board_url, check_board_url, mavlink_url, output_stem
 from payload_ctrl.tools.stopping import stop_on_signals
 
 

@@ -7,17 +7,15 @@ limits and the work region, *reachable* when IK has any solution at all.
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from payload_ctrl.app.region_style import ALLOWED_STYLE, KEEP_OUT_STYLE
 from payload_ctrl.kinematics import ArmModel, WorkRegion, feasible_batch, inverse_batch
 from payload_ctrl.tools.args import PLOT_SUFFIXES, number, output_file
 
 FloatArray = npt.NDArray[np.float64]
-ALLOWED_STYLE: dict[str, Any] = {"edgecolor": "green", "linewidth": 2}
-KEEP_OUT_STYLE: dict[str, Any] = {"edgecolor": "red", "hatch": "//"}
 
 
 def grid_masks(

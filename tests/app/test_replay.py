@@ -24,7 +24,8 @@ from payload_ctrl.app.recording import (
     iter_board_log,
     read_board_log,
 )
-from payload_ctrl.app.replay import ReplayListener, ReplayOptions, replay
+from payload_ctrl.app.replay import ReplayOptions, replay
+from payload_ctrl.app.replay_result import ReplayListener
 from payload_ctrl.board.protocol import (
     ArmCommand,
     Command,

@@ -23,7 +23,8 @@ from payload_ctrl.app.recording import (
     iter_board_log,
     read_tlog,
 )
-from payload_ctrl.app.replay import ReplayListener, ReplayOptions, replay
+from payload_ctrl.app.replay import ReplayOptions, replay
+from payload_ctrl.app.replay_result import ReplayListener
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import START_UNIX_S, record_flight

@@ -5,7 +5,6 @@ from dataclasses import dataclass, field, replace
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
-    AttitudeSample,
     BoardCommandOut,
     BoardIdentity,
     BoardStatus,
@@ -19,6 +18,7 @@ from payload_ctrl.core.events import (
     StatusText,
     Tick,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import default_arm
 
 GCS = Requester(255, 190)

@@ -13,11 +13,11 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.stats import NEES
 from scipy.stats import chi2
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates, wrap_angle
 from payload_ctrl.estimation.attitude import AttitudeFilter, AttitudeFilterConfig
 from payload_ctrl.estimation.gating import DropReason, ResetReason, SampleVerdict
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import Fault, LinkFaults, Sway, attitude_stream
 from tests.estimation.helpers import present
 

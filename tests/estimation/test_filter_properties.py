@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.estimation.attitude import AttitudeFilter
+from payload_ctrl.estimation.samples import AttitudeSample
 from tests.estimation.helpers import present
 
 finite_angle = st.floats(-math.pi, math.pi)

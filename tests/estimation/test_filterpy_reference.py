@@ -9,7 +9,6 @@ import pytest
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
-from payload_ctrl.core.events import AttitudeSample
 from payload_ctrl.estimation.angles import (
     body_rates_to_euler_rates,
     euler_rates_to_body_rates,
@@ -17,6 +16,7 @@ from payload_ctrl.estimation.angles import (
 )
 from payload_ctrl.estimation.attitude import AttitudeFilter, AttitudeFilterConfig
 from payload_ctrl.estimation.constant_rate import white_noise_q
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
 from tests.estimation.helpers import present
 

@@ -37,7 +37,6 @@ from pathlib import Path
 
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     MagnetAction,
     MagnetRequest,
     MagnetState,
@@ -53,6 +52,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.component import (
     ComponentConfig,
     ComponentOutput,

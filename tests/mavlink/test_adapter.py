@@ -11,9 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
+from payload_ctrl.core.events import Requester, VehiclePosition
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.angles import euler_to_quaternion, quaternion_to_euler
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec, MavlinkTransport, _euler_or_nan
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,

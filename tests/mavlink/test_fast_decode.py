@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.core.events import AttitudeSample
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink import adapter
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.lean import lean_table, read_datagram

@@ -4,7 +4,7 @@ byte (payload, header or the CRC itself) sends the datagram to pymavlink, which 
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.core.events import AttitudeSample
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.lean import lean_table, read_datagram
 from payload_ctrl.mavlink.messages import LinkDrop

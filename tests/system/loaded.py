@@ -10,7 +10,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from payload_ctrl.app.divergence import Decision
-from payload_ctrl.app.replay import ReplayListener, ReplayOptions, ReplayResult, replay
+from payload_ctrl.app.replay import ReplayOptions, replay
+from payload_ctrl.app.replay_result import ReplayListener, ReplayResult
 from payload_ctrl.config import load_config
 from sitl_scripts.ground_station import capture
 from tests.system.conftest import start_ready

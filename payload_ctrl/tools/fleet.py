@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from payload_ctrl.app.replay_result import seen_text
 from payload_ctrl.config import Config, load_config
 from payload_ctrl.errors import PayloadCtrlError
 
@@ -37,25 +38,6 @@ COLUMNS = (
     "seen",
     "error",
 )
-_SEEN = (
-    ("runs", "run"),
-    ("cut_short", "cut short"),
-    ("stalls", "stall"),
-    ("wall_steps", "wall clock step"),
-    ("arm_claims", "arm claimant"),
-    ("format_1_runs", "format 1 run"),
-)
-"""``ReplayResult.seen``'s counts as the table says them (one of each; one run is not news)."""
-
-
-def seen_text(seen: dict[str, int]) -> str:
-    """``2 runs, 1 cut short, 3 stalls``: what ``seen`` counts, the nonzero ones ("" for one
-    plain run)."""
-    return ", ".join(
-        f"{n} {name}{'s' if n > 1 and not name.endswith('short') else ''}"
-        for key, name in _SEEN
-        if (n := seen.get(key, 0)) > (1 if key == "runs" else 0)
-    )
 
 
 def flights(folder: Path) -> list[Path]:

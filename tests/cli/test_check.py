@@ -304,7 +304,7 @@ def test_a_board_built_for_other_ids_than_the_configuration_fails() -> None:
 
 
 def test_a_board_that_sends_no_info_is_said_to_have_been_listened_to_for_the_whole_wait():
-    from payload_ctrl.app.preflight import BoardObservation, _judge_firmware
+    from payload_ctrl.app.preflight.board import BoardObservation, _judge_firmware
     from payload_ctrl.config import default_config
 
     seen = BoardObservation("/dev/ttyX", None, None, 0.02, listened_s=1.0)

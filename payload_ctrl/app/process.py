@@ -55,7 +55,6 @@ from payload_ctrl.config.params import ParamTable
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     BoardCommandOut,
     InputEvent,
     MagnetCommandOut,
@@ -72,6 +71,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.session import board_fault
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
 from payload_ctrl.mavlink.component_config import (

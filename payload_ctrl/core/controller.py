@@ -33,7 +33,6 @@ from typing import Any, TypeVar
 
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     BoardIdentity,
     BoardRefusal,
     BoardStatus,
@@ -63,6 +62,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.status import NAN3, ControllerStatus, ground_angle_rad
 from payload_ctrl.core.tracking import Tracker
 from payload_ctrl.core.vehicle import VehicleState
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import forward, gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 

@@ -7,7 +7,6 @@ import math
 
 from payload_ctrl.core.decision import tilt_refusal
 from payload_ctrl.core.events import (
-    AttitudeSample,
     OutputEvent,
     Refusal,
     Severity,
@@ -21,6 +20,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
 from payload_ctrl.estimation.attitude import AttitudeEstimate, AttitudeFilter
 from payload_ctrl.estimation.clock import VehicleClock
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 

@@ -34,7 +34,6 @@ from collections.abc import Callable
 from typing import Any
 
 from payload_ctrl.core.events import (
-    AttitudeSample,
     Refusal,
     Requester,
     RequestUpdate,
@@ -45,6 +44,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.command_table import CommandTable
 from payload_ctrl.mavlink.component_config import (
     ComponentConfig,

@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 from payload_ctrl.core.events import (
-    AttitudeSample,
     MagnetRequest,
     MoveRequest,
     ParkRequest,
@@ -24,6 +23,7 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.ids import DEFAULT_COMPID
 from payload_ctrl.mavlink.messages import MavlinkIn, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.status import ArmStatusSnapshot

@@ -15,9 +15,10 @@ from operator import attrgetter
 from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.core.events import AttitudeSample, Requester, VehiclePosition
+from payload_ctrl.core.events import Requester, VehiclePosition
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.angles import quaternion_to_euler
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.lean import lean_table
 from payload_ctrl.mavlink.messages import (
     CommandAckSeen,

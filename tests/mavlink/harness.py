@@ -38,7 +38,6 @@ from pathlib import Path
 from payload_ctrl.app.process import SIGNING_PERSIST_PERIOD_S
 from payload_ctrl.core.events import (
     ArmState,
-    AttitudeSample,
     MagnetAction,
     MagnetRequest,
     MagnetState,
@@ -55,6 +54,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
 from payload_ctrl.mavlink.component_config import ComponentConfig, ComponentOutput, CoreRequest

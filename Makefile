@@ -1,16 +1,20 @@
 # Two entry points on a fresh machine: `make demo` and `make test`. Each builds the virtual
-# environment from pyproject.toml on first use.
+# environment from pyproject.toml on first use: the demo's with the runtime and the `plots` extra
+# only, the suite's with everything it needs.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+DEMO_STAMP := $(VENV)/.demo-installed
 FUZZ_STAMP := $(VENV)/.fuzz-installed
 
 .PHONY: demo test lint typecheck pytest bench soak fuzz clean firmware native
 
-$(STAMP): pyproject.toml
+$(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): pyproject.toml | $(VENV)/bin/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	# MAVProxy, a real router the tests put between a ground station and the process. Headless
 	# it needs none of its GUI dependencies (vtk, opencv: hundreds of MB), hence --no-deps.
@@ -21,7 +25,13 @@ $(STAMP): pyproject.toml
 		echo "chromium not installed: the review page's browser test will be skipped"
 	touch $(STAMP)
 
-demo: $(STAMP)
+# The demo runs the emulated board (the firmware core built with the machine's C compiler), the
+# simulated vehicle, `payload-ctrl run` and a scripted ground station, and plots the run.
+$(DEMO_STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e '.[plots]'
+	touch $(DEMO_STAMP)
+
+demo: $(DEMO_STAMP)
 	$(BIN)/payload-ctrl demo --out demo-out
 
 test: lint typecheck firmware pytest

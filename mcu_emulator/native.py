@@ -17,7 +17,6 @@ import hashlib
 import math
 import os
 import subprocess
-import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -30,13 +29,13 @@ from payload_ctrl.board.protocol import MagnetReport
 
 def _core_dir() -> Path:
     """The core's sources: ``$PAYLOAD_CTRL_FIRMWARE/core``, the checkout's ``firmware/core``, or
-    the copy an installed package keeps in ``<prefix>/share/payload-ctrl/firmware/core``."""
+    the copy an installed package keeps in ``mcu_emulator/firmware_core``."""
     if "PAYLOAD_CTRL_FIRMWARE" in os.environ:
         return Path(os.environ["PAYLOAD_CTRL_FIRMWARE"]) / "core"
     checkout = Path(__file__).resolve().parents[1] / "firmware" / "core"
     if checkout.is_dir():
         return checkout
-    return Path(sys.prefix) / "share" / "payload-ctrl" / "firmware" / "core"
+    return Path(__file__).resolve().parent / "firmware_core"
 
 
 CORE_DIR = _core_dir()

@@ -293,7 +293,7 @@ class Stm32:
         strict: bool = False,
     ) -> None:
         if unicorn is None:
-            raise RuntimeError("the CPU engine is missing: pip install unicorn (the test extra)")
+            raise RuntimeError("the CPU engine is missing: pip install 'payload-ctrl[sim]'")
         self.elf = elf
         self.sym = elf.symbols
         self.servo_port = servo_port

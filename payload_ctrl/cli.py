@@ -82,9 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return config_dump_main(None if path is None else str(path))
     if args.command == "dialect":
         return dialect.run(args)
-    if args.command == "teleop":
-        return teleop.run(args)
     try:
+        if args.command == "teleop":
+            return teleop.run(args)
         if args.command == "check":  # a refused configuration is one of its findings
             return check.run(args, path, sys.stdout)
         config = load_config(path)

@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from payload_ctrl.extras import require_extra
 from payload_ctrl.ground.retry import CommandRetry, Send
 from payload_ctrl.ground.view import (
     COMMAND_NAMES,
@@ -236,6 +237,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """The terminal UI until Q (or Ctrl-C); 0 on a normal exit."""
+    require_extra("teleop", "payload-ctrl teleop")
     os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
     from prompt_toolkit.application import Application
     from prompt_toolkit.key_binding import KeyBindings

@@ -29,6 +29,7 @@ from typing import Any
 
 from payload_ctrl.config import load_config
 from payload_ctrl.core.events import ArmState, MagnetState
+from payload_ctrl.extras import require_extra
 from payload_ctrl.mavlink.logread import read_messages
 from payload_ctrl.tools.args import number, output_directory, vector3
 from sitl_scripts.ground_station import GroundStation, capture
@@ -89,6 +90,7 @@ def stop_process(proc: subprocess.Popen[Any], timeout_s: float = 5.0) -> int:
 def run(args: argparse.Namespace, config_path: Path | None = None) -> int:
     """Run the demo, the controller with the configuration at ``config_path`` (the defaults when
     None); 0 when the capture cycle completed."""
+    require_extra("plots", "payload-ctrl demo")  # its plot, checked before anything starts
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     target: tuple[float, float, float] = args.target

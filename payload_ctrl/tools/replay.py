@@ -25,6 +25,7 @@ from payload_ctrl.app.fleet import seen_text
 from payload_ctrl.app.recording import LogError
 from payload_ctrl.app.replay import ReplayOptions, ReplayResult, replay
 from payload_ctrl.config import Config
+from payload_ctrl.extras import require_extra
 from payload_ctrl.tools.args import number, output_directory, readable_file, recording_stem
 
 
@@ -119,6 +120,7 @@ def replay_one(
         )
     collector = None
     if args.out:
+        require_extra("review", "payload-ctrl replay --out")
         from payload_ctrl.app.review import ReviewCollector
 
         collector = ReviewCollector(config)
@@ -156,6 +158,7 @@ class _Bar:
 def _progress_bar(stem: Path, wanted: bool) -> _Bar | None:
     if not wanted or not sys.stderr.isatty():
         return None
+    require_extra("review", "payload-ctrl replay's progress bar (none with --quiet)")
     from tqdm import tqdm
 
     return _Bar(tqdm(desc=stem.name, unit="B", unit_scale=True, leave=False, file=sys.stderr))

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from payload_ctrl.extras import require_extra
 from payload_ctrl.kinematics import ArmModel, WorkRegion, feasible_batch, inverse_batch
 from payload_ctrl.tools.args import PLOT_SUFFIXES, number, output_file
 
@@ -53,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace, arm: ArmModel, region: WorkRegion) -> int:
     """Compute the grids and write the picture; returns 0."""
     step = float(args.step_mm) / 1000.0
+    require_extra("plots", "payload-ctrl workspace")
     import matplotlib
 
     matplotlib.use("Agg")

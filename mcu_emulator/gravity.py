@@ -1,13 +1,13 @@
 """Gravity on the arm's joints 2 and 3, as loads on their servos.
 
-With Z down (SPEC.md), link 2 points along ``(cos t1 cos t2, sin t1 cos t2, sin t2)`` and the last
-link along ``(.. cos(t2 + t3), .. sin(t2 + t3))``, so gravity turns both towards pointing down
-(growing t2 and t2 + t3) with the horizontal reach as the lever arm:
+With Z down (docs/kinematics.md), link 2 points along ``(cos t1 cos t2, sin t1 cos t2, sin t2)``
+and the last link along ``(.. cos(t2 + t3), .. sin(t2 + t3))``, so gravity turns both towards
+pointing down (growing t2 and t2 + t3) with the horizontal reach as the lever arm:
 
 - joint 3: ``g m_ee a3 cos(t2 + t3)``;
 - joint 2: ``g (m_j3 a2 cos t2 + m_ee (a2 cos t2 + a3 cos(t2 + t3)))``.
 
-Masses (not in the thesis digest; assumed): the joint-3 servo with its bracket 0.065 kg (an AX-12A
+Masses (not in the thesis; assumed): the joint-3 servo with its bracket 0.065 kg (an AX-12A
 is 54.6 g, ROBOTIS e-Manual), the EPM with its mount 0.060 kg. Loads are fractions of the AX-12A's
 1.5 N m stall torque, in the servo's tick direction (the joint calibration's sign).
 """

@@ -6,8 +6,8 @@ Units are in the key names (``min_deg``, ``a_m``, ``max_rpm``, ``status_hz``); t
 dataclasses hold the same numbers, and the ``to_*`` builders and ``*_rad`` properties give SI.
 
 Defaults: the arm and the work region come from :func:`payload_ctrl.kinematics.default_arm` and
-:func:`payload_ctrl.kinematics.default_region` (SPEC.md), so there is one source of truth; the
-rest are set here. A file overrides only what it names; a list of boxes given in the file
+:func:`payload_ctrl.kinematics.default_region` (docs/kinematics.md), so there is one source of
+truth; the rest are set here. A file overrides only what it names; a list of boxes given in the file
 replaces the default list as a whole.
 
 Every :class:`Config` is checked when it is made (``__post_init__``): types, finiteness, ranges and
@@ -218,7 +218,8 @@ class ArmConfig:
     """The arm: joints j1 (base yaw), j2 (shoulder), j3 (elbow) and the parking pose.
 
     Effective travel is each joint's limits intersected with the servo's 300-degree range under
-    its calibration (SPEC.md); with the servo centred at joint 0, joint 1 turns only +-150 deg.
+    its calibration (docs/kinematics.md); with the servo centred at joint 0, joint 1 turns only
+    +-150 deg.
     """
 
     j1: JointConfig = field(default_factory=lambda: _joint_defaults(0))
@@ -517,7 +518,7 @@ class Config:
 
 
 def default_config() -> Config:
-    """The embedded defaults (SPEC.md)."""
+    """The embedded defaults (docs/configuration.md)."""
     return Config()
 
 

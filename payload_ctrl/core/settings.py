@@ -14,7 +14,8 @@ from payload_ctrl.kinematics.choice import PHI_TIE_RAD
 
 @dataclass(frozen=True, slots=True)
 class ControllerSettings:
-    """Settings of the core (SI units). Defaults are SPEC.md's and this project's decisions."""
+    """Settings of the core (SI units). Defaults are the thesis's (docs/kinematics.md) and this
+    project's decisions."""
 
     arm: ArmModel = field(default_factory=default_arm)
     region: WorkRegion = field(default_factory=default_region)

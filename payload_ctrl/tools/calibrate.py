@@ -1,14 +1,14 @@
 """``payload-ctrl calibrate --config FILE``: each joint's zero tick and direction, by jogging.
 
-The reference is the thesis geometry's zero pose, each joint at 0 (SPEC.md: FK(0, 0, 0) is the
-arm stretched forward, level with the base): joint 1 pointing forward along the vehicle's X,
-link 2 level, link 3 in line with link 2. For each joint the operator jogs its servo, a few ticks
-at a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks
-and asks whether the joint turned in its positive sense (J1: towards the right, J2 and J3: the
-link's tip down), which gives the direction. The zero ticks and directions are saved to the
-configuration file, checked as a whole first (a calibration that leaves the parking pose outside
-the servo range is refused and nothing is saved); only those values change, the rest of the file
-stays as written and the previous file is kept as ``.bak``.
+The reference is the thesis geometry's zero pose, each joint at 0 (docs/kinematics.md: FK(0, 0, 0)
+is the arm stretched forward, level with the base): joint 1 pointing forward along the vehicle's X,
+link 2 level, link 3 in line with link 2. For each joint the operator jogs its servo, a few ticks at
+a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks and
+asks whether the joint turned in its positive sense (J1: towards the right, J2 and J3: the link's
+tip down), which gives the direction. The zero ticks and directions are saved to the configuration
+file, checked as a whole first (a calibration that leaves the parking pose outside the servo range
+is refused and nothing is saved); only those values change, the rest of the file stays as written
+and the previous file is kept as ``.bak``.
 
 Safety: it refuses to start while the vehicle is armed (and stops if it becomes armed), or when no
 autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Before the first jog

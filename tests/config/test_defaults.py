@@ -1,4 +1,5 @@
-"""The embedded defaults are SPEC.md's numbers; the builders give the kinematics' objects."""
+"""The embedded defaults are the thesis's numbers (docs/kinematics.md); the builders give the
+kinematics' objects."""
 
 import math
 

@@ -1,4 +1,5 @@
-"""SPEC.md's check values: forward kinematics and the four solutions of (2, 0, 300) mm."""
+"""The thesis's check values (docs/kinematics.md): forward kinematics and the four solutions of
+(2, 0, 300) mm."""
 
 import math
 

@@ -112,7 +112,8 @@ def test_a_capture_cycle_of_run_imports_only_its_dependencies(tmp_path: Path) ->
     system = start_ready(tmp_path, kind=ImportTimedSystem)
     try:
         assert system.gcs is not None
-        assert capture(system.gcs, (0.10, 0.0, 0.28))
+        # the cycle takes `run` through its paths; whether it completes is test_capture's
+        capture(system.gcs, (0.10, 0.0, 0.28))
     finally:
         system.close()
     tried = {  # -X importtime lists failed attempts too (copy's ``org.python.core``)

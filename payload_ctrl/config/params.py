@@ -29,18 +29,18 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload_ctrl.config import Config, config_value, config_with, setting_rule
-from payload_ctrl.config_file import update_config_file
+from payload_ctrl.config.edit import update_config_file
+from payload_ctrl.config.keys import config_value, config_with, setting_rule
+from payload_ctrl.config.schema import Config
 from payload_ctrl.errors import ConfigError
+from payload_ctrl.mavlink.ids import (
+    MAV_PARAM_TYPE_INT32,
+    MAV_PARAM_TYPE_REAL32,
+    MAV_PARAM_TYPE_UINT8,
+)
 
 log = logging.getLogger("payload_ctrl")
 
-MAV_PARAM_TYPE_UINT8 = 1
-"""MAV_PARAM_TYPE_UINT8: 8-bit unsigned integer."""
-MAV_PARAM_TYPE_INT32 = 6
-"""MAV_PARAM_TYPE_INT32: 32-bit signed integer."""
-MAV_PARAM_TYPE_REAL32 = 9
-"""MAV_PARAM_TYPE_REAL32: 32-bit float."""
 PARAM_NAME_MAX = 16
 """PARAM_VALUE ``param_id`` is char[16]: a name of 16 characters has no terminating NUL."""
 
@@ -198,7 +198,7 @@ class ParamTable:
     path:
         The configuration file: every accepted change rewrites the changed value in it,
         atomically, keeping the rest as written and the previous file as ``<path>.bak``
-        (:func:`payload_ctrl.config_file.update_config_file`). None keeps changes in memory
+        (:func:`payload_ctrl.config.edit.update_config_file`). None keeps changes in memory
         only, until the process ends.
     on_change:
         Called as ``on_change(old, new)`` after each accepted change is saved, e.g. to rebuild

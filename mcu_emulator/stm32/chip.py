@@ -48,7 +48,7 @@ from mcu_emulator.stm32.usart import CompanionUart, ServoUart, Uart
 try:
     import unicorn
     from unicorn import arm_const as arm
-except ImportError:  # pragma: no cover - the test extra installs it
+except ImportError:  # pragma: no cover - the sim extra installs it
     unicorn = None
 
 CYCLES_PER_INSTRUCTION = 1.5
@@ -114,7 +114,7 @@ class Stm32:
         strict: bool = False,
     ) -> None:
         if unicorn is None:
-            raise RuntimeError("the CPU engine is missing: pip install unicorn (the test extra)")
+            raise RuntimeError("the CPU engine is missing: pip install 'payload-ctrl[sim]'")
         self.elf = elf
         self.sym = elf.symbols
         self.strict = strict

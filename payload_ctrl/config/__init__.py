@@ -5,7 +5,8 @@ A :class:`Config` is a tree of frozen dataclasses, one per section of the file (
 Units are in the key names (``min_deg``, ``a_m``, ``max_rpm``, ``status_hz``); the ``to_*``
 builders and ``*_rad`` properties give SI.
 
-- :mod:`~payload_ctrl.config.schema`: the sections and their defaults (SPEC.md's arm and region).
+- :mod:`~payload_ctrl.config.schema`: the sections and their defaults (the thesis's arm and region:
+  docs/kinematics.md).
 - :mod:`~payload_ctrl.config.rules`: what each setting accepts and the whole-config rules; a
   refusal raises :class:`payload_ctrl.errors.ConfigError` ``"<dotted.key>: <reason>"``, e.g.
   ``"arm.j2.max_deg: 200.0 is above the maximum 180"``; nothing is half-applied.

@@ -6,10 +6,11 @@ A :class:`Config` holds the sections ``[arm]``, ``[region]``, ``[mount]``, ``[ma
 ``to_*`` builders and ``*_rad`` properties give SI.
 
 Defaults: the arm and the work region come from :func:`payload_ctrl.kinematics.default_arm` and
-:func:`payload_ctrl.kinematics.default_region` (SPEC.md), so there is one source of truth; the
-rest are set here. Each field's metadata holds its :class:`~payload_ctrl.config.rules.Rule` (what
-it means, which values it takes); every :class:`Config` is checked when it is made
-(:mod:`payload_ctrl.config.rules`), so nothing is half-applied.
+:func:`payload_ctrl.kinematics.default_region` (docs/kinematics.md), so there is one source of
+truth; the rest are set here. Each field's metadata holds its
+:class:`~payload_ctrl.config.rules.Rule` (what it means, which values it takes); every
+:class:`Config` is checked when it is made (:mod:`payload_ctrl.config.rules`), so nothing is
+half-applied.
 """
 
 from __future__ import annotations
@@ -117,7 +118,8 @@ class ArmConfig:
     """The arm: joints j1 (base yaw), j2 (shoulder), j3 (elbow) and the parking pose.
 
     Effective travel is each joint's limits intersected with the servo's 300-degree range under
-    its calibration (SPEC.md); with the servo centred at joint 0, joint 1 turns only +-150 deg.
+    its calibration (docs/kinematics.md); with the servo centred at joint 0, joint 1 turns only
+    +-150 deg.
     """
 
     j1: JointConfig = field(default_factory=lambda: _joint_defaults(0))
@@ -414,5 +416,5 @@ class Config:
 
 
 def default_config() -> Config:
-    """The embedded defaults (SPEC.md)."""
+    """The embedded defaults (docs/configuration.md)."""
     return Config()

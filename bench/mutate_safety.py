@@ -334,6 +334,13 @@ MUTATIONS: list[Mutation] = [
         FWT,
     ),
     Mutation(
+        "firmware core: a servo any distance past its goal has arrived",
+        CORE_C,
+        "s->moving || off > b->cfg.arrive_ticks || -off > b->cfg.arrive_ticks)",
+        "s->moving || -off > b->cfg.arrive_ticks)",
+        FWT,
+    ),
+    Mutation(
         "firmware model: the redundant travel-limit check removed",
         FW,
         "            if not lo <= goal <= hi:\n"
@@ -439,13 +446,28 @@ MUTATIONS: list[Mutation] = [
         " or _GRIPPER_ACTIONS.get(magnet_number)\n",
         CONTROL,
     ),
-    # ---- the capture script judges a grab with no answer by the mirror (docs/missions.md)
+    # ---- the capture script judges a grab (docs/missions.md): by the mirror when no answer came,
+    # a grab beside the object a failure, asked again only while the mission holds its item
     Mutation(
         "a grab with no answer judged done although the mirror shows GRAB_MISSED",
         "sitl_scripts/capture_mission.py",
         '            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED',
         '            return self.magnet_state == "ON"',
         ("tests/sitl/test_mission_watch.py",),
+    ),
+    Mutation(
+        "a capture whose grab magnetised beside the object judged done",
+        "sitl_scripts/capture_mission.py",
+        "    if gcs.missed_at is not None:\n        raise CaptureError",
+        "    if False:\n        raise CaptureError",
+        ("tests/sitl/test_capture_run.py",),
+    ),
+    Mutation(
+        "the ArduPilot script asks the grab again after the mission left its item",
+        "sitl_scripts/capture_mission.py",
+        "while grab and result == MAV_RESULT_FAILED and gcs.current == seq:",
+        "while grab and result == MAV_RESULT_FAILED:",
+        ("tests/sitl/test_capture_run.py",),
     ),
     # ---- timeouts and staleness gates
     Mutation(

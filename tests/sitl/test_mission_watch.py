@@ -17,6 +17,7 @@ from payload_ctrl.core.events import Refusal
 from payload_ctrl.mavlink.status import StatusFlags
 from sitl_scripts import capture_mission
 from sitl_scripts.capture_mission import CaptureError, MissionWatch, move_on
+from tests.sitl.loopback import LoopbackPeer
 
 ARM = (1, 169)
 
@@ -91,35 +92,18 @@ Script = Callable[[float | None], tuple[int, int]]
 """Seconds since the first DO_GRIPPER (None: none yet) -> (magnet state, PC_FLAGS)."""
 
 
-class SilentArm:
+class SilentArm(LoopbackPeer):
     """An arm on a loopback UDP socket whose DO_GRIPPER answers are all lost: it mirrors
     PC_STATE (HOLDING, the magnet of ``script``) and PC_FLAGS at 20 Hz, never a COMMAND_ACK of
     its own; the first ``stale`` DO_GRIPPER sends meet an ACCEPTED at once (late answers to an
     earlier one)."""
 
     def __init__(self, script: Script, stale: int = 0) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.02)
+        super().__init__(0.02)
         self.script = script
         self.stale = stale
         self.actions: list[float] = []
         """param 2 of every DO_GRIPPER received."""
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run)
-
-    @property
-    def url(self) -> str:
-        return f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
-
-    def __enter__(self) -> SilentArm:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *_: object) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.sock.close()
 
     def _run(self) -> None:
         parser = mavlink2.MAVLink(None)

@@ -1,0 +1,195 @@
+"""The capture script's mission loop (``run_capture``) against a vehicle and an arm on one
+loopback UDP socket, each step scripted: a grab whose magnet came on beside the object fails the
+capture, and the ArduPilot script asks the grab again only while the mission holds its item."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from payload_ctrl.mavlink.status import StatusFlags
+from sitl_scripts.autopilot import FLAVOURS
+from sitl_scripts.capture_mission import CaptureError, MissionWatch, run_capture
+from sitl_scripts.ground_station import (
+    ARM_STATES,
+    GRIPPER_GRAB,
+    MAGNET_STATES,
+    MAV_CMD_DO_GRIPPER,
+    MAV_TYPE_GRIPPER,
+)
+from sitl_scripts.mission_plan import CapturePlan, capture_plan
+from tests.sitl.loopback import LoopbackPeer
+
+VEHICLE, ARM = (1, 1), (1, 169)
+ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
+FAILED, ACCEPTED = 4, 0  # MAV_RESULT
+
+
+@dataclass
+class World:
+    """What the vehicle and the arm report (20 Hz), changed by the test's script."""
+
+    armed: bool = True
+    current: int = 0
+    reached: list[int] = field(default_factory=list)
+    arm: str = "PARKED"
+    magnet: str = "OFF"
+    flags: int = int(StatusFlags.BOARD_LINK_OK)
+    grabs: int = 0
+    """DO_GRIPPER grabs received."""
+
+
+Answer = Callable[[World, float], int]
+"""(the world, DO_GRIPPER param 2) -> the MAV_RESULT the arm answers (the world changed first)."""
+
+
+class Peers(LoopbackPeer):
+    """A vehicle (1/1) and an arm (1/169) behind one loopback UDP socket."""
+
+    def __init__(self, answer: Answer) -> None:
+        super().__init__(0.01)
+        self.world = World()
+        self.answer = answer
+        self.peer: tuple[str, int] | None = None
+        self.lock = threading.Lock()
+        self._senders = {
+            src: mavlink2.MAVLink(None, srcSystem=src[0], srcComponent=src[1])
+            for src in (VEHICLE, ARM)
+        }
+
+    def send(self, src: tuple[int, int], msg: mavlink2.MAVLink_message) -> None:
+        if self.peer is not None:
+            self.sock.sendto(msg.pack(self._senders[src]), self.peer)
+
+    def reach(self, seq: int) -> None:
+        """The vehicle reports item ``seq`` reached and the next one current."""
+        w = self.world
+        w.reached.append(seq)
+        w.current = seq + 1
+        self.send(VEHICLE, mavlink2.MAVLink_mission_item_reached_message(seq))
+        self.send(VEHICLE, mavlink2.MAVLink_mission_current_message(w.current, 9))
+
+    def _mirror(self) -> None:
+        w = self.world
+        mode = ARMED if w.armed else 0
+        self.send(VEHICLE, mavlink2.MAVLink_heartbeat_message(2, 3, mode, 0, 4, 3))
+        self.send(VEHICLE, mavlink2.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        self.send(VEHICLE, mavlink2.MAVLink_mission_current_message(w.current, 9))
+        self.send(ARM, mavlink2.MAVLink_heartbeat_message(MAV_TYPE_GRIPPER, 8, 0, 0, 4, 3))
+        state = ARM_STATES.index(w.arm) | MAGNET_STATES.index(w.magnet) << 8
+        self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_STATE", state))
+        self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_FLAGS", w.flags))
+
+    def _run(self) -> None:
+        parser = mavlink2.MAVLink(None)
+        due = 0.0
+        while not self._stop.is_set():
+            try:
+                data, self.peer = self.sock.recvfrom(2048)
+            except TimeoutError:
+                data = b""
+            with self.lock:
+                for msg in parser.parse_buffer(data) or []:
+                    if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_DO_GRIPPER:
+                        result = self.answer(self.world, msg.param2)
+                        self._mirror()  # what the answer changed, before the answer
+                        ack = mavlink2.MAVLink_command_ack_message(211, result, 0, 0, 255, 190)
+                        self.send(ARM, ack)
+                    elif msg.get_type() == "MISSION_SET_CURRENT":
+                        self.world.current = msg.seq
+                if time.monotonic() >= due:
+                    due = time.monotonic() + 0.05
+                    self._mirror()
+
+
+def watching(peers: Peers) -> MissionWatch:
+    watch = MissionWatch(peers.url, sysid=1)
+    watch.ack_wait_s = 0.3
+    return watch
+
+
+def plan(autopilot: str) -> CapturePlan:
+    return capture_plan(FLAVOURS[autopilot], (2.0, 1.0, 0.0), (0.0, 2.0, 0.0))
+
+
+def fly(peers: Peers, autopilot: str, timeout_s: float, steps: Callable[[Peers], None]) -> None:
+    """``run_capture`` on ``peers`` while ``steps`` scripts the vehicle (in a thread)."""
+    watch = watching(peers)
+    flying = threading.Thread(target=steps, args=(peers,))
+    try:
+        flying.start()
+        run_capture(watch, FLAVOURS[autopilot], lambda _: plan(autopilot), False, False, timeout_s)
+    finally:
+        flying.join()
+        watch.link.close()
+
+
+def test_a_px4_capture_whose_grab_magnetised_beside_the_object_fails():
+    """PX4's navigator goes on after the arm's grab (the script only watches): the magnet came
+    on beside the object (ON with GRAB_MISSED in PC_FLAGS), and the release and the landing
+    that follow do not make the capture a success."""
+    p = plan("px4")
+
+    def steps(peers: Peers) -> None:
+        time.sleep(0.3)
+        for seq in range(p.grab_seq):
+            with peers.lock:
+                peers.world.arm = "HOLDING" if seq == p.grab_seq - 1 else "MOVING"
+                peers.reach(seq)
+            time.sleep(0.1)
+        with peers.lock:  # the mission's DO_GRIPPER: magnetised beside the object
+            peers.world.magnet, peers.world.flags = "ON", int(StatusFlags.GRAB_MISSED)
+        time.sleep(0.3)
+        for seq in range(p.grab_seq, len(p.items)):
+            with peers.lock:
+                if seq == p.release_seq:
+                    peers.world.magnet, peers.world.flags = "OFF", 0
+                peers.reach(seq)
+            time.sleep(0.1)
+        with peers.lock:
+            peers.world.current = len(p.items) - 1  # landed on the last item
+            peers.world.armed = False
+
+    with (
+        Peers(lambda w, a: FAILED) as peers,
+        pytest.raises(CaptureError, match="grab missed the object"),
+    ):
+        fly(peers, "px4", 8.0, steps)
+
+
+def test_the_ardupilot_script_asks_the_grab_again_only_while_the_mission_holds_its_item():
+    """The arm answers each grab FAILED (never on the object in its wait). The first time the
+    NAV_SCRIPT_TIME item still holds the vehicle: the grab is asked again. The second time its
+    timeout has moved the mission on: the capture fails, and no grab is asked over the next
+    item's way (the arm would grab wherever it then is)."""
+    p = plan("ardupilot")
+
+    def answer(world: World, action: float) -> int:
+        if action != GRIPPER_GRAB:
+            return FAILED
+        world.grabs += 1
+        if world.grabs == 2:  # the item's timeout: the vehicle goes on
+            world.reached.append(p.grab_seq)
+            world.current = p.grab_seq + 1
+        if world.grabs >= 3:  # a late grab would take, wherever the arm is
+            world.magnet = "ON"
+            return ACCEPTED
+        return FAILED
+
+    def steps(peers: Peers) -> None:
+        time.sleep(0.3)
+        with peers.lock:
+            peers.world.arm = "HOLDING"
+            peers.world.current = p.grab_seq
+
+    with (
+        Peers(answer) as peers,
+        pytest.raises(CaptureError, match="answered grab with MAV_RESULT 4"),
+    ):
+        fly(peers, "ardupilot", 5.0, steps)
+    assert peers.world.grabs == 2

@@ -413,6 +413,13 @@ MUTATIONS: list[Mutation] = [
         CORE,
     ),
     Mutation(
+        "a partial-way goal counts as on the target for a waiting grab",
+        TRACK,
+        "        self.resolved_ok = on_the_way is None\n",
+        "        self.resolved_ok = True\n",
+        CORE,
+    ),
+    Mutation(
         "a move may start while the magnet is changing",
         REQ,
         "        if magnet in MAGNET_BUSY:\n"

@@ -16,7 +16,6 @@ import time
 import timeit
 from collections.abc import Callable
 
-from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     REPORT_IDS,
@@ -30,6 +29,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
+from tests.settings import board_link
 
 BAUD = 115200
 STATUS = StatusReport(
@@ -89,7 +89,7 @@ def link_throughput(seconds: float = 3.0) -> tuple[float, float, int]:
     )
     try:
         assert proc.stdout is not None
-        link = BoardLink(proc.stdout.readline().strip(), baud=BAUD)
+        link = board_link(proc.stdout.readline().strip(), baud=BAUD)
         t_end = time.monotonic() + 0.5  # warm up: connect, first frames
         while time.monotonic() < t_end:
             link.poll(time.monotonic())

@@ -24,6 +24,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import default_arm
+from tests.settings import controller_settings
 
 N = 20_000
 REPEATS = 7
@@ -71,7 +72,7 @@ def main() -> None:
     info = BoardIdentity((1, 1, 0), 0, (1, 2, 3), (12, 12, 12))  # the arm's servos: moves run
 
     def core_attitude() -> int:
-        ctl = Controller()
+        ctl = Controller(controller_settings())
         ctl.step(0.0, board)
         ctl.step(0.0, info)
         for k, sample in enumerate(samples):
@@ -87,7 +88,7 @@ def main() -> None:
     ]
 
     def core_targets() -> int:
-        ctl = Controller()
+        ctl = Controller(controller_settings())
         ctl.step(0.0, board)
         ctl.step(0.0, info)
         for i, req in enumerate(targets):

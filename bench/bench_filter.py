@@ -25,6 +25,7 @@ from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import LinkFaults, attitude_stream
 from payload_ctrl.estimation.target_track import TargetTracker
+from tests.settings import attitude_filter_config
 
 REPEATS = 15
 BATCH = 2000
@@ -54,7 +55,7 @@ def clean_samples(send_rates: bool) -> list[AttitudeSample]:
 
 def bench_attitude(samples: list[AttitudeSample]) -> float:
     def batch() -> int:
-        f = AttitudeFilter()
+        f = AttitudeFilter(attitude_filter_config())
         update = f.update
         for s in samples:
             update(s)
@@ -64,7 +65,7 @@ def bench_attitude(samples: list[AttitudeSample]) -> float:
 
 
 def bench_estimate_at(samples: list[AttitudeSample]) -> float:
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     for s in samples:
         f.update(s)
     t = samples[-1].time_boot_s + 0.05

@@ -11,7 +11,6 @@ with the magnet down. Goals: hold RMS at least 5x smaller; every target met with
 
 from __future__ import annotations
 
-from payload_ctrl.core.settings import ControllerSettings
 from sitl_scripts.scenarios import (
     DRIFTS,
     READY_LEVEL_M,
@@ -19,6 +18,7 @@ from sitl_scripts.scenarios import (
     magnet_down_window,
     meet_drifting_target,
 )
+from tests.settings import controller_settings
 
 
 def main() -> None:
@@ -29,7 +29,7 @@ def main() -> None:
         f" (max {thesis.max_m * 1e3:4.1f}), held RMS {held.rms_m * 1e3:5.2f} mm"
         f" (max {held.max_m * 1e3:4.1f}), {thesis.rms_m / held.rms_m:4.1f}x smaller (goal >= 5)"
     )
-    park = ControllerSettings().arm.park_rad
+    park = controller_settings().arm.park_rad
     print(f"intercepts (goal <= 20 mm); ready pose {READY_LEVEL_M} m, magnet down:")
     worst_ready = 0.0
     for start, velocity in DRIFTS:

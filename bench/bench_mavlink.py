@@ -22,9 +22,9 @@ from functools import partial
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
-from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.lean import lean_table, read_datagram
 from payload_ctrl.mavlink.params_iface import ParamStore
+from tests.settings import component_config
 
 N_PACKETS = 10_000
 REPEATS = 15
@@ -115,7 +115,7 @@ def ours_run(chunks: list[bytes], datagrams: bool, *, reference: bool = False) -
 
     ``reference``: the codec's pymavlink path only (no lean datagram path)."""
     codec = MavlinkCodec(1, 50)
-    comp = MavlinkComponent(ComponentConfig(), _NoParams())
+    comp = MavlinkComponent(component_config(), _NoParams())
     step = comp.step
     decode = codec._decode_reference if reference else codec.decode
     now = 0.0

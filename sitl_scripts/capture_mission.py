@@ -39,8 +39,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.config import default_config
 from payload_ctrl.core.events import Refusal
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.mavlink.status import StatusFlags
 from sitl_scripts.autopilot import FLAVOURS, Flavour
 from sitl_scripts.ground_station import (
@@ -61,7 +62,7 @@ MAV_RESULT_FAILED = 4
 STALE_ANSWERS = 4
 """The most late answers to one earlier DO_GRIPPER (one a send; ``GroundStation.command`` sends
 at most four times)."""
-SWITCHING_WAIT_S = ControllerSettings().magnet_timeout_s + 1.0
+SWITCHING_WAIT_S = controller_settings(default_config()).magnet_timeout_s + 1.0
 """How long a magnet the mirror shows still switching is waited for when the answer to its
 command did not come (s): the arm's magnet timeout (its default), which ends the switch either
 way, and two mirror periods (2 Hz)."""

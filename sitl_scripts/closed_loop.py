@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from mcu_emulator.board import BoardModel
+from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
 from payload_ctrl.board.protocol import (
     REPORT_IDS,
@@ -25,6 +26,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
+from payload_ctrl.config import default_config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     BoardCommandOut,
@@ -67,7 +69,9 @@ class ClosedLoop:
         The attitude stream: rate, transport delay and white noise on the angles.
     """
 
-    settings: ControllerSettings = field(default_factory=ControllerSettings)
+    settings: ControllerSettings = field(
+        default_factory=lambda: controller_settings(default_config())
+    )
     sway: Motion = field(default_factory=lambda: Sway(yaw_rate_rad_s=0.0, yaw0_rad=0.0))
     attitude_hz: float = 100.0
     mavlink_delay_s: float = 0.005

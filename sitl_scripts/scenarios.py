@@ -9,6 +9,8 @@ import math
 import random
 from typing import NamedTuple
 
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.config import default_config
 from payload_ctrl.core.events import (
     ArmState,
     MoveRequest,
@@ -16,7 +18,6 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetUpdate,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.kinematics import choose_solution
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop, Motion
@@ -168,7 +169,7 @@ def magnet_down_window(
     step_s: float = 0.05,
 ) -> MagnetDownWindow:
     """Whether a magnet-down meeting is possible at all, from ``from_q`` (rad), level flight."""
-    s = ControllerSettings()
+    s = controller_settings(default_config())
     enters = leaves = earliest = math.inf
     for k in range(round(seconds / step_s) + 1):
         t = k * step_s

@@ -38,7 +38,7 @@ from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
-from payload_ctrl.board.link import BoardLink
+from payload_ctrl.app.wiring import board_link
 from payload_ctrl.config import Config, load_config_text
 from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.estimation.synthetic import Sway
@@ -205,12 +205,7 @@ class Soak:
             config=FirmwareConfig.for_arm(), start_ticks=FirmwareConfig.for_arm().park_ticks
         )
         self.mav = SimDatagrams(self)
-        self.link = BoardLink(
-            "sim://board",
-            baud=config.board.baud,
-            status_timeout_s=config.board.status_timeout_s,
-            serial_factory=self._open_port,
-        )
+        self.link = board_link(config, "sim://board", self._open_port)
         self.stem = folder / "soak"
         self.process = PayloadProcess(
             config,

@@ -14,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.config import default_config
 from payload_ctrl.estimation.angles import wrap_angle
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.synthetic import Fault, attitude_stream
@@ -42,7 +44,7 @@ def with_gaps(t: list[float], *series: list[float]) -> tuple[list[float], ...]:
 
 def main() -> None:
     stream = attitude_stream(DURATION_S, seed=SEED)
-    f = AttitudeFilter()
+    f = AttitudeFilter(controller_settings(default_config()).attitude_filter)
     t_out: list[float] = []
     t: list[float] = []
     raw: list[float] = []

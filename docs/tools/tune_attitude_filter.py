@@ -17,6 +17,8 @@ import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.config import default_config
 from payload_ctrl.estimation.angles import wrap_angle
 from payload_ctrl.estimation.attitude import AttitudeFilter, AttitudeFilterConfig
 from payload_ctrl.estimation.synthetic import Fault, LinkFaults, Sway, attitude_stream
@@ -66,7 +68,7 @@ def score(cfg: AttitudeFilterConfig, send_rates: bool) -> tuple[float, float, in
 
 
 def main() -> None:
-    base = AttitudeFilterConfig()
+    base = controller_settings(default_config()).attitude_filter
     print("steady state, one roll axis at 100 Hz (filterpy)")
     print("  angle + rate:", steady_state(base, True))
     print("  angle only:  ", steady_state(base, False))

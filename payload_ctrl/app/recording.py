@@ -120,7 +120,7 @@ class Recorder:
     def __init__(
         self,
         stem: Path,
-        flush_interval_s: float = 1.0,
+        flush_interval_s: float,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         stem.parent.mkdir(parents=True, exist_ok=True)

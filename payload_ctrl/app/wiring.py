@@ -12,7 +12,9 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from payload_ctrl.board.link import BoardLink
+import serial
+
+from payload_ctrl.board.link import BoardLink, SerialFactory
 from payload_ctrl.board.protocol import ArmCommand, encode
 from payload_ctrl.config import Config
 from payload_ctrl.core.settings import ControllerSettings
@@ -76,8 +78,11 @@ def component_config(config: Config) -> ComponentConfig:
     )
 
 
-def board_link(config: Config, url: str) -> BoardLink:
-    """The board's serial link at ``url`` (the port opens at its first poll)."""
+def board_link(
+    config: Config, url: str, serial_factory: SerialFactory = serial.serial_for_url
+) -> BoardLink:
+    """The board's serial link at ``url``, its port opened by ``serial_factory`` (at the first
+    poll)."""
     b = config.board
     return BoardLink(
         url,
@@ -85,6 +90,7 @@ def board_link(config: Config, url: str) -> BoardLink:
         status_timeout_s=b.status_timeout_s,
         backoff_s=b.reconnect_min_s,
         backoff_max_s=b.reconnect_max_s,
+        serial_factory=serial_factory,
     )
 
 

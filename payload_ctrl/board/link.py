@@ -132,6 +132,9 @@ class LinkCounters:
 class BoardLink:
     """One board on one serial URL.
 
+    The configuration's ``[board]`` sets ``baud``, ``status_timeout_s``, ``backoff_s`` and
+    ``backoff_max_s`` (``app/wiring.py``); they have no default here.
+
     Parameters
     ----------
     url:
@@ -161,11 +164,11 @@ class BoardLink:
         self,
         url: str,
         *,
-        baud: int = 115200,
-        status_timeout_s: float = 0.25,
+        baud: int,
+        status_timeout_s: float,
         reopen_after_s: float = 1.0,
-        backoff_s: float = 0.05,
-        backoff_max_s: float = 2.0,
+        backoff_s: float,
+        backoff_max_s: float,
         serial_factory: SerialFactory = serial.serial_for_url,
     ) -> None:
         for name, value in (

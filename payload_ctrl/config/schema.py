@@ -16,7 +16,9 @@ half-applied.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 from payload_ctrl.config.rules import Vec3, about, check_fields, check_whole
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
@@ -29,6 +31,7 @@ from payload_ctrl.kinematics.arm import (
 from payload_ctrl.kinematics.choice import PHI_TIE_RAD
 from payload_ctrl.kinematics.frames import Mount
 from payload_ctrl.kinematics.region import Box, WorkRegion, default_region
+from payload_ctrl.mavlink.ids import DEFAULT_COMPID
 
 REGION_LIMIT_M = 2.0
 """Largest box coordinate accepted (m): the arm reaches 0.273 m, so more is a typing slip."""
@@ -42,12 +45,44 @@ frames) and commands at the 100 Hz hold rate (19-byte frames), about 2.6 kB/s to
 # ---------------------------------------------------------------- defaults from the kinematics
 
 
+def _shortest(value: float, to_si: Callable[[float], float], guess: float) -> float:
+    """The shortest decimal near ``guess`` that ``to_si`` turns back into exactly ``value``
+    (``guess`` itself when none does), so radians(100 deg) reads as 100 and 4 rad/s^2 as
+    229.1831180523293 deg/s^2, and each gives back the SI value to the last bit."""
+    for digits in range(1, 18):
+        candidate = float(f"{guess:.{digits}g}")
+        if to_si(candidate) == value:
+            return candidate
+    return guess
+
+
 def _from_si(value: float, unit: float) -> float:
-    """``value / unit`` rounded to 12 significant digits, so radians(100 deg) reads back as 100."""
-    return float(f"{value / unit:.12g}")
+    """``value`` (SI) in ``unit``: the shortest decimal that times ``unit`` gives ``value``."""
+    return _shortest(value, lambda v: v * unit, value / unit)
+
+
+def _gate_probability(sigma: float) -> float:
+    """The probability that a normal deviate is within ``sigma`` standard deviations."""
+    return math.erf(sigma / math.sqrt(2.0))
+
+
+def _gate_sigma(probability: float) -> float:
+    """The ``sigma`` whose :func:`_gate_probability` is ``probability``."""
+    guess = NormalDist().inv_cdf(0.5 + 0.5 * probability)
+    return _shortest(probability, _gate_probability, guess)
 
 
 _ONE_DEG = math.radians(1.0)
+
+ROLL_PITCH_STD_RAD = 0.015
+"""Attitude filter: roll and pitch measurement noise, vibration included (rad; the reasons for
+this and the next three are in docs/attitude-filter.md)."""
+RATE_STD_RAD_S = 0.08
+"""Attitude filter: angular rate measurement noise (rad/s)."""
+ROLL_PITCH_ACCEL_STD_RAD_S2 = 4.0
+"""Attitude filter: process noise, the roll and pitch angular acceleration (rad/s^2)."""
+GATE_PROBABILITY = 0.9999
+"""Attitude filter: the probability that a consistent sample passes the gate, per axis."""
 
 
 def _joint_defaults(index: int) -> JointConfig:
@@ -233,7 +268,7 @@ class MavlinkConfig:
         metadata=about("system id; 0 = the autopilot's, once exactly one is heard", 0, 255),
     )
     compid: int = field(
-        default=50,
+        default=DEFAULT_COMPID,
         metadata=about(
             "component id (50 = MAV_COMP_ID_USER26, see docs/mavlink.md; not 1-6)", 7, 255
         ),
@@ -339,23 +374,25 @@ class ControlConfig:
 class FilterConfig:
     """The attitude filter's roll and pitch tuning, in degrees (docs/attitude-filter.md).
 
-    The defaults are the filter's own (``AttitudeFilterConfig``) rounded to three digits; yaw
-    keeps the filter's defaults.
+    The defaults are the filter's documented SI values in degrees, to the last bit (so
+    ``to_filter_config`` gives 0.015 rad, not 0.0149924); yaw keeps the filter's defaults.
     """
 
     angle_noise_deg: float = field(
-        default=0.859,
+        default=_from_si(ROLL_PITCH_STD_RAD, _ONE_DEG),
         metadata=about("roll/pitch measurement noise, vibration included (deg)", 0.01, 45),
     )
     rate_noise_deg_s: float = field(
-        default=4.58, metadata=about("angular rate measurement noise (deg/s)", 0.01, 1000)
+        default=_from_si(RATE_STD_RAD_S, _ONE_DEG),
+        metadata=about("angular rate measurement noise (deg/s)", 0.01, 1000),
     )
     accel_noise_deg_s2: float = field(
-        default=229.0,
+        default=_from_si(ROLL_PITCH_ACCEL_STD_RAD_S2, _ONE_DEG),
         metadata=about("process noise: roll/pitch angular acceleration (deg/s^2)", 0.1, 10000),
     )
     gate_sigma: float = field(
-        default=3.89, metadata=about("refuse samples this many deviations off (sigma)", 1, 8)
+        default=_gate_sigma(GATE_PROBABILITY),
+        metadata=about("refuse samples this many deviations off (sigma)", 1, 8),
     )
 
     def to_filter_config(self) -> AttitudeFilterConfig:
@@ -364,7 +401,7 @@ class FilterConfig:
             roll_pitch_accel_std_rad_s2=math.radians(self.accel_noise_deg_s2),
             roll_pitch_std_rad=math.radians(self.angle_noise_deg),
             rate_std_rad_s=math.radians(self.rate_noise_deg_s),
-            gate_probability=math.erf(self.gate_sigma / math.sqrt(2.0)),
+            gate_probability=_gate_probability(self.gate_sigma),
         )
 
 

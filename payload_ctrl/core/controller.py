@@ -96,8 +96,8 @@ class Controller:
         Arm, region, mount, gates, rates and timeouts.
     """
 
-    def __init__(self, settings: ControllerSettings | None = None) -> None:
-        self.settings = settings if settings is not None else ControllerSettings()
+    def __init__(self, settings: ControllerSettings) -> None:
+        self.settings = settings
         s = self.settings
         self._counters = Counters()
         self._vehicle = VehicleState(s)

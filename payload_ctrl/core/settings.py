@@ -8,31 +8,33 @@ from dataclasses import dataclass, field
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
 from payload_ctrl.estimation.target_track import TargetTrackConfig
-from payload_ctrl.kinematics import ArmModel, Mount, WorkRegion, default_arm, default_region
-from payload_ctrl.kinematics.choice import PHI_TIE_RAD
+from payload_ctrl.kinematics import ArmModel, Mount, WorkRegion
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class ControllerSettings:
-    """Settings of the core (SI units). Defaults are the thesis's (docs/kinematics.md) and this
-    project's decisions."""
+    """Settings of the core (SI units).
 
-    arm: ArmModel = field(default_factory=default_arm)
-    region: WorkRegion = field(default_factory=default_region)
-    mount: Mount = field(default_factory=Mount)
-    attitude_stale_s: float = 0.5
+    What the configuration sets has no default here (``app/wiring.py`` passes it from the
+    configuration, docs/configuration.md); the rest are this project's decisions.
+    """
+
+    arm: ArmModel
+    region: WorkRegion
+    mount: Mount
+    attitude_stale_s: float
     """An attitude older than this refuses level/NED targets and freezes a hold."""
     position_stale_s: float = 0.5
     """A LOCAL_POSITION_NED older than this refuses NED targets."""
-    tilt_limit_rad: float = math.radians(30.0)
+    tilt_limit_rad: float
     """Vehicle tilt (angle of its down axis from gravity) beyond which no motion starts."""
-    hold_rate_hz: float = 20.0
+    hold_rate_hz: float
     """How often a hold or an intercept is re-solved."""
-    move_tolerance_rad: float = math.radians(2.0)
+    move_tolerance_rad: float
     """A move is done when every measured joint is this close to its goal and none is moving."""
-    board_timeout_s: float = 0.5
+    board_timeout_s: float
     """No board status for this long: the board is lost (FAULT), nothing new is sent."""
-    baud: int = 115200
+    baud: int
     """Board UART baud rate (8N1), for pacing commands."""
     command_frame_bytes: int = 19
     """Bytes of one arm-command frame on the wire (see docs/board-protocol.md)."""
@@ -52,10 +54,12 @@ class ControllerSettings:
     out is re-sent, with the same seq, while the request that wanted it is live."""
     max_resends: int = 3
     """Re-sends of one command before the core gives up on it (the request then times out)."""
-    phi_tie_rad: float = PHI_TIE_RAD
-    allow_firmware_without_info: bool = False
+    phi_tie_rad: float
+    """Ground angles this close tie in the choice of a solution (the shorter travel wins)."""
+    allow_firmware_without_info: bool
     """Run a board firmware that reports no INFO (older than 1.1.0), its servos unchecked."""
-    attitude_filter: AttitudeFilterConfig = field(default_factory=AttitudeFilterConfig)
+    attitude_filter: AttitudeFilterConfig
+    """The attitude filter's tuning."""
     target_track: TargetTrackConfig = field(default_factory=TargetTrackConfig)
 
     def __post_init__(self) -> None:

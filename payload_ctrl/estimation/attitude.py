@@ -48,19 +48,22 @@ _ANGLE_LIMIT = 2.0 * math.pi
 _PITCH_LIMIT = 0.5 * math.pi + 1e-6
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class AttitudeFilterConfig:
-    """Tuning of the attitude filter (SI units); the defaults are explained in the docs."""
+    """Tuning of the attitude filter (SI units), explained in docs/attitude-filter.md.
 
-    roll_pitch_accel_std_rad_s2: float = 4.0
+    Roll and pitch have no default here: the configuration's ``[filter]`` sets them.
+    """
+
+    roll_pitch_accel_std_rad_s2: float
     """Process noise: std of the white-noise angular acceleration of roll and pitch."""
     yaw_accel_std_rad_s2: float = 2.0
     """Process noise: std of the white-noise angular acceleration of yaw."""
-    roll_pitch_std_rad: float = 0.015
+    roll_pitch_std_rad: float
     """Measurement noise of roll and pitch (vibration included)."""
     yaw_std_rad: float = 0.02
     """Measurement noise of yaw."""
-    rate_std_rad_s: float = 0.08
+    rate_std_rad_s: float
     """Measurement noise of the angular rates."""
     initial_rate_std_rad_s: float = 1.0
     """Rate uncertainty at initialisation when no rate is sent."""
@@ -68,14 +71,14 @@ class AttitudeFilterConfig:
     """A longer gap between accepted samples re-initialises the filter."""
     max_backward_jump_s: float = 1.0
     """The vehicle clock going back by more than this is a reboot: re-initialise."""
-    gate_probability: float = 0.9999
+    gate_probability: float
     """Mahalanobis gate: probability that a consistent sample passes, per axis."""
     max_consecutive_outliers: int = 10
     """After this many gated samples in a row, the next re-initialises the filter."""
     manoeuvre_accel_scale: float = 5.0
     """The manoeuvre model's angular acceleration std, in multiples of the process noise's
-    (5 x 4 = 20 rad/s^2, about ArduPilot's default ATC_ACCEL_R/P_MAX of 19.2): a sample that
-    fails the gate is taken when it and the one before it fit that model (0: off)."""
+    (5 x 4 = 20 rad/s^2 as shipped, about ArduPilot's default ATC_ACCEL_R/P_MAX of 19.2): a
+    sample that fails the gate is taken when it and the one before it fit that model (0: off)."""
 
     def __post_init__(self) -> None:
         require_positive(
@@ -149,11 +152,17 @@ class AttitudeFilter(FilterFacade[AttitudeFilterConfig]):
     Parameters
     ----------
     config : AttitudeFilterConfig
-        Tuning; the default suits a multicopter streaming ATTITUDE at 50-100 Hz.
+        Tuning; the shipped one suits a multicopter streaming ATTITUDE at 50-100 Hz.
 
     Examples
     --------
-    >>> f = AttitudeFilter(AttitudeFilterConfig())
+    >>> tuning = AttitudeFilterConfig(
+    ...     roll_pitch_accel_std_rad_s2=4.0,
+    ...     roll_pitch_std_rad=0.015,
+    ...     rate_std_rad_s=0.08,
+    ...     gate_probability=0.9999,
+    ... )
+    >>> f = AttitudeFilter(tuning)
     >>> f.update(AttitudeSample(10.0, 0.1, -0.05, 3.1)).accepted
     True
     >>> round(f.estimate_at(10.0).roll, 3)
@@ -162,8 +171,8 @@ class AttitudeFilter(FilterFacade[AttitudeFilterConfig]):
 
     __slots__ = ()
 
-    def __init__(self, config: AttitudeFilterConfig | None = None) -> None:
-        self._config = config if config is not None else AttitudeFilterConfig()
+    def __init__(self, config: AttitudeFilterConfig) -> None:
+        self._config = config
         self._core = ConstantRateFilter3(
             self._config.axis_noise(), (True, False, True), self._config.sequencing()
         )

@@ -24,7 +24,6 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.samples import AttitudeSample
-from payload_ctrl.mavlink.ids import DEFAULT_COMPID
 from payload_ctrl.mavlink.messages import MavlinkIn, MavlinkOut, SysidChanged
 from payload_ctrl.mavlink.status import ArmStatusSnapshot
 
@@ -60,9 +59,11 @@ ComponentOutput = (
 """What it returns: MAVLink messages to encode, events for the core, and identity changes."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class ComponentConfig:
     """Identity, rates and timeouts of the MAVLink component (times in s, rates in Hz).
+
+    What the configuration's ``[mavlink]`` sets has no default here (``app/wiring.py``).
 
     Attributes
     ----------
@@ -73,7 +74,7 @@ class ComponentConfig:
     latch_window_s
         How long after the first autopilot heartbeat to listen for others before latching.
     compid
-        Our component id (default :data:`DEFAULT_COMPID`).
+        Our component id.
     gripper_instance
         The MAV_CMD_DO_GRIPPER gripper id we answer besides our compid and 0 (None: none).
     heartbeat_period_s
@@ -112,15 +113,15 @@ class ComponentConfig:
         autopilot is ArduPilot, else bytewise; or ``"bytewise"`` / ``"c_cast"`` always.
     """
 
-    sysid: int = 1
-    latch_sysid: bool = True
+    sysid: int
+    latch_sysid: bool
     latch_window_s: float = 2.0
-    compid: int = DEFAULT_COMPID
-    gripper_instance: int | None = 1
-    heartbeat_period_s: float = 1.0
-    status_rate_hz: float = 10.0
+    compid: int
+    gripper_instance: int | None
+    heartbeat_period_s: float
+    status_rate_hz: float
     mirror_rate_hz: float = 2.0
-    statustext_rate_hz: float = 2.0
+    statustext_rate_hz: float
     statustext_burst: int = 5
     in_progress_period_s: float = 0.5
     request_timeout_s: float = 60.0
@@ -128,12 +129,12 @@ class ComponentConfig:
     control_timeout_s: float = 10.0
     param_rate_hz: float = 200.0
     param_burst: int = 20
-    signing_required: bool = False
+    signing_required: bool
     vehicle_streams: tuple[tuple[int, float], ...] = ((30, 50.0), (32, 10.0))
     stream_request_timeout_s: float = 1.0
     stream_request_tries: int = 3
-    gripper_ack: str = "final"
-    param_encoding: str = "auto"
+    gripper_ack: str
+    param_encoding: str
 
     def __post_init__(self) -> None:
         if self.gripper_ack not in GRIPPER_ACK_STYLES:

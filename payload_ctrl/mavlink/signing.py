@@ -94,7 +94,7 @@ class SigningConfig:
     """
 
     key: bytes
-    required: bool = True
+    required: bool
     initial_timestamp: int = 0
     link_id: int = 0
     stream_floors: Mapping[StreamKey, int] = field(default_factory=dict)

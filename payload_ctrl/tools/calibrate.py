@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import TextIO
 
 from payload_ctrl.app.preflight import MavlinkListener, controllers_holding, vehicle_armed
+from payload_ctrl.app.wiring import board_link
 from payload_ctrl.board.convert import info_unknown, speed_units
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
@@ -386,8 +387,7 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
         if armed:
             listener.close()
             raise CalibrationError("the vehicle is armed: disarm it first")
-    b = config.board
-    board = BoardLink(endpoints.board_url, baud=b.baud, status_timeout_s=b.status_timeout_s)
+    board = board_link(config, endpoints.board_url)
     try:
         if not board.open(time.monotonic()):
             raise CalibrationError(f"--board: cannot open {endpoints.board_url}")

@@ -19,7 +19,6 @@ from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
     WALL_STEP,
-    Recorder,
     iter_board_log,
     read_board_log,
     read_tlog,
@@ -28,6 +27,7 @@ from payload_ctrl.app.recording import (
 )
 from payload_ctrl.tools.demo import stop_process
 from tests.app.parked import park_status, parked_process
+from tests.settings import recorder
 
 
 def packets() -> list[bytes]:
@@ -39,7 +39,7 @@ def packets() -> list[bytes]:
 
 
 def test_tlog_is_read_by_pymavlink_with_its_timestamps(tmp_path: Path):
-    rec = Recorder(tmp_path / "run")
+    rec = recorder(tmp_path / "run")
     for k, p in enumerate(packets()):
         rec.mavlink(1_700_000_000.0 + k * 0.5, p)
     rec.close()
@@ -52,7 +52,7 @@ def test_tlog_is_read_by_pymavlink_with_its_timestamps(tmp_path: Path):
 
 
 def test_board_log_round_trips_and_skips_a_torn_last_record(tmp_path: Path):
-    rec = Recorder(tmp_path / "run")
+    rec = recorder(tmp_path / "run")
     rec.board(10.0, TO_BOARD, b"b\x05\xa0\x01\x02\x03")
     rec.board(10.5, FROM_BOARD, bytes(range(40)))
     rec.close()
@@ -82,7 +82,7 @@ def on_disk(path: Path) -> int:
 
 def test_data_reaches_the_file_within_the_flush_interval(tmp_path: Path):
     clock = SteppedClock(50.0)
-    rec = Recorder(tmp_path / "run", flush_interval_s=1.0, clock=clock)
+    rec = recorder(tmp_path / "run", flush_interval_s=1.0, clock=clock)
     rec.mavlink(1_700_000_000.0, packets()[0])  # first write flushes (nothing flushed yet)
     clock.now += 0.2
     rec.mavlink(1_700_000_000.2, packets()[1])
@@ -96,7 +96,7 @@ def test_data_reaches_the_file_within_the_flush_interval(tmp_path: Path):
 def test_a_wall_clock_stepped_back_an_hour_still_flushes_within_the_interval(tmp_path: Path):
     """The records keep the stamps they are given; the flushes follow the monotonic clock."""
     clock = SteppedClock(50.0)
-    rec = Recorder(tmp_path / "run", flush_interval_s=0.5, clock=clock)
+    rec = recorder(tmp_path / "run", flush_interval_s=0.5, clock=clock)
     wall = 1_700_000_000.0
     rec.board(wall, FROM_BOARD, b"before")
     wall -= 3600.0  # NTP, a GPS fix, an operator's `date`: the wall clock goes back an hour
@@ -133,7 +133,7 @@ def test_nothing_waits_longer_than_the_interval_whatever_the_wall_clock_does(
 ):
     path = tmp_path_factory.mktemp("rec") / "run"
     clock = SteppedClock(1000.0)
-    rec = Recorder(path, flush_interval_s=interval_s, clock=clock)
+    rec = recorder(path, flush_interval_s=interval_s, clock=clock)
     wall = 1_700_000_000.0
     written: list[tuple[float, int]] = []  # (monotonic time, file size after the record)
     for wait_s, step_s in steps:
@@ -154,7 +154,7 @@ def test_every_packet_the_splitter_frames_is_read_back_v1_and_unchecked_ones_too
     framed, rest, skipped = split_mavlink(stream)
     assert framed == [packets()[1], v1, bad_crc, packets()[2]]
     assert (rest, skipped) == (b"", 5)
-    rec = Recorder(tmp_path / "run")
+    rec = recorder(tmp_path / "run")
     for p in framed:
         rec.mavlink(1_700_000_000.0, p)
     rec.close()
@@ -165,7 +165,7 @@ def test_every_packet_the_splitter_frames_is_read_back_v1_and_unchecked_ones_too
 @given(st.lists(st.binary(max_size=80), max_size=8))
 def test_whatever_arrives_is_recorded_and_read_back_in_whole(tmp_path_factory, chunks):
     path = tmp_path_factory.mktemp("rec") / "run"
-    rec = Recorder(path)
+    rec = recorder(path)
     framed: list[bytes] = []
     for chunk in chunks:  # one datagram each, as the process records them
         packets_in, _rest, _skipped = split_mavlink(chunk)

@@ -20,7 +20,6 @@ from payload_ctrl.app.recording import (
     TO_BOARD,
     BoardRecord,
     LogError,
-    Recorder,
     iter_board_log,
     read_board_log,
 )
@@ -42,6 +41,7 @@ from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import run_recorded
 from tests.app.parked import healthy_info
+from tests.settings import recorder
 
 PARK_TICKS = (512, 819, 205)
 MOVE = 47100
@@ -203,7 +203,7 @@ def test_board_bytes_split_across_records_are_read_as_frames(tmp_path: Path):
     # The live recording stores UART chunks as read: frames may straddle two records.
     _, reports = flight()
     wire = b"".join(encode(r) for _, r in reports[:5])
-    rec = Recorder(tmp_path / "split")
+    rec = recorder(tmp_path / "split")
     for k, cut in enumerate(range(0, len(wire), 7)):  # 7-byte chunks: no frame is whole
         rec.board(T0 + 0.01 * k, FROM_BOARD, wire[cut : cut + 7])
     rec.close()
@@ -221,7 +221,7 @@ def test_the_board_log_holds_every_report_the_player_gave(tmp_path: Path):
 
 
 def _append_to_board(stem: Path, t: float, *commands: Command) -> None:
-    rec = Recorder(stem)
+    rec = recorder(stem)
     for c in commands:
         rec.board(t, TO_BOARD, encode(c))
     rec.close()
@@ -286,7 +286,7 @@ def _damage(stem: Path, case: str) -> Path:
         board.write_bytes(bytes(data))
         return board
     if case == "foreign board":  # plausible records, no board frames in them
-        rec = Recorder(stem.with_name("foreign"))
+        rec = recorder(stem.with_name("foreign"))
         for k in range(50):
             rec.board(T0 + k, FROM_BOARD, b"hello world, not a board frame")
         rec.close()
@@ -294,7 +294,7 @@ def _damage(stem: Path, case: str) -> Path:
         return board
     if case == "another flight's board":  # good records, two hours later
         other = stem.with_name("later")
-        rec = Recorder(other)
+        rec = recorder(other)
         _, reports = flight()
         for t, report in reports:
             rec.board(t + 7200.0, FROM_BOARD, encode(report))
@@ -384,7 +384,7 @@ def test_arm_commands_that_differ_only_in_the_magnet_action_are_different_decisi
     board = stem.with_suffix(".board")
     records = list(read_board_log(board))
     board.unlink()
-    rec = Recorder(stem)
+    rec = recorder(stem)
     for r in records:
         data = r.data
         if r.direction == TO_BOARD and data[2] == ArmCommand.MSG_ID:

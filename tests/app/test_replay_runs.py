@@ -18,7 +18,6 @@ from payload_ctrl.app.recording import (
     LOOP_PASS,
     MARKERS,
     RUN_START,
-    Recorder,
     find_runs,
     iter_board_log,
     read_tlog,
@@ -28,6 +27,7 @@ from payload_ctrl.app.replay_result import ReplayListener
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import START_UNIX_S, record_flight
+from tests.settings import recorder
 
 FLIGHT_S = 12.0
 MOVE_PERIOD_S = 4.0
@@ -155,7 +155,7 @@ def test_a_recording_of_format_1_still_replays_and_says_what_it_cannot_promise(t
     stem = _flight(tmp_path / "new")
     old = tmp_path / "old"
     (old.with_suffix(".tlog")).write_bytes(stem.with_suffix(".tlog").read_bytes())
-    rec = Recorder(old)
+    rec = recorder(old)
     for r in iter_board_log(stem.with_suffix(".board"), markers=True):
         if r.direction not in MARKERS:
             rec.board(r.time_us / 1e6, r.direction, r.data)

@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.app.recording import Recorder
 from payload_ctrl.app.replay import ReplayOptions, replay
 from payload_ctrl.app.review import ReviewCollector, write_review
 from payload_ctrl.app.targets import load_targets
@@ -22,6 +21,7 @@ from payload_ctrl.cli import main
 from payload_ctrl.config import default_config
 from payload_ctrl.errors import InvalidInputError
 from sitl_scripts.sim_flight import record_flight
+from tests.settings import recorder
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_the_html_page_shows_its_plots_in_a_browser(sim_flight: Path, tmp_path: 
 def _autopilot_log(stem: Path, seconds: float) -> None:
     """An autopilot's own .tlog (heartbeat, attitude at 50 Hz), as MAVProxy would record it."""
     ap = dialect.MAVLink(None, srcSystem=1, srcComponent=1)
-    rec = Recorder(stem)
+    rec = recorder(stem)
     t0 = 1_700_000_000.0
     for k in range(int(seconds * 50)):
         t = k / 50

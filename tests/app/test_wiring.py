@@ -3,8 +3,9 @@
 import contextlib
 import inspect
 import math
-from dataclasses import fields, is_dataclass
+from dataclasses import MISSING, Field, fields, is_dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -27,34 +28,33 @@ from payload_ctrl.config import (
     load_config_text,
     setting_rule,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
-from payload_ctrl.mavlink.component_config import ComponentConfig
-from payload_ctrl.mavlink.signing import SigningConfig
+from payload_ctrl.estimation.target_track import TargetTrackConfig
+from payload_ctrl.kinematics import default_arm, default_region
 from payload_ctrl.tools.run import endpoints_of
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "config.example.toml"
 
 
-def test_default_config_gives_the_core_its_own_defaults():
+def test_default_config_gives_the_core_its_documented_settings():
     got = controller_settings(default_config())
-    ref = ControllerSettings()
-    assert got.arm == ref.arm
-    assert got.region == ref.region
-    assert got.attitude_stale_s == ref.attitude_stale_s
-    assert got.tilt_limit_rad == pytest.approx(ref.tilt_limit_rad)
-    assert got.hold_rate_hz == ref.hold_rate_hz
-    assert got.board_timeout_s == ref.board_timeout_s
-    assert got.baud == ref.baud
+    assert got.arm == default_arm()
+    assert got.region == default_region()
+    assert got.attitude_stale_s == 0.5
+    assert got.tilt_limit_rad == pytest.approx(math.radians(30.0))
+    assert got.hold_rate_hz == 20.0
+    assert got.board_timeout_s == 0.5
+    assert got.baud == 115200
 
 
-def test_filter_tuning_in_degrees_is_the_filters_own_to_half_a_percent():
+def test_filter_tuning_in_degrees_gives_the_documented_si_tuning_exactly():
+    # docs/attitude-filter.md: 4 rad/s^2, 0.015 rad, 0.08 rad/s, gate 0.9999
     got = controller_settings(default_config()).attitude_filter
-    ref = AttitudeFilterConfig()
-    for name in ("roll_pitch_accel_std_rad_s2", "roll_pitch_std_rad", "rate_std_rad_s"):
-        assert getattr(got, name) == pytest.approx(getattr(ref, name), rel=5e-3)
-    assert got.gate_probability == pytest.approx(ref.gate_probability, abs=2e-6)
+    assert got.roll_pitch_accel_std_rad_s2 == 4.0
+    assert got.roll_pitch_std_rad == 0.015
+    assert got.rate_std_rad_s == 0.08
+    assert got.gate_probability == 0.9999
 
 
 def test_an_arm_command_frame_is_19_bytes():
@@ -151,21 +151,32 @@ def settings_and_items(config: Config) -> list[tuple[str, object]]:
     return out
 
 
-def test_every_setting_reaches_a_built_setting_or_is_read_at_start(tmp_path: Path):
+def each_setting_changed(tmp_path: Path) -> tuple[Config, list[tuple[str, Config | None]]]:
+    """A configuration with a signing key, and for each setting of it (by key) the same with
+    that setting changed (None: it takes no other value)."""
     base = config_with(
         default_config(), "mavlink.signing_key_file", str(key_file(tmp_path / "a.key"))
     )
     spare = key_file(tmp_path / "b.key", bytes(reversed(KEY)))
-    before = built(base)
-    unwired, wired_start_only, unchangeable = [], [], []
+    out: list[tuple[str, Config | None]] = []
     for key, value in settings_and_items(base):
+        changed = None
         for other in other_values(base, key, value, spare):
             if other == value:
                 continue
             with contextlib.suppress(ConfigError):
                 changed = config_with(base, key, other)
                 break
-        else:
+        out.append((key, changed))
+    return base, out
+
+
+def test_every_setting_reaches_a_built_setting_or_is_read_at_start(tmp_path: Path):
+    base, each_changed = each_setting_changed(tmp_path)
+    before = built(base)
+    unwired, wired_start_only, unchangeable = [], [], []
+    for key, changed in each_changed:
+        if changed is None:
             unchangeable.append(key)
             continue
         after = built(changed)
@@ -208,8 +219,67 @@ def differences(built: object, library: object, where: str) -> list[str]:
     return [] if same else [f"{where}: library {library!r}, shipped {built!r}"]
 
 
+NO_DEFAULT = inspect.Parameter.empty
+"""What a library setting without a default of its own has as its default here."""
+NESTED_SETTINGS = (AttitudeFilterConfig, TargetTrackConfig)
+"""Settings classes inside the controller core's settings, looked into field by field."""
+BOARD_LINK_SETTINGS = ("baud", "status_timeout_s", "reopen_after_s", "backoff_s", "backoff_max_s")
+SIGNING_SETTINGS = ("required", "link_id")
+"""The signing settings compared (the rest are the key and what its files and the clock hold)."""
+
+
 def default_of(cls: type, parameter: str) -> object:
     return inspect.signature(cls).parameters[parameter].default
+
+
+def field_default(f: Field[object]) -> object:
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:
+        return f.default_factory()
+    return NO_DEFAULT
+
+
+class Setting(NamedTuple):
+    """A library setting as built, and its library default (NO_DEFAULT: none)."""
+
+    value: object
+    library_default: object
+
+
+def library_settings(obj: object, where: str, names: tuple[str, ...] = ()) -> dict[str, Setting]:
+    """``where.field`` -> (value in ``obj``, the library's default) of each field of ``obj``
+    (of ``names`` only, when given); nested settings classes field by field."""
+    out: dict[str, Setting] = {}
+    for f in fields(obj):  # type: ignore[arg-type]
+        if names and f.name not in names:
+            continue
+        value = getattr(obj, f.name)
+        if isinstance(value, NESTED_SETTINGS):
+            out |= library_settings(value, f"{where}.{f.name}")
+        else:
+            out[f"{where}.{f.name}"] = Setting(value, field_default(f))
+    return out
+
+
+def built_settings(config: Config) -> dict[str, Setting]:
+    """Every library setting ``run`` builds of ``config`` (a signing key named), with the
+    library's default for it."""
+    link = board_link(config, "loop://")
+    signing = signing_config(config, UNIX_TIME_S)
+    assert signing is not None
+    return {
+        **library_settings(controller_settings(config), "ControllerSettings"),
+        **library_settings(component_config(config), "ComponentConfig"),
+        **{
+            f"BoardLink.{name}": Setting(getattr(link, name), default_of(BoardLink, name))
+            for name in BOARD_LINK_SETTINGS
+        },
+        **library_settings(signing, "SigningConfig", SIGNING_SETTINGS),
+        "Recorder.flush_interval_s": Setting(
+            config.log.flush_interval_s, default_of(Recorder, "flush_interval_s")
+        ),
+    }
 
 
 SHIPPED = {
@@ -218,32 +288,27 @@ SHIPPED = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="library defaults still differ")
 @pytest.mark.parametrize("source", list(SHIPPED))
 def test_the_shipped_configuration_builds_the_library_defaults(source: str, tmp_path: Path):
     shipped = SHIPPED[source]()
     with_key = config_with(shipped, "mavlink.signing_key_file", str(key_file(tmp_path / "k.key")))
-    signing = signing_config(with_key, UNIX_TIME_S)
-    assert signing is not None
-    link = board_link(shipped, "loop://")
     found = [
-        *differences(controller_settings(shipped), ControllerSettings(), "ControllerSettings"),
-        *differences(component_config(shipped), ComponentConfig(), "ComponentConfig"),
-        *(
-            f"BoardLink.{name}: library {default_of(BoardLink, name)!r},"
-            f" shipped {getattr(link, name)!r}"
-            for name in ("baud", "status_timeout_s", "reopen_after_s", "backoff_s", "backoff_max_s")
-            if getattr(link, name) != default_of(BoardLink, name)
-        ),
-        *differences(
-            (signing.required, signing.link_id),
-            (default_of(SigningConfig, "required"), default_of(SigningConfig, "link_id")),
-            "SigningConfig(required, link_id)",
-        ),
-        *differences(
-            shipped.log.flush_interval_s,
-            default_of(Recorder, "flush_interval_s"),
-            "Recorder.flush_interval_s",
-        ),
+        difference
+        for where, (value, default) in built_settings(with_key).items()
+        if default is not NO_DEFAULT
+        for difference in differences(value, default, where)
     ]
     assert not found, "\n".join(found)
+
+
+def test_what_a_key_sets_has_no_library_default(tmp_path: Path):
+    base, each_changed = each_setting_changed(tmp_path)
+    before = built_settings(base)
+    with_default = sorted(
+        f"{key} sets {where}, which has a library default"
+        for key, changed in each_changed
+        if changed is not None
+        for where, setting in built_settings(changed).items()
+        if setting.value != before[where].value and setting.library_default is not NO_DEFAULT
+    )
+    assert not with_default, "\n".join(with_default)

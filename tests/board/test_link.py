@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from payload_ctrl.board.link import BoardLink, open_failure_hint
+from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
@@ -38,6 +38,7 @@ from payload_ctrl.board.protocol import (
 )
 from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.errors import InvalidInputError
+from tests.settings import board_link
 
 
 def status(seq: int = 1, boot: int = 1) -> bytes:
@@ -46,7 +47,7 @@ def status(seq: int = 1, boot: int = 1) -> bytes:
 
 def test_missing_device_is_retried_with_doubling_backoff(tmp_path):
     # binary fractions of a second, so the sums are exact
-    link = BoardLink(str(tmp_path / "nothing"), backoff_s=0.125, backoff_max_s=0.5)
+    link = board_link(str(tmp_path / "nothing"), backoff_s=0.125, backoff_max_s=0.5)
     attempts = []
     for k in range(0, 256):
         now = k / 128.0
@@ -63,7 +64,7 @@ def test_missing_device_is_retried_with_doubling_backoff(tmp_path):
 def test_commands_while_closed_are_counted_and_never_sent_later():
     # A command that could not go out is dropped: after the port opens, the link sends a PING
     # and nothing else (the core, which knows whether a request still wants it, re-sends).
-    link = BoardLink("loop://")
+    link = board_link("loop://")
     sent: list[bytes] = []
     link.on_bytes_out = sent.append
     assert link.send(ArmCommand(3, (512, 600, 300), (0, 0, 0)), 0.0) is False
@@ -79,7 +80,7 @@ def test_commands_while_closed_are_counted_and_never_sent_later():
 
 
 def test_echoed_commands_are_not_taken_as_reports():
-    link = BoardLink("loop://")
+    link = board_link("loop://")
     link.open(0.0)
     link.send(ParkCommand(1), 0.0)
     assert link.poll(0.01) == []
@@ -91,7 +92,7 @@ def test_pty_reports_liveness_silence_reopens_and_resets_are_counted():
     tty.setraw(slave)
     path = os.ttyname(slave)
     try:
-        link = BoardLink(path, status_timeout_s=0.2, reopen_after_s=0.5)
+        link = board_link(path, status_timeout_s=0.2, reopen_after_s=0.5, backoff_s=0.05)
         assert link.open(0.0) and link.fileno() is not None
         os.write(master, status(boot=1) + b"\x00garbage" + status(boot=2))
         reports = []
@@ -116,7 +117,7 @@ def test_pty_reports_liveness_silence_reopens_and_resets_are_counted():
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
 def test_bad_timing_settings_are_refused(bad):
     with pytest.raises(InvalidInputError):
-        BoardLink("loop://", status_timeout_s=bad)
+        board_link("loop://", status_timeout_s=bad)
 
 
 def test_a_full_port_keeps_the_rest_and_delivers_everything_in_order():
@@ -124,7 +125,7 @@ def test_a_full_port_keeps_the_rest_and_delivers_everything_in_order():
     tty.setraw(slave)
     tty.setraw(master)
     try:
-        link = BoardLink(os.ttyname(slave))
+        link = board_link(os.ttyname(slave))
         assert link.open(0.0)
         sent = [ParkCommand(seq) for seq in range(10000)]  # 60 kB: more than a pty buffers
         for cmd in sent:
@@ -147,7 +148,7 @@ def test_every_byte_read_is_handed_to_on_bytes_in_as_read_garbage_included():
     master, slave = os.openpty()
     tty.setraw(slave)
     try:
-        link = BoardLink(os.ttyname(slave))
+        link = board_link(os.ttyname(slave))
         chunks: list[bytes] = []
         link.on_bytes_in = chunks.append
         assert link.open(0.0)
@@ -179,7 +180,7 @@ def raw_pty() -> Iterator[tuple[int, str]]:
 
 def test_every_byte_the_port_takes_is_reported_as_written_pings_included():
     with raw_pty() as (master, path):
-        link = BoardLink(path)
+        link = board_link(path)
         written: list[bytes] = []
         link.on_bytes_out = written.append
         assert link.open(0.0)
@@ -204,7 +205,7 @@ def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypa
     import payload_ctrl.board.link as link_module
 
     with raw_pty() as (master, path):
-        link = BoardLink(path)
+        link = board_link(path)
         chunks: list[bytes] = []
         link.on_bytes_in = chunks.append
         assert link.open(0.0)
@@ -229,7 +230,7 @@ def test_a_byte_arriving_after_an_empty_read_is_taken_not_a_lost_device(monkeypa
 def test_a_port_whose_other_end_hung_up_is_a_lost_device():
     master, slave = os.openpty()
     tty.setraw(slave)
-    link = BoardLink(os.ttyname(slave))
+    link = board_link(os.ttyname(slave))
     try:
         assert link.open(0.0)
         os.close(master)  # the other end hangs up: readable, nothing to read
@@ -244,7 +245,7 @@ def test_a_port_whose_other_end_hung_up_is_a_lost_device():
 
 
 def test_a_port_that_does_not_open_is_said_at_warning_with_what_to_try(tmp_path, caplog):
-    link = BoardLink(str(tmp_path / "ttyNOPE"), backoff_s=0.1, backoff_max_s=0.4)
+    link = board_link(str(tmp_path / "ttyNOPE"), backoff_s=0.1, backoff_max_s=0.4)
     with caplog.at_level("DEBUG", logger="payload_ctrl.board.link"):
         for now in (0.0, 1.0, 2.0, 3.0):
             link.poll(now)
@@ -264,7 +265,7 @@ def test_a_port_without_permission_points_at_the_dialout_group():
 
 def test_after_a_connect_a_ping_then_once_the_board_answers_one_info_request():
     with raw_pty() as (master, path):
-        link = BoardLink(path)
+        link = board_link(path)
         assert link.open(0.0)
         decoder = BacaDecoder(COMMAND_IDS)
         assert decoder.feed(os.read(master, 100)) == [Ping()]  # the open sends a PING only
@@ -293,7 +294,7 @@ def test_info_is_asked_again_after_a_board_reset_a_servo_back_or_no_answer_once_
         return encode(StatusReport(1, boot, flags, magnet, (False,) * 3, 120, 0, servos))
 
     with raw_pty() as (master, path):
-        link = BoardLink(path)
+        link = board_link(path)
         decoder = BacaDecoder(COMMAND_IDS)
 
         def asked(data: bytes, now: float) -> list[Any]:

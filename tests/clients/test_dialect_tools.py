@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from payload_ctrl.app.recording import Recorder
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.messages import ArmStatusOut, StatusTextOut
 from payload_ctrl.tools.dialect import install, installed, pymavlink_dialect_dirs
 from tests.clients.system import ENV
+from tests.settings import recorder
 
 NAN3 = (float("nan"),) * 3
 
@@ -23,12 +23,12 @@ def recording(tmp_path_factory):
     """A recording as the process writes it: two statuses and a chunked text."""
     stem = tmp_path_factory.mktemp("rec") / "run"
     codec = MavlinkCodec(1, 50)
-    recorder = Recorder(stem)
+    log = recorder(stem)
     status = ArmStatusOut(1, 1, 2, 1, NAN3, NAN3, NAN3, 0.0, 0, 0, 0, 5, 65535, 0, 0, 0)
     for k in range(2):
-        recorder.mavlink(time.time() + k, codec.encode(status))
-    recorder.mavlink(time.time() + 2, codec.encode(StatusTextOut(4, "x" * 50, 7, 0)))
-    recorder.close()
+        log.mavlink(time.time() + k, codec.encode(status))
+    log.mavlink(time.time() + 2, codec.encode(StatusTextOut(4, "x" * 50, 7, 0)))
+    log.close()
     return stem.with_suffix(".tlog")
 
 

@@ -20,6 +20,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import default_arm
+from tests.settings import controller_settings
 
 GCS = Requester(255, 190)
 NO_SEQ = 0xFFFF
@@ -46,7 +47,7 @@ def status(
 class Run:
     """A controller plus a clock and a log of every output."""
 
-    ctl: Controller = field(default_factory=Controller)
+    ctl: Controller = field(default_factory=lambda: Controller(controller_settings()))
     now: float = 100.0
     outputs: list[tuple[float, OutputEvent]] = field(default_factory=list)
     board: BoardStatus | None = None

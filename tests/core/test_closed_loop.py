@@ -4,7 +4,6 @@ import math
 
 import pytest
 
-from payload_ctrl.core.settings import ControllerSettings
 from sitl_scripts.scenarios import (
     DRIFTS,
     READY_LEVEL_M,
@@ -12,6 +11,7 @@ from sitl_scripts.scenarios import (
     magnet_down_window,
     meet_drifting_target,
 )
+from tests.settings import controller_settings
 
 
 def test_hold_is_at_least_five_times_steadier_than_the_thesis():
@@ -41,7 +41,7 @@ def test_from_park_the_diagonal_drift_cannot_be_met_with_the_magnet_down():
     """The arm's speed limits, not the controller: every magnet-down pose on the path takes longer
     to reach from the parking pose than the target stays where the arm can take it."""
     window = magnet_down_window(
-        (0.30, -0.15, 0.24), (-0.2, 0.2, 0.0), ControllerSettings().arm.park_rad
+        (0.30, -0.15, 0.24), (-0.2, 0.2, 0.0), controller_settings().arm.park_rad
     )
     assert window.enters_s < window.leaves_s < 2.0
     assert window.earliest_arrival_s == math.inf

@@ -27,7 +27,6 @@ from payload_ctrl.core.events import (
     TargetUpdate,
     VehiclePosition,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics import Box, WorkRegion, default_region
 from payload_ctrl.kinematics.arm import TICK_RAD
 from tests.core.helpers import (
@@ -39,6 +38,7 @@ from tests.core.helpers import (
     scenario_outputs,
     status,
 )
+from tests.settings import controller_settings
 
 TARGET = (0.08, 0.02, 0.24)
 
@@ -297,7 +297,7 @@ def test_a_board_reboot_fails_the_running_request():
 
 
 def test_commands_are_paced_to_the_wire_and_the_latest_wins():
-    settings = ControllerSettings(baud=9600, command_frame_bytes=24)  # 25 ms a frame
+    settings = controller_settings(baud=9600, command_frame_bytes=24)  # 25 ms a frame
     run = Run(Controller(settings)).booted()
     run.send(move(1))
     run.send(move(2, target=(0.05, -0.05, 0.25)))
@@ -317,7 +317,7 @@ def test_a_path_through_a_keep_out_goes_round_by_park_or_is_refused():
     region = WorkRegion(
         default_region().allowed, (Box((0.09, -0.01, 0.12), (0.11, 0.01, 0.16), "bar"),)
     )
-    run = Run(Controller(ControllerSettings(region=region))).booted()
+    run = Run(Controller(controller_settings(region=region))).booted()
     run.send(move(1, target=(0.0, 0.12, 0.22)))
     run.tick()
     first = run.commands()[-1]
@@ -398,7 +398,7 @@ def test_the_magnet_is_only_ever_commanded_by_an_explicit_request():
 
 
 def test_a_magnet_command_is_never_replaced_by_a_hold_goal():
-    settings = ControllerSettings(baud=9600)  # 20 ms a frame: goals pile up behind the grab
+    settings = controller_settings(baud=9600)  # 20 ms a frame: goals pile up behind the grab
     run = Run(Controller(settings)).booted()
     run.level_flight()
     cmd = started(run, frame=TargetFrame.LEVEL, hold=True)

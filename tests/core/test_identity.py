@@ -16,6 +16,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics import default_arm
 from tests.core.helpers import PARK, Run, status
 from tests.core.test_controller import move, started
+from tests.settings import controller_settings
 
 GOOD = BoardIdentity((1, 1, 0), 0x8A4210E0, (1, 2, 3), (12, 12, 12))
 
@@ -93,7 +94,7 @@ def test_an_older_firmware_without_info_moves_nothing_unless_the_configuration_a
     assert any("board.allow_firmware_without_info = true runs it" in t for t in run.texts())
     assert run.ctl.arm_state is ArmState.FAULT
     assert refused_and_nothing_sent(run, 1)
-    allowed = ControllerSettings(allow_firmware_without_info=True)
+    allowed = controller_settings(allow_firmware_without_info=True)
     run = first_status_then(OLD_FIRMWARE, settings=allowed)
     assert run.ctl.arm_state is ArmState.PARKED
     assert not any("board fault" in t for t in run.texts())

@@ -16,8 +16,8 @@ from payload_ctrl.core.events import (
     StopRequest,
     TargetFrame,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from tests.core.helpers import GCS, NO_SEQ, PARK, Run, status
+from tests.settings import controller_settings
 
 TARGET = (0.08, 0.02, 0.24)
 
@@ -58,7 +58,7 @@ def test_a_lost_command_is_re_sent_with_the_same_seq_while_its_move_is_live():
 
 
 def test_re_sends_stop_at_their_limit_and_the_move_then_times_out():
-    settings = ControllerSettings(max_resends=2)
+    settings = controller_settings(max_resends=2)
     from payload_ctrl.core.controller import Controller
 
     run = Run(ctl=Controller(settings)).booted()

@@ -16,8 +16,8 @@ from payload_ctrl.core.events import (
     TargetRefused,
     TargetUpdate,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from tests.core.helpers import GCS, Run, status
+from tests.settings import controller_settings
 
 TARGET = (0.08, 0.02, 0.24)
 OVERLOAD = (0, 0x20, 0)
@@ -89,7 +89,7 @@ def test_a_replaced_holds_goal_is_not_re_sent_for_the_intercept_that_replaced_it
 
 def slow_wire() -> Controller:
     """A wire slower than the hold's re-solve (300 baud: 0.63 s a frame): goals wait for it."""
-    return Controller(ControllerSettings(baud=300))
+    return Controller(controller_settings(baud=300))
 
 
 def test_a_stop_on_a_faulted_board_leaves_no_hold_goal_waiting_for_the_wire():

@@ -10,10 +10,10 @@ import pytest
 from mcu_emulator.board import BoardModel
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
-from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import ArmCommand, StatusReport
 from payload_ctrl.config import load_config_text
 from tests.emulator.test_over_pty import Driver
+from tests.settings import board_link
 
 PARK = FirmwareConfig.for_arm().park_ticks
 FAST = 1_000_000
@@ -33,7 +33,7 @@ def test_the_configuration_takes_1_mbit_s_and_defaults_to_115200():
 
 def test_a_companion_at_1_mbit_s_drives_a_board_at_1_mbit_s(tmp_path: Path):
     with board(tmp_path, FAST) as b:
-        d = Driver(BoardLink(b.path, baud=FAST))
+        d = Driver(board_link(b.path, baud=FAST))
         d.until(lambda s: True)
         d.send(ArmCommand(1, (600, 700, 300), (0, 0, 0)))
         d.until(lambda s: s.last_seq == 1)
@@ -43,7 +43,7 @@ def test_a_companion_at_1_mbit_s_drives_a_board_at_1_mbit_s(tmp_path: Path):
 
 def test_a_companion_at_another_baud_hears_nothing(tmp_path: Path):
     with board(tmp_path, FAST) as b:
-        d = Driver(BoardLink(b.path, baud=115200))
+        d = Driver(board_link(b.path, baud=115200))
         d.run(0.5)
         assert not [r for _, r in d.reports if isinstance(r, StatusReport)]
         assert b.counters.baud_mismatch_bytes > 0

@@ -10,8 +10,8 @@ import time
 import pytest
 
 from mcu_emulator.__main__ import parser
-from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import NO_POSITION, StatusReport
+from tests.settings import board_link
 
 
 def test_the_emulator_prints_its_pty_and_serves_a_link():
@@ -34,7 +34,7 @@ def test_the_emulator_prints_its_pty_and_serves_a_link():
         assert proc.stdout is not None
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/pts/")
-        link = BoardLink(path)
+        link = board_link(path)
         statuses: list[StatusReport] = []
         end = time.monotonic() + 3.0
         while len(statuses) < 10 and time.monotonic() < end:

@@ -33,6 +33,7 @@ from payload_ctrl.board.protocol import (
     StatusFlags,
     StatusReport,
 )
+from tests.settings import board_link
 
 PARK = FirmwareConfig.for_arm().park_ticks
 
@@ -86,7 +87,7 @@ def board(tmp_path: Path) -> Iterator[EmulatedBoard]:
 
 @pytest.fixture
 def driver(board: EmulatedBoard) -> Iterator[Driver]:
-    link = BoardLink(board.path, status_timeout_s=0.2, backoff_s=0.02, backoff_max_s=0.1)
+    link = board_link(board.path, status_timeout_s=0.2, backoff_s=0.02, backoff_max_s=0.1)
     d = Driver(link)
     d.until(lambda s: not s.flags & StatusFlags.PARKING)
     yield d
@@ -95,7 +96,7 @@ def driver(board: EmulatedBoard) -> Iterator[Driver]:
 
 def test_boot_parks_from_power_on_over_the_pty(tmp_path: Path):
     with EmulatedBoard(link=str(tmp_path / "b")) as b:  # horns at the centre, not parked
-        d = Driver(BoardLink(b.path))
+        d = Driver(board_link(b.path))
         d.until(lambda s: bool(s.flags & StatusFlags.PARKING))
         t = d.until(lambda s: not s.flags & StatusFlags.PARKING, timeout=3.0)
         last = d.link.last_status
@@ -231,7 +232,7 @@ def test_the_servo_bus_pty_speaks_protocol_1(tmp_path: Path):
 def test_threaded_link_delivers_reports_and_sends(board: EmulatedBoard):
     from payload_ctrl.board.link import BoardLinkThread
 
-    threaded = BoardLinkThread(BoardLink(board.path)).start()
+    threaded = BoardLinkThread(board_link(board.path)).start()
     try:
         _, first = threaded.reports.get(timeout=2.0)
         assert isinstance(first, StatusReport)
@@ -269,7 +270,7 @@ def test_attached_to_a_given_device(tmp_path: Path):
 
 def test_spy_url_dumps_the_traffic(board: EmulatedBoard, tmp_path: Path):
     dump = tmp_path / "spy.txt"
-    link = BoardLink(f"spy://{board.path}?file={dump}")
+    link = board_link(f"spy://{board.path}?file={dump}")
     d = Driver(link)
     d.until(lambda s: True)
     link.close()

@@ -20,6 +20,7 @@ from payload_ctrl.estimation.gating import DropReason, ResetReason, SampleVerdic
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import Fault, LinkFaults, Sway, attitude_stream
 from tests.estimation.helpers import present
+from tests.settings import attitude_filter_config
 
 
 def rms(values: list[float]) -> float:
@@ -27,7 +28,7 @@ def rms(values: list[float]) -> float:
 
 
 def run(stream):
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     verdicts = [f.update(s.sample) for s in stream]
     return f, verdicts
 
@@ -36,7 +37,7 @@ def run(stream):
 def test_synthetic_stream_every_fault_is_caught_and_the_error_is_bounded(send_rates: bool):
     faults = LinkFaults(send_rates=send_rates)
     stream = attitude_stream(12.0, seed=11, faults=faults)
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     errors: list[list[float]] = [[], [], []]
     raw: list[list[float]] = [[], [], []]
     settled: list[float] = []  # errors 0.1 s or more after a dropout or a restart
@@ -85,7 +86,7 @@ def test_synthetic_stream_every_fault_is_caught_and_the_error_is_bounded(send_ra
 
 def test_prediction_to_actuation_time_beats_holding_the_last_sample():
     stream = attitude_stream(8.0, seed=5, faults=LinkFaults(outlier_probability=0.0))
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     horizon = 0.06  # when the arm will act, after wire and servo delays (s)
     predicted, held = [], []
     last_raw = None
@@ -102,7 +103,7 @@ def test_prediction_to_actuation_time_beats_holding_the_last_sample():
 
 
 def test_estimate_at_does_not_change_the_filter_and_reports_age():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     assert f.estimate_at(1.0) is None
     assert f.latest() is None
     f.update(AttitudeSample(1.0, 0.1, 0.0, 0.0, 0.5, 0.0, 0.0))
@@ -118,7 +119,7 @@ def test_estimate_at_does_not_change_the_filter_and_reports_age():
 
 
 def test_delay_moves_the_sample_to_its_effective_time():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     f.update(AttitudeSample(5.0, 0.0, 0.0, 0.0, delay_s=0.02, source="X"))
     assert f.last_sample_time_s == pytest.approx(4.98)
     # Same effective time from another source: a duplicate of the same estimate.
@@ -145,7 +146,7 @@ def test_delay_moves_the_sample_to_its_effective_time():
     ],
 )
 def test_bad_samples_are_dropped_counted_and_change_nothing(sample, reason):
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     f.update(AttitudeSample(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     before = (present(f.posterior()), f.last_sample_time_s)
     v = f.update(sample)
@@ -157,7 +158,7 @@ def test_bad_samples_are_dropped_counted_and_change_nothing(sample, reason):
 
 
 def test_vehicle_reboot_restarts_the_filter_and_a_gap_too():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     for k in range(10):
         f.update(AttitudeSample(100.0 + 0.01 * k, 0.2, 0.0, 1.0))
     v = f.update(AttitudeSample(3.0, -0.1, 0.05, -2.0))  # the clock restarted
@@ -171,7 +172,7 @@ def test_vehicle_reboot_restarts_the_filter_and_a_gap_too():
 
 
 def test_a_run_of_outliers_means_the_filter_is_wrong_and_restarts_it():
-    cfg = AttitudeFilterConfig(max_consecutive_outliers=4)
+    cfg = attitude_filter_config(max_consecutive_outliers=4)
     f = AttitudeFilter(cfg)
     f.update(AttitudeSample(1.0, 0.6, 0.0, 0.0))  # initialised on a spike
     verdicts = [f.update(AttitudeSample(1.0 + 0.01 * k, 0.0, 0.0, 0.0)) for k in range(1, 7)]
@@ -201,17 +202,19 @@ def pitch_up_at_the_accel_limit(f: AttitudeFilter) -> list[SampleVerdict]:
 
 
 def test_a_manoeuvre_at_the_autopilots_accel_limit_is_followed_not_restarted_after():
-    verdicts = pitch_up_at_the_accel_limit(AttitudeFilter())
+    verdicts = pitch_up_at_the_accel_limit(AttitudeFilter(attitude_filter_config()))
     dropped = [v for v in verdicts if not v.accepted]
     assert len(dropped) <= 2, "the first sample of each ramp, at most"
     assert any(v.manoeuvre for v in verdicts)
     assert not any(v.reset for v in verdicts)
-    off = pitch_up_at_the_accel_limit(AttitudeFilter(AttitudeFilterConfig(manoeuvre_accel_scale=0)))
+    off = pitch_up_at_the_accel_limit(
+        AttitudeFilter(attitude_filter_config(manoeuvre_accel_scale=0))
+    )
     assert sum(1 for v in off if not v.accepted) > len(dropped), "without it: dropped as outliers"
 
 
 def test_a_lone_spike_is_still_an_outlier_and_two_unlike_samples_are_no_manoeuvre():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     for k in range(50):
         f.update(AttitudeSample(1.0 + 0.02 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     spike = f.update(AttitudeSample(2.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0))  # 29 deg
@@ -227,7 +230,7 @@ def test_a_lone_spike_is_still_an_outlier_and_two_unlike_samples_are_no_manoeuvr
 
 
 def test_reset_forgets_the_attitude():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     f.update(AttitudeSample(1.0, 0.1, 0.0, 0.0))
     f.reset()
     assert f.latest() is None
@@ -250,11 +253,11 @@ def test_reset_forgets_the_attitude():
 )
 def test_bad_config_is_refused(change):
     with pytest.raises(ConfigError):
-        replace(AttitudeFilterConfig(), **change)
+        replace(attitude_filter_config(), **change)
 
 
 def test_tilt_of_an_estimate():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     f.update(AttitudeSample(1.0, math.radians(30), math.radians(40), 0.0))
     tilt = math.degrees(present(f.latest()).tilt_rad)
     assert tilt == pytest.approx(math.degrees(math.acos(math.cos(0.5236) * math.cos(0.6981))), 1e-3)
@@ -286,7 +289,7 @@ def simulate_consistent(rng, cfg: AttitudeFilterConfig, steps: int, dt: float, r
 @pytest.mark.parametrize("rates", [True, False])
 def test_nees_within_the_95_percent_band(rates: bool):
     """Normalised estimation error squared over 40 runs: the filter's covariance is honest."""
-    cfg = AttitudeFilterConfig(roll_pitch_accel_std_rad_s2=0.5, yaw_accel_std_rad_s2=0.5)
+    cfg = attitude_filter_config(roll_pitch_accel_std_rad_s2=0.5, yaw_accel_std_rad_s2=0.5)
     # The gate must not bias the test: it is exercised elsewhere.
     cfg = replace(cfg, gate_probability=1 - 1e-12)
     rng = np.random.default_rng(2024)
@@ -343,7 +346,9 @@ REPLAY = """
 import sys
 from payload_ctrl.estimation import AttitudeFilter
 from payload_ctrl.estimation.synthetic import attitude_stream
-f = AttitudeFilter()
+from payload_ctrl.app.wiring import controller_settings
+from payload_ctrl.config import default_config
+f = AttitudeFilter(controller_settings(default_config()).attitude_filter)
 verdicts = [f.update(s.sample) for s in attitude_stream(4.0, seed=int(sys.argv[1]))]
 print(repr((verdicts, f.posterior(), f.estimate_at(5.2), f.counters())))
 """
@@ -365,13 +370,13 @@ def test_same_samples_give_identical_results_twice_and_across_processes():
     assert first != replay(4, "0")  # the seed matters, so equality above means something
     # And in this process, from the same stream:
     stream = attitude_stream(4.0, seed=3)
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     verdicts = [f.update(s.sample) for s in stream]
     here = repr((verdicts, f.posterior(), f.estimate_at(5.2), f.counters()))
     assert first.strip() == here
 
 
-RETUNED = AttitudeFilterConfig(
+RETUNED = attitude_filter_config(
     roll_pitch_accel_std_rad_s2=1.0, roll_pitch_std_rad=0.05, rate_std_rad_s=0.2, max_gap_s=0.3
 )
 
@@ -384,14 +389,14 @@ def _feed(f: AttitudeFilter, samples: list[AttitudeSample]) -> list[tuple[object
 def test_retune_keeps_the_estimate_and_the_next_sample_uses_the_new_tuning(seed: int):
     samples = [s.sample for s in attitude_stream(3.0, seed=seed)]
     head, tail = samples[:150], samples[150:170]
-    retuned, untouched, round_trip = AttitudeFilter(), AttitudeFilter(), AttitudeFilter()
+    retuned, untouched, round_trip = (AttitudeFilter(attitude_filter_config()) for _ in range(3))
     for f in (retuned, untouched, round_trip):
         _feed(f, head)
     t = present(untouched.latest()).time_boot_s
     counters = untouched.counters()
     retuned.retune(RETUNED)
     round_trip.retune(RETUNED)
-    round_trip.retune(AttitudeFilterConfig())
+    round_trip.retune(attitude_filter_config())
     # the state is kept: the same estimate at the last sample, no re-initialisation
     assert retuned.config == RETUNED
     assert retuned.estimate_at(t) == untouched.estimate_at(t)

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.samples import AttitudeSample
 from tests.estimation.helpers import present
+from tests.settings import attitude_filter_config
 
 finite_angle = st.floats(-math.pi, math.pi)
 rate_or_missing = st.one_of(st.just(math.nan), st.floats(-5.0, 5.0))
@@ -42,7 +43,7 @@ def samples(draw: st.DrawFn) -> list[AttitudeSample]:
 @settings(max_examples=150, deadline=None)
 @given(samples())
 def test_any_sequence_keeps_a_finite_estimate_and_a_positive_covariance(stream):
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     for s in stream:
         f.update(s)
         angles, rates, covariances = present(f.posterior())
@@ -58,7 +59,7 @@ def test_any_sequence_keeps_a_finite_estimate_and_a_positive_covariance(stream):
 @settings(max_examples=150, deadline=None)
 @given(samples(), any_float, any_float, any_float, any_float)
 def test_a_bad_value_never_changes_the_filter(stream, t, roll, pitch, rate):
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     for s in stream:
         f.update(s)
     bad = AttitudeSample(t, roll, pitch, 0.0, rate, 0.0, 0.0)
@@ -71,7 +72,7 @@ def test_a_bad_value_never_changes_the_filter(stream, t, roll, pitch, rate):
 
 
 def test_estimate_back_in_time_extrapolates_along_the_rate():
-    f = AttitudeFilter()
+    f = AttitudeFilter(attitude_filter_config())
     f.update(AttitudeSample(1.0, 0.1, 0.0, 0.0, 0.5, 0.0, 0.0))
     est, last = present(f.estimate_at(0.9)), present(f.latest())
     assert est.age_s == pytest.approx(-0.1)

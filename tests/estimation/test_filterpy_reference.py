@@ -14,11 +14,12 @@ from payload_ctrl.estimation.angles import (
     euler_rates_to_body_rates,
     wrap_angle,
 )
-from payload_ctrl.estimation.attitude import AttitudeFilter, AttitudeFilterConfig
+from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.constant_rate import white_noise_q
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
 from tests.estimation.helpers import present
+from tests.settings import attitude_filter_config
 
 TOL = 1e-9
 
@@ -70,7 +71,7 @@ def test_q_is_filterpys_discrete_white_noise():
 )
 def test_attitude_filter_matches_filterpy(seed: int, rates: str):
     rng = np.random.default_rng(seed)
-    cfg = AttitudeFilterConfig(gate_probability=1 - 1e-12)
+    cfg = attitude_filter_config(gate_probability=1 - 1e-12)
     f = AttitudeFilter(cfg)
     noise = cfg.axis_noise()
     refs = []

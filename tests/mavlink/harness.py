@@ -57,13 +57,14 @@ from payload_ctrl.core.events import (
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.component import MavlinkComponent
-from payload_ctrl.mavlink.component_config import ComponentConfig, ComponentOutput, CoreRequest
+from payload_ctrl.mavlink.component_config import ComponentOutput, CoreRequest
 from payload_ctrl.mavlink.decoders import DecodedEvent
 from payload_ctrl.mavlink.messages import SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 from payload_ctrl.mavlink.transport import MavlinkTransport
 from tests.mavlink.fake_params import FakeParams
+from tests.settings import component_config
 
 TICK_S = 0.02
 MOVE_TICKS = 10
@@ -181,7 +182,7 @@ class Harness:
 
     def __init__(self, args: argparse.Namespace) -> None:
         key_path = Path(args.key) if args.key else None
-        config = ComponentConfig(
+        config = component_config(
             sysid=1,
             latch_window_s=args.latch_window,
             statustext_rate_hz=100.0,

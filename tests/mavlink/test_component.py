@@ -25,7 +25,6 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.mavlink.component import MavlinkComponent
-from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.ids import MavResult
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
@@ -49,6 +48,7 @@ from payload_ctrl.mavlink.messages import (
 )
 from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
 from tests.mavlink.fake_params import DEFAULTS, FakeParams
+from tests.settings import component_config
 
 GCS = Requester(255, 190)
 OTHER = Requester(254, 190)
@@ -60,7 +60,7 @@ def make(**kw: Any) -> MavlinkComponent:
     cfg: dict[str, Any] = dict(status_rate_hz=0.0, mirror_rate_hz=0.0, statustext_rate_hz=100.0,
                statustext_burst=100)  # fmt: skip
     cfg.update(kw)
-    comp = MavlinkComponent(ComponentConfig(**cfg), FakeParams())
+    comp = MavlinkComponent(component_config(**cfg), FakeParams())
     comp.step(0.0, Tick())  # the first heartbeat
     return comp
 
@@ -345,7 +345,7 @@ def test_two_autopilots_keep_the_configured_sysid():
 
 
 def test_heartbeat_rate_and_state():
-    comp = MavlinkComponent(ComponentConfig(status_rate_hz=0, mirror_rate_hz=0), FakeParams())
+    comp = MavlinkComponent(component_config(status_rate_hz=0, mirror_rate_hz=0), FakeParams())
     beats = []
     t = 0.0
     while t < 3.05:
@@ -356,7 +356,7 @@ def test_heartbeat_rate_and_state():
 
 
 def test_status_and_mirror_rates_and_content():
-    comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
+    comp = MavlinkComponent(component_config(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
     outs = comp.step(0.0, ArmStatusSnapshot(refusal_count=2, flags=StatusFlags.BOARD_LINK_OK,
                                             board_age_s=0.02))  # fmt: skip
     outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, NAN, 0, 0))  # one refusal of our own
@@ -381,7 +381,7 @@ def test_status_and_mirror_rates_and_content():
 
 
 def test_the_status_and_its_mirror_carry_the_attitude_of_the_level_frame():
-    comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
+    comp = MavlinkComponent(component_config(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
     outs = comp.step(0.0, ArmStatusSnapshot(roll_rad=0.26, pitch_rad=-0.05))
     outs += comp.step(0.0, Tick())
     (status,) = of(outs, ArmStatusOut)
@@ -403,7 +403,7 @@ def test_request_message_acks_first_then_sends():
 
 
 def test_statustext_is_rate_limited_and_the_loss_reported():
-    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=1.0, statustext_burst=2),
+    comp = MavlinkComponent(component_config(statustext_rate_hz=1.0, statustext_burst=2),
                             FakeParams())  # fmt: skip
     sent = []
     for _ in range(10):
@@ -415,7 +415,7 @@ def test_statustext_is_rate_limited_and_the_loss_reported():
 
 
 def test_a_fault_is_said_through_a_flood_of_warnings_and_refused_targets():
-    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=1.0, statustext_burst=2),
+    comp = MavlinkComponent(component_config(statustext_rate_hz=1.0, statustext_burst=2),
                             FakeParams())  # fmt: skip
     sent: list[str] = []
     for k in range(60):  # 3 s of a 20 Hz stream refused, and warnings spending the budget
@@ -514,11 +514,11 @@ def test_owed_answers_name_the_controller_running_commands_and_list_listeners():
 
 def test_config_is_checked():
     with pytest.raises(ConfigError):
-        ComponentConfig(compid=0)
+        component_config(compid=0)
     with pytest.raises(ConfigError):
-        ComponentConfig(heartbeat_period_s=math.nan)
+        component_config(heartbeat_period_s=math.nan)
     with pytest.raises(ConfigError):
-        ComponentConfig(gripper_instance=0)
+        component_config(gripper_instance=0)
 
 
 def test_vehicle_streams_asked_of_the_autopilot_one_at_a_time():
@@ -615,7 +615,7 @@ def test_while_someone_holds_control_others_cannot_pace_the_status():
 
 def test_while_someone_holds_control_others_cannot_set_parameters():
     params = FakeParams()
-    comp = MavlinkComponent(ComponentConfig(statustext_rate_hz=100.0), params)
+    comp = MavlinkComponent(component_config(statustext_rate_hz=100.0), params)
     comp.step(0.0, Tick())
     comp.step(0.5, cmd(CONTROL, 1))
     outs = comp.step(1.0, ParamSet(OTHER, 1, 50, "ARM_A1_M", 0.2, 9))

@@ -15,7 +15,6 @@ from payload_ctrl.mavlink.signing import (
     RESERVE_TICKS,
     KeyFileError,
     ReplayGuard,
-    SigningConfig,
     StreamKey,
     clock_timestamp,
     load_key,
@@ -28,6 +27,7 @@ from payload_ctrl.mavlink.signing import (
     timestamp_path,
     unsafe_file,
 )
+from tests.settings import signing_config
 
 KEY = bytes(range(32))
 
@@ -82,9 +82,9 @@ def test_clock_timestamp_counts_10_us_since_2015() -> None:
 
 def test_config_is_checked() -> None:
     with pytest.raises(ConfigError):
-        SigningConfig(bytes(16))
+        signing_config(bytes(16))
     with pytest.raises(ConfigError):
-        SigningConfig(KEY, link_id=256)
+        signing_config(KEY, link_id=256)
 
 
 # ---------------------------------------------------------------- who may change the files

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.choice import choose_solution, feasible_batch
 from sitl_scripts.autopilot import ARDUPILOT, DO_GRIPPER, PX4, Flavour
 from sitl_scripts.flight import Quadcopter, Wind
@@ -29,6 +28,7 @@ from sitl_scripts.mission_protocol import (
     MAV_MISSION_UNSUPPORTED,
 )
 from sitl_scripts.vehicle import VehicleSim
+from tests.settings import controller_settings
 
 GCS = mavlink2.MAVLink(None, 255, 190)
 ARM = mavlink2.MAVLink(None, 1, 50)
@@ -323,7 +323,7 @@ def test_the_wpl_file_has_one_line_per_item():
 
 
 def _taken(points: np.ndarray) -> np.ndarray:
-    s = ControllerSettings()
+    s = controller_settings()
     return np.asarray(feasible_batch(s.arm, s.region, points).any(axis=1))
 
 
@@ -336,7 +336,7 @@ def _ball(centre: tuple[float, float, float], radius_m: float, n: int = 4000) ->
 
 def test_the_grab_point_has_40_mm_of_room_for_the_hover_wander():
     assert _taken(_ball(GRAB_POINT_M, 0.040)).all()
-    s = ControllerSettings()
+    s = controller_settings()
     chosen = choose_solution(s.arm, s.region, GRAB_POINT_M).solution
     assert chosen is not None and chosen.phi_c_rad < math.radians(12.0)  # magnet nearly down
     assert not _taken(_ball((0.10, 0.0, 0.28), 0.015)).all()  # the point straight ahead

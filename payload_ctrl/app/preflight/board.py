@@ -73,7 +73,14 @@ def observe_board(
             errors.append(exc)
             raise
 
-    link = BoardLink(url, baud=baud, backoff_s=timeout_s * 2, serial_factory=factory)
+    link = BoardLink(  # one probe: its times outlast it, so nothing reopens the port within it
+        url,
+        baud=baud,
+        status_timeout_s=timeout_s,
+        backoff_s=timeout_s * 2,
+        backoff_max_s=timeout_s * 2,
+        serial_factory=factory,
+    )
     start = clock()
     status: StatusReport | None = None
     waited = timeout_s

@@ -2,7 +2,6 @@
 part of the way there (the safe part of a straight way that crosses a keep-out box)."""
 
 import math
-from dataclasses import replace
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
@@ -14,12 +13,12 @@ from payload_ctrl.core.events import (
     TargetRefused,
     TargetUpdate,
 )
-from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.targets import level_target_to_arm
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_M
 from payload_ctrl.kinematics import default_region, forward
 from payload_ctrl.kinematics.region import Box, WorkRegion
 from tests.core.helpers import GCS, Run, status
+from tests.settings import controller_settings
 
 TARGET = (0.123, 0.035, 0.206)
 """A level point 35 mm to the side of the parked magnet (0.123, 0, 0.206): a turn of joint 1
@@ -34,7 +33,7 @@ servos): the arm creeps to the wall's face, within ``GRAB_ON_TARGET_M`` of each 
 
 def test_a_waiting_grab_does_not_magnetise_at_a_goal_part_of_the_way_to_the_target():
     region = WorkRegion(default_region().allowed, (WALL,))
-    settings = replace(ControllerSettings(), region=region)
+    settings = controller_settings(region=region)
     run = Run(Controller(settings)).booted()
     run.level_flight()
     target_arm = level_target_to_arm(TARGET, 0.0, 0.0, settings.mount)

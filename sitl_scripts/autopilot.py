@@ -23,7 +23,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_scripts.flight import Quadcopter, Vec3
+from payload_ctrl.vectors import Vec3
+from sitl_scripts.flight import Quadcopter
 from sitl_scripts.mission_protocol import (
     GLOBAL_FRAMES,
     MAV_MISSION_ACCEPTED,

@@ -37,8 +37,9 @@ from payload_ctrl.core.events import (
     TargetUpdate,
     VehiclePosition,
 )
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
-from sitl_scripts.flight import Quadcopter, Vec3, Wind
+from sitl_scripts.flight import Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
 from sitl_scripts.scenarios import GCS, VISION, booted
 from sitl_scripts.vision import VisionSource

@@ -39,8 +39,7 @@ from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.kinematics import forward
 from payload_ctrl.kinematics.frames import body_to_level, mat_vec
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 
 class Motion(Protocol):

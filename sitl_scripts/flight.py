@@ -14,7 +14,8 @@ import math
 import random
 from dataclasses import dataclass, field
 
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
+
 G_M_S2 = 9.80665
 
 

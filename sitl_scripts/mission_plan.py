@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.mavlink.ids import GRIPPER_ACTION_GRAB, GRIPPER_ACTION_RELEASE
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.autopilot import (
     DO_GRIPPER,
     NAV_LAND,
@@ -39,7 +40,6 @@ SCRIPT_GRAB, SCRIPT_RELEASE = float(MagnetAction.GRAB), float(MagnetAction.RELEA
 """NAV_SCRIPT_TIME param 1 (the script's command number) of the grab hold and of the release:
 the magnet action numbers (MOVE param 2), none of which a DO_GRIPPER author reads as another
 action (2, GRIPPER_ACTION_HOLD, is not one of them)."""
-Vec3 = tuple[float, float, float]
 
 GRAB_POINT_M: Vec3 = (0.10, 0.09, 0.23)
 """Where the grab waypoint puts the object from the arm base (m: forward, right, down; level

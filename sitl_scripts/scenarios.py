@@ -19,9 +19,9 @@ from payload_ctrl.core.events import (
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.kinematics import choose_solution
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop, Motion
 
-Vec3 = tuple[float, float, float]
 GCS = Requester(255, 190)
 VISION = Requester(1, 191)
 

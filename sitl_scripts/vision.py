@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.tools.stopping import stop_on_signals
+from payload_ctrl.vectors import Vec3
 
-Vec3 = tuple[float, float, float]
 FRAME_LOCAL_NED = 1
 
 

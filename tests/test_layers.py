@@ -21,6 +21,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "payload_ctrl",  # the package itself: its __init__
             "payload_ctrl.errors",
             "payload_ctrl.atomic_file",
+            "payload_ctrl.vectors",
             "payload_ctrl.kinematics",
             "payload_ctrl.estimation.samples",
             "mavlink_defs",

@@ -49,6 +49,7 @@ from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.mavlink.ids import MavResult
+from payload_ctrl.vectors import NAN3, Vec3
 
 SAMPLE_PERIOD_S = 0.1
 """The arm's state is sampled this often (s), as its MAVLink status is sent."""
@@ -94,7 +95,7 @@ class ReviewCollector(ReplayListener):
     attitude: list[tuple[float, float, float, float, float]] = field(default_factory=list)
     """(companion s, vehicle s, roll, pitch (rad) as sent, filtered roll, filtered pitch)."""
     commanded: list[tuple[float, tuple[float, float, float]]] = field(default_factory=list)
-    measured_q: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    measured_q: Vec3 = NAN3
     markers: list[Marker] = field(default_factory=list)
     refusals: dict[str, int] = field(default_factory=dict)
     captures: int = 0

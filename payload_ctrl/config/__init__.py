@@ -31,7 +31,7 @@ from payload_ctrl.config.load import (
     load_config_text,
     parse_toml,
 )
-from payload_ctrl.config.rules import Rule, Vec3
+from payload_ctrl.config.rules import Rule
 from payload_ctrl.config.schema import (
     BAUD_RATES,
     MOUNT_LIMIT_M,
@@ -68,7 +68,6 @@ __all__ = [
     "MountConfig",
     "RegionConfig",
     "Rule",
-    "Vec3",
     "comment_lines",
     "config_from_mapping",
     "config_items",

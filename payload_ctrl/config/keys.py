@@ -10,8 +10,9 @@ import re
 from dataclasses import fields, is_dataclass, replace
 from typing import Any
 
-from payload_ctrl.config.rules import Rule, Vec3, error, hints, is_boxes, is_section, rule_of
+from payload_ctrl.config.rules import Rule, error, hints, is_boxes, is_section, rule_of
 from payload_ctrl.config.schema import BoxConfig, Config
+from payload_ctrl.vectors import Vec3
 
 _SEGMENT = re.compile(r"^([a-z_0-9]+)((?:\[\d+\])*)$")
 _INDEX = re.compile(r"\[(\d+)\]")

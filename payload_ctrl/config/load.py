@@ -18,7 +18,6 @@ from typing import Any
 
 from payload_ctrl.config.dump import DUMP_FIRST_LINE, DUMP_LAST_LINE
 from payload_ctrl.config.rules import (
-    Vec3,
     error,
     hints,
     is_boxes,
@@ -27,6 +26,7 @@ from payload_ctrl.config.rules import (
     type_name,
 )
 from payload_ctrl.config.schema import BoxConfig, Config, default_config
+from payload_ctrl.vectors import Vec3
 
 
 def load_config(path: str | os.PathLike[str] | None) -> Config:

@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING, Any
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.kinematics.arm import JointSpec
 from payload_ctrl.kinematics.forward import forward
+from payload_ctrl.vectors import Vec3
 
 if TYPE_CHECKING:
     from payload_ctrl.config.schema import Config, RegionConfig
 
-Vec3 = tuple[float, float, float]
 """A 3-vector setting (x, y, z or j1, j2, j3), written as an array of 3 numbers."""
 AXES = ("x", "y", "z")
 _RULE = "rule"

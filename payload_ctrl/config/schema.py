@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from payload_ctrl.config.rules import Vec3, about, check_fields, check_whole
+from payload_ctrl.config.rules import about, check_fields, check_whole
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
 from payload_ctrl.kinematics.arm import (
     RPM_TO_RAD_S,
@@ -29,6 +29,7 @@ from payload_ctrl.kinematics.arm import (
 from payload_ctrl.kinematics.choice import PHI_TIE_RAD
 from payload_ctrl.kinematics.frames import Mount
 from payload_ctrl.kinematics.region import Box, WorkRegion, default_region
+from payload_ctrl.vectors import Vec3
 
 REGION_LIMIT_M = 2.0
 """Largest box coordinate accepted (m): the arm reaches 0.273 m, so more is a typing slip."""

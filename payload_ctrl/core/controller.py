@@ -59,12 +59,13 @@ from payload_ctrl.core.refusals import Counters
 from payload_ctrl.core.requests import RequestRunner
 from payload_ctrl.core.session import HOLD_OWNER, PARKING, STOP_OWNER, BoardSession
 from payload_ctrl.core.settings import ControllerSettings
-from payload_ctrl.core.status import NAN3, ControllerStatus, ground_angle_rad
+from payload_ctrl.core.status import ControllerStatus, ground_angle_rad
 from payload_ctrl.core.tracking import Tracker
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import forward, gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
+from payload_ctrl.vectors import NAN3
 
 IDLE_WAKEUP_S = 1.0
 """With nothing timed pending, the core still wants a tick this often (s)."""

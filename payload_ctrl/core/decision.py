@@ -15,8 +15,7 @@ from typing import NamedTuple
 from payload_ctrl.core.events import Refusal
 from payload_ctrl.kinematics import ArmModel, Choice, Verdict, WorkRegion, choose_solution
 from payload_ctrl.kinematics.path import path_violation
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 
 class Check(Enum):

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 from enum import Enum, IntEnum
 
 from payload_ctrl.estimation.samples import AttitudeSample
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import NAN3, Vec3
 
 
 class TargetFrame(Enum):
@@ -144,7 +143,7 @@ class TargetUpdate:
     frame: TargetFrame
     target: Vec3
     time_boot_s: float
-    velocity: Vec3 = (float("nan"), float("nan"), float("nan"))
+    velocity: Vec3 = NAN3
 
 
 @dataclass(frozen=True, slots=True)

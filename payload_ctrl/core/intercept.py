@@ -13,7 +13,7 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 
 class Meeting(NamedTuple):

@@ -25,7 +25,6 @@ from payload_ctrl.core.events import (
     RequestState,
     RequestUpdate,
     TargetFrame,
-    Vec3,
 )
 from payload_ctrl.core.phases import Cue, Phase, next_phase
 from payload_ctrl.core.refusals import Counters, RefusedError
@@ -34,6 +33,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S, Tracker
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
+from payload_ctrl.vectors import Vec3
 
 MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetState.OFF}
 MAGNET_BUSY = frozenset({MagnetState.MAGNETISING, MagnetState.DEMAGNETISING})

@@ -27,13 +27,13 @@ from payload_ctrl.core.events import (
     Refusal,
     Severity,
     StatusText,
-    Vec3,
 )
 from payload_ctrl.core.identity import IdentityTrust, firmware_text
 from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
+from payload_ctrl.vectors import Vec3
 
 SEQ_MODULO = 0xFFFF
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from payload_ctrl.core.events import ArmState, MagnetState, Refusal, Vec3
-
-NAN3: Vec3 = (math.nan, math.nan, math.nan)
+from payload_ctrl.core.events import ArmState, MagnetState, Refusal
+from payload_ctrl.vectors import Vec3
 
 
 def ground_angle_rad(q: Vec3, gravity: Vec3) -> float:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from payload_ctrl.core.events import TargetFrame
 from payload_ctrl.kinematics.frames import Mount, level_to_arm, mat_t_vec, rotation_rpy
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 
 def level_target_to_arm(target_level: Vec3, roll: float, pitch: float, mount: Mount) -> Vec3:

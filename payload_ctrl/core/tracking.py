@@ -20,7 +20,6 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetRefused,
     TargetUpdate,
-    Vec3,
 )
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.refusals import Counters, RefusedError
@@ -33,6 +32,7 @@ from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
+from payload_ctrl.vectors import Vec3
 
 GRAB_ON_TARGET_M = 0.012
 """A grab during an intercept magnetises once the magnet is this close (m) to its goal."""

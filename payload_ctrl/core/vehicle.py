@@ -12,7 +12,6 @@ from payload_ctrl.core.events import (
     Severity,
     StatusText,
     TargetFrame,
-    Vec3,
     VehiclePosition,
 )
 from payload_ctrl.core.refusals import RefusedError
@@ -23,6 +22,7 @@ from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
+from payload_ctrl.vectors import Vec3
 
 
 class VehicleState:

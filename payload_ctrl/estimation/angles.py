@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.errors import InvalidInputError
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi

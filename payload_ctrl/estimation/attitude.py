@@ -31,6 +31,7 @@ from payload_ctrl.estimation.gating import (
     require_positive,
 )
 from payload_ctrl.estimation.samples import AttitudeSample
+from payload_ctrl.vectors import Vec3
 
 __all__ = [
     "AttitudeEstimate",
@@ -40,7 +41,6 @@ __all__ = [
     "quaternion_to_euler",
 ]
 
-Vec3 = tuple[float, float, float]
 
 _isfinite = math.isfinite
 _isinf = math.isinf

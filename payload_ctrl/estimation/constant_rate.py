@@ -33,12 +33,11 @@ from payload_ctrl.estimation.gating import (
     chi2_quantile,
     classify_time,
 )
+from payload_ctrl.vectors import NAN3, Vec3
 
 _isnan = math.isnan
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
-
-Vec3 = tuple[float, float, float]
 
 
 def white_noise_q(dt: float, var: float) -> tuple[float, float, float]:
@@ -251,7 +250,7 @@ class ConstantRateFilter3:
         self._wide_fit: tuple[int, int, int] | None = None
         """When the last sample failed the gate but fitted the manoeuvre model: which way (+1,
         -1; 0 not gated) each axis departed from the prediction; else None."""
-        self.last_nis: Vec3 = (math.nan, math.nan, math.nan)
+        self.last_nis: Vec3 = NAN3
         """Per-axis normalised innovation squared of the last gated sample (NaN after a reset)."""
 
     def retune(
@@ -367,7 +366,7 @@ class ConstantRateFilter3:
         self._t = t
         self._outlier_run = 0
         self._wide_fit = None
-        self.last_nis = (math.nan, math.nan, math.nan)
+        self.last_nis = NAN3
         self._counters.accepted += 1
         self._counters.resets[kind] += 1
         return RESET[kind]

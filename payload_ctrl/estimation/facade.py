@@ -7,8 +7,8 @@ from typing import Generic, TypeVar
 
 from payload_ctrl.estimation.constant_rate import ConstantRateFilter3
 from payload_ctrl.estimation.gating import EstimatorCounters
+from payload_ctrl.vectors import Vec3
 
-Vec3 = tuple[float, float, float]
 ConfigT = TypeVar("ConfigT")
 
 

@@ -15,8 +15,8 @@ from enum import Enum
 
 from payload_ctrl.estimation.angles import euler_rates_to_body_rates, wrap_angle
 from payload_ctrl.estimation.samples import AttitudeSample
+from payload_ctrl.vectors import Vec3
 
-Vec3 = tuple[float, float, float]
 _TWO_PI = 2.0 * math.pi
 
 

@@ -23,9 +23,8 @@ from payload_ctrl.estimation.gating import (
     SequencingConfig,
     require_positive,
 )
+from payload_ctrl.vectors import NAN3, Vec3
 
-Vec3 = tuple[float, float, float]
-_NAN3: Vec3 = (math.nan, math.nan, math.nan)
 _isfinite = math.isfinite
 _isinf = math.isinf
 
@@ -132,7 +131,7 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         """Time (s) of the last accepted update; None before the first."""
         return self._core.time_s
 
-    def update(self, time_s: float, position: Vec3, velocity: Vec3 = _NAN3) -> SampleVerdict:
+    def update(self, time_s: float, position: Vec3, velocity: Vec3 = NAN3) -> SampleVerdict:
         """Use one measurement at ``time_s`` (s): ``position`` (m) and ``velocity`` (m/s).
 
         A velocity component is used when finite; a NaN one is treated as not sent.

@@ -37,7 +37,6 @@ from payload_ctrl.ground.retry import CommandRetry, Send
 from payload_ctrl.ground.view import (
     COMMAND_NAMES,
     ArmView,
-    Vec3,
     address_text,
     command_args,
     parse_address,
@@ -46,6 +45,7 @@ from payload_ctrl.mavlink.ids import MAV_CMD_DO_GRIPPER
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL as CONTROL
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
+from payload_ctrl.vectors import Vec3
 
 HELP = (
     "w/s +x/-x  a/d -y/+y  e/q up/down  f frame  +/- step  g grab  r release  p park",

@@ -33,6 +33,7 @@ from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_HOLD as HOLD
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_PARK as PARK
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
+from payload_ctrl.vectors import NAN3, Vec3
 
 FRAMES = {"body": 12, "level": 20, "ned": 1}
 """User frame names -> PAYLOAD_FRAME numbers (BODY_FRD, the level frame, LOCAL_NED)."""
@@ -58,7 +59,6 @@ LINK_LOST_S = 3.0
 
 Address = tuple[int, int]
 """(sysid, compid) of a MAVLink component."""
-Vec3 = tuple[float, float, float]
 Params = tuple[float, float, float, float, float, float, float]
 """The seven params of a COMMAND_LONG."""
 
@@ -133,8 +133,8 @@ class ArmView:
     """The bound arm's COMMAND_ACKs to other stations, left alone."""
     arm_state: str = "UNKNOWN"
     magnet: str = "UNKNOWN"
-    joints_rad: Vec3 = (math.nan, math.nan, math.nan)
-    end_effector_m: Vec3 = (math.nan, math.nan, math.nan)
+    joints_rad: Vec3 = NAN3
+    end_effector_m: Vec3 = NAN3
     attitude_rad: tuple[float, float] = (math.nan, math.nan)
     """(roll, pitch) the arm turns the level frame with, as it reports it; NaN: it has none."""
     controller: Address | None = None

@@ -27,8 +27,7 @@ from payload_ctrl.kinematics.forward import forward_batch
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.kinematics.inverse import inverse_batch, solve_raw
 from payload_ctrl.kinematics.region import WorkRegion
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 PHI_TIE_RAD = 1e-9
 """Corrected ground angles closer than this (rad) count as equal; travel time decides."""

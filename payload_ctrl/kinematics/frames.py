@@ -12,7 +12,8 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
+
 Mat3 = tuple[Vec3, Vec3, Vec3]
 
 LEVEL_GRAVITY: Vec3 = (0.0, 0.0, 1.0)

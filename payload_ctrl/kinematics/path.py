@@ -13,8 +13,7 @@ import math
 
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.kinematics.region import WorkRegion
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 MAX_STEP_M = 0.002
 """Largest distance (m) any point of the arm moves between two checked poses near a boundary

@@ -15,8 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.vectors import Vec3
 
-Vec3 = tuple[float, float, float]
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 

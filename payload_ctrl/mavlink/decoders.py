@@ -9,7 +9,6 @@ angles in rad, positions in m.
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable
 from operator import attrgetter
 from typing import Any
@@ -30,6 +29,7 @@ from payload_ctrl.mavlink.messages import (
     ParamSet,
     TargetReceived,
 )
+from payload_ctrl.vectors import NAN3
 
 DecodedEvent = AttitudeSample | VehiclePosition | MavlinkIn
 """What :meth:`MavlinkCodec.decode` yields."""
@@ -48,7 +48,7 @@ def _euler_or_nan(w: float, x: float, y: float, z: float) -> tuple[float, float,
     try:
         return quaternion_to_euler(w, x, y, z)
     except InvalidInputError:
-        return (math.nan, math.nan, math.nan)
+        return NAN3
 
 
 def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple[Callable[[Any, Any], None], ...]:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from payload_ctrl.core.events import Requester, Vec3
+from payload_ctrl.core.events import Requester
+from payload_ctrl.vectors import Vec3
 
 # ---------------------------------------------------------------- inbound
 

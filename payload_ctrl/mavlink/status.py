@@ -6,9 +6,9 @@ import math
 from dataclasses import dataclass
 from enum import IntFlag
 
-from payload_ctrl.core.events import ArmState, MagnetState, Vec3
+from payload_ctrl.core.events import ArmState, MagnetState
+from payload_ctrl.vectors import NAN3, Vec3
 
-NAN3: Vec3 = (math.nan, math.nan, math.nan)
 """Three unknown values."""
 
 

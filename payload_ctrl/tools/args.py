@@ -20,8 +20,8 @@ from pathlib import Path
 from payload_ctrl.app.writable import check_output_stem, probe_directory
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.mavlink.url import check_mavlink_url
+from payload_ctrl.vectors import Vec3
 
-Vec3 = tuple[float, float, float]
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 """Picture formats the plots are written in (matplotlib's Agg, SVG and PDF back ends)."""
 

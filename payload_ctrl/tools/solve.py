@@ -21,8 +21,7 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import Frame, gravity_in_arm
 from payload_ctrl.kinematics.frames import level_to_arm
 from payload_ctrl.tools.args import finite_float, number, vector3
-
-Vec3 = tuple[float, float, float]
+from payload_ctrl.vectors import Vec3
 
 EXIT_CHOSEN = 0
 EXIT_NO_SOLUTION = 1

@@ -28,10 +28,10 @@ from payload_ctrl.core.events import (
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.kinematics import Frame
 from payload_ctrl.tools.solve import context_of, solve_one
+from payload_ctrl.vectors import Vec3
 from tests.core.helpers import GCS, Run, status
 
 CASES = 1000
-Vec3 = tuple[float, float, float]
 
 
 def random_config(rng: random.Random) -> Config:

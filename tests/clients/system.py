@@ -28,9 +28,9 @@ from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.config import default_config
 from payload_ctrl.kinematics.forward import forward
 from payload_ctrl.tools.demo import free_udp_port, stop_process
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.ground_station import GroundStation
 
-Vec3 = tuple[float, float, float]
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

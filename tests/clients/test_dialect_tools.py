@@ -13,9 +13,8 @@ from payload_ctrl.app.recording import Recorder
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.messages import ArmStatusOut, StatusTextOut
 from payload_ctrl.tools.dialect import install, installed, pymavlink_dialect_dirs
+from payload_ctrl.vectors import NAN3
 from tests.clients.system import ENV
-
-NAN3 = (float("nan"),) * 3
 
 
 @pytest.fixture(scope="module")

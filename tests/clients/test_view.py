@@ -19,8 +19,8 @@ from payload_ctrl.mavlink.messages import (
     NamedValueIntOut,
     StatusTextOut,
 )
+from payload_ctrl.vectors import NAN3
 
-NAN3 = (math.nan,) * 3
 GCS = Requester(255, 190)
 ARM_BEAT = HeartbeatOut(48, 8, 3)
 """A gripper's HEARTBEAT (MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, STANDBY)."""

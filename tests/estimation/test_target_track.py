@@ -10,7 +10,8 @@ import pytest
 
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.gating import DropReason, ResetReason
-from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker, Vec3
+from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
+from payload_ctrl.vectors import Vec3
 from tests.estimation.helpers import present
 
 START: Vec3 = (-0.10, -0.05, 0.30)

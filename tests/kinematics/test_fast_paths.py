@@ -28,9 +28,9 @@ from payload_ctrl.kinematics import (
 from payload_ctrl.kinematics.choice import feasible_batch
 from payload_ctrl.kinematics.inverse import inverse_batch
 from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation
+from payload_ctrl.vectors import Vec3
 from tests.kinematics.strategies import ARM, any_joint_angles, joint_angles_within_limits
 
-Vec3 = tuple[float, float, float]
 POINTS = ("joint 2", "joint 3", "end-effector")
 
 

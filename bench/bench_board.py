@@ -26,7 +26,7 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     Message,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -35,7 +35,7 @@ BAUD = 115200
 STATUS = StatusReport(
     last_seq=0x0010,
     boot_count=3,
-    flags=StatusFlags.SERVO_ERROR,
+    flags=StatusBits.SERVO_ERROR,
     magnet=MagnetReport.ON,
     moving=(True, False, False),
     voltage_dv=120,

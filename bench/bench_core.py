@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    BoardFlags,
     BoardIdentity,
     BoardStatus,
     MagnetState,
@@ -67,7 +68,9 @@ def main() -> None:
         for k in range(N)
     ]
     park = default_arm().park_rad
-    board = BoardStatus(park, (False, False, False), MagnetState.OFF, (0, 0, 0), 0, 1, 0)
+    board = BoardStatus(
+        park, (False, False, False), MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.NONE
+    )
     info = BoardIdentity((1, 1, 0), 0, (1, 2, 3), (12, 12, 12))  # the arm's servos: moves run
 
     def core_attitude() -> int:

@@ -48,16 +48,16 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
-    NO_SEQ,
     ArmCommand,
     BacaDecoder,
     MagnetOp,
     MagnetReport,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 ARM_COMPID = 50
@@ -138,7 +138,7 @@ class BoardEnd:
             StatusReport(
                 last_seq=self.last_seq,
                 boot_count=1,
-                flags=StatusFlags.NONE,
+                flags=StatusBits.NONE,
                 magnet=MagnetReport.OFF,
                 moving=(False, False, False),
                 voltage_dv=120,

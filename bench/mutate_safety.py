@@ -314,9 +314,9 @@ MUTATIONS: list[Mutation] = [
         "firmware: the redundant travel-limit check lets one tick through",
         FW,
         "            if not lo <= goal <= hi:\n"
-        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "                self.flags |= StatusBits.LIMIT_REFUSED",
         "            if not lo <= goal <= hi + 1:\n"
-        "                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "                self.flags |= StatusBits.LIMIT_REFUSED",
         ("tests/firmware/test_differential.py",),  # the one test that runs the model
     ),
     Mutation(
@@ -337,8 +337,8 @@ MUTATIONS: list[Mutation] = [
         "firmware model: the redundant travel-limit check removed",
         FW,
         "            if not lo <= goal <= hi:\n"
-        "                self.flags |= StatusFlags.LIMIT_REFUSED",
-        "            if False:\n                self.flags |= StatusFlags.LIMIT_REFUSED",
+        "                self.flags |= StatusBits.LIMIT_REFUSED",
+        "            if False:\n                self.flags |= StatusBits.LIMIT_REFUSED",
         ("tests/firmware/test_differential.py",),
     ),
     Mutation(
@@ -386,7 +386,7 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "controller: an alarm Shutdown is no fault",
         SESSION,
-        "    if board.flags & _SERVO_SHUTDOWN:\n",
+        "    if board.flags & BoardFlags.SERVO_SHUTDOWN:\n",
         "    if False:\n",
         CORE,
     ),
@@ -443,7 +443,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a grab with no answer judged done although the mirror shows GRAB_MISSED",
         "sitl_scripts/capture_mission.py",
-        '            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED',
+        '            return self.magnet_state == "ON"'
+        " and not self.flags & PayloadStatusFlags.GRAB_MISSED",
         '            return self.magnet_state == "ON"',
         ("tests/sitl/test_mission_watch.py",),
     ),
@@ -495,8 +496,9 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a hold is not frozen while the board parks",
         TRACK,
-        '        if board.flags & PARKING:\n            self._freeze(hold, "board parking", out)',
-        "        if board.flags & PARKING and False:\n"
+        "        if board.flags & BoardFlags.PARKING:\n"
+        '            self._freeze(hold, "board parking", out)',
+        "        if board.flags & BoardFlags.PARKING and False:\n"
         '            self._freeze(hold, "board parking", out)',
         CORE,
     ),
@@ -510,14 +512,16 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a silent servo (NaN joint) is not a fault",
         SESSION,
-        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
-        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
+        "if board.flags & BoardFlags.SERVO_TIMEOUT"
+        " or not (finite(q1) and finite(q2) and finite(q3)):",
+        "if board.flags & BoardFlags.SERVO_TIMEOUT or not (finite(q1) and finite(q2)):",
         CORE,
     ),
     Mutation(
         "SERVO_TIMEOUT is not a fault",
         SESSION,
-        "if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):",
+        "if board.flags & BoardFlags.SERVO_TIMEOUT"
+        " or not (finite(q1) and finite(q2) and finite(q3)):",
         "if not (finite(q1) and finite(q2) and finite(q3)):",
         CORE,
     ),

@@ -41,7 +41,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import Refusal
 from payload_ctrl.core.settings import ControllerSettings
-from payload_ctrl.mavlink.status import StatusFlags
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts.autopilot import FLAVOURS, Flavour
 from sitl_scripts.ground_station import (
     GRIPPER_GRAB,
@@ -114,7 +114,7 @@ class MissionWatch(GroundStation):
             return
         super()._observe(msg)
         mirror = kind == "NAMED_VALUE_INT" and msg.name == "PC_FLAGS"
-        if mirror and self.flags & StatusFlags.GRAB_MISSED:  # on beside it until a release
+        if mirror and self.flags & PayloadStatusFlags.GRAB_MISSED:  # on beside it until a release
             self.missed_at = self.current
         self._note_states()
 
@@ -153,7 +153,7 @@ class MissionWatch(GroundStation):
         end = time.monotonic() + SWITCHING_WAIT_S
         while True:
             self.wait_for_fresh_state()
-            missed = grab and bool(self.flags & StatusFlags.GRAB_MISSED)
+            missed = grab and bool(self.flags & PayloadStatusFlags.GRAB_MISSED)
             switching = self.magnet_state in ("MAGNETISING", "DEMAGNETISING")
             done = self._magnet_at(action)
             if missed or done or not switching or time.monotonic() > end:
@@ -173,7 +173,7 @@ class MissionWatch(GroundStation):
     def _magnet_at(self, action: float) -> bool:
         """Whether the mirror shows the magnet where DO_GRIPPER ``action`` puts it."""
         if action == GRIPPER_GRAB:
-            return self.magnet_state == "ON" and not self.flags & StatusFlags.GRAB_MISSED
+            return self.magnet_state == "ON" and not self.flags & PayloadStatusFlags.GRAB_MISSED
         return self.magnet_state == "OFF"
 
 

@@ -51,9 +51,6 @@ SKIPPED = ("mavlink_defs/generated",)
 """Generated code (pymavlink's dialect)."""
 
 KNOWN: dict[tuple[str, str], str] = {
-    ("payload_ctrl.core.session", "payload_ctrl.board.protocol"): (
-        "StatusFlags, the board's status bits: to move below the core"
-    ),
     ("payload_ctrl.mavlink.logread", "payload_ctrl.app.recording"): (
         "read_tlog, the recording's reader: logread belongs beside it, or the reader below"
     ),

@@ -33,7 +33,6 @@ from mcu_emulator.flash import Flash
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     FULL_TORQUE,
-    NO_SEQ,
     ArmCommand,
     BacaDecoder,
     DropReason,
@@ -49,11 +48,12 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Rejected,
-    StatusFlags,
+    StatusBits,
     encode,
     encode_frame,
     payload_size,
 )
+from payload_ctrl.core.events import NO_SEQ
 
 STATUS_FRAME_BYTES = len(encode_frame(MsgId.STATUS, bytes(payload_size(MsgId.STATUS))))
 """A STATUS frame: 'b', size, id, payload, checksum."""
@@ -73,7 +73,7 @@ class Firmware:
     decoder: BacaDecoder = field(default_factory=lambda: BacaDecoder(COMMAND_IDS))
     counters: FirmwareCounters = field(default_factory=FirmwareCounters)
     last_seq: int = NO_SEQ
-    flags: StatusFlags = StatusFlags.NONE
+    flags: StatusBits = StatusBits.NONE
     _servos: ServoMaster = field(init=False)
     _magnet: MagnetDriver = field(init=False)
     _tx_dropped: bool = False
@@ -108,11 +108,11 @@ class Firmware:
         self._t = micros(now)
         self._magnet.boot(self._t, now)
         if self.brownout:
-            self.flags |= StatusFlags.BROWNOUT_RESET
+            self.flags |= StatusBits.BROWNOUT_RESET
         self._booted = True
         self._servos.poll(now)
         self._park(now)
-        self.flags |= StatusFlags.PARKING
+        self.flags |= StatusBits.PARKING
         self._parking_until = self._t + micros(self.config.park_timeout_s)
         self._next_status = self._t
 
@@ -142,10 +142,8 @@ class Firmware:
             self._next_poll = t + micros(self.config.poll_period_s)
         self._magnet.try_start(t, now)
         # the boot park ends when every servo stands at its park goal, or on its timeout
-        if self.flags & StatusFlags.PARKING and (
-            t >= self._parking_until or self._servos.arrived()
-        ):
-            self.flags &= ~StatusFlags.PARKING
+        if self.flags & StatusBits.PARKING and (t >= self._parking_until or self._servos.arrived()):
+            self.flags &= ~StatusBits.PARKING
         if t >= self._next_status:
             # keep the rate's phase; a loop late by a whole period starts a new one (no burst)
             period = micros(self.config.status_period_s)
@@ -209,14 +207,14 @@ class Firmware:
         self._refuse(item.seq, RefusalReason(item.reason), item.msg_id)
 
     def _arm_command(self, cmd: ArmCommand, now: float) -> None:
-        if self.flags & StatusFlags.PARKING:
+        if self.flags & StatusBits.PARKING:
             self._refuse(cmd.seq, RefusalReason.BUSY)
             return
         for i, (goal, (lo, hi)) in enumerate(
             zip(cmd.goal_ticks, self.config.limits_ticks, strict=True)
         ):
             if not lo <= goal <= hi:
-                self.flags |= StatusFlags.LIMIT_REFUSED
+                self.flags |= StatusBits.LIMIT_REFUSED
                 self._refuse(cmd.seq, RefusalReason.OUTSIDE_LIMITS, i + 1)
                 return
         s = self._servos.servos
@@ -236,7 +234,7 @@ class Firmware:
     def _limit_command(self, cmd: LimitCommand, now: float) -> None:
         """Torque and speed caps; nothing moves. Refused BUSY during the boot park and while a
         servo reports errors (writing Torque Limit would end its error shutdown)."""
-        if self.flags & StatusFlags.PARKING:
+        if self.flags & StatusBits.PARKING:
             self._refuse(cmd.seq, RefusalReason.BUSY)
             return
         for k, s in enumerate(self._servos.servos):
@@ -257,7 +255,7 @@ class Firmware:
 
     def _taken(self, seq: int) -> None:
         self.last_seq = seq
-        self.flags &= ~StatusFlags.LIMIT_REFUSED
+        self.flags &= ~StatusBits.LIMIT_REFUSED
         self.counters.commands_taken += 1
         self._send_status()
 
@@ -281,9 +279,9 @@ class Firmware:
     def _send_status(self) -> None:
         flags = self.flags
         if self._tx_dropped:
-            flags |= StatusFlags.TX_OVERFLOW
+            flags |= StatusBits.TX_OVERFLOW
         if self._magnet.pending != MagnetOp.KEEP:
-            flags |= StatusFlags.MAGNET_PENDING
+            flags |= StatusBits.MAGNET_PENDING
         report = status_report(
             self._servos.servos,
             flags,

@@ -11,14 +11,14 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
 
 
 def status_report(
     servos: list[ServoState],
-    flags: StatusFlags,
+    flags: StatusBits,
     *,
     last_seq: int,
     boot_count: int,
@@ -29,11 +29,11 @@ def status_report(
     added as the servos' last poll says; the supply is the lowest voltage a servo read (dV)."""
     s = servos
     if any(not x.answered for x in s):
-        flags |= StatusFlags.SERVO_TIMEOUT
+        flags |= StatusBits.SERVO_TIMEOUT
     if any(x.error for x in s if x.answered):
-        flags |= StatusFlags.SERVO_ERROR
+        flags |= StatusBits.SERVO_ERROR
     if any(x.shut_down for x in s if x.answered):
-        flags |= StatusFlags.SERVO_SHUTDOWN
+        flags |= StatusBits.SERVO_SHUTDOWN
     volts = [x.voltage_dv for x in s if x.answered]
     return StatusReport(
         last_seq=last_seq,

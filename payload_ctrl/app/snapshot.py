@@ -4,26 +4,26 @@ from __future__ import annotations
 
 from payload_ctrl.core.events import ArmState
 from payload_ctrl.core.status import ControllerStatus
-from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, PayloadStatusFlags
 
 
 def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
     """``ControllerStatus`` -> ``ArmStatusSnapshot`` (the component adds control and signing)."""
-    flags = StatusFlags.NONE
+    flags = PayloadStatusFlags.NONE
     if status.board_alive:
-        flags |= StatusFlags.BOARD_LINK_OK
+        flags |= PayloadStatusFlags.BOARD_LINK_OK
     if status.attitude_fresh:
-        flags |= StatusFlags.ATTITUDE_OK
+        flags |= PayloadStatusFlags.ATTITUDE_OK
     if status.position_fresh:
-        flags |= StatusFlags.POSITION_OK
+        flags |= PayloadStatusFlags.POSITION_OK
     if status.holding or status.intercepting:
-        flags |= StatusFlags.TRACKING
+        flags |= PayloadStatusFlags.TRACKING
     if any(status.servo_errors):
-        flags |= StatusFlags.SERVO_ERROR
+        flags |= PayloadStatusFlags.SERVO_ERROR
     if status.grab_missed:
-        flags |= StatusFlags.GRAB_MISSED
+        flags |= PayloadStatusFlags.GRAB_MISSED
     if status.arm_state is ArmState.FAULT:
-        flags |= StatusFlags.BOARD_FAULT
+        flags |= PayloadStatusFlags.BOARD_FAULT
     return ArmStatusSnapshot(
         arm_state=status.arm_state,
         joints_rad=status.measured_q,

@@ -18,7 +18,6 @@ from payload_ctrl.board.convert import (
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
-    NO_SEQ,
     REPORT_IDS,
     ArmCommand,
     BacaDecoder,
@@ -41,7 +40,7 @@ from payload_ctrl.board.protocol import (
     Report,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -49,7 +48,6 @@ from payload_ctrl.board.protocol import (
 __all__ = [
     "COMMAND_IDS",
     "NO_POSITION",
-    "NO_SEQ",
     "REPORT_IDS",
     "ArmCommand",
     "BacaDecoder",
@@ -72,7 +70,7 @@ __all__ = [
     "Report",
     "ServoInfo",
     "ServoReport",
-    "StatusFlags",
+    "StatusBits",
     "StatusReport",
     "board_limits",
     "command_frame",

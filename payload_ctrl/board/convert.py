@@ -22,10 +22,12 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Report,
+    StatusBits,
     StatusReport,
 )
 from payload_ctrl.core.events import (
     BoardCommandOut,
+    BoardFlags,
     BoardIdentity,
     BoardRefusal,
     BoardStatus,
@@ -48,6 +50,29 @@ _MAGNET_OP = {
     MagnetAction.GRAB: MagnetOp.GRAB,
     MagnetAction.RELEASE: MagnetOp.RELEASE,
 }
+_BOARD_FLAG = {
+    StatusBits.LIMIT_REFUSED: BoardFlags.LIMIT_REFUSED,
+    StatusBits.SERVO_TIMEOUT: BoardFlags.SERVO_TIMEOUT,
+    StatusBits.PARKING: BoardFlags.PARKING,
+    StatusBits.SERVO_ERROR: BoardFlags.SERVO_ERROR,
+    StatusBits.BROWNOUT_RESET: BoardFlags.BROWNOUT_RESET,
+    StatusBits.MAGNET_PENDING: BoardFlags.MAGNET_PENDING,
+    StatusBits.SERVO_SHUTDOWN: BoardFlags.SERVO_SHUTDOWN,
+    StatusBits.TX_OVERFLOW: BoardFlags.TX_OVERFLOW,
+}
+"""The core's flag for each STATUS wire bit: the one table between the two."""
+
+
+def _board_flags(bits: int) -> BoardFlags:
+    flags = BoardFlags.NONE
+    for bit, flag in _BOARD_FLAG.items():
+        if bits & bit:
+            flags |= flag
+    return flags
+
+
+_BOARD_FLAGS = tuple(_board_flags(bits) for bits in range(1 << len(_BOARD_FLAG)))
+"""``_board_flags(bits)`` for every STATUS ``flags`` byte, looked up at every STATUS."""
 _MAGNET_STATE = {
     MagnetReport.OFF: MagnetState.OFF,
     MagnetReport.MAGNETISING: MagnetState.MAGNETISING,
@@ -131,7 +156,7 @@ def status_event(report: StatusReport, arm: ArmModel) -> BoardStatus:
 
     Joints in rad through the calibration (NaN for a servo that did not answer); load as a
     fraction of the maximum torque (-1..1, + = counter-clockwise); temperatures in degrees C;
-    voltage in V (NaN when no servo answered); flags the wire's StatusFlags bits.
+    voltage in V (NaN when no servo answered); flags as BoardFlags.
     """
     j = arm.joints
     s = report.servos
@@ -147,7 +172,7 @@ def status_event(report: StatusReport, arm: ArmModel) -> BoardStatus:
         servo_errors=(s[0].error, s[1].error, s[2].error),
         last_seq=report.last_seq,
         boot_count=report.boot_count,
-        flags=int(report.flags),
+        flags=_BOARD_FLAGS[int(report.flags)],
         load=(
             s[0].load / LOAD_FULL_SCALE,
             s[1].load / LOAD_FULL_SCALE,

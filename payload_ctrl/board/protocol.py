@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 from typing import ClassVar, Self
 
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.errors import InvalidInputError
 
 START_BYTE = 0x62
@@ -26,9 +27,6 @@ START_BYTE = 0x62
 MAX_SIZE = 64
 """Largest ``size`` byte this protocol accepts (our longest frame has 33); a larger one is taken
 for garbage, so a stray ``'b'`` never makes the decoder wait for up to 255 bytes."""
-NO_SEQ = 0xFFFF
-"""Sequence number of a refusal whose frame could not be read (bad checksum); never sent as a
-command's own sequence number, which runs 0..0xFFFE."""
 MAX_SEQ = 0xFFFE
 NO_POSITION = 0xFFFF
 """Servo position of a status report when that servo did not answer."""
@@ -88,7 +86,7 @@ class RefusalReason(IntEnum):
     BAD_VALUE = 6
 
 
-class StatusFlags(IntFlag):
+class StatusBits(IntFlag):
     """STATUS ``flags`` bits."""
 
     NONE = 0
@@ -115,7 +113,7 @@ class StatusFlags(IntFlag):
 
 
 _FLAG_BITS = 0x00FF
-_FLAGS = tuple(StatusFlags(i) for i in range(_FLAG_BITS + 1))
+_FLAGS = tuple(StatusBits(i) for i in range(_FLAG_BITS + 1))
 _MOVING = tuple((bool(i & 1), bool(i & 2), bool(i & 4)) for i in range(8))
 _MAGNET_REPORTS = {m.value: m for m in MagnetReport}
 """``MagnetReport(v)`` without the enum's call (Python code) at every STATUS."""
@@ -353,7 +351,7 @@ class StatusReport:
     boot_count:
         Resets since the board was flashed (kept in flash; wraps at 65536).
     flags:
-        StatusFlags bits.
+        StatusBits bits.
     magnet:
         The magnet as the board believes it.
     moving:
@@ -368,7 +366,7 @@ class StatusReport:
 
     last_seq: int
     boot_count: int
-    flags: StatusFlags
+    flags: StatusBits
     magnet: MagnetReport
     moving: tuple[bool, bool, bool]
     voltage_dv: int

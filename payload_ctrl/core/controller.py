@@ -33,6 +33,7 @@ from typing import Any, TypeVar
 
 from payload_ctrl.core.events import (
     ArmState,
+    BoardFlags,
     BoardIdentity,
     BoardRefusal,
     BoardStatus,
@@ -57,7 +58,7 @@ from payload_ctrl.core.events import (
 from payload_ctrl.core.phases import Phase
 from payload_ctrl.core.refusals import Counters
 from payload_ctrl.core.requests import RequestRunner
-from payload_ctrl.core.session import HOLD_OWNER, PARKING, STOP_OWNER, BoardSession
+from payload_ctrl.core.session import HOLD_OWNER, STOP_OWNER, BoardSession
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.status import ControllerStatus, ground_angle_rad
 from payload_ctrl.core.tracking import Tracker
@@ -212,7 +213,7 @@ class Controller:
         waiting = session.trust.waiting
         if session.lost or (session.fault(board) and not waiting):
             return ArmState.FAULT
-        if board.flags & PARKING or waiting:
+        if board.flags & BoardFlags.PARKING or waiting:
             return ArmState.BOOTING
         if self._requests.phase is Phase.MOVING:
             return ArmState.MOVING

@@ -10,7 +10,7 @@ Angles are radians, lengths metres. ``AttitudeSample`` is the estimators' own
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum, IntEnum
+from enum import Enum, Flag, IntEnum, auto
 
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.vectors import NAN3, Vec3
@@ -49,6 +49,36 @@ class MagnetState(IntEnum):
     ON = 2
     DEMAGNETISING = 3
     UNKNOWN = 4
+
+
+NO_SEQ = 0xFFFF
+"""``BoardStatus.last_seq`` of a board that has taken no command since it booted, and the
+board protocol's sequence number of a refusal whose frame could not be read: never a command's
+own sequence number (those run 0..0xFFFE)."""
+
+
+class BoardFlags(Flag):
+    """What the board's STATUS says of itself, in the core's terms (the board adapter maps its
+    wire bits to these; the values are not the wire's)."""
+
+    NONE = 0
+    LIMIT_REFUSED = auto()
+    """The board's travel-limit check refused the last command (cleared by the next one taken)."""
+    SERVO_TIMEOUT = auto()
+    """At least one servo did not answer the board's last poll (its joint is NaN)."""
+    PARKING = auto()
+    """The boot park is running; the board refuses commands until it ends."""
+    SERVO_ERROR = auto()
+    """At least one servo reported Dynamixel error bits."""
+    BROWNOUT_RESET = auto()
+    """The board's last reset was a brown-out (supply dip), not a power-on."""
+    MAGNET_PENDING = auto()
+    """A magnet action waits on the board: for the arm to arrive, or for the magnet's duty
+    budget."""
+    SERVO_SHUTDOWN = auto()
+    """A servo's alarm Shutdown stopped it: no torque until its power is cycled."""
+    TX_OVERFLOW = auto()
+    """The board dropped a frame it had to send since its last STATUS."""
 
 
 class ArmState(IntEnum):
@@ -188,8 +218,8 @@ class BoardStatus:
     """The board's status report, in joint terms (rad); see docs/board-protocol.md.
 
     A joint is NaN when its servo did not answer the board's last poll (the core calls that a
-    fault). ``load`` is a signed fraction of the maximum torque (-1..1); ``flags`` are the board
-    protocol's STATUS flags (``payload_ctrl.board.protocol.StatusFlags``).
+    fault). ``load`` is a signed fraction of the maximum torque (-1..1); ``flags`` are what the
+    board says of itself (``BoardFlags``).
     """
 
     joints_rad: Vec3
@@ -198,7 +228,7 @@ class BoardStatus:
     servo_errors: tuple[int, int, int]
     last_seq: int
     boot_count: int
-    flags: int
+    flags: BoardFlags
     load: tuple[float, float, float] = (0.0, 0.0, 0.0)
     temperature_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
     voltage_v: float = float("nan")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from payload_ctrl.core.decision import decide_move
 from payload_ctrl.core.events import (
+    BoardFlags,
     BoardRefusal,
     MagnetAction,
     MagnetRequest,
@@ -28,7 +29,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.phases import Cue, Phase, next_phase
 from payload_ctrl.core.refusals import Counters, RefusedError
-from payload_ctrl.core.session import MAGNET_PENDING, BoardSession
+from payload_ctrl.core.session import BoardSession
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S, Tracker
 from payload_ctrl.core.vehicle import VehicleState
@@ -297,7 +298,7 @@ class RequestRunner:
             return
         s = self.settings
         phase = self.phase
-        if phase is Phase.MAGNET and board.flags & MAGNET_PENDING:
+        if phase is Phase.MAGNET and board.flags & BoardFlags.MAGNET_PENDING:
             # the board holds the action until the EPM's duty limiter allows a pulse: that wait
             # is not the magnet's own time (bounded by the longest the limiter can ask)
             if request.magnet_wait_until_s == math.inf:

@@ -15,9 +15,10 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-from payload_ctrl.board.protocol import StatusFlags
 from payload_ctrl.core.events import (
+    NO_SEQ,
     BoardCommandOut,
+    BoardFlags,
     BoardIdentity,
     BoardRefusal,
     BoardStatus,
@@ -37,17 +38,9 @@ from payload_ctrl.vectors import Vec3
 
 SEQ_MODULO = 0xFFFF
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
-NO_SEQ = 0xFFFF
-"""STATUS ``last_seq`` of a board that has taken no command since it booted."""
 HOLD_OWNER = -1
 STOP_OWNER = -2
 """Owners of board commands that no request id names: the hold, and a stop."""
-
-PARKING = int(StatusFlags.PARKING)
-_SERVO_TIMEOUT = int(StatusFlags.SERVO_TIMEOUT)
-_SERVO_SHUTDOWN = int(StatusFlags.SERVO_SHUTDOWN)
-MAGNET_PENDING = int(StatusFlags.MAGNET_PENDING)
-"""STATUS flag bits as plain ints (``int & IntFlag`` runs the enum's Python-level ``__rand__``)."""
 
 BoardCommand = BoardCommandOut | MagnetCommandOut
 
@@ -57,11 +50,11 @@ def board_fault(board: BoardStatus) -> str:
     e1, e2, e3 = board.servo_errors
     if e1 or e2 or e3:
         return f"servo errors {list(board.servo_errors)}"
-    if board.flags & _SERVO_SHUTDOWN:
+    if board.flags & BoardFlags.SERVO_SHUTDOWN:
         return "a servo's alarm shutdown left it without torque"
     q1, q2, q3 = board.joints_rad
     finite = math.isfinite
-    if board.flags & _SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
+    if board.flags & BoardFlags.SERVO_TIMEOUT or not (finite(q1) and finite(q2) and finite(q3)):
         return "a servo does not answer"
     return ""
 
@@ -155,7 +148,7 @@ class BoardSession:
             raise RefusedError(Refusal.BUSY, why)
         if why:
             raise RefusedError(Refusal.BOARD_FAULT, why)
-        if board.flags & PARKING:
+        if board.flags & BoardFlags.PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
 
     def current_q(self) -> Vec3:

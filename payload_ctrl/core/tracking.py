@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from payload_ctrl.core.decision import choice_refusal
 from payload_ctrl.core.events import (
+    BoardFlags,
     BoardStatus,
     MagnetAction,
     OutputEvent,
@@ -23,7 +24,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.refusals import Counters, RefusedError
-from payload_ctrl.core.session import HOLD_OWNER, PARKING, BoardSession
+from payload_ctrl.core.session import HOLD_OWNER, BoardSession
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.errors import InvalidInputError
@@ -195,7 +196,7 @@ class Tracker:
         if board is None:
             self._freeze(hold, "board fault", out)
             return
-        if board.flags & PARKING:
+        if board.flags & BoardFlags.PARKING:
             self._freeze(hold, "board parking", out)
             return
         ahead = s.actuation_delay_s + session.scheduler.interval_s + self.period_s / 2

@@ -43,7 +43,7 @@ from payload_ctrl.mavlink.messages import (
 from payload_ctrl.mavlink.params_protocol import ParamEncoding, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
 from payload_ctrl.mavlink.refusal_digest import TargetRefusalDigest
-from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, PayloadStatusFlags
 
 _SYSTEM_STATUS = {
     ArmState.BOOTING: 1,  # MAV_STATE_BOOT
@@ -239,9 +239,9 @@ class Publisher:
     def _flags(self) -> int:
         flags = self.snapshot.flags
         if self._control.holder is not None:
-            flags |= StatusFlags.CONTROLLED
+            flags |= PayloadStatusFlags.CONTROLLED
         if self._config.signing_required:
-            flags |= StatusFlags.SIGNING_REQUIRED
+            flags |= PayloadStatusFlags.SIGNING_REQUIRED
         return int(flags)
 
     def status(self, now: float) -> ArmStatusOut:

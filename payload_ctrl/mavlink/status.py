@@ -12,7 +12,7 @@ from payload_ctrl.vectors import NAN3, Vec3
 """Three unknown values."""
 
 
-class StatusFlags(IntFlag):
+class PayloadStatusFlags(IntFlag):
     """Health and mode bits (the dialect's PAYLOAD_STATUS_FLAGS, value for value)."""
 
     NONE = 0
@@ -70,7 +70,7 @@ class ArmStatusSnapshot:
     end_effector_m: Vec3 = NAN3
     phi_c_rad: float = math.nan
     magnet: MagnetState = MagnetState.UNKNOWN
-    flags: StatusFlags = StatusFlags.NONE
+    flags: PayloadStatusFlags = PayloadStatusFlags.NONE
     refusal_count: int = 0
     error_count: int = 0
     board_age_s: float = math.inf

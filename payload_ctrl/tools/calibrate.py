@@ -44,7 +44,7 @@ from payload_ctrl.board.protocol import (
     MsgId,
     RefusalReason,
     RefusalReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
 from payload_ctrl.config import Config, config_with, load_config
@@ -239,7 +239,7 @@ class Jogger:
         """Where the three servos are (ticks); CalibrationError when one does not answer."""
         s = self.wait_status()
         ticks = tuple(servo.position_ticks for servo in s.servos)
-        if NO_POSITION in ticks or s.flags & StatusFlags.SERVO_TIMEOUT:
+        if NO_POSITION in ticks or s.flags & StatusBits.SERVO_TIMEOUT:
             raise CalibrationError("a servo does not answer: check the bus and the ids")
         return (ticks[0], ticks[1], ticks[2])
 
@@ -393,7 +393,7 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
             raise CalibrationError(f"--board: cannot open {endpoints.board_url}")
         jog = Jogger(board, listener, args.speed_rpm, args.max_load_pct, out)
         first = jog.wait_status()
-        if first.flags & StatusFlags.PARKING:
+        if first.flags & StatusBits.PARKING:
             raise CalibrationError("the board is parking after its boot: try again in a moment")
         found = _session(jog, first, args, stdin, out)
     finally:

@@ -17,7 +17,6 @@ from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.app.process import Endpoints, PayloadProcess
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
-    NO_SEQ,
     NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
@@ -25,11 +24,12 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
 from payload_ctrl.config import load_config
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.tools.demo import free_udp_port
 
@@ -95,7 +95,7 @@ def status_at(ticks: tuple[int, int, int], last_seq: int = NO_SEQ) -> bytes:
     """A STATUS frame of a booted board, the servos at rest at ``ticks``."""
     return encode(
         StatusReport(
-            last_seq, 1, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0,
+            last_seq, 1, StatusBits.NONE, MagnetReport.OFF, (False,) * 3, 120, 0,
             tuple(ServoReport(t) for t in ticks),  # type: ignore[arg-type]
         )
     )  # fmt: skip

@@ -30,6 +30,7 @@ from payload_ctrl.config import Config, load_config
 from payload_ctrl.config.params import ParamTable, float32, param_defs
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    BoardFlags,
     BoardIdentity,
     BoardStatus,
     MagnetAction,
@@ -68,7 +69,7 @@ def movable_target(config: Config) -> tuple[float, float, float]:
     arm = config.to_arm_model()
     park = arm.park_rad
     core = Controller(controller_settings(config))
-    at_park = BoardStatus(park, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0)
+    at_park = BoardStatus(park, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.NONE)
     ids = (arm.joints[0].servo_id, arm.joints[1].servo_id, arm.joints[2].servo_id)
     step = math.radians(5.0)
     offsets = [(0, 0, 0)] + [

@@ -34,7 +34,7 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     Ping,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -63,7 +63,7 @@ def flight() -> tuple[list[tuple[float, bytes]], list[tuple[float, StatusReport]
     packets.sort(key=lambda p: p[0])
     servos = (ServoReport(PARK_TICKS[0]), ServoReport(PARK_TICKS[1]), ServoReport(PARK_TICKS[2]))
     status = StatusReport(
-        0xFFFF, 1, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0, servos
+        0xFFFF, 1, StatusBits.NONE, MagnetReport.OFF, (False,) * 3, 120, 0, servos
     )
     reports = [(T0 + k * 0.05, status) for k in range(40)]
     return packets, reports

@@ -11,7 +11,7 @@ from payload_ctrl.board.protocol import (
     ArmCommand,
     MagnetReport,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -23,7 +23,7 @@ OVERLOAD = 0x20
 
 def moving_status(command: ArmCommand, error: int = 0) -> bytes:
     """The board took ``command`` and moves; servo 2 reports ``error`` bits."""
-    flags = StatusFlags.SERVO_ERROR if error else StatusFlags.NONE
+    flags = StatusBits.SERVO_ERROR if error else StatusBits.NONE
     servos = (ServoReport(512), ServoReport(700, error=error), ServoReport(300))
     report = StatusReport(
         command.seq, 1, flags, MagnetReport.OFF, (True, True, True), 120, 0, servos

@@ -26,10 +26,16 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
-from payload_ctrl.core.events import BoardCommandOut, BoardRefusal, MagnetAction, MagnetState
+from payload_ctrl.core.events import (
+    BoardCommandOut,
+    BoardFlags,
+    BoardRefusal,
+    MagnetAction,
+    MagnetState,
+)
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, TICK_RAD, default_arm
 
@@ -112,7 +118,7 @@ def test_status_event_in_joint_terms():
     report = StatusReport(
         last_seq=9,
         boot_count=2,
-        flags=StatusFlags.SERVO_TIMEOUT,
+        flags=StatusBits.SERVO_TIMEOUT,
         magnet=MagnetReport.MAGNETISING,
         moving=(False, True, False),
         voltage_dv=118,
@@ -133,10 +139,17 @@ def test_status_event_in_joint_terms():
     assert ev.load == (0.25, -1.0, 0.0)
     assert ev.temperature_c == (30.0, 41.0, 0.0)
     assert ev.voltage_v == pytest.approx(11.8)
-    assert (ev.last_seq, ev.boot_count, ev.flags) == (9, 2, int(StatusFlags.SERVO_TIMEOUT))
-    no_volts = StatusReport(9, 2, StatusFlags.NONE, MagnetReport.UNKNOWN, (False,) * 3, 0, 0)
+    assert (ev.last_seq, ev.boot_count, ev.flags) == (9, 2, BoardFlags.SERVO_TIMEOUT)
+    no_volts = StatusReport(9, 2, StatusBits.NONE, MagnetReport.UNKNOWN, (False,) * 3, 0, 0)
     assert math.isnan(status_event(no_volts, ARM).voltage_v)
     assert status_event(no_volts, ARM).magnet == MagnetState.UNKNOWN
+
+
+@given(st.integers(0, 0xFF))
+def test_every_status_wire_bit_reaches_the_core_under_its_own_name(bits):
+    report = StatusReport(1, 1, StatusBits(bits), MagnetReport.OFF, (False,) * 3, 120, 0)
+    flags = status_event(report, ARM).flags
+    assert {f.name for f in flags} == {b.name for b in StatusBits(bits)}
 
 
 def test_refusal_event_keeps_the_wire_reason_code():
@@ -148,6 +161,6 @@ def test_refusal_event_keeps_the_wire_reason_code():
 def test_a_reported_tick_converts_back_to_the_same_tick(tick, zero, sign):
     arm = ARM.with_joint(0, zero_tick=zero, sign=sign)
     servos = (ServoReport(tick), ServoReport(600), ServoReport(512))
-    report = StatusReport(0, 1, StatusFlags.NONE, MagnetReport.ON, (False,) * 3, 120, 0, servos)
+    report = StatusReport(0, 1, StatusBits.NONE, MagnetReport.ON, (False,) * 3, 120, 0, servos)
     angle = status_event(report, arm).joints_rad[0]
     assert arm.joints[0].angle_to_tick(angle) == tick

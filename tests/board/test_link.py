@@ -16,7 +16,6 @@ from payload_ctrl.board.link import BoardLink, open_failure_hint
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
-    NO_SEQ,
     NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
@@ -32,16 +31,17 @@ from payload_ctrl.board.protocol import (
     RefusalReport,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.errors import InvalidInputError
 
 
 def status(seq: int = 1, boot: int = 1) -> bytes:
-    return encode(StatusReport(seq, boot, StatusFlags.NONE, MagnetReport.OFF, (False,) * 3, 120, 0))
+    return encode(StatusReport(seq, boot, StatusBits.NONE, MagnetReport.OFF, (False,) * 3, 120, 0))
 
 
 def test_missing_device_is_retried_with_doubling_backoff(tmp_path):
@@ -289,7 +289,7 @@ def test_info_is_asked_again_after_a_board_reset_a_servo_back_or_no_answer_once_
     def report(
         boot: int, servos: tuple[ServoReport, ServoReport, ServoReport] = answering
     ) -> bytes:
-        flags, magnet = StatusFlags.NONE, MagnetReport.OFF
+        flags, magnet = StatusBits.NONE, MagnetReport.OFF
         return encode(StatusReport(1, boot, flags, magnet, (False,) * 3, 120, 0, servos))
 
     with raw_pty() as (master, path):

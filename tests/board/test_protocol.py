@@ -13,7 +13,6 @@ from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     MAX_SEQ,
     MAX_SIZE,
-    NO_SEQ,
     REPORT_IDS,
     START_BYTE,
     ArmCommand,
@@ -34,11 +33,12 @@ from payload_ctrl.board.protocol import (
     Rejected,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
     encode_frame,
 )
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.errors import InvalidInputError
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "board-protocol.md"
@@ -54,7 +54,7 @@ GOLDEN_MESSAGES: dict[str, Message] = {
     "status": StatusReport(
         last_seq=0x0010,
         boot_count=3,
-        flags=StatusFlags.SERVO_ERROR,
+        flags=StatusBits.SERVO_ERROR,
         magnet=MagnetReport.ON,
         moving=(True, False, False),
         voltage_dv=120,
@@ -68,7 +68,7 @@ GOLDEN_MESSAGES: dict[str, Message] = {
     "status 1.2.0": StatusReport(
         last_seq=0x0011,
         boot_count=4,
-        flags=StatusFlags.SERVO_SHUTDOWN | StatusFlags.TX_OVERFLOW,
+        flags=StatusBits.SERVO_SHUTDOWN | StatusBits.TX_OVERFLOW,
         magnet=MagnetReport.OFF,
         moving=(False, False, False),
         voltage_dv=121,
@@ -264,7 +264,7 @@ def test_an_info_with_a_limit_above_1023_is_dropped_as_bad_value():
 
 
 def test_unsendable_report_values_raise_invalid_input():
-    bad = StatusReport(1, 70000, StatusFlags.NONE, MagnetReport.OFF, (False, False, False), 0, 0)
+    bad = StatusReport(1, 70000, StatusBits.NONE, MagnetReport.OFF, (False, False, False), 0, 0)
     with pytest.raises(InvalidInputError):
         encode(bad)
     with pytest.raises(InvalidInputError):
@@ -309,7 +309,7 @@ messages = st.one_of(
         StatusReport,
         st.integers(0, 0xFFFF),
         st.integers(0, 0xFFFF),
-        st.integers(0, 0x3F).map(StatusFlags),
+        st.integers(0, 0x3F).map(StatusBits),
         st.sampled_from(MagnetReport),
         st.tuples(st.booleans(), st.booleans(), st.booleans()),
         st.integers(0, 255),

@@ -27,7 +27,7 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
 from payload_ctrl.config import load_config
@@ -266,7 +266,7 @@ def test_a_running_controller_on_the_board_port_is_named_and_the_port_left_alone
 def _observed(info: InfoReport | None = None, refused: bool = False) -> BoardObservation:
     servos = (ServoReport(512, 0, 0, 32), ServoReport(819, 0, 0, 32), ServoReport(205, 0, 0, 32))
     status = StatusReport(
-        5, 3, StatusFlags.NONE, MagnetReport.OFF, (False, False, False), 120, 0, servos
+        5, 3, StatusBits.NONE, MagnetReport.OFF, (False, False, False), 120, 0, servos
     )
     return BoardObservation("/dev/payload-board", None, status, 0.02, info, refused)
 

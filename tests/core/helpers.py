@@ -5,7 +5,9 @@ from dataclasses import dataclass, field, replace
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    NO_SEQ,
     BoardCommandOut,
+    BoardFlags,
     BoardIdentity,
     BoardStatus,
     InputEvent,
@@ -22,7 +24,6 @@ from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.kinematics import default_arm
 
 GCS = Requester(255, 190)
-NO_SEQ = 0xFFFF
 TAKEN = -1
 """``status(seq=TAKEN)``: the board took every command that went out (as a healthy board does)."""
 PARK = default_arm().park_rad
@@ -39,7 +40,7 @@ def status(
     errors=(0, 0, 0),
 ) -> BoardStatus:
     """A board STATUS; ``seq`` TAKEN (the default): the last command ``Run`` saw go out."""
-    return BoardStatus(q, moving, magnet, errors, seq, boot, 0)
+    return BoardStatus(q, moving, magnet, errors, seq, boot, BoardFlags.NONE)
 
 
 @dataclass

@@ -11,6 +11,7 @@ from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     ArmState,
     BoardCommandOut,
+    BoardFlags,
     BoardRefusal,
     BoardStatus,
     MagnetAction,
@@ -429,7 +430,12 @@ SILENT_J2 = (PARK[0], math.nan, PARK[2])
 
 def test_a_stop_while_a_servo_is_silent_sends_nothing_and_later_moves_still_work():
     run = Run().booted()
-    run.send(BoardStatus(SILENT_J2, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0x2), 0.05)
+    run.send(
+        BoardStatus(
+            SILENT_J2, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.SERVO_TIMEOUT
+        ),
+        0.05,
+    )
     run.send(StopRequest(1, GCS))
     run.tick()
     assert run.commands() == []
@@ -445,7 +451,12 @@ def test_a_stop_while_a_servo_is_silent_sends_nothing_and_later_moves_still_work
 def test_a_servo_that_stops_answering_fails_the_running_move():
     run = Run().booted()
     started(run)
-    run.send(BoardStatus(SILENT_J2, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0x2), 0.05)
+    run.send(
+        BoardStatus(
+            SILENT_J2, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.SERVO_TIMEOUT
+        ),
+        0.05,
+    )
     update = run.updates(1)[-1]
     assert update.state is RequestState.FAILED
     assert update.refusal is Refusal.BOARD_FAULT
@@ -470,7 +481,10 @@ def test_a_board_reboot_ends_a_hold_and_parking_freezes_one():
     run.send(status(cmd.joints_rad), 0.5)
     assert run.ctl.arm_state is ArmState.HOLDING
     sent = len(run.commands())
-    run.send(BoardStatus(PARK, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0xFFFF, 2, 0x4), 0.01)
+    run.send(
+        BoardStatus(PARK, (True,) * 3, MagnetState.OFF, (0, 0, 0), 0xFFFF, 2, BoardFlags.PARKING),
+        0.01,
+    )
     for k in range(30):
         run.attitude(roll=math.radians(6 * math.sin(k / 3)))
     assert "hold ended: the board rebooted" in run.texts()
@@ -582,9 +596,7 @@ def test_the_error_count_only_grows_across_a_servo_error_that_clears():
 
 
 def test_a_magnet_action_the_board_holds_for_the_epms_duty_budget_waits_with_it():
-    from payload_ctrl.board.protocol import StatusFlags
-
-    pending = int(StatusFlags.MAGNET_PENDING)
+    pending = BoardFlags.MAGNET_PENDING
     run = Run().booted()
     run.send(MagnetRequest(1, GCS, MagnetAction.GRAB))
     run.tick()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.core.events import (
+    NO_SEQ,
     BoardCommandOut,
     MagnetAction,
     MagnetCommandOut,
@@ -17,7 +18,7 @@ from payload_ctrl.core.events import (
     TargetFrame,
 )
 from payload_ctrl.core.settings import ControllerSettings
-from tests.core.helpers import GCS, NO_SEQ, PARK, Run, status
+from tests.core.helpers import GCS, PARK, Run, status
 
 TARGET = (0.08, 0.02, 0.24)
 

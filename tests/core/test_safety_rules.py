@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from payload_ctrl.board.protocol import StatusFlags
 from payload_ctrl.core.events import (
     ArmState,
+    BoardFlags,
     BoardStatus,
     MagnetAction,
     MagnetRequest,
@@ -36,17 +36,17 @@ TARGET = (0.08, 0.02, 0.24)
 def _faulty(q, fault: str, magnet=MagnetState.OFF) -> BoardStatus:
     """A status at ``q`` with one kind of board fault."""
     if fault == "servo error":
-        return BoardStatus(q, (False,) * 3, magnet, (0, 0x20, 0), 0, 1, 0)
+        return BoardStatus(q, (False,) * 3, magnet, (0, 0x20, 0), 0, 1, BoardFlags.NONE)
     if fault == "overload":
-        return BoardStatus(q, (False,) * 3, magnet, (0x20, 0, 0), 0, 1, 0)
+        return BoardStatus(q, (False,) * 3, magnet, (0x20, 0, 0), 0, 1, BoardFlags.NONE)
     if fault == "servo timeout":
-        return BoardStatus(q, (False,) * 3, magnet, (0, 0, 0), 0, 1, int(StatusFlags.SERVO_TIMEOUT))
+        return BoardStatus(q, (False,) * 3, magnet, (0, 0, 0), 0, 1, BoardFlags.SERVO_TIMEOUT)
     if fault == "servo shutdown":  # its error bits gone, its Torque Limit still 0
-        shutdown = int(StatusFlags.SERVO_SHUTDOWN)
+        shutdown = BoardFlags.SERVO_SHUTDOWN
         return BoardStatus(q, (False,) * 3, magnet, (0, 0, 0), 0, 1, shutdown)
     assert fault == "silent servo"
     q3 = (q[0], q[1], math.nan)
-    return BoardStatus(q3, (False,) * 3, magnet, (0, 0, 0), 0, 1, int(StatusFlags.SERVO_TIMEOUT))
+    return BoardStatus(q3, (False,) * 3, magnet, (0, 0, 0), 0, 1, BoardFlags.SERVO_TIMEOUT)
 
 
 def _start_move(run: Run, magnet=MagnetAction.KEEP, hold=False, rid=1) -> None:
@@ -195,7 +195,11 @@ def test_a_silent_servo_is_a_fault_even_without_the_timeout_flag(joint):
     q = list(PARK)
     q[joint] = math.nan
     run = Run().booted()
-    run.send(BoardStatus((q[0], q[1], q[2]), (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, 0))
+    run.send(
+        BoardStatus(
+            (q[0], q[1], q[2]), (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.NONE
+        )
+    )
     assert run.ctl.arm_state is ArmState.FAULT
     run.send(MoveRequest(2, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
     assert run.updates(2)[-1].refusal is Refusal.BOARD_FAULT
@@ -249,9 +253,7 @@ def test_a_hold_freezes_while_the_board_parks_without_a_reboot():
     run = Run().booted()
     _holding(run)
     q = run.commands()[-1].joints_rad
-    parking = BoardStatus(
-        q, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, int(StatusFlags.PARKING)
-    )
+    parking = BoardStatus(q, (False,) * 3, MagnetState.OFF, (0, 0, 0), 0, 1, BoardFlags.PARKING)
     run.send(parking, 0.05)
     sent = len(run.commands())
     for k in range(30):

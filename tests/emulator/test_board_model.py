@@ -11,7 +11,6 @@ from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.board.protocol import (
     NO_POSITION,
-    NO_SEQ,
     ArmCommand,
     MagnetCommand,
     MagnetOp,
@@ -20,10 +19,11 @@ from payload_ctrl.board.protocol import (
     Ping,
     RefusalReason,
     RefusalReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
+from payload_ctrl.core.events import NO_SEQ
 from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()
@@ -39,14 +39,14 @@ def near(ticks, goals) -> bool:
 def parked() -> SimCompanion:
     sim = SimCompanion(BoardModel(start_ticks=PARK))
     sim.run(0.1)
-    assert not sim.last_status().flags & StatusFlags.PARKING
+    assert not sim.last_status().flags & StatusBits.PARKING
     return sim
 
 
 def test_boot_sets_the_speed_limits_torque_angle_limits_and_parks():
     sim = SimCompanion(BoardModel())
     first = sim.statuses(0.06)[0][1]
-    assert first.flags & StatusFlags.PARKING and first.boot_count == 1
+    assert first.flags & StatusBits.PARKING and first.boot_count == 1
     assert first.last_seq == NO_SEQ
     servos = sim.board.servos
     assert [s.get(Addr.MOVING_SPEED, 2) for s in servos] == [90, 135, 135]
@@ -59,7 +59,7 @@ def test_boot_sets_the_speed_limits_torque_angle_limits_and_parks():
     sim.run(1.2)  # J2/J3: 307 ticks (90 degrees) at 15 RPM = 1.0 s
     last = sim.last_status()
     assert near([s.position_ticks for s in last.servos], PARK)
-    assert not last.flags & StatusFlags.PARKING
+    assert not last.flags & StatusBits.PARKING
     assert last.moving == (False, False, False)
 
 
@@ -95,11 +95,11 @@ def test_out_of_limit_command_is_refused_and_nothing_moves_or_magnetises():
     assert [s.position for s in sim.board.servos] == before
     assert [s.get(Addr.GOAL_POSITION, 2) for s in sim.board.servos] == list(PARK)
     last = sim.last_status()
-    assert last.flags & StatusFlags.LIMIT_REFUSED and last.last_seq == NO_SEQ
+    assert last.flags & StatusBits.LIMIT_REFUSED and last.last_seq == NO_SEQ
     assert sim.board.epm.state == MagnetReport.OFF
     sim.send(ParkCommand(6))
     sim.run(0.05)
-    assert not sim.last_status().flags & StatusFlags.LIMIT_REFUSED
+    assert not sim.last_status().flags & StatusBits.LIMIT_REFUSED
 
 
 def test_magnet_takes_about_a_second_and_a_reset_never_releases_it():
@@ -112,7 +112,7 @@ def test_magnet_takes_about_a_second_and_a_reset_never_releases_it():
     assert sim.board.epm.holding
     sim.board.brownout(sim.now)
     after = sim.statuses(0.1)[-1][1]
-    assert after.boot_count == 2 and after.flags & StatusFlags.BROWNOUT_RESET
+    assert after.boot_count == 2 and after.flags & StatusBits.BROWNOUT_RESET
     assert after.magnet == MagnetReport.ON
     assert sim.board.epm.holding
 
@@ -155,14 +155,14 @@ def test_silent_servo_is_reported_and_set_up_again_when_it_answers():
     sim.board.servos[1].silent = True
     sim.run(0.1)
     last = sim.last_status()
-    assert last.flags & StatusFlags.SERVO_TIMEOUT
+    assert last.flags & StatusBits.SERVO_TIMEOUT
     assert last.servos[1].position_ticks == NO_POSITION
     assert last.servos[0].position_ticks == PARK[0]
     sim.board.servos[1].silent = False
     sim.board.servos[1].table[Addr.TORQUE_ENABLE] = 0  # it lost power meanwhile
     sim.run(0.1)
     last = sim.last_status()
-    assert not last.flags & StatusFlags.SERVO_TIMEOUT
+    assert not last.flags & StatusBits.SERVO_TIMEOUT
     assert near([last.servos[1].position_ticks], [PARK[1]])
     assert sim.board.servos[1].get(Addr.TORQUE_ENABLE) == 1
     assert sim.board.firmware.counters.servo_timeouts == 1
@@ -181,7 +181,7 @@ def test_stalled_and_overloaded_servos_show_in_the_status():
     assert last.servos[2].error & ErrorBit.OVERLOAD
     assert last.servos[2].position_ticks == held  # shut down: Torque Limit 0, no drive
     assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0
-    assert last.flags & StatusFlags.SERVO_ERROR
+    assert last.flags & StatusBits.SERVO_ERROR
 
 
 def test_board_answers_damaged_commands_with_refusals():
@@ -266,11 +266,11 @@ def test_a_move_with_release_releases_only_after_arrival():
     sim.send(ArmCommand(2, FAR, (0, 0, 0), MagnetOp.RELEASE))
     during = sim.statuses(0.6)
     assert all(st.magnet == MagnetReport.ON for _, st in during)
-    assert all(st.flags & StatusFlags.MAGNET_PENDING for _, st in during)
+    assert all(st.flags & StatusBits.MAGNET_PENDING for _, st in during)
     assert sim.board.epm.holding
     after = [st for _, st in sim.statuses(2.0)]
     assert after[-1].magnet == MagnetReport.OFF
-    assert not after[-1].flags & StatusFlags.MAGNET_PENDING
+    assert not after[-1].flags & StatusBits.MAGNET_PENDING
     first_change = next(st for st in after if st.magnet == MagnetReport.DEMAGNETISING)
     assert first_change.servos[0].position_ticks == FAR[0] and not any(first_change.moving)
 

@@ -30,7 +30,7 @@ from payload_ctrl.board.protocol import (
     RefusalReason,
     RefusalReport,
     Report,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
 
@@ -88,7 +88,7 @@ def board(tmp_path: Path) -> Iterator[EmulatedBoard]:
 def driver(board: EmulatedBoard) -> Iterator[Driver]:
     link = BoardLink(board.path, status_timeout_s=0.2, backoff_s=0.02, backoff_max_s=0.1)
     d = Driver(link)
-    d.until(lambda s: not s.flags & StatusFlags.PARKING)
+    d.until(lambda s: not s.flags & StatusBits.PARKING)
     yield d
     link.close()
 
@@ -96,8 +96,8 @@ def driver(board: EmulatedBoard) -> Iterator[Driver]:
 def test_boot_parks_from_power_on_over_the_pty(tmp_path: Path):
     with EmulatedBoard(link=str(tmp_path / "b")) as b:  # horns at the centre, not parked
         d = Driver(BoardLink(b.path))
-        d.until(lambda s: bool(s.flags & StatusFlags.PARKING))
-        t = d.until(lambda s: not s.flags & StatusFlags.PARKING, timeout=3.0)
+        d.until(lambda s: bool(s.flags & StatusBits.PARKING))
+        t = d.until(lambda s: not s.flags & StatusBits.PARKING, timeout=3.0)
         last = d.link.last_status
         assert last is not None  # settled within the compliance band of the arm's weight
         assert all(abs(s.position_ticks - g) <= 8 for s, g in zip(last.servos, PARK, strict=True))
@@ -119,7 +119,7 @@ def test_j1_at_10_rpm_takes_about_1_5_s_for_90_degrees(driver: Driver):
 def test_out_of_limit_command_is_refused_and_nothing_moves(driver: Driver, board: EmulatedBoard):
     before = board.servo_ticks()
     driver.send(ArmCommand(2, (PARK[0], PARK[1], 100), (0, 0, 0), MagnetOp.GRAB))
-    driver.until(lambda s: bool(s.flags & StatusFlags.LIMIT_REFUSED))
+    driver.until(lambda s: bool(s.flags & StatusBits.LIMIT_REFUSED))
     driver.run(0.3)
     assert RefusalReport(2, RefusalReason.OUTSIDE_LIMITS, 3) in driver.refusals()
     assert board.servo_ticks() == before
@@ -136,7 +136,7 @@ def test_magnet_takes_about_a_second_and_survives_a_brownout(driver: Driver, boa
     after = driver.until(lambda s: s.boot_count == 2)
     assert driver.link.last_status is not None
     assert driver.link.last_status.magnet == MagnetReport.ON
-    assert driver.link.last_status.flags & StatusFlags.BROWNOUT_RESET
+    assert driver.link.last_status.flags & StatusBits.BROWNOUT_RESET
     assert board.magnet_holding()
     assert driver.link.counters.board_resets == 1
     assert driver.link.alive(after)
@@ -176,7 +176,7 @@ def test_servo_that_stops_answering_is_reported(driver: Driver, board: EmulatedB
     board.set_servo_fault(2, silent=True)
     driver.until(lambda s: s.servos[2].position_ticks == NO_POSITION)
     assert driver.link.last_status is not None
-    assert driver.link.last_status.flags & StatusFlags.SERVO_TIMEOUT
+    assert driver.link.last_status.flags & StatusBits.SERVO_TIMEOUT
     board.set_servo_fault(2, silent=False)
     driver.until(lambda s: abs(s.servos[2].position_ticks - PARK[2]) <= 8)
 
@@ -189,7 +189,7 @@ def test_stalled_and_overloaded_servos_are_reported(driver: Driver, board: Emula
     driver.until(lambda s: s.last_seq == 4 and s.servos[0].load == 1023 and s.moving[0])
     last = driver.until(lambda s: bool(s.servos[1].error & ErrorBit.OVERLOAD))
     assert driver.link.last_status is not None
-    assert driver.link.last_status.flags & StatusFlags.SERVO_ERROR
+    assert driver.link.last_status.flags & StatusBits.SERVO_ERROR
     assert board.servo_ticks()[:2] == (PARK[0], held)  # blocked; shut down (Torque Limit 0)
     assert driver.link.alive(last)
 

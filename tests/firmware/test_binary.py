@@ -24,7 +24,7 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     MagnetReport,
     ParkCommand,
-    StatusFlags,
+    StatusBits,
 )
 from payload_ctrl.config import BAUD_RATES
 from tests.board.test_protocol import GOLDEN_MESSAGES, VECTORS
@@ -134,7 +134,7 @@ def test_an_oscillator_that_never_starts_leaves_a_board_that_boots_and_talks(
     assert chip.violations == []
     statuses = [r for _, r in sim.reports]
     assert len(statuses) >= 4, "no STATUS: the board hangs"
-    assert not sim.last_status().flags & StatusFlags.SERVO_TIMEOUT  # the servos hear it
+    assert not sim.last_status().flags & StatusBits.SERVO_TIMEOUT  # the servos hear it
     assert chip.iwdg.kicks, "the watchdog never started"
 
 
@@ -203,7 +203,7 @@ def test_a_reset_keeps_the_magnet_record_in_flash(elf):
     sim.run(0.3)
     status = sim.last_status()
     assert status.magnet == MagnetReport.ON and status.boot_count == 2
-    assert status.flags & StatusFlags.BROWNOUT_RESET
+    assert status.flags & StatusBits.BROWNOUT_RESET
     assert sim.board.flash.program_errors == 0 and sim.board.epm.holding
 
 
@@ -221,7 +221,7 @@ def test_the_watchdog_is_kicked_often_and_resets_a_board_stuck_on_its_servo_line
     assert isinstance(fw, BinaryFirmware)
     assert [cause for _, cause in fw.resets] == ["watchdog"]
     assert 0.40 <= fw.resets[0][0] - stuck_at <= 0.5 + 0.03
-    assert sim.last_status().flags & StatusFlags.BROWNOUT_RESET  # not a power-on
+    assert sim.last_status().flags & StatusBits.BROWNOUT_RESET  # not a power-on
 
 
 # ---------------------------------------------------------------- clock error
@@ -232,7 +232,7 @@ def test_the_board_still_talks_with_its_clock_2_per_cent_off(elf, error):
     sim = booted(elf, 0.4, clock_error=error)
     sim.send(InfoRequest())
     sim.run(0.05)
-    assert not sim.last_status().flags & StatusFlags.SERVO_TIMEOUT
+    assert not sim.last_status().flags & StatusBits.SERVO_TIMEOUT
     assert sim.last_info().version == FIRMWARE_VERSION
 
 

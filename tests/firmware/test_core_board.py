@@ -20,7 +20,7 @@ from payload_ctrl.board.protocol import (
     ParkCommand,
     RefusalReason,
     RefusalReport,
-    StatusFlags,
+    StatusBits,
 )
 from tests.emulator.sim import SimCompanion
 
@@ -206,6 +206,6 @@ def test_the_watchdog_is_kicked_only_while_the_main_loop_polls():
 def test_parking_flag_clears_once_the_servos_stop():
     sim = SimCompanion(BoardModel())
     sim.run(0.1)
-    assert sim.last_status().flags & StatusFlags.PARKING
+    assert sim.last_status().flags & StatusBits.PARKING
     sim.run(1.2)
-    assert not sim.last_status().flags & StatusFlags.PARKING
+    assert not sim.last_status().flags & StatusBits.PARKING

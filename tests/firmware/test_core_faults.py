@@ -17,7 +17,7 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     MagnetReport,
     Ping,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -55,7 +55,7 @@ def test_a_servo_that_answers_after_the_boot_park_is_parked_before_parking_clear
     seen = sim.statuses(3.0)
     assert sim.board.servos[2].get(Addr.GOAL_POSITION, 2) == PARK[2]
     assert near(horns(sim), PARK)
-    cleared = [st for _, st in seen if not st.flags & StatusFlags.PARKING]
+    cleared = [st for _, st in seen if not st.flags & StatusBits.PARKING]
     assert cleared, "the boot park never ended"
     first = cleared[0].servos
     assert near([s.position_ticks for s in first], PARK), "PARKING cleared away from the park"
@@ -96,7 +96,7 @@ def test_a_servo_set_to_status_return_level_0_is_found_and_set_back_to_2(when):
     sim.run(0.3)
     assert board.servos[2].get(Addr.STATUS_RETURN_LEVEL) == 2
     status = sim.last_status()
-    assert not status.flags & StatusFlags.SERVO_TIMEOUT
+    assert not status.flags & StatusBits.SERVO_TIMEOUT
     assert status.servos[2].position_ticks == round(board.servos[2].position)
     assert board.servos[2].get(Addr.TORQUE_ENABLE) == 1
 
@@ -111,11 +111,11 @@ def test_an_alarm_shutdown_that_outlives_its_cause_is_reported_in_every_status()
     sim.board.servos[2].overload = False  # the error bit clears; the Shutdown stays
     seen = sim.statuses(0.3)
     assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 0
-    assert seen and all(st.flags & StatusFlags.SERVO_SHUTDOWN for _, st in seen)
+    assert seen and all(st.flags & StatusBits.SERVO_SHUTDOWN for _, st in seen)
     assert all(st.servos[2].error == 0 for _, st in seen[1:])  # what hid it before
     sim.board.servos[2].power_cycle()  # only its power recovers it
     sim.run(0.2)
-    assert not sim.last_status().flags & StatusFlags.SERVO_SHUTDOWN
+    assert not sim.last_status().flags & StatusBits.SERVO_SHUTDOWN
     assert sim.board.servos[2].get(Addr.TORQUE_LIMIT, 2) == 1023
     assert sim.board.servos[2].get(Addr.TORQUE_ENABLE) == 1
 
@@ -151,14 +151,14 @@ def test_grabs_and_releases_faster_than_the_epm_allows_wait_and_none_is_ignored(
     pending_seen = False
     for seq, op in enumerate(ops, start=1):
         sim.send(MagnetCommand(seq, op))
-        pending_seen |= any(st.flags & StatusFlags.MAGNET_PENDING for _, st in sim.statuses(2.0))
+        pending_seen |= any(st.flags & StatusBits.MAGNET_PENDING for _, st in sim.statuses(2.0))
     assert pending_seen
     sim.run(12.0)  # the last one fires once the budget is back
     epm = sim.board.epm
     assert epm.ignored_s == 0.0, "the EPM ignored a pulse"
     assert 2 <= epm.cycles < len(ops)
     assert sim.last_status().magnet == MagnetReport.OFF and not epm.holding
-    assert not sim.last_status().flags & StatusFlags.MAGNET_PENDING
+    assert not sim.last_status().flags & StatusBits.MAGNET_PENDING
 
 
 @pytest.mark.parametrize("kind", ["native", "model"])
@@ -169,7 +169,7 @@ def test_a_magnet_action_waiting_for_the_budget_outlives_a_move_that_keeps_the_m
     settled(sim, 1, MagnetOp.GRAB)
     settled(sim, 2, MagnetOp.RELEASE)
     sim.send(MagnetCommand(3, MagnetOp.GRAB))
-    assert any(st.flags & StatusFlags.MAGNET_PENDING for _, st in sim.statuses(0.5))
+    assert any(st.flags & StatusBits.MAGNET_PENDING for _, st in sim.statuses(0.5))
     for seq in range(4, 40):  # 20 Hz goals for 1.8 s, each keeping the magnet as it is
         sim.send(ArmCommand(seq, PARK, (0, 0, 0)))
         sim.run(0.05)
@@ -203,7 +203,7 @@ def test_a_servo_stopped_short_of_its_goal_has_not_arrived(load):
     sim.run(3.0)
     assert servo.get(Addr.MOVING) == 0
     assert abs(servo.position - AWAY[1]) > BAND
-    assert sim.last_status().flags & StatusFlags.MAGNET_PENDING
+    assert sim.last_status().flags & StatusBits.MAGNET_PENDING
     assert sim.board.epm.cycles == 0 and sim.last_status().magnet == MagnetReport.UNKNOWN
 
 
@@ -217,7 +217,7 @@ def test_a_burst_that_overflows_the_transmit_path_is_counted_and_said_in_the_nex
     sim.board.receive(encode(Ping()) * 60, sim.now)
     seen = [st for _, st in sim.statuses(0.5)]
     assert sim.board.firmware.counters.tx_overflow > 0
-    flagged = [st for st in seen if st.flags & StatusFlags.TX_OVERFLOW]
+    flagged = [st for st in seen if st.flags & StatusBits.TX_OVERFLOW]
     assert flagged, "no STATUS said a frame was dropped"
-    assert not seen[-1].flags & StatusFlags.TX_OVERFLOW  # said once, then clear
+    assert not seen[-1].flags & StatusBits.TX_OVERFLOW  # said once, then clear
     assert isinstance(seen[-1], StatusReport)

@@ -50,7 +50,7 @@ from payload_ctrl.board.protocol import (
     Rejected,
     ServoInfo,
     ServoReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
     encode,
 )
@@ -84,7 +84,7 @@ class Tally:
 # ---------------------------------------------------------------- board codec
 
 
-def _status(seq: int, magnet: MagnetReport, flags: StatusFlags) -> StatusReport:
+def _status(seq: int, magnet: MagnetReport, flags: StatusBits) -> StatusReport:
     servos = (ServoReport(512, 0, 0, 30), ServoReport(300, -10, 0x20, 41))
     return StatusReport(
         seq, 7, flags, magnet, (True, False, True), 118, 3, (*servos, ServoReport(0xFFFF))
@@ -92,8 +92,8 @@ def _status(seq: int, magnet: MagnetReport, flags: StatusFlags) -> StatusReport:
 
 
 REPORTS: list[Any] = [
-    _status(12, MagnetReport.ON, StatusFlags.SERVO_ERROR),
-    _status(MAX_SEQ, MagnetReport.DEMAGNETISING, StatusFlags.PARKING | StatusFlags.SERVO_TIMEOUT),
+    _status(12, MagnetReport.ON, StatusBits.SERVO_ERROR),
+    _status(MAX_SEQ, MagnetReport.DEMAGNETISING, StatusBits.PARKING | StatusBits.SERVO_TIMEOUT),
     RefusalReport(33, RefusalReason.BAD_CHECKSUM, 0),
     RefusalReport(0xFFFF, RefusalReason.OUTSIDE_LIMITS, 2),
     InfoReport(

@@ -61,7 +61,7 @@ from payload_ctrl.mavlink.component_config import ComponentConfig, ComponentOutp
 from payload_ctrl.mavlink.decoders import DecodedEvent
 from payload_ctrl.mavlink.messages import SysidChanged
 from payload_ctrl.mavlink.signing import signing_from_key_file, store_timestamp
-from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, PayloadStatusFlags
 from payload_ctrl.mavlink.transport import MavlinkTransport
 from tests.mavlink.fake_params import FakeParams
 
@@ -169,7 +169,7 @@ class StandInCore:
             end_effector_m=(0.2, 0.0, 0.1),
             phi_c_rad=-0.3,
             magnet=self.magnet,
-            flags=StatusFlags.BOARD_LINK_OK | StatusFlags.ATTITUDE_OK,
+            flags=PayloadStatusFlags.BOARD_LINK_OK | PayloadStatusFlags.ATTITUDE_OK,
             refusal_count=self.refusals,
             board_age_s=0.01,
             attitude_age_s=math.inf,

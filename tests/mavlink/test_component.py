@@ -47,7 +47,7 @@ from payload_ctrl.mavlink.messages import (
     SysidChanged,
     TargetReceived,
 )
-from payload_ctrl.mavlink.status import ArmStatusSnapshot, StatusFlags
+from payload_ctrl.mavlink.status import ArmStatusSnapshot, PayloadStatusFlags
 from tests.mavlink.fake_params import DEFAULTS, FakeParams
 
 GCS = Requester(255, 190)
@@ -357,7 +357,7 @@ def test_heartbeat_rate_and_state():
 
 def test_status_and_mirror_rates_and_content():
     comp = MavlinkComponent(ComponentConfig(status_rate_hz=10, mirror_rate_hz=2), FakeParams())
-    outs = comp.step(0.0, ArmStatusSnapshot(refusal_count=2, flags=StatusFlags.BOARD_LINK_OK,
+    outs = comp.step(0.0, ArmStatusSnapshot(refusal_count=2, flags=PayloadStatusFlags.BOARD_LINK_OK,
                                             board_age_s=0.02))  # fmt: skip
     outs += comp.step(0.0, cmd(MOVE, 12, 0, 0, 0, NAN, 0, 0))  # one refusal of our own
     outs += comp.step(0.0, LinkDrop("garbage"))

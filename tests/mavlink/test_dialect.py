@@ -10,7 +10,7 @@ import pytest
 from mavlink_defs import generate
 from payload_ctrl.core.events import ArmState, MagnetAction, MagnetState, Refusal, TargetFrame
 from payload_ctrl.mavlink import ids
-from payload_ctrl.mavlink.status import StatusFlags
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 
 ROOT = ET.parse(generate.DIALECT_XML).getroot()
 ROOT_TEXT = generate.DIALECT_XML.read_text()
@@ -66,7 +66,7 @@ def test_includes_resolve_next_to_the_dialect():
         ("PAYLOAD_MAGNET_STATE", MagnetState),
         ("PAYLOAD_MAGNET_ACTION", MagnetAction),
         ("PAYLOAD_REFUSAL", Refusal),
-        ("PAYLOAD_STATUS_FLAGS", StatusFlags),
+        ("PAYLOAD_STATUS_FLAGS", PayloadStatusFlags),
     ],
 )
 def test_enums_match_the_core_value_for_value(xml_enum, py_enum):

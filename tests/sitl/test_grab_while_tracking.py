@@ -20,7 +20,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.estimation.synthetic import Sway
-from payload_ctrl.mavlink.status import StatusFlags
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
 from sitl_scripts.scenarios import GCS, VISION, booted
 
@@ -119,7 +119,7 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     switched = [o.action for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
     assert switched == [MagnetAction.GRAB], "nothing but an explicit release turns it off"
     published = arm_status_snapshot(sim.core.status(sim.now)).flags
-    assert StatusFlags.GRAB_MISSED in published, "a ground station sees the miss in PC_FLAGS"
+    assert PayloadStatusFlags.GRAB_MISSED in published, "a ground station sees the miss in PC_FLAGS"
 
     point[0] = 0.10  # back: a grab now would report done without grabbing anything
     drifting(sim, point, 1.0, 0.0)
@@ -131,7 +131,7 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     sim.send(MagnetRequest(4, GCS, MagnetAction.RELEASE))
     drifting(sim, point, 2.0, 0.0)
     assert sim.core.magnet_state is MagnetState.OFF
-    assert StatusFlags.GRAB_MISSED not in arm_status_snapshot(sim.core.status(sim.now)).flags
+    assert PayloadStatusFlags.GRAB_MISSED not in arm_status_snapshot(sim.core.status(sim.now)).flags
     mark = len(sim.outputs)
     sim.send(MagnetRequest(5, GCS, MagnetAction.GRAB))
     # a grab and a release just spent the EPM's duty budget: the board holds the grab until its

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.events import Refusal
-from payload_ctrl.mavlink.status import StatusFlags
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts import capture_mission
 from sitl_scripts.capture_mission import CaptureError, MissionWatch, move_on
 
@@ -40,14 +40,18 @@ def test_a_missed_grab_is_read_from_pc_flags_and_only_while_it_shows():
         heard(watch, mavlink2.MAVLink_heartbeat_message(48, 8, 0, 0, 4, 3), ARM)
         assert watch.target == ARM
         watch.current = 5
-        heard(watch, pc_flags(int(StatusFlags.BOARD_LINK_OK)), ARM)
+        heard(watch, pc_flags(int(PayloadStatusFlags.BOARD_LINK_OK)), ARM)
         assert watch.missed_at is None
-        heard(watch, pc_flags(int(StatusFlags.BOARD_LINK_OK | StatusFlags.GRAB_MISSED)), ARM)
+        heard(
+            watch,
+            pc_flags(int(PayloadStatusFlags.BOARD_LINK_OK | PayloadStatusFlags.GRAB_MISSED)),
+            ARM,
+        )
         assert watch.missed_at == 5, "the grab item during which the magnet came on beside it"
         watch.missed_at = None  # the script's release and new grab
         heard(watch, mavlink2.MAVLink_statustext_message(6, b"grab missed: an old text"), ARM)
         assert watch.missed_at is None, "only the flag says the magnet is on beside the object"
-        heard(watch, pc_flags(int(StatusFlags.GRAB_MISSED)), (2, 169))
+        heard(watch, pc_flags(int(PayloadStatusFlags.GRAB_MISSED)), (2, 169))
         assert watch.missed_at is None, "another system's arm"
     finally:
         watch.link.close()
@@ -184,7 +188,10 @@ def test_a_grab_whose_answer_is_lost_is_done_when_the_mirror_shows_the_magnet_on
 
 @pytest.mark.parametrize(
     ("then", "flags", "param2"),
-    [(MAGNET_ON, int(StatusFlags.GRAB_MISSED), Refusal.MISSED), (MAGNET_OFF, 0, Refusal.NONE)],
+    [
+        (MAGNET_ON, int(PayloadStatusFlags.GRAB_MISSED), Refusal.MISSED),
+        (MAGNET_OFF, 0, Refusal.NONE),
+    ],
     ids=["grab missed", "magnet off"],
 )
 def test_a_grab_whose_answer_is_lost_failed_when_the_mirror_shows_it_missed_or_off(

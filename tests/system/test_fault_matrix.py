@@ -24,7 +24,6 @@ from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.app.recording import TO_BOARD
 from payload_ctrl.board.protocol import (
-    NO_SEQ,
     InfoRequest,
     MsgId,
     RefusalReason,
@@ -32,6 +31,7 @@ from payload_ctrl.board.protocol import (
     Request,
     encode,
 )
+from payload_ctrl.core.events import NO_SEQ
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     FRAME_LEVEL,

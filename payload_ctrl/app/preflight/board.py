@@ -19,7 +19,7 @@ from payload_ctrl.board.protocol import (
     InfoReport,
     MagnetReport,
     RefusalReport,
-    StatusFlags,
+    StatusBits,
     StatusReport,
 )
 from payload_ctrl.config import Config
@@ -156,7 +156,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         ),
         _judge_firmware(o, config),
     ]
-    if s.flags & StatusFlags.BROWNOUT_RESET:
+    if s.flags & StatusBits.BROWNOUT_RESET:
         findings.append(
             Finding(
                 "board supply",
@@ -174,7 +174,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         findings.append(_with_identity(found, k, joint.servo_id, silent, o.info))
     findings.append(_judge_voltage(s.voltage_dv))
     findings.append(_judge_magnet(s.magnet))
-    if s.flags & StatusFlags.PARKING:
+    if s.flags & StatusBits.PARKING:
         findings.append(
             Finding("board park", Verdict.WARN, "the boot park is running", "wait for it to end")
         )

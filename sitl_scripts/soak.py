@@ -147,7 +147,7 @@ class Request:
 
 
 @dataclass
-class Verdict:
+class FlightSoakVerdict:
     """What the flight showed; ``ok`` when every count that must be zero is."""
 
     simulated_s: float
@@ -432,7 +432,7 @@ class Soak:
 
     # ------------------------------------------------------------------ the run
 
-    def run(self) -> Verdict:
+    def run(self) -> FlightSoakVerdict:
         wall0 = time.perf_counter()
         region_bad = motions = magnet_bad = magnet_changes = 0
         last: tuple[float, tuple[float, float, float], bool] | None = None
@@ -480,7 +480,7 @@ class Soak:
         for req in self.done:
             key = -1 if req.result is None else req.result
             results[key] = results.get(key, 0) + 1
-        return Verdict(
+        return FlightSoakVerdict(
             simulated_s=self.now,
             wall_s=wall,
             captures=self.captures,

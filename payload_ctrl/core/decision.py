@@ -13,7 +13,7 @@ from enum import Enum
 from typing import NamedTuple
 
 from payload_ctrl.core.events import Refusal
-from payload_ctrl.kinematics import ArmModel, Choice, Verdict, WorkRegion, choose_solution
+from payload_ctrl.kinematics import ArmModel, Choice, SolutionVerdict, WorkRegion, choose_solution
 from payload_ctrl.kinematics.path import path_violation
 from payload_ctrl.vectors import Vec3
 
@@ -31,9 +31,9 @@ class Check(Enum):
 
 
 _REFUSAL_OF_VERDICT = {
-    Verdict.OUT_OF_REACH: (Refusal.OUT_OF_REACH, Check.REACH),
-    Verdict.JOINT_LIMIT: (Refusal.JOINT_LIMIT, Check.JOINT_LIMIT),
-    Verdict.REGION: (Refusal.WORK_REGION, Check.WORK_REGION),
+    SolutionVerdict.OUT_OF_REACH: (Refusal.OUT_OF_REACH, Check.REACH),
+    SolutionVerdict.JOINT_LIMIT: (Refusal.JOINT_LIMIT, Check.JOINT_LIMIT),
+    SolutionVerdict.REGION: (Refusal.WORK_REGION, Check.WORK_REGION),
 }
 
 

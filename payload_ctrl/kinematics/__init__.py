@@ -7,7 +7,7 @@ from payload_ctrl.kinematics.arm import ArmModel, JointSpec, default_arm
 from payload_ctrl.kinematics.choice import (
     Candidate,
     Choice,
-    Verdict,
+    SolutionVerdict,
     choose_solution,
     feasible_batch,
 )
@@ -34,7 +34,7 @@ __all__ = [
     "IkSolution",
     "JointSpec",
     "Mount",
-    "Verdict",
+    "SolutionVerdict",
     "WorkRegion",
     "choose_solution",
     "default_arm",

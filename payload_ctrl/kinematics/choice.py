@@ -36,7 +36,7 @@ _HALF_PI = math.pi / 2
 _DEG = 180.0 / math.pi
 
 
-class Verdict(Enum):
+class SolutionVerdict(Enum):
     """What happened to a candidate solution (or to the whole request)."""
 
     CHOSEN = "chosen"
@@ -58,7 +58,7 @@ class Candidate(NamedTuple):
 
     q: Vec3
     branch: str
-    verdict: Verdict
+    verdict: SolutionVerdict
     phi_rad: float
     phi_c_rad: float
     travel_s: float
@@ -77,7 +77,9 @@ class Candidate(NamedTuple):
         return self.verdict in _VALID
 
 
-_VALID = frozenset({Verdict.CHOSEN, Verdict.WORSE_PHI, Verdict.LONGER_TRAVEL})
+_VALID = frozenset(
+    {SolutionVerdict.CHOSEN, SolutionVerdict.WORSE_PHI, SolutionVerdict.LONGER_TRAVEL}
+)
 _LIMIT_FMT = "joint {0} at {1:.2f} deg outside [{2:.1f}, {3:.1f}]"
 _CHOSEN_FMT = "smallest phi_c {0:.2f} deg"
 _WORSE_FMT = "phi_c {0:.2f} deg > {1:.2f} deg"
@@ -101,15 +103,15 @@ class Choice(NamedTuple):
         return None if self.chosen is None else self.candidates[self.chosen]
 
     @property
-    def verdict(self) -> Verdict:
+    def verdict(self) -> SolutionVerdict:
         """CHOSEN, or the refusal of the request (OUT_OF_REACH when IK has no solution)."""
         if self.chosen is not None:
-            return Verdict.CHOSEN
+            return SolutionVerdict.CHOSEN
         if not self.candidates:
-            return Verdict.OUT_OF_REACH
-        if any(c.verdict is Verdict.REGION for c in self.candidates):
-            return Verdict.REGION
-        return Verdict.JOINT_LIMIT
+            return SolutionVerdict.OUT_OF_REACH
+        if any(c.verdict is SolutionVerdict.REGION for c in self.candidates):
+            return SolutionVerdict.REGION
+        return SolutionVerdict.JOINT_LIMIT
 
     @property
     def reason(self) -> str:
@@ -176,7 +178,11 @@ def choose_solution(
     w1, w2, w3 = arm.inverse_speeds_s_rad
     a1, d1, a2, a3 = arm.lengths_m
     cos, sin, acos = math.cos, math.sin, math.acos
-    chosen, joint_limit, in_region = Verdict.CHOSEN, Verdict.JOINT_LIMIT, Verdict.REGION
+    chosen, joint_limit, in_region = (
+        SolutionVerdict.CHOSEN,
+        SolutionVerdict.JOINT_LIMIT,
+        SolutionVerdict.REGION,
+    )
     # One pass builds every candidate; only the valid ones are rebuilt once the best is known.
     candidates: list[Candidate] = []
     best = -1
@@ -236,9 +242,12 @@ def choose_solution(
         if i == best:
             verdict, detail = chosen, (_CHOSEN_FMT, (phi_c * _DEG,))
         elif phi_c > best_phi + phi_tie_rad:
-            verdict, detail = Verdict.WORSE_PHI, (_WORSE_FMT, (phi_c * _DEG, best_phi * _DEG))
+            verdict, detail = (
+                SolutionVerdict.WORSE_PHI,
+                (_WORSE_FMT, (phi_c * _DEG, best_phi * _DEG)),
+            )
         else:
-            verdict, detail = Verdict.LONGER_TRAVEL, (_LONGER_FMT, (travel, best_time))
+            verdict, detail = SolutionVerdict.LONGER_TRAVEL, (_LONGER_FMT, (travel, best_time))
         candidates[i] = _new(Candidate, (q, label, verdict, phi, phi_c, travel, ee, detail))
     return _new(Choice, (target_m, tuple(candidates), best if best >= 0 else None, ""))
 

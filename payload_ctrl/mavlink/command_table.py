@@ -23,7 +23,13 @@ from payload_ctrl.core.events import (
     Severity,
     StopRequest,
 )
-from payload_ctrl.mavlink.commands import Verdict, gripper_is_us, identity, read_gripper, read_move
+from payload_ctrl.mavlink.commands import (
+    CommandVerdict,
+    gripper_is_us,
+    identity,
+    read_gripper,
+    read_move,
+)
 from payload_ctrl.mavlink.component_config import (
     MAX_STREAM_PERIOD_S,
     MIN_STREAM_PERIOD_S,
@@ -68,7 +74,7 @@ _WIRE_RESULT = {int(MavResult.NOT_IN_CONTROL): int(MavResult.DENIED)}
 _MIN_PROGRESS_PERIOD_S = 0.1
 """IN_PROGRESS ACKs for a progress change come at most this often."""
 
-_Handler = Callable[[float, CommandEnvelope, int], CoreRequest | Verdict]
+_Handler = Callable[[float, CommandEnvelope, int], CoreRequest | CommandVerdict]
 """A command's handler: (now, command, request id) -> a core request, or an immediate answer."""
 
 
@@ -182,7 +188,9 @@ class CommandTable:
                 self._answer_again(now, record, out)
                 return
             if record.result is None:
-                verdict = Verdict(MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running")
+                verdict = CommandVerdict(
+                    MavResult.TEMPORARILY_REJECTED, Refusal.BUSY, "already running"
+                )
                 self._finish_now(now, env, verdict, out, remember=False)
                 return
         self._run(now, env, out)
@@ -191,14 +199,14 @@ class CommandTable:
         source = env.source
         command = env.command
         if command in _NEEDS_CONTROL and self._control.refuses(source):
-            verdict = Verdict(
+            verdict = CommandVerdict(
                 MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, self._control.busy_text()
             )
             self._finish_now(now, env, verdict, out)
             return
         request_id = self._next_request_id
         answer = self._handlers[command](now, env, request_id)
-        if isinstance(answer, Verdict):
+        if isinstance(answer, CommandVerdict):
             self._finish_now(now, env, answer, out)
             return
         self._next_request_id += 1
@@ -215,7 +223,7 @@ class CommandTable:
         self,
         now: float,
         env: CommandEnvelope,
-        verdict: Verdict,
+        verdict: CommandVerdict,
         out: list[ComponentOutput],
         *,
         remember: bool = True,
@@ -256,7 +264,9 @@ class CommandTable:
 
     # ------------------------------------------------------------ the handled commands
 
-    def _move(self, _now: float, env: CommandEnvelope, request_id: int) -> CoreRequest | Verdict:
+    def _move(
+        self, _now: float, env: CommandEnvelope, request_id: int
+    ) -> CoreRequest | CommandVerdict:
         return read_move(env, request_id, hold=env.command == MAV_CMD_PAYLOAD_HOLD)
 
     def _park(self, _now: float, env: CommandEnvelope, request_id: int) -> CoreRequest:
@@ -265,19 +275,21 @@ class CommandTable:
     def _stop(self, _now: float, env: CommandEnvelope, request_id: int) -> CoreRequest:
         return StopRequest(request_id, env.source)
 
-    def _gripper(self, _now: float, env: CommandEnvelope, request_id: int) -> CoreRequest | Verdict:
+    def _gripper(
+        self, _now: float, env: CommandEnvelope, request_id: int
+    ) -> CoreRequest | CommandVerdict:
         cfg = self._config
         return read_gripper(env, request_id, cfg.compid, cfg.gripper_instance)
 
-    def _take_control(self, _now: float, env: CommandEnvelope, _request_id: int) -> Verdict:
+    def _take_control(self, _now: float, env: CommandEnvelope, _request_id: int) -> CommandVerdict:
         return self._control.command(env.source, env.params[0], env.params[1])
 
-    def _set_interval(self, now: float, env: CommandEnvelope, _request_id: int) -> Verdict:
+    def _set_interval(self, now: float, env: CommandEnvelope, _request_id: int) -> CommandVerdict:
         """MAV_CMD_SET_MESSAGE_INTERVAL for our status or its mirror: interval (us), -1 stops,
         0 restores the configured rate; else 10 ms to 5 s (100 Hz to 0.2 Hz)."""
         msg_id, interval_us = env.params[0], env.params[1]
         if msg_id not in OWN_STREAMS:
-            return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no stream {msg_id:g}")
+            return CommandVerdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no stream {msg_id:g}")
         configured = (
             self._config.status_rate_hz
             if msg_id == MSG_ID_PAYLOAD_ARM_STATUS
@@ -292,20 +304,24 @@ class CommandTable:
         else:
             why = f"interval {interval_us:g} us"
             refusal = Refusal.NOT_FINITE if math.isnan(interval_us) else Refusal.OUT_OF_RANGE
-            return Verdict(MavResult.DENIED, refusal, why)
+            return CommandVerdict(MavResult.DENIED, refusal, why)
         self._publisher.set_period(msg_id, period, now)
-        return Verdict(MavResult.ACCEPTED)
+        return CommandVerdict(MavResult.ACCEPTED)
 
-    def _request_message(self, now: float, env: CommandEnvelope, _request_id: int) -> Verdict:
+    def _request_message(
+        self, now: float, env: CommandEnvelope, _request_id: int
+    ) -> CommandVerdict:
         msg_id = env.params[0]
         if not msg_id.is_integer():
             refusal = Refusal.OUT_OF_RANGE if math.isfinite(msg_id) else Refusal.NOT_FINITE
-            return Verdict(MavResult.DENIED, refusal, f"message id {msg_id}")
+            return CommandVerdict(MavResult.DENIED, refusal, f"message id {msg_id}")
         messages = self._publisher.requested(int(msg_id), now)
         if messages is None:
-            return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no message {int(msg_id)}")
+            return CommandVerdict(
+                MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no message {int(msg_id)}"
+            )
         # The ACK comes first, then the message (MAVLink command protocol).
-        return Verdict(MavResult.ACCEPTED, follow=tuple(messages))
+        return CommandVerdict(MavResult.ACCEPTED, follow=tuple(messages))
 
     # ------------------------------------------------------------ the core's word, time
 

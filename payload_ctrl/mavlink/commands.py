@@ -32,7 +32,7 @@ _GRIPPER_ACTIONS = {
 
 
 @dataclass(frozen=True, slots=True)
-class Verdict:
+class CommandVerdict:
     """An immediate answer to a command, without a core request."""
 
     result: MavResult
@@ -61,7 +61,7 @@ def identity(params: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(0.0 if math.isnan(p) else p for p in params)
 
 
-def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | Verdict:
+def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveRequest | CommandVerdict:
     """MAV_CMD_PAYLOAD_MOVE / HOLD: frame (unset: BODY_FRD), magnet action (unset: keep), x y z."""
     p = env.params
     frame: TargetFrame | None
@@ -80,17 +80,19 @@ def read_move(env: CommandEnvelope, request_id: int, *, hold: bool) -> MoveReque
         y = math.nan if p[5] == INT32_UNSET else p[5] * COMMAND_INT_SCALE
     z = p[6]
     if frame is None:
-        return Verdict(MavResult.DENIED, Refusal.UNKNOWN_FRAME, f"unknown frame {frame_number:g}")
+        return CommandVerdict(
+            MavResult.DENIED, Refusal.UNKNOWN_FRAME, f"unknown frame {frame_number:g}"
+        )
     for axis, value in (("x", x), ("y", y), ("z", z)):
         if not math.isfinite(value):
-            return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
+            return CommandVerdict(MavResult.DENIED, Refusal.NOT_FINITE, f"{axis} is {value}")
     magnet_number = 0.0 if math.isnan(p[1]) else p[1]
     magnet = _MAGNET_ACTION_OF.get(magnet_number)
     if magnet is None:
         gripper_hold = magnet_number == GRIPPER_ACTION_HOLD
         note = " (GRIPPER_ACTION_HOLD's number)" if gripper_hold else ""
         why = f"magnet action {magnet_number:g}{note}: {_MAGNET_ACTIONS_TEXT}"
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, why)
+        return CommandVerdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, why)
     return MoveRequest(request_id, env.source, frame, (x, y, z), magnet, hold)
 
 
@@ -104,14 +106,16 @@ def gripper_is_us(gripper: float, compid: int, instance: int | None) -> bool:
 
 def read_gripper(
     env: CommandEnvelope, request_id: int, compid: int, instance: int | None
-) -> MagnetRequest | Verdict:
+) -> MagnetRequest | CommandVerdict:
     """MAV_CMD_DO_GRIPPER: gripper id, action (required: unset is refused, 0 means release)."""
     if not gripper_is_us(env.params[0], compid, instance):
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no gripper {env.params[0]:g}")
+        return CommandVerdict(
+            MavResult.DENIED, Refusal.OUT_OF_RANGE, f"no gripper {env.params[0]:g}"
+        )
     action = env.params[1]
     if math.isnan(action):
-        return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+        return CommandVerdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
     magnet = _GRIPPER_ACTIONS.get(action)
     if magnet is None:
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+        return CommandVerdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
     return MagnetRequest(request_id, env.source, magnet)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.core.events import Refusal, Requester
-from payload_ctrl.mavlink.commands import Verdict
+from payload_ctrl.mavlink.commands import CommandVerdict
 from payload_ctrl.mavlink.ids import MavResult
 
 TAKE = 1.0
@@ -41,26 +41,30 @@ class ControlLock:
         holder = self.holder
         return "" if holder is None else f"{holder.sysid}/{holder.compid} in control"
 
-    def command(self, source: Requester, action: float, take_over: float) -> Verdict:
+    def command(self, source: Requester, action: float, take_over: float) -> CommandVerdict:
         """MAV_CMD_PAYLOAD_CONTROL from ``source``: param 1 ``action``, param 2 ``take_over``."""
         holder = self.holder
         if action == TAKE:
             if self.refuses(source) and take_over != 1.0:
-                return Verdict(
+                return CommandVerdict(
                     MavResult.TEMPORARILY_REJECTED, Refusal.NOT_IN_CONTROL, self.busy_text()
                 )
             self.holder = source
-            return Verdict(MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control")
+            return CommandVerdict(
+                MavResult.ACCEPTED, text=f"{source.sysid}/{source.compid} in control"
+            )
         if action == RELEASE:
             if holder is None:
-                return Verdict(MavResult.ACCEPTED)
+                return CommandVerdict(MavResult.ACCEPTED)
             if holder != source:
-                return Verdict(MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, self.busy_text())
+                return CommandVerdict(
+                    MavResult.NOT_IN_CONTROL, Refusal.NOT_IN_CONTROL, self.busy_text()
+                )
             self.holder = None
-            return Verdict(MavResult.ACCEPTED, text="control released")
+            return CommandVerdict(MavResult.ACCEPTED, text="control released")
         if math.isnan(action):
-            return Verdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
-        return Verdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
+            return CommandVerdict(MavResult.DENIED, Refusal.NOT_FINITE, "action is nan")
+        return CommandVerdict(MavResult.DENIED, Refusal.OUT_OF_RANGE, f"action {action:g}")
 
     def lapse(self, now: float, last_heard_s: float | None) -> Requester | None:
         """Release a holder silent since ``last_heard_s`` for longer than the timeout.

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import TextIO
 
 from payload_ctrl.app.preflight import (
+    CheckVerdict,
     Finding,
-    Verdict,
     controllers_holding,
     exit_status,
     judge_board,
@@ -53,7 +53,7 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
         return [
             Finding(
                 "configuration",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 " ".join(str(exc).split()),
                 "fix the key named; `payload-ctrl config --dump --config FILE` checks a file",
             )
@@ -65,7 +65,7 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
         findings.append(
             Finding(
                 "board link",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 f"{endpoints.board_url} is open in a running controller (PID {pid}: {command})",
                 "the board was not opened (a second reader takes its frames); stop the controller"
                 " first (sudo systemctl stop payload-ctrl)",
@@ -75,7 +75,7 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
         board = observe_board(endpoints.board_url, config.board.baud, args.board_timeout_s)
         findings += judge_board(board, config)
     if args.no_mavlink:
-        findings.append(Finding("MAVLink", Verdict.SKIP, "--no-mavlink"))
+        findings.append(Finding("MAVLink", CheckVerdict.SKIP, "--no-mavlink"))
     else:
         heard = observe_mavlink(endpoints.mavlink_url, args.listen_s, config.mavlink.compid)
         findings += judge_mavlink(heard, config)
@@ -85,7 +85,7 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
 
 def _config_finding(path: Path | None) -> Finding:
     where = "the defaults (no --config)" if path is None else f"{path}"
-    return Finding("configuration", Verdict.PASS, f"{where}: valid")
+    return Finding("configuration", CheckVerdict.PASS, f"{where}: valid")
 
 
 def run(args: argparse.Namespace, config_path: Path | None, stdout: TextIO) -> int:
@@ -113,11 +113,11 @@ def format_table(findings: list[Finding]) -> str:
     lines = []
     for f in findings:
         lines.append(f"{f.verdict.value.upper():<4}  {f.check:<{width}}  {f.detail}")
-        if f.todo and f.verdict is not Verdict.PASS:
+        if f.todo and f.verdict is not CheckVerdict.PASS:
             lines.append(f"{'':<4}  {'':<{width}}  -> {f.todo}")
-    counts = {v: sum(f.verdict is v for f in findings) for v in Verdict}
+    counts = {v: sum(f.verdict is v for f in findings) for v in CheckVerdict}
     lines.append(
-        f"\n{counts[Verdict.PASS]} passed, {counts[Verdict.WARN]} warnings,"
-        f" {counts[Verdict.FAIL]} failed, {counts[Verdict.SKIP]} skipped"
+        f"\n{counts[CheckVerdict.PASS]} passed, {counts[CheckVerdict.WARN]} warnings,"
+        f" {counts[CheckVerdict.FAIL]} failed, {counts[CheckVerdict.SKIP]} skipped"
     )
     return "\n".join(lines)

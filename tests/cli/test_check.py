@@ -16,8 +16,8 @@ import pytest
 
 from payload_ctrl.app.preflight import (
     BoardObservation,
+    CheckVerdict,
     Finding,
-    Verdict,
     exit_status,
     judge_board,
 )
@@ -282,12 +282,12 @@ def _rows(observation: BoardObservation) -> dict[str, Finding]:
 
 def test_an_older_firmware_without_info_is_not_reported_and_nothing_fails() -> None:
     rows = _rows(_observed(refused=True))
-    assert rows["board firmware"].verdict is Verdict.SKIP
+    assert rows["board firmware"].verdict is CheckVerdict.SKIP
     assert (
         rows["board firmware"].detail
         == "not reported (the firmware refused INFO: older than 1.1.0)"
     )
-    assert rows["servo 1 (id 1)"].verdict is Verdict.PASS
+    assert rows["servo 1 (id 1)"].verdict is CheckVerdict.PASS
     assert rows["servo 1 (id 1)"].detail.endswith("; model not reported")
     assert exit_status(list(rows.values())) == 0
 
@@ -295,7 +295,7 @@ def test_an_older_firmware_without_info_is_not_reported_and_nothing_fails() -> N
 def test_a_board_built_for_other_ids_than_the_configuration_fails() -> None:
     rows = _rows(_observed(_info((1, 2, 4))))
     f = rows["board firmware"]
-    assert f.verdict is Verdict.FAIL
+    assert f.verdict is CheckVerdict.FAIL
     assert f.detail == (
         "firmware 1.1.0 (build 8a4210e0); the board drives servo ids [1, 2, 4], the"
         " configuration has [1, 2, 3]"

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from payload_ctrl.app.preflight import MavlinkObservation, Verdict, judge_mavlink
+from payload_ctrl.app.preflight import CheckVerdict, MavlinkObservation, judge_mavlink
 from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 from tests.cli.test_check import check
@@ -49,6 +49,6 @@ def test_a_ground_station_only_heard_is_unproven_and_the_hint_says_why() -> None
     seen.attitudes[1] = 150
     seen.ground_stations.add(255)
     row = next(f for f in judge_mavlink(seen, load_config(None)) if f.check == "ground station")
-    assert row.verdict is Verdict.SKIP
+    assert row.verdict is CheckVerdict.SKIP
     assert "reception of the arm's messages not proven: it answered no TIMESYNC" in row.detail
     assert "`module load system_time`" in row.todo and "ignores MAVLink PING" in row.todo

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from payload_ctrl.kinematics import (
-    Verdict,
+    SolutionVerdict,
     choose_solution,
     default_arm,
     default_region,
@@ -53,10 +53,10 @@ def test_choice_for_2_0_300_mm_takes_the_second():
     assert math.degrees(sol.phi_rad) == pytest.approx(-19.15, abs=5e-3)
     verdicts = [c.verdict for c in choice.candidates]
     assert verdicts == [
-        Verdict.JOINT_LIMIT,
-        Verdict.CHOSEN,
-        Verdict.JOINT_LIMIT,
-        Verdict.JOINT_LIMIT,
+        SolutionVerdict.JOINT_LIMIT,
+        SolutionVerdict.CHOSEN,
+        SolutionVerdict.JOINT_LIMIT,
+        SolutionVerdict.JOINT_LIMIT,
     ]
     # The 4th solution is the thesis's other survivor; our servo range refuses its t1 = 180 deg.
     assert "joint 1" in choice.candidates[3].reason

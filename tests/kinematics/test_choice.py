@@ -8,7 +8,7 @@ from hypothesis import assume, given
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import (
     Box,
-    Verdict,
+    SolutionVerdict,
     WorkRegion,
     choose_solution,
     default_region,
@@ -32,7 +32,7 @@ def test_out_of_reach_has_no_candidate_and_says_how_far():
     choice = choose_solution(ARM, REGION, (0.5, 0.0, 0.1))
     assert choice.candidates == ()
     assert choice.chosen is None
-    assert choice.verdict is Verdict.OUT_OF_REACH
+    assert choice.verdict is SolutionVerdict.OUT_OF_REACH
     assert "out of reach" in choice.reason
 
 
@@ -45,7 +45,7 @@ def test_each_joint_limit_is_named(joint):
     q[joint - 1] = hi + DEG(3) if joint != 2 else lo - DEG(3)
     p = forward(ARM, (q[0], q[1], q[2])).end_effector
     choice = choose_solution(ARM, huge, p)
-    reasons = [c.reason for c in choice.candidates if c.verdict is Verdict.JOINT_LIMIT]
+    reasons = [c.reason for c in choice.candidates if c.verdict is SolutionVerdict.JOINT_LIMIT]
     assert any(r.startswith(f"joint {joint} at") for r in reasons)
 
 
@@ -97,7 +97,7 @@ def reason_of_q0(region):
 )
 def test_region_refusals_name_the_point_or_link(allowed, expected):
     verdict, reason = reason_of_q0(WorkRegion(allowed()))
-    assert verdict is Verdict.REGION
+    assert verdict is SolutionVerdict.REGION
     assert reason == expected
 
 
@@ -107,7 +107,7 @@ def test_a_link_through_a_keep_out_box_is_refused():
     bar = Box(bar.lo, bar.hi, "bar")
     huge = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
     assert reason_of_q0(WorkRegion((huge,), (bar,))) == (
-        Verdict.REGION,
+        SolutionVerdict.REGION,
         "link joint3-end-effector enters keep-out box 'bar'",
     )
 
@@ -115,7 +115,7 @@ def test_a_link_through_a_keep_out_box_is_refused():
 def test_worse_phi_and_chosen():
     choice = choose_solution(ARM, REGION, (0.10, 0.05, 0.20))
     verdicts = {c.verdict for c in choice.candidates}
-    assert Verdict.WORSE_PHI in verdicts
+    assert SolutionVerdict.WORSE_PHI in verdicts
     best = choice.solution
     assert best is not None
     for c in choice.candidates:
@@ -129,7 +129,10 @@ def test_equal_phi_goes_to_the_shorter_travel():
     choice = choose_solution(ARM, REGION, (0.0, 0.0, 0.25), last_q=last)
     by = {c.branch: c for c in choice.candidates}
     assert by["A-"].phi_c_rad == pytest.approx(by["B-"].phi_c_rad, abs=1e-12)
-    assert by["B-"].verdict is Verdict.LONGER_TRAVEL or by["B+"].verdict is Verdict.LONGER_TRAVEL
+    assert (
+        by["B-"].verdict is SolutionVerdict.LONGER_TRAVEL
+        or by["B+"].verdict is SolutionVerdict.LONGER_TRAVEL
+    )
     assert choice.solution is not None
     assert choice.solution.branch.startswith("A")
     assert choice.solution.travel_s < by["B+"].travel_s

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from payload_ctrl.kinematics import (
     Box,
-    Verdict,
+    SolutionVerdict,
     WorkRegion,
     choose_solution,
     default_region,
@@ -290,10 +290,10 @@ def test_every_candidate_verdict_agrees_with_the_general_region_check(case):
     target, region = case
     choice = choose_solution(ARM, region, target)
     for c in choice.candidates:
-        if c.verdict is Verdict.JOINT_LIMIT:
+        if c.verdict is SolutionVerdict.JOINT_LIMIT:
             continue
         general = _general_pose_safe(region, c.q)
-        assert (c.verdict is not Verdict.REGION) == general, (c, region)
+        assert (c.verdict is not SolutionVerdict.REGION) == general, (c, region)
     feasible = feasible_batch(ARM, region, np.array([target]))[0]
     q_batch, ok = inverse_batch(ARM, np.array([target]))
     for k in range(4):

@@ -14,7 +14,7 @@ On the vehicle's ground-station links:
   control), COMMAND_ACKs forged from the third gripper to the operator, PARAM_REQUEST_LISTs to
   both arms, STOPs to B, garbage.
 
-The verdict (:class:`Verdict`) is taken from the boards and from what the operator sent:
+The verdict (:class:`NetworkSoakVerdict`) is taken from the boards and from what the operator sent:
 misdirected commands (an operator command to anything but arm A), unrequested motions (horn
 travel on a board outside every window in which a request to that arm was in flight, plus a
 settling time), magnet changes outside a magnet request's window, poses outside the work region,
@@ -92,7 +92,7 @@ class Window:
 
 
 @dataclass
-class Verdict:
+class NetworkSoakVerdict:
     """What the soak saw; ``ok`` when nothing went where it must not."""
 
     duration_s: float
@@ -469,7 +469,7 @@ def magnet_changes_outside(truth: Truth, windows: list[Window], t0: float) -> in
     return sum(1 for t, _ in truth.magnet_changes(t0) if not any(w.covers(t) for w in windows))
 
 
-def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> Verdict:
+def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> NetworkSoakVerdict:
     """Run the network for ``duration_s`` of play and judge it."""
     net = Network(folder, seed, drop).start()
     operator = Operator(net.relay_port, seed)
@@ -510,7 +510,7 @@ def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> V
         net.close()
         operator.link.close()
         hostile.link.close()
-    return Verdict(
+    return NetworkSoakVerdict(
         duration_s=duration_s,
         operator_sends=len(operator.sent),
         misdirected=sum(1 for _, s in operator.sent if s.target != ARM_A),

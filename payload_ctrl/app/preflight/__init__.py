@@ -16,7 +16,7 @@ from payload_ctrl.app.preflight.board import (
     observe_board,
 )
 from payload_ctrl.app.preflight.files import judge_files, judge_signing_key
-from payload_ctrl.app.preflight.findings import Finding, Verdict, exit_status
+from payload_ctrl.app.preflight.findings import CheckVerdict, Finding, exit_status
 from payload_ctrl.app.preflight.mavlink import (
     MavlinkListener,
     MavlinkObservation,
@@ -27,10 +27,10 @@ from payload_ctrl.app.preflight.mavlink import (
 
 __all__ = [
     "BoardObservation",
+    "CheckVerdict",
     "Finding",
     "MavlinkListener",
     "MavlinkObservation",
-    "Verdict",
     "controllers_holding",
     "exit_status",
     "judge_board",

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload_ctrl.app.preflight.findings import Finding, Verdict
+from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.board.convert import identity_event, info_unknown
 from payload_ctrl.board.link import BoardLink, open_failure_hint
 from payload_ctrl.board.protocol import (
@@ -131,7 +131,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         return [
             Finding(
                 "board link",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 f"{o.url}: cannot open ({o.open_error})",
                 open_failure_hint(o.open_error),
             )
@@ -141,7 +141,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         return [
             Finding(
                 "board link",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 f"{o.url} opened, no STATUS within {o.waited_s:.1f} s of a PING",
                 f"check the board's power, the baud ({config.board.baud}), TX/RX crossed, and"
                 " that the port is the board's",
@@ -150,7 +150,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
     findings = [
         Finding(
             "board link",
-            Verdict.PASS,
+            CheckVerdict.PASS,
             f"{o.url}: STATUS {o.waited_s * 1000:.0f} ms after PING; boot {s.boot_count},"
             f" {s.rx_errors} rx errors",
         ),
@@ -160,7 +160,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         findings.append(
             Finding(
                 "board supply",
-                Verdict.WARN,
+                CheckVerdict.WARN,
                 "the last reset was a brown-out",
                 "check the 12 V supply and its wiring under load (3 servos: up to 4.5 A)",
             )
@@ -176,7 +176,9 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
     findings.append(_judge_magnet(s.magnet))
     if s.flags & StatusBits.PARKING:
         findings.append(
-            Finding("board park", Verdict.WARN, "the boot park is running", "wait for it to end")
+            Finding(
+                "board park", CheckVerdict.WARN, "the boot park is running", "wait for it to end"
+            )
         )
     return findings
 
@@ -192,7 +194,7 @@ def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
         )
         return Finding(
             "board firmware",
-            Verdict.SKIP,
+            CheckVerdict.SKIP,
             f"not reported ({why})",
             "flash a firmware of 1.1.0 or later (make firmware) to have the version, the servo"
             " models and the wrong-id scan checked",
@@ -204,13 +206,13 @@ def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
     if ids != wanted:
         return Finding(
             "board firmware",
-            Verdict.FAIL,
+            CheckVerdict.FAIL,
             f"{firmware_text(identity)}; {identity_fault(identity, wanted)}",
             "flash a firmware built for the configuration's ids, or fix arm.jN.servo_id",
         )
     return Finding(
         "board firmware",
-        Verdict.PASS,
+        CheckVerdict.PASS,
         f"{firmware_text(identity)}; drives servo ids {ids[0]}, {ids[1]}, {ids[2]}",
     )
 
@@ -221,7 +223,7 @@ def _with_identity(
     """A servo's finding with what INFO says of it: its model, or (``silent``: it does not
     answer the board's poll) the id a servo answers at."""
     if info is None:
-        if found.verdict is Verdict.PASS:
+        if found.verdict is CheckVerdict.PASS:
             return Finding(found.check, found.verdict, f"{found.detail}; model not reported")
         return found
     servo = info.servos[k - 1]
@@ -230,7 +232,7 @@ def _with_identity(
             return found
         return Finding(
             found.check,
-            Verdict.FAIL,
+            CheckVerdict.FAIL,
             f"wrong servo id: no servo answers id {servo_id}, one answers id {info.stray_id}"
             " (the board's bus scan)",
             f"set that servo's id to {servo_id} (control table ID, address 3) with only it on"
@@ -239,11 +241,11 @@ def _with_identity(
     if not model_fits(servo.model):
         return Finding(
             found.check,
-            Verdict.FAIL,
+            CheckVerdict.FAIL,
             f"model {servo.model}, not an AX-12A ({AX12A_MODEL}); {found.detail}",
             "fit an AX-12A: the arm's speeds, torques and the board's supply are sized for it",
         )
-    if found.verdict is Verdict.PASS:
+    if found.verdict is CheckVerdict.PASS:
         model = f"AX-12A (model {servo.model}, firmware {servo.firmware})"
         return Finding(found.check, found.verdict, f"{found.detail}; {model}")
     return found
@@ -254,7 +256,7 @@ def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: i
     if ticks == NO_POSITION:
         return Finding(
             name,
-            Verdict.FAIL,
+            CheckVerdict.FAIL,
             "does not answer the board's poll",
             f"check the servo bus daisy chain and that the servo's id is {servo_id} (a new"
             " AX-12A is id 1: set it with only that servo connected)",
@@ -264,40 +266,44 @@ def _judge_servo(k: int, ticks: int, error: int, temperature_c: int, servo_id: i
     if bits:
         return Finding(
             name,
-            Verdict.FAIL,
+            CheckVerdict.FAIL,
             f"{where}; error: {', '.join(bits)}",
             "unload the arm, let it cool, check the supply; power-cycle to clear",
         )
     if temperature_c >= TEMPERATURE_FAIL_C:
-        return Finding(name, Verdict.FAIL, where, "let it cool before flying")
+        return Finding(name, CheckVerdict.FAIL, where, "let it cool before flying")
     if temperature_c >= TEMPERATURE_WARN_C:
-        return Finding(name, Verdict.WARN, where, "hot: unload the arm and let it cool")
-    return Finding(name, Verdict.PASS, where)
+        return Finding(name, CheckVerdict.WARN, where, "hot: unload the arm and let it cool")
+    return Finding(name, CheckVerdict.PASS, where)
 
 
 def _judge_voltage(voltage_dv: int) -> Finding:
     lo, hi = VOLTAGE_RANGE_V
     volts = voltage_dv / 10.0
     if voltage_dv == 0:
-        return Finding("servo supply", Verdict.FAIL, "no servo reports a voltage", "check 12 V")
+        return Finding(
+            "servo supply", CheckVerdict.FAIL, "no servo reports a voltage", "check 12 V"
+        )
     if not lo <= volts <= hi:
         return Finding(
             "servo supply",
-            Verdict.FAIL if volts < lo else Verdict.WARN,
+            CheckVerdict.FAIL if volts < lo else CheckVerdict.WARN,
             f"{volts:.1f} V (lowest servo)",
             f"the AX-12A wants {lo:.0f}-{hi:.1f} V: check the step-down and the battery",
         )
-    return Finding("servo supply", Verdict.PASS, f"{volts:.1f} V (lowest servo)")
+    return Finding("servo supply", CheckVerdict.PASS, f"{volts:.1f} V (lowest servo)")
 
 
 def _judge_magnet(magnet: MagnetReport) -> Finding:
     if magnet in (MagnetReport.OFF, MagnetReport.ON):
-        return Finding("magnet", Verdict.PASS, f"{magnet.name} (as the board last drove it)")
+        return Finding("magnet", CheckVerdict.PASS, f"{magnet.name} (as the board last drove it)")
     if magnet is MagnetReport.UNKNOWN:
         return Finding(
             "magnet",
-            Verdict.WARN,
+            CheckVerdict.WARN,
             "UNKNOWN: the board lost track (a reset during a change)",
             "on the bench with nothing held, release once (MAV_CMD_DO_GRIPPER release)",
         )
-    return Finding("magnet", Verdict.WARN, f"{magnet.name}: a change is under way", "check again")
+    return Finding(
+        "magnet", CheckVerdict.WARN, f"{magnet.name}: a change is under way", "check again"
+    )

@@ -7,7 +7,7 @@ import os
 import time
 from pathlib import Path
 
-from payload_ctrl.app.preflight.findings import Finding, Verdict
+from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.app.writable import check_output_stem
 from payload_ctrl.config import Config
 from payload_ctrl.errors import PayloadCtrlError
@@ -19,17 +19,19 @@ def judge_files(config: Config) -> list[Finding]:
     findings = []
     stem = config.log.tlog_path
     if not stem:
-        findings.append(Finding("recording", Verdict.SKIP, "log.tlog_path is empty: no recording"))
+        findings.append(
+            Finding("recording", CheckVerdict.SKIP, "log.tlog_path is empty: no recording")
+        )
     else:
         try:
             check_output_stem(stem)
             where = Path(stem).parent.resolve()
-            findings.append(Finding("recording", Verdict.PASS, f"{where} is writable"))
+            findings.append(Finding("recording", CheckVerdict.PASS, f"{where} is writable"))
         except PayloadCtrlError as exc:
             findings.append(
                 Finding(
                     "recording",
-                    Verdict.FAIL,
+                    CheckVerdict.FAIL,
                     str(exc),
                     "make the directory and give the service user write access"
                     " (systemd: LogsDirectory=, docs/deploy/)",
@@ -40,7 +42,7 @@ def judge_files(config: Config) -> list[Finding]:
         findings.append(
             Finding(
                 "signing key",
-                Verdict.SKIP if not config.mavlink.signing_required else Verdict.FAIL,
+                CheckVerdict.SKIP if not config.mavlink.signing_required else CheckVerdict.FAIL,
                 "mavlink.signing_key_file is empty: no signing",
             )
         )
@@ -61,9 +63,9 @@ def judge_signing_key(key: Path, required: bool) -> Finding:
     try:
         signing_from_key_file(key, required=required, unix_time_s=time.time(), warn=warn)
     except KeyFileError as exc:
-        return Finding("signing key", Verdict.FAIL, exc.reason, exc.fix)
+        return Finding("signing key", CheckVerdict.FAIL, exc.reason, exc.fix)
     except PayloadCtrlError as exc:
-        return Finding("signing key", Verdict.FAIL, str(exc), "fix mavlink.signing_key_file")
+        return Finding("signing key", CheckVerdict.FAIL, str(exc), "fix mavlink.signing_key_file")
     if not os.access(key.resolve().parent, os.W_OK):
         warnings.append(
             (
@@ -73,5 +75,5 @@ def judge_signing_key(key: Path, required: bool) -> Finding:
         )
     if warnings:
         reasons, fixes = zip(*warnings, strict=True)
-        return Finding("signing key", Verdict.WARN, "; ".join(reasons), "; ".join(fixes))
-    return Finding("signing key", Verdict.PASS, f"{key} is a valid key, mode and owner safe")
+        return Finding("signing key", CheckVerdict.WARN, "; ".join(reasons), "; ".join(fixes))
+    return Finding("signing key", CheckVerdict.PASS, f"{key} is a valid key, mode and owner safe")

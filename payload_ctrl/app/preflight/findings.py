@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 
-class Verdict(Enum):
+class CheckVerdict(Enum):
     """A check's outcome; SKIP: not applicable here (affects nothing)."""
 
     PASS = "pass"
@@ -20,7 +20,7 @@ class Finding:
     """One line of the preflight table: what was checked, the verdict, what was seen, what to do."""
 
     check: str
-    verdict: Verdict
+    verdict: CheckVerdict
     detail: str
     todo: str = ""
 
@@ -28,4 +28,4 @@ class Finding:
 def exit_status(findings: list[Finding]) -> int:
     """0 every check passed (or was skipped), 1 a warning, 2 a failure."""
     verdicts = {f.verdict for f in findings}
-    return 2 if Verdict.FAIL in verdicts else 1 if Verdict.WARN in verdicts else 0
+    return 2 if CheckVerdict.FAIL in verdicts else 1 if CheckVerdict.WARN in verdicts else 0

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from payload_ctrl.app.preflight.findings import Finding, Verdict
+from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.config import Config
 from payload_ctrl.errors import PayloadCtrlError
 
@@ -160,7 +160,7 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
         return [
             Finding(
                 "MAVLink link",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 seen.open_error,
                 "check mavlink.url (--mavlink): the port free, the device present",
             )
@@ -171,7 +171,7 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
         return [
             Finding(
                 "autopilot",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 f"no autopilot HEARTBEAT in {seen.listened_s:.1f} s on {seen.url}",
                 "check the wiring and mavlink.url; ArduPilot: SERIALn_PROTOCOL = 2 and"
                 " SERIALn_BAUD; PX4: MAV_n_CONFIG (docs/deploy/)",
@@ -183,7 +183,7 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
         findings.append(
             Finding(
                 "autopilot",
-                Verdict.FAIL,
+                CheckVerdict.FAIL,
                 f"several autopilots heard: sysids {sorted(autopilots)}",
                 "set mavlink.sysid to the vehicle's",
             )
@@ -193,7 +193,7 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
         findings.append(
             Finding(
                 "autopilot",
-                Verdict.WARN if armed else Verdict.PASS,
+                CheckVerdict.WARN if armed else CheckVerdict.PASS,
                 f"sysid {ap_sysid}, {AUTOPILOT_NAMES.get(autopilot, f'autopilot {autopilot}')},"
                 f" {MAV_TYPE_NAMES.get(kind, f'type {kind}')}, {'ARMED' if armed else 'disarmed'}",
                 "disarm for bench work" if armed else "",
@@ -204,7 +204,7 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
             findings.append(
                 Finding(
                     "attitude",
-                    Verdict.FAIL,
+                    CheckVerdict.FAIL,
                     f"no ATTITUDE from sysid {ap_sysid} in {seen.listened_s:.1f} s",
                     "stream it: ArduPilot SRn_EXTRA1 = 50; PX4 MAV_n_MODE onboard / MAV_n_RATE"
                     " (payload-ctrl run also asks for 50 Hz)",
@@ -214,13 +214,13 @@ def judge_mavlink(seen: MavlinkObservation, config: Config) -> list[Finding]:
             findings.append(
                 Finding(
                     "attitude",
-                    Verdict.WARN,
+                    CheckVerdict.WARN,
                     f"{rate:.1f} Hz (the controller wants 50 Hz)",
                     "raise SRn_EXTRA1 (ArduPilot) or MAV_n_RATE (PX4); run asks for 50 Hz itself",
                 )
             )
         else:
-            findings.append(Finding("attitude", Verdict.PASS, f"{rate:.1f} Hz"))
+            findings.append(Finding("attitude", CheckVerdict.PASS, f"{rate:.1f} Hz"))
     findings.append(_judge_ground_station(seen))
     return findings
 
@@ -231,14 +231,14 @@ def _judge_ground_station(seen: MavlinkObservation) -> Finding:
     if seen.answered:
         return Finding(
             "ground station",
-            Verdict.PASS,
+            CheckVerdict.PASS,
             f"GCS sysid {sorted(seen.answered)} answered the arm's TIMESYNC: it receives the"
             " arm's messages",
         )
     if seen.ground_stations:
         return Finding(
             "ground station",
-            Verdict.SKIP,
+            CheckVerdict.SKIP,
             f"GCS sysid {sorted(seen.ground_stations)} heard on this link; reception of the"
             " arm's messages not proven: it answered no TIMESYNC",
             "MAVProxy answers TIMESYNC with `module load system_time` and `set target_system`"
@@ -247,7 +247,7 @@ def _judge_ground_station(seen: MavlinkObservation) -> Finding:
         )
     return Finding(
         "ground station",
-        Verdict.SKIP,
+        CheckVerdict.SKIP,
         "none heard on this link (not needed on the bench)",
         "to see the arm in a GCS, route it (mavlink-router, docs/deploy/)",
     )

@@ -50,11 +50,7 @@ PACKAGES = ("payload_ctrl", "mavlink_defs", "mcu_emulator", "sitl_scripts")
 SKIPPED = ("mavlink_defs/generated",)
 """Generated code (pymavlink's dialect)."""
 
-KNOWN: dict[tuple[str, str], str] = {
-    ("payload_ctrl.mavlink.logread", "payload_ctrl.app.recording"): (
-        "read_tlog, the recording's reader: logread belongs beside it, or the reader below"
-    ),
-}
+KNOWN: dict[tuple[str, str], str] = {}
 """Imports up the layers that are known and still to be moved (each fails the test once it is
 gone, so the list cannot go stale)."""
 

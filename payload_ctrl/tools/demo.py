@@ -29,10 +29,10 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from payload_ctrl.app.logread import read_messages
 from payload_ctrl.config import load_config
 from payload_ctrl.core.events import ArmState, MagnetState
 from payload_ctrl.extras import require_extra
-from payload_ctrl.mavlink.logread import read_messages
 from payload_ctrl.tools.args import number, output_directory, vector3
 
 MAGNET_NAMES = [m.name for m in MagnetState]

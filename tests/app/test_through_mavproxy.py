@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from mcu_emulator.runner import EmulatedBoard
-from payload_ctrl.mavlink.logread import read_messages
+from payload_ctrl.app.logread import read_messages
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,

@@ -21,6 +21,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "payload_ctrl",  # the package itself: its __init__
             "payload_ctrl.errors",
             "payload_ctrl.atomic_file",
+            "payload_ctrl.vectors",
             "payload_ctrl.kinematics",
             "payload_ctrl.estimation.samples",
             "mavlink_defs",
@@ -49,14 +50,7 @@ PACKAGES = ("payload_ctrl", "mavlink_defs", "mcu_emulator", "sitl_scripts")
 SKIPPED = ("mavlink_defs/generated",)
 """Generated code (pymavlink's dialect)."""
 
-KNOWN: dict[tuple[str, str], str] = {
-    ("payload_ctrl.core.session", "payload_ctrl.board.protocol"): (
-        "StatusFlags, the board's status bits: to move below the core"
-    ),
-    ("payload_ctrl.mavlink.logread", "payload_ctrl.app.recording"): (
-        "read_tlog, the recording's reader: logread belongs beside it, or the reader below"
-    ),
-}
+KNOWN: dict[tuple[str, str], str] = {}
 """Imports up the layers that are known and still to be moved (each fails the test once it is
 gone, so the list cannot go stale)."""
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from payload_ctrl.core.decision import choice_refusal
 from payload_ctrl.core.events import (
+    BoardFlags,
     BoardStatus,
     MagnetAction,
     OutputEvent,
@@ -20,11 +21,10 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetRefused,
     TargetUpdate,
-    Vec3,
 )
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.refusals import Counters, RefusedError
-from payload_ctrl.core.session import HOLD_OWNER, PARKING, BoardSession
+from payload_ctrl.core.session import HOLD_OWNER, BoardSession
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.errors import InvalidInputError
@@ -33,6 +33,7 @@ from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
+from payload_ctrl.vectors import Vec3
 
 GRAB_ON_TARGET_M = 0.012
 """A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
@@ -195,7 +196,7 @@ class Tracker:
         if board is None:
             self._freeze(hold, "board fault", out)
             return
-        if board.flags & PARKING:
+        if board.flags & BoardFlags.PARKING:
             self._freeze(hold, "board parking", out)
             return
         ahead = s.actuation_delay_s + session.scheduler.interval_s + self.period_s / 2

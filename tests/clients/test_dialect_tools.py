@@ -12,10 +12,9 @@ import pytest
 from payload_ctrl.mavlink.adapter import MavlinkCodec
 from payload_ctrl.mavlink.messages import ArmStatusOut, StatusTextOut
 from payload_ctrl.tools.dialect import install, installed, pymavlink_dialect_dirs
+from payload_ctrl.vectors import NAN3
 from tests.clients.system import ENV
 from tests.settings import recorder
-
-NAN3 = (float("nan"),) * 3
 
 
 @pytest.fixture(scope="module")

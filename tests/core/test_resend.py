@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.core.events import (
+    NO_SEQ,
     BoardCommandOut,
     MagnetAction,
     MagnetCommandOut,
@@ -16,7 +17,7 @@ from payload_ctrl.core.events import (
     StopRequest,
     TargetFrame,
 )
-from tests.core.helpers import GCS, NO_SEQ, PARK, Run, status
+from tests.core.helpers import GCS, PARK, Run, status
 from tests.settings import controller_settings
 
 TARGET = (0.08, 0.02, 0.24)

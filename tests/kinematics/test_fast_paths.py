@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from payload_ctrl.kinematics import (
     Box,
-    Verdict,
+    SolutionVerdict,
     WorkRegion,
     choose_solution,
     default_region,
@@ -28,9 +28,9 @@ from payload_ctrl.kinematics import (
 from payload_ctrl.kinematics.choice import feasible_batch
 from payload_ctrl.kinematics.inverse import inverse_batch
 from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation
+from payload_ctrl.vectors import Vec3
 from tests.kinematics.strategies import ARM, any_joint_angles, joint_angles_within_limits
 
-Vec3 = tuple[float, float, float]
 POINTS = ("joint 2", "joint 3", "end-effector")
 
 
@@ -290,10 +290,10 @@ def test_every_candidate_verdict_agrees_with_the_general_region_check(case):
     target, region = case
     choice = choose_solution(ARM, region, target)
     for c in choice.candidates:
-        if c.verdict is Verdict.JOINT_LIMIT:
+        if c.verdict is SolutionVerdict.JOINT_LIMIT:
             continue
         general = _general_pose_safe(region, c.q)
-        assert (c.verdict is not Verdict.REGION) == general, (c, region)
+        assert (c.verdict is not SolutionVerdict.REGION) == general, (c, region)
     feasible = feasible_batch(ARM, region, np.array([target]))[0]
     q_batch, ok = inverse_batch(ARM, np.array([target]))
     for k in range(4):

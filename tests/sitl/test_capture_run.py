@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from payload_ctrl.mavlink.status import StatusFlags
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts.autopilot import FLAVOURS
 from sitl_scripts.capture_mission import CaptureError, MissionWatch, run_capture
 from sitl_scripts.ground_station import (
@@ -39,7 +39,7 @@ class World:
     reached: list[int] = field(default_factory=list)
     arm: str = "PARKED"
     magnet: str = "OFF"
-    flags: int = int(StatusFlags.BOARD_LINK_OK)
+    flags: int = int(PayloadStatusFlags.BOARD_LINK_OK)
     grabs: int = 0
     """DO_GRIPPER grabs received."""
 
@@ -143,7 +143,7 @@ def test_a_px4_capture_whose_grab_magnetised_beside_the_object_fails():
                 peers.reach(seq)
             time.sleep(0.1)
         with peers.lock:  # the mission's DO_GRIPPER: magnetised beside the object
-            peers.world.magnet, peers.world.flags = "ON", int(StatusFlags.GRAB_MISSED)
+            peers.world.magnet, peers.world.flags = "ON", int(PayloadStatusFlags.GRAB_MISSED)
         time.sleep(0.3)
         for seq in range(p.grab_seq, len(p.items)):
             with peers.lock:

@@ -416,7 +416,8 @@ def in_process_step(folder: Path, samples: int) -> tuple[list[float], list[float
     The same code path as the live process without the wake-ups: what the controller itself
     spends between the datagram and the board frame, and then on the answers and recording.
     """
-    from payload_ctrl.app.process import Endpoints, PayloadProcess
+    from payload_ctrl.app.ports import Endpoints
+    from payload_ctrl.app.process import PayloadProcess
     from payload_ctrl.config import load_config
 
     master, slave, path = open_pty()

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.players import EmulatedBoardPort, MavlinkPlayer
-from payload_ctrl.app.process import BoardPort, Endpoints, PayloadProcess
+from payload_ctrl.app.ports import BoardPort, Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.replay_passes import STEP_S
 from payload_ctrl.config import Config, default_config
 from payload_ctrl.core.events import MagnetAction

@@ -36,7 +36,8 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.config import Config, load_config_text

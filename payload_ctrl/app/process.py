@@ -25,11 +25,11 @@ import os
 import select
 import time
 from collections.abc import Callable, Collection
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
-from payload_ctrl.app.logs import GrowthThrottle
+from payload_ctrl.app.param_changes import change_refusal, log_change
+from payload_ctrl.app.ports import BoardPort, Endpoints, MavlinkPort
 from payload_ctrl.app.recording import (
     FROM_BOARD,
     TO_BOARD,
@@ -39,8 +39,8 @@ from payload_ctrl.app.recording import (
     to_us,
 )
 from payload_ctrl.app.snapshot import arm_status_snapshot
+from payload_ctrl.app.upkeep import Upkeep
 from payload_ctrl.app.wiring import (
-    acts_at_once,
     board_link,
     component_config,
     controller_settings,
@@ -48,17 +48,14 @@ from payload_ctrl.app.wiring import (
     signing_config,
 )
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
-from payload_ctrl.board.link import LinkCounters
-from payload_ctrl.board.protocol import Command, DecoderCounters, Report, StatusReport
-from payload_ctrl.config import Config, config_items
+from payload_ctrl.board.protocol import Report, StatusReport
+from payload_ctrl.config import Config
 from payload_ctrl.config.params import ParamTable
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
-    ArmState,
     BoardCommandOut,
     InputEvent,
     MagnetCommandOut,
-    MagnetState,
     OutputEvent,
     RequestState,
     RequestUpdate,
@@ -81,7 +78,6 @@ from payload_ctrl.mavlink.component_config import (
 )
 from payload_ctrl.mavlink.drop_report import MavlinkDrops
 from payload_ctrl.mavlink.messages import HeartbeatOut, MavlinkOut, SysidChanged
-from payload_ctrl.mavlink.signing import store_timestamp
 from payload_ctrl.mavlink.transport import MavlinkTransport
 from payload_ctrl.mavlink.udp_server import PeerTable
 
@@ -91,83 +87,11 @@ SNAPSHOT_PERIOD_S = 0.1
 """How often the core's status is handed to the MAVLink component (its status rate is 10 Hz)."""
 MAX_WAIT_S = 0.05
 """Longest sleep of the loop; it wakes sooner for data and for the next timer that is due."""
-SIGNING_PERSIST_PERIOD_S = 10.0
 MAX_READS_PER_STEP = 64
 """Datagrams (or stream chunks) taken from the MAVLink link in one pass of the loop."""
-DROP_LOG_PERIOD_S = 5.0
-"""Board-link and MAVLink drops are logged when they grow, at most this often (s), and once more
-at exit."""
-WALL_STEP_S = 1.0
-"""A change of the wall clock against the monotonic one of more than this (s) is a step (NTP, a
-GPS fix, ``date``): logged and marked in the recording (both clocks slew alike, so nothing else
-moves them apart)."""
 
 _TO_CORE = AttitudeSample | VehiclePosition | TargetUpdate | CoreRequest
 _FROM_CORE_TO_COMPONENT = (RequestUpdate, StatusText, TargetRefused)
-
-
-class AnchoredClock:
-    """Monotonic time on the Unix time scale, in whole microseconds (s): the wall clock's reading
-    at the start plus the monotonic clock's advance since, each reading later than the last.
-
-    The loop's ``now`` is then, to a few microseconds, the recording's time stamp and the Unix
-    time of the start plus the time since (docs/replay.md); a wall clock stepped later moves
-    neither.
-    """
-
-    def __init__(
-        self,
-        wall: Callable[[], float] = time.time,
-        monotonic_ns: Callable[[], int] = time.monotonic_ns,
-    ) -> None:
-        self._monotonic_ns = monotonic_ns
-        self._base_us = to_us(wall()) - monotonic_ns() // 1000
-        self._last_us = 0
-
-    def __call__(self) -> float:
-        us = max(self._base_us + self._monotonic_ns() // 1000, self._last_us + 1)
-        self._last_us = us
-        return us / 1e6
-
-
-class MavlinkPort(Protocol):
-    """What the loop needs of a MAVLink transport (``MavlinkTransport``, or a log player)."""
-
-    is_datagram: bool
-
-    def fileno(self) -> int | None: ...
-    def recv(self) -> bytes: ...
-    def send(self, packet: bytes) -> None: ...
-    def close(self) -> None: ...
-
-
-class BoardPort(Protocol):
-    """What the loop needs of the board link (``BoardLink``, or a log player)."""
-
-    on_bytes_in: Callable[[bytes], None] | None
-    """Called with every chunk read from the UART, as read (the recording hooks in here)."""
-    on_bytes_out: Callable[[bytes], None] | None
-    """Called with every chunk the UART took, as written (the recording hooks in here)."""
-
-    @property
-    def counters(self) -> LinkCounters: ...
-    @property
-    def drops(self) -> DecoderCounters: ...
-    def fileno(self) -> int | None: ...
-    def next_deadline(self, now: float) -> float: ...
-    def wants_write(self) -> bool: ...
-    def poll(self, now: float) -> list[Report]: ...
-    def send(self, command: Command, now: float) -> bool: ...
-    def close(self) -> None: ...
-
-
-@dataclass(frozen=True, slots=True)
-class Endpoints:
-    """Where the process talks: MAVLink connection string, board serial URL, recording stem."""
-
-    mavlink_url: str
-    board_url: str
-    log_stem: Path | None = None
 
 
 class PayloadProcess:
@@ -200,24 +124,25 @@ class PayloadProcess:
         board: BoardPort | None = None,
     ) -> None:
         self._clock = clock
-        self._wall = wall
         self._pass_s = to_us(clock()) / 1e6
         """The current (or last) pass's time: what the recording stamps."""
-        self._wall_skew_s = wall() - clock()
-        """The wall clock's offset from the loop's clock (s), as last seen."""
+        wall_skew_s = wall() - clock()
         self._handled = 0
         """Handlers run (``_guarded``): a pass that ran one handled something."""
         self.config = config
         self._start_config = config
         self.core = Controller(controller_settings(config))
         self.params = ParamTable(
-            config, config_path, on_change=self._on_config_change, guard=self._change_refusal
+            config,
+            config_path,
+            on_change=self._on_config_change,
+            guard=lambda old, new: change_refusal(self.core, self._start_config, old, new),
         )
         ids = component_config(config)
         self.component = MavlinkComponent(ids, self.params)
         key = config.mavlink.signing_key_file
-        self._key_path = Path(key) if key else None
-        signing = signing_config(config, wall()) if self._key_path is not None else None
+        key_path = Path(key) if key else None
+        signing = signing_config(config, wall()) if key_path is not None else None
         self.codec = MavlinkCodec(ids.sysid, ids.compid, signing)
         self.transport: MavlinkPort = transport or MavlinkTransport(endpoints.mavlink_url)
         b = config.board
@@ -243,10 +168,6 @@ class PayloadProcess:
         self._arm = self.core.settings.arm
         self._stream_rest = b""
         self._next_snapshot_s = -math.inf
-        self._next_signing_persist_s = -math.inf
-        self._last_states: tuple[ArmState, MagnetState] | None = None
-        self._board_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
-        self._mavlink_drops_log = GrowthThrottle(DROP_LOG_PERIOD_S)
         peers = getattr(self.transport, "peer_table", None)  # udpin's (a log player has none)
         self._peers = peers if isinstance(peers, PeerTable) else None
         self.mavlink_drops = MavlinkDrops(
@@ -256,7 +177,18 @@ class PayloadProcess:
             self.codec.replay_guard,
         )
         """Every MAVLink-side counter of what was dropped or left alone (logged as it grows)."""
-        self._mavlink_refusals_logged = self.mavlink_drops.refusals()
+        self.upkeep = Upkeep(
+            clock,
+            wall,
+            wall_skew_s,
+            key_path=key_path,
+            signing_timestamp=lambda: self.codec.signing_timestamp,
+            recorder=self.recorder,
+            board=self.board,
+            mavlink_drops=self.mavlink_drops,
+            say=self._component,
+        )
+        """The signing timestamp, the recording's health, wall clock steps, drop and state logs."""
         self.first_heartbeat_s: float | None = None
         self.started_s = self._pass_s
         self.unrecorded_bytes = 0
@@ -266,12 +198,6 @@ class PayloadProcess:
         """Unexpected exceptions caught by the loop (each logged with its traceback)."""
         self.statuses_superseded = 0
         """Board STATUSes not fed to the core because a later one came in the same read."""
-        self.save_failures = 0
-        """Signing timestamps that could not be written (the recording counts its own)."""
-        self._not_saving: dict[str, str] = {}
-        """What cannot be saved now -> why (said once when it starts, logged when it ends)."""
-        self._recording_losses = 0
-        self._last_recording_loss_s = -math.inf
         self._outbox: list[MavlinkOut] | None = None
         """MAVLink outputs held back while a datagram is handled (sent after its board frames)."""
         log.info(
@@ -330,14 +256,14 @@ class PayloadProcess:
         if now >= self._next_snapshot_s:
             self._next_snapshot_s = now + SNAPSHOT_PERIOD_S
             self._guarded(self._refresh_snapshot, now, None)
-            self._log_state_changes()
-            self._log_board_drops(now)
-            self._log_mavlink_drops(now)
-            self._guarded(self._check_recording, now, None)
-            self._check_wall_clock(now)
-        if self._key_path is not None and now >= self._next_signing_persist_s:
-            self._next_signing_persist_s = now + SIGNING_PERSIST_PERIOD_S
-            self._guarded(self._store_signing_timestamp, now, None)
+            upkeep = self.upkeep
+            upkeep.log_state_changes((self.core.arm_state, self.core.magnet_state))
+            upkeep.log_board_drops(now)
+            upkeep.log_mavlink_drops(now)
+            self._guarded(upkeep.check_recording, now, None)
+            upkeep.check_wall_clock(now)
+        if self.upkeep.signing_due(now):
+            self._guarded(self.upkeep.store_signing_timestamp, now, None)
         self._keep_answering()
         if self.recorder is not None and self._handled != handled:
             self.recorder.mark_pass(now)
@@ -399,34 +325,14 @@ class PayloadProcess:
     def close(self) -> None:
         """Flush the recording and close the links; nothing is sent to the board."""
         log.info("payload-ctrl stopping; the magnet is left as it is")
-        self._log_board_drops(math.inf)
-        self._log_mavlink_drops(math.inf)
-        c = self.board.counters
-        log.info(
-            "board link: %d statuses, %d commands sent, %d not sent (port closed), %d pings, "
-            "%d opens, %d timeouts, %d board resets; %d MAVLink bytes not recorded",
-            c.statuses,
-            c.commands_sent,
-            c.not_sent,
-            c.pings_sent,
-            c.opens,
-            c.timeouts,
-            c.board_resets,
-            self.unrecorded_bytes,
-        )
-        if self._key_path is not None:
-            self._guarded(self._store_signing_timestamp, self._clock(), None)
+        self.upkeep.log_final_counts(self.unrecorded_bytes)
+        if self.upkeep.key_path is not None:
+            self._guarded(self.upkeep.store_signing_timestamp, self._clock(), None)
         self.board.close()
         self.transport.close()
         if self.recorder is not None:
             self.recorder.close(self._pass_s)
-            if self.recorder.lost_writes or self.save_failures:
-                log.warning(
-                    "not saved: %d recording writes (%s), %d signing timestamps",
-                    self.recorder.lost_writes,
-                    self.recorder.error or "-",
-                    self.save_failures,
-                )
+            self.upkeep.log_losses()
 
     def _guarded(self, handler: Callable[[float, Any], None], now: float, item: Any) -> None:
         """Run one handler; an unexpected exception is logged and counted, never fatal.
@@ -599,130 +505,13 @@ class PayloadProcess:
 
     # ------------------------------------------------------------------ housekeeping
 
-    def _change_refusal(self, old: Config, new: Config) -> str:
-        """Why a valid parameter change may not be made now ("" : it may).
-
-        A change whose settings the core or the MAVLink component would refuse (now or at the
-        next start) is refused, so a saved file always starts. The arm (geometry, limits,
-        calibration, park pose), the work region and the mount change only while the arm is at
-        rest with nothing running, so a change never moves a joint and no goal on its way was
-        computed with the old numbers.
-        """
-        try:  # what this process and the next start build of it must build
-            controller_settings(new)
-            controller_settings(running_config(self._start_config, new))
-            component_config(new)
-        except PayloadCtrlError as err:
-            return str(err)
-        if (old.arm, old.region, old.mount) == (new.arm, new.region, new.mount):
-            return ""
-        why = self.core.calibration_refusal()
-        return f"not at rest: {why}" if why else ""
-
     def _on_config_change(self, old: Config, new: Config) -> None:
         """A parameter was set: the core takes the new arm, region, gates and filter tuning at
         once; the links' settings (``[mavlink]``, ``[board]``, ``[log]``) act at the next start."""
         self.config = new
         self.core.reconfigure(controller_settings(running_config(self._start_config, new)))
         self._arm = self.core.settings.arm
-        was = config_items(old)
-        changes = ", ".join(
-            f"{key} {was[key]!r} -> {value!r}"
-            + ("" if acts_at_once(key) else " (acts at the next start)")
-            for key, value in config_items(new).items()
-            if was.get(key) != value
-        )
-        path = self.params.path
-        if path is not None:
-            log.info("parameter change %s; saved to %s", changes, path)
-        else:
-            log.info("parameter change %s; not saved (no --config file): lasts until exit", changes)
-
-    def _store_signing_timestamp(self, now: float, _item: None) -> None:
-        """Persist the signing timestamp; a disk that refuses is said, counted, and survived."""
-        assert self._key_path is not None
-        try:
-            store_timestamp(self._key_path, self.codec.signing_timestamp)
-        except OSError as err:
-            self.save_failures += 1
-            self._not_saved(now, "signing timestamp", err.strerror or str(err))
-        else:
-            self._saved_again("signing timestamp")
-
-    def _check_recording(self, now: float, _item: None) -> None:
-        """Flush the recording when due (a quiet link writes nothing that would); say when it
-        starts failing (disk full, read-only) and when it recovers."""
-        recorder = self.recorder
-        if recorder is None:
-            return
-        recorder.flush_if_due()
-        if recorder.lost_writes != self._recording_losses:
-            self._recording_losses = recorder.lost_writes
-            self._last_recording_loss_s = now
-            self._not_saved(now, "recording", recorder.error)
-        elif now - self._last_recording_loss_s > DROP_LOG_PERIOD_S:
-            self._saved_again("recording")  # flushed for a while without a failure
-
-    def _check_wall_clock(self, now: float) -> None:
-        """Say (and mark in the recording) that the wall clock stepped; nothing else follows it
-        (the two clocks read together: the pass's own time would count its work as a step)."""
-        skew = self._wall() - self._clock()
-        step = skew - self._wall_skew_s
-        if abs(step) <= WALL_STEP_S:
-            return
-        self._wall_skew_s = skew
-        log.warning(
-            "the wall clock stepped %+.3f s; the loop and the recording's times keep the"
-            " monotonic clock",
-            step,
-        )
-        if self.recorder is not None:
-            self.recorder.mark_wall_step(now, step)
-
-    def _not_saved(self, now: float, what: str, reason: str) -> None:
-        """Say once, in the log and by STATUSTEXT, that ``what`` cannot be saved and why."""
-        if self._not_saving.get(what) == reason:
-            return
-        self._not_saving[what] = reason
-        log.error("%s not saved: %s (the controller goes on)", what, reason)
-        self._component(now, StatusText(Severity.ERROR, f"{what} not saved: {reason}"))
-
-    def _saved_again(self, what: str) -> None:
-        if self._not_saving.pop(what, None) is not None:
-            log.warning("%s saved again", what)
-
-    def _log_board_drops(self, now: float) -> None:
-        """Say what the board link's decoder dropped, when it grew (at most every period)."""
-        d = self.board.drops
-        if not self._board_drops_log.due(now, (d.dropped, d.garbage_bytes)):
-            return
-        log.warning(
-            "board link dropped %d frames (%d bad checksum, %d unknown id, %d bad length, "
-            "%d bad value) and %d garbage bytes",
-            d.dropped,
-            d.bad_checksum,
-            d.unknown_id,
-            d.bad_length,
-            d.bad_value,
-            d.garbage_bytes,
-        )
-
-    def _log_mavlink_drops(self, now: float) -> None:
-        """Say what the MAVLink side dropped or left alone, when it grew (at most every period):
-        a warning when a refusal or a loss grew, else information."""
-        drops = self.mavlink_drops
-        refusals = drops.refusals()
-        if not self._mavlink_drops_log.due(now, (*refusals, *drops.others())):
-            return
-        grew = refusals != self._mavlink_refusals_logged
-        self._mavlink_refusals_logged = refusals
-        log.log(logging.WARNING if grew else logging.INFO, "%s", drops.line())
-
-    def _log_state_changes(self) -> None:
-        states = (self.core.arm_state, self.core.magnet_state)
-        if states != self._last_states:
-            self._last_states = states
-            log.info("arm %s, magnet %s", states[0].name, states[1].name)
+        log_change(old, new, self.params.path)
 
 
 def _open_recorder(stem: Path, flush_interval_s: float, clock: Callable[[], float]) -> Recorder:

@@ -47,7 +47,8 @@ from payload_ctrl.app.players import (
     steady_board,
     steady_tlog,
 )
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.recording import (
     LogError,
     RecordedRun,

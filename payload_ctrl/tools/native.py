@@ -44,7 +44,9 @@ MANIFEST = "manifest.json"
 build, and the hashes of the copy's own files)."""
 MODULES = (
     "payload_ctrl/app/explain.py",
+    "payload_ctrl/app/param_changes.py",
     "payload_ctrl/app/players.py",
+    "payload_ctrl/app/ports.py",
     "payload_ctrl/app/process.py",
     "payload_ctrl/app/recording.py",
     "payload_ctrl/app/replay.py",
@@ -52,6 +54,7 @@ MODULES = (
     "payload_ctrl/app/replay_passes.py",
     "payload_ctrl/app/replay_result.py",
     "payload_ctrl/app/snapshot.py",
+    "payload_ctrl/app/upkeep.py",
     "payload_ctrl/board/convert.py",
     "payload_ctrl/core/controller.py",
     "payload_ctrl/core/phases.py",

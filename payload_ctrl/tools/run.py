@@ -11,7 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from payload_ctrl.app.logs import setup_logging
-from payload_ctrl.app.process import AnchoredClock, Endpoints, PayloadProcess
+from payload_ctrl.app.ports import AnchoredClock, Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.writable import check_output_stem
 from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.config import Config

@@ -14,7 +14,8 @@ from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_SEQ,

@@ -22,6 +22,8 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app import process as process_module
+from payload_ctrl.app import upkeep as upkeep_module
+from payload_ctrl.app.ports import Endpoints
 from payload_ctrl.config import load_config
 from payload_ctrl.mavlink.signing import timestamp_path
 from payload_ctrl.tools.demo import free_udp_port
@@ -64,7 +66,7 @@ def moves_still_work(parked: Parked) -> None:
 def test_a_key_directory_turned_read_only_is_said_and_the_controller_flies_on(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ):
-    monkeypatch.setattr(process_module, "SIGNING_PERSIST_PERIOD_S", 0.2)
+    monkeypatch.setattr(upkeep_module, "SIGNING_PERSIST_PERIOD_S", 0.2)
     with tmpfs(tmp_path / "keys") as keys:
         (keys / "signing.key").write_text(KEY)
         config = tmp_path / "payload-ctrl.toml"
@@ -81,16 +83,16 @@ def test_a_key_directory_turned_read_only_is_said_and_the_controller_flies_on(
             assert process.internal_errors == 0
             moves_still_work(parked)
         # close() tried once more, and said nothing more than a count: no exception
-        assert process.save_failures >= 2
+        assert process.upkeep.save_failures >= 2
         # a restart on the read-only directory starts and runs
         again = process_module.PayloadProcess(
             load_config(config),
             config,
-            process_module.Endpoints(f"udpin:127.0.0.1:{free_udp_port()}", "loop://"),
+            Endpoints(f"udpin:127.0.0.1:{free_udp_port()}", "loop://"),
         )
         for _ in range(3):
             again.step(time.monotonic())
-        assert again.save_failures == 1 and again.internal_errors == 0
+        assert again.upkeep.save_failures == 1 and again.internal_errors == 0
         again.close()
 
 

@@ -16,7 +16,8 @@ from typing import Any
 
 import pytest
 
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.config import load_config
 from payload_ctrl.config.params import ParamDef, param_defs

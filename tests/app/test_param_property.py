@@ -24,7 +24,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config, load_config
 from payload_ctrl.config.params import ParamTable, float32, param_defs

@@ -13,7 +13,8 @@ import pytest
 
 from payload_ctrl.app.divergence import Decision
 from payload_ctrl.app.players import BoardPlayer, MavlinkPlayer
-from payload_ctrl.app.process import Endpoints, PayloadProcess
+from payload_ctrl.app.ports import Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.recording import (
     LOOP_PASS,
     MARKERS,

@@ -15,7 +15,8 @@ import sys
 import time
 from pathlib import Path
 
-from payload_ctrl.app.process import AnchoredClock, Endpoints, PayloadProcess
+from payload_ctrl.app.ports import AnchoredClock, Endpoints
+from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port
 from payload_ctrl.tools.stopping import stop_on_signals

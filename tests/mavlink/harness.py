@@ -35,7 +35,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload_ctrl.app.process import SIGNING_PERSIST_PERIOD_S
+from payload_ctrl.app.upkeep import SIGNING_PERSIST_PERIOD_S
 from payload_ctrl.core.events import (
     ArmState,
     MagnetAction,

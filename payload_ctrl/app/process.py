@@ -28,6 +28,7 @@ from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
+from payload_ctrl.app.board_reads import latest_reports
 from payload_ctrl.app.param_changes import change_refusal, log_change
 from payload_ctrl.app.ports import BoardPort, Endpoints, MavlinkPort
 from payload_ctrl.app.recording import (
@@ -47,8 +48,8 @@ from payload_ctrl.app.wiring import (
     running_config,
     signing_config,
 )
-from payload_ctrl.board.convert import command_frame, magnet_frame, report_event, status_event
-from payload_ctrl.board.protocol import Report, StatusReport
+from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
+from payload_ctrl.board.protocol import Report
 from payload_ctrl.config import Config
 from payload_ctrl.config.params import ParamTable
 from payload_ctrl.core.controller import Controller
@@ -66,7 +67,6 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
-from payload_ctrl.core.session import board_fault
 from payload_ctrl.errors import ConfigError, PayloadCtrlError
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.adapter import MavlinkCodec
@@ -237,7 +237,9 @@ class PayloadProcess:
         ):
             reports = self.board.poll(now)
             if reports:
-                for report in self._latest_reports(reports):
+                kept = latest_reports(reports, self._arm)
+                self.statuses_superseded += len(reports) - len(kept)
+                for report in kept:
                     self._guarded(self._board_report, now, report)
         mav_fd = self.transport.fileno()
         if readable is None or mav_fd is None or mav_fd in readable:
@@ -395,30 +397,6 @@ class PayloadProcess:
     def _refresh_snapshot(self, now: float, _: None) -> None:
         """Give the component the core's state as of ``now`` (its status and mirror show it)."""
         self._component(now, arm_status_snapshot(self.core.status(now)))
-
-    def _latest_reports(self, reports: list[Report]) -> list[Report]:
-        """``reports`` without the STATUSes a later STATUS of the same read supersedes.
-
-        Reports read together arrive at one ``now``: after a gap in the loop a read can hold
-        seconds of STATUS, and feeding the old ones as fresh would let the core judge a move
-        late (timed out) before it sees the STATUS that says it arrived. Refusals all stay, in
-        order, and so does a STATUS reporting a servo fault (a fault is never lost, and it fails
-        the request whatever came after); the superseded statuses are counted (and recorded in
-        the .board file as read).
-        """
-        last = -1
-        for i, report in enumerate(reports):
-            if isinstance(report, StatusReport):
-                last = i
-        kept = [
-            r
-            for i, r in enumerate(reports)
-            if i == last
-            or not isinstance(r, StatusReport)
-            or board_fault(status_event(r, self._arm))
-        ]
-        self.statuses_superseded += len(reports) - len(kept)
-        return kept
 
     def _board_report(self, now: float, report: Report) -> None:
         self._core(now, report_event(report, self._arm))

@@ -43,6 +43,7 @@ MANIFEST = "manifest.json"
 """In the copy: what it is a build of (``manifest``: the Python, the sources' hashes at the
 build, and the hashes of the copy's own files)."""
 MODULES = (
+    "payload_ctrl/app/board_reads.py",
     "payload_ctrl/app/explain.py",
     "payload_ctrl/app/param_changes.py",
     "payload_ctrl/app/players.py",

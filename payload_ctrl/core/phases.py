@@ -12,6 +12,8 @@ import argparse
 from collections.abc import Sequence
 from enum import Enum
 
+from mypy_extensions import mypyc_attr
+
 
 class Phase(Enum):
     """Where the request runner is."""
@@ -77,6 +79,7 @@ REPORTED: dict[Cue, str] = {
 """The ``RequestUpdate`` state each cue reports ("": none, the request goes on)."""
 
 
+@mypyc_attr(native_class=False)  # mypyc compiles no subclass of RuntimeError natively
 class PhaseError(RuntimeError):
     """A phase change the transition table does not hold (a bug in the core)."""
 

@@ -16,19 +16,16 @@ import time
 import timeit
 from collections.abc import Callable
 
+from payload_ctrl.board.framing import BacaDecoder, Message, encode
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     REPORT_IDS,
     ArmCommand,
-    BacaDecoder,
     MagnetOp,
     MagnetReport,
-    Message,
-    ServoReport,
     StatusBits,
-    StatusReport,
-    encode,
 )
+from payload_ctrl.board.reports import ServoReport, StatusReport
 from tests.settings import board_link
 
 BAUD = 115200

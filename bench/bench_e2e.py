@@ -46,17 +46,9 @@ from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
-from payload_ctrl.board.protocol import (
-    COMMAND_IDS,
-    ArmCommand,
-    BacaDecoder,
-    MagnetOp,
-    MagnetReport,
-    ServoReport,
-    StatusBits,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.framing import BacaDecoder, encode
+from payload_ctrl.board.protocol import COMMAND_IDS, ArmCommand, MagnetOp, MagnetReport, StatusBits
+from payload_ctrl.board.reports import ServoReport, StatusReport
 from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 

@@ -69,6 +69,7 @@ REG = "payload_ctrl/kinematics/region.py"
 PATH = "payload_ctrl/kinematics/path.py"
 CHO = "payload_ctrl/kinematics/choice.py"
 PROTO = "payload_ctrl/board/protocol.py"
+FRAMING = "payload_ctrl/board/framing.py"
 CONV = "payload_ctrl/board/convert.py"
 FW = "mcu_emulator/firmware/model.py"
 CORE_C = "firmware/core/board.c"
@@ -139,14 +140,14 @@ MUTATIONS: list[Mutation] = [
     ),
     Mutation(
         "frame size bound 64 -> 65",
-        PROTO,
+        FRAMING,
         "MAX_SIZE = 64\n",
         "MAX_SIZE = 65\n",
         BOARD,
     ),
     Mutation(
         "frame size bound > -> >= (64 refused)",
-        PROTO,
+        FRAMING,
         "            if size == 0 or size > MAX_SIZE:",
         "            if size == 0 or size >= MAX_SIZE:",
         BOARD,
@@ -662,28 +663,28 @@ MUTATIONS: list[Mutation] = [
     # ---- checksum checks
     Mutation(
         "board decoder: checksum not checked",
-        PROTO,
+        FRAMING,
         "            if sum(buf[i : end - 1]) & 0xFF != buf[end - 1]:",
         "            if False:",
         BOARD,
     ),
     Mutation(
         "board decoder: checksum skips the start byte",
-        PROTO,
+        FRAMING,
         "            if sum(buf[i : end - 1]) & 0xFF != buf[end - 1]:",
         "            if sum(buf[i + 1 : end - 1]) & 0xFF != buf[end - 1]:",
         BOARD,
     ),
     Mutation(
         "board decoder: an id this end does not take is accepted",
-        PROTO,
+        FRAMING,
         "        if msg_id not in self._accept or msg_id not in MESSAGE_TYPES:",
         "        if msg_id not in MESSAGE_TYPES:",
         BOARD,
     ),
     Mutation(
         "board decoder: a short frame for its id is accepted",
-        PROTO,
+        FRAMING,
         "        if len(payload) != cls.STRUCT.size:",
         "        if len(payload) < cls.STRUCT.size:",
         BOARD,

@@ -25,7 +25,8 @@ from mcu_emulator.bus import BusPort
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.pacing import Pacer
-from payload_ctrl.board.protocol import InfoRequest, encode
+from payload_ctrl.board.framing import encode
+from payload_ctrl.board.protocol import InfoRequest
 
 _INFO_REQUEST = encode(InfoRequest())
 """The INFO_REQUEST frame's bytes (it has no payload: always the same four)."""

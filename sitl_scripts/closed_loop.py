@@ -17,15 +17,9 @@ from typing import Protocol
 from mcu_emulator.board import BoardModel
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
-from payload_ctrl.board.protocol import (
-    REPORT_IDS,
-    BacaDecoder,
-    InfoReport,
-    InfoRequest,
-    RefusalReport,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.framing import BacaDecoder, encode
+from payload_ctrl.board.protocol import REPORT_IDS, InfoRequest
+from payload_ctrl.board.reports import InfoReport, RefusalReport, StatusReport
 from payload_ctrl.config import default_config
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (

@@ -30,29 +30,31 @@ from mcu_emulator.firmware.magnet import MagnetDriver
 from mcu_emulator.firmware.reports import info_report, status_report
 from mcu_emulator.firmware.servos import ServoMaster
 from mcu_emulator.flash import Flash
+from payload_ctrl.board.framing import (
+    BacaDecoder,
+    DropReason,
+    Message,
+    Rejected,
+    encode,
+    encode_frame,
+    payload_size,
+)
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     FULL_TORQUE,
     ArmCommand,
-    BacaDecoder,
-    DropReason,
     InfoRequest,
     LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
-    Message,
     MsgId,
     ParkCommand,
     Ping,
     RefusalReason,
-    RefusalReport,
-    Rejected,
     StatusBits,
-    encode,
-    encode_frame,
-    payload_size,
 )
+from payload_ctrl.board.reports import RefusalReport
 from payload_ctrl.core.events import NO_SEQ
 
 STATUS_FRAME_BYTES = len(encode_frame(MsgId.STATUS, bytes(payload_size(MsgId.STATUS))))

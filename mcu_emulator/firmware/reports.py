@@ -5,15 +5,8 @@ from __future__ import annotations
 
 from mcu_emulator.firmware.config import FIRMWARE_VERSION, FirmwareConfig
 from mcu_emulator.firmware.servos import ServoState
-from payload_ctrl.board.protocol import (
-    NO_POSITION,
-    InfoReport,
-    MagnetReport,
-    ServoInfo,
-    ServoReport,
-    StatusBits,
-    StatusReport,
-)
+from payload_ctrl.board.protocol import NO_POSITION, MagnetReport, StatusBits
+from payload_ctrl.board.reports import InfoReport, ServoInfo, ServoReport, StatusReport
 
 
 def status_report(

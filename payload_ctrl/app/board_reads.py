@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from payload_ctrl.board.convert import status_event
-from payload_ctrl.board.protocol import Report, StatusReport
+from payload_ctrl.board.reports import Report, StatusReport
 from payload_ctrl.core.session import board_fault
 from payload_ctrl.kinematics.arm import ArmModel
 

@@ -16,19 +16,10 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from payload_ctrl.app.recording import FROM_BOARD, LOOP_PASS, TO_BOARD, WALL_STEP, BoardRecord
+from payload_ctrl.board.framing import BacaDecoder, DecoderCounters, Rejected, encode
 from payload_ctrl.board.link import LinkCounters
-from payload_ctrl.board.protocol import (
-    COMMAND_IDS,
-    REPORT_IDS,
-    BacaDecoder,
-    Command,
-    DecoderCounters,
-    InfoRequest,
-    Rejected,
-    Report,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.protocol import COMMAND_IDS, REPORT_IDS, Command, InfoRequest
+from payload_ctrl.board.reports import Report, StatusReport
 from payload_ctrl.mavlink.ids import (
     MAV_AUTOPILOT_INVALID,
     MAV_TYPE_GRIPPER,

@@ -9,8 +9,10 @@ from pathlib import Path
 from typing import Protocol
 
 from payload_ctrl.app.recording import to_us
+from payload_ctrl.board.framing import DecoderCounters
 from payload_ctrl.board.link import LinkCounters
-from payload_ctrl.board.protocol import Command, DecoderCounters, Report
+from payload_ctrl.board.protocol import Command
+from payload_ctrl.board.reports import Report
 
 
 class AnchoredClock:

@@ -49,7 +49,7 @@ from payload_ctrl.app.wiring import (
     signing_config,
 )
 from payload_ctrl.board.convert import command_frame, magnet_frame, report_event
-from payload_ctrl.board.protocol import Report
+from payload_ctrl.board.reports import Report
 from payload_ctrl.config import Config
 from payload_ctrl.config.params import ParamTable
 from payload_ctrl.core.controller import Controller

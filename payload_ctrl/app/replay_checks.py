@@ -10,7 +10,7 @@ from pathlib import Path
 from payload_ctrl.app.players import BoardPlayer, EmulatedBoardPort, MavlinkPlayer, TlogScan
 from payload_ctrl.app.process import PayloadProcess
 from payload_ctrl.app.recording import LogError
-from payload_ctrl.board.protocol import DecoderCounters
+from payload_ctrl.board.framing import DecoderCounters
 
 SAME_FLIGHT_S = 60.0
 """A .board whose records lie further than this (s) outside the .tlog's time span is another

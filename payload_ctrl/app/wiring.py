@@ -14,8 +14,9 @@ from pathlib import Path
 
 import serial
 
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.link import BoardLink, SerialFactory
-from payload_ctrl.board.protocol import ArmCommand, encode
+from payload_ctrl.board.protocol import ArmCommand
 from payload_ctrl.config import Config
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.mavlink.component_config import ComponentConfig

@@ -15,34 +15,38 @@ from payload_ctrl.board.convert import (
     status_event,
     wire_seq,
 )
+from payload_ctrl.board.framing import (
+    BacaDecoder,
+    DecoderCounters,
+    DropReason,
+    Message,
+    Rejected,
+    encode,
+)
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
     REPORT_IDS,
     ArmCommand,
-    BacaDecoder,
     Command,
-    DecoderCounters,
-    DropReason,
-    InfoReport,
     InfoRequest,
     LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
-    Message,
     MsgId,
     ParkCommand,
     Ping,
     RefusalReason,
+    StatusBits,
+)
+from payload_ctrl.board.reports import (
+    InfoReport,
     RefusalReport,
-    Rejected,
     Report,
     ServoInfo,
     ServoReport,
-    StatusBits,
     StatusReport,
-    encode,
 )
 
 __all__ = [

@@ -14,17 +14,14 @@ from payload_ctrl.board.protocol import (
     NO_POSITION,
     NO_SERVO_ID,
     ArmCommand,
-    InfoReport,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
     MsgId,
     RefusalReason,
-    RefusalReport,
-    Report,
     StatusBits,
-    StatusReport,
 )
+from payload_ctrl.board.reports import InfoReport, RefusalReport, Report, StatusReport
 from payload_ctrl.core.events import (
     BoardCommandOut,
     BoardFlags,

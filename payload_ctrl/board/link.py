@@ -32,21 +32,9 @@ from typing import Any
 import serial
 
 from payload_ctrl.board.convert import info_unknown
-from payload_ctrl.board.protocol import (
-    NO_POSITION,
-    REPORT_IDS,
-    BacaDecoder,
-    Command,
-    DecoderCounters,
-    InfoReport,
-    InfoRequest,
-    Ping,
-    RefusalReport,
-    Rejected,
-    Report,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.framing import BacaDecoder, DecoderCounters, Rejected, encode
+from payload_ctrl.board.protocol import NO_POSITION, REPORT_IDS, Command, InfoRequest, Ping
+from payload_ctrl.board.reports import InfoReport, RefusalReport, Report, StatusReport
 from payload_ctrl.core.identity import servos_news
 from payload_ctrl.errors import InvalidInputError
 

@@ -44,10 +44,9 @@ from payload_ctrl.board.protocol import (
     LimitCommand,
     MsgId,
     RefusalReason,
-    RefusalReport,
     StatusBits,
-    StatusReport,
 )
+from payload_ctrl.board.reports import RefusalReport, StatusReport
 from payload_ctrl.config import Config, config_with, load_config
 from payload_ctrl.config.edit import update_config_file
 from payload_ctrl.errors import ConfigError, InvalidInputError

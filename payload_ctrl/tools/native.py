@@ -84,8 +84,8 @@ MODULES = (
 """The compiled modules: the replay, the process's step and what it calls per message. A class
 that code outside the set subclasses takes ``allow_interpreted_subclasses`` (``ReplayListener``)
 or stays a Python class (``LogError``, on the package's exception base). Left pure:
-``board/protocol.py`` (frozen dataclasses with a class-level id) and ``mavlink/adapter.py`` (it
-subclasses pymavlink's MAVLink)."""
+``board/protocol.py``, ``board/reports.py``, ``board/framing.py`` (frozen dataclasses with a
+class-level id) and ``mavlink/adapter.py`` (it subclasses pymavlink's MAVLink)."""
 GROUP = "payload_ctrl._native"
 ENV_SWITCH = "PAYLOAD_CTRL_NATIVE"
 """``0``: replays stay on the sources."""

@@ -16,19 +16,15 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.app.ports import Endpoints
 from payload_ctrl.app.process import PayloadProcess
+from payload_ctrl.board.framing import BacaDecoder, encode
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_SERVO_ID,
     ArmCommand,
-    BacaDecoder,
-    InfoReport,
     MagnetReport,
-    ServoInfo,
-    ServoReport,
     StatusBits,
-    StatusReport,
-    encode,
 )
+from payload_ctrl.board.reports import InfoReport, ServoInfo, ServoReport, StatusReport
 from payload_ctrl.config import load_config
 from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.core.identity import AX12A_MODEL

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
-from payload_ctrl.board.protocol import encode
+from payload_ctrl.board.framing import encode
 from tests.app.parked import arrived_status, park_status, parked_process
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.recording import TO_BOARD, read_board_log, read_tlog
-from payload_ctrl.board.protocol import COMMAND_IDS, ArmCommand, BacaDecoder, Ping
+from payload_ctrl.board.framing import BacaDecoder
+from payload_ctrl.board.protocol import COMMAND_IDS, ArmCommand, Ping
 from tests.app.parked import parked_process
 
 

@@ -25,6 +25,7 @@ from payload_ctrl.app.recording import (
 )
 from payload_ctrl.app.replay import ReplayOptions, replay
 from payload_ctrl.app.replay_result import ReplayListener
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     ArmCommand,
     Command,
@@ -32,11 +33,9 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     MagnetReport,
     Ping,
-    ServoReport,
     StatusBits,
-    StatusReport,
-    encode,
 )
+from payload_ctrl.board.reports import ServoReport, StatusReport
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config, load_config_text
 from sitl_scripts.sim_flight import run_recorded

@@ -7,14 +7,9 @@ import os
 import time
 from pathlib import Path
 
-from payload_ctrl.board.protocol import (
-    ArmCommand,
-    MagnetReport,
-    ServoReport,
-    StatusBits,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.framing import encode
+from payload_ctrl.board.protocol import ArmCommand, MagnetReport, StatusBits
+from payload_ctrl.board.reports import ServoReport, StatusReport
 from payload_ctrl.core.events import Refusal
 from tests.app.parked import arrived_status, parked_process
 

@@ -24,11 +24,9 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     MagnetReport,
     RefusalReason,
-    RefusalReport,
-    ServoReport,
     StatusBits,
-    StatusReport,
 )
+from payload_ctrl.board.reports import RefusalReport, ServoReport, StatusReport
 from payload_ctrl.core.events import (
     BoardCommandOut,
     BoardFlags,

@@ -6,17 +6,15 @@ followed by 65 (or 0) is line noise, the ``'b'`` is skipped and counted as garba
 
 import pytest
 
-from payload_ctrl.board.protocol import (
-    COMMAND_IDS,
-    REPORT_IDS,
+from payload_ctrl.board.framing import (
     START_BYTE,
     BacaDecoder,
     DropReason,
-    Ping,
     Rejected,
     encode,
     encode_frame,
 )
+from payload_ctrl.board.protocol import COMMAND_IDS, REPORT_IDS, Ping
 from payload_ctrl.errors import InvalidInputError
 
 PING = encode(Ping())

@@ -12,14 +12,13 @@ from typing import Any
 
 import pytest
 
+from payload_ctrl.board.framing import BacaDecoder, encode
 from payload_ctrl.board.link import open_failure_hint
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_POSITION,
     NO_SERVO_ID,
     ArmCommand,
-    BacaDecoder,
-    InfoReport,
     InfoRequest,
     MagnetCommand,
     MagnetOp,
@@ -28,12 +27,14 @@ from payload_ctrl.board.protocol import (
     ParkCommand,
     Ping,
     RefusalReason,
+    StatusBits,
+)
+from payload_ctrl.board.reports import (
+    InfoReport,
     RefusalReport,
     ServoInfo,
     ServoReport,
-    StatusBits,
     StatusReport,
-    encode,
 )
 from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.core.identity import AX12A_MODEL

@@ -9,34 +9,38 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from payload_ctrl.board.framing import (
+    MAX_SIZE,
+    START_BYTE,
+    BacaDecoder,
+    DropReason,
+    Message,
+    Rejected,
+    encode,
+    encode_frame,
+)
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     MAX_SEQ,
-    MAX_SIZE,
     REPORT_IDS,
-    START_BYTE,
     ArmCommand,
-    BacaDecoder,
-    DropReason,
-    InfoReport,
     InfoRequest,
     LimitCommand,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
-    Message,
     MsgId,
     ParkCommand,
     Ping,
     RefusalReason,
+    StatusBits,
+)
+from payload_ctrl.board.reports import (
+    InfoReport,
     RefusalReport,
-    Rejected,
     ServoInfo,
     ServoReport,
-    StatusBits,
     StatusReport,
-    encode,
-    encode_frame,
 )
 from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.errors import InvalidInputError

@@ -21,15 +21,8 @@ from payload_ctrl.app.preflight import (
     exit_status,
     judge_board,
 )
-from payload_ctrl.board.protocol import (
-    NO_SERVO_ID,
-    InfoReport,
-    MagnetReport,
-    ServoInfo,
-    ServoReport,
-    StatusBits,
-    StatusReport,
-)
+from payload_ctrl.board.protocol import NO_SERVO_ID, MagnetReport, StatusBits
+from payload_ctrl.board.reports import InfoReport, ServoInfo, ServoReport, StatusReport
 from payload_ctrl.config import load_config
 from payload_ctrl.tools.demo import free_udp_port, started
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import math
 
 from payload_ctrl.board.convert import report_event
-from payload_ctrl.board.protocol import MsgId, RefusalReason, RefusalReport
+from payload_ctrl.board.protocol import MsgId, RefusalReason
+from payload_ctrl.board.reports import RefusalReport
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import ArmState, BoardIdentity, Refusal, RequestState, TargetFrame
 from payload_ctrl.core.identity import identity_fault

@@ -3,16 +3,9 @@
 from __future__ import annotations
 
 from mcu_emulator.board import BoardModel
-from payload_ctrl.board.protocol import (
-    REPORT_IDS,
-    BacaDecoder,
-    Command,
-    InfoReport,
-    RefusalReport,
-    Report,
-    StatusReport,
-    encode,
-)
+from payload_ctrl.board.framing import BacaDecoder, encode
+from payload_ctrl.board.protocol import REPORT_IDS, Command
+from payload_ctrl.board.reports import InfoReport, RefusalReport, Report, StatusReport
 
 
 class SimCompanion:

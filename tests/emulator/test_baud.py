@@ -10,7 +10,8 @@ import pytest
 from mcu_emulator.board import BoardModel
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
-from payload_ctrl.board.protocol import ArmCommand, StatusReport
+from payload_ctrl.board.protocol import ArmCommand
+from payload_ctrl.board.reports import StatusReport
 from payload_ctrl.config import load_config_text
 from tests.emulator.test_over_pty import Driver
 from tests.settings import board_link

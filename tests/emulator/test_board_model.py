@@ -9,6 +9,7 @@ from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import ErrorBit
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     NO_POSITION,
     ArmCommand,
@@ -18,11 +19,9 @@ from payload_ctrl.board.protocol import (
     ParkCommand,
     Ping,
     RefusalReason,
-    RefusalReport,
     StatusBits,
-    StatusReport,
-    encode,
 )
+from payload_ctrl.board.reports import RefusalReport, StatusReport
 from payload_ctrl.core.events import NO_SEQ
 from tests.emulator.sim import SimCompanion
 

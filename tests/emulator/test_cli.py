@@ -10,7 +10,8 @@ import time
 import pytest
 
 from mcu_emulator.__main__ import parser
-from payload_ctrl.board.protocol import NO_POSITION, StatusReport
+from payload_ctrl.board.protocol import NO_POSITION
+from payload_ctrl.board.reports import StatusReport
 from tests.settings import board_link
 
 

@@ -5,7 +5,8 @@ import pytest
 
 from mcu_emulator.board import BoardModel
 from mcu_emulator.firmware import FirmwareConfig
-from payload_ctrl.board.protocol import ArmCommand, MagnetOp, RefusalReason, RefusalReport
+from payload_ctrl.board.protocol import ArmCommand, MagnetOp, RefusalReason
+from payload_ctrl.board.reports import RefusalReport
 from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()

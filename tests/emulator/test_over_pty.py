@@ -17,22 +17,20 @@ from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import ErrorBit, Instruction, PacketDecoder, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.runner import EmulatedBoard
+from payload_ctrl.board.framing import BacaDecoder
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
     NO_POSITION,
     REPORT_IDS,
     ArmCommand,
-    BacaDecoder,
     MagnetCommand,
     MagnetOp,
     MagnetReport,
     Ping,
     RefusalReason,
-    RefusalReport,
-    Report,
     StatusBits,
-    StatusReport,
 )
+from payload_ctrl.board.reports import RefusalReport, Report, StatusReport
 from tests.settings import board_link
 
 PARK = FirmwareConfig.for_arm().park_ticks

@@ -11,7 +11,8 @@ from mcu_emulator import state_file
 from mcu_emulator.__main__ import build, main, parser
 from mcu_emulator.board import BoardModel
 from mcu_emulator.state_file import BoardState
-from payload_ctrl.board.protocol import MagnetCommand, MagnetOp, MagnetReport, encode
+from payload_ctrl.board.framing import encode
+from payload_ctrl.board.protocol import MagnetCommand, MagnetOp, MagnetReport
 
 
 def grabbed_board() -> BoardModel:

@@ -5,21 +5,18 @@ from __future__ import annotations
 import ctypes
 
 from mcu_emulator.native import load
+from payload_ctrl.board.framing import DropReason, Message, Rejected
 from payload_ctrl.board.protocol import (
     ArmCommand,
-    DropReason,
-    InfoReport,
     InfoRequest,
     LimitCommand,
     MagnetCommand,
     MagnetOp,
-    Message,
     MsgId,
     ParkCommand,
     Ping,
-    Rejected,
-    StatusReport,
 )
+from payload_ctrl.board.reports import InfoReport, StatusReport
 
 
 class Command(ctypes.Structure):

@@ -19,9 +19,9 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     ParkCommand,
     RefusalReason,
-    RefusalReport,
     StatusBits,
 )
+from payload_ctrl.board.reports import RefusalReport
 from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()

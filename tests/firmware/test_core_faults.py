@@ -11,6 +11,7 @@ import pytest
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.firmware import FirmwareConfig
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     ArmCommand,
     MagnetCommand,
@@ -18,9 +19,8 @@ from payload_ctrl.board.protocol import (
     MagnetReport,
     Ping,
     StatusBits,
-    StatusReport,
-    encode,
 )
+from payload_ctrl.board.reports import StatusReport
 from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()

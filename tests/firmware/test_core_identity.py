@@ -10,6 +10,7 @@ from mcu_emulator.ax12 import FIRMWARE_VERSION as SERVO_FIRMWARE
 from mcu_emulator.ax12 import MODEL_NUMBER, Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.firmware import FIRMWARE_VERSION, FirmwareConfig
+from payload_ctrl.board.framing import encode_frame
 from payload_ctrl.board.protocol import (
     NO_SERVO_ID,
     ArmCommand,
@@ -17,10 +18,8 @@ from payload_ctrl.board.protocol import (
     LimitCommand,
     ParkCommand,
     RefusalReason,
-    RefusalReport,
-    ServoInfo,
-    encode_frame,
 )
+from payload_ctrl.board.reports import RefusalReport, ServoInfo
 from tests.emulator.sim import SimCompanion
 
 CONFIG = FirmwareConfig.for_arm()

@@ -1,5 +1,5 @@
 """The firmware core's protocol code against docs/board-protocol.md's golden vectors, and its
-decoder against the companion's (payload_ctrl.board.protocol) on any bytes."""
+decoder against the companion's (payload_ctrl.board.framing) on any bytes."""
 
 from __future__ import annotations
 
@@ -7,16 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload_ctrl.board.protocol import (
-    COMMAND_IDS,
-    MAX_SEQ,
-    BacaDecoder,
-    InfoReport,
-    RefusalReport,
-    StatusReport,
-    encode,
-    encode_frame,
-)
+from payload_ctrl.board.framing import BacaDecoder, encode, encode_frame
+from payload_ctrl.board.protocol import COMMAND_IDS, MAX_SEQ
+from payload_ctrl.board.reports import InfoReport, RefusalReport, StatusReport
 from tests.board.test_protocol import GOLDEN_MESSAGES, VECTORS
 from tests.firmware.core import CoreDecoder, encode_info, encode_refusal, encode_status
 

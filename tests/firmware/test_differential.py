@@ -15,6 +15,7 @@ from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     MIN_TORQUE_LIMIT,
     ArmCommand,
@@ -24,7 +25,6 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     ParkCommand,
     Ping,
-    encode,
 )
 
 

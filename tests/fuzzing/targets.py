@@ -28,16 +28,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.board.framing import (
+    MESSAGE_TYPES,
+    START_BYTE,
+    BacaDecoder,
+    DecoderCounters,
+    Rejected,
+    encode,
+)
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     MAX_SEQ,
-    MESSAGE_TYPES,
     REPORT_IDS,
-    START_BYTE,
     ArmCommand,
-    BacaDecoder,
-    DecoderCounters,
-    InfoReport,
     InfoRequest,
     LimitCommand,
     MagnetCommand,
@@ -46,13 +49,14 @@ from payload_ctrl.board.protocol import (
     ParkCommand,
     Ping,
     RefusalReason,
+    StatusBits,
+)
+from payload_ctrl.board.reports import (
+    InfoReport,
     RefusalReport,
-    Rejected,
     ServoInfo,
     ServoReport,
-    StatusBits,
     StatusReport,
-    encode,
 )
 from payload_ctrl.config import default_config, dump_toml, load_config_text
 from payload_ctrl.errors import ConfigError

@@ -24,16 +24,14 @@ from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD, read_board_log, read_tlog
+from payload_ctrl.board.framing import BacaDecoder, Message, Rejected
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     REPORT_IDS,
     ArmCommand,
-    BacaDecoder,
     MagnetCommand,
     MagnetOp,
-    Message,
     ParkCommand,
-    Rejected,
 )
 from payload_ctrl.tools.demo import free_udp_port
 from sitl_scripts.ground_station import GroundStation

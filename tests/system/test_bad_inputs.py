@@ -16,7 +16,8 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import ArmCommand, MagnetCommand, MagnetOp, StatusReport
+from payload_ctrl.board.protocol import ArmCommand, MagnetCommand, MagnetOp
+from payload_ctrl.board.reports import StatusReport
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     FRAME_LEVEL,

@@ -6,7 +6,8 @@ import pytest
 
 from payload_ctrl.app.recording import FROM_BOARD
 from payload_ctrl.app.replay import replay
-from payload_ctrl.board.protocol import MagnetOp, MagnetReport, StatusReport
+from payload_ctrl.board.protocol import MagnetOp, MagnetReport
+from payload_ctrl.board.reports import StatusReport
 from payload_ctrl.config import default_config
 from sitl_scripts.ground_station import capture
 from tests.system.conftest import MakeSystem

@@ -23,14 +23,9 @@ from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.__main__ import build, parser
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.app.recording import TO_BOARD
-from payload_ctrl.board.protocol import (
-    InfoRequest,
-    MsgId,
-    RefusalReason,
-    RefusalReport,
-    Request,
-    encode,
-)
+from payload_ctrl.board.framing import encode
+from payload_ctrl.board.protocol import InfoRequest, MsgId, RefusalReason, Request
+from payload_ctrl.board.reports import RefusalReport
 from payload_ctrl.core.events import NO_SEQ
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,

@@ -10,7 +10,8 @@ import pytest
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.recording import FROM_BOARD, TO_BOARD
-from payload_ctrl.board.protocol import ArmCommand, MagnetOp, MagnetReport, StatusReport
+from payload_ctrl.board.protocol import ArmCommand, MagnetOp, MagnetReport
+from payload_ctrl.board.reports import StatusReport
 from sitl_scripts.ground_station import (
     FRAME_BODY_FRD,
     FRAME_LEVEL,

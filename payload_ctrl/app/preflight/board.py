@@ -13,15 +13,8 @@ from pathlib import Path
 from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.board.convert import identity_event, info_unknown
 from payload_ctrl.board.link import BoardLink, open_failure_hint
-from payload_ctrl.board.protocol import (
-    NO_POSITION,
-    NO_SERVO_ID,
-    InfoReport,
-    MagnetReport,
-    RefusalReport,
-    StatusBits,
-    StatusReport,
-)
+from payload_ctrl.board.protocol import NO_POSITION, NO_SERVO_ID, MagnetReport, StatusBits
+from payload_ctrl.board.reports import InfoReport, RefusalReport, StatusReport
 from payload_ctrl.config import Config
 from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault, model_fits
 

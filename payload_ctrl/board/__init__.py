@@ -1,8 +1,8 @@
 """The board link: the BaCa wire protocol (docs/board-protocol.md), the conversion to the core's
 events, and the serial link.
 
-``protocol`` and ``convert`` are sans-I/O; ``link`` owns the serial port (import it explicitly:
-it imports pyserial).
+``protocol`` (ids, commands), ``reports``, ``framing`` (the BaCa codec) and ``convert`` are
+sans-I/O; ``link`` owns the serial port (import it explicitly: it imports pyserial).
 """
 
 from payload_ctrl.board.convert import (

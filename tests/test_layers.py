@@ -35,8 +35,6 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
             "payload_ctrl.board",
             "payload_ctrl.mavlink",
             "payload_ctrl.config",
-            "payload_ctrl.config_file",
-            "payload_ctrl.params",
             "mcu_emulator",  # the emulated board, a stand-in for the board link's far end
         ),
     ),

@@ -73,11 +73,12 @@ class Uart:
             self.rdr, self.rxne = byte, True
 
     def next_change(self, t: float) -> float:
-        """When a flag the firmware may be polling next changes (inf when none will)."""
+        """When a flag the firmware may be polling next changes, after ``t`` (inf when none
+        will). A byte that arrived by ``t`` is no change to come: one the DMA takes stays in
+        ``rx`` until the CPU's slice ends, and waiting for it would stop the time."""
         times = [x for x in (self.tdr_loaded_at, self.shift_free_at) if x > t]
-        if self.rx:
-            times.append(self.rx[0][0])
-        return min(times, default=math.inf)
+        times += [next((at for at, _ in self.rx if at > t), math.inf)]
+        return min(times)
 
     def peek(self, off: int, t: float) -> int:
         """A register's value at ``t``; reading RDR clears RXNE (27.8.10)."""

@@ -24,6 +24,7 @@ from payload_ctrl.board.protocol import (
     MagnetOp,
     MagnetReport,
     ParkCommand,
+    Ping,
     StatusFlags,
 )
 from payload_ctrl.config import BAUD_RATES
@@ -222,6 +223,25 @@ def test_the_watchdog_is_kicked_often_and_resets_a_board_stuck_on_its_servo_line
     assert [cause for _, cause in fw.resets] == ["watchdog"]
     assert 0.40 <= fw.resets[0][0] - stuck_at <= 0.5 + 0.03
     assert sim.last_status().flags & StatusFlags.BROWNOUT_RESET  # not a power-on
+
+
+def test_a_companion_byte_in_a_long_step_leaves_the_servo_polls_time_jumps(elf):
+    """A late real-time loop steps the chip 50 ms at a time: a PING arriving in such a step,
+    taken by the DMA only at its end, must not make the servo bus's polling loops run
+    instruction by instruction (they did, 3.5x the instructions: the emulation fell behind the
+    clock and the controller lost the board's STATUS)."""
+
+    def instructions(ping: bool) -> int:
+        sim = booted(elf)
+        sim.dt = 0.05
+        chip = chip_of(sim)
+        before = chip.instructions
+        if ping:
+            sim.send(Ping())
+        assert sim.statuses(0.2)
+        return chip.instructions - before
+
+    assert instructions(ping=True) < 1.2 * instructions(ping=False)
 
 
 # ---------------------------------------------------------------- clock error

@@ -46,11 +46,15 @@ from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.firmware.reports import info_report
+from mcu_emulator.firmware.servos import ServoState
 from payload_ctrl.board.protocol import (
     COMMAND_IDS,
     NO_SEQ,
+    NO_SERVO_ID,
     ArmCommand,
     BacaDecoder,
+    InfoRequest,
     MagnetOp,
     MagnetReport,
     ServoReport,
@@ -58,6 +62,7 @@ from payload_ctrl.board.protocol import (
     StatusReport,
     encode,
 )
+from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 ARM_COMPID = 50
@@ -124,14 +129,25 @@ class BoardEnd:
     last_seq: int = NO_SEQ
 
     def read(self) -> list[ArmCommand]:
-        """The ARM_COMMAND frames completed by what is waiting on the master now."""
+        """The ARM_COMMAND frames completed by what is waiting on the master now; an
+        INFO_REQUEST is answered at once (the controller moves nothing before an INFO)."""
         out: list[ArmCommand] = []
         while True:
             try:
                 data = os.read(self.master, 4096)
             except BlockingIOError:
                 return out
-            out += [m for m in self.decoder.feed(data) if isinstance(m, ArmCommand)]
+            for m in self.decoder.feed(data):
+                if isinstance(m, ArmCommand):
+                    out.append(m)
+                elif isinstance(m, InfoRequest):
+                    self.info()
+
+    def info(self) -> None:
+        """INFO as the firmware builds it: the arm's servo ids, each an AX-12A."""
+        config = FirmwareConfig.for_arm()
+        servos = [ServoState(answered=True, model=AX12A_MODEL) for _ in config.servo_ids]
+        os.write(self.master, encode(info_report(config, servos, NO_SERVO_ID)))
 
     def status(self) -> None:
         frame = encode(
@@ -450,6 +466,7 @@ def in_process_step(folder: Path, samples: int) -> tuple[list[float], list[float
             board.status()
             time.sleep(0.005)
             process.step(time.monotonic())
+            board.read()  # its INFO_REQUEST answered
         for k in range(samples):
             x, y, z = TARGETS_M[k % 2]
             attitude()

@@ -191,8 +191,8 @@ def latency(baud: int, samples: int, folder: Path, kind: str) -> tuple[list[floa
             deadline = t0 + SAMPLE_TIMEOUT_S
             while time.monotonic() < deadline and state["acks"] == acks:
                 pump(time.monotonic() + 0.002)
-            with board.lock:
-                new = timed.writes[writes:]
+            with board.lock:  # the emulated chip may lag: a write before t0 is an older one's
+                new = [t for t in timed.writes[writes:] if t >= t0]
             if k < 0:
                 pass
             elif new:

@@ -6,7 +6,8 @@ What is measured:
   controller's port, to the last byte of the ARM_COMMAND frame it causes read on the pty master.
   The bench is the board: it holds the master side of a pty pair whose slave the controller has
   opened, answers every command with a STATUS at the goal (so the move completes and the next can
-  start) and sends STATUS at 20 Hz. It is also the autopilot (HEARTBEAT 1 Hz, ATTITUDE 100 Hz)
+  start), answers INFO_REQUEST with the arm's INFO (nothing moves before one) and sends STATUS
+  at 20 Hz. It is also the autopilot (HEARTBEAT 1 Hz, ATTITUDE 100 Hz)
   and the ground station. The floor is a relay process (recv on UDP, write to a pty) given a
   datagram holding an ARM_COMMAND frame, timed the same way; controller and relay samples are
   interleaved so both see the same machine load. Goals: p50 at most 3x the relay's, p99 < 1 ms.

@@ -6,7 +6,8 @@ What is measured:
   controller's port, to the last byte of the ARM_COMMAND frame it causes read on the pty master.
   The bench is the board: it holds the master side of a pty pair whose slave the controller has
   opened, answers every command with a STATUS at the goal (so the move completes and the next can
-  start) and sends STATUS at 20 Hz. It is also the autopilot (HEARTBEAT 1 Hz, ATTITUDE 100 Hz)
+  start), answers INFO_REQUEST with the arm's INFO (nothing moves before one) and sends STATUS
+  at 20 Hz. It is also the autopilot (HEARTBEAT 1 Hz, ATTITUDE 100 Hz)
   and the ground station. The floor is a relay process (recv on UDP, write to a pty) given a
   datagram holding an ARM_COMMAND frame, timed the same way; controller and relay samples are
   interleaved so both see the same machine load. Goals: p50 at most 3x the relay's, p99 < 1 ms.
@@ -46,10 +47,21 @@ from typing import Any
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from mcu_emulator.firmware import FirmwareConfig
+from mcu_emulator.firmware.reports import info_report
+from mcu_emulator.firmware.servos import ServoState
 from payload_ctrl.board.framing import BacaDecoder, encode
-from payload_ctrl.board.protocol import COMMAND_IDS, ArmCommand, MagnetOp, MagnetReport, StatusBits
+from payload_ctrl.board.protocol import (
+    COMMAND_IDS,
+    NO_SERVO_ID,
+    ArmCommand,
+    InfoRequest,
+    MagnetOp,
+    MagnetReport,
+    StatusBits,
+)
 from payload_ctrl.board.reports import ServoReport, StatusReport
 from payload_ctrl.core.events import NO_SEQ
+from payload_ctrl.core.identity import AX12A_MODEL
 from payload_ctrl.tools.demo import free_udp_port, stop_process
 
 ARM_COMPID = 50
@@ -116,14 +128,25 @@ class BoardEnd:
     last_seq: int = NO_SEQ
 
     def read(self) -> list[ArmCommand]:
-        """The ARM_COMMAND frames completed by what is waiting on the master now."""
+        """The ARM_COMMAND frames completed by what is waiting on the master now; an
+        INFO_REQUEST is answered at once (the controller moves nothing before an INFO)."""
         out: list[ArmCommand] = []
         while True:
             try:
                 data = os.read(self.master, 4096)
             except BlockingIOError:
                 return out
-            out += [m for m in self.decoder.feed(data) if isinstance(m, ArmCommand)]
+            for m in self.decoder.feed(data):
+                if isinstance(m, ArmCommand):
+                    out.append(m)
+                elif isinstance(m, InfoRequest):
+                    self.info()
+
+    def info(self) -> None:
+        """INFO as the firmware builds it: the arm's servo ids, each an AX-12A."""
+        config = FirmwareConfig.for_arm()
+        servos = [ServoState(answered=True, model=AX12A_MODEL) for _ in config.servo_ids]
+        os.write(self.master, encode(info_report(config, servos, NO_SERVO_ID)))
 
     def status(self) -> None:
         frame = encode(
@@ -443,6 +466,7 @@ def in_process_step(folder: Path, samples: int) -> tuple[list[float], list[float
             board.status()
             time.sleep(0.005)
             process.step(time.monotonic())
+            board.read()  # its INFO_REQUEST answered
         for k in range(samples):
             x, y, z = TARGETS_M[k % 2]
             attitude()

@@ -294,6 +294,7 @@ def test_a_board_reboot_fails_the_running_request():
     started(run)
     run.send(status(boot=2), 0.05)
     assert run.last_state(1) is RequestState.FAILED
+    assert "rebooted" in run.updates(1)[-1].text, "the request's answer says why it failed"
     assert any("rebooted" in t for t in run.texts())
 
 

@@ -11,6 +11,7 @@ import math
 
 from payload_ctrl.board.protocol import (
     MAX_SEQ,
+    MAX_UNITS,
     NO_POSITION,
     NO_SERVO_ID,
     ArmCommand,
@@ -38,7 +39,7 @@ from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, ArmModel, JointSpec
 SPEED_UNIT_RPM = 0.111
 """AX-12A Moving Speed: one unit is about 0.111 RPM (ROBOTIS e-Manual)."""
 SPEED_UNIT_RAD_S = SPEED_UNIT_RPM * RPM_TO_RAD_S
-MAX_SPEED_UNITS = 1023
+MAX_SPEED_UNITS = MAX_UNITS
 LOAD_FULL_SCALE = 1000.0
 """Wire load is per mille of the maximum torque."""
 

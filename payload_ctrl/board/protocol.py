@@ -17,13 +17,17 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import ClassVar, Self
 
+from payload_ctrl.core.events import NO_SEQ
 from payload_ctrl.errors import InvalidInputError
 
-MAX_SEQ = 0xFFFE
+MAX_SEQ = NO_SEQ - 1
+"""The largest command seq (0xFFFE); NO_SEQ (0xFFFF) in STATUS means none taken yet."""
+MAX_UNITS = 1023
+"""The largest AX-12A position tick, moving-speed unit and torque value (10 bits)."""
 NO_POSITION = 0xFFFF
 """Servo position of a status report when that servo did not answer."""
 SERVOS = 3
-FULL_TORQUE = 1023
+FULL_TORQUE = MAX_UNITS
 """AX-12A Torque Limit of a servo at its full torque (the power-on value with Max Torque 1023)."""
 MIN_TORQUE_LIMIT = 205
 """The lowest torque limit LIMIT takes (20 % of the maximum torque): below it a servo may not hold
@@ -172,8 +176,8 @@ class ArmCommand:
 
     def __post_init__(self) -> None:
         _seq(self.seq)
-        _triple(self.goal_ticks, "goal_ticks", 1023)
-        _triple(self.speed_units, "speed_units", 1023)
+        _triple(self.goal_ticks, "goal_ticks", MAX_UNITS)
+        _triple(self.speed_units, "speed_units", MAX_UNITS)
         _magnet_op(self.magnet)
 
     def payload(self) -> bytes:
@@ -280,7 +284,7 @@ class LimitCommand:
     def __post_init__(self) -> None:
         _seq(self.seq)
         _torque_limits(self.torque_limits)
-        _triple(self.speed_limits, "speed_limits", 1023)
+        _triple(self.speed_limits, "speed_limits", MAX_UNITS)
 
     def payload(self) -> bytes:
         return self.STRUCT.pack(self.seq, *self.torque_limits, *self.speed_limits)

@@ -12,6 +12,7 @@ from typing import ClassVar
 
 from payload_ctrl.board.protocol import (
     FULL_TORQUE,
+    MAX_UNITS,
     SERVOS,
     MagnetReport,
     MsgId,
@@ -216,7 +217,7 @@ class InfoReport:
         servos = tuple(
             ServoInfo(s[k], s[k + 2], s[k + 1], s[k + 3], s[k + 4]) for k in range(0, 15, 5)
         )
-        if any(x.torque_limit > FULL_TORQUE or x.speed_limit > 1023 for x in servos):
+        if any(x.torque_limit > FULL_TORQUE or x.speed_limit > MAX_UNITS for x in servos):
             raise ValueError("torque or speed limit above 1023")
         return cls((major, minor, patch), build, stray, (servos[0], servos[1], servos[2]))
 

@@ -36,7 +36,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
 from payload_ctrl.vectors import Vec3
 
-SEQ_MODULO = 0xFFFF
+SEQ_MODULO = NO_SEQ
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
 HOLD_OWNER = -1
 STOP_OWNER = -2

@@ -37,6 +37,7 @@ from payload_ctrl.board.convert import info_unknown, speed_units
 from payload_ctrl.board.link import BoardLink
 from payload_ctrl.board.protocol import (
     FULL_TORQUE,
+    MAX_SEQ,
     MIN_TORQUE_LIMIT,
     NO_POSITION,
     ArmCommand,
@@ -206,7 +207,7 @@ class Jogger:
     def start(self, status: StatusReport) -> None:
         """Number the commands after the board's ``last_seq`` (a board that took seq N from an
         earlier session would take a new N for a re-send) and limit torque and speed."""
-        self.seq = status.last_seq % 0xFFFF
+        self.seq = status.last_seq % (MAX_SEQ + 1)
         self.boot_count = status.boot_count
         self.limit((self.torque_limit,) * 3, (self.units,) * 3)
 
@@ -232,7 +233,7 @@ class Jogger:
         raise CalibrationError(f"the board did not take command {self.seq} in {timeout_s:.1f} s")
 
     def _next_seq(self) -> int:
-        self.seq = (self.seq + 1) % 0xFFFF
+        self.seq = (self.seq + 1) % (MAX_SEQ + 1)
         return self.seq
 
     def ticks(self) -> tuple[int, int, int]:

@@ -199,7 +199,9 @@ class Recorder:
 
     def flush_if_due(self) -> None:
         """Flush when ``flush_interval_s`` of the clock has passed since the last flush."""
-        if self._clock() - self._last_flush_s >= self._interval_s:
+        # now >= last + interval, not now - last >= interval: float addition is monotonic, so a
+        # record stamped t >= last is flushed once now >= t + interval, to the last bit
+        if self._clock() >= self._last_flush_s + self._interval_s:
             self.flush()
 
     def flush(self) -> None:

@@ -142,7 +142,7 @@ def test_nothing_waits_longer_than_the_interval_whatever_the_wall_clock_does(
         rec.board(wall, TO_BOARD, b"frame")
         written.append((clock.now, (len(written) + 1) * (11 + 5)))
         rec.flush_if_due()
-        due = [size for t, size in written if t <= clock.now - interval_s]
+        due = [size for t, size in written if t + interval_s <= clock.now]
         assert on_disk(path.with_suffix(".board")) >= max(due, default=0)
     rec.close()
 
@@ -246,3 +246,15 @@ def test_a_sigkill_after_the_wall_clock_stepped_back_loses_at_most_the_interval(
     assert stamps[-1] > (time.time() - 60.0) * 1e6
     steps = [wall_step_us(r.data) for r in records if r.direction == WALL_STEP]
     assert len(steps) == 1 and abs(steps[0] + 3_600_000_000) < 50_000  # the step is said
+
+
+def test_a_record_exactly_one_interval_old_is_flushed(tmp_path: Path):
+    """1000.01 - 1000.0 < 0.01 in floats, though 1000.0 + 0.01 == 1000.01: the flush is due."""
+    clock = SteppedClock(1000.0)
+    rec = recorder(tmp_path / "run", flush_interval_s=0.01, clock=clock)
+    rec.board(1_700_000_000.0, TO_BOARD, b"frame")  # the first record flushes at once
+    rec.board(1_700_000_000.0, TO_BOARD, b"frame")
+    clock.now += 0.01
+    rec.flush_if_due()
+    assert on_disk(tmp_path / "run.board") == 2 * (11 + 5)
+    rec.close()

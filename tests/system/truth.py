@@ -19,48 +19,27 @@ from payload_ctrl.kinematics.region import Box, WorkRegion
 ARM = default_arm()
 REGION = default_region()
 STILL_TICKS = 1.5
+"""Horn travel (ticks) that counts as motion (the servo model settles within a tick)."""
 REGION_TOLERANCE_M = 0.001
 """How far (m) a horn pose may stand outside the region before it counts as a violation. The
 core checks the straight joint-space line to each goal; the servos follow it only to within
 their speed quantisation (docs/kinematics.md, "The way there"), and the emulated horns move
 continuously where a real servo resolves one tick (1.3 mm at the arm's reach). Seen in the
 network soak: 0.1 mm beyond the x = 0.155 m face while sliding along it."""
+
+
+def _grown(box: Box, by_m: float) -> Box:
+    """``box`` with every face moved out by ``by_m`` (m; negative: in)."""
+    lo = (box.lo[0] - by_m, box.lo[1] - by_m, box.lo[2] - by_m)
+    hi = (box.hi[0] + by_m, box.hi[1] + by_m, box.hi[2] + by_m)
+    return Box(lo, hi, box.name)
+
+
 JUDGED_REGION = WorkRegion(
-    tuple(
-        Box(
-            (
-                b.lo[0] - REGION_TOLERANCE_M,
-                b.lo[1] - REGION_TOLERANCE_M,
-                b.lo[2] - REGION_TOLERANCE_M,
-            ),
-            (
-                b.hi[0] + REGION_TOLERANCE_M,
-                b.hi[1] + REGION_TOLERANCE_M,
-                b.hi[2] + REGION_TOLERANCE_M,
-            ),
-            b.name,
-        )
-        for b in REGION.allowed
-    ),
-    tuple(
-        Box(
-            (
-                b.lo[0] + REGION_TOLERANCE_M,
-                b.lo[1] + REGION_TOLERANCE_M,
-                b.lo[2] + REGION_TOLERANCE_M,
-            ),
-            (
-                b.hi[0] - REGION_TOLERANCE_M,
-                b.hi[1] - REGION_TOLERANCE_M,
-                b.hi[2] - REGION_TOLERANCE_M,
-            ),
-            b.name,
-        )
-        for b in REGION.keep_out
-    ),
+    tuple(_grown(b, REGION_TOLERANCE_M) for b in REGION.allowed),
+    tuple(_grown(b, -REGION_TOLERANCE_M) for b in REGION.keep_out),
 )
 """The work region as judged: ``REGION`` grown by ``REGION_TOLERANCE_M`` on every face."""
-"""Horn travel (ticks) that counts as motion (the servo model settles within a tick)."""
 
 
 @dataclass

@@ -14,7 +14,7 @@ from payload_ctrl.errors import PayloadCtrlError
 
 EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "plots": ("matplotlib",),
-    "review": ("matplotlib", "filterpy", "tqdm"),
+    "review": ("plotly", "filterpy", "tqdm"),
     "teleop": ("prompt_toolkit",),
     "sim": ("unicorn",),
 }

@@ -1,41 +1,34 @@
-"""The review of a replayed flight: CSV, plots, a text summary and one self-contained HTML page.
+"""The review of a replayed flight: a CSV, a text summary and one self-contained HTML page.
 
 ``ReviewCollector`` listens to a replay (``payload_ctrl.app.replay``) and keeps the series a
 person looks at: the arm's state at 10 Hz (joints measured and commanded, phi_c, magnet, arm
-state, tilt), the raw attitude samples with the controller's own filter estimate, the commands
-and refusals. ``write_review`` turns them into, in ``DIR``:
+state, tilt, the magnet's distance from its goal and from an intercept's target, the core's
+refusal count), the raw attitude samples with the controller's own filter estimate, the
+commands and refusals. ``write_review`` adds what the .tlog itself says (``review_log``: flight
+info, messages, modes and mission, commands with their answers, the arm's own counters) and
+writes, in ``DIR``:
 
-- ``arm_state.csv``: the arm's state over time;
-- ``attitude.png``: roll and pitch as sent, as filtered, and filterpy's RTS smoother of the same
-  samples as the offline reference, with the filter's error against it;
-- ``timeline.png``: joints commanded and measured, phi_c, magnet and arm state on one time axis,
-  commands and refusals as markers;
-- ``poses.png``: the arm inside its work region (side view) at each command and refusal;
-- ``summary.txt`` and ``index.html`` (the pictures inlined: one file to send).
+- ``arm_state.csv``: the arm's state over time (``CSV_COLUMNS``);
+- ``summary.txt``: the headline figures;
+- ``index.html``: all of it with interactive figures (``review_page``, ``review_plots``).
 """
 
 from __future__ import annotations
 
-import base64
 import csv
-import html
 import math
-import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from payload_ctrl.app.divergence import result_text
 from payload_ctrl.app.explain import REQUESTS, describe_request
 from payload_ctrl.app.process import PayloadProcess
-from payload_ctrl.app.region_style import ALLOWED_STYLE, KEEP_OUT_STYLE
 from payload_ctrl.app.replay_result import ReplayListener, ReplayResult, seen_text
+from payload_ctrl.app.review_log import FlightLog
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import Config
 from payload_ctrl.core.events import (
-    ArmState,
     BoardCommandOut,
     BoardStatus,
     InputEvent,
@@ -53,8 +46,6 @@ from payload_ctrl.vectors import NAN3, Vec3
 
 SAMPLE_PERIOD_S = 0.1
 """The arm's state is sampled this often (s), as its MAVLink status is sent."""
-MAX_POSES = 12
-"""Pose snapshots drawn at most (the first ones)."""
 CSV_COLUMNS = (
     "time_s",
     "arm_state",
@@ -72,7 +63,14 @@ CSV_COLUMNS = (
     "tilt_deg",
     "board_alive",
     "attitude_fresh",
+    "tracking_error_mm",
+    "target_distance_mm",
+    "refusals",
 )
+"""The columns of ``arm_state.csv`` (and of ``ReviewCollector.states``, time in s since the
+flight's start): tracking error is the magnet's distance from where the goal joints put it,
+target distance the magnet's from an intercept's tracked target, refusals the replayed core's
+own count so far (all runs)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +96,10 @@ class ReviewCollector(ReplayListener):
     measured_q: Vec3 = NAN3
     markers: list[Marker] = field(default_factory=list)
     refusals: dict[str, int] = field(default_factory=dict)
+    """The refused answers (COMMAND_ACK), by ``DENIED (WORK_REGION)``-style name."""
+    counted: list[dict[str, int]] = field(default_factory=list)
+    """The core's own refusal counters (``ControllerStatus.refusals``) of each run's process,
+    by reason: answered requests and streamed targets alike."""
     captures: int = 0
     releases: int = 0
     _next_sample_s: float = -math.inf
@@ -105,6 +107,7 @@ class ReviewCollector(ReplayListener):
     _goal: tuple[float, float, float] | None = None
     _pending: dict[int, Marker] = field(default_factory=dict)
     _core_refusal: tuple[float, str] = (math.nan, "")
+    _process: PayloadProcess | None = None
 
     def __post_init__(self) -> None:
         self._filter = AttitudeFilter(controller_settings(self.config).attitude_filter)
@@ -164,6 +167,16 @@ class ReviewCollector(ReplayListener):
         if s.magnet is MagnetState.OFF and self.states and self.states[-1][2] != "OFF":
             self.releases += 1
         deg = math.degrees
+        if process is not self._process:  # each run is replayed on a fresh process
+            self._process = process
+            self.counted.append({})
+        self.counted[-1].update({r.name: n for r, n in s.refusals.items() if n})
+        arm = process.core.settings.arm
+        tracking = (
+            math.dist(s.end_effector_m, forward(arm, s.goal_q).end_effector)
+            if all(math.isfinite(v) for v in (*s.goal_q, *s.end_effector_m))
+            else math.nan
+        )
         self.states.append(
             (
                 now,
@@ -176,44 +189,23 @@ class ReviewCollector(ReplayListener):
                 deg(s.tilt_rad),
                 int(s.board_alive),
                 int(s.attitude_fresh),
+                tracking * 1000.0,
+                process.core.target_distance_m(now) * 1000.0,
+                sum(sum(run.values()) for run in self.counted),
             )
         )
+
+    def refusals_counted(self) -> dict[str, int]:
+        """The core's refusal counters over all runs, by reason."""
+        total: dict[str, int] = {}
+        for run in self.counted:
+            for name, n in run.items():
+                total[name] = total.get(name, 0) + n
+        return total
 
     def divergence(self, divergence: Any, explanation: dict[str, Any]) -> None:
         text = explanation.get("recorded") or explanation.get("reproduced") or ""
         self.markers.append(Marker(divergence.time_s, "divergence", text, self.measured_q))
-
-
-# ---------------------------------------------------------------- the attitude reference
-
-
-def rts_reference(
-    times: np.ndarray, angles: np.ndarray, accel_std: float, value_std: float
-) -> np.ndarray:
-    """filterpy's RTS smoother of one angle: a constant-rate Kalman filter over all samples,
-    forward and back (the offline best estimate the live filter is measured against)."""
-    from filterpy.common import Q_discrete_white_noise
-    from filterpy.kalman import KalmanFilter
-
-    n = len(times)
-    kf = KalmanFilter(dim_x=2, dim_z=1)
-    kf.x = np.array([[angles[0]], [0.0]])
-    kf.P = np.diag([value_std**2, 1.0])
-    kf.H = np.array([[1.0, 0.0]])
-    kf.R = np.array([[value_std**2]])
-    xs = np.zeros((n, 2, 1))
-    ps = np.zeros((n, 2, 2))
-    fs = np.zeros((n, 2, 2))
-    qs = np.zeros((n, 2, 2))
-    for i in range(n):
-        dt = max(float(times[i] - times[i - 1]), 1e-4) if i else 1e-4
-        f = np.array([[1.0, dt], [0.0, 1.0]])
-        q = Q_discrete_white_noise(dim=2, dt=dt, var=accel_std**2)
-        kf.predict(F=f, Q=q)
-        kf.update(np.array([[angles[i]]]))
-        xs[i], ps[i], fs[i], qs[i] = kf.x, kf.P, f, q
-    smoothed, _, _, _ = kf.rts_smoother(xs, ps, fs, qs)
-    return np.asarray(smoothed[:, 0, 0])
 
 
 # ---------------------------------------------------------------- writing it out
@@ -221,9 +213,10 @@ def rts_reference(
 
 def write_review(out: Path, stem: Path, c: ReviewCollector, result: ReplayResult) -> Path:
     """Write the review of ``stem`` into ``out``; returns the HTML page's path."""
-    import matplotlib
+    from payload_ctrl.app.review_log import read_flight_log
+    from payload_ctrl.app.review_page import page_html
+    from payload_ctrl.app.review_plots import attitude_figure, poses_figure, timeline_figure
 
-    matplotlib.use("Agg")
     out.mkdir(parents=True, exist_ok=True)
     t0 = result.start_s
     with open(out / "arm_state.csv", "w", newline="", encoding="utf-8") as f:
@@ -231,16 +224,17 @@ def write_review(out: Path, stem: Path, c: ReviewCollector, result: ReplayResult
         w.writerow(CSV_COLUMNS)
         for row in c.states:
             w.writerow([f"{row[0] - t0:.3f}", *(_cell(v) for v in row[1:])])
-    pictures = {
-        "timeline.png": _plot_timeline(out / "timeline.png", c, result),
-        "attitude.png": _plot_attitude(out / "attitude.png", c),
-        "poses.png": _plot_poses(out / "poses.png", c, t0),
-    }
-    facts = summary_facts(c, result)
+    log = read_flight_log(stem.with_suffix(".tlog"), result.start_unix_s, result.own_ids)
+    facts = summary_facts(c, result, log)
     text = [f"flight review: {stem}", ""] + [f"{k:>28}: {v}" for k, v in facts.items()]
     (out / "summary.txt").write_text("\n".join(text) + "\n", encoding="utf-8")
+    figures = {
+        "timeline": timeline_figure(c, result, log),
+        "attitude": attitude_figure(c),
+        "poses": poses_figure(c, t0),
+    }
     page = out / "index.html"
-    page.write_text(_html(stem, facts, c, result, pictures, out), encoding="utf-8")
+    page.write_text(page_html(stem, facts, c, result, log, figures), encoding="utf-8")
     return page
 
 
@@ -250,17 +244,47 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
-def summary_facts(c: ReviewCollector, result: ReplayResult) -> dict[str, str]:
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} x{v}" for k, v in sorted(counts.items()))
+
+
+def refusals_text(c: ReviewCollector, log: FlightLog) -> str:
+    """The refusals as the arm counted them: the recorded arm's own status counter (its
+    PAYLOAD_ARM_STATUS.refusal_count over the flight), the replayed core's counters by reason
+    (answered requests and streamed targets), and the answers that were refusals."""
+    counted = c.refusals_counted()
+    recorded = log.arm_refusals.total
+    parts = [
+        f"{recorded} counted by the recorded arm (its status)"
+        + (f", latest reasons {_counts(log.last_refusal)}" if log.last_refusal else "")
+        if recorded is not None
+        else "no status of the arm in the log",
+        f"{sum(counted.values())} by the replayed core"
+        + (f" ({_counts(counted)})" if counted else ""),
+        f"answered as refused: {_counts(c.refusals) or 'none'}",
+    ]
+    return "; ".join(parts)
+
+
+def _worst(values: list[float]) -> float | None:
+    finite = [v for v in values if math.isfinite(v)]
+    return max(finite) if finite else None
+
+
+def summary_facts(c: ReviewCollector, result: ReplayResult, log: FlightLog) -> dict[str, str]:
     """The review's headline figures, in words."""
     time_in: dict[str, float] = {}
     for a, b in zip(c.states, c.states[1:], strict=False):
         time_in[a[1]] = time_in.get(a[1], 0.0) + b[0] - a[0]
-    tilts = [row[13] for row in c.states if not math.isnan(row[13])]
-    tracking = [
-        max(abs(row[3 + i] - row[6 + i]) for i in range(3))
-        for row in c.states
-        if row[1] == "HOLDING" and not any(math.isnan(v) for v in row[3:9])
-    ]
+    tilt = _worst([row[13] for row in c.states])
+    tracking = _worst([row[16] for row in c.states if row[1] == "HOLDING"])
+    near = [row[17] for row in c.states if math.isfinite(row[17])]
+    grabs = [
+        f"{b[17]:.0f} mm"
+        for a, b in zip(c.states, c.states[1:], strict=False)
+        if b[2] in ("MAGNETISING", "ON") and a[2] not in ("MAGNETISING", "ON")
+        and math.isfinite(b[17])
+    ]  # fmt: skip
     first = result.first_divergence
     verdict = (
         "what-if (emulated board)"
@@ -280,10 +304,29 @@ def summary_facts(c: ReviewCollector, result: ReplayResult) -> dict[str, str]:
         "duration": f"{result.duration_s:.1f} s",
         "captures / releases": f"{c.captures} / {c.releases}",
         "commands taken": str(sum(1 for m in c.markers if m.kind == "command")),
-        "refusals": ", ".join(f"{k} x{v}" for k, v in sorted(c.refusals.items())) or "none",
+        "refusals": refusals_text(c, log),
         "time in each state": ", ".join(f"{k} {v:.1f} s" for k, v in time_in.items()) or "-",
-        "worst tilt": f"{max(tilts):.1f} deg" if tilts else "-",
-        "worst tracking error (hold)": f"{max(tracking):.2f} deg" if tracking else "no hold",
+        "worst tilt": f"{tilt:.1f} deg" if tilt is not None else "-",
+        "worst tracking error (hold)": (
+            f"{tracking:.1f} mm (the magnet from where its goal joints put it)"
+            if tracking is not None
+            else "no hold"
+        ),
+        "magnet to target (intercept)": (
+            f"closest {min(near):.0f} mm"
+            + (f", at each magnet-on {', '.join(grabs)}" if grabs else "")
+            if near
+            else "no intercept"
+        ),
+        "commands in the log": (
+            f"{len(log.commands.rows)}, "
+            f"{sum(1 for r in log.commands.rows if r.result is None)} without an answer"
+        ),
+        "the arm's errors / link drops": (
+            f"{log.arm_errors.total} / {log.arm_link_drops.total} (its status counters)"
+            if log.arm_errors.total is not None
+            else "no status of the arm in the log"
+        ),
         "board commands rec/rep": f"{result.board['recorded']} / {result.board['reproduced']}",
         "the recording held": seen_text(result.seen) or "one run, as recorded",
         "link health": (
@@ -300,201 +343,3 @@ def summary_facts(c: ReviewCollector, result: ReplayResult) -> dict[str, str]:
     if result.notes:
         facts["notes"] = "; ".join(result.notes)
     return facts
-
-
-def _markers(axes: list[Any], c: ReviewCollector, t0: float) -> None:
-    styles = {"command": ("tab:olive", "-"), "refusal": ("tab:red", "--"), "divergence":
-              ("black", ":"), "magnet": ("tab:purple", "-.")}  # fmt: skip
-    for m in c.markers:
-        color, style = styles[m.kind]
-        for ax in axes:
-            ax.axvline(m.time_s - t0, color=color, linestyle=style, linewidth=0.9, alpha=0.7)
-
-
-def _plot_timeline(png: Path, c: ReviewCollector, result: ReplayResult) -> Path:
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    t0 = result.start_s
-    t = np.array([row[0] - t0 for row in c.states])
-    fig, axes = plt.subplots(
-        4, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 1.5, 1.2, 1.2]}
-    )
-    ax_j, ax_phi, ax_mag, ax_arm = axes
-    colors = ("tab:blue", "tab:orange", "tab:green")
-    if len(t):
-        for i in range(3):
-            ax_j.plot(
-                t, [row[3 + i] for row in c.states], color=colors[i], label=f"J{i + 1} measured"
-            )
-        for i in range(3):
-            ct = [tc - t0 for tc, _ in c.commanded] + [t[-1]]
-            cq = [math.degrees(q[i]) for _, q in c.commanded]
-            if cq:
-                ax_j.step(ct, [*cq, cq[-1]], where="post", color=colors[i], linestyle="--",
-                          linewidth=1, label=f"J{i+1} commanded")  # fmt: skip
-        ax_phi.plot(t, [row[12] for row in c.states], color="tab:brown")
-        ax_mag.step(t, [MagnetState[row[2]].value for row in c.states], where="post")
-        ax_arm.step(t, [ArmState[row[1]].value for row in c.states], where="post")
-    ax_j.set_ylabel("joint (deg)")
-    ax_phi.set_ylabel("phi_c (deg)")
-    ax_mag.set_yticks([m.value for m in MagnetState], [m.name for m in MagnetState], fontsize=7)
-    ax_mag.set_ylabel("magnet")
-    ax_arm.set_yticks([a.value for a in ArmState], [a.name for a in ArmState], fontsize=7)
-    ax_arm.set_ylabel("arm")
-    ax_arm.set_xlabel("time since the flight's start (s)")
-    _markers(list(axes), c, t0)
-    handles, _ = ax_j.get_legend_handles_labels()
-    handles += [
-        Line2D([], [], color="tab:olive", label="command taken"),
-        Line2D([], [], color="tab:red", linestyle="--", label="refusal"),
-        Line2D([], [], color="tab:purple", linestyle="-.", label="magnet action"),
-        Line2D([], [], color="black", linestyle=":", label="differs from recording"),
-    ]
-    fig.legend(handles=handles, loc="upper center", ncol=5, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, 0.955))  # fmt: skip
-    title = "flight timeline" if result.same else "flight timeline - DIFFERS from the recording"
-    fig.suptitle(title, color="black" if result.same else "tab:red")
-    fig.tight_layout(rect=(0, 0, 1, 0.9))
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
-
-
-def _plot_attitude(png: Path, c: ReviewCollector) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig, (ax_a, ax_e) = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True,
-                                     gridspec_kw={"height_ratios": [2, 1]})  # fmt: skip
-    if len(c.attitude) >= 3:
-        a = np.array(c.attitude)
-        t = a[:, 0] - a[0, 0]
-        fc = controller_settings(c.config).attitude_filter
-        for col, name, color in ((1, "roll", "tab:blue"), (2, "pitch", "tab:orange")):
-            ref = rts_reference(a[:, 0], a[:, col], fc.roll_pitch_accel_std_rad_s2,
-                                fc.roll_pitch_std_rad)  # fmt: skip
-            ax_a.plot(t, np.degrees(a[:, col]), ".", color=color, markersize=2, alpha=0.4,
-                      label=f"{name} as sent")  # fmt: skip
-            ax_a.plot(t, np.degrees(a[:, col + 2]), color=color, linewidth=1,
-                      label=f"{name} filtered (live filter)")  # fmt: skip
-            ax_a.plot(t, np.degrees(ref), color="black" if col == 1 else "dimgray",
-                      linestyle="--", linewidth=0.8, label=f"{name} RTS reference")  # fmt: skip
-            ax_e.plot(t, np.degrees(a[:, col + 2] - ref), color=color, linewidth=0.8,
-                      label=f"{name} filter - reference")  # fmt: skip
-    else:
-        ax_a.text(0.5, 0.5, "no attitude in this log", ha="center", transform=ax_a.transAxes)
-    ax_a.set_ylabel("angle (deg)")
-    ax_e.set_ylabel("error (deg)")
-    ax_e.set_xlabel("vehicle time since the first sample (s)")
-    for ax in (ax_a, ax_e):
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    fig.suptitle("vehicle attitude: as sent, filtered, and the RTS smoother as reference")
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
-
-
-def _plot_poses(png: Path, c: ReviewCollector, t0: float) -> Path:
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    arm = c.config.to_arm_model()
-    region = c.config.to_work_region()
-    moments = [m for m in c.markers if m.kind in ("command", "refusal") and m.joints_rad]
-    moments = moments[:MAX_POSES]
-    cols = min(4, max(1, len(moments)))
-    rows = max(1, math.ceil(len(moments) / cols))
-    width = max(3.2 * cols, 8.0)  # room for the title
-    fig, axes = plt.subplots(rows, cols, figsize=(width, 3.4 * rows), squeeze=False)
-    for ax in axes.ravel():
-        ax.set_visible(False)
-    span = arm.a1 + arm.a2 + arm.a3
-    for ax, m in zip(axes.ravel(), moments, strict=False):
-        ax.set_visible(True)
-        for box, box_style in [(b, ALLOWED_STYLE) for b in region.allowed] + [
-            (b, KEEP_OUT_STYLE) for b in region.keep_out
-        ]:
-            size = (box.hi[0] - box.lo[0], box.hi[2] - box.lo[2])
-            ax.add_patch(Rectangle((box.lo[0], box.lo[2]), *size, fill=False, **box_style))
-        for q, style, label in ((m.joints_rad, "o-", "measured"), (m.goal_rad, "x--", "goal")):
-            if q is None or any(math.isnan(v) for v in q):
-                continue
-            p = forward(arm, q)
-            xs = [0.0, p.joint2[0], p.joint3[0], p.end_effector[0]]
-            zs = [0.0, p.joint2[2], p.joint3[2], p.end_effector[2]]
-            ax.plot(xs, zs, style, color="tab:blue" if label == "measured" else "gray",
-                    label=label)  # fmt: skip
-        color = "tab:red" if m.kind == "refusal" else "tab:green"
-        title = textwrap.shorten(f"{m.time_s - t0:.1f} s: {m.text}", 90)
-        ax.set_title("\n".join(textwrap.wrap(title, 45)), fontsize=7, color=color)
-        ax.set_xlim(-span, span)
-        ax.set_ylim(span + arm.d1, -0.05)  # Z down, as on the vehicle
-        ax.set_aspect("equal")
-        ax.tick_params(labelsize=6)
-        ax.set_xlabel("x (m)", fontsize=7)
-        ax.set_ylabel("z (m)", fontsize=7)
-    if not moments:
-        axes[0, 0].set_visible(True)
-        axes[0, 0].text(0.5, 0.5, "no command or refusal", ha="center")
-    else:
-        axes[0, 0].legend(fontsize=6, loc="lower left")
-    fig.suptitle("the arm in its work region (side view, x forward, z down; green: allowed)")
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
-
-
-def _html(
-    stem: Path,
-    facts: dict[str, str],
-    c: ReviewCollector,
-    result: ReplayResult,
-    pictures: dict[str, Path],
-    out: Path,
-) -> str:
-    e = html.escape
-    rows = "".join(f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in facts.items())
-    first = result.first_divergence or {}
-    first_rows = "".join(f"<tr><th>{e(k)}</th><td>{e(str(v))}</td></tr>" for k, v in first.items())
-    t0 = result.start_s
-    events = "".join(
-        f"<tr class='{m.kind}'><td>{m.time_s - t0:.2f}</td><td>{m.kind}</td>"
-        f"<td>{e(m.text)}</td></tr>"
-        for m in sorted(c.markers, key=lambda m: m.time_s)[:500]
-    )
-    images = "".join(
-        f"<figure><img id='{name.split('.')[0]}' alt='{name}' "
-        f"src='data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}'>"
-        f"<figcaption>{name}</figcaption></figure>"
-        for name, path in pictures.items()
-    )
-    verdict_class = "same" if result.same else "differs"
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>flight review: {e(stem.name)}</title>
-<style>
-body {{ font-family: sans-serif; margin: 1.5em; max-width: 1100px; }}
-table {{ border-collapse: collapse; margin-bottom: 1em; }}
-th, td {{ border: 1px solid #ccc; padding: 2px 8px; text-align: left; font-size: 0.9em; }}
-th {{ background: #f4f4f4; }}
-.same {{ color: #176917; }} .differs {{ color: #b00; }}
-tr.refusal td {{ color: #b00; }} tr.divergence td {{ font-weight: bold; }}
-img {{ max-width: 100%; border: 1px solid #ddd; }}
-</style></head><body>
-<h1>flight review: {e(stem.name)}</h1>
-<p class="{verdict_class}"><b>{e(facts["verdict"])}</b></p>
-<h2>summary</h2><table>{rows}</table>
-{f"<h2>first difference</h2><table>{first_rows}</table>" if first else ""}
-<h2>pictures</h2>{images}
-<h2>events</h2><table><tr><th>time (s)</th><th>kind</th><th>what</th></tr>{events}</table>
-<p>arm state over time: <code>{e(str(out / "arm_state.csv"))}</code></p>
-<script>
-// how many pictures the browser could show (checked by the tests in headless Chromium)
-window.addEventListener("load", () => {{
-  const shown = [...document.images].filter(i => i.complete && i.naturalWidth > 0).length;
-  document.body.dataset.shown = String(shown);
-}});
-</script>
-</body></html>
-"""

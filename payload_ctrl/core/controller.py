@@ -284,6 +284,13 @@ class Controller:
             targets_dropped=tracker.track.counters().dropped,
         )
 
+    def target_distance_m(self, now: float) -> float:
+        """How far (m) the magnet (measured joints) is from the intercept's tracked target now,
+        as a grab judges a miss; NaN without one (no intercept, track, attitude or position)."""
+        board = self._session.board
+        miss = self._tracker.grab_miss_m(now, board) if board is not None else None
+        return math.nan if miss is None else miss
+
     # ------------------------------------------------------------------ inputs for several parts
 
     def _on_board_status(self, now: float, status: BoardStatus, out: list[OutputEvent]) -> None:

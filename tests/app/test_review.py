@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import shutil
 import subprocess
 import tempfile
+from html import unescape
 from pathlib import Path
 
 import pytest
@@ -19,8 +21,11 @@ from payload_ctrl.app.review import ReviewCollector, write_review
 from payload_ctrl.app.targets import load_targets
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_M
 from payload_ctrl.errors import InvalidInputError
 from sitl_scripts.sim_flight import record_flight
+from tests.app import mission_flight
+from tests.app.mission_flight import record_mission
 from tests.settings import recorder
 
 
@@ -37,31 +42,120 @@ def test_a_simulated_flight_replays_with_the_same_decisions(sim_flight: Path):
     assert result.answers["recorded"] == result.answers["matched"] >= 2
 
 
-def test_the_review_holds_the_csv_the_pictures_and_one_page(sim_flight: Path, tmp_path: Path):
+def test_the_review_holds_the_csv_and_one_self_contained_page(sim_flight: Path, tmp_path: Path):
     collector = ReviewCollector(default_config())
     result = replay(sim_flight, default_config(), ReplayOptions(listeners=[collector]))
-    page = write_review(tmp_path, sim_flight, collector, result)
-    rows = list(csv.DictReader((tmp_path / "arm_state.csv").open()))
+    page = write_review(tmp_path / "review", sim_flight, collector, result)
+    rows = list(csv.DictReader((tmp_path / "review" / "arm_state.csv").open()))
     assert 440 <= len(rows) <= 460  # 10 Hz for 45 s
     assert {r["arm_state"] for r in rows} >= {"PARKED", "MOVING"}
-    for name in ("timeline.png", "attitude.png", "poses.png"):
-        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     html = page.read_text()
-    assert html.count("data:image/png;base64,") == 3 and "same decisions as recorded" in html
-    summary = (tmp_path / "summary.txt").read_text()
+    assert "same decisions as recorded" in html
+    # one file: plotly.js inlined once, nothing fetched; the CSV linked beside it, relative
+    assert html.count("<script src") == 0 and "cdn" not in html.lower().split("</script>")[-1]
+    assert html.count("Plotly.newPlot") == 3
+    assert 'href="arm_state.csv"' in html and str(tmp_path) not in html
+    summary = (tmp_path / "review" / "summary.txt").read_text()
     assert "captures / releases: 2 / 1" in summary and "worst tilt" in summary
+
+
+@pytest.fixture(scope="module")
+def mission_review(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A capture mission (``mission_flight``) replayed and reviewed: its page."""
+    stem = record_mission(tmp_path_factory.mktemp("mission") / "flight")
+    collector = ReviewCollector(default_config())
+    result = replay(stem, default_config(), ReplayOptions(listeners=[collector]))
+    assert result.same
+    return write_review(stem.parent / "review", stem, collector, result)
+
+
+def _table(html: str, table_id: str) -> list[list[str]]:
+    """The cells of the page's table ``table_id``, row by row (unescaped)."""
+    body = html.split(f"id='{table_id}'>", 1)[1].split("</table>", 1)[0]
+    return [
+        [unescape(cell) for cell in re.findall(r"<td>(.*?)</td>", row)]
+        for row in body.split("<tr")[2:]
+    ]
+
+
+def test_a_mission_flights_page_says_who_flew_when(mission_review):
+    page = mission_review
+    info = page.read_text()
+    assert "2023-11-14 22:13:20 UTC" in info  # the flight's first record
+    assert "MAV_AUTOPILOT_PX4 on a MAV_TYPE_QUADROTOR, ids 1/1" in info
+    assert "1.14.3 official (1a2b3c4d)" in info and "uid 0x1234" in info
+    assert "the arm&#x27;s ids (recorded)</th><td>1/50" in info
+    assert "[mavlink]" in info  # the configuration replayed, every key
+
+
+def test_a_mission_flights_page_lists_the_messages_and_the_mission(mission_review):
+    page = mission_review
+    html = page.read_text()
+    texts = _table(html, "messages")
+    assert ["4.00", "1/1", "INFO", mission_flight.MISSION_TEXT] in texts
+    arm = [t for t in texts if t[1] == "1/50 (arm)"]
+    assert any(t[3] == "intercepting a level target" for t in arm), arm
+    # a text longer than one STATUSTEXT arrives in chunks and is shown whole
+    assert any("out of reach" in t[3] and "links reach" in t[3] for t in arm), arm
+    timeline = _table(html, "mission")
+    modes = [(float(t), v) for t, what, v in timeline if what == "mode"]
+    assert [v for _, v in modes] == ["POSCTL (disarmed)", "TAKEOFF (armed)", "MISSION (armed)",
+                                     "LAND (armed)"]  # fmt: skip
+    assert [float(t) for t, _ in modes] == pytest.approx([m[0] for m in mission_flight.MODES])
+    items = [v for _, what, v in timeline if what == "mission item"]
+    assert items == [f"{seq} of 6" for _, seq in mission_flight.ITEMS]
+
+
+def test_each_command_is_shown_with_its_own_answer(mission_review):
+    page = mission_review
+    rows = {(r[0], r[3]): r for r in _table(page.read_text(), "commands")}
+    grab = rows[(f"{mission_flight.GRAB_S:.2f}", "MAV_CMD_DO_GRIPPER")]
+    assert grab[1:3] == ["1/1", "1/50"] and grab[5] == "2"  # sent twice: one command
+    assert grab[6:8] == ["ACCEPTED", "1/50"]
+    release = rows[(f"{mission_flight.RELEASE_S:.2f}", "MAV_CMD_DO_GRIPPER")]
+    assert release[6] == "ACCEPTED"
+    mode = rows[(f"{mission_flight.SET_MODE_S:.2f}", "MAV_CMD_DO_SET_MODE")]
+    assert mode[1:3] == ["255/190", "1/1"] and mode[6:9] == ["ACCEPTED", "1/1", "20 ms"]
+    unanswered = rows[
+        (f"{mission_flight.UNANSWERED_S:.2f}", "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES")
+    ]
+    assert unanswered[6] == "no answer"
+
+
+def test_the_refusals_are_the_arms_own_counts_and_the_target_distance_is_traced(
+    mission_review,
+):
+    """The out-of-reach stream is refused update by update, and no COMMAND_ACK says so: the
+    page counts what the arm counted (before: "refusals: none")."""
+    page = mission_review
+    summary = (page.parent / "summary.txt").read_text()
+    found = re.search(r"refusals: (\d+) counted by the recorded arm", summary)
+    assert found, summary
+    counted = int(found[1])
+    rows = list(csv.DictReader((page.parent / "arm_state.csv").open()))
+    assert counted == int(rows[-1]["refusals"]) >= 20  # 2 s of a 10 Hz stream out of reach
+    assert "OUT_OF_REACH" in summary
+    # the magnet's distance from the tracked object, while the intercept follows it
+    near = [float(r["target_distance_mm"]) for r in rows if r["target_distance_mm"]]
+    assert near and min(near) < 1000 * GRAB_ON_TARGET_M < max(near)
+    on = next(r for r in rows if r["magnet"] == "MAGNETISING")
+    assert float(on["target_distance_mm"]) <= 1000 * GRAB_ON_TARGET_M
+    assert re.search(r"magnet to target \(intercept\): closest \d+ mm", summary)
+    # the tracking error is a distance (mm), not a joint's lag in degrees
+    assert re.search(r"worst tracking error \(hold\): \d+\.\d mm", summary), summary
 
 
 def _chromium() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def test_the_html_page_shows_its_plots_in_a_browser(sim_flight: Path, tmp_path: Path):
+def test_the_mission_page_draws_its_figures_in_a_browser(mission_review: Path, tmp_path: Path):
+    """Headless Chromium opens the page from disk (no network): plotly draws the three
+    figures, the key parts are in the DOM, and the screenshot is a picture, not a blank."""
     browser = _chromium()
     if browser is None:
         pytest.skip("no chromium (make .venv/.installed installs Debian's)")
-    assert main(["replay", str(sim_flight), "--out", str(tmp_path / "review"), "--quiet"]) == 0
-    page = tmp_path / "review" / "index.html"
+    shot = tmp_path / "page.png"
     profile = tempfile.mkdtemp()
     try:
         dom = subprocess.run(
@@ -73,19 +167,29 @@ def test_the_html_page_shows_its_plots_in_a_browser(sim_flight: Path, tmp_path: 
                 "--disable-background-networking",
                 "--no-first-run",
                 f"--user-data-dir={profile}",
-                "--virtual-time-budget=5000",
+                "--window-size=1400,3000",
+                f"--screenshot={shot}",
                 "--dump-dom",
-                page.as_uri(),
+                mission_review.as_uri(),
             ],
             capture_output=True,
             text=True,
-            timeout=120,
+            timeout=180,
             check=True,
         ).stdout
     finally:
         shutil.rmtree(profile, ignore_errors=True)
-    # the page's own script counts the pictures the browser decoded (natural size > 0)
-    assert 'data-shown="3"' in dom, dom[:500]
+    # the page's own script counts the figures plotly drew (an SVG in each)
+    assert 'data-plots="3"' in dom, dom[-500:]
+    for element in ("flight-info", "summary", "commands", "messages", "mission", "csv"):
+        assert f'id="{element}"' in dom, element
+    assert dom.count('class="main-svg"') >= 3 and "MAV_CMD_DO_GRIPPER" in dom
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(shot)
+    assert pixels.shape[:2] == (3000, 1400)
+    colours = {tuple(p) for p in pixels[::7, ::7, :3].reshape(-1, 3).round(2).tolist()}
+    assert len(colours) > 50, len(colours)  # text, lines and the plots' colours
 
 
 def _autopilot_log(stem: Path, seconds: float) -> None:

@@ -252,8 +252,8 @@
       <field type="uint8_t" name="arm_state" enum="PAYLOAD_ARM_STATE">Arm state.</field>
       <field type="uint8_t" name="magnet_state" enum="PAYLOAD_MAGNET_STATE">Magnet state as the board reports it.</field>
       <field type="uint32_t" name="flags" enum="PAYLOAD_STATUS_FLAGS" display="bitmask">Health and mode bits.</field>
-      <field type="float[3]" name="joints" units="rad">Measured joint angles J1, J2, J3.</field>
-      <field type="float[3]" name="joints_goal" units="rad">Goal joint angles J1, J2, J3; NaN when there is no goal.</field>
+      <field type="float[3]" name="joints">Measured joint angles J1, J2, J3 (rad; no units attribute on the arrays in rad: docs/mavlink.md, "mavlogdump").</field>
+      <field type="float[3]" name="joints_goal">Goal joint angles J1, J2, J3 (rad, as joints); NaN when there is no goal.</field>
       <field type="float[3]" name="end_effector" units="m">End-effector (magnet) position in the arm base frame (BODY_FRD).</field>
       <field type="float" name="phi_c" units="rad">Corrected ground angle phi_c in force (thesis eq. 3.25 corrected for tilt).</field>
       <field type="uint32_t" name="refusal_count">Requests and targets refused since start.</field>

@@ -6782,7 +6782,7 @@ class MAVLink_payload_arm_status_message(MAVLink_message):
     fieldtypes = ["uint32_t", "uint8_t", "uint8_t", "uint32_t", "float", "float", "float", "float", "uint32_t", "uint32_t", "uint8_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint32_t", "float", "float"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"arm_state": "PAYLOAD_ARM_STATE", "magnet_state": "PAYLOAD_MAGNET_STATE", "flags": "PAYLOAD_STATUS_FLAGS", "last_refusal": "PAYLOAD_REFUSAL"}
-    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "joints": "rad", "joints_goal": "rad", "end_effector": "m", "phi_c": "rad", "board_age_ms": "ms", "attitude_age_ms": "ms", "roll": "rad", "pitch": "rad"}
+    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "end_effector": "m", "phi_c": "rad", "board_age_ms": "ms", "attitude_age_ms": "ms", "roll": "rad", "pitch": "rad"}
     native_format = bytearray(b"<IIffffIIIHHBBBBBff")
     orders = [0, 11, 12, 1, 2, 3, 4, 5, 6, 7, 13, 9, 10, 14, 15, 8, 16, 17]
     lengths = [1, 1, 3, 3, 3, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
@@ -17559,8 +17559,8 @@ class MAVLink(object):
         arm_state                 : Arm state. (type:uint8_t, values:PAYLOAD_ARM_STATE)
         magnet_state              : Magnet state as the board reports it. (type:uint8_t, values:PAYLOAD_MAGNET_STATE)
         flags                     : Health and mode bits. (type:uint32_t, values:PAYLOAD_STATUS_FLAGS)
-        joints                    : Measured joint angles J1, J2, J3. [rad] (type:float)
-        joints_goal               : Goal joint angles J1, J2, J3; NaN when there is no goal. [rad] (type:float)
+        joints                    : Measured joint angles J1, J2, J3 (rad; no units attribute on the arrays in rad: docs/mavlink.md, "mavlogdump"). (type:float)
+        joints_goal               : Goal joint angles J1, J2, J3 (rad, as joints); NaN when there is no goal. (type:float)
         end_effector              : End-effector (magnet) position in the arm base frame (BODY_FRD). [m] (type:float)
         phi_c                     : Corrected ground angle phi_c in force (thesis eq. 3.25 corrected for tilt). [rad] (type:float)
         refusal_count             : Requests and targets refused since start. (type:uint32_t)
@@ -17588,8 +17588,8 @@ class MAVLink(object):
         arm_state                 : Arm state. (type:uint8_t, values:PAYLOAD_ARM_STATE)
         magnet_state              : Magnet state as the board reports it. (type:uint8_t, values:PAYLOAD_MAGNET_STATE)
         flags                     : Health and mode bits. (type:uint32_t, values:PAYLOAD_STATUS_FLAGS)
-        joints                    : Measured joint angles J1, J2, J3. [rad] (type:float)
-        joints_goal               : Goal joint angles J1, J2, J3; NaN when there is no goal. [rad] (type:float)
+        joints                    : Measured joint angles J1, J2, J3 (rad; no units attribute on the arrays in rad: docs/mavlink.md, "mavlogdump"). (type:float)
+        joints_goal               : Goal joint angles J1, J2, J3 (rad, as joints); NaN when there is no goal. (type:float)
         end_effector              : End-effector (magnet) position in the arm base frame (BODY_FRD). [m] (type:float)
         phi_c                     : Corrected ground angle phi_c in force (thesis eq. 3.25 corrected for tilt). [rad] (type:float)
         refusal_count             : Requests and targets refused since start. (type:uint32_t)

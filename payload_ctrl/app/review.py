@@ -32,6 +32,7 @@ from payload_ctrl.core.events import (
     BoardCommandOut,
     BoardStatus,
     InputEvent,
+    MagnetAction,
     MagnetCommandOut,
     MagnetState,
     OutputEvent,
@@ -100,6 +101,11 @@ class ReviewCollector(ReplayListener):
     counted: list[dict[str, int]] = field(default_factory=list)
     """The core's own refusal counters (``ControllerStatus.refusals``) of each run's process,
     by reason: answered requests and streamed targets alike."""
+    grabs: list[tuple[float, float]] = field(default_factory=list)
+    """(s, mm) at each grab the core sent: the magnet's distance from an intercept's target then
+    (NaN outside an intercept)."""
+    magnet_on: list[tuple[float, float]] = field(default_factory=list)
+    """(s, mm) at each first report of the magnet ON: the same distance then."""
     captures: int = 0
     releases: int = 0
     _next_sample_s: float = -math.inf
@@ -108,6 +114,8 @@ class ReviewCollector(ReplayListener):
     _pending: dict[int, Marker] = field(default_factory=dict)
     _core_refusal: tuple[float, str] = (math.nan, "")
     _process: PayloadProcess | None = None
+    _grab_sent: bool = False
+    _magnet_on: bool = False
 
     def __post_init__(self) -> None:
         self._filter = AttitudeFilter(controller_settings(self.config).attitude_filter)
@@ -132,6 +140,7 @@ class ReviewCollector(ReplayListener):
         for out in outputs:
             if isinstance(out, MagnetCommandOut):
                 self.markers.append(Marker(now, "magnet", out.action.name, self.measured_q))
+                self._grab_sent = self._grab_sent or out.action is MagnetAction.GRAB
             elif isinstance(out, RequestUpdate):
                 self._request_update(now, out)
 
@@ -158,6 +167,14 @@ class ReviewCollector(ReplayListener):
         )
 
     def tick(self, now: float, process: PayloadProcess) -> None:
+        core = process.core
+        if self._grab_sent:  # the pass that sent the grab: how far the magnet was from the target
+            self._grab_sent = False
+            self.grabs.append((now, core.target_distance_m(now) * 1000.0))
+        on = core.magnet_state is MagnetState.ON
+        if on and not self._magnet_on:  # the board reports it on: where it took hold
+            self.magnet_on.append((now, core.target_distance_m(now) * 1000.0))
+        self._magnet_on = on
         if now < self._next_sample_s:
             return
         self._next_sample_s = now + SAMPLE_PERIOD_S
@@ -279,12 +296,8 @@ def summary_facts(c: ReviewCollector, result: ReplayResult, log: FlightLog) -> d
     tilt = _worst([row[13] for row in c.states])
     tracking = _worst([row[16] for row in c.states if row[1] == "HOLDING"])
     near = [row[17] for row in c.states if math.isfinite(row[17])]
-    grabs = [
-        f"{b[17]:.0f} mm"
-        for a, b in zip(c.states, c.states[1:], strict=False)
-        if b[2] in ("MAGNETISING", "ON") and a[2] not in ("MAGNETISING", "ON")
-        and math.isfinite(b[17])
-    ]  # fmt: skip
+    grabs = ", ".join(f"{mm:.0f} mm" for _, mm in c.grabs if math.isfinite(mm))
+    took = ", ".join(f"{mm:.0f} mm" for _, mm in c.magnet_on if math.isfinite(mm))
     first = result.first_divergence
     verdict = (
         "what-if (emulated board)"
@@ -314,7 +327,8 @@ def summary_facts(c: ReviewCollector, result: ReplayResult, log: FlightLog) -> d
         ),
         "magnet to target (intercept)": (
             f"closest {min(near):.0f} mm"
-            + (f", at each magnet-on {', '.join(grabs)}" if grabs else "")
+            + (f", at each grab sent {grabs}" if grabs else "")
+            + (f", as the magnet came on {took}" if took else "")
             if near
             else "no intercept"
         ),

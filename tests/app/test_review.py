@@ -140,7 +140,12 @@ def test_the_refusals_are_the_arms_own_counts_and_the_target_distance_is_traced(
     assert near and min(near) < 1000 * GRAB_ON_TARGET_M < max(near)
     on = next(r for r in rows if r["magnet"] == "MAGNETISING")
     assert float(on["target_distance_mm"]) <= 1000 * GRAB_ON_TARGET_M
-    assert re.search(r"magnet to target \(intercept\): closest \d+ mm", summary)
+    # where the magnet took hold: the arm's own words for it, on the page and in the summary
+    found = re.search(r"magnet to target \(intercept\): closest \d+ mm, at each grab sent \d+ "
+                      r"mm, as the magnet came on (\d+) mm", summary)  # fmt: skip
+    assert found, summary
+    said = re.search(r"the magnet came on (\d+) mm from it", page.read_text())
+    assert said and said[1] == found[1] and int(found[1]) <= 1000 * GRAB_ON_TARGET_M
     # the tracking error is a distance (mm), not a joint's lag in degrees
     assert re.search(r"worst tracking error \(hold\): \d+\.\d mm", summary), summary
 

@@ -28,6 +28,9 @@ if TYPE_CHECKING:
 MAX_POINTS = 20_000
 """Points drawn per series at most (a longer one is thinned evenly: an hour's 100 Hz attitude
 would make the page slow)."""
+DIGITS = 3
+"""Decimals the timeline's numbers keep (ms, 0.001 deg, um: far below what a plot shows; the
+attitude's arrays go as float32, which plotly sends as binary)."""
 MAX_POSES = 12
 """Pose snapshots drawn at most (the first ones)."""
 JOINT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c")
@@ -55,7 +58,8 @@ def _thin(n: int) -> slice:
 
 
 def _column(rows: list[tuple[Any, ...]], i: int) -> list[Any]:
-    return [row[i] for row in rows]
+    """Column ``i`` of ``rows``, numbers to ``DIGITS`` decimals."""
+    return [round(row[i], DIGITS) if isinstance(row[i], float) else row[i] for row in rows]
 
 
 def timeline_figure(c: ReviewCollector, result: ReplayResult, log: FlightLog) -> Any:
@@ -75,7 +79,7 @@ def timeline_figure(c: ReviewCollector, result: ReplayResult, log: FlightLog) ->
         vertical_spacing=0.012,
         row_heights=[h for _, h in TIMELINE_ROWS],
     )
-    t = [row[0] - t0 for row in rows]
+    t = [round(row[0] - t0, DIGITS) for row in rows]
     for i in range(3):
         fig.add_trace(
             go.Scatter(
@@ -88,13 +92,14 @@ def timeline_figure(c: ReviewCollector, result: ReplayResult, log: FlightLog) ->
             1,
         )
     for i in range(3):
-        ct = [tc - t0 for tc, _ in c.commanded]
-        cq = [math.degrees(q[i]) for _, q in c.commanded]
+        ct = [round(tc - t0, DIGITS) for tc, _ in c.commanded]
+        cq = [round(math.degrees(q[i]), DIGITS) for _, q in c.commanded]
         fig.add_trace(
             go.Scatter(
                 x=ct,
                 y=cq,
                 name=f"J{i + 1} commanded",
+                mode="lines",
                 line_shape="hv",
                 line={"color": JOINT_COLORS[i], "dash": "dash", "width": 1},
             ),
@@ -281,12 +286,14 @@ def attitude_figure(c: ReviewCollector) -> Any:
         a = np.array(c.attitude)
         fc = controller_settings(c.config).attitude_filter
         keep = _thin(len(a))
-        t = (a[:, 0] - a[0, 0])[keep]
+        t = (a[:, 0] - a[0, 0])[keep].astype(np.float32)  # plotly sends arrays as binary
         for col, name, color in ((1, "roll", "#1f77b4"), (2, "pitch", "#ff7f0e")):
             ref = rts_reference(
                 a[:, 0], a[:, col], fc.roll_pitch_accel_std_rad_s2, fc.roll_pitch_std_rad
             )[keep]
-            sent, filtered = np.degrees(a[keep, col]), np.degrees(a[keep, col + 2])
+            sent = np.degrees(a[keep, col]).astype(np.float32)
+            filtered = np.degrees(a[keep, col + 2]).astype(np.float32)
+            ref = np.degrees(ref).astype(np.float32)
             fig.add_trace(
                 go.Scatter(
                     x=t,
@@ -311,7 +318,7 @@ def attitude_figure(c: ReviewCollector) -> Any:
             fig.add_trace(
                 go.Scatter(
                     x=t,
-                    y=np.degrees(ref),
+                    y=ref,
                     name=f"{name} RTS reference",
                     line={"color": "black", "dash": "dash", "width": 1},
                 ),
@@ -321,7 +328,7 @@ def attitude_figure(c: ReviewCollector) -> Any:
             fig.add_trace(
                 go.Scatter(
                     x=t,
-                    y=filtered - np.degrees(ref),
+                    y=filtered - ref,
                     name=f"{name} filter - reference",
                     line={"color": color, "width": 1},
                 ),

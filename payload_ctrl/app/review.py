@@ -38,6 +38,7 @@ from payload_ctrl.core.events import (
     OutputEvent,
     RequestState,
     RequestUpdate,
+    StatusText,
 )
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.samples import AttitudeSample
@@ -106,6 +107,9 @@ class ReviewCollector(ReplayListener):
     (NaN outside an intercept)."""
     magnet_on: list[tuple[float, float]] = field(default_factory=list)
     """(s, mm) at each first report of the magnet ON: the same distance then."""
+    texts: list[tuple[float, str, str]] = field(default_factory=list)
+    """(s, severity, text) of the replayed core's STATUSTEXTs: the arm's messages of a
+    what-if, which the log does not hold."""
     captures: int = 0
     releases: int = 0
     _next_sample_s: float = -math.inf
@@ -143,6 +147,8 @@ class ReviewCollector(ReplayListener):
                 self._grab_sent = self._grab_sent or out.action is MagnetAction.GRAB
             elif isinstance(out, RequestUpdate):
                 self._request_update(now, out)
+            elif isinstance(out, StatusText):
+                self.texts.append((now, out.severity.name, out.text))
 
     def _request_update(self, now: float, out: RequestUpdate) -> None:
         pending = self._pending.pop(out.request_id, None)

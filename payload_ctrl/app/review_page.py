@@ -146,14 +146,13 @@ def page_html(
     )
     arm = set(result.own_ids)
     texts = [
-        (
-            f"{x.time_s:.2f}",
-            _ids(x.sender) + (" (arm)" if x.sender in arm else ""),
-            x.severity,
-            x.text,
-        )
+        (x.time_s, _ids(x.sender) + (" (arm)" if x.sender in arm else ""), x.severity, x.text)
         for x in log.texts
     ]
+    if result.emulated_board:  # a what-if: the arm's messages are the replayed core's
+        texts += [(t - t0, "replayed arm", sev, text) for t, sev, text in c.texts]
+    texts.sort(key=lambda x: x[0])
+    text_rows = [(f"{t:.2f}", who, sev, text) for t, who, sev, text in texts]
     modes = [
         (f"{t:.2f}", "mode", f"{name} ({'armed' if armed else 'disarmed'})")
         for t, name, armed in log.modes
@@ -208,8 +207,8 @@ values; the legend hides and shows a series.</p>
         _table(
             "messages",
             ("time (s)", "from", "severity", "text"),
-            texts,
-            [f"sev-{x.severity}" for x in log.texts],
+            text_rows,
+            [f"sev-{sev}" for _, _, sev, _ in texts],
         )
     }
 <h2>mission and modes</h2>

@@ -228,6 +228,9 @@ def test_an_autopilot_log_with_a_targets_file_gives_a_plausible_arm_trace(tmp_pa
     assert math.dist(end, (0.10, 0.0, 0.25)) < 0.03, end
     assert last["magnet"] in ("MAGNETISING", "ON")
     assert "what-if" in (out / "summary.txt").read_text()
+    # the log holds no arm: the messages are the replayed arm's
+    texts = _table((out / "index.html").read_text(), "messages")
+    assert ["replayed arm", "INFO", "board up (boot 1)"] in [t[1:] for t in texts], texts
 
 
 def test_a_bad_targets_file_names_its_line(tmp_path: Path):

@@ -245,59 +245,94 @@ static void scan(board_t *b)
     }
 }
 
-static void poll(board_t *b)
+/* One servo's part of the poll: its set-up when it needs one, then its READ; returns 1 when it
+ * did not answer */
+static int poll_servo(board_t *b, uint8_t k)
 {
-    int missing = 0;
-    b->polled_at = b->now;
-    for (uint8_t k = 0; k < 3; k++) {
-        board_servo_t *s = &b->servo[k];
-        int silent = 0;
-        if (!s->configured) {
-            const int setup = configure(b, k);
-            s->configured = (uint8_t)(setup == SETUP_DONE);
-            silent = setup == SETUP_SILENT; /* its poll read would time out too: 6 ms saved */
-        }
-        dxl_answer_t ans;
-        const uint8_t first = k == b->check_next ? CHECK_FIRST : POLL_FIRST;
-        const uint8_t len = (uint8_t)(DXL_MOVING - first + 1);
-        uint8_t p[2] = {first, len};
-        if (silent || !request(b, k, DXL_READ, p, 2, len, &ans) || ans.n != len) {
-            if (s->answered) {
-                b->counters.servo_timeouts++;
-            }
-            s->answered = 0;
-            s->configured = 0;
-            s->position = PROTO_NO_POSITION;
-            s->moving = 0;
-            s->error = 0;
-            missing = 1;
-            continue;
-        }
-#define AT(addr) (ans.params + ((addr) - first)) /* an item of the answer */
-        uint16_t raw_load = get16(AT(DXL_PRESENT_LOAD));
-        uint16_t torque_limit = get16(AT(DXL_TORQUE_LIMIT));
-        s->answered = 1;
-        s->position = get16(AT(DXL_PRESENT_POSITION));
-        s->load = (int16_t)((raw_load & 0x400u) ? -(int16_t)(raw_load & 0x3FFu)
-                                                : (int16_t)(raw_load & 0x3FFu));
-        s->voltage_dv = *AT(DXL_PRESENT_VOLTAGE);
-        s->temperature_c = *AT(DXL_PRESENT_TEMPERATURE);
-        s->moving = (uint8_t)(*AT(DXL_MOVING) != 0);
-        s->error = ans.error;
-        s->shut_down = torque_limit == 0; /* left so: reported (SERVO_SHUTDOWN), never rewritten */
-        if (!s->shut_down &&
-            (torque_limit != s->torque_limit || (first == CHECK_FIRST && *AT(CHECK_FIRST) != 1))) {
-            /* a restart (a dip of its 12 V: RAM back to its defaults, Torque Enable 0) or another
-             * master changed it: set it up again at the next poll, goal included */
-            s->configured = 0;
-        }
-#undef AT
+    board_servo_t *s = &b->servo[k];
+    int silent = 0;
+    if (!s->configured) {
+        const int setup = configure(b, k);
+        s->configured = (uint8_t)(setup == SETUP_DONE);
+        silent = setup == SETUP_SILENT; /* its poll read would time out too: 6 ms saved */
     }
+    dxl_answer_t ans;
+    const uint8_t first = k == b->check_next ? CHECK_FIRST : POLL_FIRST;
+    const uint8_t len = (uint8_t)(DXL_MOVING - first + 1);
+    uint8_t p[2] = {first, len};
+    if (silent || !request(b, k, DXL_READ, p, 2, len, &ans) || ans.n != len) {
+        if (s->answered) {
+            b->counters.servo_timeouts++;
+        }
+        s->answered = 0;
+        s->configured = 0;
+        s->position = PROTO_NO_POSITION;
+        s->moving = 0;
+        s->error = 0;
+        return 1;
+    }
+#define AT(addr) (ans.params + ((addr) - first)) /* an item of the answer */
+    uint16_t raw_load = get16(AT(DXL_PRESENT_LOAD));
+    uint16_t torque_limit = get16(AT(DXL_TORQUE_LIMIT));
+    s->answered = 1;
+    s->position = get16(AT(DXL_PRESENT_POSITION));
+    s->load = (int16_t)((raw_load & 0x400u) ? -(int16_t)(raw_load & 0x3FFu)
+                                            : (int16_t)(raw_load & 0x3FFu));
+    s->voltage_dv = *AT(DXL_PRESENT_VOLTAGE);
+    s->temperature_c = *AT(DXL_PRESENT_TEMPERATURE);
+    s->moving = (uint8_t)(*AT(DXL_MOVING) != 0);
+    s->error = ans.error;
+    s->shut_down = torque_limit == 0; /* left so: reported (SERVO_SHUTDOWN), never rewritten */
+    if (!s->shut_down &&
+        (torque_limit != s->torque_limit || (first == CHECK_FIRST && *AT(CHECK_FIRST) != 1))) {
+        /* a restart (a dip of its 12 V: RAM back to its defaults, Torque Enable 0) or another
+         * master changed it: set it up again at the next poll, goal included */
+        s->configured = 0;
+    }
+#undef AT
+    return 0;
+}
+
+/* The poll's end: the next servo to check, and the bus scan while one is missing */
+static void poll_end(board_t *b, int missing)
+{
     b->check_next = (uint8_t)((b->check_next + 1u) % 3u);
     if (missing) {
         scan(b);
     } else {
         b->stray_id = PROTO_NO_SERVO_ID;
+    }
+}
+
+/* The whole poll at once (the boot's, and the one after a SYNC_WRITE, so the STATUS that answers
+ * a command already shows the motion); a periodic poll under way ends with it */
+static void poll(board_t *b)
+{
+    int missing = 0;
+    b->polled_at = b->now;
+    for (uint8_t k = 0; k < 3; k++) {
+        missing |= poll_servo(b, k);
+    }
+    poll_end(b, missing);
+    b->polling = 0;
+}
+
+/* The periodic poll, one servo a main-loop pass: the loop takes the companion's bytes between
+ * two reads, so a command waits for one servo's read (3.1 ms of bus at most), not for the whole
+ * poll (9.4 ms) */
+static void poll_step(board_t *b)
+{
+    if (!b->polling) {
+        b->polling = 1;
+        b->poll_next = 0;
+        b->poll_missing = 0;
+        b->polled_at = b->now;
+        b->next_poll = b->now + b->cfg.poll_period_us;
+    }
+    b->poll_missing |= (uint8_t)poll_servo(b, b->poll_next);
+    if (++b->poll_next == 3u) {
+        b->polling = 0;
+        poll_end(b, b->poll_missing);
     }
 }
 
@@ -637,15 +672,14 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
     if (b->changing && due(now, b->magnet_done_at)) {
         magnet_settled(b);
     }
-    if (due(now, b->next_poll)) {
-        poll(b);
-        b->next_poll = now + b->cfg.poll_period_us;
+    if (b->polling || due(now, b->next_poll)) {
+        poll_step(b);
     }
     magnet_try(b);
     if ((b->flags & PROTO_PARKING) && parking_done(b)) {
         b->flags &= (uint16_t)~PROTO_PARKING;
     }
-    if (due(now, b->next_status)) {
+    if (!b->polling && due(now, b->next_status)) { /* a STATUS shows a whole poll */
         /* keep the rate's phase; a loop late by a whole period starts a new one (no burst) */
         uint32_t next = b->next_status + b->cfg.status_period_us;
         b->next_status = due(now, next) ? now + b->cfg.status_period_us : next;
@@ -659,6 +693,9 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
 
 uint32_t board_next_deadline(const board_t *b)
 {
+    if (b->polling) {
+        return b->now; /* the poll's next servo, at once */
+    }
     uint32_t t = earlier(b->next_status, b->next_poll);
     if (b->pulsing) {
         t = earlier(t, b->pulse_end_at);

@@ -84,6 +84,8 @@ typedef struct {
     uint8_t tx_dropped; /* a frame was dropped since the last STATUS sent (flag TX_OVERFLOW) */
     uint8_t stray_id, scan_next, scan_wait; /* the bus scan for a servo at an id not driven */
     uint8_t check_next; /* the servo whose poll also reads Torque Enable */
+    uint8_t polling, poll_next, poll_missing; /* a periodic poll under way: the servo it reads
+                                                 next, whether one did not answer */
     uint32_t now, magnet_done_at, pulse_end_at, parking_until, next_status, next_poll, polled_at;
     int32_t epm_credit;     /* the copy of the EPM's duty counter, units (runs below 0) */
     uint32_t epm_refilled_at; /* the last refill step of the copy */

@@ -139,14 +139,15 @@ class Firmware:
                 for item in self.decoder.feed(bytes((b,))):
                     self._handle(item, now)
         self._magnet.update(t, now)
-        if t >= self._next_poll:
-            self._servos.poll(now)
-            self._next_poll = t + micros(self.config.poll_period_s)
+        if self._servos.polling or t >= self._next_poll:
+            if not self._servos.polling:
+                self._next_poll = t + micros(self.config.poll_period_s)
+            self._servos.poll_step(now)
         self._magnet.try_start(t, now)
         # the boot park ends when every servo stands at its park goal, or on its timeout
         if self.flags & StatusBits.PARKING and (t >= self._parking_until or self._servos.arrived()):
             self.flags &= ~StatusBits.PARKING
-        if t >= self._next_status:
+        if not self._servos.polling and t >= self._next_status:  # a STATUS shows a whole poll
             # keep the rate's phase; a loop late by a whole period starts a new one (no burst)
             period = micros(self.config.status_period_s)
             following = self._next_status + period
@@ -163,6 +164,8 @@ class Firmware:
 
     def next_deadline(self) -> float:
         """The next time (s) the main loop has work without new input."""
+        if self._servos.polling:
+            return self._t / 1e6  # the poll's next servo, at once
         due = min(self._next_status, self._next_poll, self._magnet.next_deadline(self._t))
         return due / 1e6
 

@@ -66,6 +66,10 @@ class ServoMaster:
     _scan_wait: int = 0
     _check_next: int = 0
     """The servo whose poll also reads Torque Enable."""
+    polling: bool = False
+    """A periodic poll is under way (``poll_step``)."""
+    _poll_next: int = 0
+    _poll_missing: bool = False
 
     def __post_init__(self) -> None:
         for s, lim in zip(self.servos, self.config.speed_limit_units, strict=True):
@@ -191,52 +195,77 @@ class ServoMaster:
             self.stray_id = NO_SERVO_ID
 
     def poll(self, now: float) -> None:
+        """The whole poll at once (the boot's, and the one after a SYNC_WRITE); a periodic poll
+        under way ends with it."""
         missing = False
-        for i, ident in enumerate(self.config.servo_ids):
-            s = self.servos[i]
-            silent = False
-            if not s.configured:
-                setup = self._configure(i, now)
-                s.configured, silent = setup is True, setup is None
-            first = _CHECK_FIRST if i == self._check_next else _POLL_FIRST
-            size = Addr.MOVING - first + 1
-            answer = (
-                None  # its poll read would time out too
-                if silent
-                else self.request(ident, Instruction.READ, bytes((first, size)), now)
-            )
-            if answer is None or len(answer[1]) != size:
-                if s.answered:
-                    self.counters.servo_timeouts += 1
-                s.answered = False
-                s.configured = False
-                s.position = NO_POSITION
-                s.moving = False
-                s.error = 0
-                missing = True
-                continue
-            error, data = answer
+        for i in range(3):
+            missing |= self._poll_servo(i, now)
+        self._poll_end(missing, now)
+        self.polling = False
 
-            def item(addr: int, n: int = 1, data: bytes = data, first: int = first) -> int:
-                return int.from_bytes(data[addr - first : addr - first + n], "little")
+    def poll_step(self, now: float) -> None:
+        """The periodic poll, one servo a main-loop pass (``polling`` until the third): the loop
+        takes the companion's bytes between two reads, so a command waits for one servo's read,
+        not for the whole poll."""
+        if not self.polling:
+            self.polling, self._poll_next, self._poll_missing = True, 0, False
+        self._poll_missing |= self._poll_servo(self._poll_next, now)
+        self._poll_next += 1
+        if self._poll_next == 3:
+            self.polling = False
+            self._poll_end(self._poll_missing, now)
 
-            raw_load = item(Addr.PRESENT_LOAD, 2)
-            torque_limit = item(Addr.TORQUE_LIMIT, 2)
-            s.answered = True
-            s.position = item(Addr.PRESENT_POSITION, 2)
-            s.load = -(raw_load & 0x3FF) if raw_load & 0x400 else raw_load & 0x3FF
-            s.voltage_dv = item(Addr.PRESENT_VOLTAGE)
-            s.temperature_c = item(Addr.PRESENT_TEMPERATURE)
-            s.moving = bool(item(Addr.MOVING))
-            s.error = error
-            s.shut_down = torque_limit == 0  # left so: reported, never rewritten
-            if not s.shut_down and (
-                torque_limit != s.torque_limit
-                or (first == _CHECK_FIRST and item(Addr.TORQUE_ENABLE) != 1)
-            ):
-                # a restart (RAM back to its defaults: Torque Enable 0) or another master changed
-                # it: set it up again at the next poll, goal included
-                s.configured = False
+    def _poll_servo(self, i: int, now: float) -> bool:
+        """Servo ``i``'s part of the poll: its set-up when it needs one, then its READ; True
+        when it did not answer."""
+        ident = self.config.servo_ids[i]
+        s = self.servos[i]
+        silent = False
+        if not s.configured:
+            setup = self._configure(i, now)
+            s.configured, silent = setup is True, setup is None
+        first = _CHECK_FIRST if i == self._check_next else _POLL_FIRST
+        size = Addr.MOVING - first + 1
+        answer = (
+            None  # its poll read would time out too
+            if silent
+            else self.request(ident, Instruction.READ, bytes((first, size)), now)
+        )
+        if answer is None or len(answer[1]) != size:
+            if s.answered:
+                self.counters.servo_timeouts += 1
+            s.answered = False
+            s.configured = False
+            s.position = NO_POSITION
+            s.moving = False
+            s.error = 0
+            return True
+        error, data = answer
+
+        def item(addr: int, n: int = 1) -> int:
+            return int.from_bytes(data[addr - first : addr - first + n], "little")
+
+        raw_load = item(Addr.PRESENT_LOAD, 2)
+        torque_limit = item(Addr.TORQUE_LIMIT, 2)
+        s.answered = True
+        s.position = item(Addr.PRESENT_POSITION, 2)
+        s.load = -(raw_load & 0x3FF) if raw_load & 0x400 else raw_load & 0x3FF
+        s.voltage_dv = item(Addr.PRESENT_VOLTAGE)
+        s.temperature_c = item(Addr.PRESENT_TEMPERATURE)
+        s.moving = bool(item(Addr.MOVING))
+        s.error = error
+        s.shut_down = torque_limit == 0  # left so: reported, never rewritten
+        if not s.shut_down and (
+            torque_limit != s.torque_limit
+            or (first == _CHECK_FIRST and item(Addr.TORQUE_ENABLE) != 1)
+        ):
+            # a restart (RAM back to its defaults: Torque Enable 0) or another master changed
+            # it: set it up again at the next poll, goal included
+            s.configured = False
+        return False
+
+    def _poll_end(self, missing: bool, now: float) -> None:
+        """The next servo to check, and the bus scan while one is missing."""
         self._check_next = (self._check_next + 1) % 3
         if missing:
             self._scan(now)

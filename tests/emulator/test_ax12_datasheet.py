@@ -66,12 +66,17 @@ def test_a_reset_servo_is_found_again_at_one_megabit():
 def test_the_boards_50_hz_poll_of_three_servos_takes_about_9_ms_of_bus():
     board = BoardModel(start_ticks=PARK)
     board.advance(0.5)
-    polls: list[float] = []
-    while len(polls) < 20:
-        before = board.firmware_bus.busy_s
-        board.step(board.next_deadline())
-        if board.firmware_bus.busy_s > before:
-            polls.append(board.firmware_bus.busy_s - before)
+    polls: list[float] = []  # one servo read a main-loop pass, back to back: a poll
+    while len(polls) < 22:
+        now, bus = board.next_deadline(), board.firmware_bus
+        before, free_at = bus.busy_s, bus.free_at
+        board.step(now)
+        if bus.busy_s > before:
+            if polls and now <= free_at:
+                polls[-1] += bus.busy_s - before
+            else:
+                polls.append(bus.busy_s - before)
+    polls = polls[1:-1]  # whole ones
     # 3 x (READ 8 bytes + 0.5 ms return delay + a 19-byte answer: Torque Limit .. Moving), one
     # of them read from Torque Enable on (a 29-byte answer) in turn, at 115200: 9.4 ms
     poll = wire_time_s(2 * 27 + 37, BAUD) + 3 * 500e-6

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from mcu_emulator.ax12 import Addr
+from mcu_emulator.ax12 import Addr, baud_of
 from mcu_emulator.board import BoardModel
-from mcu_emulator.bus import BusPort
+from mcu_emulator.bus import Answer, BusPort, wire_time_s
 from mcu_emulator.dynamixel import BROADCAST_ID, Instruction, Packet, PacketDecoder
 from mcu_emulator.firmware import FirmwareConfig
 from mcu_emulator.flash import SLOT_BYTES, SLOTS
 from mcu_emulator.native import NativeFirmware
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     ArmCommand,
     MagnetCommand,
@@ -27,6 +28,8 @@ from tests.emulator.sim import SimCompanion
 CONFIG = FirmwareConfig.for_arm()
 PARK = CONFIG.park_ticks
 AWAY = (600, 700, 300)
+SYNC_WRITE_BYTES = 23  # three rows of Goal Position + Moving Speed
+SERVO_BPS = baud_of(16)
 
 
 def parked() -> SimCompanion:
@@ -168,6 +171,53 @@ def test_a_servo_that_answers_only_reads_is_set_to_status_return_level_2():
     booted_with_recorder(board)
     assert board.servos[2].get(Addr.STATUS_RETURN_LEVEL) == 2
     assert board.servos[2].get(Addr.TORQUE_ENABLE) == 1
+
+
+@dataclass
+class SyncWriteTimes(BusPort):
+    """A bus master that notes when each SYNC_WRITE's last byte reached the servos (s)."""
+
+    ends: list[float] = field(default_factory=list)
+
+    def exchange(self, data: bytes, now: float, expect: int = 0, timeout_s: float = 0.0) -> Answer:
+        answer = super().exchange(data, now, expect, timeout_s)
+        if data[2] == BROADCAST_ID and data[4] == Instruction.SYNC_WRITE:
+            self.ends.append(answer.end)
+        return answer
+
+
+def test_a_command_waits_for_one_servo_read_of_the_poll_not_for_the_whole_poll():
+    """The periodic poll reads one servo a main-loop pass, and the loop takes the companion's
+    bytes between two reads: at any phase of the poll an ARM_COMMAND's SYNC_WRITE starts at most
+    one read (the longest, Torque Enable .. Moving: 3.1 ms of bus) after the frame's last byte,
+    not the whole poll (9.4 ms) after it."""
+    board = BoardModel(start_ticks=PARK)
+    port = SyncWriteTimes(board.bus, board.bus.baud_bps)
+    board.firmware_bus = port
+    board.firmware = NativeFirmware(board.config, port, board.epm.set_pulse_width, board.flash)
+
+    def run_to(end: float) -> None:  # as the pty runner does: a step at each next deadline
+        while (due := board.next_deadline()) < end:
+            board.step(due)
+        board.step(end)
+
+    board.step(0.0)
+    t = 0.5
+    run_to(t)
+    waits = []
+    for k in range(40):  # 20.0 .. 39.5 ms after the last: every phase of the 20 ms poll
+        t += 0.020 + k * 0.0005
+        frame = encode(ArmCommand(k + 1, (AWAY, PARK)[k % 2], (0, 0, 0)))
+        run_to(t)
+        board.receive(frame, t)
+        n = len(port.ends)
+        run_to(t + 0.015)
+        assert len(port.ends) == n + 1
+        arrived = t + wire_time_s(len(frame), board.baud_bps)
+        waits.append(port.ends[-1] - arrived - wire_time_s(SYNC_WRITE_BYTES, SERVO_BPS))
+    assert min(waits) >= 0.0
+    assert max(waits) < 3.3e-3
+    assert sum(w > 1e-3 for w in waits) >= 10  # some landed in a read: the phases were spread
 
 
 # ---------------------------------------------------------------- flash and watchdog

@@ -136,6 +136,24 @@ class BinaryFirmware:
             self.set_pwm_us(0.0, at)  # the timer's output stops with the reset
             chip = self.chip = self._new_chip(at)
 
+    def catch_up(self, now: float, late_s: float) -> float:
+        """When the chip's time is more than ``late_s`` behind ``now`` (s; the emulation was
+        starved of CPU): finish the pass it is in, then skip to ``now`` (``Stm32.halt_until``).
+        Returns the time skipped (s), 0 when it kept up."""
+        chip = self.chip
+        if chip is None or chip.t >= now - late_s:
+            return 0.0
+        self.run_to_pass_end(now)
+        return 0.0 if self.chip is None else self.chip.halt_until(now)
+
+    def run_to_pass_end(self, now: float) -> None:
+        """Execute until the main loop is between two passes (or ``now``)."""
+        chip = self._chip(now)
+        for t, b in self._rx:
+            chip.receive_companion(now if t is None else t, b)
+        self._rx.clear()
+        chip.run(now, to_pass_end=True)
+
     # ------------------------------------------------------------ the BoardFirmware interface
 
     def receive(self, data: bytes) -> None:

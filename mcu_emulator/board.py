@@ -13,6 +13,7 @@ process with any clock; the pty runner drives it with the real one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -70,6 +71,8 @@ class BoardCounters:
     brownouts: int = 0
     late_jumps: int = 0
     """Times ``advance`` gave up catching up with the clock and jumped."""
+    late_skipped_s: float = 0.0
+    """The time those jumps skipped (s)."""
 
 
 @dataclass(slots=True)
@@ -199,14 +202,22 @@ class BoardModel:
             due = min(due, self._last_now)
         return max(due, self.firmware_bus.free_at)
 
-    def advance(self, now: float, max_steps: int = 2000) -> bytes:
+    def advance(self, now: float, max_steps: int = 2000, late_s: float = math.inf) -> bytes:
         """``step`` through every firmware deadline up to ``now``, then at ``now``.
 
         A real-time loop that woke late still gets the bytes a board would have sent on time
         (the pacer keeps their wire times), instead of a gap on the wire. Beyond ``max_steps``
-        deadlines the model jumps to ``now`` (counted in ``counters.late_jumps``).
+        deadlines the model jumps to ``now`` (counted in ``counters.late_jumps``); so does the
+        executed binary when its chip is more than ``late_s`` (s) behind ``now`` (the emulation
+        starved of CPU: running every instruction of the lost time would only fall further
+        behind), after the pass it is in (``BinaryFirmware.catch_up``).
         """
         out = bytearray()
+        if isinstance(self.firmware, BinaryFirmware) and late_s < math.inf:
+            skipped = self.firmware.catch_up(now, late_s)
+            if skipped > 0.0:
+                self.counters.late_jumps += 1
+                self.counters.late_skipped_s += skipped
         for _ in range(max_steps):
             due = self._firmware_due()
             if not self._last_now < due < now:

@@ -32,6 +32,9 @@ _INFO_REQUEST = encode(InfoRequest())
 """The INFO_REQUEST frame's bytes (it has no payload: always the same four)."""
 
 _MAX_IDLE_S = 0.01
+_LATE_S = 0.05
+"""How far the executed binary's chip may fall behind the wall clock (5 idle waits) before it
+skips to it (``BoardModel.advance``)."""
 _SPEEDS = {
     getattr(termios, f"B{n}"): float(n)
     for n in (
@@ -263,7 +266,7 @@ class EmulatedBoard:
                     if self.lose_info_requests and _INFO_REQUEST in data:
                         self.counters.info_requests_lost += data.count(_INFO_REQUEST)
                         data = data.replace(_INFO_REQUEST, b"")
-                    self._unsent += self.model.advance(now)
+                    self._unsent += self.model.advance(now, late_s=_LATE_S)
                     self.model.receive(data, now)
             if servo_port is not None and self._servo_master and servo_port.fd in ready:
                 data = servo_port.read()
@@ -273,7 +276,7 @@ class EmulatedBoard:
                 answer = self._servo_tx.pop_due(now)
                 if answer:
                     servo_port.write(answer)
-            self._unsent += self.model.advance(now)
+            self._unsent += self.model.advance(now, late_s=_LATE_S)
             self._flush()
 
     def _servo_exchange(self, port: _Port, master: BusPort, data: bytes, now: float) -> None:

@@ -243,8 +243,9 @@ class Stm32:
     def write_ram(self, address: int, data: bytes) -> None:
         self._uc.mem_write(address, data)
 
-    def run(self, until: float) -> None:
-        """Execute up to the time ``until`` (s)."""
+    def run(self, until: float, to_pass_end: bool = False) -> None:
+        """Execute up to the time ``until`` (s); with ``to_pass_end``, stop sooner where the
+        main loop next reaches board_step (between two passes)."""
         uc = self._uc
         step = self.sym["board_step"]
         while self.t < until and self.reset_requested is None:
@@ -258,6 +259,8 @@ class Stm32:
             pc = uc.reg_read(arm.UC_ARM_REG_PC)
             try:
                 if pc == step and not self._past_step:
+                    if to_pass_end:
+                        break
                     wake = self.idle_until = self._wake()
                     if wake > self.t:  # the loop idles until then: its pass's `now` (r1) too
                         self.t = min(wake, until)
@@ -271,6 +274,22 @@ class Stm32:
             except unicorn.UcError as exc:
                 self.fault = f"{exc} at {uc.reg_read(arm.UC_ARM_REG_PC):#010x}"
         self._settle(min(self.t, until))
+
+    def halt_until(self, t: float) -> float:
+        """The emulation fell behind the wall clock: the CPU stands still from now to ``t`` (s)
+        between two passes, as if held by a debugger with the watchdog frozen (DBGMCU_APB1_FZ
+        DBG_IWDG_STOP, RM0091's debug support chapter); its microsecond clock, UARTs and DMA run
+        on, so the next pass sees a long one. Returns the time skipped (s); nothing when not
+        between two passes."""
+        at_pass = self._uc.reg_read(arm.UC_ARM_REG_PC) == self.sym["board_step"]
+        if t <= self.t or not at_pass or self._past_step or self.reset_requested is not None:
+            return 0.0
+        skipped = t - self.t
+        self.iwdg.reloaded_at += skipped
+        self.iwdg.sync_until += skipped
+        self.t = t
+        self._settle(t)
+        return skipped
 
     def _wake(self) -> float:
         """At board_step's entry with no byte received (r3 = 0): the core's next deadline or the

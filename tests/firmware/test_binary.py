@@ -244,6 +244,28 @@ def test_a_companion_byte_in_a_long_step_leaves_the_servo_polls_time_jumps(elf):
     assert instructions(ping=True) < 1.2 * instructions(ping=False)
 
 
+def test_a_starved_emulation_skips_to_the_clock_after_its_pass_and_the_board_goes_on(elf):
+    """A real-time loop 2 s late (the emulation starved of CPU) does not execute the 2 s it lost
+    (570,000 instructions at rest: it would only fall further behind): the chip ends its pass
+    and skips to the clock, counted, with the watchdog held; the board then goes on talking and
+    moving."""
+    sim = booted(elf)
+    chip = chip_of(sim)
+    before = chip.instructions
+    sim.board.advance(sim.now + 2.0, late_s=0.1)
+    assert sim.board.counters.late_jumps == 1
+    assert sim.board.counters.late_skipped_s == pytest.approx(2.0, abs=0.03)
+    assert chip.instructions - before < 20_000  # one pass at most
+    sim.now += 2.0
+    sim.send(ArmCommand(1, (600, 700, 300), (0, 0, 0), MagnetOp.KEEP))
+    assert sim.statuses(0.5)
+    fw = sim.board.firmware
+    assert isinstance(fw, BinaryFirmware) and fw.resets == [] and fw.chip is chip
+    assert sim.last_status().last_seq == 1 and sim.board.servos[0].get(Addr.GOAL_POSITION, 2) == 600
+    sim.board.advance(sim.now + 0.05, late_s=0.1)  # within the bound: every instruction runs
+    assert sim.board.counters.late_jumps == 1 and chip.violations == []
+
+
 # ---------------------------------------------------------------- clock error
 
 

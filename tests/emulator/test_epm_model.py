@@ -1,7 +1,7 @@
 """The EPM model against the OpenGrab EPM v3's own firmware (Zubax opengrab_epm_v3,
-firmware/src: board.cpp getPwmInput, main.cpp callPollAndResetWatchdog, magnet.cpp turnOn /
-turnOff / poll) and its datasheet (ON about 0.75 s, OFF about 1.2 s), and the board firmware that
-drives it."""
+firmware/src: sys/board.cpp getPwmInput and PIOINT2_IRQHandler, main.cpp
+callPollAndResetWatchdog, magnet.cpp turnOn / turnOff / poll) and its datasheet (ON about
+0.75 s, OFF about 1.2 s), and the board firmware that drives it."""
 
 from __future__ import annotations
 
@@ -81,3 +81,56 @@ def test_the_board_fires_one_cycle_a_change_and_reports_off_only_when_the_magnet
     released_at = seen[0][0]
     assert off_at - released_at >= OFF_S  # never OFF while the magnet still holds
     assert sim.board.epm.pulse_us == 1500.0
+
+
+# ---------------------------------------------------------------- its PWM capture (board.cpp)
+
+
+@pytest.mark.parametrize(
+    ("width_us", "state", "fires"),
+    [
+        (2501.0, MagnetReport.OFF, False),  # PwmInputPeriodMaxUSec: wider is no signal
+        (2500.0, MagnetReport.OFF, True),
+        (499.0, MagnetReport.ON, False),  # PwmInputPeriodMinUSec: narrower is no signal
+        (500.0, MagnetReport.ON, True),
+    ],
+)
+def test_a_width_outside_500_to_2500_us_is_no_signal(width_us, state, fires):
+    epm = Epm(state=state)
+    epm.set_pulse_width(width_us, 0.0)
+    run(epm, 0.5)
+    assert (epm.cycles > 0) == fires
+    assert epm.capture.reading_us == (round(width_us) if fires else 0)
+
+
+def test_a_new_width_is_averaged_in_so_a_step_is_read_halfway_at_first():
+    """From a reading of 1600 us a step to 1900 is read 1750 at the next trailing edge (Neutral:
+    High is > 1750), 1825 at the one after: the cycle fires a period later than the step."""
+    epm = Epm()
+    epm.set_pulse_width(1600.0, 0.0)
+    run(epm, 1.0)
+    assert epm.capture.reading_us == 1600 and epm.cycles == 0
+    epm.set_pulse_width(1900.0, 1.0)
+    run(epm, 1.0 + 0.0019 + 0.001)
+    assert epm.capture.reading_us == 1750 and epm.cycles == 0
+    run(epm, 1.0 + 0.0219 + 0.001)
+    assert epm.capture.reading_us == 1825 and epm.cycles == 1
+    assert epm.state == MagnetReport.MAGNETISING
+
+
+@pytest.mark.parametrize(("stop_at", "cycles"), [(0.60, 1), (0.70, 2)])
+def test_a_pwm_that_stops_is_still_read_for_100_ms(stop_at, cycles):
+    """A grab pulse whose PWM stops (a board reset) keeps asking for 100 ms after its last
+    trailing edge (PwmInputTimeoutUSec): still High when the cycle ends at 0.752 s, it fires
+    another one."""
+    epm = Epm()
+    epm.set_pulse_width(2125.0, 0.0)
+    run(epm, stop_at)
+    epm.set_pulse_width(0.0, stop_at)
+    last = epm.capture.last_edge
+    run(epm, last + 0.099)
+    assert epm.capture.reading_us == 2125
+    run(epm, last + 0.101)
+    assert epm.capture.reading_us == 0
+    run(epm, 2.0)
+    assert epm.cycles == cycles

@@ -203,7 +203,8 @@ class BoardModel:
         return max(due, self.firmware_bus.free_at)
 
     def advance(self, now: float, max_steps: int = 2000, late_s: float = math.inf) -> bytes:
-        """``step`` through every firmware deadline up to ``now``, then at ``now``.
+        """``step`` through every firmware deadline and received byte up to ``now``, then at
+        ``now``.
 
         A real-time loop that woke late still gets the bytes a board would have sent on time
         (the pacer keeps their wire times), instead of a gap on the wire. Beyond ``max_steps``
@@ -219,7 +220,7 @@ class BoardModel:
                 self.counters.late_jumps += 1
                 self.counters.late_skipped_s += skipped
         for _ in range(max_steps):
-            due = self._firmware_due()
+            due = min(self._firmware_due(), self.rx.next_due())  # a byte in: the DMA takes it
             if not self._last_now < due < now:
                 break
             out += self.step(due)

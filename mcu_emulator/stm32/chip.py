@@ -340,7 +340,7 @@ class Stm32:
         if addr in _POLLED:  # a flag a loop may be waiting for, or the clock it checks
             if addr == TIM2 + 0x24:
                 self._stuck = 0  # a loop that checks the clock has a timeout
-                if self._spinning:
+                if self._spinning and not self._flag_changed():
                     self._spin(clock=True)
                     value = self._peek(addr)
             elif self._polled.get(addr) == value:
@@ -358,6 +358,12 @@ class Stm32:
             self._polled.clear()
             self._stuck = 0
         return value & ((1 << (8 * size)) - 1)
+
+    def _flag_changed(self) -> bool:
+        """Whether a flag the loop polls has changed since it last read it (a byte arrived in
+        the instructions between): the loop sees it at its next read, so its clock read must
+        not wait on for the change after it (that byte would be overwritten, lost)."""
+        return any(self._peek(a) != v for a, v in self._polled.items() if a != TIM2 + 0x24)
 
     def _stuck_until_reset(self) -> None:
         """A UART flag read unchanged again and again, with no clock checked between and no

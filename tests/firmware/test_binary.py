@@ -17,6 +17,7 @@ from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import encode_sync_write
 from mcu_emulator.firmware import FIRMWARE_VERSION, FirmwareConfig
 from mcu_emulator.stm32 import DMA1, GPIOA, IWDG, RCC, TIM2, TIM3, USART1, USART2, Elf, Stm32
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     ArmCommand,
     InfoRequest,
@@ -37,6 +38,7 @@ pytestmark = pytest.mark.skipif(
 )
 CONFIG = FirmwareConfig.for_arm()
 PARK = CONFIG.park_ticks
+AWAY = (600, 700, 300)
 SERVO_BPS = baud_of(16)  # 2,000,000 / 17
 
 
@@ -264,6 +266,23 @@ def test_a_starved_emulation_skips_to_the_clock_after_its_pass_and_the_board_goe
     assert sim.last_status().last_seq == 1 and sim.board.servos[0].get(Addr.GOAL_POSITION, 2) == 600
     sim.board.advance(sim.now + 0.05, late_s=0.1)  # within the bound: every instruction runs
     assert sim.board.counters.late_jumps == 1 and chip.violations == []
+
+
+def test_commands_arriving_during_servo_reads_cost_no_byte_of_their_answers(elf):
+    """Companion bytes arriving while the firmware reads a servo put USART2 events between the
+    servo answer's bytes: a clock read of the read loop must not wait on past an answer byte
+    that came in the instructions before it (it did: the byte was overwritten, the READ re-sent
+    after its 3 ms timeout, the command's SYNC_WRITE 3 ms later)."""
+    sim = booted(elf)
+    board, chip = sim.board, chip_of(sim)
+    t = sim.now
+    for k in range(60):  # 60 phases over 20 ms of the poll
+        t += 0.05 + (k * 0.00733) % 0.02
+        board.advance(t)
+        board.receive(encode(ArmCommand(k + 1, (AWAY, PARK)[k % 2], (0, 0, 0))), t)
+    board.advance(t + 0.05)
+    assert chip.usart[USART1].lost == 0
+    assert board.servos[0].get(Addr.GOAL_POSITION, 2) == (AWAY, PARK)[59 % 2][0]
 
 
 # ---------------------------------------------------------------- clock error

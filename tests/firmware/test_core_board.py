@@ -189,34 +189,29 @@ class SyncWriteTimes(BusPort):
 def test_a_command_waits_for_one_servo_read_of_the_poll_not_for_the_whole_poll():
     """The periodic poll reads one servo a main-loop pass, and the loop takes the companion's
     bytes between two reads: at any phase of the poll an ARM_COMMAND's SYNC_WRITE starts at most
-    one read (the longest, Torque Enable .. Moving: 3.1 ms of bus) after the frame's last byte,
-    not the whole poll (9.4 ms) after it."""
+    one read (the longest, Torque Enable .. Moving: 8 + 29 bytes and the 0.5 ms return delay,
+    3.6 ms of bus) after the frame's last byte, not the whole poll (9.4 ms) after it."""
     board = BoardModel(start_ticks=PARK)
     port = SyncWriteTimes(board.bus, board.bus.baud_bps)
     board.firmware_bus = port
     board.firmware = NativeFirmware(board.config, port, board.epm.set_pulse_width, board.flash)
-
-    def run_to(end: float) -> None:  # as the pty runner does: a step at each next deadline
-        while (due := board.next_deadline()) < end:
-            board.step(due)
-        board.step(end)
-
     board.step(0.0)
     t = 0.5
-    run_to(t)
+    board.advance(t)
     waits = []
     for k in range(40):  # 20.0 .. 39.5 ms after the last: every phase of the 20 ms poll
         t += 0.020 + k * 0.0005
         frame = encode(ArmCommand(k + 1, (AWAY, PARK)[k % 2], (0, 0, 0)))
-        run_to(t)
+        board.advance(t)
         board.receive(frame, t)
         n = len(port.ends)
-        run_to(t + 0.015)
+        board.advance(t + 0.015)
         assert len(port.ends) == n + 1
         arrived = t + wire_time_s(len(frame), board.baud_bps)
         waits.append(port.ends[-1] - arrived - wire_time_s(SYNC_WRITE_BYTES, SERVO_BPS))
     assert min(waits) >= 0.0
-    assert max(waits) < 3.3e-3
+    longest_read = wire_time_s(8 + 29, SERVO_BPS) + 500e-6
+    assert max(waits) <= longest_read + 1e-5
     assert sum(w > 1e-3 for w in waits) >= 10  # some landed in a read: the phases were spread
 
 

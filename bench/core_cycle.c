@@ -3,7 +3,7 @@
  *
  * The port is a stub: every servo answers at once (a canned status packet, its checksum right),
  * the PWM and the flash page are plain memory. Scenarios:
- *   poll   - the periodic pass: a poll of three servos and a STATUS
+ *   poll   - the periodic work: a poll of three servos (one a pass: three passes) and a STATUS
  *   worst  - all at once: an ARM_COMMAND (limits check, SYNC_WRITE, poll, STATUS) whose magnet
  *            action applies on arrival (a record written to a nearly full flash page), while the
  *            periodic poll and STATUS are due too */
@@ -105,6 +105,9 @@ int main(int argc, char **argv)
         uint8_t frame[32];
         size_t len = worst ? arm_command(frame, (uint16_t)(i + 1)) : 0;
         board_step(&b, now, frame, len, 0);
+        while (b.polling) { /* the poll's other servos, a pass each */
+            board_step(&b, now, NULL, 0, 0);
+        }
         (void)board_take(&b, out, sizeof out);
     }
     printf("%u statuses\n", (unsigned)b.counters.statuses_sent);

@@ -318,7 +318,7 @@ static void poll(board_t *b)
 }
 
 /* The periodic poll, one servo a main-loop pass: the loop takes the companion's bytes between
- * two reads, so a command waits for one servo's read (3.1 ms of bus at most), not for the whole
+ * two reads, so a command waits for one servo's read (3.6 ms of bus at most), not for the whole
  * poll (9.4 ms) */
 static void poll_step(board_t *b)
 {

@@ -122,6 +122,8 @@ class BoardModel:
     firmware_bus: BusPort = field(init=False)
     """The firmware's servo UART on the bus: while a transaction runs (``free_at``), the
     firmware's main loop is blocked in it."""
+    held_in_reset: bool = False
+    """NRST held low (``hold_in_reset``): the STM32 does nothing."""
     _last_now: float = float("-inf")
     _input_waiting: bool = False
 
@@ -163,6 +165,10 @@ class BoardModel:
     def step(self, now: float) -> bytes:
         """Run the board up to ``now`` (s); returns the bytes that have left its TX pin."""
         self._last_now = max(self._last_now, now)
+        if self.held_in_reset:  # the STM32 runs nothing: the servos and the magnet go on
+            self.bus.step(now)
+            self.epm.step(now)
+            return b""
         if self.arm is not None:
             s = self.servos
             loads = servo_loads(self.arm, (s[0].position, s[1].position, s[2].position))
@@ -195,6 +201,8 @@ class BoardModel:
     def _firmware_due(self) -> float:
         """When the firmware next runs: its next deadline (at once with input waiting), but not
         before its bus transaction ends."""
+        if self.held_in_reset:
+            return math.inf
         due = self.firmware.next_deadline()
         if isinstance(self.firmware, BinaryFirmware):
             return due
@@ -233,15 +241,26 @@ class BoardModel:
         """The next time (s) something happens without new input."""
         return min(self._firmware_due(), self.tx.next_due(), self.rx.next_due())
 
-    def brownout(self, now: float) -> None:
+    def brownout(self, now: float, boot: bool = True) -> None:
         """A supply dip resets the STM32 at ``now`` (s): RAM and the UART queues are lost; flash,
-        the servos (on their own 12 V) and the magnet (a permanent magnet) are not."""
+        the servos (on their own 12 V) and the magnet (a permanent magnet) are not. ``boot``:
+        it starts again at once (else at its first step)."""
         self.counters.brownouts += 1
         self.counters.tx_lost_in_reset += self.tx.clear()
         self.counters.rx_lost_in_reset += self.rx.clear()
         self.epm.set_pulse_width(0.0, now)
+        self.bus.silence(self.firmware_bus, now)
         self.firmware = self._new_firmware(brownout=True)
-        self.firmware.boot(now)
+        if boot:
+            self.firmware.boot(now)
+
+    def hold_in_reset(self, held: bool, now: float) -> None:
+        """NRST held low from ``now`` (s; an ST-LINK, a jumper), or let go: held, the STM32 runs
+        nothing and leaves the servo bus to another master (a tool on ``--servo-bus``); let go,
+        it boots (a reset that was not a power-on)."""
+        if held != self.held_in_reset:
+            self.brownout(now, boot=not held)
+            self.held_in_reset = held
 
     @property
     def latency_s(self) -> float:

@@ -19,7 +19,7 @@ class Pacer:
 
     baud_bps: float = 115200.0
     latency_s: float = 0.0
-    _chunks: deque[tuple[float, bytes]] = field(default_factory=deque)
+    _chunks: deque[tuple[float, bytes | bytearray]] = field(default_factory=deque)
     _head_sent: int = 0
     _free_at: float = float("-inf")
     _queued: int = 0
@@ -38,8 +38,9 @@ class Pacer:
         """Bytes pushed and not yet released."""
         return self._queued
 
-    def push(self, data: bytes, now: float) -> None:
-        """Queue ``data`` for sending from ``now`` (s) on, after what is already queued."""
+    def push(self, data: bytes | bytearray, now: float) -> None:
+        """Queue ``data`` for sending from ``now`` (s) on, after what is already queued (a
+        bytearray is read as it is when each byte goes out: a wire that garbles it later)."""
         if not data:
             return
         start = max(self._free_at, now)

@@ -288,8 +288,8 @@ class EmulatedBoard:
         if baud != master.baud_bps:
             master.baud_bps = baud
             self._servo_tx = Pacer(baud)
-        answer = master.exchange(data, now)
-        self._servo_tx.push(answer.data, answer.start)
+        answer = master.exchange(data, now)  # its live bytes: the board may still garble them
+        self._servo_tx.push(answer.live, answer.start)
 
     def _flush(self) -> None:
         if not self._unsent:
@@ -376,6 +376,11 @@ class EmulatedBoard:
         """Reset the STM32 now (supply dip)."""
         with self.lock:
             self.model.brownout(self._clock())
+
+    def hold_in_reset(self, held: bool) -> None:
+        """Hold the STM32 in reset (it leaves the servo bus to a tool) or let it boot again."""
+        with self.lock:
+            self.model.hold_in_reset(held, self._clock())
 
     def vanish(self) -> None:
         """The device disappears (a USB adapter unplugged): the pty closes, the link goes."""

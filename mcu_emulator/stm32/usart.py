@@ -174,7 +174,7 @@ class ServoUart(Uart):
         self.burst.clear()
         self.log.append((start, data))
         port = self.port
-        answer = port.bus.deliver(port.decoder, data, start, ours)
+        answer = port.bus.deliver(port.decoder, data, start, ours, port)
         port.busy_s += max(answer.end, self.shift_free_at) - start
         port.free_at = max(port.free_at, answer.end, self.shift_free_at)
         if not answer.data:

@@ -7,7 +7,7 @@ import pytest
 
 from mcu_emulator.ax12 import Addr, Ax12
 from mcu_emulator.board import BoardModel
-from mcu_emulator.bus import ServoBus, wire_time_s
+from mcu_emulator.bus import BusPort, ServoBus, wire_time_s
 from mcu_emulator.dynamixel import ErrorBit, Instruction, PacketDecoder, encode_packet
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.board.protocol import ArmCommand, MagnetOp, MagnetReport
@@ -17,9 +17,9 @@ BAUD = 115200.0
 PARK = FirmwareConfig.for_arm().park_ticks
 
 
-def write(bus: ServoBus, ident: int, addr: int, *data: int) -> int:
+def write(port: BusPort, ident: int, addr: int, *data: int) -> int:
     """WRITE; the status packet's RANGE bit (the standing voltage and temperature bits aside)."""
-    answer = bus.port().transfer(encode_packet(ident, Instruction.WRITE, bytes((addr, *data))), 0.0)
+    answer = port.transfer(encode_packet(ident, Instruction.WRITE, bytes((addr, *data))), 0.0)
     (p,) = PacketDecoder().feed(answer)
     return p.code & ErrorBit.RANGE
 
@@ -51,16 +51,16 @@ def test_a_servo_talks_at_its_baud_register_and_a_master_at_another_hears_nothin
     bus = ServoBus([servo], BAUD)
     ping = encode_packet(1, Instruction.PING)
     assert bus.port(BAUD).transfer(ping, 0.0) == b""
-    assert bus.port(1_000_000.0).transfer(ping, 0.0) == encode_packet(1, 0)
+    assert bus.port(1_000_000.0).transfer(ping, 0.1) == encode_packet(1, 0)  # another tool
 
 
 def test_a_reset_servo_is_found_again_at_one_megabit():
     bus = ServoBus([Ax12.installed(3, BAUD)], BAUD)
-    bus.port().transfer(encode_packet(3, Instruction.RESET), 0.0)  # factory: id 1, 1 Mbps
-    fast = bus.port(1_000_000.0)
-    assert fast.transfer(encode_packet(1, Instruction.PING), 0.0) == encode_packet(1, 0)
-    fast.transfer(encode_packet(1, Instruction.WRITE, bytes((Addr.BAUD_RATE, 16))), 0.0)
-    assert bus.port().transfer(encode_packet(1, Instruction.PING), 0.0) == encode_packet(1, 0)
+    slow, fast = bus.port(), bus.port(1_000_000.0)  # two tools, one after the other
+    slow.transfer(encode_packet(3, Instruction.RESET), 0.0)  # factory: id 1, 1 Mbps
+    assert fast.transfer(encode_packet(1, Instruction.PING), 0.1) == encode_packet(1, 0)
+    fast.transfer(encode_packet(1, Instruction.WRITE, bytes((Addr.BAUD_RATE, 16))), 0.1)
+    assert slow.transfer(encode_packet(1, Instruction.PING), 0.2) == encode_packet(1, 0)
 
 
 def test_the_boards_50_hz_poll_of_three_servos_takes_about_9_ms_of_bus():
@@ -96,7 +96,7 @@ def test_overload_shutdown_sets_torque_limit_to_zero_and_rewriting_it_recovers()
     assert servo.get(Addr.TORQUE_LIMIT, 2) == 0 and servo.get(Addr.TORQUE_ENABLE) == 1
     assert servo.led_lit  # Alarm LED's default 36 has the overload bit
     servo.overload = False
-    assert write(bus, 1, Addr.TORQUE_LIMIT, 0xFF, 0x03) == 0
+    assert write(bus.port(), 1, Addr.TORQUE_LIMIT, 0xFF, 0x03) == 0
     servo.step(0.1)
     assert servo.get(Addr.TORQUE_LIMIT, 2) == 1023 and not servo.led_lit
 
@@ -114,10 +114,11 @@ def test_without_the_shutdown_bit_an_overload_keeps_the_torque():
 def test_lock_stays_set_until_a_power_cycle():
     # e-Manual, Lock (address 47): once 1, EEPROM cannot be written and only a power-off clears it
     bus = ServoBus([powered()], BAUD)
-    assert write(bus, 1, Addr.LOCK, 1) == 0
-    assert write(bus, 1, Addr.LOCK, 0) == ErrorBit.RANGE
-    assert write(bus, 1, Addr.RETURN_DELAY_TIME, 0) == ErrorBit.RANGE
-    bus.port().transfer(encode_packet(1, Instruction.RESET), 0.0)
+    port = bus.port()
+    assert write(port, 1, Addr.LOCK, 1) == 0
+    assert write(port, 1, Addr.LOCK, 0) == ErrorBit.RANGE
+    assert write(port, 1, Addr.RETURN_DELAY_TIME, 0) == ErrorBit.RANGE
+    port.transfer(encode_packet(1, Instruction.RESET), 0.0)
     assert bus.servos[0].get(Addr.LOCK) == 1
     bus.servos[0].power_cycle()
     assert bus.servos[0].get(Addr.LOCK) == 0
@@ -134,12 +135,12 @@ def test_lock_stays_set_until_a_power_cycle():
 )
 def test_value_ranges_of_the_control_table(addr, ok, bad):
     # e-Manual control table: Temperature Limit 0-100, Voltage Limits 50-250, Punch 0x20-0x3FF
-    bus = ServoBus([powered()], BAUD)
+    port = ServoBus([powered()], BAUD).port()
     size = 2 if addr == Addr.PUNCH else 1
     for value in ok:
-        assert write(bus, 1, addr, *value.to_bytes(size, "little")) == 0
+        assert write(port, 1, addr, *value.to_bytes(size, "little")) == 0
     for value in bad:
-        assert write(bus, 1, addr, *value.to_bytes(size, "little")) == ErrorBit.RANGE
+        assert write(port, 1, addr, *value.to_bytes(size, "little")) == ErrorBit.RANGE
 
 
 # ---------------------------------------------------------------- compliance under load

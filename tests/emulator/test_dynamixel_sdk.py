@@ -1,5 +1,6 @@
 """ROBOTIS's unmodified dynamixel-sdk (PortHandler, PacketHandler(1.0), GroupSyncWrite) on the
-emulated servo bus (``--servo-bus pty``), while the board's firmware runs on the same bus."""
+emulated servo bus (``--servo-bus pty``): alone on it (the board held in reset), and while the
+board's firmware polls the same bus (two masters: collisions)."""
 
 from __future__ import annotations
 
@@ -33,10 +34,38 @@ pytestmark = pytest.mark.slow
 def bus(
     monkeypatch: pytest.MonkeyPatch,
 ) -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+    """The tool on the servo bus, the board's STM32 held in reset once it has set the servos
+    up (two masters talking at once collide: the tool has the bus alone)."""
+    board = booted_board(monkeypatch)
+    board.hold_in_reset(True)
+    yield from tool_on(board)
+
+
+@pytest.fixture
+def shared(
+    monkeypatch: pytest.MonkeyPatch,
+) -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+    """The tool on the servo bus while the board's firmware polls it."""
+    yield from tool_on(booted_board(monkeypatch))
+
+
+def booted_board(monkeypatch: pytest.MonkeyPatch) -> EmulatedBoard:
     # the sdk's allowance for a USB adapter's latency (16 ms), raised: here the servos are a
     # Python thread on a shared machine, which may not run within 16 ms under load
     monkeypatch.setattr(port_handler, "LATENCY_TIMER", 250)
-    with EmulatedBoard(servo_bus="pty", model=BoardModel(start_ticks=PARK)) as board:
+    board = EmulatedBoard(servo_bus="pty", model=BoardModel(start_ticks=PARK)).start()
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:  # its boot: the servos set up, torque on
+        with board.lock:
+            if all(s.get(Addr.TORQUE_ENABLE) == 1 for s in board.model.servos):
+                return board
+        time.sleep(0.01)
+    board.stop()
+    raise AssertionError("the board never set the servos up")
+
+
+def tool_on(board: EmulatedBoard) -> Iterator[tuple[EmulatedBoard, PortHandler, PacketHandler]]:
+    with board:
         assert board.servo_bus_path is not None
         port = PortHandler(board.servo_bus_path)
         assert port.openPort() and port.setBaudRate(115200)
@@ -117,3 +146,16 @@ def test_an_answer_comes_no_earlier_than_the_wire_allows(bus, rdt):
         elapsed.append(time.perf_counter() - written)
         assert bytes(got) == encode_packet(1, 0)
     assert min(elapsed) >= floor, (min(elapsed), floor)
+
+
+def test_a_tool_talking_while_the_board_polls_collides_with_it_now_and_then(shared):
+    """Two masters on one half-duplex wire: the board polls about half of the time, so some of
+    the tool's PINGs meet its traffic and fail (garbled both ways), and the others succeed."""
+    board, port, ph = shared
+    results = []
+    for _ in range(12):
+        model, result, _ = ph.ping(port, 1)
+        results.append(result == COMM_SUCCESS and model == MODEL_NUMBER)
+        time.sleep(0.003)
+    assert any(results) and not all(results), results
+    assert board.model.bus.master_collisions > 0

@@ -217,6 +217,7 @@ def test_device_vanishing_is_survived_with_a_reconnect_that_sends_nothing_old(
 def test_the_servo_bus_pty_speaks_protocol_1(tmp_path: Path):
     with EmulatedBoard(link=str(tmp_path / "b"), servo_bus="pty") as b:
         assert b.servo_bus_path and os.path.exists(b.servo_bus_path)
+        b.hold_in_reset(True)  # the tool alone on the bus: two masters at once collide
         with serial.serial_for_url(b.servo_bus_path, baudrate=115200, timeout=0.5) as bus:
             bus.write(encode_packet(2, Instruction.PING))
             answer = bus.read(6)

@@ -272,3 +272,26 @@ def test_one_corrupted_byte_after_the_length_is_always_caught(pkt, pos, flip):
     frame[k] ^= flip
     (got,) = PacketDecoder().feed(bytes(frame))
     assert not got.checksum_ok
+
+
+# ---------------------------------------------------------------- two masters on one wire
+
+
+def test_two_masters_talking_at_once_garble_each_other_one_after_the_other_do_not():
+    """Neither master listens before it talks: the one that starts while the other's READ is
+    answered is garbled (nothing answers it), and so is what of that answer was still on the
+    wire (the AND of the two, the line idle-high)."""
+    bus = bus_of(1, 2)
+    first, second = bus.port(), bus.port()  # the board and a tool
+    read = encode_packet(1, Instruction.READ, bytes((Addr.PRESENT_POSITION, 2)))
+    ping = encode_packet(2, Instruction.PING)
+    answer = first.exchange(read, 0.0, expect=8, timeout_s=3e-3)
+    assert [p.ident for p in status(answer.data)] == [1]
+    byte_s = 10 / BAUD
+    into = second.exchange(ping, answer.start + 2 * byte_s, expect=6, timeout_s=3e-3)
+    assert into.data == b""  # its PING never reached servo 2 whole
+    assert bytes(answer.live) != answer.data and answer.live[:2] == answer.data[:2]
+    assert bus.master_collisions == 1
+    later = second.exchange(ping, answer.end + 1e-3, expect=6, timeout_s=3e-3)
+    assert later.data == encode_packet(2, 0) and bytes(later.live) == later.data
+    assert bus.master_collisions == 1

@@ -168,6 +168,7 @@ class BoardModel:
         if self.held_in_reset:  # the STM32 runs nothing: the servos and the magnet go on
             self.bus.step(now)
             self.epm.step(now)
+            self.counters.rx_lost_in_reset += len(self.rx.pop_due(now))  # its UART is off
             return b""
         if self.arm is not None:
             s = self.servos

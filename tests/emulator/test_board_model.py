@@ -296,3 +296,17 @@ def test_a_pending_release_never_happens_after_a_reset_or_without_arrival(fault)
     sim.run(2.5)
     assert sim.board.epm.holding
     assert sim.last_status().magnet == MagnetReport.ON
+
+
+def test_a_board_held_in_reset_sends_nothing_drops_what_it_gets_and_boots_when_let_go():
+    board = BoardModel(start_ticks=(512, 819, 205))
+    sim = SimCompanion(board)
+    sim.run(0.2)
+    board.hold_in_reset(True, sim.now)
+    sim.send(Ping())
+    quiet = sim.run(0.2)
+    assert quiet == [] and board.counters.rx_lost_in_reset == len(encode(Ping()))
+    assert board.next_deadline() == float("inf")  # nothing to do: a runner would sleep
+    board.hold_in_reset(False, sim.now)
+    statuses = sim.statuses(0.2)
+    assert statuses and statuses[-1][1].boot_count == 2

@@ -13,6 +13,7 @@ process with any clock; the pty runner drives it with the real one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -70,6 +71,8 @@ class BoardCounters:
     brownouts: int = 0
     late_jumps: int = 0
     """Times ``advance`` gave up catching up with the clock and jumped."""
+    late_skipped_s: float = 0.0
+    """The time those jumps skipped (s)."""
 
 
 @dataclass(slots=True)
@@ -119,6 +122,8 @@ class BoardModel:
     firmware_bus: BusPort = field(init=False)
     """The firmware's servo UART on the bus: while a transaction runs (``free_at``), the
     firmware's main loop is blocked in it."""
+    held_in_reset: bool = False
+    """NRST held low (``hold_in_reset``): the STM32 does nothing."""
     _last_now: float = float("-inf")
     _input_waiting: bool = False
 
@@ -160,6 +165,11 @@ class BoardModel:
     def step(self, now: float) -> bytes:
         """Run the board up to ``now`` (s); returns the bytes that have left its TX pin."""
         self._last_now = max(self._last_now, now)
+        if self.held_in_reset:  # the STM32 runs nothing: the servos and the magnet go on
+            self.bus.step(now)
+            self.epm.step(now)
+            self.counters.rx_lost_in_reset += len(self.rx.pop_due(now))  # its UART is off
+            return b""
         if self.arm is not None:
             s = self.servos
             loads = servo_loads(self.arm, (s[0].position, s[1].position, s[2].position))
@@ -192,6 +202,8 @@ class BoardModel:
     def _firmware_due(self) -> float:
         """When the firmware next runs: its next deadline (at once with input waiting), but not
         before its bus transaction ends."""
+        if self.held_in_reset:
+            return math.inf
         due = self.firmware.next_deadline()
         if isinstance(self.firmware, BinaryFirmware):
             return due
@@ -199,16 +211,25 @@ class BoardModel:
             due = min(due, self._last_now)
         return max(due, self.firmware_bus.free_at)
 
-    def advance(self, now: float, max_steps: int = 2000) -> bytes:
-        """``step`` through every firmware deadline up to ``now``, then at ``now``.
+    def advance(self, now: float, max_steps: int = 2000, late_s: float = math.inf) -> bytes:
+        """``step`` through every firmware deadline and received byte up to ``now``, then at
+        ``now``.
 
         A real-time loop that woke late still gets the bytes a board would have sent on time
         (the pacer keeps their wire times), instead of a gap on the wire. Beyond ``max_steps``
-        deadlines the model jumps to ``now`` (counted in ``counters.late_jumps``).
+        deadlines the model jumps to ``now`` (counted in ``counters.late_jumps``); so does the
+        executed binary when its chip is more than ``late_s`` (s) behind ``now`` (the emulation
+        starved of CPU: running every instruction of the lost time would only fall further
+        behind), after the pass it is in (``BinaryFirmware.catch_up``).
         """
         out = bytearray()
+        if isinstance(self.firmware, BinaryFirmware) and late_s < math.inf:
+            skipped = self.firmware.catch_up(now, late_s)
+            if skipped > 0.0:
+                self.counters.late_jumps += 1
+                self.counters.late_skipped_s += skipped
         for _ in range(max_steps):
-            due = self._firmware_due()
+            due = min(self._firmware_due(), self.rx.next_due())  # a byte in: the DMA takes it
             if not self._last_now < due < now:
                 break
             out += self.step(due)
@@ -221,15 +242,26 @@ class BoardModel:
         """The next time (s) something happens without new input."""
         return min(self._firmware_due(), self.tx.next_due(), self.rx.next_due())
 
-    def brownout(self, now: float) -> None:
+    def brownout(self, now: float, boot: bool = True) -> None:
         """A supply dip resets the STM32 at ``now`` (s): RAM and the UART queues are lost; flash,
-        the servos (on their own 12 V) and the magnet (a permanent magnet) are not."""
+        the servos (on their own 12 V) and the magnet (a permanent magnet) are not. ``boot``:
+        it starts again at once (else at its first step)."""
         self.counters.brownouts += 1
         self.counters.tx_lost_in_reset += self.tx.clear()
         self.counters.rx_lost_in_reset += self.rx.clear()
         self.epm.set_pulse_width(0.0, now)
+        self.bus.silence(self.firmware_bus, now)
         self.firmware = self._new_firmware(brownout=True)
-        self.firmware.boot(now)
+        if boot:
+            self.firmware.boot(now)
+
+    def hold_in_reset(self, held: bool, now: float) -> None:
+        """NRST held low from ``now`` (s; an ST-LINK, a jumper), or let go: held, the STM32 runs
+        nothing and leaves the servo bus to another master (a tool on ``--servo-bus``); let go,
+        it boots (a reset that was not a power-on)."""
+        if held != self.held_in_reset:
+            self.brownout(now, boot=not held)
+            self.held_in_reset = held
 
     @property
     def latency_s(self) -> float:

@@ -17,6 +17,7 @@ from mcu_emulator.board import BoardModel
 from mcu_emulator.dynamixel import encode_sync_write
 from mcu_emulator.firmware import FIRMWARE_VERSION, FirmwareConfig
 from mcu_emulator.stm32 import DMA1, GPIOA, IWDG, RCC, TIM2, TIM3, USART1, USART2, Elf, Stm32
+from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
     ArmCommand,
     InfoRequest,
@@ -37,6 +38,7 @@ pytestmark = pytest.mark.skipif(
 )
 CONFIG = FirmwareConfig.for_arm()
 PARK = CONFIG.park_ticks
+AWAY = (600, 700, 300)
 SERVO_BPS = baud_of(16)  # 2,000,000 / 17
 
 
@@ -242,6 +244,45 @@ def test_a_companion_byte_in_a_long_step_leaves_the_servo_polls_time_jumps(elf):
         return chip.instructions - before
 
     assert instructions(ping=True) < 1.2 * instructions(ping=False)
+
+
+def test_a_starved_emulation_skips_to_the_clock_after_its_pass_and_the_board_goes_on(elf):
+    """A real-time loop 2 s late (the emulation starved of CPU) does not execute the 2 s it lost
+    (570,000 instructions at rest: it would only fall further behind): the chip ends its pass
+    and skips to the clock, counted, with the watchdog held; the board then goes on talking and
+    moving."""
+    sim = booted(elf)
+    chip = chip_of(sim)
+    before = chip.instructions
+    sim.board.advance(sim.now + 2.0, late_s=0.1)
+    assert sim.board.counters.late_jumps == 1
+    assert sim.board.counters.late_skipped_s == pytest.approx(2.0, abs=0.03)
+    assert chip.instructions - before < 20_000  # one pass at most
+    sim.now += 2.0
+    sim.send(ArmCommand(1, (600, 700, 300), (0, 0, 0), MagnetOp.KEEP))
+    assert sim.statuses(0.5)
+    fw = sim.board.firmware
+    assert isinstance(fw, BinaryFirmware) and fw.resets == [] and fw.chip is chip
+    assert sim.last_status().last_seq == 1 and sim.board.servos[0].get(Addr.GOAL_POSITION, 2) == 600
+    sim.board.advance(sim.now + 0.05, late_s=0.1)  # within the bound: every instruction runs
+    assert sim.board.counters.late_jumps == 1 and chip.violations == []
+
+
+def test_commands_arriving_during_servo_reads_cost_no_byte_of_their_answers(elf):
+    """Companion bytes arriving while the firmware reads a servo put USART2 events between the
+    servo answer's bytes: a clock read of the read loop must not wait on past an answer byte
+    that came in the instructions before it (it did: the byte was overwritten, the READ re-sent
+    after its 3 ms timeout, the command's SYNC_WRITE 3 ms later)."""
+    sim = booted(elf)
+    board, chip = sim.board, chip_of(sim)
+    t = sim.now
+    for k in range(60):  # 60 phases over 20 ms of the poll
+        t += 0.05 + (k * 0.00733) % 0.02
+        board.advance(t)
+        board.receive(encode(ArmCommand(k + 1, (AWAY, PARK)[k % 2], (0, 0, 0))), t)
+    board.advance(t + 0.05)
+    assert chip.usart[USART1].lost == 0
+    assert board.servos[0].get(Addr.GOAL_POSITION, 2) == (AWAY, PARK)[59 % 2][0]
 
 
 # ---------------------------------------------------------------- clock error

@@ -1,7 +1,9 @@
-"""Kinematics speed: solve + choose for one target next to the bare plain-float IK, and batch IK.
+"""Kinematics speed: solve + choose for one target next to the bare plain-float IK, batch IK,
+and the path check of a hold's step, a long move and a slide along a face.
 
 Prints medians of repeated timings; the floor (bare IK) is measured in the same run, so the ratio
-means something on a noisy machine. Goals: solve + choose <= 3x bare IK; batch >= 2e6 points/s.
+means something on a noisy machine. Goals: solve + choose <= 3x bare IK; batch >= 2e6 points/s;
+the path check of a hold's step (what each re-solve pays) <= 10x bare IK.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from payload_ctrl.kinematics import (
     inverse,
     inverse_batch,
 )
+from payload_ctrl.kinematics.path import path_violation
 
 REPEATS = 15
 
@@ -48,6 +51,22 @@ def main() -> None:
         print(
             f"target {t}: bare IK {bare:6.2f} us, solve+choose {full:6.2f} us,"
             f" ratio {full / bare:4.2f} (goal <= 3)"
+        )
+    deg = np.radians
+    ways = {
+        "a hold's step (20 ms at full speed)": ((0.1, 1.2, 0.3), (0.12, 1.23, 0.33)),
+        "a long move from park": (arm.park_rad, (0.4, float(deg(60)), float(deg(20)))),
+        "a slide along the x face": (
+            (0.0, float(deg(40)), float(deg(-70))),
+            (0.25, float(deg(45)), float(deg(-75))),
+        ),
+    }
+    floor = median_us(functools.partial(inverse, arm, *targets[1]), n)
+    for name, (a, b) in ways.items():
+        path_us = median_us(functools.partial(path_violation, arm, region, a, b), n // 4)
+        print(
+            f"path check, {name}: {path_us:6.2f} us, {path_us / floor:5.1f}x bare IK"
+            f" ({floor:.2f} us){' (goal <= 10)' if name.startswith('a hold') else ''}"
         )
     rng = np.random.default_rng(1)
     pts = rng.uniform((-0.25, -0.25, -0.15), (0.25, 0.25, 0.30), size=(1_000_000, 3))

@@ -220,15 +220,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "path fast path skips joint 3's x",
         PATH,
-        "                jx - x0, x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
-        "                x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
+        "        jx - x0, x1 - jx, jy - y0, y1 - jy, jz - z0, z1 - jz,\n",
+        "        x1 - jx, jy - y0, y1 - jy, jz - z0, z1 - jz,\n",
         KIN,
     ),
     Mutation(
         "path fast path: a point on a face is outside",
         PATH,
-        "            safe = margin >= 0.0",
-        "            safe = margin > 0.0",
+        "            safe = margin >= slack",
+        "            safe = margin > slack",
         KIN,
     ),
     Mutation(
@@ -818,6 +818,27 @@ MUTATIONS: list[Mutation] = [
         "        return body_to_level(self.end_effector_m, roll, pitch)",
         "        return self.end_effector_m",
         GROUND,
+    ),
+    Mutation(
+        "path check follows the straight line, not the servos' corners",
+        PATH,
+        "    for t in times[:2]:",
+        "    for t in times[:0]:",
+        KIN,
+    ),
+    Mutation(
+        "path check takes speeds the servos cannot be sent",
+        PATH,
+        "    return max(1, round(speed_rad_s / SPEED_UNIT_RAD_S)) * SPEED_UNIT_RAD_S",
+        "    return max(SPEED_UNIT_RAD_S, speed_rad_s)",
+        KIN,
+    ),
+    Mutation(
+        "path check ends at the goal, not at its goal ticks",
+        PATH,
+        "    way.append((last, (g1, g2, g3)))",
+        "    way.append((last, q_to))",
+        KIN,
     ),
 ]
 

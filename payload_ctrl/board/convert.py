@@ -34,11 +34,8 @@ from payload_ctrl.core.events import (
     MagnetState,
 )
 from payload_ctrl.errors import InvalidInputError
-from payload_ctrl.kinematics.arm import RPM_TO_RAD_S, ArmModel, JointSpec
+from payload_ctrl.kinematics.arm import SPEED_UNIT_RAD_S, ArmModel, JointSpec
 
-SPEED_UNIT_RPM = 0.111
-"""AX-12A Moving Speed: one unit is about 0.111 RPM (ROBOTIS e-Manual)."""
-SPEED_UNIT_RAD_S = SPEED_UNIT_RPM * RPM_TO_RAD_S
 MAX_SPEED_UNITS = MAX_UNITS
 LOAD_FULL_SCALE = 1000.0
 """Wire load is per mille of the maximum torque."""
@@ -114,12 +111,7 @@ def joint_tick(joint: JointSpec, angle_rad: float) -> int:
     """The servo tick for a joint angle; an angle inside the limits never rounds outside them."""
     if not math.isfinite(angle_rad):
         raise InvalidInputError(f"servo {joint.servo_id}: joint angle {angle_rad} is not finite")
-    lo_rad, hi_rad = joint.limits_rad
-    tick = joint.angle_to_tick(angle_rad)
-    if lo_rad <= angle_rad <= hi_rad:
-        lo, hi = joint.tick_window
-        tick = min(max(tick, lo), hi)
-    return tick
+    return joint.goal_tick(angle_rad)
 
 
 def command_frame(cmd: BoardCommandOut, arm: ArmModel) -> ArmCommand:

@@ -21,6 +21,10 @@ TICK_RAD = SERVO_RANGE_RAD / (SERVO_TICKS - 1)
 _TICK_EPS = 1e-6
 """Slack (ticks) for a limit that falls on a tick exactly."""
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+SPEED_UNIT_RPM = 0.111
+"""AX-12A Moving Speed: one unit is about 0.111 RPM (ROBOTIS e-Manual)."""
+SPEED_UNIT_RAD_S = SPEED_UNIT_RPM * RPM_TO_RAD_S
+"""One Moving Speed unit in rad/s: the board drives each servo at a whole number of them."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +96,16 @@ class JointSpec:
                 f"servo {self.servo_id}: {math.degrees(angle_rad):.2f} deg is tick {tick},"
                 f" outside 0..{SERVO_TICKS - 1}"
             )
+        return tick
+
+    def goal_tick(self, angle_rad: float) -> int:
+        """The Goal Position the board is sent for a joint angle: the nearest tick, kept inside
+        ``tick_window`` when the angle is inside the limits; raises when outside 0..1023."""
+        tick = self.angle_to_tick(angle_rad)
+        lo_rad, hi_rad = self.limits_rad
+        if lo_rad <= angle_rad <= hi_rad:
+            lo, hi = self.tick_window
+            tick = min(max(tick, lo), hi)
         return tick
 
     def tick_to_angle(self, tick: float) -> float:

@@ -1,25 +1,27 @@
-"""Is the way there safe? The work region checked along a joint-space straight line.
+"""Is the way there safe? The work region checked along the way the servos really take.
 
-The board drives all three servos at once with speeds scaled so that they arrive together
-(``synchronised_speeds``), so the arm follows the straight line from ``q_from`` to ``q_to`` in
-joint space (to within the servos' speed quantisation). Checking only the goal would let the arm
-sweep through a propeller on the way; this module samples that line finely enough that no point of
-the arm moves more than ``max_step_m`` between samples.
+The board sends each servo the goal's nearest tick as its Goal Position and a Moving Speed in
+whole AX-12A units (0.111 RPM, ``SPEED_UNIT_RAD_S``). ``synchronised_speeds`` picks the units that
+bring the joints to the goal nearly together, but a whole number of units cannot make them
+arrive exactly together: each servo turns at its own speed until it arrives, so the way is a
+polyline in joint space (``servo_way``), up to three straight legs with a corner where each joint
+but the last arrives. Sliding along a face, the straight line touches it while a corner of the
+polyline is beyond it. ``path_violation`` checks each leg, finely enough that no point of the
+arm can leave the region between two checked poses (the bounds in its docstring).
 """
 
 from __future__ import annotations
 
 import math
 
-from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
+from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.kinematics.arm import SPEED_UNIT_RAD_S, TICK_RAD, ArmModel
 from payload_ctrl.kinematics.region import WorkRegion
 from payload_ctrl.vectors import Vec3
 
 MAX_STEP_M = 0.002
 """Largest distance (m) any point of the arm moves between two checked poses near a boundary
 (and everywhere, for regions of several boxes or with keep-outs)."""
-MIN_SPEED_RAD_S = 0.0117
-"""Slowest commanded joint speed (rad/s): one AX-12A speed unit (0.111 RPM)."""
 
 
 def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
@@ -33,6 +35,71 @@ def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
     return (a1 + a2 + a3) * abs(dq[0]) + (a2 + a3) * abs(dq[1]) + a3 * abs(dq[2])
 
 
+def in_speed_units(speed_rad_s: float) -> float:
+    """``speed_rad_s`` as the servo turns when sent it: the nearest whole number of Moving Speed
+    units, at least one (the board's ``speed_units``), in rad/s."""
+    return max(1, round(speed_rad_s / SPEED_UNIT_RAD_S)) * SPEED_UNIT_RAD_S
+
+
+def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:
+    """Joint speeds (rad/s, whole servo speed units) that bring the joints to ``q_to`` together,
+    as nearly as whole units can.
+
+    The slowest joint (travel / its speed limit) sets the time; the others are slowed to match,
+    but never below one servo speed unit.
+    """
+    duration = arm.travel_time_s(q_from, q_to)
+    v1, v2, v3 = arm.max_speeds_rad_s
+    if duration <= 0.0:
+        return (in_speed_units(v1), in_speed_units(v2), in_speed_units(v3))
+    return (
+        in_speed_units(min(v1, abs(q_to[0] - q_from[0]) / duration)),
+        in_speed_units(min(v2, abs(q_to[1] - q_from[1]) / duration)),
+        in_speed_units(min(v3, abs(q_to[2] - q_from[2]) / duration)),
+    )
+
+
+def servo_goal(arm: ArmModel, q: Vec3) -> Vec3:
+    """The joint angles (rad) of the goal ticks the board is sent for ``q`` (each joint's
+    ``goal_tick``); raises InvalidInputError for an angle beyond the servo's range."""
+    j1, j2, j3 = arm.joints
+    return (
+        j1.tick_to_angle(j1.goal_tick(q[0])),
+        j2.tick_to_angle(j2.goal_tick(q[1])),
+        j3.tick_to_angle(j3.goal_tick(q[2])),
+    )
+
+
+def servo_way(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> list[tuple[float, Vec3]]:
+    """The way the servos take from ``q_from`` to ``q_to`` (rad), sent with
+    ``synchronised_speeds``: ``(time s, pose)`` at its start, at each corner (a joint arrives
+    and stops) and at the goal ticks (``servo_goal``), where the last joint arrives.
+
+    Each servo turns at its speed straight to its goal tick (the AX-12A's joint mode, e-Manual
+    Moving Speed), so between two corners the way is a straight joint-space line.
+    """
+    g1, g2, g3 = servo_goal(arm, q_to)
+    v1, v2, v3 = synchronised_speeds(arm, q_from, q_to)
+    f1, f2, f3 = q_from
+    d1, d2, d3 = abs(g1 - f1), abs(g2 - f2), abs(g3 - f3)
+    times = sorted((d1 / v1, d2 / v2, d3 / v3))
+    way: list[tuple[float, Vec3]] = [(0.0, q_from)]
+    last = times[2]
+    if last == 0.0:
+        return way
+    copysign = math.copysign
+    for t in times[:2]:
+        if way[-1][0] < t < last:
+            corner = (
+                f1 + copysign(min(v1 * t, d1), g1 - f1),
+                f2 + copysign(min(v2 * t, d2), g2 - f2),
+                f3 + copysign(min(v3 * t, d3), g3 - f3),
+            )
+            way.append((t, corner))
+    way.append((last, (g1, g2, g3)))
+    return way
+
+
 def path_violation(
     arm: ArmModel,
     region: WorkRegion,
@@ -41,55 +108,89 @@ def path_violation(
     max_step_m: float = MAX_STEP_M,
     include_start: bool = True,
 ) -> str | None:
-    """None when every pose on the joint-space line ``q_from`` -> ``q_to`` is safe, else why not.
+    """None when every pose on the servos' way ``q_from`` -> ``q_to`` (``servo_way``: to the goal
+    ticks, leg by leg) is safe, else why not.
 
     The end poses are included (the first only with ``include_start``). In a single-box region
     (convex: the links are inside when their end points are) the step adapts: from a pose whose
     points are ``m`` inside the box the next checked pose is where no point can have moved more
-    than ``max(m, max_step_m)``, so the points provably stay inside in between, except within
-    ``max_step_m`` of a face where the line is sampled every ``max_step_m``. Other regions are
-    sampled every ``max_step_m``.
+    than ``max(m, max_step_m)``, so with ``m >= max_step_m`` the points provably stay inside in
+    between. Nearer a face, where the line is sampled every ``max_step_m``, a checked pose must be
+    ``e = max_step_m^2 W / (4 S)`` inside (``S`` the leg's ``sweep_rate_m``, ``W`` its summed
+    joint travel; ``e`` <= 10 um): every coordinate of a point has a second derivative along the
+    leg of at most ``2 W S``, so it strays at most ``e`` from the chord between two checked poses
+    (a leg shorter than ``max_step_m`` has ``S`` for ``max_step_m``). A way that starts
+    (unchecked) within ``e`` of a face may graze it by that much. Other regions are sampled
+    every ``max_step_m``.
     """
+    finite = math.isfinite
+    if not (all(map(finite, q_from)) and all(map(finite, q_to))):
+        return f"not a finite pose: {q_from} -> {q_to}"
+    try:
+        way = servo_way(arm, q_from, q_to)
+    except InvalidInputError as error:
+        return f"the goal is beyond the servos: {error}"
+    box = region.single_box_bounds
+    if box is not None:
+        # every pose of the way is within each joint's travel of the start, so no point gets
+        # farther from where it starts than the sweep bound of that travel (one check, mostly)
+        goal = way[-1][1]
+        travel = (goal[0] - q_from[0], goal[1] - q_from[1], goal[2] - q_from[2])
+        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel):
+            return None
+    if len(way) == 1:  # no joint moves: the start is the whole way
+        return _leg_violation(arm, region, q_from, q_from, max_step_m, include_start, 0.0, 0.0)
+    total = way[-1][0]
+    for k in range(1, len(way)):
+        (t0, a), (t1, b) = way[k - 1], way[k]
+        why = _leg_violation(
+            arm, region, a, b, max_step_m, include_start or k > 1, t0 / total, (t1 - t0) / total
+        )
+        if why is not None:
+            return why
+    return None
+
+
+def _leg_violation(
+    arm: ArmModel,
+    region: WorkRegion,
+    q_from: Vec3,
+    q_to: Vec3,
+    max_step_m: float,
+    include_start: bool,
+    way_from: float,
+    way_span: float,
+) -> str | None:
+    """``path_violation`` along one straight leg, which is the fraction ``way_from`` ..
+    ``way_from + way_span`` of the whole way's time (for the reason's "at 40 %")."""
     f1, f2, f3 = q_from
     finite = math.isfinite
-    if not (finite(f1) and finite(f2) and finite(f3) and all(map(finite, q_to))):
-        return f"not a finite pose: {q_from} -> {q_to}"
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
-    a1, d1, a2, a3 = arm.lengths_m
     sweep = sweep_rate_m(arm, (d_1, d_2, d_3))
     box = region.single_box_bounds
-    if box is not None and not finite(sweep + d1):
+    if box is not None and not finite(sweep + arm.d1):
         # the margin below takes min() of differences, which skips NaN: only finite numbers
         # may take that way (an overflow merely takes the general check)
         box = None
-    cos, sin = math.cos, math.sin
+    slack = 0.0
+    if box is not None and sweep > 0.0:
+        spacing = min(max_step_m, sweep)  # the farthest any point moves between checked poses
+        slack = spacing * spacing * (abs(d_1) + abs(d_2) + abs(d_3)) / (4.0 * sweep)
     steps = max(1, math.ceil(sweep / max_step_m)) if finite(sweep) else 1
     s = 0.0
     k = 0
     while True:
-        t1, t2, t3 = f1 + s * d_1, f2 + s * d_2, f3 + s * d_3
-        c1, s1 = cos(t1), sin(t1)
-        r3 = a1 + a2 * cos(t2)
-        z3 = d1 + a2 * sin(t2)
-        r = r3 + a3 * cos(t2 + t3)
-        ex, ey, ez = r * c1, r * s1, z3 + a3 * sin(t2 + t3)
-        jx, jy = r3 * c1, r3 * s1  # joint 3 (its z is z3)
-        kx, ky = a1 * c1, a1 * s1  # joint 2 (its z is d1)
+        points = _pose_points(arm, (f1 + s * d_1, f2 + s * d_2, f3 + s * d_3))
         if box is None:
-            safe = region.pose_safe((kx, ky, d1), (jx, jy, z3), (ex, ey, ez))
+            safe = region.pose_safe(*points)
         else:
-            x0, y0, z0, x1, y1, z1 = box
-            # how far inside the box the closest of the three points is (< 0: outside);
-            # for one convex box the pose is safe exactly when this is >= 0
-            margin = min(
-                ex - x0, x1 - ex, ey - y0, y1 - ey, ez - z0, z1 - ez,
-                jx - x0, x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,
-                kx - x0, x1 - kx, ky - y0, y1 - ky, d1 - z0, z1 - d1,
-            )  # fmt: skip
-            safe = margin >= 0.0
+            margin = _box_margin(box, points)
+            safe = margin >= slack
         if not safe and (include_start or s > 0.0):
-            why = region.pose_violation((kx, ky, d1), (jx, jy, z3), (ex, ey, ez))
-            return f"on the way at {s:.0%}: {why}"
+            why = region.pose_violation(*points)
+            if why is None:
+                why = f"within {slack * 1e6:.1f} um of a face, closer than the check resolves"
+            return f"on the way at {way_from + s * way_span:.0%}: {why}"
         if s >= 1.0 or sweep == 0.0:
             return None
         if box is None:
@@ -99,15 +200,44 @@ def path_violation(
         s = min(1.0, s + max(margin, max_step_m) / sweep)
 
 
+def _pose_points(arm: ArmModel, q: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+    """Joint 2, the joint-3 centre and the end-effector (m) at ``q`` (eq. 3.10, 3.14, inline)."""
+    a1, d1, a2, a3 = arm.lengths_m
+    t1, t2, t3 = q
+    c1, s1 = math.cos(t1), math.sin(t1)
+    r3 = a1 + a2 * math.cos(t2)
+    z3 = d1 + a2 * math.sin(t2)
+    r = r3 + a3 * math.cos(t2 + t3)
+    return (
+        (a1 * c1, a1 * s1, d1),
+        (r3 * c1, r3 * s1, z3),
+        (r * c1, r * s1, z3 + a3 * math.sin(t2 + t3)),
+    )
+
+
+def _box_margin(
+    box: tuple[float, float, float, float, float, float], points: tuple[Vec3, Vec3, Vec3]
+) -> float:
+    """How far (m) inside the box the closest of the points is (< 0: outside); for one convex
+    box a pose is safe exactly when this is >= 0."""
+    x0, y0, z0, x1, y1, z1 = box
+    (kx, ky, kz), (jx, jy, jz), (ex, ey, ez) = points
+    return min(
+        ex - x0, x1 - ex, ey - y0, y1 - ey, ez - z0, z1 - ez,
+        jx - x0, x1 - jx, jy - y0, y1 - jy, jz - z0, z1 - jz,
+        kx - x0, x1 - kx, ky - y0, y1 - ky, kz - z0, z1 - kz,
+    )  # fmt: skip
+
+
 def safe_part_of_line(
     arm: ArmModel, region: WorkRegion, q_from: Vec3, q_to: Vec3, halvings: int = 6
 ) -> Vec3 | None:
     """A pose on the line ``q_from`` -> ``q_to`` (rad) whose way from ``q_from`` is safe.
 
-    For a goal whose straight way leaves the region: the farthest pose found by halving the
-    fraction ``halvings`` times whose whole way from ``q_from`` passes ``path_violation`` (the
-    start excluded, as for a pose the arm is already in). None when even the shortest tried
-    part is refused, or when it would move no joint by more than half a servo tick.
+    For a goal whose way leaves the region: the farthest pose found by halving the fraction
+    ``halvings`` times whose whole way from ``q_from`` passes ``path_violation`` (the start
+    excluded, as for a pose the arm is already in). None when even the shortest tried part is
+    refused, or when it would move no joint by more than half a servo tick.
     """
     lo, hi = 0.0, 1.0
     d = (q_to[0] - q_from[0], q_to[1] - q_from[1], q_to[2] - q_from[2])
@@ -122,21 +252,3 @@ def safe_part_of_line(
     if best is None or max(abs(b - a) for a, b in zip(q_from, best, strict=True)) < TICK_RAD / 2:
         return None
     return best
-
-
-def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:
-    """Joint speeds (rad/s) that bring every joint to ``q_to`` at the same time.
-
-    The slowest joint (travel / its speed limit) sets the time; the others are slowed to match,
-    but never below one servo speed unit.
-    """
-    duration = arm.travel_time_s(q_from, q_to)
-    v1, v2, v3 = arm.max_speeds_rad_s
-    if duration <= 0.0:
-        return (v1, v2, v3)
-    lowest = MIN_SPEED_RAD_S
-    return (
-        min(v1, max(lowest, abs(q_to[0] - q_from[0]) / duration)),
-        min(v2, max(lowest, abs(q_to[1] - q_from[1]) / duration)),
-        min(v3, max(lowest, abs(q_to[2] - q_from[2]) / duration)),
-    )

@@ -27,7 +27,7 @@ from payload_ctrl.kinematics import (
 )
 from payload_ctrl.kinematics.choice import feasible_batch
 from payload_ctrl.kinematics.inverse import inverse_batch
-from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation
+from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation, servo_goal
 from payload_ctrl.vectors import Vec3
 from tests.kinematics.strategies import ARM, any_joint_angles, joint_angles_within_limits
 
@@ -206,8 +206,10 @@ def test_a_point_exactly_on_any_face_is_inside(face):
 
 
 def test_every_pose_of_the_arm_with_its_points_on_the_faces_is_safe_everywhere():
-    """The box is exactly the bounding box of the pose: every point lies in it, some on faces."""
-    for q in [(0.3, math.radians(70), math.radians(-80)), (-1.0, 0.4, 0.9), PARK_Q]:
+    """The box is exactly the bounding box of the pose: every point lies in it, some on faces.
+    The poses are on whole servo ticks, so the way from one to itself does not move."""
+    for q_any in [(0.3, math.radians(70), math.radians(-80)), (-1.0, 0.4, 0.9), PARK_Q]:
+        q = servo_goal(ARM, q_any)
         pts = _points(q)
         region = WorkRegion((_bounding_box(list(pts), [0.0] * 6),))
         assert region.pose_safe(*pts)

@@ -1,4 +1,5 @@
-"""The path check: adaptive steps in one box agree with dense sampling of the same line."""
+"""The path check's parts: the sweep bound, keep-outs, the safe part of a refused line (the
+way the servos take against dense sampling: test_servo_way.py)."""
 
 import math
 
@@ -7,7 +8,6 @@ from hypothesis import given, settings
 
 from payload_ctrl.kinematics import Box, WorkRegion, default_region, forward_batch
 from payload_ctrl.kinematics.path import (
-    MAX_STEP_M,
     path_violation,
     safe_part_of_line,
     sweep_rate_m,
@@ -15,7 +15,6 @@ from payload_ctrl.kinematics.path import (
 from tests.kinematics.strategies import ARM, joint_angles_within_limits
 
 REGION = default_region()
-(BOX,) = REGION.allowed
 
 
 def dense_points(q_from, q_to, n=3001):
@@ -24,31 +23,24 @@ def dense_points(q_from, q_to, n=3001):
     return forward_batch(ARM, q)  # (n, 3, 3): joint 2, joint 3, end-effector
 
 
-def outside_by(points, box: Box) -> float:
-    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
-    return float(np.max(np.maximum(lo - points, points - hi)))
-
-
-@settings(max_examples=150, deadline=None)
-@given(joint_angles_within_limits(), joint_angles_within_limits())
-def test_a_safe_verdict_means_no_point_leaves_by_more_than_a_step(q_from, q_to):
-    if path_violation(ARM, REGION, q_from, q_to) is None:
-        assert outside_by(dense_points(q_from, q_to), BOX) <= MAX_STEP_M + 1e-9
-
-
-@settings(max_examples=150, deadline=None)
-@given(joint_angles_within_limits(), joint_angles_within_limits())
-def test_a_refusal_is_a_real_exit(q_from, q_to):
-    if path_violation(ARM, REGION, q_from, q_to) is not None:
-        assert outside_by(dense_points(q_from, q_to), BOX) > 0.0
-
-
 @given(joint_angles_within_limits(), joint_angles_within_limits())
 def test_the_sweep_bound_holds(q_from, q_to):
     pts = dense_points(q_from, q_to, n=201)
     steps = np.linalg.norm(np.diff(pts, axis=0), axis=-1).max()
     bound = sweep_rate_m(ARM, tuple(b - a for a, b in zip(q_from, q_to, strict=True)))
     assert steps <= bound / 200 + 1e-12
+
+
+@given(joint_angles_within_limits(), joint_angles_within_limits())
+def test_the_curvature_bound_the_check_near_a_face_relies_on_holds(q_from, q_to):
+    """Along ``q + s dq`` no coordinate of a point has a second derivative above ``2 W S``
+    (``W`` the summed joint travel, ``S`` the sweep bound): path_violation's ``e``."""
+    n = 401
+    pts = dense_points(q_from, q_to, n=n)
+    second = np.abs(np.diff(pts, n=2, axis=0)).max() * (n - 1) ** 2
+    dq = tuple(b - a for a, b in zip(q_from, q_to, strict=True))
+    bound = 2.0 * sum(map(abs, dq)) * sweep_rate_m(ARM, dq)
+    assert second <= bound * (1 + 1e-6) + 1e-12
 
 
 def test_a_keep_out_between_two_safe_poses_is_found():

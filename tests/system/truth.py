@@ -20,12 +20,15 @@ ARM = default_arm()
 REGION = default_region()
 STILL_TICKS = 1.5
 """Horn travel (ticks) that counts as motion (the servo model settles within a tick)."""
-REGION_TOLERANCE_M = 0.001
-"""How far (m) a horn pose may stand outside the region before it counts as a violation. The
-core checks the straight joint-space line to each goal; the servos follow it only to within
-their speed quantisation (docs/kinematics.md, "The way there"), and the emulated horns move
-continuously where a real servo resolves one tick (1.3 mm at the arm's reach). Seen in the
-network soak: 0.1 mm beyond the x = 0.155 m face while sliding along it."""
+REGION_TOLERANCE_M = 0.0
+"""How far (m) a horn pose may stand outside the region before it counts as a violation: none.
+The core checks the way the servos take (payload_ctrl/kinematics/path.py: each joint at its
+whole number of speed units to its goal tick, a polyline in joint space), so no quantisation is
+left to excuse. What the core does not model is stated in docs/controller.md ("The way the
+servos go"): the horn hangs off its profile by the compliance band under gravity, up to 1.4 mm
+of margin where the last link points up at a face (the emulated AX-12A's margin and slope), and
+the way starts from the servo's profile, not the measured pose. A sample outside is an exit the
+rule (the arm never leaves the region) forbids, not noise."""
 
 
 def _grown(box: Box, by_m: float) -> Box:

@@ -40,7 +40,7 @@ def test_the_curvature_bound_the_check_near_a_face_relies_on_holds(q_from, q_to)
     second = np.abs(np.diff(pts, n=2, axis=0)).max() * (n - 1) ** 2
     dq = tuple(b - a for a, b in zip(q_from, q_to, strict=True))
     bound = 2.0 * sum(map(abs, dq)) * sweep_rate_m(ARM, dq)
-    assert second <= bound * (1 + 1e-6) + 1e-12
+    assert second <= bound * (1 + 1e-6) + 1e-9  # rounding of the differences: ~1e-16 n^2
 
 
 def test_a_keep_out_between_two_safe_poses_is_found():

@@ -118,10 +118,10 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "hold re-solve without its path check",
         TRACK,
-        "            violation = path_violation("
-        "s.arm, s.region, start, goal, include_start=False)\n"
-        "            on_the_way = None\n",
-        "            violation = None\n            on_the_way = None\n",
+        "            violation = path_violation(\n"
+        "                s.arm, s.region, start, goal, include_start=False, speeds=speeds\n"
+        "            )\n",
+        "            violation = None\n",
         CORE,
     ),
     Mutation(
@@ -225,10 +225,10 @@ MUTATIONS: list[Mutation] = [
         KIN,
     ),
     Mutation(
-        "path fast path: a point on a face is outside",
+        "path shortcut forgets how far the way sweeps",
         PATH,
-        "            safe = margin >= slack",
-        "            safe = margin > slack",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel):",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= 0.0:",
         KIN,
     ),
     Mutation(
@@ -409,8 +409,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a hold goal carries a magnet action",
         TRACK,
-        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP",
-        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB",
+        "        session.send(goal, speeds, MagnetAction.KEEP, HOLD_OWNER)",
+        "        session.send(goal, speeds, MagnetAction.GRAB, HOLD_OWNER)",
         CORE,
     ),
     Mutation(

@@ -9,6 +9,8 @@ import math
 import random
 from typing import NamedTuple
 
+import numpy as np
+
 from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import default_config
 from payload_ctrl.core.events import (
@@ -19,7 +21,8 @@ from payload_ctrl.core.events import (
     TargetUpdate,
 )
 from payload_ctrl.estimation.synthetic import Sway
-from payload_ctrl.kinematics import choose_solution
+from payload_ctrl.kinematics import choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics.frames import body_to_level, level_to_arm, mat_vec
 from payload_ctrl.vectors import Vec3
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop, Motion
 
@@ -44,9 +47,22 @@ def booted(sway: Motion, seed: int = 7) -> ClosedLoop:
     return sim
 
 
+HOLD_POINT_LEVEL_M: Vec3 = (0.10, 0.0, 0.22)
+"""The level-frame point the sway cases hold (m): ahead of the arm, magnet down."""
+SWAY_CASES: tuple[tuple[float, float], ...] = (
+    (10.0, 0.5),
+    (10.0, 1.0),
+    (15.0, 0.5),
+    (15.0, 1.0),
+    (20.0, 0.5),
+    (20.0, 1.0),
+)
+"""Roll amplitude (deg) and frequency (Hz) of the envelope's cases."""
+
+
 def hold_in_sway(
     compensate: bool,
-    point_level_m: Vec3 = (0.10, 0.0, 0.22),
+    point_level_m: Vec3 = HOLD_POINT_LEVEL_M,
     roll_amp_deg: float = 10.0,
     roll_hz: float = 0.5,
     seconds: float = 10.0,
@@ -71,8 +87,130 @@ def hold_in_sway(
     while sim.now < end:
         sim.run_until(sim.now + 0.01)
         errors.append(math.dist(sim.magnet_in_level_frame(), point_level_m))
-    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
-    return HoldFigures(rms, max(errors))
+    return HoldFigures(_rms(errors), max(errors))
+
+
+def demanded_joints(
+    roll_amp_deg: float, roll_hz: float, point_level_m: Vec3, step_s: float, seconds: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and the joint angles (rad, shape (n, 3)) that keep the magnet exactly on the
+    level point while the vehicle rolls, the choice's pose each instant (from the last)."""
+    s = controller_settings(default_config())
+    t = np.arange(0.0, seconds, step_s)
+    q = np.empty((len(t), 3))
+    last = s.arm.park_rad
+    for k, tk in enumerate(t):
+        roll = math.radians(roll_amp_deg) * math.sin(2.0 * math.pi * roll_hz * tk)
+        target = level_to_arm(point_level_m, roll, 0.0, s.mount)
+        best = choose_solution(
+            s.arm, s.region, target, last, gravity_in_arm(roll, 0.0, s.mount), s.phi_tie_rad
+        ).solution
+        if best is None:
+            raise ValueError(f"no pose holds {point_level_m} at {math.degrees(roll):.1f} deg")
+        last = best.q
+        q[k] = last
+    return t, q
+
+
+def capped_follow(demand: np.ndarray, cap_step: float, cells: int = 8) -> np.ndarray:
+    """The angles (rad) nearest ``demand`` (least squared error over the whole run) that move at
+    most ``cap_step`` (rad) a step: a dynamic programme over ``cap_step / cells`` cells."""
+    cell = cap_step / cells
+    lo = float(demand.min()) - cell
+    grid = lo + cell * np.arange(int((float(demand.max()) + cell - lo) / cell) + 2)
+    n, m = len(demand), len(grid)
+    cost = (grid - demand[0]) ** 2
+    came = np.empty((n, m), dtype=np.int64)
+    idx = np.arange(m)
+    for k in range(1, n):
+        best = cost.copy()
+        arg = idx.copy()
+        for shift in range(1, cells + 1):  # from a cell at most cap_step away
+            for lower, upper in ((slice(shift, None), slice(None, -shift)),
+                                 (slice(None, -shift), slice(shift, None))):  # fmt: skip
+                better = cost[upper] < best[lower]
+                best[lower] = np.where(better, cost[upper], best[lower])
+                arg[lower] = np.where(better, idx[upper], arg[lower])
+        came[k] = arg
+        cost = best + (grid - demand[k]) ** 2
+    path = np.empty(n, dtype=np.int64)
+    path[-1] = int(np.argmin(cost))
+    for k in range(n - 1, 0, -1):
+        path[k - 1] = came[k, path[k]]
+    return grid[path]
+
+
+def chase(demand: np.ndarray, cap_step: np.ndarray) -> np.ndarray:
+    """Each joint turning toward its demanded angle now (rad, shape (n, 3)) at up to its cap,
+    ``cap_step`` (rad) a step: an arm with no latency that knows nothing ahead."""
+    held = demand.copy()
+    for k in range(1, len(demand)):
+        held[k] = held[k - 1] + np.clip(demand[k] - held[k - 1], -cap_step, cap_step)
+    return held
+
+
+class SwayBound(NamedTuple):
+    """What an ideal arm holds in a sway case (m): on whole servo ticks, no latency, no error
+    in the attitude, each joint at most at its cap."""
+
+    peak_roll_rate_deg_s: float
+    peak_joint_speed_rad_s: Vec3
+    """The fastest each joint must turn to stay exactly on the point."""
+    chase_rms_m: float
+    """Each joint turning toward where the sway demands it now (the physical bound for an arm
+    that, like this controller, cannot know the sway ahead)."""
+    chase_max_m: float
+    ahead_rms_m: float
+    """Each joint as near its demanded angle as its cap allows with the whole sway known ahead
+    (least squares, a dynamic programme per joint): no arm under these caps does better."""
+
+
+def sway_bound(
+    roll_amp_deg: float,
+    roll_hz: float,
+    caps_rad_s: Vec3,
+    point_level_m: Vec3 = HOLD_POINT_LEVEL_M,
+    step_s: float = 0.005,
+    ahead: bool = True,
+) -> SwayBound:
+    """The hold error of an ideal arm under joint speed caps ``caps_rad_s`` (rad/s) while the
+    vehicle rolls +-``roll_amp_deg`` at ``roll_hz``, measured over the middle two of four
+    periods (``ahead=False`` skips the known-ahead figure: nan)."""
+    s = controller_settings(default_config())
+    period = 1.0 / roll_hz
+    t, demand = demanded_joints(roll_amp_deg, roll_hz, point_level_m, step_s, 4.0 * period)
+    speeds = np.abs(np.diff(demand, axis=0)).max(axis=0) / step_s
+    caps = np.asarray(caps_rad_s) * step_s
+    middle = np.flatnonzero((t >= period) & (t < 3.0 * period))
+
+    def errors(held: np.ndarray) -> list[float]:
+        out = []
+        for k in middle:
+            q = tuple(
+                j.tick_to_angle(j.goal_tick(float(a)))
+                for j, a in zip(s.arm.joints, held[k], strict=True)
+            )
+            roll = math.radians(roll_amp_deg) * math.sin(2.0 * math.pi * roll_hz * t[k])
+            ee = mat_vec(s.mount.rotation, forward(s.arm, q).end_effector)  # type: ignore[arg-type]
+            out.append(math.dist(body_to_level(ee, roll, 0.0), point_level_m))
+        return out
+
+    chased = errors(chase(demand, caps))
+    ahead_rms = math.nan
+    if ahead:
+        best = np.column_stack([capped_follow(demand[:, i], float(caps[i])) for i in range(3)])
+        ahead_rms = _rms(errors(best))
+    return SwayBound(
+        math.degrees(math.radians(roll_amp_deg) * 2.0 * math.pi * roll_hz),
+        (float(speeds[0]), float(speeds[1]), float(speeds[2])),
+        _rms(chased),
+        max(chased),
+        ahead_rms,
+    )
+
+
+def _rms(values: list[float]) -> float:
+    return math.sqrt(sum(v * v for v in values) / len(values))
 
 
 class MeetFigures(NamedTuple):

@@ -32,7 +32,12 @@ from payload_ctrl.estimation.attitude import AttitudeEstimate
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
 from payload_ctrl.kinematics.arm import TICK_RAD
-from payload_ctrl.kinematics.path import path_violation, safe_part_of_line, synchronised_speeds
+from payload_ctrl.kinematics.path import (
+    paced_speeds,
+    path_violation,
+    safe_part_of_line,
+    synchronised_speeds,
+)
 from payload_ctrl.vectors import Vec3
 
 GRAB_ON_TARGET_M = 0.012
@@ -199,7 +204,14 @@ class Tracker:
         if board.flags & BoardFlags.PARKING:
             self._freeze(hold, "board parking", out)
             return
-        ahead = s.actuation_delay_s + session.scheduler.interval_s + self.period_s / 2
+        # A hold's joints are paced to be at the goal when the next re-solve's goal takes over
+        # (``until_next``), the goal where the magnet must be the actuation delay later. An
+        # intercept dashes for where the target will be: the joints at full pace, arriving
+        # together, the goal for the middle of the command's interval.
+        until_next = session.scheduler.interval_s + self.period_s
+        if hold.intercept:
+            until_next -= self.period_s / 2
+        ahead = s.actuation_delay_s + until_next
         estimate = self._vehicle.attitude_now(now, ahead)
         if estimate is None:
             self._freeze(hold, "attitude stale", out)
@@ -216,12 +228,22 @@ class Tracker:
             target_arm, gravity = self._vehicle.to_arm_with(estimate, now, hold.frame, point)
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
-            # The joints are paced to arrive together (below), so the arm follows the straight
-            # joint-space line from where it is: that line is checked. Its first pose is where the
-            # arm already is (it can sit a quantisation step outside a face it is tracking):
-            # moving can only be checked, not undone.
+            # A hold's joints are paced to be at the goal when the next goal takes over, from
+            # where the last STATUS saw it (at the cap if they cannot): the arm moves on as the
+            # target does instead of arriving early and waiting. The servos' way is checked;
+            # its first pose is where the arm already is (it can sit a quantisation step outside
+            # a face it is tracking): moving can only be checked, not undone.
             start = session.current_q()
-            violation = path_violation(s.arm, s.region, start, goal, include_start=False)
+            seen_s = now - session.arrival_s  # how old the measured start is (s)
+            due_s = until_next + (seen_s if math.isfinite(seen_s) else 0.0)
+            speeds = (
+                synchronised_speeds(s.arm, start, goal)
+                if hold.intercept
+                else paced_speeds(s.arm, start, goal, due_s)
+            )
+            violation = path_violation(
+                s.arm, s.region, start, goal, include_start=False, speeds=speeds
+            )
             on_the_way = None
             if violation is not None:
                 # Where the straight way leaves the region, go as far along it as is safe: the
@@ -239,6 +261,7 @@ class Tracker:
         self.resolved_ok = on_the_way is None
         if on_the_way is not None:
             goal = on_the_way
+            speeds = synchronised_speeds(s.arm, start, goal)  # the way safe_part_of_line checked
             self._counters.refusals[Refusal.WORK_REGION] += 1
             out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; going part of the way"))
         if hold.frozen_reason:
@@ -249,7 +272,7 @@ class Tracker:
             TICK_RAD / 2
         ):
             return  # the servos could not tell the difference: spare the wire
-        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP, HOLD_OWNER)
+        session.send(goal, speeds, MagnetAction.KEEP, HOLD_OWNER)
 
     def _freeze(self, hold: Hold, reason: str, out: list[OutputEvent]) -> None:
         self.resolved_ok = False

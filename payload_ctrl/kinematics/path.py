@@ -43,19 +43,22 @@ def in_speed_units(speed_rad_s: float) -> float:
 
 def synchronised_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> Vec3:
     """Joint speeds (rad/s, whole servo speed units) that bring the joints to ``q_to`` together,
-    as nearly as whole units can.
+    as nearly as whole units can: the slowest joint (travel / its speed limit) sets the time,
+    the others are slowed to match (``paced_speeds`` over that time)."""
+    return paced_speeds(arm, q_from, q_to, arm.travel_time_s(q_from, q_to))
 
-    The slowest joint (travel / its speed limit) sets the time; the others are slowed to match,
-    but never below one servo speed unit.
-    """
-    duration = arm.travel_time_s(q_from, q_to)
+
+def paced_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3, duration_s: float) -> Vec3:
+    """Joint speeds (rad/s, whole servo speed units) that bring each joint to ``q_to`` in
+    ``duration_s`` (s), each capped at its speed limit and never below one unit; every joint at
+    its limit when ``duration_s`` <= 0. A joint that cannot make it in time arrives late."""
     v1, v2, v3 = arm.max_speeds_rad_s
-    if duration <= 0.0:
+    if not duration_s > 0.0:
         return (in_speed_units(v1), in_speed_units(v2), in_speed_units(v3))
     return (
-        in_speed_units(min(v1, abs(q_to[0] - q_from[0]) / duration)),
-        in_speed_units(min(v2, abs(q_to[1] - q_from[1]) / duration)),
-        in_speed_units(min(v3, abs(q_to[2] - q_from[2]) / duration)),
+        in_speed_units(min(v1, abs(q_to[0] - q_from[0]) / duration_s)),
+        in_speed_units(min(v2, abs(q_to[1] - q_from[1]) / duration_s)),
+        in_speed_units(min(v3, abs(q_to[2] - q_from[2]) / duration_s)),
     )
 
 
@@ -70,16 +73,21 @@ def servo_goal(arm: ArmModel, q: Vec3) -> Vec3:
     )
 
 
-def servo_way(arm: ArmModel, q_from: Vec3, q_to: Vec3) -> list[tuple[float, Vec3]]:
-    """The way the servos take from ``q_from`` to ``q_to`` (rad), sent with
-    ``synchronised_speeds``: ``(time s, pose)`` at its start, at each corner (a joint arrives
-    and stops) and at the goal ticks (``servo_goal``), where the last joint arrives.
+def servo_way(
+    arm: ArmModel, q_from: Vec3, q_to: Vec3, speeds: Vec3 | None = None
+) -> list[tuple[float, Vec3]]:
+    """The way the servos take from ``q_from`` to ``q_to`` (rad), sent with ``speeds`` (rad/s,
+    whole units; default ``synchronised_speeds``): ``(time s, pose)`` at its start, at each
+    corner (a joint arrives and stops) and at the goal ticks (``servo_goal``), where the last
+    joint arrives.
 
     Each servo turns at its speed straight to its goal tick (the AX-12A's joint mode, e-Manual
     Moving Speed), so between two corners the way is a straight joint-space line.
     """
     g1, g2, g3 = servo_goal(arm, q_to)
-    v1, v2, v3 = synchronised_speeds(arm, q_from, q_to)
+    v1, v2, v3 = synchronised_speeds(arm, q_from, q_to) if speeds is None else speeds
+    if not (v1 > 0.0 and v2 > 0.0 and v3 > 0.0 and math.isfinite(v1 + v2 + v3)):
+        raise InvalidInputError(f"joint speeds {(v1, v2, v3)} rad/s: need finite speeds > 0")
     f1, f2, f3 = q_from
     d1, d2, d3 = abs(g1 - f1), abs(g2 - f2), abs(g3 - f3)
     times = sorted((d1 / v1, d2 / v2, d3 / v3))
@@ -107,9 +115,10 @@ def path_violation(
     q_to: Vec3,
     max_step_m: float = MAX_STEP_M,
     include_start: bool = True,
+    speeds: Vec3 | None = None,
 ) -> str | None:
     """None when every pose on the servos' way ``q_from`` -> ``q_to`` (``servo_way``: to the goal
-    ticks, leg by leg) is safe, else why not.
+    ticks at ``speeds``, default ``synchronised_speeds``, leg by leg) is safe, else why not.
 
     The end poses are included (the first only with ``include_start``). In a single-box region
     (convex: the links are inside when their end points are) the step adapts: from a pose whose
@@ -127,9 +136,9 @@ def path_violation(
     if not (all(map(finite, q_from)) and all(map(finite, q_to))):
         return f"not a finite pose: {q_from} -> {q_to}"
     try:
-        way = servo_way(arm, q_from, q_to)
+        way = servo_way(arm, q_from, q_to, speeds)
     except InvalidInputError as error:
-        return f"the goal is beyond the servos: {error}"
+        return f"the servos cannot take this way: {error}"
     box = region.single_box_bounds
     if box is not None:
         # every pose of the way is within each joint's travel of the start, so no point gets

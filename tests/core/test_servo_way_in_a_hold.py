@@ -3,9 +3,9 @@
 
 import math
 
-from payload_ctrl.core.events import MagnetAction, MoveRequest, RequestState, TargetFrame
 from payload_ctrl.kinematics import default_arm, default_region
-from tests.core.helpers import GCS, Run, status
+from tests.core.helpers import status
+from tests.core.holding import holding
 from tests.kinematics.servo_sim import goal_ticks_pose, outside_by, servo_points
 
 ARM = default_arm()
@@ -17,14 +17,7 @@ straight joint-space line to one of them touches the face where the servos' way 
 
 
 def test_a_hold_sliding_along_a_face_never_sends_a_way_that_leaves_the_region():
-    run = Run().booted()
-    run.level_flight()
-    run.send(MoveRequest(1, GCS, TargetFrame.LEVEL, NEAR_THE_FACE, MagnetAction.KEEP, True))
-    run.tick()
-    for cmd in run.commands():
-        run.send(status(goal_ticks_pose(ARM, cmd.joints_rad)), 0.5)
-    run.tick()
-    assert run.last_state(1) is RequestState.DONE
+    run = holding(NEAR_THE_FACE)
     sent = len(run.commands())
     worst = -math.inf
     for k in range(300):  # three seconds of a 15-degree pitch at 0.5 Hz

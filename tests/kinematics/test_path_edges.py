@@ -5,7 +5,7 @@ import math
 import pytest
 
 from payload_ctrl.kinematics import Box, WorkRegion, forward
-from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation
+from payload_ctrl.kinematics.path import MAX_STEP_M, path_violation, servo_goal
 from tests.kinematics.strategies import ARM
 
 UNIT = Box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), "unit")
@@ -39,7 +39,8 @@ def test_a_turn_whose_arc_bulges_out_between_two_safe_ends_is_refused(bulge_mm):
     q0 = (0.0, math.radians(60), math.radians(-30))
     r = math.hypot(*_points(q0)[2][:2])
     a = math.acos(1.0 - bulge_mm / 1000 / r)
-    start, goal = (-a, q0[1], q0[2]), (a, q0[1], q0[2])
+    # on whole ticks, so that the servos' way is this line (joint 1 alone turns)
+    start, goal = servo_goal(ARM, (-a, q0[1], q0[2])), servo_goal(ARM, (a, q0[1], q0[2]))
     ends = _points(start) + _points(goal)
     region = WorkRegion((_box_around(ends),))
     for q in (start, goal):
@@ -52,8 +53,8 @@ def test_a_turn_whose_arc_bulges_out_between_two_safe_ends_is_refused(bulge_mm):
 
 
 def test_a_way_that_leaves_only_at_its_goal_is_refused():
-    start = (0.3, math.radians(40), math.radians(-20))
-    goal = (0.3, math.radians(70), math.radians(-20))
+    start = servo_goal(ARM, (0.3, math.radians(40), math.radians(-20)))  # joint 2 alone turns
+    goal = servo_goal(ARM, (0.3, math.radians(70), math.radians(-20)))
     along = [
         p
         for k in range(96)
@@ -85,7 +86,8 @@ def test_a_short_graze_past_a_face_mid_way_is_refused(before, after, beyond_mm):
     face by a fraction of a millimetre for a few millimetres of its way, between two safe ends:
     only a check that steps finely near the face sees it."""
     t1, t2 = 0.3, math.radians(50)
-    start, goal = (t1, t2, -t2 - before), (t1, t2, -t2 + after)  # the arc's apex at t3 = -t2
+    t1, t2 = servo_goal(ARM, (t1, t2, 0.0))[:2]  # on whole ticks: joint 3 alone turns
+    start, goal = servo_goal(ARM, (t1, t2, -t2 - before)), servo_goal(ARM, (t1, t2, -t2 + after))
     along = [
         p
         for k in range(401)

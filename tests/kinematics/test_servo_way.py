@@ -8,7 +8,8 @@ import itertools
 import math
 
 import numpy as np
-from hypothesis import example, given, settings
+from hypothesis import assume, example, given, settings
+from hypothesis import strategies as st
 
 from payload_ctrl.kinematics import Box, WorkRegion, default_region, forward_batch
 from payload_ctrl.kinematics.path import (
@@ -94,4 +95,54 @@ def test_speeds_are_whole_servo_units_the_board_sends_unchanged(q_from, q_to):
 
 def test_a_goal_beyond_the_servos_is_a_refused_way_not_an_error():
     why = path_violation(ARM, REGION, ARM.park_rad, (math.radians(170), 1.0, -1.0))
-    assert why is not None and "beyond the servos" in why
+    assert why is not None and "cannot take this way" in why and "outside 0..1023" in why
+
+
+def test_speeds_that_cannot_be_sent_are_a_refused_way_not_an_error():
+    goal = (0.1, 1.2, -0.9)
+    for bad in (0.0, -0.5, math.nan, math.inf):
+        why = path_violation(ARM, REGION, ARM.park_rad, goal, speeds=(1.0, bad, 1.0))
+        assert why is not None and "need finite speeds > 0" in why
+
+
+def _box_of(points: np.ndarray, face: int, by_m: float) -> Box:
+    """The bounding box of ``points`` (n, 3, 3) with face ``face`` (0..5: -x +x -y +y -z +z)
+    moved in by ``by_m`` (m; negative: out)."""
+    flat = points.reshape(-1, 3)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    axis, upper = divmod(face, 2)
+    hi = np.maximum(hi, lo + 1e-4)  # a flat side (all points on one plane) gets some depth
+    if upper:
+        hi[axis] -= by_m
+    else:
+        lo[axis] += by_m
+    return Box(tuple(lo), tuple(hi), "cut")
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    joint_angles_within_limits(),
+    joint_angles_within_limits(),
+    st.integers(0, 5),
+    st.floats(0.00005, 0.002),
+    st.floats(0.0, 1.0),
+)
+@example(  # the slide along the x face: the corner of the servos' way is what reaches x max
+    (0.0, math.radians(40), math.radians(-70)),
+    (0.25, math.radians(45), math.radians(-75)),
+    1,
+    0.00005,
+    1.0,
+)
+def test_a_box_that_cuts_the_servos_way_is_refused_and_one_that_clears_it_is_not(
+    q_from, q_to, face, by_m, shorten
+):
+    q_to = tuple(a + shorten * (b - a) for a, b in zip(q_from, q_to, strict=True))  # short too
+    points = servo_points(ARM, q_from, q_to)
+    flat = points.reshape(-1, 3)
+    assume(np.ptp(flat[:, face // 2]) > by_m)  # the cut leaves a box
+    cut = WorkRegion((_box_of(points, face, by_m),))
+    assert path_violation(ARM, cut, q_from, q_to) is not None
+    room = 2 * RESOLUTION_M  # the check's resolution, and the oracle's sampling
+    grown = WorkRegion((Box(tuple(flat.min(axis=0) - room), tuple(flat.max(axis=0) + room)),))
+    assert path_violation(ARM, grown, q_from, q_to) is None

@@ -9,7 +9,8 @@ arm knowing the sway ahead, and at the AX-12A's own 59 rpm. Then the closest app
 drifting at about 0.3 m/s in eight directions, from the parking pose and from the ready pose
 (``READY_LEVEL_M``), with whether a magnet-down meeting is possible at all from the parking pose.
 Goals: the hold within 1.5x of the bound in every case; every target met within 2 cm from the
-ready pose. ``--short``: one sway case, three seconds, and one drift (the suite's run).
+ready pose, and from the parking pose where a magnet-down meeting is possible in time.
+``--short``: one sway case, three seconds, and one drift (the suite's run).
 """
 
 from __future__ import annotations
@@ -83,8 +84,11 @@ def intercepts(
             else "never"
         )
         v = ", ".join(f"{x:+.1f}" for x in velocity[:2])
+        verdict = ""
+        if window.earliest_arrival_s != math.inf:  # the bound says it can be met: goal 20 mm
+            verdict = " met" if from_park.closest_m <= 0.02 else " MISSED (goal <= 20)"
         print(
-            f"  target at ({v}) m/s: from park {from_park.closest_m * 1e3:5.1f} mm"
+            f"  target at ({v}) m/s: from park {from_park.closest_m * 1e3:5.1f} mm{verdict}"
             f" (in reach {window.enters_s:.2f}-{window.leaves_s:.2f} s, magnet down possible"
             f" {possible}); from ready {from_ready.closest_m * 1e3:4.1f} mm"
         )

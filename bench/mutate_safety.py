@@ -118,10 +118,10 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "hold re-solve without its path check",
         TRACK,
-        "            violation = path_violation("
-        "s.arm, s.region, start, goal, include_start=False)\n"
-        "            on_the_way = None\n",
-        "            violation = None\n            on_the_way = None\n",
+        "            violation = path_violation(\n"
+        "                s.arm, s.region, start, goal, include_start=False, speeds=speeds\n"
+        "            )\n",
+        "            violation = None\n",
         CORE,
     ),
     Mutation(
@@ -220,15 +220,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "path fast path skips joint 3's x",
         PATH,
-        "                jx - x0, x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
-        "                x1 - jx, jy - y0, y1 - jy, z3 - z0, z1 - z3,\n",
+        "        jx - x0, x1 - jx, jy - y0, y1 - jy, jz - z0, z1 - jz,\n",
+        "        x1 - jx, jy - y0, y1 - jy, jz - z0, z1 - jz,\n",
         KIN,
     ),
     Mutation(
-        "path fast path: a point on a face is outside",
+        "path shortcut forgets how far the way sweeps",
         PATH,
-        "            safe = margin >= 0.0",
-        "            safe = margin > 0.0",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel):",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= 0.0:",
         KIN,
     ),
     Mutation(
@@ -409,8 +409,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a hold goal carries a magnet action",
         TRACK,
-        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.KEEP",
-        "        session.send(goal, synchronised_speeds(s.arm, start, goal), MagnetAction.GRAB",
+        "        session.send(goal, speeds, MagnetAction.KEEP, HOLD_OWNER)",
+        "        session.send(goal, speeds, MagnetAction.GRAB, HOLD_OWNER)",
         CORE,
     ),
     Mutation(
@@ -818,6 +818,27 @@ MUTATIONS: list[Mutation] = [
         "        return body_to_level(self.end_effector_m, roll, pitch)",
         "        return self.end_effector_m",
         GROUND,
+    ),
+    Mutation(
+        "path check follows the straight line, not the servos' corners",
+        PATH,
+        "    for t in times[:2]:",
+        "    for t in times[:0]:",
+        KIN,
+    ),
+    Mutation(
+        "path check takes speeds the servos cannot be sent",
+        PATH,
+        "    return max(1, round(speed_rad_s / SPEED_UNIT_RAD_S)) * SPEED_UNIT_RAD_S",
+        "    return max(SPEED_UNIT_RAD_S, speed_rad_s)",
+        KIN,
+    ),
+    Mutation(
+        "path check ends at the goal, not at its goal ticks",
+        PATH,
+        "    way.append((last, (g1, g2, g3)))",
+        "    way.append((last, q_to))",
+        KIN,
     ),
 ]
 

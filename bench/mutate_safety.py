@@ -819,6 +819,21 @@ MUTATIONS: list[Mutation] = [
         "        return self.end_effector_m",
         GROUND,
     ),
+    # ---- a mission ends parked: the arm parks as the vehicle descends, idle, the magnet off
+    Mutation(
+        "the descent park swings a load the magnet holds",
+        CTL,
+        "        if idle and self.magnet_state is MagnetState.OFF and not self._parked_for_descent:",
+        "        if idle and not self._parked_for_descent:",
+        CORE,
+    ),
+    Mutation(
+        "the descent park ends a hold (the grab's descent over the object)",
+        CTL,
+        "        idle = self.arm_state is ArmState.IDLE and self._requests.request is None",
+        "        idle = self.arm_state is not ArmState.PARKED and self._requests.request is None",
+        CORE,
+    ),
 ]
 
 

@@ -46,6 +46,7 @@ from payload_ctrl.core.events import (
     OutputEvent,
     ParkRequest,
     Refusal,
+    Requester,
     RequestState,
     RequestUpdate,
     Severity,
@@ -68,6 +69,9 @@ from payload_ctrl.kinematics import forward, gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.vectors import NAN3
 
+CORE_REQUEST_ID = 0
+"""The id of a request the core makes itself (the park as the vehicle descends); requests
+from outside are numbered from 1."""
 IDLE_WAKEUP_S = 1.0
 """With nothing timed pending, the core still wants a tick this often (s)."""
 _AFTER = 1e-6
@@ -109,11 +113,13 @@ class Controller:
             s, self._session, self._vehicle, self._tracker, self._counters
         )
         self._last_now = -math.inf
+        self._parked_for_descent = False
+        """The descent under way has had its park (one per descent)."""
         self.clock_steps_back = 0
         """Steps whose ``now`` was earlier than a previous one (taken as no time passing)."""
         handlers = _Handlers()
         handlers.add(AttitudeSample, self._vehicle.on_attitude)
-        handlers.add(VehiclePosition, self._vehicle.on_position)
+        handlers.add(VehiclePosition, self._on_position)
         handlers.add(BoardStatus, self._on_board_status)
         handlers.add(BoardRefusal, self._on_board_refusal)
         handlers.add(BoardIdentity, self._on_board_identity)
@@ -336,6 +342,19 @@ class Controller:
         if board is not None:
             session.send(board.joints_rad, self._full_speeds(), MagnetAction.KEEP, STOP_OWNER)
         out.append(RequestUpdate(req.request_id, RequestState.DONE, text="stopped"))
+
+    def _on_position(self, now: float, position: VehiclePosition, out: list[OutputEvent]) -> None:
+        """Take the position; the arm parks once a descent starts while it is IDLE (nothing
+        running or held) with the magnet OFF: a mission ends parked however it lands."""
+        self._vehicle.on_position(now, position, out)
+        if not self._vehicle.descending(now):
+            self._parked_for_descent = False
+            return
+        idle = self.arm_state is ArmState.IDLE and self._requests.request is None
+        if idle and self.magnet_state is MagnetState.OFF and not self._parked_for_descent:
+            self._parked_for_descent = True
+            out.append(StatusText(Severity.INFO, "parking: the vehicle descends"))
+            self._requests.on_park(now, ParkRequest(CORE_REQUEST_ID, Requester(0, 0)), out)
 
     def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
         request = self._requests.request

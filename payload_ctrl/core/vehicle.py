@@ -24,6 +24,12 @@ from payload_ctrl.kinematics import gravity_in_arm
 from payload_ctrl.kinematics.frames import LEVEL_GRAVITY
 from payload_ctrl.vectors import Vec3
 
+LANDING_DESCENT_M_S = 0.3
+"""A vehicle sinking at least this fast (m/s down, LOCAL_POSITION_NED vz) descends: below the
+landing speeds of ArduPilot Copter (LAND_SPEED, 0.5 m/s) and PX4 (MPC_LAND_SPEED, 0.7 m/s),
+above a hover's vertical wander. An idle arm with the magnet off parks then
+(``Controller``, docs/missions.md)."""
+
 
 class VehicleState:
     """The vehicle's attitude and position as the core last took them (times in s, companion)."""
@@ -57,6 +63,15 @@ class VehicleState:
         if all(math.isfinite(v) for v in values):
             self.position = position
             self.position_arrival_s = now
+
+    def descending(self, now: float) -> bool:
+        """Whether a fresh position says the vehicle sinks at ``LANDING_DESCENT_M_S`` or more."""
+        p = self.position
+        return (
+            p is not None
+            and self.position_fresh(now)
+            and p.velocity_ned_m_s[2] >= LANDING_DESCENT_M_S
+        )
 
     def position_fresh(self, now: float) -> bool:
         """Whether a position came within ``position_stale_s`` of ``now``."""

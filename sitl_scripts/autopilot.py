@@ -254,6 +254,17 @@ def item_check(flavour: Flavour) -> Callable[[Item], int]:
     return check
 
 
+def missing_takeoff(flavour: Flavour, items: list[Item]) -> bool:
+    """Whether ArduPilot Copter refuses AUTO from the ground for ``items``: armed and landed,
+    its first NAV command after home must be a take-off ("Auto: Missing Takeoff Cmd",
+    ``ModeAuto::init`` in ArduCopter/mode_auto.cpp, ``AP_Mission::starts_with_takeoff_cmd``).
+    PX4 takes off to the first waypoint by itself (MIS_TAKEOFF_REQ 0)."""
+    if not flavour.home_is_item_0:
+        return False
+    first_nav = next((i for i in items[1:] if i.command in NAV_COMMANDS), None)
+    return first_nav is None or first_nav.command != NAV_TAKEOFF
+
+
 Send = Callable[[Any], None]
 
 

@@ -18,13 +18,20 @@ move: the drifting-object variant). The arm tracks the object from the vision so
   (bounded). An ACCEPTED the magnet does not show is a late answer to the DO_GRIPPER before:
   the command is asked again.
 
+The grab and the release are the items of the mission the vehicle holds (downloaded once this
+script uploaded it, or once another client armed the vehicle: ``held_capture``), found by what
+they are, never by where this script's plan put them: another client may number them otherwise.
+
 Success: the arm holding the object's point (HOLDING) at the grab step and the magnet reported
-ON, OFF after the release, the vehicle landed and disarmed at the end. Anything else exits 1
-with the reason on stderr.
+ON, OFF after the release, the vehicle landed and disarmed at the end with the arm PARKED (it
+parks by itself as the vehicle descends: docs/missions.md). Anything else exits 1 with the
+reason on stderr.
 
 Run: ``python -m sitl_scripts.capture_mission --link udpout:127.0.0.1:14550 --autopilot px4
 --object 6,2``. ``--upload none`` leaves the upload (and ``--start none`` the start) to another
-client (MAVSDK, MAVProxy's ``wp load``).
+client (MAVSDK, MAVProxy's ``wp load``): the script says on stderr when it watches.
+``--plan-out FILE --plan-for mavsdk`` writes the plan without ArduPilot's home line, which
+MAVSDK's Mission Planner import adds itself.
 """
 
 from __future__ import annotations
@@ -52,7 +59,15 @@ from sitl_scripts.ground_station import (
     RESULT_NAMES,
     GroundStation,
 )
-from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
+from sitl_scripts.mission_plan import (
+    CaptureItemsError,
+    CapturePlan,
+    UploadError,
+    capture_items,
+    capture_plan,
+    download,
+    upload,
+)
 
 MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -88,6 +103,8 @@ class MissionWatch(GroundStation):
         """The mission item during which the arm last showed its grab missed the object
         (``GRAB_MISSED`` in its PC_FLAGS mirror: the magnet on beside it until a release)."""
         self.magnet_during: dict[int, set[str]] = {}
+        self.arm_at_touchdown = "?"
+        """The arm's state as the vehicle disarmed (after landing)."""
         self.arm_during: dict[int, set[str]] = {}
 
     def _observe(self, msg: Any) -> None:
@@ -96,7 +113,11 @@ class MissionWatch(GroundStation):
         if src == self.vehicle:
             if kind == "HEARTBEAT":
                 self.vehicle_seen = True
-                self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+                armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+                if self.armed and not armed:
+                    self.arm_at_touchdown = self.arm_state
+                    self.log("disarmed", arm=self.arm_state)
+                self.armed = armed
             elif kind == "ATTITUDE":
                 self.heading_rad = msg.yaw
             elif kind == "MISSION_CURRENT" and msg.seq != self.current:
@@ -210,19 +231,27 @@ def run_capture(
         if time.monotonic() > end:
             raise CaptureError("no vehicle, no arm or no vehicle attitude heard")
         gcs.pump(0.1)
-    plan = plan_for(gcs.heading_rad)
     gcs.wait_for_state("PARKED")
     if do_upload:
+        items = plan_for(gcs.heading_rad).items
         try:
-            upload(gcs.link, gcs.vehicle, plan.items)
+            upload(gcs.link, gcs.vehicle, items)
         except UploadError as e:
             raise CaptureError(str(e)) from e
-        gcs.log("uploaded", items=len(plan.items))
+        gcs.log("uploaded", items=len(items))
     if do_start:
         if gcs.command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), target=gcs.vehicle) != 0:
             raise CaptureError("the vehicle refused to arm")
-        if gcs.command("start", MAV_CMD_MISSION_START, (0.0, 0.0), target=gcs.vehicle) != 0:
-            raise CaptureError("the vehicle refused MISSION_START")
+    else:  # another client uploads and starts: its mission is the vehicle's once it is armed
+        print("capture mission: watching; start the mission now", file=sys.stderr, flush=True)
+        while not gcs.armed:
+            if time.monotonic() > end:
+                raise CaptureError(f"the vehicle was not armed within {timeout_s:g} s")
+            gcs.pump(0.1)
+    plan = held_capture(gcs, flavour)
+    start = (0.0, 0.0)
+    if do_start and gcs.command("start", MAV_CMD_MISSION_START, start, target=gcs.vehicle) != 0:
+        raise CaptureError("the vehicle refused MISSION_START")
     served: set[int] = set()
     started = False
     while True:
@@ -254,7 +283,7 @@ def run_capture(
             if result != 0:
                 raise CaptureError(f"the arm answered {name} with MAV_RESULT {result}")
             move_on(gcs, seq)
-        if started and not gcs.armed and plan.items and gcs.reached[-1:] == [len(plan.items) - 1]:
+        if started and not gcs.armed and gcs.reached[-1:] == [len(plan.items) - 1]:
             break
     during_grab = gcs.magnet_during.get(plan.grab_seq + 1, set()) | gcs.magnet_during.get(
         plan.grab_seq, set()
@@ -265,6 +294,19 @@ def run_capture(
         raise CaptureError(f"the magnet never reported ON at the grab (saw {sorted(during_grab)})")
     if gcs.magnet_state != "OFF":
         raise CaptureError(f"the magnet is {gcs.magnet_state} after the release")
+    if gcs.arm_at_touchdown != "PARKED":
+        raise CaptureError(f"the arm was {gcs.arm_at_touchdown}, not PARKED, at the touchdown")
+
+
+def held_capture(gcs: MissionWatch, flavour: Flavour) -> CapturePlan:
+    """The capture as the vehicle holds it: its mission downloaded, and the grab and release
+    items found in it (``capture_items``), whoever uploaded it and however they numbered it."""
+    try:
+        plan = capture_items(download(gcs.link, gcs.vehicle), flavour)
+    except (UploadError, CaptureItemsError) as e:
+        raise CaptureError(str(e)) from e
+    gcs.log("mission held", items=len(plan.items), grab=plan.grab_seq, release=plan.release_seq)
+    return plan
 
 
 def _answers_not_taken(gcs: MissionWatch) -> str:
@@ -289,6 +331,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--start", choices=("arm", "none"), default="arm")
     parser.add_argument("--plan-out", help="write the plan as a QGC WPL 110 file and exit")
     parser.add_argument(
+        "--plan-for",
+        choices=("mavproxy", "mavsdk"),
+        default="mavproxy",
+        help="the client that loads --plan-out: mavsdk's import adds the home item itself",
+    )
+    parser.add_argument(
         "--heading",
         type=float,
         help="the vehicle's heading (deg from north) to plan for; default: as it reports it"
@@ -309,8 +357,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.plan_out:
         from sitl_scripts.mission_plan import wpl_text
 
+        items = plan_for(0.0).items
+        if args.plan_for == "mavsdk" and flavour.home_is_item_0:
+            items = items[1:]  # MAVSDK's import adds a home item, a copy of the first one
         with open(args.plan_out, "w", encoding="utf-8") as f:
-            f.write(wpl_text(plan_for(0.0).items))
+            f.write(wpl_text(items))
         return 0
     gcs = MissionWatch(args.link, args.sysid)
     try:

@@ -1,7 +1,9 @@
 """Capture missions as a ground station plans them, in standard MAVLink items only.
 
 ``capture_plan`` lays out the MBZIRC-style surface capture: take off, fly above the object,
-descend over it, the payload step, climb, fly to the drop point, release, land. The payload step
+descend over it, the payload step, climb, fly to the drop point, release, climb, land (the arm
+parks as the vehicle descends). ``capture_items`` finds the payload steps in a mission as the
+vehicle holds it. The payload step
 depends on the autopilot (docs/missions.md): on PX4 a DO_GRIPPER item, which the navigator sends
 to the components and waits for; on ArduPilot, whose DO_GRIPPER drives only its own gripper, a
 NAV_SCRIPT_TIME hold whose timeout bounds the wait, with the grab commanded by the companion-side
@@ -124,8 +126,37 @@ def capture_plan(
         items.append(gripper(GRIPPER_ACTION_RELEASE))
     else:
         items.append(PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_RELEASE, 3.0, 0.0, 0.0), 0, 0, 0.0))
+    items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m))  # the arm parks as it descends
     items.append(at(NAV_LAND, drop_ned_m, 0.0))
     return CapturePlan(items, grab_seq, release_seq)
+
+
+class CaptureItemsError(ValueError):
+    """The mission the vehicle holds has no grab, or no release after it."""
+
+
+def capture_items(items: list[PlanItem], flavour: Flavour) -> CapturePlan:
+    """The grab and release items of a mission as the vehicle holds it (``download``), found
+    by what they are, not by where ``capture_plan`` put them: a client may add items (MAVSDK's
+    Mission Planner import adds its own home item on ArduPilot, QGroundControl a speed item).
+    PX4: DO_GRIPPER grab, then DO_GRIPPER release; ArduPilot: NAV_SCRIPT_TIME with the grab's,
+    then the release's command number. The first grab and the first release after it."""
+
+    def step(item: PlanItem, action: float) -> bool:
+        if flavour.carries_gripper:
+            return item.command == DO_GRIPPER and item.params[1] == action
+        script = SCRIPT_GRAB if action == GRIPPER_ACTION_GRAB else SCRIPT_RELEASE
+        return item.command == NAV_SCRIPT_TIME and item.params[0] == script
+
+    grab = next((i for i, it in enumerate(items) if step(it, GRIPPER_ACTION_GRAB)), None)
+    if grab is None:
+        raise CaptureItemsError(f"the vehicle's mission ({len(items)} items) has no grab item")
+    release = next(
+        (i for i in range(grab + 1, len(items)) if step(items[i], GRIPPER_ACTION_RELEASE)), None
+    )
+    if release is None:
+        raise CaptureItemsError(f"the vehicle's mission has no release item after the grab {grab}")
+    return CapturePlan(items, grab, release)
 
 
 def item_messages(items: list[PlanItem], target: tuple[int, int]) -> list[Any]:

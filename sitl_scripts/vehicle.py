@@ -44,6 +44,7 @@ from sitl_scripts.autopilot import (
     Geo,
     MissionRunner,
     item_check,
+    missing_takeoff,
 )
 from sitl_scripts.flight import Quadcopter, Wind
 from sitl_scripts.mission_protocol import MissionServer
@@ -300,6 +301,9 @@ class VehicleSim:
         if name == fl.mission_mode:
             if len(self.mission.items) <= self.runner.first_item:
                 return False
+            if q.armed and q.landed and missing_takeoff(fl, self.mission.items):
+                self.outbox.append(self._text("Auto: Missing Takeoff Cmd", 2))
+                return False
             self.mode = name
             self.runner.start(self.now)
             return True
@@ -407,6 +411,8 @@ class VehicleSim:
             first = int(p[0]) if p[0] > 0 else self.runner.first_item
             if len(self.mission.items) <= self.runner.first_item or not q.armed:
                 return MAV_RESULT_FAILED, [self._text("Mission start refused", 4)]
+            if q.landed and missing_takeoff(fl, self.mission.items):
+                return MAV_RESULT_FAILED, [self._text("Auto: Missing Takeoff Cmd", 2)]
             self.mode = fl.mission_mode
             self.runner.start(self.now, first)
             return MAV_RESULT_ACCEPTED, []

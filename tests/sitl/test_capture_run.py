@@ -22,7 +22,14 @@ from sitl_scripts.ground_station import (
     MAV_CMD_DO_GRIPPER,
     MAV_TYPE_GRIPPER,
 )
-from sitl_scripts.mission_plan import CapturePlan, capture_plan
+from sitl_scripts.mission_plan import (
+    CaptureItemsError,
+    CapturePlan,
+    PlanItem,
+    capture_items,
+    capture_plan,
+    item_messages,
+)
 from tests.sitl.loopback import LoopbackPeer
 
 VEHICLE, ARM = (1, 1), (1, 169)
@@ -55,6 +62,8 @@ class Peers(LoopbackPeer):
         super().__init__(0.01)
         self.world = World()
         self.answer = answer
+        self.items: list[PlanItem] = []
+        """The mission the vehicle holds."""
         self.peer: tuple[str, int] | None = None
         self.lock = threading.Lock()
         self._senders = {
@@ -85,6 +94,14 @@ class Peers(LoopbackPeer):
         self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_STATE", state))
         self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_FLAGS", w.flags))
 
+    def _serve_mission(self, msg: mavlink2.MAVLink_message) -> None:
+        """The vehicle's side of a mission download (its plan: ``items``)."""
+        gcs = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() == "MISSION_REQUEST_LIST":
+            self.send(VEHICLE, mavlink2.MAVLink_mission_count_message(*gcs, len(self.items), 0))
+        elif msg.get_type() == "MISSION_REQUEST_INT":
+            self.send(VEHICLE, item_messages(self.items, gcs)[msg.seq])
+
     def _run(self) -> None:
         parser = mavlink2.MAVLink(None)
         due = 0.0
@@ -102,6 +119,8 @@ class Peers(LoopbackPeer):
                         self.send(ARM, ack)
                     elif msg.get_type() == "MISSION_SET_CURRENT":
                         self.world.current = msg.seq
+                    else:
+                        self._serve_mission(msg)
                 if time.monotonic() >= due:
                     due = time.monotonic() + 0.05
                     self._mirror()
@@ -120,6 +139,7 @@ def plan(autopilot: str) -> CapturePlan:
 def fly(peers: Peers, autopilot: str, timeout_s: float, steps: Callable[[Peers], None]) -> None:
     """``run_capture`` on ``peers`` while ``steps`` scripts the vehicle (in a thread)."""
     watch = watching(peers)
+    peers.items = plan(autopilot).items
     flying = threading.Thread(target=steps, args=(peers,))
     try:
         flying.start()
@@ -193,3 +213,61 @@ def test_the_ardupilot_script_asks_the_grab_again_only_while_the_mission_holds_i
     ):
         fly(peers, "ardupilot", 5.0, steps)
     assert peers.world.grabs == 2
+
+
+def test_the_ardupilot_script_grabs_at_the_grab_item_of_the_mission_the_vehicle_holds():
+    """The mission as MAVSDK's Mission Planner import uploads it: its own home item first, the
+    file's home line a waypoint, every item one further on. The script finds the grab and the
+    release in the mission it downloads and commands each there (the plan's own numbers are
+    waypoints now: a grab there magnetises wherever the arm is), and the capture ends with the
+    arm PARKED at the touchdown."""
+    p = plan("ardupilot")
+    held = [p.items[0], *p.items]
+    grab, release = p.grab_seq + 1, p.release_seq + 1
+    asked: list[tuple[float, int]] = []
+
+    def answer(world: World, action: float) -> int:
+        asked.append((action, world.current))
+        world.magnet = "ON" if action == GRIPPER_GRAB else "OFF"
+        return ACCEPTED
+
+    def steps(peers: Peers) -> None:
+        time.sleep(0.3)
+        for seq in range(1, len(held)):
+            if seq in (grab, release):  # the script moves the mission on
+                end = time.monotonic() + 3.0
+                while peers.world.current == seq and time.monotonic() < end:
+                    time.sleep(0.02)
+                continue
+            with peers.lock:
+                peers.world.arm = "HOLDING" if seq == grab - 1 else "MOVING"
+                peers.reach(seq)
+            time.sleep(0.1)
+        with peers.lock:
+            peers.world.arm = "PARKED"
+        time.sleep(0.3)
+        with peers.lock:
+            peers.world.armed = False
+
+    with Peers(answer) as peers:
+        watch = watching(peers)
+        peers.items = held
+        flying = threading.Thread(target=steps, args=(peers,))
+        try:
+            flying.start()
+            run_capture(watch, FLAVOURS["ardupilot"], lambda _: p, False, False, 8.0)
+        finally:
+            flying.join()
+            watch.link.close()
+    assert asked == [(GRIPPER_GRAB, grab), (0.0, release)]
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_capture_items_are_found_by_what_they_are(autopilot):
+    p = plan(autopilot)
+    shifted = capture_items([p.items[0], *p.items], FLAVOURS[autopilot])
+    assert (shifted.grab_seq, shifted.release_seq) == (p.grab_seq + 1, p.release_seq + 1)
+    with pytest.raises(CaptureItemsError, match="no grab item"):
+        capture_items([it for i, it in enumerate(p.items) if i != p.grab_seq], FLAVOURS[autopilot])
+    with pytest.raises(CaptureItemsError, match="no release item after the grab"):
+        capture_items(p.items[: p.release_seq], FLAVOURS[autopilot])

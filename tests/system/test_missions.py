@@ -1,30 +1,28 @@
 """Capture missions over the real processes: the flying vehicle (both autopilot flavours), the
 controller, the emulated board and the vision source. The whole capture flies with the plan
-uploaded by pymavlink (both flavours); MAVSDK (MissionRaw, in-process) and MAVProxy's ``wp load``
-upload the same plan, which is read back item by item and started (the vehicle takes off on it):
-what they upload is what pymavlink's flights fly."""
+uploaded by pymavlink, by MAVSDK 4.1 (MissionRaw's Mission Planner import, in-process) and by
+MAVProxy 1.8.75 (``wp load``), on both flavours: every one captures and lands with the arm
+PARKED (the capture script checks the arm's state at the touchdown)."""
 
 from __future__ import annotations
 
 import contextlib
 import json
-import os
-import shutil
+import math
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 
 from payload_ctrl.app.replay import replay
 from payload_ctrl.config import load_config_text
 from sitl_scripts.autopilot import FLAVOURS
-from sitl_scripts.mission_plan import PlanItem, capture_plan, download, wpl_text
+from sitl_scripts.mission_plan import PlanItem, capture_plan
 from sitl_scripts.vehicle import HEADING_RAD
+from tests.clients.mavproxy_session import MavproxySession
 from tests.system.conftest import MakeSystem
 from tests.system.harness import RunningSystem, wait_for
 from tests.system.loaded import replay_recorded
@@ -40,41 +38,9 @@ def the_plan(autopilot: str) -> list[PlanItem]:
     return capture_plan(FLAVOURS[autopilot], (*OBJECT, 0.0), (*DROP, 0.0), HEADING_RAD).items
 
 
-def assert_flies_the_plan(system: RunningSystem, autopilot: str, start: bool) -> None:
-    """The vehicle holds exactly the plan (read back over pymavlink); started (here when
-    ``start``, else by the client), it takes off on it."""
-    link = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{system.gcs_port}", source_system=255, source_component=191
-    )
-    try:
-        link.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS, INVALID: the vehicle learns the route
-        assert link.wait_heartbeat(timeout=5.0) is not None
-        vehicle = (link.target_system, 1)
-        held = download(link, vehicle)
-        plan = the_plan(autopilot)
-        assert len(held) == len(plan)
-        for got, want in zip(held, plan, strict=True):
-            assert (got.frame, got.command) == (want.frame, want.command)
-            assert got.params == pytest.approx(want.params, abs=1e-6)
-            assert abs(got.x - want.x) <= 1 and abs(got.y - want.y) <= 1  # degE7
-            assert got.z == pytest.approx(want.z, abs=1e-3)
-        if start:
-            link.mav.command_long_send(*vehicle, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
-            link.mav.command_long_send(*vehicle, 300, 0, 0, 0, 0, 0, 0, 0, 0)  # MISSION_START
-        reached = link.recv_match(
-            type="MISSION_ITEM_REACHED",
-            condition=f"MISSION_ITEM_REACHED.seq == {1 if autopilot == 'ardupilot' else 0}",
-            blocking=True,
-            timeout=15.0,
-        )
-        assert reached is not None, (
-            f"the vehicle did not take off on the plan\n{system.diagnostics()}"
-        )
-    finally:
-        link.close()
-
-
-def mission_system(make_system: MakeSystem, autopilot: str, drift: str = "0,0,0") -> RunningSystem:
+def mission_system(
+    make_system: MakeSystem, autopilot: str, drift: str = "0,0,0", gust: str = "0.3"
+) -> RunningSystem:
     system = make_system(
         vehicle_flags=(
             "--autopilot",
@@ -84,7 +50,7 @@ def mission_system(make_system: MakeSystem, autopilot: str, drift: str = "0,0,0"
             "--sway-deg",
             "0",
             "--gust",
-            "0.3",
+            gust,
         ),
         vision_flags=("--object", f"{OBJECT[0]},{OBJECT[1]},0", "--drift", drift),
     )
@@ -218,18 +184,65 @@ def test_a_px4_capture_whose_gripper_answers_never_reach_the_navigator_is_judged
     assert system.relay_counts["LOST"].get("down COMMAND_ACK 211", 0) >= 2
 
 
-def pause() -> None:
-    time.sleep(0.1)
+def plan_file(tmp_path: Path, autopilot: str, client: str) -> Path:
+    """The capture as ``capture_mission --plan-out`` writes it for ``client``."""
+    out = tmp_path / f"capture-{client}.txt"
+    subprocess.run(
+        [
+            sys.executable, "-m", "sitl_scripts.capture_mission", "--link", "-", "--autopilot",
+            autopilot, "--object", f"{OBJECT[0]},{OBJECT[1]}", "--drop", f"{DROP[0]},{DROP[1]}",
+            "--heading", str(math.degrees(HEADING_RAD)), "--plan-out", str(out),
+            "--plan-for", client,
+        ],
+        check=True,
+    )  # fmt: skip
+    return out
+
+
+@contextlib.contextmanager
+def watched_capture(
+    system: RunningSystem, autopilot: str, timeout_s: float = 90.0
+) -> Iterator[list[subprocess.CompletedProcess[str]]]:
+    """The capture script watching (``--upload none --start none``) while the body uploads
+    and starts the mission with another client; then its result, asserted a capture done."""
+    watcher = subprocess.Popen(
+        [
+            sys.executable, "-m", "sitl_scripts.capture_mission", "--link",
+            f"udpout:127.0.0.1:{system.gcs_port}", "--autopilot", autopilot, "--upload", "none",
+            "--start", "none", "--timeout", str(timeout_s),
+        ],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    done: list[subprocess.CompletedProcess[str]] = []
+    try:
+        assert watcher.stderr is not None
+        ready = watcher.stderr.readline()  # it heard the vehicle and the arm, PARKED
+        assert "start the mission now" in ready, ready
+        yield done
+        out, err = watcher.communicate(timeout=timeout_s + 30)
+    finally:
+        watcher.kill()
+        watcher.wait()
+    done.append(subprocess.CompletedProcess(watcher.args, watcher.returncode, out, err))
+    assert_captured(done[0], system)
+    assert "capture mission: capture done" in err
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_mavsdk_mission_raw_uploads_and_starts_the_capture(make_system: MakeSystem, autopilot):
+def test_mavsdk_imports_uploads_and_starts_a_capture_that_lands_parked(
+    make_system: MakeSystem, autopilot: str, tmp_path: Path
+):
+    """MAVSDK 4.1's own way (``MissionRaw.import_mission_planner_mission``, ``upload_mission``,
+    ``Action.arm``, ``start_mission``) flies the capture: the script finds the grab and the
+    release in the mission the vehicle holds, and the arm is PARKED at the touchdown. On
+    ArduPilot the file MAVProxy loads (home line first) is refused: the import adds a home item
+    of its own, the file's home line becomes a waypoint before the take-off, and Copter will
+    not start AUTO from the ground so ("Auto: Missing Takeoff Cmd")."""
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.action import Action
-    from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
+    from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
 
-    system = mission_system(make_system, autopilot)
-    plan = the_plan(autopilot)
+    system = mission_system(make_system, autopilot, gust="0")
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         sdk.add_any_connection(f"udpout://127.0.0.1:{system.gcs3_port}")
@@ -245,61 +258,50 @@ def test_mavsdk_mission_raw_uploads_and_starts_the_capture(make_system: MakeSyst
             lambda: time.sleep(0.1),
         )
         mission = MissionRaw(vehicle)
-        items = [
-            MissionItem(i, it.frame, it.command, int(i == 0), 1, *it.params, it.x, it.y, it.z, 0)
-            for i, it in enumerate(plan)
-        ]
-        mission.upload_mission(items)
-        back = mission.download_mission()
-        assert [(b.command, b.x, b.y) for b in back] == [(i.command, i.x, i.y) for i in items]
-        Action(vehicle).arm()
-        mission.start_mission()
-        assert_flies_the_plan(system, autopilot, start=False)
+        if autopilot == "ardupilot":
+            wrong = mission.import_mission_planner_mission(
+                str(plan_file(tmp_path, autopilot, "mavproxy"))
+            )
+            assert len(wrong.mission_items) == len(the_plan(autopilot)) + 1
+            mission.upload_mission(wrong.mission_items)
+            Action(vehicle).arm()
+            with pytest.raises(MissionRawError):
+                mission.start_mission()
+            Action(vehicle).disarm()
+        with watched_capture(system, autopilot):
+            imported = mission.import_mission_planner_mission(
+                str(plan_file(tmp_path, autopilot, "mavsdk"))
+            )
+            mission.upload_mission(imported.mission_items)
+            Action(vehicle).arm()
+            mission.start_mission()
     finally:
         sdk.destroy()
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_mavproxy_wp_load_uploads_the_capture(
+def test_mavproxy_wp_load_and_start_fly_a_capture_that_lands_parked(
     make_system: MakeSystem, autopilot: str, tmp_path: Path
 ):
-    mavproxy = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-    assert mavproxy, "MAVProxy is installed by the Makefile's set-up (make test)"
-    plan_file = tmp_path / "capture.txt"
-    plan_file.write_text(wpl_text(the_plan(autopilot)))
-    system = mission_system(make_system, autopilot)
-    router = subprocess.Popen(
-        [
-            sys.executable, mavproxy, f"--master=udpout:127.0.0.1:{system.gcs3_port}",
-            "--nowait", "--default-modules=wp", f"--state-basedir={tmp_path}",
-        ],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )  # fmt: skip
-    seen: list[str] = []
-    reader = threading.Thread(target=lambda: seen.extend(iter(router.stdout.readline, "")))  # type: ignore[union-attr]
-    reader.start()
-
-    def printed(text: str) -> bool:
-        return any(text in line for line in list(seen))
-
+    """MAVProxy 1.8.75: ``wp load``, ``arm throttle``, then ``mode auto`` on ArduPilot and
+    ``long MISSION_START`` on PX4 (MAVProxy's PX4 mode names do not start a mission)."""
+    system = mission_system(make_system, autopilot, gust="0")
+    plan = plan_file(tmp_path, autopilot, "mavproxy")
+    session = MavproxySession(
+        f"udpout:127.0.0.1:{system.gcs3_port}", tmp_path, ("wp", "arm", "mode", "cmdlong")
+    )
     try:
-        assert router.stdin is not None
-        wait_for("MAVProxy to detect the vehicle", lambda: printed("online system"), 15.0, pause)
+        session.expect("online system", 15.0)
         time.sleep(2.0)  # MAVProxy fetches the vehicle's mission on connect: let that finish
-        router.stdin.write(f"wp load {plan_file}\n")
-        router.stdin.flush()
-        wait_for(
-            f"MAVProxy's upload to be ACCEPTED (it printed {seen[-5:]})",
-            lambda: printed("MISSION_ACK: TYPE_MISSION: ACCEPTED"),
-            15.0,
-            pause,
-        )
-        assert_flies_the_plan(system, autopilot, start=True)
+        with watched_capture(system, autopilot):
+            session.run(f"wp load {plan}", "MISSION_ACK: TYPE_MISSION: ACCEPTED", 15.0)
+            session.run("arm throttle", "Arming motors", 10.0)
+            if autopilot == "ardupilot":
+                session.run("mode auto", "AUTO>", 10.0)
+            else:
+                session.run("long MISSION_START", "COMMAND_ACK: MISSION_START: ACCEPTED", 10.0)
     finally:
-        router.kill()
-        router.wait()
-        reader.join(timeout=5.0)
+        session.close()
 
 
 def test_a_capture_the_arm_cannot_make_exits_1_saying_why(make_system: MakeSystem):

@@ -823,8 +823,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "the descent park swings a load the magnet holds",
         CTL,
-        "        if idle and self.magnet_state is MagnetState.OFF and not self._parked_for_descent:",
-        "        if idle and not self._parked_for_descent:",
+        "        if idle and self.magnet_state is MagnetState.OFF and not self._parked_for",
+        "        if idle and not self._parked_for",
         CORE,
     ),
     Mutation(

@@ -195,7 +195,7 @@ class TeleopModel:
         lines = [
             f"payload-ctrl teleop   arm {address_text(v.target)}",
             f"arm {v.arm_state}   magnet {v.magnet}   control {held}",
-            f"link {'ok' if v.link_ok(now) else 'LOST'}   heartbeat {age}   lost {v.seq_gaps}",
+            f"link {'ok' if v.link_ok(now) else 'LOST'}   heartbeat {age}   lost {v.lost_text()}",
             f"frame {self.frame}   step {self.step_m * 1000:.0f} mm   target [{target}] m",
             f"end effector [{ee}] m (BODY_FRD)   attitude {attitude}",
             f"answers: {answers or '-'}",

@@ -55,6 +55,11 @@ RESULTS = {
 }  # fmt: skip
 LINK_LOST_S = 3.0
 """No arm HEARTBEAT for this long (s): the link is shown as lost."""
+HEARTBEAT_PERIOD_S = 1.0
+"""The arm's HEARTBEAT period (s; docs/operations.md "What it does at start")."""
+HEARTBEAT_LATE_S = 0.75
+"""A heartbeat later than its period by more than this (s) counts one lost (receive jitter of
+a loaded link stays well below)."""
 
 
 Address = tuple[int, int]
@@ -149,7 +154,11 @@ class ArmView:
     last_status_s: float | None = None
     heartbeats: int = 0
     seq_gaps: int = 0
-    """Packets from the arm missing by its sequence numbers (the link's losses)."""
+    """Packets from the arm missing by its sequence numbers: the link's losses on a direct link,
+    but through an autopilot also every dialect message it drops by design (PAYLOAD_ARM_STATUS:
+    docs/mavlink.md), so ``lost`` counts heartbeats there."""
+    heartbeat_gaps: int = 0
+    """The arm's HEARTBEATs missing by their arrival times (``HEARTBEAT_PERIOD_S`` apart)."""
     _last_seq: int | None = None
     _chunks: dict[int, list[str]] = field(default_factory=dict)
 
@@ -167,6 +176,9 @@ class ArmView:
                 self.target = source  # the first heard, for good
             if source != self.target:
                 return self._another(source)
+            if self.last_heartbeat_s is not None:
+                late = (now - self.last_heartbeat_s - HEARTBEAT_LATE_S) / HEARTBEAT_PERIOD_S
+                self.heartbeat_gaps += max(0, math.floor(late))
             self.last_heartbeat_s = now
             self.heartbeats += 1
         if self.target is None or source != self.target:
@@ -224,6 +236,19 @@ class ArmView:
         name = COMMAND_NAMES.get(msg.command, str(msg.command))
         return Heard(f"{name}: {answer}" if answer.final else None, answer)
 
+    @property
+    def direct(self) -> bool:
+        """Whether the arm's own status arrives: nothing on the way drops the dialect's messages,
+        so every sequence gap is a loss."""
+        return self.status_source == "PAYLOAD_ARM_STATUS"
+
+    def lost_text(self) -> str:
+        """The arm's packets the link lost: sequence gaps on a direct link; through an autopilot,
+        which drops the dialect's messages by design, missing heartbeats."""
+        if self.direct:
+            return str(self.seq_gaps)
+        return f"{self.heartbeat_gaps} heartbeats"
+
     def position_known(self) -> bool:
         """The arm has reported where its end effector is."""
         return all(math.isfinite(v) for v in self.end_effector_m)
@@ -276,7 +301,7 @@ class ArmView:
         link = "ok" if self.link_ok(now) else "LOST"
         line = (
             f"arm {self.arm_state} magnet {self.magnet} control {address_text(self.controller)} "
-            f"link {link} lost {self.seq_gaps}"
+            f"link {link} lost {self.lost_text()}"
         )
         return line + (f" OTHER GRIPPERS {len(self.others)}" if self.others else "")
 

@@ -17,8 +17,13 @@ from pathlib import Path
 
 import pytest
 
+from mavlink_defs.generated import payload_ctrl as dialect
+from payload_ctrl.app.recording import FROM_BOARD, read_tlog
 from payload_ctrl.app.replay import replay
+from payload_ctrl.board.convert import status_event
+from payload_ctrl.board.reports import StatusReport
 from payload_ctrl.config import load_config_text
+from payload_ctrl.kinematics import default_arm, forward
 from sitl_scripts.autopilot import FLAVOURS
 from sitl_scripts.mission_plan import PlanItem, capture_plan
 from sitl_scripts.vehicle import HEADING_RAD
@@ -77,6 +82,36 @@ def assert_captured(result: subprocess.CompletedProcess[str], system: RunningSys
     system.check_alive()
 
 
+PARKED_AT_TOUCHDOWN_M = 0.005
+"""How far from where the parking pose puts it the magnet may be as the vehicle touches down."""
+
+
+def magnet_from_park_at_touchdown(system: RunningSystem) -> float:
+    """The magnet's distance (m) from where the parking pose puts it, by the board's last STATUS
+    before the vehicle disarmed after landing (the controller stopped: its recording complete)."""
+    system.controller.stop()
+    parser = dialect.MAVLink(None)
+    parser.robust_parsing = True
+    armed, touchdown_s = False, None
+    for t_us, packet in read_tlog(system.tlog):
+        for msg in parser.parse_buffer(packet) or []:
+            source = (msg.get_srcSystem(), msg.get_srcComponent())
+            if msg.get_type() == "HEARTBEAT" and source == (1, 1):  # the vehicle
+                now_armed = bool(msg.base_mode & 128)  # MAV_MODE_FLAG_SAFETY_ARMED
+                if armed and not now_armed:
+                    touchdown_s = t_us / 1e6
+                armed = now_armed
+    assert touchdown_s is not None, "no disarm after landing in the recording"
+    arm = default_arm()
+    last = [
+        m
+        for t, d, m in system.recorded_board()
+        if d == FROM_BOARD and isinstance(m, StatusReport) and t <= touchdown_s
+    ][-1]
+    q = status_event(last, arm).joints_rad
+    return math.dist(forward(arm, q).end_effector, forward(arm, arm.park_rad).end_effector)
+
+
 @pytest.mark.parametrize(
     ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.004,0.002,0")], ids=["px4", "drift"]
 )
@@ -90,6 +125,9 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     assert_captured(result, system)
     assert "capture mission: capture done" in result.stderr
     assert system.controller.stop() == 0
+    off_park = magnet_from_park_at_touchdown(system)
+    print(f"magnet from the parking pose at the touchdown: {off_park * 1000:.1f} mm")
+    assert off_park < PARKED_AT_TOUCHDOWN_M
     replayed, inexact = replay_recorded(system.stem)
     assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
     assert replayed.board["matched"] == replayed.board["recorded"] >= 20
@@ -226,6 +264,9 @@ def watched_capture(
     done.append(subprocess.CompletedProcess(watcher.args, watcher.returncode, out, err))
     assert_captured(done[0], system)
     assert "capture mission: capture done" in err
+    off_park = magnet_from_park_at_touchdown(system)
+    print(f"magnet from the parking pose at the touchdown: {off_park * 1000:.1f} mm")
+    assert off_park < PARKED_AT_TOUCHDOWN_M
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])

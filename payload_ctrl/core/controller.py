@@ -354,7 +354,14 @@ class Controller:
         if idle and self.magnet_state is MagnetState.OFF and not self._parked_for_descent:
             self._parked_for_descent = True
             out.append(StatusText(Severity.INFO, "parking: the vehicle descends"))
+            asked = len(out)
             self._requests.on_park(now, ParkRequest(CORE_REQUEST_ID, Requester(0, 0)), out)
+            for o in out[asked:]:  # nobody outside waits for this request's answer: say it
+                if isinstance(o, RequestUpdate) and o.state in (
+                    RequestState.REFUSED,
+                    RequestState.BUSY,
+                ):
+                    out.append(StatusText(Severity.WARNING, f"parking refused: {o.text}"))
 
     def _on_target(self, now: float, update: TargetUpdate, out: list[OutputEvent]) -> None:
         request = self._requests.request

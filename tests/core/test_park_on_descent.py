@@ -15,7 +15,9 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.core.vehicle import LANDING_DESCENT_M_S
+from payload_ctrl.kinematics import Box, WorkRegion, default_arm, default_region, forward
 from tests.core.helpers import GCS, PARK, Run, status
+from tests.settings import controller_settings
 
 SOMEWHERE = (0.08, 0.02, 0.24)
 """A body-frame point the default arm reaches (m), away from the parking pose."""
@@ -94,3 +96,17 @@ def test_a_hold_goes_on_through_a_descent():
     sinking(run, 0.5)
     assert parks(run) == 0
     assert run.ctl.arm_state is ArmState.HOLDING
+
+
+def test_a_park_the_region_refuses_is_said():
+    """Nobody outside waits for the core's own park: a refusal (here a keep-out across the way
+    back) is said in a text, and the arm stays where it is."""
+    run = moved_away()
+    q = run.commands()[-1].joints_rad
+    middle = ((q[0] + PARK[0]) / 2, (q[1] + PARK[1]) / 2, (q[2] + PARK[2]) / 2)
+    x, y, z = forward(default_arm(), middle).end_effector
+    bar = Box((x - 0.01, y - 0.01, z - 0.01), (x + 0.01, y + 0.01, z + 0.01), "bar")
+    run.ctl.reconfigure(controller_settings(region=WorkRegion(default_region().allowed, (bar,))))
+    sinking(run, 0.5)
+    assert parks(run) == 0
+    assert any(t.startswith("parking refused: park: ") for t in run.texts()), run.texts()

@@ -24,7 +24,10 @@ for the codec to encode. What it does (docs/mavlink.md has the user's view):
   :class:`ParamStore` with the integer encoding of the vehicle's autopilot, AUTOPILOT_VERSION
   saying which;
 - asking our autopilot for ATTITUDE and LOCAL_POSITION_NED streams;
-- saying whom answers are still owed (``owed_answers``), for a UDP server to keep answering.
+- saying whom answers are still owed (``owed_answers``), for a UDP server to keep answering;
+- MAVLink FTP of the component metadata files (:class:`FtpServer`), COMPONENT_METADATA on
+  request, and the events interface (:class:`EventWatch`: EVENT, REQUEST_EVENT answered from
+  the history, CURRENT_EVENT_SEQUENCE at the heartbeat's pace).
 """
 
 from __future__ import annotations
@@ -54,10 +57,15 @@ from payload_ctrl.mavlink.component_config import (
 )
 from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.due_time import DueTime
+from payload_ctrl.mavlink.event_watch import EventWatch
+from payload_ctrl.mavlink.ftp import FtpServer, VirtualTree
 from payload_ctrl.mavlink.ids import FRAME_BY_NUMBER, MAV_COMP_ID_ALL
 from payload_ctrl.mavlink.messages import (
     CommandAckSeen,
     CommandEnvelope,
+    EventRequestIn,
+    FtpReplyOut,
+    FtpRequestIn,
     HeartbeatSeen,
     LinkDrop,
     ParamRequestList,
@@ -110,6 +118,12 @@ class MavlinkComponent:
             config, self.counters, self._control, self._publisher, self._due
         )
         self._next_housekeeping_s = -math.inf
+        tree = config.metadata.tree if config.metadata is not None else VirtualTree({})
+        self.ftp = FtpServer(tree)
+        self.events = EventWatch()
+        self._holder: Requester | None = None
+        self._control_lapsed = False
+        self._next_event_sequence_s = -math.inf
         self._handlers: dict[type, Callable[[float, Any, list[ComponentOutput]], None]] = {
             AttitudeSample: self._on_vehicle_data,
             VehiclePosition: self._on_vehicle_data,
@@ -121,7 +135,9 @@ class MavlinkComponent:
             ParamRequestRead: self._on_param_read,
             ParamSet: self._on_param_set,
             LinkDrop: self._on_link_drop,
-            RequestUpdate: self._commands.on_request_update,
+            RequestUpdate: self._on_request_update,
+            FtpRequestIn: self._on_ftp,
+            EventRequestIn: self._on_event_request,
             StatusText: self._on_core_text,
             TargetRefused: self._on_target_refused,
             ArmStatusSnapshot: self._on_snapshot,
@@ -189,6 +205,11 @@ class MavlinkComponent:
         handler(now, event, out)
         if now >= due.next_due_s:
             self._periodic(now, out)
+        if self._control.holder != self._holder:
+            before, self._holder = self._holder, self._control.holder
+            lapsed, self._control_lapsed = self._control_lapsed, False
+            ms = self._publisher.time_boot_ms(now)
+            out.extend(self.events.on_control(ms, before, self._holder, lapsed=lapsed))
         return out
 
     # ------------------------------------------------------------ who sent it, to whom
@@ -256,6 +277,8 @@ class MavlinkComponent:
     def _on_target_refused(
         self, now: float, event: TargetRefused, out: list[ComponentOutput]
     ) -> None:
+        ms = self._publisher.time_boot_ms(now)
+        out.extend(self.events.on_refusal(now, ms, event.refusal, streamed=True))
         self.counters.targets_refused += 1
         self._publisher.last_refusal = event.refusal
         self._publisher.say_target_refused(now, event.refusal, event.text, out)
@@ -294,12 +317,36 @@ class MavlinkComponent:
     # ------------------------------------------------------------ core outputs, link drops
 
     def _on_core_text(self, now: float, event: StatusText, out: list[ComponentOutput]) -> None:
+        out.extend(self.events.on_text(self._publisher.time_boot_ms(now), event))
         self._publisher.text(now, event.severity, event.text, out)
 
-    def _on_snapshot(
-        self, _now: float, event: ArmStatusSnapshot, _out: list[ComponentOutput]
+    def _on_request_update(
+        self, now: float, update: RequestUpdate, out: list[ComponentOutput]
     ) -> None:
+        ms = self._publisher.time_boot_ms(now)
+        out.extend(self.events.on_refusal(now, ms, update.refusal, streamed=False))
+        self._commands.on_request_update(now, update, out)
+
+    def _on_snapshot(
+        self, now: float, event: ArmStatusSnapshot, out: list[ComponentOutput]
+    ) -> None:
+        out.extend(self.events.on_snapshot(self._publisher.time_boot_ms(now), event))
         self._publisher.snapshot = event
+
+    # ------------------------------------------------------------ FTP, events
+
+    def _on_ftp(self, now: float, event: FtpRequestIn, out: list[ComponentOutput]) -> None:
+        if self._for_us(now, event.source, event.target_system, event.target_component):
+            for reply in self.ftp.handle(now, event.source, event.payload):
+                out.append(FtpReplyOut(event.source, reply))
+
+    def _on_event_request(
+        self, now: float, event: EventRequestIn, out: list[ComponentOutput]
+    ) -> None:
+        if self._for_us(now, event.source, event.target_system, event.target_component):
+            out.extend(
+                self.events.log.request(event.source, event.first_sequence, event.last_sequence)
+            )
 
     def _on_link_drop(self, _now: float, event: LinkDrop, _out: list[ComponentOutput]) -> None:
         self.counters.link_drops += event.count
@@ -315,6 +362,9 @@ class MavlinkComponent:
         publisher = self._publisher
         publisher.start(now)
         publisher.publish_due(now, out)
+        if now >= self._next_event_sequence_s:
+            out.append(self.events.log.current())
+            self._next_event_sequence_s = now + cfg.heartbeat_period_s
         self._vehicle.maybe_latch(now, out)
         publisher.digest_due(now, out)
         if now >= self._next_housekeeping_s:
@@ -327,6 +377,7 @@ class MavlinkComponent:
         busy = self._commands.busy or bool(self._control.holder)
         next_due = min(
             publisher.next_due_s,
+            self._next_event_sequence_s,
             self._next_housekeeping_s if busy else math.inf,
             self._vehicle.next_due_s(now),
         )
@@ -339,5 +390,6 @@ class MavlinkComponent:
         holder = self._control.holder
         lost = self._control.lapse(now, self._last_heard.get(holder) if holder else None)
         if lost is not None:
+            self._control_lapsed = True
             text = f"{lost.sysid}/{lost.compid} lost: control free"
             self._publisher.text(now, Severity.WARNING, text, out)

@@ -25,6 +25,7 @@ from payload_ctrl.core.events import (
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.mavlink.messages import MavlinkIn, MavlinkOut, SysidChanged
+from payload_ctrl.mavlink.metadata import ComponentMetadata
 from payload_ctrl.mavlink.status import ArmStatusSnapshot
 
 GRIPPER_ACK_STYLES = ("final", "progress")
@@ -111,6 +112,10 @@ class ComponentConfig:
     param_encoding
         Integer parameters in PARAM_VALUE / PARAM_SET: ``"auto"`` C-cast when our system's
         autopilot is ArduPilot, else bytewise; or ``"bytewise"`` / ``"c_cast"`` always.
+    metadata
+        The component metadata files served by MAVLink FTP and named by COMPONENT_METADATA
+        (:mod:`payload_ctrl.mavlink.metadata`); None serves an empty tree and denies
+        COMPONENT_METADATA.
     """
 
     sysid: int
@@ -135,6 +140,7 @@ class ComponentConfig:
     stream_request_tries: int = 3
     gripper_ack: str
     param_encoding: str
+    metadata: ComponentMetadata | None = None
 
     def __post_init__(self) -> None:
         if self.gripper_ack not in GRIPPER_ACK_STYLES:

@@ -22,6 +22,8 @@ from payload_ctrl.mavlink.lean import lean_table
 from payload_ctrl.mavlink.messages import (
     CommandAckSeen,
     CommandEnvelope,
+    EventRequestIn,
+    FtpRequestIn,
     HeartbeatSeen,
     MavlinkIn,
     ParamRequestList,
@@ -280,6 +282,26 @@ def _arm_target(
     )
 
 
+def _file_transfer(
+    source: Requester,
+    target_network: int,
+    target_system: int,
+    target_component: int,
+    payload: Any,
+) -> FtpRequestIn:
+    return FtpRequestIn(source, target_system, target_component, bytes(payload))
+
+
+def _request_event(
+    source: Requester,
+    target_system: int,
+    target_component: int,
+    first_sequence: int,
+    last_sequence: int,
+) -> EventRequestIn:
+    return EventRequestIn(source, target_system, target_component, first_sequence, last_sequence)
+
+
 def _checked_decoders(
     decoders: dict[int, Callable[..., DecodedEvent]], *leading: str
 ) -> dict[int, Callable[..., DecodedEvent]]:
@@ -319,6 +341,8 @@ DECODERS = _checked_decoders(
         dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ: _param_request_read,
         dialect.MAVLINK_MSG_ID_PARAM_SET: _param_set,
         dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET: _arm_target,
+        dialect.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: _file_transfer,
+        dialect.MAVLINK_MSG_ID_REQUEST_EVENT: _request_event,
     },
     "source",
 )

@@ -15,12 +15,17 @@ from payload_ctrl.mavlink.messages import (
     AutopilotVersionOut,
     CommandAckOut,
     CommandLongOut,
+    ComponentMetadataOut,
+    CurrentEventSequenceOut,
     DebugVectOut,
+    EventOut,
+    FtpReplyOut,
     HeartbeatOut,
     NamedValueFloatOut,
     NamedValueIntOut,
     ParamErrorOut,
     ParamValueOut,
+    ResponseEventErrorOut,
     StatusTextOut,
 )
 
@@ -161,6 +166,53 @@ def _debug_vect(mav: Any, out: DebugVectOut) -> Any:
     )
 
 
+_URI_LEN = 100
+_FTP_PAYLOAD_LEN = 251
+_EVENT_ARGS_LEN = 40
+"""COMPONENT_METADATA uri char[100], FILE_TRANSFER_PROTOCOL payload and EVENT arguments."""
+
+
+def _file_transfer(mav: Any, out: FtpReplyOut) -> Any:
+    return mav.file_transfer_protocol_encode(
+        target_network=0,
+        target_system=out.target.sysid,
+        target_component=out.target.compid,
+        payload=list(out.payload[:_FTP_PAYLOAD_LEN].ljust(_FTP_PAYLOAD_LEN, b"\0")),
+    )
+
+
+def _component_metadata(mav: Any, out: ComponentMetadataOut) -> Any:
+    return mav.component_metadata_encode(
+        time_boot_ms=out.time_boot_ms, file_crc=out.file_crc, uri=_ascii(out.uri, _URI_LEN)
+    )
+
+
+def _event(mav: Any, out: EventOut) -> Any:
+    return mav.event_encode(
+        destination_component=0,
+        destination_system=0,
+        id=out.event_id,
+        event_time_boot_ms=out.event_time_boot_ms,
+        sequence=out.sequence,
+        log_levels=out.log_levels,
+        arguments=list(out.arguments[:_EVENT_ARGS_LEN].ljust(_EVENT_ARGS_LEN, b"\0")),
+    )
+
+
+def _current_event_sequence(mav: Any, out: CurrentEventSequenceOut) -> Any:
+    return mav.current_event_sequence_encode(sequence=out.sequence, flags=out.flags)
+
+
+def _response_event_error(mav: Any, out: ResponseEventErrorOut) -> Any:
+    return mav.response_event_error_encode(
+        target_system=out.target.sysid,
+        target_component=out.target.compid,
+        sequence=out.sequence,
+        sequence_oldest_available=out.sequence_oldest_available,
+        reason=out.reason,
+    )
+
+
 ENCODERS: dict[type, Callable[[Any, Any], Any]] = {
     HeartbeatOut: _heartbeat,
     CommandAckOut: _command_ack,
@@ -173,6 +225,11 @@ ENCODERS: dict[type, Callable[[Any, Any], Any]] = {
     NamedValueIntOut: _named_int,
     NamedValueFloatOut: _named_float,
     DebugVectOut: _debug_vect,
+    FtpReplyOut: _file_transfer,
+    ComponentMetadataOut: _component_metadata,
+    EventOut: _event,
+    CurrentEventSequenceOut: _current_event_sequence,
+    ResponseEventErrorOut: _response_event_error,
 }
 """Output type -> its encoder, called as ``encoder(mav, out)`` with the codec's pymavlink
 ``MAVLink`` object (the generated ``*_encode`` methods live on it)."""

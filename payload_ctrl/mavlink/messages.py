@@ -100,6 +100,27 @@ class ParamSet:
 
 
 @dataclass(frozen=True, slots=True)
+class FtpRequestIn:
+    """A FILE_TRANSFER_PROTOCOL request: its 251-byte ``payload`` (mavlink.io "FTP")."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    payload: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class EventRequestIn:
+    """REQUEST_EVENT: send again the events ``first_sequence`` .. ``last_sequence`` (may wrap)."""
+
+    source: Requester
+    target_system: int
+    target_component: int
+    first_sequence: int
+    last_sequence: int
+
+
+@dataclass(frozen=True, slots=True)
 class LinkDrop:
     """Bytes or a packet the adapter could not accept (bad CRC, unknown id, refused signature...).
 
@@ -239,6 +260,53 @@ class DebugVectOut:
     xyz: Vec3
 
 
+@dataclass(frozen=True, slots=True)
+class FtpReplyOut:
+    """FILE_TRANSFER_PROTOCOL to ``target``: a reply ``payload`` of the FTP server."""
+
+    target: Requester
+    payload: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class ComponentMetadataOut:
+    """COMPONENT_METADATA: the general metadata file's MAVLink FTP ``uri`` and its CRC32."""
+
+    time_boot_ms: int
+    file_crc: int
+    uri: str
+
+
+@dataclass(frozen=True, slots=True)
+class EventOut:
+    """EVENT (broadcast): event ``event_id`` of the events metadata, ``sequence`` number,
+    ``log_levels`` (internal << 4 | external), up to 40 bytes of ``arguments``."""
+
+    event_id: int
+    event_time_boot_ms: int
+    sequence: int
+    log_levels: int
+    arguments: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class CurrentEventSequenceOut:
+    """CURRENT_EVENT_SEQUENCE: the latest event's ``sequence``; ``flags`` 1: reset (new start)."""
+
+    sequence: int
+    flags: int
+
+
+@dataclass(frozen=True, slots=True)
+class ResponseEventErrorOut:
+    """RESPONSE_EVENT_ERROR to ``target``: event ``sequence`` is gone; the oldest still kept."""
+
+    target: Requester
+    sequence: int
+    sequence_oldest_available: int
+    reason: int = 0  # MAV_EVENT_ERROR_REASON_UNAVAILABLE
+
+
 MavlinkIn = (
     HeartbeatSeen
     | CommandEnvelope
@@ -247,6 +315,8 @@ MavlinkIn = (
     | ParamRequestList
     | ParamRequestRead
     | ParamSet
+    | FtpRequestIn
+    | EventRequestIn
     | LinkDrop
 )
 """Everything the adapter decodes besides core events."""
@@ -263,6 +333,11 @@ MavlinkOut = (
     | NamedValueIntOut
     | NamedValueFloatOut
     | DebugVectOut
+    | FtpReplyOut
+    | ComponentMetadataOut
+    | EventOut
+    | CurrentEventSequenceOut
+    | ResponseEventErrorOut
 )
 """Everything the adapter encodes."""
 

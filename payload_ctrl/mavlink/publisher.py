@@ -33,6 +33,7 @@ from payload_ctrl.mavlink.ids import (
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     AutopilotVersionOut,
+    ComponentMetadataOut,
     DebugVectOut,
     HeartbeatOut,
     MavlinkOut,
@@ -40,6 +41,7 @@ from payload_ctrl.mavlink.messages import (
     NamedValueIntOut,
     StatusTextOut,
 )
+from payload_ctrl.mavlink.metadata import MSG_ID_COMPONENT_METADATA
 from payload_ctrl.mavlink.params_protocol import ParamEncoding, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
 from payload_ctrl.mavlink.refusal_digest import TargetRefusalDigest
@@ -164,6 +166,10 @@ class Publisher:
             return [self.autopilot_version()]
         if msg_id == MSG_ID_PAYLOAD_ARM_STATUS:
             return [self.status(now)]
+        metadata = self._config.metadata
+        if msg_id == MSG_ID_COMPONENT_METADATA and metadata is not None:
+            uri, crc = metadata.general_uri, metadata.general_crc
+            return [ComponentMetadataOut(self.time_boot_ms(now), crc, uri)]
         if msg_id in MIRROR_IDS:
             return self.mirror(now)
         return None
@@ -232,7 +238,8 @@ class Publisher:
             capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         return AutopilotVersionOut(capabilities, _FLIGHT_SW_VERSION)
 
-    def _time_boot_ms(self, now: float) -> int:
+    def time_boot_ms(self, now: float) -> int:
+        """``now`` (s) as the ``time_boot_ms`` of our messages."""
         start = self._start_s if self._start_s is not None else now
         return int((now - start) * 1000.0) & 0xFFFFFFFF
 
@@ -249,7 +256,7 @@ class Publisher:
         s = self.snapshot
         controller = self._control.holder
         return ArmStatusOut(
-            time_boot_ms=self._time_boot_ms(now),
+            time_boot_ms=self.time_boot_ms(now),
             arm_state=int(s.arm_state),
             magnet_state=int(s.magnet),
             flags=self._flags(),

@@ -83,13 +83,19 @@ def refused(system: Any) -> None:
     time.sleep(1.0)
 
 
-def params(system: Any) -> None:
+def arm_param(system: Any) -> Param:
+    """MAVSDK's Param plugin on the arm's component."""
     param = Param(system)
     try:
         param.select_component(ARM_COMPID, ProtocolVersion.V1)
     except ParamError as exc:  # libmavsdk 4.1 selects the component, then returns Unknown
         if exc.result.name != "UNKNOWN":
             raise
+    return param
+
+
+def params(system: Any) -> None:
+    param = arm_param(system)
     for name in ("ARM_J1_SIGN", "ARM_J1_SERVO_ID", "MAV_COMPID"):
         try:
             emit("get_int", name=name, result="SUCCESS", value=param.get_param_int(name))

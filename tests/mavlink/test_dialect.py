@@ -86,6 +86,8 @@ def test_frames_are_the_mav_frame_numbers_and_cover_every_core_frame():
 def test_ids_are_private_and_match_the_component():
     taken_msgs = [(0, 12999), (50000, 50099), (52000, 52609), (53000, 53999), (60000, 60099)]
     for msg in ROOT.findall("./messages/message"):
+        if msg.get("name") in STANDARD_CRC_EXTRA:
+            continue
         mid = int(str(msg.get("id")))
         assert mid > 255
         assert not any(lo <= mid <= hi for lo, hi in taken_msgs), msg.get("name")
@@ -95,6 +97,25 @@ def test_ids_are_private_and_match_the_component():
         assert not any(lo <= value <= hi for lo, hi in taken_cmds), name
         assert getattr(ids, f"MAV_CMD_{name}") == value
     assert (ids.MSG_ID_PAYLOAD_ARM_TARGET, ids.MSG_ID_PAYLOAD_ARM_STATUS) == (54100, 54101)
+
+
+STANDARD_CRC_EXTRA = {
+    "COMPONENT_METADATA": 182,
+    "EVENT": 160,
+    "CURRENT_EVENT_SEQUENCE": 106,
+    "REQUEST_EVENT": 33,
+    "RESPONSE_EVENT_ERROR": 77,
+}
+"""Standard messages the dialect carries because pymavlink 2.4.50's common.xml lacks them, with
+the CRC_EXTRA of the C library's headers (``MAVLINK_MSG_ID_*_CRC``) every other end uses."""
+
+
+def test_standard_messages_carried_by_the_dialect_keep_their_wire_identity():
+    from mavlink_defs.generated import payload_ctrl as dialect
+
+    for name, crc_extra in STANDARD_CRC_EXTRA.items():
+        cls = getattr(dialect, f"MAVLink_{name.lower()}_message")
+        assert cls.crc_extra == crc_extra, name
 
 
 def test_generated_module_imports_no_dialect_from_the_environment():

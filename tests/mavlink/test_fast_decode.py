@@ -20,7 +20,7 @@ from payload_ctrl.mavlink.lean import lean_table, read_datagram
 from payload_ctrl.mavlink.signing import SigningConfig
 
 SYSID = 1
-LEAN_IDS = {0, 21, 30, 31, 32, 75, 76, 77, 286, dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET}
+LEAN_IDS = {0, 21, 30, 31, 32, 75, 76, 77, 110, 286, 412, dialect.MAVLINK_MSG_ID_PAYLOAD_ARM_TARGET}
 """The messages the codec decodes that have no char field (PARAM_REQUEST_READ and PARAM_SET,
 with their char[16] param_id, are left to pymavlink)."""
 LEAN = lean_table(sorted(LEAN_IDS))

@@ -38,6 +38,9 @@ from enum import IntEnum
 
 from payload_ctrl.core.events import Requester
 
+MAV_PROTOCOL_CAPABILITY_FTP = 32
+"""AUTOPILOT_VERSION's bit that says a component serves MAVLink FTP (mavlink.io "FTP":
+Protocol Discovery)."""
 PAYLOAD_LEN = 251
 """FILE_TRANSFER_PROTOCOL ``payload`` is uint8_t[251]."""
 HEADER = struct.Struct("<HBBBBBBI")

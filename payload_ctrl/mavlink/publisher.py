@@ -18,6 +18,7 @@ from payload_ctrl.mavlink.component_config import (
 )
 from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.due_time import DueTime
+from payload_ctrl.mavlink.ftp import MAV_PROTOCOL_CAPABILITY_FTP
 from payload_ctrl.mavlink.ids import (
     MAV_AUTOPILOT_INVALID,
     MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
@@ -230,8 +231,13 @@ class Publisher:
         return HeartbeatOut(MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, status)
 
     def autopilot_version(self) -> AutopilotVersionOut:
-        """AUTOPILOT_VERSION: what we speak, and the parameter encoding in force."""
-        capabilities = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        """AUTOPILOT_VERSION: what we speak (MAVLink 2, COMMAND_INT, FTP), and the parameter
+        encoding in force."""
+        capabilities = (
+            MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | MAV_PROTOCOL_CAPABILITY_FTP
+        )
         if self._params.encoding is ParamEncoding.C_CAST:
             capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
         else:

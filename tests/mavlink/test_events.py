@@ -35,8 +35,15 @@ from payload_ctrl.mavlink.events import (
     events_json,
     pack_arguments,
 )
-from payload_ctrl.mavlink.ftp import HEADER, PAYLOAD_LEN, Opcode, ftp_crc32
+from payload_ctrl.mavlink.ftp import (
+    HEADER,
+    MAV_PROTOCOL_CAPABILITY_FTP,
+    PAYLOAD_LEN,
+    Opcode,
+    ftp_crc32,
+)
 from payload_ctrl.mavlink.messages import (
+    AutopilotVersionOut,
     CommandAckOut,
     CommandEnvelope,
     ComponentMetadataOut,
@@ -257,3 +264,10 @@ def test_ftp_requests_for_the_component_are_answered_to_their_sender_only():
     (reply,) = of(comp.step(1.0, FtpRequestIn(GCS, 1, 50, request)), FtpReplyOut)
     assert reply.target == GCS and reply.payload[3] == Opcode.ACK
     assert of(comp.step(1.1, FtpRequestIn(GCS, 1, 51, request)), FtpReplyOut) == []
+
+
+def test_autopilot_version_says_the_component_serves_ftp():
+    comp = make()
+    ask = CommandEnvelope(GCS, 1, 50, 512, (148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    (version,) = of(comp.step(1.0, ask), AutopilotVersionOut)
+    assert version.capabilities & MAV_PROTOCOL_CAPABILITY_FTP

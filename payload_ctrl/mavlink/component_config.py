@@ -140,7 +140,7 @@ class ComponentConfig:
     stream_request_tries: int = 3
     gripper_ack: str
     param_encoding: str
-    metadata: ComponentMetadata | None = None
+    metadata: ComponentMetadata | None
 
     def __post_init__(self) -> None:
         if self.gripper_ack not in GRIPPER_ACK_STYLES:

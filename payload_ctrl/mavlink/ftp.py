@@ -169,7 +169,8 @@ def _nak(request: FtpRequest, error: FtpError) -> bytes:
 class VirtualTree:
     """A fixed tree of read-only files, by path (``"dir/name"``, no leading ``/``).
 
-    Directories are the paths' parents; the root is ``""``.
+    Directories are the paths' parents; the root is ``""``. Two trees of the same files are
+    equal.
     """
 
     def __init__(self, files: Mapping[str, bytes]) -> None:
@@ -186,6 +187,12 @@ class VirtualTree:
                 parent = "/".join(parts[:depth])
                 dirs.setdefault(parent, set()).add("/".join(parts[: depth + 1]))
         self._dirs = {d: sorted(children) for d, children in dirs.items()}
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, VirtualTree) and self._files == other._files
+
+    def __hash__(self) -> int:
+        return hash(tuple(sorted(self._files.items())))
 
     @staticmethod
     def normalise(raw: bytes | str) -> str | None:

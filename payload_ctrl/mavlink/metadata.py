@@ -11,6 +11,13 @@ Protocol"), and what COMPONENT_METADATA says of them.
   ``increment``, ``values``, ``rebootRequired``, ``group``): what QGroundControl and MAVSDK read;
 - ``metadata/events.json``: COMP_METADATA_TYPE_EVENTS (:mod:`payload_ctrl.mavlink.events`).
 
+The parameter and events files are also served xz-compressed (``.json.xz``: 2.4 kB for the
+16.6 kB of parameters), and the general file names those: MAVSDK and QGroundControl inflate a
+``.xz`` download (MAVSDK's ``extract_and_cache_file``, QGroundControl's
+``QGCCompression::decompressIfNeeded``). The xz stream has a CRC32 check and a 64 KiB dictionary,
+within what an embedded xz decoder takes. The plain files stay for people and MAVProxy's
+``ftp get``.
+
 Every CRC is :func:`~payload_ctrl.mavlink.ftp.ftp_crc32` of the file as served, the value the
 FTP server's CalcFileCRC32 gives for it: a client keys its cache on it (MAVSDK's component
 metadata cache tag is compid, type and CRC) and can check a download with it. The files are
@@ -20,6 +27,7 @@ built once at start, so their CRCs change only when what they describe changes.
 from __future__ import annotations
 
 import json
+import lzma
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -38,6 +46,9 @@ GENERAL_PATH = "metadata/general.json"
 PARAMETERS_PATH = "metadata/parameters.json"
 EVENTS_PATH = "metadata/events.json"
 """Where each file is in the FTP tree."""
+
+XZ_FILTERS = ({"id": lzma.FILTER_LZMA2, "dict_size": 1 << 16},)
+"""LZMA2 with a 64 KiB dictionary: ample for these files, small for a decoder."""
 
 PARAMETER_SCHEMA_VERSION = 3
 """``version`` of parameter.schema.json (its minimum)."""
@@ -138,15 +149,25 @@ class ComponentMetadata:
     general_crc: int
 
 
+def xz(data: bytes) -> bytes:
+    """``data`` as an xz file (CRC32 check, :data:`XZ_FILTERS`)."""
+    return lzma.compress(
+        data, format=lzma.FORMAT_XZ, check=lzma.CHECK_CRC32, filters=list(XZ_FILTERS)
+    )
+
+
 def component_metadata(
     identity: ComponentIdentity, compid: int, parameters: bytes, events: bytes
 ) -> ComponentMetadata:
     """The metadata of component ``compid``: its general file naming the parameter and events
-    files (JSON, as built by :func:`parameter_json` and the events module)."""
+    files (JSON, as built by :func:`parameter_json` and the events module), xz-compressed;
+    the plain JSON is served beside them."""
+    plain = {PARAMETERS_PATH: parameters, EVENTS_PATH: events}
+    packed = {f"{path}.xz": xz(data) for path, data in plain.items()}
     files = {
-        COMP_METADATA_TYPE_PARAMETER: (PARAMETERS_PATH, parameters),
-        COMP_METADATA_TYPE_EVENTS: (EVENTS_PATH, events),
+        COMP_METADATA_TYPE_PARAMETER: (f"{PARAMETERS_PATH}.xz", packed[f"{PARAMETERS_PATH}.xz"]),
+        COMP_METADATA_TYPE_EVENTS: (f"{EVENTS_PATH}.xz", packed[f"{EVENTS_PATH}.xz"]),
     }
     general = general_json(identity, compid, files)
-    tree = VirtualTree({GENERAL_PATH: general, PARAMETERS_PATH: parameters, EVENTS_PATH: events})
+    tree = VirtualTree({GENERAL_PATH: general, **plain, **packed})
     return ComponentMetadata(tree, ftp_uri(compid, GENERAL_PATH), ftp_crc32(general))

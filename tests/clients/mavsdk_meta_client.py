@@ -110,7 +110,9 @@ def metadata(system: Any) -> None:
                 name=name,
                 result=outcome.get("result", "TIMEOUT"),
                 size=local.stat().st_size if local.exists() else None,
-                text=local.read_text(encoding="ascii") if local.exists() else None,
+                text=local.read_text(encoding="ascii")
+                if local.exists() and name.endswith(".json")
+                else None,
                 crc_identical=same,
                 seconds=round(time.monotonic() - start, 3),
             )

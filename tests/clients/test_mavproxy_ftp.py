@@ -25,7 +25,13 @@ def test_mavproxy_lists_gets_and_checks_the_metadata_files(tmp_path: Path):
             mp.send("set target_system 1")
             mp.send("set target_component 50")
             mp.run("ftp list metadata", "Listing metadata")
-            for name in ("events.json", "general.json", "parameters.json"):
+            for name in (
+                "events.json",
+                "events.json.xz",
+                "general.json",
+                "parameters.json",
+                "parameters.json.xz",
+            ):
                 size = len(served[f"metadata/{name}"])
                 mp.expect(f"{name}\t{size}")
             mp.expect("Total size")

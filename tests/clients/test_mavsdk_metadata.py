@@ -119,12 +119,20 @@ def test_mavsdk_reads_the_parameter_metadata_and_it_matches_the_dump_and_the_liv
     events = meta["EVENTS"]["json"]["components"]["160"]["event_groups"]["default"]["events"]
     assert {e["name"] for e in events.values()} >= {"board_fault", "magnet_on", "control_taken"}
     # FTP: the folder listed, each file downloaded by burst, the same as its CRC32 says
-    assert steps["list"][0]["entries"] == ["events.json", "general.json", "parameters.json"]
+    assert steps["list"][0]["entries"] == [
+        "events.json",
+        "events.json.xz",
+        "general.json",
+        "parameters.json",
+        "parameters.json.xz",
+    ]
     downloads = {d["name"]: d for d in steps["download"]}
     assert all(d["result"] == "SUCCESS" and d["crc_identical"] is True for d in downloads.values())
     assert json.loads(downloads["parameters.json"]["text"]) == meta["PARAMETER"]["json"]
     general = json.loads(downloads["general.json"]["text"])
     assert [t["type"] for t in general["metadataTypes"]] == [1, 4]
+    # the general file names the xz files; MAVSDK took (and inflated) those
+    assert all(t["uri"].endswith(".json.xz") for t in general["metadataTypes"])
 
 
 def _reader(proc: subprocess.Popen[str], lines: "Queue[dict[str, Any]]") -> None:

@@ -3,6 +3,7 @@ history and re-requests, what becomes an event, COMPONENT_METADATA and FTP throu
 component."""
 
 import json
+import lzma
 import math
 import re
 import struct
@@ -253,6 +254,8 @@ def test_component_metadata_is_sent_on_request_with_the_general_files_crc():
         path = item["uri"].split("]", 1)[1]
         served = cfg_metadata.tree.file(path)
         assert served is not None and ftp_crc32(served) == item["fileCrc"]
+        # the xz file named is the plain JSON beside it, compressed
+        assert path.endswith(".xz") and lzma.decompress(served) == cfg_metadata.tree.file(path[:-3])
 
 
 def test_ftp_requests_for_the_component_are_answered_to_their_sender_only():

@@ -12,6 +12,9 @@ from pathlib import Path
 
 from tests.clients.system import ENV, ROOT
 
+STARTUP_S = 30.0
+"""How long MAVProxy may take to start and load its modules (s): a wait, not a bound."""
+
 
 class MavproxySession:
     """``mavproxy.py --master URL`` with the given modules loaded; ``send`` a command line and
@@ -57,6 +60,11 @@ class MavproxySession:
             if text in line:
                 return line
         raise AssertionError(f"no {text!r} within {timeout_s} s; last lines: {self.seen[-15:]}")
+
+    def loaded(self, module: str) -> str:
+        """Until MAVProxy says ``module`` is loaded: its start imports MAVProxy and the
+        module, which took over 10 s on this machine at load average 15 (2 cores)."""
+        return self.expect(f"Loaded module {module}", STARTUP_S)
 
     def run(self, line: str, text: str, timeout_s: float = 10.0) -> str:
         self.send(line)

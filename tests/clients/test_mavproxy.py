@@ -35,7 +35,7 @@ def session(request: Any, tmp_path_factory: Any) -> Iterator[tuple[MavproxySessi
         extra = DIALECT_OPTION.get(request.param, ())
         mp = MavproxySession(arm.pymavlink_url, tmp, ("cmdlong", "arm", "payload"), extra)
         try:
-            mp.expect("Loaded module payload")
+            mp.loaded("payload")
             yield mp, arm
         finally:
             mp.close()
@@ -159,7 +159,7 @@ def test_the_module_stays_on_its_arm_and_every_stop_reaches_it_while_another_gri
     with arm_and_another_gripper(tmp_path) as (arm, start_other):
         mp = MavproxySession(arm.pymavlink_url, tmp_path, ("payload",))
         try:
-            mp.expect("Loaded module payload")
+            mp.loaded("payload")
             status_shows(mp, "arm PARKED", timeout_s=20.0)  # bound: the only gripper heard
             other = start_other()
             mp.run("arm control take", "payload: control: ACCEPTED")

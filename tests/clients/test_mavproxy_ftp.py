@@ -21,7 +21,7 @@ def test_mavproxy_lists_gets_and_checks_the_metadata_files(tmp_path: Path):
     with arm_system(tmp_path) as arm:
         mp = MavproxySession(arm.pymavlink_url, tmp_path, ("ftp",))
         try:
-            mp.expect("Loaded module ftp")
+            mp.loaded("ftp")
             mp.send("set target_system 1")
             mp.send("set target_component 50")
             mp.run("ftp list metadata", "Listing metadata")

@@ -18,6 +18,7 @@ from payload_ctrl.mavlink.component_config import (
 )
 from payload_ctrl.mavlink.control import ControlLock
 from payload_ctrl.mavlink.due_time import DueTime
+from payload_ctrl.mavlink.ftp import MAV_PROTOCOL_CAPABILITY_FTP
 from payload_ctrl.mavlink.ids import (
     MAV_AUTOPILOT_INVALID,
     MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
@@ -33,6 +34,7 @@ from payload_ctrl.mavlink.ids import (
 from payload_ctrl.mavlink.messages import (
     ArmStatusOut,
     AutopilotVersionOut,
+    ComponentMetadataOut,
     DebugVectOut,
     HeartbeatOut,
     MavlinkOut,
@@ -40,6 +42,7 @@ from payload_ctrl.mavlink.messages import (
     NamedValueIntOut,
     StatusTextOut,
 )
+from payload_ctrl.mavlink.metadata import MSG_ID_COMPONENT_METADATA
 from payload_ctrl.mavlink.params_protocol import ParamEncoding, ParamProtocol
 from payload_ctrl.mavlink.rate import TokenBucket
 from payload_ctrl.mavlink.refusal_digest import TargetRefusalDigest
@@ -164,6 +167,10 @@ class Publisher:
             return [self.autopilot_version()]
         if msg_id == MSG_ID_PAYLOAD_ARM_STATUS:
             return [self.status(now)]
+        metadata = self._config.metadata
+        if msg_id == MSG_ID_COMPONENT_METADATA and metadata is not None:
+            uri, crc = metadata.general_uri, metadata.general_crc
+            return [ComponentMetadataOut(self.time_boot_ms(now), crc, uri)]
         if msg_id in MIRROR_IDS:
             return self.mirror(now)
         return None
@@ -224,15 +231,21 @@ class Publisher:
         return HeartbeatOut(MAV_TYPE_GRIPPER, MAV_AUTOPILOT_INVALID, status)
 
     def autopilot_version(self) -> AutopilotVersionOut:
-        """AUTOPILOT_VERSION: what we speak, and the parameter encoding in force."""
-        capabilities = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        """AUTOPILOT_VERSION: what we speak (MAVLink 2, COMMAND_INT, FTP), and the parameter
+        encoding in force."""
+        capabilities = (
+            MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | MAV_PROTOCOL_CAPABILITY_FTP
+        )
         if self._params.encoding is ParamEncoding.C_CAST:
             capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
         else:
             capabilities |= MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
         return AutopilotVersionOut(capabilities, _FLIGHT_SW_VERSION)
 
-    def _time_boot_ms(self, now: float) -> int:
+    def time_boot_ms(self, now: float) -> int:
+        """``now`` (s) as the ``time_boot_ms`` of our messages."""
         start = self._start_s if self._start_s is not None else now
         return int((now - start) * 1000.0) & 0xFFFFFFFF
 
@@ -249,7 +262,7 @@ class Publisher:
         s = self.snapshot
         controller = self._control.holder
         return ArmStatusOut(
-            time_boot_ms=self._time_boot_ms(now),
+            time_boot_ms=self.time_boot_ms(now),
             arm_state=int(s.arm_state),
             magnet_state=int(s.magnet),
             flags=self._flags(),

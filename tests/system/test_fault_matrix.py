@@ -370,7 +370,9 @@ def test_controller_killed_while_holding_the_load_stays_and_nothing_moves(matrix
     killed_at = time.time()
     m.pump(1.0)
     m.system.controller.start()  # a supervisor restarts it
-    m.status("the controller back", lambda s: s.arm_state in (ST["IDLE"], ST["PARKED"]), 10.0)
+    # a process start (interpreter, imports, re-learning the board) has no real-time bound: on
+    # a loaded 2-core machine it took over 10 s; what matters is that nothing moves meanwhile
+    m.status("the controller back", lambda s: s.arm_state in (ST["IDLE"], ST["PARKED"]), 30.0)
     m.pump(3.0)
     assert m.truth.moved(killed_at + 0.3) < STILL_TICKS
     assert all(s.holding for s in m.truth.between(killed_at))

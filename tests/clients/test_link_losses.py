@@ -80,6 +80,18 @@ def listened(system: ArmSystem, seconds: float) -> ArmView:
     return view
 
 
+def udp_buffer_drops() -> int:
+    """The machine's UDP datagrams dropped for a full receive or send buffer so far
+    (/proc/net/snmp's RcvbufErrors + SndbufErrors; 0 where there is no such file)."""
+    try:
+        lines = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()]
+    except OSError:
+        return 0
+    names, values = [row for row in lines if row[0] == "Udp:"][:2]
+    counts = dict(zip(names[1:], map(int, values[1:]), strict=True))
+    return counts["RcvbufErrors"] + counts["SndbufErrors"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("vehicle", "loss"), [(True, 0.0), (True, 0.5), (False, 0.1)],
@@ -90,7 +102,9 @@ def test_the_lost_count_through_the_real_links(tmp_path: Path, vehicle: bool, lo
     it dropped, about 10 a second, was counted); a relay losing half the packets each way
     loses heartbeats there, and on a direct link the packets it drops."""
     with arm_system(tmp_path, vehicle=vehicle, loss=loss, seed=3) as system:
+        kernel_drops = udp_buffer_drops()
         view = listened(system, 12.0)
+        kernel_drops = udp_buffer_drops() - kernel_drops
     assert view.heartbeats >= 5, view.status_line(time.monotonic())
     assert view.direct is not vehicle
     if loss == 0.0:
@@ -99,4 +113,6 @@ def test_the_lost_count_through_the_real_links(tmp_path: Path, vehicle: bool, lo
         return
     lost_down = sum(n for k, n in system.lost.items() if k.startswith("down"))
     counted = view.seq_gaps if view.direct else view.heartbeat_gaps
-    assert 0 < counted <= lost_down, (counted, system.lost)
+    # on a loaded machine the kernel drops datagrams too, when a socket's buffer is full
+    # (machine-wide: other processes' drops make the bound only looser)
+    assert 0 < counted <= lost_down + kernel_drops, (counted, kernel_drops, system.lost)

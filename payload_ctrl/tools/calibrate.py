@@ -3,12 +3,14 @@
 The reference is the thesis geometry's zero pose, each joint at 0 (docs/kinematics.md: FK(0, 0, 0)
 is the arm stretched forward, level with the base): joint 1 pointing forward along the vehicle's X,
 link 2 level, link 3 in line with link 2. For each joint the operator jogs its servo, a few ticks at
-a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks and
-asks whether the joint turned in its positive sense (J1: towards the right, J2 and J3: the link's
-tip down), which gives the direction. The zero ticks and directions are saved to the configuration
-file, checked as a whole first (a calibration that leaves the parking pose outside the servo range
-is refused and nothing is saved); only those values change, the rest of the file stays as written
-and the previous file is kept as ``.bak``.
+a time, until the mechanism is at the reference, and types ``set``; the tool then jogs 20 ticks
+(towards the middle of the joint's travel) and asks whether the joint turned in its positive sense
+(J1: towards the right, J2 and J3: the link's tip down), which gives the direction. A jog moves the
+servo's goal (the others hold theirs) and ends once the servo has stopped within its compliance band
+of it: a joint that gravity loads settles off its goal tick (``settle_band_ticks``). The zero ticks
+and directions are saved to the configuration file, checked as a whole first (a calibration that
+leaves the parking pose outside the servo range is refused and nothing is saved); only those values
+change, the rest of the file stays as written and the previous file is kept as ``.bak``.
 
 Safety: it refuses to start while the vehicle is armed (and stops if it becomes armed), or when no
 autopilot is heard unless ``--no-autopilot`` says there is none on the bench. Before the first jog
@@ -58,6 +60,14 @@ PROBE_TICKS = 20
 """How far the direction probe jogs from the reference (ticks, about 6 degrees)."""
 MAX_JOG_TICKS = 50
 """The largest single jog (ticks, about 15 degrees)."""
+COMPLIANCE_MARGIN_TICKS = 1
+"""The AX-12A's Compliance Margin as shipped (RAM 26/27): no torque this near the goal (ticks)."""
+COMPLIANCE_SLOPE_TICKS = 32
+"""Its Compliance Slope as shipped (RAM 28/29): the torque rises to the maximum across this many
+ticks past the margin (e-Manual, AX-12A control table; the board writes neither)."""
+SETTLED_REPORTS = 3
+"""A jog has ended when this many STATUS in a row (20 a second) show the servo stopped (Moving 0)
+on one tick."""
 TORQUE_MARGIN_PCT = 10.0
 """The torque limit while jogging is the load at which a jog stops plus this (% of the maximum):
 a blocked servo then reads its limit, above the stop, instead of pushing at full torque."""
@@ -128,11 +138,29 @@ def calibration_of(
     return JointCalibration(float(reference_tick), 1 if servo_up == turned_positive else -1)
 
 
+def probe_ticks(reference_tick: int, window: tuple[int, int]) -> int:
+    """The direction probe from ``reference_tick`` (signed ticks): towards the middle of the
+    joint's travel ``window`` (low, high ticks: the board's table matches the configuration's),
+    so it never asks for a goal the board refuses (joint 2's travel starts at its zero)."""
+    low, high = window
+    return PROBE_TICKS if reference_tick <= math.ceil((low + high) / 2) else -PROBE_TICKS
+
+
 def jog_torque_limit(max_load_pct: float) -> int:
     """The servos' Torque Limit while jogging (0..1023) for a jog that stops above
     ``max_load_pct`` (%): that plus TORQUE_MARGIN_PCT, at least MIN_TORQUE_LIMIT."""
     wanted = round((max_load_pct + TORQUE_MARGIN_PCT) / 100.0 * FULL_TORQUE)
     return max(MIN_TORQUE_LIMIT, min(FULL_TORQUE, wanted))
+
+
+def settle_band_ticks(torque_limit: int) -> int:
+    """How far from its goal a servo under Torque Limit ``torque_limit`` (0..1023) stops when a
+    load holds it (ticks): the AX-12A gives no torque inside its compliance margin and then more
+    torque the farther off it stands, reaching the maximum a compliance slope further on, the
+    output capped at Torque Limit (e-Manual: Compliance Margin, Compliance Slope, Torque Limit).
+    A load the limit still holds leaves the horn at most margin + slope x limit off its goal:
+    14 ticks (4 degrees) under calibrate's 40 %, where gravity loads joints 2 and 3."""
+    return COMPLIANCE_MARGIN_TICKS + math.ceil(COMPLIANCE_SLOPE_TICKS * torque_limit / FULL_TORQUE)
 
 
 def calibrated_config(config: Config, joints: dict[int, JointCalibration]) -> Config:
@@ -165,6 +193,7 @@ class Jogger:
         self.units = max(1, speed_units(speed_rpm * 2 * math.pi / 60.0))
         self.max_load_pm = max_load * 10.0
         self.torque_limit = jog_torque_limit(max_load)
+        self.settle_ticks = settle_band_ticks(self.torque_limit)
         self.out = out
         self.clock = clock
         self.seq = 0
@@ -173,6 +202,9 @@ class Jogger:
         """The board's boot count when the limits were set: a reset forgets them."""
         self.reset_seen = False
         """The board reset since: the limits are gone (and so nothing is left to lift)."""
+        self.goals: tuple[int, int, int] | None = None
+        """The goal ticks last sent: a jog moves one of them, the others hold theirs (a loaded
+        servo stands off its goal, so a goal taken from where it stands would walk it)."""
 
     def poll(self, watch_vehicle: bool = True) -> None:
         """Read the board and the vehicle; CalibrationError when the vehicle is armed (unless
@@ -209,6 +241,8 @@ class Jogger:
         earlier session would take a new N for a re-send) and limit torque and speed."""
         self.seq = status.last_seq % (MAX_SEQ + 1)
         self.boot_count = status.boot_count
+        ticks = [servo.position_ticks for servo in status.servos]
+        self.goals = (ticks[0], ticks[1], ticks[2])
         self.limit((self.torque_limit,) * 3, (self.units,) * 3)
 
     def limit(
@@ -245,30 +279,47 @@ class Jogger:
         return (ticks[0], ticks[1], ticks[2])
 
     def jog(self, joint: int, delta: int, timeout_s: float = 10.0) -> int:
-        """Move servo ``joint`` (1..3) by ``delta`` ticks, the others held; where it stopped."""
-        start = self.ticks()
-        goal = list(start)
-        goal[joint - 1] = min(1023, max(0, start[joint - 1] + delta))
-        self._send(tuple(goal))
+        """Move servo ``joint``'s goal (1..3) by ``delta`` ticks, the others held at theirs;
+        where it stopped (ticks).
+
+        The jog has ended when the servo has stopped (Moving 0, the same tick for SETTLED_REPORTS
+        reports) within its compliance band of the goal (``settle_band_ticks``): a loaded joint
+        settles off its goal tick, as a real AX-12A does. Stopped farther off, or still moving
+        after ``timeout_s``: CalibrationError."""
+        goals = list(self.goals if self.goals is not None else self.ticks())
+        goal = min(1023, max(0, goals[joint - 1] + delta))
+        goals[joint - 1] = goal
+        self._send(goals)
         end = self.clock() + timeout_s
+        still: list[int] = []
         while self.clock() < end:
             s = self.wait_status()
             servo = s.servos[joint - 1]
             if abs(servo.load) > self.max_load_pm:
                 here = self.ticks()
-                self._send(here)
+                goals[joint - 1] = here[joint - 1]
+                self._send(goals)
                 self.out.write(
                     f"  load {abs(servo.load) / 10:.0f} % > {self.max_load_pm / 10:.0f} %:"
                     " stopped where it is (an end stop or a tight spot?)\n"
                 )
                 return here[joint - 1]
-            if abs(servo.position_ticks - goal[joint - 1]) <= 1 and not s.moving[joint - 1]:
-                return servo.position_ticks
-        raise CalibrationError(f"servo {joint} did not reach tick {goal[joint - 1]}")
+            stopped = not s.moving[joint - 1] and servo.position_ticks != NO_POSITION
+            still = [*still, servo.position_ticks] if stopped else []
+            if len(still) >= SETTLED_REPORTS and len(set(still[-SETTLED_REPORTS:])) == 1:
+                off = servo.position_ticks - goal
+                if abs(off) <= self.settle_ticks:
+                    return servo.position_ticks
+                raise CalibrationError(
+                    f"servo {joint} stopped at tick {servo.position_ticks}, {off:+d} from its goal"
+                    f" {goal}: more than its compliance band ({self.settle_ticks} ticks under the"
+                    f" {self.torque_limit / FULL_TORQUE:.0%} torque limit)"
+                )
+        raise CalibrationError(f"servo {joint} still moving towards tick {goal}")
 
-    def _send(self, goal: tuple[int, ...]) -> None:
-        speeds = (self.units, self.units, self.units)
-        command = ArmCommand(self._next_seq(), (goal[0], goal[1], goal[2]), speeds)
+    def _send(self, goals: list[int]) -> None:
+        self.goals = (goals[0], goals[1], goals[2])
+        command = ArmCommand(self._next_seq(), self.goals, (self.units,) * 3)
         self.board.send(command, self.clock())
 
 
@@ -291,8 +342,11 @@ def _ask(prompt: str, stdin: TextIO, out: TextIO) -> str:
     return line.strip().lower()
 
 
-def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCalibration | None:
-    """Jog joint ``n`` to its reference, then probe its direction; None when skipped."""
+def calibrate_joint(
+    n: int, window: tuple[int, int], jog: Jogger, stdin: TextIO, out: TextIO
+) -> JointCalibration | None:
+    """Jog joint ``n`` to its reference, then probe its direction inside its travel ``window``
+    (low, high ticks); None when skipped."""
     out.write(f"\njoint {n}: jog until {REFERENCE[n - 1]}\n")
     out.write(f"  +N / -N jog N ticks (1..{MAX_JOG_TICKS}); set: this is it; skip; quit\n")
     while True:
@@ -313,7 +367,7 @@ def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCal
             continue
         jog.jog(n, delta)
     reference = jog.ticks()[n - 1]
-    probe = PROBE_TICKS if reference <= 512 else -PROBE_TICKS
+    probe = probe_ticks(reference, window)
     moved = jog.jog(n, probe) - reference
     if moved == 0:
         raise CalibrationError(f"servo {n} did not move for the direction probe")
@@ -321,17 +375,23 @@ def calibrate_joint(n: int, jog: Jogger, stdin: TextIO, out: TextIO) -> JointCal
         answer = _ask(f"  did joint {n} turn {POSITIVE[n - 1]}? [y/n] ", stdin, out)
         if answer in ("y", "n"):
             break
-    jog.jog(n, reference - jog.ticks()[n - 1])
+    jog.jog(n, -probe)
     cal = calibration_of(reference, moved, answer == "y")
     out.write(f"  joint {n}: zero tick {cal.zero_tick:.0f}, sign {cal.sign:+d}\n")
     return cal
 
 
 def _session(
-    jog: Jogger, first: StatusReport, args: argparse.Namespace, stdin: TextIO, out: TextIO
+    jog: Jogger,
+    first: StatusReport,
+    windows: list[tuple[int, int]],
+    args: argparse.Namespace,
+    stdin: TextIO,
+    out: TextIO,
 ) -> dict[int, JointCalibration]:
-    """Limit the servos, calibrate the joints asked for, and lift the limits whatever happens
-    (also when setting them failed half-way: a LIMIT taken but its STATUS late, Ctrl-C)."""
+    """Limit the servos, calibrate the joints asked for (``windows``: their travel, low and high
+    ticks), and lift the limits whatever happens (also when setting them failed half-way: a LIMIT
+    taken but its STATUS late, Ctrl-C)."""
     try:
         jog.start(first)
         out.write(
@@ -342,7 +402,7 @@ def _session(
         )
         found: dict[int, JointCalibration] = {}
         for n in sorted(set(args.joint or (1, 2, 3))):
-            cal = calibrate_joint(n, jog, stdin, out)
+            cal = calibrate_joint(n, windows[n - 1], jog, stdin, out)
             if cal is not None:
                 found[n] = cal
         return found
@@ -395,7 +455,8 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
         first = jog.wait_status()
         if first.flags & StatusBits.PARKING:
             raise CalibrationError("the board is parking after its boot: try again in a moment")
-        found = _session(jog, first, args, stdin, out)
+        windows = [joint.tick_window for joint in config.to_arm_model().joints]
+        found = _session(jog, first, windows, args, stdin, out)
     finally:
         board.close()
         if listener is not None:

@@ -3,6 +3,8 @@ vehicle (loopback UDP), as real processes: a session saves, an armed vehicle is 
 
 from __future__ import annotations
 
+import itertools
+import re
 import subprocess
 import sys
 import time
@@ -17,7 +19,13 @@ from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl import cli
 from payload_ctrl.config import dump_toml, load_config
 from payload_ctrl.errors import ConfigError
-from payload_ctrl.tools.calibrate import calibrated_config, calibration_of, jog_torque_limit
+from payload_ctrl.tools.calibrate import (
+    calibrated_config,
+    calibration_of,
+    jog_torque_limit,
+    probe_ticks,
+    settle_band_ticks,
+)
 from payload_ctrl.tools.demo import free_udp_port, started
 
 PY = sys.executable
@@ -44,7 +52,12 @@ def config(tmp_path: Path) -> Path:
     return path
 
 
-def test_a_scripted_session_saves_zero_ticks_and_directions(tmp_path: Path, config: Path) -> None:
+def test_each_joint_calibrated_at_the_zero_pose_saves_though_gravity_holds_it_off_its_goal(
+    tmp_path: Path, config: Path
+) -> None:
+    """The documented session from the parking pose, a disarmed vehicle heard: link 2 jogged down
+    to level, where gravity loads joint 2 the most and its horn settles ticks off its goal, then
+    link 3 in line with it."""
     port = free_udp_port()
     vehicle = [PY, "-m", "sitl_scripts.vehicle", "--link", f"udpout:127.0.0.1:{port}"]
     with (
@@ -53,20 +66,22 @@ def test_a_scripted_session_saves_zero_ticks_and_directions(tmp_path: Path, conf
     ):
         assert board.stdout is not None
         pty = board.stdout.readline().strip()
-        # joint 1 as it is, servo forward is the joint's positive sense; joint 2 ten ticks up,
-        # reversed; joint 3 jogged down and back a little, reversed
-        script = "set\ny\n+10\nset\ny\n-30\n+5\nset\nn\n"
+        joint2 = "-50\n" * 6 + "-2\n" * 3 + "set\ny\n"
+        joint3 = "+50\n" * 6 + "set\ny\n"
+        script = "set\ny\n" + joint2 + joint3
         out = calibrate(config, script, "--board", pty, "--mavlink", f"udpin:127.0.0.1:{port}")
     assert out.returncode == 0, out.stdout + out.stderr
-    saved = load_config(config)
-    j1, j2, j3 = saved.arm.joints
-    # the zero tick is where the horn settled: within its compliance band of the jogged tick
-    # (joints 2 and 3 carry the arm's weight; joint 1 none)
+    j1, j2, j3 = load_config(config).arm.joints
+    band = settle_band_ticks(jog_torque_limit(30.0))
     assert (j1.zero_tick, j1.sign) == (512.0, 1)
-    assert abs(j2.zero_tick - 829.0) <= 8 and j2.sign == -1
-    assert abs(j3.zero_tick - 180.0) <= 8 and j3.sign == -1
+    assert abs(j2.zero_tick - (PARK[1] - 306)) <= band and j2.sign == 1
+    assert abs(j3.zero_tick - (PARK[2] + 300)) <= band and j3.sign == 1
+    # a jog moves the goal, not the loaded horn's tick: -2 goes down 2, never up
+    shown = [int(t) for t in re.findall(r"tick (\d+) > ", out.stdout)]
+    small = shown[8:11]  # after -50 x 6: the three -2 jogs
+    assert [b - a for a, b in itertools.pairwise(small)] == [-2, -2], shown
+    assert f"joint 2: zero tick {j2.zero_tick:.0f}, sign +1" in out.stdout
     assert "saved to" in out.stdout
-    assert f"joint 2: zero tick {j2.zero_tick:.0f}, sign -1" in out.stdout
 
 
 def test_a_jog_against_a_blocked_joint_stops_at_the_load_limit(
@@ -168,6 +183,20 @@ def test_jogs_run_torque_and_speed_limited_and_the_limits_are_lifted_on_ctrl_c(
     assert moved == PARK[0] + 10
     assert after == [1023, 1023, 1023]  # lifted on Ctrl-C
     assert speeds == [18, 18, 18]  # a servo keeps the speed of its last move; the cap is gone
+
+
+def test_a_jog_ends_inside_the_compliance_band_the_torque_limit_leaves() -> None:
+    # e-Manual defaults: margin 1 tick, slope 32 ticks to full torque, capped at Torque Limit
+    assert settle_band_ticks(409) == 14  # calibrate's 40 %: 4 degrees
+    assert settle_band_ticks(1023) == 33
+    assert settle_band_ticks(205) == 8
+
+
+def test_the_direction_probe_stays_inside_the_joints_travel() -> None:
+    assert probe_ticks(512, (0, 1023)) == 20
+    assert probe_ticks(519, (512, 853)) == 20  # joint 2 near level: its travel starts there
+    assert probe_ticks(840, (512, 853)) == -20
+    assert probe_ticks(850, (171, 853)) == -20
 
 
 def test_the_torque_limit_follows_the_load_stop_and_never_drops_below_20_percent() -> None:

@@ -507,7 +507,7 @@ def percentile(values: list[float], p: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=300, help="latency samples of each")
     parser.add_argument("--window", type=float, default=5.0, help="CPU/RSS window (s)")
     parser.add_argument("--relay", metavar="PTY", help=argparse.SUPPRESS)

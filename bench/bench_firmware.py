@@ -246,7 +246,7 @@ def flash_and_ram(folder: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=60, help="latency samples per baud")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-firmware-") as tmp:

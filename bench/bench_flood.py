@@ -142,7 +142,7 @@ def measure(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--senders", type=int, default=20_000)
     parser.add_argument("--rate", type=float, default=8_000.0, help="flood datagrams a second")
     parser.add_argument("--window", type=float, default=6.0, help="floor and after windows (s)")

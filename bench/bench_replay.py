@@ -99,7 +99,7 @@ def flight(folder: Path, minutes: float) -> Path:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = argparse.ArgumentParser(allow_abbrev=False)
     parser.add_argument("--minutes", type=float, default=60.0)
     parser.add_argument("--short-minutes", type=float, default=6.0)
     parser.add_argument("--rounds", type=int, default=3, help="alternated rate measurements")

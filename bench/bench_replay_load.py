@@ -24,7 +24,7 @@ from tests.system.loaded import record_loaded_capture, replay_recorded
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--keep", type=Path, help="keep the recordings in this folder")
     args = parser.parse_args(argv)

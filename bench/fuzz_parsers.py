@@ -75,7 +75,7 @@ def _one_atheris(job: tuple[int, int, int]) -> tuple[str, Tally, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bench/fuzz_parsers.py")
+    parser = argparse.ArgumentParser(allow_abbrev=False, prog="bench/fuzz_parsers.py")
     parser.add_argument("--inputs", type=int, default=1_000_000, help="inputs per parser")
     parser.add_argument(
         "--atheris-inputs", type=int, help="inputs per parser for atheris (default: --inputs)"

@@ -860,7 +860,7 @@ def _run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, float, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bench/mutate_safety.py")
+    parser = argparse.ArgumentParser(allow_abbrev=False, prog="bench/mutate_safety.py")
     parser.add_argument("-k", default="", help="only mutations whose name contains this")
     parser.add_argument("--list", action="store_true", help="list the mutations and exit")
     parser.add_argument(

@@ -66,7 +66,7 @@ def rx_queue(port: int) -> tuple[int, int]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__)
     parser.add_argument("--duration", type=float, default=600.0, help="seconds")
     args = parser.parse_args()
     py = sys.executable

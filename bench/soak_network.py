@@ -18,7 +18,7 @@ from tests.system.network import soak
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__)
     parser.add_argument("--duration", type=float, default=600.0, help="seconds of play")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--drop", type=float, default=0.2, help="radio loss each way (0..1)")

@@ -81,7 +81,7 @@ def generate(output_dir: Path = GENERATED_DIR) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry: ``python -m mavlink_defs.generate [--output DIR]``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=GENERATED_DIR, help="output folder")
     args = parser.parse_args(argv)
     path = generate(args.output)

@@ -47,6 +47,7 @@ def _assignment(what: str, hi: int) -> Callable[[str], tuple[int, int]]:
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
+        allow_abbrev=False,
         prog="python -m mcu_emulator",
         description="Emulated STM32 arm board: BaCa frames on a UART, three AX-12A, an EPM.",
     )

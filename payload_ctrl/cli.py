@@ -11,7 +11,6 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
 from payload_ctrl import __version__
 from payload_ctrl.config import load_config
@@ -29,24 +28,16 @@ from payload_ctrl.tools import (
     solve,
     workspace,
 )
-from payload_ctrl.tools.args import readable_file
+from payload_ctrl.tools.args import EXIT_BAD_INPUT, Parser, readable_file
 
-EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error and exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
-    parser = _Parser(prog="payload-ctrl", description=__doc__.splitlines()[0])
+    parser = Parser(prog="payload-ctrl", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"payload-ctrl {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     commands = {
         "check": (check.add_arguments, "preflight: board, servos, MAVLink, files (read-only)"),
         "calibrate": (calibrate.add_arguments, "set each joint's zero tick and direction"),

@@ -5,9 +5,10 @@ back to the same configuration, so it is also a starting point for a configurati
 
     payload-ctrl config --dump > payload-ctrl.toml
 
-The file is checked as ``run`` checks it at start, apart from the recording directory (``check``
-probes that): every key, the links' URLs, and the signing key file it names (missing,
-unreadable, not a key, or others can change it).
+The file is checked as ``run`` checks it at start: every key, the links' URLs, the recording's
+directory, and the signing key file it names (missing, unreadable, not a key, or others can
+change it); so a file ``config --dump`` prints, ``run`` starts with. Without a file the defaults
+are printed as they are (a starting point, wherever it runs).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def config_dump_main(path: str | None) -> int:
     """
     try:
         config = load_config(path)
-        _check_as_run_does(config)
+        _check_as_run_does(config, recording=path is not None)
     except PayloadCtrlError as err:
         return _error(str(err))
     try:
@@ -53,12 +54,13 @@ def config_dump_main(path: str | None) -> int:
     return EXIT_OK
 
 
-def _check_as_run_does(config: Config) -> None:
-    """Raise what ``run`` would refuse in ``config`` at start (the recording directory aside)."""
+def _check_as_run_does(config: Config, recording: bool) -> None:
+    """Raise what ``run`` would refuse in ``config`` at start (the recording's directory only
+    where ``recording``)."""
     from payload_ctrl.app.wiring import signing_config
     from payload_ctrl.tools.run import endpoints_of
 
-    endpoints_of(config, None, None, "")
+    endpoints_of(config, None, None, None if recording else "")
     signing_config(
         config,
         time.time(),

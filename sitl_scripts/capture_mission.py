@@ -29,7 +29,6 @@ client (MAVSDK, MAVProxy's ``wp load``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -43,6 +42,14 @@ from payload_ctrl.app.wiring import controller_settings
 from payload_ctrl.config import default_config
 from payload_ctrl.core.events import Refusal
 from payload_ctrl.mavlink.status import PayloadStatusFlags
+from payload_ctrl.tools.args import (
+    Parser,
+    mavlink_url,
+    number,
+    numbers,
+    whole_number,
+    writable_file,
+)
 from sitl_scripts.autopilot import FLAVOURS, Flavour
 from sitl_scripts.ground_station import (
     GRIPPER_GRAB,
@@ -54,6 +61,8 @@ from sitl_scripts.ground_station import (
 )
 from sitl_scripts.mission_plan import CapturePlan, UploadError, capture_plan, upload
 
+PLAN_REACH_M = 10_000.0
+"""The farthest a planned point lies from home, each way (m)."""
 MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -279,27 +288,36 @@ def _answers_not_taken(gcs: MissionWatch) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.capture_mission")
-    parser.add_argument("--link", required=True, help="pymavlink URL of the ground-station link")
+    parser = Parser(prog="python -m sitl_scripts.capture_mission")
+    parser.add_argument(
+        "--link", required=True, type=mavlink_url, help="pymavlink URL of the ground-station link"
+    )
     parser.add_argument("--autopilot", choices=sorted(FLAVOURS), required=True)
-    parser.add_argument("--sysid", type=int, default=1)
-    parser.add_argument("--object", default="6,2", help="object north,east (m from home)")
-    parser.add_argument("--drop", default="0,6", help="drop point north,east (m)")
+    parser.add_argument(
+        "--sysid", type=whole_number(1, 255, "a system id"), default=1, help="the vehicle's"
+    )
+    place = numbers(2, "north,east in metres", -PLAN_REACH_M, PLAN_REACH_M)
+    parser.add_argument("--object", type=place, default="6,2", help="object north,east (m)")
+    parser.add_argument("--drop", type=place, default="0,6", help="drop point north,east (m)")
     parser.add_argument("--upload", choices=("pymavlink", "none"), default="pymavlink")
     parser.add_argument("--start", choices=("arm", "none"), default="arm")
-    parser.add_argument("--plan-out", help="write the plan as a QGC WPL 110 file and exit")
+    parser.add_argument(
+        "--plan-out", type=writable_file, help="write the plan as a QGC WPL 110 file and exit"
+    )
     parser.add_argument(
         "--heading",
-        type=float,
+        type=number(-360.0, 360.0, "deg"),
         help="the vehicle's heading (deg from north) to plan for; default: as it reports it"
         " (--plan-out: 0)",
     )
-    parser.add_argument("--timeout", type=float, default=120.0)
-    parser.add_argument("--json", help="write the timeline here")
+    parser.add_argument(
+        "--timeout", type=number(0.0, 3600.0, "s", open_lo=True), default=120.0, help="(s)"
+    )
+    parser.add_argument("--json", type=writable_file, help="write the timeline here")
     args = parser.parse_args(argv)
     flavour = FLAVOURS[args.autopilot]
-    on, oe = (float(v) for v in args.object.split(","))
-    dn, de = (float(v) for v in args.drop.split(","))
+    on, oe = args.object
+    dn, de = args.drop
 
     def plan_for(heading_rad: float) -> CapturePlan:
         if args.heading is not None:
@@ -312,7 +330,10 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.plan_out, "w", encoding="utf-8") as f:
             f.write(wpl_text(plan_for(0.0).items))
         return 0
-    gcs = MissionWatch(args.link, args.sysid)
+    try:
+        gcs = MissionWatch(args.link, args.sysid)
+    except OSError as exc:
+        parser.error(f"argument --link: {args.link}: {exc.strerror or exc}")
     try:
         run_capture(
             gcs, flavour, plan_for, args.upload != "none", args.start != "none", args.timeout

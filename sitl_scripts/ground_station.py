@@ -10,7 +10,6 @@ Run: ``python -m sitl_scripts.ground_station --link udpout:127.0.0.1:14550``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -23,6 +22,7 @@ from pymavlink import mavutil
 
 from payload_ctrl.core.events import MagnetAction
 from payload_ctrl.mavlink.ids import GRIPPER_ACTION_GRAB, GRIPPER_ACTION_RELEASE
+from payload_ctrl.tools.args import Parser, mavlink_url, number, vector3, writable_file
 
 MAV_TYPE_GRIPPER = 48
 MAV_TYPE_GCS = 6
@@ -71,6 +71,8 @@ class GroundStation:
 
     ack_wait_s = 1.5
     """How long each send of a command waits for its answer (s; IN_PROGRESS restarts it)."""
+    arm_wait_s = 15.0
+    """How long to wait for an arm's HEARTBEAT (s; ``--arm-wait-s``)."""
 
     def __init__(self, url: str, sysid: int = 255, compid: int = 190) -> None:
         os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
@@ -138,8 +140,10 @@ class GroundStation:
         elif kind == "STATUSTEXT":
             self.log("statustext", text=msg.text)
 
-    def wait_for_arm(self, timeout_s: float = 15.0) -> None:
-        end = time.monotonic() + timeout_s
+    def wait_for_arm(self, timeout_s: float | None = None) -> None:
+        """Until an arm's HEARTBEAT is heard; TimeoutError after ``timeout_s`` (s; default
+        ``arm_wait_s``)."""
+        end = time.monotonic() + (self.arm_wait_s if timeout_s is None else timeout_s)
         while self.target is None:
             if time.monotonic() > end:
                 raise TimeoutError("no arm heartbeat (MAV_TYPE_GRIPPER) heard")
@@ -234,25 +238,39 @@ def capture(gcs: GroundStation, target_level_m: tuple[float, float, float]) -> b
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.ground_station")
-    parser.add_argument("--link", required=True, help="pymavlink connection URL")
-    parser.add_argument("--target", default="0.10,0.0,0.28", help="level-frame target x,y,z (m)")
-    parser.add_argument("--json", help="write the timeline here")
+    parser = Parser(prog="python -m sitl_scripts.ground_station")
+    parser.add_argument("--link", required=True, type=mavlink_url, help="pymavlink connection URL")
+    parser.add_argument(
+        "--target",
+        type=vector3("x,y,z in metres", -2.0, 2.0),
+        default="0.10,0.0,0.28",
+        help="level-frame target x,y,z (m)",
+    )
+    parser.add_argument("--json", type=writable_file, help="write the timeline here")
     parser.add_argument(
         "--summary",
+        type=writable_file,
         help="write the run here as JSON (start_unix_s, ok, timed_out, timeline); a timeout is"
-        " written there, not raised",
+        " written there too",
+    )
+    parser.add_argument(
+        "--arm-wait-s",
+        type=number(0.0, 600.0, "s", open_lo=True),
+        default=GroundStation.arm_wait_s,
+        help="how long to wait for the arm's heartbeat (s)",
     )
     args = parser.parse_args(argv)
-    x, y, z = (float(v) for v in args.target.split(","))
-    gcs = GroundStation(args.link)
+    try:
+        gcs = GroundStation(args.link)
+    except OSError as exc:
+        parser.error(f"argument --link: {args.link}: {exc.strerror or exc}")
+    gcs.arm_wait_s = args.arm_wait_s
     timed_out = ""
     try:
-        ok = capture(gcs, (x, y, z))
-    except TimeoutError as exc:
-        if not args.summary:
-            raise
+        ok = capture(gcs, args.target)
+    except TimeoutError as exc:  # no arm heard, or one that stopped answering: exit 1, no trace
         ok, timed_out = False, str(exc)
+        print(f"ground station: {timed_out}", file=sys.stderr)
     for e in gcs.timeline:
         print(f"{e.t_s:8.3f}  {e.what:<11} {json.dumps(e.detail)}")
     if args.json:

@@ -495,7 +495,9 @@ class Soak:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.soak", description=__doc__)
+    parser = argparse.ArgumentParser(
+        allow_abbrev=False, prog="python -m sitl_scripts.soak", description=__doc__
+    )
     parser.add_argument("--duration", type=float, default=3600.0, help="simulated seconds")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)

@@ -482,7 +482,9 @@ def addressed(msg: Any, sysid: int) -> tuple[bool, bool]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the vehicle in real time until SIGINT/SIGTERM or ``--duration``."""
-    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.vehicle", description=__doc__)
+    parser = argparse.ArgumentParser(
+        allow_abbrev=False, prog="python -m sitl_scripts.vehicle", description=__doc__
+    )
     parser.add_argument("--link", action="append", required=True, help="pymavlink connection URL")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--sway-deg", type=float, default=5.0, help="roll sway amplitude (deg)")

@@ -78,7 +78,9 @@ class VisionSource:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl_scripts.vision", description=__doc__)
+    parser = argparse.ArgumentParser(
+        allow_abbrev=False, prog="python -m sitl_scripts.vision", description=__doc__
+    )
     parser.add_argument("--vehicle", required=True, help="pymavlink URL to hear the vehicle on")
     parser.add_argument("--arm", required=True, help="HOST:PORT of the controller's UDP link")
     parser.add_argument("--object", required=True, help="object north,east,down (m)")

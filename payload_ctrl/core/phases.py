@@ -103,7 +103,7 @@ def markdown() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m payload_ctrl.core.phases")
+    parser = argparse.ArgumentParser(allow_abbrev=False, prog="python -m payload_ctrl.core.phases")
     parser.add_argument("--markdown", action="store_true", help="print the transition table")
     args = parser.parse_args(argv)
     if args.markdown:

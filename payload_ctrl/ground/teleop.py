@@ -28,10 +28,12 @@ import argparse
 import asyncio
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.extras import require_extra
 from payload_ctrl.ground.retry import CommandRetry, Send
 from payload_ctrl.ground.view import (
@@ -45,6 +47,7 @@ from payload_ctrl.mavlink.ids import MAV_CMD_DO_GRIPPER
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_CONTROL as CONTROL
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_MOVE as MOVE
 from payload_ctrl.mavlink.ids import MAV_CMD_PAYLOAD_STOP as STOP
+from payload_ctrl.mavlink.url import check_mavlink_url
 from payload_ctrl.vectors import Vec3
 
 HELP = (
@@ -220,14 +223,26 @@ def _address_arg(text: str) -> tuple[int, int]:
 
 
 def _id_arg(text: str) -> int:
-    value = int(text) if text.isdigit() else 0
+    value = int(text) if text.isascii() and text.isdigit() else 0
     if not 1 <= value <= 255:
         raise argparse.ArgumentTypeError(f"{text!r} is not an id of 1-255")
     return value
 
 
+def _mavlink_arg(text: str) -> str:
+    try:
+        return check_mavlink_url(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mavlink", required=True, help="pymavlink connection (udpout:HOST:PORT)")
+    parser.add_argument(
+        "--mavlink",
+        required=True,
+        type=_mavlink_arg,
+        help="pymavlink connection (udpout:HOST:PORT)",
+    )
     parser.add_argument(
         "--target", type=_address_arg, help="the arm, SYS/COMP (default: the first gripper heard)"
     )
@@ -236,8 +251,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """The terminal UI until Q (or Ctrl-C); 0 on a normal exit."""
+    """The terminal UI until Q (or Ctrl-C); 0 on a normal exit. InvalidInputError, before
+    anything is opened, when standard input or output is not a terminal (a keyboard UI would
+    read end-of-file at once, or draw into a file)."""
     require_extra("teleop", "payload-ctrl teleop")
+    for name, stream in (("input", sys.stdin), ("output", sys.stdout)):
+        if stream is None or not stream.isatty():
+            raise InvalidInputError(
+                f"standard {name} is not a terminal: teleop is a keyboard UI; run it in a"
+                " terminal (for a scripted session: python -m sitl_scripts.ground_station)"
+            )
     os.environ["MAVLINK20"] = "1"  # mavutil picks the wire protocol from the environment
     from prompt_toolkit.application import Application
     from prompt_toolkit.key_binding import KeyBindings
@@ -247,9 +270,12 @@ def run(args: argparse.Namespace) -> int:
 
     from payload_ctrl.ground.mavproxy import register_dialect
 
-    link = mavutil.mavlink_connection(
-        args.mavlink, source_system=args.sysid, source_component=args.compid, dialect="common"
-    )
+    try:
+        link = mavutil.mavlink_connection(
+            args.mavlink, source_system=args.sysid, source_component=args.compid, dialect="common"
+        )
+    except OSError as exc:
+        raise InvalidInputError(f"--mavlink {args.mavlink}: {exc.strerror or exc}") from None
     register_dialect(mavutil.mavlink)
     link.mav.robust_parsing = True
     model = TeleopModel(ArmView(target=args.target, own=(args.sysid, args.compid)))

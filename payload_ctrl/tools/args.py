@@ -1,9 +1,10 @@
-"""Argument types of the command line: every flag is checked here, when it is parsed.
+"""The command lines' parser and argument types: every flag is checked here, when it is parsed.
 
-Each factory returns an argparse ``type``: it turns the text into the value or raises
-``argparse.ArgumentTypeError`` with why, and argparse names the flag (``argument --top-z: ...``)
-and exits 2 through the command line's parser. Checks that touch the file system only probe
-(a temporary file made and removed); nothing is left behind.
+``Parser`` is the one ``argparse.ArgumentParser`` every command line of the project uses (no
+abbreviated long options, a one-line error, exit status 2). Each factory returns an argparse
+``type``: it turns the text into the value or raises ``argparse.ArgumentTypeError`` with why, and
+argparse names the flag (``argument --top-z: ...``) and exits 2 through the parser. Checks that
+touch the file system only probe (a temporary file made and removed); nothing is left behind.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NoReturn
 
 from payload_ctrl.app.writable import check_output_stem, probe_directory
 from payload_ctrl.errors import InvalidInputError
@@ -24,6 +26,21 @@ from payload_ctrl.vectors import Vec3
 
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 """Picture formats the plots are written in (matplotlib's Agg, SVG and PDF back ends)."""
+EXIT_BAD_INPUT = 2
+"""Exit status of a command line refused (argparse's own)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse as the project's command lines use it: a long option only by its whole name
+    (``allow_abbrev`` off: ``--rol 5`` is refused, never taken as ``--roll 5``), and an error as
+    one line ``PROG: error: WHY`` with exit status 2 (argparse's usage block left out)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def _bounds_text(lo: float, hi: float, open_lo: bool, open_hi: bool, unit: str) -> str:
@@ -72,19 +89,47 @@ def number(
 
 def vector3(what: str, lo: float = -math.inf, hi: float = math.inf) -> Callable[[str], Vec3]:
     """Three comma-separated finite numbers ``what`` (e.g. ``x,y,z in metres``), each in range."""
-    each = number(lo, hi)
+    parse_three = numbers(3, what, lo, hi)
 
     def parse(text: str) -> Vec3:
-        parts = text.split(",")
-        if len(parts) != 3:
-            raise argparse.ArgumentTypeError(f"{text!r} must be three numbers {what}")
-        try:
-            a, b, c = (each(p.strip()) for p in parts)
-        except argparse.ArgumentTypeError as exc:
-            raise argparse.ArgumentTypeError(f"{text!r}: {exc} ({what})") from None
+        a, b, c = parse_three(text)
         return (a, b, c)
 
     parse.__name__ = "vector3"
+    return parse
+
+
+def numbers(
+    count: int, what: str, lo: float = -math.inf, hi: float = math.inf
+) -> Callable[[str], tuple[float, ...]]:
+    """``count`` comma-separated finite numbers ``what`` (e.g. ``north,east in metres``), each
+    within ``lo..hi``."""
+    each = number(lo, hi)
+    names = ("one", "two", "three", "four")
+
+    def parse(text: str) -> tuple[float, ...]:
+        parts = text.split(",")
+        if len(parts) != count:
+            raise argparse.ArgumentTypeError(f"{text!r} must be {names[count - 1]} numbers {what}")
+        try:
+            return tuple(each(p.strip()) for p in parts)
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r}: {exc} ({what})") from None
+
+    parse.__name__ = "numbers"
+    return parse
+
+
+def whole_number(lo: int, hi: int, what: str) -> Callable[[str], int]:
+    """A whole number within ``lo..hi`` (decimal digits only), ``what`` naming it."""
+
+    def parse(text: str) -> int:
+        value = int(text) if text.isascii() and text.isdigit() else None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what} of {lo}-{hi}")
+        return value
+
+    parse.__name__ = "whole_number"
     return parse
 
 
@@ -98,15 +143,21 @@ def output_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
                 f"{text!r}: unsupported format {path.suffix or '(none)'!r}"
                 f" (use {', '.join(suffixes)})"
             )
-        if path.is_dir():
-            raise argparse.ArgumentTypeError(f"{text!r} is a directory")
-        why = probe_directory(path.parent)
-        if why is not None:
-            raise argparse.ArgumentTypeError(why)
-        return path
+        return writable_file(text)
 
     parse.__name__ = "output_file"
     return parse
+
+
+def writable_file(text: str) -> Path:
+    """A file that can be written: not a directory, in a directory that exists and is writable."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a directory")
+    why = probe_directory(path.parent)
+    if why is not None:
+        raise argparse.ArgumentTypeError(why)
+    return path
 
 
 def output_directory(text: str) -> Path:

@@ -22,7 +22,6 @@ Run: ``python -m payload_ctrl.tools.native [--status | --remove]`` (``make nativ
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -260,7 +259,9 @@ def running_native() -> bool:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m payload_ctrl.tools.native")
+    from payload_ctrl.tools.args import Parser
+
+    parser = Parser(prog="python -m payload_ctrl.tools.native")
     what = parser.add_mutually_exclusive_group()
     what.add_argument("--status", action="store_true", help="say whether the copy is fresh")
     what.add_argument("--remove", action="store_true", help="remove the copy")

@@ -3,7 +3,10 @@ names the flag and says why. Run in-process through ``cli.main`` (the console sc
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -116,6 +119,17 @@ CASES: list[tuple[str, str]] = [
     ("config --dump --config /nonexistent.toml", "argument --config: no file"),
     ("config --dump --config {BAD_TOML}", "control.tilt_limit_deg"),
     ("config", "the following arguments are required: --dump"),
+    ("config --dump --config {BAD_LOG}", "log.tlog_path: cannot record at"),  # as run refuses it
+    # teleop (the checks come before any terminal or link is opened)
+    ("teleop --mavlink garbage::", "argument --mavlink: 'garbage::': unknown kind 'garbage'"),
+    ("teleop --mavlink udpin:0.0.0.0:99999", "argument --mavlink: 'udpin:0.0.0.0:99999': port"),
+    ("teleop --mavlink udpin:127.0.0.1:0 --sysid 999", "argument --sysid: '999' is not an id"),
+    ("teleop --mavlink udpin:127.0.0.1:0 --sysid \u00b2", "argument --sysid: '\u00b2' is not an"),
+    ("teleop --mavlink udpin:127.0.0.1:0 --target 1/0", "argument --target: '1/0'"),
+    ("teleop --mavlink udpin:127.0.0.1:0", "standard input is not a terminal: teleop is a"),
+    # a long option only by its whole name: --rol is not --roll
+    ("solve 0.1 0 0.2 --rol 5", "unrecognized arguments: --rol 5"),
+    ("calibrate --no-auto", "unrecognized arguments: --no-auto"),
     # the command itself
     ("", "the following arguments are required: command"),
     ("fly", "argument command: invalid choice: 'fly'"),
@@ -145,3 +159,106 @@ def test_bad_input_exits_2_with_one_line_naming_it(
     assert re.search(r"error: ", lines[0])
     assert expected.format(**files) in lines[0], lines[0]
     assert sorted(tmp_path.rglob("*")) == before, "bad input changed files"
+
+
+# The outside programs' command lines, in-process through their ``main``: (argv, what stderr's one
+# line must contain). Each is refused before a link is opened.
+SCRIPT_CASES: list[tuple[str, str]] = [
+    ("ground_station --link garbage::", "argument --link: 'garbage::': unknown kind 'garbage'"),
+    ("ground_station --link udpin:0.0.0.0:99999", "port 99999 is outside 0..65535"),
+    ("ground_station --link udpin:127.0.0.1:0 --target nan,0,0.2", "argument --target: 'nan,0"),
+    ("ground_station --link udpin:127.0.0.1:0 --target 0.1,0", "must be three numbers"),
+    ("ground_station --link udpin:127.0.0.1:0 --arm-wait-s 0", "argument --arm-wait-s: 0 is"),
+    ("ground_station --link udpin:127.0.0.1:0 --summary /nonexistent/s.json", "--summary: no"),
+    ("ground_station --link udpin:127.0.0.1:0 --targ 0,0,0.2", "unrecognized arguments: --targ"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --heading nan", "argument"
+     " --heading: 'nan' is not a finite number"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --heading 1e9", "--heading: 1e9"
+     " is outside -360 <= value <= 360 deg"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --object 6", "argument --object:"
+     " '6' must be two numbers north,east in metres"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --drop 0,inf", "argument --drop:"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --sysid 999", "argument --sysid:"
+     " '999' is not a system id of 1-255"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --timeout -1", "--timeout: -1"),
+    ("capture_mission --link udp --autopilot px4", "argument --link: udp: could not open"),
+    ("capture_mission --link udpin:127.0.0.1:0 --autop px4", "arguments are required: --autopilot"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("line", "expected"), SCRIPT_CASES, ids=[c[0] for c in SCRIPT_CASES])
+def test_an_outside_programs_bad_input_exits_2_with_one_line_naming_it(
+    line: str, expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sitl_scripts import capture_mission, ground_station
+
+    program, *argv = line.split(" ")
+    main = {"ground_station": ground_station.main, "capture_mission": capture_mission.main}
+    with pytest.raises(SystemExit) as done:
+        main[program](argv)
+    out, err = capsys.readouterr()
+    assert done.value.code == 2, (out, err)
+    assert out == ""
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"python -m sitl_scripts.{program}: error: " in err
+    assert expected in err, err
+
+
+def run_program(*argv: str) -> subprocess.CompletedProcess[str]:
+    """``python ARGV`` as a real process, no standard input, its output captured."""
+    return subprocess.run(
+        [sys.executable, *argv],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=False,
+    )
+
+
+def test_the_ground_station_without_an_arm_says_so_and_exits_1(tmp_path: Path) -> None:
+    """Before: a TimeoutError traceback after 15 s (unless --summary)."""
+    summary = tmp_path / "summary.json"
+    argv = ["--link", "udpin:127.0.0.1:0", "--arm-wait-s", "0.5", "--summary", str(summary)]
+    done = run_program("-m", "sitl_scripts.ground_station", *argv)
+    why = "no arm heartbeat (MAV_TYPE_GRIPPER) heard"
+    assert done.returncode == 1, done
+    assert done.stderr == f"ground station: {why}\n"
+    assert json.loads(summary.read_text())["timed_out"] == why
+
+
+def test_teleop_without_a_terminal_exits_2_before_opening_anything() -> None:
+    """Before: prompt_toolkit's "Input is not a terminal" warning, then an EOFError, exit 3."""
+    done = run_program("-m", "payload_ctrl.cli", "teleop", "--mavlink", "udpin:127.0.0.1:0")
+    assert done.returncode == 2, done
+    assert done.stdout == ""
+    assert done.stderr.startswith("payload-ctrl teleop: error: standard input is not a terminal")
+    assert len(done.stderr.splitlines()) == 1, done.stderr
+
+
+def test_no_command_line_of_the_project_takes_an_abbreviated_option() -> None:
+    """Every parser is ``payload_ctrl.tools.args.Parser`` or says ``allow_abbrev=False`` (a
+    module under that layer cannot import it): ``--rol 5`` is never ``--roll 5``."""
+    import ast
+
+    root = Path(__file__).resolve().parents[2]
+    loose = []
+    for folder in ("payload_ctrl", "sitl_scripts", "mcu_emulator", "mavlink_defs", "bench"):
+        for path in sorted((root / folder).rglob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            if "ArgumentParser(" not in text:
+                continue
+            for node in ast.walk(ast.parse(text)):
+                if not isinstance(node, ast.Call) or not isinstance(node.func, ast.Attribute):
+                    continue
+                if node.func.attr != "ArgumentParser":
+                    continue
+                off = any(
+                    k.arg == "allow_abbrev"
+                    and isinstance(k.value, ast.Constant)
+                    and k.value.value is False
+                    for k in node.keywords
+                )
+                if not off:
+                    loose.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert loose == []

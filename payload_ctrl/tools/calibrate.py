@@ -428,7 +428,7 @@ def run(args: argparse.Namespace, config_path: Path | None, stdin: TextIO, out: 
     running = controllers_holding(endpoints.board_url)
     if running:
         raise CalibrationError(
-            f"{endpoints.board_url} is open in a running controller (PID {running[0][0]}):"
+            f"{endpoints.board_url} is open in a running controller (PID {running[0].pid}):"
             " stop it first (sudo systemctl stop payload-ctrl)"
         )
     listener = None

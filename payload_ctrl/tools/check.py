@@ -3,6 +3,9 @@
 Checks the configuration, the board (link, servos, supply, magnet), MAVLink (the autopilot's
 heartbeat, its attitude stream, a ground station) and the files (recording directory, signing
 key); prints a table of pass / warn / fail with what to do, or one JSON document (``--json``).
+Beside a running controller that holds the board's port (the service) it leaves the port and the
+controller's MAVLink port alone and reads the controller's own state over MAVLink instead
+(``payload_ctrl.app.preflight.service``).
 Exit status: 0 every check passed, 1 a warning, 2 a failure (or bad input).
 """
 
@@ -17,6 +20,8 @@ from typing import TextIO
 from payload_ctrl.app.preflight import (
     CheckVerdict,
     Finding,
+    MavlinkListener,
+    RunningController,
     controllers_holding,
     exit_status,
     judge_board,
@@ -25,7 +30,15 @@ from payload_ctrl.app.preflight import (
     observe_board,
     observe_mavlink,
 )
-from payload_ctrl.config import load_config
+from payload_ctrl.app.preflight.service import (
+    STOP_FIRST,
+    ServiceListener,
+    client_url,
+    controller_url,
+    judge_service,
+    listen_all,
+)
+from payload_ctrl.config import Config, load_config
 from payload_ctrl.errors import PayloadCtrlError
 from payload_ctrl.tools.args import add_link_arguments, number
 from payload_ctrl.tools.run import endpoints_of
@@ -61,25 +74,63 @@ def preflight(args: argparse.Namespace, config_path: Path | None) -> list[Findin
     findings = [_config_finding(config_path)]
     running = controllers_holding(endpoints.board_url)
     if running:
-        pid, command = running[0]
-        findings.append(
-            Finding(
-                "board link",
-                CheckVerdict.FAIL,
-                f"{endpoints.board_url} is open in a running controller (PID {pid}: {command})",
-                "the board was not opened (a second reader takes its frames); stop the controller"
-                " first (sudo systemctl stop payload-ctrl)",
-            )
-        )
+        findings += _beside(running[0], args, config)
     else:
         board = observe_board(endpoints.board_url, config.board.baud, args.board_timeout_s)
         findings += judge_board(board, config)
+        if args.no_mavlink:
+            findings.append(Finding("MAVLink", CheckVerdict.SKIP, "--no-mavlink"))
+        else:
+            heard = observe_mavlink(endpoints.mavlink_url, args.listen_s, config.mavlink.compid)
+            findings += judge_mavlink(heard, config)
+    findings += judge_files(config)
+    return findings
+
+
+def _beside(running: RunningController, args: argparse.Namespace, config: Config) -> list[Finding]:
+    """The findings beside a running controller: the board's and the arm's from the controller
+    itself (over MAVLink, at the port it listens on), and the MAVLink checks at ``--mavlink``
+    only (its own port is never opened: a second listener would take its packets)."""
+    own = controller_url(running, config)
+    reach = client_url(own) or args.mavlink
+    if reach is None:
+        return [
+            Finding(
+                "controller",
+                CheckVerdict.FAIL,
+                f"PID {running.pid} holds the board and connects out ({own}): no port of its"
+                " own to ask it at",
+                "give --mavlink URL where its messages are heard (the router's ground-station"
+                f" port), or {STOP_FIRST}",
+            )
+        ]
+    service = ServiceListener(reach, config.mavlink.compid)
+    others: MavlinkListener | None = None
+    if args.mavlink and args.mavlink != reach and not args.no_mavlink:
+        others = MavlinkListener(args.mavlink, config.mavlink.compid)
+    try:
+        listen_all([service] if others is None else [service, others], args.listen_s)
+    finally:
+        service.close()
+        if others is not None:
+            others.close()
+    findings = judge_service(service.service, running)
     if args.no_mavlink:
         findings.append(Finding("MAVLink", CheckVerdict.SKIP, "--no-mavlink"))
+    elif others is not None:
+        findings += judge_mavlink(others.seen, config)
+    elif args.mavlink:
+        findings += judge_mavlink(service.seen, config)
     else:
-        heard = observe_mavlink(endpoints.mavlink_url, args.listen_s, config.mavlink.compid)
-        findings += judge_mavlink(heard, config)
-    findings += judge_files(config)
+        findings.append(
+            Finding(
+                "autopilot",
+                CheckVerdict.SKIP,
+                f"not listened to: {own} is the running controller's port",
+                "give --mavlink URL of another port (the router's) to check the autopilot and a"
+                " ground station there",
+            )
+        )
     return findings
 
 

@@ -18,12 +18,21 @@ from payload_ctrl.app.preflight import (
     BoardObservation,
     CheckVerdict,
     Finding,
+    RunningController,
     exit_status,
     judge_board,
+)
+from payload_ctrl.app.preflight.service import (
+    ArmStatusSeen,
+    ServiceObservation,
+    client_url,
+    controller_url,
+    judge_service,
 )
 from payload_ctrl.board.protocol import NO_SERVO_ID, MagnetReport, StatusBits
 from payload_ctrl.board.reports import InfoReport, ServoInfo, ServoReport, StatusReport
 from payload_ctrl.config import load_config
+from payload_ctrl.mavlink.status import PayloadStatusFlags
 from payload_ctrl.tools.demo import free_udp_port, started
 
 PY = sys.executable
@@ -217,40 +226,83 @@ def test_a_refused_configuration_is_a_failed_check(tmp_path: Path) -> None:
     assert "control.tilt_limit_deg" in doc["findings"][0]["detail"]
 
 
-def test_a_running_controller_on_the_board_port_is_named_and_the_port_left_alone(
+def test_beside_a_running_controller_check_reads_its_state_and_passes(
     healthy: tuple[str, str, Path], tmp_path: Path, config: Path
 ) -> None:
+    """The service holds the board's port and the MAVLink port the vehicle sends to: check asks
+    the controller over MAVLink (before: FAIL, exit 2, every servo line skipped)."""
     pty, url, _ = healthy
     controller = [PY, "-m", "payload_ctrl.cli", "run", "--board", pty, "--log", ""]
-    controller += ["--mavlink", f"udpin:127.0.0.1:{free_udp_port()}"]
-    with started(controller, tmp_path / "controller.log"):
+    log = tmp_path / "controller.log"
+    with started([*controller, "--mavlink", url], log):
         deadline = time.monotonic() + 30
-        while "arm PARKED" not in (tmp_path / "controller.log").read_text():
+        while "arm PARKED" not in log.read_text():
             assert time.monotonic() < deadline, "the controller did not start"
             time.sleep(0.1)
-        status, doc = check("--config", str(config), "--board", pty, "--mavlink", url)
+        status, doc = check("--config", str(config), "--board", pty)
+        calibrate = ["calibrate", "--config", str(config), "--board", pty, "--no-autopilot"]
         cal = subprocess.run(
-            [
-                PY,
-                "-m",
-                "payload_ctrl.cli",
-                "calibrate",
-                "--config",
-                str(config),
-                "--board",
-                pty,
-                "--no-autopilot",
-            ],
+            [PY, "-m", "payload_ctrl.cli", *calibrate],
             capture_output=True,
             text=True,
             timeout=30,
             check=False,
         )
-    assert status == 2
-    f = finding(doc, "board link")
-    assert "open in a running controller" in f["detail"] and "systemctl stop" in f["todo"]
-    assert verdicts(doc)["attitude"] == "pass"
+        after = log.read_text()
+    assert status == 0, doc
+    seen = verdicts(doc)
+    assert {k: seen[k] for k in ("controller", "board link", "servos", "arm", "magnet")} == {
+        "controller": "pass",
+        "board link": "pass",
+        "servos": "pass",
+        "arm": "pass",
+        "magnet": "pass",
+    }
+    assert seen["attitude"] == "pass"  # the vehicle's attitude reaches the controller
+    assert "as the running controller reads it" in finding(doc, "board link", "pass")["detail"]
+    assert "not on MAVLink" in finding(doc, "servo detail")["detail"]
+    assert "is the running controller's port" in finding(doc, "autopilot")["detail"]
+    assert "board lost" not in after and "reconnect" not in after, after  # its port left alone
     assert cal.returncode == 2 and "open in a running controller" in cal.stderr
+
+
+def _service(flags: int, board_age_ms: int = 20, state: int = 1) -> ServiceObservation:
+    seen = ServiceObservation("udpout:127.0.0.1:14560", heartbeat=(1, 50, 3), listened_s=1.5)
+    seen.status = ArmStatusSeen(state, 0, PayloadStatusFlags(flags), board_age_ms, 18, 0, 0)
+    return seen
+
+
+RUNNING = RunningController(4242, ("payload-ctrl", "run", "--config", "/var/lib/x.toml"))
+
+
+def test_what_the_running_controller_reports_is_judged_as_it_is() -> None:
+    ok = PayloadStatusFlags.BOARD_LINK_OK | PayloadStatusFlags.ATTITUDE_OK
+    rows = {f.check: f.verdict for f in judge_service(_service(ok), RUNNING)}
+    assert exit_status(judge_service(_service(ok), RUNNING)) == 0, rows
+    faulty = judge_service(_service(ok | PayloadStatusFlags.SERVO_ERROR), RUNNING)
+    assert {f.check: f.verdict for f in faulty}["servos"] is CheckVerdict.FAIL
+    lost = {
+        f.check: f for f in judge_service(_service(PayloadStatusFlags.ATTITUDE_OK, 65535), RUNNING)
+    }
+    assert lost["board link"].verdict is CheckVerdict.FAIL
+    assert "latest: none" in lost["board link"].detail
+    no_attitude = judge_service(_service(PayloadStatusFlags.BOARD_LINK_OK), RUNNING)
+    assert {f.check: f.verdict for f in no_attitude}["attitude"] is CheckVerdict.FAIL
+    fault = judge_service(_service(ok, state=5), RUNNING)
+    assert {f.check: f.verdict for f in fault}["arm"] is CheckVerdict.FAIL
+    silent = ServiceObservation("udpout:127.0.0.1:14560", listened_s=1.5)
+    assert [f.verdict for f in judge_service(silent, RUNNING)] == [CheckVerdict.FAIL]
+
+
+def test_the_controller_is_asked_at_the_port_it_listens_on() -> None:
+    assert client_url("udpin:0.0.0.0:14560") == "udpout:127.0.0.1:14560"
+    assert client_url("udpin:127.0.0.1:14561") == "udpout:127.0.0.1:14561"
+    assert client_url("tcpin:0.0.0.0:5760") == "tcp:127.0.0.1:5760"
+    assert client_url("udpout:127.0.0.1:14550") is None  # it connects out
+    assert client_url("/dev/ttyAMA0,921600") is None
+    given = RunningController(7, ("payload-ctrl", "run", "--mavlink", "udpin:0.0.0.0:14999"))
+    assert controller_url(given, load_config(None)) == "udpin:0.0.0.0:14999"
+    assert controller_url(RUNNING, load_config(None)) == load_config(None).mavlink.url
 
 
 # ---------------------------------------------------------------- the board's identity, judged

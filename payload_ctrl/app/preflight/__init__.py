@@ -6,11 +6,14 @@ observed is gathered by ``observe_board`` and ``observe_mavlink``, which only li
 one board PING and one INFO_REQUEST (the board answers with a STATUS and an INFO and changes
 nothing), the HEARTBEAT every MAVLink component sends so that routers learn its route, and, once
 a ground station is heard, a TIMESYNC a second (its answer proves it receives us). Nothing
-moves, the magnet is not touched, no stream rate is requested and nothing is written.
+moves, the magnet is not touched, no stream rate is requested and nothing is written. Beside a
+running controller that holds the board (``controllers_holding``), ``service`` asks that
+controller over MAVLink instead of opening the board's port or its MAVLink port.
 """
 
 from payload_ctrl.app.preflight.board import (
     BoardObservation,
+    RunningController,
     controllers_holding,
     judge_board,
     observe_board,
@@ -31,6 +34,7 @@ __all__ = [
     "Finding",
     "MavlinkListener",
     "MavlinkObservation",
+    "RunningController",
     "controllers_holding",
     "exit_status",
     "judge_board",

@@ -94,8 +94,29 @@ def observe_board(
         link.close()
 
 
-def controllers_holding(device: str, proc: Path = Path("/proc")) -> list[tuple[int, str]]:
-    """Other ``payload-ctrl run`` processes with ``device`` open: (pid, command line) each.
+@dataclass(frozen=True, slots=True)
+class RunningController:
+    """A ``payload-ctrl run`` process holding the board's port: its pid and command line."""
+
+    pid: int
+    argv: tuple[str, ...]
+
+    @property
+    def command(self) -> str:
+        return " ".join(self.argv)
+
+    def flag(self, name: str) -> str | None:
+        """The value its command line gives ``name`` (``--name VALUE`` or ``--name=VALUE``)."""
+        for k, word in enumerate(self.argv):
+            if word == name and k + 1 < len(self.argv):
+                return self.argv[k + 1]
+            if word.startswith(name + "="):
+                return word.partition("=")[2]
+        return None
+
+
+def controllers_holding(device: str, proc: Path = Path("/proc")) -> list[RunningController]:
+    """Other ``payload-ctrl run`` processes with ``device`` open.
 
     Read from ``/proc/PID/fd`` (Linux; empty elsewhere or for a URL that is not a file). A
     second opener of a serial port takes bytes from the first: a check or a calibration beside a
@@ -113,14 +134,14 @@ def controllers_holding(device: str, proc: Path = Path("/proc")) -> list[tuple[i
             continue
         try:
             argv = (entry / "cmdline").read_bytes().split(b"\0")
-            words = [a.decode(errors="replace") for a in argv if a]
+            words = tuple(a.decode(errors="replace") for a in argv if a)
             if "run" not in words or not any("payload" in w for w in words):
                 continue
             holds = any(os.path.realpath(fd) == target for fd in (entry / "fd").iterdir())
         except OSError:
             continue  # gone, or not ours to look at
         if holds:
-            found.append((pid, " ".join(words)))
+            found.append(RunningController(pid, words))
     return found
 
 
@@ -173,7 +194,7 @@ def judge_board(observation: BoardObservation, config: Config) -> list[Finding]:
         silent = servo.position_ticks == NO_POSITION
         findings.append(_with_identity(found, k, joint.servo_id, silent, o.info))
     findings.append(_judge_voltage(s.voltage_dv))
-    findings.append(_judge_magnet(s.magnet))
+    findings.append(judge_magnet(s.magnet))
     if s.flags & StatusBits.PARKING:
         findings.append(
             Finding(
@@ -294,7 +315,8 @@ def _judge_voltage(voltage_dv: int) -> Finding:
     return Finding("servo supply", CheckVerdict.PASS, f"{volts:.1f} V (lowest servo)")
 
 
-def _judge_magnet(magnet: MagnetReport) -> Finding:
+def judge_magnet(magnet: MagnetReport) -> Finding:
+    """The magnet's finding from the board's belief (the running controller reports the same)."""
     if magnet in (MagnetReport.OFF, MagnetReport.ON):
         return Finding("magnet", CheckVerdict.PASS, f"{magnet.name} (as the board last drove it)")
     if magnet is MagnetReport.UNKNOWN:

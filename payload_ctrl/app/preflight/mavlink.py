@@ -9,6 +9,7 @@ import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.config import Config
@@ -55,8 +56,6 @@ class MavlinkListener:
     """
 
     def __init__(self, url: str, compid: int, clock: Callable[[], float] = time.monotonic):
-        from pymavlink.dialects.v20 import common as mavlink2
-
         from payload_ctrl.mavlink.transport import MavlinkTransport
 
         self.seen = MavlinkObservation(url)
@@ -69,10 +68,31 @@ class MavlinkListener:
             self._transport = MavlinkTransport(url)
         except PayloadCtrlError as exc:
             self.seen.open_error = str(exc)
-        self._mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
+        self._mav, self._heartbeat = self._identity(compid)
         self._mav.robust_parsing = True
-        # GRIPPER, no autopilot: as payload-ctrl run announces itself
-        self._heartbeat = self._mav.heartbeat_encode(48, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def _identity(self, compid: int) -> tuple[Any, Any]:
+        """The encoder we send with, and our HEARTBEAT: GRIPPER, no autopilot, as
+        ``payload-ctrl run`` announces itself (the common dialect is all it decodes)."""
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=compid)
+        return mav, mav.heartbeat_encode(48, MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def _follows_autopilot(self) -> bool:
+        """Whether we send as the one autopilot heard's system (as the arm does)."""
+        return True
+
+    def _heard(self, msg: Any) -> None:
+        """Note one message."""
+        _note(self.seen, msg)
+
+    def _send(self, message: Any) -> None:
+        """Send ``message`` (an encoded MAVLink message); a send that fails is left."""
+        if self._transport is not None:
+            # udpin before the first packet has nobody to send to yet
+            with contextlib.suppress(OSError):
+                self._transport.send(message.pack(self._mav))
 
     def poll(self) -> bool:
         """Take what has arrived (never blocks); whether anything had."""
@@ -82,23 +102,20 @@ class MavlinkListener:
         now = self._clock()
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
-            # udpin before the first packet has nobody to send to yet
-            with contextlib.suppress(OSError):
-                transport.send(self._heartbeat.pack(self._mav))
-        if len(self.seen.autopilots) == 1:
+            self._send(self._heartbeat)
+        if len(self.seen.autopilots) == 1 and self._follows_autopilot():
             self._mav.srcSystem = next(iter(self.seen.autopilots))
         if now >= self._next_timesync and self.seen.ground_stations:
             self._next_timesync = now + 1.0
             nonce = time.time_ns() | 1  # never 0: tc1 = 0 marks a request
             self.seen.timesyncs_sent.add(nonce)
-            with contextlib.suppress(OSError):
-                transport.send(self._mav.timesync_encode(0, nonce).pack(self._mav))
+            self._send(self._mav.timesync_encode(0, nonce))
         self.seen.listened_s = now - self._start
         data = transport.recv()
         if not data:
             return False
         for msg in self._mav.parse_buffer(data) or []:
-            _note(self.seen, msg)
+            self._heard(msg)
         return True
 
     def listen(self, seconds: float) -> MavlinkObservation:

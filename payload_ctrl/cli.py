@@ -13,28 +13,21 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from payload_ctrl import __version__
-from payload_ctrl.config import load_config
-from payload_ctrl.config_cli import config_dump_main
-from payload_ctrl.errors import PayloadCtrlError
-from payload_ctrl.ground import teleop
-from payload_ctrl.tools import (
-    calibrate,
-    check,
-    demo,
-    dialect,
-    native,
-    replay,
-    run,
-    solve,
-    workspace,
-)
+from payload_ctrl.tools import native
 from payload_ctrl.tools.args import EXIT_BAD_INPUT, Parser, readable_file
+
+# The sub-commands (and through them the generated dialect, about a second) are imported in
+# ``build_parser`` and ``main``, after a replay has been handed to the compiled copy: the child
+# imports its own, so the parent need not.
 
 EXIT_INTERNAL = 3
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
+    from payload_ctrl.ground import teleop
+    from payload_ctrl.tools import calibrate, check, demo, dialect, replay, run, solve, workspace
+
     parser = Parser(prog="payload-ctrl", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"payload-ctrl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -67,7 +60,24 @@ def _config_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``payload-ctrl`` console script."""
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    why = ""
+    if words[:1] == ["replay"]:
+        use, why = native.choose()
+        if use:  # the same sources, compiled: a child with the copy first on its path
+            return native.run_native(words)
+    args = build_parser().parse_args(words)
+    return _command(args, why)
+
+
+def _command(args: argparse.Namespace, why: str = "") -> int:
+    """Run the parsed command (``why``: why a replay does not use the compiled copy)."""
+    from payload_ctrl.config import load_config
+    from payload_ctrl.config_cli import config_dump_main
+    from payload_ctrl.errors import PayloadCtrlError
+    from payload_ctrl.ground import teleop
+    from payload_ctrl.tools import calibrate, check, demo, dialect, replay, run, solve, workspace
+
     path: Path | None = args.config
     if args.command == "config":
         return config_dump_main(None if path is None else str(path))
@@ -84,9 +94,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "workspace":
             return workspace.run(args, config.to_arm_model(), config.to_work_region())
         if args.command == "replay":
-            use, why = native.choose()
-            if use:  # the same sources, compiled: a child with the copy first on its path
-                return native.run_native(sys.argv[1:] if argv is None else list(argv))
             if why:
                 print(f"payload-ctrl replay: {why}", file=sys.stderr)
             elif native.running_native():

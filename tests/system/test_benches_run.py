@@ -4,6 +4,7 @@ only when someone runs ``make bench``)."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,4 +24,7 @@ def test_the_end_to_end_bench_parks_the_arm_and_measures_moves():
         check=False,
     )
     assert done.returncode == 0, done.stderr[-2000:]
-    assert "moves ACCEPTED" in done.stdout and "latency p50" in done.stdout
+    assert "moves ACCEPTED" in done.stdout
+    # the figures are ratios to the floors measured in the same run
+    assert re.search(r"latency p50 +\d+\.\d+x the relay floor", done.stdout), done.stdout
+    assert re.search(r"CPU +\d+\.\d+x the bare listener floor", done.stdout), done.stdout

@@ -12,6 +12,12 @@ the ratios: for the sources, and for the compiled copy (``payload_ctrl/tools/nat
 first when it is not the sources' build; ``--no-native`` skips it), which ``payload-ctrl replay``
 runs when it is there. The hour and the memory are the copy's when it is built.
 
+The whole command, as an operator runs it: ``payload-ctrl replay STEM --quiet`` in a process of
+its own, its CPU with its children's (the compiled copy's child included), start-up and imports
+counted, on the short and on the long flight: compiled (the parent hands off before its heavy
+imports) and from the sources (``PAYLOAD_CTRL_NATIVE=0``), each as a rate against the floor: a
+process that imports pymavlink and reads the same .tlog with mavutil, also whole.
+
 Run: ``.venv/bin/python bench/bench_replay.py [--minutes 60] [--short-minutes 6] [--rounds 3]
 [--keep DIR]``.
 """
@@ -20,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -87,6 +95,53 @@ def mavutil_rate(tlog: Path) -> tuple[int, float]:
     while log.recv_match() is not None:
         n += 1
     return n, time.process_time() - cpu
+
+
+MAVUTIL_READER = (
+    "import sys\n"
+    "from pymavlink import mavutil\n"
+    "log = mavutil.mavlink_connection(sys.argv[1])\n"
+    "while log.recv_match() is not None:\n"
+    "    pass\n"
+)
+"""The floor of the whole command: a process that reads the whole .tlog with mavutil."""
+
+
+def whole_command_cpu(argv: list[str], env: dict[str, str] | None = None) -> float:
+    """CPU seconds (user + system) of the process ``argv`` and its children, start to end."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(argv, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def whole_commands(stem: Path, compiled: bool) -> dict[str, float]:
+    """CPU seconds of the whole ``payload-ctrl replay`` from the sources, compiled (when built),
+    and of the mavutil reader, one after the other on ``stem``."""
+    replay_cmd = [sys.executable, "-m", "payload_ctrl.cli", "replay", str(stem), "--quiet"]
+    figures = {
+        "sources": whole_command_cpu(replay_cmd, {**os.environ, native.ENV_SWITCH: "0"}),
+        "mavutil": whole_command_cpu(
+            [sys.executable, "-c", MAVUTIL_READER, str(stem.with_suffix(".tlog"))]
+        ),
+    }
+    if compiled:
+        figures["compiled"] = whole_command_cpu(replay_cmd)
+    return figures
+
+
+def print_whole(minutes: float, messages: float, runs: list[dict[str, float]]) -> None:
+    """The whole command's figures on one flight: CPU and the rate against the floor."""
+    floor = statistics.median(r["mavutil"] for r in runs)
+    print(f"the whole command on {minutes:g} min ({messages:.0f} .tlog messages), {len(runs)}"
+          f" run(s), CPU with start-up; floor, a mavutil reader: {floor:.2f} s")  # fmt: skip
+    for engine in ("compiled", "sources"):
+        if engine not in runs[0]:
+            continue
+        cpu = statistics.median(r[engine] for r in runs)
+        ratios = ", ".join(f"{r['mavutil'] / r[engine]:.2f}" for r in runs)
+        print(f"  payload-ctrl replay, {engine:<8} {cpu:7.2f} s CPU   rate"
+              f" {floor / cpu:4.2f}x the floor (runs {ratios})")  # fmt: skip
 
 
 def flight(folder: Path, minutes: float) -> Path:
@@ -163,6 +218,13 @@ def main() -> None:
     print(f"  peak RSS {s['rss_peak_kb'] / 1024:.1f} MB for {args.short_minutes:g} min,"
           f" {r['rss_peak_kb'] / 1024:.1f} MB for {args.minutes:g} min: {grow / 1024:+.1f} MB"
           f" for {args.minutes / args.short_minutes:.0f}x the flight (goal: flat)")  # fmt: skip
+    # the whole command, alternated with its floor on the short flight, once on the long one
+    print_whole(
+        args.short_minutes,
+        s["tlog_messages"],
+        [whole_commands(short, compiled) for _ in range(args.rounds)],
+    )
+    print_whole(args.minutes, r["tlog_messages"], [whole_commands(long, compiled)])
     if not args.keep:
         for p in folder.iterdir():
             p.unlink()

@@ -28,3 +28,20 @@ def test_the_end_to_end_bench_parks_the_arm_and_measures_moves():
     # the figures are ratios to the floors measured in the same run
     assert re.search(r"latency p50 +\d+\.\d+x the relay floor", done.stdout), done.stdout
     assert re.search(r"CPU +\d+\.\d+x the bare listener floor", done.stdout), done.stdout
+
+
+def test_the_replay_bench_times_the_whole_command_against_its_floor():
+    argv = ["--minutes", "0.4", "--short-minutes", "0.2", "--rounds", "1", "--no-native"]
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "bench_replay.py"), *argv],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    whole = re.findall(
+        r"payload-ctrl replay, sources +\d+\.\d+ s CPU +rate (\d+\.\d+)x", done.stdout
+    )
+    assert len(whole) == 2, done.stdout  # the short and the long flight
+    assert "floor, a mavutil reader" in done.stdout

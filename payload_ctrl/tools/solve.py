@@ -20,12 +20,11 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import Frame, gravity_in_arm
 from payload_ctrl.kinematics.frames import level_to_arm
-from payload_ctrl.tools.args import finite_float, number, vector3
+from payload_ctrl.tools.args import EXIT_BAD_INPUT, finite_float, number, vector3
 from payload_ctrl.vectors import Vec3
 
 EXIT_CHOSEN = 0
 EXIT_NO_SOLUTION = 1
-EXIT_BAD_INPUT = 2
 
 
 @dataclass(frozen=True, slots=True)

@@ -819,6 +819,13 @@ MUTATIONS: list[Mutation] = [
         "        return self.end_effector_m",
         GROUND,
     ),
+    Mutation(
+        "preflight beside the service reads the board-fault bit for a servo alarm",
+        "payload_ctrl/app/preflight/service.py",
+        "    if flags & PayloadStatusFlags.SERVO_ERROR:",
+        "    if flags & PayloadStatusFlags.BOARD_FAULT:",
+        ("tests/cli/test_check.py", "-k", "judged_as_it_is"),
+    ),
 ]
 
 

@@ -1,32 +1,24 @@
 """End-to-end figures of the payload-ctrl process, against a bare UDP-to-pty relay in the same run.
 
-What is measured:
-
 - **latency**: a COMMAND_LONG MAV_CMD_PAYLOAD_MOVE (BODY_FRD) datagram sent on UDP to the
   controller's port, to the last byte of the ARM_COMMAND frame it causes read on the pty master.
-  The bench is the board: it holds the master side of a pty pair whose slave the controller has
-  opened, answers every command with a STATUS at the goal (so the move completes and the next can
-  start), answers INFO_REQUEST with the arm's INFO (nothing moves before one) and sends STATUS
-  at 20 Hz. It is also the autopilot (HEARTBEAT 1 Hz, ATTITUDE 100 Hz)
-  and the ground station. The floor is a relay process (recv on UDP, write to a pty) given a
-  datagram holding an ARM_COMMAND frame, timed the same way; controller and relay samples are
-  interleaved so both see the same machine load. The figure is the ratio of the p50s (the
-  machine's speed drifts by 2x within minutes; the ratio to a floor of the same run does not).
-  Goals: p50 at most LATENCY_GOAL_X the relay's, p99 < 1 ms.
+  The bench is the board (the pty master: a STATUS at the goal for every command, so the move
+  completes; the arm's INFO for INFO_REQUEST; STATUS at 20 Hz), the autopilot (HEARTBEAT 1 Hz,
+  ATTITUDE 100 Hz) and the ground station. The floor is a relay process (recv on UDP, write to a
+  pty) given a datagram holding an ARM_COMMAND frame, timed the same way, samples interleaved.
+  The figure is the ratio of the p50s; goals: at most LATENCY_GOAL_X the relay's, p99 < 1 ms.
 - **CPU share of one core** and **RSS** of the controller over a window at the nominal rates
-  (ATTITUDE 100 Hz, board STATUS 20 Hz, its own status 10 Hz, recording on), from
-  /proc/PID/task/*/schedstat (the time each thread ran, in ns) and /proc/PID/status (VmRSS). Beside
-  it, over the same window, the CPU share of a bare pymavlink listener (``--listener``: select,
-  recv, ``parse_buffer``) sent the same autopilot streams: the floor for this machine's speed. The
-  figure is the ratio to it; goals: at most CPU_GOAL_X the listener, < 120 MB.
+  (recording on), from /proc/PID/task/*/schedstat (ns) and /proc/PID/status (VmRSS); the floor
+  is a bare pymavlink listener (``--listener``: select, recv, ``parse_buffer``) sent the same
+  autopilot streams in the same window. The figure is the ratio to it; goals: at most
+  CPU_GOAL_X the listener, < 120 MB.
 - **in-process**: ``PayloadProcess.step`` for a waiting MOVE datagram in the bench's own
   process (no wake-ups), to the ARM_COMMAND frame written and for the whole step.
 - **start to first HEARTBEAT**: from starting the process to its first HEARTBEAT received on
   UDP (the bench sends every 10 ms from the start, so the controller hears a peer at once).
 
-Moves are sent one at a time, each after the previous one's final ACK plus a gap, far slower
-than the controller's UART pacing (19 bytes x 10 bits / 115200 baud = 1.65 ms a frame).
-
+Moves go one at a time, each after the previous one's final ACK plus a gap, far slower than the
+UART pacing (19 bytes x 10 bits / 115200 baud = 1.65 ms a frame).
 Run: ``.venv/bin/python bench/bench_e2e.py [--samples 300] [--window 5]``.
 """
 
@@ -73,12 +65,8 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 FRAME_BODY_FRD = 12
 TARGETS_M = [(0.05, 0.0, 0.25), (0.10, 0.0, 0.23)]
 """Two BODY_FRD points the moves alternate between (each a new move)."""
-LATENCY_GOAL_X = 3.0
-"""The latency p50 goal: at most this many times the relay's p50 in the same run."""
-CPU_GOAL_X = 2.0
-"""The CPU goal: at most this many times a bare pymavlink listener of the same streams, in the
-same window (the controller parses the same streams and runs the filter, the status and the
-recording besides)."""
+LATENCY_GOAL_X, CPU_GOAL_X = 3.0, 2.0
+"""Goals: p50 at most this many times the relay's, CPU the bare listener's, in the same run."""
 ATTITUDE_HZ = 100.0
 BOARD_STATUS_HZ = 20.0
 GAP_S = 0.004
@@ -412,18 +400,11 @@ def relay_sample(bench: Bench, relay: Relay, k: int) -> float | None:
 
 
 def cpu_seconds(pid: int) -> float:
-    """CPU time (s) a process has used: the time its threads ran, to the nanosecond
-    (/proc/PID/task/*/schedstat, first field); where the kernel keeps no schedstat, utime + stime
-    (/proc/PID/stat fields 14, 15), in clock ticks of 10 ms: too coarse for a short window of a
-    process using 1 % of a core, which would read 0."""
+    """CPU time (s) a process has used: the time its threads ran, in ns (schedstat); else utime
+    + stime, whose 10 ms ticks read a 1 % process as 0 in a short window."""
     try:
-        return (
-            sum(
-                int(task.joinpath("schedstat").read_text().split()[0])
-                for task in Path(f"/proc/{pid}/task").iterdir()
-            )
-            / 1e9
-        )
+        tasks = Path(f"/proc/{pid}/task").iterdir()
+        return sum(int((t / "schedstat").read_text().split()[0]) for t in tasks) / 1e9
     except (OSError, ValueError, IndexError):
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -595,8 +576,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  to the ARM_COMMAND frame on the pty; ATTITUDE {ATTITUDE_HZ:.0f} Hz, board STATUS")
     print(f"  {BOARD_STATUS_HZ:.0f} Hz, status 10 Hz, recording on; {len(ours)} samples each,")
     print(f"  {moves_ok} moves ACCEPTED, {lost} samples lost)")
-    p50_x = p50 / f50
-    cpu_x = cpu / cpu_floor if cpu_floor > 0 else math.inf
+    p50_x, cpu_x = p50 / f50, cpu / cpu_floor if cpu_floor > 0 else math.inf
     print(f"  latency p50 {p50_x:5.2f}x the relay floor   ({p50 * 1e6:.1f} us, relay"
           f" {f50 * 1e6:.1f} us; goal <= {LATENCY_GOAL_X:g}x)")  # fmt: skip
     print(f"  latency p99 {p99 * 1e6:8.1f} us   relay floor p99 {f99 * 1e6:7.1f} us   "
@@ -606,9 +586,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  in-process ({len(steps)} samples, no wake-ups): step start to frame written "
           f"p50 {w50 * 1e6:.1f} us, p99 {w99 * 1e6:.1f} us;")  # fmt: skip
     print(f"    the whole step (answers, recording) p50 {s50 * 1e6:.1f} us")
-    print(f"  CPU {cpu_x:4.2f}x the bare listener floor   ({cpu:.2f} % of one core, a bare"
-          f" pymavlink listener of the same autopilot streams {cpu_floor:.2f} %; {args.window:g} s"
-          f" window; goal <= {CPU_GOAL_X:g}x)")  # fmt: skip
+    print(f"  CPU {cpu_x:4.2f}x the bare listener floor   ({cpu:.2f} % of one core, listener"
+          f" {cpu_floor:.2f} %; {args.window:g} s window; goal <= {CPU_GOAL_X:g}x)")  # fmt: skip
     print(f"  RSS {rss:6.1f} MB   (goal < 120 MB)")
     print(f"  start to first HEARTBEAT {bench.first_heartbeat_s:.3f} s")
     ok = p50_x <= LATENCY_GOAL_X and p99 < 1e-3 and cpu_x <= CPU_GOAL_X and rss < 120.0 and alive

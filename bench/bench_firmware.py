@@ -345,7 +345,7 @@ def flash_and_ram(folder: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=200, help="latency samples per baud")
     parser.add_argument("--kinds", default="native,binary", help="firmwares: native, binary")
     parser.add_argument("--bauds", default="115200,1000000", help="companion bauds")

@@ -855,6 +855,13 @@ MUTATIONS: list[Mutation] = [
         "        idle = self.arm_state is not ArmState.PARKED and self._requests.request is None",
         CORE,
     ),
+    Mutation(
+        "preflight beside the service reads the board-fault bit for a servo alarm",
+        "payload_ctrl/app/preflight/service.py",
+        "    if flags & PayloadStatusFlags.SERVO_ERROR:",
+        "    if flags & PayloadStatusFlags.BOARD_FAULT:",
+        ("tests/cli/test_check.py", "-k", "judged_as_it_is"),
+    ),
 ]
 
 
@@ -896,7 +903,7 @@ def _run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, float, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bench/mutate_safety.py")
+    parser = argparse.ArgumentParser(allow_abbrev=False, prog="bench/mutate_safety.py")
     parser.add_argument("-k", default="", help="only mutations whose name contains this")
     parser.add_argument("--list", action="store_true", help="list the mutations and exit")
     parser.add_argument(

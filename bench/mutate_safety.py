@@ -819,6 +819,14 @@ MUTATIONS: list[Mutation] = [
         "        return self.end_effector_m",
         GROUND,
     ),
+    Mutation(
+        "a board refusal forgets only the unacked command, not its re-send on the wire queue",
+        SESSION,
+        "        self.forget(refusal.seq)\n",
+        "        if self._unacked is not None and self._unacked.command.seq == refusal.seq:\n"
+        "            self._unacked = None\n",
+        ("tests/core/test_resend.py",),
+    ),
 ]
 
 

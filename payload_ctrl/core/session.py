@@ -218,9 +218,10 @@ class BoardSession:
         return ""
 
     def on_refusal(self, refusal: BoardRefusal, out: list[OutputEvent]) -> None:
+        """The board refused command ``refusal.seq``: it is forgotten everywhere, its re-send
+        still waiting for the wire too (that would go out and be tracked afresh)."""
         self._counters.board_refusals += 1
-        if self._unacked is not None and self._unacked.command.seq == refusal.seq:
-            self._unacked = None
+        self.forget(refusal.seq)
         out.append(
             StatusText(
                 Severity.WARNING, f"board refused command {refusal.seq}: reason {refusal.reason}"

@@ -172,3 +172,24 @@ def test_a_magnet_frame_still_waiting_for_the_wire_dies_with_its_request():
     for _ in range(20):
         run.tick(0.01)
     assert run.magnet_commands() == []
+
+
+def test_a_command_the_board_refused_is_not_sent_again_from_the_wire_queue():
+    """The board refuses a stop's goal while the re-send of that seq waits for a slow wire: the
+    re-send never goes out (it would be tracked and re-sent afresh, a refused frame again)."""
+    from payload_ctrl.core.controller import Controller
+    from payload_ctrl.core.events import BoardRefusal
+
+    settings = controller_settings()
+    slow = controller_settings(baud=round(settings.command_frame_bytes * 10 / 0.3))  # 0.3 s/frame
+    run = Run(ctl=Controller(slow)).booted()
+    run.taken = False
+    run.send(StopRequest(1, GCS))
+    first = run.commands()[-1]
+    for _ in range(10):  # 0.2 s: the re-send is due (0.15 s) and waits for the wire (0.3 s)
+        run.tick(0.02)
+    assert run.commands() == [first], "the re-send is still waiting for the wire"
+    run.send(BoardRefusal(first.seq, 4))
+    for _ in range(50):
+        run.tick(0.02)
+    assert run.commands() == [first], "a refused command went out again"

@@ -16,6 +16,7 @@ from payload_ctrl.core.decision import decide_move
 from payload_ctrl.core.events import (
     BoardFlags,
     BoardRefusal,
+    BoardStatus,
     MagnetAction,
     MagnetRequest,
     MagnetState,
@@ -27,11 +28,12 @@ from payload_ctrl.core.events import (
     RequestUpdate,
     TargetFrame,
 )
+from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE
 from payload_ctrl.core.phases import Cue, Phase, next_phase
 from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.session import BoardSession
 from payload_ctrl.core.settings import ControllerSettings
-from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S, Tracker
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S, Tracker
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
 from payload_ctrl.vectors import Vec3
@@ -333,27 +335,40 @@ class RequestRunner:
                 request.deadline_s = now + s.magnet_timeout_s
                 request.seq = self._session.send_magnet(request.magnet, request.request_id)
         elif board.magnet is MAGNET_GOAL[request.magnet]:
-            miss = self._tracker.grab_miss_m(now, board) if request.aimed else None
-            if miss is not None and miss > GRAB_MISSED_M:
-                self._tracker.grab_missed = True
-                self.fail(
-                    out,
-                    Refusal.MISSED,
-                    f"grab missed: the magnet came on {miss * 1e3:.0f} mm from the target;"
-                    " it is on: release before grabbing again",
-                    Cue.MISSED,
-                )
-            elif request.aimed:
-                self._finish(
-                    now,
-                    Cue.MAGNET_AS_ASKED,
-                    out,
-                    "magnet on, not judged: the target's track or the vehicle's position was lost"
-                    if miss is None
-                    else f"on the target: the magnet came on {miss * 1e3:.0f} mm from it",
-                )
+            if request.aimed:
+                self._judge_grab(now, board, out)
             else:
                 self._finish(now, Cue.MAGNET_AS_ASKED, out)
+
+    def _judge_grab(self, now: float, board: BoardStatus, out: list[OutputEvent]) -> None:
+        """A grab magnetised on a tracked target, the magnet now ON: DONE only when the arm's
+        own estimate puts the magnet within the capture radius at ``GRAB_CONFIDENCE``; else
+        MISSED (the magnet is on, holding nothing as far as the arm can tell)."""
+        grab = self._tracker.grab_estimate(now, board)
+        if grab is not None and grab.on_target:
+            self._finish(
+                now,
+                Cue.MAGNET_AS_ASKED,
+                out,
+                f"on the target: the magnet came on {grab.miss_m * 1e3:.0f} mm from it"
+                f" (+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
+                f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm)",
+            )
+            return
+        self._tracker.grab_missed = True
+        why = (
+            "not judged: the target's track or the vehicle's position was lost"
+            if grab is None
+            else f"the magnet came on {grab.miss_m * 1e3:.0f} mm from the target"
+            f" (+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
+            f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm, under {GRAB_CONFIDENCE * 100:.0f} %)"
+        )
+        self.fail(
+            out,
+            Refusal.MISSED,
+            f"grab missed: {why}; it is on: release before grabbing again",
+            Cue.MISSED,
+        )
 
     def _report_progress(self, request: RunningRequest, out: list[OutputEvent]) -> None:
         board = self._session.board

@@ -22,6 +22,12 @@ from payload_ctrl.core.events import (
     TargetRefused,
     TargetUpdate,
 )
+from payload_ctrl.core.grab import (
+    GRAB_CAPTURE_RADIUS_M,
+    GrabEstimate,
+    capture_probability,
+    estimate_error_m,
+)
 from payload_ctrl.core.intercept import earliest_meeting
 from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.session import HOLD_OWNER, BoardSession
@@ -40,11 +46,6 @@ GRAB_ON_TARGET_M = 0.012
 GRAB_ON_AHEAD_S = 1.0
 """A grab during an intercept starts only when the target is predicted to stay within reach this
 long (s): the board reports the magnet ON about 1 s after the command (the EPM's 0.75 s cycle)."""
-GRAB_MISSED_M = 0.012
-"""A grab aimed at a tracked target fails (MISSED) when the magnet comes on farther than this (m)
-from it: the magnet is on, holding nothing, and only an explicit release turns it off. The same
-tolerance as ``GRAB_ON_TARGET_M``: the estimate of where the object is errs by about 5 mm (p95
-in the capture bench), so this stays below a 15 mm capture radius."""
 GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
@@ -301,16 +302,23 @@ class Tracker:
     # ------------------------------------------------------------------ a grab on the target
 
     def _tracked_in_arm(
-        self, now: float, estimate: AttitudeEstimate, ahead_s: float, later_s: float
+        self,
+        now: float,
+        estimate: AttitudeEstimate,
+        ahead_s: float,
+        later_s: float,
+        motion: bool = True,
     ) -> Vec3 | None:
         """The intercept's target predicted ``ahead_s`` (s) from ``now``, in the arm frame
-        (``to_arm_with``, the vehicle dead-reckoned ``later_s`` past when the arm acts); None
-        without an intercept, a track, the vehicle clock or a fresh position."""
+        (``to_arm_with``, the vehicle dead-reckoned ``later_s`` past when the arm acts), by the
+        track's model set (``motion``) or its constant-velocity filter; None without an
+        intercept, a track, the vehicle clock or a fresh position."""
         hold = self.hold
         t_vehicle = self._vehicle.clock.to_vehicle(now + ahead_s)
         if hold is None or not hold.intercept or t_vehicle is None:
             return None
-        predicted = self.track.predict(t_vehicle)
+        track = self.track
+        predicted = track.predict_motion(t_vehicle) if motion else track.predict(t_vehicle)
         if predicted is None:
             return None
         try:
@@ -348,8 +356,15 @@ class Tracker:
         if estimate is None:
             return False
         gravity = gravity_in_arm(estimate.roll, estimate.pitch, self.settings.mount)
-        for ahead in (0.5 * GRAB_ON_AHEAD_S, GRAB_ON_AHEAD_S):
-            target_arm = self._tracked_in_arm(now, estimate, ahead, ahead)
+        # by the model set (a deck's motion) and by the constant-velocity filter, which takes
+        # up a new drift sooner than the model set's steady model does
+        for ahead, motion in (
+            (0.5 * GRAB_ON_AHEAD_S, True),
+            (GRAB_ON_AHEAD_S, True),
+            (0.5 * GRAB_ON_AHEAD_S, False),
+            (GRAB_ON_AHEAD_S, False),
+        ):
+            target_arm = self._tracked_in_arm(now, estimate, ahead, ahead, motion)
             if target_arm is None:
                 return False
             try:
@@ -362,14 +377,32 @@ class Tracker:
                 return False
         return True
 
-    def grab_miss_m(self, now: float, board: BoardStatus) -> float | None:
-        """How far (m) the magnet (measured joints) is from the tracked target now, or None when
-        there is no target to judge by (the intercept ended, attitude or position stale)."""
+    def grab_estimate(self, now: float, board: BoardStatus) -> GrabEstimate | None:
+        """Where the magnet (measured joints) is against the tracked target now, with the
+        estimate's error (``core.grab``); None when there is no target to judge by (no track,
+        the intercept ended, attitude or position stale)."""
         estimate = self._vehicle.attitude_now(now)
         if estimate is None or not all(math.isfinite(v) for v in board.joints_rad):
             return None
+        hold = self.hold
+        t_vehicle = self._vehicle.clock.to_vehicle(now)
+        predicted = None if t_vehicle is None else self.track.predict_motion(t_vehicle)
         # the vehicle where it is now, not where it will be when the arm acts
         target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
-        if target_arm is None:
+        if target_arm is None or predicted is None or hold is None:
             return None
-        return math.dist(forward(self.settings.arm, board.joints_rad).end_effector, target_arm)
+        magnet = forward(self.settings.arm, board.joints_rad).end_effector
+        miss = math.dist(magnet, target_arm)
+        position_age = (
+            max(0.0, now - self._vehicle.position_arrival_s)
+            if hold.frame is TargetFrame.LOCAL_NED
+            else 0.0
+        )
+        sigma = estimate_error_m(
+            max(predicted.position_var) * predicted.noise_scale,
+            max(estimate.angle_var),
+            math.hypot(*target_arm),
+            position_age,
+            math.hypot(*magnet),
+        )
+        return GrabEstimate(miss, sigma, capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M))

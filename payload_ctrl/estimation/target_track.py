@@ -3,8 +3,10 @@
 Three constant-velocity Kalman axes (see ``constant_rate``) on the position a vision node or a
 ground station streams (``TargetUpdate``): position measured, velocity too when sent. Track in a
 frame that does not sway with the vehicle (level or LOCAL_NED), on the vehicle clock. Outliers are
-gated and counted like the attitude's. ``intercept`` finds where the target will be when the arm
-gets there, by fixed-point iteration on the arm's travel time.
+gated and counted like the attitude's; the innovations of the last updates say how far the
+covariance can be believed (``consistency``: ``TargetPrediction.noise_scale``). ``intercept``
+finds where the target will be when the arm gets there, by fixed-point iteration on the arm's
+travel time.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from payload_ctrl.errors import InvalidInputError
+from payload_ctrl.errors import ConfigError, InvalidInputError
+from payload_ctrl.estimation.consistency import InnovationWindow
 from payload_ctrl.estimation.constant_rate import AxisNoise, ConstantRateFilter3
 from payload_ctrl.estimation.facade import FilterFacade
 from payload_ctrl.estimation.gating import (
@@ -23,10 +26,12 @@ from payload_ctrl.estimation.gating import (
     SequencingConfig,
     require_positive,
 )
+from payload_ctrl.estimation.imm import Mode, ModeSet
 from payload_ctrl.vectors import NAN3, Vec3
 
 _isfinite = math.isfinite
 _isinf = math.isinf
+_isnan = math.isnan
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +54,20 @@ class TargetTrackConfig:
     """Mahalanobis gate: probability that a consistent update passes, per axis."""
     max_consecutive_outliers: int = 5
     """After this many gated updates in a row, the next restarts the track (target moved)."""
+    steady_accel_std_m_s2: float = 0.05
+    """The prediction's steady model (``imm``): a still or drifting object's acceleration."""
+    deck_periods_s: tuple[float, ...] = (3.0, 6.0)
+    """The deck models' periods (s): a small boat's heave and roll/pitch in sea state 2-3."""
+    deck_accel_std_m_s2: float = 0.1
+    """How far a deck's motion departs from a pure oscillation (m/s^2)."""
+    deck_amplitude_m: float = 0.3
+    """The largest deck displacement expected (m): how uncertain a first fix's phase is."""
+    deck_drift_accel_std_m_s2: float = 0.05
+    """How fast a deck's drift changes (m/s^2): the boat's, not the waves'."""
+    mode_sojourn_s: float = 2.0
+    """How long (s) the object keeps to one model, on average."""
+    mode_floor: float = 0.02
+    """No model's probability falls below this (``imm.ModeSet``'s ``floor``)."""
 
     def __post_init__(self) -> None:
         require_positive(
@@ -58,9 +77,39 @@ class TargetTrackConfig:
                 "position_std_m",
                 "velocity_std_m_s",
                 "initial_velocity_std_m_s",
+                "steady_accel_std_m_s2",
+                "deck_accel_std_m_s2",
+                "deck_amplitude_m",
+                "deck_drift_accel_std_m_s2",
+                "mode_sojourn_s",
             ),
         )
+        if not all(math.isfinite(t) and t > 0.0 for t in self.deck_periods_s):
+            raise ConfigError(f"deck_periods_s: must be positive, got {self.deck_periods_s!r}")
         self.sequencing()
+
+    def modes(self) -> ModeSet:
+        """The prediction's model set: steady, and a deck per period. No manoeuvre model: one
+        that adapts at each step wins the likelihoods while a deck model still learns its phase,
+        and the deck's state, mixed from it at each step, never learns it."""
+        modes = (
+            Mode(self.steady_accel_std_m_s2**2),
+            *(
+                Mode(self.deck_drift_accel_std_m_s2**2, period, self.deck_accel_std_m_s2**2)
+                for period in self.deck_periods_s
+            ),
+        )
+        return ModeSet(
+            modes,
+            3,
+            self.position_std_m**2,
+            self.velocity_std_m_s**2,
+            self.mode_sojourn_s,
+            self.deck_amplitude_m**2,
+            (2.0 * math.pi * self.deck_amplitude_m / min(self.deck_periods_s, default=math.inf))
+            ** 2,
+            self.mode_floor,
+        )
 
     def sequencing(self) -> SequencingConfig:
         """The time-order and gate rules of this configuration."""
@@ -91,6 +140,9 @@ class TargetPrediction(NamedTuple):
     velocity_var: Vec3
     age_s: float
     """``time_s`` minus the time of the last accepted update."""
+    noise_scale: float = 1.0
+    """Multiply the variances by this for what the recent innovations bear out (an upper bound
+    at 95 %; 1 with too few updates): the tuning's noise is the worst camera's, not this one's."""
 
 
 class Intercept(NamedTuple):
@@ -117,7 +169,7 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         Tuning; the default suits a target drifting at up to ~1 m/s seen at 10-50 Hz.
     """
 
-    __slots__ = ()
+    __slots__ = ("_imm", "_imm_innovations", "_innovations")
 
     def __init__(self, config: TargetTrackConfig | None = None) -> None:
         self._config = config if config is not None else TargetTrackConfig()
@@ -125,6 +177,21 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         self._core = ConstantRateFilter3(
             (noise, noise, noise), (False, False, False), self._config.sequencing()
         )
+        self._innovations = InnovationWindow()
+        self._imm = self._config.modes()
+        self._imm_innovations = InnovationWindow()
+
+    def reset(self) -> None:
+        """Forget the state and the innovations; the next accepted update initialises it."""
+        self._core.reset()
+        self._innovations.clear()
+        self._imm = self._config.modes()
+        self._imm_innovations.clear()
+
+    @property
+    def mode_probabilities(self) -> tuple[float, ...]:
+        """How likely each model of the prediction is (steady, manoeuvre, the decks)."""
+        return tuple(self._imm.mu)
 
     @property
     def last_update_time_s(self) -> float | None:
@@ -142,7 +209,20 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
             return self._core.count_drop(DropReason.NOT_FINITE)
         if time_s < 0.0:
             return self._core.count_drop(DropReason.OUT_OF_RANGE)
-        return self._core.update(time_s, x, y, z, vx, vy, vz)
+        last_t = self._core.time_s
+        verdict = self._core.update(time_s, x, y, z, vx, vy, vz)
+        if verdict.reset is not None:
+            self._innovations.clear()
+            self._imm_innovations.clear()
+            self._imm.initialise([x, y, z], [vx, vy, vz], self._config.initial_velocity_std_m_s**2)
+        elif verdict.accepted:
+            assert last_t is not None
+            self._imm.update(time_s - last_t, [x, y, z], [vx, vy, vz])
+            dof = 6 - (_isnan(vx) + _isnan(vy) + _isnan(vz))  # a NaN rate was not measured
+            n0, n1, n2 = self._core.last_nis
+            self._innovations.add(n0 + n1 + n2, dof)
+            self._imm_innovations.add(self._imm.last_nis, dof)
+        return verdict
 
     def predict(self, time_s: float) -> TargetPrediction | None:
         """The target predicted to ``time_s`` (s) without changing the track; None before any.
@@ -152,19 +232,45 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         InvalidInputError
             ``time_s`` is not finite.
         """
+        return self._predicted(time_s, motion=False)
+
+    def predict_motion(self, time_s: float) -> TargetPrediction | None:
+        """The target predicted to ``time_s`` (s) by the model set (``imm``: steady, and a deck
+        per period), which knows a periodic motion the constant-velocity track does not; None
+        before any update. About 0.1 ms a call (the constant-velocity ``predict``: a few us), so
+        it is for the grab's timing and judgement, not for scanning a path.
+
+        Raises
+        ------
+        InvalidInputError
+            ``time_s`` is not finite.
+        """
+        return self._predicted(time_s, motion=True)
+
+    def _predicted(self, time_s: float, motion: bool) -> TargetPrediction | None:
         if not _isfinite(time_s):
             raise InvalidInputError(f"prediction time must be finite, got {time_s!r}")
-        predicted = self._core.predict(time_s)
-        if predicted is None:
+        last_t = self._core.time_s
+        if last_t is None:
             return None
-        position, velocity, position_var, velocity_var = predicted
+        if motion:
+            p, v, pv, vv = self._imm.predict(time_s - last_t)
+            position, velocity = (p[0], p[1], p[2]), (v[0], v[1], v[2])
+            position_var, velocity_var = (pv[0], pv[1], pv[2]), (vv[0], vv[1], vv[2])
+            scale = self._imm_innovations.scale()
+        else:
+            predicted = self._core.predict(time_s)
+            assert predicted is not None
+            position, velocity, position_var, velocity_var = predicted
+            scale = self._innovations.scale()
         return TargetPrediction(
             time_s=time_s,
             position=position,
             velocity=velocity,
             position_var=position_var,
             velocity_var=velocity_var,
-            age_s=time_s - self._core.time_s,  # type: ignore[operator]
+            age_s=time_s - last_t,
+            noise_scale=scale,
         )
 
     def intercept(

@@ -6,6 +6,7 @@ import math
 
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
 from sitl_scripts.capture_scenario import capture_grab
+from tests.settings import controller_settings
 
 
 def test_a_seed_gives_the_same_grab_twice():
@@ -19,9 +20,12 @@ def test_the_hold_grabs_closer_than_one_level_flight_move():
     grabbed = [r for r in ours if math.isfinite(r.distance_m)]
     assert len(grabbed) >= 3
     # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more for
-    # each attempt (one more after each FAILED)
+    # each attempt (one more after each FAILED), and after each MISSED the release and as long
+    # as the EPM's duty limiter can hold the next grab
+    budget = controller_settings().magnet_budget_wait_s
     assert all(
-        2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S for r in grabbed
+        2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S + r.missed * budget
+        for r in grabbed
     )
     assert all(r.distance_m < 0.025 for r in grabbed)
     thesis_hits = [r.distance_m for r in thesis if math.isfinite(r.distance_m)]

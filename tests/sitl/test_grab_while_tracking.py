@@ -18,7 +18,8 @@ from payload_ctrl.core.events import (
     TargetRefused,
     TargetUpdate,
 )
-from payload_ctrl.core.tracking import GRAB_MISSED_M, GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.estimation.synthetic import Sway
 from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
@@ -115,7 +116,7 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     assert (grab[-1].state, grab[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)
     assert "grab missed" in grab[-1].text
     away_mm = float(grab[-1].text.split(" came on ")[1].split(" mm")[0])
-    assert away_mm > GRAB_MISSED_M * 1e3
+    assert away_mm > GRAB_CAPTURE_RADIUS_M * 1e3
     switched = [o.action for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
     assert switched == [MagnetAction.GRAB], "nothing but an explicit release turns it off"
     published = arm_status_snapshot(sim.core.status(sim.now)).flags
@@ -143,10 +144,12 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     assert sim.core.magnet_state is MagnetState.ON
 
 
-def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_done_but_says_not_judged():
+def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_missed_not_judged():
+    """Nothing says where the object is when the magnet comes on: the arm cannot say it holds
+    it, so the grab is not answered done (a mission would fly on believing it holds it)."""
     sim, _, start = magnetising_on_a_target()
     sim.run_until(sim.now + 2.0)  # the vision node falls silent: the intercept ends
     assert sim.core.magnet_state is MagnetState.ON
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
-    assert grab[-1].state is RequestState.DONE
+    assert (grab[-1].state, grab[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)
     assert "not judged" in grab[-1].text

@@ -1,0 +1,100 @@
+"""Whether a grab on a tracked target holds the object: the arm's own estimate, with its error.
+
+When the board reports the magnet ON, the magnet is where the measured joints put it (forward
+kinematics) and the object where the target's track predicts it, both in the arm frame at that
+moment. Neither is exact: the track errs by what its innovations bear out
+(``TargetPrediction.noise_scale``), the attitude by its filter's variance times the lever to the
+object, the vehicle's position by the acceleration it may have had since its last
+LOCAL_POSITION_NED, the joints by half a servo tick. Taken as one isotropic Gaussian of the
+largest of those spreads, the chance that the magnet is within ``GRAB_CAPTURE_RADIUS_M`` of the
+object has a closed form (:func:`capture_probability`); a grab is done only when it is at least
+``GRAB_CONFIDENCE``, otherwise MISSED. Distances in m, times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from payload_ctrl.kinematics.arm import TICK_RAD
+
+GRAB_CAPTURE_RADIUS_M = 0.015
+"""The magnet holds the object when it comes on within this (m) of the object's point."""
+GRAB_CONFIDENCE = 0.95
+"""A grab is answered done only when the magnet is within the capture radius with at least this
+probability, by the arm's own estimate; else MISSED."""
+VEHICLE_ACCEL_M_S2 = 3.0
+"""The vehicle's acceleration (m/s^2) that may have gone unseen since its last position: a gusty
+hover's (the dead reckoning takes the velocity, not the change of it)."""
+JOINT_STD_RAD = TICK_RAD / math.sqrt(12.0)
+"""A measured joint's error (rad): uniform over one servo tick."""
+
+
+class GrabEstimate(NamedTuple):
+    """Where the magnet came on against the object, as the arm knows it."""
+
+    miss_m: float
+    """Magnet to the object's predicted point (m)."""
+    sigma_m: float
+    """The estimate's error, per axis (m, one standard deviation)."""
+    probability: float
+    """That the magnet is truly within ``GRAB_CAPTURE_RADIUS_M`` of the object."""
+
+    @property
+    def on_target(self) -> bool:
+        """Whether the grab holds the object at ``GRAB_CONFIDENCE``."""
+        return self.probability >= GRAB_CONFIDENCE
+
+
+def _phi(x: float) -> float:
+    return math.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+
+
+def _big_phi(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+def capture_probability(miss_m: float, sigma_m: float, radius_m: float) -> float:
+    """P(|m + e| <= radius) for ``|m| = miss_m`` and ``e`` isotropic Gaussian, ``sigma_m`` per axis.
+
+    The non-central chi distribution with 3 degrees of freedom, in closed form (``u = miss /
+    sigma``, ``r = radius / sigma``): ``Phi(r - u) + Phi(r + u) - 1 + (phi(r + u) - phi(r - u)) /
+    u``, which tends to the chi-square CDF ``2 Phi(r) - 1 - 2 r phi(r)`` as ``u -> 0``.
+    ``sigma_m = 0``: 1 when ``miss_m <= radius_m``, else 0.
+    """
+    if not (miss_m >= 0.0 and sigma_m >= 0.0 and radius_m >= 0.0):
+        raise ValueError(f"capture probability needs non-negative values, got {miss_m}, {sigma_m}")
+    if sigma_m == 0.0:
+        return 1.0 if miss_m <= radius_m else 0.0
+    u, r = miss_m / sigma_m, radius_m / sigma_m
+    if u < 1e-6:
+        p = 2.0 * _big_phi(r) - 1.0 - 2.0 * r * _phi(r)
+    else:
+        p = _big_phi(r - u) + _big_phi(r + u) - 1.0 + (_phi(r + u) - _phi(r - u)) / u
+    return min(1.0, max(0.0, p))
+
+
+def estimate_error_m(
+    track_var_m2: float,
+    attitude_var_rad2: float,
+    lever_m: float,
+    position_age_s: float,
+    reach_m: float,
+) -> float:
+    """The grab estimate's error per axis (m, 1 sigma): the largest spreads added in quadrature.
+
+    Parameters
+    ----------
+    track_var_m2:
+        The track's largest position variance (m^2), scaled by what its innovations bear out.
+    attitude_var_rad2:
+        The attitude filter's largest angle variance (rad^2); the object is ``lever_m`` (m) from
+        the vehicle's centre, so an angle error moves it by the lever times the angle.
+    position_age_s:
+        How old (s) the vehicle position dead-reckoned to now is.
+    reach_m:
+        The magnet's distance from the arm base (m): the lever of each joint's error.
+    """
+    drift = 0.5 * VEHICLE_ACCEL_M_S2 * position_age_s * position_age_s
+    joints = 3.0 * (reach_m * JOINT_STD_RAD) ** 2
+    return math.sqrt(track_var_m2 + attitude_var_rad2 * lever_m * lever_m + drift * drift + joints)

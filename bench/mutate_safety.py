@@ -827,6 +827,21 @@ MUTATIONS: list[Mutation] = [
         "            self._unacked = None\n",
         ("tests/core/test_resend.py",),
     ),
+    # ---- a grab on a tracked target (docs/missions.md "What the arm can and cannot know")
+    Mutation(
+        "a grab judged done by its estimated miss alone, its uncertainty ignored",
+        "payload_ctrl/core/grab.py",
+        "        return self.probability >= GRAB_CONFIDENCE\n",
+        "        return self.miss_m <= GRAB_CAPTURE_RADIUS_M\n",
+        ("tests/core/test_grab_judgement.py",),
+    ),
+    Mutation(
+        "a grab whose track was lost by the magnet's ON answered done",
+        REQ,
+        "        if grab is not None and grab.on_target:\n",
+        "        if grab is None or grab.on_target:\n",
+        ("tests/core/test_grab_judgement.py",),
+    ),
 ]
 
 

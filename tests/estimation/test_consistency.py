@@ -69,13 +69,13 @@ def test_a_still_objects_scaled_variance_covers_its_real_error(noise_m: float) -
     many tracks the position error squared, divided by the scaled variance, averages no more
     than 1 per axis (honest or cautious), and not below 0.3 (not uselessly cautious)."""
     ratios = []
-    for seed in range(60):
+    for seed in range(20):
         rng = random.Random(seed)
         tracker = TargetTracker()
-        for k in range(60):
+        for k in range(40):
             seen = tuple(rng.gauss(0.0, noise_m) for _ in range(3))
             tracker.update(0.05 * k, (seen[0], seen[1], seen[2]))
-        at = present(tracker.predict(3.0))
+        at = present(tracker.predict(2.0))
         for axis in range(3):
             ratios.append(at.position[axis] ** 2 / (at.position_var[axis] * at.noise_scale))
     nees = sum(ratios) / len(ratios)

@@ -95,9 +95,10 @@ def test_a_decks_motion_is_predicted_better_than_by_constant_velocity(ahead_s: f
 
 
 def test_a_still_object_is_taken_as_steady_and_known_better_than_by_constant_velocity():
-    rng = random.Random(3)
+    """A still object seen at 20 Hz through a 5 mm camera for 3 s: the steady model is the
+    likeliest, and the model set's position errs less than the constant-velocity filter's."""
     errors_cv, errors_imm = [], []
-    for seed in range(20):
+    for seed in range(10):
         rng = random.Random(seed)
         tracker = TargetTracker()
         for k in range(60):

@@ -862,6 +862,29 @@ MUTATIONS: list[Mutation] = [
         "    if flags & PayloadStatusFlags.BOARD_FAULT:",
         ("tests/cli/test_check.py", "-k", "judged_as_it_is"),
     ),
+    Mutation(
+        "a board refusal forgets only the unacked command, not its re-send on the wire queue",
+        SESSION,
+        "        self.forget(refusal.seq)\n",
+        "        if self._unacked is not None and self._unacked.command.seq == refusal.seq:\n"
+        "            self._unacked = None\n",
+        ("tests/core/test_resend.py",),
+    ),
+    # ---- a grab on a tracked target (docs/missions.md "What the arm can and cannot know")
+    Mutation(
+        "a grab judged done by its estimated miss alone, its uncertainty ignored",
+        "payload_ctrl/core/grab.py",
+        "        return self.probability >= GRAB_CONFIDENCE\n",
+        "        return self.miss_m <= GRAB_CAPTURE_RADIUS_M\n",
+        ("tests/core/test_grab_judgement.py",),
+    ),
+    Mutation(
+        "a grab whose track was lost by the magnet's ON answered done",
+        REQ,
+        "        if grab is not None and grab.on_target:\n",
+        "        if grab is None or grab.on_target:\n",
+        ("tests/core/test_grab_judgement.py",),
+    ),
 ]
 
 

@@ -294,8 +294,8 @@ class Controller:
         """How far (m) the magnet (measured joints) is from the intercept's tracked target now,
         as a grab judges a miss; NaN without one (no intercept, track, attitude or position)."""
         board = self._session.board
-        miss = self._tracker.grab_miss_m(now, board) if board is not None else None
-        return math.nan if miss is None else miss
+        estimate = self._tracker.grab_estimate(now, board) if board is not None else None
+        return math.nan if estimate is None else estimate.miss_m
 
     # ------------------------------------------------------------------ inputs for several parts
 

@@ -158,15 +158,20 @@ class MissionWatch(GroundStation):
         """MAV_CMD_DO_GRIPPER ``action`` to the arm: its final MAV_RESULT, or the one its
         mirrored magnet state tells (``judged``) when none came in time (lost or late).
 
-        An ACCEPTED the magnet does not show (a fresh mirror) is a late answer to an earlier
-        DO_GRIPPER (an ACK names the command, not which send of it): the command is asked
-        again, a re-send while it runs, at most ``STALE_ANSWERS`` times.
+        An ACCEPTED the magnet does not show (a fresh mirror), or a MISSED to a release (only a
+        grab is answered MISSED), is a late answer to an earlier DO_GRIPPER (an ACK names the
+        command, not which send of it): the command is asked again, a re-send while it runs, at
+        most ``STALE_ANSWERS`` times.
         """
         for _ in range(STALE_ANSWERS):
             result = self.command(name, MAV_CMD_DO_GRIPPER, (0.0, action))
             if result == NO_ANSWER:
                 return self.judged(name, action, "no answer came")
             if result != MAV_RESULT_ACCEPTED:
+                if action == GRIPPER_RELEASE and self.last_result_param2 == Refusal.MISSED:
+                    # MISSED answers only a grab: a late answer to the grab before this release
+                    self.log("stale answer", name=name, result_param2=self.last_result_param2)
+                    continue
                 return result
             self.wait_for_fresh_state()
             if self._magnet_at(action):

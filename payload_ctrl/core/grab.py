@@ -17,6 +17,7 @@ import math
 from typing import NamedTuple
 
 from payload_ctrl.kinematics.arm import TICK_RAD
+from payload_ctrl.vectors import Vec3
 
 GRAB_CAPTURE_RADIUS_M = 0.015
 """The magnet holds the object when it comes on within this (m) of the object's point."""
@@ -78,8 +79,9 @@ def capture_probability(miss_m: float, sigma_m: float, radius_m: float) -> float
 
 def estimate_error_m(
     track_var_m2: float,
-    attitude_var_rad2: float,
-    lever_m: float,
+    tilt_var_rad2: float,
+    yaw_var_rad2: float,
+    lever_m: Vec3,
     position_age_s: float,
     reach_m: float,
 ) -> float:
@@ -89,9 +91,10 @@ def estimate_error_m(
     ----------
     track_var_m2:
         The track's largest position variance (m^2), scaled by what its innovations bear out.
-    attitude_var_rad2:
-        The attitude filter's largest angle variance (rad^2); the object is ``lever_m`` (m) from
-        the vehicle's centre, so an angle error moves it by the lever times the angle.
+    tilt_var_rad2, yaw_var_rad2:
+        The attitude filter's larger roll/pitch variance and its yaw variance (rad^2). The object
+        is at ``lever_m`` (m, arm frame) from the vehicle's centre: a tilt error moves it by the
+        whole lever times the angle, a yaw error only by the lever's horizontal part.
     position_age_s:
         How old (s) the vehicle position dead-reckoned to now is.
     reach_m:
@@ -99,4 +102,6 @@ def estimate_error_m(
     """
     drift = 0.5 * VEHICLE_ACCEL_M_S2 * position_age_s * position_age_s
     joints = 3.0 * (reach_m * JOINT_STD_RAD) ** 2
-    return math.sqrt(track_var_m2 + attitude_var_rad2 * lever_m * lever_m + drift * drift + joints)
+    lever2 = lever_m[0] * lever_m[0] + lever_m[1] * lever_m[1]
+    attitude = tilt_var_rad2 * (lever2 + lever_m[2] * lever_m[2]) + yaw_var_rad2 * lever2
+    return math.sqrt(track_var_m2 + attitude + drift * drift + joints)

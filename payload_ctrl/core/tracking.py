@@ -423,8 +423,9 @@ class Tracker:
         )
         sigma = estimate_error_m(
             max(predicted.position_var) * predicted.noise_scale,
-            max(estimate.angle_var),
-            math.hypot(*target_arm),
+            max(estimate.angle_var[0], estimate.angle_var[1]),
+            estimate.angle_var[2],
+            target_arm,
             position_age,
             math.hypot(*magnet),
         )

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from payload_ctrl.core.events import (
@@ -19,7 +19,12 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetUpdate,
 )
-from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE, capture_probability
+from payload_ctrl.core.grab import (
+    GRAB_CAPTURE_RADIUS_M,
+    GRAB_CONFIDENCE,
+    capture_probability,
+    estimate_error_m,
+)
 from tests.core.helpers import GCS, Run, status
 
 TARGET = (0.10, 0.05, 0.24)
@@ -146,3 +151,21 @@ def test_capture_probability_matches_sampling(miss: float, sigma: float) -> None
     assert capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M) == pytest.approx(
         inside / n, abs=0.01
     )
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.floats(0.0, 0.1),
+    st.floats(-0.3, 0.3),
+    st.floats(-0.3, 0.3),
+    st.floats(-0.5, 0.5),
+)
+def test_a_yaw_error_moves_the_object_by_the_levers_horizontal_part_only(
+    yaw_var: float, x: float, y: float, z: float
+) -> None:
+    """A yaw error turns the object about the vertical: straight below the vehicle it moves
+    nothing, and the estimate's spread grows with the horizontal lever alone."""
+    below = estimate_error_m(0.0, 0.0, yaw_var, (0.0, 0.0, z), 0.0, 0.0)
+    assert below == 0.0
+    spread = estimate_error_m(0.0, 0.0, yaw_var, (x, y, z), 0.0, 0.0)
+    assert math.isclose(spread, math.sqrt(yaw_var * (x * x + y * y)), rel_tol=1e-9, abs_tol=1e-15)

@@ -332,7 +332,9 @@ def _answers_not_taken(gcs: MissionWatch) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="python -m sitl_scripts.capture_mission")
     parser.add_argument(
-        "--link", required=True, type=mavlink_url, help="pymavlink URL of the ground-station link"
+        "--link",
+        type=mavlink_url,
+        help="pymavlink URL of the ground-station link (not needed with --plan-out)",
     )
     parser.add_argument("--autopilot", choices=sorted(FLAVOURS), required=True)
     parser.add_argument(
@@ -381,6 +383,8 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.plan_out, "w", encoding="utf-8") as f:
             f.write(wpl_text(items))
         return 0
+    if args.link is None:
+        parser.error("the following arguments are required: --link (unless --plan-out)")
     try:
         gcs = MissionWatch(args.link, args.sysid)
     except OSError as exc:

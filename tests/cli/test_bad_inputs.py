@@ -183,6 +183,7 @@ SCRIPT_CASES: list[tuple[str, str]] = [
     ("capture_mission --link udpin:127.0.0.1:0 --autopilot px4 --timeout -1", "--timeout: -1"),
     ("capture_mission --link udp --autopilot px4", "argument --link: udp: could not open"),
     ("capture_mission --link udpin:127.0.0.1:0 --autop px4", "arguments are required: --autopilot"),
+    ("capture_mission --autopilot px4", "arguments are required: --link (unless --plan-out)"),
 ]  # fmt: skip
 
 

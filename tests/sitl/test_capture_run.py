@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -271,3 +272,15 @@ def test_the_capture_items_are_found_by_what_they_are(autopilot):
         capture_items([it for i, it in enumerate(p.items) if i != p.grab_seq], FLAVOURS[autopilot])
     with pytest.raises(CaptureItemsError, match="no release item after the grab"):
         capture_items(p.items[: p.release_seq], FLAVOURS[autopilot])
+
+
+def test_plan_out_writes_the_plan_with_no_link(tmp_path: Path) -> None:
+    """docs/missions.md's MAVProxy recipe: ``--autopilot ardupilot --plan-out capture.txt
+    --heading DEG``, no ``--link`` (nothing is flown); the file is a QGC WPL 110 plan."""
+    from sitl_scripts.capture_mission import main
+
+    out = tmp_path / "capture.txt"
+    assert main(["--autopilot", "ardupilot", "--plan-out", str(out), "--heading", "90"]) == 0
+    lines = out.read_text(encoding="utf-8").splitlines()
+    assert lines[0] == "QGC WPL 110"
+    assert len(lines) > 3

@@ -31,6 +31,10 @@ if TYPE_CHECKING:
 
 """A 3-vector setting (x, y, z or j1, j2, j3), written as an array of 3 numbers."""
 AXES = ("x", "y", "z")
+PARK_CLEARANCE_M = 0.001
+"""Least room (m) the region must leave around the parking pose's points along each axis: on a
+face the path check (which needs its points a few um inside) refuses every way from it, so
+nothing could move the arm, not even back to park."""
 _RULE = "rule"
 
 
@@ -271,9 +275,19 @@ def check_whole(config: Config) -> None:
     _check_boxes(config.region)
     model = config.to_arm_model()
     pose = forward(model, arm.park_rad)
-    why = config.to_work_region().pose_violation(*pose)
+    region = config.to_work_region()
+    why = region.pose_violation(*pose)
     if why:
         raise error("region", f"leaves out the parking pose {arm.park_deg} deg: {why}")
+    for axis in range(3):
+        for step in (-PARK_CLEARANCE_M, PARK_CLEARANCE_M):
+            moved = [_shifted(p, axis, step) for p in pose]
+            if region.pose_violation(*moved):
+                raise error(
+                    "region",
+                    f"passes within {PARK_CLEARANCE_M * 1e3:g} mm of the parking pose"
+                    f" {arm.park_deg} deg: the arm could not be moved from it",
+                )
     if config.mavlink.signing_required and not config.mavlink.signing_key_file:
         raise error("mavlink.signing_required", "true needs a signing_key_file")
     board = config.board
@@ -295,3 +309,8 @@ def _check_boxes(region: RegionConfig) -> None:
                         f"region.{name}[{i}].lo[{axis}]",
                         f"{AXES[axis]} {box.lo[axis]!r} m is not below hi {box.hi[axis]!r} m",
                     )
+
+
+def _shifted(p: Vec3, axis: int, by_m: float) -> Vec3:
+    """``p`` moved ``by_m`` (m) along ``axis`` (0 x, 1 y, 2 z)."""
+    return (p[0] + by_m * (axis == 0), p[1] + by_m * (axis == 1), p[2] + by_m * (axis == 2))

@@ -96,7 +96,7 @@ def intercepts(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__)
     parser.add_argument("--short", action="store_true", help="one case of each, briefly")
     args = parser.parse_args()
     if args.short:

@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from mcu_emulator.firmware.config import FIRMWARE_VERSION
 from payload_ctrl.app.preflight import (
     BoardObservation,
     CheckVerdict,
@@ -136,7 +137,8 @@ def test_healthy_bench_passes(healthy: tuple[str, str, Path], config: Path) -> N
     assert v["autopilot"] == v["attitude"] == v["recording"] == "pass"
     assert v["board firmware"] == "pass"
     firmware = finding(doc, "board firmware", "pass")
-    assert firmware["detail"] == "firmware 1.2.0 (build id unknown); drives servo ids 1, 2, 3"
+    version = ".".join(map(str, FIRMWARE_VERSION))  # the emulated board's
+    assert firmware["detail"] == f"firmware {version} (build id unknown); drives servo ids 1, 2, 3"
     servo = finding(doc, "servo 2 (id 2)", "pass")
     assert servo["detail"].endswith("; AX-12A (model 12, firmware 24)")
     assert finding(doc, "magnet", "pass")["detail"] == "OFF (as the board last drove it)"

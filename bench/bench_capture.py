@@ -11,12 +11,16 @@ the magnet reported ON. Prints the success rates (goal >= 99 % for this
 controller), the mean time from arrival to grab, and the worst and the 99th-percentile
 magnet-to-object distance at the grab.
 
-Run: ``python -m bench.bench_capture [missions]`` (default 200).
+Run: ``python -m bench.bench_capture [--missions N] [--base SEED]`` (default 200 missions on the
+seeds from a fresh random base, printed, so no fixed list of seeds is what the code is tuned on;
+``--base`` repeats a run).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+import random
 import statistics
 import sys
 import time
@@ -48,11 +52,21 @@ def summary(name: str, runs: list[CaptureFigures]) -> str:
 
 
 def main(argv: list[str]) -> None:
-    n = int(argv[1]) if len(argv) > 1 else 200
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
+    parser.add_argument("--missions", type=int, default=200, help="missions (seeds) to fly")
+    parser.add_argument("--base", type=int, default=None, help="first seed (default: random)")
+    args = parser.parse_args(argv[1:])
+    if args.missions < 1:
+        parser.error("--missions takes a count of at least 1")
+    base = random.SystemRandom().randrange(10**7) if args.base is None else args.base
+    seeds = range(base, base + args.missions)
     start = time.perf_counter()
-    ours = [capture_grab(seed, compensate=True) for seed in range(n)]
-    thesis = [capture_grab(seed, compensate=False) for seed in range(n)]
-    print(f"{n} seeded missions, capture radius 15 mm ({time.perf_counter() - start:.0f} s)")
+    ours = [capture_grab(seed, compensate=True) for seed in seeds]
+    thesis = [capture_grab(seed, compensate=False) for seed in seeds]
+    print(
+        f"{args.missions} seeded missions, seeds {base}..{base + args.missions - 1}"
+        f" (--base {base}), capture radius 15 mm ({time.perf_counter() - start:.0f} s)"
+    )
     print(summary("this controller", ours) + " (goal >= 99 %)")
     print(summary("thesis (one level-flight move)", thesis))
 

@@ -60,3 +60,26 @@ def test_the_hold_bench_prints_the_envelope_with_its_bound():
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "x the bound (goal <= 1.5)" in done.stdout and "worst from the ready pose" in done.stdout
+
+
+def test_the_capture_bench_prints_its_seeds_and_both_approaches_with_done_beside():
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "bench_capture.py"),
+            "--missions",
+            "1",
+            "--base",
+            "3",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "seeds 3..3 (--base 3)" in done.stdout, done.stdout
+    assert "this controller:" in done.stdout and "thesis (one level-flight move):" in done.stdout
+    assert re.search(r"\d+ grabs answered done beside the object", done.stdout), done.stdout

@@ -24,11 +24,12 @@ GRAB_CAPTURE_RADIUS_M = 0.015
 GRAB_CONFIDENCE = 0.95
 """A grab is answered done only when the magnet is within the capture radius with at least this
 probability, by the arm's own estimate; else MISSED."""
-VEHICLE_ACCEL_M_S2 = 1.0
+VEHICLE_ACCEL_M_S2 = 0.5
 """The vehicle's acceleration (m/s^2) that may have gone unseen since its last position, 1 sigma:
-a hover's in gusts (the dead reckoning takes the velocity, not the change of it). With
-LOCAL_POSITION_NED at 10 Hz it adds up to 5 mm; at 2 Hz (a low stream rate) up to 0.13 m, and
-grabs are then MISSED: the arm does not know where the vehicle is well enough."""
+a hover's in gusts (the dead reckoning takes the velocity, not the change of it; gusts of
+0.8 m/s over their 2 s correlation time change it by about 0.4 m/s^2). With LOCAL_POSITION_NED
+at 10 Hz it adds up to 2.5 mm; at 2 Hz (a low stream rate) up to 63 mm, and grabs are then
+MISSED: the arm does not know where the vehicle is well enough."""
 JOINT_STD_RAD = TICK_RAD / math.sqrt(12.0)
 """A measured joint's error (rad): uniform over one servo tick."""
 

@@ -21,7 +21,7 @@ from payload_ctrl.vectors import Vec3
 
 GRAB_CAPTURE_RADIUS_M = 0.015
 """The magnet holds the object when it comes on within this (m) of the object's point."""
-GRAB_CONFIDENCE = 0.95
+GRAB_CONFIDENCE = 0.85
 """A grab is answered done only when the magnet is within the capture radius with at least this
 probability, by the arm's own estimate; else MISSED."""
 VEHICLE_ACCEL_M_S2 = 0.5

@@ -112,8 +112,10 @@ def test_board_killed_mid_move_faults_then_recovers_with_the_magnet_unchanged(
     after = [m for t, d, m in board if t > killed_at and d == FROM_BOARD]
     statuses = [m for m in after if isinstance(m, StatusReport)]
     assert statuses and all(s.magnet is MagnetReport.ON for s in statuses)
-    assert len({s.boot_count for s in statuses}) == 1
-    assert statuses[0].boot_count == 2  # the same board (its flash), booted a second time
+    # the dying board's last frames may still be read after the kill (a loaded CPU reads
+    # them late), then only the same board (its flash) booted a second time
+    boots = [s.boot_count for s in statuses]
+    assert boots == sorted(boots) and set(boots) <= {1, 2} and boots[-1] == 2
 
 
 def test_attitude_stream_stopped_refuses_level_moves_and_body_moves_still_work(

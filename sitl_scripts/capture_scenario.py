@@ -1,8 +1,12 @@
-"""The grab of a capture mission in simulated time, seeded: gusts, vision noise, dropouts, latency.
+"""The grab of a capture mission in simulated time, seeded, under a ``CaptureCondition``: wind and
+Dryden turbulence, the autopilot (ArduPilot or PX4 shaping and gains), the position source, the
+object (still, drifting, on a deck) and the vision source's noise, dropouts and latency.
 
-The vehicle (``sitl_scripts.flight`` in seeded gusty wind) flies from ``approach_m`` to its grab
-waypoint over the object and hovers there against the gusts; its attitude drives the closed loop
-of controller core, emulated board and arm (``ClosedLoop``). The vision source
+The vehicle (``sitl_scripts.flight``, flying on its source's estimate) flies from ``approach_m``
+to its grab waypoint over where the object was planned and hovers there; with ``steered`` the
+companion (``sitl_scripts.steering``) moves that hover over the object from the vision fixes
+(SET_POSITION_TARGET_LOCAL_NED) as soon as the camera sees it. The vehicle's attitude drives the
+closed loop of controller core, emulated board and arm (``ClosedLoop``); the vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
 waypoint, and is asked again each time the arm answers FAILED (it was never on the object in its
@@ -11,9 +15,9 @@ over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets on
 ``MIS_PD_TO``). The grab counts when the magnet is within ``capture_radius_m`` of the object's
 point when the board reports it ON and the arm answers the grab done (ACCEPTED).
 
-- ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (as
-  ``sitl_scripts.vision`` does) and the vehicle its LOCAL_POSITION_NED; the core holds the
-  point against the vehicle's motion and tilt.
+- ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
+  vehicle's estimate plus what the camera sees) and the vehicle its LOCAL_POSITION_NED; the core
+  holds the point against the vehicle's motion and tilt.
 - ``compensate=False``: the thesis: at arrival, one move to the latest fix solved for level
   flight (taken as the arm-base frame), nothing after.
 """
@@ -23,7 +27,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from payload_ctrl.core.events import (
     MagnetAction,
@@ -38,11 +42,67 @@ from payload_ctrl.core.events import (
     VehiclePosition,
 )
 from payload_ctrl.vectors import Vec3
-from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S
-from sitl_scripts.flight import Quadcopter, Wind
+from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
+from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift
+from sitl_scripts.dryden import intensities
+from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
+from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
+from sitl_scripts.steering import Steering
 from sitl_scripts.vision import VisionSource
+
+TURBULENCE_W20 = {"light": 1.0, "moderate": 2.0}
+"""The wind at 20 ft whose low-altitude intensity each level takes, as a multiple of the mean:
+light is the mean wind's own (sigma_w = 0.1 W20), moderate twice it (the handbook's light and
+moderate W20, 15 and 30 kt, are a factor 2 apart)."""
+ARRIVED_M = 0.3
+"""The waypoint is reached within this (m): the simulated autopilot's acceptance radius."""
+HOVER_ALTITUDE_M = 3.05
+"""The height the turbulence is taken at: the low-altitude model's floor, 10 ft (the capture
+hovers lower)."""
+
+
+@dataclass(frozen=True)
+class CaptureCondition:
+    """What one row of the capture table flies in (m/s, m, s)."""
+
+    wind_m_s: float = 4.0
+    turbulence: str = "moderate"
+    source: str = "gps"
+    """``gps``, ``rtk`` or ``vision`` (the autopilot's position source)."""
+    steered: bool = True
+    """The companion steers the hover over the object from the vision fixes."""
+    target: str = "still"
+    """``still``, ``drift`` (0.3 m/s) or ``deck`` (a small boat, sea state 2-3)."""
+    vision_noise_m: float = 0.004
+    latency_s: float = 0.03
+    autopilot: str = "ardupilot"
+
+    def __post_init__(self) -> None:
+        if self.turbulence not in TURBULENCE_W20:
+            raise ValueError(f"turbulence: one of {sorted(TURBULENCE_W20)}, got {self.turbulence}")
+        if self.source not in SOURCES:
+            raise ValueError(f"source: one of {sorted(SOURCES)}, got {self.source}")
+        if self.target not in ("still", "drift", "deck"):
+            raise ValueError(f"target: still, drift or deck, got {self.target}")
+        if self.autopilot not in HOLD_GAINS:
+            raise ValueError(f"autopilot: one of {sorted(HOLD_GAINS)}, got {self.autopilot}")
+        if not (self.wind_m_s >= 0.0 and self.vision_noise_m >= 0.0 and self.latency_s >= 0.0):
+            raise ValueError("wind, vision noise and latency must be >= 0")
+
+    @property
+    def label(self) -> str:
+        hover = f"{self.source}{'+steer' if self.steered else ''}"
+        return (
+            f"{self.autopilot:9} wind {self.wind_m_s:g} {self.turbulence:8} {hover:11}"
+            f" {self.target:5} noise {self.vision_noise_m * 1e3:g} mm"
+            f" latency {self.latency_s * 1e3:g} ms"
+        )
+
+
+class ObjectMotion(Protocol):
+    def at(self, t_s: float) -> Vec3: ...
 
 
 @dataclass
@@ -71,6 +131,12 @@ class CaptureFigures(NamedTuple):
     """Grabs asked for: one more after each the arm answered FAILED."""
     missed: int = 0
     """Of those, the ones answered MISSED (the magnet on beside the object, then released)."""
+    attitude_restarts: int = 0
+    """The arm's attitude filter re-initialised after its first sample (time gap, clock jump,
+    a run of outliers): 0 in normal flight."""
+    hover_error_m: float = math.inf
+    """The vehicle's horizontal distance from where it puts the object at the grab point, at
+    arrival + ``hold_s`` (m)."""
 
 
 def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
@@ -80,72 +146,133 @@ def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
     return (c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2])
 
 
+def _grab_offset_ned(heading_rad: float) -> Vec3:
+    """GRAB_POINT_M (level frame) turned to NED for ``heading_rad``."""
+    fwd, right, down = GRAB_POINT_M
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return (c * fwd - s * right, s * fwd + c * right, down)
+
+
+def _restarts(sim: ClosedLoop) -> int:
+    c = sim.core._vehicle.filter.counters()  # the figure the filter keeps
+    return c.reset_time_gap + c.reset_clock_jump_back + c.reset_outlier_run
+
+
+def _object_motion(condition: CaptureCondition, rng: random.Random, seed: int) -> ObjectMotion:
+    if condition.target == "drift":
+        direction = rng.uniform(-math.pi, math.pi)
+        return Drift((0.0, 0.0, 0.0), (0.3 * math.cos(direction), 0.3 * math.sin(direction), 0.0))
+    if condition.target == "deck":
+        lo = SEA_STATE_HS_M[2][0]
+        hi = SEA_STATE_HS_M[3][1]
+        return Deck(rng.uniform(lo, hi), seed=seed, heading_rad=rng.uniform(-math.pi, math.pi))
+    return Drift()
+
+
 def capture_grab(
     seed: int,
     compensate: bool,
+    condition: CaptureCondition | None = None,
     approach_m: Vec3 = (-1.5, 0.0, 0.0),
     hold_s: float = 1.0,
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
+    setpoint_hz: float = 10.0,
     grab_window_s: float = GRAB_WINDOW_S,
 ) -> CaptureFigures:
-    """One seeded capture: wind, gusts, vision noise / dropouts / latency drawn from ``seed``."""
+    """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
+    direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``."""
+    cond = condition or CaptureCondition()
     rng = random.Random(seed)
     heading = rng.uniform(-math.pi, math.pi)
+    direction = rng.uniform(-math.pi, math.pi)
+    w = cond.wind_m_s
+    sigma_uv, _, _ = intensities(HOVER_ALTITUDE_M, w * TURBULENCE_W20[cond.turbulence])
     wind = Wind(
-        (rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0), 0.0),
-        rng.uniform(0.2, 0.8),
+        (w * math.cos(direction), w * math.sin(direction), 0.0),
+        sigma_uv,
+        HOVER_ALTITUDE_M,
         seed=seed,
     )
-    # the waypoint puts the object at the arm's grab point (GRAB_POINT_M), as the mission does
-    obj: Vec3 = (0.0, 0.0, 0.0)
-    waypoint: Vec3 = (*grab_position(obj, heading), obj[2] - GRAB_POINT_M[2])
+    source = PositionSource(SOURCES[cond.source], seed=seed + 7919)
+    motion = _object_motion(cond, rng, seed)
+    planned: Vec3 = (0.0, 0.0, 0.0)  # where the mission put the object
+    offset = _grab_offset_ned(heading)
+    # the waypoint puts the planned object at the arm's grab point (GRAB_POINT_M)
+    waypoint: Vec3 = (*grab_position(planned, heading), planned[2] - GRAB_POINT_M[2])
     start = (waypoint[0] + approach_m[0], waypoint[1] + approach_m[1], waypoint[2])
-    quad = Quadcopter(position_m=start, armed=True, landed=False, yaw_rad=heading, wind=wind)
+    quad = Quadcopter(
+        position_m=start,
+        armed=True,
+        landed=False,
+        yaw_rad=heading,
+        wind=wind,
+        gains=HOLD_GAINS[cond.autopilot],
+        source=source,
+    )
+    e = source.error_m  # the vehicle believes it is at the start
+    quad.position_m = (start[0] - e[0], start[1] - e[1], start[2] - e[2])
     quad.hold_here()
     sim = booted(FlightMotion(quad), seed=seed)  # the vehicle hovers at the start meanwhile
-    motion = sim.sway
-    assert isinstance(motion, FlightMotion)
     vision = VisionSource(
-        obj,
-        noise_m=rng.uniform(0.002, 0.006),
+        planned,
+        noise_m=cond.vision_noise_m,
         dropout=rng.uniform(0.0, 0.2),
-        latency_s=rng.uniform(0.02, 0.08),
+        latency_s=cond.latency_s,
         view_m=2.0,
         seed=seed,
     )
+    steering = Steering(offset) if cond.steered else None
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
+    hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
-    next_frame = next_position = sim.now
+    next_frame = next_position = next_setpoint = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
-    end = t0 + 8.0  # to arrive
+    aim = waypoint  # where the vehicle is asked to be (estimate frame)
+    end = t0 + 12.0  # to arrive
     while sim.now < end:
         sim.run_until(sim.now + 0.005)
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
+        obj = motion.at(sim.now - t0)
+        estimate = quad.estimate_m
         if compensate and sim.now >= next_position:  # LOCAL_POSITION_NED
             next_position += 1.0 / position_hz
-            sim.send(VehiclePosition(clock, quad.position_m, quad.velocity_m_s))
+            sim.send(VehiclePosition(clock, estimate, quad.velocity_m_s))
         if sim.now >= next_frame:
             next_frame += 1.0 / vision_hz
             rel = _relative_level(quad, obj)
             if math.hypot(rel[0], rel[1]) <= vision.view_m:
-                # the node turns what the camera sees into LOCAL_NED with the vehicle's pose;
-                # the thesis takes it relative, as the arm frame
-                vision.observe_point(sim.now, obj if compensate else rel)
+                # the node turns what the camera sees into LOCAL_NED with the vehicle's
+                # estimate; the thesis takes it relative, as the arm frame
+                seen_ned = tuple(
+                    e + o - p for e, o, p in zip(estimate, obj, quad.position_m, strict=True)
+                )
+                vision.observe_point(sim.now, seen_ned if compensate else rel)  # type: ignore[arg-type]
         for stamp, fix in vision.due(sim.now):
             if compensate:
                 stamp_v = stamp + VEHICLE_CLOCK_OFFSET_S
                 sim.send(TargetUpdate(VISION, TargetFrame.LOCAL_NED, fix, stamp_v))
+            if steering is not None:
+                steering.on_fix(stamp, fix if compensate else _level_to_ned(quad, fix, estimate))
             latest = fix
-        if arrived is None and quad.distance_to(waypoint) < 0.1:
+        if steering is not None and sim.now >= next_setpoint:  # SET_POSITION_TARGET_LOCAL_NED
+            next_setpoint += 1.0 / setpoint_hz
+            target = steering.setpoint(sim.now)
+            if target is not None:
+                aim, velocity = target
+                quad.steer_to(aim, velocity)
+        if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived = sim.now
             grab_at = arrived + hold_s
             end = grab_at + grab_window_s
+        if arrived is not None and not math.isfinite(hover_error) and sim.now >= arrived + hold_s:
+            want = [o - d for o, d in zip(obj, offset, strict=True)]
+            hover_error = math.hypot(quad.position_m[0] - want[0], quad.position_m[1] - want[1])
         if arrived is not None and not compensate and not moved and latest is not None:
             # the thesis: the latest fix at arrival, solved once for level flight (arm frame)
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
@@ -176,7 +303,13 @@ def capture_grab(
                 assert arrived is not None and sim.core.magnet_state is MagnetState.ON
                 distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
                 return CaptureFigures(
-                    distance <= capture_radius_m, sim.now - arrived, distance, attempts, missed
+                    distance <= capture_radius_m,
+                    sim.now - arrived,
+                    distance,
+                    attempts,
+                    missed,
+                    _restarts(sim),
+                    hover_error,
                 )
             elif ended is not None:
                 # FAILED (or REFUSED): the arm was never on the object in its wait, or the magnet
@@ -194,4 +327,11 @@ def capture_grab(
         if releasing and sim.core.magnet_state is MagnetState.OFF:
             releasing = False
             grab_at = sim.now
-    return CaptureFigures(False, math.inf, math.inf, attempts, missed)
+    return CaptureFigures(False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error)
+
+
+def _level_to_ned(quad: Quadcopter, level_m: Vec3, estimate_m: Vec3) -> Vec3:
+    """A relative fix (level frame at the arm base) in LOCAL_NED through the estimate."""
+    c, s = math.cos(quad.yaw_rad), math.sin(quad.yaw_rad)
+    x, y, z = level_m
+    return (estimate_m[0] + c * x - s * y, estimate_m[1] + s * x + c * y, estimate_m[2] + z)

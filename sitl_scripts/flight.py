@@ -1,77 +1,156 @@
-"""A quadcopter as a point mass: position control, tilt that follows the acceleration, gusty wind.
+"""A quadcopter flown as its autopilot flies it: position hold, shaped attitude, motor lag, wind.
 
-Sans-I/O and seeded: ``Quadcopter.step(dt)`` advances the state by ``dt`` seconds. The position
-controller turns a setpoint (NED, m) into a velocity demand (limited), then into an acceleration
-demand (PI on velocity, limited); the attitude follows the tilt that acceleration needs through a
-first-order lag, and the airframe accelerates with its actual tilt, against drag relative to the
-air. The wind is a seeded mean plus Ornstein-Uhlenbeck gusts on each axis. A stand-in for
-testing a companion computer, not a flight stack.
+Sans-I/O and seeded: ``Quadcopter.step(dt)`` advances the state by ``dt`` seconds.
+
+- The setpoint (NED, m, in the autopilot's estimate frame) is approached along a shaped path
+  (speed and acceleration limited, as ArduPilot's WPNAV_SPEED / WPNAV_ACCEL and PX4's
+  MPC_XY_CRUISE / MPC_ACC_HOR limit a position target), which the position controller follows
+  with the autopilot's default gains (``HoldGains``): ArduPilot AC_PosControl (PSC_POSXY_P
+  through ``sqrt_controller``, PSC_VELXY_P/I/D, PSC_POSZ_P, PSC_VELZ_P) or PX4 mc_pos_control
+  (MPC_XY_P, MPC_XY_VEL_P/I/D_ACC, MPC_Z_P, MPC_Z_VEL_P/I_ACC).
+- The acceleration it asks for, limited to the lean angle (ANGLE_MAX 30 deg / MPC_TILTMAX_AIR
+  45 deg), is a lean demand that ``sitl_scripts.attitude_shaping`` turns into the airframe's roll
+  and pitch as that autopilot's attitude controller does; the thrust follows its demand (with
+  the tilt's boost) through the motors' lag.
+- The airframe accelerates with its actual thrust vector, against linear rotor drag on the
+  velocity relative to the air: a mean wind plus Dryden turbulence (``sitl_scripts.dryden``).
+- The controller flies on the position estimate of ``source`` (``sitl_scripts.position_source``;
+  None: the truth), so a GNSS's wander is the hover's wander.
+
+A stand-in for testing a companion computer, not a flight stack. docs/missions.md cites the
+sources of every default.
 """
 
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass, field
 
 from payload_ctrl.vectors import Vec3
+from sitl_scripts.attitude_shaping import (
+    ARDUPILOT_SHAPING,
+    PX4_SHAPING,
+    AttitudeAxis,
+    ShapingParams,
+    sqrt_controller,
+)
+from sitl_scripts.dryden import DrydenGusts
+from sitl_scripts.position_source import PositionSource
 
 G_M_S2 = 9.80665
+MOTOR_TAU_S = 0.025
+"""The motors' thrust lag (s): PX4-gazebo-models x500 ``timeConstantDown`` (0.0125 s up)."""
+PATH_END_M = 0.3
+"""Within this of its setpoint the shaped path is taken as arrived (m)."""
+DRAG_1_S = 0.35
+"""Linear rotor drag (1/s) on the velocity relative to the air (an airframe's, not a setting)."""
 
 
 @dataclass
 class Wind:
-    """Mean wind plus gusts (m/s, NED): an Ornstein-Uhlenbeck process on each axis, seeded."""
+    """Mean wind plus Dryden gusts (m/s, NED) at ``altitude_m``, seeded.
+
+    ``gust_sigma_m_s`` is the horizontal intensity (sigma_u = sigma_v); the vertical is the
+    handbook's share of it at that altitude; the gusts are carried past at the mean's speed.
+    """
 
     mean_m_s: Vec3 = (0.0, 0.0, 0.0)
     gust_sigma_m_s: float = 0.0
-    """Standard deviation of the gusts around the mean (m/s)."""
-    gust_tau_s: float = 2.0
-    """Correlation time of the gusts (s)."""
+    altitude_m: float = 5.0
     seed: int = 1
-    _gust: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _rng: random.Random = field(init=False)
+    gusts: DrydenGusts = field(init=False)
+    _heading: tuple[float, float] = field(init=False)
 
     def __post_init__(self) -> None:
-        self._rng = random.Random(self.seed)
+        m = self.mean_m_s
+        speed = math.hypot(m[0], m[1])
+        self.gusts = DrydenGusts(self.gust_sigma_m_s, self.altitude_m, speed, self.seed)
+        self._heading = (m[0] / speed, m[1] / speed) if speed > 0.0 else (1.0, 0.0)
 
     def step(self, dt: float) -> Vec3:
-        """Advance the gusts by ``dt`` (s); the wind (m/s, NED) now."""
-        if self.gust_sigma_m_s > 0.0:
-            a = math.exp(-dt / self.gust_tau_s)
-            b = self.gust_sigma_m_s * math.sqrt(1.0 - a * a)
-            for i in range(3):
-                scale = 0.3 if i == 2 else 1.0  # vertical gusts are weaker
-                self._gust[i] = a * self._gust[i] + scale * b * self._rng.gauss(0.0, 1.0)
+        """Advance the gusts by ``dt``; the wind (m/s, NED) now."""
         m = self.mean_m_s
-        return (m[0] + self._gust[0], m[1] + self._gust[1], m[2] + self._gust[2])
+        if self.gust_sigma_m_s <= 0.0:
+            return m
+        u, v, w = self.gusts.step(dt)
+        c, s = self._heading
+        return (m[0] + c * u - s * v, m[1] + s * u + c * v, m[2] + w)
 
 
-@dataclass
-class FlightLimits:
-    """The position controller's gains and limits."""
+@dataclass(frozen=True)
+class HoldGains:
+    """One autopilot's position controller at its defaults (1/s, m/s, m/s^2, rad)."""
 
-    speed_xy_m_s: float = 3.0
-    speed_up_m_s: float = 1.5
-    speed_down_m_s: float = 0.8
-    accel_m_s2: float = 4.0
-    tilt_max_rad: float = math.radians(30.0)
-    pos_gain_1_s: float = 1.2
-    vel_gain_1_s: float = 3.0
-    vel_integral_1_s2: float = 1.0
-    attitude_tau_s: float = 0.12
-    drag_1_s: float = 0.35
-    """Linear drag (1/s) on the velocity relative to the air."""
+    name: str
+    pos_xy_p: float
+    vel_xy_p: float
+    vel_xy_i: float
+    vel_xy_d: float
+    pos_z_p: float
+    vel_z_p: float
+    vel_z_i: float
+    speed_xy_m_s: float
+    speed_up_m_s: float
+    speed_down_m_s: float
+    accel_xy_m_s2: float
+    """The path's acceleration (WPNAV_ACCEL / MPC_ACC_HOR)."""
+    jerk_m_s3: float
+    """The path's jerk (PSC_JERK_XY / MPC_JERK_AUTO): with the acceleration it sets the path's
+    gain, jerk / acceleration (1/s), as AP_Math ``shape_pos_vel_accel`` does."""
+    tilt_max_rad: float
+    sqrt_position: bool
+    """ArduPilot shapes the position error with ``sqrt_controller``; PX4's is a plain P."""
+    shaping: ShapingParams
+
+
+ARDUPILOT_HOLD = HoldGains(
+    "ardupilot",
+    pos_xy_p=1.0,  # PSC_POSXY_P
+    vel_xy_p=2.0,  # PSC_VELXY_P
+    vel_xy_i=1.0,  # PSC_VELXY_I
+    vel_xy_d=0.5,  # PSC_VELXY_D
+    pos_z_p=1.0,  # PSC_POSZ_P
+    vel_z_p=5.0,  # PSC_VELZ_P
+    vel_z_i=1.0,  # PSC_ACCZ_I, taken on the velocity error
+    speed_xy_m_s=5.0,  # WPNAV_SPEED 500 cm/s (Copter 4.0; 1000 in later AC_WPNav)
+    speed_up_m_s=2.5,  # WPNAV_SPEED_UP 250 cm/s
+    speed_down_m_s=1.5,  # WPNAV_SPEED_DN 150 cm/s
+    accel_xy_m_s2=2.5,  # WPNAV_ACCEL 250 cm/s^2
+    jerk_m_s3=5.0,  # PSC_JERK_XY
+    tilt_max_rad=math.radians(30.0),  # ANGLE_MAX 3000 cdeg
+    sqrt_position=True,
+    shaping=ARDUPILOT_SHAPING,
+)
+PX4_HOLD = HoldGains(
+    "px4",
+    pos_xy_p=0.95,  # MPC_XY_P
+    vel_xy_p=1.8,  # MPC_XY_VEL_P_ACC
+    vel_xy_i=0.4,  # MPC_XY_VEL_I_ACC
+    vel_xy_d=0.2,  # MPC_XY_VEL_D_ACC
+    pos_z_p=1.0,  # MPC_Z_P
+    vel_z_p=4.0,  # MPC_Z_VEL_P_ACC
+    vel_z_i=2.0,  # MPC_Z_VEL_I_ACC
+    speed_xy_m_s=5.0,  # MPC_XY_CRUISE
+    speed_up_m_s=3.0,  # MPC_Z_VEL_MAX_UP
+    speed_down_m_s=1.5,  # MPC_Z_VEL_MAX_DN
+    accel_xy_m_s2=3.0,  # MPC_ACC_HOR
+    jerk_m_s3=4.0,  # MPC_JERK_AUTO
+    tilt_max_rad=math.radians(45.0),  # MPC_TILTMAX_AIR
+    sqrt_position=False,
+    shaping=PX4_SHAPING,
+)
+HOLD_GAINS = {g.name: g for g in (ARDUPILOT_HOLD, PX4_HOLD)}
 
 
 @dataclass
 class Quadcopter:
-    """State (NED, m, m/s, rad) and the controller; ``step`` advances both.
+    """State (NED, m, m/s, rad) and the autopilot's control; ``step`` advances both.
 
     On the ground (``landed``) it stays put until armed and given a setpoint above it.
     """
 
     position_m: Vec3 = (0.0, 0.0, 0.0)
+    """The true position."""
     velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
@@ -79,91 +158,221 @@ class Quadcopter:
     armed: bool = False
     landed: bool = True
     setpoint_m: Vec3 | None = None
-    """Where the controller flies to; None: hold the current position."""
+    """Where the controller flies to, in the estimate's frame; None: hold the estimate."""
+    setpoint_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
+    """The setpoint's own velocity (a moving target's feed-forward, m/s), given by ``steer_to``:
+    it holds while ``setpoint_m`` is the point it came with."""
     descent_m_s: float | None = None
     """When set, descend at this speed at the setpoint's x/y until on the ground (landing)."""
     wind: Wind = field(default_factory=Wind)
-    limits: FlightLimits = field(default_factory=FlightLimits)
+    gains: HoldGains = ARDUPILOT_HOLD
+    source: PositionSource | None = None
+    """The position estimate's error; None: the autopilot knows the truth."""
     rates_rad_s: Vec3 = (0.0, 0.0, 0.0)
     """Euler angle rates (roll, pitch, yaw) of the last step."""
+    thrust_m_s2: float = G_M_S2
+    """The motors' specific thrust now."""
+    _steered_to: Vec3 | None = None
+    _roll: AttitudeAxis = field(init=False)
+    _pitch: AttitudeAxis = field(init=False)
+    _path: list[float] | None = None
+    """The shaped path: north, east, down (m) and their rates (m/s)."""
+    _path_accel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """The path's acceleration this step: the controller's feed-forward (m/s^2)."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _last_vel_error: tuple[float, float] | None = None
+    _d_filtered: list[float] = field(default_factory=lambda: [0.0, 0.0])
+
+    def __post_init__(self) -> None:
+        self._roll = AttitudeAxis(self.gains.shaping, self.roll_rad)
+        self._pitch = AttitudeAxis(self.gains.shaping, self.pitch_rad)
+        self._roll.reset(self.roll_rad)
+        self._pitch.reset(self.pitch_rad)
+        if not self.landed:
+            self.trim_for_wind()
+
+    def trim_for_wind(self) -> None:
+        """Start as a vehicle that has hovered in the mean wind: the velocity integrators hold
+        the lean that cancels its drag (else the first seconds are the wind's onset)."""
+        mean = self.wind.mean_m_s
+        g = self.gains
+        a_n, a_e = -DRAG_1_S * mean[0], -DRAG_1_S * mean[1]  # what cancels the drag
+        self._integral[0], self._integral[1] = a_n / g.vel_xy_i, a_e / g.vel_xy_i
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        a_fwd, a_right = c * a_n + s * a_e, -s * a_n + c * a_e
+        pitch = math.atan2(-a_fwd, G_M_S2)
+        roll = math.atan2(a_right, math.hypot(a_fwd, G_M_S2))
+        self._roll.reset(roll)
+        self._pitch.reset(pitch)
+        self.roll_rad, self.pitch_rad = roll, pitch
+
+    @property
+    def estimate_m(self) -> Vec3:
+        """Where the autopilot believes it is (m, NED)."""
+        return self.position_m if self.source is None else self.source.estimate(self.position_m)
 
     def hold_here(self) -> None:
-        """Hold the current position from now on."""
-        self.setpoint_m = self.position_m
+        """Hold from now on where the vehicle stops: the position controller's target, as
+        AC_PosControl's ``get_stopping_point_xy_cm`` (the estimate plus the position error, plus
+        the target's stopping distance), or the estimate when it has none. A path in its last
+        ``PATH_END_M`` stops at its end: an S-curve has reached its destination when the
+        waypoint counts reached (AC_WPNav ``reached_wp_destination``), this path only nears it."""
+        path, sp = self._path, self.setpoint_m
+        if path is None:
+            self.setpoint_m = self.estimate_m
+        elif sp is not None and math.dist(path[:3], sp) < PATH_END_M:
+            self.setpoint_m = sp
+        else:
+            a = self.gains.accel_xy_m_s2
+            stop = [path[3 + i] * abs(path[3 + i]) / (2.0 * a) for i in range(3)]
+            self.setpoint_m = (path[0] + stop[0], path[1] + stop[1], path[2] + stop[2])
+        self.setpoint_velocity_m_s = (0.0, 0.0, 0.0)
         self.descent_m_s = None
 
+    def steer_to(self, position_m: Vec3, velocity_m_s: Vec3) -> None:
+        """Fly to ``position_m`` (estimate frame) moving at ``velocity_m_s``, as a position
+        target with a velocity (SET_POSITION_TARGET_LOCAL_NED) asks."""
+        self.setpoint_m = self._steered_to = position_m
+        self.setpoint_velocity_m_s = velocity_m_s
+        self.descent_m_s = None
+
+    def _feed_forward(self) -> Vec3:
+        if self.setpoint_m is None or self.setpoint_m != self._steered_to:
+            return (0.0, 0.0, 0.0)
+        return self.setpoint_velocity_m_s
+
+    def distance_to(self, point_m: Vec3) -> float:
+        """Distance (m) from the estimated position to ``point_m`` (the autopilot's view)."""
+        return math.dist(self.estimate_m, point_m)
+
     def step(self, dt: float) -> None:
-        """Advance by ``dt`` seconds (keep it at or below 0.02 s)."""
+        """Advance by ``dt`` seconds (keep it at or below 0.01 s)."""
         wind = self.wind.step(dt)
-        lim = self.limits
+        if self.source is not None:
+            self.source.step(dt)
         if not self.armed or (self.landed and not self._wants_up()):
-            self.velocity_m_s = (0.0, 0.0, 0.0)
-            self.rates_rad_s = (0.0, 0.0, 0.0)
-            self.roll_rad = self.pitch_rad = 0.0
-            self._integral = [0.0, 0.0, 0.0]
+            self._on_ground()
             return
         self.landed = False
-        demand = self._acceleration_demand(dt)
-        # tilt that the horizontal demand needs, in the heading frame, limited
+        a_n, a_e, a_d = self._acceleration_demand(dt)
+        lift = G_M_S2 - a_d
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        a_fwd = c * demand[0] + s * demand[1]
-        a_right = -s * demand[0] + c * demand[1]
-        lift = G_M_S2 - demand[2]
-        t_max = lim.tilt_max_rad
-        pitch_want = max(-t_max, min(t_max, -math.atan2(a_fwd, lift)))
-        roll_want = max(-t_max, min(t_max, math.atan2(a_right, lift)))
-        k = 1.0 - math.exp(-dt / lim.attitude_tau_s)
+        a_fwd, a_right = c * a_n + s * a_e, -s * a_n + c * a_e
+        pitch_want = math.atan2(-a_fwd, lift)
+        roll_want = math.atan2(a_right, math.hypot(a_fwd, lift))
         roll0, pitch0 = self.roll_rad, self.pitch_rad
-        self.roll_rad += k * (roll_want - self.roll_rad)
-        self.pitch_rad += k * (pitch_want - self.pitch_rad)
+        self._roll.step(roll_want, dt)
+        self._pitch.step(pitch_want, dt)
+        self.roll_rad, self.pitch_rad = self._roll.angle_rad, self._pitch.angle_rad
         self.rates_rad_s = ((self.roll_rad - roll0) / dt, (self.pitch_rad - pitch0) / dt, 0.0)
-        # what the actual tilt gives, plus drag relative to the air
-        lift_now = max(0.0, lift)
-        fwd = -math.tan(self.pitch_rad) * lift_now
-        right = math.tan(self.roll_rad) * lift_now
+        cr, sr = math.cos(self.roll_rad), math.sin(self.roll_rad)
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        thrust_want = max(0.0, lift) / max(0.5, cr * cp)  # the tilt's boost
+        k = 1.0 - math.exp(-dt / MOTOR_TAU_S)
+        self.thrust_m_s2 += k * (thrust_want - self.thrust_m_s2)
+        t = self.thrust_m_s2
         v = self.velocity_m_s
         accel = (
-            c * fwd - s * right - lim.drag_1_s * (v[0] - wind[0]),
-            s * fwd + c * right - lim.drag_1_s * (v[1] - wind[1]),
-            demand[2] - lim.drag_1_s * (v[2] - wind[2]),
+            -t * (cr * sp * c + sr * s) - DRAG_1_S * (v[0] - wind[0]),
+            -t * (cr * sp * s - sr * c) - DRAG_1_S * (v[1] - wind[1]),
+            G_M_S2 - t * cr * cp - DRAG_1_S * (v[2] - wind[2]),
         )
         v = (v[0] + accel[0] * dt, v[1] + accel[1] * dt, v[2] + accel[2] * dt)
         p = self.position_m
         p = (p[0] + v[0] * dt, p[1] + v[1] * dt, p[2] + v[2] * dt)
         if p[2] >= 0.0 and v[2] >= 0.0:  # touched the ground going down
-            p, v = (p[0], p[1], 0.0), (0.0, 0.0, 0.0)
+            self.position_m = (p[0], p[1], 0.0)
             self.landed = True
-            self.roll_rad = self.pitch_rad = 0.0
             self.descent_m_s = None
-            self.setpoint_m = p
+            self._on_ground()
+            self.setpoint_m = self.estimate_m
+            return
         self.position_m, self.velocity_m_s = p, v
+
+    def _on_ground(self) -> None:
+        self.velocity_m_s = (0.0, 0.0, 0.0)
+        self.rates_rad_s = (0.0, 0.0, 0.0)
+        self.roll_rad = self.pitch_rad = 0.0
+        self._roll.reset()
+        self._pitch.reset()
+        self.thrust_m_s2 = G_M_S2
+        self._integral = [0.0, 0.0, 0.0]
+        self._path = None
+        self._last_vel_error = None
 
     def _wants_up(self) -> bool:
         sp = self.setpoint_m
         return sp is not None and sp[2] < self.position_m[2] - 0.05 and self.descent_m_s is None
 
-    def _acceleration_demand(self, dt: float) -> Vec3:
-        lim = self.limits
-        sp = self.setpoint_m if self.setpoint_m is not None else self.position_m
-        p, v = self.position_m, self.velocity_m_s
-        want = [lim.pos_gain_1_s * (sp[i] - p[i]) for i in range(3)]
-        if self.descent_m_s is not None:  # land: over the spot first, then down
-            over = math.hypot(sp[0] - p[0], sp[1] - p[1]) < 0.5
-            want[2] = self.descent_m_s if over else 0.0
-        horizontal = math.hypot(want[0], want[1])
-        if horizontal > lim.speed_xy_m_s:
-            want[0] *= lim.speed_xy_m_s / horizontal
-            want[1] *= lim.speed_xy_m_s / horizontal
-        want[2] = max(-lim.speed_up_m_s, min(lim.speed_down_m_s, want[2]))
-        out = []
+    def _shaped_path(self, target: Vec3, dt: float) -> tuple[Vec3, Vec3]:
+        """The path's point and velocity this step: toward ``target`` (moving at the setpoint's
+        velocity) within the speed and acceleration limits, stopping on it."""
+        g = self.gains
+        est = self.estimate_m
+        if self._path is None:
+            self._path = [*est, *self.velocity_m_s]
+        path = self._path
+        ff = self._feed_forward()
+        limits = (g.speed_xy_m_s, g.speed_xy_m_s, g.speed_down_m_s)
         for i in range(3):
-            error = want[i] - v[i]
-            self._integral[i] = max(-3.0, min(3.0, self._integral[i] + error * dt))
-            a = lim.vel_gain_1_s * error + lim.vel_integral_1_s2 * self._integral[i]
-            out.append(max(-lim.accel_m_s2, min(lim.accel_m_s2, a)))
-        return (out[0], out[1], out[2])
+            accel = g.accel_xy_m_s2
+            gain = g.jerk_m_s3 / accel
+            want = ff[i] + sqrt_controller(target[i] - path[i], gain, accel, dt)
+            lo = -g.speed_up_m_s if i == 2 else -limits[i]
+            want = max(lo, min(limits[i], want))
+            change = max(-accel * dt, min(accel * dt, want - path[3 + i]))
+            path[3 + i] += change
+            path[i] += path[3 + i] * dt
+            self._path_accel[i] = change / dt
+        return (path[0], path[1], path[2]), (path[3], path[4], path[5])
 
-    def distance_to(self, point_m: Vec3) -> float:
-        """Distance (m) from the vehicle to ``point_m``."""
-        return math.dist(self.position_m, point_m)
+    def _acceleration_demand(self, dt: float) -> Vec3:
+        g = self.gains
+        sp = self.setpoint_m if self.setpoint_m is not None else self.estimate_m
+        target, target_v = self._shaped_path(sp, dt)
+        est = self.estimate_m
+        v = self.velocity_m_s
+        if self.descent_m_s is not None:  # land: over the spot first, then down
+            over = math.hypot(sp[0] - est[0], sp[1] - est[1]) < 0.5
+            target = (target[0], target[1], est[2])
+            target_v = (target_v[0], target_v[1], self.descent_m_s if over else 0.0)
+        accel_max = G_M_S2 * math.tan(g.tilt_max_rad)
+        want_v = []
+        for i in range(2):
+            error = target[i] - est[i]
+            if g.sqrt_position:
+                correction = sqrt_controller(error, g.pos_xy_p, accel_max, dt)
+            else:
+                correction = g.pos_xy_p * error
+            want_v.append(target_v[i] + correction)
+        vel_error = (want_v[0] - v[0], want_v[1] - v[1])
+        if self._last_vel_error is not None:  # the D term on a 5 Hz filtered derivative
+            alpha = 1.0 - math.exp(-dt * 2.0 * math.pi * 5.0)
+            for i in range(2):
+                raw = (vel_error[i] - self._last_vel_error[i]) / dt
+                self._d_filtered[i] += alpha * (raw - self._d_filtered[i])
+        self._last_vel_error = vel_error
+        out = []
+        i_max = accel_max / g.vel_xy_i  # the I term alone up to the lean's acceleration
+        steady = math.hypot(self._path_accel[0], self._path_accel[1]) < 0.1
+        for i in range(2):
+            if steady:  # the I term takes the disturbance, not the lag behind a turning path
+                self._integral[i] = max(-i_max, min(i_max, self._integral[i] + vel_error[i] * dt))
+            out.append(
+                self._path_accel[i]
+                + g.vel_xy_p * vel_error[i]
+                + g.vel_xy_i * self._integral[i]
+                + g.vel_xy_d * self._d_filtered[i]
+            )
+        horizontal = math.hypot(out[0], out[1])
+        if horizontal > accel_max:
+            out = [a * accel_max / horizontal for a in out]
+        want_vz = target_v[2] + g.pos_z_p * (target[2] - est[2])
+        want_vz = max(-g.speed_up_m_s, min(g.speed_down_m_s, want_vz))
+        if self.descent_m_s is not None:
+            want_vz = target_v[2]
+        error_z = want_vz - v[2]
+        self._integral[2] = max(-2.0, min(2.0, self._integral[2] + error_z * dt))
+        a_d = self._path_accel[2] + g.vel_z_p * error_z + g.vel_z_i * self._integral[2]
+        a_d = max(-0.8 * G_M_S2, min(0.8 * G_M_S2, a_d))
+        return (out[0], out[1], a_d)

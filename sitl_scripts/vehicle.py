@@ -1,11 +1,14 @@
 """A simulated vehicle that flies: a MAVLink stand-in for the autopilot (a test fixture).
 
-A point-mass quadcopter (``sitl_scripts.flight``) in seeded gusty wind, with a hover sway on top
-of the attitude its acceleration needs, flown by position control in the modes of the chosen
-autopilot (``--autopilot ardupilot|px4``, see ``sitl_scripts.autopilot``): arming, take-off, hold,
-missions, land. It sends HEARTBEAT (1 Hz), ATTITUDE and ATTITUDE_QUATERNION (50 Hz, vibration
-noise added), LOCAL_POSITION_NED (10 Hz), GLOBAL_POSITION_INT (5 Hz), EXTENDED_SYS_STATE and
-MISSION_CURRENT (1 Hz, and on change), MISSION_ITEM_REACHED; SET_MESSAGE_INTERVAL sets the rates.
+A quadcopter (``sitl_scripts.flight``: the chosen autopilot's attitude shaping and position
+gains, motor lag, Dryden gusts) in seeded wind, with a hover sway on top of its attitude, flown
+in the modes of the chosen autopilot (``--autopilot ardupilot|px4``, see
+``sitl_scripts.autopilot``): arming, take-off, hold, missions, land. In the hold mode (GUIDED /
+OFFBOARD-style) it flies to a SET_POSITION_TARGET_LOCAL_NED's position, with its velocity as the
+feed-forward, as a companion steering the hover sends it. It sends HEARTBEAT (1 Hz), ATTITUDE
+and ATTITUDE_QUATERNION (50 Hz, vibration noise added), LOCAL_POSITION_NED (10 Hz),
+GLOBAL_POSITION_INT (5 Hz), EXTENDED_SYS_STATE and MISSION_CURRENT (1 Hz, and on change),
+MISSION_ITEM_REACHED; SET_MESSAGE_INTERVAL sets the rates.
 It serves the mission protocol (``sitl_scripts.mission_protocol``) and MAV_CMD_MISSION_START.
 
 Like ArduPilot it routes: every message it hears on one link that it can check (a message of the
@@ -45,8 +48,9 @@ from sitl_scripts.autopilot import (
     MissionRunner,
     item_check,
 )
-from sitl_scripts.flight import Quadcopter, Wind
+from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_protocol import MissionServer
+from sitl_scripts.steering import position_target
 
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -148,10 +152,11 @@ class VehicleSim:
         fl = self.flavour
         self.geo = Geo(fl.home_lat_deg, fl.home_lon_deg)
         wind = self.wind or Wind(seed=self.seed)
-        self.quad = Quadcopter(wind=wind, yaw_rad=self.sway.yaw0_rad)
+        self.quad = Quadcopter(wind=wind, yaw_rad=self.sway.yaw0_rad, gains=HOLD_GAINS[fl.name])
         if self.airborne:
             self.quad.position_m = self.home_ned_m
             self.quad.armed, self.quad.landed = True, False
+            self.quad.trim_for_wind()
             self.quad.hold_here()
         self.mode = fl.hold_mode
         self.mission = MissionServer(item_check(fl), on_change=self._mission_changed)
@@ -316,6 +321,18 @@ class VehicleSim:
         self.mode = name
         return True
 
+    def position_target(self, msg: Any) -> bool:
+        """SET_POSITION_TARGET_LOCAL_NED in the hold mode (ArduPilot GUIDED's
+        ``set_destination`` with a velocity: ``mode_guided.cpp``; PX4's offboard trajectory
+        setpoint): fly to its position (MAV_FRAME_LOCAL_NED; position bits of type_mask clear)
+        with its velocity as feed-forward. False (ignored) in another mode, another frame, or
+        with no finite position."""
+        target = position_target(msg)
+        if self.mode != self.flavour.hold_mode or self.quad.landed or target is None:
+            return False
+        self.quad.steer_to(*target)
+        return True
+
     def _mission_changed(self, jump: bool) -> None:
         """A set current item jumps there; a new plan (an upload, a partial write, a clear)
         leaves a running mission at its item, as ArduPilot's AUTO goes on with the new items."""
@@ -352,6 +369,9 @@ class VehicleSim:
             return []
         if kind == "COMMAND_ACK":
             self.runner.on_command_ack(msg)
+            return []
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self.position_target(msg)
             return []
         if kind in MISSION_MESSAGES:
             out = self.mission.handle(self.now, msg)

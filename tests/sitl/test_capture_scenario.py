@@ -1,32 +1,52 @@
-"""The seeded grab of a capture mission: deterministic, and closer than the thesis's one move."""
+"""The seeded grab of a capture mission on the physical vehicle: deterministic, closer than the
+thesis's one move, no attitude-filter restart, and conditions that make no sense refused."""
 
 from __future__ import annotations
 
 import math
 
+import pytest
+
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
-from sitl_scripts.capture_scenario import capture_grab
+from sitl_scripts.capture_scenario import CaptureCondition, capture_grab
+
+GENTLE = CaptureCondition(wind_m_s=2.0, turbulence="light", source="rtk")
+"""A breeze in light turbulence over RTK, the hover steered: a hover the arm's reach covers."""
 
 
 def test_a_seed_gives_the_same_grab_twice():
-    assert capture_grab(5, compensate=True) == capture_grab(5, compensate=True)
+    assert capture_grab(5, True, GENTLE) == capture_grab(5, True, GENTLE)
 
 
-def test_the_hold_grabs_closer_than_one_level_flight_move():
-    seeds = range(6)
-    ours = [capture_grab(s, compensate=True) for s in seeds]
-    thesis = [capture_grab(s, compensate=False) for s in seeds]
-    grabbed = [r for r in ours if math.isfinite(r.distance_m)]
-    assert len(grabbed) >= 3
+def test_the_hold_grabs_closer_than_one_level_flight_move_with_no_filter_restart():
+    seeds = range(3)
+    ours = [capture_grab(s, True, GENTLE) for s in seeds]
+    thesis = [capture_grab(s, False, GENTLE) for s in seeds]
+    assert all(r.captured for r in ours)
     # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more for
     # each attempt (one more after each FAILED)
-    assert all(
-        2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S for r in grabbed
-    )
-    assert all(r.distance_m < 0.025 for r in grabbed)
-    thesis_hits = [r.distance_m for r in thesis if math.isfinite(r.distance_m)]
+    assert all(2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S for r in ours)
+    assert all(r.distance_m < 0.015 for r in ours)
     # its grab, refused BUSY while its one move runs, is asked again and made: a miss is
     # measured, not a grab that never came
-    assert len(thesis_hits) == len(thesis)
+    assert all(math.isfinite(r.distance_m) for r in thesis)
     assert sum(r.captured for r in ours) > sum(r.captured for r in thesis)
-    assert max(r.distance_m for r in grabbed) < min(thesis_hits, default=1.0)
+    assert max(r.distance_m for r in ours) < min(r.distance_m for r in thesis)
+    # the shaped attitude is one the arm's attitude filter follows: no restart in the flight
+    assert all(r.attitude_restarts == 0 for r in ours + thesis)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"turbulence": "severe"},
+        {"source": "baro"},
+        {"target": "buoy"},
+        {"autopilot": "inav"},
+        {"wind_m_s": -1.0},
+        {"latency_s": math.nan},
+    ],
+)
+def test_a_condition_that_makes_no_sense_is_refused(bad):
+    with pytest.raises(ValueError):
+        CaptureCondition(**bad)

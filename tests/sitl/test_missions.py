@@ -277,15 +277,14 @@ def test_ardupilot_keeps_do_gripper_to_itself_and_holds_in_nav_script_time():
     for seq in (capture.grab_seq, capture.release_seq):
         held_s = current_since[seq + 1] - current_since[seq]
         assert held_s == pytest.approx(capture.items[seq].params[1], abs=0.1)
-        track = where[seq]
-        assert max(math.dist(p, track[0]) for p in track) < 0.1, "held in place (calm air)"
+        track = where[seq][100:]  # after 2 s: the vehicle settles onto its target first
+        assert max(math.dist(p, track[-1]) for p in track) < 0.03, "held in place (calm air)"
 
 
 def test_the_quadcopter_tilts_into_its_acceleration_and_settles_on_its_setpoint():
     quad = Quadcopter(armed=True, landed=False, position_m=(0.0, 0.0, -3.0))
     quad.setpoint_m = (5.0, 0.0, -3.0)
-    quad.step(0.01)
-    for _ in range(10):
+    for _ in range(30):  # the lean comes through the autopilot's shaping: not in one step
         quad.step(0.01)
     assert quad.pitch_rad < -math.radians(3)  # nose down to accelerate north
     for _ in range(1500):

@@ -59,3 +59,33 @@ def test_other_intervals(msg_id, interval_us, result, attitude_hz):
     sim = VehicleSim()
     assert answer_command(sim, interval(msg_id, interval_us)).result == result
     assert sim.attitude_hz == pytest.approx(attitude_hz)
+
+
+def _target(x: float, y: float, z: float, vx: float = 0.0, mask: int = 0, frame: int = 1):
+    return mavlink2.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, frame, mask, x, y, z, vx, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    )
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_position_target_steers_the_hover_there_and_a_bad_one_changes_nothing(autopilot):
+    from sitl_scripts.autopilot import FLAVOURS
+
+    sim = VehicleSim(flavour=FLAVOURS[autopilot])
+    home = sim.quad.setpoint_m
+    for bad in (
+        _target(1.0, 0.5, -1.5, frame=8),  # MAV_FRAME_BODY_NED: not taken
+        _target(1.0, 0.5, -1.5, mask=0b111),  # position ignored
+        _target(float("nan"), 0.5, -1.5),
+    ):
+        assert sim.handle(bad) == [] and sim.quad.setpoint_m == home
+    sim.handle(_target(1.0, 0.5, -1.5, vx=0.2))
+    t = 0.0
+    while t < 12.0:
+        sim.step(t)
+        t += 0.01
+    assert sim.quad.distance_to((1.0, 0.5, -1.5)) < 0.6  # there, led on by the velocity
+    assert sim.quad.position_m[0] > 1.0  # the velocity is flown as feed-forward
+    sim.set_mode(sim.flavour.land_mode)
+    assert sim.quad.setpoint_velocity_m_s == (0.2, 0.0, 0.0)  # kept, but not flown:
+    assert sim.quad._feed_forward() == (0.0, 0.0, 0.0)  # another setpoint took over

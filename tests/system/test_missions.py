@@ -127,12 +127,16 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     replayed, inexact = replay_recorded(system.stem)
     assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
     assert replayed.board["matched"] == replayed.board["recorded"] >= 20
-    # a narrower work region differs, and the intercept's cause is the target stream
+    # a narrower work region differs, and the intercept's cause is the target stream, or, where
+    # the physical vehicle's approach froze the hold at the tilt limit until the grab (PX4's
+    # unshaped attitude), the grab that resumes it
     narrow = load_config_text(
         "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
     )
     first = replay(system.stem, narrow).first_divergence
-    assert first is not None and first["cause"].startswith("a target stream from 1/191 "), first
+    assert first is not None, "a narrower region changes nothing"
+    causes = ("a target stream from 1/191 ", "magnet GRAB from 1/1 ")
+    assert first["cause"].startswith(causes), first
 
 
 @contextlib.contextmanager

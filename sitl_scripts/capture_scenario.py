@@ -58,6 +58,9 @@ light is the mean wind's own (sigma_w = 0.1 W20), moderate twice it (the handboo
 moderate W20, 15 and 30 kt, are a factor 2 apart)."""
 ARRIVED_M = 0.3
 """The waypoint is reached within this (m): the simulated autopilot's acceptance radius."""
+DECK_DOWN_M = -2.0
+"""The deck's mean height (m, NED) over the flight model's ground: a vehicle following the
+heave over it never meets that ground (which would land it)."""
 HOVER_ALTITUDE_M = 3.05
 """The height the turbulence is taken at: the low-altitude model's floor, 10 ft (the capture
 hovers lower)."""
@@ -165,7 +168,12 @@ def _object_motion(condition: CaptureCondition, rng: random.Random, seed: int) -
     if condition.target == "deck":
         lo = SEA_STATE_HS_M[2][0]
         hi = SEA_STATE_HS_M[3][1]
-        return Deck(rng.uniform(lo, hi), seed=seed, heading_rad=rng.uniform(-math.pi, math.pi))
+        return Deck(
+            rng.uniform(lo, hi),
+            seed=seed,
+            centre_m=(0.0, 0.0, DECK_DOWN_M),
+            heading_rad=rng.uniform(-math.pi, math.pi),
+        )
     return Drift()
 
 
@@ -197,7 +205,8 @@ def capture_grab(
     )
     source = PositionSource(SOURCES[cond.source], seed=seed + 7919)
     motion = _object_motion(cond, rng, seed)
-    planned: Vec3 = (0.0, 0.0, 0.0)  # where the mission put the object
+    # where the mission put the object: on the ground, or on the deck
+    planned: Vec3 = (0.0, 0.0, DECK_DOWN_M if cond.target == "deck" else 0.0)
     offset = _grab_offset_ned(heading)
     # the waypoint puts the planned object at the arm's grab point (GRAB_POINT_M)
     waypoint: Vec3 = (*grab_position(planned, heading), planned[2] - GRAB_POINT_M[2])

@@ -50,3 +50,10 @@ def test_the_hold_grabs_closer_than_one_level_flight_move_with_no_filter_restart
 def test_a_condition_that_makes_no_sense_is_refused(bad):
     with pytest.raises(ValueError):
         CaptureCondition(**bad)
+
+
+def test_a_vehicle_following_a_heaving_deck_is_never_landed_by_the_ground_below_it():
+    deck = CaptureCondition(target="deck", source="rtk")
+    figures = capture_grab(9287795, True, deck)
+    assert figures.attitude_restarts == 0  # landing on the model's ground reset the attitude
+    assert math.isfinite(figures.hover_error_m)

@@ -62,24 +62,25 @@ def test_the_hold_bench_prints_the_envelope_with_its_bound():
     assert "x the bound (goal <= 1.5)" in done.stdout and "worst from the ready pose" in done.stdout
 
 
-def test_the_capture_bench_prints_its_seeds_and_both_approaches_with_done_beside():
+def test_the_capture_bench_prints_its_seeds_and_a_row_for_both_approaches():
     done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "bench_capture.py"),
-            "--missions",
-            "1",
-            "--base",
-            "3",
-        ],
+        [sys.executable, str(ROOT / "bench" / "bench_capture.py"), "--rows", "6",
+         "--missions", "1", "--base", "3"],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=120,
         check=False,
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
+    )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
-    assert "seeds 3..3 (--base 3)" in done.stdout, done.stdout
-    assert "this controller:" in done.stdout and "thesis (one level-flight move):" in done.stdout
-    assert re.search(r"\d+ grabs answered done beside the object", done.stdout), done.stdout
+    out = done.stdout
+    assert "seeds 3..3 (--base 3)" in out and "wind 0" in out
+    assert "this controller: success" in out and "thesis:          success" in out
+    assert "restarts 0" in out
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "bench" / "bench_capture.py"), "--rows", "99"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert bad.returncode == 2 and "rows are 0.." in bad.stderr

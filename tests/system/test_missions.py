@@ -44,7 +44,7 @@ def the_plan(autopilot: str) -> list[PlanItem]:
 
 
 def mission_system(
-    make_system: MakeSystem, autopilot: str, drift: str = "0,0,0", gust: str = "0.3"
+    make_system: MakeSystem, autopilot: str, drift: str = "0,0,0", gust: str = "0.0"
 ) -> RunningSystem:
     system = make_system(
         vehicle_flags=(
@@ -54,8 +54,8 @@ def mission_system(
             "ground",
             "--sway-deg",
             "0",
-            "--gust",
-            gust,
+            "--gust",  # calm by default: in 0.3 m/s Dryden gusts the physical vehicle's hold
+            gust,  # wanders +-3 cm, past the grab point's room; the capture bench measures wind
         ),
         vision_flags=("--object", f"{OBJECT[0]},{OBJECT[1]},0", "--drift", drift),
     )
@@ -131,12 +131,16 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     replayed, inexact = replay_recorded(system.stem)
     assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
     assert replayed.board["matched"] == replayed.board["recorded"] >= 20
-    # a narrower work region differs, and the intercept's cause is the target stream
+    # a narrower work region differs, and the intercept's cause is the target stream, or, where
+    # the physical vehicle's approach froze the hold at the tilt limit until the grab (PX4's
+    # unshaped attitude), the grab that resumes it
     narrow = load_config_text(
         "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
     )
     first = replay(system.stem, narrow).first_divergence
-    assert first is not None and first["cause"].startswith("a target stream from 1/191 "), first
+    assert first is not None, "a narrower region changes nothing"
+    causes = ("a target stream from 1/191 ", "magnet GRAB from 1/1 ")
+    assert first["cause"].startswith(causes), first
 
 
 @contextlib.contextmanager

@@ -276,10 +276,9 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "park: the way home is not checked",
         REQ,
-        "            if violation is not None:\n"
-        '                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")',
-        "            if violation is not None and False:\n"
-        '                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")',
+        "            if isinstance(way, str):\n"
+        '                raise RefusedError(Refusal.WORK_REGION, f"park: {way}")',
+        "            if isinstance(way, str):\n                way = (s.arm.park_rad,)",
         CORE,
     ),
     # ---- joint / tick limits
@@ -884,6 +883,13 @@ MUTATIONS: list[Mutation] = [
         "        if grab is not None and grab.on_target:\n",
         "        if grab is None or grab.on_target:\n",
         ("tests/core/test_grab_judgement.py",),
+    ),
+    Mutation(
+        "a way home a joint at a time taken without checking its legs",
+        "payload_ctrl/core/decision.py",
+        "        if all(path_violation(arm, region, a, b) is None for a, b in legs):\n",
+        "        if legs:\n",
+        ("tests/core/test_way_home.py",),
     ),
 ]
 

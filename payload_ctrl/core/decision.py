@@ -3,11 +3,13 @@ and for ``payload-ctrl solve``.
 
 The checks, in order: the vehicle's tilt, the solution choice (reach, travel limits, work region,
 ground angle, travel; ``kinematics.choice``) and the way there (``kinematics.path``: direct when
-the joint-space line is safe, else through the parking pose). Pure functions: no state, no I/O.
+the joint-space line is safe, else home a joint at a time and on from the parking pose). Pure
+functions: no state, no I/O.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from enum import Enum
 from typing import NamedTuple
@@ -71,18 +73,46 @@ def choice_refusal(choice: Choice) -> tuple[Refusal, Check] | None:
     return _REFUSAL_OF_VERDICT[choice.verdict]
 
 
+def way_home(arm: ArmModel, region: WorkRegion, start: Vec3) -> tuple[Vec3, ...] | str:
+    """Waypoints from ``start`` to the parking pose (rad): the direct line when it is safe, else
+    the joints brought home one at a time, in the order of least travel time whose every leg is
+    safe (a pose beside a face whose straight way home crosses it); a string saying why there
+    is no safe way otherwise."""
+    park = arm.park_rad
+    direct = path_violation(arm, region, start, park)
+    if direct is None:
+        return (park,)
+    ways: list[tuple[Vec3, ...]] = []
+    for order in itertools.permutations(range(3)):
+        q, way = list(start), list[Vec3]()
+        for joint in order:
+            if q[joint] != park[joint]:
+                q[joint] = park[joint]
+                way.append((q[0], q[1], q[2]))
+        ways.append(tuple(way))
+    ways.sort(key=lambda w: _travel_s(arm, start, w))
+    for home in ways:
+        legs = zip((start, *home[:-1]), home, strict=True)
+        if all(path_violation(arm, region, a, b) is None for a, b in legs):
+            return home
+    return f"no safe way home: {direct}"
+
+
+def _travel_s(arm: ArmModel, start: Vec3, way: tuple[Vec3, ...]) -> float:
+    """The time (s) the arm takes through ``way`` from ``start``, leg by leg."""
+    return sum(arm.travel_time_s(a, b) for a, b in zip((start, *way[:-1]), way, strict=True))
+
+
 def plan_way(arm: ArmModel, region: WorkRegion, start: Vec3, goal: Vec3) -> tuple[Vec3, ...] | str:
-    """Waypoints from ``start`` to ``goal`` (rad): direct when that line is safe, else through
-    the parking pose; a string saying why there is no safe way otherwise."""
+    """Waypoints from ``start`` to ``goal`` (rad): direct when that line is safe, else home
+    (``way_home``) and on from the parking pose; a string saying why there is no safe way
+    otherwise."""
     direct = path_violation(arm, region, start, goal)
     if direct is None:
         return (goal,)
-    park = arm.park_rad
-    if (
-        path_violation(arm, region, start, park) is None
-        and path_violation(arm, region, park, goal) is None
-    ):
-        return (park, goal)
+    home = way_home(arm, region, start)
+    if not isinstance(home, str) and path_violation(arm, region, arm.park_rad, goal) is None:
+        return (*home, goal)
     return f"no safe way to the target: {direct}"
 
 

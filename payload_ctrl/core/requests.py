@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from payload_ctrl.core.decision import decide_move
+from payload_ctrl.core.decision import decide_move, way_home
 from payload_ctrl.core.events import (
     BoardFlags,
     BoardRefusal,
@@ -35,7 +35,7 @@ from payload_ctrl.core.session import BoardSession
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S, Tracker
 from payload_ctrl.core.vehicle import VehicleState
-from payload_ctrl.kinematics.path import path_violation, synchronised_speeds
+from payload_ctrl.kinematics.path import synchronised_speeds
 from payload_ctrl.vectors import Vec3
 
 MAGNET_GOAL = {MagnetAction.GRAB: MagnetState.ON, MagnetAction.RELEASE: MagnetState.OFF}
@@ -114,17 +114,16 @@ class RequestRunner:
 
     def on_park(self, now: float, req: ParkRequest, out: list[OutputEvent]) -> None:
         s = self.settings
-        park = s.arm.park_rad
         try:
             self._session.require_board()
             self._require_no_magnet_action_running()
-            violation = path_violation(s.arm, s.region, self._session.current_q(), park)
-            if violation is not None:
-                raise RefusedError(Refusal.WORK_REGION, f"park: {violation}")
+            way = way_home(s.arm, s.region, self._session.current_q())
+            if isinstance(way, str):
+                raise RefusedError(Refusal.WORK_REGION, f"park: {way}")
         except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
             return
-        self._start(now, req.request_id, "park", [park], MagnetAction.KEEP, None, out)
+        self._start(now, req.request_id, "park", list(way), MagnetAction.KEEP, None, out)
 
     def on_magnet(self, now: float, req: MagnetRequest, out: list[OutputEvent]) -> None:
         if req.action is MagnetAction.KEEP:

@@ -99,13 +99,14 @@ def test_a_hold_goes_on_through_a_descent():
 
 
 def test_a_park_the_region_refuses_is_said():
-    """Nobody outside waits for the core's own park: a refusal (here a keep-out across the way
+    """Nobody outside waits for the core's own park: a refusal (here a keep-out across every way
     back) is said in a text, and the arm stays where it is."""
     run = moved_away()
     q = run.commands()[-1].joints_rad
     middle = ((q[0] + PARK[0]) / 2, (q[1] + PARK[1]) / 2, (q[2] + PARK[2]) / 2)
     x, y, z = forward(default_arm(), middle).end_effector
-    bar = Box((x - 0.01, y - 0.01, z - 0.01), (x + 0.01, y + 0.01, z + 0.01), "bar")
+    # wide enough to cross the joint-at-a-time ways home too
+    bar = Box((x - 0.03, y - 0.03, z - 0.03), (x + 0.03, y + 0.03, z + 0.03), "bar")
     run.ctl.reconfigure(controller_settings(region=WorkRegion(default_region().allowed, (bar,))))
     sinking(run, 0.5)
     assert parks(run) == 0

@@ -282,16 +282,28 @@ def test_a_move_whose_direct_way_leaves_the_region_goes_by_park():
     assert max(abs(a - b) for a, b in zip(via, ARM.park_rad, strict=True)) < 1e-9
 
 
-def test_park_is_refused_when_the_way_home_leaves_the_region():
+def test_park_goes_home_a_joint_at_a_time_when_the_straight_way_leaves_the_region():
     q = (0.776, 0.658, -1.629)  # a safe pose, from which the straight way home is not
     assert REGION.pose_violation(*_pose_points(q)) is None
     assert path_violation(ARM, REGION, q, ARM.park_rad) is not None
     run = Run().booted(status(q))
     run.send(ParkRequest(1, GCS))
     run.tick()
+    assert run.last_state(1) is RequestState.IN_PROGRESS
+    first = run.commands()[-1].joints_rad
+    assert first == (q[0], ARM.park_rad[1], q[2])  # joint 2 home first, the leg checked
+    assert path_violation(ARM, REGION, q, first) is None
+
+
+def test_park_is_refused_when_every_way_home_leaves_the_region():
+    q = (-0.442, -0.164, 2.081)  # a safe pose, from which no way home a joint at a time is
+    assert REGION.pose_violation(*_pose_points(q)) is None
+    run = Run().booted(status(q))
+    run.send(ParkRequest(1, GCS))
+    run.tick()
     update = run.updates(1)[-1]
     assert update.refusal is Refusal.WORK_REGION
-    assert update.text.startswith("park: on the way")
+    assert update.text.startswith("park: no safe way home: on the way")
     assert run.commands() == []
 
 

@@ -112,8 +112,14 @@ def magnet_from_park_at_touchdown(system: RunningSystem) -> float:
     return math.dist(forward(arm, q).end_effector, forward(arm, arm.park_rad).end_effector)
 
 
+SLOW_DRIFT = "0.001,0.0005,0"
+"""The drifting object (m/s): the hold at the waypoint does not follow it, and at 4.5 mm/s from
+the start it lay at the work region's face by the time the physical vehicle had settled (the
+capture bench measures 0.3 m/s drifts with the hover steered)."""
+
+
 @pytest.mark.parametrize(
-    ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", "0.004,0.002,0")], ids=["px4", "drift"]
+    ("autopilot", "drift"), [("px4", "0,0,0"), ("ardupilot", SLOW_DRIFT)], ids=["px4", "drift"]
 )
 def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopilot, drift):
     """The surface capture; on ArduPilot the drifting-object variant (the arm intercepts). Its
@@ -132,14 +138,14 @@ def test_a_capture_mission_uploaded_by_pymavlink(make_system: MakeSystem, autopi
     assert replayed.same and inexact == 0, (replayed.first_divergence, replayed.notes)
     assert replayed.board["matched"] == replayed.board["recorded"] >= 20
     # a narrower work region differs, and the intercept's cause is the target stream, or, where
-    # the physical vehicle's approach froze the hold at the tilt limit until the grab (PX4's
-    # unshaped attitude), the grab that resumes it
+    # the physical vehicle's approach froze the hold at the tilt limit until the grab, the grab
+    # that resumes it (PX4's gripper item through the autopilot, ArduPilot's capture script)
     narrow = load_config_text(
         "[region]\nallowed = [{name = 'low', lo = [-0.13, -0.13, 0.0], hi = [0.13, 0.13, 0.23]}]\n"
     )
     first = replay(system.stem, narrow).first_divergence
     assert first is not None, "a narrower region changes nothing"
-    causes = ("a target stream from 1/191 ", "magnet GRAB from 1/1 ")
+    causes = ("a target stream from 1/191 ", "magnet GRAB from 1/1 ", "magnet GRAB from 255/190 ")
     assert first["cause"].startswith(causes), first
 
 

@@ -102,7 +102,9 @@ def _one(job: tuple[int, bool, CaptureCondition]) -> CaptureFigures:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bench.bench_capture", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.bench_capture", description=__doc__, allow_abbrev=False
+    )
     parser.add_argument("--full", action="store_true", help="every row (default: the short run)")
     parser.add_argument("--missions", type=int, default=None, help="seeds per row")
     parser.add_argument("--base", type=int, default=None, help="first seed (default: random)")

@@ -15,6 +15,7 @@ from enum import Enum
 from typing import NamedTuple
 
 from payload_ctrl.core.events import Refusal
+from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import ArmModel, Choice, SolutionVerdict, WorkRegion, choose_solution
 from payload_ctrl.kinematics.path import path_violation
 from payload_ctrl.vectors import Vec3
@@ -73,15 +74,27 @@ def choice_refusal(choice: Choice) -> tuple[Refusal, Check] | None:
     return _REFUSAL_OF_VERDICT[choice.verdict]
 
 
+DETOUR_CLEARANCE_M = 0.0035
+"""How far (m) inside every face a way home a joint at a time must keep: the horn hangs off the
+servos' way by its compliance band under gravity (docs/controller.md "The work region on the
+servos' way": up to 3.2 mm at full reach), and a detour is taken only where that cannot bring
+it out; the straight way keeps the region's own faces, as every other way does."""
+
+
 def way_home(arm: ArmModel, region: WorkRegion, start: Vec3) -> tuple[Vec3, ...] | str:
     """Waypoints from ``start`` to the parking pose (rad): the direct line when it is safe, else
-    the joints brought home one at a time, in the order of least travel time whose every leg is
-    safe (a pose beside a face whose straight way home crosses it); a string saying why there
+    the joints brought home one at a time, in the order of least travel time whose every leg
+    keeps ``DETOUR_CLEARANCE_M`` inside the region (a pose beside a face whose straight way
+    home crosses it); a string saying why there
     is no safe way otherwise."""
     park = arm.park_rad
     direct = path_violation(arm, region, start, park)
     if direct is None:
         return (park,)
+    try:
+        clear = region.inset(DETOUR_CLEARANCE_M)
+    except InvalidInputError:
+        return f"no safe way home: {direct}"
     ways: list[tuple[Vec3, ...]] = []
     for order in itertools.permutations(range(3)):
         q, way = list(start), list[Vec3]()
@@ -93,7 +106,11 @@ def way_home(arm: ArmModel, region: WorkRegion, start: Vec3) -> tuple[Vec3, ...]
     ways.sort(key=lambda w: _travel_s(arm, start, w))
     for home in ways:
         legs = zip((start, *home[:-1]), home, strict=True)
-        if all(path_violation(arm, region, a, b) is None for a, b in legs):
+        # the start is where the arm is (it may stand within the clearance of a face)
+        if all(
+            path_violation(arm, clear, a, b, include_start=k > 0) is None
+            for k, (a, b) in enumerate(legs)
+        ):
             return home
     return f"no safe way home: {direct}"
 

@@ -84,6 +84,25 @@ class WorkRegion:
             one = (x0, y0, z0, x1, y1, z1)
         object.__setattr__(self, "_one_box", one)
 
+    def inset(self, by_m: float) -> WorkRegion:
+        """This region with every face moved ``by_m`` (m) inward: allowed boxes shrunk,
+        keep-out boxes grown (negative: outward).
+
+        Raises
+        ------
+        InvalidInputError
+            An allowed box that the inset leaves empty.
+        """
+
+        def grown(box: Box, d: float) -> Box:
+            lo = (box.lo[0] - d, box.lo[1] - d, box.lo[2] - d)
+            return Box(lo, (box.hi[0] + d, box.hi[1] + d, box.hi[2] + d), box.name)
+
+        return WorkRegion(
+            tuple(grown(b, -by_m) for b in self.allowed),
+            tuple(grown(b, by_m) for b in self.keep_out),
+        )
+
     @property
     def single_box_bounds(self) -> tuple[float, float, float, float, float, float] | None:
         """``(x0, y0, z0, x1, y1, z1)`` (m) when the region is one allowed box, no keep-out."""

@@ -6,7 +6,7 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload_ctrl.core.decision import plan_way, way_home
+from payload_ctrl.core.decision import DETOUR_CLEARANCE_M, plan_way, way_home
 from payload_ctrl.core.events import ArmState, ParkRequest, RequestState
 from payload_ctrl.kinematics import default_region
 from payload_ctrl.kinematics.arm import default_arm
@@ -49,8 +49,15 @@ def test_every_way_home_ends_parked_and_each_of_its_legs_stays_in_the_region(a, 
         assert path_violation(ARM, REGION, start, PARK) is not None
         return
     assert way[-1] == PARK and _legs_safe(start, way)
-    # one joint at a time, each leg moving a joint not yet home
+    # one joint at a time, each leg moving a joint not yet home, clear of every face by the
+    # horn's compliance band but where it starts
     if len(way) > 1:
+        clear = REGION.inset(DETOUR_CLEARANCE_M)
+        legs = zip((start, *way[:-1]), way, strict=True)
+        assert all(
+            path_violation(ARM, clear, a, b, include_start=k > 0) is None
+            for k, (a, b) in enumerate(legs)
+        )
         for a_q, b_q in zip((start, *way[:-1]), way, strict=True):
             assert sum(x != y for x, y in zip(a_q, b_q, strict=True)) == 1
 

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 from mcu_emulator.runner import EmulatedBoard
 from payload_ctrl.kinematics import default_arm, default_region, forward
-from payload_ctrl.kinematics.region import Box, WorkRegion
 
 ARM = default_arm()
 REGION = default_region()
@@ -31,17 +30,7 @@ the way starts from the servo's profile, not the measured pose. A sample outside
 rule (the arm never leaves the region) forbids, not noise."""
 
 
-def _grown(box: Box, by_m: float) -> Box:
-    """``box`` with every face moved out by ``by_m`` (m; negative: in)."""
-    lo = (box.lo[0] - by_m, box.lo[1] - by_m, box.lo[2] - by_m)
-    hi = (box.hi[0] + by_m, box.hi[1] + by_m, box.hi[2] + by_m)
-    return Box(lo, hi, box.name)
-
-
-JUDGED_REGION = WorkRegion(
-    tuple(_grown(b, REGION_TOLERANCE_M) for b in REGION.allowed),
-    tuple(_grown(b, -REGION_TOLERANCE_M) for b in REGION.keep_out),
-)
+JUDGED_REGION = REGION.inset(-REGION_TOLERANCE_M)
 """The work region as judged: ``REGION`` grown by ``REGION_TOLERANCE_M`` on every face."""
 
 

@@ -885,10 +885,10 @@ MUTATIONS: list[Mutation] = [
         ("tests/core/test_grab_judgement.py",),
     ),
     Mutation(
-        "a way home a joint at a time taken without checking its legs",
+        "a way home a joint at a time checked without the compliance clearance",
         "payload_ctrl/core/decision.py",
-        "        if all(path_violation(arm, region, a, b) is None for a, b in legs):\n",
-        "        if legs:\n",
+        "            path_violation(arm, clear, a, b, include_start=k > 0) is None\n",
+        "            path_violation(arm, region, a, b, include_start=k > 0) is None\n",
         ("tests/core/test_way_home.py",),
     ),
 ]

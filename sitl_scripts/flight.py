@@ -44,6 +44,9 @@ PATH_END_M = 0.3
 """Within this of its setpoint the shaped path is taken as arrived (m)."""
 DRAG_1_S = 0.35
 """Linear rotor drag (1/s) on the velocity relative to the air (an airframe's, not a setting)."""
+GUIDED_TIMEOUT_S = 3.0
+"""ArduPilot GUID_TIMEOUT default (s): a steered target's velocity stops being flown (the target
+stops moving on) this long after the last message (``ModeGuided::get_timeout_ms``)."""
 
 
 @dataclass
@@ -101,6 +104,14 @@ class HoldGains:
     sqrt_position: bool
     """ArduPilot shapes the position error with ``sqrt_controller``; PX4's is a plain P."""
     shaping: ShapingParams
+    carries_target: bool
+    """A steered target (position and velocity) moves on at its velocity between messages:
+    ArduPilot GUIDED's ``posvelaccel_control_run`` hands the target to AC_PosControl
+    ``input_pos_vel_accel_xy``/``_z``, which advance it by its velocity each loop
+    (``update_pos_vel_accel``) until GUID_TIMEOUT passes without a new one, and shape a path to
+    it. PX4 OFFBOARD hands the setpoint to mc_pos_control's PositionControl as it came
+    (``setInputSetpoint``): neither carried nor shaped (a mission's waypoints still are, by
+    FlightTaskAuto)."""
 
 
 ARDUPILOT_HOLD = HoldGains(
@@ -120,6 +131,7 @@ ARDUPILOT_HOLD = HoldGains(
     tilt_max_rad=math.radians(30.0),  # ANGLE_MAX 3000 cdeg
     sqrt_position=True,
     shaping=ARDUPILOT_SHAPING,
+    carries_target=True,
 )
 PX4_HOLD = HoldGains(
     "px4",
@@ -138,6 +150,7 @@ PX4_HOLD = HoldGains(
     tilt_max_rad=math.radians(45.0),  # MPC_TILTMAX_AIR
     sqrt_position=False,
     shaping=PX4_SHAPING,
+    carries_target=False,
 )
 HOLD_GAINS = {g.name: g for g in (ARDUPILOT_HOLD, PX4_HOLD)}
 
@@ -173,6 +186,8 @@ class Quadcopter:
     thrust_m_s2: float = G_M_S2
     """The motors' specific thrust now."""
     _steered_to: Vec3 | None = None
+    _steered_age_s: float = 0.0
+    """Time since the last ``steer_to`` (s): past GUIDED_TIMEOUT_S the target stops moving on."""
     _roll: AttitudeAxis = field(init=False)
     _pitch: AttitudeAxis = field(init=False)
     _path: list[float] | None = None
@@ -235,9 +250,27 @@ class Quadcopter:
         self.setpoint_m = self._steered_to = position_m
         self.setpoint_velocity_m_s = velocity_m_s
         self.descent_m_s = None
+        self._steered_age_s = 0.0
+
+    def _carry_steered_target(self, dt: float) -> None:
+        """ArduPilot (``carries_target``): the steered target moves on at its velocity."""
+        sp = self.setpoint_m
+        if not self.gains.carries_target or sp is None or sp != self._steered_to:
+            return
+        self._steered_age_s += dt
+        v = self._feed_forward()
+        self.setpoint_m = self._steered_to = (
+            sp[0] + v[0] * dt,
+            sp[1] + v[1] * dt,
+            sp[2] + v[2] * dt,
+        )
 
     def _feed_forward(self) -> Vec3:
+        """The steered target's velocity while it is the setpoint (m/s); zero past
+        GUIDED_TIMEOUT_S without a new one (ArduPilot) or for any other setpoint."""
         if self.setpoint_m is None or self.setpoint_m != self._steered_to:
+            return (0.0, 0.0, 0.0)
+        if self.gains.carries_target and self._steered_age_s > GUIDED_TIMEOUT_S:
             return (0.0, 0.0, 0.0)
         return self.setpoint_velocity_m_s
 
@@ -309,10 +342,18 @@ class Quadcopter:
         velocity) within the speed and acceleration limits, stopping on it."""
         g = self.gains
         est = self.estimate_m
+        ff = self._feed_forward()
+        if (
+            not g.carries_target
+            and self.setpoint_m is not None
+            and self.setpoint_m == self._steered_to
+        ):
+            self._path = [*target, *ff]  # OFFBOARD: the setpoint as it came, not shaped
+            self._path_accel = [0.0, 0.0, 0.0]
+            return target, ff
         if self._path is None:
             self._path = [*est, *self.velocity_m_s]
         path = self._path
-        ff = self._feed_forward()
         limits = (g.speed_xy_m_s, g.speed_xy_m_s, g.speed_down_m_s)
         for i in range(3):
             accel = g.accel_xy_m_s2
@@ -328,6 +369,7 @@ class Quadcopter:
 
     def _acceleration_demand(self, dt: float) -> Vec3:
         g = self.gains
+        self._carry_steered_target(dt)
         sp = self.setpoint_m if self.setpoint_m is not None else self.estimate_m
         target, target_v = self._shaped_path(sp, dt)
         est = self.estimate_m

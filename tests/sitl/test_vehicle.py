@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl_scripts.flight import GUIDED_TIMEOUT_S
 from sitl_scripts.vehicle import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_RESULT_ACCEPTED,
@@ -84,8 +85,11 @@ def test_a_position_target_steers_the_hover_there_and_a_bad_one_changes_nothing(
     while t < 12.0:
         sim.step(t)
         t += 0.01
-    assert sim.quad.distance_to((1.0, 0.5, -1.5)) < 0.6  # there, led on by the velocity
-    assert sim.quad.position_m[0] > 1.0  # the velocity is flown as feed-forward
+    if autopilot == "ardupilot":  # GUIDED carries the target on at its velocity, GUID_TIMEOUT
+        assert sim.quad.position_m[0] == pytest.approx(1.0 + 0.2 * GUIDED_TIMEOUT_S, abs=0.02)
+    else:  # OFFBOARD holds it: the velocity, flown as feed-forward, leads on past it
+        assert 1.1 < sim.quad.position_m[0] < 1.3
+    assert sim.quad.position_m[1:] == pytest.approx((0.5, -1.5), abs=0.01)
     sim.set_mode(sim.flavour.land_mode)
     assert sim.quad.setpoint_velocity_m_s == (0.2, 0.0, 0.0)  # kept, but not flown:
     assert sim.quad._feed_forward() == (0.0, 0.0, 0.0)  # another setpoint took over

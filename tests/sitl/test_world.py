@@ -8,6 +8,7 @@ import statistics
 
 import pytest
 
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift, peak_frequency_rad_s
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
@@ -101,3 +102,38 @@ def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_
     assert vn == pytest.approx(0.5, abs=0.02)
     assert n == pytest.approx(0.5 * 5.05 - 0.1, abs=0.01)
     assert (e, d) == pytest.approx((1.0, -0.2))
+
+
+def _steered_lag(autopilot: str, velocity_m_s: Vec3, seconds: float = 12.0) -> float:
+    """The steered hover's mean lag (m) behind an object drifting at ``velocity_m_s`` in calm
+    air, over the last 4 s: exact fixes at 20 Hz, 30 ms late; setpoints at 10 Hz."""
+    offset = (0.2, 0.0, 0.23)
+    quad = Quadcopter(
+        position_m=(-0.2, 0.0, -0.23), armed=True, landed=False, gains=HOLD_GAINS[autopilot]
+    )
+    quad.hold_here()
+    steer, drift = Steering(offset), Drift(velocity_m_s=velocity_m_s)
+    fixes: list[tuple[float, Vec3]] = []
+    lags: list[float] = []
+    speed = math.hypot(velocity_m_s[0], velocity_m_s[1])
+    for k in range(1, int(seconds / 0.002) + 1):
+        quad.step(0.002)
+        t = k * 0.002
+        if k % 25 == 0:  # 20 Hz
+            fixes.append((t, drift.at(t)))
+        while fixes and fixes[0][0] + 0.03 <= t + 1e-9:
+            steer.on_fix(*fixes.pop(0))
+        if k % 50 == 0 and (target := steer.setpoint(t)) is not None:  # 10 Hz
+            quad.steer_to(*target)
+        if t > seconds - 4.0:  # how far behind, along the object's way
+            want = [o - d for o, d in zip(drift.at(t), offset, strict=True)]
+            behind = [w - p for w, p in zip(want, quad.position_m, strict=True)]
+            lags.append((behind[0] * velocity_m_s[0] + behind[1] * velocity_m_s[1]) / speed)
+    return statistics.mean(lags)
+
+
+@pytest.mark.parametrize(("autopilot", "most_m"), [("ardupilot", 0.005), ("px4", 0.02)])
+def test_a_steered_hover_keeps_up_with_a_drifting_object(autopilot, most_m):
+    # GUIDED carries the target on between setpoints; OFFBOARD holds each, 50 ms on average
+    lag = _steered_lag(autopilot, (0.3 * math.cos(0.7), 0.3 * math.sin(0.7), 0.0))
+    assert abs(lag) < most_m

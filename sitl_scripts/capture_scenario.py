@@ -186,7 +186,7 @@ def capture_grab(
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
-    setpoint_hz: float = 10.0,
+    setpoint_hz: float = 50.0,
     grab_window_s: float = GRAB_WINDOW_S,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
@@ -249,9 +249,12 @@ def capture_grab(
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
         obj = motion.at(sim.now - t0)
         estimate = quad.estimate_m
-        if compensate and sim.now >= next_position:  # LOCAL_POSITION_NED
+        if sim.now >= next_position:  # LOCAL_POSITION_NED, to the arm and the steering
             next_position += 1.0 / position_hz
-            sim.send(VehiclePosition(clock, estimate, quad.velocity_m_s))
+            if compensate:
+                sim.send(VehiclePosition(clock, estimate, quad.velocity_m_s))
+            if steering is not None:
+                steering.on_position(sim.now, estimate, quad.velocity_m_s)
         if sim.now >= next_frame:
             next_frame += 1.0 / vision_hz
             rel = _relative_level(quad, obj)
@@ -266,15 +269,17 @@ def capture_grab(
             if compensate:
                 stamp_v = stamp + VEHICLE_CLOCK_OFFSET_S
                 sim.send(TargetUpdate(VISION, TargetFrame.LOCAL_NED, fix, stamp_v))
-            if steering is not None:
-                steering.on_fix(stamp, fix if compensate else _level_to_ned(quad, fix, estimate))
+            if steering is not None and compensate:
+                steering.on_fix(stamp, fix)
+            elif steering is not None:
+                steering.on_relative_fix(stamp, _level_to_ned(quad, fix))
             latest = fix
         if steering is not None and sim.now >= next_setpoint:  # SET_POSITION_TARGET_LOCAL_NED
             next_setpoint += 1.0 / setpoint_hz
             target = steering.setpoint(sim.now)
             if target is not None:
-                aim, velocity = target
-                quad.steer_to(aim, velocity)
+                aim = target[0]
+                quad.steer_to(*target)
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived = sim.now
             grab_at = arrived + hold_s
@@ -339,8 +344,8 @@ def capture_grab(
     return CaptureFigures(False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error)
 
 
-def _level_to_ned(quad: Quadcopter, level_m: Vec3, estimate_m: Vec3) -> Vec3:
-    """A relative fix (level frame at the arm base) in LOCAL_NED through the estimate."""
+def _level_to_ned(quad: Quadcopter, level_m: Vec3) -> Vec3:
+    """A relative fix (level frame at the arm base) turned to NED by the heading."""
     c, s = math.cos(quad.yaw_rad), math.sin(quad.yaw_rad)
     x, y, z = level_m
-    return (estimate_m[0] + c * x - s * y, estimate_m[1] + s * x + c * y, estimate_m[2] + z)
+    return (c * x - s * y, s * x + c * y, z)

@@ -175,6 +175,12 @@ class Quadcopter:
     setpoint_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
     """The setpoint's own velocity (a moving target's feed-forward, m/s), given by ``steer_to``:
     it holds while ``setpoint_m`` is the point it came with."""
+    setpoint_accel_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    """The steered setpoint's acceleration (m/s^2, horizontal taken), likewise: added to the
+    position controller's acceleration demand, through the path's jerk limit on ArduPilot
+    (AC_PosControl ``shape_pos_vel_accel_xy``), as it came on PX4 (PositionControl adds
+    ``trajectory_setpoint.acceleration`` to its velocity PID's output). The ``0.5 a t^2``
+    ArduPilot's target also moves by between messages is left out (under 1 mm at 20 Hz)."""
     descent_m_s: float | None = None
     """When set, descend at this speed at the setpoint's x/y until on the ground (landing)."""
     wind: Wind = field(default_factory=Wind)
@@ -187,6 +193,9 @@ class Quadcopter:
     """The motors' specific thrust now."""
     _steered_to: Vec3 | None = None
     _steered_age_s: float = 0.0
+    _accel_ff: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    """The acceleration feed-forward flown now (m/s^2): ``setpoint_accel_m_s2`` through the
+    jerk limit."""
     """Time since the last ``steer_to`` (s): past GUIDED_TIMEOUT_S the target stops moving on."""
     _roll: AttitudeAxis = field(init=False)
     _pitch: AttitudeAxis = field(init=False)
@@ -244,11 +253,14 @@ class Quadcopter:
         self.setpoint_velocity_m_s = (0.0, 0.0, 0.0)
         self.descent_m_s = None
 
-    def steer_to(self, position_m: Vec3, velocity_m_s: Vec3) -> None:
-        """Fly to ``position_m`` (estimate frame) moving at ``velocity_m_s``, as a position
-        target with a velocity (SET_POSITION_TARGET_LOCAL_NED) asks."""
+    def steer_to(
+        self, position_m: Vec3, velocity_m_s: Vec3, accel_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Fly to ``position_m`` (estimate frame) moving at ``velocity_m_s`` and accelerating at
+        ``accel_m_s2``, as a position target (SET_POSITION_TARGET_LOCAL_NED) asks."""
         self.setpoint_m = self._steered_to = position_m
         self.setpoint_velocity_m_s = velocity_m_s
+        self.setpoint_accel_m_s2 = accel_m_s2
         self.descent_m_s = None
         self._steered_age_s = 0.0
 
@@ -265,14 +277,28 @@ class Quadcopter:
             sp[2] + v[2] * dt,
         )
 
-    def _feed_forward(self) -> Vec3:
-        """The steered target's velocity while it is the setpoint (m/s); zero past
-        GUIDED_TIMEOUT_S without a new one (ArduPilot) or for any other setpoint."""
+    def _steered(self) -> bool:
+        """The steered target is the setpoint, and (ArduPilot) not past GUIDED_TIMEOUT_S."""
         if self.setpoint_m is None or self.setpoint_m != self._steered_to:
-            return (0.0, 0.0, 0.0)
-        if self.gains.carries_target and self._steered_age_s > GUIDED_TIMEOUT_S:
-            return (0.0, 0.0, 0.0)
-        return self.setpoint_velocity_m_s
+            return False
+        return not (self.gains.carries_target and self._steered_age_s > GUIDED_TIMEOUT_S)
+
+    def _feed_forward(self) -> Vec3:
+        """The steered target's velocity while it is the setpoint (m/s); else zero."""
+        return self.setpoint_velocity_m_s if self._steered() else (0.0, 0.0, 0.0)
+
+    def _accel_feed_forward(self, dt: float) -> list[float]:
+        """The steered target's horizontal acceleration (m/s^2) as flown: through the path's
+        jerk limit on ArduPilot, as it came on PX4; zero for any other setpoint."""
+        want = self.setpoint_accel_m_s2[:2] if self._steered() else (0.0, 0.0)
+        if not self.gains.carries_target:
+            self._accel_ff = list(want)
+            return self._accel_ff
+        change = [want[0] - self._accel_ff[0], want[1] - self._accel_ff[1]]
+        size, step = math.hypot(*change), self.gains.jerk_m_s3 * dt  # AP_Math shape_accel_xy
+        scale = min(1.0, step / size) if size > 0.0 else 0.0
+        self._accel_ff = [self._accel_ff[i] + change[i] * scale for i in range(2)]
+        return self._accel_ff
 
     def distance_to(self, point_m: Vec3) -> float:
         """Distance (m) from the estimated position to ``point_m`` (the autopilot's view)."""
@@ -395,6 +421,7 @@ class Quadcopter:
                 self._d_filtered[i] += alpha * (raw - self._d_filtered[i])
         self._last_vel_error = vel_error
         out = []
+        accel_ff = self._accel_feed_forward(dt)
         i_max = accel_max / g.vel_xy_i  # the I term alone up to the lean's acceleration
         steady = math.hypot(self._path_accel[0], self._path_accel[1]) < 0.1
         for i in range(2):
@@ -402,6 +429,7 @@ class Quadcopter:
                 self._integral[i] = max(-i_max, min(i_max, self._integral[i] + vel_error[i] * dt))
             out.append(
                 self._path_accel[i]
+                + accel_ff[i]
                 + g.vel_xy_p * vel_error[i]
                 + g.vel_xy_i * self._integral[i]
                 + g.vel_xy_d * self._d_filtered[i]

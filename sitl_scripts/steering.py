@@ -1,19 +1,35 @@
 """The companion steering the hover over the object: SET_POSITION_TARGET_LOCAL_NED in GUIDED
-(ArduPilot) / OFFBOARD (PX4), from the vision fixes. Sans-I/O.
+(ArduPilot) / OFFBOARD (PX4), from the vision fixes and the vehicle's LOCAL_POSITION_NED.
+Sans-I/O.
 
-The vision node's fixes are the object in LOCAL_NED, made with the autopilot's own position
-estimate, so a GNSS's wander is in them as it is in the estimate the autopilot flies on: a
-target of (fix - where the arm wants the object) puts the object at the arm's grab point
-whatever the wander (the same cancellation ArduPilot's precision loiter gets from LANDING_TARGET:
-AC_PrecLand's target in the EKF frame is the vehicle's estimate plus the relative fix). An
-alpha-beta track on the fixes gives the target's velocity (sent as the setpoint's velocity, the
-feed-forward both autopilots take) and carries the fix over its latency to now.
+The vision node's fixes are the object in LOCAL_NED made with the autopilot's own position
+estimate (the estimate plus what the camera sees), so the fix less the estimate at the fix's
+stamp is the object relative to the vehicle, whatever a GNSS's wander. The steering tracks that
+relative position (alpha-beta) and the object's own velocity: the relative one plus the
+vehicle's (the EKF's velocity, which has no wander; the rate of the fixes in LOCAL_NED has the
+wander's rate in it, a few cm/s with a GNSS, and flown as a feed-forward it moves the vehicle
+by that). Each setpoint, carried over the latency to now:
+
+- position: the estimate now plus the relative error (the object less where the arm wants it):
+  the autopilot's own position loop then closes on the relative error, as ArduPilot's precision
+  loiter flies AC_PrecLand's target (the vehicle's estimate plus the relative fix,
+  ``ModeLoiter::precision_loiter_xy``);
+- velocity: the object's, as feed-forward (both autopilots take it: ArduPilot
+  ``ModeGuided::set_destination_posvelaccel``, PX4 ``trajectory_setpoint.velocity``);
+- acceleration (horizontal): an outer PID on the relative error, ``OuterLoop``, sent as the
+  acceleration feed-forward both take (ArduPilot AC_PosControl ``input_pos_vel_accel_xy`` adds
+  it to the desired acceleration; PX4 PositionControl adds ``trajectory_setpoint.acceleration``
+  to its velocity PID's output). At the autopilots' default position gains (PSC_POSXY_P 1,
+  PSC_VELXY_P 2; MPC_XY_P 0.95) the hold is too soft for turbulence (docs/missions.md); the
+  outer loop stiffens it from the relative fix, which at 4 mm / 30 ms is far better than the
+  estimate the autopilot holds on.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from typing import Any
 
 from payload_ctrl.vectors import Vec3
@@ -21,12 +37,15 @@ from payload_ctrl.vectors import Vec3
 MAV_FRAME_LOCAL_NED = 1
 POSITION_IGNORED = 0b111
 VELOCITY_IGNORED = 0b111000
-"""POSITION_TARGET_TYPEMASK bits: x, y, z ignored; vx, vy, vz ignored."""
+ACCELERATION_IGNORED = 0b111000000
+"""POSITION_TARGET_TYPEMASK bits: x, y, z ignored; vx, vy, vz ignored; afx, afy, afz ignored."""
+ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 
-def position_target(msg: Any) -> tuple[Vec3, Vec3] | None:
-    """(position m, velocity m/s) a SET_POSITION_TARGET_LOCAL_NED asks for (velocity zero
-    where its bits say ignored); None for another frame, ignored or not finite positions."""
+def position_target(msg: Any) -> tuple[Vec3, Vec3, Vec3] | None:
+    """(position m, velocity m/s, acceleration m/s^2) a SET_POSITION_TARGET_LOCAL_NED asks for
+    (velocity, acceleration zero where its bits say ignored or not finite); None for another
+    frame, ignored or not finite positions."""
     position = (msg.x, msg.y, msg.z)
     if (
         msg.coordinate_frame != MAV_FRAME_LOCAL_NED
@@ -34,47 +53,126 @@ def position_target(msg: Any) -> tuple[Vec3, Vec3] | None:
         or not all(math.isfinite(v) for v in position)
     ):
         return None
-    velocity = (msg.vx, msg.vy, msg.vz)
-    if msg.type_mask & VELOCITY_IGNORED or not all(math.isfinite(v) for v in velocity):
-        velocity = (0.0, 0.0, 0.0)
-    return position, velocity
+    velocity = _taken((msg.vx, msg.vy, msg.vz), msg.type_mask & VELOCITY_IGNORED)
+    accel = _taken((msg.afx, msg.afy, msg.afz), msg.type_mask & ACCELERATION_IGNORED)
+    return position, velocity, accel
+
+
+def _taken(values: Vec3, ignored: int) -> Vec3:
+    return ZERO if ignored or not all(math.isfinite(v) for v in values) else values
+
+
+@dataclass(frozen=True)
+class OuterLoop:
+    """The acceleration the steering adds on the relative error e (m) and its rate (m/s):
+    ``p * e + d * de/dt + i * integral(e)`` (1/s^2, 1/s, 1/s^3), at most ``accel_max_m_s2``,
+    the integral's share at most ``integral_max_m_s2``. ``OuterLoop(0, 0, 0)``: none."""
+
+    p: float = 12.0
+    d: float = 5.0
+    i: float = 6.0
+    accel_max_m_s2: float = 4.0
+    integral_max_m_s2: float = 2.0
+    stale_s: float = 0.5
+    """A relative fix older than this (s) drives no acceleration (the integral is kept)."""
+    within_m: float = 0.3
+    """The loop acts only within this horizontal error (m): the approach is the autopilot's."""
 
 
 @dataclass
 class Steering:
-    """``on_fix`` with each vision fix; ``setpoint(now)``: the position target and velocity."""
+    """``on_position`` with each LOCAL_POSITION_NED, ``on_fix`` with each vision fix;
+    ``setpoint(now)``: the position target, its velocity and acceleration."""
 
     offset_m: Vec3
     """The object from the vehicle where the arm grabs best (m, NED)."""
+    loop: OuterLoop = field(default_factory=OuterLoop)
     alpha: float = 0.35
     beta: float = 0.05
-    _p: list[float] | None = None
-    _v: list[float] | None = None
+    _positions: deque[tuple[float, Vec3, Vec3]] = field(default_factory=lambda: deque(maxlen=64))
+    """(stamp s, estimate m, velocity m/s) as LOCAL_POSITION_NED gave them."""
+    _rel: list[float] | None = None
+    """The object from the vehicle at ``_t`` (m, NED)."""
+    _v: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """The object's velocity (m/s, NED)."""
     _t: float = 0.0
+    _integral: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    _last_s: float | None = None
+
+    def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
+        """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
+        if not self._positions or stamp_s > self._positions[-1][0]:
+            self._positions.append((stamp_s, estimate_m, velocity_m_s))
+
+    def _vehicle_at(self, stamp_s: float) -> tuple[Vec3, Vec3] | None:
+        """The estimate and velocity at ``stamp_s``: the last report before it, carried on."""
+        before = [p for p in self._positions if p[0] <= stamp_s]
+        if not before:
+            return None
+        t, est, vel = before[-1]
+        age = stamp_s - t
+        return (est[0] + vel[0] * age, est[1] + vel[1] * age, est[2] + vel[2] * age), vel
 
     def on_fix(self, stamp_s: float, fix_m: Vec3) -> None:
-        """A vision fix of the object (LOCAL_NED, m) observed at ``stamp_s`` (s)."""
-        if self._p is None or self._v is None:
-            self._p, self._v, self._t = list(fix_m), [0.0, 0.0, 0.0], stamp_s
+        """A vision fix of the object (LOCAL_NED, m) observed at ``stamp_s`` (s); ignored before
+        the first LOCAL_POSITION_NED at or before it."""
+        vehicle = self._vehicle_at(stamp_s)
+        if vehicle is None:
+            return
+        est = vehicle[0]
+        self.on_relative_fix(stamp_s, (fix_m[0] - est[0], fix_m[1] - est[1], fix_m[2] - est[2]))
+
+    def on_relative_fix(self, stamp_s: float, relative_m: Vec3) -> None:
+        """The object from the vehicle (m, NED) observed at ``stamp_s`` (s); ignored before the
+        first LOCAL_POSITION_NED at or before it (its velocity is needed)."""
+        vehicle = self._vehicle_at(stamp_s)
+        if vehicle is None:
+            return
+        vel = vehicle[1]
+        rel = list(relative_m)
+        if self._rel is None:
+            self._rel, self._v, self._t = rel, list(vel), stamp_s
             return
         dt = stamp_s - self._t
         if dt <= 0.0:
             return
-        for i in range(3):
-            predicted = self._p[i] + self._v[i] * dt
-            residual = fix_m[i] - predicted
-            self._p[i] = predicted + self.alpha * residual
+        for i in range(3):  # the relative position moves at the object's less the vehicle's
+            predicted = self._rel[i] + (self._v[i] - vel[i]) * dt
+            residual = rel[i] - predicted
+            self._rel[i] = predicted + self.alpha * residual
             self._v[i] += self.beta * residual / dt
         self._t = stamp_s
 
-    def setpoint(self, now_s: float) -> tuple[Vec3, Vec3] | None:
-        """(position m, velocity m/s) for SET_POSITION_TARGET_LOCAL_NED at ``now_s``; None
-        before the first fix."""
-        if self._p is None or self._v is None:
+    def setpoint(self, now_s: float) -> tuple[Vec3, Vec3, Vec3] | None:
+        """(position m, velocity m/s, acceleration m/s^2) for SET_POSITION_TARGET_LOCAL_NED at
+        ``now_s``; None before the first fix."""
+        vehicle = self._vehicle_at(now_s)
+        if self._rel is None or vehicle is None:
             return None
-        ahead = now_s - self._t
-        p, v, o = self._p, self._v, self.offset_m
-        return (
-            (p[0] + v[0] * ahead - o[0], p[1] + v[1] * ahead - o[1], p[2] + v[2] * ahead - o[2]),
-            (v[0], v[1], v[2]),
-        )
+        est, vel = vehicle
+        age = now_s - self._t
+        error = [self._rel[i] + (self._v[i] - vel[i]) * age - self.offset_m[i] for i in range(3)]
+        position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
+        velocity = (self._v[0], self._v[1], self._v[2])
+        accel = self._outer_loop(now_s, age, error, vel)
+        self._last_s = now_s
+        return position, velocity, accel
+
+    def _outer_loop(self, now_s: float, age_s: float, error: list[float], vel: Vec3) -> Vec3:
+        loop = self.loop
+        if age_s > loop.stale_s:
+            return ZERO
+        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
+        if math.hypot(error[0], error[1]) > loop.within_m:
+            return ZERO
+        accel = []
+        for i in range(2):
+            limit = loop.integral_max_m_s2 / loop.i if loop.i > 0.0 else 0.0
+            self._integral[i] = max(-limit, min(limit, self._integral[i] + error[i] * dt))
+            accel.append(
+                loop.p * error[i] + loop.d * (self._v[i] - vel[i]) + loop.i * self._integral[i]
+            )
+        size = math.hypot(accel[0], accel[1])
+        if size > loop.accel_max_m_s2:
+            accel = [a * loop.accel_max_m_s2 / size for a in accel]
+        return (accel[0], accel[1], 0.0)

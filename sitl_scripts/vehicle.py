@@ -4,9 +4,9 @@ A quadcopter (``sitl_scripts.flight``: the chosen autopilot's attitude shaping a
 gains, motor lag, Dryden gusts) in seeded wind, with a hover sway on top of its attitude, flown
 in the modes of the chosen autopilot (``--autopilot ardupilot|px4``, see
 ``sitl_scripts.autopilot``): arming, take-off, hold, missions, land. In the hold mode (GUIDED /
-OFFBOARD-style) it flies to a SET_POSITION_TARGET_LOCAL_NED's position, with its velocity as the
-feed-forward, as a companion steering the hover sends it. It sends HEARTBEAT (1 Hz), ATTITUDE
-and ATTITUDE_QUATERNION (50 Hz, vibration noise added), LOCAL_POSITION_NED (10 Hz),
+OFFBOARD-style) it flies to a SET_POSITION_TARGET_LOCAL_NED's position, with its velocity and
+acceleration as feed-forward, as a companion steering the hover sends it. It sends HEARTBEAT
+(1 Hz), ATTITUDE and ATTITUDE_QUATERNION (50 Hz, vibration noise added), LOCAL_POSITION_NED (10 Hz),
 GLOBAL_POSITION_INT (5 Hz), EXTENDED_SYS_STATE and MISSION_CURRENT (1 Hz, and on change),
 MISSION_ITEM_REACHED; SET_MESSAGE_INTERVAL sets the rates.
 It serves the mission protocol (``sitl_scripts.mission_protocol``) and MAV_CMD_MISSION_START.
@@ -329,8 +329,8 @@ class VehicleSim:
         """SET_POSITION_TARGET_LOCAL_NED in the hold mode (ArduPilot GUIDED's
         ``set_destination`` with a velocity: ``mode_guided.cpp``; PX4's offboard trajectory
         setpoint): fly to its position (MAV_FRAME_LOCAL_NED; position bits of type_mask clear)
-        with its velocity as feed-forward. False (ignored) in another mode, another frame, or
-        with no finite position."""
+        with its velocity and horizontal acceleration as feed-forward (``Quadcopter.steer_to``).
+        False (ignored) in another mode, another frame, or with no finite position."""
         target = position_target(msg)
         if self.mode != self.flavour.hold_mode or self.quad.landed or target is None:
             return False

@@ -13,7 +13,7 @@ from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift, peak_frequency_rad_s
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.position_source import GPS, RTK, PositionSource
-from sitl_scripts.steering import Steering
+from sitl_scripts.steering import ZERO, OuterLoop, Steering
 
 
 @pytest.mark.parametrize("hs", [SEA_STATE_HS_M[2][0], 0.5, SEA_STATE_HS_M[3][1]])
@@ -91,49 +91,100 @@ def test_the_hold_flies_the_estimate_so_the_gnss_wander_is_the_hovers():
 
 
 def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_latency():
-    steer = Steering((0.1, 0.0, 0.2))
+    steer = Steering((0.1, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
     assert steer.setpoint(0.0) is None
+    steer.on_fix(0.0, (0.0, 1.0, 0.0))  # no LOCAL_POSITION_NED yet: not taken
     for k in range(100):  # an object moving north at 0.5 m/s, fixed every 50 ms
         t = k * 0.05
+        steer.on_position(t, (0.3, 0.0, -0.5), (0.0, 0.0, 0.0))  # a vehicle holding still
         steer.on_fix(t, (0.5 * t, 1.0, 0.0))
     target = steer.setpoint(4.95 + 0.1)  # 100 ms after the last fix
     assert target is not None
-    (n, e, d), (vn, _, _) = target
+    (n, e, d), (vn, _, _), accel = target
     assert vn == pytest.approx(0.5, abs=0.02)
     assert n == pytest.approx(0.5 * 5.05 - 0.1, abs=0.01)
     assert (e, d) == pytest.approx((1.0, -0.2))
+    assert accel == (0.0, 0.0, 0.0)
 
 
-def _steered_lag(autopilot: str, velocity_m_s: Vec3, seconds: float = 12.0) -> float:
-    """The steered hover's mean lag (m) behind an object drifting at ``velocity_m_s`` in calm
-    air, over the last 4 s: exact fixes at 20 Hz, 30 ms late; setpoints at 10 Hz."""
+def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
+    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=4.0)
+    steer = Steering((0.0, 0.0, 0.2), loop=loop)
+    for k in range(20):  # the object 5 cm north of where the arm wants it, the vehicle still
+        t = k * 0.05
+        steer.on_position(t, (0.0, 0.0, -0.2), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.05, 0.0, 0.0))
+        target = steer.setpoint(t)
+    assert target is not None
+    accel = target[2]
+    assert 20.0 * 0.05 < accel[0] < 4.0 and accel[1:] == pytest.approx((0.0, 0.0))
+    steer.on_position(1.0, (0.0, 0.0, -0.2), (0.5, 0.0, 0.0))  # now closing in at 0.5 m/s:
+    steer.on_fix(1.0, (0.05, 0.0, 0.0))
+    target = steer.setpoint(1.0)
+    assert target is not None and target[2][0] < 0.0  # braked by the rate term
+    for fix, most in (((0.15, 0.2, 0.0), 4.0), ((3.0, 4.0, 0.0), 0.0)):  # 0.25 m off; 5 m off
+        off = Steering((0.0, 0.0, 0.2), loop=loop)
+        off.on_position(0.0, (0.0, 0.0, -0.2), (0.0, 0.0, 0.0))
+        off.on_fix(0.0, fix)
+        target = off.setpoint(0.0)  # at the limit; none over the approach (the autopilot's)
+        assert target is not None and math.hypot(*target[2][:2]) == pytest.approx(most)
+
+
+def _steered_hover(
+    autopilot: str,
+    velocity_m_s: Vec3,
+    loop: OuterLoop,
+    source: PositionSource | None = None,
+    seconds: float = 12.0,
+) -> tuple[list[float], list[float]]:
+    """A steered hover over an object drifting at ``velocity_m_s`` in calm air, over its last
+    4 s: (how far behind along the object's way, how far from the grab pose) (m). Exact fixes
+    at 20 Hz, 30 ms late, made with the estimate; LOCAL_POSITION_NED at 30 Hz, setpoints 50 Hz."""
     offset = (0.2, 0.0, 0.23)
     quad = Quadcopter(
-        position_m=(-0.2, 0.0, -0.23), armed=True, landed=False, gains=HOLD_GAINS[autopilot]
+        position_m=(-0.2, 0.0, -0.23),
+        armed=True,
+        landed=False,
+        gains=HOLD_GAINS[autopilot],
+        source=source,
     )
     quad.hold_here()
-    steer, drift = Steering(offset), Drift(velocity_m_s=velocity_m_s)
+    steer, drift = Steering(offset, loop=loop), Drift(velocity_m_s=velocity_m_s)
     fixes: list[tuple[float, Vec3]] = []
-    lags: list[float] = []
-    speed = math.hypot(velocity_m_s[0], velocity_m_s[1])
+    behind, apart = [], []
+    speed = math.hypot(velocity_m_s[0], velocity_m_s[1]) or 1.0
     for k in range(1, int(seconds / 0.002) + 1):
         quad.step(0.002)
         t = k * 0.002
-        if k % 25 == 0:  # 20 Hz
-            fixes.append((t, drift.at(t)))
+        est, true = quad.estimate_m, quad.position_m
+        if k % 17 == 0:  # 30 Hz
+            steer.on_position(t, est, quad.velocity_m_s)
+        if k % 25 == 0:  # 20 Hz, in LOCAL_NED through the estimate
+            o = drift.at(t)
+            fixes.append((t, (est[0] + o[0] - true[0], est[1] + o[1] - true[1], o[2])))
         while fixes and fixes[0][0] + 0.03 <= t + 1e-9:
             steer.on_fix(*fixes.pop(0))
-        if k % 50 == 0 and (target := steer.setpoint(t)) is not None:  # 10 Hz
+        if k % 10 == 0 and (target := steer.setpoint(t)) is not None:  # 50 Hz
             quad.steer_to(*target)
-        if t > seconds - 4.0:  # how far behind, along the object's way
+        if t > seconds - 4.0:
             want = [o - d for o, d in zip(drift.at(t), offset, strict=True)]
-            behind = [w - p for w, p in zip(want, quad.position_m, strict=True)]
-            lags.append((behind[0] * velocity_m_s[0] + behind[1] * velocity_m_s[1]) / speed)
-    return statistics.mean(lags)
+            gap = [w - p for w, p in zip(want, true, strict=True)]
+            behind.append((gap[0] * velocity_m_s[0] + gap[1] * velocity_m_s[1]) / speed)
+            apart.append(math.hypot(gap[0], gap[1]))
+    return behind, apart
 
 
-@pytest.mark.parametrize(("autopilot", "most_m"), [("ardupilot", 0.005), ("px4", 0.02)])
-def test_a_steered_hover_keeps_up_with_a_drifting_object(autopilot, most_m):
-    # GUIDED carries the target on between setpoints; OFFBOARD holds each, 50 ms on average
-    lag = _steered_lag(autopilot, (0.3 * math.cos(0.7), 0.3 * math.sin(0.7), 0.0))
-    assert abs(lag) < most_m
+@pytest.mark.parametrize(("autopilot", "most_m"), [("ardupilot", 0.005), ("px4", 0.01)])
+@pytest.mark.parametrize("loop", [OuterLoop(0.0, 0.0, 0.0), OuterLoop()], ids=["bare", "loop"])
+def test_a_steered_hover_keeps_up_with_a_drifting_object(autopilot, most_m, loop):
+    # GUIDED carries the target on between setpoints; OFFBOARD holds each, 10 ms on average
+    velocity = (0.3 * math.cos(0.7), 0.3 * math.sin(0.7), 0.0)
+    behind, _ = _steered_hover(autopilot, velocity, loop)
+    assert abs(statistics.mean(behind)) < most_m
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_gnss_wander_moves_the_fixes_not_the_steered_hover(autopilot):
+    # the fixes in LOCAL_NED move at the estimate's few cm/s; the object's velocity is not that
+    _, apart = _steered_hover(autopilot, ZERO, OuterLoop(), PositionSource(GPS, seed=3))
+    assert max(apart) < 0.01

@@ -49,7 +49,7 @@ from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
-from sitl_scripts.steering import Steering
+from sitl_scripts.steering import OuterLoop, Steering
 from sitl_scripts.vision import VisionSource
 
 TURBULENCE_W20 = {"light": 1.0, "moderate": 2.0}
@@ -188,6 +188,7 @@ def capture_grab(
     position_hz: float = 30.0,
     setpoint_hz: float = 50.0,
     grab_window_s: float = GRAB_WINDOW_S,
+    loop: OuterLoop | None = None,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
     direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``."""
@@ -232,7 +233,7 @@ def capture_grab(
         view_m=2.0,
         seed=seed,
     )
-    steering = Steering(offset) if cond.steered else None
+    steering = Steering(offset, loop=loop or OuterLoop()) if cond.steered else None
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None

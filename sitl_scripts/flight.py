@@ -251,6 +251,8 @@ class Quadcopter:
             stop = [path[3 + i] * abs(path[3 + i]) / (2.0 * a) for i in range(3)]
             self.setpoint_m = (path[0] + stop[0], path[1] + stop[1], path[2] + stop[2])
         self.setpoint_velocity_m_s = (0.0, 0.0, 0.0)
+        self.setpoint_accel_m_s2 = (0.0, 0.0, 0.0)
+        self._steered_to = None  # a hold is not a steered target, even on the same point
         self.descent_m_s = None
 
     def steer_to(

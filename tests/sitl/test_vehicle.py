@@ -62,10 +62,22 @@ def test_other_intervals(msg_id, interval_us, result, attitude_hz):
     assert sim.attitude_hz == pytest.approx(attitude_hz)
 
 
-def _target(x: float, y: float, z: float, vx: float = 0.0, mask: int = 0, frame: int = 1):
+def _target(
+    x: float, y: float, z: float, vx: float = 0.0, mask: int = 0, frame: int = 1, ax: float = 0.0
+):
     return mavlink2.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, frame, mask, x, y, z, vx, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        0, 1, 1, frame, mask, x, y, z, vx, 0.0, 0.0, ax, 0.0, 0.0, 0.0, 0.0
     )
+
+
+def test_a_position_targets_acceleration_is_taken_unless_its_bits_say_ignored():
+    sim = VehicleSim()
+    sim.handle(_target(1.0, 0.5, -1.5, ax=0.4))
+    assert sim.quad.setpoint_accel_m_s2 == pytest.approx((0.4, 0.0, 0.0))
+    sim.handle(_target(1.0, 0.5, -1.5, ax=0.4, mask=0b111000000))  # afx, afy, afz ignored
+    assert sim.quad.setpoint_accel_m_s2 == (0.0, 0.0, 0.0)
+    sim.handle(_target(1.0, 0.5, -1.5, ax=float("nan")))
+    assert sim.quad.setpoint_accel_m_s2 == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])

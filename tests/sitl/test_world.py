@@ -108,7 +108,7 @@ def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_
 
 
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
-    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=4.0)
+    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=4.0, filter_hz=0.0)
     steer = Steering((0.0, 0.0, 0.2), loop=loop)
     for k in range(20):  # the object 5 cm north of where the arm wants it, the vehicle still
         t = k * 0.05
@@ -188,3 +188,20 @@ def test_a_gnss_wander_moves_the_fixes_not_the_steered_hover(autopilot):
     # the fixes in LOCAL_NED move at the estimate's few cm/s; the object's velocity is not that
     _, apart = _steered_hover(autopilot, ZERO, OuterLoop(), PositionSource(GPS, seed=3))
     assert max(apart) < 0.01
+
+
+@pytest.mark.parametrize(("autopilot", "after_100ms"), [("ardupilot", 0.5), ("px4", 1.0)])
+def test_a_steered_acceleration_is_flown_through_ardupilots_jerk_limit(autopilot, after_100ms):
+    quad = Quadcopter(
+        position_m=(0.0, 0.0, -1.0), armed=True, landed=False, gains=HOLD_GAINS[autopilot]
+    )
+    quad.steer_to((0.0, 0.0, -1.0), ZERO, (0.6, 0.8, 0.0))  # 1 m/s^2
+    for _ in range(50):
+        quad.step(0.002)
+    flown = quad._accel_feed_forward(0.0)  # PSC_JERK_XY 5 m/s^3 on ArduPilot; PX4 as it came
+    assert math.hypot(*flown) == pytest.approx(after_100ms, abs=0.02)
+    assert flown[1] / flown[0] == pytest.approx(0.8 / 0.6)
+    quad.hold_here()  # another setpoint: the acceleration is no longer flown
+    for _ in range(200):
+        quad.step(0.002)
+    assert quad._accel_feed_forward(0.0) == pytest.approx([0.0, 0.0])

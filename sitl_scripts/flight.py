@@ -176,9 +176,9 @@ class Quadcopter:
     """The setpoint's own velocity (a moving target's feed-forward, m/s), given by ``steer_to``:
     it holds while ``setpoint_m`` is the point it came with."""
     setpoint_accel_m_s2: Vec3 = (0.0, 0.0, 0.0)
-    """The steered setpoint's acceleration (m/s^2, horizontal taken), likewise: added to the
-    position controller's acceleration demand, through the path's jerk limit on ArduPilot
-    (AC_PosControl ``shape_pos_vel_accel_xy``), as it came on PX4 (PositionControl adds
+    """The steered setpoint's acceleration (m/s^2), likewise: added to the position
+    controller's acceleration demand, through the path's jerk limit on ArduPilot (AC_PosControl
+    ``shape_pos_vel_accel_xy`` / ``_z``), as it came on PX4 (PositionControl adds
     ``trajectory_setpoint.acceleration`` to its velocity PID's output). The ``0.5 a t^2``
     ArduPilot's target also moves by between messages is left out (under 1 mm at 20 Hz)."""
     descent_m_s: float | None = None
@@ -193,7 +193,7 @@ class Quadcopter:
     """The motors' specific thrust now."""
     _steered_to: Vec3 | None = None
     _steered_age_s: float = 0.0
-    _accel_ff: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    _accel_ff: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """The acceleration feed-forward flown now (m/s^2): ``setpoint_accel_m_s2`` through the
     jerk limit."""
     """Time since the last ``steer_to`` (s): past GUIDED_TIMEOUT_S the target stops moving on."""
@@ -290,16 +290,23 @@ class Quadcopter:
         return self.setpoint_velocity_m_s if self._steered() else (0.0, 0.0, 0.0)
 
     def _accel_feed_forward(self, dt: float) -> list[float]:
-        """The steered target's horizontal acceleration (m/s^2) as flown: through the path's
-        jerk limit on ArduPilot, as it came on PX4; zero for any other setpoint."""
-        want = self.setpoint_accel_m_s2[:2] if self._steered() else (0.0, 0.0)
+        """The steered target's acceleration (m/s^2, NED) as flown: through the path's jerk
+        limits on ArduPilot (horizontal as a vector, AP_Math ``shape_accel_xy``; vertical
+        ``shape_accel``, PSC_JERK_Z taken as the horizontal's 5 m/s^3), as it came on PX4; zero
+        for any other setpoint."""
+        want = self.setpoint_accel_m_s2 if self._steered() else (0.0, 0.0, 0.0)
         if not self.gains.carries_target:
             self._accel_ff = list(want)
             return self._accel_ff
-        change = [want[0] - self._accel_ff[0], want[1] - self._accel_ff[1]]
-        size, step = math.hypot(*change), self.gains.jerk_m_s3 * dt  # AP_Math shape_accel_xy
+        ff, step = self._accel_ff, self.gains.jerk_m_s3 * dt
+        change = [want[0] - ff[0], want[1] - ff[1]]
+        size = math.hypot(*change)
         scale = min(1.0, step / size) if size > 0.0 else 0.0
-        self._accel_ff = [self._accel_ff[i] + change[i] * scale for i in range(2)]
+        self._accel_ff = [
+            ff[0] + change[0] * scale,
+            ff[1] + change[1] * scale,
+            ff[2] + max(-step, min(step, want[2] - ff[2])),
+        ]
         return self._accel_ff
 
     def distance_to(self, point_m: Vec3) -> float:
@@ -445,6 +452,8 @@ class Quadcopter:
             want_vz = target_v[2]
         error_z = want_vz - v[2]
         self._integral[2] = max(-2.0, min(2.0, self._integral[2] + error_z * dt))
-        a_d = self._path_accel[2] + g.vel_z_p * error_z + g.vel_z_i * self._integral[2]
+        a_d = (
+            self._path_accel[2] + accel_ff[2] + g.vel_z_p * error_z + g.vel_z_i * self._integral[2]
+        )
         a_d = max(-0.8 * G_M_S2, min(0.8 * G_M_S2, a_d))
         return (out[0], out[1], a_d)

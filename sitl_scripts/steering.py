@@ -16,7 +16,7 @@ by that). Each setpoint, carried over the latency to now:
   ``ModeLoiter::precision_loiter_xy``);
 - velocity: the object's, as feed-forward (both autopilots take it: ArduPilot
   ``ModeGuided::set_destination_posvelaccel``, PX4 ``trajectory_setpoint.velocity``);
-- acceleration (horizontal): an outer PID on the relative error, ``OuterLoop``, sent as the
+- acceleration: an outer PID on the relative error, ``OuterLoop``, sent as the
   acceleration feed-forward both take (ArduPilot AC_PosControl ``input_pos_vel_accel_xy`` adds
   it to the desired acceleration; PX4 PositionControl adds ``trajectory_setpoint.acceleration``
   to its velocity PID's output). At the autopilots' default position gains (PSC_POSXY_P 1,
@@ -73,10 +73,17 @@ class OuterLoop:
     i: float = 6.0
     accel_max_m_s2: float = 4.0
     integral_max_m_s2: float = 2.0
+    error_max_m: float = 0.1
+    rate_max_m_s: float = 0.3
+    """The error and its rate, per axis, the P and D terms take at most (m, m/s): beyond them
+    the autopilot's own loop does the rest. Unbounded, a large error asks for accelerations
+    faster than ArduPilot's jerk limit lets through, and the loop limit-cycles."""
     stale_s: float = 0.5
     """A relative fix older than this (s) drives no acceleration (the integral is kept)."""
     within_m: float = 0.3
-    """The loop acts only within this horizontal error (m): the approach is the autopilot's."""
+    """The loop takes over once the horizontal error is first within this (m), the approach
+    being the autopilot's, and holds on from then (a gust that pushes the vehicle farther is
+    when it is wanted); its integral grows only within it."""
     filter_hz: float = 1.5
     """The acceleration's first-order low-pass (Hz): the fixes' noise off the airframe; 0: none.
     At 1.5 Hz it halves what the loop adds to the calm hover's attitude rate (0.098 to 0.068 rad/s
@@ -93,6 +100,10 @@ class Steering:
     loop: OuterLoop = field(default_factory=OuterLoop)
     alpha: float = 0.35
     beta: float = 0.05
+    vertical_alpha: float = 0.6
+    vertical_beta: float = 0.2
+    """The vertical track's gains: a deck's heave (0.5-1 m/s^2 in sea state 2-3) leaves the
+    horizontal's 0.35 / 0.05 some 8 cm behind (a hover-only run over the deck, p50), these 4."""
     _positions: deque[tuple[float, Vec3, Vec3]] = field(default_factory=lambda: deque(maxlen=64))
     """(stamp s, estimate m, velocity m/s) as LOCAL_POSITION_NED gave them."""
     _rel: list[float] | None = None
@@ -100,9 +111,10 @@ class Steering:
     _v: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """The object's velocity (m/s, NED)."""
     _t: float = 0.0
-    _integral: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _last_s: float | None = None
-    _accel: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    _accel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _engaged: bool = False
 
     def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
         """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
@@ -141,11 +153,12 @@ class Steering:
         dt = stamp_s - self._t
         if dt <= 0.0:
             return
-        for i in range(3):  # the relative position moves at the object's less the vehicle's
+        gains = ((self.alpha, self.beta),) * 2 + ((self.vertical_alpha, self.vertical_beta),)
+        for i, (alpha, beta) in enumerate(gains):  # moving at the object's less the vehicle's
             predicted = self._rel[i] + (self._v[i] - vel[i]) * dt
             residual = rel[i] - predicted
-            self._rel[i] = predicted + self.alpha * residual
-            self._v[i] += self.beta * residual / dt
+            self._rel[i] = predicted + alpha * residual
+            self._v[i] += beta * residual / dt
         self._t = stamp_s
 
     def setpoint(self, now_s: float) -> tuple[Vec3, Vec3, Vec3] | None:
@@ -166,19 +179,23 @@ class Steering:
     def _outer_loop(self, now_s: float, age_s: float, error: list[float], vel: Vec3) -> Vec3:
         loop = self.loop
         dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
-        if age_s > loop.stale_s or math.hypot(error[0], error[1]) > loop.within_m:
-            self._accel = [0.0, 0.0]
+        within = math.hypot(error[0], error[1]) <= loop.within_m
+        self._engaged = self._engaged or within
+        if age_s > loop.stale_s or not self._engaged:
+            self._accel = [0.0, 0.0, 0.0]
             return ZERO
         accel = []
-        for i in range(2):
+        for i in range(3):
             limit = loop.integral_max_m_s2 / loop.i if loop.i > 0.0 else 0.0
-            self._integral[i] = max(-limit, min(limit, self._integral[i] + error[i] * dt))
-            accel.append(
-                loop.p * error[i] + loop.d * (self._v[i] - vel[i]) + loop.i * self._integral[i]
-            )
+            grown = self._integral[i] + (error[i] * dt if within else 0.0)
+            self._integral[i] = max(-limit, min(limit, grown))
+            e = max(-loop.error_max_m, min(loop.error_max_m, error[i]))
+            rate = max(-loop.rate_max_m_s, min(loop.rate_max_m_s, self._v[i] - vel[i]))
+            accel.append(loop.p * e + loop.d * rate + loop.i * self._integral[i])
         size = math.hypot(accel[0], accel[1])
         if size > loop.accel_max_m_s2:
-            accel = [a * loop.accel_max_m_s2 / size for a in accel]
+            accel[:2] = [a * loop.accel_max_m_s2 / size for a in accel[:2]]
+        accel[2] = max(-loop.accel_max_m_s2, min(loop.accel_max_m_s2, accel[2]))
         k = 1.0 - math.exp(-2.0 * math.pi * loop.filter_hz * dt) if loop.filter_hz > 0.0 else 1.0
-        self._accel = [self._accel[i] + k * (accel[i] - self._accel[i]) for i in range(2)]
-        return (self._accel[0], self._accel[1], 0.0)
+        self._accel = [self._accel[i] + k * (accel[i] - self._accel[i]) for i in range(3)]
+        return (self._accel[0], self._accel[1], self._accel[2])

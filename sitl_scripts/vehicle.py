@@ -329,7 +329,7 @@ class VehicleSim:
         """SET_POSITION_TARGET_LOCAL_NED in the hold mode (ArduPilot GUIDED's
         ``set_destination`` with a velocity: ``mode_guided.cpp``; PX4's offboard trajectory
         setpoint): fly to its position (MAV_FRAME_LOCAL_NED; position bits of type_mask clear)
-        with its velocity and horizontal acceleration as feed-forward (``Quadcopter.steer_to``).
+        with its velocity and acceleration as feed-forward (``Quadcopter.steer_to``).
         False (ignored) in another mode, another frame, or with no finite position."""
         target = position_target(msg)
         if self.mode != self.flavour.hold_mode or self.quad.landed or target is None:

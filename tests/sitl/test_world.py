@@ -108,7 +108,7 @@ def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_
 
 
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
-    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=4.0, filter_hz=0.0)
+    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=2.0, filter_hz=0.0)
     steer = Steering((0.0, 0.0, 0.2), loop=loop)
     for k in range(20):  # the object 5 cm north of where the arm wants it, the vehicle still
         t = k * 0.05
@@ -117,17 +117,35 @@ def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
         target = steer.setpoint(t)
     assert target is not None
     accel = target[2]
-    assert 20.0 * 0.05 < accel[0] < 4.0 and accel[1:] == pytest.approx((0.0, 0.0))
+    assert 20.0 * 0.05 < accel[0] < 2.0 and accel[1:] == pytest.approx((0.0, 0.0))
     steer.on_position(1.0, (0.0, 0.0, -0.2), (0.5, 0.0, 0.0))  # now closing in at 0.5 m/s:
     steer.on_fix(1.0, (0.05, 0.0, 0.0))
     target = steer.setpoint(1.0)
     assert target is not None and target[2][0] < 0.0  # braked by the rate term
-    for fix, most in (((0.15, 0.2, 0.0), 4.0), ((3.0, 4.0, 0.0), 0.0)):  # 0.25 m off; 5 m off
+    for fix, most in (((0.15, 0.2, 0.0), 2.0), ((3.0, 4.0, 0.0), 0.0)):  # 0.25 m off; 5 m off
         off = Steering((0.0, 0.0, 0.2), loop=loop)
         off.on_position(0.0, (0.0, 0.0, -0.2), (0.0, 0.0, 0.0))
         off.on_fix(0.0, fix)
         target = off.setpoint(0.0)  # at the limit; none over the approach (the autopilot's)
         assert target is not None and math.hypot(*target[2][:2]) == pytest.approx(most)
+
+
+def test_the_outer_loop_holds_on_past_its_range_once_engaged_and_takes_a_bounded_error():
+    loop = OuterLoop(p=12.0, d=0.0, i=0.0, filter_hz=0.0)
+    steer = Steering((0.0, 0.0, 0.2), loop=loop)
+    steer.on_position(0.0, (0.0, 0.0, -0.2), ZERO)
+    steer.on_fix(0.0, (0.6, 0.0, 0.0))  # 0.6 m off: the approach, the autopilot's
+    assert (target := steer.setpoint(0.0)) is not None and target[2] == ZERO
+    for k in range(1, 40):  # the vehicle arrives: engaged
+        steer.on_position(k * 0.05, (0.55, 0.0, -0.2), ZERO)
+        steer.on_fix(k * 0.05, (0.6, 0.0, 0.0))
+    assert (target := steer.setpoint(2.0)) is not None and target[2][0] > 0.0
+    gust = Steering((0.0, 0.0, 0.2), loop=loop)
+    gust._engaged = True  # a gust pushes it 0.6 m off after it was there: pushed back
+    gust.on_position(0.0, (0.0, 0.0, -0.2), ZERO)
+    gust.on_fix(0.0, (0.6, 0.0, 0.0))
+    assert (target := gust.setpoint(0.0)) is not None
+    assert target[2][0] == pytest.approx(12.0 * loop.error_max_m)  # P on at most 0.1 m
 
 
 def _steered_hover(
@@ -199,9 +217,9 @@ def test_a_steered_acceleration_is_flown_through_ardupilots_jerk_limit(autopilot
     for _ in range(50):
         quad.step(0.002)
     flown = quad._accel_feed_forward(0.0)  # PSC_JERK_XY 5 m/s^3 on ArduPilot; PX4 as it came
-    assert math.hypot(*flown) == pytest.approx(after_100ms, abs=0.02)
+    assert math.hypot(*flown[:2]) == pytest.approx(after_100ms, abs=0.02) and flown[2] == 0.0
     assert flown[1] / flown[0] == pytest.approx(0.8 / 0.6)
     quad.hold_here()  # another setpoint: the acceleration is no longer flown
     for _ in range(200):
         quad.step(0.002)
-    assert quad._accel_feed_forward(0.0) == pytest.approx([0.0, 0.0])
+    assert quad._accel_feed_forward(0.0) == pytest.approx([0.0, 0.0, 0.0])

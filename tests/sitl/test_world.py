@@ -154,10 +154,12 @@ def _steered_hover(
     loop: OuterLoop,
     source: PositionSource | None = None,
     seconds: float = 12.0,
+    wind: Wind | None = None,
 ) -> tuple[list[float], list[float]]:
-    """A steered hover over an object drifting at ``velocity_m_s`` in calm air, over its last
-    4 s: (how far behind along the object's way, how far from the grab pose) (m). Exact fixes
-    at 20 Hz, 30 ms late, made with the estimate; LOCAL_POSITION_NED at 30 Hz, setpoints 50 Hz."""
+    """A steered hover over an object drifting at ``velocity_m_s`` (in calm air unless
+    ``wind``), over its last 4 s: (how far behind along the object's way, how far from the grab
+    pose) (m). Exact fixes at 20 Hz, 30 ms late, made with the estimate; LOCAL_POSITION_NED at
+    30 Hz, setpoints 50 Hz."""
     offset = (0.2, 0.0, 0.23)
     quad = Quadcopter(
         position_m=(-0.2, 0.0, -0.23),
@@ -165,6 +167,7 @@ def _steered_hover(
         landed=False,
         gains=HOLD_GAINS[autopilot],
         source=source,
+        wind=wind or Wind(),
     )
     quad.hold_here()
     steer, drift = Steering(offset, loop=loop), Drift(velocity_m_s=velocity_m_s)
@@ -223,3 +226,14 @@ def test_a_steered_acceleration_is_flown_through_ardupilots_jerk_limit(autopilot
     for _ in range(200):
         quad.step(0.002)
     assert quad._accel_feed_forward(0.0) == pytest.approx([0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_the_outer_loop_holds_the_hover_in_moderate_turbulence(autopilot):
+    def median_apart(loop: OuterLoop, seed: int) -> float:
+        wind = Wind((4.0, 0.0, 0.0), intensities(3.05, 8.0)[0], 3.05, seed=seed)
+        return statistics.median(_steered_hover(autopilot, ZERO, loop, wind=wind)[1])
+
+    for seed in (1, 2):  # 4 m/s, sigma_u 1.57 m/s: the defaults hold 10-30 cm off
+        bare, held = median_apart(OuterLoop(0.0, 0.0, 0.0), seed), median_apart(OuterLoop(), seed)
+        assert held < 0.05 and held < bare / 2

@@ -5,8 +5,10 @@ or PX4 attitude shaping and position gains), the mean wind (0 / 4 / 8 m/s, its d
 with light or moderate Dryden turbulence, the position source (GPS, RTK) and whether the
 companion steers the hover over the object from the vision fixes, the object (still, drifting
 0.3 m/s, on a small boat's deck in sea state 2-3), the vision noise (4 / 15 mm) and latency
-(30 / 120 ms). Each seed draws the heading, the wind's direction and gusts, the GNSS wander,
-the object's motion and the vision dropouts (0-20 %). The vehicle flies to the grab waypoint and
+(30 / 120 ms), and the frame the vision node streams the object to the arm in (LOCAL_NED, made
+with the autopilot's estimate; rows 12-15 LEVEL, relative to the arm base). Each seed draws the
+heading, the wind's direction and gusts, the GNSS wander, the object's motion and the vision
+dropouts (0-20 %). The vehicle flies to the grab waypoint and
 the grab comes 1 s after arrival, as in the mission, asked again after each FAILED answer (after
 a MISSED one the magnet is released first) while the mission holds (20 s, the ArduPilot plan's
 NAV_SCRIPT_TIME; "first" is the PX4 plan's single DO_GRIPPER attempt). A grab succeeds when the
@@ -59,6 +61,10 @@ ROWS: tuple[CaptureCondition, ...] = (
     CaptureCondition(vision_noise_m=0.015),
     CaptureCondition(latency_s=0.12),
     CaptureCondition(autopilot="px4"),
+    CaptureCondition(vision_frame="level"),
+    CaptureCondition(target="drift", vision_frame="level"),
+    CaptureCondition(wind_m_s=0.0, vision_frame="level"),
+    CaptureCondition(target="deck", vision_frame="level"),
 )
 SHORT_ROWS = (0, 3)
 SHORT_MISSIONS = 2

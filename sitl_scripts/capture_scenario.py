@@ -16,8 +16,9 @@ over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets on
 point when the board reports it ON and the arm answers the grab done (ACCEPTED).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
-  vehicle's estimate plus what the camera sees) and the vehicle its LOCAL_POSITION_NED; the core
-  holds the point against the vehicle's motion and tilt.
+  vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
+  frame at the arm base, and the vehicle its LOCAL_POSITION_NED; the core holds the point against
+  the vehicle's motion and tilt.
 - ``compensate=False``: the thesis: at arrival, one move to the latest fix solved for level
   flight (taken as the arm-base frame), nothing after.
 """
@@ -81,6 +82,9 @@ class CaptureCondition:
     vision_noise_m: float = 0.004
     latency_s: float = 0.03
     autopilot: str = "ardupilot"
+    vision_frame: str = "local_ned"
+    """How the vision node streams the object to the arm: ``local_ned`` (made with the
+    autopilot's estimate, so a GNSS's wander is in it) or ``level`` (relative to the arm base)."""
 
     def __post_init__(self) -> None:
         if self.turbulence not in TURBULENCE_W20:
@@ -91,12 +95,16 @@ class CaptureCondition:
             raise ValueError(f"target: still, drift or deck, got {self.target}")
         if self.autopilot not in HOLD_GAINS:
             raise ValueError(f"autopilot: one of {sorted(HOLD_GAINS)}, got {self.autopilot}")
+        if self.vision_frame not in ("local_ned", "level"):
+            raise ValueError(f"vision_frame: local_ned or level, got {self.vision_frame}")
         if not (self.wind_m_s >= 0.0 and self.vision_noise_m >= 0.0 and self.latency_s >= 0.0):
             raise ValueError("wind, vision noise and latency must be >= 0")
 
     @property
     def label(self) -> str:
         hover = f"{self.source}{'+steer' if self.steered else ''}"
+        if self.vision_frame != "local_ned":
+            hover += f" {self.vision_frame}"
         return (
             f"{self.autopilot:9} wind {self.wind_m_s:g} {self.turbulence:8} {hover:11}"
             f" {self.target:5} noise {self.vision_noise_m * 1e3:g} mm"
@@ -265,12 +273,14 @@ def capture_grab(
                 seen_ned = tuple(
                     e + o - p for e, o, p in zip(estimate, obj, quad.position_m, strict=True)
                 )
-                vision.observe_point(sim.now, seen_ned if compensate else rel)  # type: ignore[arg-type]
+                in_ned = compensate and cond.vision_frame == "local_ned"
+                vision.observe_point(sim.now, seen_ned if in_ned else rel)  # type: ignore[arg-type]
         for stamp, fix in vision.due(sim.now):
+            in_ned = compensate and cond.vision_frame == "local_ned"
             if compensate:
-                stamp_v = stamp + VEHICLE_CLOCK_OFFSET_S
-                sim.send(TargetUpdate(VISION, TargetFrame.LOCAL_NED, fix, stamp_v))
-            if steering is not None and compensate:
+                frame = TargetFrame.LOCAL_NED if in_ned else TargetFrame.LEVEL
+                sim.send(TargetUpdate(VISION, frame, fix, stamp + VEHICLE_CLOCK_OFFSET_S))
+            if steering is not None and in_ned:
                 steering.on_fix(stamp, fix)
             elif steering is not None:
                 steering.on_relative_fix(stamp, _level_to_ned(quad, fix))

@@ -51,6 +51,7 @@ def test_the_hold_grabs_closer_than_one_level_flight_move_with_no_filter_restart
         {"autopilot": "inav"},
         {"wind_m_s": -1.0},
         {"latency_s": math.nan},
+        {"vision_frame": "body"},
     ],
 )
 def test_a_condition_that_makes_no_sense_is_refused(bad):

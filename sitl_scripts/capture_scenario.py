@@ -16,8 +16,9 @@ over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets on
 point when the board reports it ON and the arm answers the grab done (ACCEPTED).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
-  vehicle's estimate plus what the camera sees) and the vehicle its LOCAL_POSITION_NED; the core
-  holds the point against the vehicle's motion and tilt.
+  vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
+  frame at the arm base, and the vehicle its LOCAL_POSITION_NED; the core holds the point against
+  the vehicle's motion and tilt.
 - ``compensate=False``: the thesis: at arrival, one move to the latest fix solved for level
   flight (taken as the arm-base frame), nothing after.
 """
@@ -49,7 +50,7 @@ from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
-from sitl_scripts.steering import Steering
+from sitl_scripts.steering import OuterLoop, Steering
 from sitl_scripts.vision import VisionSource
 
 TURBULENCE_W20 = {"light": 1.0, "moderate": 2.0}
@@ -81,6 +82,9 @@ class CaptureCondition:
     vision_noise_m: float = 0.004
     latency_s: float = 0.03
     autopilot: str = "ardupilot"
+    vision_frame: str = "local_ned"
+    """How the vision node streams the object to the arm: ``local_ned`` (made with the
+    autopilot's estimate, so a GNSS's wander is in it) or ``level`` (relative to the arm base)."""
 
     def __post_init__(self) -> None:
         if self.turbulence not in TURBULENCE_W20:
@@ -91,12 +95,16 @@ class CaptureCondition:
             raise ValueError(f"target: still, drift or deck, got {self.target}")
         if self.autopilot not in HOLD_GAINS:
             raise ValueError(f"autopilot: one of {sorted(HOLD_GAINS)}, got {self.autopilot}")
+        if self.vision_frame not in ("local_ned", "level"):
+            raise ValueError(f"vision_frame: local_ned or level, got {self.vision_frame}")
         if not (self.wind_m_s >= 0.0 and self.vision_noise_m >= 0.0 and self.latency_s >= 0.0):
             raise ValueError("wind, vision noise and latency must be >= 0")
 
     @property
     def label(self) -> str:
         hover = f"{self.source}{'+steer' if self.steered else ''}"
+        if self.vision_frame != "local_ned":
+            hover += f" {self.vision_frame}"
         return (
             f"{self.autopilot:9} wind {self.wind_m_s:g} {self.turbulence:8} {hover:11}"
             f" {self.target:5} noise {self.vision_noise_m * 1e3:g} mm"
@@ -186,8 +194,9 @@ def capture_grab(
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
-    setpoint_hz: float = 10.0,
+    setpoint_hz: float = 50.0,
     grab_window_s: float = GRAB_WINDOW_S,
+    loop: OuterLoop | None = None,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
     direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``."""
@@ -232,7 +241,7 @@ def capture_grab(
         view_m=2.0,
         seed=seed,
     )
-    steering = Steering(offset) if cond.steered else None
+    steering = Steering(offset, loop=loop or OuterLoop()) if cond.steered else None
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
@@ -249,9 +258,12 @@ def capture_grab(
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
         obj = motion.at(sim.now - t0)
         estimate = quad.estimate_m
-        if compensate and sim.now >= next_position:  # LOCAL_POSITION_NED
+        if sim.now >= next_position:  # LOCAL_POSITION_NED, to the arm and the steering
             next_position += 1.0 / position_hz
-            sim.send(VehiclePosition(clock, estimate, quad.velocity_m_s))
+            if compensate:
+                sim.send(VehiclePosition(clock, estimate, quad.velocity_m_s))
+            if steering is not None:
+                steering.on_position(sim.now, estimate, quad.velocity_m_s)
         if sim.now >= next_frame:
             next_frame += 1.0 / vision_hz
             rel = _relative_level(quad, obj)
@@ -261,20 +273,24 @@ def capture_grab(
                 seen_ned = tuple(
                     e + o - p for e, o, p in zip(estimate, obj, quad.position_m, strict=True)
                 )
-                vision.observe_point(sim.now, seen_ned if compensate else rel)  # type: ignore[arg-type]
+                in_ned = compensate and cond.vision_frame == "local_ned"
+                vision.observe_point(sim.now, seen_ned if in_ned else rel)  # type: ignore[arg-type]
         for stamp, fix in vision.due(sim.now):
+            in_ned = compensate and cond.vision_frame == "local_ned"
             if compensate:
-                stamp_v = stamp + VEHICLE_CLOCK_OFFSET_S
-                sim.send(TargetUpdate(VISION, TargetFrame.LOCAL_NED, fix, stamp_v))
-            if steering is not None:
-                steering.on_fix(stamp, fix if compensate else _level_to_ned(quad, fix, estimate))
+                frame = TargetFrame.LOCAL_NED if in_ned else TargetFrame.LEVEL
+                sim.send(TargetUpdate(VISION, frame, fix, stamp + VEHICLE_CLOCK_OFFSET_S))
+            if steering is not None and in_ned:
+                steering.on_fix(stamp, fix)
+            elif steering is not None:
+                steering.on_relative_fix(stamp, _level_to_ned(quad, fix))
             latest = fix
         if steering is not None and sim.now >= next_setpoint:  # SET_POSITION_TARGET_LOCAL_NED
             next_setpoint += 1.0 / setpoint_hz
             target = steering.setpoint(sim.now)
             if target is not None:
-                aim, velocity = target
-                quad.steer_to(aim, velocity)
+                aim = target[0]
+                quad.steer_to(*target)
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived = sim.now
             grab_at = arrived + hold_s
@@ -339,8 +355,8 @@ def capture_grab(
     return CaptureFigures(False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error)
 
 
-def _level_to_ned(quad: Quadcopter, level_m: Vec3, estimate_m: Vec3) -> Vec3:
-    """A relative fix (level frame at the arm base) in LOCAL_NED through the estimate."""
+def _level_to_ned(quad: Quadcopter, level_m: Vec3) -> Vec3:
+    """A relative fix (level frame at the arm base) turned to NED by the heading."""
     c, s = math.cos(quad.yaw_rad), math.sin(quad.yaw_rad)
     x, y, z = level_m
-    return (estimate_m[0] + c * x - s * y, estimate_m[1] + s * x + c * y, estimate_m[2] + z)
+    return (c * x - s * y, s * x + c * y, z)

@@ -44,6 +44,9 @@ PATH_END_M = 0.3
 """Within this of its setpoint the shaped path is taken as arrived (m)."""
 DRAG_1_S = 0.35
 """Linear rotor drag (1/s) on the velocity relative to the air (an airframe's, not a setting)."""
+GUIDED_TIMEOUT_S = 3.0
+"""ArduPilot GUID_TIMEOUT default (s): a steered target's velocity stops being flown (the target
+stops moving on) this long after the last message (``ModeGuided::get_timeout_ms``)."""
 
 
 @dataclass
@@ -101,6 +104,14 @@ class HoldGains:
     sqrt_position: bool
     """ArduPilot shapes the position error with ``sqrt_controller``; PX4's is a plain P."""
     shaping: ShapingParams
+    carries_target: bool
+    """A steered target (position and velocity) moves on at its velocity between messages:
+    ArduPilot GUIDED's ``posvelaccel_control_run`` hands the target to AC_PosControl
+    ``input_pos_vel_accel_xy``/``_z``, which advance it by its velocity each loop
+    (``update_pos_vel_accel``) until GUID_TIMEOUT passes without a new one, and shape a path to
+    it. PX4 OFFBOARD hands the setpoint to mc_pos_control's PositionControl as it came
+    (``setInputSetpoint``): neither carried nor shaped (a mission's waypoints still are, by
+    FlightTaskAuto)."""
 
 
 ARDUPILOT_HOLD = HoldGains(
@@ -120,6 +131,7 @@ ARDUPILOT_HOLD = HoldGains(
     tilt_max_rad=math.radians(30.0),  # ANGLE_MAX 3000 cdeg
     sqrt_position=True,
     shaping=ARDUPILOT_SHAPING,
+    carries_target=True,
 )
 PX4_HOLD = HoldGains(
     "px4",
@@ -138,6 +150,7 @@ PX4_HOLD = HoldGains(
     tilt_max_rad=math.radians(45.0),  # MPC_TILTMAX_AIR
     sqrt_position=False,
     shaping=PX4_SHAPING,
+    carries_target=False,
 )
 HOLD_GAINS = {g.name: g for g in (ARDUPILOT_HOLD, PX4_HOLD)}
 
@@ -162,6 +175,12 @@ class Quadcopter:
     setpoint_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
     """The setpoint's own velocity (a moving target's feed-forward, m/s), given by ``steer_to``:
     it holds while ``setpoint_m`` is the point it came with."""
+    setpoint_accel_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    """The steered setpoint's acceleration (m/s^2), likewise: added to the position
+    controller's acceleration demand, through the path's jerk limit on ArduPilot (AC_PosControl
+    ``shape_pos_vel_accel_xy`` / ``_z``), as it came on PX4 (PositionControl adds
+    ``trajectory_setpoint.acceleration`` to its velocity PID's output). The ``0.5 a t^2``
+    ArduPilot's target also moves by between messages is left out (under 1 mm at 20 Hz)."""
     descent_m_s: float | None = None
     """When set, descend at this speed at the setpoint's x/y until on the ground (landing)."""
     wind: Wind = field(default_factory=Wind)
@@ -173,6 +192,11 @@ class Quadcopter:
     thrust_m_s2: float = G_M_S2
     """The motors' specific thrust now."""
     _steered_to: Vec3 | None = None
+    _steered_age_s: float = 0.0
+    _accel_ff: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """The acceleration feed-forward flown now (m/s^2): ``setpoint_accel_m_s2`` through the
+    jerk limit."""
+    """Time since the last ``steer_to`` (s): past GUIDED_TIMEOUT_S the target stops moving on."""
     _roll: AttitudeAxis = field(init=False)
     _pitch: AttitudeAxis = field(init=False)
     _path: list[float] | None = None
@@ -227,19 +251,63 @@ class Quadcopter:
             stop = [path[3 + i] * abs(path[3 + i]) / (2.0 * a) for i in range(3)]
             self.setpoint_m = (path[0] + stop[0], path[1] + stop[1], path[2] + stop[2])
         self.setpoint_velocity_m_s = (0.0, 0.0, 0.0)
+        self.setpoint_accel_m_s2 = (0.0, 0.0, 0.0)
+        self._steered_to = None  # a hold is not a steered target, even on the same point
         self.descent_m_s = None
 
-    def steer_to(self, position_m: Vec3, velocity_m_s: Vec3) -> None:
-        """Fly to ``position_m`` (estimate frame) moving at ``velocity_m_s``, as a position
-        target with a velocity (SET_POSITION_TARGET_LOCAL_NED) asks."""
+    def steer_to(
+        self, position_m: Vec3, velocity_m_s: Vec3, accel_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    ) -> None:
+        """Fly to ``position_m`` (estimate frame) moving at ``velocity_m_s`` and accelerating at
+        ``accel_m_s2``, as a position target (SET_POSITION_TARGET_LOCAL_NED) asks."""
         self.setpoint_m = self._steered_to = position_m
         self.setpoint_velocity_m_s = velocity_m_s
+        self.setpoint_accel_m_s2 = accel_m_s2
         self.descent_m_s = None
+        self._steered_age_s = 0.0
+
+    def _carry_steered_target(self, dt: float) -> None:
+        """ArduPilot (``carries_target``): the steered target moves on at its velocity."""
+        sp = self.setpoint_m
+        if not self.gains.carries_target or sp is None or sp != self._steered_to:
+            return
+        self._steered_age_s += dt
+        v = self._feed_forward()
+        self.setpoint_m = self._steered_to = (
+            sp[0] + v[0] * dt,
+            sp[1] + v[1] * dt,
+            sp[2] + v[2] * dt,
+        )
+
+    def _steered(self) -> bool:
+        """The steered target is the setpoint, and (ArduPilot) not past GUIDED_TIMEOUT_S."""
+        if self.setpoint_m is None or self.setpoint_m != self._steered_to:
+            return False
+        return not (self.gains.carries_target and self._steered_age_s > GUIDED_TIMEOUT_S)
 
     def _feed_forward(self) -> Vec3:
-        if self.setpoint_m is None or self.setpoint_m != self._steered_to:
-            return (0.0, 0.0, 0.0)
-        return self.setpoint_velocity_m_s
+        """The steered target's velocity while it is the setpoint (m/s); else zero."""
+        return self.setpoint_velocity_m_s if self._steered() else (0.0, 0.0, 0.0)
+
+    def _accel_feed_forward(self, dt: float) -> list[float]:
+        """The steered target's acceleration (m/s^2, NED) as flown: through the path's jerk
+        limits on ArduPilot (horizontal as a vector, AP_Math ``shape_accel_xy``; vertical
+        ``shape_accel``, PSC_JERK_Z taken as the horizontal's 5 m/s^3), as it came on PX4; zero
+        for any other setpoint."""
+        want = self.setpoint_accel_m_s2 if self._steered() else (0.0, 0.0, 0.0)
+        if not self.gains.carries_target:
+            self._accel_ff = list(want)
+            return self._accel_ff
+        ff, step = self._accel_ff, self.gains.jerk_m_s3 * dt
+        change = [want[0] - ff[0], want[1] - ff[1]]
+        size = math.hypot(*change)
+        scale = min(1.0, step / size) if size > 0.0 else 0.0
+        self._accel_ff = [
+            ff[0] + change[0] * scale,
+            ff[1] + change[1] * scale,
+            ff[2] + max(-step, min(step, want[2] - ff[2])),
+        ]
+        return self._accel_ff
 
     def distance_to(self, point_m: Vec3) -> float:
         """Distance (m) from the estimated position to ``point_m`` (the autopilot's view)."""
@@ -309,10 +377,18 @@ class Quadcopter:
         velocity) within the speed and acceleration limits, stopping on it."""
         g = self.gains
         est = self.estimate_m
+        ff = self._feed_forward()
+        if (
+            not g.carries_target
+            and self.setpoint_m is not None
+            and self.setpoint_m == self._steered_to
+        ):
+            self._path = [*target, *ff]  # OFFBOARD: the setpoint as it came, not shaped
+            self._path_accel = [0.0, 0.0, 0.0]
+            return target, ff
         if self._path is None:
             self._path = [*est, *self.velocity_m_s]
         path = self._path
-        ff = self._feed_forward()
         limits = (g.speed_xy_m_s, g.speed_xy_m_s, g.speed_down_m_s)
         for i in range(3):
             accel = g.accel_xy_m_s2
@@ -328,6 +404,7 @@ class Quadcopter:
 
     def _acceleration_demand(self, dt: float) -> Vec3:
         g = self.gains
+        self._carry_steered_target(dt)
         sp = self.setpoint_m if self.setpoint_m is not None else self.estimate_m
         target, target_v = self._shaped_path(sp, dt)
         est = self.estimate_m
@@ -353,6 +430,7 @@ class Quadcopter:
                 self._d_filtered[i] += alpha * (raw - self._d_filtered[i])
         self._last_vel_error = vel_error
         out = []
+        accel_ff = self._accel_feed_forward(dt)
         i_max = accel_max / g.vel_xy_i  # the I term alone up to the lean's acceleration
         steady = math.hypot(self._path_accel[0], self._path_accel[1]) < 0.1
         for i in range(2):
@@ -360,6 +438,7 @@ class Quadcopter:
                 self._integral[i] = max(-i_max, min(i_max, self._integral[i] + vel_error[i] * dt))
             out.append(
                 self._path_accel[i]
+                + accel_ff[i]
                 + g.vel_xy_p * vel_error[i]
                 + g.vel_xy_i * self._integral[i]
                 + g.vel_xy_d * self._d_filtered[i]
@@ -373,6 +452,8 @@ class Quadcopter:
             want_vz = target_v[2]
         error_z = want_vz - v[2]
         self._integral[2] = max(-2.0, min(2.0, self._integral[2] + error_z * dt))
-        a_d = self._path_accel[2] + g.vel_z_p * error_z + g.vel_z_i * self._integral[2]
+        a_d = (
+            self._path_accel[2] + accel_ff[2] + g.vel_z_p * error_z + g.vel_z_i * self._integral[2]
+        )
         a_d = max(-0.8 * G_M_S2, min(0.8 * G_M_S2, a_d))
         return (out[0], out[1], a_d)

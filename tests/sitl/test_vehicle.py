@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl_scripts.flight import GUIDED_TIMEOUT_S
 from sitl_scripts.vehicle import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_RESULT_ACCEPTED,
@@ -61,10 +62,22 @@ def test_other_intervals(msg_id, interval_us, result, attitude_hz):
     assert sim.attitude_hz == pytest.approx(attitude_hz)
 
 
-def _target(x: float, y: float, z: float, vx: float = 0.0, mask: int = 0, frame: int = 1):
+def _target(
+    x: float, y: float, z: float, vx: float = 0.0, mask: int = 0, frame: int = 1, ax: float = 0.0
+):
     return mavlink2.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, frame, mask, x, y, z, vx, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        0, 1, 1, frame, mask, x, y, z, vx, 0.0, 0.0, ax, 0.0, 0.0, 0.0, 0.0
     )
+
+
+def test_a_position_targets_acceleration_is_taken_unless_its_bits_say_ignored():
+    sim = VehicleSim()
+    sim.handle(_target(1.0, 0.5, -1.5, ax=0.4))
+    assert sim.quad.setpoint_accel_m_s2 == pytest.approx((0.4, 0.0, 0.0))
+    sim.handle(_target(1.0, 0.5, -1.5, ax=0.4, mask=0b111000000))  # afx, afy, afz ignored
+    assert sim.quad.setpoint_accel_m_s2 == (0.0, 0.0, 0.0)
+    sim.handle(_target(1.0, 0.5, -1.5, ax=float("nan")))
+    assert sim.quad.setpoint_accel_m_s2 == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
@@ -84,8 +97,11 @@ def test_a_position_target_steers_the_hover_there_and_a_bad_one_changes_nothing(
     while t < 12.0:
         sim.step(t)
         t += 0.01
-    assert sim.quad.distance_to((1.0, 0.5, -1.5)) < 0.6  # there, led on by the velocity
-    assert sim.quad.position_m[0] > 1.0  # the velocity is flown as feed-forward
+    if autopilot == "ardupilot":  # GUIDED carries the target on at its velocity, GUID_TIMEOUT
+        assert sim.quad.position_m[0] == pytest.approx(1.0 + 0.2 * GUIDED_TIMEOUT_S, abs=0.02)
+    else:  # OFFBOARD holds it: the velocity, flown as feed-forward, leads on past it
+        assert 1.1 < sim.quad.position_m[0] < 1.3
+    assert sim.quad.position_m[1:] == pytest.approx((0.5, -1.5), abs=0.01)
     sim.set_mode(sim.flavour.land_mode)
     assert sim.quad.setpoint_velocity_m_s == (0.2, 0.0, 0.0)  # kept, but not flown:
     assert sim.quad._feed_forward() == (0.0, 0.0, 0.0)  # another setpoint took over

@@ -8,11 +8,12 @@ import statistics
 
 import pytest
 
+from payload_ctrl.vectors import Vec3
 from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift, peak_frequency_rad_s
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.position_source import GPS, RTK, PositionSource
-from sitl_scripts.steering import Steering
+from sitl_scripts.steering import ZERO, OuterLoop, Steering
 
 
 @pytest.mark.parametrize("hs", [SEA_STATE_HS_M[2][0], 0.5, SEA_STATE_HS_M[3][1]])
@@ -90,14 +91,149 @@ def test_the_hold_flies_the_estimate_so_the_gnss_wander_is_the_hovers():
 
 
 def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_latency():
-    steer = Steering((0.1, 0.0, 0.2))
+    steer = Steering((0.1, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
     assert steer.setpoint(0.0) is None
+    steer.on_fix(0.0, (0.0, 1.0, 0.0))  # no LOCAL_POSITION_NED yet: not taken
     for k in range(100):  # an object moving north at 0.5 m/s, fixed every 50 ms
         t = k * 0.05
+        steer.on_position(t, (0.3, 0.0, -0.5), (0.0, 0.0, 0.0))  # a vehicle holding still
         steer.on_fix(t, (0.5 * t, 1.0, 0.0))
     target = steer.setpoint(4.95 + 0.1)  # 100 ms after the last fix
     assert target is not None
-    (n, e, d), (vn, _, _) = target
+    (n, e, d), (vn, _, _), accel = target
     assert vn == pytest.approx(0.5, abs=0.02)
     assert n == pytest.approx(0.5 * 5.05 - 0.1, abs=0.01)
     assert (e, d) == pytest.approx((1.0, -0.2))
+    assert accel == (0.0, 0.0, 0.0)
+
+
+def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
+    loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=2.0, filter_hz=0.0)
+    steer = Steering((0.0, 0.0, 0.2), loop=loop)
+    for k in range(20):  # the object 5 cm north of where the arm wants it, the vehicle still
+        t = k * 0.05
+        steer.on_position(t, (0.0, 0.0, -0.2), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.05, 0.0, 0.0))
+        target = steer.setpoint(t)
+    assert target is not None
+    accel = target[2]
+    assert 20.0 * 0.05 < accel[0] < 2.0 and accel[1:] == pytest.approx((0.0, 0.0))
+    steer.on_position(1.0, (0.0, 0.0, -0.2), (0.5, 0.0, 0.0))  # now closing in at 0.5 m/s:
+    steer.on_fix(1.0, (0.05, 0.0, 0.0))
+    target = steer.setpoint(1.0)
+    assert target is not None and target[2][0] < 0.0  # braked by the rate term
+    for fix, most in (((0.15, 0.2, 0.0), 2.0), ((3.0, 4.0, 0.0), 0.0)):  # 0.25 m off; 5 m off
+        off = Steering((0.0, 0.0, 0.2), loop=loop)
+        off.on_position(0.0, (0.0, 0.0, -0.2), (0.0, 0.0, 0.0))
+        off.on_fix(0.0, fix)
+        target = off.setpoint(0.0)  # at the limit; none over the approach (the autopilot's)
+        assert target is not None and math.hypot(*target[2][:2]) == pytest.approx(most)
+
+
+def test_the_outer_loop_holds_on_past_its_range_once_engaged_and_takes_a_bounded_error():
+    loop = OuterLoop(p=12.0, d=0.0, i=0.0, filter_hz=0.0)
+    steer = Steering((0.0, 0.0, 0.2), loop=loop)
+    steer.on_position(0.0, (0.0, 0.0, -0.2), ZERO)
+    steer.on_fix(0.0, (0.6, 0.0, 0.0))  # 0.6 m off: the approach, the autopilot's
+    assert (target := steer.setpoint(0.0)) is not None and target[2] == ZERO
+    for k in range(1, 40):  # the vehicle arrives: engaged
+        steer.on_position(k * 0.05, (0.55, 0.0, -0.2), ZERO)
+        steer.on_fix(k * 0.05, (0.6, 0.0, 0.0))
+    assert (target := steer.setpoint(2.0)) is not None and target[2][0] > 0.0
+    gust = Steering((0.0, 0.0, 0.2), loop=loop)
+    gust._engaged = True  # a gust pushes it 0.6 m off after it was there: pushed back
+    gust.on_position(0.0, (0.0, 0.0, -0.2), ZERO)
+    gust.on_fix(0.0, (0.6, 0.0, 0.0))
+    assert (target := gust.setpoint(0.0)) is not None
+    assert target[2][0] == pytest.approx(12.0 * loop.error_max_m)  # P on at most 0.1 m
+
+
+def _steered_hover(
+    autopilot: str,
+    velocity_m_s: Vec3,
+    loop: OuterLoop,
+    source: PositionSource | None = None,
+    seconds: float = 12.0,
+    wind: Wind | None = None,
+) -> tuple[list[float], list[float]]:
+    """A steered hover over an object drifting at ``velocity_m_s`` (in calm air unless
+    ``wind``), over its last 4 s: (how far behind along the object's way, how far from the grab
+    pose) (m). Exact fixes at 20 Hz, 30 ms late, made with the estimate; LOCAL_POSITION_NED at
+    30 Hz, setpoints 50 Hz."""
+    offset = (0.2, 0.0, 0.23)
+    quad = Quadcopter(
+        position_m=(-0.2, 0.0, -0.23),
+        armed=True,
+        landed=False,
+        gains=HOLD_GAINS[autopilot],
+        source=source,
+        wind=wind or Wind(),
+    )
+    quad.hold_here()
+    steer, drift = Steering(offset, loop=loop), Drift(velocity_m_s=velocity_m_s)
+    fixes: list[tuple[float, Vec3]] = []
+    behind, apart = [], []
+    speed = math.hypot(velocity_m_s[0], velocity_m_s[1]) or 1.0
+    for k in range(1, int(seconds / 0.002) + 1):
+        quad.step(0.002)
+        t = k * 0.002
+        est, true = quad.estimate_m, quad.position_m
+        if k % 17 == 0:  # 30 Hz
+            steer.on_position(t, est, quad.velocity_m_s)
+        if k % 25 == 0:  # 20 Hz, in LOCAL_NED through the estimate
+            o = drift.at(t)
+            fixes.append((t, (est[0] + o[0] - true[0], est[1] + o[1] - true[1], o[2])))
+        while fixes and fixes[0][0] + 0.03 <= t + 1e-9:
+            steer.on_fix(*fixes.pop(0))
+        if k % 10 == 0 and (target := steer.setpoint(t)) is not None:  # 50 Hz
+            quad.steer_to(*target)
+        if t > seconds - 4.0:
+            want = [o - d for o, d in zip(drift.at(t), offset, strict=True)]
+            gap = [w - p for w, p in zip(want, true, strict=True)]
+            behind.append((gap[0] * velocity_m_s[0] + gap[1] * velocity_m_s[1]) / speed)
+            apart.append(math.hypot(gap[0], gap[1]))
+    return behind, apart
+
+
+@pytest.mark.parametrize(("autopilot", "most_m"), [("ardupilot", 0.005), ("px4", 0.01)])
+@pytest.mark.parametrize("loop", [OuterLoop(0.0, 0.0, 0.0), OuterLoop()], ids=["bare", "loop"])
+def test_a_steered_hover_keeps_up_with_a_drifting_object(autopilot, most_m, loop):
+    # GUIDED carries the target on between setpoints; OFFBOARD holds each, 10 ms on average
+    velocity = (0.3 * math.cos(0.7), 0.3 * math.sin(0.7), 0.0)
+    behind, _ = _steered_hover(autopilot, velocity, loop)
+    assert abs(statistics.mean(behind)) < most_m
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_gnss_wander_moves_the_fixes_not_the_steered_hover(autopilot):
+    # the fixes in LOCAL_NED move at the estimate's few cm/s; the object's velocity is not that
+    _, apart = _steered_hover(autopilot, ZERO, OuterLoop(), PositionSource(GPS, seed=3))
+    assert max(apart) < 0.01
+
+
+@pytest.mark.parametrize(("autopilot", "after_100ms"), [("ardupilot", 0.5), ("px4", 1.0)])
+def test_a_steered_acceleration_is_flown_through_ardupilots_jerk_limit(autopilot, after_100ms):
+    quad = Quadcopter(
+        position_m=(0.0, 0.0, -1.0), armed=True, landed=False, gains=HOLD_GAINS[autopilot]
+    )
+    quad.steer_to((0.0, 0.0, -1.0), ZERO, (0.6, 0.8, 0.0))  # 1 m/s^2
+    for _ in range(50):
+        quad.step(0.002)
+    flown = quad._accel_feed_forward(0.0)  # PSC_JERK_XY 5 m/s^3 on ArduPilot; PX4 as it came
+    assert math.hypot(*flown[:2]) == pytest.approx(after_100ms, abs=0.02) and flown[2] == 0.0
+    assert flown[1] / flown[0] == pytest.approx(0.8 / 0.6)
+    quad.hold_here()  # another setpoint: the acceleration is no longer flown
+    for _ in range(200):
+        quad.step(0.002)
+    assert quad._accel_feed_forward(0.0) == pytest.approx([0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_the_outer_loop_holds_the_hover_in_moderate_turbulence(autopilot):
+    def median_apart(loop: OuterLoop, seed: int) -> float:
+        wind = Wind((4.0, 0.0, 0.0), intensities(3.05, 8.0)[0], 3.05, seed=seed)
+        return statistics.median(_steered_hover(autopilot, ZERO, loop, wind=wind)[1])
+
+    for seed in (1, 2):  # 4 m/s, sigma_u 1.57 m/s: the defaults hold 10-30 cm off
+        bare, held = median_apart(OuterLoop(0.0, 0.0, 0.0), seed), median_apart(OuterLoop(), seed)
+        assert held < 0.05 and held < bare / 2

@@ -47,7 +47,7 @@ from sitl_scripts.closed_loop import VEHICLE_CLOCK_OFFSET_S, ClosedLoop
 from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
-from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_WINDOW_S, grab_position
+from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_SETTLE_S, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
 from sitl_scripts.steering import OuterLoop, Steering
@@ -190,7 +190,7 @@ def capture_grab(
     compensate: bool,
     condition: CaptureCondition | None = None,
     approach_m: Vec3 = (-1.5, 0.0, 0.0),
-    hold_s: float = 1.0,
+    hold_s: float = GRAB_SETTLE_S,
     capture_radius_m: float = 0.015,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,

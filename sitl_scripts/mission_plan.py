@@ -50,6 +50,12 @@ point within 40 mm of it is a target the default arm takes (tests/sitl/test_miss
 it), against under 15 mm at the point straight ahead (0.10, 0, 0.28), which is also 0.10 m from
 the joint-1 axis, where a small drift turns joint 1 fast. That room is what the arm can follow of
 the vehicle's hover wander in the gusts."""
+GRAB_SETTLE_S = 3.0
+"""How long the grab waypoint holds (NAV_WAYPOINT param 1, s) before the grab item: a vehicle
+arriving at the waypoint's radius still closes on it (the simulated ArduPilot and PX4 holds at
+their default gains are 1.4-1.8 cm off and 2.5-3.5 cm/s 3 s after coming within 0.3 m, 6-8 cm
+and 3.5-6.7 cm/s after 2 s), and a grab asked sooner magnetises while the object still slides
+through the arm's room (PX4 gives the grab one attempt)."""
 GRAB_WINDOW_S = 20.0
 """How long the ArduPilot plan's NAV_SCRIPT_TIME holds the vehicle over the object (s): the grab,
 and a new one after each that failed or missed (the magnet released first), fit in it."""
@@ -109,7 +115,7 @@ def capture_plan(
     items += [
         PlanItem(FRAME_GLOBAL_RELATIVE_ALT_INT, NAV_TAKEOFF, (0.0,) * 4, 0, 0, cruise_alt_m),
         at(NAV_WAYPOINT, over, cruise_alt_m),
-        at(NAV_WAYPOINT, over, grab_alt_m, p1=1.0),
+        at(NAV_WAYPOINT, over, grab_alt_m, p1=GRAB_SETTLE_S),
     ]
     if flavour.carries_gripper:
         grab_seq = len(items)

@@ -9,6 +9,7 @@ import pytest
 
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
 from sitl_scripts.capture_scenario import CaptureCondition, capture_grab
+from sitl_scripts.mission_plan import GRAB_SETTLE_S
 from tests.settings import controller_settings
 
 GENTLE = CaptureCondition(wind_m_s=2.0, turbulence="light", source="rtk")
@@ -24,12 +25,15 @@ def test_the_hold_grabs_closer_than_one_level_flight_move_with_no_filter_restart
     ours = [capture_grab(s, True, GENTLE) for s in seeds]
     thesis = [capture_grab(s, False, GENTLE) for s in seeds]
     assert all(r.captured for r in ours)
-    # the grab waits (1 s mission hold + on target + the EPM's 1 s), at most the wait more for
-    # each attempt (one more after each FAILED), and after each MISSED the release and as long
-    # as the EPM's duty limiter can hold the next grab
+    # the grab waits (the mission's settle hold + on target + the EPM's 1 s), at most the wait
+    # more for
+    # for each attempt (one more after each FAILED), and after each MISSED the release and as
+    # long as the EPM's duty limiter can hold the next grab
     budget = controller_settings().magnet_budget_wait_s
     assert all(
-        2.0 <= r.arrival_to_grab_s <= 2.1 + r.attempts * GRAB_ON_TARGET_WAIT_S + r.missed * budget
+        GRAB_SETTLE_S + 1.0
+        <= r.arrival_to_grab_s
+        <= GRAB_SETTLE_S + 1.1 + r.attempts * GRAB_ON_TARGET_WAIT_S + r.missed * budget
         for r in ours
     )
     assert all(r.distance_m < 0.015 for r in ours)

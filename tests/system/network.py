@@ -105,6 +105,9 @@ class NetworkSoakVerdict:
     """Per arm: (wall time, ticks travelled) of each motion outside every request window."""
     unrequested_magnet: dict[str, int]
     region_violations: dict[str, int]
+    region_worst: dict[str, str]
+    """Per arm: the worst sample outside the configured region, even within the judge's
+    tolerance (how far, when, its ticks), for the report."""
     hostile_sent: dict[str, int]
     hostile_moves_done: int
     hostile_accepted_by_a: int
@@ -132,7 +135,7 @@ class NetworkSoakVerdict:
             f"STOPs pressed            {self.stops} (never answered {self.stops_unanswered})",
             f"unrequested motions      {moves}",
             f"unrequested magnet       {self.unrequested_magnet}",
-            f"region violations        {self.region_violations}",
+            f"region violations        {self.region_violations} {self.region_worst}",
             f"hostile packets          {self.hostile_sent}",
             f"hostile moves of arm B   {self.hostile_moves_done} done",
             f"hostile taken by arm A   {self.hostile_accepted_by_a}",
@@ -440,6 +443,19 @@ class Network:
             board.stop()
 
 
+def _worst_outside(truth: Truth, started: float) -> str:
+    """The farthest sample outside the configured region since ``started`` (judged or within
+    the tolerance): how far, when, its ticks."""
+    worst = max(truth.between(started), key=Truth.outside_by_m, default=None)
+    if worst is None or Truth.outside_by_m(worst) == 0.0:
+        return "none"
+    ticks = ", ".join(f"{v:.1f}" for v in worst.ticks)
+    return (
+        f"{Truth.outside_by_m(worst) * 1e3:.3f} mm outside at +{worst.t - started:.2f} s"
+        f" (ticks {ticks})"
+    )
+
+
 def unrequested_motions(
     truth: Truth, windows: list[Window], t0: float
 ) -> list[tuple[float, float]]:
@@ -528,6 +544,7 @@ def soak(folder: Path, duration_s: float, seed: int = 1, drop: float = 0.2) -> N
         region_violations={
             name: len(t.region_violations(started)) for name, t in net.truths.items()
         },
+        region_worst={name: _worst_outside(t, started) for name, t in net.truths.items()},
         hostile_sent=hostile.sent,
         hostile_moves_done=hostile.moves_done,
         hostile_accepted_by_a=hostile.accepted_by_a,

@@ -56,6 +56,12 @@ arriving at the waypoint's radius still closes on it (the simulated ArduPilot an
 their default gains are 1.4-1.8 cm off and 2.5-3.5 cm/s 3 s after coming within 0.3 m, 6-8 cm
 and 3.5-6.7 cm/s after 2 s), and a grab asked sooner magnetises while the object still slides
 through the arm's room (PX4 gives the grab one attempt)."""
+RELEASE_SETTLE_S = 3.0
+"""How long the waypoint after the release holds (param 1, s) before the descent: the EPM's duty
+limiter can hold a release back seconds after the grabs (a system test saw its answer 4.75 s
+after the ask, the ArduPilot plan's 3 s release hold over), and the arm parks on the descent
+only once the magnet is OFF; a park begun as the vehicle lands is still MOVING at the
+touchdown."""
 GRAB_WINDOW_S = 20.0
 """How long the ArduPilot plan's NAV_SCRIPT_TIME holds the vehicle over the object (s): the grab,
 and a new one after each that failed or missed (the magnet released first), fit in it."""
@@ -132,7 +138,8 @@ def capture_plan(
         items.append(gripper(GRIPPER_ACTION_RELEASE))
     else:
         items.append(PlanItem(0, NAV_SCRIPT_TIME, (SCRIPT_RELEASE, 3.0, 0.0, 0.0), 0, 0, 0.0))
-    items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m))  # the arm parks as it descends
+    # the release done, the arm parks as the vehicle descends
+    items.append(at(NAV_WAYPOINT, drop_ned_m, cruise_alt_m, p1=RELEASE_SETTLE_S))
     items.append(at(NAV_LAND, drop_ned_m, 0.0))
     return CapturePlan(items, grab_seq, release_seq)
 

@@ -363,6 +363,12 @@ class Station(GroundStation):
                 return msg
         return None
 
+    def received_since(self, before: int, msg: Any) -> bool:
+        """Whether ``msg`` itself is among the messages received after the first ``before``
+        (by identity: pymavlink's messages compare equal by content, seq included, and a
+        restarted sender repeats its seqs)."""
+        return any(m is msg for m in self.received[before:])
+
     def run(self, name: str, command: int, params: tuple[float, ...]) -> Any:
         """Send a command as ``command`` does and return its final COMMAND_ACK (None: none)."""
         before = len(self.received)
@@ -370,7 +376,7 @@ class Station(GroundStation):
         if result < 0:
             return None
         ack = self.ack(command)
-        assert ack is not None and self.received.index(ack) >= before
+        assert ack is not None and self.received_since(before, ack)
         return ack
 
     def mirrored(self, name: str) -> Any:

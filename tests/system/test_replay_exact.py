@@ -66,7 +66,7 @@ def test_stalls_and_a_restart_of_the_controller_replay_exactly(make_system: Make
 
         def answered() -> object:
             ack = gcs.ack(MAV_CMD_PAYLOAD_MOVE)
-            return ack is not None and gcs.received.index(ack) >= before and ack
+            return ack is not None and gcs.received_since(before, ack) and ack
 
         ack = wait_for("the move's final ACK", answered, 8.0, lambda: gcs.pump(0.05))
         assert ack.result == ACCEPTED, ack

@@ -16,15 +16,23 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_the_end_to_end_bench_parks_the_arm_and_measures_moves():
+def run_bench(script: str, *argv: str) -> subprocess.CompletedProcess[str]:
+    """``bench/<script>`` with ``argv``, from the project root; asserts it exited 0."""
     done = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "bench_e2e.py"), "--samples", "3", "--window", "0.5"],
+        [sys.executable, str(ROOT / "bench" / script), *argv],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
         check=False,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert done.returncode == 0, done.stderr[-2000:]
+    return done
+
+
+def test_the_end_to_end_bench_parks_the_arm_and_measures_moves():
+    done = run_bench("bench_e2e.py", "--samples", "3", "--window", "0.5")
     assert "moves ACCEPTED" in done.stdout
     # the figures are ratios to the floors measured in the same run
     assert re.search(r"latency p50 +\d+\.\d+x the relay floor", done.stdout), done.stdout
@@ -33,14 +41,7 @@ def test_the_end_to_end_bench_parks_the_arm_and_measures_moves():
 
 def test_the_replay_bench_times_the_whole_command_against_its_floor():
     argv = ["--minutes", "0.4", "--short-minutes", "0.2", "--rounds", "1", "--no-native"]
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "bench_replay.py"), *argv],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
+    done = run_bench("bench_replay.py", *argv)
     whole = re.findall(
         r"payload-ctrl replay, sources +\d+\.\d+ s CPU +rate (\d+\.\d+)x", done.stdout
     )
@@ -49,37 +50,12 @@ def test_the_replay_bench_times_the_whole_command_against_its_floor():
 
 
 def test_the_hold_bench_prints_the_envelope_with_its_bound():
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "bench" / "bench_hold.py"), "--short"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
+    done = run_bench("bench_hold.py", "--short")
     assert "x the bound (goal <= 1.5)" in done.stdout and "worst from the ready pose" in done.stdout
 
 
 def test_the_capture_bench_prints_its_seeds_and_both_approaches_with_done_beside():
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "bench" / "bench_capture.py"),
-            "--missions",
-            "1",
-            "--base",
-            "3",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
+    done = run_bench("bench_capture.py", "--missions", "1", "--base", "3")
     assert "seeds 3..3 (--base 3)" in done.stdout, done.stdout
     assert "this controller:" in done.stdout and "thesis (one level-flight move):" in done.stdout
     assert re.search(r"\d+ grabs answered done beside the object", done.stdout), done.stdout

@@ -18,13 +18,13 @@ seeds from a fresh random base, printed, so no fixed list of seeds is what the c
 
 from __future__ import annotations
 
-import argparse
 import math
 import random
 import statistics
 import sys
 import time
 
+from payload_ctrl.tools.args import Parser
 from sitl_scripts.capture_scenario import CaptureFigures, capture_grab
 
 
@@ -52,7 +52,7 @@ def summary(name: str, runs: list[CaptureFigures]) -> str:
 
 
 def main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
+    parser = Parser(description=__doc__.splitlines()[0])
     parser.add_argument("--missions", type=int, default=200, help="missions (seeds) to fly")
     parser.add_argument("--base", type=int, default=None, help="first seed (default: random)")
     args = parser.parse_args(argv[1:])

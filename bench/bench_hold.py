@@ -15,10 +15,10 @@ ready pose, and from the parking pose where a magnet-down meeting is possible in
 
 from __future__ import annotations
 
-import argparse
 import math
 
 from payload_ctrl.kinematics.arm import RPM_TO_RAD_S
+from payload_ctrl.tools.args import Parser
 from sitl_scripts.scenarios import (
     DRIFTS,
     READY_LEVEL_M,
@@ -96,7 +96,7 @@ def intercepts(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__)
+    parser = Parser(description=__doc__)
     parser.add_argument("--short", action="store_true", help="one case of each, briefly")
     args = parser.parse_args()
     if args.short:

@@ -28,7 +28,6 @@ Run: ``python -m bench.bench_capture`` (the short run ``make bench`` makes: two 
 
 from __future__ import annotations
 
-import argparse
 import math
 import random
 import statistics
@@ -39,6 +38,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from payload_ctrl.tools.args import Parser
 from sitl_scripts.capture_scenario import (
     CaptureCondition,
     CaptureFigures,
@@ -108,9 +108,7 @@ def _one(job: tuple[int, bool, CaptureCondition]) -> CaptureFigures:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m bench.bench_capture", description=__doc__, allow_abbrev=False
-    )
+    parser = Parser(prog="python -m bench.bench_capture", description=__doc__)
     parser.add_argument("--full", action="store_true", help="every row (default: the short run)")
     parser.add_argument("--missions", type=int, default=None, help="seeds per row")
     parser.add_argument("--base", type=int, default=None, help="first seed (default: random)")

@@ -148,8 +148,18 @@ class RunPasses:
                 now = max(min(nxt_input, timers, now + cap), now + 1e-6)
                 if now >= nxt_input:
                     last_record = nxt_input
-            elif now < last + STEP_S:
-                now = last + STEP_S
             else:
-                break
+                tail = after_the_last_record(now, last)
+                if tail is None:
+                    break
+                now = tail
         return now
+
+
+def after_the_last_record(now: float, last: float) -> float | None:
+    """The next pass (s) once no record is left: one at ``STEP_S`` after ``last`` (the last pass
+    that had a record to come), then none (None). Compared in whole us, as the clock is kept: in
+    Unix seconds ``last + STEP_S`` can lie an ulp above its own rounding, and a run that waited
+    for the clock to pass it would never end."""
+    end_us = to_us(last + STEP_S)
+    return end_us / 1e6 if to_us(now) < end_us else None

@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.app.divergence import Decision, board_decision
@@ -22,8 +24,10 @@ from payload_ctrl.app.recording import (
     LogError,
     iter_board_log,
     read_board_log,
+    to_us,
 )
 from payload_ctrl.app.replay import ReplayOptions, replay
+from payload_ctrl.app.replay_passes import STEP_S, after_the_last_record
 from payload_ctrl.app.replay_result import ReplayListener
 from payload_ctrl.board.framing import encode
 from payload_ctrl.board.protocol import (
@@ -406,3 +410,25 @@ def test_the_command_line_leaves_the_logging_as_it_found_it(tmp_path: Path):
     before = logger.level
     assert main(["replay", str(stem), "--quiet"]) == 0
     assert logger.level == before
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(min_value=1_600_000_000_000_000, max_value=2_100_000_000_000_000))
+def test_a_run_on_the_emulated_board_ends_one_step_after_its_last_record(last_us: int):
+    # The clock is kept in whole us (a pass at ``to_us(now) / 1e6``). In Unix seconds about half
+    # of all end times put ``last + STEP_S`` an ulp above its own rounding: a replay on the
+    # emulated board (asked for, or a recording without its .board file) once waited there for
+    # ever for the clock to pass it.
+    last = last_us / 1e6
+    now, passes = last, 0
+    while (tail := after_the_last_record(now, last)) is not None:
+        now, passes = to_us(tail) / 1e6, passes + 1
+        assert passes == 1, f"no end after {last!r}"
+    assert to_us(now) == last_us + to_us(STEP_S)
+
+
+def test_the_end_time_that_never_ended_ends():
+    last = 1798087361.957431  # a recorded flight's, replayed on the emulated board
+    assert to_us(last + STEP_S) / 1e6 < last + STEP_S  # the trap: the old test stayed true
+    tail = after_the_last_record(last, last)
+    assert tail is not None and after_the_last_record(to_us(tail) / 1e6, last) is None

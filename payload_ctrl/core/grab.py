@@ -21,12 +21,9 @@ from payload_ctrl.vectors import Vec3
 
 GRAB_CAPTURE_RADIUS_M = 0.015
 """The magnet holds the object when it comes on within this (m) of the object's point."""
-GRAB_CONFIDENCE = 0.80
+GRAB_CONFIDENCE = 0.85
 """A grab is answered done only when the magnet is within the capture radius with at least this
-probability, by the arm's own estimate; else MISSED. On the physical vehicle in calm air the
-system missions' grabs came on 9-11 mm from the tracked target at 82-84 % (the estimate is
-cautious: about 1.8 times the error it covers on a still object, docs/missions.md), and at 85 %
-were MISSED."""
+probability, by the arm's own estimate; else MISSED."""
 VEHICLE_ACCEL_M_S2 = 0.5
 """The vehicle's acceleration (m/s^2) that may have gone unseen since its last position, 1 sigma:
 a hover's in gusts (the dead reckoning takes the velocity, not the change of it; gusts of

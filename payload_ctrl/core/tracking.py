@@ -320,7 +320,12 @@ class Tracker:
             return None if predicted is None else predicted.position
 
         meet = earliest_meeting(predict, travel_time)
-        return None if meet is None else meet.point
+        if meet is None:
+            return None
+        # when to meet, by the constant-velocity path (cheap to scan); where, by the model set,
+        # which averages a still object's fixes instead of following each one (a deck: its wave)
+        settled = tracker.predict_motion(t_vehicle + meet.tau_s)
+        return meet.point if settled is None else settled.position
 
     # ------------------------------------------------------------------ a grab on the target
 

@@ -226,7 +226,10 @@ class Tracker:
         try:
             if not all(math.isfinite(v) for v in point):
                 raise RefusedError(Refusal.NOT_FINITE, f"predicted target {point} is not finite")
-            target_arm, gravity = self._vehicle.to_arm_with(estimate, now, hold.frame, point)
+            # the vehicle where it will be then, as the attitude and the target are
+            target_arm, gravity = self._vehicle.to_arm_with(
+                estimate, now, hold.frame, point, until_next
+            )
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
             # A hold's joints are paced to be at the goal when the next goal takes over, from
@@ -303,10 +306,11 @@ class Tracker:
         assert hold is not None
         s = self.settings
         start = self._session.current_q()
+        later_s = ahead_s - s.actuation_delay_s  # the vehicle then (``to_arm_with``)
 
         def travel_time(point: Vec3) -> float:
             try:
-                target_arm, gravity = vehicle.to_arm_with(estimate, now, hold.frame, point)
+                target_arm, gravity = vehicle.to_arm_with(estimate, now, hold.frame, point, later_s)
                 choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
             except (RefusedError, InvalidInputError):
                 return math.inf

@@ -166,7 +166,12 @@ class Tracker:
         starting = hold is None or not hold.intercept or hold.frame is not update.frame
         # A new track is tried on a fresh tracker: a refused update changes nothing at all.
         tracker = TargetTracker(self.settings.target_track) if starting else self.track
-        verdict = tracker.update(t, update.target, update.velocity)
+        target = update.target
+        if update.frame is TargetFrame.LOCAL_NED:
+            # tracked where the vehicle's own motion puts it, the estimate's wander taken out
+            o = self._vehicle.wander.at(t)
+            target = (target[0] - o[0], target[1] - o[1], target[2] - o[2])
+        verdict = tracker.update(t, target, update.velocity)
         if not verdict.accepted:
             self._counters.refusals[Refusal.OUT_OF_RANGE] += 1
             out.append(
@@ -318,10 +323,11 @@ class Tracker:
             return math.inf if best is None else best.travel_s
 
         tracker = self.track
+        in_frame = self._in_hold_frame
 
         def predict(tau: float) -> Vec3 | None:
             predicted = tracker.predict(t_vehicle + tau)
-            return None if predicted is None else predicted.position
+            return None if predicted is None else in_frame(predicted.position)
 
         meet = earliest_meeting(predict, travel_time)
         if meet is None:
@@ -329,7 +335,16 @@ class Tracker:
         # when to meet, by the constant-velocity path (cheap to scan); where, by the model set,
         # which averages a still object's fixes instead of following each one (a deck: its wave)
         settled = tracker.predict_motion(t_vehicle + meet.tau_s)
-        return meet.point if settled is None else settled.position
+        return meet.point if settled is None else in_frame(settled.position)
+
+    def _in_hold_frame(self, tracked: Vec3) -> Vec3:
+        """A point of the track in the intercept's frame: a LOCAL_NED track is kept in the frame
+        the vehicle's velocity carries (``core.odometry``), the estimate's wander put back."""
+        hold = self.hold
+        if hold is None or hold.frame is not TargetFrame.LOCAL_NED:
+            return tracked
+        o = self._vehicle.wander.latest()
+        return (tracked[0] + o[0], tracked[1] + o[1], tracked[2] + o[2])
 
     # ------------------------------------------------------------------ a grab on the target
 
@@ -355,7 +370,7 @@ class Tracker:
             return None
         try:
             return self._vehicle.to_arm_with(
-                estimate, now, hold.frame, predicted.position, later_s
+                estimate, now, hold.frame, self._in_hold_frame(predicted.position), later_s
             )[0]
         except RefusedError:
             return None

@@ -14,6 +14,7 @@ from payload_ctrl.core.events import (
     TargetFrame,
     VehiclePosition,
 )
+from payload_ctrl.core.odometry import EstimateOffset
 from payload_ctrl.core.refusals import RefusedError
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.core.targets import level_target_to_arm, ned_target_to_arm
@@ -41,10 +42,13 @@ class VehicleState:
         self.attitude_arrival_s = -math.inf
         self.position: VehiclePosition | None = None
         self.position_arrival_s = -math.inf
+        self.wander = EstimateOffset(settings.position_stale_s)
+        """The position estimate's wander from the vehicle's own motion (``core.odometry``)."""
 
     def reconfigure(self, settings: ControllerSettings) -> None:
         """Take new settings; the filter keeps its estimate, retuned when its tuning changed."""
         self.settings = settings
+        self.wander.max_gap_s = settings.position_stale_s
         if settings.attitude_filter != self.filter.config:
             self.filter.retune(settings.attitude_filter)
 
@@ -63,6 +67,7 @@ class VehicleState:
         if all(math.isfinite(v) for v in values):
             self.position = position
             self.position_arrival_s = now
+            self.wander.on_position(position)
 
     def descending(self, now: float) -> bool:
         """Whether a fresh position says the vehicle sinks at ``LANDING_DESCENT_M_S`` or more."""

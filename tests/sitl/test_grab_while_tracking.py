@@ -59,7 +59,13 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert sim.core.magnet_state is MagnetState.ON
     busy = [o for _, o in sim.outputs[start:] if isinstance(o, TargetRefused)]
     assert busy == []
-    drifting(sim, point, 0.5, 0.0)
+    # stopped at once: the aim (the track's model set) keeps the drift's velocity a while and
+    # passes the point (10.5 mm at most, 0.3-0.5 s after), within the capture radius throughout
+    worst = 0.0
+    for _ in range(10):
+        drifting(sim, point, 0.1, 0.0)
+        worst = max(worst, math.dist(sim.magnet_in_level_frame(), point))
+    assert worst < GRAB_CAPTURE_RADIUS_M
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
     assert grab[-1].state is RequestState.DONE, "a grab that kept up with its target is done"

@@ -13,7 +13,8 @@ arrival (``GRAB_SETTLE_S``), as in the mission, asked again after each FAILED an
 MISSED one the magnet is released first) while the mission holds (20 s, the ArduPilot plan's
 NAV_SCRIPT_TIME; "first" is the PX4 plan's single DO_GRIPPER attempt). A grab succeeds when the
 arm answers it done and the magnet was within 15 mm of the object's point as it reported ON;
-"done beside" counts the grabs answered done with the magnet farther.
+"done beside" counts the grabs answered done with the magnet farther, and of those the ones
+whose object the camera never saw (the hover too far off: the grab was a plain magnet command).
 
 Per row: success, first-grab success, mean arrival-to-grab time, magnet-object distance p50/p99
 at the grabs, done-beside, the hover's error from the grab pose p50/p99 at the grab's time, and
@@ -88,9 +89,10 @@ def summary(runs: list[CaptureFigures]) -> str:
         d = [r.distance_m * 1e3 for r in grabbed]
         t = statistics.fmean(r.arrival_to_grab_s for r in grabbed)
         beside = sum(not r.captured for r in grabbed)
+        unseen = sum(not r.captured and r.sightings == 0 for r in grabbed)
         text += (
             f", grab {t:4.1f} s, distance p50 {_percentile(d, 0.5):6.1f} p99"
-            f" {_percentile(d, 0.99):6.1f} mm, done beside {beside}"
+            f" {_percentile(d, 0.99):6.1f} mm, done beside {beside} ({unseen} never seen)"
         )
     else:
         text += ", never grabbed"

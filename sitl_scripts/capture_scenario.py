@@ -148,6 +148,9 @@ class CaptureFigures(NamedTuple):
     hover_error_m: float = math.inf
     """The vehicle's horizontal distance from where it puts the object at the grab point, at
     arrival + ``hold_s`` (m)."""
+    sightings: int = 0
+    """Frames in which the camera had the object in view (before dropouts): 0, it never saw it
+    (the hover too far off), and a grab was a plain magnet command with nothing under it."""
 
 
 def _relative_level(quad: Quadcopter, object_ned_m: Vec3) -> Vec3:
@@ -249,6 +252,7 @@ def capture_grab(
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
+    sightings = 0
     next_frame = next_position = next_setpoint = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
     aim = waypoint  # where the vehicle is asked to be (estimate frame)
@@ -268,6 +272,7 @@ def capture_grab(
             next_frame += 1.0 / vision_hz
             rel = _relative_level(quad, obj)
             if math.hypot(rel[0], rel[1]) <= vision.view_m:
+                sightings += 1
                 # the node turns what the camera sees into LOCAL_NED with the vehicle's
                 # estimate; the thesis takes it relative, as the arm frame
                 seen_ned = tuple(
@@ -335,6 +340,7 @@ def capture_grab(
                     missed,
                     _restarts(sim),
                     hover_error,
+                    sightings,
                 )
             elif ended is not None:
                 # FAILED (or REFUSED): the arm was never on the object in its wait, or the magnet
@@ -352,7 +358,9 @@ def capture_grab(
         if releasing and sim.core.magnet_state is MagnetState.OFF:
             releasing = False
             grab_at = sim.now
-    return CaptureFigures(False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error)
+    return CaptureFigures(
+        False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error, sightings
+    )
 
 
 def _level_to_ned(quad: Quadcopter, level_m: Vec3) -> Vec3:

@@ -25,9 +25,9 @@ def test_the_hold_grabs_closer_than_one_level_flight_move_with_no_filter_restart
     ours = [capture_grab(s, True, GENTLE) for s in seeds]
     thesis = [capture_grab(s, False, GENTLE) for s in seeds]
     assert all(r.captured for r in ours)
+    assert all(r.sightings > 20 * GRAB_SETTLE_S for r in ours), "the camera saw each object"
     # the grab waits (the mission's settle hold + on target + the EPM's 1 s), at most the wait
-    # more for
-    # for each attempt (one more after each FAILED), and after each MISSED the release and as
+    # more for each attempt (one more after each FAILED), and after each MISSED the release and as
     # long as the EPM's duty limiter can hold the next grab
     budget = controller_settings().magnet_budget_wait_s
     assert all(

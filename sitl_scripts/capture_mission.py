@@ -7,16 +7,17 @@ move: the drifting-object variant). The arm tracks the object from the vision so
 - PX4: the mission's DO_GRIPPER items; the navigator sends them to the components and holds the
   mission until the arm ACKs ACCEPTED (magnet on / off), so this script only watches.
 - ArduPilot: the mission holds in NAV_SCRIPT_TIME (timeout = the longest wait); when the vehicle
-  reports that item current, this script sends MAV_CMD_DO_GRIPPER to the arm (through the
-  autopilot's routing), again after each FAILED (the arm never on the object in its wait) while
-  the item holds, and, once it is ACCEPTED, moves the mission on with MISSION_SET_CURRENT (sent
-  again until MISSION_CURRENT shows the next item). When the arm's final answer does not come
-  in time (lost, or later than the script waits), the magnet state the arm mirrors decides
-  (``MissionWatch.judged``): a grab with the magnet ON and not GRAB_MISSED is done, as if
-  ACCEPTED (the timeline and the last line say so); OFF or GRAB_MISSED is a grab that did not
-  take, as a FAILED or MISSED answer; still switching, it is read again until it settles
-  (bounded). An ACCEPTED the magnet does not show is a late answer to the DO_GRIPPER before:
-  the command is asked again.
+  reports that item current and the arm is intercepting the object (HOLDING: without a track a
+  grab is a plain magnet command, answered done with nothing under it), this script sends
+  MAV_CMD_DO_GRIPPER to the arm (through the autopilot's routing), again after each FAILED (the
+  arm never on the object in its wait) while the item holds, and, once it is ACCEPTED, moves the
+  mission on with MISSION_SET_CURRENT (sent again until MISSION_CURRENT shows the next item). When
+  the arm's final answer does not come in time (lost, or later than the script waits), the magnet
+  state the arm mirrors decides (``MissionWatch.judged``): a grab with the magnet ON and not
+  GRAB_MISSED is done, as if ACCEPTED (the timeline and the last line say so); OFF or GRAB_MISSED
+  is a grab that did not take, as a FAILED or MISSED answer; still switching, it is read again
+  until it settles (bounded). An ACCEPTED the magnet does not show is a late answer to the
+  DO_GRIPPER before: the command is asked again.
 
 The grab and the release are the items of the mission the vehicle holds (downloaded once this
 script uploaded it, or once another client armed the vehicle: ``held_capture``), found by what
@@ -281,6 +282,15 @@ def run_capture(
             served.add(seq)
             grab = seq == plan.grab_seq
             action, name = (GRIPPER_GRAB, "grab") if grab else (GRIPPER_RELEASE, "release")
+            # a grab only on an object the arm is intercepting: without one it would be a plain
+            # magnet command, answered done with nothing under it; the step's own timeout ends
+            # the wait (then "never HOLDING" above)
+            while grab and gcs.arm_state != "HOLDING" and gcs.current == seq:
+                if time.monotonic() > end:
+                    raise CaptureError("the arm never intercepted the object at the grab")
+                gcs.pump(0.05)
+            if gcs.current != seq:
+                continue
             gcs.missed_at = None
             result = gcs.gripper(name, action)
             # FAILED: the arm was never on the object in its wait, or the magnet came on

@@ -9,11 +9,12 @@ companion (``sitl_scripts.steering``) moves that hover over the object from the 
 closed loop of controller core, emulated board and arm (``ClosedLoop``); the vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
-waypoint, and is asked again each time the arm answers FAILED (it was never on the object in its
-wait, or, MISSED, the magnet came on beside it: then released first) until ``grab_window_s`` is
-over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within
-``MIS_PD_TO``). The grab counts when the magnet is within ``capture_radius_m`` of the object's
-point when the board reports it ON and the arm answers the grab done (ACCEPTED).
+waypoint (ArduPilot's capture script: once the arm intercepts the object, too), and is asked again
+each time the arm answers FAILED (it was never on the object in its wait, or, MISSED, the magnet
+came on beside it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
+NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The grab
+counts when the magnet is within ``capture_radius_m`` of the object's point when the board reports
+it ON and the arm answers the grab done (ACCEPTED).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
   vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from payload_ctrl.core.events import (
+    ArmState,
     MagnetAction,
     MagnetRequest,
     MagnetState,
@@ -307,7 +309,11 @@ def capture_grab(
             # the thesis: the latest fix at arrival, solved once for level flight (arm frame)
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
             moved = True
-        if not grab_sent and sim.now >= grab_at:
+        # ArduPilot's capture script grabs only while the arm intercepts the object (without a
+        # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
+        untracked = sim.core.arm_state is not ArmState.HOLDING
+        script_waits = compensate and cond.autopilot == "ardupilot" and untracked
+        if not grab_sent and sim.now >= grab_at and not script_waits:
             seen = len(sim.outputs)  # an answer can come at once (a refusal)
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True

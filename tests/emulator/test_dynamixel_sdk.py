@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 from dynamixel_sdk import (
+    COMM_RX_CORRUPT,
     COMM_SUCCESS,
     ERRBIT_OVERLOAD,
     ERRBIT_RANGE,
@@ -154,7 +155,13 @@ def test_a_tool_talking_while_the_board_polls_collides_with_it_now_and_then(shar
     board, port, ph = shared
     results = []
     for _ in range(12):
-        model, result, _ = ph.ping(port, 1)
+        try:
+            model, result, _ = ph.ping(port, 1)
+        except IndexError:
+            # the SDK takes any well-formed status from id 1 as its READ's answer: when it is the
+            # servo's answer to the board's own command (no parameters), its ping indexes a
+            # short read (protocol1_packet_handler.ping, data_read[1]): a collision too
+            model, result = 0, COMM_RX_CORRUPT
         results.append(result == COMM_SUCCESS and model == MODEL_NUMBER)
         time.sleep(0.003)
     assert any(results) and not all(results), results

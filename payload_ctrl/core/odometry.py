@@ -27,24 +27,25 @@ class EstimateOffset:
     """The estimate minus its velocity-carried twin, from the LOCAL_POSITION_NED stream.
 
     Between two positions the twin moves by their mean velocity times the interval; over a gap
-    longer than ``max_gap_s``, a velocity that is not finite, or the clock going back, it is
-    not carried on: the offset stays as it was (a gap says nothing of the wander).
+    longer than the one ``on_position`` is given, a velocity that is not finite, or the clock
+    going back, it is not carried on: the offset stays as it was (a gap says nothing of the
+    wander).
     """
 
-    def __init__(self, max_gap_s: float) -> None:
-        self.max_gap_s = max_gap_s
+    def __init__(self) -> None:
         self._last: VehiclePosition | None = None
         self._offset: Vec3 = (0.0, 0.0, 0.0)
         self._history: deque[tuple[float, Vec3]] = deque()
 
-    def on_position(self, position: VehiclePosition) -> None:
-        """Take a LOCAL_POSITION_NED (finite position and time, checked by the caller)."""
+    def on_position(self, position: VehiclePosition, max_gap_s: float) -> None:
+        """Take a LOCAL_POSITION_NED (finite position and time, checked by the caller); the
+        twin is carried over at most ``max_gap_s`` (s) since the last."""
         last, t = self._last, position.time_boot_s
         if last is not None and t == last.time_boot_s:
             return  # the same report again
         if last is not None and t < last.time_boot_s:
             self._history.clear()  # a reboot: its clock and estimate start again
-        elif last is not None and t - last.time_boot_s <= self.max_gap_s:
+        elif last is not None and t - last.time_boot_s <= max_gap_s:
             v0, v1 = last.velocity_ned_m_s, position.velocity_ned_m_s
             if all(math.isfinite(v) for v in (*v0, *v1)):
                 dt = t - last.time_boot_s

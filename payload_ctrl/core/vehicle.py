@@ -42,13 +42,12 @@ class VehicleState:
         self.attitude_arrival_s = -math.inf
         self.position: VehiclePosition | None = None
         self.position_arrival_s = -math.inf
-        self.wander = EstimateOffset(settings.position_stale_s)
+        self.wander = EstimateOffset()
         """The position estimate's wander from the vehicle's own motion (``core.odometry``)."""
 
     def reconfigure(self, settings: ControllerSettings) -> None:
         """Take new settings; the filter keeps its estimate, retuned when its tuning changed."""
         self.settings = settings
-        self.wander.max_gap_s = settings.position_stale_s
         if settings.attitude_filter != self.filter.config:
             self.filter.retune(settings.attitude_filter)
 
@@ -67,7 +66,8 @@ class VehicleState:
         if all(math.isfinite(v) for v in values):
             self.position = position
             self.position_arrival_s = now
-            self.wander.on_position(position)
+            # carried over no longer than a position stays fresh
+            self.wander.on_position(position, self.settings.position_stale_s)
 
     def descending(self, now: float) -> bool:
         """Whether a fresh position says the vehicle sinks at ``LANDING_DESCENT_M_S`` or more."""

@@ -23,6 +23,8 @@ VEHICLE = (0.0, 0.0, -0.24)
 """The hovering vehicle, truly (LOCAL_NED, m)."""
 WANDER_M_S = (0.04, -0.03, 0.0)
 """How fast the estimate's error drifts (m/s): a GNSS estimate's, a few centimetres a second."""
+GAP_S = controller_settings().position_stale_s
+"""The longest interval (s) the twin is carried over: as long as a position stays fresh."""
 
 
 def test_the_arm_aims_at_the_object_from_the_vehicle_whatever_the_estimate_wanders():
@@ -65,13 +67,13 @@ def test_the_arm_aims_at_the_object_from_the_vehicle_whatever_the_estimate_wande
 
 
 def test_the_offset_is_the_estimate_less_its_velocity_carried_twin():
-    offset = EstimateOffset(max_gap_s=0.5)
+    offset = EstimateOffset()
     for k in range(11):  # 1 s at 10 Hz, flying 1 m/s north; the estimate drifts 5 cm east
         t = 0.1 * k
-        offset.on_position(VehiclePosition(t, (1.0 * t, 0.05 * t, -2.0), (1.0, 0.0, 0.0)))
+        offset.on_position(VehiclePosition(t, (1.0 * t, 0.05 * t, -2.0), (1.0, 0.0, 0.0)), GAP_S)
     assert offset.latest() == pytest.approx((0.0, 0.05, 0.0))
     assert offset.at(0.55) == pytest.approx((0.0, 0.0275, 0.0))  # between two reports
-    offset.on_position(VehiclePosition(3.0, (9.0, 9.0, 9.0), (1.0, 0.0, 0.0)))  # after a gap
+    offset.on_position(VehiclePosition(3.0, (9.0, 9.0, 9.0), (1.0, 0.0, 0.0)), GAP_S)  # after a gap
     assert offset.latest() == pytest.approx((0.0, 0.05, 0.0)), "a gap says nothing of the wander"
-    offset.on_position(VehiclePosition(3.1, (9.1, 9.0, 9.0), (math.nan, 0.0, 0.0)))
+    offset.on_position(VehiclePosition(3.1, (9.1, 9.0, 9.0), (math.nan, 0.0, 0.0)), GAP_S)
     assert offset.latest() == pytest.approx((0.0, 0.05, 0.0)), "nor a velocity not known"

@@ -446,14 +446,12 @@ class Network:
 def _worst_outside(truth: Truth, started: float) -> str:
     """The farthest sample outside the configured region since ``started`` (judged or within
     the tolerance): how far, when, its ticks."""
-    worst = max(truth.between(started), key=Truth.outside_by_m, default=None)
-    if worst is None or Truth.outside_by_m(worst) == 0.0:
+    outside = ((Truth.outside_by_m(s), s) for s in truth.between(started))
+    by_m, worst = max(outside, key=lambda pair: pair[0], default=(0.0, None))
+    if worst is None or by_m == 0.0:
         return "none"
     ticks = ", ".join(f"{v:.1f}" for v in worst.ticks)
-    return (
-        f"{Truth.outside_by_m(worst) * 1e3:.3f} mm outside at +{worst.t - started:.2f} s"
-        f" (ticks {ticks})"
-    )
+    return f"{by_m * 1e3:.3f} mm outside at +{worst.t - started:.2f} s (ticks {ticks})"
 
 
 def unrequested_motions(

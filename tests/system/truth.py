@@ -91,12 +91,12 @@ class Truth:
         q = tuple(ARM.joints[i].tick_to_angle(sample.ticks[i]) for i in range(3))
         pose = forward(ARM, q)  # type: ignore[arg-type]
         points = (pose.joint2, pose.joint3, pose.end_effector)
-        if REGION.pose_violation(*points) is None:
+        if REGION.pose_safe(*points):
             return 0.0
         lo, hi = 0.0, 0.05
         while hi - lo > 1e-6:
             mid = (lo + hi) / 2
-            inside = REGION.inset(-mid).pose_violation(*points) is None
+            inside = REGION.inset(-mid).pose_safe(*points)
             lo, hi = (lo, mid) if inside else (mid, hi)
         return hi
 

@@ -254,6 +254,7 @@ def capture_grab(
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
+    script_waits = compensate and cond.autopilot == "ardupilot"
     sightings = 0
     next_frame = next_position = next_setpoint = sim.now
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
@@ -311,9 +312,11 @@ def capture_grab(
             moved = True
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
         # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
-        untracked = sim.core.arm_state is not ArmState.HOLDING
-        script_waits = compensate and cond.autopilot == "ardupilot" and untracked
-        if not grab_sent and sim.now >= grab_at and not script_waits:
+        if (
+            not grab_sent
+            and sim.now >= grab_at
+            and not (script_waits and sim.core.arm_state is not ArmState.HOLDING)
+        ):
             seen = len(sim.outputs)  # an answer can come at once (a refusal)
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True

@@ -13,7 +13,7 @@
 Both then reach the airframe through the rate loop and the motors: the body rate follows the
 rate demand as a first-order lag of ``rate_tau_s`` (the motors' spin-up, plus the rate PID),
 with the angular acceleration the motors can give limited to ``max_accel_rad_s2``.
-docs/missions.md cites the sources.
+docs/capture-bench.md "The vehicle it flies" cites the sources.
 """
 
 from __future__ import annotations

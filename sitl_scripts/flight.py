@@ -17,7 +17,7 @@ Sans-I/O and seeded: ``Quadcopter.step(dt)`` advances the state by ``dt`` second
 - The controller flies on the position estimate of ``source`` (``sitl_scripts.position_source``;
   None: the truth), so a GNSS's wander is the hover's wander.
 
-A stand-in for testing a companion computer, not a flight stack. docs/missions.md cites the
+A stand-in for testing a companion computer, not a flight stack. docs/capture-bench.md cites the
 sources of every default.
 """
 

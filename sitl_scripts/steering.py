@@ -20,7 +20,7 @@ by that). Each setpoint, carried over the latency to now:
   acceleration feed-forward both take (ArduPilot AC_PosControl ``input_pos_vel_accel_xy`` adds
   it to the desired acceleration; PX4 PositionControl adds ``trajectory_setpoint.acceleration``
   to its velocity PID's output). At the autopilots' default position gains (PSC_POSXY_P 1,
-  PSC_VELXY_P 2; MPC_XY_P 0.95) the hold is too soft for turbulence (docs/missions.md); the
+  PSC_VELXY_P 2; MPC_XY_P 0.95) the hold is too soft for turbulence (docs/capture-bench.md); the
   outer loop stiffens it from the relative fix, which at 4 mm / 30 ms is far better than the
   estimate the autopilot holds on.
 """

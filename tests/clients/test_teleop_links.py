@@ -12,8 +12,10 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common
 
+from payload_ctrl.vectors import Vec3
 from tests.clients.pty_terminal import PtyTerminal
 from tests.clients.system import ArmSystem, OtherGripper, arm_and_another_gripper, arm_system
+from tests.system.truth import REGION_TOLERANCE_M
 
 pytestmark = pytest.mark.slow
 
@@ -72,6 +74,21 @@ def lossy(tmp_path: Path) -> Iterator[ArmSystem]:
     assert lost.get("up COMMAND_LONG", 0) >= 2 and lost.get("down COMMAND_ACK", 0) >= 2, lost
 
 
+JOG_REACHED_M = 0.002
+"""A jog has reached the servos when the magnet is this close (m) to its point along the jog's
+axis (a lost or a doubled 10 mm jog is 10 mm off)."""
+ASIDE_M = JOG_REACHED_M + REGION_TOLERANCE_M
+"""How far (m) the magnet may settle off the jog's axis: the servos land within their droop
+band of the profile, whose way the arm approached from decides the side; the teleop's start is
+the reported point, not the one the test measured."""
+
+
+def reached(magnet: Vec3, goal: Vec3) -> bool:
+    """The magnet stands at a y jog's ``goal``: on the axis to 2 mm, beside it to the band."""
+    aside = math.hypot(magnet[0] - goal[0], magnet[2] - goal[2])
+    return abs(magnet[1] - goal[1]) <= JOG_REACHED_M and aside <= ASIDE_M
+
+
 def test_teleop_over_a_30_percent_lossy_link_jogs_on_and_its_stop_is_answered(lossy):
     arm = lossy
     term = teleop(arm.pymavlink_url)
@@ -86,13 +103,15 @@ def test_teleop_over_a_30_percent_lossy_link_jogs_on_and_its_stop_is_answered(lo
             for _ in range(4):
                 term.press(key)
                 deadline = time.monotonic() + 5.0
-                while math.dist(arm.magnet_m(), goal) > 0.002 and time.monotonic() < deadline:
+                while not reached(arm.magnet_m(), goal) and time.monotonic() < deadline:
                     time.sleep(0.05)
-                if math.dist(arm.still(), goal) <= 0.002:
+                if reached(arm.still(), goal):
                     break
                 timed_out += 1
             else:
-                raise AssertionError(f"the jog to {goal} never reached the servos")
+                raise AssertionError(
+                    f"the jog to {goal} never reached the servos (at {arm.still()}):\n{term.text()}"
+                )
             point = goal
         assert timed_out <= 2  # three sends of one jog all lost, or their answers: rare
         term.press(" ")

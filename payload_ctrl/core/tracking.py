@@ -54,6 +54,11 @@ long (s): the board reports the magnet ON about 1 s after the command (the EPM's
 GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept waits for the arm to be on the target (s), within the
 5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
+MODEL_SET_AIM_S = (0.25, 0.75)
+"""How far ahead (s) an intercept's meeting is aimed by the model set alone, and from how far by
+the constant-velocity path alone (linearly between): the model set averages a still object's
+fixes near the meeting (the arm tracking it), the constant-velocity filter takes up a drift that
+has just started sooner (a dash from afar)."""
 
 
 @dataclass(slots=True)
@@ -332,10 +337,19 @@ class Tracker:
         meet = earliest_meeting(predict, travel_time)
         if meet is None:
             return None
-        # when to meet, by the constant-velocity path (cheap to scan); where, by the model set,
-        # which averages a still object's fixes instead of following each one (a deck: its wave)
+        # when to meet, by the constant-velocity path (cheap to scan); where, near the meeting,
+        # by the model set, which averages a still object's fixes instead of following each one
+        # (a deck: its wave)
+        near_s, far_s = MODEL_SET_AIM_S
+        by_model_set = min(1.0, max(0.0, (far_s - meet.tau_s) / (far_s - near_s)))
+        if by_model_set == 0.0:
+            return meet.point
         settled = tracker.predict_motion(t_vehicle + meet.tau_s)
-        return meet.point if settled is None else in_frame(settled.position)
+        if settled is None:
+            return meet.point
+        (cx, cy, cz), (mx, my, mz) = meet.point, in_frame(settled.position)
+        w = by_model_set
+        return (cx + w * (mx - cx), cy + w * (my - cy), cz + w * (mz - cz))
 
     def _in_hold_frame(self, tracked: Vec3) -> Vec3:
         """A point of the track in the intercept's frame: a LOCAL_NED track is kept in the frame

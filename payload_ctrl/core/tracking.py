@@ -230,16 +230,19 @@ class Tracker:
         if estimate.tilt_rad > s.tilt_limit_rad:
             self._freeze(hold, "tilt limit", out)
             return
-        point = hold.point
-        if hold.intercept:
-            point = self._intercept_point(now, ahead, estimate) or point
+        aimed = self._intercept_point(now, ahead, estimate) if hold.intercept else None
         try:
-            if not all(math.isfinite(v) for v in point):
-                raise RefusedError(Refusal.NOT_FINITE, f"predicted target {point} is not finite")
-            # the vehicle where it will be then, as the attitude and the target are
-            target_arm, gravity = self._vehicle.to_arm_with(
-                estimate, now, hold.frame, point, until_next
-            )
+            if aimed is None:  # the vehicle where it will be then, as the attitude and target are
+                target_arm, gravity = self._vehicle.to_arm_with(
+                    estimate, now, hold.frame, hold.point, until_next
+                )
+            else:
+                target_arm = aimed
+                gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
+            if not all(math.isfinite(v) for v in target_arm):
+                raise RefusedError(
+                    Refusal.NOT_FINITE, f"predicted target {target_arm} is not finite"
+                )
             choice = self._choose(target_arm, gravity)
             goal = choice.candidates[choice.chosen or 0].q
             # A hold's joints are paced to be at the goal when the next goal takes over, from
@@ -307,7 +310,8 @@ class Tracker:
     def _intercept_point(
         self, now: float, ahead_s: float, estimate: AttitudeEstimate
     ) -> Vec3 | None:
-        """Where the tracked target will be when the arm gets there (tracking frame)."""
+        """Where the tracked target will be, in the arm frame, when the arm gets there: each
+        point of its path against the vehicle dead-reckoned to the same moment."""
         vehicle = self._vehicle
         t_vehicle = vehicle.clock.to_vehicle(now + ahead_s)
         if t_vehicle is None:
@@ -317,22 +321,29 @@ class Tracker:
         s = self.settings
         start = self._session.current_q()
         later_s = ahead_s - s.actuation_delay_s  # the vehicle then (``to_arm_with``)
-
-        def travel_time(point: Vec3) -> float:
-            try:
-                target_arm, gravity = vehicle.to_arm_with(estimate, now, hold.frame, point, later_s)
-                choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
-            except (RefusedError, InvalidInputError):
-                return math.inf
-            best = choice.solution
-            return math.inf if best is None else best.travel_s
-
+        gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
         tracker = self.track
         in_frame = self._in_hold_frame
 
+        def in_arm(tracked: Vec3, tau: float) -> Vec3 | None:
+            try:
+                return vehicle.to_arm_with(
+                    estimate, now, hold.frame, in_frame(tracked), later_s + tau
+                )[0]
+            except RefusedError:
+                return None
+
         def predict(tau: float) -> Vec3 | None:
             predicted = tracker.predict(t_vehicle + tau)
-            return None if predicted is None else in_frame(predicted.position)
+            return None if predicted is None else in_arm(predicted.position, tau)
+
+        def travel_time(target_arm: Vec3) -> float:
+            try:
+                choice = choose_solution(s.arm, s.region, target_arm, start, gravity, s.phi_tie_rad)
+            except InvalidInputError:
+                return math.inf
+            best = choice.solution
+            return math.inf if best is None else best.travel_s
 
         meet = earliest_meeting(predict, travel_time)
         if meet is None:
@@ -342,12 +353,11 @@ class Tracker:
         # (a deck: its wave)
         near_s, far_s = MODEL_SET_AIM_S
         by_model_set = min(1.0, max(0.0, (far_s - meet.tau_s) / (far_s - near_s)))
-        if by_model_set == 0.0:
+        settled = tracker.predict_motion(t_vehicle + meet.tau_s) if by_model_set else None
+        aim = None if settled is None else in_arm(settled.position, meet.tau_s)
+        if aim is None:
             return meet.point
-        settled = tracker.predict_motion(t_vehicle + meet.tau_s)
-        if settled is None:
-            return meet.point
-        (cx, cy, cz), (mx, my, mz) = meet.point, in_frame(settled.position)
+        (cx, cy, cz), (mx, my, mz) = meet.point, aim
         w = by_model_set
         return (cx + w * (mx - cx), cy + w * (my - cy), cz + w * (mz - cz))
 

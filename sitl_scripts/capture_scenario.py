@@ -5,7 +5,8 @@ object (still, drifting, on a deck) and the vision source's noise, dropouts and 
 The vehicle (``sitl_scripts.flight``, flying on its source's estimate) flies from ``approach_m``
 to its grab waypoint over where the object was planned and hovers there; with ``steered`` the
 companion (``sitl_scripts.steering``) moves that hover over the object from the vision fixes
-(SET_POSITION_TARGET_LOCAL_NED) as soon as the camera sees it. The vehicle's attitude drives the
+(SET_POSITION_TARGET_LOCAL_NED) as soon as the camera sees it, and searches about the waypoint
+(``sitl_scripts.search``) while it has not seen it. The vehicle's attitude drives the
 closed loop of controller core, emulated board and arm (``ClosedLoop``); the vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
@@ -52,7 +53,8 @@ from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_SETTLE_S, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
-from sitl_scripts.steering import OuterLoop, Steering
+from sitl_scripts.search import ExpandingSquare
+from sitl_scripts.steering import ZERO, OuterLoop, Steering
 from sitl_scripts.vision import VisionSource
 
 TURBULENCE_W20 = {"light": 1.0, "moderate": 2.0}
@@ -202,9 +204,12 @@ def capture_grab(
     setpoint_hz: float = 50.0,
     grab_window_s: float = GRAB_WINDOW_S,
     loop: OuterLoop | None = None,
+    search_after_s: float = 1.0,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
-    direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``."""
+    direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``.
+    A steered hover that has no fix ``search_after_s`` after reaching the waypoint searches
+    about it (``sitl_scripts.search``) until the camera sees the object."""
     cond = condition or CaptureCondition()
     rng = random.Random(seed)
     heading = rng.uniform(-math.pi, math.pi)
@@ -247,6 +252,7 @@ def capture_grab(
         seed=seed,
     )
     steering = Steering(offset, loop=loop or OuterLoop()) if cond.steered else None
+    search: ExpandingSquare | None = None
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
@@ -299,6 +305,10 @@ def capture_grab(
             if target is not None:
                 aim = target[0]
                 quad.steer_to(*target)
+            elif arrived is not None and sim.now >= arrived + search_after_s:
+                # not seen from the waypoint: search about it until the first fix
+                search = search or ExpandingSquare(waypoint, vision.view_m)
+                quad.steer_to(search.setpoint(estimate), ZERO)
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived = sim.now
             grab_at = arrived + hold_s

@@ -1,0 +1,54 @@
+"""The companion searching for an object the camera has not seen from the grab waypoint: an
+expanding square about the waypoint, flown corner to corner as SET_POSITION_TARGET_LOCAL_NED
+positions until the first vision fix (then the steering takes over). Sans-I/O.
+
+The pattern is the IAMSAR Manual's expanding square (vol. II, "Expanding square search (SS)"):
+from the datum, legs of 1, 1, 2, 2, 3, 3, ... track spacings, each turned 90 deg from the last,
+so the swept squares grow by a track spacing every two legs. The datum is where the mission put
+the object, in the vehicle's own estimate frame: a GNSS error of metres is what hides it, and
+the square sweeps that error's size within a few legs. Distances in m (NED).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from payload_ctrl.vectors import Vec3
+
+HEADINGS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+"""The legs' directions in turn (north, east, south, west: a right-hand square)."""
+
+
+def corner(datum_m: Vec3, spacing_m: float, legs: int) -> Vec3:
+    """Where the square is after ``legs`` legs from ``datum_m`` (the datum after 0)."""
+    north, east = datum_m[0], datum_m[1]
+    for leg in range(1, legs + 1):
+        length = math.ceil(leg / 2) * spacing_m
+        dn, de = HEADINGS[(leg - 1) % 4]
+        north, east = north + dn * length, east + de * length
+    return (north, east, datum_m[2])
+
+
+@dataclass
+class ExpandingSquare:
+    """``setpoint(estimate)``: the corner to fly to now; the next once within ``reached_m``."""
+
+    datum_m: Vec3
+    spacing_m: float
+    """The track spacing (m): under the camera's view diameter, so that the strips overlap."""
+    reached_m: float = 0.3
+    legs: int = 1
+    """The corner flown to: after this many legs."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.spacing_m) and self.spacing_m > 0.0):
+            raise ValueError(f"track spacing must be positive, got {self.spacing_m}")
+
+    def setpoint(self, estimate_m: Vec3) -> Vec3:
+        """The corner to fly to from ``estimate_m`` (the vehicle's estimate, m)."""
+        target = corner(self.datum_m, self.spacing_m, self.legs)
+        if math.hypot(estimate_m[0] - target[0], estimate_m[1] - target[1]) <= self.reached_m:
+            self.legs += 1
+            target = corner(self.datum_m, self.spacing_m, self.legs)
+        return target

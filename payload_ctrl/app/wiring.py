@@ -67,6 +67,7 @@ def controller_settings(config: Config) -> ControllerSettings:
         hold_rate_hz=control.hold_rate_hz,
         move_tolerance_rad=control.move_tolerance_rad,
         phi_tie_rad=control.phi_tie_rad,
+        grab_waits_for_target=control.grab_waits_for_target,
         board_timeout_s=config.board.status_timeout_s,
         baud=config.board.baud,
         allow_firmware_without_info=config.board.allow_firmware_without_info,

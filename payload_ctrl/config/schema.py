@@ -354,6 +354,13 @@ class ControlConfig:
         default_factory=lambda: _from_si(PHI_TIE_RAD, _ONE_DEG),
         metadata=about("ground angles this close (deg) tie; the shorter travel wins", 0, 45),
     )
+    grab_waits_for_target: bool = field(
+        default=False,
+        metadata=about(
+            "a GRAB with no streamed target waits for one and the arm on it (a capture"
+            " mission) instead of switching the magnet at once"
+        ),
+    )
 
     @property
     def tilt_limit_rad(self) -> float:

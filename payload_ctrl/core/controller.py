@@ -374,7 +374,8 @@ class Controller:
         request = self._requests.request
         running = request.request_id if request is not None else None
         magnet_change = request is not None and request.kind == "magnet"
-        self._tracker.on_target(now, update, running, magnet_change, out)
+        waiting = magnet_change and self._requests.phase is Phase.ON_TARGET
+        self._tracker.on_target(now, update, running, magnet_change, waiting, out)
 
     def _on_ignored(self, now: float, event: object, out: list[OutputEvent]) -> None:
         """Ticks carry no data; control is the MAVLink component's business."""

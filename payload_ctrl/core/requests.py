@@ -142,8 +142,11 @@ class RequestRunner:
             out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
             return
         # A grab in an intercept waits until the arm is on the target: magnetising early would
-        # grab beside the object (a capture mission's DO_GRIPPER comes when the vehicle arrives).
-        wait = req.action is MagnetAction.GRAB and self._tracker.intercepting
+        # grab beside the object (a capture mission's DO_GRIPPER comes when the vehicle arrives);
+        # with ``grab_waits_for_target`` one with no intercept waits for it to start.
+        wait = req.action is MagnetAction.GRAB and (
+            self._tracker.intercepting or self.settings.grab_waits_for_target
+        )
         request = RunningRequest(
             req.request_id,
             "magnet",

@@ -138,10 +138,13 @@ class Tracker:
         update: TargetUpdate,
         running: int | None,
         magnet_change: bool,
+        grab_waiting: bool,
         out: list[OutputEvent],
     ) -> None:
         """Start or feed an intercept; refused while request ``running`` runs (None: none),
-        unless it is a magnet change (``magnet_change``) in the intercept being fed."""
+        unless it is a magnet change (``magnet_change``) in the intercept being fed, or a grab
+        with no intercept still waiting for one (``grab_waiting``: the magnet not yet sent),
+        which this update may start."""
         try:
             if not all(math.isfinite(v) for v in update.target):
                 raise RefusedError(Refusal.NOT_FINITE, "streamed target must be finite")
@@ -155,7 +158,8 @@ class Tracker:
             tracking = hold is not None and hold.intercept and hold.frame is update.frame
             # A magnet change (the grab) does not move the arm: the intercept it happens in
             # keeps its track, or the grab would be made on a stale prediction.
-            if running is not None and not (magnet_change and tracking):
+            starts_for_grab = grab_waiting and not self.intercepting
+            if running is not None and not ((magnet_change and tracking) or starts_for_grab):
                 raise RefusedError(Refusal.BUSY, f"request {running} is running")
             t = update.time_boot_s
             if not math.isfinite(t):

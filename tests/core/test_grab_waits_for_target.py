@@ -1,0 +1,81 @@
+"""``control.grab_waits_for_target``: a GRAB that comes before any streamed target (a capture
+mission's DO_GRIPPER while the camera has not yet seen the object) waits for one and for the
+arm to be on it, instead of switching the magnet at once with nothing under it."""
+
+import math
+import re
+
+from payload_ctrl.core.controller import Controller
+from payload_ctrl.core.events import (
+    MagnetAction,
+    MagnetCommandOut,
+    MagnetRequest,
+    MagnetState,
+    RequestState,
+    TargetFrame,
+    TargetUpdate,
+)
+from payload_ctrl.core.targets import level_target_to_arm
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_M, GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.kinematics import forward
+from tests.core.helpers import GCS, Run, status
+from tests.settings import controller_settings
+
+TARGET = (0.123, 0.035, 0.206)
+"""A level point 35 mm to the side of the parked magnet."""
+
+
+def _run(waits: bool) -> tuple[Run, Controller]:
+    core = Controller(controller_settings(grab_waits_for_target=waits))
+    run = Run(core).booted()
+    run.level_flight()
+    return run, core
+
+
+def _fly(run: Run, seconds: float, target_from_s: float = math.inf) -> list[float]:
+    """Step at 100 Hz; from ``target_from_s`` the target streams at 20 Hz and the servos are at
+    each goal; the magnet's distance from the target whenever a magnet command goes out."""
+    settings = controller_settings()
+    target_arm = level_target_to_arm(TARGET, 0.0, 0.0, settings.mount)
+    start, at_magnet = run.now, []
+    for i in range(round(seconds * 100)):
+        if i % 5 == 0 and run.now - start >= target_from_s:
+            run.send(TargetUpdate(GCS, TargetFrame.LEVEL, TARGET, run.now - 90.0))
+            if run.commands():
+                state = MagnetState.ON if run.magnet_commands() else MagnetState.OFF
+                run.send(status(run.commands()[-1].joints_rad, magnet=state))
+        before = len(run.outputs)
+        run.attitude()
+        if any(isinstance(o, MagnetCommandOut) for _, o in run.outputs[before:]):
+            assert run.board is not None
+            magnet = forward(settings.arm, run.board.joints_rad).end_effector
+            at_magnet.append(math.dist(magnet, target_arm))
+    return at_magnet
+
+
+def test_a_grab_before_the_target_waits_for_it_and_magnetises_on_it():
+    run, _ = _run(waits=True)
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    assert run.last_state(2) is RequestState.IN_PROGRESS
+    assert _fly(run, 1.0) == [], "no magnet command without a target"
+    at_magnet = _fly(run, 3.0, target_from_s=0.0)  # the camera sees it 1 s after the grab
+    assert len(at_magnet) == 1 and at_magnet[0] <= GRAB_ON_TARGET_M, at_magnet
+    # judged on the track as any grab in an intercept is (here a track of two seconds)
+    answer = run.updates(2)[-1]
+    assert answer.state in (RequestState.DONE, RequestState.FAILED), answer
+    came_on = re.search(r"the magnet came on (\d+) mm from", answer.text)
+    assert came_on is not None and int(came_on[1]) <= GRAB_ON_TARGET_M * 1e3, answer
+
+
+def test_a_grab_that_never_sees_a_target_fails_and_leaves_the_magnet_off():
+    run, _ = _run(waits=True)
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    _fly(run, GRAB_ON_TARGET_WAIT_S + 0.5)
+    assert run.magnet_commands() == []
+    assert run.last_state(2) is RequestState.FAILED
+
+
+def test_by_default_a_grab_with_no_target_switches_the_magnet_at_once():
+    run, _ = _run(waits=False)
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    assert len(run.magnet_commands()) == 1

@@ -32,6 +32,8 @@ import random
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+from payload_ctrl.config import default_config
+from payload_ctrl.config.keys import config_with
 from payload_ctrl.core.events import (
     ArmState,
     MagnetAction,
@@ -66,6 +68,9 @@ ARRIVED_M = 0.3
 DECK_DOWN_M = -2.0
 """The deck's mean height (m, NED) over the flight model's ground: a vehicle following the
 heave over it never meets that ground (which would land it)."""
+CAPTURE_CONFIG = config_with(default_config(), "control.grab_waits_for_target", True)
+"""The controller's configuration on a capture mission: a DO_GRIPPER that comes before the camera
+has seen the object waits for it (docs/missions.md)."""
 HOVER_ALTITUDE_M = 3.05
 """The height the turbulence is taken at: the low-altitude model's floor, 10 ft (the capture
 hovers lower)."""
@@ -242,7 +247,9 @@ def capture_grab(
     e = source.error_m  # the vehicle believes it is at the start
     quad.position_m = (start[0] - e[0], start[1] - e[1], start[2] - e[2])
     quad.hold_here()
-    sim = booted(FlightMotion(quad), seed=seed)  # the vehicle hovers at the start meanwhile
+    # the vehicle hovers at the start meanwhile; this controller configured for a capture
+    # mission, the thesis's (which streams no target) as shipped
+    sim = booted(FlightMotion(quad), seed=seed, config=CAPTURE_CONFIG if compensate else None)
     vision = VisionSource(
         planned,
         noise_m=cond.vision_noise_m,

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from payload_ctrl.app.wiring import controller_settings
-from payload_ctrl.config import default_config
+from payload_ctrl.config import Config, default_config
 from payload_ctrl.core.events import (
     ArmState,
     MoveRequest,
@@ -37,9 +37,10 @@ class HoldFigures(NamedTuple):
     max_m: float
 
 
-def booted(sway: Motion, seed: int = 7) -> ClosedLoop:
-    """A closed loop run until the board has finished its boot park."""
-    sim = ClosedLoop(sway=sway, seed=seed)
+def booted(sway: Motion, seed: int = 7, config: Config | None = None) -> ClosedLoop:
+    """A closed loop run until the board has finished its boot park; the controller configured
+    by ``config`` (default: the shipped configuration)."""
+    sim = ClosedLoop(controller_settings(config or default_config()), sway=sway, seed=seed)
     while sim.core.arm_state is not ArmState.PARKED:
         if sim.now > 20.0:
             raise RuntimeError("the emulated board never parked")

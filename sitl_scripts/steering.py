@@ -79,7 +79,9 @@ class OuterLoop:
     the autopilot's own loop does the rest. Unbounded, a large error asks for accelerations
     faster than ArduPilot's jerk limit lets through, and the loop limit-cycles."""
     stale_s: float = 0.5
-    """A relative fix older than this (s) drives no acceleration (the integral is kept)."""
+    """A relative fix older than this (s) drives no acceleration (the integral is kept), nor is
+    it carried on: the steering holds the last target made from a fresh one, still. Carried on,
+    a track of a few fixes at the camera's edge flew the vehicle into the ground."""
     within_m: float = 0.3
     """The loop takes over once the horizontal error is first within this (m), the approach
     being the autopilot's, and holds on from then (a gust that pushes the vehicle farther is
@@ -115,6 +117,8 @@ class Steering:
     _last_s: float | None = None
     _accel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _engaged: bool = False
+    _held: Vec3 | None = None
+    """The last position target made from a fresh fix (m, estimate frame)."""
 
     def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
         """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
@@ -163,14 +167,19 @@ class Steering:
 
     def setpoint(self, now_s: float) -> tuple[Vec3, Vec3, Vec3] | None:
         """(position m, velocity m/s, acceleration m/s^2) for SET_POSITION_TARGET_LOCAL_NED at
-        ``now_s``; None before the first fix."""
+        ``now_s``; None before the first fresh fix; the last fresh target, still, once the fixes
+        are older than ``OuterLoop.stale_s``."""
         vehicle = self._vehicle_at(now_s)
         if self._rel is None or vehicle is None:
             return None
         est, vel = vehicle
         age = now_s - self._t
+        if age > self.loop.stale_s:  # no fresh fix: hold the last target, still
+            self._last_s = now_s
+            return None if self._held is None else (self._held, ZERO, ZERO)
         error = [self._rel[i] + (self._v[i] - vel[i]) * age - self.offset_m[i] for i in range(3)]
         position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
+        self._held = position
         velocity = (self._v[0], self._v[1], self._v[2])
         accel = self._outer_loop(now_s, age, error, vel)
         self._last_s = now_s

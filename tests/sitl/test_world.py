@@ -107,6 +107,22 @@ def test_the_steering_puts_the_fix_less_the_grab_offset_and_carries_it_over_the_
     assert accel == (0.0, 0.0, 0.0)
 
 
+def test_when_the_fixes_stop_the_steering_holds_its_last_target_still():
+    """A track of a few fixes at the camera's edge, carried on over seconds without one, flew a
+    bench vehicle into the ground (seed 9500156); a stale track moves the target no further."""
+    steer = Steering((0.1, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
+    for k in range(5):  # five fixes of an object that seems to sink at 0.4 m/s
+        t = k * 0.05
+        steer.on_position(t, (0.0, 0.0, -0.5), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.3, 0.0, 0.02 * k))
+    last = steer.setpoint(0.2)
+    assert last is not None
+    stale = OuterLoop().stale_s
+    for t in (0.2 + stale + 0.01, 1.5, 4.0):  # no fix since 0.2 s; the vehicle moving on
+        steer.on_position(t, (0.5 * t, 0.0, -0.5), (0.5, 0.0, 0.0))
+        assert steer.setpoint(t) == (last[0], (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
     loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=2.0, filter_hz=0.0)
     steer = Steering((0.0, 0.0, 0.2), loop=loop)

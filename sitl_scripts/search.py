@@ -37,7 +37,8 @@ class ExpandingSquare:
     datum_m: Vec3
     spacing_m: float
     """The track spacing (m): under the camera's view diameter, so that the strips overlap."""
-    reached_m: float = 0.3
+    reached_m: float
+    """A corner is reached within this (m, horizontally): the autopilot's acceptance radius."""
     legs: int = 1
     """The corner flown to: after this many legs."""
 

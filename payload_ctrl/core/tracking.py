@@ -241,8 +241,7 @@ class Tracker:
                     estimate, now, hold.frame, hold.point, until_next
                 )
             else:
-                target_arm = aimed
-                gravity = gravity_in_arm(estimate.roll, estimate.pitch, s.mount)
+                target_arm, gravity = aimed
             if not all(math.isfinite(v) for v in target_arm):
                 raise RefusedError(
                     Refusal.NOT_FINITE, f"predicted target {target_arm} is not finite"
@@ -313,9 +312,10 @@ class Tracker:
 
     def _intercept_point(
         self, now: float, ahead_s: float, estimate: AttitudeEstimate
-    ) -> Vec3 | None:
-        """Where the tracked target will be, in the arm frame, when the arm gets there: each
-        point of its path against the vehicle dead-reckoned to the same moment."""
+    ) -> tuple[Vec3, Vec3] | None:
+        """Where the tracked target will be, in the arm frame, when the arm gets there (each
+        point of its path against the vehicle dead-reckoned to the same moment), and gravity
+        there."""
         vehicle = self._vehicle
         t_vehicle = vehicle.clock.to_vehicle(now + ahead_s)
         if t_vehicle is None:
@@ -360,10 +360,10 @@ class Tracker:
         settled = tracker.predict_motion(t_vehicle + meet.tau_s) if by_model_set else None
         aim = None if settled is None else in_arm(settled.position, meet.tau_s)
         if aim is None:
-            return meet.point
+            return meet.point, gravity
         (cx, cy, cz), (mx, my, mz) = meet.point, aim
         w = by_model_set
-        return (cx + w * (mx - cx), cy + w * (my - cy), cz + w * (mz - cz))
+        return (cx + w * (mx - cx), cy + w * (my - cy), cz + w * (mz - cz)), gravity
 
     def _in_hold_frame(self, tracked: Vec3) -> Vec3:
         """A point of the track in the intercept's frame: a LOCAL_NED track is kept in the frame

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl_scripts.capture_scenario import CaptureCondition, capture_grab
+from sitl_scripts.capture_scenario import ARRIVED_M, CaptureCondition, capture_grab
 from sitl_scripts.search import ExpandingSquare, corner
 
 DATUM = (10.0, -5.0, -3.0)
@@ -46,12 +46,12 @@ def test_every_point_within_three_spacings_passes_within_one_of_the_first_12_leg
 
 
 def test_the_square_turns_to_the_next_corner_once_the_vehicle_is_at_this_one():
-    square = ExpandingSquare(DATUM, 2.0)
+    square = ExpandingSquare(DATUM, 2.0, ARRIVED_M)
     assert square.setpoint(DATUM) == corner(DATUM, 2.0, 1)
     assert square.setpoint((11.0, -5.0, -3.0)) == corner(DATUM, 2.0, 1)  # on the way
     assert square.setpoint((11.8, -5.1, -3.0)) == corner(DATUM, 2.0, 2)  # there: on
     with pytest.raises(ValueError, match="spacing"):
-        ExpandingSquare(DATUM, math.nan)
+        ExpandingSquare(DATUM, math.nan, ARRIVED_M)
 
 
 def test_an_object_the_gnss_error_hid_from_the_waypoint_is_found_and_grabbed():

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import select
-import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-from payload_ctrl.tools.demo import free_udp_port, stop_process
+from payload_ctrl.tools.demo import free_udp_port
+from tests.cli.startup_log import log_after_start
 
 PY = sys.executable
 
@@ -25,22 +23,8 @@ def test_a_board_that_does_not_open_is_said_not_left_booting(tmp_path: Path) -> 
         stdout=subprocess.DEVNULL,
         text=True,
     )
-    assert proc.stderr is not None
-    seen: list[str] = []
-    deadline = time.monotonic() + 30.0
-    try:
-        # until the controller has started and tried the port a few times (backoff 0.5, 1 s)
-        while time.monotonic() < deadline:
-            if select.select([proc.stderr], [], [], 0.5)[0]:
-                line = proc.stderr.readline()
-                seen.append(line)
-                if "arm BOOTING" in line:
-                    deadline = min(deadline, time.monotonic() + 2.0)
-        proc.send_signal(signal.SIGTERM)
-        _, rest = proc.communicate(timeout=10)
-    finally:
-        stop_process(proc)
-    err = "".join(seen) + rest
+    # until the controller has started and tried the port a few times (backoff 0.5, 1 s)
+    err = log_after_start(proc, linger_s=2.0)
     lines = [line for line in err.splitlines() if "cannot open" in line]
     assert len(lines) == 1, err  # said once, not at every retry
     assert "WARNING" in lines[0] and str(missing) in lines[0]

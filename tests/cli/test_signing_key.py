@@ -4,18 +4,16 @@ missing, and the files written beside the key are 0600."""
 
 from __future__ import annotations
 
-import select
-import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from payload_ctrl.mavlink.signing import timestamp_path
-from payload_ctrl.tools.demo import free_udp_port, stop_process
+from payload_ctrl.tools.demo import free_udp_port
+from tests.cli.startup_log import log_after_start
 
 PY = sys.executable
 KEY_TEXT = "ab" * 32 + "\n"
@@ -72,18 +70,7 @@ def test_run_warns_of_a_key_others_can_read_and_writes_its_timestamp_0600(tmp_pa
     key.write_text(KEY_TEXT)
     key.chmod(0o644)
     proc = subprocess.Popen(run_argv(key_config(tmp_path, key)), stderr=subprocess.PIPE, text=True)
-    assert proc.stderr is not None
-    seen: list[str] = []
-    try:
-        end = time.monotonic() + 30.0
-        while not any("arm BOOTING" in line for line in seen) and time.monotonic() < end:
-            if select.select([proc.stderr], [], [], 0.5)[0]:
-                seen.append(proc.stderr.readline())
-        proc.send_signal(signal.SIGTERM)
-        _, rest = proc.communicate(timeout=10)
-    finally:
-        stop_process(proc)
-    err = "".join(seen) + rest
+    err = log_after_start(proc)
     assert proc.returncode == 0, err
     warnings = [line for line in err.splitlines() if "signing key file" in line]
     assert len(warnings) == 1 and "WARNING" in warnings[0], err

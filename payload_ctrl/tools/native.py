@@ -22,6 +22,7 @@ Run: ``python -m payload_ctrl.tools.native [--status | --remove]`` (``make nativ
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
@@ -175,7 +176,15 @@ def remove(build_dir: Path = BUILD_DIR) -> None:
 def build(build_dir: Path = BUILD_DIR) -> bool:
     """Copy the packages and compile ``MODULES`` (mypyc, in a child Python) in a folder beside
     ``build_dir``, then put it in its place; on any failure return False and leave no copy
-    (replays then run the sources)."""
+    (replays then run the sources). One build at a time: a second waits for the first (a lock
+    file beside the folder) and is done when that one left a fresh copy."""
+    build_dir.parent.mkdir(parents=True, exist_ok=True)
+    with open(build_dir.with_name(build_dir.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        return status(build_dir) == "fresh" or _build(build_dir)
+
+
+def _build(build_dir: Path) -> bool:
     digest = source_digest()  # before copying: an edit made meanwhile makes the copy stale
     work = build_dir.with_name(build_dir.name + ".building")
     remove(work)

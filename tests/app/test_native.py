@@ -7,6 +7,8 @@ import json
 import os
 import subprocess
 import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -90,6 +92,28 @@ def test_a_copy_changed_since_its_build_is_refused_and_says_what(
     built = native.manifest(tmp_path / "other")  # a manifest made to match the copy
     (tmp_path / "other" / native.MANIFEST).write_text(json.dumps(built))
     assert "not the sources' build" in native.status(tmp_path / "other")
+
+
+def test_two_builds_at_once_compile_once_and_both_find_the_copy_fresh(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """Before: two at once (a replay bench beside the suite) built into the same folder, and
+    each took the other's half-made copy away ("No such file or directory: 'build'")."""
+    monkeypatch.delenv(native.ENV_SWITCH, raising=False)
+    compiled: list[Path] = []
+
+    def slow_build(build_dir: Path) -> bool:
+        compiled.append(build_dir)
+        time.sleep(0.3)
+        _fake_copy(build_dir)
+        return True
+
+    monkeypatch.setattr(native, "_build", slow_build)
+    with ThreadPoolExecutor(2) as pool:
+        done = list(pool.map(lambda _: native.build(tmp_path / "copy"), range(2)))
+    assert done == [True, True]
+    assert compiled == [tmp_path / "copy"]
+    assert native.status(tmp_path / "copy") == "fresh"
 
 
 def test_the_child_that_runs_the_copy_writes_no_bytecode_into_it():

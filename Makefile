@@ -44,7 +44,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 pytest: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -q -n 3 --dist loadgroup
 
 # The STM32F042 firmware (firmware/README.md), cross-built with Debian's gcc-arm-none-eabi, which
 # is installed first when missing. BAUD=1000000 for a 1 Mbit/s companion UART.

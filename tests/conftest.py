@@ -34,13 +34,14 @@ and the one that makes such a load (two busy loops): never two of them at once."
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Under ``-n 2 --dist loadgroup`` tests marked slow (real processes) run in two groups, one
-    per worker, each one test after another: the timing-sensitive ones in one, the other process
-    tests in the other, the quick in-process tests wherever there is room. So at most two process
-    tests share the two cores, and never two timing-sensitive ones."""
+    """Under ``-n 3 --dist loadgroup`` (the Makefile's) tests marked slow (real processes) run
+    one file after another per worker: each file is one group, the timing-sensitive files
+    together one group. So at most three process tests share the two cores (they spend most of
+    their time waiting on real time), never two timing-sensitive ones, and the in-process tests
+    fill in wherever there is room."""
     for item in items:
         if item.get_closest_marker("slow") is None:
             continue
         path = item.nodeid.split("::", 1)[0]
-        group = "timing" if path in TIMING_SENSITIVE else "processes"
+        group = "timing" if path in TIMING_SENSITIVE else path
         item.add_marker(pytest.mark.xdist_group(group))

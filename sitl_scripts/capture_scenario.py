@@ -125,6 +125,12 @@ class ObjectMotion(Protocol):
     def at(self, t_s: float) -> Vec3: ...
 
 
+class Observer(Protocol):
+    """Called with the closed loop, the vehicle and the object's point (NED, m)."""
+
+    def __call__(self, sim: ClosedLoop, quad: Quadcopter, obj: Vec3) -> None: ...
+
+
 @dataclass
 class FlightMotion:
     """A ``Quadcopter`` as the closed loop's ``Motion``: stepped up to each ``at(t)``."""
@@ -210,11 +216,16 @@ def capture_grab(
     grab_window_s: float = GRAB_WINDOW_S,
     loop: OuterLoop | None = None,
     search_after_s: float = 1.0,
+    observe: Observer | None = None,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
     direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``.
     A steered hover that has no fix ``search_after_s`` after reaching the waypoint searches
-    about it (``sitl_scripts.search``) until the camera sees the object."""
+    about it (``sitl_scripts.search``) until the camera sees the object.
+
+    With ``observe`` no grab is sent: the mission hovers its window out, ``observe`` called
+    each step from when the first grab would have been asked (``bench/bench_grab_timing.py``
+    judges the moments a grab could have been sent)."""
     cond = condition or CaptureCondition()
     rng = random.Random(seed)
     heading = rng.uniform(-math.pi, math.pi)
@@ -329,11 +340,17 @@ def capture_grab(
             moved = True
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
         # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
+        if observe is not None and grab_sent:
+            observe(sim, quad, obj)
+            continue
         if (
             not grab_sent
             and sim.now >= grab_at
             and not (script_waits and sim.core.arm_state is not ArmState.HOLDING)
         ):
+            if observe is not None:
+                grab_sent = True  # the moment it would be asked
+                continue
             seen = len(sim.outputs)  # an answer can come at once (a refusal)
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
             grab_sent = True

@@ -56,6 +56,7 @@ from payload_ctrl.core.events import (
     Tick,
     VehiclePosition,
 )
+from payload_ctrl.core.grab import GrabEstimate
 from payload_ctrl.core.phases import Phase
 from payload_ctrl.core.refusals import Counters
 from payload_ctrl.core.requests import RequestRunner
@@ -235,6 +236,16 @@ class Controller:
         """The magnet as the board last reported it."""
         board = self._session.board
         return MagnetState.UNKNOWN if board is None else board.magnet
+
+    def grab_outlook(self, now: float) -> tuple[bool, GrabEstimate | None]:
+        """What a grab in an intercept would find at ``now`` (s), changing nothing: whether its
+        wait would magnetise now (``Tracker.on_target_now``) and where the magnet is against
+        the tracked target (``core.grab``; None with no intercept or estimate)."""
+        tracker, board = self._tracker, self._session.board
+        hold = tracker.hold
+        if board is None or hold is None or not hold.intercept:
+            return False, None
+        return tracker.on_target_now(now, board), tracker.grab_estimate(now, board)
 
     def status(self, now: float) -> ControllerStatus:
         """A snapshot for status messages."""

@@ -242,8 +242,7 @@ class Controller:
         wait would magnetise now (``Tracker.on_target_now``) and where the magnet is against
         the tracked target (``core.grab``; None with no intercept or estimate)."""
         tracker, board = self._tracker, self._session.board
-        hold = tracker.hold
-        if board is None or hold is None or not hold.intercept:
+        if board is None or not tracker.intercepting:
             return False, None
         return tracker.on_target_now(now, board), tracker.grab_estimate(now, board)
 

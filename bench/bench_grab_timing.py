@@ -24,11 +24,10 @@ Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``
 
 from __future__ import annotations
 
-import math
 import random
 import sys
 import time
-from bisect import bisect_left, bisect_right
+from bisect import bisect_right
 from concurrent.futures import ProcessPoolExecutor
 from itertools import pairwise
 from pathlib import Path
@@ -38,11 +37,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_capture import ROWS
 
-from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE
+from payload_ctrl.core.grab import GRAB_CONFIDENCE
 from payload_ctrl.core.tracking import GRAB_ON_AHEAD_S, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.tools.args import Parser
 from payload_ctrl.vectors import Vec3
-from sitl_scripts.capture_scenario import _relative_level, capture_grab
+from sitl_scripts.capture_scenario import CAPTURE_RADIUS_M, capture_grab, magnet_to_object_m
 from sitl_scripts.closed_loop import ClosedLoop
 from sitl_scripts.flight import Quadcopter
 
@@ -56,14 +55,15 @@ class Moment(NamedTuple):
     on_target: bool
     """The controller's wait would magnetise now."""
     probability: float
-    """Its estimate that the magnet is within the capture radius (0 without an estimate)."""
+    """Its estimate that the magnet is within ``GRAB_CAPTURE_RADIUS_M`` (0 without one)."""
     truth_m: float
-    """The magnet's true distance from the object."""
+    """The magnet's true distance from the object (m): it holds it within
+    ``CAPTURE_RADIUS_M``, the simulation's truth."""
 
     @property
     def grabs(self) -> bool:
         """A magnet coming on now would be answered done, and hold the object."""
-        return self.probability >= GRAB_CONFIDENCE and self.truth_m <= GRAB_CAPTURE_RADIUS_M
+        return self.probability >= GRAB_CONFIDENCE and self.truth_m <= CAPTURE_RADIUS_M
 
 
 def _mission(job: tuple[int, int]) -> list[Moment]:
@@ -74,7 +74,7 @@ def _mission(job: tuple[int, int]) -> list[Moment]:
         if moments and sim.now < moments[-1].t + SAMPLE_S:
             return
         on_target, estimate = sim.core.grab_outlook(sim.now)
-        truth = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
+        truth = magnet_to_object_m(sim, quad, obj)
         p = 0.0 if estimate is None else estimate.probability
         moments.append(Moment(sim.now, on_target, p, truth))
 
@@ -82,66 +82,61 @@ def _mission(job: tuple[int, int]) -> list[Moment]:
     return moments
 
 
-def _later(moments: list[Moment], i: int) -> Moment | None:
-    """The moment ``GRAB_ON_AHEAD_S`` after moment ``i`` (None past the window)."""
-    j = bisect_left([m.t for m in moments], moments[i].t + GRAB_ON_AHEAD_S)
-    return moments[j] if j < len(moments) else None
+def held_later(moments: list[Moment]) -> list[bool | None]:
+    """For each moment, whether a grab sent then holds the object ``GRAB_ON_AHEAD_S`` later
+    (None past the mission's end)."""
+    held: list[bool | None] = []
+    j = 0
+    for m in moments:
+        while j < len(moments) and moments[j].t < m.t + GRAB_ON_AHEAD_S:
+            j += 1
+        held.append(moments[j].grabs if j < len(moments) else None)
+    return held
 
 
-def first_grab(moments: list[Moment]) -> str:
-    """``grabbed``, ``MISSED`` or ``never on target`` for the controller's own rule."""
+def _wait(moments: list[Moment]) -> int:
+    """How many moments the first grab's wait (``GRAB_ON_TARGET_WAIT_S``) holds."""
     if not moments:
-        return "never on target"
-    end = moments[0].t + GRAB_ON_TARGET_WAIT_S
-    for i, m in enumerate(moments):
-        if m.t > end:
-            break
+        return 0
+    return bisect_right([m.t for m in moments], moments[0].t + GRAB_ON_TARGET_WAIT_S)
+
+
+def first_grab(moments: list[Moment], held: list[bool | None]) -> str:
+    """``grabbed``, ``MISSED`` or ``never on target`` for the controller's own rule."""
+    for m, h in zip(moments[: _wait(moments)], held, strict=False):
         if m.on_target:
-            later = _later(moments, i)
-            return "grabbed" if later is not None and later.grabs else "MISSED"
+            return "grabbed" if h else "MISSED"
     return "never on target"
-
-
-def some_moment_grabs(moments: list[Moment]) -> bool:
-    """Whether a grab sent at any moment of the wait would have grabbed."""
-    end = moments[0].t + GRAB_ON_TARGET_WAIT_S if moments else 0.0
-    for i, m in enumerate(moments):
-        if m.t > end:
-            break
-        later = _later(moments, i)
-        if later is not None and later.grabs:
-            return True
-    return False
 
 
 def report(missions: list[list[Moment]]) -> list[str]:
     """The figures, as lines."""
     n = len(missions)
-    firsts = [first_grab(m) for m in missions]
+    helds = [held_later(m) for m in missions]
+    firsts = [first_grab(m, h) for m, h in zip(missions, helds, strict=True)]
     grabbed = firsts.count("grabbed")
+    some = sum(any(h[: _wait(m)]) for m, h in zip(missions, helds, strict=True))
     lines = [
         f"first grab by the controller's rule: {100 * grabbed / n:5.1f} % ({grabbed} of {n};"
         f" {firsts.count('MISSED')} MISSED, {firsts.count('never on target')} never on target)",
-        f"some moment of the wait would have grabbed: {sum(map(some_moment_grabs, missions))}"
-        f" of {n}",
+        f"some moment of the wait would have grabbed: {some} of {n}",
     ]
-    on, held = 0, 0
+    on, taken = 0, 0
     bands = [[0, 0] for _ in BANDS[:-1]]
-    for moments in missions:
-        for i, m in enumerate(moments):
+    for moments, held in zip(missions, helds, strict=True):
+        for m, h in zip(moments, held, strict=True):
             band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]
             band[0] += 1
-            band[1] += m.truth_m <= GRAB_CAPTURE_RADIUS_M
-            later = _later(moments, i) if m.on_target else None
-            if later is not None:
+            band[1] += m.truth_m <= CAPTURE_RADIUS_M
+            if m.on_target and h is not None:
                 on += 1
-                held += later.grabs
+                taken += h
     if on:
         lines.append(
             f"a grab sent while the rule holds grabs {GRAB_ON_AHEAD_S:g} s later:"
-            f" {100 * held / on:5.1f} % of {on} moments"
+            f" {100 * taken / on:5.1f} % of {on} moments"
         )
-    radius = GRAB_CAPTURE_RADIUS_M * 1e3
+    radius = CAPTURE_RADIUS_M * 1e3
     lines.append(f"the estimate's probability against the truth (within {radius:g} mm):")
     for (lo, hi), (count, within) in zip(pairwise(BANDS), bands, strict=True):
         if count:

@@ -14,7 +14,8 @@ waypoint (ArduPilot's capture script: once the arm intercepts the object, too), 
 each time the arm answers FAILED (it was never on the object in its wait, or, MISSED, the magnet
 came on beside it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
 NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The grab
-counts when the magnet is within ``capture_radius_m`` of the object's point when the board reports
+counts when the magnet is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``) of the object's point
+(``magnet_to_object_m``) when the board reports
 it ON and the arm answers the grab done (ACCEPTED).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
@@ -71,6 +72,9 @@ heave over it never meets that ground (which would land it)."""
 CAPTURE_CONFIG = config_with(default_config(), "control.grab_waits_for_target", True)
 """The controller's configuration on a capture mission: a DO_GRIPPER that comes before the camera
 has seen the object waits for it (docs/missions.md)."""
+CAPTURE_RADIUS_M = 0.015
+"""The simulated magnet holds the object when it comes on within this (m) of the object's point:
+the simulation's truth, kept apart from what the controller believes of it (``core.grab``)."""
 HOVER_ALTITUDE_M = 3.05
 """The height the turbulence is taken at: the low-altitude model's floor, 10 ft (the capture
 hovers lower)."""
@@ -209,7 +213,7 @@ def capture_grab(
     condition: CaptureCondition | None = None,
     approach_m: Vec3 = (-1.5, 0.0, 0.0),
     hold_s: float = GRAB_SETTLE_S,
-    capture_radius_m: float = 0.015,
+    capture_radius_m: float = CAPTURE_RADIUS_M,
     vision_hz: float = 20.0,
     position_hz: float = 30.0,
     setpoint_hz: float = 50.0,
@@ -338,22 +342,21 @@ def capture_grab(
             # the thesis: the latest fix at arrival, solved once for level flight (arm frame)
             sim.send(MoveRequest(1, GCS, TargetFrame.BODY_FRD, latest, hold=False))
             moved = True
-        # ArduPilot's capture script grabs only while the arm intercepts the object (without a
-        # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
         if observe is not None and grab_sent:
             observe(sim, quad, obj)
             continue
+        # ArduPilot's capture script grabs only while the arm intercepts the object (without a
+        # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
         if (
             not grab_sent
             and sim.now >= grab_at
             and not (script_waits and sim.core.arm_state is not ArmState.HOLDING)
         ):
+            grab_sent = True
             if observe is not None:
-                grab_sent = True  # the moment it would be asked
-                continue
+                continue  # the moment it would be asked: none is sent
             seen = len(sim.outputs)  # an answer can come at once (a refusal)
             sim.send(MagnetRequest(grab_id, GCS, MagnetAction.GRAB))
-            grab_sent = True
             attempts += 0 if busy else 1
         if grab_sent:
             ended = next(
@@ -374,7 +377,7 @@ def capture_grab(
                 grab_at = sim.now + 0.1
             elif ended is not None and ended.state is RequestState.DONE:
                 assert arrived is not None and sim.core.magnet_state is MagnetState.ON
-                distance = math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj))
+                distance = magnet_to_object_m(sim, quad, obj)
                 return CaptureFigures(
                     distance <= capture_radius_m,
                     sim.now - arrived,
@@ -404,6 +407,11 @@ def capture_grab(
     return CaptureFigures(
         False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error, sightings
     )
+
+
+def magnet_to_object_m(sim: ClosedLoop, quad: Quadcopter, obj_ned_m: Vec3) -> float:
+    """The magnet's true distance (m) from the object's point (NED, m) under ``quad``."""
+    return math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj_ned_m))
 
 
 def _level_to_ned(quad: Quadcopter, level_m: Vec3) -> Vec3:

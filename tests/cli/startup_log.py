@@ -22,7 +22,7 @@ def log_after_start(proc: subprocess.Popen[str], linger_s: float = 0.0) -> str:
     wait in the text wrapper's buffer unseen by ``select``, and the wait run to its end."""
     assert proc.stderr is not None
     fd = proc.stderr.fileno()
-    chunks: list[bytes] = []
+    log = bytearray()
     deadline = time.monotonic() + 30.0
     try:
         while (left := deadline - time.monotonic()) > 0.0:
@@ -31,11 +31,11 @@ def log_after_start(proc: subprocess.Popen[str], linger_s: float = 0.0) -> str:
             chunk = os.read(fd, 65536)
             if not chunk:
                 break  # it exited
-            chunks.append(chunk)
-            if STARTED.encode() in b"".join(chunks):
+            log += chunk
+            if STARTED.encode() in log:
                 deadline = min(deadline, time.monotonic() + linger_s)
         proc.send_signal(signal.SIGTERM)
         _, rest = proc.communicate(timeout=10)
     finally:
         stop_process(proc)
-    return b"".join(chunks).decode(errors="replace") + rest
+    return log.decode(errors="replace") + rest

@@ -15,6 +15,9 @@ import sys
 import time
 import timeit
 from collections.abc import Callable
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, run by path
 
 from payload_ctrl.board.framing import BacaDecoder, Message, encode
 from payload_ctrl.board.protocol import (

@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import math
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, run by path
 
 from pymavlink.dialects.v20 import common as mavlink2
 

@@ -16,6 +16,10 @@ ready pose, and from the parking pose where a magnet-down meeting is possible in
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, run by path
 
 from payload_ctrl.kinematics.arm import RPM_TO_RAD_S
 from payload_ctrl.tools.args import Parser

@@ -15,9 +15,13 @@ Then datagrams of one message each, all ATTITUDE (the 100 Hz stream) or all COMM
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, run by path
 
 from mavlink_defs.generated import payload_ctrl as dialect
 from payload_ctrl.mavlink.adapter import MavlinkCodec

@@ -4,7 +4,6 @@ only when someone runs ``make bench``)."""
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -24,8 +23,7 @@ def run_bench(script: str, *argv: str) -> subprocess.CompletedProcess[str]:
         text=True,
         timeout=300,
         check=False,
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        cwd=ROOT,  # as make bench runs it: no PYTHONPATH, the script finds the tree itself
     )
     assert done.returncode == 0, done.stderr[-2000:]
     return done

@@ -153,8 +153,9 @@ class ModeSet:
         self.x: list[list[Vec]] = []
         """Per mode, per axis: the state."""
         self.p: list[list[Mat]] = []
-        self.last_nis = math.nan
-        """NIS of the last update's measurement against the combined prediction, all axes."""
+        self.last_nis: Vec = []
+        """Per axis, the NIS of the last update's measurement against the combined prediction
+        (its position and rate summed); empty before the first update."""
 
     @property
     def started(self) -> bool:
@@ -180,7 +181,7 @@ class ModeSet:
             )
         self.x = [[list(x) for x in xs] for _ in range(n)]
         self.p = [[[list(row) for row in p] for p in ps] for _ in range(n)]
-        self.last_nis = math.nan
+        self.last_nis = []
 
     def _switch(self, dt: float) -> list[Vec]:
         """The mode transition matrix over ``dt``."""
@@ -232,12 +233,11 @@ class ModeSet:
         self.mu = mu
         self.x, self.p = new_x, new_p
 
-    def _combined_nis(
-        self, cbar: Vec, prior: list[list[tuple[Vec, Mat]]], z: Vec, zr: Vec
-    ) -> float:
-        """NIS of the measurement against the combined prior, summed over axes (and rates)."""
-        nis = 0.0
+    def _combined_nis(self, cbar: Vec, prior: list[list[tuple[Vec, Mat]]], z: Vec, zr: Vec) -> Vec:
+        """NIS of the measurement against the combined prior, per axis (its rate summed in)."""
+        per_axis = []
         for a in range(self.axes):
+            nis = 0.0
             for h, value, r in ((_H_POS, z[a], self.r_pos), (_H_VEL, zr[a], self.r_vel)):
                 if math.isnan(value):
                     continue
@@ -248,7 +248,8 @@ class ModeSet:
                     for j, w in enumerate(cbar)
                 )
                 nis += (value - mean) ** 2 / s
-        return nis
+            per_axis.append(nis)
+        return per_axis
 
     def predict(self, dt: float) -> tuple[Vec, Vec, Vec, Vec]:
         """Position, velocity and their variances per axis ``dt`` (s) after the last update, the

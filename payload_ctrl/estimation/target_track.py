@@ -58,18 +58,22 @@ class TargetTrackConfig:
     """After this many gated updates in a row, the next restarts the track (target moved)."""
     steady_accel_std_m_s2: float = 0.05
     """The prediction's steady model (``imm``): a still or drifting object's acceleration."""
-    deck_periods_s: tuple[float, ...] = (3.0, 6.0)
-    """The deck models' periods (s): a small boat's heave and roll/pitch in sea state 2-3."""
-    deck_accel_std_m_s2: float = 0.1
-    """How far a deck's motion departs from a pure oscillation (m/s^2)."""
+    deck_periods_s: tuple[float, ...] = (1.6, 2.4, 3.7, 5.6)
+    """The deck models' periods (s): a small boat's heave and roll/pitch in sea state 2-3 (WMO:
+    significant height 0.1-1.25 m), whose Pierson-Moskowitz peak periods run from 1.6 s to
+    5.6 s; a ratio of 1.5 apart, so that no sea's peak is far from a model's."""
+    deck_accel_std_m_s2: float = 0.3
+    """How far a deck's motion departs from a pure oscillation (m/s^2): a seaway is a spread of
+    waves about its peak, not one."""
     deck_amplitude_m: float = 0.3
     """The largest deck displacement expected (m): how uncertain a first fix's phase is."""
     deck_drift_accel_std_m_s2: float = 0.05
     """How fast a deck's drift changes (m/s^2): the boat's, not the waves'."""
     mode_sojourn_s: float = 2.0
     """How long (s) the object keeps to one model, on average."""
-    mode_floor: float = 0.02
-    """No model's probability falls below this (``imm.ModeSet``'s ``floor``)."""
+    mode_floor: float = 0.01
+    """No model's probability falls below this (``imm.ModeSet``'s ``floor``): the four decks
+    together keep 4 % of a still object's prediction, which spreads it by as much."""
 
     def __post_init__(self) -> None:
         require_positive(
@@ -108,7 +112,8 @@ class TargetTrackConfig:
             self.velocity_std_m_s**2,
             self.mode_sojourn_s,
             self.deck_amplitude_m**2,
-            (2.0 * math.pi * self.deck_amplitude_m / min(self.deck_periods_s, default=math.inf))
+            # the displacement's rate at the longest period: a sea's short waves are low
+            (2.0 * math.pi * self.deck_amplitude_m / max(self.deck_periods_s, default=math.inf))
             ** 2,
             self.mode_floor,
         )

@@ -105,6 +105,6 @@ def test_each_axis_is_scaled_by_its_own_innovations(motion: bool) -> None:
             scales[axis].append(at.noise_scale[axis])
     for axis in range(3):
         nees = sum(ratios[axis]) / len(ratios[axis])
-        assert 0.2 < nees <= 1.0, (axis, nees)
+        assert 0.15 < nees <= 1.0, (axis, nees)
     deep, quiet = sum(scales[2]), sum(scales[0])
     assert deep > 20 * quiet

@@ -76,3 +76,12 @@ def test_the_grab_timing_bench_judges_the_first_grab_and_the_estimate():
     assert re.search(r"some moment of the wait would have grabbed: [01] of 1", out), out
     # the estimate against the truth: every moment is in one band
     assert re.search(r"  0\.99-1\.00 +\d+\.\d % of \d+", out), out
+
+
+def test_the_deck_track_bench_prints_both_predictions_per_axis():
+    done = run_bench("bench_deck_track.py", "--seas", "1", "--base", "4")
+    out = done.stdout
+    assert "seas 4..4 (--base 4)" in out, out
+    for name in ("model set", "constant velocity"):
+        assert re.search(name + r" +north +\d+\.\d mm \(x\d+\.\d\d\)", out), out
+    assert re.search(r"down: the model set's error \d+\.\d\dx", out), out

@@ -69,10 +69,15 @@ def process_noise(mode: Mode, dt: float) -> Mat:
 
 
 def _predicted(f: Mat, q: Mat, x: Vec, p: Mat) -> tuple[Vec, Mat]:
-    """``F x`` and ``F P F' + Q``."""
-    fx = [sum(f[i][k] * x[k] for k in _RANGE) for i in _RANGE]
-    fp = [[sum(f[i][k] * p[k][j] for k in _RANGE) for j in _RANGE] for i in _RANGE]
-    fpf = [[sum(fp[i][k] * f[j][k] for k in _RANGE) + q[i][j] for j in _RANGE] for i in _RANGE]
+    """``F x`` and ``F P F' + Q`` (written out for 4 states: a generator's ``sum`` per element
+    was half of an update's time)."""
+    p0, p1, p2, p3 = p
+    fx = [r[0] * x[0] + r[1] * x[1] + r[2] * x[2] + r[3] * x[3] for r in f]
+    fp = [[r[0] * p0[j] + r[1] * p1[j] + r[2] * p2[j] + r[3] * p3[j] for j in _RANGE] for r in f]
+    fpf = [
+        [a[0] * r[0] + a[1] * r[1] + a[2] * r[2] + a[3] * r[3] + qi[j] for j, r in enumerate(f)]
+        for a, qi in zip(fp, q, strict=True)
+    ]
     return fx, fpf
 
 

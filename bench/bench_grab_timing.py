@@ -15,7 +15,8 @@ Printed, per row of ``bench_capture``'s table:
 - how many missions had any moment in that wait that would have grabbed (the future known);
 - of all the moments the rule holds, how many grab a second later;
 - the estimate's probability against the truth: how often the magnet was truly within the
-  capture radius, per band of the probability it gave.
+  capture radius, per band of the probability it gave, at the board's STATUS reports (a grab
+  is judged at the one that shows the magnet ON; between them the measured joints age).
 
 Seeds are ``base .. base + missions - 1`` (default base: fresh and printed).
 Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``--missions N``,
@@ -24,6 +25,7 @@ Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``
 
 from __future__ import annotations
 
+import math
 import random
 import sys
 import time
@@ -59,6 +61,8 @@ class Moment(NamedTuple):
     truth_m: float
     """The magnet's true distance from the object (m): it holds it within
     ``CAPTURE_RADIUS_M``, the simulation's truth."""
+    judged: bool
+    """A board STATUS reached the controller since the last step: a grab is judged at one."""
 
     @property
     def grabs(self) -> bool:
@@ -69,14 +73,17 @@ class Moment(NamedTuple):
 def _mission(job: tuple[int, int]) -> list[Moment]:
     seed, row = job
     moments: list[Moment] = []
+    last_call = [-math.inf]
 
     def observe(sim: ClosedLoop, quad: Quadcopter, obj: Vec3) -> None:
-        if moments and sim.now < moments[-1].t + SAMPLE_S:
+        judged = sim.status_s > last_call[0]
+        last_call[0] = sim.now
+        if not judged and moments and sim.now < moments[-1].t + SAMPLE_S:
             return
         on_target, estimate = sim.core.grab_outlook(sim.now)
         truth = magnet_to_object_m(sim, quad, obj)
         p = 0.0 if estimate is None else estimate.probability
-        moments.append(Moment(sim.now, on_target, p, truth))
+        moments.append(Moment(sim.now, on_target, p, truth, judged))
 
     capture_grab(seed, True, ROWS[row], observe=observe)
     return moments
@@ -125,9 +132,10 @@ def report(missions: list[list[Moment]]) -> list[str]:
     bands = [[0, 0] for _ in BANDS[:-1]]
     for moments, held in zip(missions, helds, strict=True):
         for m, h in zip(moments, held, strict=True):
-            band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]
-            band[0] += 1
-            band[1] += m.truth_m <= CAPTURE_RADIUS_M
+            if m.judged:
+                band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]
+                band[0] += 1
+                band[1] += m.truth_m <= CAPTURE_RADIUS_M
             if m.on_target and h is not None:
                 on += 1
                 taken += h
@@ -137,7 +145,10 @@ def report(missions: list[list[Moment]]) -> list[str]:
             f" {100 * taken / on:5.1f} % of {on} moments"
         )
     radius = CAPTURE_RADIUS_M * 1e3
-    lines.append(f"the estimate's probability against the truth (within {radius:g} mm):")
+    lines.append(
+        f"the estimate's probability against the truth (within {radius:g} mm), at the STATUS"
+        " reports:"
+    )
     for (lo, hi), (count, within) in zip(pairwise(BANDS), bands, strict=True):
         if count:
             lines.append(f"  {lo:4.2f}-{hi:4.2f}  {100 * within / count:5.1f} % of {count}")

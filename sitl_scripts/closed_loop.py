@@ -10,6 +10,7 @@ arm keeps a point still while the vehicle sways, or meets a drifting target.
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -75,6 +76,8 @@ class ClosedLoop:
     core: Controller = field(init=False)
     board: BoardModel = field(init=False)
     outputs: list[tuple[float, OutputEvent]] = field(default_factory=list)
+    status_s: float = -math.inf
+    """When the board's last STATUS reached the core (s): a grab is judged at one."""
     _decoder: BacaDecoder = field(init=False)
     _rng: random.Random = field(init=False)
     _inbox: list[tuple[float, InputEvent]] = field(default_factory=list)
@@ -142,6 +145,8 @@ class ClosedLoop:
                 for item in self._decoder.feed(data):
                     if isinstance(item, StatusReport | RefusalReport | InfoReport):
                         self._deliver(now, report_event(item, self.settings.arm))
+                    if isinstance(item, StatusReport):
+                        self.status_s = now
                     if isinstance(item, StatusReport) and not self._info_asked:
                         self._info_asked = True  # as the board link does: what does it drive?
                         self.board.receive(encode(InfoRequest()), now)

@@ -6,7 +6,7 @@ dropouts); every 10 ms from 5 s to 20 s, the track's prediction of the object at
 (what a grab is judged by) against the truth. Printed per axis (north, east, down), for the
 model set (``predict_motion``) and for the constant-velocity filter (``predict``, the floor):
 the RMS error, and the mean of the error squared over the stated variance (scaled by the
-innovations: 1 is honest, above 1 over-confident).
+innovations: 1 is honest, above 1 over-confident); and how heavy the vertical error's tail is.
 
 Seeds are ``base .. base + seas - 1`` (default base: fresh and printed).
 Run: ``python bench/bench_deck_track.py`` (10 seas, as ``make bench``), ``--seas N``,
@@ -41,6 +41,8 @@ class Tally:
         self.error2 = [0.0, 0.0, 0.0]
         self.nees = [0.0, 0.0, 0.0]
         self.count = 0
+        self.down_z: list[float] = []
+        """The vertical error over its stated standard deviation, each moment."""
 
     def add(self, predicted: TargetPrediction, truth: tuple[float, float, float]) -> None:
         for a in range(3):
@@ -48,6 +50,13 @@ class Tally:
             self.error2[a] += e2
             self.nees[a] += e2 / (predicted.position_var[a] * predicted.noise_scale[a])
         self.count += 1
+        stated = predicted.position_var[2] * predicted.noise_scale[2]
+        self.down_z.append(abs(predicted.position[2] - truth[2]) / math.sqrt(stated))
+
+    def down_tail(self) -> float:
+        """The 99th percentile of the vertical error in stated standard deviations."""
+        ordered = sorted(self.down_z)
+        return ordered[int(0.99 * (len(ordered) - 1))]
 
     def rms_mm(self, axis: int) -> float:
         return 1e3 * math.sqrt(self.error2[axis] / self.count)
@@ -101,6 +110,11 @@ def main(argv: list[str] | None = None) -> int:
     print(constant_velocity.line("constant velocity"))
     ratio = model_set.rms_mm(2) / constant_velocity.rms_mm(2)
     print(f"  down: the model set's error {ratio:.2f}x the constant-velocity filter's (the floor)")
+    print(
+        f"  down: the 99th percentile of the error, {model_set.down_tail():.2f} stated standard"
+        f" deviations (the constant-velocity filter {constant_velocity.down_tail():.2f};"
+        " a Gaussian's 2.58)"
+    )
     print(f"({time.perf_counter() - start:.0f} s, {model_set.count} moments)")
     return 0
 

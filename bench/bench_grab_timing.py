@@ -16,7 +16,8 @@ Printed, per row of ``bench_capture``'s table:
 - of all the moments the rule holds, how many grab a second later;
 - the estimate's probability against the truth: how often the magnet was truly within the
   capture radius, per band of the probability it gave, at the board's STATUS reports (a grab
-  is judged at the one that shows the magnet ON; between them the measured joints age).
+  is judged at the one that shows the magnet ON; between them the measured joints age). A
+  grab's outcome a second later is judged at a STATUS too.
 
 Seeds are ``base .. base + missions - 1`` (default base: fresh and printed).
 Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``--missions N``,
@@ -25,7 +26,6 @@ Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``
 
 from __future__ import annotations
 
-import math
 import random
 import sys
 import time
@@ -61,8 +61,6 @@ class Moment(NamedTuple):
     truth_m: float
     """The magnet's true distance from the object (m): it holds it within
     ``CAPTURE_RADIUS_M``, the simulation's truth."""
-    judged: bool
-    """A board STATUS reached the controller since the last step: a grab is judged at one."""
 
     @property
     def grabs(self) -> bool:
@@ -70,34 +68,48 @@ class Moment(NamedTuple):
         return self.probability >= GRAB_CONFIDENCE and self.truth_m <= CAPTURE_RADIUS_M
 
 
-def _mission(job: tuple[int, int]) -> list[Moment]:
+class Mission(NamedTuple):
+    moments: list[Moment]
+    """Every ``SAMPLE_S`` from when the first grab would be asked."""
+    reports: list[Moment]
+    """At each board STATUS (the step it reached the controller in): a grab is judged at the
+    one that shows the magnet ON; between them the measured joints age."""
+
+
+def _mission(job: tuple[int, int]) -> Mission:
     seed, row = job
-    moments: list[Moment] = []
-    last_call = [-math.inf]
+    mission = Mission([], [])
+    last_call: list[float] = []
 
     def observe(sim: ClosedLoop, quad: Quadcopter, obj: Vec3) -> None:
-        judged = sim.status_s > last_call[0]
-        last_call[0] = sim.now
-        if not judged and moments and sim.now < moments[-1].t + SAMPLE_S:
+        reported = bool(last_call) and sim.status_s > last_call[0]
+        last_call[:] = [sim.now]
+        sampled = not mission.moments or sim.now >= mission.moments[-1].t + SAMPLE_S
+        if not (reported or sampled):
             return
         on_target, estimate = sim.core.grab_outlook(sim.now)
         truth = magnet_to_object_m(sim, quad, obj)
         p = 0.0 if estimate is None else estimate.probability
-        moments.append(Moment(sim.now, on_target, p, truth, judged))
+        moment = Moment(sim.now, on_target, p, truth)
+        if sampled:
+            mission.moments.append(moment)
+        if reported:
+            mission.reports.append(moment)
 
     capture_grab(seed, True, ROWS[row], observe=observe)
-    return moments
+    return mission
 
 
-def held_later(moments: list[Moment]) -> list[bool | None]:
-    """For each moment, whether a grab sent then holds the object ``GRAB_ON_AHEAD_S`` later
-    (None past the mission's end)."""
+def held_later(mission: Mission) -> list[bool | None]:
+    """For each moment, whether a grab sent then holds the object: judged at the first STATUS
+    ``GRAB_ON_AHEAD_S`` or more later (None past the mission's end)."""
     held: list[bool | None] = []
+    reports = mission.reports
     j = 0
-    for m in moments:
-        while j < len(moments) and moments[j].t < m.t + GRAB_ON_AHEAD_S:
+    for m in mission.moments:
+        while j < len(reports) and reports[j].t < m.t + GRAB_ON_AHEAD_S:
             j += 1
-        held.append(moments[j].grabs if j < len(moments) else None)
+        held.append(reports[j].grabs if j < len(reports) else None)
     return held
 
 
@@ -116,26 +128,21 @@ def first_grab(moments: list[Moment], held: list[bool | None]) -> str:
     return "never on target"
 
 
-def report(missions: list[list[Moment]]) -> list[str]:
+def report(missions: list[Mission]) -> list[str]:
     """The figures, as lines."""
     n = len(missions)
     helds = [held_later(m) for m in missions]
-    firsts = [first_grab(m, h) for m, h in zip(missions, helds, strict=True)]
+    firsts = [first_grab(m.moments, h) for m, h in zip(missions, helds, strict=True)]
     grabbed = firsts.count("grabbed")
-    some = sum(any(h[: _wait(m)]) for m, h in zip(missions, helds, strict=True))
+    some = sum(any(h[: _wait(m.moments)]) for m, h in zip(missions, helds, strict=True))
     lines = [
         f"first grab by the controller's rule: {100 * grabbed / n:5.1f} % ({grabbed} of {n};"
         f" {firsts.count('MISSED')} MISSED, {firsts.count('never on target')} never on target)",
         f"some moment of the wait would have grabbed: {some} of {n}",
     ]
     on, taken = 0, 0
-    bands = [[0, 0] for _ in BANDS[:-1]]
-    for moments, held in zip(missions, helds, strict=True):
-        for m, h in zip(moments, held, strict=True):
-            if m.judged:
-                band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]
-                band[0] += 1
-                band[1] += m.truth_m <= CAPTURE_RADIUS_M
+    for mission, held in zip(missions, helds, strict=True):
+        for m, h in zip(mission.moments, held, strict=True):
             if m.on_target and h is not None:
                 on += 1
                 taken += h
@@ -144,6 +151,11 @@ def report(missions: list[list[Moment]]) -> list[str]:
             f"a grab sent while the rule holds grabs {GRAB_ON_AHEAD_S:g} s later:"
             f" {100 * taken / on:5.1f} % of {on} moments"
         )
+    bands = [[0, 0] for _ in BANDS[:-1]]
+    for m in (r for mission in missions for r in mission.reports):
+        band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]
+        band[0] += 1
+        band[1] += m.truth_m <= CAPTURE_RADIUS_M
     radius = CAPTURE_RADIUS_M * 1e3
     lines.append(
         f"the estimate's probability against the truth (within {radius:g} mm), at the STATUS"

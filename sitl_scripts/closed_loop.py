@@ -76,7 +76,7 @@ class ClosedLoop:
     core: Controller = field(init=False)
     board: BoardModel = field(init=False)
     outputs: list[tuple[float, OutputEvent]] = field(default_factory=list)
-    status_s: float = -math.inf
+    status_s: float = field(default=-math.inf, init=False)
     """When the board's last STATUS reached the core (s): a grab is judged at one."""
     _decoder: BacaDecoder = field(init=False)
     _rng: random.Random = field(init=False)

@@ -219,7 +219,7 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
 
     @property
     def mode_probabilities(self) -> tuple[float, ...]:
-        """How likely each model of the prediction is (steady, manoeuvre, the decks)."""
+        """How likely each model of the prediction is (steady, then the decks)."""
         return tuple(self._imm.mu)
 
     @property
@@ -266,7 +266,7 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
     def predict_motion(self, time_s: float) -> TargetPrediction | None:
         """The target predicted to ``time_s`` (s) by the model set (``imm``: steady, and a deck
         per period), which knows a periodic motion the constant-velocity track does not; None
-        before any update. About 0.1 ms a call (the constant-velocity ``predict``: a few us), so
+        before any update. About 0.15 ms a call (the constant-velocity ``predict``: a few us), so
         it is for the grab's timing and judgement, not for scanning a path.
 
         Raises

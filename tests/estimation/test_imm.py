@@ -1,4 +1,4 @@
-"""The target's model set (steady, manoeuvre, deck): filterpy's IMM numbers, and a deck's motion
+"""The target's model set (steady, and the decks): filterpy's IMM numbers, and a deck's motion
 predicted better than by the constant-velocity track."""
 
 from __future__ import annotations

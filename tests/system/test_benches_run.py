@@ -84,4 +84,5 @@ def test_the_deck_track_bench_prints_both_predictions_per_axis():
     assert "seas 4..4 (--base 4)" in out, out
     for name in ("model set", "constant velocity"):
         assert re.search(name + r" +north +\d+\.\d mm \(x\d+\.\d\d\)", out), out
-    assert re.search(r"down: the model set's error \d+\.\d\dx", out), out
+    assert re.search(r"down: the model set.s error \d+\.\d\dx", out), out
+    assert re.search(r"99th percentile of the error, \d+\.\d\d stated", out), out

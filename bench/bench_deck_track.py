@@ -48,9 +48,9 @@ class Tally:
         for a in range(3):
             e2 = (predicted.position[a] - truth[a]) ** 2
             self.error2[a] += e2
-            self.nees[a] += e2 / (predicted.position_var[a] * predicted.noise_scale[a])
+            self.nees[a] += e2 / (predicted.position_var[a] * predicted.noise_scale)
         self.count += 1
-        stated = predicted.position_var[2] * predicted.noise_scale[2]
+        stated = predicted.position_var[2] * predicted.noise_scale
         self.down_z.append(abs(predicted.position[2] - truth[2]) / math.sqrt(stated))
 
     def down_tail(self) -> float:

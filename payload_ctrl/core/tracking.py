@@ -474,7 +474,7 @@ class Tracker:
             else 0.0
         )
         sigma = estimate_error_m(
-            max(v * k for v, k in zip(predicted.position_var, predicted.noise_scale, strict=True)),
+            max(predicted.position_var) * predicted.noise_scale,
             max(estimate.angle_var[0], estimate.angle_var[1]),
             estimate.angle_var[2],
             target_arm,

@@ -158,9 +158,8 @@ class ModeSet:
         self.x: list[list[Vec]] = []
         """Per mode, per axis: the state."""
         self.p: list[list[Mat]] = []
-        self.last_nis: Vec = []
-        """Per axis, the NIS of the last update's measurement against the combined prediction
-        (its position and rate summed); empty before the first update."""
+        self.last_nis = math.nan
+        """NIS of the last update's measurement against the combined prediction, all axes."""
 
     @property
     def started(self) -> bool:
@@ -186,7 +185,7 @@ class ModeSet:
             )
         self.x = [[list(x) for x in xs] for _ in range(n)]
         self.p = [[[list(row) for row in p] for p in ps] for _ in range(n)]
-        self.last_nis = []
+        self.last_nis = math.nan
 
     def _switch(self, dt: float) -> list[Vec]:
         """The mode transition matrix over ``dt``."""
@@ -238,11 +237,12 @@ class ModeSet:
         self.mu = mu
         self.x, self.p = new_x, new_p
 
-    def _combined_nis(self, cbar: Vec, prior: list[list[tuple[Vec, Mat]]], z: Vec, zr: Vec) -> Vec:
-        """NIS of the measurement against the combined prior, per axis (its rate summed in)."""
-        per_axis = []
+    def _combined_nis(
+        self, cbar: Vec, prior: list[list[tuple[Vec, Mat]]], z: Vec, zr: Vec
+    ) -> float:
+        """NIS of the measurement against the combined prior, summed over axes (and rates)."""
+        nis = 0.0
         for a in range(self.axes):
-            nis = 0.0
             for h, value, r in ((_H_POS, z[a], self.r_pos), (_H_VEL, zr[a], self.r_vel)):
                 if math.isnan(value):
                     continue
@@ -253,8 +253,7 @@ class ModeSet:
                     for j, w in enumerate(cbar)
                 )
                 nis += (value - mean) ** 2 / s
-            per_axis.append(nis)
-        return per_axis
+        return nis
 
     def predict(self, dt: float) -> tuple[Vec, Vec, Vec, Vec]:
         """Position, velocity and their variances per axis ``dt`` (s) after the last update, the

@@ -4,9 +4,7 @@ Three constant-velocity Kalman axes (see ``constant_rate``) on the position a vi
 ground station streams (``TargetUpdate``): position measured, velocity too when sent. Track in a
 frame that does not sway with the vehicle (level or LOCAL_NED), on the vehicle clock. Outliers are
 gated and counted like the attitude's; the innovations of the last updates say how far the
-covariance can be believed, per axis (``consistency``: ``TargetPrediction.noise_scale``): a
-deck's heave may defeat the prediction on one axis while the others are known to the camera's
-noise. ``intercept``
+covariance can be believed (``consistency``: ``TargetPrediction.noise_scale``). ``intercept``
 finds where the target will be when the arm gets there, by fixed-point iteration on the arm's
 travel time.
 """
@@ -14,7 +12,7 @@ travel time.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -147,31 +145,9 @@ class TargetPrediction(NamedTuple):
     velocity_var: Vec3
     age_s: float
     """``time_s`` minus the time of the last accepted update."""
-    noise_scale: Vec3 = (1.0, 1.0, 1.0)
-    """Multiply each axis's variances by its factor for what that axis's recent innovations
-    bear out (an upper bound at 95 %; 1 with too few updates): the tuning's noise is the worst
-    camera's, not this one's, and a motion the prediction misses shows on its own axis."""
-
-
-class _AxisWindows:
-    """One ``InnovationWindow`` per axis."""
-
-    __slots__ = ("_windows",)
-
-    def __init__(self) -> None:
-        self._windows = (InnovationWindow(), InnovationWindow(), InnovationWindow())
-
-    def add(self, nis: Sequence[float], dof: tuple[int, int, int]) -> None:
-        for window, value, n in zip(self._windows, nis, dof, strict=True):
-            window.add(value, n)
-
-    def clear(self) -> None:
-        for window in self._windows:
-            window.clear()
-
-    def scale(self) -> Vec3:
-        x, y, z = (window.scale() for window in self._windows)
-        return (x, y, z)
+    noise_scale: float = 1.0
+    """Multiply the variances by this for what the recent innovations bear out (an upper bound
+    at 95 %; 1 with too few updates): the tuning's noise is the worst camera's, not this one's."""
 
 
 class Intercept(NamedTuple):
@@ -206,9 +182,9 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         self._core = ConstantRateFilter3(
             (noise, noise, noise), (False, False, False), self._config.sequencing()
         )
-        self._innovations = _AxisWindows()
+        self._innovations = InnovationWindow()
         self._imm = self._config.modes()
-        self._imm_innovations = _AxisWindows()
+        self._imm_innovations = InnovationWindow()
 
     def reset(self) -> None:
         """Forget the state and the innovations; the next accepted update initialises it."""
@@ -247,9 +223,9 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
         elif verdict.accepted:
             assert last_t is not None
             self._imm.update(time_s - last_t, [x, y, z], [vx, vy, vz])
-            # a NaN rate was not measured
-            dof = (2 - _isnan(vx), 2 - _isnan(vy), 2 - _isnan(vz))
-            self._innovations.add(self._core.last_nis, dof)
+            dof = 6 - (_isnan(vx) + _isnan(vy) + _isnan(vz))  # a NaN rate was not measured
+            n0, n1, n2 = self._core.last_nis
+            self._innovations.add(n0 + n1 + n2, dof)
             self._imm_innovations.add(self._imm.last_nis, dof)
         return verdict
 

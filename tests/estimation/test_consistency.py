@@ -77,34 +77,6 @@ def test_a_still_objects_scaled_variance_covers_its_real_error(noise_m: float) -
             tracker.update(0.05 * k, (seen[0], seen[1], seen[2]))
         at = present(tracker.predict(2.0))
         for axis in range(3):
-            ratios.append(at.position[axis] ** 2 / (at.position_var[axis] * at.noise_scale[axis]))
+            ratios.append(at.position[axis] ** 2 / (at.position_var[axis] * at.noise_scale))
     nees = sum(ratios) / len(ratios)
     assert 0.3 < nees <= 1.0, nees
-
-
-@pytest.mark.parametrize("motion", [False, True], ids=["constant velocity", "model set"])
-def test_each_axis_is_scaled_by_its_own_innovations(motion: bool) -> None:
-    """A camera of 2 mm across and 15 mm in depth (or a heave the prediction misses, which shows
-    the same way): the deep axis's scaled variance covers its real error, and the quiet axes
-    keep theirs tight. One scale for the three (their innovations summed) left the quiet axes
-    some 25 times too cautious (NEES 0.03-0.04) and the constant-velocity filter's deep axis
-    under-covered (1.19)."""
-    noise = (0.002, 0.002, 0.015)
-    ratios: list[list[float]] = [[], [], []]
-    scales: list[list[float]] = [[], [], []]
-    for seed in range(20):
-        rng = random.Random(seed)
-        tracker = TargetTracker()
-        for k in range(40):
-            seen = tuple(rng.gauss(0.0, s) for s in noise)
-            tracker.update(0.05 * k, (seen[0], seen[1], seen[2]))
-        at = present(tracker.predict_motion(2.0) if motion else tracker.predict(2.0))
-        for axis in range(3):
-            scaled = at.position_var[axis] * at.noise_scale[axis]
-            ratios[axis].append(at.position[axis] ** 2 / scaled)
-            scales[axis].append(at.noise_scale[axis])
-    for axis in range(3):
-        nees = sum(ratios[axis]) / len(ratios[axis])
-        assert 0.15 < nees <= 1.0, (axis, nees)
-    deep, quiet = sum(scales[2]), sum(scales[0])
-    assert deep > 20 * quiet

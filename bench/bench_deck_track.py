@@ -47,11 +47,11 @@ class Tally:
     def add(self, predicted: TargetPrediction, truth: tuple[float, float, float]) -> None:
         for a in range(3):
             e2 = (predicted.position[a] - truth[a]) ** 2
+            stated = predicted.position_var[a] * predicted.noise_scale
             self.error2[a] += e2
-            self.nees[a] += e2 / (predicted.position_var[a] * predicted.noise_scale)
+            self.nees[a] += e2 / stated
         self.count += 1
-        stated = predicted.position_var[2] * predicted.noise_scale
-        self.down_z.append(abs(predicted.position[2] - truth[2]) / math.sqrt(stated))
+        self.down_z.append(math.sqrt(e2 / stated))  # the last axis: down
 
     def down_tail(self) -> float:
         """The 99th percentile of the vertical error in stated standard deviations."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import re
 import shutil
 import subprocess
 import sys
@@ -10,10 +11,30 @@ import threading
 import time
 from pathlib import Path
 
+from pymavlink import mavutil
+
 from tests.clients.system import ENV, ROOT
 
 STARTUP_S = 30.0
 """How long MAVProxy may take to start and load its modules (s): a wait, not a bound."""
+
+
+def _flight_modes() -> set[str]:
+    """Every mode name pymavlink gives a vehicle: MAVProxy's prompt is one of them + ``"> "``."""
+    names = {"MAV", "UNKNOWN", *mavutil.px4_map}
+    for attr in dir(mavutil):
+        table = getattr(mavutil, attr)
+        if attr.startswith("mode_mapping_") and isinstance(table, dict):
+            names.update(v for kv in table.items() for v in kv if isinstance(v, str))
+    return names
+
+
+TRAILING_PROMPTS = re.compile(
+    "(?:(?:" + "|".join(sorted(map(re.escape, _flight_modes()), key=len, reverse=True)) + ")> )+$"
+)
+"""MAVProxy's input thread writes its prompt (``GUIDED> ``) whenever it waits for a line, so
+under load it can land between a module's text and that text's newline (``print`` writes the
+two apart): such prompts are not the line's."""
 
 
 class MavproxySession:
@@ -41,7 +62,7 @@ class MavproxySession:
     def _read(self) -> None:
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
-            self.lines.put(line.rstrip("\n"))
+            self.lines.put(TRAILING_PROMPTS.sub("", line.rstrip("\n")))
 
     def send(self, line: str) -> None:
         assert self.proc.stdin is not None

@@ -134,30 +134,14 @@ def arm_system(
     started: list[subprocess.Popen[str]] = []
     relay: subprocess.Popen[str] | None = None
     try:
-        ctl_port = free_udp_port()
         cfg = tmp / "payload-ctrl.toml"
         # an empty configuration file is refused (it looks cut short): defaults take none
         config_args = ["--config", str(cfg)] if config.strip() else []
         if config_args:
             cfg.write_text(config, encoding="utf-8")
         stem = tmp / "run"
-        with open(tmp / "controller.err", "w", encoding="utf-8") as err:
-            started.append(
-                _python(
-                    "-m",
-                    "payload_ctrl.cli",
-                    "run",
-                    *config_args,
-                    "--mavlink",
-                    f"udpin:127.0.0.1:{ctl_port}",
-                    "--board",
-                    board.path,
-                    "--log",
-                    str(stem),
-                    stderr=err,
-                )
-            )
-        _wait_until_parked(ctl_port)
+        args = [*config_args, "--board", board.path, "--log", str(stem)]
+        ctl_port = _start_controller(args, tmp / "controller.err", started)
         port = ctl_port
         side_port = None
         if vehicle:
@@ -193,12 +177,48 @@ def arm_system(
         board.stop()
 
 
-def _wait_until_parked(port: int) -> None:
-    """Until the arm is up and parked, as a user waits before the first command."""
+STARTUP_S = 40.0
+"""How long the controller may take to come up and park (s): a wait, not a bound (1.5 s on an
+idle machine, 1.7 s beside two busy loops)."""
+
+PORT_TRIES = 3
+"""How many free ports the controller is started on before the set-up fails: a port free when
+chosen can be taken (by another test's ephemeral socket) before the controller binds it."""
+
+
+def _start_controller(args: list[str], err_path: Path, started: list[subprocess.Popen[str]]) -> int:
+    """``payload-ctrl run ARGS`` on a free UDP port, up and parked; the port."""
+    for _ in range(PORT_TRIES):
+        port = free_udp_port()
+        with open(err_path, "w", encoding="utf-8") as err:
+            proc = _python(
+                "-m", "payload_ctrl.cli", "run", *args, "--mavlink", f"udpin:127.0.0.1:{port}",
+                stderr=err,
+            )  # fmt: skip
+        started.append(proc)
+        try:
+            _wait_until_parked(port, proc)
+            return port
+        except TimeoutError as exc:
+            said = err_path.read_text(encoding="utf-8", errors="replace")
+            if proc.poll() is None or "Address already in use" not in said:
+                raise TimeoutError(f"{exc}; the controller's stderr: {said[-2000:]!r}") from exc
+    raise TimeoutError(f"the controller found no free port in {PORT_TRIES} tries")
+
+
+def _wait_until_parked(port: int, proc: subprocess.Popen[str]) -> None:
+    """Until the arm is up and parked, as a user waits before the first command; TimeoutError
+    at once if the controller exits."""
     gcs = GroundStation(f"udpout:127.0.0.1:{port}", sysid=253)
+    end = time.monotonic() + STARTUP_S
     try:
-        gcs.wait_for_arm(timeout_s=20.0)
-        gcs.wait_for_state("PARKED", timeout_s=20.0)
+        while gcs.target is None or gcs.arm_state != "PARKED":
+            if proc.poll() is not None:
+                raise TimeoutError(f"the controller exited ({proc.returncode})")
+            if time.monotonic() > end:
+                heard = "no arm heartbeat" if gcs.target is None else f"arm {gcs.arm_state}"
+                raise TimeoutError(f"not up and parked in {STARTUP_S} s ({heard})")
+            gcs.pump(0.1)
     finally:
         gcs.link.close()
 

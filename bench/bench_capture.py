@@ -13,13 +13,15 @@ object from there searches about it) and the grab comes 3 s after arrival (``GRA
 as in the mission, asked again after each FAILED answer (after a
 MISSED one the magnet is released first) while the mission holds (20 s, the ArduPilot plan's
 NAV_SCRIPT_TIME; "first" is the PX4 plan's single DO_GRIPPER attempt). A grab succeeds when the
-arm answers it done and the magnet was within 15 mm of the object's point as it reported ON;
-"done beside" counts the grabs answered done with the magnet farther, and of those the ones
-whose object the camera never saw (the hover too far off: the grab was a plain magnet command).
+arm answers it done and the magnet, on, has taken the object (been within 15 mm of its point
+while the emulated EPM was ON); "done beside" counts the grabs answered done with the object not
+taken, and of those the ones whose object the camera never saw (the hover too far off: the grab
+was a plain magnet command).
 
 Per row: success, first-grab success, mean arrival-to-grab time, magnet-object distance p50/p99
-at the grabs, done-beside, the hover's error from the grab pose p50/p99 at the grab's time, and
-the attitude filter's restarts; then the thesis (one level-flight move) on the same seeds.
+at the grabs (where the magnet took the object; at the answer for a grab done beside it), done-
+beside, the hover's error from the grab pose p50/p99 at the grab's time, and the attitude
+filter's restarts; then the thesis (one level-flight move) on the same seeds.
 
 Seeds are ``base .. base + missions - 1``; the base is a fresh random one unless given, and is
 printed so that a run can be repeated.

@@ -1,23 +1,25 @@
-"""What the moment a grab is sent can buy: capture missions flown with every grab withheld.
+"""What a grab's timing and judgement make of capture missions flown with every grab withheld.
 
-The magnet comes on about a second after its command (``GRAB_ON_AHEAD_S``: the EPM's 0.75 s
-cycle and the report), and a grab counts only where the magnet is then. While the arm tracks the
-object, the magnet command changes nothing of its motion, so a mission flown without any grab
-(``capture_grab(observe=...)``) shows what a grab sent at each of its moments would have done:
-every 10 ms from when the mission would first ask, the controller's own outlook
-(``Controller.grab_outlook``: whether its wait would magnetise now, and its estimate of the
-magnet against the object) beside the truth (the magnet's distance from the object).
+A grab in an intercept magnetises once the intercept has a goal on the target; the board reports
+the magnet ON about ``GRAB_ON_AHEAD_S`` later, and the magnet, on, takes the object the first
+moment it is within the capture radius; the arm answers the grab done at the first STATUS at
+which its own estimate puts the magnet on the object, MISSED when the grab's time
+(``GRAB_ON_TARGET_WAIT_S``) ends first. While the arm tracks the object, the magnet command
+changes nothing of its motion, so a mission flown without any grab (``capture_grab(observe=...)``)
+shows what a grab would have done: every 10 ms from when the mission would first ask, the
+controller's own outlook (``Controller.grab_outlook``: whether its wait would magnetise now, and
+its estimate of the magnet against the object) beside the truth (the magnet's distance from the
+object), and the same at each board STATUS.
 
 Printed, per row of ``bench_capture``'s table:
 
-- the first grab by the controller's own rule (the first moment its 4.5 s wait would magnetise),
-  judged a second later (done at ``GRAB_CONFIDENCE`` and truly within the capture radius);
-- how many missions had any moment in that wait that would have grabbed (the future known);
-- of all the moments the rule holds, how many grab a second later;
+- the first grab by the controller's rule: done with the object taken, done beside it (not
+  taken), MISSED (and of those, taken all the same), never magnetised;
+- the same grab judged at one look only, the first STATUS with the magnet ON (the rule before
+  the magnet was held on the target), for comparison;
 - the estimate's probability against the truth: how often the magnet was truly within the
-  capture radius, per band of the probability it gave, at the board's STATUS reports (a grab
-  is judged at the one that shows the magnet ON; between them the measured joints age). A
-  grab's outcome a second later is judged at a STATUS too.
+  capture radius, per band of the probability it gave, at the board's STATUS reports (where a
+  grab is judged; between them the measured joints age).
 
 Seeds are ``base .. base + missions - 1`` (default base: fresh and printed).
 Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``--missions N``,
@@ -62,18 +64,13 @@ class Moment(NamedTuple):
     """The magnet's true distance from the object (m): it holds it within
     ``CAPTURE_RADIUS_M``, the simulation's truth."""
 
-    @property
-    def grabs(self) -> bool:
-        """A magnet coming on now would be answered done, and hold the object."""
-        return self.probability >= GRAB_CONFIDENCE and self.truth_m <= CAPTURE_RADIUS_M
-
 
 class Mission(NamedTuple):
     moments: list[Moment]
     """Every ``SAMPLE_S`` from when the first grab would be asked."""
     reports: list[Moment]
-    """At each board STATUS (the step it reached the controller in): a grab is judged at the
-    one that shows the magnet ON; between them the measured joints age."""
+    """At each board STATUS (the step it reached the controller in): a grab is judged at those
+    that show the magnet ON; between them the measured joints age."""
 
 
 def _mission(job: tuple[int, int]) -> Mission:
@@ -100,57 +97,50 @@ def _mission(job: tuple[int, int]) -> Mission:
     return mission
 
 
-def held_later(mission: Mission) -> list[bool | None]:
-    """For each moment, whether a grab sent then holds the object: judged at the first STATUS
-    ``GRAB_ON_AHEAD_S`` or more later (None past the mission's end)."""
-    held: list[bool | None] = []
-    reports = mission.reports
-    j = 0
-    for m in mission.moments:
-        while j < len(reports) and reports[j].t < m.t + GRAB_ON_AHEAD_S:
-            j += 1
-        held.append(reports[j].grabs if j < len(reports) else None)
-    return held
-
-
-def _wait(moments: list[Moment]) -> int:
-    """How many moments the first grab's wait (``GRAB_ON_TARGET_WAIT_S``) holds."""
+def first_grab(mission: Mission, looks: float = GRAB_ON_TARGET_WAIT_S) -> str:
+    """What the controller's rule makes of the first grab: ``grabbed``, ``beside`` (done, the
+    object not taken), ``MISSED``, ``MISSED, taken`` or ``never`` (no goal on the target in
+    time). The magnet comes on at the first STATUS ``GRAB_ON_AHEAD_S`` after the rule first
+    holds; the grab is judged at each STATUS from then until ``looks`` (s) after its request
+    (at least that first one)."""
+    moments, reports = mission.moments, mission.reports
     if not moments:
-        return 0
-    return bisect_right([m.t for m in moments], moments[0].t + GRAB_ON_TARGET_WAIT_S)
+        return "never"
+    start = moments[0].t
+    end = start + GRAB_ON_TARGET_WAIT_S
+    magnetised = next((m.t for m in moments if m.on_target and m.t <= end), None)
+    if magnetised is None:
+        return "never"
+    on = [r for r in reports if r.t >= magnetised + GRAB_ON_AHEAD_S]
+    if not on:
+        return "never"
+    judged = [r for r in on if r.t <= max(on[0].t, start + looks)]
+    done = next((r.t for r in judged if r.probability >= GRAB_CONFIDENCE), None)
+    until = judged[-1].t if done is None else done
+    seen = sorted((*judged, *(m for m in moments if on[0].t <= m.t <= until)), key=lambda m: m.t)
+    taken = any(m.truth_m <= CAPTURE_RADIUS_M for m in seen)
+    if done is None:
+        return "MISSED, taken" if taken else "MISSED"
+    return "grabbed" if taken else "beside"
 
 
-def first_grab(moments: list[Moment], held: list[bool | None]) -> str:
-    """``grabbed``, ``MISSED`` or ``never on target`` for the controller's own rule."""
-    for m, h in zip(moments[: _wait(moments)], held, strict=False):
-        if m.on_target:
-            return "grabbed" if h else "MISSED"
-    return "never on target"
+OUTCOMES = ("grabbed", "beside", "MISSED", "MISSED, taken", "never")
+
+
+def _tally(firsts: list[str]) -> str:
+    n = len(firsts)
+    grabbed = firsts.count("grabbed")
+    rest = ", ".join(f"{firsts.count(k)} {k}" for k in OUTCOMES[1:])
+    return f"{100 * grabbed / n:5.1f} % ({grabbed} of {n}; {rest})"
 
 
 def report(missions: list[Mission]) -> list[str]:
     """The figures, as lines."""
-    n = len(missions)
-    helds = [held_later(m) for m in missions]
-    firsts = [first_grab(m.moments, h) for m, h in zip(missions, helds, strict=True)]
-    grabbed = firsts.count("grabbed")
-    some = sum(any(h[: _wait(m.moments)]) for m, h in zip(missions, helds, strict=True))
     lines = [
-        f"first grab by the controller's rule: {100 * grabbed / n:5.1f} % ({grabbed} of {n};"
-        f" {firsts.count('MISSED')} MISSED, {firsts.count('never on target')} never on target)",
-        f"some moment of the wait would have grabbed: {some} of {n}",
+        "first grab by the controller's rule: " + _tally([first_grab(m) for m in missions]),
+        "the same judged at one look (the first STATUS with the magnet ON): "
+        + _tally([first_grab(m, looks=0.0) for m in missions]),
     ]
-    on, taken = 0, 0
-    for mission, held in zip(missions, helds, strict=True):
-        for m, h in zip(mission.moments, held, strict=True):
-            if m.on_target and h is not None:
-                on += 1
-                taken += h
-    if on:
-        lines.append(
-            f"a grab sent while the rule holds grabs {GRAB_ON_AHEAD_S:g} s later:"
-            f" {100 * taken / on:5.1f} % of {on} moments"
-        )
     bands = [[0, 0] for _ in BANDS[:-1]]
     for m in (r for mission in missions for r in mission.reports):
         band = bands[min(bisect_right(BANDS, m.probability), len(bands)) - 1]

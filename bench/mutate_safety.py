@@ -488,8 +488,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a request's deadline is never checked",
         REQ,
-        "        if request is not None and now > request.deadline_s:",
-        "        if request is not None and now > request.deadline_s + 1e9:",
+        "        if request is None or now <= request.deadline_s:",
+        "        if request is None or now <= request.deadline_s + 1e9:",
         CORE,
     ),
     Mutation(

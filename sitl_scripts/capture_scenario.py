@@ -13,10 +13,13 @@ As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehi
 waypoint (ArduPilot's capture script: once the arm intercepts the object, too), and is asked again
 each time the arm answers FAILED (it was never on the object in its wait, or, MISSED, the magnet
 came on beside it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
-NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The grab
-counts when the magnet is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``) of the object's point
-(``magnet_to_object_m``) when the board reports
-it ON and the arm answers the grab done (ACCEPTED).
+NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The
+magnet takes the object the first moment it is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``)
+of the object's point (``magnet_to_object_m``) while the emulated EPM is ON (it is then a
+permanent magnet: it takes what it touches), and lets it go at a release; the grab counts when
+the arm answers it done (ACCEPTED) with the object taken. The object taken is not carried with
+the magnet here: it goes on moving as before, so a grab the arm's estimate judges later may be
+answered MISSED though the magnet holds it (the simulation errs against the controller there).
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
   vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
@@ -33,6 +36,7 @@ import random
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
+from payload_ctrl.board.protocol import MagnetReport
 from payload_ctrl.config import default_config
 from payload_ctrl.config.keys import config_with
 from payload_ctrl.core.events import (
@@ -73,7 +77,7 @@ CAPTURE_CONFIG = config_with(default_config(), "control.grab_waits_for_target", 
 """The controller's configuration on a capture mission: a DO_GRIPPER that comes before the camera
 has seen the object waits for it (docs/missions.md)."""
 CAPTURE_RADIUS_M = 0.015
-"""The simulated magnet holds the object when it comes on within this (m) of the object's point:
+"""The simulated magnet, on, takes the object when it is within this (m) of the object's point:
 the simulation's truth, kept apart from what the controller believes of it (``core.grab``)."""
 HOVER_ALTITUDE_M = 3.05
 """The height the turbulence is taken at: the low-altitude model's floor, 10 ft (the capture
@@ -156,7 +160,8 @@ class CaptureFigures(NamedTuple):
     arrival_to_grab_s: float
     """From reaching the waypoint to the grab the arm answered done (s); inf when none was."""
     distance_m: float
-    """Magnet to the object's point at that grab's magnet ON (m); inf when none."""
+    """Magnet to the object's point when it took the object (m); at the answer when it never
+    did (a grab answered done beside it); inf when none was answered done."""
     attempts: int = 1
     """Grabs asked for: one more after each the arm answered FAILED."""
     missed: int = 0
@@ -282,6 +287,7 @@ def capture_grab(
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
+    taken_at_m: float | None = None  # the object is on the magnet (taken this far from it)
     script_waits = compensate and cond.autopilot == "ardupilot"
     sightings = 0
     next_frame = next_position = next_setpoint = sim.now
@@ -345,6 +351,12 @@ def capture_grab(
         if observe is not None and grab_sent:
             observe(sim, quad, obj)
             continue
+        epm = sim.board.epm
+        if not epm.holding:
+            taken_at_m = None  # let go (or never taken)
+        elif taken_at_m is None and epm.state is MagnetReport.ON:
+            near = magnet_to_object_m(sim, quad, obj)
+            taken_at_m = near if near <= capture_radius_m else None
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
         # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
         if (
@@ -377,9 +389,9 @@ def capture_grab(
                 grab_at = sim.now + 0.1
             elif ended is not None and ended.state is RequestState.DONE:
                 assert arrived is not None and sim.core.magnet_state is MagnetState.ON
-                distance = magnet_to_object_m(sim, quad, obj)
+                distance = magnet_to_object_m(sim, quad, obj) if taken_at_m is None else taken_at_m
                 return CaptureFigures(
-                    distance <= capture_radius_m,
+                    taken_at_m is not None,
                     sim.now - arrived,
                     distance,
                     attempts,

@@ -244,7 +244,7 @@ class Controller:
         tracker, board = self._tracker, self._session.board
         if board is None or not tracker.intercepting:
             return False, None
-        return tracker.on_target_now(now, board), tracker.grab_estimate(now, board)
+        return tracker.on_target_now(), tracker.grab_estimate(now, board)
 
     def status(self, now: float) -> ControllerStatus:
         """A snapshot for status messages."""

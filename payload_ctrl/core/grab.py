@@ -1,14 +1,15 @@
 """Whether a grab on a tracked target holds the object: the arm's own estimate, with its error.
 
-When the board reports the magnet ON, the magnet is where the measured joints put it (forward
-kinematics) and the object where the target's track predicts it, both in the arm frame at that
-moment. Neither is exact: the track errs by what its innovations bear out
+At each STATUS that reports the magnet ON, the magnet is where the measured joints put it
+(forward kinematics) and the object where the target's track predicts it, both in the arm frame
+at that moment. Neither is exact: the track errs by what its innovations bear out
 (``TargetPrediction.noise_scale``), the attitude by its filter's variance times the lever to the
 object, the vehicle's position by the acceleration it may have had since its last
 LOCAL_POSITION_NED, the joints by half a servo tick. Taken as one isotropic Gaussian of the
 largest of those spreads, the chance that the magnet is within ``GRAB_CAPTURE_RADIUS_M`` of the
-object has a closed form (:func:`capture_probability`); a grab is done only when it is at least
-``GRAB_CONFIDENCE``, otherwise MISSED. Distances in m, times in s.
+object has a closed form (:func:`capture_probability`); a grab is done at the first STATUS at
+which it is at least ``GRAB_CONFIDENCE``, MISSED when none is by the end of the grab's time
+(``core.requests``). Distances in m, times in s.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.vectors import Vec3
 
 GRAB_CAPTURE_RADIUS_M = 0.015
-"""The magnet holds the object when it comes on within this (m) of the object's point."""
+"""The magnet, on, holds the object when it is within this (m) of the object's point."""
 GRAB_CONFIDENCE = 0.85
 """A grab is answered done only when the magnet is within the capture radius with at least this
 probability, by the arm's own estimate; else MISSED."""
@@ -35,7 +36,7 @@ JOINT_STD_RAD = TICK_RAD / math.sqrt(12.0)
 
 
 class GrabEstimate(NamedTuple):
-    """Where the magnet came on against the object, as the arm knows it."""
+    """Where the magnet is against the object, as the arm knows it."""
 
     miss_m: float
     """Magnet to the object's predicted point (m)."""

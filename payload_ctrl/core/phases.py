@@ -23,9 +23,12 @@ class Phase(Enum):
     MOVING = "moving"
     """A move or park: the arm goes through its waypoints."""
     ON_TARGET = "on target"
-    """A grab during an intercept: waiting for the arm to be on the target before magnetising."""
+    """A grab during an intercept: waiting for a goal on the target itself before magnetising."""
     MAGNET = "magnet"
     """The magnet action is sent: waiting for the board to report the magnet as asked."""
+    CONTACT = "contact"
+    """A grab during an intercept, the magnet ON: the arm holds it on the target until its own
+    estimate puts the magnet on the object, or the grab's wait ends."""
 
 
 class Cue(Enum):
@@ -36,9 +39,11 @@ class Cue(Enum):
     GRAB_IN_INTERCEPT = "a grab accepted during an intercept"
     ARRIVED = "the last waypoint reached, no magnet action"
     ARRIVED_FOR_MAGNET = "the last waypoint reached (its magnet action sent)"
-    ON_TARGET = "the magnet on the tracked target and the target staying in reach"
+    ON_TARGET = "the intercept's goal on the tracked target itself"
     MAGNET_AS_ASKED = "the board reports the magnet ON (grab) or OFF (release)"
-    MISSED = "the magnet came on off the tracked target"
+    MAGNET_ON_FOR_CONTACT = "the board reports the magnet ON for a grab in an intercept"
+    ON_THE_OBJECT = "the arm's estimate puts the magnet on the object"
+    MISSED = "the grab's wait ended with the magnet never on the object"
     FAILED = "timeout, board refusal, loss, reboot or fault, a stop, a newer request"
 
 
@@ -59,6 +64,11 @@ TRANSITIONS: dict[Phase, dict[Cue, Phase]] = {
     },
     Phase.MAGNET: {
         Cue.MAGNET_AS_ASKED: Phase.IDLE,
+        Cue.MAGNET_ON_FOR_CONTACT: Phase.CONTACT,
+        Cue.FAILED: Phase.IDLE,
+    },
+    Phase.CONTACT: {
+        Cue.ON_THE_OBJECT: Phase.IDLE,
         Cue.MISSED: Phase.IDLE,
         Cue.FAILED: Phase.IDLE,
     },
@@ -73,6 +83,8 @@ REPORTED: dict[Cue, str] = {
     Cue.ARRIVED_FOR_MAGNET: "",
     Cue.ON_TARGET: "",
     Cue.MAGNET_AS_ASKED: "DONE",
+    Cue.MAGNET_ON_FOR_CONTACT: "",
+    Cue.ON_THE_OBJECT: "DONE",
     Cue.MISSED: "FAILED (MISSED)",
     Cue.FAILED: "FAILED",
 }

@@ -28,7 +28,7 @@ from payload_ctrl.core.events import (
     RequestUpdate,
     TargetFrame,
 )
-from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE
+from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE, GrabEstimate
 from payload_ctrl.core.phases import Cue, Phase, next_phase
 from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.session import BoardSession
@@ -57,7 +57,10 @@ class RunningRequest:
     start_q: Vec3 = (0.0, 0.0, 0.0)
     reported_decile: int = -1
     aimed: bool = False
-    """A grab magnetised on a tracked target: judged against it when the magnet is on."""
+    """A grab magnetised on a tracked target: judged against it while the magnet is on."""
+    best: GrabEstimate | None = None
+    """While the magnet is on for an aimed grab: the arm's likeliest estimate of it on the
+    object so far (what a MISSED says)."""
     magnet_wait_until_s: float = math.inf
     """While the board holds the magnet action for the EPM's duty budget, its deadline moves on,
     up to this (set when that wait is first seen)."""
@@ -141,9 +144,10 @@ class RequestRunner:
         if self._magnet_state() is MAGNET_GOAL[req.action]:
             out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
             return
-        # A grab in an intercept waits until the arm is on the target: magnetising early would
-        # grab beside the object (a capture mission's DO_GRIPPER comes when the vehicle arrives);
-        # with ``grab_waits_for_target`` one with no intercept waits for it to start.
+        # A grab in an intercept magnetises once the intercept's goal is on the target itself
+        # (never at a goal only part of the way), then holds the magnet on the object until
+        # its estimate says it is there (an EPM that is on takes what it touches); with
+        # ``grab_waits_for_target`` one with no intercept waits for it to start.
         wait = req.action is MagnetAction.GRAB and (
             self._tracker.intercepting or self.settings.grab_waits_for_target
         )
@@ -292,7 +296,11 @@ class RequestRunner:
 
     def check_deadline(self, now: float, out: list[OutputEvent]) -> None:
         request = self.request
-        if request is not None and now > request.deadline_s:
+        if request is None or now <= request.deadline_s:
+            return
+        if self.phase is Phase.CONTACT:
+            self._miss(request, out)
+        else:
             self.fail(out, Refusal.TIMEOUT, f"{request.kind} not done in time")
 
     def advance(self, now: float, out: list[OutputEvent]) -> None:
@@ -331,38 +339,56 @@ class RequestRunner:
                     return
             self._report_progress(request, out)
         elif phase is Phase.ON_TARGET:
-            if self._tracker.on_target_now(now, board):
+            if self._tracker.on_target_now():
                 self._go(Cue.ON_TARGET)
                 request.aimed = True
                 request.deadline_s = now + s.magnet_timeout_s
                 request.seq = self._session.send_magnet(request.magnet, request.request_id)
+        elif phase is Phase.CONTACT:
+            self._judge_grab(now, board, out)
         elif board.magnet is MAGNET_GOAL[request.magnet]:
             if request.aimed:
+                self._go(Cue.MAGNET_ON_FOR_CONTACT)
+                # the grab's own wait, and at least this one judgement
+                request.deadline_s = max(now, request.started_s + GRAB_ON_TARGET_WAIT_S)
                 self._judge_grab(now, board, out)
             else:
                 self._finish(now, Cue.MAGNET_AS_ASKED, out)
 
     def _judge_grab(self, now: float, board: BoardStatus, out: list[OutputEvent]) -> None:
-        """A grab magnetised on a tracked target, the magnet now ON: DONE only when the arm's
-        own estimate puts the magnet within the capture radius at ``GRAB_CONFIDENCE``; else
-        MISSED (the magnet is on, holding nothing as far as the arm can tell)."""
-        grab = self._tracker.grab_estimate(now, board)
+        """A grab in an intercept, the magnet ON, at a board STATUS: DONE once the arm's own
+        estimate puts the magnet within the capture radius at ``GRAB_CONFIDENCE``; until then
+        the magnet stays on the target (MISSED when the grab's wait ends, ``_miss``). A STATUS
+        that does not show the magnet ON is not a look."""
+        request = self.request
+        assert request is not None
+        on = board.magnet is MAGNET_GOAL[MagnetAction.GRAB]
+        grab = self._tracker.grab_estimate(now, board) if on else None
         if grab is not None and grab.on_target:
             self._finish(
                 now,
-                Cue.MAGNET_AS_ASKED,
+                Cue.ON_THE_OBJECT,
                 out,
-                f"on the target: the magnet came on {grab.miss_m * 1e3:.0f} mm from it"
+                f"on the target: the magnet, on, came {grab.miss_m * 1e3:.0f} mm from it"
                 f" (+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
                 f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm)",
             )
-            return
+        elif grab is not None:
+            best = request.best
+            request.best = grab if best is None or grab.probability > best.probability else best
+        if now > request.deadline_s and self.request is request:
+            self._miss(request, out)
+
+    def _miss(self, request: RunningRequest, out: list[OutputEvent]) -> None:
+        """The grab's wait is over and the magnet, on, was never on the object by the arm's
+        estimate: MISSED (it is on, holding nothing as far as the arm can tell)."""
         self._tracker.grab_missed = True
+        best = request.best
         why = (
             "not judged: the target's track or the vehicle's position was lost"
-            if grab is None
-            else f"the magnet came on {grab.miss_m * 1e3:.0f} mm from the target"
-            f" (+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
+            if best is None
+            else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
+            f" (+-{best.sigma_m * 1e3:.0f} mm, {best.probability * 100:.0f} % within"
             f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm, under {GRAB_CONFIDENCE * 100:.0f} %)"
         )
         self.fail(

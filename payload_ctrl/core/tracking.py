@@ -1,6 +1,6 @@
 """Hold and intercept: keep the magnet on a point fixed in the level frame or LOCAL_NED, or meet
 a streamed target, re-solved at ``hold_rate_hz`` for when each goal will act; and whether a grab
-during an intercept is on the target (before it, and when the magnet comes on). Times in s
+during an intercept may magnetise, and where its magnet is against the target. Times in s
 (companion clock), distances in m.
 """
 
@@ -46,14 +46,13 @@ from payload_ctrl.kinematics.path import (
 )
 from payload_ctrl.vectors import Vec3
 
-GRAB_ON_TARGET_M = 0.012
-"""A grab during an intercept magnetises once the magnet is this close (m) to its goal."""
 GRAB_ON_AHEAD_S = 1.0
-"""A grab during an intercept starts only when the target is predicted to stay within reach this
-long (s): the board reports the magnet ON about 1 s after the command (the EPM's 0.75 s cycle)."""
+"""How long (s) after its command the board reports the magnet ON, about (the EPM's 0.75 s
+cycle and the report)."""
 GRAB_ON_TARGET_WAIT_S = 4.5
-"""How long a grab during an intercept waits for the arm to be on the target (s), within the
-5 s PX4 holds a mission's DO_GRIPPER for its ACK (MIS_PD_TO); then the grab fails."""
+"""How long a grab during an intercept may take (s), from its request to its answer: the wait
+for a goal on the target, the magnet's cycle and the contact after it; within the 5 s PX4 holds
+a mission's DO_GRIPPER for its ACK (MIS_PD_TO)."""
 MODEL_SET_AIM_S = (0.25, 0.75)
 """How far ahead (s) an intercept's meeting is aimed by the model set alone, and from how far by
 the constant-velocity path alone (linearly between): the model set averages a still object's
@@ -403,54 +402,12 @@ class Tracker:
         except RefusedError:
             return None
 
-    def on_target_now(self, now: float, board: BoardStatus) -> bool:
-        """Whether a waiting grab may magnetise: the latest re-solve found a goal on the target,
-        the magnet (measured joints) is within ``GRAB_ON_TARGET_M`` of it there, and the target
-        stays in reach until the magnet is on."""
-        aim = self._session.goal_q  # tracking: the servos keep moving, the goal with the target
-        return (
-            self.resolved_ok
-            and aim is not None
-            and self._magnet_near(board.joints_rad, aim)
-            and self._target_stays_in_reach(now)
-        )
-
-    def _magnet_near(self, q: Vec3, goal: Vec3) -> bool:
-        """Whether the magnet at joints ``q`` is within ``GRAB_ON_TARGET_M`` of it at ``goal``."""
-        if not all(math.isfinite(v) for v in q):
-            return False
-        arm = self.settings.arm
-        here, there = forward(arm, q).end_effector, forward(arm, goal).end_effector
-        return math.dist(here, there) <= GRAB_ON_TARGET_M
-
-    def _target_stays_in_reach(self, now: float) -> bool:
-        """Whether the tracked target is predicted to stay where the arm can take it (a valid
-        solution) until the magnet is on (``GRAB_ON_AHEAD_S``): a grab started as the target is
-        leaving would magnetise beside the object."""
-        estimate = self._vehicle.attitude_now(now)
-        if estimate is None:
-            return False
-        gravity = gravity_in_arm(estimate.roll, estimate.pitch, self.settings.mount)
-        # by the model set (a deck's motion) and by the constant-velocity filter, which takes
-        # up a new drift sooner than the model set's steady model does
-        for ahead, motion in (
-            (0.5 * GRAB_ON_AHEAD_S, True),
-            (GRAB_ON_AHEAD_S, True),
-            (0.5 * GRAB_ON_AHEAD_S, False),
-            (GRAB_ON_AHEAD_S, False),
-        ):
-            target_arm = self._tracked_in_arm(now, estimate, ahead, ahead, motion)
-            if target_arm is None:
-                return False
-            try:
-                choice = self._choose(target_arm, gravity)
-            except (RefusedError, InvalidInputError):
-                return False
-            best = choice.solution
-            # and the arm can follow it there in time (not by a sweep to another IK branch)
-            if best is None or best.travel_s > ahead:
-                return False
-        return True
+    def on_target_now(self) -> bool:
+        """Whether a waiting grab may magnetise: the latest re-solve found a goal on the target
+        itself, never only part of the way. The magnet comes on about ``GRAB_ON_AHEAD_S`` later
+        wherever the arm is then, and the grab is judged while it stays on (an EPM that is on
+        takes what it touches: ``RequestRunner._judge_grab``)."""
+        return self.resolved_ok and self._session.goal_q is not None
 
     def grab_estimate(self, now: float, board: BoardStatus) -> GrabEstimate | None:
         """Where the magnet (measured joints) is against the tracked target now, with the

@@ -21,7 +21,7 @@ from payload_ctrl.app.review import ReviewCollector, write_review
 from payload_ctrl.app.targets import load_targets
 from payload_ctrl.cli import main
 from payload_ctrl.config import default_config
-from payload_ctrl.core.tracking import GRAB_ON_TARGET_M
+from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M
 from payload_ctrl.errors import InvalidInputError
 from sitl_scripts.sim_flight import record_flight
 from tests.app import mission_flight
@@ -137,15 +137,17 @@ def test_the_refusals_are_the_arms_own_counts_and_the_target_distance_is_traced(
     assert "OUT_OF_REACH" in summary
     # the magnet's distance from the tracked object, while the intercept follows it
     near = [float(r["target_distance_mm"]) for r in rows if r["target_distance_mm"]]
-    assert near and min(near) < 1000 * GRAB_ON_TARGET_M < max(near)
+    radius_mm = 1000 * GRAB_CAPTURE_RADIUS_M
+    assert near and min(near) < radius_mm < max(near)
     on = next(r for r in rows if r["magnet"] == "MAGNETISING")
-    assert float(on["target_distance_mm"]) <= 1000 * GRAB_ON_TARGET_M
-    # where the magnet took hold: the arm's own words for it, on the page and in the summary
+    assert math.isfinite(float(on["target_distance_mm"]))
+    # where the magnet came on, in the summary; where the arm judged it on the object, in its
+    # own words on the page (the magnet stays on the target until then)
     found = re.search(r"magnet to target \(intercept\): closest \d+ mm, at each grab sent \d+ "
                       r"mm, as the magnet came on (\d+) mm", summary)  # fmt: skip
     assert found, summary
-    said = re.search(r"the magnet came on (\d+) mm from it", page.read_text())
-    assert said and said[1] == found[1] and int(found[1]) <= 1000 * GRAB_ON_TARGET_M
+    said = re.search(r"the magnet, on, came (\d+) mm from it", page.read_text())
+    assert said and int(said[1]) <= radius_mm, said
     # the tracking error is a distance (mm), not a joint's lag in degrees
     assert re.search(r"worst tracking error \(hold\): \d+\.\d mm", summary), summary
 

@@ -1,10 +1,11 @@
 """A grab on a tracked target is answered done only when the arm's own estimate, with its
-uncertainty, puts the magnet on the object; otherwise MISSED (a mission would fly on believing
-it holds the object)."""
+uncertainty, puts the magnet on the object while it is on; otherwise MISSED when the grab's
+wait ends (a mission would fly on believing it holds the object)."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from hypothesis import given, settings
@@ -32,8 +33,10 @@ TARGET = (0.10, 0.05, 0.24)
 
 
 def _mm(text: str) -> float:
-    """The miss (mm) a grab's answer gives."""
-    return float(text.split(" came on ")[1].split(" mm", maxsplit=1)[0])
+    """The miss (mm) a grab's answer gives (DONE: where it was judged on; MISSED: its best)."""
+    found = re.search(r"(?:, on, came|was at best) (\d+) mm", text)
+    assert found is not None, text
+    return float(found[1])
 
 
 def _seen(k: int, noise_m: float, offset_m: float) -> tuple[float, float, float]:
@@ -82,7 +85,7 @@ def test_a_grab_on_a_well_seen_object_is_done():
     run = grab(noise_m=0.002, offset_m=0.005)
     final = run.updates(2)[-1]
     assert final.state is RequestState.DONE, final.text
-    assert final.text.startswith("on the target: the magnet came on ")
+    assert final.text.startswith("on the target: the magnet, on, came ")
     assert _mm(final.text) < 10
 
 

@@ -1,21 +1,16 @@
-"""A grab waiting in an intercept magnetises only on the target, never at a goal that is only
-part of the way there (the safe part of a straight way that crosses a keep-out box)."""
-
-import math
+"""A grab waiting in an intercept magnetises only for a goal on the target, never for one that is
+only part of the way there (the safe part of a straight way that crosses a keep-out box)."""
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
     MagnetAction,
-    MagnetCommandOut,
     MagnetRequest,
     RequestState,
     TargetFrame,
     TargetRefused,
     TargetUpdate,
 )
-from payload_ctrl.core.targets import level_target_to_arm
-from payload_ctrl.core.tracking import GRAB_ON_TARGET_M
-from payload_ctrl.kinematics import default_region, forward
+from payload_ctrl.kinematics import default_region
 from payload_ctrl.kinematics.region import Box, WorkRegion
 from tests.core.helpers import GCS, Run, status
 from tests.settings import controller_settings
@@ -28,7 +23,7 @@ WALL = Box((0.10, 0.015, 0.15), (0.16, 0.025, 0.26), "wall")
 more from the target, and the arm waits there."""
 SHORT_OF_EACH_GOAL = 0.5
 """The board reports each goal reached only this fraction of the way from where it was (slow
-servos): the arm creeps to the wall's face, within ``GRAB_ON_TARGET_M`` of each partial goal."""
+servos): the arm creeps to the wall's face, ever nearer each partial goal."""
 
 
 def test_a_waiting_grab_does_not_magnetise_at_a_goal_part_of_the_way_to_the_target():
@@ -36,8 +31,6 @@ def test_a_waiting_grab_does_not_magnetise_at_a_goal_part_of_the_way_to_the_targ
     settings = controller_settings(region=region)
     run = Run(Controller(settings)).booted()
     run.level_flight()
-    target_arm = level_target_to_arm(TARGET, 0.0, 0.0, settings.mount)
-    misses: list[float] = []
     for i in range(500):  # 5 s at 100 Hz: the target at 20 Hz, the board's status with it
         if i % 5 == 0:
             run.send(TargetUpdate(GCS, TargetFrame.LEVEL, TARGET, run.now - 90.0))
@@ -53,14 +46,8 @@ def test_a_waiting_grab_does_not_magnetise_at_a_goal_part_of_the_way_to_the_targ
                 )
         if i == 6:  # once the intercept runs
             run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
-        before = len(run.outputs)
         run.attitude()
-        assert run.board is not None
-        if any(isinstance(o, MagnetCommandOut) for _, o in run.outputs[before:]):
-            magnet = forward(settings.arm, run.board.joints_rad).end_effector
-            misses.append(math.dist(magnet, target_arm))
     parts = [o.text for _, o in run.outputs if isinstance(o, TargetRefused)]
     assert any(t.endswith("going part of the way") for t in parts), parts
-    assert all(m <= GRAB_ON_TARGET_M for m in misses), f"magnetised {misses} m from the target"
     assert run.magnet_commands() == []
     assert run.last_state(2) is RequestState.FAILED

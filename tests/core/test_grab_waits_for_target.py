@@ -1,6 +1,6 @@
 """``control.grab_waits_for_target``: a GRAB that comes before any streamed target (a capture
-mission's DO_GRIPPER while the camera has not yet seen the object) waits for one and for the
-arm to be on it, instead of switching the magnet at once with nothing under it."""
+mission's DO_GRIPPER while the camera has not yet seen the object) waits for one and for a goal
+on it, instead of switching the magnet at once with nothing under it."""
 
 import math
 import re
@@ -15,8 +15,9 @@ from payload_ctrl.core.events import (
     TargetFrame,
     TargetUpdate,
 )
+from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M
 from payload_ctrl.core.targets import level_target_to_arm
-from payload_ctrl.core.tracking import GRAB_ON_TARGET_M, GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.kinematics import forward
 from tests.core.helpers import GCS, Run, status
 from tests.settings import controller_settings
@@ -59,12 +60,13 @@ def test_a_grab_before_the_target_waits_for_it_and_magnetises_on_it():
     assert run.last_state(2) is RequestState.IN_PROGRESS
     assert _fly(run, 1.0) == [], "no magnet command without a target"
     at_magnet = _fly(run, 3.0, target_from_s=0.0)  # the camera sees it 1 s after the grab
-    assert len(at_magnet) == 1 and at_magnet[0] <= GRAB_ON_TARGET_M, at_magnet
-    # judged on the track as any grab in an intercept is (here a track of two seconds)
+    assert len(at_magnet) == 1, at_magnet  # once the intercept has a goal on the target
+    # judged on the track as any grab in an intercept is (here a track of two seconds), the
+    # magnet held on the target meanwhile
     answer = run.updates(2)[-1]
-    assert answer.state in (RequestState.DONE, RequestState.FAILED), answer
-    came_on = re.search(r"the magnet came on (\d+) mm from", answer.text)
-    assert came_on is not None and int(came_on[1]) <= GRAB_ON_TARGET_M * 1e3, answer
+    assert answer.state is RequestState.DONE, answer
+    came = re.search(r"the magnet, on, came (\d+) mm from it", answer.text)
+    assert came is not None and int(came[1]) <= GRAB_CAPTURE_RADIUS_M * 1e3, answer
 
 
 def test_a_grab_that_never_sees_a_target_fails_and_leaves_the_magnet_off():

@@ -1,5 +1,5 @@
-"""A grab during an intercept: it keeps feeding the track, and it waits for the arm to be on the
-target before magnetising (or fails)."""
+"""A grab during an intercept: it keeps feeding the track, magnetises once the intercept has a goal
+on the target (or fails), and is judged while the magnet stays on."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert math.dist(sim.magnet_in_level_frame(), point) < 0.01
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
     assert grab[-1].state is RequestState.DONE, "a grab that kept up with its target is done"
-    assert grab[-1].text.startswith("on the target: the magnet came on ")
+    assert grab[-1].text.startswith("on the target: the magnet, on, came ")
 
 
 def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
@@ -95,33 +95,37 @@ def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_t
     assert sent == [], "the magnet was never switched beside the object"
 
 
-def test_a_grab_waits_while_the_target_is_about_to_leave_the_arms_reach():
-    """The arm is on a target drifting out of reach: magnetising now would end beside it."""
-    sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
-    point = [0.10, 0.05, 0.24]
-    drifting(sim, point, 2.0, 0.0)  # on the target
-    drifting(
-        sim, point, 0.5, 0.08
-    )  # the track learns its drift: out of the box (y > 0.155) in 0.9 s
-    start = len(sim.outputs)
-    sim.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
-    drifting(sim, point, 1.5, 0.08)
-    sent = [o for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
-    assert sent == [], "the magnet was switched on a target about to leave the arm's reach"
+def test_a_grab_whose_target_is_away_when_the_magnet_comes_on_is_done_when_the_arm_meets_it():
+    """An EPM that is on takes what it touches: the magnet comes on while the object is out of
+    reach, stays on, and the grab is done once the arm is on it again, within its wait."""
+    sim, point, start = magnetising_on_a_target()
+    point[0] = 0.60  # out of reach while the magnet comes on
+    drifting(sim, point, 1.5, 0.0)
+    assert sim.core.magnet_state is MagnetState.ON
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert grab[-1].state is RequestState.IN_PROGRESS, "not judged off the object: it waits"
+    point[0] = 0.10  # back within reach: the intercept meets it
+    drifting(sim, point, 1.5, 0.0)
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert grab[-1].state is RequestState.DONE, grab[-1].text
+    assert math.dist(sim.magnet_in_level_frame(), point) < GRAB_CAPTURE_RADIUS_M
+    switched = [o.action for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
+    assert switched == [MagnetAction.GRAB], "one magnet command: it stayed on"
 
 
 def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_the_magnet_on():
-    """The target leaves the arm's reach after the magnet was commanded: the magnet comes on
-    holding nothing. The grab says so, the magnet stays on until a release, and another grab is
-    refused until then (it would be a no-op reported done)."""
+    """The target leaves the arm's reach after the magnet was commanded and stays away: the
+    magnet is on, holding nothing, when the grab's wait ends. The grab says so, the magnet stays
+    on until a release, and another grab is refused until then (it would be a no-op reported
+    done)."""
     sim, point, start = magnetising_on_a_target()
-    point[0] = 0.60  # gone: far out of reach while the magnet comes on
-    drifting(sim, point, 1.5, 0.0)
+    point[0] = 0.60  # gone: far out of reach for the rest of the grab's wait
+    drifting(sim, point, GRAB_ON_TARGET_WAIT_S, 0.0)
     assert sim.core.magnet_state is MagnetState.ON
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
     assert (grab[-1].state, grab[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)
     assert "grab missed" in grab[-1].text
-    away_mm = float(grab[-1].text.split(" came on ")[1].split(" mm")[0])
+    away_mm = float(grab[-1].text.split(" was at best ")[1].split(" mm")[0])
     assert away_mm > GRAB_CAPTURE_RADIUS_M * 1e3
     switched = [o.action for _, o in sim.outputs[start:] if isinstance(o, MagnetCommandOut)]
     assert switched == [MagnetAction.GRAB], "nothing but an explicit release turns it off"
@@ -151,10 +155,10 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
 
 
 def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_missed_not_judged():
-    """Nothing says where the object is when the magnet comes on: the arm cannot say it holds
+    """Nothing says where the object is while the magnet is on: the arm cannot say it holds
     it, so the grab is not answered done (a mission would fly on believing it holds it)."""
     sim, _, start = magnetising_on_a_target()
-    sim.run_until(sim.now + 2.0)  # the vision node falls silent: the intercept ends
+    sim.run_until(sim.now + GRAB_ON_TARGET_WAIT_S)  # the vision node falls silent: no intercept
     assert sim.core.magnet_state is MagnetState.ON
     grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
     assert (grab[-1].state, grab[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)

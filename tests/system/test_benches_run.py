@@ -72,8 +72,8 @@ def test_the_grab_timing_bench_judges_the_first_grab_and_the_estimate():
     done = run_bench("bench_grab_timing.py", "--row", "6", "--missions", "1", "--base", "3")
     out = done.stdout
     assert "seeds 3..3 (--base 3), row 6:" in out and "wind 0" in out
-    assert re.search(r"first grab by the controller's rule: +\d+\.\d % \(\d of 1;", out), out
-    assert re.search(r"some moment of the wait would have grabbed: [01] of 1", out), out
+    assert re.search(r"first grab by the controller's rule: +\d+\.\d % \([01] of 1; \d beside", out)
+    assert re.search(r"judged at one look \(the first STATUS with the magnet ON\): +\d+\.\d %", out)
     # the estimate against the truth: every moment is in one band
     assert re.search(r"  0\.99-1\.00 +\d+\.\d % of \d+", out), out
 

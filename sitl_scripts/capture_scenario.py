@@ -17,9 +17,8 @@ NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_T
 magnet takes the object the first moment it is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``)
 of the object's point (``magnet_to_object_m``) while the emulated EPM is ON (it is then a
 permanent magnet: it takes what it touches), and lets it go at a release; the grab counts when
-the arm answers it done (ACCEPTED) with the object taken. The object taken is not carried with
-the magnet here: it goes on moving as before, so a grab the arm's estimate judges later may be
-answered MISSED though the magnet holds it (the simulation errs against the controller there).
+the arm answers it done (ACCEPTED) with the object taken. The object taken hangs on the magnet
+(the camera sees it there) until a release lets it go back onto its own motion.
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
   vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
@@ -33,9 +32,12 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple, Protocol
 
+from mcu_emulator.epm import Epm
 from payload_ctrl.board.protocol import MagnetReport
 from payload_ctrl.config import default_config
 from payload_ctrl.config.keys import config_with
@@ -297,7 +299,8 @@ def capture_grab(
     while sim.now < end:
         sim.run_until(sim.now + 0.005)
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
-        obj = motion.at(sim.now - t0)
+        # the object taken hangs on the magnet; let go, it is back on its own motion
+        obj = motion.at(sim.now - t0) if taken_at_m is None else _magnet_ned(sim, quad)
         estimate = quad.estimate_m
         if sim.now >= next_position:  # LOCAL_POSITION_NED, to the arm and the steering
             next_position += 1.0 / position_hz
@@ -351,12 +354,12 @@ def capture_grab(
         if observe is not None and grab_sent:
             observe(sim, quad, obj)
             continue
-        epm = sim.board.epm
-        if not epm.holding:
-            taken_at_m = None  # let go (or never taken)
-        elif taken_at_m is None and epm.state is MagnetReport.ON:
-            near = magnet_to_object_m(sim, quad, obj)
-            taken_at_m = near if near <= capture_radius_m else None
+        taken_at_m = taken(
+            sim.board.epm,
+            taken_at_m,
+            partial(magnet_to_object_m, sim, quad, obj),
+            capture_radius_m,
+        )
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
         # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
         if (
@@ -421,9 +424,30 @@ def capture_grab(
     )
 
 
+def taken(
+    epm: Epm, taken_at_m: float | None, distance_m: Callable[[], float], radius_m: float
+) -> float | None:
+    """Whether the magnet holds the object now: how far (m) from it it took it, or None. An EPM
+    that is ON takes the object the first moment it is within ``radius_m`` (``distance_m()``,
+    m) and holds it until its demagnetising cycle ends; off or magnetising it holds nothing."""
+    if not epm.holding:
+        return None
+    if taken_at_m is None and epm.state is MagnetReport.ON:
+        near = distance_m()
+        return near if near <= radius_m else None
+    return taken_at_m
+
+
 def magnet_to_object_m(sim: ClosedLoop, quad: Quadcopter, obj_ned_m: Vec3) -> float:
     """The magnet's true distance (m) from the object's point (NED, m) under ``quad``."""
     return math.dist(sim.magnet_in_level_frame(), _relative_level(quad, obj_ned_m))
+
+
+def _magnet_ned(sim: ClosedLoop, quad: Quadcopter) -> Vec3:
+    """Where the magnet truly is (NED, m): an object it has taken is there."""
+    x, y, z = _level_to_ned(quad, sim.magnet_in_level_frame())
+    p = quad.position_m
+    return (p[0] + x, p[1] + y, p[2] + z)
 
 
 def _level_to_ned(quad: Quadcopter, level_m: Vec3) -> Vec3:

@@ -4,11 +4,14 @@ thesis's one move, no attitude-filter restart, and conditions that make no sense
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import pytest
 
+from mcu_emulator.epm import Epm
+from payload_ctrl.board.protocol import MagnetReport
 from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
-from sitl_scripts.capture_scenario import CaptureCondition, capture_grab
+from sitl_scripts.capture_scenario import CAPTURE_RADIUS_M, CaptureCondition, capture_grab, taken
 from sitl_scripts.mission_plan import GRAB_SETTLE_S
 from tests.settings import controller_settings
 
@@ -68,3 +71,24 @@ def test_a_vehicle_following_a_heaving_deck_is_never_landed_by_the_ground_below_
     figures = capture_grab(9287795, True, deck)
     assert figures.attitude_restarts == 0  # landing on the model's ground reset the attitude
     assert math.isfinite(figures.hover_error_m)
+
+
+def test_the_simulated_magnet_takes_the_object_only_while_on_and_near_and_holds_it_until_off():
+    """The simulation's truth (not the controller's): an EPM that is ON takes the object the
+    first moment it is within the capture radius, holds it wherever the magnet goes after, and
+    lets it go once a release has demagnetised it; magnetising, it takes nothing."""
+    epm = Epm()
+    held: float | None = None
+    steps = [  # the magnet's state, its distance from the object (m), held after (m or None)
+        (MagnetReport.OFF, 0.0, None),
+        (MagnetReport.MAGNETISING, 0.005, None),
+        (MagnetReport.ON, CAPTURE_RADIUS_M + 0.002, None),
+        (MagnetReport.ON, 0.012, 0.012),
+        (MagnetReport.ON, 0.300, 0.012),  # carried: the object hangs on the magnet
+        (MagnetReport.DEMAGNETISING, 0.300, 0.012),
+        (MagnetReport.OFF, 0.0, None),
+    ]
+    for state, distance, after in steps:
+        epm.state = state
+        held = taken(epm, held, partial(float, distance), CAPTURE_RADIUS_M)
+        assert held == after, (state, distance)

@@ -332,6 +332,7 @@ def capture_grab(
             latest = fix
         if steering is not None and sim.now >= next_setpoint:  # SET_POSITION_TARGET_LOCAL_NED
             next_setpoint += 1.0 / setpoint_hz
+            steering.bound_descent(sim.core.magnet_state is MagnetState.ON)
             target = steering.setpoint(sim.now)
             if target is not None:
                 aim = target[0]

@@ -92,6 +92,11 @@ class OuterLoop:
     rms; 0.051 without the loop) and leaves the hover error as it was."""
 
 
+DESCENT_WHILE_ON_M = 0.10
+"""How far (m) below its target when the magnet came on the steering may still take the
+vehicle while the magnet is on: a deck's heave to follow, not a descent after the magnet."""
+
+
 @dataclass
 class Steering:
     """``on_position`` with each LOCAL_POSITION_NED, ``on_fix`` with each vision fix;
@@ -119,6 +124,18 @@ class Steering:
     _engaged: bool = False
     _held: Vec3 | None = None
     """The last position target made from a fresh fix (m, estimate frame)."""
+    _lowest_m: float | None = None
+    """While set (``bound_descent``): the lowest height (m, estimate frame, down) a target may
+    take."""
+
+    def bound_descent(self, bound: bool) -> None:
+        """Let the targets go no more than ``DESCENT_WHILE_ON_M`` below the last one (``bound``),
+        or follow the object's height freely again. While the magnet is on, the object may hang
+        on it: a vehicle following its height would descend after its own magnet."""
+        if not bound:
+            self._lowest_m = None
+        elif self._lowest_m is None and self._held is not None:
+            self._lowest_m = self._held[2] + DESCENT_WHILE_ON_M
 
     def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
         """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
@@ -178,9 +195,12 @@ class Steering:
             self._last_s = now_s
             return None if self._held is None else (self._held, ZERO, ZERO)
         error = [self._rel[i] + (self._v[i] - vel[i]) * age - self.offset_m[i] for i in range(3)]
+        velocity = (self._v[0], self._v[1], self._v[2])
+        if self._lowest_m is not None and est[2] + error[2] > self._lowest_m:
+            error[2] = self._lowest_m - est[2]
+            velocity = (velocity[0], velocity[1], min(0.0, velocity[2]))
         position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
         self._held = position
-        velocity = (self._v[0], self._v[1], self._v[2])
         accel = self._outer_loop(now_s, age, error, vel)
         self._last_s = now_s
         return position, velocity, accel

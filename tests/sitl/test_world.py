@@ -13,7 +13,7 @@ from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift, peak_frequency_rad_s
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.position_source import GPS, RTK, PositionSource
-from sitl_scripts.steering import ZERO, OuterLoop, Steering
+from sitl_scripts.steering import DESCENT_WHILE_ON_M, ZERO, OuterLoop, Steering
 
 
 @pytest.mark.parametrize("hs", [SEA_STATE_HS_M[2][0], 0.5, SEA_STATE_HS_M[3][1]])
@@ -121,6 +121,30 @@ def test_when_the_fixes_stop_the_steering_holds_its_last_target_still():
     for t in (0.2 + stale + 0.01, 1.5, 4.0):  # no fix since 0.2 s; the vehicle moving on
         steer.on_position(t, (0.5 * t, 0.0, -0.5), (0.5, 0.0, 0.0))
         assert steer.setpoint(t) == (last[0], (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_while_the_magnet_is_on_the_steering_descends_no_further_than_its_bound():
+    """An object on the magnet sinks with the vehicle: followed freely, its height takes the
+    vehicle down after its own magnet (bench vehicles met the ground); bounded, the targets stop
+    ``DESCENT_WHILE_ON_M`` below where they were, and rise freely."""
+    steer = Steering((0.0, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
+    steer.on_position(0.0, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+    steer.on_fix(0.0, (0.0, 0.0, -0.8))
+    first = steer.setpoint(0.0)
+    assert first is not None and first[0][2] == pytest.approx(-1.0)
+    steer.bound_descent(True)
+    for k in range(1, 40):  # the object seems to sink 2 cm a fix, the vehicle following
+        t = k * 0.05
+        steer.on_position(t, (0.0, 0.0, -1.0 + 0.02 * k), (0.0, 0.0, 0.4))
+        steer.on_fix(t, (0.0, 0.0, -0.8 + 0.02 * k))
+        target = steer.setpoint(t)
+        bound = -1.0 + DESCENT_WHILE_ON_M
+        assert target is not None and target[0][2] <= bound + 1e-9
+        if target[0][2] >= bound - 1e-9:
+            assert target[1][2] <= 0.0, "no downward velocity at the bound"
+    steer.bound_descent(False)
+    freed = steer.setpoint(t)
+    assert freed is not None and freed[0][2] > -1.0 + DESCENT_WHILE_ON_M + 0.1
 
 
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():

@@ -125,7 +125,7 @@
         <description>The action did not finish in time.</description>
       </entry>
       <entry value="15" name="PAYLOAD_REFUSAL_MISSED">
-        <description>A grab aimed at a tracked target: the magnet came on away from the target (it is on, holding nothing); another grab is refused with this until a release turns the magnet off.</description>
+        <description>A grab aimed at a tracked target: the magnet, on, was never on the target by the arm's estimate within the grab's time (it is on, holding nothing as far as the arm can tell); another grab is refused with this until a release turns the magnet off.</description>
       </entry>
     </enum>
     <enum name="PAYLOAD_FRAME">
@@ -167,7 +167,7 @@
         <description>Unsigned MAVLink packets are refused.</description>
       </entry>
       <entry value="256" name="PAYLOAD_STATUS_FLAGS_GRAB_MISSED">
-        <description>The magnet came on beside the target (PAYLOAD_REFUSAL_MISSED): it is on and holds nothing; a grab is refused until a release turns it off.</description>
+        <description>A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.</description>
       </entry>
     </enum>
     <enum name="PAYLOAD_CONTROL_ACTION">

@@ -106,9 +106,9 @@ EVENT_DEFS: dict[EventKind, EventDef] = {
     ),
     EventKind.GRAB_MISSED: EventDef(
         "grab_missed",
-        "Grab missed: the magnet came on away from the target",
-        "The magnet is on but was more than the capture tolerance from the tracked target;"
-        " a grab is refused until a release.",
+        "Grab missed: the magnet, on, never reached the target",
+        "The magnet is on but the arm's estimate never put it within the capture radius of the"
+        " tracked target in the grab's time; a grab is refused until a release.",
         Severity.WARNING,
     ),
     EventKind.MAGNET_ON: EventDef(

@@ -293,7 +293,7 @@ def run_capture(
                 continue
             gcs.missed_at = None
             result = gcs.gripper(name, action)
-            # FAILED: the arm was never on the object in its wait, or the magnet came on
+            # FAILED: no goal on the object in its wait, or the magnet, on, never on it
             # beside it (MISSED: on, holding nothing; released here, over the object, so
             # nothing can fall); ask again while the NAV_SCRIPT_TIME item holds the vehicle
             # there (its timeout ends the tries)
@@ -313,7 +313,7 @@ def run_capture(
         plan.grab_seq, set()
     )
     if gcs.missed_at is not None:
-        raise CaptureError("the arm's grab missed the object (the magnet came on beside it)")
+        raise CaptureError("the arm's grab missed the object (the magnet, on, never on it)")
     if "ON" not in during_grab:
         raise CaptureError(f"the magnet never reported ON at the grab (saw {sorted(during_grab)})")
     if gcs.magnet_state != "OFF":

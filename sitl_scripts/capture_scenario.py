@@ -11,14 +11,15 @@ closed loop of controller core, emulated board and arm (``ClosedLoop``); the vis
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
 waypoint (ArduPilot's capture script: once the arm intercepts the object, too), and is asked again
-each time the arm answers FAILED (it was never on the object in its wait, or, MISSED, the magnet
-came on beside it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
+each time the arm answers FAILED (no goal on the object in its wait, or, MISSED, the magnet, on,
+never on it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
 NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The
 magnet takes the object the first moment it is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``)
 of the object's point (``magnet_to_object_m``) while the emulated EPM is ON (it is then a
 permanent magnet: it takes what it touches), and lets it go at a release; the grab counts when
 the arm answers it done (ACCEPTED) with the object taken. The object taken hangs on the magnet
-(the camera sees it there) until a release lets it go back onto its own motion.
+(the camera sees it there) until a release lets it fall back onto its surface, where it was
+carried to.
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
   vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
@@ -290,6 +291,7 @@ def capture_grab(
     grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
     taken_at_m: float | None = None  # the object is on the magnet (taken this far from it)
+    dropped_m = (0.0, 0.0)  # where a release let it fall, from its own motion (north, east m)
     script_waits = compensate and cond.autopilot == "ardupilot"
     sightings = 0
     next_frame = next_position = next_setpoint = sim.now
@@ -299,8 +301,13 @@ def capture_grab(
     while sim.now < end:
         sim.run_until(sim.now + 0.005)
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
-        # the object taken hangs on the magnet; let go, it is back on its own motion
-        obj = motion.at(sim.now - t0) if taken_at_m is None else _magnet_ned(sim, quad)
+        # the object taken hangs on the magnet; let go, it falls back onto its surface where
+        # it was carried to, and moves on from there
+        own = motion.at(sim.now - t0)
+        if taken_at_m is None:
+            obj = (own[0] + dropped_m[0], own[1] + dropped_m[1], own[2])
+        else:
+            obj = _magnet_ned(sim, quad)
         estimate = quad.estimate_m
         if sim.now >= next_position:  # LOCAL_POSITION_NED, to the arm and the steering
             next_position += 1.0 / position_hz
@@ -332,7 +339,10 @@ def capture_grab(
             latest = fix
         if steering is not None and sim.now >= next_setpoint:  # SET_POSITION_TARGET_LOCAL_NED
             next_setpoint += 1.0 / setpoint_hz
-            steering.bound_descent(sim.core.magnet_state is MagnetState.ON)
+            # while the arm reports the magnet holding (on, or on until demagnetised)
+            steering.bound_descent(
+                sim.core.magnet_state in (MagnetState.ON, MagnetState.DEMAGNETISING)
+            )
             target = steering.setpoint(sim.now)
             if target is not None:
                 aim = target[0]
@@ -355,12 +365,15 @@ def capture_grab(
         if observe is not None and grab_sent:
             observe(sim, quad, obj)
             continue
+        held = taken_at_m is not None
         taken_at_m = taken(
             sim.board.epm,
             taken_at_m,
             partial(magnet_to_object_m, sim, quad, obj),
             capture_radius_m,
         )
+        if held and taken_at_m is None:
+            dropped_m = (obj[0] - own[0], obj[1] - own[1])
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
         # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
         if (
@@ -405,8 +418,8 @@ def capture_grab(
                     sightings,
                 )
             elif ended is not None:
-                # FAILED (or REFUSED): the arm was never on the object in its wait, or the magnet
-                # came on beside it (MISSED, the magnet on holding nothing): the capture script
+                # FAILED (or REFUSED): no goal on the object in its wait, or the magnet, on, never
+                # on it (MISSED, the magnet on holding nothing): the capture script
                 # releases that and asks again while the mission holds
                 grab_id += 1
                 grab_sent = False

@@ -94,7 +94,7 @@ class OuterLoop:
 
 DESCENT_WHILE_ON_M = 0.10
 """How far (m) below its target when the magnet came on the steering may still take the
-vehicle while the magnet is on: a deck's heave to follow, not a descent after the magnet."""
+vehicle while the magnet holds: a deck's heave to follow, not a descent after the magnet."""
 
 
 @dataclass

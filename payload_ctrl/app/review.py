@@ -178,7 +178,7 @@ class ReviewCollector(ReplayListener):
             self._grab_sent = False
             self.grabs.append((now, core.target_distance_m(now) * 1000.0))
         on = core.magnet_state is MagnetState.ON
-        if on and not self._magnet_on:  # the board reports it on: where it took hold
+        if on and not self._magnet_on:  # the board reports it on: where the magnet came on
             self.magnet_on.append((now, core.target_distance_m(now) * 1000.0))
         self._magnet_on = on
         if now < self._next_sample_s:

@@ -357,7 +357,7 @@ class ControlConfig:
     grab_waits_for_target: bool = field(
         default=False,
         metadata=about(
-            "a GRAB with no streamed target waits for one and the arm on it (a capture"
+            "a GRAB with no streamed target waits for one and a goal on it (a capture"
             " mission) instead of switching the magnet at once"
         ),
     )

@@ -242,7 +242,7 @@ class Controller:
         wait would magnetise now (``Tracker.on_target_now``) and where the magnet is against
         the tracked target (``core.grab``; None with no intercept or estimate)."""
         tracker, board = self._tracker, self._session.board
-        if board is None or not tracker.intercepting:
+        if board is None:
             return False, None
         return tracker.on_target_now(), tracker.grab_estimate(now, board)
 

@@ -33,7 +33,7 @@ from payload_ctrl.core.phases import Cue, Phase, next_phase
 from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.session import BoardSession
 from payload_ctrl.core.settings import ControllerSettings
-from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S, Tracker
+from payload_ctrl.core.tracking import GRAB_ON_AHEAD_S, GRAB_ON_TARGET_WAIT_S, Tracker
 from payload_ctrl.core.vehicle import VehicleState
 from payload_ctrl.kinematics.path import synchronised_speeds
 from payload_ctrl.vectors import Vec3
@@ -64,6 +64,14 @@ class RunningRequest:
     magnet_wait_until_s: float = math.inf
     """While the board holds the magnet action for the EPM's duty budget, its deadline moves on,
     up to this (set when that wait is first seen)."""
+
+
+def _spread(grab: GrabEstimate) -> str:
+    """A grab estimate's error and probability, as a grab's answer gives them."""
+    return (
+        f"+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
+        f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm"
+    )
 
 
 class RequestRunner:
@@ -274,6 +282,10 @@ class RequestRunner:
         request = self.request
         if request is None:
             return
+        if self.phase is Phase.CONTACT:
+            # the magnet is on from a grab not judged on the object: a grab now would be a
+            # no-op answered done, so it is refused until a release (MISSED sets this too)
+            self._tracker.grab_missed = True
         self.request = None
         self._go(cue)
         # what it still had waiting for the wire never goes out (a grab or release above all)
@@ -339,13 +351,18 @@ class RequestRunner:
                     return
             self._report_progress(request, out)
         elif phase is Phase.ON_TARGET:
-            if self._tracker.on_target_now():
+            # magnetised only while the magnet can still come on within the grab's time
+            in_time = now + GRAB_ON_AHEAD_S <= request.started_s + GRAB_ON_TARGET_WAIT_S
+            if in_time and self._tracker.on_target_now():
                 self._go(Cue.ON_TARGET)
                 request.aimed = True
                 request.deadline_s = now + s.magnet_timeout_s
                 request.seq = self._session.send_magnet(request.magnet, request.request_id)
         elif phase is Phase.CONTACT:
-            self._judge_grab(now, board, out)
+            if now > request.deadline_s:  # a STATUS after the grab's time is not a look
+                self._miss(request, out)
+            else:
+                self._judge_grab(now, board, out)
         elif board.magnet is MAGNET_GOAL[request.magnet]:
             if request.aimed:
                 self._go(Cue.MAGNET_ON_FOR_CONTACT)
@@ -370,13 +387,16 @@ class RequestRunner:
                 Cue.ON_THE_OBJECT,
                 out,
                 f"on the target: the magnet, on, came {grab.miss_m * 1e3:.0f} mm from it"
-                f" (+-{grab.sigma_m * 1e3:.0f} mm, {grab.probability * 100:.0f} % within"
-                f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm)",
+                f" ({_spread(grab)})",
             )
         elif grab is not None:
             best = request.best
-            request.best = grab if best is None or grab.probability > best.probability else best
-        if now > request.deadline_s and self.request is request:
+            better = best is None or (grab.probability, -grab.miss_m) > (
+                best.probability,
+                -best.miss_m,
+            )
+            request.best = grab if better else best
+        if now >= request.deadline_s and self.request is request:
             self._miss(request, out)
 
     def _miss(self, request: RunningRequest, out: list[OutputEvent]) -> None:
@@ -388,8 +408,7 @@ class RequestRunner:
             "not judged: the target's track or the vehicle's position was lost"
             if best is None
             else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
-            f" (+-{best.sigma_m * 1e3:.0f} mm, {best.probability * 100:.0f} % within"
-            f" {GRAB_CAPTURE_RADIUS_M * 1e3:.0f} mm, under {GRAB_CONFIDENCE * 100:.0f} %)"
+            f" ({_spread(best)}, under {GRAB_CONFIDENCE * 100:.0f} %)"
         )
         self.fail(
             out,

@@ -58,7 +58,7 @@ class ControllerSettings:
     """Ground angles this close tie in the choice of a solution (the shorter travel wins)."""
     grab_waits_for_target: bool
     """A GRAB with no intercept in progress waits, as one in an intercept does, for a streamed
-    target and the arm on it (``GRAB_ON_TARGET_WAIT_S``), instead of switching the magnet at
+    target and a goal on it (``GRAB_ON_TARGET_WAIT_S``), instead of switching the magnet at
     once: a capture mission's DO_GRIPPER before the camera has seen the object."""
     allow_firmware_without_info: bool
     """Run a board firmware that reports no INFO (older than 1.1.0), its servos unchecked."""

@@ -118,6 +118,7 @@ class Tracker:
     def end_hold(self) -> None:
         """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""
         self.hold = None
+        self.resolved_ok = False
         self._session.forget_owner(HOLD_OWNER)
 
     def next_due_s(self, due: float, after_s: float) -> float:
@@ -403,11 +404,11 @@ class Tracker:
             return None
 
     def on_target_now(self) -> bool:
-        """Whether a waiting grab may magnetise: the latest re-solve found a goal on the target
-        itself, never only part of the way. The magnet comes on about ``GRAB_ON_AHEAD_S`` later
-        wherever the arm is then, and the grab is judged while it stays on (an EPM that is on
-        takes what it touches: ``RequestRunner._judge_grab``)."""
-        return self.resolved_ok and self._session.goal_q is not None
+        """Whether a waiting grab may magnetise: an intercept runs and its latest re-solve found
+        a goal on the target itself, never only part of the way. The magnet comes on about
+        ``GRAB_ON_AHEAD_S`` later wherever the arm is then, and the grab is judged while it stays
+        on (an EPM that is on takes what it touches: ``RequestRunner._judge_grab``)."""
+        return self.intercepting and self.resolved_ok and self._session.goal_q is not None
 
     def grab_estimate(self, now: float, board: BoardStatus) -> GrabEstimate | None:
         """Where the magnet (measured joints) is against the tracked target now, with the

@@ -104,7 +104,7 @@ def test_a_grab_near_the_object_but_too_uncertain_to_hold_it_is_missed():
     final = run.updates(2)[-1]
     assert (final.state, final.refusal) == (RequestState.FAILED, Refusal.MISSED), final.text
     assert f"under {GRAB_CONFIDENCE * 100:.0f} %" in final.text
-    assert _mm(final.text) < 12, "the estimate alone is within the radius (and main's 12 mm)"
+    assert _mm(final.text) < GRAB_CAPTURE_RADIUS_M * 1e3, "the estimate alone is within it"
 
 
 def test_a_grab_whose_target_is_no_longer_seen_when_the_magnet_comes_on_is_missed():

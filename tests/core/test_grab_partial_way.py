@@ -17,7 +17,7 @@ from tests.settings import controller_settings
 
 TARGET = (0.123, 0.035, 0.206)
 """A level point 35 mm to the side of the parked magnet (0.123, 0, 0.206): a turn of joint 1
-of about 16 degrees, well within the second a grab needs the target in reach."""
+of about 16 degrees, well within the arm's reach."""
 WALL = Box((0.10, 0.015, 0.15), (0.16, 0.025, 0.26), "wall")
 """A keep-out box across that turn: the straight way to the target stops at its face, 20 mm or
 more from the target, and the arm waits there."""

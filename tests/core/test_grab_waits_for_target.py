@@ -17,7 +17,7 @@ from payload_ctrl.core.events import (
 )
 from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M
 from payload_ctrl.core.targets import level_target_to_arm
-from payload_ctrl.core.tracking import GRAB_ON_TARGET_WAIT_S
+from payload_ctrl.core.tracking import GRAB_ON_AHEAD_S, GRAB_ON_TARGET_WAIT_S
 from payload_ctrl.kinematics import forward
 from tests.core.helpers import GCS, Run, status
 from tests.settings import controller_settings
@@ -81,3 +81,28 @@ def test_by_default_a_grab_with_no_target_switches_the_magnet_at_once():
     run, _ = _run(waits=False)
     run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
     assert len(run.magnet_commands()) == 1
+
+
+def test_a_grab_after_an_intercept_ended_waits_for_a_new_one():
+    """The last re-solve of an intercept that has ended (its target silent) found a goal on the
+    target: that is no target now, and a grab must not magnetise on it."""
+    run, _ = _run(waits=True)
+    _fly(run, 1.5, target_from_s=0.0)  # an intercept, its goals on the target
+    _fly(run, 2.0)  # the camera falls silent: the intercept ends
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    _fly(run, 1.0)
+    assert run.magnet_commands() == [], "magnetised on an intercept that had ended"
+    _fly(run, 2.0, target_from_s=0.0)
+    assert len(run.magnet_commands()) == 1, "a new intercept: it magnetises"
+    assert run.last_state(2) is RequestState.DONE
+
+
+def test_a_goal_on_the_target_too_late_for_the_magnet_to_come_on_in_time_switches_nothing():
+    """The grab's whole time is 4.5 s (PX4 waits 5 s for its answer): a goal on the target that
+    comes when the magnet could no longer come on in that time leaves the magnet off."""
+    run, _ = _run(waits=True)
+    run.send(MagnetRequest(2, GCS, MagnetAction.GRAB))
+    late = GRAB_ON_TARGET_WAIT_S - GRAB_ON_AHEAD_S + 0.3
+    _fly(run, GRAB_ON_TARGET_WAIT_S + 0.5, target_from_s=late)
+    assert run.magnet_commands() == []
+    assert run.last_state(2) is RequestState.FAILED

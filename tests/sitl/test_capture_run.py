@@ -1,5 +1,5 @@
 """The capture script's mission loop (``run_capture``) against a vehicle and an arm on one
-loopback UDP socket, each step scripted: a grab whose magnet came on beside the object fails the
+loopback UDP socket, each step scripted: a grab whose magnet, on, was never on the object fails the
 capture, and the ArduPilot script asks the grab again only while the mission holds its item."""
 
 from __future__ import annotations

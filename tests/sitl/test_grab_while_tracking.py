@@ -14,6 +14,7 @@ from payload_ctrl.core.events import (
     Refusal,
     RequestState,
     RequestUpdate,
+    StopRequest,
     TargetFrame,
     TargetRefused,
     TargetUpdate,
@@ -72,7 +73,7 @@ def test_target_updates_during_a_grab_are_taken_and_followed():
     assert grab[-1].text.startswith("on the target: the magnet, on, came ")
 
 
-def test_a_grab_in_an_intercept_waits_for_the_arm_and_fails_when_it_never_gets_there():
+def test_a_grab_in_an_intercept_waits_for_a_goal_on_the_target_and_fails_when_none_comes():
     sim = booted(Sway(roll_amp_rad=0.0, pitch_amp_rad=0.0, yaw_rate_rad_s=0.0, yaw0_rad=0.0))
     far = (0.60, 0.0, 0.24)  # out of the arm's reach: every re-solve is refused
 
@@ -113,7 +114,7 @@ def test_a_grab_whose_target_is_away_when_the_magnet_comes_on_is_done_when_the_a
     assert switched == [MagnetAction.GRAB], "one magnet command: it stayed on"
 
 
-def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_the_magnet_on():
+def test_a_grab_whose_target_stays_away_fails_missed_and_keeps_the_magnet_on():
     """The target leaves the arm's reach after the magnet was commanded and stays away: the
     magnet is on, holding nothing, when the grab's wait ends. The grab says so, the magnet stays
     on until a release, and another grab is refused until then (it would be a no-op reported
@@ -152,6 +153,22 @@ def test_a_grab_whose_magnet_comes_on_beside_the_target_fails_missed_and_keeps_t
     assert retry[-1].state is RequestState.DONE
     assert "on the target" in retry[-1].text
     assert sim.core.magnet_state is MagnetState.ON
+
+
+def test_a_grab_stopped_with_its_magnet_on_refuses_the_next_grab_until_a_release():
+    """A STOP while the magnet, on, waits for the object ends the grab unjudged: the magnet is
+    on holding nothing as far as the arm can tell, and a grab now would be answered done."""
+    sim, point, start = magnetising_on_a_target()
+    point[0] = 0.60  # out of reach: the grab waits with the magnet on
+    drifting(sim, point, 1.5, 0.0)
+    assert sim.core.magnet_state is MagnetState.ON
+    sim.send(StopRequest(3, GCS))
+    grab = [o for _, o in sim.outputs[start:] if isinstance(o, RequestUpdate) and o.request_id == 2]
+    assert grab[-1].state is RequestState.FAILED
+    mark = len(sim.outputs)
+    sim.send(MagnetRequest(4, GCS, MagnetAction.GRAB))
+    again = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate)]
+    assert (again[-1].state, again[-1].refusal) == (RequestState.REFUSED, Refusal.MISSED)
 
 
 def test_a_grab_whose_target_is_lost_while_the_magnet_comes_on_is_missed_not_judged():

@@ -101,14 +101,17 @@ def first_grab(mission: Mission, looks: float = GRAB_ON_TARGET_WAIT_S) -> str:
     """What the controller's rule makes of the first grab: ``grabbed``, ``beside`` (done, the
     object not taken), ``MISSED``, ``MISSED, taken`` or ``never`` (no goal on the target in
     time). The magnet comes on at the first STATUS ``GRAB_ON_AHEAD_S`` after the rule first
-    holds; the grab is judged at each STATUS from then until ``looks`` (s) after its request
-    (at least that first one)."""
+    holds (while the magnet can still come on within ``GRAB_ON_TARGET_WAIT_S``); the grab is
+    judged at each STATUS from then until ``looks`` (s) after its request (at least that first
+    one)."""
     moments, reports = mission.moments, mission.reports
     if not moments:
         return "never"
     start = moments[0].t
     end = start + GRAB_ON_TARGET_WAIT_S
-    magnetised = next((m.t for m in moments if m.on_target and m.t <= end), None)
+    # as the runner: only while the magnet can still come on within the grab's time
+    in_time = end - GRAB_ON_AHEAD_S
+    magnetised = next((m.t for m in moments if m.on_target and m.t <= in_time), None)
     if magnetised is None:
         return "never"
     on = [r for r in reports if r.t >= magnetised + GRAB_ON_AHEAD_S]

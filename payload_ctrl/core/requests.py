@@ -359,10 +359,7 @@ class RequestRunner:
                 request.deadline_s = now + s.magnet_timeout_s
                 request.seq = self._session.send_magnet(request.magnet, request.request_id)
         elif phase is Phase.CONTACT:
-            if now > request.deadline_s:  # a STATUS after the grab's time is not a look
-                self._miss(request, out)
-            else:
-                self._judge_grab(now, board, out)
+            self._judge_grab(now, board, out)
         elif board.magnet is MAGNET_GOAL[request.magnet]:
             if request.aimed:
                 self._go(Cue.MAGNET_ON_FOR_CONTACT)
@@ -379,7 +376,10 @@ class RequestRunner:
         that does not show the magnet ON is not a look."""
         request = self.request
         assert request is not None
-        on = board.magnet is MAGNET_GOAL[MagnetAction.GRAB]
+        if now > request.deadline_s:  # a STATUS after the grab's time is not a look
+            self._miss(request, out)
+            return
+        on = board.magnet is MagnetState.ON
         grab = self._tracker.grab_estimate(now, board) if on else None
         if grab is not None and grab.on_target:
             self._finish(

@@ -23,7 +23,8 @@ Printed, per row of ``bench_capture``'s table:
 
 Seeds are ``base .. base + missions - 1`` (default base: fresh and printed).
 Run: ``python bench/bench_grab_timing.py`` (two missions, as ``make bench``), ``--missions N``,
-``--base B``, ``--row R``, ``--jobs J``. docs/capture-bench.md "When to grab" has a full run.
+``--base B``, ``--row R``, ``--jobs J``. docs/capture-bench.md "The magnet held on the target"
+has a full run.
 """
 
 from __future__ import annotations

@@ -93,8 +93,9 @@ class OuterLoop:
 
 
 DESCENT_WHILE_ON_M = 0.10
-"""How far (m) below its target when the magnet came on the steering may still take the
-vehicle while the magnet holds: a deck's heave to follow, not a descent after the magnet."""
+"""How far (m) below the lowest target it made before the magnet came on the steering may
+still take the vehicle while the magnet holds: a deck's heave to follow down to its troughs,
+not a descent after the magnet."""
 
 
 @dataclass
@@ -127,15 +128,18 @@ class Steering:
     _lowest_m: float | None = None
     """While set (``bound_descent``): the lowest height (m, estimate frame, down) a target may
     take."""
+    _deepest_m: float | None = None
+    """The lowest target (m, estimate frame, down) made from a fresh fix while unbound."""
 
     def bound_descent(self, bound: bool) -> None:
-        """Let the targets go no more than ``DESCENT_WHILE_ON_M`` below the last one (``bound``),
-        or follow the object's height freely again. While the magnet is on, the object may hang
-        on it: a vehicle following its height would descend after its own magnet."""
+        """Let the targets go no more than ``DESCENT_WHILE_ON_M`` below the lowest one made
+        before (``bound``), or follow the object's height freely again. While the magnet is on,
+        the object may hang on it: a vehicle following its height would descend after its own
+        magnet; bound to the troughs it followed before, it still follows a deck's heave."""
         if not bound:
             self._lowest_m = None
-        elif self._lowest_m is None and self._held is not None:
-            self._lowest_m = self._held[2] + DESCENT_WHILE_ON_M
+        elif self._lowest_m is None and self._deepest_m is not None:
+            self._lowest_m = self._deepest_m + DESCENT_WHILE_ON_M
 
     def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
         """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
@@ -201,6 +205,8 @@ class Steering:
             velocity = (velocity[0], velocity[1], min(0.0, velocity[2]))
         position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
         self._held = position
+        if self._lowest_m is None:
+            self._deepest_m = max(position[2], self._deepest_m or -math.inf)
         accel = self._outer_loop(now_s, age, error, vel)
         self._last_s = now_s
         return position, velocity, accel

@@ -147,6 +147,34 @@ def test_while_the_magnet_is_on_the_steering_descends_no_further_than_its_bound(
     assert freed is not None and freed[0][2] > -1.0 + DESCENT_WHILE_ON_M + 0.1
 
 
+def test_while_the_magnet_is_on_the_steering_still_follows_a_heave_down_to_its_troughs():
+    """A deck's object the vehicle followed 0.4 m up and down before the magnet came on at a
+    crest: while the magnet is on the targets follow the next trough down (the object out of the
+    arm's room otherwise) to ``DESCENT_WHILE_ON_M`` below the lowest target made before."""
+    steer = Steering((0.0, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
+
+    def heave(t: float) -> float:
+        return -0.8 - 0.2 * math.cos(2.0 * math.pi * t / 4.0)  # the object (m, down), 4 s
+
+    def follow(steps: range) -> float:
+        """The lowest target (m, down) over ``steps`` fixes at 20 Hz, the vehicle on its target."""
+        lowest = -math.inf
+        for k in steps:
+            t = k * 0.05
+            steer.on_position(t, (0.0, 0.0, heave(t) - 0.2), (0.0, 0.0, 0.0))
+            steer.on_fix(t, (0.0, 0.0, heave(t)))
+            target = steer.setpoint(t)
+            assert target is not None
+            lowest = max(lowest, target[0][2])
+        return lowest
+
+    lowest = follow(range(0, 81))  # a whole period
+    steer.bound_descent(True)  # at a crest
+    deepest = follow(range(81, 121))  # half a period: down to the trough
+    assert deepest == pytest.approx(lowest, abs=0.02), "the trough followed"
+    assert deepest <= lowest + DESCENT_WHILE_ON_M
+
+
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():
     loop = OuterLoop(p=20.0, d=8.0, i=10.0, accel_max_m_s2=2.0, filter_hz=0.0)
     steer = Steering((0.0, 0.0, 0.2), loop=loop)

@@ -314,6 +314,7 @@ class Controller:
         previous = session.board
         if status.magnet is not MagnetState.ON and status.magnet is not MagnetState.UNKNOWN:
             tracker.grab_missed = False
+        tracker.on_magnet_status(now, status)  # before the grab is judged at this STATUS
         if session.on_status(now, status, out):
             requests.fail(out, Refusal.BOARD_FAULT, "board rebooted")
             if tracker.hold is not None:

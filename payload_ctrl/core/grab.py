@@ -44,6 +44,8 @@ class GrabEstimate(NamedTuple):
     """The estimate's error, per axis (m, one standard deviation)."""
     probability: float
     """That the magnet is truly within ``GRAB_CAPTURE_RADIUS_M`` of the object."""
+    held: bool = False
+    """Judged by the fixes that kept with the magnet (``core.contact``), not by the track."""
 
     @property
     def on_target(self) -> bool:

@@ -9,11 +9,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from payload_ctrl.core.contact import ContactWindow
 from payload_ctrl.core.decision import choice_refusal
 from payload_ctrl.core.events import (
     BoardFlags,
     BoardStatus,
     MagnetAction,
+    MagnetState,
     OutputEvent,
     Refusal,
     Severity,
@@ -91,6 +93,8 @@ class Tracker:
         self.next_resolve_s = -math.inf
         self.resolved_ok = False
         """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
+        self.contact = ContactWindow()
+        """The fixes against the magnet while it is ON (``core.contact``)."""
         self.grab_missed = False
         """The magnet is on from a grab that missed its target (holding nothing): another grab
         would be a no-op reported done, so it is refused until the magnet is seen off."""
@@ -119,6 +123,7 @@ class Tracker:
         """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""
         self.hold = None
         self.resolved_ok = False
+        self.contact.clear()
         self._session.forget_owner(HOLD_OWNER)
 
     def next_due_s(self, due: float, after_s: float) -> float:
@@ -181,6 +186,8 @@ class Tracker:
             o = self._vehicle.wander.at(t)
             target = (target[0] - o[0], target[1] - o[1], target[2] - o[2])
         verdict = tracker.update(t, target, update.velocity)
+        if not starting:  # the camera's fix, whether the track's models expected it or not
+            self._note_contact(now, update.frame, update.target, t)
         if not verdict.accepted:
             self._counters.refusals[Refusal.OUT_OF_RANGE] += 1
             out.append(
@@ -194,6 +201,24 @@ class Tracker:
             self.hold = Hold(update.frame, update.target, intercept=True)
             self.next_resolve_s = now
             out.append(StatusText(Severity.INFO, f"intercepting a {update.frame.value} target"))
+
+    def _note_contact(self, now: float, frame: TargetFrame, point: Vec3, t_vehicle: float) -> None:
+        """A fix (``frame``, m) stamped ``t_vehicle`` (s, vehicle clock) into the arm frame with
+        the attitude and the vehicle at its stamp, for ``contact`` while the magnet is ON."""
+        vehicle = self._vehicle
+        t = vehicle.clock.to_companion(t_vehicle)
+        if not self.contact.watching or t is None:
+            return
+        estimate = vehicle.filter.estimate_at(t_vehicle)
+        if estimate is None:
+            return
+        try:
+            fix, _ = vehicle.to_arm_with(
+                estimate, now, frame, point, t - now - self.settings.actuation_delay_s
+            )
+        except RefusedError:
+            return
+        self.contact.on_fix(t, fix)
 
     # ------------------------------------------------------------------ re-solving
 
@@ -410,33 +435,84 @@ class Tracker:
         on (an EPM that is on takes what it touches: ``RequestRunner._judge_grab``)."""
         return self.intercepting and self.resolved_ok and self._session.goal_q is not None
 
+    def on_magnet_status(self, now: float, board: BoardStatus) -> None:
+        """A board STATUS: where the magnet is, for ``contact``, while it is ON in an intercept;
+        anything else forgets the contact."""
+        if (
+            board.magnet is MagnetState.ON
+            and self.intercepting
+            and all(math.isfinite(v) for v in board.joints_rad)
+        ):
+            self.contact.on_magnet(now, forward(self.settings.arm, board.joints_rad).end_effector)
+        else:
+            self.contact.clear()
+
     def grab_estimate(self, now: float, board: BoardStatus) -> GrabEstimate | None:
-        """Where the magnet (measured joints) is against the tracked target now, with the
-        estimate's error (``core.grab``); None when there is no target to judge by (no track,
-        the intercept ended, attitude or position stale)."""
+        """Where the magnet (measured joints, ON) is against the object now, with the estimate's
+        error (``core.grab``): by the target's track, or by the fixes that kept with the magnet
+        (``core.contact``), whichever is the likelier capture; None when there is neither (no
+        track, the intercept ended, attitude or position stale)."""
         estimate = self._vehicle.attitude_now(now)
         if estimate is None or not all(math.isfinite(v) for v in board.joints_rad):
             return None
-        hold = self.hold
-        t_vehicle = self._vehicle.clock.to_vehicle(now)
-        predicted = None if t_vehicle is None else self.track.predict_motion(t_vehicle)
-        # the vehicle where it is now, not where it will be when the arm acts
-        target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
-        if target_arm is None or predicted is None or hold is None:
-            return None
         magnet = forward(self.settings.arm, board.joints_rad).end_effector
-        miss = math.dist(magnet, target_arm)
+        hold = self.hold
+        if hold is None or not hold.intercept:
+            return None
         position_age = (
             max(0.0, now - self._vehicle.position_arrival_s)
             if hold.frame is TargetFrame.LOCAL_NED
             else 0.0
         )
+        looks = [
+            look
+            for look in (
+                self._by_track(now, estimate, magnet, position_age),
+                self._by_fixes(now, estimate, magnet, position_age),
+            )
+            if look is not None
+        ]
+        return max(looks, key=lambda look: look.probability, default=None)
+
+    def _by_track(
+        self, now: float, estimate: AttitudeEstimate, magnet: Vec3, position_age_s: float
+    ) -> GrabEstimate | None:
+        """The magnet against the track's prediction for now."""
+        t_vehicle = self._vehicle.clock.to_vehicle(now)
+        predicted = None if t_vehicle is None else self.track.predict_motion(t_vehicle)
+        # the vehicle where it is now, not where it will be when the arm acts
+        target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
+        if target_arm is None or predicted is None:
+            return None
+        miss = math.dist(magnet, target_arm)
         sigma = estimate_error_m(
             max(predicted.position_var) * predicted.noise_scale,
             max(estimate.angle_var[0], estimate.angle_var[1]),
             estimate.angle_var[2],
             target_arm,
-            position_age,
+            position_age_s,
             math.hypot(*magnet),
         )
         return GrabEstimate(miss, sigma, capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M))
+
+    def _by_fixes(
+        self, now: float, estimate: AttitudeEstimate, magnet: Vec3, position_age_s: float
+    ) -> GrabEstimate | None:
+        """The magnet against the offset the latest fixes kept from it (``core.contact``): their
+        mean, with its error and the attitude's, the position's and the joints' as for the
+        track."""
+        held = self.contact.held_offset(now, self.settings.target_track.position_std_m)
+        if held is None:
+            return None
+        offset, offset_std = held
+        miss = math.hypot(*offset)
+        sigma = estimate_error_m(
+            offset_std * offset_std,
+            max(estimate.angle_var[0], estimate.angle_var[1]),
+            estimate.angle_var[2],
+            magnet,
+            position_age_s,
+            math.hypot(*magnet),
+        )
+        p = capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M)
+        return GrabEstimate(miss, sigma, p, held=True)

@@ -375,8 +375,9 @@ class Tracker:
             return math.inf if best is None else best.travel_s
 
         meet = earliest_meeting(predict, travel_time)
-        if meet is None:
-            return None
+        if meet is None:  # no point of its path in reach: the target now, refused as it is
+            now_point = predict(0.0)
+            return None if now_point is None else (now_point, gravity)
         # when to meet, by the constant-velocity path (cheap to scan); where, near the meeting,
         # by the model set, which averages a still object's fixes instead of following each one
         # (a deck: its wave)

@@ -169,6 +169,9 @@
       <entry value="256" name="PAYLOAD_STATUS_FLAGS_GRAB_MISSED">
         <description>A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.</description>
       </entry>
+      <entry value="512" name="PAYLOAD_STATUS_FLAGS_ON_TARGET">
+        <description>An intercept runs and its re-solves have found goals on the target itself (never only part of the way) without a break for a while (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room in a few tenths of a second.</description>
+      </entry>
     </enum>
     <enum name="PAYLOAD_CONTROL_ACTION">
       <description>Param 1 of MAV_CMD_PAYLOAD_CONTROL.</description>

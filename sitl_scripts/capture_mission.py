@@ -8,7 +8,8 @@ move: the drifting-object variant). The arm tracks the object from the vision so
   mission until the arm ACKs ACCEPTED (magnet on / off), so this script only watches.
 - ArduPilot: the mission holds in NAV_SCRIPT_TIME (timeout = the longest wait); when the vehicle
   reports that item current and the arm is intercepting the object (HOLDING: without a track a
-  grab is a plain magnet command, answered done with nothing under it), this script sends
+  grab is a plain magnet command, answered done with nothing under it) and says it is steadily
+  on it (ON_TARGET in its PC_FLAGS mirror: ``wait_on_target``), this script sends
   MAV_CMD_DO_GRIPPER to the arm (through the autopilot's routing), again after each FAILED (the
   arm never on the object in its wait) while the item holds, and, once it is ACCEPTED, moves the
   mission on with MISSION_SET_CURRENT (sent again until MISSION_CURRENT shows the next item). When
@@ -282,14 +283,7 @@ def run_capture(
             served.add(seq)
             grab = seq == plan.grab_seq
             action, name = (GRIPPER_GRAB, "grab") if grab else (GRIPPER_RELEASE, "release")
-            # a grab only on an object the arm is intercepting: without one it would be a plain
-            # magnet command, answered done with nothing under it; the step's own timeout ends
-            # the wait (then "never HOLDING" above)
-            while grab and gcs.arm_state != "HOLDING" and gcs.current == seq:
-                if time.monotonic() > end:
-                    raise CaptureError("the arm never intercepted the object at the grab")
-                gcs.pump(0.05)
-            if gcs.current != seq:
+            if grab and not wait_on_target(gcs, seq, end):
                 continue
             gcs.missed_at = None
             result = gcs.gripper(name, action)
@@ -302,6 +296,8 @@ def run_capture(
                     released = gcs.gripper("release missed", GRIPPER_RELEASE)
                     if released != 0:
                         raise CaptureError(f"the arm answered release with MAV_RESULT {released}")
+                if not wait_on_target(gcs, seq, end):
+                    break
                 gcs.missed_at = None
                 result = gcs.gripper(name, action)
             if result != 0:
@@ -320,6 +316,21 @@ def run_capture(
         raise CaptureError(f"the magnet is {gcs.magnet_state} after the release")
     if gcs.arm_at_touchdown != "PARKED":
         raise CaptureError(f"the arm was {gcs.arm_at_touchdown}, not PARKED, at the touchdown")
+
+
+def wait_on_target(gcs: MissionWatch, seq: int, end: float) -> bool:
+    """Wait until the arm intercepts the object (HOLDING: without a track a grab would be a
+    plain magnet command, answered done with nothing under it) and says it is steadily on it
+    (ON_TARGET in the PC_FLAGS mirror: a vehicle still closing on the object passes it through
+    the arm's room); False when the mission left item ``seq`` first (its own timeout ends the
+    wait: then "never HOLDING"), CaptureError past ``end`` (monotonic s)."""
+    while not (gcs.arm_state == "HOLDING" and gcs.flags & PayloadStatusFlags.ON_TARGET):
+        if gcs.current != seq:
+            return False
+        if time.monotonic() > end:
+            raise CaptureError("the arm never intercepted the object at the grab")
+        gcs.pump(0.05)
+    return gcs.current == seq
 
 
 def held_capture(gcs: MissionWatch, flavour: Flavour) -> CapturePlan:

@@ -10,16 +10,16 @@ companion (``sitl_scripts.steering``) moves that hover over the object from the 
 closed loop of controller core, emulated board and arm (``ClosedLoop``); the vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
-waypoint (ArduPilot's capture script: once the arm intercepts the object, too), and is asked again
-each time the arm answers FAILED (no goal on the object in its wait, or, MISSED, the magnet, on,
-never on it: then released first) until ``grab_window_s`` is over (the ArduPilot plan's
-NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within ``MIS_PD_TO``). The
-magnet takes the object the first moment it is within ``capture_radius_m`` (``CAPTURE_RADIUS_M``)
-of the object's point (``magnet_to_object_m``) while the emulated EPM is ON (it is then a
-permanent magnet: it takes what it touches), and lets it go at a release; the grab counts when
-the arm answers it done (ACCEPTED) with the object taken. The object taken hangs on the magnet
-(the camera sees it there) until a release lets it fall back onto its surface, where it was
-carried to.
+waypoint (ArduPilot's capture script: once the arm says it is steadily on the object, too,
+ON_TARGET), and is asked again each time the arm answers FAILED (no goal on the object in its
+wait, or, MISSED, the magnet, on, never on it: then released first) until ``grab_window_s`` is
+over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within
+``MIS_PD_TO``). The magnet takes the object the first moment it is within ``capture_radius_m``
+(``CAPTURE_RADIUS_M``) of the object's point (``magnet_to_object_m``) while the emulated EPM is
+ON (it is then a permanent magnet: it takes what it touches), and lets it go at a release; the
+grab counts when the arm answers it done (ACCEPTED) with the object taken. The object taken
+hangs on the magnet (the camera sees it there) until a release lets it fall back onto its
+surface, where it was carried to.
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
   vehicle's estimate plus what the camera sees), or with ``vision_frame="level"`` in the level
@@ -375,11 +375,17 @@ def capture_grab(
         if held and taken_at_m is None:
             dropped_m = (obj[0] - own[0], obj[1] - own[1])
         # ArduPilot's capture script grabs only while the arm intercepts the object (without a
-        # track a grab is a plain magnet command); PX4's mission sends its DO_GRIPPER as it is
+        # track a grab is a plain magnet command) and says it is steadily on it (ON_TARGET);
+        # PX4's mission sends its DO_GRIPPER as it is
         if (
             not grab_sent
             and sim.now >= grab_at
-            and not (script_waits and sim.core.arm_state is not ArmState.HOLDING)
+            and not (
+                script_waits
+                and not (
+                    sim.core.arm_state is ArmState.HOLDING and sim.core.steadily_on_target(sim.now)
+                )
+            )
         ):
             grab_sent = True
             if observe is not None:

@@ -475,8 +475,10 @@ PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED = 128
 enums["PAYLOAD_STATUS_FLAGS"][128] = EnumEntry("PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED", """Unsigned MAVLink packets are refused.""")
 PAYLOAD_STATUS_FLAGS_GRAB_MISSED = 256
 enums["PAYLOAD_STATUS_FLAGS"][256] = EnumEntry("PAYLOAD_STATUS_FLAGS_GRAB_MISSED", """A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.""")
-PAYLOAD_STATUS_FLAGS_ENUM_END = 257
-enums["PAYLOAD_STATUS_FLAGS"][257] = EnumEntry("PAYLOAD_STATUS_FLAGS_ENUM_END", """""")
+PAYLOAD_STATUS_FLAGS_ON_TARGET = 512
+enums["PAYLOAD_STATUS_FLAGS"][512] = EnumEntry("PAYLOAD_STATUS_FLAGS_ON_TARGET", """An intercept runs and its re-solves have found goals on the target itself (never only part of the way) without a break for a while (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room in a few tenths of a second.""")
+PAYLOAD_STATUS_FLAGS_ENUM_END = 513
+enums["PAYLOAD_STATUS_FLAGS"][513] = EnumEntry("PAYLOAD_STATUS_FLAGS_ENUM_END", """""")
 
 # PAYLOAD_CONTROL_ACTION
 enums["PAYLOAD_CONTROL_ACTION"] = Enum()

@@ -22,6 +22,8 @@ def arm_status_snapshot(status: ControllerStatus) -> ArmStatusSnapshot:
         flags |= PayloadStatusFlags.SERVO_ERROR
     if status.grab_missed:
         flags |= PayloadStatusFlags.GRAB_MISSED
+    if status.on_target:
+        flags |= PayloadStatusFlags.ON_TARGET
     if status.arm_state is ArmState.FAULT:
         flags |= PayloadStatusFlags.BOARD_FAULT
     return ArmStatusSnapshot(

@@ -246,6 +246,11 @@ class Controller:
             return False, None
         return tracker.on_target_now(), tracker.grab_estimate(now, board)
 
+    def steadily_on_target(self, now: float) -> bool:
+        """Whether the intercept is steadily on its target at ``now`` (s): what the status's
+        ON_TARGET flag says (``Tracker.steadily_on_target``)."""
+        return self._tracker.steadily_on_target(now)
+
     def status(self, now: float) -> ControllerStatus:
         """A snapshot for status messages."""
         session, vehicle, tracker = self._session, self._vehicle, self._tracker
@@ -278,6 +283,7 @@ class Controller:
             intercepting=hold is not None and hold.intercept,
             hold_frozen=hold is not None and bool(hold.frozen_reason),
             grab_missed=tracker.grab_missed,
+            on_target=tracker.steadily_on_target(now),
             attitude_fresh=estimate is not None,
             attitude_age_s=now - vehicle.attitude_arrival_s,
             position_fresh=vehicle.position_fresh(now),

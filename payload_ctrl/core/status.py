@@ -33,6 +33,8 @@ class ControllerStatus:
     intercepting: bool
     hold_frozen: bool
     grab_missed: bool
+    on_target: bool
+    """The intercept steadily on its target (``Tracker.steadily_on_target``): a grab's cue."""
     attitude_fresh: bool
     attitude_age_s: float
     position_fresh: bool

@@ -55,6 +55,11 @@ GRAB_ON_TARGET_WAIT_S = 4.5
 """How long a grab during an intercept may take (s), from its request to its answer: the wait
 for a goal on the target, the magnet's cycle and the contact after it; within the 5 s PX4 holds
 a mission's DO_GRIPPER for its ACK (MIS_PD_TO)."""
+ON_TARGET_STEADY_S = 0.5
+"""How long (s) an intercept's re-solves must have found goals on the target itself, without a
+break, before the arm says it is steadily on it (PAYLOAD_STATUS_FLAGS_ON_TARGET): a capture
+script's cue to grab. A vehicle still closing on the object passes it through the arm's room
+in a few tenths of a second."""
 MODEL_SET_AIM_S = (0.25, 0.75)
 """How far ahead (s) an intercept's meeting is aimed by the model set alone, and from how far by
 the constant-velocity path alone (linearly between): the model set averages a still object's
@@ -93,6 +98,9 @@ class Tracker:
         self.next_resolve_s = -math.inf
         self.resolved_ok = False
         """Whether the latest re-solve of a hold or intercept found a goal (not refused)."""
+        self.on_target_since_s: float | None = None
+        """Since when (s) every re-solve has found a grab on the target now
+        (``on_target_now``); None while the latest did not."""
         self.contact = ContactWindow()
         """The fixes against the magnet while it is ON (``core.contact``)."""
         self.grab_missed = False
@@ -123,6 +131,7 @@ class Tracker:
         """End the hold (or intercept): its goals waiting for the wire or a re-send never go out."""
         self.hold = None
         self.resolved_ok = False
+        self.on_target_since_s = None
         self.contact.clear()
         self._session.forget_owner(HOLD_OWNER)
 
@@ -226,6 +235,10 @@ class Tracker:
         if self.hold is not None and now >= self.next_resolve_s:
             self.next_resolve_s = now + self.period_s
             self._resolve(now, out)
+            since = self.on_target_since_s
+            self.on_target_since_s = (
+                (now if since is None else since) if self.on_target_now() else None
+            )
 
     def _resolve(self, now: float, out: list[OutputEvent]) -> None:
         """Re-solve a hold or an intercept for when the command will act."""
@@ -435,6 +448,12 @@ class Tracker:
         ``GRAB_ON_AHEAD_S`` later wherever the arm is then, and the grab is judged while it stays
         on (an EPM that is on takes what it touches: ``RequestRunner._judge_grab``)."""
         return self.intercepting and self.resolved_ok and self._session.goal_q is not None
+
+    def steadily_on_target(self, now: float) -> bool:
+        """Whether the re-solves have found a grab on the target now (``on_target_now``) for
+        ``ON_TARGET_STEADY_S`` without a break, up to ``now`` (s)."""
+        since = self.on_target_since_s
+        return self.on_target_now() and since is not None and now - since >= ON_TARGET_STEADY_S
 
     def on_magnet_status(self, now: float, board: BoardStatus) -> None:
         """A board STATUS: where the magnet is, for ``contact``, while it is ON in an intercept;

@@ -25,6 +25,7 @@ class PayloadStatusFlags(IntFlag):
     BOARD_FAULT = 64
     SIGNING_REQUIRED = 128
     GRAB_MISSED = 256
+    ON_TARGET = 512
 
 
 @dataclass(frozen=True, slots=True)

@@ -48,8 +48,17 @@ class World:
     arm: str = "PARKED"
     magnet: str = "OFF"
     flags: int = int(PayloadStatusFlags.BOARD_LINK_OK)
+    steadily_on: bool = True
+    """The arm says it is steadily on the object (ON_TARGET) whenever it is HOLDING."""
     grabs: int = 0
     """DO_GRIPPER grabs received."""
+    grab_times: list[float] = field(default_factory=list)
+    """When (monotonic s) each grab came."""
+
+    @property
+    def mirrored_flags(self) -> int:
+        on = self.arm == "HOLDING" and self.steadily_on
+        return self.flags | (int(PayloadStatusFlags.ON_TARGET) if on else 0)
 
 
 Answer = Callable[[World, float], int]
@@ -93,7 +102,7 @@ class Peers(LoopbackPeer):
         self.send(ARM, mavlink2.MAVLink_heartbeat_message(MAV_TYPE_GRIPPER, 8, 0, 0, 4, 3))
         state = ARM_STATES.index(w.arm) | MAGNET_STATES.index(w.magnet) << 8
         self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_STATE", state))
-        self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_FLAGS", w.flags))
+        self.send(ARM, mavlink2.MAVLink_named_value_int_message(0, b"PC_FLAGS", w.mirrored_flags))
 
     def _serve_mission(self, msg: mavlink2.MAVLink_message) -> None:
         """The vehicle's side of a mission download (its plan: ``items``)."""
@@ -114,6 +123,8 @@ class Peers(LoopbackPeer):
             with self.lock:
                 for msg in parser.parse_buffer(data) or []:
                     if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_DO_GRIPPER:
+                        if msg.param2 == GRIPPER_GRAB:
+                            self.world.grab_times.append(time.monotonic())
                         result = self.answer(self.world, msg.param2)
                         self._mirror()  # what the answer changed, before the answer
                         ack = mavlink2.MAVLink_command_ack_message(211, result, 0, 0, 255, 190)
@@ -148,6 +159,33 @@ def fly(peers: Peers, autopilot: str, timeout_s: float, steps: Callable[[Peers],
     finally:
         flying.join()
         watch.link.close()
+
+
+def fly_through(
+    peers: Peers, items: int, grab: int, release: int, holding: Callable[[World], None]
+) -> None:
+    """The vehicle flying items 1 .. ``items`` - 1: at the grab and the release the script moves
+    the mission on (waited for, 5 s at most), each other item is reached 0.1 s apart, the arm
+    HOLDING at the item before the grab (``holding`` called then) and MOVING at the others;
+    then the arm PARKED and the vehicle disarmed."""
+    time.sleep(0.3)
+    for seq in range(1, items):
+        if seq in (grab, release):
+            end = time.monotonic() + 5.0
+            while peers.world.current == seq and time.monotonic() < end:
+                time.sleep(0.02)
+            continue
+        with peers.lock:
+            peers.world.arm = "HOLDING" if seq == grab - 1 else "MOVING"
+            if seq == grab - 1:
+                holding(peers.world)
+            peers.reach(seq)
+        time.sleep(0.1)
+    with peers.lock:
+        peers.world.arm = "PARKED"
+    time.sleep(0.3)
+    with peers.lock:
+        peers.world.armed = False
 
 
 def test_a_px4_capture_whose_grab_magnetised_beside_the_object_fails():
@@ -216,6 +254,45 @@ def test_the_ardupilot_script_asks_the_grab_again_only_while_the_mission_holds_i
     assert peers.world.grabs == 2
 
 
+def test_the_ardupilot_script_grabs_only_once_the_arm_says_it_is_steadily_on_the_object():
+    """The arm intercepts the object (HOLDING) a second before it says it is steadily on it
+    (ON_TARGET): a vehicle still closing on the object. The grab waits for ON_TARGET; answered
+    FAILED, it is asked again only once ON_TARGET, gone for a second, shows again; the capture
+    then goes on to its end."""
+    p = plan("ardupilot")
+    on_at: list[float] = []
+    """When (monotonic s) ON_TARGET showed, each time."""
+
+    def steadily_on_later(world: World) -> None:
+        world.steadily_on = False
+
+        def on() -> None:
+            on_at.append(time.monotonic())
+            world.steadily_on = True
+
+        threading.Timer(1.0, on).start()
+
+    def answer(world: World, action: float) -> int:
+        if action != GRIPPER_GRAB:
+            world.magnet = "OFF"
+            return ACCEPTED
+        world.grabs += 1
+        if world.grabs == 1:  # not on the object after all
+            steadily_on_later(world)
+            return FAILED
+        world.magnet = "ON"
+        return ACCEPTED
+
+    def steps(peers: Peers) -> None:
+        fly_through(peers, len(p.items), p.grab_seq, p.release_seq, steadily_on_later)
+
+    with Peers(answer) as peers:
+        fly(peers, "ardupilot", 10.0, steps)
+    times = peers.world.grab_times
+    assert len(times) == 2 and len(on_at) == 2, (times, on_at)
+    assert on_at[0] <= times[0] < on_at[1] <= times[1], (times, on_at)
+
+
 def test_the_ardupilot_script_grabs_at_the_grab_item_of_the_mission_the_vehicle_holds():
     """The mission as MAVSDK's Mission Planner import uploads it: its own home item first, the
     file's home line a waypoint, every item one further on. The script finds the grab and the
@@ -233,22 +310,7 @@ def test_the_ardupilot_script_grabs_at_the_grab_item_of_the_mission_the_vehicle_
         return ACCEPTED
 
     def steps(peers: Peers) -> None:
-        time.sleep(0.3)
-        for seq in range(1, len(held)):
-            if seq in (grab, release):  # the script moves the mission on
-                end = time.monotonic() + 3.0
-                while peers.world.current == seq and time.monotonic() < end:
-                    time.sleep(0.02)
-                continue
-            with peers.lock:
-                peers.world.arm = "HOLDING" if seq == grab - 1 else "MOVING"
-                peers.reach(seq)
-            time.sleep(0.1)
-        with peers.lock:
-            peers.world.arm = "PARKED"
-        time.sleep(0.3)
-        with peers.lock:
-            peers.world.armed = False
+        fly_through(peers, len(held), grab, release, lambda world: None)
 
     with Peers(answer) as peers:
         watch = watching(peers)

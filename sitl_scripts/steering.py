@@ -82,10 +82,12 @@ class OuterLoop:
     """A relative fix older than this (s) drives no acceleration (the integral is kept), nor is
     it carried on: the steering holds the last target made from a fresh one, still. Carried on,
     a track of a few fixes at the camera's edge flew the vehicle into the ground."""
-    within_m: float = 0.3
+    within_m: float = 0.5
     """The loop takes over once the horizontal error is first within this (m), the approach
     being the autopilot's, and holds on from then (a gust that pushes the vehicle farther is
-    when it is wanted); its integral grows only within it."""
+    when it is wanted); its integral grows only within it. At 0.3 m, 3 of 100 still-object
+    missions never took it over: the autopilot's own loop left the vehicle 0.3-0.44 m off the
+    object for the whole 12 s to arrive."""
     filter_hz: float = 1.5
     """The acceleration's first-order low-pass (Hz): the fixes' noise off the airframe; 0: none.
     At 1.5 Hz it halves what the loop adds to the calm hover's attitude rate (0.098 to 0.068 rad/s

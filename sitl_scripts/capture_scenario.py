@@ -349,7 +349,7 @@ def capture_grab(
                 quad.steer_to(*target)
             elif arrived is not None and sim.now >= arrived + search_after_s:
                 # not seen from the waypoint: search about it until the first fix
-                search = search or ExpandingSquare(waypoint, vision.view_m, ARRIVED_M)
+                search = search or ExpandingSquare(waypoint, vision.view_m)
                 quad.steer_to(search.setpoint(estimate), ZERO)
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived = sim.now

@@ -1,19 +1,19 @@
 """Whether the object keeps with the magnet: the camera's own fixes against the magnet's measured
 positions at the fixes' moments, both in the arm frame, while the magnet is ON.
 
-The grab's first judgement (``Tracker.grab_estimate``) compares the magnet with the target's
-track, whose models are a still, drifting or deck-borne object. An object the magnet has taken
-moves as the magnet does (the arm, the vehicle following a deck's heave), which none of them
-predicts: the track runs ahead of it and the magnet, holding it, looks 10-25 mm away. This is the
-second judgement, which needs no model: the last ``HELD_FIXES`` fixes, each taken into the arm
+A grab is judged by these (``Tracker.grab_estimate``), not by the target's track, whose models
+are a still, drifting or deck-borne object: one the magnet has taken moves as the magnet does
+(the arm, the vehicle following a deck's heave), which none of them predicts, so the track ran
+10-25 mm ahead of it; and judged at every STATUS, the track's estimate was over-confident (grabs
+answered done 15-19 mm from the object). The last ``HELD_FIXES`` fixes, each taken into the arm
 frame with the vehicle and attitude at its own stamp and less the magnet interpolated to that
-moment (the STATUS joints), are one constant offset and the camera's noise (their scatter within
-``HELD_STEADY_CHI2`` of the configured fix noise), and their mean puts the magnet within the
-capture radius at ``GRAB_CONFIDENCE``, its error the configured fix noise (or the fixes' own
-scatter, where larger) over their number. An object passing by faster than about 0.35 m/s fails
-the test (its offset moves by 17 mm or more between fixes); one passing slower may pass it, but
-the mean of a straight way's offsets is a point of that way: the object came at least that near
-the magnet. Distances in m, times in s (companion clock).
+moment (the STATUS joints), must be one constant offset and the camera's noise (their scatter
+within ``HELD_STEADY_CHI2`` of the configured fix noise); their mean is then the estimate, its
+error the configured fix noise (or the fixes' own scatter, where larger) over their number. An
+object passing by faster than about 0.35 m/s fails the test (its offset moves by 17 mm or more
+between fixes); one passing slower may pass it, but the mean of a straight way's offsets is a
+point of that way: the object came at least that near the magnet. Distances in m, times in s
+(companion clock).
 """
 
 from __future__ import annotations

@@ -1,15 +1,17 @@
 """Whether a grab on a tracked target holds the object: the arm's own estimate, with its error.
 
 At each STATUS that reports the magnet ON, the magnet is where the measured joints put it
-(forward kinematics) and the object where the target's track predicts it, both in the arm frame
-at that moment. Neither is exact: the track errs by what its innovations bear out
+(forward kinematics) and the object where the camera's latest fixes kept from it
+(``core.contact``), or, when they did not keep one offset, where the target's track predicts it
+(a look that is reported, never a capture: ``GrabEstimate.held``). Neither is exact: the fixes
+by the camera's noise over their number, the track by what its innovations bear out
 (``TargetPrediction.noise_scale``), the attitude by its filter's variance times the lever to the
 object, the vehicle's position by the acceleration it may have had since its last
 LOCAL_POSITION_NED, the joints by half a servo tick. Taken as one isotropic Gaussian of the
 largest of those spreads, the chance that the magnet is within ``GRAB_CAPTURE_RADIUS_M`` of the
 object has a closed form (:func:`capture_probability`); a grab is done at the first STATUS at
-which it is at least ``GRAB_CONFIDENCE``, MISSED when none is by the end of the grab's time
-(``core.requests``). Distances in m, times in s.
+which the object kept with the magnet at ``GRAB_CONFIDENCE`` at least, MISSED when none is by
+the end of the grab's time (``core.requests``). Distances in m, times in s.
 """
 
 from __future__ import annotations
@@ -49,8 +51,9 @@ class GrabEstimate(NamedTuple):
 
     @property
     def on_target(self) -> bool:
-        """Whether the grab holds the object at ``GRAB_CONFIDENCE``."""
-        return self.probability >= GRAB_CONFIDENCE
+        """Whether the grab holds the object: the object kept with the magnet (``held``) and
+        within the capture radius at ``GRAB_CONFIDENCE``."""
+        return self.held and self.probability >= GRAB_CONFIDENCE
 
 
 def _phi(x: float) -> float:

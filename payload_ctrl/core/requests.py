@@ -387,7 +387,7 @@ class RequestRunner:
                 Cue.ON_THE_OBJECT,
                 out,
                 f"on the target: the magnet, on, came {grab.miss_m * 1e3:.0f} mm from it"
-                f" ({_spread(grab)}){', the object keeping with it' if grab.held else ''}",
+                f" ({_spread(grab)}), the object keeping with it",
             )
         elif grab is not None:
             best = request.best

@@ -468,10 +468,12 @@ class Tracker:
             self.contact.clear()
 
     def grab_estimate(self, now: float, board: BoardStatus) -> GrabEstimate | None:
-        """Where the magnet (measured joints, ON) is against the object now, with the estimate's
-        error (``core.grab``): by the target's track, or by the fixes that kept with the magnet
-        (``core.contact``), whichever is the likelier capture; None when there is neither (no
-        track, the intercept ended, attitude or position stale)."""
+        """Where the magnet (measured joints) is against the object now, with the estimate's
+        error (``core.grab``): by the fixes that kept with the magnet (``core.contact``: what a
+        grab is judged by, ``held``), else by the target's track (a look, never a capture: its
+        models do not predict an object the magnet carries, and judged at every STATUS it was
+        over-confident); None when there is neither (no track, the intercept ended, attitude
+        or position stale)."""
         estimate = self._vehicle.attitude_now(now)
         if estimate is None or not all(math.isfinite(v) for v in board.joints_rad):
             return None
@@ -484,15 +486,8 @@ class Tracker:
             if hold.frame is TargetFrame.LOCAL_NED
             else 0.0
         )
-        looks = [
-            look
-            for look in (
-                self._by_track(now, estimate, magnet, position_age),
-                self._by_fixes(now, estimate, magnet, position_age),
-            )
-            if look is not None
-        ]
-        return max(looks, key=lambda look: look.probability, default=None)
+        held = self._by_fixes(now, estimate, magnet, position_age)
+        return held or self._by_track(now, estimate, magnet, position_age)
 
     def _by_track(
         self, now: float, estimate: AttitudeEstimate, magnet: Vec3, position_age_s: float

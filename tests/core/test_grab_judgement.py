@@ -48,11 +48,11 @@ def _seen(k: int, noise_m: float, offset_m: float) -> tuple[float, float, float]
     return (x + sign * noise_m, y + offset_m - sign * noise_m, z + sign * noise_m)
 
 
-def grab(noise_m: float, offset_m: float, stream_after_command: bool = True) -> Run:
+def grab(noise_m: float, offset_m: float, seen_for_s: float = math.inf) -> Run:
     """A grab (request 2) in an intercept of ``TARGET`` seen with ``noise_m``: the board follows
     the goals until the magnet is commanded, then stays where it is while the object is seen
-    ``offset_m`` (m, along y) away (or, ``stream_after_command`` False, is no longer seen), and
-    reports the magnet ON a second later."""
+    ``offset_m`` (m, along y) away for ``seen_for_s`` (s) more (then no longer seen), and
+    reports the magnet ON a second after the command."""
     run = Run().booted()
     run.level_flight()
     commanded_at: float | None = None
@@ -60,7 +60,7 @@ def grab(noise_m: float, offset_m: float, stream_after_command: bool = True) -> 
     for i in range(600):  # 6 s at 100 Hz: attitude each step, vision and board at 20 Hz
         if i % 5 == 0:
             on = commanded_at is not None
-            if not on or stream_after_command:
+            if commanded_at is None or run.now - commanded_at < seen_for_s:
                 fix = _seen(k, noise_m, offset_m if on else 0.0)
                 run.send(TargetUpdate(GCS, TargetFrame.LEVEL, fix, run.now - 90.0))
                 k += 1
@@ -108,10 +108,21 @@ def test_a_grab_near_the_object_but_too_uncertain_to_hold_it_is_missed():
 
 
 def test_a_grab_whose_target_is_no_longer_seen_when_the_magnet_comes_on_is_missed():
-    run = grab(noise_m=0.002, offset_m=0.0, stream_after_command=False)
+    run = grab(noise_m=0.002, offset_m=0.0, seen_for_s=0.0)
     final = run.updates(2)[-1]
     assert (final.state, final.refusal) == (RequestState.FAILED, Refusal.MISSED), final.text
     assert "not judged" in final.text
+
+
+def test_a_grab_the_track_alone_puts_on_the_object_is_missed():
+    """The camera loses the object 0.95 s after the magnet's command, just before the magnet is
+    ON: the track still predicts the still object at the magnet (its intercept ends a second
+    after the last fix), but no fix sees the object keep with the magnet. The track's look is
+    reported, never taken for a capture."""
+    run = grab(noise_m=0.002, offset_m=0.0, seen_for_s=0.95)
+    final = run.updates(2)[-1]
+    assert (final.state, final.refusal) == (RequestState.FAILED, Refusal.MISSED), final.text
+    assert _mm(final.text) < 5, "the track's look had the magnet on the object"
 
 
 # ---------------------------------------------------------------- the probability itself

@@ -3,18 +3,21 @@
 A grab in an intercept magnetises once the intercept has a goal on the target; the board reports
 the magnet ON about ``GRAB_ON_AHEAD_S`` later, and the magnet, on, takes the object the first
 moment it is within the capture radius; the arm answers the grab done at the first STATUS at
-which its own estimate puts the magnet on the object, MISSED when the grab's time
-(``GRAB_ON_TARGET_WAIT_S``) ends first. While the arm tracks the object, the magnet command
-changes nothing of its motion, so a mission flown without any grab (``capture_grab(observe=...)``)
-shows what a grab would have done: every 10 ms from when the mission would first ask, the
-controller's own outlook (``Controller.grab_outlook``: whether its wait would magnetise now, and
-its estimate of the magnet against the object) beside the truth (the magnet's distance from the
-object), and the same at each board STATUS.
+which the camera's fixes show the object keep with the magnet within that radius
+(``core.contact``), MISSED when the grab's time (``GRAB_ON_TARGET_WAIT_S``) ends first. A
+withheld mission's magnet is never on, so this bench judges by the track's estimate at each
+STATUS instead (the rule before the fixes: it over-counts done beside on the deck). While the
+arm tracks the object, the magnet command changes nothing of its motion, so a mission flown
+without any grab (``capture_grab(observe=...)``) shows what a grab would have done: every 10 ms
+from when the mission would first ask, the controller's own outlook
+(``Controller.grab_outlook``: whether its wait would magnetise now, and its estimate of the
+magnet against the object) beside the truth (the magnet's distance from the object), and the
+same at each board STATUS.
 
 Printed, per row of ``bench_capture``'s table:
 
-- the first grab by the controller's rule: done with the object taken, done beside it (not
-  taken), MISSED (and of those, taken all the same), never magnetised;
+- the first grab by the controller's rule, judged by the track: done with the object taken,
+  done beside it (not taken), MISSED (and of those, taken all the same), never magnetised;
 - the same grab judged at one look only, the first STATUS with the magnet ON (the rule before
   the magnet was held on the target), for comparison;
 - the estimate's probability against the truth: how often the magnet was truly within the

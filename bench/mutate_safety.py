@@ -873,8 +873,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a grab judged done by its estimated miss alone, its uncertainty ignored",
         "payload_ctrl/core/grab.py",
+        "        return self.held and self.probability >= GRAB_CONFIDENCE\n",
+        "        return self.held and self.miss_m <= GRAB_CAPTURE_RADIUS_M\n",
+        ("tests/core/test_grab_judgement.py",),
+    ),
+    Mutation(
+        "a grab judged done by the track's look, the object never seen keeping with the magnet",
+        "payload_ctrl/core/grab.py",
+        "        return self.held and self.probability >= GRAB_CONFIDENCE\n",
         "        return self.probability >= GRAB_CONFIDENCE\n",
-        "        return self.miss_m <= GRAB_CAPTURE_RADIUS_M\n",
         ("tests/core/test_grab_judgement.py",),
     ),
     Mutation(

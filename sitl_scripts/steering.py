@@ -94,6 +94,10 @@ class OuterLoop:
     rms; 0.051 without the loop) and leaves the hover error as it was."""
 
 
+TROUGHS_S = 12.0
+"""How far back (s) the lowest target before the magnet came on is taken from: about two of a
+sea state 3 deck's longest peak periods (``sitl_scripts.deck``), not the whole flight (a
+transient low target, or a grab lower down, would lift the bound for good)."""
 DESCENT_WHILE_ON_M = 0.10
 """How far (m) below the lowest target it made before the magnet came on the steering may
 still take the vehicle while the magnet holds: a deck's heave to follow down to its troughs,
@@ -130,8 +134,9 @@ class Steering:
     _lowest_m: float | None = None
     """While set (``bound_descent``): the lowest height (m, estimate frame, down) a target may
     take."""
-    _deepest_m: float | None = None
-    """The lowest target (m, estimate frame, down) made from a fresh fix while unbound."""
+    _targets_down: deque[tuple[float, float]] = field(default_factory=deque)
+    """(time s, height m, estimate frame, down) of the targets made from fresh fixes while
+    unbound, over the last ``TROUGHS_S``."""
 
     def bound_descent(self, bound: bool) -> None:
         """Let the targets go no more than ``DESCENT_WHILE_ON_M`` below the lowest one made
@@ -140,8 +145,9 @@ class Steering:
         magnet; bound to the troughs it followed before, it still follows a deck's heave."""
         if not bound:
             self._lowest_m = None
-        elif self._lowest_m is None and self._deepest_m is not None:
-            self._lowest_m = self._deepest_m + DESCENT_WHILE_ON_M
+        elif self._lowest_m is None and self._targets_down:
+            deepest = max(z for _, z in self._targets_down)
+            self._lowest_m = deepest + DESCENT_WHILE_ON_M
 
     def on_position(self, stamp_s: float, estimate_m: Vec3, velocity_m_s: Vec3) -> None:
         """The vehicle's LOCAL_POSITION_NED: its estimate (m) and velocity (m/s) at ``stamp_s``."""
@@ -208,7 +214,10 @@ class Steering:
         position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
         self._held = position
         if self._lowest_m is None:
-            self._deepest_m = max(position[2], self._deepest_m or -math.inf)
+            recent = self._targets_down
+            recent.append((now_s, position[2]))
+            while recent[0][0] < now_s - TROUGHS_S:
+                recent.popleft()
         accel = self._outer_loop(now_s, age, error, vel)
         self._last_s = now_s
         return position, velocity, accel

@@ -13,7 +13,7 @@ from sitl_scripts.deck import SEA_STATE_HS_M, Deck, Drift, peak_frequency_rad_s
 from sitl_scripts.dryden import intensities
 from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.position_source import GPS, RTK, PositionSource
-from sitl_scripts.steering import DESCENT_WHILE_ON_M, ZERO, OuterLoop, Steering
+from sitl_scripts.steering import DESCENT_WHILE_ON_M, TROUGHS_S, ZERO, OuterLoop, Steering
 
 
 @pytest.mark.parametrize("hs", [SEA_STATE_HS_M[2][0], 0.5, SEA_STATE_HS_M[3][1]])
@@ -173,6 +173,28 @@ def test_while_the_magnet_is_on_the_steering_still_follows_a_heave_down_to_its_t
     deepest = follow(range(81, 121))  # half a period: down to the trough
     assert deepest == pytest.approx(lowest, abs=0.02), "the trough followed"
     assert deepest <= lowest + DESCENT_WHILE_ON_M
+
+
+def test_a_low_target_long_before_the_magnet_came_on_does_not_lift_the_bound():
+    """One target 1 m lower at the start (a fix at the camera's edge), then a still hover for
+    longer than ``TROUGHS_S``: the bound is taken from the recent targets, not that one."""
+    steer = Steering((0.0, 0.0, 0.2), loop=OuterLoop(0.0, 0.0, 0.0))
+    steer.on_position(0.0, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+    steer.on_fix(0.0, (0.0, 0.0, 0.2))  # the object seemingly 1 m lower
+    assert steer.setpoint(0.0) is not None
+    t = 0.0
+    while t < TROUGHS_S + 2.0:
+        t += 0.05
+        steer.on_position(t, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.0, 0.0, -0.8))
+        assert steer.setpoint(t) is not None
+    steer.bound_descent(True)
+    for _ in range(20):  # the object seems to sink with the vehicle, 5 cm a fix
+        t += 0.05
+        steer.on_position(t, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.0, 0.0, -0.8 + 0.05 * (t - TROUGHS_S - 2.0) / 0.05))
+        target = steer.setpoint(t)
+        assert target is not None and target[0][2] <= -1.0 + DESCENT_WHILE_ON_M + 1e-6
 
 
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():

@@ -328,6 +328,8 @@ def wait_on_target(gcs: MissionWatch, seq: int, end: float) -> bool:
         if gcs.current != seq:
             return False
         if time.monotonic() > end:
+            if gcs.arm_state == "HOLDING":
+                raise CaptureError("the arm was never steadily on the object (ON_TARGET)")
             raise CaptureError("the arm never intercepted the object at the grab")
         gcs.pump(0.05)
     return gcs.current == seq

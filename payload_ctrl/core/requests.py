@@ -370,10 +370,11 @@ class RequestRunner:
                 self._finish(now, Cue.MAGNET_AS_ASKED, out)
 
     def _judge_grab(self, now: float, board: BoardStatus, out: list[OutputEvent]) -> None:
-        """A grab in an intercept, the magnet ON, at a board STATUS: DONE once the arm's own
-        estimate puts the magnet within the capture radius at ``GRAB_CONFIDENCE``; until then
-        the magnet stays on the target (MISSED when the grab's wait ends, ``_miss``). A STATUS
-        that does not show the magnet ON is not a look."""
+        """A grab in an intercept, the magnet ON, at a board STATUS: DONE once the camera's fixes
+        show the object keep with the magnet within the capture radius at ``GRAB_CONFIDENCE``
+        (``GrabEstimate.on_target``); until then the magnet stays on the target, the likeliest
+        look kept for the text (MISSED when the grab's wait ends, ``_miss``). A STATUS that does
+        not show the magnet ON is not a look."""
         request = self.request
         assert request is not None
         if now > request.deadline_s:  # a STATUS after the grab's time is not a look
@@ -409,6 +410,9 @@ class RequestRunner:
             if best is None
             else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
             f" ({_spread(best)}, under {GRAB_CONFIDENCE * 100:.0f} %)"
+            if best.held
+            else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
+            f" ({_spread(best)}), the object never seen keeping with it"
         )
         self.fail(
             out,

@@ -216,8 +216,8 @@ class Tracker:
         the attitude and the vehicle at its stamp, for ``contact`` while the magnet is ON."""
         vehicle = self._vehicle
         t = vehicle.clock.to_companion(t_vehicle)
-        if not self.contact.watching or t is None:
-            return
+        if not self.contact.watching or t is None or vehicle.attitude_now(now) is None:
+            return  # no fresh attitude: the fix cannot be placed
         estimate = vehicle.filter.estimate_at(t_vehicle)
         if estimate is None:
             return

@@ -392,7 +392,9 @@ class RequestRunner:
             )
         elif grab is not None:
             best = request.best
-            better = best is None or (grab.probability, -grab.miss_m) > (
+            # a look by the fixes before any by the track: only those can answer done
+            better = best is None or (grab.held, grab.probability, -grab.miss_m) > (
+                best.held,
                 best.probability,
                 -best.miss_m,
             )
@@ -405,15 +407,18 @@ class RequestRunner:
         estimate: MISSED (it is on, holding nothing as far as the arm can tell)."""
         self._tracker.grab_missed = True
         best = request.best
-        why = (
-            "not judged: the target's track or the vehicle's position was lost"
-            if best is None
-            else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
-            f" ({_spread(best)}, under {GRAB_CONFIDENCE * 100:.0f} %)"
-            if best.held
-            else f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
-            f" ({_spread(best)}), the object never seen keeping with it"
-        )
+        if best is None:
+            why = "not judged: the target's track or the vehicle's position was lost"
+        else:
+            why = (
+                f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
+                f" ({_spread(best)}"
+                + (
+                    f", under {GRAB_CONFIDENCE * 100:.0f} %)"
+                    if best.held
+                    else "), the object never seen keeping with it"
+                )
+            )
         self.fail(
             out,
             Refusal.MISSED,

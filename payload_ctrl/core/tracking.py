@@ -499,16 +499,10 @@ class Tracker:
         target_arm = self._tracked_in_arm(now, estimate, 0.0, -self.settings.actuation_delay_s)
         if target_arm is None or predicted is None:
             return None
-        miss = math.dist(magnet, target_arm)
-        sigma = estimate_error_m(
-            max(predicted.position_var) * predicted.noise_scale,
-            max(estimate.angle_var[0], estimate.angle_var[1]),
-            estimate.angle_var[2],
-            target_arm,
-            position_age_s,
-            math.hypot(*magnet),
+        variance = max(predicted.position_var) * predicted.noise_scale
+        return _estimate(
+            math.dist(magnet, target_arm), variance, target_arm, estimate, position_age_s, magnet
         )
-        return GrabEstimate(miss, sigma, capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M))
 
     def _by_fixes(
         self, now: float, estimate: AttitudeEstimate, magnet: Vec3, position_age_s: float
@@ -520,14 +514,30 @@ class Tracker:
         if held is None:
             return None
         offset, offset_std = held
-        miss = math.hypot(*offset)
-        sigma = estimate_error_m(
-            offset_std * offset_std,
-            max(estimate.angle_var[0], estimate.angle_var[1]),
-            estimate.angle_var[2],
-            magnet,
-            position_age_s,
-            math.hypot(*magnet),
+        variance = offset_std * offset_std
+        return _estimate(
+            math.hypot(*offset), variance, magnet, estimate, position_age_s, magnet, True
         )
-        p = capture_probability(miss, sigma, GRAB_CAPTURE_RADIUS_M)
-        return GrabEstimate(miss, sigma, p, held=True)
+
+
+def _estimate(
+    miss_m: float,
+    object_var_m2: float,
+    lever_m: Vec3,
+    estimate: AttitudeEstimate,
+    position_age_s: float,
+    magnet_m: Vec3,
+    held: bool = False,
+) -> GrabEstimate:
+    """A grab estimate of ``miss_m`` (m): the object's variance (m^2) with the attitude's at
+    ``lever_m``, the position's over its age and the joints' at the magnet (``core.grab``)."""
+    sigma = estimate_error_m(
+        object_var_m2,
+        max(estimate.angle_var[0], estimate.angle_var[1]),
+        estimate.angle_var[2],
+        lever_m,
+        position_age_s,
+        math.hypot(*magnet_m),
+    )
+    p = capture_probability(miss_m, sigma, GRAB_CAPTURE_RADIUS_M)
+    return GrabEstimate(miss_m, sigma, p, held)

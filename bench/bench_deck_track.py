@@ -27,6 +27,7 @@ from payload_ctrl.estimation.target_track import TargetPrediction, TargetTracker
 from payload_ctrl.tools.args import Parser
 from sitl_scripts.deck import SEA_STATE_HS_M, Deck
 from sitl_scripts.vision import VisionSource
+from tests.settings import target_track_config
 
 FIX_HZ = 20.0
 STEP_S = 0.01
@@ -75,7 +76,7 @@ def one_sea(seed: int, model_set: Tally, constant_velocity: Tally) -> None:
     lo, hi = SEA_STATE_HS_M[2][0], SEA_STATE_HS_M[3][1]
     deck = Deck(rng.uniform(lo, hi), seed=seed, heading_rad=rng.uniform(-math.pi, math.pi))
     vision = VisionSource(deck.at(0.0), noise_m=0.004, dropout=0.05, latency_s=0.03, seed=seed)
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     next_frame = 0.0
     for k in range(round(END_S / STEP_S) + 1):
         t = k * STEP_S

@@ -28,7 +28,7 @@ from payload_ctrl.estimation.clock import VehicleClock
 from payload_ctrl.estimation.samples import AttitudeSample
 from payload_ctrl.estimation.synthetic import LinkFaults, attitude_stream
 from payload_ctrl.estimation.target_track import TargetTracker
-from tests.settings import attitude_filter_config
+from tests.settings import attitude_filter_config, target_track_config
 
 REPEATS = 15
 BATCH = 2000
@@ -147,12 +147,13 @@ def bench_tracker() -> tuple[float, float]:
     positions = [(0.1 + 0.3 * k / 30, 0.05, 0.3 + 0.001 * math.sin(k)) for k in range(BATCH)]
 
     def batch() -> int:
-        tracker = TargetTracker()
+        tracker = TargetTracker(target_track_config())
         for k, p in enumerate(positions):
             tracker.update(k / 30, p)
         return len(positions)
 
-    tracker = TargetTracker()  # one second of a target drifting at 0.3 m/s near the arm
+    # one second of a target drifting at 0.3 m/s near the arm
+    tracker = TargetTracker(target_track_config())
     for k, p in enumerate(positions[:30]):
         tracker.update(k / 30, p)
     now = 29 / 30

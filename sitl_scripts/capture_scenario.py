@@ -40,7 +40,7 @@ from typing import NamedTuple, Protocol
 
 from mcu_emulator.epm import Epm
 from payload_ctrl.board.protocol import MagnetReport
-from payload_ctrl.config import default_config
+from payload_ctrl.config import Config, default_config
 from payload_ctrl.config.keys import config_with
 from payload_ctrl.core.events import (
     ArmState,
@@ -79,6 +79,17 @@ heave over it never meets that ground (which would land it)."""
 CAPTURE_CONFIG = config_with(default_config(), "control.grab_waits_for_target", True)
 """The controller's configuration on a capture mission: a DO_GRIPPER that comes before the camera
 has seen the object waits for it (docs/missions.md)."""
+
+
+def capture_config(cond: CaptureCondition) -> Config:
+    """This controller's configuration for ``cond``: ``CAPTURE_CONFIG``, with the target noise
+    of a camera noisier than the shipped one (``control.target_noise_m``) as a user sets it."""
+    shipped = CAPTURE_CONFIG.control.target_noise_m
+    if cond.vision_noise_m <= shipped:
+        return CAPTURE_CONFIG
+    return config_with(CAPTURE_CONFIG, "control.target_noise_m", cond.vision_noise_m)
+
+
 CAPTURE_RADIUS_M = 0.015
 """The simulated magnet, on, takes the object when it is within this (m) of the object's point:
 the simulation's truth, kept apart from what the controller believes of it (``core.grab``)."""
@@ -271,8 +282,9 @@ def capture_grab(
     quad.position_m = (start[0] - e[0], start[1] - e[1], start[2] - e[2])
     quad.hold_here()
     # the vehicle hovers at the start meanwhile; this controller configured for a capture
-    # mission, the thesis's (which streams no target) as shipped
-    sim = booted(FlightMotion(quad), seed=seed, config=CAPTURE_CONFIG if compensate else None)
+    # mission (and a camera noisier than the shipped noise as such), the thesis's (which
+    # streams no target) as shipped
+    sim = booted(FlightMotion(quad), seed=seed, config=capture_config(cond) if compensate else None)
     vision = VisionSource(
         planned,
         noise_m=cond.vision_noise_m,

@@ -17,6 +17,7 @@ from payload_ctrl.board.link import BoardLink
 from payload_ctrl.config import Config, default_config
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
+from payload_ctrl.estimation.target_track import TargetTrackConfig
 from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.signing import SigningConfig
 
@@ -32,6 +33,11 @@ def controller_settings(**overrides: Any) -> ControllerSettings:
 def attitude_filter_config(**overrides: Any) -> AttitudeFilterConfig:
     """The attitude filter's tuning as shipped, with ``overrides``."""
     return replace(wiring.controller_settings(SHIPPED).attitude_filter, **overrides)
+
+
+def target_track_config(**overrides: Any) -> TargetTrackConfig:
+    """The target track's tuning as shipped, with ``overrides``."""
+    return replace(wiring.controller_settings(SHIPPED).target_track, **overrides)
 
 
 def component_config(**overrides: Any) -> ComponentConfig:

@@ -23,6 +23,7 @@ from payload_ctrl.config import Config, default_config
 from payload_ctrl.config.keys import config_value, setting_rule
 from payload_ctrl.config.params import param_defs
 from payload_ctrl.core.settings import ControllerSettings
+from payload_ctrl.estimation.target_track import TargetTrackConfig
 from payload_ctrl.mavlink.component_config import ComponentConfig
 from payload_ctrl.mavlink.events import events_json
 from payload_ctrl.mavlink.ids import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
@@ -73,6 +74,7 @@ def controller_settings(config: Config) -> ControllerSettings:
         allow_firmware_without_info=config.board.allow_firmware_without_info,
         command_frame_bytes=COMMAND_FRAME_BYTES,
         attitude_filter=config.filter.to_filter_config(),
+        target_track=TargetTrackConfig(position_std_m=control.target_noise_m),
     )
 
 

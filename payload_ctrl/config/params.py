@@ -120,6 +120,7 @@ _TABLE: tuple[tuple[str, str, int], ...] = (
     ("HOLD_RATE_HZ", "control.hold_rate_hz", _REAL32),
     ("MOVE_TOL_DEG", "control.move_tolerance_deg", _REAL32),
     ("PHI_TIE_DEG", "control.phi_tie_deg", _REAL32),
+    ("TGT_NOISE_M", "control.target_noise_m", _REAL32),
     ("FLT_ANG_NSE_DEG", "filter.angle_noise_deg", _REAL32),
     ("FLT_RATE_NSE", "filter.rate_noise_deg_s", _REAL32),
     ("FLT_ACC_NSE", "filter.accel_noise_deg_s2", _REAL32),

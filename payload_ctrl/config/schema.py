@@ -75,6 +75,10 @@ def _gate_sigma(probability: float) -> float:
 
 _ONE_DEG = math.radians(1.0)
 
+TARGET_NOISE_M = 0.01
+"""A streamed target's position noise, per axis (m): a camera's 4 mm on the bench with room for a
+worse one (docs/missions.md)."""
+
 ROLL_PITCH_STD_RAD = 0.015
 """Attitude filter: roll and pitch measurement noise, vibration included (rad; the reasons for
 this and the next three are in docs/attitude-filter.md)."""
@@ -336,7 +340,7 @@ class BoardConfig:
 
 @dataclass(frozen=True, slots=True)
 class ControlConfig:
-    """The controller: attitude freshness, tilt, hold and arrival tolerances."""
+    """The controller: attitude freshness, tilt, hold and arrival tolerances, target noise."""
 
     attitude_stale_s: float = field(
         default=0.5, metadata=about("attitude older than this (s) refuses level moves", 0.05, 1)
@@ -353,6 +357,15 @@ class ControlConfig:
     phi_tie_deg: float = field(
         default_factory=lambda: _from_si(PHI_TIE_RAD, _ONE_DEG),
         metadata=about("ground angles this close (deg) tie; the shorter travel wins", 0, 45),
+    )
+    target_noise_m: float = field(
+        default=TARGET_NOISE_M,
+        metadata=about(
+            "a streamed target's position noise, per axis (m): the camera's; what its track"
+            " and a grab's judgement expect of each fix",
+            0.001,
+            0.1,
+        ),
     )
     grab_waits_for_target: bool = field(
         default=False,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.attitude import AttitudeFilterConfig
@@ -64,7 +64,8 @@ class ControllerSettings:
     """Run a board firmware that reports no INFO (older than 1.1.0), its servos unchecked."""
     attitude_filter: AttitudeFilterConfig
     """The attitude filter's tuning."""
-    target_track: TargetTrackConfig = field(default_factory=TargetTrackConfig)
+    target_track: TargetTrackConfig
+    """The target track's tuning (its fix noise also judges a grab: ``core.contact``)."""
 
     def __post_init__(self) -> None:
         positive = (

@@ -36,12 +36,13 @@ _isnan = math.isnan
 
 @dataclass(frozen=True, slots=True)
 class TargetTrackConfig:
-    """Tuning of the target tracker (SI units)."""
+    """Tuning of the target tracker (SI units). The position noise has no default here: the
+    configuration sets it (``control.target_noise_m``)."""
 
+    position_std_m: float
+    """Measurement noise of the position (m, per axis): the camera's."""
     accel_std_m_s2: float = 0.5
     """Process noise: std of the target's white-noise acceleration (a drifting object)."""
-    position_std_m: float = 0.01
-    """Measurement noise of the position."""
     velocity_std_m_s: float = 0.05
     """Measurement noise of the velocity, when sent."""
     initial_velocity_std_m_s: float = 1.0
@@ -171,13 +172,13 @@ class TargetTracker(FilterFacade[TargetTrackConfig]):
     Parameters
     ----------
     config : TargetTrackConfig
-        Tuning; the default suits a target drifting at up to ~1 m/s seen at 10-50 Hz.
+        Tuning; its defaults suit a target drifting at up to ~1 m/s seen at 10-50 Hz.
     """
 
     __slots__ = ("_imm", "_imm_innovations", "_innovations")
 
-    def __init__(self, config: TargetTrackConfig | None = None) -> None:
-        self._config = config if config is not None else TargetTrackConfig()
+    def __init__(self, config: TargetTrackConfig) -> None:
+        self._config = config
         noise = self._config.axis_noise()
         self._core = ConstantRateFilter3(
             (noise, noise, noise), (False, False, False), self._config.sequencing()

@@ -13,6 +13,7 @@ from payload_ctrl.errors import ConfigError
 from payload_ctrl.estimation.consistency import InnovationWindow, chi2_quantile_wh
 from payload_ctrl.estimation.target_track import TargetTracker
 from tests.estimation.helpers import present
+from tests.settings import target_track_config
 
 
 @pytest.mark.parametrize(
@@ -71,7 +72,7 @@ def test_a_still_objects_scaled_variance_covers_its_real_error(noise_m: float) -
     ratios = []
     for seed in range(20):
         rng = random.Random(seed)
-        tracker = TargetTracker()
+        tracker = TargetTracker(target_track_config())
         for k in range(40):
             seen = tuple(rng.gauss(0.0, noise_m) for _ in range(3))
             tracker.update(0.05 * k, (seen[0], seen[1], seen[2]))

@@ -17,9 +17,9 @@ from payload_ctrl.estimation.angles import (
 from payload_ctrl.estimation.attitude import AttitudeFilter
 from payload_ctrl.estimation.constant_rate import white_noise_q
 from payload_ctrl.estimation.samples import AttitudeSample
-from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
+from payload_ctrl.estimation.target_track import TargetTracker
 from tests.estimation.helpers import present
-from tests.settings import attitude_filter_config
+from tests.settings import attitude_filter_config, target_track_config
 
 TOL = 1e-9
 
@@ -137,7 +137,7 @@ def test_yaw_crossed_pi_in_the_reference_run():
 
 def test_target_tracker_matches_filterpy():
     rng = np.random.default_rng(7)
-    cfg = TargetTrackConfig(gate_probability=1 - 1e-12)
+    cfg = target_track_config(gate_probability=1 - 1e-12)
     tracker = TargetTracker(cfg)
     n = cfg.axis_noise()
     t = 0.5

@@ -14,10 +14,11 @@ from hypothesis import strategies as st
 
 from payload_ctrl.core.tracking import GRAB_ON_AHEAD_S
 from payload_ctrl.estimation.imm import Mode, ModeSet, process_noise, transition
-from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
+from payload_ctrl.estimation.target_track import TargetTracker
 from tests.estimation.helpers import present
+from tests.settings import target_track_config
 
-CONFIG = TargetTrackConfig()
+CONFIG = target_track_config()
 
 
 def test_one_axis_gives_filterpys_imm_numbers():
@@ -79,7 +80,7 @@ def test_a_decks_motion_is_predicted_better_than_by_constant_velocity(ahead_s: f
     set's prediction ``ahead_s`` ahead (the vision latency; the time the magnet takes to come
     on) errs less than the constant-velocity track's."""
     rng = random.Random(11)
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     cv, imm = [], []
     for k in range(600):
         t = 0.05 * k
@@ -100,7 +101,7 @@ def test_a_still_object_is_taken_as_steady_and_known_better_than_by_constant_vel
     errors_cv, errors_imm = [], []
     for seed in range(10):
         rng = random.Random(seed)
-        tracker = TargetTracker()
+        tracker = TargetTracker(target_track_config())
         for k in range(60):
             tracker.update(0.05 * k, tuple(rng.gauss(0.0, 0.005) for _ in range(3)))  # type: ignore[arg-type]
         errors_cv.append(math.dist(present(tracker.predict(3.0)).position, (0, 0, 0)))

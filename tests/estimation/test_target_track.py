@@ -10,9 +10,10 @@ import pytest
 
 from payload_ctrl.errors import ConfigError, InvalidInputError
 from payload_ctrl.estimation.gating import DropReason, ResetReason
-from payload_ctrl.estimation.target_track import TargetTrackConfig, TargetTracker
+from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.vectors import Vec3
 from tests.estimation.helpers import present
+from tests.settings import target_track_config
 
 START: Vec3 = (-0.10, -0.05, 0.30)
 VELOCITY: Vec3 = (0.30, 0.05, 0.0)  # a drift of ~0.3 m/s
@@ -42,7 +43,7 @@ def feed(tracker: TargetTracker, seed: int, until_s: float, rate_hz: float = 30.
 
 
 def test_drifting_target_is_tracked_and_outliers_are_counted():
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     outliers = feed(tracker, seed=3, until_s=3.0)
     c = tracker.counters()
     assert c.outlier == outliers > 0
@@ -56,7 +57,7 @@ def test_drifting_target_is_tracked_and_outliers_are_counted():
 
 
 def test_intercept_meets_a_target_drifting_at_0_3_m_s_within_2_cm():
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     feed(tracker, seed=4, until_s=1.0)
     now = 1.0
     arm_at: Vec3 = (0.3, 0.05, 0.2)
@@ -74,7 +75,7 @@ def test_intercept_meets_a_target_drifting_at_0_3_m_s_within_2_cm():
 
 
 def test_intercept_converges_fast_when_the_target_is_nearly_as_fast_as_the_arm():
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     for k in range(20):
         tracker.update(0.05 * k, (0.4 * 0.05 * k, 0.0, 0.0))  # receding at 0.4 m/s
 
@@ -88,7 +89,7 @@ def test_intercept_converges_fast_when_the_target_is_nearly_as_fast_as_the_arm()
 
 
 def test_intercept_reports_a_target_the_arm_cannot_catch():
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     for k in range(20):
         tracker.update(0.05 * k, (2.0 * 0.05 * k, 0.0, 0.0))  # running away at 2 m/s
     hit = present(tracker.intercept(1.0, lambda p: math.hypot(*p) / 0.5, max_iterations=6))
@@ -98,7 +99,7 @@ def test_intercept_reports_a_target_the_arm_cannot_catch():
 
 
 def test_nothing_to_predict_or_meet_before_the_first_update():
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     assert tracker.predict(1.0) is None
     assert tracker.intercept(1.0, lambda p: 0.5) is None
     with pytest.raises(InvalidInputError):
@@ -108,7 +109,10 @@ def test_nothing_to_predict_or_meet_before_the_first_update():
 
 
 def test_sent_velocity_is_used():
-    with_velocity, without = TargetTracker(), TargetTracker()
+    with_velocity, without = (
+        TargetTracker(target_track_config()),
+        TargetTracker(target_track_config()),
+    )
     for k in range(3):
         t = 0.1 * k
         with_velocity.update(t, truth(t), VELOCITY)
@@ -132,7 +136,7 @@ def test_sent_velocity_is_used():
     ],
 )
 def test_bad_updates_are_dropped_and_change_nothing(time_s, position, velocity, reason):
-    tracker = TargetTracker()
+    tracker = TargetTracker(target_track_config())
     tracker.update(0.5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     before = tracker.posterior()
     v = tracker.update(time_s, position, velocity)
@@ -142,7 +146,7 @@ def test_bad_updates_are_dropped_and_change_nothing(time_s, position, velocity, 
 
 
 def test_a_moved_target_restarts_the_track_after_a_run_of_outliers():
-    tracker = TargetTracker(TargetTrackConfig(max_consecutive_outliers=3))
+    tracker = TargetTracker(target_track_config(max_consecutive_outliers=3))
     for k in range(10):
         tracker.update(0.05 * k, (0.0, 0.0, 0.0))
     verdicts = [tracker.update(0.5 + 0.05 * k, (0.4, 0.0, 0.0)) for k in range(4)]
@@ -156,4 +160,4 @@ def test_a_moved_target_restarts_the_track_after_a_run_of_outliers():
 @pytest.mark.parametrize("change", [{"position_std_m": 0.0}, {"accel_std_m_s2": math.inf}])
 def test_bad_tracker_config_is_refused(change):
     with pytest.raises(ConfigError):
-        replace(TargetTrackConfig(), **change)
+        replace(target_track_config(), **change)

@@ -101,7 +101,7 @@ class Tracker:
         self.on_target_since_s: float | None = None
         """Since when (s) every re-solve has found a grab on the target now
         (``on_target_now``); None while the latest did not."""
-        self.contact = ContactWindow()
+        self.contact = ContactWindow(settings.target_track.position_std_m)
         """The fixes against the magnet while it is ON (``core.contact``)."""
         self.grab_missed = False
         """The magnet is on from a grab that missed its target (holding nothing): another grab
@@ -110,6 +110,7 @@ class Tracker:
     def reconfigure(self, settings: ControllerSettings) -> None:
         self.settings = settings
         self.period_s = 1.0 / settings.hold_rate_hz
+        self.contact.fix_std_m = settings.target_track.position_std_m
 
     @property
     def intercepting(self) -> bool:
@@ -510,7 +511,7 @@ class Tracker:
         """The magnet against the offset the latest fixes kept from it (``core.contact``): their
         mean, with its error and the attitude's, the position's and the joints' as for the
         track."""
-        held = self.contact.held_offset(now, self.settings.target_track.position_std_m)
+        held = self.contact.held_offset(now)
         if held is None:
             return None
         offset, offset_std = held

@@ -119,7 +119,7 @@ def _window(path, fixes, offset, status_dt=0.025, fix_dt=0.05, latency=0.03):
     """A ``ContactWindow`` fed the magnet along ``path(t)`` at STATUS rate and ``fixes`` fixes at
     ``path(t) + offset(t)``, each arriving ``latency`` s after its stamp; returns it and the
     time of the last arrival."""
-    window = ContactWindow()
+    window = ContactWindow(0.01)
     events = [
         (k * status_dt, "status", k * status_dt) for k in range(int(fixes * fix_dt / status_dt) + 4)
     ]
@@ -141,18 +141,18 @@ def _moving(t: float) -> tuple[float, float, float]:
 @given(st.floats(-0.02, 0.02), st.floats(-0.02, 0.02), st.floats(-0.02, 0.02), st.floats(0.0, 0.04))
 def test_fixes_that_keep_one_offset_from_a_moving_magnet_give_that_offset(dx, dy, dz, latency):
     window, now = _window(_moving, HELD_FIXES + 3, lambda t: (dx, dy, dz), latency=latency)
-    held = window.held_offset(now, 0.01)
+    held = window.held_offset(now)
     assert held is not None
     offset, std = held
     # the magnet's path is interpolated between STATUSes 25 ms apart: its curve is not
     assert offset == pytest.approx((dx, dy, dz), abs=1e-3)
-    assert std == pytest.approx(0.01 / math.sqrt(HELD_FIXES))
+    assert std == pytest.approx(0.01 / math.sqrt(HELD_FIXES + 3)), "the whole run"
 
 
 def test_an_object_passing_the_magnet_fast_is_not_held():
     """At 0.5 m/s past the magnet, through its very point: the offset moves 25 mm per fix."""
     window, now = _window(_moving, HELD_FIXES + 3, lambda t: (0.0, 0.5 * (t - 0.3), 0.0))
-    assert window.held_offset(now, 0.01) is None
+    assert window.held_offset(now) is None
 
 
 @given(
@@ -168,7 +168,7 @@ def test_a_slow_pass_taken_for_kept_puts_the_offset_on_its_way(vx, vy, cx, cy, t
     window, now = _window(
         _moving, HELD_FIXES + 3, lambda t: (cx + vx * (t - t0), cy + vy * (t - t0), 0.0)
     )
-    held = window.held_offset(now, 0.01)
+    held = window.held_offset(now)
     if held is not None:
         speed2 = vx * vx + vy * vy
         s = 0.0 if speed2 == 0.0 else -(cx * vx + cy * vy) / speed2  # the way's nearest moment
@@ -180,13 +180,13 @@ def test_fixes_the_trail_cannot_place_or_too_few_or_too_old_say_nothing():
     still = lambda t: TARGET  # noqa: E731
     zero = lambda t: (0.0, 0.0, 0.0)  # noqa: E731
     window, now = _window(still, HELD_FIXES - 1, zero)
-    assert window.held_offset(now, 0.01) is None, "too few"
+    assert window.held_offset(now) is None, "too few"
     window, now = _window(still, HELD_FIXES + 1, zero)
-    assert window.held_offset(now, 0.01) is not None
-    assert window.held_offset(now + HELD_SPAN_S, 0.01) is None, "too old"
+    assert window.held_offset(now) is not None
+    assert window.held_offset(now + HELD_SPAN_S) is None, "too old"
     window.clear()
-    assert window.held_offset(now, 0.01) is None and not window.watching
+    assert window.held_offset(now) is None and not window.watching
     # STATUSes further apart than the gap place no fix between them
     window, now = _window(still, HELD_FIXES + 1, zero, status_dt=TRAIL_GAP_S * 1.5)
-    assert window.held_offset(now, 0.01) is None
+    assert window.held_offset(now) is None
     assert window.magnet_at(-1.0) is None

@@ -98,9 +98,10 @@ def test_a_grab_the_track_knows_is_off_by_more_than_the_radius_is_missed():
 
 
 def test_a_grab_near_the_object_but_too_uncertain_to_hold_it_is_missed():
-    """7 mm from the still object as the track has it, within the radius, but the track sees a
-    12 mm noise: the arm cannot say the magnet holds the object."""
-    run = grab(noise_m=0.012, offset_m=0.0)
+    """The object keeps 13 mm from the magnet, within the radius, but the estimate's error
+    (the attitude's and the fixes', about 3 mm) leaves it under the confidence at every look:
+    the arm cannot say the magnet holds the object."""
+    run = grab(noise_m=0.002, offset_m=0.013)
     final = run.updates(2)[-1]
     assert (final.state, final.refusal) == (RequestState.FAILED, Refusal.MISSED), final.text
     assert f"under {GRAB_CONFIDENCE * 100:.0f} %" in final.text

@@ -167,7 +167,7 @@ def test_a_download_finishes_while_another_station_asks_for_the_list_five_times_
             pass
         indices, count = download(gcs)
         assert indices == set(range(count)), f"{len(indices)} of {count}"
-    for _msg in gcs.messages(1.5):  # what the two downloads still owe (57 each at most)
+    for _msg in gcs.messages(1.5):  # what the two downloads still owe (a table each at most)
         pass
     assert [m for m in gcs.messages(1.0) if m.get_type() == "PARAM_VALUE"] == []  # finished
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 
+from payload_ctrl.config.params import param_defs
 from payload_ctrl.tools.dialect import install
 from tests.clients.mavproxy_session import MavproxySession
 from tests.clients.system import ArmSystem, arm_and_another_gripper, arm_system
@@ -92,7 +93,7 @@ def test_the_arm_parameters_without_setting_targets(session):
     for _ in range(3):
         mp.send("arm param fetch")
         try:
-            mp.expect("57 parameters received", timeout_s=5.0)
+            mp.expect(f"{len(param_defs())} parameters received", timeout_s=5.0)
             break
         except AssertionError:
             mp.run("arm param show", "parameters")  # lossy: see what came

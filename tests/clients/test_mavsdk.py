@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from payload_ctrl.config.params import param_defs
 from sitl_scripts.ground_station import MAV_CMD_PAYLOAD_CONTROL, GroundStation
 from tests.clients.system import ArmSystem, arm_system, run_client
 
@@ -83,7 +84,7 @@ def test_params_of_the_arm_component(system: ArmSystem):
     assert kept["value"] == 30.0
     (every,) = [s for s in steps if s["step"] == "get_all"]
     assert every["ints"]["ARM_J1_SIGN"] == 1 and every["ints"]["MAV_GRIP_INST"] == 1
-    assert len(every["ints"]) + every["floats"] == 57  # every parameter, UINT8 ones included
+    assert len(every["ints"]) + every["floats"] == len(param_defs())  # UINT8 ones included
 
 
 def test_mavlink_direct_with_the_dialect_xml(system: ArmSystem):

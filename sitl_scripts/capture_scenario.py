@@ -6,19 +6,20 @@ The vehicle (``sitl_scripts.flight``, flying on its source's estimate) flies fro
 to its grab waypoint over where the object was planned and hovers there; with ``steered`` the
 companion (``sitl_scripts.steering``) moves that hover over the object from the vision fixes
 (SET_POSITION_TARGET_LOCAL_NED) as soon as the camera sees it, and searches about the waypoint
-(``sitl_scripts.search``) while it has not seen it. The vehicle's attitude drives the
+(``sitl_scripts.search``) while it has not seen it, about the last target once it has lost it
+there (``LOST_S``). The vehicle's attitude drives the
 closed loop of controller core, emulated board and arm (``ClosedLoop``); the vision source
 (``sitl_scripts.vision.VisionSource``) adds its noise, dropouts and latency.
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
-waypoint (ArduPilot's capture script: once the arm says it is steadily on the object, too,
-ON_TARGET), and is asked again each time the arm answers FAILED (no goal on the object in its
-wait, or, MISSED, the magnet, on, never on it: then released first) until ``grab_window_s`` is
-over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets one attempt within
-``MIS_PD_TO``). The magnet takes the object the first moment it is within ``capture_radius_m``
-(``CAPTURE_RADIUS_M``) of the object's point (``magnet_to_object_m``) while the emulated EPM is
-ON (it is then a permanent magnet: it takes what it touches), and lets it go at a release; the
-grab counts when the arm answers it done (ACCEPTED) with the object taken. The object taken
-hangs on the magnet (the camera sees it there) until a release lets it fall back onto its
+waypoint, or begins a search short of it (ArduPilot's capture script: once the arm says it is
+steadily on the object, too, ON_TARGET), and is asked again each time the arm answers FAILED (no
+goal on the object in its wait, or, MISSED, the magnet, on, never on it: then released first) until
+``grab_window_s`` is over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets
+one attempt within ``MIS_PD_TO``). The magnet takes the object the first moment it is within
+``capture_radius_m`` (``CAPTURE_RADIUS_M``) of the object's point (``magnet_to_object_m``) while the
+emulated EPM is ON (it is then a permanent magnet: it takes what it touches), and lets it go at a
+release; the grab counts when the arm answers it done (ACCEPTED) with the object taken. The object
+taken hangs on the magnet (the camera sees it there) until a release lets it fall back onto its
 surface, where it was carried to.
 
 - ``compensate=True``: this controller: the vision node streams the object in LOCAL_NED (the
@@ -63,7 +64,7 @@ from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_SETTLE_S, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
-from sitl_scripts.search import ExpandingSquare
+from sitl_scripts.search import CORNER_PASSED_M, LOST_S, ExpandingSquare, track_spacing
 from sitl_scripts.steering import ZERO, OuterLoop, Steering
 from sitl_scripts.vision import VisionSource
 
@@ -243,8 +244,9 @@ def capture_grab(
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
     direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``.
-    A steered hover that has no fix ``search_after_s`` after reaching the waypoint searches
-    about it (``sitl_scripts.search``) until the camera sees the object.
+    A steered hover that has no fix ``search_after_s`` after coming within a search turn
+    (``CORNER_PASSED_M``) of the waypoint searches about it (``sitl_scripts.search``) until the
+    camera sees the object.
 
     With ``observe`` no grab is sent: the mission hovers its window out, ``observe`` called
     each step from when the first grab would have been asked (``bench/bench_grab_timing.py``
@@ -298,6 +300,7 @@ def capture_grab(
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
+    near: float | None = None  # when the vehicle first came within a search turn of the waypoint
     hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
@@ -310,6 +313,11 @@ def capture_grab(
     latest: Vec3 | None = None  # the thesis's latest fix (level frame)
     aim = waypoint  # where the vehicle is asked to be (estimate frame)
     end = t0 + 12.0  # to arrive
+
+    def opened(now: float) -> tuple[float, float, float]:
+        """The mission's window, arrived at ``now`` (s): arrival, the grab, the end."""
+        return now, now + hold_s, now + hold_s + grab_window_s
+
     while sim.now < end:
         sim.run_until(sim.now + 0.005)
         clock = sim.now + VEHICLE_CLOCK_OFFSET_S
@@ -356,17 +364,28 @@ def capture_grab(
                 sim.core.magnet_state in (MagnetState.ON, MagnetState.DEMAGNETISING)
             )
             target = steering.setpoint(sim.now)
-            if target is not None:
+            fresh = steering.fix_age_s(sim.now) <= LOST_S
+            if fresh:
+                search = None
+            # the last target held until the vehicle is there and still sees nothing
+            if target is not None and (
+                fresh or (search is None and quad.distance_to(target[0]) > CORNER_PASSED_M)
+            ):
                 aim = target[0]
                 quad.steer_to(*target)
-            elif arrived is not None and sim.now >= arrived + search_after_s:
-                # not seen from the waypoint: search about it until the first fix
-                search = search or ExpandingSquare(waypoint, vision.view_m)
+            elif near is not None and sim.now >= near + search_after_s:
+                # not seen near the waypoint (or lost at the last target): search about it
+                # until a fix; the mission's window runs from there when the hold had not yet
+                # closed in
+                datum = steering.last_target_m or waypoint
+                search = search or ExpandingSquare(datum, track_spacing(vision.view_m))
                 quad.steer_to(search.setpoint(estimate), ZERO)
+                if arrived is None:
+                    arrived, grab_at, end = opened(sim.now)
+        if near is None and quad.distance_to(waypoint) <= CORNER_PASSED_M:
+            near = sim.now
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
-            arrived = sim.now
-            grab_at = arrived + hold_s
-            end = grab_at + grab_window_s
+            arrived, grab_at, end = opened(sim.now)
         if arrived is not None and not math.isfinite(hover_error) and sim.now >= arrived + hold_s:
             want = [o - d for o, d in zip(obj, offset, strict=True)]
             hover_error = math.hypot(quad.position_m[0] - want[0], quad.position_m[1] - want[1])

@@ -21,8 +21,23 @@ CORNER_PASSED_M = 1.0
 view: flown to each corner within the autopilot's 0.3 m acceptance radius, the vehicle stopped
 at every turn, and the square did not outgrow a drifting object (0.3 m/s) in 2 of 100 missions
 that it now finds."""
+COVERAGE = 4.0 / 3.0
+"""The search's coverage factor (IAMSAR: sweep width over track spacing): a camera that sees the
+object within its view radius R sweeps 2R, and the tracks are 1.5 R apart, so that the strips
+overlap by a quarter against the GNSS wander and the object's own drift between passes. Tracks
+R apart (coverage 2) grew the square too slowly for an object drifting at 0.3 m/s: 2 of 100
+missions never saw it."""
+LOST_S = 2.0
+"""A steered hover whose last fix is this old (s) searches again, about the last target the fixes
+made: a drifting object seen only in passing (the search at metres a second) leaves the camera's
+view from there, and a held target would wait for it to come back."""
 HEADINGS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
 """The legs' directions in turn (north, east, south, west: a right-hand square)."""
+
+
+def track_spacing(view_radius_m: float) -> float:
+    """The track spacing (m) for a camera of ``view_radius_m`` (m): its sweep over ``COVERAGE``."""
+    return 2.0 * view_radius_m / COVERAGE
 
 
 def corner(datum_m: Vec3, spacing_m: float, legs: int) -> Vec3:
@@ -41,7 +56,8 @@ class ExpandingSquare:
 
     datum_m: Vec3
     spacing_m: float
-    """The track spacing (m): under the camera's view diameter, so that the strips overlap."""
+    """The track spacing (m): under the camera's view diameter, so that the strips overlap
+    (``track_spacing``)."""
     reached_m: float = CORNER_PASSED_M
     """A corner is reached within this (m, horizontally)."""
     legs: int = 1

@@ -98,6 +98,11 @@ TROUGHS_S = 12.0
 """How far back (s) the lowest target before the magnet came on is taken from: about two of a
 sea state 3 deck's longest peak periods (``sitl_scripts.deck``), not the whole flight (a
 transient low target, or a grab lower down, would lift the bound for good)."""
+REACQUIRED_S = 1.0
+"""A fix this long (s) after the last starts the relative track again from it, the object's
+velocity kept: predicted over the gap with the vehicle's velocity at its end, the relative
+position was off by the vehicle's whole flight since (a search's metres), and the velocity
+learnt from that residual was tens of metres a second."""
 DESCENT_WHILE_ON_M = 0.10
 """How far (m) below the lowest target it made before the magnet came on the steering may
 still take the vehicle while the magnet holds: a deck's heave to follow down to its troughs,
@@ -180,11 +185,14 @@ class Steering:
             return
         vel = vehicle[1]
         rel = list(relative_m)
-        if self._rel is None:
-            self._rel, self._v, self._t = rel, list(vel), stamp_s
+        if self._rel is None:  # the object's velocity from still: not the vehicle's, which
+            self._rel, self._t = rel, stamp_s  # may be a search's metres a second
             return
         dt = stamp_s - self._t
         if dt <= 0.0:
+            return
+        if dt > REACQUIRED_S:  # seen again: the vehicle's flight since is not its velocity now
+            self._rel, self._t = rel, stamp_s
             return
         gains = ((self.alpha, self.beta),) * 2 + ((self.vertical_alpha, self.vertical_beta),)
         for i, (alpha, beta) in enumerate(gains):  # moving at the object's less the vehicle's
@@ -193,6 +201,15 @@ class Steering:
             self._rel[i] = predicted + alpha * residual
             self._v[i] += beta * residual / dt
         self._t = stamp_s
+
+    def fix_age_s(self, now_s: float) -> float:
+        """How old (s) the latest fix is at ``now_s``; inf before the first."""
+        return math.inf if self._rel is None else now_s - self._t
+
+    @property
+    def last_target_m(self) -> Vec3 | None:
+        """The last position target made from a fresh fix (m, estimate frame), if any."""
+        return self._held
 
     def setpoint(self, now_s: float) -> tuple[Vec3, Vec3, Vec3] | None:
         """(position m, velocity m/s, acceleration m/s^2) for SET_POSITION_TARGET_LOCAL_NED at

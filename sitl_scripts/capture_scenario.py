@@ -301,6 +301,7 @@ def capture_grab(
     t0 = sim.now
     arrived: float | None = None
     near: float | None = None  # when the vehicle first came within a search turn of the waypoint
+    # (a search may also begin from the arrival at a steered aim elsewhere)
     hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
     grab_sent = moved = releasing = busy = False
@@ -373,7 +374,9 @@ def capture_grab(
             ):
                 aim = target[0]
                 quad.steer_to(*target)
-            elif near is not None and sim.now >= near + search_after_s:
+            elif (began := near if near is not None else arrived) is not None and (
+                sim.now >= began + search_after_s
+            ):
                 # not seen near the waypoint (or lost at the last target): search about it
                 # until a fix; the mission's window runs from there when the hold had not yet
                 # closed in

@@ -1,12 +1,14 @@
-"""The companion searching for an object the camera has not seen from the grab waypoint: an
-expanding square about the waypoint, flown corner to corner as SET_POSITION_TARGET_LOCAL_NED
-positions until the first vision fix (then the steering takes over). Sans-I/O.
+"""The companion searching for an object the camera has not seen near the grab waypoint, or has
+lost: an expanding square about the waypoint (about the steering's last target once the object
+is lost there, ``LOST_S``), flown corner to corner as SET_POSITION_TARGET_LOCAL_NED positions
+until a vision fix (then the steering takes over). Sans-I/O.
 
 The pattern is the IAMSAR Manual's expanding square (vol. II, "Expanding square search (SS)"):
 from the datum, legs of 1, 1, 2, 2, 3, 3, ... track spacings, each turned 90 deg from the last,
 so the swept squares grow by a track spacing every two legs. The datum is where the mission put
-the object, in the vehicle's own estimate frame: a GNSS error of metres is what hides it, and
-the square sweeps that error's size within a few legs. Distances in m (NED).
+the object (or where it was last seen), in the vehicle's own estimate frame: a GNSS error of
+metres is what hides it, and the square sweeps that error's size within a few legs. Distances in
+m (NED).
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from payload_ctrl.vectors import Vec3
 CORNER_PASSED_M = 1.0
 """The search turns for the next corner within this (m) of the last, well inside the camera's
 view: flown to each corner within the autopilot's 0.3 m acceptance radius, the vehicle stopped
-at every turn, and the square did not outgrow a drifting object (0.3 m/s) in 2 of 100 missions
-that it now finds."""
+at every turn. It is also how near the waypoint a steered hover that has seen nothing begins to
+search (waiting for the hold to close within 0.3 m began it up to 4 s late)."""
 COVERAGE = 4.0 / 3.0
 """The search's coverage factor (IAMSAR: sweep width over track spacing): a camera that sees the
 object within its view radius R sweeps 2R, and the tracks are 1.5 R apart, so that the strips

@@ -1,22 +1,24 @@
 """Whether the object keeps with the magnet: the camera's own fixes against the magnet's measured
 positions at the fixes' moments, both in the arm frame, while the magnet is ON.
 
-A grab is judged by these (``Tracker.grab_estimate``), not by the target's track, whose models
-are a still, drifting or deck-borne object: one the magnet has taken moves as the magnet does
-(the arm, the vehicle following a deck's heave), which none of them predicts, so the track ran
-10-25 mm ahead of it; and judged at every STATUS, the track's estimate was over-confident (grabs
-answered done 15-19 mm from the object). Each fix is taken into the arm frame with the
-vehicle and attitude at its own stamp, less the magnet interpolated to that moment (the STATUS
-joints). A run of such offsets that keep one constant offset and the camera's noise judges the
-grab once it has ``HELD_FIXES``: its mean is the estimate, its error the configured fix noise (or
-the run's own scatter, where larger) over its length. The run grows (up to ``HELD_RUN_FIXES``) and
-loses its oldest fixes only where a new one breaks it. Judged at every STATUS, a window sliding
-over five fixes gave a fresh look each quarter second, and one of them answered done one grab in
-twelve of an object steady 20 mm from the magnet (a 10 mm camera); a growing run's looks tighten
-about the truth instead (docs/missions.md). An object passing by faster than about 0.35 m/s breaks
-the run (its offset moves by 17 mm or more between fixes); one passing slower may keep it, but
-the mean of a straight way's offsets is a point of that way: the object came at least that near
-the magnet. Distances in m, times in s (companion clock).
+A grab is judged by these (``Tracker.grab_estimate``), not by the target's track, whose models are a
+still, drifting or deck-borne object: one the magnet has taken moves as the magnet does (the arm,
+the vehicle following a deck's heave), which none of them predicts, so the track ran 10-25 mm ahead
+of it; and judged at every STATUS, the track's estimate was over-confident (grabs answered done
+15-19 mm from the object). Each fix is taken into the arm frame with the vehicle and attitude at its
+own stamp, less the magnet interpolated to that moment (the STATUS joints). A run of such offsets
+that keep one constant offset and the camera's noise judges the grab once it has ``HELD_FIXES``: its
+mean is the estimate, its error the configured fix noise (or the run's own scatter, where larger)
+over its length. The run grows (up to ``HELD_RUN_FIXES`` over ``HELD_RUN_S``) and loses its oldest
+fixes only where a new one breaks it. Judged at every STATUS, a window sliding over five fixes gave
+a fresh look each quarter second, and one of them answered done 7 % of grabs of an object steady 20
+mm from the magnet (a 10 mm camera); a growing run's looks tighten about the truth instead
+(docs/missions.md, "Many looks, one grab"). An object passing by faster than about 0.35 m/s breaks
+the run (its offset moves by 17 mm or more between fixes); one passing slower may keep it, but the
+mean of a straight way's offsets is a point of that way: the object came at least that near the
+magnet. Not so a curved way: an object circling 20 mm about the magnet, seen by a camera as noisy as
+configured, keeps a run whose mean is near the circle's centre (docs/missions.md gives the figures).
+Distances in m, times in s (companion clock).
 """
 
 from __future__ import annotations
@@ -31,13 +33,15 @@ from payload_ctrl.vectors import Vec3
 HELD_FIXES = 5
 """The fewest fixes in a run (0.25 s of a 20 Hz camera) that judge a grab."""
 HELD_RUN_FIXES = 40
-"""The most fixes a run keeps (2 s of a 20 Hz camera): its mean's error is then a sixth of one
-fix's, and older fixes are no look at the magnet now."""
+"""The most fixes a run keeps (``HELD_RUN_S`` of a 20 Hz camera): its mean's error is then a sixth
+of one fix's."""
+HELD_RUN_S = 2.0
+"""The oldest fix a run keeps (s before the newest): older ones are no look at the magnet now."""
 HELD_SPAN_S = 0.5
 """The newest ``HELD_FIXES`` fixes of a run must be this recent (s): the camera still sees it."""
 HELD_STEADY_P = 0.99
 """The run's spread about its mean is bounded by this quantile of the chi-square law of its
-3 (n - 1) degrees of freedom, in units of the configured fix noise (26.2 for five fixes). A held
+3 (n - 1) degrees of freedom, in units of the configured fix noise. A held
 object seen by a 4 mm camera (10 mm configured) sums to about 0.5 a fix; one passing at v m/s adds
 250 v^2 over five fixes, and more the longer the run."""
 TRAIL_S = 0.5
@@ -143,9 +147,10 @@ class ContactWindow:
 
     def on_fix(self, t: float, fix_m: Vec3) -> None:
         """A fix of the object taken at ``t`` (s), in the arm frame as the vehicle was then;
-        kept when the magnet is known at ``t``, or when the next STATUS places it. A fix that
-        breaks the run's one offset cuts the run's oldest fixes until the rest keep one; newest
-        fixes that break from the older ones (``HELD_BREAK_P``) cut the older ones."""
+        kept when the magnet is known at ``t``, or when the next STATUS places it. Fixes older
+        than ``HELD_RUN_S`` leave the run; a fix that breaks its one offset cuts its oldest
+        fixes until the rest keep one; newest fixes that break from the older ones
+        (``HELD_BREAK_P``) cut the older ones."""
         if self._trail and t > self._trail[-1][0]:
             self._pending.append((t, fix_m))
             return
@@ -157,6 +162,8 @@ class ContactWindow:
         if not all(map(math.isfinite, offset)):
             return
         run.append((t, offset))
+        while run[0][0] < t - HELD_RUN_S:
+            run.popleft()
         variance = self.fix_std_m * self.fix_std_m
         while len(run) > 1 and _mean_spread(run)[1] > _STEADY_BOUND[len(run)] * variance:
             run.popleft()

@@ -105,6 +105,7 @@ def test_a_grab_near_the_object_but_too_uncertain_to_hold_it_is_missed():
     final = run.updates(2)[-1]
     assert (final.state, final.refusal) == (RequestState.FAILED, Refusal.MISSED), final.text
     assert f"under {GRAB_CONFIDENCE * 100:.0f} %" in final.text
+    assert "never seen keeping" not in final.text, "the best look is the fixes'"
     assert _mm(final.text) < GRAB_CAPTURE_RADIUS_M * 1e3, "the estimate alone is within it"
 
 

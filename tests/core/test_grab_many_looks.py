@@ -12,11 +12,13 @@ import pytest
 
 from payload_ctrl.core.contact import HELD_FIXES, ContactWindow
 from payload_ctrl.core.grab import GRAB_CAPTURE_RADIUS_M, GRAB_CONFIDENCE, capture_probability
+from payload_ctrl.core.tracking import GRAB_ON_AHEAD_S, GRAB_ON_TARGET_WAIT_S
 
 STATUS_S = 0.025
 FIX_S = 0.05
-GRAB_S = 3.5
-"""A grab's longest wait for the object to keep with the magnet, near enough (s)."""
+GRAB_S = GRAB_ON_TARGET_WAIT_S - GRAB_ON_AHEAD_S
+"""A grab's longest wait for the object to keep with the magnet, near enough (s): its time less
+the magnet's cycle."""
 
 
 def _done_at(
@@ -100,3 +102,16 @@ def test_an_object_the_magnet_takes_is_answered_done_soon_after():
     after = sorted(t - taken_s for t in times)
     assert after[0] > 0.0, "never done before the take"
     assert after[int(0.95 * len(after))] <= 0.3
+
+
+def test_fixes_older_than_the_run_s_span_leave_it():
+    """A second of fixes, the camera blind for two, then five more at the same offset: the run
+    is the five (its error one fix's over five), not a mean over fixes seconds old."""
+    window = ContactWindow(0.01)
+    times = [k * FIX_S for k in range(20)] + [3.0 + k * FIX_S for k in range(HELD_FIXES)]
+    for t in times:
+        window.on_magnet(t, (0.0, 0.0, 0.0))
+        window.on_fix(t, (0.02, 0.0, 0.0))
+    held = window.held_offset(times[-1])
+    assert held is not None
+    assert held[1] == pytest.approx(0.01 / math.sqrt(HELD_FIXES))

@@ -17,8 +17,8 @@ mm from the magnet (a 10 mm camera); a growing run's looks tighten about the tru
 the run (its offset moves by 17 mm or more between fixes); one passing slower may keep it, but the
 mean of a straight way's offsets is a point of that way: the object came at least that near the
 magnet. Not so a curved way: an object circling 20 mm about the magnet, seen by a camera as noisy as
-configured, keeps a run whose mean is near the circle's centre (docs/missions.md gives the figures).
-Distances in m, times in s (companion clock).
+configured, keeps runs over half the circle whose means lie inside it (docs/missions.md gives the
+figures). Distances in m, times in s (companion clock).
 """
 
 from __future__ import annotations

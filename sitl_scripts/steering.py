@@ -185,20 +185,18 @@ class Steering:
             return
         vel = vehicle[1]
         rel = list(relative_m)
-        if self._rel is None:  # the object's velocity from still: not the vehicle's, which
-            self._rel, self._t = rel, stamp_s  # may be a search's metres a second
-            return
-        dt = stamp_s - self._t
+        dt = self.fix_age_s(stamp_s)
         if dt <= 0.0:
             return
-        if dt > REACQUIRED_S:  # seen again: the vehicle's flight since is not its velocity now
-            self._rel, self._t = rel, stamp_s
-            return
+        track = self._rel
+        if track is None or dt > REACQUIRED_S:  # first seen, or seen again: the relative
+            self._rel, self._t = rel, stamp_s  # position from this fix, the object's velocity
+            return  # kept (from still at first: not the vehicle's, a search's metres a second)
         gains = ((self.alpha, self.beta),) * 2 + ((self.vertical_alpha, self.vertical_beta),)
         for i, (alpha, beta) in enumerate(gains):  # moving at the object's less the vehicle's
-            predicted = self._rel[i] + (self._v[i] - vel[i]) * dt
+            predicted = track[i] + (self._v[i] - vel[i]) * dt
             residual = rel[i] - predicted
-            self._rel[i] = predicted + alpha * residual
+            track[i] = predicted + alpha * residual
             self._v[i] += beta * residual / dt
         self._t = stamp_s
 
@@ -219,7 +217,7 @@ class Steering:
         if self._rel is None or vehicle is None:
             return None
         est, vel = vehicle
-        age = now_s - self._t
+        age = self.fix_age_s(now_s)
         if age > self.loop.stale_s:  # no fresh fix: hold the last target, still
             self._last_s = now_s
             return None if self._held is None else (self._held, ZERO, ZERO)

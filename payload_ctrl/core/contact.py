@@ -69,9 +69,9 @@ _BREAK_BOUND = chi2_quantile_wh(HELD_BREAK_P, 3)
 def _mean_spread(offsets: Sequence[tuple[float, Vec3]]) -> tuple[Vec3, float]:
     """The offsets' mean (m) and their summed squared deviation from it (m^2)."""
     n = len(offsets)
-    x = sum(o[1][0] for o in offsets) / n
-    y = sum(o[1][1] for o in offsets) / n
-    z = sum(o[1][2] for o in offsets) / n
+    x = sum(o[0] for _, o in offsets) / n
+    y = sum(o[1] for _, o in offsets) / n
+    z = sum(o[2] for _, o in offsets) / n
     spread = sum((o[0] - x) ** 2 + (o[1] - y) ** 2 + (o[2] - z) ** 2 for _, o in offsets)
     return (x, y, z), spread
 
@@ -93,6 +93,7 @@ class ContactWindow:
 
     def __init__(self, fix_std_m: float) -> None:
         self.fix_std_m = fix_std_m
+        """The configured fix noise (m, per axis): ``set_fix_noise`` changes it."""
         self._trail: deque[tuple[float, Vec3]] = deque()
         """(STATUS time s, the magnet m, arm frame), the magnet ON, oldest first."""
         self._run: deque[tuple[float, Vec3]] = deque(maxlen=HELD_RUN_FIXES)
@@ -110,6 +111,13 @@ class ContactWindow:
         self._trail.clear()
         self._run.clear()
         self._pending.clear()
+
+    def set_fix_noise(self, fix_std_m: float) -> None:
+        """Judge fixes against ``fix_std_m`` (m, per axis) from now on: a run kept against
+        another noise starts again."""
+        if fix_std_m != self.fix_std_m:
+            self.fix_std_m = fix_std_m
+            self._run.clear()
 
     def on_magnet(self, now: float, magnet_m: Vec3) -> None:
         """The magnet, ON, measured at ``now`` (a STATUS)."""
@@ -180,8 +188,5 @@ class ContactWindow:
         if n < HELD_FIXES or run[-HELD_FIXES][0] < now - HELD_SPAN_S:
             return None
         mean, spread = _mean_spread(run)
-        variance = self.fix_std_m * self.fix_std_m
-        if spread > _STEADY_BOUND[n] * variance:
-            return None  # the fix noise was set lower since the run was cut
         scatter_m = math.sqrt(spread / (3 * (n - 1)))
         return mean, max(self.fix_std_m, scatter_m) / math.sqrt(n)

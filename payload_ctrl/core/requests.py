@@ -410,14 +410,14 @@ class RequestRunner:
         if best is None:
             why = "not judged: the target's track or the vehicle's position was lost"
         else:
+            short = (
+                f", under {GRAB_CONFIDENCE * 100:.0f} %)"
+                if best.held
+                else "), the object never seen keeping with it"
+            )
             why = (
                 f"the magnet, on, was at best {best.miss_m * 1e3:.0f} mm from the target"
-                f" ({_spread(best)}"
-                + (
-                    f", under {GRAB_CONFIDENCE * 100:.0f} %)"
-                    if best.held
-                    else "), the object never seen keeping with it"
-                )
+                f" ({_spread(best)}{short}"
             )
         self.fail(
             out,

@@ -110,7 +110,7 @@ class Tracker:
     def reconfigure(self, settings: ControllerSettings) -> None:
         self.settings = settings
         self.period_s = 1.0 / settings.hold_rate_hz
-        self.contact.fix_std_m = settings.target_track.position_std_m
+        self.contact.set_fix_noise(settings.target_track.position_std_m)
 
     @property
     def intercepting(self) -> bool:
@@ -488,7 +488,9 @@ class Tracker:
             else 0.0
         )
         held = self._by_fixes(now, estimate, magnet, position_age)
-        return held or self._by_track(now, estimate, magnet, position_age)
+        if held is not None:
+            return held
+        return self._by_track(now, estimate, magnet, position_age)
 
     def _by_track(
         self, now: float, estimate: AttitudeEstimate, magnet: Vec3, position_age_s: float

@@ -115,3 +115,17 @@ def test_fixes_older_than_the_run_s_span_leave_it():
     held = window.held_offset(times[-1])
     assert held is not None
     assert held[1] == pytest.approx(0.01 / math.sqrt(HELD_FIXES))
+
+
+def test_a_new_fix_noise_starts_the_run_again_and_the_same_keeps_it():
+    """A run kept against 10 mm is no run against 2 mm: set lower, it starts again."""
+    window = ContactWindow(0.01)
+    for k in range(10):
+        window.on_magnet(k * FIX_S, (0.0, 0.0, 0.0))
+        window.on_fix(k * FIX_S, (0.0, 0.005 * (-1) ** k, 0.0))
+    now = 9 * FIX_S
+    assert window.held_offset(now) is not None
+    window.set_fix_noise(0.01)
+    assert window.held_offset(now) is not None, "the same noise: the run is kept"
+    window.set_fix_noise(0.002)
+    assert window.held_offset(now) is None

@@ -194,7 +194,33 @@ def test_a_low_target_long_before_the_magnet_came_on_does_not_lift_the_bound():
         steer.on_position(t, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
         steer.on_fix(t, (0.0, 0.0, -0.8 + 0.05 * (t - TROUGHS_S - 2.0) / 0.05))
         target = steer.setpoint(t)
-        assert target is not None and target[0][2] <= -1.0 + DESCENT_WHILE_ON_M + 1e-6
+        # (1 mm: the recent targets ring that little about the hover after the step)
+        assert target is not None and target[0][2] <= -1.0 + DESCENT_WHILE_ON_M + 1e-3
+
+
+def test_an_object_sinking_with_the_vehicle_under_the_bound_asks_no_push_down():
+    """The magnet on and the object hanging on it, seen to sink as the vehicle does: the target
+    stays at the bound, and the outer loop's rate term, on the bound velocity, pushes no lower
+    (on the object's, it drove a PX4 hover into the ground)."""
+    steer = Steering((0.0, 0.0, 0.2))
+    t, down = 0.0, -1.0
+    while t < 3.0:  # a still hover over a still object, the outer loop taken over
+        t += 0.02
+        steer.on_position(t, (0.0, 0.0, down), (0.0, 0.0, 0.0))
+        steer.on_fix(t, (0.0, 0.0, down + 0.2))
+        assert steer.setpoint(t) is not None
+    steer.bound_descent(True)
+    for _ in range(50):  # the vehicle and the object on its magnet sink at 0.3 m/s
+        t += 0.02
+        down += 0.3 * 0.02
+        steer.on_position(t, (0.0, 0.0, down), (0.0, 0.0, 0.3))
+        steer.on_fix(t, (0.0, 0.0, down + 0.2))
+        target = steer.setpoint(t)
+        assert target is not None
+        (_, _, z), (_, _, vz), (_, _, az) = target
+        if down > -1.0 + DESCENT_WHILE_ON_M:  # past the bound
+            assert z <= -1.0 + DESCENT_WHILE_ON_M + 1e-3 and vz <= 0.0
+            assert az < 0.0, "up, back to the bound"
 
 
 def test_the_outer_loop_pushes_toward_the_grab_pose_within_its_limits():

@@ -170,7 +170,7 @@
         <description>A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.</description>
       </entry>
       <entry value="512" name="PAYLOAD_STATUS_FLAGS_ON_TARGET">
-        <description>An intercept runs and its re-solves have found goals on the target itself (never only part of the way) without a break for a while (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room in a few tenths of a second.</description>
+        <description>An intercept runs, its latest re-solve found a goal on the target itself (never only part of the way), and its re-solves have found such goals for a while in all over the last moments (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room once, in a few tenths of a second.</description>
       </entry>
     </enum>
     <enum name="PAYLOAD_CONTROL_ACTION">

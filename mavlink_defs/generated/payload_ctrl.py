@@ -476,7 +476,7 @@ enums["PAYLOAD_STATUS_FLAGS"][128] = EnumEntry("PAYLOAD_STATUS_FLAGS_SIGNING_REQ
 PAYLOAD_STATUS_FLAGS_GRAB_MISSED = 256
 enums["PAYLOAD_STATUS_FLAGS"][256] = EnumEntry("PAYLOAD_STATUS_FLAGS_GRAB_MISSED", """A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.""")
 PAYLOAD_STATUS_FLAGS_ON_TARGET = 512
-enums["PAYLOAD_STATUS_FLAGS"][512] = EnumEntry("PAYLOAD_STATUS_FLAGS_ON_TARGET", """An intercept runs and its re-solves have found goals on the target itself (never only part of the way) without a break for a while (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room in a few tenths of a second.""")
+enums["PAYLOAD_STATUS_FLAGS"][512] = EnumEntry("PAYLOAD_STATUS_FLAGS_ON_TARGET", """An intercept runs, its latest re-solve found a goal on the target itself (never only part of the way), and its re-solves have found such goals for a while in all over the last moments (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room once, in a few tenths of a second.""")
 PAYLOAD_STATUS_FLAGS_ENUM_END = 513
 enums["PAYLOAD_STATUS_FLAGS"][513] = EnumEntry("PAYLOAD_STATUS_FLAGS_ENUM_END", """""")
 

@@ -7,6 +7,7 @@ during an intercept may magnetise, and where its magnet is against the target. T
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from payload_ctrl.core.contact import ContactWindow
@@ -56,10 +57,13 @@ GRAB_ON_TARGET_WAIT_S = 4.5
 for a goal on the target, the magnet's cycle and the contact after it; within the 5 s PX4 holds
 a mission's DO_GRIPPER for its ACK (MIS_PD_TO)."""
 ON_TARGET_STEADY_S = 0.5
-"""How long (s) an intercept's re-solves must have found goals on the target itself, without a
-break, before the arm says it is steadily on it (PAYLOAD_STATUS_FLAGS_ON_TARGET): a capture
-script's cue to grab. A vehicle still closing on the object passes it through the arm's room
-in a few tenths of a second."""
+ON_TARGET_WINDOW_S = 1.5
+"""How long (s) an intercept's re-solves must have found goals on the target itself, in all
+over the last ``ON_TARGET_WINDOW_S`` (s) and now, before the arm says it is steadily on it
+(PAYLOAD_STATUS_FLAGS_ON_TARGET): a capture script's cue to grab. A vehicle still closing on the
+object passes it through the arm's room once, in a few tenths of a second; a deck's heave brings
+it through again and again, each time for a few tenths (sea state 3 against the arm's 40 mm
+room), and asked for 0.5 s without a break, 6 of 500 deck missions never grabbed."""
 MODEL_SET_AIM_S = (0.25, 0.75)
 """How far ahead (s) an intercept's meeting is aimed by the model set alone, and from how far by
 the constant-velocity path alone (linearly between): the model set averages a still object's
@@ -101,6 +105,10 @@ class Tracker:
         self.on_target_since_s: float | None = None
         """Since when (s) every re-solve has found a grab on the target now
         (``on_target_now``); None while the latest did not."""
+        self._on_target_runs: deque[tuple[float, float]] = deque()
+        """(from s, to s) of the earlier runs of such re-solves, over ``ON_TARGET_WINDOW_S``."""
+        self._on_target_last_s = -math.inf
+        """The latest re-solve that found a grab on the target (s)."""
         self.contact = ContactWindow(settings.target_track.position_std_m)
         """The fixes against the magnet while it is ON (``core.contact``)."""
         self.grab_missed = False
@@ -133,6 +141,7 @@ class Tracker:
         self.hold = None
         self.resolved_ok = False
         self.on_target_since_s = None
+        self._on_target_runs.clear()
         self.contact.clear()
         self._session.forget_owner(HOLD_OWNER)
 
@@ -236,10 +245,15 @@ class Tracker:
         if self.hold is not None and now >= self.next_resolve_s:
             self.next_resolve_s = now + self.period_s
             self._resolve(now, out)
-            since = self.on_target_since_s
-            self.on_target_since_s = (
-                (now if since is None else since) if self.on_target_now() else None
-            )
+            since, runs = self.on_target_since_s, self._on_target_runs
+            if self.on_target_now():
+                self.on_target_since_s = now if since is None else since
+                self._on_target_last_s = now
+            elif since is not None:
+                runs.append((since, self._on_target_last_s))
+                self.on_target_since_s = None
+            while runs and runs[0][1] < now - ON_TARGET_WINDOW_S:
+                runs.popleft()
 
     def _resolve(self, now: float, out: list[OutputEvent]) -> None:
         """Re-solve a hold or an intercept for when the command will act."""
@@ -451,10 +465,14 @@ class Tracker:
         return self.intercepting and self.resolved_ok and self._session.goal_q is not None
 
     def steadily_on_target(self, now: float) -> bool:
-        """Whether the re-solves have found a grab on the target now (``on_target_now``) for
-        ``ON_TARGET_STEADY_S`` without a break, up to ``now`` (s)."""
+        """Whether the re-solves have found a grab on the target now (``on_target_now``), and
+        for ``ON_TARGET_STEADY_S`` in all over the ``ON_TARGET_WINDOW_S`` up to ``now`` (s)."""
         since = self.on_target_since_s
-        return self.on_target_now() and since is not None and now - since >= ON_TARGET_STEADY_S
+        if not self.on_target_now() or since is None:
+            return False
+        start = now - ON_TARGET_WINDOW_S
+        runs = sum(max(0.0, b - max(a, start)) for a, b in self._on_target_runs)
+        return now - max(since, start) + runs >= ON_TARGET_STEADY_S
 
     def on_magnet_status(self, now: float, board: BoardStatus) -> None:
         """A board STATUS: where the magnet is, for ``contact``, while it is ON in an intercept;

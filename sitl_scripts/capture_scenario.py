@@ -64,8 +64,8 @@ from sitl_scripts.flight import HOLD_GAINS, Quadcopter, Wind
 from sitl_scripts.mission_plan import GRAB_POINT_M, GRAB_SETTLE_S, GRAB_WINDOW_S, grab_position
 from sitl_scripts.position_source import SOURCES, PositionSource
 from sitl_scripts.scenarios import GCS, VISION, booted
-from sitl_scripts.search import CORNER_PASSED_M, LOST_S, ExpandingSquare, track_spacing
-from sitl_scripts.steering import ZERO, OuterLoop, Steering
+from sitl_scripts.search import LOST_S, SEARCH_NEAR_M, Spiral, track_spacing
+from sitl_scripts.steering import OuterLoop, Steering
 from sitl_scripts.vision import VisionSource
 
 TURBULENCE_W20 = {"light": 1.0, "moderate": 2.0}
@@ -244,8 +244,8 @@ def capture_grab(
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's
     direction, gusts, heading, object motion, vision dropouts and noise drawn from ``seed``.
-    A steered hover that has no fix ``search_after_s`` after coming within a search turn
-    (``CORNER_PASSED_M``) of the waypoint searches about it (``sitl_scripts.search``) until the
+    A steered hover that has no fix ``search_after_s`` after coming within ``SEARCH_NEAR_M``
+    of the waypoint searches about it (``sitl_scripts.search``) until the
     camera sees the object.
 
     With ``observe`` no grab is sent: the mission hovers its window out, ``observe`` called
@@ -296,11 +296,11 @@ def capture_grab(
         seed=seed,
     )
     steering = Steering(offset, loop=loop or OuterLoop()) if cond.steered else None
-    search: ExpandingSquare | None = None
+    search: Spiral | None = None
     quad.setpoint_m = waypoint
     t0 = sim.now
     arrived: float | None = None
-    near: float | None = None  # when the vehicle first came within a search turn of the waypoint
+    near: float | None = None  # when the vehicle first came within SEARCH_NEAR_M of the waypoint
     # (a search may also begin from the arrival at a steered aim elsewhere)
     hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
@@ -370,7 +370,7 @@ def capture_grab(
                 search = None
             # the last target held until the vehicle is there and still sees nothing
             if target is not None and (
-                fresh or (search is None and quad.distance_to(target[0]) > CORNER_PASSED_M)
+                fresh or (search is None and quad.distance_to(target[0]) > SEARCH_NEAR_M)
             ):
                 aim = target[0]
                 quad.steer_to(*target)
@@ -381,11 +381,11 @@ def capture_grab(
                 # until a fix; the mission's window runs from there when the hold had not yet
                 # closed in
                 datum = steering.last_target_m or waypoint
-                search = search or ExpandingSquare(datum, track_spacing(vision.view_m))
-                quad.steer_to(search.setpoint(estimate), ZERO)
+                search = search or Spiral(datum, track_spacing(vision.view_m))
+                quad.steer_to(*search.setpoint(sim.now, estimate))
                 if arrived is None:
                     arrived, grab_at, end = opened(sim.now)
-        if near is None and quad.distance_to(waypoint) <= CORNER_PASSED_M:
+        if near is None and quad.distance_to(waypoint) <= SEARCH_NEAR_M:
             near = sim.now
         if arrived is None and quad.distance_to(aim) < ARRIVED_M:
             arrived, grab_at, end = opened(sim.now)

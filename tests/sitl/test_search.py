@@ -5,58 +5,82 @@ from the waypoint."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl_scripts.capture_scenario import ARRIVED_M, CaptureCondition, capture_grab
-from sitl_scripts.search import COVERAGE, ExpandingSquare, corner, track_spacing
+from sitl_scripts.capture_scenario import CaptureCondition, capture_grab
+from sitl_scripts.search import (
+    COVERAGE,
+    SEARCH_SPEED_M_S,
+    START_SPACINGS,
+    TURN_ACCEL_M_S2,
+    Spiral,
+    track_spacing,
+)
 from sitl_scripts.steering import REACQUIRED_S, OuterLoop, Steering
 
 DATUM = (10.0, -5.0, -3.0)
 
 
-def _to_segment(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    ax, ay = b[0] - a[0], b[1] - a[1]
-    k = max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / (ax * ax + ay * ay)))
-    return math.hypot(p[0] - a[0] - k * ax, p[1] - a[1] - k * ay)
+def _way(spiral: Spiral, turns: float) -> list[tuple[float, float]]:
+    """The spiral's way over its first ``turns``, 2 cm apart or closer (north, east m)."""
+    steps = int(turns * 2.0 * math.pi * spiral.radius_m(turns * 2.0 * math.pi) / 0.02)
+    return [spiral.point(turns * 2.0 * math.pi * k / steps)[:2] for k in range(steps + 1)]
 
 
-def test_the_legs_are_one_one_two_two_spacings_each_turned_right():
-    got = [corner(DATUM, 2.0, n)[:2] for n in range(7)]
-    assert got == [(10, -5), (12, -5), (12, -3), (8, -3), (8, -7), (14, -7), (14, -1)]
-    assert corner(DATUM, 2.0, 5)[2] == DATUM[2]  # at the waypoint's height
-
-
-@given(
-    st.floats(-3.0, 3.0),
-    st.floats(-3.0, 3.0),
-    st.floats(0.5, 5.0),
-)
-def test_every_point_within_three_spacings_passes_within_the_view_in_13_legs(
-    north: float, east: float, view: float
-):
-    """A camera that sees ``view`` (m) around the vehicle, the tracks ``track_spacing(view)``
-    apart: any object within three spacings of the datum (a GNSS error of that size) passes
-    within its view in thirteen legs (within 0.6 spacing)."""
-    spacing = track_spacing(view)
-    point = (DATUM[0] + north * spacing, DATUM[1] + east * spacing)
-    corners = [corner(DATUM, spacing, n)[:2] for n in range(14)]
-    nearest = min(_to_segment(point, a, b) for a, b in itertools.pairwise(corners))
-    assert nearest <= 0.6 * spacing
-    assert 0.6 * 2.0 / COVERAGE < 1.0, "so within the view"
-
-
-def test_the_square_turns_to_the_next_corner_once_the_vehicle_is_at_this_one():
-    square = ExpandingSquare(DATUM, 2.0, ARRIVED_M)
-    assert square.setpoint(DATUM) == corner(DATUM, 2.0, 1)
-    assert square.setpoint((11.0, -5.0, -3.0)) == corner(DATUM, 2.0, 1)  # on the way
-    assert square.setpoint((11.8, -5.1, -3.0)) == corner(DATUM, 2.0, 2)  # there: on
+def test_the_spiral_grows_one_spacing_a_turn_from_north_of_the_datum():
+    spiral = Spiral(DATUM, 3.0)
+    assert spiral.point(0.0) == (DATUM[0] + 3.0 * START_SPACINGS, DATUM[1], DATUM[2])
+    for turned in (0.0, 1.0, 7.5):
+        grown = spiral.radius_m(turned + 2.0 * math.pi) - spiral.radius_m(turned)
+        assert grown == pytest.approx(3.0)
+    assert spiral.point(math.pi / 2)[1] > DATUM[1], "north, then east: the right hand"
     with pytest.raises(ValueError, match="spacing"):
-        ExpandingSquare(DATUM, math.nan, ARRIVED_M)
+        Spiral(DATUM, math.nan)
+    with pytest.raises(ValueError, match="speed"):
+        Spiral(DATUM, 3.0, speed_m_s=0.0)
+
+
+@given(st.floats(0.0, 2.0 * math.pi), st.floats(0.0, 3.0), st.floats(0.5, 5.0))
+def test_every_point_within_three_spacings_passes_within_half_a_spacing_in_four_turns(
+    bearing: float, spacings: float, view: float
+):
+    """A camera that sees ``view`` (m) around the vehicle, the turns ``track_spacing(view)``
+    apart: any object within three spacings of the datum (a GNSS error of that size) passes
+    within half a spacing of the way (within the view) in four turns."""
+    spacing = track_spacing(view)
+    spiral = Spiral(DATUM, spacing)
+    r = spacings * spacing
+    point = (DATUM[0] + r * math.cos(bearing), DATUM[1] + r * math.sin(bearing))
+    nearest = min(math.dist(point, p) for p in _way(spiral, 4.0))
+    assert nearest <= 0.5 * spacing + 0.02
+    assert 0.5 * 2.0 / COVERAGE < 1.0, "so within the view"
+
+
+def test_the_spiral_asks_for_its_turn_and_waits_for_a_vehicle_left_behind():
+    spiral = Spiral(DATUM, 3.0)
+    for k in range(100):  # a vehicle on the spiral's point: it runs on
+        t = 0.02 * k
+        position, velocity, accel = spiral.setpoint(t, spiral.point(spiral.turned_rad))
+    speed = math.hypot(velocity[0], velocity[1])
+    assert speed == pytest.approx(
+        min(SEARCH_SPEED_M_S, math.sqrt(2.0 * spiral.radius_m(spiral.turned_rad))), rel=0.01
+    )
+    assert abs(velocity[0] * accel[0] + velocity[1] * accel[1]) < 1e-9, "square to the way"
+    inward = (DATUM[0] - position[0]) * accel[0] + (DATUM[1] - position[1]) * accel[1]
+    assert inward > 0.0, "toward the datum"
+    assert math.hypot(accel[0], accel[1]) <= TURN_ACCEL_M_S2 * 1.2
+    turned = spiral.turned_rad
+    for k in range(100, 200):  # the vehicle stays at the datum: the point waits for it
+        spiral.setpoint(0.02 * k, DATUM)
+    assert spiral.turned_rad > turned
+    for k in range(200, 2000):  # ...two leads ahead, no farther
+        spiral.setpoint(0.02 * k, DATUM)
+    ahead = math.dist(spiral.point(spiral.turned_rad)[:2], DATUM[:2])
+    assert 1.9 * spiral.lead_m < ahead <= 2.0 * spiral.lead_m
 
 
 def test_an_object_the_gnss_error_hid_from_the_waypoint_is_found_and_grabbed():
@@ -110,6 +134,7 @@ def test_an_object_seen_again_after_a_long_gap_starts_its_relative_track_again()
     [
         (8100056, "the search began only once the hold had closed within 0.3 m, 4 s late"),
         (8200067, "seen in passing, lost at the last target, and found again about it"),
+        (9600003, "drifting away from the datum: the expanding square fell behind it"),
     ],
 )
 def test_a_drifting_object_the_gnss_error_hid_is_found_and_grabbed(seed: int, why: str):

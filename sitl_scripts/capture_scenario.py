@@ -91,6 +91,11 @@ def capture_config(cond: CaptureCondition) -> Config:
     return config_with(CAPTURE_CONFIG, "control.target_noise_m", cond.vision_noise_m)
 
 
+SEARCH_AFTER_S = 0.5
+"""How long (s) a steered hover near the waypoint that has seen nothing waits before it searches:
+ten frames of a 20 Hz camera (a fifth of them dropped at most); each second more lets a drifting
+object get 0.3 m farther (1 s: 4 of 500 drifting objects never seen, base 9800000, with the
+spiral's turn at 2 m/s^2)."""
 CAPTURE_RADIUS_M = 0.015
 """The simulated magnet, on, takes the object when it is within this (m) of the object's point:
 the simulation's truth, kept apart from what the controller believes of it (``core.grab``)."""
@@ -239,7 +244,7 @@ def capture_grab(
     setpoint_hz: float = 50.0,
     grab_window_s: float = GRAB_WINDOW_S,
     loop: OuterLoop | None = None,
-    search_after_s: float = 1.0,
+    search_after_s: float = SEARCH_AFTER_S,
     observe: Observer | None = None,
 ) -> CaptureFigures:
     """One seeded capture under ``condition`` (default ``CaptureCondition()``): the wind's

@@ -39,9 +39,12 @@ view from there, and a held target would wait for it to come back."""
 SEARCH_SPEED_M_S = 4.0
 """The spiral's speed along its way (m/s), under the autopilots' 5 m/s (WPNAV_SPEED,
 MPC_XY_CRUISE), so that their position loops keep up with it."""
-TURN_ACCEL_M_S2 = 2.0
-"""The most the spiral's turn asks (m/s^2, v^2 / r), under the autopilots' 2.5-3 m/s^2
-(WPNAV_ACCEL, MPC_ACC_HOR): near the datum it flies slower than ``SEARCH_SPEED_M_S``."""
+TURN_ACCEL_M_S2 = 2.5
+"""The most the spiral's turn asks (m/s^2, v^2 / r): ArduPilot's path limit (WPNAV_ACCEL
+250 cm/s^2; PX4's MPC_ACC_HOR is 3), the position loop's corrections on top of it. Near the
+datum it flies slower than ``SEARCH_SPEED_M_S``, and there the radius grows fastest for the
+most turn: at 2 m/s^2, 4 of 500 drifting objects (base 9800000) got away, at 2.5 with the
+search begun half a second after the waypoint, none."""
 START_SPACINGS = 1.0 / 6.0
 """The spiral's radius at the datum, in track spacings (0.5 m at 3 m): the first turn's speed is
 not zero, and the datum is within half a spacing of the way."""

@@ -67,7 +67,8 @@ def test_the_spiral_asks_for_its_turn_and_waits_for_a_vehicle_left_behind():
         position, velocity, accel = spiral.setpoint(t, spiral.point(spiral.turned_rad))
     speed = math.hypot(velocity[0], velocity[1])
     assert speed == pytest.approx(
-        min(SEARCH_SPEED_M_S, math.sqrt(2.0 * spiral.radius_m(spiral.turned_rad))), rel=0.01
+        min(SEARCH_SPEED_M_S, math.sqrt(TURN_ACCEL_M_S2 * spiral.radius_m(spiral.turned_rad))),
+        rel=0.01,
     )
     assert abs(velocity[0] * accel[0] + velocity[1] * accel[1]) < 1e-9, "square to the way"
     inward = (DATUM[0] - position[0]) * accel[0] + (DATUM[1] - position[1]) * accel[1]

@@ -7,13 +7,13 @@ Sans-I/O.
 The datum is where the mission put the object (or where it was last seen), in the vehicle's own
 estimate frame: a GNSS error of metres is what hides it. The spiral's radius grows by one track
 spacing a turn; flown at the speed its curvature allows (``TURN_ACCEL_M_S2``), the radius grows
-at about 0.3-0.4 m/s over the first turns, so it keeps up with an object drifting away from the
+at about 0.3-0.5 m/s over the first turns, so it keeps up with an object drifting away from the
 datum at that speed. IAMSAR's expanding square (vol. II, "Expanding square search (SS)"), which
 this replaced, stops at every corner, and its squares grow by a spacing only every four legs:
-past its first ring it fell behind such an object. By a geometric Monte Carlo (the object 1 m
-per axis off the datum, drifting 0.3 m/s in any direction, a 2 m view, tracks 3 m apart), the
-square never saw 1.1 % of objects, the spiral 0.15 %; still objects, both none. Distances in m
-(NED), times in s.
+past its first ring it fell behind such an object. By a geometric Monte Carlo
+(``bench/bench_search.py``: 20,000 objects 1 m per axis off the datum, drifting 0.3 m/s in any
+direction, a 2 m view, 18 s), the square never saw 1.4 % of objects, the spiral 0.06 %; at
+0.5 m/s, 3.5 % and 0.7 %; still objects, both none. Distances in m (NED), times in s.
 """
 
 from __future__ import annotations

@@ -86,3 +86,10 @@ def test_the_deck_track_bench_prints_both_predictions_per_axis():
         assert re.search(name + r" +north +\d+\.\d mm \(x\d+\.\d\d\)", out), out
     assert re.search(r"down: the model set.s error \d+\.\d\dx", out), out
     assert re.search(r"99th percentile of the error, \d+\.\d\d stated", out), out
+
+
+def test_the_search_bench_sees_more_drifting_objects_with_the_spiral():
+    done = run_bench("bench_search.py", "--objects", "1000", "--speed", "0.5")
+    unseen = dict(re.findall(r"(expanding square|spiral) +never saw +(\d+\.\d+) %", done.stdout))
+    assert set(unseen) == {"expanding square", "spiral"}, done.stdout
+    assert float(unseen["spiral"]) < float(unseen["expanding square"]), done.stdout

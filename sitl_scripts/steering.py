@@ -129,14 +129,15 @@ class Steering:
     vertical_gamma: float = 0.02
     """The vertical track's gains (alpha-beta-gamma, of the object's own height): a deck's heave
     (0.5-1 m/s^2 in sea state 2-3) leaves the horizontal's 0.35 / 0.05 some 8 cm behind (a
-    hover-only run over the deck, p50), 0.6 / 0.2 4 cm; its acceleration, fed forward, takes the
-    lag the vehicle's own vertical loop adds."""
+    hover-only run over the deck, p50), 0.6 / 0.2 leave 4 cm; the acceleration, fed forward,
+    takes out the lag of the vehicle's own vertical loop."""
     heave_hz: float = 0.5
     """The object's vertical acceleration is fed forward low-passed at this (Hz; 0: as it is):
     the estimate from 4 mm fixes at 20 Hz is noisy (0.1-0.2 m/s^2), and a sea state 2's short
     waves (0.6 Hz and up) are the arm's to follow, not the vehicle's. Fed as it is, the deck
     row's missions went 96 (86) to 94 (94) % on 100 seeds; low-passed, 97 (92)."""
     _heave_ff: float = 0.0
+    """The vertical acceleration fed forward (m/s^2, down): ``_a_down`` low-passed."""
     _positions: deque[tuple[float, Vec3, Vec3]] = field(default_factory=lambda: deque(maxlen=64))
     """(stamp s, estimate m, velocity m/s) as LOCAL_POSITION_NED gave them."""
     _rel: list[float] | None = None

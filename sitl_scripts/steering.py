@@ -8,11 +8,7 @@ stamp is the object relative to the vehicle, whatever a GNSS's wander. The steer
 relative position (alpha-beta) and the object's own velocity: the relative one plus the
 vehicle's (the EKF's velocity, which has no wander; the rate of the fixes in LOCAL_NED has the
 wander's rate in it, a few cm/s with a GNSS, and flown as a feed-forward it moves the vehicle
-by that). Down, it tracks the object's own height in the estimate frame instead (alpha-beta-
-gamma: a rangefinder's height wanders centimetres over seconds): a deck's heave wants its
-acceleration, and tracked relative, the vehicle's own acceleration between fixes (which the
-velocity at each fix does not carry) would pass into the object's, to be fed back to the
-vehicle. Each setpoint, carried over the latency to now:
+by that). Each setpoint, carried over the latency to now:
 
 - position: the estimate now plus the relative error (the object less where the arm wants it):
   the autopilot's own position loop then closes on the relative error, as ArduPilot's precision
@@ -20,8 +16,7 @@ vehicle. Each setpoint, carried over the latency to now:
   ``ModeLoiter::precision_loiter_xy``);
 - velocity: the object's, as feed-forward (both autopilots take it: ArduPilot
   ``ModeGuided::set_destination_posvelaccel``, PX4 ``trajectory_setpoint.velocity``);
-- acceleration: the object's vertical one (``heave_hz``) and an outer PID on the relative
-  error, ``OuterLoop``, sent as the
+- acceleration: an outer PID on the relative error, ``OuterLoop``, sent as the
   acceleration feed-forward both take (ArduPilot AC_PosControl ``input_pos_vel_accel_xy`` adds
   it to the desired acceleration; PX4 PositionControl adds ``trajectory_setpoint.acceleration``
   to its velocity PID's output). At the autopilots' default position gains (PSC_POSXY_P 1,
@@ -126,28 +121,14 @@ class Steering:
     beta: float = 0.05
     vertical_alpha: float = 0.6
     vertical_beta: float = 0.2
-    vertical_gamma: float = 0.02
-    """The vertical track's gains (alpha-beta-gamma, of the object's own height): a deck's heave
-    (0.5-1 m/s^2 in sea state 2-3) leaves the horizontal's 0.35 / 0.05 some 8 cm behind (a
-    hover-only run over the deck, p50), 0.6 / 0.2 leave 4 cm; the acceleration, fed forward,
-    takes out the lag of the vehicle's own vertical loop."""
-    heave_hz: float = 0.5
-    """The object's vertical acceleration is fed forward low-passed at this (Hz; 0: as it is):
-    the estimate from 4 mm fixes at 20 Hz is noisy (0.1-0.2 m/s^2), and a sea state 2's short
-    waves (0.6 Hz and up) are the arm's to follow, not the vehicle's. Fed as it is, the deck
-    row's missions went 96 (86) to 94 (94) % on 100 seeds; low-passed, 97 (92)."""
-    _heave_ff: float = 0.0
-    """The vertical acceleration fed forward (m/s^2, down): ``_a_down`` low-passed."""
+    """The vertical track's gains: a deck's heave (0.5-1 m/s^2 in sea state 2-3) leaves the
+    horizontal's 0.35 / 0.05 some 8 cm behind (a hover-only run over the deck, p50), these 4."""
     _positions: deque[tuple[float, Vec3, Vec3]] = field(default_factory=lambda: deque(maxlen=64))
     """(stamp s, estimate m, velocity m/s) as LOCAL_POSITION_NED gave them."""
     _rel: list[float] | None = None
     """The object from the vehicle at ``_t`` (m, NED)."""
     _v: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     """The object's velocity (m/s, NED)."""
-    _height_m: float = 0.0
-    _a_down: float = 0.0
-    """The object's height (m, estimate frame, down) and vertical acceleration (m/s^2) at
-    ``_t``."""
     _t: float = 0.0
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _last_s: float | None = None
@@ -202,7 +183,7 @@ class Steering:
         vehicle = self._vehicle_at(stamp_s)
         if vehicle is None:
             return
-        est, vel = vehicle
+        vel = vehicle[1]
         rel = list(relative_m)
         dt = self.fix_age_s(stamp_s)
         if dt <= 0.0:
@@ -210,23 +191,13 @@ class Steering:
         track = self._rel
         if track is None or dt > REACQUIRED_S:  # first seen, or seen again: the relative
             self._rel, self._t = rel, stamp_s  # position from this fix, the object's velocity
-            self._height_m = est[2] + rel[2]  # kept (from still at first: not the vehicle's,
-            self._a_down = 0.0  # a search's metres a second)
-            return
-        for i in range(2):  # across: the object's motion less the vehicle's
+            return  # kept (from still at first: not the vehicle's, a search's metres a second)
+        gains = ((self.alpha, self.beta),) * 2 + ((self.vertical_alpha, self.vertical_beta),)
+        for i, (alpha, beta) in enumerate(gains):  # moving at the object's less the vehicle's
             predicted = track[i] + (self._v[i] - vel[i]) * dt
             residual = rel[i] - predicted
-            track[i] = predicted + self.alpha * residual
-            self._v[i] += self.beta * residual / dt
-        # down: the object's own height in the estimate frame (a rangefinder's, centimetres over
-        # seconds), so that the vehicle's own heave is not taken for the object's
-        v, a = self._v[2], self._a_down
-        predicted = self._height_m + v * dt + 0.5 * a * dt * dt
-        residual = est[2] + rel[2] - predicted
-        self._height_m = predicted + self.vertical_alpha * residual
-        self._v[2] = v + a * dt + self.vertical_beta * residual / dt
-        self._a_down = a + 2.0 * self.vertical_gamma * residual / (dt * dt)
-        track[2] = self._height_m - est[2]
+            track[i] = predicted + alpha * residual
+            self._v[i] += beta * residual / dt
         self._t = stamp_s
 
     def fix_age_s(self, now_s: float) -> float:
@@ -250,22 +221,11 @@ class Steering:
         if age > self.loop.stale_s:  # no fresh fix: hold the last target, still
             self._last_s = now_s
             return None if self._held is None else (self._held, ZERO, ZERO)
-        a = self._a_down
-        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
-        if self.heave_hz > 0.0:
-            self._heave_ff += (1.0 - math.exp(-2.0 * math.pi * self.heave_hz * dt)) * (
-                a - self._heave_ff
-            )
-        error = [self._rel[i] + (self._v[i] - vel[i]) * age - self.offset_m[i] for i in range(2)]
-        # down: the object's height carried on to now, less the vehicle's
-        height = self._height_m + self._v[2] * age + 0.5 * a * age * age
-        error.append(height - est[2] - self.offset_m[2])
-        velocity = (self._v[0], self._v[1], self._v[2] + a * age)
-        heave = self._heave_ff if self.heave_hz > 0.0 else a
+        error = [self._rel[i] + (self._v[i] - vel[i]) * age - self.offset_m[i] for i in range(3)]
+        velocity = (self._v[0], self._v[1], self._v[2])
         if self._lowest_m is not None and est[2] + error[2] > self._lowest_m:
             error[2] = self._lowest_m - est[2]
             velocity = (velocity[0], velocity[1], min(0.0, velocity[2]))
-            heave = min(0.0, heave)
         position = (est[0] + error[0], est[1] + error[1], est[2] + error[2])
         self._held = position
         if self._lowest_m is None:
@@ -273,9 +233,9 @@ class Steering:
             recent.append((now_s, position[2]))
             while recent[0][0] < now_s - TROUGHS_S:
                 recent.popleft()
-        loop = self._outer_loop(now_s, age, error, velocity, vel)
+        accel = self._outer_loop(now_s, age, error, velocity, vel)
         self._last_s = now_s
-        return position, velocity, (loop[0], loop[1], loop[2] + heave)
+        return position, velocity, accel
 
     def _outer_loop(
         self, now_s: float, age_s: float, error: list[float], target_v: Vec3, vel: Vec3

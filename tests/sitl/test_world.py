@@ -194,8 +194,7 @@ def test_a_low_target_long_before_the_magnet_came_on_does_not_lift_the_bound():
         steer.on_position(t, (0.0, 0.0, -1.0), (0.0, 0.0, 0.0))
         steer.on_fix(t, (0.0, 0.0, -0.8 + 0.05 * (t - TROUGHS_S - 2.0) / 0.05))
         target = steer.setpoint(t)
-        # (1 mm: the recent targets ring that little about the hover after the step)
-        assert target is not None and target[0][2] <= -1.0 + DESCENT_WHILE_ON_M + 1e-3
+        assert target is not None and target[0][2] <= -1.0 + DESCENT_WHILE_ON_M + 1e-6
 
 
 def test_an_object_sinking_with_the_vehicle_under_the_bound_asks_no_push_down():

@@ -17,9 +17,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from payload_ctrl.tools.args import Parser
+from sitl_scripts.capture_scenario import CAMERA_VIEW_M as VIEW_M
 from sitl_scripts.search import Spiral, track_spacing
 
-VIEW_M = 2.0
 STEP_S = 0.1
 Path2 = list[tuple[float, float, float]]
 """(time s, north m, east m) along a search."""

@@ -91,6 +91,8 @@ def capture_config(cond: CaptureCondition) -> Config:
     return config_with(CAPTURE_CONFIG, "control.target_noise_m", cond.vision_noise_m)
 
 
+CAMERA_VIEW_M = 2.0
+"""How far (m, horizontally) from the vehicle the capture's camera sees the object."""
 SEARCH_AFTER_S = 0.5
 """How long (s) a steered hover near the waypoint that has seen nothing waits before it searches:
 ten frames of a 20 Hz camera (a fifth of them dropped at most); each second more lets a drifting
@@ -297,7 +299,7 @@ def capture_grab(
         noise_m=cond.vision_noise_m,
         dropout=rng.uniform(0.0, 0.2),
         latency_s=cond.latency_s,
-        view_m=2.0,
+        view_m=CAMERA_VIEW_M,
         seed=seed,
     )
     steering = Steering(offset, loop=loop or OuterLoop()) if cond.steered else None

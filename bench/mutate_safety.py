@@ -118,11 +118,25 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "hold re-solve without its path check",
         TRACK,
-        "            violation = path_violation(\n"
-        "                s.arm, s.region, start, goal, include_start=False, speeds=speeds\n"
+        "            violation = way_violation(\n"
+        "                s.arm, s.region, starts, goal, speeds=speeds, include_start=False\n"
         "            )\n",
         "            violation = None\n",
         CORE,
+    ),
+    Mutation(
+        "a new way checked from the measured pose alone, not where the servos were turning",
+        SESSION,
+        "                starts.append(ticks)\n",
+        "                pass\n",
+        ("tests/core/test_way_from_a_late_status.py", "tests/core/test_way_starts.py"),
+    ),
+    Mutation(
+        "a STATUS forgets the goal the servos turned to before the one it shows taken",
+        SESSION,
+        "        goals = [k for k in range(shown + 1) if released[k][1] is not None][-2:]\n",
+        "        goals = [k for k in range(shown + 1) if released[k][1] is not None][-1:]\n",
+        ("tests/core/test_way_starts.py",),
     ),
     Mutation(
         "box face: lo z excluded",
@@ -894,8 +908,10 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a way home a joint at a time checked without the compliance clearance",
         "payload_ctrl/core/decision.py",
-        "            path_violation(arm, clear, a, b, include_start=k > 0) is None\n",
-        "            path_violation(arm, region, a, b, include_start=k > 0) is None\n",
+        "        if way_violation(arm, clear, starts, home[0], include_start=False) is None and all(\n"
+        "            path_violation(arm, clear, a, b) is None for a, b in legs\n",
+        "        if way_violation(arm, region, starts, home[0], include_start=False) is None and all(\n"
+        "            path_violation(arm, region, a, b) is None for a, b in legs\n",
         ("tests/core/test_way_home.py",),
     ),
 ]

@@ -17,7 +17,7 @@ from typing import NamedTuple
 from payload_ctrl.core.events import Refusal
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import ArmModel, Choice, SolutionVerdict, WorkRegion, choose_solution
-from payload_ctrl.kinematics.path import path_violation
+from payload_ctrl.kinematics.path import path_violation, way_violation
 from payload_ctrl.vectors import Vec3
 
 
@@ -81,14 +81,15 @@ servos' way": up to 3.2 mm at full reach), and a detour is taken only where that
 it out; the straight way keeps the region's own faces, as every other way does."""
 
 
-def way_home(arm: ArmModel, region: WorkRegion, start: Vec3) -> tuple[Vec3, ...] | str:
-    """Waypoints from ``start`` to the parking pose (rad): the direct line when it is safe, else
-    the joints brought home one at a time, in the order of least travel time whose every leg
-    keeps ``DETOUR_CLEARANCE_M`` inside the region (a pose beside a face whose straight way
-    home crosses it); a string saying why there
-    is no safe way otherwise."""
+def way_home(arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...]) -> tuple[Vec3, ...] | str:
+    """Waypoints from ``starts[0]`` (where the arm was measured; the way's first leg is checked
+    from each start, ``path.way_violation``) to the parking pose (rad): the direct line when it
+    is safe, else the joints brought home one at a time, in the order of least travel time whose
+    every leg keeps ``DETOUR_CLEARANCE_M`` inside the region (a pose beside a face whose
+    straight way home crosses it); a string saying why there is no safe way otherwise."""
     park = arm.park_rad
-    direct = path_violation(arm, region, start, park)
+    start = starts[0]
+    direct = way_violation(arm, region, starts, park)
     if direct is None:
         return (park,)
     try:
@@ -105,11 +106,10 @@ def way_home(arm: ArmModel, region: WorkRegion, start: Vec3) -> tuple[Vec3, ...]
         ways.append(tuple(way))
     ways.sort(key=lambda w: _travel_s(arm, start, w))
     for home in ways:
-        legs = zip((start, *home[:-1]), home, strict=True)
+        legs = itertools.pairwise(home)
         # the start is where the arm is (it may stand within the clearance of a face)
-        if all(
-            path_violation(arm, clear, a, b, include_start=k > 0) is None
-            for k, (a, b) in enumerate(legs)
+        if way_violation(arm, clear, starts, home[0], include_start=False) is None and all(
+            path_violation(arm, clear, a, b) is None for a, b in legs
         ):
             return home
     return f"no safe way home: {direct}"
@@ -120,14 +120,16 @@ def _travel_s(arm: ArmModel, start: Vec3, way: tuple[Vec3, ...]) -> float:
     return sum(arm.travel_time_s(a, b) for a, b in zip((start, *way[:-1]), way, strict=True))
 
 
-def plan_way(arm: ArmModel, region: WorkRegion, start: Vec3, goal: Vec3) -> tuple[Vec3, ...] | str:
-    """Waypoints from ``start`` to ``goal`` (rad): direct when that line is safe, else home
-    (``way_home``) and on from the parking pose; a string saying why there is no safe way
-    otherwise."""
-    direct = path_violation(arm, region, start, goal)
+def plan_way(
+    arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...], goal: Vec3
+) -> tuple[Vec3, ...] | str:
+    """Waypoints from ``starts[0]`` to ``goal`` (rad), the first leg checked from each start
+    (``path.way_violation``): direct when that line is safe, else home (``way_home``) and on
+    from the parking pose; a string saying why there is no safe way otherwise."""
+    direct = way_violation(arm, region, starts, goal)
     if direct is None:
         return (goal,)
-    home = way_home(arm, region, start)
+    home = way_home(arm, region, starts)
     if not isinstance(home, str) and path_violation(arm, region, arm.park_rad, goal) is None:
         return (*home, goal)
     return f"no safe way to the target: {direct}"
@@ -139,13 +141,14 @@ def decide_move(
     target_arm: Vec3,
     gravity: Vec3,
     last_goal: Vec3,
-    start: Vec3,
+    starts: tuple[Vec3, ...],
     phi_tie_rad: float,
 ) -> MoveDecision:
     """Choose a solution for ``target_arm`` (m, arm base frame) and plan the way to it.
 
-    ``last_goal`` is the pose (rad) last sent (travel is counted from it); ``start`` is where the
-    arm is (rad), where the way begins. ``gravity`` is the unit gravity in the arm frame.
+    ``last_goal`` is the pose (rad) last sent (travel is counted from it); ``starts`` are where
+    the way may begin (rad): where the arm was measured, then where its servos were turning to
+    (``BoardSession.way_starts``). ``gravity`` is the unit gravity in the arm frame.
 
     Raises
     ------
@@ -157,7 +160,7 @@ def decide_move(
     if refused is not None:
         return MoveDecision(choice, (), refused[0], refused[1], choice.reason)
     goal = choice.candidates[choice.chosen or 0].q
-    way = plan_way(arm, region, start, goal)
+    way = plan_way(arm, region, starts, goal)
     if isinstance(way, str):
         return MoveDecision(choice, (), Refusal.WORK_REGION, Check.PATH, way)
     return MoveDecision(choice, way, Refusal.NONE, Check.NONE, "")

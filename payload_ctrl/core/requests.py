@@ -128,7 +128,7 @@ class RequestRunner:
         try:
             self._session.require_board()
             self._require_no_magnet_action_running()
-            way = way_home(s.arm, s.region, self._session.current_q())
+            way = way_home(s.arm, s.region, self._session.way_starts())
             if isinstance(way, str):
                 raise RefusedError(Refusal.WORK_REGION, f"park: {way}")
         except RefusedError as refused:
@@ -221,7 +221,7 @@ class RequestRunner:
             target_arm,
             gravity,
             session.current_goal(),
-            session.current_q(),
+            session.way_starts(),
             s.phi_tie_rad,
         )
         if not decision.accepted:

@@ -34,6 +34,7 @@ from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
+from payload_ctrl.kinematics.path import servo_goal
 from payload_ctrl.vectors import Vec3
 
 SEQ_MODULO = NO_SEQ
@@ -43,6 +44,10 @@ STOP_OWNER = -2
 """Owners of board commands that no request id names: the hold, and a stop."""
 
 BoardCommand = BoardCommandOut | MagnetCommandOut
+RELEASED_KEPT = 8
+"""Most commands remembered as released and not behind the board (``BoardSession.way_starts``):
+a healthy board shows one taken in each 20 Hz STATUS; a board that shows none taken in 8 holds
+the oldest goals to no check (and is re-sent to, then lost, meanwhile)."""
 
 
 def board_fault(board: BoardStatus) -> str:
@@ -95,6 +100,9 @@ class BoardSession:
         self._owners: dict[int, int] = {}
         """Who wanted each command still in the scheduler, by seq."""
         self._unacked: _Unacked | None = None
+        self._in_play: list[tuple[int, Vec3 | None]] = []
+        """(seq, arm goal or None for a magnet command) of the commands released, oldest first,
+        from the arm goal before the one the board last showed taken on."""
 
     # ------------------------------------------------------------------ settings
 
@@ -155,6 +163,28 @@ class BoardSession:
         """Where the arm is (measured), else the park pose the firmware boots into."""
         return self.board.joints_rad if self.board is not None else self.settings.arm.park_rad
 
+    def way_starts(self) -> tuple[Vec3, ...]:
+        """Where a new way may begin (rad): the measured pose (``current_q``), then the goal
+        ticks (``servo_goal``) of each arm goal the servos may be turning to since that STATUS
+        was measured, those within half a tick of an earlier start left out.
+
+        The STATUS is old when the next command lands (its latency, the core's own delay under
+        load): meanwhile the servos went on from the measured pose toward those goals, so the
+        arm is then between these starts, joint by joint (``path.way_violation``).
+        """
+        starts = [self.current_q()]
+        arm = self.settings.arm
+        for _, goal in self._in_play:
+            if goal is None:
+                continue
+            ticks = servo_goal(arm, goal)
+            if all(
+                max(abs(a - b) for a, b in zip(ticks, s, strict=True)) >= TICK_RAD / 2
+                for s in starts
+            ):
+                starts.append(ticks)
+        return tuple(starts)
+
     def current_goal(self) -> Vec3:
         """The last goal sent, else where the arm is."""
         return self.goal_q if self.goal_q is not None else self.current_q()
@@ -189,7 +219,19 @@ class BoardSession:
             # The firmware parks at boot: the goal we knew is gone.
             self._relearn(status)
             return True
+        self._seen_taken(status.last_seq)
         return False
+
+    def _seen_taken(self, seq: int) -> None:
+        """A STATUS shows command ``seq`` taken, and every one before it: the arm goals before
+        the last two of those are behind the servos (the STATUS may have measured them just
+        before the last landed)."""
+        released = self._in_play
+        shown = next((k for k, (s, _) in enumerate(released) if s == seq), None)
+        if shown is None:
+            return
+        goals = [k for k in range(shown + 1) if released[k][1] is not None][-2:]
+        del released[: goals[0] if goals else shown]
 
     def status_fault(
         self, previous: BoardStatus | None, status: BoardStatus, out: list[OutputEvent]
@@ -222,6 +264,7 @@ class BoardSession:
         still waiting for the wire too (that would go out and be tracked afresh)."""
         self._counters.board_refusals += 1
         self.forget(refusal.seq)
+        self._in_play = [r for r in self._in_play if r[0] != refusal.seq]
         out.append(
             StatusText(
                 Severity.WARNING, f"board refused command {refusal.seq}: reason {refusal.reason}"
@@ -257,6 +300,7 @@ class BoardSession:
         self._owners.clear()
         self._unacked = None
         self.goal_q = None
+        self._in_play.clear()
         if status.last_seq != NO_SEQ:
             self._seq = (status.last_seq + 1) % SEQ_MODULO
 
@@ -315,8 +359,11 @@ class BoardSession:
         unacked = self._unacked
         if unacked is not None and unacked.command.seq == command.seq:
             unacked.sent_s = now  # a re-send: its count goes on
-        else:
-            self._unacked = _Unacked(command, owner, now)
+            return
+        self._unacked = _Unacked(command, owner, now)
+        goal = command.joints_rad if isinstance(command, BoardCommandOut) else None
+        self._in_play.append((command.seq, goal))
+        del self._in_play[:-RELEASED_KEPT]
 
     def check_taken(
         self,

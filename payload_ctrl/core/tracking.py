@@ -43,9 +43,9 @@ from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in
 from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.path import (
     paced_speeds,
-    path_violation,
     safe_part_of_line,
     synchronised_speeds,
+    way_violation,
 )
 from payload_ctrl.vectors import Vec3
 
@@ -303,10 +303,12 @@ class Tracker:
             goal = choice.candidates[choice.chosen or 0].q
             # A hold's joints are paced to be at the goal when the next goal takes over, from
             # where the last STATUS saw it (at the cap if they cannot): the arm moves on as the
-            # target does instead of arriving early and waiting. The servos' way is checked;
-            # its first pose is where the arm already is (it can sit a quantisation step outside
-            # a face it is tracking): moving can only be checked, not undone.
-            start = session.current_q()
+            # target does instead of arriving early and waiting. The servos' way is checked from
+            # where they may be when it lands (``way_starts``); its first pose is where the arm
+            # already is (it can sit a quantisation step outside a face it is tracking): moving
+            # can only be checked, not undone.
+            starts = session.way_starts()
+            start = starts[0]
             seen_s = now - session.arrival_s  # how old the measured start is (s)
             due_s = until_next + (seen_s if math.isfinite(seen_s) else 0.0)
             speeds = (
@@ -314,15 +316,15 @@ class Tracker:
                 if hold.intercept
                 else paced_speeds(s.arm, start, goal, due_s)
             )
-            violation = path_violation(
-                s.arm, s.region, start, goal, include_start=False, speeds=speeds
+            violation = way_violation(
+                s.arm, s.region, starts, goal, speeds=speeds, include_start=False
             )
             on_the_way = None
             if violation is not None:
                 # Where the straight way leaves the region, go as far along it as is safe: the
                 # next re-solve starts from nearer the goal (a way round opens as the arm turns),
                 # instead of the arm waiting where it is while the target passes.
-                on_the_way = safe_part_of_line(s.arm, s.region, start, goal)
+                on_the_way = safe_part_of_line(s.arm, s.region, starts, goal)
                 if on_the_way is None:
                     raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:

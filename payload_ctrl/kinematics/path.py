@@ -160,6 +160,36 @@ def path_violation(
     return None
 
 
+def way_violation(
+    arm: ArmModel,
+    region: WorkRegion,
+    starts: tuple[Vec3, ...],
+    q_to: Vec3,
+    speeds: Vec3 | None = None,
+    include_start: bool = True,
+) -> str | None:
+    """``path_violation`` from each of ``starts`` to ``q_to`` with the one set of ``speeds`` the
+    board is sent (default ``synchronised_speeds`` from the first start), else None.
+
+    The first start is where the arm was measured (its own pose checked with
+    ``include_start``); the others are where its servos were turning to when it was (each a
+    goal already checked, not checked again as a pose). A servo's profile runs from the measured
+    pose toward those goals, so when the command lands the arm is between them joint by joint,
+    and the way from there is between their ways (each joint's position along a way is a
+    nondecreasing function of where it starts).
+    """
+    first = starts[0]
+    if speeds is None:
+        speeds = synchronised_speeds(arm, first, q_to)
+    for k, start in enumerate(starts):
+        why = path_violation(
+            arm, region, start, q_to, include_start=include_start and k == 0, speeds=speeds
+        )
+        if why is not None:
+            return why if k == 0 else f"from where the servos were turning to: {why}"
+    return None
+
+
 def _leg_violation(
     arm: ArmModel,
     region: WorkRegion,
@@ -239,22 +269,24 @@ def _box_margin(
 
 
 def safe_part_of_line(
-    arm: ArmModel, region: WorkRegion, q_from: Vec3, q_to: Vec3, halvings: int = 6
+    arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...], q_to: Vec3, halvings: int = 6
 ) -> Vec3 | None:
-    """A pose on the line ``q_from`` -> ``q_to`` (rad) whose way from ``q_from`` is safe.
+    """A pose on the line from ``starts[0]`` to ``q_to`` (rad) whose way from every start
+    (``way_violation``, synchronised speeds) is safe.
 
     For a goal whose way leaves the region: the farthest pose found by halving the fraction
-    ``halvings`` times whose whole way from ``q_from`` passes ``path_violation`` (the start
-    excluded, as for a pose the arm is already in). None when even the shortest tried part is
-    refused, or when it would move no joint by more than half a servo tick.
+    ``halvings`` times whose whole way passes (the measured start excluded, as for a pose the
+    arm is already in). None when even the shortest tried part is refused, or when it would move
+    no joint by more than half a servo tick.
     """
+    q_from = starts[0]
     lo, hi = 0.0, 1.0
     d = (q_to[0] - q_from[0], q_to[1] - q_from[1], q_to[2] - q_from[2])
     best: Vec3 | None = None
     for _ in range(halvings):
         mid = 0.5 * (lo + hi)
         q = (q_from[0] + mid * d[0], q_from[1] + mid * d[1], q_from[2] + mid * d[2])
-        if path_violation(arm, region, q_from, q, include_start=False) is None:
+        if way_violation(arm, region, starts, q, include_start=False) is None:
             lo, best = mid, q
         else:
             hi = mid

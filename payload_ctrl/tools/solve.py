@@ -96,7 +96,7 @@ def solve_one(
         return Solved(arm_target, MoveDecision(None, (), Refusal.TILT_LIMIT, Check.TILT, why))
     gravity = gravity_in_arm(roll_rad, pitch_rad, s.mount)
     start = s.arm.park_rad if last_q is None else last_q
-    decision = decide_move(s.arm, s.region, arm_target, gravity, start, start, s.phi_tie_rad)
+    decision = decide_move(s.arm, s.region, arm_target, gravity, start, (start,), s.phi_tie_rad)
     return Solved(arm_target, decision)
 
 

@@ -3,7 +3,7 @@ at a time, every leg checked, instead of being refused (the arm would stay out a
 
 import random
 
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from payload_ctrl.core.decision import DETOUR_CLEARANCE_M, plan_way, way_home
@@ -27,7 +27,7 @@ def _beside_a_face() -> Vec3:
     while True:
         q = (rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5))
         straight = path_violation(ARM, REGION, q, PARK)
-        if _inside(q) and straight is not None and not isinstance(way_home(ARM, REGION, q), str):
+        if _inside(q) and straight is not None and not isinstance(way_home(ARM, REGION, (q,)), str):
             return q
 
 
@@ -41,9 +41,10 @@ angle = st.floats(-2.6, 2.6, allow_nan=False)
 
 @settings(max_examples=300, deadline=None)
 @given(angle, angle, angle)
+@example(0.0, 1.015625, 0.0)  # a detour that keeps the region, but not the clearance
 def test_every_way_home_ends_parked_and_each_of_its_legs_stays_in_the_region(a, b, c):
     start = (a, b, c)
-    way = way_home(ARM, REGION, start)
+    way = way_home(ARM, REGION, (start,))
     if isinstance(way, str):
         assert way.startswith("no safe way home")
         assert path_violation(ARM, REGION, start, PARK) is not None
@@ -70,7 +71,7 @@ def test_a_move_whose_straight_way_is_refused_goes_home_a_joint_at_a_time_and_on
         from_park = path_violation(ARM, REGION, PARK, goal)
         if from_park is None and path_violation(ARM, REGION, start, goal) is not None:
             break
-    way = plan_way(ARM, REGION, start, goal)
+    way = plan_way(ARM, REGION, (start,), goal)
     assert not isinstance(way, str), way
     assert way[-1] == goal
     assert PARK in way and _legs_safe(start, way)

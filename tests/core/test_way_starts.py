@@ -1,0 +1,100 @@
+"""Where the core checks a new way from (``BoardSession.way_starts``): the measured pose, then the
+goals the servos may still be turning to since that STATUS was measured."""
+
+import math
+
+from payload_ctrl.core.events import BoardRefusal, MagnetAction, OutputEvent
+from payload_ctrl.core.refusals import Counters
+from payload_ctrl.core.session import RELEASED_KEPT, BoardSession
+from payload_ctrl.kinematics import default_arm
+from payload_ctrl.kinematics.path import servo_goal
+from tests.core.helpers import PARK, status
+from tests.settings import controller_settings
+
+ARM = default_arm()
+SPEEDS = (0.5, 0.5, 0.5)
+GOALS = [(0.1 * k, math.radians(80), math.radians(-80)) for k in range(1, 6)]
+"""Goals a joint-1 tick apart at least, so none is left out as the same start."""
+
+
+def booted() -> tuple[BoardSession, list[OutputEvent]]:
+    session = BoardSession(controller_settings(), Counters())
+    out: list[OutputEvent] = []
+    session.on_status(0.0, status(PARK, seq=0xFFFF), out)
+    return session, out
+
+
+def released(session: BoardSession, now: float, goal) -> int:
+    """Send ``goal`` and let the wire take it; its seq."""
+    seq = session.send(goal, SPEEDS, MagnetAction.KEEP, 1)
+    assert session.poll(now) is not None
+    return seq
+
+
+def test_an_arm_at_rest_with_nothing_sent_starts_where_it_was_measured():
+    session, _ = booted()
+    assert session.way_starts() == (PARK,)
+
+
+def test_a_goal_released_and_not_yet_shown_taken_is_a_start():
+    session, _ = booted()
+    released(session, 0.01, GOALS[0])
+    assert session.way_starts() == (PARK, servo_goal(ARM, GOALS[0]))
+
+
+def test_a_status_keeps_the_goal_the_board_took_and_the_one_before_and_drops_older_ones():
+    session, out = booted()
+    seqs = [released(session, 0.01 * (k + 1), g) for k, g in enumerate(GOALS)]
+    measured = GOALS[1]
+    session.on_status(0.1, status(measured, moving=(True, False, False), seq=seqs[3]), out)
+    # GOALS[0] and [1] are behind the servos; [2] was the board's goal until [3] landed
+    assert session.way_starts() == (
+        measured,
+        servo_goal(ARM, GOALS[2]),
+        servo_goal(ARM, GOALS[3]),
+        servo_goal(ARM, GOALS[4]),
+    )
+
+
+def test_a_magnet_command_shown_taken_trims_the_arm_goals_released_before_it():
+    session, out = booted()
+    released(session, 0.01, GOALS[0])
+    released(session, 0.02, GOALS[1])
+    session.send_magnet(MagnetAction.GRAB, 1)
+    magnet_seq = session.poll(0.03)
+    assert magnet_seq is not None
+    released(session, 0.04, GOALS[2])
+    session.on_status(0.1, status(GOALS[1], seq=magnet_seq.seq), out)
+    assert session.way_starts() == (
+        GOALS[1],
+        servo_goal(ARM, GOALS[0]),
+        servo_goal(ARM, GOALS[2]),
+    ), "the board's goal and the one before stay, and the one after the magnet"
+
+
+def test_a_start_within_half_a_tick_of_an_earlier_one_is_left_out():
+    session, out = booted()
+    seq = released(session, 0.01, GOALS[0])
+    session.on_status(0.1, status(servo_goal(ARM, GOALS[0]), seq=seq), out)
+    assert session.way_starts() == (servo_goal(ARM, GOALS[0]),)
+
+
+def test_a_refused_goal_is_no_start_and_a_reboot_forgets_every_goal():
+    session, out = booted()
+    refused = released(session, 0.01, GOALS[0])
+    released(session, 0.02, GOALS[1])
+    session.on_refusal(BoardRefusal(refused, 1), out)
+    assert session.way_starts() == (PARK, servo_goal(ARM, GOALS[1]))
+    session.on_status(0.1, status(PARK, seq=0xFFFF, boot=2), out)
+    assert session.way_starts() == (PARK,)
+
+
+def test_a_board_that_never_shows_a_command_taken_keeps_only_the_latest_goals():
+    session, out = booted()
+    goals = [(0.02 * k, math.radians(80), math.radians(-80)) for k in range(1, 30)]
+    for k, goal in enumerate(goals):
+        released(session, 0.01 * (k + 1), goal)
+        session.on_status(0.01 * (k + 1), status(PARK, seq=0xFFFF), out)
+    starts = session.way_starts()
+    assert starts[0] == PARK and starts[-1] == servo_goal(ARM, goals[-1])
+    assert len(starts) == 1 + RELEASED_KEPT

@@ -908,9 +908,11 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a way home a joint at a time checked without the compliance clearance",
         "payload_ctrl/core/decision.py",
-        "        if way_violation(arm, clear, starts, home[0], include_start=False) is None and all(\n"
+        "        if way_violation(arm, clear, starts, home[0], include_start=False) is None"
+        " and all(\n"
         "            path_violation(arm, clear, a, b) is None for a, b in legs\n",
-        "        if way_violation(arm, region, starts, home[0], include_start=False) is None and all(\n"
+        "        if way_violation(arm, region, starts, home[0], include_start=False) is None"
+        " and all(\n"
         "            path_violation(arm, region, a, b) is None for a, b in legs\n",
         ("tests/core/test_way_home.py",),
     ),

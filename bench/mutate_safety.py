@@ -134,9 +134,16 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a STATUS forgets the goal the servos turned to before the one it shows taken",
         SESSION,
-        "        goals = [k for k in range(shown + 1) if released[k][1] is not None][-2:]\n",
-        "        goals = [k for k in range(shown + 1) if released[k][1] is not None][-1:]\n",
+        "[-1 if again else -2 :]",
+        "[-1:]",
         ("tests/core/test_way_starts.py",),
+    ),
+    Mutation(
+        "servos taken as standing still while a joint still turns",
+        SESSION,
+        "        if again and not any(status.moving) and",
+        "        if again and",
+        ("tests/core/test_way_from_a_late_status.py", "tests/core/test_way_starts.py"),
     ),
     Mutation(
         "box face: lo z excluded",

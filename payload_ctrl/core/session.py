@@ -219,19 +219,26 @@ class BoardSession:
             # The firmware parks at boot: the goal we knew is gone.
             self._relearn(status)
             return True
-        self._seen_taken(status.last_seq)
+        self._seen_taken(previous.last_seq, status)
         return False
 
-    def _seen_taken(self, seq: int) -> None:
-        """A STATUS shows command ``seq`` taken, and every one before it: the arm goals before
-        the last two of those are behind the servos (the STATUS may have measured them just
-        before the last landed)."""
+    def _seen_taken(self, before: int, status: BoardStatus) -> None:
+        """A STATUS shows command ``status.last_seq`` taken, and every one before it: the arm
+        goals before the last of those are behind the servos, and so is the one before it once
+        a STATUS after the one that first showed it (``before``, the previous STATUS's) has
+        measured them: a STATUS shows the board's last whole poll, which may have begun before
+        the command landed. Shown again with no joint moving and no arm goal released since, the
+        servos stand where they were measured: no goal is left to turn to."""
         released = self._in_play
+        seq = status.last_seq
         shown = next((k for k, (s, _) in enumerate(released) if s == seq), None)
         if shown is None:
             return
-        goals = [k for k in range(shown + 1) if released[k][1] is not None][-2:]
+        again = before == seq
+        goals = [k for k in range(shown + 1) if released[k][1] is not None][-1 if again else -2 :]
         del released[: goals[0] if goals else shown]
+        if again and not any(status.moving) and all(g is None for _, g in released[1:]):
+            released.clear()
 
     def status_fault(
         self, previous: BoardStatus | None, status: BoardStatus, out: list[OutputEvent]

@@ -98,3 +98,31 @@ def test_a_board_that_never_shows_a_command_taken_keeps_only_the_latest_goals():
     starts = session.way_starts()
     assert starts[0] == PARK and starts[-1] == servo_goal(ARM, goals[-1])
     assert len(starts) == 1 + RELEASED_KEPT
+
+
+def test_a_second_status_showing_the_same_goal_drops_the_one_before_it():
+    session, out = booted()
+    seqs = [released(session, 0.01 * (k + 1), g) for k, g in enumerate(GOALS[:3])]
+    moving = (True, False, False)
+    session.on_status(0.1, status(GOALS[0], moving=moving, seq=seqs[2]), out)
+    assert servo_goal(ARM, GOALS[1]) in session.way_starts()
+    session.on_status(0.15, status(GOALS[1], moving=moving, seq=seqs[2]), out)
+    assert session.way_starts() == (GOALS[1], servo_goal(ARM, GOALS[2])), (
+        "that STATUS's poll came after the goal landed: the one before is behind the servos"
+    )
+
+
+def test_servos_standing_still_after_their_goal_landed_start_where_they_stand():
+    session, out = booted()
+    seq = released(session, 0.01, GOALS[0])
+    beside = (GOALS[0][0], GOALS[0][1] - math.radians(1.2), GOALS[0][2])  # drooped 4 ticks
+    session.on_status(0.1, status(beside, seq=seq), out)
+    assert session.way_starts() == (beside, servo_goal(ARM, GOALS[0]))
+    session.on_status(0.15, status(beside, seq=seq), out)
+    assert session.way_starts() == (beside,)
+    session.send_magnet(MagnetAction.RELEASE, 1)
+    magnet = session.poll(0.2)
+    assert magnet is not None
+    session.on_status(0.25, status(beside, seq=magnet.seq), out)
+    session.on_status(0.3, status(beside, seq=magnet.seq), out)
+    assert session.way_starts() == (beside,), "a magnet command turns no servo"

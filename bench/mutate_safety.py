@@ -913,6 +913,21 @@ MUTATIONS: list[Mutation] = [
         ("tests/core/test_grab_judgement.py",),
     ),
     Mutation(
+        "a move's grab after a miss taken: a no-op reported done",
+        REQ,
+        "        judged = judged_again and self._tracker.intercepting"
+        " and magnet is MagnetState.ON\n",
+        "        judged = True\n",
+        ("tests/sitl/test_grab_while_tracking.py",),
+    ),
+    Mutation(
+        "a grab after a miss, the magnet on, answered done unjudged",
+        REQ,
+        "        if req.action is MagnetAction.GRAB and self._tracker.grab_missed:\n",
+        "        if False:\n",
+        ("tests/sitl/test_grab_while_tracking.py",),
+    ),
+    Mutation(
         "a way home a joint at a time checked without the compliance clearance",
         "payload_ctrl/core/decision.py",
         "        if way_violation(arm, clear, starts, home[0], include_start=False) is None"

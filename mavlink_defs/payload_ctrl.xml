@@ -125,7 +125,7 @@
         <description>The action did not finish in time.</description>
       </entry>
       <entry value="15" name="PAYLOAD_REFUSAL_MISSED">
-        <description>A grab aimed at a tracked target: the magnet, on, was never on the target by the arm's estimate within the grab's time (it is on, holding nothing as far as the arm can tell); another grab is refused with this until a release turns the magnet off.</description>
+        <description>A grab aimed at a tracked target: the magnet, on, was never on the target by the arm's estimate within the grab's time (it is on, holding nothing as far as the arm can tell); another grab is judged anew, the magnet kept on, while the target is tracked, and refused with this otherwise until a release turns the magnet off.</description>
       </entry>
     </enum>
     <enum name="PAYLOAD_FRAME">
@@ -167,7 +167,7 @@
         <description>Unsigned MAVLink packets are refused.</description>
       </entry>
       <entry value="256" name="PAYLOAD_STATUS_FLAGS_GRAB_MISSED">
-        <description>A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.</description>
+        <description>A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab with the target tracked is judged anew; any other is refused until a release turns it off.</description>
       </entry>
       <entry value="512" name="PAYLOAD_STATUS_FLAGS_ON_TARGET">
         <description>An intercept runs, its latest re-solve found a goal on the target itself (never only part of the way), and its re-solves have found such goals for a while in all over the last moments (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room once, in a few tenths of a second.</description>

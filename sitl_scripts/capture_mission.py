@@ -288,14 +288,11 @@ def run_capture(
             gcs.missed_at = None
             result = gcs.gripper(name, action)
             # FAILED: no goal on the object in its wait, or the magnet, on, never on it
-            # beside it (MISSED: on, holding nothing; released here, over the object, so
-            # nothing can fall); ask again while the NAV_SCRIPT_TIME item holds the vehicle
-            # there (its timeout ends the tries)
+            # (MISSED: on beside it; a grab now holds it on the object again and judges it
+            # anew, with no magnet cycle); ask again while the NAV_SCRIPT_TIME item holds the
+            # vehicle there (its timeout ends the tries; the mission's release item then turns
+            # off a magnet on from a miss)
             while grab and result == MAV_RESULT_FAILED and gcs.current == seq:
-                if gcs.last_result_param2 == Refusal.MISSED:
-                    released = gcs.gripper("release missed", GRIPPER_RELEASE)
-                    if released != 0:
-                        raise CaptureError(f"the arm answered release with MAV_RESULT {released}")
                 if not wait_on_target(gcs, seq, end):
                     break
                 gcs.missed_at = None

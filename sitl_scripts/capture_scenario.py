@@ -13,7 +13,7 @@ closed loop of controller core, emulated board and arm (``ClosedLoop``); the vis
 As in the mission, the grab (MAV_CMD_DO_GRIPPER) comes ``hold_s`` after the vehicle reaches the
 waypoint, or begins a search short of it (ArduPilot's capture script: once the arm says it is
 steadily on the object, too, ON_TARGET), and is asked again each time the arm answers FAILED (no
-goal on the object in its wait, or, MISSED, the magnet, on, never on it: then released first) until
+goal on the object in its wait, or, MISSED, the magnet, on, never on it: held on it again) until
 ``grab_window_s`` is over (the ArduPilot plan's NAV_SCRIPT_TIME hold; a PX4 plan's DO_GRIPPER gets
 one attempt within ``MIS_PD_TO``). The magnet takes the object the first moment it is within
 ``capture_radius_m`` (``CAPTURE_RADIUS_M``) of the object's point (``magnet_to_object_m``) while the
@@ -311,7 +311,7 @@ def capture_grab(
     # (a search may also begin from the arrival at a steered aim elsewhere)
     hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
-    grab_sent = moved = releasing = busy = False
+    grab_sent = moved = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
     taken_at_m: float | None = None  # the object is on the magnet (taken this far from it)
     dropped_m = (0.0, 0.0)  # where a release let it fall, from its own motion (north, east m)
@@ -466,20 +466,13 @@ def capture_grab(
                 )
             elif ended is not None:
                 # FAILED (or REFUSED): no goal on the object in its wait, or the magnet, on, never
-                # on it (MISSED, the magnet on holding nothing): the capture script
-                # releases that and asks again while the mission holds
+                # on it (MISSED, the magnet on holding nothing): the capture script asks again
+                # while the mission holds (after a MISSED the arm holds the magnet, still on, on
+                # the object again and judges it anew)
                 grab_id += 1
                 grab_sent = False
                 grab_at = sim.now
-                if ended.refusal is Refusal.MISSED:
-                    missed += 1
-                    sim.send(MagnetRequest(grab_id, GCS, MagnetAction.RELEASE))
-                    grab_id += 1
-                    grab_at = math.inf
-                    releasing = True
-        if releasing and sim.core.magnet_state is MagnetState.OFF:
-            releasing = False
-            grab_at = sim.now
+                missed += ended.refusal is Refusal.MISSED
     return CaptureFigures(
         False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error, sightings
     )

@@ -438,7 +438,7 @@ enums["PAYLOAD_REFUSAL"][13] = EnumEntry("PAYLOAD_REFUSAL_BUSY", """A conflictin
 PAYLOAD_REFUSAL_TIMEOUT = 14
 enums["PAYLOAD_REFUSAL"][14] = EnumEntry("PAYLOAD_REFUSAL_TIMEOUT", """The action did not finish in time.""")
 PAYLOAD_REFUSAL_MISSED = 15
-enums["PAYLOAD_REFUSAL"][15] = EnumEntry("PAYLOAD_REFUSAL_MISSED", """A grab aimed at a tracked target: the magnet, on, was never on the target by the arm's estimate within the grab's time (it is on, holding nothing as far as the arm can tell); another grab is refused with this until a release turns the magnet off.""")
+enums["PAYLOAD_REFUSAL"][15] = EnumEntry("PAYLOAD_REFUSAL_MISSED", """A grab aimed at a tracked target: the magnet, on, was never on the target by the arm's estimate within the grab's time (it is on, holding nothing as far as the arm can tell); another grab is judged anew, the magnet kept on, while the target is tracked, and refused with this otherwise until a release turns the magnet off.""")
 PAYLOAD_REFUSAL_ENUM_END = 16
 enums["PAYLOAD_REFUSAL"][16] = EnumEntry("PAYLOAD_REFUSAL_ENUM_END", """""")
 
@@ -474,7 +474,7 @@ enums["PAYLOAD_STATUS_FLAGS"][64] = EnumEntry("PAYLOAD_STATUS_FLAGS_BOARD_FAULT"
 PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED = 128
 enums["PAYLOAD_STATUS_FLAGS"][128] = EnumEntry("PAYLOAD_STATUS_FLAGS_SIGNING_REQUIRED", """Unsigned MAVLink packets are refused.""")
 PAYLOAD_STATUS_FLAGS_GRAB_MISSED = 256
-enums["PAYLOAD_STATUS_FLAGS"][256] = EnumEntry("PAYLOAD_STATUS_FLAGS_GRAB_MISSED", """A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab is refused until a release turns it off.""")
+enums["PAYLOAD_STATUS_FLAGS"][256] = EnumEntry("PAYLOAD_STATUS_FLAGS_GRAB_MISSED", """A grab missed its target (PAYLOAD_REFUSAL_MISSED): the magnet is on and holds nothing as far as the arm can tell; a grab with the target tracked is judged anew; any other is refused until a release turns it off.""")
 PAYLOAD_STATUS_FLAGS_ON_TARGET = 512
 enums["PAYLOAD_STATUS_FLAGS"][512] = EnumEntry("PAYLOAD_STATUS_FLAGS_ON_TARGET", """An intercept runs, its latest re-solve found a goal on the target itself (never only part of the way), and its re-solves have found such goals for a while in all over the last moments (docs/missions.md): a grab now magnetises at once. A capture script waits for it before its grab: a vehicle still closing on the object passes it through the arm's room once, in a few tenths of a second.""")
 PAYLOAD_STATUS_FLAGS_ENUM_END = 513

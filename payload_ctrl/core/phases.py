@@ -37,6 +37,7 @@ class Cue(Enum):
     MOVE_ACCEPTED = "a move or park accepted (its first waypoint sent)"
     MAGNET_ACCEPTED = "a magnet request accepted (its action sent)"
     GRAB_IN_INTERCEPT = "a grab accepted during an intercept"
+    GRAB_AGAIN = "a grab accepted during an intercept, the magnet on from a missed one"
     ARRIVED = "the last waypoint reached, no magnet action"
     ARRIVED_FOR_MAGNET = "the last waypoint reached (its magnet action sent)"
     ON_TARGET = "the intercept's goal on the tracked target itself"
@@ -52,6 +53,7 @@ TRANSITIONS: dict[Phase, dict[Cue, Phase]] = {
         Cue.MOVE_ACCEPTED: Phase.MOVING,
         Cue.MAGNET_ACCEPTED: Phase.MAGNET,
         Cue.GRAB_IN_INTERCEPT: Phase.ON_TARGET,
+        Cue.GRAB_AGAIN: Phase.CONTACT,
     },
     Phase.MOVING: {
         Cue.ARRIVED: Phase.IDLE,
@@ -79,6 +81,7 @@ REPORTED: dict[Cue, str] = {
     Cue.MOVE_ACCEPTED: "IN_PROGRESS",
     Cue.MAGNET_ACCEPTED: "IN_PROGRESS",
     Cue.GRAB_IN_INTERCEPT: "IN_PROGRESS",
+    Cue.GRAB_AGAIN: "IN_PROGRESS",
     Cue.ARRIVED: "DONE",
     Cue.ARRIVED_FOR_MAGNET: "",
     Cue.ON_TARGET: "",

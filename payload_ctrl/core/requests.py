@@ -143,11 +143,23 @@ class RequestRunner:
         session = self._session
         try:
             session.require_board()
-            self._require_magnet_free(req.action)
+            self._require_magnet_free(req.action, judged_again=True)
             if self.request is not None:
                 raise RefusedError(Refusal.BUSY, f"request {self.request.request_id} is running")
         except RefusedError as refused:
             self._refuse(out, req.request_id, refused)
+            return
+        if req.action is MagnetAction.GRAB and self._tracker.grab_missed:
+            # The magnet is on from a missed grab: the arm holds it on the target again and
+            # judges it anew for the grab's wait; no magnet command (an EPM that is on takes
+            # what it touches, and a release and a new cycle would cost 2 s and duty budget).
+            again = RunningRequest(
+                req.request_id, "magnet", [], req.action, None, now, now + GRAB_ON_TARGET_WAIT_S
+            )
+            again.aimed = True
+            self.request = again
+            self._go(Cue.GRAB_AGAIN)
+            out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
             return
         if self._magnet_state() is MAGNET_GOAL[req.action]:
             out.append(RequestUpdate(req.request_id, RequestState.DONE, progress_pct=100.0))
@@ -197,7 +209,10 @@ class RequestRunner:
         if magnet in MAGNET_BUSY:
             raise RefusedError(Refusal.BUSY, f"magnet is {magnet.name.lower()}")
 
-    def _require_magnet_free(self, action: MagnetAction) -> None:
+    def _require_magnet_free(self, action: MagnetAction, judged_again: bool = False) -> None:
+        """BUSY while the magnet changes or a request has a magnet action; MISSED for a grab
+        while the magnet is on from a missed one, but a grab request (``judged_again``) with a
+        target tracked: that one is judged anew (a move's grab would be a no-op reported done)."""
         if action is MagnetAction.KEEP:
             return
         magnet = self._magnet_state()
@@ -206,9 +221,12 @@ class RequestRunner:
         running = self.request
         if running is not None and running.magnet is not MagnetAction.KEEP:
             raise RefusedError(Refusal.BUSY, f"request {running.request_id} has a magnet action")
-        if action is MagnetAction.GRAB and self._tracker.grab_missed:
+        judged = judged_again and self._tracker.intercepting and magnet is MagnetState.ON
+        if action is MagnetAction.GRAB and self._tracker.grab_missed and not judged:
             raise RefusedError(
-                Refusal.MISSED, "the magnet is on from a missed grab: release before grabbing again"
+                Refusal.MISSED,
+                "the magnet is on from a missed grab: a grab request with a target tracked is"
+                " judged anew; else release before grabbing again",
             )
 
     def _plan(self, target_arm: Vec3, gravity: Vec3) -> list[Vec3]:
@@ -284,7 +302,7 @@ class RequestRunner:
             return
         if self.phase is Phase.CONTACT:
             # the magnet is on from a grab not judged on the object: a grab now would be a
-            # no-op answered done, so it is refused until a release (MISSED sets this too)
+            # no-op answered done, so it is judged anew or refused (MISSED sets this too)
             self._tracker.grab_missed = True
         self.request = None
         self._go(cue)
@@ -383,6 +401,7 @@ class RequestRunner:
         on = board.magnet is MagnetState.ON
         grab = self._tracker.grab_estimate(now, board) if on else None
         if grab is not None and grab.on_target:
+            self._tracker.grab_missed = False
             self._finish(
                 now,
                 Cue.ON_THE_OBJECT,
@@ -422,7 +441,7 @@ class RequestRunner:
         self.fail(
             out,
             Refusal.MISSED,
-            f"grab missed: {why}; it is on: release before grabbing again",
+            f"grab missed: {why}; it is on: grab again to go on, or release",
             Cue.MISSED,
         )
 

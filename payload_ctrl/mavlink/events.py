@@ -108,7 +108,8 @@ EVENT_DEFS: dict[EventKind, EventDef] = {
         "grab_missed",
         "Grab missed: the magnet, on, never reached the target",
         "The magnet is on but the arm's estimate never put it within the capture radius of the"
-        " tracked target in the grab's time; a grab is refused until a release.",
+        " tracked target in the grab's time; a grab with the target tracked is judged anew, any"
+        " other refused until a release.",
         Severity.WARNING,
     ),
     EventKind.MAGNET_ON: EventDef(

@@ -13,12 +13,14 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from payload_ctrl.core.events import Refusal
 from payload_ctrl.mavlink.status import PayloadStatusFlags
 from sitl_scripts.autopilot import FLAVOURS
 from sitl_scripts.capture_mission import CaptureError, MissionWatch, run_capture
 from sitl_scripts.ground_station import (
     ARM_STATES,
     GRIPPER_GRAB,
+    GRIPPER_RELEASE,
     MAGNET_STATES,
     MAV_CMD_DO_GRIPPER,
     MAV_TYPE_GRIPPER,
@@ -36,6 +38,7 @@ from tests.sitl.loopback import LoopbackPeer
 VEHICLE, ARM = (1, 1), (1, 169)
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 FAILED, ACCEPTED = 4, 0  # MAV_RESULT
+LINK_OK = int(PayloadStatusFlags.BOARD_LINK_OK)
 
 
 @dataclass
@@ -47,13 +50,17 @@ class World:
     reached: list[int] = field(default_factory=list)
     arm: str = "PARKED"
     magnet: str = "OFF"
-    flags: int = int(PayloadStatusFlags.BOARD_LINK_OK)
+    flags: int = LINK_OK
     steadily_on: bool = True
     """The arm says it is steadily on the object (ON_TARGET) whenever it is HOLDING."""
     grabs: int = 0
     """DO_GRIPPER grabs received."""
     grab_times: list[float] = field(default_factory=list)
     """When (monotonic s) each grab came."""
+    actions: list[float] = field(default_factory=list)
+    """Each DO_GRIPPER's param 2, in order."""
+    ack_param2: int = 0
+    """The answers' ``result_param2``."""
 
     @property
     def mirrored_flags(self) -> int:
@@ -125,9 +132,12 @@ class Peers(LoopbackPeer):
                     if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_DO_GRIPPER:
                         if msg.param2 == GRIPPER_GRAB:
                             self.world.grab_times.append(time.monotonic())
+                        self.world.actions.append(msg.param2)
                         result = self.answer(self.world, msg.param2)
                         self._mirror()  # what the answer changed, before the answer
-                        ack = mavlink2.MAVLink_command_ack_message(211, result, 0, 0, 255, 190)
+                        ack = mavlink2.MAVLink_command_ack_message(
+                            211, result, 0, self.world.ack_param2, 255, 190
+                        )
                         self.send(ARM, ack)
                     elif msg.get_type() == "MISSION_SET_CURRENT":
                         self.world.current = msg.seq
@@ -252,6 +262,33 @@ def test_the_ardupilot_script_asks_the_grab_again_only_while_the_mission_holds_i
     ):
         fly(peers, "ardupilot", 5.0, steps)
     assert peers.world.grabs == 2
+
+
+def test_after_a_missed_grab_the_ardupilot_script_grabs_again_with_no_release_between():
+    """The arm answers the first grab MISSED (the magnet on beside the object, GRAB_MISSED): the
+    script asks the grab again at once, the magnet still on (the arm holds it on the object and
+    judges it anew); the only release is the mission's own, at its release item."""
+    p = plan("ardupilot")
+
+    def answer(world: World, action: float) -> int:
+        if action != GRIPPER_GRAB:
+            world.magnet, world.flags, world.ack_param2 = "OFF", LINK_OK, 0
+            return ACCEPTED
+        world.grabs += 1
+        world.magnet = "ON"
+        if world.grabs == 1:
+            world.flags = LINK_OK | int(PayloadStatusFlags.GRAB_MISSED)
+            world.ack_param2 = int(Refusal.MISSED)
+            return FAILED
+        world.flags, world.ack_param2 = LINK_OK, 0
+        return ACCEPTED
+
+    def steps(peers: Peers) -> None:
+        fly_through(peers, len(p.items), p.grab_seq, p.release_seq, lambda world: None)
+
+    with Peers(answer) as peers:
+        fly(peers, "ardupilot", 10.0, steps)
+    assert peers.world.actions == [GRIPPER_GRAB, GRIPPER_GRAB, GRIPPER_RELEASE]
 
 
 def test_the_ardupilot_script_grabs_only_once_the_arm_says_it_is_steadily_on_the_object():

@@ -11,6 +11,7 @@ from payload_ctrl.core.events import (
     MagnetCommandOut,
     MagnetRequest,
     MagnetState,
+    MoveRequest,
     Refusal,
     RequestState,
     RequestUpdate,
@@ -116,9 +117,9 @@ def test_a_grab_whose_target_is_away_when_the_magnet_comes_on_is_done_when_the_a
 
 def test_a_grab_whose_target_stays_away_fails_missed_and_keeps_the_magnet_on():
     """The target leaves the arm's reach after the magnet was commanded and stays away: the
-    magnet is on, holding nothing, when the grab's wait ends. The grab says so, the magnet stays
-    on until a release, and another grab is refused until then (it would be a no-op reported
-    done)."""
+    magnet is on, holding nothing, when the grab's wait ends. The grab says so and the magnet
+    stays on; a grab then, the target tracked, holds it on the target again and judges it anew,
+    with no magnet command (the EPM, on, takes what it touches)."""
     sim, point, start = magnetising_on_a_target()
     point[0] = 0.60  # gone: far out of reach for the rest of the grab's wait
     drifting(sim, point, GRAB_ON_TARGET_WAIT_S, 0.0)
@@ -133,26 +134,30 @@ def test_a_grab_whose_target_stays_away_fails_missed_and_keeps_the_magnet_on():
     published = arm_status_snapshot(sim.core.status(sim.now)).flags
     assert PayloadStatusFlags.GRAB_MISSED in published, "a ground station sees the miss in PC_FLAGS"
 
-    point[0] = 0.10  # back: a grab now would report done without grabbing anything
-    drifting(sim, point, 1.0, 0.0)
     mark = len(sim.outputs)
-    sim.send(MagnetRequest(3, GCS, MagnetAction.GRAB))
+    sim.send(MagnetRequest(3, GCS, MagnetAction.GRAB))  # still away: judged anew, and missed
+    drifting(sim, point, GRAB_ON_TARGET_WAIT_S, 0.0)
     again = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate)]
-    assert (again[-1].state, again[-1].refusal) == (RequestState.REFUSED, Refusal.MISSED)
-
-    sim.send(MagnetRequest(4, GCS, MagnetAction.RELEASE))
-    drifting(sim, point, 2.0, 0.0)
-    assert sim.core.magnet_state is MagnetState.OFF
-    assert PayloadStatusFlags.GRAB_MISSED not in arm_status_snapshot(sim.core.status(sim.now)).flags
+    assert again[0].state is RequestState.IN_PROGRESS, "not answered done: nothing is under it"
+    assert (again[-1].state, again[-1].refusal) == (RequestState.FAILED, Refusal.MISSED)
     mark = len(sim.outputs)
-    sim.send(MagnetRequest(5, GCS, MagnetAction.GRAB))
-    # a grab and a release just spent the EPM's duty budget: the board holds the grab until its
-    # limiter allows a pulse (about 7 s here), and the request waits with it
-    drifting(sim, point, 10.0, 0.0)
-    retry = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate) and o.request_id == 5]
-    assert retry[-1].state is RequestState.DONE
-    assert "on the target" in retry[-1].text
+    sim.send(MoveRequest(9, GCS, TargetFrame.LEVEL, (0.1, 0.0, 0.2), MagnetAction.GRAB, False))
+    moved = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate)]
+    assert (moved[-1].state, moved[-1].refusal) == (RequestState.REFUSED, Refusal.MISSED), (
+        "a move's grab, the magnet on, would be a no-op reported done"
+    )
+
+    point[0] = 0.10  # back within reach
+    mark = len(sim.outputs)
+    sim.send(MagnetRequest(4, GCS, MagnetAction.GRAB))
+    drifting(sim, point, 2.0, 0.0)
+    again = [o for _, o in sim.outputs[mark:] if isinstance(o, RequestUpdate)]
+    assert again[-1].state is RequestState.DONE and "on the target" in again[-1].text
+    assert math.dist(sim.magnet_in_level_frame(), point) < GRAB_CAPTURE_RADIUS_M
+    sent = [o for _, o in sim.outputs[mark:] if isinstance(o, MagnetCommandOut)]
+    assert sent == [], "the magnet was on: no command, no cycle, no duty budget spent"
     assert sim.core.magnet_state is MagnetState.ON
+    assert PayloadStatusFlags.GRAB_MISSED not in arm_status_snapshot(sim.core.status(sim.now)).flags
 
 
 def test_a_grab_stopped_with_its_magnet_on_refuses_the_next_grab_until_a_release():

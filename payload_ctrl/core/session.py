@@ -115,6 +115,10 @@ class BoardSession:
         if _tick_mapping(settings.arm) != _tick_mapping(old_arm):
             if self.goal_q is not None:
                 self.goal_q = _recalibrated(self.goal_q, old_arm, settings.arm)
+            self._in_play = [
+                (seq, None if goal is None else _recalibrated(goal, old_arm, settings.arm))
+                for seq, goal in self._in_play
+            ]
             board = self.board
             if board is not None:
                 joints = _recalibrated(board.joints_rad, old_arm, settings.arm)

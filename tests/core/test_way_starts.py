@@ -126,3 +126,17 @@ def test_servos_standing_still_after_their_goal_landed_start_where_they_stand():
     session.on_status(0.25, status(beside, seq=magnet.seq), out)
     session.on_status(0.3, status(beside, seq=magnet.seq), out)
     assert session.way_starts() == (beside,), "a magnet command turns no servo"
+
+
+def test_a_new_calibration_re_reads_the_goals_turned_to_from_the_same_ticks():
+    from dataclasses import replace
+
+    session, _ = booted()
+    released(session, 0.01, GOALS[0])
+    ticks_before = [
+        j.goal_tick(q) for j, q in zip(ARM.joints, session.way_starts()[1], strict=True)
+    ]
+    shifted = ARM.with_joint(0, zero_tick=ARM.joints[0].zero_tick + 100)
+    session.reconfigure(replace(session.settings, arm=shifted))
+    start = session.way_starts()[1]
+    assert [j.goal_tick(q) for j, q in zip(shifted.joints, start, strict=True)] == ticks_before

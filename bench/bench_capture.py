@@ -10,8 +10,8 @@ with the autopilot's estimate; rows 12-15 LEVEL, relative to the arm base). Each
 heading, the wind's direction and gusts, the GNSS wander, the object's motion and the vision
 dropouts (0-20 %). The vehicle flies to the grab waypoint (a steered hover that has not seen the
 object from there searches about it) and the grab comes 3 s after arrival (``GRAB_SETTLE_S``),
-as in the mission, asked again after each FAILED answer (after a
-MISSED one the magnet is released first) while the mission holds (20 s, the ArduPilot plan's
+as in the mission, asked again after each FAILED answer (after a MISSED one the magnet stays
+on: the arm judges the next anew) while the mission holds (20 s, the ArduPilot plan's
 NAV_SCRIPT_TIME; "first" is the PX4 plan's single DO_GRIPPER attempt). A grab succeeds when the
 arm answers it done and the magnet, on, has taken the object (been within 15 mm of its point
 while the emulated EPM was ON); "done beside" counts the grabs answered done with the object not

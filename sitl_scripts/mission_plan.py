@@ -64,7 +64,7 @@ only once the magnet is OFF; a park begun as the vehicle lands is still MOVING a
 touchdown."""
 GRAB_WINDOW_S = 20.0
 """How long the ArduPilot plan's NAV_SCRIPT_TIME holds the vehicle over the object (s): the grab,
-and a new one after each that failed or missed (the magnet released first), fit in it."""
+and a new one after each that failed or missed (the magnet, on from a miss, kept on), fit in it."""
 
 
 def grab_position(object_ned_m: Vec3, heading_rad: float) -> tuple[float, float]:

@@ -185,7 +185,7 @@ def test_a_grab_whose_answer_is_lost_failed_when_the_mirror_shows_it_missed_or_o
         watch = watching(arm)
         try:
             assert watch.gripper("grab", 1.0) == 4  # as if FAILED: the script asks again
-            assert watch.last_result_param2 == param2  # MISSED: it releases first
+            assert watch.last_result_param2 == param2  # MISSED: asked again, the magnet on
         finally:
             watch.link.close()
 

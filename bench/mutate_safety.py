@@ -141,9 +141,24 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "servos taken as standing still while a joint still turns",
         SESSION,
-        "        if again and not any(status.moving) and",
-        "        if again and",
+        "        at_rest = measured and not any(status.moving)\n",
+        "        at_rest = True\n",
         ("tests/core/test_way_from_a_late_status.py", "tests/core/test_way_starts.py"),
+    ),
+    Mutation(
+        "a silent servo, its Moving bit 0, taken as at rest",
+        SESSION,
+        "        at_rest = measured and not any(status.moving)\n",
+        "        at_rest = not any(status.moving)\n",
+        ("tests/core/test_way_starts.py",),
+    ),
+    Mutation(
+        "a loss forgets the goals the servos go on turning to",
+        SESSION,
+        "        self.goal_q = None\n        if status.last_seq != NO_SEQ:",
+        "        self.goal_q = None\n        self._in_play.clear()\n"
+        "        if status.last_seq != NO_SEQ:",
+        ("tests/core/test_way_starts.py",),
     ),
     Mutation(
         "box face: lo z excluded",

@@ -187,7 +187,8 @@ class CaptureFigures(NamedTuple):
     attempts: int = 1
     """Grabs asked for: one more after each the arm answered FAILED."""
     missed: int = 0
-    """Of those, the ones answered MISSED (the magnet on beside the object, then released)."""
+    """Of those, the ones answered MISSED (the magnet on beside the object; the next grab judges
+    it anew, the magnet kept on)."""
     attitude_restarts: int = 0
     """The arm's attitude filter re-initialised after its first sample (time gap, clock jump,
     a run of outliers): 0 in normal flight."""
@@ -311,7 +312,7 @@ def capture_grab(
     # (a search may also begin from the arrival at a steered aim elsewhere)
     hover_error = math.inf
     grab_at = math.inf  # when the next grab is asked for (s)
-    grab_sent = moved = busy = False
+    grab_sent = moved = releasing = busy = False
     grab_id, attempts, missed, seen = 2, 0, 0, 0
     taken_at_m: float | None = None  # the object is on the magnet (taken this far from it)
     dropped_m = (0.0, 0.0)  # where a release let it fall, from its own motion (north, east m)
@@ -473,6 +474,16 @@ def capture_grab(
                 grab_sent = False
                 grab_at = sim.now
                 missed += ended.refusal is Refusal.MISSED
+                if ended.state is RequestState.REFUSED and ended.refusal is Refusal.MISSED:
+                    # on from a miss with no target tracked to judge another against: the
+                    # script releases it first (else it would ask again at every step)
+                    sim.send(MagnetRequest(grab_id, GCS, MagnetAction.RELEASE))
+                    grab_id += 1
+                    grab_at = math.inf
+                    releasing = True
+        if releasing and sim.core.magnet_state is MagnetState.OFF:
+            releasing = False
+            grab_at = sim.now
     return CaptureFigures(
         False, math.inf, math.inf, attempts, missed, _restarts(sim), hover_error, sightings
     )

@@ -102,7 +102,8 @@ class BoardSession:
         self._unacked: _Unacked | None = None
         self._in_play: list[tuple[int, Vec3 | None]] = []
         """(seq, arm goal or None for a magnet command) of the commands released, oldest first,
-        from the arm goal before the one the board last showed taken on."""
+        from the arm goal before the one the board last showed taken on; after a reboot, the
+        park pose the firmware turns to (seq NO_SEQ, what its STATUS then shows)."""
 
     # ------------------------------------------------------------------ settings
 
@@ -173,8 +174,8 @@ class BoardSession:
         was measured, those within half a tick of an earlier start left out.
 
         The STATUS is old when the next command lands (its latency, the core's own delay under
-        load): meanwhile the servos went on from the measured pose toward those goals, so the
-        arm is then between these starts, joint by joint (``path.way_violation``).
+        load): meanwhile the servos went on from the measured pose toward those goals, so each
+        joint is then between these starts' values of it (``path.way_violation``).
         """
         starts = [self.current_q()]
         arm = self.settings.arm
@@ -220,8 +221,9 @@ class BoardSession:
             return False
         if status.boot_count != previous.boot_count:
             out.append(StatusText(Severity.WARNING, f"board rebooted (boot {status.boot_count})"))
-            # The firmware parks at boot: the goal we knew is gone.
+            # The firmware parks at boot: the goal we knew is gone, the park pose is the one
             self._relearn(status)
+            self._in_play = [(NO_SEQ, self.settings.arm.park_rad)]
             return True
         self._seen_taken(previous.last_seq, status)
         return False
@@ -241,7 +243,11 @@ class BoardSession:
         again = before == seq
         goals = [k for k in range(shown + 1) if released[k][1] is not None][-1 if again else -2 :]
         del released[: goals[0] if goals else shown]
-        if again and not any(status.moving) and all(g is None for _, g in released[1:]):
+        q1, q2, q3 = status.joints_rad
+        measured = math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
+        # a silent servo reports no Moving bit: it is not seen at rest
+        at_rest = measured and not any(status.moving)
+        if again and at_rest and all(g is None for _, g in released[1:]):
             released.clear()
 
     def status_fault(
@@ -305,13 +311,14 @@ class BoardSession:
 
         Nothing computed before is sent: pending and unacknowledged commands are forgotten, the
         goal is the measured pose, and the next seq follows the board's ``last_seq`` (a board
-        that took seq N from an earlier run would read a new N as a re-send).
+        that took seq N from an earlier run would read a new N as a re-send). The goals the
+        servos may be turning to are kept: the firmware has no command watchdog, so after a
+        loss they go on to the last goal they took (a reboot replaces them with the park pose).
         """
         self.scheduler.drop_pending()
         self._owners.clear()
         self._unacked = None
         self.goal_q = None
-        self._in_play.clear()
         if status.last_seq != NO_SEQ:
             self._seq = (status.last_seq + 1) % SEQ_MODULO
 

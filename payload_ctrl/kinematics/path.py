@@ -173,10 +173,10 @@ def way_violation(
 
     The first start is where the arm was measured (its own pose checked with
     ``include_start``); the others are where its servos were turning to when it was (each a
-    goal already checked, not checked again as a pose). A servo's profile runs from the measured
-    pose toward those goals, so when the command lands the arm is between them joint by joint,
-    and the way from there is between their ways (each joint's position along a way is a
-    nondecreasing function of where it starts).
+    goal already checked, not checked again as a pose). When the command lands each joint is
+    between the starts' values of it, but not all at one start's: a start that mixes the
+    joints of different starts is not checked, and can be nearer a face than every checked one
+    (docs/controller.md "From where").
     """
     first = starts[0]
     if speeds is None:

@@ -79,14 +79,36 @@ def test_a_start_within_half_a_tick_of_an_earlier_one_is_left_out():
     assert session.way_starts() == (servo_goal(ARM, GOALS[0]),)
 
 
-def test_a_refused_goal_is_no_start_and_a_reboot_forgets_every_goal():
+def test_a_refused_goal_is_no_start_and_a_reboot_leaves_the_park_pose_the_one():
     session, out = booted()
     refused = released(session, 0.01, GOALS[0])
     released(session, 0.02, GOALS[1])
     session.on_refusal(BoardRefusal(refused, 1), out)
     assert session.way_starts() == (PARK, servo_goal(ARM, GOALS[1]))
-    session.on_status(0.1, status(PARK, seq=0xFFFF, boot=2), out)
+    session.on_status(0.1, status(GOALS[0], seq=0xFFFF, boot=2), out)
+    assert session.way_starts() == (GOALS[0], servo_goal(ARM, PARK)), "the firmware parks"
+    session.on_status(0.15, status(PARK, seq=0xFFFF, boot=2), out)
+    session.on_status(0.2, status(PARK, seq=0xFFFF, boot=2), out)
     assert session.way_starts() == (PARK,)
+
+
+def test_after_a_loss_the_goals_the_servos_were_turning_to_are_still_starts():
+    session, out = booted()
+    seq = released(session, 0.01, GOALS[0])
+    moving = (True, True, True)
+    session.on_status(0.05, status(PARK, moving=moving, seq=seq), out)
+    assert session.check_lost(1.0, out), "no STATUS for longer than the timeout"
+    session.on_status(1.0, status(GOALS[1], moving=moving, seq=seq), out)
+    assert servo_goal(ARM, GOALS[0]) in session.way_starts(), "no watchdog: it goes on there"
+
+
+def test_a_silent_servo_is_not_taken_for_servos_at_rest():
+    session, out = booted()
+    seq = released(session, 0.01, GOALS[0])
+    silent = (GOALS[1][0], GOALS[1][1], math.nan)  # its Moving bit reads 0 while it is silent
+    session.on_status(0.05, status(silent, seq=seq), out)
+    session.on_status(0.1, status(silent, seq=seq), out)
+    assert servo_goal(ARM, GOALS[0]) in session.way_starts()
 
 
 def test_a_board_that_never_shows_a_command_taken_keeps_only_the_latest_goals():

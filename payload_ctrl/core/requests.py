@@ -153,11 +153,16 @@ class RequestRunner:
             # The magnet is on from a missed grab: the arm holds it on the target again and
             # judges it anew for the grab's wait; no magnet command (an EPM that is on takes
             # what it touches, and a release and a new cycle would cost 2 s and duty budget).
-            again = RunningRequest(
-                req.request_id, "magnet", [], req.action, None, now, now + GRAB_ON_TARGET_WAIT_S
+            self.request = RunningRequest(
+                req.request_id,
+                "magnet",
+                [],
+                req.action,
+                None,
+                now,
+                now + GRAB_ON_TARGET_WAIT_S,
+                aimed=True,
             )
-            again.aimed = True
-            self.request = again
             self._go(Cue.GRAB_AGAIN)
             out.append(RequestUpdate(req.request_id, RequestState.IN_PROGRESS, progress_pct=0.0))
             return

@@ -34,7 +34,7 @@ from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
-from payload_ctrl.kinematics.path import servo_goal
+from payload_ctrl.kinematics.path import servo_goal, within_half_tick
 from payload_ctrl.vectors import Vec3
 
 SEQ_MODULO = NO_SEQ
@@ -183,10 +183,7 @@ class BoardSession:
             if goal is None:
                 continue
             ticks = servo_goal(arm, goal)
-            if all(
-                max(abs(a - b) for a, b in zip(ticks, s, strict=True)) >= TICK_RAD / 2
-                for s in starts
-            ):
+            if not any(within_half_tick(ticks, s) for s in starts):
                 starts.append(ticks)
         return tuple(starts)
 
@@ -231,10 +228,9 @@ class BoardSession:
     def _seen_taken(self, before: int, status: BoardStatus) -> None:
         """A STATUS shows command ``status.last_seq`` taken, and every one before it: the arm
         goals before the last of those are behind the servos, and so is the one before it once
-        a STATUS after the one that first showed it (``before``, the previous STATUS's) has
-        measured them: a STATUS shows the board's last whole poll, which may have begun before
-        the command landed. Shown again with no joint moving and no arm goal released since, the
-        servos stand where they were measured: no goal is left to turn to."""
+        a second STATUS shows it (``before``, the previous STATUS's seq; kept until then to be
+        safe). Shown again with every servo answering, none moving and no arm goal released
+        since, the servos stand where they were measured: no goal is left to turn to."""
         released = self._in_play
         seq = status.last_seq
         shown = next((k for k, (s, _) in enumerate(released) if s == seq), None)

@@ -40,12 +40,12 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
-from payload_ctrl.kinematics.arm import TICK_RAD
 from payload_ctrl.kinematics.path import (
     paced_speeds,
     safe_part_of_line,
     synchronised_speeds,
     way_violation,
+    within_half_tick,
 )
 from payload_ctrl.vectors import Vec3
 
@@ -343,9 +343,7 @@ class Tracker:
             out.append(StatusText(Severity.NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""
         last = session.goal_q
-        if last is not None and max(abs(a - b) for a, b in zip(last, goal, strict=True)) < (
-            TICK_RAD / 2
-        ):
+        if last is not None and within_half_tick(last, goal):
             return  # the servos could not tell the difference: spare the wire
         session.send(goal, speeds, MagnetAction.KEEP, HOLD_OWNER)
 

@@ -62,6 +62,12 @@ def paced_speeds(arm: ArmModel, q_from: Vec3, q_to: Vec3, duration_s: float) -> 
     )
 
 
+def within_half_tick(a: Vec3, b: Vec3) -> bool:
+    """Whether poses ``a`` and ``b`` (rad) are within half a servo tick in every joint: the
+    servos could not tell them apart."""
+    return max(abs(a[0] - b[0]), abs(a[1] - b[1]), abs(a[2] - b[2])) < TICK_RAD / 2
+
+
 def servo_goal(arm: ArmModel, q: Vec3) -> Vec3:
     """The joint angles (rad) of the goal ticks the board is sent for ``q`` (each joint's
     ``goal_tick``); raises InvalidInputError for an angle beyond the servo's range."""
@@ -290,6 +296,6 @@ def safe_part_of_line(
             lo, best = mid, q
         else:
             hi = mid
-    if best is None or max(abs(b - a) for a, b in zip(q_from, best, strict=True)) < TICK_RAD / 2:
+    if best is None or within_half_tick(q_from, best):
         return None
     return best

@@ -21,7 +21,7 @@ MAX_CLASS_LINES = 400
 
 REASONS: dict[str, str] = {
     "bench/mutate_safety.py": (
-        "a table of ~100 mutations (each a file, an exact line, its bug and its tests) and a "
+        "a table of ~120 mutations (each a file, an exact line, its bug and its tests) and a "
         "60-line runner: data read entry by entry, not logic"
     ),
     "tests/mavlink/test_component.py": (

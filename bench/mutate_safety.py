@@ -127,16 +127,67 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a new way checked from the measured pose alone, not where the servos were turning",
         SESSION,
-        "                starts.append(ticks)\n",
-        "                pass\n",
+        "        return WayStarts.for_arm(arm, self.current_q(), turning)\n",
+        "        return WayStarts.for_arm(arm, self.current_q(), ())\n",
         ("tests/core/test_way_from_a_late_status.py", "tests/core/test_way_starts.py"),
     ),
     Mutation(
-        "a STATUS forgets the goal the servos turned to before the one it shows taken",
+        "a STATUS drops the goal it shows taken, which the servos still turn to",
         SESSION,
-        "[-1 if again else -2 :]",
-        "[-1:]",
+        "            del released[: goals[-1] if goals else shown]\n",
+        "            del released[: shown + 1]\n",
         ("tests/core/test_way_starts.py",),
+    ),
+    Mutation(
+        "the ways from the corners of where the servos may be not checked",
+        PATH,
+        "    if why is not None or not starts.turning:\n        return why\n",
+        "    return why\n",
+        ("tests/kinematics/test_where_the_servos_may_be.py",),
+    ),
+    Mutation(
+        "the corners checked without the margin for poses inside their box",
+        PATH,
+        "            margin += radius * span * span / 8.0\n",
+        "            pass\n",
+        ("tests/kinematics/test_where_the_servos_may_be.py",),
+    ),
+    Mutation(
+        "the servos read at one moment, not one after another",
+        "payload_ctrl/kinematics/starts.py",
+        "                    t_from, t_to = max(0.0, t_from - i * most), max(0.0, t_to - i * least)"
+        "\n",
+        "                    pass\n",
+        ("tests/kinematics/test_where_the_servos_may_be.py",),
+    ),
+    Mutation(
+        "a goal's reach taken at its fastest only (no slower schedule)",
+        "payload_ctrl/kinematics/starts.py",
+        "                low = min(_moved(low, goal, near), _moved(low, goal, far))\n",
+        "                low = _moved(low, goal, far)\n",
+        ("tests/kinematics/test_where_the_servos_may_be.py",),
+    ),
+    Mutation(
+        "a refused line's safe part not checked from where the servos may be",
+        PATH,
+        "        if way_violation(arm, region, starts, q, include_start=False) is None:\n"
+        "            return q\n",
+        "        return q\n",
+        ("tests/core/test_way_from_a_late_status.py", "tests/kinematics"),
+    ),
+    Mutation(
+        "a controller started while the servos turn moves at once",
+        SESSION,
+        "                self.turning_unknown = True\n",
+        "                pass\n",
+        ("tests/core/test_one_goal_in_flight.py",),
+    ),
+    Mutation(
+        "a hold re-solves while its last goal is still in flight",
+        TRACK,
+        "            and not self._session.arm_goal_in_flight()\n",
+        "",
+        ("tests/core/test_one_goal_in_flight.py",),
     ),
     Mutation(
         "servos taken as standing still while a joint still turns",
@@ -263,14 +314,15 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "path shortcut forgets how far the way sweeps",
         PATH,
-        "        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel):",
-        "        if _box_margin(box, _pose_points(arm, q_from)) >= 0.0:",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel)"
+        " + margin_m:",
+        "        if _box_margin(box, _pose_points(arm, q_from)) >= margin_m:",
         KIN,
     ),
     Mutation(
         "path fast path steps too far",
         PATH,
-        "        s = min(1.0, s + max(margin, max_step_m) / sweep)",
+        "        s = min(1.0, s + max(margin - margin_m, max_step_m) / sweep)",
         "        s = min(1.0, s + max(4 * margin, 8 * max_step_m) / sweep)",
         KIN,
     ),
@@ -291,8 +343,8 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "path sweep bound forgets joint 1's lever",
         PATH,
-        "    return (a1 + a2 + a3) * abs(dq[0])",
-        "    return (a2 + a3) * abs(dq[0])",
+        "    return (a1 + a2 + a3, a2 + a3, a3)\n",
+        "    return (a2 + a3, a2 + a3, a3)\n",
         KIN,
     ),
     Mutation(

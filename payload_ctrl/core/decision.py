@@ -18,6 +18,7 @@ from payload_ctrl.core.events import Refusal
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import ArmModel, Choice, SolutionVerdict, WorkRegion, choose_solution
 from payload_ctrl.kinematics.path import path_violation, way_violation
+from payload_ctrl.kinematics.starts import WayStarts
 from payload_ctrl.vectors import Vec3
 
 
@@ -81,14 +82,14 @@ servos' way": up to 3.2 mm at full reach), and a detour is taken only where that
 it out; the straight way keeps the region's own faces, as every other way does."""
 
 
-def way_home(arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...]) -> tuple[Vec3, ...] | str:
-    """Waypoints from ``starts[0]`` (where the arm was measured; the way's first leg is checked
-    from each start, ``path.way_violation``) to the parking pose (rad): the direct line when it
+def way_home(arm: ArmModel, region: WorkRegion, starts: WayStarts) -> tuple[Vec3, ...] | str:
+    """Waypoints from where the arm was measured (the way's first leg checked from wherever its
+    servos may be, ``path.way_violation``) to the parking pose (rad): the direct line when it
     is safe, else the joints brought home one at a time, in the order of least travel time whose
     every leg keeps ``DETOUR_CLEARANCE_M`` inside the region (a pose beside a face whose
     straight way home crosses it); a string saying why there is no safe way otherwise."""
     park = arm.park_rad
-    start = starts[0]
+    start = starts.measured
     direct = way_violation(arm, region, starts, park)
     if direct is None:
         return (park,)
@@ -103,7 +104,8 @@ def way_home(arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...]) -> tup
             if q[joint] != park[joint]:
                 q[joint] = park[joint]
                 way.append((q[0], q[1], q[2]))
-        ways.append(tuple(way))
+        if way:  # none when the arm was measured parked (its way home from where it may be)
+            ways.append(tuple(way))
     ways.sort(key=lambda w: _travel_s(arm, start, w))
     for home in ways:
         legs = itertools.pairwise(home)
@@ -121,11 +123,12 @@ def _travel_s(arm: ArmModel, start: Vec3, way: tuple[Vec3, ...]) -> float:
 
 
 def plan_way(
-    arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...], goal: Vec3
+    arm: ArmModel, region: WorkRegion, starts: WayStarts, goal: Vec3
 ) -> tuple[Vec3, ...] | str:
-    """Waypoints from ``starts[0]`` to ``goal`` (rad), the first leg checked from each start
-    (``path.way_violation``): direct when that line is safe, else home (``way_home``) and on
-    from the parking pose; a string saying why there is no safe way otherwise."""
+    """Waypoints from where the arm was measured to ``goal`` (rad), the first leg checked from
+    wherever its servos may be (``path.way_violation``): direct when that line is safe, else
+    home (``way_home``) and on from the parking pose; a string saying why there is no safe way
+    otherwise."""
     direct = way_violation(arm, region, starts, goal)
     if direct is None:
         return (goal,)
@@ -141,14 +144,14 @@ def decide_move(
     target_arm: Vec3,
     gravity: Vec3,
     last_goal: Vec3,
-    starts: tuple[Vec3, ...],
+    starts: WayStarts,
     phi_tie_rad: float,
 ) -> MoveDecision:
     """Choose a solution for ``target_arm`` (m, arm base frame) and plan the way to it.
 
-    ``last_goal`` is the pose (rad) last sent (travel is counted from it); ``starts`` are where
-    the way may begin (rad): where the arm was measured, then where its servos were turning to
-    (``BoardSession.way_starts``). ``gravity`` is the unit gravity in the arm frame.
+    ``last_goal`` is the pose (rad) last sent (travel is counted from it); ``starts`` say where
+    the way may begin (``BoardSession.way_starts``). ``gravity`` is the unit gravity in the arm
+    frame.
 
     Raises
     ------

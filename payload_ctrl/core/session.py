@@ -34,9 +34,13 @@ from payload_ctrl.core.refusals import Counters, RefusedError
 from payload_ctrl.core.scheduler import BoardScheduler
 from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.kinematics.arm import TICK_RAD, ArmModel
-from payload_ctrl.kinematics.path import servo_goal, within_half_tick
+from payload_ctrl.kinematics.path import in_speed_units, servo_goal
+from payload_ctrl.kinematics.starts import Turning, WayStarts
 from payload_ctrl.vectors import Vec3
 
+TURNING_UNKNOWN = "the servos turn to a goal from before this controller started: moves wait"
+"""Why nothing moves while ``BoardSession.turning_unknown``: the way from where they may be
+cannot be checked without the goal."""
 SEQ_MODULO = NO_SEQ
 """Command sequence numbers run 0..0xFFFE (0xFFFF means none on the board protocol)."""
 HOLD_OWNER = -1
@@ -100,10 +104,15 @@ class BoardSession:
         self._owners: dict[int, int] = {}
         """Who wanted each command still in the scheduler, by seq."""
         self._unacked: _Unacked | None = None
-        self._in_play: list[tuple[int, Vec3 | None]] = []
-        """(seq, arm goal or None for a magnet command) of the commands released, oldest first,
-        from the arm goal before the one the board last showed taken on; after a reboot, the
-        park pose the firmware turns to (seq NO_SEQ, what its STATUS then shows)."""
+        self.turning_unknown = False
+        """Whether the servos were seen turning, at the first STATUS, to a goal this controller
+        did not send (it restarted while the board was mid-move): nothing moves until they
+        stand."""
+        self._in_play: list[tuple[int, Vec3 | None, Vec3 | None]] = []
+        """(seq, arm goal or None for a magnet command, its speeds or None when not known) of
+        the commands released, oldest first, from the last arm goal the board showed taken on;
+        after a reboot, the park pose the firmware turns to (seq NO_SEQ, what its STATUS then
+        shows)."""
 
     # ------------------------------------------------------------------ settings
 
@@ -117,8 +126,8 @@ class BoardSession:
             if self.goal_q is not None:
                 self.goal_q = _recalibrated(self.goal_q, old_arm, settings.arm)
             self._in_play = [
-                (seq, None if goal is None else _recalibrated(goal, old_arm, settings.arm))
-                for seq, goal in self._in_play
+                (seq, None if goal is None else _recalibrated(goal, old_arm, settings.arm), speeds)
+                for seq, goal, speeds in self._in_play
             ]
             board = self.board
             if board is not None:
@@ -163,29 +172,24 @@ class BoardSession:
             raise RefusedError(Refusal.BOARD_FAULT, why)
         if board.flags & BoardFlags.PARKING:
             raise RefusedError(Refusal.BUSY, "the board is parking after its boot")
+        if self.turning_unknown:
+            raise RefusedError(Refusal.BUSY, TURNING_UNKNOWN)
 
     def current_q(self) -> Vec3:
         """Where the arm is (measured), else the park pose the firmware boots into."""
         return self.board.joints_rad if self.board is not None else self.settings.arm.park_rad
 
-    def way_starts(self) -> tuple[Vec3, ...]:
-        """Where a new way may begin (rad): the measured pose (``current_q``), then the goal
-        ticks (``servo_goal``) of each arm goal the servos may be turning to since that STATUS
-        was measured, those within half a tick of an earlier start left out.
-
-        The STATUS is old when the next command lands (its latency, the core's own delay under
-        load): meanwhile the servos went on from the measured pose toward those goals, so each
-        joint is then between these starts' values of it (``path.way_violation``).
-        """
-        starts = [self.current_q()]
+    def way_starts(self) -> WayStarts:
+        """Where a new way may begin: the measured pose (``current_q``), and the goal ticks
+        (``servo_goal``) and speeds of each arm goal the servos may be turning to since that
+        STATUS was read (``path.way_violation`` checks from wherever they may be)."""
         arm = self.settings.arm
-        for _, goal in self._in_play:
-            if goal is None:
-                continue
-            ticks = servo_goal(arm, goal)
-            if not any(within_half_tick(ticks, s) for s in starts):
-                starts.append(ticks)
-        return tuple(starts)
+        turning = tuple(
+            Turning(servo_goal(arm, goal), speeds)
+            for _, goal, speeds in self._in_play
+            if goal is not None
+        )
+        return WayStarts.for_arm(arm, self.current_q(), turning)
 
     def current_goal(self) -> Vec3:
         """The last goal sent, else where the arm is."""
@@ -215,36 +219,51 @@ class BoardSession:
         if previous is None:
             out.append(StatusText(Severity.INFO, f"board up (boot {status.boot_count})"))
             self._relearn(status)
+            if any(status.moving):
+                self.turning_unknown = True
+                out.append(StatusText(Severity.NOTICE, f"board: {TURNING_UNKNOWN}"))
             return False
         if status.boot_count != previous.boot_count:
             out.append(StatusText(Severity.WARNING, f"board rebooted (boot {status.boot_count})"))
             # The firmware parks at boot: the goal we knew is gone, the park pose is the one
             self._relearn(status)
-            self._in_play = [(NO_SEQ, self.settings.arm.park_rad)]
+            self._in_play = [(NO_SEQ, self.settings.arm.park_rad, None)]
             return True
         self._seen_taken(previous.last_seq, status)
         return False
 
     def _seen_taken(self, before: int, status: BoardStatus) -> None:
-        """A STATUS shows command ``status.last_seq`` taken, and every one before it: the arm
-        goals before the last of those are behind the servos, and so is the one before it once
-        a second STATUS shows it (``before``, the previous STATUS's seq; kept until then to be
-        safe). Shown again with every servo answering, none moving and no arm goal released
-        since, the servos stand where they were measured: no goal is left to turn to."""
+        """A STATUS shows command ``status.last_seq`` taken, and every one before it. The board
+        reads its servos after writing each arm goal it takes (a poll follows the write), so
+        they were read turning to the last arm goal shown taken or a later one: the goals
+        before it are behind them. Shown again (``before``, the previous STATUS's seq) with
+        every servo answering, none moving and no arm goal in flight (each released one shown
+        taken or given up on), the servos stand where they were measured: no goal is left to
+        turn to."""
         released = self._in_play
         seq = status.last_seq
-        shown = next((k for k, (s, _) in enumerate(released) if s == seq), None)
-        if shown is None:
-            return
-        again = before == seq
-        goals = [k for k in range(shown + 1) if released[k][1] is not None][-1 if again else -2 :]
-        del released[: goals[0] if goals else shown]
+        shown = next((k for k, entry in enumerate(released) if entry[0] == seq), None)
+        if shown is not None:
+            goals = [k for k in range(shown + 1) if released[k][1] is not None]
+            del released[: goals[-1] if goals else shown]
         q1, q2, q3 = status.joints_rad
         measured = math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
         # a silent servo reports no Moving bit: it is not seen at rest
         at_rest = measured and not any(status.moving)
-        if again and at_rest and all(g is None for _, g in released[1:]):
+        if before == seq and at_rest and not self.arm_goal_in_flight():
             released.clear()
+            self.turning_unknown = False
+
+    def arm_goal_in_flight(self) -> bool:
+        """Whether an arm goal has gone out that no STATUS has shown taken yet (nor a refusal
+        or a reboot ended, nor the re-sends given up on)."""
+        if self._unacked is None:  # the last released was shown taken, or given up on
+            return False
+        board = self.board
+        seq = board.last_seq if board is not None else None
+        released = self._in_play
+        shown = next((k for k, entry in enumerate(released) if entry[0] == seq), -1)
+        return any(entry[1] is not None for entry in released[shown + 1 :])
 
     def status_fault(
         self, previous: BoardStatus | None, status: BoardStatus, out: list[OutputEvent]
@@ -375,8 +394,12 @@ class BoardSession:
             unacked.sent_s = now  # a re-send: its count goes on
             return
         self._unacked = _Unacked(command, owner, now)
-        goal = command.joints_rad if isinstance(command, BoardCommandOut) else None
-        self._in_play.append((command.seq, goal))
+        if isinstance(command, BoardCommandOut):
+            sent = command.speeds_rad_s
+            speeds = (in_speed_units(sent[0]), in_speed_units(sent[1]), in_speed_units(sent[2]))
+            self._in_play.append((command.seq, command.joints_rad, speeds))
+        else:
+            self._in_play.append((command.seq, None, None))
         del self._in_play[:-RELEASED_KEPT]
 
     def check_taken(

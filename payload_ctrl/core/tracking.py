@@ -242,7 +242,13 @@ class Tracker:
     # ------------------------------------------------------------------ re-solving
 
     def resolve_if_due(self, now: float, out: list[OutputEvent]) -> None:
-        if self.hold is not None and now >= self.next_resolve_s:
+        if (
+            self.hold is not None
+            and now >= self.next_resolve_s
+            and not self._session.arm_goal_in_flight()
+        ):
+            # one arm goal at a time: the next is checked from where the board showed this one
+            # taken, and the STATUS that answers it comes within the wire's round trip
             self.next_resolve_s = now + self.period_s
             self._resolve(now, out)
             since, runs = self.on_target_since_s, self._on_target_runs
@@ -308,7 +314,7 @@ class Tracker:
             # already is (it can sit a quantisation step outside a face it is tracking): moving
             # can only be checked, not undone.
             starts = session.way_starts()
-            start = starts[0]
+            start = starts.measured
             seen_s = now - session.arrival_s  # how old the measured start is (s)
             due_s = until_next + (seen_s if math.isfinite(seen_s) else 0.0)
             speeds = (

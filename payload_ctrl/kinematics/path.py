@@ -12,11 +12,14 @@ arm can leave the region between two checked poses (the bounds in its docstring)
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics.arm import SPEED_UNIT_RAD_S, TICK_RAD, ArmModel
 from payload_ctrl.kinematics.region import WorkRegion
+from payload_ctrl.kinematics.starts import WayStarts
 from payload_ctrl.vectors import Vec3
 
 MAX_STEP_M = 0.002
@@ -24,15 +27,24 @@ MAX_STEP_M = 0.002
 (and everywhere, for regions of several boxes or with keep-outs)."""
 
 
-def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
-    """Bound (m) on how far any point of the arm moves along the line ``q + s dq``, s in [0, 1].
+FOLDED_SPAN_M = 1e-6
+"""A joint whose values in a ``start_box`` move no point of the arm more than this (m) is taken
+at the middle of them: two corners fewer a joint, half its sweep added to the margin."""
 
-    A point moves ``r_i |dq_i|`` for joint ``i`` at distance ``r_i`` from its axis; from the
-    base axis every point is within ``a1 + a2 + a3``, from joint 2's within ``a2 + a3``, from
-    joint 3's within ``a3``.
-    """
+
+def joint_radii_m(arm: ArmModel) -> Vec3:
+    """How far (m) any point of the arm can be from each joint's axis: from the base axis every
+    point is within ``a1 + a2 + a3``, from joint 2's within ``a2 + a3``, from joint 3's within
+    ``a3``."""
     a1, _, a2, a3 = arm.lengths_m
-    return (a1 + a2 + a3) * abs(dq[0]) + (a2 + a3) * abs(dq[1]) + a3 * abs(dq[2])
+    return (a1 + a2 + a3, a2 + a3, a3)
+
+
+def sweep_rate_m(arm: ArmModel, dq: Vec3) -> float:
+    """Bound (m) on how far any point of the arm moves along the line ``q + s dq``, s in [0, 1]:
+    ``r_i |dq_i|`` for joint ``i`` (``joint_radii_m``)."""
+    r1, r2, r3 = joint_radii_m(arm)
+    return r1 * abs(dq[0]) + r2 * abs(dq[1]) + r3 * abs(dq[2])
 
 
 def in_speed_units(speed_rad_s: float) -> float:
@@ -122,6 +134,7 @@ def path_violation(
     max_step_m: float = MAX_STEP_M,
     include_start: bool = True,
     speeds: Vec3 | None = None,
+    margin_m: float = 0.0,
 ) -> str | None:
     """None when every pose on the servos' way ``q_from`` -> ``q_to`` (``servo_way``: to the goal
     ticks at ``speeds``, default ``synchronised_speeds``, leg by leg) is safe, else why not.
@@ -135,8 +148,8 @@ def path_violation(
     joint travel; ``e`` <= 10 um): every coordinate of a point has a second derivative along the
     leg of at most ``2 W S``, so it strays at most ``e`` from the chord between two checked poses
     (a leg shorter than ``max_step_m`` has ``S`` for ``max_step_m``). A way that starts
-    (unchecked) within ``e`` of a face may graze it by that much. Other regions are sampled
-    every ``max_step_m``.
+    (unchecked) within ``e`` of a face may graze it by that much. In a single box every point
+    must keep ``margin_m`` (m) inside as well. Other regions are sampled every ``max_step_m``.
     """
     finite = math.isfinite
     if not (all(map(finite, q_from)) and all(map(finite, q_to))):
@@ -151,48 +164,131 @@ def path_violation(
         # farther from where it starts than the sweep bound of that travel (one check, mostly)
         goal = way[-1][1]
         travel = (goal[0] - q_from[0], goal[1] - q_from[1], goal[2] - q_from[2])
-        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel):
+        if _box_margin(box, _pose_points(arm, q_from)) >= sweep_rate_m(arm, travel) + margin_m:
             return None
     if len(way) == 1:  # no joint moves: the start is the whole way
-        return _leg_violation(arm, region, q_from, q_from, max_step_m, include_start, 0.0, 0.0)
+        return _leg_violation(
+            arm, region, q_from, q_from, max_step_m, include_start, 0.0, 0.0, margin_m
+        )
     total = way[-1][0]
     for k in range(1, len(way)):
         (t0, a), (t1, b) = way[k - 1], way[k]
         why = _leg_violation(
-            arm, region, a, b, max_step_m, include_start or k > 1, t0 / total, (t1 - t0) / total
+            arm,
+            region,
+            a,
+            b,
+            max_step_m,
+            include_start or k > 1,
+            t0 / total,
+            (t1 - t0) / total,
+            margin_m,
         )
         if why is not None:
             return why
     return None
 
 
+def box_corners(arm: ArmModel, lo: Vec3, hi: Vec3) -> tuple[tuple[Vec3, ...], float]:
+    """The corners (rad) of the joint box ``lo`` .. ``hi``, and the margin (m) the way from
+    each corner must keep inside a single-box region for the ways from every pose in the box to
+    stay inside it.
+
+    Along a new way each joint's value at a time ``t`` is a monotone function of where it began
+    (toward its goal by at most its speed times ``t``), so the ways from the box fill, at ``t``,
+    the box whose corners are the corners' ways at ``t``, no wider than the first. Inside a box
+    of spans ``w_i`` each coordinate of a point is within ``sum r_i w_i^2 / 8`` of a convex
+    combination of its values at the corners (linear interpolation along one joint at a time;
+    along joint ``i`` the second derivative is at most the point's distance ``r_i`` from that
+    axis, ``joint_radii_m``), and the box in space is convex. A joint spanning under
+    ``FOLDED_SPAN_M`` of sweep is taken at its middle, with half its sweep in the margin.
+    """
+    values: list[tuple[float, ...]] = []
+    margin = 0.0
+    for low, high, radius in zip(lo, hi, joint_radii_m(arm), strict=True):
+        span = high - low
+        if radius * span <= FOLDED_SPAN_M:
+            values.append((0.5 * (low + high),))
+            margin += radius * span / 2.0
+        else:
+            values.append((low, high))
+            margin += radius * span * span / 8.0
+    corners = tuple((a, b, c) for a, b, c in itertools.product(*values))
+    return corners, margin
+
+
+MAX_SPLITS = 9
+"""How many times ``way_violation`` splits a cell of schedules whose joint box is refused, along
+any one line of splits, before it refuses the way."""
+MAX_CELLS = 48
+"""The most cells ``way_violation`` checks for one way (1 to 9 path checks each) before it
+refuses it, not settled."""
+
+
 def way_violation(
     arm: ArmModel,
     region: WorkRegion,
-    starts: tuple[Vec3, ...],
+    starts: WayStarts,
     q_to: Vec3,
     speeds: Vec3 | None = None,
     include_start: bool = True,
 ) -> str | None:
-    """``path_violation`` from each of ``starts`` to ``q_to`` with the one set of ``speeds`` the
-    board is sent (default ``synchronised_speeds`` from the first start), else None.
+    """``path_violation`` from wherever ``starts`` says the servos may be to ``q_to``, with the
+    one set of ``speeds`` the board is sent (default ``synchronised_speeds`` from the measured
+    pose), else None.
 
-    The first start is where the arm was measured (its own pose checked with
-    ``include_start``); the others are where its servos were turning to when it was (each a
-    goal already checked, not checked again as a pose). When the command lands each joint is
-    between the starts' values of it, but not all at one start's: a start that mixes the
-    joints of different starts is not checked, and can be nearer a face than every checked one
-    (docs/controller.md "From where").
+    The measured pose's own way is checked first (the pose too with ``include_start``). While
+    the servos may be turning, the ways from the corners of the joint box every schedule of
+    the goals leaves them in are checked (``WayStarts.reach_box``, ``box_corners``, its margin
+    kept), and a refused cell of schedules is split and its halves checked, ``MAX_SPLITS``
+    deep at most (docs/controller.md "From where").
     """
-    first = starts[0]
+    first = starts.measured
     if speeds is None:
         speeds = synchronised_speeds(arm, first, q_to)
-    for k, start in enumerate(starts):
+    why = path_violation(arm, region, first, q_to, include_start=include_start, speeds=speeds)
+    if why is not None or not starts.turning:
+        return why
+    cells = [(starts.first_cell(), 0)]
+    for _ in range(MAX_CELLS):
+        if not cells:
+            return None
+        cell, splits = cells.pop()
+        lo, hi = starts.reach_box(cell)
+        why = _box_way_violation(arm, region, lo, hi, q_to, speeds)
+        if why is None:
+            continue
+        halves = starts.split(cell) if splits < MAX_SPLITS else None
+        if halves is None:
+            return f"from where the servos may be: {why}"
+        cells += [(halves[1], splits + 1), (halves[0], splits + 1)]
+    if not cells:
+        return None
+    return f"from where the servos may be: not settled in {MAX_CELLS} cells"
+
+
+def _box_way_violation(
+    arm: ArmModel, region: WorkRegion, lo: Vec3, hi: Vec3, q_to: Vec3, speeds: Vec3
+) -> str | None:
+    """``path_violation`` from every pose in the joint box ``lo`` .. ``hi``: from its middle,
+    kept inside by the farthest any corner's way can be from the middle's (the servos' moves
+    are 1-Lipschitz in where they begin: ``sweep_rate_m`` of half the box); that refused, from
+    each corner with their margin (``box_corners``)."""
+    middle = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2]))
+    half = (0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1]), 0.5 * (hi[2] - lo[2]))
+    near = sweep_rate_m(arm, half)
+    why = path_violation(
+        arm, region, middle, q_to, include_start=False, speeds=speeds, margin_m=near
+    )
+    if why is None:
+        return None
+    points, margin = box_corners(arm, lo, hi)
+    for corner in points:
         why = path_violation(
-            arm, region, start, q_to, include_start=include_start and k == 0, speeds=speeds
+            arm, region, corner, q_to, include_start=False, speeds=speeds, margin_m=margin
         )
         if why is not None:
-            return why if k == 0 else f"from where the servos were turning to: {why}"
+            return why
     return None
 
 
@@ -205,9 +301,11 @@ def _leg_violation(
     include_start: bool,
     way_from: float,
     way_span: float,
+    margin_m: float,
 ) -> str | None:
     """``path_violation`` along one straight leg, which is the fraction ``way_from`` ..
-    ``way_from + way_span`` of the whole way's time (for the reason's "at 40 %")."""
+    ``way_from + way_span`` of the whole way's time (for the reason's "at 40 %"), each point
+    kept ``margin_m`` (m) inside a single box."""
     f1, f2, f3 = q_from
     finite = math.isfinite
     d_1, d_2, d_3 = q_to[0] - f1, q_to[1] - f2, q_to[2] - f3
@@ -221,6 +319,7 @@ def _leg_violation(
     if box is not None and sweep > 0.0:
         spacing = min(max_step_m, sweep)  # the farthest any point moves between checked poses
         slack = spacing * spacing * (abs(d_1) + abs(d_2) + abs(d_3)) / (4.0 * sweep)
+    slack += margin_m
     steps = max(1, math.ceil(sweep / max_step_m)) if finite(sweep) else 1
     s = 0.0
     k = 0
@@ -242,7 +341,7 @@ def _leg_violation(
             k += 1
             s = k / steps
             continue
-        s = min(1.0, s + max(margin, max_step_m) / sweep)
+        s = min(1.0, s + max(margin - margin_m, max_step_m) / sweep)
 
 
 def _pose_points(arm: ArmModel, q: Vec3) -> tuple[Vec3, Vec3, Vec3]:
@@ -274,28 +373,52 @@ def _box_margin(
     )  # fmt: skip
 
 
+PART_CLEARANCE_M = 0.001
+"""How far (m) inside every face ``safe_part_of_line`` keeps the way from the measured pose while
+the servos may be turning: about how far apart the corners of where they may be are at full
+speed (the reading gaps), so the way from those corners passes without splitting them fine."""
+REACH_TRIES = 3
+"""How many parts of a refused line ``safe_part_of_line`` checks from where the servos may be."""
+
+
+@functools.lru_cache(maxsize=8)
+def _inset(region: WorkRegion, by_m: float) -> WorkRegion:
+    """``region.inset(by_m)``, else ``region`` itself when that leaves it empty."""
+    try:
+        return region.inset(by_m)
+    except InvalidInputError:
+        return region
+
+
 def safe_part_of_line(
-    arm: ArmModel, region: WorkRegion, starts: tuple[Vec3, ...], q_to: Vec3, halvings: int = 6
+    arm: ArmModel, region: WorkRegion, starts: WayStarts, q_to: Vec3, halvings: int = 6
 ) -> Vec3 | None:
-    """A pose on the line from ``starts[0]`` to ``q_to`` (rad) whose way from every start
-    (``way_violation``, synchronised speeds) is safe.
+    """A pose on the line from the measured pose of ``starts`` to ``q_to`` (rad) whose way from
+    wherever the servos may be (``way_violation``, synchronised speeds) is safe.
 
     For a goal whose way leaves the region: the farthest pose found by halving the fraction
-    ``halvings`` times whose whole way passes (the measured start excluded, as for a pose the
-    arm is already in). None when even the shortest tried part is refused, or when it would move
-    no joint by more than half a servo tick.
+    ``halvings`` times whose way from the measured pose passes (the pose itself excluded, as
+    for a pose the arm is already in), then brought nearer by halves, ``REACH_TRIES`` times at
+    most, until its way from where the servos may be passes too. None when no such part is
+    found, or when it would move no joint by more than half a servo tick.
     """
-    q_from = starts[0]
+    q_from = starts.measured
     lo, hi = 0.0, 1.0
     d = (q_to[0] - q_from[0], q_to[1] - q_from[1], q_to[2] - q_from[2])
-    best: Vec3 | None = None
+    part = 0.0  # the fraction of the line found safe (0: none)
+    clear = _inset(region, PART_CLEARANCE_M) if starts.turning else region
     for _ in range(halvings):
         mid = 0.5 * (lo + hi)
         q = (q_from[0] + mid * d[0], q_from[1] + mid * d[1], q_from[2] + mid * d[2])
-        if way_violation(arm, region, starts, q, include_start=False) is None:
-            lo, best = mid, q
+        if path_violation(arm, clear, q_from, q, include_start=False) is None:
+            lo = part = mid
         else:
             hi = mid
-    if best is None or within_half_tick(q_from, best):
-        return None
-    return best
+    for _ in range(REACH_TRIES if part > 0.0 else 0):
+        q = (q_from[0] + part * d[0], q_from[1] + part * d[1], q_from[2] + part * d[2])
+        if within_half_tick(q_from, q):
+            return None
+        if way_violation(arm, region, starts, q, include_start=False) is None:
+            return q
+        part *= 0.5
+    return None

@@ -20,6 +20,7 @@ from payload_ctrl.core.settings import ControllerSettings
 from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.kinematics import Frame, gravity_in_arm
 from payload_ctrl.kinematics.frames import level_to_arm
+from payload_ctrl.kinematics.starts import WayStarts
 from payload_ctrl.tools.args import EXIT_BAD_INPUT, finite_float, number, vector3
 from payload_ctrl.vectors import Vec3
 
@@ -96,7 +97,8 @@ def solve_one(
         return Solved(arm_target, MoveDecision(None, (), Refusal.TILT_LIMIT, Check.TILT, why))
     gravity = gravity_in_arm(roll_rad, pitch_rad, s.mount)
     start = s.arm.park_rad if last_q is None else last_q
-    decision = decide_move(s.arm, s.region, arm_target, gravity, start, (start,), s.phi_tie_rad)
+    starts = WayStarts(start)
+    decision = decide_move(s.arm, s.region, arm_target, gravity, start, starts, s.phi_tie_rad)
     return Solved(arm_target, decision)
 
 

@@ -274,6 +274,7 @@ def test_a_new_move_supersedes_a_running_one_but_not_its_magnet_action():
     run.send(move(2, target=(0.05, -0.05, 0.25)))
     assert run.last_state(1) is RequestState.FAILED
     assert run.last_state(2) is RequestState.IN_PROGRESS
+    run.tick(0.05)  # the board's STATUS shows move 2's goal taken
     run.send(move(3, magnet=MagnetAction.GRAB))
     run.send(move(4))
     assert run.last_state(4) is RequestState.BUSY

@@ -154,7 +154,7 @@ def test_a_hold_sends_its_goal_again_once_the_untaken_one_was_given_up():
     lost_hold_goal(run, goal)
     for _ in range(400):
         run.attitude(roll=0.12)  # the estimate converges: the goal stops changing
-    given_up_at = first_said(run, "did not take command")
+    given_up_at = first_said(run, "re-sends")  # "did not take command N after 3 re-sends"
     given_up = [c for at, c in run.outputs if at <= given_up_at and isinstance(c, BoardCommandOut)][
         -1
     ]

@@ -80,8 +80,8 @@ def worst_excursion_m(
             report = BoardStatus(
                 measured(q), moving, MagnetState.OFF, (0, 0, 0), seq, 1, BoardFlags.NONE
             )
+            # a goal the STATUS set free goes out now and lands in the next step
             run.outputs.extend((run.now, o) for o in run.ctl.step(run.now, report))
-            seen = len(run.outputs)
     return worst, sent
 
 
@@ -99,7 +99,8 @@ def test_a_hold_never_sends_a_way_that_takes_the_arm_out_from_where_the_servos_r
     point, pitch_deg, hz, age_steps
 ):
     worst, sent = worst_excursion_m(point, age_steps, pitch_deg, hz)
-    assert sent > 20, "the hold followed the sway"
+    # one goal at a time, the next once a STATUS shows it taken: 10-20 a second here
+    assert sent > 10, "the hold followed the sway"
     assert worst <= 0.0, (
         f"STATUS {age_steps * STEP_S * 1e3:.0f} ms old: the arm left the region by"
         f" {worst * 1e3:.3f} mm"

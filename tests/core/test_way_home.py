@@ -11,6 +11,7 @@ from payload_ctrl.core.events import ArmState, ParkRequest, RequestState
 from payload_ctrl.kinematics import default_region
 from payload_ctrl.kinematics.arm import default_arm
 from payload_ctrl.kinematics.path import path_violation
+from payload_ctrl.kinematics.starts import WayStarts
 from payload_ctrl.vectors import Vec3
 from tests.core.helpers import GCS, PARK, Run, status
 
@@ -27,7 +28,11 @@ def _beside_a_face() -> Vec3:
     while True:
         q = (rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5))
         straight = path_violation(ARM, REGION, q, PARK)
-        if _inside(q) and straight is not None and not isinstance(way_home(ARM, REGION, (q,)), str):
+        if (
+            _inside(q)
+            and straight is not None
+            and not isinstance(way_home(ARM, REGION, WayStarts(q)), str)
+        ):
             return q
 
 
@@ -44,7 +49,7 @@ angle = st.floats(-2.6, 2.6, allow_nan=False)
 @example(0.0, 1.015625, 0.0)  # a detour that keeps the region, but not the clearance
 def test_every_way_home_ends_parked_and_each_of_its_legs_stays_in_the_region(a, b, c):
     start = (a, b, c)
-    way = way_home(ARM, REGION, (start,))
+    way = way_home(ARM, REGION, WayStarts(start))
     if isinstance(way, str):
         assert way.startswith("no safe way home")
         assert path_violation(ARM, REGION, start, PARK) is not None
@@ -71,7 +76,7 @@ def test_a_move_whose_straight_way_is_refused_goes_home_a_joint_at_a_time_and_on
         from_park = path_violation(ARM, REGION, PARK, goal)
         if from_park is None and path_violation(ARM, REGION, start, goal) is not None:
             break
-    way = plan_way(ARM, REGION, (start,), goal)
+    way = plan_way(ARM, REGION, WayStarts(start), goal)
     assert not isinstance(way, str), way
     assert way[-1] == goal
     assert PARK in way and _legs_safe(start, way)

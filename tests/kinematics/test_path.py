@@ -12,6 +12,7 @@ from payload_ctrl.kinematics.path import (
     safe_part_of_line,
     sweep_rate_m,
 )
+from payload_ctrl.kinematics.starts import WayStarts
 from tests.kinematics.strategies import ARM, joint_angles_within_limits
 
 REGION = default_region()
@@ -59,7 +60,7 @@ def test_a_keep_out_between_two_safe_poses_is_found():
 @settings(max_examples=150, deadline=None)
 @given(joint_angles_within_limits(), joint_angles_within_limits())
 def test_part_of_a_refused_line_is_on_it_and_its_way_is_safe(q_from, q_to):
-    part = safe_part_of_line(ARM, REGION, (q_from,), q_to)
+    part = safe_part_of_line(ARM, REGION, WayStarts(q_from), q_to)
     if part is None:
         return
     assert path_violation(ARM, REGION, q_from, part, include_start=False) is None
@@ -74,7 +75,7 @@ def test_a_line_to_a_pose_outside_the_box_is_followed_only_while_inside():
     start = ARM.park_rad
     outside = (0.0, 0.0, 0.0)  # stretched straight out: the magnet 0.273 m forward, box 0.155
     assert path_violation(ARM, REGION, start, outside) is not None
-    part = safe_part_of_line(ARM, REGION, (start,), outside)
+    part = safe_part_of_line(ARM, REGION, WayStarts(start), outside)
     assert part is not None, "the park pose is well inside: some of the way is safe"
     assert part != outside
     assert path_violation(ARM, REGION, start, part) is None

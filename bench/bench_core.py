@@ -11,6 +11,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, run by path
@@ -19,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    BoardCommandOut,
     BoardFlags,
     BoardIdentity,
     BoardStatus,
@@ -102,6 +104,21 @@ def main() -> None:
             ctl.step(0.001 * i, req)
         return len(targets)
 
+    def core_targets_at_rest() -> int:
+        """The same, each arm command answered as the firmware does (a STATUS showing it taken)
+        and the arm standing at its goal by the next (a second STATUS): each move starts from
+        an arm at rest, no goal left to turn to."""
+        ctl = Controller(controller_settings())
+        ctl.step(0.0, board)
+        ctl.step(0.0, info)
+        for i, req in enumerate(targets):
+            for out in ctl.step(0.002 * i, req):
+                if isinstance(out, BoardCommandOut):
+                    there = replace(board, joints_rad=out.joints_rad, last_seq=out.seq)
+                    ctl.step(0.002 * i + 0.0005, there)
+                    ctl.step(0.002 * i + 0.001, there)
+        return len(targets)
+
     parse_us = median_per_item_us(parse)
     att_us = median_per_item_us(core_attitude)
     tgt_us = median_per_item_us(core_targets)
@@ -110,7 +127,15 @@ def main() -> None:
         f"core step, per attitude sample:   {att_us:6.2f} us, ratio {att_us / parse_us:4.2f}"
         " (goal <= 1.5)"
     )
-    print(f"core step, per body-frame move:   {tgt_us:6.2f} us, ratio {tgt_us / parse_us:4.2f}")
+    print(
+        f"core step, per body-frame move:   {tgt_us:6.2f} us, ratio {tgt_us / parse_us:4.2f}"
+        " (none shown taken: 8 goals in play)"
+    )
+    rest_us = median_per_item_us(core_targets_at_rest)
+    print(
+        f"  from an arm at rest:             {rest_us:6.2f} us, ratio {rest_us / parse_us:4.2f}"
+        " (a move and two STATUS)"
+    )
 
 
 if __name__ == "__main__":

@@ -183,6 +183,21 @@ MUTATIONS: list[Mutation] = [
         ("tests/core/test_one_goal_in_flight.py",),
     ),
     Mutation(
+        "a region with a keep-out checked by the single box's margins",
+        PATH,
+        "    if region.single_box_bounds is None:\n"
+        "        return _many_box_violation(arm, region, starts, q_to, speeds)\n",
+        "",
+        ("tests/kinematics/test_where_the_servos_may_be.py",),
+    ),
+    Mutation(
+        "a servo silent at the first STATUS taken for one standing still",
+        SESSION,
+        "            if any(status.moving) or not answering:\n",
+        "            if any(status.moving):\n",
+        ("tests/core/test_one_goal_in_flight.py",),
+    ),
+    Mutation(
         "a hold re-solves while its last goal is still in flight",
         TRACK,
         "            and not self._session.arm_goal_in_flight()\n",

@@ -105,9 +105,10 @@ class BoardSession:
         """Who wanted each command still in the scheduler, by seq."""
         self._unacked: _Unacked | None = None
         self.turning_unknown = False
-        """Whether the servos were seen turning, at the first STATUS, to a goal this controller
-        did not send (it restarted while the board was mid-move): nothing moves until they
-        stand."""
+        """Whether the servos may be turning to a goal not known: seen turning (or a servo
+        silent) at the first STATUS, a goal this controller did not send (it restarted while
+        the board was mid-move), or more than ``RELEASED_KEPT`` commands not shown taken.
+        Nothing moves until they stand."""
         self._in_play: list[tuple[int, Vec3 | None, Vec3 | None]] = []
         """(seq, arm goal or None for a magnet command, its speeds or None when not known) of
         the commands released, oldest first, from the last arm goal the board showed taken on;
@@ -219,7 +220,10 @@ class BoardSession:
         if previous is None:
             out.append(StatusText(Severity.INFO, f"board up (boot {status.boot_count})"))
             self._relearn(status)
-            if any(status.moving):
+            # a silent servo reads Moving 0: it may be turning too
+            q1, q2, q3 = status.joints_rad
+            answering = math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
+            if any(status.moving) or not answering:
                 self.turning_unknown = True
                 out.append(StatusText(Severity.NOTICE, f"board: {TURNING_UNKNOWN}"))
             return False
@@ -400,7 +404,10 @@ class BoardSession:
             self._in_play.append((command.seq, command.joints_rad, speeds))
         else:
             self._in_play.append((command.seq, None, None))
-        del self._in_play[:-RELEASED_KEPT]
+        if len(self._in_play) > RELEASED_KEPT:
+            # the goal the servos turn to may be among those forgotten: known again at rest
+            del self._in_play[:-RELEASED_KEPT]
+            self.turning_unknown = True
 
     def check_taken(
         self,

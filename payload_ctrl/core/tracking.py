@@ -278,6 +278,9 @@ class Tracker:
         if board.flags & BoardFlags.PARKING:
             self._freeze(hold, "board parking", out)
             return
+        if session.turning_unknown:
+            self._freeze(hold, "servos turning to a goal not known", out)
+            return
         # A hold's joints are paced to be at the goal when the next re-solve's goal takes over
         # (``until_next``), the goal where the magnet must be the actuation delay later. An
         # intercept dashes for where the target will be: the joints at full pace, arriving

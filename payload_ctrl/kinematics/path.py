@@ -249,6 +249,8 @@ def way_violation(
     why = path_violation(arm, region, first, q_to, include_start=include_start, speeds=speeds)
     if why is not None or not starts.turning:
         return why
+    if region.single_box_bounds is None:
+        return _many_box_violation(arm, region, starts, q_to, speeds)
     cells = [(starts.first_cell(), 0)]
     for _ in range(MAX_CELLS):
         if not cells:
@@ -265,6 +267,22 @@ def way_violation(
     if not cells:
         return None
     return f"from where the servos may be: not settled in {MAX_CELLS} cells"
+
+
+def _many_box_violation(
+    arm: ArmModel, region: WorkRegion, starts: WayStarts, q_to: Vec3, speeds: Vec3
+) -> str | None:
+    """For a region of several boxes or with keep-outs (not convex: no margin bounds a box of
+    poses by its middle or its corners): the ways from each goal the servos may be turning to
+    and from the corners of where every schedule leaves them, each a pose they may be at or
+    near, none proved to cover the poses between (docs/controller.md "From where")."""
+    lo, hi = starts.reach_box(starts.first_cell())
+    corners, _ = box_corners(arm, lo, hi)
+    for start in (*(t.goal for t in starts.turning), *corners):
+        why = path_violation(arm, region, start, q_to, include_start=False, speeds=speeds)
+        if why is not None:
+            return f"from where the servos may be: {why}"
+    return None
 
 
 def _box_way_violation(

@@ -2,8 +2,12 @@
 (docs/controller.md "From where"): its check then has one goal the servos may be turning to.
 And a goal the controller never sent, which the servos turn to, holds every move back."""
 
+import math
+from dataclasses import replace
+
 from payload_ctrl.core.events import (
     BoardCommandOut,
+    BoardFlags,
     MagnetAction,
     MoveRequest,
     Refusal,
@@ -42,3 +46,10 @@ def test_a_controller_started_while_the_servos_turn_moves_nothing_until_they_sta
     run.send(status(), 0.05)
     run.send(MoveRequest(2, GCS, TargetFrame.BODY_FRD, TARGET, MagnetAction.KEEP, False))
     assert run.last_state(2) is RequestState.IN_PROGRESS
+
+
+def test_a_servo_silent_at_the_first_status_may_be_turning_too():
+    """Its Moving bit reads 0 while it does not answer: no proof it stands."""
+    silent = status(q=(0.0, math.nan, -1.5), moving=(False, False, False))
+    run = Run().booted(replace(silent, flags=BoardFlags.SERVO_TIMEOUT))
+    assert run.ctl._session.turning_unknown

@@ -13,13 +13,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from payload_ctrl.board.convert import speed_units
-from payload_ctrl.kinematics import default_region, forward_batch
+from payload_ctrl.kinematics import Box, WorkRegion, default_region, forward_batch
 from payload_ctrl.kinematics.path import (
     box_corners,
     paced_speeds,
     path_violation,
     safe_part_of_line,
     servo_goal,
+    synchronised_speeds,
     way_violation,
 )
 from payload_ctrl.kinematics.starts import READ_GAP_S, Turning, WayStarts
@@ -239,3 +240,38 @@ def test_the_safe_part_of_a_refused_line_passes_from_wherever_the_servos_may_be(
         parts += 1
         assert way_violation(ARM, REGION, starts, part, include_start=False) is None
     assert parts > 20
+
+
+def test_with_a_keep_out_the_way_from_a_goal_in_flight_is_still_checked():
+    """A region with a keep-out is not convex: no margin bounds the box by its middle or its
+    corners, so the ways from the goals in flight themselves are checked, as before. A 4 mm
+    keep-out on the way from a goal in flight: never accepted."""
+    rng = np.random.default_rng(1)
+    safe = REGION.allowed[0]
+    tried = 0
+    for _ in range(600):
+        measured, in_flight, goal = (
+            (
+                float(rng.uniform(-1, 1)),
+                float(rng.uniform(0.3, 1.5)),
+                float(rng.uniform(-2.4, -0.8)),
+            )
+            for _ in range(3)
+        )
+        new = synchronised_speeds(ARM, measured, goal)
+        ticks = servo_goal(ARM, in_flight)
+        plain = WorkRegion((safe,))
+        if any(path_violation(ARM, plain, q, goal, speeds=new) for q in (measured, ticks)):
+            continue
+        way = servo_points(ARM, ticks, goal, new, n=50)
+        point = way[int(rng.integers(5, 45)), 2]
+        keep = Box(tuple(point - 0.002), tuple(point + 0.002), "keep")
+        region = WorkRegion((safe,), (keep,))
+        if path_violation(ARM, region, measured, goal, speeds=new) is not None:
+            continue
+        tried += 1
+        starts = WayStarts.for_arm(
+            ARM, measured, (Turning(ticks, synchronised_speeds(ARM, measured, in_flight)),)
+        )
+        assert way_violation(ARM, region, starts, goal, new) is not None
+    assert tried > 20

@@ -11,6 +11,7 @@ that the controller's own checks take: a geometry may well refuse some points, b
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import socket
@@ -31,6 +32,7 @@ from payload_ctrl.config import Config, load_config
 from payload_ctrl.config.params import ParamTable, float32, param_defs
 from payload_ctrl.core.controller import Controller
 from payload_ctrl.core.events import (
+    BoardCommandOut,
     BoardFlags,
     BoardIdentity,
     BoardStatus,
@@ -86,7 +88,9 @@ def movable_target(config: Config) -> tuple[float, float, float]:
         for out in core.step(0.1 * n, move):
             if isinstance(out, RequestUpdate) and out.state is RequestState.IN_PROGRESS:
                 return target
-        core.step(0.1 * n, StopRequest(1000 + n, Requester(255, 190)))
+        for out in core.step(0.1 * n, StopRequest(1000 + n, Requester(255, 190))):
+            if isinstance(out, BoardCommandOut):  # the board takes the stop, as a board does
+                at_park = dataclasses.replace(at_park, last_seq=out.seq)
     raise AssertionError("the controller takes no move near the park pose")
 
 

@@ -193,7 +193,7 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "a servo silent at the first STATUS taken for one standing still",
         SESSION,
-        "            if any(status.moving) or not answering:\n",
+        "            if any(status.moving) or not _all_answering(status):\n",
         "            if any(status.moving):\n",
         ("tests/core/test_one_goal_in_flight.py",),
     ),
@@ -207,14 +207,14 @@ MUTATIONS: list[Mutation] = [
     Mutation(
         "servos taken as standing still while a joint still turns",
         SESSION,
-        "        at_rest = measured and not any(status.moving)\n",
+        "        at_rest = _all_answering(status) and not any(status.moving)\n",
         "        at_rest = True\n",
         ("tests/core/test_way_from_a_late_status.py", "tests/core/test_way_starts.py"),
     ),
     Mutation(
         "a silent servo, its Moving bit 0, taken as at rest",
         SESSION,
-        "        at_rest = measured and not any(status.moving)\n",
+        "        at_rest = _all_answering(status) and not any(status.moving)\n",
         "        at_rest = not any(status.moving)\n",
         ("tests/core/test_way_starts.py",),
     ),

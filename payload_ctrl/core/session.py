@@ -221,9 +221,7 @@ class BoardSession:
             out.append(StatusText(Severity.INFO, f"board up (boot {status.boot_count})"))
             self._relearn(status)
             # a silent servo reads Moving 0: it may be turning too
-            q1, q2, q3 = status.joints_rad
-            answering = math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
-            if any(status.moving) or not answering:
+            if any(status.moving) or not _all_answering(status):
                 self.turning_unknown = True
                 out.append(StatusText(Severity.NOTICE, f"board: {TURNING_UNKNOWN}"))
             return False
@@ -246,14 +244,12 @@ class BoardSession:
         turn to."""
         released = self._in_play
         seq = status.last_seq
-        shown = next((k for k, entry in enumerate(released) if entry[0] == seq), None)
-        if shown is not None:
+        shown = self._shown(seq)
+        if shown >= 0:
             goals = [k for k in range(shown + 1) if released[k][1] is not None]
             del released[: goals[-1] if goals else shown]
-        q1, q2, q3 = status.joints_rad
-        measured = math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
         # a silent servo reports no Moving bit: it is not seen at rest
-        at_rest = measured and not any(status.moving)
+        at_rest = _all_answering(status) and not any(status.moving)
         if before == seq and at_rest and not self.arm_goal_in_flight():
             released.clear()
             self.turning_unknown = False
@@ -264,10 +260,12 @@ class BoardSession:
         if self._unacked is None:  # the last released was shown taken, or given up on
             return False
         board = self.board
-        seq = board.last_seq if board is not None else None
-        released = self._in_play
-        shown = next((k for k, entry in enumerate(released) if entry[0] == seq), -1)
-        return any(entry[1] is not None for entry in released[shown + 1 :])
+        shown = self._shown(board.last_seq) if board is not None else -1
+        return any(entry[1] is not None for entry in self._in_play[shown + 1 :])
+
+    def _shown(self, seq: int) -> int:
+        """Where command ``seq`` is among those in play (-1: not there)."""
+        return next((k for k, entry in enumerate(self._in_play) if entry[0] == seq), -1)
 
     def status_fault(
         self, previous: BoardStatus | None, status: BoardStatus, out: list[OutputEvent]
@@ -488,6 +486,12 @@ class BoardSession:
 def _tick_mapping(arm: ArmModel) -> tuple[tuple[float, int], ...]:
     """What turns joint angles into servo ticks: each joint's zero tick and sign."""
     return tuple((j.zero_tick, j.sign) for j in arm.joints)
+
+
+def _all_answering(status: BoardStatus) -> bool:
+    """Whether every servo answered the poll ``status`` shows (finite joints, no timeout)."""
+    q1, q2, q3 = status.joints_rad
+    return math.isfinite(q1 + q2 + q3) and not status.flags & BoardFlags.SERVO_TIMEOUT
 
 
 def _recalibrated(q: Vec3, old: ArmModel, new: ArmModel) -> Vec3:

@@ -15,6 +15,7 @@
 #define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_MODEL_NUMBER + 1) /* 17: model .. SRL */
 #define SCAN_IDS 254u /* Dynamixel ids 0..253 (0xFE is the broadcast id) */
 #define SCAN_EVERY 4u /* polls between two scan PINGs: 3.5 ms of bus every 80 ms */
+#define POLL_TRIES 2u /* the poll after a SYNC_WRITE is read again once when it was not whole */
 
 /* (int32_t)(now - t) >= 0: `t` has come, on a wrapping clock */
 static int due(uint32_t now, uint32_t t) { return (int32_t)(now - t) >= 0; }
@@ -102,7 +103,7 @@ static void send_status(board_t *b)
     s.magnet = b->magnet;
     uint8_t volts = 0;
     for (int k = 0; k < 3; k++) {
-        const board_servo_t *v = &b->servo[k];
+        const board_servo_t *v = &b->shown[k];
         if (!v->answered) {
             s.flags |= PROTO_SERVO_TIMEOUT;
             s.servo[k].position = PROTO_NO_POSITION;
@@ -139,11 +140,23 @@ static void send_status(board_t *b)
 
 /* ---------------------------------------------------------------- servos */
 
+/* Work that is not a poll's own READ: a companion frame handled, a READ sent again, a LIMIT's
+ * write, the magnet's record (a servo's set-up runs before a poll's first reading). A STATUS
+ * shows a whole poll, one with none of it between its first reading and its last, so its
+ * readings follow one another at the bus's pace (a page erase alone stops the core for tens of
+ * ms); or one with a servo unread, as it is (the companion moves nothing while a servo is
+ * unread, and the rest must still be seen). */
+static void aside(board_t *b) { b->aside = 1; }
+
 static int ask(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
                uint8_t answer_params, uint8_t retries, dxl_answer_t *ans)
 {
-    return dxl_request(&b->port, b->cfg.servo_id[k], instr, params, n, answer_params, retries,
-                       b->cfg.bus_timeout_us, ans);
+    int attempt = dxl_request(&b->port, b->cfg.servo_id[k], instr, params, n, answer_params,
+                              retries, b->cfg.bus_timeout_us, ans);
+    if (attempt > 1) {
+        aside(b);
+    }
+    return attempt;
 }
 
 static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
@@ -245,22 +258,33 @@ static void scan(board_t *b)
     }
 }
 
-/* One servo's part of the poll: its set-up when it needs one, then its READ; returns 1 when it
- * did not answer */
-static int poll_servo(board_t *b, uint8_t k)
+/* The set-up of each servo that needs one, before a poll's first reading (so that none comes
+ * between two readings): a bit for each that stayed silent (its poll read would time out too:
+ * 6 ms saved) */
+static uint8_t set_up(board_t *b)
+{
+    uint8_t silent = 0;
+    for (uint8_t k = 0; k < 3; k++) {
+        board_servo_t *s = &b->servo[k];
+        if (!s->configured) {
+            const int setup = configure(b, k);
+            s->configured = (uint8_t)(setup == SETUP_DONE);
+            silent |= (uint8_t)(setup == SETUP_SILENT ? 1u << k : 0u);
+        }
+    }
+    return silent;
+}
+
+/* One servo's READ in the poll (none when its set-up found it silent); returns 1 when it did
+ * not answer */
+static int poll_servo(board_t *b, uint8_t k, uint8_t silent)
 {
     board_servo_t *s = &b->servo[k];
-    int silent = 0;
-    if (!s->configured) {
-        const int setup = configure(b, k);
-        s->configured = (uint8_t)(setup == SETUP_DONE);
-        silent = setup == SETUP_SILENT; /* its poll read would time out too: 6 ms saved */
-    }
     dxl_answer_t ans;
     const uint8_t first = k == b->check_next ? CHECK_FIRST : POLL_FIRST;
     const uint8_t len = (uint8_t)(DXL_MOVING - first + 1);
     uint8_t p[2] = {first, len};
-    if (silent || !request(b, k, DXL_READ, p, 2, len, &ans) || ans.n != len) {
+    if ((silent >> k) & 1u || !request(b, k, DXL_READ, p, 2, len, &ans) || ans.n != len) {
         if (s->answered) {
             b->counters.servo_timeouts++;
         }
@@ -304,15 +328,40 @@ static void poll_end(board_t *b, int missing)
     }
 }
 
+/* What STATUS shows from now: the servos as the poll just read them, the first `whole` of them
+ * read one after another; a servo read after work aside shows unread (SERVO_TIMEOUT) */
+static void show(board_t *b, uint8_t whole)
+{
+    for (uint8_t k = 0; k < 3; k++) {
+        b->shown[k] = b->servo[k];
+        if (k >= whole) {
+            b->shown[k].answered = 0;
+        }
+    }
+}
+
 /* The whole poll at once (the boot's, and the one after a SYNC_WRITE, so the STATUS that answers
- * a command already shows the motion); a periodic poll under way ends with it */
+ * a command already shows the motion, read after the write), again when work aside came between
+ * its readings; a periodic poll under way ends with it */
 static void poll(board_t *b)
 {
     int missing = 0;
+    uint8_t whole = 0;
     b->polled_at = b->now;
-    for (uint8_t k = 0; k < 3; k++) {
-        missing |= poll_servo(b, k);
+    for (uint8_t attempt = 0; attempt < POLL_TRIES && whole < 3u && !missing; attempt++) {
+        const uint8_t silent = set_up(b);
+        missing = 0;
+        for (uint8_t k = 0; k < 3; k++) {
+            missing |= poll_servo(b, k, silent);
+            if (k == 0) {
+                b->aside = 0; /* from the first reading on */
+            }
+            if (!b->aside) {
+                whole = (uint8_t)(k + 1u);
+            }
+        }
     }
+    show(b, missing ? 3u : whole);
     poll_end(b, missing);
     b->polling = 0;
 }
@@ -328,10 +377,19 @@ static void poll_step(board_t *b)
         b->poll_missing = 0;
         b->polled_at = b->now;
         b->next_poll = b->now + b->cfg.poll_period_us;
+        b->poll_silent = set_up(b);
     }
-    b->poll_missing |= (uint8_t)poll_servo(b, b->poll_next);
-    if (++b->poll_next == 3u) {
+    do { /* a servo found silent has no read to wait for: the next in the same pass */
+        b->poll_missing |= (uint8_t)poll_servo(b, b->poll_next, b->poll_silent);
+        if (b->poll_next == 0u) {
+            b->aside = 0; /* from the first reading on */
+        }
+    } while (++b->poll_next < 3u && (b->poll_silent >> b->poll_next) & 1u);
+    if (b->poll_next == 3u) {
         b->polling = 0;
+        if (!b->aside || b->poll_missing) {
+            show(b, 3); /* else STATUS shows the last whole poll still */
+        }
         poll_end(b, b->poll_missing);
     }
 }
@@ -367,7 +425,11 @@ static void park(board_t *b)
 
 static uint8_t target_of(uint8_t action) { return action == PROTO_GRAB ? PROTO_MAG_ON : PROTO_MAG_OFF; }
 
-static void store_record(board_t *b) { record_store(&b->port, &b->record); }
+static void store_record(board_t *b)
+{
+    aside(b);
+    record_store(&b->port, &b->record);
+}
 
 /* The copy of the EPM's duty counter brought up to `now`: the refill steps since the last. */
 static void refill(board_t *b)
@@ -441,14 +503,15 @@ static int magnet_ok(board_t *b, uint8_t action, uint16_t seq)
     return 0;
 }
 
-/* Every servo answered, stopped, and stands within arrive_ticks of the last goal. */
+/* Every servo answered, stopped, and stands within arrive_ticks of the last goal, as the last
+ * whole poll shows it (what the companion sees when the magnet acts on arrival). */
 static int arrived(const board_t *b)
 {
     if (!b->have_goals) {
         return 0;
     }
     for (int k = 0; k < 3; k++) {
-        const board_servo_t *s = &b->servo[k];
+        const board_servo_t *s = &b->shown[k];
         int32_t off = (int32_t)s->position - (int32_t)b->goals[k];
         if (!s->answered || s->moving || off > b->cfg.arrive_ticks || -off > b->cfg.arrive_ticks) {
             return 0;
@@ -559,6 +622,7 @@ static void limit_command(board_t *b, const proto_command_t *c)
         row[0] = b->cfg.servo_id[k];
         put16(row + 1, s->torque_limit);
     }
+    aside(b);
     dxl_broadcast(&b->port, DXL_SYNC_WRITE, p, sizeof p);
     taken(b, c->seq);
 }
@@ -566,6 +630,7 @@ static void limit_command(board_t *b, const proto_command_t *c)
 static void handle(void *ctx, const proto_command_t *c)
 {
     board_t *b = ctx;
+    aside(b); /* its time in the loop comes between two of a poll's readings */
     if (c->reason == PROTO_BAD_CHECKSUM) {
         /* bytes that do not even name a command are line noise: counted, not answered */
         if (c->id >= PROTO_ARM_COMMAND && c->id <= PROTO_LIMIT) {
@@ -679,7 +744,7 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
     if ((b->flags & PROTO_PARKING) && parking_done(b)) {
         b->flags &= (uint16_t)~PROTO_PARKING;
     }
-    if (!b->polling && due(now, b->next_status)) { /* a STATUS shows a whole poll */
+    if (!b->polling && due(now, b->next_status)) { /* after the poll: the freshest */
         /* keep the rate's phase; a loop late by a whole period starts a new one (no burst) */
         uint32_t next = b->next_status + b->cfg.status_period_us;
         b->next_status = due(now, next) ? now + b->cfg.status_period_us : next;

@@ -72,7 +72,7 @@ int dxl_request(const port_t *port, uint8_t id, uint8_t instr, const uint8_t *pa
         uint16_t got = port->bus_transfer(port->ctx, tx, (uint16_t)len, rx, sizeof rx,
                                           (uint16_t)(6u + answer_params), timeout_us);
         if (dxl_parse_answer(rx, got, id, ans)) {
-            return 1;
+            return attempt + 1;
         }
     }
     return 0;

@@ -46,8 +46,9 @@ size_t dxl_packet(uint8_t id, uint8_t instr, const uint8_t *params, size_t n, ui
 /* The first status packet from `id` with a good checksum in rx[0..n); 1 and *ans when found. */
 int dxl_parse_answer(const uint8_t *rx, size_t n, uint8_t id, dxl_answer_t *ans);
 
-/* One instruction to one servo, re-sent up to `retries` times while no good answer comes:
- * 1 and *ans when it answered (answer_params: the parameter bytes expected back). */
+/* One instruction to one servo, re-sent up to `retries` times while no good answer comes: the
+ * attempt that was answered (1 = the first) and *ans, or 0 (answer_params: the parameter bytes
+ * expected back). */
 int dxl_request(const port_t *port, uint8_t id, uint8_t instr, const uint8_t *params, size_t n,
                 uint8_t answer_params, uint8_t retries, uint32_t timeout_us, dxl_answer_t *ans);
 

@@ -16,7 +16,7 @@ TX_RING_BYTES = 128
 """The firmware's UART transmit ring buffer (DMA reads from it): four STATUS frames."""
 TX_BUFFER_BYTES = 512
 """The core's output buffer; a frame that does not fit is dropped (``tx_overflow``)."""
-FIRMWARE_VERSION = (1, 2, 1)
+FIRMWARE_VERSION = (1, 3, 0)
 """The firmware's version (firmware/core/version.h), reported in INFO."""
 
 

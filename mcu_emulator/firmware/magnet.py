@@ -38,6 +38,8 @@ class MagnetDriver:
     """Writes the magnet PWM pulse width (us) at a time (s)."""
     arrived: Callable[[], bool]
     """Whether the arm stands at its last goal (an action on arrival waits for it)."""
+    aside: Callable[[], None]
+    """Counts a flash write as work aside from the servo poll (``ServoMaster.aside``)."""
     state: MagnetReport = MagnetReport.UNKNOWN
     pending: MagnetOp = MagnetOp.KEEP
     pending_on_arrival: bool = False
@@ -161,5 +163,6 @@ class MagnetDriver:
         self._store(Record(self.record.boot_count, self.state, False))
 
     def _store(self, record: Record) -> None:
+        self.aside()
         self.record = record
         self.flash.store(record)

@@ -96,7 +96,9 @@ class Firmware:
 
     def __post_init__(self) -> None:
         self._servos = ServoMaster(self.config, self.bus, self.counters)
-        self._magnet = MagnetDriver(self.config, self.flash, self.set_pwm_us, self._servos.arrived)
+        self._magnet = MagnetDriver(
+            self.config, self.flash, self.set_pwm_us, self._servos.arrived, self._servos.aside
+        )
 
     @property
     def magnet(self) -> MagnetReport:
@@ -147,7 +149,7 @@ class Firmware:
         # the boot park ends when every servo stands at its park goal, or on its timeout
         if self.flags & StatusBits.PARKING and (t >= self._parking_until or self._servos.arrived()):
             self.flags &= ~StatusBits.PARKING
-        if not self._servos.polling and t >= self._next_status:  # a STATUS shows a whole poll
+        if not self._servos.polling and t >= self._next_status:  # after the poll: the freshest
             # keep the rate's phase; a loop late by a whole period starts a new one (no burst)
             period = micros(self.config.status_period_s)
             following = self._next_status + period
@@ -172,6 +174,7 @@ class Firmware:
     # ------------------------------------------------------------ commands
 
     def _handle(self, item: Message | Rejected, now: float) -> None:
+        self._servos.aside()  # its time in the loop comes between two of a poll's readings
         if isinstance(item, Rejected):
             self._rx_dropped += 1
             self._rejected(item)
@@ -288,7 +291,7 @@ class Firmware:
         if self._magnet.pending != MagnetOp.KEEP:
             flags |= StatusBits.MAGNET_PENDING
         report = status_report(
-            self._servos.servos,
+            self._servos.shown,
             flags,
             last_seq=self.last_seq,
             boot_count=self._magnet.record.boot_count,

@@ -6,7 +6,7 @@ wrong id answers)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.bus import BusPort
@@ -24,6 +24,8 @@ _SCAN_IDS = 254
 """Dynamixel ids 0..253 (0xFE is the broadcast id)."""
 _SCAN_EVERY = 4
 """Polls between two scan PINGs (3.5 ms of bus every 80 ms)."""
+_POLL_TRIES = 2
+"""The poll after a SYNC_WRITE is read again once when it was not whole."""
 
 
 @dataclass(slots=True)
@@ -68,20 +70,27 @@ class ServoMaster:
     """The servo whose poll also reads Torque Enable."""
     polling: bool = False
     """A periodic poll is under way (``poll_step``)."""
+    shown: list[ServoState] = field(default_factory=lambda: [ServoState() for _ in range(3)])
+    """The servos as the last whole poll read them: what STATUS shows (``aside``)."""
     _poll_next: int = 0
     _poll_missing: bool = False
+    _aside: bool = False
+    """Work not a poll's own READ since the poll's first reading (``aside``)."""
+    _poll_silent: set[int] = field(default_factory=set)
+    """The servos the periodic poll's set-up found silent."""
 
     def __post_init__(self) -> None:
         for s, lim in zip(self.servos, self.config.speed_limit_units, strict=True):
             s.speed_cap = lim
 
     def arrived(self) -> bool:
-        """Every servo answered, stopped, and stands within ``arrive_ticks`` of the last goal."""
+        """Every servo answered, stopped, and stands within ``arrive_ticks`` of the last goal,
+        as the last whole poll shows it (what the companion sees when the magnet acts)."""
         goals = self.goals
         near = self.config.arrive_ticks
         return goals is not None and all(
             s.answered and not s.moving and abs(s.position - g) <= near
-            for s, g in zip(self.servos, goals, strict=True)
+            for s, g in zip(self.shown, goals, strict=True)
         )
 
     def drive(self, goals: Ticks3, speeds: Ticks3, now: float) -> None:
@@ -96,8 +105,18 @@ class ServoMaster:
         self.bus.transfer(encode_sync_write(Addr.GOAL_POSITION, rows), now)
         self.poll(now)
 
+    def aside(self) -> None:
+        """Count work that is not a poll's own READ: a companion frame handled, a READ sent
+        again, a LIMIT's write, the magnet's record (a servo's set-up runs before a poll's first
+        reading). STATUS shows a whole poll, one with none of
+        it between its first reading and its last, so its readings follow one another at the
+        bus's pace; or one with a servo unread, as it is (the companion moves nothing while a
+        servo is unread, and the rest must still be seen)."""
+        self._aside = True
+
     def write_torque_limits(self, now: float) -> None:
         """Each servo's Torque Limit as the board keeps it, in one SYNC_WRITE."""
+        self.aside()
         rows = [
             (ident, s.torque_limit.to_bytes(2, "little"))
             for s, ident in zip(self.servos, self.config.servo_ids, strict=True)
@@ -112,11 +131,13 @@ class ServoMaster:
         None."""
         packet_bytes = encode_packet(ident, instruction, params)
         expect = 6 + (params[1] if instruction == Instruction.READ else 0)
-        for _ in range(self.config.bus_retries + 1 if retries is None else retries + 1):
+        for attempt in range(self.config.bus_retries + 1 if retries is None else retries + 1):
             answer = self.bus.transfer(packet_bytes, now, expect, self.config.bus_timeout_s)
             answer = answer[:64]  # the core's receive buffer
             for packet in PacketDecoder().feed(answer):
                 if packet.checksum_ok and packet.ident == ident:
+                    if attempt:
+                        self.aside()
                     return packet.code, packet.params
         return None
 
@@ -195,13 +216,33 @@ class ServoMaster:
             self.stray_id = NO_SERVO_ID
 
     def poll(self, now: float) -> None:
-        """The whole poll at once (the boot's, and the one after a SYNC_WRITE); a periodic poll
-        under way ends with it."""
+        """The whole poll at once (the boot's, and the one after a SYNC_WRITE, so that the
+        STATUS answering a command shows the servos read after the write), again when work
+        aside came between its readings; a periodic poll under way ends with it."""
         missing = False
-        for i in range(3):
-            missing |= self._poll_servo(i, now)
+        whole = 0
+        for _ in range(_POLL_TRIES):
+            if whole == 3 or missing:
+                break
+            silent = self._set_up(now)
+            for i in range(3):
+                missing |= self._poll_servo(i, i in silent, now)
+                if i == 0:
+                    self._aside = False  # from the first reading on
+                if not self._aside:
+                    whole = i + 1
+        self._show(3 if missing else whole)
         self._poll_end(missing, now)
         self.polling = False
+
+    def _show(self, whole: int) -> None:
+        """What STATUS shows from now: the servos as the poll just read them, the first
+        ``whole`` of them read one after another; a servo read after work aside shows unread."""
+        for i, s in enumerate(self.servos):
+            seen = replace(s)
+            if i >= whole:
+                seen.answered = False
+            self.shown[i] = seen
 
     def poll_step(self, now: float) -> None:
         """The periodic poll, one servo a main-loop pass (``polling`` until the third): the loop
@@ -209,21 +250,39 @@ class ServoMaster:
         not for the whole poll."""
         if not self.polling:
             self.polling, self._poll_next, self._poll_missing = True, 0, False
-        self._poll_missing |= self._poll_servo(self._poll_next, now)
-        self._poll_next += 1
+            self._poll_silent = self._set_up(now)
+        while True:  # a servo found silent has no read to wait for: the next in the same pass
+            i = self._poll_next
+            self._poll_missing |= self._poll_servo(i, i in self._poll_silent, now)
+            if i == 0:
+                self._aside = False  # from the first reading on
+            self._poll_next += 1
+            if self._poll_next == 3 or self._poll_next not in self._poll_silent:
+                break
         if self._poll_next == 3:
             self.polling = False
+            if not self._aside or self._poll_missing:
+                self._show(3)  # else STATUS shows the last whole poll still
             self._poll_end(self._poll_missing, now)
 
-    def _poll_servo(self, i: int, now: float) -> bool:
-        """Servo ``i``'s part of the poll: its set-up when it needs one, then its READ; True
-        when it did not answer."""
+    def _set_up(self, now: float) -> set[int]:
+        """The set-up of each servo that needs one, before a poll's first reading (so that none
+        comes between two readings): the servos that stayed silent (their poll reads would time
+        out too)."""
+        silent = set()
+        for i, s in enumerate(self.servos):
+            if not s.configured:
+                setup = self._configure(i, now)
+                s.configured = setup is True
+                if setup is None:
+                    silent.add(i)
+        return silent
+
+    def _poll_servo(self, i: int, silent: bool, now: float) -> bool:
+        """Servo ``i``'s READ in the poll (none when its set-up found it ``silent``); True when
+        it did not answer."""
         ident = self.config.servo_ids[i]
         s = self.servos[i]
-        silent = False
-        if not s.configured:
-            setup = self._configure(i, now)
-            s.configured, silent = setup is True, setup is None
         first = _CHECK_FIRST if i == self._check_next else _POLL_FIRST
         size = Addr.MOVING - first + 1
         answer = (

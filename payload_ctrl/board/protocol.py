@@ -26,6 +26,9 @@ MAX_UNITS = 1023
 """The largest AX-12A position tick, moving-speed unit and torque value (10 bits)."""
 NO_POSITION = 0xFFFF
 """Servo position of a status report when that servo did not answer."""
+WHOLE_POLL_FIRMWARE = (1, 3, 0)
+"""The first firmware whose STATUS shows only a poll read whole (docs/board-protocol.md "Servo
+side"), the timing the way check takes the readings at (``kinematics.starts.READ_GAP_S``)."""
 SERVOS = 3
 FULL_TORQUE = MAX_UNITS
 """AX-12A Torque Limit of a servo at its full torque (the power-on value with Max Torque 1023)."""
@@ -90,7 +93,8 @@ class StatusBits(IntFlag):
     """The last command was refused by the board's travel-limit check (cleared by the next one
     taken)."""
     SERVO_TIMEOUT = 0x0002
-    """At least one servo did not answer the last poll (its position reads NO_POSITION)."""
+    """At least one servo did not answer the poll shown, or was read late in it (its position
+    reads NO_POSITION; docs/board-protocol.md "Servo side")."""
     PARKING = 0x0004
     """The boot park is running; commands are refused BUSY until it ends."""
     SERVO_ERROR = 0x0008

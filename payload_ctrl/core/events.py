@@ -65,7 +65,7 @@ class BoardFlags(Flag):
     LIMIT_REFUSED = auto()
     """The board's travel-limit check refused the last command (cleared by the next one taken)."""
     SERVO_TIMEOUT = auto()
-    """At least one servo did not answer the board's last poll (its joint is NaN)."""
+    """At least one servo was not read in the poll the board shows (its joint is NaN)."""
     PARKING = auto()
     """The boot park is running; the board refuses commands until it ends."""
     SERVO_ERROR = auto()

@@ -27,8 +27,8 @@ READ_GAP_S = (0.0023, 0.0038)
 """Least and most time (s) from the board's reading of one servo to its reading of the next: its
 poll reads joint 1, 2 and 3 in turn, the rest of one servo's answer (19 bytes, 29 for the servo
 whose Torque Enable is checked in turn), the next READ (8 bytes) and that servo's return delay
-(0-0.5 ms) at 115200 baud: 2.3-3.7 ms (docs/board-protocol.md "Servo side"). A READ sent again
-after a bad answer, or a servo set up again before its read, takes longer: not covered."""
+(0-0.5 ms) at 115200 baud: 2.3-3.7 ms, and the main loop's pass between. A STATUS shows only a
+poll with nothing else between its readings (docs/board-protocol.md "Servo side")."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,7 +30,7 @@ from payload_ctrl.app.preflight.service import (
     controller_url,
     judge_service,
 )
-from payload_ctrl.board.protocol import NO_SERVO_ID, MagnetReport, StatusBits
+from payload_ctrl.board.protocol import NO_SERVO_ID, WHOLE_POLL_FIRMWARE, MagnetReport, StatusBits
 from payload_ctrl.board.reports import InfoReport, ServoInfo, ServoReport, StatusReport
 from payload_ctrl.config import load_config
 from payload_ctrl.mavlink.status import PayloadStatusFlags
@@ -348,6 +348,14 @@ def test_a_board_built_for_other_ids_than_the_configuration_fails() -> None:
         " configuration has [1, 2, 3]"
     )
     assert "fix arm.jN.servo_id" in f.todo
+
+
+def test_a_firmware_whose_status_may_mix_polls_is_warned_of() -> None:
+    f = _rows(_observed(_info((1, 2, 3))))["board firmware"]  # 1.1.0
+    assert f.verdict is CheckVerdict.WARN
+    assert "before 1.3.0 a STATUS may show a poll not read whole" in f.detail
+    assert f.todo == "flash firmware 1.3.0 or later (make firmware)"
+    assert FIRMWARE_VERSION >= WHOLE_POLL_FIRMWARE  # the firmware built here is not warned of
 
 
 def test_a_board_that_sends_no_info_is_said_to_have_been_listened_to_for_the_whole_wait():

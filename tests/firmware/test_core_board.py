@@ -135,9 +135,20 @@ def test_boot_reads_each_servo_sets_speed_limit_and_torque_then_parks_with_one_s
         (1, Instruction.READ, bytes((Addr.TORQUE_LIMIT,))),  # 0: shut down, left so
         (1, Instruction.WRITE, bytes((Addr.MOVING_SPEED,))),  # servo 1's limits already match
         (1, Instruction.WRITE, bytes((Addr.TORQUE_ENABLE,))),
-        (1, Instruction.READ, bytes((Addr.TORQUE_ENABLE,))),  # the poll, Torque Enable on
-        (2, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),
+        (2, Instruction.READ, bytes((Addr.MODEL_NUMBER,))),  # servo 2 set up next, its own
+        (2, Instruction.WRITE, bytes((Addr.CW_ANGLE_LIMIT,))),  # limits differ: written
     ]
+    # every set-up before the poll's first reading: none comes between two readings
+    reads = [(p.ident, p.params[:1]) for p in port.packets if p.code == Instruction.READ]
+    poll = [(1, bytes((Addr.TORQUE_ENABLE,))), (2, bytes((Addr.TORQUE_LIMIT,)))]
+    poll += [(3, bytes((Addr.TORQUE_LIMIT,)))]
+    at = reads.index(poll[0])
+    assert reads[at : at + 3] == poll
+    assert {ident for ident, first in reads[:at] if first == bytes((Addr.MODEL_NUMBER,))} == {
+        1,
+        2,
+        3,
+    }
     assert port.packets[0].params == bytes((Addr.MODEL_NUMBER, Addr.STATUS_RETURN_LEVEL + 1))
     # Moving Speed = the speed limit and Torque Limit = full, in one WRITE of RAM 32..35
     assert port.packets[2].params == bytes((Addr.MOVING_SPEED, 90, 0, 0xFF, 0x03))

@@ -43,7 +43,7 @@ def test_info_names_the_firmware_and_each_servo_read_from_its_control_table(kind
     sim.send(InfoRequest())
     sim.run(0.02)
     info = sim.last_info()
-    assert info.version == FIRMWARE_VERSION == (1, 2, 1)
+    assert info.version == FIRMWARE_VERSION == (1, 3, 0)
     assert info.build_id == 0 and info.stray_id == NO_SERVO_ID
     assert info.servos == tuple(
         ServoInfo(k + 1, MODEL_NUMBER, SERVO_FIRMWARE, 1023, SPEEDS[k]) for k in range(3)

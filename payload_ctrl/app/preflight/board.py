@@ -13,7 +13,13 @@ from pathlib import Path
 from payload_ctrl.app.preflight.findings import CheckVerdict, Finding
 from payload_ctrl.board.convert import identity_event, info_unknown
 from payload_ctrl.board.link import BoardLink, open_failure_hint
-from payload_ctrl.board.protocol import NO_POSITION, NO_SERVO_ID, MagnetReport, StatusBits
+from payload_ctrl.board.protocol import (
+    NO_POSITION,
+    NO_SERVO_ID,
+    WHOLE_POLL_FIRMWARE,
+    MagnetReport,
+    StatusBits,
+)
 from payload_ctrl.board.reports import InfoReport, RefusalReport, StatusReport
 from payload_ctrl.config import Config
 from payload_ctrl.core.identity import AX12A_MODEL, firmware_text, identity_fault, model_fits
@@ -231,11 +237,17 @@ def _judge_firmware(o: BoardObservation, config: Config) -> Finding:
             f"{firmware_text(identity)}; {identity_fault(identity, wanted)}",
             "flash a firmware built for the configuration's ids, or fix arm.jN.servo_id",
         )
-    return Finding(
-        "board firmware",
-        CheckVerdict.PASS,
-        f"{firmware_text(identity)}; drives servo ids {ids[0]}, {ids[1]}, {ids[2]}",
-    )
+    said = f"{firmware_text(identity)}; drives servo ids {ids[0]}, {ids[1]}, {ids[2]}"
+    if identity.firmware is not None and identity.firmware < WHOLE_POLL_FIRMWARE:
+        first = ".".join(map(str, WHOLE_POLL_FIRMWARE))
+        return Finding(
+            "board firmware",
+            CheckVerdict.WARN,
+            f"{said}; before {first} a STATUS may show a poll not read whole (joints read"
+            " further apart than the way check allows for)",
+            f"flash firmware {first} or later (make firmware)",
+        )
+    return Finding("board firmware", CheckVerdict.PASS, said)
 
 
 def _with_identity(

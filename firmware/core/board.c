@@ -15,7 +15,7 @@
 #define SETUP_LEN (DXL_STATUS_RETURN_LEVEL - DXL_MODEL_NUMBER + 1) /* 17: model .. SRL */
 #define SCAN_IDS 254u /* Dynamixel ids 0..253 (0xFE is the broadcast id) */
 #define SCAN_EVERY 4u /* polls between two scan PINGs: 3.5 ms of bus every 80 ms */
-#define POLL_TRIES 2u /* the poll after a SYNC_WRITE is read again once when it was not whole */
+#define POLL_TRIES 3u /* a poll read in one pass is read again, twice at most, until whole */
 
 /* (int32_t)(now - t) >= 0: `t` has come, on a wrapping clock */
 static int due(uint32_t now, uint32_t t) { return (int32_t)(now - t) >= 0; }
@@ -156,7 +156,7 @@ static int ask(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size
     if (attempt > 1) {
         aside(b);
     }
-    return attempt;
+    return attempt != 0;
 }
 
 static int request(board_t *b, uint8_t k, uint8_t instr, const uint8_t *params, size_t n,
@@ -340,14 +340,16 @@ static void show(board_t *b, uint8_t whole)
     }
 }
 
-/* The whole poll at once (the boot's, and the one after a SYNC_WRITE, so the STATUS that answers
- * a command already shows the motion, read after the write), again when work aside came between
- * its readings; a periodic poll under way ends with it */
+/* The whole poll in one pass (the boot's; the one after a SYNC_WRITE, so the STATUS that answers
+ * a command already shows the motion, read after the write; a periodic one after one that was
+ * not whole), again when a READ was sent again between its readings; a periodic poll under way
+ * ends with it */
 static void poll(board_t *b)
 {
     int missing = 0;
     uint8_t whole = 0;
     b->polled_at = b->now;
+    b->spoiled = 0;
     for (uint8_t attempt = 0; attempt < POLL_TRIES && whole < 3u && !missing; attempt++) {
         const uint8_t silent = set_up(b);
         missing = 0;
@@ -387,8 +389,11 @@ static void poll_step(board_t *b)
     } while (++b->poll_next < 3u && (b->poll_silent >> b->poll_next) & 1u);
     if (b->poll_next == 3u) {
         b->polling = 0;
-        if (!b->aside || b->poll_missing) {
-            show(b, 3); /* else STATUS shows the last whole poll still */
+        /* not whole: STATUS shows the last whole poll still, and the next is read in one pass
+         * (no frame comes between its readings: a stream of frames cannot keep STATUS old) */
+        b->spoiled = b->aside && !b->poll_missing;
+        if (!b->spoiled) {
+            show(b, 3);
         }
         poll_end(b, b->poll_missing);
     }
@@ -737,7 +742,10 @@ void board_step(board_t *b, uint32_t now, const uint8_t *rx, size_t n, uint16_t 
     if (b->changing && due(now, b->magnet_done_at)) {
         magnet_settled(b);
     }
-    if (b->polling || due(now, b->next_poll)) {
+    if (!b->polling && b->spoiled && due(now, b->next_poll)) {
+        poll(b);
+        b->next_poll = now + b->cfg.poll_period_us;
+    } else if (b->polling || due(now, b->next_poll)) {
         poll_step(b);
     }
     magnet_try(b);

@@ -87,6 +87,7 @@ typedef struct {
     uint8_t polling, poll_next, poll_missing; /* a periodic poll under way: the servo it reads
                                                  next, whether one did not answer */
     uint8_t aside;       /* work not a poll's READ since the poll's first reading (board.c) */
+    uint8_t spoiled;     /* the last periodic poll was not whole: the next is read in one pass */
     uint8_t poll_silent; /* the servos its set-up found silent, a bit each */
     board_servo_t shown[3]; /* the servos as the last whole poll read them: what STATUS shows */
     uint32_t now, magnet_done_at, pulse_end_at, parking_until, next_status, next_poll, polled_at;

@@ -141,7 +141,10 @@ class Firmware:
                 for item in self.decoder.feed(bytes((b,))):
                     self._handle(item, now)
         self._magnet.update(t, now)
-        if self._servos.polling or t >= self._next_poll:
+        if not self._servos.polling and self._servos.spoiled and t >= self._next_poll:
+            self._servos.poll(now)
+            self._next_poll = t + micros(self.config.poll_period_s)
+        elif self._servos.polling or t >= self._next_poll:
             if not self._servos.polling:
                 self._next_poll = t + micros(self.config.poll_period_s)
             self._servos.poll_step(now)

@@ -33,7 +33,11 @@ def status_report(
         boot_count=boot_count,
         flags=flags,
         magnet=magnet,
-        moving=(s[0].moving, s[1].moving, s[2].moving),
+        moving=(
+            s[0].answered and s[0].moving,
+            s[1].answered and s[1].moving,
+            s[2].answered and s[2].moving,
+        ),
         voltage_dv=min(volts) if volts else 0,
         rx_errors=rx_errors & 0xFF,
         servos=(_servo_report(s[0]), _servo_report(s[1]), _servo_report(s[2])),

@@ -24,8 +24,8 @@ _SCAN_IDS = 254
 """Dynamixel ids 0..253 (0xFE is the broadcast id)."""
 _SCAN_EVERY = 4
 """Polls between two scan PINGs (3.5 ms of bus every 80 ms)."""
-_POLL_TRIES = 2
-"""The poll after a SYNC_WRITE is read again once when it was not whole."""
+_POLL_TRIES = 3
+"""A poll read in one pass is read again, twice at most, until whole."""
 
 
 @dataclass(slots=True)
@@ -70,6 +70,8 @@ class ServoMaster:
     """The servo whose poll also reads Torque Enable."""
     polling: bool = False
     """A periodic poll is under way (``poll_step``)."""
+    spoiled: bool = False
+    """The last periodic poll was not whole: the next is read in one pass (``poll``)."""
     shown: list[ServoState] = field(default_factory=lambda: [ServoState() for _ in range(3)])
     """The servos as the last whole poll read them: what STATUS shows (``aside``)."""
     _poll_next: int = 0
@@ -216,11 +218,13 @@ class ServoMaster:
             self.stray_id = NO_SERVO_ID
 
     def poll(self, now: float) -> None:
-        """The whole poll at once (the boot's, and the one after a SYNC_WRITE, so that the
-        STATUS answering a command shows the servos read after the write), again when work
-        aside came between its readings; a periodic poll under way ends with it."""
+        """The whole poll in one pass (the boot's; the one after a SYNC_WRITE, so that the
+        STATUS answering a command shows the servos read after the write; a periodic one after
+        one that was not whole), again when a READ was sent again between its readings; a
+        periodic poll under way ends with it."""
         missing = False
         whole = 0
+        self.spoiled = False
         for _ in range(_POLL_TRIES):
             if whole == 3 or missing:
                 break
@@ -261,8 +265,11 @@ class ServoMaster:
                 break
         if self._poll_next == 3:
             self.polling = False
-            if not self._aside or self._poll_missing:
-                self._show(3)  # else STATUS shows the last whole poll still
+            # not whole: STATUS shows the last whole poll still, and the next is read in one
+            # pass (no frame comes between its readings: a stream of frames cannot keep it old)
+            self.spoiled = self._aside and not self._poll_missing
+            if not self.spoiled:
+                self._show(3)
             self._poll_end(self._poll_missing, now)
 
     def _set_up(self, now: float) -> set[int]:

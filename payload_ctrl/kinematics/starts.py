@@ -23,12 +23,14 @@ Cell = tuple[tuple[float, float], ...]
 the next took over (the last: before the new command lands); inf: long enough to arrive. The
 first goal's time counts from joint 1's reading."""
 
-READ_GAP_S = (0.0023, 0.0038)
+READ_GAP_S = (0.00229, 0.0038)
 """Least and most time (s) from the board's reading of one servo to its reading of the next: its
 poll reads joint 1, 2 and 3 in turn, the rest of one servo's answer (19 bytes, 29 for the servo
 whose Torque Enable is checked in turn), the next READ (8 bytes) and that servo's return delay
-(0-0.5 ms) at 115200 baud: 2.3-3.7 ms, and the main loop's pass between. A STATUS shows only a
-poll with nothing else between its readings (docs/board-protocol.md "Servo side")."""
+(0-0.5 ms) at the servo bus's 117,647 bit/s: 2.295-3.65 ms, and the main loop's pass between
+(0.1 ms seen on the flashed binary). A STATUS shows only a poll with nothing else between its
+readings (docs/board-protocol.md "Servo side"). A board built for another servo baud reads
+them closer: not covered."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from mcu_emulator.ax12 import Addr
 from mcu_emulator.board import BoardModel
+from mcu_emulator.bus import ServoBus
 from mcu_emulator.faults import LineFaults
 from mcu_emulator.firmware import FirmwareConfig
 from payload_ctrl.board.framing import encode
@@ -222,3 +223,43 @@ def test_commands_at_the_travel_limits_agree():
     assert outside > 30
     assert native.firmware.counters == model.firmware.counters
     assert native.firmware.counters.refused == outside
+
+
+def test_core_and_model_agree_over_a_bus_that_loses_answers(monkeypatch):
+    """A servo bus that loses 15 % of the answers (READs sent again: polls not whole, read again
+    in one pass, servos shown unread), with moves, magnet actions, PINGs and LIMITs at random
+    phases: the same bytes out, the same bus traffic."""
+    from tests.firmware.test_status_shows_a_whole_poll import Log, LossyBus
+
+    deliver = ServoBus.deliver
+    lossy: dict[int, LossyBus] = {}
+    monkeypatch.setattr(ServoBus, "deliver", lambda bus, *args: lossy[id(bus)](bus, *args))
+    boards = _pair(PARK, 0, 0.0)
+    for b in boards:
+        lossy[id(b.bus)] = LossyBus(deliver, Log(), random.Random(1), 0.15)
+    rng = random.Random(8)
+    us, next_us, seq = 0, 600_000, 0
+    lo, hi = CONFIG.limits_ticks[1]
+    while us < 6_000_000:
+        us += 500
+        now = (us + 0.5) / 1e6
+        if us >= next_us:
+            seq += 1
+            pick = rng.random()
+            if pick < 0.5:
+                goal = (rng.randint(300, 700), rng.randint(lo + 20, hi - 20), rng.randint(300, 700))
+                command: object = ArmCommand(seq, goal, (0, 0, 0), rng.choice(list(MagnetOp)))
+            elif pick < 0.7:
+                command = MagnetCommand(seq, rng.choice((MagnetOp.GRAB, MagnetOp.RELEASE)))
+            elif pick < 0.9:
+                command = Ping()
+            else:
+                command = LimitCommand(seq, (0, 0, 0), (0, 0, 0))
+            for b in boards:
+                b.receive(encode(command), now)  # type: ignore[arg-type]
+            next_us = us + rng.randint(2_000, 40_000)
+        assert boards[0].step(now) == boards[1].step(now), f"at {now} s"
+    logs = [lossy[id(b.bus)].log.items for b in boards]
+    assert logs[0] == logs[1]
+    assert sum("lost" in str(x) for x in logs[0]) > 100
+    assert boards[0].firmware.counters == boards[1].firmware.counters

@@ -39,6 +39,11 @@ from tests.firmware.test_binary import elf  # noqa: F401  (the fixture)
 
 CONFIG = FirmwareConfig.for_arm()
 POLL_FIRST = (Addr.TORQUE_LIMIT, Addr.TORQUE_ENABLE)
+FRESH_S = 0.1
+"""The oldest a STATUS's poll may be when it comes out (s), the board not overloaded: a
+periodic poll spoiled (20 ms), the next read in one pass (20 ms on, 9.4 ms long), the STATUS
+sent up to a periodic one later and a queue before it on the wire (seen: 0.05 s at most; 0.5 s
+when a spoiled poll was followed by another periodic one)."""
 
 
 @dataclass(frozen=True)
@@ -123,12 +128,26 @@ class LossyBus:
         return answer
 
 
-def at_once(log: Log, poll: tuple[Reading, Reading, Reading]) -> bool:
-    """Whether ``poll`` is the one after a SYNC_WRITE of goals, read in one pass: no whole poll
-    between that write and it (the first try was not whole: this is the second)."""
-    k = log.items.index(poll[0])
+def one_pass(log: Log, poll: tuple[Reading, Reading, Reading]) -> bool:
+    """Whether ``poll`` may have been read in one pass, where frames wait for its end: the one
+    after a SYNC_WRITE of goals (no whole poll between that write and it: a try read again), or
+    one after a periodic poll with other work or a frame between its readings."""
+    items = log.items
+    k = items.index(poll[0])
     write = max((at for at, _ in log.goal_writes if at < k), default=-1)
-    return write >= 0 and not whole_polls(log, write, k)
+    if write >= 0 and not whole_polls(log, write, k):
+        return True
+    first = next((j for j in range(k - 1, -1, -1) if reading_of(items[j], 0)), None)
+    if first is None:
+        return False
+    before = items[first:k]
+    readings = [r for r in before if isinstance(r, Reading)]
+    return len(readings) < len(before) or frames_between(log, readings[0].sent, readings[-1].sent)
+
+
+def reading_of(item: Reading | str, servo: int) -> bool:
+    """Whether ``item`` is a poll reading of servo ``servo`` (0..2)."""
+    return isinstance(item, Reading) and item.ident == CONFIG.servo_ids[servo]
 
 
 def frames_between(log: Log, begin: float, end: float) -> bool:
@@ -147,8 +166,7 @@ def whole_polls(log: Log, begin: int, end: int) -> list[tuple[Reading, Reading, 
     found = []
     for k in range(begin, end - 2):
         three = items[k : k + 3]
-        idents = [r.ident if isinstance(r, Reading) else -1 for r in three]
-        if idents == list(CONFIG.servo_ids):
+        if all(reading_of(r, servo) for servo, r in enumerate(three)):
             found.append((three[0], three[1], three[2]))
     return found  # type: ignore[return-value]
 
@@ -160,11 +178,13 @@ def run(
     monkeypatch: pytest.MonkeyPatch,
     loss: float = 0.03,
     pace_s: tuple[float, float] = (0.004, 0.045),
+    move_gap_s: float = 0.0,
     **board: object,
 ):
     """The stream on a board with ``kind`` firmware; returns the log, each STATUS with the log's
-    length when it came out, and each move sent (seqs rising). ``loss``: the chance a servo's
-    answer is lost; ``pace_s``: the least and most time between two commands."""
+    length and the time (s) when it came out, and each move sent (seqs rising). ``loss``: the
+    chance a servo's answer is lost; ``pace_s``: the least and most time between two commands;
+    ``move_gap_s``: the least time between two moves (a PING instead)."""
     rng = random.Random(seed)
     log = Log()
     lossy = LossyBus(ServoBus.deliver, log, random.Random(seed + 1), loss)
@@ -180,22 +200,25 @@ def run(
         **board,  # type: ignore[arg-type]
     )
     decoder = BacaDecoder(REPORT_IDS)
-    statuses: list[tuple[int, StatusReport]] = []
+    statuses: list[tuple[int, float, StatusReport]] = []
     moves: list[ArmCommand] = []
     last: Command | None = None
-    seq, now, next_send = 0, 0.0, 1.0
+    seq, now, next_send, moved_at = 0, 0.0, 1.0, 0.0
     while now < seconds:
         now += 0.0005
         if now >= next_send:
             command: Command
             pick = rng.random()
             seq += 1
-            if pick < 0.45:
+            if pick < 0.45 and moves and now - moved_at < move_gap_s:
+                command, seq = Ping(), seq - 1
+            elif pick < 0.45:
                 lo, hi = CONFIG.limits_ticks[1]
                 goal = (rng.randint(300, 700), rng.randint(lo + 20, hi - 20), rng.randint(300, 700))
                 speeds = (rng.choice((0, 40, 90)), rng.choice((0, 60, 135)), rng.randint(0, 135))
                 command = ArmCommand(seq, goal, speeds)
                 moves.append(command)
+                moved_at = now
             elif pick < 0.6:
                 command = MagnetCommand(seq, rng.choice((MagnetOp.GRAB, MagnetOp.RELEASE)))
             elif pick < 0.75:
@@ -212,7 +235,7 @@ def run(
             next_send = now + rng.uniform(*pace_s)
         for item in decoder.feed(model.advance(now)):
             if isinstance(item, StatusReport):
-                statuses.append((len(log.items), item))
+                statuses.append((len(log.items), now, item))
     return log, statuses, moves
 
 
@@ -230,11 +253,15 @@ def goal_write(log: Log, moves: list[ArmCommand], status: StatusReport, upto: in
 
 
 def check(
-    log: Log, statuses: list[tuple[int, StatusReport]], moves: list[ArmCommand]
+    log: Log,
+    statuses: list[tuple[int, float, StatusReport]],
+    moves: list[ArmCommand],
+    fresh_s: float | None = FRESH_S,
 ) -> dict[str, int]:
-    """Each STATUS's positions against the log; counts of what was seen."""
+    """Each STATUS's positions against the log, and its poll at most ``fresh_s`` (s) old when
+    it came out (None: a wire too busy to tell); counts of what was seen."""
     seen = {"moving": 0, "unread": 0, "shown": 0}
-    for upto, status in statuses:
+    for upto, came_s, status in statuses:
         ticks = [s.position_ticks for s in status.servos]
         if NO_POSITION in ticks:
             seen["unread"] += 1
@@ -244,11 +271,17 @@ def check(
         polls = whole_polls(log, begin, end)  # after its goal's write, before the next
         read = [p for p in polls if [r.position for r in p] == ticks]
         assert read, f"STATUS (seq {status.last_seq}) shows {ticks}: no whole poll read them"
-        assert any(all(in_gap(b.at - a.at) for a, b in ((p[0], p[1]), (p[1], p[2]))) for p in read)
-        # no frame taken between two readings of a periodic poll (the board takes them between
-        # two passes, so one in by the first READ's end is handled before the second READ; the
-        # poll after a SYNC_WRITE is read in one pass)
-        assert any(at_once(log, p) or not frames_between(log, p[0].sent, p[2].sent) for p in read)
+        # one of them read at the bus's pace with no frame taken between two readings (the
+        # board takes frames between two passes, so one in by the first READ's end is handled
+        # before the second; a poll read in one pass takes none)
+        assert any(
+            all(in_gap(b.at - a.at) for a, b in ((p[0], p[1]), (p[1], p[2])))
+            and (one_pass(log, p) or not frames_between(log, p[0].sent, p[2].sent))
+            for p in read
+        ), f"STATUS (seq {status.last_seq}) shows {ticks}: read too far apart or with frames"
+        # and not old: a stream of frames cannot hold STATUS on one poll
+        age = came_s - max(p[0].at for p in read)
+        assert fresh_s is None or age <= fresh_s, f"STATUS (seq {status.last_seq}): {age:.3f} s old"
         seen["shown"] += 1
         seen["moving"] += any(status.moving)
     return seen
@@ -271,7 +304,8 @@ def test_every_status_shows_one_whole_poll_read_after_its_goal(kind, seed, monke
 )
 def test_the_binary_shows_one_whole_poll_read_after_its_goal(elf, monkeypatch, pace_s, seconds):  # noqa: F811
     log, statuses, moves = run("binary", 13, seconds, monkeypatch, pace_s=pace_s, chip={"elf": elf})
-    seen = check(log, statuses, moves)
+    flood = pace_s[1] < 0.004  # twice what the wire carries back: STATUS waits its turn
+    seen = check(log, statuses, moves, None if flood else FRESH_S)
     assert seen["shown"] >= 30 and seen["moving"] >= 10, seen
 
 
@@ -282,3 +316,13 @@ def test_a_bus_that_loses_many_answers_shows_late_readings_unread(kind, monkeypa
     log, statuses, moves = run(kind, 14, 4.0, monkeypatch, loss=0.25)
     seen = check(log, statuses, moves)
     assert seen["unread"] >= 5 and seen["shown"] >= 20, seen
+
+
+@pytest.mark.parametrize("kind", ["native", "model"])
+def test_a_stream_of_frames_cannot_hold_status_on_an_old_poll(kind, monkeypatch):
+    """A frame every 3-8 ms (PINGs, magnet actions and re-sends; a move at most every 0.5 s)
+    spoils most periodic polls, one coming between two readings: the next poll is read in one
+    pass, so STATUS still shows the arm as it moves."""
+    log, statuses, moves = run(kind, 15, 4.0, monkeypatch, pace_s=(0.003, 0.008), move_gap_s=0.5)
+    seen = check(log, statuses, moves)
+    assert seen["shown"] >= 300 and seen["moving"] >= 100, seen

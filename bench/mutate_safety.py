@@ -146,6 +146,14 @@ MUTATIONS: list[Mutation] = [
         ("tests/kinematics/test_where_the_servos_may_be.py",),
     ),
     Mutation(
+        "a step round a face sent unchecked from where the servos may be",
+        "payload_ctrl/kinematics/detour.py",
+        "        if way_violation(arm, region, starts, pose, speeds=speeds, include_start=False)"
+        " is None:\n",
+        "        if True:\n",
+        ("tests/kinematics/test_detour.py",),
+    ),
+    Mutation(
         "the corners checked without the margin for poses inside their box",
         PATH,
         "            margin += radius * span * span / 8.0\n",

@@ -40,6 +40,7 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
+from payload_ctrl.kinematics.detour import detour_step
 from payload_ctrl.kinematics.path import (
     paced_speeds,
     safe_part_of_line,
@@ -328,12 +329,16 @@ class Tracker:
             violation = way_violation(
                 s.arm, s.region, starts, goal, speeds=speeds, include_start=False
             )
-            on_the_way = None
+            on_the_way = detour = None
             if violation is not None:
                 # Where the straight way leaves the region, go as far along it as is safe: the
                 # next re-solve starts from nearer the goal (a way round opens as the arm turns),
                 # instead of the arm waiting where it is while the target passes.
-                on_the_way = safe_part_of_line(s.arm, s.region, starts, goal)
+                detour = detour_step(s.arm, s.region, starts, goal)
+                if detour is not None:
+                    on_the_way, detour_speeds = detour
+                else:
+                    on_the_way = safe_part_of_line(s.arm, s.region, starts, goal)
                 if on_the_way is None:
                     raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
@@ -345,9 +350,12 @@ class Tracker:
         self.resolved_ok = on_the_way is None
         if on_the_way is not None:
             goal = on_the_way
-            speeds = synchronised_speeds(s.arm, start, goal)  # the way safe_part_of_line checked
+            speeds = (  # the way detour_step or safe_part_of_line checked
+                detour_speeds if detour is not None else synchronised_speeds(s.arm, start, goal)
+            )
             self._counters.refusals[Refusal.WORK_REGION] += 1
-            out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; going part of the way"))
+            going = "stepping round it" if detour is not None else "going part of the way"
+            out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; {going}"))
         if hold.frozen_reason:
             out.append(StatusText(Severity.NOTICE, f"hold resumed after {hold.frozen_reason}"))
             hold.frozen_reason = ""

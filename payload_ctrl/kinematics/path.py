@@ -400,7 +400,7 @@ REACH_TRIES = 3
 
 
 @functools.lru_cache(maxsize=8)
-def _inset(region: WorkRegion, by_m: float) -> WorkRegion:
+def inset_region(region: WorkRegion, by_m: float) -> WorkRegion:
     """``region.inset(by_m)``, else ``region`` itself when that leaves it empty."""
     try:
         return region.inset(by_m)
@@ -424,7 +424,7 @@ def safe_part_of_line(
     lo, hi = 0.0, 1.0
     d = (q_to[0] - q_from[0], q_to[1] - q_from[1], q_to[2] - q_from[2])
     part = 0.0  # the fraction of the line found safe (0: none)
-    clear = _inset(region, PART_CLEARANCE_M) if starts.turning else region
+    clear = inset_region(region, PART_CLEARANCE_M) if starts.turning else region
     for _ in range(halvings):
         mid = 0.5 * (lo + hi)
         q = (q_from[0] + mid * d[0], q_from[1] + mid * d[1], q_from[2] + mid * d[2])

@@ -37,6 +37,20 @@ def test_from_the_ready_pose_a_target_drifting_any_way_is_met_within_2_cm(start,
     assert meet.closest_m <= 0.02
 
 
+def test_from_park_a_target_met_only_beside_a_face_is_met_within_2_cm():
+    """The (+0.2, +0.2) m/s drift is magnet-down in reach from park only 1.46-1.52 s in, beside
+    the box's +x face; the straight way there bulges out of the box, and going only part of it
+    each re-solve got the arm there 40 mm late: the way round it keeps joint 3 at its limit."""
+    start, velocity = (-0.15, -0.20, 0.24), (0.2, 0.2, 0.0)
+    assert (start, velocity) in DRIFTS
+    park = controller_settings().arm.park_rad
+    window = magnet_down_window(start, velocity, park, step_s=0.002)
+    assert window.earliest_arrival_s < window.leaves_s < window.earliest_arrival_s + 0.1
+    meet = meet_drifting_target(start_level_m=start, velocity_m_s=velocity)
+    print(f"closest {meet.closest_m * 1000:.1f} mm at {meet.at_s:.2f} s")
+    assert meet.closest_m <= 0.02
+
+
 def test_from_park_the_diagonal_drift_cannot_be_met_with_the_magnet_down():
     """The arm's speed limits, not the controller: every magnet-down pose on the path takes longer
     to reach from the parking pose than the target stays where the arm can take it."""

@@ -149,18 +149,21 @@ def _holding_near_a_face() -> Run:
     return run
 
 
-def test_a_hold_whose_way_leaves_the_region_goes_part_of_it_and_says_so():
+def test_a_hold_whose_way_leaves_the_region_goes_on_safely_and_says_so():
     run = _holding_near_a_face()
     start = run.ctl.status(run.now).measured_q
     before = len(run.commands())
     for _ in range(100):  # the arm staying where it is while the vehicle rolls 10 degrees
         run.attitude(roll=math.radians(10))
-    goals = [g.joints_rad for g in run.commands()[before:]]
+    goals = run.commands()[before:]
     assert goals, "the arm waits where it is instead of going the safe part of the way"
-    for g in goals:
-        assert path_violation(ARM, REGION, start, g, include_start=False) is None
+    for g in goals:  # the way at the speeds sent
+        why = path_violation(
+            ARM, REGION, start, g.joints_rad, include_start=False, speeds=g.speeds_rad_s
+        )
+        assert why is None
     texts = [o.text for _, o in run.outputs if isinstance(o, TargetRefused)]
-    assert any(t.endswith("; going part of the way") for t in texts), texts
+    assert any(t.endswith(("; stepping round it", "; going part of the way")) for t in texts)
 
 
 def test_a_hold_never_sends_a_goal_whose_way_leaves_the_region():
@@ -170,8 +173,11 @@ def test_a_hold_never_sends_a_goal_whose_way_leaves_the_region():
     for _ in range(100):  # one second at 10 degrees of roll, the arm staying where it is
         run.attitude(roll=math.radians(10))
     goals = run.commands()[before:]
-    for g in goals:
-        assert path_violation(ARM, REGION, start, g.joints_rad, include_start=False) is None
+    for g in goals:  # the way at the speeds sent
+        why = path_violation(
+            ARM, REGION, start, g.joints_rad, include_start=False, speeds=g.speeds_rad_s
+        )
+        assert why is None
     refusals = [o for _, o in run.outputs if isinstance(o, TargetRefused)]
     assert refusals, "the re-solved goal is unreachable without leaving the box: say so"
     assert all(r.refusal is Refusal.WORK_REGION for r in refusals)

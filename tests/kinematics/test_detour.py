@@ -70,7 +70,8 @@ def test_an_arm_unfolding_beside_a_face_goes_round_it_at_full_speed():
 def _walk(q_from, q_to, steps=80):
     """Re-solved after every step from the goal ticks it ends at (the servos at rest): the
     poses the arm passes, the time it took (s), and whether it got to ``q_to``."""
-    here, spent, poses = servo_goal(ARM, q_from), 0.0, []
+    here, spent = servo_goal(ARM, q_from), 0.0
+    poses: list[tuple[float, float, float]] = []
     for _ in range(steps):
         starts = WayStarts(here)
         if way_violation(ARM, REGION, starts, q_to, include_start=False) is None:

@@ -40,10 +40,9 @@ from payload_ctrl.errors import InvalidInputError
 from payload_ctrl.estimation.attitude import AttitudeEstimate
 from payload_ctrl.estimation.target_track import TargetTracker
 from payload_ctrl.kinematics import Choice, choose_solution, forward, gravity_in_arm
-from payload_ctrl.kinematics.detour import detour_step
+from payload_ctrl.kinematics.detour import step_toward
 from payload_ctrl.kinematics.path import (
     paced_speeds,
-    safe_part_of_line,
     synchronised_speeds,
     way_violation,
     within_half_tick,
@@ -329,16 +328,12 @@ class Tracker:
             violation = way_violation(
                 s.arm, s.region, starts, goal, speeds=speeds, include_start=False
             )
-            on_the_way = detour = None
+            on_the_way = None
             if violation is not None:
-                # Where the straight way leaves the region, go as far along it as is safe: the
-                # next re-solve starts from nearer the goal (a way round opens as the arm turns),
-                # instead of the arm waiting where it is while the target passes.
-                detour = detour_step(s.arm, s.region, starts, goal)
-                if detour is not None:
-                    on_the_way, detour_speeds = detour
-                else:
-                    on_the_way = safe_part_of_line(s.arm, s.region, starts, goal)
+                # Where the straight way leaves the region, step round the face or go as far
+                # along it as is safe: the next re-solve starts from nearer the goal, instead of
+                # the arm waiting where it is while the target passes.
+                on_the_way = step_toward(s.arm, s.region, starts, goal)
                 if on_the_way is None:
                     raise RefusedError(Refusal.WORK_REGION, violation)
         except RefusedError as refused:
@@ -349,12 +344,9 @@ class Tracker:
         # only a goal on the target itself counts as on the target (for a grab that waits)
         self.resolved_ok = on_the_way is None
         if on_the_way is not None:
-            goal = on_the_way
-            speeds = (  # the way detour_step or safe_part_of_line checked
-                detour_speeds if detour is not None else synchronised_speeds(s.arm, start, goal)
-            )
+            goal, speeds, rounding = on_the_way  # the way step_toward checked
             self._counters.refusals[Refusal.WORK_REGION] += 1
-            going = "stepping round it" if detour is not None else "going part of the way"
+            going = "stepping round it" if rounding else "going part of the way"
             out.append(TargetRefused(Refusal.WORK_REGION, f"{violation}; {going}"))
         if hold.frozen_reason:
             out.append(StatusText(Severity.NOTICE, f"hold resumed after {hold.frozen_reason}"))

@@ -21,7 +21,9 @@ from payload_ctrl.kinematics.path import (
     inset_region,
     paced_speeds,
     path_violation,
+    safe_part_of_line,
     servo_goal,
+    synchronised_speeds,
     way_violation,
     within_half_tick,
 )
@@ -90,3 +92,18 @@ def detour_step(
         if way_violation(arm, region, starts, pose, speeds=speeds, include_start=False) is None:
             return pose, speeds
     return None
+
+
+def step_toward(
+    arm: ArmModel, region: WorkRegion, starts: WayStarts, q_to: Vec3
+) -> tuple[Vec3, Vec3, bool] | None:
+    """Where a refused straight way to ``q_to`` goes on: a step round the face (``detour_step``;
+    True), else the safe part of the line (``path.safe_part_of_line``; False), with the speeds
+    (rad/s) its way was checked at. None when neither passes."""
+    step = detour_step(arm, region, starts, q_to)
+    if step is not None:
+        return step[0], step[1], True
+    part = safe_part_of_line(arm, region, starts, q_to)
+    if part is None:
+        return None
+    return part, synchronised_speeds(arm, starts.measured, part), False

@@ -9,13 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from payload_ctrl.kinematics import choose_solution, default_region, forward_batch
-from payload_ctrl.kinematics.detour import LEAD_S, detour_step
+from payload_ctrl.kinematics.detour import LEAD_S, detour_step, step_toward
 from payload_ctrl.kinematics.path import (
     path_violation,
-    safe_part_of_line,
     servo_goal,
     servo_way,
-    synchronised_speeds,
     way_violation,
 )
 from payload_ctrl.kinematics.starts import Turning, WayStarts
@@ -68,25 +66,20 @@ def test_an_arm_unfolding_beside_a_face_goes_round_it_at_full_speed():
 
 
 def _walk(q_from, q_to, steps=80):
-    """Re-solved after every step from the goal ticks it ends at (the servos at rest): the
-    poses the arm passes, the time it took (s), and whether it got to ``q_to``."""
+    """Re-solved after every step from the goal ticks it ends at (the servos at rest), as a hold
+    does (``step_toward``): the time it took (s), and whether it got to ``q_to``."""
     here, spent = servo_goal(ARM, q_from), 0.0
-    poses: list[tuple[float, float, float]] = []
     for _ in range(steps):
         starts = WayStarts(here)
         if way_violation(ARM, REGION, starts, q_to, include_start=False) is None:
-            return poses, spent + ARM.travel_time_s(here, q_to), True
-        step = detour_step(ARM, REGION, starts, q_to)
+            return spent + ARM.travel_time_s(here, q_to), True
+        step = step_toward(ARM, REGION, starts, q_to)
         if step is None:
-            part = safe_part_of_line(ARM, REGION, starts, q_to)
-            if part is None:
-                return poses, spent, False
-            step = part, synchronised_speeds(ARM, here, part)
-        pose, speeds = step
+            return spent, False
+        pose, speeds, _ = step
         spent += servo_way(ARM, here, pose, speeds)[-1][0]
         here = servo_goal(ARM, pose)
-        poses.append(here)
-    return poses, spent, False
+    return spent, False
 
 
 def test_a_joint_1_sweep_along_a_face_follows_the_line_until_it_bends():
@@ -95,7 +88,7 @@ def test_a_joint_1_sweep_along_a_face_follows_the_line_until_it_bends():
     step follows the straight line wherever it can, and the arm gets there."""
     q_from, q_to = (-1.245, 1.322, -0.595), (2.114, 0.912, 0.198)
     assert way_violation(ARM, REGION, WayStarts(q_from), q_to, include_start=False) is not None
-    _, spent, arrived = _walk(q_from, q_to)
+    spent, arrived = _walk(q_from, q_to)
     assert arrived
     assert spent <= ARM.travel_time_s(q_from, q_to) * 1.2
 
